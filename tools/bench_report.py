@@ -29,8 +29,9 @@ def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
         f"{rows[0]['sim']['wall_s']['n']} repeats; ratios pair the calls of one repeat.",
         "",
         "| stop | sim s | vbus.sim (DBC, E2E, supervision) | direct loop (no frames) "
-        "| CAN-layer cost (sim / direct wall) | naive 2 threads on `virtual` | naive / sim wall |",
-        "|---|---|---|---|---|---|---|",
+        "| CAN-layer cost (sim / direct wall) | codec alone / direct wall (frames sent, decoded) "
+        "| naive 2 threads on `virtual` | naive / sim wall |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         naive = r.get("naive")
@@ -39,6 +40,7 @@ def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
             f"| {_spread(r['sim']['speed_x_realtime'])} "
             f"| {_spread(r['direct']['speed_x_realtime'])} "
             f"| {_spread(r['cost_vs_direct'], '{:.2f}')} "
+            f"| {_codec_alone(r)} "
             f"| {_spread(naive['speed_x_realtime']) if naive else '–'} "
             f"| {_spread(r['naive_vs_sim'], '{:.2f}') if naive else '–'} |"
         )
@@ -54,7 +56,22 @@ def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
             ratio = dry["naive_vs_sim"]["median"]
             goals.append(f"- our simulated bus faster than the naive threaded loop, dry stop: "
                          f"{ratio:.2f}× {_met(ratio > 1.0)}")  # fmt: skip
+    out += [
+        "",
+        "*Codec alone* replays the stop's codec calls without bus or nodes (every frame "
+        "encoded, and decoded where a node decoded it): 1 + that ratio is the least the CAN "
+        "layer can cost with this codec; the rest of the cost is the bus and the nodes' frame "
+        "handling.",
+    ]
     return [*out, ""]
+
+
+def _codec_alone(row: dict[str, Any]) -> str:
+    codec = row.get("codec")
+    if codec is None:
+        return "–"
+    counts = f"{codec['frames_sent']}, {codec['frames_decoded']}"
+    return f"{_spread(row['codec_vs_direct'], '{:.2f}')} ({counts})"
 
 
 def _codec(doc: dict[str, Any]) -> list[str]:

@@ -10,12 +10,13 @@ supervised on receipt; against the same quarter car and controller called direct
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
-from dbc.codec import Codec
+from dbc.codec import Codec, Decoded, SignalValue
+from dbc.frame import Frame
 from ecu.control import make_controller
 from ecu.node import EcuConfig, EcuNode
 from plant.driver import PanicStop
@@ -25,6 +26,7 @@ from tools.bench_naive import run_naive_stop
 from tools.bench_stats import interleaved, ratio_summary, summary
 from tools.direct_loop import run_direct_loop
 from vbus.frame_time import frame_bits
+from vbus.result import SimResult
 from vbus.sim import Simulation
 
 MAX_RUN_S = 30.0
@@ -51,17 +53,11 @@ class StopCase:
         return matrix.RunSpec("core", VARIANT, controller, self.road, 0.3, timing, options=options)
 
 
-def run_sim_stop(case: StopCase, seed: int = 1) -> float:
-    """One stop on the simulated bus; returns the simulated seconds (the stop time).
-
-    Starts with an empty frame-duration cache: in a real run every frame is new (the alive
-    counter and the CRC change its bytes), so a repeat must not reuse the previous one's.
-    """
-    frame_bits.cache_clear()
+def _sim_stop(case: StopCase, seed: int, codec: Codec) -> tuple[Simulation, PlantNode]:
+    """The nodes of one stop on the simulated bus, ready to run (see :func:`run_sim_stop`)."""
     spec = case.spec()
     car = scenario.make_car(spec)
     period_ns = round(case.period_s * 1e9)
-    codec = Codec()
     plant = PlantNode(
         PlantConfig(
             vehicle=car.vehicle,
@@ -87,8 +83,92 @@ def run_sim_stop(case: StopCase, seed: int = 1) -> float:
     sim = Simulation(profile, message_name=codec.message_name)
     sim.add_node("plant", plant)
     sim.add_node("ecu", ecu, processing_ns=profile.ecu.processing_ns)
-    sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
+    return sim, plant
+
+
+def _run_until_stopped(sim: Simulation, plant: PlantNode) -> SimResult:
+    return sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
+
+
+def run_sim_stop(case: StopCase, seed: int = 1) -> float:
+    """One stop on the simulated bus; returns the simulated seconds (the stop time).
+
+    Starts with an empty frame-duration cache: in a real run every frame is new (the alive
+    counter and the CRC change its bytes), so a repeat must not reuse the previous one's.
+    """
+    frame_bits.cache_clear()
+    sim, plant = _sim_stop(case, seed, Codec())
+    _run_until_stopped(sim, plant)
     return plant.time_ns / 1e9 if plant.stop_time_s is None else plant.stop_time_s
+
+
+class _RecordingCodec(Codec):
+    """A :class:`Codec` that records every encode call and which of its frames were decoded."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.encodes: list[tuple[str, dict[str, Any], int | None]] = []
+        self.decoded: list[bool] = []
+        self._index: dict[int, int] = {}  # id(frame) -> its encode call; frames kept alive
+        self._frames: list[Frame] = []
+
+    def encode(
+        self, name: str, signals: Mapping[str, SignalValue], counter: int | None = None
+    ) -> Frame:
+        frame = super().encode(name, signals, counter)
+        self._index[id(frame)] = len(self.encodes)
+        self._frames.append(frame)
+        self.encodes.append((name, dict(signals), counter))
+        self.decoded.append(False)
+        return frame
+
+    def decode(self, frame: Frame) -> Decoded:
+        index = self._index.get(id(frame))
+        if index is not None:
+            self.decoded[index] = True
+        return super().decode(frame)
+
+
+@dataclass(frozen=True)
+class CodecWork:
+    """The codec calls of one stop: every frame encoded, and whether a node decoded it."""
+
+    encodes: tuple[tuple[str, dict[str, Any], int | None], ...]
+    decoded: tuple[bool, ...]
+    frames_sent: int
+
+    @property
+    def decodes(self) -> int:
+        """Frames a node decoded."""
+        return sum(self.decoded)
+
+
+def record_codec_work(case: StopCase, seed: int = 1) -> CodecWork:
+    """Run one stop with a recording codec: the encode and decode calls its nodes made.
+
+    Raises
+    ------
+    RuntimeError
+        If the recorded encodes are not the frames the bus carried (a node bypassed
+        ``Codec.encode``, so a replay would not be the stop's codec work).
+    """
+    codec = _RecordingCodec()
+    sim, plant = _sim_stop(case, seed, codec)
+    result = _run_until_stopped(sim, plant)
+    sent = len(result.log) + len(result.lost)
+    if len(codec.encodes) != sent:
+        raise RuntimeError(f"recorded {len(codec.encodes)} encodes for {sent} frames sent")
+    return CodecWork(tuple(codec.encodes), tuple(codec.decoded), sent)
+
+
+def replay_codec_work(work: CodecWork, codec: Codec) -> None:
+    """The codec work of one stop alone: each encode call again, and a decode of each frame
+    that a node decoded (no bus, no nodes)."""
+    encode, decode = codec.encode, codec.decode
+    for (name, signals, counter), decoded in zip(work.encodes, work.decoded, strict=True):
+        frame = encode(name, signals, counter)
+        if decoded:
+            decode(frame)
 
 
 def run_direct_stop(case: StopCase) -> float:
@@ -119,16 +199,22 @@ def bench_stops(cases: list[StopCase], repeats: int, naive: bool = True) -> list
     The loops of one case are timed alternately (``interleaved``) and each ratio pairs the
     calls of one repeat. ``cost_vs_direct`` = wall time of the bus loop / of the direct loop
     (the CAN layer's cost, goal <= 2); ``naive_vs_sim`` = wall time of the naive two-thread
-    python-can loop / of ours.
+    python-can loop / of ours. ``codec`` replays the stop's codec calls alone
+    (:func:`replay_codec_work`): ``codec_vs_direct`` is what the codec by itself costs against
+    the direct loop, so ``1 + codec_vs_direct`` is the least the CAN layer can cost with this
+    codec, whatever the bus and the nodes do.
     """
     rows = []
     for case in cases:
+        work = record_codec_work(case)
+        replay_codec = Codec()
         sim_s: list[float] = []
         direct_s: list[float] = []
         naive_s: list[float] = []
         calls: dict[str, Callable[[], object]] = {
             "sim": _recorder(partial(run_sim_stop, case), sim_s),
             "direct": _recorder(partial(run_direct_stop, case), direct_s),
+            "codec": partial(replay_codec_work, work, replay_codec),
         }
         if naive:
             calls["naive"] = _recorder(partial(run_naive_stop, case.spec(), case.period_s), naive_s)
@@ -140,6 +226,12 @@ def bench_stops(cases: list[StopCase], repeats: int, naive: bool = True) -> list
                 speed = [s / w for s, w in zip(sims[-repeats:], wall[name], strict=True)]
                 row[name] = {"wall_s": summary(wall[name]), "speed_x_realtime": summary(speed)}
         row["cost_vs_direct"] = ratio_summary(wall["sim"], wall["direct"])
+        row["codec"] = {
+            "frames_sent": work.frames_sent,
+            "frames_decoded": work.decodes,
+            "wall_s": summary(wall["codec"]),
+        }
+        row["codec_vs_direct"] = ratio_summary(wall["codec"], wall["direct"])
         if naive:
             row["simulated_s"]["naive"] = naive_s[-1]
             row["naive_vs_sim"] = ratio_summary(wall["naive"], wall["sim"])

@@ -5,10 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from dbc.codec import Codec
 from tools import bench
 from tools.bench_profile import OURS, PACKAGES, REST, classify
 from tools.bench_report import render
-from tools.bench_sim import StopCase, bench_stops
+from tools.bench_sim import StopCase, bench_stops, record_codec_work
 
 SUMMARY_KEYS = {"median", "min", "max", "p25", "p75", "n"}
 
@@ -34,6 +35,8 @@ def test_stop_rows_have_every_loop_and_ratio() -> None:
         # Same stop in all three loops: the car reaches 4 km/h at about the same time.
         assert abs(row["simulated_s"][loop] - row["simulated_s"]["direct"]) < 0.05
     assert set(row["cost_vs_direct"]) == SUMMARY_KEYS
+    assert set(row["codec_vs_direct"]) == SUMMARY_KEYS
+    assert 0 < row["codec"]["frames_decoded"] < row["codec"]["frames_sent"]
     doc = {"date": "d", "machine": bench.machine() | {"platform": "p"}, "stops": rows}
     assert "dry-10ms" in render(doc)
 
@@ -69,3 +72,18 @@ def test_profile_classifies_by_top_level_package() -> None:
     assert classify(("~", 0, "<method 'reduce' of 'numpy.ufunc' objects>")) == "numpy"
     assert classify(("~", 0, "<built-in method builtins.len>")) == REST
     assert classify(("/usr/lib/python3.11/dataclasses.py", 1, "f")) == REST
+
+
+def test_codec_work_is_the_frames_of_the_stop_and_what_their_receivers_decode() -> None:
+    work = record_codec_work(StopCase("dry", 0.01))
+    codec = Codec()
+    names = [name for name, _, _ in work.encodes]
+    assert len(names) == work.frames_sent
+    # In the DBC the ECU receives WHEEL_SPEED and BRAKE_DEMAND, the plant BRAKE_PRESSURE_CMD;
+    # ECU_STATUS and PLANT_STATE are for observers, which this stop has none of.
+    decoded = {name for name, flag in zip(names, work.decoded, strict=True) if flag}
+    assert decoded == {"WHEEL_SPEED", "BRAKE_DEMAND", "BRAKE_PRESSURE_CMD"}
+    assert work.decodes == sum(1 for n in names if n in decoded)
+    # The recorded calls re-encode to frames of the named messages.
+    name, signals, counter = work.encodes[0]
+    assert codec.message_name(codec.encode(name, signals, counter).arbitration_id) == name
