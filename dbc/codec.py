@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import partial
 from typing import cast
 
 from cantools.database.can import Database
@@ -30,6 +31,7 @@ from dbc.errors import (
 )
 from dbc.frame import Frame
 from dbc.layout import pack, unpack
+from dbc.specialise import FastDecode, FastEncode, decoded_factory, decoder_for, encoder_for
 from dbc.table import EncodeStep, Entry, entry_for
 
 __all__ = ["Codec", "Decoded", "SignalValue"]
@@ -57,6 +59,10 @@ class Decoded:
     counter: int | None
 
 
+# Decoded(...) without the frozen dataclass's __init__ (the generated decoders build one a frame).
+_new_decoded = decoded_factory(Decoded)
+
+
 class Codec:
     """Strict encode/decode of the messages of a DBC, with E2E Profile 1.
 
@@ -71,10 +77,42 @@ class Codec:
         self._by_name: dict[str, Entry] = {}
         # Standard and extended ids are different frames: one table each.
         self._by_id: tuple[dict[int, Entry], dict[int, Entry]] = ({}, {})
+        # The generated per-message fast paths (dbc.specialise). Generated on a message's first
+        # use, not here: it costs as much as the rest of the construction, and many codecs
+        # (e.g. one to validate a timing profile's message names) never encode a frame.
+        self._fast_encode: dict[str, FastEncode] = {}
+        self._fast_decode: tuple[dict[int, FastDecode], dict[int, FastDecode]] = ({}, {})
         for message in self.database.messages:
             entry = entry_for(self.database, message)
             self._by_name[message.name] = entry
             self._by_id[bool(message.is_extended_frame)][message.frame_id] = entry
+            if entry.plan is not None:
+                self._fast_encode[entry.name] = partial(self._first_encode, entry)
+            if entry.decode_plan is not None:
+                by_id = self._fast_decode[entry.extended]
+                by_id[entry.frame_id] = partial(self._first_decode, entry)
+
+    def _first_encode(
+        self, entry: Entry, signals: Mapping[str, SignalValue], counter: int | None
+    ) -> Frame | None:
+        """Generate `entry`'s fast encode, put it in place of this stub, and run it."""
+        encode = encoder_for(entry)
+        if encode is None:
+            del self._fast_encode[entry.name]
+            return None
+        self._fast_encode[entry.name] = encode
+        return encode(signals, counter)
+
+    def _first_decode(self, entry: Entry, data: bytes) -> Decoded | None:
+        """Generate `entry`'s fast decode, put it in place of this stub, and run it."""
+        by_id = self._fast_decode[entry.extended]
+        decode = decoder_for(entry, _new_decoded)
+        if decode is None:
+            del by_id[entry.frame_id]
+            return None
+        by_id[entry.frame_id] = decode
+        result: Decoded | None = decode(data)
+        return result
 
     def _lookup(self, name: str) -> Entry:
         try:
@@ -109,6 +147,13 @@ class Codec:
             Unknown message (:class:`UnknownMessageError`), unknown or missing signal, value
             out of range or not a number, missing or unexpected counter.
         """
+        # The generated encoder checks a plain dict's keys itself; None: the full path.
+        fast = self._fast_encode.get(name)
+        if fast is not None and signals.__class__ is dict:
+            frame = fast(signals, counter)
+            if frame is not None:
+                return frame
+            return self._encode_general(self._by_name[name], name, signals, counter)
         entry = self._lookup(name)
         plan = entry.plan
         if plan is not None and signals.keys() == entry.inputs:
@@ -234,6 +279,12 @@ class Codec:
         UnknownIdError, LengthError, CrcError, RangeError
             All subclasses of :class:`FrameError`.
         """
+        fast = self._fast_decode[frame.is_extended_id].get(frame.arbitration_id)
+        if fast is not None:
+            decoded: Decoded | None = fast(frame.data)
+            if decoded is not None:
+                return decoded
+        # Anything the generated decoder did not accept: the checks in order, each raising.
         entry = self._by_id[frame.is_extended_id].get(frame.arbitration_id)
         if entry is None:
             raise UnknownIdError(f"unknown arbitration id 0x{frame.arbitration_id:x}")

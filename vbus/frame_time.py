@@ -22,6 +22,7 @@ from .errors import FrameFormatError
 
 __all__ = [
     "DEFAULT_BITRATE",
+    "count_frame_bits",
     "crc15",
     "frame_bits",
     "frame_duration_ns",
@@ -202,12 +203,51 @@ def _stuff_table(width: int) -> tuple[int, ...]:
 
 _STUFF8 = _stuff_table(8)
 _STUFF7 = _stuff_table(7)
+
+# At most 2 stuff bits per data byte (a stuff bit starts a run, four more make the next): a
+# payload of at most 8 bytes inserts at most 16.
+_MAX_DATA_STUFF = 16
+
+
+def _carried_stuff_table() -> tuple[int, ...]:
+    """_STUFF8 with the running stuff count carried in the entry, for one lookup per byte.
+
+    Entry [count << 11 | state << 8 | byte]: (count + stuff) << 11 | new state << 8. The entry
+    ORed with the next byte is the next index, so the data bytes cost one OR and one
+    subscript each; the count is the entry >> 11 at the end.
+    """
+    return tuple(
+        (count + (entry & 0xFF)) << 11 | (entry & 0x700)
+        for count in range(_MAX_DATA_STUFF + 1)
+        for entry in _STUFF8
+    )
+
+
+_STUFF8_CARRIED = _carried_stuff_table()
+
+
+def _crc15_position_tables() -> tuple[tuple[int, ...], ...]:
+    """[k][byte]: the CRC-15 of `byte` followed by k zero bytes.
+
+    CRC-15/CAN (init 0, no final xor) is linear: the CRC of a message is the xor of what each
+    byte contributes where it stands, so a payload's CRC is one lookup and one xor per byte,
+    without the shifts of the byte-at-a-time register.
+    """
+    return tuple(tuple(crc15(bytes((byte,)) + bytes(k)) for byte in range(256)) for k in range(8))
+
+
+_CRC_AT = _crc15_position_tables()
+_CRC_AT0, _CRC_AT1, _CRC_AT2, _CRC_AT3, _CRC_AT4, _CRC_AT5, _CRC_AT6, _CRC_AT7 = _CRC_AT
 _HEADS: dict[tuple[int, bool, int], tuple[int, int, int, int]] = {}
 _HEADS_MAX = 4096
 
 
 def _head(frame: Frame, n: int) -> tuple[int, int, int, int]:
-    """Bits before the data (SOF..DLC): (CRC register, stuff state << 8, stuff bits, bits)."""
+    """What a frame's bits before its data give: (CRC, stuff state << 8, stuff bits, bits).
+
+    The CRC is the header's followed by `n` zero bytes (the data's part is xored in by
+    position); the bits are the frame's without any stuff bit.
+    """
     _check(frame)
     ident = frame.arbitration_id
     if frame.is_extended_id:
@@ -217,24 +257,27 @@ def _head(frame: Frame, n: int) -> tuple[int, int, int, int]:
         head = (ident << 7) | n
         head_len = 19
     # Init 0 makes the CRC blind to leading zeros, so left-padding to whole bytes is exact.
-    crc = crc15(head.to_bytes((head_len + 7) // 8, "big"))
+    crc = crc15(head.to_bytes((head_len + 7) // 8, "big") + bytes(n))
     # After SOF (always 0) the state is a run of one 0: state 0.
     state, stuff = _stuff_walk(head, head_len - 1, 0)
     if len(_HEADS) >= _HEADS_MAX:
         _HEADS.clear()
-    entry = (crc, state << 8, stuff, head_len + 15 + _TAIL_BITS + _INTERMISSION_BITS)
-    _HEADS[(ident, frame.is_extended_id, n)] = entry
+    bits = head_len + 8 * n + 15 + _TAIL_BITS + _INTERMISSION_BITS
+    entry = (crc, state << 8, stuff, bits)
+    _HEADS[(frame.arbitration_id, frame.is_extended_id, n)] = entry
     return entry
 
 
-@lru_cache(maxsize=8192)
-def frame_bits(frame: Frame) -> int:
+def count_frame_bits(frame: Frame) -> int:
     """Bits a frame occupies on the bus: stuffed SOF..CRC, the 10-bit tail, 3-bit intermission.
 
     Equal to ``len(r) + stuff_bit_count(r) + 13`` with ``r = stuffed_region(frame)`` (the
-    reference, tested on random frames), computed on bytes: the CRC-15 and the stuffing
-    state advance together a byte at a time through tables, from the state after the
-    header, which depends only on the id and the DLC and is kept per (id, format, DLC).
+    reference, tested on random frames), computed on bytes through tables: the CRC-15 as the
+    xor of each data byte's contribution at its position, the stuffing state a byte at a
+    time, both from the header's, which depends only on the id and the DLC and is kept per
+    (id, format, DLC). Not cached: the simulated bus calls it once per transmission, and in a
+    run nearly every frame is new (the alive counter and the CRC change its bytes), so a
+    cache would cost a hash per frame and save nothing; :func:`frame_bits` is the cached one.
 
     Parameters
     ----------
@@ -250,18 +293,52 @@ def frame_bits(frame: Frame) -> int:
     n = len(data)
     head = _HEADS.get((frame.arbitration_id, frame.is_extended_id, n))
     crc, state, stuff, bits = _head(frame, n) if head is None else head
-    table = _TABLE
-    stuff8 = _STUFF8
-    for byte in data:
-        crc = ((crc << 8) & 0x7FFF) ^ table[((crc >> 7) ^ byte) & 0xFF]
-        entry = stuff8[state | byte]
-        state = entry & 0x700
-        stuff += entry & 0xFF
+    carried = _STUFF8_CARRIED
+    if n == 8:
+        # The classic 8-byte frame of the brake bus, unrolled: the hot path of the bus.
+        b0, b1, b2, b3, b4, b5, b6, b7 = data
+        crc ^= (
+            _CRC_AT7[b0] ^ _CRC_AT6[b1] ^ _CRC_AT5[b2] ^ _CRC_AT4[b3]
+            ^ _CRC_AT3[b4] ^ _CRC_AT2[b5] ^ _CRC_AT1[b6] ^ _CRC_AT0[b7]
+        )  # fmt: skip
+        entry = carried[state | b0]
+        entry = carried[entry | b1]
+        entry = carried[entry | b2]
+        entry = carried[entry | b3]
+        entry = carried[entry | b4]
+        entry = carried[entry | b5]
+        entry = carried[entry | b6]
+        entry = carried[entry | b7]
+    else:
+        entry = state
+        position = n
+        for byte in data:
+            position -= 1
+            crc ^= _CRC_AT[position][byte]
+            entry = carried[entry | byte]
+    stuff += entry >> 11
     # The 15 CRC bits: the top 7, then the low 8.
-    entry = _STUFF7[state >> 1 | crc >> 8]
-    stuff += entry & 0xFF
-    entry = stuff8[(entry & 0x700) | (crc & 0xFF)]
-    return bits + 8 * n + stuff + (entry & 0xFF)
+    tail = _STUFF7[(entry & 0x700) >> 1 | crc >> 8]
+    stuff += tail & 0xFF
+    tail = _STUFF8[(tail & 0x700) | (crc & 0xFF)]
+    return bits + stuff + (tail & 0xFF)
+
+
+@lru_cache(maxsize=8192)
+def frame_bits(frame: Frame) -> int:
+    """:func:`count_frame_bits`, cached: for callers that may see the same frame again.
+
+    Parameters
+    ----------
+    frame : Frame
+        A classic CAN data frame.
+
+    Returns
+    -------
+    int
+        Bit times from SOF until the bus is free for the next SOF.
+    """
+    return count_frame_bits(frame)
 
 
 def frame_duration_ns(frame: Frame, bitrate: int = DEFAULT_BITRATE) -> int:

@@ -27,7 +27,7 @@ from dbc import Frame
 
 from .background import BackgroundTraffic
 from .errors import NodeError, VbusError
-from .frame_time import frame_bits
+from .frame_time import count_frame_bits
 from .impair import Impairment, message_rng
 from .node import Node
 from .result import LoggedFrame, MessageCounters, SimResult, StopReason
@@ -336,7 +336,7 @@ def _run(
                 del pending[key]
             busy = True
             tx_start = now
-            tx_end = now + (frame_bits(tx_frame) * 1_000_000_000 + half) // bitrate
+            tx_end = now + (count_frame_bits(tx_frame) * 1_000_000_000 + half) // bitrate
         if busy and (not heap or tx_end <= heap[0][0]):
             t = tx_end
             if t > until_ns:

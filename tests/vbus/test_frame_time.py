@@ -7,6 +7,7 @@ import pytest
 from dbc import Frame
 from vbus.errors import FrameFormatError
 from vbus.frame_time import (
+    count_frame_bits,
     crc15,
     frame_bits,
     frame_duration_ns,
@@ -172,3 +173,15 @@ def test_fast_count_equals_bit_string_reference() -> None:
         region = stuffed_region(frame)
         frame_bits.cache_clear()
         assert frame_bits(frame) == len(region) + stuff_bit_count(region) + 13, frame
+
+
+def test_uncached_count_equals_bit_string_reference() -> None:
+    # count_frame_bits (what vbus.sim calls): CRC by byte position, stuffing with a carried count.
+    rng = random.Random(4)
+    for _ in range(5000):
+        extended = rng.random() < 0.3
+        frame = Frame(rng.getrandbits(29 if extended else 11), _payload(rng, rng.randint(0, 8)))
+        frame = Frame(frame.arbitration_id, frame.data, extended)
+        region = stuffed_region(frame)
+        assert count_frame_bits(frame) == len(region) + stuff_bit_count(region) + 13, frame
+        assert frame_bits(frame) == count_frame_bits(frame)

@@ -1,0 +1,185 @@
+"""The generated per-message encode/decode against the codec's interpreted paths and e2e."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import e2e.p01
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import dbc
+from dbc import specialise
+from dbc.codec import Codec, Decoded
+from dbc.e2e import check as e2e_check
+from tests.helpers.e2e_reference import p01_crc
+
+CODEC = Codec()
+NAMES = [m.name for m in CODEC.database.messages]
+
+
+def _fast_encoder(name: str) -> specialise.FastEncode:
+    encode = specialise.encoder_for(CODEC._lookup(name))
+    assert encode is not None  # every message of brake.dbc has one
+    return encode
+
+
+def _fast_decoder(name: str) -> specialise.FastDecode:
+    decode = specialise.decoder_for(CODEC._lookup(name), Decoded)
+    assert decode is not None
+    return decode
+
+
+def _outcome(call: object, *args: object) -> object:
+    try:
+        return ("ok", call(*args))  # type: ignore[operator]
+    except dbc.DbcError as exc:
+        return (type(exc), str(exc))
+
+
+def _values(rng: random.Random, name: str) -> dict[str, object]:
+    """Signals around and beyond their DBC ranges, and values of the wrong kind."""
+    entry = CODEC._lookup(name)
+    message = entry.message
+    values: dict[str, object] = {}
+    for signal in message.signals:
+        if signal.name not in entry.inputs:
+            continue
+        low = signal.minimum if signal.minimum is not None else -10.0
+        high = signal.maximum if signal.maximum is not None else 10.0
+        kind = rng.random()
+        if kind < 0.02:
+            values[signal.name] = rng.choice((math.nan, math.inf, "x", None, True))
+        elif kind < 0.1 and signal.choices:
+            values[signal.name] = str(rng.choice(list(signal.choices.values())))
+        elif kind < 0.15:
+            values[signal.name] = rng.choice(
+                (low, high, low - 1e-9, high + 1e-9, low - 1, high + 1)
+            )
+        elif kind < 0.35:
+            values[signal.name] = rng.randint(math.floor(low), math.ceil(high))
+        else:
+            values[signal.name] = rng.uniform(low, high)
+    return values
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_generated_encode_is_the_interpreted_fast_path(name: str) -> None:
+    entry = CODEC._lookup(name)
+    assert entry.plan is not None
+    fast = _fast_encoder(name)
+    rng = random.Random(name)
+    for _ in range(3000):
+        values = _values(rng, name)
+        counter = None if entry.e2e is None else rng.choice((rng.randint(-100, 100), 1.5, None))
+        got = _outcome(fast, values, counter)
+        want = _outcome(CODEC._encode_fast, entry, entry.plan, name, values, counter)
+        assert got == want, (values, counter)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_generated_encode_defers_on_wrong_keys(name: str) -> None:
+    entry = CODEC._lookup(name)
+    values = _values(random.Random(1), name)
+    fast = _fast_encoder(name)
+    counter = None if entry.e2e is None else 0
+    assert fast(values | {"Bogus": 1.0}, counter) is None
+    missing = dict(values)
+    missing.popitem()
+    assert fast(missing, counter) is None
+    swapped = dict(missing) | {"Bogus": 1.0}  # same size, one unknown key
+    assert fast(swapped, counter) is None
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_generated_decode_is_the_full_path(name: str) -> None:
+    entry = CODEC._lookup(name)
+    fast = _fast_decoder(name)
+    rng = random.Random(name)
+    accepted = deferred = 0
+    for _ in range(3000):
+        data = bytearray(rng.randbytes(rng.choice((entry.length,) * 9 + (7,))))
+        if entry.e2e is not None and len(data) == entry.length and rng.random() < 0.8:
+            if rng.random() < 0.1:
+                data[1] |= 0x0F  # the invalid counter, correctly protected
+            e2e.p01.e2e_p01_protect(
+                data,
+                entry.e2e.data_id,
+                data_id_mode=entry.e2e.data_id_mode,
+                length=entry.length,
+                offset=entry.e2e.offset,
+                increment_counter=False,
+            )
+        frame = dbc.Frame(entry.frame_id, bytes(data), entry.extended)
+        got = fast(bytes(data))
+        if got is not None:
+            # Accepted: a frame the library's E2E check passes, decoded as the general path.
+            accepted += 1
+            assert len(data) == entry.length
+            assert entry.e2e is None or e2e_check(entry.e2e, bytes(data))
+            assert ("ok", got) == _outcome(CODEC._decode_general, entry, bytes(data))
+        else:
+            # Deferred: for brake.dbc only ever a frame the codec's full path rejects.
+            deferred += 1
+            assert _outcome(CODEC.decode, frame)[0] != "ok"
+    assert accepted > 50 and deferred > 50  # both outcomes were exercised
+
+
+def test_codec_fast_and_full_paths_agree_on_every_message() -> None:
+    plain = Codec()
+    for name in NAMES:
+        entry = plain._lookup(name)
+        values = _values(random.Random(7), name)
+        counter = None if entry.e2e is None else 3
+        frame = _outcome(plain.encode, name, values, counter)
+        reference = _outcome(plain._encode_general, entry, name, values, counter)
+        assert frame == reference
+        if frame[0] == "ok":
+            decoded = plain.decode(frame[1])  # type: ignore[arg-type]
+            assert decoded == plain._decode_general(entry, frame[1].data)  # type: ignore[union-attr]
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.integers(0, 0xFFFF),
+    st.sampled_from(
+        [e2e.p01.E2E_P01_DATAID_BOTH, e2e.p01.E2E_P01_DATAID_ALT, e2e.p01.E2E_P01_DATAID_LOW]
+    ),
+    st.binary(min_size=7, max_size=7),
+)
+def test_chained_crc_is_the_library_crc(data_id: int, mode: int, tail: bytes) -> None:
+    data = bytearray(b"\x00" + tail)
+    e2e.p01.e2e_p01_protect(data, data_id, data_id_mode=mode, increment_counter=False)
+    start = specialise.p01_start(data_id, mode, tail[0] & 0x0F)
+    assert e2e.crc.calculate_crc8(tail, start, False) ^ 0xFF == data[0]
+    if mode == e2e.p01.E2E_P01_DATAID_BOTH:
+        assert data[0] == p01_crc(data_id, tail)
+
+
+def test_nibble_mode_has_no_chained_crc() -> None:
+    with pytest.raises(ValueError):
+        specialise.p01_start(0x1234, e2e.p01.E2E_P01_DATAID_NIBBLE, 0)
+
+
+def test_new_frame_is_a_frame() -> None:
+    made = specialise.new_frame(0x123, b"\x01\x02", True)
+    built = dbc.Frame(0x123, b"\x01\x02", True)
+    assert type(made) is dbc.Frame
+    assert made == built and hash(made) == hash(built) and repr(made) == repr(built)
+    assert not hasattr(made, "__dict__")
+
+
+def test_encoded_frames_and_decoded_results_are_plain() -> None:
+    frame = CODEC.encode(
+        "WHEEL_SPEED",
+        {"WheelSpeed": 1.0, "VehicleSpeed": 2.0, "WheelSpeedValid": 1, "VehicleSpeedValid": 1},
+        4,
+    )
+    assert type(frame) is dbc.Frame
+    decoded = CODEC.decode(frame)
+    assert type(decoded) is Decoded
+    assert decoded == Decoded(decoded.name, dict(decoded.signals), decoded.counter)
+    # Each decode hands out its own dict.
+    assert CODEC.decode(frame).signals is not decoded.signals
