@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from plant.actuator import ActuatorParams
 from plant.errors import InputError, require_non_negative, require_positive
 from plant.params import VehicleParams
+from plant.road import Road
 from plant.vehicle import QuarterCar, State
 
 
@@ -175,3 +176,184 @@ def torque_impulse_residual(car: QuarterCar, trace: Sequence[State]) -> float:
     if torque_impulse == 0.0:
         raise InputError("no brake torque in the trace: the relative residual is undefined")
     return (torque_impulse - rhs) / torque_impulse
+
+
+# ---------------------------------------------------------------------------- piecewise roads
+def _speed_after_distance_m_s(
+    mu0: float, vehicle: VehicleParams, v_m_s: float, s_m: float
+) -> float:
+    """Speed after ``s_m`` of peak braking at μ0 from ``v_m_s`` (eq. 2 in v dv/ds form; 0 if
+    the car stops first): f + C v² = (f + C v0²) e^(−2Cs/m), f = μ0 m g."""
+    m, c, g = vehicle.mass_kg, vehicle.drag_coeff_kg_m, vehicle.gravity_m_s2
+    f = mu0 * m * g
+    if c == 0.0:
+        v_sq = v_m_s * v_m_s - 2.0 * f * s_m / m
+    else:
+        x = -2.0 * c * s_m / m
+        v_sq = f * math.expm1(x) / c + v_m_s * v_m_s * math.exp(x)
+    return math.sqrt(v_sq) if v_sq > 0.0 else 0.0
+
+
+def _peak_braking_time_s(mu0: float, vehicle: VehicleParams, v1_m_s: float, v2_m_s: float) -> float:
+    """Time from v1 down to v2 under peak braking at μ0 with drag (eq. 2 integrated in t)."""
+    m, c, g = vehicle.mass_kg, vehicle.drag_coeff_kg_m, vehicle.gravity_m_s2
+    f = mu0 * m * g
+    if c == 0.0:
+        return (v1_m_s - v2_m_s) * m / f
+    w, k = math.sqrt(c / f), math.sqrt(f * c) / m
+    return (math.atan(v1_m_s * w) - math.atan(v2_m_s * w)) / k
+
+
+def _speed_after_time_m_s(mu0: float, vehicle: VehicleParams, v_m_s: float, t_s: float) -> float:
+    """Speed after ``t_s`` of peak braking at μ0 from ``v_m_s`` (0 if the car stops first).
+
+    m v̇ = −(f + C v²) gives v(t) = tan(atan(v0 w) − k t)/w with w = √(C/f), k = √(f C)/m.
+    """
+    m, c, g = vehicle.mass_kg, vehicle.drag_coeff_kg_m, vehicle.gravity_m_s2
+    f = mu0 * m * g
+    if c == 0.0:
+        return max(v_m_s - f * t_s / m, 0.0)
+    w, k = math.sqrt(c / f), math.sqrt(f * c) / m
+    theta = math.atan(v_m_s * w) - k * t_s
+    return math.tan(theta) / w if theta > 0.0 else 0.0
+
+
+def road_min_stopping_distance_m(
+    road: Road, vehicle: VehicleParams, v1_m_s: float, v2_m_s: float
+) -> float:
+    """Shortest distance from v1 to v2 on a piecewise road: each surface's peak μ, with drag.
+
+    The lower bound of :func:`min_stopping_distance_m` taken surface by surface. Braking at
+    the surface's peak friction everywhere minimises the speed at every point, whichever the
+    road's basis: along distance, d(v²)/ds = −2(μ(s) g + C v²/m) compares pointwise in s;
+    along time, m v̇ = −(μ(t) m g + C v²) compares pointwise in t, and a car slower at every
+    instant reaches v2 sooner having covered less ground. So, segment by segment:
+
+    - ``basis="distance"`` (a change at travelled distance s_c): if the stop on the current
+      surface ends before s_c, that closed form is the answer; otherwise the closed form is
+      inverted for the speed at s_c, f + C v_c² = (f + C v²) e^(−2C(s_c − s)/m), and the next
+      surface takes it from there.
+    - ``basis="time"`` (a change at time t_c): the distance at t_c under peak braking is
+      needed, not a fixed position. With f = μ m g, w = √(C/f), k = √(f C)/m, the speed is
+      v(t) = tan(atan(v w) − k t)/w (C = 0: v − f t/m); if v2 is reached before t_c the
+      closed form finishes the stop, else the car is at v_c = v(t_c − t) and has covered the
+      closed-form distance from v to v_c, m/(2C) ln[(f + C v²)/(f + C v_c²)].
+
+    Each surface counts with its ``peak_mu`` (the largest μ over slip and speed), so the result
+    stays a lower bound for speed-dependent models too.
+
+    Parameters
+    ----------
+    road : Road
+        The plant's road (:mod:`plant.road`), in either basis.
+    vehicle : VehicleParams
+        Mass, drag, gravity.
+    v1_m_s, v2_m_s : float
+        Start and end speeds [m/s], v1 ≥ v2 ≥ 0.
+
+    Returns
+    -------
+    float
+        Distance [m]; equal to :func:`min_stopping_distance_m` on a one-surface road.
+    """
+    v, v2 = _check_speeds(v1_m_s, v2_m_s)
+    starts = road.starts
+    s = t = 0.0
+    for i, (_, model) in enumerate(road.segments):
+        mu = require_positive("peak_mu", model.peak_mu)
+        end = starts[i + 1] if i + 1 < len(starts) else math.inf
+        rest = min_stopping_distance_m(mu, vehicle, v, v2)
+        if road.basis == "distance":
+            if s + rest <= end:
+                return s + rest
+            v_next = max(_speed_after_distance_m_s(mu, vehicle, v, end - s), v2)
+            s = end
+        else:
+            if t + _peak_braking_time_s(mu, vehicle, v, v2) <= end:
+                return s + rest
+            v_next = max(_speed_after_time_m_s(mu, vehicle, v, end - t), v2)
+            s += min_stopping_distance_m(mu, vehicle, v, v_next)
+            t = end
+        v = v_next
+    raise AssertionError("unreachable: the last segment of a road never ends")
+
+
+def road_actuator_limited_stopping_distance_m(
+    road: Road,
+    vehicle: VehicleParams,
+    actuator: ActuatorParams,
+    v1_m_s: float,
+    v2_m_s: float,
+    step_s: float = 1e-4,
+) -> float:
+    """:func:`actuator_limited_stopping_distance_m` on a piecewise road.
+
+    The road force is bounded by F ≤ min(μ_peak(t or s) m g, Tmax (1 − e^(−t/τ))/r), the
+    surface's peak μ taken where the car is (by time or by travelled distance, as the road's
+    basis says). The bound holds on either basis: in time the bound is a function of t alone;
+    along distance a car slower at every point has spent longer to get there, so its actuator
+    bound is at least as high while the surface is the same. The bounding ODE is integrated
+    with RK4 as in :func:`actuator_limited_stopping_distance_m`, each step landing on the
+    actuator kink of the current surface and on the next change of surface (a time boundary
+    directly, a distance boundary by bisection on the step length), so no step mixes two
+    surfaces. On a one-surface road this takes the same steps as
+    :func:`actuator_limited_stopping_distance_m`.
+
+    Returns
+    -------
+    float
+        Distance [m].
+    """
+    v1, v2 = _check_speeds(v1_m_s, v2_m_s)
+    h_max = require_positive("step_s", step_s)
+    m, c, r = vehicle.mass_kg, vehicle.drag_coeff_kg_m, vehicle.wheel_radius_m
+    fz = vehicle.normal_force_n
+    t_max, tau = actuator.max_torque_nm, actuator.time_constant_s
+
+    def rk4(t: float, v: float, s: float, h: float, f_tyre: float) -> tuple[float, float]:
+        def accel(tt: float, vv: float) -> float:
+            force = min(f_tyre, t_max * -math.expm1(-tt / tau) / r)
+            return -(force + c * vv * vv) / m
+
+        k1 = accel(t, v)
+        k2 = accel(t + 0.5 * h, v + 0.5 * h * k1)
+        k3 = accel(t + 0.5 * h, v + 0.5 * h * k2)
+        k4 = accel(t + h, v + h * k3)
+        v_new = v + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        s_new = s + h / 6.0 * (
+            v + 2.0 * (v + 0.5 * h * k1) + 2.0 * (v + 0.5 * h * k2) + (v + h * k3)
+        )
+        return v_new, s_new
+
+    def first_step(
+        t: float, v: float, s: float, h: float, f_tyre: float, to_s: float | None
+    ) -> float:
+        """The shortest step in (0, h] that reaches distance ``to_s`` (None: speed v2)."""
+        lo, hi = 0.0, h
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            v_mid, s_mid = rk4(t, v, s, mid, f_tyre)
+            if (s_mid >= to_s) if to_s is not None else (v_mid <= v2):
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    t, v, s = 0.0, v1, 0.0
+    while v > v2:
+        f_tyre = require_positive("peak_mu", road.friction(t, s).peak_mu) * fz
+        ratio = f_tyre * r / t_max
+        t_kink = -tau * math.log1p(-ratio) if ratio < 1.0 else math.inf
+        h = min(h_max, t_kink - t) if t < t_kink else h_max
+        boundary = road.next_change(t, s)
+        if road.basis == "time" and boundary is not None:
+            h = min(h, boundary - t)
+        v_new, s_new = rk4(t, v, s, h, f_tyre)
+        if road.basis == "distance" and boundary is not None and s_new > boundary:
+            h = first_step(t, v, s, h, f_tyre, boundary)
+            v_new, s_new = rk4(t, v, s, h, f_tyre)
+        if v_new > v2:
+            t, v, s = t + h, v_new, s_new
+            continue
+        return rk4(t, v, s, first_step(t, v, s, h, f_tyre, None), f_tyre)[1]
+    return s

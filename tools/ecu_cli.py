@@ -22,8 +22,22 @@ from dbc.frame import Frame
 from ecu.control.factory import CONTROLLERS
 from ecu.node import EcuConfig, EcuNode
 from ecu.status import EcuState
+from tools.cli_args import (
+    finite_float,
+    non_negative_float,
+    open_unit_float,
+    positive_float,
+    positive_int,
+)
 from tools.plant_cli import ConfigError, load_codec
-from vbus.cli_common import StopRequest, add_bus_arguments, run_cli, run_node
+from vbus.cli_common import (
+    StopRequest,
+    add_bus_arguments,
+    check_output_paths,
+    run_cli,
+    run_node,
+    warn_in_process_bus,
+)
 
 PROG = "brake-ecu"
 _MS = 1_000_000
@@ -61,7 +75,9 @@ def build_parser() -> argparse.ArgumentParser:
         default="fblpid",
         help="slip controller: fbl, fblpid (the paper's hybrid), pi, rule, none (fblpid)",
     )
-    ctl.add_argument("--kappa", type=float, help="FBL error gain κ [1/s] (fbl, fblpid; 50)")
+    ctl.add_argument(
+        "--kappa", type=non_negative_float, help="FBL error gain κ [1/s] (fbl, fblpid; 50)"
+    )
     ctl.add_argument(
         "--structure",
         choices=("torque", "virtual", "both"),
@@ -77,17 +93,19 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("nominal", "estimated"),
         help="friction the FBL uses: the nominal model's, or estimated from deceleration",
     )
-    ctl.add_argument("--mu0", type=float, help="nominal model's peak friction μ0 (0.85)")
-    ctl.add_argument("--lambda0", type=float, help="nominal model's optimal slip λ0 (0.2)")
+    ctl.add_argument("--mu0", type=positive_float, help="nominal model's peak friction μ0 (0.85)")
+    ctl.add_argument(
+        "--lambda0", type=open_unit_float, help="nominal model's optimal slip λ0 (0.2)"
+    )
     ctl.add_argument(
         "--slip-model",
         choices=("corrected", "printed"),
         help="slip dynamics the FBL is built on: corrected, or eq. (12) as printed",
     )
     ctl.add_argument("--command-slip", type=float, help="reference slip λ* (reference model)")
-    ctl.add_argument("--kp", type=float, help="PID gain of fblpid")
-    ctl.add_argument("--ti-s", type=float, help="PID integral time of fblpid [s]")
-    ctl.add_argument("--td-s", type=float, help="PID derivative time of fblpid [s]")
+    ctl.add_argument("--kp", type=finite_float, help="PID gain of fblpid")
+    ctl.add_argument("--ti-s", type=positive_float, help="PID integral time of fblpid [s]")
+    ctl.add_argument("--td-s", type=positive_float, help="PID derivative time of fblpid [s]")
     ctl.add_argument(
         "--set",
         metavar="KEY=VALUE",
@@ -102,27 +120,33 @@ def build_parser() -> argparse.ArgumentParser:
         default="event",
         help="event: one step per WHEEL_SPEED; time: steps at --period-ms (event)",
     )
-    task.add_argument("--period-ms", type=float, help="time-triggered control period (10 ms)")
-    task.add_argument("--phase-ms", type=float, default=0.0, help="time-triggered phase (0)")
+    task.add_argument(
+        "--period-ms", type=positive_float, help="time-triggered control period (10 ms)"
+    )
+    task.add_argument(
+        "--phase-ms", type=non_negative_float, default=0.0, help="time-triggered phase (0)"
+    )
     task.add_argument(
         "--wheel-speed-period-ms",
-        type=float,
+        type=positive_float,
         help="expected WHEEL_SPEED period for supervision, as the plant's flag (10 ms)",
     )
     task.add_argument(
         "--timeout-factor",
-        type=int,
+        type=positive_int,
         default=4,
         help="receive timeout in periods of each message (4); raise it on a host that stalls",
     )
     task.add_argument(
         "--recovery-frames",
-        type=int,
+        type=positive_int,
         default=5,
         help="consecutive good frames that end a FAULT (5)",
     )
     task.add_argument(
-        "--duration-s", type=float, help="stop cleanly after this many seconds (default: never)"
+        "--duration-s",
+        type=positive_float,
+        help="stop cleanly after this many seconds (default: never)",
     )
     task.add_argument("--dbc", metavar="FILE", help="a DBC to use instead of the shipped one")
     return parser
@@ -261,6 +285,8 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     duration = args.duration_s
     if duration is not None and not (duration == duration and duration > 0.0):
         raise ConfigError("--duration-s must be positive")
+    check_output_paths(args)
+    warn_in_process_bus(args, PROG)
     run_node(
         monitor, args, stop, max_duration_ns=None if duration is None else round(duration * _S)
     )

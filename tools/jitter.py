@@ -12,7 +12,9 @@ FILE``). Targets:
   injecting the perturbations on the sending side (background load is not injected there).
 
 Output: a summary table on stdout, ``DIR/results.json`` with every case, ``DIR/passmap.png``
-(period × jitter per scenario) with ``--out DIR``; exit code 0 iff every case passed.
+(period × jitter per scenario) with ``--out DIR``; with ``--log FILE.SUF`` one frame log per
+case on either target, ``FILE-<index>-<case>.SUF`` (format by the suffix: .log, .asc, .blf);
+exit code 0 iff every case passed. ``--log`` and ``--out`` are checked before the first case.
 """
 
 from __future__ import annotations
@@ -27,10 +29,18 @@ from pathlib import Path
 from typing import Any, cast
 
 from tools import jitter_campaign
+from tools.cli_args import (
+    non_negative_float,
+    positive_float,
+    positive_int,
+    probability,
+)
 from tools.inject import FAULT_KINDS, FaultKind
-from tools.jitter_cases import Case, Envelope, Perturbation, Scenario, grid, sample
+from tools.jitter_cases import Case, Envelope, Perturbation, Scenario, case_log_path, grid, sample
 from tools.jitter_criteria import Criteria, load_criteria
+from tools.study import Progress
 from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
+from vbus.log import check_log_path, check_output_dir
 
 LOG = logging.getLogger(__name__)
 Row = dict[str, Any]
@@ -43,6 +53,22 @@ def _floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(
             f"expected comma-separated numbers, got {text!r}"
         ) from None
+
+
+def _at_least_one(text: str) -> float:
+    value = positive_float(text)
+    if value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text!r}")
+    return value
+
+
+def _load(text: str) -> float:
+    value = probability(text)
+    if value >= 1.0:
+        raise argparse.ArgumentTypeError(
+            f"must be in [0, 1) (a share of the bit rate), got {text!r}"
+        )
+    return value
 
 
 def _names(text: str) -> list[str]:
@@ -70,26 +96,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default="fblpid", help="our ECU's controller (sim target)")
     p.add_argument("--periods", type=_floats, default=[5.0, 10.0, 20.0], help="ms")
     p.add_argument("--jitters", type=_floats, default=[0.0, 1.0, 2.0], help="ms")
-    p.add_argument("--latency", type=float, default=0.0, help="ms, every grid case")
-    p.add_argument("--loss", type=float, default=0.0, help="independent loss probability")
-    p.add_argument("--burst", type=float, default=0.0, help="probability of entering a burst")
-    p.add_argument("--burst-frames", type=float, default=4.0, help="mean burst length")
-    p.add_argument("--duplicate", type=float, default=0.0, help="duplicate probability")
-    p.add_argument("--load", type=float, default=0.0, help="background bus load (sim)")
+    p.add_argument("--latency", type=non_negative_float, default=0.0, help="ms, every grid case")
+    p.add_argument("--loss", type=probability, default=0.0, help="independent loss probability")
+    p.add_argument("--burst", type=probability, default=0.0, help="probability of entering a burst")
+    p.add_argument("--burst-frames", type=_at_least_one, default=4.0, help="mean burst length")
+    p.add_argument("--duplicate", type=probability, default=0.0, help="duplicate probability")
+    p.add_argument(
+        "--load",
+        type=_load,
+        default=0.0,
+        help="background bus load, share of the bit rate in [0, 1) (sim)",
+    )
     kinds = ", ".join(FAULT_KINDS[1:])
     p.add_argument("--faults", type=_names, default=["frozen-counter", "crc", "sensor-stop"],
                    help=f"content-fault cases, of {kinds}; '' for none")  # fmt: skip
-    p.add_argument("--sample", type=int, metavar="N", help="N random cases instead of the grid")
-    p.add_argument("--fault-share", type=float, default=0.2, help="share of faults (--sample)")
+    p.add_argument(
+        "--sample", type=positive_int, metavar="N", help="N random cases instead of the grid"
+    )
+    p.add_argument(
+        "--fault-share", type=probability, default=0.2, help="share of faults (--sample)"
+    )
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--criteria", metavar="FILE", help="TOML/JSON overriding the criteria")
     p.add_argument("--print-criteria", action="store_true", help="print the criteria and exit")
-    p.add_argument("--workers", type=int, default=1, help="local processes (sim target)")
+    p.add_argument("--workers", type=positive_int, default=1, help="local processes (sim target)")
     p.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address (sim target)")
     p.add_argument("--out", metavar="DIR", help="write results.json and passmap.png here")
     p.add_argument("--no-figure", action="store_true")
-    p.add_argument("--max-s", type=float, default=30.0, help="bus target: per-case limit, s")
+    p.add_argument(
+        "--max-s", type=positive_float, default=30.0, help="bus target: per-case limit, s"
+    )
     add_bus_arguments(p)
+    for action in p._actions:  # the shared --log help, plus where each case's file goes
+        if action.dest == "log":
+            action.help = (
+                "log every frame, one file per case: FILE.SUF -> FILE-<index>-<case>.SUF; "
+                "format by suffix: .log (candump), .asc, .blf"
+            )
     return p
 
 
@@ -119,7 +162,10 @@ def build_cases(args: argparse.Namespace) -> list[Case]:
 
 def summary(rows: Sequence[Row]) -> str:
     """The stdout table: one line per case, then the totals."""
-    head = f"{'case':48} {'result':6} {'lock s':>7} {'dist/lim':>8} {'fault s':>7} {'recov s':>7}"
+    width = max([len("case"), *(len(r["key"]) for r in rows)])
+    head = (
+        f"{'case':{width}} {'result':6} {'lock s':>7} {'dist/lim':>8} {'fault s':>7} {'recov s':>7}"
+    )
     head += "  failed"
     lines = [head, "-" * len(head)]
 
@@ -130,7 +176,7 @@ def summary(rows: Sequence[Row]) -> str:
         m = r["metrics"]
         failed = ",".join(k for k, v in r["verdicts"].items() if v == "fail")
         lines.append(
-            f"{r['key'][:48]:48} {'PASS' if r['passed'] else 'FAIL':6} {m['lock_s']:7.3f} "
+            f"{r['key']:{width}} {'PASS' if r['passed'] else 'FAIL':6} {m['lock_s']:7.3f} "
             f"{m['distance_ratio']:8.3f} {num(m.get('fault_entry_s')):>7} "
             f"{num(m.get('recovery_s')):>7}  {failed}"
         )
@@ -170,13 +216,6 @@ def pass_map(rows: Sequence[Row], path: Path) -> bool:
     return True
 
 
-def _progress(done: int, total: int) -> None:
-    sys.stderr.write(f"\rbrake-jitter: {done}/{total} cases")
-    if done == total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
-
-
 def body(args: argparse.Namespace, stop: StopRequest) -> int:
     """Build, run, judge and report the cases; returns the exit code."""
     criteria = load_criteria(args.criteria)
@@ -185,14 +224,23 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             print(f"{f.name} = {getattr(criteria, f.name)!r}")
         return 0
     cases = build_cases(args)
+    # Outputs are checked before the first case runs, not after the last.
+    if args.log is not None:
+        check_log_path(args.log, "--log")
+    if args.out:
+        check_output_dir(args.out, "--out")
     print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
+    progress = Progress("cases", "brake-jitter: ")
     if args.target == "bus":
-        rows = jitter_campaign.run_bus(cases, criteria, args, stop, _progress)
+        rows = jitter_campaign.run_bus(cases, criteria, args, stop, progress)
     elif args.dask:
-        rows = jitter_campaign.run_dask(cases, criteria, args.dask, _progress)
+        rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log)
     else:
-        rows = jitter_campaign.run_local(cases, criteria, args.workers, _progress)
+        rows = jitter_campaign.run_local(cases, criteria, args.workers, progress, args.log)
     print(summary(rows))
+    if args.log is not None and rows:
+        first = case_log_path(args.log, 0, cases[0])
+        print(f"brake-jitter: {len(rows)} log file(s), the first {first}", file=sys.stderr)
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)

@@ -12,35 +12,48 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from tools.jitter_cases import Case, run_sim
+from tools.jitter_cases import Case, case_log_path, run_sim
 from tools.jitter_criteria import Criteria, evaluate
 
 Row = dict[str, Any]
 Progress = Callable[[int, int], None]
 
 
-def run_case(case: Case, criteria: Criteria) -> Row:
-    """Run one case in simulated time and evaluate it (a picklable top-level function)."""
-    return evaluate(case, run_sim(case), criteria)
+def run_case(case: Case, criteria: Criteria, log_path: str | None = None) -> Row:
+    """Run one case in simulated time and evaluate it (a picklable top-level function);
+    ``log_path``: also write its frames there (format by suffix)."""
+    return evaluate(case, run_sim(case, log_path), criteria)
 
 
-def _indexed(item: tuple[int, Case, Criteria]) -> tuple[int, Row]:
-    return item[0], run_case(item[1], item[2])
+def _log_of(log: str | None, index: int, case: Case) -> str | None:
+    return None if log is None else case_log_path(log, index, case)
+
+
+def _indexed(item: tuple[int, Case, Criteria, str | None]) -> tuple[int, Row]:
+    i, case, criteria, log = item
+    return i, run_case(case, criteria, _log_of(log, i, case))
 
 
 def run_local(
-    cases: Sequence[Case], criteria: Criteria, workers: int = 1, progress: Progress | None = None
+    cases: Sequence[Case],
+    criteria: Criteria,
+    workers: int = 1,
+    progress: Progress | None = None,
+    log: str | None = None,
 ) -> list[Row]:
-    """Rows of ``cases`` (in case order), over ``workers`` processes (1: in this process)."""
+    """Rows of ``cases`` (in case order), over ``workers`` processes (1: in this process).
+
+    ``log``: a log path template; case ``i`` writes :func:`tools.jitter_cases.case_log_path`.
+    """
     rows: list[Row | None] = [None] * len(cases)
     if workers <= 1 or len(cases) <= 1:
         for i, case in enumerate(cases):
-            rows[i] = run_case(case, criteria)
+            rows[i] = run_case(case, criteria, _log_of(log, i, case))
             if progress is not None:
                 progress(i + 1, len(cases))
         return [r for r in rows if r is not None]
     ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
-    jobs = [(i, c, criteria) for i, c in enumerate(cases)]
+    jobs = [(i, c, criteria, log) for i, c in enumerate(cases)]
     with ctx.Pool(workers) as pool:
         for done, (i, row) in enumerate(pool.imap_unordered(_indexed, jobs, chunksize=4), 1):
             rows[i] = row
@@ -54,8 +67,11 @@ def run_dask(
     criteria: Criteria,
     address: Any,
     progress: Progress | None = None,
+    log: str | None = None,
 ) -> list[Row]:
     """Rows of ``cases`` computed on a Dask cluster: a scheduler address or a ``Client``.
+
+    ``log`` as for :func:`run_local`; the workers write the files, on their own hosts.
 
     Raises
     ------
@@ -72,7 +88,14 @@ def run_dask(
     client = Client(address) if own else address  # type: ignore[no-untyped-call]
     try:
         futures = [
-            client.submit(run_case, case, criteria, key=f"jitter-{i}-{case.key}", pure=False)
+            client.submit(
+                run_case,
+                case,
+                criteria,
+                _log_of(log, i, case),
+                key=f"jitter-{i}-{case.key}",
+                pure=False,
+            )
             for i, case in enumerate(cases)
         ]
         index = {f.key: i for i, f in enumerate(futures)}
@@ -99,7 +122,8 @@ def run_bus(
     Our plant (behind :class:`tools.inject.Bench` with send-side impairments) is hosted by
     :class:`vbus.wall.WallRunner` on the bus of the shared flags ``args``; a stop request ends
     the campaign after the current case. The ECU must be configured for each case's
-    ``WHEEL_SPEED`` period; background load is not injected on a real bus.
+    ``WHEEL_SPEED`` period; background load is not injected on a real bus. ``args.log``
+    (a path template) logs each case to :func:`tools.jitter_cases.case_log_path`.
     """
     from dbc.codec import Codec
     from plant.node import TraceSample
@@ -121,9 +145,7 @@ def run_bus(
             profile = case.perturbation.timing_profile(case.seed)
             impair = SendImpairment({n: profile.message(n) for n in INPUTS}, codec, case.seed)
             bench = Bench(plant, codec, case.perturbation.content_fault(), impair, case.seed)
-            log_path = None
-            if args.log:
-                log_path = f"{args.log.rsplit('.', 1)[0]}-{i:04d}-{case.key}.log"
+            log_path = _log_of(args.log, i, case)
             runner = WallRunner(
                 bench, bus, MonotonicClock(), log_path,
                 stop_when=_finished(bench),

@@ -19,6 +19,7 @@ import itertools
 import random
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,6 +39,7 @@ from plant.vehicle import STOP_SPEED_M_S
 from tools.inject import FAULT_KINDS, Bench, ContentFault, FaultKind
 from tools.matrix import DEFAULT_KAPPA, DEFAULT_LAMBDA0, ROADS
 from tools.scenario import BACKGROUND_IDS
+from vbus.log import write_log
 from vbus.presets import profile_from_dict
 from vbus.sim import Simulation
 from vbus.timing import TimingProfile
@@ -215,13 +217,44 @@ class Case:
         }
 
 
+_DEFAULT = Perturbation()
+
+
 def _key(s: Scenario, p: Perturbation, extra: str = "") -> str:
+    """A file-name-safe case name: scenario, period and jitter, then each setting that differs
+    from :class:`Perturbation`'s default (latency ``L`` ms, ``loss``, bursts ``B<enter>x<frames>``,
+    ``dup``, bus ``load``, the fault and its window), so distinct settings get distinct names."""
     base = f"{s.controller}_{s.road}_{s.speed_kmh:g}kmh_T{p.period_ms:g}_J{p.jitter_ms:g}"
     if s.actuator != "fast":
         base += f"_{s.actuator}"
     if s.friction != "nominal":
         base += f"_{s.friction}"
-    return base + (f"_{p.fault}" if p.fault != "none" else "") + extra
+    if p.latency_ms != _DEFAULT.latency_ms:
+        base += f"_L{p.latency_ms:g}"
+    if p.loss != _DEFAULT.loss:
+        base += f"_loss{p.loss:g}"
+    if p.burst_enter != _DEFAULT.burst_enter:
+        base += f"_B{p.burst_enter:g}x{p.burst_frames:g}"
+    if p.duplicate != _DEFAULT.duplicate:
+        base += f"_dup{p.duplicate:g}"
+    if p.bus_load != _DEFAULT.bus_load:
+        base += f"_load{p.bus_load:g}"
+    if p.fault != "none":
+        base += f"_{p.fault}"
+        window = (p.fault_at_s, p.fault_s, p.fault_rate)
+        if window != (_DEFAULT.fault_at_s, _DEFAULT.fault_s, _DEFAULT.fault_rate):
+            base += f"@{p.fault_at_s:g}+{p.fault_s:g}x{p.fault_rate:g}"
+    return base + extra
+
+
+def _sample_key(s: Scenario, p: Perturbation, index: int) -> str:
+    """A sampled case's name: scenario, period, jitter and its index (unique in the sample)."""
+    base = f"{s.controller}_{s.road}_{s.speed_kmh:g}kmh_T{p.period_ms:g}_J{p.jitter_ms:g}"
+    if s.actuator != "fast":
+        base += f"_{s.actuator}"
+    if s.friction != "nominal":
+        base += f"_{s.friction}"
+    return base + (f"_{p.fault}" if p.fault != "none" else "") + f"_r{index}"
 
 
 def grid(
@@ -284,7 +317,7 @@ def sample(
             bus_load=round(rng.uniform(0, env.bus_load), 2),
             fault=fault,
         )
-        cases.append(Case(_key(s, p, f"_r{i}"), s, p, seed * 100_003 + i))
+        cases.append(Case(_sample_key(s, p, i), s, p, seed * 100_003 + i))
     return cases
 
 
@@ -334,8 +367,18 @@ def record(plant: PlantNode, bench: Bench, samples: Sequence[TraceSample]) -> Ru
     )  # fmt: skip
 
 
-def run_sim(case: Case) -> RunRecord:
-    """Run ``case`` with our ECU node in simulated time (deterministic for the case's seed)."""
+def case_log_path(template: str, index: int, case: Case) -> str:
+    """The log file of case ``index``: ``DIR/NAME.SUF`` gives ``DIR/NAME-<index>-<key>.SUF``
+    (the user's suffix, hence format, kept; ``<index>`` 4 digits in campaign order)."""
+    path = Path(template)
+    return str(path.with_name(f"{path.stem}-{index:04d}-{case.key}{path.suffix}"))
+
+
+def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
+    """Run ``case`` with our ECU node in simulated time (deterministic for the case's seed).
+
+    ``log_path``: write every frame there (:func:`vbus.log.write_log`, format by suffix).
+    """
     codec = Codec()
     samples: list[TraceSample] = []
     plant = make_plant(case, codec, samples)
@@ -353,6 +396,8 @@ def run_sim(case: Case) -> RunRecord:
     sim.add_node("plant", bench)
     sim.add_node("ecu", ecu)
     result = sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
+    if log_path is not None:
+        write_log(result, log_path)
     rec = record(plant, bench, samples)
     rec.dropped_inputs = sum(result.counters[n].dropped for n in INPUTS if n in result.counters)
     rec.ecu_rejected = ecu.rejected_total

@@ -35,14 +35,21 @@ from dbc.errors import FrameError
 from dbc.frame import Frame
 from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
-from plant.limits import actuator_limited_stopping_distance_m, min_stopping_distance_m
+from plant.limits import road_actuator_limited_stopping_distance_m, road_min_stopping_distance_m
 from plant.node import PlantConfig, PlantNode, TraceSample
 from plant.params import VehicleParams
 from plant.road import Road, constant
 from plant.road import step as road_step
 from plant.tyre import PaperFriction
 from plant.vehicle import STOP_SPEED_M_S
-from vbus.cli_common import StopRequest, add_bus_arguments, run_cli, run_node
+from vbus.cli_common import (
+    StopRequest,
+    add_bus_arguments,
+    check_output_paths,
+    run_cli,
+    run_node,
+    warn_in_process_bus,
+)
 
 PROG = "brake-plant"
 _MS = 1_000_000
@@ -209,20 +216,21 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
 def closed_form_limit_m(road: str, change_m: float, vehicle: VehicleParams, v0_m_s: float) -> float:
     """Shortest possible stop from ``v0`` to 4 km/h: peak friction all the way, with drag.
 
-    On a split road the first surface's closed form (eq. 2 integrated,
-    :func:`plant.limits.min_stopping_distance_m`) is inverted for the speed at the change, and
-    the second surface's closed form takes it from there.
+    :func:`plant.limits.road_min_stopping_distance_m` on the road :func:`make_road` builds: on a
+    split road the first surface's closed form up to ``change_m``, the second's from the speed
+    reached there.
     """
-    first, after = ROADS[road]
-    whole_first = min_stopping_distance_m(first, vehicle, v0_m_s, STOP_SPEED_M_S)
-    if after is None or whole_first <= change_m:
-        return whole_first
-    m, c, g = vehicle.mass_kg, vehicle.drag_coeff_kg_m, vehicle.gravity_m_s2
-    f = first * m * g
-    # m v dv/ds = -(f + C v^2)  =>  f + C v^2 = (f + C v0^2) exp(-2 C s / m)
-    v_sq = ((f + c * v0_m_s**2) * math.exp(-2.0 * c * change_m / m) - f) / c
-    v_change = math.sqrt(max(v_sq, STOP_SPEED_M_S**2))
-    return change_m + min_stopping_distance_m(after, vehicle, v_change, STOP_SPEED_M_S)
+    return road_min_stopping_distance_m(make_road(road, change_m), vehicle, v0_m_s, STOP_SPEED_M_S)
+
+
+def actuator_limit_m(
+    road: str, change_m: float, vehicle: VehicleParams, actuator: ActuatorParams, v0_m_s: float
+) -> float:
+    """Shortest stop behind the actuator's lag on the same road
+    (:func:`plant.limits.road_actuator_limited_stopping_distance_m`)."""
+    return road_actuator_limited_stopping_distance_m(
+        make_road(road, change_m), vehicle, actuator, v0_m_s, STOP_SPEED_M_S
+    )
 
 
 # ---------------------------------------------------------------------------- the series node
@@ -495,20 +503,15 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     if timeout_s is None:
         timeout_s = args.wait_ecu_s + args.stops * (args.max_stop_s + args.pause_s) + 1.0
     _check(_finite(timeout_s) and timeout_s > 0.0, "--timeout-s must be positive")
+    check_output_paths(args, "results")
+    warn_in_process_bus(args, PROG)
 
     v0 = config.initial_speed_m_s
     limit_m = closed_form_limit_m(args.road, args.change_m, config.vehicle, v0)
-    first, after = ROADS[args.road]
-    actuator_limit_m = (
-        actuator_limited_stopping_distance_m(
-            first, config.vehicle, config.actuator, v0, STOP_SPEED_M_S
-        )
-        if after is None
-        else None
-    )
+    act_limit_m = actuator_limit_m(args.road, args.change_m, config.vehicle, config.actuator, v0)
 
     def report(result: StopResult) -> None:
-        print(result_line(result, limit_m, actuator_limit_m), flush=True)
+        print(result_line(result, limit_m, act_limit_m), flush=True)
 
     series = StopSeries(
         config,
@@ -547,7 +550,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
                     "stops": args.stops,
                 },
                 "closed_form_limit_m": limit_m,
-                "actuator_limited_m": actuator_limit_m,
+                "actuator_limited_m": act_limit_m,
                 "completed": done,
                 "stop_reason": stats.stop_reason,
                 "stops": [vars(r) for r in series.results],

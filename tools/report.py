@@ -69,15 +69,19 @@ def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
         return word, head + f"ours {ours:.4g} N²m²s = {ours / alt * p:.3f} ×10⁶ ({_rel(ours, alt)})"
     # effective braking torque
     mean, peak, lock_free = row["mean_torque_nm"], row["peak_torque_nm"], row["lock_free_torque_nm"]
-    head = ""
+    figures = f"mean {mean:.0f} Nm, peak {peak:.0f} Nm"
     if p > lock_free:
+        # Impossible as a mean whatever our mean is (a mean near it would itself be suspect):
+        # the printed number can only be read as a peak.
         head = f"as a mean impossible ({p:.0f} Nm > lock-free {lock_free:.0f} Nm); "
+        if close(peak, p):
+            return "reproduced (as peak)", head + figures
+        return "impossible as a mean; peak not reproduced", head + figures
     if close(mean, p):
-        return "reproduced (mean)", head + f"mean {mean:.0f} Nm, peak {peak:.0f} Nm"
+        return "reproduced (mean)", figures
     if close(peak, p):
-        return "reproduced (as peak)", head + f"mean {mean:.0f} Nm, peak {peak:.0f} Nm"
-    word = "impossible as a mean; peak not reproduced" if head else "not reproduced"
-    return word, head + f"mean {mean:.0f} Nm, peak {peak:.0f} Nm"
+        return "reproduced (as peak)", figures
+    return "not reproduced", figures
 
 
 def find(rows: Iterable[Row], **match: Any) -> Row | None:
@@ -114,8 +118,28 @@ def _correct(item: paper.PaperValue, row: Row) -> str:
     return f"mean {row['mean_torque_nm']:.0f} / peak {row['peak_torque_nm']:.0f} Nm"
 
 
+def _empty_reason(rows: Sequence[Row], road: str, taus: Sequence[float]) -> str:
+    """Why :func:`paper_table` has no line for ``road``: the configuration lacks a run."""
+    core = [r for r in rows if r["group"] == "core"]
+    if not any(r["road"] == road for r in core):
+        return f"the configuration's `roads` has no {road} road"
+    on_road = [r for r in core if r["road"] == road]
+    if not any(r["timing"]["name"] == "continuous" for r in on_road):
+        return f"`core_timings` has no `continuous` timing (the {road} runs are all on the bus)"
+    ref_tau = 0.3 if 0.3 in taus else taus[0]
+    return (
+        f"no continuous {road} run of `default-fbl` or `default-fblpid` at τ = {ref_tau:g} s "
+        "(`core_variants`, `tau_s`)"
+    )
+
+
 def paper_table(rows: Sequence[Row], road: str, taus: Sequence[float]) -> list[str]:
-    """Table 3 (dry) or 4 (icy) side by side with ours, one line per printed number."""
+    """Table 3 (dry) or 4 (icy) side by side with ours, one line per printed number.
+
+    Without a run to compare (no continuous core run on ``road``), one line saying why instead.
+    """
+    if not taus:
+        return ["*Nothing to compare: this study has no core runs.*"]
     ref_tau = 0.3 if 0.3 in taus else taus[0]
     other = [t for t in taus if t != ref_tau]
     head = f"| index | controller | paper | ours τ={ref_tau:g} s (paper units) | ours (SI) |"
@@ -138,6 +162,8 @@ def paper_table(rows: Sequence[Row], road: str, taus: Sequence[float]) -> list[s
             cells.append(_correct(item, alt) if alt else "–")
         cells += [f"**{word}**", reason]
         lines.append("| " + " | ".join(cells) + " |")
+    if len(lines) == 2:
+        return [f"*Nothing to compare: {_empty_reason(rows, road, taus)}.*"]
     return lines
 
 
@@ -194,8 +220,10 @@ DEFINITIONS = """\
   rest.
 - **lock**: fraction of [0, t_stop] with λ > 0.9.
 - **÷ limit**: stopping distance ÷ the closed-form minimum with μ = μ0 and drag
-  d = m/(2C)·ln[(μ0 m g + C v1²)/(μ0 m g + C v2²)]; the *actuator bound* additionally starts the
-  torque at 0 behind τ (Tb ≤ 1200(1 − e^(−t/τ))).
+  d = m/(2C)·ln[(μ0 m g + C v1²)/(μ0 m g + C v2²)]; on dry→ice piecewise at the change
+  (15 m, by distance): the dry closed form inverted for the speed there, then the icy one
+  (`plant.limits.road_min_stopping_distance_m`). The *actuator bound* additionally starts the
+  torque at 0 behind τ (Tb ≤ 1200(1 − e^(−t/τ))), with the same change of surface.
 - **lock-free torque**: the largest torque the wheel carries at the friction peak λ0 without
   running into lock, r μ0 Fz + J(1 − λ0)(μ0 Fz + C v²)/(m r) − B ω, maximised over the speeds of
   the stop.
@@ -232,7 +260,7 @@ def _section_paper(rows: Sequence[Row], taus: Sequence[float]) -> list[str]:
     for road, title in (("dry", paper.TABLE_3), ("icy", paper.TABLE_4)):
         out += ["", f"### {title}", "", *paper_table(rows, road, taus)]
     out.append("")
-    for road, label in (("dry", "high"), ("icy", "low")):
+    for road, label in (("dry", "high"), ("icy", "low")) if taus else ():
         p_fbl = paper.value("stopping_distance_m", "fbl", road)
         p_pid = paper.value("stopping_distance_m", "fblpid", road)
         ref_tau = 0.3 if 0.3 in taus else taus[0]

@@ -26,8 +26,8 @@ from ecu.reference import ReferenceModel
 from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
 from plant.limits import (
-    actuator_limited_stopping_distance_m,
-    min_stopping_distance_m,
+    road_actuator_limited_stopping_distance_m,
+    road_min_stopping_distance_m,
     torque_impulse_residual,
 )
 from plant.node import PlantConfig, PlantNode, TraceSample
@@ -314,17 +314,28 @@ def lock_free_torque_nm(mu0: float, lambda0: float, vehicle: VehicleParams, v_m_
 
 
 def bounds(spec: RunSpec) -> dict[str, float]:
-    """Closed-form distance limits and the lock-free torque limit for the spec's road."""
+    """Closed-form distance limits and the lock-free torque limit for the spec's road.
+
+    Both distance limits are taken on the road the plant drives (:func:`make_road`), surface by
+    surface: on dry→ice the change is by travelled distance (:data:`ICE_CHANGE_M`), so the
+    limit is the dry closed form up to the change and the icy one from the speed reached there
+    (:func:`plant.limits.road_min_stopping_distance_m`; a change by time would first need the
+    distance covered by then under peak braking, which that function also handles), and the
+    actuator bound switches its friction cap at the same point
+    (:func:`plant.limits.road_actuator_limited_stopping_distance_m`). The lock-free torque uses
+    the start road's μ0 (the largest on dry→ice, reached at the highest speeds).
+    """
     vehicle = VehicleParams()
     v1, v2 = V0_KMH / 3.6, STOP_SPEED_M_S
+    road = make_road(spec)
     mu_low = min(m for m in ROADS[spec.road] if m is not None)
     speeds = np.linspace(v2, v1, 50)
     lock_free = max(lock_free_torque_nm(spec.mu0, spec.lambda0, vehicle, float(v)) for v in speeds)
     actuator = ActuatorParams(time_constant_s=spec.tau_s)
     return {
-        "limit_distance_m": min_stopping_distance_m(spec.mu0, vehicle, v1, v2),
-        "actuator_limit_distance_m": actuator_limited_stopping_distance_m(
-            spec.mu0, vehicle, actuator, v1, v2
+        "limit_distance_m": road_min_stopping_distance_m(road, vehicle, v1, v2),
+        "actuator_limit_distance_m": road_actuator_limited_stopping_distance_m(
+            road, vehicle, actuator, v1, v2
         ),
         "lock_free_torque_nm": lock_free,
         "mu_low": mu_low,

@@ -18,11 +18,13 @@ import time
 from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from tools import figures, matrix, report
 from tools.scenario import execute, mechanism
 from vbus.cli_common import add_bus_flags
+from vbus.errors import VbusError
+from vbus.log import check_output_dir
 
 LOG = logging.getLogger(__name__)
 
@@ -103,15 +105,58 @@ def versions() -> dict[str, str]:
     return out
 
 
-def _progress(done: int, total: int, started: float) -> None:
-    width = 30
-    filled = width * done // max(total, 1)
-    elapsed = time.monotonic() - started
-    bar = "#" * filled + "-" * (width - filled)
-    sys.stderr.write(f"\r[{bar}] {done}/{total} runs, {elapsed:5.1f} s")
-    if done == total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
+class Progress:
+    """Progress of ``total`` items on a stream (stderr by default).
+
+    On a terminal a bar redrawn in place (carriage returns); otherwise, so that a log file or a
+    pipe gets no flood of ``\r``, one plain line each time another tenth is done (and at the
+    end), nothing for 0 done.
+
+    Parameters
+    ----------
+    label
+        What the items are ("runs", "cases").
+    prefix
+        Start of each line (the program's name).
+    stream
+        Where to write; ``None``: ``sys.stderr`` at each call.
+    tty
+        Force terminal (True) or plain-line (False) output; ``None``: ``stream.isatty()``.
+    """
+
+    WIDTH = 30
+
+    def __init__(
+        self,
+        label: str,
+        prefix: str = "",
+        stream: TextIO | None = None,
+        tty: bool | None = None,
+    ) -> None:
+        self._label = label
+        self._prefix = prefix
+        self._stream = stream
+        self._tty = tty
+        self._started = time.monotonic()
+        self._last_tenth = 0
+
+    def __call__(self, done: int, total: int) -> None:
+        """Report ``done`` of ``total``."""
+        stream = self._stream if self._stream is not None else sys.stderr
+        tty = self._tty if self._tty is not None else stream.isatty()
+        elapsed = time.monotonic() - self._started
+        text = f"{done}/{total} {self._label}, {elapsed:5.1f} s"
+        if tty:
+            filled = self.WIDTH * done // max(total, 1)
+            bar = "#" * filled + "-" * (self.WIDTH - filled)
+            stream.write(f"\r{self._prefix}[{bar}] {text}" + ("\n" if done >= total else ""))
+            stream.flush()
+            return
+        tenth = 10 * done // max(total, 1)  # 10 exactly when all are done
+        if tenth > self._last_tenth:
+            self._last_tenth = tenth
+            stream.write(f"{self._prefix}{text}\n")
+            stream.flush()
 
 
 def run_all(
@@ -120,12 +165,12 @@ def run_all(
     """Run every spec (in a pool when ``workers`` > 1), in spec order, with a progress bar."""
     jobs = [(spec, seed, str(out)) for spec in specs]
     rows: list[dict[str, Any]] = [{} for _ in jobs]
-    started = time.monotonic()
-    _progress(0, len(jobs), started)
+    progress = Progress("runs", "brake-study: ")
+    progress(0, len(jobs))
     if workers <= 1:
         for i, job in enumerate(jobs):
             rows[i] = _job(job)
-            _progress(i + 1, len(jobs), started)
+            progress(i + 1, len(jobs))
         return rows
     # Longest runs (icy, simulated bus) first keep both cores busy to the end.
     order = sorted(range(len(jobs)), key=lambda i: -_cost(specs[i]))
@@ -134,7 +179,7 @@ def run_all(
         results = pool.imap_unordered(_indexed_job, [(i, jobs[i]) for i in order])
         for done, (i, row) in enumerate(results, start=1):
             rows[i] = row
-            _progress(done, len(jobs), started)
+            progress(done, len(jobs))
     return rows
 
 
@@ -192,6 +237,15 @@ def study(args: argparse.Namespace) -> int:
     return 0
 
 
+PROG = "brake-study"
+
+
+def _error(message: object) -> int:
+    """One ``brake-study: error: ...`` line on stderr (as the other tools), exit code 1."""
+    print(f"{PROG}: error: {' '.join(str(message).split())}", file=sys.stderr)
+    return 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``brake-study``."""
     args = build_parser().parse_args(argv)
@@ -201,8 +255,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     conflict = flag_conflict(args)
     if conflict is not None:
-        print(f"error: {conflict}", file=sys.stderr)
-        return 1
+        return _error(conflict)
+    try:
+        check_output_dir(args.out, "--out")
+    except VbusError as exc:
+        return _error(exc)
     if args.realtime:
         from tools import study_realtime
         from tools.realtime_timing import RealtimeError
@@ -213,15 +270,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         except (RealtimeError, BusConfigError, OSError) as exc:
             if args.debug:
                 raise
-            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
-            return 1
+            return _error(exc)
     try:
         return study(args)
     except (matrix.ConfigError, OSError, ValueError) as exc:
         if args.debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return _error(exc)
 
 
 if __name__ == "__main__":

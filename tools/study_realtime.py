@@ -77,6 +77,7 @@ from tools.realtime_timing import (
 )
 from tools.scenario import states_from_trace
 from vbus.busconfig import open_bus
+from vbus.cli_common import IN_PROCESS_INTERFACES
 from vbus.log import read_log, write_log
 from vbus.presets import profile_from_dict
 from vbus.sim import Simulation
@@ -97,8 +98,6 @@ MAX_STOP_S = 60.0
 WAIT_ECU_S = 10.0
 PAUSE_S = 1.0
 DEFAULT_STOPS = 2
-IN_PROCESS_INTERFACES = frozenset({"virtual"})
-"""python-can interfaces that connect buses of one process only (MEASURED.md)."""
 ACTUATOR_TAU = {"fast": ActuatorParams.fast().time_constant_s,
                 "table2": ActuatorParams.table2().time_constant_s}  # fmt: skip
 DEFAULT_SPEED_KMH = {"dry": 80.0, "icy": 40.0}

@@ -25,6 +25,7 @@ import can
 
 from vbus.busconfig import open_bus
 from vbus.clock import MonotonicClock
+from vbus.log import check_log_path, check_output_file
 from vbus.node import Node
 from vbus.wall import WallRunner, WallStats
 
@@ -201,3 +202,50 @@ def _install_signal_handlers(stop: StopRequest) -> dict[int, signal.Handlers | i
         previous[signum] = signal.getsignal(signum)  # type: ignore[assignment]
         signal.signal(signum, handle)
     return previous
+
+
+# ------------------------------------------------------------------ checks before the bus opens
+#: python-can interfaces that connect buses of one process only (two processes never meet on
+#: them).
+IN_PROCESS_INTERFACES = frozenset({"virtual"})
+
+
+def configured_interface(args: argparse.Namespace) -> str | None:
+    """The interface the bus flags select: ``-i``, else python-can's file and ``CAN_*`` vars
+    (None when that cannot be told before opening the bus, which then reports the problem)."""
+    if args.interface:
+        return str(args.interface)
+    try:
+        config = can.util.load_config(path=args.bus_config)
+    except Exception:  # an unknown or missing interface: open_bus says so in one line
+        return None
+    interface = config.get("interface")
+    return str(interface) if interface else None
+
+
+def warn_in_process_bus(args: argparse.Namespace, prog: str) -> None:
+    """One line on stderr when the bus is ``virtual``: no other process sees its frames."""
+    interface = configured_interface(args)
+    if interface in IN_PROCESS_INTERFACES:
+        print(
+            f"{prog}: warning: interface {interface!r} does not cross processes: nothing "
+            "outside this process will see the frames (use udp_multicast or socketcan)",
+            file=sys.stderr,
+        )
+
+
+def check_output_paths(args: argparse.Namespace, *files: str) -> None:
+    """Before anything runs: ``--log`` has a supported suffix and every output's directory
+    exists writable (``files``: the dests of further output-file options, e.g. ``results``).
+
+    Raises
+    ------
+    vbus.errors.VbusError
+        ``"--results /nonexistent/x.json: directory does not exist"`` and the like.
+    """
+    if args.log is not None:
+        check_log_path(args.log, "--log")
+    for dest in files:
+        value = getattr(args, dest)
+        if value is not None:
+            check_output_file(value, "--" + dest.replace("_", "-"))

@@ -6,6 +6,7 @@ python-can's writers are chosen by suffix (``.log`` candump ``-L`` format, ``.as
 headers carry the wall-clock date of writing, so only their frame records are reproducible.)
 """
 
+import os
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -17,10 +18,89 @@ from .convert import from_message, to_message
 from .errors import VbusError
 from .result import LoggedFrame, SimResult
 
-__all__ = ["DEFAULT_CHANNEL", "read_log", "write_log"]
+__all__ = [
+    "DEFAULT_CHANNEL",
+    "LOG_SUFFIXES",
+    "check_log_path",
+    "check_output_dir",
+    "check_output_file",
+    "read_log",
+    "write_log",
+]
 
 DEFAULT_CHANNEL = "vcan0"
 """Channel written into logs: what ``canplayer`` replays onto unless told otherwise."""
+
+LOG_SUFFIXES: dict[str, str] = {".log": "candump -L", ".asc": "Vector ASC", ".blf": "Vector BLF"}
+"""The log formats the commands' ``--log`` accepts (suffix -> format); python-can writes more
+(``.txt``, ``.csv``, ...), but those are not CAN logs ``cantools``/``canplayer`` read back."""
+
+
+def _writable_dir(directory: Path, shown: str) -> None:
+    if not directory.exists():
+        raise VbusError(f"{shown}: directory does not exist")
+    if not directory.is_dir():
+        raise VbusError(f"{shown}: {directory} is not a directory")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise VbusError(f"{shown}: directory is not writable")
+
+
+def check_output_file(path: str | os.PathLike[str], option: str) -> None:
+    """Check, before any work, that the file ``path`` given with ``option`` can be created.
+
+    Raises
+    ------
+    VbusError
+        ``"<option> <path>: directory does not exist"`` (or is not a directory, not writable),
+        or the path is an existing directory.
+    """
+    target = Path(path)
+    shown = f"{option} {os.fspath(path)}"
+    if target.is_dir():
+        raise VbusError(f"{shown}: is a directory")
+    _writable_dir(target.parent, shown)
+
+
+def check_output_dir(path: str | os.PathLike[str], option: str) -> None:
+    """Check that the output directory ``path`` exists writable or can be created (nearest
+    existing ancestor writable), without creating it.
+
+    Raises
+    ------
+    VbusError
+        ``"<option> <path>: ..."`` naming what is in the way.
+    """
+    target = Path(path)
+    shown = f"{option} {os.fspath(path)}"
+    if target.exists():
+        _writable_dir(target, shown)
+        return
+    ancestor = target.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise VbusError(f"{shown}: {ancestor} is not a directory")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise VbusError(f"{shown}: cannot create it ({ancestor} is not writable)")
+
+
+def check_log_path(path: str | os.PathLike[str], option: str = "--log") -> None:
+    """Check a ``--log`` path: a suffix of :data:`LOG_SUFFIXES`, a writable directory.
+
+    Raises
+    ------
+    VbusError
+        E.g. ``"--log ecu.txt: unsupported suffix '.txt'; use .log (candump -L), .asc
+        (Vector ASC) or .blf (Vector BLF)"``.
+    """
+    suffix = Path(path).suffix.lower()
+    if suffix not in LOG_SUFFIXES:
+        kinds = [f"{k} ({v})" for k, v in LOG_SUFFIXES.items()]
+        what = f"unsupported suffix {suffix!r}" if suffix else "no suffix"
+        raise VbusError(
+            f"{option} {os.fspath(path)}: {what}; use {', '.join(kinds[:-1])} or {kinds[-1]}"
+        )
+    check_output_file(path, option)
 
 
 def write_log(

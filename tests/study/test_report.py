@@ -64,6 +64,22 @@ def test_effective_torque_verdict() -> None:
     assert "impossible as a mean" in word and "1024" in reason
 
 
+def test_a_torque_impossible_as_a_mean_is_never_reproduced_as_a_mean() -> None:
+    # Table 4's FBL: 263 Nm printed, lock-free 241 Nm, our mean 237 Nm (within 10 % of 263).
+    eff = paper.value("effective_torque_nm", "fbl", "icy")
+    assert eff is not None and eff.value > 241.0
+    icy = {"lock_free_torque_nm": 241.0, "mean_torque_nm": 237.0, "road": "icy"}
+    word, reason = report.verdict(eff, _row(peak_torque_nm=315.0, **icy))
+    assert word == "impossible as a mean; peak not reproduced"
+    assert "as a mean impossible" in reason and "mean 237 Nm, peak 315 Nm" in reason
+    word, _ = report.verdict(eff, _row(peak_torque_nm=eff.value, **icy))
+    assert word == "reproduced (as peak)"
+    # The same mean under a lock-free torque above the printed value is a reproduction.
+    possible = {**icy, "lock_free_torque_nm": eff.value + 10.0, "mean_torque_nm": eff.value}
+    word, reason = report.verdict(eff, _row(peak_torque_nm=315.0, **possible))
+    assert word == "reproduced (mean)" and "impossible" not in reason
+
+
 def _pair(fbl_rms: float, pid_rms: float, **kw: Any) -> list[dict[str, Any]]:
     fbl = _row(**kw)
     pid = _row(variant="default-fblpid", controller="fblpid", **kw)
@@ -109,3 +125,16 @@ def test_ablation_attributes_the_growth() -> None:
     assert report_ablation._dominant(report_ablation.ablation(rows)[1]) == "bus"
     text = "\n".join(report_ablation.section_ablation(rows, None))
     assert "| FBL+PID | dry | 0.3 | 10 |" in text
+
+
+def test_a_paper_table_without_a_run_says_why_in_one_line() -> None:
+    icy_only = [_row(road="icy"), _row(road="icy", variant="default-fblpid", controller="fblpid")]
+    dry = report.paper_table(icy_only, "dry", [0.3])
+    assert dry == ["*Nothing to compare: the configuration's `roads` has no dry road.*"]
+    assert len(report.paper_table(icy_only, "icy", [0.3])) > 2  # header, rule and rows
+    on_bus = [_row(timing={"name": "can-10ms"})]
+    (line,) = report.paper_table(on_bus, "dry", [0.3])
+    assert "`core_timings` has no `continuous`" in line
+    assert report.paper_table([], "dry", []) == [
+        "*Nothing to compare: this study has no core runs.*"
+    ]

@@ -17,13 +17,16 @@ RUN_KEYS = {
 TIMING_KEYS = {"name", "period_s", "latency_s", "jitter_s", "drop_rate", "quantized"}
 
 
-def test_quick_study(tmp_path: Path) -> None:
+def test_quick_study(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     config = tmp_path / "small.json"
     config.write_text(json.dumps({"roads": ["dry"], "core_timings": ["continuous", "can-10ms"],
                                   "ablation_timings": ["zoh-10ms", "zohq-10ms"]}))  # fmt: skip
     out = tmp_path / "out"
     argv = ["--quick", "--config", str(config), "--out", str(out), "--workers", "1"]
     assert study.main([*argv, "--no-figures"]) == 0
+    err = capsys.readouterr().err
+    assert "\r" not in err  # stderr is no terminal here: plain progress lines only
+    assert "brake-study: 8/8 runs" in err
     doc = json.loads((out / "results.json").read_text())
     assert {"python", "numpy", "cantools", "python-can"} <= set(doc["versions"])
     assert isinstance(doc["seed"], int)
@@ -52,8 +55,18 @@ def test_user_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"roads": ["mars"]}))
     assert study.main(["--config", str(bad), "--out", str(tmp_path / "o")]) == 1
-    assert capsys.readouterr().err.startswith("error: roads: unknown 'mars'")
+    assert capsys.readouterr().err.startswith("brake-study: error: roads: unknown 'mars'")
     out = tmp_path / "rt"
     assert study.main(["--realtime", "-i", "virtual", "-c", "x", "--out", str(out)]) == 1
     assert "does not cross processes" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_an_output_directory_that_cannot_be_made_is_one_line_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert study.main(["--quick", "--out", str(blocker / "study")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"brake-study: error: --out {blocker / 'study'}: {blocker} is not a directory"]

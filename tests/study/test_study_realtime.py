@@ -196,7 +196,7 @@ def test_a_bad_interface_is_one_line_and_exit_1(
     rc = study.main(["--realtime", "-i", "no_such_bus", "-c", "x", "--out", str(tmp_path)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 1
-    assert len(err) == 1 and err[0].startswith("error: ") and "no_such_bus" in err[0]
+    assert len(err) == 1 and err[0].startswith("brake-study: error: ") and "no_such_bus" in err[0]
     assert not (tmp_path / "results.json").exists()
 
 
@@ -230,7 +230,7 @@ def test_flags_of_the_other_mode_are_one_line_and_exit_1(
     assert study.main([*argv, "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     mode = "not with --realtime" if "--realtime" in argv else "only with --realtime"
-    assert err == [f"error: {flags}: {mode}"]
+    assert err == [f"brake-study: error: {flags}: {mode}"]
     assert not out.exists()
 
 

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import can
 import pytest
 
 from tests.helpers.netns import netns_unavailable_reason, private_netns
@@ -75,8 +76,9 @@ def test_bus_target_against_an_ecu_process_over_udp_multicast(tmp_path: Path) ->
             cwd=ROOT,
         )
         assert ecu.stdout is not None and ecu.stdout.readline().startswith("ticks")
+        log = tmp_path / "jb.asc"
         suite = ns.run(
-            [sys.executable, *SUITE, *bus, "--out", str(tmp_path)],
+            [sys.executable, *SUITE, *bus, "--out", str(tmp_path), "--log", str(log)],
             check=False,
             capture_output=True,
             text=True,
@@ -88,6 +90,13 @@ def test_bus_target_against_an_ecu_process_over_udp_multicast(tmp_path: Path) ->
     assert suite.returncode in (0, 1), suite.stderr
     assert "cases passed" in suite.stdout
     _check(tmp_path, suite.returncode)
+    # --log keeps the user's suffix (format) on the bus target too, one file per case.
+    doc = json.loads((tmp_path / "results.json").read_text())
+    for i, row in enumerate(doc["cases"]):
+        path = tmp_path / f"jb-{i:04d}-{row['key']}.asc"
+        with can.LogReader(str(path)) as reader:
+            assert sum(1 for _ in reader) > 0, path
+    assert not list(tmp_path.glob("jb-*.log"))
 
 
 @pytest.mark.vcan

@@ -1,0 +1,131 @@
+"""Bad input to brake-plant / brake-ecu: one clear line before anything runs, never a traceback.
+
+Also what the README promises about buses: python-can's configuration files, and `virtual`,
+which does not cross processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+import can.util
+import pytest
+
+from tools import ecu_cli, plant_cli
+from vbus import cli_common
+
+ROOT = Path(__file__).resolve().parents[2]
+README = (ROOT / "README.md").read_text(encoding="utf-8")
+VIRTUAL = ["-i", "virtual", "-c", "cli-edges"]
+
+
+def _err_lines(capsys: pytest.CaptureFixture[str]) -> tuple[str, list[str]]:
+    captured = capsys.readouterr()
+    return captured.out, captured.err.strip().splitlines()
+
+
+def test_results_in_a_missing_directory_fails_before_the_first_stop(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    target = tmp_path / "missing" / "x.json"
+    rc = plant_cli.main([*VIRTUAL, "--wait-ecu-s", "0", "--results", str(target)])
+    out, err = _err_lines(capsys)
+    assert rc == 1 and out == ""  # no stop line: nothing ran
+    assert err == [f"brake-plant: error: --results {target}: directory does not exist"]
+
+
+@pytest.mark.parametrize(
+    "main,prog", [(plant_cli.main, "brake-plant"), (ecu_cli.main, "brake-ecu")]
+)
+def test_log_in_a_missing_directory_names_the_option(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    main: Callable[[list[str]], int],
+    prog: str,
+) -> None:
+    target = tmp_path / "missing" / "run.log"
+    argv = [*VIRTUAL, "--log", str(target)]
+    argv += ["--wait-ecu-s", "0"] if prog == "brake-plant" else ["--duration-s", "5"]
+    assert main(argv) == 1
+    out, err = _err_lines(capsys)
+    assert out == "" and err == [f"{prog}: error: --log {target}: directory does not exist"]
+
+
+@pytest.mark.parametrize("suffix", [".txt", ".csv", ""])
+def test_a_log_suffix_other_than_log_asc_blf_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], suffix: str
+) -> None:
+    target = tmp_path / f"ecu{suffix}"
+    assert ecu_cli.main([*VIRTUAL, "--duration-s", "5", "--log", str(target)]) == 1
+    _, err = _err_lines(capsys)
+    assert len(err) == 1 and err[0].startswith(f"brake-ecu: error: --log {target}: ")
+    assert all(s in err[0] for s in (".log", ".asc", ".blf"))
+    assert not target.exists()
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--mu0", "0"], "argument --mu0: must be positive, got '0'"),
+        (["--mu0", "nan"], "argument --mu0: expected a finite number, got 'nan'"),
+        (["--lambda0", "0"], "argument --lambda0: must be in (0, 1), got '0'"),
+        (["--kappa", "-1"], "argument --kappa: must be >= 0, got '-1'"),
+        (["--timeout-factor", "0"], "argument --timeout-factor: must be at least 1, got '0'"),
+        (["--duration-s", "0"], "argument --duration-s: must be positive, got '0'"),
+    ],
+)
+def test_ecu_numbers_out_of_range_are_argument_errors(
+    capsys: pytest.CaptureFixture[str], argv: list[str], message: str
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        ecu_cli.main([*VIRTUAL, *argv])
+    assert exc.value.code == 2
+    _, err = _err_lines(capsys)
+    assert err[-1] == f"brake-ecu: error: {message}"
+
+
+def test_virtual_warns_that_no_other_process_sees_the_frames(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert ecu_cli.main([*VIRTUAL, "--duration-s", "0.02"]) == 0
+    _, err = _err_lines(capsys)
+    warnings = [line for line in err if "warning" in line]
+    assert warnings == [
+        "brake-ecu: warning: interface 'virtual' does not cross processes: nothing outside this "
+        "process will see the frames (use udp_multicast or socketcan)"
+    ]
+
+
+def test_the_configured_interface_counts_too(monkeypatch: pytest.MonkeyPatch) -> None:
+    args = argparse.Namespace(interface=None, bus_config=None)
+    monkeypatch.setenv("CAN_INTERFACE", "virtual")
+    assert cli_common.configured_interface(args) == "virtual"
+    monkeypatch.setenv("CAN_INTERFACE", "udp_multicast")
+    assert cli_common.configured_interface(args) == "udp_multicast"
+    assert cli_common.configured_interface(argparse.Namespace(interface="socketcan")) == "socketcan"
+
+
+def _section(title: str) -> str:
+    start = README.index(title)
+    end = README.index("\n#", start + len(title))
+    return README[start:end]
+
+
+def test_readme_names_the_files_python_can_reads_here() -> None:
+    text = " ".join(_section("### A real adapter").split())
+    for path in can.util.CONFIG_FILES:  # this platform's list (Linux here)
+        assert f"`{path}`" in text, path
+    # can.ini is Windows only: the README must say so where it names it.
+    for match in re.finditer(r"can\.ini", text):
+        assert "Windows" in text[max(0, match.start() - 80) : match.start()], text
+
+
+def test_readme_does_not_offer_virtual_as_a_two_process_bus() -> None:
+    first = README.split("\n\n")[1]
+    two_process = first[first.index("two processes") :]
+    bus_list = two_process[: two_process.index(".")]
+    assert "virtual" not in bus_list
+    assert "`virtual`" in first and "one process" in first

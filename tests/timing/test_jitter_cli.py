@@ -1,0 +1,92 @@
+"""brake-jitter's command line: case names, per-case logs, argument and output-path errors."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import replace
+from pathlib import Path
+
+import can
+import pytest
+
+from tools import jitter
+from tools.jitter_cases import Perturbation, Scenario, case_log_path, grid, sample
+
+SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
+
+
+def test_every_distinct_setting_gets_its_own_name() -> None:
+    s = Scenario("dry", 50.0)
+    knobs = {
+        "latency_ms": (0.0, 2.0),
+        "loss": (0.0, 0.01),
+        "burst_enter": (0.0, 0.02),
+        "duplicate": (0.0, 0.05),
+        "bus_load": (0.0, 0.3),
+    }
+    bases = [
+        Perturbation(**dict(zip(knobs, values, strict=True)))
+        for values in itertools.product(*knobs.values())
+    ]
+    cases = [c for base in bases for c in grid([s], [10.0], [0.0, 1.0], base, ["crc"])]
+    assert len({c.key for c in cases}) == len(cases) == 2**5 * 3
+    plain = grid([s], [10.0], [0.0], Perturbation())[0]
+    assert plain.key == "fblpid_dry_50kmh_T10_J0"  # defaults leave the name short
+    late = grid([s], [10.0], [0.0], replace(Perturbation(), latency_ms=2.0))[0]
+    assert late.key == "fblpid_dry_50kmh_T10_J0_L2"
+    assert len({c.key for c in sample([s], 50, 3)}) == 50
+
+
+def test_a_case_log_keeps_the_users_suffix(tmp_path: Path) -> None:
+    (case,) = grid([Scenario("dry", 50.0)], [10.0], [0.0])
+    for suffix in (".log", ".asc", ".blf"):
+        path = case_log_path(str(tmp_path / f"jb{suffix}"), 0, case)
+        assert path == str(tmp_path / f"jb-0000-{case.key}{suffix}")
+
+
+@pytest.mark.parametrize("suffix", [".asc", ".log"])
+def test_sim_target_writes_one_log_per_case(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], suffix: str
+) -> None:
+    rc = jitter.main([*SMALL, "--latency", "1", "--log", str(tmp_path / f"jb{suffix}")])
+    assert rc in (0, 1)
+    assert "\r" not in capsys.readouterr().err  # not a terminal: no redrawn bar
+    (path,) = tmp_path.iterdir()
+    assert path.name == f"jb-0000-fblpid_dry_50kmh_T10_J0_L1{suffix}"
+    with can.LogReader(str(path)) as reader:
+        ids = {m.arbitration_id for m in reader}
+    assert len(ids) >= 3  # both directions: sensors, commands, status
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--sample", "0"], "argument --sample: must be at least 1, got '0'"),
+        (["--workers", "0"], "argument --workers: must be at least 1, got '0'"),
+        (["--loss", "1.5"], "argument --loss: must be a probability in [0, 1], got '1.5'"),
+        (["--latency", "-1"], "argument --latency: must be >= 0, got '-1'"),
+    ],
+)
+def test_out_of_range_numbers_are_argument_errors(
+    capsys: pytest.CaptureFixture[str], argv: list[str], message: str
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        jitter.main(argv)
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == f"brake-jitter: error: {message}"
+
+
+def test_bad_outputs_fail_before_the_first_case(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert jitter.main([*SMALL, "--out", str(blocker / "out")]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""  # no case ran: no table
+    assert captured.err.strip().splitlines()[-1] == (
+        f"brake-jitter: error: --out {blocker / 'out'}: {blocker} is not a directory"
+    )
+    assert jitter.main([*SMALL, "--log", str(tmp_path / "jb.txt")]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == "" and "unsupported suffix '.txt'" in captured.err
