@@ -17,7 +17,11 @@ from importlib import resources
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``python -m dbc``."""
-    parser = argparse.ArgumentParser(prog="python -m dbc", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m dbc",
+        description="Print the shipped brake.dbc (the wire contract), or its path.",
+        epilog='e.g. candump -L vcan0 | python -m cantools decode "$(python -m dbc --path)"',
+    )
     parser.add_argument(
         "--path", action="store_true", help="print the file's path instead of its text"
     )
@@ -31,14 +35,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.path:
         with resources.as_file(dbc_file) as path:
             if not path.is_file():
-                print(f"error: {path} is not a file", file=sys.stderr)
+                print(f"python -m dbc: error: {path} is not a file", file=sys.stderr)
                 return 1
             print(path)
         return 0
     try:
         sys.stdout.write(dbc_file.read_text(encoding="utf-8"))
     except OSError as exc:
-        print(f"error: cannot read brake.dbc: {exc}", file=sys.stderr)
+        print(f"python -m dbc: error: cannot read brake.dbc: {exc}", file=sys.stderr)
         return 1
     return 0
 

@@ -45,11 +45,10 @@ from typing import Any
 
 import numpy as np
 
-from plant.limits import min_stopping_distance_m
+from plant.limits import road_min_stopping_distance_m
 from plant.params import VehicleParams
 from plant.vehicle import STOP_SPEED_M_S
 from tools.jitter_cases import Case, RunRecord
-from tools.matrix import ROADS
 
 Verdict = str  # "pass" | "fail" | "n/a"
 
@@ -120,21 +119,12 @@ def load_criteria(path: str | Path | None) -> Criteria:
 
 
 def limit_distance_m(case: Case) -> float:
-    """Closed-form shortest stop of the case's scenario to 4 km/h, piecewise at a μ jump."""
+    """Closed-form shortest stop of the case's scenario to 4 km/h, piecewise at a μ jump
+    (:func:`plant.limits.road_min_stopping_distance_m` on the case's own road)."""
     s = case.scenario
-    vehicle = VehicleParams()
-    v1, v2 = s.speed_kmh / 3.6, STOP_SPEED_M_S
-    first, after = ROADS[s.road]
-    jump = s.jump_m
-    if after is None or jump is None:
-        return min_stopping_distance_m(first, vehicle, v1, v2)
-    # Speed at the jump under μ0 all the way, by inverting the closed form of eq. (2).
-    m, c, g = vehicle.mass_kg, vehicle.drag_coeff_kg_m, vehicle.gravity_m_s2
-    a = first * m * g
-    v_jump_sq = ((a + c * v1 * v1) * math.exp(-2.0 * c * jump / m) - a) / c
-    if v_jump_sq <= v2 * v2:
-        return min_stopping_distance_m(first, vehicle, v1, v2)
-    return jump + min_stopping_distance_m(after, vehicle, math.sqrt(v_jump_sq), v2)
+    return road_min_stopping_distance_m(
+        s.road_model(), VehicleParams(), s.speed_kmh / 3.6, STOP_SPEED_M_S
+    )
 
 
 def _lock_s(rec: RunRecord, crit: Criteria, exclude: tuple[float, float] | None) -> float:

@@ -56,7 +56,7 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--log",
         metavar="FILE",
-        help="log every frame; format by suffix: .log (candump), .asc, .blf",
+        help="log every frame; format by suffix: .log (candump -L), .asc or .blf (others refused)",
     )
     parser.add_argument("--debug", action="store_true", help="debug logging, tracebacks on error")
 

@@ -90,3 +90,23 @@ def test_bad_outputs_fail_before_the_first_case(
     assert jitter.main([*SMALL, "--log", str(tmp_path / "jb.txt")]) == 1
     captured = capsys.readouterr()
     assert captured.out == "" and "unsupported suffix '.txt'" in captured.err
+
+
+def test_the_criteria_limit_on_a_mu_jump_lies_between_the_two_surfaces() -> None:
+    # The ice starts halfway through the dry closed-form stop, so the split limit is that half
+    # plus the icy stop from the speed left there: above the all-dry, below the all-icy stop.
+    from plant.limits import min_stopping_distance_m
+    from plant.params import VehicleParams
+    from plant.vehicle import STOP_SPEED_M_S
+    from tools.jitter_criteria import limit_distance_m
+    from tools.matrix import ROADS
+
+    vehicle, v1 = VehicleParams(), 50.0 / 3.6
+    jump = grid([Scenario("dry-ice", 50.0)], [10.0], [0.0])[0]
+    dry_mu, icy_mu = ROADS["dry-ice"]
+    assert icy_mu is not None
+    all_dry = min_stopping_distance_m(dry_mu, vehicle, v1, STOP_SPEED_M_S)
+    all_icy = min_stopping_distance_m(icy_mu, vehicle, v1, STOP_SPEED_M_S)
+    assert all_dry < limit_distance_m(jump) < all_icy
+    plain = grid([Scenario("dry", 50.0)], [10.0], [0.0])[0]
+    assert limit_distance_m(plain) == all_dry
