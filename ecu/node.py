@@ -48,8 +48,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from dbc.codec import Codec, Decoded
-from dbc.errors import CrcError, FrameError, LengthError, RangeError
+from dbc.codec import Codec
+from dbc.errors import CrcError, FrameError, RangeError
 from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns, next_due_ns
 from ecu.control import Command, Measurement, make_controller
@@ -216,6 +216,14 @@ class EcuNode:
         self._next_control_ns: int | None = cfg.phase_ns if cfg.trigger == "time" else None
         self._state = EcuState.INIT
         self._ctrl_state: Any = self._controller.initial_state()
+        # A controller that splits its step (begin_step: the command, end_step: the next
+        # state) lets the command go out before the work only the next sample needs.
+        begin, end = (getattr(self._controller, n, None) for n in ("begin_step", "end_step"))
+        split = callable(begin) and callable(end)
+        self._begin_step: Any = begin if split else None
+        self._end_step: Any = end if split else None
+        self._pending: Any = None  # begin_step's hand-over, while _has_pending
+        self._has_pending = False
         self._fault_since_ns: int | None = None  # when the current FAULT began
         self._wheel: tuple[float, float] | None = None  # (ω rad/s, v m/s)
         self._driver_bar: float | None = None
@@ -277,13 +285,23 @@ class EcuNode:
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         """Supervise a received frame; in event mode a valid ``WHEEL_SPEED`` runs a step."""
+        # The reaction path (WHEEL_SPEED in -> BRAKE_PRESSURE_CMD out): decoding and _control
+        # are inlined for the common case (a frame that decodes, a healthy ECU), and nothing
+        # is computed here that this command does not need.
+        if self._has_pending:
+            self.settle()
         consumed = self._consumed.get((frame.arbitration_id, frame.is_extended_id))
         if consumed is None:
             return []
         sup, wheel_speed = consumed
-        decoded = self._decode(sup, frame)
+        try:
+            decoded = self._codec.decode(frame)
+        except FrameError as exc:
+            self._reject(sup, exc)
+            self._refresh(now_ns)
+            return []
         previous_ns = sup.last_valid_ns
-        if decoded is None or sup.accept(decoded, now_ns) is not None:
+        if sup.accept(decoded, now_ns) is not None:
             self._refresh(now_ns)
             return []
         signals = decoded.signals
@@ -291,18 +309,51 @@ class EcuNode:
             self._driver_bar = float(signals["DriverPressure"])
             self._refresh(now_ns)
             return []
-        self._wheel = (float(signals["WheelSpeed"]), float(signals["VehicleSpeed"]))
+        wheel = self._wheel = (float(signals["WheelSpeed"]), float(signals["VehicleSpeed"]))
         self._refresh(now_ns)
         if not self._event_triggered:
             return []
         dt_ns = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
-        return self._control(min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9, now_ns)
+        dt_s = min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9
+        state = self._state
+        if state is EcuState.INIT or state is EcuState.FAULT:
+            return self._control(dt_s, now_ns)
+        # _control() for a healthy ECU (the driver pressure is known once not in INIT).
+        driver_bar = self._driver_bar
+        assert driver_bar is not None
+        measurement = Measurement(wheel[0], wheel[1], driver_bar)
+        begin = self._begin_step
+        if begin is not None:
+            # The next controller state is left to settle(): after the command is sent.
+            command, self._pending = begin(self._ctrl_state, measurement, dt_s)
+            self._has_pending = True
+        else:
+            self._ctrl_state, command = self._controller.step(self._ctrl_state, measurement, dt_s)
+        self._state = EcuState.ACTIVE if command.abs_active else EcuState.STANDBY
+        return self._send(command)
+
+    def settle(self) -> None:
+        """Finish the work a command left for later: the controller state of the next sample.
+
+        ``on_frame`` answers a ``WHEEL_SPEED`` with the command before computing the state
+        only the next sample needs (``begin_step``/``end_step`` of the controller), so that it
+        is not part of the reaction time. A runner calls this once the answer is on the bus
+        (:class:`vbus.wall.WallRunner` does); otherwise the next ``on_frame``/``on_tick``
+        does it first. Either way every step sees the same state: results do not depend on
+        who calls it, or when.
+        """
+        if self._has_pending:
+            self._has_pending = False
+            self._ctrl_state = self._end_step(self._pending)
+            self._pending = None
 
     def on_tick(self, now_ns: int) -> list[Frame]:
         """Time-triggered control step, FAULT command and ``ECU_STATUS`` when due.
 
         Tolerates lateness: one frame of each kind due, then back on schedule.
         """
+        if self._has_pending:
+            self.settle()
         self._refresh(now_ns)
         out: list[Frame] = []
         if self._next_control_ns is not None and now_ns >= self._next_control_ns:
@@ -325,17 +376,16 @@ class EcuNode:
         return out
 
     # ------------------------------------------------------------------ internals
-    def _decode(self, sup: RxSupervisor, frame: Frame) -> Decoded | None:
-        try:
-            return self._codec.decode(frame)
-        except CrcError:
+    @staticmethod
+    def _reject(sup: RxSupervisor, exc: FrameError) -> None:
+        """Count a consumed frame the codec refused, by why."""
+        if isinstance(exc, CrcError):
             sup.reject(Reason.CRC)
-        except RangeError:
+        elif isinstance(exc, RangeError):
             sup.reject(Reason.RANGE)
-        except (LengthError, FrameError):
-            # Any other undecodable payload of a consumed id is a malformed frame.
+        else:
+            # Any other undecodable payload of a consumed id (LengthError, ...) is malformed.
             sup.reject(Reason.LENGTH)
-        return None
 
     def _refresh(self, now_ns: int) -> None:
         # RxSupervisor.healthy() of every message, inlined (this runs on every event): after

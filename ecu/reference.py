@@ -59,7 +59,9 @@ class ReferenceModel:
         float
             λd at the end of the step.
         """
-        require(math.isfinite(dt_s) and dt_s > 0.0, "dt_s must be positive and finite")
+        # require(isfinite(dt) and dt > 0), with the call only on failure: once per step.
+        if not 0.0 < dt_s < math.inf:
+            require(False, "dt_s must be positive and finite")
         decay = math.exp(-self.bandwidth_rad_s * dt_s)
         return self.command_slip + (lambda_d - self.command_slip) * decay
 

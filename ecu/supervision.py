@@ -206,18 +206,25 @@ class RxSupervisor:
             None if the frame is valid (the caller may then use its signals), else the reason
             it was rejected (already counted; the message is failed only if qualified).
         """
-        self.update(now_ns)
+        # On the reaction path (every consumed frame): update() and, for the next frame in
+        # sequence, counter_status() are inlined; any other case takes the full calls.
+        last_valid = self.last_valid_ns
+        if last_valid is not None and now_ns >= last_valid + self._timeout_ns:
+            self.update(now_ns)
         config = self.config
         reason: Reason | None = None
         counter = decoded.counter
         if counter is not None:
             last, self.last_counter = self.last_counter, counter
-            status = counter_status(last, counter, config.counter_modulus, config.max_delta_counter)
-            # Identity tests, not a dict: an Enum's __hash__ is Python code (every frame).
-            if status is CounterStatus.REPEATED:
-                reason = Reason.REPEATED
-            elif status is CounterStatus.WRONG_SEQUENCE:
-                reason = Reason.COUNTER
+            if last is None or (counter - last) % config.counter_modulus != 1:
+                status = counter_status(
+                    last, counter, config.counter_modulus, config.max_delta_counter
+                )
+                # Identity tests, not a dict: an Enum's __hash__ is Python code (every frame).
+                if status is CounterStatus.REPEATED:
+                    reason = Reason.REPEATED
+                elif status is CounterStatus.WRONG_SEQUENCE:
+                    reason = Reason.COUNTER
         if reason is None:
             signals = decoded.signals
             for name in config.validity_signals:

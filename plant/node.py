@@ -19,8 +19,13 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
 - ``finished`` once the vehicle is at 4 km/h (the crossing located inside the integration
   step) or the run time is up; nothing is published after.
 - ``prepare(deadline)`` (optional, for a wall-clock runner with time to spare) integrates ahead
-  to the next deadline and keeps the result aside; ``on_tick`` at that deadline takes it
-  instead of integrating, unless a frame came in between (``on_frame`` drops it).
+  to the next deadline and makes that tick's frames, and keeps both aside; ``on_tick`` at that
+  deadline returns the frames as they are, a later one integrates on from the deadline and
+  encodes at its own instant. A frame coming in between drops the preparation (``on_frame``).
+
+Per event the common case (no breakpoint or timeout inside the interval, command held, no
+trace) is one call of :meth:`QuarterCar.advance_target` with the command's target torque: the
+same steps as ``advance``, without its checks and the segment lists, once per frame and tick.
 """
 
 from __future__ import annotations
@@ -47,6 +52,12 @@ _PUBLISHED = ("WHEEL_SPEED", "BRAKE_DEMAND", "PLANT_STATE")  # in arbitration (i
 
 # What _advance changes: state, time, finished, stop time, stopping distance.
 _Advanced = tuple[State, int, bool, float | None, float | None]
+
+# The tick at a prepared deadline: its frames, the schedules and counters after it.
+_Ticked = tuple[list[Frame], list[int], list[int]]
+
+# advance() lands v on 4 km/h within 1e-12 m/s: at or below this, the stop speed is reached.
+_STOP_REACHED_M_S = STOP_SPEED_M_S + 1e-9
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,8 +192,14 @@ class PlantNode:
         self._timeout_at_ns: int | None = None
         self._timeout_at_s: float | None = None
         # prepare(): (deadline, state it started from, the result of _advance(deadline),
-        # trace samples it produced), or None.
-        self._prepared: tuple[int, State, _Advanced, list[TraceSample]] | None = None
+        # trace samples it produced, the tick at the deadline or None if finished), or None.
+        self._prepared: tuple[int, State, _Advanced, list[TraceSample], _Ticked | None] | None = (
+            None
+        )
+        # The held command as the actuator's target torque (computed once per command).
+        self._cmd_target = 0.0
+        self._target_of = self.car.actuator.target_torque_nm
+        self._advance_target = self.car.advance_target
         self._cmd_counter: int | None = None
         self.rejected: dict[str, int] = dict.fromkeys(
             ("crc", "length", "range", "repeated", "counter"), 0
@@ -257,6 +274,12 @@ class PlantNode:
         ``now >= deadline_ns`` takes it if no frame was delivered since; a tick after the
         deadline then integrates on from it, i.e. with one more cut of the integration at the
         deadline (as a frame arriving there would make). ``on_frame`` drops it.
+
+        The frames of a tick at exactly the deadline are made here too (signals, alive
+        counters, CRC, the schedules after it): that tick only returns them. A late tick must
+        send the state of its own instant, so it encodes as an unprepared one does (reusing a
+        prepared frame whose raw values had not changed was measured no cheaper than the
+        codec's encode, so it is not tried).
         """
         self._prepared = None
         if self._finished or deadline_ns <= self._t_ns:
@@ -272,45 +295,36 @@ class PlantNode:
         finally:
             self._trace = trace
             self._restore(before)
-        self._prepared = (deadline_ns, before[0], after, samples)
+        ticked: _Ticked | None = None
+        if not after[2]:
+            due_at, counters = self._due_at, self._counters
+            self._due_at, self._counters = due_at[:], counters[:]
+            try:
+                frames = self._publish(deadline_ns, after[0])
+                ticked = (frames, self._due_at, self._counters)
+            finally:
+                self._due_at, self._counters = due_at, counters
+        self._prepared = (deadline_ns, before[0], after, samples, ticked)
 
     def on_tick(self, now_ns: int) -> list[Frame]:
         """Advance to ``now_ns`` and publish every message that is due."""
         prepared = self._prepared
         if prepared is not None:
             self._prepared = None
-            deadline, start, after, samples = prepared
+            deadline, start, after, samples, ticked = prepared
             if start is self._state and deadline <= now_ns:
                 self._restore(after)
                 if self._trace is not None:
                     for sample in samples:
                         self._trace(sample)
+                if ticked is not None and now_ns == deadline:
+                    # The tick prepare() made, schedules and counters included.
+                    self._due_at, self._counters = ticked[1], ticked[2]
+                    return ticked[0]
         self._advance(now_ns)
         if self._finished:
             return []
-        # One frame of each due message of _PUBLISHED, in its order; unrolled (every tick).
-        out: list[Frame] = []
-        due_at = self._due_at
-        state = self._state
-        sensors = self._sensors
-        encode = self._codec.encode
-        counters = self._counters
-        due = due_at[0]
-        if now_ns >= due:
-            due_at[0] = next_due_ns(due, self._period_at[0], now_ns)
-            out.append(encode("WHEEL_SPEED", sensors.wheel_speed(state), counters[0]))
-            counters[0] += 1
-        due = due_at[1]
-        if now_ns >= due:
-            due_at[1] = next_due_ns(due, self._period_at[1], now_ns)
-            pressure = self._driver.pressure_at(state.t_s)
-            out.append(encode("BRAKE_DEMAND", sensors.brake_demand(pressure), counters[1]))
-            counters[1] += 1
-        due = due_at[2]
-        if now_ns >= due:
-            due_at[2] = next_due_ns(due, self._period_at[2], now_ns)
-            out.append(encode("PLANT_STATE", sensors.plant_state(state)))
-        return out
+        return self._publish(now_ns, self._state)
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         """Advance to ``now_ns``, then take a valid ``BRAKE_PRESSURE_CMD``; ignore others."""
@@ -339,7 +353,8 @@ class PlantNode:
             if status is CounterStatus.WRONG_SEQUENCE:
                 self.rejected["counter"] += 1
                 return []
-        self._cmd_bar = float(decoded.signals["PressureCmd"])
+        self._cmd_bar = bar = float(decoded.signals["PressureCmd"])
+        self._cmd_target = self._target_of(bar)
         self._cmd_valid_ns = now_ns
         self._timeout_at_ns = timeout_at = now_ns + self.command_timeout_ns
         self._timeout_at_s = timeout_at / 1e9
@@ -347,6 +362,33 @@ class PlantNode:
         return []
 
     # ------------------------------------------------------------------ internals
+    def _publish(self, now_ns: int, state: State) -> list[Frame]:
+        """One frame of each message of _PUBLISHED due at ``now_ns``, in its order (unrolled).
+
+        Moves the schedules and counters on; ``on_tick``'s, and ``prepare``'s on copies of them.
+        """
+        out: list[Frame] = []
+        due_at = self._due_at
+        sensors = self._sensors
+        encode = self._codec.encode
+        counters = self._counters
+        due = due_at[0]
+        if now_ns >= due:
+            due_at[0] = next_due_ns(due, self._period_at[0], now_ns)
+            out.append(encode("WHEEL_SPEED", sensors.wheel_speed(state), counters[0]))
+            counters[0] += 1
+        due = due_at[1]
+        if now_ns >= due:
+            due_at[1] = next_due_ns(due, self._period_at[1], now_ns)
+            pressure = self._driver.pressure_at(state.t_s)
+            out.append(encode("BRAKE_DEMAND", sensors.brake_demand(pressure), counters[1]))
+            counters[1] += 1
+        due = due_at[2]
+        if now_ns >= due:
+            due_at[2] = next_due_ns(due, self._period_at[2], now_ns)
+            out.append(encode("PLANT_STATE", sensors.plant_state(state)))
+        return out
+
     def _snapshot(self) -> _Advanced:
         return (self._state, self._t_ns, self._finished, self.stop_time_s, self.stopping_distance_m)
 
@@ -360,12 +402,28 @@ class PlantNode:
         if self._finished or now_ns <= self._t_ns:
             return
         limit = self._max_duration_ns
-        until_ns = now_ns if limit is None else min(now_ns, limit)
+        until_ns = now_ns if limit is None or now_ns < limit else limit
         t1 = until_ns / 1e9
-        t0 = self._state.t_s
+        state = self._state
+        t0 = state.t_s
         timeout_s = self._timeout_at_s
         if t0 >= self._last_breakpoint_s and (timeout_s is None or not t0 < timeout_s < t1):
-            points = [t1]  # nothing to cut at (the common case, spelled out)
+            if timeout_s is not None and t0 < timeout_s and self._trace is None:
+                # Nothing to cut at and the command holds throughout (the common case): the
+                # call _segment(t1) would make, without the lists and lookups around it.
+                self._state = state = self._advance_target(
+                    state, self._cmd_target, t1, self._max_step_s, STOP_SPEED_M_S
+                )
+                if state.t_s < t1 or state.v_m_s <= _STOP_REACHED_M_S:
+                    self._finished = True
+                    self.stop_time_s = state.t_s
+                    self.stopping_distance_m = state.distance_m
+                    return
+                self._t_ns = until_ns
+                if limit is not None and until_ns >= limit:
+                    self._finished = True
+                return
+            points = [t1]  # nothing to cut at
         else:
             inside = [t for t in self._breakpoints_s if t0 < t < t1]
             if timeout_s is not None and t0 < timeout_s < t1:
@@ -388,17 +446,17 @@ class PlantNode:
         cmd = self._cmd_bar
         h = self._max_step_s
         if cmd is not None and timeout_s is not None and start < timeout_s:
-            # The command holds over the whole segment: one call, the common case.
-            self._state = self.car.advance(
+            # The command holds over the whole segment: one call.
+            self._state = self._advance_target(
                 self._state,
-                cmd,
+                self._cmd_target,
                 end_s,
                 h,
-                stop_speed_m_s=STOP_SPEED_M_S,
-                sink=None if self._trace is None else self._sink(cmd),
+                STOP_SPEED_M_S,
+                None if self._trace is None else self._sink(cmd),
             )
             # advance() stops early at the crossing, landing v on 4 km/h within 1e-12 m/s.
-            return self._state.t_s < end_s or self._state.v_m_s <= STOP_SPEED_M_S + 1e-9
+            return self._state.t_s < end_s or self._state.v_m_s <= _STOP_REACHED_M_S
         driver = self._driver
         if driver.is_constant(start, end_s):
             spans = [(start, end_s)]
@@ -411,15 +469,16 @@ class PlantNode:
             spans[-1] = (spans[-1][0], end_s)
         for a, b in spans:
             pressure = driver.pressure_at(0.5 * (a + b))
-            self._state = self.car.advance(
+            # advance() without its argument checks: target_torque_nm checks the pressure.
+            self._state = self._advance_target(
                 self._state,
-                pressure,
+                self._target_of(pressure),
                 b,
                 h,
-                stop_speed_m_s=STOP_SPEED_M_S,
-                sink=self._sink(pressure),
+                STOP_SPEED_M_S,
+                self._sink(pressure),
             )
-            if self._state.t_s < b or self._state.v_m_s <= STOP_SPEED_M_S + 1e-9:
+            if self._state.t_s < b or self._state.v_m_s <= _STOP_REACHED_M_S:
                 return True
         return False
 

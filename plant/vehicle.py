@@ -143,6 +143,20 @@ class QuarterCar:
             self._mu_num = 2.0 * self._paper.mu0 * lam0
             self._lam0_sq = lam0 * lam0
             self._max_slope = self._paper.max_slope
+            # What _steps_paper reads on every call, unpacked there in one go.
+            self._paper_constants = (
+                self._r,
+                self._fz,
+                self._b,
+                self._j,
+                self._c,
+                self._m,
+                self._tau,
+                self._mu_num,
+                self._lam0_sq,
+                self._stiff,
+                self._max_slope,
+            )
 
     # ----------------------------------------------------------------- public helpers
     def initial_state(self, v0_m_s: float, t_s: float = 0.0, torque_nm: float = 0.0) -> State:
@@ -269,6 +283,28 @@ class QuarterCar:
         if not math.isfinite(until) or until < t0:
             raise InputError(f"until_t_s={until_t_s!r} is before the state time {t0!r}")
         target = self.actuator.target_torque_nm(pressure_bar)
+        return self.advance_target(state, target, until, h_max, stop_speed_m_s, sink)
+
+    def advance_target(
+        self,
+        state: State,
+        target_nm: float,
+        until_t_s: float,
+        max_step_s: float,
+        stop_speed_m_s: float | None = None,
+        sink: Sink | None = None,
+    ) -> State:
+        """:meth:`advance` from its validated arguments, the pressure as its target torque.
+
+        The plant node's per-event path: it checks its inputs once (a command is range-checked by
+        the codec, the step by :class:`plant.node.PlantConfig`) and keeps the target torque
+        of the held command, so each call skips the checks and ``target_torque_nm``.
+        ``advance`` itself ends here: the same steps, the same bits.
+        """
+        until = until_t_s
+        h_max = max_step_s
+        target = target_nm
+        t0 = state.t_s
         if stop_speed_m_s is not None and state.v_m_s <= stop_speed_m_s:
             return state
         span = until - t0
@@ -373,29 +409,26 @@ class QuarterCar:
         ω ≤ 0, or an event inside the step: lock, standstill, stop speed), and that step's
         index, for ``_integrate`` to take; ``n + 1`` once all are done.
         """
-        r = self._r
-        fz = self._fz
-        bear = self._b
-        inertia = self._j
-        drag = self._c
-        mass = self._m
-        tau = self._tau
-        num = self._mu_num
-        lam0_sq = self._lam0_sq
-        stiff_slope = self._stiff  # h·k = h · stiff · max_slope / den, grouped as in _rk4
-        slope = self._max_slope
+        # h·k = h · stiff · max_slope / den, grouped as in _rk4.
+        r, fz, bear, inertia, drag, mass, tau, num, lam0_sq, stiff_slope, slope = (
+            self._paper_constants
+        )
         floor = SLIP_SPEED_FLOOR_M_S
+        stable_hk = _RK4_STABLE_HK
         v0, w0, tb0, s0 = x
         while k <= n:
             if not (v0 > 0.0 and w0 > 0.0):
                 break
             t_end = until if k == n else t0 + span * k / n
             h = t_end - t
-            den = max(v0, r * w0, floor)
+            wheel = r * w0
+            den = v0 if v0 > wheel else wheel  # max(v0, r ω, floor) as in _rk4, unrolled
+            if den < floor:
+                den = floor
             m = 1
             hk = h * stiff_slope * slope / den
-            if hk > _RK4_STABLE_HK:
-                m = min(_MAX_SUBSTEPS, math.ceil(hk / _RK4_STABLE_HK))
+            if hk > stable_hk:
+                m = min(_MAX_SUBSTEPS, math.ceil(hk / stable_hk))
             hs = h / m
             half = 0.5 * hs
             v, w, tb, s = v0, w0, tb0, s0

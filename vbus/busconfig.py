@@ -22,6 +22,7 @@ from typing import Any
 
 import can
 
+from vbus.clock import monotonic_s
 from vbus.errors import VbusError
 
 log = logging.getLogger(__name__)
@@ -168,10 +169,13 @@ class EchoFilterBus(can.BusABC):
         self._inner = inner
         self.marker = marker or f"vbus{os.getpid()}x{secrets.token_hex(4)}"
         self.own_echoes_dropped = 0
+        #: Sends a message that already carries :attr:`marker` (``WallRunner`` builds them so):
+        #: the inner bus's own ``send``, one call and one test less than :meth:`send`.
+        self.send_marked = inner.send
         self.channel_info = f"{inner.channel_info} (own echo dropped)"
         self._can_protocol = inner.protocol
         # The inner bus is read through its _recv_internal when it keeps python-can's template
-        # (recv() is BusABC's, _recv_internal its own): see _recv_internal.
+        # (recv() is BusABC's, _recv_internal its own): see _recv_one.
         cls = type(inner)
         self._direct = cls.recv is can.BusABC.recv and (
             cls._recv_internal is not can.BusABC._recv_internal
@@ -202,8 +206,32 @@ class EchoFilterBus(can.BusABC):
         )
         self._inner.send(marked, timeout)
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """Receive the next frame that is not our own echo (None when ``timeout`` runs out).
+
+        BusABC's generic loop, specialised (when no filters are set on this wrapper): it
+        would add a logging call and a filter test to every frame, on the reaction path (frame
+        in -> answer out). As there, an echo does not end the wait: the time left is waited.
+        """
+        if self._filters is not None:
+            return super().recv(timeout)
+        start = monotonic_s()
+        left = timeout
+        while True:
+            msg, echo = self._recv_one(left)
+            if not echo:
+                return msg
+            if timeout is not None:
+                left = timeout - (monotonic_s() - start)
+                if left <= 0:
+                    return None
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         # An echo returns (None, False): BusABC.recv then waits again for the time left.
+        return self._recv_one(timeout)[0], False
+
+    def _recv_one(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        """One read of the inner bus: (frame or None, whether it was our echo, dropped)."""
         inner = self._inner
         if self._direct and inner._filters is None:
             # The inner bus's own read: its recv() would only add a second BusABC.recv loop
@@ -213,7 +241,7 @@ class EchoFilterBus(can.BusABC):
             msg = inner.recv(timeout)
         if msg is not None and msg.channel == self.marker:
             self.own_echoes_dropped += 1
-            return None, False
+            return None, True
         return msg, False
 
     def fileno(self) -> int:

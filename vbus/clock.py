@@ -15,6 +15,10 @@ from typing import Protocol
 #: load (MEASURED.md), so a coarse sleep that ends this early still lands before the deadline.
 SPIN_NS = 1_500_000
 
+#: Monotonic seconds, for what python-can measures in float seconds (a receive timeout's time
+#: left, as in ``vbus.busconfig.EchoFilterBus.recv``).
+monotonic_s = time.monotonic
+
 
 class Clock(Protocol):
     """What a runner needs from a clock."""

@@ -44,6 +44,8 @@ def from_message(msg: can.Message) -> Frame:
         For a remote, error or CAN FD frame, or more than 8 bytes: nodes speak classic data
         frames only, so anything else is refused here rather than half-decoded later.
     """
+    # vbus.wall.WallRunner._receive inlines these checks (one call less per frame received):
+    # keep the two in step.
     if msg.is_error_frame or msg.is_remote_frame or msg.is_fd:
         kind = "error" if msg.is_error_frame else "remote" if msg.is_remote_frame else "CAN FD"
         raise FrameFormatError(f"not a classic data frame: {kind} frame 0x{msg.arbitration_id:X}")

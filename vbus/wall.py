@@ -17,6 +17,11 @@ Receive timestamps
     the offset on that frame (counted in ``rx_reanchored``), and a stamp is clamped into
     ``[last time given to the node, now]`` so node time never goes back (``rx_clamped``).
 
+Transmit timestamps
+    A frame sent is stamped with the clock reading of the event it answers (the frame
+    received, the tick), a few tens of µs before it is sent: no clock read of its own on the
+    reaction path (see ``WallRunner._send_all``).
+
 Late wake-ups
     The node is ticked once with the current time, however late, and is expected to move its
     schedule to the next future deadline (docs/INTERFACES.md). If it only advances by one
@@ -31,6 +36,16 @@ Final approach
     (``Clock.spin_until``): a yielding ``sleep(0)`` lasts about 85 µs here, which would put the
     tick (and the plant's send) a random 0-85 µs late.
 
+Settling (optional node method)
+    A node with a ``settle()`` method is called right after each frame it was given or tick,
+    once its answer is on the bus: it may leave work that this answer does not need (the ECU:
+    the controller state of the next sample) to it, out of the reaction time. A node must give
+    the same results if it is never called (the simulated runner does not).
+
+Garbage collector
+    :meth:`WallRunner.run` freezes the start-up heap (``gc.freeze``): a full collection of it
+    would stall the loop for milliseconds at a random frame.
+
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
     :data:`PREPARE_MIN_NS` remain and no frame is waiting, which deadline comes next, so that
@@ -40,6 +55,7 @@ Preparation (optional node method)
 
 from __future__ import annotations
 
+import gc
 import logging
 import os
 from collections import Counter
@@ -166,6 +182,7 @@ class WallRunner:
         self._node = node
         self._bus = bus
         self._clock = clock
+        self._now_ns = clock.now_ns  # bound once: read on every received frame
         self._log_path = log_path
         self._stop_when = stop_when
         self._max_duration_ns = max_duration_ns
@@ -184,8 +201,11 @@ class WallRunner:
         prepare = getattr(node, "prepare", None)
         self._prepare: Callable[[int], object] | None = prepare if callable(prepare) else None
         self._prepared_ns: int | None = None  # the deadline the node last prepared for
+        settle = getattr(node, "settle", None)
+        self._settle: Callable[[], object] | None = settle if callable(settle) else None
         # Our frames go out already carrying the echo filter's marker: it need not copy them.
         self._tx_channel = bus.marker if isinstance(bus, EchoFilterBus) else None
+        self._tx_send = bus.send_marked if isinstance(bus, EchoFilterBus) else bus.send
 
     def stop(self) -> None:
         """Ask the loop to end (safe from a signal handler or another thread)."""
@@ -201,12 +221,22 @@ class WallRunner:
 
         Exceptions from the bus or the node propagate, after the log has been closed.
         """
+        # Everything alive at start-up (the DBC, the codec tables, python-can, numpy: some 30 000
+        # objects) is moved out of the cyclic collector's reach: a full collection traversing
+        # them takes ~6 ms and a middle one ~0.3 ms, a stall that would land on a random frame.
+        # The loop itself makes little cyclic garbage, so only young objects are ever scanned.
+        # Undone at the end unless the caller had frozen the heap itself.
+        gc.collect()
+        freeze = gc.get_freeze_count() == 0
+        gc.freeze()
         self._t0_ns = self._clock.now_ns()
         self._offset_ns = self._clock.realtime_offset_ns()
         self._writer = can.Logger(self._log_path) if self._log_path is not None else None
         try:
             self.stats.stop_reason = self._loop()
         finally:
+            if freeze:
+                gc.unfreeze()
             self.stats.duration_ns = self.now_ns()
             if isinstance(self._bus, EchoFilterBus):
                 self.stats.own_echoes_dropped = self._bus.own_echoes_dropped
@@ -287,22 +317,28 @@ class WallRunner:
         if self._node_deadline_ns is not None:
             self._last_node_deadline_ns = self._node_deadline_ns
         self._last_node_ns = now
-        self._send_all(self._node.on_tick(now))
+        self._send_all(self._node.on_tick(now), now)
+        if self._settle is not None:
+            self._settle()
 
     def _receive(self, msg: can.Message) -> None:
-        # On the reaction path (frame in -> answer out): no call that is not needed.
+        # On the reaction path (frame in -> answer out): no call that is not needed, and the
+        # answer goes out before any bookkeeping of it (see _send_all).
         if self._writer is not None:
             self._record(msg, is_rx=True)
-        try:
-            frame = from_message(msg)
-        except FrameFormatError:
-            # Error, remote or CAN FD frames: logged, never given to a classic-CAN node.
-            self.stats.rx_not_classic += 1
-            return
+        data = msg.data
+        if msg.is_error_frame or msg.is_remote_frame or msg.is_fd or len(data) > 8:
+            try:
+                from_message(msg)  # raises: the checks of from_message, inlined above
+            except FrameFormatError:
+                # Error, remote or CAN FD frames: logged, never given to a classic-CAN node.
+                self.stats.rx_not_classic += 1
+                return
+        frame = Frame(msg.arbitration_id, bytes(data), bool(msg.is_extended_id))
         stats = self.stats
         stats.frames_rx += 1
         t0 = self._t0_ns
-        now = self._clock.now_ns() - t0
+        now = self._now_ns() - t0
         stamp = round(msg.timestamp * 1e9) - self._offset_ns - t0
         if abs(stamp - now) > REANCHOR_NS:
             log.warning(
@@ -319,14 +355,27 @@ class WallRunner:
         self._prepared_ns = None  # the frame may have changed what the node prepared
         out = self._node.on_frame(frame, stamp)
         if out:
-            self._send_all(out)
+            self._send_all(out, now)
+        if self._settle is not None:
+            self._settle()  # the node's deferred work, now that its answer is on the bus
 
-    def _send_all(self, frames: list[Frame]) -> None:
+    def _send_all(self, frames: list[Frame], now: int) -> None:
+        """Send the node's answer to the event of node time ``now`` (ns).
+
+        The frames are stamped with ``now``, the time the runner read for that event, not
+        with a clock read of their own: between a frame in and the answer out there is no
+        clock read that the answer does not need (on a User-Mode-Linux host, the vcan VM, one
+        is a ~24 µs system call). The stamps (logs; udp_multicast and SocketCAN receivers stamp
+        frames themselves) thus precede the send by the node's processing time, tens of µs.
+        Each frame is on the bus before its counting and logging.
+        """
+        send = self._tx_send
+        channel = self._tx_channel
+        stamp_s = (now + self._t0_ns + self._offset_ns) / 1e9
         for frame in frames:
-            stamp_s = (self._clock.now_ns() + self._offset_ns) / 1e9
-            msg = to_message(frame, stamp_s, channel=self._tx_channel, is_rx=False)
+            msg = to_message(frame, stamp_s, channel=channel, is_rx=False)
             try:
-                self._bus.send(msg)
+                send(msg)
             except can.CanError as exc:
                 # A full transmit queue or a bus-off must not kill the node: count, go on.
                 if not self.stats.tx_errors:
@@ -334,7 +383,8 @@ class WallRunner:
                 self.stats.tx_errors += 1
                 continue
             self.stats.frames_tx += 1
-            self._record(msg, is_rx=False)
+            if self._writer is not None:
+                self._record(msg, is_rx=False)
 
     def _record(self, msg: can.Message, *, is_rx: bool) -> None:
         if self._writer is None:

@@ -106,3 +106,90 @@ def test_frames_not_for_the_plant_are_ignored() -> None:
     ws = node.on_tick(0)[0]
     node.on_frame(ws, MS)
     assert node.commanded_pressure_bar is None and sum(node.rejected.values()) == 0
+
+
+# ---------------------------------------------------------------- prepare(): the frames ahead
+def _prepared_pair() -> tuple[PlantNode, PlantNode]:
+    config = PlantConfig(wheel_speed_period_ns=10 * MS, max_step_s=1e-3)
+    return PlantNode(config), PlantNode(config)
+
+
+def _the_prepared_frames(node: PlantNode) -> list:  # type: ignore[type-arg]
+    prepared = node._prepared
+    assert prepared is not None and prepared[4] is not None
+    return prepared[4][0]
+
+
+def test_a_tick_at_the_prepared_deadline_returns_the_prepared_frames_bit_for_bit() -> None:
+    """Counters, CRCs and schedules: prepare() makes the tick an unprepared node would."""
+    plain, prepared = _prepared_pair()
+    assert prepared.on_tick(0) == plain.on_tick(0)
+    for k in range(1, 40):
+        now = k * 10 * MS
+        if k % 4:  # a command 3.7 ms into most periods, as the ECU's would arrive
+            for node in (plain, prepared):
+                assert node.on_frame(command(k % 15, 20.0 + k), now - 6_300_000) == []
+        prepared.prepare(now)
+        assert prepared.time_ns < now  # prepare left the node where it was
+        made = _the_prepared_frames(prepared)
+        frames = prepared.on_tick(now)
+        assert frames is made  # nothing encoded at the deadline
+        assert frames == plain.on_tick(now)
+        assert prepared.state == plain.state and prepared.next_deadline_ns() == (
+            plain.next_deadline_ns()
+        )
+    assert len({f.data for f in frames}) == len(frames)  # real frames, not all alike
+
+
+def test_a_late_prepared_tick_sends_what_encoding_at_its_instant_would() -> None:
+    """Late: the prepared frames (of the deadline) are not sent; the tick's instant is encoded.
+
+    The reference is the same physics without the preparation: a frame the plant ignores,
+    delivered at the deadline, cuts the integration there as the preparation does.
+    """
+    reference, prepared = _prepared_pair()
+    ignored = reference.on_tick(0)[0]  # the plant's own WHEEL_SPEED: not for it
+    prepared.on_tick(0)
+    differ = 0
+    for k in range(1, 120):
+        deadline = k * 10 * MS
+        late = (1, 20_000, 60_000, 900_000, 4 * MS)[k % 5]
+        if k % 3:
+            for node in (reference, prepared):
+                node.on_frame(command(k % 15, 10.0 + (k * 37) % 90), deadline - 7 * MS)
+        prepared.prepare(deadline)
+        made = _the_prepared_frames(prepared)
+        reference.on_frame(ignored, deadline)
+        frames = prepared.on_tick(deadline + late)
+        assert frames == reference.on_tick(deadline + late)
+        assert prepared.state == reference.state and prepared.time_ns == deadline + late
+        assert frames is not made
+        differ += frames != made
+    assert differ  # the instant matters: some frames differ from the deadline's
+
+
+def test_a_frame_after_prepare_drops_the_prepared_frames() -> None:
+    plain, prepared = _prepared_pair()
+    for node in (plain, prepared):
+        node.on_tick(0)
+    prepared.prepare(10 * MS)
+    made = _the_prepared_frames(prepared)
+    for node in (plain, prepared):
+        node.on_frame(command(0, 50.0), 4 * MS)
+    frames = prepared.on_tick(10 * MS)
+    assert frames == plain.on_tick(10 * MS)
+    assert all(f is not m for f in frames for m in made)
+    assert frames[0] != made[0]  # the command changed the physics: the frame differs
+    assert prepared.on_tick(20 * MS) == plain.on_tick(20 * MS)  # counters went on alike
+
+
+def test_a_command_at_the_nodes_own_instant_after_prepare_drops_it_too() -> None:
+    """The frame moves no physics (it comes at the node's time) but changes the pressure."""
+    plain, prepared = _prepared_pair()
+    for node in (plain, prepared):
+        node.on_tick(0)
+    prepared.prepare(10 * MS)
+    for node in (plain, prepared):
+        node.on_frame(command(0, 80.0), 0)
+    assert prepared.on_tick(10 * MS) == plain.on_tick(10 * MS)
+    assert prepared.state == plain.state

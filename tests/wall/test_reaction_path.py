@@ -1,0 +1,110 @@
+"""The reaction path: settle() after the answer, the frozen heap, the echo filter's wait."""
+
+from __future__ import annotations
+
+import gc
+import queue
+import time
+
+import can
+
+from dbc.frame import Frame
+from tests.wall.test_runner_fake_clock import OFFSET_NS, ScriptedBus
+from vbus.busconfig import EchoFilterBus
+from vbus.clock import FakeClock
+from vbus.wall import WallRunner
+
+MS = 1_000_000
+
+
+class SettlingNode:
+    """Answers every frame; records the order of answer and settle, and the collector state."""
+
+    def __init__(self, bus: ScriptedBus) -> None:
+        self.bus = bus
+        self.log: list[str] = []
+        self.frozen_while_running: list[int] = []
+
+    def next_deadline_ns(self) -> int:
+        return 10**15
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        return []
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        self.frozen_while_running.append(gc.get_freeze_count())
+        self.log.append(f"frame, {len(self.bus.sent)} sent")
+        return [Frame(0x200, frame.data)]
+
+    def settle(self) -> None:
+        self.log.append(f"settle, {len(self.bus.sent)} sent")
+
+
+def test_settle_runs_after_the_answer_is_sent_and_the_heap_is_frozen_meanwhile() -> None:
+    clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
+    stamp_s = [(OFFSET_NS + k * MS) / 1e9 for k in (1, 2)]
+    arrivals = [
+        (k * MS, can.Message(arbitration_id=0x100, data=bytes([k]), timestamp=stamp_s[k - 1]))
+        for k in (1, 2)
+    ]
+    bus = ScriptedBus(clock, arrivals=arrivals)
+    node = SettlingNode(bus)
+    before = gc.get_freeze_count()
+    runner = WallRunner(node, bus, clock, max_duration_ns=5 * MS)  # type: ignore[arg-type]
+    try:
+        runner.run()
+    finally:
+        bus.shutdown()
+    assert node.log == ["frame, 0 sent", "settle, 1 sent", "frame, 1 sent", "settle, 2 sent"]
+    assert all(count > 0 for count in node.frozen_while_running)
+    assert gc.get_freeze_count() == before  # undone at the end
+    # Sent frames carry the time of the event they answer (no clock read of their own).
+    assert [m.timestamp for _, m in bus.sent] == [m.timestamp for _, m in arrivals]
+
+
+class _Loop(can.BusABC):
+    """Every frame sent comes back to the sender (as udp_multicast does)."""
+
+    def __init__(self) -> None:
+        self._queue: queue.Queue[can.Message] = queue.Queue()
+        super().__init__(channel="loop")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._queue.put(msg)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        try:
+            return self._queue.get(timeout=timeout), False
+        except queue.Empty:
+            return None, False
+
+
+def test_echo_filter_waits_out_the_timeout_after_dropping_an_echo() -> None:
+    bus = EchoFilterBus(_Loop())
+    try:
+        bus.send(can.Message(arbitration_id=1, data=b"\x01", is_extended_id=False))
+        start = time.monotonic()
+        assert bus.recv(timeout=0.05) is None  # the echo does not end the wait...
+        waited = time.monotonic() - start
+        assert 0.04 <= waited < 1.0  # ...which lasts the timeout, not more
+        assert bus.own_echoes_dropped == 1
+        peer = can.Message(arbitration_id=2, data=b"\x02", is_extended_id=False, channel="x")
+        bus.send(can.Message(arbitration_id=1, data=b"\x01", is_extended_id=False))
+        bus._inner.send(peer)
+        got = bus.recv(timeout=1.0)
+        assert got is not None and got.arbitration_id == 2  # behind an echo, still delivered
+        assert bus.recv(timeout=0.0) is None
+    finally:
+        bus.shutdown()
+
+
+def test_echo_filter_honours_filters_set_on_it() -> None:
+    bus = EchoFilterBus(_Loop())
+    try:
+        bus.set_filters([{"can_id": 0x2, "can_mask": 0x7FF, "extended": False}])
+        for arbitration_id in (1, 2):
+            bus._inner.send(can.Message(arbitration_id=arbitration_id, is_extended_id=False))
+        got = bus.recv(timeout=0.2)
+        assert got is not None and got.arbitration_id == 2
+    finally:
+        bus.shutdown()
