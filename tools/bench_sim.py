@@ -131,7 +131,11 @@ class _RecordingCodec(Codec):
 
 @dataclass(frozen=True)
 class CodecWork:
-    """The codec calls of one stop: every frame encoded, and whether a node decoded it."""
+    """The codec calls of one stop: every frame encoded, and whether a node decoded it.
+
+    ``frames_sent`` counts every frame the nodes output (a frame still queued when the stop
+    ended the run included; duplicates not, they are copies of one encoded frame).
+    """
 
     encodes: tuple[tuple[str, dict[str, Any], int | None], ...]
     decoded: tuple[bool, ...]
@@ -155,10 +159,11 @@ def record_codec_work(case: StopCase, seed: int = 1) -> CodecWork:
     codec = _RecordingCodec()
     sim, plant = _sim_stop(case, seed, codec)
     result = _run_until_stopped(sim, plant)
-    sent = len(result.log) + len(result.lost)
-    if len(codec.encodes) != sent:
-        raise RuntimeError(f"recorded {len(codec.encodes)} encodes for {sent} frames sent")
-    return CodecWork(tuple(codec.encodes), tuple(codec.decoded), sent)
+    # Every frame a node output, including one still queued when the stop ended the run.
+    output = sum(c.queued for c in result.counters.values())
+    if len(codec.encodes) != output:
+        raise RuntimeError(f"recorded {len(codec.encodes)} encodes for {output} frames output")
+    return CodecWork(tuple(codec.encodes), tuple(codec.decoded), output)
 
 
 def replay_codec_work(work: CodecWork, codec: Codec) -> None:
