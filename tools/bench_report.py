@@ -29,9 +29,9 @@ def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
         f"{rows[0]['sim']['wall_s']['n']} repeats; ratios pair the calls of one repeat.",
         "",
         "| stop | sim s | vbus.sim (DBC, E2E, supervision) | direct loop (no frames) "
-        "| CAN-layer cost (sim / direct wall) | codec alone / direct wall (frames sent, decoded) "
-        "| naive 2 threads on `virtual` | naive / sim wall |",
-        "|---|---|---|---|---|---|---|---|",
+        "| CAN-layer cost (sim / direct wall) | of which: codec · bus · nodes (/ direct wall) "
+        "| frames sent, decoded | naive 2 threads on `virtual` | naive / sim wall |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         naive = r.get("naive")
@@ -40,7 +40,7 @@ def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
             f"| {_spread(r['sim']['speed_x_realtime'])} "
             f"| {_spread(r['direct']['speed_x_realtime'])} "
             f"| {_spread(r['cost_vs_direct'], '{:.2f}')} "
-            f"| {_codec_alone(r)} "
+            f"| {_parts(r)} | {_frames(r)} "
             f"| {_spread(naive['speed_x_realtime']) if naive else '–'} "
             f"| {_spread(r['naive_vs_sim'], '{:.2f}') if naive else '–'} |"
         )
@@ -58,20 +58,29 @@ def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
                          f"{ratio:.2f}× {_met(ratio > 1.0)}")  # fmt: skip
     out += [
         "",
-        "*Codec alone* replays the stop's codec calls without bus or nodes (every frame "
-        "encoded, and decoded where a node decoded it): 1 + that ratio is the least the CAN "
-        "layer can cost with this codec; the rest of the cost is the bus and the nodes' frame "
-        "handling.",
+        "The CAN-layer cost is 1 (the direct loop's own work: physics and controller, which "
+        "the bus loop does too) plus three parts, each timed alone in the same run: *codec* "
+        "replays the stop's codec calls (every frame encoded, and decoded where a node "
+        "decoded it); *bus* replays the stop's frames at their recorded output times through "
+        "the same simulated bus and timing profile with nodes that do nothing (arbitration, "
+        "frame times, latency, deliveries); *nodes* is the rest: the nodes' frame handling "
+        "(supervision, scheduling, publishing, integration cut at every frame).",
     ]
     return [*out, ""]
 
 
-def _codec_alone(row: dict[str, Any]) -> str:
-    codec = row.get("codec")
-    if codec is None:
+def _parts(row: dict[str, Any]) -> str:
+    if "bus_vs_direct" not in row:
         return "–"
-    counts = f"{codec['frames_sent']}, {codec['frames_decoded']}"
-    return f"{_spread(row['codec_vs_direct'], '{:.2f}')} ({counts})"
+    return " · ".join(
+        f"{row[key]['median']:.2f}"
+        for key in ("codec_vs_direct", "bus_vs_direct", "nodes_vs_direct")
+    )
+
+
+def _frames(row: dict[str, Any]) -> str:
+    codec = row.get("codec")
+    return "–" if codec is None else f"{codec['frames_sent']}, {codec['frames_decoded']}"
 
 
 def _codec(doc: dict[str, Any]) -> list[str]:

@@ -26,6 +26,7 @@ from tools.bench_naive import run_naive_stop
 from tools.bench_stats import interleaved, ratio_summary, summary
 from tools.direct_loop import run_direct_loop
 from vbus.frame_time import frame_bits
+from vbus.node import Node
 from vbus.result import SimResult
 from vbus.sim import Simulation
 
@@ -53,8 +54,11 @@ class StopCase:
         return matrix.RunSpec("core", VARIANT, controller, self.road, 0.3, timing, options=options)
 
 
-def _sim_stop(case: StopCase, seed: int, codec: Codec) -> tuple[Simulation, PlantNode]:
-    """The nodes of one stop on the simulated bus, ready to run (see :func:`run_sim_stop`)."""
+def _sim_stop(
+    case: StopCase, seed: int, codec: Codec, wrap: Callable[[Node], Node] | None = None
+) -> tuple[Simulation, PlantNode]:
+    """The nodes of one stop on the simulated bus, ready to run (see :func:`run_sim_stop`);
+    ``wrap`` (a recorder) is put around each node as it is hosted."""
     spec = case.spec()
     car = scenario.make_car(spec)
     period_ns = round(case.period_s * 1e9)
@@ -81,8 +85,9 @@ def _sim_stop(case: StopCase, seed: int, codec: Codec) -> tuple[Simulation, Plan
     )
     profile = scenario.timing_profile(spec, seed)
     sim = Simulation(profile, message_name=codec.message_name)
-    sim.add_node("plant", plant)
-    sim.add_node("ecu", ecu, processing_ns=profile.ecu.processing_ns)
+    host: Callable[[Node], Node] = wrap if wrap is not None else (lambda node: node)
+    sim.add_node("plant", host(plant))
+    sim.add_node("ecu", host(ecu), processing_ns=profile.ecu.processing_ns)
     return sim, plant
 
 
@@ -129,17 +134,74 @@ class _RecordingCodec(Codec):
         return super().decode(frame)
 
 
-@dataclass(frozen=True)
-class CodecWork:
-    """The codec calls of one stop: every frame encoded, and whether a node decoded it.
+# What a node output, by time: (node time ns, frames), equal times merged.
+Schedule = tuple[tuple[int, tuple[Frame, ...]], ...]
 
-    ``frames_sent`` counts every frame the nodes output (a frame still queued when the stop
-    ended the run included; duplicates not, they are copies of one encoded frame).
+
+class _RecordingNode:
+    """A hosted node's stand-in that records what it outputs, and when."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.outputs: list[tuple[int, list[Frame]]] = []
+
+    def _record(self, now_ns: int, out: list[Frame]) -> list[Frame]:
+        if out:
+            if self.outputs and self.outputs[-1][0] == now_ns:
+                self.outputs[-1][1].extend(out)
+            else:
+                self.outputs.append((now_ns, list(out)))
+        return out
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        return self._record(now_ns, self.node.on_frame(frame, now_ns))
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        return self._record(now_ns, self.node.on_tick(now_ns))
+
+    def next_deadline_ns(self) -> int | None:
+        return self.node.next_deadline_ns()
+
+    def schedule(self) -> Schedule:
+        return tuple((t, tuple(frames)) for t, frames in self.outputs)
+
+
+class _ReplayNode:
+    """Outputs a recorded schedule at its times and ignores what it receives: the bus's load
+    of one stop without the nodes' work."""
+
+    def __init__(self, schedule: Schedule) -> None:
+        self._schedule = schedule
+        self._next = 0
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        return []
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        frames = self._schedule[self._next][1]
+        self._next += 1
+        return list(frames)
+
+    def next_deadline_ns(self) -> int | None:
+        return self._schedule[self._next][0] if self._next < len(self._schedule) else None
+
+
+@dataclass(frozen=True)
+class StopWork:
+    """What one stop asked of the CAN layer.
+
+    ``encodes``/``decoded``: every codec encode call, and whether a node decoded its frame.
+    ``frames_sent`` counts every frame the nodes output (one still queued when the stop ended
+    the run included; duplicates not, they are copies of one encoded frame). ``schedules``:
+    per hosted node, what it output and when (for :func:`replay_bus`).
     """
 
+    case: StopCase
+    seed: int
     encodes: tuple[tuple[str, dict[str, Any], int | None], ...]
     decoded: tuple[bool, ...]
     frames_sent: int
+    schedules: dict[str, Schedule]
 
     @property
     def decodes(self) -> int:
@@ -147,26 +209,34 @@ class CodecWork:
         return sum(self.decoded)
 
 
-def record_codec_work(case: StopCase, seed: int = 1) -> CodecWork:
-    """Run one stop with a recording codec: the encode and decode calls its nodes made.
+def record_stop_work(case: StopCase, seed: int = 1) -> StopWork:
+    """Run one stop with a recording codec and recording nodes.
 
     Raises
     ------
     RuntimeError
-        If the recorded encodes are not the frames the bus carried (a node bypassed
+        If the recorded encodes are not the frames the nodes output (a node bypassed
         ``Codec.encode``, so a replay would not be the stop's codec work).
     """
     codec = _RecordingCodec()
-    sim, plant = _sim_stop(case, seed, codec)
+    recorders: dict[str, _RecordingNode] = {}
+
+    def wrap(node: Node) -> Node:
+        recorder = recorders["plant" if isinstance(node, PlantNode) else "ecu"] = _RecordingNode(
+            node
+        )
+        return recorder
+
+    sim, plant = _sim_stop(case, seed, codec, wrap)
     result = _run_until_stopped(sim, plant)
-    # Every frame a node output, including one still queued when the stop ended the run.
     output = sum(c.queued for c in result.counters.values())
     if len(codec.encodes) != output:
         raise RuntimeError(f"recorded {len(codec.encodes)} encodes for {output} frames output")
-    return CodecWork(tuple(codec.encodes), tuple(codec.decoded), output)
+    schedules = {name: r.schedule() for name, r in recorders.items()}
+    return StopWork(case, seed, tuple(codec.encodes), tuple(codec.decoded), output, schedules)
 
 
-def replay_codec_work(work: CodecWork, codec: Codec) -> None:
+def replay_codec_work(work: StopWork, codec: Codec) -> None:
     """The codec work of one stop alone: each encode call again, and a decode of each frame
     that a node decoded (no bus, no nodes)."""
     encode, decode = codec.encode, codec.decode
@@ -174,6 +244,19 @@ def replay_codec_work(work: CodecWork, codec: Codec) -> None:
         frame = encode(name, signals, counter)
         if decoded:
             decode(frame)
+
+
+def replay_bus(work: StopWork) -> SimResult:
+    """The bus work of one stop alone: its frames, output at their recorded times, through
+    the same simulated bus and timing profile (arbitration, frame times, latency, jitter,
+    deliveries to the other node), with nodes that do nothing else."""
+    frame_bits.cache_clear()
+    codec_names = Codec().message_name
+    profile = scenario.timing_profile(work.case.spec(), work.seed)
+    sim = Simulation(profile, message_name=codec_names)
+    sim.add_node("plant", _ReplayNode(work.schedules["plant"]))
+    sim.add_node("ecu", _ReplayNode(work.schedules["ecu"]), processing_ns=profile.ecu.processing_ns)
+    return sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1)
 
 
 def run_direct_stop(case: StopCase) -> float:
@@ -204,14 +287,14 @@ def bench_stops(cases: list[StopCase], repeats: int, naive: bool = True) -> list
     The loops of one case are timed alternately (``interleaved``) and each ratio pairs the
     calls of one repeat. ``cost_vs_direct`` = wall time of the bus loop / of the direct loop
     (the CAN layer's cost, goal <= 2); ``naive_vs_sim`` = wall time of the naive two-thread
-    python-can loop / of ours. ``codec`` replays the stop's codec calls alone
-    (:func:`replay_codec_work`): ``codec_vs_direct`` is what the codec by itself costs against
-    the direct loop, so ``1 + codec_vs_direct`` is the least the CAN layer can cost with this
-    codec, whatever the bus and the nodes do.
+    python-can loop / of ours. The CAN layer's cost splits into what each part costs alone
+    against the direct loop: ``codec_vs_direct`` replays the stop's codec calls
+    (:func:`replay_codec_work`), ``bus_vs_direct`` its frames through the simulated bus with
+    do-nothing nodes (:func:`replay_bus`); the rest is the nodes' frame handling.
     """
     rows = []
     for case in cases:
-        work = record_codec_work(case)
+        work = record_stop_work(case)
         replay_codec = Codec()
         sim_s: list[float] = []
         direct_s: list[float] = []
@@ -220,6 +303,7 @@ def bench_stops(cases: list[StopCase], repeats: int, naive: bool = True) -> list
             "sim": _recorder(partial(run_sim_stop, case), sim_s),
             "direct": _recorder(partial(run_direct_stop, case), direct_s),
             "codec": partial(replay_codec_work, work, replay_codec),
+            "bus": partial(replay_bus, work),
         }
         if naive:
             calls["naive"] = _recorder(partial(run_naive_stop, case.spec(), case.period_s), naive_s)
@@ -237,6 +321,14 @@ def bench_stops(cases: list[StopCase], repeats: int, naive: bool = True) -> list
             "wall_s": summary(wall["codec"]),
         }
         row["codec_vs_direct"] = ratio_summary(wall["codec"], wall["direct"])
+        row["bus"] = {"wall_s": summary(wall["bus"])}
+        row["bus_vs_direct"] = ratio_summary(wall["bus"], wall["direct"])
+        # What neither the codec nor the bus alone explains: the nodes' frame handling.
+        row["nodes_vs_direct"] = ratio_summary(
+            [s - c - b - d for s, c, b, d in zip(wall["sim"], wall["codec"], wall["bus"],
+                                                  wall["direct"], strict=True)],
+            wall["direct"],
+        )  # fmt: skip
         if naive:
             row["simulated_s"]["naive"] = naive_s[-1]
             row["naive_vs_sim"] = ratio_summary(wall["naive"], wall["sim"])

@@ -9,7 +9,14 @@ from dbc.codec import Codec
 from tools import bench
 from tools.bench_profile import OURS, PACKAGES, REST, classify
 from tools.bench_report import render
-from tools.bench_sim import StopCase, bench_stops, record_codec_work
+from tools.bench_sim import (
+    StopCase,
+    _run_until_stopped,
+    _sim_stop,
+    bench_stops,
+    record_stop_work,
+    replay_bus,
+)
 
 SUMMARY_KEYS = {"median", "min", "max", "p25", "p75", "n"}
 
@@ -35,7 +42,8 @@ def test_stop_rows_have_every_loop_and_ratio() -> None:
         # Same stop in all three loops: the car reaches 4 km/h at about the same time.
         assert abs(row["simulated_s"][loop] - row["simulated_s"]["direct"]) < 0.05
     assert set(row["cost_vs_direct"]) == SUMMARY_KEYS
-    assert set(row["codec_vs_direct"]) == SUMMARY_KEYS
+    for part in ("codec_vs_direct", "bus_vs_direct", "nodes_vs_direct"):
+        assert set(row[part]) == SUMMARY_KEYS
     assert 0 < row["codec"]["frames_decoded"] < row["codec"]["frames_sent"]
     doc = {"date": "d", "machine": bench.machine() | {"platform": "p"}, "stops": rows}
     assert "dry-10ms" in render(doc)
@@ -74,8 +82,8 @@ def test_profile_classifies_by_top_level_package() -> None:
     assert classify(("/usr/lib/python3.11/dataclasses.py", 1, "f")) == REST
 
 
-def test_codec_work_is_the_frames_of_the_stop_and_what_their_receivers_decode() -> None:
-    work = record_codec_work(StopCase("dry", 0.01))
+def test_stop_work_is_the_frames_of_the_stop_and_what_their_receivers_decode() -> None:
+    work = record_stop_work(StopCase("dry", 0.01))
     codec = Codec()
     names = [name for name, _, _ in work.encodes]
     assert len(names) == work.frames_sent
@@ -87,3 +95,14 @@ def test_codec_work_is_the_frames_of_the_stop_and_what_their_receivers_decode() 
     # The recorded calls re-encode to frames of the named messages.
     name, signals, counter = work.encodes[0]
     assert codec.message_name(codec.encode(name, signals, counter).arbitration_id) == name
+
+
+def test_the_bus_replay_carries_the_stop_frame_for_frame_at_the_same_instants() -> None:
+    case = StopCase("dry", 0.01)
+    work = record_stop_work(case)
+    sim, plant = _sim_stop(case, work.seed, Codec())
+    original = _run_until_stopped(sim, plant)
+    replayed = replay_bus(work)
+    assert [(f.time_ns, f.sender, f.frame) for f in replayed.log] == [
+        (f.time_ns, f.sender, f.frame) for f in original.log
+    ]
