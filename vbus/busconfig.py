@@ -1,10 +1,19 @@
 """Open a python-can bus from flags or from python-can's own configuration, with clear errors.
 
-The flags (interface, channel, bitrate) win; whatever they leave out comes from python-can's
-configuration sources, in its order: ``can.rc``, the environment (``CAN_INTERFACE``,
-``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``), then the config file (the one given, or
-``~/.canrc``, ``~/can.ini``, ...). A PCAN, Kvaser, Vector or SocketCAN adapter thus needs no code
-change, only configuration.
+The bus settings come from these sources, the first that names an interface deciding it:
+
+1. the flags (``-i/--interface``, ``-c/--channel``, ``-b/--bitrate``), then ``can.rc``;
+2. the file named on the command line (``--bus-config FILE``; it replaces 4.);
+3. the environment: ``CAN_INTERFACE``, ``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``;
+4. python-can's default configuration files (``can.util.CONFIG_FILES``: on Linux and macOS
+   ``~/can.conf``, ``/etc/can.conf``, ``~/.can``, ``~/.canrc``, a later one overriding an
+   earlier one; on Windows ``~/can.conf``, ``can.ini`` and ``%APPDATA%\\can.ini``).
+
+The channel, bit rate and every other setting are taken only from the source that gave the
+interface or from a higher one: an interface is never paired with the channel of a lower
+source (which was meant for its own interface). A PCAN, Kvaser, Vector or SocketCAN adapter
+thus needs no code change, only configuration. :func:`resolve_bus_settings` does the
+resolution (no bus is opened), :func:`open_resolved_bus` the opening, :func:`open_bus` both.
 
 ``udp_multicast`` gets two fixes (MEASURED.md): a 4 MiB socket receive buffer, and the echo of
 our own frames removed by :class:`EchoFilterBus`.
@@ -12,12 +21,17 @@ our own frames removed by :class:`EchoFilterBus`.
 
 from __future__ import annotations
 
+import configparser
+import contextlib
+import json
 import logging
 import os
-import re
 import secrets
 import socket
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from types import TracebackType
 from typing import Any
 
 import can
@@ -34,11 +48,142 @@ UDP_RCVBUF_BYTES = 4 * 1024 * 1024
 #: Interfaces whose python-can backend has no usable default channel.
 NEEDS_CHANNEL = frozenset({"socketcan", "slcan", "serial", "vector", "seeedstudio", "robotell"})
 
-_UNKNOWN_INTERFACE = re.compile(r'Unknown interface type "(?P<name>.*)"')
+#: python-can's environment variables for single settings (``CAN_CONFIG`` holds a JSON object).
+_ENV_KEYS = {"interface": "CAN_INTERFACE", "channel": "CAN_CHANNEL", "bitrate": "CAN_BITRATE"}
+
+#: Where the flags' values are said to come from.
+FLAGS = "the command line"
 
 
 class BusConfigError(VbusError):
     """A bus configuration that cannot work; ``str()`` is one line for the user."""
+
+
+@dataclass(frozen=True)
+class _Source:
+    """One configuration source: its settings and, per setting, where it was read."""
+
+    name: str
+    values: dict[str, Any]
+    origins: dict[str, str] = field(default_factory=dict)
+
+    def origin(self, key: str) -> str:
+        return self.origins.get(key, self.name)
+
+
+@dataclass(frozen=True)
+class BusSettings:
+    """The resolved bus settings (see :func:`resolve_bus_settings`).
+
+    Attributes
+    ----------
+    interface
+        The python-can interface name.
+    config
+        The keyword arguments for ``can.Bus(ignore_config=True, **config)`` (interface and
+        channel included; channel None = the backend's default).
+    origins
+        Per setting, where it came from: ``"the command line"``, ``"CAN_CHANNEL"``,
+        ``"/etc/can.conf [default]"``, ...
+    """
+
+    interface: str
+    config: dict[str, Any]
+    origins: dict[str, str]
+
+
+def default_config_files() -> list[str]:
+    """python-can's default configuration files on this platform (``can.util.CONFIG_FILES``)."""
+    return [str(name) for name in can.util.CONFIG_FILES]
+
+
+def resolve_bus_settings(
+    interface: str | None = None,
+    channel: str | None = None,
+    bitrate: int | None = None,
+    *,
+    config_file: str | os.PathLike[str] | None = None,
+    context: str | None = None,
+    environ: Mapping[str, str] | None = None,
+    config_files: Sequence[str] | None = None,
+) -> BusSettings:
+    """Resolve the bus settings from the flags and the configuration; open nothing.
+
+    Sources, highest priority first: the flags (``interface``, ``channel``, ``bitrate``) and
+    ``can.rc``; ``config_file`` (``--bus-config``); the environment (``CAN_INTERFACE``,
+    ``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``, each first with the ``_<context>``
+    suffix); python-can's default files (``config_files``; not read when ``config_file`` is
+    given). In a file, the ``[<context>]`` section comes before ``[default]``. The interface
+    is the one of the highest source that names one; every other setting (channel, bit rate,
+    ``port``, ...) comes from that source or a higher one, or from a lower one that names the
+    same interface or none (never from a source about another adapter).
+
+    Parameters
+    ----------
+    interface, channel, bitrate
+        The flags; ``None`` = not given.
+    config_file
+        The file named on the command line (INI, ``[default]`` section or ``context``).
+    context
+        Configuration section / environment suffix (python-can's ``config_context``).
+    environ
+        The environment (default ``os.environ``).
+    config_files
+        The default files (default :func:`default_config_files`, ``~`` expanded).
+
+    Returns
+    -------
+    BusSettings
+        The interface, the ``can.Bus`` keyword arguments and where each came from.
+
+    Raises
+    ------
+    BusConfigError
+        No interface anywhere, an unknown one, a missing channel, a bit rate that is not a
+        positive integer, unreadable config file or ``CAN_CONFIG``, bad settings.
+    """
+    sources = _sources(
+        interface,
+        channel,
+        bitrate,
+        config_file=config_file,
+        context=context,
+        environ=os.environ if environ is None else environ,
+        config_files=default_config_files() if config_files is None else config_files,
+    )
+    chosen = next((k for k, source in enumerate(sources) if "interface" in source.values), None)
+    if chosen is None:
+        raise BusConfigError(_no_interface_message(config_file, config_files, context))
+    config: dict[str, Any] = {}
+    origins: dict[str, str] = {}
+    name = sources[chosen].values["interface"]
+    # A lower source fills in only if it is about the same adapter (names the same interface,
+    # or none): `-i pcan` takes the pcan channel of ~/.canrc, never a kvaser one.
+    agreeing = [
+        source for source in sources[chosen + 1 :] if source.values.get("interface", name) == name
+    ]
+    for source in [*sources[: chosen + 1], *agreeing]:  # the first value of a key wins
+        for key, value in source.values.items():
+            if key not in config:
+                config[key] = value
+                origins[key] = source.origin(key)
+    name = config["interface"]
+    if not isinstance(name, str) or name not in can.VALID_INTERFACES:
+        known = ", ".join(sorted(can.VALID_INTERFACES))
+        raise BusConfigError(
+            f"unknown CAN interface {name!r}{_from(origins['interface'])} "
+            f"(python-can knows: {known})"
+        )
+    if "bitrate" in config:
+        config["bitrate"] = _check_bitrate(config["bitrate"], origins["bitrate"])
+    config.setdefault("channel", None)
+    try:
+        config = dict(can.util._create_bus_config(config))
+    except (ValueError, TypeError) as exc:
+        raise BusConfigError(f"bad bus configuration: {_one_line(exc)}") from exc
+    if config.get("channel") is None and name in NEEDS_CHANNEL:
+        raise BusConfigError(f"interface {name!r} needs a channel: use -c/--channel")
+    return BusSettings(interface=name, config=config, origins=origins)
 
 
 def open_bus(
@@ -51,6 +196,14 @@ def open_bus(
     drop_own_echo: bool = True,
 ) -> can.BusABC:
     """Open a python-can bus; missing settings come from python-can's configuration.
+
+    Order, highest first: the flags (``interface``, ``channel``, ``bitrate``; then
+    ``can.rc``) > ``config_file`` (``--bus-config``) > the environment (``CAN_INTERFACE``,
+    ``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``) > python-can's default files
+    (``can.util.CONFIG_FILES``, not read when ``config_file`` is given). The interface comes
+    from the highest source naming one; the channel, bit rate and any other setting only from
+    that source or a higher one (never from a lower source, meant for another interface).
+    :func:`resolve_bus_settings` then :func:`open_resolved_bus`.
 
     Parameters
     ----------
@@ -73,40 +226,176 @@ def open_bus(
     Raises
     ------
     BusConfigError
-        Unknown or missing interface, missing channel, unreadable config file, or a bus that
-        cannot be opened.
+        Unknown or missing interface, missing channel, bad bit rate, unreadable config file,
+        or a bus that cannot be opened (nothing is left open and nothing else is logged).
     """
-    given: dict[str, Any] = {"interface": interface, "channel": channel, "bitrate": bitrate}
-    given = {key: value for key, value in given.items() if value is not None}
-    if config_file is not None and not Path(config_file).is_file():
-        raise BusConfigError(f"cannot read bus config file {os.fspath(config_file)!r}")
+    settings = resolve_bus_settings(
+        interface, channel, bitrate, config_file=config_file, context=context
+    )
+    return open_resolved_bus(settings, drop_own_echo=drop_own_echo)
+
+
+def open_resolved_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> can.BusABC:
+    """Open the bus ``settings`` describe (udp_multicast: receive buffer, echo filter).
+
+    Raises
+    ------
+    BusConfigError
+        The bus cannot be opened; a half-constructed bus is shut down first, so python-can
+        logs no "was not properly shut down" warning later.
+    """
+    name = settings.interface
+    channel = settings.config.get("channel")
+    where = f" channel {channel!r}" if channel is not None else ""
     try:
-        config = dict(can.util.load_config(path=config_file, config=given, context=context))
-    except can.CanInterfaceNotImplementedError as exc:
-        match = _UNKNOWN_INTERFACE.search(str(exc))
-        if match is None or match["name"] == "None":
-            raise BusConfigError(
-                "no CAN interface given: use -i/--interface, --bus-config or CAN_INTERFACE"
-            ) from exc
-        known = ", ".join(sorted(can.VALID_INTERFACES))
-        raise BusConfigError(
-            f"unknown CAN interface {match['name']!r} (python-can knows: {known})"
-        ) from exc
-    except (ValueError, TypeError) as exc:
-        raise BusConfigError(f"bad bus configuration: {_one_line(exc)}") from exc
-    name = str(config["interface"])
-    if config.get("channel") in (None, "") and name in NEEDS_CHANNEL:
-        raise BusConfigError(f"interface {name!r} needs a channel: use -c/--channel")
-    try:
-        bus = can.Bus(ignore_config=True, **config)
+        bus = can.Bus(ignore_config=True, **settings.config)
     except Exception as exc:  # python-can backends raise anything from OSError to ImportError
-        where = f" channel {config['channel']!r}" if config.get("channel") is not None else ""
+        _shut_down_half_built(exc.__traceback__)
         raise BusConfigError(f"cannot open {name} bus{where}: {_one_line(exc)}") from exc
-    if name == "udp_multicast":
+    if name != "udp_multicast":
+        return bus
+    try:
         enlarge_receive_buffer(bus)
-        if drop_own_echo:
-            return EchoFilterBus(bus)
-    return bus
+        return EchoFilterBus(bus) if drop_own_echo else bus
+    except Exception as exc:
+        bus.shutdown()
+        raise BusConfigError(f"cannot set up {name} bus{where}: {_one_line(exc)}") from exc
+
+
+def _sources(
+    interface: str | None,
+    channel: str | None,
+    bitrate: int | None,
+    *,
+    config_file: str | os.PathLike[str] | None,
+    context: str | None,
+    environ: Mapping[str, str],
+    config_files: Sequence[str],
+) -> list[_Source]:
+    """The configuration sources, highest priority first (empty values left out)."""
+    flags = {"interface": interface, "channel": channel, "bitrate": bitrate}
+    sources = [
+        _Source(FLAGS, _clean(flags)),
+        _Source("can.rc", _clean(dict(can.rc))),
+    ]
+    sections = [context, "default"] if context and context != "default" else ["default"]
+    if config_file is not None:
+        path = os.fspath(config_file)
+        if not Path(path).is_file() or not os.access(path, os.R_OK):
+            raise BusConfigError(f"cannot read bus config file {path!r}")
+        sources += [_file_source([path], path, section) for section in sections]
+    suffixes = [f"_{context}", ""] if context else [""]
+    sources += [_environment_source(environ, suffix) for suffix in suffixes]
+    if config_file is None:
+        sources += [_file_source(config_files, None, section) for section in sections]
+    return sources
+
+
+def _file_source(files: Sequence[str], shown: str | None, section: str) -> _Source:
+    """A section of INI files, a later file overriding an earlier one (as python-can reads)."""
+    values: dict[str, Any] = {}
+    origins: dict[str, str] = {}
+    for name in files:
+        parser = configparser.ConfigParser(interpolation=None)
+        parser.optionxform = str  # type: ignore[assignment,method-assign]  # keep the case
+        try:
+            read = parser.read(os.path.expanduser(name))
+        except (configparser.Error, UnicodeDecodeError) as exc:
+            raise BusConfigError(f"cannot read bus config file {name!r}: {_one_line(exc)}") from exc
+        if not read or not parser.has_section(section):
+            continue
+        found = _clean(dict(parser.items(section)))
+        values.update(found)
+        origins.update(dict.fromkeys(found, f"{shown or name} [{section}]"))
+    return _Source(f"[{section}] of {shown or ', '.join(files)}", values, origins)
+
+
+def _environment_source(environ: Mapping[str, str], suffix: str) -> _Source:
+    """python-can's environment variables: ``CAN_CONFIG`` (JSON), then ``CAN_INTERFACE`` etc."""
+    config_name = f"CAN_CONFIG{suffix}"
+    values: dict[str, Any] = {}
+    origins: dict[str, str] = {}
+    text = environ.get(config_name)
+    if text:
+        try:
+            loaded = json.loads(text)
+        except ValueError as exc:
+            raise BusConfigError(f"{config_name} is not valid JSON: {_one_line(exc)}") from exc
+        if not isinstance(loaded, dict):
+            raise BusConfigError(f"{config_name} must be a JSON object, e.g. '{{\"fd\": true}}'")
+        values = _clean(loaded)
+        origins = dict.fromkeys(values, config_name)
+    for key, variable in _ENV_KEYS.items():
+        value = environ.get(variable + suffix)
+        if value:
+            values[key] = _cast(value)
+            origins[key] = variable + suffix
+    return _Source(f"CAN_*{suffix} environment", values, origins)
+
+
+def _clean(values: dict[str, Any]) -> dict[str, Any]:
+    """Drop unset values, cast strings (``"0"`` -> 0, as python-can does, flags included);
+    legacy ``bustype`` becomes ``interface`` (as in python-can)."""
+    cleaned = {
+        key: _cast(value) for key, value in values.items() if value is not None and value != ""
+    }
+    bustype = cleaned.pop("bustype", None)
+    if bustype is not None:
+        cleaned.setdefault("interface", bustype)
+    return cleaned
+
+
+def _cast(value: Any) -> Any:
+    return can.util.cast_from_string(value) if isinstance(value, str) else value
+
+
+def _check_bitrate(value: Any, origin: str) -> int:
+    if isinstance(value, int) and not isinstance(value, bool) and value > 0:
+        return value
+    if origin.startswith("CAN_BITRATE"):
+        what = f"{origin}={str(value)!r}"
+    else:
+        what = f"bitrate {value!r}{_from(origin)}"
+    raise BusConfigError(f"{what} is not a bit rate: give a whole number of bit/s, e.g. 500000")
+
+
+def _from(origin: str) -> str:
+    return "" if origin == FLAGS else f" from {origin}"
+
+
+def _no_interface_message(
+    config_file: str | os.PathLike[str] | None,
+    config_files: Sequence[str] | None,
+    context: str | None,
+) -> str:
+    if config_file is not None:
+        files = [os.fspath(config_file)]
+    else:
+        files = list(default_config_files() if config_files is None else config_files)
+    section = f"[{context}] or [default]" if context and context != "default" else "[default]"
+    where = files[0] if len(files) == 1 else f"{', '.join(files[:-1])} or {files[-1]}"
+    return (
+        "no CAN interface given: use -i/--interface, --bus-config FILE, CAN_INTERFACE, "
+        f'or "interface =" in {section} of {where}'
+    )
+
+
+def _shut_down_half_built(tb: TracebackType | None) -> None:
+    """Shut down the buses whose constructor raised (found in the traceback's frames).
+
+    ``BusABC.__init__`` marks a bus as open; a backend that fails after calling it (as
+    ``UdpMulticastBus`` does on a bad group address) leaves an object whose ``__del__`` later
+    logs "was not properly shut down". Shutting it down here (errors of a half-built object
+    ignored) and marking it shut releases what it holds and keeps that warning away.
+    """
+    while tb is not None:
+        frame = tb.tb_frame
+        candidate = frame.f_locals.get("self") if frame.f_code.co_name == "__init__" else None
+        if isinstance(candidate, can.BusABC) and not candidate._is_shutdown:
+            with contextlib.suppress(Exception):
+                candidate.shutdown()
+            candidate._is_shutdown = True
+        tb = tb.tb_next
 
 
 def enlarge_receive_buffer(bus: can.BusABC, size: int = UDP_RCVBUF_BYTES) -> int:

@@ -23,7 +23,7 @@ from types import FrameType
 
 import can
 
-from vbus.busconfig import open_bus
+from vbus.busconfig import BusConfigError, open_bus, resolve_bus_settings
 from vbus.clock import MonotonicClock
 from vbus.log import check_log_path, check_output_file
 from vbus.node import Node
@@ -40,8 +40,9 @@ def add_bus_flags(
 ) -> None:
     """Add the bus flags ``-i -c -b --bus-config`` in a group called ``title``.
 
-    Every flag defaults to None, so python-can's configuration file and environment
-    (``CAN_INTERFACE``, ``CAN_CHANNEL``, ``CAN_BITRATE``) fill in what is not given.
+    Every flag defaults to None, so the ``--bus-config`` file, the environment
+    (``CAN_INTERFACE``, ``CAN_CHANNEL``, ``CAN_BITRATE``) and python-can's default files fill
+    in what is not given, in that order (:func:`vbus.busconfig.resolve_bus_settings`).
     """
     group = parser.add_argument_group(title)
     group.add_argument("-i", "--interface", help="python-can interface: socketcan, pcan, ...")
@@ -62,7 +63,11 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def open_bus_from_args(args: argparse.Namespace) -> can.BusABC:
-    """Open the bus the shared flags describe (raises :class:`vbus.busconfig.BusConfigError`)."""
+    """Open the bus the shared flags describe (raises :class:`vbus.busconfig.BusConfigError`).
+
+    Precedence: flags > ``--bus-config FILE`` > ``CAN_*`` environment > python-can's default
+    files; the channel and bit rate never come from a source below the interface's.
+    """
     return open_bus(args.interface, args.channel, args.bitrate, config_file=args.bus_config)
 
 
@@ -211,16 +216,21 @@ IN_PROCESS_INTERFACES = frozenset({"virtual"})
 
 
 def configured_interface(args: argparse.Namespace) -> str | None:
-    """The interface the bus flags select: ``-i``, else python-can's file and ``CAN_*`` vars
-    (None when that cannot be told before opening the bus, which then reports the problem)."""
+    """The interface the bus flags select: ``-i``, else ``--bus-config``, ``CAN_*`` vars and
+    python-can's files, as :func:`open_bus_from_args` resolves them (None when that cannot be
+    told before opening the bus, which then reports the problem)."""
     if args.interface:
         return str(args.interface)
     try:
-        config = can.util.load_config(path=args.bus_config)
-    except Exception:  # an unknown or missing interface: open_bus says so in one line
+        settings = resolve_bus_settings(
+            None,
+            getattr(args, "channel", None),
+            getattr(args, "bitrate", None),
+            config_file=getattr(args, "bus_config", None),
+        )
+    except BusConfigError:  # an unknown or missing interface: open_bus says so in one line
         return None
-    interface = config.get("interface")
-    return str(interface) if interface else None
+    return settings.interface
 
 
 def warn_in_process_bus(args: argparse.Namespace, prog: str) -> None:
