@@ -201,29 +201,30 @@ def _stuff_table(width: int) -> tuple[int, ...]:
     return tuple(table)
 
 
-_STUFF8 = _stuff_table(8)
-_STUFF7 = _stuff_table(7)
-
-# At most 2 stuff bits per data byte (a stuff bit starts a run, four more make the next): a
-# payload of at most 8 bytes inserts at most 16.
-_MAX_DATA_STUFF = 16
+# The most stuff bits any classic frame has, floor((54 + 64 - 1) / 4) (29-bit id, 8 bytes): the
+# running count of a frame fits in 5 bits.
+_MAX_STUFF = 29
 
 
-def _carried_stuff_table() -> tuple[int, ...]:
-    """_STUFF8 with the running stuff count carried in the entry, for one lookup per byte.
+def _carried_stuff_table(width: int) -> tuple[int, ...]:
+    """The stuffing step over `width` bits with the running stuff count carried in the entry.
 
-    Entry [count << 11 | state << 8 | byte]: (count + stuff) << 11 | new state << 8. The entry
-    ORed with the next byte is the next index, so the data bytes cost one OR and one
-    subscript each; the count is the entry >> 11 at the end.
+    Entry [count << (width + 3) | state << width | chunk]: (count + stuff) << 11 | new state << 8,
+    whatever the width: the entry ORed with the next byte is the next index of the 8-bit table,
+    and the entry >> 1 ORed with the next 7 bits that of the 7-bit one. So a frame's bits from
+    the header's state on cost one OR and one subscript per byte, and the count is the last
+    entry >> 11. Equal entries share one int (the tables hold a few hundred distinct values).
     """
-    return tuple(
-        (count + (entry & 0xFF)) << 11 | (entry & 0x700)
-        for count in range(_MAX_DATA_STUFF + 1)
-        for entry in _STUFF8
-    )
+    base = [(entry & 0xFF) << 11 | (entry & 0x700) for entry in _stuff_table(width)]
+    table: list[int] = []
+    for count in range(_MAX_STUFF + 1):
+        shifted = {value: value + (count << 11) for value in set(base)}
+        table += map(shifted.__getitem__, base)
+    return tuple(table)
 
 
-_STUFF8_CARRIED = _carried_stuff_table()
+_CARRIED8 = _carried_stuff_table(8)
+_CARRIED7 = _carried_stuff_table(7)
 
 
 def _crc15_position_tables() -> tuple[tuple[int, ...], ...]:
@@ -238,15 +239,20 @@ def _crc15_position_tables() -> tuple[tuple[int, ...], ...]:
 
 _CRC_AT = _crc15_position_tables()
 _CRC_AT0, _CRC_AT1, _CRC_AT2, _CRC_AT3, _CRC_AT4, _CRC_AT5, _CRC_AT6, _CRC_AT7 = _CRC_AT
-_HEADS: dict[tuple[int, bool, int], tuple[int, int, int, int]] = {}
+# Headers by (id, format, DLC), and those of 8-byte frames by id << 1 | format: an int key
+# (injective over all ints, so an invalid id never meets a valid one's entry) costs less than
+# building and hashing a tuple, on the path every frame of the brake bus takes.
+_HEADS: dict[tuple[int, bool, int], tuple[int, int, int]] = {}
+_HEADS8: dict[int, tuple[int, int, int]] = {}
 _HEADS_MAX = 4096
 
 
-def _head(frame: Frame, n: int) -> tuple[int, int, int, int]:
-    """What a frame's bits before its data give: (CRC, stuff state << 8, stuff bits, bits).
+def _head(frame: Frame, n: int) -> tuple[int, int, int]:
+    """What a frame's bits before its data give: (CRC, stuff entry, bits).
 
     The CRC is the header's followed by `n` zero bytes (the data's part is xored in by
-    position); the bits are the frame's without any stuff bit.
+    position); the entry is the stuffing state after the header with its stuff bits as the
+    count (see _carried_stuff_table); the bits are the frame's without any stuff bit.
     """
     _check(frame)
     ident = frame.arbitration_id
@@ -260,11 +266,16 @@ def _head(frame: Frame, n: int) -> tuple[int, int, int, int]:
     crc = crc15(head.to_bytes((head_len + 7) // 8, "big") + bytes(n))
     # After SOF (always 0) the state is a run of one 0: state 0.
     state, stuff = _stuff_walk(head, head_len - 1, 0)
-    if len(_HEADS) >= _HEADS_MAX:
-        _HEADS.clear()
     bits = head_len + 8 * n + 15 + _TAIL_BITS + _INTERMISSION_BITS
-    entry = (crc, state << 8, stuff, bits)
-    _HEADS[(frame.arbitration_id, frame.is_extended_id, n)] = entry
+    entry = (crc, stuff << 11 | state << 8, bits)
+    if n == 8:
+        if len(_HEADS8) >= _HEADS_MAX:
+            _HEADS8.clear()
+        _HEADS8[ident << 1 | frame.is_extended_id] = entry
+    else:
+        if len(_HEADS) >= _HEADS_MAX:
+            _HEADS.clear()
+        _HEADS[(ident, frame.is_extended_id, n)] = entry
     return entry
 
 
@@ -273,8 +284,8 @@ def count_frame_bits(frame: Frame) -> int:
 
     Equal to ``len(r) + stuff_bit_count(r) + 13`` with ``r = stuffed_region(frame)`` (the
     reference, tested on random frames), computed on bytes through tables: the CRC-15 as the
-    xor of each data byte's contribution at its position, the stuffing state a byte at a
-    time, both from the header's, which depends only on the id and the DLC and is kept per
+    xor of each data byte's contribution at its position, the stuffing state and count a byte
+    at a time, both from the header's, which depends only on the id and the DLC and is kept per
     (id, format, DLC). Not cached: the simulated bus calls it once per transmission, and in a
     run nearly every frame is new (the alive counter and the CRC change its bytes), so a
     cache would cost a hash per frame and save nothing; :func:`frame_bits` is the cached one.
@@ -290,38 +301,36 @@ def count_frame_bits(frame: Frame) -> int:
         Bit times from SOF until the bus is free for the next SOF.
     """
     data = frame.data
-    n = len(data)
-    head = _HEADS.get((frame.arbitration_id, frame.is_extended_id, n))
-    crc, state, stuff, bits = _head(frame, n) if head is None else head
-    carried = _STUFF8_CARRIED
-    if n == 8:
-        # The classic 8-byte frame of the brake bus, unrolled: the hot path of the bus.
+    carried = _CARRIED8
+    if len(data) == 8:
+        # The classic 8-byte frame of the brake bus, unrolled into two expressions (no local
+        # stored and reloaded per byte): the hot path of the bus.
+        try:
+            crc, entry, bits = _HEADS8[frame.arbitration_id << 1 | frame.is_extended_id]
+        except KeyError:
+            crc, entry, bits = _head(frame, 8)
         b0, b1, b2, b3, b4, b5, b6, b7 = data
         crc ^= (
             _CRC_AT7[b0] ^ _CRC_AT6[b1] ^ _CRC_AT5[b2] ^ _CRC_AT4[b3]
             ^ _CRC_AT3[b4] ^ _CRC_AT2[b5] ^ _CRC_AT1[b6] ^ _CRC_AT0[b7]
         )  # fmt: skip
-        entry = carried[state | b0]
-        entry = carried[entry | b1]
-        entry = carried[entry | b2]
-        entry = carried[entry | b3]
-        entry = carried[entry | b4]
-        entry = carried[entry | b5]
-        entry = carried[entry | b6]
-        entry = carried[entry | b7]
+        entry = carried[
+            carried[
+                carried[carried[carried[carried[carried[carried[entry | b0] | b1] | b2] | b3] | b4]
+                | b5]
+            | b6]
+        | b7]  # fmt: skip
     else:
-        entry = state
+        n = len(data)
+        head = _HEADS.get((frame.arbitration_id, frame.is_extended_id, n))
+        crc, entry, bits = _head(frame, n) if head is None else head
         position = n
         for byte in data:
             position -= 1
             crc ^= _CRC_AT[position][byte]
             entry = carried[entry | byte]
-    stuff += entry >> 11
-    # The 15 CRC bits: the top 7, then the low 8.
-    tail = _STUFF7[(entry & 0x700) >> 1 | crc >> 8]
-    stuff += tail & 0xFF
-    tail = _STUFF8[(tail & 0x700) | (crc & 0xFF)]
-    return bits + stuff + (tail & 0xFF)
+    # The 15 CRC bits, the top 7 then the low 8, the count carried through both.
+    return bits + (carried[_CARRIED7[entry >> 1 | crc >> 8] | crc & 0xFF] >> 11)
 
 
 @lru_cache(maxsize=8192)

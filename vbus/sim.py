@@ -27,7 +27,7 @@ from dbc import Frame
 
 from .background import BackgroundTraffic
 from .errors import NodeError, VbusError
-from .frame_time import count_frame_bits
+from .frame_time import count_frame_bits, max_stuff_bits, unstuffed_bits
 from .impair import Impairment, message_rng
 from .node import Node
 from .result import LoggedFrame, MessageCounters, SimResult, StopReason
@@ -54,6 +54,7 @@ class _Host:
         "on_tick",
         "processing_ns",
         "profiled",
+        "receivers",
         "scheduled",
     )
 
@@ -67,6 +68,7 @@ class _Host:
         self.profiled = profiled
         self.listens = listens
         self.scheduled: int | None = None  # the deadline that has a live tick event
+        self.receivers: tuple[_Host, ...] = ()  # the listeners other than itself, set by _run
         # The node's methods, bound once: the loop calls them for every event.
         self.on_frame = node.on_frame
         self.on_tick = node.on_tick
@@ -74,9 +76,9 @@ class _Host:
 
 
 class _Channel:
-    """Per-id state: counters, impairment, and the FIFO clamp of ready times."""
+    """Per-id state: counters, impairment, the FIFO clamp of ready times and the FIFO."""
 
-    __slots__ = ("counts", "impair", "key", "last_ready", "name")
+    __slots__ = ("counts", "impair", "key", "last_ready", "name", "queue")
 
     def __init__(self, name: str, key: int, impair: Impairment | None) -> None:
         self.name = name
@@ -84,6 +86,8 @@ class _Channel:
         self.impair = impair
         self.last_ready = 0
         self.counts = [0, 0, 0, 0, 0]  # queued, sent, delivered, dropped, duplicated
+        # The FIFO of its ready frames, one deque for the run: in `pending` while not empty.
+        self.queue: deque[tuple[Frame, _Host, _Channel]] = deque()
 
 
 def _arbitration_key(frame: Frame) -> int:
@@ -221,56 +225,44 @@ def _run(
     # not events in it but checked against its head, which gives the same order as if they were
     # (transmission end before anything else at its instant, arbitration after everything).
     heap: list[tuple[int, int, int, Any, Any]] = []
-    by_id: dict[tuple[int, bool], _Channel] = {}
+    # Channels by arbitration_id << 1 | is_extended_id: an int key is cheaper to build and hash
+    # than a tuple, and injective (an invalid id gets its own channel, and its error).
+    by_id: dict[int, _Channel] = {}
+    # The non-empty per-id FIFOs (each channel's own deque) by arbitration key.
     pending: dict[int, deque[tuple[Frame, _Host, _Channel]]] = {}
     log: list[LoggedFrame] = []
     lost: list[LoggedFrame] = []
-    seq = 0
-    busy = False  # a frame is in transmission: tx_* describe it
+    seq = 0  # heap pushes: also what the heap's events count at the end, see below
+    busy = False  # a frame is in transmission: tx, tx_start and tx_end describe it
     tx_end = tx_start = 0
-    tx_frame: Frame | None = None
-    tx_sender: _Host | None = None
-    tx_channel: _Channel | None = None
+    tx: tuple[Frame, _Host, _Channel]
     arbitration_due = False  # frames became ready while the bus was idle
     busy_ns = 0
-    events = 0
+    overdue_pop = 0  # the heap event popped past until_ns, not processed
     now = 0
+    # Bit count -> duration in ns, rounded as frame_duration_ns, for every possible count.
     half = bitrate // 2
+    longest = unstuffed_bits(8, extended=True) + max_stuff_bits(8, extended=True)
+    duration_ns = [(bits * 1_000_000_000 + half) // bitrate for bits in range(longest + 1)]
     listeners = [h for h in hosts if h.listens]
+    for host in hosts:
+        host.receivers = tuple(h for h in listeners if h is not host)
+    log_append = log.append
     new_logged = tuple.__new__
 
     def channel_of(frame: Frame) -> _Channel:
-        key = (frame.arbitration_id, frame.is_extended_id)
+        key = frame.arbitration_id << 1 | frame.is_extended_id
         ch = by_id.get(key)
         if ch is None:
             ch = by_id[key] = make_channel(frame)
         return ch
 
-    def reschedule(host: _Host, ticked: bool) -> None:
-        nonlocal seq
-        deadline = host.next_deadline_ns()
-        if deadline is None:
-            host.scheduled = None
-            return
-        if deadline <= now:
-            if ticked:
-                raise NodeError(
-                    f"node {host.name!r} was ticked at {now} ns and still wants a tick at "
-                    f"{deadline} ns: it must advance its deadline"
-                )
-            deadline = now
-        if deadline != host.scheduled:
-            host.scheduled = deadline
-            seq += 1
-            heappush(heap, (deadline, _TICK, seq, host, None))
-
     def enqueue(frame: Frame, host: _Host, ch: _Channel) -> None:
         nonlocal arbitration_due
-        queue = pending.get(ch.key)
-        if queue is None:
-            pending[ch.key] = deque(((frame, host, ch),))
-        else:
-            queue.append((frame, host, ch))
+        queue = ch.queue
+        if not queue:
+            pending[ch.key] = queue
+        queue.append((frame, host, ch))
         if not busy:
             arbitration_due = True
 
@@ -278,7 +270,7 @@ def _run(
         nonlocal seq, arbitration_due
         for frame in frames:
             # channel_of(frame), inlined: this runs for every frame sent.
-            ch = by_id.get((frame.arbitration_id, frame.is_extended_id))
+            ch = by_id.get(frame.arbitration_id << 1 | frame.is_extended_id)
             if ch is None:
                 ch = channel_of(frame)
             counts = ch.counts
@@ -291,11 +283,10 @@ def _run(
                 ch.last_ready = ready
                 if ready == now:
                     # enqueue(frame, host, ch), inlined (the common, unimpaired case).
-                    queue = pending.get(ch.key)
-                    if queue is None:
-                        pending[ch.key] = deque(((frame, host, ch),))
-                    else:
-                        queue.append((frame, host, ch))
+                    queue = ch.queue
+                    if not queue:
+                        pending[ch.key] = queue
+                    queue.append((frame, host, ch))
                     if not busy:
                         arbitration_due = True
                 else:
@@ -321,22 +312,27 @@ def _run(
                     heappush(heap, (ready, _READY, seq, frame, (host, ch)))
 
     for host in hosts:
-        reschedule(host, ticked=False)
+        deadline = host.next_deadline_ns()
+        if deadline is not None:
+            host.scheduled = deadline = max(deadline, 0)
+            seq += 1
+            heappush(heap, (deadline, _TICK, seq, host, None))
+        else:
+            host.scheduled = None
 
     stopped: StopReason = "idle"
     while True:
         if arbitration_due and (not heap or heap[0][0] > now):
             # Nothing else happens at this instant: the lowest ready id takes the idle bus.
             arbitration_due = False
-            events += 1
             key = min(pending)
             queue = pending[key]
-            tx_frame, tx_sender, tx_channel = queue.popleft()
+            tx = queue.popleft()
             if not queue:
                 del pending[key]
             busy = True
             tx_start = now
-            tx_end = now + (count_frame_bits(tx_frame) * 1_000_000_000 + half) // bitrate
+            tx_end = now + duration_ns[count_frame_bits(tx[0])]
         if busy and (not heap or tx_end <= heap[0][0]):
             t = tx_end
             if t > until_ns:
@@ -344,25 +340,20 @@ def _run(
                 stopped = "until"
                 break
             now = t
-            events += 1
-            frame = tx_frame
-            sender = tx_sender
-            ch = tx_channel
-            assert frame is not None and ch is not None and sender is not None
+            frame, sender, ch = tx
             busy = False
             busy_ns += t - tx_start
             counts = ch.counts
             counts[1] += 1
             # LoggedFrame(...) without its Python-level __new__ (one per frame).
-            log.append(new_logged(LoggedFrame, (t, sender.name, frame, tx_start)))
-            for host in listeners:
-                if host is sender:
-                    continue
-                counts[2] += 1
+            log_append(new_logged(LoggedFrame, (t, sender.name, frame, tx_start)))
+            receivers = sender.receivers
+            counts[2] += len(receivers)
+            for host in receivers:
                 out = host.on_frame(frame, t)
                 if out:
                     emit(host, out)
-                # reschedule(host, ticked=False), inlined: this runs for every delivery.
+                # The reschedule after an input, inlined: this runs for every delivery.
                 deadline = host.next_deadline_ns()
                 if deadline is None:
                     host.scheduled = None
@@ -382,9 +373,9 @@ def _run(
             if t > until_ns:
                 now = until_ns
                 stopped = "until"
+                overdue_pop = 1
                 break
             now = t
-            events += 1
             if entry[1] == _READY:
                 sender, ch = entry[4]
                 enqueue(entry[3], sender, ch)
@@ -396,12 +387,26 @@ def _run(
             out = host.on_tick(t)
             if out:
                 emit(host, out)
-            reschedule(host, ticked=True)
+            # The reschedule after a tick, inlined: the deadline must have moved on.
+            deadline = host.next_deadline_ns()
+            if deadline is not None:
+                if deadline <= t:
+                    raise NodeError(
+                        f"node {host.name!r} was ticked at {t} ns and still wants a tick at "
+                        f"{deadline} ns: it must advance its deadline"
+                    )
+                host.scheduled = deadline
+                seq += 1
+                heappush(heap, (deadline, _TICK, seq, host, None))
         else:
             break
         if stop is not None and stop():
             stopped = "stop"
             break
+    # Events, counted from what they left rather than one by one in the loop: every
+    # transmission was an arbitration and (unless still on the bus) a transmission end, and
+    # every heap entry pushed was an event once popped.
+    events = 2 * len(log) + busy + seq - len(heap) - overdue_pop
     counters = {
         ch.name: MessageCounters(*ch.counts) for ch in sorted(by_id.values(), key=lambda c: c.key)
     }

@@ -185,3 +185,50 @@ def test_uncached_count_equals_bit_string_reference() -> None:
         region = stuffed_region(frame)
         assert count_frame_bits(frame) == len(region) + stuff_bit_count(region) + 13, frame
         assert frame_bits(frame) == count_frame_bits(frame)
+
+
+def _reference_bits(frame: Frame) -> int:
+    region = stuffed_region(frame)
+    return len(region) + stuff_bit_count(region) + 13
+
+
+@pytest.mark.parametrize("extended", [False, True])
+def test_count_on_run_rich_frames_of_every_dlc(extended: bool) -> None:
+    # The stuffing count carried through the tables up to the most stuff bits a frame has.
+    top = (1 << (29 if extended else 11)) - 1
+    payloads = (0x00, 0xFF, 0x0F, 0xF0, 0x1E, 0xE1, 0x3C, 0x78, 0x87)
+    for dlc in range(9):
+        for ident in (0, top, 0x555 if not extended else 0x1555_5555, top >> 1):
+            for byte in payloads:
+                for shift in range(4):
+                    data = bytes(((byte << shift | byte >> (8 - shift)) & 0xFF,) * dlc)
+                    frame = Frame(ident, data, extended)
+                    assert count_frame_bits(frame) == _reference_bits(frame), frame
+    worst = Frame(0, bytes.fromhex("0f0f0f0f0f0f0f0f"), extended)
+    assert count_frame_bits(worst) <= unstuffed_bits(8, extended) + max_stuff_bits(8, extended)
+
+
+def test_header_cache_keeps_formats_and_invalid_ids_apart() -> None:
+    # 8-byte headers are kept by id << 1 | format: never the entry of another id or format.
+    data = bytes.fromhex("0123456789abcdef")
+    for ident in (5, 0x7FF, 0):
+        std, ext = Frame(ident, data), Frame(ident, data, True)
+        assert count_frame_bits(std) == _reference_bits(std)
+        assert count_frame_bits(ext) == _reference_bits(ext)
+    for bad in (Frame((1 << 29) | 5, data, True), Frame(0x800 | 5, data), Frame(-1, data)):
+        with pytest.raises(FrameFormatError):
+            count_frame_bits(bad)
+    for dlc in (0, 7, 9):
+        with pytest.raises(FrameFormatError):
+            count_frame_bits(Frame(-1, bytes(dlc)))
+    with pytest.raises(FrameFormatError):
+        count_frame_bits(Frame(5, bytes(16)))
+
+
+def test_header_cache_refills_after_its_bound() -> None:
+    # More distinct headers than the cache keeps: it is cleared and refilled, counts unchanged.
+    rng = random.Random(6)
+    for _ in range(3):
+        for ident in rng.sample(range(1 << 29), 5000):
+            frame = Frame(ident, rng.randbytes(8), True)
+            assert count_frame_bits(frame) == _reference_bits(frame), frame
