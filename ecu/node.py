@@ -63,6 +63,32 @@ Trigger = Literal["event", "time"]
 
 _VALIDITY = {"WHEEL_SPEED": ("WheelSpeedValid", "VehicleSpeedValid"), "BRAKE_DEMAND": ()}
 
+# A consumed message: its supervisor, is it WHEEL_SPEED, the other one's supervisor and timeout.
+_Consumed = tuple[RxSupervisor, bool, RxSupervisor, int]
+
+_MEASUREMENT_SLOTS = Measurement.__dict__
+_set_wheel = _MEASUREMENT_SLOTS["wheel_speed_rad_s"].__set__
+_set_vehicle = _MEASUREMENT_SLOTS["vehicle_speed_m_s"].__set__
+_set_driver = _MEASUREMENT_SLOTS["driver_pressure_bar"].__set__
+_new = object.__new__
+
+
+def _fast_measurement(wheel: float, vehicle: float, driver: float) -> Measurement:
+    """``Measurement(wheel, vehicle, driver)`` without the frozen dataclass's ``__init__``.
+
+    It sets each field by name through ``object.__setattr__``; the slots' own descriptors set
+    them directly, at half the cost (one per control step). Same object in every way.
+    """
+    measurement: Measurement = _new(Measurement)
+    _set_wheel(measurement, wheel)
+    _set_vehicle(measurement, vehicle)
+    _set_driver(measurement, driver)
+    return measurement
+
+
+# The plain constructor if Measurement ever validates its fields (a __post_init__ to keep).
+_measurement = Measurement if hasattr(Measurement, "__post_init__") else _fast_measurement
+
 
 @dataclass(frozen=True)
 class EcuConfig:
@@ -197,10 +223,21 @@ class EcuNode:
             self._rx[name] = RxSupervisor(sup)
             message = self._codec.database.get_message_by_name(name)
             self._ids[(self._codec.frame_id(name), bool(message.is_extended_frame))] = name
-        # Per consumed id: its supervisor, and whether it is WHEEL_SPEED (else BRAKE_DEMAND).
-        self._consumed = {
-            key: (self._rx[name], name == "WHEEL_SPEED") for key, name in self._ids.items()
-        }
+        # Per consumed id, looked up as _consumed[is_extended_id][arbitration_id] (no tuple
+        # key built and hashed per frame, a third of which are PLANT_STATE and ignored): its
+        # supervisor, whether it is WHEEL_SPEED (else BRAKE_DEMAND), and the other consumed
+        # message's supervisor with its timeout (for the healthy fast path of on_frame).
+        require(len(self._rx) == 2, "the ECU consumes exactly two messages")
+        by_ext: tuple[dict[int, _Consumed], dict[int, _Consumed]] = ({}, {})
+        for (ident, extended), name in self._ids.items():
+            other = next(s for n, s in self._rx.items() if n != name)
+            by_ext[extended][ident] = (
+                self._rx[name],
+                name == "WHEEL_SPEED",
+                other,
+                other.config.timeout_ns,
+            )
+        self._consumed = by_ext
         # The supervisors with their (constant) timeouts, for the per-event bookkeeping.
         self._sups = tuple((sup, sup.config.timeout_ns) for sup in self._rx.values())
         self._ws_period_ns = self._rx["WHEEL_SPEED"].config.period_ns
@@ -230,6 +267,7 @@ class EcuNode:
         self._cmd_counter = 0
         self._last_command: Command | None = None
         self._slip = 0.0
+        self._deadline_ns: int | None = None  # next_deadline_ns(), None: to be computed
 
     # ------------------------------------------------------------------ introspection
     @property
@@ -255,10 +293,13 @@ class EcuNode:
     @property
     def rejected_total(self) -> int:
         """All rejected frames since start (not saturated)."""
-        return sum(self.rejected.values())
+        # Summed per supervisor, not through ``rejected``: its dict by Reason hashes an Enum
+        # (Python code) 14 times, and this is read for every ECU_STATUS.
+        return sum(sum(s.rejected.values()) for s in self._rx.values())
 
     def faults(self, now_ns: int) -> frozenset[str]:
         """The ``ECU_STATUS`` fault bits set at ``now_ns``."""
+        self._deadline_ns = None  # update() may register a timeout: no longer a deadline
         bits: set[str] = set()
         for sup in self._rx.values():
             sup.update(now_ns)
@@ -268,6 +309,12 @@ class EcuNode:
     # ------------------------------------------------------------------ node protocol
     def next_deadline_ns(self) -> int:
         """Next status, control or FAULT-command instant, or a pending receive-timeout instant."""
+        # The runner asks after every delivery and tick; a third of the deliveries are frames
+        # this node ignores (PLANT_STATE), which change none of the inputs below. So the value
+        # is kept until on_frame (a consumed id), on_tick or faults() may have changed one.
+        best = self._deadline_ns
+        if best is not None:
+            return best
         best = self._next_status_ns
         control = self._next_control_ns
         if control is not None and control < best:
@@ -276,24 +323,29 @@ class EcuNode:
         if fault_cmd is not None and fault_cmd < best:
             best = fault_cmd
         for sup, timeout_ns in self._sups:
-            last = sup.last_valid_ns  # timeout_at_ns(), inlined: called after every event
+            last = sup.last_valid_ns  # timeout_at_ns(), inlined
             if last is not None and last + timeout_ns < best:
                 faults = sup.faults  # (empty: no Enum.__hash__, which is Python code)
                 if not faults or Reason.TIMEOUT not in faults:
                     best = last + timeout_ns
+        self._deadline_ns = best
         return best
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         """Supervise a received frame; in event mode a valid ``WHEEL_SPEED`` runs a step."""
-        # The reaction path (WHEEL_SPEED in -> BRAKE_PRESSURE_CMD out): decoding and _control
-        # are inlined for the common case (a frame that decodes, a healthy ECU), and nothing
-        # is computed here that this command does not need.
+        # The reaction path (WHEEL_SPEED in -> BRAKE_PRESSURE_CMD out): settle, decoding,
+        # _refresh and _control are inlined for the common case (a frame that decodes, a
+        # healthy ECU), and nothing is computed here that this command does not need.
         if self._has_pending:
-            self.settle()
-        consumed = self._consumed.get((frame.arbitration_id, frame.is_extended_id))
+            # settle(), inlined (once per sample).
+            self._has_pending = False
+            self._ctrl_state = self._end_step(self._pending)
+            self._pending = None
+        consumed = self._consumed[frame.is_extended_id].get(frame.arbitration_id)
         if consumed is None:
             return []
-        sup, wheel_speed = consumed
+        self._deadline_ns = None  # supervision changes: next_deadline_ns() recomputes
+        sup, wheel_speed, other, other_timeout_ns = consumed
         try:
             decoded = self._codec.decode(frame)
         except FrameError as exc:
@@ -304,24 +356,40 @@ class EcuNode:
         if sup.accept(decoded, now_ns) is not None:
             self._refresh(now_ns)
             return []
+        state = self._state
+        # _refresh(now_ns) changes nothing when the ECU was healthy, the message just accepted
+        # is not failed (accept() registers a timeout it arrived after) and the other one is
+        # received, not failed and not timed out at now_ns: then it is skipped.
+        other_last = other.last_valid_ns
+        if not (
+            (state is EcuState.ACTIVE or state is EcuState.STANDBY)
+            and not sup.faults
+            and not other.faults
+            and other_last is not None
+            and now_ns < other_last + other_timeout_ns
+        ):
+            self._refresh(now_ns)
+            state = self._state
         signals = decoded.signals
         if not wheel_speed:  # BRAKE_DEMAND
             self._driver_bar = float(signals["DriverPressure"])
-            self._refresh(now_ns)
             return []
         wheel = self._wheel = (float(signals["WheelSpeed"]), float(signals["VehicleSpeed"]))
-        self._refresh(now_ns)
         if not self._event_triggered:
             return []
-        dt_ns = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
-        dt_s = min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9
-        state = self._state
+        # min(max(dt_ns, min_dt), timeout), unrolled (the clamps are ordered: min_dt <= timeout).
+        dt_ns: float = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
+        if dt_ns < self._min_dt_ns:
+            dt_ns = self._min_dt_ns
+        elif dt_ns > self._ws_timeout_ns:
+            dt_ns = self._ws_timeout_ns
+        dt_s = dt_ns * 1e-9
         if state is EcuState.INIT or state is EcuState.FAULT:
             return self._control(dt_s, now_ns)
         # _control() for a healthy ECU (the driver pressure is known once not in INIT).
         driver_bar = self._driver_bar
         assert driver_bar is not None
-        measurement = Measurement(wheel[0], wheel[1], driver_bar)
+        measurement = _measurement(wheel[0], wheel[1], driver_bar)
         begin = self._begin_step
         if begin is not None:
             # The next controller state is left to settle(): after the command is sent.
@@ -354,6 +422,7 @@ class EcuNode:
         """
         if self._has_pending:
             self.settle()
+        self._deadline_ns = None  # schedules and supervision change: recomputed when asked
         self._refresh(now_ns)
         out: list[Frame] = []
         if self._next_control_ns is not None and now_ns >= self._next_control_ns:
@@ -459,12 +528,16 @@ class EcuNode:
     def _send(self, command: Command) -> list[Frame]:
         self._slip = command.slip_estimate
         self._last_command = command
+        # min(max(pressure, 0.0), maximum), unrolled (one command per sample): the same value
+        # for every input, NaN and -0.0 included.
+        pressure = command.pressure_bar
+        if pressure < 0.0:
+            pressure = 0.0
+        elif pressure > self._pressure_max:
+            pressure = self._pressure_max
         frame = self._codec.encode(
             "BRAKE_PRESSURE_CMD",
-            {
-                "PressureCmd": min(max(command.pressure_bar, 0.0), self._pressure_max),
-                "AbsActive": int(command.abs_active),
-            },
+            {"PressureCmd": pressure, "AbsActive": int(command.abs_active)},
             self._cmd_counter,
         )
         self._cmd_counter += 1

@@ -67,7 +67,8 @@ class StatusEncoder:
         ``rejected`` saturates at the signal's DBC maximum, ``slip`` is clipped to its range
         (a locked wheel's slip estimate can leave it only through bad measurements).
         """
-        active = set(faults)
+        # (A set is taken as it is: the node passes a frozenset, every 100 ms.)
+        active = faults if isinstance(faults, (set, frozenset)) else set(faults)
         low, high = self._slip_limits
         signals: dict[str, float | int | str] = {
             "EcuState": state.value,
@@ -75,7 +76,8 @@ class StatusEncoder:
             "RejectedFrames": min(rejected, self._rejected_max),
             "SlipEstimate": min(max(slip, low), high),
         }
-        signals.update({bit: int(bit in active) for bit in FAULT_BITS})
+        for bit in FAULT_BITS:
+            signals[bit] = 1 if bit in active else 0
         frame = self._codec.encode("ECU_STATUS", signals, self._counter)
         self._counter += 1
         return frame

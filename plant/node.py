@@ -38,13 +38,13 @@ from dbc.codec import Codec
 from dbc.e2e import CounterStatus, counter_status
 from dbc.errors import CrcError, FrameError, LengthError, RangeError
 from dbc.frame import Frame
-from dbc.schedule import cycle_time_ns, next_due_ns
+from dbc.schedule import cycle_time_ns
 from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
 from plant.errors import ParameterError
 from plant.params import VehicleParams
 from plant.road import Road, constant
-from plant.sensors import SensorEncoder
+from plant.sensors import SensorEncoder, Signals
 from plant.tyre import DRY
 from plant.vehicle import DEFAULT_STEP_S, STOP_SPEED_M_S, QuarterCar, State
 
@@ -175,6 +175,9 @@ class PlantNode:
         ]
         self._period_at = [self._periods[name] for name in _PUBLISHED]
         self._counters = [0, 0]  # alive counters of WHEEL_SPEED, BRAKE_DEMAND
+        # BRAKE_DEMAND's signals of the driver pressure (the object) they were built from.
+        self._demand_bar: float | None = None
+        self._demand_signals: Signals = {}
         self.command_timeout_ns = cfg.command_timeout_factor * cycle_time_ns(
             self._codec, "BRAKE_PRESSURE_CMD", None
         )
@@ -345,7 +348,9 @@ class PlantNode:
             return []
         counter = decoded.counter
         last, self._cmd_counter = self._cmd_counter, counter
-        if counter is not None:
+        # counter_status() only for a counter that is not the next one in sequence (the call
+        # and its enum result cost more than the test, once per command).
+        if counter is not None and (last is None or (counter - last) % self._modulus != 1):
             status = counter_status(last, counter, self._modulus, self._max_delta_counter)
             if status is CounterStatus.REPEATED:
                 self.rejected["repeated"] += 1
@@ -372,20 +377,29 @@ class PlantNode:
         sensors = self._sensors
         encode = self._codec.encode
         counters = self._counters
+        # next_due_ns(due, period, now) for now >= due, inlined: three times per tick.
         due = due_at[0]
         if now_ns >= due:
-            due_at[0] = next_due_ns(due, self._period_at[0], now_ns)
+            period = self._period_at[0]
+            due_at[0] = due + ((now_ns - due) // period + 1) * period
             out.append(encode("WHEEL_SPEED", sensors.wheel_speed(state), counters[0]))
             counters[0] += 1
         due = due_at[1]
         if now_ns >= due:
-            due_at[1] = next_due_ns(due, self._period_at[1], now_ns)
+            period = self._period_at[1]
+            due_at[1] = due + ((now_ns - due) // period + 1) * period
             pressure = self._driver.pressure_at(state.t_s)
-            out.append(encode("BRAKE_DEMAND", sensors.brake_demand(pressure), counters[1]))
+            # The driver's pressure is held after the pedal ramp (pressure_at returns the same
+            # float object): its signals are built once per value (the codec only reads them).
+            if pressure is not self._demand_bar:
+                self._demand_bar = pressure
+                self._demand_signals = sensors.brake_demand(pressure)
+            out.append(encode("BRAKE_DEMAND", self._demand_signals, counters[1]))
             counters[1] += 1
         due = due_at[2]
         if now_ns >= due:
-            due_at[2] = next_due_ns(due, self._period_at[2], now_ns)
+            period = self._period_at[2]
+            due_at[2] = due + ((now_ns - due) // period + 1) * period
             out.append(encode("PLANT_STATE", sensors.plant_state(state)))
         return out
 
