@@ -224,7 +224,7 @@ class EcuNode:
             message = self._codec.database.get_message_by_name(name)
             self._ids[(self._codec.frame_id(name), bool(message.is_extended_frame))] = name
         # Per consumed id, looked up as _consumed[is_extended_id][arbitration_id] (no tuple
-        # key built and hashed per frame, a third of which are PLANT_STATE and ignored): its
+        # key built and hashed per frame, a third of which are the test bench's and ignored): its
         # supervisor, whether it is WHEEL_SPEED (else BRAKE_DEMAND), and the other consumed
         # message's supervisor with its timeout (for the healthy fast path of on_frame).
         require(len(self._rx) == 2, "the ECU consumes exactly two messages")
@@ -310,7 +310,7 @@ class EcuNode:
     def next_deadline_ns(self) -> int:
         """Next status, control or FAULT-command instant, or a pending receive-timeout instant."""
         # The runner asks after every delivery and tick; a third of the deliveries are frames
-        # this node ignores (PLANT_STATE), which change none of the inputs below. So the value
+        # this node ignores (the test bench's), which change none of the inputs below. So the value
         # is kept until on_frame (a consumed id), on_tick or faults() may have changed one.
         best = self._deadline_ns
         if best is not None:
