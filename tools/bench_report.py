@@ -51,7 +51,7 @@ def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
         goals.append(f"- simulated ≥ {GOAL_SPEED_X:g}× real time, dry stop: {speed:.0f}× "
                      f"{_met(speed >= GOAL_SPEED_X)}")  # fmt: skip
         goals.append(f"- CAN layer ≤ {GOAL_CAN_COST:g}× the direct loop, dry stop: {cost:.2f}× "
-                     f"{_met(cost <= GOAL_CAN_COST)}")  # fmt: skip
+                     f"{_met(cost <= GOAL_CAN_COST)}{_can_cost_floors(dry)}")  # fmt: skip
         if "naive_vs_sim" in dry:
             ratio = dry["naive_vs_sim"]["median"]
             goals.append(f"- our simulated bus faster than the naive threaded loop, dry stop: "
@@ -67,6 +67,15 @@ def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
         "(supervision, scheduling, publishing, integration cut at every frame).",
     ]
     return [*out, ""]
+
+
+def _can_cost_floors(row: dict[str, Any]) -> str:
+    """What each part alone leaves of the goal: the cost if the other two were free."""
+    if "bus_vs_direct" not in row:
+        return ""
+    parts = {k: row[f"{k}_vs_direct"]["median"] for k in ("codec", "bus", "nodes")}
+    alone = ", ".join(f"{name} alone {1 + value:.2f}×" for name, value in parts.items())
+    return f" (of it, with the other two parts free: {alone})"
 
 
 def _parts(row: dict[str, Any]) -> str:

@@ -46,7 +46,11 @@ def test_stop_rows_have_every_loop_and_ratio() -> None:
         assert set(row[part]) == SUMMARY_KEYS
     assert 0 < row["codec"]["frames_decoded"] < row["codec"]["frames_sent"]
     doc = {"date": "d", "machine": bench.machine() | {"platform": "p"}, "stops": rows}
-    assert "dry-10ms" in render(doc)
+    text = render(doc)
+    assert "dry-10ms" in text
+    (goal,) = [line for line in text.splitlines() if line.startswith("- CAN layer")]
+    nodes_alone = 1 + row["nodes_vs_direct"]["median"]
+    assert f"nodes alone {nodes_alone:.2f}×" in goal
 
 
 def test_profile_section_and_json(tmp_path: Path) -> None:
