@@ -2,13 +2,13 @@
 
 Everything about a message that decode needs is resolved once, at construction, into a
 per-id table (:mod:`dbc.table`), because decode is on the simulation's hot path (one call per
-frame per node). Here: the public codec, its dispatch between the tables' fast path and the
-general cantools-based path, and that general path.
+frame per node). Here: the public codec, its dispatch between the generated per-message fast
+paths (:mod:`dbc.specialise`) and the general path, and that general path.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
 from typing import cast
@@ -31,8 +31,8 @@ from dbc.errors import (
 )
 from dbc.frame import Frame
 from dbc.layout import pack, unpack
-from dbc.specialise import FastDecode, FastEncode, decoded_factory, decoder_for, encoder_for
-from dbc.table import EncodeStep, Entry, entry_for
+from dbc.specialise import FastDecode, FastEncode, decoder_for, encoder_for, slots_constructor
+from dbc.table import Entry, entry_for
 
 __all__ = ["Codec", "Decoded", "SignalValue"]
 
@@ -60,7 +60,9 @@ class Decoded:
 
 
 # Decoded(...) without the frozen dataclass's __init__ (the generated decoders build one a frame).
-_new_decoded = decoded_factory(Decoded)
+_new_decoded: Callable[[str, dict[str, SignalValue], int | None], Decoded] = slots_constructor(
+    Decoded
+)
 
 
 class Codec:
@@ -147,78 +149,14 @@ class Codec:
             Unknown message (:class:`UnknownMessageError`), unknown or missing signal, value
             out of range or not a number, missing or unexpected counter.
         """
-        # The generated encoder checks a plain dict's keys itself; None: the full path.
         fast = self._fast_encode.get(name)
-        if fast is not None and signals.__class__ is dict:
-            frame = fast(signals, counter)
-            if frame is not None:
-                return frame
-            return self._encode_general(self._by_name[name], name, signals, counter)
-        entry = self._lookup(name)
-        plan = entry.plan
-        if plan is not None and signals.keys() == entry.inputs:
-            frame = self._encode_fast(entry, plan, name, signals, counter)
-            if frame is not None:
-                return frame
-        return self._encode_general(entry, name, signals, counter)
-
-    def _encode_fast(
-        self,
-        entry: Entry,
-        plan: tuple[EncodeStep, ...],
-        name: str,
-        signals: Mapping[str, SignalValue],
-        counter: int | None,
-    ) -> Frame | None:
-        """:meth:`encode` of the common case in one pass; None: take the general path.
-
-        The same checks in the same order, and the same bytes as cantools would give
-        (:func:`.layout.pack`); anything unusual (an ``int`` subclass as counter, a value cantools
-        converts otherwise, a raw value that does not fit) goes the general path.
-        """
-        spec = entry.e2e
-        if spec is None:
-            if counter is not None:
-                return None
-            packed = 0
-        else:
-            counter_field = entry.counter_field
-            if counter.__class__ is not int or counter_field is None:
-                return None
-            packed = (counter % spec.counter_modulus) << counter_field.start
-        raw: object
-        for (
-            signal_name, low, high, check, scale, offset, unit, identity, conversion, names,
-            start, mask, raw_low, raw_high,
-        ) in plan:  # fmt: skip
-            value = signals[signal_name]
-            cls = value.__class__
-            if cls is float or cls is int:
-                if not low <= value <= high:  # type: ignore[operator]
-                    check.check(name, value)  # raises unless a value-table raw value
-                if scale is not None:
-                    raw = round((value - offset) / scale)  # type: ignore[operator]
-                elif cls is int and unit:
-                    raw = value
-                elif identity:
-                    raw = round(value)  # type: ignore[arg-type]  # IdentityConversion's
-                else:
-                    raw = conversion.numeric_scaled_to_raw(value)  # type: ignore[attr-defined]
-            elif cls is str and names is not None:
-                raw = names.get(cast("str", value))
-                if raw is None:
-                    check.check(name, value)  # raises: no such value-table entry
-                    return None
-            else:
-                return None
-            if raw.__class__ is not int or not raw_low <= raw <= raw_high:
-                return None
-            packed |= (raw & mask) << start
-        if spec is None:
-            return Frame(entry.frame_id, packed.to_bytes(entry.length, "little"), entry.extended)
-        buffer = bytearray(packed.to_bytes(entry.length, "little"))
-        e2e.protect(spec, buffer)
-        return Frame(entry.frame_id, bytes(buffer), entry.extended)
+        if fast is None:  # unknown name (raises) or a message without a fast path
+            return self._encode_general(self._lookup(name), name, signals, counter)
+        # The generated encoder checks a plain dict's keys itself; None: the full path.
+        frame = fast(signals if signals.__class__ is dict else dict(signals), counter)
+        if frame is not None:
+            return frame
+        return self._encode_general(self._by_name[name], name, signals, counter)
 
     def _encode_general(
         self,
@@ -284,7 +222,8 @@ class Codec:
             decoded: Decoded | None = fast(frame.data)
             if decoded is not None:
                 return decoded
-        # Anything the generated decoder did not accept: the checks in order, each raising.
+        # Anything the generated decoder did not accept (it decodes whatever the checks pass),
+        # and messages without one: the checks in order, then the general path.
         entry = self._by_id[frame.is_extended_id].get(frame.arbitration_id)
         if entry is None:
             raise UnknownIdError(f"unknown arbitration id 0x{frame.arbitration_id:x}")
@@ -294,34 +233,7 @@ class Codec:
         spec = entry.e2e
         if spec is not None and not e2e.check(spec, data):
             raise CrcError(f"{entry.name}: E2E CRC mismatch")
-        plan = entry.decode_plan
-        if plan is None:
-            return self._decode_general(entry, data)
-        # unpack() and the checks below fused; any failed check: the general path raises.
-        bits = int.from_bytes(data, "little")
-        values: dict[str, SignalValue] = {}
-        for signal_name, start, mask, wrap, scale, offset, names, low, high in plan:
-            raw = (bits >> start) & mask
-            if raw > wrap:
-                raw -= mask + 1
-            if names is not None:
-                choice = names.get(raw)
-                if choice is None:
-                    return self._decode_general(entry, data)
-                values[signal_name] = choice
-                continue
-            value = raw if scale is None else raw * scale + offset
-            if not low <= value <= high:
-                return self._decode_general(entry, data)
-            values[signal_name] = value
-        counter_step = entry.decode_counter
-        if counter_step is None:
-            return Decoded(entry.name, values, None)
-        start, mask, low, high = counter_step
-        counter = (bits >> start) & mask
-        if not low <= counter <= high:
-            return self._decode_general(entry, data)
-        return Decoded(entry.name, values, counter)
+        return self._decode_general(entry, data)
 
     def _decode_general(self, entry: Entry, data: bytes) -> Decoded:
         # decode() after its frame checks, for any message; raises what the fast path skips.

@@ -1,16 +1,16 @@
 """Per-message encode and decode functions, generated from the codec's plans.
 
 :meth:`.Codec.encode` and :meth:`.Codec.decode` run once per frame and per receiving node; the
-table-driven fast paths (:mod:`dbc.table`) spend most of their time interpreting the plan
+per-message plans (:mod:`dbc.table`) would cost most of their time being interpreted
 (unpacking one tuple per signal, testing which conversion applies). Here each message's plan
 is turned once into straight-line Python source, with its constants as literals, so that a
 call does only the arithmetic and checks that message needs, in the same order and with the
-same results as the plan's interpreter.
+same results as the codec's general path.
 
-A generated function returns None wherever the interpreted fast path would give up (and
-wherever this one is unsure): the codec then takes its full path, which raises the precise
-error or builds the result the general way. Nothing here raises a codec error by itself,
-except through the same :meth:`.EncodeCheck.check` call the plan's interpreter makes.
+A generated function returns None wherever it is unsure: the codec then takes its full path,
+which raises the precise error or builds the result the general way. Nothing here raises a
+codec error by itself, except through the :meth:`.EncodeCheck.check` call the general path
+makes too.
 
 The E2E Profile 1 CRC of the common layout (CRC in byte 0, data-id modes ``BOTH``, ``ALT``
 and ``LOW``) is computed with the ``autosar-e2e`` package's CRC-8 routine, chained from the
@@ -21,10 +21,12 @@ functions themselves (:mod:`dbc.e2e`).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
+import types
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, TypeVar
 
 import e2e.crc
 import e2e.p01
@@ -36,11 +38,11 @@ from dbc.table import DecodeStep, EncodeStep, Entry
 __all__ = [
     "FastDecode",
     "FastEncode",
-    "decoded_factory",
     "decoder_for",
     "encoder_for",
     "new_frame",
     "p01_start",
+    "slots_constructor",
 ]
 
 # (signals, counter) -> Frame, or None: take the codec's full path.
@@ -58,42 +60,46 @@ _CHAINED_MODES = (
 # Profile 1 treats alive counter 15 as invalid: e2e_p01_check fails on it whatever the CRC.
 _INVALID_COUNTER = 0x0F
 
-_FRAME_SLOTS = Frame.__dict__
-_SET_ID = _FRAME_SLOTS["arbitration_id"].__set__
-_SET_DATA = _FRAME_SLOTS["data"].__set__
-_SET_EXTENDED = _FRAME_SLOTS["is_extended_id"].__set__
-_new = object.__new__
+_T = TypeVar("_T")
 
 
-def new_frame(arbitration_id: int, data: bytes, is_extended_id: bool) -> Frame:
-    """``Frame(arbitration_id, data, is_extended_id)`` at half the cost.
+def slots_constructor(cls: type[_T]) -> Callable[..., _T]:
+    """``cls(*values)``, every field given in order, without the dataclass's ``__init__``.
 
     A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__`` by name;
-    the slots' own descriptors set them directly. The result is the same object in every way
-    (type, fields, equality, hash, repr); the arguments must already be valid field values.
+    the slots' own descriptors set them directly, at half the cost. The result is the same
+    object in every way (type, fields, equality, hash, repr); the arguments must already be
+    valid field values. Refused (``TypeError``, when the constructor is made): a class that is
+    not a slotted dataclass, one with a field outside ``__init__``, and one with a
+    ``__post_init__``, whose checks or derived fields this would skip.
     """
-    frame: Frame = _new(Frame)
-    _SET_ID(frame, arbitration_id)
-    _SET_DATA(frame, data)
-    _SET_EXTENDED(frame, is_extended_id)
-    return frame
-
-
-def decoded_factory(decoded_type: type[Any]) -> Callable[[str, dict[str, Any], int | None], Any]:
-    """A constructor of the frozen dataclass ``decoded_type`` (name, signals, counter) by slots."""
-    slots = decoded_type.__dict__
-    set_name = slots["name"].__set__
-    set_signals = slots["signals"].__set__
-    set_counter = slots["counter"].__set__
-
-    def make(name: str, signals: dict[str, Any], counter: int | None) -> Any:
-        decoded = _new(decoded_type)
-        set_name(decoded, name)
-        set_signals(decoded, signals)
-        set_counter(decoded, counter)
-        return decoded
-
+    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
+        raise TypeError(f"{cls!r} is not a dataclass")
+    if hasattr(cls, "__post_init__"):
+        raise TypeError(f"{cls.__name__} has a __post_init__: construct it with its __init__")
+    names = []
+    for f in dataclasses.fields(cls):
+        if not f.init or not isinstance(cls.__dict__.get(f.name), types.MemberDescriptorType):
+            raise TypeError(f"{cls.__name__}.{f.name} is not a slot set by __init__")
+        if f.name.startswith("_sc_"):
+            raise TypeError(f"{cls.__name__}.{f.name}: the _sc_ prefix is the constructor's own")
+        names.append(f.name)
+    # The callables as globals of the generated function, not closure cells: as fast as a
+    # module-level function (a cell costs a few percent of the call).
+    namespace: dict[str, Any] = {"_sc_new": object.__new__, "_sc_cls": cls}
+    lines = [f"def make({', '.join(names)}):", "    _sc_obj = _sc_new(_sc_cls)"]
+    for i, n in enumerate(names):
+        namespace[f"_sc_set{i}"] = cls.__dict__[n].__set__
+        lines.append(f"    _sc_set{i}(_sc_obj, {n})")
+    lines.append("    return _sc_obj")
+    exec(compile("\n".join(lines) + "\n", "<dbc.specialise>", "exec"), namespace)
+    make: Callable[..., _T] = namespace["make"]
+    make.__name__ = make.__qualname__ = f"new_{cls.__name__}"
     return make
+
+
+#: ``Frame(arbitration_id, data, is_extended_id)`` at half the cost (:func:`slots_constructor`).
+new_frame: Callable[[int, bytes, bool], Frame] = slots_constructor(Frame)
 
 
 def p01_start(data_id: int, data_id_mode: int, counter: int) -> int:
@@ -181,10 +187,14 @@ def _crc_lines(src: _Source, indent: int, spec: dbc_e2e.E2ESpec, tail: str) -> s
 def encoder_for(entry: Entry) -> FastEncode | None:
     """The generated fast encode of `entry`, None if it has no fast path.
 
-    Same as :meth:`.Codec._encode_fast` for a plain ``dict`` of signals, plus its key check:
-    None (the full path) unless the dict holds exactly the message's inputs. The values are
-    fetched before anything is checked, so a missing signal is reported as such, not as the
-    failed check of another.
+    :meth:`.Codec.encode` of the common case, a plain ``dict`` of signals, in one pass: the
+    same checks in the same order as :meth:`.Codec._encode_general`, and the same bytes as
+    cantools would give (:func:`.layout.pack`). None (the full path) unless the dict holds
+    exactly the message's inputs, and for anything unusual (an ``int`` subclass as counter, a
+    value cantools converts otherwise, a raw value that does not fit). The values are fetched
+    before anything is checked, so a missing signal is reported as such, not as the failed
+    check of another. (``tests/dbc/test_dbc_specialise.py`` holds the same steps interpreted
+    from the plan, as the reference.)
     """
     plan = entry.plan
     if plan is None:
@@ -244,7 +254,7 @@ def _zero_shift(offset: float, scale: float) -> bool:
 
 
 def _encode_step_lines(src: _Source, i: int, step: EncodeStep, message: str) -> None:
-    """One input of :meth:`.Codec._encode_fast`, unrolled (same tests, same order)."""
+    """One input of the fast encode (one :data:`.EncodeStep` of the plan), unrolled."""
     (
         _name, low, high, check, scale, offset, unit, identity, conversion, names,
         start, mask, raw_low, raw_high,
@@ -335,7 +345,7 @@ def decoder_for(entry: Entry, make_decoded: Callable[..., Any]) -> FastDecode | 
 
 
 def _decode_step_lines(src: _Source, i: int, step: DecodeStep) -> None:
-    """One signal of :meth:`.Codec.decode`'s fast path, unrolled (same tests, same order)."""
+    """One signal of the fast decode (one :data:`.DecodeStep` of the plan), unrolled."""
     _name, start, mask, wrap, scale, offset, names, low, high = step
     r, x = f"r{i}", f"x{i}"
     src.add(2, f"{r} = (bits >> {start}) & {mask}" if start else f"{r} = bits & {mask}")

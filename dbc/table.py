@@ -1,8 +1,8 @@
 """The codec's table: everything it needs about one message, resolved once from the DBC.
 
 Per message: the strict encode and decode checks, the bit layout (:mod:`dbc.layout`) and the
-fused fast-path plans of encode and decode, so the hot path reads tables instead of asking
-cantools.
+plans of encode and decode that :mod:`dbc.specialise` turns into the generated fast paths, so
+the hot path reads tables (or generated code) instead of asking cantools.
 """
 
 from __future__ import annotations
@@ -31,14 +31,14 @@ __all__ = ["DecodeStep", "EncodeCheck", "EncodeStep", "Entry", "entry_for"]
 _RANGE_SLACK = 1e-6
 
 
-# One input of encode's fast path: (name, low, high, check, scale, offset, unit, identity,
+# One input of the generated encode: (name, low, high, check, scale, offset, unit, identity,
 # conversion, names, start, mask, raw low, raw high). low/high: the strict range with slack;
 # scale/offset: the plain linear conversion, None otherwise; names: value-table name -> raw.
 EncodeStep = tuple[
     str, float, float, "EncodeCheck", float | None, float, bool, bool, object,
     dict[str, int] | None, int, int, int, int,
 ]  # fmt: skip
-# One signal of decode's fast path: (name, start, mask, wrap, scale, offset, names, low, high).
+# One signal of the generated decode: (name, start, mask, wrap, scale, offset, names, low, high).
 # A raw value above wrap is negative (two's complement); scale None: the raw value itself;
 # names: raw -> value-table name; low/high: the DBC range check (infinite if none applies).
 DecodeStep = tuple[
@@ -63,11 +63,11 @@ class Entry:
     encode_checks: tuple[tuple[str, float, float, EncodeCheck], ...]
     # The bit layout for encoding and decoding without cantools; None: cantools does it.
     fields: tuple[Field, ...] | None
-    # Encode's fused fast path: per input in signal order (:data:`EncodeStep`), and the E2E
+    # The generated encode's plan: per input in signal order (:data:`EncodeStep`), and the E2E
     # counter's field; None where it does not apply (then the general path).
     plan: tuple[EncodeStep, ...] | None
     counter_field: Field | None
-    # Decode's fused fast path: per returned signal in signal order (:data:`DecodeStep`),
+    # The generated decode's plan: per returned signal in signal order (:data:`DecodeStep`),
     # and the E2E counter's (start, mask, low, high); None: the general path.
     decode_plan: tuple[DecodeStep, ...] | None
     decode_counter: tuple[int, int, float, float] | None
@@ -207,7 +207,7 @@ def _decode_plan(
     choice_signals: Mapping[str, None],
     range_checks: list[tuple[str, float, float]],
 ) -> tuple[tuple[DecodeStep, ...] | None, tuple[int, int, float, float] | None]:
-    """Decode's fast path of a message: what :func:`.unpack` and :meth:`.Codec.decode` do.
+    """The generated decode's plan: what :func:`.unpack` and :meth:`.Codec.decode` do.
 
     None where the plain steps would not give exactly their result (an E2E CRC or counter
     that is not a bare unsigned integer); those messages take the general path.

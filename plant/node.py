@@ -424,31 +424,24 @@ class PlantNode:
         if t0 >= self._last_breakpoint_s and (timeout_s is None or not t0 < timeout_s < t1):
             if timeout_s is not None and t0 < timeout_s and self._trace is None:
                 # Nothing to cut at and the command holds throughout (the common case): the
-                # call _segment(t1) would make, without the lists and lookups around it.
+                # call _segment(t1) would make, without the lookups around it.
                 self._state = state = self._advance_target(
                     state, self._cmd_target, t1, self._max_step_s, STOP_SPEED_M_S
                 )
-                if state.t_s < t1 or state.v_m_s <= _STOP_REACHED_M_S:
-                    self._finished = True
-                    self.stop_time_s = state.t_s
-                    self.stopping_distance_m = state.distance_m
-                    return
-                self._t_ns = until_ns
-                if limit is not None and until_ns >= limit:
-                    self._finished = True
-                return
-            points = [t1]  # nothing to cut at
+                reached = state.t_s < t1 or state.v_m_s <= _STOP_REACHED_M_S
+            else:
+                reached = self._segment(t1)  # nothing to cut at
         else:
             inside = [t for t in self._breakpoints_s if t0 < t < t1]
             if timeout_s is not None and t0 < timeout_s < t1:
                 inside.append(timeout_s)
             points = sorted({*inside, t1}) if inside else [t1]
-        for end in points:
-            if self._segment(end):
-                self._finished = True
-                self.stop_time_s = self._state.t_s
-                self.stopping_distance_m = self._state.distance_m
-                return
+            reached = any(self._segment(end) for end in points)
+        if reached:
+            self._finished = True
+            self.stop_time_s = self._state.t_s
+            self.stopping_distance_m = self._state.distance_m
+            return
         self._t_ns = until_ns
         if limit is not None and until_ns >= limit:
             self._finished = True

@@ -1,13 +1,13 @@
 """Row 7 of docs/BENCHMARKS.md: where the time of one default dry stop goes, per package.
 
-One stop through the simulated bus (:func:`tools.bench_sim.run_sim_stop`, as row 1, which clears
-the frame-time cache itself) and the same stop in the direct loop
-(:func:`tools.bench_sim.run_direct_stop`, row 1's baseline), each under :mod:`cProfile`. The
-*self* time (``tottime``) of every function is summed by the top-level package of its source
-file: ours (``dbc``, ``plant``, ``ecu``, ``vbus``, ``tools``), the third-party ``cantools``,
-``e2e`` (autosar-e2e), ``can`` (python-can) and ``numpy``, and everything else (the standard
-library, builtins, code generated at run time such as dataclass ``__init__``). A C function is
-attributed by the module or type cProfile names it with (``<built-in method e2e.p01...>``).
+One stop through the simulated bus (:func:`tools.bench_sim.run_sim_stop`, as row 1) and the
+same stop in the direct loop (:func:`tools.bench_sim.run_direct_stop`, row 1's baseline), each
+under :mod:`cProfile`. The *self* time (``tottime``) of every function is summed by the
+top-level package of its source file: ours (``dbc``, ``plant``, ``ecu``, ``vbus``,
+``tools``), the third-party ``cantools``, ``e2e`` (autosar-e2e), ``can`` (python-can) and
+``numpy``, and everything else (the standard library, builtins, code generated at run time
+such as dataclass ``__init__``). A C function is attributed by the module or type cProfile
+names it with (``<built-in method e2e.p01...>``).
 
 cProfile inflates the cost of every Python call, so the shares, not the absolute ms, are the
 information.

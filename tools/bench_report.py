@@ -198,8 +198,8 @@ def _profile(doc: dict[str, Any]) -> list[str]:
     out = [
         f"## 7. Where the time goes: one {p['case']} stop, self time per package",
         "",
-        f"{p['profiler']} of one stop through the simulated bus (row 1's call, frame-time cache "
-        "cleared) and of the same stop in the direct loop (row 1's baseline), summed by the "
+        f"{p['profiler']} of one stop through the simulated bus (row 1's call) and of the same "
+        "stop in the direct loop (row 1's baseline), summed by the "
         "top-level package of each function's source file; *python stdlib/builtins* is the rest "
         "(also generated code such as dataclass `__init__`). "
         f"**Note: {p['note']}.** Top 3 functions of our packages: "

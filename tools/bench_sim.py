@@ -25,7 +25,6 @@ from tools import matrix, scenario
 from tools.bench_naive import run_naive_stop
 from tools.bench_stats import interleaved, ratio_summary, summary
 from tools.direct_loop import run_direct_loop
-from vbus.frame_time import frame_bits
 from vbus.node import Node
 from vbus.result import SimResult
 from vbus.sim import Simulation
@@ -96,12 +95,7 @@ def _run_until_stopped(sim: Simulation, plant: PlantNode) -> SimResult:
 
 
 def run_sim_stop(case: StopCase, seed: int = 1) -> float:
-    """One stop on the simulated bus; returns the simulated seconds (the stop time).
-
-    Starts with an empty frame-duration cache: in a real run every frame is new (the alive
-    counter and the CRC change its bytes), so a repeat must not reuse the previous one's.
-    """
-    frame_bits.cache_clear()
+    """One stop on the simulated bus; returns the simulated seconds (the stop time)."""
     sim, plant = _sim_stop(case, seed, Codec())
     _run_until_stopped(sim, plant)
     return plant.time_ns / 1e9 if plant.stop_time_s is None else plant.stop_time_s
@@ -250,7 +244,6 @@ def replay_bus(work: StopWork) -> SimResult:
     """The bus work of one stop alone: its frames, output at their recorded times, through
     the same simulated bus and timing profile (arbitration, frame times, latency, jitter,
     deliveries to the other node), with nodes that do nothing else."""
-    frame_bits.cache_clear()
     codec_names = Codec().message_name
     profile = scenario.timing_profile(work.case.spec(), work.seed)
     sim = Simulation(profile, message_name=codec_names)

@@ -14,7 +14,6 @@ an 8-byte frame occupies 111 to 135 bits.
 """
 
 import re
-from functools import lru_cache
 
 from dbc import Frame
 
@@ -288,7 +287,7 @@ def count_frame_bits(frame: Frame) -> int:
     at a time, both from the header's, which depends only on the id and the DLC and is kept per
     (id, format, DLC). Not cached: the simulated bus calls it once per transmission, and in a
     run nearly every frame is new (the alive counter and the CRC change its bytes), so a
-    cache would cost a hash per frame and save nothing; :func:`frame_bits` is the cached one.
+    cache would cost a hash per frame and save nothing. Also exported as ``frame_bits``.
 
     Parameters
     ----------
@@ -333,21 +332,8 @@ def count_frame_bits(frame: Frame) -> int:
     return bits + (carried[_CARRIED7[entry >> 1 | crc >> 8] | crc & 0xFF] >> 11)
 
 
-@lru_cache(maxsize=8192)
-def frame_bits(frame: Frame) -> int:
-    """:func:`count_frame_bits`, cached: for callers that may see the same frame again.
-
-    Parameters
-    ----------
-    frame : Frame
-        A classic CAN data frame.
-
-    Returns
-    -------
-    int
-        Bit times from SOF until the bus is free for the next SOF.
-    """
-    return count_frame_bits(frame)
+#: :func:`count_frame_bits` under its public name.
+frame_bits = count_frame_bits
 
 
 def frame_duration_ns(frame: Frame, bitrate: int = DEFAULT_BITRATE) -> int:

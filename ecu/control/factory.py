@@ -61,7 +61,7 @@ def make_controller(name: str, **options: Any) -> Controller[Any]:
     cls = CONTROLLERS.get(name.lower())
     if cls is None:
         raise ParameterError(f"unknown controller {name!r}; choose from {sorted(CONTROLLERS)}")
-    own = {f.name for f in fields(cls)}
+    own = {f.name for f in fields(cls) if f.init}  # not the fields derived at construction
     kwargs: dict[str, Any] = {}
     remaining = dict(options)
     for part, part_cls in _PARTS:

@@ -196,6 +196,9 @@ class FblPidController(FblController):
     structure: Structure = "torque"
     anti_windup: AntiWindup = "none"
     tracking_time_s: float | None = None
+    # True if begin_step may take the flattened path (_begin_default), computed once: the exact
+    # default configuration, of exactly the classes whose methods that path inlines.
+    _flattened: bool = field(init=False, repr=False, compare=False, default=False)
 
     def __post_init__(self) -> None:
         FblController.__post_init__(self)
@@ -209,6 +212,19 @@ class FblPidController(FblController):
                 math.isfinite(self.tracking_time_s) and self.tracking_time_s > 0.0,
                 "tracking_time_s must be positive",
             )
+        flattened = (
+            type(self) is FblPidController
+            and type(self.model) is NominalModel
+            and type(self.gate) is Gate
+            and type(self.reference) is ReferenceModel
+            and type(self.pid) is LeadLagPid
+            and self.structure == "torque"
+            and self.anti_windup == "none"
+            and self.friction == "nominal"
+            and self.pid.discretisation == "backward_euler"
+            and self.model.slip_model == "corrected"
+        )
+        object.__setattr__(self, "_flattened", flattened)  # frozen: as the dataclass __init__
 
     def _affine(self, lin: _Linearised) -> tuple[float, float]:
         # Tb* = offset + slope·U: how the PID output U enters the torque in each structure.
@@ -237,15 +253,7 @@ class FblPidController(FblController):
         the reference λd after this step, the state objects): they are not part of this
         sample's reaction time (benchmark row 4).
         """
-        if (
-            type(self) is FblPidController
-            and self.structure == "torque"
-            and self.anti_windup == "none"
-            and self.friction == "nominal"
-            and type(state) is FblState
-            and self.pid.discretisation == "backward_euler"
-            and self.model.slip_model == "corrected"
-        ):
+        if self._flattened and type(state) is FblState:
             fast = self._begin_default(state, measurement, dt_s)
             if fast is not None:
                 return fast
@@ -258,11 +266,7 @@ class FblPidController(FblController):
             return pending  # the general path computed it already
         estimator, v, dt_s, lambda_d, integral, error, lead = pending
         est = estimate(self.model, self.estimator_time_constant_s, estimator, v, dt_s)
-        # ReferenceModel.step() inlined (dt_s was validated by begin_step).
-        reference = self.reference
-        command_slip = reference.command_slip
-        decay = math.exp(-reference.bandwidth_rad_s * dt_s)
-        next_lambda_d = command_slip + (lambda_d - command_slip) * decay
+        next_lambda_d = self.reference.step(lambda_d, dt_s)
         return FblState(next_lambda_d, False, est, PidState(integral, error, lead))
 
     def _begin_default(

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
+from collections.abc import Mapping
 
 import e2e.p01
 import pytest
@@ -11,9 +13,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dbc
+from dbc import e2e as dbc_e2e
 from dbc import specialise
-from dbc.codec import Codec, Decoded
+from dbc.codec import Codec, Decoded, SignalValue
 from dbc.e2e import check as e2e_check
+from dbc.table import EncodeStep, Entry
 from tests.helpers.e2e_reference import p01_crc
 
 CODEC = Codec()
@@ -37,6 +41,64 @@ def _outcome(call: object, *args: object) -> object:
         return ("ok", call(*args))  # type: ignore[operator]
     except dbc.DbcError as exc:
         return (type(exc), str(exc))
+
+
+def _interpreted_encode(
+    entry: Entry,
+    plan: tuple[EncodeStep, ...],
+    name: str,
+    signals: Mapping[str, SignalValue],
+    counter: int | None,
+) -> dbc.Frame | None:
+    """The reference of the generated encoder: the plan's steps, interpreted.
+
+    The codec's former table-driven fast path. For a dict with exactly the message's inputs:
+    the same checks in the same order, the same bytes as cantools would give; None where the
+    generated encoder must defer to the general path.
+    """
+    spec = entry.e2e
+    if spec is None:
+        if counter is not None:
+            return None
+        packed = 0
+    else:
+        counter_field = entry.counter_field
+        if counter.__class__ is not int or counter_field is None:
+            return None
+        packed = (counter % spec.counter_modulus) << counter_field.start  # type: ignore[operator]
+    raw: object
+    for (
+        signal_name, low, high, check, scale, offset, unit, identity, conversion, names,
+        start, mask, raw_low, raw_high,
+    ) in plan:  # fmt: skip
+        value = signals[signal_name]
+        cls = value.__class__
+        if cls is float or cls is int:
+            if not low <= value <= high:  # type: ignore[operator]
+                check.check(name, value)  # raises unless a value-table raw value
+            if scale is not None:
+                raw = round((value - offset) / scale)  # type: ignore[operator]
+            elif cls is int and unit:
+                raw = value
+            elif identity:
+                raw = round(value)  # type: ignore[arg-type]  # IdentityConversion's
+            else:
+                raw = conversion.numeric_scaled_to_raw(value)  # type: ignore[attr-defined]
+        elif cls is str and names is not None:
+            raw = names.get(value)  # type: ignore[arg-type]
+            if raw is None:
+                check.check(name, value)  # raises: no such value-table entry
+                return None
+        else:
+            return None
+        if raw.__class__ is not int or not raw_low <= raw <= raw_high:  # type: ignore[operator]
+            return None
+        packed |= (raw & mask) << start  # type: ignore[operator]
+    if spec is None:
+        return dbc.Frame(entry.frame_id, packed.to_bytes(entry.length, "little"), entry.extended)
+    buffer = bytearray(packed.to_bytes(entry.length, "little"))
+    dbc_e2e.protect(spec, buffer)
+    return dbc.Frame(entry.frame_id, bytes(buffer), entry.extended)
 
 
 def _values(rng: random.Random, name: str) -> dict[str, object]:
@@ -75,7 +137,7 @@ def test_generated_encode_is_the_interpreted_fast_path(name: str) -> None:
         values = _values(rng, name)
         counter = None if entry.e2e is None else rng.choice((rng.randint(-100, 100), 1.5, None))
         got = _outcome(fast, values, counter)
-        want = _outcome(CODEC._encode_fast, entry, entry.plan, name, values, counter)
+        want = _outcome(_interpreted_encode, entry, entry.plan, name, values, counter)
         assert got == want, (values, counter)
 
 
@@ -161,6 +223,36 @@ def test_chained_crc_is_the_library_crc(data_id: int, mode: int, tail: bytes) ->
 def test_nibble_mode_has_no_chained_crc() -> None:
     with pytest.raises(ValueError):
         specialise.p01_start(0x1234, e2e.p01.E2E_P01_DATAID_NIBBLE, 0)
+
+
+def test_slots_constructor_builds_the_dataclass() -> None:
+    make = specialise.slots_constructor(Decoded)
+    made = make("M", {"a": 1.0}, 3)
+    assert type(made) is Decoded and made == Decoded("M", {"a": 1.0}, 3)
+    assert repr(made) == repr(Decoded("M", {"a": 1.0}, 3))
+
+
+def test_slots_constructor_refuses_what_it_would_skip() -> None:
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Checked:
+        x: float
+
+        def __post_init__(self) -> None:
+            if self.x < 0:
+                raise ValueError("x < 0")
+
+    @dataclasses.dataclass(frozen=True)
+    class NoSlots:
+        x: float
+
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Derived:
+        x: float
+        y: float = dataclasses.field(init=False, default=0.0)
+
+    for cls in (Checked, NoSlots, Derived, int):
+        with pytest.raises(TypeError):
+            specialise.slots_constructor(cls)
 
 
 def test_new_frame_is_a_frame() -> None:

@@ -14,7 +14,10 @@ import pytest
 from ecu.control import FblPidController, Measurement, make_controller
 from ecu.control.fbl import FblState
 from ecu.control.pid import PidState
+from ecu.errors import ParameterError
 from ecu.estimation import EstimatorState
+from ecu.model import NominalModel
+from ecu.reference import ReferenceModel
 
 _ODD = (math.nan, math.inf, -math.inf, -1.0, 0.0, 1e7)
 
@@ -37,11 +40,20 @@ def _cases(seed: int, n: int) -> list[tuple[FblState, Measurement, float]]:
     return cases
 
 
+# Configurations the flattened path covers (the default, and either torque limit of the gate).
+_FLATTENED: list[dict[str, object]] = [{}, {"cap_to_driver": False}]
+
+
 @pytest.mark.parametrize(
     "options",
-    [{}, {"structure": "virtual"}, {"anti_windup": "clamping"}, {"friction": "estimated"}],
+    [
+        *_FLATTENED,
+        {"structure": "virtual"},
+        {"anti_windup": "clamping"},
+        {"friction": "estimated"},
+    ],
 )
-def test_split_step_is_bit_identical_to_the_general_path(options: dict[str, str]) -> None:
+def test_split_step_is_bit_identical_to_the_general_path(options: dict[str, object]) -> None:
     ctl = make_controller("fblpid", **options)
     assert isinstance(ctl, FblPidController)
     flattened = 0
@@ -53,7 +65,7 @@ def test_split_step_is_bit_identical_to_the_general_path(options: dict[str, str]
         assert repr((ctl.end_step(pending), command)) == repr(general)
         assert repr(ctl.step(state, measurement, dt)) == repr(general)
     # The default configuration takes the flattened path whenever ABS acts; the others never.
-    assert (flattened > 300) if not options else (flattened == 0)
+    assert (flattened > 300) if options in _FLATTENED else (flattened == 0)
 
 
 def test_a_closed_loop_run_is_identical_on_both_paths() -> None:
@@ -78,3 +90,27 @@ def test_bad_dt_is_refused_on_the_flattened_path() -> None:
     assert isinstance(ctl, FblPidController)
     with pytest.raises(ValueError):
         ctl.begin_step(ctl.initial_state(), Measurement(70.0, 22.0, 150.0), 0.0)
+
+
+class _Model(NominalModel):
+    """A model subclass: its methods may differ from those the flattened path inlines."""
+
+
+class _Reference(ReferenceModel):
+    """A reference subclass (end_step's λd update)."""
+
+
+@pytest.mark.parametrize("part", [{"model": _Model()}, {"reference": _Reference()}])
+def test_a_subclassed_part_takes_the_general_path(part: dict[str, object]) -> None:
+    ctl = make_controller("fblpid", **part)
+    assert isinstance(ctl, FblPidController)
+    for state, measurement, dt in _cases(8, 500):
+        general = ctl._step_general(state, measurement, dt)
+        command, pending = ctl.begin_step(state, measurement, dt)
+        assert not isinstance(pending, tuple)
+        assert repr((ctl.end_step(pending), command)) == repr(general)
+
+
+def test_the_derived_flag_is_no_option() -> None:
+    with pytest.raises(ParameterError):
+        make_controller("fblpid", _flattened=False)

@@ -14,7 +14,6 @@ import pytest
 from tools.jitter_campaign import run_case, run_local
 from tools.jitter_cases import Case, Perturbation, Scenario, sample
 from tools.jitter_criteria import Criteria
-from vbus.frame_time import frame_bits
 
 CRIT = Criteria()
 SCENARIOS = [Scenario("dry", 20.0), Scenario("icy", 15.0)]
@@ -29,9 +28,7 @@ def _soak(n: int, seed: int) -> list[dict[str, object]]:
 
 
 def _held_bytes() -> int:
-    # The frame-duration cache (vbus.frame_time, an LRU of 8192 frames) is bounded by design;
-    # emptied before each reading, what is left is what the stops themselves keep.
-    frame_bits.cache_clear()
+    # What is left after a collection is what the stops themselves keep.
     gc.collect()
     return tracemalloc.get_traced_memory()[0]
 

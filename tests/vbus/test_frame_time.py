@@ -171,7 +171,6 @@ def test_fast_count_equals_bit_string_reference() -> None:
         )
         frame = Frame(ident, _payload(rng, rng.randint(0, 8)), extended)
         region = stuffed_region(frame)
-        frame_bits.cache_clear()
         assert frame_bits(frame) == len(region) + stuff_bit_count(region) + 13, frame
 
 
