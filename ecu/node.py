@@ -240,6 +240,7 @@ class EcuNode:
         self._consumed = by_ext
         # The supervisors with their (constant) timeouts, for the per-event bookkeeping.
         self._sups = tuple((sup, sup.config.timeout_ns) for sup in self._rx.values())
+        self._ws_sup = self._rx["WHEEL_SPEED"]
         self._ws_period_ns = self._rx["WHEEL_SPEED"].config.period_ns
         self._ws_timeout_ns = self._rx["WHEEL_SPEED"].config.timeout_ns
         self._min_dt_ns = cfg.min_dt_factor * self._ws_period_ns
@@ -330,6 +331,22 @@ class EcuNode:
                     best = last + timeout_ns
         self._deadline_ns = best
         return best
+
+    def expected_frame_ns(self) -> int | None:
+        """When the next triggering ``WHEEL_SPEED`` is expected (node time, ns), or None.
+
+        Event mode: the last valid ``WHEEL_SPEED``'s receive time + its expected period; None
+        before the first one, while that message is failed (timed out or errors, until it has
+        recovered) and in time mode (the control step is a tick). A hint for a wall-clock
+        runner's poll window (docs/INTERFACES.md, "Nodes"); it changes nothing in the node.
+        """
+        if not self._event_triggered:
+            return None
+        sup = self._ws_sup
+        last = sup.last_valid_ns
+        if last is None or sup.faults:
+            return None
+        return last + self._ws_period_ns
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         """Supervise a received frame; in event mode a valid ``WHEEL_SPEED`` runs a step."""

@@ -149,6 +149,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="stop cleanly after this many seconds (default: never)",
     )
     task.add_argument("--dbc", metavar="FILE", help="a DBC to use instead of the shipped one")
+    task.add_argument(
+        "--poll-window-us",
+        type=non_negative_float,
+        help="poll the bus without sleeping this long either side of each expected WHEEL_SPEED "
+        "(event trigger; 0 disables; default 300 µs, README)",
+    )
     return parser
 
 
@@ -238,6 +244,14 @@ class EcuMonitor:
         """The ECU's next deadline."""
         return self.node.next_deadline_ns()
 
+    def expected_frame_ns(self) -> int | None:
+        """When the ECU expects its next ``WHEEL_SPEED`` (the runner's poll window)."""
+        return self.node.expected_frame_ns()
+
+    def settle(self) -> None:
+        """The ECU's deferred work, once its answer is on the bus (``EcuNode.settle``)."""
+        self.node.settle()
+
     def on_tick(self, now_ns: int) -> list[Frame]:
         """Tick the ECU and watch its state."""
         return self._watch(self.node.on_tick(now_ns), now_ns)
@@ -287,8 +301,15 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         raise ConfigError("--duration-s must be positive")
     check_output_paths(args)
     warn_in_process_bus(args, PROG)
+    window = args.poll_window_us
+    if window is not None and not (window == window and 0.0 <= window <= 1e6):
+        raise ConfigError("--poll-window-us must be between 0 and 1e6")
     run_node(
-        monitor, args, stop, max_duration_ns=None if duration is None else round(duration * _S)
+        monitor,
+        args,
+        stop,
+        max_duration_ns=None if duration is None else round(duration * _S),
+        poll_window_ns=None if window is None else round(window * 1_000),
     )
     print(monitor.summary(), file=sys.stderr)
     return 0

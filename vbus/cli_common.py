@@ -27,7 +27,7 @@ from vbus.busconfig import BusConfigError, open_bus, resolve_bus_settings
 from vbus.clock import MonotonicClock
 from vbus.log import check_log_path, check_output_file
 from vbus.node import Node
-from vbus.wall import WallRunner, WallStats
+from vbus.wall import POLL_WINDOW_NS, WallRunner, WallStats
 
 log = logging.getLogger(__name__)
 
@@ -164,10 +164,13 @@ def run_node(
     *,
     stop_when: Callable[[], bool] | None = None,
     max_duration_ns: int | None = None,
+    poll_window_ns: int | None = None,
 ) -> WallStats:
     """Open the bus from the shared flags, host ``node`` until done, close everything.
 
     Prints the run's one-line summary on stderr. A stop request ends the run cleanly.
+    ``poll_window_ns``: the runner's expected-arrival poll window (None: its default,
+    :data:`vbus.wall.POLL_WINDOW_NS`; 0 disables it).
 
     Returns
     -------
@@ -184,6 +187,7 @@ def run_node(
             stop_when=stop_when,
             max_duration_ns=max_duration_ns,
             log_channel=log_channel_from_args(args),
+            poll_window_ns=POLL_WINDOW_NS if poll_window_ns is None else poll_window_ns,
         )
         stop.on_stop(runner.stop)
         stats = runner.run()

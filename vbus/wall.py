@@ -42,6 +42,33 @@ Settling (optional node method)
     the controller state of the next sample) to it, out of the reaction time. A node must give
     the same results if it is never called (the simulated runner does not).
 
+Expected-arrival poll window (optional node method)
+    A node with an ``expected_frame_ns()`` method tells the runner when (node time) it expects
+    its next triggering frame (the ECU: the next ``WHEEL_SPEED``), None for no expectation.
+    Instead of sleeping in ``recv`` until that frame wakes it, the runner then blocks only until
+    ``expected - poll_window_ns``, and from there polls the bus without sleeping
+    (``recv(0)``, with the deadline and stop checks of every loop turn, so ticks due inside the
+    window are on time) until a frame arrives or ``expected + poll_window_ns`` has passed;
+    then it blocks again until the next expectation. A frame picked up by a poll is handled
+    by a process that never slept: no wake-up from ``select`` and the reaction path still in
+    the caches, instead of it running cold after milliseconds asleep. Measured (row 4 of
+    ``brake-bench``, paired runs): the ECU's reaction p50/p90 improve by roughly 5-20 µs on
+    udp_multicast; the node's own processing stays cold (polling the runner's loop does not
+    warm the node's decode/control/encode objects), so it does not reach the echo floor.
+    Cost: at most ``2 * poll_window_ns`` of one core per expected frame, 2 x 300 µs per 10 ms
+    = 6 % of a core (12 % at the benchmark's 5 ms); less when the frame comes early in the
+    window. The default :data:`POLL_WINDOW_NS` (300 µs) covers the arrival jitter of a
+    periodic sender on a host like this one (the benchmark's stimulus: arrival - expected
+    p1/p99 about -0.15/+0.2 ms; 97 % of the frames came inside ±300 µs), and absorbs the
+    ~0.1 ms ``select`` overshoot of the blocking wait before the window; frames later are
+    handled as before (woken from ``recv``). ``poll_window_ns=0`` disables it.
+    Between polls the runner yields the CPU (``sched_yield``): a peer process that shares the
+    core (on this 2-core host, the sender of the very frame awaited) is then not held up until
+    the window closes, which without it delayed every other awaited frame by the whole window.
+    On the vcan VM (User-Mode-Linux, a ``recv(0)`` costs 30-180 µs) polling was measured not to
+    be worse than waking from ``select`` (row 4 there improved too), so it is on there as well.
+    ``vbus.sim`` never calls the method.
+
 Garbage collector
     :meth:`WallRunner.run` freezes the start-up heap (``gc.freeze``): a full collection of it
     would stall the loop for milliseconds at a random frame.
@@ -86,6 +113,8 @@ POLL_NS = 20_000
 PREPARE_MIN_NS = 1_000_000
 #: A receive timestamp this far from now is taken to be on another timebase: re-anchor.
 REANCHOR_NS = 5_000_000_000
+#: Default half-width of the expected-arrival poll window (module docstring).
+POLL_WINDOW_NS = 300_000
 #: Lateness resolution of the statistics.
 LATENESS_BIN_NS = 10_000
 
@@ -106,6 +135,10 @@ class WallStats:
     rx_not_classic: int = 0
     rx_reanchored: int = 0
     duration_ns: int = 0
+    poll_window_ns: int = 0
+    poll_windows: int = 0
+    window_polls: int = 0
+    window_frames: int = 0
     stop_reason: str = ""
     max_lateness_ns: int = 0
     lateness_bins: Counter[int] = field(default_factory=Counter)
@@ -165,6 +198,10 @@ class WallRunner:
         A tick later than this counts in ``late_ticks`` (ns).
     log_channel
         Channel name written in the log (None: the writer's default, ``vcan0`` for candump).
+    poll_window_ns
+        Half-width of the expected-arrival poll window around a node's
+        ``expected_frame_ns()`` (ns; default :data:`POLL_WINDOW_NS`, 0 disables it; module
+        docstring).
     """
 
     def __init__(
@@ -178,7 +215,10 @@ class WallRunner:
         max_duration_ns: int | None = None,
         late_threshold_ns: int = 2_000_000,
         log_channel: str | None = None,
+        poll_window_ns: int = POLL_WINDOW_NS,
     ) -> None:
+        if poll_window_ns < 0:
+            raise ValueError(f"poll_window_ns must be >= 0, got {poll_window_ns}")
         self._node = node
         self._bus = bus
         self._clock = clock
@@ -203,6 +243,13 @@ class WallRunner:
         self._prepared_ns: int | None = None  # the deadline the node last prepared for
         settle = getattr(node, "settle", None)
         self._settle: Callable[[], object] | None = settle if callable(settle) else None
+        expected = getattr(node, "expected_frame_ns", None)
+        self._expected: Callable[[], int | None] | None = (
+            expected if callable(expected) and poll_window_ns > 0 else None
+        )
+        self._poll_window_ns = poll_window_ns
+        self._window_open: int | None = None  # the expectation whose window is being polled
+        self._window_done: int | None = None  # the expectation whose window is over
         # Our frames go out already carrying the echo filter's marker: it need not copy them.
         self._tx_channel = bus.marker if isinstance(bus, EchoFilterBus) else None
         self._tx_send = bus.send_marked if isinstance(bus, EchoFilterBus) else bus.send
@@ -231,6 +278,7 @@ class WallRunner:
         gc.freeze()
         self._t0_ns = self._clock.now_ns()
         self._offset_ns = self._clock.realtime_offset_ns()
+        self.stats.poll_window_ns = self._poll_window_ns if self._expected is not None else 0
         self._writer = can.Logger(self._log_path) if self._log_path is not None else None
         try:
             self.stats.stop_reason = self._loop()
@@ -277,7 +325,47 @@ class WallRunner:
             for limit in (deadline, end):
                 if limit is not None:
                     wake = min(wake, limit)
+            if self._expected is not None and self._window(now, wake):
+                continue
             self._wait(now, wake)
+
+    def _window(self, now: int, wake: int) -> bool:
+        """The expected-arrival poll window (module docstring); False: wait as usual.
+
+        True after one poll inside the window, or one blocking wait until it opens; the loop
+        then checks the deadlines and stop conditions again.
+        """
+        assert self._expected is not None
+        expected = self._expected()
+        if expected is None or expected == self._window_done:
+            return False
+        half = self._poll_window_ns
+        if now >= expected + half:
+            self._window_done = expected  # over (or missed): back to blocking
+            self._window_open = None
+            return False
+        opens = expected - half
+        if now >= opens:
+            if expected != self._window_open:
+                self._window_open = expected
+                self.stats.poll_windows += 1
+            self.stats.window_polls += 1
+            msg = self._bus.recv(0.0)
+            if msg is not None:
+                self.stats.window_frames += 1
+                self._receive(msg)
+            else:
+                os.sched_yield()  # the sender may be waiting for this CPU: let it run
+            return True
+        # Before the window: block until it opens, unless the deadline (or the end) comes
+        # first, or is already so close that _wait's final approach must take over.
+        until = min(opens, wake - SPIN_NS)
+        if until <= now:
+            return False
+        msg = self._bus.recv((until - now) / 1e9)
+        if msg is not None:
+            self._receive(msg)
+        return True
 
     def _wait(self, now: int, wake: int) -> None:
         remaining = wake - now
