@@ -350,14 +350,11 @@ class EcuNode:
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         """Supervise a received frame; in event mode a valid ``WHEEL_SPEED`` runs a step."""
-        # The reaction path (WHEEL_SPEED in -> BRAKE_PRESSURE_CMD out): settle, decoding,
-        # _refresh and _control are inlined for the common case (a frame that decodes, a
-        # healthy ECU), and nothing is computed here that this command does not need.
+        # The reaction path (WHEEL_SPEED in -> BRAKE_PRESSURE_CMD out): decoding, _refresh
+        # and _control are inlined for the common case (a frame that decodes, a healthy ECU),
+        # and nothing is computed here that this command does not need.
         if self._has_pending:
-            # settle(), inlined (once per sample).
-            self._has_pending = False
-            self._ctrl_state = self._end_step(self._pending)
-            self._pending = None
+            self.settle()  # no runner did (vbus.sim): the previous sample's state first
         consumed = self._consumed[frame.is_extended_id].get(frame.arbitration_id)
         if consumed is None:
             return []

@@ -6,7 +6,7 @@ from dbc import Frame
 
 from .errors import FrameFormatError
 
-__all__ = ["from_message", "to_message"]
+__all__ = ["from_message", "is_classic_data", "to_message"]
 
 
 def to_message(
@@ -35,6 +35,11 @@ def to_message(
     )
 
 
+def is_classic_data(msg: can.Message) -> bool:
+    """Whether :func:`from_message` accepts ``msg``: a classic data frame of 0 to 8 bytes."""
+    return not (msg.is_error_frame or msg.is_remote_frame or msg.is_fd or len(msg.data) > 8)
+
+
 def from_message(msg: can.Message) -> Frame:
     """The `Frame` of a received `can.Message`.
 
@@ -44,8 +49,6 @@ def from_message(msg: can.Message) -> Frame:
         For a remote, error or CAN FD frame, or more than 8 bytes: nodes speak classic data
         frames only, so anything else is refused here rather than half-decoded later.
     """
-    # vbus.wall.WallRunner._receive inlines these checks (one call less per frame received):
-    # keep the two in step.
     if msg.is_error_frame or msg.is_remote_frame or msg.is_fd:
         kind = "error" if msg.is_error_frame else "remote" if msg.is_remote_frame else "CAN FD"
         raise FrameFormatError(f"not a classic data frame: {kind} frame 0x{msg.arbitration_id:X}")

@@ -94,8 +94,8 @@ import can
 from dbc.frame import Frame
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import Clock
-from vbus.convert import from_message, to_message
-from vbus.errors import FrameFormatError, NodeError
+from vbus.convert import is_classic_data, to_message
+from vbus.errors import NodeError
 from vbus.node import Node
 
 log = logging.getLogger(__name__)
@@ -414,15 +414,11 @@ class WallRunner:
         # answer goes out before any bookkeeping of it (see _send_all).
         if self._writer is not None:
             self._record(msg, is_rx=True)
-        data = msg.data
-        if msg.is_error_frame or msg.is_remote_frame or msg.is_fd or len(data) > 8:
-            try:
-                from_message(msg)  # raises: the checks of from_message, inlined above
-            except FrameFormatError:
-                # Error, remote or CAN FD frames: logged, never given to a classic-CAN node.
-                self.stats.rx_not_classic += 1
-                return
-        frame = Frame(msg.arbitration_id, bytes(data), bool(msg.is_extended_id))
+        if not is_classic_data(msg):
+            # Error, remote or CAN FD frames: logged, never given to a classic-CAN node.
+            self.stats.rx_not_classic += 1
+            return
+        frame = Frame(msg.arbitration_id, bytes(msg.data), bool(msg.is_extended_id))
         stats = self.stats
         stats.frames_rx += 1
         t0 = self._t0_ns

@@ -7,7 +7,7 @@ import pytest
 
 from dbc import Frame
 from tests.vbus.simnodes import Echo, Periodic
-from vbus.convert import from_message, to_message
+from vbus.convert import from_message, is_classic_data, to_message
 from vbus.errors import FrameFormatError, VbusError
 from vbus.log import read_log, write_log
 from vbus.sim import Simulation
@@ -68,3 +68,25 @@ def test_bad_log_paths_raise(tmp_path: Path) -> None:
         write_log([], tmp_path / "run.unknownsuffix")
     with pytest.raises(VbusError):
         read_log(tmp_path / "missing.log")
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"data": b"\x01\x02"},
+        {"data": bytes(8), "is_extended_id": True, "arbitration_id": 0x1ABCDEF},
+        {"is_error_frame": True},
+        {"is_remote_frame": True, "dlc": 2},
+        {"is_fd": True, "data": bytes(12)},
+        {"data": bytes(9)},
+    ],
+)
+def test_is_classic_data_is_exactly_what_from_message_accepts(kwargs: dict[str, object]) -> None:
+    msg = can.Message(**({"arbitration_id": 0x123, "is_extended_id": False} | kwargs))
+    try:
+        from_message(msg)
+    except FrameFormatError:
+        accepted = False
+    else:
+        accepted = True
+    assert is_classic_data(msg) is accepted
