@@ -75,13 +75,16 @@ FIGURE_TIMINGS = ("continuous", "can-10ms", "can-20ms", "can-10ms-loss5")
 
 def make_road(spec: RunSpec) -> Road:
     """The plant's road of ``spec`` (dry→ice changes at :data:`ICE_CHANGE_M`)."""
-    first, after = ROADS[spec.road]
-    model = PaperFriction(mu0=first, lambda0=spec.lambda0)
+    return make_road_of(spec.road, spec.lambda0)
+
+
+def make_road_of(road_name: str, lambda0: float) -> Road:
+    """The plant's road ``road_name`` of :data:`tools.matrix.ROADS` with slip optimum λ0."""
+    first, after = ROADS[road_name]
+    model = PaperFriction(mu0=first, lambda0=lambda0)
     if after is None:
         return constant(model)
-    return road_step(
-        model, PaperFriction(mu0=after, lambda0=spec.lambda0), ICE_CHANGE_M, "distance"
-    )
+    return road_step(model, PaperFriction(mu0=after, lambda0=lambda0), ICE_CHANGE_M, "distance")
 
 
 def make_car(spec: RunSpec) -> QuarterCar:
@@ -325,21 +328,30 @@ def bounds(spec: RunSpec) -> dict[str, float]:
     (:func:`plant.limits.road_actuator_limited_stopping_distance_m`). The lock-free torque uses
     the start road's μ0 (the largest on dry→ice, reached at the highest speeds).
     """
+    # The bounds depend on the road, λ0 and τ only, and the actuator bound integrates a
+    # 0.1 ms RK4 over the whole stop (~0.1 s of CPU): computed once per combination.
+    return dict(_bounds(spec.road, spec.lambda0, spec.tau_s))
+
+
+@cache
+def _bounds(road_name: str, lambda0: float, tau_s: float) -> tuple[tuple[str, float], ...]:
     vehicle = VehicleParams()
     v1, v2 = V0_KMH / 3.6, STOP_SPEED_M_S
-    road = make_road(spec)
-    mu_low = min(m for m in ROADS[spec.road] if m is not None)
+    first, after = ROADS[road_name]
+    road = make_road_of(road_name, lambda0)
+    mu_low = min(m for m in (first, after) if m is not None)
     speeds = np.linspace(v2, v1, 50)
-    lock_free = max(lock_free_torque_nm(spec.mu0, spec.lambda0, vehicle, float(v)) for v in speeds)
-    actuator = ActuatorParams(time_constant_s=spec.tau_s)
-    return {
-        "limit_distance_m": road_min_stopping_distance_m(road, vehicle, v1, v2),
-        "actuator_limit_distance_m": road_actuator_limited_stopping_distance_m(
-            road, vehicle, actuator, v1, v2
+    lock_free = max(lock_free_torque_nm(first, lambda0, vehicle, float(v)) for v in speeds)
+    actuator = ActuatorParams(time_constant_s=tau_s)
+    return (
+        ("limit_distance_m", road_min_stopping_distance_m(road, vehicle, v1, v2)),
+        (
+            "actuator_limit_distance_m",
+            road_actuator_limited_stopping_distance_m(road, vehicle, actuator, v1, v2),
         ),
-        "lock_free_torque_nm": lock_free,
-        "mu_low": mu_low,
-    }
+        ("lock_free_torque_nm", lock_free),
+        ("mu_low", mu_low),
+    )
 
 
 def _trace(
