@@ -222,12 +222,10 @@ IN_PROCESS_INTERFACES = frozenset({"virtual"})
 def configured_interface(args: argparse.Namespace) -> str | None:
     """The interface the bus flags select: ``-i``, else ``--bus-config``, ``CAN_*`` vars and
     python-can's files, as :func:`open_bus_from_args` resolves them (None when that cannot be
-    told before opening the bus, which then reports the problem)."""
-    if args.interface:
-        return str(args.interface)
+    told before opening the bus, which then reports the problem, and nothing else)."""
     try:
         settings = resolve_bus_settings(
-            None,
+            args.interface or None,
             getattr(args, "channel", None),
             getattr(args, "bitrate", None),
             config_file=getattr(args, "bus_config", None),

@@ -105,7 +105,19 @@ def test_the_configured_interface_counts_too(monkeypatch: pytest.MonkeyPatch) ->
     assert cli_common.configured_interface(args) == "virtual"
     monkeypatch.setenv("CAN_INTERFACE", "udp_multicast")
     assert cli_common.configured_interface(args) == "udp_multicast"
-    assert cli_common.configured_interface(argparse.Namespace(interface="socketcan")) == "socketcan"
+    flags = argparse.Namespace(interface="socketcan", channel="vcan0")
+    assert cli_common.configured_interface(flags) == "socketcan"
+
+
+def test_no_virtual_warning_before_a_settings_error(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The bus will not open (bad CAN_BITRATE): its one error line is all the user sees.
+    monkeypatch.setenv("CAN_BITRATE", "abc")
+    args = argparse.Namespace(interface="virtual", bus_config=None)
+    assert cli_common.configured_interface(args) is None
+    cli_common.warn_in_process_bus(args, "brake-ecu")
+    assert capsys.readouterr().err == ""
 
 
 def _section(title: str) -> str:
