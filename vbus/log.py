@@ -8,6 +8,7 @@ headers carry the wall-clock date of writing, so only their frame records are re
 
 import os
 from collections.abc import Iterable
+from heapq import heappop, heappush
 from pathlib import Path
 
 import can
@@ -163,3 +164,52 @@ def read_log(path: str | Path) -> list[tuple[int, Frame]]:
         raise VbusError(f"{path}: {exc}") from None
     except OSError as exc:
         raise VbusError(f"{path}: cannot read: {exc.strerror}") from None
+
+
+#: :class:`TimeOrderedLog` writes a frame once one stamped this much later was recorded (s).
+REORDER_HORIZON_S = 0.1
+
+
+class TimeOrderedLog:
+    """A python-can writer that is fed in processing order and writes in timestamp order.
+
+    A wall-clock node logs frames as it handles them. A frame that reached the socket while
+    the node was answering an earlier one carries an earlier receive stamp than that answer,
+    but is read (and logged) after it; written as fed, the log would step back in time by
+    the node's processing time (tens of µs, up to ms on a loaded host), which ``canplayer``
+    and plotting tools do not expect. So records wait in a heap until one stamped
+    :data:`REORDER_HORIZON_S` later has come in, and :meth:`stop` writes the rest: every
+    record is written, in timestamp order (feeding order at equal stamps), unless one was
+    held back longer than the horizon.
+
+    Parameters
+    ----------
+    writer
+        The python-can writer (``can.Logger(path)``); stopped by :meth:`stop`.
+    horizon_s
+        How far behind the newest stamp a record is written (s).
+    """
+
+    def __init__(self, writer: can.Listener, horizon_s: float = REORDER_HORIZON_S) -> None:
+        self._writer = writer
+        self._horizon_s = horizon_s
+        self._pending: list[tuple[float, int, can.Message]] = []
+        self._fed = 0
+        self._newest_s = float("-inf")
+
+    def __call__(self, msg: can.Message) -> None:
+        """Record ``msg``; write every record older than the horizon."""
+        heappush(self._pending, (msg.timestamp, self._fed, msg))
+        self._fed += 1
+        if msg.timestamp > self._newest_s:
+            self._newest_s = msg.timestamp
+        limit = self._newest_s - self._horizon_s
+        pending, write = self._pending, self._writer
+        while pending and pending[0][0] <= limit:
+            write(heappop(pending)[2])
+
+    def stop(self) -> None:
+        """Write what is held back, in order, then stop (flush and close) the writer."""
+        while self._pending:
+            self._writer(heappop(self._pending)[2])
+        self._writer.stop()

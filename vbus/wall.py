@@ -96,6 +96,7 @@ from vbus.busconfig import EchoFilterBus
 from vbus.clock import Clock
 from vbus.convert import is_classic_data, to_message
 from vbus.errors import NodeError
+from vbus.log import TimeOrderedLog
 from vbus.node import Node
 
 log = logging.getLogger(__name__)
@@ -189,7 +190,9 @@ class WallRunner:
         Monotonic clock (:class:`vbus.clock.MonotonicClock`; a fake one in tests).
     log_path
         Optional log of every frame sent and received; python-can's writer is chosen by suffix
-        (``.log`` candump, ``.asc``, ``.blf``, ...). Closed on every exit from :meth:`run`.
+        (``.log`` candump, ``.asc``, ``.blf``, ...), records in timestamp order
+        (:class:`vbus.log.TimeOrderedLog`). Closed, everything written, on every exit from
+        :meth:`run`.
     stop_when
         Checked after every event; True ends the run (e.g. ``lambda: node.finished``).
     max_duration_ns
@@ -236,7 +239,7 @@ class WallRunner:
         self._node_deadline_ns: int | None = None
         self._last_node_deadline_ns = 0
         self._counted_stale_ns: int | None = None
-        self._writer: can.Listener | None = None
+        self._writer: TimeOrderedLog | None = None
         self.stats = WallStats(late_threshold_ns=late_threshold_ns)
         prepare = getattr(node, "prepare", None)
         self._prepare: Callable[[int], object] | None = prepare if callable(prepare) else None
@@ -279,7 +282,9 @@ class WallRunner:
         self._t0_ns = self._clock.now_ns()
         self._offset_ns = self._clock.realtime_offset_ns()
         self.stats.poll_window_ns = self._poll_window_ns if self._expected is not None else 0
-        self._writer = can.Logger(self._log_path) if self._log_path is not None else None
+        self._writer = (
+            TimeOrderedLog(can.Logger(self._log_path)) if self._log_path is not None else None
+        )
         try:
             self.stats.stop_reason = self._loop()
         finally:

@@ -130,6 +130,10 @@ def test_dry_and_icy_stops_match_simulation_and_the_recorded_traffic_decodes(
     ecu_log = read_log(tmp_path / "ecu.log")
     assert len(ecu_log) == rx + tx
     assert sum(m.is_rx for m in ecu_log) == rx
+    # ...and in time order, although frames that queued up while the ECU answered were
+    # handled after its answer (canplayer and plots expect monotonic stamps).
+    stamps = [m.timestamp for m in ecu_log]
+    assert stamps == sorted(stamps)
 
     recorded = read_log(traffic)
     assert len(recorded) > 1000
