@@ -20,7 +20,9 @@ from typing import Any
 
 from dbc.frame import Frame
 from ecu.control.factory import CONTROLLERS
+from ecu.control.pid import LeadLagPid
 from ecu.node import EcuConfig, EcuNode
+from ecu.reference import ReferenceModel
 from ecu.status import EcuState
 from tools.cli_args import (
     finite_float,
@@ -102,10 +104,24 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("corrected", "printed"),
         help="slip dynamics the FBL is built on: corrected, or eq. (12) as printed",
     )
-    ctl.add_argument("--command-slip", type=float, help="reference slip λ* (reference model)")
-    ctl.add_argument("--kp", type=finite_float, help="PID gain of fblpid")
-    ctl.add_argument("--ti-s", type=positive_float, help="PID integral time of fblpid [s]")
-    ctl.add_argument("--td-s", type=positive_float, help="PID derivative time of fblpid [s]")
+    # The defaults shown are the classes' own (Table 1, eq. 24), read from them, not copied.
+    ref, pid = ReferenceModel(), LeadLagPid()
+    ctl.add_argument(
+        "--command-slip",
+        type=float,
+        help=f"reference slip λ* (reference model; default {ref.command_slip:g})",
+    )
+    ctl.add_argument("--kp", type=finite_float, help=f"PID gain of fblpid (default {pid.kp:g})")
+    ctl.add_argument(
+        "--ti-s",
+        type=positive_float,
+        help=f"PID integral time of fblpid [s] (default {pid.ti_s:g})",
+    )
+    ctl.add_argument(
+        "--td-s",
+        type=positive_float,
+        help=f"PID derivative time of fblpid [s] (default {pid.td_s:g})",
+    )
     ctl.add_argument(
         "--set",
         metavar="KEY=VALUE",
