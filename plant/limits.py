@@ -13,7 +13,8 @@ from collections.abc import Sequence
 from plant.actuator import ActuatorParams
 from plant.errors import InputError, require_non_negative, require_positive
 from plant.params import VehicleParams
-from plant.road import Road
+from plant.road import Road, constant
+from plant.tyre import PaperFriction
 from plant.vehicle import QuarterCar, State
 
 
@@ -86,48 +87,12 @@ def actuator_limited_stopping_distance_m(
     float
         Distance [m].
     """
-    mu = require_positive("mu0", mu0)
-    v1, v2 = _check_speeds(v1_m_s, v2_m_s)
-    h_max = require_positive("step_s", step_s)
-    m, c, r = vehicle.mass_kg, vehicle.drag_coeff_kg_m, vehicle.wheel_radius_m
-    f_tyre = mu * vehicle.normal_force_n
-    t_max, tau = actuator.max_torque_nm, actuator.time_constant_s
-    # Time at which the actuator bound reaches the tyre bound (the kink of F(t)).
-    ratio = f_tyre * r / t_max
-    t_kink = -tau * math.log1p(-ratio) if ratio < 1.0 else math.inf
-
-    def accel(t: float, v: float) -> float:
-        force = min(f_tyre, t_max * -math.expm1(-t / tau) / r)
-        return -(force + c * v * v) / m
-
-    def rk4(t: float, v: float, s: float, h: float) -> tuple[float, float]:
-        k1 = accel(t, v)
-        k2 = accel(t + 0.5 * h, v + 0.5 * h * k1)
-        k3 = accel(t + 0.5 * h, v + 0.5 * h * k2)
-        k4 = accel(t + h, v + h * k3)
-        v_new = v + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        # ds/dt = v: the same stages give the distance to the same order.
-        s_new = s + h / 6.0 * (
-            v + 2.0 * (v + 0.5 * h * k1) + 2.0 * (v + 0.5 * h * k2) + (v + h * k3)
-        )
-        return v_new, s_new
-
-    t, v, s = 0.0, v1, 0.0
-    while v > v2:
-        h = min(h_max, t_kink - t) if t < t_kink else h_max
-        v_new, s_new = rk4(t, v, s, h)
-        if v_new > v2:
-            t, v, s = t + h, v_new, s_new
-            continue
-        lo, hi = 0.0, h  # bisection on the step length for the v2 crossing
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if rk4(t, v, s, mid)[0] > v2:
-                lo = mid
-            else:
-                hi = mid
-        return rk4(t, v, s, hi)[1]
-    return s
+    # One surface is the piecewise bound on a constant road: the same RK4 steps, the same
+    # kink and the same bisection (only the surface's peak μ enters, not the model's λ0).
+    surface = PaperFriction(mu0=require_positive("mu0", mu0))
+    return road_actuator_limited_stopping_distance_m(
+        constant(surface), vehicle, actuator, v1_m_s, v2_m_s, step_s
+    )
 
 
 def torque_impulse_residual(car: QuarterCar, trace: Sequence[State]) -> float:
@@ -293,11 +258,11 @@ def road_actuator_limited_stopping_distance_m(
     basis says). The bound holds on either basis: in time the bound is a function of t alone;
     along distance a car slower at every point has spent longer to get there, so its actuator
     bound is at least as high while the surface is the same. The bounding ODE is integrated
-    with RK4 as in :func:`actuator_limited_stopping_distance_m`, each step landing on the
-    actuator kink of the current surface and on the next change of surface (a time boundary
-    directly, a distance boundary by bisection on the step length), so no step mixes two
-    surfaces. On a one-surface road this takes the same steps as
-    :func:`actuator_limited_stopping_distance_m`.
+    with RK4 (steps of at most ``step_s``; the distance from the same stages), each step
+    landing on the actuator kink of the current surface and on the next change of surface (a
+    time boundary directly, a distance boundary by bisection on the step length), so no step
+    mixes two surfaces; the v2 crossing is located by bisection inside the last step.
+    :func:`actuator_limited_stopping_distance_m` is this on a one-surface road.
 
     Returns
     -------
