@@ -45,7 +45,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wall-span-s", type=float, default=4.0, help="seconds per process, rows 4-5")
     p.add_argument("--codec-number", type=int, default=5000, help="frames per codec repeat")
     p.add_argument("--only", nargs="*", default=None, help=f"rows: {' '.join(ROWS)}")
-    p.add_argument("--full-study", action="store_true", help="time the default study, not --quick")
+    p.add_argument(
+        "--quick-study",
+        action="store_true",
+        help="row 6 times brake-study --quick instead of the default study (make study)",
+    )
     p.add_argument("--run-in-vcan", default=str(RUN_IN_VCAN), help="the vcan VM script")
     p.add_argument("--debug", action="store_true", help="tracebacks and debug logging")
     return p
@@ -102,13 +106,14 @@ def bench_vcan(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
 
 
 def bench_study(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
-    """Row 6: wall time of ``brake-study`` with 1 and 2 workers (``--quick`` by default)."""
-    rows: dict[str, Any] = {"mode": "default" if args.full_study else "--quick"}
+    """Row 6: wall time of ``brake-study`` (the default study of ``make study``, or
+    ``--quick`` with ``--quick-study``) with 1 and 2 workers."""
+    rows: dict[str, Any] = {"mode": "--quick" if args.quick_study else "default"}
     times: dict[int, float] = {}
     for workers in (1, 2):
         cmd = [sys.executable, "-m", "tools.study", "--out", str(tmp / f"study{workers}"),
                "--workers", str(workers), "--no-figures"]  # fmt: skip
-        if not args.full_study:
+        if args.quick_study:
             cmd.append("--quick")
         start = time.perf_counter()
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
