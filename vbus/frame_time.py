@@ -81,6 +81,16 @@ def _check(frame: Frame) -> None:
         raise FrameFormatError(f"classic CAN carries at most 8 bytes, got {len(frame.data)}")
 
 
+def _header_bits(frame: Frame, n: int) -> tuple[int, int]:
+    """The bits from SOF to the DLC of a data frame of ``n`` bytes, and how many there are."""
+    ident = frame.arbitration_id
+    if frame.is_extended_id:
+        # SOF=0, id A, SRR=1, IDE=1, id B, RTR=0, r1=0, r0=0, DLC
+        return (((((ident >> 18) << 2) | 0b11) << 18 | (ident & 0x3FFFF)) << 7) | n, 39
+    # SOF=0, id, RTR=0, IDE=0, r0=0, DLC
+    return (ident << 7) | n, 19
+
+
 def stuffed_region(frame: Frame) -> str:
     """The bits from SOF to the last CRC bit, before stuffing, as a string of '0'/'1'.
 
@@ -96,15 +106,7 @@ def stuffed_region(frame: Frame) -> str:
     """
     _check(frame)
     n = len(frame.data)
-    ident = frame.arbitration_id
-    if frame.is_extended_id:
-        # SOF=0, id A, SRR=1, IDE=1, id B, RTR=0, r1=0, r0=0, DLC
-        head = (((((ident >> 18) << 2) | 0b11) << 18 | (ident & 0x3FFFF)) << 7) | n
-        head_len = 39
-    else:
-        # SOF=0, id, RTR=0, IDE=0, r0=0, DLC
-        head = (ident << 7) | n
-        head_len = 19
+    head, head_len = _header_bits(frame, n)
     value = (head << (8 * n)) | int.from_bytes(frame.data, "big")
     length = head_len + 8 * n
     # Init 0 makes the CRC blind to leading zeros, so left-padding to whole bytes is exact.
@@ -254,13 +256,7 @@ def _head(frame: Frame, n: int) -> tuple[int, int, int]:
     count (see _carried_stuff_table); the bits are the frame's without any stuff bit.
     """
     _check(frame)
-    ident = frame.arbitration_id
-    if frame.is_extended_id:
-        head = (((((ident >> 18) << 2) | 0b11) << 18 | (ident & 0x3FFFF)) << 7) | n
-        head_len = 39
-    else:
-        head = (ident << 7) | n
-        head_len = 19
+    head, head_len = _header_bits(frame, n)
     # Init 0 makes the CRC blind to leading zeros, so left-padding to whole bytes is exact.
     crc = crc15(head.to_bytes((head_len + 7) // 8, "big") + bytes(n))
     # After SOF (always 0) the state is a run of one 0: state 0.
@@ -270,11 +266,11 @@ def _head(frame: Frame, n: int) -> tuple[int, int, int]:
     if n == 8:
         if len(_HEADS8) >= _HEADS_MAX:
             _HEADS8.clear()
-        _HEADS8[ident << 1 | frame.is_extended_id] = entry
+        _HEADS8[frame.arbitration_id << 1 | frame.is_extended_id] = entry
     else:
         if len(_HEADS) >= _HEADS_MAX:
             _HEADS.clear()
-        _HEADS[(ident, frame.is_extended_id, n)] = entry
+        _HEADS[(frame.arbitration_id, frame.is_extended_id, n)] = entry
     return entry
 
 
