@@ -11,7 +11,8 @@
 - ``periodic``: python-can's ``send_periodic`` of one ``WHEEL_SPEED`` frame every P.
 
 Each prints ``ready`` on stdout once its bus is open, runs for D seconds (or until SIGTERM)
-and exits 0.
+and exits 0. ``--cpu LIST`` and ``--rt-priority N`` apply :mod:`vbus.scheduling` first (the
+same calls as ``brake-ecu``/``brake-plant`` make for those flags), whatever the role.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from plant.node import PlantConfig, PlantNode
 from vbus.busconfig import open_bus
 from vbus.clock import MonotonicClock
 from vbus.convert import to_message
+from vbus.scheduling import apply_scheduling, cpu_list, rt_priority
 from vbus.wall import WallRunner
 
 ROLES = ("ecu", "echo", "plant", "periodic")
@@ -46,6 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-c", "--channel", default=None)
     p.add_argument("--period-ms", type=float, default=10.0)
     p.add_argument("--duration-s", type=float, default=5.0)
+    p.add_argument("--cpu", type=cpu_list, help="pin the process to these CPUs")
+    p.add_argument("--rt-priority", type=rt_priority, help="run under SCHED_FIFO at N")
     return p
 
 
@@ -96,6 +100,7 @@ def _periodic(bus: can.BusABC, period_s: float, duration_s: float, codec: Codec)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one process under test; see the module docstring."""
     args = build_parser().parse_args(argv)
+    apply_scheduling(args.cpu, args.rt_priority)
     period_ns = round(args.period_ms * 1e6)
     codec = Codec()
     # The echo floor and send_periodic get python-can's bus as is; the nodes get ours.

@@ -115,6 +115,18 @@ def _pct(p: dict[str, Any]) -> str:
     return f"{p['p50']:.0f} | {p['p99']:.0f} | {p['p99.9']:.0f}"
 
 
+_REACTION_ROLES = (("ecu", "EcuNode in WallRunner"), ("echo", "bare python-can echo"))
+_PERIOD_ROLES = (("plant", "PlantNode in WallRunner"), ("periodic", "send_periodic"))
+
+
+def _variants(w: dict[str, Any]) -> list[tuple[str, str]]:
+    """(role suffix, label suffix): the default scheduling, and SCHED_FIFO if measured."""
+    out = [("", "")]
+    if w.get("rt_priority"):
+        out.append(("_rt", f", SCHED_FIFO {w['rt_priority']}"))
+    return out
+
+
 def _wall(doc: dict[str, Any], goals: list[str]) -> list[str]:
     buses = [(k, doc[k]) for k in ("udp_multicast", "vcan") if k in doc]
     if not buses:
@@ -122,7 +134,9 @@ def _wall(doc: dict[str, Any], goals: list[str]) -> list[str]:
     out = [
         "## 4. Wall clock: ECU reaction (WHEEL_SPEED in → BRAKE_PRESSURE_CMD out), µs",
         "",
-        "Bus timestamps of one receiving socket; all repeats pooled; p50 spread = per-repeat p50s.",
+        "Bus timestamps of one receiving socket; all repeats pooled; p50 spread = per-repeat p50s. "
+        "Both sides of a comparison ran alike: the same CPU placement, and the default "
+        "scheduling or both under SCHED_FIFO (`--rt-priority`).",
         "",
         "| bus | process | p50 | p99 | p99.9 | samples | p50 per repeat | ECU p50 / echo p50 |",
         "|---|---|---|---|---|---|---|---|",
@@ -133,38 +147,51 @@ def _wall(doc: dict[str, Any], goals: list[str]) -> list[str]:
         "| bus | sender | period ms | p50 | p99 | p99.9 | gaps | mean period ms per repeat |",
         "|---|---|---|---|---|---|---|---|",
     ]
+    placements: list[str] = []
     for name, w in buses:
         if "unavailable" in w:
             out.append(f"| {name} | unavailable: {w['unavailable']} | | | | | | |")
             jitter.append(f"| {name} | unavailable: {w['unavailable']} | | | | | | |")
             continue
+        if "placement" in w:
+            placements.append(f"{name}: {w['placement']}")
         r = w["reaction_us"]
-        ratio = (
-            r["ecu"]["p50"] / r["echo"]["p50"] if r["ecu"].get("n") and r["echo"].get("n") else None
-        )
         per = w.get("reaction_p50_us_per_repeat", {})
-        for role, label in (("ecu", "EcuNode in WallRunner"), ("echo", "bare python-can echo")):
-            spread = _spread(per[role], "{:.0f}") if role in per else "–"
-            cell = f"{ratio:.2f}" if role == "ecu" and ratio is not None else ""
-            out.append(f"| {name} | {label} | {_pct(r[role])} | {r[role].get('n', 0)} | {spread} "
-                       f"| {cell} |")  # fmt: skip
-        if ratio is not None:
-            goals.append(f"- ECU reaction p50 ≤ {GOAL_REACTION:g}× the echo floor, {name}: "
-                         f"{ratio:.2f}× {_met(ratio <= GOAL_REACTION)}")  # fmt: skip
         g = w["gap_error_us"]
         mean = w.get("mean_period_ms_per_repeat", {})
-        for role, label in (("plant", "PlantNode in WallRunner"), ("periodic", "send_periodic")):
-            spread = _spread(mean[role], "{:.3f}") if role in mean else "–"
-            jitter.append(f"| {name} | {label} | {w['send_period_ms']:g} | {_pct(g[role])} "
-                          f"| {g[role].get('n', 0)} | {spread} |")  # fmt: skip
-        if g["plant"].get("n") and g["periodic"].get("n"):
-            ok = g["plant"]["p99"] <= g["periodic"]["p99"] and g["plant"]["p50"] <= 1.1 * g[
-                "periodic"]["p50"]  # fmt: skip
-            goals.append(
-                f"- plant jitter no worse than send_periodic's, {name}: p50 "
-                f"{g['plant']['p50']:.0f} vs {g['periodic']['p50']:.0f} µs, p99 "
-                f"{g['plant']['p99']:.0f} vs {g['periodic']['p99']:.0f} µs {_met(ok)}"
-            )
+        for suffix, label_suffix in _variants(w):
+            ecu, echo = r.get(f"ecu{suffix}", {}), r.get(f"echo{suffix}", {})
+            ratio = ecu["p50"] / echo["p50"] if ecu.get("n") and echo.get("n") else None
+            for base, label in _REACTION_ROLES:
+                role = f"{base}{suffix}"
+                if role not in r:
+                    continue
+                spread = _spread(per[role], "{:.0f}") if role in per else "–"
+                cell = f"{ratio:.2f}" if base == "ecu" and ratio is not None else ""
+                out.append(f"| {name} | {label}{label_suffix} | {_pct(r[role])} "
+                           f"| {r[role].get('n', 0)} | {spread} | {cell} |")  # fmt: skip
+            if ratio is not None:
+                verdict = _met(ratio <= GOAL_REACTION)
+                goals.append(f"- ECU reaction p50 ≤ {GOAL_REACTION:g}× the echo floor, {name}"
+                             f"{label_suffix}: {ratio:.2f}× {verdict}")  # fmt: skip
+            for base, label in _PERIOD_ROLES:
+                role = f"{base}{suffix}"
+                if role not in g:
+                    continue
+                spread = _spread(mean[role], "{:.3f}") if role in mean else "–"
+                count = g[role].get("n", 0)
+                jitter.append(f"| {name} | {label}{label_suffix} | {w['send_period_ms']:g} "
+                              f"| {_pct(g[role])} | {count} | {spread} |")  # fmt: skip
+            plant, periodic = g.get(f"plant{suffix}", {}), g.get(f"periodic{suffix}", {})
+            if plant.get("n") and periodic.get("n"):
+                ok = plant["p99"] <= periodic["p99"] and plant["p50"] <= 1.1 * periodic["p50"]
+                goals.append(
+                    f"- plant jitter no worse than send_periodic's, {name}{label_suffix}: p50 "
+                    f"{plant['p50']:.0f} vs {periodic['p50']:.0f} µs, p99 "
+                    f"{plant['p99']:.0f} vs {periodic['p99']:.0f} µs {_met(ok)}"
+                )
+    if placements:
+        out += ["", "CPU placement: " + "; ".join(placements) + "."]
     return [*out, "", *jitter, ""]
 
 

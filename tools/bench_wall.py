@@ -14,12 +14,26 @@ Reaction (row 4)
 Period (row 5)
     Passive: the stamps of the ``WHEEL_SPEED`` frames of the plant process (``WallRunner``), then
     of ``send_periodic``, alternating per repeat; gap error = gap - period.
+Placement
+    With two or more CPUs this process (stimulus and monitor) is pinned to one and every process
+    under test to another (``--cpu``, as ``brake-ecu --cpu``), the same for both sides of a
+    comparison: otherwise the kernel may wake the stimulus on the very core where the process
+    under test is about to answer, and the reaction then measures that placement (on the 2-core
+    host unpinned runs put 20-40 µs on the ECU's p50 in some runs and not in others). With one
+    CPU (the vcan VM) nothing is pinned.
+Real-time variants
+    ``--rt-priority N`` (default 50; 0: none) adds, per repeat, the same processes under
+    ``SCHED_FIFO`` at N (``--rt-priority``, as ``brake-ecu --rt-priority``), both sides of
+    each comparison alike: roles ``ecu_rt``/``echo_rt`` and ``plant_rt``/``periodic_rt``. On
+    SocketCAN ``send_periodic`` is the kernel's broadcast manager, a kernel timer that no process
+    priority changes: there the real-time plant is compared with the same kernel timer.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -55,12 +69,31 @@ def _percentiles_us(samples_s: Sequence[float]) -> dict[str, Any]:
 class _Dut:
     """One process under test, started and waited for ready; ended by SIGTERM."""
 
-    def __init__(self, role: str, args: argparse.Namespace, period_ms: float, span_s: float):
-        cmd = [sys.executable, "-m", "tools.bench_duts", role, "-i", args.interface]
+    def __init__(
+        self,
+        role: str,
+        args: argparse.Namespace,
+        period_ms: float,
+        span_s: float,
+        dut_cpu: int | None,
+    ):
+        base, _, variant = role.partition("_")
+        cmd = [sys.executable, "-m", "tools.bench_duts", base, "-i", args.interface]
         if args.channel:
             cmd += ["-c", args.channel]
         cmd += ["--period-ms", str(period_ms), "--duration-s", str(span_s + READY_TIMEOUT_S)]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+        if dut_cpu is not None:
+            cmd += ["--cpu", str(dut_cpu)]
+        if variant == "rt":
+            cmd += ["--rt-priority", str(args.rt_priority)]
+        # The child inherits this (pinned) process's affinity: give it back the CPUs of the
+        # start, so that its own --cpu may choose among them.
+        self.proc = subprocess.Popen(
+            cmd,
+            stdout=subprocess.PIPE,
+            text=True,
+            preexec_fn=_unpin if dut_cpu is not None else None,
+        )
         assert self.proc.stdout is not None
         line = self.proc.stdout.readline()
         if line.strip() != "ready":
@@ -139,18 +172,40 @@ def _listen(bus: can.BusABC, ws_id: int, span_s: float) -> list[float]:
     return stamps
 
 
+#: The CPUs this process could use at import, before measure() pins it.
+_START_CPUS = frozenset(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+
+
+def _unpin() -> None:
+    if _START_CPUS is not None:
+        os.sched_setaffinity(0, _START_CPUS)
+
+
+def placement() -> tuple[int | None, int | None, str]:
+    """(stimulus CPU, CPU of the processes under test, description); None: not pinned."""
+    allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if len(allowed) < 2:
+        return None, None, f"not pinned ({len(allowed) or 'unknown'} CPU available)"
+    stimulus, dut = allowed[0], allowed[1]
+    return stimulus, dut, f"stimulus on CPU {stimulus}, process under test on CPU {dut}"
+
+
 def measure(args: argparse.Namespace) -> dict[str, Any]:
     """Rows 4 and 5 on this bus; see the module docstring."""
     codec = Codec()
+    stimulus_cpu, dut_cpu, where = placement() if args.pin else (None, None, "not pinned")
+    if stimulus_cpu is not None:
+        os.sched_setaffinity(0, {stimulus_cpu})
     bus = _open(args)
-    reaction: dict[str, list[float]] = {"ecu": [], "echo": []}
-    reaction_p50: dict[str, list[float]] = {"ecu": [], "echo": []}
-    gaps: dict[str, list[float]] = {"plant": [], "periodic": []}
-    periods: dict[str, list[float]] = {"plant": [], "periodic": []}
+    rt = ("", "_rt") if args.rt_priority else ("",)
+    reaction: dict[str, list[float]] = {f"{r}{v}": [] for v in rt for r in ("ecu", "echo")}
+    reaction_p50: dict[str, list[float]] = {role: [] for role in reaction}
+    gaps: dict[str, list[float]] = {f"{r}{v}": [] for v in rt for r in ("plant", "periodic")}
+    periods: dict[str, list[float]] = {role: [] for role in gaps}
     try:
         for _ in range(args.repeats):
             for role in reaction:
-                dut = _Dut(role, args, args.reaction_period_ms, args.span_s)
+                dut = _Dut(role, args, args.reaction_period_ms, args.span_s, dut_cpu)
                 try:
                     got = _stimulate(bus, codec, round(args.reaction_period_ms * 1e6), args.span_s)
                 finally:
@@ -159,7 +214,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                 if got:
                     reaction_p50[role].append(percentile(got, 50) * 1e6)
             for role in gaps:
-                dut = _Dut(role, args, args.send_period_ms, args.span_s)
+                dut = _Dut(role, args, args.send_period_ms, args.span_s, dut_cpu)
                 try:
                     stamps = _listen(bus, codec.frame_id("WHEEL_SPEED"), args.span_s)
                 finally:
@@ -175,6 +230,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         "channel": args.channel,
         "reaction_period_ms": args.reaction_period_ms,
         "send_period_ms": args.send_period_ms,
+        "placement": where,
+        "rt_priority": args.rt_priority or None,
         "reaction_us": {role: _percentiles_us(v) for role, v in reaction.items()},
         "reaction_p50_us_per_repeat": {role: summary(v) for role, v in reaction_p50.items() if v},
         "gap_error_us": {role: _percentiles_us(v) for role, v in gaps.items()},
@@ -192,6 +249,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--span-s", type=float, default=4.0, help="seconds per process and repeat")
     p.add_argument("--reaction-period-ms", type=float, default=5.0)
     p.add_argument("--send-period-ms", type=float, default=10.0)
+    p.add_argument(
+        "--no-pin", dest="pin", action="store_false", help="leave CPU placement to the kernel"
+    )
+    p.add_argument("--rt-priority", type=int, default=50, help="SCHED_FIFO variants at N (0: none)")
     return p
 
 

@@ -35,6 +35,8 @@ from tools.plant_cli import ConfigError, load_codec
 from vbus.cli_common import (
     StopRequest,
     add_bus_arguments,
+    add_scheduling_arguments,
+    apply_scheduling_from_args,
     check_output_paths,
     run_cli,
     run_node,
@@ -70,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
         "BRAKE_PRESSURE_CMD and ECU_STATUS, runs until SIGINT/SIGTERM.",
     )
     add_bus_arguments(parser)
+    add_scheduling_arguments(parser)
     ctl = parser.add_argument_group("controller")
     ctl.add_argument(
         "--controller",
@@ -316,10 +319,11 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     if duration is not None and not (duration == duration and duration > 0.0):
         raise ConfigError("--duration-s must be positive")
     check_output_paths(args)
-    warn_in_process_bus(args, PROG)
     window = args.poll_window_us
     if window is not None and not (window == window and 0.0 <= window <= 1e6):
         raise ConfigError("--poll-window-us must be between 0 and 1e6")
+    apply_scheduling_from_args(args, PROG)
+    warn_in_process_bus(args, PROG)
     run_node(
         monitor,
         args,

@@ -45,6 +45,8 @@ from plant.vehicle import STOP_SPEED_M_S
 from vbus.cli_common import (
     StopRequest,
     add_bus_arguments,
+    add_scheduling_arguments,
+    apply_scheduling_from_args,
     check_output_paths,
     run_cli,
     run_node,
@@ -82,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
         "on the bus and reports each stopping distance.",
     )
     add_bus_arguments(parser)
+    add_scheduling_arguments(parser)
     stop = parser.add_argument_group("stops")
     stop.add_argument("--road", choices=sorted(ROADS), default="dry", help="surface (dry)")
     stop.add_argument(
@@ -504,6 +507,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         timeout_s = args.wait_ecu_s + args.stops * (args.max_stop_s + args.pause_s) + 1.0
     _check(_finite(timeout_s) and timeout_s > 0.0, "--timeout-s must be positive")
     check_output_paths(args, "results")
+    apply_scheduling_from_args(args, PROG)
     warn_in_process_bus(args, PROG)
 
     v0 = config.initial_speed_m_s

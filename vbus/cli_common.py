@@ -27,6 +27,7 @@ from vbus.busconfig import BusConfigError, open_bus, resolve_bus_settings
 from vbus.clock import MonotonicClock
 from vbus.log import check_log_path, check_output_file
 from vbus.node import Node
+from vbus.scheduling import ProcessScheduling, apply_scheduling, cpu_list, rt_priority
 from vbus.wall import POLL_WINDOW_NS, WallRunner, WallStats
 
 log = logging.getLogger(__name__)
@@ -60,6 +61,37 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
         help="log every frame; format by suffix: .log (candump -L), .asc or .blf (others refused)",
     )
     parser.add_argument("--debug", action="store_true", help="debug logging, tracebacks on error")
+
+
+def add_scheduling_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``--cpu`` and ``--rt-priority`` (:mod:`vbus.scheduling`); the tool applies them with
+    :func:`apply_scheduling_from_args`."""
+    group = parser.add_argument_group("process scheduling (default: the kernel's)")
+    group.add_argument(
+        "--cpu",
+        type=cpu_list,
+        metavar="LIST",
+        help="pin this process to these CPUs, e.g. 1 or 0,2-3 (as taskset -c)",
+    )
+    group.add_argument(
+        "--rt-priority",
+        type=rt_priority,
+        metavar="N",
+        help="run under SCHED_FIFO at priority N, 1-99 (as chrt -f N); needs root or "
+        "CAP_SYS_NICE; give it its own CPU with --cpu on a small host",
+    )
+
+
+def apply_scheduling_from_args(args: argparse.Namespace, prog: str) -> ProcessScheduling:
+    """Apply ``--cpu``/``--rt-priority`` if the parser has them and they are set.
+
+    Call it before the run's other messages: a request that cannot be granted raises
+    :class:`vbus.scheduling.SchedulingError` (one line); a granted one is said on stderr.
+    """
+    scheduling = apply_scheduling(getattr(args, "cpu", None), getattr(args, "rt_priority", None))
+    if scheduling != ProcessScheduling():
+        print(f"{prog}: scheduling: {scheduling.describe()}", file=sys.stderr)
+    return scheduling
 
 
 def open_bus_from_args(args: argparse.Namespace) -> can.BusABC:
