@@ -1,8 +1,10 @@
 """The paper's printed numbers as data, each with where it is printed.
 
 John & Pedro, "Hybrid Feedback Linearization Slip Control for Anti-lock Braking System",
-Acta Polytechnica Hungarica 10(1), 2013 (``/work/shared/paper``). Values are exactly as printed;
-units are the paper's, even where they cannot be right (see ``docs`` of :mod:`tools.report`).
+Acta Polytechnica Hungarica 10(1), 2013 (the paper's text is not shipped with the repository).
+Values are exactly as printed; units are the paper's, even where they cannot be right:
+``docs/ERRATA.md`` ("Numbers in Tables 3–4 that the model cannot produce") says which and why,
+and :func:`tools.report.verdict` checks each against a bound of the same run.
 Nothing here is a target: the report sets these beside what the simulation gives.
 """
 

@@ -27,6 +27,11 @@ from tools import metrics
 _S = 1_000_000_000
 LATE_GAP_FACTOR = 1.5
 """A ``WHEEL_SPEED`` gap at the ECU above this many periods is a late sample."""
+PHASE_BINS = 100
+"""Bins per period of the send phases in which :func:`usual_phase` finds the on-time cluster."""
+EARLY_TOLERANCE_FRACTION = 0.05
+"""A send up to this fraction of a period before a grid point is on time for it (stamping
+noise); the plant's absolute schedule never sends early."""
 MATCH_TOLERANCE_NS = 1_000_000
 """Send and receive stamps come from two processes' clocks mapped to CLOCK_REALTIME: a receive
 may appear up to this much before its send and still match."""
@@ -109,22 +114,72 @@ def period_jitter(times_ns: Sequence[int], period_ns: int) -> dict[str, Any]:
     }
 
 
-def send_lateness(times_ns: Sequence[int], period_ns: int) -> tuple[list[int], int]:
-    """Lateness of each send against the sender's grid t0 + k T.
+def usual_phase(times_ns: Sequence[int], period_ns: int) -> int:
+    """The sender's usual send phase: where on the grid t0 + k T its on-time sends fall [ns].
 
-    A send at t belongs to slot k = floor((t − t_first)/T + 0.1) (an absolute schedule is
-    never early by more than a tenth of a period); the grid's origin t0 is placed at the
-    earliest send of all, t0 = t_first + min(t − t_first − k T), so lateness is ≥ 0 and the
-    most punctual send defines "on time". Returns the latenesses [ns] and the number of slots
-    between the first and the last without a send (samples the sender skipped after a stall).
+    Returns t0 (any grid point) as an absolute time. The phases (t − t_first) mod T are binned
+    in :data:`PHASE_BINS` bins on the circle; t0 is the median of the phases within one and a
+    half bins of the fullest bin's centre (ties: the first bin from the first send's phase).
+    A sender on an absolute schedule sends most frames within microseconds of its deadlines:
+    this is that cluster, whatever a few very late sends (a stall) put before or after it,
+    and whether or not the first send of the window was itself late.
+    """
+    t_first = times_ns[0]
+    width = max(1, period_ns // PHASE_BINS)
+    bins = -(-period_ns // width)
+    phases = [(t - t_first) % period_ns for t in times_ns]
+    counts = [0] * bins
+    for ph in phases:
+        counts[ph // width] += 1
+    centre = counts.index(max(counts)) * width + width // 2
+    half = period_ns // 2
+    near = sorted(d for d in (((ph - centre + half) % period_ns) - half for ph in phases)
+                  if abs(d) <= width + width // 2)  # fmt: skip
+    return t_first + (centre + near[len(near) // 2]) % period_ns
+
+
+def send_slots(times_ns: Sequence[int], period_ns: int) -> tuple[int, list[int]]:
+    """The grid origin t0 (:func:`usual_phase`) and the slot k of each send on t0 + k T.
+
+    The plant never sends early and, after a late tick, sends one frame for every slot that
+    fell due meanwhile and returns to its schedule (:mod:`plant.node`): each send belongs to the
+    latest grid point at or before it, allowing :data:`EARLY_TOLERANCE_FRACTION` of T for
+    stamping noise. At most one send has a slot: when two fall in one, the earlier one was
+    late for the slot before if it lies before its grid point and that slot is free (a send
+    nearly a period late), else the later one is early for the next.
+    """
+    t0 = usual_phase(times_ns, period_ns)
+    tol = round(EARLY_TOLERANCE_FRACTION * period_ns)
+    slots = [(t - t0 + tol) // period_ns for t in times_ns]
+    for i in range(1, len(slots)):
+        if slots[i] > slots[i - 1]:
+            continue
+        k = slots[i - 1]
+        before = times_ns[i - 1] < t0 + k * period_ns
+        if slots[i] == k and before and (i == 1 or slots[i - 2] < k - 1):
+            slots[i - 1] = k - 1
+        else:
+            slots[i] = k + 1
+    return t0, slots
+
+
+def send_lateness(times_ns: Sequence[int], period_ns: int) -> tuple[list[int], int]:
+    """Lateness of each send against the sender's grid, and the slots it skipped.
+
+    Lateness = send − its slot's grid point (:func:`send_slots`), 0 for a send up to the
+    early tolerance before it; so 0 ≤ lateness < T (+ tolerance). A *skipped* slot is one
+    between the first and the last send's without a send of its own: a late tick (a host
+    stall) sent one frame for it and the slots after it. It is not a frame lost on the bus:
+    the frame that covers it carries the next alive counter and a sample taken when sent;
+    the receiver sees a gap of more than T (period jitter), not a missing frame.
+
+    Returns the latenesses [ns] in send order and the number of skipped slots.
     """
     if not times_ns:
         return [], 0
-    t0 = times_ns[0]
-    slots = [math.floor((t - t0) / period_ns + 0.1) for t in times_ns]
-    offsets = [t - t0 - k * period_ns for t, k in zip(times_ns, slots, strict=True)]
-    late = [o - min(offsets) for o in offsets]
-    return late, slots[-1] - slots[0] + 1 - len(set(slots))
+    t0, slots = send_slots(times_ns, period_ns)
+    late = [max(0, t - t0 - k * period_ns) for t, k in zip(times_ns, slots, strict=True)]
+    return late, slots[-1] - slots[0] + 1 - len(slots)
 
 
 def match_delays(sent: Sequence[Record], received: Sequence[Record]) -> tuple[list[int], list[int]]:
@@ -192,8 +247,10 @@ def timing_of_window(
     ws_tx_all = select(plant, "WHEEL_SPEED", is_rx=False)
     ws_rx_all = select(ecu, "WHEEL_SPEED", is_rx=True)
     # The stop's first WHEEL_SPEED leaves in the same tick as, and just before, its first
-    # PLANT_STATE (ids in arbitration order): include it.
-    ws_tx = _within(ws_tx_all, t0_ns - MATCH_TOLERANCE_NS, t1_ns)
+    # PLANT_STATE (ids in arbitration order): include it, and only it (at a stop's start the
+    # pause before it may send its own last frame at the same instant).
+    lead = _within(ws_tx_all, t0_ns - MATCH_TOLERANCE_NS, t0_ns)
+    ws_tx = lead[-1:] + [r for r in ws_tx_all if t0_ns < r.t_ns <= t1_ns]
     ws_delays, ws_lost = match_delays(ws_tx, ws_rx_all)
     # The ECU's receives of this window's samples: those within the window shifted by delays.
     ws_rx = _within(ws_rx_all, t0_ns - MATCH_TOLERANCE_NS, t1_ns + (max(ws_delays, default=0)))

@@ -4,7 +4,9 @@ Verdict rule per paper cell (:func:`verdict`): *impossible under the model* when
 number violates a bound this run computes (distance below the actuator-limited distance, ISE of
 a ratio above the stop's duration, ∫Tb² below (∫Tb dt)²/t_stop, a mean torque above the
 lock-free torque); otherwise *reproduced* when ours is within :data:`TOLERANCE` of it, else *not
-reproduced*.
+reproduced*. ISE and ∫Tb² are also compared under the reading the model fits (%²·s, ×10⁶);
+their verdict then names both, the impossibility as printed first whenever a bound shows it,
+whether or not the other reading is reproduced (:func:`_rescaled`).
 """
 
 from __future__ import annotations
@@ -30,6 +32,16 @@ def _rel(ours: float, printed: float) -> str:
     return f"{100.0 * (ours - printed) / printed:+.0f} %"
 
 
+def _rescaled(impossible: str, is_impossible: bool, reading: str, fits: bool) -> str:
+    """The verdict of a number compared under another reading than printed (ISE in %²·s,
+    ∫Tb² as ×10⁶): the impossibility as printed, when a bound shows it, always comes first,
+    whether or not the other reading then fits."""
+    compared = f"reproduced {reading}" if fits else "not reproduced"
+    if not is_impossible:
+        return compared
+    return f"{impossible}; {compared if fits else f'not reproduced {reading}'}"
+
+
 def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
     """(verdict, reason) of one printed number against our run ``row`` (see module docstring)."""
     p = item.value
@@ -49,10 +61,8 @@ def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
         head = ""
         if p > t_stop:
             head = f"as a ratio impossible ({p:g} > t_stop = {t_stop:.2f} s ≥ ISE); "
-        fits = close(pct, p)
-        word = "reproduced in %²·s" if fits else "not reproduced"
-        if p > t_stop and not fits:
-            word = "impossible under the model (as a ratio); not reproduced in %²·s"
+        word = _rescaled("impossible under the model (as a ratio)", p > t_stop,
+                         "in %²·s", close(pct, p))  # fmt: skip
         return word, head + f"ours {ratio:.4g} s = {pct:.4g} %²·s ({_rel(pct, p)} in %²·s)"
     if q == "integral_torque_sq":
         ours, t_stop = row["integral_torque_sq"], row["stopping_time_s"]
@@ -62,10 +72,8 @@ def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
         head = ""
         if printed < floor:
             head = f"×10⁵ impossible: {printed:.3g} < (∫Tb dt)²/t_stop = {floor:.3g} N²m²s; "
-        fits = close(ours, alt)
-        word = "reproduced as ×10⁶" if fits else "not reproduced"
-        if printed < floor and not fits:
-            word = "impossible as printed (×10⁵); not reproduced as ×10⁶"
+        word = _rescaled("impossible as printed (×10⁵)", printed < floor, "as ×10⁶",
+                         close(ours, alt))  # fmt: skip
         return word, head + f"ours {ours:.4g} N²m²s = {ours / alt * p:.3f} ×10⁶ ({_rel(ours, alt)})"
     # effective braking torque
     mean, peak, lock_free = row["mean_torque_nm"], row["peak_torque_nm"], row["lock_free_torque_nm"]
@@ -253,7 +261,9 @@ def _section_paper(rows: Sequence[Row], taus: Sequence[float]) -> list[str]:
     out.append(
         f"Verdict rule: *impossible under the model* when the printed number breaks a bound "
         f"computed in this run (reason given); *reproduced* when ours is within "
-        f"{TOLERANCE * 100:g} % of it; otherwise *not reproduced*. Ours: continuous timing, "
+        f"{TOLERANCE * 100:g} % of it; otherwise *not reproduced*. ISE and ∫Tb² are compared "
+        f"in %²·s and as ×10⁶; when the printed reading breaks a bound the verdict says so "
+        f"first, whether or not that other reading is reproduced. Ours: continuous timing, "
         f"default structure, λ0 and κ as in the open-parameter section. 'Effective braking "
         f"torque' is from the section 5 text (FBL values implied by its '1 %'/'1.5 %')."
     )
@@ -354,7 +364,8 @@ def render(doc: Mapping[str, Any], figure_files: Sequence[str]) -> str:
         + (" (--quick)" if doc.get("quick") else "") + ". Versions: "
         + ", ".join(f"{k} {val}" for k, val in v.items()) + ".", "",
         "Paper: John & Pedro, Acta Polytechnica Hungarica 10(1), 2013, Tables 3–4, Figures 4–15. "
-        "Model: the corrected one of ERRATA.md (eq. 6 with +, corrected eq. 12, Pb = Tb*/kb).",
+        "Model: the corrected one of docs/ERRATA.md (eq. 6 with +, corrected eq. 12, "
+        "Pb = Tb*/kb).",
         "", "## Metrics", "", DEFINITIONS,
     ]  # fmt: skip
     lines += [*_section_paper(rows, taus), ""]

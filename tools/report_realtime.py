@@ -39,10 +39,10 @@ def _case(row: Row) -> str:
 
 TIMING_HEAD = [
     "| case | stop | WHEEL_SPEED sent: period ms | sent jitter p50 / p99 ms | send lateness "
-    "p50 / p99 ms | skipped | at ECU: jitter "
+    "p50 / p99 ms | skipped slots (sender) | at ECU: jitter "
     "p50 / p99 ms | late samples | WS delay p50 / p99 ms | ECU latency p50 / p99 ms | CMD delay "
-    "p50 / p99 ms | loop p50 / p99 ms | late commands | lost WS | lost CMD | FAULT status | "
-    "driver fallback s |",
+    "p50 / p99 ms | loop p50 / p99 ms | late commands | lost WS (bus) | lost CMD (bus) | "
+    "FAULT status | driver fallback s |",
     "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
 ]
 
@@ -83,12 +83,18 @@ def _profile_line(row: Row) -> str:
 
     def delay(m: Mapping[str, Any]) -> str:
         bound = m.get("jitter", {}).get("bound_ns", 0)
-        return f"{m['latency_ns'] / 1e6:.3f} ms + U[0, {bound / 1e6:.3f} ms], loss {m['drop']:.2%}"
+        return (f"{m['latency_ns'] / 1e6:.3f} ms + U[0, {bound / 1e6:.3f} ms], "
+                f"bus loss {m['drop']:.2%}")  # fmt: skip
 
+    skip = row["timing"].get("not_reproduced", {}).get("ws_skipped_slots")
+    left_out = ""
+    if skip is not None:
+        left_out = (f"; not reproduced: the {skip['skipped']} of {skip['slots']} WHEEL_SPEED "
+                    f"slots ({skip['fraction']:.2%}) the real plant skipped")  # fmt: skip
     return (
         f"- {_case(row)}: WHEEL_SPEED every {ws['period_ns'] / 1e6:.3f} ms, delay {delay(ws)}; "
         f"ECU processing {prof['ecu']['processing_ns'] / 1e6:.3f} ms; BRAKE_PRESSURE_CMD delay "
-        f"{delay(cmd)}."
+        f"{delay(cmd)}{left_out}."
     )
 
 
@@ -149,14 +155,18 @@ def section(doc: Mapping[str, Any]) -> str:
         "Timing from the frame timestamps of both processes' `--log` files (one host clock): "
         "*sent* = the plant's send stamps, *at ECU* = the ECU's receive stamps; jitter = "
         "|gap − T| with T the nominal WHEEL_SPEED period; *send lateness* = send stamp − its "
-        "slot on the sender's grid t0 + kT (t0 through the stop's most punctual send), "
-        "*skipped* = slots "
-        "without a send; *late samples* = gaps at the ECU "
-        "above 1.5 T; *WS / CMD delay* = receive stamp − send stamp of the same frame (matched "
+        "slot on the sender's grid t0 + kT (t0 the stop's usual send phase; a send belongs to "
+        "the latest grid point before it), *skipped slots (sender)* = grid slots without a "
+        "send of their own: the plant's tick came more than a period late (a host stall) and "
+        "sent one frame for every slot due meanwhile, so the ECU saw a longer gap, not a "
+        "missing frame (the next frame carries the next alive counter); *late samples* = gaps "
+        "at the ECU above 1.5 T (skipped slots and lost frames alike); *WS / CMD delay* = "
+        "receive stamp − send stamp of the same frame (matched "
         "by its bytes); *ECU latency* = WHEEL_SPEED received → next BRAKE_PRESSURE_CMD sent, "
         "in the ECU's log; *loop* = WHEEL_SPEED sent → its command received, in the plant's "
-        "log; *late commands* = loop above T; *lost* = sent and never received; *FAULT status* "
-        "= ECU_STATUS frames reporting FAULT during the stop. Only frames inside a stop count.",
+        "log; *late commands* = loop above T; *lost (bus)* = sent and never received; *FAULT "
+        "status* = ECU_STATUS frames reporting FAULT during the stop. Only frames inside a stop "
+        "count.",
         "", "### Measured timing", "", *TIMING_HEAD,
     ]  # fmt: skip
     lines += [_timing_line(r) for r in real]
@@ -166,9 +176,16 @@ def section(doc: Mapping[str, Any]) -> str:
         "",
         "Each case run once in simulated time (`vbus.sim`) with a timing profile built "
         "from what that case measured, pooled over its stops: latency = p50 of the "
-        "one-way delay, uniform release jitter of width p99 − p50; the ECU's p50 latency "
-        "as its processing time and its p99 − p50 added to the command's jitter; losses "
-        "as measured. The simulated bus adds its own frame time (500 kbit/s) on top.",
+        "one-way delay (for WHEEL_SPEED plus the p50 send lateness), uniform release jitter "
+        "of width p99 − p50 (of both, for WHEEL_SPEED); the ECU's p50 latency "
+        "as its processing time and its p99 − p50 added to the command's jitter; bus loss "
+        "= the measured lost (bus) fraction. The slots the real plant skipped are not in "
+        "the profile: a vbus timing profile has no sender-side gap (its jitter delays every "
+        "frame of a message, in order), and as drops they would be independent losses with "
+        "an alive-counter gap at the ECU that the real run did not have; the twin's plant "
+        "sends every slot: the twin has the measured lateness and delays but none of the "
+        "skipped slots (each line gives the share left out). The simulated bus adds its own "
+        "frame time (500 kbit/s) on top.",
         "",
     ]
     lines += [_profile_line(sim) for sim, _ in groups]

@@ -24,7 +24,7 @@ from tools import figures, matrix, report
 from tools.scenario import execute, mechanism
 from vbus.cli_common import add_bus_flags
 from vbus.errors import VbusError
-from vbus.log import check_output_dir
+from vbus.log import check_output_dir, check_output_file
 
 LOG = logging.getLogger(__name__)
 
@@ -198,6 +198,38 @@ def _indexed_job(item: tuple[int, tuple[matrix.RunSpec, int, str]]) -> tuple[int
     return item[0], _job(item[1])
 
 
+OUTPUT_FILES = ("results.json", "report.md")
+"""The files every mode writes directly in ``--out``."""
+
+
+def make_output_dir(out: str | os.PathLike[str], *subdirs: str) -> Path:
+    """Create ``--out`` and its ``subdirs``, once the run is about to start, or fail in one line.
+
+    Judges the path first with :func:`vbus.log.check_output_dir`, which creates nothing. Some
+    paths only fail when made (``/proc/x`` passes the permission check as root; a full disk), so
+    the creation is reported in the same ``--out PATH: ...`` form. The files written directly in
+    it (:data:`OUTPUT_FILES`) are then checked with :func:`vbus.log.check_output_file`.
+
+    Raises
+    ------
+    VbusError
+        ``"--out /proc/x: cannot create it (No such file or directory)"`` and the like.
+    """
+    check_output_dir(out, "--out")
+    base = Path(out)
+    for target in (base, *(base / sub for sub in subdirs)):
+        try:
+            target.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            what = "it" if target == base else str(target)
+            raise VbusError(
+                f"--out {os.fspath(out)}: cannot create {what} ({exc.strerror or exc})"
+            ) from exc
+    for name in OUTPUT_FILES:
+        check_output_file(base / name, "--out")
+    return base
+
+
 def study(args: argparse.Namespace) -> int:
     """Run the configured study and write every output; returns the exit code."""
     config: dict[str, Any] = dict(matrix.QUICK_CONFIG if args.quick else matrix.DEFAULT_CONFIG)
@@ -205,11 +237,10 @@ def study(args: argparse.Namespace) -> int:
         config.update(matrix.load_config(args.config))
     specs = matrix.build_matrix(config)
     seed = int(args.seed if args.seed is not None else config.get("seed", 1))
-    out = Path(args.out)
-    (out / "logs").mkdir(parents=True, exist_ok=True)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers < 1:
         raise matrix.ConfigError("--workers must be at least 1")
+    out = make_output_dir(args.out, "logs")
     print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
     started = time.monotonic()
     rows = run_all(specs, seed, out, workers)
@@ -263,17 +294,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.realtime:
         from tools import study_realtime
         from tools.realtime_timing import RealtimeError
-        from vbus.busconfig import BusConfigError
 
         try:
             return study_realtime.run(args)
-        except (RealtimeError, BusConfigError, OSError) as exc:
+        except (RealtimeError, VbusError, OSError) as exc:
             if args.debug:
                 raise
             return _error(exc)
     try:
         return study(args)
-    except (matrix.ConfigError, OSError, ValueError) as exc:
+    except (matrix.ConfigError, VbusError, OSError, ValueError) as exc:
         if args.debug:
             raise
         return _error(exc)

@@ -8,6 +8,9 @@ time), the ECU's log the reverse, all on this host's ``CLOCK_REALTIME``. From th
 - **sample period and jitter** of ``WHEEL_SPEED``: gaps between consecutive frames as the plant
   sent them and as the ECU received them; jitter is |gap − T| (T the nominal period), p50/p99;
   a *late* sample is a gap at the ECU above 1.5 T;
+- **send lateness and skipped slots** of ``WHEEL_SPEED`` on the plant's grid t0 + kT (t0 its
+  usual send phase): a late tick sends one frame for every slot due meanwhile, so a slot
+  without a send of its own is *skipped* by the sender (a longer gap, not a lost frame);
 - **one-way delays**: a frame's receive stamp minus the same frame's send stamp (frames matched
   by their bytes, which carry the alive counter and CRC, latest send not after the receive);
   a frame sent and never received is *lost*;
@@ -76,6 +79,7 @@ from tools.realtime_timing import (
     trace_from_log,
 )
 from tools.scenario import states_from_trace
+from tools.study import make_output_dir
 from vbus.busconfig import open_bus
 from vbus.cli_common import IN_PROCESS_INTERFACES
 from vbus.log import read_log, write_log
@@ -311,6 +315,27 @@ def _status_faults(plant: Sequence[Record], codec: Codec, t0: int, t1: int) -> i
     )
 
 
+def pool_timing(windows: Sequence[Mapping[str, Any]], period_ns: int) -> dict[str, Any]:
+    """A case's timing pooled over its stops (:func:`timing_of_window` results, ``_raw``
+    included): counts summed, percentiles over every stop's values, the median sent period."""
+    raw: dict[str, list[int]] = {k: [] for k in ("ws_lateness", "ws_delay", "ecu_latency",
+                                                 "cmd_delay", "loop")}  # fmt: skip
+    for timing in windows:
+        for k, values in timing["_raw"].items():
+            raw[k] += values
+    return {
+        "period_ns": period_ns,
+        "ws_sent_period_s": float(np.median([t["ws_sent"]["period_s"] for t in windows])),
+        "ws_sent_gaps": sum(t["ws_sent"]["gaps"] for t in windows),
+        "ws_sent_n": sum(t["ws_sent_n"] for t in windows),
+        "ws_lost": sum(t["ws_lost"] for t in windows),
+        "ws_skipped": sum(t["ws_skipped"] for t in windows),
+        "cmd_sent_n": sum(t["cmd_sent_n"] for t in windows),
+        "cmd_lost": sum(t["cmd_lost"] for t in windows),
+        **{k: percentiles(v) for k, v in raw.items()},
+    }
+
+
 def real_rows(
     run: RealRun, interface: str, codec: Codec
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -328,19 +353,10 @@ def real_rows(
             f"(see {run.ecu_log.with_suffix('.txt')})"
         )
     rows: list[dict[str, Any]] = []
-    raw: dict[str, list[int]] = {
-        "ws_lateness": [],
-        "ws_delay": [],
-        "ecu_latency": [],
-        "cmd_delay": [],
-        "loop": [],
-    }
     pooled_ws: list[dict[str, Any]] = []
     for index, (window, result) in enumerate(zip(windows, stop_results, strict=False), start=1):
         t0, t1 = window[0].t_ns, window[-1].t_ns
         timing = timing_of_window(plant, ecu, t0, t1, period_ns)
-        for k, values in timing.pop("_raw").items():
-            raw[k] += values
         pooled_ws.append(timing)
         end = StopEnd(result.get("stopping_distance_m"), result.get("stop_time_s"))
         trace, states = trace_from_log(window, commands, end, car, codec)
@@ -374,18 +390,9 @@ def real_rows(
         rows.append(row)
     if not rows:
         raise RealtimeError(f"{run.case.key}: no stop found in {run.plant_log}")
-    ws_sent_gaps = sum(t["ws_sent"]["gaps"] for t in pooled_ws)
-    pooled = {
-        "period_ns": period_ns,
-        "ws_sent_period_s": float(np.median([t["ws_sent"]["period_s"] for t in pooled_ws])),
-        "ws_sent_gaps": ws_sent_gaps,
-        "ws_sent_n": sum(t["ws_sent_n"] for t in pooled_ws),
-        "ws_lost": sum(t["ws_lost"] for t in pooled_ws),
-        "ws_skipped": sum(t["ws_skipped"] for t in pooled_ws),
-        "cmd_sent_n": sum(t["cmd_sent_n"] for t in pooled_ws),
-        "cmd_lost": sum(t["cmd_lost"] for t in pooled_ws),
-        **{k: percentiles(v) for k, v in raw.items()},
-    }
+    pooled = pool_timing(pooled_ws, period_ns)
+    for timing in pooled_ws:
+        del timing["_raw"]
     return rows, pooled
 
 
@@ -395,14 +402,23 @@ def measured_profile(pooled: Mapping[str, Any], name: str, seed: int) -> dict[st
 
     ``WHEEL_SPEED``: the sender's median period; latency the p50 of the send lateness (against
     the sender's grid) plus the p50 of the one-way delay; uniform release jitter of width
-    (p99 − p50) of the lateness plus that of the delay; loss the fraction of samples lost or
-    skipped by the sender. (The simulated plant samples on time and the frame is released
+    (p99 − p50) of the lateness plus that of the delay; loss the fraction of sent frames never
+    received (lost on the bus). (The simulated plant samples on time and the frame is released
     late; the real one samples when it runs, late, and sends at once: the same delay from the
     grid, a fresher value.) The ECU: processing time
     the p50 of its latency. ``BRAKE_PRESSURE_CMD``: latency the p50 of its one-way delay,
     uniform jitter of width (p99 − p50) of the ECU latency plus that of its delay (the ECU's
     own spread lands on the command), loss the lost fraction. Negative medians (clock mapping)
     count as 0.
+
+    Slots the plant skipped (``ws_skipped``: a late tick after a host stall sends one frame for
+    every slot due meanwhile, :func:`tools.realtime_timing.send_lateness`) are not in the
+    profile. They are not frames lost on the bus but a longer gap before the next frame, which
+    carries the next alive counter and a sample taken when sent; a vbus profile has no
+    sender-side gap (its jitter delays every frame of the message and keeps their order), and
+    as a drop they would become independent losses with an alive-counter gap at the ECU, which
+    the real bus did not have. The twin sends every slot; the report states how many it leaves
+    out (:func:`skipped_share`).
     """
 
     def ns(x: float | None) -> int:
@@ -419,11 +435,10 @@ def measured_profile(pooled: Mapping[str, Any], name: str, seed: int) -> dict[st
         return out
 
     ws_n, cmd_n = pooled["ws_sent_n"], pooled["cmd_sent_n"]
-    ws_slots = ws_n + pooled["ws_skipped"]
     ws = message(
         ns(pooled["ws_lateness"]["p50_s"]) + ns(pooled["ws_delay"]["p50_s"]),
         spread("ws_lateness") + spread("ws_delay"),
-        (pooled["ws_lost"] + pooled["ws_skipped"]) / ws_slots if ws_slots else 0.0,
+        pooled["ws_lost"] / ws_n if ws_n else 0.0,
     )
     ws["period_ns"] = round(pooled["ws_sent_period_s"] * 1e9 / 1000) * 1000
     cmd = message(ns(pooled["cmd_delay"]["p50_s"]), spread("ecu_latency") + spread("cmd_delay"),
@@ -434,6 +449,14 @@ def measured_profile(pooled: Mapping[str, Any], name: str, seed: int) -> dict[st
         "ecu": {"mode": "event", "processing_ns": ns(pooled["ecu_latency"]["p50_s"])},
         "messages": {"WHEEL_SPEED": ws, "BRAKE_PRESSURE_CMD": cmd},
     }
+
+
+def skipped_share(pooled: Mapping[str, Any]) -> dict[str, Any]:
+    """The sender's skipped ``WHEEL_SPEED`` slots of a case, which the twin does not reproduce
+    (:func:`measured_profile`): ``skipped``, ``slots`` (sent + skipped) and their ratio."""
+    skipped = int(pooled["ws_skipped"])
+    slots = int(pooled["ws_sent_n"]) + skipped
+    return {"skipped": skipped, "slots": slots, "fraction": skipped / slots if slots else 0.0}
 
 
 def simulate_case(
@@ -506,6 +529,7 @@ def sim_row(
         "drop_rate": ws["drop"],
         "bus_load": 0.0, "bus": True, "quantize": True, "quantized": True,
         "profile": data,
+        "not_reproduced": {"ws_skipped_slots": skipped_share(pooled)},
     }  # fmt: skip
     row = _base_row(case, "realtime-sim", timing)
     row["trace_source"] = "plant"
@@ -554,8 +578,9 @@ def run(args: argparse.Namespace) -> int:
 
     Raises
     ------
-    RealtimeError, vbus.busconfig.BusConfigError
-        A bad configuration, a bus that cannot be opened, a run without data.
+    RealtimeError, vbus.errors.VbusError
+        A bad configuration, a bus that cannot be opened (``BusConfigError``), an ``--out``
+        that cannot be made, a run without data.
     """
     cases = parse_cases(args.cases)
     stops = DEFAULT_STOPS if args.stops is None else args.stops
@@ -577,9 +602,8 @@ def run(args: argparse.Namespace) -> int:
         can_log.setLevel(level)
     interface = args.interface or "configured"
     seed = 1 if args.seed is None else int(args.seed)
-    out = Path(args.out)
+    out = make_output_dir(args.out, "logs/realtime")
     logs = out / "logs" / "realtime"
-    logs.mkdir(parents=True, exist_ok=True)
     codec = Codec()
     bus = bus_flags(args)
     started = time.monotonic()

@@ -50,10 +50,45 @@ def test_ise_and_torque_square_verdicts() -> None:
     ise = paper.value("ise", "fbl", "dry")
     sq = paper.value("integral_torque_sq", "fbl", "dry")
     assert ise is not None and sq is not None
-    assert report.verdict(ise, _row())[0] == "reproduced in %²·s"
-    assert "impossible" in report.verdict(ise, _row(ise_pct2_s=10.0))[0]
-    assert report.verdict(sq, _row())[0] == "reproduced as ×10⁶"
-    assert "impossible" in report.verdict(sq, _row(integral_torque_sq=1e6))[0]
+    assert report.verdict(ise, _row(stopping_time_s=70.0))[0] == "reproduced in %²·s"
+    assert report.verdict(ise, _row(ise_pct2_s=10.0))[0] == (
+        "impossible under the model (as a ratio); not reproduced in %²·s"
+    )
+    # 2.411e5 printed is below (∫Tb dt)²/t_stop = 2.31e6: impossible as printed, stated
+    # whether or not the ×10⁶ reading then fits (as for the ISE as a ratio).
+    assert report.verdict(sq, _row())[0] == "impossible as printed (×10⁵); reproduced as ×10⁶"
+    assert report.verdict(sq, _row(integral_torque_sq=1e6))[0] == (
+        "impossible as printed (×10⁵); not reproduced as ×10⁶"
+    )
+    # A small impulse makes ×10⁵ possible: the verdict is the ×10⁶ comparison alone.
+    possible = {"torque_impulse_nm_s": 500.0}
+    assert report.verdict(sq, _row(**possible))[0] == "reproduced as ×10⁶"
+    assert report.verdict(sq, _row(integral_torque_sq=1e6, **possible))[0] == "not reproduced"
+
+
+def test_both_rows_of_a_table_get_the_same_torque_square_verdict_logic() -> None:
+    """Table 3's FBL (+0 %) and FBL+PID (+17 %) rows: both impossible as printed, one fits."""
+    rows = [
+        _row(integral_torque_sq=2.419e6, torque_impulse_nm_s=2470.0),
+        _row(variant="default-fblpid", controller="fblpid", integral_torque_sq=2.442e6,
+             torque_impulse_nm_s=2500.0),
+    ]  # fmt: skip
+    lines = [ln for ln in report.paper_table(rows, "dry", [0.3]) if "integral_torque_sq" in ln]
+    assert len(lines) == 2
+    words = [ln.split("**")[1] for ln in lines]
+    assert words == [
+        "impossible as printed (×10⁵); reproduced as ×10⁶",
+        "impossible as printed (×10⁵); not reproduced as ×10⁶",
+    ]
+    assert all("×10⁵ impossible" in ln for ln in lines)
+
+
+def test_an_ise_impossible_as_a_ratio_says_so_when_percent_fits() -> None:
+    ise = paper.value("ise", "fbl", "dry")
+    assert ise is not None and ise.value > 2.7  # above t_stop: impossible as a ratio
+    assert report.verdict(ise, _row())[0] == (
+        "impossible under the model (as a ratio); reproduced in %²·s"
+    )
 
 
 def test_effective_torque_verdict() -> None:

@@ -70,3 +70,31 @@ def test_an_output_directory_that_cannot_be_made_is_one_line_before_any_run(
     assert study.main(["--quick", "--out", str(blocker / "study")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"brake-study: error: --out {blocker / 'study'}: {blocker} is not a directory"]
+
+
+def test_an_output_directory_that_fails_only_when_made_is_one_line_with_the_flag(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--out /proc/x`` as root passes the permission check and fails in mkdir (ENOENT)."""
+    target = tmp_path / "x"
+    real_mkdir = Path.mkdir
+
+    def mkdir(self: Path, mode: int = 0o777, parents: bool = False, exist_ok: bool = False) -> None:
+        if self == target:
+            raise FileNotFoundError(2, "No such file or directory", str(self))
+        real_mkdir(self, mode, parents, exist_ok)
+
+    monkeypatch.setattr(Path, "mkdir", mkdir)
+    assert study.main(["--quick", "--out", str(target), "--workers", "1"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    why = "cannot create it (No such file or directory)"
+    assert err == [f"brake-study: error: --out {target}: {why}"]
+
+
+def test_an_output_file_in_the_way_is_one_line_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "results.json").mkdir()
+    assert study.main(["--quick", "--out", str(tmp_path), "--workers", "1"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"brake-study: error: --out {tmp_path / 'results.json'}: is a directory"]

@@ -149,7 +149,7 @@ def test_the_profile_of_measured_timing_is_a_valid_vbus_profile() -> None:
     assert ws["period_ns"] == 10_000_000  # rounded to the microsecond
     assert ws["latency_ns"] == 150_000  # p50 lateness + p50 delay
     assert ws["jitter"]["bound_ns"] == 2_500_000  # (2.05 - 0.05) + (0.6 - 0.1) ms
-    assert ws["drop"] == pytest.approx(3 / 100)  # lost + skipped over the slots
+    assert ws["drop"] == pytest.approx(1 / 98)  # lost on the bus over sent; skipped slots not
     cmd = data["messages"]["BRAKE_PRESSURE_CMD"]
     assert cmd["latency_ns"] == 20_000 and cmd["jitter"]["bound_ns"] == 1_100_000
     assert data["ecu"]["processing_ns"] == 300_000
