@@ -30,7 +30,12 @@ from tools.netns import netns_unavailable_reason, private_netns
 from tools.study import versions
 
 LOG = logging.getLogger(__name__)
-RUN_IN_VCAN = Path("/work/shared/tools/vcan-vm/run-in-vcan")
+#: The vcan VM script, where ``make test`` looks for it too (``tests/vcan_tier.sh``): beside the
+#: checkout, or ``$RUN_IN_VCAN``.
+RUN_IN_VCAN = Path(
+    os.environ.get("RUN_IN_VCAN")
+    or Path(__file__).resolve().parents[2] / "shared/tools/vcan-vm/run-in-vcan"
+)
 VCAN_UNAVAILABLE = 125
 UDP_GROUP = "239.74.163.77"
 ROWS = ("sim", "codec", "udp", "vcan", "study", "profile")
