@@ -4,15 +4,24 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 
 __all__ = [
+    "WHEEL_SPEED_PERIOD_MS",
     "finite_float",
+    "float_range",
     "non_negative_float",
     "open_unit_float",
     "positive_float",
     "positive_int",
     "probability",
+    "wheel_speed_period_ms",
 ]
+
+#: The ``WHEEL_SPEED`` periods [ms] the plant may publish and the ECU may expect: brake.dbc's
+#: comment on the message ("period configurable 1-20 ms"), the envelope the study covers. Both
+#: command lines check ``--wheel-speed-period-ms`` against this one range.
+WHEEL_SPEED_PERIOD_MS = (1.0, 20.0)
 
 
 def _number(text: str) -> float:
@@ -60,6 +69,34 @@ def probability(text: str) -> float:
     if not 0.0 <= value <= 1.0:
         raise argparse.ArgumentTypeError(f"must be a probability in [0, 1], got {text!r}")
     return value
+
+
+def _bound(value: float) -> str:
+    # 1e6 reads "1000000", not "1e+06"; 0.25 stays "0.25".
+    return str(int(value)) if value.is_integer() else f"{value:g}"
+
+
+def float_range(
+    low: float, high: float, *, low_open: bool = False, high_open: bool = False
+) -> Callable[[str], float]:
+    """argparse type factory: a finite number between ``low`` and ``high``, each end included
+    unless ``low_open`` / ``high_open`` (the error names the interval, e.g. ``(4, 400]``)."""
+    interval = f"{'(' if low_open else '['}{_bound(low)}, {_bound(high)}{')' if high_open else ']'}"
+
+    def in_range(text: str) -> float:
+        value = _number(text)
+        above = value > low if low_open else value >= low
+        below = value < high if high_open else value <= high
+        if not (above and below):
+            raise argparse.ArgumentTypeError(f"must be in {interval}, got {text!r}")
+        return value
+
+    in_range.__name__ = f"number in {interval}"  # argparse's name for the type
+    return in_range
+
+
+#: argparse type of ``--wheel-speed-period-ms`` (both command lines).
+wheel_speed_period_ms = float_range(*WHEEL_SPEED_PERIOD_MS)
 
 
 def positive_int(text: str) -> int:

@@ -6,30 +6,40 @@ lateness and frame counts, the ECU's state changes, fault entries and rejected f
 state change is also printed as it happens, so an engineer watching the terminal sees the ECU
 fall into FAULT when the plant goes away and recover when it comes back.
 
-Exit code 0 on a clean stop; 1 with one ``error: ...`` line for a bad configuration (unknown
-controller option, unreadable DBC, a bus that cannot be opened, ...).
+Exit code 0 on a clean stop; 1 with one ``error: ...`` line for a bad configuration (an option
+the controller does not have, a ``--set`` value not of the option's type, unreadable DBC, a bus
+that cannot be opened, ...); 2 with argparse's usage for a flag value out of its range.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import sys
+import types
+import typing
 from collections import Counter
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal
 
 from dbc.frame import Frame
 from ecu.control.factory import CONTROLLERS
+from ecu.control.fbl import FblPidController
 from ecu.control.pid import LeadLagPid
+from ecu.model import NominalModel
 from ecu.node import EcuConfig, EcuNode
 from ecu.reference import ReferenceModel
 from ecu.status import EcuState
 from tools.cli_args import (
+    WHEEL_SPEED_PERIOD_MS,
     finite_float,
+    float_range,
     non_negative_float,
     open_unit_float,
     positive_float,
     positive_int,
+    wheel_speed_period_ms,
 )
 from tools.plant_cli import ConfigError, load_codec
 from vbus.cli_common import (
@@ -63,6 +73,13 @@ _OPTION_FLAGS = {
     "td_s": "td_s",
 }
 
+#: Spellings ``--set`` takes for a boolean option (compared case-insensitively).
+_BOOLEANS = {"true": True, "false": False, "1": True, "0": False}
+
+#: Largest --period-ms / --poll-window-us: beyond any sensible period, and ns stay small ints.
+_MAX_PERIOD_MS = 1e6
+_MAX_POLL_WINDOW_US = 1e6
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``brake-ecu`` (pure: builds the parser, parses nothing)."""
@@ -73,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_bus_arguments(parser)
     add_scheduling_arguments(parser)
+    # The defaults shown are the classes' own (Table 1, eq. 24), read from them, not copied.
+    fbl = {f.name: f.default for f in dataclasses.fields(FblPidController)}
+    model, ref, pid = NominalModel(), ReferenceModel(), LeadLagPid()
     ctl = parser.add_argument_group("controller")
     ctl.add_argument(
         "--controller",
@@ -81,37 +101,44 @@ def build_parser() -> argparse.ArgumentParser:
         help="slip controller: fbl, fblpid (the paper's hybrid), pi, rule, none (fblpid)",
     )
     ctl.add_argument(
-        "--kappa", type=non_negative_float, help="FBL error gain κ [1/s] (fbl, fblpid; 50)"
+        "--kappa",
+        type=non_negative_float,
+        help=f"FBL error gain κ [1/s] (fbl, fblpid; {fbl['kappa_per_s']:g})",
     )
     ctl.add_argument(
         "--structure",
         choices=("torque", "virtual", "both"),
-        help="FBL+PID combination, Figure 3 (a) torque, (b) virtual, (c) both (torque)",
+        help="FBL+PID combination, Figure 3 (a) torque, (b) virtual, (c) both "
+        f"({fbl['structure']})",
     )
     ctl.add_argument(
         "--anti-windup",
         choices=("none", "clamping", "back_calculation"),
-        help="FBL+PID integrator anti-windup (none)",
+        help=f"FBL+PID integrator anti-windup ({fbl['anti_windup']})",
     )
     ctl.add_argument(
         "--friction",
         choices=("nominal", "estimated"),
-        help="friction the FBL uses: the nominal model's, or estimated from deceleration",
+        help="friction the FBL uses: the nominal model's, or estimated from deceleration "
+        f"({fbl['friction']})",
     )
-    ctl.add_argument("--mu0", type=positive_float, help="nominal model's peak friction μ0 (0.85)")
     ctl.add_argument(
-        "--lambda0", type=open_unit_float, help="nominal model's optimal slip λ0 (0.2)"
+        "--mu0", type=positive_float, help=f"nominal model's peak friction μ0 ({model.mu0:g})"
+    )
+    ctl.add_argument(
+        "--lambda0",
+        type=open_unit_float,
+        help=f"nominal model's optimal slip λ0 ({model.lambda0:g})",
     )
     ctl.add_argument(
         "--slip-model",
         choices=("corrected", "printed"),
-        help="slip dynamics the FBL is built on: corrected, or eq. (12) as printed",
+        help="slip dynamics the FBL is built on: corrected, or eq. (12) as printed "
+        f"({model.slip_model})",
     )
-    # The defaults shown are the classes' own (Table 1, eq. 24), read from them, not copied.
-    ref, pid = ReferenceModel(), LeadLagPid()
     ctl.add_argument(
         "--command-slip",
-        type=float,
+        type=float_range(0.0, 1.0, high_open=True),  # ReferenceModel's range
         help=f"reference slip λ* (reference model; default {ref.command_slip:g})",
     )
     ctl.add_argument("--kp", type=finite_float, help=f"PID gain of fblpid (default {pid.kp:g})")
@@ -130,9 +157,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         action="append",
         default=[],
-        help="any other make_controller option (repeatable), e.g. --set cap_to_driver=false",
+        help="any other make_controller option of the controller (repeatable), e.g. --set "
+        "cap_to_driver=false; a boolean takes true/false/1/0",
     )
     task = parser.add_argument_group("task and wire")
+    ws_low, ws_high = WHEEL_SPEED_PERIOD_MS
     task.add_argument(
         "--trigger",
         choices=("event", "time"),
@@ -140,15 +169,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="event: one step per WHEEL_SPEED; time: steps at --period-ms (event)",
     )
     task.add_argument(
-        "--period-ms", type=positive_float, help="time-triggered control period (10 ms)"
+        "--period-ms",
+        type=float_range(0.0, _MAX_PERIOD_MS, low_open=True, high_open=True),
+        help="time-triggered control period (10 ms)",
     )
     task.add_argument(
         "--phase-ms", type=non_negative_float, default=0.0, help="time-triggered phase (0)"
     )
     task.add_argument(
         "--wheel-speed-period-ms",
-        type=positive_float,
-        help="expected WHEEL_SPEED period for supervision, as the plant's flag (10 ms)",
+        type=wheel_speed_period_ms,
+        help=f"expected WHEEL_SPEED period for supervision, {ws_low:g}-{ws_high:g} ms as the "
+        "plant's flag (the DBC's 10 ms)",
     )
     task.add_argument(
         "--timeout-factor",
@@ -170,46 +202,129 @@ def build_parser() -> argparse.ArgumentParser:
     task.add_argument("--dbc", metavar="FILE", help="a DBC to use instead of the shipped one")
     task.add_argument(
         "--poll-window-us",
-        type=non_negative_float,
+        type=float_range(0.0, _MAX_POLL_WINDOW_US),
         help="poll the bus without sleeping this long either side of each expected WHEEL_SPEED "
         "(event trigger; 0 disables; default 300 µs, README)",
     )
     return parser
 
 
-def _parse_value(text: str) -> Any:
-    lowered = text.lower()
-    if lowered in ("true", "false"):
-        return lowered == "true"
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
+def controller_option_types(controller: str) -> dict[str, Any]:
+    """Every option ``make_controller(controller, ...)`` takes by name, with its type.
+
+    Routed as :mod:`ecu.control.factory` routes them: the fields of the controller's parts (its
+    dataclass-valued fields: model, gate, reference, pid) first, then its own fields. Whole
+    parts are left out: a command line cannot give an object.
+    """
+    cls = CONTROLLERS[controller]
+    hints = typing.get_type_hints(cls)
+    own: dict[str, Any] = {}
+    options: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if not f.init:
             continue
-    return text
-
-
-def controller_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The ``make_controller`` options the flags give (only those given)."""
-    options: dict[str, Any] = {
-        option: getattr(args, dest)
-        for dest, option in _OPTION_FLAGS.items()
-        if getattr(args, dest) is not None
-    }
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"--set wants KEY=VALUE, got {item!r}")
-        options[key.strip().replace("-", "_")] = _parse_value(value.strip())
+        kind = hints[f.name]
+        if isinstance(kind, type) and dataclasses.is_dataclass(kind):
+            part_hints = typing.get_type_hints(kind)
+            for part_field in dataclasses.fields(kind):
+                if part_field.init:
+                    options.setdefault(part_field.name, part_hints[part_field.name])
+        else:
+            own[f.name] = kind
+    for name, kind in own.items():
+        options.setdefault(name, kind)  # a part's field of the same name wins, as in routing
     return options
 
 
-def _ms_to_ns(value: float | None, flag: str, low: float = 0.0) -> int | None:
-    if value is None:
-        return None
-    if not (value == value and low < value < 1e6):  # NaN fails value == value
-        raise ConfigError(f"{flag} must be a positive number of ms")
-    return round(value * _MS)
+def _flag(dest: str) -> str:
+    return "--" + dest.replace("_", "-")
+
+
+def _unknown_set_option(key: str, controller: str, valid: dict[str, Any]) -> ConfigError:
+    hint = f" (use {_flag(key)})" if _OPTION_FLAGS.get(key, key) != key else ""
+    return ConfigError(
+        f"--set {key}: no such option for controller {controller!r}{hint}; "
+        f"its options: {', '.join(sorted(valid))}"
+    )
+
+
+def _parse_option(key: str, text: str, kind: Any) -> Any:
+    """``text`` as a value of the option ``key`` of type ``kind`` (a controller field's)."""
+    where = f"--set {key}"
+    if typing.get_origin(kind) in (typing.Union, types.UnionType):
+        members = [k for k in typing.get_args(kind) if k is not type(None)]
+        if len(members) < len(typing.get_args(kind)) and text.lower() == "none":
+            return None
+        if len(members) == 1:
+            kind = members[0]
+    if kind is bool:
+        # Not Python's truthiness: "no", "off" or a typo must not leave the option on.
+        if text.lower() in _BOOLEANS:
+            return _BOOLEANS[text.lower()]
+        *most, last = _BOOLEANS
+        accepted = f"{', '.join(most)} or {last}"
+        raise ConfigError(f"{where}: expected {accepted} (any case), got {text!r}")
+    if typing.get_origin(kind) is Literal:
+        choices = [str(c) for c in typing.get_args(kind)]
+        if text in choices:
+            return text
+        raise ConfigError(f"{where}: expected one of {', '.join(choices)}, got {text!r}")
+    if kind is int:
+        try:
+            return int(text)
+        except ValueError:
+            raise ConfigError(f"{where}: expected an integer, got {text!r}") from None
+    if kind is float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise ConfigError(f"{where}: expected a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: expected a finite number, got {text!r}")
+        return value
+    if kind is str:
+        return text
+    raise ConfigError(f"{where}: cannot be set from the command line")
+
+
+def controller_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``make_controller`` options the flags give (only those given), typed and checked
+    against the options of ``--controller``.
+
+    Raises
+    ------
+    ConfigError
+        A flag or ``--set`` option the controller does not have, or a ``--set`` value that is
+        not of the option's type.
+    """
+    controller = args.controller
+    valid = controller_option_types(controller)
+    options: dict[str, Any] = {}
+    for dest, option in _OPTION_FLAGS.items():
+        value = getattr(args, dest)
+        if value is None:
+            continue
+        if option not in valid:
+            users = [
+                name for name in sorted(CONTROLLERS) if option in controller_option_types(name)
+            ]
+            raise ConfigError(
+                f"{_flag(dest)} applies to controller {', '.join(users)}, not {controller!r}"
+            )
+        options[option] = value
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or not key:
+            raise ConfigError(f"--set wants KEY=VALUE, got {item!r}")
+        if key not in valid:
+            raise _unknown_set_option(key, controller, valid)
+        options[key] = _parse_option(key, value.strip(), valid[key])
+    return options
+
+
+def _ms_to_ns(value: float | None) -> int | None:
+    return None if value is None else round(value * _MS)
 
 
 def ecu_config(args: argparse.Namespace) -> EcuConfig:
@@ -222,15 +337,13 @@ def ecu_config(args: argparse.Namespace) -> EcuConfig:
     """
     if args.period_ms is not None and args.trigger != "time":
         raise ConfigError("--period-ms sets the time trigger's period: add --trigger time")
-    if not (args.phase_ms == args.phase_ms and args.phase_ms >= 0.0):
-        raise ConfigError("--phase-ms must be >= 0")
     return EcuConfig(
         controller=args.controller,
         controller_options=controller_options(args),
         trigger=args.trigger,
-        period_ns=_ms_to_ns(args.period_ms, "--period-ms"),
+        period_ns=_ms_to_ns(args.period_ms),
         phase_ns=round(args.phase_ms * _MS),
-        wheel_speed_period_ns=_ms_to_ns(args.wheel_speed_period_ms, "--wheel-speed-period-ms"),
+        wheel_speed_period_ns=_ms_to_ns(args.wheel_speed_period_ms),
         timeout_factor=args.timeout_factor,
         recovery_frames=args.recovery_frames,
     )
@@ -316,12 +429,8 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     config = ecu_config(args)
     monitor = EcuMonitor(EcuNode(config, codec=codec), codec.frame_id("BRAKE_PRESSURE_CMD"))
     duration = args.duration_s
-    if duration is not None and not (duration == duration and duration > 0.0):
-        raise ConfigError("--duration-s must be positive")
     check_output_paths(args)
     window = args.poll_window_us
-    if window is not None and not (window == window and 0.0 <= window <= 1e6):
-        raise ConfigError("--poll-window-us must be between 0 and 1e6")
     apply_scheduling_from_args(args, PROG)
     warn_in_process_bus(args, PROG)
     run_node(

@@ -2,9 +2,11 @@
 
 Runs one stop or a series of stops (``--stops N``) of the quarter car against whatever ECU is
 on the bus, and prints one line per stop on stdout: stopping distance, stop time and the
-closed-form limit (friction-limited with drag, ``plant.limits``). Exit code 0 when every stop
-reached 4 km/h (or after a clean SIGINT/SIGTERM), 3 when a stop or the whole run timed out,
-1 with one ``error: ...`` line for a bad configuration.
+closed-form limit (friction-limited with drag, ``plant.limits``). A stop that does not reach
+4 km/h (``--max-stop-s`` or ``--timeout-s`` reached, or SIGINT/SIGTERM while it runs) is a
+``NOT COMPLETED`` line that says why. Exit code 0 when every stop reached 4 km/h (or after a
+clean SIGINT/SIGTERM), 3 when a stop or the whole run timed out, 1 with one ``error: ...`` line
+for a bad configuration, 2 with argparse's usage for a flag value out of its range.
 
 A series is hosted as one node, :class:`StopSeries`, on one bus and one log: each stop is a
 fresh :class:`plant.node.PlantNode` whose time is shifted to the instant the stop starts.
@@ -19,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 from collections.abc import Sequence
@@ -33,6 +34,7 @@ from cantools.database.can import Database
 from dbc.codec import Codec
 from dbc.errors import FrameError
 from dbc.frame import Frame
+from dbc.schedule import cycle_time_ns
 from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
 from plant.limits import road_actuator_limited_stopping_distance_m, road_min_stopping_distance_m
@@ -42,6 +44,14 @@ from plant.road import Road, constant
 from plant.road import step as road_step
 from plant.tyre import PaperFriction
 from plant.vehicle import STOP_SPEED_M_S
+from tools.cli_args import (
+    WHEEL_SPEED_PERIOD_MS,
+    float_range,
+    non_negative_float,
+    positive_float,
+    positive_int,
+    wheel_speed_period_ms,
+)
 from vbus.cli_common import (
     StopRequest,
     add_bus_arguments,
@@ -71,6 +81,15 @@ _COUNTED = ("WHEEL_SPEED", "BRAKE_DEMAND")
 #: Exit code when a stop or the run timed out.
 EXIT_INCOMPLETE = 3
 
+#: Highest --speed-kmh: far above any car, and the closed-form limits stay well-behaved.
+MAX_SPEED_KMH = 400.0
+#: Highest --driver-pressure-bar: the shipped DBC's range of BRAKE_DEMAND.DriverPressure.
+MAX_DRIVER_PRESSURE_BAR = 250.0
+
+#: Why a stop did not complete (``StopResult.incomplete_reason``, the NOT COMPLETED line).
+REASON_MAX_STOP = "--max-stop-s reached"
+REASON_TIMEOUT = "--timeout-s reached"
+
 
 class ConfigError(ValueError):
     """A flag value that cannot work (one line for the user)."""
@@ -89,48 +108,69 @@ def build_parser() -> argparse.ArgumentParser:
     stop.add_argument("--road", choices=sorted(ROADS), default="dry", help="surface (dry)")
     stop.add_argument(
         "--change-m",
-        type=float,
+        type=positive_float,
         default=15.0,
         help="where dry-ice / ice-dry change surface, distance from the start (15 m)",
     )
-    stop.add_argument("--speed-kmh", type=float, default=80.0, help="initial speed (80 km/h)")
+    stop_kmh = STOP_SPEED_M_S * 3.6
+    stop.add_argument(
+        "--speed-kmh",
+        # Above the speed where a stop ends, or there would be no stop to run.
+        type=float_range(stop_kmh, MAX_SPEED_KMH, low_open=True),
+        default=80.0,
+        help=f"initial speed, above {stop_kmh:g} (where a stop ends) and at most "
+        f"{MAX_SPEED_KMH:g} km/h (80 km/h)",
+    )
     stop.add_argument(
         "--actuator",
         choices=sorted(ACTUATORS),
         default="table2",
-        help="hydraulic lag: table2 τ = 0.3 s (the paper), fast τ = 0.03 s",
+        help="hydraulic lag: table2 τ = 0.3 s (the paper), fast τ = 0.03 s (table2)",
     )
     stop.add_argument(
         "--driver-pressure-bar",
-        type=float,
+        type=float_range(0.0, MAX_DRIVER_PRESSURE_BAR, low_open=True),
         default=150.0,
-        help="the driver's pedal pressure (150 bar: 1500 Nm at kb = 10, the actuator saturates)",
+        help=f"the driver's pedal pressure, at most {MAX_DRIVER_PRESSURE_BAR:g} bar (150 bar: "
+        "1500 Nm at kb = 10, the actuator saturates)",
     )
     stop.add_argument(
-        "--ramp-s", type=float, default=0.0, help="pedal rise time (0: a step at the start)"
+        "--ramp-s",
+        type=non_negative_float,
+        default=0.0,
+        help="pedal rise time (0: a step at the start)",
     )
-    stop.add_argument("--stops", type=int, default=1, help="number of stops in the series (1)")
-    stop.add_argument("--pause-s", type=float, default=1.0, help="standstill between stops (1 s)")
     stop.add_argument(
-        "--max-stop-s", type=float, default=60.0, help="a stop not done by then fails (60 s)"
+        "--stops", type=positive_int, default=1, help="number of stops in the series (1)"
+    )
+    stop.add_argument(
+        "--pause-s", type=non_negative_float, default=1.0, help="standstill between stops (1 s)"
+    )
+    stop.add_argument(
+        "--max-stop-s",
+        type=positive_float,
+        default=60.0,
+        help="a stop not done by then fails (60 s)",
     )
     wire = parser.add_argument_group("wire and run")
+    ws_low, ws_high = WHEEL_SPEED_PERIOD_MS
     wire.add_argument(
         "--wheel-speed-period-ms",
-        type=float,
+        type=wheel_speed_period_ms,
         default=None,
-        help="WHEEL_SPEED period, 1-20 ms (the DBC's 10 ms); give the ECU the same",
+        help=f"WHEEL_SPEED period, {ws_low:g}-{ws_high:g} ms (the DBC's 10 ms); give the ECU "
+        "the same",
     )
     wire.add_argument(
         "--command-timeout-factor",
-        type=int,
+        type=positive_int,
         default=4,
         help="fall back to the driver's pressure after this many command periods without a "
         "valid BRAKE_PRESSURE_CMD (4 x 10 ms); raise it on a host that stalls",
     )
     wire.add_argument(
         "--wait-ecu-s",
-        type=float,
+        type=non_negative_float,
         default=10.0,
         help="before the first stop, stand parked (0 km/h, pedal released) until an ECU "
         "reports STANDBY or ACTIVE, at most this long, then start anyway (the hydraulics then "
@@ -138,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     wire.add_argument(
         "--timeout-s",
-        type=float,
+        type=positive_float,
         default=None,
         help="end the whole run after this many seconds (default: wait + stops x max-stop-s)",
     )
@@ -162,15 +202,6 @@ def load_codec(path: str | None) -> Codec:
     return Codec(database)
 
 
-def _check(condition: bool, message: str) -> None:
-    if not condition:
-        raise ConfigError(message)
-
-
-def _finite(value: float) -> bool:
-    return math.isfinite(value)
-
-
 def make_road(name: str, change_m: float) -> Road:
     """The plant's road: a named surface, or a change of surface at ``change_m``."""
     first, after = ROADS[name]
@@ -180,35 +211,15 @@ def make_road(name: str, change_m: float) -> Road:
 
 
 def plant_config(args: argparse.Namespace) -> PlantConfig:
-    """The :class:`PlantConfig` of one stop as the flags describe it.
-
-    Raises
-    ------
-    ConfigError
-        A value out of its meaningful range.
-    """
-    v0_kmh = args.speed_kmh
-    _check(
-        _finite(v0_kmh) and STOP_SPEED_M_S * 3.6 < v0_kmh <= 400.0,
-        "--speed-kmh must be above 4 km/h (where a stop ends) and at most 400",
-    )
-    _check(
-        _finite(args.driver_pressure_bar) and 0.0 < args.driver_pressure_bar <= 250.0,
-        "--driver-pressure-bar must be in (0, 250] (the DBC's range)",
-    )
-    _check(_finite(args.ramp_s) and args.ramp_s >= 0.0, "--ramp-s must be >= 0")
-    _check(_finite(args.change_m) and args.change_m > 0.0, "--change-m must be positive")
-    _check(_finite(args.max_stop_s) and args.max_stop_s > 0.0, "--max-stop-s must be positive")
-    period_ns = None
-    if args.wheel_speed_period_ms is not None:
-        ms = args.wheel_speed_period_ms
-        _check(_finite(ms) and 1.0 <= ms <= 20.0, "--wheel-speed-period-ms must be in [1, 20]")
-        period_ns = round(ms * _MS)
+    """The :class:`PlantConfig` of one stop as the flags describe it (their argparse types
+    have checked the ranges)."""
+    ms = args.wheel_speed_period_ms
+    period_ns = None if ms is None else round(ms * _MS)
     return PlantConfig(
         vehicle=VehicleParams(),
         actuator=ACTUATORS[args.actuator](),
         road=make_road(args.road, args.change_m),
-        initial_speed_m_s=v0_kmh / 3.6,
+        initial_speed_m_s=args.speed_kmh / 3.6,
         driver=PanicStop(pressure_bar=args.driver_pressure_bar, ramp_s=args.ramp_s),
         wheel_speed_period_ns=period_ns,
         max_duration_ns=round(args.max_stop_s * _S),
@@ -252,6 +263,9 @@ class StopResult:
     driver_fallback_s: float
     started_at_s: float
     ecu_ready_at_start: bool
+    #: Why the stop did not complete (:data:`REASON_MAX_STOP`, :data:`REASON_TIMEOUT`,
+    #: ``"stopped by SIGINT"``, ...); None when it did.
+    incomplete_reason: str | None = None
 
 
 @dataclass
@@ -296,15 +310,13 @@ class StopSeries:
         self._on_result = on_result
         self._status_id = (codec.frame_id("ECU_STATUS"), False)
         self._counters = dict.fromkeys(_COUNTED, 0)
+        # The periods every stop's PlantNode publishes at, so the pauses keep the same rate.
         self._periods = {
-            name: (
-                config.wheel_speed_period_ns
-                if name == "WHEEL_SPEED" and config.wheel_speed_period_ns is not None
-                else codec.period_ns(name) or 10 * _MS
-            )
-            for name in _COUNTED
+            "WHEEL_SPEED": cycle_time_ns(codec, "WHEEL_SPEED", config.wheel_speed_period_ns),
+            "BRAKE_DEMAND": cycle_time_ns(codec, "BRAKE_DEMAND", config.brake_demand_period_ns),
         }
         self.results: list[StopResult] = []
+        self._ended = False
         self.ecu_ready = False
         self._running: _Running | None = None
         # While waiting or pausing: when the next stop starts and when parked frames are due.
@@ -320,8 +332,14 @@ class StopSeries:
     # ------------------------------------------------------------------ status
     @property
     def finished(self) -> bool:
-        """True after the last stop."""
-        return len(self.results) >= self.stops
+        """True after the last stop, or once :meth:`end` was called."""
+        return self._ended or len(self.results) >= self.stops
+
+    @property
+    def wheel_speed_period_ns(self) -> int:
+        """The ``WHEEL_SPEED`` period the series publishes at: the configured one, else the
+        DBC's."""
+        return self._periods["WHEEL_SPEED"]
 
     @property
     def running(self) -> PlantNode | None:
@@ -367,6 +385,17 @@ class StopSeries:
         self._check_finished(now_ns)
         return out
 
+    def end(self, reason: str) -> None:
+        """The run is over: record the stop in progress, if any, as not completed for
+        ``reason`` (reported through ``on_result`` like a stop that ran out of
+        ``--max-stop-s``); nothing runs after."""
+        run = self._running
+        self._ended = True
+        self._start_at_ns = None
+        self._parked_due = None
+        if run is not None:
+            self._record(run, reason)
+
     # ------------------------------------------------------------------ internals
     def _ecu_ready(self, frame: Frame) -> bool:
         """An ECU_STATUS of an ECU that supervises us healthily (STANDBY or ACTIVE)."""
@@ -404,10 +433,19 @@ class StopSeries:
         run = self._running
         if run is None or not run.node.finished:
             return
+        # A finished node without a stopping distance ran out of its time (--max-stop-s).
+        self._record(run, None if run.node.stopping_distance_m is not None else REASON_MAX_STOP)
+        if not self.finished:
+            # Strictly after now: a runner that just ticked at now_ns wants a later deadline.
+            self._start_at_ns = now_ns + max(self._pause_ns, 1)
+            self._parked_due = dict.fromkeys(_COUNTED, now_ns + 1)
+
+    def _record(self, run: _Running, incomplete_reason: str | None) -> None:
+        """The stop of ``run`` is over: its result, kept and handed to ``on_result``."""
         node = run.node
         result = StopResult(
             index=len(self.results) + 1,
-            completed=node.stopping_distance_m is not None,
+            completed=incomplete_reason is None,
             stopping_distance_m=node.stopping_distance_m,
             stop_time_s=node.stop_time_s,
             distance_at_end_m=node.state.distance_m,
@@ -417,15 +455,12 @@ class StopSeries:
             driver_fallback_s=run.fallback_s[0],
             started_at_s=run.start_ns / 1e9,
             ecu_ready_at_start=self._ecu_ready_at_start,
+            incomplete_reason=incomplete_reason,
         )
         self.results.append(result)
         self._running = None
         if self._on_result is not None:
             self._on_result(result)
-        if not self.finished:
-            # Strictly after now: a runner that just ticked at now_ns wants a later deadline.
-            self._start_at_ns = now_ns + max(self._pause_ns, 1)
-            self._parked_due = dict.fromkeys(_COUNTED, now_ns + 1)
 
     def _parked(self, now_ns: int) -> list[Frame]:
         due = self._parked_due
@@ -472,8 +507,9 @@ def result_line(result: StopResult, limit_m: float, actuator_limit_m: float | No
         assert result.stop_time_s is not None
         head += f"{result.stopping_distance_m:.2f} m in {result.stop_time_s:.3f} s"
     else:
+        why = f" ({result.incomplete_reason})" if result.incomplete_reason else ""
         head += (
-            f"NOT COMPLETED: {result.speed_at_end_m_s * 3.6:.1f} km/h after "
+            f"NOT COMPLETED{why}: {result.speed_at_end_m_s * 3.6:.1f} km/h after "
             f"{result.distance_at_end_m:.2f} m"
         )
     head += f"; closed-form limit {limit_m:.2f} m"
@@ -499,13 +535,9 @@ def _write_json(path: str, data: dict[str, Any]) -> None:
 def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     codec = load_codec(args.dbc)
     config = plant_config(args)
-    _check(args.stops >= 1, "--stops must be at least 1")
-    _check(_finite(args.pause_s) and args.pause_s >= 0.0, "--pause-s must be >= 0")
-    _check(_finite(args.wait_ecu_s) and args.wait_ecu_s >= 0.0, "--wait-ecu-s must be >= 0")
     timeout_s = args.timeout_s
     if timeout_s is None:
         timeout_s = args.wait_ecu_s + args.stops * (args.max_stop_s + args.pause_s) + 1.0
-    _check(_finite(timeout_s) and timeout_s > 0.0, "--timeout-s must be positive")
     check_output_paths(args, "results")
     apply_scheduling_from_args(args, PROG)
     warn_in_process_bus(args, PROG)
@@ -532,6 +564,12 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         stop_when=lambda: series.finished,
         max_duration_ns=round(timeout_s * _S),
     )
+    # A stop still running when the run ends is reported, not dropped (the series is inert
+    # after, and a finished series has no stop running).
+    if stats.stop_reason == "stopped":
+        series.end(f"stopped by {stop.signal_name}" if stop.signal_name else "stopped")
+    elif stats.stop_reason == "max duration":
+        series.end(REASON_TIMEOUT)
     done = sum(r.completed for r in series.results)
     if args.wait_ecu_s > 0 and series.results and not series.results[0].ecu_ready_at_start:
         print(
@@ -550,7 +588,8 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
                     "actuator": args.actuator,
                     "driver_pressure_bar": args.driver_pressure_bar,
                     "ramp_s": args.ramp_s,
-                    "wheel_speed_period_ms": args.wheel_speed_period_ms,
+                    # The period used, also when the DBC's default (no flag) gave it.
+                    "wheel_speed_period_ms": series.wheel_speed_period_ns / _MS,
                     "stops": args.stops,
                 },
                 "closed_form_limit_m": limit_m,

@@ -139,7 +139,10 @@ def test_sigterm_mid_stop_leaves_complete_logs(tmp_path: Path, suffixes: dict[st
     assert plant.returncode == 0, plant_err
     assert ecu.returncode == 0, ecu_err
     assert "stopped: 0 of 1 stops completed" in plant_err, plant_err
-    assert not any(line.startswith("stop 1:") for line in lines.seen["plant"])
+    # The stop it interrupted is reported, not dropped: not completed, and why.
+    stop_lines = [line for line in lines.seen["plant"] if line.startswith("stop ")]
+    assert len(stop_lines) == 1, stop_lines
+    assert stop_lines[0].startswith("stop 1: NOT COMPLETED (stopped by SIGTERM): ")
 
     plant_log = _check_log("plant", logs["plant"], plant_err)
     ecu_log = _check_log("ecu", logs["ecu"], ecu_err)

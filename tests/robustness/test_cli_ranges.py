@@ -1,0 +1,146 @@
+"""Every numeric flag of brake-plant and brake-ecu: a value out of its range is argparse's usage
+and one ``error: argument --FLAG: ...`` line, exit 2 (README "Exit codes"), never exit 1 with an
+internal name.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+import pytest
+
+from tools import ecu_cli, plant_cli
+from tools.cli_args import WHEEL_SPEED_PERIOD_MS
+
+VIRTUAL = ["-i", "virtual", "-c", "cli-ranges"]
+#: Per tool: the bus, and a short run, so that a value wrongly accepted fails the test at once
+#: instead of running on (the flag under test comes after these: argparse keeps the last).
+BOUNDED = {
+    "brake-plant": [*VIRTUAL, "--wait-ecu-s", "0", "--timeout-s", "0.05"],
+    "brake-ecu": [*VIRTUAL, "--duration-s", "0.05"],
+}
+
+#: Typed flags added by vbus.cli_common (the bus and scheduling groups): checked there.
+SHARED = {"--bitrate", "--cpu", "--rt-priority"}
+
+#: One out-of-range value per typed flag, with the message argparse must print for it.
+PLANT_BAD = {
+    "--change-m": ("0", "must be positive, got '0'"),
+    "--speed-kmh": ("-10", "must be in (4, 400], got '-10'"),
+    "--driver-pressure-bar": ("-5", "must be in (0, 250], got '-5'"),
+    "--ramp-s": ("-1", "must be >= 0, got '-1'"),
+    "--stops": ("0", "must be at least 1, got '0'"),
+    "--pause-s": ("-1", "must be >= 0, got '-1'"),
+    "--max-stop-s": ("0", "must be positive, got '0'"),
+    "--wheel-speed-period-ms": ("25", "must be in [1, 20], got '25'"),
+    "--command-timeout-factor": ("0", "must be at least 1, got '0'"),
+    "--wait-ecu-s": ("-1", "must be >= 0, got '-1'"),
+    "--timeout-s": ("0", "must be positive, got '0'"),
+}
+ECU_BAD = {
+    "--kappa": ("-1", "must be >= 0, got '-1'"),
+    "--mu0": ("0", "must be positive, got '0'"),
+    "--lambda0": ("1", "must be in (0, 1), got '1'"),
+    "--command-slip": ("1", "must be in [0, 1), got '1'"),
+    "--kp": ("nan", "expected a finite number, got 'nan'"),
+    "--ti-s": ("0", "must be positive, got '0'"),
+    "--td-s": ("0", "must be positive, got '0'"),
+    "--period-ms": ("0", "must be in (0, 1000000), got '0'"),
+    "--phase-ms": ("-1", "must be >= 0, got '-1'"),
+    "--wheel-speed-period-ms": ("25", "must be in [1, 20], got '25'"),
+    "--timeout-factor": ("0", "must be at least 1, got '0'"),
+    "--recovery-frames": ("0", "must be at least 1, got '0'"),
+    "--duration-s": ("0", "must be positive, got '0'"),
+    "--poll-window-us": ("2e6", "must be in [0, 1000000], got '2e6'"),
+}
+CLIS = {
+    "brake-plant": (plant_cli.build_parser, plant_cli.main, PLANT_BAD),
+    "brake-ecu": (ecu_cli.build_parser, ecu_cli.main, ECU_BAD),
+}
+CASES = [
+    (prog, flag, value, message)
+    for prog, (_, _, bad) in CLIS.items()
+    for flag, (value, message) in bad.items()
+]
+
+
+def _typed_flags(parser: argparse.ArgumentParser) -> set[str]:
+    return {
+        action.option_strings[-1]
+        for action in parser._actions
+        if action.type is not None and action.option_strings
+    } - SHARED
+
+
+@pytest.mark.parametrize("prog", sorted(CLIS))
+def test_every_typed_flag_has_an_out_of_range_case(prog: str) -> None:
+    # A flag added without a case here is not checked by the test below: make it fail.
+    build, _, bad = CLIS[prog]
+    assert _typed_flags(build()) == set(bad)
+
+
+@pytest.mark.parametrize("prog", sorted(CLIS))
+def test_no_typed_flag_takes_any_float_or_int(prog: str) -> None:
+    # type=float accepts nan and any range; type=int any integer: the run would then fail late.
+    build, _, _ = CLIS[prog]
+    loose = {
+        action.option_strings[-1]
+        for action in build()._actions
+        if action.type in (float, int) and action.option_strings
+    } - SHARED
+    assert loose == set()
+
+
+@pytest.mark.parametrize(("prog", "flag", "value", "message"), CASES)
+def test_a_flag_value_out_of_range_is_a_usage_error_naming_the_flag(
+    capsys: pytest.CaptureFixture[str], prog: str, flag: str, value: str, message: str
+) -> None:
+    _, main, _ = CLIS[prog]
+    with pytest.raises(SystemExit) as exc:
+        main([*BOUNDED[prog], flag, value])
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert captured.out == "" and err[0].startswith(f"usage: {prog} ")
+    assert err[-1] == f"{prog}: error: argument {flag}: {message}"
+
+
+@pytest.mark.parametrize(
+    ("main", "prog"), [(plant_cli.main, "brake-plant"), (ecu_cli.main, "brake-ecu")]
+)
+@pytest.mark.parametrize("value", ["0.5", "20.5", "25"])
+def test_both_clis_refuse_the_same_wheel_speed_periods(
+    capsys: pytest.CaptureFixture[str],
+    main: Callable[[list[str]], int],
+    prog: str,
+    value: str,
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([*BOUNDED[prog], "--wheel-speed-period-ms", value])
+    assert exc.value.code == 2
+    assert "argument --wheel-speed-period-ms: must be in [1, 20]" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("build", [plant_cli.build_parser, ecu_cli.build_parser])
+@pytest.mark.parametrize("value", WHEEL_SPEED_PERIOD_MS)
+def test_both_clis_accept_the_ends_of_the_wheel_speed_range(
+    build: Callable[[], argparse.ArgumentParser], value: float
+) -> None:
+    args = build().parse_args(["--wheel-speed-period-ms", f"{value:g}"])
+    assert args.wheel_speed_period_ms == value
+
+
+@pytest.mark.parametrize("build", [plant_cli.build_parser, ecu_cli.build_parser])
+def test_both_helps_state_the_wheel_speed_range(
+    build: Callable[[], argparse.ArgumentParser],
+) -> None:
+    (action,) = [a for a in build()._actions if "--wheel-speed-period-ms" in a.option_strings]
+    assert action.help is not None and "1-20 ms" in action.help
+
+
+def test_plant_choice_flags_show_their_default_in_help() -> None:
+    for action in plant_cli.build_parser()._actions:
+        if action.choices is not None and action.default is not None:
+            assert action.help is not None
+            assert action.help.endswith(f"({action.default})"), action.option_strings
