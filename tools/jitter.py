@@ -10,11 +10,14 @@ FILE``). Targets:
   same results for the same seeds.
 - ``--target bus``: any ECU on a python-can bus (``-i -c -b``), wall clock: our plant drives it,
   injecting the perturbations on the sending side (background load is not injected there).
+  That ECU's controller is not ours to know: its cases are named ``bus_...`` and their
+  scenarios in ``results.json`` have ``controller`` and ``friction`` null.
 
 Output: a summary table on stdout, ``DIR/results.json`` with every case, ``DIR/passmap.png``
 (period × jitter per scenario) with ``--out DIR``; with ``--log FILE.SUF`` one frame log per
 case on either target, ``FILE-<index>-<case>.SUF`` (format by the suffix: .log, .asc, .blf);
 exit code 0 iff every case passed. ``--log`` and ``--out`` are checked before the first case.
+A SIGINT or SIGTERM stops the campaign: the finished cases are reported, exit code 1.
 """
 
 from __future__ import annotations
@@ -36,7 +39,17 @@ from tools.cli_args import (
     probability,
 )
 from tools.inject import FAULT_KINDS, FaultKind
-from tools.jitter_cases import Case, Envelope, Perturbation, Scenario, case_log_path, grid, sample
+from tools.jitter_cases import (
+    BUS_PREFIX,
+    DEFAULT_FAULTS,
+    Case,
+    Envelope,
+    Perturbation,
+    Scenario,
+    case_log_path,
+    grid,
+    sample,
+)
 from tools.jitter_criteria import Criteria, load_criteria
 from tools.study import Progress
 from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
@@ -44,6 +57,21 @@ from vbus.log import check_log_path, check_output_dir
 
 LOG = logging.getLogger(__name__)
 Row = dict[str, Any]
+
+# The grid's defaults, shown by --help as they are.
+DEFAULT_ROADS = ("dry", "icy", "dry-ice")
+DEFAULT_SPEEDS_KMH = (50.0, 80.0)
+DEFAULT_PERIODS_MS = (5.0, 10.0, 20.0)
+DEFAULT_JITTERS_MS = (0.0, 1.0, 2.0)
+_OUR_ECU = Scenario()  # the controller and friction of our ECU unless told otherwise
+NOT_JUDGED = "*"
+"""Marks a table cell whose criterion does not apply to the case."""
+
+
+def _listed(values: Sequence[object]) -> str:
+    """``values`` as the command line takes them: ``5,10,20``; ``''`` for none."""
+    text = ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in values)
+    return text or "''"
 
 
 def _floats(text: str) -> list[float]:
@@ -79,23 +107,30 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``brake-jitter`` (pure)."""
     p = argparse.ArgumentParser(prog="brake-jitter", description=__doc__.split("\n\n")[0])
     p.add_argument("--target", choices=("sim", "bus"), default="sim", help="default: sim")
-    p.add_argument("--roads", type=_names, default=["dry", "icy", "dry-ice"])
-    p.add_argument("--speeds", type=_floats, default=[50.0, 80.0], help="km/h, e.g. 50,80")
+    p.add_argument("--roads", type=_names, default=list(DEFAULT_ROADS),
+                   help=f"default: {_listed(DEFAULT_ROADS)}")  # fmt: skip
+    p.add_argument("--speeds", type=_floats, default=list(DEFAULT_SPEEDS_KMH),
+                   help=f"km/h, default: {_listed(DEFAULT_SPEEDS_KMH)}")  # fmt: skip
     p.add_argument(
         "--actuator",
         choices=["fast", "table2"],
         default="fast",
         help="brake actuator: fast (τ = 0.03 s, default) or table2 (τ = 0.3 s, the paper's)",
     )
+    # Defaults None: with --target bus either flag is an error, the ECU there is not ours.
     p.add_argument(
         "--friction",
         choices=["nominal", "estimated"],
-        default="nominal",
-        help="FBL/FBL+PID friction model: nominal (start road's μ0, the paper's) or estimated",
+        help="FBL/FBL+PID friction model (sim target): nominal (start road's μ0, the paper's) "
+        f"or estimated; default: {_OUR_ECU.friction}",
     )
-    p.add_argument("--controller", default="fblpid", help="our ECU's controller (sim target)")
-    p.add_argument("--periods", type=_floats, default=[5.0, 10.0, 20.0], help="ms")
-    p.add_argument("--jitters", type=_floats, default=[0.0, 1.0, 2.0], help="ms")
+    p.add_argument(
+        "--controller", help=f"our ECU's controller (sim target); default: {_OUR_ECU.controller}"
+    )
+    p.add_argument("--periods", type=_floats, default=list(DEFAULT_PERIODS_MS),
+                   help=f"ms, default: {_listed(DEFAULT_PERIODS_MS)}")  # fmt: skip
+    p.add_argument("--jitters", type=_floats, default=list(DEFAULT_JITTERS_MS),
+                   help=f"ms, default: {_listed(DEFAULT_JITTERS_MS)}")  # fmt: skip
     p.add_argument("--latency", type=non_negative_float, default=0.0, help="ms, every grid case")
     p.add_argument("--loss", type=probability, default=0.0, help="independent loss probability")
     p.add_argument("--burst", type=probability, default=0.0, help="probability of entering a burst")
@@ -108,8 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="background bus load, share of the bit rate in [0, 1) (sim)",
     )
     kinds = ", ".join(FAULT_KINDS[1:])
-    p.add_argument("--faults", type=_names, default=["frozen-counter", "crc", "sensor-stop"],
-                   help=f"content-fault cases, of {kinds}; '' for none")  # fmt: skip
+    p.add_argument("--faults", type=_names, default=list(DEFAULT_FAULTS),
+                   help=f"content-fault cases, of {kinds}; '' for none; "
+                        f"default: {_listed(DEFAULT_FAULTS)}")  # fmt: skip
     p.add_argument(
         "--sample", type=positive_int, metavar="N", help="N random cases instead of the grid"
     )
@@ -143,10 +179,18 @@ def build_cases(args: argparse.Namespace) -> list[Case]:
         raise ValueError(
             f"unknown fault(s) {', '.join(unknown)}; known: {', '.join(FAULT_KINDS[1:])}"
         )
+    if args.target == "bus":
+        if args.controller is not None or args.friction is not None:
+            raise ValueError(
+                "--controller and --friction configure our ECU (sim target); "
+                "the ECU on the bus is configured on its own side"
+            )
+        controller, friction = None, None
+    else:
+        controller = args.controller or _OUR_ECU.controller
+        friction = args.friction or _OUR_ECU.friction
     scenarios = [
-        Scenario(r, v, args.controller, args.actuator, args.friction)
-        for r in args.roads
-        for v in args.speeds
+        Scenario(r, v, controller, args.actuator, friction) for r in args.roads for v in args.speeds
     ]
     if args.sample is not None:
         env = Envelope(fault_share=args.fault_share,
@@ -161,7 +205,11 @@ def build_cases(args: argparse.Namespace) -> list[Case]:
 
 
 def summary(rows: Sequence[Row]) -> str:
-    """The stdout table: one line per case, then the totals."""
+    """The stdout table: one line per case, then the totals.
+
+    A ``dist/lim`` the distance criterion did not judge (a fault case) is marked
+    :data:`NOT_JUDGED`, with a legend under the table.
+    """
     width = max([len("case"), *(len(r["key"]) for r in rows)])
     head = (
         f"{'case':{width}} {'result':6} {'lock s':>7} {'dist/lim':>8} {'fault s':>7} {'recov s':>7}"
@@ -172,13 +220,20 @@ def summary(rows: Sequence[Row]) -> str:
     def num(x: Any) -> str:
         return "-" if x is None else f"{x:.3f}"
 
+    exempt_rows = 0
     for r in rows:
         m = r["metrics"]
         failed = ",".join(k for k, v in r["verdicts"].items() if v == "fail")
+        exempt = r["verdicts"]["distance"] == "n/a"
+        exempt_rows += exempt
         lines.append(
             f"{r['key']:{width}} {'PASS' if r['passed'] else 'FAIL':6} {m['lock_s']:7.3f} "
-            f"{m['distance_ratio']:8.3f} {num(m.get('fault_entry_s')):>7} "
-            f"{num(m.get('recovery_s')):>7}  {failed}"
+            f"{m['distance_ratio']:7.3f}{NOT_JUDGED if exempt else ' '} "
+            f"{num(m.get('fault_entry_s')):>7} {num(m.get('recovery_s')):>7}  {failed}"
+        )
+    if exempt_rows:
+        lines.append(
+            f"{NOT_JUDGED} dist/lim not judged: fault cases are exempt from the distance criterion"
         )
     n_pass = sum(r["passed"] for r in rows)
     lines.append(f"{n_pass}/{len(rows)} cases passed")
@@ -192,7 +247,7 @@ def pass_map(rows: Sequence[Row], path: Path) -> bool:
         p, s = r["perturbation"], r["scenario"]
         if p["fault"] != "none":
             continue
-        name = f"{s['controller']} {s['road']} {s['speed_kmh']:g} km/h"
+        name = f"{s['controller'] or BUS_PREFIX} {s['road']} {s['speed_kmh']:g} km/h"
         cells.setdefault(name, {})[(p["period_ms"], p["jitter_ms"])] = bool(r["passed"])
     if not cells:
         return False
@@ -236,7 +291,13 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
     elif args.dask:
         rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log)
     else:
-        rows = jitter_campaign.run_local(cases, criteria, args.workers, progress, args.log)
+        rows = jitter_campaign.run_local(cases, criteria, args.workers, progress, args.log, stop)
+    if stop.requested:
+        print(
+            f"brake-jitter: stopped by {stop.signal_name or 'request'} after "
+            f"{len(rows)}/{len(cases)} cases",
+            file=sys.stderr,
+        )
     print(summary(rows))
     if args.log is not None and rows:
         first = case_log_path(args.log, 0, cases[0])

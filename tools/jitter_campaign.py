@@ -3,20 +3,35 @@
 A case carries its own seed and a run depends on nothing else, so the three ways give the same
 rows in the same (case) order. Dask (``distributed``, the ``cluster`` extra) is imported only
 when an address is given.
+
+Local workers never inherit the command line's signal handling (:func:`worker_pool`): the
+parent alone decides when a campaign stops, and ``Pool.terminate`` can always end a worker.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.pool
+import signal
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Protocol
 
 from tools.jitter_cases import Case, case_log_path, run_sim
 from tools.jitter_criteria import Criteria, evaluate
 
 Row = dict[str, Any]
 Progress = Callable[[int, int], None]
+
+STOP_POLL_S = 0.2
+"""How often a local campaign looks for a stop request while its workers compute."""
+
+
+class Stop(Protocol):
+    """What a campaign reads of :class:`vbus.cli_common.StopRequest`."""
+
+    @property
+    def requested(self) -> bool: ...
 
 
 def run_case(case: Case, criteria: Criteria, log_path: str | None = None) -> Row:
@@ -34,29 +49,61 @@ def _indexed(item: tuple[int, Case, Criteria, str | None]) -> tuple[int, Row]:
     return i, run_case(case, criteria, _log_of(log, i, case))
 
 
+def _default_signals_in_worker() -> None:
+    """Pool initializer: a forked worker would inherit the parent's handlers, and
+    :func:`vbus.cli_common.run_cli`'s only sets a stop flag on the first SIGTERM, so the one
+    SIGTERM of ``Pool.terminate`` left a worker blocked on the task queue's lock alive and the
+    parent waiting for it forever. SIGTERM kills a worker again; SIGINT (Ctrl-C reaches the
+    whole process group) is ignored, so the parent alone handles it and stops the campaign."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def worker_pool(workers: int) -> multiprocessing.pool.Pool:
+    """A pool of ``workers`` processes with the default SIGTERM and SIGINT ignored (fork; spawn
+    on macOS, where fork is unsafe)."""
+    ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
+    return ctx.Pool(workers, initializer=_default_signals_in_worker)
+
+
 def run_local(
     cases: Sequence[Case],
     criteria: Criteria,
     workers: int = 1,
     progress: Progress | None = None,
     log: str | None = None,
+    stop: Stop | None = None,
 ) -> list[Row]:
     """Rows of ``cases`` (in case order), over ``workers`` processes (1: in this process).
 
     ``log``: a log path template; case ``i`` writes :func:`tools.jitter_cases.case_log_path`.
+    ``stop``: once it is requested no case starts (in this process) or the workers are
+    terminated (pool, within :data:`STOP_POLL_S`); the rows of the finished cases are returned.
     """
     rows: list[Row | None] = [None] * len(cases)
     if workers <= 1 or len(cases) <= 1:
         for i, case in enumerate(cases):
+            if stop is not None and stop.requested:
+                break
             rows[i] = run_case(case, criteria, _log_of(log, i, case))
             if progress is not None:
                 progress(i + 1, len(cases))
         return [r for r in rows if r is not None]
-    ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
     jobs = [(i, c, criteria, log) for i, c in enumerate(cases)]
-    with ctx.Pool(workers) as pool:
-        for done, (i, row) in enumerate(pool.imap_unordered(_indexed, jobs, chunksize=4), 1):
+    with worker_pool(workers) as pool:  # leaving the block terminates the workers
+        # chunksize 1: with more, imap_unordered returns a plain generator, without the
+        # next(timeout) polled below (a case's work dwarfs the per-task overhead anyway).
+        results = pool.imap_unordered(_indexed, jobs, chunksize=1)
+        done = 0
+        while done < len(jobs) and not (stop is not None and stop.requested):
+            try:
+                # A timeout, because a signal handler only sets the flag: a plain next() would
+                # keep the stopped parent waiting for a worker's next result.
+                i, row = results.next(timeout=STOP_POLL_S)
+            except multiprocessing.TimeoutError:
+                continue
             rows[i] = row
+            done += 1
             if progress is not None:
                 progress(done, len(cases))
     return [r for r in rows if r is not None]

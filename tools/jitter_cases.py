@@ -54,11 +54,18 @@ MS = 1_000_000
 INPUTS = ("WHEEL_SPEED", "BRAKE_DEMAND")
 """The messages a perturbation applies to: what the ECU receives."""
 MAX_RUN_S = 30.0
+DEFAULT_FAULTS: tuple[FaultKind, ...] = ("frozen-counter", "crc", "sensor-stop")
+"""The content faults of a campaign unless told otherwise (grid and sample)."""
+BUS_PREFIX = "bus"
+"""Case names' first part for an ECU that is not ours (:attr:`Scenario.controller` None)."""
 
 
 @dataclass(frozen=True, slots=True)
 class Scenario:
     """A panic stop: road (``dry``, ``icy``, ``dry-ice`` = a μ jump), start speed, controller.
+
+    ``controller`` None (with ``friction`` None): the ECU is not ours (the bus target), so the
+    suite cannot know its controller or friction knowledge and claims neither.
 
     On ``dry-ice`` the road turns to ice halfway through the closed-form dry stopping distance.
     ``actuator`` is ``fast`` (τ = 0.03 s, a production hydraulic unit; the default, because the
@@ -69,16 +76,19 @@ class Scenario:
 
     road: str = "dry"
     speed_kmh: float = 80.0
-    controller: str = "fblpid"
+    controller: str | None = "fblpid"
     actuator: str = "fast"
-    friction: str = "nominal"
+    friction: str | None = "nominal"
 
     def __post_init__(self) -> None:
         if self.road not in ROADS:
             raise ValueError(f"unknown road {self.road!r}; known: {', '.join(ROADS)}")
         if self.actuator not in ACTUATORS:
             raise ValueError(f"unknown actuator {self.actuator!r}; known: {', '.join(ACTUATORS)}")
-        if self.friction not in ("nominal", "estimated"):
+        if self.controller is None:
+            if self.friction is not None:
+                raise ValueError("friction is the ECU's: None when the controller is not ours")
+        elif self.friction not in ("nominal", "estimated"):
             raise ValueError(f"friction must be nominal or estimated, got {self.friction!r}")
         if not 4.0 < self.speed_kmh <= 250.0:
             raise ValueError(f"speed_kmh must be in (4, 250], got {self.speed_kmh}")
@@ -221,13 +231,15 @@ _DEFAULT = Perturbation()
 
 
 def _key(s: Scenario, p: Perturbation, extra: str = "") -> str:
-    """A file-name-safe case name: scenario, period and jitter, then each setting that differs
-    from :class:`Perturbation`'s default (latency ``L`` ms, ``loss``, bursts ``B<enter>x<frames>``,
-    ``dup``, bus ``load``, the fault and its window), so distinct settings get distinct names."""
-    base = f"{s.controller}_{s.road}_{s.speed_kmh:g}kmh_T{p.period_ms:g}_J{p.jitter_ms:g}"
+    """A file-name-safe case name: controller (``bus`` for an ECU not ours), road, speed, period
+    and jitter, then each setting that differs from the default (actuator, friction, latency
+    ``L`` ms, ``loss``, bursts ``B<enter>x<frames>``, ``dup``, bus ``load``, the fault and its
+    window), so distinct settings get distinct names; ``extra`` is appended."""
+    head = BUS_PREFIX if s.controller is None else s.controller
+    base = f"{head}_{s.road}_{s.speed_kmh:g}kmh_T{p.period_ms:g}_J{p.jitter_ms:g}"
     if s.actuator != "fast":
         base += f"_{s.actuator}"
-    if s.friction != "nominal":
+    if s.friction not in (None, "nominal"):
         base += f"_{s.friction}"
     if p.latency_ms != _DEFAULT.latency_ms:
         base += f"_L{p.latency_ms:g}"
@@ -245,16 +257,6 @@ def _key(s: Scenario, p: Perturbation, extra: str = "") -> str:
         if window != (_DEFAULT.fault_at_s, _DEFAULT.fault_s, _DEFAULT.fault_rate):
             base += f"@{p.fault_at_s:g}+{p.fault_s:g}x{p.fault_rate:g}"
     return base + extra
-
-
-def _sample_key(s: Scenario, p: Perturbation, index: int) -> str:
-    """A sampled case's name: scenario, period, jitter and its index (unique in the sample)."""
-    base = f"{s.controller}_{s.road}_{s.speed_kmh:g}kmh_T{p.period_ms:g}_J{p.jitter_ms:g}"
-    if s.actuator != "fast":
-        base += f"_{s.actuator}"
-    if s.friction != "nominal":
-        base += f"_{s.friction}"
-    return base + (f"_{p.fault}" if p.fault != "none" else "") + f"_r{index}"
 
 
 def grid(
@@ -292,13 +294,16 @@ class Envelope:
     duplicate: float = 0.0
     bus_load: float = 0.5
     fault_share: float = 0.0
-    faults: tuple[FaultKind, ...] = ("frozen-counter", "crc", "sensor-stop")
+    faults: tuple[FaultKind, ...] = DEFAULT_FAULTS
 
 
 def sample(
     scenarios: Sequence[Scenario], n: int, seed: int, env: Envelope | None = None
 ) -> list[Case]:
-    """``n`` cases drawn uniformly in the envelope, scenarios in turn; same seed, same cases."""
+    """``n`` cases drawn uniformly in the envelope, scenarios in turn; same seed, same cases.
+
+    Names are grid names plus ``_r<index>``: rounded draws of two cases could coincide.
+    """
     env = env or Envelope()
     rng = random.Random(f"jitter-sample:{seed}")
     cases: list[Case] = []
@@ -317,7 +322,7 @@ def sample(
             bus_load=round(rng.uniform(0, env.bus_load), 2),
             fault=fault,
         )
-        cases.append(Case(_sample_key(s, p, i), s, p, seed * 100_003 + i))
+        cases.append(Case(_key(s, p, f"_r{i}"), s, p, seed * 100_003 + i))
     return cases
 
 
@@ -378,12 +383,19 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
     """Run ``case`` with our ECU node in simulated time (deterministic for the case's seed).
 
     ``log_path``: write every frame there (:func:`vbus.log.write_log`, format by suffix).
+
+    Raises
+    ------
+    ValueError
+        The case's controller is not ours (None: a bus-target case).
     """
+    s = case.scenario
+    if s.controller is None:
+        raise ValueError(f"case {case.key}: no controller of ours to simulate (bus-target case)")
     codec = Codec()
     samples: list[TraceSample] = []
     plant = make_plant(case, codec, samples)
     bench = Bench(plant, codec, case.perturbation.content_fault(), seed=case.seed)
-    s = case.scenario
     ecu = EcuNode(
         EcuConfig(
             controller=s.controller,

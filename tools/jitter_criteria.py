@@ -16,8 +16,10 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
     hence 1.5 s by default (dry: μ(1) = 0.33, about 0.25 s).
 ``distance``
     The stopping distance (to 4 km/h) is at most ``distance_factor`` × the closed-form limit
-    (:func:`plant.limits.min_stopping_distance_m`, piecewise at a μ jump). Cases without a
-    content fault only. A run that does not stop fails.
+    (:func:`plant.limits.min_stopping_distance_m`, piecewise at a μ jump). A run that does not
+    stop fails. A fault case (its fault hit at least one frame) is otherwise exempt, ``n/a``:
+    the driver brakes alone in its degraded window, which the limit does not model; the
+    ``brake-jitter`` table marks its ``dist/lim`` as not judged.
 ``fault_entry``
     When the ECU's input dies or turns bad, an ``ECU_STATUS`` reporting FAULT is received within
     ``fault_within_s`` of the first affected frame (the status period is part of the budget).

@@ -17,6 +17,7 @@ import re
 import signal
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Callable
 from types import FrameType
@@ -148,7 +149,9 @@ def run_cli(
     """Run a tool's body with graceful SIGINT/SIGTERM and one-line errors.
 
     The first SIGINT or SIGTERM requests a stop (the body finishes, logs are closed, exit code
-    as the body returns: 0 on a clean stop); a second one exits at once with 128 + signal.
+    as the body returns: 0 on a clean stop); a second one exits at once with 128 + signal,
+    unless it is the same signal within :data:`REPEAT_WINDOW_S` (``timeout`` delivers its
+    SIGTERM twice: to the process, then to its group).
     Any exception becomes ``error: <one line>`` on stderr and exit code 1 (with the
     traceback when ``debug``).
 
@@ -229,14 +232,26 @@ def run_node(
     return stats
 
 
-def _install_signal_handlers(stop: StopRequest) -> dict[int, signal.Handlers | int | None]:
+#: A second signal this soon after the first, of the same kind, is the same request delivered
+#: twice, not an impatient user: ``timeout`` sends SIGTERM to its child and then to the child's
+#: process group, and ``kill PID; kill -- -PGID`` does the same.
+REPEAT_WINDOW_S = 0.5
+
+
+def _install_signal_handlers(
+    stop: StopRequest, clock: Callable[[], float] = time.monotonic
+) -> dict[int, signal.Handlers | int | None]:
     previous: dict[int, signal.Handlers | int | None] = {}
     if threading.current_thread() is not threading.main_thread():
         return previous  # signal.signal only works in the main thread (e.g. in tests)
+    first: list[tuple[int, float]] = []  # (signal, when) of the request
 
     def handle(signum: int, _frame: FrameType | None) -> None:
         if stop.requested:
+            if first and first[0][0] == signum and clock() - first[0][1] < REPEAT_WINDOW_S:
+                return  # the same request again (module constant REPEAT_WINDOW_S)
             raise SystemExit(128 + signum)
+        first.append((signum, clock()))
         stop.request(signal.Signals(signum).name)
 
     for signum in (signal.SIGINT, signal.SIGTERM):

@@ -1,8 +1,11 @@
-"""brake-jitter's command line: case names, per-case logs, argument and output-path errors."""
+"""brake-jitter's command line: case names, per-case logs, argument and output-path errors,
+the table, the bus target's honesty about the ECU, --help's defaults."""
 
 from __future__ import annotations
 
 import itertools
+import json
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -10,7 +13,16 @@ import can
 import pytest
 
 from tools import jitter
-from tools.jitter_cases import Perturbation, Scenario, case_log_path, grid, sample
+from tools.jitter_cases import (
+    Case,
+    Envelope,
+    Perturbation,
+    Scenario,
+    case_log_path,
+    grid,
+    run_sim,
+    sample,
+)
 
 SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
 
@@ -110,3 +122,94 @@ def test_the_criteria_limit_on_a_mu_jump_lies_between_the_two_surfaces() -> None
     assert all_dry < limit_distance_m(jump) < all_icy
     plain = grid([Scenario("dry", 50.0)], [10.0], [0.0])[0]
     assert limit_distance_m(plain) == all_dry
+
+
+def test_a_sampled_name_spells_out_every_drawn_setting() -> None:
+    # The README's rule holds for samples too: each setting off its default is in the name.
+    cases = sample([Scenario("dry", 50.0)], 40, 7, Envelope(fault_share=0.5))
+    token = {
+        "latency_ms": "_L{:g}",
+        "loss": "_loss{:g}",
+        "burst_enter": "_B{:g}x",
+        "duplicate": "_dup{:g}",
+        "bus_load": "_load{:g}",
+        "fault": "_{}",
+    }
+    default = Perturbation()
+    for i, case in enumerate(cases):
+        p = case.perturbation
+        assert case.key.startswith(f"fblpid_dry_50kmh_T{p.period_ms:g}_J{p.jitter_ms:g}_")
+        assert case.key.endswith(f"_r{i}")
+        assert re.fullmatch(r"[A-Za-z0-9_.+@-]+", case.key), case.key  # a file name part
+        for name, form in token.items():
+            value = getattr(p, name)
+            assert (form.format(value) in case.key) == (value != getattr(default, name)), (
+                name,
+                case.key,
+            )
+    assert {c.perturbation.fault for c in cases} > {"none"}  # faults were drawn and named
+
+
+def _cases(*argv: str) -> list[Case]:
+    return jitter.build_cases(jitter.build_parser().parse_args([*SMALL, *argv]))
+
+
+def test_bus_cases_claim_no_controller_of_ours() -> None:
+    (sim,) = _cases()
+    assert sim.key == "fblpid_dry_50kmh_T10_J0"
+    (bus,) = _cases("--target", "bus", "--latency", "1")
+    assert bus.key == "bus_dry_50kmh_T10_J0_L1"
+    assert (bus.scenario.controller, bus.scenario.friction) == (None, None)
+    assert (bus.as_dict()["scenario"]["controller"], bus.as_dict()["scenario"]["friction"]) == (
+        None,
+        None,
+    )
+    with pytest.raises(ValueError, match="no controller of ours to simulate"):
+        run_sim(bus)
+    for flag in (["--controller", "fbl"], ["--friction", "estimated"]):
+        with pytest.raises(ValueError, match="configure our ECU"):
+            _cases("--target", "bus", *flag)
+
+
+def test_the_bus_targets_outputs_agree_on_the_case_name(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # No ECU on this in-process bus: the case fails, which is not the point; its name is.
+    rc = jitter.main(
+        [*SMALL, "--target", "bus", "-i", "virtual", "-c", "jitter-test", "--max-s", "0.2",
+         "--out", str(tmp_path), "--no-figure"]
+    )  # fmt: skip
+    assert rc == 1
+    table = capsys.readouterr().out.splitlines()
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert doc["target"] == "bus"
+    (row,) = doc["cases"]
+    assert row["key"] == "bus_dry_50kmh_T10_J0"
+    assert (row["scenario"]["controller"], row["scenario"]["friction"]) == (None, None)
+    assert table[2].split()[0] == row["key"]
+
+
+def test_the_table_marks_the_distance_a_fault_case_is_not_judged_on(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    jitter.main([*SMALL[:-1], "crc"])
+    lines = capsys.readouterr().out.splitlines()
+    column = lines[0].index("dist/lim") + len("dist/lim")  # the cell's last character
+    (plain,) = [x for x in lines if x.startswith("fblpid_dry_50kmh_T10_J0 ")]
+    (fault,) = [x for x in lines if x.startswith("fblpid_dry_50kmh_T10_J0_crc ")]
+    assert plain[column - 1] != jitter.NOT_JUDGED
+    assert fault[column - 1] == jitter.NOT_JUDGED
+    assert lines[-2].startswith(f"{jitter.NOT_JUDGED} dist/lim not judged")
+    jitter.main(SMALL)
+    assert "not judged" not in capsys.readouterr().out  # no marked cell, no legend
+
+
+@pytest.mark.parametrize("dest", ["roads", "speeds", "periods", "jitters", "faults"])
+def test_help_shows_each_list_default_as_it_would_be_typed(dest: str) -> None:
+    parser = jitter.build_parser()
+    (action,) = [a for a in parser._actions if a.dest == dest]
+    assert action.help is not None
+    shown = action.help.rsplit("default: ", 1)[1]
+    typed = "" if shown == "''" else shown
+    assert callable(action.type)
+    assert action.type(typed) == parser.get_default(dest)

@@ -8,9 +8,12 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import can
 import pytest
+
+from vbus.cli_common import REPEAT_WINDOW_S, StopRequest, _install_signal_handlers
 
 DUMMY = Path(__file__).with_name("wall_dummy_node.py")
 
@@ -69,3 +72,38 @@ def test_bad_configuration_is_one_line_and_exit_1() -> None:
     )
     assert debug.returncode == 1
     assert "Traceback" in debug.stderr
+
+
+def _handler_with_clock(times: list[float]) -> tuple[StopRequest, Any]:
+    """A stop request and the handler installed for it, reading the clock from ``times[0]``."""
+    stop = StopRequest()
+    previous = _install_signal_handlers(stop, clock=lambda: times[0])
+    handler = signal.getsignal(signal.SIGTERM)
+    for signum, old in previous.items():
+        signal.signal(signum, old)
+    return stop, handler
+
+
+def test_the_same_signal_twice_at_once_is_one_request() -> None:
+    # `timeout` sends SIGTERM to the process, then to its group: one request, not an exit.
+    now = [100.0]
+    stop, handler = _handler_with_clock(now)
+    assert callable(handler)
+    handler(signal.SIGTERM, None)
+    assert stop.requested and stop.signal_name == "SIGTERM"
+    now[0] += REPEAT_WINDOW_S / 2
+    handler(signal.SIGTERM, None)  # no SystemExit
+    now[0] += REPEAT_WINDOW_S
+    with pytest.raises(SystemExit) as exc:
+        handler(signal.SIGTERM, None)  # later: the user insists
+    assert exc.value.code == 128 + signal.SIGTERM
+
+
+def test_another_signal_after_a_request_exits_at_once() -> None:
+    now = [5.0]
+    _stop, handler = _handler_with_clock(now)
+    assert callable(handler)
+    handler(signal.SIGTERM, None)
+    with pytest.raises(SystemExit) as exc:
+        handler(signal.SIGINT, None)
+    assert exc.value.code == 128 + signal.SIGINT

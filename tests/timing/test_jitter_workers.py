@@ -1,0 +1,135 @@
+"""brake-jitter's local worker pool: signals belong to the parent, a stop ends the campaign.
+
+The hang this guards against: forked workers inherited :func:`vbus.cli_common.run_cli`'s
+handler, which only sets a flag on the first SIGTERM, so ``Pool.terminate``'s one SIGTERM did
+not end a worker waiting for the task queue's lock and the parent waited for it forever.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from tools.jitter_campaign import run_local, worker_pool
+from tools.jitter_cases import Scenario, sample
+from tools.jitter_criteria import Criteria
+from vbus.cli_common import StopRequest, run_cli
+
+ROOT = Path(__file__).resolve().parents[2]
+# Generous, as only a hang should reach it (the runs below take seconds), and below pytest's
+# own 120 s per test, so that the test reports the hang itself.
+EXIT_TIMEOUT_S = 60
+# Short stops: the pool tests are about the campaign's plumbing, not the braking.
+SHORT = [Scenario("dry", 20.0)]
+
+
+def _handlers_in_a_worker() -> list[int]:
+    """What a pool worker started inside ``run_cli`` sees for SIGTERM and SIGINT."""
+    seen: list[int] = []
+
+    def body(_stop: StopRequest) -> int:
+        with worker_pool(2) as pool:
+            # An inherited Python handler would not even come back (a closure does not pickle).
+            seen.extend(int(h) for h in pool.map(signal.getsignal, [signal.SIGTERM, signal.SIGINT]))
+        return 0
+
+    assert run_cli(body, prog="test") == 0
+    return seen
+
+
+def test_workers_die_on_sigterm_and_leave_sigint_to_the_parent() -> None:
+    assert _handlers_in_a_worker() == [int(signal.SIG_DFL), int(signal.SIG_IGN)]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_stop_request_returns_the_finished_rows_and_runs_no_more(workers: int) -> None:
+    cases = sample(SHORT, 12, seed=3)
+    stop = StopRequest()
+    rows = run_local(cases, Criteria(), workers, lambda done, total: stop.request(), stop=stop)
+    # The stop came with the first result: no further one was waited for or run here.
+    assert len(rows) == 1
+    keys = [c.key for c in cases]
+    assert rows[0]["key"] == keys[0] if workers == 1 else rows[0]["key"] in keys
+
+
+@contextlib.contextmanager
+def _jitter(*argv: str) -> Iterator[subprocess.Popen[str]]:
+    """``brake-jitter`` in its own session, so that a Ctrl-C can go to the whole group, workers
+    included, and leftovers be looked for; whatever the test's outcome, the group is killed."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tools.jitter", *argv],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        yield proc
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # a hung run must not outlive its test
+        proc.wait()
+        for pipe in (proc.stdout, proc.stderr):
+            if pipe is not None:
+                pipe.close()
+
+
+def _finish(proc: subprocess.Popen[str], what: str) -> tuple[str, str]:
+    try:
+        return proc.communicate(timeout=EXIT_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f"brake-jitter did not exit {what}") from None
+
+
+def _group_is_gone(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_a_two_worker_sample_exits_with_every_case(tmp_path: Path) -> None:
+    with _jitter(
+        "--sample", "8", "--seed", "7", "--workers", "2", "--roads", "dry", "--speeds", "20",
+        "--out", str(tmp_path), "--no-figure",
+    ) as proc:  # fmt: skip
+        out, err = _finish(proc, "after its last case")
+        assert _group_is_gone(proc.pid), "a worker outlived brake-jitter"
+    assert proc.returncode in (0, 1) and out, err
+    assert out.splitlines()[-1].endswith("/8 cases passed"), out
+    assert "stopped" not in err
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_while_workers_run_stops_the_campaign(signum: signal.Signals) -> None:
+    # Stops on icy roads take seconds of simulation each: 40 cases outlast the signal, sent as
+    # soon as the first results are in (so the workers are mid-case).
+    with _jitter("--sample", "40", "--workers", "2", "--roads", "icy", "--speeds", "80") as proc:
+        assert proc.stderr is not None
+        for line in proc.stderr:
+            if re.search(r"\d+/40 cases", line):
+                break
+        else:
+            raise AssertionError(f"no progress line; rc {proc.wait()}")
+        if signum == signal.SIGINT:
+            os.killpg(proc.pid, signum)  # Ctrl-C: the terminal signals the whole group
+        else:
+            proc.send_signal(signum)  # `timeout`, `kill`: the parent alone
+        out, err = _finish(proc, f"after {signum.name}")
+        assert _group_is_gone(proc.pid), "a worker outlived brake-jitter"  # ended, not orphaned
+    stopped = re.search(rf"stopped by {signum.name} after (\d+)/40 cases", err)
+    assert stopped, err
+    done = int(stopped.group(1))
+    assert 0 < done < 40
+    assert out.splitlines()[-1] == f"{out.count('PASS')}/{done} cases passed", out
+    assert proc.returncode == 1  # not every case ran
