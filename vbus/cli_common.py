@@ -17,7 +17,6 @@ import re
 import signal
 import sys
 import threading
-import time
 import traceback
 from collections.abc import Callable
 from types import FrameType
@@ -25,7 +24,7 @@ from types import FrameType
 import can
 
 from vbus.busconfig import BusConfigError, open_bus, resolve_bus_settings
-from vbus.clock import MonotonicClock
+from vbus.clock import MonotonicClock, monotonic_s
 from vbus.log import check_log_path, check_output_file
 from vbus.node import Node
 from vbus.scheduling import ProcessScheduling, apply_scheduling, cpu_list, rt_priority
@@ -239,7 +238,7 @@ REPEAT_WINDOW_S = 0.5
 
 
 def _install_signal_handlers(
-    stop: StopRequest, clock: Callable[[], float] = time.monotonic
+    stop: StopRequest, clock: Callable[[], float] = monotonic_s
 ) -> dict[int, signal.Handlers | int | None]:
     previous: dict[int, signal.Handlers | int | None] = {}
     if threading.current_thread() is not threading.main_thread():
