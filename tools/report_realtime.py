@@ -77,13 +77,35 @@ def _metric_line(case: str, run: str, source: str, m: Row, dropped: object) -> s
     ]) + " |"  # fmt: skip
 
 
+def table_quantile(table: Sequence[int], p: float) -> float:
+    """The quantile at ``p`` of an empirical jitter table (values at 0, 1/N, ..., 1), linear
+    between them: the law the simulated bus samples (:mod:`vbus.impair`)."""
+    x = p * (len(table) - 1)
+    i = min(int(x), len(table) - 2)
+    return table[i] + (table[i + 1] - table[i]) * (x - i)
+
+
+def jitter_text(jitter: Mapping[str, Any] | None) -> str:
+    """A profile's release jitter J in words (the profile dict's ``jitter``; None: none)."""
+    if not jitter or jitter.get("kind") == "none":
+        return "no jitter"
+    if jitter.get("kind") == "empirical":
+        q = jitter["quantiles_ns"]
+        p50, p90, p99 = (table_quantile(q, p) / 1e6 for p in (0.5, 0.9, 0.99))
+        return (f"empirical J (p50 {p50:.3f}, p90 {p90:.3f}, p99 {p99:.3f}, "
+                f"max {q[-1] / 1e6:.3f} ms; {len(q) - 1} steps)")  # fmt: skip
+    bound = jitter.get("bound_ns", 0) / 1e6
+    if jitter.get("kind") == "normal":
+        return f"normal J (σ {jitter.get('sigma_ns', 0) / 1e6:.3f} ms) in [0, {bound:.3f} ms]"
+    return f"U[0, {bound:.3f} ms]"
+
+
 def _profile_line(row: Row) -> str:
     prof = row["timing"]["profile"]
     ws, cmd = prof["messages"]["WHEEL_SPEED"], prof["messages"]["BRAKE_PRESSURE_CMD"]
 
     def delay(m: Mapping[str, Any]) -> str:
-        bound = m.get("jitter", {}).get("bound_ns", 0)
-        return (f"{m['latency_ns'] / 1e6:.3f} ms + U[0, {bound / 1e6:.3f} ms], "
+        return (f"{m['latency_ns'] / 1e6:.3f} ms + {jitter_text(m.get('jitter'))}, "
                 f"bus loss {m['drop']:.2%}")  # fmt: skip
 
     skip = row["timing"].get("not_reproduced", {}).get("ws_skipped_slots")
@@ -176,9 +198,14 @@ def section(doc: Mapping[str, Any]) -> str:
         "",
         "Each case run once in simulated time (`vbus.sim`) with a timing profile built "
         "from what that case measured, pooled over its stops: latency = p50 of the "
-        "one-way delay (for WHEEL_SPEED plus the p50 send lateness), uniform release jitter "
-        "of width p99 − p50 (of both, for WHEEL_SPEED); the ECU's p50 latency "
-        "as its processing time and its p99 − p50 added to the command's jitter; bus loss "
+        "one-way delay (for WHEEL_SPEED plus the p50 send lateness); the ECU's p50 latency "
+        "as its processing time; release jitter J = the empirical law of the measured "
+        "per-frame excess over those medians (WHEEL_SPEED: send lateness + one-way delay; "
+        "BRAKE_PRESSURE_CMD: ECU latency + its one-way delay; the two parts of each taken as "
+        "independent, negative sums as 0), given as a quantile table and sampled by inverse "
+        "CDF, linear between quantiles, so most frames keep the real run's near-zero lateness "
+        "and a few get its host-stall tail (a uniform U[0, p99 − p50] on every frame would "
+        "delay all of them); each line gives J's p50 / p90 / p99 / max; bus loss "
         "= the measured lost (bus) fraction. The slots the real plant skipped are not in "
         "the profile: a vbus timing profile has no sender-side gap (its jitter delays every "
         "frame of a message, in order), and as drops they would be independent losses with "

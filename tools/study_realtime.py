@@ -104,6 +104,19 @@ PAUSE_S = 1.0
 DEFAULT_STOPS = 2
 ACTUATOR_TAU = {"fast": ActuatorParams.fast().time_constant_s,
                 "table2": ActuatorParams.table2().time_constant_s}  # fmt: skip
+TWIN_QUANTILE_STEPS = 1000
+"""Steps N of the twin's empirical release-jitter tables (N + 1 quantiles at 0, 1/N, ..., 1).
+
+Not coarser than one frame: a case pools some 500 (dry) to 1 300 (icy) frames per message, and
+what the control loop feels is a handful of host-stall frames in the last percent. The sampler
+is linear between quantiles, so a step spreads its mass evenly between its two ends; with 50
+steps the last 2 % ran from p98 (~5 ms) to the worst single value (up to 40-80 ms, and for the
+sum of two parts the sum of both maxima), which on one measured run put 0.8-1.8 % of the twin's
+frames above 10 ms where 0.0-0.45 % of the measured ones were, and up to quadrupled J's mean.
+With one step per frame or less the table follows the measured law (linear between order
+statistics): on that run N = 1000 gave J's mean within 15 % and P(J > 5 ms), P(J > 10 ms)
+within 0.1 points of the measurement's. A step finer than the sample repeats values and costs
+only table length (results.json holds the tables)."""
 DEFAULT_SPEED_KMH = {"dry": 80.0, "icy": 40.0}
 """Icy stops start lower than the study's 80 km/h so a stop lasts seconds, not a quarter minute."""
 
@@ -315,9 +328,72 @@ def _status_faults(plant: Sequence[Record], codec: Codec, t0: int, t1: int) -> i
     )
 
 
+def _ns(x: float | None) -> int:
+    """Seconds (None: 0) as whole ns, negative (clock mapping) as 0."""
+    return max(0, round((x or 0.0) * 1e9))
+
+
+def _median_ns(values: Sequence[int]) -> int:
+    """The p50 of a sample as the profile uses it (:func:`_ns` of its ``percentiles``)."""
+    return _ns(percentiles(values)["p50_s"])
+
+
+def excess_quantiles_ns(
+    first: Sequence[int], second: Sequence[int] = (), steps: int = TWIN_QUANTILE_STEPS
+) -> list[int]:
+    """Quantiles of J = max(0, (X − m_X) + (Y − m_Y)) at probabilities 0, 1/steps, ..., 1 [ns].
+
+    X and Y are two measured per-frame delay components (samples in ns; an empty one counts as
+    0), m their p50 as :func:`measured_profile` puts it in the latency (:func:`_median_ns`), so
+    latency + J is the modelled total. X and Y are taken as independent: the law of the sum is
+    that of every pair (x_i, y_j) with weight 1 / (n_X n_Y), the exact convolution of the two
+    empirical laws (the pooled samples are not paired frame by frame: a lost frame has a
+    lateness but no delay). The quantile at p is the smallest sum whose empirical CDF reaches
+    p (numpy's ``inverted_cdf``), found by bisection on integer ns with the CDF counted through
+    ``searchsorted``: exact, in O(n log n) memory-light steps, never the n_X n_Y pairs. The
+    clip at 0 delays a frame faster than the medians to them (J >= 0 in a vbus profile).
+    Returns [] when both samples are empty.
+    """
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    parts = []
+    for values in (first, second):
+        if len(values) == 0:
+            parts.append(np.zeros(1, dtype=np.int64))
+        else:
+            arr = np.asarray(values, dtype=np.int64) - _median_ns(values)
+            parts.append(np.sort(arr))
+    if len(first) == 0 and len(second) == 0:
+        return []
+    a, b = parts
+    total = a.size * b.size
+
+    def count(s: int) -> int:
+        """How many pairs sum to at most s."""
+        return int(np.searchsorted(b, s - a, side="right").sum())
+
+    out: list[int] = []
+    lo = int(a[0] + b[0])
+    top = int(a[-1] + b[-1])
+    for k in range(steps + 1):
+        need = -(-k * total // steps)  # ceil(k / steps * total), in integers
+        hi = top
+        while lo < hi:  # the smallest s in [lo, hi] with count(s) >= need (quantiles rise)
+            mid = (lo + hi) // 2
+            if count(mid) >= need:
+                hi = mid
+            else:
+                lo = mid + 1
+        out.append(max(0, lo))
+    return out
+
+
 def pool_timing(windows: Sequence[Mapping[str, Any]], period_ns: int) -> dict[str, Any]:
     """A case's timing pooled over its stops (:func:`timing_of_window` results, ``_raw``
-    included): counts summed, percentiles over every stop's values, the median sent period."""
+    included): counts summed, percentiles over every stop's values, the median sent period,
+    and the twin's release-jitter quantile tables (:func:`excess_quantiles_ns`):
+    ``WHEEL_SPEED`` of send lateness and one-way delay, ``BRAKE_PRESSURE_CMD`` of ECU latency
+    and its one-way delay."""
     raw: dict[str, list[int]] = {k: [] for k in ("ws_lateness", "ws_delay", "ecu_latency",
                                                  "cmd_delay", "loop")}  # fmt: skip
     for timing in windows:
@@ -333,6 +409,10 @@ def pool_timing(windows: Sequence[Mapping[str, Any]], period_ns: int) -> dict[st
         "cmd_sent_n": sum(t["cmd_sent_n"] for t in windows),
         "cmd_lost": sum(t["cmd_lost"] for t in windows),
         **{k: percentiles(v) for k, v in raw.items()},
+        "twin_jitter_quantiles_ns": {
+            "WHEEL_SPEED": excess_quantiles_ns(raw["ws_lateness"], raw["ws_delay"]),
+            "BRAKE_PRESSURE_CMD": excess_quantiles_ns(raw["ecu_latency"], raw["cmd_delay"]),
+        },
     }
 
 
@@ -401,15 +481,20 @@ def measured_profile(pooled: Mapping[str, Any], name: str, seed: int) -> dict[st
     """The vbus timing profile (``profile_from_dict`` data) of what a case measured.
 
     ``WHEEL_SPEED``: the sender's median period; latency the p50 of the send lateness (against
-    the sender's grid) plus the p50 of the one-way delay; uniform release jitter of width
-    (p99 − p50) of the lateness plus that of the delay; loss the fraction of sent frames never
-    received (lost on the bus). (The simulated plant samples on time and the frame is released
-    late; the real one samples when it runs, late, and sends at once: the same delay from the
-    grid, a fresher value.) The ECU: processing time
-    the p50 of its latency. ``BRAKE_PRESSURE_CMD``: latency the p50 of its one-way delay,
-    uniform jitter of width (p99 − p50) of the ECU latency plus that of its delay (the ECU's
-    own spread lands on the command), loss the lost fraction. Negative medians (clock mapping)
-    count as 0.
+    the sender's grid) plus the p50 of the one-way delay; empirical release jitter J: the
+    quantile table ``pooled["twin_jitter_quantiles_ns"]["WHEEL_SPEED"]`` of the measured
+    lateness and delay above those medians (:func:`excess_quantiles_ns`, made by
+    :func:`pool_timing`); loss the fraction of sent frames never received (lost on the bus).
+    (The simulated plant samples on time and the frame is released late; the real one samples
+    when it runs, late, and sends at once: the same delay from the grid, a fresher value.) The
+    ECU: processing time the p50 of its latency. ``BRAKE_PRESSURE_CMD``: latency the p50 of its
+    one-way delay, empirical jitter of the ECU latency and that delay above their medians (the
+    ECU's own spread lands on the command), loss the lost fraction. Negative medians (clock
+    mapping) count as 0.
+
+    The real send lateness is 0 for most frames with a heavy tail of host stalls: a uniform
+    jitter of width p99 − p50 (what this twin used before) delays every frame by half that on
+    average, far more than the real bus did; the table keeps the measured shape.
 
     Slots the plant skipped (``ws_skipped``: a late tick after a host stall sends one frame for
     every slot due meanwhile, :func:`tools.realtime_timing.send_lateness`) are not in the
@@ -421,32 +506,26 @@ def measured_profile(pooled: Mapping[str, Any], name: str, seed: int) -> dict[st
     out (:func:`skipped_share`).
     """
 
-    def ns(x: float | None) -> int:
-        return max(0, round((x or 0.0) * 1e9))
-
-    def spread(key: str) -> int:
-        p = pooled[key]
-        return 0 if p["n"] == 0 else ns(p["p99_s"] - p["p50_s"])
-
-    def message(latency: int, jitter: int, drop: float) -> dict[str, Any]:
+    def message(latency: int, table: Sequence[int], drop: float) -> dict[str, Any]:
         out: dict[str, Any] = {"latency_ns": latency, "drop": drop}
-        if jitter > 0:
-            out["jitter"] = {"kind": "uniform", "bound_ns": jitter}
+        if table and table[-1] > 0:
+            out["jitter"] = {"kind": "empirical", "quantiles_ns": [int(q) for q in table]}
         return out
 
+    tables = pooled["twin_jitter_quantiles_ns"]
     ws_n, cmd_n = pooled["ws_sent_n"], pooled["cmd_sent_n"]
     ws = message(
-        ns(pooled["ws_lateness"]["p50_s"]) + ns(pooled["ws_delay"]["p50_s"]),
-        spread("ws_lateness") + spread("ws_delay"),
+        _ns(pooled["ws_lateness"]["p50_s"]) + _ns(pooled["ws_delay"]["p50_s"]),
+        tables["WHEEL_SPEED"],
         pooled["ws_lost"] / ws_n if ws_n else 0.0,
     )
     ws["period_ns"] = round(pooled["ws_sent_period_s"] * 1e9 / 1000) * 1000
-    cmd = message(ns(pooled["cmd_delay"]["p50_s"]), spread("ecu_latency") + spread("cmd_delay"),
+    cmd = message(_ns(pooled["cmd_delay"]["p50_s"]), tables["BRAKE_PRESSURE_CMD"],
                   pooled["cmd_lost"] / cmd_n if cmd_n else 0.0)  # fmt: skip
     return {
         "name": name,
         "seed": seed,
-        "ecu": {"mode": "event", "processing_ns": ns(pooled["ecu_latency"]["p50_s"])},
+        "ecu": {"mode": "event", "processing_ns": _ns(pooled["ecu_latency"]["p50_s"])},
         "messages": {"WHEEL_SPEED": ws, "BRAKE_PRESSURE_CMD": cmd},
     }
 
@@ -525,7 +604,8 @@ def sim_row(
         "name": name,
         "period_s": ws["period_ns"] / 1e9,
         "latency_s": ws["latency_ns"] / 1e9,
-        "jitter_s": ws.get("jitter", {}).get("bound_ns", 0) / 1e9,
+        "jitter_s": profile.message("WHEEL_SPEED").jitter.bound_ns / 1e9,  # J's largest value
+        "jitter_kind": profile.message("WHEEL_SPEED").jitter.kind,
         "drop_rate": ws["drop"],
         "bus_load": 0.0, "bus": True, "quantize": True, "quantized": True,
         "profile": data,

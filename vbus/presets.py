@@ -32,6 +32,8 @@ nanosecond). ``extends`` starts from a preset: sections merge key by key, messag
     [messages.WHEEL_SPEED]
     period_ms = 10
     jitter = { kind = "uniform", bound_us = 500 }   # or kind = "normal", sigma_us = ...
+    # or an empirical quantile table of J at probabilities 0, 1/N, ..., 1 (non-decreasing;
+    # the bound is its last value): { kind = "empirical", quantiles_us = [0, 0, 40, 900, 6500] }
     drop = 0.01
     burst = { p_enter = 0.01, p_exit = 0.25, loss = 1.0 }
     duplicate = 0.001
@@ -58,6 +60,7 @@ The presets, from kind to harsh (periods are the DBC's ``GenMsgCycleTime`` unles
 """
 
 import json
+import math
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -230,6 +233,36 @@ class _Table:
             raise ProfileError(f"{self.where}: {stem}{suffix} must not be negative, got {value!r}")
         return round(value * _UNIT[suffix])
 
+    def times_ns(self, stem: str) -> tuple[int, ...] | None:
+        """A list of non-negative times in ns (``stem_ns`` integers, or ``_us``/``_ms`` finite
+        numbers, each rounded to the ns), or None when absent."""
+        given = [
+            (suffix, self.data[stem + suffix]) for suffix in _UNIT if stem + suffix in self.data
+        ]
+        self.used.update(stem + suffix for suffix in _UNIT)
+        if len(given) > 1:
+            raise ProfileError(
+                f"{self.where}: give {stem} once, not as {[stem + s for s, _ in given]}"
+            )
+        if not given:
+            return None
+        suffix, values = given[0]
+        key = stem + suffix
+        if isinstance(values, (str, bytes, Mapping)) or not isinstance(values, (list, tuple)):
+            raise ProfileError(f"{self.where}: {key} must be a list of numbers, got {values!r}")
+        out = []
+        for i, value in enumerate(values):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ProfileError(f"{self.where}: {key}[{i}] must be a number, got {value!r}")
+            if suffix == "_ns" and not isinstance(value, int):
+                raise ProfileError(f"{self.where}: {key}[{i}] must be an integer, got {value!r}")
+            if not math.isfinite(value) or value < 0:
+                raise ProfileError(
+                    f"{self.where}: {key}[{i}] must be finite and not negative, got {value!r}"
+                )
+            out.append(round(value * _UNIT[suffix]))
+        return tuple(out)
+
     def done(self) -> None:
         extra = sorted(set(self.data) - self.used)
         if extra:
@@ -238,10 +271,12 @@ class _Table:
 
 def _jitter(where: str, data: object) -> Jitter:
     t = _Table(where, data)
+    quantiles = t.times_ns("quantiles")
     j = Jitter(
         kind=t.get("kind", "uniform"),
         bound_ns=t.time_ns("bound", 0),
         sigma_ns=t.time_ns("sigma", 0),
+        quantiles_ns=() if quantiles is None else quantiles,
     )
     t.done()
     return j

@@ -9,6 +9,12 @@ Delay model (CAN "release jitter"): a frame a node outputs at ``t`` becomes read
 ``t + processing_ns + latency_ns + J`` with ``0 <= J <= jitter.bound_ns``, so a frame never
 leaves before it was made and ``latency_ns`` is the minimum delay. It then waits for the bus
 (arbitration) and is delivered at the end of its transmission.
+
+The law of J is a `Jitter` kind: none, uniform, truncated normal, or *empirical* (a quantile
+table of J, e.g. measured on a real host, whose lateness is 0 for most frames with a heavy tail
+that neither uniform nor normal has). Every kind keeps ``0 <= J <= bound_ns``; for an empirical
+table ``bound_ns`` is its last (largest) quantile, so the bound and the per-id FIFO clamp of the
+bus (a frame never overtakes an earlier one of its id) hold for every kind alike.
 """
 
 import math
@@ -30,7 +36,7 @@ __all__ = [
     "TimingProfile",
 ]
 
-JitterKind = Literal["none", "uniform", "normal"]
+JitterKind = Literal["none", "uniform", "normal", "empirical"]
 EcuMode = Literal["event", "time"]
 
 
@@ -58,25 +64,65 @@ class Jitter:
 
     Parameters
     ----------
-    kind : {'none', 'uniform', 'normal'}
+    kind : {'none', 'uniform', 'normal', 'empirical'}
         'uniform': J ~ U[0, bound]. 'normal': J ~ N(bound/2, sigma) truncated to [0, bound].
+        'empirical': J has the piecewise-linear quantile function through ``quantiles_ns``.
     bound_ns : int
-        Upper bound of J in ns.
+        Upper bound of J in ns. For 'empirical' it is the table's last value: leave it 0 (it is
+        set from the table) or give exactly that value.
     sigma_ns : int
         Standard deviation of the untruncated normal (kind 'normal' only), ns.
+    quantiles_ns : tuple of int
+        Kind 'empirical' only: N + 1 >= 2 non-decreasing, non-negative integer delays [ns], the
+        quantiles of J at probabilities 0, 1/N, ..., 1. A draw is the inverse CDF at a uniform
+        u, linear between neighbouring quantiles (so J is continuous between the table's values,
+        and a constant table is that delay exactly).
     """
 
     kind: JitterKind = "none"
     bound_ns: int = 0
     sigma_ns: int = 0
+    quantiles_ns: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.kind not in ("none", "uniform", "normal"):
-            raise ProfileError(f"jitter kind must be none, uniform or normal, got {self.kind!r}")
+        if self.kind not in ("none", "uniform", "normal", "empirical"):
+            raise ProfileError(
+                f"jitter kind must be none, uniform, normal or empirical, got {self.kind!r}"
+            )
         _non_negative_int("jitter", "bound_ns", self.bound_ns)
         _non_negative_int("jitter", "sigma_ns", self.sigma_ns)
         if self.kind == "normal" and self.sigma_ns == 0:
             raise ProfileError("jitter: a normal jitter needs sigma_ns > 0")
+        if self.kind != "empirical":
+            if self.quantiles_ns:
+                raise ProfileError(f"jitter: quantiles are for kind empirical, not {self.kind!r}")
+            return
+        table = self.quantiles_ns
+        if isinstance(table, (str, bytes)) or not isinstance(table, (tuple, list)):
+            raise ProfileError(f"jitter: quantiles_ns must be a sequence of ns, got {table!r}")
+        if len(table) < 2:
+            raise ProfileError(
+                "jitter: an empirical jitter needs at least 2 quantiles (at probabilities 0 and 1)"
+                f", got {len(table)}"
+            )
+        for i, q in enumerate(table):
+            _non_negative_int("jitter", f"quantiles_ns[{i}]", q)
+        for i in range(1, len(table)):
+            if table[i] < table[i - 1]:
+                raise ProfileError(
+                    f"jitter: quantiles_ns must be non-decreasing, but [{i}] = {table[i]}"
+                    f" < [{i - 1}] = {table[i - 1]}"
+                )
+        if self.sigma_ns:
+            raise ProfileError("jitter: sigma_ns is for kind normal, not empirical")
+        top = table[-1]
+        if self.bound_ns not in (0, top):
+            raise ProfileError(
+                f"jitter: an empirical bound_ns is its largest quantile {top}, got {self.bound_ns}"
+            )
+        # Frozen: normalise through object.__setattr__ (a tuple, so the profile stays hashable).
+        object.__setattr__(self, "quantiles_ns", tuple(table))
+        object.__setattr__(self, "bound_ns", top)
 
     @property
     def active(self) -> bool:

@@ -143,18 +143,21 @@ def test_the_profile_of_measured_timing_is_a_valid_vbus_profile() -> None:
         "ws_sent_period_s": 0.0100004, "ws_sent_n": 98, "ws_skipped": 2, "ws_lost": 1,
         "cmd_sent_n": 97, "cmd_lost": 0, "ws_lateness": p(0.05, 2.05), "ws_delay": p(0.1, 0.6),
         "ecu_latency": p(0.3, 1.3), "cmd_delay": p(0.02, 0.12),
+        "twin_jitter_quantiles_ns": {"WHEEL_SPEED": [0, 0, 30_000, 2_500_000],
+                                     "BRAKE_PRESSURE_CMD": [0, 0, 0]},
     }  # fmt: skip
     data = measured_profile(pooled, "sim-measured-x", seed=3)
     ws = data["messages"]["WHEEL_SPEED"]
     assert ws["period_ns"] == 10_000_000  # rounded to the microsecond
     assert ws["latency_ns"] == 150_000  # p50 lateness + p50 delay
-    assert ws["jitter"]["bound_ns"] == 2_500_000  # (2.05 - 0.05) + (0.6 - 0.1) ms
+    assert ws["jitter"] == {"kind": "empirical", "quantiles_ns": [0, 0, 30_000, 2_500_000]}
     assert ws["drop"] == pytest.approx(1 / 98)  # lost on the bus over sent; skipped slots not
     cmd = data["messages"]["BRAKE_PRESSURE_CMD"]
-    assert cmd["latency_ns"] == 20_000 and cmd["jitter"]["bound_ns"] == 1_100_000
+    assert cmd["latency_ns"] == 20_000 and "jitter" not in cmd  # an all-zero table: no jitter
     assert data["ecu"]["processing_ns"] == 300_000
     profile = profile_from_dict(data, name="sim-measured-x")
     assert profile.message("WHEEL_SPEED").period_ns == 10_000_000
+    assert profile.message("WHEEL_SPEED").jitter.bound_ns == 2_500_000
 
 
 def test_stop_windows_split_on_a_pause_and_on_distance_falling() -> None:
