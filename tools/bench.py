@@ -26,6 +26,7 @@ from tools.bench_profile import bench_profile
 from tools.bench_report import render
 from tools.bench_sim import StopCase, bench_stops
 from tools.bench_stats import summary
+from tools.bench_wall import RT_PRIORITY, rt_priority_or_none
 from tools.netns import netns_unavailable_reason, private_netns
 from tools.study import versions
 
@@ -47,7 +48,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="docs", help="directory for BENCHMARKS.md (default docs)")
     p.add_argument("--repeats", type=int, default=5, help="repeats of the timed rows")
     p.add_argument("--wall-repeats", type=int, default=3, help="repeats of rows 4-5")
-    p.add_argument("--wall-span-s", type=float, default=4.0, help="seconds per process, rows 4-5")
+    p.add_argument("--wall-span-s", type=float, default=3.0, help="seconds per process, rows 4-5")
+    p.add_argument(
+        "--rt-priority",
+        type=rt_priority_or_none,
+        default=RT_PRIORITY,
+        help=f"rows 4-5 also under SCHED_FIFO at N, both sides alike (0: not; {RT_PRIORITY})",
+    )
     p.add_argument("--codec-number", type=int, default=5000, help="frames per codec repeat")
     p.add_argument("--only", nargs="*", default=None, help=f"rows: {' '.join(ROWS)}")
     p.add_argument(
@@ -77,6 +84,7 @@ def _wall_cmd(args: argparse.Namespace, interface: str, channel: str, out: Path)
     return [
         sys.executable, "-m", "tools.bench_wall", "-i", interface, "-c", channel,
         "--out", str(out), "--repeats", str(args.wall_repeats), "--span-s", str(args.wall_span_s),
+        "--rt-priority", str(args.rt_priority),
     ]  # fmt: skip
 
 

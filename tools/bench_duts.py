@@ -34,7 +34,7 @@ from plant.node import PlantConfig, PlantNode
 from vbus.busconfig import open_bus
 from vbus.clock import MonotonicClock
 from vbus.convert import to_message
-from vbus.scheduling import apply_scheduling, cpu_list, rt_priority
+from vbus.scheduling import SchedulingError, apply_scheduling, cpu_list, rt_priority
 from vbus.wall import WallRunner
 
 ROLES = ("ecu", "echo", "plant", "periodic")
@@ -100,7 +100,11 @@ def _periodic(bus: can.BusABC, period_s: float, duration_s: float, codec: Codec)
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one process under test; see the module docstring."""
     args = build_parser().parse_args(argv)
-    apply_scheduling(args.cpu, args.rt_priority)
+    try:
+        apply_scheduling(args.cpu, args.rt_priority)
+    except SchedulingError as exc:
+        print(f"bench_duts: error: {exc}", file=sys.stderr)  # no "ready": the caller reports it
+        return 1
     period_ns = round(args.period_ms * 1e6)
     codec = Codec()
     # The echo floor and send_periodic get python-can's bus as is; the nodes get ours.

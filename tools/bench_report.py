@@ -155,6 +155,8 @@ def _wall(doc: dict[str, Any], goals: list[str]) -> list[str]:
             continue
         if "placement" in w:
             placements.append(f"{name}: {w['placement']}")
+        if w.get("rt_unavailable"):
+            placements.append(f"{name}: SCHED_FIFO variants not measured ({w['rt_unavailable']})")
         r = w["reaction_us"]
         per = w.get("reaction_p50_us_per_repeat", {})
         g = w["gap_error_us"]
@@ -191,7 +193,7 @@ def _wall(doc: dict[str, Any], goals: list[str]) -> list[str]:
                     f"{plant['p99']:.0f} vs {periodic['p99']:.0f} µs {_met(ok)}"
                 )
     if placements:
-        out += ["", "CPU placement: " + "; ".join(placements) + "."]
+        out += ["", "Placement and scheduling: " + "; ".join(placements) + "."]
     return [*out, "", *jitter, ""]
 
 

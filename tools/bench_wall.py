@@ -48,6 +48,7 @@ from dbc.codec import Codec
 from tools.bench_stats import percentile, summary
 from vbus.busconfig import enlarge_receive_buffer
 from vbus.convert import to_message
+from vbus.scheduling import rt_priority
 
 WARMUP_SAMPLES = 20
 READY_TIMEOUT_S = 30.0
@@ -181,6 +182,39 @@ def _unpin() -> None:
         os.sched_setaffinity(0, _START_CPUS)
 
 
+#: SCHED_FIFO priority of the real-time variants: mid-range, above every normal process.
+RT_PRIORITY = 50
+
+
+def rt_priority_or_none(text: str) -> int:
+    """argparse type: 0 (no real-time variants) or a SCHED_FIFO priority 1-99."""
+    return 0 if text.strip() == "0" else rt_priority(text)
+
+
+def real_time_refusal(priority: int) -> str | None:
+    """Why a child process may not run under SCHED_FIFO at ``priority`` here (None: it may).
+
+    Probed in a throw-away child, as the processes under test will ask: a host without the
+    permission (no root or CAP_SYS_NICE, a container without a real-time budget) then skips the
+    real-time variants with the reason instead of failing the whole row.
+    """
+    code = (
+        "import sys\nfrom vbus.scheduling import SchedulingError, apply_scheduling\n"
+        f"try:\n    apply_scheduling(priority={int(priority)})\n"
+        "except SchedulingError as exc:\n    print(exc)\n    sys.exit(1)\n"
+    )
+    probe = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=READY_TIMEOUT_S,
+        preexec_fn=_unpin,
+    )
+    if probe.returncode == 0:
+        return None
+    return probe.stdout.strip() or probe.stderr.strip() or f"exit {probe.returncode}"
+
+
 def placement() -> tuple[int | None, int | None, str]:
     """(stimulus CPU, CPU of the processes under test, description); None: not pinned."""
     allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
@@ -197,7 +231,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     if stimulus_cpu is not None:
         os.sched_setaffinity(0, {stimulus_cpu})
     bus = _open(args)
-    rt = ("", "_rt") if args.rt_priority else ("",)
+    refusal = real_time_refusal(args.rt_priority) if args.rt_priority else None
+    rt = ("", "_rt") if args.rt_priority and refusal is None else ("",)
     reaction: dict[str, list[float]] = {f"{r}{v}": [] for v in rt for r in ("ecu", "echo")}
     reaction_p50: dict[str, list[float]] = {role: [] for role in reaction}
     gaps: dict[str, list[float]] = {f"{r}{v}": [] for v in rt for r in ("plant", "periodic")}
@@ -231,7 +266,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         "reaction_period_ms": args.reaction_period_ms,
         "send_period_ms": args.send_period_ms,
         "placement": where,
-        "rt_priority": args.rt_priority or None,
+        "rt_priority": args.rt_priority if len(rt) == 2 else None,
+        "rt_unavailable": refusal,
         "reaction_us": {role: _percentiles_us(v) for role, v in reaction.items()},
         "reaction_p50_us_per_repeat": {role: summary(v) for role, v in reaction_p50.items() if v},
         "gap_error_us": {role: _percentiles_us(v) for role, v in gaps.items()},
@@ -252,7 +288,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--no-pin", dest="pin", action="store_false", help="leave CPU placement to the kernel"
     )
-    p.add_argument("--rt-priority", type=int, default=50, help="SCHED_FIFO variants at N (0: none)")
+    p.add_argument(
+        "--rt-priority",
+        type=rt_priority_or_none,
+        default=RT_PRIORITY,
+        help=f"SCHED_FIFO variants at N, 1-99 (0: none; default {RT_PRIORITY})",
+    )
     return p
 
 

@@ -73,7 +73,7 @@ def probability(text: str) -> float:
 
 def _bound(value: float) -> str:
     # 1e6 reads "1000000", not "1e+06"; 0.25 stays "0.25".
-    return str(int(value)) if value.is_integer() else f"{value:g}"
+    return str(int(value)) if float(value).is_integer() else f"{value:g}"
 
 
 def float_range(

@@ -204,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--poll-window-us",
         type=float_range(0.0, _MAX_POLL_WINDOW_US),
         help="poll the bus without sleeping this long either side of each expected WHEEL_SPEED "
-        "(event trigger; 0 disables; default 300 µs, README)",
+        "(event trigger; 0 disables; default 300 µs, none under --rt-priority; README)",
     )
     return parser
 

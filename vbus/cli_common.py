@@ -28,7 +28,7 @@ from vbus.clock import MonotonicClock, monotonic_s
 from vbus.log import check_log_path, check_output_file
 from vbus.node import Node
 from vbus.scheduling import ProcessScheduling, apply_scheduling, cpu_list, rt_priority
-from vbus.wall import POLL_WINDOW_NS, WallRunner, WallStats
+from vbus.wall import WallRunner, WallStats
 
 log = logging.getLogger(__name__)
 
@@ -204,7 +204,7 @@ def run_node(
 
     Prints the run's one-line summary on stderr. A stop request ends the run cleanly.
     ``poll_window_ns``: the runner's expected-arrival poll window (None: its default,
-    :data:`vbus.wall.POLL_WINDOW_NS`; 0 disables it).
+    :data:`vbus.wall.POLL_WINDOW_NS`, none under a real-time policy; 0 disables it).
 
     Returns
     -------
@@ -221,7 +221,7 @@ def run_node(
             stop_when=stop_when,
             max_duration_ns=max_duration_ns,
             log_channel=log_channel_from_args(args),
-            poll_window_ns=POLL_WINDOW_NS if poll_window_ns is None else poll_window_ns,
+            poll_window_ns=poll_window_ns,
         )
         stop.on_stop(runner.stop)
         stats = runner.run()

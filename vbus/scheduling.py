@@ -10,8 +10,10 @@ run, as flags of ``brake-ecu`` and ``brake-plant`` (``--cpu``, ``--rt-priority``
   CPU from every normal process the instant its frame or deadline comes. It needs root,
   ``CAP_SYS_NICE`` or an ``RLIMIT_RTPRIO`` of at least N. The kernel's real-time throttling
   (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) still leaves the other processes
-  a share; the runner's poll window and final approach busy-wait for at most a few hundred µs
-  per period, so give a real-time node a CPU of its own (``--cpu``) on a small host.
+  a share. Under it the runner drops its default poll window (:mod:`vbus.wall`: polling would
+  hold normal processes off the CPU), but its final approach to a deadline still busy-waits
+  for up to :data:`vbus.wall.BUSY_NS`; give a real-time node a CPU of its own (``--cpu``) on a
+  small host.
 
 Both are Linux calls (``os.sched_setaffinity``, ``os.sched_setscheduler``). A request that
 cannot be granted is a :class:`SchedulingError` with one line saying why, never a silent
@@ -28,6 +30,7 @@ from dataclasses import dataclass
 from .errors import VbusError
 
 __all__ = [
+    "MAX_CPUS",
     "RT_PRIORITY_MAX",
     "RT_PRIORITY_MIN",
     "ProcessScheduling",
@@ -38,6 +41,8 @@ __all__ = [
     "rt_priority",
 ]
 
+#: CPU numbers are below this (the kernel's largest NR_CPUS); which exist is checked on applying.
+MAX_CPUS = 8192
 #: SCHED_FIFO's priority range on Linux.
 RT_PRIORITY_MIN, RT_PRIORITY_MAX = 1, 99
 
@@ -64,6 +69,9 @@ def cpu_list(text: str) -> frozenset[int]:
             ) from None
         if first < 0 or last < first:
             raise argparse.ArgumentTypeError(f"bad CPU range {part!r} in {text!r}")
+        if last >= MAX_CPUS:
+            # Checked before the set is built: `0-1000000000` is a typo, not a billion CPUs.
+            raise argparse.ArgumentTypeError(f"CPU {last} is beyond any CPU number (< {MAX_CPUS})")
         cpus.update(range(first, last + 1))
     return frozenset(cpus)
 

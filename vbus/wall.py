@@ -68,6 +68,11 @@ Expected-arrival poll window (optional node method)
     On the vcan VM (User-Mode-Linux, a ``recv(0)`` costs 30-180 µs) polling was measured not to
     be worse than waking from ``select`` (row 4 there improved too), so it is on there as well.
     ``vbus.sim`` never calls the method.
+    Under a real-time policy (``SCHED_FIFO``/``SCHED_RR``, ``--rt-priority``) the default is no
+    window: ``sched_yield`` then yields only to real-time tasks of the same priority, so the
+    polling would hold every normal process off that CPU for the whole window (on one CPU: the
+    very sender of the awaited frame), and a real-time process woken from ``select`` preempts
+    a normal one at once anyway. An explicit ``poll_window_ns`` is used as given.
 
 Garbage collector
     :meth:`WallRunner.run` freezes the start-up heap (``gc.freeze``): a full collection of it
@@ -177,6 +182,13 @@ class WallStats:
         )
 
 
+def runs_real_time() -> bool:
+    """Whether this process runs under a real-time policy (SCHED_FIFO or SCHED_RR)."""
+    if not hasattr(os, "sched_getscheduler"):
+        return False
+    return os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR)
+
+
 class WallRunner:
     """Run one node on a python-can bus until stopped, finished or out of time.
 
@@ -203,7 +215,8 @@ class WallRunner:
         Channel name written in the log (None: the writer's default, ``vcan0`` for candump).
     poll_window_ns
         Half-width of the expected-arrival poll window around a node's
-        ``expected_frame_ns()`` (ns; default :data:`POLL_WINDOW_NS`, 0 disables it; module
+        ``expected_frame_ns()`` (ns; 0 disables it; None, the default: :data:`POLL_WINDOW_NS`,
+        or none when the process runs under a real-time policy at :meth:`run`; module
         docstring).
     """
 
@@ -218,10 +231,13 @@ class WallRunner:
         max_duration_ns: int | None = None,
         late_threshold_ns: int = 2_000_000,
         log_channel: str | None = None,
-        poll_window_ns: int = POLL_WINDOW_NS,
+        poll_window_ns: int | None = None,
     ) -> None:
-        if poll_window_ns < 0:
+        if poll_window_ns is not None and poll_window_ns < 0:
             raise ValueError(f"poll_window_ns must be >= 0, got {poll_window_ns}")
+        self._poll_window_auto = poll_window_ns is None
+        if poll_window_ns is None:
+            poll_window_ns = POLL_WINDOW_NS
         self._node = node
         self._bus = bus
         self._clock = clock
@@ -279,6 +295,8 @@ class WallRunner:
         gc.collect()
         freeze = gc.get_freeze_count() == 0
         gc.freeze()
+        if self._poll_window_auto and runs_real_time():
+            self._expected = None  # no default window under a real-time policy (docstring)
         self._t0_ns = self._clock.now_ns()
         self._offset_ns = self._clock.realtime_offset_ns()
         self.stats.poll_window_ns = self._poll_window_ns if self._expected is not None else 0

@@ -69,7 +69,10 @@ def test_sched_fifo_variants_get_their_own_rows_and_verdicts() -> None:
     text = render({"date": "d", "machine": MACHINE, "udp_multicast": doc})
     assert "| udp_multicast | EcuNode in WallRunner, SCHED_FIFO 50 | 80 | 150 |" in text
     assert "| udp_multicast | send_periodic, SCHED_FIFO 50 | 10 | 20 | 90 |" in text
-    assert "CPU placement: udp_multicast: stimulus on CPU 0, process under test on CPU 1." in text
+    assert (
+        "Placement and scheduling: udp_multicast: stimulus on CPU 0, process under test on CPU 1."
+        in text
+    )
 
 
 @pytest.mark.parametrize(
@@ -91,4 +94,29 @@ def test_processes_under_test_take_the_scheduling_flags() -> None:
     )
     assert args.cpu == frozenset({1}) and args.rt_priority == 50
     wall = bench_wall.build_parser().parse_args(["-i", "virtual", "--out", "x", "--no-pin"])
-    assert wall.pin is False and wall.rt_priority == 50
+    assert wall.pin is False and wall.rt_priority == bench_wall.RT_PRIORITY
+    off = bench_wall.build_parser().parse_args(
+        ["-i", "virtual", "--out", "x", "--rt-priority", "0"]
+    )
+    assert off.rt_priority == 0
+
+
+@pytest.mark.parametrize("text", ["100", "-1", "x"])
+def test_an_impossible_real_time_priority_is_a_usage_error(text: str) -> None:
+    with pytest.raises(SystemExit):
+        bench_wall.build_parser().parse_args(["-i", "virtual", "--out", "x", "--rt-priority", text])
+
+
+def test_a_refused_real_time_priority_skips_the_variants_with_the_reason() -> None:
+    doc = _wall_doc(rt=False) | {"rt_unavailable": "--rt-priority 50: not permitted (...)"}
+    text = render({"date": "d", "machine": MACHINE, "udp_multicast": doc})
+    assert "SCHED_FIFO" not in "\n".join(_goals(doc))
+    assert (
+        "udp_multicast: SCHED_FIFO variants not measured (--rt-priority 50: not permitted" in text
+    )
+
+
+def test_the_real_time_probe_answers_on_this_host() -> None:
+    # Root here: permitted (None); elsewhere the refusal must be the one-line reason.
+    refusal = bench_wall.real_time_refusal(bench_wall.RT_PRIORITY)
+    assert refusal is None or "not permitted" in refusal

@@ -12,6 +12,7 @@ import pytest
 from dbc.frame import Frame
 from tests.wall.test_runner_fake_clock import ScriptedBus
 from tests.wall.wall_dummy_node import PingNode
+from vbus import wall
 from vbus.clock import FakeClock
 from vbus.wall import POLL_WINDOW_NS, SPIN_NS, WallRunner
 
@@ -185,3 +186,30 @@ def test_frames_unchanged_by_the_window() -> None:
     assert on.received == off.received
     assert on.tick_times == off.tick_times
     assert isinstance(on.received[0][0], Frame)
+
+
+@pytest.mark.parametrize(
+    ("real_time", "given", "expected_window_ns"),
+    [
+        (False, None, POLL_WINDOW_NS),  # the default
+        (True, None, 0),  # real-time policy: no default window
+        (True, WINDOW_NS, WINDOW_NS),  # an explicit window is used as given
+        (False, 0, 0),
+    ],
+)
+def test_the_default_window_is_off_under_a_real_time_policy(
+    monkeypatch: pytest.MonkeyPatch, real_time: bool, given: int | None, expected_window_ns: int
+) -> None:
+    # Under SCHED_FIFO sched_yield only yields to equal real-time priorities: polling would
+    # hold a normal-priority sender off the CPU for the whole window.
+    monkeypatch.setattr(wall, "runs_real_time", lambda: real_time)
+    node = ExpectingNode(5 * MS, 5 * MS, period_ns=100 * MS)
+    arrival = 5 * MS + 40 * US
+    kwargs = {} if given is None else {"poll_window_ns": given}
+    runner, bus = _run(node, [arrival], 6 * MS, **kwargs)
+    assert [t for _, t in node.received] == [arrival]
+    assert runner.stats.poll_window_ns == expected_window_ns
+    assert (runner.stats.window_frames == 1) == (expected_window_ns > 0)
+    if expected_window_ns == 0:
+        # No poll before the final approach to the end: the frame woke a blocking recv.
+        assert not [t for t in bus.polls() if not _final_approach(t, [6 * MS])]

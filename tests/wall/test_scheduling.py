@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import itertools
 import os
 import subprocess
 import sys
@@ -57,8 +58,20 @@ def test_cpu_list_refuses_anything_else(text: str) -> None:
 def test_format_cpus_is_read_back_by_cpu_list(cpus: frozenset[int]) -> None:
     text = format_cpus(cpus)
     assert cpu_list(text) == cpus
-    # Ranges are folded: never two consecutive numbers side by side.
-    assert len(text.split(",")) <= len(cpus)
+    # Ranges are folded: no part ends where the next begins minus one.
+    parts = [tuple(int(x) for x in p.split("-")) for p in text.split(",")]
+    for left, right in itertools.pairwise(parts):
+        assert right[0] > left[-1] + 1, text
+
+
+def test_format_cpus_folds_runs() -> None:
+    assert format_cpus({0, 1, 2}) == "0-2"
+    assert format_cpus({0, 2, 3, 7}) == "0,2-3,7"
+
+
+def test_cpu_list_refuses_an_absurd_range_before_building_it() -> None:
+    with pytest.raises(argparse.ArgumentTypeError, match="beyond any CPU"):
+        cpu_list("0-1000000000")
 
 
 @pytest.mark.parametrize(("text", "value"), [("1", 1), ("99", 99), ("50", 50)])
