@@ -289,7 +289,7 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
     if args.target == "bus":
         rows = jitter_campaign.run_bus(cases, criteria, args, stop, progress)
     elif args.dask:
-        rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log)
+        rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log, stop)
     else:
         rows = jitter_campaign.run_local(cases, criteria, args.workers, progress, args.log, stop)
     if stop.requested:
@@ -314,7 +314,9 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
         (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
         if not args.no_figure and pass_map(rows, out / "passmap.png"):
             print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
-    return 0 if rows and all(r["passed"] for r in rows) and len(rows) == len(cases) else 1
+    # A stop is exit 1 even when it came after the last case: the campaign was interrupted.
+    complete = len(rows) == len(cases) and not stop.requested
+    return 0 if rows and all(r["passed"] for r in rows) and complete else 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -4,14 +4,17 @@ A case carries its own seed and a run depends on nothing else, so the three ways
 rows in the same (case) order. Dask (``distributed``, the ``cluster`` extra) is imported only
 when an address is given.
 
-Local workers never inherit the command line's signal handling (:func:`worker_pool`): the
-parent alone decides when a campaign stops, and ``Pool.terminate`` can always end a worker.
+Local workers drop the command line's signal handling as they start (:func:`worker_pool`; a
+forked worker holds the parent's handlers only until its pool initializer has run): the parent
+alone decides when a campaign stops, and ``Pool.terminate`` can always end a worker. A stop
+request ends a campaign run here or on Dask alike, with the rows of the finished cases.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import multiprocessing.pool
+import queue
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -24,7 +27,7 @@ Row = dict[str, Any]
 Progress = Callable[[int, int], None]
 
 STOP_POLL_S = 0.2
-"""How often a local campaign looks for a stop request while its workers compute."""
+"""How often a campaign looks for a stop request while its workers (local or Dask) compute."""
 
 
 class Stop(Protocol):
@@ -115,10 +118,15 @@ def run_dask(
     address: Any,
     progress: Progress | None = None,
     log: str | None = None,
+    stop: Stop | None = None,
 ) -> list[Row]:
-    """Rows of ``cases`` computed on a Dask cluster: a scheduler address or a ``Client``.
+    """Rows of ``cases`` (in case order) computed on a Dask cluster: a scheduler address or a
+    ``Client``.
 
     ``log`` as for :func:`run_local`; the workers write the files, on their own hosts.
+    ``stop``: once it is requested (looked for every :data:`STOP_POLL_S` while waiting) no
+    further result is waited for and the unfinished cases are cancelled; the rows of the
+    finished cases are returned. The cases left unfinished by an error are cancelled too.
 
     Raises
     ------
@@ -126,7 +134,7 @@ def run_dask(
         ``distributed`` is not installed.
     """
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise RuntimeError(
             "--dask needs Dask distributed: pip install 'brake-ecu-emulator[cluster]'"
@@ -146,11 +154,28 @@ def run_dask(
             for i, case in enumerate(cases)
         ]
         index = {f.key: i for i, f in enumerate(futures)}
+        # Each future puts itself here when it finishes (from a client thread): a get with a
+        # timeout, because a signal handler only sets the stop flag, and a plain wait for the
+        # next result would keep the stopped parent waiting for a worker.
+        finished: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        for f in futures:
+            f.add_done_callback(finished.put)
         rows: list[Row | None] = [None] * len(cases)
-        for done, future in enumerate(as_completed(futures), 1):  # type: ignore[no-untyped-call]
-            rows[index[future.key]] = future.result()
-            if progress is not None:
-                progress(done, len(cases))
+        done = 0
+        try:
+            while done < len(futures) and not (stop is not None and stop.requested):
+                try:
+                    future = finished.get(timeout=STOP_POLL_S)
+                except queue.Empty:
+                    continue
+                rows[index[future.key]] = future.result()
+                done += 1
+                if progress is not None:
+                    progress(done, len(cases))
+        finally:
+            unfinished = [f for f in futures if rows[index[f.key]] is None]
+            if unfinished:
+                client.cancel(unfinished)
         return [r for r in rows if r is not None]
     finally:
         if own:

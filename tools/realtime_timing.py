@@ -141,12 +141,13 @@ def usual_phase(times_ns: Sequence[int], period_ns: int) -> int:
 def send_slots(times_ns: Sequence[int], period_ns: int) -> tuple[int, list[int]]:
     """The grid origin t0 (:func:`usual_phase`) and the slot k of each send on t0 + k T.
 
-    The plant never sends early and, after a late tick, sends one frame for every slot that
-    fell due meanwhile and returns to its schedule (:mod:`plant.node`): each send belongs to the
-    latest grid point at or before it, allowing :data:`EARLY_TOLERANCE_FRACTION` of T for
-    stamping noise. At most one send has a slot: when two fall in one, the earlier one was
-    late for the slot before if it lies before its grid point and that slot is free (a send
-    nearly a period late), else the later one is early for the next.
+    The plant never sends early and, after a late tick, sends one frame in place of all the
+    slots that fell due meanwhile and returns to its schedule (:mod:`plant.node`): each send
+    belongs to the latest grid point at or before it, allowing
+    :data:`EARLY_TOLERANCE_FRACTION` of T for stamping noise. At most one send has a slot: when
+    two fall in one, the earlier one was late for the slot before if it lies before its grid
+    point and that slot is free (a send nearly a period late), else the later one is early for
+    the next.
     """
     t0 = usual_phase(times_ns, period_ns)
     tol = round(EARLY_TOLERANCE_FRACTION * period_ns)

@@ -4,9 +4,10 @@ Verdict rule per paper cell (:func:`verdict`): *impossible under the model* when
 number violates a bound this run computes (distance below the actuator-limited distance, ISE of
 a ratio above the stop's duration, ∫Tb² below (∫Tb dt)²/t_stop, a mean torque above the
 lock-free torque); otherwise *reproduced* when ours is within :data:`TOLERANCE` of it, else *not
-reproduced*. ISE and ∫Tb² are also compared under the reading the model fits (%²·s, ×10⁶);
-their verdict then names both, the impossibility as printed first whenever a bound shows it,
-whether or not the other reading is reproduced (:func:`_rescaled`).
+reproduced*. ISE and ∫Tb² are also compared under the reading the model fits (%²·s, ×10⁶),
+the effective torque as a peak; their verdict then names both, the impossibility as printed
+first whenever a bound shows it, whether or not the other reading is reproduced
+(:func:`_rescaled`).
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ def _rel(ours: float, printed: float) -> str:
 
 def _rescaled(impossible: str, is_impossible: bool, reading: str, fits: bool) -> str:
     """The verdict of a number compared under another reading than printed (ISE in %²·s,
-    ∫Tb² as ×10⁶): the impossibility as printed, when a bound shows it, always comes first,
-    whether or not the other reading then fits."""
+    ∫Tb² as ×10⁶, the effective torque as a peak): the impossibility as printed, when a bound
+    shows it, always comes first, whether or not the other reading then fits."""
     compared = f"reproduced {reading}" if fits else "not reproduced"
     if not is_impossible:
         return compared
@@ -78,18 +79,15 @@ def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
     # effective braking torque
     mean, peak, lock_free = row["mean_torque_nm"], row["peak_torque_nm"], row["lock_free_torque_nm"]
     figures = f"mean {mean:.0f} Nm, peak {peak:.0f} Nm"
+    head = ""
     if p > lock_free:
         # Impossible as a mean whatever our mean is (a mean near it would itself be suspect):
         # the printed number can only be read as a peak.
         head = f"as a mean impossible ({p:.0f} Nm > lock-free {lock_free:.0f} Nm); "
-        if close(peak, p):
-            return "reproduced (as peak)", head + figures
-        return "impossible as a mean; peak not reproduced", head + figures
-    if close(mean, p):
+    elif close(mean, p):
         return "reproduced (mean)", figures
-    if close(peak, p):
-        return "reproduced (as peak)", figures
-    return "not reproduced", figures
+    word = _rescaled("impossible as a mean", p > lock_free, "as peak", close(peak, p))
+    return word, head + figures
 
 
 def find(rows: Iterable[Row], **match: Any) -> Row | None:
@@ -262,10 +260,11 @@ def _section_paper(rows: Sequence[Row], taus: Sequence[float]) -> list[str]:
         f"Verdict rule: *impossible under the model* when the printed number breaks a bound "
         f"computed in this run (reason given); *reproduced* when ours is within "
         f"{TOLERANCE * 100:g} % of it; otherwise *not reproduced*. ISE and ∫Tb² are compared "
-        f"in %²·s and as ×10⁶; when the printed reading breaks a bound the verdict says so "
-        f"first, whether or not that other reading is reproduced. Ours: continuous timing, "
-        f"default structure, λ0 and κ as in the open-parameter section. 'Effective braking "
-        f"torque' is from the section 5 text (FBL values implied by its '1 %'/'1.5 %')."
+        f"in %²·s and as ×10⁶, the effective torque as a peak; when the printed reading "
+        f"breaks a bound the verdict says so first, whether or not that other reading is "
+        f"reproduced. Ours: continuous timing, default structure, λ0 and κ as in the "
+        f"open-parameter section. 'Effective braking torque' is from the section 5 text (FBL "
+        f"values implied by its '1 %'/'1.5 %')."
     )
     for road, title in (("dry", paper.TABLE_3), ("icy", paper.TABLE_4)):
         out += ["", f"### {title}", "", *paper_table(rows, road, taus)]

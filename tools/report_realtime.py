@@ -13,6 +13,7 @@ from typing import Any
 
 from dbc.codec import Codec
 from ecu.node import EcuConfig
+from vbus.timing import Jitter
 
 HEADING = "## Real bus"
 
@@ -77,21 +78,15 @@ def _metric_line(case: str, run: str, source: str, m: Row, dropped: object) -> s
     ]) + " |"  # fmt: skip
 
 
-def table_quantile(table: Sequence[int], p: float) -> float:
-    """The quantile at ``p`` of an empirical jitter table (values at 0, 1/N, ..., 1), linear
-    between them: the law the simulated bus samples (:mod:`vbus.impair`)."""
-    x = p * (len(table) - 1)
-    i = min(int(x), len(table) - 2)
-    return table[i] + (table[i + 1] - table[i]) * (x - i)
-
-
 def jitter_text(jitter: Mapping[str, Any] | None) -> str:
     """A profile's release jitter J in words (the profile dict's ``jitter``; None: none)."""
     if not jitter or jitter.get("kind") == "none":
         return "no jitter"
     if jitter.get("kind") == "empirical":
         q = jitter["quantiles_ns"]
-        p50, p90, p99 = (table_quantile(q, p) / 1e6 for p in (0.5, 0.9, 0.99))
+        # The law the simulated bus samples (Jitter.quantile_ns, as vbus.impair draws it).
+        law = Jitter("empirical", quantiles_ns=tuple(q))
+        p50, p90, p99 = (law.quantile_ns(p) / 1e6 for p in (0.5, 0.9, 0.99))
         return (f"empirical J (p50 {p50:.3f}, p90 {p90:.3f}, p99 {p99:.3f}, "
                 f"max {q[-1] / 1e6:.3f} ms; {len(q) - 1} steps)")  # fmt: skip
     bound = jitter.get("bound_ns", 0) / 1e6
@@ -180,9 +175,9 @@ def section(doc: Mapping[str, Any]) -> str:
         "slot on the sender's grid t0 + kT (t0 the stop's usual send phase; a send belongs to "
         "the latest grid point before it), *skipped slots (sender)* = grid slots without a "
         "send of their own: the plant's tick came more than a period late (a host stall) and "
-        "sent one frame for every slot due meanwhile, so the ECU saw a longer gap, not a "
-        "missing frame (the next frame carries the next alive counter); *late samples* = gaps "
-        "at the ECU above 1.5 T (skipped slots and lost frames alike); *WS / CMD delay* = "
+        "sent one frame in place of all the slots due meanwhile, so the ECU saw a longer gap, "
+        "not a missing frame (the next frame carries the next alive counter); *late samples* = "
+        "gaps at the ECU above 1.5 T (skipped slots and lost frames alike); *WS / CMD delay* = "
         "receive stamp − send stamp of the same frame (matched "
         "by its bytes); *ECU latency* = WHEEL_SPEED received → next BRAKE_PRESSURE_CMD sent, "
         "in the ECU's log; *loop* = WHEEL_SPEED sent → its command received, in the plant's "

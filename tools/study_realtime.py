@@ -9,8 +9,9 @@ time), the ECU's log the reverse, all on this host's ``CLOCK_REALTIME``. From th
   sent them and as the ECU received them; jitter is |gap − T| (T the nominal period), p50/p99;
   a *late* sample is a gap at the ECU above 1.5 T;
 - **send lateness and skipped slots** of ``WHEEL_SPEED`` on the plant's grid t0 + kT (t0 its
-  usual send phase): a late tick sends one frame for every slot due meanwhile, so a slot
-  without a send of its own is *skipped* by the sender (a longer gap, not a lost frame);
+  usual send phase): a late tick sends one frame in place of all the slots due meanwhile,
+  so a slot without a send of its own is *skipped* by the sender (a longer gap, not a lost
+  frame);
 - **one-way delays**: a frame's receive stamp minus the same frame's send stamp (frames matched
   by their bytes, which carry the alive counter and CRC, latest send not after the receive);
   a frame sent and never received is *lost*;
@@ -496,10 +497,10 @@ def measured_profile(pooled: Mapping[str, Any], name: str, seed: int) -> dict[st
     jitter of width p99 − p50 (what this twin used before) delays every frame by half that on
     average, far more than the real bus did; the table keeps the measured shape.
 
-    Slots the plant skipped (``ws_skipped``: a late tick after a host stall sends one frame for
-    every slot due meanwhile, :func:`tools.realtime_timing.send_lateness`) are not in the
-    profile. They are not frames lost on the bus but a longer gap before the next frame, which
-    carries the next alive counter and a sample taken when sent; a vbus profile has no
+    Slots the plant skipped (``ws_skipped``: a late tick after a host stall sends one frame in
+    place of all the slots due meanwhile, :func:`tools.realtime_timing.send_lateness`) are not
+    in the profile. They are not frames lost on the bus but a longer gap before the next frame,
+    which carries the next alive counter and a sample taken when sent; a vbus profile has no
     sender-side gap (its jitter delays every frame of the message and keeps their order), and
     as a drop they would become independent losses with an alive-counter gap at the ECU, which
     the real bus did not have. The twin sends every slot; the report states how many it leaves

@@ -32,7 +32,7 @@ class Impairment:
         Its own random stream.
     """
 
-    __slots__ = ("_bad", "_cdf_hi", "_cdf_lo", "_normal", "_table", "profile", "rng")
+    __slots__ = ("_bad", "_cdf_hi", "_cdf_lo", "_empirical", "_normal", "profile", "rng")
 
     def __init__(self, profile: MessageProfile, rng: random.Random) -> None:
         self.profile = profile
@@ -45,8 +45,10 @@ class Impairment:
             self._normal = NormalDist(jitter.bound_ns / 2, jitter.sigma_ns)
             self._cdf_lo = self._normal.cdf(0.0)
             self._cdf_hi = self._normal.cdf(float(jitter.bound_ns))
-        # Empirical: the quantile table, or None for the other kinds.
-        self._table = jitter.quantiles_ns if jitter.active and jitter.kind == "empirical" else None
+        # Empirical: its inverse CDF (Jitter.quantile_ns), or None for the other kinds.
+        self._empirical = (
+            jitter.quantile_ns if jitter.active and jitter.kind == "empirical" else None
+        )
 
     @property
     def in_burst(self) -> bool:
@@ -81,15 +83,11 @@ class Impairment:
         jitter = profile.jitter
         if not jitter.active:
             return profile.latency_ns
-        table = self._table
-        if table is not None:
-            # Inverse CDF of the table, linear between quantiles: one draw u in [0, 1) per
-            # frame; u N falls in step i, between the quantiles at i / N and (i + 1) / N.
-            # Every value lies between two table values, so 0 <= J <= table[-1] = bound.
-            x = self.rng.random() * (len(table) - 1)
-            i = min(int(x), len(table) - 2)
-            lo = table[i]
-            extra = lo + round((table[i + 1] - lo) * (x - i))
+        empirical = self._empirical
+        if empirical is not None:
+            # The table's inverse CDF at one draw u in [0, 1) per frame; every value lies
+            # between two table values, so 0 <= J <= table[-1] = bound.
+            extra = empirical(self.rng.random())
         elif self._normal is None:
             extra = self.rng.randint(0, jitter.bound_ns)
         else:

@@ -270,14 +270,28 @@ class _Table:
 
 
 def _jitter(where: str, data: object) -> Jitter:
+    """A jitter table; every error names ``where`` and, for the table, the key the file gave."""
     t = _Table(where, data)
     quantiles = t.times_ns("quantiles")
-    j = Jitter(
-        kind=t.get("kind", "uniform"),
-        bound_ns=t.time_ns("bound", 0),
-        sigma_ns=t.time_ns("sigma", 0),
-        quantiles_ns=() if quantiles is None else quantiles,
-    )
+    if quantiles is not None:
+        # Jitter's order check on the same ns values, told in the file's terms: its key and
+        # values (rounding to the ns keeps the order, so the values given decrease there too).
+        key = next(f"quantiles{s}" for s in _UNIT if f"quantiles{s}" in t.data)
+        given = t.data[key]
+        for i in range(1, len(quantiles)):
+            if quantiles[i] < quantiles[i - 1]:
+                raise ProfileError(
+                    f"{where}: {key} must be non-decreasing, but [{i}] = {given[i]!r}"
+                    f" < [{i - 1}] = {given[i - 1]!r}"
+                )
+    kind = t.get("kind", "uniform")
+    bound_ns = t.time_ns("bound", 0)
+    sigma_ns = t.time_ns("sigma", 0)
+    try:
+        j = Jitter(kind, bound_ns, sigma_ns, () if quantiles is None else quantiles)
+    except ProfileError as exc:
+        # Jitter's own message names its fields in ns (bound_ns, ...) with their ns values.
+        raise ProfileError(f"{where}: {str(exc).removeprefix('jitter: ')}") from None
     t.done()
     return j
 

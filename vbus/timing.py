@@ -129,6 +129,30 @@ class Jitter:
         """True when J can be non-zero."""
         return self.kind != "none" and self.bound_ns > 0
 
+    def quantile_ns(self, u: float) -> int:
+        """The empirical J at probability ``u`` in [0, 1]: its inverse CDF, rounded to the ns.
+
+        With the table q_0, ..., q_N, u N falls in step i (the last step for u = 1), between
+        the quantiles at i / N and (i + 1) / N, and J is linear between them: q_i + round((q_{i+1}
+        − q_i)(u N − i)). So ``quantile_ns(0)`` is q_0, ``quantile_ns(1)`` is q_N = ``bound_ns``
+        and every value lies between two table values. The simulated bus draws J as this at one
+        uniform u in [0, 1) per frame (:mod:`vbus.impair`).
+
+        Raises
+        ------
+        ValueError
+            For a kind other than 'empirical', or ``u`` outside [0, 1].
+        """
+        table = self.quantiles_ns
+        if self.kind != "empirical":
+            raise ValueError(f"jitter: quantile_ns is for kind empirical, not {self.kind!r}")
+        if not 0.0 <= u <= 1.0:
+            raise ValueError(f"jitter: u must be a probability in [0, 1], got {u!r}")
+        x = u * (len(table) - 1)
+        i = min(int(x), len(table) - 2)
+        lo = table[i]
+        return lo + round((table[i + 1] - lo) * (x - i))
+
 
 @dataclass(frozen=True, slots=True)
 class Burst:

@@ -1,10 +1,10 @@
 """Skipped send slots (the plant's late ticks) against frames lost on the bus, on a synthetic log.
 
 The plant's absolute schedule never sends early; a tick more than a period late sends one frame
-for every slot due meanwhile and returns to the schedule (:mod:`plant.node`). Such a slot has no
-frame of its own, but nothing was lost on the bus: the next frame carries the next alive counter
-and the ECU sees a longer gap. A lost frame was sent and never received. The two logs of a run
-tell them apart; the twin's bus loss must count only the second.
+in place of all the slots due meanwhile and returns to the schedule (:mod:`plant.node`). Such a
+slot has no frame of its own, but nothing was lost on the bus: the next frame carries the next
+alive counter and the ECU sees a longer gap. A lost frame was sent and never received. The two
+logs of a run tell them apart; the twin's bus loss must count only the second.
 
 The log is written with python-can's candump writer and read back through
 :func:`tools.realtime_timing.read_records`, as a real run's is. No bus is involved.

@@ -93,10 +93,31 @@ def test_an_ise_impossible_as_a_ratio_says_so_when_percent_fits() -> None:
 
 def test_effective_torque_verdict() -> None:
     eff = paper.value("effective_torque_nm", "fblpid", "dry")
-    assert eff is not None
-    assert report.verdict(eff, _row())[0] == "reproduced (as peak)"
+    assert eff is not None and eff.value > 1024.0  # above the lock-free torque
+    # Impossible as a mean: said first, as for ISE and ∫Tb², whether or not the peak fits.
+    assert report.verdict(eff, _row())[0] == "impossible as a mean; reproduced as peak"
     word, reason = report.verdict(eff, _row(peak_torque_nm=1400.0))
-    assert "impossible as a mean" in word and "1024" in reason
+    assert word == "impossible as a mean; not reproduced as peak" and "1024" in reason
+    # Possible as a mean (lock-free above it): the peak reading alone, nothing impossible.
+    possible = {"lock_free_torque_nm": eff.value + 100.0}
+    word, reason = report.verdict(eff, _row(**possible))
+    assert word == "reproduced as peak" and "impossible" not in reason
+    assert report.verdict(eff, _row(peak_torque_nm=1400.0, **possible))[0] == "not reproduced"
+
+
+def test_every_rescaled_verdict_puts_the_impossibility_first() -> None:
+    """Table 3 with the default rows: ISE, ∫Tb² and the torque are all impossible as printed
+    and reproduced under the other reading; each verdict starts with the impossibility."""
+    ise = paper.value("ise", "fbl", "dry")
+    eff = paper.value("effective_torque_nm", "fbl", "dry")
+    assert ise is not None and eff is not None
+    row = _row(ise_pct2_s=ise.value, integral_torque_sq=2.419e6, torque_impulse_nm_s=2470.0,
+               peak_torque_nm=eff.value)  # fmt: skip
+    lines = report.paper_table([row], "dry", [0.3])
+    words = {ln.split(" | ")[0][2:]: ln.split("**")[1] for ln in lines if "**" in ln}
+    assert words["ise"] == "impossible under the model (as a ratio); reproduced in %²·s"
+    assert words["integral_torque_sq"] == "impossible as printed (×10⁵); reproduced as ×10⁶"
+    assert words["effective_torque_nm"] == "impossible as a mean; reproduced as peak"
 
 
 def test_a_torque_impossible_as_a_mean_is_never_reproduced_as_a_mean() -> None:
@@ -105,10 +126,10 @@ def test_a_torque_impossible_as_a_mean_is_never_reproduced_as_a_mean() -> None:
     assert eff is not None and eff.value > 241.0
     icy = {"lock_free_torque_nm": 241.0, "mean_torque_nm": 237.0, "road": "icy"}
     word, reason = report.verdict(eff, _row(peak_torque_nm=315.0, **icy))
-    assert word == "impossible as a mean; peak not reproduced"
+    assert word == "impossible as a mean; not reproduced as peak"
     assert "as a mean impossible" in reason and "mean 237 Nm, peak 315 Nm" in reason
     word, _ = report.verdict(eff, _row(peak_torque_nm=eff.value, **icy))
-    assert word == "reproduced (as peak)"
+    assert word == "impossible as a mean; reproduced as peak"
     # The same mean under a lock-free torque above the printed value is a reproduction.
     possible = {**icy, "lock_free_torque_nm": eff.value + 10.0, "mean_torque_nm": eff.value}
     word, reason = report.verdict(eff, _row(peak_torque_nm=315.0, **possible))

@@ -123,15 +123,49 @@ def test_one_seed_one_sequence_and_one_draw_per_frame() -> None:
     jitter = Jitter("empirical", quantiles_ns=TABLE)
     assert _draws(jitter, 500, seed=3) == _draws(jitter, 500, seed=3)
     assert _draws(jitter, 500, seed=3) != _draws(jitter, 500, seed=4)
-    # One rng.random() per frame: the draw is the table's linear inverse CDF at that u.
+    # One rng.random() per frame: the draw is the table's inverse CDF at that u.
     rng = message_rng(3, "X")
-    n = len(TABLE) - 1
-    expect = []
-    for _ in range(500):
-        x = rng.random() * n
-        i = int(x)
-        expect.append(TABLE[i] + round((TABLE[i + 1] - TABLE[i]) * (x - i)))
-    assert _draws(jitter, 500, seed=3) == expect
+    assert _draws(jitter, 500, seed=3) == [jitter.quantile_ns(rng.random()) for _ in range(500)]
+
+
+# ----------------------------------------------------------------------------- the quantile
+def test_a_two_point_table_is_a_linear_map_of_u() -> None:
+    j = Jitter("empirical", quantiles_ns=(1_000, 9_000))
+    for k in range(101):
+        u = k / 100
+        assert j.quantile_ns(u) == 1_000 + round(8_000 * u)
+    assert j.quantile_ns(0.0) == 1_000 and j.quantile_ns(1.0) == 9_000 == j.bound_ns
+    assert j.quantile_ns(0.25) == 3_000 and j.quantile_ns(0.5) == 5_000
+    assert j.quantile_ns(0.3 / 8_000) == 1_000 and j.quantile_ns(0.7 / 8_000) == 1_001  # the ns
+
+
+def test_a_constant_table_has_one_quantile() -> None:
+    j = Jitter("empirical", quantiles_ns=(700 * US,) * 5)
+    assert {j.quantile_ns(k / 64) for k in range(65)} == {700 * US}
+
+
+def test_the_quantile_is_piecewise_linear_through_the_table() -> None:
+    j = Jitter("empirical", quantiles_ns=(0, 10, 10, 40))  # N = 3: points at 0, 1/3, 2/3, 1
+    assert [j.quantile_ns(u) for u in (0.0, 1 / 6, 1 / 3, 0.5, 2 / 3, 5 / 6, 1.0)] == [
+        0, 5, 10, 10, 10, 25, 40,
+    ]  # fmt: skip
+    # The atom: every u of the flat step [1/3, 2/3] gives 10; the table's values are the
+    # quantiles at i / N.
+    assert {j.quantile_ns(1 / 3 + k / 300) for k in range(101)} == {10}
+    table = Jitter("empirical", quantiles_ns=TABLE)
+    assert [table.quantile_ns(i / 10) for i in range(11)] == list(TABLE)
+    us = [k / 1000 for k in range(1001)]
+    values = [table.quantile_ns(u) for u in us]
+    assert values == sorted(values) and values[0] == 0 and values[-1] == TABLE[-1]
+
+
+def test_the_quantile_wants_a_probability_and_a_table() -> None:
+    j = Jitter("empirical", quantiles_ns=(0, 5))
+    for u in (-0.01, 1.01, math.nan):
+        with pytest.raises(ValueError, match=r"u must be a probability in \[0, 1\]"):
+            j.quantile_ns(u)
+    with pytest.raises(ValueError, match="kind empirical, not 'uniform'"):
+        Jitter("uniform", 5).quantile_ns(0.5)
 
 
 # ----------------------------------------------------------------------------- on the bus
@@ -213,6 +247,44 @@ def test_bad_empirical_entries_in_a_file_are_one_line(
     with pytest.raises(ProfileError, match=match) as err:
         profile_from_dict({"messages": {"WHEEL_SPEED": {"jitter": jitter}}})
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("key", "table", "values"),
+    [
+        ("quantiles_us", [0, 3, 2], "[2] = 2 < [1] = 3"),
+        ("quantiles_ms", [0, 0.5, 0.25, 1], "[2] = 0.25 < [1] = 0.5"),
+        ("quantiles_ns", [0, 3000, 2000], "[2] = 2000 < [1] = 3000"),
+    ],
+)
+def test_a_decreasing_table_in_a_file_is_told_in_its_own_key_and_values(
+    key: str, table: list[float], values: str
+) -> None:
+    data = {"messages": {"WHEEL_SPEED": {"jitter": {"kind": "empirical", key: table}}}}
+    with pytest.raises(ProfileError) as err:
+        profile_from_dict(data)
+    assert str(err.value) == (
+        f"messages.WHEEL_SPEED.jitter: {key} must be non-decreasing, but {values}"
+    )
+
+
+def test_the_jitters_own_errors_in_a_file_name_where(tmp_path: Path) -> None:
+    data = {"default": {"jitter": {"kind": "empirical", "quantiles_us": [0, 5], "bound_us": 4}}}
+    with pytest.raises(ProfileError) as err:
+        profile_from_dict(data)
+    assert str(err.value) == (
+        "default.jitter: an empirical bound_ns is its largest quantile 5000, got 4000"
+    )
+    path = tmp_path / "twin.json"
+    path.write_text(
+        json.dumps({"messages": {"BRAKE_PRESSURE_CMD": {"jitter": {"kind": "normal"}}}}),
+        encoding="utf-8",
+    )
+    with pytest.raises(ProfileError) as err:
+        load_profile(path)
+    assert str(err.value) == (
+        f"{path}: messages.BRAKE_PRESSURE_CMD.jitter: a normal jitter needs sigma_ns > 0"
+    )
 
 
 def test_nan_in_a_json_table_is_an_error(tmp_path: Path) -> None:

@@ -1,0 +1,225 @@
+"""brake-jitter on Dask: a stop request ends the campaign with the finished rows, exit code 1.
+
+A fake ``distributed`` module stands in for Dask: its client runs nothing until the test
+finishes a future, so when each result arrives, and what the campaign does in between, is up
+to the test (no cluster, no threads, no timing).
+"""
+
+from __future__ import annotations
+
+import sys
+import types
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, ClassVar
+
+import pytest
+
+from tools import jitter, jitter_campaign
+from tools.jitter_campaign import run_dask, run_local
+from tools.jitter_cases import Scenario, sample
+from tools.jitter_criteria import Criteria
+from vbus.cli_common import StopRequest
+
+SHORT = [Scenario("dry", 20.0)]
+# The grid brake-jitter runs below: two cases that pass (so that only a stop can make exit 1).
+PASSING = ["--roads", "dry", "--speeds", "60", "--periods", "10", "--jitters", "0,1",
+           "--faults", ""]  # fmt: skip
+
+
+class FakeFuture:
+    """A Dask future of one submitted call, finished only by :meth:`FakeClient.finish`."""
+
+    def __init__(self, client: FakeClient, key: str, call: Callable[[], Any]) -> None:
+        self.client, self.key, self._call = client, key, call
+        self.callbacks: list[Callable[[FakeFuture], None]] = []
+        self.status = "pending"
+        self.value: Any = None
+
+    def add_done_callback(self, fn: Callable[[FakeFuture], None]) -> None:
+        self.callbacks.append(fn)
+        if self.status == "finished":
+            fn(self)
+        self.client.callback_added()
+
+    def result(self) -> Any:
+        assert self.status == "finished", f"{self.key}: result() of a {self.status} future"
+        return self.value
+
+
+class FakeClient:
+    """Submits lazily; ``order`` (future indices) is the order the "cluster" finishes them in:
+    the first once every future has its callback, each next one when the test calls
+    :meth:`next_result` (from the campaign's progress callback). Without an order (a client
+    made from an address) every future finishes, as submitted, once all have their callback."""
+
+    made: ClassVar[
+        list[FakeClient]
+    ] = []  # the clients made by run_dask from an address (fixture resets)
+
+    def __init__(self, address: object = None, order: Sequence[int] | None = None) -> None:
+        self.address = address
+        self.order = None if order is None else list(order)
+        self.futures: list[FakeFuture] = []
+        self.cancelled: list[str] = []
+        self.closed = False
+        self._callbacks = 0
+        if address is not None:
+            FakeClient.made.append(self)
+
+    def submit(self, fn: Callable[..., Any], *args: Any, key: str, pure: bool) -> FakeFuture:
+        assert pure is False  # every case is run, never deduplicated by Dask
+        future = FakeFuture(self, key, lambda: fn(*args))
+        self.futures.append(future)
+        return future
+
+    def finish(self, i: int) -> None:
+        future = self.futures[i]
+        future.value, future.status = future._call(), "finished"
+        for fn in future.callbacks:
+            fn(future)
+
+    def callback_added(self) -> None:
+        self._callbacks += 1
+        if self._callbacks < len(self.futures):
+            return
+        if self.order is None:
+            for i in range(len(self.futures)):
+                self.finish(i)
+        else:
+            self.next_result()
+
+    def next_result(self) -> None:
+        if self.order:
+            self.finish(self.order.pop(0))
+
+    def cancel(self, futures: Sequence[FakeFuture]) -> None:
+        self.cancelled += [f.key for f in futures]
+        for f in futures:
+            if f.status == "pending":
+                f.status = "cancelled"
+
+    def close(self) -> None:
+        self.closed = True
+
+
+@pytest.fixture
+def fake_dask(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[FakeClient]]:
+    """``distributed`` replaced by the fake; yields the clients run_dask made from an address."""
+    module = types.ModuleType("distributed")
+    module.Client = FakeClient  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "distributed", module)
+    monkeypatch.setattr(FakeClient, "made", [])
+    monkeypatch.setattr(jitter_campaign, "STOP_POLL_S", 0.01)
+    yield FakeClient.made
+
+
+class CountingStop:
+    """A stop request that comes true on its ``after``-th look (0: never)."""
+
+    def __init__(self, after: int) -> None:
+        self.after, self.looks = after, 0
+
+    @property
+    def requested(self) -> bool:
+        self.looks += 1
+        return 0 < self.after <= self.looks
+
+
+@pytest.mark.usefixtures("fake_dask")
+def test_without_a_stop_every_row_comes_back_in_case_order() -> None:
+    cases = sample(SHORT, 4, seed=3)
+    client = FakeClient(order=[2, 0, 3, 1])
+    seen: list[tuple[int, int]] = []
+
+    def progress(done: int, total: int) -> None:
+        seen.append((done, total))
+        client.next_result()
+
+    rows = run_dask(cases, Criteria(), client, progress, stop=StopRequest())
+    assert [r["key"] for r in rows] == [c.key for c in cases]
+    assert rows == run_local(cases, Criteria())
+    assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
+    assert client.cancelled == [] and not client.closed  # a client given is the caller's
+
+
+@pytest.mark.usefixtures("fake_dask")
+def test_a_stop_after_a_result_cancels_the_rest_and_returns_the_finished_rows() -> None:
+    cases = sample(SHORT, 6, seed=3)
+    client = FakeClient(order=[4, 1, 0, 2, 3, 5])
+    stop = StopRequest()
+
+    def progress(done: int, _total: int) -> None:
+        if done == 2:
+            stop.request("SIGINT")
+        client.next_result()  # the cluster goes on: the next result is ready, not taken
+
+    rows = run_dask(cases, Criteria(), client, progress, stop=stop)
+    assert [r["key"] for r in rows] == [cases[1].key, cases[4].key]  # case order
+    # Every case not reported is cancelled (released): 0 finished after the stop, the rest ran.
+    assert client.cancelled == [client.futures[i].key for i in (0, 2, 3, 5)]
+    assert [f.status for f in client.futures] == [
+        "finished", "finished", "cancelled", "cancelled", "finished", "cancelled",
+    ]  # fmt: skip
+
+
+@pytest.mark.usefixtures("fake_dask")
+def test_a_stop_while_no_result_comes_is_seen_and_cancels_every_case() -> None:
+    cases = sample(SHORT, 3, seed=3)
+    client = FakeClient(order=[])  # nothing ever finishes: only polling sees the stop
+    stop = CountingStop(after=3)
+    assert run_dask(cases, Criteria(), client, stop=stop) == []
+    assert stop.looks == 3  # looked for again while waiting, not only between results
+    assert client.cancelled == [f.key for f in client.futures] and len(client.cancelled) == 3
+
+
+def test_an_address_gets_its_own_client_closed_after_a_stop(fake_dask: list[FakeClient]) -> None:
+    cases = sample(SHORT, 3, seed=3)
+    rows = run_dask(cases, Criteria(), "tcp://scheduler:8786", stop=CountingStop(after=1))
+    (client,) = fake_dask
+    assert client.address == "tcp://scheduler:8786" and client.closed
+    assert rows == [] and len(client.cancelled) == 3
+
+
+def _body(argv: Sequence[str], stop: StopRequest) -> int:
+    return jitter.body(jitter.build_parser().parse_args(argv), stop)
+
+
+def test_passing_cases_exit_0_on_either_path(
+    fake_dask: list[FakeClient], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert _body(PASSING, StopRequest()) == 0
+    assert _body([*PASSING, "--dask", "tcp://scheduler:8786"], StopRequest()) == 0
+    out = capsys.readouterr().out
+    assert out.count("2/2 cases passed") == 2
+    (client,) = fake_dask
+    assert client.closed and client.cancelled == []
+
+
+@pytest.mark.usefixtures("fake_dask")
+@pytest.mark.parametrize("path", ["local", "dask"])
+def test_a_stop_is_exit_1_even_after_the_last_case(
+    path: str,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The signal arrives as the last result is taken: every case ran and passed, yet the
+    campaign was stopped, so brake-jitter reports it and exits 1 (as the README says)."""
+    stop = StopRequest()
+    real_progress = jitter.Progress
+
+    def progress_then_signal(*args: Any) -> Callable[[int, int], None]:
+        shown = real_progress(*args)
+
+        def step(done: int, total: int) -> None:
+            shown(done, total)
+            if done == total:
+                stop.request("SIGTERM")
+
+        return step
+
+    monkeypatch.setattr(jitter, "Progress", progress_then_signal)
+    argv = [*PASSING, "--dask", "tcp://scheduler:8786"] if path == "dask" else PASSING
+    assert _body(argv, stop) == 1
+    captured = capsys.readouterr()
+    assert "stopped by SIGTERM after 2/2 cases" in captured.err
+    assert captured.out.splitlines()[-1] == "2/2 cases passed"
