@@ -202,6 +202,18 @@ class _Table:
         self.used.add(key)
         return self.data.get(key, default)
 
+    def _given(self, stem: str) -> list[tuple[str, Any]]:
+        """The (unit suffix, value) ``stem`` was given with: at most one, else an error."""
+        given = [
+            (suffix, self.data[stem + suffix]) for suffix in _UNIT if stem + suffix in self.data
+        ]
+        self.used.update(stem + suffix for suffix in _UNIT)
+        if len(given) > 1:
+            raise ProfileError(
+                f"{self.where}: give {stem} once, not as {[stem + s for s, _ in given]}"
+            )
+        return given
+
     def time_ns(self, stem: str, default: int) -> int:
         """A non-negative time in ns; an explicit null is a wrong type, as for any non-number."""
         value = self.optional_time_ns(stem, default, nullable=False)
@@ -212,14 +224,7 @@ class _Table:
         self, stem: str, default: int | None, *, nullable: bool = True
     ) -> int | None:
         """A time in ns, or None when absent with no default or given as null (``nullable``)."""
-        given = [
-            (suffix, self.data[stem + suffix]) for suffix in _UNIT if stem + suffix in self.data
-        ]
-        self.used.update(stem + suffix for suffix in _UNIT)
-        if len(given) > 1:
-            raise ProfileError(
-                f"{self.where}: give {stem} once, not as {[stem + s for s, _ in given]}"
-            )
+        given = self._given(stem)
         if not given:
             return default
         suffix, value = given[0]
@@ -236,14 +241,7 @@ class _Table:
     def times_ns(self, stem: str) -> tuple[int, ...] | None:
         """A list of non-negative times in ns (``stem_ns`` integers, or ``_us``/``_ms`` finite
         numbers, each rounded to the ns), or None when absent."""
-        given = [
-            (suffix, self.data[stem + suffix]) for suffix in _UNIT if stem + suffix in self.data
-        ]
-        self.used.update(stem + suffix for suffix in _UNIT)
-        if len(given) > 1:
-            raise ProfileError(
-                f"{self.where}: give {stem} once, not as {[stem + s for s, _ in given]}"
-            )
+        given = self._given(stem)
         if not given:
             return None
         suffix, values = given[0]
