@@ -83,8 +83,6 @@ EXIT_INCOMPLETE = 3
 
 #: Highest --speed-kmh: far above any car, and the closed-form limits stay well-behaved.
 MAX_SPEED_KMH = 400.0
-#: Highest --driver-pressure-bar: the shipped DBC's range of BRAKE_DEMAND.DriverPressure.
-MAX_DRIVER_PRESSURE_BAR = 250.0
 
 #: Why a stop did not complete (``StopResult.incomplete_reason``, the NOT COMPLETED line).
 REASON_MAX_STOP = "--max-stop-s reached"
@@ -93,6 +91,19 @@ REASON_TIMEOUT = "--timeout-s reached"
 
 class ConfigError(ValueError):
     """A flag value that cannot work (one line for the user)."""
+
+
+def driver_pressure_max_bar(codec: Codec) -> float:
+    """The DBC's maximum of ``BRAKE_DEMAND.DriverPressure`` (the plant sends the pedal in it)."""
+    signal = codec.database.get_message_by_name("BRAKE_DEMAND").get_signal_by_name("DriverPressure")
+    if signal.maximum is None:
+        raise ConfigError("BRAKE_DEMAND.DriverPressure needs a maximum in the DBC")
+    return float(signal.maximum)
+
+
+#: Highest --driver-pressure-bar: the shipped DBC's range of BRAKE_DEMAND.DriverPressure (a
+#: ``--dbc`` with a lower one is checked against its own when loaded).
+MAX_DRIVER_PRESSURE_BAR = driver_pressure_max_bar(Codec())
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -534,6 +545,12 @@ def _write_json(path: str, data: dict[str, Any]) -> None:
 # ---------------------------------------------------------------------------- main
 def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     codec = load_codec(args.dbc)
+    pressure_max = driver_pressure_max_bar(codec)
+    if args.driver_pressure_bar > pressure_max:
+        raise ConfigError(
+            f"--driver-pressure-bar {args.driver_pressure_bar:g} is above the DBC's range of "
+            f"BRAKE_DEMAND.DriverPressure (at most {pressure_max:g} bar)"
+        )
     config = plant_config(args)
     timeout_s = args.timeout_s
     if timeout_s is None:
