@@ -27,6 +27,7 @@ from tools.bench_report import render
 from tools.bench_sim import StopCase, bench_stops
 from tools.bench_stats import summary
 from tools.bench_wall import RT_PRIORITY, rt_priority_or_none
+from tools.cli_args import positive_float, positive_int
 from tools.netns import netns_unavailable_reason, private_netns
 from tools.study import versions
 
@@ -46,17 +47,21 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``brake-bench`` (pure)."""
     p = argparse.ArgumentParser(prog="brake-bench", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="docs", help="directory for BENCHMARKS.md (default docs)")
-    p.add_argument("--repeats", type=int, default=5, help="repeats of the timed rows")
-    p.add_argument("--wall-repeats", type=int, default=3, help="repeats of rows 4-5")
-    p.add_argument("--wall-span-s", type=float, default=3.0, help="seconds per process, rows 4-5")
+    p.add_argument("--repeats", type=positive_int, default=5, help="repeats of the timed rows")
+    p.add_argument("--wall-repeats", type=positive_int, default=3, help="repeats of rows 4-5")
+    p.add_argument(
+        "--wall-span-s", type=positive_float, default=3.0, help="seconds per process, rows 4-5"
+    )
     p.add_argument(
         "--rt-priority",
         type=rt_priority_or_none,
         default=RT_PRIORITY,
         help=f"rows 4-5 also under SCHED_FIFO at N, both sides alike (0: not; {RT_PRIORITY})",
     )
-    p.add_argument("--codec-number", type=int, default=5000, help="frames per codec repeat")
-    p.add_argument("--only", nargs="*", default=None, help=f"rows: {' '.join(ROWS)}")
+    p.add_argument(
+        "--codec-number", type=positive_int, default=5000, help="frames per codec repeat"
+    )
+    p.add_argument("--only", nargs="+", choices=ROWS, default=None, help="rows to run (all)")
     p.add_argument(
         "--quick-study",
         action="store_true",
@@ -175,12 +180,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.debug else logging.INFO, format="%(message)s")
     out = Path(args.out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OSError(f"--out {args.out}: cannot create it ({exc.strerror or exc})") from exc
         doc = run(args)
     except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
         if args.debug:
             raise
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"brake-bench: error: {exc}", file=sys.stderr)
         return 1
     (out / "benchmarks.json").write_text(json.dumps(doc, indent=1) + "\n")
     (out / "BENCHMARKS.md").write_text(render(doc))

@@ -46,7 +46,6 @@ from vbus.cli_common import (
     StopRequest,
     add_bus_arguments,
     add_scheduling_arguments,
-    apply_scheduling_from_args,
     check_output_paths,
     run_cli,
     run_node,
@@ -236,6 +235,27 @@ def controller_option_types(controller: str) -> dict[str, Any]:
     return options
 
 
+class _FlagCheck:
+    """A flag's argparse type, applied to a ``--set`` value of the option it sets."""
+
+    def __init__(self, dest: str, kind: Any) -> None:
+        self.dest = dest
+        self._kind = kind
+
+    def __call__(self, text: str) -> object:
+        return self._kind(text)
+
+
+def _flag_checks() -> dict[str, _FlagCheck]:
+    """make_controller option -> the type check of the flag that sets it (numeric flags)."""
+    types_of = {a.dest: a.type for a in build_parser()._actions if callable(a.type)}
+    return {
+        option: _FlagCheck(dest, types_of[dest])
+        for dest, option in _OPTION_FLAGS.items()
+        if dest in types_of
+    }
+
+
 def _flag(dest: str) -> str:
     return "--" + dest.replace("_", "-")
 
@@ -320,6 +340,14 @@ def controller_options(args: argparse.Namespace) -> dict[str, Any]:
         if key not in valid:
             raise _unknown_set_option(key, controller, valid)
         options[key] = _parse_option(key, value.strip(), valid[key])
+        check = _flag_checks().get(key)
+        if check is not None and isinstance(options[key], (int, float, str)):
+            # An option that has its own flag gets the flag's range check too: --set mu0=0 is
+            # as wrong as --mu0 0.
+            try:
+                check(value.strip())
+            except argparse.ArgumentTypeError as exc:
+                raise ConfigError(f"--set {key}: {exc} (as {_flag(check.dest)})") from None
     return options
 
 
@@ -431,7 +459,6 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     duration = args.duration_s
     check_output_paths(args)
     window = args.poll_window_us
-    apply_scheduling_from_args(args, PROG)
     warn_in_process_bus(args, PROG)
     run_node(
         monitor,
@@ -439,6 +466,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         stop,
         max_duration_ns=None if duration is None else round(duration * _S),
         poll_window_ns=None if window is None else round(window * 1_000),
+        prog=PROG,
     )
     print(monitor.summary(), file=sys.stderr)
     return 0

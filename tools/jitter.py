@@ -309,6 +309,10 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             "target": args.target,
             "seed": args.seed,
             "criteria": criteria.as_dict(),
+            # A reader of the file alone must see that cases are missing, and why.
+            "cases_requested": len(cases),
+            "cases_run": len(rows),
+            "stopped_by": (stop.signal_name or "request") if stop.requested else None,
             "cases": rows,
         }
         (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")

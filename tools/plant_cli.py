@@ -56,7 +56,6 @@ from vbus.cli_common import (
     StopRequest,
     add_bus_arguments,
     add_scheduling_arguments,
-    apply_scheduling_from_args,
     check_output_paths,
     run_cli,
     run_node,
@@ -556,7 +555,6 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     if timeout_s is None:
         timeout_s = args.wait_ecu_s + args.stops * (args.max_stop_s + args.pause_s) + 1.0
     check_output_paths(args, "results")
-    apply_scheduling_from_args(args, PROG)
     warn_in_process_bus(args, PROG)
 
     v0 = config.initial_speed_m_s
@@ -580,6 +578,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         stop,
         stop_when=lambda: series.finished,
         max_duration_ns=round(timeout_s * _S),
+        prog=PROG,
     )
     # A stop still running when the run ends is reported, not dropped (the series is inert
     # after, and a finished series has no stop running).

@@ -199,10 +199,13 @@ def run_node(
     stop_when: Callable[[], bool] | None = None,
     max_duration_ns: int | None = None,
     poll_window_ns: int | None = None,
+    prog: str = "",
 ) -> WallStats:
     """Open the bus from the shared flags, host ``node`` until done, close everything.
 
-    Prints the run's one-line summary on stderr. A stop request ends the run cleanly.
+    Applies ``--cpu``/``--rt-priority`` once the bus is open (:func:`apply_scheduling_from_args`;
+    ``prog`` prefixes its line). Prints the run's one-line summary on stderr. A stop request ends
+    the run cleanly.
     ``poll_window_ns``: the runner's expected-arrival poll window (None: its default,
     :data:`vbus.wall.POLL_WINDOW_NS`, none under a real-time policy; 0 disables it).
 
@@ -213,6 +216,9 @@ def run_node(
     """
     bus = open_bus_from_args(args)
     try:
+        # After the bus opened: a bus that cannot be opened is then the one error line, and the
+        # process never ran real-time for nothing.
+        apply_scheduling_from_args(args, prog or "node")
         runner = WallRunner(
             node,
             bus,

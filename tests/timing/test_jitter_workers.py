@@ -8,6 +8,7 @@ not end a worker waiting for the task queue's lock and the parent waited for it 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import re
 import signal
@@ -108,13 +109,22 @@ def test_a_two_worker_sample_exits_with_every_case(tmp_path: Path) -> None:
     assert proc.returncode in (0, 1) and out, err
     assert out.splitlines()[-1].endswith("/8 cases passed"), out
     assert "stopped" not in err
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (8, 8, None)
+    assert len(doc["cases"]) == 8
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
-def test_a_signal_while_workers_run_stops_the_campaign(signum: signal.Signals) -> None:
+def test_a_signal_while_workers_run_stops_the_campaign(
+    signum: signal.Signals, tmp_path: Path
+) -> None:
     # Stops on icy roads take seconds of simulation each: 40 cases outlast the signal, sent as
     # soon as the first results are in (so the workers are mid-case).
-    with _jitter("--sample", "40", "--workers", "2", "--roads", "icy", "--speeds", "80") as proc:
+    out_dir = tmp_path / "out"
+    with _jitter(
+        "--sample", "40", "--workers", "2", "--roads", "icy", "--speeds", "80",
+        "--out", str(out_dir), "--no-figure",
+    ) as proc:  # fmt: skip
         assert proc.stderr is not None
         for line in proc.stderr:
             if re.search(r"\d+/40 cases", line):
@@ -133,3 +143,6 @@ def test_a_signal_while_workers_run_stops_the_campaign(signum: signal.Signals) -
     assert 0 < done < 40
     assert out.splitlines()[-1] == f"{out.count('PASS')}/{done} cases passed", out
     assert proc.returncode == 1  # not every case ran
+    doc = json.loads((out_dir / "results.json").read_text())
+    assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (40, done, signum.name)
+    assert len(doc["cases"]) == done

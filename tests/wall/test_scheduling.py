@@ -151,7 +151,7 @@ def test_an_out_of_range_priority_from_code_is_refused() -> None:
 
 @linux_only
 @pytest.mark.parametrize("tool", ["tools.ecu_cli", "tools.plant_cli"])
-def test_cli_refuses_an_unavailable_cpu_in_one_line_before_any_warning(tool: str) -> None:
+def test_cli_refuses_an_unavailable_cpu_in_one_error_line(tool: str) -> None:
     missing = max(os.sched_getaffinity(0)) + 1
     out = _child(
         f"import sys; from {tool} import main\n"
@@ -159,11 +159,23 @@ def test_cli_refuses_an_unavailable_cpu_in_one_line_before_any_warning(tool: str
     )
     assert out.returncode == 1
     lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1, out.stderr
-    assert lines[0].endswith(
-        f"error: --cpu {missing}: CPU {missing} not available to this "
-        f"process (allowed: {format_cpus(os.sched_getaffinity(0))})"
+    errors = [line for line in lines if "error:" in line]
+    allowed = format_cpus(os.sched_getaffinity(0))
+    assert errors == [lines[-1]], out.stderr
+    assert errors[0].endswith(
+        f"error: --cpu {missing}: CPU {missing} not available to this process (allowed: {allowed})"
     )
+    assert not any("scheduling:" in line for line in lines)
+
+
+def test_a_bus_that_cannot_open_is_the_error_before_any_scheduling() -> None:
+    out = _child(
+        "import sys; from tools.plant_cli import main\n"
+        "sys.exit(main(['-i', 'no_such_adapter', '--rt-priority', '3']))"
+    )
+    assert out.returncode == 1
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "unknown CAN interface 'no_such_adapter'" in lines[0], out.stderr
 
 
 @linux_only
@@ -174,4 +186,4 @@ def test_cli_says_the_scheduling_it_applied() -> None:
         f"sys.exit(main(['-i', 'virtual', '--cpu', '{cpu}', '--duration-s', '0.05']))"
     )
     assert out.returncode == 0, out.stderr
-    assert f"brake-ecu: scheduling: CPUs {cpu}" in out.stderr.splitlines()[0]
+    assert f"brake-ecu: scheduling: CPUs {cpu}" in out.stderr.splitlines()
