@@ -76,11 +76,12 @@ def actuator_limited_stopping_distance_m(
 
     Notes
     -----
-    As in ERRATA.md (≈ 31.4 m dry, τ = 0.3 s, 80 → 4 km/h) the bound neglects the wheel's own
-    angular momentum and bearing drag: letting the wheel slow from free rolling to slip λ0
-    releases about λ0 J v1/r² of impulse (≈ 80 N s here, ~0.2 m/s of car speed), so a perfect
-    controller could in principle beat it by a fraction of a metre. Real loops lose more than
-    that to the actuator lag; use it as the sanity bound ERRATA asks for.
+    As in ERRATA.md (≈ 31.4 m dry, τ = 0.3 s, 80 → 4 km/h) the bound takes F ≤ Tb/r. The
+    wheel's spin-down keeps that conservative: r F = Tb + b ω + J ω̇ (eq. 1), and while the
+    wheel slows (ω̇ < 0) its angular momentum is removed by the brake torque, which is then
+    not all passed to the road. Bearing drag b ω acts as extra braking torque on the wheel
+    (about 6 N m at 80 km/h, 0.5 % of Tmax); the bound neglects it. Use it as the sanity bound
+    ERRATA asks for.
 
     Returns
     -------

@@ -37,8 +37,9 @@ class PaperFriction:
     """Eq. (6) with ERRATA's sign fix: μ = 2 μ0 λ0 λ / (λ0² + λ²).
 
     The printed denominator λ0² − λ² is singular at λ0; with "+" the peak is exactly μ0 at
-    λ = λ0, μ(0) = 0, and μ → 0 as λ → ∞, as the paper's text describes (Kiencke & Nielsen's
-    model cited as [32]).
+    λ = λ0, μ(0) = 0, and μ → 0 as λ → ∞, as the paper's text describes (the static model it
+    cites as [32]: Lin & Ting, "Nonlinear control design of anti-lock braking systems with
+    assistance of active suspension", IET Control Theory & Applications 1(1), 2007).
 
     Parameters
     ----------

@@ -39,7 +39,8 @@ angular accelerations through the nominal radius, α = k·g/r (1 g ≙ 32.7 rad/
 - α_dec = 1.6 g/r: no road lets a car decelerate much above 1.2 g (peak μ of a good tyre on dry
   asphalt), so a wheel whose circumference decelerates faster than that is no longer following
   the vehicle, it is running down the unstable side of the μ–λ curve; the 0.4 g margin keeps
-  measurement noise (a 0.01 rad/s wheel-speed quantum is 0.3 g over 10 ms) from triggering it.
+  measurement noise (a 0.01 rad/s wheel-speed quantum over 10 ms is 1 rad/s², 0.03 g at the
+  circumference) from triggering it.
 - α_acc = 1 g/r: a wheel spinning up faster than 1 g has its tyre torque well above the brake
   torque, it is back on the stable branch; when its acceleration falls below that it has nearly
   caught up with the vehicle and pressure may be reapplied.
