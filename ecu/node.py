@@ -22,8 +22,12 @@ hands back to the driver below about 4 km/h); FAULT while a consumed message is 
 (:mod:`ecu.supervision`: a receive timeout, or more than ``max_errors_in_window`` errors among
 its last ``error_window_frames`` frames) until it has had ``recovery_frames`` consecutive valid
 frames. A single rejected frame (a lost pair, a duplicate, a bad CRC) is counted and changes
-nothing, and control goes on with the last valid data. In FAULT the last valid driver pressure
-is commanded with ``AbsActive = 0`` and the controller is not stepped: after any control step
+nothing, and control goes on with the last valid data. In FAULT the controller is not stepped
+and the command hands back to the driver (``AbsActive = 0``, on which the hydraulic unit follows
+the driver's own pressure); its ``PressureCmd`` is the latest driver pressure while
+``BRAKE_DEMAND`` is not failed (``PressureCmdValid = 1``: only ``WHEEL_SPEED`` failed, the
+demand is current), else 0 with ``PressureCmdValid = 0``: an ECU whose ``BRAKE_DEMAND`` has
+failed does not know the driver's pressure and does not claim it. It is sent after any control step
 (a valid ``WHEEL_SPEED`` in event mode, a task step in time mode) and, from ``on_tick``, at
 ``BRAKE_PRESSURE_CMD``'s DBC cycle time (``GenMsgCycleTime``): one at the instant FAULT begins,
 then every cycle after the last command sent. So the hand-back to the driver never depends on
@@ -241,6 +245,7 @@ class EcuNode:
         # The supervisors with their (constant) timeouts, for the per-event bookkeeping.
         self._sups = tuple((sup, sup.config.timeout_ns) for sup in self._rx.values())
         self._ws_sup = self._rx["WHEEL_SPEED"]
+        self._demand_sup = self._rx["BRAKE_DEMAND"]
         self._ws_period_ns = self._rx["WHEEL_SPEED"].config.period_ns
         self._ws_timeout_ns = self._rx["WHEEL_SPEED"].config.timeout_ns
         self._min_dt_ns = cfg.min_dt_factor * self._ws_period_ns
@@ -267,6 +272,7 @@ class EcuNode:
         self._driver_bar: float | None = None
         self._cmd_counter = 0
         self._last_command: Command | None = None
+        self._last_pressure_valid = False  # PressureCmdValid of the last command sent
         self._slip = 0.0
         self._deadline_ns: int | None = None  # next_deadline_ns(), None: to be computed
 
@@ -280,6 +286,11 @@ class EcuNode:
     def last_command(self) -> Command | None:
         """The command of the last ``BRAKE_PRESSURE_CMD`` sent, None before the first."""
         return self._last_command
+
+    @property
+    def last_pressure_valid(self) -> bool:
+        """``PressureCmdValid`` of the last ``BRAKE_PRESSURE_CMD`` sent (False before the first)."""
+        return self._last_pressure_valid
 
     @property
     def rejected(self) -> dict[Reason, int]:
@@ -533,15 +544,23 @@ class EcuNode:
         return self._send(command)
 
     def _fault_command(self) -> list[Frame]:
-        """FAULT command: the last valid driver pressure, ``AbsActive = 0`` (none if unknown)."""
+        """FAULT command, ``AbsActive = 0`` (none before any driver pressure was received).
+
+        The driver's pressure while ``BRAKE_DEMAND`` is not failed; once it has failed
+        (timed out, or too many errors) the last value is stale: ``PressureCmd`` 0 with
+        ``PressureCmdValid`` 0, until it has recovered.
+        """
         if self._driver_bar is None:
             return []
+        if self._demand_sup.faults:
+            return self._send(Command(0.0, 0.0, False, self._slip), pressure_valid=False)
         pressure = self._driver_bar
         return self._send(Command(pressure, pressure * self._kb, False, self._slip))
 
-    def _send(self, command: Command) -> list[Frame]:
+    def _send(self, command: Command, *, pressure_valid: bool = True) -> list[Frame]:
         self._slip = command.slip_estimate
         self._last_command = command
+        self._last_pressure_valid = pressure_valid
         # min(max(pressure, 0.0), maximum), unrolled (one command per sample): the same value
         # for every input, NaN and -0.0 included.
         pressure = command.pressure_bar
@@ -551,7 +570,11 @@ class EcuNode:
             pressure = self._pressure_max
         frame = self._codec.encode(
             "BRAKE_PRESSURE_CMD",
-            {"PressureCmd": pressure, "AbsActive": int(command.abs_active)},
+            {
+                "PressureCmd": pressure,
+                "AbsActive": int(command.abs_active),
+                "PressureCmdValid": int(pressure_valid),
+            },
             self._cmd_counter,
         )
         self._cmd_counter += 1

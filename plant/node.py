@@ -5,16 +5,24 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
 - ``on_tick(now)`` integrates the physics to exactly ``now`` and publishes ``WHEEL_SPEED``,
   ``BRAKE_DEMAND`` and ``PLANT_STATE`` when due (schedules ``phase + k * period``; a late tick
   sends one frame of each due message and returns to the schedule).
-- ``on_frame(BRAKE_PRESSURE_CMD, now)`` integrates to ``now``, then applies the commanded
-  pressure, held until the next command. The command is supervised: CRC, length and range
-  (the codec), alive counter (a repeated counter or a jump above ``max_delta_counter`` is
-  rejected, the reference resynchronised as in AUTOSAR E2E Profile 1). A rejected command
-  changes nothing and is counted. Other frames are ignored.
-- Command timeout: with no valid command for ``command_timeout_factor`` times the nominal
-  ``BRAKE_PRESSURE_CMD`` period (threshold included), and before the first command, the
-  hydraulics apply the driver's pressure, as a hydraulic unit does with its valves released.
-  The physics is cut exactly at the timeout instant and at the driver profile's breakpoints;
-  on a driver ramp the pressure is held per integration step at its mid-step value (the step's
+- ``on_frame(BRAKE_PRESSURE_CMD, now)`` integrates to ``now``, then takes the command, held
+  until the next one. The command is supervised: CRC, length and range (the codec), alive
+  counter (a repeated counter or a jump above ``max_delta_counter`` is rejected, the reference
+  resynchronised as in AUTOSAR E2E Profile 1). A rejected command changes nothing and is
+  counted. Other frames are ignored.
+- Hydraulics (:mod:`plant.hydraulics`): the ECU controls only with a command that has
+  ``AbsActive`` 1 and ``PressureCmdValid`` 1 and has not timed out; the wheel pressure then
+  builds towards min(command, driver) (``hydraulics_authority="conventional"``, the default:
+  a modulator can hold or dump, never exceed the master cylinder) or towards the command
+  (``"brake-by-wire"``). Otherwise (before the first command, ``AbsActive`` 0, or after a
+  timeout) it follows the driver's pressure, as a hydraulic unit does with its valves
+  de-energised, whatever ``PressureCmd`` says.
+- Command timeout: no valid command for ``command_timeout_factor`` times the nominal
+  ``BRAKE_PRESSURE_CMD`` period (threshold included).
+- The physics is cut exactly at the timeout instant, at the driver profile's breakpoints and,
+  with conventional hydraulics, where the driver's ramp crosses the held command; so on every
+  piece the wheel pressure is either the command (one constant) or the driver's, and on a
+  driver ramp the pressure is held per integration step at its mid-step value (the step's
   mean pressure).
 - ``finished`` once the vehicle is at 4 km/h (the crossing located inside the integration
   step) or the run time is up; nothing is published after.
@@ -23,9 +31,10 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
   deadline returns the frames as they are, a later one integrates on from the deadline and
   encodes at its own instant. A frame coming in between drops the preparation (``on_frame``).
 
-Per event the common case (no breakpoint or timeout inside the interval, command held, no
-trace) is one call of :meth:`QuarterCar.advance_target` with the command's target torque: the
-same steps as ``advance``, without its checks and the segment lists, once per frame and tick.
+Per event the common case (after the driver's last breakpoint, no timeout inside the interval,
+command held, no trace) is one call of :meth:`QuarterCar.advance_target` with the target torque
+of the pressure applied once the driver's pedal has settled: the same steps as ``advance``,
+without its checks and the segment lists, once per frame and tick.
 """
 
 from __future__ import annotations
@@ -40,8 +49,9 @@ from dbc.errors import CrcError, FrameError, LengthError, RangeError
 from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns
 from plant.actuator import ActuatorParams
-from plant.driver import PanicStop
+from plant.driver import DriverProfile, PanicStop
 from plant.errors import ParameterError
+from plant.hydraulics import AUTHORITIES, Authority, applied_pressure_bar, follows_command
 from plant.params import VehicleParams
 from plant.road import Road, constant
 from plant.sensors import SensorEncoder, Signals
@@ -88,6 +98,9 @@ class PlantConfig:
         Start speed (80 km/h), free rolling.
     driver
         The brake pedal profile (150 bar reached within 0.1 s from t = 0).
+    hydraulics_authority
+        ``"conventional"`` (default): the wheel pressure never exceeds the driver's;
+        ``"brake-by-wire"``: the ECU's command is applied as it is (:mod:`plant.hydraulics`).
     wheel_speed_period_ns, brake_demand_period_ns, plant_state_period_ns
         Publishing periods; default the DBC's ``GenMsgCycleTime`` (10, 20, 10 ms).
     wheel_speed_phase_ns, brake_demand_phase_ns, plant_state_phase_ns
@@ -108,7 +121,8 @@ class PlantConfig:
     actuator: ActuatorParams = field(default_factory=ActuatorParams)
     road: Road = field(default_factory=lambda: constant(DRY))
     initial_speed_m_s: float = 80.0 / 3.6
-    driver: PanicStop = field(default_factory=PanicStop)
+    driver: DriverProfile = field(default_factory=PanicStop)
+    hydraulics_authority: Authority = "conventional"
     wheel_speed_period_ns: int | None = None
     wheel_speed_phase_ns: int = 0
     brake_demand_period_ns: int | None = None
@@ -133,6 +147,11 @@ class PlantConfig:
             raise ParameterError("command_timeout_factor must be at least 1")
         if self.max_delta_counter < 1:
             raise ParameterError("max_delta_counter must be at least 1")
+        if self.hydraulics_authority not in AUTHORITIES:
+            raise ParameterError(
+                f"hydraulics_authority must be one of {', '.join(AUTHORITIES)}, "
+                f"got {self.hydraulics_authority!r}"
+            )
 
 
 class PlantNode:
@@ -189,7 +208,18 @@ class PlantNode:
         if cfg.max_delta_counter >= self._modulus:
             raise ParameterError(f"max_delta_counter must be below {self._modulus}")
         self._max_delta_counter = cfg.max_delta_counter
+        signals = {
+            s.name for s in self._codec.database.get_message_by_name("BRAKE_PRESSURE_CMD").signals
+        }
+        missing = {"PressureCmd", "AbsActive", "PressureCmdValid"} - signals
+        if missing:
+            raise ParameterError(
+                f"BRAKE_PRESSURE_CMD lacks {', '.join(sorted(missing))} in the DBC"
+            )
         self._cmd_bar: float | None = None
+        # The pressure the ECU controls to (AbsActive 1 and PressureCmdValid 1), None when the
+        # last command hands back to the driver.
+        self._control_bar: float | None = None
         self._cmd_valid_ns: int | None = None
         # The timeout instant of the last valid command, in ns and in s (computed once).
         self._timeout_at_ns: int | None = None
@@ -199,9 +229,10 @@ class PlantNode:
         self._prepared: tuple[int, State, _Advanced, list[TraceSample], _Ticked | None] | None = (
             None
         )
-        # The held command as the actuator's target torque (computed once per command).
-        self._cmd_target = 0.0
         self._target_of = self.car.actuator.target_torque_nm
+        self._authority: Authority = cfg.hydraulics_authority
+        # Conventional hydraulics cut the integration where the driver's ramp crosses the command.
+        self._capped_by_driver = cfg.hydraulics_authority == "conventional"
         self._advance_target = self.car.advance_target
         self._cmd_counter: int | None = None
         self.rejected: dict[str, int] = dict.fromkeys(
@@ -214,6 +245,13 @@ class PlantNode:
         self._breakpoints_s = tuple(cfg.driver.breakpoints_s)
         self._last_breakpoint_s = max(self._breakpoints_s, default=-math.inf)
         self._driver = cfg.driver
+        # The driver's pressure once the pedal profile has settled (after its last breakpoint).
+        self._settled_driver_bar = cfg.driver.pressure_at(
+            self._last_breakpoint_s if math.isfinite(self._last_breakpoint_s) else 0.0
+        )
+        # The held command's wheel pressure after the last breakpoint, as the actuator's target
+        # torque (the per-event fast path; computed once per command).
+        self._settled_target = 0.0
         self._max_step_s = cfg.max_step_s
         self.stop_time_s: float | None = None
         self.stopping_distance_m: float | None = None
@@ -236,8 +274,13 @@ class PlantNode:
 
     @property
     def commanded_pressure_bar(self) -> float | None:
-        """The last valid command, None before the first."""
+        """The last valid command's ``PressureCmd``, None before the first."""
         return self._cmd_bar
+
+    def ecu_controls(self, t_ns: int) -> bool:
+        """True if the ECU controls the hydraulics at ``t_ns``: the last valid command has
+        ``AbsActive`` 1 and ``PressureCmdValid`` 1 and has not timed out."""
+        return self._control_bar is not None and self.command_active(t_ns)
 
     def command_active(self, t_ns: int) -> bool:
         """True if the last valid command still holds at ``t_ns`` (not timed out)."""
@@ -247,10 +290,13 @@ class PlantNode:
 
     @property
     def applied_pressure_bar(self) -> float:
-        """Pressure at the actuator now: the command, or the driver's after a timeout."""
-        if self._cmd_bar is not None and self.command_active(self._t_ns):
-            return self._cmd_bar
-        return self.config.driver.pressure_at(self._t_ns / 1e9)
+        """Pressure the hydraulics build towards now (:mod:`plant.hydraulics`): the command
+        (capped by the driver's in conventional hydraulics) while the ECU controls, else the
+        driver's."""
+        control = self._control_bar if self.command_active(self._t_ns) else None
+        return applied_pressure_bar(
+            self._authority, control, self._driver.pressure_at(self._t_ns / 1e9)
+        )
 
     # ------------------------------------------------------------------ node protocol
     def next_deadline_ns(self) -> int | None:
@@ -358,8 +404,13 @@ class PlantNode:
             if status is CounterStatus.WRONG_SEQUENCE:
                 self.rejected["counter"] += 1
                 return []
-        self._cmd_bar = bar = float(decoded.signals["PressureCmd"])
-        self._cmd_target = self._target_of(bar)
+        signals = decoded.signals
+        self._cmd_bar = bar = float(signals["PressureCmd"])
+        controls = signals["AbsActive"] == 1 and signals["PressureCmdValid"] == 1
+        self._control_bar = control = bar if controls else None
+        self._settled_target = self._target_of(
+            applied_pressure_bar(self._authority, control, self._settled_driver_bar)
+        )
         self._cmd_valid_ns = now_ns
         self._timeout_at_ns = timeout_at = now_ns + self.command_timeout_ns
         self._timeout_at_s = timeout_at / 1e9
@@ -423,10 +474,10 @@ class PlantNode:
         timeout_s = self._timeout_at_s
         if t0 >= self._last_breakpoint_s and (timeout_s is None or not t0 < timeout_s < t1):
             if timeout_s is not None and t0 < timeout_s and self._trace is None:
-                # Nothing to cut at and the command holds throughout (the common case): the
-                # call _segment(t1) would make, without the lookups around it.
+                # Nothing to cut at, the pedal settled and the command holds throughout (the
+                # common case): the call _segment(t1) would make, without the lookups around it.
                 self._state = state = self._advance_target(
-                    state, self._cmd_target, t1, self._max_step_s, STOP_SPEED_M_S
+                    state, self._settled_target, t1, self._max_step_s, STOP_SPEED_M_S
                 )
                 reached = state.t_s < t1 or state.v_m_s <= _STOP_REACHED_M_S
             else:
@@ -435,6 +486,10 @@ class PlantNode:
             inside = [t for t in self._breakpoints_s if t0 < t < t1]
             if timeout_s is not None and t0 < timeout_s < t1:
                 inside.append(timeout_s)
+            control = self._control_bar
+            if control is not None and self._capped_by_driver and timeout_s is not None:
+                # Where min(command, driver) switches between the two while the command holds.
+                inside.extend(self._driver.level_crossings_s(control, t0, min(t1, timeout_s)))
             points = sorted({*inside, t1}) if inside else [t1]
             reached = any(self._segment(end) for end in points)
         if reached:
@@ -447,24 +502,35 @@ class PlantNode:
             self._finished = True
 
     def _segment(self, end_s: float) -> bool:
-        """Integrate to ``end_s`` with one pressure source; True if 4 km/h was reached."""
+        """Integrate to ``end_s`` with one pressure source; True if 4 km/h was reached.
+
+        The segment has no breakpoint, timeout or crossing of the command inside (``_advance``
+        cuts there), so the source over all of it is decided at its midpoint: the held command,
+        or the driver's pressure (a constant or one linear ramp).
+        """
         start = self._state.t_s
         timeout_s = self._timeout_at_s
-        cmd = self._cmd_bar
+        control = self._control_bar
         h = self._max_step_s
-        if cmd is not None and timeout_s is not None and start < timeout_s:
-            # The command holds over the whole segment: one call.
+        driver = self._driver
+        if (
+            control is not None
+            and timeout_s is not None
+            and start < timeout_s
+            and follows_command(self._authority, control, driver.pressure_at(0.5 * (start + end_s)))
+        ):
+            # The command is the wheel pressure over the whole segment: one call.
             self._state = self._advance_target(
                 self._state,
-                self._cmd_target,
+                self._target_of(control),
                 end_s,
                 h,
                 STOP_SPEED_M_S,
-                None if self._trace is None else self._sink(cmd),
+                None if self._trace is None else self._sink(control),
             )
             # advance() stops early at the crossing, landing v on 4 km/h within 1e-12 m/s.
             return self._state.t_s < end_s or self._state.v_m_s <= _STOP_REACHED_M_S
-        driver = self._driver
+        # The driver's pressure: no control, or a conventional modulator whose command is above it.
         if driver.is_constant(start, end_s):
             spans = [(start, end_s)]
         else:

@@ -27,10 +27,9 @@ def brake_demand(counter: int, pressure: float = 150.0) -> Frame:
     return CODEC.encode("BRAKE_DEMAND", signals, counter)
 
 
-def command(counter: int, pressure: float = 50.0, active: int = 1) -> Frame:
-    return CODEC.encode(
-        "BRAKE_PRESSURE_CMD", {"PressureCmd": pressure, "AbsActive": active}, counter
-    )
+def command(counter: int, pressure: float = 50.0, active: int = 1, valid: int = 1) -> Frame:
+    signals = {"PressureCmd": pressure, "AbsActive": active, "PressureCmdValid": valid}
+    return CODEC.encode("BRAKE_PRESSURE_CMD", signals, counter)
 
 
 def corrupt(frame: Frame) -> Frame:

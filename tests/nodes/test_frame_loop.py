@@ -5,8 +5,11 @@ check (CRC-8 SAE J1850 computed here, data id read from the DBC).
 Equivalence set-up: the direct loop samples at t = k * 10 ms with the driver's pressure of that
 instant and applies the command at once. On the wire the ECU steps on each WHEEL_SPEED (every
 10 ms, zero latency here) with the last BRAKE_DEMAND. To remove every difference but
-quantisation, the pedal is hit at 15 ms and BRAKE_DEMAND is sent at 5 + 10 k ms: the ECU sees
-150 bar from the step at 20 ms on, as the direct loop does.
+quantisation, the pedal is hit 1 ns before the 20 ms sample and BRAKE_DEMAND is sent at that
+instant (10 k ms - 1 ns): the ECU sees 150 bar from its step at 20 ms on, as the direct loop
+does. Until the ECU's first ABS command the plant's de-energised modulator passes the driver's
+own pressure (the direct loop applies the controller's hand-back command, 0 bar before the
+pedal): the two differ over that 1 ns only, far below the tolerance.
 
 Tolerance: the frame loop is compared (1) with a direct loop whose controller sees the same
 DBC quantisation (measurements and command rounded to their 0.01 resolution): equal within
@@ -34,7 +37,8 @@ from tools.direct_loop import run_direct_loop
 from tools.frame_loop import SentFrame, run_stop
 
 DBC_PATH = Path(__file__).resolve().parents[2] / "dbc" / "brake.dbc"
-PEDAL_S = 0.015
+PEDAL_NS = 20 * MS - 1
+PEDAL_S = PEDAL_NS / 1e9
 
 
 def crc8_sae_j1850(data: bytes) -> int:
@@ -81,7 +85,7 @@ def frame_loop(controller: str, tau_s: float) -> tuple[PlantNode, list[SentFrame
             actuator=ActuatorParams(time_constant_s=tau_s),
             driver=PanicStop(150.0, ramp_s=0.0, start_s=PEDAL_S),
             brake_demand_period_ns=10 * MS,
-            brake_demand_phase_ns=5 * MS,
+            brake_demand_phase_ns=PEDAL_NS - 10 * MS,
         )
     )
     ecu = EcuNode(EcuConfig(controller=controller, brake_demand_period_ns=10 * MS))

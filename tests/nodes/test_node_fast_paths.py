@@ -188,7 +188,9 @@ def test_the_command_clamp_is_min_max(pressure: float) -> None:
     node = EcuNode(EcuConfig(), codec=CODEC)
     (frame,) = node._send(Command(pressure, 0.0, True, 0.1))
     expected = min(max(pressure, 0.0), node._pressure_max)
-    assert frame == CODEC.encode("BRAKE_PRESSURE_CMD", {"PressureCmd": expected, "AbsActive": 1}, 0)
+    assert frame == CODEC.encode(
+        "BRAKE_PRESSURE_CMD", {"PressureCmd": expected, "AbsActive": 1, "PressureCmdValid": 1}, 0
+    )
 
 
 def test_status_encoder_takes_any_iterable_of_fault_bits_alike() -> None:

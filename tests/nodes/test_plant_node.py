@@ -175,7 +175,8 @@ def test_a_frame_after_prepare_drops_the_prepared_frames() -> None:
     prepared.prepare(10 * MS)
     made = _the_prepared_frames(prepared)
     for node in (plain, prepared):
-        node.on_frame(command(0, 50.0), 4 * MS)
+        # Below the driver's ramp (6 bar at 4 ms): conventional hydraulics apply it.
+        node.on_frame(command(0, 1.0), 4 * MS)
     frames = prepared.on_tick(10 * MS)
     assert frames == plain.on_tick(10 * MS)
     assert all(f is not m for f in frames for m in made)

@@ -43,7 +43,9 @@ def _ws(codec: Codec, k: int) -> Frame:
 
 
 def _cmd(codec: Codec, k: int) -> Frame:
-    return codec.encode("BRAKE_PRESSURE_CMD", {"PressureCmd": float(k), "AbsActive": 1}, k)
+    return codec.encode(
+        "BRAKE_PRESSURE_CMD", {"PressureCmd": float(k), "AbsActive": 1, "PressureCmdValid": 1}, k
+    )
 
 
 def _write(path: Path, items: list[tuple[int, Frame, bool]]) -> None:

@@ -23,7 +23,9 @@ def _plant(trace: list[TraceSample] | None = None) -> PlantNode:
 
 
 def _command(codec: Codec, counter: int, bar: float) -> Frame:
-    return codec.encode("BRAKE_PRESSURE_CMD", {"PressureCmd": bar, "AbsActive": 0}, counter)
+    return codec.encode(
+        "BRAKE_PRESSURE_CMD", {"PressureCmd": bar, "AbsActive": 1, "PressureCmdValid": 1}, counter
+    )
 
 
 def test_a_prepared_tick_gives_the_same_frames_state_and_trace() -> None:
