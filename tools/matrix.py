@@ -16,6 +16,10 @@ open model parameters (λ0, κ) and a timing. The study does not run the full fa
   the dry-to-ice road, continuous and can-10ms, both actuators.
 
 A config file (JSON or TOML) overrides any of the top-level keys of :data:`DEFAULT_CONFIG`.
+``hydraulics_authority`` (``"conventional"`` or ``"brake-by-wire"``, :mod:`plant.hydraulics`)
+is the plant node's for every run on the bus; the direct loop (continuous and ablation runs)
+applies the controller's command as the paper does. With the study's panic stop (150 bar from
+t = 0, above the ECU's 120 bar torque cap) the conventional cap never binds.
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+from plant.hydraulics import AUTHORITIES, Authority
 
 V0_KMH = 80.0
 DEFAULT_LAMBDA0 = 0.2
@@ -162,6 +168,7 @@ class RunSpec:
     kappa: float = DEFAULT_KAPPA
     options: Mapping[str, Any] = field(default_factory=dict)
     log: bool = False
+    hydraulics_authority: Authority = "conventional"
 
     @property
     def mu0(self) -> float:
@@ -198,6 +205,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "estimated_variants": ["estimated-fbl", "estimated-fblpid"],
     "estimated_roads": ["dry-ice"],
     "estimated_timings": ["continuous", "can-10ms"],
+    "hydraulics_authority": "conventional",
     "seed": 1,
 }  # fmt: skip
 
@@ -219,6 +227,7 @@ QUICK_CONFIG: dict[str, Any] = {
     "estimated_variants": [],
     "estimated_roads": [],
     "estimated_timings": [],
+    "hydraulics_authority": "conventional",
     "seed": 1,
 }
 
@@ -252,13 +261,17 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
     roads = _names(cfg, "roads", ROADS)
     taus = _numbers(cfg, "tau_s")
     logged = set(_names(cfg, "log_timings", TIMINGS))
+    authority = cfg["hydraulics_authority"]
+    if authority not in AUTHORITIES:
+        raise ConfigError(f"hydraulics_authority: expected one of {', '.join(AUTHORITIES)}")
     specs: dict[str, RunSpec] = {}
 
     def add(group: str, variant: str, road: str, tau: float, timing: str, **kw: float) -> None:
         controller, options = VARIANTS[variant]
         is_log = group == "core" and timing in logged and road != "dry-ice" and tau == taus[0]
         spec = RunSpec(group, variant, controller, road, tau, ALL_TIMINGS[timing],
-                       options=options, log=is_log, **kw)  # fmt: skip
+                       options=options, log=is_log, hydraulics_authority=authority,
+                       **kw)  # fmt: skip
         specs.setdefault(spec.key, spec)
 
     for variant in _names(cfg, "core_variants", VARIANTS):

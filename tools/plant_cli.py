@@ -37,6 +37,7 @@ from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns
 from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
+from plant.hydraulics import AUTHORITIES
 from plant.limits import road_actuator_limited_stopping_distance_m, road_min_stopping_distance_m
 from plant.node import PlantConfig, PlantNode, TraceSample
 from plant.params import VehicleParams
@@ -151,6 +152,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="pedal rise time (0: a step at the start)",
     )
     stop.add_argument(
+        "--hydraulics-authority",
+        choices=AUTHORITIES,
+        default="conventional",
+        help="conventional: the ABS modulator holds or dumps, the wheel pressure never exceeds "
+        "the driver's; brake-by-wire: the ECU's command is applied even above the driver's. "
+        "Either way the hydraulics follow the driver when the ECU hands back (AbsActive 0) or "
+        "its commands time out (conventional)",
+    )
+    stop.add_argument(
         "--stops", type=positive_int, default=1, help="number of stops in the series (1)"
     )
     stop.add_argument(
@@ -234,6 +244,7 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         wheel_speed_period_ns=period_ns,
         max_duration_ns=round(args.max_stop_s * _S),
         command_timeout_factor=args.command_timeout_factor,
+        hydraulics_authority=args.hydraulics_authority,
     )
 
 
@@ -604,6 +615,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
                     "actuator": args.actuator,
                     "driver_pressure_bar": args.driver_pressure_bar,
                     "ramp_s": args.ramp_s,
+                    "hydraulics_authority": args.hydraulics_authority,
                     # The period used, also when the DBC's default (no flag) gave it.
                     "wheel_speed_period_ms": series.wheel_speed_period_ns / _MS,
                     "stops": args.stops,

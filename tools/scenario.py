@@ -234,6 +234,7 @@ def run_can(
             driver=PanicStop(pressure_bar=DRIVER_PRESSURE_BAR, ramp_s=0.0),
             wheel_speed_period_ns=period_ns, max_step_s=PLANT_STEP_S,
             max_duration_ns=round(MAX_RUN_S * 1e9),
+            hydraulics_authority=spec.hydraulics_authority,
         ),
         codec=codec, trace=samples.append,
     )  # fmt: skip
@@ -403,6 +404,7 @@ def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
         "kappa": spec.kappa,
         "tau_s": spec.tau_s,
         "timing": spec.timing.as_dict(),
+        "hydraulics_authority": spec.hydraulics_authority,
         "stopped": bool(states[-1].v_m_s <= STOP_SPEED_M_S + 1e-9),
     }
     row.update(metrics.run_metrics(trace, lambda_d))

@@ -56,8 +56,8 @@ def _ws(codec: Codec, counter: int, speed: float = 20.0) -> Frame:
 
 
 def _cmd(codec: Codec, counter: int) -> Frame:
-    return codec.encode("BRAKE_PRESSURE_CMD", {"PressureCmd": float(counter), "AbsActive": 1, "PressureCmdValid": 1},
-                        counter)  # fmt: skip
+    signals = {"PressureCmd": float(counter), "AbsActive": 1, "PressureCmdValid": 1}
+    return codec.encode("BRAKE_PRESSURE_CMD", signals, counter)
 
 
 def _write(path: Path, items: list[tuple[int, Frame, bool]]) -> None:
