@@ -18,7 +18,7 @@ from cantools.database.errors import DecodeError
 from cantools.database.errors import EncodeError as CantoolsEncodeError
 from cantools.database.namedsignalvalue import NamedSignalValue
 
-from dbc import e2e
+from dbc import e2e, secoc
 from dbc.database import load_database
 from dbc.errors import (
     CrcError,
@@ -48,7 +48,8 @@ class Decoded:
     name : str
         Message name.
     signals : dict[str, float | int | str]
-        Physical values; value-table signals by their name. The E2E CRC and counter are not in
+        Physical values; value-table signals by their name. The E2E CRC and counter and the
+        SecOC freshness value and MAC (:mod:`dbc.secoc`, checked on the raw frame) are not in
         it, so ``codec.encode(d.name, d.signals, d.counter)`` rebuilds the frame.
     counter : int or None
         E2E alive counter, None for an unprotected message.
@@ -132,8 +133,10 @@ class Codec:
         name : str
             Message name.
         signals : Mapping[str, float | int | str]
-            Every signal of the message except its E2E CRC and counter, in physical units;
-            value-table signals may be given by name.
+            Every signal of the message except its E2E CRC and counter and its SecOC fields,
+            in physical units; value-table signals may be given by name. A secured message's
+            freshness value and MAC are encoded 0 (unauthenticated):
+            :meth:`dbc.secoc.FreshnessTransmitter.secure` fills them in.
         counter : int, optional
             Alive counter of a protected message, written as ``counter % 15``: the modulus is
             the counter signal's DBC maximum + 1, and Profile 1 counters run 0..14 (15 is
@@ -179,6 +182,11 @@ class Codec:
             data[spec.crc_signal] = 0
         elif counter is not None:
             raise EncodeError(f"{name}: not E2E protected, takes no counter")
+        secured = entry.secoc
+        if secured is not None:
+            # Unauthenticated: 0 (pack() leaves these bits 0; cantools' encode needs them).
+            data[secured.freshness_signal] = 0
+            data[secured.mac_signal] = 0
         for signal_name, low, high, check in entry.encode_checks:
             value = data[signal_name]
             if (value.__class__ is float or value.__class__ is int) and low <= value <= high:
@@ -259,6 +267,9 @@ class Codec:
             if not isinstance(value, NamedSignalValue):
                 raise RangeError(f"{message.name}.{name}: {value} not in its value table")
             values[name] = value.name
+        if entry.secoc is not None:  # only cantools' decode gives them
+            values.pop(entry.secoc.freshness_signal, None)
+            values.pop(entry.secoc.mac_signal, None)
         counter: int | None = None
         if entry.e2e is not None:
             del values[entry.e2e.crc_signal]
@@ -292,3 +303,7 @@ class Codec:
     def e2e_spec(self, name: str) -> e2e.E2ESpec | None:
         """Return the E2E configuration of `name` read from the DBC, None if unprotected."""
         return self._lookup(name).e2e
+
+    def secoc_spec(self, name: str) -> secoc.SecOcSpec | None:
+        """Return the SecOC configuration of `name` read from the DBC, None if not secured."""
+        return self._lookup(name).secoc

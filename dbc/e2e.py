@@ -2,10 +2,13 @@
 
 A message is protected when its ``E2E_Profile`` attribute is ``P01``. Its data id is the
 ``E2E_DataID`` attribute, the data-id inclusion mode ``E2E_DataIDMode`` (``BOTH``, ``ALT``,
-``LOW``, ``NIBBLE``). The CRC and counter are the signals ``<MESSAGE>_CRC`` and
-``<MESSAGE>_Counter``. Profile 1 fixes their placement relative to each other (CRC byte at the
-header offset, counter in the low nibble of the next byte); :func:`spec_for` derives the header
-offset from the CRC signal and rejects a DBC whose counter is not where Profile 1 puts it.
+``LOW``, ``NIBBLE``), the bytes the CRC covers ``E2E_DataLength`` (the CRC byte and the data
+after it up to that length; 0, the default, for the whole message: a SecOC-secured message's
+CRC covers its authentic part only, :mod:`dbc.secoc`). The CRC and counter are the signals
+``<MESSAGE>_CRC`` and ``<MESSAGE>_Counter``. Profile 1 fixes their placement relative to each
+other (CRC byte at the header offset, counter in the low nibble of the next byte);
+:func:`spec_for` derives the header offset from the CRC signal and rejects a DBC whose counter
+is not where Profile 1 puts it.
 
 The CRC itself (CRC-8 SAE J1850, chained as Profile 1 specifies) is computed by the
 ``autosar-e2e`` package, not here. The alive counter's continuity, which needs the previous
@@ -28,6 +31,7 @@ __all__ = ["CounterStatus", "E2ESpec", "check", "counter_status", "protect", "sp
 PROFILE_ATTRIBUTE = "E2E_Profile"
 DATA_ID_ATTRIBUTE = "E2E_DataID"
 DATA_ID_MODE_ATTRIBUTE = "E2E_DataIDMode"
+DATA_LENGTH_ATTRIBUTE = "E2E_DataLength"
 PROFILE_1 = "P01"
 
 _DATA_ID_MODES = {
@@ -54,6 +58,10 @@ class E2ESpec:
         Byte offset of the E2E header (the CRC byte), from the CRC signal's start bit.
     length : int
         Number of payload bytes the frame must have (the DBC message length).
+    data_length : int
+        Bytes the CRC covers, counted from byte 0 (``E2E_DataLength``, the message length when
+        the attribute is 0 or unset): the CRC is over the data id and the bytes after the CRC
+        byte up to this length, as ``autosar-e2e``'s ``length`` argument.
     crc_signal : str
         Name of the CRC signal.
     counter_signal : str
@@ -67,12 +75,13 @@ class E2ESpec:
     data_id_mode: int
     offset: int
     length: int
+    data_length: int
     crc_signal: str
     counter_signal: str
     counter_modulus: int
 
 
-def _attribute(database: Database, message: Message, name: str) -> object:
+def message_attribute(database: Database, message: Message, name: str) -> object:
     """Return a message attribute's value, its definition's default if unset, enums by name."""
     definitions = database.dbc.attribute_definitions if database.dbc else {}
     definition = definitions.get(name)
@@ -116,15 +125,15 @@ def spec_for(database: Database, message: Message) -> E2ESpec | None:
     DatabaseError
         If the message is protected but its data id, CRC or counter is missing or misplaced.
     """
-    profile = _attribute(database, message, PROFILE_ATTRIBUTE)
+    profile = message_attribute(database, message, PROFILE_ATTRIBUTE)
     if profile != PROFILE_1:
         if profile not in (None, "NONE"):
             raise DatabaseError(f"{message.name}: unsupported {PROFILE_ATTRIBUTE} {profile!r}")
         return None
-    data_id = _attribute(database, message, DATA_ID_ATTRIBUTE)
+    data_id = message_attribute(database, message, DATA_ID_ATTRIBUTE)
     if not isinstance(data_id, int) or not 0 <= data_id <= 0xFFFF:
         raise DatabaseError(f"{message.name}: {DATA_ID_ATTRIBUTE} must be a 16-bit integer")
-    mode_name = _attribute(database, message, DATA_ID_MODE_ATTRIBUTE)
+    mode_name = message_attribute(database, message, DATA_ID_MODE_ATTRIBUTE)
     if mode_name not in _DATA_ID_MODES:
         raise DatabaseError(f"{message.name}: bad {DATA_ID_MODE_ATTRIBUTE} {mode_name!r}")
     crc = _signal(message, f"{message.name}_CRC")
@@ -141,6 +150,14 @@ def spec_for(database: Database, message: Message) -> E2ESpec | None:
     )
     if not (crc_ok and counter_ok and offset + 2 <= message.length):
         raise DatabaseError(f"{message.name}: CRC/counter placement violates E2E Profile 1")
+    data_length = message_attribute(database, message, DATA_LENGTH_ATTRIBUTE)
+    if data_length in (None, 0):
+        data_length = message.length
+    if not isinstance(data_length, int) or not offset + 2 <= data_length <= message.length:
+        raise DatabaseError(
+            f"{message.name}: {DATA_LENGTH_ATTRIBUTE} {data_length!r} must cover the CRC and "
+            f"counter bytes and lie within the message ({offset + 2}..{message.length})"
+        )
     # Profile 1 counters run 0..14 when the DBC does not say otherwise.
     maximum = counter.maximum if counter.maximum is not None else 14
     return E2ESpec(
@@ -149,6 +166,7 @@ def spec_for(database: Database, message: Message) -> E2ESpec | None:
         data_id_mode=_DATA_ID_MODES[str(mode_name)],
         offset=offset,
         length=message.length,
+        data_length=data_length,
         crc_signal=crc.name,
         counter_signal=counter.name,
         counter_modulus=int(maximum) + 1,
@@ -162,21 +180,26 @@ def protect(spec: E2ESpec, data: bytearray) -> None:
     ----------
     spec : E2ESpec
     data : bytearray
-        Complete payload of ``spec.length`` bytes.
+        Complete payload of ``spec.length`` bytes; the CRC covers its first
+        ``spec.data_length``.
     """
     # increment_counter=False: the codec writes the caller's counter through the DBC signal.
     e2e.p01.e2e_p01_protect(
         data,
         spec.data_id,
         data_id_mode=spec.data_id_mode,
-        length=spec.length,
+        length=spec.data_length,
         offset=spec.offset,
         increment_counter=False,
     )
 
 
 def check(spec: E2ESpec, data: bytes) -> bool:
-    """Return True if `data` has the message's length and a correct Profile 1 CRC."""
+    """Return True if `data` has the message's length and a correct Profile 1 CRC.
+
+    The CRC is checked over ``spec.data_length`` bytes; the bytes after them (a secured
+    message's freshness value and MAC) are not the E2E layer's.
+    """
     if len(data) != spec.length:
         return False
     # The library insists on a mutable buffer even for checking.
@@ -185,7 +208,7 @@ def check(spec: E2ESpec, data: bytes) -> bool:
             bytearray(data),
             spec.data_id,
             data_id_mode=spec.data_id_mode,
-            length=spec.length,
+            length=spec.data_length,
             offset=spec.offset,
         )
     )

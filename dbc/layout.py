@@ -47,8 +47,11 @@ class Field:
     identity: bool
 
 
-def layout(message: Message) -> tuple[Field, ...] | None:
+def layout(message: Message, skip: frozenset[str] = frozenset()) -> tuple[Field, ...] | None:
     """The message as bit fields of one little-endian integer, None if cantools must do it.
+
+    Signals named in `skip` are left out (their bits pack as 0 and are not unpacked): the
+    SecOC freshness value and MAC, which :mod:`dbc.secoc` writes and reads as bytes.
 
     Covered: plain (not multiplexed, not container) messages of little-endian integer signals
     with cantools' linear, identity or value-table conversions, i.e. every message of
@@ -59,6 +62,8 @@ def layout(message: Message) -> tuple[Field, ...] | None:
         return None
     fields = []
     for signal in message.signals:
+        if signal.name in skip:
+            continue
         conversion = signal.conversion
         inner = conversion._conversion if isinstance(conversion, NamedSignalConversion) else None
         base = conversion if inner is None else inner

@@ -122,12 +122,12 @@ def p01_start(data_id: int, data_id_mode: int, counter: int) -> int:
 
 
 def _chained(spec: dbc_e2e.E2ESpec | None, length: int) -> bool:
-    """True if the CRC of `spec` is computed here (byte 0, payload = bytes 1..length-1)."""
+    """True if the CRC of `spec` is computed here (byte 0, over bytes 1..data_length-1)."""
     return (
         spec is not None
         and spec.offset == 0
         and spec.length == length
-        and length >= 2
+        and 2 <= spec.data_length <= length
         and spec.data_id_mode in _CHAINED_MODES
     )
 
@@ -226,10 +226,12 @@ def encoder_for(entry: Entry) -> FastEncode | None:
     if spec is None:
         src.add(2, f"data = packed.to_bytes({entry.length}, 'little')")
     elif _chained(spec, entry.length):
-        # Byte 0 is the CRC over bytes 1.. (the payload's CRC byte is never sent as packed).
+        # Byte 0 is the CRC over bytes 1..data_length-1 (the payload's CRC byte is never sent
+        # as packed; the bytes after data_length are a secured message's SecOC fields, 0 here).
         src.add(2, "body = packed >> 8")
         src.add(2, f"tail = body.to_bytes({entry.length - 1}, 'little')")
-        crc = _crc_lines(src, 2, spec, "tail")
+        covered = "tail" if spec.data_length == entry.length else f"tail[:{spec.data_length - 1}]"
+        crc = _crc_lines(src, 2, spec, covered)
         src.add(2, f"data = (body << 8 | {crc}).to_bytes({entry.length}, 'little')")
     else:
         protect = src.constant("protect_", dbc_e2e.protect)
@@ -319,7 +321,10 @@ def decoder_for(entry: Entry, make_decoded: Callable[..., Any]) -> FastDecode | 
     src.add(3, "return None")
     if spec is not None:
         if _chained(spec, entry.length):
-            crc = _crc_lines(src, 2, spec, "data[1:]")
+            covered = (
+                "data[1:]" if spec.data_length == entry.length else f"data[1:{spec.data_length}]"
+            )
+            crc = _crc_lines(src, 2, spec, covered)
             src.add(2, f"if data[0] != {crc} or (data[1] & 0x0F) == {_INVALID_COUNTER}:")
         else:
             check = src.constant("check_", dbc_e2e.check)

@@ -21,7 +21,7 @@ from cantools.database.conversion import (
 )
 from cantools.database.namedsignalvalue import NamedSignalValue
 
-from dbc import e2e
+from dbc import e2e, secoc
 from dbc.errors import EncodeError
 from dbc.layout import Field, layout
 
@@ -52,11 +52,13 @@ class Entry:
 
     message: Message
     e2e: e2e.E2ESpec | None
+    # SecOC (dbc.secoc): its freshness and MAC signals are neither inputs nor decoded values.
+    secoc: secoc.SecOcSpec | None
     # Signals whose raw range exceeds their DBC [minimum, maximum]: (name, low, high).
     range_checks: tuple[tuple[str, float, float], ...]
     # Value-table signals, decoded to their entry's name.
     choice_signals: tuple[str, ...]
-    # Signals the caller gives to encode (all but the E2E CRC and counter).
+    # Signals the caller gives to encode (all but the E2E CRC and counter, SecOC fields).
     inputs: frozenset[str]
     # The strict checks of every input, done here once so cantools can encode unchecked:
     # (name, low, high, check); low/high include the slack, a plain number within them passes.
@@ -135,7 +137,13 @@ def _range_check(signal: Signal) -> tuple[str, float, float] | None:
 
 def entry_for(database: Database, message: Message) -> Entry:
     spec = e2e.spec_for(database, message)
+    secoc_spec = secoc.spec_for(database, message)
     e2e_signals = set() if spec is None else {spec.counter_signal, spec.crc_signal}
+    secoc_signals = (
+        frozenset()
+        if secoc_spec is None
+        else frozenset((secoc_spec.freshness_signal, secoc_spec.mac_signal))
+    )
     checks = []
     choices = []
     for signal in message.signals:
@@ -145,12 +153,12 @@ def entry_for(database: Database, message: Message) -> Entry:
             check = _range_check(signal)
             if check is not None:
                 checks.append(check)
-    inputs = frozenset(s.name for s in message.signals if s.name not in e2e_signals)
+    inputs = frozenset(s.name for s in message.signals if s.name not in e2e_signals | secoc_signals)
     encode_checks = tuple(
         (c.signal.name, c.low, c.high, c)
         for c in (_encode_check(s) for s in message.signals if s.name in inputs)
     )
-    fields = layout(message)
+    fields = layout(message, secoc_signals)
     plan = None
     counter_field = None
     decode_plan = None
@@ -174,6 +182,7 @@ def entry_for(database: Database, message: Message) -> Entry:
     return Entry(
         message,
         spec,
+        secoc_spec,
         tuple(checks),
         tuple(choices),
         inputs,

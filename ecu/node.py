@@ -52,6 +52,7 @@ from dbc.codec import Codec
 from dbc.errors import CrcError, FrameError, RangeError
 from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns, next_due_ns
+from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext
 from ecu.control import Command, Measurement, make_controller
 from ecu.errors import require
 from ecu.model import NominalModel
@@ -63,8 +64,9 @@ Trigger = Literal["event", "time"]
 
 _VALIDITY = {"WHEEL_SPEED": ("WheelSpeedValid", "VehicleSpeedValid"), "BRAKE_DEMAND": ()}
 
-# A consumed message: its supervisor, is it WHEEL_SPEED, the other one's supervisor and timeout.
-_Consumed = tuple[RxSupervisor, bool, RxSupervisor, int]
+# A consumed message: its supervisor, is it WHEEL_SPEED, the other one's supervisor and timeout,
+# its SecOC receiver (None: not secured, or SecOC off).
+_Consumed = tuple[RxSupervisor, bool, RxSupervisor, int, FreshnessReceiver | None]
 
 _MEASUREMENT_SLOTS = Measurement.__dict__
 _set_wheel = _MEASUREMENT_SLOTS["wheel_speed_rad_s"].__set__
@@ -181,6 +183,13 @@ class EcuNode:
     controller
         A ready controller object instead of ``make_controller(config.controller, ...)``
         (tests, custom laws); the status still reports ``config.controller``.
+    secoc
+        SecOC on (:mod:`dbc.secoc`): the key and freshness counters. The ECU then verifies
+        every secured consumed message (``BRAKE_DEMAND``) after its length and CRC and before
+        anything else, discarding an unauthentic frame as ``Reason.AUTH`` (counted, and in
+        ``ECU_STATUS.AuthFailures``), secures every ``BRAKE_PRESSURE_CMD``, and supervises on
+        a hostile bus: CRC, length and auth rejections fail no message by themselves
+        (:mod:`ecu.supervision`). None (default): no SecOC, the fields are sent 0.
     """
 
     def __init__(
@@ -189,6 +198,7 @@ class EcuNode:
         *,
         codec: Codec | None = None,
         controller: Any = None,
+        secoc: SecOcContext | None = None,
     ) -> None:
         self.config = cfg = config if config is not None else EcuConfig()
         self._codec = codec if codec is not None else Codec()
@@ -219,6 +229,7 @@ class EcuNode:
                 counter_modulus=spec.counter_modulus,
                 error_window_frames=cfg.error_window_frames,
                 max_errors_in_window=cfg.max_errors_in_window,
+                integrity_errors_qualify=secoc is None,
             )
             self._rx[name] = RxSupervisor(sup)
             message = self._codec.database.get_message_by_name(name)
@@ -228,6 +239,19 @@ class EcuNode:
         # supervisor, whether it is WHEEL_SPEED (else BRAKE_DEMAND), and the other consumed
         # message's supervisor with its timeout (for the healthy fast path of on_frame).
         require(len(self._rx) == 2, "the ECU consumes exactly two messages")
+        self._secoc = secoc
+        self._cmd_tx: FreshnessTransmitter | None = None
+        verifiers: dict[str, FreshnessReceiver] = {}
+        if secoc is not None:
+            cmd_spec = self._codec.secoc_spec("BRAKE_PRESSURE_CMD")
+            require(cmd_spec is not None, "SecOC on, but BRAKE_PRESSURE_CMD is not secured")
+            assert cmd_spec is not None
+            self._cmd_tx = secoc.transmitter(cmd_spec)
+            for name in self._rx:
+                rx_spec = self._codec.secoc_spec(name)
+                if rx_spec is not None:
+                    verifiers[name] = secoc.receiver(rx_spec)
+            require("BRAKE_DEMAND" in verifiers, "SecOC on, but BRAKE_DEMAND is not secured")
         by_ext: tuple[dict[int, _Consumed], dict[int, _Consumed]] = ({}, {})
         for (ident, extended), name in self._ids.items():
             other = next(s for n, s in self._rx.items() if n != name)
@@ -236,6 +260,7 @@ class EcuNode:
                 name == "WHEEL_SPEED",
                 other,
                 other.config.timeout_ns,
+                verifiers.get(name),
             )
         self._consumed = by_ext
         # The supervisors with their (constant) timeouts, for the per-event bookkeeping.
@@ -290,6 +315,16 @@ class EcuNode:
     def rejected_by_message(self) -> dict[str, dict[Reason, int]]:
         """Rejected frames by consumed message and reason (copies)."""
         return {name: dict(s.rejected) for name, s in self._rx.items()}
+
+    @property
+    def auth_failures(self) -> int:
+        """Consumed frames that failed SecOC authentication since start (0 without SecOC)."""
+        return sum(s.rejected[Reason.AUTH] for s in self._rx.values())
+
+    @property
+    def secoc(self) -> SecOcContext | None:
+        """The SecOC context (its freshness values are the edge's to keep), None if off."""
+        return self._secoc
 
     @property
     def rejected_total(self) -> int:
@@ -359,11 +394,25 @@ class EcuNode:
         if consumed is None:
             return []
         self._deadline_ns = None  # supervision changes: next_deadline_ns() recomputes
-        sup, wheel_speed, other, other_timeout_ns = consumed
+        sup, wheel_speed, other, other_timeout_ns, verifier = consumed
         try:
             decoded = self._codec.decode(frame)
         except FrameError as exc:
-            self._reject(sup, exc)
+            # A secured frame that passed length and CRC is authenticated before its values
+            # are judged: a forged out-of-range value is an AUTH rejection, not a RANGE one.
+            if (
+                verifier is not None
+                and isinstance(exc, RangeError)
+                and not verifier.accept(frame.data)
+            ):
+                sup.reject(Reason.AUTH)
+            else:
+                self._reject(sup, exc)
+            self._refresh(now_ns)
+            return []
+        if verifier is not None and not verifier.accept(frame.data):
+            # Discarded before the counter, validity or any signal is looked at.
+            sup.reject(Reason.AUTH)
             self._refresh(now_ns)
             return []
         previous_ns = sup.last_valid_ns
@@ -453,7 +502,11 @@ class EcuNode:
             self._next_status_ns = next_due_ns(self._next_status_ns, self._status_period_ns, now_ns)
             out.append(
                 self._status.encode(
-                    self._state, self.faults(now_ns), self.rejected_total, self._slip
+                    self._state,
+                    self.faults(now_ns),
+                    self.rejected_total,
+                    self._slip,
+                    self.auth_failures,
                 )
             )
         return out
@@ -555,4 +608,13 @@ class EcuNode:
             self._cmd_counter,
         )
         self._cmd_counter += 1
+        tx = self._cmd_tx
+        if tx is not None:
+            secured = tx.secure(frame)
+            if secured is None:
+                # No freshness value left (the edge did not extend its reservation): sending
+                # it would risk a reused value. Counted in tx.exhausted; the plant's command
+                # timeout hands the brake to the driver if this lasts.
+                return []
+            frame = secured
         return [frame]

@@ -59,13 +59,22 @@ class StatusEncoder:
         )
         self._rejected_max = int(_limits(codec, "ECU_STATUS", "RejectedFrames")[1])
         self._slip_limits = _limits(codec, "ECU_STATUS", "SlipEstimate")
+        self._auth_max = int(_limits(codec, "ECU_STATUS", "AuthFailures")[1])
         self._counter = 0
 
-    def encode(self, state: EcuState, faults: Iterable[str], rejected: int, slip: float) -> Frame:
+    def encode(
+        self,
+        state: EcuState,
+        faults: Iterable[str],
+        rejected: int,
+        slip: float,
+        auth_failures: int = 0,
+    ) -> Frame:
         """One ``ECU_STATUS`` frame; the alive counter advances per frame.
 
-        ``rejected`` saturates at the signal's DBC maximum, ``slip`` is clipped to its range
-        (a locked wheel's slip estimate can leave it only through bad measurements).
+        ``rejected`` and ``auth_failures`` (frames that failed SecOC authentication, the
+        intrusion count) saturate at their signals' DBC maxima, ``slip`` is clipped to its
+        range (a locked wheel's slip estimate can leave it only through bad measurements).
         """
         # (A set is taken as it is: the node passes a frozenset, every 100 ms.)
         active = faults if isinstance(faults, (set, frozenset)) else set(faults)
@@ -75,6 +84,7 @@ class StatusEncoder:
             "Controller": self.controller,
             "RejectedFrames": min(rejected, self._rejected_max),
             "SlipEstimate": min(max(slip, low), high),
+            "AuthFailures": min(auth_failures, self._auth_max),
         }
         for bit in FAULT_BITS:
             signals[bit] = 1 if bit in active else 0

@@ -4,7 +4,9 @@ Pure: the receive time is an argument, nothing here reads a clock. One :class:`R
 per consumed message. The checks, in order, for each received frame:
 
 1. length, CRC, range: the codec raises :class:`~dbc.errors.LengthError`,
-   :class:`~dbc.errors.CrcError`, :class:`~dbc.errors.RangeError`;
+   :class:`~dbc.errors.CrcError`, :class:`~dbc.errors.RangeError`; for a SecOC-secured
+   message the node verifies freshness and MAC (:mod:`dbc.secoc`) after length and CRC and
+   before anything else (a frame failing it is an ``AUTH`` rejection);
 2. alive counter (AUTOSAR E2E Profile 1 semantics; the modulus is the DBC counter maximum + 1,
    15 for Profile 1's 0..14): ``delta = (received - last) mod modulus``; ``delta == 0`` is a
    repeated (stale or duplicated) frame; ``1 <= delta <= max_delta_counter`` is accepted
@@ -35,6 +37,14 @@ metres of stopping distance at 1 % loss). A message is *failed* when
   dropped, and it takes a window slot, but it is not an error (a bus-level repeat says nothing
   bad about the sender; a sender that only repeats is caught by the timeout). The failure
   reports the error reasons in the window.
+
+Hostile bus (``integrity_errors_qualify`` False, what the ECU sets when SecOC is on): CRC,
+LENGTH and AUTH rejections are counted (and reported as a timeout's context) but take no window
+slot and never restart a recovery. Anyone on the bus can make such frames at will, and a frame
+that fails them cannot be the sender's (a CAN controller drops a corrupted frame before
+software sees it): with them in the window, about 25 garbage frames a second kept the ECU in
+FAULT although every genuine frame arrived on time. A message that really stops arriving valid
+still fails by its timeout.
 
 This is AUTOSAR's E2E state machine (E2E_SM) reduced to its error criterion: the window is
 ``WindowSize``, ``max_errors_in_window`` is ``MaxErrorStateValid``, every Profile 1 status
@@ -78,12 +88,16 @@ class Reason(enum.Enum):
     REPEATED = "repeated"  # counter delta 0
     COUNTER = "counter"  # counter jump > max_delta_counter
     TIMEOUT = "timeout"
+    AUTH = "auth"  # SecOC: MAC or freshness verification failed
 
 
 ERROR_REASONS: frozenset[Reason] = frozenset(
-    {Reason.CRC, Reason.LENGTH, Reason.RANGE, Reason.INVALID, Reason.COUNTER}
+    {Reason.CRC, Reason.LENGTH, Reason.RANGE, Reason.INVALID, Reason.COUNTER, Reason.AUTH}
 )
 """Rejections that count against the error window (a REPEATED duplicate does not)."""
+
+INTEGRITY_REASONS: frozenset[Reason] = frozenset({Reason.CRC, Reason.LENGTH, Reason.AUTH})
+"""Rejections anyone on the bus can cause: outside the window on a hostile bus (module doc)."""
 
 FAULT_BIT: Mapping[Reason, str] = {
     Reason.CRC: "FaultCrc",
@@ -95,6 +109,9 @@ FAULT_BIT: Mapping[Reason, str] = {
     Reason.REPEATED: "FaultCounter",
     Reason.COUNTER: "FaultCounter",
     Reason.TIMEOUT: "FaultRxTimeout",
+    # An unauthentic frame is an integrity failure, as a bad CRC (it also has its own count,
+    # ECU_STATUS.AuthFailures).
+    Reason.AUTH: "FaultCrc",
 }
 """Which ``ECU_STATUS`` fault bit reports each reason."""
 
@@ -123,6 +140,9 @@ class SupervisionConfig:
     max_errors_in_window
         Errors tolerated in the window (default 2, E2E_SM ``MaxErrorStateValid``); one more
         fails the message. 0 fails on the first error (the behaviour before qualification).
+    integrity_errors_qualify
+        True (default): CRC, LENGTH and AUTH rejections are window errors. False (a hostile
+        bus, SecOC on): they are counted only (module docstring).
     """
 
     period_ns: int
@@ -133,6 +153,7 @@ class SupervisionConfig:
     counter_modulus: int = COUNTER_MODULUS
     error_window_frames: int = 10
     max_errors_in_window: int = 2
+    integrity_errors_qualify: bool = True
 
     def __post_init__(self) -> None:
         require(self.period_ns > 0, "period_ns must be positive")
@@ -187,7 +208,7 @@ class RxSupervisor:
         return bool(self.faults)
 
     def reject(self, reason: Reason) -> None:
-        """Count a frame rejected before its counter could be read (CRC, length, range)."""
+        """Count a frame rejected before its counter could be read (CRC, length, auth, range)."""
         self._rejected(reason)
 
     def accept(self, decoded: Decoded, now_ns: int) -> Reason | None:
@@ -248,8 +269,10 @@ class RxSupervisor:
 
     def _rejected(self, reason: Reason) -> None:
         self.rejected[reason] += 1
-        self.window.append(reason)
         self.since_valid.add(reason)
+        if reason in INTEGRITY_REASONS and not self.config.integrity_errors_qualify:
+            return  # a hostile bus: garbage neither fails the message nor delays its recovery
+        self.window.append(reason)
         if reason not in ERROR_REASONS:
             return  # a duplicate: neither an error nor a good frame
         if self.faults:

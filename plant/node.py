@@ -8,8 +8,11 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
 - ``on_frame(BRAKE_PRESSURE_CMD, now)`` integrates to ``now``, then applies the commanded
   pressure, held until the next command. The command is supervised: CRC, length and range
   (the codec), alive counter (a repeated counter or a jump above ``max_delta_counter`` is
-  rejected, the reference resynchronised as in AUTOSAR E2E Profile 1). A rejected command
-  changes nothing and is counted. Other frames are ignored.
+  rejected, the reference resynchronised as in AUTOSAR E2E Profile 1). With SecOC on
+  (``secoc``, :mod:`dbc.secoc`) the command is authenticated (freshness and MAC) after length
+  and CRC and before its range and counter are looked at, and ``BRAKE_DEMAND`` is sent
+  secured. A rejected command changes nothing and is counted (``rejected``: crc, length,
+  range, repeated, counter, auth). Other frames are ignored.
 - Command timeout: with no valid command for ``command_timeout_factor`` times the nominal
   ``BRAKE_PRESSURE_CMD`` period (threshold included), and before the first command, the
   hydraulics apply the driver's pressure, as a hydraulic unit does with its valves released.
@@ -39,6 +42,7 @@ from dbc.e2e import CounterStatus, counter_status
 from dbc.errors import CrcError, FrameError, LengthError, RangeError
 from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns
+from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext
 from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
 from plant.errors import ParameterError
@@ -53,8 +57,9 @@ _PUBLISHED = ("WHEEL_SPEED", "BRAKE_DEMAND", "PLANT_STATE")  # in arbitration (i
 # What _advance changes: state, time, finished, stop time, stopping distance.
 _Advanced = tuple[State, int, bool, float | None, float | None]
 
-# The tick at a prepared deadline: its frames, the schedules and counters after it.
-_Ticked = tuple[list[Frame], list[int], list[int]]
+# The tick at a prepared deadline: its frames, the schedules, counters and BRAKE_DEMAND's
+# last freshness value (None without SecOC) after it.
+_Ticked = tuple[list[Frame], list[int], list[int], int | None]
 
 # advance() lands v on 4 km/h within 1e-12 m/s: at or below this, the stop speed is reached.
 _STOP_REACHED_M_S = STOP_SPEED_M_S + 1e-9
@@ -146,6 +151,9 @@ class PlantNode:
         Shared codec (a new one by default).
     trace
         Called with a :class:`TraceSample` after every integration step.
+    secoc
+        SecOC on: the key and freshness counters; ``BRAKE_PRESSURE_CMD`` is verified and
+        ``BRAKE_DEMAND`` secured (module docstring). None (default): off, fields sent 0.
     """
 
     def __init__(
@@ -154,6 +162,7 @@ class PlantNode:
         *,
         codec: Codec | None = None,
         trace: TraceSink | None = None,
+        secoc: SecOcContext | None = None,
     ) -> None:
         self.config = cfg = config if config is not None else PlantConfig()
         self._codec = codec if codec is not None else Codec()
@@ -205,8 +214,20 @@ class PlantNode:
         self._advance_target = self.car.advance_target
         self._cmd_counter: int | None = None
         self.rejected: dict[str, int] = dict.fromkeys(
-            ("crc", "length", "range", "repeated", "counter"), 0
+            ("crc", "length", "range", "repeated", "counter", "auth"), 0
         )
+        self.secoc = secoc
+        self._cmd_rx: FreshnessReceiver | None = None
+        self._demand_tx: FreshnessTransmitter | None = None
+        if secoc is not None:
+            cmd_spec = self._codec.secoc_spec("BRAKE_PRESSURE_CMD")
+            demand_spec = self._codec.secoc_spec("BRAKE_DEMAND")
+            if cmd_spec is None or demand_spec is None:
+                raise ParameterError(
+                    "SecOC on, but BRAKE_PRESSURE_CMD and BRAKE_DEMAND are not both secured"
+                )
+            self._cmd_rx = secoc.receiver(cmd_spec)
+            self._demand_tx = secoc.transmitter(demand_spec)
         self.commands_accepted = 0
         self._finished = False
         # Constant for the run (the config is frozen): read once, used on every event.
@@ -302,11 +323,21 @@ class PlantNode:
         if not after[2]:
             due_at, counters = self._due_at, self._counters
             self._due_at, self._counters = due_at[:], counters[:]
+            tx = self._demand_tx
+            freshness = None if tx is None else tx.latest
             try:
                 frames = self._publish(deadline_ns, after[0])
-                ticked = (frames, self._due_at, self._counters)
+                ticked = (
+                    frames,
+                    self._due_at,
+                    self._counters,
+                    None if tx is None else tx.latest,
+                )
             finally:
                 self._due_at, self._counters = due_at, counters
+                if tx is not None and freshness is not None:
+                    # Values of a frame that is never sent are not used: given again later.
+                    tx.latest = freshness
         self._prepared = (deadline_ns, before[0], after, samples, ticked)
 
     def on_tick(self, now_ns: int) -> list[Frame]:
@@ -321,8 +352,11 @@ class PlantNode:
                     for sample in samples:
                         self._trace(sample)
                 if ticked is not None and now_ns == deadline:
-                    # The tick prepare() made, schedules and counters included.
+                    # The tick prepare() made, schedules, counters and freshness included.
                     self._due_at, self._counters = ticked[1], ticked[2]
+                    tx = self._demand_tx
+                    if tx is not None and ticked[3] is not None:
+                        tx.latest = ticked[3]
                     return ticked[0]
         self._advance(now_ns)
         if self._finished:
@@ -341,10 +375,20 @@ class PlantNode:
             self.rejected["crc"] += 1
             return []
         except RangeError:
-            self.rejected["range"] += 1
+            # Authenticated first: a forged out-of-range command is an auth rejection.
+            verifier = self._cmd_rx
+            if verifier is not None and not verifier.accept(frame.data):
+                self.rejected["auth"] += 1
+            else:
+                self.rejected["range"] += 1
             return []
         except (LengthError, FrameError):
             self.rejected["length"] += 1
+            return []
+        verifier = self._cmd_rx
+        if verifier is not None and not verifier.accept(frame.data):
+            # Discarded before its counter or pressure is looked at: it changes nothing.
+            self.rejected["auth"] += 1
             return []
         counter = decoded.counter
         last, self._cmd_counter = self._cmd_counter, counter
@@ -394,8 +438,16 @@ class PlantNode:
             if pressure is not self._demand_bar:
                 self._demand_bar = pressure
                 self._demand_signals = sensors.brake_demand(pressure)
-            out.append(encode("BRAKE_DEMAND", self._demand_signals, counters[1]))
+            demand = encode("BRAKE_DEMAND", self._demand_signals, counters[1])
             counters[1] += 1
+            tx = self._demand_tx
+            if tx is not None:
+                # None: no freshness value left (counted in tx.exhausted); not sent.
+                secured = tx.secure(demand)
+                if secured is not None:
+                    out.append(secured)
+            else:
+                out.append(demand)
         due = due_at[2]
         if now_ns >= due:
             period = self._period_at[2]

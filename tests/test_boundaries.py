@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import sys
 from pathlib import Path
 
 import pytest
@@ -93,3 +94,19 @@ def test_ecu_never_names_plant_state() -> None:
         if "PLANT_STATE" in path.read_text(encoding="utf-8")
     ]
     assert not offenders, offenders
+
+
+# Third-party packages the wire layer may import (docs/INTERFACES.md's table): cantools for the
+# DBC, autosar-e2e for the E2E CRC, cryptography for SecOC's AES-CMAC.
+DBC_THIRD_PARTY = {"cantools", "e2e", "cryptography"}
+
+
+def test_dbc_imports_only_the_stdlib_and_its_listed_packages() -> None:
+    allowed = DBC_THIRD_PARTY | {"dbc", "__future__"} | set(sys.stdlib_module_names)
+    violations = [
+        f"{path.relative_to(ROOT)}:{line} imports {module}"
+        for path in _sources("dbc")
+        for module, line in _imported_top_level_modules(path)
+        if module not in allowed
+    ]
+    assert not violations, "dbc imports outside its table:\n" + "\n".join(violations)

@@ -52,6 +52,7 @@ GOLDEN = [
             "FaultRange": 0,
             "RejectedFrames": 300,
             "SlipEstimate": -0.1234,
+            "AuthFailures": 0,
         },
         5,
         0x1100,
@@ -74,6 +75,11 @@ GOLDEN = [
 ]
 
 
+# E2E_DataLength of the SecOC-secured messages: their CRC covers bytes 0..3 (the authentic PDU)
+# only; the others' covers the whole message.
+COVERED_BYTES = {"BRAKE_DEMAND": 4, "BRAKE_PRESSURE_CMD": 4}
+
+
 @pytest.mark.parametrize(("name", "signals", "counter", "data_id", "payload"), GOLDEN)
 def test_golden_frames(
     name: str,
@@ -83,7 +89,8 @@ def test_golden_frames(
     payload: str,
 ) -> None:
     tail = bytes.fromhex(payload)
-    expected = tail if data_id is None else bytes([p01_crc(data_id, tail)]) + tail
+    covered = tail[: COVERED_BYTES.get(name, len(tail) + 1) - 1]
+    expected = tail if data_id is None else bytes([p01_crc(data_id, covered)]) + tail
     frame = CODEC.encode(name, signals, counter)
     assert frame == dbc.Frame(CODEC.frame_id(name), expected)
     decoded = CODEC.decode(frame)
@@ -119,6 +126,9 @@ def test_round_trip_within_half_a_step(name: str) -> None:
     message = CODEC.database.get_message_by_name(name)
     spec = CODEC.e2e_spec(name)
     hidden = set() if spec is None else {spec.crc_signal, spec.counter_signal}
+    secured = CODEC.secoc_spec(name)
+    if secured is not None:  # written by dbc.secoc, not the codec's inputs
+        hidden |= {secured.freshness_signal, secured.mac_signal}
     signals = {s.name: s for s in message.signals if s.name not in hidden}
     counters = st.none() if spec is None else st.integers(-1000, 1000)
 

@@ -14,6 +14,8 @@ import dbc
 from dbc import e2e
 
 PROTECTED = ["WHEEL_SPEED", "BRAKE_DEMAND", "BRAKE_PRESSURE_CMD", "ECU_STATUS"]
+# AUTOSAR SecOC Profile 1: a truncated freshness value and MAC after the authentic bytes 0..3.
+SECURED = ["BRAKE_DEMAND", "BRAKE_PRESSURE_CMD"]
 CYCLE_TIMES_MS = {
     "WHEEL_SPEED": 10,
     "BRAKE_DEMAND": 20,
@@ -34,6 +36,7 @@ SIGNALS = {
         "FaultRange",
         "RejectedFrames",
         "SlipEstimate",
+        "AuthFailures",
     },
     "PLANT_STATE": {"TrueSlip", "BrakeTorque", "Distance", "RoadMu", "TrueVehicleSpeed"},
 }
@@ -98,11 +101,16 @@ def test_signal_names_are_the_contract(db: Database) -> None:
     for name, expected in SIGNALS.items():
         message = db.get_message_by_name(name)
         e2e_signals = {f"{name}_CRC", f"{name}_Counter"} if name in PROTECTED else set()
-        assert {s.name for s in message.signals} == expected | e2e_signals
+        secoc_signals = {f"{name}_Freshness", f"{name}_MAC"} if name in SECURED else set()
+        assert {s.name for s in message.signals} == expected | e2e_signals | secoc_signals
 
 
-def test_all_signals_little_endian(db: Database) -> None:
-    assert all(s.byte_order == "little_endian" for m in db.messages for s in m.signals)
+def test_all_signals_little_endian_but_the_macs(db: Database) -> None:
+    # A SecOC MAC is big-endian so that its value reads as the CMAC's bytes in order.
+    for message in db.messages:
+        for signal in message.signals:
+            is_mac = message.name in SECURED and signal.name == f"{message.name}_MAC"
+            assert signal.byte_order == ("big_endian" if is_mac else "little_endian"), signal.name
 
 
 @pytest.mark.parametrize(("name", "cycle_time_ms"), CYCLE_TIMES_MS.items())

@@ -170,7 +170,7 @@ def test_generated_decode_is_the_full_path(name: str) -> None:
                 data,
                 entry.e2e.data_id,
                 data_id_mode=entry.e2e.data_id_mode,
-                length=entry.length,
+                length=entry.e2e.data_length,
                 offset=entry.e2e.offset,
                 increment_counter=False,
             )

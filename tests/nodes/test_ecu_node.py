@@ -256,6 +256,7 @@ def test_ecu_status_content_and_schedule() -> None:
         "FaultRange": 0,
         "RejectedFrames": 2,
         "SlipEstimate": 0.125,
+        "AuthFailures": 0,
     }
 
 

@@ -128,7 +128,11 @@ def test_every_frame_decodes_with_cantools_and_passes_e2e() -> None:
         if message.dbc.attributes["E2E_Profile"].value != 1:  # 1 = "P01" in the enum
             continue
         data_id = int(message.dbc.attributes["E2E_DataID"].value)
-        crc = crc8_sae_j1850(bytes([data_id & 0xFF, data_id >> 8]) + frame.data[1:])
+        # The CRC covers E2E_DataLength bytes (0 or unset: the whole message).
+        length_attribute = message.dbc.attributes.get("E2E_DataLength")
+        covered = int(length_attribute.value) if length_attribute else 0
+        covered = covered or len(frame.data)
+        crc = crc8_sae_j1850(bytes([data_id & 0xFF, data_id >> 8]) + frame.data[1:covered])
         assert frame.data[0] == crc, (message.name, frame.data.hex())
         counter = frame.data[1] & 0x0F
         if message.name in counters:

@@ -74,7 +74,14 @@ def test_bad_crc_or_counter_command_updates_nothing() -> None:
     node.on_frame(command(3, 10.0), 2 * MS)  # repeated counter
     node.on_frame(command(7, 10.0), 3 * MS)  # jump of 4
     assert node.commanded_pressure_bar == 50.0
-    assert node.rejected == {"crc": 1, "length": 0, "range": 0, "repeated": 1, "counter": 1}
+    assert node.rejected == {
+        "crc": 1,
+        "length": 0,
+        "range": 0,
+        "repeated": 1,
+        "counter": 1,
+        "auth": 0,
+    }
     timeout = command_timeout_ns()
     node.on_tick(timeout - 1)
     assert node.command_active(timeout - 1)  # the timeout still runs from t = 0
