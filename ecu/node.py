@@ -25,8 +25,8 @@ frames. A single rejected frame (a lost pair, a duplicate, a bad CRC) is counted
 nothing, and control goes on with the last valid data. In FAULT the controller is not stepped
 and the command hands back to the driver (``AbsActive = 0``, on which the hydraulic unit follows
 the driver's own pressure); its ``PressureCmd`` is the latest driver pressure while
-``BRAKE_DEMAND`` is not failed (``PressureCmdValid = 1``: only ``WHEEL_SPEED`` failed, the
-demand is current), else 0 with ``PressureCmdValid = 0``: an ECU whose ``BRAKE_DEMAND`` has
+``BRAKE_DEMAND`` is not failed (``PressureCmdInvalid = 0``: only ``WHEEL_SPEED`` failed, the
+demand is current), else 0 with ``PressureCmdInvalid = 1``: an ECU whose ``BRAKE_DEMAND`` has
 failed does not know the driver's pressure and does not claim it. It is sent after any control step
 (a valid ``WHEEL_SPEED`` in event mode, a task step in time mode) and, from ``on_tick``, at
 ``BRAKE_PRESSURE_CMD``'s DBC cycle time (``GenMsgCycleTime``): one at the instant FAULT begins,
@@ -272,7 +272,7 @@ class EcuNode:
         self._driver_bar: float | None = None
         self._cmd_counter = 0
         self._last_command: Command | None = None
-        self._last_pressure_valid = False  # PressureCmdValid of the last command sent
+        self._last_pressure_valid = False  # not PressureCmdInvalid of the last command sent
         self._slip = 0.0
         self._deadline_ns: int | None = None  # next_deadline_ns(), None: to be computed
 
@@ -289,7 +289,8 @@ class EcuNode:
 
     @property
     def last_pressure_valid(self) -> bool:
-        """``PressureCmdValid`` of the last ``BRAKE_PRESSURE_CMD`` sent (False before the first)."""
+        """True if the last ``BRAKE_PRESSURE_CMD`` sent claimed a valid pressure
+        (``PressureCmdInvalid`` 0); False before the first."""
         return self._last_pressure_valid
 
     @property
@@ -548,7 +549,7 @@ class EcuNode:
 
         The driver's pressure while ``BRAKE_DEMAND`` is not failed; once it has failed
         (timed out, or too many errors) the last value is stale: ``PressureCmd`` 0 with
-        ``PressureCmdValid`` 0, until it has recovered.
+        ``PressureCmdInvalid`` 1, until it has recovered.
         """
         if self._driver_bar is None:
             return []
@@ -573,7 +574,7 @@ class EcuNode:
             {
                 "PressureCmd": pressure,
                 "AbsActive": int(command.abs_active),
-                "PressureCmdValid": int(pressure_valid),
+                "PressureCmdInvalid": int(not pressure_valid),
             },
             self._cmd_counter,
         )

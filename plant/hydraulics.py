@@ -7,7 +7,7 @@ pressure (``"conventional"``, the default). A full-authority brake-by-wire unit 
 pressure it is commanded (``"brake-by-wire"``).
 
 Either way the command only counts while the ECU controls: with no command, a timed-out one,
-or a command that hands back (``AbsActive`` 0, or ``PressureCmdValid`` 0), the valves are
+or a command that hands back (``AbsActive`` 0, or ``PressureCmdInvalid`` 1), the valves are
 de-energised and the wheel pressure follows the driver's, whatever ``PressureCmd`` says.
 """
 

@@ -11,7 +11,7 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
   resynchronised as in AUTOSAR E2E Profile 1). A rejected command changes nothing and is
   counted. Other frames are ignored.
 - Hydraulics (:mod:`plant.hydraulics`): the ECU controls only with a command that has
-  ``AbsActive`` 1 and ``PressureCmdValid`` 1 and has not timed out; the wheel pressure then
+  ``AbsActive`` 1 and ``PressureCmdInvalid`` 0 and has not timed out; the wheel pressure then
   builds towards min(command, driver) (``hydraulics_authority="conventional"``, the default:
   a modulator can hold or dump, never exceed the master cylinder) or towards the command
   (``"brake-by-wire"``). Otherwise (before the first command, ``AbsActive`` 0, or after a
@@ -211,13 +211,13 @@ class PlantNode:
         signals = {
             s.name for s in self._codec.database.get_message_by_name("BRAKE_PRESSURE_CMD").signals
         }
-        missing = {"PressureCmd", "AbsActive", "PressureCmdValid"} - signals
+        missing = {"PressureCmd", "AbsActive", "PressureCmdInvalid"} - signals
         if missing:
             raise ParameterError(
                 f"BRAKE_PRESSURE_CMD lacks {', '.join(sorted(missing))} in the DBC"
             )
         self._cmd_bar: float | None = None
-        # The pressure the ECU controls to (AbsActive 1 and PressureCmdValid 1), None when the
+        # The pressure the ECU controls to (AbsActive 1 and PressureCmdInvalid 0), None when the
         # last command hands back to the driver.
         self._control_bar: float | None = None
         self._cmd_valid_ns: int | None = None
@@ -279,7 +279,7 @@ class PlantNode:
 
     def ecu_controls(self, t_ns: int) -> bool:
         """True if the ECU controls the hydraulics at ``t_ns``: the last valid command has
-        ``AbsActive`` 1 and ``PressureCmdValid`` 1 and has not timed out."""
+        ``AbsActive`` 1 and ``PressureCmdInvalid`` 0 and has not timed out."""
         return self._control_bar is not None and self.command_active(t_ns)
 
     def command_active(self, t_ns: int) -> bool:
@@ -406,7 +406,7 @@ class PlantNode:
                 return []
         signals = decoded.signals
         self._cmd_bar = bar = float(signals["PressureCmd"])
-        controls = signals["AbsActive"] == 1 and signals["PressureCmdValid"] == 1
+        controls = signals["AbsActive"] == 1 and signals["PressureCmdInvalid"] == 0
         self._control_bar = control = bar if controls else None
         self._settled_target = self._target_of(
             applied_pressure_bar(self._authority, control, self._settled_driver_bar)

@@ -81,7 +81,11 @@ def _ecu_thread(
             meas = Measurement(values["WheelSpeed"], values["VehicleSpeed"], driver_bar)
             state, cmd = controller.step(state, meas, period_s)
             pressure = min(max(cmd.pressure_bar, 0.0), 250.0)
-            out = {"PressureCmd": pressure, "AbsActive": int(cmd.abs_active), "PressureCmdValid": 1}
+            out = {
+                "PressureCmd": pressure,
+                "AbsActive": int(cmd.abs_active),
+                "PressureCmdInvalid": 0,
+            }
             bus.send(wire.encode(wire.cmd, out, counter))
             counter += 1
 

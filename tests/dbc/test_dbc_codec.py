@@ -31,13 +31,13 @@ GOLDEN = [
         0x1030,
         "10 40 1f 00 00 00 00",
     ),
-    # counter 14 | AbsActive bit 12 | PressureCmdValid bit 13; 12050 = 0x2F12
+    # counter 14 | AbsActive bit 12 (PressureCmdInvalid bit 13 clear); 12050 = 0x2F12
     (
         "BRAKE_PRESSURE_CMD",
-        {"PressureCmd": 120.5, "AbsActive": 1, "PressureCmdValid": 1},
+        {"PressureCmd": 120.5, "AbsActive": 1, "PressureCmdInvalid": 0},
         14,
         0x1010,
-        "3e 12 2f 00 00 00 00",
+        "1e 12 2f 00 00 00 00",
     ),
     # counter 5 | ACTIVE=2 << 4; FBLPID=2 | FaultRxTimeout 0x10 | FaultCounter 0x40;
     # 300 = 0x012C; -1234 = 0xFB2E

@@ -24,7 +24,7 @@ CYCLE_TIMES_MS = {
 SIGNALS = {
     "WHEEL_SPEED": {"WheelSpeed", "VehicleSpeed", "WheelSpeedValid", "VehicleSpeedValid"},
     "BRAKE_DEMAND": {"DriverPressure", "PedalPressed"},
-    "BRAKE_PRESSURE_CMD": {"PressureCmd", "AbsActive", "PressureCmdValid"},
+    "BRAKE_PRESSURE_CMD": {"PressureCmd", "AbsActive", "PressureCmdInvalid"},
     "ECU_STATUS": {
         "EcuState",
         "Controller",

@@ -28,7 +28,7 @@ def brake_demand(counter: int, pressure: float = 150.0) -> Frame:
 
 
 def command(counter: int, pressure: float = 50.0, active: int = 1, valid: int = 1) -> Frame:
-    signals = {"PressureCmd": pressure, "AbsActive": active, "PressureCmdValid": valid}
+    signals = {"PressureCmd": pressure, "AbsActive": active, "PressureCmdInvalid": 1 - valid}
     return CODEC.encode("BRAKE_PRESSURE_CMD", signals, counter)
 
 

@@ -1,6 +1,6 @@
 """ECU node in FAULT: BRAKE_PRESSURE_CMD at its DBC cycle time, AbsActive 0, carrying the
 driver's pressure while BRAKE_DEMAND is valid and no pressure claim (PressureCmd 0,
-PressureCmdValid 0) once it has failed.
+PressureCmdInvalid 1) once it has failed.
 
 Exact schedules on a synthetic clock: the ECU must hand back to the driver itself, whatever
 the hydraulic unit does when commands stop (a third-party unit may have no command timeout).
@@ -108,7 +108,7 @@ def test_fault_starts_at_the_timeout_not_one_ns_before() -> None:
     assert CODEC.decode(frame).signals == {
         "PressureCmd": 150.0,
         "AbsActive": 0,
-        "PressureCmdValid": 1,
+        "PressureCmdInvalid": 0,
     }
     assert node.state.name == "FAULT"
     assert node.next_deadline_ns() == TIMEOUT + CMD_PERIOD
@@ -134,10 +134,10 @@ def test_control_step_commands_in_fault_are_not_doubled() -> None:
     got = [c for c in commands(out) if c[0] >= fault_at]
     # The frame at fault_at finds the timeout first: from there every step is a FAULT command,
     # each restarting the cycle, so no periodic one is due in between. BRAKE_DEMAND has failed:
-    # the ECU no longer claims the driver's last 120 bar (PressureCmd 0, PressureCmdValid 0).
+    # the ECU no longer claims the driver's last 120 bar (PressureCmd 0, PressureCmdInvalid 1).
     assert got == [(t, 0.0, 0) for t in range(fault_at, until + 1, WS_PERIOD)]
-    valid = [s["PressureCmdValid"] for t, n, s in out if n == "BRAKE_PRESSURE_CMD"]
-    assert all(v == 1 for v in valid[: -len(got)]) and all(v == 0 for v in valid[-len(got) :])
+    invalid = [s["PressureCmdInvalid"] for t, n, s in out if n == "BRAKE_PRESSURE_CMD"]
+    assert all(v == 0 for v in invalid[: -len(got)]) and all(v == 1 for v in invalid[-len(got) :])
     assert node.last_pressure_valid is False
     assert commands(out)[0] == (WS_PERIOD, 42.0, 1)
 

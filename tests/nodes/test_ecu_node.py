@@ -47,7 +47,7 @@ def test_init_until_every_consumed_message_arrived_and_no_command_meanwhile() ->
     assert decode_cmd(node.on_frame(wheel_speed(1), 10 * MS)) == {
         "PressureCmd": 150.0,
         "AbsActive": 0,
-        "PressureCmdValid": 1,
+        "PressureCmdInvalid": 0,
     }
 
 
@@ -184,7 +184,7 @@ def test_state_machine_walks_every_transition() -> None:
     assert decode_cmd(node.on_frame(wheel_speed(1), 10 * MS)) == {
         "PressureCmd": 42.0,
         "AbsActive": 1,
-        "PressureCmdValid": 1,
+        "PressureCmdInvalid": 0,
     }
     assert node.state is EcuState.ACTIVE
     for k in range(3):  # the third error in the window qualifies
@@ -192,14 +192,14 @@ def test_state_machine_walks_every_transition() -> None:
         node.on_frame(corrupt(brake_demand(1, 10.0)), 15 * MS + k)
     assert node.state is EcuState.FAULT
     # FAULT with BRAKE_DEMAND failed: hand back (AbsActive = 0) and no claim of the driver's
-    # pressure (PressureCmd 0, PressureCmdValid 0) until BRAKE_DEMAND has recovered, although
+    # pressure (PressureCmd 0, PressureCmdInvalid 1) until BRAKE_DEMAND has recovered, although
     # its frames are valid again; no controller step.
     steps = len(rec.calls)
     for k in range(2, 6):  # four good WHEEL_SPEED frames: not yet recovered
         assert decode_cmd(node.on_frame(wheel_speed(k), k * 10 * MS)) == {
             "PressureCmd": 0.0,
             "AbsActive": 0,
-            "PressureCmdValid": 0,
+            "PressureCmdInvalid": 1,
         }
         node.on_frame(brake_demand(k, 120.0), k * 10 * MS + 1)
     assert node.state is EcuState.FAULT and len(rec.calls) == steps
@@ -220,7 +220,7 @@ def test_low_speed_handback_with_the_real_controller() -> None:
     assert signals["AbsActive"] == 1 and node.state is EcuState.ACTIVE
     slow = 3.9 / 3.6
     signals = decode_cmd(node.on_frame(wheel_speed(2, omega=slow / 0.3 * 0.9, v=slow), 20 * MS))
-    assert signals == {"PressureCmd": 150.0, "AbsActive": 0, "PressureCmdValid": 1}
+    assert signals == {"PressureCmd": 150.0, "AbsActive": 0, "PressureCmdInvalid": 0}
     assert node.state is EcuState.STANDBY
 
 

@@ -252,10 +252,10 @@ def test_stale_pressure_reproducer_the_ecu_stops_claiming_150_bar() -> None:
     fault_at = demand_stops + EcuConfig().timeout_factor * 20 * MS
     before = [s for t, s in commands if t < fault_at]
     after = [s for t, s in commands if t >= fault_at]
-    assert before and all(s["PressureCmdValid"] == 1 and s["AbsActive"] == 1 for s in before)
+    assert before and all(s["PressureCmdInvalid"] == 0 and s["AbsActive"] == 1 for s in before)
     assert ecu.state.name == "FAULT"
     assert len(after) >= (until - fault_at) // (10 * MS)  # a command every cycle (or step)
-    assert all(s == {"PressureCmd": 0.0, "AbsActive": 0, "PressureCmdValid": 0} for s in after)
+    assert all(s == {"PressureCmd": 0.0, "AbsActive": 0, "PressureCmdInvalid": 1} for s in after)
 
 
 @pytest.mark.parametrize("authority", ["conventional", "brake-by-wire"])

@@ -189,7 +189,7 @@ def test_the_command_clamp_is_min_max(pressure: float) -> None:
     (frame,) = node._send(Command(pressure, 0.0, True, 0.1))
     expected = min(max(pressure, 0.0), node._pressure_max)
     assert frame == CODEC.encode(
-        "BRAKE_PRESSURE_CMD", {"PressureCmd": expected, "AbsActive": 1, "PressureCmdValid": 1}, 0
+        "BRAKE_PRESSURE_CMD", {"PressureCmd": expected, "AbsActive": 1, "PressureCmdInvalid": 0}, 0
     )
 
 

@@ -56,7 +56,7 @@ def _ws(codec: Codec, counter: int, speed: float = 20.0) -> Frame:
 
 
 def _cmd(codec: Codec, counter: int) -> Frame:
-    signals = {"PressureCmd": float(counter), "AbsActive": 1, "PressureCmdValid": 1}
+    signals = {"PressureCmd": float(counter), "AbsActive": 1, "PressureCmdInvalid": 0}
     return codec.encode("BRAKE_PRESSURE_CMD", signals, counter)
 
 

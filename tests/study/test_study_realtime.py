@@ -44,7 +44,7 @@ def _ws(codec: Codec, k: int) -> Frame:
 
 def _cmd(codec: Codec, k: int) -> Frame:
     return codec.encode(
-        "BRAKE_PRESSURE_CMD", {"PressureCmd": float(k), "AbsActive": 1, "PressureCmdValid": 1}, k
+        "BRAKE_PRESSURE_CMD", {"PressureCmd": float(k), "AbsActive": 1, "PressureCmdInvalid": 0}, k
     )
 
 

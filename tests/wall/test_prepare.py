@@ -24,7 +24,7 @@ def _plant(trace: list[TraceSample] | None = None) -> PlantNode:
 
 def _command(codec: Codec, counter: int, bar: float) -> Frame:
     return codec.encode(
-        "BRAKE_PRESSURE_CMD", {"PressureCmd": bar, "AbsActive": 1, "PressureCmdValid": 1}, counter
+        "BRAKE_PRESSURE_CMD", {"PressureCmd": bar, "AbsActive": 1, "PressureCmdInvalid": 0}, counter
     )
 
 
