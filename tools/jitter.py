@@ -31,6 +31,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any, cast
 
+from plant.hydraulics import AUTHORITIES
 from tools import jitter_campaign
 from tools.cli_args import (
     non_negative_float,
@@ -117,6 +118,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="fast",
         help="brake actuator: fast (τ = 0.03 s, default) or table2 (τ = 0.3 s, the paper's)",
     )
+    p.add_argument(
+        "--hydraulics-authority",
+        choices=AUTHORITIES,
+        default="conventional",
+        help="the plant's hydraulics: conventional (default: the wheel pressure never exceeds "
+        "the driver's) or brake-by-wire (the ECU's command even above it)",
+    )
     # Defaults None: with --target bus either flag is an error, the ECU there is not ours.
     p.add_argument(
         "--friction",
@@ -190,7 +198,9 @@ def build_cases(args: argparse.Namespace) -> list[Case]:
         controller = args.controller or _OUR_ECU.controller
         friction = args.friction or _OUR_ECU.friction
     scenarios = [
-        Scenario(r, v, controller, args.actuator, friction) for r in args.roads for v in args.speeds
+        Scenario(r, v, controller, args.actuator, friction, args.hydraulics_authority)
+        for r in args.roads
+        for v in args.speeds
     ]
     if args.sample is not None:
         env = Envelope(fault_share=args.fault_share,

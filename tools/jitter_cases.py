@@ -29,6 +29,7 @@ from dbc.codec import Codec
 from ecu.node import EcuConfig, EcuNode
 from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
+from plant.hydraulics import AUTHORITIES, Authority
 from plant.limits import min_stopping_distance_m
 from plant.node import PlantConfig, PlantNode, TraceSample
 from plant.params import VehicleParams
@@ -71,7 +72,9 @@ class Scenario:
     ``actuator`` is ``fast`` (τ = 0.03 s, a production hydraulic unit; the default, because the
     suite tests the ECU's timing, not the paper's slow brake) or ``table2`` (τ = 0.3 s as printed).
     ``friction`` is the slip controller's friction knowledge: ``nominal`` (the start road's μ0,
-    as the paper assumes) or ``estimated`` (from the measured deceleration).
+    as the paper assumes) or ``estimated`` (from the measured deceleration). ``hydraulics`` is
+    the plant's :data:`plant.hydraulics.Authority` (``conventional``, the default: the wheel
+    pressure never exceeds the driver's; or ``brake-by-wire``).
     """
 
     road: str = "dry"
@@ -79,6 +82,7 @@ class Scenario:
     controller: str | None = "fblpid"
     actuator: str = "fast"
     friction: str | None = "nominal"
+    hydraulics: Authority = "conventional"
 
     def __post_init__(self) -> None:
         if self.road not in ROADS:
@@ -90,6 +94,10 @@ class Scenario:
                 raise ValueError("friction is the ECU's: None when the controller is not ours")
         elif self.friction not in ("nominal", "estimated"):
             raise ValueError(f"friction must be nominal or estimated, got {self.friction!r}")
+        if self.hydraulics not in AUTHORITIES:
+            raise ValueError(
+                f"unknown hydraulics {self.hydraulics!r}; known: {', '.join(AUTHORITIES)}"
+            )
         if not 4.0 < self.speed_kmh <= 250.0:
             raise ValueError(f"speed_kmh must be in (4, 250], got {self.speed_kmh}")
 
@@ -241,6 +249,8 @@ def _key(s: Scenario, p: Perturbation, extra: str = "") -> str:
         base += f"_{s.actuator}"
     if s.friction not in (None, "nominal"):
         base += f"_{s.friction}"
+    if s.hydraulics != "conventional":
+        base += f"_{s.hydraulics}"
     if p.latency_ms != _DEFAULT.latency_ms:
         base += f"_L{p.latency_ms:g}"
     if p.loss != _DEFAULT.loss:
@@ -351,6 +361,7 @@ def make_plant(case: Case, codec: Codec, sink: list[TraceSample]) -> PlantNode:
         road=s.road_model(),
         initial_speed_m_s=s.speed_kmh / 3.6,
         driver=PanicStop(),
+        hydraulics_authority=s.hydraulics,
         wheel_speed_period_ns=p.period_ns,
         max_duration_ns=round(MAX_RUN_S * 1e9),
     )
