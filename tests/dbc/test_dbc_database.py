@@ -26,7 +26,7 @@ CYCLE_TIMES_MS = {
 SIGNALS = {
     "WHEEL_SPEED": {"WheelSpeed", "VehicleSpeed", "WheelSpeedValid", "VehicleSpeedValid"},
     "BRAKE_DEMAND": {"DriverPressure", "PedalPressed"},
-    "BRAKE_PRESSURE_CMD": {"PressureCmd", "AbsActive", "PressureCmdValid"},
+    "BRAKE_PRESSURE_CMD": {"PressureCmd", "AbsActive", "PressureCmdInvalid"},
     "ECU_STATUS": {
         "EcuState",
         "Controller",
