@@ -24,7 +24,7 @@ KEY = bytes.fromhex("000102030405060708090a0b0c0d0e0f")
 OTHER_KEY = bytes.fromhex("f0e0d0c0b0a090807060504030201000")
 SECURED = ("BRAKE_PRESSURE_CMD", "BRAKE_DEMAND")
 SIGNALS = {
-    "BRAKE_PRESSURE_CMD": {"PressureCmd": 123.45, "AbsActive": 1, "PressureCmdValid": 1},
+    "BRAKE_PRESSURE_CMD": {"PressureCmd": 123.45, "AbsActive": 1, "PressureCmdInvalid": 0},
     "BRAKE_DEMAND": {"DriverPressure": 80.0, "PedalPressed": 1},
 }
 
