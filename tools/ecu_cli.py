@@ -51,6 +51,7 @@ from vbus.cli_common import (
     run_node,
     warn_in_process_bus,
 )
+from vbus.secoc_store import SecOcHost, add_secoc_key_argument, secoc_from_args
 
 PROG = "brake-ecu"
 _MS = 1_000_000
@@ -205,6 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="poll the bus without sleeping this long either side of each expected WHEEL_SPEED "
         "(event trigger; 0 disables; default 300 µs, none under --rt-priority; README)",
     )
+    add_secoc_key_argument(task)
     return parser
 
 
@@ -455,19 +457,26 @@ class EcuMonitor:
 def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     codec = load_codec(args.dbc)
     config = ecu_config(args)
-    monitor = EcuMonitor(EcuNode(config, codec=codec), codec.frame_id("BRAKE_PRESSURE_CMD"))
-    duration = args.duration_s
     check_output_paths(args)
+    secoc = secoc_from_args(args, codec, PROG, ["BRAKE_PRESSURE_CMD"], ["BRAKE_DEMAND"])
+    node = EcuNode(config, codec=codec, secoc=None if secoc is None else secoc[0])
+    monitor = EcuMonitor(node, codec.frame_id("BRAKE_PRESSURE_CMD"))
+    duration = args.duration_s
     window = args.poll_window_us
     warn_in_process_bus(args, PROG)
-    run_node(
-        monitor,
-        args,
-        stop,
-        max_duration_ns=None if duration is None else round(duration * _S),
-        poll_window_ns=None if window is None else round(window * 1_000),
-        prog=PROG,
-    )
+    hosted = monitor if secoc is None else SecOcHost(monitor, secoc[1])
+    try:
+        run_node(
+            hosted,
+            args,
+            stop,
+            max_duration_ns=None if duration is None else round(duration * _S),
+            poll_window_ns=None if window is None else round(window * 1_000),
+            prog=PROG,
+        )
+    finally:
+        if secoc is not None:
+            secoc[1].close()
     print(monitor.summary(), file=sys.stderr)
     return 0
 

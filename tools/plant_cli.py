@@ -35,6 +35,7 @@ from dbc.codec import Codec
 from dbc.errors import FrameError
 from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns
+from dbc.secoc import SecOcContext
 from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
 from plant.limits import road_actuator_limited_stopping_distance_m, road_min_stopping_distance_m
@@ -61,6 +62,7 @@ from vbus.cli_common import (
     run_node,
     warn_in_process_bus,
 )
+from vbus.secoc_store import SecOcHost, add_secoc_key_argument, secoc_from_args
 
 PROG = "brake-plant"
 _MS = 1_000_000
@@ -194,6 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     wire.add_argument("--results", metavar="FILE", help="write the stops' results as JSON")
     wire.add_argument("--dbc", metavar="FILE", help="a DBC to use instead of the shipped one")
+    add_secoc_key_argument(wire)
     return parser
 
 
@@ -302,6 +305,10 @@ class StopSeries:
         Shared codec.
     on_result
         Called with each :class:`StopResult` as the stop ends (printing, saving).
+    secoc
+        SecOC on: every stop's node verifies commands with it, and the series secures the
+        ``BRAKE_DEMAND`` it sends (renumbered or parked) with its one transmitter, so the
+        freshness value runs on across stops as the alive counters do.
     """
 
     def __init__(
@@ -312,8 +319,14 @@ class StopSeries:
         wait_ecu_ns: int,
         codec: Codec,
         on_result: Any = None,
+        secoc: SecOcContext | None = None,
     ) -> None:
         self.config = config
+        self._secoc = secoc
+        demand_spec = codec.secoc_spec("BRAKE_DEMAND")
+        self._demand_tx = (
+            None if secoc is None or demand_spec is None else secoc.transmitter(demand_spec)
+        )
         self.stops = stops
         self._pause_ns = pause_ns
         self._codec = codec
@@ -431,7 +444,7 @@ class StopSeries:
                 fallback[0] += sample.t_s - last_t[0]
             last_t[0] = sample.t_s
 
-        node = PlantNode(self.config, codec=self._codec, trace=trace)
+        node = PlantNode(self.config, codec=self._codec, trace=trace, secoc=self._secoc)
         node_ref.append(node)
         self._running = _Running(node, now_ns, fallback)
         self._ecu_ready_at_start = self.ecu_ready
@@ -491,9 +504,20 @@ class StopSeries:
                 }
             else:
                 signals = {"DriverPressure": 0.0, "PedalPressed": 0}
-            out.append(self._codec.encode(name, signals, self._counters[name]))
+            self._append_secured(out, name, self._codec.encode(name, signals, self._counters[name]))
             self._counters[name] += 1
         return out
+
+    def _append_secured(self, out: list[Frame], name: str, frame: Frame) -> None:
+        """Append `frame`, secured first if it is a BRAKE_DEMAND and SecOC is on (a frame
+        without a freshness value left is not sent: counted by the transmitter)."""
+        tx = self._demand_tx
+        if tx is None or name != "BRAKE_DEMAND":
+            out.append(frame)
+            return
+        secured = tx.secure(frame)
+        if secured is not None:
+            out.append(secured)
 
     def _recount(self, frames: list[Frame]) -> list[Frame]:
         """Re-encode the stop's protected frames with the series' running alive counters."""
@@ -504,7 +528,8 @@ class StopSeries:
                 out.append(frame)
                 continue
             decoded = self._codec.decode(frame)
-            out.append(self._codec.encode(name, decoded.signals, self._counters[name]))
+            renumbered = self._codec.encode(name, decoded.signals, self._counters[name])
+            self._append_secured(out, name, renumbered)
             self._counters[name] += 1
         return out
 
@@ -564,6 +589,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     def report(result: StopResult) -> None:
         print(result_line(result, limit_m, act_limit_m), flush=True)
 
+    secoc = secoc_from_args(args, codec, PROG, ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
     series = StopSeries(
         config,
         args.stops,
@@ -571,15 +597,20 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         round(args.wait_ecu_s * _S),
         codec,
         on_result=report,
+        secoc=None if secoc is None else secoc[0],
     )
-    stats = run_node(
-        series,
-        args,
-        stop,
-        stop_when=lambda: series.finished,
-        max_duration_ns=round(timeout_s * _S),
-        prog=PROG,
-    )
+    try:
+        stats = run_node(
+            series if secoc is None else SecOcHost(series, secoc[1]),
+            args,
+            stop,
+            stop_when=lambda: series.finished,
+            max_duration_ns=round(timeout_s * _S),
+            prog=PROG,
+        )
+    finally:
+        if secoc is not None:
+            secoc[1].close()
     # A stop still running when the run ends is reported, not dropped (the series is inert
     # after, and a finished series has no stop running).
     if stats.stop_reason == "stopped":

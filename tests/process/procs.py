@@ -133,7 +133,10 @@ def assert_decodes_and_passes_e2e(log_lines_file: Path, messages: Iterable[can.M
         data_id = int(message.dbc.attributes["E2E_DataID"].value)
         assert e2e.verify(database, msg.arbitration_id, data), msg
         # And the independent reference, so a CRC bug shared by codec and verify shows.
-        assert data[0] == p01_crc(data_id, data[1:]), msg
+        # The CRC covers E2E_DataLength bytes (0 or unset: the whole message).
+        length_attribute = message.dbc.attributes.get("E2E_DataLength")
+        covered = (int(length_attribute.value) if length_attribute else 0) or len(data)
+        assert data[0] == p01_crc(data_id, data[1:covered]), msg
         checked += 1
     return checked
 

@@ -1,0 +1,401 @@
+"""SecOC at the edge: the key file, and the freshness values kept across runs and crashes.
+
+The nodes' SecOC state (:class:`dbc.secoc.SecOcContext`) is pure and in memory; here it is
+given a key from a file and a life longer than one process.
+
+Key file: 32 hex digits (one AES-128 key; whitespace around them ignored), readable by its
+owner only. A file that group or others may access is refused, as ssh refuses a private key
+(:func:`read_key`); :func:`create_key_file` writes a new one with mode 0600 and never
+overwrites.
+
+Freshness state: ``KEYFILE.freshness`` beside the key, JSON
+``{"fingerprint": ..., "entries": {"BRAKE_PRESSURE_CMD/tx": n, ...}}``. The fingerprint is a
+hash of the key, so a new key (or a state file of another key) starts every value at 0. One
+entry per message and direction, each written only by the process that owns it (the ECU owns
+``BRAKE_PRESSURE_CMD/tx`` and ``BRAKE_DEMAND/rx``, the plant the other two), so an ECU and a
+plant that share one key file never touch each other's entries: every update locks
+``KEYFILE.freshness.lock`` (``fcntl.flock``), reads the file, merges its own entries (never
+lowering a value), writes a temporary file and ``os.replace``-s it.
+
+- Transmitter (``/tx``): the entry is a *reservation*, an upper bound of the values the
+  process may use. It is written (and fsync-ed) before any value under it goes out; a new one
+  is written :data:`RESERVATION_BLOCK` ahead once half of the current block is used. After a
+  restart or a crash the transmitter resumes above the stored reservation: no value is ever
+  used twice, whatever moment the process died at. The jump it makes (at most one block) stays
+  under the 256 values a receiver's 8-bit reconstruction bridges.
+- Receiver (``/rx``): the latest accepted value, written after each event that moved it, in
+  the runner's after-send phase (:class:`SecOcHost` calls it from ``settle``), never between a
+  frame and its answer. A crash loses at most the frame accepted just before it (its replay
+  would be accepted once after the restart).
+
+Both ends must start from the same history: a receiver whose state was lost while its
+transmitter went on (or the reverse) rejects everything; a new key resets both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import secrets
+import stat
+import sys
+import tempfile
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+from dbc.codec import Codec
+from dbc.secoc import KEY_BYTES, RX, TX, SecOcContext
+from vbus.errors import VbusError
+from vbus.node import Node
+
+__all__ = [
+    "RESERVATION_BLOCK",
+    "FreshnessStore",
+    "SecOcError",
+    "SecOcHost",
+    "SecOcPersistence",
+    "add_secoc_key_argument",
+    "create_key_file",
+    "fingerprint",
+    "open_secoc",
+    "read_key",
+    "run_key",
+    "secoc_from_args",
+    "state_path",
+    "warn_unauthenticated",
+]
+
+#: Freshness values reserved ahead by a transmitter per persisted write (module docstring).
+RESERVATION_BLOCK = 64
+
+_STATE_SUFFIX = ".freshness"
+_LOCK_SUFFIX = ".lock"
+_FINGERPRINT_LABEL = b"brake-ecu-emulator SecOC freshness state v1\x00"
+
+
+class SecOcError(VbusError):
+    """A key file or freshness state that cannot be used (one line for the user)."""
+
+
+# ---------------------------------------------------------------------------- keys
+def read_key(path: str | os.PathLike[str]) -> bytes:
+    """The 16-byte key of a key file.
+
+    Raises
+    ------
+    SecOcError
+        Missing or unreadable file, permissions that let group or others access it, or
+        content other than 32 hex digits.
+    """
+    name = os.fspath(path)
+    try:
+        with open(name, "rb") as handle:
+            mode = os.fstat(handle.fileno()).st_mode
+            if mode & (stat.S_IRWXG | stat.S_IRWXO):
+                raise SecOcError(
+                    f"key file {name}: permissions {stat.S_IMODE(mode):04o} are too open "
+                    f"(group or others can access it); chmod 600 {name}"
+                )
+            text = handle.read(4096)
+    except OSError as exc:
+        raise SecOcError(f"key file {name}: {exc.strerror or exc}") from None
+    digits = text.strip()
+    try:
+        key = bytes.fromhex(digits.decode("ascii"))
+    except (UnicodeDecodeError, ValueError):
+        key = b""
+    if len(key) != KEY_BYTES or len(digits) != 2 * KEY_BYTES:
+        raise SecOcError(f"key file {name}: expected {2 * KEY_BYTES} hex digits (AES-128)")
+    return key
+
+
+def create_key_file(path: str | os.PathLike[str]) -> bytes:
+    """Write a new random key to `path` (mode 0600); refuse an existing file. Returns the key."""
+    name = os.fspath(path)
+    key = secrets.token_bytes(KEY_BYTES)
+    try:
+        fd = os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except FileExistsError:
+        raise SecOcError(f"{name} exists: refusing to overwrite a key") from None
+    except OSError as exc:
+        raise SecOcError(f"{name}: {exc.strerror or exc}") from None
+    with os.fdopen(fd, "w", encoding="ascii") as handle:
+        handle.write(key.hex() + "\n")
+        handle.flush()
+        os.fsync(handle.fileno())
+    return key
+
+
+def fingerprint(key: bytes) -> str:
+    """A hash of the key naming its freshness state (it reveals nothing usable of the key)."""
+    return hashlib.sha256(_FINGERPRINT_LABEL + key).hexdigest()[:32]
+
+
+def run_key(seed: int) -> bytes:
+    """The per-run key of a simulated run: derived from its seed (reproducible, in memory)."""
+    return hashlib.sha256(b"brake-ecu-emulator SecOC run key\x00" + str(seed).encode()).digest()[
+        :KEY_BYTES
+    ]
+
+
+def state_path(key_path: str | os.PathLike[str]) -> Path:
+    """Where the freshness state of a key file lives: beside it."""
+    key = Path(key_path)
+    return key.with_name(key.name + _STATE_SUFFIX)
+
+
+def entry_name(message: str, direction: str) -> str:
+    """``MESSAGE/tx`` or ``MESSAGE/rx``: the state file's entry of one counter."""
+    return f"{message}/{direction}"
+
+
+# ---------------------------------------------------------------------------- state file
+class FreshnessStore:
+    """The freshness state file of one key (module docstring).
+
+    Parameters
+    ----------
+    path
+        The state file (:func:`state_path` of the key file).
+    key
+        The key: only a state with its fingerprint is read.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], key: bytes) -> None:
+        self.path = Path(path)
+        self._lock_path = self.path.with_name(self.path.name + _LOCK_SUFFIX)
+        self._fingerprint = fingerprint(key)
+        #: Writes made (for the tests and the summary).
+        self.writes = 0
+
+    @contextlib.contextmanager
+    def _locked(self) -> Iterator[None]:
+        fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)  # releases the lock
+
+    def _read(self) -> dict[str, int]:
+        try:
+            text = self.path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            return {}
+        except OSError as exc:
+            raise SecOcError(f"freshness state {self.path}: {exc.strerror or exc}") from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError:
+            raise SecOcError(
+                f"freshness state {self.path} is not JSON: move it away to start over "
+                "(and create a new key: a restart from 0 with the old key could reuse values)"
+            ) from None
+        if not isinstance(data, dict) or data.get("fingerprint") != self._fingerprint:
+            return {}  # another key's state: this key starts at 0
+        entries = data.get("entries")
+        if not isinstance(entries, dict):
+            return {}
+        return {
+            str(k): v
+            for k, v in entries.items()
+            if isinstance(v, int) and not isinstance(v, bool) and v >= 0
+        }
+
+    def load(self) -> dict[str, int]:
+        """Every entry stored for this key (empty for a new key)."""
+        with self._locked():
+            return self._read()
+
+    def update(self, entries: dict[str, int], sync: bool = False) -> None:
+        """Merge `entries` into the file (read, raise each to at least its value, replace).
+
+        Only the given entries change: the other processes' are written back as read under
+        the lock. `sync` makes the new file durable before it replaces the old one.
+        """
+        with self._locked():
+            merged = self._read()
+            for name, value in entries.items():
+                merged[name] = max(value, merged.get(name, 0))
+            text = json.dumps(
+                {"fingerprint": self._fingerprint, "entries": dict(sorted(merged.items()))},
+                indent=1,
+            )
+            fd, tmp = tempfile.mkstemp(prefix=self.path.name + ".", dir=self.path.parent)
+            try:
+                with os.fdopen(fd, "w", encoding="utf-8") as handle:
+                    handle.write(text + "\n")
+                    if sync:
+                        handle.flush()
+                        os.fsync(handle.fileno())
+                os.replace(tmp, self.path)
+            except BaseException:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
+                raise
+            self.writes += 1
+
+
+# ---------------------------------------------------------------------------- persistence
+class SecOcPersistence:
+    """Keeps one node's :class:`SecOcContext` in its key's state file (module docstring).
+
+    Use :func:`open_secoc` to make one with its context; call :meth:`after_event` after each
+    event (off the reaction path) and :meth:`close` at the end.
+    """
+
+    def __init__(
+        self,
+        context: SecOcContext,
+        store: FreshnessStore,
+        saved_rx: dict[str, int],
+        block: int = RESERVATION_BLOCK,
+    ) -> None:
+        self.context = context
+        self.store = store
+        self._block = block
+        self._saved_rx = dict(saved_rx)
+
+    def after_event(self) -> None:
+        """Persist what moved: a reservation running low, a receiver's new latest value."""
+        changes: dict[str, int] = {}
+        limits: dict[str, int] = {}
+        for name, tx in self.context.transmitters.items():
+            limit = tx.limit
+            if limit is not None and limit - tx.latest < self._block // 2:
+                limits[name] = tx.latest + self._block
+                changes[entry_name(name, TX)] = limits[name]
+        for name, rx in self.context.receivers.items():
+            if rx.latest != self._saved_rx.get(name):
+                changes[entry_name(name, RX)] = rx.latest
+        if not changes:
+            return
+        # A reservation must be durable before a value under it is used.
+        self.store.update(changes, sync=bool(limits))
+        for name, limit in limits.items():
+            self.context.transmitters[name].limit = limit
+        for name, rx in self.context.receivers.items():
+            self._saved_rx[name] = rx.latest
+
+    def close(self) -> None:
+        """The last save (the receivers' values; the reservations stay as they are)."""
+        self.after_event()
+
+
+def open_secoc(
+    key_path: str | os.PathLike[str],
+    codec: Codec,
+    transmits: Iterable[str],
+    receives: Iterable[str],
+    block: int = RESERVATION_BLOCK,
+) -> tuple[SecOcContext, SecOcPersistence]:
+    """The SecOC context of a process from its key file, resumed from the state beside it.
+
+    Each transmitted message resumes above its stored reservation (0 for a new key) and a
+    first reservation is written (durably) before this returns; each received one resumes at
+    its stored latest value.
+
+    Raises
+    ------
+    SecOcError
+        A bad key file or state.
+    """
+    key = read_key(key_path)
+    store = FreshnessStore(state_path(key_path), key)
+    stored = store.load()
+    initial: dict[tuple[str, str], int] = {}
+    limits: dict[str, int] = {}
+    reserve: dict[str, int] = {}
+    saved_rx: dict[str, int] = {}
+    for name in transmits:
+        if codec.secoc_spec(name) is None:
+            raise SecOcError(f"{name} is not SecOC-secured in the DBC")
+        resume = stored.get(entry_name(name, TX), 0)
+        initial[(name, TX)] = resume
+        limits[name] = resume + block
+        reserve[entry_name(name, TX)] = limits[name]
+    for name in receives:
+        if codec.secoc_spec(name) is None:
+            raise SecOcError(f"{name} is not SecOC-secured in the DBC")
+        saved_rx[name] = initial[(name, RX)] = stored.get(entry_name(name, RX), 0)
+    if reserve:
+        store.update(reserve, sync=True)
+    context = SecOcContext(key, initial, limits)
+    return context, SecOcPersistence(context, store, saved_rx, block)
+
+
+def add_secoc_key_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """Add ``--secoc-key FILE`` (module docstring)."""
+    parser.add_argument(
+        "--secoc-key",
+        metavar="FILE",
+        help="AUTOSAR SecOC on BRAKE_PRESSURE_CMD and BRAKE_DEMAND with this key file (32 hex "
+        "digits, mode 0600; create one with brake-keygen FILE); its freshness state is kept "
+        "beside it in FILE.freshness. Without it commands are unauthenticated",
+    )
+
+
+def secoc_from_args(
+    args: argparse.Namespace,
+    codec: Codec,
+    prog: str,
+    transmits: Iterable[str],
+    receives: Iterable[str],
+) -> tuple[SecOcContext, SecOcPersistence] | None:
+    """:func:`open_secoc` for ``--secoc-key``; without it the one warning line and None."""
+    key_path = getattr(args, "secoc_key", None)
+    if key_path is None:
+        warn_unauthenticated(prog)
+        return None
+    return open_secoc(key_path, codec, transmits, receives)
+
+
+def warn_unauthenticated(prog: str) -> None:
+    """The one line a tool prints when it runs without a key."""
+    print(
+        f"{prog}: warning: no --secoc-key: SecOC is off, commands are unauthenticated "
+        "(anyone on the bus with the DBC can forge them)",
+        file=sys.stderr,
+    )
+
+
+class SecOcHost:
+    """A node with its SecOC persistence: :meth:`SecOcPersistence.after_event` in ``settle``.
+
+    Hosted by :class:`vbus.wall.WallRunner` instead of the node: the runner calls ``settle``
+    after each event, once the node's answer is on the bus, so the state file is written off
+    the reaction path. Every other attribute (``prepare``, ``expected_frame_ns``,
+    ``finished``...) is the node's own.
+    """
+
+    def __init__(self, node: Node, persistence: SecOcPersistence) -> None:
+        self.node = node
+        self.persistence = persistence
+        inner = getattr(node, "settle", None)
+        self._inner_settle: Callable[[], object] | None = inner if callable(inner) else None
+
+    def on_frame(self, frame: Any, now_ns: int) -> Any:
+        """The node's."""
+        return self.node.on_frame(frame, now_ns)
+
+    def on_tick(self, now_ns: int) -> Any:
+        """The node's."""
+        return self.node.on_tick(now_ns)
+
+    def next_deadline_ns(self) -> int | None:
+        """The node's."""
+        return self.node.next_deadline_ns()
+
+    def settle(self) -> None:
+        """The node's deferred work, then the freshness state."""
+        if self._inner_settle is not None:
+            self._inner_settle()
+        self.persistence.after_event()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.node, name)
