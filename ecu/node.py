@@ -187,9 +187,10 @@ class EcuNode:
         SecOC on (:mod:`dbc.secoc`): the key and freshness counters. The ECU then verifies
         every secured consumed message (``BRAKE_DEMAND``) after its length and CRC and before
         anything else, discarding an unauthentic frame as ``Reason.AUTH`` (counted, and in
-        ``ECU_STATUS.AuthFailures``), secures every ``BRAKE_PRESSURE_CMD``, and supervises on
-        a hostile bus: CRC, length and auth rejections fail no message by themselves
-        (:mod:`ecu.supervision`). None (default): no SecOC, the fields are sent 0.
+        ``ECU_STATUS.AuthFailures``), secures every ``BRAKE_PRESSURE_CMD``, and supervises
+        the secured messages as on a hostile bus: their CRC, length and auth rejections fail
+        them only through the timeout (:mod:`ecu.supervision`; ``WHEEL_SPEED``, not secured,
+        keeps its error window). None (default): no SecOC, the fields are sent 0.
     """
 
     def __init__(
@@ -229,7 +230,8 @@ class EcuNode:
                 counter_modulus=spec.counter_modulus,
                 error_window_frames=cfg.error_window_frames,
                 max_errors_in_window=cfg.max_errors_in_window,
-                integrity_errors_qualify=secoc is None,
+                # A secured message on a hostile bus: garbage fails it only by its timeout.
+                integrity_errors_qualify=secoc is None or self._codec.secoc_spec(name) is None,
             )
             self._rx[name] = RxSupervisor(sup)
             message = self._codec.database.get_message_by_name(name)

@@ -38,13 +38,13 @@ metres of stopping distance at 1 % loss). A message is *failed* when
   bad about the sender; a sender that only repeats is caught by the timeout). The failure
   reports the error reasons in the window.
 
-Hostile bus (``integrity_errors_qualify`` False, what the ECU sets when SecOC is on): CRC,
-LENGTH and AUTH rejections are counted (and reported as a timeout's context) but take no window
-slot and never restart a recovery. Anyone on the bus can make such frames at will, and a frame
-that fails them cannot be the sender's (a CAN controller drops a corrupted frame before
-software sees it): with them in the window, about 25 garbage frames a second kept the ECU in
-FAULT although every genuine frame arrived on time. A message that really stops arriving valid
-still fails by its timeout.
+Hostile bus (``integrity_errors_qualify`` False, what the ECU sets for a SecOC-secured
+message when SecOC is on): CRC, LENGTH and AUTH rejections are counted (and reported as a
+timeout's context) but take no window slot and never restart a recovery. Anyone on the bus can
+make such frames at will, and a frame that fails them cannot be the sender's (a CAN controller
+drops a corrupted frame before software sees it): with them in the window, about 25 garbage
+frames a second kept the ECU in FAULT although every genuine frame arrived on time. A message
+that really stops arriving valid still fails by its timeout.
 
 This is AUTOSAR's E2E state machine (E2E_SM) reduced to its error criterion: the window is
 ``WindowSize``, ``max_errors_in_window`` is ``MaxErrorStateValid``, every Profile 1 status

@@ -49,11 +49,13 @@ from tools.jitter_cases import (
     case_log_path,
     grid,
     sample,
+    with_secoc,
 )
 from tools.jitter_criteria import Criteria, load_criteria
 from tools.study import Progress
 from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
 from vbus.log import check_log_path, check_output_dir
+from vbus.secoc_store import add_secoc_key_argument
 
 LOG = logging.getLogger(__name__)
 Row = dict[str, Any]
@@ -162,6 +164,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--max-s", type=positive_float, default=30.0, help="bus target: per-case limit, s"
     )
+    p.add_argument(
+        "--secoc",
+        action="store_true",
+        help="sim target: AUTOSAR SecOC on BRAKE_PRESSURE_CMD and BRAKE_DEMAND with a key "
+        "derived from each case's seed (cases named <case>_secoc)",
+    )
+    add_secoc_key_argument(p)
     add_bus_arguments(p)
     for action in p._actions:  # the shared --log help, plus where each case's file goes
         if action.dest == "log":
@@ -192,16 +201,26 @@ def build_cases(args: argparse.Namespace) -> list[Case]:
     scenarios = [
         Scenario(r, v, controller, args.actuator, friction) for r in args.roads for v in args.speeds
     ]
+    if args.target == "bus" and args.secoc:
+        raise ValueError("--secoc is for simulated time; on a bus give --secoc-key FILE")
+    if args.target == "sim" and args.secoc_key is not None:
+        raise ValueError(
+            "--secoc-key is for --target bus; in simulated time --secoc uses a per-case key"
+        )
     if args.sample is not None:
         env = Envelope(fault_share=args.fault_share,
                        faults=tuple(cast("list[FaultKind]", args.faults)))  # fmt: skip
-        return sample(scenarios, args.sample, args.seed, env)
-    base = Perturbation(
-        latency_ms=args.latency, loss=args.loss, burst_enter=args.burst,
-        burst_frames=args.burst_frames, duplicate=args.duplicate, bus_load=args.load,
-    )  # fmt: skip
-    faults = cast("list[FaultKind]", args.faults)
-    return grid(scenarios, args.periods, args.jitters, base, faults, args.seed)
+        cases = sample(scenarios, args.sample, args.seed, env)
+    else:
+        base = Perturbation(
+            latency_ms=args.latency, loss=args.loss, burst_enter=args.burst,
+            burst_frames=args.burst_frames, duplicate=args.duplicate, bus_load=args.load,
+        )  # fmt: skip
+        faults = cast("list[FaultKind]", args.faults)
+        cases = grid(scenarios, args.periods, args.jitters, base, faults, args.seed)
+    # On a bus SecOC is the key file's: the cases are named and marked as such too.
+    secured = args.secoc or (args.target == "bus" and args.secoc_key is not None)
+    return with_secoc(cases) if secured else cases
 
 
 def summary(rows: Sequence[Row]) -> str:

@@ -196,6 +196,8 @@ def run_bus(
     the campaign after the current case. The ECU must be configured for each case's
     ``WHEEL_SPEED`` period; background load is not injected on a real bus. ``args.log``
     (a path template) logs each case to :func:`tools.jitter_cases.case_log_path`.
+    ``args.secoc_key``: SecOC with that key file, one freshness state for the whole campaign
+    (the ECU's runs on across cases), persisted as ``brake-plant`` does.
     """
     from dbc.codec import Codec
     from plant.node import TraceSample
@@ -203,9 +205,11 @@ def run_bus(
     from tools.jitter_cases import INPUTS, make_plant, record
     from vbus.cli_common import log_channel_from_args, open_bus_from_args
     from vbus.clock import MonotonicClock
+    from vbus.secoc_store import SecOcHost, secoc_from_args
     from vbus.wall import WallRunner
 
     rows: list[Row] = []
+    secoc = secoc_from_args(args, Codec(), "brake-jitter", ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
     bus = open_bus_from_args(args)
     try:
         for i, case in enumerate(cases):
@@ -213,13 +217,14 @@ def run_bus(
                 break
             codec = Codec()
             samples: list[TraceSample] = []
-            plant = make_plant(case, codec, samples)
+            plant = make_plant(case, codec, samples, None if secoc is None else secoc[0])
             profile = case.perturbation.timing_profile(case.seed)
             impair = SendImpairment({n: profile.message(n) for n in INPUTS}, codec, case.seed)
             bench = Bench(plant, codec, case.perturbation.content_fault(), impair, case.seed)
             log_path = _log_of(args.log, i, case)
+            hosted: Any = bench if secoc is None else SecOcHost(bench, secoc[1])
             runner = WallRunner(
-                bench, bus, MonotonicClock(), log_path,
+                hosted, bus, MonotonicClock(), log_path,
                 stop_when=_finished(bench),
                 max_duration_ns=round(args.max_s * 1e9),
                 log_channel=log_channel_from_args(args),
@@ -236,6 +241,8 @@ def run_bus(
                 progress(i + 1, len(cases))
     finally:
         bus.shutdown()
+        if secoc is not None:
+            secoc[1].close()
     return rows
 
 

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dbc.codec import Codec
+from dbc.secoc import SecOcContext
 from ecu.node import EcuConfig, EcuNode
 from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
@@ -41,6 +42,7 @@ from tools.matrix import DEFAULT_KAPPA, DEFAULT_LAMBDA0, ROADS
 from tools.scenario import BACKGROUND_IDS
 from vbus.log import write_log
 from vbus.presets import profile_from_dict
+from vbus.secoc_store import run_key
 from vbus.sim import Simulation
 from vbus.timing import TimingProfile
 
@@ -216,6 +218,9 @@ class Case:
     scenario: Scenario
     perturbation: Perturbation
     seed: int
+    #: SecOC on BRAKE_PRESSURE_CMD and BRAKE_DEMAND (simulated time: a key derived from the
+    #: seed, :func:`vbus.secoc_store.run_key`, freshness state in memory).
+    secoc: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         """The case's description in the JSON output."""
@@ -224,7 +229,13 @@ class Case:
             "seed": self.seed,
             "scenario": asdict(self.scenario),
             "perturbation": asdict(self.perturbation),
+            "secoc": self.secoc,
         }
+
+
+def with_secoc(cases: Sequence[Case]) -> list[Case]:
+    """The same cases with SecOC on, named ``<key>_secoc``."""
+    return [replace(c, key=f"{c.key}_secoc", secoc=True) for c in cases]
 
 
 _DEFAULT = Perturbation()
@@ -343,8 +354,10 @@ class RunRecord:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def make_plant(case: Case, codec: Codec, sink: list[TraceSample]) -> PlantNode:
-    """The plant of ``case`` with the trace going to ``sink``."""
+def make_plant(
+    case: Case, codec: Codec, sink: list[TraceSample], secoc: SecOcContext | None = None
+) -> PlantNode:
+    """The plant of ``case`` with the trace going to ``sink`` (and SecOC with ``secoc``)."""
     s, p = case.scenario, case.perturbation
     config = PlantConfig(
         actuator=ACTUATORS[s.actuator](),
@@ -354,7 +367,7 @@ def make_plant(case: Case, codec: Codec, sink: list[TraceSample]) -> PlantNode:
         wheel_speed_period_ns=p.period_ns,
         max_duration_ns=round(MAX_RUN_S * 1e9),
     )
-    return PlantNode(config, codec=codec, trace=sink.append)
+    return PlantNode(config, codec=codec, trace=sink.append, secoc=secoc)
 
 
 def record(plant: PlantNode, bench: Bench, samples: Sequence[TraceSample]) -> RunRecord:
@@ -394,7 +407,9 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
         raise ValueError(f"case {case.key}: no controller of ours to simulate (bus-target case)")
     codec = Codec()
     samples: list[TraceSample] = []
-    plant = make_plant(case, codec, samples)
+    # Each node its own context (its own freshness counters), both with the run's key.
+    key = run_key(case.seed) if case.secoc else None
+    plant = make_plant(case, codec, samples, None if key is None else SecOcContext(key))
     bench = Bench(plant, codec, case.perturbation.content_fault(), seed=case.seed)
     ecu = EcuNode(
         EcuConfig(
@@ -403,6 +418,7 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
             wheel_speed_period_ns=case.perturbation.period_ns,
         ),
         codec=codec,
+        secoc=None if key is None else SecOcContext(key),
     )
     sim = Simulation(case.perturbation.timing_profile(case.seed), message_name=codec.message_name)
     sim.add_node("plant", bench)

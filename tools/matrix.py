@@ -162,6 +162,9 @@ class RunSpec:
     kappa: float = DEFAULT_KAPPA
     options: Mapping[str, Any] = field(default_factory=dict)
     log: bool = False
+    #: SecOC on the simulated bus (a key per run, :func:`vbus.secoc_store.run_key`); the
+    #: physics is the same as without, only the frames' bytes 4-7 and their cost differ.
+    secoc: bool = False
 
     @property
     def mu0(self) -> float:
@@ -254,11 +257,19 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
     logged = set(_names(cfg, "log_timings", TIMINGS))
     specs: dict[str, RunSpec] = {}
 
-    def add(group: str, variant: str, road: str, tau: float, timing: str, **kw: float) -> None:
+    def add(
+        group: str,
+        variant: str,
+        road: str,
+        tau: float,
+        timing: str,
+        lambda0: float = DEFAULT_LAMBDA0,
+        kappa: float = DEFAULT_KAPPA,
+    ) -> None:
         controller, options = VARIANTS[variant]
         is_log = group == "core" and timing in logged and road != "dry-ice" and tau == taus[0]
         spec = RunSpec(group, variant, controller, road, tau, ALL_TIMINGS[timing],
-                       options=options, log=is_log, **kw)  # fmt: skip
+                       lambda0=lambda0, kappa=kappa, options=options, log=is_log)  # fmt: skip
         specs.setdefault(spec.key, spec)
 
     for variant in _names(cfg, "core_variants", VARIANTS):

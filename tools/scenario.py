@@ -19,6 +19,7 @@ import numpy as np
 
 from dbc import load_database
 from dbc.codec import Codec
+from dbc.secoc import SecOcContext
 from ecu.control import Measurement, make_controller
 from ecu.control.pid import LeadLagPid
 from ecu.node import EcuConfig, EcuNode
@@ -41,6 +42,7 @@ from tools.direct_loop import SampleAndHold, run_direct_loop
 from tools.matrix import DEFAULT_KAPPA, ICE_CHANGE_M, ROADS, V0_KMH, RunSpec
 from vbus.log import write_log
 from vbus.presets import profile_from_dict
+from vbus.secoc_store import run_key
 from vbus.sim import Simulation
 from vbus.timing import TimingProfile
 
@@ -228,6 +230,8 @@ def run_can(
     period_ns = round(spec.timing.period_s * 1e9)
     samples: list[TraceSample] = []
     codec = Codec()
+    # Each node its own freshness counters, both with the run's key.
+    key = run_key(f"{seed}:{spec.key}") if spec.secoc else None
     plant = PlantNode(
         PlantConfig(
             vehicle=car.vehicle, actuator=car.actuator, road=car.road,
@@ -235,14 +239,14 @@ def run_can(
             wheel_speed_period_ns=period_ns, max_step_s=PLANT_STEP_S,
             max_duration_ns=round(MAX_RUN_S * 1e9),
         ),
-        codec=codec, trace=samples.append,
+        codec=codec, trace=samples.append, secoc=None if key is None else SecOcContext(key),
     )  # fmt: skip
     ecu = EcuNode(
         EcuConfig(
             controller=spec.controller, controller_options=controller_options(spec),
             trigger="event", wheel_speed_period_ns=period_ns,
         ),
-        codec=codec,
+        codec=codec, secoc=None if key is None else SecOcContext(key),
     )  # fmt: skip
     profile = timing_profile(spec, seed)
     sim = Simulation(profile, message_name=codec.message_name)
@@ -264,6 +268,8 @@ def run_can(
         "by_message": {k: {"sent": c.sent, "delivered": c.delivered, "dropped": c.dropped}
                        for k, c in counters.items() if not k.startswith("0x")},
     }  # fmt: skip
+    if spec.secoc:
+        frames["auth_rejected"] = ecu.auth_failures + plant.rejected["auth"]
     return states, cmd_t[: len(states)], cmd_nm[: len(states)], frames
 
 

@@ -8,6 +8,7 @@ timing (:mod:`tools.matrix`); runs are spread over a process pool. Outputs in ``
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import multiprocessing
@@ -25,6 +26,7 @@ from tools.scenario import execute, mechanism
 from vbus.cli_common import add_bus_flags
 from vbus.errors import VbusError
 from vbus.log import check_output_dir, check_output_file
+from vbus.secoc_store import add_secoc_key_argument
 
 LOG = logging.getLogger(__name__)
 
@@ -55,6 +57,13 @@ def build_parser() -> argparse.ArgumentParser:
         "dry from 80 km/h and icy from 40 km/h, fast actuator)",
     )
     p.add_argument("--stops", type=int, help="with --realtime: stops per case (2)")
+    p.add_argument(
+        "--secoc",
+        action="store_true",
+        help="simulated runs with AUTOSAR SecOC on BRAKE_PRESSURE_CMD and BRAKE_DEMAND (a key "
+        "per run derived from the seed; the physics is the same as without)",
+    )
+    add_secoc_key_argument(p)
     p.add_argument("--debug", action="store_true", help="tracebacks and debug logging")
     return p
 
@@ -66,12 +75,14 @@ _REALTIME_ONLY = {
     "bus_config": "--bus-config",
     "cases": "--cases",
     "stops": "--stops",
+    "secoc_key": "--secoc-key",
 }
 _SIMULATED_ONLY = {
     "quick": "--quick",
     "config": "--config",
     "workers": "--workers",
     "no_figures": "--no-figures",
+    "secoc": "--secoc",
 }
 
 
@@ -236,6 +247,8 @@ def study(args: argparse.Namespace) -> int:
     if args.config:
         config.update(matrix.load_config(args.config))
     specs = matrix.build_matrix(config)
+    if args.secoc:
+        specs = [dataclasses.replace(spec, secoc=True) for spec in specs]
     seed = int(args.seed if args.seed is not None else config.get("seed", 1))
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers < 1:
@@ -251,6 +264,7 @@ def study(args: argparse.Namespace) -> int:
         "seed": seed,
         "versions": versions(),
         "quick": bool(args.quick),
+        "secoc": bool(args.secoc),
         "config": config,
         "wall_time_s": wall,
         "mechanism": mechanism(periods),

@@ -38,6 +38,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -85,6 +86,7 @@ from vbus.busconfig import open_bus
 from vbus.cli_common import IN_PROCESS_INTERFACES
 from vbus.log import read_log, write_log
 from vbus.presets import profile_from_dict
+from vbus.secoc_store import read_key
 from vbus.sim import Simulation
 from vbus.timing import TimingProfile
 
@@ -270,11 +272,17 @@ def _stop_process(proc: subprocess.Popen[bytes], timeout_s: float = 10.0) -> int
 
 
 def run_real_case(
-    case: Case, bus: Sequence[str], stops: int, logs: Path, python: str = sys.executable
+    case: Case,
+    bus: Sequence[str],
+    stops: int,
+    logs: Path,
+    python: str = sys.executable,
+    secoc: Sequence[str] = (),
 ) -> RealRun:
     """Run one case: ``python -m ecu`` in the background, ``python -m plant`` to the end.
 
-    stdout/stderr of both land in ``logs`` next to their CAN logs.
+    stdout/stderr of both land in ``logs`` next to their CAN logs. ``secoc``: flags both
+    processes get (``--secoc-key FILE``: one key file, its freshness state shared).
 
     Raises
     ------
@@ -290,7 +298,7 @@ def run_real_case(
         python, "-m", "ecu", *bus, "--controller", case.controller,
         "--mu0", f"{case.mu0:g}", "--lambda0", f"{DEFAULT_LAMBDA0:g}", "--kappa",
         f"{DEFAULT_KAPPA:g}", "--timeout-factor", str(TIMEOUT_FACTOR),
-        "--log", str(paths["ecu.log"]),
+        "--log", str(paths["ecu.log"]), *secoc,
         "--duration-s", f"{WAIT_ECU_S + stops * (MAX_STOP_S + PAUSE_S) + 30.0:g}",
     ]  # fmt: skip
     plant_cmd = [
@@ -298,7 +306,7 @@ def run_real_case(
         "--actuator", case.actuator, "--stops", str(stops), "--pause-s", f"{PAUSE_S:g}",
         "--driver-pressure-bar", f"{DRIVER_PRESSURE_BAR:g}", "--max-stop-s", f"{MAX_STOP_S:g}",
         "--wait-ecu-s", f"{WAIT_ECU_S:g}", "--command-timeout-factor", str(TIMEOUT_FACTOR),
-        "--log", str(paths["plant.log"]), "--results", str(paths["plant.json"]),
+        "--log", str(paths["plant.log"]), "--results", str(paths["plant.json"]), *secoc,
     ]  # fmt: skip
     started = time.monotonic()
     with paths["ecu.txt"].open("wb") as ecu_out, paths["plant.txt"].open("wb") as plant_out:
@@ -687,13 +695,17 @@ def run(args: argparse.Namespace) -> int:
     logs = out / "logs" / "realtime"
     codec = Codec()
     bus = bus_flags(args)
+    secoc: list[str] = []
+    if getattr(args, "secoc_key", None) is not None:
+        read_key(args.secoc_key)  # a bad key file is one line before any process starts
+        secoc = ["--secoc-key", os.path.abspath(args.secoc_key)]
     started = time.monotonic()
     print(f"brake-study --realtime: {len(cases)} case(s) x {stops} stop(s) on {interface} "
           f"{args.channel or ''} -> {out}", file=sys.stderr)  # fmt: skip
     real: list[tuple[RealRun, list[dict[str, Any]], dict[str, Any]]] = []
     for i, case in enumerate(cases, start=1):
         print(f"  [{i}/{len(cases)}] {case.key} on the bus ...", file=sys.stderr, flush=True)
-        rr = run_real_case(case, bus, stops, logs)
+        rr = run_real_case(case, bus, stops, logs, secoc=secoc)
         rows, pooled = real_rows(rr, interface, codec)
         real.append((rr, rows, pooled))
     # Simulations only after every real run: they would compete for the cores.

@@ -136,7 +136,7 @@ def fingerprint(key: bytes) -> str:
     return hashlib.sha256(_FINGERPRINT_LABEL + key).hexdigest()[:32]
 
 
-def run_key(seed: int) -> bytes:
+def run_key(seed: int | str) -> bytes:
     """The per-run key of a simulated run: derived from its seed (reproducible, in memory)."""
     return hashlib.sha256(b"brake-ecu-emulator SecOC run key\x00" + str(seed).encode()).digest()[
         :KEY_BYTES
