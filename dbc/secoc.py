@@ -49,6 +49,7 @@ __all__ = [
     "FRESHNESS_BITS_ATTRIBUTE",
     "FRESHNESS_MAX",
     "KEY_BYTES",
+    "RESYNC_ATTEMPTS",
     "FreshnessReceiver",
     "FreshnessTransmitter",
     "SecOcContext",
@@ -66,6 +67,9 @@ AUTHENTICATOR_BITS_ATTRIBUTE = "SecOC_AuthenticatorBits"
 
 #: AES-128: a key is 16 bytes.
 KEY_BYTES = 16
+#: Upper parts a receiver tries beyond the reconstructed one until its first frame verifies
+#: (:class:`FreshnessReceiver`): bridges 64 x 256 frames of a transmitter that ran on.
+RESYNC_ATTEMPTS = 64
 #: The full freshness value is 64 bits (8 bytes in the data to authenticate).
 FRESHNESS_MAX = (1 << 64) - 1
 _FRESHNESS_BYTES = 8
@@ -352,22 +356,45 @@ class FreshnessTransmitter:
 class FreshnessReceiver:
     """The receiving side of one secured message: the latest accepted freshness value.
 
+    Resynchronisation: an 8-bit truncated value bridges at most 256 frames, and a receiver
+    that starts (or restarts, its state from a file) while its transmitter has run on for
+    longer (the ECU keeps sending commands while the plant process restarts) would never
+    accept a frame again. Until its first frame verifies, a receiver therefore also tries the
+    next `resync_attempts` upper parts of the freshness value (``value + k * 256``), as
+    SecOC's verification attempts do; after that, only the one value of the reconstruction
+    rule. The price is a forgery chance `resync_attempts` times 2**-24 per frame while
+    unsynchronised (a replayed old frame still fails: every candidate is above ``latest``).
+
     Parameters
     ----------
     spec : SecOcSpec
     key : bytes
     latest : int
         The latest accepted value (0 with a new key: the first authentic frame is accepted).
+    resync_attempts : int
+        Extra upper parts tried before the first frame verifies (default
+        :data:`RESYNC_ATTEMPTS`: 64 x 256 frames, 2.7 minutes of a 10 ms message).
     """
 
-    __slots__ = ("_cipher", "accepted", "latest", "spec")
+    __slots__ = ("_cipher", "accepted", "latest", "resync_attempts", "spec", "synchronised")
 
-    def __init__(self, spec: SecOcSpec, key: bytes, latest: int = 0) -> None:
+    def __init__(
+        self,
+        spec: SecOcSpec,
+        key: bytes,
+        latest: int = 0,
+        resync_attempts: int = RESYNC_ATTEMPTS,
+    ) -> None:
         if not 0 <= latest <= FRESHNESS_MAX:
             raise ValueError(f"freshness {latest} outside 64 bits")
+        if resync_attempts < 0:
+            raise ValueError("resync_attempts must be >= 0")
         self.spec = spec
         self._cipher = _cipher(key)
         self.latest = latest
+        self.resync_attempts = resync_attempts
+        #: False until a frame verified (the extra attempts apply until then).
+        self.synchronised = False
         #: Frames that verified (and moved :attr:`latest` on).
         self.accepted = 0
 
@@ -382,19 +409,23 @@ class FreshnessReceiver:
             return None
         truncated = int.from_bytes(data[start : start + spec.freshness_bytes], "big")
         value = reconstruct_freshness(self.latest, truncated, spec.freshness_bits)
-        if value > FRESHNESS_MAX:
-            return None
-        expected = _mac(spec, self._cipher, data, value)
         received = data[spec.mac_offset : spec.mac_offset + spec.mac_bytes]
-        if not hmac.compare_digest(expected, received):
-            return None
-        return value
+        attempts = 0 if self.synchronised else self.resync_attempts
+        step = 1 << spec.freshness_bits
+        for candidate in range(value, value + (attempts + 1) * step, step):
+            if candidate > FRESHNESS_MAX:
+                return None
+            expected = _mac(spec, self._cipher, data, candidate)
+            if hmac.compare_digest(expected, received):
+                return candidate
+        return None
 
     def commit(self, freshness: int) -> None:
         """Take `freshness` (a value :meth:`verify` returned) as the latest accepted one."""
         if freshness > self.latest:
             self.latest = freshness
             self.accepted += 1
+            self.synchronised = True
 
     def accept(self, data: bytes) -> bool:
         """:meth:`verify`, then :meth:`commit` if it passed; True if the frame is authentic."""
@@ -426,6 +457,9 @@ class SecOcContext:
         Starting ``latest`` per ``(message, "tx" | "rx")`` (default 0: a new key).
     limits : Mapping[str, int], optional
         Starting transmit :attr:`FreshnessTransmitter.limit` per message (default: none).
+    resync_attempts : int
+        The receivers' :attr:`FreshnessReceiver.resync_attempts` (default
+        :data:`RESYNC_ATTEMPTS`).
     """
 
     def __init__(
@@ -433,8 +467,10 @@ class SecOcContext:
         key: bytes,
         initial: Mapping[tuple[str, str], int] | None = None,
         limits: Mapping[str, int] | None = None,
+        resync_attempts: int = RESYNC_ATTEMPTS,
     ) -> None:
         _cipher(key)  # the key's length, checked once here
+        self.resync_attempts = resync_attempts
         self.key = key
         self._initial = dict(initial or {})
         self._limits = dict(limits or {})
@@ -457,7 +493,9 @@ class SecOcContext:
         name = spec.message_name
         rx = self.receivers.get(name)
         if rx is None:
-            rx = FreshnessReceiver(spec, self.key, self._initial.get((name, RX), 0))
+            rx = FreshnessReceiver(
+                spec, self.key, self._initial.get((name, RX), 0), self.resync_attempts
+            )
             self.receivers[name] = rx
         return rx
 

@@ -24,6 +24,7 @@ from typing import Any
 from tools.bench_codec import bench_codec
 from tools.bench_profile import bench_profile
 from tools.bench_report import render
+from tools.bench_secoc import bench_secoc
 from tools.bench_sim import StopCase, bench_stops
 from tools.bench_stats import summary
 from tools.bench_wall import RT_PRIORITY, rt_priority_or_none
@@ -40,7 +41,7 @@ RUN_IN_VCAN = Path(
 )
 VCAN_UNAVAILABLE = 125
 UDP_GROUP = "239.74.163.77"
-ROWS = ("sim", "codec", "udp", "vcan", "study", "profile")
+ROWS = ("sim", "codec", "udp", "vcan", "study", "profile", "secoc")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -171,6 +172,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if "profile" in only:
             LOG.info("row 7: where the time goes (cProfile)")
             doc["profile"] = bench_profile()
+        if "secoc" in only:
+            LOG.info("row 8: SecOC per frame and per stop")
+            doc["secoc"] = bench_secoc(args.repeats, args.codec_number)
     return doc
 
 

@@ -49,15 +49,25 @@ class _Wire:
         spec = self.e2e[message.frame_id]
         signals[f"{message.name}_Counter"] = counter % 15
         signals[f"{message.name}_CRC"] = 0
+        for signal in message.signals:  # unused fields (SecOC's freshness and MAC): 0
+            signals.setdefault(signal.name, 0)
         data = bytearray(message.encode(signals))
         e2e.p01.e2e_p01_protect(
-            data, spec.data_id, data_id_mode=spec.data_id_mode, increment_counter=False
+            data,
+            spec.data_id,
+            data_id_mode=spec.data_id_mode,
+            length=spec.data_length,
+            increment_counter=False,
         )
         return can.Message(arbitration_id=message.frame_id, data=data, is_extended_id=False)
 
     def check(self, msg: can.Message) -> bool:
         spec = self.e2e[msg.arbitration_id]
-        return bool(e2e.p01.e2e_p01_check(msg.data, spec.data_id, data_id_mode=spec.data_id_mode))
+        return bool(
+            e2e.p01.e2e_p01_check(
+                msg.data, spec.data_id, data_id_mode=spec.data_id_mode, length=spec.data_length
+            )
+        )
 
 
 def _ecu_thread(

@@ -252,11 +252,46 @@ def _profile(doc: dict[str, Any]) -> list[str]:
     return [*out, ""]
 
 
+def _secoc(doc: dict[str, Any]) -> list[str]:
+    s = doc.get("secoc")
+    if not s:
+        return []
+    f, stop = s["frame"], s["stop"]
+    return [
+        "## 8. SecOC (AES-128 CMAC, Profile 1): cost per frame and per simulated stop",
+        "",
+        "| BRAKE_PRESSURE_CMD, µs per frame | encode | encode + secure | decode "
+        "| verify + decode | secure alone | verify alone |",
+        "|---|---|---|---|---|---|---|",
+        f"| | {_spread(f['encode'], '{:.2f}')} | {_spread(f['encode_secure'], '{:.2f}')} "
+        f"| {_spread(f['decode'], '{:.2f}')} | {_spread(f['verify_decode'], '{:.2f}')} "
+        f"| {_spread(f['secure_us'], '{:.2f}')} | {_spread(f['verify_us'], '{:.2f}')} |",
+        "",
+        f"| stop {stop['case']} (simulated), wall s | without SecOC | with SecOC "
+        "| with / without (paired) | extra ms per stop |",
+        "|---|---|---|---|---|",
+        f"| | {_spread(stop['plain_wall_s'], '{:.3f}')} "
+        f"| {_spread(stop['secoc_wall_s'], '{:.3f}')} "
+        f"| {_spread(stop['secoc_vs_plain'], '{:.3f}')} | {_spread(stop['extra_ms'])} |",
+        "",
+        "With SecOC every `BRAKE_PRESSURE_CMD` is secured by the ECU and verified by the plant,",
+        "every `BRAKE_DEMAND` the other way round; the physics of the two stops is the same.",
+        "",
+    ]
+
+
 def render(doc: dict[str, Any]) -> str:
     """The Markdown page of one benchmark run."""
     m = doc["machine"]
     goals: list[str] = []
-    body = [*_stops(doc, goals), *_codec(doc), *_wall(doc, goals), *_study(doc), *_profile(doc)]
+    body = [
+        *_stops(doc, goals),
+        *_codec(doc),
+        *_wall(doc, goals),
+        *_study(doc),
+        *_profile(doc),
+        *_secoc(doc),
+    ]
     head = [
         "# Benchmarks",
         "",

@@ -17,6 +17,7 @@ from typing import Any
 
 from dbc.codec import Codec, Decoded, SignalValue
 from dbc.frame import Frame
+from dbc.secoc import SecOcContext
 from ecu.control import make_controller
 from ecu.node import EcuConfig, EcuNode
 from plant.driver import PanicStop
@@ -27,6 +28,7 @@ from tools.bench_stats import interleaved, ratio_summary, summary
 from tools.direct_loop import run_direct_loop
 from vbus.node import Node
 from vbus.result import SimResult
+from vbus.secoc_store import run_key
 from vbus.sim import Simulation
 
 MAX_RUN_S = 30.0
@@ -54,10 +56,16 @@ class StopCase:
 
 
 def _sim_stop(
-    case: StopCase, seed: int, codec: Codec, wrap: Callable[[Node], Node] | None = None
+    case: StopCase,
+    seed: int,
+    codec: Codec,
+    wrap: Callable[[Node], Node] | None = None,
+    secoc: bool = False,
 ) -> tuple[Simulation, PlantNode]:
     """The nodes of one stop on the simulated bus, ready to run (see :func:`run_sim_stop`);
-    ``wrap`` (a recorder) is put around each node as it is hosted."""
+    ``wrap`` (a recorder) is put around each node as it is hosted; ``secoc``: with SecOC (a
+    key per stop, each node its own freshness counters)."""
+    key = run_key(f"bench:{seed}:{case.name}") if secoc else None
     spec = case.spec()
     car = scenario.make_car(spec)
     period_ns = round(case.period_s * 1e9)
@@ -72,6 +80,7 @@ def _sim_stop(
             max_duration_ns=round(MAX_RUN_S * 1e9),
         ),
         codec=codec,
+        secoc=None if key is None else SecOcContext(key),
     )
     ecu = EcuNode(
         EcuConfig(
@@ -81,6 +90,7 @@ def _sim_stop(
             wheel_speed_period_ns=period_ns,
         ),
         codec=codec,
+        secoc=None if key is None else SecOcContext(key),
     )
     profile = scenario.timing_profile(spec, seed)
     sim = Simulation(profile, message_name=codec.message_name)
@@ -94,9 +104,10 @@ def _run_until_stopped(sim: Simulation, plant: PlantNode) -> SimResult:
     return sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
 
 
-def run_sim_stop(case: StopCase, seed: int = 1) -> float:
-    """One stop on the simulated bus; returns the simulated seconds (the stop time)."""
-    sim, plant = _sim_stop(case, seed, Codec())
+def run_sim_stop(case: StopCase, seed: int = 1, secoc: bool = False) -> float:
+    """One stop on the simulated bus (with SecOC if ``secoc``); returns the simulated seconds
+    (the stop time)."""
+    sim, plant = _sim_stop(case, seed, Codec(), secoc=secoc)
     _run_until_stopped(sim, plant)
     return plant.time_ns / 1e9 if plant.stop_time_s is None else plant.stop_time_s
 

@@ -580,6 +580,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     if timeout_s is None:
         timeout_s = args.wait_ecu_s + args.stops * (args.max_stop_s + args.pause_s) + 1.0
     check_output_paths(args, "results")
+    secoc = secoc_from_args(args, codec, PROG, ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
     warn_in_process_bus(args, PROG)
 
     v0 = config.initial_speed_m_s
@@ -589,7 +590,6 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     def report(result: StopResult) -> None:
         print(result_line(result, limit_m, act_limit_m), flush=True)
 
-    secoc = secoc_from_args(args, codec, PROG, ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
     series = StopSeries(
         config,
         args.stops,

@@ -21,8 +21,9 @@ lowering a value), writes a temporary file and ``os.replace``-s it.
   process may use. It is written (and fsync-ed) before any value under it goes out; a new one
   is written :data:`RESERVATION_BLOCK` ahead once half of the current block is used. After a
   restart or a crash the transmitter resumes above the stored reservation: no value is ever
-  used twice, whatever moment the process died at. The jump it makes (at most one block) stays
-  under the 256 values a receiver's 8-bit reconstruction bridges.
+  used twice, whatever moment the process died at. The jump it makes (at most one block, 128)
+  stays under the 256 values a receiver's 8-bit reconstruction bridges, with room for frames
+  lost around the restart; the fsync (a few ms) comes once per half block.
 - Receiver (``/rx``): the latest accepted value, written after each event that moved it, in
   the runner's after-send phase (:class:`SecOcHost` calls it from ``settle``), never between a
   frame and its answer. A crash loses at most the frame accepted just before it (its replay
@@ -71,7 +72,7 @@ __all__ = [
 ]
 
 #: Freshness values reserved ahead by a transmitter per persisted write (module docstring).
-RESERVATION_BLOCK = 64
+RESERVATION_BLOCK = 128
 
 _STATE_SUFFIX = ".freshness"
 _LOCK_SUFFIX = ".lock"

@@ -163,6 +163,38 @@ def test_replay_at_every_age_is_rejected_and_changes_nothing() -> None:
     assert rx.accepted == 600
 
 
+def test_a_new_receiver_resynchronises_once_then_bridges_only_256() -> None:
+    spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
+    assert spec is not None
+    plain = CODEC.encode("BRAKE_PRESSURE_CMD", SIGNALS["BRAKE_PRESSURE_CMD"], 0)
+    # The transmitter ran on while the receiver was away: 5000 values (beyond 256).
+    tx = FreshnessTransmitter(spec, KEY, latest=5000)
+    rx = receiver("BRAKE_PRESSURE_CMD")
+    assert not rx.synchronised
+    frame = tx.secure(plain)
+    assert frame is not None and rx.accept(frame.data) and rx.latest == 5001
+    assert rx.synchronised
+    # Synchronised: a gap of 300 frames (more than one low-byte period) is no longer bridged.
+    tx.latest += 300
+    frame = tx.secure(plain)
+    assert frame is not None and not rx.accept(frame.data) and rx.latest == 5001
+
+
+def test_resynchronisation_is_bounded_and_never_accepts_a_replay() -> None:
+    spec = CODEC.secoc_spec("BRAKE_DEMAND")
+    assert spec is not None
+    plain = CODEC.encode("BRAKE_DEMAND", SIGNALS["BRAKE_DEMAND"], 0)
+    old = [FreshnessTransmitter(spec, KEY, latest=v).secure(plain) for v in range(0, 900, 7)]
+    # A restarted receiver (latest from its state file, not yet synchronised).
+    rx = FreshnessReceiver(spec, KEY, latest=900)
+    assert all(f is not None and rx.verify(f.data) is None for f in old)
+    reach = secoc.RESYNC_ATTEMPTS * 256
+    beyond = FreshnessTransmitter(spec, KEY, latest=900 + reach + 256).secure(plain)
+    within = FreshnessTransmitter(spec, KEY, latest=900 + reach).secure(plain)
+    assert beyond is not None and rx.verify(beyond.data) is None
+    assert within is not None and rx.verify(within.data) == 901 + reach
+
+
 def test_wrong_key_forged_mac_and_altered_pdu_are_rejected() -> None:
     plain = CODEC.encode("BRAKE_DEMAND", SIGNALS["BRAKE_DEMAND"], 1)
     rx = receiver("BRAKE_DEMAND")
