@@ -169,6 +169,9 @@ class RunSpec:
     options: Mapping[str, Any] = field(default_factory=dict)
     log: bool = False
     hydraulics_authority: Authority = "conventional"
+    #: SecOC on the simulated bus (a key per run, :func:`vbus.secoc_store.run_key`); the
+    #: physics is the same as without, only the frames' bytes 4-7 and their cost differ.
+    secoc: bool = False
 
     @property
     def mu0(self) -> float:
@@ -266,12 +269,20 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
         raise ConfigError(f"hydraulics_authority: expected one of {', '.join(AUTHORITIES)}")
     specs: dict[str, RunSpec] = {}
 
-    def add(group: str, variant: str, road: str, tau: float, timing: str, **kw: float) -> None:
+    def add(
+        group: str,
+        variant: str,
+        road: str,
+        tau: float,
+        timing: str,
+        lambda0: float = DEFAULT_LAMBDA0,
+        kappa: float = DEFAULT_KAPPA,
+    ) -> None:
         controller, options = VARIANTS[variant]
         is_log = group == "core" and timing in logged and road != "dry-ice" and tau == taus[0]
         spec = RunSpec(group, variant, controller, road, tau, ALL_TIMINGS[timing],
-                       options=options, log=is_log, hydraulics_authority=authority,
-                       **kw)  # fmt: skip
+                       lambda0=lambda0, kappa=kappa, options=options, log=is_log,
+                       hydraulics_authority=authority)  # fmt: skip
         specs.setdefault(spec.key, spec)
 
     for variant in _names(cfg, "core_variants", VARIANTS):
