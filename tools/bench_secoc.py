@@ -23,7 +23,7 @@ from tools.bench_stats import interleaved, ratio_summary, summary
 from vbus.secoc_store import run_key
 
 MESSAGE = "BRAKE_PRESSURE_CMD"
-SIGNALS = {"PressureCmd": 123.45, "AbsActive": 1}
+SIGNALS = {"PressureCmd": 123.45, "AbsActive": 1, "PressureCmdInvalid": 0}
 
 
 def bench_secoc(repeats: int, number: int) -> dict[str, Any]:

@@ -36,7 +36,8 @@ bus = can.Bus(interface="udp_multicast", channel="239.74.163.2")
 counter = 0
 end = time.monotonic() + float(__import__("sys").argv[1])
 while time.monotonic() < end:
-    frame = codec.encode("BRAKE_PRESSURE_CMD", {"PressureCmd": 0.0, "AbsActive": 1}, counter)
+    signals = {"PressureCmd": 0.0, "AbsActive": 1, "PressureCmdInvalid": 0}
+    frame = codec.encode("BRAKE_PRESSURE_CMD", signals, counter)
     counter += 1
     bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
                          is_extended_id=False))
