@@ -19,8 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant.errors import InputError, ParameterError, require_finite, require_non_negative
-from plant.errors import require_positive
+from plant.errors import (
+    InputError,
+    ParameterError,
+    require_finite,
+    require_non_negative,
+    require_positive,
+)
 
 
 @dataclass(frozen=True, slots=True)

@@ -85,7 +85,8 @@ def test_a_mu_jump_during_an_excursion_is_followed_through_the_accelerometer() -
         return 0.8 if 1.0 <= t < 1.5 else 0.01
 
     truth, states = _run(EST, speed, slip, accel, 3.0)
-    assert not any(s.wheel_used for s, t in zip(states, np.arange(1, 301) * DT) if 1.0 < t < 1.5)
+    locked = [s for k, s in enumerate(states, start=1) if 1.0 < k * DT < 1.5]
+    assert locked and not any(s.wheel_used for s in locked)
     worst = max(v - s.speed_m_s for v, s in zip(truth, states, strict=True))
     assert 0.0 <= worst <= 0.01 * 30.0 + 1e-9  # the rolling 1 % slip, not the lock
 
@@ -97,7 +98,11 @@ def test_offset_drift_over_an_extrapolation_is_offset_times_time() -> None:
     )
     offset = 0.15
     truth, states = _run(
-        SpeedEstimator(params), lambda t: 30.0 - 6.0 * t, lambda t: 0.2, lambda t: -6.0 + offset, 2.0
+        SpeedEstimator(params),
+        lambda t: 30.0 - 6.0 * t,
+        lambda t: 0.2,
+        lambda t: -6.0 + offset,
+        2.0,
     )
     for k, (v, s) in enumerate(zip(truth, states, strict=True), start=1):
         assert s.speed_m_s - v == pytest.approx(offset * k * DT, abs=1e-9)

@@ -1,0 +1,405 @@
+"""ABS valve hydraulics: inlet/outlet solenoid valves, caliper, low-pressure accumulator, pump.
+
+The layout is the Bosch ABS hydraulic modulator's (Bosch, *Automotive Handbook*, ABS): per
+wheel a normally open inlet valve between master cylinder and caliper (with a check valve that
+lets the caliper return fluid to a lower master-cylinder pressure), a normally closed outlet
+valve from the caliper to a low-pressure accumulator, and a return pump that empties the
+accumulator back to the master-cylinder side. Build = inlet open, outlet closed; hold = both
+closed; dump = inlet closed, outlet open.
+
+Flow through an open valve is the orifice equation ``Q = Cd·A·√(2Δp/ρ)`` (Merritt, *Hydraulic
+Control Systems*, Wiley 1967; Cd ≈ 0.61 for a sharp-edged orifice). The caliper's pressure is
+a fitted function of its fluid volume, as in Gerdes & Hedrick ("Brake system modeling for
+simulation and control", ASME J. Dyn. Syst. Meas. Control 121(3), 1999): here the quadratic
+``p = a·V + b·V²`` (clearance taken up, then stiffening). The numbers are typical of a
+passenger-car front caliper and ABS valve, not one part's data: about 2 cm³ at 100 bar,
+inlet orifice 0.5 mm, outlet 0.8 mm, 3 ms valve dead time, 5 ms minimum on-time.
+
+The modulator's own valve logic realises a pressure command: build below ``command −
+deadband/2``, dump above ``command + deadband/2``, hold between. It judges the pressure the
+valves will meet when they switch, ``p + ṗ·dead_time`` (ṗ the last step's rate), so the dead
+time does not carry every build and dump through the band. It knows the caliper pressure (a
+real modulator estimates it from its valve timing; here the model's value is used). The
+logic runs once per :meth:`ValveModulator.step` call, at the call's start; a valve's effective
+state follows its coil ``dead_time_s`` later, exactly (the step is cut at the switching time),
+and a coil once energised stays so for ``min_on_time_s``. Build is limited by the master
+cylinder: inlet flow stops at ``p = p_mc``; the integration cannot overshoot it.
+
+Integration: with one open path the sub-step is exact for a locally constant caliper stiffness
+k (``√|p_s − p|`` falls linearly in time at ``k·Cd·A·√(2/ρ)/2``); with two (a transient while
+valves switch), backward Euler solved by bisection, which cannot cross the equilibrium.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from plant.errors import InputError, ParameterError, require_non_negative, require_positive
+
+PA_PER_BAR = 1e5
+M3_PER_CM3 = 1e-6
+Mode = Literal["build", "hold", "dump"]
+
+
+def orifice_flow_m3_s(
+    discharge_coefficient: float, area_m2: float, delta_p_pa: float, density_kg_m3: float
+) -> float:
+    """Orifice equation ``Q = Cd·A·√(2|Δp|/ρ)``, signed as Δp [m³/s] (from high to low)."""
+    magnitude = discharge_coefficient * area_m2 * math.sqrt(2.0 * abs(delta_p_pa) / density_kg_m3)
+    return math.copysign(magnitude, delta_p_pa)
+
+
+@dataclass(frozen=True, slots=True)
+class HydraulicsParams:
+    """One wheel's modulator channel; typical figures (module docstring).
+
+    Parameters
+    ----------
+    density_kg_m3 : float
+        Brake fluid density ρ [kg/m³] (DOT 4 about 1050 at 20 °C).
+    discharge_coefficient : float
+        Orifice discharge coefficient Cd [-] (sharp-edged: 0.61, Merritt).
+    inlet_diameter_m, outlet_diameter_m : float
+        Orifice diameters of the inlet and outlet valves [m] (the check valve is taken as
+        large as the inlet orifice).
+    caliper_linear_bar_per_cm3, caliper_quadratic_bar_per_cm6 : float
+        Caliper curve ``p = a·V + b·V²`` [bar/cm³, bar/cm⁶] (V in cm³; a > 0).
+    accumulator_preload_bar, accumulator_stiffness_bar_per_cm3 : float
+        Low-pressure accumulator: ``p_acc = preload + stiffness·V_acc`` [bar, bar/cm³].
+    accumulator_capacity_cm3 : float
+        Accumulator volume at its stop [cm³]; a full accumulator takes no more fluid.
+    pump_flow_cm3_s : float
+        Return pump delivery while the accumulator holds fluid [cm³/s].
+    dead_time_s : float
+        Delay from a coil command to the valve's hydraulic switch [s].
+    min_on_time_s : float
+        Shortest time a coil stays energised once energised [s].
+    deadband_bar : float
+        Width of the logic's hold band around the command [bar].
+    max_substep_s : float
+        Longest integration sub-step [s].
+    """
+
+    density_kg_m3: float = 1050.0
+    discharge_coefficient: float = 0.61
+    inlet_diameter_m: float = 0.5e-3
+    outlet_diameter_m: float = 0.8e-3
+    caliper_linear_bar_per_cm3: float = 10.0
+    caliper_quadratic_bar_per_cm6: float = 20.0
+    accumulator_preload_bar: float = 1.0
+    accumulator_stiffness_bar_per_cm3: float = 2.0
+    accumulator_capacity_cm3: float = 2.5
+    pump_flow_cm3_s: float = 3.0
+    dead_time_s: float = 3e-3
+    min_on_time_s: float = 5e-3
+    deadband_bar: float = 2.0
+    max_substep_s: float = 2e-4
+
+    def __post_init__(self) -> None:
+        for name in (
+            "density_kg_m3",
+            "discharge_coefficient",
+            "inlet_diameter_m",
+            "outlet_diameter_m",
+            "caliper_linear_bar_per_cm3",
+            "accumulator_capacity_cm3",
+            "max_substep_s",
+        ):
+            require_positive(name, getattr(self, name))
+        for name in (
+            "caliper_quadratic_bar_per_cm6",
+            "accumulator_preload_bar",
+            "accumulator_stiffness_bar_per_cm3",
+            "pump_flow_cm3_s",
+            "dead_time_s",
+            "min_on_time_s",
+            "deadband_bar",
+        ):
+            require_non_negative(name, getattr(self, name))
+
+    def orifice_factor(self, diameter_m: float) -> float:
+        """``Cd·A·√(2/ρ)`` [m³/s per √Pa]: the flow is this times √Δp."""
+        area = math.pi * diameter_m * diameter_m / 4.0
+        return orifice_flow_m3_s(self.discharge_coefficient, area, 1.0, self.density_kg_m3)
+
+    def caliper_pressure_bar(self, volume_cm3: float) -> float:
+        """Caliper pressure of a fluid volume: ``a·V + b·V²`` [bar]."""
+        v = max(volume_cm3, 0.0)
+        return self.caliper_linear_bar_per_cm3 * v + self.caliper_quadratic_bar_per_cm6 * v * v
+
+    def caliper_volume_cm3(self, pressure_bar: float) -> float:
+        """Inverse of :meth:`caliper_pressure_bar` [cm³] (0 at and below 0 bar)."""
+        a, b, p = self.caliper_linear_bar_per_cm3, self.caliper_quadratic_bar_per_cm6, pressure_bar
+        if p <= 0.0:
+            return 0.0
+        return p / a if b == 0.0 else 2.0 * p / (a + math.sqrt(a * a + 4.0 * b * p))
+
+    def caliper_stiffness_pa_m3(self, pressure_bar: float) -> float:
+        """dp/dV of the caliper at a pressure [Pa/m³]."""
+        v = self.caliper_volume_cm3(pressure_bar)
+        slope_bar_cm3 = (
+            self.caliper_linear_bar_per_cm3 + 2.0 * self.caliper_quadratic_bar_per_cm6 * v
+        )
+        return slope_bar_cm3 * PA_PER_BAR / M3_PER_CM3
+
+
+@dataclass(frozen=True, slots=True)
+class Valve:
+    """A solenoid valve: coil command, hydraulic state and pending switch.
+
+    ``energised`` is the hydraulic state (inlet: closed; outlet: open), ``coil`` the command,
+    ``switch_at_s`` when the hydraulic state takes the coil's (None: nothing pending),
+    ``coil_on_at_s`` when the coil was last energised (for the minimum on-time).
+    """
+
+    energised: bool = False
+    coil: bool = False
+    switch_at_s: float | None = None
+    coil_on_at_s: float = -math.inf
+
+    def commanded(self, coil: bool, t_s: float, params: HydraulicsParams) -> Valve:
+        """The valve after asking for ``coil`` at ``t_s`` (a release inside the on-time waits)."""
+        if coil == self.coil:
+            return self
+        if coil:
+            return Valve(self.energised, True, t_s + params.dead_time_s, t_s)
+        if t_s - self.coil_on_at_s < params.min_on_time_s:
+            return self
+        return Valve(self.energised, False, t_s + params.dead_time_s, self.coil_on_at_s)
+
+    def at(self, t_s: float) -> Valve:
+        """The valve at ``t_s``: a due switch has happened."""
+        if self.switch_at_s is not None and t_s >= self.switch_at_s:
+            return Valve(self.coil, self.coil, None, self.coil_on_at_s)
+        return self
+
+
+@dataclass(frozen=True, slots=True)
+class HydraulicsState:
+    """Caliper pressure [bar], accumulator fluid [cm³], the two valves, the logic's mode, t [s],
+    and the last step's pressure rate [bar/s] (the logic's dead-time prediction)."""
+
+    t_s: float
+    pressure_bar: float
+    accumulator_cm3: float
+    inlet: Valve
+    outlet: Valve
+    mode: Mode
+    rate_bar_s: float = 0.0
+
+
+_COILS: dict[Mode, tuple[bool, bool]] = {
+    "build": (False, False),
+    "hold": (True, False),
+    "dump": (True, True),
+}
+
+
+class ValveModulator:
+    """One wheel's modulator: pressure command in, caliper pressure out. Pure: state in, out.
+
+    Parameters
+    ----------
+    params : HydraulicsParams
+        The channel.
+    """
+
+    def __init__(self, params: HydraulicsParams | None = None) -> None:
+        self.params = params if params is not None else HydraulicsParams()
+        self._c_in = self.params.orifice_factor(self.params.inlet_diameter_m)
+        self._c_out = self.params.orifice_factor(self.params.outlet_diameter_m)
+
+    def initial_state(self, pressure_bar: float = 0.0, t_s: float = 0.0) -> HydraulicsState:
+        """Valves at rest (build: the caliper follows the master cylinder), accumulator empty."""
+        p = _finite("pressure_bar", pressure_bar)
+        if p < 0.0:
+            raise InputError(f"pressure_bar must be >= 0, got {pressure_bar!r}")
+        return HydraulicsState(_finite("t_s", t_s), p, 0.0, Valve(), Valve(), "build")
+
+    def mode_for(self, pressure_cmd_bar: float, pressure_bar: float, master_bar: float) -> Mode:
+        """The logic: build / hold / dump around the command with the deadband.
+
+        A command at or above the master cylinder is plain braking: valves at rest (build),
+        so the caliper follows the pedal without valve cycling.
+        """
+        half = 0.5 * self.params.deadband_bar
+        if pressure_cmd_bar >= master_bar or pressure_bar < pressure_cmd_bar - half:
+            return "build"
+        return "dump" if pressure_bar > pressure_cmd_bar + half else "hold"
+
+    def step(
+        self, state: HydraulicsState, pressure_cmd_bar: float, master_bar: float, dt_s: float
+    ) -> HydraulicsState:
+        """Run the valve logic at ``state.t_s`` and integrate the hydraulics over ``dt_s``.
+
+        Parameters
+        ----------
+        state : HydraulicsState
+            The previous state.
+        pressure_cmd_bar : float
+            Commanded caliper pressure [bar] (>= 0).
+        master_bar : float
+            Master-cylinder pressure, the driver's [bar] (>= 0), held over the step.
+        dt_s : float
+            Step [s] (>= 0).
+
+        Raises
+        ------
+        InputError
+            On a negative or non-finite input.
+        """
+        cmd = _non_negative("pressure_cmd_bar", pressure_cmd_bar)
+        p_mc = _non_negative("master_bar", master_bar)
+        dt = _non_negative("dt_s", dt_s)
+        t, t_end = state.t_s, state.t_s + dt
+        predicted = state.pressure_bar + state.rate_bar_s * self.params.dead_time_s
+        mode = self.mode_for(cmd, predicted, p_mc)
+        coil_in, coil_out = _COILS[mode]
+        # .at(t) after the command too: a zero dead time switches at once.
+        outlet = state.outlet.at(t).commanded(coil_out, t, self.params).at(t)
+        # The inlet opens only once the outlet's coil is released (an outlet held open by its
+        # minimum on-time would otherwise pass master-cylinder fluid to the accumulator).
+        inlet = state.inlet.at(t).commanded(coil_in or outlet.coil, t, self.params).at(t)
+        p, acc = state.pressure_bar, state.accumulator_cm3
+        while t < t_end:
+            switches = [v.switch_at_s for v in (inlet, outlet) if v.switch_at_s is not None]
+            segment_end = min([t_end, *(s for s in switches if s > t)])
+            # Nothing flows into or out of the caliper with the outlet closed and the inlet
+            # path at rest (open at p = p_mc, or closed with p <= p_mc): one sub-step then
+            # (only the pump drains the accumulator, linearly).
+            idle = not outlet.energised and (p == p_mc or (inlet.energised and p <= p_mc))
+            while t < segment_end:
+                h = segment_end - t if idle else min(self.params.max_substep_s, segment_end - t)
+                p, acc = self._substep(p, acc, p_mc, inlet.energised, outlet.energised, h)
+                t = t + h if segment_end - (t + h) > 1e-15 else segment_end
+            inlet, outlet = inlet.at(t), outlet.at(t)
+        rate = (p - state.pressure_bar) / dt if dt > 0.0 else state.rate_bar_s
+        return HydraulicsState(t_end, p, acc, inlet, outlet, mode, rate)
+
+    def _substep(
+        self,
+        p_bar: float,
+        acc_cm3: float,
+        p_mc_bar: float,
+        inlet_closed: bool,
+        outlet_open: bool,
+        h: float,
+    ) -> tuple[float, float]:
+        prm = self.params
+        p_acc_bar = prm.accumulator_preload_bar + prm.accumulator_stiffness_bar_per_cm3 * acc_cm3
+        # The inlet (open: both ways; closed: its check valve, out of the caliper only).
+        paths = [_Path(p_mc_bar, self._c_in, fills=not inlet_closed, to_accumulator=False)]
+        if outlet_open and acc_cm3 < prm.accumulator_capacity_cm3:
+            paths.append(_Path(p_acc_bar, self._c_out, fills=False, to_accumulator=True))
+        active = [x for x in paths if x.source_bar < p_bar or (x.fills and x.source_bar > p_bar)]
+        if len(active) == 1:
+            path = active[0]
+            k = prm.caliper_stiffness_pa_m3(p_bar)
+            # Exact for constant k: d√|p_s − p|/dt = −k·c/2 until the gap closes.
+            u = math.sqrt(abs(path.source_bar - p_bar) * PA_PER_BAR) - 0.5 * k * path.factor * h
+            gap_bar = max(u, 0.0) ** 2 / PA_PER_BAR
+            p_new = path.source_bar + (gap_bar if path.source_bar < p_bar else -gap_bar)
+        elif active:
+            p_new = self._backward_euler(p_bar, active, h)
+        else:
+            p_new = p_bar
+        outflow_cm3 = 0.0
+        if any(x.to_accumulator for x in active):
+            v_old = prm.caliper_volume_cm3(p_bar)
+            if len(active) == 1:
+                outflow_cm3 = v_old - prm.caliper_volume_cm3(p_new)
+            else:
+                q = self._c_out * _signed_sqrt((p_bar - p_acc_bar) * PA_PER_BAR)
+                outflow_cm3 = q * h / M3_PER_CM3
+            room = prm.accumulator_capacity_cm3 - acc_cm3
+            if outflow_cm3 > room:  # the accumulator's piston reaches its stop
+                if len(active) == 1:
+                    p_new = prm.caliper_pressure_bar(v_old - room)
+                outflow_cm3 = room
+        acc_new = max(acc_cm3 + outflow_cm3 - prm.pump_flow_cm3_s * h, 0.0)
+        return max(p_new, 0.0), acc_new
+
+    def _backward_euler(self, p_bar: float, paths: list[_Path], h: float) -> float:
+        """Solve ``p' = p + h·k·Q(p')`` by bisection; Q falls with p', so the root is unique."""
+        k_bar_per_m3_s = self.params.caliper_stiffness_pa_m3(p_bar) / PA_PER_BAR * h
+
+        def residual(x: float) -> float:
+            q = sum(
+                c.factor * _signed_sqrt((c.source_bar - x) * PA_PER_BAR)
+                for c in paths
+                if c.source_bar < x or c.fills
+            )
+            return x - p_bar - k_bar_per_m3_s * q
+
+        low = min(p_bar, *(c.source_bar for c in paths))
+        high = max(p_bar, *(c.source_bar for c in paths))
+        for _ in range(50):  # 2⁻⁵⁰ of a few hundred bar: below float resolution of p
+            mid = 0.5 * (low + high)
+            if residual(mid) > 0.0:
+                high = mid
+            else:
+                low = mid
+        return 0.5 * (low + high)
+
+
+@dataclass(frozen=True, slots=True)
+class _Path:
+    """An open hydraulic path from the caliper to a pressure source."""
+
+    source_bar: float
+    factor: float  # Cd·A·√(2/ρ) [m³/s per √Pa]
+    fills: bool  # may flow into the caliper (else only out of it)
+    to_accumulator: bool
+
+
+def _signed_sqrt(x: float) -> float:
+    return math.copysign(math.sqrt(abs(x)), x)
+
+
+def build_and_dump_rates_bar_s(
+    params: HydraulicsParams | None = None, master_bar: float = 120.0, dt_s: float = 1e-4
+) -> tuple[float, float]:
+    """Mean build and dump rates of a full step [bar/s], from 10 % to 90 % of ``master_bar``.
+
+    Build: from 0 bar, command = master (the inlet is open at rest: no dead time). Dump: from
+    ``master_bar``, command 0; the dead time passes before the 90 % crossing, so it is not in
+    the rate. Crossing times are resolved to ``dt_s``.
+    """
+    require_positive("master_bar", master_bar)
+    modulator = ValveModulator(params)
+    low, high = 0.1 * master_bar, 0.9 * master_bar
+
+    def crossing_times(p0: float, cmd: float) -> tuple[float, float]:
+        state = modulator.initial_state(p0)  # valves at rest, settled at p0
+        marks: dict[float, float] = {}
+        while len(marks) < 2 and state.t_s < 5.0:
+            state = modulator.step(state, cmd, master_bar, dt_s)
+            for level in (low, high):
+                crossed = state.pressure_bar >= level if cmd > p0 else state.pressure_bar <= level
+                if crossed and level not in marks:
+                    marks[level] = state.t_s
+        if len(marks) < 2:
+            raise ParameterError("the step never crossed 10 % and 90 % within 5 s")
+        return marks[low], marks[high]
+
+    t10, t90 = crossing_times(0.0, master_bar)
+    build = (high - low) / (t90 - t10)
+    t_low, t_high = crossing_times(master_bar, 0.0)  # falling: 90 % is crossed first
+    dump = (high - low) / (t_low - t_high)
+    return build, dump
+
+
+def _finite(name: str, value: float) -> float:
+    x = float(value)
+    if not math.isfinite(x):
+        raise InputError(f"{name} must be finite, got {value!r}")
+    return x
+
+
+def _non_negative(name: str, value: float) -> float:
+    x = _finite(name, value)
+    if x < 0.0:
+        raise InputError(f"{name} must be >= 0, got {value!r}")
+    return x
