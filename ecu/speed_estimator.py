@@ -4,11 +4,11 @@ Production ABS has no vehicle-speed sensor; it builds a reference speed from the
 and, where fitted, a longitudinal accelerometer (Kiencke & Nielsen, *Automotive Control
 Systems*, 2nd ed., Springer 2005, on ABS reference velocity; Bosch, *Brakes, Brake Control and
 Driver Assistance Systems*, Springer Vieweg 2014, on the ABS control cycle). The design here
-is the Kalman filter of Daiß & Kiencke ("Estimation of vehicle speed: fuzzy-estimation in
-comparison with Kalman-filtering", IEEE Conf. Control Applications, 1995): the accelerometer is
-the filter's input, the wheel's circumferential speed r·ω its measurement, and a wheel that is
-not plausibly rolling is given no weight, so through a slip excursion the filter extrapolates
-with the measured deceleration.
+is the Kalman-filter approach that Daiß & Kiencke compare with a fuzzy estimator ("Estimation
+of vehicle speed: fuzzy-estimation in comparison with Kalman-filtering", IEEE Conf. Control
+Applications, 1995): the accelerometer is the filter's input, the wheel's circumferential
+speed r·ω its measurement, and a wheel that is not plausibly rolling is given no weight, so
+through a slip excursion the filter extrapolates with the measured deceleration.
 
 State ``x = (v, b)``: speed [m/s] and the accelerometer's offset [m/s²]. With ``a`` the
 measured acceleration and ``dt`` the step::

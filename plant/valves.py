@@ -9,8 +9,9 @@ closed; dump = inlet closed, outlet open.
 
 Flow through an open valve is the orifice equation ``Q = Cd·A·√(2Δp/ρ)`` (Merritt, *Hydraulic
 Control Systems*, Wiley 1967; Cd ≈ 0.61 for a sharp-edged orifice). The caliper's pressure is
-a fitted function of its fluid volume, as in Gerdes & Hedrick ("Brake system modeling for
-simulation and control", ASME J. Dyn. Syst. Meas. Control 121(3), 1999): here the quadratic
+a function fitted to its fluid volume, as brake-system models take it (e.g. Gerdes & Hedrick,
+"Brake system modeling for simulation and control", ASME J. Dyn. Syst. Meas. Control 121(3),
+1999): here the quadratic
 ``p = a·V + b·V²`` (clearance taken up, then stiffening). The numbers are typical of a
 passenger-car front caliper and ABS valve, not one part's data: about 2 cm³ at 100 bar,
 inlet orifice 0.5 mm, outlet 0.8 mm, 3 ms valve dead time, 5 ms minimum on-time.

@@ -54,7 +54,7 @@ class ToneWheelParams:
     Parameters
     ----------
     teeth : int
-        Teeth on the ring (48 is a common passenger-car count; Bosch, *Automotive Handbook*).
+        Teeth on the ring (typical passenger-car rings have some 40 to 50; 48 here).
     pitch_error_std : float
         Standard deviation of each edge's angular position error, as a fraction of the nominal
         pitch (typical ring run-out and tooth tolerances: a few tenths of a percent; 0 is an

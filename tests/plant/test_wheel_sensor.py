@@ -7,7 +7,11 @@ import math
 import pytest
 
 from dbc import load_database
+from plant.actuator import ActuatorParams
 from plant.errors import InputError, ParameterError
+from plant.road import constant
+from plant.tyre import DRY
+from plant.vehicle import QuarterCar
 from plant.wheel_sensor import ToneWheelParams, ToneWheelSensor
 
 IDEAL = ToneWheelParams(pitch_error_std=0.0, capture_resolution_s=0.0)
@@ -187,3 +191,27 @@ def test_bad_inputs_raise() -> None:
     for bad in ({"teeth": 1}, {"pitch_error_std": -0.1}, {"standstill_timeout_s": 0.0}):
         with pytest.raises(ParameterError):
             ToneWheelParams(**bad)  # type: ignore[arg-type]
+
+
+def test_fed_by_the_quarter_car_it_reads_within_the_window_and_sees_the_lock() -> None:
+    # The intended coupling: the plant's RK4 steps feed (t, ω); a 120 bar step locks the wheel.
+    car = QuarterCar(actuator=ActuatorParams.fast(), road=constant(DRY))
+    state = car.initial_state(25.0)
+    sensor = ToneWheelSensor(IDEAL, t0_s=state.t_s, omega0_rad_s=state.omega_rad_s)
+    history = [(state.t_s, state.omega_rad_s)]
+    locked_at: float | None = None
+    for k in range(1, 600):
+        state = car.step(state, 120.0, 1e-3)
+        sensor.update(state.t_s, state.omega_rad_s)
+        history.append((state.t_s, state.omega_rad_s))
+        if locked_at is None and state.omega_rad_s == 0.0:
+            locked_at = state.t_s
+        if k % 10:
+            continue
+        reading = sensor.sample()
+        recent = [w for t, w in history if t >= state.t_s - 20e-3]
+        if reading.edges >= 1 and min(recent) > 20.0:  # the window lies inside the last 20 ms
+            assert min(recent) - 1e-9 <= reading.speed_rad_s <= max(recent) + 1e-9
+        if locked_at is not None and state.t_s - locked_at > IDEAL.standstill_timeout_s:
+            assert reading.valid and reading.speed_rad_s == 0.0
+    assert locked_at is not None and locked_at < 0.4
