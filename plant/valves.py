@@ -18,12 +18,13 @@ inlet orifice 0.5 mm, outlet 0.8 mm, 3 ms valve dead time, 5 ms minimum on-time.
 
 The modulator's own valve logic realises a pressure command: build below ``command −
 deadband/2``, dump above ``command + deadband/2``, hold between. It judges the pressure the
-valves will meet when they switch, ``p + ṗ·dead_time`` (ṗ the last step's rate), so the dead
-time does not carry every build and dump through the band. It knows the caliper pressure (a
-real modulator estimates it from its valve timing; here the model's value is used). The
-logic runs once per :meth:`ValveModulator.step` call, at the call's start; a valve's effective
-state follows its coil ``dead_time_s`` later, exactly (the step is cut at the switching time),
-and a coil once energised stays so for ``min_on_time_s``. Build is limited by the master
+valves will meet when they switch, ``p + ṗ·Δt`` (ṗ the rate the valves give now, Δt the dead
+time, or the time left to a switch already under way), so the dead time does not carry every
+build and dump through the band. It knows the caliper pressure (a real modulator estimates it
+from its valve timing; here the model's value is used). The logic runs once per
+:meth:`ValveModulator.step` call, at the call's start; a valve's effective state follows its
+coil ``dead_time_s`` later, exactly (the step is cut at the switching time), and a coil once
+energised stays so for ``min_on_time_s``. Build is limited by the master
 cylinder: inlet flow stops at ``p = p_mc``; the integration cannot overshoot it.
 
 Integration: with one open path the sub-step is exact for a locally constant caliper stiffness
@@ -179,8 +180,7 @@ class Valve:
 
 @dataclass(frozen=True, slots=True)
 class HydraulicsState:
-    """Caliper pressure [bar], accumulator fluid [cm³], the two valves, the logic's mode, t [s],
-    and the last step's pressure rate [bar/s] (the logic's dead-time prediction)."""
+    """Caliper pressure [bar], accumulator fluid [cm³], the two valves, the logic's mode, t [s]."""
 
     t_s: float
     pressure_bar: float
@@ -188,7 +188,6 @@ class HydraulicsState:
     inlet: Valve
     outlet: Valve
     mode: Mode
-    rate_bar_s: float = 0.0
 
 
 _COILS: dict[Mode, tuple[bool, bool]] = {
@@ -255,7 +254,12 @@ class ValveModulator:
         p_mc = _non_negative("master_bar", master_bar)
         dt = _non_negative("dt_s", dt_s)
         t, t_end = state.t_s, state.t_s + dt
-        predicted = state.pressure_bar + state.rate_bar_s * self.params.dead_time_s
+        # The present flow lasts until the valves meet the coils: until a pending switch if
+        # one is under way (the coils already ask for the next mode), else a dead time.
+        pending = [v.switch_at_s for v in (state.inlet, state.outlet) if v.switch_at_s is not None]
+        lasts_s = min(pending) - t if pending else self.params.dead_time_s
+        rate_bar_s = self.pressure_rate_bar_s(state, p_mc)
+        predicted = state.pressure_bar + rate_bar_s * max(lasts_s, 0.0)
         mode = self.mode_for(cmd, predicted, p_mc)
         coil_in, coil_out = _COILS[mode]
         # .at(t) after the command too: a zero dead time switches at once.
@@ -276,8 +280,28 @@ class ValveModulator:
                 p, acc = self._substep(p, acc, p_mc, inlet.energised, outlet.energised, h)
                 t = t + h if segment_end - (t + h) > 1e-15 else segment_end
             inlet, outlet = inlet.at(t), outlet.at(t)
-        rate = (p - state.pressure_bar) / dt if dt > 0.0 else state.rate_bar_s
-        return HydraulicsState(t_end, p, acc, inlet, outlet, mode, rate)
+        return HydraulicsState(t_end, p, acc, inlet, outlet, mode)
+
+    def pressure_rate_bar_s(self, state: HydraulicsState, master_bar: float) -> float:
+        """dp/dt of the caliper with the valves as they are now [bar/s] (k·ΣQ)."""
+        p = state.pressure_bar
+        paths = self._active_paths(
+            p, state.accumulator_cm3, master_bar, state.inlet.energised, state.outlet.energised
+        )
+        q = sum(x.factor * _signed_sqrt((x.source_bar - p) * PA_PER_BAR) for x in paths)
+        return self.params.caliper_stiffness_pa_m3(p) * q / PA_PER_BAR
+
+    def _active_paths(
+        self, p_bar: float, acc_cm3: float, p_mc_bar: float, inlet_closed: bool, outlet_open: bool
+    ) -> list[_Path]:
+        """The paths that carry flow at ``p_bar``."""
+        prm = self.params
+        p_acc_bar = prm.accumulator_preload_bar + prm.accumulator_stiffness_bar_per_cm3 * acc_cm3
+        # The inlet (open: both ways; closed: its check valve, out of the caliper only).
+        paths = [_Path(p_mc_bar, self._c_in, fills=not inlet_closed, to_accumulator=False)]
+        if outlet_open and acc_cm3 < prm.accumulator_capacity_cm3:
+            paths.append(_Path(p_acc_bar, self._c_out, fills=False, to_accumulator=True))
+        return [x for x in paths if x.source_bar < p_bar or (x.fills and x.source_bar > p_bar)]
 
     def _substep(
         self,
@@ -289,12 +313,7 @@ class ValveModulator:
         h: float,
     ) -> tuple[float, float]:
         prm = self.params
-        p_acc_bar = prm.accumulator_preload_bar + prm.accumulator_stiffness_bar_per_cm3 * acc_cm3
-        # The inlet (open: both ways; closed: its check valve, out of the caliper only).
-        paths = [_Path(p_mc_bar, self._c_in, fills=not inlet_closed, to_accumulator=False)]
-        if outlet_open and acc_cm3 < prm.accumulator_capacity_cm3:
-            paths.append(_Path(p_acc_bar, self._c_out, fills=False, to_accumulator=True))
-        active = [x for x in paths if x.source_bar < p_bar or (x.fills and x.source_bar > p_bar)]
+        active = self._active_paths(p_bar, acc_cm3, p_mc_bar, inlet_closed, outlet_open)
         if len(active) == 1:
             path = active[0]
             k = prm.caliper_stiffness_pa_m3(p_bar)
@@ -312,7 +331,8 @@ class ValveModulator:
             if len(active) == 1:
                 outflow_cm3 = v_old - prm.caliper_volume_cm3(p_new)
             else:
-                q = self._c_out * _signed_sqrt((p_bar - p_acc_bar) * PA_PER_BAR)
+                outlet = next(x for x in active if x.to_accumulator)
+                q = outlet.factor * _signed_sqrt((p_bar - outlet.source_bar) * PA_PER_BAR)
                 outflow_cm3 = q * h / M3_PER_CM3
             room = prm.accumulator_capacity_cm3 - acc_cm3
             if outflow_cm3 > room:  # the accumulator's piston reaches its stop

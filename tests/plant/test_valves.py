@@ -3,6 +3,7 @@ the master-cylinder limit, dead time and minimum on-time."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -190,3 +191,19 @@ def test_bad_inputs_raise() -> None:
     ):
         with pytest.raises(ParameterError):
             HydraulicsParams(**bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("command_bar", [15.0, 60.0, 100.0])
+def test_a_held_command_settles_without_a_limit_cycle(command_bar: float) -> None:
+    # The dead time would carry a build through the band and start a dump: the logic's
+    # prediction of the pressure at the switch stops it inside the band instead.
+    modulator = ValveModulator(DEFAULT)
+    state = modulator.initial_state(0.0)
+    modes = []
+    for _ in range(1000):
+        state = modulator.step(state, command_bar, 120.0, 1e-3)
+        modes.append(state.mode)
+    changes = sum(a != b for a, b in itertools.pairwise(modes))
+    assert changes <= 2  # build, then hold (perhaps one correcting pulse)
+    assert abs(state.pressure_bar - command_bar) <= 0.5 * DEFAULT.deadband_bar
+    assert state.mode == "hold"
