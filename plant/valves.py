@@ -7,7 +7,7 @@ valve from the caliper to a low-pressure accumulator, and a return pump that emp
 accumulator back to the master-cylinder side. Build = inlet open, outlet closed; hold = both
 closed; dump = inlet closed, outlet open.
 
-Flow, caliper curve, accumulator and their typical figures are :mod:`plant.hydraulics`
+Flow, caliper curve, accumulator and their typical figures are :mod:`plant.valve_params`
 (orifice equation, Merritt; a fitted caliper pressure–volume curve, Gerdes & Hedrick): about
 2 cm³ at 100 bar, inlet orifice 0.5 mm, outlet 0.8 mm, 3 ms valve dead time, 5 ms minimum
 on-time.
@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from plant.errors import InputError, ParameterError, require_positive
-from plant.hydraulics import M3_PER_CM3, PA_PER_BAR, HydraulicsParams, orifice_flow_m3_s
+from plant.valve_params import M3_PER_CM3, PA_PER_BAR, HydraulicsParams, orifice_flow_m3_s
 
 __all__ = [
     "HydraulicsParams",
