@@ -31,7 +31,9 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any, cast
 
+from tools import attacks as attack_suite
 from tools import jitter_campaign
+from tools.attacks import ATTACK_KINDS, AttackCase, attack_cases
 from tools.cli_args import (
     non_negative_float,
     positive_float,
@@ -63,6 +65,8 @@ DEFAULT_ROADS = ("dry", "icy", "dry-ice")
 DEFAULT_SPEEDS_KMH = (50.0, 80.0)
 DEFAULT_PERIODS_MS = (5.0, 10.0, 20.0)
 DEFAULT_JITTERS_MS = (0.0, 1.0, 2.0)
+ATTACK_ROADS = ("dry",)
+ATTACK_SPEEDS_KMH = (80.0,)
 _OUR_ECU = Scenario()  # the controller and friction of our ECU unless told otherwise
 NOT_JUDGED = "*"
 """Marks a table cell whose criterion does not apply to the case."""
@@ -103,14 +107,27 @@ def _names(text: str) -> list[str]:
     return [x.strip() for x in text.split(",") if x.strip()]
 
 
+def _attack_kinds(text: str) -> list[str]:
+    kinds = _names(text)
+    unknown = [k for k in kinds if k not in ATTACK_KINDS]
+    if unknown or not kinds:
+        raise argparse.ArgumentTypeError(
+            f"unknown attack(s) {', '.join(unknown) or repr(text)}; "
+            f"known: {', '.join(ATTACK_KINDS)}"
+        )
+    return kinds
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``brake-jitter`` (pure)."""
     p = argparse.ArgumentParser(prog="brake-jitter", description=__doc__.split("\n\n")[0])
     p.add_argument("--target", choices=("sim", "bus"), default="sim", help="default: sim")
-    p.add_argument("--roads", type=_names, default=list(DEFAULT_ROADS),
-                   help=f"default: {_listed(DEFAULT_ROADS)}")  # fmt: skip
-    p.add_argument("--speeds", type=_floats, default=list(DEFAULT_SPEEDS_KMH),
-                   help=f"km/h, default: {_listed(DEFAULT_SPEEDS_KMH)}")  # fmt: skip
+    p.add_argument("--roads", type=_names,
+                   help=f"default: {_listed(DEFAULT_ROADS)} (--attacks: "
+                        f"{_listed(ATTACK_ROADS)})")  # fmt: skip
+    p.add_argument("--speeds", type=_floats,
+                   help=f"km/h, default: {_listed(DEFAULT_SPEEDS_KMH)} (--attacks: "
+                        f"{_listed(ATTACK_SPEEDS_KMH)})")  # fmt: skip
     p.add_argument(
         "--actuator",
         choices=["fast", "table2"],
@@ -150,6 +167,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--sample", type=positive_int, metavar="N", help="N random cases instead of the grid"
     )
     p.add_argument(
+        "--attacks",
+        nargs="?",
+        const=",".join(ATTACK_KINDS),
+        type=_attack_kinds,
+        metavar="LIST",
+        help="the attack cases instead of the grid (sim target), each with E2E only and with "
+        f"E2E + SecOC; LIST: some of {','.join(ATTACK_KINDS)} (default: all; replay-cmd at "
+        "every counter distance 1-14)",
+    )
+    p.add_argument(
         "--fault-share", type=probability, default=0.2, help="share of faults (--sample)"
     )
     p.add_argument("--seed", type=int, default=1)
@@ -172,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def build_cases(args: argparse.Namespace) -> list[Case]:
+def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
     """The cases the flags describe."""
     unknown = [f for f in args.faults if f not in FAULT_KINDS[1:]]
     if unknown:
@@ -189,9 +216,16 @@ def build_cases(args: argparse.Namespace) -> list[Case]:
     else:
         controller = args.controller or _OUR_ECU.controller
         friction = args.friction or _OUR_ECU.friction
-    scenarios = [
-        Scenario(r, v, controller, args.actuator, friction) for r in args.roads for v in args.speeds
-    ]
+    attacks = getattr(args, "attacks", None) is not None
+    roads = args.roads or list(ATTACK_ROADS if attacks else DEFAULT_ROADS)
+    speeds = args.speeds or list(ATTACK_SPEEDS_KMH if attacks else DEFAULT_SPEEDS_KMH)
+    scenarios = [Scenario(r, v, controller, args.actuator, friction) for r in roads for v in speeds]
+    if attacks:
+        if args.target == "bus":
+            raise ValueError("--attacks runs our own ECU in simulated time (sim target only)")
+        if args.sample is not None:
+            raise ValueError("--attacks and --sample are two kinds of campaign: choose one")
+        return attack_cases(scenarios, args.seed, kinds=args.attacks)
     if args.sample is not None:
         env = Envelope(fault_share=args.fault_share,
                        faults=tuple(cast("list[FaultKind]", args.faults)))  # fmt: skip
@@ -287,7 +321,8 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
     print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
     progress = Progress("cases", "brake-jitter: ")
     if args.target == "bus":
-        rows = jitter_campaign.run_bus(cases, criteria, args, stop, progress)
+        bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks there
+        rows = jitter_campaign.run_bus(bus_cases, criteria, args, stop, progress)
     elif args.dask:
         rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log, stop)
     else:
@@ -298,7 +333,8 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             f"{len(rows)}/{len(cases)} cases",
             file=sys.stderr,
         )
-    print(summary(rows))
+    attacked = bool(cases) and isinstance(cases[0], AttackCase)
+    print(attack_suite.summary(rows) if attacked else summary(rows))
     if args.log is not None and rows:
         first = case_log_path(args.log, 0, cases[0])
         print(f"brake-jitter: {len(rows)} log file(s), the first {first}", file=sys.stderr)
@@ -316,11 +352,12 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             "cases": rows,
         }
         (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-        if not args.no_figure and pass_map(rows, out / "passmap.png"):
+        if not args.no_figure and not attacked and pass_map(rows, out / "passmap.png"):
             print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
     # A stop is exit 1 even when it came after the last case: the campaign was interrupted.
     complete = len(rows) == len(cases) and not stop.requested
-    return 0 if rows and all(r["passed"] for r in rows) and complete else 1
+    # Attack cases without SecOC are not judged (passed None): they show what an attack does.
+    return 0 if rows and all(r["passed"] is not False for r in rows) and complete else 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -20,10 +20,13 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
+from tools.attacks import AttackCase, run_attack_case
 from tools.jitter_cases import Case, case_log_path, run_sim
 from tools.jitter_criteria import Criteria, evaluate
 
 Row = dict[str, Any]
+AnyCase = Case | AttackCase
+"""A jitter-suite case or an attack case: both carry a ``key`` and their own seed."""
 Progress = Callable[[int, int], None]
 
 STOP_POLL_S = 0.2
@@ -37,17 +40,20 @@ class Stop(Protocol):
     def requested(self) -> bool: ...
 
 
-def run_case(case: Case, criteria: Criteria, log_path: str | None = None) -> Row:
+def run_case(case: AnyCase, criteria: Criteria, log_path: str | None = None) -> Row:
     """Run one case in simulated time and evaluate it (a picklable top-level function);
-    ``log_path``: also write its frames there (format by suffix)."""
+    ``log_path``: also write its frames there (format by suffix). An attack case is run and
+    judged by :mod:`tools.attacks`."""
+    if isinstance(case, AttackCase):
+        return run_attack_case(case, criteria, log_path)
     return evaluate(case, run_sim(case, log_path), criteria)
 
 
-def _log_of(log: str | None, index: int, case: Case) -> str | None:
+def _log_of(log: str | None, index: int, case: AnyCase) -> str | None:
     return None if log is None else case_log_path(log, index, case)
 
 
-def _indexed(item: tuple[int, Case, Criteria, str | None]) -> tuple[int, Row]:
+def _indexed(item: tuple[int, AnyCase, Criteria, str | None]) -> tuple[int, Row]:
     i, case, criteria, log = item
     return i, run_case(case, criteria, _log_of(log, i, case))
 
@@ -70,7 +76,7 @@ def worker_pool(workers: int) -> multiprocessing.pool.Pool:
 
 
 def run_local(
-    cases: Sequence[Case],
+    cases: Sequence[AnyCase],
     criteria: Criteria,
     workers: int = 1,
     progress: Progress | None = None,
@@ -113,7 +119,7 @@ def run_local(
 
 
 def run_dask(
-    cases: Sequence[Case],
+    cases: Sequence[AnyCase],
     criteria: Criteria,
     address: Any,
     progress: Progress | None = None,

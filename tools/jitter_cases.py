@@ -20,7 +20,7 @@ import random
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -343,8 +343,9 @@ class RunRecord:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def make_plant(case: Case, codec: Codec, sink: list[TraceSample]) -> PlantNode:
-    """The plant of ``case`` with the trace going to ``sink``."""
+def make_plant(case: Case, codec: Codec, sink: list[TraceSample], **node_options: Any) -> PlantNode:
+    """The plant of ``case`` with the trace going to ``sink`` (``node_options``: further
+    keyword arguments of :class:`plant.node.PlantNode`)."""
     s, p = case.scenario, case.perturbation
     config = PlantConfig(
         actuator=ACTUATORS[s.actuator](),
@@ -354,7 +355,7 @@ def make_plant(case: Case, codec: Codec, sink: list[TraceSample]) -> PlantNode:
         wheel_speed_period_ns=p.period_ns,
         max_duration_ns=round(MAX_RUN_S * 1e9),
     )
-    return PlantNode(config, codec=codec, trace=sink.append)
+    return PlantNode(config, codec=codec, trace=sink.append, **node_options)
 
 
 def record(plant: PlantNode, bench: Bench, samples: Sequence[TraceSample]) -> RunRecord:
@@ -372,7 +373,14 @@ def record(plant: PlantNode, bench: Bench, samples: Sequence[TraceSample]) -> Ru
     )  # fmt: skip
 
 
-def case_log_path(template: str, index: int, case: Case) -> str:
+class Keyed(Protocol):
+    """A case of any kind: what names its log file."""
+
+    @property
+    def key(self) -> str: ...
+
+
+def case_log_path(template: str, index: int, case: Keyed) -> str:
     """The log file of case ``index``: ``DIR/NAME.SUF`` gives ``DIR/NAME-<index>-<key>.SUF``
     (the user's suffix, hence format, kept; ``<index>`` 4 digits in campaign order)."""
     path = Path(template)

@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from tools import paper, report_ablation, report_chattering
+from tools import paper, report_ablation, report_chattering, report_security
 from tools.matrix import TIMINGS
 
 TOLERANCE = 0.10
@@ -385,6 +385,9 @@ def render(doc: Mapping[str, Any], figure_files: Sequence[str]) -> str:
         "structure-b/-c above.",
     ), ""]  # fmt: skip
     lines += [*_section_sanity(rows), ""]
+    security = report_security.section(doc.get("security"))
+    if security:
+        lines += [*security, ""]
     if figure_files:
         lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figure_files] + [""]
     return "\n".join(lines)

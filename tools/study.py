@@ -20,7 +20,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, TextIO
 
-from tools import figures, matrix, report
+from tools import figures, matrix, report, report_security
+from tools.jitter_campaign import run_local
 from tools.scenario import execute, mechanism
 from vbus.cli_common import add_bus_flags
 from vbus.errors import VbusError
@@ -244,6 +245,9 @@ def study(args: argparse.Namespace) -> int:
     print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
     started = time.monotonic()
     rows = run_all(specs, seed, out, workers)
+    security_rows = run_local(
+        report_security.cases(seed, bool(args.quick)), report_security.criteria(), workers=workers
+    )
     periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
     traces = {row["key"]: row.pop("trace") for row in rows if "trace" in row}
     wall = time.monotonic() - started
@@ -255,6 +259,7 @@ def study(args: argparse.Namespace) -> int:
         "wall_time_s": wall,
         "mechanism": mechanism(periods),
         "runs": rows,
+        "security": {"cases": security_rows},
     }
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
     figure_files: list[str] = []
