@@ -74,7 +74,14 @@ def test_bad_crc_or_counter_command_updates_nothing() -> None:
     node.on_frame(command(3, 10.0), 2 * MS)  # repeated counter
     node.on_frame(command(7, 10.0), 3 * MS)  # jump of 4
     assert node.commanded_pressure_bar == 50.0
-    assert node.rejected == {"crc": 1, "length": 0, "range": 0, "repeated": 1, "counter": 1}
+    assert node.rejected == {
+        "crc": 1,
+        "length": 0,
+        "range": 0,
+        "repeated": 1,
+        "counter": 1,
+        "auth": 0,
+    }
     timeout = command_timeout_ns()
     node.on_tick(timeout - 1)
     assert node.command_active(timeout - 1)  # the timeout still runs from t = 0
@@ -175,7 +182,8 @@ def test_a_frame_after_prepare_drops_the_prepared_frames() -> None:
     prepared.prepare(10 * MS)
     made = _the_prepared_frames(prepared)
     for node in (plain, prepared):
-        node.on_frame(command(0, 50.0), 4 * MS)
+        # Below the driver's ramp (6 bar at 4 ms): conventional hydraulics apply it.
+        node.on_frame(command(0, 1.0), 4 * MS)
     frames = prepared.on_tick(10 * MS)
     assert frames == plain.on_tick(10 * MS)
     assert all(f is not m for f in frames for m in made)
