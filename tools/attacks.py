@@ -24,9 +24,12 @@ The attacks (:data:`ATTACK_KINDS`), each from :attr:`Attack.start_s` to the end 
 ``crc-flood`` / ``mac-flood``
     ``flood_per_s`` garbage frames per second of ``BRAKE_DEMAND`` (the ECU's authenticated
     input): a wrong CRC, or a correct CRC with a random counter and a random MAC.
-``crc-flood-wheel``
-    The same bad-CRC flood on ``WHEEL_SPEED``, which has no room for a MAC (its eight bytes
-    carry two speeds): what SecOC cannot protect.
+``crc-flood-wheel`` / ``forge-wheel``
+    The bad-CRC flood on ``WHEEL_SPEED``, and a forged ``WHEEL_SPEED`` after each genuine one
+    whose wheel rolls freely at the vehicle's speed (no slip: the ECU applies more pressure).
+    ``WHEEL_SPEED`` is not secured: two of its eight bytes are free, not the four of SecOC
+    Profile 1's freshness and MAC. These rows show what SecOC on the other two messages does
+    not prevent; they are not judged.
 
 The attacker is a node on the simulated bus (its frames take bus time, win or lose arbitration
 and are in the log); its frames reach the receivers unimpaired. The receiver under attack is
@@ -34,7 +37,8 @@ wrapped in a :class:`Watch`, which tells, frame by frame, whether the receiver a
 the attacker sent (by identity: the bus delivers the very object a node sent, and a replay is a
 new object with an old frame's bytes).
 
-Verdict (:func:`judge`): with SecOC a case passes when no frame of the attacker was accepted
+Verdict (:func:`judge`): with SecOC a case on a secured message (:data:`SECURED`) passes when
+no frame of the attacker was accepted
 (a denial of service that makes the ECU hand the brake back to the driver is reported, and
 allowed: that is plain braking, not the attacker's pressure). Without SecOC the case is not
 judged: the row says what the attack did (forged frames accepted, stopping distance against
@@ -44,6 +48,7 @@ the closed-form limit, time with a locked wheel, time the ECU spent in FAULT).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import heapq
 import math
 import random
@@ -57,6 +62,7 @@ from numpy.typing import NDArray
 from dbc.codec import Codec
 from dbc.errors import FrameError
 from dbc.frame import Frame
+from dbc.secoc import KEY_BYTES, SecOcContext
 from ecu.node import EcuConfig, EcuNode
 from plant.node import PlantNode, TraceSample
 from tools.inject import Bench, bad_crc
@@ -76,6 +82,7 @@ AttackKind = Literal[
     "crc-flood",
     "mac-flood",
     "crc-flood-wheel",
+    "forge-wheel",
 ]
 ATTACK_KINDS: tuple[AttackKind, ...] = (
     "forge-cmd-release",
@@ -87,7 +94,10 @@ ATTACK_KINDS: tuple[AttackKind, ...] = (
     "crc-flood",
     "mac-flood",
     "crc-flood-wheel",
+    "forge-wheel",
 )
+SECURED = frozenset({"BRAKE_PRESSURE_CMD", "BRAKE_DEMAND"})
+"""The messages SecOC protects (the DBC's; the attacks on the others are not judged)."""
 REPLAY_AGES = tuple(range(1, 15))
 """Every alive-counter distance of E2E Profile 1 (counter 0..14, modulus 15)."""
 
@@ -103,6 +113,7 @@ _TARGET: dict[str, str] = {
     "crc-flood": "BRAKE_DEMAND",
     "mac-flood": "BRAKE_DEMAND",
     "crc-flood-wheel": "WHEEL_SPEED",
+    "forge-wheel": "WHEEL_SPEED",
 }
 """The message each attack sends."""
 
@@ -224,12 +235,12 @@ class Attacker:
     :class:`Watch` recognises them by identity).
     """
 
-    def __init__(self, attack: Attack, codec: Codec, seed: int) -> None:
+    def __init__(self, attack: Attack, codec: Codec, seed: int, radius_m: float = 0.3) -> None:
         self.attack = attack
         self._codec = codec
         self._rng = random.Random(f"attack:{seed}")
         target = attack.target
-        self._target_id = None if target is None else codec.frame_id(target)
+        self.target_id = None if target is None else codec.frame_id(target)
         self._target = target
         self._period_ns = None if target is None else codec.period_ns(target)
         self._start_ns = round(attack.start_s * 1e9)
@@ -239,6 +250,7 @@ class Attacker:
         flood = attack.kind in ("crc-flood", "mac-flood", "crc-flood-wheel")
         self._flood_gap_ns = round(1e9 / attack.flood_per_s) if flood else None
         self._next_flood_ns = self._start_ns
+        self._radius_m = radius_m
         self.sent: list[Frame] = []
         self.sent_ids: set[int] = set()
 
@@ -268,7 +280,7 @@ class Attacker:
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         """Watch the target message; plan the answer to a genuine frame."""
-        if frame.is_extended_id or frame.arbitration_id != self._target_id:
+        if frame.is_extended_id or frame.arbitration_id != self.target_id:
             return []
         history = self._history
         history.append(frame)
@@ -276,7 +288,7 @@ class Attacker:
         if now_ns < self._start_ns:
             return []
         kind = self.attack.kind
-        if kind in ("forge-cmd-release", "forge-cmd-full", "forge-demand"):
+        if kind in ("forge-cmd-release", "forge-cmd-full", "forge-demand", "forge-wheel"):
             self._plan(now_ns + self.attack.after_ns, self._forged(frame, 1))
         elif kind == "replay-cmd":
             age = self.attack.age
@@ -312,6 +324,9 @@ class Attacker:
             signals.update(AbsActive=1)
         elif kind in ("forge-demand", "race-ahead-demand"):
             signals.update(DriverPressure=0.0, PedalPressed=0)
+        elif kind == "forge-wheel":
+            # A wheel that rolls freely at the vehicle's speed: no slip to control.
+            signals.update(WheelSpeed=float(signals["VehicleSpeed"]) / self._radius_m)
         counter = None if decoded.counter is None else decoded.counter + counter_step
         assert self._target is not None
         return codec.encode(self._target, signals, counter)
@@ -337,8 +352,8 @@ class Attacker:
 
 def _with_random_mac(codec: Codec, frame: Frame, rng: random.Random) -> Frame:
     """``frame`` with random bytes where its message carries a SecOC MAC (if it does)."""
-    spec = getattr(codec, "secoc_spec", None)
-    secured = spec(codec.message_name(frame.arbitration_id)) if callable(spec) else None
+    name = codec.message_name(frame.arbitration_id)
+    secured = None if name is None else codec.secoc_spec(name)
     if secured is None:
         return frame
     data = bytearray(frame.data)
@@ -356,18 +371,28 @@ class Watch:
         The receiver (or the bench around the plant).
     attacker
         Whose frames to watch for.
-    rejected_count
-        The receiver's count of rejected frames of the attacked message. A frame of a message
-        the receiver consumes is either accepted or rejected and counted, so a frame after
-        which this count has not grown was accepted.
+    accepted_count, rejected_count
+        Frames of the attacked message the receiver has accepted, and rejected, so far (read
+        before and after each of the attacker's frames; they may use :attr:`target_frames`).
+        A frame may be neither (a plant that has stopped ignores every frame).
     """
 
-    def __init__(self, node: Any, attacker: Attacker, rejected_count: Callable[[], int]) -> None:
+    def __init__(
+        self,
+        node: Any,
+        attacker: Attacker,
+        accepted_count: Callable[[], int],
+        rejected_count: Callable[[], int],
+    ) -> None:
         self.node = node
         self._attacker = attacker
+        self._target_id = attacker.target_id
+        self._accepted_count = accepted_count
         self._rejected_count = rejected_count
+        self.target_frames = 0  # frames of the attacked message given to the receiver
         self.attacker_frames = 0
         self.attacker_accepted = 0
+        self.attacker_rejected = 0
 
     @property
     def finished(self) -> bool:
@@ -386,15 +411,17 @@ class Watch:
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         """Give the frame to the receiver; if it is the attacker's, note whether it was taken."""
-        if id(frame) not in self._attacker.sent_ids:
-            out: list[Frame] = self.node.on_frame(frame, now_ns)
-            return out
-        before = self._rejected_count()
-        taken: list[Frame] = self.node.on_frame(frame, now_ns)
-        self.attacker_frames += 1
-        if self._rejected_count() == before:
-            self.attacker_accepted += 1
-        return taken
+        mine = id(frame) in self._attacker.sent_ids
+        if mine:
+            accepted, rejected = self._accepted_count(), self._rejected_count()
+        if not frame.is_extended_id and frame.arbitration_id == self._target_id:
+            self.target_frames += 1
+        out: list[Frame] = self.node.on_frame(frame, now_ns)
+        if mine:
+            self.attacker_frames += 1
+            self.attacker_accepted += self._accepted_count() > accepted
+            self.attacker_rejected += self._rejected_count() > rejected
+        return out
 
 
 @dataclass
@@ -409,13 +436,22 @@ class AttackRun:
     attacker_sent: int
     attacker_frames_received: int
     attacker_accepted: int
+    attacker_rejected: int
     victim_rejected: dict[str, int]
     status_states: list[tuple[int, str]]
 
 
+def run_key(seed: int) -> bytes:
+    """The SecOC key of a simulated run: derived from its seed, so a case is reproducible, and
+    never the key of a real vehicle (nothing outside the run knows or keeps it)."""
+    return hashlib.sha256(f"brake-ecu-emulator simulated run {seed}".encode()).digest()[:KEY_BYTES]
+
+
 def secoc_nodes(case: AttackCase) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Keyword arguments of the ECU's and the plant's constructors: SecOC on, one per-run key."""
-    raise NotImplementedError("SecOC wiring pending")
+    """Keyword arguments of the ECU's and the plant's constructors: SecOC on for both, with the
+    run's key; each node has its own freshness counters, starting at 0 (a new key)."""
+    key = run_key(case.seed)
+    return {"secoc": SecOcContext(key)}, {"secoc": SecOcContext(key)}
 
 
 def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
@@ -437,15 +473,25 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
         codec=codec,
         **ecu_kwargs,
     )
-    attacker = Attacker(case.attack, codec, case.seed)
+    attacker = Attacker(case.attack, codec, case.seed, plant.config.vehicle.wheel_radius_m)
     target = case.attack.target
     plant_host: Any = bench
     ecu_host: Any = ecu
     if target == "BRAKE_PRESSURE_CMD":
-        watch = plant_host = Watch(bench, attacker, lambda: sum(plant.rejected.values()))
+        watch = plant_host = Watch(
+            bench, attacker, lambda: plant.commands_accepted, lambda: sum(plant.rejected.values())
+        )
     else:
+        # A frame of a message the ECU consumes is accepted or rejected and counted.
         name = target or "BRAKE_DEMAND"
-        watch = ecu_host = Watch(ecu, attacker, lambda: sum(ecu.rejected_by_message[name].values()))
+
+        def ecu_rejected() -> int:
+            return sum(ecu.rejected_by_message[name].values())
+
+        def ecu_accepted() -> int:
+            return watch.target_frames - ecu_rejected()
+
+        watch = ecu_host = Watch(ecu, attacker, ecu_accepted, ecu_rejected)
     sim = Simulation(jitter_case.perturbation.timing_profile(case.seed),
                      message_name=codec.message_name)  # fmt: skip
     sim.add_node("plant", plant_host)
@@ -467,6 +513,7 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
         attacker_sent=len(attacker.sent),
         attacker_frames_received=watch.attacker_frames,
         attacker_accepted=watch.attacker_accepted,
+        attacker_rejected=watch.attacker_rejected,
         victim_rejected=victim_rejected,
         status_states=[(s.t_ns, s.state) for s in bench.recording.status],
     )  # fmt: skip
@@ -485,7 +532,9 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     """The row of one attack case: what the attack did and, with SecOC, the verdict.
 
     With SecOC: ``passed`` iff no frame of the attacker was accepted and the car stopped;
-    ``verdict`` is ``refused`` (the attack changed nothing the receiver did), ``refused,
+    On a message SecOC does not protect ``passed`` is None and an accepted attack reads
+    ``taken over (not secured)``. ``verdict`` is ``refused`` (the attack changed nothing the
+    receiver did), ``refused,
     denial of service`` (no frame of the attacker taken, but genuine frames were rejected
     because of it or the ECU went to FAULT: the brake falls back to the driver) or
     ``ACCEPTED``. Without SecOC ``passed`` is None (not judged) and ``verdict`` is ``taken
@@ -510,8 +559,7 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     }
     # Genuine frames the receiver rejected: the attack's side effect on the real sender (a
     # counter resynchronised on a replayed or forged frame rejects the genuine one after it).
-    attacker_rejected = run.attacker_frames_received - run.attacker_accepted
-    genuine_rejected = sum(run.victim_rejected.values()) - attacker_rejected
+    genuine_rejected = sum(run.victim_rejected.values()) - run.attacker_rejected
     m["genuine_rejected"] = genuine_rejected
     if run.attacker_accepted:
         verdict = "ACCEPTED" if case.secoc else "taken over"
@@ -520,8 +568,10 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     else:
         verdict = "refused" if case.secoc else "no effect"
     passed: bool | None = None
-    if case.secoc:
+    if case.secoc and case.attack.target in SECURED:
         passed = run.attacker_accepted == 0 and run.stopped
+    elif case.secoc and run.attacker_accepted:
+        verdict = "taken over (not secured)"
     return {**case.as_dict(), "passed": passed, "verdict": verdict, "metrics": m}
 
 
