@@ -7,8 +7,10 @@ accepted when its counter is 1..max_delta_counter (3) ahead of the receiver's re
 
 from __future__ import annotations
 
+import json
 import math
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -163,3 +165,52 @@ def test_with_secoc_no_attacker_frame_on_a_secured_message_is_accepted(name: str
     assert m["fault_share"] == 0.0 and m["genuine_rejected"] == 0
     reference = _unattacked(True)["metrics"]["stopping_distance_m"]
     assert m["stopping_distance_m"] == pytest.approx(reference, rel=0.01)
+
+
+def test_brake_jitter_attacks_from_the_command_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tools import jitter
+
+    out = tmp_path / "att"
+    log = tmp_path / "att.log"
+    code = jitter.main(
+        ["--attacks", "forge-cmd-release,crc-flood", "--out", str(out), "--log", str(log)]
+    )
+    table = capsys.readouterr().out
+    # Every SecOC case refused: exit 0, although the E2E-only ones were taken over.
+    assert code == 0
+    doc = json.loads((out / "results.json").read_text())
+    rows = {r["key"]: r for r in doc["cases"]}
+    assert doc["cases_run"] == doc["cases_requested"] == 4
+    assert rows["fblpid_dry_80kmh_e2e_forge-cmd-release"]["verdict"] == "taken over"
+    assert rows["fblpid_dry_80kmh_secoc_forge-cmd-release"]["passed"] is True
+    assert "2/2 SecOC cases refused every attacker frame" in table
+    assert not (out / "passmap.png").exists()
+    # The attacker's frames are on the bus, so in the logs.
+    logs = sorted(tmp_path.glob("att-*.log"))
+    assert len(logs) == 4
+    attacked = logs[0].read_text()
+    # A forged command after each genuine one (one genuine command per WHEEL_SPEED).
+    assert attacked.count(" 0A0#") >= 1.9 * attacked.count(" 0B0#") > 0
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--attacks", "nonsense"], "unknown attack"),
+        (["--attacks", "--target", "bus", "-i", "virtual"], "sim target only"),
+        (["--attacks", "--sample", "3"], "choose one"),
+    ],
+)
+def test_brake_jitter_attacks_argument_errors(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tools import jitter
+
+    try:
+        code = jitter.main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        code = int(exc.code or 0)
+    assert code != 0
+    assert message in capsys.readouterr().err
