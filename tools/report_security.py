@@ -69,10 +69,13 @@ def section(security: Mapping[str, Any] | None) -> list[str]:
         "`denial of service`: no frame of the attacker was taken, but genuine frames were "
         "rejected because of it or the ECU went to FAULT (the driver brakes alone).",
         "",
-        f"**Verdict: with SecOC {refused}/{len(judged)} attacks had no frame accepted.** "
-        "Without SecOC the table shows what each attack does. `crc-flood-wheel` attacks "
-        "WHEEL_SPEED, which carries no MAC (its eight bytes hold two speeds): SecOC cannot "
-        "refuse it, and the flood still drives the ECU to FAULT.",
+        f"**Verdict: with SecOC {refused}/{len(judged)} attacks on the secured messages "
+        "(BRAKE_PRESSURE_CMD, BRAKE_DEMAND) had no frame accepted.** Without SecOC the table "
+        "shows what each attack does. `forge-wheel` and `crc-flood-wheel` attack WHEEL_SPEED, "
+        "which carries no MAC (two of its eight bytes are free, Profile 1 needs four): a "
+        "forged wheel speed is still taken with SecOC on (not judged; a real system would "
+        "move it to CAN FD or add an authenticator PDU), while garbage no longer counts "
+        "against a message once SecOC is on (the timeout still catches a sender that stops).",
         "",
         "| attack | E2E: verdict | forged ok | dist/lim | lock s "
         "| SecOC: verdict | forged ok | dist/lim | lock s |",

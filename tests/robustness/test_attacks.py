@@ -214,3 +214,21 @@ def test_brake_jitter_attacks_argument_errors(
         code = int(exc.code or 0)
     assert code != 0
     assert message in capsys.readouterr().err
+
+
+def test_the_study_report_has_the_security_section(tmp_path: Path) -> None:
+    from tools import study
+
+    assert study.main(["--quick", "--no-figures", "--workers", "1", "--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "results.json").read_text())
+    rows = doc["security"]["cases"]
+    assert {(r["attack"]["kind"], r["secoc"]) for r in rows} >= {
+        ("forge-cmd-release", False),
+        ("forge-cmd-release", True),
+    }
+    report = (tmp_path / "report.md").read_text()
+    section = report[report.index("## Security") :]
+    judged = [r for r in rows if r["passed"] is not None]
+    refused = sum(bool(r["passed"]) for r in judged)
+    assert f"with SecOC {refused}/{len(judged)} attacks" in section
+    assert "| forge-cmd-release | taken over |" in section
