@@ -48,7 +48,6 @@ the closed-form limit, time with a locked wheel, time the ECU spent in FAULT).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import heapq
 import math
 import random
@@ -62,13 +61,14 @@ from numpy.typing import NDArray
 from dbc.codec import Codec
 from dbc.errors import FrameError
 from dbc.frame import Frame
-from dbc.secoc import KEY_BYTES, SecOcContext
+from dbc.secoc import SecOcContext
 from ecu.node import EcuConfig, EcuNode
 from plant.node import PlantNode, TraceSample
 from tools.inject import Bench, bad_crc
 from tools.jitter_cases import MAX_RUN_S, Case, Perturbation, Scenario, make_plant, record
 from tools.jitter_criteria import Criteria, limit_distance_m
 from vbus.log import write_log
+from vbus.secoc_store import run_key
 from vbus.sim import Simulation
 
 AttackKind = Literal[
@@ -441,16 +441,10 @@ class AttackRun:
     status_states: list[tuple[int, str]]
 
 
-def run_key(seed: int) -> bytes:
-    """The SecOC key of a simulated run: derived from its seed, so a case is reproducible, and
-    never the key of a real vehicle (nothing outside the run knows or keeps it)."""
-    return hashlib.sha256(f"brake-ecu-emulator simulated run {seed}".encode()).digest()[:KEY_BYTES]
-
-
 def secoc_nodes(case: AttackCase) -> tuple[dict[str, Any], dict[str, Any]]:
     """Keyword arguments of the ECU's and the plant's constructors: SecOC on for both, with the
     run's key; each node has its own freshness counters, starting at 0 (a new key)."""
-    key = run_key(case.seed)
+    key = run_key(f"attack:{case.seed}")
     return {"secoc": SecOcContext(key)}, {"secoc": SecOcContext(key)}
 
 

@@ -31,6 +31,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any, cast
 
+from plant.hydraulics import AUTHORITIES
 from tools import attacks as attack_suite
 from tools import jitter_campaign
 from tools.attacks import ATTACK_KINDS, AttackCase, attack_cases
@@ -134,6 +135,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="fast",
         help="brake actuator: fast (τ = 0.03 s, default) or table2 (τ = 0.3 s, the paper's)",
     )
+    p.add_argument(
+        "--hydraulics-authority",
+        choices=AUTHORITIES,
+        default="conventional",
+        help="the plant's hydraulics: conventional (default: the wheel pressure never exceeds "
+        "the driver's) or brake-by-wire (the ECU's command even above it)",
+    )
     # Defaults None: with --target bus either flag is an error, the ECU there is not ours.
     p.add_argument(
         "--friction",
@@ -219,7 +227,11 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
     attacks = getattr(args, "attacks", None) is not None
     roads = args.roads or list(ATTACK_ROADS if attacks else DEFAULT_ROADS)
     speeds = args.speeds or list(ATTACK_SPEEDS_KMH if attacks else DEFAULT_SPEEDS_KMH)
-    scenarios = [Scenario(r, v, controller, args.actuator, friction) for r in roads for v in speeds]
+    scenarios = [
+        Scenario(r, v, controller, args.actuator, friction, args.hydraulics_authority)
+        for r in roads
+        for v in speeds
+    ]
     if attacks:
         if args.target == "bus":
             raise ValueError("--attacks runs our own ECU in simulated time (sim target only)")
