@@ -220,10 +220,10 @@ def attack_cases(
     for scenario in scenarios:
         for secoc in modes:
             for attack in attacks:
-                key = (
-                    f"{scenario.controller}_{scenario.road}_{scenario.speed_kmh:g}kmh_"
-                    f"{'secoc' if secoc else 'e2e'}_{attack.name}"
-                )
+                key = f"{scenario.controller}_{scenario.road}_{scenario.speed_kmh:g}kmh_"
+                if scenario.hydraulics != "conventional":
+                    key += f"{scenario.hydraulics}_"
+                key += f"{'secoc' if secoc else 'e2e'}_{attack.name}"
                 cases.append(AttackCase(key, scenario, attack, secoc, seed + len(cases)))
     return cases
 
