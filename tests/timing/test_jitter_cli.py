@@ -210,6 +210,20 @@ def test_help_shows_each_list_default_as_it_would_be_typed(dest: str) -> None:
     (action,) = [a for a in parser._actions if a.dest == dest]
     assert action.help is not None
     shown = action.help.rsplit("default: ", 1)[1]
+    if dest in ("roads", "speeds"):
+        # Unset (None) on the parser: build_cases takes the grid's default, or with --attacks
+        # the attack campaign's, each shown as it would be typed.
+        shown, attacks = shown.removesuffix(")").split(" (--attacks: ")
+        grid_default, attack_default = (
+            (jitter.DEFAULT_ROADS, jitter.ATTACK_ROADS)
+            if dest == "roads"
+            else (jitter.DEFAULT_SPEEDS_KMH, jitter.ATTACK_SPEEDS_KMH)
+        )
+        assert callable(action.type)
+        assert action.type(attacks) == list(attack_default)
+        assert action.type(shown) == list(grid_default)
+        assert parser.get_default(dest) is None
+        return
     typed = "" if shown == "''" else shown
     assert callable(action.type)
     assert action.type(typed) == parser.get_default(dest)
