@@ -20,7 +20,7 @@ import random
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -396,7 +396,14 @@ def record(plant: PlantNode, bench: Bench, samples: Sequence[TraceSample]) -> Ru
     )  # fmt: skip
 
 
-def case_log_path(template: str, index: int, case: Case) -> str:
+class Keyed(Protocol):
+    """A case of any kind: what names its log file."""
+
+    @property
+    def key(self) -> str: ...
+
+
+def case_log_path(template: str, index: int, case: Keyed) -> str:
     """The log file of case ``index``: ``DIR/NAME.SUF`` gives ``DIR/NAME-<index>-<key>.SUF``
     (the user's suffix, hence format, kept; ``<index>`` 4 digits in campaign order)."""
     path = Path(template)
