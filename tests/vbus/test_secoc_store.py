@@ -30,7 +30,11 @@ PLANT_ROLE = (["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
 
 
 def cmd(counter: int) -> Frame:
-    return CODEC.encode("BRAKE_PRESSURE_CMD", {"PressureCmd": 10.0, "AbsActive": 1, "PressureCmdInvalid": 0}, counter)
+    return CODEC.encode(
+        "BRAKE_PRESSURE_CMD",
+        {"PressureCmd": 10.0, "AbsActive": 1, "PressureCmdInvalid": 0},
+        counter,
+    )
 
 
 def demand(counter: int) -> Frame:
