@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing
 import multiprocessing.pool
+import os
 import queue
 import signal
 import sys
@@ -123,7 +124,11 @@ def run_dask(
     """Rows of ``cases`` (in case order) computed on a Dask cluster: a scheduler address or a
     ``Client``.
 
-    ``log`` as for :func:`run_local`; the workers write the files, on their own hosts.
+    ``log`` as for :func:`run_local`; the workers write the files, on their own hosts, at
+    the path made absolute here (a worker's own directory is not the one the user checked).
+    A lost worker costs only the cases it was running: Dask runs them again elsewhere (a case
+    is a pure function of itself, so the rows do not change), and a result is released from
+    the cluster as soon as it is taken.
     ``stop``: once it is requested (looked for every :data:`STOP_POLL_S` while waiting) no
     further result is waited for and the unfinished cases are cancelled; the rows of the
     finished cases are returned. The cases left unfinished by an error are cancelled too.
@@ -139,6 +144,8 @@ def run_dask(
         raise RuntimeError(
             "--dask needs Dask distributed: pip install 'brake-ecu-emulator[cluster]'"
         ) from None
+    if log is not None:
+        log = os.path.abspath(log)
     own = not isinstance(address, Client)
     client = Client(address) if own else address  # type: ignore[no-untyped-call]
     try:
@@ -169,6 +176,9 @@ def run_dask(
                 except queue.Empty:
                     continue
                 rows[index[future.key]] = future.result()
+                # Released once taken: a result the cluster still held would be recomputed,
+                # for nothing, if the worker holding it were lost before the campaign ends.
+                future.release()
                 done += 1
                 if progress is not None:
                     progress(done, len(cases))

@@ -10,13 +10,14 @@ from __future__ import annotations
 import sys
 import types
 from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any, ClassVar
 
 import pytest
 
 from tools import jitter, jitter_campaign
 from tools.jitter_campaign import run_dask, run_local
-from tools.jitter_cases import Scenario, sample
+from tools.jitter_cases import Scenario, case_log_path, sample
 from tools.jitter_criteria import Criteria
 from vbus.cli_common import StopRequest
 
@@ -34,6 +35,7 @@ class FakeFuture:
         self.callbacks: list[Callable[[FakeFuture], None]] = []
         self.status = "pending"
         self.value: Any = None
+        self.released = False
 
     def add_done_callback(self, fn: Callable[[FakeFuture], None]) -> None:
         self.callbacks.append(fn)
@@ -44,6 +46,11 @@ class FakeFuture:
     def result(self) -> Any:
         assert self.status == "finished", f"{self.key}: result() of a {self.status} future"
         return self.value
+
+    def release(self) -> None:
+        """Drop the client's claim on the result (the cluster may forget it)."""
+        assert not self.released, f"{self.key}: released twice"
+        self.released = True
 
 
 class FakeClient:
@@ -60,6 +67,7 @@ class FakeClient:
         self.address = address
         self.order = None if order is None else list(order)
         self.futures: list[FakeFuture] = []
+        self.submitted: list[tuple[Any, ...]] = []  # the arguments of each call
         self.cancelled: list[str] = []
         self.closed = False
         self._callbacks = 0
@@ -70,6 +78,7 @@ class FakeClient:
         assert pure is False  # every case is run, never deduplicated by Dask
         future = FakeFuture(self, key, lambda: fn(*args))
         self.futures.append(future)
+        self.submitted.append(args)
         return future
 
     def finish(self, i: int) -> None:
@@ -140,6 +149,8 @@ def test_without_a_stop_every_row_comes_back_in_case_order() -> None:
     assert rows == run_local(cases, Criteria())
     assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
     assert client.cancelled == [] and not client.closed  # a client given is the caller's
+    # Every result is released once taken: a lost worker's results are not recomputed.
+    assert all(f.released for f in client.futures)
 
 
 @pytest.mark.usefixtures("fake_dask")
@@ -160,6 +171,7 @@ def test_a_stop_after_a_result_cancels_the_rest_and_returns_the_finished_rows() 
     assert [f.status for f in client.futures] == [
         "finished", "finished", "cancelled", "cancelled", "finished", "cancelled",
     ]  # fmt: skip
+    assert [f.released for f in client.futures] == [i in (1, 4) for i in range(6)]  # taken
 
 
 @pytest.mark.usefixtures("fake_dask")
@@ -178,6 +190,22 @@ def test_an_address_gets_its_own_client_closed_after_a_stop(fake_dask: list[Fake
     (client,) = fake_dask
     assert client.address == "tcp://scheduler:8786" and client.closed
     assert rows == [] and len(client.cancelled) == 3
+
+
+@pytest.mark.usefixtures("fake_dask")
+def test_a_relative_log_template_reaches_the_workers_absolute(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A worker resolves a relative path in its own directory, not in the one brake-jitter
+    checked: the template is sent absolute, each case's name derived from it as locally."""
+    monkeypatch.chdir(tmp_path)
+    cases = sample(SHORT, 2, seed=3)
+    client = FakeClient(order=[])  # nothing runs: only the submitted arguments matter
+    run_dask(cases, Criteria(), client, log="logs/c.log", stop=CountingStop(after=1))
+    template = str(tmp_path / "logs" / "c.log")
+    assert [args[2] for args in client.submitted] == [
+        case_log_path(template, i, c) for i, c in enumerate(cases)
+    ]
 
 
 def _body(argv: Sequence[str], stop: StopRequest) -> int:
