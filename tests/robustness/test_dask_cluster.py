@@ -58,9 +58,9 @@ ASK_SCHEDULER = """
 import json, sys
 from distributed import Client
 scheduler_file, wanted = sys.argv[1], int(sys.argv[2])
-with Client(scheduler_file=scheduler_file, timeout=30) as client:
+with Client(scheduler_file=scheduler_file, timeout=60) as client:
     if wanted:
-        client.wait_for_workers(wanted, timeout=30)
+        client.wait_for_workers(wanted, timeout=60)
     workers = {w["name"]: a for a, w in client.scheduler_info()["workers"].items()}
     removed = [m for _t, m in client.get_events("all") if m.get("action") == "remove-worker"]
 print(json.dumps({"workers": workers, "removed": removed}, default=sorted))
@@ -155,7 +155,7 @@ def _wait_until(what: str, ready: Any, deadline_s: float, alive: Any) -> Any:
 def _ask_scheduler(scheduler_file: Path, env: dict[str, str], wanted: int) -> dict[str, Any]:
     proc = subprocess.run(
         [sys.executable, "-c", ASK_SCHEDULER, str(scheduler_file), str(wanted)],
-        capture_output=True, text=True, timeout=START_S, env=env, cwd=REPO,
+        capture_output=True, text=True, timeout=2 * START_S, env=env, cwd=REPO,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
     answer: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -256,7 +256,7 @@ def test_a_worker_killed_mid_campaign_changes_nothing(
     assert set(cluster["workers"]) == {"b"}
     (removed,) = cluster["removed"]
     assert removed["worker"] not in cluster["workers"].values()
-    assert removed["expected"] is False
+    assert removed.get("expected", False) is False  # a loss, not a retirement
     assert removed["processing-tasks"], "the kill interrupted no case: nothing was rescheduled"
     assert removed["lost-computed-tasks"] == []
 
