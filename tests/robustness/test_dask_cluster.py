@@ -9,7 +9,7 @@ with the same campaign run by ``brake-jitter`` on this host alone.
 
 Everything is compared byte for byte: stdout (the table), ``results.json``, ``passmap.png`` and
 every per-case frame log (``.log``, candump format, whose timestamps are simulated time; an
-``.asc`` header would carry the wall-clock date). The one thing left out is what legitimately
+``.asc`` header would carry the wall-clock date). Left out is only what legitimately
 differs: the elapsed seconds on brake-jitter's progress lines on stderr (wall clock), and
 stderr lines that are not brake-jitter's own (Dask's). Both runs use relative paths in their
 own directories, so that the paths brake-jitter prints are the same too.
