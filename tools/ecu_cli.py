@@ -51,7 +51,12 @@ from vbus.cli_common import (
     run_node,
     warn_in_process_bus,
 )
-from vbus.secoc_store import SecOcHost, add_secoc_key_argument, secoc_from_args
+from vbus.secoc_store import (
+    SecOcHost,
+    add_secoc_key_argument,
+    secoc_from_args,
+    warn_unauthenticated,
+)
 
 PROG = "brake-ecu"
 _MS = 1_000_000
@@ -473,6 +478,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
             max_duration_ns=None if duration is None else round(duration * _S),
             poll_window_ns=None if window is None else round(window * 1_000),
             prog=PROG,
+            on_open=(lambda: warn_unauthenticated(PROG)) if secoc is None else None,
         )
     finally:
         if secoc is not None:

@@ -205,12 +205,14 @@ def run_bus(
     from tools.jitter_cases import INPUTS, make_plant, record
     from vbus.cli_common import log_channel_from_args, open_bus_from_args
     from vbus.clock import MonotonicClock
-    from vbus.secoc_store import SecOcHost, secoc_from_args
+    from vbus.secoc_store import SecOcHost, secoc_from_args, warn_unauthenticated
     from vbus.wall import WallRunner
 
     rows: list[Row] = []
     secoc = secoc_from_args(args, Codec(), "brake-jitter", ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
     bus = open_bus_from_args(args)
+    if secoc is None:
+        warn_unauthenticated("brake-jitter")
     try:
         for i, case in enumerate(cases):
             if stop.requested:

@@ -62,7 +62,12 @@ from vbus.cli_common import (
     run_node,
     warn_in_process_bus,
 )
-from vbus.secoc_store import SecOcHost, add_secoc_key_argument, secoc_from_args
+from vbus.secoc_store import (
+    SecOcHost,
+    add_secoc_key_argument,
+    secoc_from_args,
+    warn_unauthenticated,
+)
 
 PROG = "brake-plant"
 _MS = 1_000_000
@@ -607,6 +612,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
             stop_when=lambda: series.finished,
             max_duration_ns=round(timeout_s * _S),
             prog=PROG,
+            on_open=(lambda: warn_unauthenticated(PROG)) if secoc is None else None,
         )
     finally:
         if secoc is not None:

@@ -200,6 +200,7 @@ def run_node(
     max_duration_ns: int | None = None,
     poll_window_ns: int | None = None,
     prog: str = "",
+    on_open: Callable[[], object] | None = None,
 ) -> WallStats:
     """Open the bus from the shared flags, host ``node`` until done, close everything.
 
@@ -208,6 +209,8 @@ def run_node(
     the run cleanly.
     ``poll_window_ns``: the runner's expected-arrival poll window (None: its default,
     :data:`vbus.wall.POLL_WINDOW_NS`, none under a real-time policy; 0 disables it).
+    ``on_open``: called once the bus is open and the scheduling applied (a tool's notes that
+    must not come before a bus error's one line).
 
     Returns
     -------
@@ -219,6 +222,8 @@ def run_node(
         # After the bus opened: a bus that cannot be opened is then the one error line, and the
         # process never ran real-time for nothing.
         apply_scheduling_from_args(args, prog or "node")
+        if on_open is not None:
+            on_open()
         runner = WallRunner(
             node,
             bus,

@@ -348,10 +348,10 @@ def secoc_from_args(
     transmits: Iterable[str],
     receives: Iterable[str],
 ) -> tuple[SecOcContext, SecOcPersistence] | None:
-    """:func:`open_secoc` for ``--secoc-key``; without it the one warning line and None."""
+    """:func:`open_secoc` for ``--secoc-key``; None without it (the tool then says so once
+    with :func:`warn_unauthenticated`, after its bus opened)."""
     key_path = getattr(args, "secoc_key", None)
     if key_path is None:
-        warn_unauthenticated(prog)
         return None
     return open_secoc(key_path, codec, transmits, receives)
 

@@ -95,7 +95,10 @@ def test_virtual_warns_that_no_other_process_sees_the_frames(
     warnings = [line for line in err if "warning" in line]
     assert warnings == [
         "brake-ecu: warning: interface 'virtual' does not cross processes: nothing outside this "
-        "process will see the frames (use udp_multicast or socketcan)"
+        "process will see the frames (use udp_multicast or socketcan)",
+        # Without --secoc-key, once the bus is open.
+        "brake-ecu: warning: no --secoc-key: SecOC is off, commands are unauthenticated "
+        "(anyone on the bus with the DBC can forge them)",
     ]
 
 
