@@ -244,19 +244,25 @@ def data_to_authenticate(spec: SecOcSpec, payload: bytes, freshness: int) -> byt
     )
 
 
-def _mac(spec: SecOcSpec, cipher: algorithms.AES, payload: bytes, freshness: int) -> bytes:
+def _keyed(key: bytes) -> CMAC:
+    """A CMAC context keyed once: each MAC is computed on a copy (a third of a new context's
+    cost, measured 0.4 against 1.1-2.9 µs)."""
+    return CMAC(_cipher(key))
+
+
+def _mac(spec: SecOcSpec, keyed: CMAC, payload: bytes, freshness: int) -> bytes:
     """The truncated CMAC of `payload`'s authentic PDU with `freshness`."""
-    mac = CMAC(cipher)
+    mac = keyed.copy()
     mac.update(data_to_authenticate(spec, payload, freshness))
     return mac.finalize()[: spec.mac_bytes]
 
 
-def _secured(spec: SecOcSpec, cipher: algorithms.AES, payload: bytes, freshness: int) -> bytes:
+def _secured(spec: SecOcSpec, keyed: CMAC, payload: bytes, freshness: int) -> bytes:
     """Authentic PDU || truncated freshness || truncated MAC || whatever follows the MAC."""
     start = spec.authentic_length
     truncated = (freshness & ((1 << spec.freshness_bits) - 1)).to_bytes(spec.freshness_bytes, "big")
     end = spec.mac_offset + spec.mac_bytes
-    mac = _mac(spec, cipher, payload, freshness)
+    mac = _mac(spec, keyed, payload, freshness)
     return bytes(payload[:start]) + truncated + mac + bytes(payload[end:])
 
 
@@ -273,14 +279,14 @@ def authenticator(spec: SecOcSpec, key: bytes, payload: bytes, freshness: int) -
     freshness : int
         The full freshness value, 0..2**64-1.
     """
-    return _mac(spec, _cipher(key), payload, freshness)
+    return _mac(spec, _keyed(key), payload, freshness)
 
 
 def secure_payload(spec: SecOcSpec, key: bytes, payload: bytes, freshness: int) -> bytes:
     """The secured frame: authentic PDU || truncated freshness || truncated MAC || the rest."""
     if not 0 <= freshness <= FRESHNESS_MAX:
         raise ValueError(f"freshness {freshness} outside 64 bits")
-    return _secured(spec, _cipher(key), payload, freshness)
+    return _secured(spec, _keyed(key), payload, freshness)
 
 
 def reconstruct_freshness(latest: int, truncated: int, bits: int) -> int:
@@ -322,7 +328,7 @@ class FreshnessTransmitter:
         (so a crash never reuses a value). None: no bound (in-memory runs).
     """
 
-    __slots__ = ("_cipher", "exhausted", "latest", "limit", "spec")
+    __slots__ = ("_keyed", "exhausted", "latest", "limit", "spec")
 
     def __init__(
         self, spec: SecOcSpec, key: bytes, latest: int = 0, limit: int | None = None
@@ -330,7 +336,7 @@ class FreshnessTransmitter:
         if not 0 <= latest <= FRESHNESS_MAX:
             raise ValueError(f"freshness {latest} outside 64 bits")
         self.spec = spec
-        self._cipher = _cipher(key)
+        self._keyed = _keyed(key)
         self.latest = latest
         self.limit = limit
         #: Frames that could not be secured (the reservation or 64 bits ran out).
@@ -349,7 +355,7 @@ class FreshnessTransmitter:
             self.exhausted += 1
             return None
         self.latest = value
-        data = _secured(self.spec, self._cipher, frame.data, value)
+        data = _secured(self.spec, self._keyed, frame.data, value)
         return Frame(frame.arbitration_id, data, frame.is_extended_id)
 
 
@@ -376,7 +382,7 @@ class FreshnessReceiver:
         :data:`RESYNC_ATTEMPTS`: 64 x 256 frames, 2.7 minutes of a 10 ms message).
     """
 
-    __slots__ = ("_cipher", "accepted", "latest", "resync_attempts", "spec", "synchronised")
+    __slots__ = ("_keyed", "accepted", "latest", "resync_attempts", "spec", "synchronised")
 
     def __init__(
         self,
@@ -390,7 +396,7 @@ class FreshnessReceiver:
         if resync_attempts < 0:
             raise ValueError("resync_attempts must be >= 0")
         self.spec = spec
-        self._cipher = _cipher(key)
+        self._keyed = _keyed(key)
         self.latest = latest
         self.resync_attempts = resync_attempts
         #: False until a frame verified (the extra attempts apply until then).
@@ -415,7 +421,7 @@ class FreshnessReceiver:
         for candidate in range(value, value + (attempts + 1) * step, step):
             if candidate > FRESHNESS_MAX:
                 return None
-            expected = _mac(spec, self._cipher, data, candidate)
+            expected = _mac(spec, self._keyed, data, candidate)
             if hmac.compare_digest(expected, received):
                 return candidate
         return None

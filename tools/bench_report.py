@@ -260,17 +260,18 @@ def _secoc(doc: dict[str, Any]) -> list[str]:
     return [
         "## 8. SecOC (AES-128 CMAC, Profile 1): cost per frame and per simulated stop",
         "",
-        "| BRAKE_PRESSURE_CMD, µs per frame | encode | encode + secure | decode "
+        "| µs per frame | encode | encode + secure | decode "
         "| verify + decode | secure alone | verify alone |",
         "|---|---|---|---|---|---|---|",
-        f"| | {_spread(f['encode'], '{:.2f}')} | {_spread(f['encode_secure'], '{:.2f}')} "
+        f"| BRAKE_PRESSURE_CMD | {_spread(f['encode'], '{:.2f}')} "
+        f"| {_spread(f['encode_secure'], '{:.2f}')} "
         f"| {_spread(f['decode'], '{:.2f}')} | {_spread(f['verify_decode'], '{:.2f}')} "
         f"| {_spread(f['secure_us'], '{:.2f}')} | {_spread(f['verify_us'], '{:.2f}')} |",
         "",
-        f"| stop {stop['case']} (simulated), wall s | without SecOC | with SecOC "
+        "| simulated stop, wall s | without SecOC | with SecOC "
         "| with / without (paired) | extra ms per stop |",
         "|---|---|---|---|---|",
-        f"| | {_spread(stop['plain_wall_s'], '{:.3f}')} "
+        f"| {stop['case']} | {_spread(stop['plain_wall_s'], '{:.3f}')} "
         f"| {_spread(stop['secoc_wall_s'], '{:.3f}')} "
         f"| {_spread(stop['secoc_vs_plain'], '{:.3f}')} | {_spread(stop['extra_ms'])} |",
         "",
