@@ -276,7 +276,8 @@ def _secoc(doc: dict[str, Any]) -> list[str]:
         f"| {_spread(stop['secoc_vs_plain'], '{:.3f}')} | {_spread(stop['extra_ms'])} |",
         "",
         "With SecOC every `BRAKE_PRESSURE_CMD` is secured by the ECU and verified by the plant,",
-        "every `BRAKE_DEMAND` the other way round; the physics of the two stops is the same.",
+        "every `BRAKE_DEMAND` the other way round; the two stops differ only by the MAC bytes'",
+        "bit stuffing on the simulated wire (a few µs per frame).",
         "",
     ]
 

@@ -110,3 +110,14 @@ def test_the_bus_replay_carries_the_stop_frame_for_frame_at_the_same_instants() 
     assert [(f.time_ns, f.sender, f.frame) for f in replayed.log] == [
         (f.time_ns, f.sender, f.frame) for f in original.log
     ]
+
+
+def test_secoc_row_times_every_operation_and_renders(tmp_path: Path) -> None:
+    assert bench.main(["--out", str(tmp_path), "--only", "secoc", "--repeats", "1",
+                       "--codec-number", "50"]) == 0  # fmt: skip
+    doc = json.loads((tmp_path / "benchmarks.json").read_text())
+    frame, stop = doc["secoc"]["frame"], doc["secoc"]["stop"]
+    for name in ("encode", "encode_secure", "decode", "verify_decode", "secure_us", "verify_us"):
+        assert frame[name]["median"] > 0 or name.endswith("_us"), name
+    assert stop["case"] == "dry-10ms" and stop["secoc_wall_s"]["median"] > 0
+    assert "## 8. SecOC" in (tmp_path / "BENCHMARKS.md").read_text()
