@@ -470,19 +470,17 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     window = args.poll_window_us
     warn_in_process_bus(args, PROG)
     hosted = monitor if secoc is None else SecOcHost(monitor, secoc[1])
-    try:
-        run_node(
-            hosted,
-            args,
-            stop,
-            max_duration_ns=None if duration is None else round(duration * _S),
-            poll_window_ns=None if window is None else round(window * 1_000),
-            prog=PROG,
-            on_open=(lambda: warn_unauthenticated(PROG)) if secoc is None else None,
-        )
-    finally:
-        if secoc is not None:
-            secoc[1].close()
+    run_node(
+        hosted,
+        args,
+        stop,
+        max_duration_ns=None if duration is None else round(duration * _S),
+        poll_window_ns=None if window is None else round(window * 1_000),
+        prog=PROG,
+        on_open=(lambda: warn_unauthenticated(PROG)) if secoc is None else None,
+    )
+    if secoc is not None:
+        secoc[1].close()  # the last save (each event has saved what it moved already)
     print(monitor.summary(), file=sys.stderr)
     return 0
 

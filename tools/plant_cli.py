@@ -604,19 +604,17 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         on_result=report,
         secoc=None if secoc is None else secoc[0],
     )
-    try:
-        stats = run_node(
-            series if secoc is None else SecOcHost(series, secoc[1]),
-            args,
-            stop,
-            stop_when=lambda: series.finished,
-            max_duration_ns=round(timeout_s * _S),
-            prog=PROG,
-            on_open=(lambda: warn_unauthenticated(PROG)) if secoc is None else None,
-        )
-    finally:
-        if secoc is not None:
-            secoc[1].close()
+    stats = run_node(
+        series if secoc is None else SecOcHost(series, secoc[1]),
+        args,
+        stop,
+        stop_when=lambda: series.finished,
+        max_duration_ns=round(timeout_s * _S),
+        prog=PROG,
+        on_open=(lambda: warn_unauthenticated(PROG)) if secoc is None else None,
+    )
+    if secoc is not None:
+        secoc[1].close()  # the last save (each event has saved what it moved already)
     # A stop still running when the run ends is reported, not dropped (the series is inert
     # after, and a finished series has no stop running).
     if stats.stop_reason == "stopped":
