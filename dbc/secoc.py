@@ -368,8 +368,10 @@ class FreshnessReceiver:
     accept a frame again. Until its first frame verifies, a receiver therefore also tries the
     next `resync_attempts` upper parts of the freshness value (``value + k * 256``), as
     SecOC's verification attempts do; after that, only the one value of the reconstruction
-    rule. The price is a forgery chance `resync_attempts` times 2**-24 per frame while
-    unsynchronised (a replayed old frame still fails: every candidate is above ``latest``).
+    rule. A node re-arms this with :meth:`resynchronise` once the message has timed out (the
+    frames it missed may be more than 256). The price is a forgery chance `resync_attempts`
+    times 2**-24 per frame while unsynchronised (a replayed old frame still fails: every
+    candidate is above ``latest``).
 
     Parameters
     ----------
@@ -432,6 +434,10 @@ class FreshnessReceiver:
             self.latest = freshness
             self.accepted += 1
             self.synchronised = True
+
+    def resynchronise(self) -> None:
+        """Try the extra upper parts again until the next frame verifies (class docstring)."""
+        self.synchronised = False
 
     def accept(self, data: bytes) -> bool:
         """:meth:`verify`, then :meth:`commit` if it passed; True if the frame is authentic."""

@@ -397,6 +397,11 @@ class EcuNode:
             return []
         self._deadline_ns = None  # supervision changes: next_deadline_ns() recomputes
         sup, wheel_speed, other, other_timeout_ns, verifier = consumed
+        if verifier is not None:
+            deadline = sup.timeout_at_ns()
+            if deadline is not None and now_ns >= deadline:
+                # Timed out: the sender may have run on further than 8 bits bridge (dbc.secoc).
+                verifier.resynchronise()
         try:
             decoded = self._codec.decode(frame)
         except FrameError as exc:

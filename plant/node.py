@@ -369,6 +369,10 @@ class PlantNode:
         self._advance(now_ns)
         if self._finished or frame.is_extended_id or frame.arbitration_id != self._cmd_id:
             return []
+        timeout_at = self._timeout_at_ns
+        if self._cmd_rx is not None and timeout_at is not None and now_ns >= timeout_at:
+            # Timed out: the ECU may have run on further than 8 bits bridge (dbc.secoc).
+            self._cmd_rx.resynchronise()
         try:
             decoded = self._codec.decode(frame)
         except CrcError:

@@ -250,3 +250,41 @@ def test_plant_secures_its_demand_and_prepared_ticks_use_each_value_once() -> No
                 assert ecu_side.accept(frame.data)
                 seen.append(frame.data[4])
     assert seen == list(range(1, len(seen) + 1)) and len(seen) >= 5
+
+
+def test_after_a_timeout_the_ecu_resynchronises_to_a_sender_that_ran_on() -> None:
+    node, _ = secured_ecu()
+    feed = Feed(node)
+    feed.demand(0)
+    feed.demand(20 * MS)
+    # 400 demands lost (8 s) while the sender ran on: more than 8 bits of freshness bridge.
+    for _ in range(400):
+        assert feed.tx.secure(brake_demand(0)) is not None
+    # Before the timeout a jump that far is refused (no attacker can make the ECU accept it).
+    early = Feed(node)
+    early.tx.latest = feed.tx.latest
+    frame = secured(early.tx, brake_demand(2))
+    node.on_frame(frame, 30 * MS)
+    assert node.rejected[Reason.AUTH] == 1
+    # After the timeout the next genuine frame is accepted again.
+    feed.bd = 3
+    feed.demand(8 * 1000 * MS, 120.0)
+    assert node.rejected[Reason.AUTH] == 1
+    # Counter 3 after 1 (the refused frame did not move the reference): two lost, accepted.
+    assert node._driver_bar == 120.0
+
+
+def test_after_a_command_timeout_the_plant_resynchronises() -> None:
+    node = secured_plant()
+    ecu = sender("BRAKE_PRESSURE_CMD")
+    node.on_frame(secured(ecu, command(0, 100.0)), MS)
+    node.on_frame(secured(ecu, command(1, 100.0)), 2 * MS)
+    for _ in range(300):  # lost on the way
+        ecu.secure(command(0, 0.0))
+    node.on_frame(secured(ecu, command(2, 90.0)), 3 * MS)  # before the timeout: refused
+    assert node.rejected["auth"] == 1 and node.commanded_pressure_bar == 100.0
+    late = node.command_timeout_ns + 2 * MS
+    node.on_frame(secured(ecu, command(3, 80.0)), late)
+    assert node.rejected["auth"] == 1
+    # Counter 3 after 1 (the refused frame did not move the reference): accepted.
+    assert node.commands_accepted == 3 and node.commanded_pressure_bar == 80.0
