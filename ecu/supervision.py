@@ -171,6 +171,8 @@ class RxSupervisor:
     since_valid: set[Reason] = field(default_factory=set)
     # config.timeout_ns, computed once (read on every frame and event).
     _timeout_ns: int = field(init=False, repr=False, compare=False, default=0)
+    # The last valid frame's time whose timeout has been registered: once per valid frame.
+    _timed_out_of: int | None = field(init=False, repr=False, compare=False, default=None)
 
     def __post_init__(self) -> None:
         self.window = deque(self.window, maxlen=self.config.error_window_frames)
@@ -272,11 +274,12 @@ class RxSupervisor:
     def update(self, now_ns: int) -> None:
         """Register a timeout reached at ``now_ns`` (threshold included)."""
         # timed_out() inlined: this runs on every received frame and every node event.
+        # Registered once per last valid frame, also while already failed by an earlier
+        # timeout: a message that times out again during its recovery restarts the count.
         last = self.last_valid_ns
-        if last is not None and now_ns >= last + self._timeout_ns:
-            faults = self.faults
-            if not faults or Reason.TIMEOUT not in faults:
-                self._fail({Reason.TIMEOUT} | self.since_valid)
+        if last is not None and now_ns >= last + self._timeout_ns and self._timed_out_of != last:
+            self._timed_out_of = last
+            self._fail({Reason.TIMEOUT} | self.since_valid)
 
     def timed_out(self, now_ns: int) -> bool:
         """True when no valid frame arrived for at least the timeout."""

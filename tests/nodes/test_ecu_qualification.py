@@ -232,6 +232,35 @@ def test_an_error_restarts_recovery_a_duplicate_does_not() -> None:
     assert node.state is EcuState.STANDBY
 
 
+@pytest.mark.parametrize("first", ["timeout", "crc"])
+def test_a_timeout_during_recovery_restarts_it_whatever_failed_first(first: str) -> None:
+    # Failed (by a timeout, or by bad CRCs), one good frame, then silence past the timeout
+    # again: the message has timed out anew, so recovery needs recovery_frames good frames
+    # from there. (It used to, after a CRC failure, but not when the failure already had the
+    # timeout among its reasons: 1 + 4 frames spanning a second timeout recovered.)
+    node, _ = ready()
+    if first == "timeout":
+        t = FACTOR * P
+        node.on_tick(t)  # no WHEEL_SPEED since 0: timed out
+    else:
+        for k in range(3):
+            node.on_frame(corrupt(wheel_speed(1)), P + k * MS)
+        t = P + 2 * MS
+    assert node.state is EcuState.FAULT
+    t += P
+    node.on_frame(wheel_speed(1), t)  # good frame 1 of recovery_frames
+    t += FACTOR * P
+    node.on_tick(t)  # timed out again
+    assert node.faults(t) >= {"FaultRxTimeout"}
+    for k in range(2, 6):  # four more good frames: not consecutive with the first
+        t += P
+        node.on_frame(wheel_speed(k), t)
+    assert node.state is EcuState.FAULT
+    t += P
+    node.on_frame(wheel_speed(6), t)  # the fifth since the second timeout
+    assert node.state is EcuState.STANDBY
+
+
 def test_duplicates_do_not_delay_recovery() -> None:
     node, _ = faulted()
     for k in range(1, 5):
