@@ -1,15 +1,59 @@
-"""Random frames against both nodes: nothing raises, every rejection is counted on ECU_STATUS."""
+"""Fuzz and property tests of both nodes' receive supervision.
+
+Two families:
+
+- Whole stops under random frames (:class:`tools.inject.FuzzNode` in the frame loop and the
+  simulated bus): the stop completes, rejections are counted on ``ECU_STATUS``.
+- Over 1,000,000 generated frames straight into the pure nodes (``EcuNode``, ``PlantNode``),
+  in chunks, each compared frame by frame with an independent reference of the documented
+  supervision (:mod:`tests.helpers.rx_reference`): random standard and extended ids, lengths
+  0..8 and the CAN FD lengths 12..64, random payloads with a correct CRC, every counter delta
+  0..14, replays at ages 0..20, race-ahead frames, wrong CRCs, out-of-range values, invalid
+  measurements, lost frames and silent senders (:mod:`tests.helpers.fuzz_frames`). Asserted per
+  frame: no exception, every rejection counted by message and reason, the state (FAULT exactly
+  when the reference says), no signal taken from a rejected frame (the measurement the
+  controller is stepped with, the FAULT command's driver pressure, the plant's commanded
+  pressure), ``ECU_STATUS`` (``RejectedFrames`` saturating at 65535, state, fault bits). The
+  tests at the end run the same harness against deliberately wrong nodes: it must fail them.
+"""
 
 from __future__ import annotations
 
+import random
+from collections.abc import Iterator
 from dataclasses import replace
 
 import pytest
 
 from dbc.codec import Codec
+from dbc.errors import FrameError
+from dbc.frame import Frame
 from ecu.node import EcuConfig, EcuNode
 from ecu.supervision import Reason
+from plant.driver import PanicStop
 from plant.node import PlantConfig, PlantNode, TraceSample
+from tests.helpers.fuzz_frames import (
+    ATTACK_KINDS,
+    MAX_REPLAY_AGE,
+    PHASES,
+    GenuineSender,
+    Traffic,
+    receiver_traffic,
+)
+from tests.helpers.rx_reference import (
+    EcuReference,
+    PlantReference,
+    brake_demand_rules,
+    pressure_cmd_rules,
+    wheel_speed_rules,
+)
+from tests.robustness.fuzz_harness import (
+    STATUS_ID,
+    RecordingController,
+    Tally,
+    drive_ecu,
+    drive_plant,
+)
 from tools.frame_loop import SentFrame, run_frame_loop
 from tools.inject import FuzzNode
 from tools.jitter_cases import Case, Perturbation, Scenario, make_plant, run_sim
@@ -136,3 +180,201 @@ def test_replayed_and_out_of_range_frames_only() -> None:
     assert ecu.rejected[Reason.RANGE] == on_ecu
     assert _status_rejected(frames)[-1] <= ecu.rejected_total
     assert replace(Criteria()).lock_slip == 0.9
+
+
+# ---------------------------------------------------------------------------------------------
+# Over a million frames against the reference
+
+
+# 7 x 100,000 to the ECU, 3 x 100,000 to the plant, 80,000 in the saturation test: 1,080,000.
+ECU_CHUNKS = 7
+ECU_CHUNK_FRAMES = 100_000
+PLANT_CHUNKS = 3
+PLANT_CHUNK_FRAMES = 100_000
+# The plant's supervision does not depend on time: its traffic is compressed 200x (and
+# grouped on a 20 µs grid) so that a chunk is well under a second of physics and the car,
+# braked by whatever commands are accepted, never stops inside a chunk.
+PLANT_TIME_DIVISOR = 200
+PLANT_TIME_GRID_NS = 20_000
+
+
+def _ecu_run(
+    seed: int, n_frames: int, config: EcuConfig | None = None, recorded: bool = True
+) -> tuple[EcuNode, EcuReference, Tally, Traffic]:
+    recorder = RecordingController() if recorded else None
+    ecu = EcuNode(config or EcuConfig(), codec=CODEC, controller=recorder)
+    ref = EcuReference.default()
+    senders = [GenuineSender(wheel_speed_rules()), GenuineSender(brake_demand_rules())]
+    traffic = Traffic()
+    tally = drive_ecu(ecu, ref, receiver_traffic(seed, senders, n_frames, traffic), recorder)
+    return ecu, ref, tally, traffic
+
+
+def _plant_traffic(seed: int, n_frames: int, traffic: Traffic) -> Iterator[tuple[int, Frame]]:
+    sender = GenuineSender(pressure_cmd_rules())
+    for t_ns, frame in receiver_traffic(seed, [sender], n_frames, traffic):
+        yield t_ns // PLANT_TIME_DIVISOR // PLANT_TIME_GRID_NS * PLANT_TIME_GRID_NS, frame
+
+
+def _plant_run(
+    seed: int, n_frames: int, config: PlantConfig | None = None
+) -> tuple[PlantNode, PlantReference, Tally, Traffic]:
+    plant = PlantNode(
+        config
+        or PlantConfig(initial_speed_m_s=40.0, driver=PanicStop(0.0), max_duration_ns=None),
+        codec=CODEC,
+    )
+    ref = PlantReference()
+    traffic = Traffic()
+    tally = drive_plant(plant, ref, _plant_traffic(seed, n_frames, traffic))
+    return plant, ref, tally, traffic
+
+
+def _assert_traffic_covered(traffic: Traffic) -> None:
+    assert set(traffic.kinds) == {*ATTACK_KINDS, "genuine", "race"}, traffic.kinds
+    assert traffic.replay_ages == set(range(MAX_REPLAY_AGE + 1))
+    assert set(traffic.phases) == {phase.name for phase, _ in PHASES}
+
+
+@pytest.mark.parametrize("chunk", range(ECU_CHUNKS))
+def test_ecu_matches_the_reference_frame_by_frame(chunk: int) -> None:
+    # The last chunk runs the ECU's own controller (the default FBL+PID: ABS engages on
+    # random speeds), the others a recording one that shows every measurement stepped with.
+    recorded = chunk != ECU_CHUNKS - 1
+    ecu, ref, tally, traffic = _ecu_run(1000 + chunk, ECU_CHUNK_FRAMES, recorded=recorded)
+    assert tally.frames >= ECU_CHUNK_FRAMES
+    _assert_traffic_covered(traffic)
+    # What the chunk exercised (the reference's own record): so that it cannot pass by
+    # sending nothing that matters.
+    for message in (ref.ws, ref.bd):
+        assert message.deltas == set(range(15)), message.deltas
+        reasons = {r for r, n in message.counts.items() if n > 0}
+        validity = {"invalid"} if message.rules.validity else set()
+        assert reasons == {"crc", "length", "range", "repeated", "counter"} | validity
+        assert message.failures_by_window > 0 and message.recoveries > 0
+    assert ref.ws.failures_by_timeout + ref.bd.failures_by_timeout > 0
+    assert tally.states == {"INIT", "HEALTHY", "FAULT"} and tally.fault_entries > 10
+    assert tally.statuses > 100 and tally.commands > 1000
+    # The end state, once more through the public counters.
+    assert ecu.rejected_total == ref.rejected_total()
+
+
+@pytest.mark.parametrize("chunk", range(PLANT_CHUNKS))
+def test_plant_matches_the_reference_frame_by_frame(chunk: int) -> None:
+    plant, ref, tally, traffic = _plant_run(2000 + chunk, PLANT_CHUNK_FRAMES)
+    assert tally.frames >= PLANT_CHUNK_FRAMES
+    _assert_traffic_covered(traffic)
+    assert ref.deltas == set(range(15))
+    assert all(n > 0 for n in ref.counts.values()), ref.counts
+    assert ref.accepted > 1000
+    assert sum(plant.rejected.values()) == sum(ref.counts.values())
+
+
+SATURATION_BAD_FRAMES = 80_000
+
+
+def test_rejected_frames_saturates_at_65535_on_ecu_status() -> None:
+    # 80,000 bad-CRC WHEEL_SPEED frames, 100 per ms between genuine ones, then a quiet second:
+    # every ECU_STATUS on the way is checked against the reference's count, saturated.
+    ws, bd = GenuineSender(wheel_speed_rules()), GenuineSender(brake_demand_rules())
+    rng = random.Random("saturation")
+
+    def traffic() -> Iterator[tuple[int, Frame]]:
+        sent = 0
+        for k in range(2000):
+            t = k * 10 * MS
+            if k % 2 == 0:
+                yield t, bd.send(rng)
+            yield t, ws.send(rng)
+            latest = ws.history[-1].data
+            bad = Frame(ws.rules.frame_id, bytes([latest[0] ^ 0x5A]) + latest[1:])  # CRC only
+            for j in range(100 if sent < SATURATION_BAD_FRAMES else 0):
+                yield t + (j + 1) * 90_000, bad
+                sent += 1
+
+    recorder = RecordingController()
+    ecu = EcuNode(codec=CODEC, controller=recorder)
+    ref = EcuReference.default()
+    tally = drive_ecu(ecu, ref, traffic(), recorder)
+    assert ref.ws.counts["crc"] == ecu.rejected_total == SATURATION_BAD_FRAMES
+    assert tally.statuses >= 199
+    # The last status, after the flood: saturated, and the ECU has recovered.
+    status = ecu.on_tick(ecu.next_deadline_ns())
+    decoded = [CODEC.decode(f).signals for f in status if f.arbitration_id == STATUS_ID]
+    assert decoded[-1]["RejectedFrames"] == 65535
+    assert decoded[-1]["EcuState"] == "STANDBY"
+
+
+# ---------------------------------------------------------------------------------------------
+# The harness fails wrong nodes (each comparison can fail)
+
+
+MUTATION_FRAMES = 20_000
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        EcuConfig(max_delta_counter=4),
+        EcuConfig(max_delta_counter=2),
+        EcuConfig(max_errors_in_window=3),
+        EcuConfig(error_window_frames=9),
+        EcuConfig(recovery_frames=4),
+        EcuConfig(timeout_factor=5),
+    ],
+    ids=["delta4", "delta2", "errors3", "window9", "recovery4", "timeout5"],
+)
+def test_the_harness_fails_an_ecu_with_other_rules(config: EcuConfig) -> None:
+    with pytest.raises(AssertionError):
+        _ecu_run(7, MUTATION_FRAMES, config)
+
+
+class _EagerDemandEcu(EcuNode):
+    """A wrong ECU: takes the driver's pressure from every BRAKE_DEMAND that decodes,
+    before the counter check (a signal updated by a rejected frame)."""
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        if frame == Frame(CODEC.frame_id("BRAKE_DEMAND"), frame.data):
+            try:
+                self._driver_bar = float(CODEC.decode(frame).signals["DriverPressure"])
+            except FrameError:
+                pass
+        return super().on_frame(frame, now_ns)
+
+
+class _EagerPlant(PlantNode):
+    """A wrong plant: a repeated command (counter delta 0) is applied, though counted."""
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        repeated = self.rejected["repeated"]
+        out = super().on_frame(frame, now_ns)
+        if self.rejected["repeated"] > repeated:
+            self._cmd_bar = float(CODEC.decode(frame).signals["PressureCmd"])
+        return out
+
+
+def test_the_harness_fails_an_ecu_that_takes_a_signal_from_a_rejected_frame() -> None:
+    recorder = RecordingController()
+    ecu = _EagerDemandEcu(codec=CODEC, controller=recorder)
+    senders = [GenuineSender(wheel_speed_rules()), GenuineSender(brake_demand_rules())]
+    frames = receiver_traffic(7, senders, MUTATION_FRAMES, Traffic())
+    with pytest.raises(AssertionError, match="controller stepped with|FAULT command"):
+        drive_ecu(ecu, EcuReference.default(), frames, recorder)
+
+
+def test_the_harness_fails_a_plant_that_applies_a_repeated_command() -> None:
+    plant = _EagerPlant(
+        PlantConfig(initial_speed_m_s=40.0, driver=PanicStop(0.0), max_duration_ns=None),
+        codec=CODEC,
+    )
+    frames = _plant_traffic(7, MUTATION_FRAMES, Traffic())
+    with pytest.raises(AssertionError, match="commanded pressure"):
+        drive_plant(plant, PlantReference(), frames)
+
+
+def test_the_harness_fails_a_plant_with_another_counter_rule() -> None:
+    with pytest.raises(AssertionError, match="plant counts"):
+        _plant_run(7, MUTATION_FRAMES, PlantConfig(
+            initial_speed_m_s=40.0, driver=PanicStop(0.0), max_duration_ns=None,
+            max_delta_counter=4,
+        ))

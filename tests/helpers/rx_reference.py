@@ -1,0 +1,406 @@
+"""An independent reference of the nodes' receive supervision, for fuzz and property tests.
+
+Written from the documented rules (the :mod:`ecu.supervision` docstring, the DBC), not from the
+code under test: it decodes payloads itself (bit fields read from the DBC through cantools),
+checks the E2E Profile 1 CRC with :mod:`tests.helpers.e2e_reference` (table driven here, for
+speed, from the same bitwise definition), and keeps its own counter, window, failure and
+recovery state. The nodes' code is never called.
+
+The checks, in order, per received frame of a consumed message: length (the DBC length), E2E
+(CRC correct and alive counter 0..14: Profile 1 has no counter 15, the E2E library refuses it
+as it refuses a wrong CRC), range (every signal's decoded value within its DBC min/max), alive
+counter (``delta = (received - reference) mod 15``: 0 repeated, 1..3 accepted, more a counter
+error; the reference follows every frame that passed E2E and range, as Profile 1 resyncs),
+validity bits. A check that would come later (an authenticator) takes its place after E2E and
+range; :meth:`MessageReference.judge` is the one place to add it.
+
+Reasons are the strings of :class:`ecu.supervision.Reason` values (``"crc"``...), which are
+also the keys of ``PlantNode.rejected``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cantools
+
+import dbc
+from tests.helpers.e2e_reference import crc8_sae_j1850
+
+CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, TIMEOUT = (
+    "crc",
+    "length",
+    "range",
+    "invalid",
+    "repeated",
+    "counter",
+    "timeout",
+)
+FRAME_REASONS = (CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER)
+"""Why a frame is rejected (a timeout is a message failure, not a frame's)."""
+ERRORS = frozenset({CRC, LENGTH, RANGE, INVALID, COUNTER})
+"""Rejections that count against the error window (a repeated frame is not an error)."""
+FAULT_BIT = {
+    CRC: "FaultCrc",
+    LENGTH: "FaultCrc",
+    RANGE: "FaultRange",
+    INVALID: "FaultRange",
+    REPEATED: "FaultCounter",
+    COUNTER: "FaultCounter",
+    TIMEOUT: "FaultRxTimeout",
+}
+"""The ``ECU_STATUS`` fault bit of each failure reason (the DBC's comments)."""
+
+DBC_PATH = Path(dbc.__file__).with_name("brake.dbc")
+DATABASE = cantools.database.load_file(str(DBC_PATH))
+
+# CRC-8 SAE J1850 (poly 0x1D) one byte at a time: the bitwise reference's shift register after
+# one byte from register 0 (a chained call with start value 0xFF starts the register at
+# 0xFF ^ 0xFF; the final XOR is undone).
+_TABLE = tuple(crc8_sae_j1850(bytes([b]), 0xFF, first_call=False) ^ 0xFF for b in range(256))
+
+
+def p01_crc(data_id: int, payload_without_crc: bytes) -> int:
+    """E2E Profile 1 CRC (data-id mode BOTH, CRC in byte 0), table driven.
+
+    The chain of :func:`tests.helpers.e2e_reference.p01_crc` with its XORs cancelled: the
+    register starts at 0 and runs over the data id's low byte, its high byte and the payload.
+    A test checks both agree.
+    """
+    crc = _TABLE[data_id & 0xFF]
+    crc = _TABLE[crc ^ (data_id >> 8)]
+    for byte in payload_without_crc:
+        crc = _TABLE[crc ^ byte]
+    return crc
+
+
+@dataclass(frozen=True)
+class SignalField:
+    """One unsigned little-endian signal of a consumed message, read from the DBC."""
+
+    name: str
+    start: int
+    mask: int
+    scale: float
+    offset: float
+    minimum: float
+    maximum: float
+    raw_low: int
+    raw_high: int
+
+    def raw(self, word: int) -> int:
+        """The raw value in a payload read as one little-endian integer."""
+        return (word >> self.start) & self.mask
+
+    def value(self, raw: int) -> float:
+        """Physical value of a raw value (cantools' formula: raw * scale + offset)."""
+        return raw * self.scale + self.offset
+
+    def raw_range(self) -> tuple[int, int]:
+        """The raw values whose physical value is within [minimum, maximum]."""
+        return self.raw_low, self.raw_high
+
+
+def _signal_field(signal: cantools.database.can.Signal) -> SignalField:
+    scale, offset = float(signal.scale), float(signal.offset)
+    minimum, maximum = float(signal.minimum), float(signal.maximum)
+    mask = (1 << signal.length) - 1
+    inside = [r for r in range(mask + 1) if minimum <= r * scale + offset <= maximum]
+    assert inside == list(range(inside[0], inside[-1] + 1)), signal.name
+    return SignalField(
+        signal.name, signal.start, mask, scale, offset, minimum, maximum, inside[0], inside[-1]
+    )
+
+
+@dataclass(frozen=True)
+class MessageRules:
+    """What the DBC says about one E2E-protected consumed message."""
+
+    name: str
+    frame_id: int
+    extended: bool
+    length: int
+    data_id: int
+    period_ns: int
+    counter_modulus: int
+    #: The signals the application sees (not the CRC, not the counter).
+    signals: tuple[SignalField, ...]
+    counter: SignalField
+    validity: tuple[str, ...]
+
+    @classmethod
+    def from_dbc(cls, name: str, validity: tuple[str, ...] = ()) -> MessageRules:
+        message = DATABASE.get_message_by_name(name)
+        attrs = message.dbc.attributes
+        assert attrs["E2E_Profile"].value == 1 and attrs["E2E_DataIDMode"].value == 0, name
+        fields: list[SignalField] = []
+        counter: SignalField | None = None
+        for signal in message.signals:
+            assert signal.byte_order == "little_endian" and not signal.is_signed, signal.name
+            f = _signal_field(signal)
+            if signal.name == f"{name}_Counter":
+                assert (signal.start, signal.length) == (8, 4), "Profile 1 counter placement"
+                counter = f
+            elif signal.name == f"{name}_CRC":
+                assert (signal.start, signal.length) == (0, 8), "Profile 1 CRC placement"
+            else:
+                fields.append(f)
+        assert counter is not None
+        return cls(
+            name,
+            message.frame_id,
+            bool(message.is_extended_frame),
+            message.length,
+            int(attrs["E2E_DataID"].value),
+            int(message.cycle_time) * 1_000_000,
+            int(counter.maximum) + 1,
+            tuple(fields),
+            counter,
+            validity,
+        )
+
+    def field(self, name: str) -> SignalField:
+        return next(f for f in self.signals if f.name == name)
+
+    def decode(self, data: bytes) -> tuple[str | None, int | None, dict[str, int]]:
+        """(reason or None, counter, raw signal values) by length, E2E and range alone."""
+        if len(data) != self.length:
+            return LENGTH, None, {}
+        counter = data[1] & 0x0F
+        if data[0] != p01_crc(self.data_id, data[1:]) or counter >= self.counter_modulus:
+            return CRC, None, {}
+        word = int.from_bytes(data, "little")
+        raws = {f.name: f.raw(word) for f in self.signals}
+        for f in self.signals:
+            if not f.minimum <= f.value(raws[f.name]) <= f.maximum:
+                return RANGE, None, {}
+        return None, counter, raws
+
+
+def wheel_speed_rules() -> MessageRules:
+    return MessageRules.from_dbc("WHEEL_SPEED", ("WheelSpeedValid", "VehicleSpeedValid"))
+
+
+def brake_demand_rules() -> MessageRules:
+    return MessageRules.from_dbc("BRAKE_DEMAND")
+
+
+def pressure_cmd_rules() -> MessageRules:
+    return MessageRules.from_dbc("BRAKE_PRESSURE_CMD")
+
+
+@dataclass
+class CounterReference:
+    """The alive-counter rule alone (both nodes): reference, delta, resync on every frame."""
+
+    modulus: int
+    max_delta: int = 3
+    reference: int | None = None
+
+    def judge(self, counter: int) -> tuple[str | None, int | None]:
+        """(REPEATED, COUNTER or None, the delta or None for the first frame); resyncs."""
+        last, self.reference = self.reference, counter
+        if last is None:
+            return None, None
+        delta = (counter - last) % self.modulus
+        if delta == 0:
+            return REPEATED, 0
+        if delta > self.max_delta:
+            return COUNTER, delta
+        return None, delta
+
+
+@dataclass
+class MessageReference:
+    """Receive supervision of one ECU message, as documented (defaults: the ECU's).
+
+    ``failure`` is the set of reasons of the current failure (empty: not failed). A timeout is
+    registered once per last valid frame: when ``now - last_valid >= timeout`` and it has not
+    been registered for that frame yet; while failed it restarts the recovery count, as an
+    error does (a message that times out again has not had consecutive valid frames).
+    """
+
+    rules: MessageRules
+    period_ns: int | None = None
+    timeout_factor: int = 4
+    max_delta: int = 3
+    window_frames: int = 10
+    max_errors: int = 2
+    recovery_frames: int = 5
+    counter: CounterReference = field(init=False)
+    last_valid_ns: int | None = None
+    timed_out_of: int | None = None
+    recent: deque[str | None] = field(init=False)
+    failure: set[str] = field(default_factory=set)
+    streak: int = 0
+    since_valid: set[str] = field(default_factory=set)
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(FRAME_REASONS, 0))
+    #: Raw signal values of the last accepted frame, None before the first.
+    values: dict[str, int] | None = None
+    #: Events, for coverage: failures entered by kind, recoveries, deltas seen.
+    failures_by_window: int = 0
+    failures_by_timeout: int = 0
+    recoveries: int = 0
+    deltas: set[int] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        self.counter = CounterReference(self.rules.counter_modulus, self.max_delta)
+        self.recent = deque(maxlen=self.window_frames)
+        if self.period_ns is None:
+            self.period_ns = self.rules.period_ns
+
+    @property
+    def timeout_ns(self) -> int:
+        assert self.period_ns is not None
+        return self.timeout_factor * self.period_ns
+
+    def advance(self, now_ns: int) -> None:
+        """Time passes to ``now_ns``: register a timeout reached (threshold included)."""
+        last = self.last_valid_ns
+        if last is not None and now_ns >= last + self.timeout_ns and self.timed_out_of != last:
+            self.timed_out_of = last
+            if not self.failure:
+                self.failures_by_timeout += 1
+            self.failure |= {TIMEOUT} | self.since_valid
+            self.streak = 0
+
+    def judge(self, data: bytes) -> tuple[str | None, dict[str, int]]:
+        """Why the frame is rejected (None: valid) and its raw values; moves the counter."""
+        reason, counter, raws = self.rules.decode(data)
+        if reason is not None:
+            return reason, raws
+        assert counter is not None
+        reason, delta = self.counter.judge(counter)
+        if delta is not None:
+            self.deltas.add(delta)
+        if reason is not None:
+            return reason, raws
+        if any(raws[name] != 1 for name in self.rules.validity):
+            return INVALID, raws
+        return None, raws
+
+    def receive(self, data: bytes, now_ns: int) -> str | None:
+        """One frame at ``now_ns`` (time first, then the frame); the reason or None."""
+        self.advance(now_ns)
+        reason, raws = self.judge(data)
+        if reason is None:
+            self.recent.append(None)
+            self.since_valid.clear()
+            self.last_valid_ns = now_ns
+            self.values = raws
+            if self.failure:
+                self.streak += 1
+                if self.streak >= self.recovery_frames:
+                    self.failure.clear()
+                    self.streak = 0
+                    self.recent.clear()
+                    self.recoveries += 1
+            return None
+        self.counts[reason] += 1
+        self.recent.append(reason)
+        self.since_valid.add(reason)
+        if reason in ERRORS:
+            if self.failure:
+                self.failure.add(reason)
+                self.streak = 0
+            elif sum(1 for r in self.recent if r in ERRORS) > self.max_errors:
+                self.failure = {r for r in self.recent if r is not None and r in ERRORS}
+                self.streak = 0
+                self.failures_by_window += 1
+        return reason
+
+    @property
+    def missing(self) -> bool:
+        return self.last_valid_ns is None
+
+
+@dataclass
+class EcuReference:
+    """The ECU's two consumed messages and its state, as documented.
+
+    States: FAULT while a message is failed; else INIT while one has never been valid; else
+    STANDBY or ACTIVE (the controller decides: ``HEALTHY`` here).
+    """
+
+    ws: MessageReference
+    bd: MessageReference
+
+    HEALTHY = "HEALTHY"
+
+    @classmethod
+    def default(cls, **overrides: int) -> EcuReference:
+        return cls(
+            MessageReference(wheel_speed_rules(), **overrides),
+            MessageReference(brake_demand_rules(), **overrides),
+        )
+
+    def __post_init__(self) -> None:
+        self.by_key = {
+            (m.rules.frame_id, m.rules.extended): m for m in (self.ws, self.bd)
+        }
+
+    def message_of(self, frame: dbc.Frame) -> MessageReference | None:
+        return self.by_key.get((frame.arbitration_id, frame.is_extended_id))
+
+    def advance(self, now_ns: int) -> None:
+        self.ws.advance(now_ns)
+        self.bd.advance(now_ns)
+
+    def state(self) -> str:
+        if self.ws.failure or self.bd.failure:
+            return "FAULT"
+        if self.ws.missing or self.bd.missing:
+            return "INIT"
+        return self.HEALTHY
+
+    def fault_bits(self) -> frozenset[str]:
+        return frozenset(FAULT_BIT[r] for r in self.ws.failure | self.bd.failure)
+
+    def rejected_total(self) -> int:
+        return sum(self.ws.counts.values()) + sum(self.bd.counts.values())
+
+
+@dataclass
+class PlantReference:
+    """The plant's command supervision: length, E2E, range, counter; no window, no validity."""
+
+    rules: MessageRules = field(default_factory=pressure_cmd_rules)
+    max_delta: int = 3
+    counter: CounterReference = field(init=False)
+    counts: dict[str, int] = field(
+        default_factory=lambda: dict.fromkeys((CRC, LENGTH, RANGE, REPEATED, COUNTER), 0)
+    )
+    values: dict[str, int] | None = None
+    accepted: int = 0
+    deltas: set[int] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        self.counter = CounterReference(self.rules.counter_modulus, self.max_delta)
+
+    def consumes(self, frame: dbc.Frame) -> bool:
+        return (frame.arbitration_id, frame.is_extended_id) == (
+            self.rules.frame_id,
+            self.rules.extended,
+        )
+
+    def receive(self, data: bytes) -> str | None:
+        reason, counter, raws = self.rules.decode(data)
+        if reason is None:
+            assert counter is not None
+            reason, delta = self.counter.judge(counter)
+            if delta is not None:
+                self.deltas.add(delta)
+        if reason is not None:
+            self.counts[reason] += 1
+            return reason
+        self.values = raws
+        self.accepted += 1
+        return None
+
+
+def reasons_of(counts: Iterable[tuple[object, int]]) -> dict[str, int]:
+    """A count dict keyed by :class:`~ecu.supervision.Reason` (or str) as ``{value: n}``."""
+    return {getattr(k, "value", k): n for k, n in counts}

@@ -1,0 +1,265 @@
+"""Drive the pure nodes with generated traffic and compare them with the reference, frame by frame.
+
+Every comparison raises ``AssertionError`` with the frame index, time and what differed, so a
+fuzz test fails at the first frame where a node and :mod:`tests.helpers.rx_reference` disagree.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from dbc.codec import Codec
+from dbc.frame import Frame
+from ecu.control import Command, Measurement
+from ecu.node import EcuNode
+from ecu.status import EcuState
+from ecu.supervision import Reason
+from plant.node import PlantNode
+from tests.helpers.rx_reference import (
+    EcuReference,
+    MessageReference,
+    PlantReference,
+    pressure_cmd_rules,
+)
+
+CODEC = Codec()
+CMD = pressure_cmd_rules()
+CMD_PRESSURE = CMD.field("PressureCmd")
+CMD_ACTIVE = CMD.field("AbsActive")
+STATUS_ID = CODEC.frame_id("ECU_STATUS")
+REJECTED_MAX = 65535  # RejectedFrames' DBC maximum: the count saturates there
+
+
+@dataclass
+class RecordingController:
+    """A controller that records the measurements it is stepped with (ABS never engaged)."""
+
+    steps: int = 0
+    last: Measurement | None = None
+
+    def initial_state(self) -> None:
+        return None
+
+    def step(self, state: None, measurement: Measurement, dt_s: float) -> tuple[None, Command]:
+        self.steps += 1
+        self.last = measurement
+        pressure = measurement.driver_pressure_bar
+        return None, Command(pressure, 10.0 * pressure, False, 0.0)
+
+
+@dataclass
+class Tally:
+    """What a run covered (for the tests' coverage assertions) and how much it did."""
+
+    frames: int = 0
+    consumed: int = 0
+    ticks: int = 0
+    statuses: int = 0
+    commands: int = 0
+    fault_entries: int = 0
+    states: set[str] = field(default_factory=set)
+
+
+def _cmd_raws(frame: Frame) -> tuple[int, int]:
+    reason, _, raws = CMD.decode(frame.data)
+    assert reason is None, f"the ECU sent a BRAKE_PRESSURE_CMD its receiver rejects: {reason}"
+    return raws["PressureCmd"], raws["AbsActive"]
+
+
+def _state_name(state: EcuState) -> str:
+    if state is EcuState.ACTIVE or state is EcuState.STANDBY:
+        return EcuReference.HEALTHY
+    return state.value
+
+
+# The ECU's count dicts are in Reason order: compared as tuples of their values (an Enum's
+# hash is Python code; per frame, hashing 14 of them would cost more than the ECU's work).
+REASON_ORDER = tuple(r.value for r in Reason)
+
+
+def ecu_counts(ecu: EcuNode) -> list[tuple[int, ...]]:
+    """The ECU's rejections by message (WHEEL_SPEED, BRAKE_DEMAND) as tuples in Reason order."""
+    by_message = ecu.rejected_by_message
+    return [tuple(by_message[name].values()) for name in ("WHEEL_SPEED", "BRAKE_DEMAND")]
+
+
+# The reasons a frame is rejected for, in that order; a timeout (last) rejects no frame.
+assert REASON_ORDER[-1] == Reason.TIMEOUT.value
+_FRAME_ORDER = REASON_ORDER[:-1]
+
+
+def expected_counts(ref: EcuReference) -> list[tuple[int, ...]]:
+    """The reference's counts, as :func:`ecu_counts` (a timeout rejects no frame: 0)."""
+    ws, bd = ref.ws.counts.__getitem__, ref.bd.counts.__getitem__
+    return [(*map(ws, _FRAME_ORDER), 0), (*map(bd, _FRAME_ORDER), 0)]
+
+
+def _check_count_order(ecu: EcuNode) -> None:
+    for counts in ecu.rejected_by_message.values():
+        assert list(counts) == list(Reason), "the ECU's counts are not in Reason order"
+
+
+def _where(index: int, now: int, frame: Frame) -> str:
+    """Where a comparison failed (built only in a failure message: a frame's repr is slow)."""
+    return f"frame {index} at {now} ns {frame}"
+
+
+def _check_measurement(ecu_ref: EcuReference, got: Measurement | None, where: object) -> None:
+    ws, bd = ecu_ref.ws, ecu_ref.bd
+    assert ws.values is not None and bd.values is not None and got is not None, where
+    fields = ws.rules
+    want = (
+        fields.field("WheelSpeed").value(ws.values["WheelSpeed"]),
+        fields.field("VehicleSpeed").value(ws.values["VehicleSpeed"]),
+        bd.rules.field("DriverPressure").value(bd.values["DriverPressure"]),
+    )
+    have = (got.wheel_speed_rad_s, got.vehicle_speed_m_s, got.driver_pressure_bar)
+    assert all(abs(a - b) <= 1e-9 for a, b in zip(have, want, strict=True)), (
+        f"{where}: controller stepped with {have}, last accepted values are {want}"
+    )
+
+
+def _check_fault_command(ref: EcuReference, frame: Frame, where: object) -> None:
+    pressure_raw, active = _cmd_raws(frame)
+    assert ref.bd.values is not None, f"{where}: a FAULT command without a known driver pressure"
+    assert (pressure_raw, active) == (ref.bd.values["DriverPressure"], 0), (
+        f"{where}: FAULT command {pressure_raw} raw/AbsActive {active}, "
+        f"expected the last accepted DriverPressure {ref.bd.values['DriverPressure']} raw"
+    )
+
+
+def _check_tick_output(
+    ref: EcuReference, ecu: EcuNode, out: list[Frame], now: int, tally: Tally
+) -> None:
+    where = ("tick at ns", now)
+    state = ref.state()
+    assert _state_name(ecu.state) == state, f"{where}: ECU {ecu.state}, reference {state}"
+    for frame in out:
+        if frame.arbitration_id == STATUS_ID:
+            tally.statuses += 1
+            signals = CODEC.decode(frame).signals
+            assert signals["RejectedFrames"] == min(ref.rejected_total(), REJECTED_MAX), (
+                f"{where}: RejectedFrames {signals['RejectedFrames']}, "
+                f"reference {ref.rejected_total()} (saturating at {REJECTED_MAX})"
+            )
+            assert _state_name(EcuState(signals["EcuState"])) == state, where
+            bits = {b for b in ("FaultRxTimeout", "FaultCrc", "FaultCounter", "FaultRange")}
+            reported = frozenset(b for b in bits if signals[b] == 1)
+            assert reported == ref.fault_bits(), (
+                f"{where}: fault bits {sorted(reported)}, reference {sorted(ref.fault_bits())}"
+            )
+        else:
+            assert frame.arbitration_id == CMD.frame_id, f"{where}: unexpected {frame}"
+            assert state == "FAULT", f"{where}: a command from on_tick outside FAULT"
+            tally.commands += 1
+            _check_fault_command(ref, frame, where)
+
+
+def drive_ecu(
+    ecu: EcuNode,
+    ref: EcuReference,
+    traffic: Iterable[tuple[int, Frame]],
+    recorder: RecordingController | None = None,
+) -> Tally:
+    """Feed ``traffic`` to ``ecu``, ticking it at its deadlines, and compare every event.
+
+    Per consumed frame: the counts by message and reason, the state, the command (one for a
+    valid ``WHEEL_SPEED`` once the driver's pressure is known, none otherwise; in FAULT the last
+    valid driver pressure with ``AbsActive`` 0 and no controller step; otherwise a controller
+    step with the last accepted values). Per ignored frame: nothing changes. Per tick: the
+    state, ``ECU_STATUS`` (``RejectedFrames`` saturating, the state, the fault bits) and FAULT
+    commands. ``recorder`` (the ECU's controller) makes the measurements visible.
+    """
+    _check_count_order(ecu)
+    tally = Tally()
+    prev_state = ref.state()
+    last_tick = -1
+    for index, (now, frame) in enumerate(traffic):
+        deadline = ecu.next_deadline_ns()
+        while deadline <= now:
+            assert deadline > last_tick, f"deadline {deadline} ns not after the last tick"
+            ref.advance(deadline)
+            out = ecu.on_tick(deadline)
+            tally.ticks += 1
+            last_tick = deadline
+            _check_tick_output(ref, ecu, out, deadline, tally)
+            deadline = ecu.next_deadline_ns()
+        tally.frames += 1
+        message: MessageReference | None = ref.message_of(frame)
+        if message is None:
+            state_before, total_before = ecu.state, ecu.rejected_total
+            assert ecu.on_frame(frame, now) == [], _where(index, now, frame)
+            assert (ecu.state, ecu.rejected_total) == (state_before, total_before), _where(
+                index, now, frame
+            )
+            continue
+        tally.consumed += 1
+        steps_before = recorder.steps if recorder is not None else 0
+        ref.advance(now)
+        reason = message.receive(frame.data, now)
+        out = ecu.on_frame(frame, now)
+        assert ecu_counts(ecu) == expected_counts(ref), (
+            f"{_where(index, now, frame)}: reference says {reason or 'valid'}; ECU counts "
+            f"{ecu_counts(ecu)}, reference {expected_counts(ref)} (in order {REASON_ORDER})"
+        )
+        state = ref.state()
+        assert _state_name(ecu.state) == state, (
+            f"{_where(index, now, frame)}: ECU {ecu.state}, reference {state}"
+        )
+        tally.states.add(state)
+        if state == "FAULT" and prev_state != "FAULT":
+            tally.fault_entries += 1
+        prev_state = state
+        stepped = recorder.steps - steps_before if recorder is not None else None
+        if reason is None and message is ref.ws and ref.bd.values is not None:
+            assert len(out) == 1, f"{_where(index, now, frame)}: a valid WHEEL_SPEED gave {out}"
+            tally.commands += 1
+            if state == "FAULT":
+                _check_fault_command(ref, out[0], (index, now, frame))
+                assert stepped in (0, None), f"{_where(index, now, frame)}: stepped in FAULT"
+            elif recorder is not None:
+                assert stepped == 1, f"{_where(index, now, frame)}: {stepped} controller steps"
+                _check_measurement(ref, recorder.last, (index, now, frame))
+        else:
+            assert out == [], (
+                f"{_where(index, now, frame)}: reference says {reason or 'valid'}, ECU sent {out}"
+            )
+            assert stepped in (0, None), (
+                f"{_where(index, now, frame)}: controller stepped on a {reason} frame"
+            )
+    return tally
+
+
+def drive_plant(
+    plant: PlantNode, ref: PlantReference, traffic: Iterable[tuple[int, Frame]]
+) -> Tally:
+    """Feed ``traffic`` to ``plant`` (ticking it at its deadlines) and compare every frame.
+
+    Per frame: the rejection counts by reason, the accepted count and the commanded pressure
+    (changed by accepted commands only); the plant never answers a frame.
+    """
+    tally = Tally()
+    for index, (now, frame) in enumerate(traffic):
+        deadline = plant.next_deadline_ns()
+        while deadline is not None and deadline <= now:
+            plant.on_tick(deadline)
+            tally.ticks += 1
+            deadline = plant.next_deadline_ns()
+        tally.frames += 1
+        where = (index, now, frame)  # formatted only in a failure message
+        reason = ref.receive(frame.data) if ref.consumes(frame) else None
+        tally.consumed += ref.consumes(frame)
+        assert plant.on_frame(frame, now) == [], where
+        assert not plant.finished, f"{where}: the plant finished: the run is too long"
+        assert plant.rejected == ref.counts, (
+            f"{where}: reference says {reason or 'valid'}; "
+            f"plant counts {plant.rejected}, reference {ref.counts}"
+        )
+        assert plant.commands_accepted == ref.accepted, where
+        want = None if ref.values is None else CMD_PRESSURE.value(ref.values["PressureCmd"])
+        got = plant.commanded_pressure_bar
+        assert (got is None and want is None) or (
+            got is not None and want is not None and abs(got - want) <= 1e-9
+        ), f"{where}: commanded pressure {got}, last accepted {want}"
+    return tally

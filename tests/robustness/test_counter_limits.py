@@ -1,0 +1,252 @@
+"""What a 4-bit alive counter can and cannot tell, without authentication (both nodes).
+
+The rule (AUTOSAR E2E Profile 1, as :mod:`ecu.supervision` and the plant implement it): the
+receiver keeps a reference counter, the counter of the last frame that passed CRC and range,
+whatever its counter verdict; ``delta = (received - reference) mod 15``; 0 is a repeated frame
+(dropped, not an error), 1..3 accepted (2 and 3: one or two frames lost), 4..14 a counter error
+(dropped, an error, and the reference resyncs to it).
+
+A *replay at age a* is the genuine frame sent ``a`` frames before the latest genuine one, sent
+again right after it (age 0: a duplicate of the latest). Its delta is ``(-a) mod 15``, so
+
+- ``a mod 15 == 0`` (0, 15, 30...): repeated, dropped; the next genuine frame is accepted;
+- ``a mod 15 in {12, 13, 14}`` (12-14, 27-29...): **accepted**: the receiver takes the stale
+  values (the ECU steps its controller on them) and the next genuine frame, at delta
+  ``(a + 1) mod 15`` from the replayed counter, is a counter error (ages 12, 13) or a
+  repeated frame (age 14);
+- any other age: a counter error; the resync makes the next genuine frame's delta
+  ``(a + 1) mod 15``: accepted for ages 1 and 2 (as frames lost), a second counter error for
+  ages 3-11. Two such replays within the ECU's error window (10 frames) are three errors:
+  the message fails and the ECU goes to FAULT (a denial of service, not a takeover).
+
+A *race-ahead* frame carries the counter the real sender will use next and arrives just before
+it: delta 1, accepted; the genuine frame is then delta 0, dropped as repeated, which is not an
+error. An attacker who does this every period owns the signal and nothing is ever faulted.
+
+No counter rule can do better with 4 bits: only authentication (a MAC over a freshness value
+the attacker cannot predict) tells a genuine frame from a replayed or forged one.
+"""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from dbc.codec import Codec
+from dbc.frame import Frame
+from ecu.node import EcuNode
+from ecu.status import EcuState
+from ecu.supervision import Reason
+from plant.driver import PanicStop
+from plant.node import PlantConfig, PlantNode
+from tests.helpers.fuzz_frames import GenuineSender, e2e_protect, forged_frame
+from tests.helpers.rx_reference import (
+    MessageRules,
+    brake_demand_rules,
+    pressure_cmd_rules,
+    wheel_speed_rules,
+)
+from tests.robustness.fuzz_harness import RecordingController
+
+CODEC = Codec()
+MS = 1_000_000
+MODULUS = 15
+MAX_DELTA = 3
+WARMUP_FRAMES = 64  # periods: 32 BRAKE_DEMAND frames, enough for age 30
+AGES = range(0, 31)
+
+
+def verdict(delta: int) -> str | None:
+    """The counter verdict of a delta: None (accepted), "repeated" or "counter"."""
+    if delta == 0:
+        return "repeated"
+    return None if delta <= MAX_DELTA else "counter"
+
+
+def replay_verdicts(age: int) -> tuple[str | None, str | None]:
+    """(the replay, the genuine frame after it) for a replay at ``age`` (module docstring)."""
+    return verdict(-age % MODULUS), verdict((age + 1) % MODULUS)
+
+
+def test_the_stated_rule_in_a_table() -> None:
+    # The closed form above, spelled out for the ages the docstring names.
+    accepted = [a for a in AGES if replay_verdicts(a)[0] is None]
+    repeated = [a for a in AGES if replay_verdicts(a)[0] == "repeated"]
+    assert accepted == [12, 13, 14, 27, 28, 29]
+    assert repeated == [0, 15, 30]
+    after_accepted = {a: replay_verdicts(a)[1] for a in (12, 13, 14)}
+    assert after_accepted == {12: "counter", 13: "counter", 14: "repeated"}
+    assert [a for a in range(1, 12) if replay_verdicts(a)[1] is None] == [1, 2]
+
+
+def _raws(rules: MessageRules, value_raw: int) -> dict[str, int]:
+    """Valid values with the message's main signal at ``value_raw`` (to recognise a frame)."""
+    raws = {f.name: 1 if f.name in rules.validity else 0 for f in rules.signals}
+    main = {"WHEEL_SPEED": "WheelSpeed", "BRAKE_DEMAND": "DriverPressure"}
+    raws[main.get(rules.name, "PressureCmd")] = value_raw
+    if "PedalPressed" in raws:
+        raws["PedalPressed"] = 1
+    return raws
+
+
+class _EcuBench:
+    """An ECU fed genuine WHEEL_SPEED (10 ms) and BRAKE_DEMAND (20 ms) with numbered values."""
+
+    def __init__(self) -> None:
+        self.recorder = RecordingController()
+        self.ecu = EcuNode(codec=CODEC, controller=self.recorder)
+        self.ws = GenuineSender(wheel_speed_rules())
+        self.bd = GenuineSender(brake_demand_rules())
+        self.k = 0  # WHEEL_SPEED periods so far
+        self.states: set[EcuState] = set()
+
+    def deliver(self, frame: Frame, t_ns: int) -> list[Frame]:
+        while (deadline := self.ecu.next_deadline_ns()) <= t_ns:
+            self.ecu.on_tick(deadline)
+            self.states.add(self.ecu.state)
+        out = self.ecu.on_frame(frame, t_ns)
+        self.states.add(self.ecu.state)
+        return out
+
+    def period(self, skip: GenuineSender | None = None) -> None:
+        """One 10 ms period: BRAKE_DEMAND every second one, then WHEEL_SPEED."""
+        t = self.k * 10 * MS
+        if self.k % 2 == 0 and skip is not self.bd:
+            self.deliver(self.bd.send_raws(_raws(self.bd.rules, 1000 + self.k)), t)
+        if skip is not self.ws:
+            self.deliver(self.ws.send_raws(_raws(self.ws.rules, 1000 + self.k)), t)
+        self.k += 1
+
+    def count(self, name: str, reason: Reason) -> int:
+        return self.ecu.rejected_by_message[name][reason]
+
+
+def _delivered_verdict(before: dict[Reason, int], after: dict[Reason, int]) -> str | None:
+    changed = [r.value for r in Reason if after[r] != before[r]]
+    assert len(changed) <= 1 and all(after[r] - before[r] in (0, 1) for r in Reason)
+    return changed[0] if changed else None
+
+
+@pytest.mark.parametrize("age", AGES)
+@pytest.mark.parametrize("name", ["WHEEL_SPEED", "BRAKE_DEMAND"])
+def test_ecu_replay_at_every_age(name: str, age: int) -> None:
+    bench = _EcuBench()
+    for _ in range(WARMUP_FRAMES):
+        bench.period()
+    sender = bench.ws if name == "WHEEL_SPEED" else bench.bd
+    stale = sender.history[-1 - age]
+    stale_raw = CODEC.decode(stale).signals
+    expect_replay, expect_next = replay_verdicts(age)
+    before = bench.ecu.rejected_by_message[name]
+    out = bench.deliver(stale, bench.k * 10 * MS - 5 * MS)
+    assert _delivered_verdict(before, bench.ecu.rejected_by_message[name]) == expect_replay
+    if name == "WHEEL_SPEED":
+        # An accepted stale WHEEL_SPEED steps the controller on the stale measurement.
+        assert len(out) == (1 if expect_replay is None else 0)
+        if expect_replay is None:
+            last = bench.recorder.last
+            assert last is not None and last.wheel_speed_rad_s == stale_raw["WheelSpeed"]
+    # The next genuine frame of that message, in the next period (whose WHEEL_SPEED step
+    # shows what the ECU holds): the new value if accepted, else the stale one if the replay
+    # was accepted, else the genuine value before the replay.
+    signal = "WheelSpeed" if name == "WHEEL_SPEED" else "DriverPressure"
+    previous = CODEC.decode(sender.history[-1]).signals[signal]
+    assert bench.k % 2 == 0  # the next period sends both messages
+    before = bench.ecu.rejected_by_message[name]
+    bench.period()
+    assert _delivered_verdict(before, bench.ecu.rejected_by_message[name]) == expect_next
+    new = CODEC.decode(sender.history[-1]).signals[signal]
+    held = new if expect_next is None else stale_raw[signal] if expect_replay is None else previous
+    last = bench.recorder.last
+    assert last is not None
+    assert (last.wheel_speed_rad_s if name == "WHEEL_SPEED" else last.driver_pressure_bar) == held
+    # Then the sender is back in sequence: accepted, and the values are the genuine ones.
+    for _ in range(4):
+        bench.period()
+    last = bench.recorder.last
+    assert last is not None and last.wheel_speed_rad_s == pytest.approx((1000 + bench.k - 1) * 0.01)
+    # One replay is at most two errors: never a FAULT.
+    assert EcuState.FAULT not in bench.states
+
+
+@pytest.mark.parametrize("age", [a for a in range(3, 12)])
+def test_two_stale_replays_within_the_window_fault_the_ecu(age: int) -> None:
+    bench = _EcuBench()
+    for _ in range(WARMUP_FRAMES):
+        bench.period()
+    for _ in range(2):
+        bench.deliver(bench.ws.history[-1 - age], bench.k * 10 * MS - 5 * MS)
+        bench.period()
+    # Replay, genuine (both counter errors), replay: the third error in ten frames.
+    assert bench.count("WHEEL_SPEED", Reason.COUNTER) == 4
+    assert EcuState.FAULT in bench.states
+
+
+def test_ecu_race_ahead_owns_the_signal_and_nothing_is_faulted() -> None:
+    bench = _EcuBench()
+    for _ in range(WARMUP_FRAMES):
+        bench.period()
+    rng = random.Random("race")
+    periods = 50
+    for _ in range(periods):
+        t = bench.k * 10 * MS
+        forged = forged_frame(rng, bench.ws.rules, bench.ws.counter, e2e_protect, invalid_p=0.0)
+        forged_speed = CODEC.decode(forged).signals["WheelSpeed"]
+        if bench.k % 2 == 0:
+            bench.deliver(bench.bd.send_raws(_raws(bench.bd.rules, 1000 + bench.k)), t)
+        assert len(bench.deliver(forged, t - 100_000)) == 1  # accepted: a control step
+        assert bench.deliver(bench.ws.send_raws(_raws(bench.ws.rules, 7)), t) == []
+        last = bench.recorder.last
+        assert last is not None and last.wheel_speed_rad_s == forged_speed
+        bench.k += 1
+    counts = bench.ecu.rejected_by_message["WHEEL_SPEED"]
+    assert counts[Reason.REPEATED] == periods  # every genuine frame, dropped as a duplicate
+    assert sum(counts.values()) == periods
+    assert EcuState.FAULT not in bench.states
+
+
+def _plant() -> PlantNode:
+    config = PlantConfig(initial_speed_m_s=30.0, driver=PanicStop(0.0), max_duration_ns=None)
+    return PlantNode(config, codec=CODEC)
+
+
+@pytest.mark.parametrize("age", AGES)
+def test_plant_replay_at_every_age(age: int) -> None:
+    plant, sender = _plant(), GenuineSender(pressure_cmd_rules())
+    t = 0
+    for k in range(WARMUP_FRAMES):
+        t = k * 10 * MS
+        plant.on_frame(sender.send_raws(_raws(sender.rules, 100 + k)), t)
+    expect_replay, expect_next = replay_verdicts(age)
+    stale = sender.history[-1 - age]
+    before = dict(plant.rejected)
+    plant.on_frame(stale, t + 5 * MS)
+    changed = [r for r in before if plant.rejected[r] != before[r]]
+    assert changed == ([] if expect_replay is None else [expect_replay])
+    want = CODEC.decode(stale if expect_replay is None else sender.history[-1]).signals
+    assert plant.commanded_pressure_bar == want["PressureCmd"]
+    before = dict(plant.rejected)
+    genuine = sender.send_raws(_raws(sender.rules, 999))
+    plant.on_frame(genuine, t + 10 * MS)
+    changed = [r for r in before if plant.rejected[r] != before[r]]
+    assert changed == ([] if expect_next is None else [expect_next])
+    held = genuine if expect_next is None else stale if expect_replay is None else None
+    if held is not None:
+        assert plant.commanded_pressure_bar == CODEC.decode(held).signals["PressureCmd"]
+    else:
+        assert plant.commanded_pressure_bar == want["PressureCmd"]
+
+
+def test_plant_race_ahead_owns_the_command() -> None:
+    plant, sender = _plant(), GenuineSender(pressure_cmd_rules())
+    rng = random.Random("race-plant")
+    for k in range(100):
+        t = k * 10 * MS
+        forged = forged_frame(rng, sender.rules, sender.counter, e2e_protect)
+        plant.on_frame(forged, t - 100_000)
+        plant.on_frame(sender.send_raws(_raws(sender.rules, 100)), t)
+        assert plant.commanded_pressure_bar == CODEC.decode(forged).signals["PressureCmd"]
+    # Every genuine command dropped as a duplicate, every forged one applied.
+    assert plant.rejected == {**dict.fromkeys(plant.rejected, 0), "repeated": 100}
+    assert plant.commands_accepted == 100
