@@ -176,7 +176,11 @@ def protect(spec: E2ESpec, data: bytearray) -> None:
 
 
 def check(spec: E2ESpec, data: bytes) -> bool:
-    """Return True if `data` has the message's length and a correct Profile 1 CRC."""
+    """Return True if `data` has the message's length and a correct Profile 1 CRC.
+
+    The library's check also refuses an alive counter of 15 (Profile 1 counts 0..14), correct
+    CRC or not: the codec reports such a frame as a :class:`~dbc.errors.CrcError`.
+    """
     if len(data) != spec.length:
         return False
     # The library insists on a mutable buffer even for checking.

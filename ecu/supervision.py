@@ -41,7 +41,8 @@ This is AUTOSAR's E2E state machine (E2E_SM) reduced to its error criterion: the
 takes a window slot and only E2E_P_ERROR-like results (here also a wrong sequence) count as
 errors; E2E_SM's ``MinOkState*`` counts are replaced by the timeout, and its INVALID -> VALID
 transition by ``recovery_frames`` consecutive valid frames (``MinOkStateInit``): an error
-during recovery restarts the count, a duplicate neither advances nor restarts it. On recovery
+or a new timeout (registered once per last valid frame) during recovery restarts the count, a
+duplicate neither advances nor restarts it. On recovery
 the window is cleared, as E2E_SM clears its status on re-initialisation. Before its first
 valid frame a message is *missing* (not failed: the ECU is still initialising).
 

@@ -129,9 +129,7 @@ def bad_crc_frame(rng: random.Random, frame: Frame) -> Frame:
     return Frame(frame.arbitration_id, bytes(data), frame.is_extended_id)
 
 
-def mutated_frame(
-    rng: random.Random, rules: MessageRules, frame: Frame, protect: Protect
-) -> Frame:
+def mutated_frame(rng: random.Random, rules: MessageRules, frame: Frame, protect: Protect) -> Frame:
     """Signal bits flipped (never the CRC byte), then protected again."""
     data = bytearray(frame.data)
     for _ in range(rng.randint(1, 3)):

@@ -338,9 +338,7 @@ class EcuReference:
         )
 
     def __post_init__(self) -> None:
-        self.by_key = {
-            (m.rules.frame_id, m.rules.extended): m for m in (self.ws, self.bd)
-        }
+        self.by_key = {(m.rules.frame_id, m.rules.extended): m for m in (self.ws, self.bd)}
 
     def message_of(self, frame: dbc.Frame) -> MessageReference | None:
         return self.by_key.get((frame.arbitration_id, frame.is_extended_id))

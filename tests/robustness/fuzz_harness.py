@@ -6,6 +6,7 @@ fuzz test fails at the first frame where a node and :mod:`tests.helpers.rx_refer
 
 from __future__ import annotations
 
+import random
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -59,6 +60,7 @@ class Tally:
     commands: int = 0
     fault_entries: int = 0
     states: set[str] = field(default_factory=set)
+    last_state: str = ""
 
 
 def _cmd_raws(frame: Frame) -> tuple[int, int]:
@@ -161,6 +163,7 @@ def drive_ecu(
     ref: EcuReference,
     traffic: Iterable[tuple[int, Frame]],
     recorder: RecordingController | None = None,
+    stalls: random.Random | None = None,
 ) -> Tally:
     """Feed ``traffic`` to ``ecu``, ticking it at its deadlines, and compare every event.
 
@@ -170,14 +173,19 @@ def drive_ecu(
     step with the last accepted values). Per ignored frame: nothing changes. Per tick: the
     state, ``ECU_STATUS`` (``RejectedFrames`` saturating, the state, the fault bits) and FAULT
     commands. ``recorder`` (the ECU's controller) makes the measurements visible.
+
+    ``stalls``: one frame in five is delivered before the deadlines already due (as a runner
+    does after a host stall: the frames waiting first), and those are then ticked once, late,
+    at the frame's time.
     """
     _check_count_order(ecu)
     tally = Tally()
-    prev_state = ref.state()
+    tally.last_state = ref.state()
     last_tick = -1
     for index, (now, frame) in enumerate(traffic):
+        stalled = stalls is not None and stalls.random() < 0.2
         deadline = ecu.next_deadline_ns()
-        while deadline <= now:
+        while deadline <= now and not stalled:
             assert deadline > last_tick, f"deadline {deadline} ns not after the last tick"
             ref.advance(deadline)
             out = ecu.on_tick(deadline)
@@ -185,6 +193,8 @@ def drive_ecu(
             last_tick = deadline
             _check_tick_output(ref, ecu, out, deadline, tally)
             deadline = ecu.next_deadline_ns()
+        # Deadlines left due by a stall: ticked once after the frame, at its time.
+        late_tick = stalled and deadline <= now and now > last_tick
         tally.frames += 1
         message: MessageReference | None = ref.message_of(frame)
         if message is None:
@@ -193,42 +203,62 @@ def drive_ecu(
             assert (ecu.state, ecu.rejected_total) == (state_before, total_before), _where(
                 index, now, frame
             )
-            continue
-        tally.consumed += 1
-        steps_before = recorder.steps if recorder is not None else 0
-        ref.advance(now)
-        reason = message.receive(frame.data, now)
-        out = ecu.on_frame(frame, now)
-        assert ecu_counts(ecu) == expected_counts(ref), (
-            f"{_where(index, now, frame)}: reference says {reason or 'valid'}; ECU counts "
-            f"{ecu_counts(ecu)}, reference {expected_counts(ref)} (in order {REASON_ORDER})"
-        )
-        state = ref.state()
-        assert _state_name(ecu.state) == state, (
-            f"{_where(index, now, frame)}: ECU {ecu.state}, reference {state}"
-        )
-        tally.states.add(state)
-        if state == "FAULT" and prev_state != "FAULT":
-            tally.fault_entries += 1
-        prev_state = state
-        stepped = recorder.steps - steps_before if recorder is not None else None
-        if reason is None and message is ref.ws and ref.bd.values is not None:
-            assert len(out) == 1, f"{_where(index, now, frame)}: a valid WHEEL_SPEED gave {out}"
-            tally.commands += 1
-            if state == "FAULT":
-                _check_fault_command(ref, out[0], (index, now, frame))
-                assert stepped in (0, None), f"{_where(index, now, frame)}: stepped in FAULT"
-            elif recorder is not None:
-                assert stepped == 1, f"{_where(index, now, frame)}: {stepped} controller steps"
-                _check_measurement(ref, recorder.last, (index, now, frame))
         else:
-            assert out == [], (
-                f"{_where(index, now, frame)}: reference says {reason or 'valid'}, ECU sent {out}"
-            )
-            assert stepped in (0, None), (
-                f"{_where(index, now, frame)}: controller stepped on a {reason} frame"
-            )
+            _check_consumed(ecu, ref, message, frame, index, now, recorder, tally)
+        if late_tick:
+            ref.advance(now)
+            out = ecu.on_tick(now)
+            tally.ticks += 1
+            last_tick = now
+            _check_tick_output(ref, ecu, out, now, tally)
     return tally
+
+
+def _check_consumed(
+    ecu: EcuNode,
+    ref: EcuReference,
+    message: MessageReference,
+    frame: Frame,
+    index: int,
+    now: int,
+    recorder: RecordingController | None,
+    tally: Tally,
+) -> None:
+    """Deliver a consumed frame to the ECU and the reference; compare (see drive_ecu)."""
+    tally.consumed += 1
+    steps_before = recorder.steps if recorder is not None else 0
+    ref.advance(now)
+    reason = message.receive(frame.data, now)
+    out = ecu.on_frame(frame, now)
+    assert ecu_counts(ecu) == expected_counts(ref), (
+        f"{_where(index, now, frame)}: reference says {reason or 'valid'}; ECU counts "
+        f"{ecu_counts(ecu)}, reference {expected_counts(ref)} (in order {REASON_ORDER})"
+    )
+    state = ref.state()
+    assert _state_name(ecu.state) == state, (
+        f"{_where(index, now, frame)}: ECU {ecu.state}, reference {state}"
+    )
+    tally.states.add(state)
+    if state == "FAULT" and tally.last_state != "FAULT":
+        tally.fault_entries += 1
+    tally.last_state = state
+    stepped = recorder.steps - steps_before if recorder is not None else None
+    if reason is None and message is ref.ws and ref.bd.values is not None:
+        assert len(out) == 1, f"{_where(index, now, frame)}: a valid WHEEL_SPEED gave {out}"
+        tally.commands += 1
+        if state == "FAULT":
+            _check_fault_command(ref, out[0], (index, now, frame))
+            assert stepped in (0, None), f"{_where(index, now, frame)}: stepped in FAULT"
+        elif recorder is not None:
+            assert stepped == 1, f"{_where(index, now, frame)}: {stepped} controller steps"
+            _check_measurement(ref, recorder.last, (index, now, frame))
+    else:
+        assert out == [], (
+            f"{_where(index, now, frame)}: reference says {reason or 'valid'}, ECU sent {out}"
+        )
+        assert stepped in (0, None), (
+            f"{_where(index, now, frame)}: controller stepped on a {reason} frame"
+        )
 
 
 def drive_plant(

@@ -250,3 +250,16 @@ def test_plant_race_ahead_owns_the_command() -> None:
     # Every genuine command dropped as a duplicate, every forged one applied.
     assert plant.rejected == {**dict.fromkeys(plant.rejected, 0), "repeated": 100}
     assert plant.commands_accepted == 100
+
+
+def test_a_counter_of_15_with_a_correct_crc_is_a_crc_rejection_at_both_nodes() -> None:
+    # Profile 1 counts 0..14: the E2E check refuses 15 whatever the CRC says.
+    ecu = EcuNode(codec=CODEC, controller=RecordingController())
+    plant = _plant()
+    for rules, node in ((wheel_speed_rules(), ecu), (pressure_cmd_rules(), plant)):
+        data = bytearray(rules.length)
+        data[1] = 0x0F
+        e2e_protect(rules, data)
+        node.on_frame(Frame(rules.frame_id, bytes(data)), 0)
+    assert ecu.rejected == {**dict.fromkeys(Reason, 0), Reason.CRC: 1}
+    assert plant.rejected == {**dict.fromkeys(plant.rejected, 0), "crc": 1}

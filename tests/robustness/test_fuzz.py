@@ -19,6 +19,7 @@ Two families:
 
 from __future__ import annotations
 
+import contextlib
 import random
 from collections.abc import Iterator
 from dataclasses import replace
@@ -199,14 +200,20 @@ PLANT_TIME_GRID_NS = 20_000
 
 
 def _ecu_run(
-    seed: int, n_frames: int, config: EcuConfig | None = None, recorded: bool = True
+    seed: int,
+    n_frames: int,
+    config: EcuConfig | None = None,
+    recorded: bool = True,
+    stalls: bool = False,
 ) -> tuple[EcuNode, EcuReference, Tally, Traffic]:
     recorder = RecordingController() if recorded else None
     ecu = EcuNode(config or EcuConfig(), codec=CODEC, controller=recorder)
     ref = EcuReference.default()
     senders = [GenuineSender(wheel_speed_rules()), GenuineSender(brake_demand_rules())]
     traffic = Traffic()
-    tally = drive_ecu(ecu, ref, receiver_traffic(seed, senders, n_frames, traffic), recorder)
+    frames = receiver_traffic(seed, senders, n_frames, traffic)
+    stall_rng = random.Random(f"stalls:{seed}") if stalls else None
+    tally = drive_ecu(ecu, ref, frames, recorder, stall_rng)
     return ecu, ref, tally, traffic
 
 
@@ -220,8 +227,7 @@ def _plant_run(
     seed: int, n_frames: int, config: PlantConfig | None = None
 ) -> tuple[PlantNode, PlantReference, Tally, Traffic]:
     plant = PlantNode(
-        config
-        or PlantConfig(initial_speed_m_s=40.0, driver=PanicStop(0.0), max_duration_ns=None),
+        config or PlantConfig(initial_speed_m_s=40.0, driver=PanicStop(0.0), max_duration_ns=None),
         codec=CODEC,
     )
     ref = PlantReference()
@@ -240,8 +246,11 @@ def _assert_traffic_covered(traffic: Traffic) -> None:
 def test_ecu_matches_the_reference_frame_by_frame(chunk: int) -> None:
     # The last chunk runs the ECU's own controller (the default FBL+PID: ABS engages on
     # random speeds), the others a recording one that shows every measurement stepped with.
+    # Two chunks deliver some frames before the deadlines already due (a host stall).
     recorded = chunk != ECU_CHUNKS - 1
-    ecu, ref, tally, traffic = _ecu_run(1000 + chunk, ECU_CHUNK_FRAMES, recorded=recorded)
+    ecu, ref, tally, traffic = _ecu_run(
+        1000 + chunk, ECU_CHUNK_FRAMES, recorded=recorded, stalls=chunk in (2, 4)
+    )
     assert tally.frames >= ECU_CHUNK_FRAMES
     _assert_traffic_covered(traffic)
     # What the chunk exercised (the reference's own record): so that it cannot pass by
@@ -335,10 +344,8 @@ class _EagerDemandEcu(EcuNode):
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         if frame == Frame(CODEC.frame_id("BRAKE_DEMAND"), frame.data):
-            try:
+            with contextlib.suppress(FrameError):
                 self._driver_bar = float(CODEC.decode(frame).signals["DriverPressure"])
-            except FrameError:
-                pass
         return super().on_frame(frame, now_ns)
 
 
@@ -358,7 +365,7 @@ def test_the_harness_fails_an_ecu_that_takes_a_signal_from_a_rejected_frame() ->
     ecu = _EagerDemandEcu(codec=CODEC, controller=recorder)
     senders = [GenuineSender(wheel_speed_rules()), GenuineSender(brake_demand_rules())]
     frames = receiver_traffic(7, senders, MUTATION_FRAMES, Traffic())
-    with pytest.raises(AssertionError, match="controller stepped with|FAULT command"):
+    with pytest.raises(AssertionError, match=r"controller stepped with|FAULT command"):
         drive_ecu(ecu, EcuReference.default(), frames, recorder)
 
 
@@ -374,7 +381,13 @@ def test_the_harness_fails_a_plant_that_applies_a_repeated_command() -> None:
 
 def test_the_harness_fails_a_plant_with_another_counter_rule() -> None:
     with pytest.raises(AssertionError, match="plant counts"):
-        _plant_run(7, MUTATION_FRAMES, PlantConfig(
-            initial_speed_m_s=40.0, driver=PanicStop(0.0), max_duration_ns=None,
-            max_delta_counter=4,
-        ))
+        _plant_run(
+            7,
+            MUTATION_FRAMES,
+            PlantConfig(
+                initial_speed_m_s=40.0,
+                driver=PanicStop(0.0),
+                max_duration_ns=None,
+                max_delta_counter=4,
+            ),
+        )

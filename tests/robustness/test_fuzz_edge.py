@@ -142,18 +142,20 @@ def test_the_wall_runner_delivers_classic_data_frames_only() -> None:
     for k in range(RUNNER_MESSAGES):
         t += 50_000
         if k % 200 == 0:
-            msg = can.Message(arbitration_id=ws.rules.frame_id, data=ws.send(rng).data, is_extended_id=False)
+            msg = can.Message(
+                arbitration_id=ws.rules.frame_id, data=ws.send(rng).data, is_extended_id=False
+            )
         elif k % 400 == 100:
-            msg = can.Message(arbitration_id=bd.rules.frame_id, data=bd.send(rng).data, is_extended_id=False)
+            msg = can.Message(
+                arbitration_id=bd.rules.frame_id, data=bd.send(rng).data, is_extended_id=False
+            )
         else:
             latest = ws.history[-1] if ws.history and k % 4 == 0 else None
             msg = random_message(rng, latest)
         msg.timestamp = (OFFSET_NS + t) / 1e9
         arrivals.append((t, msg))
     expected = [
-        Frame(m.arbitration_id, bytes(m.data), m.is_extended_id)
-        for _, m in arrivals
-        if classic(m)
+        Frame(m.arbitration_id, bytes(m.data), m.is_extended_id) for _, m in arrivals if classic(m)
     ]
     clock = FakeClock(start_ns=start, realtime_offset_ns=OFFSET_NS)
     bus = _QueueBus(clock, arrivals)
