@@ -130,6 +130,9 @@ class MessageRules:
     signals: tuple[SignalField, ...]
     counter: SignalField
     validity: tuple[str, ...]
+    #: Bytes the E2E CRC covers (``E2E_DataLength``, 0 or absent: the whole message); the
+    #: bytes after them (a SecOC freshness value and MAC) are not judged here.
+    data_length: int = 0
 
     @classmethod
     def from_dbc(cls, name: str, validity: tuple[str, ...] = ()) -> MessageRules:
@@ -138,8 +141,13 @@ class MessageRules:
         assert attrs["E2E_Profile"].value == 1 and attrs["E2E_DataIDMode"].value == 0, name
         fields: list[SignalField] = []
         counter: SignalField | None = None
+        data_length = int(attrs["E2E_DataLength"].value) if "E2E_DataLength" in attrs else 0
+        data_length = data_length or message.length
         for signal in message.signals:
+            if signal.name in (f"{name}_Freshness", f"{name}_MAC"):
+                continue  # SecOC fields, after the authentic part: no E2E or range check
             assert signal.byte_order == "little_endian" and not signal.is_signed, signal.name
+            assert signal.start + signal.length <= 8 * data_length, "outside the E2E data"
             f = _signal_field(signal)
             if signal.name == f"{name}_Counter":
                 assert (signal.start, signal.length) == (8, 4), "Profile 1 counter placement"
@@ -160,17 +168,22 @@ class MessageRules:
             tuple(fields),
             counter,
             validity,
+            data_length,
         )
 
     def field(self, name: str) -> SignalField:
         return next(f for f in self.signals if f.name == name)
+
+    def has(self, name: str) -> bool:
+        return any(f.name == name for f in self.signals)
 
     def decode(self, data: bytes) -> tuple[str | None, int | None, dict[str, int]]:
         """(reason or None, counter, raw signal values) by length, E2E and range alone."""
         if len(data) != self.length:
             return LENGTH, None, {}
         counter = data[1] & 0x0F
-        if data[0] != p01_crc(self.data_id, data[1:]) or counter >= self.counter_modulus:
+        crc_ok = data[0] == p01_crc(self.data_id, data[1 : self.data_length])
+        if not crc_ok or counter >= self.counter_modulus:
             return CRC, None, {}
         word = int.from_bytes(data, "little")
         raws = {f.name: f.raw(word) for f in self.signals}

@@ -27,7 +27,6 @@ from tests.helpers.rx_reference import (
 CODEC = Codec()
 CMD = pressure_cmd_rules()
 CMD_PRESSURE = CMD.field("PressureCmd")
-CMD_ACTIVE = CMD.field("AbsActive")
 STATUS_ID = CODEC.frame_id("ECU_STATUS")
 REJECTED_MAX = 65535  # RejectedFrames' DBC maximum: the count saturates there
 
@@ -63,12 +62,6 @@ class Tally:
     last_state: str = ""
 
 
-def _cmd_raws(frame: Frame) -> tuple[int, int]:
-    reason, _, raws = CMD.decode(frame.data)
-    assert reason is None, f"the ECU sent a BRAKE_PRESSURE_CMD its receiver rejects: {reason}"
-    return raws["PressureCmd"], raws["AbsActive"]
-
-
 def _state_name(state: EcuState) -> str:
     if state is EcuState.ACTIVE or state is EcuState.STANDBY:
         return EcuReference.HEALTHY
@@ -86,15 +79,16 @@ def ecu_counts(ecu: EcuNode) -> list[tuple[int, ...]]:
     return [tuple(by_message[name].values()) for name in ("WHEEL_SPEED", "BRAKE_DEMAND")]
 
 
-# The reasons a frame is rejected for, in that order; a timeout (last) rejects no frame.
-assert REASON_ORDER[-1] == Reason.TIMEOUT.value
-_FRAME_ORDER = REASON_ORDER[:-1]
+_ZEROS = (0,) * len(REASON_ORDER)
 
 
 def expected_counts(ref: EcuReference) -> list[tuple[int, ...]]:
-    """The reference's counts, as :func:`ecu_counts` (a timeout rejects no frame: 0)."""
-    ws, bd = ref.ws.counts.__getitem__, ref.bd.counts.__getitem__
-    return [(*map(ws, _FRAME_ORDER), 0), (*map(bd, _FRAME_ORDER), 0)]
+    """The reference's counts, as :func:`ecu_counts`: a reason it does not count (a timeout
+    rejects no frame; no authenticator without a key) must be 0."""
+    return [
+        tuple(map(ref.ws.counts.get, REASON_ORDER, _ZEROS)),
+        tuple(map(ref.bd.counts.get, REASON_ORDER, _ZEROS)),
+    ]
 
 
 def _check_count_order(ecu: EcuNode) -> None:
@@ -122,13 +116,23 @@ def _check_measurement(ecu_ref: EcuReference, got: Measurement | None, where: ob
     )
 
 
+# A DBC whose command can say "no valid pressure": then a failed BRAKE_DEMAND is not passed on.
+CMD_HAS_INVALID = CMD.has("PressureCmdInvalid")
+
+
 def _check_fault_command(ref: EcuReference, frame: Frame, where: object) -> None:
-    pressure_raw, active = _cmd_raws(frame)
+    _, _, raws = CMD.decode(frame.data)
+    assert raws, f"{where}: the ECU sent a BRAKE_PRESSURE_CMD its receiver rejects"
     assert ref.bd.values is not None, f"{where}: a FAULT command without a known driver pressure"
-    assert (pressure_raw, active) == (ref.bd.values["DriverPressure"], 0), (
-        f"{where}: FAULT command {pressure_raw} raw/AbsActive {active}, "
-        f"expected the last accepted DriverPressure {ref.bd.values['DriverPressure']} raw"
-    )
+    want = {"PressureCmd": ref.bd.values["DriverPressure"], "AbsActive": 0}
+    if CMD_HAS_INVALID:
+        # The last driver pressure while BRAKE_DEMAND is not failed, else 0 marked invalid.
+        failed = bool(ref.bd.failure)
+        want = {**want, "PressureCmdInvalid": int(failed)}
+        if failed:
+            want["PressureCmd"] = 0
+    got = {name: raws[name] for name in want}
+    assert got == want, f"{where}: FAULT command {got} (raw), expected {want}"
 
 
 def _check_tick_output(
@@ -146,6 +150,7 @@ def _check_tick_output(
                 f"reference {ref.rejected_total()} (saturating at {REJECTED_MAX})"
             )
             assert _state_name(EcuState(signals["EcuState"])) == state, where
+            assert signals.get("AuthFailures", 0) == 0, f"{where}: no key, no authentication"
             bits = {b for b in ("FaultRxTimeout", "FaultCrc", "FaultCounter", "FaultRange")}
             reported = frozenset(b for b in bits if signals[b] == 1)
             assert reported == ref.fault_bits(), (
@@ -270,6 +275,9 @@ def drive_plant(
     (changed by accepted commands only); the plant never answers a frame.
     """
     tally = Tally()
+    # The plant's counts by reason: a reason the reference does not count must stay at 0.
+    assert set(ref.counts) <= set(plant.rejected), (ref.counts, plant.rejected)
+    zeros = dict.fromkeys(plant.rejected, 0)
     for index, (now, frame) in enumerate(traffic):
         deadline = plant.next_deadline_ns()
         while deadline is not None and deadline <= now:
@@ -282,7 +290,7 @@ def drive_plant(
         tally.consumed += ref.consumes(frame)
         assert plant.on_frame(frame, now) == [], where
         assert not plant.finished, f"{where}: the plant finished: the run is too long"
-        assert plant.rejected == ref.counts, (
+        assert plant.rejected == {**zeros, **ref.counts}, (
             f"{where}: reference says {reason or 'valid'}; "
             f"plant counts {plant.rejected}, reference {ref.counts}"
         )
