@@ -199,6 +199,9 @@ def check(spec: E2ESpec, data: bytes) -> bool:
 
     The CRC is checked over ``spec.data_length`` bytes; the bytes after them (a secured
     message's freshness value and MAC) are not the E2E layer's.
+
+    The library's check also refuses an alive counter of 15 (Profile 1 counts 0..14), correct
+    CRC or not: the codec reports such a frame as a :class:`~dbc.errors.CrcError`.
     """
     if len(data) != spec.length:
         return False

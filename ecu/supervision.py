@@ -51,7 +51,8 @@ This is AUTOSAR's E2E state machine (E2E_SM) reduced to its error criterion: the
 takes a window slot and only E2E_P_ERROR-like results (here also a wrong sequence) count as
 errors; E2E_SM's ``MinOkState*`` counts are replaced by the timeout, and its INVALID -> VALID
 transition by ``recovery_frames`` consecutive valid frames (``MinOkStateInit``): an error
-during recovery restarts the count, a duplicate neither advances nor restarts it. On recovery
+or a new timeout (registered once per last valid frame) during recovery restarts the count, a
+duplicate neither advances nor restarts it. On recovery
 the window is cleared, as E2E_SM clears its status on re-initialisation. Before its first
 valid frame a message is *missing* (not failed: the ECU is still initialising).
 
@@ -192,6 +193,8 @@ class RxSupervisor:
     since_valid: set[Reason] = field(default_factory=set)
     # config.timeout_ns, computed once (read on every frame and event).
     _timeout_ns: int = field(init=False, repr=False, compare=False, default=0)
+    # The last valid frame's time whose timeout has been registered: once per valid frame.
+    _timed_out_of: int | None = field(init=False, repr=False, compare=False, default=None)
 
     def __post_init__(self) -> None:
         self.window = deque(self.window, maxlen=self.config.error_window_frames)
@@ -295,11 +298,12 @@ class RxSupervisor:
     def update(self, now_ns: int) -> None:
         """Register a timeout reached at ``now_ns`` (threshold included)."""
         # timed_out() inlined: this runs on every received frame and every node event.
+        # Registered once per last valid frame, also while already failed by an earlier
+        # timeout: a message that times out again during its recovery restarts the count.
         last = self.last_valid_ns
-        if last is not None and now_ns >= last + self._timeout_ns:
-            faults = self.faults
-            if not faults or Reason.TIMEOUT not in faults:
-                self._fail({Reason.TIMEOUT} | self.since_valid)
+        if last is not None and now_ns >= last + self._timeout_ns and self._timed_out_of != last:
+            self._timed_out_of = last
+            self._fail({Reason.TIMEOUT} | self.since_valid)
 
     def timed_out(self, now_ns: int) -> bool:
         """True when no valid frame arrived for at least the timeout."""
