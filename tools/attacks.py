@@ -526,8 +526,8 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     """The row of one attack case: what the attack did and, with SecOC, the verdict.
 
     With SecOC: ``passed`` iff no frame of the attacker was accepted and the car stopped;
-    On a message SecOC does not protect ``passed`` is None and an accepted attack reads
-    ``taken over (not secured)``. ``verdict`` is ``refused`` (the attack changed nothing the
+    On a message SecOC does not protect ``passed`` is None and the verdict is the E2E-only
+    one with `` (not secured)`` appended. ``verdict`` is ``refused`` (the attack changed nothing the
     receiver did), ``refused,
     denial of service`` (no frame of the attacker taken, but genuine frames were rejected
     because of it or the ECU went to FAULT: the brake falls back to the driver) or
@@ -555,17 +555,18 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     # counter resynchronised on a replayed or forged frame rejects the genuine one after it).
     genuine_rejected = sum(run.victim_rejected.values()) - run.attacker_rejected
     m["genuine_rejected"] = genuine_rejected
+    judged = case.secoc and case.attack.target in SECURED
     if run.attacker_accepted:
-        verdict = "ACCEPTED" if case.secoc else "taken over"
+        verdict = "ACCEPTED" if judged else "taken over"
     elif fault_share > 0.0 or genuine_rejected > 0:
-        verdict = "refused, denial of service" if case.secoc else "denial of service"
+        verdict = "refused, denial of service" if judged else "denial of service"
     else:
-        verdict = "refused" if case.secoc else "no effect"
+        verdict = "refused" if judged else "no effect"
+    if case.secoc and not judged:
+        verdict += " (not secured)"
     passed: bool | None = None
-    if case.secoc and case.attack.target in SECURED:
+    if judged:
         passed = run.attacker_accepted == 0 and run.stopped
-    elif case.secoc and run.attacker_accepted:
-        verdict = "taken over (not secured)"
     return {**case.as_dict(), "passed": passed, "verdict": verdict, "metrics": m}
 
 

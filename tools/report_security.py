@@ -73,9 +73,10 @@ def section(security: Mapping[str, Any] | None) -> list[str]:
         "(BRAKE_PRESSURE_CMD, BRAKE_DEMAND) had no frame accepted.** Without SecOC the table "
         "shows what each attack does. `forge-wheel` and `crc-flood-wheel` attack WHEEL_SPEED, "
         "which carries no MAC (two of its eight bytes are free, Profile 1 needs four): a "
-        "forged wheel speed is still taken with SecOC on (not judged; a real system would "
-        "move it to CAN FD or add an authenticator PDU), while garbage no longer counts "
-        "against a message once SecOC is on (the timeout still catches a sender that stops).",
+        "forged wheel speed is still taken with SecOC on, and its bad-CRC frames still count "
+        "against it, so a flood still drives the ECU to FAULT (both rows not judged; a real "
+        "system would move WHEEL_SPEED to CAN FD or add an authenticator PDU). On the secured "
+        "messages garbage no longer counts once SecOC is on: only their timeout fails them.",
         "",
         "| attack | E2E: verdict | forged ok | dist/lim | lock s "
         "| SecOC: verdict | forged ok | dist/lim | lock s |",

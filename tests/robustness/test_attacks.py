@@ -156,6 +156,9 @@ def test_with_secoc_no_attacker_frame_on_a_secured_message_is_accepted(name: str
         assert row["passed"] is None
         if name == "forge-wheel":
             assert m["forged_accepted"] > 100 and row["verdict"] == "taken over (not secured)"
+        else:  # crc-flood-wheel: its garbage still counts in WHEEL_SPEED's error window
+            assert m["forged_accepted"] == 0 and m["fault_share"] > 0.5
+            assert row["verdict"] == "denial of service (not secured)"
         return
     assert m["attacker_frames_received"] > 50
     assert m["forged_accepted"] == 0
