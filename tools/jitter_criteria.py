@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from plant.limits import road_min_stopping_distance_m
 from plant.params import VehicleParams
@@ -129,11 +130,18 @@ def limit_distance_m(case: Case) -> float:
     )
 
 
-def _lock_s(rec: RunRecord, crit: Criteria, exclude: tuple[float, float] | None) -> float:
-    t = rec.t_s
+def locked_s(
+    t: NDArray[np.float64],
+    slip: NDArray[np.float64],
+    v_m_s: NDArray[np.float64],
+    crit: Criteria,
+    exclude: tuple[float, float] | None = None,
+) -> float:
+    """Time [s] of a trace with a locked wheel (slip above ``crit.lock_slip`` while the car is
+    faster than ``crit.lock_min_speed_kmh``), not counting the ``exclude`` window [s]."""
     if t.size < 2:
         return 0.0
-    locked = (rec.slip > crit.lock_slip) & (rec.v_m_s > crit.lock_min_speed_kmh / 3.6)
+    locked = (slip > crit.lock_slip) & (v_m_s > crit.lock_min_speed_kmh / 3.6)
     if exclude is not None:
         locked &= ~((t >= exclude[0]) & (t <= exclude[1]))
     dt = np.diff(t, prepend=t[0])
@@ -197,7 +205,7 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> dict[str, Any]:
             v["recovery"] = "n/a" if end_t < t_off + crit.recover_within_s else "fail"
         exclude = (t_on, (back if back is not None else end_t) + crit.lock_grace_s)
         v["rejections_counted"] = _counted(case, rec, faulted, m)
-    m["lock_s"] = _lock_s(rec, crit, exclude)
+    m["lock_s"] = locked_s(rec.t_s, rec.slip, rec.v_m_s, crit, exclude)
     v["no_lock"] = "pass" if m["lock_s"] <= crit.max_lock_s else "fail"
     if not rec.stopped:
         v["no_lock"] = v["no_lock"] if rec.t_s.size else "fail"
