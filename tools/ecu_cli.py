@@ -1,10 +1,15 @@
 """``brake-ecu`` (also ``python -m ecu``): the ABS ECU as a process on a python-can bus.
 
-Hosts :class:`ecu.node.EcuNode` with :class:`vbus.wall.WallRunner` until SIGINT or SIGTERM (or
-``--duration-s``), then closes the log and prints a summary on stderr: the runner's tick
-lateness and frame counts, the ECU's state changes, fault entries and rejected frames. Each
-state change is also printed as it happens, so an engineer watching the terminal sees the ECU
-fall into FAULT when the plant goes away and recover when it comes back.
+Hosts :class:`ecu.node.EcuNode` with :class:`vbus.wall.WallRunner` until SIGINT, SIGTERM,
+SIGHUP or SIGQUIT (or ``--duration-s``), then closes the log and prints a summary on stderr:
+the runner's tick lateness and frame counts, the ECU's state changes, fault entries and
+rejected frames. Each state change is also printed as it happens, so an engineer watching the
+terminal sees the ECU fall into FAULT when the plant goes away and recover when it comes back.
+
+Nothing received ends it: undecodable datagrams, error/remote/FD frames and interface errors
+are counted by kind (a warning for the first of each, the counts in the summary's
+``rx dropped``); only a bus on which every receive fails for 2 s (``vbus.wall.BUS_GONE_NS``)
+ends the run, with its log closed, ``error: bus gone: ...`` and exit code 1.
 
 Exit code 0 on a clean stop; 1 with one ``error: ...`` line for a bad configuration (an option
 the controller does not have, a ``--set`` value not of the option's type, unreadable DBC, a bus
@@ -46,6 +51,7 @@ from vbus.cli_common import (
     StopRequest,
     add_bus_arguments,
     add_scheduling_arguments,
+    bus_gone_exit,
     check_output_paths,
     run_cli,
     run_node,
@@ -85,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=PROG,
         description="The ABS ECU as a CAN node: receives WHEEL_SPEED and BRAKE_DEMAND, sends "
-        "BRAKE_PRESSURE_CMD and ECU_STATUS, runs until SIGINT/SIGTERM.",
+        "BRAKE_PRESSURE_CMD and ECU_STATUS, runs until SIGINT, SIGTERM, SIGHUP or SIGQUIT.",
     )
     add_bus_arguments(parser)
     add_scheduling_arguments(parser)
@@ -460,7 +466,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     check_output_paths(args)
     window = args.poll_window_us
     warn_in_process_bus(args, PROG)
-    run_node(
+    stats = run_node(
         monitor,
         args,
         stop,
@@ -468,8 +474,9 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         poll_window_ns=None if window is None else round(window * 1_000),
         prog=PROG,
     )
-    print(monitor.summary(), file=sys.stderr)
-    return 0
+    print(monitor.summary(), file=sys.stderr, flush=True)
+    gone = bus_gone_exit(stats, PROG)
+    return 0 if gone is None else gone
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -3,10 +3,19 @@
 Runs one stop or a series of stops (``--stops N``) of the quarter car against whatever ECU is
 on the bus, and prints one line per stop on stdout: stopping distance, stop time and the
 closed-form limit (friction-limited with drag, ``plant.limits``). A stop that does not reach
-4 km/h (``--max-stop-s`` or ``--timeout-s`` reached, or SIGINT/SIGTERM while it runs) is a
-``NOT COMPLETED`` line that says why. Exit code 0 when every stop reached 4 km/h (or after a
-clean SIGINT/SIGTERM), 3 when a stop or the whole run timed out, 1 with one ``error: ...`` line
-for a bad configuration, 2 with argparse's usage for a flag value out of its range.
+4 km/h (``--max-stop-s`` or ``--timeout-s`` reached, or SIGINT/SIGTERM/SIGHUP/SIGQUIT while it
+runs) is a ``NOT COMPLETED`` line that says why. Exit code 0 when every stop reached 4 km/h (or
+after a clean stop by a signal), 3 when a stop or the whole run timed out, 1 with one
+``error: ...`` line for a bad configuration or a bus that is gone, 2 with argparse's usage for a
+flag value out of its range.
+
+``--results FILE`` is rewritten after every stop, atomically (a temporary file in the same
+directory, then ``os.replace``): a run killed at any moment leaves the last complete version,
+with every stop finished so far (``"stop_reason": null`` while the run goes on). Nothing
+received ends the run (``vbus.wall``: undecodable datagrams, error/remote/FD frames and
+interface errors are counted by kind, ``wall.rx_dropped`` in the results); a bus on which every
+receive fails for 2 s ends it with ``"stop_reason": "bus gone"``, the reason in
+``"stop_detail"``, and the stop in progress recorded as not completed.
 
 A series is hosted as one node, :class:`StopSeries`, on one bus and one log: each stop is a
 fresh :class:`plant.node.PlantNode` whose time is shifted to the instant the stop starts.
@@ -20,9 +29,11 @@ A released pedal resets the ECU's controller, so every stop of a series starts a
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,11 +67,13 @@ from vbus.cli_common import (
     StopRequest,
     add_bus_arguments,
     add_scheduling_arguments,
+    bus_gone_exit,
     check_output_paths,
     run_cli,
     run_node,
     warn_in_process_bus,
 )
+from vbus.wall import BUS_GONE, WallRunner, WallStats
 
 PROG = "brake-plant"
 _MS = 1_000_000
@@ -535,10 +548,37 @@ def result_line(result: StopResult, limit_m: float, actuator_limit_m: float | No
 
 
 def _write_json(path: str, data: dict[str, Any]) -> None:
+    """Replace ``path`` with ``data`` atomically: a reader (or a crash) sees the old file or
+    the new one whole, never a part (temporary file in the same directory, then
+    ``os.replace``)."""
     target = Path(path)
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, target)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as out:
+            out.write(json.dumps(data, indent=2) + "\n")
+            out.flush()
+            os.fsync(out.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def wall_summary(stats: WallStats) -> dict[str, Any]:
+    """The runner's statistics as the results file gives them."""
+    return {
+        "ticks": stats.ticks,
+        "late_ticks": stats.late_ticks,
+        "lateness_p50_ms": stats.lateness_percentile_ns(50) / 1e6,
+        "lateness_p99_ms": stats.lateness_percentile_ns(99) / 1e6,
+        "frames_rx": stats.frames_rx,
+        "frames_tx": stats.frames_tx,
+        "tx_errors": stats.tx_errors,
+        "own_echoes_dropped": stats.own_echoes_dropped,
+        "rx_dropped": dict(sorted(stats.rx_dropped.items())),
+        "drained_frames": stats.drained_frames,
+    }
 
 
 # ---------------------------------------------------------------------------- main
@@ -561,8 +601,37 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     limit_m = closed_form_limit_m(args.road, args.change_m, config.vehicle, v0)
     act_limit_m = actuator_limit_m(args.road, args.change_m, config.vehicle, config.actuator, v0)
 
+    runner: list[WallRunner] = []
+
+    def results(stats: WallStats | None) -> dict[str, Any]:
+        """The results file: ``stats`` None while the run goes on."""
+        live = stats if stats is not None else (runner[0].stats if runner else None)
+        return {
+            "settings": {
+                "road": args.road,
+                "change_m": args.change_m,
+                "speed_kmh": args.speed_kmh,
+                "actuator": args.actuator,
+                "driver_pressure_bar": args.driver_pressure_bar,
+                "ramp_s": args.ramp_s,
+                # The period used, also when the DBC's default (no flag) gave it.
+                "wheel_speed_period_ms": series.wheel_speed_period_ns / _MS,
+                "stops": args.stops,
+            },
+            "closed_form_limit_m": limit_m,
+            "actuator_limited_m": act_limit_m,
+            "completed": sum(r.completed for r in series.results),
+            # None: the run had not ended when this was written.
+            "stop_reason": None if stats is None else stats.stop_reason,
+            "stop_detail": None if stats is None else stats.stop_detail or None,
+            "stops": [vars(r) for r in series.results],
+            "wall": None if live is None else wall_summary(live),
+        }
+
     def report(result: StopResult) -> None:
         print(result_line(result, limit_m, act_limit_m), flush=True)
+        if args.results is not None and not series.finished:
+            _write_json(args.results, results(None))  # every finished stop, as it ends
 
     series = StopSeries(
         config,
@@ -579,6 +648,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         stop_when=lambda: series.finished,
         max_duration_ns=round(timeout_s * _S),
         prog=PROG,
+        on_runner=runner.append,
     )
     # A stop still running when the run ends is reported, not dropped (the series is inert
     # after, and a finished series has no stop running).
@@ -586,6 +656,8 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         series.end(f"stopped by {stop.signal_name}" if stop.signal_name else "stopped")
     elif stats.stop_reason == "max duration":
         series.end(REASON_TIMEOUT)
+    elif stats.stop_reason == BUS_GONE:
+        series.end(f"{BUS_GONE}: {stats.stop_detail}")
     done = sum(r.completed for r in series.results)
     if args.wait_ecu_s > 0 and series.results and not series.results[0].ecu_ready_at_start:
         print(
@@ -594,37 +666,10 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
             file=sys.stderr,
         )
     if args.results is not None:
-        _write_json(
-            args.results,
-            {
-                "settings": {
-                    "road": args.road,
-                    "change_m": args.change_m,
-                    "speed_kmh": args.speed_kmh,
-                    "actuator": args.actuator,
-                    "driver_pressure_bar": args.driver_pressure_bar,
-                    "ramp_s": args.ramp_s,
-                    # The period used, also when the DBC's default (no flag) gave it.
-                    "wheel_speed_period_ms": series.wheel_speed_period_ns / _MS,
-                    "stops": args.stops,
-                },
-                "closed_form_limit_m": limit_m,
-                "actuator_limited_m": act_limit_m,
-                "completed": done,
-                "stop_reason": stats.stop_reason,
-                "stops": [vars(r) for r in series.results],
-                "wall": {
-                    "ticks": stats.ticks,
-                    "late_ticks": stats.late_ticks,
-                    "lateness_p50_ms": stats.lateness_percentile_ns(50) / 1e6,
-                    "lateness_p99_ms": stats.lateness_percentile_ns(99) / 1e6,
-                    "frames_rx": stats.frames_rx,
-                    "frames_tx": stats.frames_tx,
-                    "tx_errors": stats.tx_errors,
-                    "own_echoes_dropped": stats.own_echoes_dropped,
-                },
-            },
-        )
+        _write_json(args.results, results(stats))
+    gone = bus_gone_exit(stats, PROG)
+    if gone is not None:
+        return gone
     if stats.stop_reason == "stopped":
         print(f"{PROG}: stopped: {done} of {series.stops} stops completed", file=sys.stderr)
         return 0

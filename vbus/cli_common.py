@@ -6,13 +6,15 @@ A tool's ``main`` looks like::
         args = build_parser().parse_args(argv)  # build_parser() calls add_bus_arguments()
         return run_cli(lambda stop: body(args, stop), debug=args.debug)
 
-and ``body`` hosts its node with :func:`run_node`, which stops cleanly on SIGINT/SIGTERM.
+and ``body`` hosts its node with :func:`run_node`, which stops cleanly on SIGINT, SIGTERM,
+SIGHUP or SIGQUIT (:data:`STOP_SIGNALS`).
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import re
 import signal
 import sys
@@ -28,7 +30,7 @@ from vbus.clock import MonotonicClock, monotonic_s
 from vbus.log import check_log_path, check_output_file
 from vbus.node import Node
 from vbus.scheduling import ProcessScheduling, apply_scheduling, cpu_list, rt_priority
-from vbus.wall import WallRunner, WallStats
+from vbus.wall import BUS_GONE, WallRunner, WallStats
 
 log = logging.getLogger(__name__)
 
@@ -120,6 +122,9 @@ class StopRequest:
     def __init__(self) -> None:
         self.requested = False
         self.signal_name: str | None = None
+        #: Set by a second signal (128 + its number): the exit code once the body is done.
+        self.exit_code: int | None = None
+        self.second_signal_name: str | None = None
         self._callbacks: list[Callable[[], None]] = []
 
     def on_stop(self, callback: Callable[[], None]) -> None:
@@ -145,12 +150,14 @@ def run_cli(
     prog: str | None = None,
     configure_logging: bool = True,
 ) -> int:
-    """Run a tool's body with graceful SIGINT/SIGTERM and one-line errors.
+    """Run a tool's body with graceful SIGINT/SIGTERM/SIGHUP/SIGQUIT and one-line errors.
 
-    The first SIGINT or SIGTERM requests a stop (the body finishes, logs are closed, exit code
-    as the body returns: 0 on a clean stop); a second one exits at once with 128 + signal,
-    unless it is the same signal within :data:`REPEAT_WINDOW_S` (``timeout`` delivers its
-    SIGTERM twice: to the process, then to its group).
+    The first signal of :data:`STOP_SIGNALS` requests a stop (the body finishes, logs are
+    closed, exit code as the body returns: 0 on a clean stop). A second one never cuts the
+    body short: the logs and results are still written whole, and the exit code is then
+    128 + that signal (the same signal again within :data:`REPEAT_WINDOW_S` is the same request:
+    ``timeout`` delivers its SIGTERM twice, to the process and to its group). Only a third
+    signal exits at once (a body that does not stop).
     Any exception becomes ``error: <one line>`` on stderr and exit code 1 (with the
     traceback when ``debug``).
 
@@ -178,7 +185,15 @@ def run_cli(
     stop = StopRequest()
     previous = _install_signal_handlers(stop)
     try:
-        return main_body(stop)
+        code = main_body(stop)
+        if stop.exit_code is not None:
+            print(
+                f"{prog + ': ' if prog else ''}{stop.second_signal_name} after "
+                f"{stop.signal_name}: exit {stop.exit_code}",
+                file=sys.stderr,
+            )
+            return stop.exit_code
+        return code
     except Exception as exc:
         if debug:
             traceback.print_exc()
@@ -200,6 +215,7 @@ def run_node(
     max_duration_ns: int | None = None,
     poll_window_ns: int | None = None,
     prog: str = "",
+    on_runner: Callable[[WallRunner], None] | None = None,
 ) -> WallStats:
     """Open the bus from the shared flags, host ``node`` until done, close everything.
 
@@ -208,6 +224,9 @@ def run_node(
     the run cleanly.
     ``poll_window_ns``: the runner's expected-arrival poll window (None: its default,
     :data:`vbus.wall.POLL_WINDOW_NS`, none under a real-time policy; 0 disables it).
+    ``on_runner``: called with the runner before it runs (a tool that saves results as it goes
+    reads its statistics so far). A bus that is gone ends the run with ``stop_reason``
+    :data:`vbus.wall.BUS_GONE` (see :func:`bus_gone_exit`).
 
     Returns
     -------
@@ -230,17 +249,35 @@ def run_node(
             poll_window_ns=poll_window_ns,
         )
         stop.on_stop(runner.stop)
+        if on_runner is not None:
+            on_runner(runner)
         stats = runner.run()
     finally:
         bus.shutdown()
-    print(stats.summary(), file=sys.stderr)
+    print(stats.summary(), file=sys.stderr, flush=True)
     return stats
+
+
+def bus_gone_exit(stats: WallStats, prog: str) -> int | None:
+    """For a run that ended because the bus is gone: its one ``error:`` line on stderr, and
+    exit code 1; None for any other end."""
+    if stats.stop_reason != BUS_GONE:
+        return None
+    print(f"{prog}: error: bus gone: {stats.stop_detail}", file=sys.stderr, flush=True)
+    return 1
 
 
 #: A second signal this soon after the first, of the same kind, is the same request delivered
 #: twice, not an impatient user: ``timeout`` sends SIGTERM to its child and then to the child's
 #: process group, and ``kill PID; kill -- -PGID`` does the same.
 REPEAT_WINDOW_S = 0.5
+
+#: The signals that end a run cleanly (SIGHUP: the terminal went away; SIGQUIT: Ctrl-\\).
+STOP_SIGNALS = tuple(
+    getattr(signal, name)
+    for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+    if hasattr(signal, name)
+)
 
 
 def _install_signal_handlers(
@@ -250,16 +287,28 @@ def _install_signal_handlers(
     if threading.current_thread() is not threading.main_thread():
         return previous  # signal.signal only works in the main thread (e.g. in tests)
     first: list[tuple[int, float]] = []  # (signal, when) of the request
+    owner = os.getpid()
 
     def handle(signum: int, _frame: FrameType | None) -> None:
+        if os.getpid() != owner:
+            # A forked child (a worker pool) inherited this handler: the signal does to it
+            # what it would have done without us.
+            signal.signal(signum, previous.get(signum) or signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
         if stop.requested:
             if first and first[0][0] == signum and clock() - first[0][1] < REPEAT_WINDOW_S:
                 return  # the same request again (module constant REPEAT_WINDOW_S)
-            raise SystemExit(128 + signum)
+            if stop.exit_code is None:
+                # Never cut the body short: it is stopping and writes its logs and results.
+                stop.exit_code = 128 + signum
+                stop.second_signal_name = signal.Signals(signum).name
+                return
+            raise SystemExit(128 + signum)  # a third signal: the body does not stop
         first.append((signum, clock()))
         stop.request(signal.Signals(signum).name)
 
-    for signum in (signal.SIGINT, signal.SIGTERM):
+    for signum in STOP_SIGNALS:
         previous[signum] = signal.getsignal(signum)  # type: ignore[assignment]
         signal.signal(signum, handle)
     return previous

@@ -170,6 +170,29 @@ def read_log(path: str | Path) -> list[tuple[int, Frame]]:
 REORDER_HORIZON_S = 0.1
 
 
+def flush_writer(writer: can.Listener) -> None:
+    """Push what a python-can writer buffers to the operating system, the file valid as it is.
+
+    A text writer (candump ``.log``, ``.asc``) only needs its file flushed. python-can's
+    ``BLFWriter`` also holds its objects in memory until a container of 128 KiB is full: the
+    buffered objects are written as one (smaller) container, and the file header, which holds
+    the start time every object's timestamp is relative to (and the object count), is rewritten,
+    so that a file cut off after this point (SIGKILL) reads back with the right timestamps.
+    A writer of another kind is left alone.
+    """
+    if isinstance(writer, can.BLFWriter):
+        before = writer.file.tell()
+        writer._flush()  # the only way to close a container before it is full
+        end = writer.file.tell()
+        if end != before and writer.file.seekable():
+            writer.file.seek(0)
+            writer._write_header(end)  # as BLFWriter.stop() does
+            writer.file.seek(end)
+    file = getattr(writer, "file", None)
+    if file is not None and not file.closed:
+        file.flush()
+
+
 class TimeOrderedLog:
     """A python-can writer that is fed in processing order and writes in timestamp order.
 
@@ -178,16 +201,17 @@ class TimeOrderedLog:
     but is read (and logged) after it; written as fed, the log would step back in time by
     the node's processing time (tens of µs, up to ms on a loaded host), which ``canplayer``
     and plotting tools do not expect. So records wait in a heap until one stamped
-    :data:`REORDER_HORIZON_S` later has come in, and :meth:`stop` writes the rest: every
-    record is written, in timestamp order (feeding order at equal stamps), unless one was
-    held back longer than the horizon.
+    :data:`REORDER_HORIZON_S` later has come in, or :meth:`flush` is called with a time that
+    far on, and :meth:`stop` writes the rest: every record is written, in timestamp order
+    (feeding order at equal stamps), unless one was held back longer than the horizon.
 
     Parameters
     ----------
     writer
         The python-can writer (``can.Logger(path)``); stopped by :meth:`stop`.
     horizon_s
-        How far behind the newest stamp a record is written (s).
+        How far behind the newest stamp (or the time given to :meth:`flush`) a record is
+        written (s).
     """
 
     def __init__(self, writer: can.Listener, horizon_s: float = REORDER_HORIZON_S) -> None:
@@ -196,17 +220,31 @@ class TimeOrderedLog:
         self._pending: list[tuple[float, int, can.Message]] = []
         self._fed = 0
         self._newest_s = float("-inf")
+        #: Records were fed since the last :meth:`flush` that left nothing pending.
+        self.dirty = False
 
     def __call__(self, msg: can.Message) -> None:
         """Record ``msg``; write every record older than the horizon."""
         heappush(self._pending, (msg.timestamp, self._fed, msg))
         self._fed += 1
+        self.dirty = True
         if msg.timestamp > self._newest_s:
             self._newest_s = msg.timestamp
         limit = self._newest_s - self._horizon_s
         pending, write = self._pending, self._writer
         while pending and pending[0][0] <= limit:
             write(heappop(pending)[2])
+
+    def flush(self, now_s: float) -> None:
+        """Write every record stamped at least the horizon before ``now_s`` (the bus's clock,
+        s), then push the writer's buffers to the operating system (:func:`flush_writer`):
+        the file then holds every record older than ``now_s`` minus the horizon."""
+        limit = now_s - self._horizon_s
+        pending, write = self._pending, self._writer
+        while pending and pending[0][0] <= limit:
+            write(heappop(pending)[2])
+        flush_writer(write)
+        self.dirty = bool(pending)
 
     def stop(self) -> None:
         """Write what is held back, in order, then stop (flush and close) the writer."""

@@ -78,6 +78,37 @@ Garbage collector
     :meth:`WallRunner.run` freezes the start-up heap (``gc.freeze``): a full collection of it
     would stall the loop for milliseconds at a random frame.
 
+Hostile or broken bus
+    Nothing a bus delivers ends the run. An exception from ``bus.recv`` of the kinds a backend
+    raises for bad input or a failing interface (:data:`RECV_ERRORS`: python-can's
+    ``CanError``, ``OSError``, ``ValueError``, ``struct.error``; udp_multicast raises
+    ``CanOperationError`` for a datagram it cannot unpack), and a received frame that is not a
+    classic data frame (error, remote, CAN FD, over 8 bytes), are counted by kind in
+    ``WallStats.rx_dropped`` (kinds: :data:`RX_DROP_KINDS`), the first of each kind is a logging
+    warning, and the loop goes on. The ``try`` around each ``recv`` costs nothing while nothing
+    is raised (CPython 3.11 zero-cost exceptions). Only a bus that is gone ends the run: when
+    every receive has failed for ``bus_gone_ns`` (default :data:`BUS_GONE_NS`, 2 s) with not one
+    success in between, :meth:`WallRunner.run` returns with ``stop_reason`` ``"bus gone"`` and
+    the last error in ``stop_detail``, the log closed as on any exit.
+
+After a host stall
+    A tick due when the bus was last found empty more than :data:`DRAIN_LATE_NS` ago (the
+    process was stalled, or busy: frames may have queued up meanwhile) first delivers the
+    frames already waiting on the bus, at most :data:`DRAIN_MAX_FRAMES`, in stamp order: they happened before the time the tick is given, and a node whose tick came
+    first would see their message as silent for the whole stall (the ECU: a false receive
+    timeout and FAULT). The drain stops at the first frame stamped after the tick's time (that
+    one is delivered right after the tick) or at the bound, so a flood cannot hold ticks off.
+    The node's deadline is asked again after the drain: the frames may have moved it.
+
+Periodic flush of the log
+    With a log, the runner writes out (:meth:`vbus.log.TimeOrderedLog.flush`) every
+    :data:`LOG_FLUSH_PERIOD_NS` the records older than the log's reorder horizon
+    (:data:`LOG_HORIZON_S`) and flushes the file to the operating system, so that what is on
+    disk lags the bus by at most horizon + period = 100 ms, whatever kills the process
+    (SIGKILL included). It happens at the top of a loop turn (after an event has been handled,
+    off the reaction path), and a blocking wait is cut short to the next flush while records
+    are held.
+
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
     :data:`PREPARE_MIN_NS` remain and no frame is waiting, which deadline comes next, so that
@@ -90,6 +121,7 @@ from __future__ import annotations
 import gc
 import logging
 import os
+import struct
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -123,6 +155,57 @@ REANCHOR_NS = 5_000_000_000
 POLL_WINDOW_NS = 300_000
 #: Lateness resolution of the statistics.
 LATENESS_BIN_NS = 10_000
+#: Every receive failing for this long, with no success in between, is a bus that is gone.
+BUS_GONE_NS = 2_000_000_000
+#: What ``bus.recv`` may raise for bad input or a failing interface: counted, never fatal
+#: (python-can's ``CanError`` covers ``CanOperationError``; a backend decoding raw bytes may
+#: raise ``ValueError`` or ``struct.error``; a socket ``OSError``).
+RECV_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueError, struct.error)
+#: The kinds of ``WallStats.rx_dropped``: an exception from ``recv`` whose cause is bad data
+#: (udp_multicast's unpack failure, a ``ValueError``), any other exception from ``recv`` (the
+#: interface), and received frames a classic-CAN node is not given.
+RX_DROP_KINDS = (
+    "undecodable",
+    "interface_error",
+    "error_frame",
+    "remote_frame",
+    "fd_frame",
+    "oversize_frame",
+)
+#: A tick this long after the bus was last found empty first delivers the frames waiting.
+DRAIN_LATE_NS = 1_000_000
+#: At most this many waiting frames are delivered before an overdue tick.
+DRAIN_MAX_FRAMES = 100
+#: The log is written out and flushed this often (ns)...
+LOG_FLUSH_PERIOD_NS = 25_000_000
+#: ...holding records this long (s) to write them in timestamp order: 75 + 25 = 100 ms of lag.
+LOG_HORIZON_S = 0.075
+
+
+def recv_error_kind(exc: BaseException) -> str:
+    """The :data:`RX_DROP_KINDS` kind of an exception raised by ``bus.recv``.
+
+    ``"undecodable"`` when the data was bad: a ``ValueError``/``struct.error``, or a
+    ``CanError`` raised from one that is not an ``OSError`` (udp_multicast's "could not unpack
+    received message" wraps msgpack's error); ``"interface_error"`` otherwise.
+    """
+    if isinstance(exc, (ValueError, struct.error)):
+        return "undecodable"
+    cause = exc.__cause__
+    if isinstance(exc, can.CanError) and cause is not None and not isinstance(cause, OSError):
+        return "undecodable"
+    return "interface_error"
+
+
+def frame_drop_kind(msg: can.Message) -> str:
+    """The :data:`RX_DROP_KINDS` kind of a received frame that is not a classic data frame."""
+    if msg.is_error_frame:
+        return "error_frame"
+    if msg.is_remote_frame:
+        return "remote_frame"
+    if msg.is_fd:
+        return "fd_frame"
+    return "oversize_frame"
 
 
 @dataclass
@@ -138,7 +221,6 @@ class WallStats:
     tx_errors: int = 0
     own_echoes_dropped: int = 0
     rx_clamped: int = 0
-    rx_not_classic: int = 0
     rx_reanchored: int = 0
     duration_ns: int = 0
     poll_window_ns: int = 0
@@ -146,8 +228,19 @@ class WallStats:
     window_polls: int = 0
     window_frames: int = 0
     stop_reason: str = ""
+    #: What ended the run, in words, when the reason alone does not say it (``"bus gone"``).
+    stop_detail: str = ""
     max_lateness_ns: int = 0
     lateness_bins: Counter[int] = field(default_factory=Counter)
+    #: Received input that was not given to the node, by kind (:data:`RX_DROP_KINDS`).
+    rx_dropped: Counter[str] = field(default_factory=Counter)
+    #: Frames delivered before an overdue tick (module docstring, "After a host stall").
+    drained_frames: int = 0
+
+    @property
+    def rx_not_classic(self) -> int:
+        """Received frames that were not classic data frames (error, remote, FD, oversize)."""
+        return sum(n for kind, n in self.rx_dropped.items() if kind.endswith("_frame"))
 
     def record_tick(self, lateness_ns: int) -> None:
         """Count one tick that came ``lateness_ns`` after its deadline."""
@@ -173,13 +266,38 @@ class WallStats:
     def summary(self) -> str:
         """One line for humans (stderr at exit)."""
         p50, p99 = (self.lateness_percentile_ns(q) / 1e6 for q in (50, 99))
+        reason = (
+            f"{self.stop_reason} ({self.stop_detail})" if self.stop_detail else self.stop_reason
+        )
         return (
-            f"{self.stop_reason}: {self.duration_ns / 1e9:.3f} s, ticks {self.ticks}, "
+            f"{reason}: {self.duration_ns / 1e9:.3f} s, ticks {self.ticks}, "
             f"late >{self.late_threshold_ns / 1e6:g} ms {self.late_ticks}, "
             f"lateness p50 {p50:.2f} ms p99 {p99:.2f} ms max {self.max_lateness_ns / 1e6:.2f} ms, "
             f"rx {self.frames_rx}, tx {self.frames_tx}, tx errors {self.tx_errors}, "
             f"own echoes dropped {self.own_echoes_dropped}"
+            + (f", rx dropped {dict(sorted(self.rx_dropped.items()))}" if self.rx_dropped else "")
         )
+
+
+#: ``WallStats.stop_reason`` of a run ended because every receive failed for ``bus_gone_ns``.
+BUS_GONE = "bus gone"
+#: A flush time that never comes (no log).
+_NEVER_NS = 1 << 62
+#: After an interface error, the next receive is tried this much later (ns).
+INTERFACE_RETRY_NS = 1_000_000
+
+
+def _stamp_of(msg: can.Message) -> float:
+    return float(msg.timestamp)
+
+
+def _one_line(exc: BaseException) -> str:
+    """``exc`` (and its cause, when it says more) as one line."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    cause = exc.__cause__
+    if cause is not None and str(cause) and str(cause) not in text:
+        text += f" ({type(cause).__name__}: {' '.join(str(cause).split())})"
+    return text
 
 
 def runs_real_time() -> bool:
@@ -218,6 +336,9 @@ class WallRunner:
         ``expected_frame_ns()`` (ns; 0 disables it; None, the default: :data:`POLL_WINDOW_NS`,
         or none when the process runs under a real-time policy at :meth:`run`; module
         docstring).
+    bus_gone_ns
+        End the run (``"bus gone"``) once every receive has failed for this long (ns; module
+        docstring, "Hostile or broken bus").
     """
 
     def __init__(
@@ -232,9 +353,12 @@ class WallRunner:
         late_threshold_ns: int = 2_000_000,
         log_channel: str | None = None,
         poll_window_ns: int | None = None,
+        bus_gone_ns: int = BUS_GONE_NS,
     ) -> None:
         if poll_window_ns is not None and poll_window_ns < 0:
             raise ValueError(f"poll_window_ns must be >= 0, got {poll_window_ns}")
+        if bus_gone_ns <= 0:
+            raise ValueError(f"bus_gone_ns must be > 0, got {bus_gone_ns}")
         self._poll_window_auto = poll_window_ns is None
         if poll_window_ns is None:
             poll_window_ns = POLL_WINDOW_NS
@@ -256,7 +380,15 @@ class WallRunner:
         self._last_node_deadline_ns = 0
         self._counted_stale_ns: int | None = None
         self._writer: TimeOrderedLog | None = None
+        self._flush_due_ns = _NEVER_NS
         self.stats = WallStats(late_threshold_ns=late_threshold_ns)
+        # Receiving: the bus's own recv while it works; _recv_probing while receives fail, to
+        # see the first success (nothing is counted on the healthy path).
+        self._recv: Callable[[float], can.Message | None] = bus.recv
+        self._bus_gone_ns = bus_gone_ns
+        self._failing_since_ns: int | None = None
+        self._bus_gone = ""
+        self._empty_at_ns = 0  # node time at which a receive last found nothing waiting
         prepare = getattr(node, "prepare", None)
         self._prepare: Callable[[int], object] | None = prepare if callable(prepare) else None
         self._prepared_ns: int | None = None  # the deadline the node last prepared for
@@ -300,11 +432,12 @@ class WallRunner:
         self._t0_ns = self._clock.now_ns()
         self._offset_ns = self._clock.realtime_offset_ns()
         self.stats.poll_window_ns = self._poll_window_ns if self._expected is not None else 0
-        self._writer = (
-            TimeOrderedLog(can.Logger(self._log_path)) if self._log_path is not None else None
-        )
+        if self._log_path is not None:
+            self._writer = TimeOrderedLog(can.Logger(self._log_path), horizon_s=LOG_HORIZON_S)
+            self._flush_due_ns = LOG_FLUSH_PERIOD_NS
         try:
             self.stats.stop_reason = self._loop()
+            self.stats.stop_detail = self._bus_gone
         finally:
             if freeze:
                 gc.unfreeze()
@@ -319,16 +452,18 @@ class WallRunner:
     def _loop(self) -> str:
         while True:
             if self._stop_requested:
-                return "stopped"
+                return BUS_GONE if self._bus_gone else "stopped"
             if self._stop_when is not None and self._stop_when():
                 return "finished"
             now = self.now_ns()
+            if now >= self._flush_due_ns:
+                self._flush_log(now)
             end = self._max_duration_ns
             if end is not None and now >= end:
                 return "max duration"
             deadline = self._effective_deadline()
             if deadline is not None and deadline <= now:
-                self._tick(now, deadline)
+                self._overdue(now, deadline)
                 continue
             if (
                 self._prepare is not None
@@ -337,10 +472,15 @@ class WallRunner:
                 and deadline - now >= PREPARE_MIN_NS
                 and (end is None or deadline < end)
             ):
-                msg = self._bus.recv(0.0)
+                try:
+                    msg = self._recv(0.0)
+                except RECV_ERRORS as exc:
+                    self._recv_failed(exc)
+                    continue
                 if msg is not None:
                     self._receive(msg)
                 else:
+                    self._empty_at_ns = now
                     self._prepared_ns = deadline
                     self._prepare(deadline)
                 continue
@@ -348,11 +488,102 @@ class WallRunner:
             for limit in (deadline, end):
                 if limit is not None:
                     wake = min(wake, limit)
-            if self._expected is not None and self._window(now, wake):
+            # A blocking wait ends at the next flush while the log holds records.
+            writer = self._writer
+            cap = self._flush_due_ns if writer is not None and writer.dirty else wake
+            if self._expected is not None and self._window(now, wake, cap):
                 continue
-            self._wait(now, wake)
+            self._wait(now, wake, cap)
 
-    def _window(self, now: int, wake: int) -> bool:
+    def _overdue(self, now: int, deadline: int) -> None:
+        """Tick the node for its ``deadline`` (ns), due at ``now``; after a stall, the frames
+        already waiting first (module docstring, "After a host stall")."""
+        if now - self._empty_at_ns <= DRAIN_LATE_NS:
+            self._tick(now, deadline)  # the usual case: the final approach just polled the bus
+            return
+        held = self._drain(now)
+        if self._stop_requested:
+            return  # the bus is gone: no tick, the loop ends
+        # The frames may have moved the node's deadline (a receive timeout, a schedule).
+        moved = self._effective_deadline()
+        if moved is not None and moved <= now:
+            # Node time never goes back: a frame re-anchored in the drain may be stamped later.
+            self._tick(max(now, self._last_node_ns), moved)
+        if held is not None:
+            self._receive(held)
+
+    def _drain(self, now: int) -> can.Message | None:
+        """Deliver the frames waiting on the bus stamped at or before ``now`` (node time), in
+        stamp order, at most :data:`DRAIN_MAX_FRAMES` reads; return the first frame stamped
+        after ``now`` (for the caller to deliver after the tick), or None."""
+        batch: list[can.Message] = []
+        held: can.Message | None = None
+        t0_offset = self._t0_ns + self._offset_ns
+        for _ in range(DRAIN_MAX_FRAMES):
+            try:
+                msg = self._recv(0.0)
+            except RECV_ERRORS as exc:
+                self._recv_failed(exc)
+                if self._stop_requested:
+                    break
+                continue
+            if msg is None:
+                self._empty_at_ns = now
+                break
+            ahead_ns = round(msg.timestamp * 1e9) - t0_offset - now
+            if 0 < ahead_ns <= REANCHOR_NS:  # (one far off is re-anchored when delivered)
+                held = msg
+                break
+            batch.append(msg)
+        batch.sort(key=_stamp_of)  # stable: arrival order at equal stamps
+        self.stats.drained_frames += len(batch)
+        for msg in batch:
+            self._receive(msg)
+        return held
+
+    def _recv_probing(self, timeout: float) -> can.Message | None:
+        """``bus.recv`` while receives fail: the first one that does not raise ends the run of
+        failures (and this probing)."""
+        msg = self._bus.recv(timeout)
+        self._failing_since_ns = None
+        self._recv = self._bus.recv
+        return msg
+
+    def _recv_failed(self, exc: BaseException) -> None:
+        """A receive raised ``exc``: count it by kind, warn once per kind, and end the run once
+        every receive has failed for ``bus_gone_ns``."""
+        kind = recv_error_kind(exc)
+        self._count_drop(kind, f"{type(exc).__name__}: {_one_line(exc)}")
+        now = self.now_ns()
+        since = self._failing_since_ns
+        if since is None:
+            self._failing_since_ns = now
+            self._recv = self._recv_probing
+        elif now - since >= self._bus_gone_ns:
+            self._bus_gone = (
+                f"every receive failed for {(now - since) / 1e9:.1f} s, last "
+                f"{type(exc).__name__}: {_one_line(exc)}"
+            )
+            self._stop_requested = True
+            return
+        if kind == "interface_error":
+            # A failing interface raises at once: do not spin on it (an undecodable datagram
+            # is read again at once, as the next one may be waiting).
+            self._clock.sleep_until(self._t0_ns + now + INTERFACE_RETRY_NS)
+
+    def _count_drop(self, kind: str, detail: str) -> None:
+        dropped = self.stats.rx_dropped
+        if not dropped[kind]:
+            log.warning("received %s (%s): dropped, further ones only counted", kind, detail)
+        dropped[kind] += 1
+
+    def _flush_log(self, now: int) -> None:
+        """Write out the log's records older than its horizon and flush the file."""
+        assert self._writer is not None
+        self._writer.flush((now + self._t0_ns + self._offset_ns) / 1e9)
+        self._flush_due_ns = now + LOG_FLUSH_PERIOD_NS
+
+    def _window(self, now: int, wake: int, cap: int) -> bool:
         """The expected-arrival poll window (module docstring); False: wait as usual.
 
         True after one poll inside the window, or one blocking wait until it opens; the loop
@@ -373,36 +604,54 @@ class WallRunner:
                 self._window_open = expected
                 self.stats.poll_windows += 1
             self.stats.window_polls += 1
-            msg = self._bus.recv(0.0)
+            try:
+                msg = self._recv(0.0)
+            except RECV_ERRORS as exc:
+                self._recv_failed(exc)
+                return True
             if msg is not None:
                 self.stats.window_frames += 1
                 self._receive(msg)
             else:
+                self._empty_at_ns = now
                 os.sched_yield()  # the sender may be waiting for this CPU: let it run
             return True
         # Before the window: block until it opens, unless the deadline (or the end) comes
         # first, or is already so close that _wait's final approach must take over.
-        until = min(opens, wake - SPIN_NS)
+        until = min(opens, wake - SPIN_NS, cap)
         if until <= now:
             return False
-        msg = self._bus.recv((until - now) / 1e9)
+        try:
+            msg = self._recv((until - now) / 1e9)
+        except RECV_ERRORS as exc:
+            self._recv_failed(exc)
+            return True
         if msg is not None:
             self._receive(msg)
+        else:
+            self._empty_at_ns = now
         return True
 
-    def _wait(self, now: int, wake: int) -> None:
+    def _wait(self, now: int, wake: int, cap: int) -> None:
+        """Wait for a frame until ``wake`` (ns), the final approach to it included; a blocking
+        wait ends at ``cap`` (the next log flush) if that comes first."""
         remaining = wake - now
-        if remaining > SPIN_NS:
-            msg = self._bus.recv((remaining - SPIN_NS) / 1e9)
+        try:
+            if remaining > SPIN_NS:
+                msg = self._recv(max(0, min(remaining - SPIN_NS, cap - now)) / 1e9)
+            else:
+                msg = self._recv(0.0)
+        except RECV_ERRORS as exc:
+            self._recv_failed(exc)
+            return
+        if msg is None:
+            self._empty_at_ns = now
+            if remaining <= BUSY_NS:
+                self._clock.spin_until(self._t0_ns + min(wake, now + POLL_NS))
+            elif remaining <= SPIN_NS:
+                target = min(wake - BUSY_NS, now + SPIN_NS // 10)
+                self._clock.sleep_until(self._t0_ns + target)
         else:
-            msg = self._bus.recv(0.0)
-            if msg is None:
-                if remaining > BUSY_NS:
-                    target = min(wake - BUSY_NS, now + SPIN_NS // 10)
-                    self._clock.sleep_until(self._t0_ns + target)
-                else:
-                    self._clock.spin_until(self._t0_ns + min(wake, now + POLL_NS))
-        if msg is not None:
             self._receive(msg)
 
     def _effective_deadline(self) -> int | None:
@@ -439,7 +688,7 @@ class WallRunner:
             self._record(msg, is_rx=True)
         if not is_classic_data(msg):
             # Error, remote or CAN FD frames: logged, never given to a classic-CAN node.
-            self.stats.rx_not_classic += 1
+            self._count_drop(frame_drop_kind(msg), f"id 0x{msg.arbitration_id:X}")
             return
         frame = Frame(msg.arbitration_id, bytes(msg.data), bool(msg.is_extended_id))
         stats = self.stats

@@ -85,25 +85,70 @@ def _handler_with_clock(times: list[float]) -> tuple[StopRequest, Any]:
 
 
 def test_the_same_signal_twice_at_once_is_one_request() -> None:
-    # `timeout` sends SIGTERM to the process, then to its group: one request, not an exit.
+    # `timeout` sends SIGTERM to the process, then to its group: one request, not a second.
     now = [100.0]
     stop, handler = _handler_with_clock(now)
     assert callable(handler)
     handler(signal.SIGTERM, None)
     assert stop.requested and stop.signal_name == "SIGTERM"
     now[0] += REPEAT_WINDOW_S / 2
-    handler(signal.SIGTERM, None)  # no SystemExit
-    now[0] += REPEAT_WINDOW_S
-    with pytest.raises(SystemExit) as exc:
-        handler(signal.SIGTERM, None)  # later: the user insists
-    assert exc.value.code == 128 + signal.SIGTERM
-
-
-def test_another_signal_after_a_request_exits_at_once() -> None:
-    now = [5.0]
-    _stop, handler = _handler_with_clock(now)
-    assert callable(handler)
     handler(signal.SIGTERM, None)
+    assert stop.exit_code is None
+    now[0] += REPEAT_WINDOW_S
+    handler(signal.SIGTERM, None)  # later: the user insists; noted, the body goes on
+    assert stop.exit_code == 128 + signal.SIGTERM
+
+
+@pytest.mark.parametrize("first", [signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGINT])
+def test_a_second_signal_never_cuts_the_body_short_a_third_exits(first: signal.Signals) -> None:
+    now = [5.0]
+    stop, handler = _handler_with_clock(now)
+    assert callable(handler)
+    handler(first, None)
+    assert stop.requested and stop.signal_name == first.name
+    second = signal.SIGINT if first != signal.SIGINT else signal.SIGTERM
+    handler(second, None)  # no SystemExit: the logs and results are still being written
+    assert stop.exit_code == 128 + second and stop.second_signal_name == second.name
+    third = signal.SIGQUIT if first != signal.SIGQUIT else signal.SIGHUP
     with pytest.raises(SystemExit) as exc:
-        handler(signal.SIGINT, None)
-    assert exc.value.code == 128 + signal.SIGINT
+        handler(third, None)  # a third: the body does not stop, exit at once
+    assert exc.value.code == 128 + third
+
+
+def test_sighup_and_sigquit_are_handled_like_sigterm() -> None:
+    stop, _ = _handler_with_clock([0.0])
+    previous = _install_signal_handlers(stop)
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
+            assert callable(signal.getsignal(signum)), signum
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
+
+
+@pytest.mark.parametrize(
+    ("suffix", "first", "second"),
+    [
+        (".blf", signal.SIGHUP, signal.SIGINT),
+        (".log", signal.SIGQUIT, signal.SIGTERM),
+        (".asc", signal.SIGTERM, signal.SIGQUIT),
+    ],
+)
+def test_two_different_signals_still_leave_a_complete_log(
+    tmp_path: Path, suffix: str, first: signal.Signals, second: signal.Signals
+) -> None:
+    log_path = tmp_path / f"node{suffix}"
+    args = [sys.executable, str(DUMMY), "-i", "virtual", "-c", "solo", "--period-ms", "1"]
+    args += ["--announce", "50", "--max-s", "60", "--log", str(log_path)]
+    with subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
+        assert _read_line(proc, 30) == "ticks 50\n"
+        proc.send_signal(first)
+        proc.send_signal(second)  # at once: while the first one's stop is under way
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 128 + second, err
+    report = json.loads(out.strip().splitlines()[-1])
+    assert report["stop_reason"] == "stopped"
+    with can.LogReader(log_path) as reader:
+        logged = list(reader)
+    assert len(logged) == report["tx"]  # every frame sent is in the log: written whole
+    assert f"{second.name} after {first.name}: exit {128 + second}" in err
