@@ -524,8 +524,8 @@ class WallRunner:
                 msg = self._recv(0.0)
             except RECV_ERRORS as exc:
                 self._recv_failed(exc)
-                if self._stop_requested:
-                    break
+                if self._stop_requested or recv_error_kind(exc) == "interface_error":
+                    break  # (junk is read past: good frames may wait behind it)
                 continue
             if msg is None:
                 self._empty_at_ns = now

@@ -80,7 +80,7 @@ def _signal_once_braking(channel: str, signum: int, failures: list[str]) -> None
     failures.append("the plant published no WHEEL_SPEED")
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT])
 def test_a_stop_cut_by_a_signal_is_reported_and_the_exit_stays_0(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], signum: signal.Signals
 ) -> None:

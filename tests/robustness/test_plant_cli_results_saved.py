@@ -1,0 +1,91 @@
+"""brake-plant saves ``--results`` after every stop, atomically, and a bus that is gone ends the
+run with its reason in the results and every finished stop kept.
+
+In-process runs on python-can's ``virtual`` bus with no ECU (the hydraulics follow the driver: a
+stop from 30 km/h takes about a second of wall-clock time).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import can
+import pytest
+
+import vbus.cli_common
+from tools import plant_cli
+from vbus.wall import BUS_GONE, BUS_GONE_NS
+
+SHORT = ["-i", "virtual", "--wait-ecu-s", "0", "--speed-kmh", "30"]
+
+
+def test_results_are_saved_after_every_stop(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    results = tmp_path / "plant.json"
+    saved: list[dict[str, Any]] = []
+    write = plant_cli._write_json
+
+    def spy(path: str, data: dict[str, Any]) -> None:
+        write(path, data)
+        saved.append(json.loads(Path(path).read_text(encoding="utf-8")))  # what a reader sees
+
+    monkeypatch.setattr(plant_cli, "_write_json", spy)
+    argv = [*SHORT, "-c", "saved-each", "--stops", "3", "--pause-s", "0.1"]
+    assert plant_cli.main([*argv, "--results", str(results)]) == 0
+    capsys.readouterr()
+    # After stops 1 and 2 (the run still going), then once at the end.
+    assert [len(s["stops"]) for s in saved] == [1, 2, 3]
+    assert [s["stop_reason"] for s in saved] == [None, None, "finished"]
+    assert all(s["stops"][0]["completed"] for s in saved)
+    assert saved[0]["wall"]["frames_tx"] > 0 and saved[0]["wall"]["rx_dropped"] == {}
+    assert saved[-1] == json.loads(results.read_text(encoding="utf-8"))
+    assert [p.name for p in tmp_path.iterdir()] == ["plant.json"]  # no temporary file left
+
+
+class GoneAfter(can.BusABC):
+    """A virtual bus on which every receive fails (``OSError``) from ``after_s`` on."""
+
+    def __init__(self, channel: str, after_s: float) -> None:
+        self._inner = can.Bus(interface="virtual", channel=channel)
+        self._fail_at = time.monotonic() + after_s
+        super().__init__(channel=channel)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        if time.monotonic() >= self._fail_at:
+            raise can.CanOperationError("Failed to wait for IP/UDP socket: gone")
+        return self._inner.recv(timeout)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._inner.send(msg, timeout)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        raise AssertionError("recv is overridden")
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self._inner.shutdown()
+
+
+def test_a_bus_that_is_gone_ends_the_run_with_the_reason_and_the_finished_stops(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Stop 1 (about a second), then a pause longer than the bus takes to be declared gone.
+    monkeypatch.setattr(vbus.cli_common, "open_bus_from_args", lambda _args: GoneAfter("gone", 1.5))
+    results = tmp_path / "plant.json"
+    argv = [*SHORT, "-c", "gone", "--stops", "2", "--pause-s", str(10 * BUS_GONE_NS / 1e9)]
+    rc = plant_cli.main([*argv, "--results", str(results)])
+    captured = capsys.readouterr()
+    assert rc == 1
+    data = json.loads(results.read_text(encoding="utf-8"))
+    assert data["stop_reason"] == BUS_GONE
+    assert data["stop_detail"].startswith("every receive failed for 2.0 s, last CanOperationError")
+    assert len(data["stops"]) == 1 and data["stops"][0]["completed"], data["stops"]
+    assert data["wall"]["rx_dropped"]["interface_error"] > 0
+    err = captured.err.splitlines()
+    assert err[-1].startswith("brake-plant: error: bus gone: every receive failed for 2.0 s")
+    assert any(line.startswith(f"{BUS_GONE} (every receive failed") for line in err), err
+    assert captured.out.startswith("stop 1: ")
