@@ -94,10 +94,12 @@ Hostile or broken bus
 After a host stall
     A tick due when the bus was last found empty more than :data:`DRAIN_LATE_NS` ago (the
     process was stalled, or busy: frames may have queued up meanwhile) first delivers the
-    frames already waiting on the bus, at most :data:`DRAIN_MAX_FRAMES`, in stamp order: they happened before the time the tick is given, and a node whose tick came
-    first would see their message as silent for the whole stall (the ECU: a false receive
-    timeout and FAULT). The drain stops at the first frame stamped after the tick's time (that
-    one is delivered right after the tick) or at the bound, so a flood cannot hold ticks off.
+    frames already waiting on the bus, at most :data:`DRAIN_MAX_FRAMES`, in stamp order: they
+    happened before the time the tick is given, and a node whose tick came first would see
+    their message as silent for the whole stall (the ECU: a false receive timeout and FAULT).
+    The drain stops at the first frame stamped after the tick's time (that one is delivered
+    right after the tick), at an interface error (an undecodable datagram is read past) or at
+    the bound, so a flood cannot hold ticks off.
     The node's deadline is asked again after the drain: the frames may have moved it.
 
 Periodic flush of the log
