@@ -48,6 +48,9 @@ from tests.process.procs import PY, ROOT, Lines
 
 GROUP = "239.74.163.2"
 BUS = ["-i", "udp_multicast", "-c", GROUP]
+#: A long series of stops: traffic for as many ECUs as the kills need.
+PLANT_FLAGS = ["--road", "icy", "--speed-kmh", "60", "--stops", "1000", "--pause-s", "0.5"]
+PLANT_FLAGS += ["--wait-ecu-s", "0", "--actuator", "fast"]
 #: Frames of the recorder and of the ECU's log are the same frame when their stamps are this
 #: close (the ECU stamps what it sends before sending it; the recorder on arrival).
 MATCH_S = 0.05
@@ -195,8 +198,7 @@ def run_kills(
         lines.follow("logger-err", logger.stderr)
         lines.wait_for("logger", r"Started")
         plant = ns.popen(
-            [python, "-m", "plant", *BUS, "--road", "icy", "--speed-kmh", "60"]
-            + ["--stops", "1000", "--pause-s", "0.5", "--wait-ecu-s", "0", "--actuator", "fast"],
+            [python, "-m", "plant", *BUS, *PLANT_FLAGS],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
