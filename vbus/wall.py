@@ -506,11 +506,13 @@ class WallRunner:
         held = self._drain(now)
         if self._stop_requested:
             return  # the bus is gone: no tick, the loop ends
-        # The frames may have moved the node's deadline (a receive timeout, a schedule).
+        # The frames may have moved the node's deadline (a receive timeout, a schedule). The
+        # tick is given the time after the drain: the answers to the drained frames were
+        # stamped with the clock as they went out, and the tick's frames go out after them.
+        now = self.now_ns()
         moved = self._effective_deadline()
         if moved is not None and moved <= now:
-            # Node time never goes back: a frame re-anchored in the drain may be stamped later.
-            self._tick(max(now, self._last_node_ns), moved)
+            self._tick(now, moved)
         if held is not None:
             self._receive(held)
 
