@@ -139,16 +139,23 @@ def test_two_different_signals_still_leave_a_complete_log(
 ) -> None:
     log_path = tmp_path / f"node{suffix}"
     args = [sys.executable, str(DUMMY), "-i", "virtual", "-c", "solo", "--period-ms", "1"]
-    args += ["--announce", "50", "--max-s", "60", "--log", str(log_path)]
+    args += ["--announce", "50", "--max-s", "60", "--log", str(log_path), "--linger-s", "2"]
     with subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
         assert _read_line(proc, 30) == "ticks 50\n"
         proc.send_signal(first)
-        proc.send_signal(second)  # at once: while the first one's stop is under way
+        # At once: while the first one's stop is under way, or while the body writes its
+        # report (it takes 2 s to: the signal cannot come after it on a loaded host).
+        proc.send_signal(second)
         out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 128 + second, err
+    # (Both may be pending when Python runs its handlers, which it does in signal-number
+    # order: either is then the first.)
+    assert proc.returncode in (128 + first, 128 + second), err
     report = json.loads(out.strip().splitlines()[-1])
     assert report["stop_reason"] == "stopped"
     with can.LogReader(log_path) as reader:
         logged = list(reader)
     assert len(logged) == report["tx"]  # every frame sent is in the log: written whole
-    assert f"{second.name} after {first.name}: exit {128 + second}" in err
+    assert (
+        f"{second.name} after {first.name}: exit {128 + second}" in err
+        or f"{first.name} after {second.name}: exit {128 + first}" in err
+    ), err

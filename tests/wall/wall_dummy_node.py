@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from collections.abc import Callable
 
 from dbc.frame import Frame
@@ -96,6 +97,8 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         "late_ticks": stats.late_ticks,
         "rx_times": [t for _, t in node.received],
     }
+    # A body that takes this long to write its results after the run (a signal meanwhile).
+    time.sleep(args.linger_s)
     print(json.dumps(report), flush=True)
     return 0
 
@@ -108,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--target-rx", type=int, default=None)
     parser.add_argument("--max-s", type=float, default=30.0)
     parser.add_argument("--announce", type=int, default=0, help="print 'ticks N' after N ticks")
+    parser.add_argument("--linger-s", type=float, default=0.0, help="wait before the report")
     args = parser.parse_args(argv)
     return run_cli(lambda stop: _body(args, stop), debug=args.debug, prog=parser.prog)
 
