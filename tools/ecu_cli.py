@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import sys
 import types
 import typing
 from collections import Counter
@@ -55,6 +54,7 @@ from vbus.cli_common import (
     check_output_paths,
     run_cli,
     run_node,
+    say,
     warn_in_process_bus,
 )
 
@@ -439,11 +439,9 @@ class EcuMonitor:
                 self.fault_entries += 1
             if self._echo:
                 faults = ",".join(sorted(self.node.faults(now_ns))) or "-"
-                print(
+                say(
                     f"{PROG}: {now_ns / 1e9:9.3f} s {self._last.name} -> {state.name} "
-                    f"(faults {faults})",
-                    file=sys.stderr,
-                    flush=True,
+                    f"(faults {faults})"
                 )
             self._last = state
         return frames
@@ -474,7 +472,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         poll_window_ns=None if window is None else round(window * 1_000),
         prog=PROG,
     )
-    print(monitor.summary(), file=sys.stderr, flush=True)
+    say(monitor.summary())
     gone = bus_gone_exit(stats, PROG)
     return 0 if gone is None else gone
 

@@ -32,7 +32,6 @@ import argparse
 import contextlib
 import json
 import os
-import sys
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -71,6 +70,7 @@ from vbus.cli_common import (
     check_output_paths,
     run_cli,
     run_node,
+    say,
     warn_in_process_bus,
 )
 from vbus.wall import BUS_GONE, WallRunner, WallStats
@@ -660,10 +660,9 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         series.end(f"{BUS_GONE}: {stats.stop_detail}")
     done = sum(r.completed for r in series.results)
     if args.wait_ecu_s > 0 and series.results and not series.results[0].ecu_ready_at_start:
-        print(
+        say(
             f"{PROG}: warning: no ECU ready within {args.wait_ecu_s:g} s; the first stop "
-            "started anyway",
-            file=sys.stderr,
+            "started anyway"
         )
     if args.results is not None:
         _write_json(args.results, results(stats))
@@ -671,13 +670,10 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     if gone is not None:
         return gone
     if stats.stop_reason == "stopped":
-        print(f"{PROG}: stopped: {done} of {series.stops} stops completed", file=sys.stderr)
+        say(f"{PROG}: stopped: {done} of {series.stops} stops completed")
         return 0
     if done < series.stops:
-        print(
-            f"{PROG}: {done} of {series.stops} stops completed ({stats.stop_reason})",
-            file=sys.stderr,
-        )
+        say(f"{PROG}: {done} of {series.stops} stops completed ({stats.stop_reason})")
         return EXIT_INCOMPLETE
     return 0
 

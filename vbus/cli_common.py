@@ -37,6 +37,15 @@ log = logging.getLogger(__name__)
 _PLAIN_CHANNEL = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 
+def say(line: str) -> None:
+    """Write one line on stderr in one ``write`` and flush it. ``print`` writes the text and
+    the newline separately, so on an unbuffered stderr (``python -u``) shared with another
+    process, that process's line could land between them (``...messagefinished: ...``); one
+    write of at most ``PIPE_BUF`` bytes to a pipe is never interleaved."""
+    sys.stderr.write(line + "\n")
+    sys.stderr.flush()
+
+
 def add_bus_flags(
     parser: argparse.ArgumentParser,
     title: str = "CAN bus (unset: python-can's config file and CAN_* vars)",
@@ -92,7 +101,7 @@ def apply_scheduling_from_args(args: argparse.Namespace, prog: str) -> ProcessSc
     """
     scheduling = apply_scheduling(getattr(args, "cpu", None), getattr(args, "rt_priority", None))
     if scheduling != ProcessScheduling():
-        print(f"{prog}: scheduling: {scheduling.describe()}", file=sys.stderr)
+        say(f"{prog}: scheduling: {scheduling.describe()}")
     return scheduling
 
 
@@ -187,10 +196,9 @@ def run_cli(
     try:
         code = main_body(stop)
         if stop.exit_code is not None:
-            print(
+            say(
                 f"{prog + ': ' if prog else ''}{stop.second_signal_name} after "
-                f"{stop.signal_name}: exit {stop.exit_code}",
-                file=sys.stderr,
+                f"{stop.signal_name}: exit {stop.exit_code}"
             )
             return stop.exit_code
         return code
@@ -199,7 +207,7 @@ def run_cli(
             traceback.print_exc()
         prefix = f"{prog}: " if prog else ""
         message = " ".join(str(exc).split()) or type(exc).__name__
-        print(f"{prefix}error: {message}", file=sys.stderr)
+        say(f"{prefix}error: {message}")
         return 1
     finally:
         for signum, handler in previous.items():
@@ -254,7 +262,7 @@ def run_node(
         stats = runner.run()
     finally:
         bus.shutdown()
-    print(stats.summary(), file=sys.stderr, flush=True)
+    say(stats.summary())
     return stats
 
 
@@ -263,7 +271,7 @@ def bus_gone_exit(stats: WallStats, prog: str) -> int | None:
     exit code 1; None for any other end."""
     if stats.stop_reason != BUS_GONE:
         return None
-    print(f"{prog}: error: bus gone: {stats.stop_detail}", file=sys.stderr, flush=True)
+    say(f"{prog}: error: bus gone: {stats.stop_detail}")
     return 1
 
 
@@ -340,10 +348,9 @@ def warn_in_process_bus(args: argparse.Namespace, prog: str) -> None:
     """One line on stderr when the bus is ``virtual``: no other process sees its frames."""
     interface = configured_interface(args)
     if interface in IN_PROCESS_INTERFACES:
-        print(
+        say(
             f"{prog}: warning: interface {interface!r} does not cross processes: nothing "
-            "outside this process will see the frames (use udp_multicast or socketcan)",
-            file=sys.stderr,
+            "outside this process will see the frames (use udp_multicast or socketcan)"
         )
 
 
