@@ -104,10 +104,10 @@ def period_jitter(times_ns: Sequence[int], period_ns: int) -> dict[str, Any]:
     period_ns
         The nominal period T [ns].
     """
-    gaps = np.diff(np.asarray(times_ns, dtype=np.int64))
+    gaps = np.diff(np.asarray(times_ns, dtype=np.int64)).astype(np.int64)
     dev = np.abs(gaps - period_ns)
     return {
-        "period_s": float(np.median(gaps)) / 1e9 if gaps.size else None,
+        "period_s": float(np.median(gaps.astype(np.float64))) / 1e9 if gaps.size else None,
         "jitter": percentiles(dev.tolist()),
         "late": int(np.sum(gaps.astype(np.float64) > LATE_GAP_FACTOR * period_ns)),
         "gaps": int(gaps.size),
