@@ -39,7 +39,8 @@ def test_a_sigkill_loses_at_most_100_ms_of_the_log(tmp_path: Path) -> None:
     results = run_kills(tmp_path, [".log", ".asc", ".blf"], kills=2, seed=3)
     print(summarise(results))
     for result in results:
-        # The log read back (a torn candump line left out), with hundreds of frames in it.
-        assert result.logged > 100, result
-        assert result.ecu_sent_before_kill > 30, result
+        # The log read back (a torn candump line left out), with the ECU's traffic of the
+        # 0.3-1.5 s it ran after STANDBY (some 300 frames a second) in it.
+        assert result.logged > 30, result
+        assert result.ecu_sent_before_kill > 10, result
         assert result.behind_alive_ms <= BOUND_MS + TOLERANCE_MS, result
