@@ -108,8 +108,9 @@ Periodic flush of the log
     (:data:`LOG_HORIZON_S`) and flushes the file to the operating system, so that what is on
     disk lags the bus by at most horizon + period = 100 ms, whatever kills the process
     (SIGKILL included). It happens at the top of a loop turn (after an event has been handled,
-    off the reaction path), and a blocking wait is cut short to the next flush while records
-    are held.
+    off the reaction path), never inside an expected-arrival poll window (it waits for the
+    window's end, at most ``2 * poll_window_ns``), and a blocking wait is cut short to the next
+    flush while records are held.
 
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
@@ -391,6 +392,7 @@ class WallRunner:
         self._failing_since_ns: int | None = None
         self._bus_gone = ""
         self._empty_at_ns = 0  # node time at which a receive last found nothing waiting
+        self._polling = False  # the last loop turn polled inside a poll window
         prepare = getattr(node, "prepare", None)
         self._prepare: Callable[[int], object] | None = prepare if callable(prepare) else None
         self._prepared_ns: int | None = None  # the deadline the node last prepared for
@@ -457,9 +459,12 @@ class WallRunner:
                 return BUS_GONE if self._bus_gone else "stopped"
             if self._stop_when is not None and self._stop_when():
                 return "finished"
-            now = self.now_ns()
+            now = self._now_ns() - self._t0_ns
             if now >= self._flush_due_ns:
-                self._flush_log(now)
+                if self._polling:
+                    self._polling = False  # not inside a poll window: once it is over
+                else:
+                    self._flush_log(now)
             end = self._max_duration_ns
             if end is not None and now >= end:
                 return "max duration"
@@ -608,6 +613,7 @@ class WallRunner:
                 self._window_open = expected
                 self.stats.poll_windows += 1
             self.stats.window_polls += 1
+            self._polling = True
             try:
                 msg = self._recv(0.0)
             except RECV_ERRORS as exc:
