@@ -548,16 +548,16 @@ def result_line(result: StopResult, limit_m: float, actuator_limit_m: float | No
 
 
 def _write_json(path: str, data: dict[str, Any]) -> None:
-    """Replace ``path`` with ``data`` atomically: a reader (or a crash) sees the old file or
-    the new one whole, never a part (temporary file in the same directory, then
-    ``os.replace``)."""
+    """Replace ``path`` with ``data`` atomically: a reader, or a process killed at any moment,
+    sees the old file or the new one whole, never a part (temporary file in the same
+    directory, then ``os.replace``). No ``fsync``: this runs between two events of the run
+    (after each stop), where a disk flush could stall the loop for tens of ms; the rename is
+    atomic for every crash of the process, only not for a power cut."""
     target = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as out:
             out.write(json.dumps(data, indent=2) + "\n")
-            out.flush()
-            os.fsync(out.fileno())
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(OSError):
