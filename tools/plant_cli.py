@@ -32,7 +32,6 @@ import argparse
 import contextlib
 import json
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -554,9 +553,11 @@ def _write_json(path: str, data: dict[str, Any]) -> None:
     (after each stop), where a disk flush could stall the loop for tens of ms; the rename is
     atomic for every crash of the process, only not for a power cut."""
     target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    # Named after this process (two plants writing one path never share a temporary file);
+    # created as any file the user writes (umask), not private as mkstemp's.
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as out:
+        with tmp.open("w", encoding="utf-8") as out:
             out.write(json.dumps(data, indent=2) + "\n")
         os.replace(tmp, target)
     except BaseException:
