@@ -25,6 +25,22 @@ reference model checks independently. Kinds of frame:
   duplicate of the latest), unchanged;
 - ``race``: the counter the genuine sender will use next, with forged values, sent just before
   that genuine frame.
+
+With SecOC (a sender given a :class:`dbc.secoc.FreshnessTransmitter`, the transmit side the
+nodes use), genuine frames are secured; the attacker has the DBC, not the key: its frames
+carry SecOC fields it chose (:func:`attacker_fields`: the freshness the sender uses next with a
+MAC made under another key, random bytes, or the latest genuine frame's fields), ``forged``
+frames start from the latest genuine frame's values with some changed, and two more kinds:
+
+- ``bad_mac``: the next counter and freshness with the genuine values, a MAC from another key;
+  or the latest genuine frame with bits of its MAC flipped;
+- replays reach back :data:`MAX_SECOC_REPLAY_AGE` frames, every age in turn.
+
+A silenced secured sender that restarts keeps its freshness (it never repeats for a key) and,
+half of the time, resumes with a margin above it (as after a restart from a stored value), of
+at most :data:`MAX_RESTART_MARGIN`: genuine frames then always lie within the 256 values the
+receiver's reconstruction bridges, and its resynchronisation attempts never decide a genuine
+frame's fate (they still run, at start and after every timeout).
 """
 
 from __future__ import annotations
@@ -37,7 +53,13 @@ from dataclasses import dataclass, field
 from dbc import e2e
 from dbc.codec import Codec
 from dbc.frame import Frame
-from tests.helpers.rx_reference import MessageRules
+from dbc.secoc import FreshnessTransmitter
+from tests.helpers.rx_reference import (
+    MessageRules,
+    SecOcRules,
+    cmac_truncated,
+    keyed_cmac,
+)
 
 MS = 1_000_000
 US = 1_000
@@ -45,7 +67,15 @@ CLASSIC_LENGTHS = tuple(range(9))
 FD_LENGTHS = (12, 16, 20, 24, 32, 48, 64)
 ALL_LENGTHS = CLASSIC_LENGTHS + FD_LENGTHS
 MAX_REPLAY_AGE = 20
-HISTORY_FRAMES = 64  # what a sender keeps of its own frames (replays up to this age)
+MAX_SECOC_REPLAY_AGE = 300
+HISTORY_FRAMES = MAX_SECOC_REPLAY_AGE + 1  # what a sender keeps of its own frames
+#: The attacker's own key: a MAC made with it is well formed and wrong.
+ATTACKER_KEY = bytes(range(16))
+_ATTACKER_CMAC = keyed_cmac(ATTACKER_KEY)
+#: A restarted secured sender resumes up to this far above its last freshness value: less
+#: than the 256 values an 8-bit truncated freshness bridges, so that no genuine frame is ever
+#: refused (a larger jump is refused until the message times out: a test of its own).
+MAX_RESTART_MARGIN = 200
 
 Protect = Callable[[MessageRules, bytearray], None]
 """Writes a message's protection into a packed payload (E2E today)."""
@@ -155,9 +185,31 @@ def range_frame(rng: random.Random, rules: MessageRules, counter: int, protect: 
     return Frame(rules.frame_id, pack(rules, raws, counter, protect), rules.extended)
 
 
+def attacker_fields(
+    rng: random.Random, secoc: SecOcRules, data: bytearray, next_freshness: int, latest: bytes
+) -> None:
+    """SecOC fields an attacker without the key writes into ``data`` (after the authentic PDU).
+
+    Half of the time the best guess: the truncated freshness the sender uses next and a CMAC
+    over it under :data:`ATTACKER_KEY`; else random bytes or the latest genuine frame's fields.
+    """
+    start, end = secoc.authentic_length, secoc.mac_offset + secoc.mac_bytes
+    pick = rng.random()
+    if pick < 0.5:
+        data[start] = next_freshness & secoc.freshness_mask
+        data[secoc.mac_offset : end] = cmac_truncated(secoc, _ATTACKER_CMAC, data, next_freshness)
+    elif pick < 0.75:
+        data[start:end] = rng.randbytes(end - start)
+    else:
+        data[start:end] = latest[start:end]
+
+
 @dataclass
 class GenuineSender:
-    """The real sender of one message: counter +1 per frame (sent or lost), recent history."""
+    """The real sender of one message: counter +1 per frame (sent or lost), recent history.
+
+    ``tx`` (SecOC on): every frame is secured with the next freshness value, a lost one too.
+    """
 
     rules: MessageRules
     protect: Protect = e2e_protect
@@ -165,6 +217,21 @@ class GenuineSender:
     #: Frames that reached the bus, the latest last (what an attacker can record).
     history: deque[Frame] = field(default_factory=lambda: deque(maxlen=HISTORY_FRAMES))
     invalid_p: float = 0.0
+    tx: FreshnessTransmitter | None = None
+    #: The message's SecOC layout (read from the DBC) when ``tx`` is given.
+    secoc: SecOcRules | None = field(init=False, default=None)
+    #: Replays made so far (their ages cycle through 0..MAX_SECOC_REPLAY_AGE with SecOC).
+    replays: int = 0
+
+    def __post_init__(self) -> None:
+        if self.tx is not None:
+            self.secoc = SecOcRules.from_dbc(self.rules.name)
+            assert self.secoc is not None, f"{self.rules.name} is not secured"
+
+    @property
+    def freshness(self) -> int:
+        """The freshness value of the last frame made (0 without SecOC)."""
+        return 0 if self.tx is None else self.tx.latest
 
     @property
     def last_counter(self) -> int:
@@ -181,17 +248,27 @@ class GenuineSender:
             pack(self.rules, raws, self.counter, self.protect),
             self.rules.extended,
         )
+        if self.tx is not None:
+            secured = self.tx.secure(frame)
+            assert secured is not None
+            frame = secured
         self.counter += 1
         self.history.append(frame)
         return frame
 
     def lose(self) -> None:
-        """A frame sent and lost on the bus: the counter steps, nothing to record."""
+        """A frame sent and lost on the bus: the counter (and freshness) steps, nothing to
+        record."""
         self.counter += 1
+        if self.tx is not None:
+            self.tx.latest += 1
 
-    def restart(self) -> None:
-        """The sender restarts from counter 0 (an ECU reset)."""
+    def restart(self, freshness_margin: int = 0) -> None:
+        """The sender restarts from counter 0 (an ECU reset); its freshness goes on, from
+        ``freshness_margin`` above the last value."""
         self.counter = 0
+        if self.tx is not None:
+            self.tx.latest += freshness_margin
 
 
 ATTACK_KINDS = (
@@ -205,13 +282,75 @@ ATTACK_KINDS = (
     "range",
     "replay",
 )
+SECOC_ATTACK_KINDS = (*ATTACK_KINDS, "bad_mac")
+
+
+def _secoc_attack(
+    rng: random.Random, kind: str, sender: GenuineSender, protect: Protect, stats: Traffic
+) -> tuple[Frame, int | None] | None:
+    """The SecOC variants of ``attack_frame`` (None: the kind is built as without SecOC)."""
+    rules, secoc = sender.rules, sender.secoc
+    assert secoc is not None
+    if not sender.history:
+        return None
+    latest = sender.history[-1]
+    next_freshness = sender.freshness + 1
+    if kind == "replay":
+        age = sender.replays % (MAX_SECOC_REPLAY_AGE + 1)
+        sender.replays += 1
+        age = min(age, len(sender.history) - 1)
+        return sender.history[-1 - age], age
+    if kind in ("forged", "range", "bad_mac", "race"):
+        if kind == "range":
+            raws = out_of_range_raws(rng, rules)
+            counter = sender.counter
+        else:
+            # The latest genuine values, some of them changed (never for bad_mac).
+            word = int.from_bytes(latest.data, "little")
+            raws = {f.name: f.raw(word) for f in rules.signals}
+            if kind != "bad_mac":
+                drawn = random_raws(rng, rules, 0.1 if kind == "forged" else 0.0)
+                for name in rng.sample(sorted(raws), rng.randint(1, len(raws))):
+                    raws[name] = drawn[name]
+            delta = rng.randrange(rules.counter_modulus) if kind == "forged" else 1
+            if kind == "forged":
+                stats.forged_deltas.add(delta)
+            counter = sender.last_counter + delta
+        data = bytearray(pack(rules, raws, counter, protect))
+        if kind == "bad_mac" and rng.random() < 0.5:
+            data = bytearray(latest.data)
+            for _ in range(rng.randint(1, 3)):
+                bit = rng.randrange(8 * secoc.mac_bytes)
+                data[secoc.mac_offset + bit // 8] ^= 1 << (bit % 8)
+        elif kind == "bad_mac":
+            data[secoc.authentic_length] = next_freshness & secoc.freshness_mask
+            end = secoc.mac_offset + secoc.mac_bytes
+            data[secoc.mac_offset : end] = cmac_truncated(
+                secoc, _ATTACKER_CMAC, data, next_freshness
+            )
+        else:
+            attacker_fields(rng, secoc, data, next_freshness, latest.data)
+        return Frame(rules.frame_id, bytes(data), rules.extended), None
+    return None
 
 
 def attack_frame(
-    rng: random.Random, kind: str, sender: GenuineSender, protect: Protect
+    rng: random.Random,
+    kind: str,
+    sender: GenuineSender,
+    protect: Protect,
+    stats: Traffic | None = None,
 ) -> tuple[Frame, int | None]:
     """One attacker frame of ``kind`` against ``sender``'s message, and its replay age."""
     rules = sender.rules
+    if sender.secoc is not None:
+        made = _secoc_attack(rng, kind, sender, protect, stats or Traffic())
+        if made is not None:
+            return made
+        if kind == "bad_mac":
+            return junk_frame(rng), None
+    elif kind == "bad_mac":
+        kind = "mutated"  # an unsecured message has no MAC: its bits changed, re-protected
     latest = sender.history[-1] if sender.history else None
     if kind == "junk":
         return junk_frame(rng), None
@@ -263,16 +402,42 @@ PHASES: tuple[tuple[Phase, float], ...] = (
 )
 
 
+SECOC_PHASES: tuple[tuple[Phase, float], ...] = (
+    *PHASES,
+    (Phase("bad_mac", attack_per_ms=0.2, mix=(("bad_mac", 1.0),)), 1.0),
+    # Garbage on the secured messages at 25x the rate that kept an E2E-only ECU in FAULT.
+    (
+        Phase(
+            "flood",
+            attack_per_ms=0.6,
+            mix=tuple((k, 1.0) for k in ("random_e2e", "bad_crc", "length", "bad_mac", "forged")),
+        ),
+        1.0,
+    ),
+)
+"""Phases with SecOC: the same, a bad-MAC phase and a garbage flood."""
+
+
 @dataclass
 class Traffic:
-    """What the generator sent, for coverage assertions."""
+    """What the generator sent, for coverage assertions.
+
+    ``current``: the kind of the frame yielded last ("genuine" or an attack kind; the
+    generator is lazy, so a consumer reads it right after each frame), and ``freshness``: the
+    full freshness value of that frame if it is a genuine secured one.
+    """
 
     kinds: dict[str, int] = field(default_factory=dict)
     replay_ages: set[int] = field(default_factory=set)
     phases: dict[str, int] = field(default_factory=dict)
+    forged_deltas: set[int] = field(default_factory=set)
+    restart_margins: int = 0
+    current: str = ""
+    freshness: int = 0
 
     def count(self, kind: str) -> None:
         self.kinds[kind] = self.kinds.get(kind, 0) + 1
+        self.current = kind
 
 
 def receiver_traffic(
@@ -282,6 +447,7 @@ def receiver_traffic(
     stats: Traffic,
     protect: Protect = e2e_protect,
     jitter: float = 0.1,
+    phases_table: tuple[tuple[Phase, float], ...] = PHASES,
 ) -> Iterator[tuple[int, Frame]]:
     """``n_frames`` (time ns, frame) of genuine senders under attack, in time order.
 
@@ -294,12 +460,16 @@ def receiver_traffic(
     due = [rng.randrange(p) for p in periods]
     t = 0
     sent = 0
-    phase, phase_end, target = PHASES[0][0], 0, 0
-    phases, weights = zip(*PHASES, strict=True)
+    phase, phase_end, target = phases_table[0][0], 0, 0
+    phases, weights = zip(*phases_table, strict=True)
     while sent < n_frames:
         if t >= phase_end:
             if phase.silent and rng.random() < 1 / 3:
-                senders[target].restart()
+                margin = 0
+                if senders[target].tx is not None and rng.random() < 0.5:
+                    margin = rng.randint(1, MAX_RESTART_MARGIN)
+                    stats.restart_margins += 1
+                senders[target].restart(margin)
             phase = rng.choices(phases, weights)[0]
             phase_end = t + rng.randint(50, 400) * MS
             target = rng.randrange(len(senders))
@@ -314,7 +484,7 @@ def receiver_traffic(
             for ti in sorted(rng.randrange(t, at) for _ in range(n)) if at > t else ():
                 kind = rng.choices(kinds, kind_weights)[0]
                 victim = rng.choice(senders)
-                frame, age = attack_frame(rng, kind, victim, protect)
+                frame, age = attack_frame(rng, kind, victim, protect, stats)
                 if age is not None:
                     stats.replay_ages.add(age)
                 stats.count(kind)
@@ -323,15 +493,20 @@ def receiver_traffic(
         if phase.race and i == target:
             # The counter the real sender uses next, just before it.
             stats.count("race")
-            yield at, forged_frame(rng, sender.rules, sender.counter, protect, invalid_p=0.0)
+            if sender.secoc is not None and sender.history:
+                yield at, attack_frame(rng, "race", sender, protect, stats)[0]
+            else:
+                yield at, forged_frame(rng, sender.rules, sender.counter, protect, invalid_p=0.0)
             sent += 1
         if phase.silent and i == target:
             pass
         elif rng.random() < phase.loss_p:
             sender.lose()
         else:
+            frame = sender.send(rng)
             stats.count("genuine")
-            yield at, sender.send(rng)
+            stats.freshness = sender.freshness
+            yield at, frame
             sent += 1
         t = at
         period = periods[i]

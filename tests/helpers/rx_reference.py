@@ -11,8 +11,17 @@ The checks, in order, per received frame of a consumed message: length (the DBC 
 as it refuses a wrong CRC), range (every signal's decoded value within its DBC min/max), alive
 counter (``delta = (received - reference) mod 15``: 0 repeated, 1..3 accepted, more a counter
 error; the reference follows every frame that passed E2E and range, as Profile 1 resyncs),
-validity bits. A check that would come later (an authenticator) takes its place after E2E and
-range; :meth:`MessageReference.judge` is the one place to add it.
+validity bits.
+
+SecOC (a message whose ``SecOC_AuthenticatorBits`` is above 0, with a key given): the frame is
+authenticated right after length and E2E, before range, counter and validity (the
+:mod:`ecu.supervision` and :mod:`dbc.secoc` docstrings), by :class:`FreshnessReference`: the
+AES-128 CMAC is computed here with ``cryptography`` directly over ``SecOC_DataID`` (2 bytes,
+big-endian) || authentic PDU || full freshness value (8 bytes, big-endian), the full value
+rebuilt from the latest accepted one as documented; a failure is an ``auth`` rejection. With
+SecOC on, a secured message is supervised as on a hostile bus: its CRC, length and auth
+rejections are counted and reported with a timeout, but take no error-window slot and never
+restart a recovery.
 
 Reasons are the strings of :class:`ecu.supervision.Reason` values (``"crc"``...), which are
 also the keys of ``PlantNode.rejected``.
@@ -26,11 +35,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import cantools
+from cryptography.hazmat.primitives.ciphers import algorithms
+from cryptography.hazmat.primitives.cmac import CMAC
 
 import dbc
 from tests.helpers.e2e_reference import crc8_sae_j1850
 
-CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, TIMEOUT = (
+CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, TIMEOUT, AUTH = (
     "crc",
     "length",
     "range",
@@ -38,11 +49,14 @@ CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, TIMEOUT = (
     "repeated",
     "counter",
     "timeout",
+    "auth",
 )
-FRAME_REASONS = (CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER)
+FRAME_REASONS = (CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, AUTH)
 """Why a frame is rejected (a timeout is a message failure, not a frame's)."""
-ERRORS = frozenset({CRC, LENGTH, RANGE, INVALID, COUNTER})
+ERRORS = frozenset({CRC, LENGTH, RANGE, INVALID, COUNTER, AUTH})
 """Rejections that count against the error window (a repeated frame is not an error)."""
+INTEGRITY = frozenset({CRC, LENGTH, AUTH})
+"""Rejections anyone on the bus can cause: no window slot on a secured message, SecOC on."""
 FAULT_BIT = {
     CRC: "FaultCrc",
     LENGTH: "FaultCrc",
@@ -51,6 +65,7 @@ FAULT_BIT = {
     REPEATED: "FaultCounter",
     COUNTER: "FaultCounter",
     TIMEOUT: "FaultRxTimeout",
+    AUTH: "FaultCrc",
 }
 """The ``ECU_STATUS`` fault bit of each failure reason (the DBC's comments)."""
 
@@ -193,6 +208,130 @@ class MessageRules:
         return None, counter, raws
 
 
+@dataclass(frozen=True)
+class SecOcRules:
+    """What the DBC says about one SecOC-secured message (Profile 1 layout)."""
+
+    name: str
+    data_id: int
+    length: int
+    #: Bytes 0 .. authentic_length - 1: the authentic PDU (the E2E data).
+    authentic_length: int
+    freshness_bits: int
+    mac_offset: int
+    mac_bytes: int
+
+    @classmethod
+    def from_dbc(cls, name: str) -> SecOcRules | None:
+        """None if the message is not secured (``SecOC_AuthenticatorBits`` 0 or absent)."""
+        message = DATABASE.get_message_by_name(name)
+        attrs = message.dbc.attributes
+        bits = (
+            int(attrs["SecOC_AuthenticatorBits"].value) if "SecOC_AuthenticatorBits" in attrs else 0
+        )
+        if bits == 0:
+            return None
+        freshness = message.get_signal_by_name(f"{name}_Freshness")
+        mac = message.get_signal_by_name(f"{name}_MAC")
+        # Byte-aligned fields: one little-endian freshness byte, a big-endian (MSB at bit 7 of
+        # its first byte) MAC right after it.
+        assert freshness.length == int(attrs["SecOC_FreshnessBits"].value) == 8
+        assert freshness.start % 8 == 0 and freshness.byte_order == "little_endian"
+        assert mac.byte_order == "big_endian" and mac.start % 8 == 7 and mac.length == bits
+        authentic = freshness.start // 8
+        assert mac.start // 8 == authentic + 1
+        return cls(
+            name,
+            int(attrs["SecOC_DataID"].value),
+            int(message.length),
+            authentic,
+            freshness.length,
+            mac.start // 8,
+            bits // 8,
+        )
+
+    @property
+    def freshness_mask(self) -> int:
+        return (1 << self.freshness_bits) - 1
+
+
+def cmac_truncated(rules: SecOcRules, keyed: CMAC, data: bytes, freshness: int) -> bytes:
+    """The first ``mac_bytes`` of AES-128-CMAC(data id BE || authentic PDU || freshness BE8)."""
+    mac = keyed.copy()
+    mac.update(
+        rules.data_id.to_bytes(2, "big")
+        + bytes(data[: rules.authentic_length])
+        + freshness.to_bytes(8, "big")
+    )
+    return mac.finalize()[: rules.mac_bytes]
+
+
+def keyed_cmac(key: bytes) -> CMAC:
+    """An AES-128 CMAC context keyed once (each MAC is computed on a copy)."""
+    return CMAC(algorithms.AES(key))
+
+
+def rebuilt_freshness(latest: int, truncated: int, bits: int) -> int:
+    """The full value a receiver rebuilds from its latest accepted one (SecOC's rule).
+
+    The latest value's upper part with the received low bits if those are above the latest
+    value's low bits, else the next upper part with them: always above ``latest``.
+    """
+    step = 1 << bits
+    upper, low = divmod(latest, step)
+    return (upper if truncated > low else upper + 1) * step + truncated
+
+
+#: Upper parts beyond the rebuilt one a receiver also tries until a frame verifies (at start,
+#: and again once its message has timed out): the ``dbc.secoc`` docstring's 64.
+RESYNC_ATTEMPTS = 64
+
+
+@dataclass
+class FreshnessReference:
+    """A SecOC receiver of one message, as documented: latest accepted value, resync state.
+
+    ``latest`` is 0 with a new key (the first authentic frame, freshness 1, is accepted).
+    Until a frame verifies (:attr:`synced` False: at start, and after the node re-arms it once
+    the message has timed out) the next :data:`RESYNC_ATTEMPTS` upper parts are tried too.
+    A value is committed only once the frame verified.
+    """
+
+    rules: SecOcRules
+    key: bytes
+    latest: int = 0
+    synced: bool = False
+    attempts: int = RESYNC_ATTEMPTS
+    accepted: int = 0
+    #: Whether the last frame judged was judged synchronised (no extra attempts).
+    last_synced: bool = False
+
+    def __post_init__(self) -> None:
+        self.keyed = keyed_cmac(self.key)
+
+    def accept(self, data: bytes) -> bool:
+        """Verify; commit the value if authentic. True if authentic and fresh."""
+        rules = self.rules
+        start = rules.authentic_length
+        truncated = data[start]
+        value = rebuilt_freshness(self.latest, truncated, rules.freshness_bits)
+        received = data[rules.mac_offset : rules.mac_offset + rules.mac_bytes]
+        self.last_synced = self.synced
+        extra = 0 if self.synced else self.attempts
+        step = 1 << rules.freshness_bits
+        for k in range(extra + 1):
+            candidate = value + k * step
+            if candidate >= 1 << 64:
+                return False
+            if cmac_truncated(rules, self.keyed, data, candidate) == received:
+                assert candidate > self.latest
+                self.latest = candidate
+                self.accepted += 1
+                self.synced = True
+                return True
+        return False
+
+
 def wheel_speed_rules() -> MessageRules:
     return MessageRules.from_dbc("WHEEL_SPEED", ("WheelSpeedValid", "VehicleSpeedValid"))
 
@@ -258,6 +397,8 @@ class MessageReference:
     failures_by_timeout: int = 0
     recoveries: int = 0
     deltas: set[int] = field(default_factory=set)
+    #: SecOC on for this message (secured, a key given), else None.
+    secoc: FreshnessReference | None = None
 
     def __post_init__(self) -> None:
         self.counter = CounterReference(self.rules.counter_modulus, self.max_delta)
@@ -281,8 +422,15 @@ class MessageReference:
             self.streak = 0
 
     def judge(self, data: bytes) -> tuple[str | None, dict[str, int]]:
-        """Why the frame is rejected (None: valid) and its raw values; moves the counter."""
+        """Why the frame is rejected (None: valid) and its raw values; moves the counter.
+
+        Length, E2E, then (SecOC on) authentication, then range, counter, validity.
+        """
         reason, counter, raws = self.rules.decode(data)
+        if reason in (LENGTH, CRC):
+            return reason, raws
+        if self.secoc is not None and not self.secoc.accept(data):
+            return AUTH, {}
         if reason is not None:
             return reason, raws
         assert counter is not None
@@ -298,6 +446,11 @@ class MessageReference:
     def receive(self, data: bytes, now_ns: int) -> str | None:
         """One frame at ``now_ns`` (time first, then the frame); the reason or None."""
         self.advance(now_ns)
+        secoc = self.secoc
+        last = self.last_valid_ns
+        if secoc is not None and last is not None and now_ns >= last + self.timeout_ns:
+            # Timed out: the receiver tries the extra upper parts again (dbc.secoc).
+            secoc.synced = False
         reason, raws = self.judge(data)
         if reason is None:
             self.recent.append(None)
@@ -313,8 +466,10 @@ class MessageReference:
                     self.recoveries += 1
             return None
         self.counts[reason] += 1
-        self.recent.append(reason)
         self.since_valid.add(reason)
+        if secoc is not None and reason in INTEGRITY:
+            return reason  # a hostile bus: counted, no window slot, no recovery restart
+        self.recent.append(reason)
         if reason in ERRORS:
             if self.failure:
                 self.failure.add(reason)
@@ -344,10 +499,12 @@ class EcuReference:
     HEALTHY = "HEALTHY"
 
     @classmethod
-    def default(cls, **overrides: int) -> EcuReference:
+    def default(cls, key: bytes | None = None, **overrides: int) -> EcuReference:
+        """The documented defaults; ``key``: SecOC on for the secured messages."""
+        ws, bd = wheel_speed_rules(), brake_demand_rules()
         return cls(
-            MessageReference(wheel_speed_rules(), **overrides),
-            MessageReference(brake_demand_rules(), **overrides),
+            MessageReference(ws, secoc=freshness_reference(ws.name, key), **overrides),
+            MessageReference(bd, secoc=freshness_reference(bd.name, key), **overrides),
         )
 
     def __post_init__(self) -> None:
@@ -373,23 +530,45 @@ class EcuReference:
     def rejected_total(self) -> int:
         return sum(self.ws.counts.values()) + sum(self.bd.counts.values())
 
+    def auth_total(self) -> int:
+        return self.ws.counts[AUTH] + self.bd.counts[AUTH]
+
+
+def freshness_reference(name: str, key: bytes | None) -> FreshnessReference | None:
+    """A SecOC receiver of ``name`` if it is secured and a key is given, else None."""
+    rules = SecOcRules.from_dbc(name)
+    if rules is None or key is None:
+        return None
+    return FreshnessReference(rules, key)
+
 
 @dataclass
 class PlantReference:
-    """The plant's command supervision: length, E2E, range, counter; no window, no validity."""
+    """The plant's command supervision: length, E2E, (SecOC on: authentication), range,
+    counter; no window, no validity.
+
+    With SecOC on the receiver re-arms its resynchronisation (:class:`FreshnessReference`)
+    when a command arrives at or after the command timeout (``timeout_factor`` DBC periods
+    after the last accepted command).
+    """
 
     rules: MessageRules = field(default_factory=pressure_cmd_rules)
     max_delta: int = 3
+    key: bytes | None = None
+    timeout_factor: int = 4
     counter: CounterReference = field(init=False)
     counts: dict[str, int] = field(
-        default_factory=lambda: dict.fromkeys((CRC, LENGTH, RANGE, REPEATED, COUNTER), 0)
+        default_factory=lambda: dict.fromkeys((CRC, LENGTH, RANGE, REPEATED, COUNTER, AUTH), 0)
     )
     values: dict[str, int] | None = None
     accepted: int = 0
     deltas: set[int] = field(default_factory=set)
+    last_accepted_ns: int | None = None
+    secoc: FreshnessReference | None = field(init=False)
 
     def __post_init__(self) -> None:
         self.counter = CounterReference(self.rules.counter_modulus, self.max_delta)
+        self.secoc = freshness_reference(self.rules.name, self.key)
 
     def consumes(self, frame: dbc.Frame) -> bool:
         return (frame.arbitration_id, frame.is_extended_id) == (
@@ -397,8 +576,15 @@ class PlantReference:
             self.rules.extended,
         )
 
-    def receive(self, data: bytes) -> str | None:
+    def receive(self, data: bytes, now_ns: int = 0) -> str | None:
         reason, counter, raws = self.rules.decode(data)
+        secoc = self.secoc
+        if secoc is not None and reason not in (LENGTH, CRC):
+            last = self.last_accepted_ns
+            if last is not None and now_ns >= last + self.timeout_factor * self.rules.period_ns:
+                secoc.synced = False
+            if not secoc.accept(data):
+                reason = AUTH
         if reason is None:
             assert counter is not None
             reason, delta = self.counter.judge(counter)
@@ -409,6 +595,7 @@ class PlantReference:
             return reason
         self.values = raws
         self.accepted += 1
+        self.last_accepted_ns = now_ns
         return None
 
 

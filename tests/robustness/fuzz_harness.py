@@ -2,6 +2,14 @@
 
 Every comparison raises ``AssertionError`` with the frame index, time and what differed, so a
 fuzz test fails at the first frame where a node and :mod:`tests.helpers.rx_reference` disagree.
+
+With SecOC on (the node built with a :class:`dbc.secoc.SecOcContext`, the reference with the
+same key) and the generator's labels (:class:`tests.helpers.fuzz_frames.Traffic`), each frame
+of a secured message is also judged by who made it: no attacker frame is accepted (the
+reference must reject it by length, E2E or authentication, and neither the node's freshness
+receiver nor its accepted values may move), every genuine one authenticates, and the node's
+freshness state equals the reference's after every frame. The ECU's own secured commands are
+checked too: authentic under the key, each freshness value one above the previous one.
 """
 
 from __future__ import annotations
@@ -17,10 +25,17 @@ from ecu.node import EcuNode
 from ecu.status import EcuState
 from ecu.supervision import Reason
 from plant.node import PlantNode
+from tests.helpers.fuzz_frames import Traffic
 from tests.helpers.rx_reference import (
+    AUTH,
+    DATABASE,
+    INTEGRITY,
     EcuReference,
     MessageReference,
     PlantReference,
+    SecOcRules,
+    cmac_truncated,
+    keyed_cmac,
     pressure_cmd_rules,
 )
 
@@ -29,6 +44,38 @@ CMD = pressure_cmd_rules()
 CMD_PRESSURE = CMD.field("PressureCmd")
 STATUS_ID = CODEC.frame_id("ECU_STATUS")
 REJECTED_MAX = 65535  # RejectedFrames' DBC maximum: the count saturates there
+# AuthFailures saturates at its DBC maximum (the DBC comment: 255).
+AUTH_MAX = int(
+    DATABASE.get_message_by_name("ECU_STATUS").get_signal_by_name("AuthFailures").maximum
+)
+
+
+@dataclass
+class CommandAuthenticity:
+    """The ECU's secured commands, checked with the key: each one's MAC is the CMAC over its
+    authentic PDU and a freshness value exactly one above the previous command's (the first: 1)."""
+
+    key: bytes
+    rules: SecOcRules = field(init=False)
+    latest: int = 0
+    checked: int = 0
+
+    def __post_init__(self) -> None:
+        rules = SecOcRules.from_dbc("BRAKE_PRESSURE_CMD")
+        assert rules is not None
+        self.rules = rules
+        self.keyed = keyed_cmac(self.key)
+
+    def check(self, frame: Frame, where: object) -> None:
+        rules, data = self.rules, frame.data
+        value = self.latest + 1
+        assert data[rules.authentic_length] == value & rules.freshness_mask, (
+            f"{where}: command freshness {data[rules.authentic_length]}, expected {value}"
+        )
+        mac = data[rules.mac_offset : rules.mac_offset + rules.mac_bytes]
+        assert mac == cmac_truncated(rules, self.keyed, data, value), f"{where}: command MAC"
+        self.latest = value
+        self.checked += 1
 
 
 @dataclass
@@ -60,6 +107,10 @@ class Tally:
     fault_entries: int = 0
     states: set[str] = field(default_factory=set)
     last_state: str = ""
+    #: SecOC: attacker frames of secured messages refused, genuine ones authenticated.
+    attacks_refused: int = 0
+    genuine_secured: int = 0
+    command_auth: CommandAuthenticity | None = None
 
 
 def _state_name(state: EcuState) -> str:
@@ -150,7 +201,10 @@ def _check_tick_output(
                 f"reference {ref.rejected_total()} (saturating at {REJECTED_MAX})"
             )
             assert _state_name(EcuState(signals["EcuState"])) == state, where
-            assert signals.get("AuthFailures", 0) == 0, f"{where}: no key, no authentication"
+            assert signals["AuthFailures"] == min(ref.auth_total(), AUTH_MAX), (
+                f"{where}: AuthFailures {signals['AuthFailures']}, reference "
+                f"{ref.auth_total()} (saturating at {AUTH_MAX})"
+            )
             bits = {b for b in ("FaultRxTimeout", "FaultCrc", "FaultCounter", "FaultRange")}
             reported = frozenset(b for b in bits if signals[b] == 1)
             assert reported == ref.fault_bits(), (
@@ -161,6 +215,8 @@ def _check_tick_output(
             assert state == "FAULT", f"{where}: a command from on_tick outside FAULT"
             tally.commands += 1
             _check_fault_command(ref, frame, where)
+            if tally.command_auth is not None:
+                tally.command_auth.check(frame, where)
 
 
 def drive_ecu(
@@ -169,6 +225,7 @@ def drive_ecu(
     traffic: Iterable[tuple[int, Frame]],
     recorder: RecordingController | None = None,
     stalls: random.Random | None = None,
+    labels: Traffic | None = None,
 ) -> Tally:
     """Feed ``traffic`` to ``ecu``, ticking it at its deadlines, and compare every event.
 
@@ -182,9 +239,14 @@ def drive_ecu(
     ``stalls``: one frame in five is delivered before the deadlines already due (as a runner
     does after a host stall: the frames waiting first), and those are then ticked once, late,
     at the frame's time.
+
+    ``labels``: the generator's record of who made each frame (SecOC on: module docstring).
     """
     _check_count_order(ecu)
     tally = Tally()
+    if ecu.secoc is not None:
+        assert labels is not None, "SecOC on: the harness needs to know the attacker's frames"
+        tally.command_auth = CommandAuthenticity(ecu.secoc.key)
     tally.last_state = ref.state()
     last_tick = -1
     for index, (now, frame) in enumerate(traffic):
@@ -209,7 +271,7 @@ def drive_ecu(
                 index, now, frame
             )
         else:
-            _check_consumed(ecu, ref, message, frame, index, now, recorder, tally)
+            _check_consumed(ecu, ref, message, frame, index, now, recorder, tally, labels)
         if late_tick:
             ref.advance(now)
             out = ecu.on_tick(now)
@@ -228,13 +290,22 @@ def _check_consumed(
     now: int,
     recorder: RecordingController | None,
     tally: Tally,
+    labels: Traffic | None = None,
 ) -> None:
     """Deliver a consumed frame to the ECU and the reference; compare (see drive_ecu)."""
     tally.consumed += 1
     steps_before = recorder.steps if recorder is not None else 0
     ref.advance(now)
     reason = message.receive(frame.data, now)
-    out = ecu.on_frame(frame, now)
+    secured = message.secoc
+    if secured is None:
+        out = ecu.on_frame(frame, now)
+    else:
+        assert ecu.secoc is not None and labels is not None
+        rx = ecu.secoc.receivers[message.rules.name]
+        before = rx.accepted, rx.latest
+        out = ecu.on_frame(frame, now)
+        _check_secured(labels, reason, before, (rx.accepted, rx.latest), secured.latest, tally)
     assert ecu_counts(ecu) == expected_counts(ref), (
         f"{_where(index, now, frame)}: reference says {reason or 'valid'}; ECU counts "
         f"{ecu_counts(ecu)}, reference {expected_counts(ref)} (in order {REASON_ORDER})"
@@ -251,6 +322,8 @@ def _check_consumed(
     if reason is None and message is ref.ws and ref.bd.values is not None:
         assert len(out) == 1, f"{_where(index, now, frame)}: a valid WHEEL_SPEED gave {out}"
         tally.commands += 1
+        if tally.command_auth is not None:
+            tally.command_auth.check(out[0], (index, now, frame))
         if state == "FAULT":
             _check_fault_command(ref, out[0], (index, now, frame))
             assert stepped in (0, None), f"{_where(index, now, frame)}: stepped in FAULT"
@@ -266,15 +339,55 @@ def _check_consumed(
         )
 
 
+def _check_secured(
+    labels: Traffic,
+    reason: str | None,
+    before: tuple[int, int],
+    after: tuple[int, int],
+    reference_latest: int,
+    tally: Tally,
+) -> None:
+    """A frame of a secured message, SecOC on: by who made it (module docstring).
+
+    ``before``/``after``: the node's freshness receiver (accepted count, latest value) around
+    the frame; ``reference_latest``: the reference's latest value after it.
+    """
+    kind = labels.current
+    assert after[1] == reference_latest, (
+        f"{kind} frame: node freshness {after[1]}, reference {reference_latest}"
+    )
+    if kind == "genuine":
+        assert reason != AUTH, f"a genuine frame (freshness {labels.freshness}) refused as auth"
+        assert after == (before[0] + 1, labels.freshness), (
+            f"genuine frame (freshness {labels.freshness}): receiver {before} -> {after}"
+        )
+        tally.genuine_secured += 1
+    else:
+        # Refused by length, E2E or authentication: never judged on its counter or values.
+        assert reason in INTEGRITY, (
+            f"the reference accepted an attacker's {kind} frame past authentication ({reason})"
+        )
+        assert after == before, f"an attacker's {kind} frame moved the receiver: {after}"
+        tally.attacks_refused += 1
+
+
 def drive_plant(
-    plant: PlantNode, ref: PlantReference, traffic: Iterable[tuple[int, Frame]]
+    plant: PlantNode,
+    ref: PlantReference,
+    traffic: Iterable[tuple[int, Frame]],
+    labels: Traffic | None = None,
 ) -> Tally:
     """Feed ``traffic`` to ``plant`` (ticking it at its deadlines) and compare every frame.
 
     Per frame: the rejection counts by reason, the accepted count and the commanded pressure
-    (changed by accepted commands only); the plant never answers a frame.
+    (changed by accepted commands only); the plant never answers a frame. With SecOC on,
+    ``labels`` tells the attacker's frames (module docstring).
     """
     tally = Tally()
+    rx = None
+    if plant.secoc is not None:
+        assert labels is not None and ref.secoc is not None, "SecOC on: labels and a key"
+        rx = plant.secoc.receivers["BRAKE_PRESSURE_CMD"]
     # The plant's counts by reason: a reason the reference does not count must stay at 0.
     assert set(ref.counts) <= set(plant.rejected), (ref.counts, plant.rejected)
     zeros = dict.fromkeys(plant.rejected, 0)
@@ -286,9 +399,24 @@ def drive_plant(
             deadline = plant.next_deadline_ns()
         tally.frames += 1
         where = (index, now, frame)  # formatted only in a failure message
-        reason = ref.receive(frame.data) if ref.consumes(frame) else None
-        tally.consumed += ref.consumes(frame)
-        assert plant.on_frame(frame, now) == [], where
+        consumed = ref.consumes(frame)
+        reason = ref.receive(frame.data, now) if consumed else None
+        tally.consumed += consumed
+        if rx is not None and consumed:
+            assert labels is not None and ref.secoc is not None
+            before = rx.accepted, rx.latest
+            accepted, pressure = plant.commands_accepted, plant.commanded_pressure_bar
+            assert plant.on_frame(frame, now) == [], where
+            _check_secured(
+                labels, reason, before, (rx.accepted, rx.latest), ref.secoc.latest, tally
+            )
+            if labels.current != "genuine":
+                assert (plant.commands_accepted, plant.commanded_pressure_bar) == (
+                    accepted,
+                    pressure,
+                ), f"{where}: an attacker's {labels.current} command was taken"
+        else:
+            assert plant.on_frame(frame, now) == [], where
         assert not plant.finished, f"{where}: the plant finished: the run is too long"
         assert plant.rejected == {**zeros, **ref.counts}, (
             f"{where}: reference says {reason or 'valid'}; "
