@@ -409,9 +409,14 @@ class EcuNode:
             return []
         self._deadline_ns = None  # supervision changes: next_deadline_ns() recomputes
         sup, wheel_speed, other, other_timeout_ns, verifier = consumed
-        if verifier is not None:
-            deadline = sup.timeout_at_ns()
-            if deadline is not None and now_ns >= deadline:
+        deadline = sup.timeout_at_ns()
+        if deadline is not None and now_ns >= deadline:
+            # Time first: a timeout reached is registered before the frame is judged (as
+            # accept() does), so a frame rejected after it is not reported as its context.
+            # Else the fault bits would depend on whether a tick happened in between (none
+            # does once the message is already failed by a timeout: no deadline then).
+            sup.update(now_ns)
+            if verifier is not None:
                 # Timed out: the sender may have run on further than 8 bits bridge (dbc.secoc).
                 verifier.resynchronise()
         try:

@@ -30,7 +30,9 @@ metres of stopping distance at 1 % loss). A message is *failed* when
 - (a) it *times out*: ``now - last_valid >= timeout_ns`` (threshold included). A frozen counter
   or a sensor that stops lands here, since a repeated frame is not valid; the failure also
   reports the reasons of the frames rejected since the last valid one (a frozen counter shows
-  as timeout + counter), or
+  as timeout + counter). Time comes first: a frame received at or after the timeout instant
+  is judged once the timeout is registered, as an error of the failure if it is one (on a
+  hostile bus, below, a garbage frame then adds nothing), or
 - (b) the *error window* trips: more than ``max_errors_in_window`` of the last
   ``error_window_frames`` received frames of the message were errors. Errors are CRC, LENGTH,
   RANGE, INVALID and COUNTER rejections. A REPEATED frame (delta 0) is a duplicate: counted,

@@ -222,6 +222,9 @@ class GenuineSender:
     secoc: SecOcRules | None = field(init=False, default=None)
     #: Replays made so far (their ages cycle through 0..MAX_SECOC_REPLAY_AGE with SecOC).
     replays: int = 0
+    #: With SecOC: the chance that a frame carries an out-of-range value (a faulty sender:
+    #: authentic, so judged on its range after authentication).
+    range_p: float = 0.0
 
     def __post_init__(self) -> None:
         if self.tx is not None:
@@ -238,7 +241,10 @@ class GenuineSender:
         return (self.counter - 1) % self.rules.counter_modulus
 
     def send(self, rng: random.Random) -> Frame:
-        """The next frame, with random in-range values."""
+        """The next frame, with random in-range values (with SecOC, out of range w.p.
+        ``range_p``)."""
+        if self.tx is not None and self.range_p and rng.random() < self.range_p:
+            return self.send_raws(out_of_range_raws(rng, self.rules))
         return self.send_raws(random_raws(rng, self.rules, self.invalid_p))
 
     def send_raws(self, raws: dict[str, int]) -> Frame:

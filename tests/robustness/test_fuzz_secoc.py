@@ -51,6 +51,8 @@ from tests.helpers.fuzz_frames import (
     SECOC_PHASES,
     GenuineSender,
     Traffic,
+    attack_frame,
+    e2e_protect,
     receiver_traffic,
 )
 from tests.helpers.rx_reference import (
@@ -67,6 +69,7 @@ from tests.helpers.rx_reference import (
 )
 from tests.robustness.fuzz_harness import (
     AUTH_MAX,
+    STATUS_ID,
     RecordingController,
     Tally,
     drive_ecu,
@@ -76,15 +79,18 @@ from tests.robustness.fuzz_harness import (
 CODEC = Codec()
 MS = 1_000_000
 
-# 4 x 60,000 to the ECU, 2 x 60,000 to the plant: 360,000 frames with SecOC on.
-ECU_CHUNKS = 4
-ECU_CHUNK_FRAMES = 60_000
+# 5 x 50,000 to the ECU, 2 x 50,000 to the plant: 350,000 frames with SecOC on (a chunk
+# takes 2-3 s on an idle core).
+ECU_CHUNKS = 5
+ECU_CHUNK_FRAMES = 50_000
 PLANT_CHUNKS = 2
-PLANT_CHUNK_FRAMES = 60_000
+PLANT_CHUNK_FRAMES = 50_000
 # As in test_fuzz: the plant's traffic compressed 200x on a 20 µs grid (the supervision does
 # not depend on time but for the command timeout, which the reference takes at the same times).
 PLANT_TIME_DIVISOR = 200
 PLANT_TIME_GRID_NS = 20_000
+# A faulty genuine sender: 1 % of its secured frames out of range (authentic: a range rejection).
+GENUINE_RANGE_P = 0.01
 
 
 def key_for(seed: int) -> bytes:
@@ -98,12 +104,12 @@ def _sender(name: str, key: bytes) -> FreshnessTransmitter:
     return FreshnessTransmitter(spec, key)
 
 
-def _ecu_senders(key: bytes) -> list[GenuineSender]:
+def _ecu_senders(key: bytes, range_p: float = GENUINE_RANGE_P) -> list[GenuineSender]:
     # WHEEL_SPEED is not secured (the DBC): its sender has no transmitter.
     assert CODEC.secoc_spec("WHEEL_SPEED") is None
     return [
         GenuineSender(wheel_speed_rules()),
-        GenuineSender(brake_demand_rules(), tx=_sender("BRAKE_DEMAND", key)),
+        GenuineSender(brake_demand_rules(), tx=_sender("BRAKE_DEMAND", key), range_p=range_p),
     ]
 
 
@@ -135,7 +141,9 @@ def _ecu_run(
 def _plant_traffic(
     seed: int, n_frames: int, key: bytes, traffic: Traffic
 ) -> Iterator[tuple[int, Frame]]:
-    sender = GenuineSender(pressure_cmd_rules(), tx=_sender("BRAKE_PRESSURE_CMD", key))
+    sender = GenuineSender(
+        pressure_cmd_rules(), tx=_sender("BRAKE_PRESSURE_CMD", key), range_p=GENUINE_RANGE_P
+    )
     for t_ns, frame in receiver_traffic(
         seed, [sender], n_frames, traffic, phases_table=SECOC_PHASES
     ):
@@ -183,10 +191,11 @@ def test_ecu_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> None
     _assert_secoc_traffic_covered(traffic)
     ws, bd = ref.ws, ref.bd
     # The reasons at BRAKE_DEMAND, auth included: a genuine sender's restart makes the counter
-    # errors (and, when its counter lands on the last one, a repeat); no range rejection: an
-    # attacker's out-of-range frame is unauthentic, and that is checked first.
+    # errors (and, when its counter lands on the last one, a repeat); range: the faulty
+    # sender's authentic frames only (an attacker's out-of-range frame is unauthentic, and
+    # that is checked first).
     reasons = {r for r, n in bd.counts.items() if n > 0}
-    assert reasons - {"repeated"} == {"crc", "length", "counter", AUTH}, reasons
+    assert reasons - {"repeated"} == {"crc", "length", "range", "counter", AUTH}, reasons
     assert ws.counts[AUTH] == 0
     # Garbage never failed BRAKE_DEMAND: its only failures are timeouts (silent sender).
     assert bd.failures_by_window == 0 and bd.failures_by_timeout > 0
@@ -207,10 +216,56 @@ def test_plant_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> No
     assert tally.frames >= PLANT_CHUNK_FRAMES
     _assert_secoc_traffic_covered(traffic)
     reasons = {r for r, n in ref.counts.items() if n > 0}
-    assert reasons - {"repeated"} == {"crc", "length", "counter", AUTH}, reasons
+    assert reasons - {"repeated"} == {"crc", "length", "range", "counter", AUTH}, reasons
     assert plant.rejected == {**dict.fromkeys(plant.rejected, 0), **ref.counts}
     assert tally.attacks_refused > 5000 and tally.genuine_secured > 5000
     assert plant.commands_accepted == ref.accepted > 5000
+
+
+FLOOD_KINDS = ("random_e2e", "bad_crc", "length", "bad_mac", "forged", "range", "replay")
+
+
+def _flooded_demand(
+    seed: int, key: bytes, per_period: int, traffic: Traffic
+) -> Iterator[tuple[int, Frame]]:
+    """Genuine WHEEL_SPEED (10 ms) and secured BRAKE_DEMAND (20 ms) on time, never lost, and
+    ``per_period`` garbage BRAKE_DEMAND frames between each pair of WHEEL_SPEED periods."""
+    rng = random.Random(f"flood:{seed}")
+    ws, bd = _ecu_senders(key)
+    for k in range(1500):
+        t = k * 10 * MS
+        if k % 2 == 0:
+            frame = bd.send(rng)
+            traffic.count("genuine")
+            traffic.freshness = bd.freshness
+            yield t, frame
+        frame = ws.send(rng)
+        traffic.count("genuine")
+        yield t, frame
+        for j in range(per_period if k > 10 else 0):
+            kind = FLOOD_KINDS[(k + j) % len(FLOOD_KINDS)]
+            garbage, _ = attack_frame(rng, kind, bd, e2e_protect, traffic)
+            traffic.count(kind)
+            yield t + (j + 1) * 10 * MS // (per_period + 1), garbage
+
+
+def test_a_garbage_flood_on_brake_demand_never_faults_an_ecu_with_secoc() -> None:
+    # 8 garbage frames per 10 ms (800 per second, 30 times what kept an E2E-only ECU in
+    # FAULT) on BRAKE_DEMAND: every genuine frame is accepted, the ECU never leaves
+    # STANDBY/ACTIVE once initialised; without SecOC the same traffic faults it.
+    key = key_for(12)
+    ecu = EcuNode(codec=CODEC, controller=RecordingController(), secoc=SecOcContext(key))
+    ref = EcuReference.default(key=key)
+    traffic = Traffic()
+    tally = drive_ecu(ecu, ref, _flooded_demand(12, key, 8, traffic), labels=traffic)
+    assert tally.states == {"INIT", "HEALTHY"} and tally.fault_entries == 0
+    assert tally.genuine_secured == 750 and tally.attacks_refused == ref.bd.counts[AUTH] + sum(
+        ref.bd.counts[r] for r in ("crc", "length")
+    )
+    assert ref.bd.counts[AUTH] > 5000 and ecu.auth_failures == ref.auth_total()
+    plain = EcuNode(codec=CODEC, controller=RecordingController())
+    plain_tally = drive_ecu(plain, EcuReference.default(), _flooded_demand(12, key, 8, Traffic()))
+    assert "FAULT" in plain_tally.states
 
 
 # ---------------------------------------------------------------------------------------------
@@ -271,7 +326,7 @@ def test_a_jump_beyond_8_bits_at_the_ecu_is_bridged_after_the_timeout() -> None:
     key = key_for(78)
     ecu = EcuNode(codec=CODEC, controller=RecordingController(), secoc=SecOcContext(key))
     ref = EcuReference.default(key=key)
-    ws, bd = _ecu_senders(key)
+    ws, bd = _ecu_senders(key, range_p=0.0)
     rng = random.Random("jump")
     verdicts: list[str | None] = []
     for k in range(300):
@@ -303,6 +358,42 @@ def test_a_jump_beyond_8_bits_at_the_ecu_is_bridged_after_the_timeout() -> None:
     assert all(v is None for v in verdicts[54:])
     assert ref.bd.failures_by_timeout == 1 and ref.bd.recoveries == 1
     assert ecu.state.name == "STANDBY"
+
+
+def test_a_timeout_is_registered_before_a_garbage_frame_that_arrives_after_it() -> None:
+    # BRAKE_DEMAND times out (FAULT), resumes for two frames (recovering: 5 are needed), then
+    # stops again; its second timeout is not a deadline of the ECU (it is already failed by a
+    # timeout), so the first event after it may be a garbage BRAKE_DEMAND. Time comes first
+    # (as for a frame that decodes): the timeout is registered at that instant with the
+    # rejections since the last valid frame, none, and the garbage after it, an integrity
+    # rejection on a hostile bus, is counted only: the status reports a timeout, no CRC fault.
+    key = key_for(13)
+    ecu = EcuNode(codec=CODEC, controller=RecordingController(), secoc=SecOcContext(key))
+    ref = EcuReference.default(key=key)
+    ws, bd = _ecu_senders(key, range_p=0.0)
+    rng = random.Random("timeout-first")
+    bd_times = [k * 20 * MS for k in range(10)] + [310 * MS, 330 * MS]
+    last_bd = bd_times[-1]
+    garbage_at = last_bd + 4 * 20 * MS + MS // 2  # 0.5 ms after the second timeout, no tick
+    events: list[tuple[int, Frame]] = [(t, bd.send(rng)) for t in bd_times]
+    events += [(k * 10 * MS + 5 * MS, ws.send(rng)) for k in range(60)]
+    latest = bd.history[-1].data
+    events.append((garbage_at, Frame(bd.rules.frame_id, bytes([latest[0] ^ 0xFF]) + latest[1:])))
+    events.sort(key=lambda e: e[0])
+    statuses = []
+    for t, frame in events:
+        while (deadline := ecu.next_deadline_ns()) <= t:
+            ref.advance(deadline)
+            statuses += [f for f in ecu.on_tick(deadline) if f.arbitration_id == STATUS_ID]
+        message = ref.message_of(frame)
+        assert message is not None
+        ref.advance(t)
+        message.receive(frame.data, t)
+        ecu.on_frame(frame, t)
+        assert ecu.faults(t) == ref.fault_bits(), (t, ecu.faults(t), ref.fault_bits())
+    assert ref.bd.counts["crc"] == 1 and ref.bd.failures_by_timeout == 1
+    assert ecu.faults(garbage_at) == {"FaultRxTimeout"}
+    assert CODEC.decode(statuses[-1]).signals["FaultCrc"] == 0
 
 
 # ---------------------------------------------------------------------------------------------
