@@ -231,7 +231,7 @@ def _flooded_demand(
     """Genuine WHEEL_SPEED (10 ms) and secured BRAKE_DEMAND (20 ms) on time, never lost, and
     ``per_period`` garbage BRAKE_DEMAND frames between each pair of WHEEL_SPEED periods."""
     rng = random.Random(f"flood:{seed}")
-    ws, bd = _ecu_senders(key)
+    ws, bd = _ecu_senders(key, range_p=0.0)
     for k in range(1500):
         t = k * 10 * MS
         if k % 2 == 0:
@@ -250,7 +250,7 @@ def _flooded_demand(
 
 
 def test_a_garbage_flood_on_brake_demand_never_faults_an_ecu_with_secoc() -> None:
-    # 8 garbage frames per 10 ms (800 per second, 30 times what kept an E2E-only ECU in
+    # 8 garbage frames per 10 ms (800 per second, about 30 times what kept an E2E-only ECU in
     # FAULT) on BRAKE_DEMAND: every genuine frame is accepted, the ECU never leaves
     # STANDBY/ACTIVE once initialised; without SecOC the same traffic faults it.
     key = key_for(12)
