@@ -87,8 +87,9 @@ Hostile or broken bus
     ``WallStats.rx_dropped`` (kinds: :data:`RX_DROP_KINDS`), the first of each kind is a logging
     warning, and the loop goes on. The ``try`` around each ``recv`` costs nothing while nothing
     is raised (CPython 3.11 zero-cost exceptions). Only a bus that is gone ends the run: when
-    every receive has failed for ``bus_gone_ns`` (default :data:`BUS_GONE_NS`, 2 s) with not one
-    success in between, :meth:`WallRunner.run` returns with ``stop_reason`` ``"bus gone"`` and
+    every receive has failed with an interface error for ``bus_gone_ns`` (default
+    :data:`BUS_GONE_NS`, 2 s) with not one success in between (an undecodable datagram is data
+    that arrived: a flood of junk never ends the run), :meth:`WallRunner.run` returns with ``stop_reason`` ``"bus gone"`` and
     the last error in ``stop_detail``, the log closed as on any exit.
 
 After a host stall
@@ -560,9 +561,16 @@ class WallRunner:
 
     def _recv_failed(self, exc: BaseException) -> None:
         """A receive raised ``exc``: count it by kind, warn once per kind, and end the run once
-        every receive has failed for ``bus_gone_ns``."""
+        every receive has failed for ``bus_gone_ns``.
+
+        Only interface errors make up such a run of failures: an undecodable datagram is data
+        that arrived, so the bus is there. (A flood of junk fills a udp_multicast socket's
+        buffer until every receive returns junk; counting it would let anyone who can send a
+        datagram end the node.) Junk neither starts nor ends a run of interface errors."""
         kind = recv_error_kind(exc)
         self._count_drop(kind, f"{type(exc).__name__}: {_one_line(exc)}")
+        if kind != "interface_error":
+            return  # read again at once: the next datagram may be a good frame
         now = self.now_ns()
         since = self._failing_since_ns
         if since is None:
@@ -575,10 +583,8 @@ class WallRunner:
             )
             self._stop_requested = True
             return
-        if kind == "interface_error":
-            # A failing interface raises at once: do not spin on it (an undecodable datagram
-            # is read again at once, as the next one may be waiting).
-            self._clock.sleep_until(self._t0_ns + now + INTERFACE_RETRY_NS)
+        # A failing interface raises at once: do not spin on it.
+        self._clock.sleep_until(self._t0_ns + now + INTERFACE_RETRY_NS)
 
     def _count_drop(self, kind: str, detail: str) -> None:
         dropped = self.stats.rx_dropped
