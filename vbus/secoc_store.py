@@ -15,7 +15,11 @@ entry per message and direction, each written only by the process that owns it (
 ``BRAKE_PRESSURE_CMD/tx`` and ``BRAKE_DEMAND/rx``, the plant the other two), so an ECU and a
 plant that share one key file never touch each other's entries: every update locks
 ``KEYFILE.freshness.lock`` (``fcntl.flock``), reads the file, merges its own entries (never
-lowering a value), writes a temporary file and ``os.replace``-s it.
+lowering a value), writes a temporary file and ``os.replace``-s it. Each transmitted message
+has one owner: a process that transmits it holds ``KEYFILE.freshness.MESSAGE.tx.lock``
+(``flock``, dropped by the kernel at any exit) for its whole run, and a second transmitter of
+it with the same key is refused (both would resume above the same reservation and send the
+same values).
 
 - Transmitter (``/tx``): the entry is a *reservation*, an upper bound of the values the
   process may use. It is written (and fsync-ed) before any value under it goes out; a new one
@@ -256,11 +260,13 @@ class SecOcPersistence:
         store: FreshnessStore,
         saved_rx: dict[str, int],
         block: int = RESERVATION_BLOCK,
+        owner_locks: Iterable[int] = (),
     ) -> None:
         self.context = context
         self.store = store
         self._block = block
         self._saved_rx = dict(saved_rx)
+        self._owner_locks = list(owner_locks)
 
     def after_event(self) -> None:
         """Persist what moved: a reservation running low, a receiver's new latest value."""
@@ -284,8 +290,43 @@ class SecOcPersistence:
             self._saved_rx[name] = rx.latest
 
     def close(self) -> None:
-        """The last save (the receivers' values; the reservations stay as they are)."""
-        self.after_event()
+        """The last save (the receivers' values; the reservations stay as they are), then
+        :meth:`release`."""
+        try:
+            self.after_event()
+        finally:
+            self.release()
+
+    def release(self) -> None:
+        """Give up the transmitters' ownership locks (:func:`open_secoc`) without saving: what
+        the kernel does for a process that dies."""
+        locks, self._owner_locks = self._owner_locks, []
+        for fd in locks:
+            os.close(fd)
+
+
+def _own_transmitter(store: FreshnessStore, key_path: str, message: str) -> int:
+    """Take the exclusive ownership lock of `message`'s transmit entry; its file descriptor.
+
+    Held for the process's life (the kernel drops it at any exit): a second transmitter of the
+    same message with the same key would resume above the same reservation and send the same
+    values, so it is refused while this one runs.
+    """
+    path = store.path.with_name(f"{store.path.name}.{entry_name(message, TX).replace('/', '.')}")
+    lock_path = path.with_name(path.name + _LOCK_SUFFIX)
+    try:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError as exc:
+        raise SecOcError(f"freshness state lock {lock_path}: {exc.strerror or exc}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise SecOcError(
+            f"key file {key_path}: {message} is already sent with this key by another process "
+            "(two senders would reuse freshness values); stop it first"
+        ) from None
+    return fd
 
 
 def open_secoc(
@@ -299,15 +340,40 @@ def open_secoc(
 
     Each transmitted message resumes above its stored reservation (0 for a new key) and a
     first reservation is written (durably) before this returns; each received one resumes at
-    its stored latest value.
+    its stored latest value. Each transmitted message is owned by this process until
+    :meth:`SecOcPersistence.close` (or its exit): another transmitter of it with the same key
+    file is refused meanwhile.
 
     Raises
     ------
     SecOcError
-        A bad key file or state.
+        A bad key file or state, or a transmitted message another process already sends with
+        this key.
     """
     key = read_key(key_path)
     store = FreshnessStore(state_path(key_path), key)
+    transmits = list(transmits)
+    owner_locks: list[int] = []
+    try:
+        for name in transmits:
+            owner_locks.append(_own_transmitter(store, os.fspath(key_path), name))
+        return _open_owned(key, store, codec, transmits, receives, block, owner_locks)
+    except BaseException:
+        for fd in owner_locks:
+            os.close(fd)
+        raise
+
+
+def _open_owned(
+    key: bytes,
+    store: FreshnessStore,
+    codec: Codec,
+    transmits: list[str],
+    receives: Iterable[str],
+    block: int,
+    owner_locks: list[int],
+) -> tuple[SecOcContext, SecOcPersistence]:
+    """:func:`open_secoc` once its transmitters are owned."""
     stored = store.load()
     initial: dict[tuple[str, str], int] = {}
     limits: dict[str, int] = {}
@@ -327,7 +393,7 @@ def open_secoc(
     if reserve:
         store.update(reserve, sync=True)
     context = SecOcContext(key, initial, limits)
-    return context, SecOcPersistence(context, store, saved_rx, block)
+    return context, SecOcPersistence(context, store, saved_rx, block, owner_locks)
 
 
 def add_secoc_key_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:

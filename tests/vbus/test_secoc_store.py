@@ -163,7 +163,9 @@ def test_a_restarted_receiver_keeps_its_latest_and_refuses_the_replay(key_file: 
     for frame in frames:
         assert frame is not None and rx.accept(frame.data)
         persistence.after_event()
-    # A crash (no close): the value of the last accepted frame was already written.
+    # A crash (no close): the value of the last accepted frame was already written; the
+    # kernel drops the process's locks.
+    persistence.release()
     context, _ = open_secoc(key_file, CODEC, *ECU_ROLE)
     rx = context.receiver(spec)
     assert rx.latest == 40
@@ -173,6 +175,7 @@ def test_a_restarted_receiver_keeps_its_latest_and_refuses_the_replay(key_file: 
 def test_a_new_key_ignores_the_old_state(tmp_path: Path, key_file: Path) -> None:
     context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
     _send(context, persistence, 100)
+    persistence.release()  # that run ended (a crash: nothing more saved)
     # The key is replaced in place; the state file beside it is the old key's.
     key_file.unlink()
     create_key_file(key_file)
@@ -236,3 +239,45 @@ def test_receiver_values_from_a_file_match_a_fresh_context(key_file: Path) -> No
     assert spec is not None
     assert isinstance(context.receiver(spec), FreshnessReceiver)
     assert context.key == read_key(key_file)
+
+
+# ---------------------------------------------------------------------------- one transmitter
+def test_two_live_transmitters_of_one_message_never_share_a_value(key_file: Path) -> None:
+    # Two ECUs started with one key file (a restart while the old process still runs, two
+    # benches): each resumed above the same stored reservation, so both sent 1, 2, 3...: a
+    # frame recorded from one is a fresh frame for the other's receiver. The second one must
+    # be refused while the first runs; once the first has ended it resumes above it.
+    first, first_persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    used_first = _send(first, first_persistence, 50)
+    with pytest.raises(SecOcError, match="BRAKE_PRESSURE_CMD.*another process"):
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+    # The other role (different entries) shares the file with it as before.
+    _, plant_persistence = open_secoc(key_file, CODEC, *PLANT_ROLE)
+    plant_persistence.close()
+    first_persistence.close()
+    second, second_persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    used_second = _send(second, second_persistence, 50)
+    second_persistence.close()
+    assert min(used_second) > max(used_first)
+
+
+def _hold_transmitter(key: str, ready: Connection, done: Connection) -> None:
+    open_secoc(key, CODEC, *ECU_ROLE)
+    ready.send(True)
+    done.poll(30)
+    os._exit(0)
+
+
+def test_a_transmitter_in_another_process_is_refused_until_it_dies(key_file: Path) -> None:
+    ctx = multiprocessing.get_context("fork")
+    ready_rx, ready_tx = ctx.Pipe(duplex=False)
+    done_rx, done_tx = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_hold_transmitter, args=(str(key_file), ready_tx, done_rx))
+    proc.start()
+    assert ready_rx.poll(30)
+    with pytest.raises(SecOcError, match="another process"):
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+    done_tx.send(True)
+    proc.join(timeout=30)
+    _, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)  # its lock went with it
+    persistence.close()
