@@ -89,8 +89,9 @@ Hostile or broken bus
     is raised (CPython 3.11 zero-cost exceptions). Only a bus that is gone ends the run: when
     every receive has failed with an interface error for ``bus_gone_ns`` (default
     :data:`BUS_GONE_NS`, 2 s) with not one success in between (an undecodable datagram is data
-    that arrived: a flood of junk never ends the run), :meth:`WallRunner.run` returns with ``stop_reason`` ``"bus gone"`` and
-    the last error in ``stop_detail``, the log closed as on any exit.
+    that arrived: a flood of junk never ends the run), :meth:`WallRunner.run` returns with
+    ``stop_reason`` ``"bus gone"`` and the last error in ``stop_detail``, the log closed as on
+    any exit.
 
 After a host stall
     A tick due when the bus was last found empty more than :data:`DRAIN_LATE_NS` ago (the
