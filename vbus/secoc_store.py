@@ -10,7 +10,9 @@ overwrites.
 
 Freshness state: ``KEYFILE.freshness`` beside the key, JSON
 ``{"fingerprint": ..., "entries": {"BRAKE_PRESSURE_CMD/tx": n, ...}}``. The fingerprint is a
-hash of the key, so a new key (or a state file of another key) starts every value at 0. One
+hash of the key, so a new key (or a state file of another key) starts every value at 0; a
+state of this key that is not JSON (an empty file after a power loss) or holds an entry that is
+not a value 0..2**64-1 (a hand edit) is refused, never read as 0. One
 entry per message and direction, each written only by the process that owns it (the ECU owns
 ``BRAKE_PRESSURE_CMD/tx`` and ``BRAKE_DEMAND/rx``, the plant the other two), so an ECU and a
 plant that share one key file never touch each other's entries: every update locks
@@ -22,7 +24,8 @@ it with the same key is refused (both would resume above the same reservation an
 same values).
 
 - Transmitter (``/tx``): the entry is a *reservation*, an upper bound of the values the
-  process may use. It is written (and fsync-ed) before any value under it goes out; a new one
+  process may use. It is written (the file and its directory fsync-ed, so that a power loss
+  cannot bring back an older reservation) before any value under it goes out; a new one
   is written :data:`RESERVATION_BLOCK` ahead once half of the current block is used. After a
   restart or a crash the transmitter resumes above the stored reservation: no value is ever
   used twice, whatever moment the process died at. The jump it makes (at most one block, 128)
@@ -54,7 +57,7 @@ from pathlib import Path
 from typing import Any
 
 from dbc.codec import Codec
-from dbc.secoc import KEY_BYTES, RX, TX, SecOcContext
+from dbc.secoc import FRESHNESS_MAX, KEY_BYTES, RX, TX, SecOcContext
 from vbus.errors import VbusError
 from vbus.node import Node
 
@@ -81,6 +84,10 @@ RESERVATION_BLOCK = 128
 _STATE_SUFFIX = ".freshness"
 _LOCK_SUFFIX = ".lock"
 _FINGERPRINT_LABEL = b"brake-ecu-emulator SecOC freshness state v1\x00"
+_START_OVER = (
+    "move it away to start over (and create a new key: a restart from 0 with the old key "
+    "could reuse values)"
+)
 
 
 class SecOcError(VbusError):
@@ -197,20 +204,24 @@ class FreshnessStore:
         try:
             data = json.loads(text)
         except json.JSONDecodeError:
-            raise SecOcError(
-                f"freshness state {self.path} is not JSON: move it away to start over "
-                "(and create a new key: a restart from 0 with the old key could reuse values)"
-            ) from None
+            raise SecOcError(f"freshness state {self.path} is not JSON: {_START_OVER}") from None
         if not isinstance(data, dict) or data.get("fingerprint") != self._fingerprint:
             return {}  # another key's state: this key starts at 0
+        # This key's state: anything damaged in it is refused, never read as 0 (a reservation
+        # read as 0 would restart a transmitter at 1 with values it has sent already).
         entries = data.get("entries")
         if not isinstance(entries, dict):
-            return {}
-        return {
-            str(k): v
-            for k, v in entries.items()
-            if isinstance(v, int) and not isinstance(v, bool) and v >= 0
-        }
+            raise SecOcError(
+                f"freshness state {self.path}: 'entries' is not an object: {_START_OVER}"
+            )
+        for name, value in entries.items():
+            is_int = isinstance(value, int) and not isinstance(value, bool)
+            if not (is_int and 0 <= value <= FRESHNESS_MAX):
+                raise SecOcError(
+                    f"freshness state {self.path}: entry {name!r} is {value!r}, not a value "
+                    f"0..2**64-1: {_START_OVER}"
+                )
+        return dict(entries)
 
     def load(self) -> dict[str, int]:
         """Every entry stored for this key (empty for a new key)."""
@@ -243,7 +254,19 @@ class FreshnessStore:
                 with contextlib.suppress(OSError):
                     os.unlink(tmp)
                 raise
+            if sync:
+                # The rename is durable only once the directory is: without this, a power
+                # loss could bring back the old file (an older reservation, values sent since).
+                _fsync_directory(self.path.parent)
             self.writes += 1
+
+
+def _fsync_directory(directory: Path) -> None:
+    fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 # ---------------------------------------------------------------------------- persistence

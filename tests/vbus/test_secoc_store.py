@@ -19,6 +19,7 @@ from vbus.secoc_store import (
     RESERVATION_BLOCK,
     SecOcError,
     create_key_file,
+    fingerprint,
     open_secoc,
     read_key,
     state_path,
@@ -249,7 +250,7 @@ def test_two_live_transmitters_of_one_message_never_share_a_value(key_file: Path
     # be refused while the first runs; once the first has ended it resumes above it.
     first, first_persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
     used_first = _send(first, first_persistence, 50)
-    with pytest.raises(SecOcError, match="BRAKE_PRESSURE_CMD.*another process"):
+    with pytest.raises(SecOcError, match=r"BRAKE_PRESSURE_CMD.*another process"):
         open_secoc(key_file, CODEC, *ECU_ROLE)
     # The other role (different entries) shares the file with it as before.
     _, plant_persistence = open_secoc(key_file, CODEC, *PLANT_ROLE)
@@ -281,3 +282,51 @@ def test_a_transmitter_in_another_process_is_refused_until_it_dies(key_file: Pat
     proc.join(timeout=30)
     _, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)  # its lock went with it
     persistence.close()
+
+
+# ---------------------------------------------------------------------------- a damaged state
+@pytest.mark.parametrize(
+    "entries",
+    [
+        {"BRAKE_PRESSURE_CMD/tx": "500"},  # hand-edited: a string
+        {"BRAKE_PRESSURE_CMD/tx": 500.0},
+        {"BRAKE_PRESSURE_CMD/tx": -1},
+        {"BRAKE_PRESSURE_CMD/tx": True},
+        {"BRAKE_PRESSURE_CMD/tx": 1 << 64},
+        [["BRAKE_PRESSURE_CMD/tx", 500]],  # entries not an object
+    ],
+)
+def test_a_damaged_entry_of_this_key_is_one_line_not_a_restart_from_0(
+    key_file: Path, entries: object
+) -> None:
+    # Read as 0, a damaged reservation restarts the transmitter at 1 with a key that has sent
+    # values up to it already: every recorded frame above 1 becomes fresh again.
+    state = {"fingerprint": fingerprint(read_key(key_file)), "entries": entries}
+    state_path(key_file).write_text(json.dumps(state))
+    with pytest.raises(SecOcError, match=r"freshness state .*(entry|entries)"):
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+
+
+def test_an_empty_state_file_is_one_line_not_a_restart_from_0(key_file: Path) -> None:
+    # What a power loss between the write and the rename can leave on some file systems.
+    state_path(key_file).write_text("")
+    with pytest.raises(SecOcError, match="not JSON"):
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+
+
+def test_a_durable_reservation_also_syncs_the_directory(
+    key_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # os.replace is durable only once the directory is: after a power loss the old file (an
+    # older reservation, whose values were sent since) would be back without it.
+    synced: list[str] = []
+    real_fsync = os.fsync
+
+    def fsync(fd: int) -> None:
+        synced.append("dir" if stat.S_ISDIR(os.fstat(fd).st_mode) else "file")
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    _, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    persistence.close()
+    assert synced[:2] == ["file", "dir"], synced
