@@ -47,6 +47,7 @@ import contextlib
 import fcntl
 import hashlib
 import json
+import logging
 import os
 import secrets
 import stat
@@ -88,6 +89,9 @@ _START_OVER = (
     "move it away to start over (and create a new key: a restart from 0 with the old key "
     "could reuse values)"
 )
+
+
+log = logging.getLogger(__name__)
 
 
 class SecOcError(VbusError):
@@ -290,9 +294,16 @@ class SecOcPersistence:
         self._block = block
         self._saved_rx = dict(saved_rx)
         self._owner_locks = list(owner_locks)
+        #: State writes that failed (:meth:`after_event`).
+        self.write_failures = 0
 
     def after_event(self) -> None:
-        """Persist what moved: a reservation running low, a receiver's new latest value."""
+        """Persist what moved: a reservation running low, a receiver's new latest value.
+
+        A write that fails (``OSError``) is warned about once and counted in
+        :attr:`write_failures`, and changes nothing: a reservation that cannot be extended
+        stops its transmitter at its limit.
+        """
         changes: dict[str, int] = {}
         limits: dict[str, int] = {}
         for name, tx in self.context.transmitters.items():
@@ -306,7 +317,21 @@ class SecOcPersistence:
         if not changes:
             return
         # A reservation must be durable before a value under it is used.
-        self.store.update(changes, sync=bool(limits))
+        try:
+            self.store.update(changes, sync=bool(limits))
+        except OSError as exc:
+            # Disk full, directory gone read-only: nothing moves. The transmitters stop at
+            # their limits (no value is ever used unreserved), a receiver's value is saved at
+            # the next write that succeeds; the run goes on.
+            if not self.write_failures:
+                log.warning(
+                    "freshness state %s not written (%s): senders stop at their reservation, "
+                    "further failures only counted",
+                    self.store.path,
+                    exc.strerror or exc,
+                )
+            self.write_failures += 1
+            return
         for name, limit in limits.items():
             self.context.transmitters[name].limit = limit
         for name, rx in self.context.receivers.items():

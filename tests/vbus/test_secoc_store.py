@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import multiprocessing
 import os
 import stat
+import tempfile
 from multiprocessing.connection import Connection
 from pathlib import Path
 
@@ -330,3 +332,35 @@ def test_a_durable_reservation_also_syncs_the_directory(
     _, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
     persistence.close()
     assert synced[:2] == ["file", "dir"], synced
+
+
+def test_a_full_disk_stops_the_sender_at_its_reservation_not_the_process(
+    key_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A state write that fails (disk full, directory gone read-only) in the middle of a run
+    # raised out of the runner and ended the ECU. The safe outcome needs no exception: the
+    # reservation is not extended, so the transmitter stops at its limit (never a reused
+    # value), and a later write that succeeds extends it again.
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
+    assert spec is not None
+    tx = context.transmitter(spec)
+    real_mkstemp = tempfile.mkstemp
+
+    def full(*args: object, **kwargs: object) -> tuple[int, str]:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(tempfile, "mkstemp", full)
+    sent = 0
+    for i in range(3 * RESERVATION_BLOCK):
+        if tx.secure(cmd(i)) is not None:
+            sent += 1
+        persistence.after_event()  # must not raise
+    assert sent == RESERVATION_BLOCK and tx.exhausted == 2 * RESERVATION_BLOCK
+    assert persistence.write_failures > 0
+    monkeypatch.setattr(tempfile, "mkstemp", real_mkstemp)
+    persistence.after_event()
+    assert tx.secure(cmd(0)) is not None
+    persistence.close()
+    stored = json.loads(state_path(key_file).read_text())["entries"]["BRAKE_PRESSURE_CMD/tx"]
+    assert stored > tx.latest
