@@ -38,7 +38,7 @@ the attacker sent (by identity: the bus delivers the very object a node sent, an
 new object with an old frame's bytes).
 
 Verdict (:func:`judge`): with SecOC a case on a secured message (:data:`SECURED`) passes when
-no frame of the attacker was accepted
+frames of the attacker reached the receiver and none was accepted
 (a denial of service that makes the ECU hand the brake back to the driver is reported, and
 allowed: that is plain braking, not the attacker's pressure). Without SecOC the case is not
 judged: the row says what the attack did (forged frames accepted, stopping distance against
@@ -241,7 +241,8 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
 def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     """The row of one attack case: what the attack did and, with SecOC, the verdict.
 
-    With SecOC: ``passed`` iff no frame of the attacker was accepted and the car stopped;
+    With SecOC: ``passed`` iff frames of the attacker reached the receiver, none was
+    accepted, and the car stopped (``not delivered``: none reached it, nothing was tried);
     On a message SecOC does not protect ``passed`` is None and the verdict is the E2E-only
     one with `` (not secured)`` appended. ``verdict`` is ``refused`` (the attack changed nothing the
     receiver did), ``refused,
@@ -274,6 +275,8 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     judged = case.secoc and case.attack.target in SECURED
     if run.attacker_accepted:
         verdict = "ACCEPTED" if judged else "taken over"
+    elif run.attacker_frames_received == 0:
+        verdict = "not delivered"  # nothing was tried: no verdict on the receiver
     elif fault_share > 0.0 or genuine_rejected > 0:
         verdict = "refused, denial of service" if judged else "denial of service"
     else:
@@ -282,7 +285,7 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
         verdict += " (not secured)"
     passed: bool | None = None
     if judged:
-        passed = run.attacker_accepted == 0 and run.stopped
+        passed = run.attacker_accepted == 0 and run.attacker_frames_received > 0 and run.stopped
     return {**case.as_dict(), "passed": passed, "verdict": verdict, "metrics": m}
 
 

@@ -235,3 +235,26 @@ def test_the_study_report_has_the_security_section(tmp_path: Path) -> None:
     refused = sum(bool(r["passed"]) for r in judged)
     assert f"with SecOC {refused}/{len(judged)} attacks" in section
     assert "| forge-cmd-release | taken over |" in section
+
+
+def test_a_secured_case_whose_frames_never_reached_the_receiver_is_not_refused() -> None:
+    # An attacker that sent nothing the receiver saw (it had nothing to build on, or its
+    # frames were lost or came after the stop) proves nothing: 'refused' would be a verdict
+    # on frames that were never tried.
+    import numpy as np
+
+    from tools.attacks import AttackRun, judge
+
+    case = next(
+        c for c in attack_cases([SCENARIO], modes=(True,)) if c.attack.name == "forge-cmd-full"
+    )
+    t = np.linspace(0.0, 2.0, 201)
+    run = AttackRun(
+        t, np.linspace(22.0, 1.0, 201), np.zeros(201),
+        stopped=True, stopping_distance_m=30.0,
+        attacker_sent=0, attacker_frames_received=0, attacker_accepted=0,
+        attacker_rejected=0, victim_rejected={"auth": 0}, status_states=[],
+    )  # fmt: skip
+    row = judge(case, run, Criteria())
+    assert row["passed"] is False
+    assert row["verdict"] == "not delivered"
