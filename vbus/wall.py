@@ -382,6 +382,8 @@ class WallRunner:
         self._last_tick_ns: int | None = None
         # The node's own deadline (before any deferral) at the last tick, to infer its step.
         self._node_deadline_ns: int | None = None
+        # The deadline the loop last waited for (the stale deferral applied), None: none.
+        self._wake_deadline_ns: int | None = None
         self._last_node_deadline_ns = 0
         self._counted_stale_ns: int | None = None
         self._writer: TimeOrderedLog | None = None
@@ -584,8 +586,13 @@ class WallRunner:
             )
             self._stop_requested = True
             return
-        # A failing interface raises at once: do not spin on it.
-        self._clock.sleep_until(self._t0_ns + now + INTERFACE_RETRY_NS)
+        # A failing interface raises at once: do not spin on it, but do not sleep past the
+        # node's next deadline either (its tick would be late by up to the retry time).
+        until = now + INTERFACE_RETRY_NS
+        deadline = self._wake_deadline_ns
+        if deadline is not None and deadline < until:
+            until = max(now, deadline)
+        self._clock.sleep_until(self._t0_ns + until)
 
     def _count_drop(self, kind: str, detail: str) -> None:
         dropped = self.stats.rx_dropped
@@ -672,8 +679,7 @@ class WallRunner:
             self._receive(msg)
 
     def _effective_deadline(self) -> int | None:
-        deadline = self._node.next_deadline_ns()
-        self._node_deadline_ns = deadline
+        deadline = self._wake_deadline_ns = self._node_deadline_ns = self._node.next_deadline_ns()
         last_tick = self._last_tick_ns
         if deadline is None or last_tick is None or deadline > last_tick:
             return deadline
@@ -686,7 +692,8 @@ class WallRunner:
         if deadline != self._counted_stale_ns:
             self._counted_stale_ns = deadline
             self.stats.stale_deadlines += 1
-        return deadline + ((last_tick - deadline) // step + 1) * step
+        deferred = self._wake_deadline_ns = deadline + ((last_tick - deadline) // step + 1) * step
+        return deferred
 
     def _tick(self, now: int, deadline: int) -> None:
         self.stats.record_tick(now - deadline)

@@ -18,7 +18,13 @@ from tests.wall.test_runner_hostile_bus import (
 )
 from tests.wall.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
-from vbus.wall import BUS_GONE, BUS_GONE_NS, DRAIN_MAX_FRAMES, WallRunner
+from vbus.wall import (
+    BUS_GONE,
+    BUS_GONE_NS,
+    DRAIN_MAX_FRAMES,
+    INTERFACE_RETRY_NS,
+    WallRunner,
+)
 
 #: Time one junk datagram takes to be read and refused (a host like this one: ~10-20 µs).
 JUNK_READ_NS = 20_000
@@ -60,3 +66,18 @@ def test_interface_errors_between_junk_datagrams_still_end_the_run() -> None:
     stats = WallRunner(PingNode(), bus, clock, max_duration_ns=4 * BUS_GONE_NS).run()
     bus.shutdown()
     assert stats.stop_reason == BUS_GONE, stats.summary()
+
+
+def test_a_failing_interface_does_not_make_ticks_late() -> None:
+    # After an interface error the runner waits before the next receive (not to spin on it),
+    # but never past the node's deadline: a tick due 0.3 ms into that wait is on time.
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    node = PingNode(period_ns=10 * MS + 300_000)  # deadlines off the 1 ms retry grid
+    bus = EventBus(clock, [], tail=_socket_error)
+    duration_ns = BUS_GONE_NS // 2  # failing, but not yet gone
+    stats = WallRunner(node, bus, clock, max_duration_ns=duration_ns).run()
+    bus.shutdown()
+    assert stats.stop_reason == "max duration", stats.summary()
+    assert stats.rx_dropped["interface_error"] > 0
+    assert stats.ticks == len(node.tick_times) > 90
+    assert stats.max_lateness_ns <= INTERFACE_RETRY_NS // 10, stats.summary()
