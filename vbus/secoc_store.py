@@ -10,15 +10,22 @@ overwrites.
 
 Freshness state: ``KEYFILE.freshness`` beside the key, JSON
 ``{"fingerprint": ..., "entries": {"BRAKE_PRESSURE_CMD/tx": n, ...}}``. The fingerprint is a
-hash of the key, so a new key (or a state file of another key) starts every value at 0. One
+hash of the key, so a new key (or a state file of another key) starts every value at 0; a
+state of this key that is not JSON (an empty file after a power loss) or holds an entry that is
+not a value 0..2**64-1 (a hand edit) is refused, never read as 0. One
 entry per message and direction, each written only by the process that owns it (the ECU owns
 ``BRAKE_PRESSURE_CMD/tx`` and ``BRAKE_DEMAND/rx``, the plant the other two), so an ECU and a
 plant that share one key file never touch each other's entries: every update locks
 ``KEYFILE.freshness.lock`` (``fcntl.flock``), reads the file, merges its own entries (never
-lowering a value), writes a temporary file and ``os.replace``-s it.
+lowering a value), writes a temporary file and ``os.replace``-s it. Each transmitted message
+has one owner: a process that transmits it holds ``KEYFILE.freshness.MESSAGE.tx.lock``
+(``flock``, dropped by the kernel at any exit) for its whole run, and a second transmitter of
+it with the same key is refused (both would resume above the same reservation and send the
+same values).
 
 - Transmitter (``/tx``): the entry is a *reservation*, an upper bound of the values the
-  process may use. It is written (and fsync-ed) before any value under it goes out; a new one
+  process may use. It is written (the file and its directory fsync-ed, so that a power loss
+  cannot bring back an older reservation) before any value under it goes out; a new one
   is written :data:`RESERVATION_BLOCK` ahead once half of the current block is used. After a
   restart or a crash the transmitter resumes above the stored reservation: no value is ever
   used twice, whatever moment the process died at. The jump it makes (at most one block, 128)
@@ -40,6 +47,7 @@ import contextlib
 import fcntl
 import hashlib
 import json
+import logging
 import os
 import secrets
 import stat
@@ -50,7 +58,7 @@ from pathlib import Path
 from typing import Any
 
 from dbc.codec import Codec
-from dbc.secoc import KEY_BYTES, RX, TX, SecOcContext
+from dbc.secoc import FRESHNESS_MAX, KEY_BYTES, RX, TX, SecOcContext
 from vbus.errors import VbusError
 from vbus.node import Node
 
@@ -77,6 +85,13 @@ RESERVATION_BLOCK = 128
 _STATE_SUFFIX = ".freshness"
 _LOCK_SUFFIX = ".lock"
 _FINGERPRINT_LABEL = b"brake-ecu-emulator SecOC freshness state v1\x00"
+_START_OVER = (
+    "move it away to start over (and create a new key: a restart from 0 with the old key "
+    "could reuse values)"
+)
+
+
+log = logging.getLogger(__name__)
 
 
 class SecOcError(VbusError):
@@ -193,20 +208,24 @@ class FreshnessStore:
         try:
             data = json.loads(text)
         except json.JSONDecodeError:
-            raise SecOcError(
-                f"freshness state {self.path} is not JSON: move it away to start over "
-                "(and create a new key: a restart from 0 with the old key could reuse values)"
-            ) from None
+            raise SecOcError(f"freshness state {self.path} is not JSON: {_START_OVER}") from None
         if not isinstance(data, dict) or data.get("fingerprint") != self._fingerprint:
             return {}  # another key's state: this key starts at 0
+        # This key's state: anything damaged in it is refused, never read as 0 (a reservation
+        # read as 0 would restart a transmitter at 1 with values it has sent already).
         entries = data.get("entries")
         if not isinstance(entries, dict):
-            return {}
-        return {
-            str(k): v
-            for k, v in entries.items()
-            if isinstance(v, int) and not isinstance(v, bool) and v >= 0
-        }
+            raise SecOcError(
+                f"freshness state {self.path}: 'entries' is not an object: {_START_OVER}"
+            )
+        for name, value in entries.items():
+            is_int = isinstance(value, int) and not isinstance(value, bool)
+            if not (is_int and 0 <= value <= FRESHNESS_MAX):
+                raise SecOcError(
+                    f"freshness state {self.path}: entry {name!r} is {value!r}, not a value "
+                    f"0..2**64-1: {_START_OVER}"
+                )
+        return dict(entries)
 
     def load(self) -> dict[str, int]:
         """Every entry stored for this key (empty for a new key)."""
@@ -239,7 +258,19 @@ class FreshnessStore:
                 with contextlib.suppress(OSError):
                     os.unlink(tmp)
                 raise
+            if sync:
+                # The rename is durable only once the directory is: without this, a power
+                # loss could bring back the old file (an older reservation, values sent since).
+                _fsync_directory(self.path.parent)
             self.writes += 1
+
+
+def _fsync_directory(directory: Path) -> None:
+    fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 # ---------------------------------------------------------------------------- persistence
@@ -256,14 +287,23 @@ class SecOcPersistence:
         store: FreshnessStore,
         saved_rx: dict[str, int],
         block: int = RESERVATION_BLOCK,
+        owner_locks: Iterable[int] = (),
     ) -> None:
         self.context = context
         self.store = store
         self._block = block
         self._saved_rx = dict(saved_rx)
+        self._owner_locks = list(owner_locks)
+        #: State writes that failed (:meth:`after_event`).
+        self.write_failures = 0
 
     def after_event(self) -> None:
-        """Persist what moved: a reservation running low, a receiver's new latest value."""
+        """Persist what moved: a reservation running low, a receiver's new latest value.
+
+        A write that fails (``OSError``) is warned about once and counted in
+        :attr:`write_failures`, and changes nothing: a reservation that cannot be extended
+        stops its transmitter at its limit.
+        """
         changes: dict[str, int] = {}
         limits: dict[str, int] = {}
         for name, tx in self.context.transmitters.items():
@@ -277,15 +317,64 @@ class SecOcPersistence:
         if not changes:
             return
         # A reservation must be durable before a value under it is used.
-        self.store.update(changes, sync=bool(limits))
+        try:
+            self.store.update(changes, sync=bool(limits))
+        except OSError as exc:
+            # Disk full, directory gone read-only: nothing moves. The transmitters stop at
+            # their limits (no value is ever used unreserved), a receiver's value is saved at
+            # the next write that succeeds; the run goes on.
+            if not self.write_failures:
+                log.warning(
+                    "freshness state %s not written (%s): senders stop at their reservation, "
+                    "further failures only counted",
+                    self.store.path,
+                    exc.strerror or exc,
+                )
+            self.write_failures += 1
+            return
         for name, limit in limits.items():
             self.context.transmitters[name].limit = limit
         for name, rx in self.context.receivers.items():
             self._saved_rx[name] = rx.latest
 
     def close(self) -> None:
-        """The last save (the receivers' values; the reservations stay as they are)."""
-        self.after_event()
+        """The last save (the receivers' values; the reservations stay as they are), then
+        :meth:`release`."""
+        try:
+            self.after_event()
+        finally:
+            self.release()
+
+    def release(self) -> None:
+        """Give up the transmitters' ownership locks (:func:`open_secoc`) without saving: what
+        the kernel does for a process that dies."""
+        locks, self._owner_locks = self._owner_locks, []
+        for fd in locks:
+            os.close(fd)
+
+
+def _own_transmitter(store: FreshnessStore, key_path: str, message: str) -> int:
+    """Take the exclusive ownership lock of `message`'s transmit entry; its file descriptor.
+
+    Held for the process's life (the kernel drops it at any exit): a second transmitter of the
+    same message with the same key would resume above the same reservation and send the same
+    values, so it is refused while this one runs.
+    """
+    path = store.path.with_name(f"{store.path.name}.{entry_name(message, TX).replace('/', '.')}")
+    lock_path = path.with_name(path.name + _LOCK_SUFFIX)
+    try:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o600)
+    except OSError as exc:
+        raise SecOcError(f"freshness state lock {lock_path}: {exc.strerror or exc}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise SecOcError(
+            f"key file {key_path}: {message} is already sent with this key by another process "
+            "(two senders would reuse freshness values); stop it first"
+        ) from None
+    return fd
 
 
 def open_secoc(
@@ -299,15 +388,40 @@ def open_secoc(
 
     Each transmitted message resumes above its stored reservation (0 for a new key) and a
     first reservation is written (durably) before this returns; each received one resumes at
-    its stored latest value.
+    its stored latest value. Each transmitted message is owned by this process until
+    :meth:`SecOcPersistence.close` (or its exit): another transmitter of it with the same key
+    file is refused meanwhile.
 
     Raises
     ------
     SecOcError
-        A bad key file or state.
+        A bad key file or state, or a transmitted message another process already sends with
+        this key.
     """
     key = read_key(key_path)
     store = FreshnessStore(state_path(key_path), key)
+    transmits = list(transmits)
+    owner_locks: list[int] = []
+    try:
+        for name in transmits:
+            owner_locks.append(_own_transmitter(store, os.fspath(key_path), name))
+        return _open_owned(key, store, codec, transmits, receives, block, owner_locks)
+    except BaseException:
+        for fd in owner_locks:
+            os.close(fd)
+        raise
+
+
+def _open_owned(
+    key: bytes,
+    store: FreshnessStore,
+    codec: Codec,
+    transmits: list[str],
+    receives: Iterable[str],
+    block: int,
+    owner_locks: list[int],
+) -> tuple[SecOcContext, SecOcPersistence]:
+    """:func:`open_secoc` once its transmitters are owned."""
     stored = store.load()
     initial: dict[tuple[str, str], int] = {}
     limits: dict[str, int] = {}
@@ -327,7 +441,7 @@ def open_secoc(
     if reserve:
         store.update(reserve, sync=True)
     context = SecOcContext(key, initial, limits)
-    return context, SecOcPersistence(context, store, saved_rx, block)
+    return context, SecOcPersistence(context, store, saved_rx, block, owner_locks)
 
 
 def add_secoc_key_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:

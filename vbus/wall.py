@@ -87,9 +87,11 @@ Hostile or broken bus
     ``WallStats.rx_dropped`` (kinds: :data:`RX_DROP_KINDS`), the first of each kind is a logging
     warning, and the loop goes on. The ``try`` around each ``recv`` costs nothing while nothing
     is raised (CPython 3.11 zero-cost exceptions). Only a bus that is gone ends the run: when
-    every receive has failed for ``bus_gone_ns`` (default :data:`BUS_GONE_NS`, 2 s) with not one
-    success in between, :meth:`WallRunner.run` returns with ``stop_reason`` ``"bus gone"`` and
-    the last error in ``stop_detail``, the log closed as on any exit.
+    every receive has failed with an interface error for ``bus_gone_ns`` (default
+    :data:`BUS_GONE_NS`, 2 s) with not one success in between (an undecodable datagram is data
+    that arrived: a flood of junk never ends the run), :meth:`WallRunner.run` returns with
+    ``stop_reason`` ``"bus gone"`` and the last error in ``stop_detail``, the log closed as on
+    any exit.
 
 After a host stall
     A tick due when the bus was last found empty more than :data:`DRAIN_LATE_NS` ago (the
@@ -380,6 +382,8 @@ class WallRunner:
         self._last_tick_ns: int | None = None
         # The node's own deadline (before any deferral) at the last tick, to infer its step.
         self._node_deadline_ns: int | None = None
+        # The deadline the loop last waited for (the stale deferral applied), None: none.
+        self._wake_deadline_ns: int | None = None
         self._last_node_deadline_ns = 0
         self._counted_stale_ns: int | None = None
         self._writer: TimeOrderedLog | None = None
@@ -560,9 +564,16 @@ class WallRunner:
 
     def _recv_failed(self, exc: BaseException) -> None:
         """A receive raised ``exc``: count it by kind, warn once per kind, and end the run once
-        every receive has failed for ``bus_gone_ns``."""
+        every receive has failed for ``bus_gone_ns``.
+
+        Only interface errors make up such a run of failures: an undecodable datagram is data
+        that arrived, so the bus is there. (A flood of junk fills a udp_multicast socket's
+        buffer until every receive returns junk; counting it would let anyone who can send a
+        datagram end the node.) Junk neither starts nor ends a run of interface errors."""
         kind = recv_error_kind(exc)
         self._count_drop(kind, f"{type(exc).__name__}: {_one_line(exc)}")
+        if kind != "interface_error":
+            return  # read again at once: the next datagram may be a good frame
         now = self.now_ns()
         since = self._failing_since_ns
         if since is None:
@@ -575,10 +586,13 @@ class WallRunner:
             )
             self._stop_requested = True
             return
-        if kind == "interface_error":
-            # A failing interface raises at once: do not spin on it (an undecodable datagram
-            # is read again at once, as the next one may be waiting).
-            self._clock.sleep_until(self._t0_ns + now + INTERFACE_RETRY_NS)
+        # A failing interface raises at once: do not spin on it, but do not sleep past the
+        # node's next deadline either (its tick would be late by up to the retry time).
+        until = now + INTERFACE_RETRY_NS
+        deadline = self._wake_deadline_ns
+        if deadline is not None and deadline < until:
+            until = max(now, deadline)
+        self._clock.sleep_until(self._t0_ns + until)
 
     def _count_drop(self, kind: str, detail: str) -> None:
         dropped = self.stats.rx_dropped
@@ -665,8 +679,7 @@ class WallRunner:
             self._receive(msg)
 
     def _effective_deadline(self) -> int | None:
-        deadline = self._node.next_deadline_ns()
-        self._node_deadline_ns = deadline
+        deadline = self._wake_deadline_ns = self._node_deadline_ns = self._node.next_deadline_ns()
         last_tick = self._last_tick_ns
         if deadline is None or last_tick is None or deadline > last_tick:
             return deadline
@@ -679,7 +692,8 @@ class WallRunner:
         if deadline != self._counted_stale_ns:
             self._counted_stale_ns = deadline
             self.stats.stale_deadlines += 1
-        return deadline + ((last_tick - deadline) // step + 1) * step
+        deferred = self._wake_deadline_ns = deadline + ((last_tick - deadline) // step + 1) * step
+        return deferred
 
     def _tick(self, now: int, deadline: int) -> None:
         self.stats.record_tick(now - deadline)

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import multiprocessing
 import os
 import stat
+import tempfile
 from multiprocessing.connection import Connection
 from pathlib import Path
 
@@ -19,6 +21,7 @@ from vbus.secoc_store import (
     RESERVATION_BLOCK,
     SecOcError,
     create_key_file,
+    fingerprint,
     open_secoc,
     read_key,
     state_path,
@@ -163,7 +166,9 @@ def test_a_restarted_receiver_keeps_its_latest_and_refuses_the_replay(key_file: 
     for frame in frames:
         assert frame is not None and rx.accept(frame.data)
         persistence.after_event()
-    # A crash (no close): the value of the last accepted frame was already written.
+    # A crash (no close): the value of the last accepted frame was already written; the
+    # kernel drops the process's locks.
+    persistence.release()
     context, _ = open_secoc(key_file, CODEC, *ECU_ROLE)
     rx = context.receiver(spec)
     assert rx.latest == 40
@@ -173,6 +178,7 @@ def test_a_restarted_receiver_keeps_its_latest_and_refuses_the_replay(key_file: 
 def test_a_new_key_ignores_the_old_state(tmp_path: Path, key_file: Path) -> None:
     context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
     _send(context, persistence, 100)
+    persistence.release()  # that run ended (a crash: nothing more saved)
     # The key is replaced in place; the state file beside it is the old key's.
     key_file.unlink()
     create_key_file(key_file)
@@ -236,3 +242,125 @@ def test_receiver_values_from_a_file_match_a_fresh_context(key_file: Path) -> No
     assert spec is not None
     assert isinstance(context.receiver(spec), FreshnessReceiver)
     assert context.key == read_key(key_file)
+
+
+# ---------------------------------------------------------------------------- one transmitter
+def test_two_live_transmitters_of_one_message_never_share_a_value(key_file: Path) -> None:
+    # Two ECUs started with one key file (a restart while the old process still runs, two
+    # benches): each resumed above the same stored reservation, so both sent 1, 2, 3...: a
+    # frame recorded from one is a fresh frame for the other's receiver. The second one must
+    # be refused while the first runs; once the first has ended it resumes above it.
+    first, first_persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    used_first = _send(first, first_persistence, 50)
+    with pytest.raises(SecOcError, match=r"BRAKE_PRESSURE_CMD.*another process"):
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+    # The other role (different entries) shares the file with it as before.
+    _, plant_persistence = open_secoc(key_file, CODEC, *PLANT_ROLE)
+    plant_persistence.close()
+    first_persistence.close()
+    second, second_persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    used_second = _send(second, second_persistence, 50)
+    second_persistence.close()
+    assert min(used_second) > max(used_first)
+
+
+def _hold_transmitter(key: str, ready: Connection, done: Connection) -> None:
+    open_secoc(key, CODEC, *ECU_ROLE)
+    ready.send(True)
+    done.poll(30)
+    os._exit(0)
+
+
+def test_a_transmitter_in_another_process_is_refused_until_it_dies(key_file: Path) -> None:
+    ctx = multiprocessing.get_context("fork")
+    ready_rx, ready_tx = ctx.Pipe(duplex=False)
+    done_rx, done_tx = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_hold_transmitter, args=(str(key_file), ready_tx, done_rx))
+    proc.start()
+    assert ready_rx.poll(30)
+    with pytest.raises(SecOcError, match="another process"):
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+    done_tx.send(True)
+    proc.join(timeout=30)
+    _, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)  # its lock went with it
+    persistence.close()
+
+
+# ---------------------------------------------------------------------------- a damaged state
+@pytest.mark.parametrize(
+    "entries",
+    [
+        {"BRAKE_PRESSURE_CMD/tx": "500"},  # hand-edited: a string
+        {"BRAKE_PRESSURE_CMD/tx": 500.0},
+        {"BRAKE_PRESSURE_CMD/tx": -1},
+        {"BRAKE_PRESSURE_CMD/tx": True},
+        {"BRAKE_PRESSURE_CMD/tx": 1 << 64},
+        [["BRAKE_PRESSURE_CMD/tx", 500]],  # entries not an object
+    ],
+)
+def test_a_damaged_entry_of_this_key_is_one_line_not_a_restart_from_0(
+    key_file: Path, entries: object
+) -> None:
+    # Read as 0, a damaged reservation restarts the transmitter at 1 with a key that has sent
+    # values up to it already: every recorded frame above 1 becomes fresh again.
+    state = {"fingerprint": fingerprint(read_key(key_file)), "entries": entries}
+    state_path(key_file).write_text(json.dumps(state))
+    with pytest.raises(SecOcError, match=r"freshness state .*(entry|entries)"):
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+
+
+def test_an_empty_state_file_is_one_line_not_a_restart_from_0(key_file: Path) -> None:
+    # What a power loss between the write and the rename can leave on some file systems.
+    state_path(key_file).write_text("")
+    with pytest.raises(SecOcError, match="not JSON"):
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+
+
+def test_a_durable_reservation_also_syncs_the_directory(
+    key_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # os.replace is durable only once the directory is: after a power loss the old file (an
+    # older reservation, whose values were sent since) would be back without it.
+    synced: list[str] = []
+    real_fsync = os.fsync
+
+    def fsync(fd: int) -> None:
+        synced.append("dir" if stat.S_ISDIR(os.fstat(fd).st_mode) else "file")
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    _, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    persistence.close()
+    assert synced[:2] == ["file", "dir"], synced
+
+
+def test_a_full_disk_stops_the_sender_at_its_reservation_not_the_process(
+    key_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A state write that fails (disk full, directory gone read-only) in the middle of a run
+    # raised out of the runner and ended the ECU. The safe outcome needs no exception: the
+    # reservation is not extended, so the transmitter stops at its limit (never a reused
+    # value), and a later write that succeeds extends it again.
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
+    assert spec is not None
+    tx = context.transmitter(spec)
+    real_mkstemp = tempfile.mkstemp
+
+    def full(*args: object, **kwargs: object) -> tuple[int, str]:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(tempfile, "mkstemp", full)
+    sent = 0
+    for i in range(3 * RESERVATION_BLOCK):
+        if tx.secure(cmd(i)) is not None:
+            sent += 1
+        persistence.after_event()  # must not raise
+    assert sent == RESERVATION_BLOCK and tx.exhausted == 2 * RESERVATION_BLOCK
+    assert persistence.write_failures > 0
+    monkeypatch.setattr(tempfile, "mkstemp", real_mkstemp)
+    persistence.after_event()
+    assert tx.secure(cmd(0)) is not None
+    persistence.close()
+    stored = json.loads(state_path(key_file).read_text())["entries"]["BRAKE_PRESSURE_CMD/tx"]
+    assert stored > tx.latest
