@@ -302,6 +302,9 @@ class EcuNode:
         self._last_pressure_valid = False  # not PressureCmdInvalid of the last command sent
         self._slip = 0.0
         self._deadline_ns: int | None = None  # next_deadline_ns(), None: to be computed
+        # Per consumed message (by its supervisor's id): the timeout instant its SecOC
+        # receiver was last resynchronised for.
+        self._resynced_for: dict[int, int] = {}
 
     # ------------------------------------------------------------------ introspection
     @property
@@ -416,9 +419,11 @@ class EcuNode:
             # Else the fault bits would depend on whether a tick happened in between (none
             # does once the message is already failed by a timeout: no deadline then).
             sup.update(now_ns)
-            if verifier is not None:
+            if verifier is not None and self._resynced_for.get(id(sup)) != deadline:
                 # Timed out: the sender may have run on further than 8 bits bridge (dbc.secoc).
+                # Once per timeout: a frame that fails (forged, garbage) must not reopen it.
                 verifier.resynchronise()
+                self._resynced_for[id(sup)] = deadline
         try:
             decoded = self._codec.decode(frame)
         except FrameError as exc:

@@ -244,6 +244,8 @@ class PlantNode:
         self._capped_by_driver = cfg.hydraulics_authority == "conventional"
         self._advance_target = self.car.advance_target
         self._cmd_counter: int | None = None
+        # The timeout instant the SecOC receiver was last resynchronised for.
+        self._resynced_for: int | None = None
         self.rejected: dict[str, int] = dict.fromkeys(
             ("crc", "length", "range", "repeated", "counter", "auth"), 0
         )
@@ -416,9 +418,16 @@ class PlantNode:
         if self._finished or frame.is_extended_id or frame.arbitration_id != self._cmd_id:
             return []
         timeout_at = self._timeout_at_ns
-        if self._cmd_rx is not None and timeout_at is not None and now_ns >= timeout_at:
-            # Timed out: the ECU may have run on further than 8 bits bridge (dbc.secoc).
+        if (
+            self._cmd_rx is not None
+            and timeout_at is not None
+            and now_ns >= timeout_at
+            and self._resynced_for != timeout_at
+        ):
+            # Timed out: the ECU may have run on further than 8 bits bridge (dbc.secoc). Once
+            # per timeout: a frame that fails (forged, garbage) must not reopen the window.
             self._cmd_rx.resynchronise()
+            self._resynced_for = timeout_at
         try:
             decoded = self._codec.decode(frame)
         except CrcError:

@@ -6,20 +6,18 @@ a synchronised one. The nodes re-arm this once a secured message has timed out, 
 sender that ran on for more than 256 frames is found again. The first genuine frame after the
 gap verifies and synchronises the receiver, but the supervision's counter rule then rejects it
 (a jump above ``max_delta_counter``), so the message stays timed out until the next genuine
-frame; meanwhile the nodes call ``resynchronise()`` again for every frame of the id (before
-its CRC or MAC is looked at), the attacker's own included. So each forged frame in that period
-gets the 65-fold odds, and a garbage frame alone reopens the window.
+frame. The nodes re-arm the window once per timeout: a frame of the id in that period (the
+attacker's own, or garbage, before its CRC or MAC is looked at) must not reopen it, or every
+forged frame there would get the 65-fold odds.
 
 The "lucky forgery" below stands for the 1 in 2**24 / 65 guess an attacker needs: its MAC is
 right only for the freshness value one upper part (256) above the rebuilt one, which only an
 unsynchronised receiver tries. A synchronised receiver refuses it (the control tests, in steady
-state); after the first authentic frame of a gap it is taken (the plant applies 250 bar, the
-ECU believes the pedal released).
+state); so must a receiver that synchronised on the first authentic frame of a gap (had the
+window reopened, the plant would apply 250 bar, the ECU believe the pedal released).
 """
 
 from __future__ import annotations
-
-import pytest
 
 from dbc.frame import Frame
 from dbc.secoc import FreshnessTransmitter, SecOcContext, authenticator, reconstruct_freshness
@@ -28,11 +26,6 @@ from plant.node import PlantConfig, PlantNode
 from tests.nodes.nodekit import CODEC, MS, Recorder, brake_demand, command, corrupt, wheel_speed
 
 KEY = bytes.fromhex("000102030405060708090a0b0c0d0e0f")
-WINDOW_BUG = (
-    "the nodes call resynchronise() for every frame of the id while the message is timed out, "
-    "before CRC and MAC: the window reopens after the first authentic frame of a gap "
-    "(fix: re-arm once per timeout)"
-)
 
 
 def lucky_forgery(frame: Frame, name: str, latest: int) -> Frame:
@@ -82,7 +75,6 @@ def test_a_lucky_forgery_is_refused_by_a_plant_in_steady_state() -> None:
     assert plant.commands_accepted == 10 and plant.rejected["auth"] == 1
 
 
-@pytest.mark.xfail(strict=True, reason=WINDOW_BUG)
 def test_after_the_first_authentic_command_of_a_gap_a_lucky_forgery_is_refused() -> None:
     plant, ecu, counter = _plant_after_a_gap()
     accepted = plant.commands_accepted
@@ -91,7 +83,6 @@ def test_after_the_first_authentic_command_of_a_gap_a_lucky_forgery_is_refused()
     assert plant.commands_accepted == accepted, "the forged 250 bar command was taken"
 
 
-@pytest.mark.xfail(strict=True, reason=WINDOW_BUG)
 def test_a_garbage_frame_does_not_reopen_the_plants_resync_window() -> None:
     plant, _, counter = _plant_after_a_gap()
     receiver = plant.secoc.receivers["BRAKE_PRESSURE_CMD"] if plant.secoc else None
@@ -148,7 +139,6 @@ def test_a_lucky_forgery_is_refused_by_an_ecu_in_steady_state() -> None:
     assert ecu.secoc is not None and ecu.secoc.receivers["BRAKE_DEMAND"].latest == plant.latest
 
 
-@pytest.mark.xfail(strict=True, reason=WINDOW_BUG)
 def test_after_the_first_authentic_demand_of_a_gap_a_lucky_forgery_is_refused() -> None:
     ecu, plant, demand = _ecu_after_a_gap()
     forged = lucky_forgery(brake_demand(demand + 1, 0.0), "BRAKE_DEMAND", plant.latest)
