@@ -21,7 +21,7 @@ Lost frames never reach the bus (no node sees them, the log does not show them; 
 from collections import deque
 from collections.abc import Callable
 from heapq import heappop, heappush
-from typing import Any
+from typing import NamedTuple
 
 from dbc import Frame
 
@@ -38,14 +38,11 @@ __all__ = ["BACKGROUND", "Simulation"]
 BACKGROUND = "background"
 """Name of the node that carries a profile's background load."""
 
-# Kinds of heap events, doubling as the tie-break order at equal times. A transmission end
-# (before them) and an arbitration (after them) are kept beside the heap, see _run.
-_READY, _TICK = 1, 2
-
 
 class _Host:
+    """A hosted node, its settings, and the deadline of its live tick event."""
+
     __slots__ = (
-        "index",
         "listens",
         "name",
         "next_deadline_ns",
@@ -59,35 +56,78 @@ class _Host:
     )
 
     def __init__(
-        self, index: int, name: str, node: Node, processing_ns: int, profiled: bool, listens: bool
+        self, name: str, node: Node, processing_ns: int, profiled: bool, listens: bool
     ) -> None:
-        self.index = index
         self.name = name
         self.node = node
         self.processing_ns = processing_ns
         self.profiled = profiled
         self.listens = listens
         self.scheduled: int | None = None  # the deadline that has a live tick event
-        self.receivers: tuple[_Host, ...] = ()  # the listeners other than itself, set by _run
+        self.receivers: tuple[_Host, ...] = ()  # the listeners other than itself
         # The node's methods, bound once: the loop calls them for every event.
         self.on_frame = node.on_frame
         self.on_tick = node.on_tick
         self.next_deadline_ns = node.next_deadline_ns
 
 
+class _Output(NamedTuple):
+    """A frame a node output, on its way to the bus."""
+
+    frame: Frame
+    sender: _Host
+    channel: "_Channel"
+
+
 class _Channel:
     """Per-id state: counters, impairment, the FIFO clamp of ready times and the FIFO."""
 
-    __slots__ = ("counts", "impair", "key", "last_ready", "name", "queue")
+    __slots__ = (
+        "delivered",
+        "dropped",
+        "duplicated",
+        "impair",
+        "key",
+        "last_ready_ns",
+        "name",
+        "queue",
+        "queued",
+        "sent",
+    )
 
     def __init__(self, name: str, key: int, impair: Impairment | None) -> None:
         self.name = name
-        self.key = key
+        self.key = key  # the arbitration key: lower wins
         self.impair = impair
-        self.last_ready = 0
-        self.counts = [0, 0, 0, 0, 0]  # queued, sent, delivered, dropped, duplicated
-        # The FIFO of its ready frames, one deque for the run: in `pending` while not empty.
-        self.queue: deque[tuple[Frame, _Host, _Channel]] = deque()
+        self.last_ready_ns = 0
+        # Its MessageCounters, counted in place: queued, sent, delivered, dropped, duplicated.
+        self.queued = self.sent = self.delivered = self.dropped = self.duplicated = 0
+        # The FIFO of its ready frames; in the loop's `pending` while not empty.
+        self.queue: deque[_Output] = deque()
+
+
+# The order of heap events at equal times, before their scheduling order (`seq`). A
+# transmission end (before both) and an arbitration (after both) are not heap events, see
+# _EventLoop.run.
+_READY_ORDER, _TICK_ORDER = 1, 2
+
+
+class _FrameReady(NamedTuple):
+    """Heap event: a delayed frame becomes ready for arbitration."""
+
+    at_ns: int
+    order: int  # _READY_ORDER
+    seq: int
+    output: _Output
+
+
+class _Tick(NamedTuple):
+    """Heap event: a node's deadline (stale if the node has moved it since)."""
+
+    at_ns: int
+    order: int  # _TICK_ORDER
+    seq: int
+    host: _Host
 
 
 def _arbitration_key(frame: Frame) -> int:
@@ -166,7 +206,7 @@ class Simulation:
             raise VbusError(f"{name}: processing_ns must be an integer of ns")
         if processing_ns < 0:
             raise VbusError(f"{name}: processing_ns must not be negative, got {processing_ns}")
-        self._hosts.append(_Host(len(self._hosts), name, node, processing_ns, profiled, listens))
+        self._hosts.append(_Host(name, node, processing_ns, profiled, listens))
 
     def _channel_factory(self) -> Callable[[Frame], _Channel]:
         seed, profile, lookup = self.seed, self.profile, self._message_name
@@ -210,204 +250,209 @@ class Simulation:
         if bus.background_load > 0:
             traffic = BackgroundTraffic.from_profile(bus, message_rng(self.seed, BACKGROUND))
             self.add_node(BACKGROUND, traffic, profiled=False, listens=False)
-        return _run(self._hosts, self._channel_factory(), bus.bitrate, until_ns, stop)
+        loop = _EventLoop(self._hosts, self._channel_factory(), bus.bitrate, until_ns, stop)
+        return loop.run()
 
 
-def _run(
-    hosts: list[_Host],
-    make_channel: Callable[[Frame], _Channel],
-    bitrate: int,
-    until_ns: int,
-    stop: Callable[[], bool] | None,
-) -> SimResult:
-    # One loop in one frame, its state in locals: this is the study's hot path. The heap holds
-    # delayed frames and ticks only. The frame in transmission and the pending arbitration are
-    # not events in it but checked against its head, which gives the same order as if they were
-    # (transmission end before anything else at its instant, arbitration after everything).
-    heap: list[tuple[int, int, int, Any, Any]] = []
-    # Channels by arbitration_id << 1 | is_extended_id: an int key is cheaper to build and hash
-    # than a tuple, and injective (an invalid id gets its own channel, and its error).
-    by_id: dict[int, _Channel] = {}
-    # The non-empty per-id FIFOs (each channel's own deque) by arbitration key.
-    pending: dict[int, deque[tuple[Frame, _Host, _Channel]]] = {}
-    log: list[LoggedFrame] = []
-    lost: list[LoggedFrame] = []
-    seq = 0  # heap pushes: also what the heap's events count at the end, see below
-    busy = False  # a frame is in transmission: tx, tx_start and tx_end describe it
-    tx_end = tx_start = 0
-    tx: tuple[Frame, _Host, _Channel]
-    arbitration_due = False  # frames became ready while the bus was idle
-    busy_ns = 0
-    overdue_pop = 0  # the heap event popped past until_ns, not processed
-    now = 0
-    # Bit count -> duration in ns, rounded as frame_duration_ns, for every possible count.
-    half = bitrate // 2
-    longest = unstuffed_bits(8, extended=True) + max_stuff_bits(8, extended=True)
-    duration_ns = [(bits * 1_000_000_000 + half) // bitrate for bits in range(longest + 1)]
-    listeners = [h for h in hosts if h.listens]
-    for host in hosts:
-        host.receivers = tuple(h for h in listeners if h is not host)
-    log_append = log.append
-    new_logged = tuple.__new__
+class _EventLoop:
+    """One run of the bus (module docstring): the heap of events, the per-id FIFOs, the log.
 
-    def channel_of(frame: Frame) -> _Channel:
-        key = frame.arbitration_id << 1 | frame.is_extended_id
-        ch = by_id.get(key)
-        if ch is None:
-            ch = by_id[key] = make_channel(frame)
-        return ch
+    The heap holds delayed frames becoming ready and node ticks. The frame in transmission
+    and a pending arbitration are not heap events but are compared with the heap's head,
+    which gives the order as if they were: a transmission end before anything else at its
+    instant, an arbitration after everything else at its instant.
+    """
 
-    def enqueue(frame: Frame, host: _Host, ch: _Channel) -> None:
-        nonlocal arbitration_due
-        queue = ch.queue
+    def __init__(
+        self,
+        hosts: list[_Host],
+        make_channel: Callable[[Frame], _Channel],
+        bitrate: int,
+        until_ns: int,
+        stop: Callable[[], bool] | None,
+    ) -> None:
+        self.hosts = hosts
+        self.make_channel = make_channel
+        self.until_ns = until_ns
+        self.stop = stop
+        self.now_ns = 0
+        self.heap: list[_FrameReady | _Tick] = []
+        self.seq = 0  # heap pushes: the scheduling order, and the count of heap events
+        # Channels by arbitration_id << 1 | is_extended_id (an invalid id gets its own channel,
+        # and its error from the first frame-time computation).
+        self.channels: dict[int, _Channel] = {}
+        # The non-empty per-id FIFOs by arbitration key: the candidates of an arbitration.
+        self.pending: dict[int, deque[_Output]] = {}
+        self.arbitration_due = False  # frames became ready while the bus was idle
+        # The frame holding the bus (None: idle), from on_bus_start_ns to on_bus_end_ns.
+        self.on_bus: _Output | None = None
+        self.on_bus_start_ns = self.on_bus_end_ns = 0
+        self.busy_ns = 0
+        self.log: list[LoggedFrame] = []
+        self.lost: list[LoggedFrame] = []
+        # Frame duration in ns for every possible bit count, rounded as frame_duration_ns.
+        half = bitrate // 2
+        longest = unstuffed_bits(8, extended=True) + max_stuff_bits(8, extended=True)
+        self.duration_ns = [(bits * 1_000_000_000 + half) // bitrate for bits in range(longest + 1)]
+        listeners = [h for h in hosts if h.listens]
+        for host in hosts:
+            host.receivers = tuple(h for h in listeners if h is not host)
+
+    def run(self) -> SimResult:
+        """Process events in time order until the end (module docstring for the tie-breaks)."""
+        for host in self.hosts:
+            self.reschedule_after_input(host)
+        heap = self.heap
+        while True:
+            if self.arbitration_due and (not heap or heap[0].at_ns > self.now_ns):
+                self.arbitrate()  # nothing else happens at this instant
+            if self.on_bus is not None and (not heap or self.on_bus_end_ns <= heap[0].at_ns):
+                if self.on_bus_end_ns > self.until_ns:
+                    return self.result("until", overdue_pop=False)
+                self.end_transmission()
+            elif heap:
+                event = heappop(heap)
+                if event.at_ns > self.until_ns:
+                    return self.result("until", overdue_pop=True)
+                self.now_ns = event.at_ns
+                if isinstance(event, _FrameReady):
+                    self.enqueue(event.output)
+                    continue  # no node was called
+                if not self.tick(event.host):
+                    continue  # superseded by a later next_deadline_ns()
+            else:
+                return self.result("idle", overdue_pop=False)
+            if self.stop is not None and self.stop():
+                return self.result("stop", overdue_pop=False)
+
+    # ------------------------------------------------------------------ events
+    def arbitrate(self) -> None:
+        """The lowest ready arbitration key takes the idle bus."""
+        self.arbitration_due = False
+        pending = self.pending
+        key = min(pending)
+        queue = pending[key]
+        output = queue.popleft()
         if not queue:
-            pending[ch.key] = queue
-        queue.append((frame, host, ch))
-        if not busy:
-            arbitration_due = True
+            del pending[key]
+        self.on_bus = output
+        self.on_bus_start_ns = self.now_ns
+        self.on_bus_end_ns = self.now_ns + self.duration_ns[count_frame_bits(output.frame)]
 
-    def emit(host: _Host, frames: list[Frame]) -> None:
-        nonlocal seq, arbitration_due
-        for frame in frames:
-            # channel_of(frame), inlined: this runs for every frame sent.
-            ch = by_id.get(frame.arbitration_id << 1 | frame.is_extended_id)
-            if ch is None:
-                ch = channel_of(frame)
-            counts = ch.counts
-            counts[0] += 1
-            ready = now + host.processing_ns
-            impair = ch.impair if host.profiled else None
-            if impair is None:
-                if ready < ch.last_ready:
-                    ready = ch.last_ready  # never overtake an earlier frame of the same id
-                ch.last_ready = ready
-                if ready == now:
-                    # enqueue(frame, host, ch), inlined (the common, unimpaired case).
-                    queue = ch.queue
-                    if not queue:
-                        pending[ch.key] = queue
-                    queue.append((frame, host, ch))
-                    if not busy:
-                        arbitration_due = True
-                else:
-                    seq += 1
-                    heappush(heap, (ready, _READY, seq, frame, (host, ch)))
-                continue
-            if impair.lost():
-                counts[3] += 1
-                lost.append(LoggedFrame(now, host.name, frame, now))
-                continue
-            copies = impair.copies()
-            if copies == 2:
-                counts[4] += 1
-            ready += impair.delay_ns()
-            if ready < ch.last_ready:
-                ready = ch.last_ready  # never overtake an earlier frame of the same id
-            ch.last_ready = ready
-            for _ in range(copies):
-                if ready == now:
-                    enqueue(frame, host, ch)
-                else:
-                    seq += 1
-                    heappush(heap, (ready, _READY, seq, frame, (host, ch)))
+    def end_transmission(self) -> None:
+        """The frame on the bus reaches every listener but its sender, which may answer."""
+        assert self.on_bus is not None
+        frame, sender, channel = self.on_bus
+        self.on_bus = None
+        now = self.now_ns = self.on_bus_end_ns
+        start_ns = self.on_bus_start_ns
+        self.busy_ns += now - start_ns
+        channel.sent += 1
+        self.log.append(LoggedFrame(now, sender.name, frame, start_ns))
+        receivers = sender.receivers
+        channel.delivered += len(receivers)
+        for host in receivers:
+            out = host.on_frame(frame, now)
+            if out:
+                self.emit(host, out)
+            self.reschedule_after_input(host)
+        if self.pending:
+            self.arbitration_due = True
 
-    for host in hosts:
+    def tick(self, host: _Host) -> bool:
+        """Tick ``host`` if this is its live deadline; False if the tick is stale."""
+        now = self.now_ns
+        if host.scheduled != now:
+            return False
+        host.scheduled = None
+        out = host.on_tick(now)
+        if out:
+            self.emit(host, out)
         deadline = host.next_deadline_ns()
         if deadline is not None:
-            host.scheduled = deadline = max(deadline, 0)
-            seq += 1
-            heappush(heap, (deadline, _TICK, seq, host, None))
-        else:
-            host.scheduled = None
+            if deadline <= now:
+                raise NodeError(
+                    f"node {host.name!r} was ticked at {now} ns and still wants a tick at "
+                    f"{deadline} ns: it must advance its deadline"
+                )
+            self.schedule_tick(host, deadline)
+        return True
 
-    stopped: StopReason = "idle"
-    while True:
-        if arbitration_due and (not heap or heap[0][0] > now):
-            # Nothing else happens at this instant: the lowest ready id takes the idle bus.
-            arbitration_due = False
-            key = min(pending)
-            queue = pending[key]
-            tx = queue.popleft()
-            if not queue:
-                del pending[key]
-            busy = True
-            tx_start = now
-            tx_end = now + duration_ns[count_frame_bits(tx[0])]
-        if busy and (not heap or tx_end <= heap[0][0]):
-            t = tx_end
-            if t > until_ns:
-                now = until_ns
-                stopped = "until"
-                break
-            now = t
-            frame, sender, ch = tx
-            busy = False
-            busy_ns += t - tx_start
-            counts = ch.counts
-            counts[1] += 1
-            # LoggedFrame(...) without its Python-level __new__ (one per frame).
-            log_append(new_logged(LoggedFrame, (t, sender.name, frame, tx_start)))
-            receivers = sender.receivers
-            counts[2] += len(receivers)
-            for host in receivers:
-                out = host.on_frame(frame, t)
-                if out:
-                    emit(host, out)
-                # The reschedule after an input, inlined: this runs for every delivery.
-                deadline = host.next_deadline_ns()
-                if deadline is None:
-                    host.scheduled = None
-                elif deadline != host.scheduled:
-                    if deadline < t:
-                        deadline = t
-                        if deadline == host.scheduled:
-                            continue
-                    host.scheduled = deadline
-                    seq += 1
-                    heappush(heap, (deadline, _TICK, seq, host, None))
-            if pending:
-                arbitration_due = True
-        elif heap:
-            entry = heappop(heap)
-            t = entry[0]
-            if t > until_ns:
-                now = until_ns
-                stopped = "until"
-                overdue_pop = 1
-                break
-            now = t
-            if entry[1] == _READY:
-                sender, ch = entry[4]
-                enqueue(entry[3], sender, ch)
-                continue
-            host = entry[3]
-            if host.scheduled != t:
-                continue  # superseded by a later next_deadline_ns()
+    # ------------------------------------------------------------------ helpers
+    def reschedule_after_input(self, host: _Host) -> None:
+        """Follow ``host``'s deadline after a frame (or at the start): a past one is now."""
+        deadline = host.next_deadline_ns()
+        if deadline is None:
             host.scheduled = None
-            out = host.on_tick(t)
-            if out:
-                emit(host, out)
-            # The reschedule after a tick, inlined: the deadline must have moved on.
-            deadline = host.next_deadline_ns()
-            if deadline is not None:
-                if deadline <= t:
-                    raise NodeError(
-                        f"node {host.name!r} was ticked at {t} ns and still wants a tick at "
-                        f"{deadline} ns: it must advance its deadline"
-                    )
-                host.scheduled = deadline
-                seq += 1
-                heappush(heap, (deadline, _TICK, seq, host, None))
-        else:
-            break
-        if stop is not None and stop():
-            stopped = "stop"
-            break
-    # Events, counted from what they left rather than one by one in the loop: every
-    # transmission was an arbitration and (unless still on the bus) a transmission end, and
-    # every heap entry pushed was an event once popped.
-    events = 2 * len(log) + busy + seq - len(heap) - overdue_pop
-    counters = {
-        ch.name: MessageCounters(*ch.counts) for ch in sorted(by_id.values(), key=lambda c: c.key)
-    }
-    return SimResult(log, lost, counters, now, busy_ns, events, stopped)
+            return
+        if deadline < self.now_ns:
+            deadline = self.now_ns
+        if deadline != host.scheduled:
+            self.schedule_tick(host, deadline)
+
+    def schedule_tick(self, host: _Host, deadline_ns: int) -> None:
+        """A tick of ``host`` at ``deadline_ns``; its earlier tick event, if any, goes stale."""
+        host.scheduled = deadline_ns
+        self.seq += 1
+        heappush(self.heap, _Tick(deadline_ns, _TICK_ORDER, self.seq, host))
+
+    def channel_of(self, frame: Frame) -> _Channel:
+        """The per-id channel of ``frame``, made on its id's first frame."""
+        key = frame.arbitration_id << 1 | frame.is_extended_id
+        channel = self.channels.get(key)
+        if channel is None:
+            channel = self.channels[key] = self.make_channel(frame)
+        return channel
+
+    def emit(self, host: _Host, frames: list[Frame]) -> None:
+        """Queue the frames ``host`` output now: lost, duplicated and delayed by the profile."""
+        now = self.now_ns
+        for frame in frames:
+            channel = self.channel_of(frame)
+            channel.queued += 1
+            ready_ns = now + host.processing_ns
+            impair = channel.impair if host.profiled else None
+            copies = 1
+            if impair is not None:
+                if impair.lost():
+                    channel.dropped += 1
+                    self.lost.append(LoggedFrame(now, host.name, frame, now))
+                    continue
+                copies = impair.copies()
+                if copies == 2:
+                    channel.duplicated += 1
+                ready_ns += impair.delay_ns()
+            if ready_ns < channel.last_ready_ns:
+                ready_ns = channel.last_ready_ns  # never overtake an earlier frame of its id
+            channel.last_ready_ns = ready_ns
+            output = _Output(frame, host, channel)
+            for _ in range(copies):
+                if ready_ns == now:
+                    self.enqueue(output)
+                else:
+                    self.seq += 1
+                    heappush(self.heap, _FrameReady(ready_ns, _READY_ORDER, self.seq, output))
+
+    def enqueue(self, output: _Output) -> None:
+        """``output`` is ready: it joins its id's FIFO, and the next arbitration if idle."""
+        queue = output.channel.queue
+        if not queue:
+            self.pending[output.channel.key] = queue
+        queue.append(output)
+        if self.on_bus is None:
+            self.arbitration_due = True
+
+    def result(self, stopped: StopReason, *, overdue_pop: bool) -> SimResult:
+        """The result of a run that ends now; ``overdue_pop``: a heap event past ``until_ns``
+        was popped and not processed."""
+        if stopped == "until":
+            self.now_ns = self.until_ns
+        # Events, counted from what they left: every transmission was an arbitration and
+        # (unless still on the bus) a transmission end, every heap push an event once popped.
+        on_bus = self.on_bus is not None
+        events = 2 * len(self.log) + on_bus + self.seq - len(self.heap) - overdue_pop
+        counters = {
+            ch.name: MessageCounters(ch.queued, ch.sent, ch.delivered, ch.dropped, ch.duplicated)
+            for ch in sorted(self.channels.values(), key=lambda c: c.key)
+        }
+        return SimResult(self.log, self.lost, counters, self.now_ns, self.busy_ns, events, stopped)
