@@ -23,9 +23,7 @@ from dataclasses import dataclass, field, replace
 from typing import Literal, NamedTuple
 
 from ecu.control.gate import (
-    PLAUSIBLE_LIMIT,
     Gate,
-    _finite_non_negative,
     clip,
     passive_command,
     require_dt,
@@ -74,11 +72,8 @@ class _Linearised(NamedTuple):
 
 _new_linearised = tuple.__new__
 
-#: What :meth:`FblPidController.begin_step` leaves for ``end_step`` on its flattened path:
-#: (estimator state, v, dt, λd, integral, error, lead).
-_Pending = tuple[EstimatorState, float, float, float, float, float, float]
-#: ``begin_step``'s hand-over to ``end_step``: pending work, or the next state itself.
-PendingState = _Pending | FblState
+#: ``begin_step``'s hand-over to ``end_step``: the next state.
+PendingState = FblState
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,9 +191,6 @@ class FblPidController(FblController):
     structure: Structure = "torque"
     anti_windup: AntiWindup = "none"
     tracking_time_s: float | None = None
-    # True if begin_step may take the flattened path (_begin_default), computed once: the exact
-    # default configuration, of exactly the classes whose methods that path inlines.
-    _flattened: bool = field(init=False, repr=False, compare=False, default=False)
 
     def __post_init__(self) -> None:
         FblController.__post_init__(self)
@@ -212,19 +204,6 @@ class FblPidController(FblController):
                 math.isfinite(self.tracking_time_s) and self.tracking_time_s > 0.0,
                 "tracking_time_s must be positive",
             )
-        flattened = (
-            type(self) is FblPidController
-            and type(self.model) is NominalModel
-            and type(self.gate) is Gate
-            and type(self.reference) is ReferenceModel
-            and type(self.pid) is LeadLagPid
-            and self.structure == "torque"
-            and self.anti_windup == "none"
-            and self.friction == "nominal"
-            and self.pid.discretisation == "backward_euler"
-            and self.model.slip_model == "corrected"
-        )
-        object.__setattr__(self, "_flattened", flattened)  # frozen: as the dataclass __init__
 
     def _affine(self, lin: _Linearised) -> tuple[float, float]:
         # Tb* = offset + slope·U: how the PID output U enters the torque in each structure.
@@ -248,98 +227,16 @@ class FblPidController(FblController):
         """:meth:`step` in two halves: the command now, the next state from :meth:`end_step`.
 
         ``end_step(pending)`` must be called, once, before the next sample; together they
-        give exactly what :meth:`step` gives. The split lets the ECU put the command on the
-        bus before it computes the state only the *next* sample needs (the friction estimator,
-        the reference λd after this step, the state objects): they are not part of this
-        sample's reaction time (benchmark row 4).
+        give exactly what :meth:`step` gives. This controller computes both in one pass (the
+        readable path is the only one), so ``pending`` is the next state itself; the split
+        is the ECU node's protocol for controllers that can defer work past the command.
         """
-        if self._flattened and type(state) is FblState:
-            fast = self._begin_default(state, measurement, dt_s)
-            if fast is not None:
-                return fast
         next_state, command = self._step_general(state, measurement, dt_s)
         return command, next_state
 
     def end_step(self, pending: PendingState) -> FblState:
         """The state after the sample :meth:`begin_step` began (see there)."""
-        if not isinstance(pending, tuple):
-            return pending  # the general path computed it already
-        estimator, v, dt_s, lambda_d, integral, error, lead = pending
-        est = estimate(self.model, self.estimator_time_constant_s, estimator, v, dt_s)
-        next_lambda_d = self.reference.step(lambda_d, dt_s)
-        return FblState(next_lambda_d, False, est, PidState(integral, error, lead))
-
-    def _begin_default(
-        self, state: FblState, measurement: Measurement, dt_s: float
-    ) -> tuple[Command, _Pending] | None:
-        """The command of the default configuration (structure a, no anti-windup, nominal
-        friction, backward Euler, corrected slip model) with ABS acting: :meth:`_step_general`
-        flattened, up to the command.
-
-        The same floating-point operations in the same order as ``_front`` + ``_affine`` +
-        ``LeadLagPid.step`` + ``torque_command`` (bit-identical results, tested against the
-        general path), without the intermediate objects (``Inputs``, ``_Linearised``) and a
-        dozen calls: it runs between a ``WHEEL_SPEED`` received and the command that answers
-        it. None when the slip controller does not act this sample (pedal released, handed
-        back): the general path decides. With nominal friction the estimator does not enter
-        the command: it is left, with λd's update, to :meth:`end_step`.
-        """
-        if not (math.isfinite(dt_s) and dt_s > 0.0):
-            require_dt(dt_s)  # raises
-        # sanitise(), inlined.
-        w = measurement.wheel_speed_rad_s
-        v = measurement.vehicle_speed_m_s
-        p = measurement.driver_pressure_bar
-        if not (0.0 < w <= PLAUSIBLE_LIMIT):
-            w = _finite_non_negative(w)
-        if not (0.0 < v <= PLAUSIBLE_LIMIT):
-            v = _finite_non_negative(v)
-        if not (0.0 < p <= PLAUSIBLE_LIMIT):
-            p = _finite_non_negative(p)
-        # Gate.mode(), inlined: only "abs" is handled here (the latch stays False).
-        gate = self.gate
-        if p <= gate.pedal_threshold_bar:
-            return None
-        if (state.handed_back and v <= gate.rearm_speed_m_s) or v < gate.handback_speed_m_s:
-            return None
-        model = self.model
-        r = model.wheel_radius_m
-        # NominalModel.slip(), inlined: v > 0 (the gate passed v >= 4 km/h) and w finite here.
-        slip = min(max((v - r * w) / v, 0.0), 1.0)
-        lambda_d = state.lambda_d
-        # NominalModel.friction_force_n(), .drift() (corrected), .input_gain(), inlined.
-        lambda0 = model.lambda0
-        mu = 2.0 * model.mu0 * lambda0 * slip / (lambda0**2 + slip**2)
-        m, J = model.mass_kg, model.wheel_inertia_kg_m2
-        force = mu * (m * model.gravity_m_s2)
-        drift = (
-            -(1.0 / v) * ((1.0 - slip) / m + r**2 / J) * force
-            - (1.0 - slip) * model.drag_coeff_kg_m * v / m
-            + r * model.bearing_friction_nm_s * w / (J * v)
-        )
-        gain = r / (J * v)
-        if gate.cap_to_driver:
-            limit_nm = min(model.max_torque_nm, model.gain_nm_per_bar * p)
-        else:
-            limit_nm = model.max_torque_nm
-        reference = self.reference
-        error = slip - lambda_d
-        # _affine() of structure (a): Tb* = offset - U.
-        rate = reference.bandwidth_rad_s * (reference.command_slip - lambda_d)
-        offset = (rate - self.kappa_per_s * error - drift) / gain
-        # LeadLagPid.step(), backward Euler, integrating.
-        pid = self.pid
-        pid_state = state.pid
-        td = pid.td_s
-        a, b = td / dt_s, pid.psi * td / dt_s
-        lead = ((a + 1.0) * error - a * pid_state.previous_error + b * pid_state.previous_lead) / (
-            b + 1.0
-        )
-        integral = pid_state.integral + dt_s * lead / pid.ti_s
-        wanted = offset + -1.0 * (pid.kp * (lead + integral))
-        torque = 0.0 if not wanted >= 0.0 else min(wanted, limit_nm)  # clip()
-        command = Command(torque / model.gain_nm_per_bar, torque, True, slip)
-        return command, (state.estimator, v, dt_s, lambda_d, integral, error, lead)
+        return pending
 
     def _step_general(
         self, state: FblState, measurement: Measurement, dt_s: float

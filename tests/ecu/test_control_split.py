@@ -1,7 +1,7 @@
 """FblPidController.begin_step/end_step: the command first, the next state later, bit-identical.
 
-The flattened default path (``_begin_default``) must give exactly what the general path gives:
-the ECU's commands, and so every simulated result, must not depend on which path ran.
+Whatever the configuration, begin_step + end_step must give exactly what the general step gives:
+the ECU's commands, and so every simulated result, must not depend on which call ran.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ import pytest
 from ecu.control import FblPidController, Measurement, make_controller
 from ecu.control.fbl import FblState
 from ecu.control.pid import PidState
-from ecu.errors import ParameterError
 from ecu.estimation import EstimatorState
 from ecu.model import NominalModel
 from ecu.reference import ReferenceModel
@@ -40,14 +39,11 @@ def _cases(seed: int, n: int) -> list[tuple[FblState, Measurement, float]]:
     return cases
 
 
-# Configurations the flattened path covers (the default, and either torque limit of the gate).
-_FLATTENED: list[dict[str, object]] = [{}, {"cap_to_driver": False}]
-
-
 @pytest.mark.parametrize(
     "options",
     [
-        *_FLATTENED,
+        {},
+        {"cap_to_driver": False},
         {"structure": "virtual"},
         {"anti_windup": "clamping"},
         {"friction": "estimated"},
@@ -56,36 +52,18 @@ _FLATTENED: list[dict[str, object]] = [{}, {"cap_to_driver": False}]
 def test_split_step_is_bit_identical_to_the_general_path(options: dict[str, object]) -> None:
     ctl = make_controller("fblpid", **options)
     assert isinstance(ctl, FblPidController)
-    flattened = 0
+    active = 0
     for state, measurement, dt in _cases(7, 4000):
         general = ctl._step_general(state, measurement, dt)
         command, pending = ctl.begin_step(state, measurement, dt)
-        flattened += isinstance(pending, tuple)
+        active += command.abs_active
         # repr() compares floats bit for bit (and NaN with NaN).
         assert repr((ctl.end_step(pending), command)) == repr(general)
         assert repr(ctl.step(state, measurement, dt)) == repr(general)
-    # The default configuration takes the flattened path whenever ABS acts; the others never.
-    assert (flattened > 300) if options in _FLATTENED else (flattened == 0)
+    assert active > 300  # the cases reach the slip controller, not only the gate's hand-backs
 
 
-def test_a_closed_loop_run_is_identical_on_both_paths() -> None:
-    ctl = make_controller("fblpid")
-    assert isinstance(ctl, FblPidController)
-    fast, slow = ctl.initial_state(), ctl.initial_state()
-    v, w = 25.0, 25.0 / 0.3
-    active = 0
-    for k in range(2000):
-        measurement = Measurement(w, v, 150.0)
-        fast, cmd_fast = ctl.step(fast, measurement, 0.005)
-        slow, cmd_slow = ctl._step_general(slow, measurement, 0.005)
-        assert repr((fast, cmd_fast)) == repr((slow, cmd_slow)), k
-        active += cmd_fast.abs_active
-        v = max(v - 0.04, 0.5)
-        w = max(v / 0.3 * (1.0 - min(cmd_fast.torque_nm / 6000.0, 0.9)), 0.0)
-    assert active > 500  # ABS acted (until the hand-back at low speed): the flattened path ran
-
-
-def test_bad_dt_is_refused_on_the_flattened_path() -> None:
+def test_bad_dt_is_refused_by_begin_step() -> None:
     ctl = make_controller("fblpid")
     assert isinstance(ctl, FblPidController)
     with pytest.raises(ValueError):
@@ -93,7 +71,7 @@ def test_bad_dt_is_refused_on_the_flattened_path() -> None:
 
 
 class _Model(NominalModel):
-    """A model subclass: its methods may differ from those the flattened path inlines."""
+    """A model subclass (the controller calls its methods)."""
 
 
 class _Reference(ReferenceModel):
@@ -101,16 +79,10 @@ class _Reference(ReferenceModel):
 
 
 @pytest.mark.parametrize("part", [{"model": _Model()}, {"reference": _Reference()}])
-def test_a_subclassed_part_takes_the_general_path(part: dict[str, object]) -> None:
+def test_a_subclassed_part_splits_alike(part: dict[str, object]) -> None:
     ctl = make_controller("fblpid", **part)
     assert isinstance(ctl, FblPidController)
     for state, measurement, dt in _cases(8, 500):
         general = ctl._step_general(state, measurement, dt)
         command, pending = ctl.begin_step(state, measurement, dt)
-        assert not isinstance(pending, tuple)
         assert repr((ctl.end_step(pending), command)) == repr(general)
-
-
-def test_the_derived_flag_is_no_option() -> None:
-    with pytest.raises(ParameterError):
-        make_controller("fblpid", _flattened=False)
