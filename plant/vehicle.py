@@ -26,6 +26,7 @@ from plant.errors import InputError
 from plant.params import VehicleParams
 from plant.road import Road, constant
 from plant.tyre import DRY, FrictionModel, PaperFriction
+from plant.vehicle_fast import RollingConstants, Vector, rolling_steps
 
 STOP_SPEED_M_S = 4.0 / 3.6
 """The run ends at 4 km/h (paper section 5; ABS hands back to the driver below it)."""
@@ -52,7 +53,6 @@ _RK4_STABLE_HK = 2.0
 
 _MAX_SUBSTEPS = 100_000
 
-Vector = tuple[float, float, float, float]
 Sink = Callable[["State"], None]
 
 
@@ -133,18 +133,13 @@ class QuarterCar:
         self._tau = self.actuator.time_constant_s
         # Slip-dynamics stiffness is k ≈ r² Fz |μ'| / (J · den); this is its numerator per |μ'|.
         self._stiff = self._r * self._r * self._fz / self._j
-        # The fast path (:meth:`_rk4_paper`): one eq. (6) surface everywhere, the common road.
+        # The fast path (plant.vehicle_fast) covers one eq. (6) surface everywhere.
         segments = self.road.segments
         model = segments[0][1] if type(self.road) is Road and len(segments) == 1 else None
-        self._paper: PaperFriction | None = model if type(model) is PaperFriction else None
-        if self._paper is not None:
-            lam0 = self._paper.lambda0
-            # The factors of PaperFriction.mu, grouped as Python evaluates it (left to right).
-            self._mu_num = 2.0 * self._paper.mu0 * lam0
-            self._lam0_sq = lam0 * lam0
-            self._max_slope = self._paper.max_slope
-            # What _steps_paper reads on every call, unpacked there in one go.
-            self._paper_constants = (
+        self._rolling: RollingConstants | None = None
+        if type(model) is PaperFriction:
+            lam0 = model.lambda0
+            self._rolling = RollingConstants(
                 self._r,
                 self._fz,
                 self._b,
@@ -152,10 +147,13 @@ class QuarterCar:
                 self._c,
                 self._m,
                 self._tau,
-                self._mu_num,
-                self._lam0_sq,
+                2.0 * model.mu0 * lam0,
+                lam0 * lam0,
                 self._stiff,
-                self._max_slope,
+                model.max_slope,
+                SLIP_SPEED_FLOOR_M_S,
+                _RK4_STABLE_HK,
+                _MAX_SUBSTEPS,
             )
 
     # ----------------------------------------------------------------- public helpers
@@ -314,14 +312,16 @@ class QuarterCar:
         n = max(1, math.ceil(span / h_max * (1.0 - 1e-12)))
         x = (state.v_m_s, state.omega_rad_s, state.torque_nm, state.distance_m)
         t = t0
-        # The fast path holds for a single eq. (6) surface from t, s >= 0 (no boundary ahead);
-        # a step it declines (an event, a stage outside v, ω > 0) is taken by _integrate.
-        fast = self._paper is not None and t0 >= 0.0 <= x[3]
+        # The fast path (plant.vehicle_fast) holds for a single eq. (6) surface from t, s >= 0
+        # (no boundary ahead); a step it declines (an event, a stage outside v, ω > 0) is
+        # taken by _integrate, the reference.
+        rolling = self._rolling if t0 >= 0.0 <= x[3] else None
+        step_sink = None if sink is None else (lambda t_s, y: sink(State(t_s, *y)))
         k = 1
         while k <= n:
-            if fast:
-                x, t, k = self._steps_paper(
-                    x, t, k, n, t0, until, span, target, stop_speed_m_s, sink
+            if rolling is not None:
+                x, t, k = rolling_steps(
+                    rolling, x, t, k, n, t0, until, span, target, stop_speed_m_s, step_sink
                 )
                 if k > n:
                     break
@@ -387,132 +387,6 @@ class QuarterCar:
             tb += sixth * (c1 + 2.0 * (c2 + c3) + c4)
             s += sixth * (d1 + 2.0 * (d2 + d3) + d4)
         return (v, w, tb, s)
-
-    def _steps_paper(
-        self,
-        x: Vector,
-        t: float,
-        k: int,
-        n: int,
-        t0: float,
-        until: float,
-        span: float,
-        target: float,
-        stop: float | None,
-        sink: Sink | None,
-    ) -> tuple[Vector, float, int]:
-        """Steps ``k``..``n`` of :meth:`advance` on the single eq. (6) surface, RK4 inlined.
-
-        The same operations in the same order as ``_integrate`` → ``_rk4`` → ``_rates`` →
-        ``PaperFriction.mu`` (so the same bits), for the rolling regime without events only.
-        Returns the state and time before the first step it declines (a stage with v ≤ 0 or
-        ω ≤ 0, or an event inside the step: lock, standstill, stop speed), and that step's
-        index, for ``_integrate`` to take; ``n + 1`` once all are done.
-        """
-        # h·k = h · stiff · max_slope / den, grouped as in _rk4.
-        r, fz, bear, inertia, drag, mass, tau, num, lam0_sq, stiff_slope, slope = (
-            self._paper_constants
-        )
-        floor = SLIP_SPEED_FLOOR_M_S
-        stable_hk = _RK4_STABLE_HK
-        v0, w0, tb0, s0 = x
-        while k <= n:
-            if not (v0 > 0.0 and w0 > 0.0):
-                break
-            t_end = until if k == n else t0 + span * k / n
-            h = t_end - t
-            wheel = r * w0
-            den = v0 if v0 > wheel else wheel  # max(v0, r ω, floor) as in _rk4, unrolled
-            if den < floor:
-                den = floor
-            m = 1
-            hk = h * stiff_slope * slope / den
-            if hk > stable_hk:
-                m = min(_MAX_SUBSTEPS, math.ceil(hk / stable_hk))
-            hs = h / m
-            half = 0.5 * hs
-            v, w, tb, s = v0, w0, tb0, s0
-            ok = True
-            for i in range(m):
-                if i and not (v > 0.0 and w > 0.0):
-                    ok = False
-                    break
-                # Stage 1 at (v, w, tb).
-                wheel = r * w
-                den = v if v > wheel else wheel
-                if den < floor:
-                    den = floor
-                lam = (v - wheel) / den
-                fx = num * lam / (lam0_sq + lam * lam) * fz
-                b1 = (r * fx - bear * w - tb) / inertia
-                a1 = -(fx + drag * v * v) / mass
-                c1 = (target - tb) / tau
-                # Stage 2.
-                v2 = v + half * a1
-                w2 = w + half * b1
-                tb2 = tb + half * c1
-                if not (v2 > 0.0 and w2 > 0.0):
-                    ok = False
-                    break
-                wheel = r * w2
-                den = v2 if v2 > wheel else wheel
-                if den < floor:
-                    den = floor
-                lam = (v2 - wheel) / den
-                fx = num * lam / (lam0_sq + lam * lam) * fz
-                b2 = (r * fx - bear * w2 - tb2) / inertia
-                a2 = -(fx + drag * v2 * v2) / mass
-                c2 = (target - tb2) / tau
-                # Stage 3.
-                v3 = v + half * a2
-                w3 = w + half * b2
-                tb3 = tb + half * c2
-                if not (v3 > 0.0 and w3 > 0.0):
-                    ok = False
-                    break
-                wheel = r * w3
-                den = v3 if v3 > wheel else wheel
-                if den < floor:
-                    den = floor
-                lam = (v3 - wheel) / den
-                fx = num * lam / (lam0_sq + lam * lam) * fz
-                b3 = (r * fx - bear * w3 - tb3) / inertia
-                a3 = -(fx + drag * v3 * v3) / mass
-                c3 = (target - tb3) / tau
-                # Stage 4.
-                v4 = v + hs * a3
-                w4 = w + hs * b3
-                tb4 = tb + hs * c3
-                if not (v4 > 0.0 and w4 > 0.0):
-                    ok = False
-                    break
-                wheel = r * w4
-                den = v4 if v4 > wheel else wheel
-                if den < floor:
-                    den = floor
-                lam = (v4 - wheel) / den
-                fx = num * lam / (lam0_sq + lam * lam) * fz
-                b4 = (r * fx - bear * w4 - tb4) / inertia
-                a4 = -(fx + drag * v4 * v4) / mass
-                c4 = (target - tb4) / tau
-                sixth = hs / 6.0
-                s += sixth * (v + 2.0 * (v2 + v3) + v4)
-                v += sixth * (a1 + 2.0 * (a2 + a3) + a4)
-                w += sixth * (b1 + 2.0 * (b2 + b3) + b4)
-                tb += sixth * (c1 + 2.0 * (c2 + c3) + c4)
-            # The events of _integrate: ω or v crossing 0, v crossing the stop speed.
-            if not ok or w < 0.0 or v < 0.0 or (stop is not None and v0 > stop >= v):
-                break
-            # No event: _integrate takes the trial step as it is, clamping round-off at 0.
-            v0 = v if v > 0.0 else 0.0
-            w0 = w if w > 0.0 else 0.0
-            tb0 = tb if tb > 0.0 else 0.0
-            s0 = s
-            t = t_end
-            if sink is not None:
-                sink(State(t, v0, w0, tb0, s0))
-            k += 1
-        return (v0, w0, tb0, s0), t, k
 
     def _integrate(
         self, x: Vector, t: float, t_end: float, target: float, stop_speed: float | None

@@ -1,4 +1,4 @@
-"""The quarter car's inlined RK4 (one eq. (6) surface) gives the general path's bits."""
+"""plant.vehicle_fast (RK4 on one eq. (6) surface) gives the bits of the general path."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
 def _general(car: QuarterCar) -> QuarterCar:
     """The same car with the fast path switched off."""
     slow = QuarterCar(car.vehicle, car.actuator, car.road)
-    slow._paper = None
+    slow._rolling = None
     return slow
 
 
@@ -41,7 +41,7 @@ def test_fast_path_is_bit_identical_to_the_general_one(
     surface: PaperFriction, tau: float, pressures: list[float]
 ) -> None:
     car = QuarterCar(actuator=ActuatorParams(time_constant_s=tau), road=constant(surface))
-    assert car._paper is not None
+    assert car._rolling is not None
     fast = _stop(car, pressures, 0.01, 1e-3)
     slow = _stop(_general(car), pressures, 0.01, 1e-3)
     assert fast == slow  # State equality: every float exactly equal
