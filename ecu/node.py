@@ -68,32 +68,9 @@ Trigger = Literal["event", "time"]
 
 _VALIDITY = {"WHEEL_SPEED": ("WheelSpeedValid", "VehicleSpeedValid"), "BRAKE_DEMAND": ()}
 
-# A consumed message: its supervisor, is it WHEEL_SPEED, the other one's supervisor and timeout,
-# its SecOC receiver (None: not secured, or SecOC off).
-_Consumed = tuple[RxSupervisor, bool, RxSupervisor, int, FreshnessReceiver | None]
-
-_MEASUREMENT_SLOTS = Measurement.__dict__
-_set_wheel = _MEASUREMENT_SLOTS["wheel_speed_rad_s"].__set__
-_set_vehicle = _MEASUREMENT_SLOTS["vehicle_speed_m_s"].__set__
-_set_driver = _MEASUREMENT_SLOTS["driver_pressure_bar"].__set__
-_new = object.__new__
-
-
-def _fast_measurement(wheel: float, vehicle: float, driver: float) -> Measurement:
-    """``Measurement(wheel, vehicle, driver)`` without the frozen dataclass's ``__init__``.
-
-    It sets each field by name through ``object.__setattr__``; the slots' own descriptors set
-    them directly, at half the cost (one per control step). Same object in every way.
-    """
-    measurement: Measurement = _new(Measurement)
-    _set_wheel(measurement, wheel)
-    _set_vehicle(measurement, vehicle)
-    _set_driver(measurement, driver)
-    return measurement
-
-
-# The plain constructor if Measurement ever validates its fields (a __post_init__ to keep).
-_measurement = Measurement if hasattr(Measurement, "__post_init__") else _fast_measurement
+# A consumed message: its supervisor, is it WHEEL_SPEED, its SecOC receiver (None: not secured,
+# or SecOC off).
+_Consumed = tuple[RxSupervisor, bool, FreshnessReceiver | None]
 
 
 @dataclass(frozen=True)
@@ -240,10 +217,8 @@ class EcuNode:
             self._rx[name] = RxSupervisor(sup)
             message = self._codec.database.get_message_by_name(name)
             self._ids[(self._codec.frame_id(name), bool(message.is_extended_frame))] = name
-        # Per consumed id, looked up as _consumed[is_extended_id][arbitration_id] (no tuple
-        # key built and hashed per frame, a third of which are the test bench's and ignored): its
-        # supervisor, whether it is WHEEL_SPEED (else BRAKE_DEMAND), and the other consumed
-        # message's supervisor with its timeout (for the healthy fast path of on_frame).
+        # Per consumed id, looked up as _consumed[is_extended_id][arbitration_id]: its
+        # supervisor, whether it is WHEEL_SPEED (else BRAKE_DEMAND) and its SecOC receiver.
         require(len(self._rx) == 2, "the ECU consumes exactly two messages")
         self._secoc = secoc
         self._cmd_tx: FreshnessTransmitter | None = None
@@ -260,17 +235,8 @@ class EcuNode:
             require("BRAKE_DEMAND" in verifiers, "SecOC on, but BRAKE_DEMAND is not secured")
         by_ext: tuple[dict[int, _Consumed], dict[int, _Consumed]] = ({}, {})
         for (ident, extended), name in self._ids.items():
-            other = next(s for n, s in self._rx.items() if n != name)
-            by_ext[extended][ident] = (
-                self._rx[name],
-                name == "WHEEL_SPEED",
-                other,
-                other.config.timeout_ns,
-                verifiers.get(name),
-            )
+            by_ext[extended][ident] = (self._rx[name], name == "WHEEL_SPEED", verifiers.get(name))
         self._consumed = by_ext
-        # The supervisors with their (constant) timeouts, for the per-event bookkeeping.
-        self._sups = tuple((sup, sup.config.timeout_ns) for sup in self._rx.values())
         self._ws_sup = self._rx["WHEEL_SPEED"]
         self._demand_sup = self._rx["BRAKE_DEMAND"]
         self._ws_period_ns = self._rx["WHEEL_SPEED"].config.period_ns
@@ -372,12 +338,10 @@ class EcuNode:
         fault_cmd = self._fault_cmd_due_ns
         if fault_cmd is not None and fault_cmd < best:
             best = fault_cmd
-        for sup, timeout_ns in self._sups:
-            last = sup.last_valid_ns  # timeout_at_ns(), inlined
-            if last is not None and last + timeout_ns < best:
-                faults = sup.faults  # (empty: no Enum.__hash__, which is Python code)
-                if not faults or Reason.TIMEOUT not in faults:
-                    best = last + timeout_ns
+        for sup in self._rx.values():
+            timeout_at = sup.timeout_at_ns()
+            if timeout_at is not None and timeout_at < best and Reason.TIMEOUT not in sup.faults:
+                best = timeout_at  # a timeout still to register
         self._deadline_ns = best
         return best
 
@@ -399,16 +363,12 @@ class EcuNode:
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         """Supervise a received frame; in event mode a valid ``WHEEL_SPEED`` runs a step."""
-        # The reaction path (WHEEL_SPEED in -> BRAKE_PRESSURE_CMD out): decoding, _refresh
-        # and _control are inlined for the common case (a frame that decodes, a healthy ECU),
-        # and nothing is computed here that this command does not need.
-        if self._has_pending:
-            self.settle()  # no runner did (vbus.sim): the previous sample's state first
+        self.settle()  # no runner did (vbus.sim): the previous sample's state first
         consumed = self._consumed[frame.is_extended_id].get(frame.arbitration_id)
         if consumed is None:
             return []
         self._deadline_ns = None  # supervision changes: next_deadline_ns() recomputes
-        sup, wheel_speed, other, other_timeout_ns, verifier = consumed
+        sup, wheel_speed, verifier = consumed
         if verifier is not None:
             deadline = sup.timeout_at_ns()
             if deadline is not None and now_ns >= deadline:
@@ -435,52 +395,21 @@ class EcuNode:
             self._refresh(now_ns)
             return []
         previous_ns = sup.last_valid_ns
-        if sup.accept(decoded, now_ns) is not None:
-            self._refresh(now_ns)
+        rejected = sup.accept(decoded, now_ns)
+        self._refresh(now_ns)
+        if rejected is not None:
             return []
-        state = self._state
-        # _refresh(now_ns) changes nothing when the ECU was healthy, the message just accepted
-        # is not failed (accept() registers a timeout it arrived after) and the other one is
-        # received, not failed and not timed out at now_ns: then it is skipped.
-        other_last = other.last_valid_ns
-        if not (
-            (state is EcuState.ACTIVE or state is EcuState.STANDBY)
-            and not sup.faults
-            and not other.faults
-            and other_last is not None
-            and now_ns < other_last + other_timeout_ns
-        ):
-            self._refresh(now_ns)
-            state = self._state
         signals = decoded.signals
         if not wheel_speed:  # BRAKE_DEMAND
             self._driver_bar = float(signals["DriverPressure"])
             return []
-        wheel = self._wheel = (float(signals["WheelSpeed"]), float(signals["VehicleSpeed"]))
+        self._wheel = (float(signals["WheelSpeed"]), float(signals["VehicleSpeed"]))
         if not self._event_triggered:
             return []
-        # min(max(dt_ns, min_dt), timeout), unrolled (the clamps are ordered: min_dt <= timeout).
-        dt_ns: float = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
-        if dt_ns < self._min_dt_ns:
-            dt_ns = self._min_dt_ns
-        elif dt_ns > self._ws_timeout_ns:
-            dt_ns = self._ws_timeout_ns
-        dt_s = dt_ns * 1e-9
-        if state is EcuState.INIT or state is EcuState.FAULT:
-            return self._control(dt_s, now_ns)
-        # _control() for a healthy ECU (the driver pressure is known once not in INIT).
-        driver_bar = self._driver_bar
-        assert driver_bar is not None
-        measurement = _measurement(wheel[0], wheel[1], driver_bar)
-        begin = self._begin_step
-        if begin is not None:
-            # The next controller state is left to settle(): after the command is sent.
-            command, self._pending = begin(self._ctrl_state, measurement, dt_s)
-            self._has_pending = True
-        else:
-            self._ctrl_state, command = self._controller.step(self._ctrl_state, measurement, dt_s)
-        self._state = EcuState.ACTIVE if command.abs_active else EcuState.STANDBY
-        return self._send(command)
+        # The time since the last valid WHEEL_SPEED, clamped to [min_dt, timeout].
+        dt_ns = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
+        dt_s = min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9
+        return self._control(dt_s, now_ns)
 
     def settle(self) -> None:
         """Finish the work a command left for later: the controller state of the next sample.
@@ -502,8 +431,7 @@ class EcuNode:
 
         Tolerates lateness: one frame of each kind due, then back on schedule.
         """
-        if self._has_pending:
-            self.settle()
+        self.settle()
         self._deadline_ns = None  # schedules and supervision change: recomputed when asked
         self._refresh(now_ns)
         out: list[Frame] = []
@@ -512,6 +440,7 @@ class EcuNode:
                 self._next_control_ns, self._control_period_ns, now_ns
             )
             out += self._control(self._control_period_ns * 1e-9, now_ns)
+            self.settle()  # no reaction time to save: the next state at once
         due = self._fault_cmd_due_ns
         if due is not None and now_ns >= due:
             # A control step at this instant has re-armed it (due > now): no second command.
@@ -543,18 +472,11 @@ class EcuNode:
             sup.reject(Reason.LENGTH)
 
     def _refresh(self, now_ns: int) -> None:
-        # RxSupervisor.healthy() of every message, inlined (this runs on every event): after
-        # update() a timed-out message is failed, so healthy = received and not failed.
-        missing = faulted = False
-        for sup, timeout_ns in self._sups:
-            last = sup.last_valid_ns
-            if last is None:
-                missing = True
-            elif now_ns >= last + timeout_ns:
-                sup.update(now_ns)  # registers the timeout unless already failed by it
-            if sup.faults:
-                faulted = True
-        if faulted:
+        # After update() a timed-out message is failed: healthy = received and not failed.
+        for sup in self._rx.values():
+            sup.update(now_ns)
+        missing = any(sup.missing for sup in self._rx.values())
+        if any(sup.faults for sup in self._rx.values()):
             if self._state is not EcuState.FAULT:
                 self._fault_since_ns = now_ns
                 self._fault_cmd_due_ns = now_ns  # hand back at once, then every cycle
@@ -600,7 +522,12 @@ class EcuNode:
             return self._fault_command()
         assert self._wheel is not None and self._driver_bar is not None
         measurement = Measurement(self._wheel[0], self._wheel[1], self._driver_bar)
-        self._ctrl_state, command = self._controller.step(self._ctrl_state, measurement, dt_s)
+        if self._begin_step is not None:
+            # The next controller state is left to settle(): after the command is sent.
+            command, self._pending = self._begin_step(self._ctrl_state, measurement, dt_s)
+            self._has_pending = True
+        else:
+            self._ctrl_state, command = self._controller.step(self._ctrl_state, measurement, dt_s)
         self._state = EcuState.ACTIVE if command.abs_active else EcuState.STANDBY
         return self._send(command)
 
@@ -622,13 +549,8 @@ class EcuNode:
         self._slip = command.slip_estimate
         self._last_command = command
         self._last_pressure_valid = pressure_valid
-        # min(max(pressure, 0.0), maximum), unrolled (one command per sample): the same value
-        # for every input, NaN and -0.0 included.
-        pressure = command.pressure_bar
-        if pressure < 0.0:
-            pressure = 0.0
-        elif pressure > self._pressure_max:
-            pressure = self._pressure_max
+        # Within the signal's range (a NaN stays NaN).
+        pressure = min(max(command.pressure_bar, 0.0), self._pressure_max)
         frame = self._codec.encode(
             "BRAKE_PRESSURE_CMD",
             {

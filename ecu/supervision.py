@@ -191,7 +191,7 @@ class RxSupervisor:
     window: deque[Reason | None] = field(default_factory=deque)
     #: Rejections since the last valid frame (what a timeout reports as its context).
     since_valid: set[Reason] = field(default_factory=set)
-    # config.timeout_ns, computed once (read on every frame and event).
+    # config.timeout_ns, computed once.
     _timeout_ns: int = field(init=False, repr=False, compare=False, default=0)
     # The last valid frame's time whose timeout has been registered: once per valid frame.
     _timed_out_of: int | None = field(init=False, repr=False, compare=False, default=None)
@@ -230,25 +230,17 @@ class RxSupervisor:
             None if the frame is valid (the caller may then use its signals), else the reason
             it was rejected (already counted; the message is failed only if qualified).
         """
-        # On the reaction path (every consumed frame): update() and, for the next frame in
-        # sequence, counter_status() are inlined; any other case takes the full calls.
-        last_valid = self.last_valid_ns
-        if last_valid is not None and now_ns >= last_valid + self._timeout_ns:
-            self.update(now_ns)
+        self.update(now_ns)  # a timeout reached before this frame counts first
         config = self.config
         reason: Reason | None = None
         counter = decoded.counter
         if counter is not None:
             last, self.last_counter = self.last_counter, counter
-            if last is None or (counter - last) % config.counter_modulus != 1:
-                status = counter_status(
-                    last, counter, config.counter_modulus, config.max_delta_counter
-                )
-                # Identity tests, not a dict: an Enum's __hash__ is Python code (every frame).
-                if status is CounterStatus.REPEATED:
-                    reason = Reason.REPEATED
-                elif status is CounterStatus.WRONG_SEQUENCE:
-                    reason = Reason.COUNTER
+            status = counter_status(last, counter, config.counter_modulus, config.max_delta_counter)
+            if status is CounterStatus.REPEATED:
+                reason = Reason.REPEATED
+            elif status is CounterStatus.WRONG_SEQUENCE:
+                reason = Reason.COUNTER
         if reason is None:
             signals = decoded.signals
             for name in config.validity_signals:
@@ -293,16 +285,14 @@ class RxSupervisor:
         """The instant this message times out if nothing valid arrives, None if missing."""
         if self.last_valid_ns is None:
             return None
-        return self.last_valid_ns + self.config.timeout_ns
+        return self.last_valid_ns + self._timeout_ns
 
     def update(self, now_ns: int) -> None:
         """Register a timeout reached at ``now_ns`` (threshold included)."""
-        # timed_out() inlined: this runs on every received frame and every node event.
         # Registered once per last valid frame, also while already failed by an earlier
         # timeout: a message that times out again during its recovery restarts the count.
-        last = self.last_valid_ns
-        if last is not None and now_ns >= last + self._timeout_ns and self._timed_out_of != last:
-            self._timed_out_of = last
+        if self.timed_out(now_ns) and self._timed_out_of != self.last_valid_ns:
+            self._timed_out_of = self.last_valid_ns
             self._fail({Reason.TIMEOUT} | self.since_valid)
 
     def timed_out(self, now_ns: int) -> bool:

@@ -1,16 +1,14 @@
-"""The nodes' per-frame fast paths give what their general paths give.
+"""The nodes' per-frame shortcuts give what their general computations give.
 
-``EcuNode.on_frame`` skips ``_refresh`` when the ECU is healthy and keeps ``next_deadline_ns``
-until an input changes; ``_send`` clamps the pressure without ``min``/``max``; ``Measurement``
-is built through its slots. ``PlantNode`` judges an in-sequence command counter without
-``counter_status``, builds ``BRAKE_DEMAND``'s signals once per held pressure and moves its
-schedules on without ``next_due_ns``. Each is checked here against the general computation,
-over random event sequences with every kind of bad frame, timeouts, faults and recoveries.
+``EcuNode`` keeps ``next_deadline_ns`` until an input changes. ``PlantNode`` judges an
+in-sequence command counter without ``counter_status``, builds ``BRAKE_DEMAND``'s signals once
+per held pressure and moves its schedules on without ``next_due_ns``. Each is checked here
+against the general computation, over random event sequences with every kind of bad frame,
+timeouts, faults and recoveries.
 """
 
 from __future__ import annotations
 
-import math
 import random
 
 import pytest
@@ -18,8 +16,7 @@ import pytest
 from dbc.e2e import CounterStatus, counter_status
 from dbc.frame import Frame
 from dbc.schedule import next_due_ns
-from ecu.control import Command, Measurement
-from ecu.node import EcuConfig, EcuNode, _fast_measurement, _measurement
+from ecu.node import EcuConfig, EcuNode
 from ecu.status import FAULT_BITS, EcuState, StatusEncoder
 from plant.driver import PanicStop
 from plant.node import PlantConfig, PlantNode
@@ -28,8 +25,8 @@ from tests.nodes.nodekit import CODEC, MS, Recorder, brake_demand, command, corr
 
 
 class _GeneralEcu(EcuNode):
-    """The ECU with its fast paths undone: the deadline recomputed on every call, and
-    ``_refresh`` run after every frame (a no-op where the fast path skipped it)."""
+    """The ECU with its deadline cache undone: recomputed on every call, and ``_refresh``
+    run again after every frame (a no-op: on_frame has refreshed)."""
 
     def next_deadline_ns(self) -> int:
         self._deadline_ns = None
@@ -168,29 +165,6 @@ def test_a_timeout_registered_by_faults_moves_the_deadline_on() -> None:
     # the next deadline is the next one after it.
     assert fast.faults(60 * MS) == general.faults(60 * MS) == frozenset({"FaultRxTimeout"})
     assert fast.next_deadline_ns() == general.next_deadline_ns() == 80 * MS  # BD timeout
-
-
-def test_the_fast_measurement_is_a_measurement() -> None:
-    made = _fast_measurement(70.5, 22.25, -0.0)
-    plain = Measurement(70.5, 22.25, -0.0)
-    assert type(made) is Measurement and made == plain and hash(made) == hash(plain)
-    assert repr(made) == repr(plain)
-    assert math.copysign(1.0, made.driver_pressure_bar) == -1.0
-    with pytest.raises(AttributeError):
-        made.wheel_speed_rad_s = 1.0  # type: ignore[misc]
-    assert _measurement is _fast_measurement  # Measurement has no __post_init__ to keep
-
-
-@pytest.mark.parametrize(
-    "pressure", [-5.0, -0.0, 0.0, 1e-300, 42.5, 249.99, 250.0, 250.01, 1e9, math.inf, -math.inf]
-)
-def test_the_command_clamp_is_min_max(pressure: float) -> None:
-    node = EcuNode(EcuConfig(), codec=CODEC)
-    (frame,) = node._send(Command(pressure, 0.0, True, 0.1))
-    expected = min(max(pressure, 0.0), node._pressure_max)
-    assert frame == CODEC.encode(
-        "BRAKE_PRESSURE_CMD", {"PressureCmd": expected, "AbsActive": 1, "PressureCmdInvalid": 0}, 0
-    )
 
 
 def test_status_encoder_takes_any_iterable_of_fault_bits_alike() -> None:
