@@ -50,7 +50,7 @@ from dbc.codec import Codec
 from dbc.e2e import CounterStatus, counter_status
 from dbc.errors import CrcError, FrameError, LengthError, RangeError
 from dbc.frame import Frame
-from dbc.schedule import cycle_time_ns
+from dbc.schedule import cycle_time_ns, next_due_ns
 from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext
 from plant.actuator import ActuatorParams
 from plant.driver import DriverProfile, PanicStop
@@ -58,7 +58,7 @@ from plant.errors import ParameterError
 from plant.hydraulics import AUTHORITIES, Authority, applied_pressure_bar, follows_command
 from plant.params import VehicleParams
 from plant.road import Road, constant
-from plant.sensors import SensorEncoder, Signals
+from plant.sensors import SensorEncoder
 from plant.tyre import DRY
 from plant.vehicle import DEFAULT_STEP_S, STOP_SPEED_M_S, QuarterCar, State
 
@@ -203,9 +203,6 @@ class PlantNode:
         ]
         self._period_at = [self._periods[name] for name in _PUBLISHED]
         self._counters = [0, 0]  # alive counters of WHEEL_SPEED, BRAKE_DEMAND
-        # BRAKE_DEMAND's signals of the driver pressure (the object) they were built from.
-        self._demand_bar: float | None = None
-        self._demand_signals: Signals = {}
         self.command_timeout_ns = cfg.command_timeout_factor * cycle_time_ns(
             self._codec, "BRAKE_PRESSURE_CMD", None
         )
@@ -266,13 +263,6 @@ class PlantNode:
         self._breakpoints_s = tuple(cfg.driver.breakpoints_s)
         self._last_breakpoint_s = max(self._breakpoints_s, default=-math.inf)
         self._driver = cfg.driver
-        # The driver's pressure once the pedal profile has settled (after its last breakpoint).
-        self._settled_driver_bar = cfg.driver.pressure_at(
-            self._last_breakpoint_s if math.isfinite(self._last_breakpoint_s) else 0.0
-        )
-        # The held command's wheel pressure after the last breakpoint, as the actuator's target
-        # torque (the per-event fast path; computed once per command).
-        self._settled_target = 0.0
         self._max_step_s = cfg.max_step_s
         self.stop_time_s: float | None = None
         self.stopping_distance_m: float | None = None
@@ -324,10 +314,7 @@ class PlantNode:
         """Next publishing instant, command-timeout instant or end of the run."""
         if self._finished:
             return None
-        ws, bd, ps = self._due_at  # min() unrolled: this runs after every event
-        best = ws if ws < bd else bd
-        if ps < best:
-            best = ps
+        best = min(self._due_at)
         timeout_at = self._timeout_at_ns
         if timeout_at is not None and self._t_ns < timeout_at < best:
             best = timeout_at  # command_active(now) and earlier
@@ -442,9 +429,7 @@ class PlantNode:
             return []
         counter = decoded.counter
         last, self._cmd_counter = self._cmd_counter, counter
-        # counter_status() only for a counter that is not the next one in sequence (the call
-        # and its enum result cost more than the test, once per command).
-        if counter is not None and (last is None or (counter - last) % self._modulus != 1):
+        if counter is not None:
             status = counter_status(last, counter, self._modulus, self._max_delta_counter)
             if status is CounterStatus.REPEATED:
                 self.rejected["repeated"] += 1
@@ -455,10 +440,7 @@ class PlantNode:
         signals = decoded.signals
         self._cmd_bar = bar = float(signals["PressureCmd"])
         controls = signals["AbsActive"] == 1 and signals["PressureCmdInvalid"] == 0
-        self._control_bar = control = bar if controls else None
-        self._settled_target = self._target_of(
-            applied_pressure_bar(self._authority, control, self._settled_driver_bar)
-        )
+        self._control_bar = bar if controls else None
         self._cmd_valid_ns = now_ns
         self._timeout_at_ns = timeout_at = now_ns + self.command_timeout_ns
         self._timeout_at_s = timeout_at / 1e9
@@ -467,48 +449,39 @@ class PlantNode:
 
     # ------------------------------------------------------------------ internals
     def _publish(self, now_ns: int, state: State) -> list[Frame]:
-        """One frame of each message of _PUBLISHED due at ``now_ns``, in its order (unrolled).
+        """One frame of each message of _PUBLISHED due at ``now_ns``, in its order.
 
         Moves the schedules and counters on; ``on_tick``'s, and ``prepare``'s on copies of them.
         """
         out: list[Frame] = []
-        due_at = self._due_at
-        sensors = self._sensors
-        encode = self._codec.encode
-        counters = self._counters
-        # next_due_ns(due, period, now) for now >= due, inlined: three times per tick.
-        due = due_at[0]
-        if now_ns >= due:
-            period = self._period_at[0]
-            due_at[0] = due + ((now_ns - due) // period + 1) * period
-            out.append(encode("WHEEL_SPEED", sensors.wheel_speed(state), counters[0]))
-            counters[0] += 1
-        due = due_at[1]
-        if now_ns >= due:
-            period = self._period_at[1]
-            due_at[1] = due + ((now_ns - due) // period + 1) * period
-            pressure = self._driver.pressure_at(state.t_s)
-            # The driver's pressure is held after the pedal ramp (pressure_at returns the same
-            # float object): its signals are built once per value (the codec only reads them).
-            if pressure is not self._demand_bar:
-                self._demand_bar = pressure
-                self._demand_signals = sensors.brake_demand(pressure)
-            demand = encode("BRAKE_DEMAND", self._demand_signals, counters[1])
-            counters[1] += 1
-            tx = self._demand_tx
-            if tx is not None:
-                # None: no freshness value left (counted in tx.exhausted); not sent.
-                secured = tx.secure(demand)
-                if secured is not None:
-                    out.append(secured)
-            else:
-                out.append(demand)
-        due = due_at[2]
-        if now_ns >= due:
-            period = self._period_at[2]
-            due_at[2] = due + ((now_ns - due) // period + 1) * period
-            out.append(encode("PLANT_STATE", sensors.plant_state(state)))
+        for index, make_frame in enumerate(
+            (self._wheel_speed_frame, self._brake_demand_frame, self._plant_state_frame)
+        ):
+            due = self._due_at[index]
+            if now_ns >= due:
+                self._due_at[index] = next_due_ns(due, self._period_at[index], now_ns)
+                frame = make_frame(state)
+                if frame is not None:
+                    out.append(frame)
         return out
+
+    def _wheel_speed_frame(self, state: State) -> Frame:
+        frame = self._codec.encode(
+            "WHEEL_SPEED", self._sensors.wheel_speed(state), self._counters[0]
+        )
+        self._counters[0] += 1
+        return frame
+
+    def _brake_demand_frame(self, state: State) -> Frame | None:
+        """None: no SecOC freshness value left (counted in its transmitter); not sent."""
+        signals = self._sensors.brake_demand(self._driver.pressure_at(state.t_s))
+        frame = self._codec.encode("BRAKE_DEMAND", signals, self._counters[1])
+        self._counters[1] += 1
+        tx = self._demand_tx
+        return frame if tx is None else tx.secure(frame)
+
+    def _plant_state_frame(self, state: State) -> Frame:
+        return self._codec.encode("PLANT_STATE", self._sensors.plant_state(state))
 
     def _snapshot(self) -> _Advanced:
         return (self._state, self._t_ns, self._finished, self.stop_time_s, self.stopping_distance_m)
@@ -529,15 +502,7 @@ class PlantNode:
         t0 = state.t_s
         timeout_s = self._timeout_at_s
         if t0 >= self._last_breakpoint_s and (timeout_s is None or not t0 < timeout_s < t1):
-            if timeout_s is not None and t0 < timeout_s and self._trace is None:
-                # Nothing to cut at, the pedal settled and the command holds throughout (the
-                # common case): the call _segment(t1) would make, without the lookups around it.
-                self._state = state = self._advance_target(
-                    state, self._settled_target, t1, self._max_step_s, STOP_SPEED_M_S
-                )
-                reached = state.t_s < t1 or state.v_m_s <= _STOP_REACHED_M_S
-            else:
-                reached = self._segment(t1)  # nothing to cut at
+            reached = self._segment(t1)  # nothing to cut at
         else:
             inside = [t for t in self._breakpoints_s if t0 < t < t1]
             if timeout_s is not None and t0 < timeout_s < t1:

@@ -1,10 +1,10 @@
-"""The nodes' per-frame shortcuts give what their general computations give.
+"""The nodes' schedules, caches and counter checks give what their general computations give.
 
-``EcuNode`` keeps ``next_deadline_ns`` until an input changes. ``PlantNode`` judges an
-in-sequence command counter without ``counter_status``, builds ``BRAKE_DEMAND``'s signals once
-per held pressure and moves its schedules on without ``next_due_ns``. Each is checked here
-against the general computation, over random event sequences with every kind of bad frame,
-timeouts, faults and recoveries.
+``EcuNode`` keeps ``next_deadline_ns`` until an input changes. ``PlantNode`` judges command
+counters with ``counter_status``, encodes ``BRAKE_DEMAND`` from the pressure at each tick and
+moves its schedules on with ``next_due_ns``. Each is checked here against the general
+computation, over random event sequences with every kind of bad frame, timeouts, faults and
+recoveries.
 """
 
 from __future__ import annotations
