@@ -84,10 +84,7 @@ class NominalModel:
 
     def friction_force_n(self, slip: float) -> float:
         """Nominal longitudinal tyre force μ(λ)·Fz in N (eq. 6 with the nominal μ0, λ0)."""
-        # mu(slip) * normal_force_n, inlined (a per-sample hot path): the same operations.
-        lambda0 = self.lambda0
-        mu = 2.0 * self.mu0 * lambda0 * slip / (lambda0**2 + slip**2)
-        return mu * (self.mass_kg * self.gravity_m_s2)
+        return self.mu(slip) * self.normal_force_n
 
     def slip(self, speed_m_s: float, wheel_speed_rad_s: float) -> float:
         """Braking slip λ = (v − rω)/v (eq. 4), made total for any input.

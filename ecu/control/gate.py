@@ -49,17 +49,11 @@ def _finite_non_negative(value: float) -> float:
 
 def sanitise(measurement: Measurement) -> Inputs:
     """Map any measurement (NaN, inf, negative, absurd) onto finite inputs in [0, 1e6]."""
-    # _finite_non_negative() inlined for the common case (finite and positive): a hot path.
-    w = measurement.wheel_speed_rad_s
-    v = measurement.vehicle_speed_m_s
-    p = measurement.driver_pressure_bar
-    if not (0.0 < w <= PLAUSIBLE_LIMIT):
-        w = _finite_non_negative(w)
-    if not (0.0 < v <= PLAUSIBLE_LIMIT):
-        v = _finite_non_negative(v)
-    if not (0.0 < p <= PLAUSIBLE_LIMIT):
-        p = _finite_non_negative(p)
-    return Inputs(w, v, p)
+    return Inputs(
+        _finite_non_negative(measurement.wheel_speed_rad_s),
+        _finite_non_negative(measurement.vehicle_speed_m_s),
+        _finite_non_negative(measurement.driver_pressure_bar),
+    )
 
 
 @dataclass(frozen=True, slots=True)
