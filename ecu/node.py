@@ -473,10 +473,12 @@ class EcuNode:
 
     def _refresh(self, now_ns: int) -> None:
         # After update() a timed-out message is failed: healthy = received and not failed.
+        missing = faulted = False
         for sup in self._rx.values():
             sup.update(now_ns)
-        missing = any(sup.missing for sup in self._rx.values())
-        if any(sup.faults for sup in self._rx.values()):
+            missing = missing or sup.missing
+            faulted = faulted or bool(sup.faults)
+        if faulted:
             if self._state is not EcuState.FAULT:
                 self._fault_since_ns = now_ns
                 self._fault_cmd_due_ns = now_ns  # hand back at once, then every cycle

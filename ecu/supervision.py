@@ -291,7 +291,8 @@ class RxSupervisor:
         """Register a timeout reached at ``now_ns`` (threshold included)."""
         # Registered once per last valid frame, also while already failed by an earlier
         # timeout: a message that times out again during its recovery restarts the count.
-        if self.timed_out(now_ns) and self._timed_out_of != self.last_valid_ns:
+        deadline = self.timeout_at_ns()
+        if deadline is not None and now_ns >= deadline and self._timed_out_of != self.last_valid_ns:
             self._timed_out_of = self.last_valid_ns
             self._fail({Reason.TIMEOUT} | self.since_valid)
 
