@@ -53,10 +53,7 @@ class FblState:
 
 
 class _Linearised(NamedTuple):
-    """The pieces of eq. (13)–(16) for one sample, and the state parts of the next one.
-
-    Built on every sample, with ``tuple.__new__`` (the generated ``__new__`` costs more).
-    """
+    """The pieces of eq. (13)–(16) for one sample, and the state parts of the next one."""
 
     slip: float
     error: float
@@ -69,8 +66,6 @@ class _Linearised(NamedTuple):
     handed_back: bool
     estimator: EstimatorState
 
-
-_new_linearised = tuple.__new__
 
 #: ``begin_step``'s hand-over to ``end_step``: the next state.
 PendingState = FblState
@@ -132,19 +127,16 @@ class FblController:
             return rest, passive_command(mode, inputs, model, slip)
         lambda_d = state.lambda_d
         force = est.force_n if self.friction == "estimated" else model.friction_force_n(slip)
-        return _new_linearised(
-            _Linearised,
-            (
-                slip,
-                slip - lambda_d,
-                reference.rate(lambda_d),
-                model.drift(slip, v, w, force),
-                model.input_gain(v),
-                gate.torque_limit_nm(inputs, model),
-                reference.step(lambda_d, dt_s),
-                latched,
-                est,
-            ),
+        return _Linearised(
+            slip,
+            slip - lambda_d,
+            reference.rate(lambda_d),
+            model.drift(slip, v, w, force),
+            model.input_gain(v),
+            gate.torque_limit_nm(inputs, model),
+            reference.step(lambda_d, dt_s),
+            latched,
+            est,
         )
 
     @staticmethod
