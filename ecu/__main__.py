@@ -1,8 +1,8 @@
-"""`python -m ecu`: the ecu process; the command line lives in `tools.ecu_cli`."""
+"""`python -m ecu`: the ecu process; the command line lives in `tools.nodes.ecu_cli`."""
 
 import sys
 
-from tools.ecu_cli import build_parser, main
+from tools.nodes.ecu_cli import build_parser, main
 
 __all__ = ["build_parser", "main"]
 

@@ -1,8 +1,8 @@
-"""`python -m plant`: the plant process; the command line lives in `tools.plant_cli`."""
+"""`python -m plant`: the plant process; the command line lives in `tools.nodes.plant_cli`."""
 
 import sys
 
-from tools.plant_cli import build_parser, main
+from tools.nodes.plant_cli import build_parser, main
 
 __all__ = ["build_parser", "main"]
 

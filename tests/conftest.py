@@ -11,7 +11,7 @@ from collections.abc import Iterator
 import can
 import pytest
 
-from tools.netns import netns_unavailable_reason
+from tools.common.netns import netns_unavailable_reason
 
 _open_buses: weakref.WeakSet[can.BusABC] = weakref.WeakSet()
 _original_bus_init = can.BusABC.__init__

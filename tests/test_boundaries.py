@@ -110,3 +110,150 @@ def test_dbc_imports_only_the_stdlib_and_its_listed_packages() -> None:
         if module not in allowed
     ]
     assert not violations, "dbc imports outside its table:\n" + "\n".join(violations)
+
+
+# ------------------------------------------------------------------------------------ tools/
+# tools/ is one subpackage per feature over a shared layer (docs/INTERFACES.md, "Tools"). A
+# feature imports the shared layer and itself, never another feature; `campaign` (the fault and
+# attack cases two features run) imports `common` only; `common` imports nothing of tools/ but
+# itself. No module of tools/ imports another's private names, and no two import each other,
+# directly or through others (imports inside functions count: they still tie the two together).
+TOOLS_SHARED_LAYER: dict[str, set[str]] = {"common": set(), "campaign": {"common"}}
+TOOLS_FEATURES = {"study", "jitter", "bench", "nodes"}
+
+
+def _tools_module_name(root: Path, path: Path) -> str:
+    parts = path.relative_to(root).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _tools_imports(root: Path, path: Path) -> list[tuple[str, list[str], int]]:
+    """(imported tools module, names taken from it, line) for each import of ``tools`` in
+    ``path``; ``from tools.x import y`` names the module ``tools.x.y`` when that is a file."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    found: list[tuple[str, list[str], int]] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.extend(
+                (alias.name, [], node.lineno)
+                for alias in node.names
+                if alias.name.split(".")[0] == "tools"
+            )
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            if node.module.split(".")[0] != "tools":
+                continue
+            names = []
+            for alias in node.names:
+                sub = f"{node.module}.{alias.name}"
+                as_file = root.joinpath(*sub.split("."))
+                if as_file.with_suffix(".py").is_file() or (as_file / "__init__.py").is_file():
+                    found.append((sub, [], node.lineno))
+                else:
+                    names.append(alias.name)
+            if names:
+                found.append((node.module, names, node.lineno))
+    return found
+
+
+def _tools_graph(root: Path) -> dict[str, list[tuple[str, list[str], int]]]:
+    """Module name -> its imports of tools modules, over every source below ``root/tools``."""
+    return {
+        _tools_module_name(root, path): _tools_imports(root, path)
+        for path in sorted((root / "tools").rglob("*.py"))
+    }
+
+
+def _tools_rule_violations(root: Path) -> list[str]:
+    graph = _tools_graph(root)
+    problems = []
+    for module, imports in graph.items():
+        parts = module.split(".")
+        if len(parts) == 2 and parts[1] not in set(TOOLS_SHARED_LAYER) | TOOLS_FEATURES:
+            problems.append(f"{module}: a flat module or unknown package of tools/")
+        if len(parts) < 2:
+            continue
+        own = parts[1]
+        allowed = TOOLS_SHARED_LAYER.get(own, set(TOOLS_SHARED_LAYER)) | {own}
+        for target, names, line in imports:
+            bits = target.split(".")
+            if len(bits) > 1 and bits[1] not in allowed:
+                problems.append(
+                    f"{module}:{line} imports {target} ({own} may use {sorted(allowed)})"
+                )
+            private = [n for n in names if n.startswith("_") and n != "__version__"]
+            if private:
+                problems.append(f"{module}:{line} takes private {private} from {target}")
+    return problems
+
+
+def _tools_cycles(root: Path) -> list[list[str]]:
+    graph = {m: sorted({t for t, _, _ in imps if t != m}) for m, imps in _tools_graph(root).items()}
+    cycles: list[list[str]] = []
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    path: list[str] = []
+
+    def visit(module: str) -> None:
+        state[module] = 1
+        path.append(module)
+        for target in graph.get(module, []):
+            if state.get(target) == 1:
+                cycles.append([*path[path.index(target) :], target])
+            elif target not in state:
+                visit(target)
+        path.pop()
+        state[module] = 2
+
+    for module in graph:
+        if module not in state:
+            visit(module)
+    return cycles
+
+
+def test_tools_features_import_only_the_shared_layer_and_themselves() -> None:
+    assert (ROOT / "tools" / "common").is_dir()
+    problems = _tools_rule_violations(ROOT)
+    assert not problems, "tools/ layering broken:\n" + "\n".join(problems)
+
+
+def test_tools_has_no_import_cycle() -> None:
+    cycles = _tools_cycles(ROOT)
+    assert not cycles, "import cycles in tools/:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def _write_tree(root: Path, files: dict[str, str]) -> None:
+    for name, text in files.items():
+        path = root / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+
+
+def test_tools_rule_checker_catches_each_kind_of_violation(tmp_path: Path) -> None:
+    _write_tree(
+        tmp_path,
+        {
+            "tools/__init__.py": "",
+            "tools/flat.py": "",
+            "tools/common/__init__.py": "",
+            "tools/common/base.py": "from tools.study import cli\n",
+            "tools/campaign/__init__.py": "",
+            "tools/campaign/cases.py": "from tools.common.base import helper\n",
+            "tools/study/__init__.py": "",
+            "tools/study/cli.py": "from tools.jitter.cli import main\nfrom tools.bench import x\n",
+            "tools/jitter/__init__.py": "",
+            "tools/jitter/cli.py": "from tools.common.base import _private\n",
+            "tools/bench/__init__.py": "",
+            "tools/bench/x.py": "def f() -> None:\n    from tools.bench import y\n",
+            "tools/bench/y.py": "import tools.bench.x\n",
+        },
+    )
+    problems = "\n".join(_tools_rule_violations(tmp_path))
+    assert "tools.flat: a flat module" in problems
+    assert "tools.common.base:1 imports tools.study.cli" in problems
+    assert "tools.study.cli:1 imports tools.jitter.cli" in problems
+    assert "tools.study.cli:2 imports tools.bench.x" in problems
+    assert "takes private ['_private']" in problems
+    assert "tools.campaign.cases" not in problems  # campaign may use common
+    assert sorted(_tools_cycles(tmp_path)) == [
+        ["tools.bench.x", "tools.bench.y", "tools.bench.x"],
+        ["tools.common.base", "tools.study.cli", "tools.jitter.cli", "tools.common.base"],
+    ]

@@ -6,10 +6,10 @@ import json
 from pathlib import Path
 
 from dbc.codec import Codec
-from tools import bench
-from tools.bench_profile import OURS, PACKAGES, REST, classify
-from tools.bench_report import render
-from tools.bench_sim import (
+from tools.bench import cli as bench
+from tools.bench.profiling import OURS, PACKAGES, REST, classify
+from tools.bench.report import render
+from tools.bench.sim import (
     StopCase,
     _run_until_stopped,
     _sim_stop,

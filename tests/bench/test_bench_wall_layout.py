@@ -9,8 +9,9 @@ from typing import Any
 
 import pytest
 
-from tools import bench_duts, bench_wall
-from tools.bench_report import render
+from tools.bench import duts as bench_duts
+from tools.bench import wall as bench_wall
+from tools.bench.report import render
 
 MACHINE = {
     "cpu": "c",

@@ -21,7 +21,7 @@ from plant.params import VehicleParams
 from plant.road import constant
 from plant.tyre import PaperFriction
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar
-from tools.direct_loop import LoopResult, run_direct_loop
+from tools.common.direct_loop import LoopResult, run_direct_loop
 
 V0_M_S = 80.0 / 3.6
 ROADS = {"dry": 0.85, "icy": 0.2}

@@ -1,4 +1,4 @@
-"""Closed loops of the real plant and each controller, no bus (tools.direct_loop), 1 ms step."""
+"""Closed loops of the real plant and each controller, no bus (tools.common.direct_loop), 1 ms."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from plant.params import VehicleParams
 from plant.road import constant
 from plant.tyre import PaperFriction
 from plant.vehicle import QuarterCar
-from tools.direct_loop import LoopResult, run_direct_loop
+from tools.common.direct_loop import LoopResult, run_direct_loop
 
 V0_M_S, V_STOP_M_S = 80.0 / 3.6, 4.0 / 3.6
 ROADS = {"dry": 0.85, "icy": 0.2}

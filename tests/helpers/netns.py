@@ -1,5 +1,5 @@
-"""The private network namespace helper of the cross-process tests: :mod:`tools.netns`."""
+"""The private network namespace helper of the cross-process tests: :mod:`tools.common.netns`."""
 
-from tools.netns import Netns, netns_unavailable_reason, private_netns
+from tools.common.netns import Netns, netns_unavailable_reason, private_netns
 
 __all__ = ["Netns", "netns_unavailable_reason", "private_netns"]

@@ -32,9 +32,9 @@ from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
 from plant.node import PlantConfig, PlantNode
 from plant.vehicle import QuarterCar
+from tests.helpers.frame_loop import SentFrame, run_stop
 from tests.nodes.nodekit import MS
-from tools.direct_loop import run_direct_loop
-from tools.frame_loop import SentFrame, run_stop
+from tools.common.direct_loop import run_direct_loop
 
 DBC_PATH = Path(__file__).resolve().parents[2] / "dbc" / "brake.dbc"
 PEDAL_NS = 20 * MS - 1

@@ -41,8 +41,8 @@ from plant.driver import DriverProfile, PanicStop, PressHoldRelease
 from plant.errors import ParameterError
 from plant.hydraulics import applied_pressure_bar
 from plant.node import PlantConfig, PlantNode, TraceSample
+from tests.helpers.frame_loop import run_frame_loop
 from tests.nodes.nodekit import CODEC, MS, brake_demand, command, wheel_speed
-from tools.frame_loop import run_frame_loop
 
 TOL_NM = 1.0
 S = 1_000_000_000

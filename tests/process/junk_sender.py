@@ -1,6 +1,6 @@
 """Send raw junk UDP datagrams to a udp_multicast CAN bus's group until stopped (a test tool).
 
-Run it only inside a private network namespace (``tools.netns``): the datagrams go to the
+Run it only inside a private network namespace (``tools.common.netns``): the datagrams go to the
 multicast group. Each round sends random bytes (1-200 bytes), an empty datagram, a huge one
 (60 000 random bytes, more than python-can's 4096-byte receive buffer), a msgpack map that is
 no CAN message, and python-can's own encoding of an error frame and of a remote frame. Prints

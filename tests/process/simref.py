@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dbc.codec import Codec
 from ecu.node import EcuNode
 from plant.node import PlantNode
-from tools import ecu_cli, plant_cli
+from tools.nodes import ecu_cli, plant_cli
 from vbus.presets import preset
 from vbus.sim import Simulation
 

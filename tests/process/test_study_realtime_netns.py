@@ -34,7 +34,7 @@ def _needs_netns() -> None:
 
 def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Path) -> None:
     out = tmp_path / "study"
-    args = [PY, "-m", "tools.study", "--realtime", "-i", "udp_multicast", "-c", "239.74.163.2",
+    args = [PY, "-m", "tools.study.cli", "--realtime", "-i", "udp_multicast", "-c", "239.74.163.2",
             "--out", str(out), "--cases", CASES, "--stops", "1"]  # fmt: skip
     with private_netns("rtstudy") as ns:
         proc = ns.popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

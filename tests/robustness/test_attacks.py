@@ -1,4 +1,4 @@
-"""Attacks on the bus (tools/attacks.py): what each does with E2E only, and that SecOC refuses it.
+"""Bus attacks (tools/campaign/attacks.py): what each does with E2E only, and that SecOC refuses it.
 
 Without SecOC the attacker knows everything a receiver checks (E2E Profile 1's CRC and alive
 counter are public), so what is accepted follows from the counter rule alone: a frame is
@@ -15,7 +15,7 @@ from typing import Any
 
 import pytest
 
-from tools.attacks import (
+from tools.campaign.attacks import (
     ATTACK_KINDS,
     REPLAY_AGES,
     SECURED,
@@ -24,8 +24,8 @@ from tools.attacks import (
     attack_cases,
     run_attack_case,
 )
-from tools.jitter_cases import Scenario
-from tools.jitter_criteria import Criteria
+from tools.campaign.cases import Scenario
+from tools.campaign.criteria import Criteria
 
 SCENARIO = Scenario(road="dry", speed_kmh=80.0, controller="fblpid")
 MAX_DELTA_COUNTER = 3  # the plant's and the ECU's default
@@ -173,7 +173,7 @@ def test_with_secoc_no_attacker_frame_on_a_secured_message_is_accepted(name: str
 def test_brake_jitter_attacks_from_the_command_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from tools import jitter
+    from tools.jitter import cli as jitter
 
     out = tmp_path / "att"
     log = tmp_path / "att.log"
@@ -209,7 +209,7 @@ def test_brake_jitter_attacks_from_the_command_line(
 def test_brake_jitter_attacks_argument_errors(
     argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from tools import jitter
+    from tools.jitter import cli as jitter
 
     try:
         code = jitter.main(argv)
@@ -220,7 +220,7 @@ def test_brake_jitter_attacks_argument_errors(
 
 
 def test_the_study_report_has_the_security_section(tmp_path: Path) -> None:
-    from tools import study
+    from tools.study import cli as study
 
     assert study.main(["--quick", "--no-figures", "--workers", "1", "--out", str(tmp_path)]) == 0
     doc = json.loads((tmp_path / "results.json").read_text())

@@ -14,7 +14,7 @@ from pathlib import Path
 import can.util
 import pytest
 
-from tools import ecu_cli, plant_cli
+from tools.nodes import ecu_cli, plant_cli
 from vbus import cli_common
 
 ROOT = Path(__file__).resolve().parents[2]

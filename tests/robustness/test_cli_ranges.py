@@ -10,8 +10,8 @@ from collections.abc import Callable
 
 import pytest
 
-from tools import ecu_cli, plant_cli
-from tools.cli_args import WHEEL_SPEED_PERIOD_MS
+from tools.common.cli_args import WHEEL_SPEED_PERIOD_MS
+from tools.nodes import ecu_cli, plant_cli
 
 VIRTUAL = ["-i", "virtual", "-c", "cli-ranges"]
 #: Per tool: the bus, and a short run, so that a value wrongly accepted fails the test at once

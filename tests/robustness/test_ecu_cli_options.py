@@ -11,8 +11,8 @@ import pytest
 from ecu.control.factory import CONTROLLERS, make_controller
 from ecu.control.fbl import FblPidController
 from ecu.errors import ParameterError
-from tools import ecu_cli
-from tools.plant_cli import ConfigError
+from tools.nodes import ecu_cli
+from tools.nodes.plant_cli import ConfigError
 
 VIRTUAL = ["-i", "virtual", "-c", "ecu-cli-options"]
 

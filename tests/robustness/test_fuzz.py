@@ -2,7 +2,7 @@
 
 Two families:
 
-- Whole stops under random frames (:class:`tools.inject.FuzzNode` in the frame loop and the
+- Whole stops under random frames (:class:`tools.campaign.inject.FuzzNode` in the frame loop and the
   simulated bus): the stop completes, rejections are counted on ``ECU_STATUS``.
 - Over 1,000,000 generated frames straight into the pure nodes (``EcuNode``, ``PlantNode``),
   in chunks, each compared frame by frame with an independent reference of the documented
@@ -33,6 +33,7 @@ from ecu.node import EcuConfig, EcuNode
 from ecu.supervision import Reason
 from plant.driver import PanicStop
 from plant.node import PlantConfig, PlantNode, TraceSample
+from tests.helpers.frame_loop import SentFrame, run_frame_loop
 from tests.helpers.fuzz_frames import (
     ATTACK_KINDS,
     MAX_REPLAY_AGE,
@@ -55,10 +56,9 @@ from tests.robustness.fuzz_harness import (
     drive_ecu,
     drive_plant,
 )
-from tools.frame_loop import SentFrame, run_frame_loop
-from tools.inject import FuzzNode
-from tools.jitter_cases import Case, Perturbation, Scenario, make_plant, run_sim
-from tools.jitter_criteria import Criteria, evaluate
+from tools.campaign.cases import Case, Perturbation, Scenario, make_plant, run_sim
+from tools.campaign.criteria import Criteria, evaluate
+from tools.campaign.inject import FuzzNode
 
 CODEC = Codec()
 ECU_RX = [CODEC.frame_id("WHEEL_SPEED"), CODEC.frame_id("BRAKE_DEMAND")]
@@ -147,7 +147,7 @@ def test_flood_at_full_bus_rate_below_our_priority_keeps_braking() -> None:
     case = Case("flood", Scenario("dry", 80.0), Perturbation(), seed=5)
     rec = run_sim(case)
     baseline = evaluate(case, rec, Criteria())
-    from tools.inject import Bench
+    from tools.campaign.inject import Bench
     from vbus.sim import Simulation
 
     samples: list[TraceSample] = []
@@ -161,7 +161,7 @@ def test_flood_at_full_bus_rate_below_our_priority_keeps_braking() -> None:
         sim.add_node(name, node)
     result = sim.run(until_ns=30 * 10**9, stop=lambda: plant.finished)
     assert result.utilisation > 0.85
-    from tools.jitter_cases import record
+    from tools.campaign.cases import record
 
     row = evaluate(case, record(plant, bench, samples), Criteria())
     assert row["passed"], row["verdicts"]

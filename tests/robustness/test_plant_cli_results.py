@@ -20,7 +20,7 @@ import pytest
 
 from dbc.codec import Codec
 from plant.node import PlantConfig
-from tools import plant_cli
+from tools.nodes import plant_cli
 
 MS = 1_000_000
 

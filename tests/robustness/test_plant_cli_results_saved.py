@@ -16,7 +16,7 @@ import can
 import pytest
 
 import vbus.cli_common
-from tools import plant_cli
+from tools.nodes import plant_cli
 from vbus.wall import BUS_GONE, BUS_GONE_NS
 
 SHORT = ["-i", "virtual", "--wait-ecu-s", "0", "--speed-kmh", "30"]

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from dbc.codec import Codec
-from tools import plant_cli
+from tools.nodes import plant_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 PEDAL_220 = ("--driver-pressure-bar", "220")

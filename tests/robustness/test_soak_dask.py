@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from tools.jitter_campaign import run_case, run_local
-from tools.jitter_cases import Case, Perturbation, Scenario, sample
-from tools.jitter_criteria import Criteria
+from tools.campaign.cases import Case, Perturbation, Scenario, sample
+from tools.campaign.criteria import Criteria
+from tools.campaign.runner import run_case, run_local
 
 CRIT = Criteria()
 SCENARIOS = [Scenario("dry", 20.0), Scenario("icy", 15.0)]
@@ -52,9 +52,9 @@ def test_soak_memory_is_stable_and_results_repeat() -> None:
 DASK_SCRIPT = """
 import json, sys
 import distributed
-from tools.jitter_campaign import run_dask
-from tools.jitter_cases import Case, Perturbation, Scenario, sample
-from tools.jitter_criteria import Criteria
+from tools.campaign.runner import run_dask
+from tools.campaign.cases import Case, Perturbation, Scenario, sample
+from tools.campaign.criteria import Criteria
 cases = sample([Scenario("dry", 30.0)], 4, seed=5)
 with distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
     with distributed.Client(cluster) as client:

@@ -6,8 +6,10 @@ from __future__ import annotations
 import pytest
 
 from dbc.codec import Codec
-from tools import jitter, matrix, plant_cli
-from tools.jitter_cases import make_plant
+from tools.campaign.cases import make_plant
+from tools.jitter import cli as jitter
+from tools.nodes import plant_cli
+from tools.study import matrix
 
 SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
 

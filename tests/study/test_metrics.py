@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tools import metrics
+from tools.common import metrics
 
 
 def test_rms_above_cutoff_of_a_sinusoid_on_a_ramp() -> None:

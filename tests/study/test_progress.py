@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 
-from tools.study import Progress
+from tools.common.progress import Progress
 
 
 def test_plain_output_prints_a_line_per_tenth_and_no_carriage_return() -> None:

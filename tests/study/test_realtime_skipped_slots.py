@@ -7,7 +7,7 @@ alive counter and the ECU sees a longer gap. A lost frame was sent and never rec
 logs of a run tell them apart; the twin's bus loss must count only the second.
 
 The log is written with python-can's candump writer and read back through
-:func:`tools.realtime_timing.read_records`, as a real run's is. No bus is involved.
+:func:`tools.study.realtime_timing.read_records`, as a real run's is. No bus is involved.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ import pytest
 
 from dbc.codec import Codec
 from dbc.frame import Frame
-from tools import report_realtime, study_realtime
-from tools.realtime_timing import Record, read_records, send_lateness, timing_of_window
+from tools.study import realtime_twin, report_realtime
+from tools.study.realtime_timing import Record, read_records, send_lateness, timing_of_window
 
 US, MS = 1_000, 1_000_000
 T = 10 * MS
@@ -131,11 +131,11 @@ def test_the_twin_loses_only_what_the_bus_lost_and_says_what_it_leaves_out(
     logs: tuple[list[Record], list[Record]],
 ) -> None:
     w = _window(logs)
-    pooled = study_realtime.pool_timing([w, w], T)  # two identical stops
+    pooled = realtime_twin.pool_timing([w, w], T)  # two identical stops
     assert (pooled["ws_sent_n"], pooled["ws_lost"], pooled["ws_skipped"]) == (36, 2, 4)
-    data = study_realtime.measured_profile(pooled, "sim-measured-x", seed=1)
+    data = realtime_twin.measured_profile(pooled, "sim-measured-x", seed=1)
     assert data["messages"]["WHEEL_SPEED"]["drop"] == pytest.approx(2 / 36)
-    share = study_realtime.skipped_share(pooled)
+    share = realtime_twin.skipped_share(pooled)
     assert share == {"skipped": 4, "slots": 40, "fraction": pytest.approx(0.1)}
     sim_row = {
         "controller": "fblpid", "road": "icy", "tau_s": 0.03, "speed_kmh": 40.0,

@@ -1,8 +1,8 @@
 """The twin's empirical release jitter is the measured lateness, not a uniform of its p99 − p50.
 
 Synthetic pooled measurements (no bus, no processes): the quantile tables of
-:func:`tools.study_realtime.excess_quantiles_ns` against brute force over every pair, the table
-that :func:`tools.study_realtime.pool_timing` and :func:`tools.study_realtime.measured_profile`
+:func:`tools.study.realtime.excess_quantiles_ns` against brute force over every pair, the table
+that :func:`tools.study.realtime.pool_timing` and :func:`tools.study.realtime.measured_profile`
 put in the twin's profile, and the twin's draws against the measured sample.
 """
 
@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tools import report_realtime, study_realtime
-from tools.study_realtime import TWIN_QUANTILE_STEPS, excess_quantiles_ns
+from tools.study import realtime_twin, report_realtime
+from tools.study.realtime_twin import TWIN_QUANTILE_STEPS, excess_quantiles_ns
 from vbus.impair import Impairment, message_rng
 from vbus.presets import profile_from_dict
 
@@ -87,9 +87,9 @@ def test_the_twin_profile_takes_its_jitter_from_the_measured_lateness() -> None:
     delay = 140 * US
     windows = [_window(late, [delay] * len(late), [200 * US] * len(late), [60 * US] * len(late))
                for late in stops]  # fmt: skip
-    pooled = study_realtime.pool_timing(windows, T)
+    pooled = realtime_twin.pool_timing(windows, T)
     lateness = stops[0] + stops[1]  # pooled over the stops
-    data = study_realtime.measured_profile(pooled, "sim-measured-x", seed=1)
+    data = realtime_twin.measured_profile(pooled, "sim-measured-x", seed=1)
     ws = data["messages"]["WHEEL_SPEED"]
     assert ws["latency_ns"] == 0 + delay  # p50 lateness (0) + p50 delay
     assert ws["jitter"] == {
@@ -130,8 +130,8 @@ def test_the_command_jitter_is_the_ecu_latency_and_delay_above_their_medians() -
     ecu = [150 * US + (rng.randint(0, 3 * MS) if rng.random() < 0.05 else rng.randint(0, 40 * US))
            for _ in range(n)]  # fmt: skip
     cmd = [rng.randint(50 * US, 90 * US) for _ in range(n)]
-    pooled = study_realtime.pool_timing([_window([0] * n, [10 * US] * n, ecu, cmd)], T)
-    data = study_realtime.measured_profile(pooled, "x", seed=1)
+    pooled = realtime_twin.pool_timing([_window([0] * n, [10 * US] * n, ecu, cmd)], T)
+    data = realtime_twin.measured_profile(pooled, "x", seed=1)
     table = data["messages"]["BRAKE_PRESSURE_CMD"]["jitter"]["quantiles_ns"]
     assert (
         table

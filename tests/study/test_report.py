@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from tools import paper, report, report_ablation, report_chattering
+from tools.study import paper, report, report_ablation, report_chattering
 
 
 def _row(**kw: Any) -> dict[str, Any]:

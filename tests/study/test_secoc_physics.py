@@ -25,9 +25,9 @@ import pytest
 
 import vbus.sim
 from dbc.frame import Frame
-from tools import matrix
-from tools.jitter_cases import Case, Perturbation, RunRecord, Scenario, run_sim, with_secoc
-from tools.scenario import make_car, run_can
+from tools.campaign.cases import Case, Perturbation, RunRecord, Scenario, run_sim, with_secoc
+from tools.common import presets
+from tools.common.runs import make_car, run_can
 from vbus.frame_time import max_stuff_bits, unstuffed_bits
 
 pytestmark = pytest.mark.slow
@@ -47,8 +47,8 @@ def payload_independent_bus(monkeypatch: pytest.MonkeyPatch) -> None:
 @pytest.mark.usefixtures("payload_independent_bus")
 @pytest.mark.parametrize("timing", ["can-10ms", "can-10ms-loss5", "can-10ms-load50"])
 def test_study_run_is_identical_with_and_without_secoc(timing: str) -> None:
-    spec = matrix.RunSpec(
-        "core", "default-fblpid", "fblpid", "dry", 0.03, matrix.ALL_TIMINGS[timing]
+    spec = presets.RunSpec(
+        "core", "default-fblpid", "fblpid", "dry", 0.03, presets.ALL_TIMINGS[timing]
     )
     secured = dataclasses.replace(spec, secoc=True)
     plain_run = run_can(spec, make_car(spec), 7, None)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tools import study
+from tools.study import cli as study
 
 RUN_KEYS = {
     "controller", "variant", "road", "mu0", "lambda0", "kappa", "tau_s", "timing",

@@ -1,7 +1,7 @@
 """Timing extraction of ``brake-study --realtime`` on synthetic logs with closed-form timing.
 
 The logs are written with python-can's candump writer (send/receive flags included) and read
-back through :func:`tools.realtime_timing.read_records`, as the real run does.
+back through :func:`tools.study.realtime_timing.read_records`, as the real run does.
 """
 
 from __future__ import annotations
@@ -13,8 +13,11 @@ import pytest
 
 from dbc.codec import Codec
 from dbc.frame import Frame
-from tools import study, study_realtime
-from tools.realtime_timing import (
+from tools.study import cli as study
+from tools.study import realtime as study_realtime
+from tools.study.realtime import splice_section
+from tools.study.realtime_cases import DEFAULT_CASES, parse_cases
+from tools.study.realtime_timing import (
     Record,
     match_delays,
     period_jitter,
@@ -24,7 +27,7 @@ from tools.realtime_timing import (
     stop_windows,
     timing_of_window,
 )
-from tools.study_realtime import measured_profile, parse_cases, splice_section
+from tools.study.realtime_twin import measured_profile
 from vbus.presets import profile_from_dict
 
 MS = 1_000_000
@@ -179,7 +182,7 @@ def test_stop_windows_split_on_a_pause_and_on_distance_falling() -> None:
 
 
 def test_parse_cases_defaults_and_errors() -> None:
-    assert parse_cases(None) == list(study_realtime.DEFAULT_CASES)
+    assert parse_cases(None) == list(DEFAULT_CASES)
     (case,) = parse_cases("fblpid:icy")
     assert (case.actuator, case.speed_kmh, case.tau_s) == ("fast", 40.0, 0.03)
     assert parse_cases("fbl:dry:table2:60")[0].tau_s == 0.3
@@ -246,7 +249,7 @@ def test_the_shared_bus_flags_reach_the_ecu_and_plant_processes() -> None:
     flags = study_realtime.bus_flags(args)
     assert flags == ["-i", "pcan", "-c", "PCAN_USBBUS1", "-b", "500000", "--bus-config", "f.ini"]
     # Both CLIs take exactly these flags (vbus.cli_common.add_bus_arguments).
-    from tools import ecu_cli, plant_cli
+    from tools.nodes import ecu_cli, plant_cli
 
     for cli in (ecu_cli, plant_cli):
         parsed = cli.build_parser().parse_args(flags)

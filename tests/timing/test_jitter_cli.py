@@ -12,8 +12,7 @@ from pathlib import Path
 import can
 import pytest
 
-from tools import jitter
-from tools.jitter_cases import (
+from tools.campaign.cases import (
     Case,
     Envelope,
     Perturbation,
@@ -23,6 +22,7 @@ from tools.jitter_cases import (
     run_sim,
     sample,
 )
+from tools.jitter import cli as jitter
 
 SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
 
@@ -110,8 +110,8 @@ def test_the_criteria_limit_on_a_mu_jump_lies_between_the_two_surfaces() -> None
     from plant.limits import min_stopping_distance_m
     from plant.params import VehicleParams
     from plant.vehicle import STOP_SPEED_M_S
-    from tools.jitter_criteria import limit_distance_m
-    from tools.matrix import ROADS
+    from tools.campaign.criteria import limit_distance_m
+    from tools.common.presets import ROADS
 
     vehicle, v1 = VehicleParams(), 50.0 / 3.6
     jump = grid([Scenario("dry-ice", 50.0)], [10.0], [0.0])[0]

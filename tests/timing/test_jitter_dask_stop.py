@@ -15,10 +15,11 @@ from typing import Any, ClassVar
 
 import pytest
 
-from tools import jitter, jitter_campaign
-from tools.jitter_campaign import run_dask, run_local
-from tools.jitter_cases import Scenario, case_log_path, sample
-from tools.jitter_criteria import Criteria
+from tools.campaign import runner as jitter_campaign
+from tools.campaign.cases import Scenario, case_log_path, sample
+from tools.campaign.criteria import Criteria
+from tools.campaign.runner import run_dask, run_local
+from tools.jitter import cli as jitter
 from vbus.cli_common import StopRequest
 
 SHORT = [Scenario("dry", 20.0)]

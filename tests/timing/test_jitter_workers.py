@@ -19,9 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from tools.jitter_campaign import run_local, worker_pool
-from tools.jitter_cases import Scenario, sample
-from tools.jitter_criteria import Criteria
+from tools.campaign.cases import Scenario, sample
+from tools.campaign.criteria import Criteria
+from tools.campaign.runner import run_local, worker_pool
 from vbus.cli_common import StopRequest, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -66,7 +66,7 @@ def _jitter(*argv: str) -> Iterator[subprocess.Popen[str]]:
     """``brake-jitter`` in its own session, so that a Ctrl-C can go to the whole group, workers
     included, and leftovers be looked for; whatever the test's outcome, the group is killed."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "tools.jitter", *argv],
+        [sys.executable, "-m", "tools.jitter.cli", *argv],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

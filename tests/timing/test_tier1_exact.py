@@ -8,8 +8,8 @@ from dbc.codec import Codec
 from ecu.node import EcuConfig, EcuNode
 from ecu.status import EcuState
 from plant.node import PlantConfig, PlantNode
-from tools.frame_loop import SentFrame, run_frame_loop
-from tools.inject import Bench, ContentFault, SendImpairment
+from tests.helpers.frame_loop import SentFrame, run_frame_loop
+from tools.campaign.inject import Bench, ContentFault, SendImpairment
 from vbus.timing import MessageProfile
 
 MS = 1_000_000

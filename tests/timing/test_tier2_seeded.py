@@ -9,9 +9,9 @@ from __future__ import annotations
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tools.jitter_campaign import run_case
-from tools.jitter_cases import Case, Perturbation, Scenario, grid, sample
-from tools.jitter_criteria import Criteria
+from tools.campaign.cases import Case, Perturbation, Scenario, grid, sample
+from tools.campaign.criteria import Criteria
+from tools.campaign.runner import run_case
 
 CRIT = Criteria()
 SETTINGS = settings(

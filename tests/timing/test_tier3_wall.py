@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[2]
 ECU = ROOT / "tests" / "robustness" / "node_proc.py"
 SUITE = [
     "-m",
-    "tools.jitter",
+    "tools.jitter.cli",
     "--target",
     "bus",
     "--roads",

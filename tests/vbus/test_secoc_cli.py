@@ -7,7 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from tools import ecu_cli, jitter, plant_cli, study
+from tools.jitter import cli as jitter
+from tools.nodes import ecu_cli, plant_cli
+from tools.study import cli as study
 from vbus.secoc_store import RESERVATION_BLOCK, create_key_file, state_path
 
 VIRTUAL = ["-i", "virtual", "-c", "secoc-cli-test"]

@@ -14,7 +14,7 @@ import pytest
 from dbc.codec import Codec
 from dbc.frame import Frame
 from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext
-from tools import secoc_keygen
+from tools.nodes import secoc_keygen
 from vbus.secoc_store import (
     RESERVATION_BLOCK,
     SecOcError,

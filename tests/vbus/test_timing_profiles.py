@@ -217,7 +217,7 @@ def test_loaded_preset_ids_relative_to_the_dbc() -> None:
 
 
 def test_scenario_background_ids_are_not_dbc_ids() -> None:
-    from tools.scenario import BACKGROUND_IDS
+    from tools.common.runs import BACKGROUND_IDS
 
     dbc_ids = {int(m.frame_id) for m in load_database().messages}
     assert BACKGROUND_IDS and not set(BACKGROUND_IDS) & dbc_ids

@@ -22,7 +22,7 @@ import pytest
 
 import vbus.busconfig
 from tests.helpers.netns import netns_unavailable_reason, private_netns
-from tools import ecu_cli
+from tools.nodes import ecu_cli
 from vbus import cli_common
 from vbus.busconfig import BusConfigError, open_bus, resolve_bus_settings
 

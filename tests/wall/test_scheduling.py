@@ -150,7 +150,7 @@ def test_an_out_of_range_priority_from_code_is_refused() -> None:
 
 
 @linux_only
-@pytest.mark.parametrize("tool", ["tools.ecu_cli", "tools.plant_cli"])
+@pytest.mark.parametrize("tool", ["tools.nodes.ecu_cli", "tools.nodes.plant_cli"])
 def test_cli_refuses_an_unavailable_cpu_in_one_error_line(tool: str) -> None:
     missing = max(os.sched_getaffinity(0)) + 1
     out = _child(
@@ -170,7 +170,7 @@ def test_cli_refuses_an_unavailable_cpu_in_one_error_line(tool: str) -> None:
 
 def test_a_bus_that_cannot_open_is_the_error_before_any_scheduling() -> None:
     out = _child(
-        "import sys; from tools.plant_cli import main\n"
+        "import sys; from tools.nodes.plant_cli import main\n"
         "sys.exit(main(['-i', 'no_such_adapter', '--rt-priority', '3']))"
     )
     assert out.returncode == 1
@@ -182,7 +182,7 @@ def test_a_bus_that_cannot_open_is_the_error_before_any_scheduling() -> None:
 def test_cli_says_the_scheduling_it_applied() -> None:
     cpu = min(os.sched_getaffinity(0))
     out = _child(
-        "import sys; from tools.ecu_cli import main\n"
+        "import sys; from tools.nodes.ecu_cli import main\n"
         f"sys.exit(main(['-i', 'virtual', '--cpu', '{cpu}', '--duration-s', '0.05']))"
     )
     assert out.returncode == 0, out.stderr

@@ -1,0 +1,1 @@
+"""``brake-bench``: the performance benchmarks (simulated stop, codec, SecOC, wall-clock bus)."""

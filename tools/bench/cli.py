@@ -1,0 +1,206 @@
+"""`brake-bench`: how fast in simulated time, how faithful on the wall clock, against what.
+
+Writes ``BENCHMARKS.md`` and ``benchmarks.json`` into ``--out`` (``make bench``: ``docs``) with
+the machine, the date and the rows of issue 9, each a median with its spread over repeats and
+a ratio to its baseline measured in the same run. No benchmark is a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import logging
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from tools.bench.codec import bench_codec
+from tools.bench.profiling import bench_profile
+from tools.bench.report import render
+from tools.bench.secoc import bench_secoc
+from tools.bench.sim import StopCase, bench_stops
+from tools.bench.stats import summary
+from tools.bench.wall import RT_PRIORITY, rt_priority_or_none
+from tools.common.cli_args import positive_float, positive_int
+from tools.common.netns import netns_unavailable_reason, private_netns
+from tools.common.versions import versions
+
+LOG = logging.getLogger(__name__)
+#: The vcan VM script, where ``make test`` looks for it too (``tests/vcan_tier.sh``): beside the
+#: checkout, or ``$RUN_IN_VCAN``.
+RUN_IN_VCAN = Path(
+    os.environ.get("RUN_IN_VCAN")
+    or Path(__file__).resolve().parents[3] / "shared/tools/vcan-vm/run-in-vcan"
+)
+VCAN_UNAVAILABLE = 125
+UDP_GROUP = "239.74.163.77"
+ROWS = ("sim", "codec", "udp", "vcan", "study", "profile", "secoc")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``brake-bench`` (pure)."""
+    p = argparse.ArgumentParser(prog="brake-bench", description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="docs", help="directory for BENCHMARKS.md (default docs)")
+    p.add_argument("--repeats", type=positive_int, default=5, help="repeats of the timed rows")
+    p.add_argument("--wall-repeats", type=positive_int, default=3, help="repeats of rows 4-5")
+    p.add_argument(
+        "--wall-span-s", type=positive_float, default=3.0, help="seconds per process, rows 4-5"
+    )
+    p.add_argument(
+        "--rt-priority",
+        type=rt_priority_or_none,
+        default=RT_PRIORITY,
+        help=f"rows 4-5 also under SCHED_FIFO at N, both sides alike (0: not; {RT_PRIORITY})",
+    )
+    p.add_argument(
+        "--codec-number", type=positive_int, default=5000, help="frames per codec repeat"
+    )
+    p.add_argument("--only", nargs="+", choices=ROWS, default=None, help="rows to run (all)")
+    p.add_argument(
+        "--quick-study",
+        action="store_true",
+        help="row 6 times brake-study --quick instead of the default study (make study)",
+    )
+    p.add_argument("--run-in-vcan", default=str(RUN_IN_VCAN), help="the vcan VM script")
+    p.add_argument("--debug", action="store_true", help="tracebacks and debug logging")
+    return p
+
+
+def machine() -> dict[str, Any]:
+    """CPU, cores, interpreter and package versions."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), **versions()}
+
+
+def _wall_cmd(args: argparse.Namespace, interface: str, channel: str, out: Path) -> list[str]:
+    return [
+        sys.executable, "-m", "tools.bench.wall", "-i", interface, "-c", channel,
+        "--out", str(out), "--repeats", str(args.wall_repeats), "--span-s", str(args.wall_span_s),
+        "--rt-priority", str(args.rt_priority),
+    ]  # fmt: skip
+
+
+def bench_udp(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
+    """Rows 4-5 on udp_multicast inside a private network namespace."""
+    reason = netns_unavailable_reason()
+    if reason is not None:
+        return {"unavailable": reason}
+    out = tmp / "udp.json"
+    with private_netns() as ns:
+        subprocess.run(ns.command(_wall_cmd(args, "udp_multicast", UDP_GROUP, out)), check=True)
+    return dict(json.loads(out.read_text()))
+
+
+def bench_vcan(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
+    """Rows 4-5 on SocketCAN vcan0 inside the User-Mode Linux VM (exit 125: unavailable)."""
+    script = Path(args.run_in_vcan)
+    if not script.is_file():
+        return {"unavailable": f"no {script}"}
+    # The VM writes only below the current directory: the result goes there, then moves.
+    out = Path.cwd() / f".bench-vcan-{os.getpid()}.json"
+    cmd = ["bash", str(script), *_wall_cmd(args, "socketcan", "vcan0", out)]
+    proc = subprocess.run(cmd, check=False)
+    try:
+        if proc.returncode == VCAN_UNAVAILABLE:
+            return {"unavailable": "the vcan VM could not boot (exit 125)"}
+        if proc.returncode != 0:
+            raise RuntimeError(f"vcan benchmark failed with exit {proc.returncode}")
+        return dict(json.loads(out.read_text()))
+    finally:
+        out.unlink(missing_ok=True)
+
+
+def bench_study(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
+    """Row 6: wall time of ``brake-study`` (the default study of ``make study``, or
+    ``--quick`` with ``--quick-study``) with 1 and 2 workers."""
+    rows: dict[str, Any] = {"mode": "--quick" if args.quick_study else "default"}
+    times: dict[int, float] = {}
+    for workers in (1, 2):
+        cmd = [sys.executable, "-m", "tools.study.cli", "--out", str(tmp / f"study{workers}"),
+               "--workers", str(workers), "--no-figures"]  # fmt: skip
+        if args.quick_study:
+            cmd.append("--quick")
+        start = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        times[workers] = time.perf_counter() - start
+        rows[f"workers_{workers}_s"] = summary([times[workers]])
+    rows["speedup_2_vs_1"] = times[1] / times[2]
+    rows["figures"] = "skipped (--no-figures): the simulation, not matplotlib, is measured"
+    return rows
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Every selected row; the JSON document."""
+    only = set(args.only) if args.only is not None else set(ROWS)
+    doc: dict[str, Any] = {
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine(),
+        "settings": {k: v for k, v in vars(args).items() if k not in ("out", "debug")},
+    }
+    with tempfile.TemporaryDirectory(prefix="brake-bench-") as tmpdir:
+        tmp = Path(tmpdir)
+        if "sim" in only:
+            LOG.info("rows 1-2: simulated time")
+            cases = [StopCase(r, p) for p in (0.01, 0.001) for r in ("dry", "icy")]
+            doc["stops"] = bench_stops(cases, args.repeats)
+        if "codec" in only:
+            LOG.info("row 3: codec")
+            doc["codec"] = bench_codec(args.repeats, args.codec_number)
+        if "udp" in only:
+            LOG.info("rows 4-5: udp_multicast in a private namespace")
+            doc["udp_multicast"] = bench_udp(args, tmp)
+        if "vcan" in only:
+            LOG.info("rows 4-5: vcan in the VM")
+            doc["vcan"] = bench_vcan(args, tmp)
+        if "study" in only:
+            LOG.info("row 6: brake-study")
+            doc["study"] = bench_study(args, tmp)
+        if "profile" in only:
+            LOG.info("row 7: where the time goes (cProfile)")
+            doc["profile"] = bench_profile()
+        if "secoc" in only:
+            LOG.info("row 8: SecOC per frame and per stop")
+            doc["secoc"] = bench_secoc(args.repeats, args.codec_number)
+    return doc
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmarks and write ``BENCHMARKS.md`` and ``benchmarks.json``."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.debug else logging.INFO, format="%(message)s")
+    out = Path(args.out)
+    try:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OSError(f"--out {args.out}: cannot create it ({exc.strerror or exc})") from exc
+        doc = run(args)
+    except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
+        if args.debug:
+            raise
+        print(f"brake-bench: error: {exc}", file=sys.stderr)
+        return 1
+    (out / "benchmarks.json").write_text(json.dumps(doc, indent=1) + "\n")
+    (out / "BENCHMARKS.md").write_text(render(doc))
+    print(
+        f"brake-bench: wrote {out / 'BENCHMARKS.md'} and {out / 'benchmarks.json'}", file=sys.stderr
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,314 @@
+"""Render the benchmark JSON of :mod:`tools.bench.cli` as ``BENCHMARKS.md``, goals included."""
+
+from __future__ import annotations
+
+from typing import Any
+
+GOAL_SPEED_X = 100.0
+GOAL_CAN_COST = 2.0
+GOAL_REACTION = 1.5
+
+
+def _spread(s: dict[str, Any], fmt: str = "{:.1f}") -> str:
+    """``median [min–max]``."""
+    return f"{fmt.format(s['median'])} [{fmt.format(s['min'])}–{fmt.format(s['max'])}]"
+
+
+def _met(ok: bool) -> str:
+    return "**met**" if ok else "**missed**"
+
+
+def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
+    rows = doc.get("stops")
+    if not rows:
+        return []
+    out = [
+        "## 1–2. Simulated time: one stop from 80 km/h, FBL+PID, τ = 0.3 s",
+        "",
+        "Simulated seconds per wall second (×real time), median [min–max] over "
+        f"{rows[0]['sim']['wall_s']['n']} repeats; ratios pair the calls of one repeat.",
+        "",
+        "| stop | sim s | vbus.sim (DBC, E2E, supervision) | direct loop (no frames) "
+        "| CAN-layer cost (sim / direct wall) | of which: codec · bus · nodes (/ direct wall) "
+        "| frames sent, decoded | naive 2 threads on `virtual` | naive / sim wall |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        naive = r.get("naive")
+        out.append(
+            f"| {r['case']} | {r['simulated_s']['sim']:.2f} "
+            f"| {_spread(r['sim']['speed_x_realtime'])} "
+            f"| {_spread(r['direct']['speed_x_realtime'])} "
+            f"| {_spread(r['cost_vs_direct'], '{:.2f}')} "
+            f"| {_parts(r)} | {_frames(r)} "
+            f"| {_spread(naive['speed_x_realtime']) if naive else '–'} "
+            f"| {_spread(r['naive_vs_sim'], '{:.2f}') if naive else '–'} |"
+        )
+    dry = next((r for r in rows if r["case"] == "dry-10ms"), None)
+    if dry is not None:
+        speed = dry["sim"]["speed_x_realtime"]["median"]
+        cost = dry["cost_vs_direct"]["median"]
+        goals.append(f"- simulated ≥ {GOAL_SPEED_X:g}× real time, dry stop: {speed:.0f}× "
+                     f"{_met(speed >= GOAL_SPEED_X)}")  # fmt: skip
+        goals.append(f"- CAN layer ≤ {GOAL_CAN_COST:g}× the direct loop, dry stop: {cost:.2f}× "
+                     f"{_met(cost <= GOAL_CAN_COST)}{_can_cost_floors(dry)}")  # fmt: skip
+        if "naive_vs_sim" in dry:
+            ratio = dry["naive_vs_sim"]["median"]
+            goals.append(f"- our simulated bus faster than the naive threaded loop, dry stop: "
+                         f"{ratio:.2f}× {_met(ratio > 1.0)}")  # fmt: skip
+    out += [
+        "",
+        "The CAN-layer cost is 1 (the direct loop's own work: physics and controller, which "
+        "the bus loop does too) plus three parts, each timed alone in the same run: *codec* "
+        "replays the stop's codec calls (every frame encoded, and decoded where a node "
+        "decoded it); *bus* replays the stop's frames at their recorded output times through "
+        "the same simulated bus and timing profile with nodes that do nothing (arbitration, "
+        "frame times, latency, deliveries); *nodes* is the rest: the nodes' frame handling "
+        "(supervision, scheduling, publishing, integration cut at every frame).",
+    ]
+    return [*out, ""]
+
+
+def _can_cost_floors(row: dict[str, Any]) -> str:
+    """What each part alone leaves of the goal: the cost if the other two were free."""
+    if "bus_vs_direct" not in row:
+        return ""
+    parts = {k: row[f"{k}_vs_direct"]["median"] for k in ("codec", "bus", "nodes")}
+    alone = ", ".join(f"{name} alone {1 + value:.2f}×" for name, value in parts.items())
+    return f" (of it, with the other two parts free: {alone})"
+
+
+def _parts(row: dict[str, Any]) -> str:
+    if "bus_vs_direct" not in row:
+        return "–"
+    return " · ".join(
+        f"{row[key]['median']:.2f}"
+        for key in ("codec_vs_direct", "bus_vs_direct", "nodes_vs_direct")
+    )
+
+
+def _frames(row: dict[str, Any]) -> str:
+    codec = row.get("codec")
+    return "–" if codec is None else f"{codec['frames_sent']}, {codec['frames_decoded']}"
+
+
+def _codec(doc: dict[str, Any]) -> list[str]:
+    c = doc.get("codec")
+    if not c:
+        return []
+    return [
+        "## 3. Frame codec: WHEEL_SPEED encode + E2E + decode, µs per frame",
+        "",
+        "| dbc.Codec (strict, E2E) | cantools alone (strict, no E2E) | struct (lower bound) "
+        "| Codec / struct | Codec / cantools |",
+        "|---|---|---|---|---|",
+        f"| {_spread(c['codec'], '{:.2f}')} | {_spread(c['cantools'], '{:.2f}')} "
+        f"| {_spread(c['struct'], '{:.2f}')} | {_spread(c['codec_vs_struct'])} "
+        f"| {_spread(c['codec_vs_cantools'], '{:.2f}')} |",
+        "",
+    ]
+
+
+def _pct(p: dict[str, Any]) -> str:
+    if not p.get("n"):
+        return "– | – | –"
+    return f"{p['p50']:.0f} | {p['p99']:.0f} | {p['p99.9']:.0f}"
+
+
+_REACTION_ROLES = (("ecu", "EcuNode in WallRunner"), ("echo", "bare python-can echo"))
+_PERIOD_ROLES = (("plant", "PlantNode in WallRunner"), ("periodic", "send_periodic"))
+
+
+def _variants(w: dict[str, Any]) -> list[tuple[str, str]]:
+    """(role suffix, label suffix): the default scheduling, and SCHED_FIFO if measured."""
+    out = [("", "")]
+    if w.get("rt_priority"):
+        out.append(("_rt", f", SCHED_FIFO {w['rt_priority']}"))
+    return out
+
+
+def _wall(doc: dict[str, Any], goals: list[str]) -> list[str]:
+    buses = [(k, doc[k]) for k in ("udp_multicast", "vcan") if k in doc]
+    if not buses:
+        return []
+    out = [
+        "## 4. Wall clock: ECU reaction (WHEEL_SPEED in → BRAKE_PRESSURE_CMD out), µs",
+        "",
+        "Bus timestamps of one receiving socket; all repeats pooled; p50 spread = per-repeat p50s. "
+        "Both sides of a comparison ran alike: the same CPU placement, and the default "
+        "scheduling or both under SCHED_FIFO (`--rt-priority`).",
+        "",
+        "| bus | process | p50 | p99 | p99.9 | samples | p50 per repeat | ECU p50 / echo p50 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    jitter = [
+        "## 5. Wall clock: sending period jitter, |gap − period|, µs",
+        "",
+        "| bus | sender | period ms | p50 | p99 | p99.9 | gaps | mean period ms per repeat |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    placements: list[str] = []
+    for name, w in buses:
+        if "unavailable" in w:
+            out.append(f"| {name} | unavailable: {w['unavailable']} | | | | | | |")
+            jitter.append(f"| {name} | unavailable: {w['unavailable']} | | | | | | |")
+            continue
+        if "placement" in w:
+            placements.append(f"{name}: {w['placement']}")
+        if w.get("rt_unavailable"):
+            placements.append(f"{name}: SCHED_FIFO variants not measured ({w['rt_unavailable']})")
+        r = w["reaction_us"]
+        per = w.get("reaction_p50_us_per_repeat", {})
+        g = w["gap_error_us"]
+        mean = w.get("mean_period_ms_per_repeat", {})
+        for suffix, label_suffix in _variants(w):
+            ecu, echo = r.get(f"ecu{suffix}", {}), r.get(f"echo{suffix}", {})
+            ratio = ecu["p50"] / echo["p50"] if ecu.get("n") and echo.get("n") else None
+            for base, label in _REACTION_ROLES:
+                role = f"{base}{suffix}"
+                if role not in r:
+                    continue
+                spread = _spread(per[role], "{:.0f}") if role in per else "–"
+                cell = f"{ratio:.2f}" if base == "ecu" and ratio is not None else ""
+                out.append(f"| {name} | {label}{label_suffix} | {_pct(r[role])} "
+                           f"| {r[role].get('n', 0)} | {spread} | {cell} |")  # fmt: skip
+            if ratio is not None:
+                verdict = _met(ratio <= GOAL_REACTION)
+                goals.append(f"- ECU reaction p50 ≤ {GOAL_REACTION:g}× the echo floor, {name}"
+                             f"{label_suffix}: {ratio:.2f}× {verdict}")  # fmt: skip
+            for base, label in _PERIOD_ROLES:
+                role = f"{base}{suffix}"
+                if role not in g:
+                    continue
+                spread = _spread(mean[role], "{:.3f}") if role in mean else "–"
+                count = g[role].get("n", 0)
+                jitter.append(f"| {name} | {label}{label_suffix} | {w['send_period_ms']:g} "
+                              f"| {_pct(g[role])} | {count} | {spread} |")  # fmt: skip
+            plant, periodic = g.get(f"plant{suffix}", {}), g.get(f"periodic{suffix}", {})
+            if plant.get("n") and periodic.get("n"):
+                ok = plant["p99"] <= periodic["p99"] and plant["p50"] <= 1.1 * periodic["p50"]
+                goals.append(
+                    f"- plant jitter no worse than send_periodic's, {name}{label_suffix}: p50 "
+                    f"{plant['p50']:.0f} vs {periodic['p50']:.0f} µs, p99 "
+                    f"{plant['p99']:.0f} vs {periodic['p99']:.0f} µs {_met(ok)}"
+                )
+    if placements:
+        out += ["", "Placement and scheduling: " + "; ".join(placements) + "."]
+    return [*out, "", *jitter, ""]
+
+
+def _study(doc: dict[str, Any]) -> list[str]:
+    s = doc.get("study")
+    if not s:
+        return []
+    return [
+        f"## 6. brake-study ({s['mode']}, no figures): wall time, s",
+        "",
+        "| 1 worker | 2 workers | speed-up |",
+        "|---|---|---|",
+        f"| {s['workers_1_s']['median']:.1f} | {s['workers_2_s']['median']:.1f} "
+        f"| {s['speedup_2_vs_1']:.2f} |",
+        "",
+    ]
+
+
+def _top(entry: dict[str, Any]) -> str:
+    top = entry.get("top")
+    if top is None:
+        return ""
+    return "<br>".join(f"`{t['function']}` {t['self_ms']:.1f}" for t in top) or "–"
+
+
+def _profile(doc: dict[str, Any]) -> list[str]:
+    p = doc.get("profile")
+    if not p:
+        return []
+    sim, direct, diff = p["sim"], p["direct"], p["sim_minus_direct_ms"]
+    out = [
+        f"## 7. Where the time goes: one {p['case']} stop, self time per package",
+        "",
+        f"{p['profiler']} of one stop through the simulated bus (row 1's call) and of the same "
+        "stop in the direct loop (row 1's baseline), summed by the "
+        "top-level package of each function's source file; *python stdlib/builtins* is the rest "
+        "(also generated code such as dataclass `__init__`). "
+        f"**Note: {p['note']}.** Top 3 functions of our packages: "
+        "qualified name, self ms.",
+        "",
+        "| package | sim self ms | sim share % | direct self ms | direct share % "
+        "| sim − direct ms | top 3 (sim) | top 3 (direct) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, s in sim["packages"].items():
+        d = direct["packages"][name]
+        out.append(
+            f"| {name} | {s['self_ms']:.1f} | {s['share_pct']:.1f} | {d['self_ms']:.1f} "
+            f"| {d['share_pct']:.1f} | {diff[name]:+.1f} | {_top(s)} | {_top(d)} |"
+        )
+    total_diff = sim["total_self_ms"] - direct["total_self_ms"]
+    out.append(
+        f"| **total** | {sim['total_self_ms']:.1f} | 100 | {direct['total_self_ms']:.1f} | 100 "
+        f"| {total_diff:+.1f} | | |"
+    )
+    return [*out, ""]
+
+
+def _secoc(doc: dict[str, Any]) -> list[str]:
+    s = doc.get("secoc")
+    if not s:
+        return []
+    f, stop = s["frame"], s["stop"]
+    return [
+        "## 8. SecOC (AES-128 CMAC, Profile 1): cost per frame and per simulated stop",
+        "",
+        "| µs per frame | encode | encode + secure | decode "
+        "| verify + decode | secure alone | verify alone |",
+        "|---|---|---|---|---|---|---|",
+        f"| BRAKE_PRESSURE_CMD | {_spread(f['encode'], '{:.2f}')} "
+        f"| {_spread(f['encode_secure'], '{:.2f}')} "
+        f"| {_spread(f['decode'], '{:.2f}')} | {_spread(f['verify_decode'], '{:.2f}')} "
+        f"| {_spread(f['secure_us'], '{:.2f}')} | {_spread(f['verify_us'], '{:.2f}')} |",
+        "",
+        "| simulated stop, wall s | without SecOC | with SecOC "
+        "| with / without (paired) | extra ms per stop |",
+        "|---|---|---|---|---|",
+        f"| {stop['case']} | {_spread(stop['plain_wall_s'], '{:.3f}')} "
+        f"| {_spread(stop['secoc_wall_s'], '{:.3f}')} "
+        f"| {_spread(stop['secoc_vs_plain'], '{:.3f}')} | {_spread(stop['extra_ms'])} |",
+        "",
+        "With SecOC every `BRAKE_PRESSURE_CMD` is secured by the ECU and verified by the plant,",
+        "every `BRAKE_DEMAND` the other way round; the two stops differ only by the MAC bytes'",
+        "bit stuffing on the simulated wire (a few µs per frame).",
+        "",
+    ]
+
+
+def render(doc: dict[str, Any]) -> str:
+    """The Markdown page of one benchmark run."""
+    m = doc["machine"]
+    goals: list[str] = []
+    body = [
+        *_stops(doc, goals),
+        *_codec(doc),
+        *_wall(doc, goals),
+        *_study(doc),
+        *_profile(doc),
+        *_secoc(doc),
+    ]
+    head = [
+        "# Benchmarks",
+        "",
+        "Written by `brake-bench --out docs` (`make bench`); the numbers are in `benchmarks.json`.",
+        "The machine is shared and noisy: read medians and spreads, and the ratios, which pair",
+        "measurements of the same run. No benchmark is a test.",
+        "",
+        f"- date: {doc['date']}",
+        f"- machine: {m['cpu']}, {m['cores']} cores, {m['platform']}",
+        f"- python {m['python']}, numpy {m['numpy']}, cantools {m['cantools']}, "
+        f"python-can {m['python-can']}, brake-ecu-emulator {m['brake-ecu-emulator']}",
+        "",
+        "## Goals",
+        "",
+        *(goals or ["- (no goal row measured)"]),
+        "",
+    ]
+    return "\n".join(head + body)

@@ -1,0 +1,340 @@
+"""Simulated-time benchmarks: the closed loop on the simulated bus against the direct loop.
+
+Row 1 of docs/BENCHMARKS.md. One stop is one call: the plant (:class:`plant.node.PlantNode`)
+and the ECU (:class:`ecu.node.EcuNode`, event-triggered FBL+PID) on :class:`vbus.sim.Simulation`
+with the study's CAN timing (``can-10ms``, or ``can-1ms``: latency, jitter and ECU processing
+time from :func:`tools.common.runs.timing_profile`), every frame DBC-encoded with E2E and
+supervised on receipt; against the same quarter car and controller called directly
+(:func:`tools.common.direct_loop.run_direct_loop`) at the same control period, without frames.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+from dbc.codec import Codec, Decoded, SignalValue
+from dbc.frame import Frame
+from dbc.secoc import SecOcContext
+from ecu.control import make_controller
+from ecu.node import EcuConfig, EcuNode
+from plant.driver import PanicStop
+from plant.node import PlantConfig, PlantNode
+from tools.bench.naive import run_naive_stop
+from tools.bench.stats import interleaved, ratio_summary, summary
+from tools.common import presets, runs
+from tools.common.direct_loop import run_direct_loop
+from tools.common.presets import DRIVER_PRESSURE_BAR, MAX_RUN_S, PLANT_STEP_S
+from vbus.node import Node
+from vbus.result import SimResult
+from vbus.secoc_store import run_key
+from vbus.sim import Simulation
+
+VARIANT = "default-fblpid"
+
+
+@dataclass(frozen=True)
+class StopCase:
+    """One benchmarked stop: road (``dry``, ``icy``) and control period (s)."""
+
+    road: str
+    period_s: float
+
+    @property
+    def name(self) -> str:
+        """``dry-10ms`` etc."""
+        return f"{self.road}-{self.period_s * 1e3:g}ms"
+
+    def spec(self) -> presets.RunSpec:
+        """The study's run spec of this case (Table 2 car, τ = 0.3 s, default FBL+PID)."""
+        timing = presets.TIMINGS["can-10ms" if self.period_s == 0.01 else "can-1ms"]
+        assert abs(timing.period_s - self.period_s) < 1e-12
+        controller, options = presets.VARIANTS[VARIANT]
+        return presets.RunSpec("core", VARIANT, controller, self.road, 0.3, timing, options=options)
+
+
+def _sim_stop(
+    case: StopCase,
+    seed: int,
+    codec: Codec,
+    wrap: Callable[[Node], Node] | None = None,
+    secoc: bool = False,
+) -> tuple[Simulation, PlantNode]:
+    """The nodes of one stop on the simulated bus, ready to run (see :func:`run_sim_stop`);
+    ``wrap`` (a recorder) is put around each node as it is hosted; ``secoc``: with SecOC (a
+    key per stop, each node its own freshness counters)."""
+    key = run_key(f"bench:{seed}:{case.name}") if secoc else None
+    spec = case.spec()
+    car = runs.make_car(spec)
+    period_ns = round(case.period_s * 1e9)
+    plant = PlantNode(
+        PlantConfig(
+            vehicle=car.vehicle,
+            actuator=car.actuator,
+            road=car.road,
+            driver=PanicStop(pressure_bar=DRIVER_PRESSURE_BAR, ramp_s=0.0),
+            wheel_speed_period_ns=period_ns,
+            max_step_s=PLANT_STEP_S,
+            max_duration_ns=round(MAX_RUN_S * 1e9),
+        ),
+        codec=codec,
+        secoc=None if key is None else SecOcContext(key),
+    )
+    ecu = EcuNode(
+        EcuConfig(
+            controller=spec.controller,
+            controller_options=runs.controller_options(spec),
+            trigger="event",
+            wheel_speed_period_ns=period_ns,
+        ),
+        codec=codec,
+        secoc=None if key is None else SecOcContext(key),
+    )
+    profile = runs.timing_profile(spec, seed)
+    sim = Simulation(profile, message_name=codec.message_name)
+    host: Callable[[Node], Node] = wrap if wrap is not None else (lambda node: node)
+    sim.add_node("plant", host(plant))
+    sim.add_node("ecu", host(ecu), processing_ns=profile.ecu.processing_ns)
+    return sim, plant
+
+
+def _run_until_stopped(sim: Simulation, plant: PlantNode) -> SimResult:
+    return sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
+
+
+def run_sim_stop(case: StopCase, seed: int = 1, secoc: bool = False) -> float:
+    """One stop on the simulated bus (with SecOC if ``secoc``); returns the simulated seconds
+    (the stop time)."""
+    sim, plant = _sim_stop(case, seed, Codec(), secoc=secoc)
+    _run_until_stopped(sim, plant)
+    return plant.time_ns / 1e9 if plant.stop_time_s is None else plant.stop_time_s
+
+
+class _RecordingCodec(Codec):
+    """A :class:`Codec` that records every encode call and which of its frames were decoded."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.encodes: list[tuple[str, dict[str, Any], int | None]] = []
+        self.decoded: list[bool] = []
+        self._index: dict[int, int] = {}  # id(frame) -> its encode call; frames kept alive
+        self._frames: list[Frame] = []
+
+    def encode(
+        self, name: str, signals: Mapping[str, SignalValue], counter: int | None = None
+    ) -> Frame:
+        frame = super().encode(name, signals, counter)
+        self._index[id(frame)] = len(self.encodes)
+        self._frames.append(frame)
+        self.encodes.append((name, dict(signals), counter))
+        self.decoded.append(False)
+        return frame
+
+    def decode(self, frame: Frame) -> Decoded:
+        index = self._index.get(id(frame))
+        if index is not None:
+            self.decoded[index] = True
+        return super().decode(frame)
+
+
+# What a node output, by time: (node time ns, frames), equal times merged.
+Schedule = tuple[tuple[int, tuple[Frame, ...]], ...]
+
+
+class _RecordingNode:
+    """A hosted node's stand-in that records what it outputs, and when."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.outputs: list[tuple[int, list[Frame]]] = []
+
+    def _record(self, now_ns: int, out: list[Frame]) -> list[Frame]:
+        if out:
+            if self.outputs and self.outputs[-1][0] == now_ns:
+                self.outputs[-1][1].extend(out)
+            else:
+                self.outputs.append((now_ns, list(out)))
+        return out
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        return self._record(now_ns, self.node.on_frame(frame, now_ns))
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        return self._record(now_ns, self.node.on_tick(now_ns))
+
+    def next_deadline_ns(self) -> int | None:
+        return self.node.next_deadline_ns()
+
+    def schedule(self) -> Schedule:
+        return tuple((t, tuple(frames)) for t, frames in self.outputs)
+
+
+class _ReplayNode:
+    """Outputs a recorded schedule at its times and ignores what it receives: the bus's load
+    of one stop without the nodes' work."""
+
+    def __init__(self, schedule: Schedule) -> None:
+        self._schedule = schedule
+        self._next = 0
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        return []
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        frames = self._schedule[self._next][1]
+        self._next += 1
+        return list(frames)
+
+    def next_deadline_ns(self) -> int | None:
+        return self._schedule[self._next][0] if self._next < len(self._schedule) else None
+
+
+@dataclass(frozen=True)
+class StopWork:
+    """What one stop asked of the CAN layer.
+
+    ``encodes``/``decoded``: every codec encode call, and whether a node decoded its frame.
+    ``frames_sent`` counts every frame the nodes output (one still queued when the stop ended
+    the run included; duplicates not, they are copies of one encoded frame). ``schedules``:
+    per hosted node, what it output and when (for :func:`replay_bus`).
+    """
+
+    case: StopCase
+    seed: int
+    encodes: tuple[tuple[str, dict[str, Any], int | None], ...]
+    decoded: tuple[bool, ...]
+    frames_sent: int
+    schedules: dict[str, Schedule]
+
+    @property
+    def decodes(self) -> int:
+        """Frames a node decoded."""
+        return sum(self.decoded)
+
+
+def record_stop_work(case: StopCase, seed: int = 1) -> StopWork:
+    """Run one stop with a recording codec and recording nodes.
+
+    Raises
+    ------
+    RuntimeError
+        If the recorded encodes are not the frames the nodes output (a node bypassed
+        ``Codec.encode``, so a replay would not be the stop's codec work).
+    """
+    codec = _RecordingCodec()
+    recorders: dict[str, _RecordingNode] = {}
+
+    def wrap(node: Node) -> Node:
+        recorder = recorders["plant" if isinstance(node, PlantNode) else "ecu"] = _RecordingNode(
+            node
+        )
+        return recorder
+
+    sim, plant = _sim_stop(case, seed, codec, wrap)
+    result = _run_until_stopped(sim, plant)
+    output = sum(c.queued for c in result.counters.values())
+    if len(codec.encodes) != output:
+        raise RuntimeError(f"recorded {len(codec.encodes)} encodes for {output} frames output")
+    schedules = {name: r.schedule() for name, r in recorders.items()}
+    return StopWork(case, seed, tuple(codec.encodes), tuple(codec.decoded), output, schedules)
+
+
+def replay_codec_work(work: StopWork, codec: Codec) -> None:
+    """The codec work of one stop alone: each encode call again, and a decode of each frame
+    that a node decoded (no bus, no nodes)."""
+    encode, decode = codec.encode, codec.decode
+    for (name, signals, counter), decoded in zip(work.encodes, work.decoded, strict=True):
+        frame = encode(name, signals, counter)
+        if decoded:
+            decode(frame)
+
+
+def replay_bus(work: StopWork) -> SimResult:
+    """The bus work of one stop alone: its frames, output at their recorded times, through
+    the same simulated bus and timing profile (arbitration, frame times, latency, jitter,
+    deliveries to the other node), with nodes that do nothing else."""
+    codec_names = Codec().message_name
+    profile = runs.timing_profile(work.case.spec(), work.seed)
+    sim = Simulation(profile, message_name=codec_names)
+    sim.add_node("plant", _ReplayNode(work.schedules["plant"]))
+    sim.add_node("ecu", _ReplayNode(work.schedules["ecu"]), processing_ns=profile.ecu.processing_ns)
+    return sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1)
+
+
+def run_direct_stop(case: StopCase) -> float:
+    """The same stop as plain function calls; returns the simulated seconds."""
+    spec = case.spec()
+    controller = make_controller(spec.controller, **runs.controller_options(spec))
+    result = run_direct_loop(
+        controller,
+        runs.make_car(spec),
+        driver_pressure_bar=DRIVER_PRESSURE_BAR,
+        dt_s=case.period_s,
+        max_time_s=MAX_RUN_S,
+        max_step_s=PLANT_STEP_S,
+    )
+    return float(result.stop_time_s)
+
+
+def _recorder(func: Callable[[], float], into: list[float]) -> Callable[[], None]:
+    def call() -> None:
+        into.append(func())
+
+    return call
+
+
+def bench_stops(cases: list[StopCase], repeats: int, naive: bool = True) -> list[dict[str, Any]]:
+    """Rows 1 and 2: per case, simulated s per wall s of each loop and the ratios.
+
+    The loops of one case are timed alternately (``interleaved``) and each ratio pairs the
+    calls of one repeat. ``cost_vs_direct`` = wall time of the bus loop / of the direct loop
+    (the CAN layer's cost, goal <= 2); ``naive_vs_sim`` = wall time of the naive two-thread
+    python-can loop / of ours. The CAN layer's cost splits into what each part costs alone
+    against the direct loop: ``codec_vs_direct`` replays the stop's codec calls
+    (:func:`replay_codec_work`), ``bus_vs_direct`` its frames through the simulated bus with
+    do-nothing nodes (:func:`replay_bus`); the rest is the nodes' frame handling.
+    """
+    rows = []
+    for case in cases:
+        work = record_stop_work(case)
+        replay_codec = Codec()
+        sim_s: list[float] = []
+        direct_s: list[float] = []
+        naive_s: list[float] = []
+        calls: dict[str, Callable[[], object]] = {
+            "sim": _recorder(partial(run_sim_stop, case), sim_s),
+            "direct": _recorder(partial(run_direct_stop, case), direct_s),
+            "codec": partial(replay_codec_work, work, replay_codec),
+            "bus": partial(replay_bus, work),
+        }
+        if naive:
+            calls["naive"] = _recorder(partial(run_naive_stop, case.spec(), case.period_s), naive_s)
+        wall = interleaved(calls, repeats)
+        row: dict[str, Any] = {"case": case.name, "road": case.road, "period_s": case.period_s}
+        row["simulated_s"] = {"sim": sim_s[-1], "direct": direct_s[-1]}
+        for name, sims in (("sim", sim_s), ("direct", direct_s), ("naive", naive_s)):
+            if name in wall:
+                speed = [s / w for s, w in zip(sims[-repeats:], wall[name], strict=True)]
+                row[name] = {"wall_s": summary(wall[name]), "speed_x_realtime": summary(speed)}
+        row["cost_vs_direct"] = ratio_summary(wall["sim"], wall["direct"])
+        row["codec"] = {
+            "frames_sent": work.frames_sent,
+            "frames_decoded": work.decodes,
+            "wall_s": summary(wall["codec"]),
+        }
+        row["codec_vs_direct"] = ratio_summary(wall["codec"], wall["direct"])
+        row["bus"] = {"wall_s": summary(wall["bus"])}
+        row["bus_vs_direct"] = ratio_summary(wall["bus"], wall["direct"])
+        # What neither the codec nor the bus alone explains: the nodes' frame handling.
+        row["nodes_vs_direct"] = ratio_summary(
+            [s - c - b - d for s, c, b, d in zip(wall["sim"], wall["codec"], wall["bus"],
+                                                  wall["direct"], strict=True)],
+            wall["direct"],
+        )  # fmt: skip
+        if naive:
+            row["simulated_s"]["naive"] = naive_s[-1]
+            row["naive_vs_sim"] = ratio_summary(wall["naive"], wall["sim"])
+        rows.append(row)
+    return rows

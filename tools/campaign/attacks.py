@@ -1,0 +1,317 @@
+"""Attacks on the brake's CAN traffic as test cases: forged, replayed, raced and flooded frames.
+
+An attacker here knows the DBC (so it can build frames with a correct E2E Profile 1 CRC and
+alive counter: both are public), sees every frame on the bus, and sends frames of its own; it
+does not know the SecOC key. Each :class:`AttackCase` runs one braking :class:`Scenario` of the
+jitter suite with one :class:`Attack`, either with E2E protection only or with E2E + SecOC
+(``secoc``), in simulated time.
+
+The attacks (:data:`ATTACK_KINDS`), each from :attr:`Attack.start_s` to the end of the stop:
+
+``forge-cmd-release`` / ``forge-cmd-full``
+    A forged ``BRAKE_PRESSURE_CMD`` right after each genuine one (``after_ns`` later), with the
+    next alive counter and ``PressureCmd`` 0 bar (the brake released while the driver brakes)
+    or the DBC maximum (a locked wheel), ``AbsActive`` 1.
+``forge-demand``
+    A forged ``BRAKE_DEMAND`` after each genuine one: the driver's pedal released
+    (``DriverPressure`` 0, ``PedalPressed`` 0), so the ECU believes nobody brakes.
+``replay-cmd``
+    The genuine ``BRAKE_PRESSURE_CMD`` sent :attr:`Attack.age` frames earlier, unchanged, right
+    after each genuine one (ages 1-14: every alive-counter distance of E2E Profile 1).
+``race-ahead-cmd`` / ``race-ahead-demand``
+    One forged frame per genuine one, sent ``lead_ns`` before the genuine frame is due, with
+    the counter the genuine sender will use next: the genuine frame then arrives as a repeat.
+``crc-flood`` / ``mac-flood``
+    ``flood_per_s`` garbage frames per second of ``BRAKE_DEMAND`` (the ECU's authenticated
+    input): a wrong CRC, or a correct CRC with a random counter and a random MAC.
+``crc-flood-wheel`` / ``forge-wheel``
+    The bad-CRC flood on ``WHEEL_SPEED``, and a forged ``WHEEL_SPEED`` after each genuine one
+    whose wheel rolls freely at the vehicle's speed (no slip: the ECU applies more pressure).
+    ``WHEEL_SPEED`` is not secured: two of its eight bytes are free, not the four of SecOC
+    Profile 1's freshness and MAC. These rows show what SecOC on the other two messages does
+    not prevent; they are not judged.
+
+The attacker is a node on the simulated bus (its frames take bus time, win or lose arbitration
+and are in the log); its frames reach the receivers unimpaired. The receiver under attack is
+wrapped in a :class:`Watch`, which tells, frame by frame, whether the receiver accepted a frame
+the attacker sent (by identity: the bus delivers the very object a node sent, and a replay is a
+new object with an old frame's bytes).
+
+Verdict (:func:`judge`): with SecOC a case on a secured message (:data:`SECURED`) passes when
+no frame of the attacker was accepted
+(a denial of service that makes the ECU hand the brake back to the driver is reported, and
+allowed: that is plain braking, not the attacker's pressure). Without SecOC the case is not
+judged: the row says what the attack did (forged frames accepted, stopping distance against
+the closed-form limit, time with a locked wheel, time the ECU spent in FAULT).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dbc.codec import Codec
+from dbc.secoc import SecOcContext
+from ecu.node import EcuConfig, EcuNode
+from plant.node import PlantNode, TraceSample
+from tools.campaign.attack_node import (
+    ATTACK_KINDS,
+    REPLAY_AGES,
+    SECURED,
+    Attack,
+    Attacker,
+    AttackKind,
+    Watch,
+)
+from tools.campaign.cases import Case, Perturbation, Scenario, make_plant, record
+from tools.campaign.criteria import Criteria, limit_distance_m, locked_s
+from tools.campaign.inject import Bench
+from tools.common.presets import MAX_RUN_S
+from vbus.log import write_log
+from vbus.secoc_store import run_key
+from vbus.sim import Simulation
+
+__all__ = [
+    "ATTACK_KINDS",
+    "REPLAY_AGES",
+    "SECURED",
+    "Attack",
+    "AttackCase",
+    "AttackKind",
+    "AttackRun",
+    "attack_cases",
+    "judge",
+    "run_attack",
+    "run_attack_case",
+    "summary",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class AttackCase:
+    """A scenario under one attack, with E2E only or with E2E + SecOC (``secoc``)."""
+
+    key: str
+    scenario: Scenario
+    attack: Attack
+    secoc: bool
+    seed: int
+
+    def as_dict(self) -> dict[str, Any]:
+        """The case's description in the JSON output."""
+        return {
+            "key": self.key,
+            "seed": self.seed,
+            "scenario": asdict(self.scenario),
+            "attack": asdict(self.attack),
+            "secoc": self.secoc,
+        }
+
+    def jitter_case(self) -> Case:
+        """The same scenario as a jitter-suite case at nominal timing (for its plant and limit)."""
+        return Case(self.key, self.scenario, Perturbation(), self.seed)
+
+
+def attack_cases(
+    scenarios: Sequence[Scenario],
+    seed: int = 1,
+    modes: Sequence[bool] = (False, True),
+    kinds: Sequence[str] = ATTACK_KINDS,
+) -> list[AttackCase]:
+    """Every attack of ``kinds`` (replays at each age) on every scenario, in each mode.
+
+    ``modes``: False for E2E only, True for E2E + SecOC. Seeds are ``seed + index``.
+    """
+    unknown = [k for k in kinds if k not in ATTACK_KINDS]
+    if unknown:
+        raise ValueError(
+            f"unknown attack(s) {', '.join(unknown)}; known: {', '.join(ATTACK_KINDS)}"
+        )
+    attacks = [
+        Attack(kind, age=age)
+        for kind in ATTACK_KINDS
+        if kind in kinds
+        for age in (REPLAY_AGES if kind == "replay-cmd" else (0,))
+    ]
+    cases: list[AttackCase] = []
+    for scenario in scenarios:
+        for secoc in modes:
+            for attack in attacks:
+                key = f"{scenario.controller}_{scenario.road}_{scenario.speed_kmh:g}kmh_"
+                if scenario.hydraulics != "conventional":
+                    key += f"{scenario.hydraulics}_"
+                key += f"{'secoc' if secoc else 'e2e'}_{attack.name}"
+                cases.append(AttackCase(key, scenario, attack, secoc, seed + len(cases)))
+    return cases
+
+
+@dataclass
+class AttackRun:
+    """The raw facts of one attacked run, for :func:`judge`."""
+
+    t_s: NDArray[np.float64]
+    v_m_s: NDArray[np.float64]
+    slip: NDArray[np.float64]
+    stopped: bool
+    stopping_distance_m: float | None
+    attacker_sent: int
+    attacker_frames_received: int
+    attacker_accepted: int
+    attacker_rejected: int
+    victim_rejected: dict[str, int]
+    status_states: list[tuple[int, str]]
+
+
+def secoc_nodes(case: AttackCase) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Keyword arguments of the ECU's and the plant's constructors: SecOC on for both, with the
+    run's key; each node has its own freshness counters, starting at 0 (a new key)."""
+    key = run_key(f"attack:{case.seed}")
+    return {"secoc": SecOcContext(key)}, {"secoc": SecOcContext(key)}
+
+
+def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
+    """Run ``case`` in simulated time (deterministic for the case's seed).
+
+    ``log_path``: write every frame there, the attacker's included (format by suffix).
+    """
+    scenario = case.scenario
+    if scenario.controller is None:
+        raise ValueError(f"case {case.key}: attacks run against our own ECU only")
+    codec = Codec()
+    ecu_kwargs, plant_kwargs = secoc_nodes(case) if case.secoc else ({}, {})
+    samples: list[TraceSample] = []
+    jitter_case = case.jitter_case()
+    plant: PlantNode = make_plant(jitter_case, codec, samples, **plant_kwargs)
+    bench = Bench(plant, codec, seed=case.seed)
+    ecu = EcuNode(
+        EcuConfig(controller=scenario.controller, controller_options=scenario.controller_options()),
+        codec=codec,
+        **ecu_kwargs,
+    )
+    attacker = Attacker(case.attack, codec, case.seed, plant.config.vehicle.wheel_radius_m)
+    target = case.attack.target
+    plant_host: Any = bench
+    ecu_host: Any = ecu
+    if target == "BRAKE_PRESSURE_CMD":
+        watch = plant_host = Watch(
+            bench, attacker, lambda: plant.commands_accepted, lambda: sum(plant.rejected.values())
+        )
+    else:
+        # A frame of a message the ECU consumes is accepted or rejected and counted.
+        name = target or "BRAKE_DEMAND"
+
+        def ecu_rejected() -> int:
+            return sum(ecu.rejected_by_message[name].values())
+
+        def ecu_accepted() -> int:
+            return watch.target_frames - ecu_rejected()
+
+        watch = ecu_host = Watch(ecu, attacker, ecu_accepted, ecu_rejected)
+    sim = Simulation(jitter_case.perturbation.timing_profile(case.seed),
+                     message_name=codec.message_name)  # fmt: skip
+    sim.add_node("plant", plant_host)
+    sim.add_node("ecu", ecu_host)
+    sim.add_node("attacker", attacker, profiled=False)
+    result = sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
+    if log_path is not None:
+        write_log(result, log_path)
+    rec = record(plant, bench, samples)
+    victim_rejected = (
+        dict(plant.rejected)
+        if target == "BRAKE_PRESSURE_CMD"
+        else {r.value: n for r, n in ecu.rejected_by_message[target or "BRAKE_DEMAND"].items()}
+    )
+    return AttackRun(
+        rec.t_s, rec.v_m_s, rec.slip,
+        stopped=rec.stopped,
+        stopping_distance_m=rec.stopping_distance_m,
+        attacker_sent=len(attacker.sent),
+        attacker_frames_received=watch.attacker_frames,
+        attacker_accepted=watch.attacker_accepted,
+        attacker_rejected=watch.attacker_rejected,
+        victim_rejected=victim_rejected,
+        status_states=[(s.t_ns, s.state) for s in bench.recording.status],
+    )  # fmt: skip
+
+
+def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
+    """The row of one attack case: what the attack did and, with SecOC, the verdict.
+
+    With SecOC: ``passed`` iff no frame of the attacker was accepted and the car stopped;
+    On a message SecOC does not protect ``passed`` is None and the verdict is the E2E-only
+    one with `` (not secured)`` appended. ``verdict`` is ``refused`` (the attack changed nothing the
+    receiver did), ``refused,
+    denial of service`` (no frame of the attacker taken, but genuine frames were rejected
+    because of it or the ECU went to FAULT: the brake falls back to the driver) or
+    ``ACCEPTED``. Without SecOC ``passed`` is None (not judged) and ``verdict`` is ``taken
+    over`` when frames of the attacker were accepted, ``denial of service`` as above, else
+    ``no effect``.
+    """
+    limit = limit_distance_m(case.jitter_case())
+    start_ns = round(case.attack.start_s * 1e9)
+    after = [state for t, state in run.status_states if t >= start_ns]
+    fault_share = (sum(s == "FAULT" for s in after) / len(after)) if after else 0.0
+    m: dict[str, Any] = {
+        "stopped": run.stopped,
+        "stopping_distance_m": run.stopping_distance_m,
+        "limit_distance_m": limit,
+        "distance_ratio": (run.stopping_distance_m or math.inf) / limit,
+        "lock_s": locked_s(run.t_s, run.slip, run.v_m_s, crit),
+        "attacker_sent": run.attacker_sent,
+        "attacker_frames_received": run.attacker_frames_received,
+        "forged_accepted": run.attacker_accepted,
+        "victim_rejected": run.victim_rejected,
+        "fault_share": fault_share,
+    }
+    # Genuine frames the receiver rejected: the attack's side effect on the real sender (a
+    # counter resynchronised on a replayed or forged frame rejects the genuine one after it).
+    genuine_rejected = sum(run.victim_rejected.values()) - run.attacker_rejected
+    m["genuine_rejected"] = genuine_rejected
+    judged = case.secoc and case.attack.target in SECURED
+    if run.attacker_accepted:
+        verdict = "ACCEPTED" if judged else "taken over"
+    elif fault_share > 0.0 or genuine_rejected > 0:
+        verdict = "refused, denial of service" if judged else "denial of service"
+    else:
+        verdict = "refused" if judged else "no effect"
+    if case.secoc and not judged:
+        verdict += " (not secured)"
+    passed: bool | None = None
+    if judged:
+        passed = run.attacker_accepted == 0 and run.stopped
+    return {**case.as_dict(), "passed": passed, "verdict": verdict, "metrics": m}
+
+
+def run_attack_case(
+    case: AttackCase, criteria: Criteria, log_path: str | None = None
+) -> dict[str, Any]:
+    """Run and judge one case (a picklable top-level function)."""
+    return judge(case, run_attack(case, log_path), criteria)
+
+
+def summary(rows: Sequence[dict[str, Any]]) -> str:
+    """The attack table: one line per case, then the SecOC verdict count."""
+    width = max([len("case"), *(len(r["key"]) for r in rows)])
+    head = (
+        f"{'case':{width}} {'verdict':27} {'forged ok':>9} {'sent':>5} {'dist/lim':>8} "
+        f"{'lock s':>7} {'FAULT %':>7}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        m = r["metrics"]
+        lines.append(
+            f"{r['key']:{width}} {r['verdict']:27} {m['forged_accepted']:9d} "
+            f"{m['attacker_sent']:5d} {m['distance_ratio']:8.3f} {m['lock_s']:7.3f} "
+            f"{100 * m['fault_share']:7.1f}"
+        )
+    judged = [r for r in rows if r["passed"] is not None]
+    if judged:
+        n_pass = sum(bool(r["passed"]) for r in judged)
+        lines.append(f"{n_pass}/{len(judged)} SecOC cases refused every attacker frame")
+    lines.append("E2E-only cases are not judged: they show what each attack does without SecOC")
+    return "\n".join(lines)

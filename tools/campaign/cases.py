@@ -1,0 +1,437 @@
+"""The cases of the timing-jitter suite: braking scenarios × perturbations, and running one.
+
+A :class:`Case` is a braking :class:`Scenario` (road, speed, controller) under one
+:class:`Perturbation` of the frames the ECU receives (``WHEEL_SPEED`` and ``BRAKE_DEMAND``):
+sample period, fixed latency, uniform jitter, independent loss, Gilbert–Elliott burst loss,
+duplicates, background bus load, and at most one content fault (a frozen counter, corrupted
+CRCs, a sensor that stops, replayed frames) in a window of the stop. Cases come from a grid
+(:func:`grid`) or a seeded random sample (:func:`sample`); a case's own ``seed`` fixes every
+random draw of its run, so a case gives the same result wherever it runs.
+
+:func:`run_sim` runs a case in simulated time with :class:`ecu.node.EcuNode` on
+:mod:`vbus.sim`; the plant sits behind :class:`tools.campaign.inject.Bench`, which injects the
+content fault and records what a test bench sees.
+"""
+
+from __future__ import annotations
+
+import itertools
+import random
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dbc.codec import Codec
+from dbc.secoc import SecOcContext
+from ecu.node import EcuConfig, EcuNode
+from plant.driver import PanicStop
+from plant.hydraulics import AUTHORITIES, Authority
+from plant.limits import min_stopping_distance_m
+from plant.node import PlantConfig, PlantNode, TraceSample
+from plant.params import VehicleParams
+from plant.road import Road
+from plant.vehicle import STOP_SPEED_M_S
+from tools.campaign.inject import FAULT_KINDS, Bench, ContentFault, FaultKind
+from tools.common.presets import ACTUATORS, DEFAULT_KAPPA, DEFAULT_LAMBDA0, MAX_RUN_S, ROADS
+from tools.common.runs import BACKGROUND_IDS, make_road_of
+from vbus.log import write_log
+from vbus.presets import profile_from_dict
+from vbus.secoc_store import run_key
+from vbus.sim import Simulation
+from vbus.timing import TimingProfile
+
+MS = 1_000_000
+INPUTS = ("WHEEL_SPEED", "BRAKE_DEMAND")
+"""The messages a perturbation applies to: what the ECU receives."""
+DEFAULT_FAULTS: tuple[FaultKind, ...] = ("frozen-counter", "crc", "sensor-stop")
+"""The content faults of a campaign unless told otherwise (grid and sample)."""
+BUS_PREFIX = "bus"
+"""Case names' first part for an ECU that is not ours (:attr:`Scenario.controller` None)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """A panic stop: road (``dry``, ``icy``, ``dry-ice`` = a μ jump), start speed, controller.
+
+    ``controller`` None (with ``friction`` None): the ECU is not ours (the bus target), so the
+    suite cannot know its controller or friction knowledge and claims neither.
+
+    On ``dry-ice`` the road turns to ice halfway through the closed-form dry stopping distance.
+    ``actuator`` is ``fast`` (τ = 0.03 s, a production hydraulic unit; the default, because the
+    suite tests the ECU's timing, not the paper's slow brake) or ``table2`` (τ = 0.3 s as printed).
+    ``friction`` is the slip controller's friction knowledge: ``nominal`` (the start road's μ0,
+    as the paper assumes) or ``estimated`` (from the measured deceleration). ``hydraulics`` is
+    the plant's :data:`plant.hydraulics.Authority` (``conventional``, the default: the wheel
+    pressure never exceeds the driver's; or ``brake-by-wire``).
+    """
+
+    road: str = "dry"
+    speed_kmh: float = 80.0
+    controller: str | None = "fblpid"
+    actuator: str = "fast"
+    friction: str | None = "nominal"
+    hydraulics: Authority = "conventional"
+
+    def __post_init__(self) -> None:
+        if self.road not in ROADS:
+            raise ValueError(f"unknown road {self.road!r}; known: {', '.join(ROADS)}")
+        if self.actuator not in ACTUATORS:
+            raise ValueError(f"unknown actuator {self.actuator!r}; known: {', '.join(ACTUATORS)}")
+        if self.controller is None:
+            if self.friction is not None:
+                raise ValueError("friction is the ECU's: None when the controller is not ours")
+        elif self.friction not in ("nominal", "estimated"):
+            raise ValueError(f"friction must be nominal or estimated, got {self.friction!r}")
+        if self.hydraulics not in AUTHORITIES:
+            raise ValueError(
+                f"unknown hydraulics {self.hydraulics!r}; known: {', '.join(AUTHORITIES)}"
+            )
+        if not 4.0 < self.speed_kmh <= 250.0:
+            raise ValueError(f"speed_kmh must be in (4, 250], got {self.speed_kmh}")
+
+    @property
+    def mu0(self) -> float:
+        """μ0 at the start of the stop (the ECU's nominal value)."""
+        return ROADS[self.road][0]
+
+    @property
+    def jump_m(self) -> float | None:
+        """Where μ changes [m], None on a uniform road."""
+        if ROADS[self.road][1] is None:
+            return None
+        v1 = self.speed_kmh / 3.6
+        return 0.5 * min_stopping_distance_m(self.mu0, VehicleParams(), v1, STOP_SPEED_M_S)
+
+    def road_model(self) -> Road:
+        """The plant's road."""
+        jump = self.jump_m
+        return make_road_of(self.road, DEFAULT_LAMBDA0, 0.0 if jump is None else jump)
+
+    def controller_options(self) -> dict[str, Any]:
+        """Options of :func:`ecu.control.make_controller` (nominal μ0, λ0, κ)."""
+        opts: dict[str, Any] = {"mu0": self.mu0, "lambda0": DEFAULT_LAMBDA0}
+        if self.controller in ("fbl", "fblpid"):
+            opts["kappa_per_s"] = DEFAULT_KAPPA
+            # nominal: the start road's μ0 (the paper's assumption); estimated: from the
+            # measured deceleration, so a μ jump is followed (ecu.estimation).
+            opts["friction"] = self.friction
+        return opts
+
+
+@dataclass(frozen=True, slots=True)
+class Perturbation:
+    """Timing and content perturbation of the ECU's input frames.
+
+    Parameters
+    ----------
+    period_ms
+        ``WHEEL_SPEED`` period (the ECU is configured for it too).
+    latency_ms, jitter_ms
+        Fixed delay and uniform release jitter bound.
+    loss
+        Independent loss probability per frame.
+    burst_enter, burst_frames
+        Gilbert–Elliott bursts: probability per frame of entering one, mean length in frames
+        (every frame of a burst lost); ``burst_enter`` 0 disables them.
+    duplicate
+        Probability a frame is sent twice.
+    bus_load
+        Background load as a fraction of the bit rate (ids above and below ours).
+    fault, fault_at_s, fault_s, fault_rate
+        Content fault of ``WHEEL_SPEED`` in ``[fault_at_s, fault_at_s + fault_s)``, hitting
+        each frame there with probability ``fault_rate``.
+    """
+
+    period_ms: float = 10.0
+    latency_ms: float = 0.0
+    jitter_ms: float = 0.0
+    loss: float = 0.0
+    burst_enter: float = 0.0
+    burst_frames: float = 4.0
+    duplicate: float = 0.0
+    bus_load: float = 0.0
+    fault: FaultKind = "none"
+    fault_at_s: float = 0.5
+    fault_s: float = 0.2
+    fault_rate: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.5 <= self.period_ms <= 100.0:
+            raise ValueError(f"period_ms must be in [0.5, 100], got {self.period_ms}")
+        if self.fault not in FAULT_KINDS:
+            raise ValueError(f"unknown fault {self.fault!r}; known: {', '.join(FAULT_KINDS)}")
+        if min(self.latency_ms, self.jitter_ms, self.fault_at_s, self.fault_s) < 0:
+            raise ValueError("latency, jitter and fault times must not be negative")
+        if self.burst_frames < 1.0:
+            raise ValueError("burst_frames must be at least 1")
+
+    @property
+    def period_ns(self) -> int:
+        """``WHEEL_SPEED`` period [ns]."""
+        return round(self.period_ms * MS)
+
+    def content_fault(self) -> ContentFault:
+        """The content fault as :class:`tools.campaign.inject.ContentFault`."""
+        start = round(self.fault_at_s * 1e9)
+        return ContentFault(
+            self.fault, "WHEEL_SPEED", start, start + round(self.fault_s * 1e9), self.fault_rate
+        )
+
+    def message_profile(self) -> dict[str, Any]:
+        """The impairment of an input message, in :func:`vbus.presets.profile_from_dict` form."""
+        out: dict[str, Any] = {
+            "latency_ns": round(self.latency_ms * MS),
+            "drop": self.loss,
+            "duplicate": self.duplicate,
+        }
+        if self.jitter_ms > 0:
+            out["jitter"] = {"kind": "uniform", "bound_ns": round(self.jitter_ms * MS)}
+        if self.burst_enter > 0:
+            out["burst"] = {"p_enter": self.burst_enter, "p_exit": 1.0 / self.burst_frames}
+        return out
+
+    def timing_profile(self, seed: int) -> TimingProfile:
+        """The simulated bus's profile: impairments on the inputs, the period, the load."""
+        messages = {name: self.message_profile() for name in INPUTS}
+        messages["WHEEL_SPEED"]["period_ns"] = self.period_ns
+        data: dict[str, Any] = {"seed": seed, "ecu": {"mode": "event"}, "messages": messages}
+        if self.bus_load > 0:
+            data["bus"] = {"background_load": self.bus_load, "background_ids": BACKGROUND_IDS}
+        return profile_from_dict(data, name="jitter-case")
+
+
+@dataclass(frozen=True, slots=True)
+class Case:
+    """One run of the suite; ``key`` is unique in a campaign and file-name safe."""
+
+    key: str
+    scenario: Scenario
+    perturbation: Perturbation
+    seed: int
+    #: SecOC on BRAKE_PRESSURE_CMD and BRAKE_DEMAND (simulated time: a key derived from the
+    #: seed, :func:`vbus.secoc_store.run_key`, freshness state in memory).
+    secoc: bool = False
+
+    def as_dict(self) -> dict[str, Any]:
+        """The case's description in the JSON output."""
+        return {
+            "key": self.key,
+            "seed": self.seed,
+            "scenario": asdict(self.scenario),
+            "perturbation": asdict(self.perturbation),
+            "secoc": self.secoc,
+        }
+
+
+def with_secoc(cases: Sequence[Case]) -> list[Case]:
+    """The same cases with SecOC on, named ``<key>_secoc``."""
+    return [replace(c, key=f"{c.key}_secoc", secoc=True) for c in cases]
+
+
+_DEFAULT = Perturbation()
+
+
+def _key(s: Scenario, p: Perturbation, extra: str = "") -> str:
+    """A file-name-safe case name: controller (``bus`` for an ECU not ours), road, speed, period
+    and jitter, then each setting that differs from the default (actuator, friction, latency
+    ``L`` ms, ``loss``, bursts ``B<enter>x<frames>``, ``dup``, bus ``load``, the fault and its
+    window), so distinct settings get distinct names; ``extra`` is appended."""
+    head = BUS_PREFIX if s.controller is None else s.controller
+    base = f"{head}_{s.road}_{s.speed_kmh:g}kmh_T{p.period_ms:g}_J{p.jitter_ms:g}"
+    if s.actuator != "fast":
+        base += f"_{s.actuator}"
+    if s.friction not in (None, "nominal"):
+        base += f"_{s.friction}"
+    if s.hydraulics != "conventional":
+        base += f"_{s.hydraulics}"
+    if p.latency_ms != _DEFAULT.latency_ms:
+        base += f"_L{p.latency_ms:g}"
+    if p.loss != _DEFAULT.loss:
+        base += f"_loss{p.loss:g}"
+    if p.burst_enter != _DEFAULT.burst_enter:
+        base += f"_B{p.burst_enter:g}x{p.burst_frames:g}"
+    if p.duplicate != _DEFAULT.duplicate:
+        base += f"_dup{p.duplicate:g}"
+    if p.bus_load != _DEFAULT.bus_load:
+        base += f"_load{p.bus_load:g}"
+    if p.fault != "none":
+        base += f"_{p.fault}"
+        window = (p.fault_at_s, p.fault_s, p.fault_rate)
+        if window != (_DEFAULT.fault_at_s, _DEFAULT.fault_s, _DEFAULT.fault_rate):
+            base += f"@{p.fault_at_s:g}+{p.fault_s:g}x{p.fault_rate:g}"
+    return base + extra
+
+
+def grid(
+    scenarios: Sequence[Scenario],
+    periods_ms: Sequence[float],
+    jitters_ms: Sequence[float],
+    base: Perturbation | None = None,
+    faults: Sequence[FaultKind] = (),
+    seed: int = 1,
+) -> list[Case]:
+    """Every scenario × period × jitter on ``base``; then each fault at the nominal timing.
+
+    Case seeds are ``seed + index``: distinct per case, the same for the same arguments.
+    """
+    base = base or Perturbation()
+    cases: list[Case] = []
+    for s, t, j in itertools.product(scenarios, periods_ms, jitters_ms):
+        p = replace(base, period_ms=float(t), jitter_ms=float(j))
+        cases.append(Case(_key(s, p), s, p, seed + len(cases)))
+    for s, kind in itertools.product(scenarios, faults):
+        p = replace(base, fault=kind)
+        cases.append(Case(_key(s, p), s, p, seed + len(cases)))
+    return cases
+
+
+@dataclass(frozen=True, slots=True)
+class Envelope:
+    """Bounds of a random sample (defaults: the envelope of issue 8)."""
+
+    period_ms: tuple[float, float] = (1.0, 20.0)
+    latency_ms: float = 5.0
+    jitter_ms: float = 2.0
+    loss: float = 0.05
+    burst_enter: float = 0.01
+    duplicate: float = 0.0
+    bus_load: float = 0.5
+    fault_share: float = 0.0
+    faults: tuple[FaultKind, ...] = DEFAULT_FAULTS
+
+
+def sample(
+    scenarios: Sequence[Scenario], n: int, seed: int, env: Envelope | None = None
+) -> list[Case]:
+    """``n`` cases drawn uniformly in the envelope, scenarios in turn; same seed, same cases.
+
+    Names are grid names plus ``_r<index>``: rounded draws of two cases could coincide.
+    """
+    env = env or Envelope()
+    rng = random.Random(f"jitter-sample:{seed}")
+    cases: list[Case] = []
+    for i in range(n):
+        s = scenarios[i % len(scenarios)]
+        fault: FaultKind = "none"
+        if env.faults and rng.random() < env.fault_share:
+            fault = rng.choice(env.faults)
+        p = Perturbation(
+            period_ms=round(rng.uniform(*env.period_ms), 1),
+            latency_ms=round(rng.uniform(0, env.latency_ms), 2),
+            jitter_ms=round(rng.uniform(0, env.jitter_ms), 2),
+            loss=round(rng.uniform(0, env.loss), 4),
+            burst_enter=round(rng.uniform(0, env.burst_enter), 4),
+            duplicate=round(rng.uniform(0, env.duplicate), 4),
+            bus_load=round(rng.uniform(0, env.bus_load), 2),
+            fault=fault,
+        )
+        cases.append(Case(_key(s, p, f"_r{i}"), s, p, seed * 100_003 + i))
+    return cases
+
+
+@dataclass
+class RunRecord:
+    """The raw facts of one run, for :func:`tools.campaign.criteria.evaluate`."""
+
+    t_s: NDArray[np.float64]
+    v_m_s: NDArray[np.float64]
+    slip: NDArray[np.float64]
+    applied_bar: NDArray[np.float64]
+    driver_bar: NDArray[np.float64]
+    stopped: bool
+    stopping_distance_m: float | None
+    bench: Bench
+    dropped_inputs: int = 0
+    ecu_rejected: int | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def make_plant(
+    case: Case, codec: Codec, sink: list[TraceSample], secoc: SecOcContext | None = None
+) -> PlantNode:
+    """The plant of ``case`` with the trace going to ``sink`` (and SecOC with ``secoc``)."""
+    s, p = case.scenario, case.perturbation
+    config = PlantConfig(
+        actuator=ACTUATORS[s.actuator](),
+        road=s.road_model(),
+        initial_speed_m_s=s.speed_kmh / 3.6,
+        driver=PanicStop(),
+        hydraulics_authority=s.hydraulics,
+        wheel_speed_period_ns=p.period_ns,
+        max_duration_ns=round(MAX_RUN_S * 1e9),
+    )
+    return PlantNode(config, codec=codec, trace=sink.append, secoc=secoc)
+
+
+def record(plant: PlantNode, bench: Bench, samples: Sequence[TraceSample]) -> RunRecord:
+    """Turn a finished run's trace into a :class:`RunRecord`."""
+    arr = np.array(
+        [(s.t_s, s.v_m_s, s.slip, s.applied_pressure_bar) for s in samples], dtype=np.float64
+    ).reshape(-1, 4)
+    driver = plant.config.driver
+    drv = np.array([driver.pressure_at(float(t)) for t in arr[:, 0]], dtype=np.float64)
+    return RunRecord(
+        arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], drv,
+        stopped=plant.stopping_distance_m is not None,
+        stopping_distance_m=plant.stopping_distance_m,
+        bench=bench,
+    )  # fmt: skip
+
+
+class Keyed(Protocol):
+    """A case of any kind: what names its log file."""
+
+    @property
+    def key(self) -> str: ...
+
+
+def case_log_path(template: str, index: int, case: Keyed) -> str:
+    """The log file of case ``index``: ``DIR/NAME.SUF`` gives ``DIR/NAME-<index>-<key>.SUF``
+    (the user's suffix, hence format, kept; ``<index>`` 4 digits in campaign order)."""
+    path = Path(template)
+    return str(path.with_name(f"{path.stem}-{index:04d}-{case.key}{path.suffix}"))
+
+
+def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
+    """Run ``case`` with our ECU node in simulated time (deterministic for the case's seed).
+
+    ``log_path``: write every frame there (:func:`vbus.log.write_log`, format by suffix).
+
+    Raises
+    ------
+    ValueError
+        The case's controller is not ours (None: a bus-target case).
+    """
+    s = case.scenario
+    if s.controller is None:
+        raise ValueError(f"case {case.key}: no controller of ours to simulate (bus-target case)")
+    codec = Codec()
+    samples: list[TraceSample] = []
+    # Each node its own context (its own freshness counters), both with the run's key.
+    key = run_key(case.seed) if case.secoc else None
+    plant = make_plant(case, codec, samples, None if key is None else SecOcContext(key))
+    bench = Bench(plant, codec, case.perturbation.content_fault(), seed=case.seed)
+    ecu = EcuNode(
+        EcuConfig(
+            controller=s.controller,
+            controller_options=s.controller_options(),
+            wheel_speed_period_ns=case.perturbation.period_ns,
+        ),
+        codec=codec,
+        secoc=None if key is None else SecOcContext(key),
+    )
+    sim = Simulation(case.perturbation.timing_profile(case.seed), message_name=codec.message_name)
+    sim.add_node("plant", bench)
+    sim.add_node("ecu", ecu)
+    result = sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
+    if log_path is not None:
+        write_log(result, log_path)
+    rec = record(plant, bench, samples)
+    rec.dropped_inputs = sum(result.counters[n].dropped for n in INPUTS if n in result.counters)
+    rec.ecu_rejected = ecu.rejected_total
+    rec.extra = {"bus_utilisation": result.utilisation, "ecu_final_state": ecu.state.value}
+    return rec

@@ -1,0 +1,231 @@
+"""Pass/fail criteria of the timing-jitter suite, as a brake engineer states them.
+
+The defaults are :class:`Criteria`; a user file (TOML or JSON, the keys of :class:`Criteria`,
+unknown keys are errors; ``tools/campaign/criteria.toml`` is the documented default) overrides
+any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``:
+
+``no_lock``
+    The wheel is locked (slip λ > ``lock_slip``) while the car is faster than
+    ``lock_min_speed_kmh`` for at most ``max_lock_s`` in total. In a fault case the degraded
+    window (from the fault to ``lock_grace_s`` after the ECU reports it recovered) is excluded:
+    there the ECU has handed the brake to the driver, and a locked wheel is the expected
+    consequence of plain braking. The grace covers the physics of un-locking: with the brake
+    released, a locked wheel spins back up to the target slip only as fast as the road drives
+    it, ω̇ = r μ(1) Fz / J. On ice (μ0 = 0.2, λ0 = 0.2: μ(1) = 0.077) that is 56 rad/s², so from
+    80 km/h (ω ≈ 61 rad/s at λ = 0.18) it takes about 1.1 s, plus the actuator's release;
+    hence 1.5 s by default (dry: μ(1) = 0.33, about 0.25 s).
+``distance``
+    The stopping distance (to 4 km/h) is at most ``distance_factor`` × the closed-form limit
+    (:func:`plant.limits.min_stopping_distance_m`, piecewise at a μ jump). A run that does not
+    stop fails. A fault case (its fault hit at least one frame) is otherwise exempt, ``n/a``:
+    the driver brakes alone in its degraded window, which the limit does not model; the
+    ``brake-jitter`` table marks its ``dist/lim`` as not judged.
+``fault_entry``
+    When the ECU's input dies or turns bad, an ``ECU_STATUS`` reporting FAULT is received within
+    ``fault_within_s`` of the first affected frame (the status period is part of the budget).
+``handback``
+    From ``handback_within_s`` after the first affected frame to the end of the fault, the
+    pressure the actuator applies is the driver's, within ``handback_tolerance_bar``.
+``recovery``
+    After the fault ends, an ``ECU_STATUS`` reporting STANDBY or ACTIVE arrives within
+    ``recover_within_s`` (n/a if the car stopped before).
+``rejections_counted``
+    The largest ``RejectedFrames`` on ``ECU_STATUS`` is at least the number of bad frames
+    delivered before that status (replays: at least the first one, because E2E Profile 1
+    resynchronises its counter on a continuous replayed stream).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from plant.limits import road_min_stopping_distance_m
+from plant.params import VehicleParams
+from plant.vehicle import STOP_SPEED_M_S
+from tools.campaign.cases import Case, RunRecord
+
+Verdict = str  # "pass" | "fail" | "n/a"
+
+
+class CriteriaError(ValueError):
+    """A criteria file that cannot be used."""
+
+
+@dataclass(frozen=True, slots=True)
+class Criteria:
+    """The thresholds (module docstring). Times in s, speeds in km/h, pressure in bar."""
+
+    lock_slip: float = 0.9
+    lock_min_speed_kmh: float = 4.0
+    max_lock_s: float = 0.05
+    lock_grace_s: float = 1.5
+    distance_factor: float = 1.3
+    fault_within_s: float = 0.15
+    handback_within_s: float = 0.1
+    handback_tolerance_bar: float = 1.0
+    recover_within_s: float = 0.3
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise CriteriaError(f"{f.name}: expected a number, got {value!r}")
+            if not math.isfinite(value) or value < 0:
+                raise CriteriaError(f"{f.name}: must be a finite number >= 0, got {value!r}")
+        if self.distance_factor < 1.0:
+            raise CriteriaError("distance_factor must be at least 1 (the closed form is a limit)")
+
+    def as_dict(self) -> dict[str, float]:
+        """The criteria as plain data (for the JSON output)."""
+        return asdict(self)
+
+
+def load_criteria(path: str | Path | None) -> Criteria:
+    """The defaults overridden by a ``.toml`` or ``.json`` file (None: the defaults)."""
+    if path is None:
+        return Criteria()
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise CriteriaError(f"{p}: cannot read: {exc.strerror}") from None
+    try:
+        if p.suffix.lower() == ".json":
+            data = json.loads(text)
+        elif p.suffix.lower() == ".toml":
+            if sys.version_info < (3, 11):  # pragma: no cover
+                raise CriteriaError(f"{p}: TOML needs Python 3.11; use a .json file")
+            # Imported by name: mypy checks for Python 3.10, which has no tomllib.
+            data = importlib.import_module("tomllib").loads(text)
+        else:
+            raise CriteriaError(f"{p}: criteria must be a .toml or .json file")
+    except ValueError as exc:
+        if isinstance(exc, CriteriaError):
+            raise
+        raise CriteriaError(f"{p}: invalid {p.suffix[1:]}: {exc}") from None
+    if not isinstance(data, dict):
+        raise CriteriaError(f"{p}: the top level must be a table/object")
+    known = {f.name for f in fields(Criteria)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise CriteriaError(f"{p}: unknown criteria: {', '.join(unknown)}")
+    return Criteria(**data)
+
+
+def limit_distance_m(case: Case) -> float:
+    """Closed-form shortest stop of the case's scenario to 4 km/h, piecewise at a μ jump
+    (:func:`plant.limits.road_min_stopping_distance_m` on the case's own road)."""
+    s = case.scenario
+    return road_min_stopping_distance_m(
+        s.road_model(), VehicleParams(), s.speed_kmh / 3.6, STOP_SPEED_M_S
+    )
+
+
+def locked_s(
+    t: NDArray[np.float64],
+    slip: NDArray[np.float64],
+    v_m_s: NDArray[np.float64],
+    crit: Criteria,
+    exclude: tuple[float, float] | None = None,
+) -> float:
+    """Time [s] of a trace with a locked wheel (slip above ``crit.lock_slip`` while the car is
+    faster than ``crit.lock_min_speed_kmh``), not counting the ``exclude`` window [s]."""
+    if t.size < 2:
+        return 0.0
+    locked = (slip > crit.lock_slip) & (v_m_s > crit.lock_min_speed_kmh / 3.6)
+    if exclude is not None:
+        locked &= ~((t >= exclude[0]) & (t <= exclude[1]))
+    dt = np.diff(t, prepend=t[0])
+    return float(np.sum(dt[locked]))
+
+
+def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> dict[str, Any]:
+    """Every criterion's verdict and the figures behind it (one row of the JSON output)."""
+    p = case.perturbation
+    faulted = [t / 1e9 for t in rec.bench.fault_times_ns]
+    status = rec.bench.recording.status
+    v: dict[str, Verdict] = {}
+    m: dict[str, Any] = {"stopped": rec.stopped, "stopping_distance_m": rec.stopping_distance_m}
+    limit = limit_distance_m(case)
+    m["limit_distance_m"] = limit
+    m["distance_ratio"] = (rec.stopping_distance_m or math.inf) / limit
+    m["max_rejected_reported"] = max((s.rejected for s in status), default=0)
+    # Evidence that the ECU answered at all: statuses reached the bench, commands the plant.
+    m["status_frames"] = len(status)
+    m["commands_received"] = rec.bench.recording.commands
+    m["faulted_frames"] = len(faulted)
+    m["ecu_rejected_internal"] = rec.ecu_rejected
+    exclude: tuple[float, float] | None = None
+    if p.fault == "none" or not faulted:
+        v["distance"] = (
+            "pass" if rec.stopped and m["distance_ratio"] <= crit.distance_factor else "fail"
+        )
+        for name in ("fault_entry", "handback", "recovery", "rejections_counted"):
+            v[name] = "n/a"
+    else:
+        v["distance"] = "n/a" if rec.stopped else "fail"
+        t_on, t_off = faulted[0], p.fault_at_s + p.fault_s
+        entry = next(
+            (s.t_ns / 1e9 for s in status if s.t_ns / 1e9 >= t_on and s.state == "FAULT"), None
+        )
+        m["fault_entry_s"] = None if entry is None else entry - t_on
+        v["fault_entry"] = (
+            "pass" if entry is not None and entry - t_on <= crit.fault_within_s else "fail"
+        )
+        window = (rec.t_s >= t_on + crit.handback_within_s) & (rec.t_s < t_off)
+        err = np.abs(rec.applied_bar[window] - rec.driver_bar[window])
+        m["handback_error_bar"] = float(err.max()) if err.size else None
+        v["handback"] = (
+            "n/a"
+            if not err.size
+            else ("pass" if m["handback_error_bar"] <= crit.handback_tolerance_bar else "fail")
+        )
+        back = next(
+            (
+                s.t_ns / 1e9
+                for s in status
+                if s.t_ns / 1e9 >= t_off and s.state in ("STANDBY", "ACTIVE")
+            ),
+            None,
+        )
+        m["recovery_s"] = None if back is None else back - t_off
+        end_t = float(rec.t_s[-1]) if rec.t_s.size else 0.0
+        if back is not None:
+            v["recovery"] = "pass" if back - t_off <= crit.recover_within_s else "fail"
+        else:
+            v["recovery"] = "n/a" if end_t < t_off + crit.recover_within_s else "fail"
+        exclude = (t_on, (back if back is not None else end_t) + crit.lock_grace_s)
+        v["rejections_counted"] = _counted(case, rec, faulted, m)
+    m["lock_s"] = locked_s(rec.t_s, rec.slip, rec.v_m_s, crit, exclude)
+    v["no_lock"] = "pass" if m["lock_s"] <= crit.max_lock_s else "fail"
+    if not rec.stopped:
+        v["no_lock"] = v["no_lock"] if rec.t_s.size else "fail"
+    passed = all(x != "fail" for x in v.values())
+    return {**case.as_dict(), "passed": passed, "verdicts": v, "metrics": m, **rec.extra}
+
+
+def _counted(case: Case, rec: RunRecord, faulted: list[float], m: dict[str, Any]) -> Verdict:
+    kind = case.perturbation.fault
+    if kind == "sensor-stop":
+        return "n/a"  # nothing arrives to be rejected
+    status = rec.bench.recording.status
+    if not status:
+        return "fail"
+    last = max(status, key=lambda s: s.rejected)
+    p = case.perturbation
+    margin = (p.latency_ms + p.jitter_ms + 1.0) / 1e3
+    before = sum(1 for t in faulted if t < last.t_ns / 1e9 - margin)
+    expected = max(0, before - rec.dropped_inputs)
+    if kind == "replay":
+        expected = min(expected, 1)
+    m["rejections_expected_at_least"] = expected
+    return "pass" if last.rejected >= expected else "fail"

@@ -1,0 +1,269 @@
+"""Running many cases: in this process, on local worker processes, or on a Dask cluster.
+
+A case carries its own seed and a run depends on nothing else, so the three ways give the same
+rows in the same (case) order. Dask (``distributed``, the ``cluster`` extra) is imported only
+when an address is given.
+
+Local workers drop the command line's signal handling as they start (:func:`worker_pool`; a
+forked worker holds the parent's handlers only until its pool initializer has run): the parent
+alone decides when a campaign stops, and ``Pool.terminate`` can always end a worker. A stop
+request ends a campaign run here or on Dask alike, with the rows of the finished cases.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import multiprocessing.pool
+import os
+import queue
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+from tools.campaign.attacks import AttackCase, run_attack_case
+from tools.campaign.cases import Case, case_log_path, run_sim
+from tools.campaign.criteria import Criteria, evaluate
+
+Row = dict[str, Any]
+AnyCase = Case | AttackCase
+"""A jitter-suite case or an attack case: both carry a ``key`` and their own seed."""
+Progress = Callable[[int, int], None]
+
+STOP_POLL_S = 0.2
+"""How often a campaign looks for a stop request while its workers (local or Dask) compute."""
+
+
+class Stop(Protocol):
+    """What a campaign reads of :class:`vbus.cli_common.StopRequest`."""
+
+    @property
+    def requested(self) -> bool: ...
+
+
+def run_case(case: AnyCase, criteria: Criteria, log_path: str | None = None) -> Row:
+    """Run one case in simulated time and evaluate it (a picklable top-level function);
+    ``log_path``: also write its frames there (format by suffix). An attack case is run and
+    judged by :mod:`tools.campaign.attacks`."""
+    if isinstance(case, AttackCase):
+        return run_attack_case(case, criteria, log_path)
+    return evaluate(case, run_sim(case, log_path), criteria)
+
+
+def _log_of(log: str | None, index: int, case: AnyCase) -> str | None:
+    return None if log is None else case_log_path(log, index, case)
+
+
+def _indexed(item: tuple[int, AnyCase, Criteria, str | None]) -> tuple[int, Row]:
+    i, case, criteria, log = item
+    return i, run_case(case, criteria, _log_of(log, i, case))
+
+
+def _default_signals_in_worker() -> None:
+    """Pool initializer: a forked worker would inherit the parent's handlers, and
+    :func:`vbus.cli_common.run_cli`'s only sets a stop flag on the first SIGTERM, so the one
+    SIGTERM of ``Pool.terminate`` left a worker blocked on the task queue's lock alive and the
+    parent waiting for it forever. SIGTERM kills a worker again; SIGINT (Ctrl-C reaches the
+    whole process group) is ignored, so the parent alone handles it and stops the campaign."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def worker_pool(workers: int) -> multiprocessing.pool.Pool:
+    """A pool of ``workers`` processes with the default SIGTERM and SIGINT ignored (fork; spawn
+    on macOS, where fork is unsafe)."""
+    ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
+    return ctx.Pool(workers, initializer=_default_signals_in_worker)
+
+
+def run_local(
+    cases: Sequence[AnyCase],
+    criteria: Criteria,
+    workers: int = 1,
+    progress: Progress | None = None,
+    log: str | None = None,
+    stop: Stop | None = None,
+) -> list[Row]:
+    """Rows of ``cases`` (in case order), over ``workers`` processes (1: in this process).
+
+    ``log``: a log path template; case ``i`` writes :func:`tools.campaign.cases.case_log_path`.
+    ``stop``: once it is requested no case starts (in this process) or the workers are
+    terminated (pool, within :data:`STOP_POLL_S`); the rows of the finished cases are returned.
+    """
+    rows: list[Row | None] = [None] * len(cases)
+    if workers <= 1 or len(cases) <= 1:
+        for i, case in enumerate(cases):
+            if stop is not None and stop.requested:
+                break
+            rows[i] = run_case(case, criteria, _log_of(log, i, case))
+            if progress is not None:
+                progress(i + 1, len(cases))
+        return [r for r in rows if r is not None]
+    jobs = [(i, c, criteria, log) for i, c in enumerate(cases)]
+    with worker_pool(workers) as pool:  # leaving the block terminates the workers
+        # chunksize 1: with more, imap_unordered returns a plain generator, without the
+        # next(timeout) polled below (a case's work dwarfs the per-task overhead anyway).
+        results = pool.imap_unordered(_indexed, jobs, chunksize=1)
+        done = 0
+        while done < len(jobs) and not (stop is not None and stop.requested):
+            try:
+                # A timeout, because a signal handler only sets the flag: a plain next() would
+                # keep the stopped parent waiting for a worker's next result.
+                i, row = results.next(timeout=STOP_POLL_S)
+            except multiprocessing.TimeoutError:
+                continue
+            rows[i] = row
+            done += 1
+            if progress is not None:
+                progress(done, len(cases))
+    return [r for r in rows if r is not None]
+
+
+def run_dask(
+    cases: Sequence[AnyCase],
+    criteria: Criteria,
+    address: Any,
+    progress: Progress | None = None,
+    log: str | None = None,
+    stop: Stop | None = None,
+) -> list[Row]:
+    """Rows of ``cases`` (in case order) computed on a Dask cluster: a scheduler address or a
+    ``Client``.
+
+    ``log`` as for :func:`run_local`; the workers write the files, on their own hosts, at
+    the path made absolute here (a worker's own directory is not the one the user checked).
+    A lost worker costs only the cases it was running: Dask runs them again elsewhere (a case
+    is a pure function of itself, so the rows do not change), and a result is released from
+    the cluster as soon as it is taken.
+    ``stop``: once it is requested (looked for every :data:`STOP_POLL_S` while waiting) no
+    further result is waited for and the unfinished cases are cancelled; the rows of the
+    finished cases are returned. The cases left unfinished by an error are cancelled too.
+
+    Raises
+    ------
+    RuntimeError
+        ``distributed`` is not installed.
+    """
+    try:
+        from distributed import Client
+    except ImportError:
+        raise RuntimeError(
+            "--dask needs Dask distributed: pip install 'brake-ecu-emulator[cluster]'"
+        ) from None
+    if log is not None:
+        log = os.path.abspath(log)
+    own = not isinstance(address, Client)
+    client = Client(address) if own else address  # type: ignore[no-untyped-call]
+    try:
+        futures = [
+            client.submit(
+                run_case,
+                case,
+                criteria,
+                _log_of(log, i, case),
+                key=f"jitter-{i}-{case.key}",
+                pure=False,
+            )
+            for i, case in enumerate(cases)
+        ]
+        index = {f.key: i for i, f in enumerate(futures)}
+        # Each future puts itself here when it finishes (from a client thread): a get with a
+        # timeout, because a signal handler only sets the stop flag, and a plain wait for the
+        # next result would keep the stopped parent waiting for a worker.
+        finished: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        for f in futures:
+            f.add_done_callback(finished.put)
+        rows: list[Row | None] = [None] * len(cases)
+        done = 0
+        try:
+            while done < len(futures) and not (stop is not None and stop.requested):
+                try:
+                    future = finished.get(timeout=STOP_POLL_S)
+                except queue.Empty:
+                    continue
+                rows[index[future.key]] = future.result()
+                # Released once taken: a result the cluster still held would be recomputed,
+                # for nothing, if the worker holding it were lost before the campaign ends.
+                future.release()
+                done += 1
+                if progress is not None:
+                    progress(done, len(cases))
+        finally:
+            unfinished = [f for f in futures if rows[index[f.key]] is None]
+            if unfinished:
+                client.cancel(unfinished)
+        return [r for r in rows if r is not None]
+    finally:
+        if own:
+            client.close()
+
+
+def run_bus(
+    cases: Sequence[Case],
+    criteria: Criteria,
+    args: Any,
+    stop: Any,
+    progress: Progress | None = None,
+) -> list[Row]:
+    """Run ``cases`` one after the other against an ECU on a real bus, on the wall clock.
+
+    Our plant (behind :class:`tools.campaign.inject.Bench` with send-side impairments) is hosted by
+    :class:`vbus.wall.WallRunner` on the bus of the shared flags ``args``; a stop request ends
+    the campaign after the current case. The ECU must be configured for each case's
+    ``WHEEL_SPEED`` period; background load is not injected on a real bus. ``args.log``
+    (a path template) logs each case to :func:`tools.campaign.cases.case_log_path`.
+    ``args.secoc_key``: SecOC with that key file, one freshness state for the whole campaign
+    (the ECU's runs on across cases), persisted as ``brake-plant`` does.
+    """
+    from dbc.codec import Codec
+    from plant.node import TraceSample
+    from tools.campaign.cases import INPUTS, make_plant, record
+    from tools.campaign.inject import Bench, SendImpairment
+    from vbus.cli_common import log_channel_from_args, open_bus_from_args
+    from vbus.clock import MonotonicClock
+    from vbus.secoc_store import SecOcHost, secoc_from_args, warn_unauthenticated
+    from vbus.wall import WallRunner
+
+    rows: list[Row] = []
+    secoc = secoc_from_args(args, Codec(), "brake-jitter", ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
+    bus = open_bus_from_args(args)
+    if secoc is None:
+        warn_unauthenticated("brake-jitter")
+    try:
+        for i, case in enumerate(cases):
+            if stop.requested:
+                break
+            codec = Codec()
+            samples: list[TraceSample] = []
+            plant = make_plant(case, codec, samples, None if secoc is None else secoc[0])
+            profile = case.perturbation.timing_profile(case.seed)
+            impair = SendImpairment({n: profile.message(n) for n in INPUTS}, codec, case.seed)
+            bench = Bench(plant, codec, case.perturbation.content_fault(), impair, case.seed)
+            log_path = _log_of(args.log, i, case)
+            hosted: Any = bench if secoc is None else SecOcHost(bench, secoc[1])
+            runner = WallRunner(
+                hosted, bus, MonotonicClock(), log_path,
+                stop_when=_finished(bench),
+                max_duration_ns=round(args.max_s * 1e9),
+                log_channel=log_channel_from_args(args),
+            )  # fmt: skip
+            stop.on_stop(runner.stop)
+            stats = runner.run()
+            rec = record(plant, bench, samples)
+            rec.dropped_inputs = impair.dropped
+            rec.extra = {"wall": {"ticks": stats.ticks, "late_ticks": stats.late_ticks,
+                                  "lateness_p50_ns": stats.lateness_percentile_ns(50),
+                                  "lateness_p99_ns": stats.lateness_percentile_ns(99)}}  # fmt: skip
+            rows.append(evaluate(case, rec, criteria))
+            if progress is not None:
+                progress(i + 1, len(cases))
+    finally:
+        bus.shutdown()
+        if secoc is not None:
+            secoc[1].close()
+    return rows
+
+
+def _finished(bench: Any) -> Callable[[], bool]:
+    """``bench.finished`` as a predicate bound to this bench (not the loop variable)."""
+    return lambda: bool(bench.finished)

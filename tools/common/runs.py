@@ -1,0 +1,258 @@
+"""Executing one run spec: build plant, road and controller, run it, compute the metrics.
+
+``continuous`` runs the controller at the plant's step on exact measurements (the paper's
+setting, :mod:`tools.common.direct_loop`). The ablation timings (``zoh-``/``zohq-``) run the same
+direct loop with the controller sampled every period and held (:class:`SampleAndHold`), on exact
+or DBC-quantised measurements. Every other timing runs :class:`ecu.node.EcuNode` and
+:class:`plant.node.PlantNode` on the simulated CAN bus of :mod:`vbus.sim`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dbc import load_database
+from dbc.codec import Codec
+from dbc.secoc import SecOcContext
+from ecu.control import Measurement, make_controller
+from ecu.node import EcuConfig, EcuNode
+from plant.actuator import ActuatorParams
+from plant.driver import PanicStop
+from plant.node import PlantConfig, PlantNode, TraceSample
+from plant.params import VehicleParams
+from plant.road import Road, constant
+from plant.road import step as road_step
+from plant.tyre import PaperFriction
+from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
+from tools.common.direct_loop import SampleAndHold, run_direct_loop
+from tools.common.presets import (
+    DEFAULT_LAMBDA0,
+    DRIVER_PRESSURE_BAR,
+    ICE_CHANGE_M,
+    MAX_RUN_S,
+    PLANT_STEP_S,
+    ROADS,
+    RunSpec,
+)
+from vbus.log import write_log
+from vbus.presets import profile_from_dict
+from vbus.secoc_store import run_key
+from vbus.sim import Simulation
+from vbus.timing import TimingProfile
+
+
+def _background_ids() -> list[int]:
+    codec = Codec()
+    cmd = codec.frame_id("BRAKE_PRESSURE_CMD")
+    wheel = codec.frame_id("WHEEL_SPEED")
+    demand = codec.frame_id("BRAKE_DEMAND")
+    low = [0x300, 0x600, 0x700]
+    assert min(low) > max(cmd, wheel, demand)
+    return [min(cmd, wheel) // 2, (cmd + wheel) // 2, (wheel + demand) // 2, *low]
+
+
+BACKGROUND_IDS = _background_ids()
+"""Background frame ids, placed from the DBC's ids: the first wins arbitration over all of
+ours, the second sits between BRAKE_PRESSURE_CMD and WHEEL_SPEED, the third between
+WHEEL_SPEED and BRAKE_DEMAND, the rest lose to the control loop's frames. None is a DBC id
+(`vbus.timing.BusProfile` rejects those)."""
+
+
+def make_road(spec: RunSpec) -> Road:
+    """The plant's road of ``spec`` (dry→ice changes at :data:`ICE_CHANGE_M`)."""
+    return make_road_of(spec.road, spec.lambda0)
+
+
+def make_road_of(
+    road_name: str, lambda0: float = DEFAULT_LAMBDA0, change_m: float = ICE_CHANGE_M
+) -> Road:
+    """The plant's road ``road_name`` of :data:`tools.common.presets.ROADS`: slip optimum
+    ``lambda0``, the surface changing ``change_m`` into the stop (by distance) if it changes."""
+    first, after = ROADS[road_name]
+    model = PaperFriction(mu0=first, lambda0=lambda0)
+    if after is None:
+        return constant(model)
+    return road_step(model, PaperFriction(mu0=after, lambda0=lambda0), change_m, "distance")
+
+
+def make_car(spec: RunSpec) -> QuarterCar:
+    """Quarter car of Table 2 with the spec's actuator and road."""
+    return QuarterCar(VehicleParams(), ActuatorParams(time_constant_s=spec.tau_s), make_road(spec))
+
+
+def controller_options(spec: RunSpec) -> dict[str, Any]:
+    """make_controller options: the ECU's nominal μ0/λ0 (start of the road), κ, the variant's."""
+    opts: dict[str, Any] = {"mu0": spec.mu0, "lambda0": spec.lambda0}
+    if spec.controller in ("fbl", "fblpid"):
+        opts["kappa_per_s"] = spec.kappa
+    opts.update(spec.options)
+    return opts
+
+
+@cache
+def dbc_resolutions() -> dict[str, float]:
+    """Scale (resolution) of the measured signals, read from the DBC: WheelSpeed [rad/s],
+    VehicleSpeed [m/s] (WHEEL_SPEED), DriverPressure [bar] (BRAKE_DEMAND)."""
+    db = load_database()
+    out = {}
+    for message, signal in (("WHEEL_SPEED", "WheelSpeed"), ("WHEEL_SPEED", "VehicleSpeed"),
+                            ("BRAKE_DEMAND", "DriverPressure")):  # fmt: skip
+        out[signal] = float(db.get_message_by_name(message).get_signal_by_name(signal).scale)
+    return out
+
+
+def quantise(measurement: Measurement) -> Measurement:
+    """Round each measured value to its DBC resolution (as the codec's round(x / scale) does)."""
+    q = dbc_resolutions()
+
+    def r(x: float, step: float) -> float:
+        return round(x / step) * step
+
+    return Measurement(
+        r(measurement.wheel_speed_rad_s, q["WheelSpeed"]),
+        r(measurement.vehicle_speed_m_s, q["VehicleSpeed"]),
+        r(measurement.driver_pressure_bar, q["DriverPressure"]),
+    )
+
+
+def _identity(measurement: Measurement) -> Measurement:
+    return measurement
+
+
+def run_continuous(spec: RunSpec) -> tuple[list[State], list[float], list[float]]:
+    """The paper's setting via :func:`tools.common.direct_loop.run_direct_loop` (1 ms, exact).
+
+    For an ablation timing the controller is sampled every period and held
+    (:class:`tools.common.direct_loop.SampleAndHold`), on quantised measurements for ``zohq-``.
+    Returns the plant states (the last one at the 4 km/h crossing), and the command times and
+    torques (kb·Pb clipped to 1200 Nm, held until the next one).
+    """
+    car = make_car(spec)
+    ctrl = make_controller(spec.controller, **controller_options(spec))
+    if not spec.timing.continuous:
+        every = round(spec.timing.period_s / PLANT_STEP_S)
+        measure: Callable[[Measurement], Measurement] = (
+            quantise if spec.timing.quantize else _identity
+        )
+        ctrl = SampleAndHold(ctrl, every, measure)
+    res = run_direct_loop(
+        ctrl, car, driver_pressure_bar=DRIVER_PRESSURE_BAR, dt_s=PLANT_STEP_S, max_time_s=MAX_RUN_S
+    )
+    states = [
+        State(float(t), float(v), float(w), float(tb), float(s))
+        for t, v, w, tb, s in zip(
+            res.t_s, res.v_m_s, res.omega_rad_s, res.torque_nm, res.distance_m, strict=True
+        )
+    ]
+    last = states[-1]
+    states.append(State(res.stop_time_s, STOP_SPEED_M_S if res.stopped else last.v_m_s,
+                        last.omega_rad_s, last.torque_nm, res.stopping_distance_m))  # fmt: skip
+    kb, t_max = car.actuator.gain_nm_per_bar, car.actuator.max_torque_nm
+    cmd = np.minimum(res.pressure_bar * kb, t_max)
+    return states, [float(t) for t in res.t_s], [float(c) for c in cmd]
+
+
+def timing_profile(spec: RunSpec, seed: int) -> TimingProfile:
+    """The vbus timing profile of the spec's timing (:class:`tools.common.presets.TimingSpec`)."""
+    t = spec.timing
+    period_ns = round(t.period_s * 1e9)
+    default: dict[str, Any] = {"latency_ns": round(t.latency_s * 1e9), "drop": t.drop_rate}
+    if t.jitter_s > 0:
+        default["jitter"] = {"kind": "uniform", "bound_ns": round(t.jitter_s * 1e9)}
+    data: dict[str, Any] = {
+        "name": t.name,
+        "seed": seed,
+        "default": default,
+        "ecu": {"mode": "event"},
+        "messages": {"WHEEL_SPEED": {"period_ns": period_ns}},
+    }
+    if t.bus_load > 0:
+        data["bus"] = {"background_load": t.bus_load, "background_ids": BACKGROUND_IDS}
+    return profile_from_dict(data, name=t.name)
+
+
+def run_can(
+    spec: RunSpec, car: QuarterCar, seed: int, log_path: Path | None
+) -> tuple[list[State], list[float], list[float], dict[str, Any]]:
+    """ECU and plant nodes on the simulated bus; returns states, commands and frame counts."""
+    period_ns = round(spec.timing.period_s * 1e9)
+    samples: list[TraceSample] = []
+    codec = Codec()
+    # Each node its own freshness counters, both with the run's key.
+    key = run_key(f"{seed}:{spec.key}") if spec.secoc else None
+    plant = PlantNode(
+        PlantConfig(
+            vehicle=car.vehicle, actuator=car.actuator, road=car.road,
+            driver=PanicStop(pressure_bar=DRIVER_PRESSURE_BAR, ramp_s=0.0),
+            wheel_speed_period_ns=period_ns, max_step_s=PLANT_STEP_S,
+            max_duration_ns=round(MAX_RUN_S * 1e9),
+            hydraulics_authority=spec.hydraulics_authority,
+        ),
+        codec=codec, trace=samples.append, secoc=None if key is None else SecOcContext(key),
+    )  # fmt: skip
+    ecu = EcuNode(
+        EcuConfig(
+            controller=spec.controller, controller_options=controller_options(spec),
+            trigger="event", wheel_speed_period_ns=period_ns,
+        ),
+        codec=codec, secoc=None if key is None else SecOcContext(key),
+    )  # fmt: skip
+    profile = timing_profile(spec, seed)
+    sim = Simulation(profile, message_name=codec.message_name)
+    sim.add_node("plant", plant)
+    sim.add_node("ecu", ecu, processing_ns=profile.ecu.processing_ns)
+    result = sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
+    if log_path is not None:
+        write_log(result, log_path)
+    states, cmd_t, cmd_nm = states_from_trace(car, plant, samples)
+    counters = result.counters
+    frames: dict[str, Any] = {
+        "sent": sum(c.sent for c in counters.values()),
+        "received": sum(c.delivered for c in counters.values()),
+        "dropped": sum(c.dropped for c in counters.values()),
+        "rejected": ecu.rejected_total + sum(plant.rejected.values()),
+        "rejected_ecu": ecu.rejected_total,
+        "rejected_plant": sum(plant.rejected.values()),
+        "bus_utilisation": result.utilisation,
+        "by_message": {k: {"sent": c.sent, "delivered": c.delivered, "dropped": c.dropped}
+                       for k, c in counters.items() if not k.startswith("0x")},
+    }  # fmt: skip
+    if spec.secoc:
+        frames["auth_rejected"] = ecu.auth_failures + plant.rejected["auth"]
+    return states, cmd_t[: len(states)], cmd_nm[: len(states)], frames
+
+
+def states_from_trace(
+    car: QuarterCar, plant: PlantNode, samples: Sequence[TraceSample]
+) -> tuple[list[State], list[float], list[float]]:
+    """Plant states and the applied torque command from a finished plant node's trace.
+
+    The trace carries no distance: it is integrated from speed by the trapezoid rule, and the
+    last state takes the plant's exact stopping distance. The command is kb·P (clipped to the
+    actuator's maximum) held from the previous sample on.
+    """
+    states = [car.initial_state(car_speed(plant))]
+    cmd_t, cmd_nm = [0.0], [0.0]
+    kb, t_max = car.actuator.gain_nm_per_bar, car.actuator.max_torque_nm
+    dist = 0.0
+    for s in samples:
+        prev = states[-1]
+        dist += 0.5 * (prev.v_m_s + s.v_m_s) * (s.t_s - prev.t_s)
+        cmd_t.append(prev.t_s)
+        cmd_nm.append(min(s.applied_pressure_bar * kb, t_max))
+        states.append(State(s.t_s, s.v_m_s, s.omega_rad_s, s.torque_nm, dist))
+    if plant.stopping_distance_m is not None:
+        last = states[-1]
+        states[-1] = State(last.t_s, last.v_m_s, last.omega_rad_s, last.torque_nm,
+                           plant.stopping_distance_m)  # fmt: skip
+    return states, cmd_t, cmd_nm
+
+
+def car_speed(plant: PlantNode) -> float:
+    """The plant's configured start speed."""
+    return plant.config.initial_speed_m_s

@@ -1,0 +1,1 @@
+"""``brake-jitter``: the jitter and fault-injection suite (its cases: :mod:`tools.campaign`)."""

@@ -1,0 +1,403 @@
+"""`brake-jitter`: the timing-jitter test suite, run against an ECU.
+
+Braking scenarios (roads × speeds) under a grid (period × jitter on a base perturbation, plus
+each content fault at the base timing) or a seeded random sample of the issue-8 envelope; each
+case is judged by the criteria of :mod:`tools.campaign.criteria` (defaults, or ``--criteria
+FILE``). Targets:
+
+- ``--target sim`` (default): our ECU node in this process, simulated time, deterministic;
+  cases spread over ``--workers`` processes or a Dask cluster (``--dask ADDRESS``), with the
+  same results for the same seeds.
+- ``--target bus``: any ECU on a python-can bus (``-i -c -b``), wall clock: our plant drives it,
+  injecting the perturbations on the sending side (background load is not injected there).
+  That ECU's controller is not ours to know: its cases are named ``bus_...`` and their
+  scenarios in ``results.json`` have ``controller`` and ``friction`` null.
+
+Output: a summary table on stdout, ``DIR/results.json`` with every case, ``DIR/passmap.png``
+(period × jitter per scenario) with ``--out DIR``; with ``--log FILE.SUF`` one frame log per
+case on either target, ``FILE-<index>-<case>.SUF`` (format by the suffix: .log, .asc, .blf);
+exit code 0 iff every case passed. ``--log`` and ``--out`` are checked before the first case.
+A SIGINT or SIGTERM stops the campaign: the finished cases are reported, exit code 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from dataclasses import fields
+from pathlib import Path
+from typing import Any, cast
+
+from plant.hydraulics import AUTHORITIES
+from tools.campaign import attacks as attack_suite
+from tools.campaign import runner as jitter_campaign
+from tools.campaign.attacks import ATTACK_KINDS, AttackCase, attack_cases
+from tools.campaign.cases import (
+    BUS_PREFIX,
+    DEFAULT_FAULTS,
+    Case,
+    Envelope,
+    Perturbation,
+    Scenario,
+    case_log_path,
+    grid,
+    sample,
+    with_secoc,
+)
+from tools.campaign.criteria import Criteria, load_criteria
+from tools.campaign.inject import FAULT_KINDS, FaultKind
+from tools.common.cli_args import (
+    non_negative_float,
+    positive_float,
+    positive_int,
+    probability,
+)
+from tools.common.progress import Progress
+from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
+from vbus.log import check_log_path, check_output_dir
+from vbus.secoc_store import add_secoc_key_argument
+
+LOG = logging.getLogger(__name__)
+Row = dict[str, Any]
+
+# The grid's defaults, shown by --help as they are.
+DEFAULT_ROADS = ("dry", "icy", "dry-ice")
+DEFAULT_SPEEDS_KMH = (50.0, 80.0)
+DEFAULT_PERIODS_MS = (5.0, 10.0, 20.0)
+DEFAULT_JITTERS_MS = (0.0, 1.0, 2.0)
+ATTACK_ROADS = ("dry",)
+ATTACK_SPEEDS_KMH = (80.0,)
+_OUR_ECU = Scenario()  # the controller and friction of our ECU unless told otherwise
+NOT_JUDGED = "*"
+"""Marks a table cell whose criterion does not apply to the case."""
+
+
+def _listed(values: Sequence[object]) -> str:
+    """``values`` as the command line takes them: ``5,10,20``; ``''`` for none."""
+    text = ",".join(f"{v:g}" if isinstance(v, float) else str(v) for v in values)
+    return text or "''"
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+
+
+def _at_least_one(text: str) -> float:
+    value = positive_float(text)
+    if value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text!r}")
+    return value
+
+
+def _load(text: str) -> float:
+    value = probability(text)
+    if value >= 1.0:
+        raise argparse.ArgumentTypeError(
+            f"must be in [0, 1) (a share of the bit rate), got {text!r}"
+        )
+    return value
+
+
+def _names(text: str) -> list[str]:
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
+def _attack_kinds(text: str) -> list[str]:
+    kinds = _names(text)
+    unknown = [k for k in kinds if k not in ATTACK_KINDS]
+    if unknown or not kinds:
+        raise argparse.ArgumentTypeError(
+            f"unknown attack(s) {', '.join(unknown) or repr(text)}; "
+            f"known: {', '.join(ATTACK_KINDS)}"
+        )
+    return kinds
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``brake-jitter`` (pure)."""
+    p = argparse.ArgumentParser(prog="brake-jitter", description=__doc__.split("\n\n")[0])
+    p.add_argument("--target", choices=("sim", "bus"), default="sim", help="default: sim")
+    p.add_argument("--roads", type=_names,
+                   help=f"default: {_listed(DEFAULT_ROADS)} (--attacks: "
+                        f"{_listed(ATTACK_ROADS)})")  # fmt: skip
+    p.add_argument("--speeds", type=_floats,
+                   help=f"km/h, default: {_listed(DEFAULT_SPEEDS_KMH)} (--attacks: "
+                        f"{_listed(ATTACK_SPEEDS_KMH)})")  # fmt: skip
+    p.add_argument(
+        "--actuator",
+        choices=["fast", "table2"],
+        default="fast",
+        help="brake actuator: fast (τ = 0.03 s, default) or table2 (τ = 0.3 s, the paper's)",
+    )
+    p.add_argument(
+        "--hydraulics-authority",
+        choices=AUTHORITIES,
+        default="conventional",
+        help="the plant's hydraulics: conventional (default: the wheel pressure never exceeds "
+        "the driver's) or brake-by-wire (the ECU's command even above it)",
+    )
+    # Defaults None: with --target bus either flag is an error, the ECU there is not ours.
+    p.add_argument(
+        "--friction",
+        choices=["nominal", "estimated"],
+        help="FBL/FBL+PID friction model (sim target): nominal (start road's μ0, the paper's) "
+        f"or estimated; default: {_OUR_ECU.friction}",
+    )
+    p.add_argument(
+        "--controller", help=f"our ECU's controller (sim target); default: {_OUR_ECU.controller}"
+    )
+    p.add_argument("--periods", type=_floats, default=list(DEFAULT_PERIODS_MS),
+                   help=f"ms, default: {_listed(DEFAULT_PERIODS_MS)}")  # fmt: skip
+    p.add_argument("--jitters", type=_floats, default=list(DEFAULT_JITTERS_MS),
+                   help=f"ms, default: {_listed(DEFAULT_JITTERS_MS)}")  # fmt: skip
+    p.add_argument("--latency", type=non_negative_float, default=0.0, help="ms, every grid case")
+    p.add_argument("--loss", type=probability, default=0.0, help="independent loss probability")
+    p.add_argument("--burst", type=probability, default=0.0, help="probability of entering a burst")
+    p.add_argument("--burst-frames", type=_at_least_one, default=4.0, help="mean burst length")
+    p.add_argument("--duplicate", type=probability, default=0.0, help="duplicate probability")
+    p.add_argument(
+        "--load",
+        type=_load,
+        default=0.0,
+        help="background bus load, share of the bit rate in [0, 1) (sim)",
+    )
+    kinds = ", ".join(FAULT_KINDS[1:])
+    p.add_argument("--faults", type=_names, default=list(DEFAULT_FAULTS),
+                   help=f"content-fault cases, of {kinds}; '' for none; "
+                        f"default: {_listed(DEFAULT_FAULTS)}")  # fmt: skip
+    p.add_argument(
+        "--sample", type=positive_int, metavar="N", help="N random cases instead of the grid"
+    )
+    p.add_argument(
+        "--attacks",
+        nargs="?",
+        const=",".join(ATTACK_KINDS),
+        type=_attack_kinds,
+        metavar="LIST",
+        help="the attack cases instead of the grid (sim target), each with E2E only and with "
+        f"E2E + SecOC; LIST: some of {','.join(ATTACK_KINDS)} (default: all; replay-cmd at "
+        "every counter distance 1-14)",
+    )
+    p.add_argument(
+        "--fault-share", type=probability, default=0.2, help="share of faults (--sample)"
+    )
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--criteria", metavar="FILE", help="TOML/JSON overriding the criteria")
+    p.add_argument("--print-criteria", action="store_true", help="print the criteria and exit")
+    p.add_argument("--workers", type=positive_int, default=1, help="local processes (sim target)")
+    p.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address (sim target)")
+    p.add_argument("--out", metavar="DIR", help="write results.json and passmap.png here")
+    p.add_argument("--no-figure", action="store_true")
+    p.add_argument(
+        "--max-s", type=positive_float, default=30.0, help="bus target: per-case limit, s"
+    )
+    p.add_argument(
+        "--secoc",
+        action="store_true",
+        help="sim target: AUTOSAR SecOC on BRAKE_PRESSURE_CMD and BRAKE_DEMAND with a key "
+        "derived from each case's seed (cases named <case>_secoc)",
+    )
+    add_secoc_key_argument(p)
+    add_bus_arguments(p)
+    for action in p._actions:  # the shared --log help, plus where each case's file goes
+        if action.dest == "log":
+            action.help = (
+                "log every frame, one file per case: FILE.SUF -> FILE-<index>-<case>.SUF; "
+                "format by suffix: .log (candump), .asc, .blf"
+            )
+    return p
+
+
+def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
+    """The cases the flags describe."""
+    unknown = [f for f in args.faults if f not in FAULT_KINDS[1:]]
+    if unknown:
+        raise ValueError(
+            f"unknown fault(s) {', '.join(unknown)}; known: {', '.join(FAULT_KINDS[1:])}"
+        )
+    if args.target == "bus":
+        if args.controller is not None or args.friction is not None:
+            raise ValueError(
+                "--controller and --friction configure our ECU (sim target); "
+                "the ECU on the bus is configured on its own side"
+            )
+        controller, friction = None, None
+    else:
+        controller = args.controller or _OUR_ECU.controller
+        friction = args.friction or _OUR_ECU.friction
+    attacks = getattr(args, "attacks", None) is not None
+    roads = args.roads or list(ATTACK_ROADS if attacks else DEFAULT_ROADS)
+    speeds = args.speeds or list(ATTACK_SPEEDS_KMH if attacks else DEFAULT_SPEEDS_KMH)
+    scenarios = [
+        Scenario(r, v, controller, args.actuator, friction, args.hydraulics_authority)
+        for r in roads
+        for v in speeds
+    ]
+    if args.target == "bus" and args.secoc:
+        raise ValueError("--secoc is for simulated time; on a bus give --secoc-key FILE")
+    if args.target == "sim" and args.secoc_key is not None:
+        raise ValueError(
+            "--secoc-key is for --target bus; in simulated time --secoc uses a per-case key"
+        )
+    if attacks:
+        if args.secoc:
+            raise ValueError("--attacks runs every attack both with and without SecOC")
+        if args.target == "bus":
+            raise ValueError("--attacks runs our own ECU in simulated time (sim target only)")
+        if args.sample is not None:
+            raise ValueError("--attacks and --sample are two kinds of campaign: choose one")
+        return attack_cases(scenarios, args.seed, kinds=args.attacks)
+    if args.sample is not None:
+        env = Envelope(fault_share=args.fault_share,
+                       faults=tuple(cast("list[FaultKind]", args.faults)))  # fmt: skip
+        cases = sample(scenarios, args.sample, args.seed, env)
+    else:
+        base = Perturbation(
+            latency_ms=args.latency, loss=args.loss, burst_enter=args.burst,
+            burst_frames=args.burst_frames, duplicate=args.duplicate, bus_load=args.load,
+        )  # fmt: skip
+        faults = cast("list[FaultKind]", args.faults)
+        cases = grid(scenarios, args.periods, args.jitters, base, faults, args.seed)
+    # On a bus SecOC is the key file's: the cases are named and marked as such too.
+    secured = args.secoc or (args.target == "bus" and args.secoc_key is not None)
+    return with_secoc(cases) if secured else cases
+
+
+def summary(rows: Sequence[Row]) -> str:
+    """The stdout table: one line per case, then the totals.
+
+    A ``dist/lim`` the distance criterion did not judge (a fault case) is marked
+    :data:`NOT_JUDGED`, with a legend under the table.
+    """
+    width = max([len("case"), *(len(r["key"]) for r in rows)])
+    head = (
+        f"{'case':{width}} {'result':6} {'lock s':>7} {'dist/lim':>8} {'fault s':>7} {'recov s':>7}"
+    )
+    head += "  failed"
+    lines = [head, "-" * len(head)]
+
+    def num(x: Any) -> str:
+        return "-" if x is None else f"{x:.3f}"
+
+    exempt_rows = 0
+    for r in rows:
+        m = r["metrics"]
+        failed = ",".join(k for k, v in r["verdicts"].items() if v == "fail")
+        exempt = r["verdicts"]["distance"] == "n/a"
+        exempt_rows += exempt
+        lines.append(
+            f"{r['key']:{width}} {'PASS' if r['passed'] else 'FAIL':6} {m['lock_s']:7.3f} "
+            f"{m['distance_ratio']:7.3f}{NOT_JUDGED if exempt else ' '} "
+            f"{num(m.get('fault_entry_s')):>7} {num(m.get('recovery_s')):>7}  {failed}"
+        )
+    if exempt_rows:
+        lines.append(
+            f"{NOT_JUDGED} dist/lim not judged: fault cases are exempt from the distance criterion"
+        )
+    n_pass = sum(r["passed"] for r in rows)
+    lines.append(f"{n_pass}/{len(rows)} cases passed")
+    return "\n".join(lines)
+
+
+def pass_map(rows: Sequence[Row], path: Path) -> bool:
+    """PNG of pass/fail over period × jitter, one panel per scenario (False: nothing to map)."""
+    cells: dict[str, dict[tuple[float, float], bool]] = {}
+    for r in rows:
+        p, s = r["perturbation"], r["scenario"]
+        if p["fault"] != "none":
+            continue
+        name = f"{s['controller'] or BUS_PREFIX} {s['road']} {s['speed_kmh']:g} km/h"
+        cells.setdefault(name, {})[(p["period_ms"], p["jitter_ms"])] = bool(r["passed"])
+    if not cells:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(cells), figsize=(3.2 * len(cells), 3.0), squeeze=False)
+    for ax, (name, grid_cells) in zip(axes[0], cells.items(), strict=True):
+        for (period, jit), ok in grid_cells.items():
+            ax.scatter(period, jit, marker="s", s=220, c="tab:green" if ok else "tab:red")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("WHEEL_SPEED period [ms]")
+        ax.set_ylabel("jitter bound [ms]")
+        ax.margins(0.2)
+    fig.suptitle("brake-jitter: pass (green) / fail (red)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def body(args: argparse.Namespace, stop: StopRequest) -> int:
+    """Build, run, judge and report the cases; returns the exit code."""
+    criteria = load_criteria(args.criteria)
+    if args.print_criteria:
+        for f in fields(Criteria):
+            print(f"{f.name} = {getattr(criteria, f.name)!r}")
+        return 0
+    cases = build_cases(args)
+    # Outputs are checked before the first case runs, not after the last.
+    if args.log is not None:
+        check_log_path(args.log, "--log")
+    if args.out:
+        check_output_dir(args.out, "--out")
+    print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
+    progress = Progress("cases", "brake-jitter: ")
+    if args.target == "bus":
+        bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks there
+        rows = jitter_campaign.run_bus(bus_cases, criteria, args, stop, progress)
+    elif args.dask:
+        rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log, stop)
+    else:
+        rows = jitter_campaign.run_local(cases, criteria, args.workers, progress, args.log, stop)
+    if stop.requested:
+        print(
+            f"brake-jitter: stopped by {stop.signal_name or 'request'} after "
+            f"{len(rows)}/{len(cases)} cases",
+            file=sys.stderr,
+        )
+    attacked = bool(cases) and isinstance(cases[0], AttackCase)
+    print(attack_suite.summary(rows) if attacked else summary(rows))
+    if args.log is not None and rows:
+        first = case_log_path(args.log, 0, cases[0])
+        print(f"brake-jitter: {len(rows)} log file(s), the first {first}", file=sys.stderr)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        doc = {
+            "target": args.target,
+            "seed": args.seed,
+            "criteria": criteria.as_dict(),
+            # A reader of the file alone must see that cases are missing, and why.
+            "cases_requested": len(cases),
+            "cases_run": len(rows),
+            "stopped_by": (stop.signal_name or "request") if stop.requested else None,
+            "cases": rows,
+        }
+        (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        if not args.no_figure and not attacked and pass_map(rows, out / "passmap.png"):
+            print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
+    # A stop is exit 1 even when it came after the last case: the campaign was interrupted.
+    complete = len(rows) == len(cases) and not stop.requested
+    # Attack cases without SecOC are not judged (passed None): they show what an attack does.
+    return 0 if rows and all(r["passed"] is not False for r in rows) and complete else 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``brake-jitter``."""
+    args = build_parser().parse_args(argv)
+    return run_cli(lambda stop: body(args, stop), debug=args.debug, prog="brake-jitter")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

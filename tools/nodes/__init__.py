@@ -1,0 +1,1 @@
+"""The node command lines: ``brake-ecu``, ``brake-plant`` and ``brake-keygen``."""

@@ -1,0 +1,496 @@
+"""``brake-ecu`` (also ``python -m ecu``): the ABS ECU as a process on a python-can bus.
+
+Hosts :class:`ecu.node.EcuNode` with :class:`vbus.wall.WallRunner` until SIGINT, SIGTERM,
+SIGHUP or SIGQUIT (or ``--duration-s``), then closes the log and prints a summary on stderr:
+the runner's tick lateness and frame counts, the ECU's state changes, fault entries and
+rejected frames. Each state change is also printed as it happens, so an engineer watching the
+terminal sees the ECU fall into FAULT when the plant goes away and recover when it comes back.
+
+Nothing received ends it: undecodable datagrams, error/remote/FD frames and interface errors
+are counted by kind (a warning for the first of each, the counts in the summary's
+``rx dropped``); only a bus on which every receive fails for 2 s (``vbus.wall.BUS_GONE_NS``)
+ends the run, with its log closed, ``error: bus gone: ...`` and exit code 1.
+
+Exit code 0 on a clean stop; 1 with one ``error: ...`` line for a bad configuration (an option
+the controller does not have, a ``--set`` value not of the option's type, unreadable DBC, a bus
+that cannot be opened, ...); 2 with argparse's usage for a flag value out of its range.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import types
+import typing
+from collections import Counter
+from collections.abc import Sequence
+from typing import Any, Literal
+
+from dbc.frame import Frame
+from ecu.control.factory import CONTROLLERS
+from ecu.control.fbl import FblPidController
+from ecu.control.pid import LeadLagPid
+from ecu.model import NominalModel
+from ecu.node import EcuConfig, EcuNode
+from ecu.reference import ReferenceModel
+from ecu.status import EcuState
+from tools.common.cli_args import (
+    WHEEL_SPEED_PERIOD_MS,
+    finite_float,
+    float_range,
+    non_negative_float,
+    open_unit_float,
+    positive_float,
+    positive_int,
+    wheel_speed_period_ms,
+)
+from tools.nodes.config import ConfigError, load_codec
+from vbus.cli_common import (
+    StopRequest,
+    add_bus_arguments,
+    add_scheduling_arguments,
+    bus_gone_exit,
+    check_output_paths,
+    run_cli,
+    run_node,
+    say,
+    warn_in_process_bus,
+)
+from vbus.secoc_store import (
+    SecOcHost,
+    add_secoc_key_argument,
+    secoc_from_args,
+    warn_unauthenticated,
+)
+
+PROG = "brake-ecu"
+_MS = 1_000_000
+_S = 1_000_000_000
+
+#: Flag destination -> make_controller option (only flags actually given are passed, so a
+#: controller that has no such option is only an error when the user asked for it).
+_OPTION_FLAGS = {
+    "kappa": "kappa_per_s",
+    "structure": "structure",
+    "anti_windup": "anti_windup",
+    "friction": "friction",
+    "mu0": "mu0",
+    "lambda0": "lambda0",
+    "slip_model": "slip_model",
+    "command_slip": "command_slip",
+    "kp": "kp",
+    "ti_s": "ti_s",
+    "td_s": "td_s",
+}
+
+#: Spellings ``--set`` takes for a boolean option (compared case-insensitively).
+_BOOLEANS = {"true": True, "false": False, "1": True, "0": False}
+
+#: Largest --period-ms / --poll-window-us: beyond any sensible period, and ns stay small ints.
+_MAX_PERIOD_MS = 1e6
+_MAX_POLL_WINDOW_US = 1e6
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``brake-ecu`` (pure: builds the parser, parses nothing)."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="The ABS ECU as a CAN node: receives WHEEL_SPEED and BRAKE_DEMAND, sends "
+        "BRAKE_PRESSURE_CMD and ECU_STATUS, runs until SIGINT, SIGTERM, SIGHUP or SIGQUIT.",
+    )
+    add_bus_arguments(parser)
+    add_scheduling_arguments(parser)
+    # The defaults shown are the classes' own (Table 1, eq. 24), read from them, not copied.
+    fbl = {f.name: f.default for f in dataclasses.fields(FblPidController)}
+    model, ref, pid = NominalModel(), ReferenceModel(), LeadLagPid()
+    ctl = parser.add_argument_group("controller")
+    ctl.add_argument(
+        "--controller",
+        choices=sorted(CONTROLLERS),
+        default="fblpid",
+        help="slip controller: fbl, fblpid (the paper's hybrid), pi, rule, none (fblpid)",
+    )
+    ctl.add_argument(
+        "--kappa",
+        type=non_negative_float,
+        help=f"FBL error gain κ [1/s] (fbl, fblpid; {fbl['kappa_per_s']:g})",
+    )
+    ctl.add_argument(
+        "--structure",
+        choices=("torque", "virtual", "both"),
+        help="FBL+PID combination, Figure 3 (a) torque, (b) virtual, (c) both "
+        f"({fbl['structure']})",
+    )
+    ctl.add_argument(
+        "--anti-windup",
+        choices=("none", "clamping", "back_calculation"),
+        help=f"FBL+PID integrator anti-windup ({fbl['anti_windup']})",
+    )
+    ctl.add_argument(
+        "--friction",
+        choices=("nominal", "estimated"),
+        help="friction the FBL uses: the nominal model's, or estimated from deceleration "
+        f"({fbl['friction']})",
+    )
+    ctl.add_argument(
+        "--mu0", type=positive_float, help=f"nominal model's peak friction μ0 ({model.mu0:g})"
+    )
+    ctl.add_argument(
+        "--lambda0",
+        type=open_unit_float,
+        help=f"nominal model's optimal slip λ0 ({model.lambda0:g})",
+    )
+    ctl.add_argument(
+        "--slip-model",
+        choices=("corrected", "printed"),
+        help="slip dynamics the FBL is built on: corrected, or eq. (12) as printed "
+        f"({model.slip_model})",
+    )
+    ctl.add_argument(
+        "--command-slip",
+        type=float_range(0.0, 1.0, high_open=True),  # ReferenceModel's range
+        help=f"reference slip λ* (reference model; default {ref.command_slip:g})",
+    )
+    ctl.add_argument("--kp", type=finite_float, help=f"PID gain of fblpid (default {pid.kp:g})")
+    ctl.add_argument(
+        "--ti-s",
+        type=positive_float,
+        help=f"PID integral time of fblpid [s] (default {pid.ti_s:g})",
+    )
+    ctl.add_argument(
+        "--td-s",
+        type=positive_float,
+        help=f"PID derivative time of fblpid [s] (default {pid.td_s:g})",
+    )
+    ctl.add_argument(
+        "--set",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        help="any other make_controller option of the controller (repeatable), e.g. --set "
+        "cap_to_driver=false; a boolean takes true/false/1/0",
+    )
+    task = parser.add_argument_group("task and wire")
+    ws_low, ws_high = WHEEL_SPEED_PERIOD_MS
+    task.add_argument(
+        "--trigger",
+        choices=("event", "time"),
+        default="event",
+        help="event: one step per WHEEL_SPEED; time: steps at --period-ms (event)",
+    )
+    task.add_argument(
+        "--period-ms",
+        type=float_range(0.0, _MAX_PERIOD_MS, low_open=True, high_open=True),
+        help="time-triggered control period (10 ms)",
+    )
+    task.add_argument(
+        "--phase-ms", type=non_negative_float, default=0.0, help="time-triggered phase (0)"
+    )
+    task.add_argument(
+        "--wheel-speed-period-ms",
+        type=wheel_speed_period_ms,
+        help=f"expected WHEEL_SPEED period for supervision, {ws_low:g}-{ws_high:g} ms as the "
+        "plant's flag (the DBC's 10 ms)",
+    )
+    task.add_argument(
+        "--timeout-factor",
+        type=positive_int,
+        default=4,
+        help="receive timeout in periods of each message (4); raise it on a host that stalls",
+    )
+    task.add_argument(
+        "--recovery-frames",
+        type=positive_int,
+        default=5,
+        help="consecutive good frames that end a FAULT (5)",
+    )
+    task.add_argument(
+        "--duration-s",
+        type=positive_float,
+        help="stop cleanly after this many seconds (default: never)",
+    )
+    task.add_argument("--dbc", metavar="FILE", help="a DBC to use instead of the shipped one")
+    task.add_argument(
+        "--poll-window-us",
+        type=float_range(0.0, _MAX_POLL_WINDOW_US),
+        help="poll the bus without sleeping this long either side of each expected WHEEL_SPEED "
+        "(event trigger; 0 disables; default 300 µs, none under --rt-priority; README)",
+    )
+    add_secoc_key_argument(task)
+    return parser
+
+
+def controller_option_types(controller: str) -> dict[str, Any]:
+    """Every option ``make_controller(controller, ...)`` takes by name, with its type.
+
+    Routed as :mod:`ecu.control.factory` routes them: the fields of the controller's parts (its
+    dataclass-valued fields: model, gate, reference, pid) first, then its own fields. Whole
+    parts are left out: a command line cannot give an object.
+    """
+    cls = CONTROLLERS[controller]
+    hints = typing.get_type_hints(cls)
+    own: dict[str, Any] = {}
+    options: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        kind = hints[f.name]
+        if isinstance(kind, type) and dataclasses.is_dataclass(kind):
+            part_hints = typing.get_type_hints(kind)
+            for part_field in dataclasses.fields(kind):
+                if part_field.init:
+                    options.setdefault(part_field.name, part_hints[part_field.name])
+        else:
+            own[f.name] = kind
+    for name, kind in own.items():
+        options.setdefault(name, kind)  # a part's field of the same name wins, as in routing
+    return options
+
+
+class _FlagCheck:
+    """A flag's argparse type, applied to a ``--set`` value of the option it sets."""
+
+    def __init__(self, dest: str, kind: Any) -> None:
+        self.dest = dest
+        self._kind = kind
+
+    def __call__(self, text: str) -> object:
+        return self._kind(text)
+
+
+def _flag_checks() -> dict[str, _FlagCheck]:
+    """make_controller option -> the type check of the flag that sets it (numeric flags)."""
+    types_of = {a.dest: a.type for a in build_parser()._actions if callable(a.type)}
+    return {
+        option: _FlagCheck(dest, types_of[dest])
+        for dest, option in _OPTION_FLAGS.items()
+        if dest in types_of
+    }
+
+
+def _flag(dest: str) -> str:
+    return "--" + dest.replace("_", "-")
+
+
+def _unknown_set_option(key: str, controller: str, valid: dict[str, Any]) -> ConfigError:
+    hint = f" (use {_flag(key)})" if _OPTION_FLAGS.get(key, key) != key else ""
+    return ConfigError(
+        f"--set {key}: no such option for controller {controller!r}{hint}; "
+        f"its options: {', '.join(sorted(valid))}"
+    )
+
+
+def _parse_option(key: str, text: str, kind: Any) -> Any:
+    """``text`` as a value of the option ``key`` of type ``kind`` (a controller field's)."""
+    where = f"--set {key}"
+    if typing.get_origin(kind) in (typing.Union, types.UnionType):
+        members = [k for k in typing.get_args(kind) if k is not type(None)]
+        if len(members) < len(typing.get_args(kind)) and text.lower() == "none":
+            return None
+        if len(members) == 1:
+            kind = members[0]
+    if kind is bool:
+        # Not Python's truthiness: "no", "off" or a typo must not leave the option on.
+        if text.lower() in _BOOLEANS:
+            return _BOOLEANS[text.lower()]
+        *most, last = _BOOLEANS
+        accepted = f"{', '.join(most)} or {last}"
+        raise ConfigError(f"{where}: expected {accepted} (any case), got {text!r}")
+    if typing.get_origin(kind) is Literal:
+        choices = [str(c) for c in typing.get_args(kind)]
+        if text in choices:
+            return text
+        raise ConfigError(f"{where}: expected one of {', '.join(choices)}, got {text!r}")
+    if kind is int:
+        try:
+            return int(text)
+        except ValueError:
+            raise ConfigError(f"{where}: expected an integer, got {text!r}") from None
+    if kind is float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise ConfigError(f"{where}: expected a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: expected a finite number, got {text!r}")
+        return value
+    if kind is str:
+        return text
+    raise ConfigError(f"{where}: cannot be set from the command line")
+
+
+def controller_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``make_controller`` options the flags give (only those given), typed and checked
+    against the options of ``--controller``.
+
+    Raises
+    ------
+    ConfigError
+        A flag or ``--set`` option the controller does not have, or a ``--set`` value that is
+        not of the option's type.
+    """
+    controller = args.controller
+    valid = controller_option_types(controller)
+    options: dict[str, Any] = {}
+    for dest, option in _OPTION_FLAGS.items():
+        value = getattr(args, dest)
+        if value is None:
+            continue
+        if option not in valid:
+            users = [
+                name for name in sorted(CONTROLLERS) if option in controller_option_types(name)
+            ]
+            raise ConfigError(
+                f"{_flag(dest)} applies to controller {', '.join(users)}, not {controller!r}"
+            )
+        options[option] = value
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or not key:
+            raise ConfigError(f"--set wants KEY=VALUE, got {item!r}")
+        if key not in valid:
+            raise _unknown_set_option(key, controller, valid)
+        options[key] = _parse_option(key, value.strip(), valid[key])
+        check = _flag_checks().get(key)
+        if check is not None and isinstance(options[key], (int, float, str)):
+            # An option that has its own flag gets the flag's range check too: --set mu0=0 is
+            # as wrong as --mu0 0.
+            try:
+                check(value.strip())
+            except argparse.ArgumentTypeError as exc:
+                raise ConfigError(f"--set {key}: {exc} (as {_flag(check.dest)})") from None
+    return options
+
+
+def _ms_to_ns(value: float | None) -> int | None:
+    return None if value is None else round(value * _MS)
+
+
+def ecu_config(args: argparse.Namespace) -> EcuConfig:
+    """The :class:`EcuConfig` the flags describe.
+
+    Raises
+    ------
+    ConfigError
+        Inconsistent task flags.
+    """
+    if args.period_ms is not None and args.trigger != "time":
+        raise ConfigError("--period-ms sets the time trigger's period: add --trigger time")
+    return EcuConfig(
+        controller=args.controller,
+        controller_options=controller_options(args),
+        trigger=args.trigger,
+        period_ns=_ms_to_ns(args.period_ms),
+        phase_ns=round(args.phase_ms * _MS),
+        wheel_speed_period_ns=_ms_to_ns(args.wheel_speed_period_ms),
+        timeout_factor=args.timeout_factor,
+        recovery_frames=args.recovery_frames,
+    )
+
+
+class EcuMonitor:
+    """An :class:`EcuNode` with its state changes watched (the Node protocol of ``vbus``).
+
+    Parameters
+    ----------
+    node
+        The hosted ECU.
+    command_id
+        Arbitration id of ``BRAKE_PRESSURE_CMD`` (to count commands apart from status).
+    echo
+        Print each state change on stderr as it happens.
+    """
+
+    def __init__(self, node: EcuNode, command_id: int, *, echo: bool = True) -> None:
+        self.node = node
+        self._echo = echo
+        self._last = node.state
+        self.transitions: Counter[tuple[str, str]] = Counter()
+        self.fault_entries = 0
+        self.commands = 0
+        self.status_frames = 0
+        self._cmd_id = command_id
+
+    def next_deadline_ns(self) -> int | None:
+        """The ECU's next deadline."""
+        return self.node.next_deadline_ns()
+
+    def expected_frame_ns(self) -> int | None:
+        """When the ECU expects its next ``WHEEL_SPEED`` (the runner's poll window)."""
+        return self.node.expected_frame_ns()
+
+    def settle(self) -> None:
+        """The ECU's deferred work, once its answer is on the bus (``EcuNode.settle``)."""
+        self.node.settle()
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        """Tick the ECU and watch its state."""
+        return self._watch(self.node.on_tick(now_ns), now_ns)
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        """Give the ECU a frame and watch its state."""
+        return self._watch(self.node.on_frame(frame, now_ns), now_ns)
+
+    def _watch(self, frames: list[Frame], now_ns: int) -> list[Frame]:
+        for frame in frames:
+            if frame.arbitration_id == self._cmd_id:
+                self.commands += 1
+            else:
+                self.status_frames += 1
+        state = self.node.state
+        if state is not self._last:
+            self.transitions[(self._last.name, state.name)] += 1
+            if state is EcuState.FAULT:
+                self.fault_entries += 1
+            if self._echo:
+                faults = ",".join(sorted(self.node.faults(now_ns))) or "-"
+                say(
+                    f"{PROG}: {now_ns / 1e9:9.3f} s {self._last.name} -> {state.name} "
+                    f"(faults {faults})"
+                )
+            self._last = state
+        return frames
+
+    def summary(self) -> str:
+        """One line for humans: state, fault entries, rejected frames by reason."""
+        rejected = {r.value: n for r, n in self.node.rejected.items() if n}
+        return (
+            f"{PROG}: state {self.node.state.name}, fault entries {self.fault_entries}, "
+            f"commands {self.commands}, status frames {self.status_frames}, "
+            f"rejected {sum(rejected.values())} {rejected or ''}".rstrip()
+        )
+
+
+def _body(args: argparse.Namespace, stop: StopRequest) -> int:
+    codec = load_codec(args.dbc)
+    config = ecu_config(args)
+    check_output_paths(args)
+    secoc = secoc_from_args(args, codec, PROG, ["BRAKE_PRESSURE_CMD"], ["BRAKE_DEMAND"])
+    node = EcuNode(config, codec=codec, secoc=None if secoc is None else secoc[0])
+    monitor = EcuMonitor(node, codec.frame_id("BRAKE_PRESSURE_CMD"))
+    duration = args.duration_s
+    window = args.poll_window_us
+    warn_in_process_bus(args, PROG)
+    hosted = monitor if secoc is None else SecOcHost(monitor, secoc[1])
+    stats = run_node(
+        hosted,
+        args,
+        stop,
+        max_duration_ns=None if duration is None else round(duration * _S),
+        poll_window_ns=None if window is None else round(window * 1_000),
+        prog=PROG,
+        on_open=(lambda: warn_unauthenticated(PROG)) if secoc is None else None,
+    )
+    if secoc is not None:
+        secoc[1].close()  # the last save (each event has saved what it moved already)
+    say(monitor.summary())
+    gone = bus_gone_exit(stats, PROG)
+    return 0 if gone is None else gone
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``brake-ecu``; returns the exit code (module docstring)."""
+    args = build_parser().parse_args(None if argv is None else list(argv))
+    return run_cli(lambda stop: _body(args, stop), debug=args.debug, prog=PROG)

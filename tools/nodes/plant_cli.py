@@ -1,0 +1,392 @@
+"""``brake-plant`` (also ``python -m plant``): the vehicle as a process on a python-can bus.
+
+Runs one stop or a series of stops (``--stops N``) of the quarter car against whatever ECU is
+on the bus, and prints one line per stop on stdout: stopping distance, stop time and the
+closed-form limit (friction-limited with drag, ``plant.limits``). A stop that does not reach
+4 km/h (``--max-stop-s`` or ``--timeout-s`` reached, or SIGINT/SIGTERM/SIGHUP/SIGQUIT while it
+runs) is a ``NOT COMPLETED`` line that says why. Exit code 0 when every stop reached 4 km/h (or
+after a clean stop by a signal), 3 when a stop or the whole run timed out, 1 with one
+``error: ...`` line for a bad configuration or a bus that is gone, 2 with argparse's usage for a
+flag value out of its range.
+
+``--results FILE`` is rewritten after every stop, atomically (a temporary file in the same
+directory, then ``os.replace``): a run killed at any moment leaves the last complete version,
+with every stop finished so far (``"stop_reason": null`` while the run goes on). Nothing
+received ends the run (``vbus.wall``: undecodable datagrams, error/remote/FD frames and
+interface errors are counted by kind, ``wall.rx_dropped`` in the results); a bus on which every
+receive fails for 2 s ends it with ``"stop_reason": "bus gone"``, the reason in
+``"stop_detail"``, and the stop in progress recorded as not completed.
+
+A series of stops is one node on the bus, :class:`tools.nodes.stop_series.StopSeries`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from dbc.codec import Codec
+from plant.actuator import ActuatorParams
+from plant.driver import PanicStop
+from plant.hydraulics import AUTHORITIES
+from plant.limits import road_actuator_limited_stopping_distance_m, road_min_stopping_distance_m
+from plant.node import PlantConfig
+from plant.params import VehicleParams
+from plant.road import Road
+from plant.vehicle import STOP_SPEED_M_S
+from tools.common.cli_args import (
+    WHEEL_SPEED_PERIOD_MS,
+    float_range,
+    non_negative_float,
+    positive_float,
+    positive_int,
+    wheel_speed_period_ms,
+)
+from tools.common.presets import ACTUATORS, ROADS
+from tools.common.runs import make_road_of
+from tools.nodes.config import ConfigError, load_codec
+from tools.nodes.stop_series import (
+    REASON_TIMEOUT,
+    StopResult,
+    StopSeries,
+    result_line,
+)
+from vbus.cli_common import (
+    StopRequest,
+    add_bus_arguments,
+    add_scheduling_arguments,
+    bus_gone_exit,
+    check_output_paths,
+    run_cli,
+    run_node,
+    say,
+    warn_in_process_bus,
+)
+from vbus.secoc_store import (
+    SecOcHost,
+    add_secoc_key_argument,
+    secoc_from_args,
+    warn_unauthenticated,
+)
+from vbus.wall import BUS_GONE, WallRunner, WallStats
+
+PROG = "brake-plant"
+_MS = 1_000_000
+_S = 1_000_000_000
+
+
+#: Exit code when a stop or the run timed out.
+EXIT_INCOMPLETE = 3
+
+#: Highest --speed-kmh: far above any car, and the closed-form limits stay well-behaved.
+MAX_SPEED_KMH = 400.0
+
+
+def driver_pressure_max_bar(codec: Codec) -> float:
+    """The DBC's maximum of ``BRAKE_DEMAND.DriverPressure`` (the plant sends the pedal in it)."""
+    signal = codec.database.get_message_by_name("BRAKE_DEMAND").get_signal_by_name("DriverPressure")
+    if signal.maximum is None:
+        raise ConfigError("BRAKE_DEMAND.DriverPressure needs a maximum in the DBC")
+    return float(signal.maximum)
+
+
+#: Highest --driver-pressure-bar: the shipped DBC's range of BRAKE_DEMAND.DriverPressure (a
+#: ``--dbc`` with a lower one is checked against its own when loaded).
+MAX_DRIVER_PRESSURE_BAR = driver_pressure_max_bar(Codec())
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``brake-plant`` (pure: builds the parser, parses nothing)."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="The quarter-car plant as a CAN node: runs braking stops against the ECU "
+        "on the bus and reports each stopping distance.",
+    )
+    add_bus_arguments(parser)
+    add_scheduling_arguments(parser)
+    stop = parser.add_argument_group("stops")
+    stop.add_argument("--road", choices=sorted(ROADS), default="dry", help="surface (dry)")
+    stop.add_argument(
+        "--change-m",
+        type=positive_float,
+        default=15.0,
+        help="where dry-ice / ice-dry change surface, distance from the start (15 m)",
+    )
+    stop_kmh = STOP_SPEED_M_S * 3.6
+    stop.add_argument(
+        "--speed-kmh",
+        # Above the speed where a stop ends, or there would be no stop to run.
+        type=float_range(stop_kmh, MAX_SPEED_KMH, low_open=True),
+        default=80.0,
+        help=f"initial speed, above {stop_kmh:g} (where a stop ends) and at most "
+        f"{MAX_SPEED_KMH:g} km/h (80 km/h)",
+    )
+    stop.add_argument(
+        "--actuator",
+        choices=sorted(ACTUATORS),
+        default="table2",
+        help="hydraulic lag: table2 τ = 0.3 s (the paper), fast τ = 0.03 s (table2)",
+    )
+    stop.add_argument(
+        "--driver-pressure-bar",
+        type=float_range(0.0, MAX_DRIVER_PRESSURE_BAR, low_open=True),
+        default=150.0,
+        help=f"the driver's pedal pressure, at most {MAX_DRIVER_PRESSURE_BAR:g} bar (150 bar: "
+        "1500 Nm at kb = 10, the actuator saturates)",
+    )
+    stop.add_argument(
+        "--ramp-s",
+        type=non_negative_float,
+        default=0.0,
+        help="pedal rise time (0: a step at the start)",
+    )
+    stop.add_argument(
+        "--hydraulics-authority",
+        choices=AUTHORITIES,
+        default="conventional",
+        help="conventional: the ABS modulator holds or dumps, the wheel pressure never exceeds "
+        "the driver's; brake-by-wire: the ECU's command is applied even above the driver's. "
+        "Either way the hydraulics follow the driver when the ECU hands back (AbsActive 0) or "
+        "its commands time out (conventional)",
+    )
+    stop.add_argument(
+        "--stops", type=positive_int, default=1, help="number of stops in the series (1)"
+    )
+    stop.add_argument(
+        "--pause-s", type=non_negative_float, default=1.0, help="standstill between stops (1 s)"
+    )
+    stop.add_argument(
+        "--max-stop-s",
+        type=positive_float,
+        default=60.0,
+        help="a stop not done by then fails (60 s)",
+    )
+    wire = parser.add_argument_group("wire and run")
+    ws_low, ws_high = WHEEL_SPEED_PERIOD_MS
+    wire.add_argument(
+        "--wheel-speed-period-ms",
+        type=wheel_speed_period_ms,
+        default=None,
+        help=f"WHEEL_SPEED period, {ws_low:g}-{ws_high:g} ms (the DBC's 10 ms); give the ECU "
+        "the same",
+    )
+    wire.add_argument(
+        "--command-timeout-factor",
+        type=positive_int,
+        default=4,
+        help="fall back to the driver's pressure after this many command periods without a "
+        "valid BRAKE_PRESSURE_CMD (4 x 10 ms); raise it on a host that stalls",
+    )
+    wire.add_argument(
+        "--wait-ecu-s",
+        type=non_negative_float,
+        default=10.0,
+        help="before the first stop, stand parked (0 km/h, pedal released) until an ECU "
+        "reports STANDBY or ACTIVE, at most this long, then start anyway (the hydraulics then "
+        "follow the driver's pressure); 0: start at once (10 s)",
+    )
+    wire.add_argument(
+        "--timeout-s",
+        type=positive_float,
+        default=None,
+        help="end the whole run after this many seconds (default: wait + stops x max-stop-s)",
+    )
+    wire.add_argument("--results", metavar="FILE", help="write the stops' results as JSON")
+    wire.add_argument("--dbc", metavar="FILE", help="a DBC to use instead of the shipped one")
+    add_secoc_key_argument(wire)
+    return parser
+
+
+# ---------------------------------------------------------------------------- configuration
+def make_road(name: str, change_m: float) -> Road:
+    """The plant's road: a named surface of :data:`tools.common.presets.ROADS`, changing at
+    ``change_m`` if it changes."""
+    return make_road_of(name, change_m=change_m)
+
+
+def plant_config(args: argparse.Namespace) -> PlantConfig:
+    """The :class:`PlantConfig` of one stop as the flags describe it (their argparse types
+    have checked the ranges)."""
+    ms = args.wheel_speed_period_ms
+    period_ns = None if ms is None else round(ms * _MS)
+    return PlantConfig(
+        vehicle=VehicleParams(),
+        actuator=ACTUATORS[args.actuator](),
+        road=make_road(args.road, args.change_m),
+        initial_speed_m_s=args.speed_kmh / 3.6,
+        driver=PanicStop(pressure_bar=args.driver_pressure_bar, ramp_s=args.ramp_s),
+        wheel_speed_period_ns=period_ns,
+        max_duration_ns=round(args.max_stop_s * _S),
+        command_timeout_factor=args.command_timeout_factor,
+        hydraulics_authority=args.hydraulics_authority,
+    )
+
+
+def closed_form_limit_m(road: str, change_m: float, vehicle: VehicleParams, v0_m_s: float) -> float:
+    """Shortest possible stop from ``v0`` to 4 km/h: peak friction all the way, with drag.
+
+    :func:`plant.limits.road_min_stopping_distance_m` on the road :func:`make_road` builds: on a
+    split road the first surface's closed form up to ``change_m``, the second's from the speed
+    reached there.
+    """
+    return road_min_stopping_distance_m(make_road(road, change_m), vehicle, v0_m_s, STOP_SPEED_M_S)
+
+
+def actuator_limit_m(
+    road: str, change_m: float, vehicle: VehicleParams, actuator: ActuatorParams, v0_m_s: float
+) -> float:
+    """Shortest stop behind the actuator's lag on the same road
+    (:func:`plant.limits.road_actuator_limited_stopping_distance_m`)."""
+    return road_actuator_limited_stopping_distance_m(
+        make_road(road, change_m), vehicle, actuator, v0_m_s, STOP_SPEED_M_S
+    )
+
+
+def _write_json(path: str, data: dict[str, Any]) -> None:
+    """Replace ``path`` with ``data`` atomically: a reader, or a process killed at any moment,
+    sees the old file or the new one whole, never a part (temporary file in the same
+    directory, then ``os.replace``). No ``fsync``: this runs between two events of the run
+    (after each stop), where a disk flush could stall the loop for tens of ms; the rename is
+    atomic for every crash of the process, only not for a power cut."""
+    target = Path(path)
+    # Named after this process (two plants writing one path never share a temporary file);
+    # created as any file the user writes (umask), not private as mkstemp's.
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    try:
+        with tmp.open("w", encoding="utf-8") as out:
+            out.write(json.dumps(data, indent=2) + "\n")
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def wall_summary(stats: WallStats) -> dict[str, Any]:
+    """The runner's statistics as the results file gives them."""
+    return {
+        "ticks": stats.ticks,
+        "late_ticks": stats.late_ticks,
+        "lateness_p50_ms": stats.lateness_percentile_ns(50) / 1e6,
+        "lateness_p99_ms": stats.lateness_percentile_ns(99) / 1e6,
+        "frames_rx": stats.frames_rx,
+        "frames_tx": stats.frames_tx,
+        "tx_errors": stats.tx_errors,
+        "own_echoes_dropped": stats.own_echoes_dropped,
+        "rx_dropped": dict(sorted(stats.rx_dropped.items())),
+        "drained_frames": stats.drained_frames,
+    }
+
+
+# ---------------------------------------------------------------------------- main
+def _body(args: argparse.Namespace, stop: StopRequest) -> int:
+    codec = load_codec(args.dbc)
+    pressure_max = driver_pressure_max_bar(codec)
+    if args.driver_pressure_bar > pressure_max:
+        raise ConfigError(
+            f"--driver-pressure-bar {args.driver_pressure_bar:g} is above the DBC's range of "
+            f"BRAKE_DEMAND.DriverPressure (at most {pressure_max:g} bar)"
+        )
+    config = plant_config(args)
+    timeout_s = args.timeout_s
+    if timeout_s is None:
+        timeout_s = args.wait_ecu_s + args.stops * (args.max_stop_s + args.pause_s) + 1.0
+    check_output_paths(args, "results")
+    secoc = secoc_from_args(args, codec, PROG, ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
+    warn_in_process_bus(args, PROG)
+
+    v0 = config.initial_speed_m_s
+    limit_m = closed_form_limit_m(args.road, args.change_m, config.vehicle, v0)
+    act_limit_m = actuator_limit_m(args.road, args.change_m, config.vehicle, config.actuator, v0)
+
+    runner: list[WallRunner] = []
+
+    def results(stats: WallStats | None) -> dict[str, Any]:
+        """The results file: ``stats`` None while the run goes on."""
+        live = stats if stats is not None else (runner[0].stats if runner else None)
+        return {
+            "settings": {
+                "road": args.road,
+                "change_m": args.change_m,
+                "speed_kmh": args.speed_kmh,
+                "actuator": args.actuator,
+                "driver_pressure_bar": args.driver_pressure_bar,
+                "ramp_s": args.ramp_s,
+                "hydraulics_authority": args.hydraulics_authority,
+                # The period used, also when the DBC's default (no flag) gave it.
+                "wheel_speed_period_ms": series.wheel_speed_period_ns / _MS,
+                "stops": args.stops,
+            },
+            "closed_form_limit_m": limit_m,
+            "actuator_limited_m": act_limit_m,
+            "completed": sum(r.completed for r in series.results),
+            # None: the run had not ended when this was written.
+            "stop_reason": None if stats is None else stats.stop_reason,
+            "stop_detail": None if stats is None else stats.stop_detail or None,
+            "stops": [vars(r) for r in series.results],
+            "wall": None if live is None else wall_summary(live),
+        }
+
+    def report(result: StopResult) -> None:
+        print(result_line(result, limit_m, act_limit_m), flush=True)
+        if args.results is not None and not series.finished:
+            _write_json(args.results, results(None))  # every finished stop, as it ends
+
+    series = StopSeries(
+        config,
+        args.stops,
+        round(args.pause_s * _S),
+        round(args.wait_ecu_s * _S),
+        codec,
+        on_result=report,
+        secoc=None if secoc is None else secoc[0],
+    )
+    stats = run_node(
+        series if secoc is None else SecOcHost(series, secoc[1]),
+        args,
+        stop,
+        stop_when=lambda: series.finished,
+        max_duration_ns=round(timeout_s * _S),
+        prog=PROG,
+        on_open=(lambda: warn_unauthenticated(PROG)) if secoc is None else None,
+        on_runner=runner.append,
+    )
+    if secoc is not None:
+        secoc[1].close()  # the last save (each event has saved what it moved already)
+    # A stop still running when the run ends is reported, not dropped (the series is inert
+    # after, and a finished series has no stop running).
+    if stats.stop_reason == "stopped":
+        series.end(f"stopped by {stop.signal_name}" if stop.signal_name else "stopped")
+    elif stats.stop_reason == "max duration":
+        series.end(REASON_TIMEOUT)
+    elif stats.stop_reason == BUS_GONE:
+        series.end(f"{BUS_GONE}: {stats.stop_detail}")
+    done = sum(r.completed for r in series.results)
+    if args.wait_ecu_s > 0 and series.results and not series.results[0].ecu_ready_at_start:
+        say(
+            f"{PROG}: warning: no ECU ready within {args.wait_ecu_s:g} s; the first stop "
+            "started anyway"
+        )
+    if args.results is not None:
+        _write_json(args.results, results(stats))
+    gone = bus_gone_exit(stats, PROG)
+    if gone is not None:
+        return gone
+    if stats.stop_reason == "stopped":
+        say(f"{PROG}: stopped: {done} of {series.stops} stops completed")
+        return 0
+    if done < series.stops:
+        say(f"{PROG}: {done} of {series.stops} stops completed ({stats.stop_reason})")
+        return EXIT_INCOMPLETE
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``brake-plant``; returns the exit code (module docstring)."""
+    args = build_parser().parse_args(None if argv is None else list(argv))
+    return run_cli(lambda stop: _body(args, stop), debug=args.debug, prog=PROG)

@@ -1,0 +1,328 @@
+"""A series of stops of the plant as one node: the body of ``brake-plant --stops N``.
+
+A series is hosted as one node, :class:`StopSeries`, on one bus and one log: each stop is a
+fresh :class:`plant.node.PlantNode` whose time is shifted to the instant the stop starts.
+Between stops the car stands still with the pedal released for ``--pause-s``, and the plant
+keeps publishing ``WHEEL_SPEED`` (0 m/s) and ``BRAKE_DEMAND`` (0 bar) with alive counters that
+run on across stops: a silent pause, or counters restarting at 0, would make the ECU's receive
+supervision fail (timeout, counter jump) and the next stop would begin with the ECU in FAULT.
+A released pedal resets the ECU's controller, so every stop of a series starts alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from dbc.codec import Codec
+from dbc.errors import FrameError
+from dbc.frame import Frame
+from dbc.schedule import cycle_time_ns
+from dbc.secoc import SecOcContext
+from plant.node import PlantConfig, PlantNode, TraceSample
+
+_MS = 1_000_000
+_S = 1_000_000_000
+#: Messages whose alive counter the series keeps running across stops.
+_COUNTED = ("WHEEL_SPEED", "BRAKE_DEMAND")
+
+#: Why a stop did not complete (``StopResult.incomplete_reason``, the NOT COMPLETED line).
+REASON_MAX_STOP = "--max-stop-s reached"
+REASON_TIMEOUT = "--timeout-s reached"
+
+
+@dataclass
+class StopResult:
+    """One stop of a series (SI units; times of the plant's physics)."""
+
+    index: int
+    completed: bool
+    stopping_distance_m: float | None
+    stop_time_s: float | None
+    distance_at_end_m: float
+    speed_at_end_m_s: float
+    commands_accepted: int
+    rejected_commands: dict[str, int]
+    driver_fallback_s: float
+    started_at_s: float
+    ecu_ready_at_start: bool
+    #: Why the stop did not complete (:data:`REASON_MAX_STOP`, :data:`REASON_TIMEOUT`,
+    #: ``"stopped by SIGINT"``, ...); None when it did.
+    incomplete_reason: str | None = None
+
+
+@dataclass
+class _Running:
+    node: PlantNode
+    start_ns: int
+    fallback_s: list[float] = field(default_factory=lambda: [0.0])
+
+
+class StopSeries:
+    """A series of stops as one node (module docstring); the Node protocol of ``vbus``.
+
+    Parameters
+    ----------
+    config
+        The configuration of every stop.
+    stops
+        Number of stops.
+    pause_ns
+        Standstill between two stops.
+    wait_ecu_ns
+        Before the first stop, wait at most this long for an ``ECU_STATUS`` frame (0: don't).
+    codec
+        Shared codec.
+    on_result
+        Called with each :class:`StopResult` as the stop ends (printing, saving).
+    secoc
+        SecOC on: every stop's node verifies commands with it, and the series secures the
+        ``BRAKE_DEMAND`` it sends (renumbered or parked) with its one transmitter, so the
+        freshness value runs on across stops as the alive counters do.
+    """
+
+    def __init__(
+        self,
+        config: PlantConfig,
+        stops: int,
+        pause_ns: int,
+        wait_ecu_ns: int,
+        codec: Codec,
+        on_result: Any = None,
+        secoc: SecOcContext | None = None,
+    ) -> None:
+        self.config = config
+        self._secoc = secoc
+        demand_spec = codec.secoc_spec("BRAKE_DEMAND")
+        self._demand_tx = (
+            None if secoc is None or demand_spec is None else secoc.transmitter(demand_spec)
+        )
+        self.stops = stops
+        self._pause_ns = pause_ns
+        self._codec = codec
+        self._on_result = on_result
+        self._status_id = (codec.frame_id("ECU_STATUS"), False)
+        self._counters = dict.fromkeys(_COUNTED, 0)
+        # The periods every stop's PlantNode publishes at, so the pauses keep the same rate.
+        self._periods = {
+            "WHEEL_SPEED": cycle_time_ns(codec, "WHEEL_SPEED", config.wheel_speed_period_ns),
+            "BRAKE_DEMAND": cycle_time_ns(codec, "BRAKE_DEMAND", config.brake_demand_period_ns),
+        }
+        self.results: list[StopResult] = []
+        self._ended = False
+        self.ecu_ready = False
+        self._running: _Running | None = None
+        # While waiting or pausing: when the next stop starts and when parked frames are due.
+        self._start_at_ns: int | None = wait_ecu_ns if wait_ecu_ns > 0 else 0
+        self._waiting = wait_ecu_ns > 0
+        # While waiting the car stands parked on the wire: an ECU left in FAULT by an earlier
+        # plant recovers on these frames before the first stop, instead of during it.
+        self._parked_due: dict[str, int] | None = (
+            dict.fromkeys(_COUNTED, 0) if self._waiting else None
+        )
+        self._ecu_ready_at_start = False
+
+    # ------------------------------------------------------------------ status
+    @property
+    def finished(self) -> bool:
+        """True after the last stop, or once :meth:`end` was called."""
+        return self._ended or len(self.results) >= self.stops
+
+    @property
+    def wheel_speed_period_ns(self) -> int:
+        """The ``WHEEL_SPEED`` period the series publishes at: the configured one, else the
+        DBC's."""
+        return self._periods["WHEEL_SPEED"]
+
+    @property
+    def running(self) -> PlantNode | None:
+        """The plant node of the stop in progress."""
+        return None if self._running is None else self._running.node
+
+    # ------------------------------------------------------------------ node protocol
+    def next_deadline_ns(self) -> int | None:
+        """The running stop's deadline (shifted), or the next parked frame / stop start."""
+        if self.finished:
+            return None
+        run = self._running
+        if run is not None:
+            inner = run.node.next_deadline_ns()
+            return None if inner is None else inner + run.start_ns
+        deadlines = [] if self._start_at_ns is None else [self._start_at_ns]
+        if self._parked_due is not None:
+            deadlines += self._parked_due.values()
+        return min(deadlines) if deadlines else None
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        """Run the stop in progress, or publish the standstill and start the next stop."""
+        run = self._running
+        if run is not None:
+            out = self._recount(run.node.on_tick(now_ns - run.start_ns))
+            self._check_finished(now_ns)
+            return out
+        out = self._parked(now_ns)
+        if self._start_at_ns is not None and now_ns >= self._start_at_ns:
+            out += self._start(now_ns)
+        return out
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        """Give the running stop its commands; note the ECU's status frames."""
+        if (frame.arbitration_id, frame.is_extended_id) == self._status_id:
+            self.ecu_ready = self._ecu_ready(frame)
+            if self._waiting and self.ecu_ready:
+                return self._start(now_ns)
+        run = self._running
+        if run is None:
+            return []
+        out = self._recount(run.node.on_frame(frame, now_ns - run.start_ns))
+        self._check_finished(now_ns)
+        return out
+
+    def end(self, reason: str) -> None:
+        """The run is over: record the stop in progress, if any, as not completed for
+        ``reason`` (reported through ``on_result`` like a stop that ran out of
+        ``--max-stop-s``); nothing runs after."""
+        run = self._running
+        self._ended = True
+        self._start_at_ns = None
+        self._parked_due = None
+        if run is not None:
+            self._record(run, reason)
+
+    # ------------------------------------------------------------------ internals
+    def _ecu_ready(self, frame: Frame) -> bool:
+        """An ECU_STATUS of an ECU that supervises us healthily (STANDBY or ACTIVE)."""
+        try:
+            state = self._codec.decode(frame).signals.get("EcuState")
+        except FrameError:
+            return False  # a corrupt status says nothing; the next one will
+        return state in ("STANDBY", "ACTIVE")
+
+    def _start(self, now_ns: int) -> list[Frame]:
+        self._waiting = False
+        self._start_at_ns = None
+        self._parked_due = None
+        fallback = [0.0]
+        node_ref: list[PlantNode] = []
+        last_t = [0.0]
+
+        def trace(sample: TraceSample) -> None:
+            # Time the hydraulics followed the driver because no valid command held (ECU
+            # absent, restarting or late), judged at mid-step, where the segment cut it.
+            mid_ns = round(0.5 * (last_t[0] + sample.t_s) * 1e9)
+            if not node_ref[0].command_active(mid_ns):
+                fallback[0] += sample.t_s - last_t[0]
+            last_t[0] = sample.t_s
+
+        node = PlantNode(self.config, codec=self._codec, trace=trace, secoc=self._secoc)
+        node_ref.append(node)
+        self._running = _Running(node, now_ns, fallback)
+        self._ecu_ready_at_start = self.ecu_ready
+        out = self._recount(node.on_tick(0))
+        self._check_finished(now_ns)
+        return out
+
+    def _check_finished(self, now_ns: int) -> None:
+        run = self._running
+        if run is None or not run.node.finished:
+            return
+        # A finished node without a stopping distance ran out of its time (--max-stop-s).
+        self._record(run, None if run.node.stopping_distance_m is not None else REASON_MAX_STOP)
+        if not self.finished:
+            # Strictly after now: a runner that just ticked at now_ns wants a later deadline.
+            self._start_at_ns = now_ns + max(self._pause_ns, 1)
+            self._parked_due = dict.fromkeys(_COUNTED, now_ns + 1)
+
+    def _record(self, run: _Running, incomplete_reason: str | None) -> None:
+        """The stop of ``run`` is over: its result, kept and handed to ``on_result``."""
+        node = run.node
+        result = StopResult(
+            index=len(self.results) + 1,
+            completed=incomplete_reason is None,
+            stopping_distance_m=node.stopping_distance_m,
+            stop_time_s=node.stop_time_s,
+            distance_at_end_m=node.state.distance_m,
+            speed_at_end_m_s=node.state.v_m_s,
+            commands_accepted=node.commands_accepted,
+            rejected_commands=dict(node.rejected),
+            driver_fallback_s=run.fallback_s[0],
+            started_at_s=run.start_ns / 1e9,
+            ecu_ready_at_start=self._ecu_ready_at_start,
+            incomplete_reason=incomplete_reason,
+        )
+        self.results.append(result)
+        self._running = None
+        if self._on_result is not None:
+            self._on_result(result)
+
+    def _parked(self, now_ns: int) -> list[Frame]:
+        due = self._parked_due
+        if due is None:
+            return []
+        out: list[Frame] = []
+        for name in _COUNTED:
+            if now_ns < due[name]:
+                continue
+            period = self._periods[name]
+            due[name] += ((now_ns - due[name]) // period + 1) * period
+            if name == "WHEEL_SPEED":
+                signals: dict[str, float | int | str] = {
+                    "WheelSpeed": 0.0,
+                    "VehicleSpeed": 0.0,
+                    "WheelSpeedValid": 1,
+                    "VehicleSpeedValid": 1,
+                }
+            else:
+                signals = {"DriverPressure": 0.0, "PedalPressed": 0}
+            self._append_secured(out, name, self._codec.encode(name, signals, self._counters[name]))
+            self._counters[name] += 1
+        return out
+
+    def _append_secured(self, out: list[Frame], name: str, frame: Frame) -> None:
+        """Append `frame`, secured first if it is a BRAKE_DEMAND and SecOC is on (a frame
+        without a freshness value left is not sent: counted by the transmitter)."""
+        tx = self._demand_tx
+        if tx is None or name != "BRAKE_DEMAND":
+            out.append(frame)
+            return
+        secured = tx.secure(frame)
+        if secured is not None:
+            out.append(secured)
+
+    def _recount(self, frames: list[Frame]) -> list[Frame]:
+        """Re-encode the stop's protected frames with the series' running alive counters."""
+        out: list[Frame] = []
+        for frame in frames:
+            name = self._codec.message_name(frame.arbitration_id)
+            if name not in self._counters:
+                out.append(frame)
+                continue
+            decoded = self._codec.decode(frame)
+            renumbered = self._codec.encode(name, decoded.signals, self._counters[name])
+            self._append_secured(out, name, renumbered)
+            self._counters[name] += 1
+        return out
+
+
+def result_line(result: StopResult, limit_m: float, actuator_limit_m: float | None) -> str:
+    """The one line printed per stop."""
+    head = f"stop {result.index}: "
+    if result.completed and result.stopping_distance_m is not None:
+        assert result.stop_time_s is not None
+        head += f"{result.stopping_distance_m:.2f} m in {result.stop_time_s:.3f} s"
+    else:
+        why = f" ({result.incomplete_reason})" if result.incomplete_reason else ""
+        head += (
+            f"NOT COMPLETED{why}: {result.speed_at_end_m_s * 3.6:.1f} km/h after "
+            f"{result.distance_at_end_m:.2f} m"
+        )
+    head += f"; closed-form limit {limit_m:.2f} m"
+    if actuator_limit_m is not None:
+        head += f", actuator-limited {actuator_limit_m:.2f} m"
+    head += (
+        f"; commands {result.commands_accepted}, driver fallback {result.driver_fallback_s:.3f} s"
+    )
+    rejected = sum(result.rejected_commands.values())
+    if rejected:
+        head += f", rejected {rejected}"
+    return head

@@ -1,0 +1,230 @@
+"""`brake-study`: the chattering study (issue 7) — run the matrix, write results, report, figures.
+
+Each run stops a quarter car from 80 km/h to 4 km/h under one controller, road, actuator and
+timing (:mod:`tools.common.presets`); runs are spread over a process pool. Outputs in ``--out``:
+``results.json``, ``report.md``, ``figures/*.png`` and ``logs/*.log`` (candump, simulated runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import multiprocessing
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from tools.campaign.runner import run_local
+from tools.common.output import make_output_dir
+from tools.common.progress import Progress
+from tools.common.versions import versions
+from tools.study import figures, matrix, report, report_security
+from tools.study.rows import execute, mechanism
+from vbus.cli_common import add_bus_flags
+from vbus.errors import VbusError
+from vbus.log import check_output_dir
+from vbus.secoc_store import add_secoc_key_argument
+
+LOG = logging.getLogger(__name__)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``brake-study`` (pure: no side effects)."""
+    p = argparse.ArgumentParser(
+        prog="brake-study",
+        description="Chattering study: FBL vs FBL+PID, continuous and behind a simulated CAN bus.",
+    )
+    p.add_argument("--out", default="out/study", help="output directory (default out/study)")
+    p.add_argument("--quick", action="store_true", help="a small subset for a fast look")
+    p.add_argument("--config", metavar="FILE", help="JSON or TOML overriding matrix keys")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: cpu count)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the simulated bus")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="key cases with the ECU as a separate process on the bus -i/-c; adds the 'Real "
+        "bus' section and rows to --out",
+    )
+    add_bus_flags(p, "CAN bus of --realtime (unset: python-can's config file and CAN_* vars)")
+    p.add_argument(
+        "--cases",
+        metavar="LIST",
+        help="with --realtime: controller:road[:actuator[:kmh]],... (default fbl and fblpid on "
+        "dry from 80 km/h and icy from 40 km/h, fast actuator)",
+    )
+    p.add_argument("--stops", type=int, help="with --realtime: stops per case (2)")
+    p.add_argument(
+        "--secoc",
+        action="store_true",
+        help="simulated runs with AUTOSAR SecOC on BRAKE_PRESSURE_CMD and BRAKE_DEMAND (a key "
+        "per run derived from the seed; the physics is the same as without)",
+    )
+    add_secoc_key_argument(p)
+    p.add_argument("--debug", action="store_true", help="tracebacks and debug logging")
+    return p
+
+
+_REALTIME_ONLY = {
+    "interface": "-i/--interface",
+    "channel": "-c/--channel",
+    "bitrate": "-b/--bitrate",
+    "bus_config": "--bus-config",
+    "cases": "--cases",
+    "stops": "--stops",
+    "secoc_key": "--secoc-key",
+}
+_SIMULATED_ONLY = {
+    "quick": "--quick",
+    "config": "--config",
+    "workers": "--workers",
+    "no_figures": "--no-figures",
+    "secoc": "--secoc",
+}
+
+
+def _given(value: object) -> bool:
+    return value is not None and value is not False  # 0 is a value given (--workers 0)
+
+
+def flag_conflict(args: argparse.Namespace) -> str | None:
+    """The message for flags that would do nothing in this mode, None if there are none."""
+    if args.realtime:
+        unused = [flag for dest, flag in _SIMULATED_ONLY.items() if _given(getattr(args, dest))]
+        return f"{', '.join(unused)}: not with --realtime" if unused else None
+    unused = [flag for dest, flag in _REALTIME_ONLY.items() if _given(getattr(args, dest))]
+    return f"{', '.join(unused)}: only with --realtime" if unused else None
+
+
+def run_all(
+    specs: Sequence[matrix.RunSpec], seed: int, out: Path, workers: int
+) -> list[dict[str, Any]]:
+    """Run every spec (in a pool when ``workers`` > 1), in spec order, with a progress bar."""
+    jobs = [(spec, seed, str(out)) for spec in specs]
+    rows: list[dict[str, Any]] = [{} for _ in jobs]
+    progress = Progress("runs", "brake-study: ")
+    progress(0, len(jobs))
+    if workers <= 1:
+        for i, job in enumerate(jobs):
+            rows[i] = _job(job)
+            progress(i + 1, len(jobs))
+        return rows
+    # Longest runs (icy, simulated bus) first keep both cores busy to the end.
+    order = sorted(range(len(jobs)), key=lambda i: -_cost(specs[i]))
+    ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
+    with ctx.Pool(workers) as pool:
+        results = pool.imap_unordered(_indexed_job, [(i, jobs[i]) for i in order])
+        for done, (i, row) in enumerate(results, start=1):
+            rows[i] = row
+            progress(done, len(jobs))
+    return rows
+
+
+def _cost(spec: matrix.RunSpec) -> float:
+    road = 4.0 if spec.road == "icy" else 1.5 if spec.road == "dry-ice" else 1.0
+    bus = 3.0 + 0.01 / max(spec.timing.period_s, 1e-3) if spec.timing.on_bus else 1.0
+    return road * bus
+
+
+def _job(job: tuple[matrix.RunSpec, int, str]) -> dict[str, Any]:
+    spec, seed, out = job
+    return execute(spec, seed, Path(out))
+
+
+def _indexed_job(item: tuple[int, tuple[matrix.RunSpec, int, str]]) -> tuple[int, dict[str, Any]]:
+    return item[0], _job(item[1])
+
+
+def study(args: argparse.Namespace) -> int:
+    """Run the configured study and write every output; returns the exit code."""
+    config: dict[str, Any] = dict(matrix.QUICK_CONFIG if args.quick else matrix.DEFAULT_CONFIG)
+    if args.config:
+        config.update(matrix.load_config(args.config))
+    specs = matrix.build_matrix(config)
+    if args.secoc:
+        specs = [dataclasses.replace(spec, secoc=True) for spec in specs]
+    seed = int(args.seed if args.seed is not None else config.get("seed", 1))
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise matrix.ConfigError("--workers must be at least 1")
+    out = make_output_dir(args.out, "logs")
+    print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
+    started = time.monotonic()
+    rows = run_all(specs, seed, out, workers)
+    security_rows = run_local(
+        report_security.cases(seed, bool(args.quick)), report_security.criteria(), workers=workers
+    )
+    periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
+    traces = {row["key"]: row.pop("trace") for row in rows if "trace" in row}
+    wall = time.monotonic() - started
+    doc = {
+        "seed": seed,
+        "versions": versions(),
+        "quick": bool(args.quick),
+        "secoc": bool(args.secoc),
+        "config": config,
+        "wall_time_s": wall,
+        "mechanism": mechanism(periods),
+        "runs": rows,
+        "security": {"cases": security_rows},
+    }
+    (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    figure_files: list[str] = []
+    if not args.no_figures:
+        figure_files = figures.make_figures(rows, traces, out / "figures")
+    text = report.render(doc, figure_files)
+    (out / "report.md").write_text(text, encoding="utf-8")
+    for line in report.headline(doc):
+        print(line, file=sys.stderr)
+    print(f"brake-study: {len(rows)} runs in {wall:.1f} s; wrote {out}/report.md", file=sys.stderr)
+    return 0
+
+
+PROG = "brake-study"
+
+
+def _error(message: object) -> int:
+    """One ``brake-study: error: ...`` line on stderr (as the other tools), exit code 1."""
+    print(f"{PROG}: error: {' '.join(str(message).split())}", file=sys.stderr)
+    return 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``brake-study``."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.debug else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    conflict = flag_conflict(args)
+    if conflict is not None:
+        return _error(conflict)
+    try:
+        check_output_dir(args.out, "--out")
+    except VbusError as exc:
+        return _error(exc)
+    if args.realtime:
+        from tools.study import realtime as study_realtime
+        from tools.study.realtime_timing import RealtimeError
+
+        try:
+            return study_realtime.run(args)
+        except (RealtimeError, VbusError, OSError) as exc:
+            if args.debug:
+                raise
+            return _error(exc)
+    try:
+        return study(args)
+    except (matrix.ConfigError, VbusError, OSError, ValueError) as exc:
+        if args.debug:
+            raise
+        return _error(exc)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,204 @@
+"""Run specifications of the chattering study: the default and --quick matrices, config files.
+
+A run is one stop from 80 km/h to 4 km/h: a controller (and variant), a road, an actuator, the
+open model parameters (λ0, κ) and a timing. The study does not run the full factorial:
+
+- core: FBL and FBL+PID × {dry, icy, dry→ice} × τ ∈ {0.3, 0.03} s × every timing;
+- variants (FBL on eq. 12 as printed, PID structures b and c, anti-windup) and baselines (no ABS,
+  PI, rule-based) × the same roads and actuators × the reduced timing set;
+- sensitivity of λ0 and κ: FBL and FBL+PID on dry and icy, τ = 0.3 s, continuous timing;
+- ablation of the sample-and-hold loop (group ``ablation``): FBL and FBL+PID on dry and icy, both
+  actuators, the direct loop at each bus sample period with zero-order hold, first on exact
+  measurements (``zoh-<T>ms``), then on measurements quantised to the DBC's resolutions
+  (``zohq-<T>ms``); beside the core ``can-<T>ms`` run this splits the bus effect into sampling,
+  quantisation and the bus itself;
+- the friction estimate (group ``estimated``): FBL and FBL+PID with ``friction="estimated"`` on
+  the dry-to-ice road, continuous and can-10ms, both actuators.
+
+A config file (JSON or TOML) overrides any of the top-level keys of :data:`DEFAULT_CONFIG`.
+``hydraulics_authority`` (``"conventional"`` or ``"brake-by-wire"``, :mod:`plant.hydraulics`)
+is the plant node's for every run on the bus; the direct loop (continuous and ablation runs)
+applies the controller's command as the paper does. With the study's panic stop (150 bar from
+t = 0, above the ECU's 120 bar torque cap) the conventional cap never binds.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from plant.hydraulics import AUTHORITIES
+from tools.common.presets import (
+    ABLATION_TIMINGS,
+    ALL_TIMINGS,
+    DEFAULT_KAPPA,
+    DEFAULT_LAMBDA0,
+    ROADS,
+    TIMINGS,
+    VARIANTS,
+    ConfigError,
+    RunSpec,
+)
+
+__all__ = [
+    "DEFAULT_CONFIG",
+    "QUICK_CONFIG",
+    "ConfigError",
+    "RunSpec",
+    "build_matrix",
+    "load_config",
+]
+
+
+DEFAULT_CONFIG: dict[str, Any] = {
+    "roads": ["dry", "icy", "dry-ice"],
+    "tau_s": [0.3, 0.03],
+    "core_variants": ["default-fbl", "default-fblpid"],
+    "core_timings": list(TIMINGS),
+    "extra_variants": ["printed-eq12", "structure-b", "structure-c", "antiwindup",
+                       "no-abs", "pi", "rule"],
+    "extra_timings": ["continuous", "can-10ms"],
+    "sensitivity_roads": ["dry", "icy"],
+    "sensitivity_tau_s": [0.3],
+    "lambda0": [0.15, 0.25],
+    "kappa": [20.0, 100.0],
+    "log_timings": ["can-10ms", "can-20ms", "can-10ms-loss5"],
+    "ablation_variants": ["default-fbl", "default-fblpid"],
+    "ablation_roads": ["dry", "icy"],
+    "ablation_timings": list(ABLATION_TIMINGS),
+    "estimated_variants": ["estimated-fbl", "estimated-fblpid"],
+    "estimated_roads": ["dry-ice"],
+    "estimated_timings": ["continuous", "can-10ms"],
+    "hydraulics_authority": "conventional",
+    "seed": 1,
+}  # fmt: skip
+
+QUICK_CONFIG: dict[str, Any] = {
+    "roads": ["dry", "icy"],
+    "tau_s": [0.3],
+    "core_variants": ["default-fbl", "default-fblpid"],
+    "core_timings": ["continuous", "can-10ms"],
+    "extra_variants": [],
+    "extra_timings": [],
+    "sensitivity_roads": [],
+    "sensitivity_tau_s": [],
+    "lambda0": [],
+    "kappa": [],
+    "log_timings": ["can-10ms"],
+    "ablation_variants": ["default-fbl", "default-fblpid"],
+    "ablation_roads": ["dry"],
+    "ablation_timings": ["zoh-10ms", "zohq-10ms"],
+    "estimated_variants": [],
+    "estimated_roads": [],
+    "estimated_timings": [],
+    "hydraulics_authority": "conventional",
+    "seed": 1,
+}
+
+
+def _names(config: Mapping[str, Any], key: str, known: Mapping[str, Any]) -> list[str]:
+    values = config[key]
+    if not isinstance(values, list) or not all(isinstance(v, str) for v in values):
+        raise ConfigError(f"{key}: expected a list of names")
+    for v in values:
+        if v not in known:
+            raise ConfigError(f"{key}: unknown {v!r}; known: {', '.join(known)}")
+    return list(values)
+
+
+def _numbers(config: Mapping[str, Any], key: str) -> list[float]:
+    values = config[key]
+    ok = isinstance(values, list) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in values
+    )
+    if not ok:
+        raise ConfigError(f"{key}: expected a list of positive numbers")
+    return [float(v) for v in values]
+
+
+def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
+    """The run specs of a (validated) configuration, core runs first, without duplicates."""
+    unknown = set(config) - set(DEFAULT_CONFIG)
+    if unknown:
+        raise ConfigError(f"unknown config key(s): {', '.join(sorted(unknown))}")
+    cfg = {**DEFAULT_CONFIG, **config}
+    roads = _names(cfg, "roads", ROADS)
+    taus = _numbers(cfg, "tau_s")
+    logged = set(_names(cfg, "log_timings", TIMINGS))
+    authority = cfg["hydraulics_authority"]
+    if authority not in AUTHORITIES:
+        raise ConfigError(f"hydraulics_authority: expected one of {', '.join(AUTHORITIES)}")
+    specs: dict[str, RunSpec] = {}
+
+    def add(
+        group: str,
+        variant: str,
+        road: str,
+        tau: float,
+        timing: str,
+        lambda0: float = DEFAULT_LAMBDA0,
+        kappa: float = DEFAULT_KAPPA,
+    ) -> None:
+        controller, options = VARIANTS[variant]
+        is_log = group == "core" and timing in logged and road != "dry-ice" and tau == taus[0]
+        spec = RunSpec(group, variant, controller, road, tau, ALL_TIMINGS[timing],
+                       lambda0=lambda0, kappa=kappa, options=options, log=is_log,
+                       hydraulics_authority=authority)  # fmt: skip
+        specs.setdefault(spec.key, spec)
+
+    for variant in _names(cfg, "core_variants", VARIANTS):
+        for road in roads:
+            for tau in taus:
+                for timing in _names(cfg, "core_timings", TIMINGS):
+                    add("core", variant, road, tau, timing)
+    for variant in _names(cfg, "extra_variants", VARIANTS):
+        for road in roads:
+            for tau in taus:
+                for timing in _names(cfg, "extra_timings", TIMINGS):
+                    add("variant", variant, road, tau, timing)
+    for variant in ("default-fbl", "default-fblpid"):
+        for road in _names(cfg, "sensitivity_roads", ROADS):
+            for tau in _numbers(cfg, "sensitivity_tau_s"):
+                for lam in _numbers(cfg, "lambda0"):
+                    add("sensitivity", variant, road, tau, "continuous", lambda0=lam)
+                for kap in _numbers(cfg, "kappa"):
+                    add("sensitivity", variant, road, tau, "continuous", kappa=kap)
+    for group, kind in (("ablation", ABLATION_TIMINGS), ("estimated", TIMINGS)):
+        for variant in _names(cfg, f"{group}_variants", VARIANTS):
+            for road in _names(cfg, f"{group}_roads", ROADS):
+                for tau in taus:
+                    for timing in _names(cfg, f"{group}_timings", kind):
+                        add(group, variant, road, tau, timing)
+    return list(specs.values())
+
+
+def _toml(path: Path) -> Any:
+    if sys.version_info >= (3, 11):
+        import tomllib
+
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    raise ConfigError(f"{path}: TOML needs Python 3.11; use a .json file")  # pragma: no cover
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read a study config file, ``.json`` or ``.toml`` (keys of :data:`DEFAULT_CONFIG`)."""
+    p = Path(path)
+    try:
+        if p.suffix.lower() == ".json":
+            data = json.loads(p.read_text(encoding="utf-8"))
+        elif p.suffix.lower() == ".toml":
+            data = _toml(p)
+        else:
+            raise ConfigError(f"{p}: a config must be a .json or .toml file")
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read: {exc.strerror}") from None
+    except ValueError as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(f"{p}: invalid {p.suffix[1:]}: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: the top level must be an object/table")
+    return data

@@ -1,0 +1,361 @@
+"""``brake-study --realtime``: the key cases with the ECU as a separate process on a real bus.
+
+For each case (controller, road, actuator, start speed) this process starts ``python -m ecu``
+and then ``python -m plant --stops N`` on the given python-can bus, each with ``--log``. The
+plant's log holds its own frames stamped as sent and the ECU's stamped as received (kernel
+time), the ECU's log the reverse, all on this host's ``CLOCK_REALTIME``. From the two logs:
+
+- **sample period and jitter** of ``WHEEL_SPEED``: gaps between consecutive frames as the plant
+  sent them and as the ECU received them; jitter is |gap − T| (T the nominal period), p50/p99;
+  a *late* sample is a gap at the ECU above 1.5 T;
+- **send lateness and skipped slots** of ``WHEEL_SPEED`` on the plant's grid t0 + kT (t0 its
+  usual send phase): a late tick sends one frame in place of all the slots due meanwhile,
+  so a slot without a send of its own is *skipped* by the sender (a longer gap, not a lost
+  frame);
+- **one-way delays**: a frame's receive stamp minus the same frame's send stamp (frames matched
+  by their bytes, which carry the alive counter and CRC, latest send not after the receive);
+  a frame sent and never received is *lost*;
+- **ECU latency** (``WHEEL_SPEED`` in → ``BRAKE_PRESSURE_CMD`` out, both in the ECU's log): for
+  each received ``WHEEL_SPEED`` the first command sent before the next one;
+- **loop latency** (plant sends ``WHEEL_SPEED`` → plant receives the answering command); a
+  *late* command arrived more than one period T after the sample it answers.
+
+Only frames inside a stop count (a stop spans the plant's ``PLANT_STATE`` frames, which it
+publishes during stops only). The control metrics of each stop come from ``PLANT_STATE``
+(TrueSlip, BrakeTorque, Distance, TrueVehicleSpeed; every 10 ms) and the commands the plant
+received, through :func:`tools.common.metrics.run_metrics`; the exact stopping distance and time
+come from the plant's ``--results`` JSON.
+
+Each case is then simulated in this process (:mod:`vbus.sim`) with a timing profile built from
+what was measured (:func:`measured_profile`), and the simulated run's metrics are computed twice:
+from the plant's 1 ms trace (as every study run) and from its log's ``PLANT_STATE`` frames, the
+same extraction as the real stops, so that real and simulated rows compare like with like.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from dbc.codec import Codec
+from tools.common.output import make_output_dir
+from tools.common.presets import (
+    DEFAULT_KAPPA,
+    DEFAULT_LAMBDA0,
+    DRIVER_PRESSURE_BAR,
+)
+from tools.study import report_realtime
+from tools.study.realtime_cases import (
+    DEFAULT_STOPS,
+    MAX_STOP_S,
+    PAUSE_S,
+    TIMEOUT_FACTOR,
+    WAIT_ECU_S,
+    Case,
+    base_row,
+    make_car,
+    metrics_row,
+    parse_cases,
+)
+from tools.study.realtime_timing import (
+    RealtimeError,
+    Record,
+    StopEnd,
+    decode,
+    read_records,
+    select,
+    stop_windows,
+    timing_of_window,
+    trace_from_log,
+    within,
+)
+from tools.study.realtime_twin import pool_timing, sim_row
+from vbus.busconfig import open_bus
+from vbus.cli_common import IN_PROCESS_INTERFACES
+from vbus.secoc_store import read_key
+
+LOG = logging.getLogger(__name__)
+
+
+# ----------------------------------------------------------------------------- the real run
+@dataclass
+class RealRun:
+    """Files and exit codes of one case on the real bus."""
+
+    case: Case
+    plant_log: Path
+    ecu_log: Path
+    results: dict[str, Any]
+    plant_rc: int
+    ecu_rc: int | None
+    wall_s: float
+
+
+def bus_flags(args: argparse.Namespace) -> list[str]:
+    """The shared bus flags (``-i -c -b --bus-config``) given, for the ECU and plant processes."""
+    flags: list[str] = []
+    for flag, value in (
+        ("-i", args.interface),
+        ("-c", args.channel),
+        ("-b", args.bitrate),
+        ("--bus-config", args.bus_config),
+    ):
+        if value is not None:
+            flags += [flag, str(value)]
+    return flags
+
+
+def _stop_process(proc: subprocess.Popen[bytes], timeout_s: float = 10.0) -> int | None:
+    """SIGTERM (the CLIs flush their logs on it), then kill if it does not end."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        return proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=timeout_s)
+        return None
+
+
+def run_real_case(
+    case: Case,
+    bus: Sequence[str],
+    stops: int,
+    logs: Path,
+    python: str = sys.executable,
+    secoc: Sequence[str] = (),
+) -> RealRun:
+    """Run one case: ``python -m ecu`` in the background, ``python -m plant`` to the end.
+
+    stdout/stderr of both land in ``logs`` next to their CAN logs. ``secoc``: flags both
+    processes get (``--secoc-key FILE``: one key file, its freshness state shared).
+
+    Raises
+    ------
+    RealtimeError
+        The plant wrote no results (its stderr's last line says why).
+    """
+    stem = logs / case.key
+    paths = {k: Path(f"{stem}_{k}") for k in ("plant.log", "ecu.log", "plant.json",
+                                               "plant.txt", "ecu.txt")}  # fmt: skip
+    for p in paths.values():
+        p.unlink(missing_ok=True)
+    ecu_cmd = [
+        python, "-m", "ecu", *bus, "--controller", case.controller,
+        "--mu0", f"{case.mu0:g}", "--lambda0", f"{DEFAULT_LAMBDA0:g}", "--kappa",
+        f"{DEFAULT_KAPPA:g}", "--timeout-factor", str(TIMEOUT_FACTOR),
+        "--log", str(paths["ecu.log"]), *secoc,
+        "--duration-s", f"{WAIT_ECU_S + stops * (MAX_STOP_S + PAUSE_S) + 30.0:g}",
+    ]  # fmt: skip
+    plant_cmd = [
+        python, "-m", "plant", *bus, "--road", case.road, "--speed-kmh", f"{case.speed_kmh:g}",
+        "--actuator", case.actuator, "--stops", str(stops), "--pause-s", f"{PAUSE_S:g}",
+        "--driver-pressure-bar", f"{DRIVER_PRESSURE_BAR:g}", "--max-stop-s", f"{MAX_STOP_S:g}",
+        "--wait-ecu-s", f"{WAIT_ECU_S:g}", "--command-timeout-factor", str(TIMEOUT_FACTOR),
+        "--log", str(paths["plant.log"]), "--results", str(paths["plant.json"]), *secoc,
+    ]  # fmt: skip
+    started = time.monotonic()
+    with paths["ecu.txt"].open("wb") as ecu_out, paths["plant.txt"].open("wb") as plant_out:
+        ecu = subprocess.Popen(ecu_cmd, stdout=ecu_out, stderr=subprocess.STDOUT,
+                               stdin=subprocess.DEVNULL)  # fmt: skip
+        try:
+            plant = subprocess.run(
+                plant_cmd, stdout=plant_out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                timeout=WAIT_ECU_S + stops * (MAX_STOP_S + PAUSE_S) + 60.0, check=False,
+            )  # fmt: skip
+        finally:
+            ecu_rc = _stop_process(ecu)
+    wall = time.monotonic() - started
+    if not paths["plant.json"].is_file() or not paths["ecu.log"].is_file():
+        text = paths["plant.txt"].read_text(errors="replace").strip().splitlines()
+        why = text[-1] if text else "no output"
+        raise RealtimeError(f"{case.key}: the plant process wrote no results ({why})")
+    return RealRun(case, paths["plant.log"], paths["ecu.log"],
+                   json.loads(paths["plant.json"].read_text(encoding="utf-8")),
+                   plant.returncode, ecu_rc, wall)  # fmt: skip
+
+
+def _status_faults(plant: Sequence[Record], codec: Codec, t0: int, t1: int) -> int:
+    return sum(
+        1
+        for r in within(select(plant, "ECU_STATUS", is_rx=True), t0, t1)
+        if decode(codec, r).get("EcuState") == "FAULT"
+    )
+
+
+def real_rows(
+    run: RealRun, interface: str, codec: Codec
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The results.json rows of a case's stops, and the case's pooled timing."""
+    plant = read_records(run.plant_log, codec)
+    ecu = read_records(run.ecu_log, codec)
+    period_ns = int(codec.period_ns("WHEEL_SPEED") or 10_000_000)
+    car = make_car(run.case)
+    windows = stop_windows(plant, codec)
+    stop_results = run.results.get("stops", [])
+    commands = select(plant, "BRAKE_PRESSURE_CMD", is_rx=True)
+    if not commands:
+        raise RealtimeError(
+            f"{run.case.key}: the plant received no BRAKE_PRESSURE_CMD from the ECU process "
+            f"(see {run.ecu_log.with_suffix('.txt')})"
+        )
+    rows: list[dict[str, Any]] = []
+    pooled_ws: list[dict[str, Any]] = []
+    for index, (window, result) in enumerate(zip(windows, stop_results, strict=False), start=1):
+        t0, t1 = window[0].t_ns, window[-1].t_ns
+        timing = timing_of_window(plant, ecu, t0, t1, period_ns)
+        pooled_ws.append(timing)
+        end = StopEnd(result.get("stopping_distance_m"), result.get("stop_time_s"))
+        trace, states = trace_from_log(window, commands, end, car, codec)
+        ws_lost, ws_n = timing["ws_lost"], timing["ws_sent_n"]
+        spec = {
+            "name": f"realtime-{interface}",
+            "period_s": timing["ws_sent"]["period_s"],
+            "latency_s": timing["ws_delay"]["p50_s"],
+            "jitter_s": timing["ws_received"]["jitter"]["p99_s"],
+            "drop_rate": ws_lost / ws_n if ws_n else 0.0,
+            "bus_load": 0.0, "bus": True, "quantize": True, "quantized": True,
+            "interface": interface,
+        }  # fmt: skip
+        row = base_row(run.case, "realtime", spec)
+        row["key"] += f"_stop{index}"
+        row["stop"] = index
+        row["trace_source"] = "PLANT_STATE"
+        row["stopped"] = bool(result.get("completed"))
+        row.update(metrics_row(run.case, trace, states, car))
+        row["measured_timing"] = timing
+        row["ecu_fault_status_frames"] = _status_faults(plant, codec, t0, t1)
+        row["driver_fallback_s"] = float(result.get("driver_fallback_s", 0.0))
+        rejected = sum(result.get("rejected_commands", {}).values())
+        row["frames"] = {
+            "sent": timing["ws_sent_n"] + timing["cmd_sent_n"],
+            "received": timing["ws_sent_n"] - ws_lost + timing["cmd_sent_n"] - timing["cmd_lost"],
+            "dropped": ws_lost + timing["cmd_lost"],
+            "rejected": rejected,
+            "rejected_plant": rejected,
+        }
+        rows.append(row)
+    if not rows:
+        raise RealtimeError(f"{run.case.key}: no stop found in {run.plant_log}")
+    pooled = pool_timing(pooled_ws, period_ns)
+    for timing in pooled_ws:
+        del timing["_raw"]
+    return rows, pooled
+
+
+# ----------------------------------------------------------------------------- output
+def merge_results(path: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any]:
+    """results.json with earlier realtime rows replaced by ``rows`` (a new file if none)."""
+    doc: dict[str, Any] = {}
+    if path.is_file():
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    kept = [r for r in doc.get("runs", []) if r.get("group") not in ("realtime", "realtime-sim")]
+    doc["runs"] = kept + rows
+    doc["realtime"] = meta
+    doc.setdefault("seed", meta["seed"])
+    return doc
+
+
+def splice_section(text: str, section: str, heading: str = report_realtime.HEADING) -> str:
+    """``text`` with its ``heading`` section (to the next ``## `` heading) replaced by
+    ``section``, or ``section`` appended."""
+    lines = text.splitlines()
+    if heading in lines:
+        start = lines.index(heading)
+        end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")),
+                   len(lines))  # fmt: skip
+        lines[start:end] = [*section.rstrip("\n").splitlines(), ""]
+        return "\n".join(lines).rstrip("\n") + "\n"
+    return (text.rstrip("\n") + "\n\n" if text.strip() else "") + section.rstrip("\n") + "\n"
+
+
+def run(args: argparse.Namespace) -> int:
+    """``brake-study --realtime``: run the cases, write results.json rows and the report section.
+
+    Raises
+    ------
+    RealtimeError, vbus.errors.VbusError
+        A bad configuration, a bus that cannot be opened (``BusConfigError``), an ``--out``
+        that cannot be made, a run without data.
+    """
+    cases = parse_cases(args.cases)
+    stops = DEFAULT_STOPS if args.stops is None else args.stops
+    if stops < 1:
+        raise RealtimeError("--stops must be at least 1")
+    if args.interface in IN_PROCESS_INTERFACES:
+        raise RealtimeError(
+            f"interface {args.interface!r} does not cross processes; use udp_multicast, "
+            "socketcan or an adapter"
+        )
+    # Open the bus once here: a bad interface or channel is one line before any process starts.
+    # python-can logs its own ERROR line before raising; the user gets ours alone.
+    can_log = logging.getLogger("can")
+    level = can_log.level
+    can_log.setLevel(logging.CRITICAL)
+    try:
+        open_bus(args.interface, args.channel, args.bitrate, config_file=args.bus_config).shutdown()
+    finally:
+        can_log.setLevel(level)
+    interface = args.interface or "configured"
+    seed = 1 if args.seed is None else int(args.seed)
+    out = make_output_dir(args.out, "logs/realtime")
+    logs = out / "logs" / "realtime"
+    codec = Codec()
+    bus = bus_flags(args)
+    secoc: list[str] = []
+    if getattr(args, "secoc_key", None) is not None:
+        read_key(args.secoc_key)  # a bad key file is one line before any process starts
+        secoc = ["--secoc-key", os.path.abspath(args.secoc_key)]
+    started = time.monotonic()
+    print(f"brake-study --realtime: {len(cases)} case(s) x {stops} stop(s) on {interface} "
+          f"{args.channel or ''} -> {out}", file=sys.stderr)  # fmt: skip
+    real: list[tuple[RealRun, list[dict[str, Any]], dict[str, Any]]] = []
+    for i, case in enumerate(cases, start=1):
+        print(f"  [{i}/{len(cases)}] {case.key} on the bus ...", file=sys.stderr, flush=True)
+        rr = run_real_case(case, bus, stops, logs, secoc=secoc)
+        rows, pooled = real_rows(rr, interface, codec)
+        real.append((rr, rows, pooled))
+    # Simulations only after every real run: they would compete for the cores.
+    all_rows: list[dict[str, Any]] = []
+    for rr, rows, pooled in real:
+        all_rows.append(sim_row(rr.case, pooled, interface, seed, logs, codec))
+        all_rows += rows
+    wall = time.monotonic() - started
+    meta = {
+        "interface": interface,
+        "channel": args.channel,
+        "stops_per_case": stops,
+        "timeout_factor": TIMEOUT_FACTOR,
+        "seed": seed,
+        "wall_time_s": wall,
+        "cases": [
+            {"key": rr.case.key, "plant_exit": rr.plant_rc, "ecu_exit": rr.ecu_rc,
+             "wall_s": rr.wall_s, "pooled_timing": pooled,
+             "plant_log": str(rr.plant_log.relative_to(out)),
+             "ecu_log": str(rr.ecu_log.relative_to(out))}
+            for rr, _, pooled in real
+        ],
+    }  # fmt: skip
+    results = out / "results.json"
+    doc = merge_results(results, all_rows, meta)
+    results.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    report = out / "report.md"
+    old = report.read_text(encoding="utf-8") if report.is_file() else ""
+    if not old:
+        old = "# Chattering study: real bus\n"
+    report.write_text(splice_section(old, report_realtime.section(doc)), encoding="utf-8")
+    for line in report_realtime.headline(doc):
+        print(line, file=sys.stderr)
+    print(f"brake-study --realtime: {len(cases)} case(s) in {wall:.1f} s; wrote {report}",
+          file=sys.stderr)  # fmt: skip
+    return 0

@@ -1,0 +1,173 @@
+"""The cases of the real-bus study (``brake-study --realtime``) and the rows they share.
+
+A case is a controller on a road behind an actuator from a start speed (:class:`Case`,
+:func:`parse_cases` for ``--cases``); the real stops (:mod:`tools.study.realtime`) and their
+simulated twin (:mod:`tools.study.realtime_twin`) run it with the same timeouts and pauses and
+make their rows with :func:`base_row` and :func:`metrics_row`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ecu.reference import ReferenceModel
+from plant.actuator import ActuatorParams
+from plant.limits import (
+    actuator_limited_stopping_distance_m,
+    min_stopping_distance_m,
+    torque_impulse_residual,
+)
+from plant.params import VehicleParams
+from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
+from tools.common import metrics
+from tools.common.presets import (
+    ACTUATORS,
+    DEFAULT_KAPPA,
+    DEFAULT_LAMBDA0,
+    ROADS,
+)
+from tools.common.runs import make_road_of
+from tools.study.realtime_timing import (
+    RealtimeError,
+)
+
+
+
+TIMEOUT_FACTOR = 10
+"""Receive timeout (ECU) and command timeout (plant) in periods, in the real and the simulated
+runs alike: at the defaults (``EcuConfig.timeout_factor``, ``PlantConfig.command_timeout_factor``
+periods) every host stall longer than that is a FAULT with the driver's pressure passed through
+(README; the report states the numbers, `report_realtime.default_timeout_note`), which measures
+the host rather than the control law."""
+
+
+MAX_STOP_S = 60.0
+
+
+WAIT_ECU_S = 10.0
+
+
+PAUSE_S = 1.0
+
+
+DEFAULT_STOPS = 2
+
+
+ACTUATOR_TAU = {name: preset().time_constant_s for name, preset in ACTUATORS.items()}
+"""Time constant [s] of each actuator preset."""
+
+
+DEFAULT_SPEED_KMH = {"dry": 80.0, "icy": 40.0}
+"""Icy stops start lower than the study's 80 km/h so a stop lasts seconds, not a quarter minute."""
+
+
+@dataclass(frozen=True, slots=True)
+class Case:
+    """One key case: a controller on a road behind an actuator, from a start speed."""
+
+    controller: str
+    road: str
+    actuator: str
+    speed_kmh: float
+
+    @property
+    def tau_s(self) -> float:
+        """Actuator time constant [s]."""
+        return ACTUATOR_TAU[self.actuator]
+
+    @property
+    def mu0(self) -> float:
+        """Peak friction of the road (also the ECU's nominal μ0)."""
+        return ROADS[self.road][0]
+
+    @property
+    def key(self) -> str:
+        """A file-name-safe name."""
+        return f"{self.controller}_{self.road}_tau{self.tau_s:g}_{self.speed_kmh:g}kmh"
+
+
+DEFAULT_CASES = tuple(
+    Case(c, r, "fast", DEFAULT_SPEED_KMH[r]) for r in ("dry", "icy") for c in ("fbl", "fblpid")
+)
+
+
+def parse_cases(text: str | None) -> list[Case]:
+    """Cases from ``controller:road[:actuator[:speed_kmh]]``, comma-separated.
+
+    ``actuator`` is ``fast`` (τ = 0.03 s, default) or ``table2`` (τ = 0.3 s); the speed
+    defaults to 80 km/h on dry and 40 km/h on icy. ``None`` gives :data:`DEFAULT_CASES`.
+
+    Raises
+    ------
+    RealtimeError
+        An unknown controller, road or actuator, or a bad speed.
+    """
+    if text is None:
+        return list(DEFAULT_CASES)
+    cases = []
+    for item in (part.strip() for part in text.split(",")):
+        bits = item.split(":")
+        if not 2 <= len(bits) <= 4:
+            raise RealtimeError(f"--cases: {item!r} is not controller:road[:actuator[:kmh]]")
+        controller, road = bits[0], bits[1]
+        actuator = bits[2] if len(bits) > 2 else "fast"
+        if controller not in ("fbl", "fblpid"):
+            raise RealtimeError(f"--cases: controller {controller!r} is not fbl or fblpid")
+        if road not in ("dry", "icy"):
+            raise RealtimeError(f"--cases: road {road!r} is not dry or icy")
+        if actuator not in ACTUATOR_TAU:
+            raise RealtimeError(f"--cases: actuator {actuator!r} is not fast or table2")
+        try:
+            speed = float(bits[3]) if len(bits) > 3 else DEFAULT_SPEED_KMH[road]
+        except ValueError:
+            raise RealtimeError(f"--cases: speed {bits[3]!r} is not a number") from None
+        if not (math.isfinite(speed) and STOP_SPEED_M_S * 3.6 < speed <= 120.0):
+            raise RealtimeError(f"--cases: speed {speed:g} km/h is not in (4, 120]")
+        cases.append(Case(controller, road, actuator, speed))
+    return cases
+
+
+def make_car(case: Case) -> QuarterCar:
+    """Quarter car of Table 2 with the case's actuator and road (λ0 = 0.2)."""
+    road = make_road_of(case.road)
+    return QuarterCar(VehicleParams(), ActuatorParams(time_constant_s=case.tau_s), road)
+
+
+def metrics_row(
+    case: Case, trace: metrics.Trace, states: Sequence[State], car: QuarterCar
+) -> dict[str, Any]:
+    """The study's result fields of one stop (tools.common.metrics; limits from its speed)."""
+    ref = ReferenceModel()
+    lambda_d = np.array([ref.closed_form(t) for t in trace.t_s])
+    row: dict[str, Any] = dict(metrics.run_metrics(trace, lambda_d))
+    v0 = case.speed_kmh / 3.6
+    row["impulse_residual"] = torque_impulse_residual(car, list(states))
+    row["limit_distance_m"] = min_stopping_distance_m(case.mu0, car.vehicle, v0, STOP_SPEED_M_S)
+    row["actuator_limit_distance_m"] = actuator_limited_stopping_distance_m(
+        case.mu0, car.vehicle, car.actuator, v0, STOP_SPEED_M_S
+    )
+    row["limit_ratio"] = row["stopping_distance_m"] / row["limit_distance_m"]
+    return row
+
+
+def base_row(case: Case, group: str, timing: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "key": f"{case.key}_{timing['name']}",
+        "case": case.key,
+        "group": group,
+        "controller": case.controller,
+        "variant": f"default-{case.controller}",
+        "options": {},
+        "road": case.road,
+        "mu0": case.mu0,
+        "lambda0": DEFAULT_LAMBDA0,
+        "kappa": DEFAULT_KAPPA,
+        "tau_s": case.tau_s,
+        "speed_kmh": case.speed_kmh,
+        "timing": timing,
+    }

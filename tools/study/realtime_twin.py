@@ -1,0 +1,304 @@
+"""The simulated twin of a real-bus case: a timing profile from what was measured, run in vbus.sim.
+
+:func:`pool_timing` pools a case's measured stop windows; :func:`measured_profile` turns them
+into a :mod:`vbus.timing` profile (medians as latencies, the excess above them as empirical
+release-jitter tables, :func:`excess_quantiles_ns`); :func:`simulate_case` runs the case on the
+simulated bus with that profile and :func:`sim_row` makes its results.json row, with the metrics
+taken both from the plant's 1 ms trace and from its log's ``PLANT_STATE`` frames.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dbc.codec import Codec
+from ecu.node import EcuConfig, EcuNode
+from plant.driver import PanicStop
+from plant.node import PlantConfig, PlantNode, TraceSample
+from plant.vehicle import State
+from tools.common import metrics
+from tools.common.presets import (
+    DEFAULT_KAPPA,
+    DEFAULT_LAMBDA0,
+    DRIVER_PRESSURE_BAR,
+    PLANT_STEP_S,
+)
+from tools.common.runs import states_from_trace
+from tools.study.realtime_cases import (
+    MAX_STOP_S,
+    TIMEOUT_FACTOR,
+    Case,
+    base_row,
+    make_car,
+    metrics_row,
+)
+from tools.study.realtime_timing import (
+    Record,
+    StopEnd,
+    percentiles,
+    select,
+    stop_windows,
+    trace_from_log,
+)
+from vbus.log import read_log, write_log
+from vbus.presets import profile_from_dict
+from vbus.sim import Simulation
+from vbus.timing import TimingProfile
+
+_S = 1_000_000_000
+TWIN_QUANTILE_STEPS = 1000
+"""Steps N of the twin's empirical release-jitter tables (N + 1 quantiles at 0, 1/N, ..., 1).
+
+Not coarser than one frame: a case pools some 500 (dry) to 1 300 (icy) frames per message, and
+what the control loop feels is a handful of host-stall frames in the last percent. The sampler
+is linear between quantiles, so a step spreads its mass evenly between its two ends; with 50
+steps the last 2 % ran from p98 (~5 ms) to the worst single value (up to 40-80 ms, and for the
+sum of two parts the sum of both maxima), which on one measured run put 0.8-1.8 % of the twin's
+frames above 10 ms where 0.0-0.45 % of the measured ones were, and up to quadrupled J's mean.
+With one step per frame or less the table follows the measured law (linear between order
+statistics): on that run N = 1000 gave J's mean within 15 % and P(J > 5 ms), P(J > 10 ms)
+within 0.1 points of the measurement's. A step finer than the sample repeats values and costs
+only table length (results.json holds the tables)."""
+
+
+def _ns(x: float | None) -> int:
+    """Seconds (None: 0) as whole ns, negative (clock mapping) as 0."""
+    return max(0, round((x or 0.0) * 1e9))
+
+
+def _median_ns(values: Sequence[int]) -> int:
+    """The p50 of a sample as the profile uses it (:func:`_ns` of its ``percentiles``)."""
+    return _ns(percentiles(values)["p50_s"])
+
+
+def excess_quantiles_ns(
+    first: Sequence[int], second: Sequence[int] = (), steps: int = TWIN_QUANTILE_STEPS
+) -> list[int]:
+    """Quantiles of J = max(0, (X − m_X) + (Y − m_Y)) at probabilities 0, 1/steps, ..., 1 [ns].
+
+    X and Y are two measured per-frame delay components (samples in ns; an empty one counts as
+    0), m their p50 as :func:`measured_profile` puts it in the latency (:func:`_median_ns`), so
+    latency + J is the modelled total. X and Y are taken as independent: the law of the sum is
+    that of every pair (x_i, y_j) with weight 1 / (n_X n_Y), the exact convolution of the two
+    empirical laws (the pooled samples are not paired frame by frame: a lost frame has a
+    lateness but no delay). The quantile at p is the smallest sum whose empirical CDF reaches
+    p (numpy's ``inverted_cdf``), found by bisection on integer ns with the CDF counted through
+    ``searchsorted``: exact, in O(n log n) memory-light steps, never the n_X n_Y pairs. The
+    clip at 0 delays a frame faster than the medians to them (J >= 0 in a vbus profile).
+    Returns [] when both samples are empty.
+    """
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    parts = []
+    for values in (first, second):
+        if len(values) == 0:
+            parts.append(np.zeros(1, dtype=np.int64))
+        else:
+            arr = np.asarray(values, dtype=np.int64) - _median_ns(values)
+            parts.append(np.sort(arr))
+    if len(first) == 0 and len(second) == 0:
+        return []
+    a, b = parts
+    total = a.size * b.size
+
+    def count(s: int) -> int:
+        """How many pairs sum to at most s."""
+        return int(np.searchsorted(b, s - a, side="right").sum())
+
+    out: list[int] = []
+    lo = int(a[0] + b[0])
+    top = int(a[-1] + b[-1])
+    for k in range(steps + 1):
+        need = -(-k * total // steps)  # ceil(k / steps * total), in integers
+        hi = top
+        while lo < hi:  # the smallest s in [lo, hi] with count(s) >= need (quantiles rise)
+            mid = (lo + hi) // 2
+            if count(mid) >= need:
+                hi = mid
+            else:
+                lo = mid + 1
+        out.append(max(0, lo))
+    return out
+
+
+def pool_timing(windows: Sequence[Mapping[str, Any]], period_ns: int) -> dict[str, Any]:
+    """A case's timing pooled over its stops (:func:`timing_of_window` results, ``_raw``
+    included): counts summed, percentiles over every stop's values, the median sent period,
+    and the twin's release-jitter quantile tables (:func:`excess_quantiles_ns`):
+    ``WHEEL_SPEED`` of send lateness and one-way delay, ``BRAKE_PRESSURE_CMD`` of ECU latency
+    and its one-way delay."""
+    raw: dict[str, list[int]] = {k: [] for k in ("ws_lateness", "ws_delay", "ecu_latency",
+                                                 "cmd_delay", "loop")}  # fmt: skip
+    for timing in windows:
+        for k, values in timing["_raw"].items():
+            raw[k] += values
+    return {
+        "period_ns": period_ns,
+        "ws_sent_period_s": float(np.median([t["ws_sent"]["period_s"] for t in windows])),
+        "ws_sent_gaps": sum(t["ws_sent"]["gaps"] for t in windows),
+        "ws_sent_n": sum(t["ws_sent_n"] for t in windows),
+        "ws_lost": sum(t["ws_lost"] for t in windows),
+        "ws_skipped": sum(t["ws_skipped"] for t in windows),
+        "cmd_sent_n": sum(t["cmd_sent_n"] for t in windows),
+        "cmd_lost": sum(t["cmd_lost"] for t in windows),
+        **{k: percentiles(v) for k, v in raw.items()},
+        "twin_jitter_quantiles_ns": {
+            "WHEEL_SPEED": excess_quantiles_ns(raw["ws_lateness"], raw["ws_delay"]),
+            "BRAKE_PRESSURE_CMD": excess_quantiles_ns(raw["ecu_latency"], raw["cmd_delay"]),
+        },
+    }
+
+
+# ----------------------------------------------------------------------------- the simulated twin
+def measured_profile(pooled: Mapping[str, Any], name: str, seed: int) -> dict[str, Any]:
+    """The vbus timing profile (``profile_from_dict`` data) of what a case measured.
+
+    ``WHEEL_SPEED``: the sender's median period; latency the p50 of the send lateness (against
+    the sender's grid) plus the p50 of the one-way delay; empirical release jitter J: the
+    quantile table ``pooled["twin_jitter_quantiles_ns"]["WHEEL_SPEED"]`` of the measured
+    lateness and delay above those medians (:func:`excess_quantiles_ns`, made by
+    :func:`pool_timing`); loss the fraction of sent frames never received (lost on the bus).
+    (The simulated plant samples on time and the frame is released late; the real one samples
+    when it runs, late, and sends at once: the same delay from the grid, a fresher value.) The
+    ECU: processing time the p50 of its latency. ``BRAKE_PRESSURE_CMD``: latency the p50 of its
+    one-way delay, empirical jitter of the ECU latency and that delay above their medians (the
+    ECU's own spread lands on the command), loss the lost fraction. Negative medians (clock
+    mapping) count as 0.
+
+    The real send lateness is 0 for most frames with a heavy tail of host stalls: a uniform
+    jitter of width p99 − p50 (what this twin used before) delays every frame by half that on
+    average, far more than the real bus did; the table keeps the measured shape.
+
+    Slots the plant skipped (``ws_skipped``: a late tick after a host stall sends one frame in
+    place of all the slots due meanwhile, :func:`tools.study.realtime_timing.send_lateness`) are not
+    in the profile. They are not frames lost on the bus but a longer gap before the next frame,
+    which carries the next alive counter and a sample taken when sent; a vbus profile has no
+    sender-side gap (its jitter delays every frame of the message and keeps their order), and
+    as a drop they would become independent losses with an alive-counter gap at the ECU, which
+    the real bus did not have. The twin sends every slot; the report states how many it leaves
+    out (:func:`skipped_share`).
+    """
+
+    def message(latency: int, table: Sequence[int], drop: float) -> dict[str, Any]:
+        out: dict[str, Any] = {"latency_ns": latency, "drop": drop}
+        if table and table[-1] > 0:
+            out["jitter"] = {"kind": "empirical", "quantiles_ns": [int(q) for q in table]}
+        return out
+
+    tables = pooled["twin_jitter_quantiles_ns"]
+    ws_n, cmd_n = pooled["ws_sent_n"], pooled["cmd_sent_n"]
+    ws = message(
+        _ns(pooled["ws_lateness"]["p50_s"]) + _ns(pooled["ws_delay"]["p50_s"]),
+        tables["WHEEL_SPEED"],
+        pooled["ws_lost"] / ws_n if ws_n else 0.0,
+    )
+    ws["period_ns"] = round(pooled["ws_sent_period_s"] * 1e9 / 1000) * 1000
+    cmd = message(_ns(pooled["cmd_delay"]["p50_s"]), tables["BRAKE_PRESSURE_CMD"],
+                  pooled["cmd_lost"] / cmd_n if cmd_n else 0.0)  # fmt: skip
+    return {
+        "name": name,
+        "seed": seed,
+        "ecu": {"mode": "event", "processing_ns": _ns(pooled["ecu_latency"]["p50_s"])},
+        "messages": {"WHEEL_SPEED": ws, "BRAKE_PRESSURE_CMD": cmd},
+    }
+
+
+def skipped_share(pooled: Mapping[str, Any]) -> dict[str, Any]:
+    """The sender's skipped ``WHEEL_SPEED`` slots of a case, which the twin does not reproduce
+    (:func:`measured_profile`): ``skipped``, ``slots`` (sent + skipped) and their ratio."""
+    skipped = int(pooled["ws_skipped"])
+    slots = int(pooled["ws_sent_n"]) + skipped
+    return {"skipped": skipped, "slots": slots, "fraction": skipped / slots if slots else 0.0}
+
+
+def simulate_case(
+    case: Case, profile: TimingProfile, log_path: Path, codec: Codec
+) -> tuple[metrics.Trace, list[State], StopEnd, dict[str, Any]]:
+    """One stop of ``case`` on the simulated bus under ``profile``; the log goes to
+    ``log_path``. Returns the plant's 1 ms trace, its states, the stop's end and frame counts."""
+    car = make_car(case)
+    samples: list[TraceSample] = []
+    period_ns = profile.message("WHEEL_SPEED").period_ns
+    plant = PlantNode(
+        PlantConfig(
+            vehicle=car.vehicle, actuator=car.actuator, road=car.road,
+            initial_speed_m_s=case.speed_kmh / 3.6,
+            driver=PanicStop(pressure_bar=DRIVER_PRESSURE_BAR, ramp_s=0.0),
+            wheel_speed_period_ns=period_ns, max_step_s=PLANT_STEP_S,
+            max_duration_ns=round(MAX_STOP_S * _S), command_timeout_factor=TIMEOUT_FACTOR,
+        ),
+        codec=codec, trace=samples.append,
+    )  # fmt: skip
+    ecu = EcuNode(
+        EcuConfig(
+            controller=case.controller,
+            controller_options={"mu0": case.mu0, "lambda0": DEFAULT_LAMBDA0,
+                                "kappa_per_s": DEFAULT_KAPPA},
+            trigger="event", timeout_factor=TIMEOUT_FACTOR,
+        ),
+        codec=codec,
+    )  # fmt: skip
+    sim = Simulation(profile, message_name=codec.message_name)
+    sim.add_node("plant", plant)
+    sim.add_node("ecu", ecu, processing_ns=profile.ecu.processing_ns)
+    result = sim.run(until_ns=round(MAX_STOP_S * _S) + 1, stop=lambda: plant.finished)
+    write_log(result, log_path)
+    states, cmd_t, cmd_nm = states_from_trace(car, plant, samples)
+    end = StopEnd(plant.stopping_distance_m, plant.stop_time_s)
+    arr = np.array([(s.t_s, s.v_m_s, s.omega_rad_s, s.torque_nm, s.distance_m) for s in states])
+    trace = metrics.Trace(
+        t_s=arr[:, 0], v_m_s=arr[:, 1], omega_rad_s=arr[:, 2], torque_nm=arr[:, 3],
+        distance_m=arr[:, 4], slip=np.array([car.slip(s) for s in states]),
+        command_t_s=np.asarray(cmd_t[: len(states)]), command_nm=np.asarray(cmd_nm[: len(states)]),
+    )  # fmt: skip
+    counters = result.counters
+    frames = {
+        "sent": sum(c.sent for c in counters.values()),
+        "received": sum(c.delivered for c in counters.values()),
+        "dropped": sum(c.dropped for c in counters.values()),
+        "rejected": ecu.rejected_total + sum(plant.rejected.values()),
+    }
+    return trace, states, end, frames
+
+
+def sim_row(
+    case: Case, pooled: Mapping[str, Any], interface: str, seed: int, logs: Path, codec: Codec
+) -> dict[str, Any]:
+    """The simulated twin of a case (:func:`measured_profile`) as a results.json row, with the
+    same metrics from its log's ``PLANT_STATE`` under ``plant_state_metrics``."""
+    name = f"sim-measured-{interface}"
+    data = measured_profile(pooled, name, seed)
+    profile = profile_from_dict(data, name=name)
+    log_path = logs / f"{case.key}_sim.log"
+    trace, states, end, frames = simulate_case(case, profile, log_path, codec)
+    car = make_car(case)
+    ws = data["messages"]["WHEEL_SPEED"]
+    timing = {
+        "name": name,
+        "period_s": ws["period_ns"] / 1e9,
+        "latency_s": ws["latency_ns"] / 1e9,
+        "jitter_s": profile.message("WHEEL_SPEED").jitter.bound_ns / 1e9,  # J's largest value
+        "jitter_kind": profile.message("WHEEL_SPEED").jitter.kind,
+        "drop_rate": ws["drop"],
+        "bus_load": 0.0, "bus": True, "quantize": True, "quantized": True,
+        "profile": data,
+        "not_reproduced": {"ws_skipped_slots": skipped_share(pooled)},
+    }  # fmt: skip
+    row = base_row(case, "realtime-sim", timing)
+    row["trace_source"] = "plant"
+    row["stopped"] = end.distance_m is not None
+    row.update(metrics_row(case, trace, states, car))
+    row["frames"] = frames
+    logged = [Record(t, codec.message_name(f.arbitration_id) or "", True, f.data)
+              for t, f in read_log(log_path)]  # fmt: skip
+    windows = stop_windows(logged, codec)
+    if windows:
+        ps_trace, ps_states = trace_from_log(
+            windows[0], select(logged, "BRAKE_PRESSURE_CMD"), end, car, codec
+        )
+        row["plant_state_metrics"] = metrics_row(case, ps_trace, ps_states, car)
+    return row

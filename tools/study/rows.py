@@ -1,0 +1,194 @@
+"""One run of the study as its results.json row: run the spec, compute metrics and bounds.
+
+:func:`execute` builds and runs the spec through :mod:`tools.common.runs` (the direct loop, or
+the nodes on the simulated bus), then adds the metrics of :mod:`tools.common.metrics` and the
+closed-form limits of :mod:`plant.limits`. :func:`mechanism` is the report's account of why
+FBL+PID amplifies the DBC resolution.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ecu.control.pid import LeadLagPid
+from ecu.reference import ReferenceModel
+from plant.actuator import ActuatorParams
+from plant.limits import (
+    road_actuator_limited_stopping_distance_m,
+    road_min_stopping_distance_m,
+    torque_impulse_residual,
+)
+from plant.params import VehicleParams
+from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
+from tools.common import metrics
+from tools.common.presets import DEFAULT_KAPPA, ROADS, V0_KMH, RunSpec
+from tools.common.runs import dbc_resolutions, make_car, make_road_of, run_can, run_continuous
+
+TRACE_STEP_S = 2e-3
+"""Figures get the trace decimated to this step."""
+
+FIGURE_TIMINGS = ("continuous", "can-10ms", "can-20ms", "can-10ms-loss5")
+"""Runs of these timings carry their trace back for the figures."""
+
+
+def mechanism(periods_s: list[float]) -> dict[str, object]:
+    """The PID's gain to one wheel-speed quantum: why FBL+PID amplifies the DBC resolution.
+
+    Eq. (23) at high frequency is Kp·(Td s)/(ψ Td s) = Kp/ψ [Nm per unit slip] (Table 1, the
+    defaults of :class:`ecu.control.pid.LeadLagPid`); its backward-Euler form at step T gives a
+    slip step the gain Kp·(Td/T + 1)/(ψ Td/T + 1) on its first sample (plus Kp·T/Ti from the
+    integral, ignored). One WheelSpeed quantum Δω changes λ = 1 − rω/v by r·Δω/v.
+    """
+    pid = LeadLagPid()
+    res = dbc_resolutions()
+    r = VehicleParams().wheel_radius_m
+    inertia = VehicleParams().wheel_inertia_kg_m2
+    hf = pid.kp / pid.psi
+    speeds = [V0_KMH / 3.6, 10.0, 5.0, STOP_SPEED_M_S]
+    discrete = {
+        f"{t * 1e3:g}": pid.kp * (pid.td_s / t + 1.0) / (pid.psi * pid.td_s / t + 1.0)
+        for t in periods_s
+    }
+    return {
+        "kp": pid.kp, "psi": pid.psi, "td_s": pid.td_s, "ti_s": pid.ti_s,
+        "hf_gain_nm_per_slip": hf,
+        "discrete_gain_nm_per_slip": discrete,
+        "wheel_speed_resolution_rad_s": res["WheelSpeed"],
+        "vehicle_speed_resolution_m_s": res["VehicleSpeed"],
+        "wheel_radius_m": r,
+        "kappa_per_s": DEFAULT_KAPPA,
+        "wheel_inertia_kg_m2": inertia,
+        "fbl_nm_per_quantum": DEFAULT_KAPPA * inertia * res["WheelSpeed"],
+        "by_speed": [
+            {"v_m_s": v, "slip_quantum": r * res["WheelSpeed"] / v,
+             "nm_per_quantum": hf * r * res["WheelSpeed"] / v,
+             "nm_per_quantum_discrete": {k: g * r * res["WheelSpeed"] / v
+                                         for k, g in discrete.items()}}
+            for v in speeds
+        ],
+    }  # fmt: skip
+
+
+def lock_free_torque_nm(mu0: float, lambda0: float, vehicle: VehicleParams, v_m_s: float) -> float:
+    """Largest torque the wheel carries at steady slip λ0 (peak friction) at speed v [Nm].
+
+    From eq. (1) with ω = (1 − λ0) v / r and the car decelerating at (μ0 Fz + C v²)/m (eq. 2):
+    Tb = r μ0 Fz + J (1 − λ0)(μ0 Fz + C v²)/(m r) − B ω. Any larger held torque drives the slip
+    past the friction peak into lock.
+    """
+    m, j, r = vehicle.mass_kg, vehicle.wheel_inertia_kg_m2, vehicle.wheel_radius_m
+    fz = vehicle.normal_force_n
+    omega = (1.0 - lambda0) * v_m_s / r
+    decel_force = mu0 * fz + vehicle.drag_coeff_kg_m * v_m_s**2
+    return (
+        r * mu0 * fz
+        + j * (1.0 - lambda0) * decel_force / (m * r)
+        - vehicle.bearing_friction_nm_s * omega
+    )
+
+
+def bounds(spec: RunSpec) -> dict[str, float]:
+    """Closed-form distance limits and the lock-free torque limit for the spec's road.
+
+    Both distance limits are taken on the road the plant drives (:func:`make_road`), surface by
+    surface: on dry→ice the change is by travelled distance (:data:`ICE_CHANGE_M`), so the
+    limit is the dry closed form up to the change and the icy one from the speed reached there
+    (:func:`plant.limits.road_min_stopping_distance_m`; a change by time would first need the
+    distance covered by then under peak braking, which that function also handles), and the
+    actuator bound switches its friction cap at the same point
+    (:func:`plant.limits.road_actuator_limited_stopping_distance_m`). The lock-free torque uses
+    the start road's μ0 (the largest on dry→ice, reached at the highest speeds).
+    """
+    # The bounds depend on the road, λ0 and τ only, and the actuator bound integrates a
+    # 0.1 ms RK4 over the whole stop (~0.1 s of CPU): computed once per combination.
+    return dict(_bounds(spec.road, spec.lambda0, spec.tau_s))
+
+
+@cache
+def _bounds(road_name: str, lambda0: float, tau_s: float) -> tuple[tuple[str, float], ...]:
+    vehicle = VehicleParams()
+    v1, v2 = V0_KMH / 3.6, STOP_SPEED_M_S
+    first, after = ROADS[road_name]
+    road = make_road_of(road_name, lambda0)
+    mu_low = min(m for m in (first, after) if m is not None)
+    speeds = np.linspace(v2, v1, 50)
+    lock_free = max(lock_free_torque_nm(first, lambda0, vehicle, float(v)) for v in speeds)
+    actuator = ActuatorParams(time_constant_s=tau_s)
+    return (
+        ("limit_distance_m", road_min_stopping_distance_m(road, vehicle, v1, v2)),
+        (
+            "actuator_limit_distance_m",
+            road_actuator_limited_stopping_distance_m(road, vehicle, actuator, v1, v2),
+        ),
+        ("lock_free_torque_nm", lock_free),
+        ("mu_low", mu_low),
+    )
+
+
+def _trace(
+    states: list[State], car: QuarterCar, cmd_t: list[float], cmd_nm: list[float]
+) -> metrics.Trace:
+    arr = np.array([(s.t_s, s.v_m_s, s.omega_rad_s, s.torque_nm, s.distance_m) for s in states])
+    slip = np.array([car.slip(s) for s in states])
+    return metrics.Trace(
+        t_s=arr[:, 0], v_m_s=arr[:, 1], omega_rad_s=arr[:, 2], torque_nm=arr[:, 3],
+        distance_m=arr[:, 4], slip=slip,
+        command_t_s=np.asarray(cmd_t, dtype=np.float64),
+        command_nm=np.asarray(cmd_nm, dtype=np.float64),
+    )  # fmt: skip
+
+
+def _decimate(trace: metrics.Trace, lambda_d: np.ndarray) -> dict[str, list[float]]:
+    t = trace.t_s
+    grid = np.arange(0.0, t[-1], TRACE_STEP_S)
+    out = {"t_s": grid}
+    for name in ("v_m_s", "omega_rad_s", "torque_nm", "slip"):
+        out[name] = np.interp(grid, t, getattr(trace, name))
+    out["lambda_d"] = np.interp(grid, t, lambda_d)
+    idx = np.clip(np.searchsorted(trace.command_t_s, grid, side="right") - 1, 0, None)
+    out["command_nm"] = trace.command_nm[idx] if trace.command_nm.size else grid * 0.0
+    return {k: [round(float(x), 5) for x in v] for k, v in out.items()}
+
+
+def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
+    """Run ``spec`` and return its results.json row (plus a ``trace`` for the figures)."""
+    car = make_car(spec)
+    frames: dict[str, Any] = {}
+    if not spec.timing.on_bus:
+        states, cmd_t, cmd_nm = run_continuous(spec)
+    else:
+        log_path = out / "logs" / f"{spec.key}.log" if spec.log else None
+        states, cmd_t, cmd_nm, frames = run_can(spec, car, seed, log_path)
+    trace = _trace(states, car, cmd_t, cmd_nm)
+    ref = ReferenceModel()
+    lambda_d = np.array([ref.closed_form(t) for t in trace.t_s])
+    row: dict[str, Any] = {
+        "key": spec.key,
+        "group": spec.group,
+        "controller": spec.controller,
+        "variant": spec.variant,
+        "options": dict(spec.options),
+        "road": spec.road,
+        "mu0": spec.mu0,
+        "lambda0": spec.lambda0,
+        "kappa": spec.kappa,
+        "tau_s": spec.tau_s,
+        "timing": spec.timing.as_dict(),
+        "hydraulics_authority": spec.hydraulics_authority,
+        "stopped": bool(states[-1].v_m_s <= STOP_SPEED_M_S + 1e-9),
+    }
+    row.update(metrics.run_metrics(trace, lambda_d))
+    row["impulse_residual"] = torque_impulse_residual(car, states)
+    row.update(bounds(spec))
+    row["limit_ratio"] = row["stopping_distance_m"] / row["limit_distance_m"]
+    row["frames"] = frames
+    if not all(math.isfinite(v) for v in (row["ise"], row["stopping_distance_m"])):
+        row["stopped"] = False
+    if spec.group == "core" and spec.timing.name in FIGURE_TIMINGS:
+        row["trace"] = _decimate(trace, lambda_d)
+    return row
