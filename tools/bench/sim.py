@@ -17,11 +17,8 @@ from typing import Any
 
 from dbc.codec import Codec, Decoded, SignalValue
 from dbc.frame import Frame
-from dbc.secoc import SecOcContext
 from ecu.control import make_controller
-from ecu.node import EcuConfig, EcuNode
-from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode
+from plant.node import PlantNode
 from tools.bench.naive import run_naive_stop
 from tools.bench.stats import interleaved, ratio_summary, summary
 from tools.common import presets, runs
@@ -67,41 +64,17 @@ def _sim_stop(
     key per stop, each node its own freshness counters)."""
     key = run_key(f"bench:{seed}:{case.name}") if secoc else None
     spec = case.spec()
-    car = runs.make_car(spec)
-    period_ns = round(case.period_s * 1e9)
-    plant = PlantNode(
-        PlantConfig(
-            vehicle=car.vehicle,
-            actuator=car.actuator,
-            road=car.road,
-            driver=PanicStop(pressure_bar=DRIVER_PRESSURE_BAR, ramp_s=0.0),
-            wheel_speed_period_ns=period_ns,
-            max_step_s=PLANT_STEP_S,
-            max_duration_ns=round(MAX_RUN_S * 1e9),
-        ),
-        codec=codec,
-        secoc=None if key is None else SecOcContext(key),
-    )
-    ecu = EcuNode(
-        EcuConfig(
-            controller=spec.controller,
-            controller_options=runs.controller_options(spec),
-            trigger="event",
-            wheel_speed_period_ns=period_ns,
-        ),
-        codec=codec,
-        secoc=None if key is None else SecOcContext(key),
-    )
+    plant, ecu = runs.spec_nodes(spec, runs.make_car(spec), codec, secoc_key=key)
     profile = runs.timing_profile(spec, seed)
-    sim = Simulation(profile, message_name=codec.message_name)
     host: Callable[[Node], Node] = wrap if wrap is not None else (lambda node: node)
-    sim.add_node("plant", host(plant))
-    sim.add_node("ecu", host(ecu), processing_ns=profile.ecu.processing_ns)
+    sim = runs.stop_simulation(
+        profile, codec, host(plant), host(ecu), ecu_processing_ns=profile.ecu.processing_ns
+    )
     return sim, plant
 
 
 def _run_until_stopped(sim: Simulation, plant: PlantNode) -> SimResult:
-    return sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
+    return runs.run_stop(sim, plant)
 
 
 def run_sim_stop(case: StopCase, seed: int = 1, secoc: bool = False) -> float:

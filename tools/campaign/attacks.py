@@ -56,9 +56,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dbc.codec import Codec
-from dbc.secoc import SecOcContext
-from ecu.node import EcuConfig, EcuNode
-from plant.node import PlantNode, TraceSample
+from ecu.node import EcuConfig
+from plant.node import TraceSample
 from tools.campaign.attack_node import (
     ATTACK_KINDS,
     REPLAY_AGES,
@@ -68,13 +67,11 @@ from tools.campaign.attack_node import (
     AttackKind,
     Watch,
 )
-from tools.campaign.cases import Case, Perturbation, Scenario, make_plant, record
+from tools.campaign.cases import Case, Perturbation, Scenario, plant_config, record
 from tools.campaign.criteria import Criteria, limit_distance_m, locked_s
 from tools.campaign.inject import Bench
-from tools.common.presets import MAX_RUN_S
-from vbus.log import write_log
+from tools.common.runs import run_stop, stop_nodes, stop_simulation
 from vbus.secoc_store import run_key
-from vbus.sim import Simulation
 
 __all__ = [
     "ATTACK_KINDS",
@@ -167,11 +164,10 @@ class AttackRun:
     status_states: list[tuple[int, str]]
 
 
-def secoc_nodes(case: AttackCase) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Keyword arguments of the ECU's and the plant's constructors: SecOC on for both, with the
-    run's key; each node has its own freshness counters, starting at 0 (a new key)."""
-    key = run_key(f"attack:{case.seed}")
-    return {"secoc": SecOcContext(key)}, {"secoc": SecOcContext(key)}
+def secoc_key(case: AttackCase) -> bytes | None:
+    """The run's SecOC key (None: E2E only); each node gets its own freshness counters on it,
+    starting at 0 (a new key)."""
+    return run_key(f"attack:{case.seed}") if case.secoc else None
 
 
 def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
@@ -183,16 +179,19 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
     if scenario.controller is None:
         raise ValueError(f"case {case.key}: attacks run against our own ECU only")
     codec = Codec()
-    ecu_kwargs, plant_kwargs = secoc_nodes(case) if case.secoc else ({}, {})
     samples: list[TraceSample] = []
     jitter_case = case.jitter_case()
-    plant: PlantNode = make_plant(jitter_case, codec, samples, **plant_kwargs)
-    bench = Bench(plant, codec, seed=case.seed)
-    ecu = EcuNode(
-        EcuConfig(controller=scenario.controller, controller_options=scenario.controller_options()),
-        codec=codec,
-        **ecu_kwargs,
+    ecu_config = EcuConfig(
+        controller=scenario.controller, controller_options=scenario.controller_options()
     )
+    plant, ecu = stop_nodes(
+        plant_config(jitter_case),
+        ecu_config,
+        codec,
+        secoc_key=secoc_key(case),
+        trace=samples.append,
+    )
+    bench = Bench(plant, codec, seed=case.seed)
     attacker = Attacker(case.attack, codec, case.seed, plant.config.vehicle.wheel_radius_m)
     target = case.attack.target
     plant_host: Any = bench
@@ -212,14 +211,9 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
             return watch.target_frames - ecu_rejected()
 
         watch = ecu_host = Watch(ecu, attacker, ecu_accepted, ecu_rejected)
-    sim = Simulation(jitter_case.perturbation.timing_profile(case.seed),
-                     message_name=codec.message_name)  # fmt: skip
-    sim.add_node("plant", plant_host)
-    sim.add_node("ecu", ecu_host)
-    sim.add_node("attacker", attacker, profiled=False)
-    result = sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
-    if log_path is not None:
-        write_log(result, log_path)
+    profile = jitter_case.perturbation.timing_profile(case.seed)
+    sim = stop_simulation(profile, codec, plant_host, ecu_host, unprofiled=[("attacker", attacker)])
+    run_stop(sim, plant, log_path=log_path)
     rec = record(plant, bench, samples)
     victim_rejected = (
         dict(plant.rejected)

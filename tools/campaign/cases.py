@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from dbc.codec import Codec
 from dbc.secoc import SecOcContext
-from ecu.node import EcuConfig, EcuNode
+from ecu.node import EcuConfig
 from plant.driver import PanicStop
 from plant.hydraulics import AUTHORITIES, Authority
 from plant.limits import min_stopping_distance_m
@@ -37,11 +37,9 @@ from plant.road import Road
 from plant.vehicle import STOP_SPEED_M_S
 from tools.campaign.inject import FAULT_KINDS, Bench, ContentFault, FaultKind
 from tools.common.presets import ACTUATORS, DEFAULT_KAPPA, DEFAULT_LAMBDA0, MAX_RUN_S, ROADS
-from tools.common.runs import BACKGROUND_IDS, make_road_of
-from vbus.log import write_log
+from tools.common.runs import BACKGROUND_IDS, make_road_of, run_stop, stop_nodes, stop_simulation
 from vbus.presets import profile_from_dict
 from vbus.secoc_store import run_key
-from vbus.sim import Simulation
 from vbus.timing import TimingProfile
 
 MS = 1_000_000
@@ -350,12 +348,10 @@ class RunRecord:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def make_plant(
-    case: Case, codec: Codec, sink: list[TraceSample], secoc: SecOcContext | None = None
-) -> PlantNode:
-    """The plant of ``case`` with the trace going to ``sink`` (and SecOC with ``secoc``)."""
+def plant_config(case: Case) -> PlantConfig:
+    """The plant of ``case``: its scenario's stop at its perturbation's ``WHEEL_SPEED`` period."""
     s, p = case.scenario, case.perturbation
-    config = PlantConfig(
+    return PlantConfig(
         actuator=ACTUATORS[s.actuator](),
         road=s.road_model(),
         initial_speed_m_s=s.speed_kmh / 3.6,
@@ -364,7 +360,31 @@ def make_plant(
         wheel_speed_period_ns=p.period_ns,
         max_duration_ns=round(MAX_RUN_S * 1e9),
     )
-    return PlantNode(config, codec=codec, trace=sink.append, secoc=secoc)
+
+
+def ecu_config(case: Case) -> EcuConfig:
+    """Our ECU in ``case``: the scenario's controller at the perturbation's period.
+
+    Raises
+    ------
+    ValueError
+        The case's controller is not ours (None: a bus-target case).
+    """
+    s = case.scenario
+    if s.controller is None:
+        raise ValueError(f"case {case.key}: no controller of ours to simulate (bus-target case)")
+    return EcuConfig(
+        controller=s.controller,
+        controller_options=s.controller_options(),
+        wheel_speed_period_ns=case.perturbation.period_ns,
+    )
+
+
+def make_plant(
+    case: Case, codec: Codec, sink: list[TraceSample], secoc: SecOcContext | None = None
+) -> PlantNode:
+    """The plant of ``case`` with the trace going to ``sink`` (and SecOC with ``secoc``)."""
+    return PlantNode(plant_config(case), codec=codec, trace=sink.append, secoc=secoc)
 
 
 def record(plant: PlantNode, bench: Bench, samples: Sequence[TraceSample]) -> RunRecord:
@@ -406,30 +426,14 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
     ValueError
         The case's controller is not ours (None: a bus-target case).
     """
-    s = case.scenario
-    if s.controller is None:
-        raise ValueError(f"case {case.key}: no controller of ours to simulate (bus-target case)")
+    ecu_cfg = ecu_config(case)
     codec = Codec()
     samples: list[TraceSample] = []
-    # Each node its own context (its own freshness counters), both with the run's key.
     key = run_key(case.seed) if case.secoc else None
-    plant = make_plant(case, codec, samples, None if key is None else SecOcContext(key))
+    plant, ecu = stop_nodes(plant_config(case), ecu_cfg, codec, secoc_key=key, trace=samples.append)
     bench = Bench(plant, codec, case.perturbation.content_fault(), seed=case.seed)
-    ecu = EcuNode(
-        EcuConfig(
-            controller=s.controller,
-            controller_options=s.controller_options(),
-            wheel_speed_period_ns=case.perturbation.period_ns,
-        ),
-        codec=codec,
-        secoc=None if key is None else SecOcContext(key),
-    )
-    sim = Simulation(case.perturbation.timing_profile(case.seed), message_name=codec.message_name)
-    sim.add_node("plant", bench)
-    sim.add_node("ecu", ecu)
-    result = sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
-    if log_path is not None:
-        write_log(result, log_path)
+    sim = stop_simulation(case.perturbation.timing_profile(case.seed), codec, bench, ecu)
+    result = run_stop(sim, plant, log_path=log_path)
     rec = record(plant, bench, samples)
     rec.dropped_inputs = sum(result.counters[n].dropped for n in INPUTS if n in result.counters)
     rec.ecu_rejected = ecu.rejected_total

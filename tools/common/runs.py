@@ -1,4 +1,10 @@
-"""Executing one run spec: build plant, road and controller, run it, compute the metrics.
+"""Building and running a stop: road, car, plant and ECU nodes, the simulated bus, the direct loop.
+
+The one way every tool builds a run. :func:`make_road_of` and :func:`make_car` build the
+physics from :mod:`tools.common.presets`; :func:`stop_nodes` the plant and ECU nodes (with
+SecOC on a key), :func:`stop_simulation` the simulated bus that hosts them and
+:func:`run_stop` runs it to the end of the stop. :func:`run_continuous` and :func:`run_can`
+are a study run spec's two ways (:class:`tools.common.presets.RunSpec`):
 
 ``continuous`` runs the controller at the plant's step on exact measurements (the paper's
 setting, :mod:`tools.common.direct_loop`). The ablation timings (``zoh-``/``zohq-``) run the same
@@ -29,6 +35,7 @@ from plant.road import Road, constant
 from plant.road import step as road_step
 from plant.tyre import PaperFriction
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
+from tools.common import metrics
 from tools.common.direct_loop import SampleAndHold, run_direct_loop
 from tools.common.presets import (
     DEFAULT_LAMBDA0,
@@ -40,7 +47,9 @@ from tools.common.presets import (
     RunSpec,
 )
 from vbus.log import write_log
+from vbus.node import Node
 from vbus.presets import profile_from_dict
+from vbus.result import SimResult
 from vbus.secoc_store import run_key
 from vbus.sim import Simulation
 from vbus.timing import TimingProfile
@@ -176,55 +185,151 @@ def timing_profile(spec: RunSpec, seed: int) -> TimingProfile:
     return profile_from_dict(data, name=t.name)
 
 
-def run_can(
-    spec: RunSpec, car: QuarterCar, seed: int, log_path: Path | None
-) -> tuple[list[State], list[float], list[float], dict[str, Any]]:
-    """ECU and plant nodes on the simulated bus; returns states, commands and frame counts."""
-    period_ns = round(spec.timing.period_s * 1e9)
-    samples: list[TraceSample] = []
-    codec = Codec()
-    # Each node its own freshness counters, both with the run's key.
-    key = run_key(f"{seed}:{spec.key}") if spec.secoc else None
+def panic_stop_config(
+    car: QuarterCar, wheel_speed_period_ns: int | None, *, max_s: float = MAX_RUN_S, **options: Any
+) -> PlantConfig:
+    """The plant of a panic stop of ``car`` (:data:`DRIVER_PRESSURE_BAR` from t = 0, the plant
+    step :data:`PLANT_STEP_S`, ended after ``max_s``); ``options``: further
+    :class:`plant.node.PlantConfig` fields (start speed, hydraulics, timeouts)."""
+    return PlantConfig(
+        vehicle=car.vehicle,
+        actuator=car.actuator,
+        road=car.road,
+        driver=PanicStop(pressure_bar=DRIVER_PRESSURE_BAR, ramp_s=0.0),
+        wheel_speed_period_ns=wheel_speed_period_ns,
+        max_step_s=PLANT_STEP_S,
+        max_duration_ns=round(max_s * 1e9),
+        **options,
+    )
+
+
+def stop_nodes(
+    plant_config: PlantConfig,
+    ecu_config: EcuConfig,
+    codec: Codec,
+    *,
+    secoc_key: bytes | None = None,
+    trace: Callable[[TraceSample], None] | None = None,
+) -> tuple[PlantNode, EcuNode]:
+    """The plant and the ECU of one stop on ``codec``; with ``secoc_key`` both secured, each
+    with its own freshness counters (a context each) on that key; ``trace``: the plant's."""
     plant = PlantNode(
-        PlantConfig(
-            vehicle=car.vehicle, actuator=car.actuator, road=car.road,
-            driver=PanicStop(pressure_bar=DRIVER_PRESSURE_BAR, ramp_s=0.0),
-            wheel_speed_period_ns=period_ns, max_step_s=PLANT_STEP_S,
-            max_duration_ns=round(MAX_RUN_S * 1e9),
-            hydraulics_authority=spec.hydraulics_authority,
-        ),
-        codec=codec, trace=samples.append, secoc=None if key is None else SecOcContext(key),
-    )  # fmt: skip
+        plant_config,
+        codec=codec,
+        trace=trace,
+        secoc=None if secoc_key is None else SecOcContext(secoc_key),
+    )
     ecu = EcuNode(
-        EcuConfig(
-            controller=spec.controller, controller_options=controller_options(spec),
-            trigger="event", wheel_speed_period_ns=period_ns,
-        ),
-        codec=codec, secoc=None if key is None else SecOcContext(key),
-    )  # fmt: skip
-    profile = timing_profile(spec, seed)
+        ecu_config, codec=codec, secoc=None if secoc_key is None else SecOcContext(secoc_key)
+    )
+    return plant, ecu
+
+
+def spec_nodes(
+    spec: RunSpec,
+    car: QuarterCar,
+    codec: Codec,
+    *,
+    secoc_key: bytes | None = None,
+    trace: Callable[[TraceSample], None] | None = None,
+) -> tuple[PlantNode, EcuNode]:
+    """The nodes of a study run on the bus: ``car``'s panic stop and the spec's controller,
+    event-triggered, at the spec's ``WHEEL_SPEED`` period (:func:`stop_nodes`)."""
+    period_ns = round(spec.timing.period_s * 1e9)
+    plant_config = panic_stop_config(car, period_ns, hydraulics_authority=spec.hydraulics_authority)
+    ecu_config = EcuConfig(
+        controller=spec.controller,
+        controller_options=controller_options(spec),
+        trigger="event",
+        wheel_speed_period_ns=period_ns,
+    )
+    return stop_nodes(plant_config, ecu_config, codec, secoc_key=secoc_key, trace=trace)
+
+
+def stop_simulation(
+    profile: TimingProfile,
+    codec: Codec,
+    plant: Node,
+    ecu: Node,
+    *,
+    ecu_processing_ns: int = 0,
+    unprofiled: Sequence[tuple[str, Node]] = (),
+) -> Simulation:
+    """The simulated bus of one stop, ready to run: ``plant`` and ``ecu`` (the nodes or what
+    hosts them: a fault injector, a recorder) hosted as ``plant`` and ``ecu`` under
+    ``profile``, the ECU's outputs ``ecu_processing_ns`` after their cause; ``unprofiled``:
+    further nodes whose frames the profile leaves alone (an attacker)."""
     sim = Simulation(profile, message_name=codec.message_name)
     sim.add_node("plant", plant)
-    sim.add_node("ecu", ecu, processing_ns=profile.ecu.processing_ns)
-    result = sim.run(until_ns=round(MAX_RUN_S * 1e9) + 1, stop=lambda: plant.finished)
+    sim.add_node("ecu", ecu, processing_ns=ecu_processing_ns)
+    for name, node in unprofiled:
+        sim.add_node(name, node, profiled=False)
+    return sim
+
+
+def run_stop(
+    sim: Simulation,
+    plant: PlantNode,
+    *,
+    max_s: float = MAX_RUN_S,
+    log_path: str | Path | None = None,
+) -> SimResult:
+    """Run ``sim`` until ``plant`` has finished its stop or ``max_s`` has passed (the plant's
+    own limit, so it always finishes first); ``log_path``: write every frame there."""
+    result = sim.run(until_ns=round(max_s * 1e9) + 1, stop=lambda: plant.finished)
     if log_path is not None:
         write_log(result, log_path)
-    states, cmd_t, cmd_nm = states_from_trace(car, plant, samples)
+    return result
+
+
+def frame_counts(result: SimResult, ecu: EcuNode, plant: PlantNode) -> dict[str, Any]:
+    """Frames sent, received and dropped on the bus, and rejected by either node."""
     counters = result.counters
-    frames: dict[str, Any] = {
+    return {
         "sent": sum(c.sent for c in counters.values()),
         "received": sum(c.delivered for c in counters.values()),
         "dropped": sum(c.dropped for c in counters.values()),
         "rejected": ecu.rejected_total + sum(plant.rejected.values()),
+    }
+
+
+def run_can(
+    spec: RunSpec, car: QuarterCar, seed: int, log_path: Path | None
+) -> tuple[list[State], list[float], list[float], dict[str, Any]]:
+    """ECU and plant nodes on the simulated bus; returns states, commands and frame counts."""
+    samples: list[TraceSample] = []
+    codec = Codec()
+    key = run_key(f"{seed}:{spec.key}") if spec.secoc else None
+    plant, ecu = spec_nodes(spec, car, codec, secoc_key=key, trace=samples.append)
+    profile = timing_profile(spec, seed)
+    sim = stop_simulation(profile, codec, plant, ecu, ecu_processing_ns=profile.ecu.processing_ns)
+    result = run_stop(sim, plant, log_path=log_path)
+    states, cmd_t, cmd_nm = states_from_trace(car, plant, samples)
+    counters = result.counters
+    frames = frame_counts(result, ecu, plant)
+    frames.update({
         "rejected_ecu": ecu.rejected_total,
         "rejected_plant": sum(plant.rejected.values()),
         "bus_utilisation": result.utilisation,
         "by_message": {k: {"sent": c.sent, "delivered": c.delivered, "dropped": c.dropped}
                        for k, c in counters.items() if not k.startswith("0x")},
-    }  # fmt: skip
+    })  # fmt: skip
     if spec.secoc:
         frames["auth_rejected"] = ecu.auth_failures + plant.rejected["auth"]
     return states, cmd_t[: len(states)], cmd_nm[: len(states)], frames
+
+
+def trace_of(
+    car: QuarterCar, states: Sequence[State], cmd_t: Sequence[float], cmd_nm: Sequence[float]
+) -> metrics.Trace:
+    """The metrics' view of a run: its states, their slip on ``car``, the held command."""
+    arr = np.array([(s.t_s, s.v_m_s, s.omega_rad_s, s.torque_nm, s.distance_m) for s in states])
+    return metrics.Trace(
+        t_s=arr[:, 0], v_m_s=arr[:, 1], omega_rad_s=arr[:, 2], torque_nm=arr[:, 3],
+        distance_m=arr[:, 4], slip=np.array([car.slip(s) for s in states]),
+        command_t_s=np.asarray(cmd_t, dtype=np.float64),
+        command_nm=np.asarray(cmd_nm, dtype=np.float64),
+    )  # fmt: skip
 
 
 def states_from_trace(

@@ -36,8 +36,6 @@ from tools.study.realtime_timing import (
     RealtimeError,
 )
 
-
-
 TIMEOUT_FACTOR = 10
 """Receive timeout (ECU) and command timeout (plant) in periods, in the real and the simulated
 runs alike: at the defaults (``EcuConfig.timeout_factor``, ``PlantConfig.command_timeout_factor``

@@ -16,18 +16,23 @@ from typing import Any
 import numpy as np
 
 from dbc.codec import Codec
-from ecu.node import EcuConfig, EcuNode
-from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode, TraceSample
+from ecu.node import EcuConfig
+from plant.node import TraceSample
 from plant.vehicle import State
 from tools.common import metrics
 from tools.common.presets import (
     DEFAULT_KAPPA,
     DEFAULT_LAMBDA0,
-    DRIVER_PRESSURE_BAR,
-    PLANT_STEP_S,
 )
-from tools.common.runs import states_from_trace
+from tools.common.runs import (
+    frame_counts,
+    panic_stop_config,
+    run_stop,
+    states_from_trace,
+    stop_nodes,
+    stop_simulation,
+    trace_of,
+)
 from tools.study.realtime_cases import (
     MAX_STOP_S,
     TIMEOUT_FACTOR,
@@ -44,12 +49,10 @@ from tools.study.realtime_timing import (
     stop_windows,
     trace_from_log,
 )
-from vbus.log import read_log, write_log
+from vbus.log import read_log
 from vbus.presets import profile_from_dict
-from vbus.sim import Simulation
 from vbus.timing import TimingProfile
 
-_S = 1_000_000_000
 TWIN_QUANTILE_STEPS = 1000
 """Steps N of the twin's empirical release-jitter tables (N + 1 quantiles at 0, 1/N, ..., 1).
 
@@ -222,46 +225,30 @@ def simulate_case(
     ``log_path``. Returns the plant's 1 ms trace, its states, the stop's end and frame counts."""
     car = make_car(case)
     samples: list[TraceSample] = []
-    period_ns = profile.message("WHEEL_SPEED").period_ns
-    plant = PlantNode(
-        PlantConfig(
-            vehicle=car.vehicle, actuator=car.actuator, road=car.road,
-            initial_speed_m_s=case.speed_kmh / 3.6,
-            driver=PanicStop(pressure_bar=DRIVER_PRESSURE_BAR, ramp_s=0.0),
-            wheel_speed_period_ns=period_ns, max_step_s=PLANT_STEP_S,
-            max_duration_ns=round(MAX_STOP_S * _S), command_timeout_factor=TIMEOUT_FACTOR,
-        ),
-        codec=codec, trace=samples.append,
-    )  # fmt: skip
-    ecu = EcuNode(
-        EcuConfig(
-            controller=case.controller,
-            controller_options={"mu0": case.mu0, "lambda0": DEFAULT_LAMBDA0,
-                                "kappa_per_s": DEFAULT_KAPPA},
-            trigger="event", timeout_factor=TIMEOUT_FACTOR,
-        ),
-        codec=codec,
-    )  # fmt: skip
-    sim = Simulation(profile, message_name=codec.message_name)
-    sim.add_node("plant", plant)
-    sim.add_node("ecu", ecu, processing_ns=profile.ecu.processing_ns)
-    result = sim.run(until_ns=round(MAX_STOP_S * _S) + 1, stop=lambda: plant.finished)
-    write_log(result, log_path)
+    plant_config = panic_stop_config(
+        car,
+        profile.message("WHEEL_SPEED").period_ns,
+        max_s=MAX_STOP_S,
+        initial_speed_m_s=case.speed_kmh / 3.6,
+        command_timeout_factor=TIMEOUT_FACTOR,
+    )
+    ecu_config = EcuConfig(
+        controller=case.controller,
+        controller_options={
+            "mu0": case.mu0,
+            "lambda0": DEFAULT_LAMBDA0,
+            "kappa_per_s": DEFAULT_KAPPA,
+        },
+        trigger="event",
+        timeout_factor=TIMEOUT_FACTOR,
+    )
+    plant, ecu = stop_nodes(plant_config, ecu_config, codec, trace=samples.append)
+    sim = stop_simulation(profile, codec, plant, ecu, ecu_processing_ns=profile.ecu.processing_ns)
+    result = run_stop(sim, plant, max_s=MAX_STOP_S, log_path=log_path)
     states, cmd_t, cmd_nm = states_from_trace(car, plant, samples)
     end = StopEnd(plant.stopping_distance_m, plant.stop_time_s)
-    arr = np.array([(s.t_s, s.v_m_s, s.omega_rad_s, s.torque_nm, s.distance_m) for s in states])
-    trace = metrics.Trace(
-        t_s=arr[:, 0], v_m_s=arr[:, 1], omega_rad_s=arr[:, 2], torque_nm=arr[:, 3],
-        distance_m=arr[:, 4], slip=np.array([car.slip(s) for s in states]),
-        command_t_s=np.asarray(cmd_t[: len(states)]), command_nm=np.asarray(cmd_nm[: len(states)]),
-    )  # fmt: skip
-    counters = result.counters
-    frames = {
-        "sent": sum(c.sent for c in counters.values()),
-        "received": sum(c.delivered for c in counters.values()),
-        "dropped": sum(c.dropped for c in counters.values()),
-        "rejected": ecu.rejected_total + sum(plant.rejected.values()),
-    }
+    trace = trace_of(car, states, cmd_t[: len(states)], cmd_nm[: len(states)])
+    frames = frame_counts(result, ecu, plant)
     return trace, states, end, frames
 
 

@@ -24,10 +24,17 @@ from plant.limits import (
     torque_impulse_residual,
 )
 from plant.params import VehicleParams
-from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
+from plant.vehicle import STOP_SPEED_M_S
 from tools.common import metrics
 from tools.common.presets import DEFAULT_KAPPA, ROADS, V0_KMH, RunSpec
-from tools.common.runs import dbc_resolutions, make_car, make_road_of, run_can, run_continuous
+from tools.common.runs import (
+    dbc_resolutions,
+    make_car,
+    make_road_of,
+    run_can,
+    run_continuous,
+    trace_of,
+)
 
 TRACE_STEP_S = 2e-3
 """Figures get the trace decimated to this step."""
@@ -130,19 +137,6 @@ def _bounds(road_name: str, lambda0: float, tau_s: float) -> tuple[tuple[str, fl
     )
 
 
-def _trace(
-    states: list[State], car: QuarterCar, cmd_t: list[float], cmd_nm: list[float]
-) -> metrics.Trace:
-    arr = np.array([(s.t_s, s.v_m_s, s.omega_rad_s, s.torque_nm, s.distance_m) for s in states])
-    slip = np.array([car.slip(s) for s in states])
-    return metrics.Trace(
-        t_s=arr[:, 0], v_m_s=arr[:, 1], omega_rad_s=arr[:, 2], torque_nm=arr[:, 3],
-        distance_m=arr[:, 4], slip=slip,
-        command_t_s=np.asarray(cmd_t, dtype=np.float64),
-        command_nm=np.asarray(cmd_nm, dtype=np.float64),
-    )  # fmt: skip
-
-
 def _decimate(trace: metrics.Trace, lambda_d: np.ndarray) -> dict[str, list[float]]:
     t = trace.t_s
     grid = np.arange(0.0, t[-1], TRACE_STEP_S)
@@ -164,7 +158,7 @@ def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
     else:
         log_path = out / "logs" / f"{spec.key}.log" if spec.log else None
         states, cmd_t, cmd_nm, frames = run_can(spec, car, seed, log_path)
-    trace = _trace(states, car, cmd_t, cmd_nm)
+    trace = trace_of(car, states, cmd_t, cmd_nm)
     ref = ReferenceModel()
     lambda_d = np.array([ref.closed_form(t) for t in trace.t_s])
     row: dict[str, Any] = {
