@@ -47,7 +47,7 @@ from tests.helpers.rx_reference import (
     pressure_cmd_rules,
     wheel_speed_rules,
 )
-from tests.robustness.fuzz_harness import RecordingController
+from tests.nodes.fuzz_harness import RecordingController
 
 CODEC = Codec()
 MS = 1_000_000

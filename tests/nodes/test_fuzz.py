@@ -49,7 +49,7 @@ from tests.helpers.rx_reference import (
     pressure_cmd_rules,
     wheel_speed_rules,
 )
-from tests.robustness.fuzz_harness import (
+from tests.nodes.fuzz_harness import (
     STATUS_ID,
     RecordingController,
     Tally,

@@ -14,7 +14,7 @@ from tests.helpers.netns import netns_unavailable_reason, private_netns
 
 pytestmark = pytest.mark.netns
 
-DUMMY = Path(__file__).with_name("wall_dummy_node.py")
+DUMMY = Path(__file__).resolve().parent.parent / "vbus" / "wall_dummy_node.py"
 TARGET_RX = 50
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from vbus.cli_common import REPEAT_WINDOW_S, StopRequest, _install_signal_handlers
 
-DUMMY = Path(__file__).with_name("wall_dummy_node.py")
+DUMMY = Path(__file__).resolve().parent.parent / "vbus" / "wall_dummy_node.py"
 
 
 def _read_line(proc: subprocess.Popen[str], timeout_s: float) -> str:

@@ -13,7 +13,7 @@ import pytest
 from tests.helpers.netns import netns_unavailable_reason, private_netns
 
 ROOT = Path(__file__).resolve().parents[2]
-ECU = ROOT / "tests" / "robustness" / "node_proc.py"
+ECU = ROOT / "tests" / "process" / "node_proc.py"
 SUITE = [
     "-m",
     "tools.jitter.cli",

@@ -17,7 +17,7 @@ import can
 import pytest
 
 from dbc.frame import Frame
-from tests.wall.wall_dummy_node import PingNode
+from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
 from vbus.wall import LOG_FLUSH_PERIOD_NS, LOG_HORIZON_S, WallRunner
 

@@ -10,8 +10,8 @@ import can
 import pytest
 
 from dbc.frame import Frame
-from tests.wall.test_runner_fake_clock import ScriptedBus
-from tests.wall.wall_dummy_node import PingNode
+from tests.vbus.test_runner_fake_clock import ScriptedBus
+from tests.vbus.wall_dummy_node import PingNode
 from vbus import wall
 from vbus.clock import FakeClock
 from vbus.wall import POLL_WINDOW_NS, SPIN_NS, WallRunner

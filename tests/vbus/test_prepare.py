@@ -8,8 +8,8 @@ import can
 from dbc.codec import Codec
 from dbc.frame import Frame
 from plant.node import PlantConfig, PlantNode, TraceSample
-from tests.wall.test_runner_fake_clock import OFFSET_NS, ScriptedBus
-from tests.wall.wall_dummy_node import PingNode
+from tests.vbus.test_runner_fake_clock import OFFSET_NS, ScriptedBus
+from tests.vbus.wall_dummy_node import PingNode
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import FakeClock
 from vbus.wall import PREPARE_MIN_NS, WallRunner

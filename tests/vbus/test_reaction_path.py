@@ -9,7 +9,7 @@ import time
 import can
 
 from dbc.frame import Frame
-from tests.wall.test_runner_fake_clock import OFFSET_NS, ScriptedBus
+from tests.vbus.test_runner_fake_clock import OFFSET_NS, ScriptedBus
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import FakeClock
 from vbus.wall import WallRunner

@@ -6,7 +6,7 @@ import can
 import pytest
 
 from dbc.frame import Frame
-from tests.wall.wall_dummy_node import PingNode
+from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
 from vbus.errors import NodeError
 from vbus.wall import WallRunner

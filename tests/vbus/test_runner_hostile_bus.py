@@ -19,7 +19,7 @@ import can
 import pytest
 
 from dbc.frame import Frame
-from tests.wall.wall_dummy_node import PingNode
+from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
 from vbus.wall import BUS_GONE, BUS_GONE_NS, WallRunner, recv_error_kind
 

@@ -18,7 +18,7 @@ import vbus.wall
 from dbc.codec import Codec
 from ecu.node import EcuConfig, EcuNode
 from ecu.status import EcuState
-from tests.wall.wall_dummy_node import PingNode
+from tests.vbus.wall_dummy_node import PingNode
 from tools.nodes.ecu_cli import EcuMonitor
 from vbus.clock import FakeClock
 from vbus.wall import DRAIN_MAX_FRAMES, WallRunner

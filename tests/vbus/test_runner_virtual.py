@@ -9,7 +9,7 @@ from pathlib import Path
 import can
 import pytest
 
-from tests.wall.wall_dummy_node import PingNode
+from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import MonotonicClock
 from vbus.wall import WallRunner
 

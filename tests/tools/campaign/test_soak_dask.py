@@ -72,7 +72,7 @@ def test_dask_local_cluster_gives_the_local_rows() -> None:
         capture_output=True,
         text=True,
         timeout=90,
-        cwd=Path(__file__).resolve().parents[2],
+        cwd=Path(__file__).resolve().parents[3],
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     remote = json.loads(proc.stdout.strip().splitlines()[-1])

@@ -24,7 +24,7 @@ from tools.campaign.criteria import Criteria
 from tools.campaign.runner import run_local, worker_pool
 from vbus.cli_common import StopRequest, run_cli
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 # Generous, as only a hang should reach it (the runs below take seconds), and below pytest's
 # own 120 s per test, so that the test reports the hang itself.
 EXIT_TIMEOUT_S = 60

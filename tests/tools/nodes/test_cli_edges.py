@@ -17,7 +17,7 @@ import pytest
 from tools.nodes import ecu_cli, plant_cli
 from vbus import cli_common
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 VIRTUAL = ["-i", "virtual", "-c", "cli-edges"]
 

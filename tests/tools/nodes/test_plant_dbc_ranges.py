@@ -9,7 +9,7 @@ from pathlib import Path
 from dbc.codec import Codec
 from tools.nodes import plant_cli
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 PEDAL_220 = ("--driver-pressure-bar", "220")
 
 
