@@ -64,7 +64,9 @@ def _sim_stop(
     key per stop, each node its own freshness counters)."""
     key = run_key(f"bench:{seed}:{case.name}") if secoc else None
     spec = case.spec()
-    plant, ecu = runs.spec_nodes(spec, runs.make_car(spec), codec, secoc_key=key)
+    plant, ecu = runs.stop_nodes(
+        *runs.spec_configs(spec, runs.make_car(spec)), codec, secoc_key=key
+    )
     profile = runs.timing_profile(spec, seed)
     host: Callable[[Node], Node] = wrap if wrap is not None else (lambda node: node)
     sim = runs.stop_simulation(

@@ -14,7 +14,7 @@ import math
 import random
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from dbc.codec import Codec
 from dbc.errors import FrameError
@@ -34,18 +34,8 @@ AttackKind = Literal[
     "crc-flood-wheel",
     "forge-wheel",
 ]
-ATTACK_KINDS: tuple[AttackKind, ...] = (
-    "forge-cmd-release",
-    "forge-cmd-full",
-    "forge-demand",
-    "replay-cmd",
-    "race-ahead-cmd",
-    "race-ahead-demand",
-    "crc-flood",
-    "mac-flood",
-    "crc-flood-wheel",
-    "forge-wheel",
-)
+ATTACK_KINDS: tuple[AttackKind, ...] = tuple(k for k in get_args(AttackKind) if k != "none")
+"""Every attack, in the order of :data:`AttackKind` (``none`` is no attack)."""
 SECURED = frozenset({"BRAKE_PRESSURE_CMD", "BRAKE_DEMAND"})
 """The messages SecOC protects (the DBC's; the attacks on the others are not judged)."""
 REPLAY_AGES = tuple(range(1, 15))

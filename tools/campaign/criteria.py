@@ -37,10 +37,7 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
 
 from __future__ import annotations
 
-import importlib
-import json
 import math
-import sys
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -52,6 +49,7 @@ from plant.limits import road_min_stopping_distance_m
 from plant.params import VehicleParams
 from plant.vehicle import STOP_SPEED_M_S
 from tools.campaign.cases import Case, RunRecord
+from tools.common.config_file import read_table
 
 Verdict = str  # "pass" | "fail" | "n/a"
 
@@ -94,26 +92,7 @@ def load_criteria(path: str | Path | None) -> Criteria:
     if path is None:
         return Criteria()
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise CriteriaError(f"{p}: cannot read: {exc.strerror}") from None
-    try:
-        if p.suffix.lower() == ".json":
-            data = json.loads(text)
-        elif p.suffix.lower() == ".toml":
-            if sys.version_info < (3, 11):  # pragma: no cover
-                raise CriteriaError(f"{p}: TOML needs Python 3.11; use a .json file")
-            # Imported by name: mypy checks for Python 3.10, which has no tomllib.
-            data = importlib.import_module("tomllib").loads(text)
-        else:
-            raise CriteriaError(f"{p}: criteria must be a .toml or .json file")
-    except ValueError as exc:
-        if isinstance(exc, CriteriaError):
-            raise
-        raise CriteriaError(f"{p}: invalid {p.suffix[1:]}: {exc}") from None
-    if not isinstance(data, dict):
-        raise CriteriaError(f"{p}: the top level must be a table/object")
+    data = read_table(p, "criteria", CriteriaError)
     known = {f.name for f in fields(Criteria)}
     unknown = sorted(set(data) - known)
     if unknown:

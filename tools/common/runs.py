@@ -2,9 +2,10 @@
 
 The one way every tool builds a run. :func:`make_road_of` and :func:`make_car` build the
 physics from :mod:`tools.common.presets`; :func:`stop_nodes` the plant and ECU nodes (with
-SecOC on a key), :func:`stop_simulation` the simulated bus that hosts them and
-:func:`run_stop` runs it to the end of the stop. :func:`run_continuous` and :func:`run_can`
-are a study run spec's two ways (:class:`tools.common.presets.RunSpec`):
+SecOC on a key; a study run's configurations: :func:`spec_configs`), :func:`stop_simulation`
+the simulated bus that hosts them and :func:`run_stop` runs it to the end of the stop.
+:func:`run_continuous` and :func:`run_can` are a study run spec's two ways
+(:class:`tools.common.presets.RunSpec`):
 
 ``continuous`` runs the controller at the plant's step on exact measurements (the paper's
 setting, :mod:`tools.common.direct_loop`). The ablation timings (``zoh-``/``zohq-``) run the same
@@ -225,16 +226,9 @@ def stop_nodes(
     return plant, ecu
 
 
-def spec_nodes(
-    spec: RunSpec,
-    car: QuarterCar,
-    codec: Codec,
-    *,
-    secoc_key: bytes | None = None,
-    trace: Callable[[TraceSample], None] | None = None,
-) -> tuple[PlantNode, EcuNode]:
-    """The nodes of a study run on the bus: ``car``'s panic stop and the spec's controller,
-    event-triggered, at the spec's ``WHEEL_SPEED`` period (:func:`stop_nodes`)."""
+def spec_configs(spec: RunSpec, car: QuarterCar) -> tuple[PlantConfig, EcuConfig]:
+    """The plant and ECU of a study run on the bus (for :func:`stop_nodes`): ``car``'s panic
+    stop and the spec's controller, event-triggered, at the spec's ``WHEEL_SPEED`` period."""
     period_ns = round(spec.timing.period_s * 1e9)
     plant_config = panic_stop_config(car, period_ns, hydraulics_authority=spec.hydraulics_authority)
     ecu_config = EcuConfig(
@@ -243,7 +237,7 @@ def spec_nodes(
         trigger="event",
         wheel_speed_period_ns=period_ns,
     )
-    return stop_nodes(plant_config, ecu_config, codec, secoc_key=secoc_key, trace=trace)
+    return plant_config, ecu_config
 
 
 def stop_simulation(
@@ -300,7 +294,7 @@ def run_can(
     samples: list[TraceSample] = []
     codec = Codec()
     key = run_key(f"{seed}:{spec.key}") if spec.secoc else None
-    plant, ecu = spec_nodes(spec, car, codec, secoc_key=key, trace=samples.append)
+    plant, ecu = stop_nodes(*spec_configs(spec, car), codec, secoc_key=key, trace=samples.append)
     profile = timing_profile(spec, seed)
     sim = stop_simulation(profile, codec, plant, ecu, ecu_processing_ns=profile.ecu.processing_ns)
     result = run_stop(sim, plant, log_path=log_path)

@@ -24,13 +24,12 @@ t = 0, above the ECU's 120 bar torque cap) the conventional cap never binds.
 
 from __future__ import annotations
 
-import json
-import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from plant.hydraulics import AUTHORITIES
+from tools.common.config_file import read_table
 from tools.common.presets import (
     ABLATION_TIMINGS,
     ALL_TIMINGS,
@@ -175,30 +174,6 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
     return list(specs.values())
 
 
-def _toml(path: Path) -> Any:
-    if sys.version_info >= (3, 11):
-        import tomllib
-
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    raise ConfigError(f"{path}: TOML needs Python 3.11; use a .json file")  # pragma: no cover
-
-
 def load_config(path: str | Path) -> dict[str, Any]:
     """Read a study config file, ``.json`` or ``.toml`` (keys of :data:`DEFAULT_CONFIG`)."""
-    p = Path(path)
-    try:
-        if p.suffix.lower() == ".json":
-            data = json.loads(p.read_text(encoding="utf-8"))
-        elif p.suffix.lower() == ".toml":
-            data = _toml(p)
-        else:
-            raise ConfigError(f"{p}: a config must be a .json or .toml file")
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read: {exc.strerror}") from None
-    except ValueError as exc:
-        if isinstance(exc, ConfigError):
-            raise
-        raise ConfigError(f"{p}: invalid {p.suffix[1:]}: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{p}: the top level must be an object/table")
-    return data
+    return read_table(path, "a config", ConfigError)

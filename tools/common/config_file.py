@@ -1,0 +1,51 @@
+"""Reading a user's configuration file (``.json`` or ``.toml``) into a table, or one clear error."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def read_table(path: str | Path, what: str, error: type[ValueError]) -> dict[str, Any]:
+    """The top-level table of the ``.json`` or ``.toml`` file ``path``.
+
+    Parameters
+    ----------
+    path
+        The file; its suffix says the format (any case).
+    what
+        What the file holds, for the messages ("a config", "criteria").
+    error
+        The exception raised, with a one-line ``"<path>: ..."`` message.
+
+    Raises
+    ------
+    error
+        The file cannot be read, has another suffix, does not parse (TOML needs Python 3.11),
+        or its top level is not a table.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix not in (".json", ".toml"):
+        raise error(f"{p}: {what} must be a .json or .toml file")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise error(f"{p}: cannot read: {exc.strerror}") from None
+    if suffix == ".toml" and sys.version_info < (3, 11):  # pragma: no cover
+        raise error(f"{p}: TOML needs Python 3.11; use a .json file")
+    try:
+        # tomllib imported by name: mypy checks for Python 3.10, which has no tomllib.
+        data = (
+            json.loads(text)
+            if suffix == ".json"
+            else importlib.import_module("tomllib").loads(text)
+        )
+    except ValueError as exc:  # json.JSONDecodeError and tomllib.TOMLDecodeError
+        raise error(f"{p}: invalid {p.suffix[1:]}: {exc}") from None
+    if not isinstance(data, dict):
+        raise error(f"{p}: the top level must be a table/object")
+    return data
