@@ -1,22 +1,13 @@
 """Open a python-can bus from flags or from python-can's own configuration, with clear errors.
 
-The bus settings come from these sources, the first that names an interface deciding it:
+The bus settings come from the flags, a ``--bus-config`` file, the environment and
+python-can's default configuration files; :func:`resolve_bus_settings` does the resolution (no
+bus is opened) and its docstring is the one statement of the precedence. A PCAN, Kvaser, Vector
+or SocketCAN adapter thus needs no code change, only configuration. :func:`open_resolved_bus`
+does the opening, :func:`open_bus` both.
 
-1. the flags (``-i/--interface``, ``-c/--channel``, ``-b/--bitrate``), then ``can.rc``;
-2. the file named on the command line (``--bus-config FILE``; it replaces 4.);
-3. the environment: ``CAN_INTERFACE``, ``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``;
-4. python-can's default configuration files (``can.util.CONFIG_FILES``: on Linux and macOS
-   ``~/can.conf``, ``/etc/can.conf``, ``~/.can``, ``~/.canrc``, a later one overriding an
-   earlier one; on Windows ``~/can.conf``, ``can.ini`` and ``%APPDATA%\\can.ini``).
-
-The channel, bit rate and every other setting are taken only from the source that gave the
-interface or from a higher one: an interface is never paired with the channel of a lower
-source (which was meant for its own interface). A PCAN, Kvaser, Vector or SocketCAN adapter
-thus needs no code change, only configuration. :func:`resolve_bus_settings` does the
-resolution (no bus is opened), :func:`open_resolved_bus` the opening, :func:`open_bus` both.
-
-``udp_multicast`` gets two fixes (MEASURED.md): a 4 MiB socket receive buffer, and the echo of
-our own frames removed by :class:`EchoFilterBus`.
+``udp_multicast`` gets two fixes: a 4 MiB socket receive buffer (:data:`UDP_RCVBUF_BYTES`), and
+the echo of our own frames removed by :class:`EchoFilterBus`.
 """
 
 from __future__ import annotations
@@ -42,7 +33,7 @@ from vbus.errors import VbusError
 log = logging.getLogger(__name__)
 
 #: Receive buffer asked for on udp_multicast: without it a host stall of ~100 ms overflows the
-#: default (about 256 datagrams) and frames are lost (MEASURED.md).
+#: default (about 256 datagrams) and frames are lost (docs/BENCHMARKS.md, measurements).
 UDP_RCVBUF_BYTES = 4 * 1024 * 1024
 
 #: Interfaces whose python-can backend has no usable default channel.
@@ -109,11 +100,18 @@ def resolve_bus_settings(
 ) -> BusSettings:
     """Resolve the bus settings from the flags and the configuration; open nothing.
 
-    Sources, highest priority first: the flags (``interface``, ``channel``, ``bitrate``) and
-    ``can.rc``; ``config_file`` (``--bus-config``); the environment (``CAN_INTERFACE``,
-    ``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``, each first with the ``_<context>``
-    suffix); python-can's default files (``config_files``; not read when ``config_file`` is
-    given). In a file, the ``[<context>]`` section comes before ``[default]``. The interface
+    The precedence of the bus settings (every tool's, the README links here). Sources, highest
+    priority first:
+
+    1. the flags (``interface``, ``channel``, ``bitrate``: ``-i -c -b``), then ``can.rc``;
+    2. ``config_file`` (``--bus-config FILE``; it replaces 4.);
+    3. the environment (``CAN_INTERFACE``, ``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``,
+       each first with the ``_<context>`` suffix);
+    4. python-can's default files (``config_files``; ``can.util.CONFIG_FILES``: on Linux and
+       macOS ``~/can.conf``, ``/etc/can.conf``, ``~/.can``, ``~/.canrc``, a later one
+       overriding an earlier one; on Windows ``~/can.conf``, ``can.ini``, ``%APPDATA%\\can.ini``).
+
+    In a file, the ``[<context>]`` section comes before ``[default]``. The interface
     is the one of the highest source that names one; every other setting (channel, bit rate,
     ``port``, ...) comes from that source or a higher one, or from a lower one that names the
     same interface or none (never from a source about another adapter).
@@ -197,13 +195,7 @@ def open_bus(
 ) -> can.BusABC:
     """Open a python-can bus; missing settings come from python-can's configuration.
 
-    Order, highest first: the flags (``interface``, ``channel``, ``bitrate``; then
-    ``can.rc``) > ``config_file`` (``--bus-config``) > the environment (``CAN_INTERFACE``,
-    ``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``) > python-can's default files
-    (``can.util.CONFIG_FILES``, not read when ``config_file`` is given). The interface comes
-    from the highest source naming one; the channel, bit rate and any other setting only from
-    that source or a higher one (never from a lower source, meant for another interface).
-    :func:`resolve_bus_settings` then :func:`open_resolved_bus`.
+    :func:`resolve_bus_settings` (which states the precedence) then :func:`open_resolved_bus`.
 
     Parameters
     ----------

@@ -52,9 +52,8 @@ def add_bus_flags(
 ) -> None:
     """Add the bus flags ``-i -c -b --bus-config`` in a group called ``title``.
 
-    Every flag defaults to None, so the ``--bus-config`` file, the environment
-    (``CAN_INTERFACE``, ``CAN_CHANNEL``, ``CAN_BITRATE``) and python-can's default files fill
-    in what is not given, in that order (:func:`vbus.busconfig.resolve_bus_settings`).
+    Every flag defaults to None, so the configuration fills in what is not given, in the
+    precedence of :func:`vbus.busconfig.resolve_bus_settings`.
     """
     group = parser.add_argument_group(title)
     group.add_argument("-i", "--interface", help="python-can interface: socketcan, pcan, ...")
@@ -108,8 +107,7 @@ def apply_scheduling_from_args(args: argparse.Namespace, prog: str) -> ProcessSc
 def open_bus_from_args(args: argparse.Namespace) -> can.BusABC:
     """Open the bus the shared flags describe (raises :class:`vbus.busconfig.BusConfigError`).
 
-    Precedence: flags > ``--bus-config FILE`` > ``CAN_*`` environment > python-can's default
-    files; the channel and bit rate never come from a source below the interface's.
+    The settings' precedence: :func:`vbus.busconfig.resolve_bus_settings`.
     """
     return open_bus(args.interface, args.channel, args.bitrate, config_file=args.bus_config)
 

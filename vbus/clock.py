@@ -12,7 +12,8 @@ from typing import Protocol
 
 #: Below this remaining time ``sleep_until`` stops sleeping coarsely and yields with ``sleep(0)``:
 #: ``time.sleep`` on this kind of host overshoots by about 0.1 ms at best and by tens of ms under
-#: load (MEASURED.md), so a coarse sleep that ends this early still lands before the deadline.
+#: load (docs/BENCHMARKS.md, measurements), so a coarse sleep that ends this early still lands
+#: before the deadline.
 SPIN_NS = 1_500_000
 
 #: Monotonic seconds, for what python-can measures in float seconds (a receive timeout's time
@@ -105,8 +106,8 @@ class MonotonicClock:
         """Busy-wait until the absolute monotonic time ``deadline_ns``, never yielding.
 
         For the last ~0.2 ms before a deadline only: ``sleep(0)`` lasts about 85 µs on this kind
-        of host (the kernel's 50 µs timer slack and more, MEASURED.md), so a yielding wait that
-        close to a deadline lands a uniformly distributed 0–85 µs late.
+        of host (the kernel's 50 µs timer slack and more, docs/BENCHMARKS.md), so a yielding wait
+        that close to a deadline lands a uniformly distributed 0–85 µs late.
         """
         while time.monotonic_ns() < deadline_ns:
             pass

@@ -5,7 +5,7 @@ run, as flags of ``brake-ecu`` and ``brake-plant`` (``--cpu``, ``--rt-priority``
 
 - ``--cpu LIST`` pins the process to CPUs (``1``, ``0,2-3``): the kernel then never moves it,
   and a peer (the plant, a monitor) that wakes up is not placed on the core where the ECU is
-  busy answering a frame. Row 4 of ``brake-bench`` measured this on a 2-core host.
+  busy answering a frame (docs/BENCHMARKS.md, row 4 and the measurements).
 - ``--rt-priority N`` runs the process under ``SCHED_FIFO`` at priority N (1-99): it takes the
   CPU from every normal process the instant its frame or deadline comes. It needs root,
   ``CAP_SYS_NICE`` or an ``RLIMIT_RTPRIO`` of at least N. The kernel's real-time throttling

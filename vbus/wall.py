@@ -51,23 +51,15 @@ Expected-arrival poll window (optional node method)
     window are on time) until a frame arrives or ``expected + poll_window_ns`` has passed;
     then it blocks again until the next expectation. A frame picked up by a poll is handled
     by a process that never slept: no wake-up from ``select`` and the reaction path still in
-    the caches, instead of it running cold after milliseconds asleep. Measured (row 4 of
-    ``brake-bench``, paired runs): the ECU's reaction p50/p90 improve by roughly 5-20 µs on
-    udp_multicast; the node's own processing stays cold (polling the runner's loop does not
-    warm the node's decode/control/encode objects), so it does not reach the echo floor.
-    Cost: at most ``2 * poll_window_ns`` of one core per expected frame, 2 x 300 µs per 10 ms
-    = 6 % of a core (12 % at the benchmark's 5 ms); less when the frame comes early in the
-    window. The default :data:`POLL_WINDOW_NS` (300 µs) covers the arrival jitter of a
-    periodic sender on a host like this one (the benchmark's stimulus: arrival - expected
-    p1/p99 about -0.15/+0.2 ms; 97 % of the frames came inside ±300 µs), and absorbs the
-    ~0.1 ms ``select`` overshoot of the blocking wait before the window; frames later are
-    handled as before (woken from ``recv``). ``poll_window_ns=0`` disables it.
-    Between polls the runner yields the CPU (``sched_yield``): a peer process that shares the
-    core (on this 2-core host, the sender of the very frame awaited) is then not held up until
-    the window closes, which without it delayed every other awaited frame by the whole window.
-    On the vcan VM (User-Mode-Linux, a ``recv(0)`` costs 30-180 µs) polling was measured not to
-    be worse than waking from ``select`` (row 4 there improved too), so it is on there as well.
-    ``vbus.sim`` never calls the method.
+    the caches, instead of it running cold after milliseconds asleep (what that gains, and why
+    the defaults are these: docs/BENCHMARKS.md, measurements). Cost: at most
+    ``2 * poll_window_ns`` of one core per expected frame, 2 x 300 µs per 10 ms = 6 % of a
+    core; less when the frame comes early in the window. The default :data:`POLL_WINDOW_NS`
+    (300 µs) is meant to cover a periodic sender's arrival jitter and the ``select`` overshoot
+    of the blocking wait before the window; frames later are handled as before (woken from
+    ``recv``). ``poll_window_ns=0`` disables it. Between polls the runner yields the CPU
+    (``sched_yield``), so that a peer process sharing the core (the sender of the very frame
+    awaited) is not held up until the window closes. ``vbus.sim`` never calls the method.
     Under a real-time policy (``SCHED_FIFO``/``SCHED_RR``, ``--rt-priority``) the default is no
     window: ``sched_yield`` then yields only to real-time tasks of the same priority, so the
     polling would hold every normal process off that CPU for the whole window (on one CPU: the
@@ -144,7 +136,7 @@ log = logging.getLogger(__name__)
 #: Longest single wait: bounds how long a stop request (signal, :meth:`WallRunner.stop`) waits.
 MAX_WAIT_NS = 100_000_000
 #: Final approach to a deadline polled with ``recv(0)`` + a short clock sleep, because a
-#: blocking ``recv`` timeout overshoots by ~0.1 ms on this kind of host (MEASURED.md).
+#: blocking ``recv`` timeout overshoots by ~0.1 ms on this kind of host (docs/BENCHMARKS.md).
 SPIN_NS = 500_000
 #: The last stretch before a deadline is waited for without yielding (``Clock.spin_until``).
 BUSY_NS = 200_000

@@ -1,6 +1,6 @@
-"""Done criterion of issue 5: the two nodes exchanging frames with no bus reproduce the direct
-loop, and every frame of that loop decodes with plain cantools and passes an independent E2E
-check (CRC-8 SAE J1850 computed here, data id read from the DBC).
+"""The two nodes exchanging frames with no bus reproduce the direct loop, and every frame of
+that loop decodes with plain cantools and passes an independent E2E check (CRC-8 SAE J1850
+computed here, data id read from the DBC).
 
 Equivalence set-up: the direct loop samples at t = k * 10 ms with the driver's pressure of that
 instant and applies the command at once. On the wire the ECU steps on each WHEEL_SPEED (every

@@ -2,8 +2,8 @@
 
 A tiny case set (FBL on dry from 80 km/h, FBL+PID on ice from 20 km/h, one stop each): the
 report's "Real bus" section and the results.json rows exist, and the measured figures sit in
-bands that hold on a loaded 2-core host (percentiles, never maxima; MEASURED.md: median round
-trip on udp_multicast 0.15-0.22 ms, p99 about 1 ms, stalls of 50-160 ms in long runs).
+bands that hold on a loaded 2-core host (percentiles, never maxima; docs/BENCHMARKS.md: median
+round trip on udp_multicast 0.15-0.22 ms, p99 about 1 ms, stalls of 50-160 ms in long runs).
 """
 
 from __future__ import annotations

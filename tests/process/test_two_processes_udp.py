@@ -7,7 +7,7 @@ Band of the stopping distance against the simulated-time result of the same flag
 (:func:`tests.process.simref.simulated_stop_m`): ``0.97 d_sim <= d_wall <= 1.25 d_sim`` and
 never below the closed-form limit. Why: the wall run differs from simulated time only through
 the host. This kind of machine stalls a process for more than 20 ms every 1-2 s and for
-50-160 ms in every long run (MEASURED.md); a stall longer than the default command timeout
+50-160 ms in every long run (docs/BENCHMARKS.md); a stall longer than the default command timeout
 (``PlantConfig.command_timeout_factor`` DBC periods of BRAKE_PRESSURE_CMD) makes the plant
 fall back to the driver's 150 bar (the wheel heads for lock) and one in the plant makes the
 ECU fault on the default WHEEL_SPEED timeout (``EcuConfig.timeout_factor`` periods; driver

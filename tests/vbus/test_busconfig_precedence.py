@@ -106,8 +106,8 @@ def _no_interface_error() -> BusConfigError:
     raise AssertionError("an interface was found")
 
 
-def test_module_docstring_names_the_real_linux_files() -> None:
-    doc = vbus.busconfig.__doc__ or ""
+def test_the_precedence_names_the_real_linux_files() -> None:
+    doc = vbus.busconfig.resolve_bus_settings.__doc__ or ""
     assert "~/can.ini" not in doc
     for path in ("~/can.conf", "/etc/can.conf", "~/.can", "~/.canrc"):
         assert f"``{path}``" in doc, path

@@ -117,7 +117,7 @@ def test_eight_byte_frames_within_measured_band() -> None:
     rng = random.Random(2)
     for _ in range(200):
         bits = frame_bits(Frame(rng.getrandbits(11), rng.randbytes(8)))
-        assert 111 <= bits <= 135  # MEASURED.md: 222–270 µs at 500 kbit/s
+        assert 111 <= bits <= 135  # docs/BENCHMARKS.md: 222–270 µs at 500 kbit/s
 
 
 def test_extended_field_layout() -> None:

@@ -1,7 +1,7 @@
 """`brake-bench`: how fast in simulated time, how faithful on the wall clock, against what.
 
 Writes ``BENCHMARKS.md`` and ``benchmarks.json`` into ``--out`` (``make bench``: ``docs``) with
-the machine, the date and the rows of issue 9, each a median with its spread over repeats and
+the machine, the date and the rows below, each a median with its spread over repeats and
 a ratio to its baseline measured in the same run. No benchmark is a test.
 """
 
@@ -23,7 +23,7 @@ from typing import Any
 
 from tools.bench.codec import bench_codec
 from tools.bench.profiling import bench_profile
-from tools.bench.report import render
+from tools.bench.report import keep_notes, render
 from tools.bench.secoc import bench_secoc
 from tools.bench.sim import StopCase, bench_stops
 from tools.bench.stats import summary
@@ -195,7 +195,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"brake-bench: error: {exc}", file=sys.stderr)
         return 1
     (out / "benchmarks.json").write_text(json.dumps(doc, indent=1) + "\n")
-    (out / "BENCHMARKS.md").write_text(render(doc))
+    page = out / "BENCHMARKS.md"
+    previous = page.read_text(encoding="utf-8") if page.is_file() else None
+    page.write_text(keep_notes(previous, render(doc)), encoding="utf-8")
     print(
         f"brake-bench: wrote {out / 'BENCHMARKS.md'} and {out / 'benchmarks.json'}", file=sys.stderr
     )

@@ -312,3 +312,17 @@ def render(doc: dict[str, Any]) -> str:
         "",
     ]
     return "\n".join(head + body)
+
+
+NOTES_HEADING = "## Measurements behind the code"
+"""The hand-written last section of ``BENCHMARKS.md``: what was measured to choose a default
+or a design (the code states the contract, this section the numbers), kept across runs."""
+
+
+def keep_notes(previous: str | None, page: str) -> str:
+    """``page`` with the :data:`NOTES_HEADING` section of ``previous`` (the file it replaces)
+    appended: from that heading to the end, as written; ``page`` alone if there is none."""
+    if previous is None or NOTES_HEADING not in previous:
+        return page
+    notes = previous[previous.index(NOTES_HEADING) :]
+    return page.rstrip("\n") + "\n\n" + notes.rstrip("\n") + "\n"

@@ -1,6 +1,6 @@
 """Summaries for the benchmarks: medians and spreads over repeats, percentiles, ratios.
 
-A benchmark row is never one number: this machine is shared and noisy (docs/MEASURED.md), so
+A benchmark row is never one number: this machine is shared and noisy (docs/BENCHMARKS.md), so
 every row is a median with its spread over repeats, and every ratio is taken between a
 measurement and its baseline from the same run.
 """

@@ -289,7 +289,7 @@ def grid(
 
 @dataclass(frozen=True, slots=True)
 class Envelope:
-    """Bounds of a random sample (defaults: the envelope of issue 8)."""
+    """Bounds of a random sample (defaults: the envelope the suite is specified for)."""
 
     period_ms: tuple[float, float] = (1.0, 20.0)
     latency_ms: float = 5.0

@@ -7,7 +7,7 @@ Definitions (repeated in the report):
   ×10⁴ gives %²·s (slip in percent).
 - ∫Tb² dt, mean torque ∫Tb dt / t_stop and peak torque max Tb, of the actual brake torque.
 - Chattering of a torque signal over a window [t_from, t_to]: the *full* window
-  [0.5 s, t_stop] of issue 7, and the *steady* window [1.0 s, t_stop − 0.1 s] that leaves out
+  [0.5 s, t_stop], and the *steady* window [1.0 s, t_stop − 0.1 s] that leaves out
   the braking transient (λd settles to within 0.1 % of λc by ln(1000)/10 = 0.69 s; the
   actuator's response to the initial step is down to e^(−1/0.3) = 3.6 % at 1 s for τ = 0.3 s;
   the last 0.1 s holds the last, partial control period and the interpolated 4 km/h crossing).

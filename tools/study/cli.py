@@ -1,4 +1,4 @@
-"""`brake-study`: the chattering study (issue 7) — run the matrix, write results, report, figures.
+"""`brake-study`: the chattering study — run the matrix, write results, report, figures.
 
 Each run stops a quarter car from 80 km/h to 4 km/h under one controller, road, actuator and
 timing (:mod:`tools.common.presets`); runs are spread over a process pool. Outputs in ``--out``:

@@ -56,16 +56,9 @@ from vbus.timing import TimingProfile
 TWIN_QUANTILE_STEPS = 1000
 """Steps N of the twin's empirical release-jitter tables (N + 1 quantiles at 0, 1/N, ..., 1).
 
-Not coarser than one frame: a case pools some 500 (dry) to 1 300 (icy) frames per message, and
-what the control loop feels is a handful of host-stall frames in the last percent. The sampler
-is linear between quantiles, so a step spreads its mass evenly between its two ends; with 50
-steps the last 2 % ran from p98 (~5 ms) to the worst single value (up to 40-80 ms, and for the
-sum of two parts the sum of both maxima), which on one measured run put 0.8-1.8 % of the twin's
-frames above 10 ms where 0.0-0.45 % of the measured ones were, and up to quadrupled J's mean.
-With one step per frame or less the table follows the measured law (linear between order
-statistics): on that run N = 1000 gave J's mean within 15 % and P(J > 5 ms), P(J > 10 ms)
-within 0.1 points of the measurement's. A step finer than the sample repeats values and costs
-only table length (results.json holds the tables)."""
+At most one step per measured frame, so that the table follows the measured law (linear between
+order statistics) into the last percent, where the host stalls the control loop feels are; a
+finer step only repeats values (why 1000, measured: docs/BENCHMARKS.md)."""
 
 
 def _ns(x: float | None) -> int:

@@ -210,7 +210,7 @@ DEFINITIONS = """\
 - **impulse residual**: relative residual of ∫Tb dt = r[m(v0 − v_end) − C∫v² dt] − B∫ω dt +
   J(ω0 − ω_end) over the run (`plant.limits.torque_impulse_residual`).
 - **chattering**, for the actual torque Tb and for the commanded torque (kb·Pb as the actuator
-  receives it, a step signal), over two windows: *full* t ∈ [0.5 s, t_stop] (issue 7) and
+  receives it, a step signal), over two windows: *full* t ∈ [0.5 s, t_stop] and
   *steady* t ∈ [1.0 s, t_stop − 0.1 s]. The steady window leaves out the braking transient: λd
   is within 0.1 % of λc from ln(1000)/10 = 0.69 s, the τ = 0.3 s actuator's step response is
   down to e^(−1/0.3) = 3.6 % at 1 s (the time of each run's peak torque, its first overshoot, is

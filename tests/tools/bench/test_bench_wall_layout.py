@@ -121,3 +121,13 @@ def test_the_real_time_probe_answers_on_this_host() -> None:
     # Root here: permitted (None); elsewhere the refusal must be the one-line reason.
     refusal = bench_wall.real_time_refusal(bench_wall.RT_PRIORITY)
     assert refusal is None or "not permitted" in refusal
+
+
+def test_a_new_page_keeps_the_hand_written_measurements_section() -> None:
+    from tools.bench.report import NOTES_HEADING, keep_notes
+
+    previous = f"# Benchmarks\n\nold numbers\n\n{NOTES_HEADING}\n\n- the poll window: 5-20 µs\n"
+    page = keep_notes(previous, "# Benchmarks\n\nnew numbers\n")
+    assert page == f"# Benchmarks\n\nnew numbers\n\n{NOTES_HEADING}\n\n- the poll window: 5-20 µs\n"
+    assert keep_notes(None, "# B\n") == "# B\n"
+    assert keep_notes("# Benchmarks\n\nno notes\n", "# B\n") == "# B\n"

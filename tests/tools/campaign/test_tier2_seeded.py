@@ -1,7 +1,8 @@
 """Tier 2: seeded perturbations; properties over the envelope with hypothesis (short runs).
 
-Envelope (issue 8): period <= 20 ms, latency <= 5 ms, jitter <= 2 ms, loss <= 5 %; FBL+PID
-on a dry road (short stops keep each example well under a second).
+Envelope (:class:`tools.campaign.cases.Envelope`): period <= 20 ms, latency <= 5 ms,
+jitter <= 2 ms, loss <= 5 %; FBL+PID on a dry road (short stops keep each example well under a
+second).
 """
 
 from __future__ import annotations
