@@ -27,9 +27,10 @@ received, through :func:`tools.common.metrics.run_metrics`; the exact stopping d
 come from the plant's ``--results`` JSON.
 
 Each case is then simulated in this process (:mod:`vbus.sim`) with a timing profile built from
-what was measured (:func:`measured_profile`), and the simulated run's metrics are computed twice:
-from the plant's 1 ms trace (as every study run) and from its log's ``PLANT_STATE`` frames, the
-same extraction as the real stops, so that real and simulated rows compare like with like.
+what was measured (:func:`tools.study.realtime_twin.measured_profile`), and the simulated run's
+metrics are computed twice: from the plant's 1 ms trace (as every study run) and from its log's
+``PLANT_STATE`` frames, the same extraction as the real stops, so that real and simulated rows
+compare like with like.
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
 """The twin's empirical release jitter is the measured lateness, not a uniform of its p99 − p50.
 
 Synthetic pooled measurements (no bus, no processes): the quantile tables of
-:func:`tools.study.realtime.excess_quantiles_ns` against brute force over every pair, the table
-that :func:`tools.study.realtime.pool_timing` and :func:`tools.study.realtime.measured_profile`
-put in the twin's profile, and the twin's draws against the measured sample.
+:func:`tools.study.realtime_twin.excess_quantiles_ns` against brute force over every pair, the
+table that :func:`tools.study.realtime_twin.pool_timing` and
+:func:`tools.study.realtime_twin.measured_profile` put in the twin's profile, and the twin's
+draws against the measured sample.
 """
 
 from __future__ import annotations
