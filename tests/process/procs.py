@@ -17,6 +17,7 @@ import cantools
 from dbc import e2e
 from dbc.database import load_database
 from tests.helpers.e2e_reference import p01_crc
+from tests.helpers.netns import Netns
 
 ROOT = Path(__file__).resolve().parents[2]
 DBC = ROOT / "dbc" / "brake.dbc"
@@ -145,3 +146,11 @@ def stop_process(proc: subprocess.Popen[Any], sig: int, timeout_s: float = 30.0)
     """Send ``sig`` and wait for the process to end."""
     proc.send_signal(sig)
     proc.wait(timeout=timeout_s)
+
+
+def popen_in(ns: Netns, args: list[str]) -> subprocess.Popen[str]:
+    """Start ``args`` in the network namespace ``ns``, from the checkout, output piped as text."""
+    proc: subprocess.Popen[str] = ns.popen(
+        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+    )
+    return proc

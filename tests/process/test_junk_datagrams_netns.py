@@ -12,14 +12,12 @@ from __future__ import annotations
 import json
 import re
 import signal
-import subprocess
 from pathlib import Path
-from typing import Any
 
 import pytest
 
-from tests.helpers.netns import netns_unavailable_reason, private_netns
-from tests.process.procs import PY, ROOT, Lines, read_log, stop_process
+from tests.helpers.netns import private_netns
+from tests.process.procs import PY, Lines, popen_in, read_log, stop_process
 
 pytestmark = [pytest.mark.netns, pytest.mark.slow]
 
@@ -31,20 +29,6 @@ ECU_FLAGS = ["--controller", "fbl", "--timeout-factor", "10"]
 PLANT_FLAGS = ["--road", "dry", "--speed-kmh", "50", "--actuator", "fast", "--stops", "2"]
 PLANT_FLAGS += ["--pause-s", "0.3", "--command-timeout-factor", "10"]
 _DROPPED = re.compile(r"rx dropped (\{[^}]*\})")
-
-
-@pytest.fixture(autouse=True)
-def _needs_netns() -> None:
-    reason = netns_unavailable_reason()
-    if reason is not None:
-        pytest.skip(reason)
-
-
-def _popen(ns: Any, args: list[str]) -> subprocess.Popen[str]:
-    proc: subprocess.Popen[str] = ns.popen(
-        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
-    )
-    return proc
 
 
 def _dropped(stderr_text: str) -> dict[str, int]:
@@ -60,15 +44,15 @@ def test_junk_datagrams_are_counted_and_both_processes_go_on(tmp_path: Path) -> 
     ecu_log = tmp_path / "ecu.log"
     lines = Lines()
     with private_netns() as ns:
-        ecu = _popen(ns, [PY, "-m", "ecu", *BUS, *ECU_FLAGS, "--log", str(ecu_log)])
+        ecu = popen_in(ns, [PY, "-m", "ecu", *BUS, *ECU_FLAGS, "--log", str(ecu_log)])
         lines.follow("ecu", ecu.stderr)
         lines.follow("ecu-out", ecu.stdout)
-        junk = _popen(ns, [PY, str(JUNK), GROUP, "--rate-hz", "300"])
+        junk = popen_in(ns, [PY, str(JUNK), GROUP, "--rate-hz", "300"])
         lines.follow("junk", junk.stdout)
         lines.follow("junk-err", junk.stderr)
         lines.wait_for("junk", r"^started")
         plant_cmd = [PY, "-m", "plant", *BUS, *PLANT_FLAGS, "--results", str(results_path)]
-        plant = _popen(ns, plant_cmd)
+        plant = popen_in(ns, plant_cmd)
         lines.follow("plant", plant.stdout)
         lines.follow("plant-err", plant.stderr)
         plant.wait(timeout=120)

@@ -10,19 +10,12 @@ from pathlib import Path
 import can
 import pytest
 
-from tests.helpers.netns import netns_unavailable_reason, private_netns
+from tests.helpers.netns import private_netns
 
 pytestmark = pytest.mark.netns
 
 DUMMY = Path(__file__).resolve().parent.parent / "vbus" / "wall_dummy_node.py"
 TARGET_RX = 50
-
-
-@pytest.fixture(autouse=True)
-def _needs_netns() -> None:
-    reason = netns_unavailable_reason()
-    if reason is not None:
-        pytest.skip(reason)
 
 
 def test_two_processes_exchange_frames_and_ignore_their_own_echo(tmp_path: Path) -> None:

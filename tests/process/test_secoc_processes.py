@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import json
 import signal
-import subprocess
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.helpers.netns import netns_unavailable_reason, private_netns
-from tests.process.procs import PY, ROOT, Lines, stop_process
+from tests.helpers.netns import private_netns
+from tests.process.procs import PY, Lines, popen_in, stop_process
 from vbus.secoc_store import create_key_file, state_path
 
 pytestmark = [pytest.mark.netns, pytest.mark.slow]
@@ -46,20 +45,6 @@ bus.shutdown()
 """
 
 
-@pytest.fixture(autouse=True)
-def _needs_netns() -> None:
-    reason = netns_unavailable_reason()
-    if reason is not None:
-        pytest.skip(reason)
-
-
-def _popen(ns: Any, args: list[str]) -> subprocess.Popen[str]:
-    proc: subprocess.Popen[str] = ns.popen(
-        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
-    )
-    return proc
-
-
 def test_an_authenticated_pair_survives_a_plant_restart_and_refuses_forgeries(
     tmp_path: Path,
 ) -> None:
@@ -69,17 +54,17 @@ def test_an_authenticated_pair_survives_a_plant_restart_and_refuses_forgeries(
     lines = Lines()
     results: list[dict[str, Any]] = []
     with private_netns() as ns:
-        ecu = _popen(ns, [PY, "-m", "ecu", *BUS, "--controller", "fbl", *secoc])
+        ecu = popen_in(ns, [PY, "-m", "ecu", *BUS, "--controller", "fbl", *secoc])
         lines.follow("ecu", ecu.stderr)
         lines.follow("ecu-out", ecu.stdout)
         for run in range(2):
             out = tmp_path / f"plant{run}.json"
             plant_cmd = [PY, "-m", "plant", *BUS, "--road", "dry", "--speed-kmh", "50"]
             plant_cmd += [*TOLERANT, "--results", str(out), *secoc]
-            plant = _popen(ns, plant_cmd)
+            plant = popen_in(ns, plant_cmd)
             forger = None
             if run == 1:
-                forger = _popen(ns, [PY, "-c", FORGER, "4"])
+                forger = popen_in(ns, [PY, "-c", FORGER, "4"])
             _, p_err = plant.communicate(timeout=120)
             if forger is not None:
                 forger.wait(timeout=30)

@@ -17,7 +17,6 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers.netns import netns_unavailable_reason
 from tests.process.sigkill_tail import run_kills, summarise
 from vbus.wall import LOG_FLUSH_PERIOD_NS, LOG_HORIZON_S
 
@@ -25,13 +24,6 @@ pytestmark = [pytest.mark.netns, pytest.mark.slow]
 
 BOUND_MS = LOG_HORIZON_S * 1e3 + LOG_FLUSH_PERIOD_NS / 1e6
 TOLERANCE_MS = 30.0
-
-
-@pytest.fixture(autouse=True)
-def _needs_netns() -> None:
-    reason = netns_unavailable_reason()
-    if reason is not None:
-        pytest.skip(reason)
 
 
 def test_a_sigkill_loses_at_most_100_ms_of_the_log(tmp_path: Path) -> None:

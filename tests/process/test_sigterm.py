@@ -14,16 +14,14 @@ from __future__ import annotations
 import queue
 import re
 import signal
-import subprocess
 import time
 from pathlib import Path
-from typing import Any
 
 import can
 import pytest
 
 from tests.helpers.netns import private_netns
-from tests.process.procs import PY, ROOT, Lines, read_log, stop_process, summary_counts
+from tests.process.procs import PY, Lines, popen_in, read_log, stop_process, summary_counts
 
 pytestmark = pytest.mark.netns
 
@@ -35,13 +33,6 @@ BUS = ["-i", "udp_multicast", "-c", "239.74.163.2"]
 ECU_FLAGS = ["--controller", "fbl", "--timeout-factor", "25"]
 PLANT_FLAGS = ["--road", "icy", "--speed-kmh", "80", "--actuator", "fast"]
 PLANT_FLAGS += ["--command-timeout-factor", "10"]
-
-
-def _popen(ns: Any, args: list[str]) -> subprocess.Popen[str]:
-    proc: subprocess.Popen[str] = ns.popen(
-        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
-    )
-    return proc
 
 
 def _wait_new(lines: Lines, name: str, pattern: str, timeout_s: float = 30.0) -> str:
@@ -117,11 +108,11 @@ def test_sigterm_mid_stop_leaves_complete_logs(tmp_path: Path, suffixes: dict[st
     logs = {name: tmp_path / f"{name}{suffix}" for name, suffix in suffixes.items()}
     lines = Lines()
     with private_netns() as ns:
-        ecu = _popen(ns, [PY, "-m", "ecu", *BUS, *ECU_FLAGS, "--log", str(logs["ecu"])])
+        ecu = popen_in(ns, [PY, "-m", "ecu", *BUS, *ECU_FLAGS, "--log", str(logs["ecu"])])
         lines.follow("ecu", ecu.stderr)
         lines.follow("ecu-out", ecu.stdout)
         plant_cmd = [PY, "-m", "plant", *BUS, *PLANT_FLAGS, "--log", str(logs["plant"])]
-        plant = _popen(ns, plant_cmd)
+        plant = popen_in(ns, plant_cmd)
         lines.follow("plant", plant.stdout)
         lines.follow("plant-err", plant.stderr)
         # The plant stands parked until the ECU reports STANDBY, then brakes: ACTIVE is the

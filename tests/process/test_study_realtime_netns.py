@@ -16,20 +16,13 @@ from typing import Any
 import pytest
 
 from plant.actuator import ActuatorParams
-from tests.helpers.netns import netns_unavailable_reason, private_netns
+from tests.helpers.netns import private_netns
 from tests.process.procs import PY, ROOT
 
 pytestmark = [pytest.mark.netns, pytest.mark.slow]
 
 CASES = "fbl:dry,fblpid:icy:fast:20"
 MS = 1e-3
-
-
-@pytest.fixture(autouse=True)
-def _needs_netns() -> None:
-    reason = netns_unavailable_reason()
-    if reason is not None:
-        pytest.skip(reason)
 
 
 def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Path) -> None:

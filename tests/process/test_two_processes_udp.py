@@ -22,18 +22,17 @@ from __future__ import annotations
 
 import json
 import signal
-import subprocess
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.helpers.netns import netns_unavailable_reason, private_netns
+from tests.helpers.netns import private_netns
 from tests.process.procs import (
     PY,
-    ROOT,
     Lines,
     assert_decodes_and_passes_e2e,
+    popen_in,
     read_log,
     stop_process,
     summary_counts,
@@ -61,20 +60,6 @@ TOLERANT = ["--command-timeout-factor", "10"]
 BAND = (0.97, 1.25)
 
 
-@pytest.fixture(autouse=True)
-def _needs_netns() -> None:
-    reason = netns_unavailable_reason()
-    if reason is not None:
-        pytest.skip(reason)
-
-
-def _popen(ns: Any, args: list[str]) -> subprocess.Popen[str]:
-    proc: subprocess.Popen[str] = ns.popen(
-        args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
-    )
-    return proc
-
-
 def test_dry_and_icy_stops_match_simulation_and_the_recorded_traffic_decodes(
     tmp_path: Path,
 ) -> None:
@@ -86,12 +71,12 @@ def test_dry_and_icy_stops_match_simulation_and_the_recorded_traffic_decodes(
     lines = Lines()
     results: dict[str, dict[str, Any]] = {}
     with private_netns() as ns:
-        logger = _popen(ns, [PY, "-m", "can.logger", *BUS, "-f", str(traffic)])
+        logger = popen_in(ns, [PY, "-m", "can.logger", *BUS, "-f", str(traffic)])
         lines.follow("logger", logger.stdout)
         lines.follow("logger-err", logger.stderr)
         lines.wait_for("logger", r"Started")
         ecu_cmd = [PY, "-m", "ecu", *BUS, *COMPARE_ECU_FLAGS, "--log", str(tmp_path / "ecu.log")]
-        ecu = _popen(ns, ecu_cmd)
+        ecu = popen_in(ns, ecu_cmd)
         lines.follow("ecu", ecu.stderr)
         lines.follow("ecu-out", ecu.stdout)
         # Two plant processes one after the other against one ECU: the ECU survives the plant
@@ -99,7 +84,7 @@ def test_dry_and_icy_stops_match_simulation_and_the_recorded_traffic_decodes(
         # stands parked, before its stop starts).
         for road, flags in stops.items():
             out = tmp_path / f"{road}.json"
-            plant = _popen(ns, [PY, "-m", "plant", *BUS, *flags, "--results", str(out)])
+            plant = popen_in(ns, [PY, "-m", "plant", *BUS, *flags, "--results", str(out)])
             p_out, p_err = plant.communicate(timeout=120)
             assert plant.returncode == 0, p_err
             assert "stop 1:" in p_out
@@ -150,19 +135,19 @@ def test_plant_first_then_the_ecu_killed_and_restarted_mid_series(tmp_path: Path
     plant_cmd += ["--wait-ecu-s", "0", "--results", str(res_file)]
     ecu_cmd = [PY, "-m", "ecu", *BUS, *ECU_FLAGS]
     with private_netns() as ns:
-        plant = _popen(ns, plant_cmd)
+        plant = popen_in(ns, plant_cmd)
         lines.follow("plant", plant.stdout)
         lines.follow("plant-err", plant.stderr)
         # Stop 1 runs with no ECU at all: the hydraulics follow the driver.
         lines.wait_for("plant", r"^stop 1:")
-        first = _popen(ns, ecu_cmd)
+        first = popen_in(ns, ecu_cmd)
         lines.follow("ecu1", first.stderr)
         lines.follow("ecu1-out", first.stdout)
         lines.wait_for("ecu1", r"-> (STANDBY|ACTIVE)")
         lines.wait_for("plant", r"^stop 2:")
         first.kill()  # a crash: no clean stop
         first.wait(timeout=10)
-        second = _popen(ns, ecu_cmd)
+        second = popen_in(ns, ecu_cmd)
         lines.follow("ecu2", second.stderr)
         lines.follow("ecu2-out", second.stdout)
         lines.wait_for("ecu2", r"-> (STANDBY|ACTIVE)")
