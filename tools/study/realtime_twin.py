@@ -166,8 +166,8 @@ def measured_profile(pooled: Mapping[str, Any], name: str, seed: int) -> dict[st
     mapping) count as 0.
 
     The real send lateness is 0 for most frames with a heavy tail of host stalls: a uniform
-    jitter of width p99 − p50 (what this twin used before) delays every frame by half that on
-    average, far more than the real bus did; the table keeps the measured shape.
+    jitter of width p99 − p50 would delay every frame by half that on average, far more than
+    the real bus does; the table keeps the measured shape.
 
     Slots the plant skipped (``ws_skipped``: a late tick after a host stall sends one frame in
     place of all the slots due meanwhile, :func:`tools.study.realtime_timing.send_lateness`) are not
