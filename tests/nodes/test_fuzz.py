@@ -147,23 +147,23 @@ def test_flood_at_full_bus_rate_below_our_priority_keeps_braking() -> None:
     case = Case("flood", Scenario("dry", 80.0), Perturbation(), seed=5)
     rec = run_sim(case)
     baseline = evaluate(case, rec, Criteria())
-    from tools.campaign.inject import Bench
+    from tools.campaign.inject import FaultInjector
     from vbus.sim import Simulation
 
     samples: list[TraceSample] = []
     plant = make_plant(case, CODEC, samples)
-    bench = Bench(plant, CODEC)
+    injector = FaultInjector(plant, CODEC)
     ecu = EcuNode(EcuConfig(controller_options=case.scenario.controller_options()), codec=CODEC)
     # One frame per 200 µs: faster than an 8-byte frame takes (222-270 µs), so the bus is full.
     fuzz = FuzzNode(CODEC, [0x700, 0x7FF], 9, gap_ns=200_000, mix={"random": 1.0})
     sim = Simulation(case.perturbation.timing_profile(case.seed), message_name=CODEC.message_name)
-    for name, node in (("plant", bench), ("ecu", ecu), ("fuzz", fuzz)):
+    for name, node in (("plant", injector), ("ecu", ecu), ("fuzz", fuzz)):
         sim.add_node(name, node)
     result = sim.run(until_ns=30 * 10**9, stop=lambda: plant.finished)
     assert result.utilisation > 0.85
     from tools.campaign.cases import record
 
-    row = evaluate(case, record(plant, bench, samples), Criteria())
+    row = evaluate(case, record(plant, injector, samples), Criteria())
     assert row["passed"], row["verdicts"]
     assert row["metrics"]["distance_ratio"] == pytest.approx(
         baseline["metrics"]["distance_ratio"], rel=0.05

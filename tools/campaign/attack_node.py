@@ -249,7 +249,7 @@ class Watch:
     Parameters
     ----------
     node
-        The receiver (or the bench around the plant).
+        The receiver (or the fault injector around the plant).
     attacker
         Whose frames to watch for.
     accepted_count, rejected_count
@@ -277,7 +277,7 @@ class Watch:
 
     @property
     def finished(self) -> bool:
-        """The receiver's (the bench's: the plant's stop)."""
+        """The receiver's (the injector's: the plant's stop)."""
         return bool(getattr(self.node, "finished", False))
 
     def next_deadline_ns(self) -> int | None:

@@ -69,7 +69,7 @@ from tools.campaign.attack_node import (
 )
 from tools.campaign.cases import Case, Perturbation, Scenario, plant_config, record
 from tools.campaign.criteria import Criteria, limit_distance_m, locked_s
-from tools.campaign.inject import Bench
+from tools.campaign.inject import FaultInjector
 from tools.common.runs import run_stop, stop_nodes, stop_simulation
 from vbus.secoc_store import run_key
 
@@ -191,14 +191,17 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
         secoc_key=secoc_key(case),
         trace=samples.append,
     )
-    bench = Bench(plant, codec, seed=case.seed)
+    injector = FaultInjector(plant, codec, seed=case.seed)
     attacker = Attacker(case.attack, codec, case.seed, plant.config.vehicle.wheel_radius_m)
     target = case.attack.target
-    plant_host: Any = bench
+    plant_host: Any = injector
     ecu_host: Any = ecu
     if target == "BRAKE_PRESSURE_CMD":
         watch = plant_host = Watch(
-            bench, attacker, lambda: plant.commands_accepted, lambda: sum(plant.rejected.values())
+            injector,
+            attacker,
+            lambda: plant.commands_accepted,
+            lambda: sum(plant.rejected.values()),
         )
     else:
         # A frame of a message the ECU consumes is accepted or rejected and counted.
@@ -214,7 +217,7 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
     profile = jitter_case.perturbation.timing_profile(case.seed)
     sim = stop_simulation(profile, codec, plant_host, ecu_host, unprofiled=[("attacker", attacker)])
     run_stop(sim, plant, log_path=log_path)
-    rec = record(plant, bench, samples)
+    rec = record(plant, injector, samples)
     victim_rejected = (
         dict(plant.rejected)
         if target == "BRAKE_PRESSURE_CMD"
@@ -229,7 +232,7 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
         attacker_accepted=watch.attacker_accepted,
         attacker_rejected=watch.attacker_rejected,
         victim_rejected=victim_rejected,
-        status_states=[(s.t_ns, s.state) for s in bench.recording.status],
+        status_states=[(s.t_ns, s.state) for s in injector.recording.status],
     )  # fmt: skip
 
 

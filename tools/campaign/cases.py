@@ -9,8 +9,8 @@ CRCs, a sensor that stops, replayed frames) in a window of the stop. Cases come 
 random draw of its run, so a case gives the same result wherever it runs.
 
 :func:`run_sim` runs a case in simulated time with :class:`ecu.node.EcuNode` on
-:mod:`vbus.sim`; the plant sits behind :class:`tools.campaign.inject.Bench`, which injects the
-content fault and records what a test bench sees.
+:mod:`vbus.sim`; the plant sits behind :class:`tools.campaign.inject.FaultInjector`, which
+injects the content fault and records what a test bench sees.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from plant.node import PlantConfig, PlantNode, TraceSample
 from plant.params import VehicleParams
 from plant.road import Road
 from plant.vehicle import STOP_SPEED_M_S
-from tools.campaign.inject import FAULT_KINDS, Bench, ContentFault, FaultKind
+from tools.campaign.inject import FAULT_KINDS, ContentFault, FaultInjector, FaultKind
 from tools.common.presets import ACTUATORS, DEFAULT_KAPPA, DEFAULT_LAMBDA0, MAX_RUN_S, ROADS
 from tools.common.runs import BACKGROUND_IDS, make_road_of, run_stop, stop_nodes, stop_simulation
 from vbus.presets import profile_from_dict
@@ -342,7 +342,7 @@ class RunRecord:
     driver_bar: NDArray[np.float64]
     stopped: bool
     stopping_distance_m: float | None
-    bench: Bench
+    injector: FaultInjector
     dropped_inputs: int = 0
     ecu_rejected: int | None = None
     extra: dict[str, Any] = field(default_factory=dict)
@@ -387,7 +387,7 @@ def make_plant(
     return PlantNode(plant_config(case), codec=codec, trace=sink.append, secoc=secoc)
 
 
-def record(plant: PlantNode, bench: Bench, samples: Sequence[TraceSample]) -> RunRecord:
+def record(plant: PlantNode, injector: FaultInjector, samples: Sequence[TraceSample]) -> RunRecord:
     """Turn a finished run's trace into a :class:`RunRecord`."""
     arr = np.array(
         [(s.t_s, s.v_m_s, s.slip, s.applied_pressure_bar) for s in samples], dtype=np.float64
@@ -398,7 +398,7 @@ def record(plant: PlantNode, bench: Bench, samples: Sequence[TraceSample]) -> Ru
         arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], drv,
         stopped=plant.stopping_distance_m is not None,
         stopping_distance_m=plant.stopping_distance_m,
-        bench=bench,
+        injector=injector,
     )  # fmt: skip
 
 
@@ -431,10 +431,10 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
     samples: list[TraceSample] = []
     key = run_key(case.seed) if case.secoc else None
     plant, ecu = stop_nodes(plant_config(case), ecu_cfg, codec, secoc_key=key, trace=samples.append)
-    bench = Bench(plant, codec, case.perturbation.content_fault(), seed=case.seed)
-    sim = stop_simulation(case.perturbation.timing_profile(case.seed), codec, bench, ecu)
+    injector = FaultInjector(plant, codec, case.perturbation.content_fault(), seed=case.seed)
+    sim = stop_simulation(case.perturbation.timing_profile(case.seed), codec, injector, ecu)
     result = run_stop(sim, plant, log_path=log_path)
-    rec = record(plant, bench, samples)
+    rec = record(plant, injector, samples)
     rec.dropped_inputs = sum(result.counters[n].dropped for n in INPUTS if n in result.counters)
     rec.ecu_rejected = ecu.rejected_total
     rec.extra = {"bus_utilisation": result.utilisation, "ecu_final_state": ecu.state.value}

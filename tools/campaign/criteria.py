@@ -130,17 +130,17 @@ def locked_s(
 def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> dict[str, Any]:
     """Every criterion's verdict and the figures behind it (one row of the JSON output)."""
     p = case.perturbation
-    faulted = [t / 1e9 for t in rec.bench.fault_times_ns]
-    status = rec.bench.recording.status
+    faulted = [t / 1e9 for t in rec.injector.fault_times_ns]
+    status = rec.injector.recording.status
     v: dict[str, Verdict] = {}
     m: dict[str, Any] = {"stopped": rec.stopped, "stopping_distance_m": rec.stopping_distance_m}
     limit = limit_distance_m(case)
     m["limit_distance_m"] = limit
     m["distance_ratio"] = (rec.stopping_distance_m or math.inf) / limit
     m["max_rejected_reported"] = max((s.rejected for s in status), default=0)
-    # Evidence that the ECU answered at all: statuses reached the bench, commands the plant.
+    # Evidence that the ECU answered at all: statuses reached the injector, commands the plant.
     m["status_frames"] = len(status)
-    m["commands_received"] = rec.bench.recording.commands
+    m["commands_received"] = rec.injector.recording.commands
     m["faulted_frames"] = len(faulted)
     m["ecu_rejected_internal"] = rec.ecu_rejected
     exclude: tuple[float, float] | None = None
@@ -196,7 +196,7 @@ def _counted(case: Case, rec: RunRecord, faulted: list[float], m: dict[str, Any]
     kind = case.perturbation.fault
     if kind == "sensor-stop":
         return "n/a"  # nothing arrives to be rejected
-    status = rec.bench.recording.status
+    status = rec.injector.recording.status
     if not status:
         return "fail"
     last = max(status, key=lambda s: s.rejected)

@@ -9,8 +9,8 @@ the simulated bus and, under the wall clock, on a real bus against any ECU:
 - :class:`SendImpairment` applies a :class:`vbus.timing.MessageProfile` (loss, bursts,
   duplicates, latency, jitter) with :class:`vbus.impair.Impairment`, the simulated bus's own
   model, where the bus is real and cannot do it for us.
-- :class:`Bench` hosts the plant behind those two and records what the test bench sees of the
-  ECU (its ``ECU_STATUS`` frames) and of the vehicle (the plant trace).
+- :class:`FaultInjector` hosts the plant behind those two and records what a test bench sees of
+  the ECU (its ``ECU_STATUS`` frames) and of the vehicle (the plant trace).
 - :class:`FuzzNode` sends random frames (random ids, lengths, payloads; bad CRCs; E2E-valid
   frames with out-of-range values; replays), up to a flood at full bus rate.
 """
@@ -220,7 +220,7 @@ class SendImpairment:
 
 @dataclass
 class StatusRecord:
-    """One ``ECU_STATUS`` frame as the bench received it."""
+    """One ``ECU_STATUS`` frame as the injector received it."""
 
     t_ns: int
     state: str
@@ -230,7 +230,7 @@ class StatusRecord:
 
 @dataclass
 class Recording:
-    """What the bench saw of a run (plain data: it goes into the case's JSON)."""
+    """What the injector saw of a run (plain data: it goes into the case's JSON)."""
 
     status: list[StatusRecord] = field(default_factory=list)
     bad_status: int = 0  # ECU_STATUS frames that did not decode
@@ -238,7 +238,7 @@ class Recording:
     wheel_speed_sent: list[int] = field(default_factory=list)
 
 
-class Bench:
+class FaultInjector:
     """The plant node behind content faults and (optionally) send-side impairments.
 
     A node: host it instead of the plant. It records every ``ECU_STATUS`` it receives and the

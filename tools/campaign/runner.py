@@ -207,9 +207,9 @@ def run_bus(
 ) -> list[Row]:
     """Run ``cases`` one after the other against an ECU on a real bus, on the wall clock.
 
-    Our plant (behind :class:`tools.campaign.inject.Bench` with send-side impairments) is hosted by
-    :class:`vbus.wall.WallRunner` on the bus of the shared flags ``args``; a stop request ends
-    the campaign after the current case. The ECU must be configured for each case's
+    Our plant (behind :class:`tools.campaign.inject.FaultInjector` with send-side impairments) is
+    hosted by :class:`vbus.wall.WallRunner` on the bus of the shared flags ``args``; a stop
+    request ends the campaign after the current case. The ECU must be configured for each case's
     ``WHEEL_SPEED`` period; background load is not injected on a real bus. ``args.log``
     (a path template) logs each case to :func:`tools.campaign.cases.case_log_path`.
     ``args.secoc_key``: SecOC with that key file, one freshness state for the whole campaign
@@ -218,7 +218,7 @@ def run_bus(
     from dbc.codec import Codec
     from plant.node import TraceSample
     from tools.campaign.cases import INPUTS, make_plant, record
-    from tools.campaign.inject import Bench, SendImpairment
+    from tools.campaign.inject import FaultInjector, SendImpairment
     from vbus.cli_common import log_channel_from_args, open_bus_from_args
     from vbus.clock import MonotonicClock
     from vbus.secoc_store import SecOcHost, secoc_from_args, warn_unauthenticated
@@ -238,18 +238,20 @@ def run_bus(
             plant = make_plant(case, codec, samples, None if secoc is None else secoc[0])
             profile = case.perturbation.timing_profile(case.seed)
             impair = SendImpairment({n: profile.message(n) for n in INPUTS}, codec, case.seed)
-            bench = Bench(plant, codec, case.perturbation.content_fault(), impair, case.seed)
+            injector = FaultInjector(
+                plant, codec, case.perturbation.content_fault(), impair, case.seed
+            )
             log_path = _log_of(args.log, i, case)
-            hosted: Any = bench if secoc is None else SecOcHost(bench, secoc[1])
+            hosted: Any = injector if secoc is None else SecOcHost(injector, secoc[1])
             runner = WallRunner(
                 hosted, bus, MonotonicClock(), log_path,
-                stop_when=_finished(bench),
+                stop_when=_finished(injector),
                 max_duration_ns=round(args.max_s * 1e9),
                 log_channel=log_channel_from_args(args),
             )  # fmt: skip
             stop.on_stop(runner.stop)
             stats = runner.run()
-            rec = record(plant, bench, samples)
+            rec = record(plant, injector, samples)
             rec.dropped_inputs = impair.dropped
             rec.extra = {"wall": {"ticks": stats.ticks, "late_ticks": stats.late_ticks,
                                   "lateness_p50_ns": stats.lateness_percentile_ns(50),
@@ -264,6 +266,6 @@ def run_bus(
     return rows
 
 
-def _finished(bench: Any) -> Callable[[], bool]:
-    """``bench.finished`` as a predicate bound to this bench (not the loop variable)."""
-    return lambda: bool(bench.finished)
+def _finished(injector: Any) -> Callable[[], bool]:
+    """``injector.finished`` as a predicate bound to this injector (not the loop variable)."""
+    return lambda: bool(injector.finished)

@@ -9,7 +9,7 @@ from ecu.node import EcuConfig, EcuNode
 from ecu.status import EcuState
 from plant.node import PlantConfig, PlantNode
 from tests.helpers.frame_loop import SentFrame, run_frame_loop
-from tools.campaign.inject import Bench, ContentFault, SendImpairment
+from tools.campaign.inject import ContentFault, FaultInjector, SendImpairment
 from vbus.timing import MessageProfile
 
 MS = 1_000_000
@@ -66,25 +66,29 @@ def test_recovery_after_exactly_recovery_frames_good_frames() -> None:
     assert ecu.state in (EcuState.STANDBY, EcuState.ACTIVE)
 
 
-def _bench_run(fault: ContentFault, period_ms: int = 10) -> tuple[Bench, list[SentFrame]]:
+def _injected_run(
+    fault: ContentFault, period_ms: int = 10
+) -> tuple[FaultInjector, list[SentFrame]]:
     plant = PlantNode(PlantConfig(initial_speed_m_s=50 / 3.6, wheel_speed_period_ns=period_ms * MS))
-    bench = Bench(plant, CODEC, fault)
+    injector = FaultInjector(plant, CODEC, fault)
     ecu = EcuNode(EcuConfig(wheel_speed_period_ns=period_ms * MS))
     frames: list[SentFrame] = []
-    run_frame_loop([bench, ecu], until_ns=10**9, stop=lambda: plant.finished, sink=frames.append)
-    return bench, frames
+    run_frame_loop([injector, ecu], until_ns=10**9, stop=lambda: plant.finished, sink=frames.append)
+    return injector, frames
 
 
 def test_sensor_stop_suppresses_exactly_the_window_and_the_schedule_resumes() -> None:
-    bench, frames = _bench_run(ContentFault("sensor-stop", start_ns=300 * MS, end_ns=400 * MS))
+    injector, frames = _injected_run(
+        ContentFault("sensor-stop", start_ns=300 * MS, end_ns=400 * MS)
+    )
     times = [f.t_ns for f in frames if f.sender == 0 and f.frame.arbitration_id == WS]
-    assert bench.fault_times_ns == [k * 10 * MS for k in range(30, 40)]
+    assert injector.fault_times_ns == [k * 10 * MS for k in range(30, 40)]
     expected = [k * 10 * MS for k in range(len(times) + 10) if not 30 <= k < 40]
     assert times == expected[: len(times)]
 
 
 def test_frozen_counter_window_repeats_one_counter() -> None:
-    _, frames = _bench_run(ContentFault("frozen-counter", start_ns=200 * MS, end_ns=260 * MS))
+    _, frames = _injected_run(ContentFault("frozen-counter", start_ns=200 * MS, end_ns=260 * MS))
     counters = {
         f.t_ns: CODEC.decode(f.frame).counter
         for f in frames
