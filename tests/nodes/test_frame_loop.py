@@ -1,6 +1,6 @@
-"""Done criterion of issue 5: the two nodes exchanging frames with no bus reproduce the direct
-loop, and every frame of that loop decodes with plain cantools and passes an independent E2E
-check (CRC-8 SAE J1850 computed here, data id read from the DBC).
+"""The two nodes exchanging frames with no bus reproduce the direct loop, and every frame of
+that loop decodes with plain cantools and passes an independent E2E check (CRC-8 SAE J1850
+computed here, data id read from the DBC).
 
 Equivalence set-up: the direct loop samples at t = k * 10 ms with the driver's pressure of that
 instant and applies the command at once. On the wire the ECU steps on each WHEEL_SPEED (every
@@ -32,9 +32,9 @@ from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
 from plant.node import PlantConfig, PlantNode
 from plant.vehicle import QuarterCar
+from tests.helpers.frame_loop import SentFrame, run_stop
 from tests.nodes.nodekit import MS
-from tools.direct_loop import run_direct_loop
-from tools.frame_loop import SentFrame, run_stop
+from tools.common.direct_loop import run_direct_loop
 
 DBC_PATH = Path(__file__).resolve().parents[2] / "dbc" / "brake.dbc"
 PEDAL_NS = 20 * MS - 1

@@ -2,8 +2,8 @@
 
 A tiny case set (FBL on dry from 80 km/h, FBL+PID on ice from 20 km/h, one stop each): the
 report's "Real bus" section and the results.json rows exist, and the measured figures sit in
-bands that hold on a loaded 2-core host (percentiles, never maxima; MEASURED.md: median round
-trip on udp_multicast 0.15-0.22 ms, p99 about 1 ms, stalls of 50-160 ms in long runs).
+bands that hold on a loaded 2-core host (percentiles, never maxima; docs/BENCHMARKS.md: median
+round trip on udp_multicast 0.15-0.22 ms, p99 about 1 ms, stalls of 50-160 ms in long runs).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from plant.actuator import ActuatorParams
-from tests.helpers.netns import netns_unavailable_reason, private_netns
+from tests.helpers.netns import private_netns
 from tests.process.procs import PY, ROOT
 
 pytestmark = [pytest.mark.netns, pytest.mark.slow]
@@ -25,16 +25,9 @@ CASES = "fbl:dry,fblpid:icy:fast:20"
 MS = 1e-3
 
 
-@pytest.fixture(autouse=True)
-def _needs_netns() -> None:
-    reason = netns_unavailable_reason()
-    if reason is not None:
-        pytest.skip(reason)
-
-
 def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Path) -> None:
     out = tmp_path / "study"
-    args = [PY, "-m", "tools.study", "--realtime", "-i", "udp_multicast", "-c", "239.74.163.2",
+    args = [PY, "-m", "tools.study.cli", "--realtime", "-i", "udp_multicast", "-c", "239.74.163.2",
             "--out", str(out), "--cases", CASES, "--stops", "1"]  # fmt: skip
     with private_netns("rtstudy") as ns:
         proc = ns.popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -1,0 +1,161 @@
+"""SIGTERM/SIGINT to a process hosting a node: complete, cleanly closed log and exit code 0."""
+
+from __future__ import annotations
+
+import json
+import selectors
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import can
+import pytest
+
+from vbus.cli_common import REPEAT_WINDOW_S, StopRequest, _install_signal_handlers
+
+DUMMY = Path(__file__).resolve().parent.parent / "vbus" / "wall_dummy_node.py"
+
+
+def _read_line(proc: subprocess.Popen[str], timeout_s: float) -> str:
+    """One stdout line, waiting at most ``timeout_s`` (no fixed sleep)."""
+    assert proc.stdout is not None
+    with selectors.DefaultSelector() as selector:
+        selector.register(proc.stdout, selectors.EVENT_READ)
+        if not selector.select(timeout_s):
+            proc.kill()
+            pytest.fail(f"no output from the node within {timeout_s} s")
+    return proc.stdout.readline()
+
+
+@pytest.mark.parametrize(
+    ("suffix", "signum"),
+    [(".log", signal.SIGTERM), (".blf", signal.SIGTERM), (".asc", signal.SIGINT)],
+)
+def test_signal_leaves_a_complete_log_and_exit_0(
+    tmp_path: Path, suffix: str, signum: signal.Signals
+) -> None:
+    log_path = tmp_path / f"node{suffix}"
+    args = [sys.executable, str(DUMMY), "-i", "virtual", "-c", "solo", "--period-ms", "1"]
+    args += ["--announce", "50", "--max-s", "60", "--log", str(log_path)]
+    with subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
+        assert _read_line(proc, 30) == "ticks 50\n"
+        proc.send_signal(signum)
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    report = json.loads(out.strip().splitlines()[-1])
+    assert report["stop_reason"] == "stopped"
+    assert report["tx"] >= 50
+    with can.LogReader(log_path) as reader:
+        logged = list(reader)
+    assert len(logged) == report["tx"]
+    assert [bytes(m.data)[:2] for m in logged[:2]] == [b"\x00\x00", b"\x01\x00"]
+    assert "ticks" in err  # the one-line summary on stderr
+
+
+def test_bad_configuration_is_one_line_and_exit_1() -> None:
+    proc = subprocess.run(
+        [sys.executable, str(DUMMY), "-i", "no_such_adapter"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 1
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "error: unknown CAN interface 'no_such_adapter'" in proc.stderr
+    debug = subprocess.run(
+        [sys.executable, str(DUMMY), "-i", "no_such_adapter", "--debug"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert debug.returncode == 1
+    assert "Traceback" in debug.stderr
+
+
+def _handler_with_clock(times: list[float]) -> tuple[StopRequest, Any]:
+    """A stop request and the handler installed for it, reading the clock from ``times[0]``."""
+    stop = StopRequest()
+    previous = _install_signal_handlers(stop, clock=lambda: times[0])
+    handler = signal.getsignal(signal.SIGTERM)
+    for signum, old in previous.items():
+        signal.signal(signum, old)
+    return stop, handler
+
+
+def test_the_same_signal_twice_at_once_is_one_request() -> None:
+    # `timeout` sends SIGTERM to the process, then to its group: one request, not a second.
+    now = [100.0]
+    stop, handler = _handler_with_clock(now)
+    assert callable(handler)
+    handler(signal.SIGTERM, None)
+    assert stop.requested and stop.signal_name == "SIGTERM"
+    now[0] += REPEAT_WINDOW_S / 2
+    handler(signal.SIGTERM, None)
+    assert stop.exit_code is None
+    now[0] += REPEAT_WINDOW_S
+    handler(signal.SIGTERM, None)  # later: the user insists; noted, the body goes on
+    assert stop.exit_code == 128 + signal.SIGTERM
+
+
+@pytest.mark.parametrize("first", [signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGINT])
+def test_a_second_signal_never_cuts_the_body_short_a_third_exits(first: signal.Signals) -> None:
+    now = [5.0]
+    stop, handler = _handler_with_clock(now)
+    assert callable(handler)
+    handler(first, None)
+    assert stop.requested and stop.signal_name == first.name
+    second = signal.SIGINT if first != signal.SIGINT else signal.SIGTERM
+    handler(second, None)  # no SystemExit: the logs and results are still being written
+    assert stop.exit_code == 128 + second and stop.second_signal_name == second.name
+    third = signal.SIGQUIT if first != signal.SIGQUIT else signal.SIGHUP
+    with pytest.raises(SystemExit) as exc:
+        handler(third, None)  # a third: the body does not stop, exit at once
+    assert exc.value.code == 128 + third
+
+
+def test_sighup_and_sigquit_are_handled_like_sigterm() -> None:
+    stop, _ = _handler_with_clock([0.0])
+    previous = _install_signal_handlers(stop)
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
+            assert callable(signal.getsignal(signum)), signum
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
+
+
+@pytest.mark.parametrize(
+    ("suffix", "first", "second"),
+    [
+        (".blf", signal.SIGHUP, signal.SIGINT),
+        (".log", signal.SIGQUIT, signal.SIGTERM),
+        (".asc", signal.SIGTERM, signal.SIGQUIT),
+    ],
+)
+def test_two_different_signals_still_leave_a_complete_log(
+    tmp_path: Path, suffix: str, first: signal.Signals, second: signal.Signals
+) -> None:
+    log_path = tmp_path / f"node{suffix}"
+    args = [sys.executable, str(DUMMY), "-i", "virtual", "-c", "solo", "--period-ms", "1"]
+    args += ["--announce", "50", "--max-s", "60", "--log", str(log_path), "--linger-s", "2"]
+    with subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
+        assert _read_line(proc, 30) == "ticks 50\n"
+        proc.send_signal(first)
+        # At once: while the first one's stop is under way, or while the body writes its
+        # report (it takes 2 s to: the signal cannot come after it on a loaded host).
+        proc.send_signal(second)
+        out, err = proc.communicate(timeout=30)
+    # (Both may be pending when Python runs its handlers, which it does in signal-number
+    # order: either is then the first.)
+    assert proc.returncode in (128 + first, 128 + second), err
+    report = json.loads(out.strip().splitlines()[-1])
+    assert report["stop_reason"] == "stopped"
+    with can.LogReader(log_path) as reader:
+        logged = list(reader)
+    assert len(logged) == report["tx"]  # every frame sent is in the log: written whole
+    assert (
+        f"{second.name} after {first.name}: exit {128 + second}" in err
+        or f"{first.name} after {second.name}: exit {128 + first}" in err
+    ), err

@@ -1,0 +1,123 @@
+"""Smoke test of the benchmark harness: tiny counts, output files and schema; never timings."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from dbc.codec import Codec
+from tools.bench import cli as bench
+from tools.bench.profiling import OURS, PACKAGES, REST, classify
+from tools.bench.report import render
+from tools.bench.sim import (
+    StopCase,
+    _run_until_stopped,
+    _sim_stop,
+    bench_stops,
+    record_stop_work,
+    replay_bus,
+)
+
+SUMMARY_KEYS = {"median", "min", "max", "p25", "p75", "n"}
+
+
+def test_bench_writes_markdown_and_json(tmp_path: Path) -> None:
+    argv = ["--out", str(tmp_path), "--repeats", "2", "--codec-number", "20", "--only", "codec"]
+    assert bench.main(argv) == 0
+    doc = json.loads((tmp_path / "benchmarks.json").read_text())
+    assert {"date", "machine", "settings", "codec"} <= doc.keys()
+    assert {"cpu", "cores", "python", "cantools", "python-can"} <= doc["machine"].keys()
+    for key in ("codec", "cantools", "struct", "codec_vs_struct"):
+        assert set(doc["codec"][key]) == SUMMARY_KEYS
+        assert doc["codec"][key]["n"] == 2
+    text = (tmp_path / "BENCHMARKS.md").read_text()
+    assert "# Benchmarks" in text and "## 3. Frame codec" in text
+
+
+def test_stop_rows_have_every_loop_and_ratio() -> None:
+    rows = bench_stops([StopCase("dry", 0.01)], repeats=1)
+    (row,) = rows
+    for loop in ("sim", "direct", "naive"):
+        assert set(row[loop]["speed_x_realtime"]) == SUMMARY_KEYS
+        # Same stop in all three loops: the car reaches 4 km/h at about the same time.
+        assert abs(row["simulated_s"][loop] - row["simulated_s"]["direct"]) < 0.05
+    assert set(row["cost_vs_direct"]) == SUMMARY_KEYS
+    for part in ("codec_vs_direct", "bus_vs_direct", "nodes_vs_direct"):
+        assert set(row[part]) == SUMMARY_KEYS
+    assert 0 < row["codec"]["frames_decoded"] < row["codec"]["frames_sent"]
+    doc = {"date": "d", "machine": bench.machine() | {"platform": "p"}, "stops": rows}
+    text = render(doc)
+    assert "dry-10ms" in text
+    (goal,) = [line for line in text.splitlines() if line.startswith("- CAN layer")]
+    nodes_alone = 1 + row["nodes_vs_direct"]["median"]
+    assert f"nodes alone {nodes_alone:.2f}×" in goal
+
+
+def test_profile_section_and_json(tmp_path: Path) -> None:
+    argv = ["--out", str(tmp_path), "--repeats", "2", "--codec-number", "20"]
+    assert bench.main([*argv, "--only", "codec", "profile"]) == 0
+    doc = json.loads((tmp_path / "benchmarks.json").read_text())
+    profile = doc["profile"]
+    assert {"case", "profiler", "note", "sim", "direct", "sim_minus_direct_ms"} <= profile.keys()
+    assert profile["case"] == "dry-10ms"
+    assert set(profile["sim_minus_direct_ms"]) == set(PACKAGES)
+    for loop in ("sim", "direct"):
+        packages = profile[loop]["packages"]
+        assert list(packages) == list(PACKAGES)
+        assert abs(sum(p["share_pct"] for p in packages.values()) - 100.0) < 0.5
+        for name in OURS:
+            assert len(packages[name]["top"]) <= 3
+            assert all({"function", "self_ms"} == set(t) for t in packages[name]["top"])
+    # The bus loop runs our codec and bus; the direct loop none of them.
+    assert profile["sim"]["packages"]["dbc"]["share_pct"] > 0
+    assert profile["sim"]["packages"]["vbus"]["share_pct"] > 0
+    assert profile["direct"]["packages"]["vbus"]["self_ms"] == 0
+    text = (tmp_path / "BENCHMARKS.md").read_text()
+    assert "## 7. Where the time goes" in text and "sim − direct" in text
+    assert "shares, not the absolute ms" in text
+
+
+def test_profile_classifies_by_top_level_package() -> None:
+    site = "/work/x/.venv/lib/python3.11/site-packages"
+    assert classify((f"{site}/cantools/database/can/message.py", 1, "f")) == "cantools"
+    assert classify(("~", 0, "<built-in method e2e.p01.e2e_p01_protect>")) == "e2e"
+    assert classify(("~", 0, "<method 'reduce' of 'numpy.ufunc' objects>")) == "numpy"
+    assert classify(("~", 0, "<built-in method builtins.len>")) == REST
+    assert classify(("/usr/lib/python3.11/dataclasses.py", 1, "f")) == REST
+
+
+def test_stop_work_is_the_frames_of_the_stop_and_what_their_receivers_decode() -> None:
+    work = record_stop_work(StopCase("dry", 0.01))
+    codec = Codec()
+    names = [name for name, _, _ in work.encodes]
+    assert len(names) == work.frames_sent
+    # In the DBC the ECU receives WHEEL_SPEED and BRAKE_DEMAND, the plant BRAKE_PRESSURE_CMD;
+    # ECU_STATUS and PLANT_STATE are for observers, which this stop has none of.
+    decoded = {name for name, flag in zip(names, work.decoded, strict=True) if flag}
+    assert decoded == {"WHEEL_SPEED", "BRAKE_DEMAND", "BRAKE_PRESSURE_CMD"}
+    assert work.decodes == sum(1 for n in names if n in decoded)
+    # The recorded calls re-encode to frames of the named messages.
+    name, signals, counter = work.encodes[0]
+    assert codec.message_name(codec.encode(name, signals, counter).arbitration_id) == name
+
+
+def test_the_bus_replay_carries_the_stop_frame_for_frame_at_the_same_instants() -> None:
+    case = StopCase("dry", 0.01)
+    work = record_stop_work(case)
+    sim, plant = _sim_stop(case, work.seed, Codec())
+    original = _run_until_stopped(sim, plant)
+    replayed = replay_bus(work)
+    assert [(f.time_ns, f.sender, f.frame) for f in replayed.log] == [
+        (f.time_ns, f.sender, f.frame) for f in original.log
+    ]
+
+
+def test_secoc_row_times_every_operation_and_renders(tmp_path: Path) -> None:
+    assert bench.main(["--out", str(tmp_path), "--only", "secoc", "--repeats", "1",
+                       "--codec-number", "50"]) == 0  # fmt: skip
+    doc = json.loads((tmp_path / "benchmarks.json").read_text())
+    frame, stop = doc["secoc"]["frame"], doc["secoc"]["stop"]
+    for name in ("encode", "encode_secure", "decode", "verify_decode", "secure_us", "verify_us"):
+        assert frame[name]["median"] > 0 or name.endswith("_us"), name
+    assert stop["case"] == "dry-10ms" and stop["secoc_wall_s"]["median"] > 0
+    assert "## 8. SecOC" in (tmp_path / "BENCHMARKS.md").read_text()

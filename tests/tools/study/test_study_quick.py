@@ -1,0 +1,100 @@
+"""A --quick study into tmp_path: files and the results.json schema."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tools.study import cli as study
+
+RUN_KEYS = {
+    "controller", "variant", "road", "mu0", "lambda0", "kappa", "tau_s", "timing",
+    "stopping_distance_m", "stopping_time_s", "ise", "integral_torque_sq", "mean_torque_nm",
+    "peak_torque_nm", "chattering", "lock_fraction", "limit_distance_m", "frames",
+}  # fmt: skip
+TIMING_KEYS = {"name", "period_s", "latency_s", "jitter_s", "drop_rate", "quantized"}
+
+
+def test_quick_study(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    config = tmp_path / "small.json"
+    config.write_text(json.dumps({"roads": ["dry"], "core_timings": ["continuous", "can-10ms"],
+                                  "ablation_timings": ["zoh-10ms", "zohq-10ms"]}))  # fmt: skip
+    out = tmp_path / "out"
+    argv = ["--quick", "--config", str(config), "--out", str(out), "--workers", "1"]
+    assert study.main([*argv, "--no-figures"]) == 0
+    err = capsys.readouterr().err
+    assert "\r" not in err  # stderr is no terminal here: plain progress lines only
+    assert "brake-study: 8/8 runs" in err
+    doc = json.loads((out / "results.json").read_text())
+    assert {"python", "numpy", "cantools", "python-can"} <= set(doc["versions"])
+    assert isinstance(doc["seed"], int)
+    assert len(doc["runs"]) == 8
+    assert {r["tau_s"] for r in doc["runs"]} == {0.3}  # the paper's actuator
+    assert doc["mechanism"]["wheel_speed_resolution_rad_s"] > 0
+    for run in doc["runs"]:
+        assert set(run) >= RUN_KEYS
+        assert set(run["timing"]) >= TIMING_KEYS
+        assert {"torque", "command"} == set(run["chattering"])
+        assert {"torque", "command"} == set(run["chattering_steady"])
+        assert run["stopping_distance_m"] >= run["limit_distance_m"]
+        assert abs(run["impulse_residual"]) < 1e-3
+    ablation = [r for r in doc["runs"] if r["group"] == "ablation"]
+    assert len(ablation) == 4 and not any(r["frames"] for r in ablation)
+    assert [r["timing"]["quantized"] for r in ablation].count(True) == 2
+    can_runs = [r for r in doc["runs"] if r["timing"]["name"] == "can-10ms"]
+    assert all(r["frames"]["sent"] > 0 and r["timing"]["quantized"] for r in can_runs)
+    logs = sorted((out / "logs").glob("*.log"))
+    assert logs and logs[0].read_text().startswith("(")
+    text = (out / "report.md").read_text()
+    assert "Table 3" in text and "chatter" in text and "sampling, quantisation, bus" in text
+
+
+def test_user_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"roads": ["mars"]}))
+    assert study.main(["--config", str(bad), "--out", str(tmp_path / "o")]) == 1
+    assert capsys.readouterr().err.startswith("brake-study: error: roads: unknown 'mars'")
+    out = tmp_path / "rt"
+    assert study.main(["--realtime", "-i", "virtual", "-c", "x", "--out", str(out)]) == 1
+    assert "does not cross processes" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_an_output_directory_that_cannot_be_made_is_one_line_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert study.main(["--quick", "--out", str(blocker / "study")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"brake-study: error: --out {blocker / 'study'}: {blocker} is not a directory"]
+
+
+def test_an_output_directory_that_fails_only_when_made_is_one_line_with_the_flag(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--out /proc/x`` as root passes the permission check and fails in mkdir (ENOENT)."""
+    target = tmp_path / "x"
+    real_mkdir = Path.mkdir
+
+    def mkdir(self: Path, mode: int = 0o777, parents: bool = False, exist_ok: bool = False) -> None:
+        if self == target:
+            raise FileNotFoundError(2, "No such file or directory", str(self))
+        real_mkdir(self, mode, parents, exist_ok)
+
+    monkeypatch.setattr(Path, "mkdir", mkdir)
+    assert study.main(["--quick", "--out", str(target), "--workers", "1"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    why = "cannot create it (No such file or directory)"
+    assert err == [f"brake-study: error: --out {target}: {why}"]
+
+
+def test_an_output_file_in_the_way_is_one_line_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "results.json").mkdir()
+    assert study.main(["--quick", "--out", str(tmp_path), "--workers", "1"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"brake-study: error: --out {tmp_path / 'results.json'}: is a directory"]
