@@ -95,8 +95,8 @@ class Burckhardt:
     (M. Burckhardt, *Fahrwerktechnik: Radschlupf-Regelsysteme*, Vogel, 1993) as tabulated in
     U. Kiencke and L. Nielsen, *Automotive Control Systems*, Springer, 2000/2005 (Table of
     Burckhardt parameters). The dry-asphalt set (1.2801, 23.99, 0.52) was cross-checked against
-    independent public implementations; the others are taken as quoted in the issue, which
-    match the commonly reproduced table.
+    independent public implementations; the others are those of the commonly reproduced
+    table.
     """
 
     c1: float

@@ -1,7 +1,7 @@
 """`brake-jitter`: the timing-jitter test suite, run against an ECU.
 
 Braking scenarios (roads × speeds) under a grid (period × jitter on a base perturbation, plus
-each content fault at the base timing) or a seeded random sample of the issue-8 envelope; each
+each content fault at the base timing) or a seeded random sample of the specified envelope; each
 case is judged by the criteria of :mod:`tools.campaign.criteria` (defaults, or ``--criteria
 FILE``). Targets:
 
