@@ -26,6 +26,7 @@ import argparse
 import contextlib
 import json
 import os
+import secrets
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -254,11 +255,15 @@ def _write_json(path: str, data: dict[str, Any]) -> None:
     (after each stop), where a disk flush could stall the loop for tens of ms; the rename is
     atomic for every crash of the process, only not for a power cut."""
     target = Path(path)
-    # Named after this process (two plants writing one path never share a temporary file);
-    # created as any file the user writes (umask), not private as mkstemp's.
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    # A name nobody can guess (process id and random bits: two plants writing one path never
+    # share a temporary file), created new (O_EXCL) and never through a symlink (O_NOFOLLOW):
+    # in a shared directory another user cannot plant a file or a link to be written through.
+    # Its mode is any file's the user writes (umask), not private as mkstemp's.
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+    fd = os.open(tmp, flags, 0o666)  # raises before anything of ours exists to clean up
     try:
-        with tmp.open("w", encoding="utf-8") as out:
+        with os.fdopen(fd, "w", encoding="utf-8") as out:
             out.write(json.dumps(data, indent=2) + "\n")
         os.replace(tmp, target)
     except BaseException:

@@ -89,3 +89,21 @@ def test_a_bus_that_is_gone_ends_the_run_with_the_reason_and_the_finished_stops(
     assert err[-1].startswith("brake-plant: error: bus gone: every receive failed for 2.0 s")
     assert any(line.startswith(f"{BUS_GONE} (every receive failed") for line in err), err
     assert captured.out.startswith("stop 1: ")
+
+
+def test_the_results_file_is_never_written_through_a_planted_link(tmp_path: Path) -> None:
+    """The temporary file's name cannot be guessed and is created new, never through a
+    symlink: links planted at the names the old code used are left alone."""
+    import os
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious\n")
+    target = tmp_path / "plant.json"
+    planted = tmp_path / f".plant.json.{os.getpid()}.tmp"
+    planted.symlink_to(victim)
+    plant_cli._write_json(str(target), {"stops": [1, 2]})
+    assert victim.read_text() == "precious\n"
+    assert planted.is_symlink()
+    assert json.loads(target.read_text()) == {"stops": [1, 2]}
+    leftovers = [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp") and p != planted]
+    assert leftovers == []
