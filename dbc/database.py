@@ -10,7 +10,7 @@ from cantools.database.can import Database
 
 from dbc.errors import DatabaseError
 
-__all__ = ["DBC_RESOURCE", "load_database"]
+__all__ = ["DBC_RESOURCE", "load_database", "signal_range", "signal_scale"]
 
 #: File name of the DBC inside the ``dbc`` package.
 DBC_RESOURCE = "brake.dbc"
@@ -39,3 +39,19 @@ def load_database() -> Database:
     if not isinstance(database, Database):
         raise DatabaseError(f"{DBC_RESOURCE} is not a CAN database")
     return database
+
+
+def signal_range(database: Database, message: str, signal: str) -> tuple[float, float]:
+    """The DBC range ``[minimum, maximum]`` of ``message.signal`` (infinite where none is given).
+
+    What a sender saturates a physical value to before encoding it.
+    """
+    sig = database.get_message_by_name(message).get_signal_by_name(signal)
+    low = -float("inf") if sig.minimum is None else float(sig.minimum)
+    high = float("inf") if sig.maximum is None else float(sig.maximum)
+    return low, high
+
+
+def signal_scale(database: Database, message: str, signal: str) -> float:
+    """The DBC scale (resolution, one raw step) of ``message.signal``."""
+    return float(database.get_message_by_name(message).get_signal_by_name(signal).scale)

@@ -2,7 +2,8 @@
 
 Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Nodes".
 
-Consumed messages: ``WHEEL_SPEED`` and ``BRAKE_DEMAND``. Every other frame (the plant's
+Consumed messages: ``WHEEL_SPEED`` and ``BRAKE_DEMAND``, and ``LONG_ACCEL`` when the ECU
+estimates the vehicle speed (``vehicle_speed="estimated"``, below). Every other frame (the plant's
 logging frame, the ECU's own status, unknown ids, background traffic, extended ids) is ignored:
 not an error, not counted, it changes nothing. The ECU never decodes the plant's ground truth.
 
@@ -33,6 +34,18 @@ failed does not know the driver's pressure and does not claim it. It is sent aft
 then every cycle after the last command sent. So the hand-back to the driver never depends on
 the hydraulic unit's own command timeout, also when ``WHEEL_SPEED`` (the event trigger) stops.
 
+Vehicle speed: ``"measured"`` (default) takes ``VehicleSpeed`` of ``WHEEL_SPEED`` (both validity
+bits must be 1). ``"estimated"`` never reads ``VehicleSpeed`` (only ``WheelSpeedValid`` is
+checked): every valid ``WHEEL_SPEED`` steps the reference-speed filter of
+:mod:`ecu.speed_estimator` with the wheel speed, the latest valid ``LONG_ACCEL`` sample and the
+time since the previous valid ``WHEEL_SPEED`` (clamped as the event trigger's dt), and the
+controller gets the estimate as its vehicle speed. ``LONG_ACCEL`` is supervised as the other
+consumed messages (CRC, counter, ``LongAccelValid``, timeout at its own DBC period): its failure
+is a FAULT. The filter runs on through a FAULT (on the held sample; it is a function of the
+measurements, and restarting it from a slipping wheel would start it low). After each step the
+ECU sends ``ECU_SPEED_ESTIMATE`` (the estimate, whether the wheel was used, the learnt offset,
+the time since the wheel was last used), behind the command.
+
 Restart on recovery: the controller's state was built on data that has since proven
 unreliable and has not tracked the wheel through the fault (integrators, filters, the
 friction estimate, the hand-back latch), so it restarts from ``initial_state()``. The one
@@ -53,6 +66,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from dbc.codec import Codec
+from dbc.database import signal_range
 from dbc.errors import CrcError, FrameError, RangeError
 from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns, next_due_ns
@@ -61,16 +75,24 @@ from ecu.control import Command, Measurement, make_controller
 from ecu.errors import require
 from ecu.model import NominalModel
 from ecu.reference import ReferenceModel
+from ecu.speed_estimator import SpeedEstimate, SpeedEstimator, SpeedEstimatorParams
 from ecu.status import EcuState, StatusEncoder
 from ecu.supervision import FAULT_BIT, Reason, RxSupervisor, SupervisionConfig
 
 Trigger = Literal["event", "time"]
+VehicleSpeedSource = Literal["measured", "estimated"]
 
-_VALIDITY = {"WHEEL_SPEED": ("WheelSpeedValid", "VehicleSpeedValid"), "BRAKE_DEMAND": ()}
+_VALIDITY = {
+    "WHEEL_SPEED": ("WheelSpeedValid", "VehicleSpeedValid"),
+    "BRAKE_DEMAND": (),
+    "LONG_ACCEL": ("LongAccelValid",),
+}
+# Estimated vehicle speed: VehicleSpeed is never read, so its validity bit is not either.
+_ESTIMATED_WHEEL_VALIDITY = ("WheelSpeedValid",)
 
 # A consumed message: its supervisor, is it WHEEL_SPEED, its SecOC receiver (None: not secured,
-# or SecOC off).
-_Consumed = tuple[RxSupervisor, bool, FreshnessReceiver | None]
+# or SecOC off), is it LONG_ACCEL.
+_Consumed = tuple[RxSupervisor, bool, FreshnessReceiver | None, bool]
 
 
 @dataclass(frozen=True)
@@ -109,6 +131,14 @@ class EcuConfig:
         ``ECU_STATUS`` schedule; the period defaults to the DBC's (100 ms).
     min_dt_factor
         Lower clamp of the event-triggered ``dt`` as a fraction of the expected period.
+    vehicle_speed
+        ``"measured"`` (default): ``VehicleSpeed`` of ``WHEEL_SPEED``; ``"estimated"``: the
+        reference-speed filter on ``WheelSpeed`` and ``LONG_ACCEL`` (module docstring).
+    speed_estimator
+        The filter's tuning; None (default): :class:`SpeedEstimatorParams` with the wheel
+        radius of the controller's nominal model.
+    long_accel_period_ns
+        Expected ``LONG_ACCEL`` period; default the DBC's ``GenMsgCycleTime``.
     """
 
     controller: str = "fblpid"
@@ -127,11 +157,23 @@ class EcuConfig:
     error_window_frames: int = 10
     max_errors_in_window: int = 2
     recovery_keeps_reference: bool = True
+    vehicle_speed: VehicleSpeedSource = "measured"
+    speed_estimator: SpeedEstimatorParams | None = None
+    long_accel_period_ns: int | None = None
 
     def __post_init__(self) -> None:
         require(self.trigger in ("event", "time"), f"unknown trigger {self.trigger!r}")
+        require(
+            self.vehicle_speed in ("measured", "estimated"),
+            f"vehicle_speed must be measured or estimated, got {self.vehicle_speed!r}",
+        )
         require(self.phase_ns >= 0 and self.status_phase_ns >= 0, "phases must be >= 0")
-        for name in ("period_ns", "wheel_speed_period_ns", "brake_demand_period_ns"):
+        for name in (
+            "period_ns",
+            "wheel_speed_period_ns",
+            "brake_demand_period_ns",
+            "long_accel_period_ns",
+        ):
             value = getattr(self, name)
             require(value is None or value > 0, f"{name} must be positive")
         require(self.status_period_ns is None or self.status_period_ns > 0, "bad status period")
@@ -196,6 +238,11 @@ class EcuNode:
             "WHEEL_SPEED": cfg.wheel_speed_period_ns,
             "BRAKE_DEMAND": cfg.brake_demand_period_ns,
         }
+        estimated = cfg.vehicle_speed == "estimated"
+        validity = dict(_VALIDITY)
+        if estimated:
+            overrides["LONG_ACCEL"] = cfg.long_accel_period_ns
+            validity["WHEEL_SPEED"] = _ESTIMATED_WHEEL_VALIDITY
         self._rx: dict[str, RxSupervisor] = {}
         self._ids: dict[tuple[int, bool], str] = {}
         for name, override in overrides.items():
@@ -207,7 +254,7 @@ class EcuNode:
                 timeout_factor=cfg.timeout_factor,
                 max_delta_counter=cfg.max_delta_counter,
                 recovery_frames=cfg.recovery_frames,
-                validity_signals=_VALIDITY[name],
+                validity_signals=validity[name],
                 counter_modulus=spec.counter_modulus,
                 error_window_frames=cfg.error_window_frames,
                 max_errors_in_window=cfg.max_errors_in_window,
@@ -219,7 +266,7 @@ class EcuNode:
             self._ids[(self._codec.frame_id(name), bool(message.is_extended_frame))] = name
         # Per consumed id, looked up as _consumed[is_extended_id][arbitration_id]: its
         # supervisor, whether it is WHEEL_SPEED (else BRAKE_DEMAND) and its SecOC receiver.
-        require(len(self._rx) == 2, "the ECU consumes exactly two messages")
+        require(len(self._rx) == 2 + estimated, "the ECU consumes two messages (three estimated)")
         self._secoc = secoc
         self._cmd_tx: FreshnessTransmitter | None = None
         verifiers: dict[str, FreshnessReceiver] = {}
@@ -235,7 +282,12 @@ class EcuNode:
             require("BRAKE_DEMAND" in verifiers, "SecOC on, but BRAKE_DEMAND is not secured")
         by_ext: tuple[dict[int, _Consumed], dict[int, _Consumed]] = ({}, {})
         for (ident, extended), name in self._ids.items():
-            by_ext[extended][ident] = (self._rx[name], name == "WHEEL_SPEED", verifiers.get(name))
+            by_ext[extended][ident] = (
+                self._rx[name],
+                name == "WHEEL_SPEED",
+                verifiers.get(name),
+                name == "LONG_ACCEL",
+            )
         self._consumed = by_ext
         self._ws_sup = self._rx["WHEEL_SPEED"]
         self._demand_sup = self._rx["BRAKE_DEMAND"]
@@ -271,6 +323,23 @@ class EcuNode:
         # Per consumed message (by its supervisor's id): the timeout instant its SecOC
         # receiver was last resynchronised for.
         self._resynced_for: dict[int, int] = {}
+        self._estimator: SpeedEstimator | None = None
+        self._estimate: SpeedEstimate | None = None
+        self._accel_m_s2: float | None = None  # the latest valid LONG_ACCEL sample
+        self._estimate_counter = 0
+        if estimated:
+            params = cfg.speed_estimator
+            if params is None:
+                model_radius = (
+                    model if isinstance(model, NominalModel) else NominalModel()
+                ).wheel_radius_m
+                params = SpeedEstimatorParams(wheel_radius_m=model_radius)
+            self._estimator = SpeedEstimator(params)
+            self._estimate = self._estimator.initial_state()
+            self._estimate_limits = {
+                name: signal_range(self._codec.database, "ECU_SPEED_ESTIMATE", name)
+                for name in ("ReferenceSpeed", "AccelOffset", "ExtrapolationTime")
+            }
 
     # ------------------------------------------------------------------ introspection
     @property
@@ -288,6 +357,11 @@ class EcuNode:
         """True if the last ``BRAKE_PRESSURE_CMD`` sent claimed a valid pressure
         (``PressureCmdInvalid`` 0); False before the first."""
         return self._last_pressure_valid
+
+    @property
+    def speed_estimate(self) -> SpeedEstimate | None:
+        """The reference-speed filter's state (None with the measured vehicle speed)."""
+        return self._estimate
 
     @property
     def rejected(self) -> dict[Reason, int]:
@@ -371,7 +445,7 @@ class EcuNode:
         if consumed is None:
             return []
         self._deadline_ns = None  # supervision changes: next_deadline_ns() recomputes
-        sup, wheel_speed, verifier = consumed
+        sup, wheel_speed, verifier, long_accel = consumed
         deadline = sup.timeout_at_ns()
         if deadline is not None and now_ns >= deadline:
             # Time first: a timeout reached is registered before the frame is judged (as
@@ -410,9 +484,14 @@ class EcuNode:
         if rejected is not None:
             return []
         signals = decoded.signals
-        if not wheel_speed:  # BRAKE_DEMAND
-            self._driver_bar = float(signals["DriverPressure"])
+        if not wheel_speed:
+            if long_accel:
+                self._accel_m_s2 = float(signals["LongAccel"])
+            else:  # BRAKE_DEMAND
+                self._driver_bar = float(signals["DriverPressure"])
             return []
+        if self._estimator is not None:
+            return self._estimated_step(float(signals["WheelSpeed"]), previous_ns, now_ns)
         self._wheel = (float(signals["WheelSpeed"]), float(signals["VehicleSpeed"]))
         if not self._event_triggered:
             return []
@@ -420,6 +499,44 @@ class EcuNode:
         dt_ns = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
         dt_s = min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9
         return self._control(dt_s, now_ns)
+
+    def _estimated_step(
+        self, wheel_rad_s: float, previous_ns: int | None, now_ns: int
+    ) -> list[Frame]:
+        """A valid ``WHEEL_SPEED`` with the estimated vehicle speed: the filter's step, then
+        the control step (event trigger), then ``ECU_SPEED_ESTIMATE``."""
+        estimator, estimate = self._estimator, self._estimate
+        assert estimator is not None and estimate is not None
+        # The time since the last valid WHEEL_SPEED, clamped to [min_dt, timeout].
+        dt_ns = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
+        dt_s = min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9
+        self._estimate = estimate = estimator.step(estimate, wheel_rad_s, self._accel_m_s2, dt_s)
+        self._wheel = (wheel_rad_s, estimate.speed_m_s)
+        out = self._control(dt_s, now_ns) if self._event_triggered else []
+        out.append(self._estimate_frame(estimate))
+        return out
+
+    def _estimate_frame(self, estimate: SpeedEstimate) -> Frame:
+        """``ECU_SPEED_ESTIMATE`` of ``estimate``, each value clipped to its DBC range."""
+        lim = self._estimate_limits
+
+        def clip(name: str, value: float) -> float:
+            low, high = lim[name]
+            return min(max(value, low), high)
+
+        frame = self._codec.encode(
+            "ECU_SPEED_ESTIMATE",
+            {
+                "ReferenceSpeedValid": int(estimate.initialised),
+                "WheelUsed": int(estimate.wheel_used),
+                "ReferenceSpeed": clip("ReferenceSpeed", estimate.speed_m_s),
+                "AccelOffset": clip("AccelOffset", estimate.bias_m_s2),
+                "ExtrapolationTime": clip("ExtrapolationTime", estimate.extrapolated_s),
+            },
+            self._estimate_counter,
+        )
+        self._estimate_counter += 1
+        return frame
 
     def settle(self) -> None:
         """Finish the work a command left for later: the controller state of the next sample.

@@ -6,6 +6,7 @@ import enum
 from collections.abc import Iterable
 
 from dbc.codec import Codec
+from dbc.database import signal_range
 from dbc.frame import Frame
 from ecu.errors import require
 
@@ -30,10 +31,7 @@ class EcuState(enum.Enum):
 
 
 def _limits(codec: Codec, message: str, signal: str) -> tuple[float, float]:
-    sig = codec.database.get_message_by_name(message).get_signal_by_name(signal)
-    low = -float("inf") if sig.minimum is None else float(sig.minimum)
-    high = float("inf") if sig.maximum is None else float(sig.maximum)
-    return low, high
+    return signal_range(codec.database, message, signal)
 
 
 class StatusEncoder:

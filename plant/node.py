@@ -52,17 +52,31 @@ from dbc.errors import CrcError, FrameError, LengthError, RangeError
 from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns, next_due_ns
 from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext
+from plant.accelerometer import AccelerometerParams
 from plant.actuator import ActuatorParams
 from plant.driver import DriverProfile, PanicStop
 from plant.errors import ParameterError
 from plant.hydraulics import AUTHORITIES, Authority, applied_pressure_bar, follows_command
+from plant.instruments import (
+    HYDRAULICS,
+    VEHICLE_SPEED_SOURCES,
+    WHEEL_SENSORS,
+    Hydraulics,
+    Instruments,
+    VehicleSpeedSource,
+    WheelSensor,
+)
 from plant.params import VehicleParams
 from plant.road import Road, constant
 from plant.sensors import SensorEncoder
 from plant.tyre import DRY
+from plant.valve_params import HydraulicsParams
+from plant.valves import HydraulicsState, ValveModulator
 from plant.vehicle import DEFAULT_STEP_S, STOP_SPEED_M_S, QuarterCar, State
+from plant.wheel_sensor import ToneWheelParams
 
-_PUBLISHED = ("WHEEL_SPEED", "BRAKE_DEMAND", "PLANT_STATE")  # in arbitration (id) order
+# In arbitration (id) order; LONG_ACCEL only with vehicle_speed "estimated" (then first).
+_PUBLISHED = ("WHEEL_SPEED", "BRAKE_DEMAND", "PLANT_STATE")
 
 # What _advance changes: state, time, finished, stop time, stopping distance.
 _Advanced = tuple[State, int, bool, float | None, float | None]
@@ -120,6 +134,23 @@ class PlantConfig:
         ECU's supervision).
     max_duration_ns
         Run time after which the node is finished even if the car still moves (None: never).
+    wheel_sensor
+        ``"ideal"`` (default): ``WheelSpeed`` is the true ω; ``"tone-wheel"``: what the tone
+        wheel's edge-timing interface measures (:mod:`plant.instruments`).
+    tone_wheel
+        The tone wheel's parameters (its resolution is replaced by the DBC's).
+    vehicle_speed
+        ``"measured"`` (default): ``VehicleSpeed`` is the true v; ``"estimated"``: no speed
+        sensor (``VehicleSpeedValid`` 0) and ``LONG_ACCEL`` is sent from the accelerometer.
+    accelerometer
+        The accelerometer's parameters (resolution and range from the DBC).
+    long_accel_period_ns, long_accel_phase_ns
+        ``LONG_ACCEL`` schedule; the period defaults to the DBC's ``GenMsgCycleTime``.
+    hydraulics
+        ``"lag"`` (default): eq. (3); ``"valves"``: the valve modulator of :mod:`plant.valves`
+        (conventional authority only: its build is limited by the master cylinder).
+    valves
+        The modulator's parameters.
     """
 
     vehicle: VehicleParams = field(default_factory=VehicleParams)
@@ -138,9 +169,17 @@ class PlantConfig:
     command_timeout_factor: int = 4
     max_delta_counter: int = 3
     max_duration_ns: int | None = 60_000_000_000
+    wheel_sensor: WheelSensor = "ideal"
+    tone_wheel: ToneWheelParams = field(default_factory=ToneWheelParams)
+    vehicle_speed: VehicleSpeedSource = "measured"
+    accelerometer: AccelerometerParams = field(default_factory=AccelerometerParams)
+    long_accel_period_ns: int | None = None
+    long_accel_phase_ns: int = 0
+    hydraulics: Hydraulics = "lag"
+    valves: HydraulicsParams = field(default_factory=HydraulicsParams)
 
     def __post_init__(self) -> None:
-        for name in ("wheel_speed", "brake_demand", "plant_state"):
+        for name in ("wheel_speed", "brake_demand", "plant_state", "long_accel"):
             period = getattr(self, f"{name}_period_ns")
             if period is not None and period <= 0:
                 raise ParameterError(f"{name}_period_ns must be positive")
@@ -156,6 +195,19 @@ class PlantConfig:
             raise ParameterError(
                 f"hydraulics_authority must be one of {', '.join(AUTHORITIES)}, "
                 f"got {self.hydraulics_authority!r}"
+            )
+        for name, value, allowed in (
+            ("wheel_sensor", self.wheel_sensor, WHEEL_SENSORS),
+            ("vehicle_speed", self.vehicle_speed, VEHICLE_SPEED_SOURCES),
+            ("hydraulics", self.hydraulics, HYDRAULICS),
+        ):
+            if value not in allowed:
+                raise ParameterError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
+        if self.hydraulics == "valves" and self.hydraulics_authority != "conventional":
+            # The modulator has no pressure source above the master cylinder's.
+            raise ParameterError(
+                "hydraulics 'valves' builds through the inlet valve from the master cylinder: "
+                "it needs hydraulics_authority 'conventional'"
             )
 
 
@@ -195,14 +247,45 @@ class PlantNode:
             "BRAKE_DEMAND": cycle_time_ns(self._codec, "BRAKE_DEMAND", cfg.brake_demand_period_ns),
             "PLANT_STATE": cycle_time_ns(self._codec, "PLANT_STATE", cfg.plant_state_period_ns),
         }
-        # The schedules of _PUBLISHED, as lists in its order: read after every event.
+        self._instruments: Instruments | None = None
+        self._makers: list[Callable[[State], Frame | None]] = [
+            self._wheel_speed_frame,
+            self._brake_demand_frame,
+            self._plant_state_frame,
+        ]
         self._due_at = [
             cfg.wheel_speed_phase_ns,
             cfg.brake_demand_phase_ns,
             cfg.plant_state_phase_ns,
         ]
-        self._period_at = [self._periods[name] for name in _PUBLISHED]
-        self._counters = [0, 0]  # alive counters of WHEEL_SPEED, BRAKE_DEMAND
+        if cfg.wheel_sensor != "ideal" or cfg.vehicle_speed != "measured":
+            self._instruments = Instruments(
+                self._codec,
+                self.car,
+                self._state,
+                wheel_sensor=cfg.wheel_sensor,
+                vehicle_speed=cfg.vehicle_speed,
+                tone_wheel=cfg.tone_wheel,
+                accelerometer=cfg.accelerometer,
+                wheel_speed_period_s=self._periods["WHEEL_SPEED"] / 1e9,
+            )
+        published = list(_PUBLISHED)
+        if cfg.vehicle_speed == "estimated":
+            self._periods["LONG_ACCEL"] = cycle_time_ns(
+                self._codec, "LONG_ACCEL", cfg.long_accel_period_ns
+            )
+            published.insert(0, "LONG_ACCEL")
+            self._makers.insert(0, self._long_accel_frame)
+            self._due_at.insert(0, cfg.long_accel_phase_ns)
+        # The schedules of the published messages, as lists in their order: read after every
+        # event.
+        self._period_at = [self._periods[name] for name in published]
+        self._counters = [0, 0, 0]  # alive counters of WHEEL_SPEED, BRAKE_DEMAND, LONG_ACCEL
+        self._modulator: ValveModulator | None = None
+        self._hydraulics: HydraulicsState | None = None
+        if cfg.hydraulics == "valves":
+            self._modulator = ValveModulator(cfg.valves)
+            self._hydraulics = self._modulator.initial_state(0.0, 0.0)
         self.command_timeout_ns = cfg.command_timeout_factor * cycle_time_ns(
             self._codec, "BRAKE_PRESSURE_CMD", None
         )
@@ -268,6 +351,9 @@ class PlantNode:
         self._max_step_s = cfg.max_step_s
         self.stop_time_s: float | None = None
         self.stopping_distance_m: float | None = None
+        self._preparable = self._modulator is None and (
+            self._instruments is None or not self._instruments.stateful
+        )
 
     # ------------------------------------------------------------------ introspection
     @property
@@ -325,6 +411,16 @@ class PlantNode:
             best = limit
         return best
 
+    @property
+    def instruments(self) -> Instruments | None:
+        """The tone wheel and accelerometer when configured (None: ideal sensors)."""
+        return self._instruments
+
+    @property
+    def caliper_pressure_bar(self) -> float | None:
+        """The valve modulator's caliper pressure (None with the lag hydraulics)."""
+        return None if self._hydraulics is None else self._hydraulics.pressure_bar
+
     def prepare(self, deadline_ns: int) -> None:
         """Integrate ahead to ``deadline_ns`` and keep the result for the tick there (optional).
 
@@ -339,9 +435,12 @@ class PlantNode:
         send the state of its own instant, so it encodes as an unprepared one does (reusing a
         prepared frame whose raw values had not changed was measured no cheaper than the
         codec's encode, so it is not tried).
+
+        With a stateful sensor (tone wheel, accelerometer) or the valve hydraulics it does
+        nothing: their state is not set aside, so ``on_tick`` integrates as it would unprepared.
         """
         self._prepared = None
-        if self._finished or deadline_ns <= self._t_ns:
+        if self._finished or deadline_ns <= self._t_ns or not self._preparable:
             return
         before = self._snapshot()
         trace = self._trace
@@ -463,9 +562,7 @@ class PlantNode:
         Moves the schedules and counters on; ``on_tick``'s, and ``prepare``'s on copies of them.
         """
         out: list[Frame] = []
-        for index, make_frame in enumerate(
-            (self._wheel_speed_frame, self._brake_demand_frame, self._plant_state_frame)
-        ):
+        for index, make_frame in enumerate(self._makers):
             due = self._due_at[index]
             if now_ns >= due:
                 self._due_at[index] = next_due_ns(due, self._period_at[index], now_ns)
@@ -475,10 +572,20 @@ class PlantNode:
         return out
 
     def _wheel_speed_frame(self, state: State) -> Frame:
-        frame = self._codec.encode(
-            "WHEEL_SPEED", self._sensors.wheel_speed(state), self._counters[0]
+        instruments = self._instruments
+        signals = (
+            self._sensors.wheel_speed(state)
+            if instruments is None
+            else instruments.wheel_speed(state)
         )
+        frame = self._codec.encode("WHEEL_SPEED", signals, self._counters[0])
         self._counters[0] += 1
+        return frame
+
+    def _long_accel_frame(self, state: State) -> Frame:
+        assert self._instruments is not None
+        frame = self._codec.encode("LONG_ACCEL", self._instruments.long_accel(), self._counters[2])
+        self._counters[2] += 1
         return frame
 
     def _brake_demand_frame(self, state: State) -> Frame | None:
@@ -510,18 +617,24 @@ class PlantNode:
         state = self._state
         t0 = state.t_s
         timeout_s = self._timeout_at_s
+        segment = self._segment if self._modulator is None else self._valve_segment
         if t0 >= self._last_breakpoint_s and (timeout_s is None or not t0 < timeout_s < t1):
-            reached = self._segment(t1)  # nothing to cut at
+            reached = segment(t1)  # nothing to cut at
         else:
             inside = [t for t in self._breakpoints_s if t0 < t < t1]
             if timeout_s is not None and t0 < timeout_s < t1:
                 inside.append(timeout_s)
             control = self._control_bar
-            if control is not None and self._capped_by_driver and timeout_s is not None:
+            if (
+                control is not None
+                and self._capped_by_driver
+                and timeout_s is not None
+                and self._modulator is None
+            ):
                 # Where min(command, driver) switches between the two while the command holds.
                 inside.extend(self._driver.level_crossings_s(control, t0, min(t1, timeout_s)))
             points = sorted({*inside, t1}) if inside else [t1]
-            reached = any(self._segment(end) for end in points)
+            reached = any(segment(end) for end in points)
         if reached:
             self._finished = True
             self.stop_time_s = self._state.t_s
@@ -556,7 +669,7 @@ class PlantNode:
                 end_s,
                 h,
                 STOP_SPEED_M_S,
-                None if self._trace is None else self._sink(control),
+                self._sink(control),
             )
             # advance() stops early at the crossing, landing v on 4 km/h within 1e-12 m/s.
             return self._state.t_s < end_s or self._state.v_m_s <= _STOP_REACHED_M_S
@@ -585,14 +698,56 @@ class PlantNode:
                 return True
         return False
 
+    def _valve_segment(self, end_s: float) -> bool:
+        """:meth:`_segment` with the valve modulator: True if 4 km/h was reached.
+
+        Steps of at most ``max_step_s``. At each step's start the modulator's logic takes the
+        pressure the ECU controls to (while its command holds: ``_advance`` cuts at the
+        timeout) or, when it does not control, the driver's (valves at rest: the caliper
+        follows the master cylinder); the master-cylinder pressure is the driver's at the
+        step's midpoint. The brake torque over the step is kb times the step's mean caliper
+        pressure (the trapezoid of its ends), held: the car's lag state is set to that torque
+        with the same target, so eq. (3) does not act.
+        """
+        modulator, hyd = self._modulator, self._hydraulics
+        assert modulator is not None and hyd is not None
+        start = self._state.t_s
+        timeout_s = self._timeout_at_s
+        control = self._control_bar
+        controls = control is not None and timeout_s is not None and start < timeout_s
+        h = self._max_step_s
+        driver = self._driver
+        n = max(1, math.ceil((end_s - start) / h * (1.0 - 1e-12)))
+        for k in range(n):
+            a = start + (end_s - start) * k / n
+            b = end_s if k == n - 1 else start + (end_s - start) * (k + 1) / n
+            master = driver.pressure_at(0.5 * (a + b))
+            command = control if controls and control is not None else master
+            p0 = hyd.pressure_bar
+            hyd = modulator.step(hyd, command, master, b - a)
+            self._hydraulics = hyd
+            torque = self._target_of(0.5 * (p0 + hyd.pressure_bar))
+            s = self._state
+            held = State(s.t_s, s.v_m_s, s.omega_rad_s, torque, s.distance_m)
+            self._state = self._advance_target(
+                held, torque, b, h, STOP_SPEED_M_S, self._sink(command)
+            )
+            if self._state.t_s < b or self._state.v_m_s <= _STOP_REACHED_M_S:
+                return True
+        return False
+
     def _sink(self, applied_bar: float) -> Callable[[State], None] | None:
         trace = self._trace
+        instruments = self._instruments
+        feed = instruments.feed if instruments is not None and instruments.stateful else None
         if trace is None:
-            return None
+            return feed
         commanded = self._cmd_bar
         slip = self.car.slip
 
         def record(state: State) -> None:
+            if feed is not None:
+                feed(state)
             trace(
                 TraceSample(
                     state.t_s,

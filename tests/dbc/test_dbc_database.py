@@ -13,7 +13,14 @@ from cantools.database.can import Database
 import dbc
 from dbc import e2e
 
-PROTECTED = ["WHEEL_SPEED", "BRAKE_DEMAND", "BRAKE_PRESSURE_CMD", "ECU_STATUS"]
+PROTECTED = [
+    "WHEEL_SPEED",
+    "BRAKE_DEMAND",
+    "BRAKE_PRESSURE_CMD",
+    "ECU_STATUS",
+    "LONG_ACCEL",
+    "ECU_SPEED_ESTIMATE",
+]
 # AUTOSAR SecOC Profile 1: a truncated freshness value and MAC after the authentic bytes 0..3.
 SECURED = ["BRAKE_DEMAND", "BRAKE_PRESSURE_CMD"]
 CYCLE_TIMES_MS = {
@@ -22,6 +29,8 @@ CYCLE_TIMES_MS = {
     "BRAKE_PRESSURE_CMD": 10,  # nominal, for supervision: it is event-sent
     "ECU_STATUS": 100,
     "PLANT_STATE": 10,
+    "LONG_ACCEL": 10,
+    "ECU_SPEED_ESTIMATE": 10,  # nominal: one per estimator step, i.e. per WHEEL_SPEED
 }
 SIGNALS = {
     "WHEEL_SPEED": {"WheelSpeed", "VehicleSpeed", "WheelSpeedValid", "VehicleSpeedValid"},
@@ -39,6 +48,14 @@ SIGNALS = {
         "AuthFailures",
     },
     "PLANT_STATE": {"TrueSlip", "BrakeTorque", "Distance", "RoadMu", "TrueVehicleSpeed"},
+    "LONG_ACCEL": {"LongAccel", "LongAccelValid"},
+    "ECU_SPEED_ESTIMATE": {
+        "ReferenceSpeed",
+        "ReferenceSpeedValid",
+        "WheelUsed",
+        "AccelOffset",
+        "ExtrapolationTime",
+    },
 }
 # Plant envelope: 300 km/h at r = 0.3 m.
 V_MAX_M_S = 300 / 3.6
@@ -56,6 +73,10 @@ ENVELOPE = [
     ("PLANT_STATE", "RoadMu", 0.0, 1.2, 0.01),
     ("PLANT_STATE", "Distance", 0.0, 10_000.0, 0.01),
     ("PLANT_STATE", "TrueVehicleSpeed", 0.0, V_MAX_M_S, 0.01),
+    # A ±2 g longitudinal accelerometer at about 1 mg.
+    ("LONG_ACCEL", "LongAccel", -2 * 9.81, 2 * 9.81, 0.01),
+    ("ECU_SPEED_ESTIMATE", "ReferenceSpeed", 0.0, V_MAX_M_S, 0.01),
+    ("ECU_SPEED_ESTIMATE", "AccelOffset", -2.0, 2.0, 0.001),
 ]
 
 
@@ -78,8 +99,9 @@ def test_nodes(db: Database) -> None:
     assert {node.name for node in db.nodes} >= {"PLANT", "ECU"}
     senders = {m.name: m.senders for m in db.messages}
     assert senders["BRAKE_PRESSURE_CMD"] == ["ECU"]
-    assert senders["ECU_STATUS"] == ["ECU"]
+    assert senders["ECU_STATUS"] == senders["ECU_SPEED_ESTIMATE"] == ["ECU"]
     assert senders["WHEEL_SPEED"] == senders["BRAKE_DEMAND"] == senders["PLANT_STATE"] == ["PLANT"]
+    assert senders["LONG_ACCEL"] == ["PLANT"]
 
 
 def test_ids_unique_standard_and_classic(db: Database) -> None:
@@ -91,8 +113,17 @@ def test_ids_unique_standard_and_classic(db: Database) -> None:
 
 
 def test_arbitration_priority(db: Database) -> None:
-    # Lower id wins arbitration: command, then sensors, then status, then logging.
-    order = ["BRAKE_PRESSURE_CMD", "WHEEL_SPEED", "BRAKE_DEMAND", "ECU_STATUS", "PLANT_STATE"]
+    # Lower id wins arbitration: command, then sensors (the acceleration before the wheel
+    # speed it is fused with), then status and diagnostics, then logging.
+    order = [
+        "BRAKE_PRESSURE_CMD",
+        "LONG_ACCEL",
+        "WHEEL_SPEED",
+        "BRAKE_DEMAND",
+        "ECU_STATUS",
+        "ECU_SPEED_ESTIMATE",
+        "PLANT_STATE",
+    ]
     ids = [db.get_message_by_name(name).frame_id for name in order]
     assert ids == sorted(ids)
 
@@ -123,6 +154,7 @@ def test_every_message_has_its_cycle_time(db: Database, name: str, cycle_time_ms
 def test_send_types(db: Database) -> None:
     sends = {m.name: m.send_type for m in db.messages}
     assert sends.pop("BRAKE_PRESSURE_CMD") == "Event"
+    assert sends.pop("ECU_SPEED_ESTIMATE") == "Event"
     assert set(sends.values()) == {"Cyclic"}
 
 

@@ -16,6 +16,7 @@ from typing import Any
 
 from plant.actuator import ActuatorParams
 from plant.hydraulics import Authority
+from plant.instruments import Hydraulics, VehicleSpeedSource, WheelSensor
 
 V0_KMH = 80.0
 DEFAULT_LAMBDA0 = 0.2
@@ -173,6 +174,32 @@ class RunSpec:
     #: SecOC on the simulated bus (a key per run, :func:`vbus.secoc_store.run_key`); the
     #: physics is the same as without, only the frames' bytes 4-7 and their cost differ.
     secoc: bool = False
+    #: The real-car options (:mod:`plant.instruments`), on the simulated bus only: the
+    #: plant's wheel-speed sensor, whether plant and ECU measure or estimate the vehicle
+    #: speed (both nodes alike), and the plant's hydraulics. The defaults are the paper's.
+    wheel_sensor: WheelSensor = "ideal"
+    vehicle_speed: VehicleSpeedSource = "measured"
+    hydraulics: Hydraulics = "lag"
+
+    def __post_init__(self) -> None:
+        real_car = self.real_car_suffix
+        if real_car and not self.timing.on_bus:
+            raise ConfigError(
+                f"{real_car.strip('_')}: the wheel sensor, speed estimation and valve "
+                "hydraulics are node options, for timings on the simulated bus only"
+            )
+
+    @property
+    def real_car_suffix(self) -> str:
+        """The non-default real-car options as a key suffix ('' at the defaults)."""
+        extra = ""
+        if self.wheel_sensor != "ideal":
+            extra += f"_ws-{self.wheel_sensor}"
+        if self.vehicle_speed != "measured":
+            extra += f"_v-{self.vehicle_speed}"
+        if self.hydraulics != "lag":
+            extra += f"_hyd-{self.hydraulics}"
+        return extra
 
     @property
     def mu0(self) -> float:
@@ -187,4 +214,5 @@ class RunSpec:
             extra += f"_l0-{self.lambda0:g}"
         if self.kappa != DEFAULT_KAPPA:
             extra += f"_k-{self.kappa:g}"
+        extra += self.real_car_suffix
         return f"{self.variant}_{self.road}_tau{self.tau_s:g}_{self.timing.name}{extra}"

@@ -50,7 +50,7 @@ from tools.common.presets import (
 from vbus.log import write_log
 from vbus.node import Node
 from vbus.presets import profile_from_dict
-from vbus.result import SimResult
+from vbus.result import LoggedFrame, SimResult
 from vbus.secoc_store import run_key
 from vbus.sim import Simulation
 from vbus.timing import TimingProfile
@@ -228,14 +228,24 @@ def stop_nodes(
 
 def spec_configs(spec: RunSpec, car: QuarterCar) -> tuple[PlantConfig, EcuConfig]:
     """The plant and ECU of a study run on the bus (for :func:`stop_nodes`): ``car``'s panic
-    stop and the spec's controller, event-triggered, at the spec's ``WHEEL_SPEED`` period."""
+    stop and the spec's controller, event-triggered, at the spec's ``WHEEL_SPEED`` period,
+    with the spec's wheel sensor, vehicle-speed source (the same on both nodes) and
+    hydraulics."""
     period_ns = round(spec.timing.period_s * 1e9)
-    plant_config = panic_stop_config(car, period_ns, hydraulics_authority=spec.hydraulics_authority)
+    plant_config = panic_stop_config(
+        car,
+        period_ns,
+        hydraulics_authority=spec.hydraulics_authority,
+        wheel_sensor=spec.wheel_sensor,
+        vehicle_speed=spec.vehicle_speed,
+        hydraulics=spec.hydraulics,
+    )
     ecu_config = EcuConfig(
         controller=spec.controller,
         controller_options=controller_options(spec),
         trigger="event",
         wheel_speed_period_ns=period_ns,
+        vehicle_speed=spec.vehicle_speed,
     )
     return plant_config, ecu_config
 
@@ -308,9 +318,53 @@ def run_can(
         "by_message": {k: {"sent": c.sent, "delivered": c.delivered, "dropped": c.dropped}
                        for k, c in counters.items() if not k.startswith("0x")},
     })  # fmt: skip
+    estimate = speed_estimate_errors(result.log, codec)
+    if estimate is not None:
+        frames["speed_estimate"] = dict(
+            zip(("rms_m_s", "worst_m_s", "samples"), estimate, strict=True)
+        )
     if spec.secoc:
         frames["auth_rejected"] = ecu.auth_failures + plant.rejected["auth"]
     return states, cmd_t[: len(states)], cmd_nm[: len(states)], frames
+
+
+def speed_estimate_errors(
+    log: Sequence[LoggedFrame], codec: Codec
+) -> tuple[float, float, int] | None:
+    """RMS and worst |error| [m/s] of the ECU's logged speed estimate, and the sample count.
+
+    Each valid ``ECU_SPEED_ESTIMATE.ReferenceSpeed`` is compared with the
+    ``PLANT_STATE.TrueVehicleSpeed`` nearest to it in time (with both on the default
+    schedule, the one of the ``WHEEL_SPEED`` tick the estimate was computed from). None when
+    the run logged no estimate (the ECU measured the vehicle speed). Both signals are in
+    their DBC resolutions (0.01 m/s), so an exact estimate shows errors up to one quantum.
+    """
+    estimate_id = codec.frame_id("ECU_SPEED_ESTIMATE")
+    truth_id = codec.frame_id("PLANT_STATE")
+    truth: list[tuple[int, float]] = []
+    estimates: list[tuple[int, float]] = []
+    for entry in log:
+        ident = entry.frame.arbitration_id
+        if ident == truth_id:
+            speed = codec.decode(entry.frame).signals["TrueVehicleSpeed"]
+            truth.append((entry.time_ns, float(speed)))
+        elif ident == estimate_id:
+            signals = codec.decode(entry.frame).signals
+            if signals["ReferenceSpeedValid"] == 1:
+                estimates.append((entry.time_ns, float(signals["ReferenceSpeed"])))
+    if not estimates or not truth:
+        return None
+    times = np.array([t for t, _ in truth], dtype=np.int64)
+    speeds = np.array([v for _, v in truth])
+    at = np.array([t for t, _ in estimates], dtype=np.int64)
+    right = np.clip(np.searchsorted(times, at), 1, len(times) - 1) if len(times) > 1 else None
+    if right is None:
+        nearest = np.zeros(len(at), dtype=np.int64)
+    else:
+        left = right - 1
+        nearest = np.where(at - times[left] <= times[right] - at, left, right)
+    errors = np.array([v for _, v in estimates]) - speeds[nearest]
+    return float(np.sqrt(np.mean(errors**2))), float(np.max(np.abs(errors))), len(errors)
 
 
 def trace_of(

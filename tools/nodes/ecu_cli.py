@@ -194,6 +194,14 @@ def build_parser() -> argparse.ArgumentParser:
         "plant's flag (the DBC's 10 ms)",
     )
     task.add_argument(
+        "--vehicle-speed",
+        choices=("measured", "estimated"),
+        default="measured",
+        help="measured: the controller takes VehicleSpeed of WHEEL_SPEED; estimated: it never "
+        "reads it and uses its reference-speed filter on the wheel speed and LONG_ACCEL, sending "
+        "the estimate on ECU_SPEED_ESTIMATE; give the plant the same (measured)",
+    )
+    task.add_argument(
         "--timeout-factor",
         type=positive_int,
         default=4,
@@ -387,6 +395,7 @@ def ecu_config(args: argparse.Namespace) -> EcuConfig:
         wheel_speed_period_ns=_ms_to_ns(args.wheel_speed_period_ms),
         timeout_factor=args.timeout_factor,
         recovery_frames=args.recovery_frames,
+        vehicle_speed=args.vehicle_speed,
     )
 
 

@@ -35,6 +35,7 @@ from dbc.codec import Codec
 from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
 from plant.hydraulics import AUTHORITIES
+from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from plant.limits import road_actuator_limited_stopping_distance_m, road_min_stopping_distance_m
 from plant.node import PlantConfig
 from plant.params import VehicleParams
@@ -156,6 +157,30 @@ def build_parser() -> argparse.ArgumentParser:
         "its commands time out (conventional)",
     )
     stop.add_argument(
+        "--hydraulics",
+        choices=HYDRAULICS,
+        default="lag",
+        help="lag: the first-order actuator of --actuator (the paper's); valves: the ABS "
+        "modulator's inlet/outlet valves realise the pressure command (orifice flow, caliper "
+        "curve, dead time, minimum on-time, accumulator and return pump; conventional "
+        "authority only, --actuator is then unused) (lag)",
+    )
+    stop.add_argument(
+        "--wheel-sensor",
+        choices=WHEEL_SENSORS,
+        default="ideal",
+        help="ideal: WheelSpeed is the true wheel speed; tone-wheel: what a 48-tooth tone "
+        "wheel's edge-timing interface measures (pitch error, few edges at low speed) (ideal)",
+    )
+    stop.add_argument(
+        "--vehicle-speed",
+        choices=VEHICLE_SPEED_SOURCES,
+        default="measured",
+        help="measured: VehicleSpeed is the true speed (an oracle sensor); estimated: no such "
+        "sensor (VehicleSpeedValid 0) and LONG_ACCEL carries an accelerometer for the ECU's "
+        "estimator; give the ECU the same (measured)",
+    )
+    stop.add_argument(
         "--stops", type=positive_int, default=1, help="number of stops in the series (1)"
     )
     stop.add_argument(
@@ -225,6 +250,9 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         max_duration_ns=round(args.max_stop_s * _S),
         command_timeout_factor=args.command_timeout_factor,
         hydraulics_authority=args.hydraulics_authority,
+        wheel_sensor=args.wheel_sensor,
+        vehicle_speed=args.vehicle_speed,
+        hydraulics=args.hydraulics,
     )
 
 
@@ -323,6 +351,9 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
                 "driver_pressure_bar": args.driver_pressure_bar,
                 "ramp_s": args.ramp_s,
                 "hydraulics_authority": args.hydraulics_authority,
+                "hydraulics": args.hydraulics,
+                "wheel_sensor": args.wheel_sensor,
+                "vehicle_speed": args.vehicle_speed,
                 # The period used, also when the DBC's default (no flag) gave it.
                 "wheel_speed_period_ms": series.wheel_speed_period_ns / _MS,
                 "stops": args.stops,

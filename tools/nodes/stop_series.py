@@ -102,11 +102,15 @@ class StopSeries:
         self._codec = codec
         self._on_result = on_result
         self._status_id = (codec.frame_id("ECU_STATUS"), False)
-        self._counters = dict.fromkeys(_COUNTED, 0)
+        # LONG_ACCEL too when the plant has no speed sensor (the ECU then consumes it).
+        self._counted = _COUNTED + (("LONG_ACCEL",) if config.vehicle_speed == "estimated" else ())
+        self._measured_speed = int(config.vehicle_speed == "measured")
+        self._counters = dict.fromkeys(self._counted, 0)
         # The periods every stop's PlantNode publishes at, so the pauses keep the same rate.
         self._periods = {
             "WHEEL_SPEED": cycle_time_ns(codec, "WHEEL_SPEED", config.wheel_speed_period_ns),
             "BRAKE_DEMAND": cycle_time_ns(codec, "BRAKE_DEMAND", config.brake_demand_period_ns),
+            "LONG_ACCEL": cycle_time_ns(codec, "LONG_ACCEL", config.long_accel_period_ns),
         }
         self.results: list[StopResult] = []
         self._ended = False
@@ -118,7 +122,7 @@ class StopSeries:
         # While waiting the car stands parked on the wire: an ECU left in FAULT by an earlier
         # plant recovers on these frames before the first stop, instead of during it.
         self._parked_due: dict[str, int] | None = (
-            dict.fromkeys(_COUNTED, 0) if self._waiting else None
+            dict.fromkeys(self._counted, 0) if self._waiting else None
         )
         self._ecu_ready_at_start = False
 
@@ -231,7 +235,7 @@ class StopSeries:
         if not self.finished:
             # Strictly after now: a runner that just ticked at now_ns wants a later deadline.
             self._start_at_ns = now_ns + max(self._pause_ns, 1)
-            self._parked_due = dict.fromkeys(_COUNTED, now_ns + 1)
+            self._parked_due = dict.fromkeys(self._counted, now_ns + 1)
 
     def _record(self, run: _Running, incomplete_reason: str | None) -> None:
         """The stop of ``run`` is over: its result, kept and handed to ``on_result``."""
@@ -260,7 +264,7 @@ class StopSeries:
         if due is None:
             return []
         out: list[Frame] = []
-        for name in _COUNTED:
+        for name in self._counted:
             if now_ns < due[name]:
                 continue
             period = self._periods[name]
@@ -270,8 +274,10 @@ class StopSeries:
                     "WheelSpeed": 0.0,
                     "VehicleSpeed": 0.0,
                     "WheelSpeedValid": 1,
-                    "VehicleSpeedValid": 1,
+                    "VehicleSpeedValid": self._measured_speed,
                 }
+            elif name == "LONG_ACCEL":
+                signals = {"LongAccel": 0.0, "LongAccelValid": 1}  # parked on a level road
             else:
                 signals = {"DriverPressure": 0.0, "PedalPressed": 0}
             self._append_secured(out, name, self._codec.encode(name, signals, self._counters[name]))

@@ -1,0 +1,302 @@
+"""The real-car options through the nodes: tone wheel, accelerometer + estimator, valves.
+
+Closed forms where they exist: a constant ω read by the tone wheel arrives on the bus as ω in
+the DBC's resolution; a locked wheel reads 0 rad/s, valid; the valve modulator's build and
+dump rates measured on PLANT_STATE equal the pure model's; the ECU's estimate of a constant
+deceleration is exact to the signals' resolutions, on the wheel and on dead reckoning alone.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import pytest
+
+from dbc.codec import Codec
+from dbc.frame import Frame
+from ecu.node import EcuConfig, EcuNode
+from ecu.status import EcuState
+from ecu.supervision import Reason
+from plant.accelerometer import AccelerometerParams
+from plant.actuator import ActuatorParams
+from plant.driver import PanicStop
+from plant.errors import ParameterError
+from plant.node import PlantConfig, PlantNode
+from plant.params import VehicleParams
+from plant.valves import build_and_dump_rates_bar_s
+from plant.wheel_sensor import ToneWheelParams
+from tests.nodes.nodekit import MS, brake_demand, command, corrupt, wheel_speed
+
+CODEC = Codec()
+WHEEL_QUANTUM = float(
+    CODEC.database.get_message_by_name("WHEEL_SPEED").get_signal_by_name("WheelSpeed").scale
+)
+SPEED_QUANTUM = float(
+    CODEC.database.get_message_by_name("ECU_SPEED_ESTIMATE")
+    .get_signal_by_name("ReferenceSpeed")
+    .scale
+)
+ACCEL_QUANTUM = float(
+    CODEC.database.get_message_by_name("LONG_ACCEL").get_signal_by_name("LongAccel").scale
+)
+# No drag and no bearing friction: a free-rolling car keeps v and ω exactly.
+FRICTIONLESS = VehicleParams(drag_coeff_kg_m=0.0, bearing_friction_nm_s=0.0)
+
+
+def run_plant(node: PlantNode, until_ns: int) -> list[tuple[int, str, dict[str, float]]]:
+    """Tick the plant alone to ``until_ns``: (time, message, signals) of every frame."""
+    out = []
+    while not node.finished:
+        due = node.next_deadline_ns()
+        if due is None or due > until_ns:
+            break
+        for frame in node.on_tick(due):
+            decoded = CODEC.decode(frame)
+            out.append((due, decoded.name, dict(decoded.signals)))
+    return out
+
+
+def of(frames: list[tuple[int, str, dict[str, float]]], name: str) -> list[tuple[int, dict]]:
+    return [(t, s) for t, n, s in frames if n == name]
+
+
+# ---------------------------------------------------------------------------- tone wheel
+def rolling_wheel_speeds(
+    v0_m_s: float, ring: ToneWheelParams, until_ns: int
+) -> list[tuple[int, dict]]:
+    """WHEEL_SPEED of a frictionless car rolling freely at ``v0`` (constant ω) on ``ring``."""
+    cfg = PlantConfig(
+        vehicle=FRICTIONLESS,
+        initial_speed_m_s=v0_m_s,
+        driver=PanicStop(pressure_bar=0.0, ramp_s=0.0),
+        wheel_sensor="tone-wheel",
+        tone_wheel=ring,
+    )
+    return of(run_plant(PlantNode(cfg, codec=CODEC), until_ns), "WHEEL_SPEED")
+
+
+def test_tone_wheel_constant_speed_arrives_in_dbc_resolution() -> None:
+    """An ideal ring (no pitch error, exact stamps) at constant ω: every WHEEL_SPEED from the
+    first one at t = 0 carries round(ω / quantum) · quantum, valid."""
+    v0 = 80.0 / 3.6
+    ring = ToneWheelParams(pitch_error_std=0.0, capture_resolution_s=0.0)
+    frames = rolling_wheel_speeds(v0, ring, 500 * MS)
+    omega = v0 / FRICTIONLESS.wheel_radius_m
+    expected = round(omega / WHEEL_QUANTUM) * WHEEL_QUANTUM
+    assert len(frames) == 51 and frames[0][0] == 0
+    for _, signals in frames:
+        assert signals["WheelSpeedValid"] == 1
+        assert signals["WheelSpeed"] == pytest.approx(expected, abs=1e-9)
+        assert signals["VehicleSpeedValid"] == 1  # measured: the oracle stays
+
+
+def test_tone_wheel_pitch_error_bounded_and_averages_out() -> None:
+    """With the default ring (pitch error σ 0.2 %, 1 µs stamps) each reading is off by at most
+    the two window edges' position errors over the window's angle (plus a stamp and a
+    quantum), and the time-weighted mean is ω (the windows telescope)."""
+    v0 = 60.0 / 3.6
+    ring = ToneWheelParams()
+    frames = rolling_wheel_speeds(v0, ring, 2000 * MS)
+    omega = v0 / FRICTIONLESS.wheel_radius_m
+    worst_offset = max(abs(e) for e in ring.edge_offsets())
+    edges_min = math.floor(omega * 0.010 / ring.pitch_rad)  # edges per 10 ms window, at least
+    bound = omega * 2.0 * worst_offset / edges_min + omega * 2e-6 / 0.01 + WHEEL_QUANTUM
+    readings = [s["WheelSpeed"] for _, s in frames]
+    assert max(abs(r - omega) for r in readings) <= bound
+    assert max(abs(r - omega) for r in readings) > WHEEL_QUANTUM  # the ring's error shows
+    assert sum(readings) / len(readings) == pytest.approx(omega, abs=2 * WHEEL_QUANTUM)
+
+
+def test_locked_wheel_reads_zero_valid_after_standstill_timeout() -> None:
+    """No edges: the reading falls and, standstill_timeout_s after the last edge, is 0 rad/s
+    with WheelSpeedValid 1 (a locked wheel is a measurement, not a sensor fault)."""
+    cfg = PlantConfig(
+        actuator=ActuatorParams.fast(),
+        driver=PanicStop(pressure_bar=150.0, ramp_s=0.0),
+        wheel_sensor="tone-wheel",
+        plant_state_period_ns=MS,
+    )
+    node = PlantNode(cfg, codec=CODEC)
+    frames = run_plant(node, 1500 * MS)
+    locked_at = next(t for t, n, s in frames if n == "PLANT_STATE" and s["TrueSlip"] >= 0.9995)
+    timeout_ns = round(cfg.tone_wheel.standstill_timeout_s * 1e9)
+    after = [s for t, s in of(frames, "WHEEL_SPEED") if t >= locked_at + timeout_ns]
+    assert after, "the stop ended before the standstill timeout"
+    assert all(s["WheelSpeed"] == 0.0 and s["WheelSpeedValid"] == 1 for s in after)
+
+
+# ---------------------------------------------------------------------------- valves
+def caliper_crossing_s(samples: list[tuple[float, float]], level: float, rising: bool) -> float:
+    """Linear interpolation of the first crossing of ``level`` in (t, p) samples."""
+    for (t0, p0), (t1, p1) in itertools.pairwise(samples):
+        if (p0 < level <= p1) if rising else (p0 > level >= p1):
+            return t0 + (level - p0) / (p1 - p0) * (t1 - t0)
+    raise AssertionError(f"no crossing of {level} bar")
+
+
+def test_valve_step_build_and_dump_rates_through_the_node() -> None:
+    """A 120 bar pedal step builds the caliper through the inlet valve; a 0 bar command with
+    AbsActive then dumps it through the outlet. The 10-90 % rates read from PLANT_STATE's
+    BrakeTorque (1 Nm = 0.1 bar at kb = 10, sampled every 1 ms) equal the modulator's own
+    (plant.valves.build_and_dump_rates_bar_s) within 2 %."""
+    master = 120.0
+    cfg = PlantConfig(
+        driver=PanicStop(pressure_bar=master, ramp_s=0.0),
+        hydraulics="valves",
+        plant_state_period_ns=MS,
+        initial_speed_m_s=200.0 / 3.6,  # long enough a stop for both steps
+    )
+    kb = cfg.actuator.gain_nm_per_bar
+    node = PlantNode(cfg, codec=CODEC)
+    pressure: list[tuple[float, float]] = []
+    t = 0
+    counter = 0
+    dump_from_ns = 400 * MS  # the build has settled at the master pressure by then
+    while t <= 700 * MS:
+        if t >= dump_from_ns and t % (10 * MS) == 0:
+            node.on_frame(command(counter, pressure=0.0, active=1), t)
+            counter += 1
+        for frame in node.on_tick(t):
+            decoded = CODEC.decode(frame)
+            if decoded.name == "PLANT_STATE":
+                pressure.append((t / 1e9, float(decoded.signals["BrakeTorque"]) / kb))
+        t += MS
+    build_samples = [(ts, p) for ts, p in pressure if ts < dump_from_ns / 1e9]
+    dump_samples = [(ts, p) for ts, p in pressure if ts >= dump_from_ns / 1e9]
+    low, high = 0.1 * master, 0.9 * master
+    build = (high - low) / (
+        caliper_crossing_s(build_samples, high, True) - caliper_crossing_s(build_samples, low, True)
+    )
+    dump = (high - low) / (
+        caliper_crossing_s(dump_samples, low, False) - caliper_crossing_s(dump_samples, high, False)
+    )
+    pure_build, pure_dump = build_and_dump_rates_bar_s(cfg.valves, master)
+    assert build == pytest.approx(pure_build, rel=0.02)
+    assert dump == pytest.approx(pure_dump, rel=0.02)
+    assert dump > 1.5 * build  # the asymmetry ABS is built around
+    print(f"through the node: build {build:.0f} bar/s, dump {dump:.0f} bar/s")
+
+
+def test_valves_need_conventional_authority() -> None:
+    with pytest.raises(ParameterError, match="conventional"):
+        PlantConfig(hydraulics="valves", hydraulics_authority="brake-by-wire")
+    with pytest.raises(ParameterError, match="wheel_sensor"):
+        PlantConfig(wheel_sensor="hall")  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------------- accelerometer
+def test_estimated_plant_sends_long_accel_and_no_vehicle_speed() -> None:
+    """Estimated: LONG_ACCEL at its DBC period, first in each tick; VehicleSpeedValid 0. A
+    noise-free, unbiased sensor on a frictionless free-rolling car reads 0 exactly."""
+    cfg = PlantConfig(
+        vehicle=FRICTIONLESS,
+        driver=PanicStop(pressure_bar=0.0, ramp_s=0.0),
+        vehicle_speed="estimated",
+        accelerometer=AccelerometerParams(bias_m_s2=0.0, noise_std_m_s2=0.0),
+    )
+    frames = run_plant(PlantNode(cfg, codec=CODEC), 100 * MS)
+    accel = of(frames, "LONG_ACCEL")
+    assert [t for t, _ in accel] == [k * 10 * MS for k in range(11)]
+    assert all(s == {"LongAccel": 0.0, "LongAccelValid": 1} for _, s in accel)
+    assert all(s["VehicleSpeedValid"] == 0 for _, s in of(frames, "WHEEL_SPEED"))
+    first_of_tick = next(n for t, n, _ in frames if t == 0)
+    assert first_of_tick == "LONG_ACCEL"
+
+
+# ---------------------------------------------------------------------------- ECU estimator
+def long_accel(counter: int, accel: float, valid: int = 1) -> Frame:
+    return CODEC.encode("LONG_ACCEL", {"LongAccel": accel, "LongAccelValid": valid}, counter)
+
+
+def drive_ecu(
+    ecu: EcuNode, speed_at, wheel_at, accel: float, until_ms: int, garbage_v: float = 99.0
+) -> list[tuple[int, dict]]:
+    """Feed the ECU LONG_ACCEL, WHEEL_SPEED (VehicleSpeed a garbage value, invalid) and
+    BRAKE_DEMAND every 10 ms; returns the ECU_SPEED_ESTIMATE signals with the true speed."""
+    out = []
+    for k in range(until_ms // 10 + 1):
+        t = k * 10 * MS
+        ecu.on_frame(long_accel(k % 15, accel), t)
+        frames = ecu.on_frame(wheel_speed(k % 15, wheel_at(t / 1e9), garbage_v, 1, 0), t)
+        if k % 2 == 0:
+            ecu.on_frame(brake_demand((k // 2) % 15, 0.0), t)
+        for frame in frames:
+            decoded = CODEC.decode(frame)
+            if decoded.name == "ECU_SPEED_ESTIMATE":
+                out.append((t, {**decoded.signals, "true": speed_at(t / 1e9)}))
+        ecu.on_tick(t)
+    return out
+
+
+def test_ecu_estimate_of_constant_deceleration_is_exact_to_resolution() -> None:
+    """A car decelerating at a constant 3 m/s² with its wheel rolling: the ECU's estimate,
+    logged on ECU_SPEED_ESTIMATE, equals v(t) within the wheel's and the estimate's
+    quantisation; VehicleSpeed (99 m/s, invalid) is never read."""
+    radius = 0.3
+    v0, decel = 20.0, 3.0
+
+    def speed(t: float) -> float:
+        return v0 - decel * t
+
+    ecu = EcuNode(EcuConfig(controller="none", vehicle_speed="estimated"), codec=CODEC)
+    logged = drive_ecu(ecu, speed, lambda t: speed(t) / radius, -decel, 3000)
+    assert len(logged) == 301
+    tolerance = radius * WHEEL_QUANTUM / 2 + SPEED_QUANTUM / 2 + 1e-9
+    assert all(abs(s["ReferenceSpeed"] - s["true"]) <= tolerance for _, s in logged)
+    assert all(s["ReferenceSpeedValid"] == 1 and s["WheelUsed"] == 1 for _, s in logged)
+    assert ecu.rejected_total == 0  # VehicleSpeedValid 0 is no rejection when estimating
+    assert ecu.state is EcuState.STANDBY
+
+
+def test_ecu_dead_reckons_a_locked_wheel_exactly() -> None:
+    """The wheel locks (reads 0) at 1 s: the filter rejects it and integrates the measured
+    deceleration; the trapezoid is exact for a constant one, so the estimate stays on v(t)
+    to the resolutions; ExtrapolationTime counts the time since the wheel was last used."""
+    radius = 0.3
+    v0, decel = 20.0, 6.0
+
+    def speed(t: float) -> float:
+        return v0 - decel * t
+
+    def wheel(t: float) -> float:
+        return speed(t) / radius if t < 1.0 else 0.0
+
+    ecu = EcuNode(EcuConfig(controller="none", vehicle_speed="estimated"), codec=CODEC)
+    logged = drive_ecu(ecu, speed, wheel, -decel, 2500)
+    locked = [s for t, s in logged if t >= 1000 * MS]
+    tolerance = radius * WHEEL_QUANTUM / 2 + SPEED_QUANTUM / 2 + 1e-6
+    assert all(abs(s["ReferenceSpeed"] - s["true"]) <= tolerance for s in locked)
+    assert all(s["WheelUsed"] == 0 for s in locked)
+    assert locked[-1]["ExtrapolationTime"] == pytest.approx(1.5, abs=0.011)
+
+
+def test_long_accel_is_supervised() -> None:
+    """A bad CRC is counted against LONG_ACCEL; LongAccelValid 0 is an invalid frame; the
+    message stopping is a receive timeout and a FAULT after 4 periods."""
+    ecu = EcuNode(EcuConfig(controller="none", vehicle_speed="estimated"), codec=CODEC)
+    ecu.on_frame(long_accel(0, -1.0), 0)
+    ecu.on_frame(wheel_speed(0, 70.0, 0.0, 1, 0), 0)
+    ecu.on_frame(brake_demand(0, 0.0), 0)
+    assert ecu.state is EcuState.STANDBY
+    ecu.on_frame(corrupt(long_accel(1, -1.0)), 5 * MS)
+    ecu.on_frame(long_accel(2, -1.0, valid=0), 8 * MS)
+    by_message = ecu.rejected_by_message["LONG_ACCEL"]
+    assert by_message[Reason.CRC] == 1 and by_message[Reason.INVALID] == 1
+    for k in range(1, 6):  # wheel and demand go on, the accelerometer has stopped
+        t = k * 10 * MS
+        ecu.on_frame(wheel_speed(k, 70.0, 0.0, 1, 0), t)
+        ecu.on_frame(brake_demand(k, 0.0), t)
+        ecu.on_tick(t)
+    assert ecu.state is EcuState.FAULT
+    assert "FaultRxTimeout" in ecu.faults(50 * MS)
+
+
+def test_measured_ecu_ignores_long_accel_and_needs_vehicle_speed() -> None:
+    """The default ECU does not consume LONG_ACCEL and rejects VehicleSpeedValid 0."""
+    ecu = EcuNode(EcuConfig(controller="none"), codec=CODEC)
+    ecu.on_frame(long_accel(0, -1.0), 0)
+    ecu.on_frame(wheel_speed(0, 70.0, 0.0, 1, 0), 0)
+    assert "LONG_ACCEL" not in ecu.rejected_by_message
+    assert ecu.rejected_by_message["WHEEL_SPEED"][Reason.INVALID] == 1
+    assert ecu.speed_estimate is None
