@@ -44,7 +44,12 @@ consumed messages (CRC, counter, ``LongAccelValid``, timeout at its own DBC peri
 is a FAULT. The filter runs on through a FAULT (on the held sample; it is a function of the
 measurements, and restarting it from a slipping wheel would start it low). After each step the
 ECU sends ``ECU_SPEED_ESTIMATE`` (the estimate, whether the wheel was used, the learnt offset,
-the time since the wheel was last used), behind the command.
+the time since the wheel was last used), behind the command. The filter is told when the brake
+is released: the slip controller has commanded 0 bar (``AbsActive`` 1) for ``release_hold_s``,
+long enough for the actuator to have dumped; a wheel rolling with the body then resynchronises
+the estimate (the release phases of :mod:`ecu.speed_estimator`). A torque threshold on the
+nominal model was tried and dropped: with the ECU's dry μ0 on ice it called a locking brake
+released.
 
 Restart on recovery: the controller's state was built on data that has since proven
 unreliable and has not tracked the wheel through the fault (integrators, filters, the
@@ -61,6 +66,7 @@ had not engaged) stays at 0.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -139,6 +145,11 @@ class EcuConfig:
         radius of the controller's nominal model.
     long_accel_period_ns
         Expected ``LONG_ACCEL`` period; default the DBC's ``GenMsgCycleTime``.
+    release_hold_s
+        Estimated speed: how long the slip controller's command must have been 0 bar (with
+        ``AbsActive`` 1) before the brake counts as released for the estimator's release
+        phases (default 0.3 s: the paper's actuator time constant, by which its lag has dumped
+        to 1/e and the fast actuator and the valves completely).
     """
 
     controller: str = "fblpid"
@@ -160,6 +171,7 @@ class EcuConfig:
     vehicle_speed: VehicleSpeedSource = "measured"
     speed_estimator: SpeedEstimatorParams | None = None
     long_accel_period_ns: int | None = None
+    release_hold_s: float = 0.3
 
     def __post_init__(self) -> None:
         require(self.trigger in ("event", "time"), f"unknown trigger {self.trigger!r}")
@@ -178,6 +190,10 @@ class EcuConfig:
             require(value is None or value > 0, f"{name} must be positive")
         require(self.status_period_ns is None or self.status_period_ns > 0, "bad status period")
         require(0.0 < self.min_dt_factor <= 1.0, "min_dt_factor must be in (0, 1]")
+        require(
+            math.isfinite(self.release_hold_s) and self.release_hold_s >= 0.0,
+            "release_hold_s must be >= 0",
+        )
 
 
 def _pressure_max(codec: Codec) -> float:
@@ -327,6 +343,8 @@ class EcuNode:
         self._estimate: SpeedEstimate | None = None
         self._accel_m_s2: float | None = None  # the latest valid LONG_ACCEL sample
         self._estimate_counter = 0
+        self._release_hold_ns = round(cfg.release_hold_s * 1e9)
+        self._released_since_ns: int | None = None  # the ABS command at 0 bar since then
         if estimated:
             params = cfg.speed_estimator
             if params is None:
@@ -510,11 +528,18 @@ class EcuNode:
         # The time since the last valid WHEEL_SPEED, clamped to [min_dt, timeout].
         dt_ns = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
         dt_s = min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9
-        self._estimate = estimate = estimator.step(estimate, wheel_rad_s, self._accel_m_s2, dt_s)
+        self._estimate = estimate = estimator.step(
+            estimate, wheel_rad_s, self._accel_m_s2, dt_s, True, self._brake_released(now_ns)
+        )
         self._wheel = (wheel_rad_s, estimate.speed_m_s)
         out = self._control(dt_s, now_ns) if self._event_triggered else []
         out.append(self._estimate_frame(estimate))
         return out
+
+    def _brake_released(self, now_ns: int) -> bool:
+        """The ECU has commanded 0 bar with ``AbsActive`` 1 for at least ``release_hold_s``."""
+        since = self._released_since_ns
+        return since is not None and now_ns - since >= self._release_hold_ns
 
     def _estimate_frame(self, estimate: SpeedEstimate) -> Frame:
         """``ECU_SPEED_ESTIMATE`` of ``estimate``, each value clipped to its DBC range."""
@@ -658,6 +683,11 @@ class EcuNode:
         else:
             self._ctrl_state, command = self._controller.step(self._ctrl_state, measurement, dt_s)
         self._state = EcuState.ACTIVE if command.abs_active else EcuState.STANDBY
+        if self._estimator is not None:
+            if not (command.abs_active and command.pressure_bar <= 0.0):
+                self._released_since_ns = None
+            elif self._released_since_ns is None:
+                self._released_since_ns = now_ns
         return self._send(command)
 
     def _fault_command(self) -> list[Frame]:

@@ -31,6 +31,24 @@ The wheel is used (the update runs) only when it is plausibly rolling:
   acceleration (a wheel spinning down faster than the car is entering a slip excursion; one
   spinning up faster is still recovering from one).
 
+A wheel above ``(1 + slip_gate)·v⁻ + gate_floor_m_s`` restarts the estimate from the wheel
+(v = r·ω, P_vv = σw², offset kept): the quarter car's wheel is not driven, so it cannot turn
+faster than the car rolls, and the estimate is lost low (the reference speed of an ABS follows
+the fastest wheel upward; Kiencke & Nielsen). As an innovation, a filter converged on a
+standing wheel would follow a car found fast only slowly and read the jump as an offset.
+
+Release phases (Bosch, *Brakes, Brake Control and Driver Assistance Systems*, on the ABS
+control cycle: in the pressure-reduction phase the wheel re-accelerates to the vehicle speed,
+and that is when the reference speed is corrected): when the caller says the brake is released
+and the wheel has rolled with the body for ``release_settle_s`` (the deceleration gate: it has
+spun up and no longer accelerates faster than the car; a sample or two at the bottom of an
+excursion, where it turns from spinning down to spinning up, do not qualify), a wheel below the
+slip gate is the vehicle speed, not a slip
+excursion, and the estimate restarts from it as above. Without it an estimate that has drifted
+high stays high: the controller, holding its slip on the wrong speed, releases the brake, and
+the free-rolling wheel, below the gate, is never used again (measured on ice with FBL+PID: the
+stop did not end in 30 s).
+
 Contracts the tests check: with exact inputs a constant deceleration is tracked exactly; an
 update moves the estimate to between the prediction and the wheel (0 <= K₁ <= 1), so one sample
 drags it by at most ``slip_gate·v⁻ + gate_floor_m_s``; while the wheel is rejected the error
@@ -71,6 +89,10 @@ class SpeedEstimatorParams:
         acceleration that is still used [m/s²].
     offset_learning_max_accel_m_s2 : float
         The offset is learnt only while the measured |acceleration| is below this [m/s²].
+    release_settle_s : float
+        How long a released wheel must have rolled with the body before it is taken as the
+        vehicle speed [s] (a wheel at the bottom of a slip excursion matches the body's
+        acceleration for a sample or two while it turns from spinning down to spinning up).
     """
 
     wheel_radius_m: float = 0.3
@@ -82,6 +104,7 @@ class SpeedEstimatorParams:
     gate_floor_m_s: float = 0.1
     wheel_accel_gate_m_s2: float = 4.0
     offset_learning_max_accel_m_s2: float = 1.0
+    release_settle_s: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("wheel_radius_m", "wheel_noise_m_s", "wheel_accel_gate_m_s2"):
@@ -93,6 +116,7 @@ class SpeedEstimatorParams:
             "initial_bias_std_m_s2",
             "gate_floor_m_s",
             "offset_learning_max_accel_m_s2",
+            "release_settle_s",
         ):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0.0, f"{name} must be >= 0")
@@ -123,6 +147,8 @@ class SpeedEstimate:
         The last valid accelerometer sample [m/s²] (held over a missing one).
     rejected_inputs : int
         Steps with a non-finite or invalid input or a non-positive dt (counted, never raised).
+    released_rolling_s : float
+        Time the brake has been released with the wheel rolling with the body [s].
     """
 
     speed_m_s: float = 0.0
@@ -136,6 +162,7 @@ class SpeedEstimate:
     previous_wheel_m_s: float | None = None
     accel_m_s2: float | None = None
     rejected_inputs: int = 0
+    released_rolling_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -155,6 +182,7 @@ class SpeedEstimator:
         accel_m_s2: float | None,
         dt_s: float,
         wheel_valid: bool = True,
+        brake_released: bool = False,
     ) -> SpeedEstimate:
         """Fold one sample of wheel speed and acceleration into the estimate.
 
@@ -171,6 +199,11 @@ class SpeedEstimator:
             Time since the previous step [s].
         wheel_valid : bool
             The wheel speed's validity bit.
+        brake_released : bool
+            The caller (the ECU) has released the brake: its command holds no more torque than
+            a free-rolling wheel's slip needs. A wheel that then rolls with the body (the
+            deceleration gate) is taken as the vehicle speed (module docstring, release
+            phases).
 
         Returns
         -------
@@ -215,7 +248,25 @@ class SpeedEstimator:
         p_bb = state.p_bb + p.bias_walk_m_s2_sqrt_s**2 * dt_s
         bias = state.bias_m_s2
         used = wheel is not None and self._plausible(wheel, v, state, body_accel, dt_s)
-        if used and wheel is not None:
+        rolling = (
+            brake_released
+            and wheel is not None
+            and wheel > 0.0  # a wheel still locked is not rolling, whatever its deceleration
+            and self._rolls_with_body(wheel, state, body_accel, dt_s)
+        )
+        released_rolling_s = state.released_rolling_s + dt_s if rolling else 0.0
+        released = released_rolling_s >= p.release_settle_s - 1e-9  # n steps of dt sum to n·dt
+        if wheel is not None and (
+            wheel > (1.0 + p.slip_gate) * v + p.gate_floor_m_s
+            or (released and wheel < (1.0 - p.slip_gate) * v - p.gate_floor_m_s)
+        ):
+            # An undriven wheel never turns faster than the car rolls: far above the
+            # prediction, the estimate is lost low (a start from a standstill reading, a stop
+            # series' next start). Restarted from the wheel, as at initialisation: such an
+            # innovation says nothing about the accelerometer's offset, which is kept.
+            v, p_vv, p_vb = wheel, p.wheel_noise_m_s**2, 0.0
+            used = True
+        elif used and wheel is not None:
             s = p_vv + p.wheel_noise_m_s**2
             k_v = p_vv / s
             coasting = abs(measured) < p.offset_learning_max_accel_m_s2
@@ -237,6 +288,7 @@ class SpeedEstimator:
             previous_wheel_m_s=state.previous_wheel_m_s if wheel is None else wheel,
             accel_m_s2=accel,
             rejected_inputs=rejected,
+            released_rolling_s=released_rolling_s,
         )
 
     def _plausible(
@@ -253,8 +305,14 @@ class SpeedEstimator:
             return True
         if wheel_m_s < (1.0 - p.slip_gate) * predicted_m_s - p.gate_floor_m_s:
             return False
+        return self._rolls_with_body(wheel_m_s, state, body_accel_m_s2, dt_s)
+
+    def _rolls_with_body(
+        self, wheel_m_s: float, state: SpeedEstimate, body_accel_m_s2: float, dt_s: float
+    ) -> bool:
+        """The wheel's acceleration is within the gate of the body's (or not known yet)."""
         previous = state.previous_wheel_m_s
         if previous is None:
             return True
         wheel_accel = (wheel_m_s - previous) / dt_s
-        return abs(wheel_accel - body_accel_m_s2) <= p.wheel_accel_gate_m_s2
+        return abs(wheel_accel - body_accel_m_s2) <= self.params.wheel_accel_gate_m_s2

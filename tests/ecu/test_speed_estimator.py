@@ -175,3 +175,42 @@ def test_bad_parameters_raise() -> None:
     for bad in ({"wheel_radius_m": 0.0}, {"slip_gate": 1.0}, {"accel_noise_m_s2": -1.0}):
         with pytest.raises(ParameterError):
             SpeedEstimatorParams(**bad)  # type: ignore[arg-type]
+
+
+def test_a_wheel_above_a_converged_low_estimate_lifts_it_at_once() -> None:
+    """Converged on a standing wheel, then the wheel reads 20 m/s (a stop series' next start):
+    one step restarts the estimate at the wheel (an undriven wheel is never faster than the
+    car), where the Kalman gain alone would take many samples, and the offset is untouched."""
+    state = EST.initial_state()
+    for _ in range(500):
+        state = EST.step(state, 0.0, 0.0, DT)
+    gain = state.p_vv / (state.p_vv + EST.params.wheel_noise_m_s**2)
+    assert gain < 0.5  # the update alone would leave it far below
+    bias = state.bias_m_s2
+    state = EST.step(state, 20.0 / R, 0.0, DT)
+    assert state.wheel_used
+    assert state.speed_m_s == pytest.approx(20.0)
+    assert state.bias_m_s2 == bias
+    assert state.p_vv == pytest.approx(EST.params.wheel_noise_m_s**2)
+
+
+def test_release_phase_resynchronises_a_drifted_estimate_only_on_a_rolling_wheel() -> None:
+    """The estimate has drifted 1 m/s high while the controller held the wheel in slip; the
+    brake is then released and the wheel rolls freely with the body (both at 0.5 m/s²
+    deceleration). Without the release flag the wheel, below the slip gate, is never used;
+    with it, after release_settle_s of rolling the estimate is the wheel. A locked wheel
+    (reading 0) never resynchronises it."""
+    decel, v_true = 0.5, 6.0
+    state = EST.step(EST.initial_state(), (v_true + 1.0) / R, -decel, DT)  # 1 m/s high
+    settle_steps = math.ceil(EST.params.release_settle_s / DT)
+    plain, released, locked = state, state, state
+    for k in range(1, settle_steps + 3):  # the first step is the jump down: not rolling yet
+        v = v_true - decel * k * DT
+        plain = EST.step(plain, v / R, -decel, DT)
+        released = EST.step(released, v / R, -decel, DT, brake_released=True)
+        locked = EST.step(locked, 0.0, -decel, DT, brake_released=True)
+        if k < settle_steps:
+            assert not released.wheel_used
+    assert not plain.wheel_used and plain.speed_m_s == pytest.approx(v + 1.0, abs=0.01)
+    assert released.wheel_used and released.speed_m_s == pytest.approx(v, abs=0.01)
+    assert not locked.wheel_used and locked.speed_m_s == pytest.approx(v + 1.0, abs=0.01)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 
 import pytest
 
@@ -27,6 +28,10 @@ from plant.params import VehicleParams
 from plant.valves import build_and_dump_rates_bar_s
 from plant.wheel_sensor import ToneWheelParams
 from tests.nodes.nodekit import MS, brake_demand, command, corrupt, wheel_speed
+from tools.nodes.stop_series import StopSeries
+from vbus.node import Node
+from vbus.presets import preset
+from vbus.sim import Simulation
 
 CODEC = Codec()
 WHEEL_QUANTUM = float(
@@ -300,3 +305,32 @@ def test_measured_ecu_ignores_long_accel_and_needs_vehicle_speed() -> None:
     assert "LONG_ACCEL" not in ecu.rejected_by_message
     assert ecu.rejected_by_message["WHEEL_SPEED"][Reason.INVALID] == 1
     assert ecu.speed_estimate is None
+
+
+def test_stop_series_start_after_parked_standstill_with_estimated_speed() -> None:
+    """brake-plant's stop series stands parked (0 rad/s, LONG_ACCEL 0) until the ECU is
+    ready, then the car is at 80 km/h at once: the estimate converged on the standing wheel
+    restarts from the wheel, and the stop is the single stop's (within 5 %)."""
+    plant_cfg = PlantConfig(
+        actuator=ActuatorParams.fast(),
+        driver=PanicStop(pressure_bar=150.0, ramp_s=0.0),
+        wheel_sensor="tone-wheel",
+        vehicle_speed="estimated",
+        hydraulics="valves",
+    )
+    ecu_cfg = EcuConfig(controller="fblpid", vehicle_speed="estimated")
+
+    def run(plant: Node, stop: Callable[[], bool]) -> None:
+        sim = Simulation(preset("ideal"), message_name=CODEC.message_name)
+        sim.add_node("plant", plant)
+        sim.add_node("ecu", EcuNode(ecu_cfg, codec=CODEC))
+        sim.run(until_ns=40_000_000_000, stop=stop)
+
+    single = PlantNode(plant_cfg, codec=CODEC)
+    run(single, lambda: single.finished)
+    series = StopSeries(plant_cfg, 1, 1_000_000_000, 10_000_000_000, CODEC)
+    run(series, lambda: series.finished)
+    result = series.results[0]
+    assert result.completed and result.ecu_ready_at_start
+    assert single.stopping_distance_m is not None and result.stopping_distance_m is not None
+    assert result.stopping_distance_m == pytest.approx(single.stopping_distance_m, rel=0.05)

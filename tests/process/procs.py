@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import queue
 import re
+import signal
 import subprocess
 import sys
 import threading
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
@@ -154,3 +156,43 @@ def popen_in(ns: Netns, args: list[str]) -> subprocess.Popen[str]:
         args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
     )
     return proc
+
+
+@dataclass
+class CandumpRun:
+    """What :func:`plant_and_ecu_under_candump` leaves: the plant's completed process, the
+    ECU's exit code and output, and candump's file."""
+
+    plant: subprocess.CompletedProcess[str]
+    ecu_returncode: int | None
+    ecu_text: str
+    dump_file: Path
+
+
+def plant_and_ecu_under_candump(
+    candump: str, dump_file: Path, bus: list[str], ecu_argv: list[str], plant_argv: list[str]
+) -> CandumpRun:
+    """``candump -L`` on the bus's channel, brake-ecu, then one brake-plant run to its end;
+    the ECU and candump are stopped (SIGINT) whatever happens."""
+    channel = bus[bus.index("-c") + 1]
+    lines = Lines()
+    with dump_file.open("w") as sink:
+        dump = subprocess.Popen([candump, "-L", channel], stdout=sink, stderr=subprocess.PIPE)
+        ecu = subprocess.Popen(
+            [PY, "-m", "ecu", *bus, *ecu_argv],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        )  # fmt: skip
+        lines.follow("ecu", ecu.stderr)
+        lines.follow("ecu-out", ecu.stdout)
+        try:
+            plant = subprocess.run(
+                [PY, "-m", "plant", *bus, *plant_argv],
+                capture_output=True, text=True, cwd=ROOT, timeout=120,
+            )  # fmt: skip
+        finally:
+            stop_process(ecu, signal.SIGINT)
+            stop_process(dump, signal.SIGINT)
+            if dump.stderr is not None:
+                dump.stderr.close()
+    lines.close()
+    return CandumpRun(plant, ecu.returncode, lines.text("ecu"), dump_file)

@@ -9,20 +9,11 @@ from __future__ import annotations
 
 import json
 import shutil
-import signal
-import subprocess
 from pathlib import Path
 
 import pytest
 
-from tests.process.procs import (
-    PY,
-    ROOT,
-    Lines,
-    assert_decodes_and_passes_e2e,
-    read_log,
-    stop_process,
-)
+from tests.process.procs import assert_decodes_and_passes_e2e, plant_and_ecu_under_candump, read_log
 
 pytestmark = pytest.mark.vcan
 
@@ -35,30 +26,18 @@ def test_plant_and_ecu_on_vcan0_with_candump(tmp_path: Path) -> None:
         pytest.skip("can-utils' candump is not installed")
     dump_file = tmp_path / "candump.log"
     results = tmp_path / "plant.json"
-    lines = Lines()
-    with dump_file.open("w") as sink:
-        dump = subprocess.Popen([candump, "-L", "vcan0"], stdout=sink, stderr=subprocess.PIPE)
-        ecu = subprocess.Popen(
-            [PY, "-m", "ecu", *BUS, "--controller", "fblpid", "--timeout-factor", "10"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-        )  # fmt: skip
-        lines.follow("ecu", ecu.stderr)
-        lines.follow("ecu-out", ecu.stdout)
-        try:
-            plant = subprocess.run(
-                [PY, "-m", "plant", *BUS, "--road", "dry", "--speed-kmh", "80",
-                 "--actuator", "fast", "--command-timeout-factor", "10",
-                 "--results", str(results), "--log", str(tmp_path / "plant.log")],
-                capture_output=True, text=True, cwd=ROOT, timeout=120,
-            )  # fmt: skip
-        finally:
-            stop_process(ecu, signal.SIGINT)
-            stop_process(dump, signal.SIGINT)
-            if dump.stderr is not None:
-                dump.stderr.close()
-    lines.close()
+    run = plant_and_ecu_under_candump(
+        candump,
+        dump_file,
+        BUS,
+        ["--controller", "fblpid", "--timeout-factor", "10"],
+        ["--road", "dry", "--speed-kmh", "80", "--actuator", "fast",
+         "--command-timeout-factor", "10", "--results", str(results),
+         "--log", str(tmp_path / "plant.log")],
+    )  # fmt: skip
+    plant = run.plant
     assert plant.returncode == 0, plant.stderr
-    assert ecu.returncode == 0, lines.text("ecu")
+    assert run.ecu_returncode == 0, run.ecu_text
     stop = json.loads(results.read_text())["stops"][0]
     assert stop["completed"] and stop["ecu_ready_at_start"]
     assert stop["commands_accepted"] > 100

@@ -25,6 +25,7 @@ import numpy as np
 
 from dbc import load_database
 from dbc.codec import Codec
+from dbc.schedule import cycle_time_ns
 from dbc.secoc import SecOcContext
 from ecu.control import Measurement, make_controller
 from ecu.node import EcuConfig, EcuNode
@@ -329,16 +330,20 @@ def run_can(
 
 
 def speed_estimate_errors(
-    log: Sequence[LoggedFrame], codec: Codec
+    log: Sequence[LoggedFrame], codec: Codec, max_gap_ns: int | None = None
 ) -> tuple[float, float, int] | None:
     """RMS and worst |error| [m/s] of the ECU's logged speed estimate, and the sample count.
 
     Each valid ``ECU_SPEED_ESTIMATE.ReferenceSpeed`` is compared with the
     ``PLANT_STATE.TrueVehicleSpeed`` nearest to it in time (with both on the default
-    schedule, the one of the ``WHEEL_SPEED`` tick the estimate was computed from). None when
-    the run logged no estimate (the ECU measured the vehicle speed). Both signals are in
-    their DBC resolutions (0.01 m/s), so an exact estimate shows errors up to one quantum.
+    schedule, the one of the ``WHEEL_SPEED`` tick the estimate was computed from), if that
+    is at most ``max_gap_ns`` away (default: ``PLANT_STATE``'s DBC cycle time; an estimate
+    with no ground truth near it, as while brake-plant stands parked between stops, is left
+    out). None when no estimate could be compared (the ECU measured the vehicle speed). Both
+    signals are in their DBC resolutions (0.01 m/s), so an exact estimate shows errors up to
+    one quantum.
     """
+    gap_ns = cycle_time_ns(codec, "PLANT_STATE", None) if max_gap_ns is None else max_gap_ns
     estimate_id = codec.frame_id("ECU_SPEED_ESTIMATE")
     truth_id = codec.frame_id("PLANT_STATE")
     truth: list[tuple[int, float]] = []
@@ -363,7 +368,10 @@ def speed_estimate_errors(
     else:
         left = right - 1
         nearest = np.where(at - times[left] <= times[right] - at, left, right)
-    errors = np.array([v for _, v in estimates]) - speeds[nearest]
+    near = np.abs(times[nearest] - at) <= gap_ns
+    if not near.any():
+        return None
+    errors = (np.array([v for _, v in estimates]) - speeds[nearest])[near]
     return float(np.sqrt(np.mean(errors**2))), float(np.max(np.abs(errors))), len(errors)
 
 
