@@ -36,6 +36,11 @@ same values).
   frame and its answer. A crash loses at most the frame accepted just before it (its replay
   would be accepted once after the restart).
 
+A key file replaced while a process with the old key runs: the new key's processes own the
+state from their first save; the old process's later saves are refused (a warning, counted as
+write failures: its senders stop at their reservation) rather than written over the new key's
+reservations.
+
 Both ends must start from the same history: a receiver whose state was lost while its
 transmitter went on (or the reverse) rejects everything; a new key resets both.
 """
@@ -186,6 +191,11 @@ class FreshnessStore:
         self.path = Path(path)
         self._lock_path = self.path.with_name(self.path.name + _LOCK_SUFFIX)
         self._fingerprint = fingerprint(key)
+        #: The other key's state found at the first read, which this key may replace; None
+        #: until then (or when there was none). Any other foreign state met later means the
+        #: key file was replaced while this process ran (see :meth:`update`).
+        self._replaceable: str | None = None
+        self._first_read = True
         #: Writes made (for the tests and the summary).
         self.writes = 0
 
@@ -202,6 +212,7 @@ class FreshnessStore:
         try:
             text = self.path.read_text(encoding="utf-8")
         except FileNotFoundError:
+            self._first_read = False
             return {}
         except OSError as exc:
             raise SecOcError(f"freshness state {self.path}: {exc.strerror or exc}") from None
@@ -209,8 +220,23 @@ class FreshnessStore:
             data = json.loads(text)
         except json.JSONDecodeError:
             raise SecOcError(f"freshness state {self.path} is not JSON: {_START_OVER}") from None
-        if not isinstance(data, dict) or data.get("fingerprint") != self._fingerprint:
-            return {}  # another key's state: this key starts at 0
+        found = data.get("fingerprint") if isinstance(data, dict) else None
+        first, self._first_read = self._first_read, False
+        if not isinstance(data, dict) or found != self._fingerprint:
+            # Another key's state: this key starts at 0 and may replace the state it found
+            # first. A different one appearing later is a newer key's, written by a process
+            # started after the key file was replaced under this one: writing over it would
+            # erase that key's reservations, and its transmitter would reuse values after a
+            # restart.
+            if first:
+                self._replaceable = found if isinstance(found, str) else None
+            elif found is not None and found != self._replaceable:
+                raise SecOcError(
+                    f"freshness state {self.path} now belongs to another key (the key file "
+                    "was replaced while this process ran): this process's values are no "
+                    "longer saved"
+                )
+            return {}
         # This key's state: anything damaged in it is refused, never read as 0 (a reservation
         # read as 0 would restart a transmitter at 1 with values it has sent already).
         entries = data.get("entries")
@@ -319,16 +345,18 @@ class SecOcPersistence:
         # A reservation must be durable before a value under it is used.
         try:
             self.store.update(changes, sync=bool(limits))
-        except OSError as exc:
-            # Disk full, directory gone read-only: nothing moves. The transmitters stop at
-            # their limits (no value is ever used unreserved), a receiver's value is saved at
-            # the next write that succeeds; the run goes on.
+        except (OSError, SecOcError) as exc:
+            # Disk full, directory gone read-only, the key replaced under this process:
+            # nothing moves. The transmitters stop at their limits (no value is ever used
+            # unreserved), a receiver's value is saved at the next write that succeeds; the
+            # run goes on.
             if not self.write_failures:
+                reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
                 log.warning(
                     "freshness state %s not written (%s): senders stop at their reservation, "
                     "further failures only counted",
                     self.store.path,
-                    exc.strerror or exc,
+                    reason,
                 )
             self.write_failures += 1
             return

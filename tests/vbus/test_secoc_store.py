@@ -364,3 +364,48 @@ def test_a_full_disk_stops_the_sender_at_its_reservation_not_the_process(
     persistence.close()
     stored = json.loads(state_path(key_file).read_text())["entries"]["BRAKE_PRESSURE_CMD/tx"]
     assert stored > tx.latest
+
+
+def test_a_key_replaced_under_a_running_process_keeps_the_new_keys_state(
+    key_file: Path,
+) -> None:
+    # The key file is replaced while a plant with the old key runs on; an ECU started with the
+    # new key reserves its values. The old plant's next save used to read the new key's state
+    # as "another key's", write its own over it and so erase the new ECU's reservation: after
+    # a crash that ECU resumed at 0 and reused values it had sent. The old process's saves are
+    # refused instead (counted, its senders stop at their reservation).
+    old_context, old_plant = open_secoc(key_file, CODEC, *PLANT_ROLE)
+    old_plant.after_event()
+    key_file.unlink()
+    create_key_file(key_file)
+    new_context, new_ecu = open_secoc(key_file, CODEC, *ECU_ROLE)
+    _send(new_context, new_ecu, 100)
+    reserved = json.loads(state_path(key_file).read_text())["entries"]["BRAKE_PRESSURE_CMD/tx"]
+    assert reserved >= 100
+    spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
+    assert spec is not None
+    old_context.receiver(spec).commit(42)  # the old plant moves on and saves
+    old_plant.after_event()
+    assert old_plant.write_failures == 1
+    new_ecu.release()  # the new ECU crashes and restarts
+    restarted, _ = open_secoc(key_file, CODEC, *ECU_ROLE)
+    assert restarted.transmitter(spec).latest >= reserved > 100
+    data = json.loads(state_path(key_file).read_text())
+    assert data["fingerprint"] == fingerprint(read_key(key_file))
+
+
+def test_a_stale_state_of_an_old_key_is_replaced_once(tmp_path: Path, key_file: Path) -> None:
+    # The ordinary key change (nothing running): the new key's first save replaces the old
+    # key's state and every later save goes on.
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    _send(context, persistence, 10)
+    persistence.close()
+    key_file.unlink()
+    create_key_file(key_file)
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    _send(context, persistence, 3 * RESERVATION_BLOCK)
+    persistence.close()
+    assert persistence.write_failures == 0
+    assert json.loads(state_path(key_file).read_text())["fingerprint"] == fingerprint(
+        read_key(key_file)
+    )
