@@ -56,9 +56,10 @@ from tests.nodes.fuzz_harness import (
     drive_ecu,
     drive_plant,
 )
-from tools.campaign.cases import Case, Perturbation, Scenario, make_plant, run_sim
+from tools.campaign.cases import Case, Perturbation, make_plant, run_sim
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.inject import FuzzNode
+from tools.common.stop import Stop
 
 CODEC = Codec()
 ECU_RX = [CODEC.frame_id("WHEEL_SPEED"), CODEC.frame_id("BRAKE_DEMAND")]
@@ -144,7 +145,7 @@ def test_fuzz_on_foreign_ids_changes_nothing() -> None:
 def test_flood_at_full_bus_rate_below_our_priority_keeps_braking() -> None:
     # A low-priority flood occupies the bus whenever it is idle; our frames still win every
     # arbitration and wait at most one frame: the stop still meets the criteria.
-    case = Case("flood", Scenario("dry", 80.0), Perturbation(), seed=5)
+    case = Case("flood", Stop(road="dry", speed_kmh=80.0), Perturbation(), seed=5)
     rec = run_sim(case)
     baseline = evaluate(case, rec, Criteria())
     from tools.campaign.inject import FaultInjector
@@ -153,7 +154,7 @@ def test_flood_at_full_bus_rate_below_our_priority_keeps_braking() -> None:
     samples: list[TraceSample] = []
     plant = make_plant(case, CODEC, samples)
     injector = FaultInjector(plant, CODEC)
-    ecu = EcuNode(EcuConfig(controller_options=case.scenario.controller_options()), codec=CODEC)
+    ecu = EcuNode(EcuConfig(controller_options=case.stop.controller_options()), codec=CODEC)
     # One frame per 200 µs: faster than an 8-byte frame takes (222-270 µs), so the bus is full.
     fuzz = FuzzNode(CODEC, [0x700, 0x7FF], 9, gap_ns=200_000, mix={"random": 1.0})
     sim = Simulation(case.perturbation.timing_profile(case.seed), message_name=CODEC.message_name)

@@ -155,7 +155,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         tmp = Path(tmpdir)
         if "sim" in only:
             LOG.info("rows 1-2: simulated time")
-            cases = [StopCase(r, p) for p in (0.01, 0.001) for r in ("dry", "icy")]
+            cases = [StopCase.on(r, p) for p in (0.01, 0.001) for r in ("dry", "icy")]
             doc["stops"] = bench_stops(cases, args.repeats)
         if "codec" in only:
             LOG.info("row 3: codec")

@@ -22,10 +22,10 @@ import e2e.p01
 
 from dbc import e2e as dbc_e2e
 from dbc.database import load_database
-from ecu.control import Controller, Measurement, make_controller
+from ecu.control import Controller, Measurement
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar
-from tools.common import presets, runs
 from tools.common.presets import DRIVER_PRESSURE_BAR, MAX_RUN_S
+from tools.common.stop import Stop
 
 RECV_TIMEOUT_S = 1.0
 
@@ -100,21 +100,21 @@ def _ecu_thread(
             counter += 1
 
 
-def run_naive_stop(spec: presets.RunSpec, period_s: float) -> float:
+def run_naive_stop(stop: Stop, period_s: float) -> float:
     """One stop on two threads and the ``virtual`` bus; returns the simulated seconds."""
     wire = _Wire()
-    car: QuarterCar = runs.make_car(spec)
-    controller = make_controller(spec.controller, **runs.controller_options(spec))
+    car: QuarterCar = stop.car()
+    controller = stop.make_controller()
     channel = f"bench-naive-{uuid.uuid4().hex}"
     plant_bus = can.Bus(interface="virtual", channel=channel)
     ecu_bus = can.Bus(interface="virtual", channel=channel)
-    stop = threading.Event()
+    finished = threading.Event()
     ecu = threading.Thread(
-        target=_ecu_thread, args=(wire, ecu_bus, controller, period_s, stop), daemon=True
+        target=_ecu_thread, args=(wire, ecu_bus, controller, period_s, finished), daemon=True
     )
     ecu.start()
     try:
-        state = car.initial_state(presets.V0_KMH / 3.6)
+        state = car.initial_state(stop.speed_m_s)
         bd_every = max(1, round(0.02 / period_s))
         n_max = round(MAX_RUN_S / period_s)
         for k in range(n_max):
@@ -137,7 +137,7 @@ def run_naive_stop(spec: presets.RunSpec, period_s: float) -> float:
                 break
         return float(state.t_s)
     finally:
-        stop.set()
+        finished.set()
         ecu.join(timeout=5.0)
         plant_bus.shutdown()
         ecu_bus.shutdown()

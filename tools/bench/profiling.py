@@ -160,7 +160,7 @@ def aggregate(self_s: dict[FuncKey, float]) -> dict[str, Any]:
 
 def bench_profile(case: StopCase | None = None) -> dict[str, Any]:
     """Row 7: the per-package self time of one stop on the simulated bus and in the direct loop."""
-    case = StopCase("dry", 0.01) if case is None else case
+    case = StopCase.on("dry", 0.01) if case is None else case
     sim = aggregate(profile_call(functools.partial(run_sim_stop, case)))
     direct = aggregate(profile_call(functools.partial(run_direct_stop, case)))
     sim_minus_direct_ms = {

@@ -95,7 +95,7 @@ def bench_secoc(repeats: int, number: int) -> dict[str, Any]:
     )
     frame_row["unit"] = "us per frame"
 
-    case = StopCase("dry", 0.01)
+    case = StopCase.on("dry", 0.01)
     stop_times = interleaved(
         {
             "plain": partial(run_sim_stop, case),

@@ -17,13 +17,13 @@ from typing import Any
 
 from dbc.codec import Codec, Decoded, SignalValue
 from dbc.frame import Frame
-from ecu.control import make_controller
 from plant.node import PlantNode
 from tools.bench.naive import run_naive_stop
 from tools.bench.stats import interleaved, ratio_summary, summary
 from tools.common import presets, runs
 from tools.common.direct_loop import run_direct_loop
-from tools.common.presets import DRIVER_PRESSURE_BAR, MAX_RUN_S, PLANT_STEP_S
+from tools.common.presets import ACTUATOR_TAU, DRIVER_PRESSURE_BAR, MAX_RUN_S, PLANT_STEP_S
+from tools.common.stop import RunSpec, Stop
 from vbus.node import Node
 from vbus.result import SimResult
 from vbus.secoc_store import run_key
@@ -34,22 +34,27 @@ VARIANT = "default-fblpid"
 
 @dataclass(frozen=True)
 class StopCase:
-    """One benchmarked stop: road (``dry``, ``icy``) and control period (s)."""
+    """One benchmarked stop at a control period [s] (``period_s``: 0.01 or 0.001)."""
 
-    road: str
+    stop: Stop
     period_s: float
+
+    @classmethod
+    def on(cls, road: str, period_s: float) -> StopCase:
+        """The study's core stop on ``road`` (Table 2 car, τ = 0.3 s, default FBL+PID)."""
+        stop = Stop(**presets.VARIANTS[VARIANT], road=road, tau_s=ACTUATOR_TAU["table2"])
+        return cls(stop, period_s)
 
     @property
     def name(self) -> str:
         """``dry-10ms`` etc."""
-        return f"{self.road}-{self.period_s * 1e3:g}ms"
+        return f"{self.stop.road}-{self.period_s * 1e3:g}ms"
 
-    def spec(self) -> presets.RunSpec:
-        """The study's run spec of this case (Table 2 car, τ = 0.3 s, default FBL+PID)."""
+    def spec(self) -> RunSpec:
+        """The study's run spec of this case: its stop at the study's CAN timing of its period."""
         timing = presets.TIMINGS["can-10ms" if self.period_s == 0.01 else "can-1ms"]
         assert abs(timing.period_s - self.period_s) < 1e-12
-        controller, options = presets.VARIANTS[VARIANT]
-        return presets.RunSpec("core", VARIANT, controller, self.road, 0.3, timing, options=options)
+        return RunSpec("core", VARIANT, self.stop, timing)
 
 
 def _sim_stop(
@@ -64,9 +69,7 @@ def _sim_stop(
     key per stop, each node its own freshness counters)."""
     key = run_key(f"bench:{seed}:{case.name}") if secoc else None
     spec = case.spec()
-    plant, ecu = runs.stop_nodes(
-        *runs.spec_configs(spec, runs.make_car(spec)), codec, secoc_key=key
-    )
+    plant, ecu = runs.stop_nodes(*runs.spec_configs(spec, case.stop.car()), codec, secoc_key=key)
     profile = runs.timing_profile(spec, seed)
     host: Callable[[Node], Node] = wrap if wrap is not None else (lambda node: node)
     sim = runs.stop_simulation(
@@ -240,11 +243,11 @@ def replay_bus(work: StopWork) -> SimResult:
 
 def run_direct_stop(case: StopCase) -> float:
     """The same stop as plain function calls; returns the simulated seconds."""
-    spec = case.spec()
-    controller = make_controller(spec.controller, **runs.controller_options(spec))
+    stop = case.stop
+    controller = stop.make_controller()
     result = run_direct_loop(
         controller,
-        runs.make_car(spec),
+        stop.car(),
         driver_pressure_bar=DRIVER_PRESSURE_BAR,
         dt_s=case.period_s,
         max_time_s=MAX_RUN_S,
@@ -285,9 +288,9 @@ def bench_stops(cases: list[StopCase], repeats: int, naive: bool = True) -> list
             "bus": partial(replay_bus, work),
         }
         if naive:
-            calls["naive"] = _recorder(partial(run_naive_stop, case.spec(), case.period_s), naive_s)
+            calls["naive"] = _recorder(partial(run_naive_stop, case.stop, case.period_s), naive_s)
         wall = interleaved(calls, repeats)
-        row: dict[str, Any] = {"case": case.name, "road": case.road, "period_s": case.period_s}
+        row: dict[str, Any] = {"case": case.name, "road": case.stop.road, "period_s": case.period_s}
         row["simulated_s"] = {"sim": sim_s[-1], "direct": direct_s[-1]}
         for name, sims in (("sim", sim_s), ("direct", direct_s), ("naive", naive_s)):
             if name in wall:

@@ -2,9 +2,9 @@
 
 An attacker here knows the DBC (so it can build frames with a correct E2E Profile 1 CRC and
 alive counter: both are public), sees every frame on the bus, and sends frames of its own; it
-does not know the SecOC key. Each :class:`AttackCase` runs one braking :class:`Scenario` of the
-jitter suite with one :class:`Attack`, either with E2E protection only or with E2E + SecOC
-(``secoc``), in simulated time.
+does not know the SecOC key. Each :class:`AttackCase` runs one braking stop
+(:class:`tools.common.stop.Stop`) of the jitter suite with one :class:`Attack`, either with E2E
+protection only or with E2E + SecOC (``secoc``), in simulated time.
 
 The attacks (:data:`ATTACK_KINDS`), each from :attr:`Attack.start_s` to the end of the stop:
 
@@ -49,14 +49,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
 from dbc.codec import Codec
-from ecu.node import EcuConfig
 from plant.node import TraceSample
 from tools.campaign.attack_node import (
     ATTACK_KINDS,
@@ -67,10 +63,18 @@ from tools.campaign.attack_node import (
     AttackKind,
     Watch,
 )
-from tools.campaign.cases import Case, Perturbation, Scenario, plant_config, record
+from tools.campaign.cases import (
+    Case,
+    Perturbation,
+    RunRecord,
+    plant_config,
+    record,
+    scenario_dict,
+)
 from tools.campaign.criteria import Criteria, limit_distance_m, locked_s
 from tools.campaign.inject import FaultInjector
-from tools.common.runs import run_stop, stop_nodes, stop_simulation
+from tools.common.runs import run_stop, stop_ecu_config, stop_nodes, stop_simulation
+from tools.common.stop import Stop
 from vbus.secoc_store import run_key
 
 __all__ = [
@@ -91,12 +95,11 @@ __all__ = [
 
 @dataclass(frozen=True, slots=True)
 class AttackCase:
-    """A scenario under one attack, with E2E only or with E2E + SecOC (``secoc``)."""
+    """A stop under one attack, with E2E only or with E2E + SecOC (``stop.secoc``)."""
 
     key: str
-    scenario: Scenario
+    stop: Stop
     attack: Attack
-    secoc: bool
     seed: int
 
     def as_dict(self) -> dict[str, Any]:
@@ -104,23 +107,23 @@ class AttackCase:
         return {
             "key": self.key,
             "seed": self.seed,
-            "scenario": asdict(self.scenario),
+            "scenario": scenario_dict(self.stop),
             "attack": asdict(self.attack),
-            "secoc": self.secoc,
+            "secoc": self.stop.secoc,
         }
 
     def jitter_case(self) -> Case:
-        """The same scenario as a jitter-suite case at nominal timing (for its plant and limit)."""
-        return Case(self.key, self.scenario, Perturbation(), self.seed)
+        """The same stop as a jitter-suite case at nominal timing (for its plant and limit)."""
+        return Case(self.key, self.stop, Perturbation(), self.seed)
 
 
 def attack_cases(
-    scenarios: Sequence[Scenario],
+    scenarios: Sequence[Stop],
     seed: int = 1,
     modes: Sequence[bool] = (False, True),
     kinds: Sequence[str] = ATTACK_KINDS,
 ) -> list[AttackCase]:
-    """Every attack of ``kinds`` (replays at each age) on every scenario, in each mode.
+    """Every attack of ``kinds`` (replays at each age) on every stop, in each mode.
 
     ``modes``: False for E2E only, True for E2E + SecOC. Seeds are ``seed + index``.
     """
@@ -139,35 +142,37 @@ def attack_cases(
     for scenario in scenarios:
         for secoc in modes:
             for attack in attacks:
-                key = f"{scenario.controller}_{scenario.road}_{scenario.speed_kmh:g}kmh_"
-                if scenario.hydraulics != "conventional":
-                    key += f"{scenario.hydraulics}_"
+                key = f"{scenario.key_part('controller', 'road', 'speed')}_"
+                if scenario.hydraulics_authority != "conventional":
+                    key += f"{scenario.hydraulics_authority}_"
                 key += f"{'secoc' if secoc else 'e2e'}_{attack.name}"
-                cases.append(AttackCase(key, scenario, attack, secoc, seed + len(cases)))
+                stop = replace(scenario, secoc=secoc)
+                cases.append(AttackCase(key, stop, attack, seed + len(cases)))
     return cases
 
 
 @dataclass
 class AttackRun:
-    """The raw facts of one attacked run, for :func:`judge`."""
+    """The raw facts of one attacked run, for :func:`judge`: the run's own (``record``, as
+    the jitter suite's) and what the attacker did and the receiver made of it."""
 
-    t_s: NDArray[np.float64]
-    v_m_s: NDArray[np.float64]
-    slip: NDArray[np.float64]
-    stopped: bool
-    stopping_distance_m: float | None
+    record: RunRecord
     attacker_sent: int
     attacker_frames_received: int
     attacker_accepted: int
     attacker_rejected: int
     victim_rejected: dict[str, int]
-    status_states: list[tuple[int, str]]
+
+    @property
+    def status_states(self) -> list[tuple[int, str]]:
+        """The ECU's state in each ``ECU_STATUS`` the plant's side saw: (time ns, state)."""
+        return [(s.t_ns, s.state) for s in self.record.injector.recording.status]
 
 
 def secoc_key(case: AttackCase) -> bytes | None:
     """The run's SecOC key (None: E2E only); each node gets its own freshness counters on it,
     starting at 0 (a new key)."""
-    return run_key(f"attack:{case.seed}") if case.secoc else None
+    return run_key(f"attack:{case.seed}") if case.stop.secoc else None
 
 
 def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
@@ -175,15 +180,12 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
 
     ``log_path``: write every frame there, the attacker's included (format by suffix).
     """
-    scenario = case.scenario
-    if scenario.controller is None:
+    if case.stop.controller is None:
         raise ValueError(f"case {case.key}: attacks run against our own ECU only")
     codec = Codec()
     samples: list[TraceSample] = []
     jitter_case = case.jitter_case()
-    ecu_config = EcuConfig(
-        controller=scenario.controller, controller_options=scenario.controller_options()
-    )
+    ecu_config = stop_ecu_config(case.stop)
     plant, ecu = stop_nodes(
         plant_config(jitter_case),
         ecu_config,
@@ -217,23 +219,19 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
     profile = jitter_case.perturbation.timing_profile(case.seed)
     sim = stop_simulation(profile, codec, plant_host, ecu_host, unprofiled=[("attacker", attacker)])
     run_stop(sim, plant, log_path=log_path)
-    rec = record(plant, injector, samples)
     victim_rejected = (
         dict(plant.rejected)
         if target == "BRAKE_PRESSURE_CMD"
         else {r.value: n for r, n in ecu.rejected_by_message[target or "BRAKE_DEMAND"].items()}
     )
     return AttackRun(
-        rec.t_s, rec.v_m_s, rec.slip,
-        stopped=rec.stopped,
-        stopping_distance_m=rec.stopping_distance_m,
+        record(plant, injector, samples),
         attacker_sent=len(attacker.sent),
         attacker_frames_received=watch.attacker_frames,
         attacker_accepted=watch.attacker_accepted,
         attacker_rejected=watch.attacker_rejected,
         victim_rejected=victim_rejected,
-        status_states=[(s.t_ns, s.state) for s in injector.recording.status],
-    )  # fmt: skip
+    )
 
 
 def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
@@ -254,12 +252,13 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     start_ns = round(case.attack.start_s * 1e9)
     after = [state for t, state in run.status_states if t >= start_ns]
     fault_share = (sum(s == "FAULT" for s in after) / len(after)) if after else 0.0
+    rec = run.record
     m: dict[str, Any] = {
-        "stopped": run.stopped,
-        "stopping_distance_m": run.stopping_distance_m,
+        "stopped": rec.stopped,
+        "stopping_distance_m": rec.stopping_distance_m,
         "limit_distance_m": limit,
-        "distance_ratio": (run.stopping_distance_m or math.inf) / limit,
-        "lock_s": locked_s(run.t_s, run.slip, run.v_m_s, crit),
+        "distance_ratio": (rec.stopping_distance_m or math.inf) / limit,
+        "lock_s": locked_s(rec.t_s, rec.slip, rec.v_m_s, crit),
         "attacker_sent": run.attacker_sent,
         "attacker_frames_received": run.attacker_frames_received,
         "forged_accepted": run.attacker_accepted,
@@ -270,7 +269,7 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     # counter resynchronised on a replayed or forged frame rejects the genuine one after it).
     genuine_rejected = sum(run.victim_rejected.values()) - run.attacker_rejected
     m["genuine_rejected"] = genuine_rejected
-    judged = case.secoc and case.attack.target in SECURED
+    judged = case.stop.secoc and case.attack.target in SECURED
     if run.attacker_accepted:
         verdict = "ACCEPTED" if judged else "taken over"
     elif run.attacker_frames_received == 0:
@@ -279,11 +278,11 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
         verdict = "refused, denial of service" if judged else "denial of service"
     else:
         verdict = "refused" if judged else "no effect"
-    if case.secoc and not judged:
+    if case.stop.secoc and not judged:
         verdict += " (not secured)"
     passed: bool | None = None
     if judged:
-        passed = run.attacker_accepted == 0 and run.attacker_frames_received > 0 and run.stopped
+        passed = run.attacker_accepted == 0 and run.attacker_frames_received > 0 and rec.stopped
     return {**case.as_dict(), "passed": passed, "verdict": verdict, "metrics": m}
 
 

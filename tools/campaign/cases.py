@@ -1,9 +1,10 @@
 """The cases of the timing-jitter suite: braking scenarios × perturbations, and running one.
 
-A :class:`Case` is a braking :class:`Scenario` (road, speed, controller) under one
-:class:`Perturbation` of the frames the ECU receives (``WHEEL_SPEED`` and ``BRAKE_DEMAND``):
-sample period, fixed latency, uniform jitter, independent loss, Gilbert–Elliott burst loss,
-duplicates, background bus load, and at most one content fault (a frozen counter, corrupted
+A :class:`Case` is a braking :class:`tools.common.stop.Stop` (road, speed, controller; its
+``scenario`` in the JSON output, :func:`scenario_dict`) under one :class:`Perturbation` of the
+frames the ECU receives (``WHEEL_SPEED`` and ``BRAKE_DEMAND``): sample period, fixed latency,
+uniform jitter, independent loss, Gilbert–Elliott burst loss, duplicates, background bus
+load, and at most one content fault (a frozen counter, corrupted
 CRCs, a sensor that stops, replayed frames) in a window of the stop. Cases come from a grid
 (:func:`grid`) or a seeded random sample (:func:`sample`); a case's own ``seed`` fixes every
 random draw of its run, so a case gives the same result wherever it runs.
@@ -29,15 +30,17 @@ from dbc.codec import Codec
 from dbc.secoc import SecOcContext
 from ecu.node import EcuConfig
 from plant.driver import PanicStop
-from plant.hydraulics import AUTHORITIES, Authority
-from plant.limits import min_stopping_distance_m
 from plant.node import PlantConfig, PlantNode, TraceSample
-from plant.params import VehicleParams
-from plant.road import Road
-from plant.vehicle import STOP_SPEED_M_S
 from tools.campaign.inject import FAULT_KINDS, ContentFault, FaultInjector, FaultKind
-from tools.common.presets import ACTUATORS, DEFAULT_KAPPA, DEFAULT_LAMBDA0, MAX_RUN_S, ROADS
-from tools.common.runs import BACKGROUND_IDS, make_road_of, run_stop, stop_nodes, stop_simulation
+from tools.common.presets import MAX_RUN_S
+from tools.common.runs import (
+    BACKGROUND_IDS,
+    run_stop,
+    stop_ecu_config,
+    stop_nodes,
+    stop_simulation,
+)
+from tools.common.stop import Stop
 from vbus.presets import profile_from_dict
 from vbus.secoc_store import run_key
 from vbus.timing import TimingProfile
@@ -47,77 +50,19 @@ INPUTS = ("WHEEL_SPEED", "BRAKE_DEMAND")
 """The messages a perturbation applies to: what the ECU receives."""
 DEFAULT_FAULTS: tuple[FaultKind, ...] = ("frozen-counter", "crc", "sensor-stop")
 """The content faults of a campaign unless told otherwise (grid and sample)."""
-BUS_PREFIX = "bus"
-"""Case names' first part for an ECU that is not ours (:attr:`Scenario.controller` None)."""
 
 
-@dataclass(frozen=True, slots=True)
-class Scenario:
-    """A panic stop: road (``dry``, ``icy``, ``dry-ice`` = a μ jump), start speed, controller.
-
-    ``controller`` None (with ``friction`` None): the ECU is not ours (the bus target), so the
-    suite cannot know its controller or friction knowledge and claims neither.
-
-    On ``dry-ice`` the road turns to ice halfway through the closed-form dry stopping distance.
-    ``actuator`` is ``fast`` (τ = 0.03 s, a production hydraulic unit; the default, because the
-    suite tests the ECU's timing, not the paper's slow brake) or ``table2`` (τ = 0.3 s as printed).
-    ``friction`` is the slip controller's friction knowledge: ``nominal`` (the start road's μ0,
-    as the paper assumes) or ``estimated`` (from the measured deceleration). ``hydraulics`` is
-    the plant's :data:`plant.hydraulics.Authority` (``conventional``, the default: the wheel
-    pressure never exceeds the driver's; or ``brake-by-wire``).
-    """
-
-    road: str = "dry"
-    speed_kmh: float = 80.0
-    controller: str | None = "fblpid"
-    actuator: str = "fast"
-    friction: str | None = "nominal"
-    hydraulics: Authority = "conventional"
-
-    def __post_init__(self) -> None:
-        if self.road not in ROADS:
-            raise ValueError(f"unknown road {self.road!r}; known: {', '.join(ROADS)}")
-        if self.actuator not in ACTUATORS:
-            raise ValueError(f"unknown actuator {self.actuator!r}; known: {', '.join(ACTUATORS)}")
-        if self.controller is None:
-            if self.friction is not None:
-                raise ValueError("friction is the ECU's: None when the controller is not ours")
-        elif self.friction not in ("nominal", "estimated"):
-            raise ValueError(f"friction must be nominal or estimated, got {self.friction!r}")
-        if self.hydraulics not in AUTHORITIES:
-            raise ValueError(
-                f"unknown hydraulics {self.hydraulics!r}; known: {', '.join(AUTHORITIES)}"
-            )
-        if not 4.0 < self.speed_kmh <= 250.0:
-            raise ValueError(f"speed_kmh must be in (4, 250], got {self.speed_kmh}")
-
-    @property
-    def mu0(self) -> float:
-        """μ0 at the start of the stop (the ECU's nominal value)."""
-        return ROADS[self.road][0]
-
-    @property
-    def jump_m(self) -> float | None:
-        """Where μ changes [m], None on a uniform road."""
-        if ROADS[self.road][1] is None:
-            return None
-        v1 = self.speed_kmh / 3.6
-        return 0.5 * min_stopping_distance_m(self.mu0, VehicleParams(), v1, STOP_SPEED_M_S)
-
-    def road_model(self) -> Road:
-        """The plant's road."""
-        jump = self.jump_m
-        return make_road_of(self.road, DEFAULT_LAMBDA0, 0.0 if jump is None else jump)
-
-    def controller_options(self) -> dict[str, Any]:
-        """Options of :func:`ecu.control.make_controller` (nominal μ0, λ0, κ)."""
-        opts: dict[str, Any] = {"mu0": self.mu0, "lambda0": DEFAULT_LAMBDA0}
-        if self.controller in ("fbl", "fblpid"):
-            opts["kappa_per_s"] = DEFAULT_KAPPA
-            # nominal: the start road's μ0 (the paper's assumption); estimated: from the
-            # measured deceleration, so a μ jump is followed (ecu.estimation).
-            opts["friction"] = self.friction
-        return opts
+def scenario_dict(stop: Stop) -> dict[str, Any]:
+    """A case's stop as the suite's JSON ``scenario``: road, start speed, controller, actuator,
+    friction knowledge and hydraulics (the settings a campaign varies)."""
+    return {
+        "road": stop.road,
+        "speed_kmh": stop.speed_kmh,
+        "controller": stop.controller,
+        "actuator": stop.actuator,
+        "friction": stop.friction,
+        "hydraulics": stop.hydraulics_authority,
+    }
 
 
 @dataclass(frozen=True, slots=True)
@@ -204,48 +149,46 @@ class Perturbation:
 
 @dataclass(frozen=True, slots=True)
 class Case:
-    """One run of the suite; ``key`` is unique in a campaign and file-name safe."""
+    """One run of the suite: a stop under a perturbation; ``key`` is unique in a campaign and
+    file-name safe, ``seed`` fixes every random draw of the run. With ``stop.secoc`` the key is
+    derived from the seed (:func:`vbus.secoc_store.run_key`), freshness state in memory."""
 
     key: str
-    scenario: Scenario
+    stop: Stop
     perturbation: Perturbation
     seed: int
-    #: SecOC on BRAKE_PRESSURE_CMD and BRAKE_DEMAND (simulated time: a key derived from the
-    #: seed, :func:`vbus.secoc_store.run_key`, freshness state in memory).
-    secoc: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         """The case's description in the JSON output."""
         return {
             "key": self.key,
             "seed": self.seed,
-            "scenario": asdict(self.scenario),
+            "scenario": scenario_dict(self.stop),
             "perturbation": asdict(self.perturbation),
-            "secoc": self.secoc,
+            "secoc": self.stop.secoc,
         }
 
 
 def with_secoc(cases: Sequence[Case]) -> list[Case]:
     """The same cases with SecOC on, named ``<key>_secoc``."""
-    return [replace(c, key=f"{c.key}_secoc", secoc=True) for c in cases]
+    return [replace(c, key=f"{c.key}_secoc", stop=replace(c.stop, secoc=True)) for c in cases]
 
 
 _DEFAULT = Perturbation()
 
 
-def _key(s: Scenario, p: Perturbation, extra: str = "") -> str:
+def _key(s: Stop, p: Perturbation, extra: str = "") -> str:
     """A file-name-safe case name: controller (``bus`` for an ECU not ours), road, speed, period
     and jitter, then each setting that differs from the default (actuator, friction, latency
     ``L`` ms, ``loss``, bursts ``B<enter>x<frames>``, ``dup``, bus ``load``, the fault and its
     window), so distinct settings get distinct names; ``extra`` is appended."""
-    head = BUS_PREFIX if s.controller is None else s.controller
-    base = f"{head}_{s.road}_{s.speed_kmh:g}kmh_T{p.period_ms:g}_J{p.jitter_ms:g}"
+    base = f"{s.key_part('controller', 'road', 'speed')}_T{p.period_ms:g}_J{p.jitter_ms:g}"
     if s.actuator != "fast":
         base += f"_{s.actuator}"
     if s.friction not in (None, "nominal"):
         base += f"_{s.friction}"
-    if s.hydraulics != "conventional":
-        base += f"_{s.hydraulics}"
+    if s.hydraulics_authority != "conventional":
+        base += f"_{s.hydraulics_authority}"
     if p.latency_ms != _DEFAULT.latency_ms:
         base += f"_L{p.latency_ms:g}"
     if p.loss != _DEFAULT.loss:
@@ -265,7 +208,7 @@ def _key(s: Scenario, p: Perturbation, extra: str = "") -> str:
 
 
 def grid(
-    scenarios: Sequence[Scenario],
+    scenarios: Sequence[Stop],
     periods_ms: Sequence[float],
     jitters_ms: Sequence[float],
     base: Perturbation | None = None,
@@ -302,9 +245,7 @@ class Envelope:
     faults: tuple[FaultKind, ...] = DEFAULT_FAULTS
 
 
-def sample(
-    scenarios: Sequence[Scenario], n: int, seed: int, env: Envelope | None = None
-) -> list[Case]:
+def sample(scenarios: Sequence[Stop], n: int, seed: int, env: Envelope | None = None) -> list[Case]:
     """``n`` cases drawn uniformly in the envelope, scenarios in turn; same seed, same cases.
 
     Names are grid names plus ``_r<index>``: rounded draws of two cases could coincide.
@@ -349,35 +290,31 @@ class RunRecord:
 
 
 def plant_config(case: Case) -> PlantConfig:
-    """The plant of ``case``: its scenario's stop at its perturbation's ``WHEEL_SPEED`` period."""
-    s, p = case.scenario, case.perturbation
+    """The plant of ``case``: its stop at its perturbation's ``WHEEL_SPEED`` period, the
+    driver's panic stop with :class:`plant.driver.PanicStop`'s own ramp."""
+    s = case.stop
     return PlantConfig(
-        actuator=ACTUATORS[s.actuator](),
+        actuator=s.actuator_params(),
         road=s.road_model(),
-        initial_speed_m_s=s.speed_kmh / 3.6,
+        initial_speed_m_s=s.speed_m_s,
         driver=PanicStop(),
-        hydraulics_authority=s.hydraulics,
-        wheel_speed_period_ns=p.period_ns,
+        hydraulics_authority=s.hydraulics_authority,
+        wheel_speed_period_ns=case.perturbation.period_ns,
         max_duration_ns=round(MAX_RUN_S * 1e9),
     )
 
 
 def ecu_config(case: Case) -> EcuConfig:
-    """Our ECU in ``case``: the scenario's controller at the perturbation's period.
+    """Our ECU in ``case``: the stop's controller at the perturbation's period.
 
     Raises
     ------
     ValueError
         The case's controller is not ours (None: a bus-target case).
     """
-    s = case.scenario
-    if s.controller is None:
+    if case.stop.controller is None:
         raise ValueError(f"case {case.key}: no controller of ours to simulate (bus-target case)")
-    return EcuConfig(
-        controller=s.controller,
-        controller_options=s.controller_options(),
-        wheel_speed_period_ns=case.perturbation.period_ns,
-    )
+    return stop_ecu_config(case.stop, wheel_speed_period_ns=case.perturbation.period_ns)
 
 
 def make_plant(
@@ -429,7 +366,7 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
     ecu_cfg = ecu_config(case)
     codec = Codec()
     samples: list[TraceSample] = []
-    key = run_key(case.seed) if case.secoc else None
+    key = run_key(case.seed) if case.stop.secoc else None
     plant, ecu = stop_nodes(plant_config(case), ecu_cfg, codec, secoc_key=key, trace=samples.append)
     injector = FaultInjector(plant, codec, case.perturbation.content_fault(), seed=case.seed)
     sim = stop_simulation(case.perturbation.timing_profile(case.seed), codec, injector, ecu)

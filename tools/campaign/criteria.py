@@ -101,11 +101,11 @@ def load_criteria(path: str | Path | None) -> Criteria:
 
 
 def limit_distance_m(case: Case) -> float:
-    """Closed-form shortest stop of the case's scenario to 4 km/h, piecewise at a μ jump
+    """Closed-form shortest stop of the case's stop to 4 km/h, piecewise at a μ jump
     (:func:`plant.limits.road_min_stopping_distance_m` on the case's own road)."""
-    s = case.scenario
+    s = case.stop
     return road_min_stopping_distance_m(
-        s.road_model(), VehicleParams(), s.speed_kmh / 3.6, STOP_SPEED_M_S
+        s.road_model(), VehicleParams(), s.speed_m_s, STOP_SPEED_M_S
     )
 
 

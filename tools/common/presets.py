@@ -1,21 +1,23 @@
-"""The tables every tool shares: roads, actuators, controller variants, timings, run specs.
+"""The tables every tool shares: roads, actuators, controller variants, timings.
 
 One place for the presets the study, the real-bus study, the jitter suite, the benchmarks and
-the plant's command line build their runs from (:mod:`tools.common.runs` builds them): the
-roads of the paper (:data:`ROADS`, changed at :data:`ICE_CHANGE_M` or a given distance), the
-actuators (:data:`ACTUATORS`), the controller variants (:data:`VARIANTS`), the timings of the
-study (:data:`TIMINGS`, :data:`ABLATION_TIMINGS`), the panic stop's constants and one run of the
-study (:class:`RunSpec`).
+the plant's command line build their runs from (a :class:`tools.common.stop.Stop` names them,
+:mod:`tools.common.runs` builds them): the roads of the paper (:data:`ROADS`, built by
+:func:`make_road_of`), the actuators (:data:`ACTUATORS`), the controller variants
+(:data:`VARIANTS`), the timings of the study (:data:`TIMINGS`, :data:`ABLATION_TIMINGS`) and the
+panic stop's constants.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from plant.actuator import ActuatorParams
-from plant.hydraulics import Authority
+from plant.road import Road, constant
+from plant.road import step as road_step
+from plant.tyre import PaperFriction
 
 V0_KMH = 80.0
 DEFAULT_LAMBDA0 = 0.2
@@ -32,13 +34,28 @@ ROADS: dict[str, tuple[float, float | None]] = {
 """Road name -> (μ0 at the start, μ0 after the change of surface or None): the paper's
 surfaces. The study changes at :data:`ICE_CHANGE_M`, the jitter suite halfway through the
 closed-form dry stop, the plant's command line at ``--change-m``
-(:func:`tools.common.runs.make_road_of` builds each)."""
+(:func:`make_road_of` builds each)."""
 
 ACTUATORS: dict[str, Callable[[], ActuatorParams]] = {
     "fast": ActuatorParams.fast,
     "table2": ActuatorParams.table2,
 }
 """Actuator presets by name (:mod:`plant.actuator`): τ = 0.03 s, and Table 2's τ = 0.3 s."""
+ACTUATOR_TAU = {name: preset().time_constant_s for name, preset in ACTUATORS.items()}
+"""Time constant [s] of each actuator preset."""
+
+
+def make_road_of(
+    road_name: str, lambda0: float = DEFAULT_LAMBDA0, change_m: float = ICE_CHANGE_M
+) -> Road:
+    """The plant's road ``road_name`` of :data:`ROADS`: slip optimum ``lambda0``, the surface
+    changing ``change_m`` into the stop (by distance) if it changes."""
+    first, after = ROADS[road_name]
+    model = PaperFriction(mu0=first, lambda0=lambda0)
+    if after is None:
+        return constant(model)
+    return road_step(model, PaperFriction(mu0=after, lambda0=lambda0), change_m, "distance")
+
 
 PLANT_STEP_S = 1e-3
 """The plant's integration step of every simulated run [s]."""
@@ -47,20 +64,21 @@ MAX_RUN_S = 30.0
 DRIVER_PRESSURE_BAR = 150.0
 """A panic stop from t = 0 (a step): 150 bar × 10 Nm/bar > 1200 Nm, the driver cap never binds."""
 
-VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
-    "default-fbl": ("fbl", {}),
-    "default-fblpid": ("fblpid", {}),
-    "printed-eq12": ("fbl", {"slip_model": "printed"}),
-    "structure-b": ("fblpid", {"structure": "virtual"}),
-    "structure-c": ("fblpid", {"structure": "both"}),
-    "antiwindup": ("fblpid", {"anti_windup": "clamping"}),
-    "no-abs": ("none", {}),
-    "pi": ("pi", {}),
-    "rule": ("rule", {}),
-    "estimated-fbl": ("fbl", {"friction": "estimated"}),
-    "estimated-fblpid": ("fblpid", {"friction": "estimated"}),
+VARIANTS: dict[str, dict[str, Any]] = {
+    "default-fbl": {"controller": "fbl"},
+    "default-fblpid": {"controller": "fblpid"},
+    "printed-eq12": {"controller": "fbl", "options": {"slip_model": "printed"}},
+    "structure-b": {"controller": "fblpid", "options": {"structure": "virtual"}},
+    "structure-c": {"controller": "fblpid", "options": {"structure": "both"}},
+    "antiwindup": {"controller": "fblpid", "options": {"anti_windup": "clamping"}},
+    "no-abs": {"controller": "none"},
+    "pi": {"controller": "pi"},
+    "rule": {"controller": "rule"},
+    "estimated-fbl": {"controller": "fbl", "friction": "estimated"},
+    "estimated-fblpid": {"controller": "fblpid", "friction": "estimated"},
 }
-"""Variant name -> (controller, make_controller options)."""
+"""Variant name -> its fields of a :class:`tools.common.stop.Stop` (controller, friction
+knowledge, further make_controller options)."""
 
 
 class ConfigError(ValueError):
@@ -153,38 +171,3 @@ ABLATION_TIMINGS: dict[str, TimingSpec] = {
 """The direct loop at each bus period: exact (``zoh-``) and DBC-quantised (``zohq-``)."""
 
 ALL_TIMINGS: dict[str, TimingSpec] = {**TIMINGS, **ABLATION_TIMINGS}
-
-
-@dataclass(frozen=True, slots=True)
-class RunSpec:
-    """One run of the study (see the module docstring)."""
-
-    group: str
-    variant: str
-    controller: str
-    road: str
-    tau_s: float
-    timing: TimingSpec
-    lambda0: float = DEFAULT_LAMBDA0
-    kappa: float = DEFAULT_KAPPA
-    options: Mapping[str, Any] = field(default_factory=dict)
-    log: bool = False
-    hydraulics_authority: Authority = "conventional"
-    #: SecOC on the simulated bus (a key per run, :func:`vbus.secoc_store.run_key`); the
-    #: physics is the same as without, only the frames' bytes 4-7 and their cost differ.
-    secoc: bool = False
-
-    @property
-    def mu0(self) -> float:
-        """μ0 at the start of the stop."""
-        return ROADS[self.road][0]
-
-    @property
-    def key(self) -> str:
-        """A unique, file-name-safe name."""
-        extra = ""
-        if self.lambda0 != DEFAULT_LAMBDA0:
-            extra += f"_l0-{self.lambda0:g}"
-        if self.kappa != DEFAULT_KAPPA:
-            extra += f"_k-{self.kappa:g}"
-        return f"{self.variant}_{self.road}_tau{self.tau_s:g}_{self.timing.name}{extra}"

@@ -1,11 +1,12 @@
 """Building and running a stop: road, car, plant and ECU nodes, the simulated bus, the direct loop.
 
-The one way every tool builds a run. :func:`make_road_of` and :func:`make_car` build the
-physics from :mod:`tools.common.presets`; :func:`stop_nodes` the plant and ECU nodes (with
-SecOC on a key; a study run's configurations: :func:`spec_configs`), :func:`stop_simulation`
-the simulated bus that hosts them and :func:`run_stop` runs it to the end of the stop.
+The one way every tool builds a run. A :class:`tools.common.stop.Stop` builds its own physics
+(road, car, controller options); :func:`panic_stop_config` and :func:`stop_ecu_config` the
+plant's and the ECU's configurations, :func:`stop_nodes` the plant and ECU nodes (with SecOC on
+a key; a study run's configurations: :func:`spec_configs`), :func:`stop_simulation` the
+simulated bus that hosts them and :func:`run_stop` runs it to the end of the stop.
 :func:`run_continuous` and :func:`run_can` are a study run spec's two ways
-(:class:`tools.common.presets.RunSpec`):
+(:class:`tools.common.stop.RunSpec`):
 
 ``continuous`` runs the controller at the plant's step on exact measurements (the paper's
 setting, :mod:`tools.common.direct_loop`). The ablation timings (``zoh-``/``zohq-``) run the same
@@ -26,27 +27,15 @@ import numpy as np
 from dbc import load_database
 from dbc.codec import Codec
 from dbc.secoc import SecOcContext
-from ecu.control import Measurement, make_controller
+from ecu.control import Measurement
 from ecu.node import EcuConfig, EcuNode
-from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
 from plant.node import PlantConfig, PlantNode, TraceSample
-from plant.params import VehicleParams
-from plant.road import Road, constant
-from plant.road import step as road_step
-from plant.tyre import PaperFriction
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
 from tools.common import metrics
 from tools.common.direct_loop import SampleAndHold, run_direct_loop
-from tools.common.presets import (
-    DEFAULT_LAMBDA0,
-    DRIVER_PRESSURE_BAR,
-    ICE_CHANGE_M,
-    MAX_RUN_S,
-    PLANT_STEP_S,
-    ROADS,
-    RunSpec,
-)
+from tools.common.presets import DRIVER_PRESSURE_BAR, MAX_RUN_S, PLANT_STEP_S
+from tools.common.stop import RunSpec, Stop
 from vbus.log import write_log
 from vbus.node import Node
 from vbus.presets import profile_from_dict
@@ -71,37 +60,6 @@ BACKGROUND_IDS = _background_ids()
 ours, the second sits between BRAKE_PRESSURE_CMD and WHEEL_SPEED, the third between
 WHEEL_SPEED and BRAKE_DEMAND, the rest lose to the control loop's frames. None is a DBC id
 (`vbus.timing.BusProfile` rejects those)."""
-
-
-def make_road(spec: RunSpec) -> Road:
-    """The plant's road of ``spec`` (dry→ice changes at :data:`ICE_CHANGE_M`)."""
-    return make_road_of(spec.road, spec.lambda0)
-
-
-def make_road_of(
-    road_name: str, lambda0: float = DEFAULT_LAMBDA0, change_m: float = ICE_CHANGE_M
-) -> Road:
-    """The plant's road ``road_name`` of :data:`tools.common.presets.ROADS`: slip optimum
-    ``lambda0``, the surface changing ``change_m`` into the stop (by distance) if it changes."""
-    first, after = ROADS[road_name]
-    model = PaperFriction(mu0=first, lambda0=lambda0)
-    if after is None:
-        return constant(model)
-    return road_step(model, PaperFriction(mu0=after, lambda0=lambda0), change_m, "distance")
-
-
-def make_car(spec: RunSpec) -> QuarterCar:
-    """Quarter car of Table 2 with the spec's actuator and road."""
-    return QuarterCar(VehicleParams(), ActuatorParams(time_constant_s=spec.tau_s), make_road(spec))
-
-
-def controller_options(spec: RunSpec) -> dict[str, Any]:
-    """make_controller options: the ECU's nominal μ0/λ0 (start of the road), κ, the variant's."""
-    opts: dict[str, Any] = {"mu0": spec.mu0, "lambda0": spec.lambda0}
-    if spec.controller in ("fbl", "fblpid"):
-        opts["kappa_per_s"] = spec.kappa
-    opts.update(spec.options)
-    return opts
 
 
 @cache
@@ -142,8 +100,8 @@ def run_continuous(spec: RunSpec) -> tuple[list[State], list[float], list[float]
     Returns the plant states (the last one at the 4 km/h crossing), and the command times and
     torques (kb·Pb clipped to 1200 Nm, held until the next one).
     """
-    car = make_car(spec)
-    ctrl = make_controller(spec.controller, **controller_options(spec))
+    car = spec.stop.car()
+    ctrl = spec.stop.make_controller()
     if not spec.timing.continuous:
         every = round(spec.timing.period_s / PLANT_STEP_S)
         measure: Callable[[Measurement], Measurement] = (
@@ -226,17 +184,34 @@ def stop_nodes(
     return plant, ecu
 
 
+def stop_ecu_config(stop: Stop, **options: Any) -> EcuConfig:
+    """Our ECU in ``stop``: its controller with its options; ``options``: further
+    :class:`ecu.node.EcuConfig` fields (trigger, period, timeouts).
+
+    Raises
+    ------
+    ValueError
+        The stop's ECU is not ours (``controller`` None).
+    """
+    if stop.controller is None:
+        raise ValueError("no controller of ours to configure (the ECU is not ours)")
+    return EcuConfig(
+        controller=stop.controller, controller_options=stop.controller_options(), **options
+    )
+
+
 def spec_configs(spec: RunSpec, car: QuarterCar) -> tuple[PlantConfig, EcuConfig]:
     """The plant and ECU of a study run on the bus (for :func:`stop_nodes`): ``car``'s panic
     stop and the spec's controller, event-triggered, at the spec's ``WHEEL_SPEED`` period."""
     period_ns = round(spec.timing.period_s * 1e9)
-    plant_config = panic_stop_config(car, period_ns, hydraulics_authority=spec.hydraulics_authority)
-    ecu_config = EcuConfig(
-        controller=spec.controller,
-        controller_options=controller_options(spec),
-        trigger="event",
-        wheel_speed_period_ns=period_ns,
+    stop = spec.stop
+    plant_config = panic_stop_config(
+        car,
+        period_ns,
+        initial_speed_m_s=stop.speed_m_s,
+        hydraulics_authority=stop.hydraulics_authority,
     )
+    ecu_config = stop_ecu_config(stop, trigger="event", wheel_speed_period_ns=period_ns)
     return plant_config, ecu_config
 
 
@@ -293,7 +268,7 @@ def run_can(
     """ECU and plant nodes on the simulated bus; returns states, commands and frame counts."""
     samples: list[TraceSample] = []
     codec = Codec()
-    key = run_key(f"{seed}:{spec.key}") if spec.secoc else None
+    key = run_key(f"{seed}:{spec.key}") if spec.stop.secoc else None
     plant, ecu = stop_nodes(*spec_configs(spec, car), codec, secoc_key=key, trace=samples.append)
     profile = timing_profile(spec, seed)
     sim = stop_simulation(profile, codec, plant, ecu, ecu_processing_ns=profile.ecu.processing_ns)
@@ -308,7 +283,7 @@ def run_can(
         "by_message": {k: {"sent": c.sent, "delivered": c.delivered, "dropped": c.dropped}
                        for k, c in counters.items() if not k.startswith("0x")},
     })  # fmt: skip
-    if spec.secoc:
+    if spec.stop.secoc:
         frames["auth_rejected"] = ecu.auth_failures + plant.rejected["auth"]
     return states, cmd_t[: len(states)], cmd_nm[: len(states)], frames
 

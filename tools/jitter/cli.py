@@ -36,12 +36,10 @@ from tools.campaign import attacks as attack_suite
 from tools.campaign import runner as jitter_campaign
 from tools.campaign.attacks import ATTACK_KINDS, AttackCase, attack_cases
 from tools.campaign.cases import (
-    BUS_PREFIX,
     DEFAULT_FAULTS,
     Case,
     Envelope,
     Perturbation,
-    Scenario,
     case_log_path,
     grid,
     sample,
@@ -55,7 +53,9 @@ from tools.common.cli_args import (
     positive_int,
     probability,
 )
+from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
+from tools.common.stop import BUS_PREFIX, Stop
 from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
 from vbus.log import check_log_path, check_output_dir
 from vbus.secoc_store import add_secoc_key_argument
@@ -70,7 +70,7 @@ DEFAULT_PERIODS_MS = (5.0, 10.0, 20.0)
 DEFAULT_JITTERS_MS = (0.0, 1.0, 2.0)
 ATTACK_ROADS = ("dry",)
 ATTACK_SPEEDS_KMH = (80.0,)
-_OUR_ECU = Scenario()  # the controller and friction of our ECU unless told otherwise
+_OUR_ECU = Stop()  # the controller and friction of our ECU unless told otherwise
 NOT_JUDGED = "*"
 """Marks a table cell whose criterion does not apply to the case."""
 
@@ -237,10 +237,11 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
     roads = args.roads or list(ATTACK_ROADS if attacks else DEFAULT_ROADS)
     speeds = args.speeds or list(ATTACK_SPEEDS_KMH if attacks else DEFAULT_SPEEDS_KMH)
     scenarios = [
-        Scenario(r, v, controller, args.actuator, friction, args.hydraulics_authority)
+        Stop(road=r, speed_kmh=v, controller=controller, tau_s=ACTUATOR_TAU[args.actuator],
+             friction=friction, hydraulics_authority=args.hydraulics_authority)
         for r in roads
         for v in speeds
-    ]
+    ]  # fmt: skip
     if args.target == "bus" and args.secoc:
         raise ValueError("--secoc is for simulated time; on a bus give --secoc-key FILE")
     if args.target == "sim" and args.secoc_key is not None:

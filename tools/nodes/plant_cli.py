@@ -48,8 +48,7 @@ from tools.common.cli_args import (
     positive_int,
     wheel_speed_period_ms,
 )
-from tools.common.presets import ACTUATORS, ROADS
-from tools.common.runs import make_road_of
+from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, load_codec
 from tools.nodes.stop_series import (
     REASON_TIMEOUT,

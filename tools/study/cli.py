@@ -126,7 +126,7 @@ def run_all(
 
 
 def _cost(spec: matrix.RunSpec) -> float:
-    road = 4.0 if spec.road == "icy" else 1.5 if spec.road == "dry-ice" else 1.0
+    road = 4.0 if spec.stop.road == "icy" else 1.5 if spec.stop.road == "dry-ice" else 1.0
     bus = 3.0 + 0.01 / max(spec.timing.period_s, 1e-3) if spec.timing.on_bus else 1.0
     return road * bus
 
@@ -147,7 +147,10 @@ def study(args: argparse.Namespace) -> int:
         config.update(matrix.load_config(args.config))
     specs = matrix.build_matrix(config)
     if args.secoc:
-        specs = [dataclasses.replace(spec, secoc=True) for spec in specs]
+        specs = [
+            dataclasses.replace(spec, stop=dataclasses.replace(spec.stop, secoc=True))
+            for spec in specs
+        ]
     seed = int(args.seed if args.seed is not None else config.get("seed", 1))
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     if workers < 1:

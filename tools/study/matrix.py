@@ -35,12 +35,13 @@ from tools.common.presets import (
     ALL_TIMINGS,
     DEFAULT_KAPPA,
     DEFAULT_LAMBDA0,
+    ICE_CHANGE_M,
     ROADS,
     TIMINGS,
     VARIANTS,
     ConfigError,
-    RunSpec,
 )
+from tools.common.stop import RunSpec, Stop
 
 __all__ = [
     "DEFAULT_CONFIG",
@@ -141,11 +142,10 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
         lambda0: float = DEFAULT_LAMBDA0,
         kappa: float = DEFAULT_KAPPA,
     ) -> None:
-        controller, options = VARIANTS[variant]
         is_log = group == "core" and timing in logged and road != "dry-ice" and tau == taus[0]
-        spec = RunSpec(group, variant, controller, road, tau, ALL_TIMINGS[timing],
-                       lambda0=lambda0, kappa=kappa, options=options, log=is_log,
-                       hydraulics_authority=authority)  # fmt: skip
+        stop = Stop(**VARIANTS[variant], road=road, tau_s=tau, lambda0=lambda0, kappa=kappa,
+                    change_m=ICE_CHANGE_M, hydraulics_authority=authority)  # fmt: skip
+        spec = RunSpec(group, variant, stop, ALL_TIMINGS[timing], log=is_log)
         specs.setdefault(spec.key, spec)
 
     for variant in _names(cfg, "core_variants", VARIANTS):

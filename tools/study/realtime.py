@@ -50,11 +50,8 @@ from typing import Any
 
 from dbc.codec import Codec
 from tools.common.output import make_output_dir
-from tools.common.presets import (
-    DEFAULT_KAPPA,
-    DEFAULT_LAMBDA0,
-    DRIVER_PRESSURE_BAR,
-)
+from tools.common.presets import DRIVER_PRESSURE_BAR
+from tools.common.stop import Stop
 from tools.study import report_realtime
 from tools.study.realtime_cases import (
     DEFAULT_STOPS,
@@ -62,9 +59,8 @@ from tools.study.realtime_cases import (
     PAUSE_S,
     TIMEOUT_FACTOR,
     WAIT_ECU_S,
-    Case,
     base_row,
-    make_car,
+    case_key,
     metrics_row,
     parse_cases,
 )
@@ -93,7 +89,7 @@ LOG = logging.getLogger(__name__)
 class RealRun:
     """Files and exit codes of one case on the real bus."""
 
-    case: Case
+    case: Stop
     plant_log: Path
     ecu_log: Path
     results: dict[str, Any]
@@ -129,7 +125,7 @@ def _stop_process(proc: subprocess.Popen[bytes], timeout_s: float = 10.0) -> int
 
 
 def run_real_case(
-    case: Case,
+    case: Stop,
     bus: Sequence[str],
     stops: int,
     logs: Path,
@@ -146,15 +142,17 @@ def run_real_case(
     RealtimeError
         The plant wrote no results (its stderr's last line says why).
     """
-    stem = logs / case.key
+    if case.controller is None:
+        raise RealtimeError(f"{case_key(case)}: the real-bus study runs our own ECU")
+    stem = logs / case_key(case)
     paths = {k: Path(f"{stem}_{k}") for k in ("plant.log", "ecu.log", "plant.json",
                                                "plant.txt", "ecu.txt")}  # fmt: skip
     for p in paths.values():
         p.unlink(missing_ok=True)
     ecu_cmd = [
         python, "-m", "ecu", *bus, "--controller", case.controller,
-        "--mu0", f"{case.mu0:g}", "--lambda0", f"{DEFAULT_LAMBDA0:g}", "--kappa",
-        f"{DEFAULT_KAPPA:g}", "--timeout-factor", str(TIMEOUT_FACTOR),
+        "--mu0", f"{case.mu0:g}", "--lambda0", f"{case.lambda0:g}", "--kappa",
+        f"{case.kappa:g}", "--timeout-factor", str(TIMEOUT_FACTOR),
         "--log", str(paths["ecu.log"]), *secoc,
         "--duration-s", f"{WAIT_ECU_S + stops * (MAX_STOP_S + PAUSE_S) + 30.0:g}",
     ]  # fmt: skip
@@ -180,7 +178,7 @@ def run_real_case(
     if not paths["plant.json"].is_file() or not paths["ecu.log"].is_file():
         text = paths["plant.txt"].read_text(errors="replace").strip().splitlines()
         why = text[-1] if text else "no output"
-        raise RealtimeError(f"{case.key}: the plant process wrote no results ({why})")
+        raise RealtimeError(f"{case_key(case)}: the plant process wrote no results ({why})")
     return RealRun(case, paths["plant.log"], paths["ecu.log"],
                    json.loads(paths["plant.json"].read_text(encoding="utf-8")),
                    plant.returncode, ecu_rc, wall)  # fmt: skip
@@ -201,13 +199,13 @@ def real_rows(
     plant = read_records(run.plant_log, codec)
     ecu = read_records(run.ecu_log, codec)
     period_ns = int(codec.period_ns("WHEEL_SPEED") or 10_000_000)
-    car = make_car(run.case)
+    car = run.case.car()
     windows = stop_windows(plant, codec)
     stop_results = run.results.get("stops", [])
     commands = select(plant, "BRAKE_PRESSURE_CMD", is_rx=True)
     if not commands:
         raise RealtimeError(
-            f"{run.case.key}: the plant received no BRAKE_PRESSURE_CMD from the ECU process "
+            f"{case_key(run.case)}: the plant received no BRAKE_PRESSURE_CMD from the ECU process "
             f"(see {run.ecu_log.with_suffix('.txt')})"
         )
     rows: list[dict[str, Any]] = []
@@ -247,7 +245,7 @@ def real_rows(
         }
         rows.append(row)
     if not rows:
-        raise RealtimeError(f"{run.case.key}: no stop found in {run.plant_log}")
+        raise RealtimeError(f"{case_key(run.case)}: no stop found in {run.plant_log}")
     pooled = pool_timing(pooled_ws, period_ns)
     for timing in pooled_ws:
         del timing["_raw"]
@@ -322,7 +320,7 @@ def run(args: argparse.Namespace) -> int:
           f"{args.channel or ''} -> {out}", file=sys.stderr)  # fmt: skip
     real: list[tuple[RealRun, list[dict[str, Any]], dict[str, Any]]] = []
     for i, case in enumerate(cases, start=1):
-        print(f"  [{i}/{len(cases)}] {case.key} on the bus ...", file=sys.stderr, flush=True)
+        print(f"  [{i}/{len(cases)}] {case_key(case)} on the bus ...", file=sys.stderr, flush=True)
         rr = run_real_case(case, bus, stops, logs, secoc=secoc)
         rows, pooled = real_rows(rr, interface, codec)
         real.append((rr, rows, pooled))
@@ -340,7 +338,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": seed,
         "wall_time_s": wall,
         "cases": [
-            {"key": rr.case.key, "plant_exit": rr.plant_rc, "ecu_exit": rr.ecu_rc,
+            {"key": case_key(rr.case), "plant_exit": rr.plant_rc, "ecu_exit": rr.ecu_rc,
              "wall_s": rr.wall_s, "pooled_timing": pooled,
              "plant_log": str(rr.plant_log.relative_to(out)),
              "ecu_log": str(rr.ecu_log.relative_to(out))}

@@ -1,40 +1,31 @@
 """The cases of the real-bus study (``brake-study --realtime``) and the rows they share.
 
-A case is a controller on a road behind an actuator from a start speed (:class:`Case`,
-:func:`parse_cases` for ``--cases``); the real stops (:mod:`tools.study.realtime`) and their
-simulated twin (:mod:`tools.study.realtime_twin`) run it with the same timeouts and pauses and
-make their rows with :func:`base_row` and :func:`metrics_row`.
+A case is a :class:`tools.common.stop.Stop`: a controller on a road behind an actuator from a
+start speed (:func:`parse_cases` for ``--cases``, named by :func:`case_key`); the real stops
+(:mod:`tools.study.realtime`) and their simulated twin (:mod:`tools.study.realtime_twin`) run
+it with the same timeouts and pauses and make their rows with :func:`base_row` and
+:func:`metrics_row`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ecu.reference import ReferenceModel
-from plant.actuator import ActuatorParams
 from plant.limits import (
     actuator_limited_stopping_distance_m,
     min_stopping_distance_m,
     torque_impulse_residual,
 )
-from plant.params import VehicleParams
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
 from tools.common import metrics
-from tools.common.presets import (
-    ACTUATORS,
-    DEFAULT_KAPPA,
-    DEFAULT_LAMBDA0,
-    ROADS,
-)
-from tools.common.runs import make_road_of
-from tools.study.realtime_timing import (
-    RealtimeError,
-)
+from tools.common.presets import ACTUATOR_TAU
+from tools.common.stop import Stop
+from tools.study.realtime_timing import RealtimeError
 
 TIMEOUT_FACTOR = 10
 """Receive timeout (ECU) and command timeout (plant) in periods, in the real and the simulated
@@ -56,45 +47,25 @@ PAUSE_S = 1.0
 DEFAULT_STOPS = 2
 
 
-ACTUATOR_TAU = {name: preset().time_constant_s for name, preset in ACTUATORS.items()}
-"""Time constant [s] of each actuator preset."""
-
-
 DEFAULT_SPEED_KMH = {"dry": 80.0, "icy": 40.0}
 """Icy stops start lower than the study's 80 km/h so a stop lasts seconds, not a quarter minute."""
 
 
-@dataclass(frozen=True, slots=True)
-class Case:
-    """One key case: a controller on a road behind an actuator, from a start speed."""
+def case_key(case: Stop) -> str:
+    """A file-name-safe name of a case."""
+    return case.key_part("controller", "road", "tau", "speed")
 
-    controller: str
-    road: str
-    actuator: str
-    speed_kmh: float
 
-    @property
-    def tau_s(self) -> float:
-        """Actuator time constant [s]."""
-        return ACTUATOR_TAU[self.actuator]
-
-    @property
-    def mu0(self) -> float:
-        """Peak friction of the road (also the ECU's nominal μ0)."""
-        return ROADS[self.road][0]
-
-    @property
-    def key(self) -> str:
-        """A file-name-safe name."""
-        return f"{self.controller}_{self.road}_tau{self.tau_s:g}_{self.speed_kmh:g}kmh"
+def _case(controller: str, road: str, actuator: str, speed_kmh: float) -> Stop:
+    return Stop(controller=controller, road=road, tau_s=ACTUATOR_TAU[actuator], speed_kmh=speed_kmh)
 
 
 DEFAULT_CASES = tuple(
-    Case(c, r, "fast", DEFAULT_SPEED_KMH[r]) for r in ("dry", "icy") for c in ("fbl", "fblpid")
+    _case(c, r, "fast", DEFAULT_SPEED_KMH[r]) for r in ("dry", "icy") for c in ("fbl", "fblpid")
 )
 
 
-def parse_cases(text: str | None) -> list[Case]:
+def parse_cases(text: str | None) -> list[Stop]:
     """Cases from ``controller:road[:actuator[:speed_kmh]]``, comma-separated.
 
     ``actuator`` is ``fast`` (τ = 0.03 s, default) or ``table2`` (τ = 0.3 s); the speed
@@ -126,24 +97,18 @@ def parse_cases(text: str | None) -> list[Case]:
             raise RealtimeError(f"--cases: speed {bits[3]!r} is not a number") from None
         if not (math.isfinite(speed) and STOP_SPEED_M_S * 3.6 < speed <= 120.0):
             raise RealtimeError(f"--cases: speed {speed:g} km/h is not in (4, 120]")
-        cases.append(Case(controller, road, actuator, speed))
+        cases.append(_case(controller, road, actuator, speed))
     return cases
 
 
-def make_car(case: Case) -> QuarterCar:
-    """Quarter car of Table 2 with the case's actuator and road (λ0 = 0.2)."""
-    road = make_road_of(case.road)
-    return QuarterCar(VehicleParams(), ActuatorParams(time_constant_s=case.tau_s), road)
-
-
 def metrics_row(
-    case: Case, trace: metrics.Trace, states: Sequence[State], car: QuarterCar
+    case: Stop, trace: metrics.Trace, states: Sequence[State], car: QuarterCar
 ) -> dict[str, Any]:
     """The study's result fields of one stop (tools.common.metrics; limits from its speed)."""
     ref = ReferenceModel()
     lambda_d = np.array([ref.closed_form(t) for t in trace.t_s])
     row: dict[str, Any] = dict(metrics.run_metrics(trace, lambda_d))
-    v0 = case.speed_kmh / 3.6
+    v0 = case.speed_m_s
     row["impulse_residual"] = torque_impulse_residual(car, list(states))
     row["limit_distance_m"] = min_stopping_distance_m(case.mu0, car.vehicle, v0, STOP_SPEED_M_S)
     row["actuator_limit_distance_m"] = actuator_limited_stopping_distance_m(
@@ -153,18 +118,18 @@ def metrics_row(
     return row
 
 
-def base_row(case: Case, group: str, timing: dict[str, Any]) -> dict[str, Any]:
+def base_row(case: Stop, group: str, timing: dict[str, Any]) -> dict[str, Any]:
     return {
-        "key": f"{case.key}_{timing['name']}",
-        "case": case.key,
+        "key": f"{case_key(case)}_{timing['name']}",
+        "case": case_key(case),
         "group": group,
         "controller": case.controller,
         "variant": f"default-{case.controller}",
-        "options": {},
+        "options": case.tuned_options(),
         "road": case.road,
         "mu0": case.mu0,
-        "lambda0": DEFAULT_LAMBDA0,
-        "kappa": DEFAULT_KAPPA,
+        "lambda0": case.lambda0,
+        "kappa": case.kappa,
         "tau_s": case.tau_s,
         "speed_kmh": case.speed_kmh,
         "timing": timing,

@@ -16,29 +16,25 @@ from typing import Any
 import numpy as np
 
 from dbc.codec import Codec
-from ecu.node import EcuConfig
 from plant.node import TraceSample
 from plant.vehicle import State
 from tools.common import metrics
-from tools.common.presets import (
-    DEFAULT_KAPPA,
-    DEFAULT_LAMBDA0,
-)
 from tools.common.runs import (
     frame_counts,
     panic_stop_config,
     run_stop,
     states_from_trace,
+    stop_ecu_config,
     stop_nodes,
     stop_simulation,
     trace_of,
 )
+from tools.common.stop import Stop
 from tools.study.realtime_cases import (
     MAX_STOP_S,
     TIMEOUT_FACTOR,
-    Case,
     base_row,
-    make_car,
+    case_key,
     metrics_row,
 )
 from tools.study.realtime_timing import (
@@ -212,29 +208,21 @@ def skipped_share(pooled: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def simulate_case(
-    case: Case, profile: TimingProfile, log_path: Path, codec: Codec
+    case: Stop, profile: TimingProfile, log_path: Path, codec: Codec
 ) -> tuple[metrics.Trace, list[State], StopEnd, dict[str, Any]]:
     """One stop of ``case`` on the simulated bus under ``profile``; the log goes to
     ``log_path``. Returns the plant's 1 ms trace, its states, the stop's end and frame counts."""
-    car = make_car(case)
+    car = case.car()
     samples: list[TraceSample] = []
     plant_config = panic_stop_config(
         car,
         profile.message("WHEEL_SPEED").period_ns,
         max_s=MAX_STOP_S,
-        initial_speed_m_s=case.speed_kmh / 3.6,
+        initial_speed_m_s=case.speed_m_s,
+        hydraulics_authority=case.hydraulics_authority,
         command_timeout_factor=TIMEOUT_FACTOR,
     )
-    ecu_config = EcuConfig(
-        controller=case.controller,
-        controller_options={
-            "mu0": case.mu0,
-            "lambda0": DEFAULT_LAMBDA0,
-            "kappa_per_s": DEFAULT_KAPPA,
-        },
-        trigger="event",
-        timeout_factor=TIMEOUT_FACTOR,
-    )
+    ecu_config = stop_ecu_config(case, trigger="event", timeout_factor=TIMEOUT_FACTOR)
     plant, ecu = stop_nodes(plant_config, ecu_config, codec, trace=samples.append)
     sim = stop_simulation(profile, codec, plant, ecu, ecu_processing_ns=profile.ecu.processing_ns)
     result = run_stop(sim, plant, max_s=MAX_STOP_S, log_path=log_path)
@@ -246,16 +234,16 @@ def simulate_case(
 
 
 def sim_row(
-    case: Case, pooled: Mapping[str, Any], interface: str, seed: int, logs: Path, codec: Codec
+    case: Stop, pooled: Mapping[str, Any], interface: str, seed: int, logs: Path, codec: Codec
 ) -> dict[str, Any]:
     """The simulated twin of a case (:func:`measured_profile`) as a results.json row, with the
     same metrics from its log's ``PLANT_STATE`` under ``plant_state_metrics``."""
     name = f"sim-measured-{interface}"
     data = measured_profile(pooled, name, seed)
     profile = profile_from_dict(data, name=name)
-    log_path = logs / f"{case.key}_sim.log"
+    log_path = logs / f"{case_key(case)}_sim.log"
     trace, states, end, frames = simulate_case(case, profile, log_path, codec)
-    car = make_car(case)
+    car = case.car()
     ws = data["messages"]["WHEEL_SPEED"]
     timing = {
         "name": name,

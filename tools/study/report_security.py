@@ -13,12 +13,12 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from tools.campaign.attacks import AttackCase, attack_cases
-from tools.campaign.cases import Scenario
 from tools.campaign.criteria import Criteria
+from tools.common.stop import Stop
 
 Row = dict[str, Any]
 
-SCENARIO = Scenario(road="dry", speed_kmh=80.0, controller="fblpid", actuator="fast")
+SCENARIO = Stop(road="dry", speed_kmh=80.0, controller="fblpid")
 """The stop the study attacks."""
 
 

@@ -17,7 +17,6 @@ import numpy as np
 
 from ecu.control.pid import LeadLagPid
 from ecu.reference import ReferenceModel
-from plant.actuator import ActuatorParams
 from plant.limits import (
     road_actuator_limited_stopping_distance_m,
     road_min_stopping_distance_m,
@@ -26,15 +25,9 @@ from plant.limits import (
 from plant.params import VehicleParams
 from plant.vehicle import STOP_SPEED_M_S
 from tools.common import metrics
-from tools.common.presets import DEFAULT_KAPPA, ROADS, V0_KMH, RunSpec
-from tools.common.runs import (
-    dbc_resolutions,
-    make_car,
-    make_road_of,
-    run_can,
-    run_continuous,
-    trace_of,
-)
+from tools.common.presets import DEFAULT_KAPPA, ROADS, V0_KMH
+from tools.common.runs import dbc_resolutions, run_can, run_continuous, trace_of
+from tools.common.stop import RunSpec, Stop
 
 TRACE_STEP_S = 2e-3
 """Figures get the trace decimated to this step."""
@@ -102,7 +95,7 @@ def lock_free_torque_nm(mu0: float, lambda0: float, vehicle: VehicleParams, v_m_
 def bounds(spec: RunSpec) -> dict[str, float]:
     """Closed-form distance limits and the lock-free torque limit for the spec's road.
 
-    Both distance limits are taken on the road the plant drives (:func:`make_road`), surface by
+    Both distance limits are taken on the road the plant drives (``Stop.road_model``), surface by
     surface: on dry→ice the change is by travelled distance (:data:`ICE_CHANGE_M`), so the
     limit is the dry closed form up to the change and the icy one from the speed reached there
     (:func:`plant.limits.road_min_stopping_distance_m`; a change by time would first need the
@@ -111,21 +104,21 @@ def bounds(spec: RunSpec) -> dict[str, float]:
     (:func:`plant.limits.road_actuator_limited_stopping_distance_m`). The lock-free torque uses
     the start road's μ0 (the largest on dry→ice, reached at the highest speeds).
     """
-    # The bounds depend on the road, λ0 and τ only, and the actuator bound integrates a
-    # 0.1 ms RK4 over the whole stop (~0.1 s of CPU): computed once per combination.
-    return dict(_bounds(spec.road, spec.lambda0, spec.tau_s))
+    # The bounds depend on the stop only (not on the timing), and the actuator bound
+    # integrates a 0.1 ms RK4 over the whole stop (~0.1 s of CPU): computed once per stop.
+    return dict(_bounds(spec.stop))
 
 
 @cache
-def _bounds(road_name: str, lambda0: float, tau_s: float) -> tuple[tuple[str, float], ...]:
+def _bounds(stop: Stop) -> tuple[tuple[str, float], ...]:
     vehicle = VehicleParams()
-    v1, v2 = V0_KMH / 3.6, STOP_SPEED_M_S
-    first, after = ROADS[road_name]
-    road = make_road_of(road_name, lambda0)
+    v1, v2 = stop.speed_m_s, STOP_SPEED_M_S
+    first, after = ROADS[stop.road]
+    road = stop.road_model()
     mu_low = min(m for m in (first, after) if m is not None)
     speeds = np.linspace(v2, v1, 50)
-    lock_free = max(lock_free_torque_nm(first, lambda0, vehicle, float(v)) for v in speeds)
-    actuator = ActuatorParams(time_constant_s=tau_s)
+    lock_free = max(lock_free_torque_nm(first, stop.lambda0, vehicle, float(v)) for v in speeds)
+    actuator = stop.actuator_params()
     return (
         ("limit_distance_m", road_min_stopping_distance_m(road, vehicle, v1, v2)),
         (
@@ -151,7 +144,8 @@ def _decimate(trace: metrics.Trace, lambda_d: np.ndarray) -> dict[str, list[floa
 
 def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
     """Run ``spec`` and return its results.json row (plus a ``trace`` for the figures)."""
-    car = make_car(spec)
+    stop = spec.stop
+    car = stop.car()
     frames: dict[str, Any] = {}
     if not spec.timing.on_bus:
         states, cmd_t, cmd_nm = run_continuous(spec)
@@ -164,16 +158,16 @@ def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
     row: dict[str, Any] = {
         "key": spec.key,
         "group": spec.group,
-        "controller": spec.controller,
+        "controller": stop.controller,
         "variant": spec.variant,
-        "options": dict(spec.options),
-        "road": spec.road,
-        "mu0": spec.mu0,
-        "lambda0": spec.lambda0,
-        "kappa": spec.kappa,
-        "tau_s": spec.tau_s,
+        "options": stop.tuned_options(),
+        "road": stop.road,
+        "mu0": stop.mu0,
+        "lambda0": stop.lambda0,
+        "kappa": stop.kappa,
+        "tau_s": stop.tau_s,
         "timing": spec.timing.as_dict(),
-        "hydraulics_authority": spec.hydraulics_authority,
+        "hydraulics_authority": stop.hydraulics_authority,
         "stopped": bool(states[-1].v_m_s <= STOP_SPEED_M_S + 1e-9),
     }
     row.update(metrics.run_metrics(trace, lambda_d))

@@ -35,7 +35,7 @@ def test_bench_writes_markdown_and_json(tmp_path: Path) -> None:
 
 
 def test_stop_rows_have_every_loop_and_ratio() -> None:
-    rows = bench_stops([StopCase("dry", 0.01)], repeats=1)
+    rows = bench_stops([StopCase.on("dry", 0.01)], repeats=1)
     (row,) = rows
     for loop in ("sim", "direct", "naive"):
         assert set(row[loop]["speed_x_realtime"]) == SUMMARY_KEYS
@@ -87,7 +87,7 @@ def test_profile_classifies_by_top_level_package() -> None:
 
 
 def test_stop_work_is_the_frames_of_the_stop_and_what_their_receivers_decode() -> None:
-    work = record_stop_work(StopCase("dry", 0.01))
+    work = record_stop_work(StopCase.on("dry", 0.01))
     codec = Codec()
     names = [name for name, _, _ in work.encodes]
     assert len(names) == work.frames_sent
@@ -102,7 +102,7 @@ def test_stop_work_is_the_frames_of_the_stop_and_what_their_receivers_decode() -
 
 
 def test_the_bus_replay_carries_the_stop_frame_for_frame_at_the_same_instants() -> None:
-    case = StopCase("dry", 0.01)
+    case = StopCase.on("dry", 0.01)
     work = record_stop_work(case)
     sim, plant = _sim_stop(case, work.seed, Codec())
     original = _run_until_stopped(sim, plant)

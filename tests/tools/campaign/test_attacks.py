@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -24,10 +25,10 @@ from tools.campaign.attacks import (
     attack_cases,
     run_attack_case,
 )
-from tools.campaign.cases import Scenario
 from tools.campaign.criteria import Criteria
+from tools.common.stop import Stop
 
-SCENARIO = Scenario(road="dry", speed_kmh=80.0, controller="fblpid")
+SCENARIO = Stop(road="dry", speed_kmh=80.0, controller="fblpid")
 MAX_DELTA_COUNTER = 3  # the plant's and the ECU's default
 MODULUS = 15  # E2E Profile 1: counters 0..14
 
@@ -103,7 +104,7 @@ def test_without_secoc_a_crc_flood_switches_abs_off() -> None:
 
 def test_cases_cover_every_attack_and_age_in_both_modes() -> None:
     cases = attack_cases([SCENARIO])
-    names = {(c.attack.name, c.secoc) for c in cases}
+    names = {(c.attack.name, c.stop.secoc) for c in cases}
     assert len(names) == len(cases)
     for secoc in (False, True):
         assert {f"replay-cmd{a}" for a in REPLAY_AGES} <= {n for n, s in names if s is secoc}
@@ -119,7 +120,7 @@ def test_attack_validation() -> None:
         Attack("crc-flood", age=2)
     with pytest.raises(ValueError, match="unknown attack"):
         attack_cases([SCENARIO], kinds=("forge-everything",))
-    case = AttackCase("k", Scenario(controller=None, friction=None), Attack("crc-flood"), False, 1)
+    case = AttackCase("k", Stop(controller=None, friction=None), Attack("crc-flood"), 1)
     with pytest.raises(ValueError, match="our own ECU"):
         run_attack_case(case, Criteria())
 
@@ -130,7 +131,9 @@ def test_distance_ratio_is_finite_for_a_stop() -> None:
 
 
 def _unattacked(secoc: bool) -> dict[str, Any]:
-    return run_attack_case(AttackCase("none", SCENARIO, Attack(), secoc, 3), Criteria())
+    return run_attack_case(
+        AttackCase("none", replace(SCENARIO, secoc=secoc), Attack(), 3), Criteria()
+    )
 
 
 def test_secoc_changes_no_physical_result_of_an_unattacked_stop() -> None:
@@ -243,17 +246,25 @@ def test_a_secured_case_whose_frames_never_reached_the_receiver_is_not_refused()
     # on frames that were never tried.
     import numpy as np
 
+    from dbc.codec import Codec
+    from plant.node import PlantConfig, PlantNode
     from tools.campaign.attacks import AttackRun, judge
+    from tools.campaign.cases import RunRecord
+    from tools.campaign.inject import FaultInjector
 
     case = next(
         c for c in attack_cases([SCENARIO], modes=(True,)) if c.attack.name == "forge-cmd-full"
     )
     t = np.linspace(0.0, 2.0, 201)
+    codec = Codec()
+    injector = FaultInjector(PlantNode(PlantConfig(), codec=codec), codec, seed=1)
+    record = RunRecord(
+        t, np.linspace(22.0, 1.0, 201), np.zeros(201), np.zeros(201), np.zeros(201),
+        stopped=True, stopping_distance_m=30.0, injector=injector,
+    )  # fmt: skip
     run = AttackRun(
-        t, np.linspace(22.0, 1.0, 201), np.zeros(201),
-        stopped=True, stopping_distance_m=30.0,
-        attacker_sent=0, attacker_frames_received=0, attacker_accepted=0,
-        attacker_rejected=0, victim_rejected={"auth": 0}, status_states=[],
+        record, attacker_sent=0, attacker_frames_received=0, attacker_accepted=0,
+        attacker_rejected=0, victim_rejected={"auth": 0},
     )  # fmt: skip
     row = judge(case, run, Criteria())
     assert row["passed"] is False

@@ -11,12 +11,13 @@ from pathlib import Path
 
 import pytest
 
-from tools.campaign.cases import Case, Perturbation, Scenario, sample
+from tools.campaign.cases import Case, Perturbation, sample
 from tools.campaign.criteria import Criteria
 from tools.campaign.runner import run_case, run_local
+from tools.common.stop import Stop
 
 CRIT = Criteria()
-SCENARIOS = [Scenario("dry", 20.0), Scenario("icy", 15.0)]
+SCENARIOS = [Stop(road="dry", speed_kmh=20.0), Stop(road="icy", speed_kmh=15.0)]
 
 
 def _soak(n: int, seed: int) -> list[dict[str, object]]:
@@ -53,9 +54,10 @@ DASK_SCRIPT = """
 import json, sys
 import distributed
 from tools.campaign.runner import run_dask
-from tools.campaign.cases import Case, Perturbation, Scenario, sample
+from tools.campaign.cases import Case, Perturbation, sample
+from tools.common.stop import Stop
 from tools.campaign.criteria import Criteria
-cases = sample([Scenario("dry", 30.0)], 4, seed=5)
+cases = sample([Stop(road="dry", speed_kmh=30.0)], 4, seed=5)
 with distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
     with distributed.Client(cluster) as client:
         rows = run_dask(cases, Criteria(), client)
@@ -76,5 +78,5 @@ def test_dask_local_cluster_gives_the_local_rows() -> None:
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     remote = json.loads(proc.stdout.strip().splitlines()[-1])
-    local = run_local(sample([Scenario("dry", 30.0)], 4, seed=5), CRIT, workers=1)
+    local = run_local(sample([Stop(road="dry", speed_kmh=30.0)], 4, seed=5), CRIT, workers=1)
     assert remote == json.loads(json.dumps(local))

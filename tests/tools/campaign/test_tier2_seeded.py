@@ -10,9 +10,10 @@ from __future__ import annotations
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tools.campaign.cases import Case, Perturbation, Scenario, grid, sample
+from tools.campaign.cases import Case, Perturbation, grid, sample
 from tools.campaign.criteria import Criteria
 from tools.campaign.runner import run_case
+from tools.common.stop import Stop
 
 CRIT = Criteria()
 SETTINGS = settings(
@@ -33,7 +34,7 @@ def test_no_lock_and_distance_within_factor_over_the_envelope(
     period: int, latency: float, jitter: float, loss: float, seed: int
 ) -> None:
     p = Perturbation(period_ms=period, latency_ms=latency, jitter_ms=jitter, loss=loss)
-    row = run_case(Case("prop", Scenario("dry", 80.0), p, seed), CRIT)
+    row = run_case(Case("prop", Stop(road="dry", speed_kmh=80.0), p, seed), CRIT)
     m = row["metrics"]
     assert row["verdicts"]["no_lock"] == "pass", m
     assert row["verdicts"]["distance"] == "pass", m
@@ -50,7 +51,7 @@ def test_fault_is_entered_handed_back_and_recovered(
     kind: str, period: int, at_s: float, seed: int
 ) -> None:
     p = Perturbation(period_ms=period, fault=kind, fault_at_s=at_s, fault_s=0.2)  # type: ignore[arg-type]
-    row = run_case(Case("fault", Scenario("dry", 80.0), p, seed), CRIT)
+    row = run_case(Case("fault", Stop(road="dry", speed_kmh=80.0), p, seed), CRIT)
     v = row["verdicts"]
     for name in ("fault_entry", "handback", "recovery"):
         assert v[name] == "pass", (name, row["metrics"])
@@ -58,14 +59,18 @@ def test_fault_is_entered_handed_back_and_recovered(
 
 
 def test_same_seed_same_row_different_seed_different_draws() -> None:
-    case = sample([Scenario("dry", 50.0)], 1, seed=7)[0]
+    case = sample([Stop(road="dry", speed_kmh=50.0)], 1, seed=7)[0]
     assert run_case(case, CRIT) == run_case(case, CRIT)
-    assert sample([Scenario("dry", 50.0)], 3, seed=7) == sample([Scenario("dry", 50.0)], 3, seed=7)
-    assert sample([Scenario("dry", 50.0)], 3, seed=7) != sample([Scenario("dry", 50.0)], 3, seed=8)
+    assert sample([Stop(road="dry", speed_kmh=50.0)], 3, seed=7) == sample(
+        [Stop(road="dry", speed_kmh=50.0)], 3, seed=7
+    )
+    assert sample([Stop(road="dry", speed_kmh=50.0)], 3, seed=7) != sample(
+        [Stop(road="dry", speed_kmh=50.0)], 3, seed=8
+    )
 
 
 def test_grid_has_every_cell_and_each_fault() -> None:
-    cases = grid([Scenario()], [5, 10], [0, 1, 2], faults=["crc", "sensor-stop"])
+    cases = grid([Stop()], [5, 10], [0, 1, 2], faults=["crc", "sensor-stop"])
     assert len(cases) == 2 * 3 + 2
     assert len({c.key for c in cases}) == len(cases)
     assert len({c.seed for c in cases}) == len(cases)

@@ -16,19 +16,19 @@ from tools.campaign.cases import (
     Case,
     Envelope,
     Perturbation,
-    Scenario,
     case_log_path,
     grid,
     run_sim,
     sample,
 )
+from tools.common.stop import Stop
 from tools.jitter import cli as jitter
 
 SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
 
 
 def test_every_distinct_setting_gets_its_own_name() -> None:
-    s = Scenario("dry", 50.0)
+    s = Stop(road="dry", speed_kmh=50.0)
     knobs = {
         "latency_ms": (0.0, 2.0),
         "loss": (0.0, 0.01),
@@ -50,7 +50,7 @@ def test_every_distinct_setting_gets_its_own_name() -> None:
 
 
 def test_a_case_log_keeps_the_users_suffix(tmp_path: Path) -> None:
-    (case,) = grid([Scenario("dry", 50.0)], [10.0], [0.0])
+    (case,) = grid([Stop(road="dry", speed_kmh=50.0)], [10.0], [0.0])
     for suffix in (".log", ".asc", ".blf"):
         path = case_log_path(str(tmp_path / f"jb{suffix}"), 0, case)
         assert path == str(tmp_path / f"jb-0000-{case.key}{suffix}")
@@ -114,19 +114,19 @@ def test_the_criteria_limit_on_a_mu_jump_lies_between_the_two_surfaces() -> None
     from tools.common.presets import ROADS
 
     vehicle, v1 = VehicleParams(), 50.0 / 3.6
-    jump = grid([Scenario("dry-ice", 50.0)], [10.0], [0.0])[0]
+    jump = grid([Stop(road="dry-ice", speed_kmh=50.0)], [10.0], [0.0])[0]
     dry_mu, icy_mu = ROADS["dry-ice"]
     assert icy_mu is not None
     all_dry = min_stopping_distance_m(dry_mu, vehicle, v1, STOP_SPEED_M_S)
     all_icy = min_stopping_distance_m(icy_mu, vehicle, v1, STOP_SPEED_M_S)
     assert all_dry < limit_distance_m(jump) < all_icy
-    plain = grid([Scenario("dry", 50.0)], [10.0], [0.0])[0]
+    plain = grid([Stop(road="dry", speed_kmh=50.0)], [10.0], [0.0])[0]
     assert limit_distance_m(plain) == all_dry
 
 
 def test_a_sampled_name_spells_out_every_drawn_setting() -> None:
     # The README's rule holds for samples too: each setting off its default is in the name.
-    cases = sample([Scenario("dry", 50.0)], 40, 7, Envelope(fault_share=0.5))
+    cases = sample([Stop(road="dry", speed_kmh=50.0)], 40, 7, Envelope(fault_share=0.5))
     token = {
         "latency_ms": "_L{:g}",
         "loss": "_loss{:g}",
@@ -159,7 +159,7 @@ def test_bus_cases_claim_no_controller_of_ours() -> None:
     assert sim.key == "fblpid_dry_50kmh_T10_J0"
     (bus,) = _cases("--target", "bus", "--latency", "1")
     assert bus.key == "bus_dry_50kmh_T10_J0_L1"
-    assert (bus.scenario.controller, bus.scenario.friction) == (None, None)
+    assert (bus.stop.controller, bus.stop.friction) == (None, None)
     assert (bus.as_dict()["scenario"]["controller"], bus.as_dict()["scenario"]["friction"]) == (
         None,
         None,

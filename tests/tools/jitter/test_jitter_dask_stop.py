@@ -16,13 +16,14 @@ from typing import Any, ClassVar
 import pytest
 
 from tools.campaign import runner as jitter_campaign
-from tools.campaign.cases import Scenario, case_log_path, sample
+from tools.campaign.cases import case_log_path, sample
 from tools.campaign.criteria import Criteria
 from tools.campaign.runner import run_dask, run_local
+from tools.common.stop import Stop
 from tools.jitter import cli as jitter
 from vbus.cli_common import StopRequest
 
-SHORT = [Scenario("dry", 20.0)]
+SHORT = [Stop(road="dry", speed_kmh=20.0)]
 # The grid brake-jitter runs below: two cases that pass (so that only a stop can make exit 1).
 PASSING = ["--roads", "dry", "--speeds", "60", "--periods", "10", "--jitters", "0,1",
            "--faults", ""]  # fmt: skip

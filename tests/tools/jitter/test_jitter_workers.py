@@ -19,9 +19,10 @@ from pathlib import Path
 
 import pytest
 
-from tools.campaign.cases import Scenario, sample
+from tools.campaign.cases import sample
 from tools.campaign.criteria import Criteria
 from tools.campaign.runner import run_local, worker_pool
+from tools.common.stop import Stop
 from vbus.cli_common import StopRequest, run_cli
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -29,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[3]
 # own 120 s per test, so that the test reports the hang itself.
 EXIT_TIMEOUT_S = 60
 # Short stops: the pool tests are about the campaign's plumbing, not the braking.
-SHORT = [Scenario("dry", 20.0)]
+SHORT = [Stop(road="dry", speed_kmh=20.0)]
 
 
 def _handlers_in_a_worker() -> list[int]:

@@ -80,7 +80,7 @@ def test_jitter_takes_secoc_in_simulated_time_and_a_key_on_a_bus(
     assert "--secoc is for simulated time" in capsys.readouterr().err
     args = jitter.build_parser().parse_args(["--secoc", "--periods", "10", "--jitters", "0"])
     cases = jitter.build_cases(args)
-    assert cases and all(c.secoc and c.key.endswith("_secoc") for c in cases)
+    assert cases and all(c.stop.secoc and c.key.endswith("_secoc") for c in cases)
 
 
 def test_study_flags_are_for_their_mode() -> None:

@@ -32,9 +32,9 @@ def test_brake_plant_default_is_conventional_and_unknown_values_are_usage_errors
 
 def test_study_config_key_reaches_every_run_and_is_checked() -> None:
     specs = matrix.build_matrix({**matrix.QUICK_CONFIG, "hydraulics_authority": "brake-by-wire"})
-    assert specs and {s.hydraulics_authority for s in specs} == {"brake-by-wire"}
+    assert specs and {s.stop.hydraulics_authority for s in specs} == {"brake-by-wire"}
     default = matrix.build_matrix(matrix.QUICK_CONFIG)
-    assert {s.hydraulics_authority for s in default} == {"conventional"}
+    assert {s.stop.hydraulics_authority for s in default} == {"conventional"}
     assert [s.key for s in specs] == [s.key for s in default]  # one value per study
     with pytest.raises(matrix.ConfigError, match="hydraulics_authority"):
         matrix.build_matrix({"hydraulics_authority": "boost"})
@@ -46,8 +46,8 @@ def test_jitter_flag_names_the_case_and_configures_the_plant() -> None:
     (bbw,) = jitter.build_cases(
         parser.parse_args([*SMALL, "--hydraulics-authority", "brake-by-wire"])
     )
-    assert plain.scenario.hydraulics == "conventional" and "brake-by-wire" not in plain.key
+    assert plain.stop.hydraulics_authority == "conventional" and "brake-by-wire" not in plain.key
     assert bbw.key == f"{plain.key}_brake-by-wire"
     for case in (plain, bbw):
         plant = make_plant(case, Codec(), [])
-        assert plant.config.hydraulics_authority == case.scenario.hydraulics
+        assert plant.config.hydraulics_authority == case.stop.hydraulics_authority

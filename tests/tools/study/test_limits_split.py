@@ -15,8 +15,8 @@ from plant.params import VehicleParams
 from plant.road import constant, step
 from plant.tyre import DRY, ICY
 from plant.vehicle import STOP_SPEED_M_S
-from tools.common import runs
-from tools.common.presets import ICE_CHANGE_M, RunSpec
+from tools.common.presets import ICE_CHANGE_M
+from tools.common.stop import RunSpec
 from tools.nodes import plant_cli
 from tools.study import rows
 from tools.study.matrix import build_matrix
@@ -78,10 +78,10 @@ def _spec(road: str) -> RunSpec:
 
 def test_study_bounds_and_plant_cli_use_the_road_actually_driven() -> None:
     spec = _spec("dry-ice")
-    road = runs.make_road(spec)
+    road = spec.stop.road_model()
     b = rows.bounds(spec)
     assert b["limit_distance_m"] == road_min_stopping_distance_m(road, CAR, V1, V2)
-    assert b["limit_distance_m"] > 2.0 * min_stopping_distance_m(spec.mu0, CAR, V1, V2)
+    assert b["limit_distance_m"] > 2.0 * min_stopping_distance_m(spec.stop.mu0, CAR, V1, V2)
     assert b["actuator_limit_distance_m"] > b["limit_distance_m"]
     assert plant_cli.closed_form_limit_m("dry-ice", ICE_CHANGE_M, CAR, V1) == pytest.approx(
         b["limit_distance_m"], rel=1e-12

@@ -25,9 +25,10 @@ import pytest
 
 import vbus.sim
 from dbc.frame import Frame
-from tools.campaign.cases import Case, Perturbation, RunRecord, Scenario, run_sim, with_secoc
+from tools.campaign.cases import Case, Perturbation, RunRecord, run_sim, with_secoc
 from tools.common import presets
-from tools.common.runs import make_car, run_can
+from tools.common.runs import run_can
+from tools.common.stop import RunSpec, Stop
 from vbus.frame_time import max_stuff_bits, unstuffed_bits
 
 pytestmark = pytest.mark.slow
@@ -47,12 +48,11 @@ def payload_independent_bus(monkeypatch: pytest.MonkeyPatch) -> None:
 @pytest.mark.usefixtures("payload_independent_bus")
 @pytest.mark.parametrize("timing", ["can-10ms", "can-10ms-loss5", "can-10ms-load50"])
 def test_study_run_is_identical_with_and_without_secoc(timing: str) -> None:
-    spec = presets.RunSpec(
-        "core", "default-fblpid", "fblpid", "dry", 0.03, presets.ALL_TIMINGS[timing]
-    )
-    secured = dataclasses.replace(spec, secoc=True)
-    plain_run = run_can(spec, make_car(spec), 7, None)
-    secured_run = run_can(secured, make_car(secured), 7, None)
+    stop = Stop(road="dry", controller="fblpid", tau_s=0.03)
+    spec = RunSpec("core", "default-fblpid", stop, presets.ALL_TIMINGS[timing])
+    secured = dataclasses.replace(spec, stop=dataclasses.replace(stop, secoc=True))
+    plain_run = run_can(spec, stop.car(), 7, None)
+    secured_run = run_can(secured, secured.stop.car(), 7, None)
     states, cmd_t, cmd_nm, frames = plain_run
     s_states, s_cmd_t, s_cmd_nm, s_frames = secured_run
     assert len(states) > 1000
@@ -63,7 +63,7 @@ def test_study_run_is_identical_with_and_without_secoc(timing: str) -> None:
 
 
 def _jitter_runs() -> tuple[object, object]:
-    scenario = Scenario("icy", 60.0, "fbl", "fast", "nominal")
+    scenario = Stop(road="icy", speed_kmh=60.0, controller="fbl", friction="nominal")
     perturbation = Perturbation(
         period_ms=10.0, jitter_ms=1.0, loss=0.03, duplicate=0.05, fault="crc", fault_rate=0.5
     )
