@@ -5,10 +5,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from plant.errors import InputError, require_positive
+from plant.errors import InputError, range_checked
 
 
 @dataclass(frozen=True, slots=True)
+@range_checked(positive=("time_constant_s", "gain_nm_per_bar", "max_torque_nm"))
 class ActuatorParams:
     """First-order brake actuator, eq. (3): dTb/dt = (kb·Pb − Tb)/τ, with kb·Pb clipped.
 
@@ -27,11 +28,6 @@ class ActuatorParams:
     time_constant_s: float = 0.3
     gain_nm_per_bar: float = 10.0
     max_torque_nm: float = 1200.0
-
-    def __post_init__(self) -> None:
-        require_positive("time_constant_s", self.time_constant_s)
-        require_positive("gain_nm_per_bar", self.gain_nm_per_bar)
-        require_positive("max_torque_nm", self.max_torque_nm)
 
     @classmethod
     def table2(cls) -> ActuatorParams:

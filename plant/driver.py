@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol
 
-from plant.errors import require_non_negative
+from plant.errors import range_checked
 
 
 class DriverProfile(Protocol):
@@ -47,6 +47,7 @@ def _ramp_crossing_s(
 
 
 @dataclass(frozen=True, slots=True)
+@range_checked(non_negative=("pressure_bar", "ramp_s", "start_s"))
 class PanicStop:
     """A panic stop: no pressure until ``start_s``, a linear ramp to ``pressure_bar`` over
     ``ramp_s`` (0 gives a step), then held.
@@ -68,11 +69,6 @@ class PanicStop:
     pressure_bar: float = 150.0
     ramp_s: float = 0.1
     start_s: float = 0.0
-
-    def __post_init__(self) -> None:
-        require_non_negative("pressure_bar", self.pressure_bar)
-        require_non_negative("ramp_s", self.ramp_s)
-        require_non_negative("start_s", self.start_s)
 
     def pressure_at(self, t_s: float) -> float:
         """Driver pressure at time ``t_s`` [bar]."""
@@ -99,6 +95,7 @@ class PanicStop:
 
 
 @dataclass(frozen=True, slots=True)
+@range_checked(non_negative=("pressure_bar", "ramp_s", "start_s", "hold_s", "release_s"))
 class PressHoldRelease:
     """A driver who presses, holds and releases: 0 until ``start_s``, a linear ramp to
     ``pressure_bar`` over ``ramp_s``, held for ``hold_s``, a linear ramp back to 0 over
@@ -123,10 +120,6 @@ class PressHoldRelease:
     start_s: float = 0.0
     hold_s: float = 1.0
     release_s: float = 0.1
-
-    def __post_init__(self) -> None:
-        for name in ("pressure_bar", "ramp_s", "start_s", "hold_s", "release_s"):
-            require_non_negative(name, getattr(self, name))
 
     @property
     def breakpoints_s(self) -> tuple[float, ...]:

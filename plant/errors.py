@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TypeVar
+
+T = TypeVar("T")
+
 
 class PlantError(Exception):
     """Base of every error raised by the plant package."""
@@ -37,3 +42,27 @@ def require_non_negative(name: str, value: float) -> float:
     if x < 0.0:
         raise ParameterError(f"{name} must be >= 0, got {value!r}")
     return x
+
+
+def range_checked(
+    *, positive: tuple[str, ...] = (), non_negative: tuple[str, ...] = ()
+) -> Callable[[type[T]], type[T]]:
+    """Give a parameter class whose checks are ranges of its fields its ``__post_init__``:
+    each field named in ``positive`` finite and > 0, each in ``non_negative`` finite and >= 0
+    (:func:`require_positive`, :func:`require_non_negative`; the first that is not raises
+    :class:`ParameterError`). Goes below ``@dataclass`` (so that the dataclass calls it); a
+    class with further checks writes its own ``__post_init__`` instead."""
+
+    def check(params: object) -> None:
+        for name in positive:
+            require_positive(name, getattr(params, name))
+        for name in non_negative:
+            require_non_negative(name, getattr(params, name))
+
+    def decorate(cls: type[T]) -> type[T]:
+        if "__post_init__" in vars(cls):
+            raise TypeError(f"{cls.__name__} has its own __post_init__")
+        setattr(cls, "__post_init__", check)  # noqa: B010 (not an attribute of type[T])
+        return cls
+
+    return decorate

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from plant.errors import require_non_negative, require_positive
+from plant.errors import range_checked
 
 
 @dataclass(frozen=True, slots=True)
+@range_checked(
+    positive=("mass_kg", "wheel_inertia_kg_m2", "wheel_radius_m", "gravity_m_s2"),
+    non_negative=("drag_coeff_kg_m", "bearing_friction_nm_s"),
+)
 class VehicleParams:
     """Quarter-car parameters; defaults are the paper's Table 2.
 
@@ -34,14 +38,6 @@ class VehicleParams:
     drag_coeff_kg_m: float = 0.856
     bearing_friction_nm_s: float = 0.08
     gravity_m_s2: float = 9.81
-
-    def __post_init__(self) -> None:
-        require_positive("mass_kg", self.mass_kg)
-        require_positive("wheel_inertia_kg_m2", self.wheel_inertia_kg_m2)
-        require_positive("wheel_radius_m", self.wheel_radius_m)
-        require_non_negative("drag_coeff_kg_m", self.drag_coeff_kg_m)
-        require_non_negative("bearing_friction_nm_s", self.bearing_friction_nm_s)
-        require_positive("gravity_m_s2", self.gravity_m_s2)
 
     @property
     def normal_force_n(self) -> float:

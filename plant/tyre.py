@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
-from plant.errors import ParameterError, require_finite, require_non_negative, require_positive
+from plant.errors import ParameterError, range_checked, require_finite, require_positive
 
 
 class FrictionModel(Protocol):
@@ -75,6 +75,7 @@ class PaperFriction:
 
 
 @dataclass(frozen=True, slots=True)
+@range_checked(positive=("c1", "c2"), non_negative=("c3", "c4"))
 class Burckhardt:
     """Burckhardt's model, eq. (5): μ = [c1(1 − e^(−c2 λ)) − c3 λ] · e^(−c4 λ v).
 
@@ -103,12 +104,6 @@ class Burckhardt:
     c2: float
     c3: float
     c4: float = 0.02
-
-    def __post_init__(self) -> None:
-        require_positive("c1", self.c1)
-        require_positive("c2", self.c2)
-        require_non_negative("c3", self.c3)
-        require_non_negative("c4", self.c4)
 
     def mu(self, slip: float, speed_m_s: float) -> float:
         """Eq. (5), extended oddly to λ < 0; speeds below 0 are treated as 0."""
