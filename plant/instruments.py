@@ -47,6 +47,29 @@ HYDRAULICS: tuple[Hydraulics, ...] = ("lag", "valves")
 Signals = dict[str, float | int | str]
 
 
+def option_problem(
+    wheel_sensor: str, vehicle_speed: str, hydraulics: str, hydraulics_authority: str
+) -> str | None:
+    """What is wrong with a combination of the three options, or None if it is valid.
+
+    Valve hydraulics build through the inlet valve from the master cylinder (no pressure
+    source above the driver's), so they need the conventional authority.
+    """
+    for name, value, allowed in (
+        ("wheel_sensor", wheel_sensor, WHEEL_SENSORS),
+        ("vehicle_speed", vehicle_speed, VEHICLE_SPEED_SOURCES),
+        ("hydraulics", hydraulics, HYDRAULICS),
+    ):
+        if value not in allowed:
+            return f"{name} must be one of {', '.join(allowed)}, got {value!r}"
+    if hydraulics == "valves" and hydraulics_authority != "conventional":
+        return (
+            "hydraulics 'valves' builds through the inlet valve from the master cylinder: "
+            "it needs hydraulics_authority 'conventional'"
+        )
+    return None
+
+
 class Instruments:
     """The plant's stateful sensors, fed after every integration step.
 

@@ -58,13 +58,11 @@ from plant.driver import DriverProfile, PanicStop
 from plant.errors import ParameterError
 from plant.hydraulics import AUTHORITIES, Authority, applied_pressure_bar, follows_command
 from plant.instruments import (
-    HYDRAULICS,
-    VEHICLE_SPEED_SOURCES,
-    WHEEL_SENSORS,
     Hydraulics,
     Instruments,
     VehicleSpeedSource,
     WheelSensor,
+    option_problem,
 )
 from plant.params import VehicleParams
 from plant.road import Road, constant
@@ -196,19 +194,11 @@ class PlantConfig:
                 f"hydraulics_authority must be one of {', '.join(AUTHORITIES)}, "
                 f"got {self.hydraulics_authority!r}"
             )
-        for name, value, allowed in (
-            ("wheel_sensor", self.wheel_sensor, WHEEL_SENSORS),
-            ("vehicle_speed", self.vehicle_speed, VEHICLE_SPEED_SOURCES),
-            ("hydraulics", self.hydraulics, HYDRAULICS),
-        ):
-            if value not in allowed:
-                raise ParameterError(f"{name} must be one of {', '.join(allowed)}, got {value!r}")
-        if self.hydraulics == "valves" and self.hydraulics_authority != "conventional":
-            # The modulator has no pressure source above the master cylinder's.
-            raise ParameterError(
-                "hydraulics 'valves' builds through the inlet valve from the master cylinder: "
-                "it needs hydraulics_authority 'conventional'"
-            )
+        problem = option_problem(
+            self.wheel_sensor, self.vehicle_speed, self.hydraulics, self.hydraulics_authority
+        )
+        if problem is not None:
+            raise ParameterError(problem)
 
 
 class PlantNode:

@@ -32,16 +32,15 @@ from pathlib import Path
 from typing import Any, cast
 
 from plant.hydraulics import AUTHORITIES
+from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign import attacks as attack_suite
 from tools.campaign import runner as jitter_campaign
 from tools.campaign.attacks import ATTACK_KINDS, AttackCase, attack_cases
 from tools.campaign.cases import (
-    BUS_PREFIX,
     DEFAULT_FAULTS,
     Case,
     Envelope,
     Perturbation,
-    Scenario,
     case_log_path,
     grid,
     sample,
@@ -55,7 +54,9 @@ from tools.common.cli_args import (
     positive_int,
     probability,
 )
+from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
+from tools.common.stop import BUS_PREFIX, Stop
 from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
 from vbus.log import check_log_path, check_output_dir
 from vbus.secoc_store import add_secoc_key_argument
@@ -70,7 +71,7 @@ DEFAULT_PERIODS_MS = (5.0, 10.0, 20.0)
 DEFAULT_JITTERS_MS = (0.0, 1.0, 2.0)
 ATTACK_ROADS = ("dry",)
 ATTACK_SPEEDS_KMH = (80.0,)
-_OUR_ECU = Scenario()  # the controller and friction of our ECU unless told otherwise
+_OUR_ECU = Stop()  # the controller and friction of our ECU unless told otherwise
 NOT_JUDGED = "*"
 """Marks a table cell whose criterion does not apply to the case."""
 
@@ -143,6 +144,26 @@ def build_parser() -> argparse.ArgumentParser:
         default="conventional",
         help="the plant's hydraulics: conventional (default: the wheel pressure never exceeds "
         "the driver's) or brake-by-wire (the ECU's command even above it)",
+    )
+    p.add_argument(
+        "--wheel-sensor",
+        choices=WHEEL_SENSORS,
+        default="ideal",
+        help="the plant's wheel-speed sensor: ideal (default) or tone-wheel (edge timing)",
+    )
+    p.add_argument(
+        "--vehicle-speed",
+        choices=VEHICLE_SPEED_SOURCES,
+        default="measured",
+        help="measured (default: the ECU is told the true speed) or estimated (the plant sends "
+        "an accelerometer, our ECU estimates the speed; an ECU on the bus must do the same)",
+    )
+    p.add_argument(
+        "--hydraulics",
+        choices=HYDRAULICS,
+        default="lag",
+        help="the plant's hydraulics model: lag (default, --actuator) or valves (inlet/outlet "
+        "valve modulator, conventional authority only)",
     )
     # Defaults None: with --target bus either flag is an error, the ECU there is not ours.
     p.add_argument(
@@ -237,10 +258,13 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
     roads = args.roads or list(ATTACK_ROADS if attacks else DEFAULT_ROADS)
     speeds = args.speeds or list(ATTACK_SPEEDS_KMH if attacks else DEFAULT_SPEEDS_KMH)
     scenarios = [
-        Scenario(r, v, controller, args.actuator, friction, args.hydraulics_authority)
+        Stop(road=r, speed_kmh=v, controller=controller, tau_s=ACTUATOR_TAU[args.actuator],
+             friction=friction, hydraulics_authority=args.hydraulics_authority,
+             wheel_sensor=args.wheel_sensor, vehicle_speed=args.vehicle_speed,
+             hydraulics=args.hydraulics)
         for r in roads
         for v in speeds
-    ]
+    ]  # fmt: skip
     if args.target == "bus" and args.secoc:
         raise ValueError("--secoc is for simulated time; on a bus give --secoc-key FILE")
     if args.target == "sim" and args.secoc_key is not None:
