@@ -121,7 +121,9 @@ def out_of_range_raws(rng: random.Random, rules: MessageRules) -> dict[str, int]
     candidates = [f for f in rules.signals if f.raw_range() != (0, f.mask)]
     f = rng.choice(candidates)
     low, high = f.raw_range()
-    outside = [r for r in (low - 1, high + 1, f.mask) if 0 <= r <= f.mask and not low <= r <= high]
+    first, last = f.raw_domain()
+    tries = (low - 1, high + 1, first, last) if f.signed else (low - 1, high + 1, f.mask)
+    outside = [r for r in tries if first <= r <= last and not low <= r <= high]
     raws[f.name] = rng.choice(outside)
     return raws
 

@@ -94,7 +94,8 @@ def p01_crc(data_id: int, payload_without_crc: bytes) -> int:
 
 @dataclass(frozen=True)
 class SignalField:
-    """One unsigned little-endian signal of a consumed message, read from the DBC."""
+    """One little-endian signal of a consumed message, read from the DBC. A signed signal's
+    raw value is its two's-complement integer (negative below 0), an unsigned one's the bits."""
 
     name: str
     start: int
@@ -105,10 +106,20 @@ class SignalField:
     maximum: float
     raw_low: int
     raw_high: int
+    signed: bool = False
 
     def raw(self, word: int) -> int:
         """The raw value in a payload read as one little-endian integer."""
-        return (word >> self.start) & self.mask
+        bits = (word >> self.start) & self.mask
+        if self.signed and bits > self.mask >> 1:
+            return bits - self.mask - 1
+        return bits
+
+    def raw_domain(self) -> tuple[int, int]:
+        """Every raw value the field's bits can hold."""
+        if self.signed:
+            return -(self.mask + 1) // 2, self.mask >> 1
+        return 0, self.mask
 
     def value(self, raw: int) -> float:
         """Physical value of a raw value (cantools' formula: raw * scale + offset)."""
@@ -123,10 +134,21 @@ def _signal_field(signal: cantools.database.can.Signal) -> SignalField:
     scale, offset = float(signal.scale), float(signal.offset)
     minimum, maximum = float(signal.minimum), float(signal.maximum)
     mask = (1 << signal.length) - 1
-    inside = [r for r in range(mask + 1) if minimum <= r * scale + offset <= maximum]
+    signed = bool(signal.is_signed)
+    domain = range(-(mask + 1) // 2, (mask >> 1) + 1) if signed else range(mask + 1)
+    inside = [r for r in domain if minimum <= r * scale + offset <= maximum]
     assert inside == list(range(inside[0], inside[-1] + 1)), signal.name
     return SignalField(
-        signal.name, signal.start, mask, scale, offset, minimum, maximum, inside[0], inside[-1]
+        signal.name,
+        signal.start,
+        mask,
+        scale,
+        offset,
+        minimum,
+        maximum,
+        inside[0],
+        inside[-1],
+        signed,
     )
 
 
@@ -161,7 +183,7 @@ class MessageRules:
         for signal in message.signals:
             if signal.name in (f"{name}_Freshness", f"{name}_MAC"):
                 continue  # SecOC fields, after the authentic part: no E2E or range check
-            assert signal.byte_order == "little_endian" and not signal.is_signed, signal.name
+            assert signal.byte_order == "little_endian", signal.name
             assert signal.start + signal.length <= 8 * data_length, "outside the E2E data"
             f = _signal_field(signal)
             if signal.name == f"{name}_Counter":
@@ -334,6 +356,17 @@ class FreshnessReference:
 
 def wheel_speed_rules() -> MessageRules:
     return MessageRules.from_dbc("WHEEL_SPEED", ("WheelSpeedValid", "VehicleSpeedValid"))
+
+
+def estimated_wheel_speed_rules() -> MessageRules:
+    """WHEEL_SPEED as an ECU that estimates the vehicle speed supervises it: VehicleSpeed is
+    never read, so only WheelSpeedValid must be 1."""
+    return MessageRules.from_dbc("WHEEL_SPEED", ("WheelSpeedValid",))
+
+
+def long_accel_rules() -> MessageRules:
+    """LONG_ACCEL, consumed by an ECU that estimates the vehicle speed."""
+    return MessageRules.from_dbc("LONG_ACCEL", ("LongAccelValid",))
 
 
 def brake_demand_rules() -> MessageRules:
