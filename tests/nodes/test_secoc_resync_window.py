@@ -41,9 +41,8 @@ def lucky_forgery(frame: Frame, name: str, latest: int) -> Frame:
     return Frame(frame.arbitration_id, bytes(data), frame.is_extended_id)
 
 
-def _plant_after_a_gap() -> tuple[PlantNode, FreshnessTransmitter, int]:
-    """A secured plant whose commands stopped for 100 ms (timed out) and whose ECU ran on 9
-    frames; the first genuine command after the gap has arrived (verified, counter-rejected)."""
+def _plant_in_steady_state() -> tuple[PlantNode, FreshnessTransmitter]:
+    """A secured plant that has taken 10 genuine commands, 10 ms apart, and their sender."""
     plant = PlantNode(PlantConfig(), secoc=SecOcContext(KEY))
     spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
     assert spec is not None
@@ -52,6 +51,14 @@ def _plant_after_a_gap() -> tuple[PlantNode, FreshnessTransmitter, int]:
         frame = ecu.secure(command(counter, 40.0))
         assert frame is not None
         plant.on_frame(frame, (counter + 1) * 10 * MS)
+    assert plant.commands_accepted == 10
+    return plant, ecu
+
+
+def _plant_after_a_gap() -> tuple[PlantNode, FreshnessTransmitter, int]:
+    """A secured plant whose commands stopped for 100 ms (timed out) and whose ECU ran on 9
+    frames; the first genuine command after the gap has arrived (verified, counter-rejected)."""
+    plant, ecu = _plant_in_steady_state()
     for counter in range(10, 19):  # lost: the ECU ran on
         ecu.secure(command(counter, 40.0))
     first = ecu.secure(command(19, 40.0))
@@ -62,14 +69,7 @@ def _plant_after_a_gap() -> tuple[PlantNode, FreshnessTransmitter, int]:
 
 
 def test_a_lucky_forgery_is_refused_by_a_plant_in_steady_state() -> None:
-    plant = PlantNode(PlantConfig(), secoc=SecOcContext(KEY))
-    spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
-    assert spec is not None
-    ecu = FreshnessTransmitter(spec, KEY)
-    for counter in range(10):
-        frame = ecu.secure(command(counter, 40.0))
-        assert frame is not None
-        plant.on_frame(frame, (counter + 1) * 10 * MS)
+    plant, ecu = _plant_in_steady_state()
     forged = lucky_forgery(command(10, 250.0), "BRAKE_PRESSURE_CMD", ecu.latest)
     plant.on_frame(forged, 105 * MS)
     assert plant.commands_accepted == 10 and plant.rejected["auth"] == 1

@@ -67,9 +67,9 @@ from tools.campaign.cases import (
     Case,
     Perturbation,
     RunRecord,
+    case_dict,
     plant_config,
     record,
-    scenario_dict,
 )
 from tools.campaign.criteria import Criteria, limit_distance_m, locked_s
 from tools.campaign.inject import FaultInjector
@@ -104,13 +104,7 @@ class AttackCase:
 
     def as_dict(self) -> dict[str, Any]:
         """The case's description in the JSON output."""
-        return {
-            "key": self.key,
-            "seed": self.seed,
-            "scenario": scenario_dict(self.stop),
-            "attack": asdict(self.attack),
-            "secoc": self.stop.secoc,
-        }
+        return case_dict(self.key, self.seed, self.stop, attack=asdict(self.attack))
 
     def jitter_case(self) -> Case:
         """The same stop as a jitter-suite case at nominal timing (for its plant and limit)."""

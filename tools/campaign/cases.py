@@ -52,6 +52,12 @@ DEFAULT_FAULTS: tuple[FaultKind, ...] = ("frozen-counter", "crc", "sensor-stop")
 """The content faults of a campaign unless told otherwise (grid and sample)."""
 
 
+def case_dict(key: str, seed: int, stop: Stop, **what: Any) -> dict[str, Any]:
+    """A case's description in the JSON output: its key, seed and stop (``scenario``, then
+    ``what`` is done to it: a perturbation, an attack), and whether SecOC was on."""
+    return {"key": key, "seed": seed, "scenario": scenario_dict(stop), **what, "secoc": stop.secoc}
+
+
 def scenario_dict(stop: Stop) -> dict[str, Any]:
     """A case's stop as the suite's JSON ``scenario``: road, start speed, controller, actuator,
     friction knowledge and hydraulics (the settings a campaign varies)."""
@@ -160,13 +166,7 @@ class Case:
 
     def as_dict(self) -> dict[str, Any]:
         """The case's description in the JSON output."""
-        return {
-            "key": self.key,
-            "seed": self.seed,
-            "scenario": scenario_dict(self.stop),
-            "perturbation": asdict(self.perturbation),
-            "secoc": self.stop.secoc,
-        }
+        return case_dict(self.key, self.seed, self.stop, perturbation=asdict(self.perturbation))
 
 
 def with_secoc(cases: Sequence[Case]) -> list[Case]:

@@ -15,11 +15,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import can
 import pytest
 
 from dbc.codec import Codec
 from dbc.frame import Frame
+from tests.helpers.loop_logs import Entry, LoopDelays, add_sample, wheel_speed, write_log
 from tools.study import realtime_twin, report_realtime
 from tools.study.realtime_timing import Record, read_records, send_lateness, timing_of_window
 
@@ -34,6 +34,7 @@ STALL_SEND = 7 * T + 3 * MS
 NEARLY_A_PERIOD = (10, 97 * T // 100)  # slot 10 sent 0.97 T late, just before slot 11's deadline
 LOST = 15  # sent, never received by the ECU
 WS_DELAY, ECU_LAT, CMD_DELAY = 300 * US, 200 * US, 100 * US
+DELAYS = LoopDelays(WS_DELAY, ECU_LAT, CMD_DELAY)
 
 
 def _send_offsets() -> dict[int, int]:
@@ -50,23 +51,7 @@ def _send_offsets() -> dict[int, int]:
 
 
 def _ws(codec: Codec, counter: int, speed: float = 20.0) -> Frame:
-    signals = {"WheelSpeed": speed / 0.3, "VehicleSpeed": speed, "WheelSpeedValid": 1,
-               "VehicleSpeedValid": 1}  # fmt: skip
-    return codec.encode("WHEEL_SPEED", signals, counter)
-
-
-def _cmd(codec: Codec, counter: int) -> Frame:
-    signals = {"PressureCmd": float(counter), "AbsActive": 1, "PressureCmdInvalid": 0}
-    return codec.encode("BRAKE_PRESSURE_CMD", signals, counter)
-
-
-def _write(path: Path, items: list[tuple[int, Frame, bool]]) -> None:
-    with can.Logger(str(path)) as writer:
-        for t_ns, frame, is_rx in sorted(items, key=lambda x: x[0]):  # stable: file order kept
-            writer.on_message_received(
-                can.Message(timestamp=t_ns / 1e9, arbitration_id=frame.arbitration_id,
-                            data=frame.data, is_extended_id=False, is_rx=is_rx)
-            )  # fmt: skip
+    return wheel_speed(codec, counter, speed / 0.3, speed)
 
 
 @pytest.fixture
@@ -74,19 +59,14 @@ def logs(tmp_path: Path) -> tuple[list[Record], list[Record]]:
     codec = Codec()
     # The pause before the stop sends its last frame (standstill) at the stop's first instant,
     # just before the stop's own first frame; the ECU never got it.
-    plant: list[tuple[int, Frame, bool]] = [(BASE_NS + FIRST_LATE, _ws(codec, 9, 0.0), False)]
-    ecu: list[tuple[int, Frame, bool]] = []
+    plant: list[Entry] = [(BASE_NS + FIRST_LATE, _ws(codec, 9, 0.0), False)]
+    ecu: list[Entry] = []
     # One alive counter per frame sent, skipped slots or not (the plant counts frames).
     for counter, (k, offset) in enumerate(sorted(_send_offsets().items())):
-        sent = BASE_NS + offset
-        plant.append((sent, _ws(codec, counter), False))
-        if k == LOST:
-            continue
-        ecu.append((sent + WS_DELAY, _ws(codec, counter), True))
-        ecu.append((sent + WS_DELAY + ECU_LAT, _cmd(codec, counter), False))
-        plant.append((sent + WS_DELAY + ECU_LAT + CMD_DELAY, _cmd(codec, counter), True))
-    _write(tmp_path / "plant.log", plant)
-    _write(tmp_path / "ecu.log", ecu)
+        ws = _ws(codec, counter)
+        add_sample(plant, ecu, codec, BASE_NS + offset, ws, counter, DELAYS, lost=k == LOST)
+    write_log(tmp_path / "plant.log", plant)
+    write_log(tmp_path / "ecu.log", ecu)
     return read_records(tmp_path / "plant.log", codec), read_records(tmp_path / "ecu.log", codec)
 
 

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import can
 import pytest
 
 from dbc.codec import Codec
 from dbc.frame import Frame
+from tests.helpers.loop_logs import Entry, LoopDelays, add_sample, wheel_speed, write_log
 from tools.study import cli as study
 from tools.study import realtime as study_realtime
 from tools.study.realtime import splice_section
@@ -37,27 +37,11 @@ N = 20
 SKIPPED = 7  # the sender skips this slot
 LOST = 12  # this sample never reaches the ECU
 WS_DELAY, ECU_LAT, CMD_DELAY = MS // 2, MS // 5, MS // 10
+DELAYS = LoopDelays(WS_DELAY, ECU_LAT, CMD_DELAY)
 
 
 def _ws(codec: Codec, k: int) -> Frame:
-    signals = {"WheelSpeed": float(k), "VehicleSpeed": 20.0, "WheelSpeedValid": 1,
-               "VehicleSpeedValid": 1}  # fmt: skip
-    return codec.encode("WHEEL_SPEED", signals, k)
-
-
-def _cmd(codec: Codec, k: int) -> Frame:
-    return codec.encode(
-        "BRAKE_PRESSURE_CMD", {"PressureCmd": float(k), "AbsActive": 1, "PressureCmdInvalid": 0}, k
-    )
-
-
-def _write(path: Path, items: list[tuple[int, Frame, bool]]) -> None:
-    with can.Logger(str(path)) as writer:
-        for t_ns, frame, is_rx in sorted(items, key=lambda x: x[0]):
-            writer.on_message_received(
-                can.Message(timestamp=t_ns / 1e9, arbitration_id=frame.arbitration_id,
-                            data=frame.data, is_extended_id=False, is_rx=is_rx)
-            )  # fmt: skip
+    return wheel_speed(codec, k, float(k), 20.0)
 
 
 def _send_time(k: int) -> int:
@@ -67,20 +51,14 @@ def _send_time(k: int) -> int:
 @pytest.fixture
 def logs(tmp_path: Path) -> tuple[list[Record], list[Record]]:
     codec = Codec()
-    plant: list[tuple[int, Frame, bool]] = []
-    ecu: list[tuple[int, Frame, bool]] = []
+    plant: list[Entry] = []
+    ecu: list[Entry] = []
     for k in range(N):
         if k == SKIPPED:
             continue
-        sent = _send_time(k)
-        plant.append((sent, _ws(codec, k), False))
-        if k == LOST:
-            continue
-        ecu.append((sent + WS_DELAY, _ws(codec, k), True))
-        ecu.append((sent + WS_DELAY + ECU_LAT, _cmd(codec, k), False))
-        plant.append((sent + WS_DELAY + ECU_LAT + CMD_DELAY, _cmd(codec, k), True))
-    _write(tmp_path / "plant.log", plant)
-    _write(tmp_path / "ecu.log", ecu)
+        add_sample(plant, ecu, codec, _send_time(k), _ws(codec, k), k, DELAYS, lost=k == LOST)
+    write_log(tmp_path / "plant.log", plant)
+    write_log(tmp_path / "ecu.log", ecu)
     return read_records(tmp_path / "plant.log", codec), read_records(tmp_path / "ecu.log", codec)
 
 
