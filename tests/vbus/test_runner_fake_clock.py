@@ -6,6 +6,7 @@ import can
 import pytest
 
 from dbc.frame import Frame
+from tests.vbus.clocked_bus import ClockedBus
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
 from vbus.errors import NodeError
@@ -15,7 +16,7 @@ MS = 1_000_000
 OFFSET_NS = 1_700_000_000 * 1_000_000_000  # realtime - monotonic of the fake clock
 
 
-class ScriptedBus(can.BusABC):
+class ScriptedBus(ClockedBus):
     """A bus on a FakeClock: ``recv(timeout)`` moves the clock instead of waiting.
 
     ``stall_at_ns``/``stall_ns``: the first wait that reaches that time oversleeps by
@@ -30,12 +31,10 @@ class ScriptedBus(can.BusABC):
         stall_ns: int = 0,
         arrivals: list[tuple[int, can.Message]] | None = None,
     ) -> None:
-        self._clock = clock
+        super().__init__(clock, "scripted")
         self._stall_at_ns = stall_at_ns
         self._stall_ns = stall_ns
         self._arrivals = sorted(arrivals or [], key=lambda item: item[0])
-        self.sent: list[tuple[int, can.Message]] = []
-        super().__init__(channel="scripted")
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         assert timeout is not None, "the runner always waits with a timeout"
@@ -49,12 +48,6 @@ class ScriptedBus(can.BusABC):
             self._stall_at_ns = None
         self._clock.set(target)
         return None
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self.sent.append((self._clock.now_ns(), msg))
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        raise AssertionError("recv is overridden")
 
 
 def _run(node: PingNode, bus: ScriptedBus, clock: FakeClock, **kwargs: object) -> WallRunner:

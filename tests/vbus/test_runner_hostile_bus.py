@@ -19,6 +19,7 @@ import can
 import pytest
 
 from dbc.frame import Frame
+from tests.vbus.clocked_bus import ClockedBus
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
 from vbus.wall import BUS_GONE, BUS_GONE_NS, WallRunner, recv_error_kind
@@ -51,7 +52,7 @@ def _raise(exc: BaseException) -> Event:
     return event
 
 
-class EventBus(can.BusABC):
+class EventBus(ClockedBus):
     """A bus on a FakeClock: one scripted event per ``period_ns``, the first at ``period_ns``.
 
     ``recv(timeout)`` waits (moves the clock) until the next event is due or the timeout ends;
@@ -66,12 +67,11 @@ class EventBus(can.BusABC):
         period_ns: int = MS,
         tail: Event | None = None,
     ) -> None:
-        self._clock = clock
+        super().__init__(clock, "events")
         self._script = list(script)
         self._period_ns = period_ns
         self._next_ns = period_ns
         self._tail = tail
-        super().__init__(channel="events")
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         assert timeout is not None
@@ -88,12 +88,6 @@ class EventBus(can.BusABC):
         if msg is not None:  # stamped on arrival, on the realtime clock
             msg.timestamp = (OFFSET_NS + self._clock.now_ns()) / 1e9
         return msg
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        pass
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        raise AssertionError("recv is overridden")
 
 
 def _good(index: int) -> Event:

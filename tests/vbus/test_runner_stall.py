@@ -18,6 +18,7 @@ import vbus.wall
 from dbc.codec import Codec
 from ecu.node import EcuConfig, EcuNode
 from ecu.status import EcuState
+from tests.vbus.clocked_bus import ClockedBus
 from tests.vbus.wall_dummy_node import PingNode
 from tools.nodes.ecu_cli import EcuMonitor
 from vbus.clock import FakeClock
@@ -27,7 +28,7 @@ MS = 1_000_000
 OFFSET_NS = 1_700_000_000 * 1_000_000_000  # realtime - monotonic of the fake clock
 
 
-class StallBus(can.BusABC):
+class StallBus(ClockedBus):
     """A bus on a FakeClock holding ``arrivals`` (monotonic ns, message), in arrival order.
 
     The process stalls once, from ``stall_at_ns`` for ``stall_ns``: the first wait that reaches
@@ -45,13 +46,11 @@ class StallBus(can.BusABC):
         stall_ns: int = 0,
         frozen: str = "running",
     ) -> None:
-        self._clock = clock
+        super().__init__(clock, "stall")
         self._arrivals = list(arrivals)
         self._stall_at_ns = stall_at_ns
         self._stall_ns = stall_ns
         self._frozen = frozen
-        self.sent: list[tuple[int, can.Message]] = []
-        super().__init__(channel="stall")
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         assert timeout is not None
@@ -71,12 +70,6 @@ class StallBus(can.BusABC):
             return msg
         self._clock.set(target)
         return None
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self.sent.append((self._clock.now_ns(), msg))
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        raise AssertionError("recv is overridden")
 
 
 def _message(frame_id: int, data: bytes, at_ns: int) -> can.Message:
