@@ -28,7 +28,7 @@ from typing import Any
 import can
 
 from vbus.clock import monotonic_s
-from vbus.errors import VbusError
+from vbus.errors import VbusError, one_line
 
 log = logging.getLogger(__name__)
 
@@ -178,7 +178,7 @@ def resolve_bus_settings(
     try:
         config = dict(can.util._create_bus_config(config))
     except (ValueError, TypeError) as exc:
-        raise BusConfigError(f"bad bus configuration: {_one_line(exc)}") from exc
+        raise BusConfigError(f"bad bus configuration: {one_line(exc)}") from exc
     if config.get("channel") is None and name in NEEDS_CHANNEL:
         raise BusConfigError(f"interface {name!r} needs a channel: use -c/--channel")
     return BusSettings(interface=name, config=config, origins=origins)
@@ -243,7 +243,7 @@ def open_resolved_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> c
         bus = can.Bus(ignore_config=True, **settings.config)
     except Exception as exc:  # python-can backends raise anything from OSError to ImportError
         _shut_down_half_built(exc.__traceback__)
-        raise BusConfigError(f"cannot open {name} bus{where}: {_one_line(exc)}") from exc
+        raise BusConfigError(f"cannot open {name} bus{where}: {one_line(exc)}") from exc
     if name != "udp_multicast":
         return bus
     try:
@@ -251,7 +251,7 @@ def open_resolved_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> c
         return EchoFilterBus(bus) if drop_own_echo else bus
     except Exception as exc:
         bus.shutdown()
-        raise BusConfigError(f"cannot set up {name} bus{where}: {_one_line(exc)}") from exc
+        raise BusConfigError(f"cannot set up {name} bus{where}: {one_line(exc)}") from exc
 
 
 def _sources(
@@ -293,7 +293,7 @@ def _file_source(files: Sequence[str], shown: str | None, section: str) -> _Sour
         try:
             read = parser.read(os.path.expanduser(name))
         except (configparser.Error, UnicodeDecodeError) as exc:
-            raise BusConfigError(f"cannot read bus config file {name!r}: {_one_line(exc)}") from exc
+            raise BusConfigError(f"cannot read bus config file {name!r}: {one_line(exc)}") from exc
         if not read or not parser.has_section(section):
             continue
         found = _clean(dict(parser.items(section)))
@@ -312,7 +312,7 @@ def _environment_source(environ: Mapping[str, str], suffix: str) -> _Source:
         try:
             loaded = json.loads(text)
         except ValueError as exc:
-            raise BusConfigError(f"{config_name} is not valid JSON: {_one_line(exc)}") from exc
+            raise BusConfigError(f"{config_name} is not valid JSON: {one_line(exc)}") from exc
         if not isinstance(loaded, dict):
             raise BusConfigError(f"{config_name} must be a JSON object, e.g. '{{\"fd\": true}}'")
         values = _clean(loaded)
@@ -533,11 +533,3 @@ class EchoFilterBus(can.BusABC):
         """Shut down the wrapper and the inner bus."""
         super().shutdown()
         self._inner.shutdown()
-
-
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    cause = exc.__cause__
-    if cause is not None and str(cause) and str(cause) not in text:
-        text += f" ({' '.join(str(cause).split())})"
-    return text

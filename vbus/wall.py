@@ -129,7 +129,7 @@ from dbc.frame import Frame
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import Clock
 from vbus.convert import is_classic_data, to_message
-from vbus.errors import NodeError
+from vbus.errors import NodeError, one_line
 from vbus.log import TimeOrderedLog
 from vbus.node import Node
 
@@ -286,15 +286,6 @@ INTERFACE_RETRY_NS = 1_000_000
 
 def _stamp_of(msg: can.Message) -> float:
     return float(msg.timestamp)
-
-
-def _one_line(exc: BaseException) -> str:
-    """``exc`` (and its cause, when it says more) as one line."""
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    cause = exc.__cause__
-    if cause is not None and str(cause) and str(cause) not in text:
-        text += f" ({type(cause).__name__}: {' '.join(str(cause).split())})"
-    return text
 
 
 def runs_real_time() -> bool:
@@ -563,7 +554,7 @@ class WallRunner:
         buffer until every receive returns junk; counting it would let anyone who can send a
         datagram end the node.) Junk neither starts nor ends a run of interface errors."""
         kind = recv_error_kind(exc)
-        self._count_drop(kind, f"{type(exc).__name__}: {_one_line(exc)}")
+        self._count_drop(kind, f"{type(exc).__name__}: {one_line(exc, cause_type=True)}")
         if kind != "interface_error":
             return  # read again at once: the next datagram may be a good frame
         now = self.now_ns()
@@ -574,7 +565,7 @@ class WallRunner:
         elif now - since >= self._bus_gone_ns:
             self._bus_gone = (
                 f"every receive failed for {(now - since) / 1e9:.1f} s, last "
-                f"{type(exc).__name__}: {_one_line(exc)}"
+                f"{type(exc).__name__}: {one_line(exc, cause_type=True)}"
             )
             self._stop_requested = True
             return
