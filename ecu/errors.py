@@ -1,5 +1,10 @@
 """The ECU's exception family: bad parameters raise, measurements never do."""
 
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
 
 class EcuError(Exception):
     """Base class of every exception raised by the ``ecu`` package."""
@@ -21,3 +26,19 @@ def require(condition: bool, message: str) -> None:
     """
     if not condition:
         raise ParameterError(message)
+
+
+def require_positive(params: object, names: Iterable[str]) -> None:
+    """Raise :class:`ParameterError` naming the first of the fields ``names`` of ``params``
+    that is not a finite number > 0."""
+    for name in names:
+        value = getattr(params, name)
+        require(math.isfinite(value) and value > 0.0, f"{name} must be positive")
+
+
+def require_non_negative(params: object, names: Iterable[str]) -> None:
+    """Raise :class:`ParameterError` naming the first of the fields ``names`` of ``params``
+    that is not a finite number >= 0."""
+    for name in names:
+        value = getattr(params, name)
+        require(math.isfinite(value) and value >= 0.0, f"{name} must be >= 0")

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from ecu.errors import require
+from ecu.errors import require, require_non_negative, require_positive
 
 SlipModel = Literal["corrected", "printed"]
 
@@ -49,23 +49,12 @@ class NominalModel:
     slip_model: SlipModel = "corrected"
 
     def __post_init__(self) -> None:
-        positive = {
-            "mass_kg": self.mass_kg,
-            "wheel_inertia_kg_m2": self.wheel_inertia_kg_m2,
-            "wheel_radius_m": self.wheel_radius_m,
-            "gravity_m_s2": self.gravity_m_s2,
-            "gain_nm_per_bar": self.gain_nm_per_bar,
-            "max_torque_nm": self.max_torque_nm,
-            "lambda0": self.lambda0,
-        }
-        for name, value in positive.items():
-            require(math.isfinite(value) and value > 0.0, f"{name} must be positive")
-        for name, value in {
-            "drag_coeff_kg_m": self.drag_coeff_kg_m,
-            "bearing_friction_nm_s": self.bearing_friction_nm_s,
-            "mu0": self.mu0,
-        }.items():
-            require(math.isfinite(value) and value >= 0.0, f"{name} must be non-negative")
+        require_positive(
+            self,
+            ("mass_kg", "wheel_inertia_kg_m2", "wheel_radius_m", "gravity_m_s2",
+             "gain_nm_per_bar", "max_torque_nm", "lambda0"),
+        )  # fmt: skip
+        require_non_negative(self, ("drag_coeff_kg_m", "bearing_friction_nm_s", "mu0"))
         require(self.slip_model in ("corrected", "printed"), "slip_model: corrected or printed")
 
     @property

@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from ecu.errors import require
+from ecu.errors import require, require_non_negative, require_positive
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,18 +84,12 @@ class SpeedEstimatorParams:
     offset_learning_max_accel_m_s2: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("wheel_radius_m", "wheel_noise_m_s", "wheel_accel_gate_m_s2"):
-            value = getattr(self, name)
-            require(math.isfinite(value) and value > 0.0, f"{name} must be positive")
-        for name in (
-            "accel_noise_m_s2",
-            "bias_walk_m_s2_sqrt_s",
-            "initial_bias_std_m_s2",
-            "gate_floor_m_s",
-            "offset_learning_max_accel_m_s2",
-        ):
-            value = getattr(self, name)
-            require(math.isfinite(value) and value >= 0.0, f"{name} must be >= 0")
+        require_positive(self, ("wheel_radius_m", "wheel_noise_m_s", "wheel_accel_gate_m_s2"))
+        require_non_negative(
+            self,
+            ("accel_noise_m_s2", "bias_walk_m_s2_sqrt_s", "initial_bias_std_m_s2",
+             "gate_floor_m_s", "offset_learning_max_accel_m_s2"),
+        )  # fmt: skip
         require(0.0 <= self.slip_gate < 1.0, "slip_gate must be in [0, 1)")
 
 

@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from ecu.errors import require
+from ecu.errors import require, require_positive
 
 Discretisation = Literal["backward_euler", "tustin"]
 
@@ -60,8 +60,7 @@ class LeadLagPid:
 
     def __post_init__(self) -> None:
         require(math.isfinite(self.kp), "kp must be finite")
-        for name, value in {"ti_s": self.ti_s, "td_s": self.td_s, "psi": self.psi}.items():
-            require(math.isfinite(value) and value > 0.0, f"{name} must be positive")
+        require_positive(self, ("ti_s", "td_s", "psi"))
         require(
             self.discretisation in ("backward_euler", "tustin"),
             "discretisation: backward_euler or tustin",

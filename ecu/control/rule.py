@@ -103,7 +103,7 @@ from typing import Literal
 
 from ecu.control.gate import Gate, Inputs, passive_command, require_dt, sanitise
 from ecu.control.types import Command, Measurement
-from ecu.errors import require
+from ecu.errors import require, require_positive
 from ecu.model import NominalModel
 
 Phase = Literal["build", "hold", "dump", "reapply"]
@@ -187,16 +187,11 @@ class RuleController:
     accel_filter_time_constant_s: float = 0.005
 
     def __post_init__(self) -> None:
-        for name in (
-            "decel_threshold_g",
-            "accel_threshold_g",
-            "dump_rate_bar_s",
-            "reapply_time_s",
-            "pressure_model_time_constant_s",
-            "accel_filter_time_constant_s",
-        ):
-            value = getattr(self, name)
-            require(math.isfinite(value) and value > 0.0, f"{name} must be positive")
+        require_positive(
+            self,
+            ("decel_threshold_g", "accel_threshold_g", "dump_rate_bar_s", "reapply_time_s",
+             "pressure_model_time_constant_s", "accel_filter_time_constant_s"),
+        )  # fmt: skip
         require(
             0.0 < self.release_slip < self.dump_slip <= self.lock_slip < 1.0,
             "0 < release_slip < dump_slip <= lock_slip < 1",
