@@ -104,6 +104,14 @@ def _sender(name: str, key: bytes) -> FreshnessTransmitter:
     return FreshnessTransmitter(spec, key)
 
 
+def _secured_ecu(seed: int) -> tuple[bytes, EcuNode, EcuReference]:
+    """A SecOC key of ``seed``, an ECU secured with it (recording its controller's inputs) and
+    the reference receiver with the same key."""
+    key = key_for(seed)
+    ecu = EcuNode(codec=CODEC, controller=RecordingController(), secoc=SecOcContext(key))
+    return key, ecu, EcuReference.default(key=key)
+
+
 def _ecu_senders(key: bytes, range_p: float = GENUINE_RANGE_P) -> list[GenuineSender]:
     # WHEEL_SPEED is not secured (the DBC): its sender has no transmitter.
     assert CODEC.secoc_spec("WHEEL_SPEED") is None
@@ -253,9 +261,7 @@ def test_a_garbage_flood_on_brake_demand_never_faults_an_ecu_with_secoc() -> Non
     # 8 garbage frames per 10 ms (800 per second, about 30 times what kept an E2E-only ECU in
     # FAULT) on BRAKE_DEMAND: every genuine frame is accepted, the ECU never leaves
     # STANDBY/ACTIVE once initialised; without SecOC the same traffic faults it.
-    key = key_for(12)
-    ecu = EcuNode(codec=CODEC, controller=RecordingController(), secoc=SecOcContext(key))
-    ref = EcuReference.default(key=key)
+    key, ecu, ref = _secured_ecu(12)
     traffic = Traffic()
     tally = drive_ecu(ecu, ref, _flooded_demand(12, key, 8, traffic), labels=traffic)
     assert tally.states == {"INIT", "HEALTHY"} and tally.fault_entries == 0
@@ -323,9 +329,7 @@ def test_a_jump_beyond_8_bits_at_the_ecu_is_bridged_after_the_timeout() -> None:
     # The same at the ECU's BRAKE_DEMAND (20 ms, timeout 80 ms), WHEEL_SPEED on time: FAULT by
     # the BRAKE_DEMAND timeout, then recovery once its frames are bridged; node and reference
     # agree on every frame (the harness; the genuine frames refused are the documented jump).
-    key = key_for(78)
-    ecu = EcuNode(codec=CODEC, controller=RecordingController(), secoc=SecOcContext(key))
-    ref = EcuReference.default(key=key)
+    key, ecu, ref = _secured_ecu(78)
     ws, bd = _ecu_senders(key, range_p=0.0)
     rng = random.Random("jump")
     verdicts: list[str | None] = []
@@ -367,9 +371,7 @@ def test_a_timeout_is_registered_before_a_garbage_frame_that_arrives_after_it() 
     # (as for a frame that decodes): the timeout is registered at that instant with the
     # rejections since the last valid frame, none, and the garbage after it, an integrity
     # rejection on a hostile bus, is counted only: the status reports a timeout, no CRC fault.
-    key = key_for(13)
-    ecu = EcuNode(codec=CODEC, controller=RecordingController(), secoc=SecOcContext(key))
-    ref = EcuReference.default(key=key)
+    key, ecu, ref = _secured_ecu(13)
     ws, bd = _ecu_senders(key, range_p=0.0)
     rng = random.Random("timeout-first")
     bd_times = [k * 20 * MS for k in range(10)] + [310 * MS, 330 * MS]
