@@ -49,18 +49,22 @@ class Lines:
         thread.start()
         self._threads.append(thread)
 
-    def wait_for(self, name: str, pattern: str, timeout_s: float = 30.0) -> str:
-        """Block until stream ``name`` prints a line matching ``pattern``; return the line."""
+    def wait_for(
+        self, name: str, pattern: str, timeout_s: float = 30.0, *, new_only: bool = False
+    ) -> str:
+        """Block until stream ``name`` prints a line matching ``pattern``; return the line.
+        A line already read counts too, unless ``new_only`` (then only one read from now)."""
         regex = re.compile(pattern)
-        for line in self.seen.get(name, []):
+        for line in [] if new_only else self.seen.get(name, []):
             if regex.search(line):
                 return line
         while True:
             try:
                 who, line = self.queue.get(timeout=timeout_s)
             except queue.Empty:
+                what = "new " if new_only else ""
                 raise AssertionError(
-                    f"{name} printed no {pattern!r} within {timeout_s} s"
+                    f"{name} printed no {what}{pattern!r} within {timeout_s} s"
                 ) from None
             if line is None:
                 if who == name:

@@ -11,8 +11,6 @@ from it is among its own sent frames, in order, up to the last one.
 
 from __future__ import annotations
 
-import queue
-import re
 import signal
 import time
 from pathlib import Path
@@ -33,23 +31,6 @@ BUS = ["-i", "udp_multicast", "-c", "239.74.163.2"]
 ECU_FLAGS = ["--controller", "fbl", "--timeout-factor", "25"]
 PLANT_FLAGS = ["--road", "icy", "--speed-kmh", "80", "--actuator", "fast"]
 PLANT_FLAGS += ["--command-timeout-factor", "10"]
-
-
-def _wait_new(lines: Lines, name: str, pattern: str, timeout_s: float = 30.0) -> str:
-    """Like :meth:`Lines.wait_for`, but only a line not consumed yet counts."""
-    regex = re.compile(pattern)
-    while True:
-        try:
-            who, line = lines.queue.get(timeout=timeout_s)
-        except queue.Empty:
-            raise AssertionError(f"{name} printed no new {pattern!r} in {timeout_s} s") from None
-        if line is None:
-            if who == name:
-                raise AssertionError(f"{name} ended without printing {pattern!r}")
-            continue
-        lines.seen.setdefault(who, []).append(line)
-        if who == name and regex.search(line):
-            return line
 
 
 def _wait_file_size(path: Path, size: int, timeout_s: float) -> None:
@@ -117,13 +98,13 @@ def test_sigterm_mid_stop_leaves_complete_logs(tmp_path: Path, suffixes: dict[st
         lines.follow("plant-err", plant.stderr)
         # The plant stands parked until the ECU reports STANDBY, then brakes: ACTIVE is the
         # ECU controlling slip, seconds before this stop on ice can end.
-        _wait_new(lines, "ecu", r"-> ACTIVE", timeout_s=30)
+        lines.wait_for("ecu", r"-> ACTIVE", timeout_s=30, new_only=True)
         # And a second or so into it: the ECU's candump log has been flushed twice (8 KiB of
         # buffered lines at a time, some 300 frames a second).
         _wait_file_size(logs["ecu"], 16 * 1024, timeout_s=10)
         stop_process(plant, signal.SIGTERM)
         # The ECU still runs: it logs the plant's last frames, then faults on their absence.
-        _wait_new(lines, "ecu", r"-> FAULT \(faults [^)]*FaultRxTimeout", timeout_s=10)
+        lines.wait_for("ecu", r"-> FAULT \(faults [^)]*FaultRxTimeout", timeout_s=10, new_only=True)
         stop_process(ecu, signal.SIGTERM)
     lines.close()
     plant_err, ecu_err = lines.text("plant-err"), lines.text("ecu")
