@@ -9,6 +9,7 @@ from pathlib import Path
 import can
 import pytest
 
+from tests.vbus.multicast_bus import MulticastLike
 from vbus.busconfig import BusConfigError, EchoFilterBus, open_bus
 
 
@@ -81,30 +82,10 @@ def test_config_file_and_environment_fill_in(
         bus.shutdown()
 
 
-class _MulticastLike(can.BusABC):
-    """Like udp_multicast: every member, the sender included, gets each frame, channel kept."""
-
-    def __init__(self, members: list[queue.Queue[can.Message]]) -> None:
-        self._members = members
-        self._queue: queue.Queue[can.Message] = queue.Queue()
-        members.append(self._queue)
-        super().__init__(channel="mc")
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        for member in self._members:
-            member.put(msg)
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        try:
-            return self._queue.get(timeout=timeout), False
-        except queue.Empty:
-            return None, False
-
-
 def test_echo_filter_drops_own_frames_and_keeps_a_peers_identical_ones() -> None:
     members: list[queue.Queue[can.Message]] = []
-    mine = EchoFilterBus(_MulticastLike(members))
-    peer = EchoFilterBus(_MulticastLike(members))
+    mine = EchoFilterBus(MulticastLike(members))
+    peer = EchoFilterBus(MulticastLike(members))
     try:
         frame = can.Message(arbitration_id=0x123, data=b"\x01\x02", is_extended_id=False)
         for _ in range(3):

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import gc
-import queue
 import time
 
 import can
 
 from dbc.frame import Frame
+from tests.vbus.multicast_bus import MulticastLike
 from tests.vbus.test_runner_fake_clock import OFFSET_NS, ScriptedBus
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import FakeClock
@@ -62,25 +62,8 @@ def test_settle_runs_after_the_answer_is_sent_and_the_heap_is_frozen_meanwhile()
     assert [m.timestamp for _, m in bus.sent] == [m.timestamp for _, m in arrivals]
 
 
-class _Loop(can.BusABC):
-    """Every frame sent comes back to the sender (as udp_multicast does)."""
-
-    def __init__(self) -> None:
-        self._queue: queue.Queue[can.Message] = queue.Queue()
-        super().__init__(channel="loop")
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._queue.put(msg)
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        try:
-            return self._queue.get(timeout=timeout), False
-        except queue.Empty:
-            return None, False
-
-
 def test_echo_filter_waits_out_the_timeout_after_dropping_an_echo() -> None:
-    bus = EchoFilterBus(_Loop())
+    bus = EchoFilterBus(MulticastLike())
     try:
         bus.send(can.Message(arbitration_id=1, data=b"\x01", is_extended_id=False))
         start = time.monotonic()
@@ -99,7 +82,7 @@ def test_echo_filter_waits_out_the_timeout_after_dropping_an_echo() -> None:
 
 
 def test_echo_filter_honours_filters_set_on_it() -> None:
-    bus = EchoFilterBus(_Loop())
+    bus = EchoFilterBus(MulticastLike())
     try:
         bus.set_filters([{"can_id": 0x2, "can_mask": 0x7FF, "extended": False}])
         for arbitration_id in (1, 2):
