@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import can
@@ -61,24 +62,25 @@ def _check(out_dir: Path, returncode: int) -> None:
     assert returncode == (0 if all(r["passed"] for r in doc["cases"]) else 1)
 
 
-@pytest.mark.netns
-def test_bus_target_against_an_ecu_process_over_udp_multicast(tmp_path: Path) -> None:
-    reason = netns_unavailable_reason()
-    if reason is not None:
-        pytest.skip(reason)
-    bus = ["-i", "udp_multicast", "-c", "239.74.163.11"]
-    with private_netns() as ns:
-        ecu = ns.popen(
-            [sys.executable, str(ECU), "--node", "ecu", "--announce", "1", *bus],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=ROOT,
-        )
+def _suite_against_ecu(
+    bus: list[str],
+    suite_args: list[str],
+    popen: Callable[..., subprocess.Popen[str]],
+    run: Callable[..., subprocess.CompletedProcess[str]],
+) -> subprocess.CompletedProcess[str]:
+    """The suite's bus target (``run``) against an ECU process (``popen``, stopped after the
+    suite) on ``bus``, once the ECU has announced itself."""
+    ecu = popen(
+        [sys.executable, str(ECU), "--node", "ecu", "--announce", "1", *bus],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+    )
+    with ecu:
         assert ecu.stdout is not None and ecu.stdout.readline().startswith("ticks")
-        log = tmp_path / "jb.asc"
-        suite = ns.run(
-            [sys.executable, *SUITE, *bus, "--out", str(tmp_path), "--log", str(log)],
+        suite = run(
+            [sys.executable, *SUITE, *bus, *suite_args],
             check=False,
             capture_output=True,
             text=True,
@@ -87,6 +89,20 @@ def test_bus_target_against_an_ecu_process_over_udp_multicast(tmp_path: Path) ->
         )
         ecu.terminate()
         ecu.communicate(timeout=30)
+    return suite
+
+
+@pytest.mark.netns
+def test_bus_target_against_an_ecu_process_over_udp_multicast(tmp_path: Path) -> None:
+    reason = netns_unavailable_reason()
+    if reason is not None:
+        pytest.skip(reason)
+    bus = ["-i", "udp_multicast", "-c", "239.74.163.11"]
+    log = tmp_path / "jb.asc"
+    with private_netns() as ns:
+        suite = _suite_against_ecu(
+            bus, ["--out", str(tmp_path), "--log", str(log)], ns.popen, ns.run
+        )
     assert suite.returncode in (0, 1), suite.stderr
     assert "cases passed" in suite.stdout
     _check(tmp_path, suite.returncode)
@@ -102,22 +118,6 @@ def test_bus_target_against_an_ecu_process_over_udp_multicast(tmp_path: Path) ->
 @pytest.mark.vcan
 def test_bus_target_against_an_ecu_process_on_vcan(tmp_path: Path) -> None:
     bus = ["-i", "socketcan", "-c", "vcan0"]
-    with subprocess.Popen(
-        [sys.executable, str(ECU), "--node", "ecu", "--announce", "1", *bus],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        cwd=ROOT,
-    ) as ecu:
-        assert ecu.stdout is not None and ecu.stdout.readline().startswith("ticks")
-        suite = subprocess.run(
-            [sys.executable, *SUITE, *bus, "--out", str(tmp_path)],
-            capture_output=True,
-            text=True,
-            timeout=90,
-            cwd=ROOT,
-        )
-        ecu.terminate()
-        ecu.communicate(timeout=30)
+    suite = _suite_against_ecu(bus, ["--out", str(tmp_path)], subprocess.Popen, subprocess.run)
     assert suite.returncode in (0, 1), suite.stderr
     _check(tmp_path, suite.returncode)
