@@ -70,6 +70,7 @@ from tools.campaign.attack_node import (
 from tools.campaign.cases import Case, Perturbation, Scenario, plant_config, record
 from tools.campaign.criteria import Criteria, limit_distance_m, locked_s
 from tools.campaign.inject import FaultInjector
+from tools.campaign.records import AttackCaseRecord, AttackMetrics, AttackRow
 from tools.common.runs import run_stop, stop_nodes, stop_simulation
 from vbus.secoc_store import run_key
 
@@ -236,7 +237,7 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
     )  # fmt: skip
 
 
-def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
+def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> AttackRow:
     """The row of one attack case: what the attack did and, with SecOC, the verdict.
 
     With SecOC: ``passed`` iff frames of the attacker reached the receiver, none was
@@ -254,22 +255,22 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     start_ns = round(case.attack.start_s * 1e9)
     after = [state for t, state in run.status_states if t >= start_ns]
     fault_share = (sum(s == "FAULT" for s in after) / len(after)) if after else 0.0
-    m: dict[str, Any] = {
-        "stopped": run.stopped,
-        "stopping_distance_m": run.stopping_distance_m,
-        "limit_distance_m": limit,
-        "distance_ratio": (run.stopping_distance_m or math.inf) / limit,
-        "lock_s": locked_s(run.t_s, run.slip, run.v_m_s, crit),
-        "attacker_sent": run.attacker_sent,
-        "attacker_frames_received": run.attacker_frames_received,
-        "forged_accepted": run.attacker_accepted,
-        "victim_rejected": run.victim_rejected,
-        "fault_share": fault_share,
-    }
     # Genuine frames the receiver rejected: the attack's side effect on the real sender (a
     # counter resynchronised on a replayed or forged frame rejects the genuine one after it).
     genuine_rejected = sum(run.victim_rejected.values()) - run.attacker_rejected
-    m["genuine_rejected"] = genuine_rejected
+    m = AttackMetrics(
+        stopped=run.stopped,
+        stopping_distance_m=run.stopping_distance_m,
+        limit_distance_m=limit,
+        distance_ratio=(run.stopping_distance_m or math.inf) / limit,
+        lock_s=locked_s(run.t_s, run.slip, run.v_m_s, crit),
+        attacker_sent=run.attacker_sent,
+        attacker_frames_received=run.attacker_frames_received,
+        forged_accepted=run.attacker_accepted,
+        victim_rejected=run.victim_rejected,
+        fault_share=fault_share,
+        genuine_rejected=genuine_rejected,
+    )
     judged = case.secoc and case.attack.target in SECURED
     if run.attacker_accepted:
         verdict = "ACCEPTED" if judged else "taken over"
@@ -284,34 +285,33 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> dict[str, Any]:
     passed: bool | None = None
     if judged:
         passed = run.attacker_accepted == 0 and run.attacker_frames_received > 0 and run.stopped
-    return {**case.as_dict(), "passed": passed, "verdict": verdict, "metrics": m}
+    case_record = AttackCaseRecord.from_json(case.as_dict(), case.key)
+    return AttackRow(case=case_record, passed=passed, verdict=verdict, metrics=m)
 
 
-def run_attack_case(
-    case: AttackCase, criteria: Criteria, log_path: str | None = None
-) -> dict[str, Any]:
+def run_attack_case(case: AttackCase, criteria: Criteria, log_path: str | None = None) -> AttackRow:
     """Run and judge one case (a picklable top-level function)."""
     return judge(case, run_attack(case, log_path), criteria)
 
 
-def summary(rows: Sequence[dict[str, Any]]) -> str:
+def summary(rows: Sequence[AttackRow]) -> str:
     """The attack table: one line per case, then the SecOC verdict count."""
-    width = max([len("case"), *(len(r["key"]) for r in rows)])
+    width = max([len("case"), *(len(r.case.key) for r in rows)])
     head = (
         f"{'case':{width}} {'verdict':27} {'forged ok':>9} {'sent':>5} {'dist/lim':>8} "
         f"{'lock s':>7} {'FAULT %':>7}"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
-        m = r["metrics"]
+        m = r.metrics
         lines.append(
-            f"{r['key']:{width}} {r['verdict']:27} {m['forged_accepted']:9d} "
-            f"{m['attacker_sent']:5d} {m['distance_ratio']:8.3f} {m['lock_s']:7.3f} "
-            f"{100 * m['fault_share']:7.1f}"
+            f"{r.case.key:{width}} {r.verdict:27} {m.forged_accepted:9d} "
+            f"{m.attacker_sent:5d} {m.distance_ratio:8.3f} {m.lock_s:7.3f} "
+            f"{100 * m.fault_share:7.1f}"
         )
-    judged = [r for r in rows if r["passed"] is not None]
+    judged = [r for r in rows if r.passed is not None]
     if judged:
-        n_pass = sum(bool(r["passed"]) for r in judged)
+        n_pass = sum(bool(r.passed) for r in judged)
         lines.append(f"{n_pass}/{len(judged)} SecOC cases refused every attacker frame")
     lines.append("E2E-only cases are not judged: they show what each attack does without SecOC")
     return "\n".join(lines)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import itertools
 import random
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -36,7 +36,9 @@ from plant.params import VehicleParams
 from plant.road import Road
 from plant.vehicle import STOP_SPEED_M_S
 from tools.campaign.inject import FAULT_KINDS, ContentFault, FaultInjector, FaultKind
+from tools.campaign.records import WallStats
 from tools.common.presets import ACTUATORS, DEFAULT_KAPPA, DEFAULT_LAMBDA0, MAX_RUN_S, ROADS
+from tools.common.records import ABSENT, Absent
 from tools.common.runs import BACKGROUND_IDS, make_road_of, run_stop, stop_nodes, stop_simulation
 from vbus.presets import profile_from_dict
 from vbus.secoc_store import run_key
@@ -345,7 +347,11 @@ class RunRecord:
     injector: FaultInjector
     dropped_inputs: int = 0
     ecu_rejected: int | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
+    #: Simulated target: the bus's utilisation and our ECU's final state (the row's fields).
+    bus_utilisation: float | Absent = ABSENT
+    ecu_final_state: str | Absent = ABSENT
+    #: Bus target: the wall-clock runner's tick statistics.
+    wall: WallStats | Absent = ABSENT
 
 
 def plant_config(case: Case) -> PlantConfig:
@@ -437,5 +443,6 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
     rec = record(plant, injector, samples)
     rec.dropped_inputs = sum(result.counters[n].dropped for n in INPUTS if n in result.counters)
     rec.ecu_rejected = ecu.rejected_total
-    rec.extra = {"bus_utilisation": result.utilisation, "ecu_final_state": ecu.state.value}
+    rec.bus_utilisation = result.utilisation
+    rec.ecu_final_state = ecu.state.value
     return rec

@@ -38,9 +38,8 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,10 +47,13 @@ from numpy.typing import NDArray
 from plant.limits import road_min_stopping_distance_m
 from plant.params import VehicleParams
 from plant.vehicle import STOP_SPEED_M_S
+from tools.campaign import records
 from tools.campaign.cases import Case, RunRecord
+from tools.campaign.records import CaseRecord, JitterMetrics, JitterRow, JitterVerdicts
 from tools.common.config_file import read_table
+from tools.common.records import ABSENT, Absent, Record, described
 
-Verdict = str  # "pass" | "fail" | "n/a"
+Verdict = records.Verdict
 
 
 class CriteriaError(ValueError):
@@ -59,18 +61,33 @@ class CriteriaError(ValueError):
 
 
 @dataclass(frozen=True, slots=True)
-class Criteria:
-    """The thresholds (module docstring). Times in s, speeds in km/h, pressure in bar."""
+class Criteria(Record):
+    """The thresholds of the criteria (module docstring); the ``criteria`` of results.json."""
 
-    lock_slip: float = 0.9
-    lock_min_speed_kmh: float = 4.0
-    max_lock_s: float = 0.05
-    lock_grace_s: float = 1.5
-    distance_factor: float = 1.3
-    fault_within_s: float = 0.15
-    handback_within_s: float = 0.1
-    handback_tolerance_bar: float = 1.0
-    recover_within_s: float = 0.3
+    lock_slip: float = described("slip λ above which the wheel counts as locked [-]", default=0.9)
+    lock_min_speed_kmh: float = described(
+        "a lock counts only while the car is faster than this [km/h]", default=4.0
+    )
+    max_lock_s: float = described("no_lock: most locked time allowed [s]", default=0.05)
+    lock_grace_s: float = described(
+        "fault cases: the degraded window lasts this long after the recovery [s]", default=1.5
+    )
+    distance_factor: float = described(
+        "distance: most stopping distance allowed, × the closed-form limit [-]", default=1.3
+    )
+    fault_within_s: float = described(
+        "fault_entry: FAULT reported within this of the first bad frame [s]", default=0.15
+    )
+    handback_within_s: float = described(
+        "handback: the driver's pressure applies from this after the first bad frame [s]",
+        default=0.1,
+    )
+    handback_tolerance_bar: float = described(
+        "handback: largest |applied − driver| pressure allowed [bar]", default=1.0
+    )
+    recover_within_s: float = described(
+        "recovery: STANDBY or ACTIVE within this after the fault ended [s]", default=0.3
+    )
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -81,10 +98,6 @@ class Criteria:
                 raise CriteriaError(f"{f.name}: must be a finite number >= 0, got {value!r}")
         if self.distance_factor < 1.0:
             raise CriteriaError("distance_factor must be at least 1 (the closed form is a limit)")
-
-    def as_dict(self) -> dict[str, float]:
-        """The criteria as plain data (for the JSON output)."""
-        return asdict(self)
 
 
 def load_criteria(path: str | Path | None) -> Criteria:
@@ -127,27 +140,21 @@ def locked_s(
     return float(np.sum(dt[locked]))
 
 
-def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> dict[str, Any]:
+def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
     """Every criterion's verdict and the figures behind it (one row of the JSON output)."""
     p = case.perturbation
     faulted = [t / 1e9 for t in rec.injector.fault_times_ns]
     status = rec.injector.recording.status
     v: dict[str, Verdict] = {}
-    m: dict[str, Any] = {"stopped": rec.stopped, "stopping_distance_m": rec.stopping_distance_m}
     limit = limit_distance_m(case)
-    m["limit_distance_m"] = limit
-    m["distance_ratio"] = (rec.stopping_distance_m or math.inf) / limit
-    m["max_rejected_reported"] = max((s.rejected for s in status), default=0)
-    # Evidence that the ECU answered at all: statuses reached the injector, commands the plant.
-    m["status_frames"] = len(status)
-    m["commands_received"] = rec.injector.recording.commands
-    m["faulted_frames"] = len(faulted)
-    m["ecu_rejected_internal"] = rec.ecu_rejected
+    distance_ratio = (rec.stopping_distance_m or math.inf) / limit
+    fault_entry_s: float | Absent | None = ABSENT
+    handback_error_bar: float | Absent | None = ABSENT
+    recovery_s: float | Absent | None = ABSENT
+    expected: int | Absent = ABSENT
     exclude: tuple[float, float] | None = None
     if p.fault == "none" or not faulted:
-        v["distance"] = (
-            "pass" if rec.stopped and m["distance_ratio"] <= crit.distance_factor else "fail"
-        )
+        v["distance"] = "pass" if rec.stopped and distance_ratio <= crit.distance_factor else "fail"
         for name in ("fault_entry", "handback", "recovery", "rejections_counted"):
             v[name] = "n/a"
     else:
@@ -156,17 +163,17 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> dict[str, Any]:
         entry = next(
             (s.t_ns / 1e9 for s in status if s.t_ns / 1e9 >= t_on and s.state == "FAULT"), None
         )
-        m["fault_entry_s"] = None if entry is None else entry - t_on
+        fault_entry_s = None if entry is None else entry - t_on
         v["fault_entry"] = (
             "pass" if entry is not None and entry - t_on <= crit.fault_within_s else "fail"
         )
         window = (rec.t_s >= t_on + crit.handback_within_s) & (rec.t_s < t_off)
         err = np.abs(rec.applied_bar[window] - rec.driver_bar[window])
-        m["handback_error_bar"] = float(err.max()) if err.size else None
+        handback_error_bar = float(err.max()) if err.size else None
         v["handback"] = (
             "n/a"
-            if not err.size
-            else ("pass" if m["handback_error_bar"] <= crit.handback_tolerance_bar else "fail")
+            if handback_error_bar is None
+            else ("pass" if handback_error_bar <= crit.handback_tolerance_bar else "fail")
         )
         back = next(
             (
@@ -176,29 +183,54 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> dict[str, Any]:
             ),
             None,
         )
-        m["recovery_s"] = None if back is None else back - t_off
+        recovery_s = None if back is None else back - t_off
         end_t = float(rec.t_s[-1]) if rec.t_s.size else 0.0
         if back is not None:
             v["recovery"] = "pass" if back - t_off <= crit.recover_within_s else "fail"
         else:
             v["recovery"] = "n/a" if end_t < t_off + crit.recover_within_s else "fail"
         exclude = (t_on, (back if back is not None else end_t) + crit.lock_grace_s)
-        v["rejections_counted"] = _counted(case, rec, faulted, m)
-    m["lock_s"] = locked_s(rec.t_s, rec.slip, rec.v_m_s, crit, exclude)
-    v["no_lock"] = "pass" if m["lock_s"] <= crit.max_lock_s else "fail"
+        v["rejections_counted"], expected = _counted(case, rec, faulted)
+    lock_s = locked_s(rec.t_s, rec.slip, rec.v_m_s, crit, exclude)
+    v["no_lock"] = "pass" if lock_s <= crit.max_lock_s else "fail"
     if not rec.stopped:
         v["no_lock"] = v["no_lock"] if rec.t_s.size else "fail"
-    passed = all(x != "fail" for x in v.values())
-    return {**case.as_dict(), "passed": passed, "verdicts": v, "metrics": m, **rec.extra}
+    metrics = JitterMetrics(
+        stopped=rec.stopped,
+        stopping_distance_m=rec.stopping_distance_m,
+        limit_distance_m=limit,
+        distance_ratio=distance_ratio,
+        max_rejected_reported=max((s.rejected for s in status), default=0),
+        # Evidence that the ECU answered at all: statuses reached the injector, commands the plant.
+        status_frames=len(status),
+        commands_received=rec.injector.recording.commands,
+        faulted_frames=len(faulted),
+        ecu_rejected_internal=rec.ecu_rejected,
+        fault_entry_s=fault_entry_s,
+        handback_error_bar=handback_error_bar,
+        recovery_s=recovery_s,
+        rejections_expected_at_least=expected,
+        lock_s=lock_s,
+    )
+    return JitterRow(
+        case=CaseRecord.from_json(case.as_dict(), case.key),
+        passed=all(x != "fail" for x in v.values()),
+        verdicts=JitterVerdicts(**v),
+        metrics=metrics,
+        bus_utilisation=rec.bus_utilisation,
+        ecu_final_state=rec.ecu_final_state,
+        wall=rec.wall,
+    )
 
 
-def _counted(case: Case, rec: RunRecord, faulted: list[float], m: dict[str, Any]) -> Verdict:
+def _counted(case: Case, rec: RunRecord, faulted: list[float]) -> tuple[Verdict, int | Absent]:
+    """The ``rejections_counted`` verdict, and the count it expected (absent: none needed)."""
     kind = case.perturbation.fault
     if kind == "sensor-stop":
-        return "n/a"  # nothing arrives to be rejected
+        return "n/a", ABSENT  # nothing arrives to be rejected
     status = rec.injector.recording.status
     if not status:
-        return "fail"
+        return "fail", ABSENT
     last = max(status, key=lambda s: s.rejected)
     p = case.perturbation
     margin = (p.latency_ms + p.jitter_ms + 1.0) / 1e3
@@ -206,5 +238,4 @@ def _counted(case: Case, rec: RunRecord, faulted: list[float], m: dict[str, Any]
     expected = max(0, before - rec.dropped_inputs)
     if kind == "replay":
         expected = min(expected, 1)
-    m["rejections_expected_at_least"] = expected
-    return "pass" if last.rejected >= expected else "fail"
+    return ("pass" if last.rejected >= expected else "fail"), expected

@@ -24,8 +24,9 @@ from typing import Any, Protocol
 from tools.campaign.attacks import AttackCase, run_attack_case
 from tools.campaign.cases import Case, case_log_path, run_sim
 from tools.campaign.criteria import Criteria, evaluate
+from tools.campaign.records import AttackRow, JitterRow, WallStats
 
-Row = dict[str, Any]
+Row = JitterRow | AttackRow
 AnyCase = Case | AttackCase
 """A jitter-suite case or an attack case: both carry a ``key`` and their own seed."""
 Progress = Callable[[int, int], None]
@@ -253,9 +254,12 @@ def run_bus(
             stats = runner.run()
             rec = record(plant, injector, samples)
             rec.dropped_inputs = impair.dropped
-            rec.extra = {"wall": {"ticks": stats.ticks, "late_ticks": stats.late_ticks,
-                                  "lateness_p50_ns": stats.lateness_percentile_ns(50),
-                                  "lateness_p99_ns": stats.lateness_percentile_ns(99)}}  # fmt: skip
+            rec.wall = WallStats(
+                ticks=stats.ticks,
+                late_ticks=stats.late_ticks,
+                lateness_p50_ns=stats.lateness_percentile_ns(50),
+                lateness_p99_ns=stats.lateness_percentile_ns(99),
+            )
             rows.append(evaluate(case, rec, criteria))
             if progress is not None:
                 progress(i + 1, len(cases))

@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from tools.common.records import Record, described
+
 Array = NDArray[np.float64]
 
 GRID_S = 1e-3
@@ -172,6 +174,64 @@ def reversals(y: Array, threshold: float = REVERSAL_NM) -> int:
     return count
 
 
+@dataclass(frozen=True, slots=True)
+class Chattering(Record):
+    """Chattering measures of one torque signal over one window (:func:`chattering`)."""
+
+    rms_hf_nm: float = described(
+        "RMS of the detrended signal's FFT components above 10 Hz, rectangular window "
+        "(Parseval; kept for continuity: the window's ends leak a transient above 10 Hz) [Nm]"
+    )
+    rms_hf_hann_nm: float = described(
+        "the same after a Hann taper, power divided by the taper's mean square (3/8): the "
+        "leakage-reduced figure the report uses [Nm]"
+    )
+    tv_per_s: float = described(
+        "total variation Σ|ΔT| of the 1 ms grid signal ÷ the window length [Nm/s]"
+    )
+    reversals_per_s: float = described(
+        "direction changes whose swing from the last turning point exceeds 5 Nm, ÷ the window "
+        "length [1/s]"
+    )
+    window_s: float = described("window length t_to_s − t_from_s (0 when shorter than 10 ms) [s]")
+    mean_nm: float = described("mean of the grid signal: the chattering threshold's reference [Nm]")
+    t_from_s: float = described("start of the window, from the start of braking [s]")
+    t_to_s: float = described("end of the window [s]")
+
+
+@dataclass(frozen=True, slots=True)
+class ChatteringPair(Record):
+    """The chattering of the actual and of the commanded brake torque over one window."""
+
+    torque: Chattering = described(
+        "the actuator's actual torque Tb (linear interpolation on the grid)"
+    )
+    command: Chattering = described(
+        "the commanded torque kb·Pb, clipped to the actuator's maximum (zero-order hold)"
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class RunMetrics(Record):
+    """The metrics of one stop computed from its trace (:func:`run_metrics`)."""
+
+    stopping_distance_m: float = described("distance from t = 0 to the 4 km/h crossing [m]")
+    stopping_time_s: float = described("time t_stop from the brake applied to 4 km/h [s]")
+    ise: float = described("ISE ∫(λ − λd)² dt over [0, t_stop], trapezoidal, λ a ratio [s]")
+    ise_pct2_s: float = described("the ISE with λ in percent: ise × 10⁴ [%²·s]")
+    integral_torque_sq: float = described("∫Tb² dt of the actual torque [N²m²s]")
+    torque_impulse_nm_s: float = described("∫Tb dt [Nm·s]")
+    mean_torque_nm: float = described("∫Tb dt / t_stop [Nm]")
+    peak_torque_nm: float = described("max Tb [Nm]")
+    peak_torque_t_s: float = described("time of the peak torque [s]")
+    peak_command_nm: float = described("largest commanded torque kb·Pb (0 without commands) [Nm]")
+    lock_fraction: float = described("share of [0, t_stop] with λ > 0.9 (interval-weighted) [-]")
+    chattering: ChatteringPair = described("chattering over the full window [0.5 s, t_stop]")
+    chattering_steady: ChatteringPair = described(
+        "chattering over the steady window [1.0 s, t_stop − 0.1 s] (without the transient)"
+    )
+
+
 def chattering(
     t_s: Array,
     y: Array,
@@ -182,7 +242,7 @@ def chattering(
     grid_s: float = GRID_S,
     cutoff_hz: float = CUTOFF_HZ,
     reversal_nm: float = REVERSAL_NM,
-) -> dict[str, float]:
+) -> Chattering:
     """The chattering measures of ``y`` over [t_from, t_stop] (see the module docstring).
 
     ``t_stop`` is the window's end (the stop, or t_stop − margin for the steady window).
@@ -190,23 +250,22 @@ def chattering(
     """
     window = t_stop - t_from
     if window < 10 * grid_s or t_s.size < 2:
-        zero = ("rms_hf_nm", "rms_hf_hann_nm", "tv_per_s", "reversals_per_s", "window_s", "mean_nm")
-        return {k: 0.0 for k in zero} | {"t_from_s": t_from, "t_to_s": t_stop}
+        return Chattering(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, t_from_s=t_from, t_to_s=t_stop)
     g = resample(t_s, y, t_from, t_stop, grid_s, hold=hold)
-    return {
-        "rms_hf_nm": rms_above(g, grid_s, cutoff_hz),
-        "rms_hf_hann_nm": rms_above(g, grid_s, cutoff_hz, hann=True),
-        "tv_per_s": total_variation(g) / window,
-        "reversals_per_s": reversals(g, reversal_nm) / window,
-        "window_s": window,
-        "mean_nm": float(np.mean(g)),
-        "t_from_s": t_from,
-        "t_to_s": t_stop,
-    }
+    return Chattering(
+        rms_hf_nm=rms_above(g, grid_s, cutoff_hz),
+        rms_hf_hann_nm=rms_above(g, grid_s, cutoff_hz, hann=True),
+        tv_per_s=total_variation(g) / window,
+        reversals_per_s=reversals(g, reversal_nm) / window,
+        window_s=window,
+        mean_nm=float(np.mean(g)),
+        t_from_s=t_from,
+        t_to_s=t_stop,
+    )
 
 
-def run_metrics(trace: Trace, slip_ref: Array) -> dict[str, object]:
-    """All trace metrics of one run, keyed as in results.json.
+def run_metrics(trace: Trace, slip_ref: Array) -> RunMetrics:
+    """All trace metrics of one run (their results.json fields: :class:`RunMetrics`).
 
     Parameters
     ----------
@@ -221,26 +280,26 @@ def run_metrics(trace: Trace, slip_ref: Array) -> dict[str, object]:
     steady_end = t_stop - STEADY_END_MARGIN_S
     e = ise(t, trace.slip, slip_ref)
     impulse = integral(t, torque)
-    return {
-        "stopping_distance_m": float(trace.distance_m[-1] - trace.distance_m[0]),
-        "stopping_time_s": t_stop,
-        "ise": e,
-        "ise_pct2_s": e * PERCENT_SQ,
-        "integral_torque_sq": integral(t, torque**2),
-        "torque_impulse_nm_s": impulse,
-        "mean_torque_nm": impulse / t_stop if t_stop > 0 else 0.0,
-        "peak_torque_nm": float(np.max(torque)),
-        "peak_torque_t_s": float(t[int(np.argmax(torque))] - t[0]),
-        "peak_command_nm": float(np.max(trace.command_nm)) if trace.command_nm.size else 0.0,
-        "lock_fraction": lock_fraction(t, trace.slip),
-        "chattering": {
-            "torque": chattering(t, torque, t_stop, hold=False),
-            "command": chattering(trace.command_t_s, trace.command_nm, t_stop, hold=True),
-        },
-        "chattering_steady": {
-            "torque": chattering(t, torque, steady_end, hold=False, t_from=STEADY_FROM_S),
-            "command": chattering(
+    return RunMetrics(
+        stopping_distance_m=float(trace.distance_m[-1] - trace.distance_m[0]),
+        stopping_time_s=t_stop,
+        ise=e,
+        ise_pct2_s=e * PERCENT_SQ,
+        integral_torque_sq=integral(t, torque**2),
+        torque_impulse_nm_s=impulse,
+        mean_torque_nm=impulse / t_stop if t_stop > 0 else 0.0,
+        peak_torque_nm=float(np.max(torque)),
+        peak_torque_t_s=float(t[int(np.argmax(torque))] - t[0]),
+        peak_command_nm=float(np.max(trace.command_nm)) if trace.command_nm.size else 0.0,
+        lock_fraction=lock_fraction(t, trace.slip),
+        chattering=ChatteringPair(
+            torque=chattering(t, torque, t_stop, hold=False),
+            command=chattering(trace.command_t_s, trace.command_nm, t_stop, hold=True),
+        ),
+        chattering_steady=ChatteringPair(
+            torque=chattering(t, torque, steady_end, hold=False, t_from=STEADY_FROM_S),
+            command=chattering(
                 trace.command_t_s, trace.command_nm, steady_end, hold=True, t_from=STEADY_FROM_S
             ),
-        },
-    }
+        ),
+    )

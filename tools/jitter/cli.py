@@ -23,13 +23,12 @@ A SIGINT or SIGTERM stops the campaign: the finished cases are reported, exit co
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 from collections.abc import Sequence
 from dataclasses import fields
 from pathlib import Path
-from typing import Any, cast
+from typing import cast
 
 from plant.hydraulics import AUTHORITIES
 from tools.campaign import attacks as attack_suite
@@ -49,6 +48,7 @@ from tools.campaign.cases import (
 )
 from tools.campaign.criteria import Criteria, load_criteria
 from tools.campaign.inject import FAULT_KINDS, FaultKind
+from tools.campaign.records import AttackRow, JitterRow
 from tools.common.cli_args import (
     non_negative_float,
     positive_float,
@@ -56,12 +56,13 @@ from tools.common.cli_args import (
     probability,
 )
 from tools.common.progress import Progress
+from tools.common.records import Absent, write_json
+from tools.jitter.records import JitterResults
 from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
 from vbus.log import check_log_path, check_output_dir
 from vbus.secoc_store import add_secoc_key_argument
 
 LOG = logging.getLogger(__name__)
-Row = dict[str, Any]
 
 # The grid's defaults, shown by --help as they are.
 DEFAULT_ROADS = ("dry", "icy", "dry-ice")
@@ -271,51 +272,51 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
     return with_secoc(cases) if secured else cases
 
 
-def summary(rows: Sequence[Row]) -> str:
+def summary(rows: Sequence[JitterRow]) -> str:
     """The stdout table: one line per case, then the totals.
 
     A ``dist/lim`` the distance criterion did not judge (a fault case) is marked
     :data:`NOT_JUDGED`, with a legend under the table.
     """
-    width = max([len("case"), *(len(r["key"]) for r in rows)])
+    width = max([len("case"), *(len(r.case.key) for r in rows)])
     head = (
         f"{'case':{width}} {'result':6} {'lock s':>7} {'dist/lim':>8} {'fault s':>7} {'recov s':>7}"
     )
     head += "  failed"
     lines = [head, "-" * len(head)]
 
-    def num(x: Any) -> str:
-        return "-" if x is None else f"{x:.3f}"
+    def num(x: float | Absent | None) -> str:
+        return "-" if x is None or isinstance(x, Absent) else f"{x:.3f}"
 
     exempt_rows = 0
     for r in rows:
-        m = r["metrics"]
-        failed = ",".join(k for k, v in r["verdicts"].items() if v == "fail")
-        exempt = r["verdicts"]["distance"] == "n/a"
+        m = r.metrics
+        failed = ",".join(k for k, v in r.verdicts.to_json().items() if v == "fail")
+        exempt = r.verdicts.distance == "n/a"
         exempt_rows += exempt
         lines.append(
-            f"{r['key']:{width}} {'PASS' if r['passed'] else 'FAIL':6} {m['lock_s']:7.3f} "
-            f"{m['distance_ratio']:7.3f}{NOT_JUDGED if exempt else ' '} "
-            f"{num(m.get('fault_entry_s')):>7} {num(m.get('recovery_s')):>7}  {failed}"
+            f"{r.case.key:{width}} {'PASS' if r.passed else 'FAIL':6} {m.lock_s:7.3f} "
+            f"{m.distance_ratio:7.3f}{NOT_JUDGED if exempt else ' '} "
+            f"{num(m.fault_entry_s):>7} {num(m.recovery_s):>7}  {failed}"
         )
     if exempt_rows:
         lines.append(
             f"{NOT_JUDGED} dist/lim not judged: fault cases are exempt from the distance criterion"
         )
-    n_pass = sum(r["passed"] for r in rows)
+    n_pass = sum(r.passed for r in rows)
     lines.append(f"{n_pass}/{len(rows)} cases passed")
     return "\n".join(lines)
 
 
-def pass_map(rows: Sequence[Row], path: Path) -> bool:
+def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
     """PNG of pass/fail over period × jitter, one panel per scenario (False: nothing to map)."""
     cells: dict[str, dict[tuple[float, float], bool]] = {}
     for r in rows:
-        p, s = r["perturbation"], r["scenario"]
-        if p["fault"] != "none":
+        p, s = r.case.perturbation, r.case.scenario
+        if p.fault != "none":
             continue
-        name = f"{s['controller'] or BUS_PREFIX} {s['road']} {s['speed_kmh']:g} km/h"
-        cells.setdefault(name, {})[(p["period_ms"], p["jitter_ms"])] = bool(r["passed"])
+        name = f"{s.controller or BUS_PREFIX} {s.road} {s.speed_kmh:g} km/h"
+        cells.setdefault(name, {})[(p.period_ms, p.jitter_ms)] = r.passed
     if not cells:
         return False
     import matplotlib
@@ -367,30 +368,32 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             file=sys.stderr,
         )
     attacked = bool(cases) and isinstance(cases[0], AttackCase)
-    print(attack_suite.summary(rows) if attacked else summary(rows))
+    attack_rows = [r for r in rows if isinstance(r, AttackRow)]
+    jitter_rows = [r for r in rows if isinstance(r, JitterRow)]
+    print(attack_suite.summary(attack_rows) if attacked else summary(jitter_rows))
     if args.log is not None and rows:
         first = case_log_path(args.log, 0, cases[0])
         print(f"brake-jitter: {len(rows)} log file(s), the first {first}", file=sys.stderr)
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        doc = {
-            "target": args.target,
-            "seed": args.seed,
-            "criteria": criteria.as_dict(),
+        doc = JitterResults(
+            target=args.target,
+            seed=args.seed,
+            criteria=criteria,
             # A reader of the file alone must see that cases are missing, and why.
-            "cases_requested": len(cases),
-            "cases_run": len(rows),
-            "stopped_by": (stop.signal_name or "request") if stop.requested else None,
-            "cases": rows,
-        }
-        (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-        if not args.no_figure and not attacked and pass_map(rows, out / "passmap.png"):
+            cases_requested=len(cases),
+            cases_run=len(rows),
+            stopped_by=(stop.signal_name or "request") if stop.requested else None,
+            cases=list(rows),
+        )
+        write_json(out / "results.json", doc)
+        if not args.no_figure and not attacked and pass_map(jitter_rows, out / "passmap.png"):
             print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
     # A stop is exit 1 even when it came after the last case: the campaign was interrupted.
     complete = len(rows) == len(cases) and not stop.requested
     # Attack cases without SecOC are not judged (passed None): they show what an attack does.
-    return 0 if rows and all(r["passed"] is not False for r in rows) and complete else 1
+    return 0 if rows and all(r.passed is not False for r in rows) and complete else 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import logging
 import multiprocessing
 import os
@@ -19,12 +18,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from tools.campaign.records import AttackRow
 from tools.campaign.runner import run_local
 from tools.common.output import make_output_dir
 from tools.common.progress import Progress
+from tools.common.records import write_json
 from tools.common.versions import versions
 from tools.study import figures, matrix, report, report_security
-from tools.study.rows import execute, mechanism
+from tools.study.records import SecurityResults, StudyResults, StudyRun
+from tools.study.rows import FigureTrace, execute, mechanism
 from vbus.cli_common import add_bus_flags
 from vbus.errors import VbusError
 from vbus.log import check_output_dir
@@ -101,19 +103,21 @@ def flag_conflict(args: argparse.Namespace) -> str | None:
     return f"{', '.join(unused)}: only with --realtime" if unused else None
 
 
-def run_all(
-    specs: Sequence[matrix.RunSpec], seed: int, out: Path, workers: int
-) -> list[dict[str, Any]]:
+Done = tuple[StudyRun, FigureTrace | None]
+"""A finished run: its row, and its trace when a figure draws it."""
+
+
+def run_all(specs: Sequence[matrix.RunSpec], seed: int, out: Path, workers: int) -> list[Done]:
     """Run every spec (in a pool when ``workers`` > 1), in spec order, with a progress bar."""
     jobs = [(spec, seed, str(out)) for spec in specs]
-    rows: list[dict[str, Any]] = [{} for _ in jobs]
+    rows: list[Done | None] = [None for _ in jobs]
     progress = Progress("runs", "brake-study: ")
     progress(0, len(jobs))
     if workers <= 1:
         for i, job in enumerate(jobs):
             rows[i] = _job(job)
             progress(i + 1, len(jobs))
-        return rows
+        return [r for r in rows if r is not None]
     # Longest runs (icy, simulated bus) first keep both cores busy to the end.
     order = sorted(range(len(jobs)), key=lambda i: -_cost(specs[i]))
     ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
@@ -122,7 +126,7 @@ def run_all(
         for done, (i, row) in enumerate(results, start=1):
             rows[i] = row
             progress(done, len(jobs))
-    return rows
+    return [r for r in rows if r is not None]
 
 
 def _cost(spec: matrix.RunSpec) -> float:
@@ -131,12 +135,12 @@ def _cost(spec: matrix.RunSpec) -> float:
     return road * bus
 
 
-def _job(job: tuple[matrix.RunSpec, int, str]) -> dict[str, Any]:
+def _job(job: tuple[matrix.RunSpec, int, str]) -> Done:
     spec, seed, out = job
     return execute(spec, seed, Path(out))
 
 
-def _indexed_job(item: tuple[int, tuple[matrix.RunSpec, int, str]]) -> tuple[int, dict[str, Any]]:
+def _indexed_job(item: tuple[int, tuple[matrix.RunSpec, int, str]]) -> tuple[int, Done]:
     return item[0], _job(item[1])
 
 
@@ -155,25 +159,26 @@ def study(args: argparse.Namespace) -> int:
     out = make_output_dir(args.out, "logs")
     print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
     started = time.monotonic()
-    rows = run_all(specs, seed, out, workers)
+    done = run_all(specs, seed, out, workers)
     security_rows = run_local(
         report_security.cases(seed, bool(args.quick)), report_security.criteria(), workers=workers
     )
     periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
-    traces = {row["key"]: row.pop("trace") for row in rows if "trace" in row}
+    rows = [row for row, _ in done]
+    traces = {row.key: trace for row, trace in done if trace is not None}
     wall = time.monotonic() - started
-    doc = {
-        "seed": seed,
-        "versions": versions(),
-        "quick": bool(args.quick),
-        "secoc": bool(args.secoc),
-        "config": config,
-        "wall_time_s": wall,
-        "mechanism": mechanism(periods),
-        "runs": rows,
-        "security": {"cases": security_rows},
-    }
-    (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    doc = StudyResults(
+        seed=seed,
+        versions=versions(),
+        quick=bool(args.quick),
+        secoc=bool(args.secoc),
+        config=config,
+        wall_time_s=wall,
+        mechanism=mechanism(periods),
+        runs=rows,
+        security=SecurityResults([r for r in security_rows if isinstance(r, AttackRow)]),
+    )
+    write_json(out / "results.json", doc)
     figure_files: list[str] = []
     if not args.no_figures:
         figure_files = figures.make_figures(rows, traces, out / "figures")

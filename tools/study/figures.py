@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from tools.common.presets import TIMINGS
+from tools.study.records import StudyRun
 
 WHEEL_RADIUS_M = 0.3
 CONTROLLERS = (("fbl", "FBL"), ("fblpid", "FBL+PID"))
@@ -86,26 +87,26 @@ def _x(kind: str, name: str) -> float:
 
 
 def _points(
-    rows: Sequence[Mapping[str, Any]],
+    rows: Sequence[StudyRun],
     kind: str,
     names: Sequence[str],
     ctrl: str,
     road: str,
     tau: float,
-) -> list[tuple[float, Mapping[str, Any]]]:
+) -> list[tuple[float, StudyRun]]:
     pts = []
     for name in names:
         for r in rows:
-            got = (r["group"], r["variant"], r["road"], r["tau_s"], r["timing"]["name"])
+            got = (r.group, r.variant, r.road, r.tau_s, r.timing.name)
             if got == ("core", "default-" + ctrl, road, tau, name):
                 pts.append((_x(kind, name), r))
     return pts
 
 
-def _timing_figure(rows: Sequence[Mapping[str, Any]], tau: float, path: Path) -> bool:
+def _timing_figure(rows: Sequence[StudyRun], tau: float, path: Path) -> bool:
     """Rows per road (dry, icy): steady-window torque RMS above 10 Hz (log) and distance."""
     plt = _pyplot()
-    roads = [rd for rd in ("dry", "icy") if any(r["road"] == rd for r in rows)]
+    roads = [rd for rd in ("dry", "icy") if any(r.road == rd for r in rows)]
     if not roads:
         return False
     fig, axes = plt.subplots(2 * len(roads), 4, figsize=(15, 3.3 * 2 * len(roads)), squeeze=False)
@@ -119,10 +120,10 @@ def _timing_figure(rows: Sequence[Mapping[str, Any]], tau: float, path: Path) ->
                     continue
                 drew = True
                 xs = [p[0] for p in pts]
-                rms = [max(p[1]["chattering_steady"]["torque"]["rms_hf_hann_nm"], 1e-7)
-                       for p in pts]  # fmt: skip
+                rms = [max(r.metrics.chattering_steady.torque.rms_hf_hann_nm, 1e-7) for _, r in pts]
                 top[col].semilogy(xs, rms, "-o", label=label)
-                bottom[col].plot(xs, [p[1]["stopping_distance_m"] for p in pts], "-o", label=label)
+                distance = [r.metrics.stopping_distance_m for _, r in pts]
+                bottom[col].plot(xs, distance, "-o", label=label)
             top[col].set_title(f"{road}, τ = {tau:g} s: against {kind}", fontsize=9)
             top[col].set_ylabel("steady Tb RMS>10 Hz [Nm]", fontsize=8)
             bottom[col].set_ylabel("stopping distance [m]", fontsize=8)
@@ -139,7 +140,7 @@ def _timing_figure(rows: Sequence[Mapping[str, Any]], tau: float, path: Path) ->
 
 
 def make_figures(
-    rows: Sequence[Mapping[str, Any]],
+    rows: Sequence[StudyRun],
     traces: Mapping[str, Mapping[str, list[float]]],
     out: Path,
 ) -> list[str]:
@@ -148,16 +149,16 @@ def make_figures(
     written: list[str] = []
     groups: dict[tuple[str, float, str], dict[str, Mapping[str, list[float]]]] = {}
     for r in rows:
-        tr = traces.get(r["key"])
+        tr = traces.get(r.key)
         if tr is None:
             continue
-        key = (r["road"], r["tau_s"], r["timing"]["name"])
-        groups.setdefault(key, {})[r["controller"]] = tr
+        key = (r.road, r.tau_s, r.timing.name)
+        groups.setdefault(key, {})[r.controller] = tr
     for (road, tau, timing), by_ctrl in sorted(groups.items()):
         name = f"traces_{road}_tau{tau:g}_{timing}.png"
         _trace_figure(by_ctrl, f"{road}, τ = {tau:g} s, {timing}", out / name)
         written.append(f"{out.name}/{name}")
-    for tau in sorted({r["tau_s"] for r in rows if r["group"] == "core"}, reverse=True):
+    for tau in sorted({r.tau_s for r in rows if r.group == "core"}, reverse=True):
         name = f"timing_tau{tau:g}.png"
         if _timing_figure(rows, tau, out / name):
             written.append(f"{out.name}/{name}")

@@ -142,7 +142,7 @@ def metrics_row(
     """The study's result fields of one stop (tools.common.metrics; limits from its speed)."""
     ref = ReferenceModel()
     lambda_d = np.array([ref.closed_form(t) for t in trace.t_s])
-    row: dict[str, Any] = dict(metrics.run_metrics(trace, lambda_d))
+    row: dict[str, Any] = metrics.run_metrics(trace, lambda_d).to_json()
     v0 = case.speed_kmh / 3.6
     row["impulse_residual"] = torque_impulse_residual(car, list(states))
     row["limit_distance_m"] = min_stopping_distance_m(case.mu0, car.vehicle, v0, STOP_SPEED_M_S)

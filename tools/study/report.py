@@ -12,16 +12,16 @@ first whenever a bound shows it, whether or not the other reading is reproduced
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from collections.abc import Iterable, Sequence
 
 from tools.common.presets import TIMINGS
 from tools.study import paper, report_ablation, report_chattering, report_security
+from tools.study.records import StudyResults, StudyRun
 
 TOLERANCE = 0.10
 """Relative distance within which a paper number counts as reproduced."""
 
-Row = Mapping[str, Any]
+Row = StudyRun
 
 
 def close(ours: float, printed: float, tol: float = TOLERANCE) -> bool:
@@ -47,18 +47,19 @@ def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
     """(verdict, reason) of one printed number against our run ``row`` (see module docstring)."""
     p = item.value
     q = item.quantity
+    m, b = row.metrics, row.bounds
     if q == "stopping_distance_m":
-        ours, bound = row["stopping_distance_m"], row["actuator_limit_distance_m"]
+        ours, bound = m.stopping_distance_m, b.actuator_limit_distance_m
         if p < bound:
             return "impossible under the model", (
-                f"{p:g} m < {bound:.1f} m, the shortest stop behind a τ = {row['tau_s']:g} s "
-                f"actuator (closed-form limit without actuator {row['limit_distance_m']:.1f} m"
+                f"{p:g} m < {bound:.1f} m, the shortest stop behind a τ = {row.tau_s:g} s "
+                f"actuator (closed-form limit without actuator {b.limit_distance_m:.1f} m"
                 f"; the bound ignores the wheel's own angular momentum, worth a fraction of a m)"
             )
         ok = close(ours, p)
         return ("reproduced" if ok else "not reproduced"), f"ours {ours:.1f} m ({_rel(ours, p)})"
     if q == "ise":
-        t_stop, ratio, pct = row["stopping_time_s"], row["ise"], row["ise_pct2_s"]
+        t_stop, ratio, pct = m.stopping_time_s, m.ise, m.ise_pct2_s
         head = ""
         if p > t_stop:
             head = f"as a ratio impossible ({p:g} > t_stop = {t_stop:.2f} s ≥ ISE); "
@@ -66,8 +67,8 @@ def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
                          "in %²·s", close(pct, p))  # fmt: skip
         return word, head + f"ours {ratio:.4g} s = {pct:.4g} %²·s ({_rel(pct, p)} in %²·s)"
     if q == "integral_torque_sq":
-        ours, t_stop = row["integral_torque_sq"], row["stopping_time_s"]
-        floor = row["torque_impulse_nm_s"] ** 2 / t_stop
+        ours, t_stop = m.integral_torque_sq, m.stopping_time_s
+        floor = m.torque_impulse_nm_s**2 / t_stop
         printed = p * paper.TORQUE_SQ_PRINTED_SCALE
         alt = p * 10.0 * paper.TORQUE_SQ_PRINTED_SCALE
         head = ""
@@ -77,7 +78,7 @@ def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
                          close(ours, alt))  # fmt: skip
         return word, head + f"ours {ours:.4g} N²m²s = {ours / alt * p:.3f} ×10⁶ ({_rel(ours, alt)})"
     # effective braking torque
-    mean, peak, lock_free = row["mean_torque_nm"], row["peak_torque_nm"], row["lock_free_torque_nm"]
+    mean, peak, lock_free = m.mean_torque_nm, m.peak_torque_nm, b.lock_free_torque_nm
     figures = f"mean {mean:.0f} Nm, peak {peak:.0f} Nm"
     head = ""
     if p > lock_free:
@@ -90,47 +91,52 @@ def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
     return word, head + figures
 
 
-def find(rows: Iterable[Row], **match: Any) -> Row | None:
-    """The first run whose fields equal ``match`` (``timing`` compares the timing's name)."""
+def find(
+    rows: Iterable[Row], group: str, variant: str, road: str, tau_s: float, timing: str
+) -> Row | None:
+    """The first run of ``group`` and ``variant`` on ``road`` at τ = ``tau_s`` and the timing
+    named ``timing``."""
     for row in rows:
-        if all(
-            (row["timing"]["name"] if k == "timing" else row.get(k)) == v for k, v in match.items()
-        ):
+        if (row.group, row.variant, row.road, row.tau_s, row.timing.name) == (
+            group, variant, road, tau_s, timing
+        ):  # fmt: skip
             return row
     return None
 
 
 def _core(rows: Sequence[Row], variant: str, road: str, tau: float, timing: str) -> Row | None:
-    return find(rows, group="core", variant=variant, road=road, tau_s=tau, timing=timing)
+    return find(rows, "core", variant, road, tau, timing)
 
 
 def _ours(item: paper.PaperValue, row: Row) -> str:
+    m = row.metrics
     if item.quantity == "ise":
-        return f"{row['ise_pct2_s']:.4g} (%²·s)"
+        return f"{m.ise_pct2_s:.4g} (%²·s)"
     if item.quantity == "integral_torque_sq":
-        return f"{row['integral_torque_sq'] / paper.TORQUE_SQ_PRINTED_SCALE:.3f} (×10⁵)"
+        return f"{m.integral_torque_sq / paper.TORQUE_SQ_PRINTED_SCALE:.3f} (×10⁵)"
     if item.quantity == "stopping_distance_m":
-        return f"{row['stopping_distance_m']:.1f}"
-    return f"{row['mean_torque_nm']:.0f} (mean)"
+        return f"{m.stopping_distance_m:.1f}"
+    return f"{m.mean_torque_nm:.0f} (mean)"
 
 
 def _correct(item: paper.PaperValue, row: Row) -> str:
+    m = row.metrics
     if item.quantity == "ise":
-        return f"{row['ise']:.4g} s (λ ratio)"
+        return f"{m.ise:.4g} s (λ ratio)"
     if item.quantity == "integral_torque_sq":
-        return f"{row['integral_torque_sq']:.4g} N²m²s"
+        return f"{m.integral_torque_sq:.4g} N²m²s"
     if item.quantity == "stopping_distance_m":
-        return f"{row['stopping_distance_m']:.2f} m"
-    return f"mean {row['mean_torque_nm']:.0f} / peak {row['peak_torque_nm']:.0f} Nm"
+        return f"{m.stopping_distance_m:.2f} m"
+    return f"mean {m.mean_torque_nm:.0f} / peak {m.peak_torque_nm:.0f} Nm"
 
 
 def _empty_reason(rows: Sequence[Row], road: str, taus: Sequence[float]) -> str:
     """Why :func:`paper_table` has no line for ``road``: the configuration lacks a run."""
-    core = [r for r in rows if r["group"] == "core"]
-    if not any(r["road"] == road for r in core):
+    core = [r for r in rows if r.group == "core"]
+    if not any(r.road == road for r in core):
         return f"the configuration's `roads` has no {road} road"
-    on_road = [r for r in core if r["road"] == road]
-    if not any(r["timing"]["name"] == "continuous" for r in on_road):
+    on_road = [r for r in core if r.road == road]
+    if not any(r.timing.name == "continuous" for r in on_road):
         return f"`core_timings` has no `continuous` timing (the {road} runs are all on the bus)"
     ref_tau = 0.3 if 0.3 in taus else taus[0]
     return (
@@ -178,16 +184,17 @@ def _fmt(x: float) -> str:
 
 
 def _metric_row(row: Row, label: str) -> str:
-    ct, cc = row["chattering_steady"]["torque"], row["chattering_steady"]["command"]
-    full = row["chattering"]["torque"]
-    fr = row.get("frames") or {}
+    m = row.metrics
+    ct, cc = m.chattering_steady.torque, m.chattering_steady.command
+    full = m.chattering.torque
+    fr = row.frames
     return "| " + " | ".join([
-        label, f"{row['stopping_distance_m']:.2f}", f"{row['limit_ratio']:.3f}",
-        _fmt(row["ise_pct2_s"]), f"{row['mean_torque_nm']:.0f}", f"{row['peak_torque_nm']:.0f}",
-        _fmt(full["rms_hf_hann_nm"]), _fmt(ct["rms_hf_hann_nm"]), _fmt(ct["tv_per_s"]),
-        _fmt(ct["reversals_per_s"]), _fmt(cc["rms_hf_hann_nm"]), _fmt(cc["tv_per_s"]),
-        f"{row['lock_fraction']:.3f}",
-        str(fr.get("dropped", "–")), str(fr.get("rejected", "–")),
+        label, f"{m.stopping_distance_m:.2f}", f"{row.limit_ratio:.3f}",
+        _fmt(m.ise_pct2_s), f"{m.mean_torque_nm:.0f}", f"{m.peak_torque_nm:.0f}",
+        _fmt(full.rms_hf_hann_nm), _fmt(ct.rms_hf_hann_nm), _fmt(ct.tv_per_s),
+        _fmt(ct.reversals_per_s), _fmt(cc.rms_hf_hann_nm), _fmt(cc.tv_per_s),
+        f"{m.lock_fraction:.3f}",
+        "–" if fr is None else str(fr.dropped), "–" if fr is None else str(fr.rejected),
     ]) + " |"  # fmt: skip
 
 
@@ -277,11 +284,8 @@ def _section_paper(rows: Sequence[Row], taus: Sequence[float]) -> list[str]:
         b = _core(rows, "default-fblpid", road, ref_tau, "continuous")
         if p_fbl and p_pid and a and b:
             pg = 100 * (p_fbl.value - p_pid.value) / p_fbl.value
-            og = (
-                100
-                * (a["stopping_distance_m"] - b["stopping_distance_m"])
-                / a["stopping_distance_m"]
-            )
+            da, db = a.metrics.stopping_distance_m, b.metrics.stopping_distance_m
+            og = 100 * (da - db) / da
             out.append(
                 f"- {label}-friction improvement of FBL+PID over FBL in stopping distance: paper "
                 f"{pg:.1f} % (printed {p_fbl.value:g} → {p_pid.value:g} m), ours {og:.1f} % "
@@ -308,40 +312,37 @@ def _section_timing(rows: Sequence[Row], taus: Sequence[float]) -> list[str]:
     )
     for road in ("dry", "icy", "dry-ice"):
         for tau in taus:
-            sel = [r for r in rows if r["group"] == "core" and r["road"] == road
-                   and r["tau_s"] == tau]  # fmt: skip
+            sel = [r for r in rows if r.group == "core" and r.road == road and r.tau_s == tau]
             if not sel:
                 continue
             out += ["", f"### {road}, τ = {tau:g} s", "", *METRIC_HEAD]
             for r in sel:
-                out.append(_metric_row(r, f"{r['controller'].upper()} {r['timing']['name']}"))
-            worst = max(sel, key=lambda r: r["stopping_distance_m"])
+                out.append(_metric_row(r, f"{r.controller.upper()} {r.timing.name}"))
+            worst = max(sel, key=lambda r: r.metrics.stopping_distance_m)
             out.append(
-                f"\nLongest stop here: {worst['controller'].upper()} at {worst['timing']['name']}"
-                f", {worst['stopping_distance_m']:.2f} m ({worst['limit_ratio']:.3f} × limit)."
+                f"\nLongest stop here: {worst.controller.upper()} at {worst.timing.name}"
+                f", {worst.metrics.stopping_distance_m:.2f} m ({worst.limit_ratio:.3f} × limit)."
             )
     return out
 
 
 def _section_other(rows: Sequence[Row], group: str, title: str, note: str) -> list[str]:
-    sel = [r for r in rows if r["group"] == group]
+    sel = [r for r in rows if r.group == group]
     if not sel:
         return []
     out = [f"## {title}", "", note, "", *METRIC_HEAD]
     for r in sel:
-        label = f"{r['variant']} {r['road']} τ={r['tau_s']:g} {r['timing']['name']}"
+        label = f"{r.variant} {r.road} τ={r.tau_s:g} {r.timing.name}"
         if group == "sensitivity":
-            label = (
-                f"{r['variant']} {r['road']} τ={r['tau_s']:g} λ0={r['lambda0']:g} κ={r['kappa']:g}"
-            )
+            label = f"{r.variant} {r.road} τ={r.tau_s:g} λ0={r.lambda0:g} κ={r.kappa:g}"
         out.append(_metric_row(r, label))
     return out
 
 
 def _section_sanity(rows: Sequence[Row]) -> list[str]:
-    worst = max(abs(r["impulse_residual"]) for r in rows)
-    below = [r["key"] for r in rows if r["stopping_distance_m"] < r["limit_distance_m"]]
-    unstopped = [r["key"] for r in rows if not r["stopped"]]
+    worst = max(abs(r.impulse_residual) for r in rows)
+    below = [r.key for r in rows if r.metrics.stopping_distance_m < r.bounds.limit_distance_m]
+    unstopped = [r.key for r in rows if not r.stopped]
     return [
         "## Model checks", "",
         f"- Largest |torque impulse identity residual| over all {len(rows)} runs: {worst:.2e}.",
@@ -352,15 +353,15 @@ def _section_sanity(rows: Sequence[Row]) -> list[str]:
     ]  # fmt: skip
 
 
-def render(doc: Mapping[str, Any], figure_files: Sequence[str]) -> str:
+def render(doc: StudyResults, figure_files: Sequence[str]) -> str:
     """The whole report.md from a results document (results.json's content)."""
-    rows: Sequence[Row] = doc["runs"]
-    taus = sorted({r["tau_s"] for r in rows if r["group"] == "core"}, reverse=True)
-    v = doc["versions"]
+    rows: Sequence[Row] = doc.runs
+    taus = sorted({r.tau_s for r in rows if r.group == "core"}, reverse=True)
+    v = doc.versions
     lines = [
         "# Chattering study: FBL vs FBL+PID, continuous and behind a simulated CAN bus", "",
-        f"{len(rows)} runs, seed {doc['seed']}, wall time {doc['wall_time_s']:.1f} s"
-        + (" (--quick)" if doc.get("quick") else "") + ". Versions: "
+        f"{len(rows)} runs, seed {doc.seed}, wall time {doc.wall_time_s:.1f} s"
+        + (" (--quick)" if doc.quick else "") + ". Versions: "
         + ", ".join(f"{k} {val}" for k, val in v.items()) + ".", "",
         "Paper: John & Pedro, Acta Polytechnica Hungarica 10(1), 2013, Tables 3–4, Figures 4–15. "
         "Model: the corrected one of docs/ERRATA.md (eq. 6 with +, corrected eq. 12, "
@@ -369,7 +370,7 @@ def render(doc: Mapping[str, Any], figure_files: Sequence[str]) -> str:
     ]  # fmt: skip
     lines += [*_section_paper(rows, taus), ""]
     lines += [*report_chattering.section_claim(rows), ""]
-    lines += [*report_ablation.section_ablation(rows, doc.get("mechanism")), ""]
+    lines += [*report_ablation.section_ablation(rows, doc.mechanism), ""]
     lines += [*_section_timing(rows, taus), ""]
     lines += [*report_ablation.section_estimated(rows), ""]
     lines += [*_section_other(
@@ -385,7 +386,7 @@ def render(doc: Mapping[str, Any], figure_files: Sequence[str]) -> str:
         "structure-b/-c above.",
     ), ""]  # fmt: skip
     lines += [*_section_sanity(rows), ""]
-    security = report_security.section(doc.get("security"))
+    security = report_security.section(doc.security)
     if security:
         lines += [*security, ""]
     if figure_files:
@@ -393,9 +394,9 @@ def render(doc: Mapping[str, Any], figure_files: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
-def headline(doc: Mapping[str, Any]) -> list[str]:
+def headline(doc: StudyResults) -> list[str]:
     """A few lines for stderr: the paper's four stopping distances beside ours, the claim."""
-    rows: Sequence[Row] = doc["runs"]
+    rows: Sequence[Row] = doc.runs
     out = []
     for road in ("dry", "icy"):
         for ctrl in ("fbl", "fblpid"):
@@ -404,7 +405,7 @@ def headline(doc: Mapping[str, Any]) -> list[str]:
             for tau in (0.3, 0.03):
                 row = _core(rows, "default-" + ctrl, road, tau, "continuous")
                 if row is not None:
-                    cells.append(f"τ={tau:g}: {row['stopping_distance_m']:.1f} m")
+                    cells.append(f"τ={tau:g}: {row.metrics.stopping_distance_m:.1f} m")
             if item and cells:
                 out.append(
                     f"{road} {ctrl.upper()}: paper {item.value:g} m, ours " + ", ".join(cells)

@@ -13,7 +13,9 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-Row = Mapping[str, Any]
+from tools.study.records import Mechanism, StudyRun
+
+Row = StudyRun
 
 STEPS = (("zoh", "sampling"), ("zohq", "quantisation"), ("can", "bus"))
 CONTROLLERS = (("default-fbl", "FBL"), ("default-fblpid", "FBL+PID"))
@@ -24,22 +26,22 @@ def _g(x: float) -> str:
 
 
 def _rms(row: Row) -> float:
-    return float(row["chattering_steady"]["torque"]["rms_hf_hann_nm"])
+    return float(row.metrics.chattering_steady.torque.rms_hf_hann_nm)
 
 
 def _index(rows: Sequence[Row]) -> dict[tuple[str, str, float, str], Row]:
-    return {(r["variant"], r["road"], r["tau_s"], r["timing"]["name"]): r for r in rows
-            if r["group"] in ("core", "ablation")}  # fmt: skip
+    return {(r.variant, r.road, r.tau_s, r.timing.name): r for r in rows
+            if r.group in ("core", "ablation")}  # fmt: skip
 
 
 def ablation(rows: Sequence[Row]) -> list[dict[str, Any]]:
     """One entry per (controller, road, τ, period) with all four runs present."""
     idx = _index(rows)
-    periods = sorted({r["timing"]["period_s"] for r in rows if r["group"] == "ablation"})
+    periods = sorted({r.timing.period_s for r in rows if r.group == "ablation"})
     out = []
     for variant, label in CONTROLLERS:
         for road in ("dry", "icy", "dry-ice"):
-            for tau in sorted({r["tau_s"] for r in rows}, reverse=True):
+            for tau in sorted({r.tau_s for r in rows}, reverse=True):
                 for period in periods:
                     ms = f"{period * 1e3:g}ms"
                     chain = [idx.get((variant, road, tau, "continuous"))]
@@ -47,9 +49,10 @@ def ablation(rows: Sequence[Row]) -> list[dict[str, Any]]:
                     if any(c is None for c in chain):
                         continue
                     runs = [c for c in chain if c is not None]
+                    distance = [c.metrics.stopping_distance_m for c in runs]
                     out.append({"controller": label, "road": road, "tau_s": tau,
                                 "period_ms": period * 1e3, "rms": [_rms(c) for c in runs],
-                                "distance": [c["stopping_distance_m"] for c in runs]})  # fmt: skip
+                                "distance": distance})  # fmt: skip
     return out
 
 
@@ -63,7 +66,7 @@ def _dominant(entry: Mapping[str, Any]) -> str:
     return STEPS[max(range(3), key=lambda i: factors[i])][1]
 
 
-def section_ablation(rows: Sequence[Row], mech: Mapping[str, Any] | None) -> list[str]:
+def section_ablation(rows: Sequence[Row], mech: Mechanism | None) -> list[str]:
     """Sampling vs quantisation vs bus, and the quantum-gain mechanism."""
     entries = ablation(rows)
     if not entries:
@@ -106,39 +109,38 @@ def section_ablation(rows: Sequence[Row], mech: Mapping[str, Any] | None) -> lis
     return out
 
 
-def _mechanism(m: Mapping[str, Any]) -> list[str]:
-    speeds = m["by_speed"]
-    dw = m["wheel_speed_resolution_rad_s"]
+def _mechanism(m: Mechanism) -> list[str]:
+    dw = m.wheel_speed_resolution_rad_s
+    gains = m.discrete_gain_nm_per_slip
     lines = [
         "### Mechanism: the PID's gain to one wheel-speed quantum", "",
-        f"Eq. (23) at high frequency is Kp/ψ = {m['kp']:g}/{m['psi']:g} = "
-        f"{m['hf_gain_nm_per_slip']:.0f} Nm per unit slip (Table 1); its backward-Euler first-"
+        f"Eq. (23) at high frequency is Kp/ψ = {m.kp:g}/{m.psi:g} = "
+        f"{m.hf_gain_nm_per_slip:.0f} Nm per unit slip (Table 1); its backward-Euler first-"
         "sample gain at step T is Kp(Td/T + 1)/(ψTd/T + 1) = "
-        + ", ".join(f"{g:.0f} at {k} ms" for k, g in m["discrete_gain_nm_per_slip"].items())
+        + ", ".join(f"{g:.0f} at {k} ms" for k, g in gains.items())
         + f". One WheelSpeed quantum (Δω = {dw:g} rad/s, DBC scale; VehicleSpeed "
-        f"{m['vehicle_speed_resolution_m_s']:g} m/s) is a slip step r·Δω/v "
-        f"(r = {m['wheel_radius_m']:g} m):", "",
+        f"{m.vehicle_speed_resolution_m_s:g} m/s) is a slip step r·Δω/v "
+        f"(r = {m.wheel_radius_m:g} m):", "",
         "| v m/s | slip quantum | Kp/ψ × quantum Nm | " + " | ".join(
-            f"discrete T={k} ms Nm" for k in m["discrete_gain_nm_per_slip"]) + " |",
-        "|---|---|---|" + "---|" * len(m["discrete_gain_nm_per_slip"]),
+            f"discrete T={k} ms Nm" for k in gains) + " |",
+        "|---|---|---|" + "---|" * len(gains),
     ]  # fmt: skip
-    for s in speeds:
-        lines.append(f"| {s['v_m_s']:.2f} | {s['slip_quantum']:.3g} | {s['nm_per_quantum']:.3g} | "
-                     + " | ".join(f"{x:.3g}" for x in s["nm_per_quantum_discrete"].values())
+    for s in m.by_speed:
+        lines.append(f"| {s.v_m_s:.2f} | {s.slip_quantum:.3g} | {s.nm_per_quantum:.3g} | "
+                     + " | ".join(f"{x:.3g}" for x in s.nm_per_quantum_discrete.values())
                      + " |")  # fmt: skip
-    if "fbl_nm_per_quantum" in m:
-        lines += [
-            "",
-            "FBL's feedback term κe, through 1/g = Jv/r, turns the same quantum into "
-            f"κ·J·Δω = {m['fbl_nm_per_quantum']:.3g} Nm at every speed (κ = "
-            f"{m['kappa_per_s']:g} s⁻¹, J = {m['wheel_inertia_kg_m2']:g} kg·m²).",
-        ]
+    lines += [
+        "",
+        "FBL's feedback term κe, through 1/g = Jv/r, turns the same quantum into "
+        f"κ·J·Δω = {m.fbl_nm_per_quantum:.3g} Nm at every speed (κ = "
+        f"{m.kappa_per_s:g} s⁻¹, J = {m.wheel_inertia_kg_m2:g} kg·m²).",
+    ]
     return lines
 
 
 def section_estimated(rows: Sequence[Row]) -> list[str]:
     """Nominal vs estimated friction on the dry-to-ice road."""
-    est = [r for r in rows if r["group"] == "estimated"]
+    est = [r for r in rows if r.group == "estimated"]
     if not est:
         return []
     out = ["## Dry-to-ice: the nominal friction model against the estimate", ""]
@@ -151,26 +153,28 @@ def section_estimated(rows: Sequence[Row]) -> list[str]:
             "steady RMS>10 Hz Nm | mean Nm |", "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     lines = []
     for r in est:
-        base_variant = "default-" + r["controller"]
-        nom = next((x for x in rows if x["group"] == "core" and x["variant"] == base_variant
-                    and x["road"] == r["road"] and x["tau_s"] == r["tau_s"]
-                    and x["timing"]["name"] == r["timing"]["name"]), None)  # fmt: skip
+        base_variant = "default-" + r.controller
+        nom = next((x for x in rows if x.group == "core" and x.variant == base_variant
+                    and x.road == r.road and x.tau_s == r.tau_s
+                    and x.timing.name == r.timing.name), None)  # fmt: skip
         for row, word in ((nom, "nominal"), (r, "estimated")):
             if row is None:
                 continue
-            out.append(f"| {row['controller'].upper()} | {row['tau_s']:g} | "
-                       f"{row['timing']['name']} | {word} | {row['stopping_distance_m']:.2f} | "
-                       f"{row['lock_fraction']:.3f} | {row['ise_pct2_s']:.3g} | "
-                       f"{_g(row['chattering_steady']['torque']['rms_hf_hann_nm'])} | "
-                       f"{row['mean_torque_nm']:.0f} |")  # fmt: skip
+            m = row.metrics
+            out.append(f"| {row.controller.upper()} | {row.tau_s:g} | "
+                       f"{row.timing.name} | {word} | {m.stopping_distance_m:.2f} | "
+                       f"{m.lock_fraction:.3f} | {m.ise_pct2_s:.3g} | "
+                       f"{_g(m.chattering_steady.torque.rms_hf_hann_nm)} | "
+                       f"{m.mean_torque_nm:.0f} |")  # fmt: skip
         if nom is not None:
-            d = nom["stopping_distance_m"] - r["stopping_distance_m"]
+            a, b = nom.metrics, r.metrics
+            d = a.stopping_distance_m - b.stopping_distance_m
             lines.append(
-                f"- {r['controller'].upper()}, τ = {r['tau_s']:g} s, {r['timing']['name']}: the "
-                f"nominal model locks the wheel {100 * nom['lock_fraction']:.0f} % of the stop "
-                f"and stops in {nom['stopping_distance_m']:.1f} m; the estimate gives "
-                f"{100 * r['lock_fraction']:.0f} % and {r['stopping_distance_m']:.1f} m: nominal "
-                f"− estimated = {d:+.1f} m ({100 * d / r['stopping_distance_m']:+.0f} %; positive: "
+                f"- {r.controller.upper()}, τ = {r.tau_s:g} s, {r.timing.name}: the "
+                f"nominal model locks the wheel {100 * a.lock_fraction:.0f} % of the stop "
+                f"and stops in {a.stopping_distance_m:.1f} m; the estimate gives "
+                f"{100 * b.lock_fraction:.0f} % and {b.stopping_distance_m:.1f} m: nominal "
+                f"− estimated = {d:+.1f} m ({100 * d / b.stopping_distance_m:+.0f} %; positive: "
                 "the mismatch costs distance the estimate recovers)."
             )
     return [*out, "", *lines]

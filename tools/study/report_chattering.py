@@ -12,12 +12,16 @@ Verdict rules (every word follows from the run's numbers):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Literal
 
+from tools.common.metrics import Chattering
 from tools.study import paper
+from tools.study.records import StudyRun
 
-Row = Mapping[str, Any]
+Row = StudyRun
+Window = Literal["chattering_steady", "chattering"]
+"""A chattering window by its results.json field: steady or full."""
 
 CHATTER_FRACTION = 0.01
 """Steady-window RMS above 10 Hz ÷ mean torque at or above which a torque chatters."""
@@ -26,38 +30,60 @@ SIMILAR = 0.10
 """Relative band within which FBL and FBL+PID count as similar."""
 
 PAPER_TAU_S = 0.3
-METRICS: tuple[tuple[str, str, float], ...] = (
-    ("rms_hf_hann_nm", "RMS>10 Hz", 1e-3),
-    ("tv_per_s", "TV/s", 1e-3),
-    ("reversals_per_s", "reversals/s", 0.0),
-)
-"""(key, label, floor): values at or below the floor count as zero."""
 
-WINDOWS: tuple[tuple[str, str], ...] = (
+
+def _rms_hann(c: Chattering) -> float:
+    return c.rms_hf_hann_nm
+
+
+def _tv(c: Chattering) -> float:
+    return c.tv_per_s
+
+
+def _reversals(c: Chattering) -> float:
+    return c.reversals_per_s
+
+
+METRICS: tuple[tuple[str, str, float, Callable[[Chattering], float]], ...] = (
+    ("rms_hf_hann_nm", "RMS>10 Hz", 1e-3, _rms_hann),
+    ("tv_per_s", "TV/s", 1e-3, _tv),
+    ("reversals_per_s", "reversals/s", 0.0, _reversals),
+)
+"""(key, label, floor, value): values at or below the floor count as zero."""
+
+WINDOWS: tuple[tuple[Window, str], ...] = (
     ("chattering_steady", "steady [1.0 s, t_stop − 0.1 s]"),
     ("chattering", "full [0.5 s, t_stop]"),
 )
+
+
+def torque(row: Row, window: Window = "chattering_steady") -> Chattering:
+    """The chattering of the run's actual torque over ``window``."""
+    m = row.metrics
+    return (m.chattering_steady if window == "chattering_steady" else m.chattering).torque
 
 
 def _g(x: float) -> str:
     return f"{x:.3g}"
 
 
-def _find(rows: Sequence[Row], **match: Any) -> Row | None:
+def _find(rows: Sequence[Row], group: str, variant: str, road: str, tau_s: float,
+          timing: str) -> Row | None:  # fmt: skip
     for row in rows:
-        if all((row["timing"]["name"] if k == "timing" else row.get(k)) == v
-               for k, v in match.items()):  # fmt: skip
+        if (row.group, row.variant, row.road, row.tau_s, row.timing.name) == (
+            group, variant, road, tau_s, timing
+        ):  # fmt: skip
             return row
     return None
 
 
-def fraction(row: Row, window: str = "chattering_steady") -> float:
+def fraction(row: Row, window: Window = "chattering_steady") -> float:
     """Torque RMS above 10 Hz (Hann) ÷ mean torque over ``window``."""
-    c = row[window]["torque"]
-    return c["rms_hf_hann_nm"] / c["mean_nm"] if c["mean_nm"] > 0 else math.inf
+    c = torque(row, window)
+    return c.rms_hf_hann_nm / c.mean_nm if c.mean_nm > 0 else math.inf
 
 
-def chatters(row: Row, window: str = "chattering_steady") -> bool:
+def chatters(row: Row, window: Window = "chattering_steady") -> bool:
     """True when the run's torque chatters by the :data:`CHATTER_FRACTION` rule."""
     return fraction(row, window) >= CHATTER_FRACTION
 
@@ -80,19 +106,18 @@ def pairs(rows: Sequence[Row], group: str = "core") -> list[tuple[Row, Row]]:
     """(FBL, FBL+PID) runs of ``group`` with equal road, τ and timing."""
     out = []
     for fbl in rows:
-        if fbl["group"] != group or fbl["variant"] != "default-fbl":
+        if fbl.group != group or fbl.variant != "default-fbl":
             continue
-        pid = _find(rows, group=group, variant="default-fblpid", road=fbl["road"],
-                    tau_s=fbl["tau_s"], timing=fbl["timing"]["name"])  # fmt: skip
+        pid = _find(rows, group, "default-fblpid", fbl.road, fbl.tau_s, fbl.timing.name)
         if pid is not None:
             out.append((fbl, pid))
     return out
 
 
-def verdicts(fbl: Row, pid: Row, window: str) -> dict[str, str]:
+def verdicts(fbl: Row, pid: Row, window: Window) -> dict[str, str]:
     """Per metric key: FBL+PID ``less``/``more``/``similar`` than FBL over ``window``."""
-    a, b = fbl[window]["torque"], pid[window]["torque"]
-    return {key: compare(a[key], b[key], floor) for key, _, floor in METRICS}
+    a, b = torque(fbl, window), torque(pid, window)
+    return {key: compare(value(a), value(b), floor) for key, _, floor, value in METRICS}
 
 
 def _ratio(a: float, b: float) -> str:
@@ -103,32 +128,31 @@ def headline(rows: Sequence[Row]) -> list[str]:
     """The verdict at the paper's setting (continuous, τ = 0.3 s, dry and icy), one line each."""
     out = []
     for road in ("dry", "icy"):
-        fbl = _find(rows, group="core", variant="default-fbl", road=road, tau_s=PAPER_TAU_S,
-                    timing="continuous")  # fmt: skip
-        pid = _find(rows, group="core", variant="default-fblpid", road=road, tau_s=PAPER_TAU_S,
-                    timing="continuous")  # fmt: skip
+        fbl = _find(rows, "core", "default-fbl", road, PAPER_TAU_S, "continuous")
+        pid = _find(rows, "core", "default-fblpid", road, PAPER_TAU_S, "continuous")
         if fbl is None or pid is None:
             continue
-        st = fbl["chattering_steady"]["torque"]
+        st = torque(fbl)
         words = []
         for label, row in (("FBL", fbl), ("FBL+PID", pid)):
-            c = row["chattering_steady"]["torque"]
+            c = torque(row)
             state = "chatters" if chatters(row) else "no chattering"
-            words.append(f"{label} {_g(c['rms_hf_hann_nm'])} Nm = {100 * fraction(row):.2g} % "
-                         f"of {c['mean_nm']:.0f} Nm ({state}; peak torque "
-                         f"{row['peak_torque_nm']:.0f} Nm at t = "
-                         f"{row['peak_torque_t_s']:.2f} s)")  # fmt: skip
+            words.append(f"{label} {_g(c.rms_hf_hann_nm)} Nm = {100 * fraction(row):.2g} % "
+                         f"of {c.mean_nm:.0f} Nm ({state}; peak torque "
+                         f"{row.metrics.peak_torque_nm:.0f} Nm at t = "
+                         f"{row.metrics.peak_torque_t_s:.2f} s)")  # fmt: skip
         parts = []
         for window, wlabel in WINDOWS:
             v = verdicts(fbl, pid, window)
-            a, b = fbl[window]["torque"], pid[window]["torque"]
+            a, b = torque(fbl, window), torque(pid, window)
             cells = ", ".join(
-                f"{label} {v[key]} ({_ratio(a[key], b[key])})" for key, label, _ in METRICS
+                f"{label} {v[key]} ({_ratio(value(a), value(b))})"
+                for key, label, _, value in METRICS
             )
             parts.append(f"{wlabel.split()[0].capitalize()} window: FBL+PID {cells}")
         out.append(
             f"{road}, continuous, τ = {PAPER_TAU_S:g} s, steady window "
-            f"[{st['t_from_s']:.1f}, {st['t_to_s']:.2f}] s: torque RMS>10 Hz (Hann) "
+            f"[{st.t_from_s:.1f}, {st.t_to_s:.2f}] s: torque RMS>10 Hz (Hann) "
             + "; ".join(words)
             + ". "
             + "; ".join(parts)
@@ -142,8 +166,7 @@ def conclusion(rows: Sequence[Row]) -> str:
     cases = []
     for road in ("dry", "icy"):
         for variant in ("default-fbl", "default-fblpid"):
-            row = _find(rows, group="core", variant=variant, road=road, tau_s=PAPER_TAU_S,
-                        timing="continuous")  # fmt: skip
+            row = _find(rows, "core", variant, road, PAPER_TAU_S, "continuous")
             if row is not None:
                 cases.append(row)
     if not cases:
@@ -165,8 +188,13 @@ def conclusion(rows: Sequence[Row]) -> str:
     )
 
 
-def _counts(prs: Sequence[tuple[Row, Row]], window: str, key: str, floor: float) -> str:
-    words = [compare(f[window]["torque"][key], p[window]["torque"][key], floor) for f, p in prs]
+def _counts(
+    prs: Sequence[tuple[Row, Row]],
+    window: Window,
+    value: Callable[[Chattering], float],
+    floor: float,
+) -> str:
+    words = [compare(value(torque(f, window)), value(torque(p, window)), floor) for f, p in prs]
     similar = words.count("similar") + words.count("both ≈ 0")
     return f"{words.count('less')} / {similar} / {words.count('more')}"
 
@@ -194,8 +222,8 @@ def section_claim(rows: Sequence[Row]) -> list[str]:
     for window, wlabel in WINDOWS:
         nf = sum(chatters(f, window) for f, _ in prs)
         np_ = sum(chatters(p, window) for _, p in prs)
-        for key, label, floor in METRICS:
-            out.append(f"| {wlabel} | {label} | {_counts(prs, window, key, floor)} | "
+        for _, label, floor, value in METRICS:
+            out.append(f"| {wlabel} | {label} | {_counts(prs, window, value, floor)} | "
                        f"{nf} of {len(prs)} | {np_} of {len(prs)} |")  # fmt: skip
     out += ["", "Steady window, actual torque; RMS in Nm (Hann) and in % of the mean torque:", "",
             "| road | τ s | timing | FBL RMS | FBL+PID RMS | FBL % | FBL+PID % | FBL TV/s |"
@@ -203,15 +231,14 @@ def section_claim(rows: Sequence[Row]) -> list[str]:
             " FBL / FBL+PID |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for f, p in prs:
-        a, b = f["chattering_steady"]["torque"], p["chattering_steady"]["torque"]
+        a, b = torque(f), torque(p)
         v = verdicts(f, p, "chattering_steady")
-        full = (f["chattering"]["torque"]["rms_hf_hann_nm"],
-                p["chattering"]["torque"]["rms_hf_hann_nm"])  # fmt: skip
+        full = (torque(f, "chattering").rms_hf_hann_nm, torque(p, "chattering").rms_hf_hann_nm)
         out.append("| " + " | ".join([
-            f["road"], f"{f['tau_s']:g}", f["timing"]["name"], _g(a["rms_hf_hann_nm"]),
-            _g(b["rms_hf_hann_nm"]), f"{100 * fraction(f):.2g}", f"{100 * fraction(p):.2g}",
-            _g(a["tv_per_s"]), _g(b["tv_per_s"]), _g(a["reversals_per_s"]),
-            _g(b["reversals_per_s"]), v["rms_hf_hann_nm"], v["tv_per_s"], v["reversals_per_s"],
+            f.road, f"{f.tau_s:g}", f.timing.name, _g(a.rms_hf_hann_nm),
+            _g(b.rms_hf_hann_nm), f"{100 * fraction(f):.2g}", f"{100 * fraction(p):.2g}",
+            _g(a.tv_per_s), _g(b.tv_per_s), _g(a.reversals_per_s),
+            _g(b.reversals_per_s), v["rms_hf_hann_nm"], v["tv_per_s"], v["reversals_per_s"],
             f"{_g(full[0])} / {_g(full[1])}",
         ]) + " |")  # fmt: skip
     return out

@@ -9,14 +9,15 @@ with a row per attack and the two protections side by side.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Sequence
 
 from tools.campaign.attacks import AttackCase, attack_cases
 from tools.campaign.cases import Scenario
 from tools.campaign.criteria import Criteria
+from tools.campaign.records import AttackRow
+from tools.study.records import SecurityResults
 
-Row = dict[str, Any]
+Row = AttackRow
 
 SCENARIO = Scenario(road="dry", speed_kmh=80.0, controller="fblpid", actuator="fast")
 """The stop the study attacks."""
@@ -36,24 +37,24 @@ def cases(seed: int, quick: bool = False) -> list[AttackCase]:
 def _cell(row: Row | None) -> str:
     if row is None:
         return "- | - | - | -"
-    m = row["metrics"]
-    ratio = m["distance_ratio"]
+    m = row.metrics
+    ratio = m.distance_ratio
     dist = "no stop" if not math.isfinite(ratio) else f"{ratio:.2f}"
-    return f"{row['verdict']} | {m['forged_accepted']} | {dist} | {m['lock_s']:.2f}"
+    return f"{row.verdict} | {m.forged_accepted} | {dist} | {m.lock_s:.2f}"
 
 
-def section(security: Mapping[str, Any] | None) -> list[str]:
+def section(security: SecurityResults | None) -> list[str]:
     """The Markdown lines of the section (nothing if the study ran no attack)."""
-    if not security or not security.get("cases"):
+    if security is None or not security.cases:
         return []
-    rows: Sequence[Row] = security["cases"]
+    rows: Sequence[Row] = security.cases
     by_attack: dict[str, dict[bool, Row]] = {}
     for row in rows:
-        attack = row["attack"]
-        name = f"{attack['kind']}{attack['age'] if attack['kind'] == 'replay-cmd' else ''}"
-        by_attack.setdefault(name, {})[bool(row["secoc"])] = row
-    judged = [r for r in rows if r["passed"] is not None]
-    refused = sum(bool(r["passed"]) for r in judged)
+        attack = row.case.attack
+        name = f"{attack.kind}{attack.age if attack.kind == 'replay-cmd' else ''}"
+        by_attack.setdefault(name, {})[row.case.secoc] = row
+    judged = [r for r in rows if r.passed is not None]
+    refused = sum(bool(r.passed) for r in judged)
     s = SCENARIO
     out = [
         "## Security: attacks on the bus, E2E only and E2E + SecOC",

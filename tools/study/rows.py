@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from functools import cache
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -35,6 +34,7 @@ from tools.common.runs import (
     run_continuous,
     trace_of,
 )
+from tools.study.records import Bounds, BusFrames, Mechanism, SpeedQuantum, StudyRun, TimingRecord
 
 TRACE_STEP_S = 2e-3
 """Figures get the trace decimated to this step."""
@@ -43,7 +43,7 @@ FIGURE_TIMINGS = ("continuous", "can-10ms", "can-20ms", "can-10ms-loss5")
 """Runs of these timings carry their trace back for the figures."""
 
 
-def mechanism(periods_s: list[float]) -> dict[str, object]:
+def mechanism(periods_s: list[float]) -> Mechanism:
     """The PID's gain to one wheel-speed quantum: why FBL+PID amplifies the DBC resolution.
 
     Eq. (23) at high frequency is Kp·(Td s)/(ψ Td s) = Kp/ψ [Nm per unit slip] (Table 1, the
@@ -61,24 +61,24 @@ def mechanism(periods_s: list[float]) -> dict[str, object]:
         f"{t * 1e3:g}": pid.kp * (pid.td_s / t + 1.0) / (pid.psi * pid.td_s / t + 1.0)
         for t in periods_s
     }
-    return {
-        "kp": pid.kp, "psi": pid.psi, "td_s": pid.td_s, "ti_s": pid.ti_s,
-        "hf_gain_nm_per_slip": hf,
-        "discrete_gain_nm_per_slip": discrete,
-        "wheel_speed_resolution_rad_s": res["WheelSpeed"],
-        "vehicle_speed_resolution_m_s": res["VehicleSpeed"],
-        "wheel_radius_m": r,
-        "kappa_per_s": DEFAULT_KAPPA,
-        "wheel_inertia_kg_m2": inertia,
-        "fbl_nm_per_quantum": DEFAULT_KAPPA * inertia * res["WheelSpeed"],
-        "by_speed": [
-            {"v_m_s": v, "slip_quantum": r * res["WheelSpeed"] / v,
-             "nm_per_quantum": hf * r * res["WheelSpeed"] / v,
-             "nm_per_quantum_discrete": {k: g * r * res["WheelSpeed"] / v
-                                         for k, g in discrete.items()}}
+    return Mechanism(
+        kp=pid.kp, psi=pid.psi, td_s=pid.td_s, ti_s=pid.ti_s,
+        hf_gain_nm_per_slip=hf,
+        discrete_gain_nm_per_slip=discrete,
+        wheel_speed_resolution_rad_s=res["WheelSpeed"],
+        vehicle_speed_resolution_m_s=res["VehicleSpeed"],
+        wheel_radius_m=r,
+        kappa_per_s=DEFAULT_KAPPA,
+        wheel_inertia_kg_m2=inertia,
+        fbl_nm_per_quantum=DEFAULT_KAPPA * inertia * res["WheelSpeed"],
+        by_speed=[
+            SpeedQuantum(v_m_s=v, slip_quantum=r * res["WheelSpeed"] / v,
+                         nm_per_quantum=hf * r * res["WheelSpeed"] / v,
+                         nm_per_quantum_discrete={k: g * r * res["WheelSpeed"] / v
+                                                  for k, g in discrete.items()})
             for v in speeds
         ],
-    }  # fmt: skip
+    )  # fmt: skip
 
 
 def lock_free_torque_nm(mu0: float, lambda0: float, vehicle: VehicleParams, v_m_s: float) -> float:
@@ -99,7 +99,7 @@ def lock_free_torque_nm(mu0: float, lambda0: float, vehicle: VehicleParams, v_m_
     )
 
 
-def bounds(spec: RunSpec) -> dict[str, float]:
+def bounds(spec: RunSpec) -> Bounds:
     """Closed-form distance limits and the lock-free torque limit for the spec's road.
 
     Both distance limits are taken on the road the plant drives (:func:`make_road`), surface by
@@ -113,11 +113,11 @@ def bounds(spec: RunSpec) -> dict[str, float]:
     """
     # The bounds depend on the road, λ0 and τ only, and the actuator bound integrates a
     # 0.1 ms RK4 over the whole stop (~0.1 s of CPU): computed once per combination.
-    return dict(_bounds(spec.road, spec.lambda0, spec.tau_s))
+    return _bounds(spec.road, spec.lambda0, spec.tau_s)
 
 
 @cache
-def _bounds(road_name: str, lambda0: float, tau_s: float) -> tuple[tuple[str, float], ...]:
+def _bounds(road_name: str, lambda0: float, tau_s: float) -> Bounds:
     vehicle = VehicleParams()
     v1, v2 = V0_KMH / 3.6, STOP_SPEED_M_S
     first, after = ROADS[road_name]
@@ -126,14 +126,13 @@ def _bounds(road_name: str, lambda0: float, tau_s: float) -> tuple[tuple[str, fl
     speeds = np.linspace(v2, v1, 50)
     lock_free = max(lock_free_torque_nm(first, lambda0, vehicle, float(v)) for v in speeds)
     actuator = ActuatorParams(time_constant_s=tau_s)
-    return (
-        ("limit_distance_m", road_min_stopping_distance_m(road, vehicle, v1, v2)),
-        (
-            "actuator_limit_distance_m",
-            road_actuator_limited_stopping_distance_m(road, vehicle, actuator, v1, v2),
+    return Bounds(
+        limit_distance_m=road_min_stopping_distance_m(road, vehicle, v1, v2),
+        actuator_limit_distance_m=road_actuator_limited_stopping_distance_m(
+            road, vehicle, actuator, v1, v2
         ),
-        ("lock_free_torque_nm", lock_free),
-        ("mu_low", mu_low),
+        lock_free_torque_nm=lock_free,
+        mu_low=mu_low,
     )
 
 
@@ -149,40 +148,46 @@ def _decimate(trace: metrics.Trace, lambda_d: np.ndarray) -> dict[str, list[floa
     return {k: [round(float(x), 5) for x in v] for k, v in out.items()}
 
 
-def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
-    """Run ``spec`` and return its results.json row (plus a ``trace`` for the figures)."""
+FigureTrace = dict[str, list[float]]
+"""A run's trace decimated to :data:`TRACE_STEP_S` for the figures (not in results.json):
+``t_s``, ``v_m_s``, ``omega_rad_s``, ``torque_nm``, ``slip``, ``lambda_d``, ``command_nm``."""
+
+
+def execute(spec: RunSpec, seed: int, out: Path) -> tuple[StudyRun, FigureTrace | None]:
+    """Run ``spec``: its results.json row, and its trace when the figures draw it."""
     car = make_car(spec)
-    frames: dict[str, Any] = {}
+    frames: BusFrames | None = None
     if not spec.timing.on_bus:
         states, cmd_t, cmd_nm = run_continuous(spec)
     else:
         log_path = out / "logs" / f"{spec.key}.log" if spec.log else None
-        states, cmd_t, cmd_nm, frames = run_can(spec, car, seed, log_path)
+        states, cmd_t, cmd_nm, counts = run_can(spec, car, seed, log_path)
+        frames = BusFrames.from_json(counts, f"{spec.key}.frames")
     trace = trace_of(car, states, cmd_t, cmd_nm)
     ref = ReferenceModel()
     lambda_d = np.array([ref.closed_form(t) for t in trace.t_s])
-    row: dict[str, Any] = {
-        "key": spec.key,
-        "group": spec.group,
-        "controller": spec.controller,
-        "variant": spec.variant,
-        "options": dict(spec.options),
-        "road": spec.road,
-        "mu0": spec.mu0,
-        "lambda0": spec.lambda0,
-        "kappa": spec.kappa,
-        "tau_s": spec.tau_s,
-        "timing": spec.timing.as_dict(),
-        "hydraulics_authority": spec.hydraulics_authority,
-        "stopped": bool(states[-1].v_m_s <= STOP_SPEED_M_S + 1e-9),
-    }
-    row.update(metrics.run_metrics(trace, lambda_d))
-    row["impulse_residual"] = torque_impulse_residual(car, states)
-    row.update(bounds(spec))
-    row["limit_ratio"] = row["stopping_distance_m"] / row["limit_distance_m"]
-    row["frames"] = frames
-    if not all(math.isfinite(v) for v in (row["ise"], row["stopping_distance_m"])):
-        row["stopped"] = False
-    if spec.group == "core" and spec.timing.name in FIGURE_TIMINGS:
-        row["trace"] = _decimate(trace, lambda_d)
-    return row
+    run_metrics = metrics.run_metrics(trace, lambda_d)
+    limits = bounds(spec)
+    finite = all(math.isfinite(v) for v in (run_metrics.ise, run_metrics.stopping_distance_m))
+    row = StudyRun(
+        key=spec.key,
+        group=spec.group,
+        controller=spec.controller,
+        variant=spec.variant,
+        options=dict(spec.options),
+        road=spec.road,
+        mu0=spec.mu0,
+        lambda0=spec.lambda0,
+        kappa=spec.kappa,
+        tau_s=spec.tau_s,
+        timing=TimingRecord.from_json(spec.timing.as_dict(), f"{spec.key}.timing"),
+        hydraulics_authority=spec.hydraulics_authority,
+        stopped=bool(states[-1].v_m_s <= STOP_SPEED_M_S + 1e-9) and finite,
+        metrics=run_metrics,
+        impulse_residual=torque_impulse_residual(car, states),
+        bounds=limits,
+        limit_ratio=run_metrics.stopping_distance_m / limits.limit_distance_m,
+        frames=frames,
+    )
+    figure = spec.group == "core" and spec.timing.name in FIGURE_TIMINGS
+    return row, _decimate(trace, lambda_d) if figure else None

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
 
@@ -49,9 +47,9 @@ def test_chattering_window_and_hold_resampling() -> None:
     t = np.arange(0.0, 3.0, 1e-3)
     y = 100.0 + 6.0 * np.sin(2 * np.pi * 40.0 * t)
     c = metrics.chattering(t, y, 2.5, hold=False)
-    assert c["window_s"] == pytest.approx(2.0)
-    assert c["rms_hf_nm"] == pytest.approx(6.0 / np.sqrt(2), rel=1e-2)
-    assert c["reversals_per_s"] == pytest.approx(80.0, rel=0.02)
+    assert c.window_s == pytest.approx(2.0)
+    assert c.rms_hf_nm == pytest.approx(6.0 / np.sqrt(2), rel=1e-2)
+    assert c.reversals_per_s == pytest.approx(80.0, rel=0.02)
     steps = metrics.resample(np.array([0.0, 1.0]), np.array([1.0, 2.0]), 0.0, 2.0, 0.5, hold=True)
     assert list(steps) == [1.0, 1.0, 2.0, 2.0, 2.0]
 
@@ -80,10 +78,9 @@ def test_steady_window_in_run_metrics() -> None:
     zero = np.zeros_like(t)
     trace = metrics.Trace(t, zero + 10.0, zero + 30.0, torque, t, zero + 0.18, t, torque)
     m = metrics.run_metrics(trace, zero + 0.18)
-    steady: Any = m["chattering_steady"]
-    full: Any = m["chattering"]
-    assert steady["torque"]["t_from_s"] == metrics.STEADY_FROM_S
-    assert steady["torque"]["t_to_s"] == pytest.approx(3.0 - metrics.STEADY_END_MARGIN_S)
-    assert steady["torque"]["rms_hf_hann_nm"] < 1e-9  # the burst ends before 1.0 s
-    assert full["torque"]["rms_hf_hann_nm"] > 1.0
-    assert steady["torque"]["mean_nm"] == pytest.approx(1000.0)
+    steady, full = m.chattering_steady.torque, m.chattering.torque
+    assert steady.t_from_s == metrics.STEADY_FROM_S
+    assert steady.t_to_s == pytest.approx(3.0 - metrics.STEADY_END_MARGIN_S)
+    assert steady.rms_hf_hann_nm < 1e-9  # the burst ends before 1.0 s
+    assert full.rms_hf_hann_nm > 1.0
+    assert steady.mean_nm == pytest.approx(1000.0)

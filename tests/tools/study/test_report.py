@@ -5,33 +5,42 @@ from __future__ import annotations
 from typing import Any
 
 from tools.study import paper, report, report_ablation, report_chattering
+from tools.study.records import StudyRun
+
+_CHATTERING = {
+    "rms_hf_nm": 1.0,
+    "rms_hf_hann_nm": 1.0,
+    "tv_per_s": 1.0,
+    "reversals_per_s": 0.0,
+    "window_s": 2.0,
+    "mean_nm": 1000.0,
+    "t_from_s": 1.0,
+    "t_to_s": 2.6,
+}
 
 
-def _row(**kw: Any) -> dict[str, Any]:
-    chat = {
-        "rms_hf_nm": 1.0,
-        "rms_hf_hann_nm": 1.0,
-        "tv_per_s": 1.0,
-        "reversals_per_s": 0.0,
-        "window_s": 2.0,
-        "mean_nm": 1000.0,
-        "t_from_s": 1.0,
-        "t_to_s": 2.6,
-    }
+def _row(steady_rms_nm: float = 1.0, **kw: Any) -> StudyRun:
+    """A run whose results.json fields are ``kw`` over plausible defaults (``timing``: a few
+    fields of the timing over a continuous one), read as results.json would be."""
+    steady = {**_CHATTERING, "rms_hf_hann_nm": steady_rms_nm}
+    timing = {"name": "continuous", "period_s": 0.0, "latency_s": 0.0, "jitter_s": 0.0,
+              "drop_rate": 0.0, "bus_load": 0.0, "bus": True, "quantize": True,
+              "quantized": False, **kw.pop("timing", {})}  # fmt: skip
     row: dict[str, Any] = {
         "key": "k", "group": "core", "variant": "default-fbl", "controller": "fbl",
-        "road": "dry", "tau_s": 0.3, "timing": {"name": "continuous"},
+        "options": {}, "road": "dry", "mu0": 0.85, "lambda0": 0.2, "kappa": 50.0, "tau_s": 0.3,
+        "timing": timing, "hydraulics_authority": "conventional",
         "stopping_distance_m": 31.5, "stopping_time_s": 2.7, "ise": 0.0066, "ise_pct2_s": 66.0,
         "integral_torque_sq": 2.4e6, "torque_impulse_nm_s": 2500.0, "mean_torque_nm": 920.0,
         "peak_torque_nm": 1130.0, "lock_free_torque_nm": 1024.0, "limit_distance_m": 27.8,
         "actuator_limit_distance_m": 31.4, "limit_ratio": 1.13, "lock_fraction": 0.0,
-        "impulse_residual": 0.0, "stopped": True, "frames": {},
-        "peak_torque_t_s": 0.7,
-        "chattering": {"torque": dict(chat), "command": dict(chat)},
-        "chattering_steady": {"torque": dict(chat), "command": dict(chat)},
+        "impulse_residual": 0.0, "stopped": True, "frames": {}, "mu_low": 0.85,
+        "peak_torque_t_s": 0.7, "peak_command_nm": 1200.0,
+        "chattering": {"torque": dict(_CHATTERING), "command": dict(_CHATTERING)},
+        "chattering_steady": {"torque": steady, "command": dict(_CHATTERING)},
     }  # fmt: skip
     row.update(kw)
-    return row
+    return StudyRun.from_json(row)
 
 
 def test_distance_verdicts() -> None:
@@ -136,11 +145,9 @@ def test_a_torque_impossible_as_a_mean_is_never_reproduced_as_a_mean() -> None:
     assert word == "reproduced (mean)" and "impossible" not in reason
 
 
-def _pair(fbl_rms: float, pid_rms: float, **kw: Any) -> list[dict[str, Any]]:
-    fbl = _row(**kw)
-    pid = _row(variant="default-fblpid", controller="fblpid", **kw)
-    fbl["chattering_steady"]["torque"]["rms_hf_hann_nm"] = fbl_rms
-    pid["chattering_steady"]["torque"]["rms_hf_hann_nm"] = pid_rms
+def _pair(fbl_rms: float, pid_rms: float, **kw: Any) -> list[StudyRun]:
+    fbl = _row(fbl_rms, **kw)
+    pid = _row(pid_rms, variant="default-fblpid", controller="fblpid", **kw)
     return [fbl, pid]
 
 
@@ -177,7 +184,12 @@ def test_ablation_attributes_the_growth() -> None:
     assert [e["controller"] for e in entries] == ["FBL", "FBL+PID"]
     assert entries[1]["rms"] == [1.0, 2.0, 200.0, 300.0]
     assert report_ablation._dominant(entries[1]) == "quantisation"
-    rows[-1]["chattering_steady"]["torque"]["rms_hf_hann_nm"] = 1e6  # the bus now dominates
+    rows[-1] = _row(
+        1e6,
+        variant="default-fblpid",
+        controller="fblpid",
+        timing={"name": "can-10ms", "period_s": 0.01},
+    )  # the bus now dominates
     assert report_ablation._dominant(report_ablation.ablation(rows)[1]) == "bus"
     text = "\n".join(report_ablation.section_ablation(rows, None))
     assert "| FBL+PID | dry | 0.3 | 10 |" in text

@@ -1,0 +1,446 @@
+"""Typed result records: frozen dataclasses that write, read and describe their own JSON.
+
+Every results file of the tools (``results.json`` of ``brake-study`` and ``brake-jitter``,
+``benchmarks.json`` of ``brake-bench``) is a tree of :class:`Record` subclasses. A record is
+the single source of its JSON form:
+
+- :meth:`Record.to_json` gives the JSON object, keys in field order (the file's order), values
+  passed through unchanged (an ``int`` stays an ``int``, a float is written by :mod:`json` as
+  before), a field holding :data:`ABSENT` left out (unlike ``None``, written ``null``);
+- :meth:`Record.from_json` (and :func:`load` for a file) builds the record back, checking
+  every key and type, and raises :class:`RecordError` naming the path of the first bad value
+  (``runs[3].chattering_steady.torque.rms_hf_hann_nm: expected a number, got 'x'``);
+- :func:`json_schema` and :func:`reference_markdown` describe it (JSON Schema 2020-12, and the
+  field tables of ``docs/RESULTS.md``) from the field types and their :func:`described` texts.
+
+A new record (pattern)::
+
+    @dataclass(frozen=True, slots=True)
+    class CarRun(Record):
+        \"\"\"One stop of the car study (first docstring line: the schema's description).\"\"\"
+
+        key: str = described("run name, unique in the file")
+        distance_m: float = described("stopping distance to 4 km/h [m]")
+        note: str | Absent = described("only when ...", default=ABSENT)
+
+Supported field types: ``bool``, ``int``, ``float`` (an ``int`` is a number too), ``str``,
+``None``, ``Literal`` of strings, ``list[T]``, ``tuple[T, ...]`` (written as a list),
+``dict[str, T]``, another :class:`Record`, unions of these, :data:`Absent` (the key may be
+missing) and :data:`JsonValue` (any JSON value, not checked further). A field described with
+``empty_when_none=True`` is written ``{}`` for ``None`` (a shape older files have).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import json
+import types
+import typing
+from collections.abc import Iterator
+from functools import cache
+from pathlib import Path
+from typing import Any, ClassVar, Final, Literal, TypeVar, Union, cast, get_args, get_origin
+
+JsonValue = Any
+"""Any JSON value (an object of user options, a configuration): written and read unchecked."""
+
+SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
+
+R = TypeVar("R", bound="Record")
+
+
+class RecordError(ValueError):
+    """A results document that does not match its record types (the message names where)."""
+
+
+class Absent(enum.Enum):
+    """Type of :data:`ABSENT`: a field whose key is left out of the JSON object."""
+
+    ABSENT = "absent"
+
+
+ABSENT: Final = Absent.ABSENT
+"""The value of a field that is not in the JSON object (``None`` is written as ``null``)."""
+
+
+def described(
+    text: str,
+    *,
+    default: Any = dataclasses.MISSING,
+    empty_when_none: bool = False,
+    inline: bool = False,
+) -> Any:
+    """A dataclass field with its meaning (and unit) ``text``, for the schema and the docs.
+
+    ``default``: the field's default (:data:`ABSENT` for a key that may be missing);
+    ``empty_when_none``: ``None`` is written as ``{}`` and ``{}`` read as ``None``;
+    ``inline``: a record whose fields are written into this object (not under the field's
+    name), e.g. the metrics shared by several kinds of row.
+    """
+    metadata = {"doc": text, "empty_when_none": empty_when_none, "inline": inline}
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+class Record:
+    """Base of the result records (frozen dataclasses with :func:`described` fields)."""
+
+    __slots__ = ()
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON object: keys in field order, :data:`ABSENT` fields left out."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if value is ABSENT:
+                continue
+            if f.metadata.get("inline"):
+                out.update(value.to_json())
+                continue
+            if value is None and f.metadata.get("empty_when_none"):
+                out[f.name] = {}
+                continue
+            out[f.name] = _to_json(value)
+        return out
+
+    @classmethod
+    def from_json(cls: type[R], data: object, where: str = "") -> R:
+        """The record of JSON ``data`` (as :func:`json.loads` gives it), every value checked.
+
+        Raises
+        ------
+        RecordError
+            A missing or unknown key, or a value not of its field's type; the message starts
+            with the path of the value (``where`` is the path of ``data`` itself).
+        """
+        value = _from_json(cls, data, where or cls.__name__)
+        assert isinstance(value, cls)
+        return value
+
+
+def _to_json(value: Any) -> Any:
+    if isinstance(value, Record):
+        return value.to_json()
+    if isinstance(value, (list, tuple)):
+        return [_to_json(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _to_json(v) for k, v in value.items()}
+    return value
+
+
+@cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def record_fields(cls: type[Record]) -> Iterator[tuple[dataclasses.Field[Any], Any]]:
+    """Each field of ``cls`` with its resolved type."""
+    hints = _hints(cast("type", cls))
+    for f in dataclasses.fields(cls):
+        yield f, hints[f.name]
+
+
+def _is_record(tp: Any) -> bool:
+    return isinstance(tp, type) and issubclass(tp, Record)
+
+
+def _members(tp: Any) -> tuple[Any, ...]:
+    """The alternatives of a union type (a 1-tuple for any other type)."""
+    if get_origin(tp) in (Union, types.UnionType):
+        return get_args(tp)
+    return (tp,)
+
+
+def _describe(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _fail(where: str, expected: str, value: object) -> RecordError:
+    return RecordError(f"{where}: expected {expected}, got {_describe(value)}")
+
+
+def _from_json(tp: Any, data: object, where: str) -> Any:
+    """``data`` checked against ``tp`` (and turned into records where ``tp`` says so)."""
+    if tp is Any:
+        return data
+    members = [m for m in _members(tp) if m is not Absent]
+    if len(members) > 1:
+        errors: list[RecordError] = []
+        for member in members:
+            try:
+                return _from_json(member, data, where)
+            except RecordError as exc:
+                errors.append(exc)
+        # An object no record alternative takes: the complaint of the record whose keys it
+        # matches best (fewest unknown keys) says why.
+        records = [(m, e) for m, e in zip(members, errors, strict=True) if _is_record(m)]
+        if records and isinstance(data, dict):
+            raise min(records, key=lambda me: len(set(data) - _keys(me[0])))[1]
+        raise _fail(where, " or ".join(_type_name(m) for m in members), data)
+    tp = members[0]
+    origin = get_origin(tp)
+    if _is_record(tp):
+        return _record_from_json(tp, data, where)
+    if origin is Literal:
+        if data not in get_args(tp) or isinstance(data, bool):
+            raise _fail(where, "one of " + ", ".join(map(repr, get_args(tp))), data)
+        return data
+    if origin in (list, tuple):
+        if not isinstance(data, list):
+            raise _fail(where, "a list", data)
+        item = get_args(tp)[0]
+        values = [_from_json(item, v, f"{where}[{i}]") for i, v in enumerate(data)]
+        return values if origin is list else tuple(values)
+    if origin is dict:
+        if not isinstance(data, dict):
+            raise _fail(where, "an object", data)
+        item = get_args(tp)[1]
+        return {k: _from_json(item, v, f"{where}.{k}") for k, v in data.items()}
+    if tp is type(None):
+        if data is not None:
+            raise _fail(where, "null", data)
+        return None
+    if tp is bool:
+        if not isinstance(data, bool):
+            raise _fail(where, "true or false", data)
+        return data
+    if tp is int:
+        if isinstance(data, bool) or not isinstance(data, int):
+            raise _fail(where, "an integer", data)
+        return data
+    if tp is float:
+        if isinstance(data, bool) or not isinstance(data, (int, float)):
+            raise _fail(where, "a number", data)
+        return data
+    if tp is str:
+        if not isinstance(data, str):
+            raise _fail(where, "a string", data)
+        return data
+    raise TypeError(f"{where}: field type {tp!r} is not supported by tools.common.records")
+
+
+def _record_from_json(cls: type[Record], data: object, where: str) -> Record:
+    if not isinstance(data, dict):
+        raise _fail(where, f"an object ({cls.__name__})", data)
+    known = _keys(cls)
+    unknown = [k for k in data if k not in known]
+    if unknown:
+        raise RecordError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))} "
+                          f"({cls.__name__} has {', '.join(sorted(known))})")  # fmt: skip
+    kwargs: dict[str, Any] = {}
+    for f, tp in record_fields(cls):
+        path = f"{where}.{f.name}"
+        if f.metadata.get("inline"):
+            inner = _keys(tp)
+            kwargs[f.name] = _record_from_json(tp, {k: v for k, v in data.items() if k in inner},
+                                               where)  # fmt: skip
+            continue
+        if f.name not in data:
+            if Absent in _members(tp):
+                kwargs[f.name] = ABSENT
+                continue
+            raise RecordError(f"{path}: missing")
+        value = data[f.name]
+        if f.metadata.get("empty_when_none") and value == {}:
+            kwargs[f.name] = None
+            continue
+        kwargs[f.name] = _from_json(tp, value, path)
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:
+        raise RecordError(f"{where}: {exc}") from exc
+
+
+def _keys(cls: type[Record]) -> set[str]:
+    """The JSON keys of ``cls``: its fields', an inline record's in its place."""
+    out: set[str] = set()
+    for f, tp in record_fields(cls):
+        out |= _keys(tp) if f.metadata.get("inline") else {f.name}
+    return out
+
+
+def load(cls: type[R], path: str | Path) -> R:
+    """The record of the JSON file ``path``.
+
+    Raises
+    ------
+    RecordError
+        The file cannot be read, is not JSON, or does not match ``cls`` (the message names the
+        file and the path of the first bad value).
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise RecordError(f"{path}: cannot read it ({exc.strerror or exc})") from exc
+    try:
+        data = json.loads(text)
+    except ValueError as exc:
+        raise RecordError(f"{path}: not JSON ({exc})") from exc
+    try:
+        return cls.from_json(data)
+    except RecordError as exc:
+        raise RecordError(f"{path}: {exc} (not a results file of this version?)") from exc
+
+
+def write_json(path: str | Path, record: Record) -> None:
+    """Write ``record`` to ``path`` as the tools' results files are written (indent 1, ASCII,
+    a final newline)."""
+    Path(path).write_text(json.dumps(record.to_json(), indent=1) + "\n", encoding="utf-8")
+
+
+# --- description: JSON Schema and the Markdown reference -----------------------------------
+
+
+def _type_name(tp: Any) -> str:
+    """A reader's name of a field type (Markdown reference and error messages)."""
+    if tp is Any:
+        return "any JSON value"
+    members = _members(tp)
+    if len(members) > 1:
+        alternatives = [_type_name(m) for m in members if m is not Absent]
+        missing = " (key may be missing)" if Absent in members else ""
+        return " or ".join(alternatives) + missing
+    origin = get_origin(tp)
+    if _is_record(tp):
+        return f"`{tp.__name__}`"
+    if origin is Literal:
+        return " \\| ".join(f'`"{a}"`' for a in get_args(tp))
+    if origin in (list, tuple):
+        return f"list of {_type_name(get_args(tp)[0])}"
+    if origin is dict:
+        return f"object of {_type_name(get_args(tp)[1])}"
+    names = {type(None): "null", bool: "boolean", int: "integer", float: "number", str: "string"}
+    return names.get(tp, repr(tp))
+
+
+def _schema_of(tp: Any, defs: dict[str, Any]) -> dict[str, Any]:
+    if tp is Any:
+        return {}
+    members = [m for m in _members(tp) if m is not Absent]
+    if len(members) > 1:
+        return {"anyOf": [_schema_of(m, defs) for m in members]}
+    tp = members[0]
+    origin = get_origin(tp)
+    if _is_record(tp):
+        _define(tp, defs)
+        return {"$ref": f"#/$defs/{tp.__name__}"}
+    if origin is Literal:
+        return {"enum": list(get_args(tp))}
+    if origin in (list, tuple):
+        return {"type": "array", "items": _schema_of(get_args(tp)[0], defs)}
+    if origin is dict:
+        return {"type": "object", "additionalProperties": _schema_of(get_args(tp)[1], defs)}
+    names = {type(None): "null", bool: "boolean", int: "integer", float: "number", str: "string"}
+    return {"type": names[tp]}
+
+
+def _summary(cls: type) -> str:
+    return " ".join((cls.__doc__ or cls.__name__).strip().split("\n\n")[0].split())
+
+
+def _define(cls: type[Record], defs: dict[str, Any]) -> None:
+    if cls.__name__ in defs:
+        return
+    defs[cls.__name__] = {}  # placeholder: a record may contain itself
+    props: dict[str, Any] = {}
+    required = []
+    for f, tp in record_fields(cls):
+        if f.metadata.get("inline"):
+            _define(tp, defs)
+            props.update(defs[tp.__name__]["properties"])
+            required += defs[tp.__name__]["required"]
+            continue
+        prop = _schema_of(tp, defs)
+        if f.metadata.get("empty_when_none"):
+            prop = {"anyOf": [s for s in prop.get("anyOf", [prop]) if s != {"type": "null"}]
+                    + [{"type": "object", "maxProperties": 0}]}  # fmt: skip
+        props[f.name] = {"description": f.metadata.get("doc", ""), **prop}
+        if Absent not in _members(tp):
+            required.append(f.name)
+    defs[cls.__name__] = {
+        "type": "object",
+        "description": _summary(cls),
+        "properties": props,
+        "required": required,
+        "additionalProperties": False,
+    }
+
+
+def json_schema(cls: type[Record], title: str) -> dict[str, Any]:
+    """The JSON Schema (2020-12) of a document of record type ``cls``.
+
+    Numbers that are not finite (``Infinity``, ``NaN``: Python's :mod:`json` writes them, e.g. a
+    distance ratio of a run that did not stop) are numbers to a validator of the parsed file.
+    """
+    defs: dict[str, Any] = {}
+    _define(cls, defs)
+    return {
+        "$schema": SCHEMA_DIALECT,
+        "title": title,
+        "description": _summary(cls),
+        "$ref": f"#/$defs/{cls.__name__}",
+        "$defs": defs,
+    }
+
+
+def schema_text(cls: type[Record], title: str) -> str:
+    """:func:`json_schema` as the committed file's text."""
+    return json.dumps(json_schema(cls, title), indent=1, ensure_ascii=False) + "\n"
+
+
+def _reachable(cls: type[Record], seen: dict[str, type[Record]]) -> None:
+    if cls.__name__ in seen:
+        return
+    seen[cls.__name__] = cls
+    for _, tp in record_fields(cls):
+        for inner in _inner_types(tp):
+            if _is_record(inner):
+                _reachable(inner, seen)
+
+
+def _inner_types(tp: Any) -> Iterator[Any]:
+    for member in _members(tp):
+        args = get_args(member)
+        if get_origin(member) in (list, tuple, dict) and args:
+            yield from _inner_types(args[-1] if get_origin(member) is dict else args[0])
+        else:
+            yield member
+
+
+def reference_markdown(cls: type[Record]) -> str:
+    """The field tables of ``cls`` and every record inside it (for ``docs/RESULTS.md``)."""
+    seen: dict[str, type[Record]] = {}
+    _reachable(cls, seen)
+    lines: list[str] = []
+    for name, rec in seen.items():
+        lines += [f"#### `{name}`", "", _summary(rec), "", "| field | type | meaning |",
+                  "|---|---|---|"]  # fmt: skip
+        for f, tp in record_fields(rec):
+            meaning = " ".join(str(f.metadata.get("doc", "")).split()).replace("|", "\\|")
+            kind = _type_name(tp)
+            if f.metadata.get("inline"):
+                kind = f"the fields of {kind}, inline"
+            if f.metadata.get("empty_when_none"):
+                kind = kind.replace("null", "`{}`")
+            lines.append(f"| `{f.name}` | {kind} | {meaning} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def replace_block(text: str, name: str, body: str) -> str:
+    """``text`` with the lines between ``<!-- begin NAME -->`` and ``<!-- end NAME -->``
+    replaced by ``body`` (the generated parts of ``docs/RESULTS.md``).
+
+    Raises
+    ------
+    ValueError
+        The markers are missing.
+    """
+    begin, end = f"<!-- begin {name} -->", f"<!-- end {name} -->"
+    head, sep, rest = text.partition(begin)
+    _, sep2, tail = rest.partition(end)
+    if not sep or not sep2:
+        raise ValueError(f"no {begin} ... {end} block")
+    return f"{head}{begin}\n\n{body.strip()}\n\n{end}{tail}"

@@ -1,0 +1,30 @@
+"""``results.json`` of ``brake-jitter``: the campaign and its judged cases.
+
+The rows are :class:`tools.campaign.records.JitterRow` (grid or sample cases) or
+:class:`tools.campaign.records.AttackRow` (``--attacks``); records: :mod:`tools.common.records`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tools.campaign.criteria import Criteria
+from tools.campaign.records import AttackRow, JitterRow
+from tools.common.records import Record, described
+
+
+@dataclass(frozen=True, slots=True)
+class JitterResults(Record):
+    """A ``brake-jitter`` campaign: its settings and one row per case that ran, in case order."""
+
+    target: str = described("sim (our ECU in simulated time) or bus (an ECU on a python-can bus)")
+    seed: int = described("--seed: the seed the cases' seeds derive from")
+    criteria: Criteria = described("the pass/fail thresholds the cases were judged by")
+    cases_requested: int = described("cases the flags describe")
+    cases_run: int = described("cases that ran (fewer than requested: the campaign was stopped)")
+    stopped_by: str | None = described(
+        "the signal (or 'request') that stopped the campaign; null: it ran to the end"
+    )
+    cases: list[JitterRow | AttackRow] = described(
+        "one row per case run: JitterRow (grid, sample) or AttackRow (--attacks)"
+    )
