@@ -8,13 +8,14 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-dev
 OUT    ?= out/study
 
-.PHONY: study test lint bench jitter clean help
+.PHONY: study test lint bench schema jitter clean help
 
 help:
 	@echo "make study   run the chattering study (simulated time), report in $(OUT)/"
 	@echo "make test    run the whole test suite (unit, netns and vcan tiers)"
 	@echo "make lint    ruff check, ruff format --check, mypy --strict on package code"
 	@echo "make bench   benchmarks, written to docs/BENCHMARKS.md"
+	@echo "make schema  regenerate docs/schema/*.schema.json and docs/RESULTS.md's field tables"
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +39,9 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/brake-bench --out docs
+
+schema: $(STAMP)
+	$(PY) -m tests.helpers.results_docs
 
 clean:
 	rm -rf out .pytest_cache .mypy_cache .ruff_cache

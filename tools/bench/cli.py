@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import logging
 import os
 import platform
@@ -23,6 +22,7 @@ from typing import Any
 
 from tools.bench.codec import bench_codec
 from tools.bench.profiling import bench_profile
+from tools.bench.records import BenchResults, Machine, StudyBench, Unavailable, WallBench
 from tools.bench.report import keep_notes, render
 from tools.bench.secoc import bench_secoc
 from tools.bench.sim import StopCase, bench_stops
@@ -30,6 +30,7 @@ from tools.bench.stats import summary
 from tools.bench.wall import RT_PRIORITY, rt_priority_or_none
 from tools.common.cli_args import positive_float, positive_int
 from tools.common.netns import netns_unavailable_reason, private_netns
+from tools.common.records import RecordError, load, write_json
 from tools.common.versions import versions
 
 LOG = logging.getLogger(__name__)
@@ -73,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def machine() -> dict[str, Any]:
+def machine() -> Machine:
     """CPU, cores, interpreter and package versions."""
     cpu = platform.processor() or platform.machine()
     try:
@@ -83,7 +84,8 @@ def machine() -> dict[str, Any]:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), **versions()}
+    data = {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), **versions()}
+    return Machine.from_json(data, "machine")
 
 
 def _wall_cmd(args: argparse.Namespace, interface: str, channel: str, out: Path) -> list[str]:
@@ -94,40 +96,39 @@ def _wall_cmd(args: argparse.Namespace, interface: str, channel: str, out: Path)
     ]  # fmt: skip
 
 
-def bench_udp(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
+def bench_udp(args: argparse.Namespace, tmp: Path) -> WallBench | Unavailable:
     """Rows 4-5 on udp_multicast inside a private network namespace."""
     reason = netns_unavailable_reason()
     if reason is not None:
-        return {"unavailable": reason}
+        return Unavailable(reason)
     out = tmp / "udp.json"
     with private_netns() as ns:
         subprocess.run(ns.command(_wall_cmd(args, "udp_multicast", UDP_GROUP, out)), check=True)
-    return dict(json.loads(out.read_text()))
+    return load(WallBench, out)
 
 
-def bench_vcan(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
+def bench_vcan(args: argparse.Namespace, tmp: Path) -> WallBench | Unavailable:
     """Rows 4-5 on SocketCAN vcan0 inside the User-Mode Linux VM (exit 125: unavailable)."""
     script = Path(args.run_in_vcan)
     if not script.is_file():
-        return {"unavailable": f"no {script}"}
+        return Unavailable(f"no {script}")
     # The VM writes only below the current directory: the result goes there, then moves.
     out = Path.cwd() / f".bench-vcan-{os.getpid()}.json"
     cmd = ["bash", str(script), *_wall_cmd(args, "socketcan", "vcan0", out)]
     proc = subprocess.run(cmd, check=False)
     try:
         if proc.returncode == VCAN_UNAVAILABLE:
-            return {"unavailable": "the vcan VM could not boot (exit 125)"}
+            return Unavailable("the vcan VM could not boot (exit 125)")
         if proc.returncode != 0:
             raise RuntimeError(f"vcan benchmark failed with exit {proc.returncode}")
-        return dict(json.loads(out.read_text()))
+        return load(WallBench, out)
     finally:
         out.unlink(missing_ok=True)
 
 
-def bench_study(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
+def bench_study(args: argparse.Namespace, tmp: Path) -> StudyBench:
     """Row 6: wall time of ``brake-study`` (the default study of ``make study``, or
     ``--quick`` with ``--quick-study``) with 1 and 2 workers."""
-    rows: dict[str, Any] = {"mode": "--quick" if args.quick_study else "default"}
     times: dict[int, float] = {}
     for workers in (1, 2):
         cmd = [sys.executable, "-m", "tools.study.cli", "--out", str(tmp / f"study{workers}"),
@@ -137,20 +138,19 @@ def bench_study(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
         start = time.perf_counter()
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         times[workers] = time.perf_counter() - start
-        rows[f"workers_{workers}_s"] = summary([times[workers]])
-    rows["speedup_2_vs_1"] = times[1] / times[2]
-    rows["figures"] = "skipped (--no-figures): the simulation, not matplotlib, is measured"
-    return rows
+    return StudyBench(
+        mode="--quick" if args.quick_study else "default",
+        workers_1_s=summary([times[1]]),
+        workers_2_s=summary([times[2]]),
+        speedup_2_vs_1=times[1] / times[2],
+        figures="skipped (--no-figures): the simulation, not matplotlib, is measured",
+    )
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
+def run(args: argparse.Namespace) -> BenchResults:
     """Every selected row; the JSON document."""
     only = set(args.only) if args.only is not None else set(ROWS)
-    doc: dict[str, Any] = {
-        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "machine": machine(),
-        "settings": {k: v for k, v in vars(args).items() if k not in ("out", "debug")},
-    }
+    doc: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="brake-bench-") as tmpdir:
         tmp = Path(tmpdir)
         if "sim" in only:
@@ -175,7 +175,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if "secoc" in only:
             LOG.info("row 8: SecOC per frame and per stop")
             doc["secoc"] = bench_secoc(args.repeats, args.codec_number)
-    return doc
+    return BenchResults(
+        date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        machine=machine(),
+        settings={k: v for k, v in vars(args).items() if k not in ("out", "debug")},
+        **doc,
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -189,12 +194,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OSError as exc:
             raise OSError(f"--out {args.out}: cannot create it ({exc.strerror or exc})") from exc
         doc = run(args)
-    except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
+    except (OSError, RuntimeError, RecordError, subprocess.CalledProcessError) as exc:
         if args.debug:
             raise
         print(f"brake-bench: error: {exc}", file=sys.stderr)
         return 1
-    (out / "benchmarks.json").write_text(json.dumps(doc, indent=1) + "\n")
+    write_json(out / "benchmarks.json", doc)
     page = out / "BENCHMARKS.md"
     previous = page.read_text(encoding="utf-8") if page.is_file() else None
     page.write_text(keep_notes(previous, render(doc)), encoding="utf-8")

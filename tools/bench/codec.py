@@ -18,6 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 from dbc.codec import Codec
+from tools.bench.records import CodecBench
 from tools.bench.stats import ratio_summary, summary
 
 SIGNALS = {"WheelSpeed": 61.23, "VehicleSpeed": 20.5, "WheelSpeedValid": 1, "VehicleSpeedValid": 1}
@@ -50,15 +51,10 @@ def _check_layout(codec: Codec) -> None:
         raise RuntimeError(f"struct layout {expected.hex()} != codec {frame.data.hex()}")
 
 
-def bench_codec(repeats: int, number: int) -> dict[str, Any]:
-    """Per-frame round-trip time (µs) of each way, ``repeats`` x ``number`` calls.
-
-    Returns
-    -------
-    dict
-        ``codec``, ``cantools``, ``struct``: summaries in µs per frame; ``codec_vs_struct`` and
-        ``codec_vs_cantools``: per-repeat ratios.
-    """
+def bench_codec(repeats: int, number: int) -> CodecBench:
+    """Per-frame round-trip time (µs) of each way, ``repeats`` x ``number`` calls: ``codec``,
+    ``cantools``, ``struct`` in µs per frame; ``codec_vs_struct`` and ``codec_vs_cantools``:
+    per-repeat ratios."""
     codec = Codec()
     _check_layout(codec)
     message = codec.database.get_message_by_name("WHEEL_SPEED")
@@ -80,8 +76,11 @@ def bench_codec(repeats: int, number: int) -> dict[str, Any]:
     for _ in range(repeats):
         for name, func in cases.items():
             times[name].append(timeit.timeit(func, number=number) / number * 1e6)
-    out: dict[str, Any] = {name: summary(values) for name, values in times.items()}
-    out["codec_vs_struct"] = ratio_summary(times["codec"], times["struct"])
-    out["codec_vs_cantools"] = ratio_summary(times["codec"], times["cantools"])
-    out["unit"] = "us per frame (encode + decode)"
-    return out
+    return CodecBench(
+        codec=summary(times["codec"]),
+        cantools=summary(times["cantools"]),
+        struct=summary(times["struct"]),
+        codec_vs_struct=ratio_summary(times["codec"], times["struct"]),
+        codec_vs_cantools=ratio_summary(times["codec"], times["cantools"]),
+        unit="us per frame (encode + decode)",
+    )

@@ -24,7 +24,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from tools.bench.records import PackageTime, ProfileBench, ProfileSide, TopFunction
 from tools.bench.sim import StopCase, run_direct_stop, run_sim_stop
+from tools.common.records import ABSENT, Absent
 
 OURS = ("dbc", "plant", "ecu", "vbus", "tools")
 THIRD_PARTY = ("cantools", "e2e", "can", "numpy")
@@ -135,7 +137,7 @@ def profile_call(func: Callable[[], object]) -> dict[FuncKey, float]:
     return {k: float(v[2]) for k, v in raw.items() if _PROFILER not in k[2]}
 
 
-def aggregate(self_s: dict[FuncKey, float]) -> dict[str, Any]:
+def aggregate(self_s: dict[FuncKey, float]) -> ProfileSide:
     """Per package: self time (ms), share (%) and, for ours, the top functions (ms)."""
     total = sum(self_s.values())
     by_package: dict[str, float] = dict.fromkeys(PACKAGES, 0.0)
@@ -145,32 +147,33 @@ def aggregate(self_s: dict[FuncKey, float]) -> dict[str, Any]:
         by_package[package] += seconds
         if package in functions:
             functions[package].append((seconds, key))
-    packages: dict[str, Any] = {}
+    packages: dict[str, PackageTime] = {}
     for package in PACKAGES:
-        entry: dict[str, Any] = {
-            "self_ms": by_package[package] * 1e3,
-            "share_pct": 100.0 * by_package[package] / total if total > 0 else 0.0,
-        }
+        top: list[TopFunction] | Absent = ABSENT
         if package in functions:
-            top = sorted(functions[package], key=lambda t: -t[0])[:TOP_N]
-            entry["top"] = [{"function": qualified_name(k), "self_ms": s * 1e3} for s, k in top]
-        packages[package] = entry
-    return {"total_self_ms": total * 1e3, "packages": packages}
+            costliest = sorted(functions[package], key=lambda t: -t[0])[:TOP_N]
+            top = [TopFunction(qualified_name(k), s * 1e3) for s, k in costliest]
+        packages[package] = PackageTime(
+            self_ms=by_package[package] * 1e3,
+            share_pct=100.0 * by_package[package] / total if total > 0 else 0.0,
+            top=top,
+        )
+    return ProfileSide(total_self_ms=total * 1e3, packages=packages)
 
 
-def bench_profile(case: StopCase | None = None) -> dict[str, Any]:
+def bench_profile(case: StopCase | None = None) -> ProfileBench:
     """Row 7: the per-package self time of one stop on the simulated bus and in the direct loop."""
     case = StopCase("dry", 0.01) if case is None else case
     sim = aggregate(profile_call(functools.partial(run_sim_stop, case)))
     direct = aggregate(profile_call(functools.partial(run_direct_stop, case)))
     sim_minus_direct_ms = {
-        p: sim["packages"][p]["self_ms"] - direct["packages"][p]["self_ms"] for p in PACKAGES
+        p: sim.packages[p].self_ms - direct.packages[p].self_ms for p in PACKAGES
     }
-    return {
-        "case": case.name,
-        "profiler": "cProfile, self time (tottime)",
-        "note": NOTE,
-        "sim": sim,
-        "direct": direct,
-        "sim_minus_direct_ms": sim_minus_direct_ms,
-    }
+    return ProfileBench(
+        case=case.name,
+        profiler="cProfile, self time (tottime)",
+        note=NOTE,
+        sim=sim,
+        direct=direct,
+        sim_minus_direct_ms=sim_minus_direct_ms,
+    )

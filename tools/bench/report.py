@@ -2,31 +2,42 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+
+from tools.bench.records import (
+    BenchResults,
+    PackageTime,
+    Percentiles,
+    Spread,
+    StopBench,
+    Unavailable,
+    WallBench,
+)
+from tools.common.records import Absent
 
 GOAL_SPEED_X = 100.0
 GOAL_CAN_COST = 2.0
 GOAL_REACTION = 1.5
 
 
-def _spread(s: dict[str, Any], fmt: str = "{:.1f}") -> str:
+def _spread(s: Spread, fmt: str = "{:.1f}") -> str:
     """``median [min–max]``."""
-    return f"{fmt.format(s['median'])} [{fmt.format(s['min'])}–{fmt.format(s['max'])}]"
+    return f"{fmt.format(s.median)} [{fmt.format(s.min)}–{fmt.format(s.max)}]"
 
 
 def _met(ok: bool) -> str:
     return "**met**" if ok else "**missed**"
 
 
-def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
-    rows = doc.get("stops")
-    if not rows:
+def _stops(doc: BenchResults, goals: list[str]) -> list[str]:
+    rows = doc.stops
+    if isinstance(rows, Absent) or not rows:
         return []
     out = [
         "## 1–2. Simulated time: one stop from 80 km/h, FBL+PID, τ = 0.3 s",
         "",
         "Simulated seconds per wall second (×real time), median [min–max] over "
-        f"{rows[0]['sim']['wall_s']['n']} repeats; ratios pair the calls of one repeat.",
+        f"{rows[0].sim.wall_s.n} repeats; ratios pair the calls of one repeat.",
         "",
         "| stop | sim s | vbus.sim (DBC, E2E, supervision) | direct loop (no frames) "
         "| CAN-layer cost (sim / direct wall) | of which: codec · bus · nodes (/ direct wall) "
@@ -34,26 +45,27 @@ def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        naive = r.get("naive")
+        naive = None if isinstance(r.naive, Absent) else r.naive
+        versus = None if isinstance(r.naive_vs_sim, Absent) else r.naive_vs_sim
         out.append(
-            f"| {r['case']} | {r['simulated_s']['sim']:.2f} "
-            f"| {_spread(r['sim']['speed_x_realtime'])} "
-            f"| {_spread(r['direct']['speed_x_realtime'])} "
-            f"| {_spread(r['cost_vs_direct'], '{:.2f}')} "
+            f"| {r.case} | {r.simulated_s.sim:.2f} "
+            f"| {_spread(r.sim.speed_x_realtime)} "
+            f"| {_spread(r.direct.speed_x_realtime)} "
+            f"| {_spread(r.cost_vs_direct, '{:.2f}')} "
             f"| {_parts(r)} | {_frames(r)} "
-            f"| {_spread(naive['speed_x_realtime']) if naive else '–'} "
-            f"| {_spread(r['naive_vs_sim'], '{:.2f}') if naive else '–'} |"
+            f"| {_spread(naive.speed_x_realtime) if naive else '–'} "
+            f"| {_spread(versus, '{:.2f}') if naive and versus else '–'} |"
         )
-    dry = next((r for r in rows if r["case"] == "dry-10ms"), None)
+    dry = next((r for r in rows if r.case == "dry-10ms"), None)
     if dry is not None:
-        speed = dry["sim"]["speed_x_realtime"]["median"]
-        cost = dry["cost_vs_direct"]["median"]
+        speed = dry.sim.speed_x_realtime.median
+        cost = dry.cost_vs_direct.median
         goals.append(f"- simulated ≥ {GOAL_SPEED_X:g}× real time, dry stop: {speed:.0f}× "
                      f"{_met(speed >= GOAL_SPEED_X)}")  # fmt: skip
         goals.append(f"- CAN layer ≤ {GOAL_CAN_COST:g}× the direct loop, dry stop: {cost:.2f}× "
                      f"{_met(cost <= GOAL_CAN_COST)}{_can_cost_floors(dry)}")  # fmt: skip
-        if "naive_vs_sim" in dry:
-            ratio = dry["naive_vs_sim"]["median"]
+        if not isinstance(dry.naive_vs_sim, Absent):
+            ratio = dry.naive_vs_sim.median
             goals.append(f"- our simulated bus faster than the naive threaded loop, dry stop: "
                          f"{ratio:.2f}× {_met(ratio > 1.0)}")  # fmt: skip
     out += [
@@ -69,32 +81,28 @@ def _stops(doc: dict[str, Any], goals: list[str]) -> list[str]:
     return [*out, ""]
 
 
-def _can_cost_floors(row: dict[str, Any]) -> str:
+def _part_spreads(row: StopBench) -> dict[str, Spread]:
+    return {"codec": row.codec_vs_direct, "bus": row.bus_vs_direct, "nodes": row.nodes_vs_direct}
+
+
+def _can_cost_floors(row: StopBench) -> str:
     """What each part alone leaves of the goal: the cost if the other two were free."""
-    if "bus_vs_direct" not in row:
-        return ""
-    parts = {k: row[f"{k}_vs_direct"]["median"] for k in ("codec", "bus", "nodes")}
+    parts = {name: s.median for name, s in _part_spreads(row).items()}
     alone = ", ".join(f"{name} alone {1 + value:.2f}×" for name, value in parts.items())
     return f" (of it, with the other two parts free: {alone})"
 
 
-def _parts(row: dict[str, Any]) -> str:
-    if "bus_vs_direct" not in row:
-        return "–"
-    return " · ".join(
-        f"{row[key]['median']:.2f}"
-        for key in ("codec_vs_direct", "bus_vs_direct", "nodes_vs_direct")
-    )
+def _parts(row: StopBench) -> str:
+    return " · ".join(f"{s.median:.2f}" for s in _part_spreads(row).values())
 
 
-def _frames(row: dict[str, Any]) -> str:
-    codec = row.get("codec")
-    return "–" if codec is None else f"{codec['frames_sent']}, {codec['frames_decoded']}"
+def _frames(row: StopBench) -> str:
+    return f"{row.codec.frames_sent}, {row.codec.frames_decoded}"
 
 
-def _codec(doc: dict[str, Any]) -> list[str]:
-    c = doc.get("codec")
-    if not c:
+def _codec(doc: BenchResults) -> list[str]:
+    c = doc.codec
+    if isinstance(c, Absent):
         return []
     return [
         "## 3. Frame codec: WHEEL_SPEED encode + E2E + decode, µs per frame",
@@ -102,33 +110,55 @@ def _codec(doc: dict[str, Any]) -> list[str]:
         "| dbc.Codec (strict, E2E) | cantools alone (strict, no E2E) | struct (lower bound) "
         "| Codec / struct | Codec / cantools |",
         "|---|---|---|---|---|",
-        f"| {_spread(c['codec'], '{:.2f}')} | {_spread(c['cantools'], '{:.2f}')} "
-        f"| {_spread(c['struct'], '{:.2f}')} | {_spread(c['codec_vs_struct'])} "
-        f"| {_spread(c['codec_vs_cantools'], '{:.2f}')} |",
+        f"| {_spread(c.codec, '{:.2f}')} | {_spread(c.cantools, '{:.2f}')} "
+        f"| {_spread(c.struct, '{:.2f}')} | {_spread(c.codec_vs_struct)} "
+        f"| {_spread(c.codec_vs_cantools, '{:.2f}')} |",
         "",
     ]
 
 
-def _pct(p: dict[str, Any]) -> str:
-    if not p.get("n"):
+def _p99_9(p: Percentiles) -> float | Absent:
+    return p.p99_9
+
+
+def _pct(p: Percentiles) -> str:
+    values = [_p(p, f) for f in (_p50, _p99, _p99_9)]
+    if any(v is None for v in values):
         return "– | – | –"
-    return f"{p['p50']:.0f} | {p['p99']:.0f} | {p['p99.9']:.0f}"
+    return " | ".join(f"{v:.0f}" for v in values if v is not None)
 
 
 _REACTION_ROLES = (("ecu", "EcuNode in WallRunner"), ("echo", "bare python-can echo"))
 _PERIOD_ROLES = (("plant", "PlantNode in WallRunner"), ("periodic", "send_periodic"))
 
 
-def _variants(w: dict[str, Any]) -> list[tuple[str, str]]:
+def _variants(w: WallBench) -> list[tuple[str, str]]:
     """(role suffix, label suffix): the default scheduling, and SCHED_FIFO if measured."""
     out = [("", "")]
-    if w.get("rt_priority"):
-        out.append(("_rt", f", SCHED_FIFO {w['rt_priority']}"))
+    if w.rt_priority:
+        out.append(("_rt", f", SCHED_FIFO {w.rt_priority}"))
     return out
 
 
-def _wall(doc: dict[str, Any], goals: list[str]) -> list[str]:
-    buses = [(k, doc[k]) for k in ("udp_multicast", "vcan") if k in doc]
+def _p(p: Percentiles | None, value: Callable[[Percentiles], float | Absent]) -> float | None:
+    """A percentile of ``p``, None when there were no samples."""
+    if p is None or not p.n:
+        return None
+    got = value(p)
+    return None if isinstance(got, Absent) else got
+
+
+def _p50(p: Percentiles) -> float | Absent:
+    return p.p50
+
+
+def _p99(p: Percentiles) -> float | Absent:
+    return p.p99
+
+
+def _wall(doc: BenchResults, goals: list[str]) -> list[str]:
+    buses = [(name, w) for name, w in (("udp_multicast", doc.udp_multicast), ("vcan", doc.vcan))
+             if not isinstance(w, Absent)]  # fmt: skip
     if not buses:
         return []
     out = [
@@ -149,21 +179,18 @@ def _wall(doc: dict[str, Any], goals: list[str]) -> list[str]:
     ]
     placements: list[str] = []
     for name, w in buses:
-        if "unavailable" in w:
-            out.append(f"| {name} | unavailable: {w['unavailable']} | | | | | | |")
-            jitter.append(f"| {name} | unavailable: {w['unavailable']} | | | | | | |")
+        if isinstance(w, Unavailable):
+            out.append(f"| {name} | unavailable: {w.unavailable} | | | | | | |")
+            jitter.append(f"| {name} | unavailable: {w.unavailable} | | | | | | |")
             continue
-        if "placement" in w:
-            placements.append(f"{name}: {w['placement']}")
-        if w.get("rt_unavailable"):
-            placements.append(f"{name}: SCHED_FIFO variants not measured ({w['rt_unavailable']})")
-        r = w["reaction_us"]
-        per = w.get("reaction_p50_us_per_repeat", {})
-        g = w["gap_error_us"]
-        mean = w.get("mean_period_ms_per_repeat", {})
+        placements.append(f"{name}: {w.placement}")
+        if w.rt_unavailable:
+            placements.append(f"{name}: SCHED_FIFO variants not measured ({w.rt_unavailable})")
+        r, per = w.reaction_us, w.reaction_p50_us_per_repeat
+        g, mean = w.gap_error_us, w.mean_period_ms_per_repeat
         for suffix, label_suffix in _variants(w):
-            ecu, echo = r.get(f"ecu{suffix}", {}), r.get(f"echo{suffix}", {})
-            ratio = ecu["p50"] / echo["p50"] if ecu.get("n") and echo.get("n") else None
+            ecu, echo = _p(r.get(f"ecu{suffix}"), _p50), _p(r.get(f"echo{suffix}"), _p50)
+            ratio = ecu / echo if ecu is not None and echo is not None else None
             for base, label in _REACTION_ROLES:
                 role = f"{base}{suffix}"
                 if role not in r:
@@ -171,7 +198,7 @@ def _wall(doc: dict[str, Any], goals: list[str]) -> list[str]:
                 spread = _spread(per[role], "{:.0f}") if role in per else "–"
                 cell = f"{ratio:.2f}" if base == "ecu" and ratio is not None else ""
                 out.append(f"| {name} | {label}{label_suffix} | {_pct(r[role])} "
-                           f"| {r[role].get('n', 0)} | {spread} | {cell} |")  # fmt: skip
+                           f"| {r[role].n} | {spread} | {cell} |")  # fmt: skip
             if ratio is not None:
                 verdict = _met(ratio <= GOAL_REACTION)
                 goals.append(f"- ECU reaction p50 ≤ {GOAL_REACTION:g}× the echo floor, {name}"
@@ -181,99 +208,99 @@ def _wall(doc: dict[str, Any], goals: list[str]) -> list[str]:
                 if role not in g:
                     continue
                 spread = _spread(mean[role], "{:.3f}") if role in mean else "–"
-                count = g[role].get("n", 0)
-                jitter.append(f"| {name} | {label}{label_suffix} | {w['send_period_ms']:g} "
-                              f"| {_pct(g[role])} | {count} | {spread} |")  # fmt: skip
-            plant, periodic = g.get(f"plant{suffix}", {}), g.get(f"periodic{suffix}", {})
-            if plant.get("n") and periodic.get("n"):
-                ok = plant["p99"] <= periodic["p99"] and plant["p50"] <= 1.1 * periodic["p50"]
+                jitter.append(f"| {name} | {label}{label_suffix} | {w.send_period_ms:g} "
+                              f"| {_pct(g[role])} | {g[role].n} | {spread} |")  # fmt: skip
+            plant, periodic = g.get(f"plant{suffix}"), g.get(f"periodic{suffix}")
+            p50s = _p(plant, _p50), _p(periodic, _p50)
+            p99s = _p(plant, _p99), _p(periodic, _p99)
+            if None not in p50s and None not in p99s:
+                (a50, b50), (a99, b99) = p50s, p99s
+                assert a50 is not None and b50 is not None and a99 is not None and b99 is not None
+                ok = a99 <= b99 and a50 <= 1.1 * b50
                 goals.append(
                     f"- plant jitter no worse than send_periodic's, {name}{label_suffix}: p50 "
-                    f"{plant['p50']:.0f} vs {periodic['p50']:.0f} µs, p99 "
-                    f"{plant['p99']:.0f} vs {periodic['p99']:.0f} µs {_met(ok)}"
+                    f"{a50:.0f} vs {b50:.0f} µs, p99 {a99:.0f} vs {b99:.0f} µs {_met(ok)}"
                 )
     if placements:
         out += ["", "Placement and scheduling: " + "; ".join(placements) + "."]
     return [*out, "", *jitter, ""]
 
 
-def _study(doc: dict[str, Any]) -> list[str]:
-    s = doc.get("study")
-    if not s:
+def _study(doc: BenchResults) -> list[str]:
+    s = doc.study
+    if isinstance(s, Absent):
         return []
     return [
-        f"## 6. brake-study ({s['mode']}, no figures): wall time, s",
+        f"## 6. brake-study ({s.mode}, no figures): wall time, s",
         "",
         "| 1 worker | 2 workers | speed-up |",
         "|---|---|---|",
-        f"| {s['workers_1_s']['median']:.1f} | {s['workers_2_s']['median']:.1f} "
-        f"| {s['speedup_2_vs_1']:.2f} |",
+        f"| {s.workers_1_s.median:.1f} | {s.workers_2_s.median:.1f} | {s.speedup_2_vs_1:.2f} |",
         "",
     ]
 
 
-def _top(entry: dict[str, Any]) -> str:
-    top = entry.get("top")
-    if top is None:
+def _top(entry: PackageTime) -> str:
+    if isinstance(entry.top, Absent):
         return ""
-    return "<br>".join(f"`{t['function']}` {t['self_ms']:.1f}" for t in top) or "–"
+    return "<br>".join(f"`{t.function}` {t.self_ms:.1f}" for t in entry.top) or "–"
 
 
-def _profile(doc: dict[str, Any]) -> list[str]:
-    p = doc.get("profile")
-    if not p:
+def _profile(doc: BenchResults) -> list[str]:
+    p = doc.profile
+    if isinstance(p, Absent):
         return []
-    sim, direct, diff = p["sim"], p["direct"], p["sim_minus_direct_ms"]
+    sim, direct, diff = p.sim, p.direct, p.sim_minus_direct_ms
     out = [
-        f"## 7. Where the time goes: one {p['case']} stop, self time per package",
+        f"## 7. Where the time goes: one {p.case} stop, self time per package",
         "",
-        f"{p['profiler']} of one stop through the simulated bus (row 1's call) and of the same "
+        f"{p.profiler} of one stop through the simulated bus (row 1's call) and of the same "
         "stop in the direct loop (row 1's baseline), summed by the "
         "top-level package of each function's source file; *python stdlib/builtins* is the rest "
         "(also generated code such as dataclass `__init__`). "
-        f"**Note: {p['note']}.** Top 3 functions of our packages: "
+        f"**Note: {p.note}.** Top 3 functions of our packages: "
         "qualified name, self ms.",
         "",
         "| package | sim self ms | sim share % | direct self ms | direct share % "
         "| sim − direct ms | top 3 (sim) | top 3 (direct) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for name, s in sim["packages"].items():
-        d = direct["packages"][name]
+    for name, s in sim.packages.items():
+        d = direct.packages[name]
         out.append(
-            f"| {name} | {s['self_ms']:.1f} | {s['share_pct']:.1f} | {d['self_ms']:.1f} "
-            f"| {d['share_pct']:.1f} | {diff[name]:+.1f} | {_top(s)} | {_top(d)} |"
+            f"| {name} | {s.self_ms:.1f} | {s.share_pct:.1f} | {d.self_ms:.1f} "
+            f"| {d.share_pct:.1f} | {diff[name]:+.1f} | {_top(s)} | {_top(d)} |"
         )
-    total_diff = sim["total_self_ms"] - direct["total_self_ms"]
+    total_diff = sim.total_self_ms - direct.total_self_ms
     out.append(
-        f"| **total** | {sim['total_self_ms']:.1f} | 100 | {direct['total_self_ms']:.1f} | 100 "
+        f"| **total** | {sim.total_self_ms:.1f} | 100 | {direct.total_self_ms:.1f} | 100 "
         f"| {total_diff:+.1f} | | |"
     )
     return [*out, ""]
 
 
-def _secoc(doc: dict[str, Any]) -> list[str]:
-    s = doc.get("secoc")
-    if not s:
+def _secoc(doc: BenchResults) -> list[str]:
+    s = doc.secoc
+    if isinstance(s, Absent):
         return []
-    f, stop = s["frame"], s["stop"]
+    f, stop = s.frame, s.stop
     return [
         "## 8. SecOC (AES-128 CMAC, Profile 1): cost per frame and per simulated stop",
         "",
         "| µs per frame | encode | encode + secure | decode "
         "| verify + decode | secure alone | verify alone |",
         "|---|---|---|---|---|---|---|",
-        f"| BRAKE_PRESSURE_CMD | {_spread(f['encode'], '{:.2f}')} "
-        f"| {_spread(f['encode_secure'], '{:.2f}')} "
-        f"| {_spread(f['decode'], '{:.2f}')} | {_spread(f['verify_decode'], '{:.2f}')} "
-        f"| {_spread(f['secure_us'], '{:.2f}')} | {_spread(f['verify_us'], '{:.2f}')} |",
+        f"| BRAKE_PRESSURE_CMD | {_spread(f.encode, '{:.2f}')} "
+        f"| {_spread(f.encode_secure, '{:.2f}')} "
+        f"| {_spread(f.decode, '{:.2f}')} | {_spread(f.verify_decode, '{:.2f}')} "
+        f"| {_spread(f.secure_us, '{:.2f}')} | {_spread(f.verify_us, '{:.2f}')} |",
         "",
         "| simulated stop, wall s | without SecOC | with SecOC "
         "| with / without (paired) | extra ms per stop |",
         "|---|---|---|---|---|",
-        f"| {stop['case']} | {_spread(stop['plain_wall_s'], '{:.3f}')} "
-        f"| {_spread(stop['secoc_wall_s'], '{:.3f}')} "
-        f"| {_spread(stop['secoc_vs_plain'], '{:.3f}')} | {_spread(stop['extra_ms'])} |",
+        f"| {stop.case} | {_spread(stop.plain_wall_s, '{:.3f}')} "
+        f"| {_spread(stop.secoc_wall_s, '{:.3f}')} "
+        f"| {_spread(stop.secoc_vs_plain, '{:.3f}')} | {_spread(stop.extra_ms)} |",
         "",
         "With SecOC every `BRAKE_PRESSURE_CMD` is secured by the ECU and verified by the plant,",
         "every `BRAKE_DEMAND` the other way round; the two stops differ only by the MAC bytes'",
@@ -282,9 +309,9 @@ def _secoc(doc: dict[str, Any]) -> list[str]:
     ]
 
 
-def render(doc: dict[str, Any]) -> str:
+def render(doc: BenchResults) -> str:
     """The Markdown page of one benchmark run."""
-    m = doc["machine"]
+    m = doc.machine
     goals: list[str] = []
     body = [
         *_stops(doc, goals),
@@ -301,10 +328,10 @@ def render(doc: dict[str, Any]) -> str:
         "The machine is shared and noisy: read medians and spreads, and the ratios, which pair",
         "measurements of the same run. No benchmark is a test.",
         "",
-        f"- date: {doc['date']}",
-        f"- machine: {m['cpu']}, {m['cores']} cores, {m['platform']}",
-        f"- python {m['python']}, numpy {m['numpy']}, cantools {m['cantools']}, "
-        f"python-can {m['python-can']}, brake-ecu-emulator {m['brake-ecu-emulator']}",
+        f"- date: {doc.date}",
+        f"- machine: {m.cpu}, {m.cores} cores, {m.platform}",
+        f"- python {m.python}, numpy {m.numpy}, cantools {m.cantools}, "
+        f"python-can {m.python_can}, brake-ecu-emulator {m.package}",
         "",
         "## Goals",
         "",

@@ -14,11 +14,11 @@ from __future__ import annotations
 import timeit
 from collections.abc import Callable
 from functools import partial
-from typing import Any
 
 from dbc.codec import Codec
 from dbc.frame import Frame
 from dbc.secoc import FreshnessReceiver, FreshnessTransmitter
+from tools.bench.records import SecocBench, SecocFrameBench, SecocStopBench
 from tools.bench.sim import StopCase, run_sim_stop
 from tools.bench.stats import interleaved, ratio_summary, summary
 from vbus.secoc_store import run_key
@@ -27,7 +27,7 @@ MESSAGE = "BRAKE_PRESSURE_CMD"
 SIGNALS = {"PressureCmd": 123.45, "AbsActive": 1, "PressureCmdInvalid": 0}
 
 
-def bench_secoc(repeats: int, number: int) -> dict[str, Any]:
+def bench_secoc(repeats: int, number: int) -> SecocBench:
     """Per-frame µs of each operation (``repeats`` x ``number`` calls) and per-stop wall s.
 
     Returns
@@ -86,14 +86,19 @@ def bench_secoc(repeats: int, number: int) -> dict[str, Any]:
         for name, func in cases.items():
             times[name].append(timeit.timeit(func, number=number) / number * 1e6)
     assert rx.accepted == total, "every genuine frame must verify"
-    frame_row: dict[str, Any] = {name: summary(values) for name, values in times.items()}
-    frame_row["secure_us"] = summary(
-        [s - e for s, e in zip(times["encode_secure"], times["encode"], strict=True)]
+    frame_row = SecocFrameBench(
+        encode=summary(times["encode"]),
+        encode_secure=summary(times["encode_secure"]),
+        decode=summary(times["decode"]),
+        verify_decode=summary(times["verify_decode"]),
+        secure_us=summary(
+            [s - e for s, e in zip(times["encode_secure"], times["encode"], strict=True)]
+        ),
+        verify_us=summary(
+            [v - d for v, d in zip(times["verify_decode"], times["decode"], strict=True)]
+        ),
+        unit="us per frame",
     )
-    frame_row["verify_us"] = summary(
-        [v - d for v, d in zip(times["verify_decode"], times["decode"], strict=True)]
-    )
-    frame_row["unit"] = "us per frame"
 
     case = StopCase("dry", 0.01)
     stop_times = interleaved(
@@ -103,13 +108,13 @@ def bench_secoc(repeats: int, number: int) -> dict[str, Any]:
         },
         repeats,
     )
-    stop_row = {
-        "case": case.name,
-        "plain_wall_s": summary(stop_times["plain"]),
-        "secoc_wall_s": summary(stop_times["secoc"]),
-        "secoc_vs_plain": ratio_summary(stop_times["secoc"], stop_times["plain"]),
-        "extra_ms": summary(
+    stop_row = SecocStopBench(
+        case=case.name,
+        plain_wall_s=summary(stop_times["plain"]),
+        secoc_wall_s=summary(stop_times["secoc"]),
+        secoc_vs_plain=ratio_summary(stop_times["secoc"], stop_times["plain"]),
+        extra_ms=summary(
             [(s - p) * 1e3 for s, p in zip(stop_times["secoc"], stop_times["plain"], strict=True)]
         ),
-    }
-    return {"frame": frame_row, "stop": stop_row}
+    )
+    return SecocBench(frame=frame_row, stop=stop_row)

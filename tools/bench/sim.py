@@ -20,10 +20,12 @@ from dbc.frame import Frame
 from ecu.control import make_controller
 from plant.node import PlantNode
 from tools.bench.naive import run_naive_stop
+from tools.bench.records import BusWork, CodecWork, LoopTimes, SimulatedSeconds, StopBench
 from tools.bench.stats import interleaved, ratio_summary, summary
 from tools.common import presets, runs
 from tools.common.direct_loop import run_direct_loop
 from tools.common.presets import DRIVER_PRESSURE_BAR, MAX_RUN_S, PLANT_STEP_S
+from tools.common.records import ABSENT
 from vbus.node import Node
 from vbus.result import SimResult
 from vbus.secoc_store import run_key
@@ -260,7 +262,15 @@ def _recorder(func: Callable[[], float], into: list[float]) -> Callable[[], None
     return call
 
 
-def bench_stops(cases: list[StopCase], repeats: int, naive: bool = True) -> list[dict[str, Any]]:
+def _loop_times(simulated_s: list[float], wall_s: list[float]) -> LoopTimes:
+    """A loop's wall times and speeds: the last ``len(wall_s)`` simulated durations (the
+    warm-up's come first) over the wall times of the same calls."""
+    timed = simulated_s[-len(wall_s) :]
+    speed = [s / w for s, w in zip(timed, wall_s, strict=True)]
+    return LoopTimes(wall_s=summary(wall_s), speed_x_realtime=summary(speed))
+
+
+def bench_stops(cases: list[StopCase], repeats: int, naive: bool = True) -> list[StopBench]:
     """Rows 1 and 2: per case, simulated s per wall s of each loop and the ratios.
 
     The loops of one case are timed alternately (``interleaved``) and each ratio pairs the
@@ -287,29 +297,25 @@ def bench_stops(cases: list[StopCase], repeats: int, naive: bool = True) -> list
         if naive:
             calls["naive"] = _recorder(partial(run_naive_stop, case.spec(), case.period_s), naive_s)
         wall = interleaved(calls, repeats)
-        row: dict[str, Any] = {"case": case.name, "road": case.road, "period_s": case.period_s}
-        row["simulated_s"] = {"sim": sim_s[-1], "direct": direct_s[-1]}
-        for name, sims in (("sim", sim_s), ("direct", direct_s), ("naive", naive_s)):
-            if name in wall:
-                speed = [s / w for s, w in zip(sims[-repeats:], wall[name], strict=True)]
-                row[name] = {"wall_s": summary(wall[name]), "speed_x_realtime": summary(speed)}
-        row["cost_vs_direct"] = ratio_summary(wall["sim"], wall["direct"])
-        row["codec"] = {
-            "frames_sent": work.frames_sent,
-            "frames_decoded": work.decodes,
-            "wall_s": summary(wall["codec"]),
-        }
-        row["codec_vs_direct"] = ratio_summary(wall["codec"], wall["direct"])
-        row["bus"] = {"wall_s": summary(wall["bus"])}
-        row["bus_vs_direct"] = ratio_summary(wall["bus"], wall["direct"])
-        # What neither the codec nor the bus alone explains: the nodes' frame handling.
-        row["nodes_vs_direct"] = ratio_summary(
-            [s - c - b - d for s, c, b, d in zip(wall["sim"], wall["codec"], wall["bus"],
-                                                  wall["direct"], strict=True)],
-            wall["direct"],
-        )  # fmt: skip
-        if naive:
-            row["simulated_s"]["naive"] = naive_s[-1]
-            row["naive_vs_sim"] = ratio_summary(wall["naive"], wall["sim"])
-        rows.append(row)
+
+        rows.append(StopBench(
+            case=case.name, road=case.road, period_s=case.period_s,
+            simulated_s=SimulatedSeconds(sim_s[-1], direct_s[-1],
+                                         naive_s[-1] if naive else ABSENT),
+            sim=_loop_times(sim_s, wall["sim"]),
+            direct=_loop_times(direct_s, wall["direct"]),
+            naive=_loop_times(naive_s, wall["naive"]) if naive else ABSENT,
+            cost_vs_direct=ratio_summary(wall["sim"], wall["direct"]),
+            codec=CodecWork(work.frames_sent, work.decodes, summary(wall["codec"])),
+            codec_vs_direct=ratio_summary(wall["codec"], wall["direct"]),
+            bus=BusWork(summary(wall["bus"])),
+            bus_vs_direct=ratio_summary(wall["bus"], wall["direct"]),
+            # What neither the codec nor the bus alone explains: the nodes' frame handling.
+            nodes_vs_direct=ratio_summary(
+                [s - c - b - d for s, c, b, d in zip(wall["sim"], wall["codec"], wall["bus"],
+                                                      wall["direct"], strict=True)],
+                wall["direct"],
+            ),
+            naive_vs_sim=ratio_summary(wall["naive"], wall["sim"]) if naive else ABSENT,
+        ))  # fmt: skip
     return rows

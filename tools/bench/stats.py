@@ -10,7 +10,8 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+
+from tools.bench.records import Spread
 
 
 def percentile(values: Sequence[float], q: float) -> float:
@@ -32,25 +33,19 @@ def percentile(values: Sequence[float], q: float) -> float:
     return data[low] + (data[high] - data[low]) * (pos - low)
 
 
-def summary(values: Sequence[float]) -> dict[str, Any]:
-    """Median and spread of repeated measurements.
-
-    Returns
-    -------
-    dict
-        ``median``, ``min``, ``max``, ``p25``, ``p75`` (interquartile range), ``n``.
-    """
-    return {
-        "median": statistics.median(values),
-        "min": min(values),
-        "max": max(values),
-        "p25": percentile(values, 25),
-        "p75": percentile(values, 75),
-        "n": len(values),
-    }
+def summary(values: Sequence[float]) -> Spread:
+    """Median and spread of repeated measurements (``p25``-``p75``: the interquartile range)."""
+    return Spread(
+        median=statistics.median(values),
+        min=min(values),
+        max=max(values),
+        p25=percentile(values, 25),
+        p75=percentile(values, 75),
+        n=len(values),
+    )
 
 
-def ratio_summary(numerators: Sequence[float], denominators: Sequence[float]) -> dict[str, Any]:
+def ratio_summary(numerators: Sequence[float], denominators: Sequence[float]) -> Spread:
     """Summary of per-repeat ratios (each numerator over the baseline of the same repeat)."""
     return summary([a / b for a, b in zip(numerators, denominators, strict=True)])
 

@@ -40,11 +40,11 @@ import time
 from collections.abc import Sequence
 from itertools import pairwise
 from pathlib import Path
-from typing import Any
 
 import can
 
 from dbc.codec import Codec
+from tools.bench.records import Percentiles, WallBench
 from tools.bench.stats import percentile, summary
 from vbus.busconfig import enlarge_receive_buffer
 from vbus.convert import to_message
@@ -54,17 +54,17 @@ WARMUP_SAMPLES = 20
 READY_TIMEOUT_S = 30.0
 
 
-def _percentiles_us(samples_s: Sequence[float]) -> dict[str, Any]:
+def _percentiles_us(samples_s: Sequence[float]) -> Percentiles:
     if not samples_s:
-        return {"n": 0}
+        return Percentiles(n=0)
     us = [s * 1e6 for s in samples_s]
-    return {
-        "p50": percentile(us, 50),
-        "p99": percentile(us, 99),
-        "p99.9": percentile(us, 99.9),
-        "max": max(us),
-        "n": len(us),
-    }
+    return Percentiles(
+        p50=percentile(us, 50),
+        p99=percentile(us, 99),
+        p99_9=percentile(us, 99.9),
+        max=max(us),
+        n=len(us),
+    )
 
 
 class _Dut:
@@ -224,7 +224,7 @@ def placement() -> tuple[int | None, int | None, str]:
     return stimulus, dut, f"stimulus on CPU {stimulus}, process under test on CPU {dut}"
 
 
-def measure(args: argparse.Namespace) -> dict[str, Any]:
+def measure(args: argparse.Namespace) -> WallBench:
     """Rows 4 and 5 on this bus; see the module docstring."""
     codec = Codec()
     stimulus_cpu, dut_cpu, where = placement() if args.pin else (None, None, "not pinned")
@@ -260,19 +260,19 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                     periods[role].append(sum(diffs) / len(diffs) * 1e3)
     finally:
         bus.shutdown()
-    return {
-        "interface": args.interface,
-        "channel": args.channel,
-        "reaction_period_ms": args.reaction_period_ms,
-        "send_period_ms": args.send_period_ms,
-        "placement": where,
-        "rt_priority": args.rt_priority if len(rt) == 2 else None,
-        "rt_unavailable": refusal,
-        "reaction_us": {role: _percentiles_us(v) for role, v in reaction.items()},
-        "reaction_p50_us_per_repeat": {role: summary(v) for role, v in reaction_p50.items() if v},
-        "gap_error_us": {role: _percentiles_us(v) for role, v in gaps.items()},
-        "mean_period_ms_per_repeat": {role: summary(v) for role, v in periods.items() if v},
-    }
+    return WallBench(
+        interface=args.interface,
+        channel=args.channel,
+        reaction_period_ms=args.reaction_period_ms,
+        send_period_ms=args.send_period_ms,
+        placement=where,
+        rt_priority=args.rt_priority if len(rt) == 2 else None,
+        rt_unavailable=refusal,
+        reaction_us={role: _percentiles_us(v) for role, v in reaction.items()},
+        reaction_p50_us_per_repeat={role: summary(v) for role, v in reaction_p50.items() if v},
+        gap_error_us={role: _percentiles_us(v) for role, v in gaps.items()},
+        mean_period_ms_per_repeat={role: summary(v) for role, v in periods.items() if v},
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -301,7 +301,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Measure and write the JSON (see the module docstring)."""
     args = build_parser().parse_args(argv)
     result = measure(args)
-    Path(args.out).write_text(json.dumps(result, indent=1))
+    Path(args.out).write_text(json.dumps(result.to_json(), indent=1))
     return 0
 
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import json
+import re
 import types
 import typing
 from collections.abc import Iterator
@@ -70,15 +71,17 @@ def described(
     default: Any = dataclasses.MISSING,
     empty_when_none: bool = False,
     inline: bool = False,
+    key: str | None = None,
 ) -> Any:
     """A dataclass field with its meaning (and unit) ``text``, for the schema and the docs.
 
     ``default``: the field's default (:data:`ABSENT` for a key that may be missing);
     ``empty_when_none``: ``None`` is written as ``{}`` and ``{}`` read as ``None``;
     ``inline``: a record whose fields are written into this object (not under the field's
-    name), e.g. the metrics shared by several kinds of row.
+    name), e.g. the metrics shared by several kinds of row; ``key``: the JSON key when it is
+    not a Python name (``p99.9``, ``python-can``).
     """
-    metadata = {"doc": text, "empty_when_none": empty_when_none, "inline": inline}
+    metadata = {"doc": text, "empty_when_none": empty_when_none, "inline": inline, "key": key}
     return dataclasses.field(default=default, metadata=metadata)
 
 
@@ -99,9 +102,9 @@ class Record:
                 out.update(value.to_json())
                 continue
             if value is None and f.metadata.get("empty_when_none"):
-                out[f.name] = {}
+                out[_key(f)] = {}
                 continue
-            out[f.name] = _to_json(value)
+            out[_key(f)] = _to_json(value)
         return out
 
     @classmethod
@@ -127,6 +130,11 @@ def _to_json(value: Any) -> Any:
     if isinstance(value, dict):
         return {k: _to_json(v) for k, v in value.items()}
     return value
+
+
+def _key(f: dataclasses.Field[Any]) -> str:
+    """The JSON key of field ``f``."""
+    return str(f.metadata.get("key") or f.name)
 
 
 @cache
@@ -180,6 +188,8 @@ def _from_json(tp: Any, data: object, where: str) -> Any:
             raise min(records, key=lambda me: len(set(data) - _keys(me[0])))[1]
         raise _fail(where, " or ".join(_type_name(m) for m in members), data)
     tp = members[0]
+    if tp is Any:
+        return data
     origin = get_origin(tp)
     if _is_record(tp):
         return _record_from_json(tp, data, where)
@@ -231,18 +241,19 @@ def _record_from_json(cls: type[Record], data: object, where: str) -> Record:
                           f"({cls.__name__} has {', '.join(sorted(known))})")  # fmt: skip
     kwargs: dict[str, Any] = {}
     for f, tp in record_fields(cls):
-        path = f"{where}.{f.name}"
+        name = _key(f)
+        path = f"{where}.{name}"
         if f.metadata.get("inline"):
             inner = _keys(tp)
             kwargs[f.name] = _record_from_json(tp, {k: v for k, v in data.items() if k in inner},
                                                where)  # fmt: skip
             continue
-        if f.name not in data:
+        if name not in data:
             if Absent in _members(tp):
                 kwargs[f.name] = ABSENT
                 continue
             raise RecordError(f"{path}: missing")
-        value = data[f.name]
+        value = data[name]
         if f.metadata.get("empty_when_none") and value == {}:
             kwargs[f.name] = None
             continue
@@ -257,7 +268,7 @@ def _keys(cls: type[Record]) -> set[str]:
     """The JSON keys of ``cls``: its fields', an inline record's in its place."""
     out: set[str] = set()
     for f, tp in record_fields(cls):
-        out |= _keys(tp) if f.metadata.get("inline") else {f.name}
+        out |= _keys(tp) if f.metadata.get("inline") else {_key(f)}
     return out
 
 
@@ -299,7 +310,7 @@ def _type_name(tp: Any) -> str:
         return "any JSON value"
     members = _members(tp)
     if len(members) > 1:
-        alternatives = [_type_name(m) for m in members if m is not Absent]
+        alternatives = [_type_name(m) for m in members if m is not Absent] or ["any JSON value"]
         missing = " (key may be missing)" if Absent in members else ""
         return " or ".join(alternatives) + missing
     origin = get_origin(tp)
@@ -322,6 +333,8 @@ def _schema_of(tp: Any, defs: dict[str, Any]) -> dict[str, Any]:
     if len(members) > 1:
         return {"anyOf": [_schema_of(m, defs) for m in members]}
     tp = members[0]
+    if tp is Any:
+        return {}
     origin = get_origin(tp)
     if _is_record(tp):
         _define(tp, defs)
@@ -337,7 +350,10 @@ def _schema_of(tp: Any, defs: dict[str, Any]) -> dict[str, Any]:
 
 
 def _summary(cls: type) -> str:
-    return " ".join((cls.__doc__ or cls.__name__).strip().split("\n\n")[0].split())
+    """The first paragraph of the class docstring, its reST markup as Markdown code."""
+    text = " ".join((cls.__doc__ or cls.__name__).strip().split("\n\n")[0].split())
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"`\1`", text)
+    return text.replace("``", "`")
 
 
 def _define(cls: type[Record], defs: dict[str, Any]) -> None:
@@ -356,9 +372,9 @@ def _define(cls: type[Record], defs: dict[str, Any]) -> None:
         if f.metadata.get("empty_when_none"):
             prop = {"anyOf": [s for s in prop.get("anyOf", [prop]) if s != {"type": "null"}]
                     + [{"type": "object", "maxProperties": 0}]}  # fmt: skip
-        props[f.name] = {"description": f.metadata.get("doc", ""), **prop}
+        props[_key(f)] = {"description": f.metadata.get("doc", ""), **prop}
         if Absent not in _members(tp):
-            required.append(f.name)
+            required.append(_key(f))
     defs[cls.__name__] = {
         "type": "object",
         "description": _summary(cls),
@@ -424,7 +440,7 @@ def reference_markdown(cls: type[Record]) -> str:
                 kind = f"the fields of {kind}, inline"
             if f.metadata.get("empty_when_none"):
                 kind = kind.replace("null", "`{}`")
-            lines.append(f"| `{f.name}` | {kind} | {meaning} |")
+            lines.append(f"| `{_key(f)}` | {kind} | {meaning} |")
         lines.append("")
     return "\n".join(lines)
 

@@ -82,7 +82,7 @@ class Bounds(Record):
 class StudyRun(Record):
     """One run of the study matrix: a stop from 80 km/h to 4 km/h."""
 
-    key: str = described("run name, unique in the file: <variant>_<road>_tau<τ>_<timing>...")
+    key: str = described("run name, unique in the file: variant, road, τ and timing joined by _")
     group: str = described("core, variant, sensitivity, ablation or estimated (tools.study.matrix)")
     controller: str = described("make_controller name: fbl, fblpid, pi, rule, none")
     variant: str = described(

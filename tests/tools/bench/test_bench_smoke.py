@@ -8,6 +8,7 @@ from pathlib import Path
 from dbc.codec import Codec
 from tools.bench import cli as bench
 from tools.bench.profiling import OURS, PACKAGES, REST, classify
+from tools.bench.records import BenchResults
 from tools.bench.report import render
 from tools.bench.sim import (
     StopCase,
@@ -36,7 +37,7 @@ def test_bench_writes_markdown_and_json(tmp_path: Path) -> None:
 
 def test_stop_rows_have_every_loop_and_ratio() -> None:
     rows = bench_stops([StopCase("dry", 0.01)], repeats=1)
-    (row,) = rows
+    row = rows[0].to_json()
     for loop in ("sim", "direct", "naive"):
         assert set(row[loop]["speed_x_realtime"]) == SUMMARY_KEYS
         # Same stop in all three loops: the car reaches 4 km/h at about the same time.
@@ -45,7 +46,7 @@ def test_stop_rows_have_every_loop_and_ratio() -> None:
     for part in ("codec_vs_direct", "bus_vs_direct", "nodes_vs_direct"):
         assert set(row[part]) == SUMMARY_KEYS
     assert 0 < row["codec"]["frames_decoded"] < row["codec"]["frames_sent"]
-    doc = {"date": "d", "machine": bench.machine() | {"platform": "p"}, "stops": rows}
+    doc = BenchResults(date="d", machine=bench.machine(), settings={}, stops=rows)
     text = render(doc)
     assert "dry-10ms" in text
     (goal,) = [line for line in text.splitlines() if line.startswith("- CAN layer")]

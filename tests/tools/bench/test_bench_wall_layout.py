@@ -11,6 +11,7 @@ import pytest
 
 from tools.bench import duts as bench_duts
 from tools.bench import wall as bench_wall
+from tools.bench.records import BenchResults
 from tools.bench.report import render
 
 MACHINE = {
@@ -36,16 +37,28 @@ def _wall_doc(rt: bool) -> dict[str, Any]:
         reaction |= {"ecu_rt": _pct(80, 150), "echo_rt": _pct(40, 140)}  # 2×: missed
         gaps |= {"plant_rt": _pct(10, 80), "periodic_rt": _pct(20, 90)}  # met
     return {
+        "interface": "udp_multicast",
+        "channel": "239.74.163.77",
+        "reaction_period_ms": 5.0,
         "send_period_ms": 10.0,
         "placement": "stimulus on CPU 0, process under test on CPU 1",
         "rt_priority": 50 if rt else None,
+        "rt_unavailable": None,
         "reaction_us": reaction,
+        "reaction_p50_us_per_repeat": {},
         "gap_error_us": gaps,
+        "mean_period_ms_per_repeat": {},
     }
 
 
+def _render(wall: dict[str, Any]) -> str:
+    """The page of a benchmarks.json with only ``wall`` as its udp_multicast row."""
+    doc = {"date": "d", "machine": MACHINE, "settings": {}, "udp_multicast": wall}
+    return render(BenchResults.from_json(doc))
+
+
 def _goals(doc: dict[str, Any]) -> list[str]:
-    text = render({"date": "d", "machine": MACHINE, "udp_multicast": doc})
+    text = _render(doc)
     return [line for line in text.splitlines() if line.startswith("- ")][3:]
 
 
@@ -67,7 +80,7 @@ def test_sched_fifo_variants_get_their_own_rows_and_verdicts() -> None:
     assert missed in goals
     assert any(g.startswith("- plant jitter") and "SCHED_FIFO 50" in g and g.endswith("**met**")
                for g in goals)  # fmt: skip
-    text = render({"date": "d", "machine": MACHINE, "udp_multicast": doc})
+    text = _render(doc)
     assert "| udp_multicast | EcuNode in WallRunner, SCHED_FIFO 50 | 80 | 150 |" in text
     assert "| udp_multicast | send_periodic, SCHED_FIFO 50 | 10 | 20 | 90 |" in text
     assert (
@@ -110,7 +123,7 @@ def test_an_impossible_real_time_priority_is_a_usage_error(text: str) -> None:
 
 def test_a_refused_real_time_priority_skips_the_variants_with_the_reason() -> None:
     doc = _wall_doc(rt=False) | {"rt_unavailable": "--rt-priority 50: not permitted (...)"}
-    text = render({"date": "d", "machine": MACHINE, "udp_multicast": doc})
+    text = _render(doc)
     assert "SCHED_FIFO" not in "\n".join(_goals(doc))
     assert (
         "udp_multicast: SCHED_FIFO variants not measured (--rt-priority 50: not permitted" in text

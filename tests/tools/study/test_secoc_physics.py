@@ -84,7 +84,10 @@ def test_jitter_case_is_identical_with_and_without_secoc() -> None:
     # Duplicates of BRAKE_DEMAND are auth rejections with SecOC, repeated ones without:
     # counted alike.
     assert auth.ecu_rejected == plain.ecu_rejected > 0
-    assert auth.extra == plain.extra
+    assert (auth.bus_utilisation, auth.ecu_final_state) == (
+        plain.bus_utilisation,
+        plain.ecu_final_state,
+    )
 
 
 def test_with_real_bit_stuffing_only_the_wire_time_differs() -> None:

@@ -7,7 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers.results_docs import check_output
+from tools.common.records import RecordError, load
 from tools.study import cli as study
+from tools.study.records import StudyResults
 
 RUN_KEYS = {
     "controller", "variant", "road", "mu0", "lambda0", "kappa", "tau_s", "timing",
@@ -49,6 +52,22 @@ def test_quick_study(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert logs and logs[0].read_text().startswith("(")
     text = (out / "report.md").read_text()
     assert "Table 3" in text and "chatter" in text and "sampling, quantisation, bus" in text
+    # The file matches its schema and reads back as the records that wrote it, byte for byte.
+    results = check_output("study", out / "results.json")
+    assert isinstance(results, StudyResults) and len(results.runs) == 8
+    # A file edited by hand (or written by another version) is refused with where it is wrong.
+    doc["runs"][1]["chattering_steady"]["torque"]["rms_hf_hann_nm"] = "0.1"
+    edited = tmp_path / "edited.json"
+    edited.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(RecordError) as info:
+        load(StudyResults, edited)
+    assert "edited.json: StudyResults.runs[1].chattering_steady.torque.rms_hf_hann_nm: " in str(
+        info.value
+    ) and "expected a number, got '0.1'" in str(info.value)
+    del doc["runs"][1]["chattering_steady"]
+    edited.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(RecordError, match=r"runs\[1\]\.chattering_steady: missing"):
+        load(StudyResults, edited)
 
 
 def test_user_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

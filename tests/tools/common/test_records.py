@@ -1,0 +1,155 @@
+"""Result records: their JSON is the file's, byte for byte, and a bad file is refused by path."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import jsonschema
+import pytest
+
+from tools.common.records import (
+    ABSENT,
+    Absent,
+    JsonValue,
+    Record,
+    RecordError,
+    described,
+    json_schema,
+    load,
+    reference_markdown,
+    replace_block,
+    write_json,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Inner(Record):
+    """An inner record."""
+
+    a_m: float = described("a length [m]")
+    b: int = described("a count")
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Outer(Record):
+    """An outer record with every kind of field."""
+
+    name: str = described("a name")
+    inner: Inner = described("inline", inline=True)
+    maybe: float | None = described("null or a number")
+    items: list[Inner] = described("a list of records")
+    by_name: dict[str, int] = described("counts by name")
+    counts: Inner | None = described("{} when there is none", empty_when_none=True)
+    extra: str | Absent = described("only sometimes", default=ABSENT)
+    dotted: float | Absent = described("a key that is no Python name", default=ABSENT, key="p99.9")
+    free: JsonValue = described("anything")
+    kind: Inner | Absent = described("a record or nothing", default=ABSENT)
+
+
+def _outer(**kw: object) -> Outer:
+    base: dict[str, object] = {
+        "name": "x", "inner": Inner(1.5, 2), "maybe": None, "items": [Inner(0, 1)],
+        "by_name": {"b": 2, "a": 1}, "counts": None, "free": {"z": [1, "y"]},
+    }  # fmt: skip
+    return Outer(**{**base, **kw})  # type: ignore[arg-type]
+
+
+def test_json_keeps_field_order_inlines_and_leaves_absent_keys_out() -> None:
+    doc = _outer().to_json()
+    assert list(doc) == ["name", "a_m", "b", "maybe", "items", "by_name", "counts", "free"]
+    assert doc["counts"] == {} and doc["maybe"] is None and doc["items"] == [{"a_m": 0, "b": 1}]
+    assert list(doc["by_name"]) == ["b", "a"]  # a dict keeps its own order
+    full = _outer(extra="e", dotted=1.0, kind=Inner(3.0, 4)).to_json()
+    assert list(full)[-4:] == ["extra", "p99.9", "free", "kind"]
+
+
+@pytest.mark.parametrize(
+    "record",
+    [_outer(), _outer(extra="e", dotted=math.inf, counts=Inner(2, 3), maybe=0.1, kind=Inner(1, 1))],
+)
+def test_a_record_reads_back_to_itself_and_to_the_same_text(record: Outer) -> None:
+    text = json.dumps(record.to_json(), indent=1)
+    again = Outer.from_json(json.loads(text))
+    assert again == record
+    assert json.dumps(again.to_json(), indent=1) == text
+    assert isinstance(again.items[0].a_m, int)  # an int stays an int: the same text
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"a_m": "x"}, "Outer.a_m: expected a number, got 'x'"),
+        ({"b": 1.5}, "Outer.b: expected an integer, got 1.5"),
+        ({"b": True}, "Outer.b: expected an integer, got True"),
+        ({"items": [{"a_m": 1}]}, "Outer.items[0].b: missing"),
+        ({"items": [{"a_m": 1, "b": 2, "c": 3}]}, "Outer.items[0]: unknown key(s) 'c'"),
+        ({"by_name": {"a": "1"}}, "Outer.by_name.a: expected an integer, got '1'"),
+        ({"counts": {"a_m": 1}}, "Outer.counts.b: missing"),
+        ({"maybe": "no"}, "Outer.maybe: expected number or null, got 'no'"),
+        ({"kind": {"a_m": None, "b": 1}}, "Outer.kind.a_m: expected a number, got None"),
+        ({"surprise": 1}, "Outer: unknown key(s) 'surprise'"),
+    ],
+)
+def test_a_malformed_document_is_refused_with_the_path_of_the_bad_value(
+    change: dict[str, object], message: str
+) -> None:
+    doc = {**_outer().to_json(), **change}
+    with pytest.raises(RecordError) as info:
+        Outer.from_json(doc)
+    assert str(info.value).startswith(message)
+
+
+def test_load_names_the_file_and_refuses_what_is_not_json(tmp_path: Path) -> None:
+    good = tmp_path / "good.json"
+    write_json(good, _outer())
+    assert load(Outer, good) == _outer()
+    assert good.read_text(encoding="utf-8").endswith("}\n")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{", encoding="utf-8")
+    with pytest.raises(RecordError, match=r"bad.json: not JSON"):
+        load(Outer, bad)
+    bad.write_text(json.dumps({**_outer().to_json(), "b": "2"}), encoding="utf-8")
+    with pytest.raises(RecordError, match=r"bad.json: Outer.b: expected an integer"):
+        load(Outer, bad)
+    with pytest.raises(RecordError, match=r"missing.json: cannot read it"):
+        load(Outer, tmp_path / "missing.json")
+
+
+def test_the_schema_accepts_what_the_record_writes_and_rejects_what_it_refuses() -> None:
+    schema = json_schema(Outer, "outer")
+    jsonschema.Draft202012Validator.check_schema(schema)
+    validator = jsonschema.Draft202012Validator(schema)
+    for record in (_outer(), _outer(extra="e", dotted=2.0, counts=Inner(1, 2), kind=Inner(1, 1))):
+        validator.validate(record.to_json())
+    assert set(schema["$defs"]) == {"Outer", "Inner"}
+    props = schema["$defs"]["Outer"]["properties"]
+    assert "a_m" in props and "inner" not in props  # inline
+    assert props["a_m"]["description"] == "a length [m]"
+    required = schema["$defs"]["Outer"]["required"]
+    assert "extra" not in required and "p99.9" not in required and "maybe" in required
+    for change in ({"b": "1"}, {"surprise": 1}, {"counts": {"a_m": 1}}, {"items": [{}]}):
+        with pytest.raises(jsonschema.ValidationError):
+            validator.validate({**_outer().to_json(), **change})
+    doc = _outer().to_json()
+    del doc["name"]
+    with pytest.raises(jsonschema.ValidationError):
+        validator.validate(doc)
+
+
+def test_the_reference_tables_list_every_field_with_its_meaning() -> None:
+    text = reference_markdown(Outer)
+    assert "#### `Outer`" in text and "#### `Inner`" in text
+    assert "| `inner` | the fields of `Inner`, inline | inline |" in text
+    assert "| `counts` | `Inner` or `{}` | {} when there is none |" in text
+    assert "| `extra` | string (key may be missing) | only sometimes |" in text
+    assert "| `p99.9` |" in text
+
+
+def test_replace_block_needs_its_markers() -> None:
+    text = "a\n<!-- begin x -->\nold\n<!-- end x -->\nb\n"
+    assert replace_block(text, "x", "new") == "a\n<!-- begin x -->\n\nnew\n\n<!-- end x -->\nb\n"
+    with pytest.raises(ValueError, match="no <!-- begin y -->"):
+        replace_block(text, "y", "new")
