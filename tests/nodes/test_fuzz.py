@@ -164,10 +164,8 @@ def test_flood_at_full_bus_rate_below_our_priority_keeps_braking() -> None:
     from tools.campaign.cases import record
 
     row = evaluate(case, record(plant, injector, samples), Criteria())
-    assert row["passed"], row["verdicts"]
-    assert row["metrics"]["distance_ratio"] == pytest.approx(
-        baseline["metrics"]["distance_ratio"], rel=0.05
-    )
+    assert row.passed, row.verdicts
+    assert row.metrics.distance_ratio == pytest.approx(baseline.metrics.distance_ratio, rel=0.05)
     assert ecu.rejected_total == 0
 
 

@@ -18,6 +18,7 @@ import pytest
 from plant.actuator import ActuatorParams
 from tests.helpers.netns import private_netns
 from tests.process.procs import PY, ROOT
+from tools.study.realtime import realtime_rows
 
 pytestmark = [pytest.mark.netns, pytest.mark.slow]
 
@@ -40,6 +41,9 @@ def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Pat
     real = [r for r in runs if r["timing"]["name"] == "realtime-udp_multicast"]
     sims = [r for r in runs if r["timing"]["name"] == "sim-measured-udp_multicast"]
     assert len(real) == 2 and len(sims) == 2
+    # Every real-bus row reads as its record, which writes the row's own text again.
+    rows = [r for r in runs if r["group"] in ("realtime", "realtime-sim")]
+    assert [json.dumps(r.to_json()) for r in realtime_rows(doc)] == [json.dumps(r) for r in rows]
     assert {r["case"] for r in real} == {r["case"] for r in sims}
     for row in real:
         t = row["measured_timing"]

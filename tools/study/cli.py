@@ -25,7 +25,13 @@ from tools.common.progress import Progress
 from tools.common.records import write_json
 from tools.common.versions import versions
 from tools.study import figures, matrix, report, report_security
-from tools.study.records import SecurityResults, StudyResults, StudyRun
+from tools.study.records import (
+    RealtimeRun,
+    RealtimeSimRun,
+    SecurityResults,
+    StudyResults,
+    StudyRun,
+)
 from tools.study.rows import FigureTrace, execute, mechanism
 from vbus.cli_common import add_bus_flags
 from vbus.errors import VbusError
@@ -165,6 +171,7 @@ def study(args: argparse.Namespace) -> int:
     )
     periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
     rows = [row for row, _ in done]
+    study_runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = list(rows)
     traces = {row.key: trace for row, trace in done if trace is not None}
     wall = time.monotonic() - started
     doc = StudyResults(
@@ -175,7 +182,7 @@ def study(args: argparse.Namespace) -> int:
         config=config,
         wall_time_s=wall,
         mechanism=mechanism(periods),
-        runs=rows,
+        runs=study_runs,
         security=SecurityResults([r for r in security_rows if isinstance(r, AttackRow)]),
     )
     write_json(out / "results.json", doc)

@@ -43,7 +43,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -81,6 +81,7 @@ from tools.study.realtime_timing import (
     within,
 )
 from tools.study.realtime_twin import pool_timing, sim_row
+from tools.study.records import RealtimeMeta, RealtimeRun, RealtimeSimRun
 from vbus.busconfig import open_bus
 from vbus.cli_common import IN_PROCESS_INTERFACES
 from vbus.secoc_store import read_key
@@ -267,6 +268,18 @@ def merge_results(path: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) 
     return doc
 
 
+def realtime_rows(doc: Mapping[str, Any]) -> list[RealtimeRun | RealtimeSimRun]:
+    """The real-bus rows of a results document, read as their records (a row that does not
+    match them is a :class:`tools.common.records.RecordError` naming it)."""
+    out: list[RealtimeRun | RealtimeSimRun] = []
+    for i, row in enumerate(doc.get("runs", [])):
+        group = row.get("group")
+        if group in ("realtime", "realtime-sim"):
+            record = RealtimeRun if group == "realtime" else RealtimeSimRun
+            out.append(record.from_json(row, f"runs[{i}]"))
+    return out
+
+
 def splice_section(text: str, section: str, heading: str = report_realtime.HEADING) -> str:
     """``text`` with its ``heading`` section (to the next ``## `` heading) replaced by
     ``section``, or ``section`` appended."""
@@ -354,8 +367,10 @@ def run(args: argparse.Namespace) -> int:
     old = report.read_text(encoding="utf-8") if report.is_file() else ""
     if not old:
         old = "# Chattering study: real bus\n"
-    report.write_text(splice_section(old, report_realtime.section(doc)), encoding="utf-8")
-    for line in report_realtime.headline(doc):
+    typed = realtime_rows(doc)
+    section = report_realtime.section(typed, RealtimeMeta.from_json(doc["realtime"], "realtime"))
+    report.write_text(splice_section(old, section), encoding="utf-8")
+    for line in report_realtime.headline(typed):
         print(line, file=sys.stderr)
     print(f"brake-study --realtime: {len(cases)} case(s) in {wall:.1f} s; wrote {report}",
           file=sys.stderr)  # fmt: skip

@@ -164,10 +164,210 @@ class StudyResults(Record):
     )
     wall_time_s: float = described("wall time of the runs [s]")
     mechanism: Mechanism = described("the PID's gain to one wheel-speed quantum")
-    runs: list[StudyRun] = described("one row per run, in matrix order")
-    security: SecurityResults = described("the attack cases")
-    realtime: JsonValue | Absent = described(
-        "brake-study --realtime: the real-bus cases (rows of groups realtime and realtime-sim "
-        "are then in runs, written by tools.study.realtime, not typed by this version)",
-        default=ABSENT,
+    runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = described(
+        "one row per run, in matrix order; brake-study --realtime adds its rows at the end"
     )
+    security: SecurityResults = described("the attack cases")
+    realtime: RealtimeMeta | Absent = described(
+        "brake-study --realtime: the bus and its cases", default=ABSENT
+    )
+
+
+# --- brake-study --realtime: rows written by tools.study.realtime, read by report_realtime ---
+
+
+@dataclass(frozen=True, slots=True)
+class Quantiles(Record):
+    """Median and 99th percentile of measured times (null without samples)."""
+
+    n: int = described("samples")
+    p50_s: float | None = described("median [s]")
+    p99_s: float | None = described("99th percentile [s]")
+
+
+@dataclass(frozen=True, slots=True)
+class PeriodJitter(Record):
+    """The gaps of a periodic stream of frames against its nominal period T."""
+
+    period_s: float | None = described("median gap (null: fewer than two frames) [s]")
+    jitter: Quantiles = described("|gap − T|")
+    late: int = described("gaps above 1.5 T")
+    gaps: int = described("gaps")
+
+
+@dataclass(frozen=True, slots=True)
+class MeasuredTiming(Record):
+    """The timing of one real stop, from both processes' logs (tools.study.realtime_timing)."""
+
+    period_ns: int = described("nominal WHEEL_SPEED period T [ns]")
+    ws_sent: PeriodJitter = described("WHEEL_SPEED as the plant sent it")
+    ws_received: PeriodJitter = described("WHEEL_SPEED as the ECU received it")
+    ws_lateness: Quantiles = described("send stamp − its slot on the sender's grid")
+    ws_skipped: int = described("grid slots without a send of their own (a host stall)")
+    ws_delay: Quantiles = described("WHEEL_SPEED receive − send stamp of the same frame")
+    ecu_latency: Quantiles = described("WHEEL_SPEED received → next BRAKE_PRESSURE_CMD sent")
+    cmd_delay: Quantiles = described("BRAKE_PRESSURE_CMD receive − send stamp")
+    loop_latency: Quantiles = described("WHEEL_SPEED sent → its command received")
+    late_commands: int = described("loop latencies above T")
+    ws_sent_n: int = described("WHEEL_SPEED frames sent in the stop")
+    ws_lost: int = described("WHEEL_SPEED frames sent and never received")
+    cmd_sent_n: int = described("BRAKE_PRESSURE_CMD frames sent")
+    cmd_lost: int = described("BRAKE_PRESSURE_CMD frames sent and never received")
+    unanswered_samples: int = described("received WHEEL_SPEED frames no command answered")
+
+
+@dataclass(frozen=True, slots=True)
+class StopMetrics(Record):
+    """A real-bus stop's metrics and its closed-form limits (from its start speed)."""
+
+    metrics: RunMetrics = described("the trace's metrics", inline=True)
+    impulse_residual: float = described("relative residual of the torque impulse identity [-]")
+    limit_distance_m: float = described("closed-form shortest stop at μ0 with drag [m]")
+    actuator_limit_distance_m: float = described("the same behind the actuator's τ [m]")
+    limit_ratio: float = described("stopping_distance_m ÷ limit_distance_m [-]")
+
+
+@dataclass(frozen=True, slots=True)
+class RealTiming(Record):
+    """The timing a real stop measured, in the fields of a study run's timing."""
+
+    name: str = described("realtime-<interface>")
+    period_s: float | None = described("median sent WHEEL_SPEED gap [s]")
+    latency_s: float | None = described("median WHEEL_SPEED one-way delay [s]")
+    jitter_s: float | None = described("99th percentile received |gap − T| [s]")
+    drop_rate: float = described("lost WHEEL_SPEED ÷ sent [-]")
+    bus_load: float = described("0: no background traffic is added on a real bus [-]")
+    bus: bool = described("true")
+    quantize: bool = described("true")
+    quantized: bool = described("true: the frames carry the DBC's resolutions")
+    interface: str = described("python-can interface")
+
+
+@dataclass(frozen=True, slots=True)
+class SkippedSlots(Record):
+    """The WHEEL_SPEED slots the real plant skipped, which the twin does not reproduce."""
+
+    skipped: int = described("slots skipped")
+    slots: int = described("slots in the stops")
+    fraction: float = described("skipped ÷ slots [-]")
+
+
+@dataclass(frozen=True, slots=True)
+class NotReproduced(Record):
+    """What the simulated twin leaves out of the measured timing."""
+
+    ws_skipped_slots: SkippedSlots = described("the sender's skipped slots")
+
+
+@dataclass(frozen=True, slots=True)
+class TwinTiming(Record):
+    """The simulated twin's timing, built from what the case measured."""
+
+    name: str = described("sim-measured-<interface>")
+    period_s: float = described("WHEEL_SPEED period [s]")
+    latency_s: float = described("WHEEL_SPEED latency [s]")
+    jitter_s: float = described("largest value of the release jitter J [s]")
+    jitter_kind: str = described("kind of J: empirical, uniform, none")
+    drop_rate: float = described("WHEEL_SPEED loss [-]")
+    bus_load: float = described("background load [-]")
+    bus: bool = described("true")
+    quantize: bool = described("true")
+    quantized: bool = described("true")
+    profile: JsonValue = described("the twin's vbus timing profile (vbus.presets format)")
+    not_reproduced: NotReproduced = described("what the profile leaves out")
+
+
+@dataclass(frozen=True, slots=True)
+class RealFrames(Record):
+    """Frames of a real stop, counted from the logs."""
+
+    sent: int = described("WHEEL_SPEED and BRAKE_PRESSURE_CMD frames sent")
+    received: int = described("of them received")
+    dropped: int = described("of them lost")
+    rejected: int = described("commands the plant rejected")
+    rejected_plant: int = described("the same, by the plant's own count")
+
+
+@dataclass(frozen=True, slots=True)
+class FrameCounts(Record):
+    """Frames of a simulated stop (tools.common.runs.frame_counts)."""
+
+    sent: int = described("frames sent")
+    received: int = described("frames delivered")
+    dropped: int = described("frames lost before the bus")
+    rejected: int = described("frames rejected by either node")
+
+
+@dataclass(frozen=True, slots=True)
+class RealtimeHead(Record):
+    """The case part of a real-bus row (tools.study.realtime_cases.base_row)."""
+
+    key: str = described("<case>_<timing name>[_stop<n>]")
+    case: str = described("the real-bus case (controller, road, actuator, speed)")
+    group: str = described("realtime (a real stop) or realtime-sim (its simulated twin)")
+    controller: str = described("the ECU's controller")
+    variant: str = described("default-<controller>")
+    options: dict[str, JsonValue] = described("controller options (none)")
+    road: str = described("road")
+    mu0: float = described("the ECU's nominal μ0 [-]")
+    lambda0: float = described("λ0 [-]")
+    kappa: float = described("κ [1/s]")
+    tau_s: float = described("actuator time constant τ [s]")
+    speed_kmh: float = described("start speed [km/h]")
+
+
+@dataclass(frozen=True, slots=True)
+class RealtimeRun(Record):
+    """One stop on a real bus: the ECU and the plant as processes (group ``realtime``)."""
+
+    head: RealtimeHead = described("the case", inline=True)
+    timing: RealTiming = described("what the stop measured")
+    stop: int = described("the stop's number in the case, from 1")
+    trace_source: str = described("PLANT_STATE: the trace is the log's PLANT_STATE frames")
+    stopped: bool = described("the plant reported the stop completed")
+    metrics: StopMetrics = described("metrics and limits", inline=True)
+    measured_timing: MeasuredTiming = described("every timing figure of the stop")
+    ecu_fault_status_frames: int = described("ECU_STATUS frames reporting FAULT in the stop")
+    driver_fallback_s: float = described("time the hydraulics followed the driver [s]")
+    frames: RealFrames = described("frames of the stop")
+
+
+@dataclass(frozen=True, slots=True)
+class RealtimeSimRun(Record):
+    """A real-bus case's simulated twin (group ``realtime-sim``)."""
+
+    head: RealtimeHead = described("the case", inline=True)
+    timing: TwinTiming = described("the twin's timing")
+    trace_source: str = described("plant: the simulated plant's own 1 ms trace")
+    stopped: bool = described("the car reached 4 km/h")
+    metrics: StopMetrics = described("metrics and limits of the plant's trace", inline=True)
+    frames: FrameCounts = described("frames of the stop")
+    plant_state_metrics: StopMetrics | Absent = described(
+        "the same metrics from the twin's logged PLANT_STATE frames", default=ABSENT
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class RealtimeCaseRun(Record):
+    """How one real-bus case ran."""
+
+    key: str = described("the case")
+    plant_exit: int = described("the plant process's exit code")
+    ecu_exit: int | None = described("the ECU process's exit code (null: killed)")
+    wall_s: float = described("wall time of the case [s]")
+    pooled_timing: JsonValue = described("the timing pooled over its stops (the twin's input)")
+    plant_log: str = described("the plant's log, relative to --out")
+    ecu_log: str = described("the ECU's log, relative to --out")
+
+
+@dataclass(frozen=True, slots=True)
+class RealtimeMeta(Record):
+    """``brake-study --realtime``: the bus and the cases."""
+
+    interface: str = described("python-can interface")
+    channel: str | None = described("python-can channel")
+    stops_per_case: int = described("--stops")
+    timeout_factor: float = described("receive and command timeouts, in periods")
+    seed: int = described("seed of the simulated twins")
+    wall_time_s: float = described("wall time [s]")
+    cases: list[RealtimeCaseRun] = described("each case")

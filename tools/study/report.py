@@ -354,8 +354,9 @@ def _section_sanity(rows: Sequence[Row]) -> list[str]:
 
 
 def render(doc: StudyResults, figure_files: Sequence[str]) -> str:
-    """The whole report.md from a results document (results.json's content)."""
-    rows: Sequence[Row] = doc.runs
+    """The whole report.md from a results document (results.json's content; the rows of
+    ``brake-study --realtime`` have a section of their own, :mod:`tools.study.report_realtime`)."""
+    rows = [r for r in doc.runs if isinstance(r, StudyRun)]
     taus = sorted({r.tau_s for r in rows if r.group == "core"}, reverse=True)
     v = doc.versions
     lines = [
@@ -396,7 +397,7 @@ def render(doc: StudyResults, figure_files: Sequence[str]) -> str:
 
 def headline(doc: StudyResults) -> list[str]:
     """A few lines for stderr: the paper's four stopping distances beside ours, the claim."""
-    rows: Sequence[Row] = doc.runs
+    rows = [r for r in doc.runs if isinstance(r, StudyRun)]
     out = []
     for road in ("dry", "icy"):
         for ctrl in ("fbl", "fblpid"):

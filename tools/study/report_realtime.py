@@ -1,8 +1,9 @@
 """The "Real bus" section of report.md: measured timing, simulated twin, real vs simulated.
 
-Rendered from a results document (results.json's content) holding the rows that
-:mod:`tools.study.realtime` adds (groups ``realtime`` and ``realtime-sim``) and its ``realtime``
-object; every figure and every comparison in it is computed from those numbers.
+Rendered from the rows that :mod:`tools.study.realtime` adds to results.json (groups
+``realtime`` and ``realtime-sim``, read as :class:`tools.study.records.RealtimeRun` and
+:class:`tools.study.records.RealtimeSimRun`) and its ``realtime`` object; every figure and
+every comparison in it is computed from those numbers.
 """
 
 from __future__ import annotations
@@ -13,20 +14,29 @@ from typing import Any
 
 from dbc.codec import Codec
 from ecu.node import EcuConfig
+from tools.common.records import Absent
+from tools.study.records import (
+    Quantiles,
+    RealtimeMeta,
+    RealtimeRun,
+    RealtimeSimRun,
+    StopMetrics,
+    TwinTiming,
+)
 from vbus.timing import Jitter
 
 HEADING = "## Real bus"
 
-Row = Mapping[str, Any]
+Row = RealtimeRun | RealtimeSimRun
 
 
 def _ms(x: float | None, digits: int = 3) -> str:
     return "–" if x is None else f"{x * 1e3:.{digits}f}"
 
 
-def _pp(p: Mapping[str, Any]) -> str:
+def _pp(p: Quantiles) -> str:
     """``p50 / p99`` in ms of a percentiles object."""
-    return f"{_ms(p.get('p50_s'))} / {_ms(p.get('p99_s'))}"
+    return f"{_ms(p.p50_s)} / {_ms(p.p99_s)}"
 
 
 def _g(x: float) -> str:
@@ -34,8 +44,8 @@ def _g(x: float) -> str:
 
 
 def _case(row: Row) -> str:
-    return (f"{row['controller'].upper()} {row['road']} τ={row['tau_s']:g} s "
-            f"{row['speed_kmh']:g} km/h")  # fmt: skip
+    h = row.head
+    return f"{h.controller.upper()} {h.road} τ={h.tau_s:g} s {h.speed_kmh:g} km/h"
 
 
 TIMING_HEAD = [
@@ -54,27 +64,28 @@ METRIC_HEAD = [
 ]
 
 
-def _timing_line(row: Row) -> str:
-    t = row["measured_timing"]
-    sent, rx = t["ws_sent"], t["ws_received"]
+def _timing_line(row: RealtimeRun) -> str:
+    t = row.measured_timing
+    sent, rx = t.ws_sent, t.ws_received
     return "| " + " | ".join([
-        _case(row), str(row["stop"]), _ms(sent["period_s"]), _pp(sent["jitter"]),
-        _pp(t["ws_lateness"]), str(t["ws_skipped"]), _pp(rx["jitter"]),
-        f"{rx['late']}/{rx['gaps']}", _pp(t["ws_delay"]),
-        _pp(t["ecu_latency"]), _pp(t["cmd_delay"]), _pp(t["loop_latency"]),
-        f"{t['late_commands']}/{t['loop_latency']['n']}", f"{t['ws_lost']}/{t['ws_sent_n']}",
-        f"{t['cmd_lost']}/{t['cmd_sent_n']}", str(row["ecu_fault_status_frames"]),
-        f"{row['driver_fallback_s']:.3f}",
+        _case(row), str(row.stop), _ms(sent.period_s), _pp(sent.jitter),
+        _pp(t.ws_lateness), str(t.ws_skipped), _pp(rx.jitter),
+        f"{rx.late}/{rx.gaps}", _pp(t.ws_delay),
+        _pp(t.ecu_latency), _pp(t.cmd_delay), _pp(t.loop_latency),
+        f"{t.late_commands}/{t.loop_latency.n}", f"{t.ws_lost}/{t.ws_sent_n}",
+        f"{t.cmd_lost}/{t.cmd_sent_n}", str(row.ecu_fault_status_frames),
+        f"{row.driver_fallback_s:.3f}",
     ]) + " |"  # fmt: skip
 
 
-def _metric_line(case: str, run: str, source: str, m: Row, dropped: object) -> str:
-    ct, cc = m["chattering_steady"]["torque"], m["chattering_steady"]["command"]
+def _metric_line(case: str, run: str, source: str, stop: StopMetrics, dropped: object) -> str:
+    m = stop.metrics
+    ct, cc = m.chattering_steady.torque, m.chattering_steady.command
     return "| " + " | ".join([
-        case, run, source, f"{m['stopping_distance_m']:.2f}", f"{m['limit_ratio']:.3f}",
-        f"{m['stopping_time_s']:.3f}", _g(m["ise_pct2_s"]), f"{m['mean_torque_nm']:.0f}",
-        f"{m['peak_torque_nm']:.0f}", _g(ct["rms_hf_hann_nm"]), _g(ct["tv_per_s"]),
-        _g(ct["reversals_per_s"]), _g(cc["tv_per_s"]), f"{m['lock_fraction']:.3f}", str(dropped),
+        case, run, source, f"{m.stopping_distance_m:.2f}", f"{stop.limit_ratio:.3f}",
+        f"{m.stopping_time_s:.3f}", _g(m.ise_pct2_s), f"{m.mean_torque_nm:.0f}",
+        f"{m.peak_torque_nm:.0f}", _g(ct.rms_hf_hann_nm), _g(ct.tv_per_s),
+        _g(ct.reversals_per_s), _g(cc.tv_per_s), f"{m.lock_fraction:.3f}", str(dropped),
     ]) + " |"  # fmt: skip
 
 
@@ -95,47 +106,51 @@ def jitter_text(jitter: Mapping[str, Any] | None) -> str:
     return f"U[0, {bound:.3f} ms]"
 
 
-def _profile_line(row: Row) -> str:
-    prof = row["timing"]["profile"]
+def _profile_line(case: str, timing: TwinTiming) -> str:
+    """One line on the twin's timing ``timing`` of the case labelled ``case``."""
+    prof = timing.profile
     ws, cmd = prof["messages"]["WHEEL_SPEED"], prof["messages"]["BRAKE_PRESSURE_CMD"]
 
     def delay(m: Mapping[str, Any]) -> str:
         return (f"{m['latency_ns'] / 1e6:.3f} ms + {jitter_text(m.get('jitter'))}, "
                 f"bus loss {m['drop']:.2%}")  # fmt: skip
 
-    skip = row["timing"].get("not_reproduced", {}).get("ws_skipped_slots")
-    left_out = ""
-    if skip is not None:
-        left_out = (f"; not reproduced: the {skip['skipped']} of {skip['slots']} WHEEL_SPEED "
-                    f"slots ({skip['fraction']:.2%}) the real plant skipped")  # fmt: skip
+    skip = timing.not_reproduced.ws_skipped_slots
+    left_out = (f"; not reproduced: the {skip.skipped} of {skip.slots} WHEEL_SPEED "
+                f"slots ({skip.fraction:.2%}) the real plant skipped")  # fmt: skip
     return (
-        f"- {_case(row)}: WHEEL_SPEED every {ws['period_ns'] / 1e6:.3f} ms, delay {delay(ws)}; "
+        f"- {case}: WHEEL_SPEED every {ws['period_ns'] / 1e6:.3f} ms, delay {delay(ws)}; "
         f"ECU processing {prof['ecu']['processing_ns'] / 1e6:.3f} ms; BRAKE_PRESSURE_CMD delay "
         f"{delay(cmd)}{left_out}."
     )
 
 
-def _groups(rows: Sequence[Row]) -> list[tuple[Row, list[Row]]]:
-    sims = [r for r in rows if r["group"] == "realtime-sim"]
+def _groups(rows: Sequence[Row]) -> list[tuple[RealtimeSimRun, list[RealtimeRun]]]:
+    sims = [r for r in rows if isinstance(r, RealtimeSimRun)]
     out = []
     for sim in sims:
-        real = [r for r in rows if r["group"] == "realtime" and r["case"] == sim["case"]]
+        real = [r for r in rows if isinstance(r, RealtimeRun) and r.head.case == sim.head.case]
         out.append((sim, real))
     return out
 
 
-def comparison(sim: Row, real: Sequence[Row]) -> str:
+def _steady(stop: StopMetrics) -> tuple[float, float]:
+    """Steady-window torque TV [Nm/s] and reversals [1/s] of a stop."""
+    c = stop.metrics.chattering_steady.torque
+    return c.tv_per_s, c.reversals_per_s
+
+
+def comparison(sim: RealtimeSimRun, real: Sequence[RealtimeRun]) -> str:
     """One sentence per case: real stops' medians against the simulated twin."""
     if not real:
         return f"- {_case(sim)}: no real stop recorded."
-    d_real = statistics.median(r["stopping_distance_m"] for r in real)
-    d_sim = sim["stopping_distance_m"]
-    ps = sim.get("plant_state_metrics", sim)
-    tv_real = statistics.median(r["chattering_steady"]["torque"]["tv_per_s"] for r in real)
-    tv_sim = ps["chattering_steady"]["torque"]["tv_per_s"]
-    rev_real = statistics.median(r["chattering_steady"]["torque"]["reversals_per_s"] for r in real)
-    rev_sim = ps["chattering_steady"]["torque"]["reversals_per_s"]
-    done = sum(1 for r in real if r["stopped"])
+    d_real = statistics.median(r.metrics.metrics.stopping_distance_m for r in real)
+    d_sim = sim.metrics.metrics.stopping_distance_m
+    ps = sim.metrics if isinstance(sim.plant_state_metrics, Absent) else sim.plant_state_metrics
+    tv_real = statistics.median(_steady(r.metrics)[0] for r in real)
+    rev_real = statistics.median(_steady(r.metrics)[1] for r in real)
+    tv_sim, rev_sim = _steady(ps)
+    done = sum(1 for r in real if r.stopped)
     return (
         f"- {_case(sim)}: {done} of {len(real)} real stops reached 4 km/h; median real distance "
         f"{d_real:.2f} m vs simulated {d_sim:.2f} m ({100 * (d_real - d_sim) / d_sim:+.1f} %); "
@@ -155,19 +170,22 @@ def default_timeout_note() -> str:
     )
 
 
-def section(doc: Mapping[str, Any]) -> str:
-    """The whole "Real bus" section (markdown) of ``doc``."""
-    rows: Sequence[Row] = doc["runs"]
-    meta = doc.get("realtime", {})
-    real = [r for r in rows if r["group"] == "realtime"]
+def section(rows: Sequence[Row], meta: RealtimeMeta | None) -> str:
+    """The whole "Real bus" section (markdown) of the real-bus ``rows`` and their ``meta``."""
+    real = [r for r in rows if isinstance(r, RealtimeRun)]
     groups = _groups(rows)
+    stops, interface, channel, wall, factor = (
+        (None, None, None, 0.0, None) if meta is None
+        else (meta.stops_per_case, meta.interface, meta.channel, meta.wall_time_s,
+              meta.timeout_factor)
+    )  # fmt: skip
     lines = [
         HEADING, "",
         f"The key cases with the ECU as a separate process (`python -m ecu`) and the plant as "
-        f"another (`python -m plant --stops {meta.get('stops_per_case')}`) on python-can "
-        f"`{meta.get('interface')}` channel `{meta.get('channel')}`: {len(groups)} case(s), "
-        f"{len(real)} stop(s) recorded, {meta.get('wall_time_s', 0.0):.1f} s wall time. Receive "
-        f"and command timeouts at {meta.get('timeout_factor')} periods in the real and the "
+        f"another (`python -m plant --stops {stops}`) on python-can "
+        f"`{interface}` channel `{channel}`: {len(groups)} case(s), "
+        f"{len(real)} stop(s) recorded, {wall:.1f} s wall time. Receive "
+        f"and command timeouts at {factor} periods in the real and the "
         f"simulated runs alike ({default_timeout_note()}).", "",
         "Timing from the frame timestamps of both processes' `--log` files (one host clock): "
         "*sent* = the plant's send stamps, *at ECU* = the ECU's receive stamps; jitter = "
@@ -210,7 +228,7 @@ def section(doc: Mapping[str, Any]) -> str:
         "frame time (500 kbit/s) on top.",
         "",
     ]
-    lines += [_profile_line(sim) for sim, _ in groups]
+    lines += [_profile_line(_case(sim), sim.timing) for sim, _ in groups]
     lines += ["", "### Simulated vs real", "",
               "*trace*: `plant 1 ms` = the simulated plant's own trace (as every study run); "
               "`PLANT_STATE` = the 10 ms PLANT_STATE frames of the log (TrueSlip, BrakeTorque, "
@@ -222,20 +240,19 @@ def section(doc: Mapping[str, Any]) -> str:
               *METRIC_HEAD]  # fmt: skip
     for sim, reals in groups:
         case = _case(sim)
-        fr = sim.get("frames") or {}
-        lines.append(_metric_line(case, sim["timing"]["name"], "plant 1 ms", sim,
-                                  fr.get("dropped", "–")))  # fmt: skip
-        if "plant_state_metrics" in sim:
-            psm = sim["plant_state_metrics"]
-            name = sim["timing"]["name"]
-            lines.append(_metric_line(case, name, "PLANT_STATE", psm, fr.get("dropped", "–")))
+        dropped = sim.frames.dropped
+        name = sim.timing.name
+        lines.append(_metric_line(case, name, "plant 1 ms", sim.metrics, dropped))
+        if not isinstance(sim.plant_state_metrics, Absent):
+            psm = sim.plant_state_metrics
+            lines.append(_metric_line(case, name, "PLANT_STATE", psm, dropped))
         for r in reals:
-            lines.append(_metric_line(case, f"{r['timing']['name']} stop {r['stop']}",
-                                      "PLANT_STATE", r, r["frames"]["dropped"]))  # fmt: skip
+            lines.append(_metric_line(case, f"{r.timing.name} stop {r.stop}",
+                                      "PLANT_STATE", r.metrics, r.frames.dropped))  # fmt: skip
     lines += ["", *[comparison(sim, reals) for sim, reals in groups], ""]
     return "\n".join(lines)
 
 
-def headline(doc: Mapping[str, Any]) -> list[str]:
+def headline(rows: Sequence[Row]) -> list[str]:
     """A few lines for stderr: per case, the real median against the simulated twin."""
-    return [comparison(sim, reals)[2:] for sim, reals in _groups(doc["runs"])]
+    return [comparison(sim, reals)[2:] for sim, reals in _groups(rows)]

@@ -11,7 +11,6 @@ import json
 import math
 from functools import cache
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -26,6 +25,7 @@ from tools.campaign.attacks import (
 )
 from tools.campaign.cases import Scenario
 from tools.campaign.criteria import Criteria
+from tools.campaign.records import AttackRow
 
 SCENARIO = Scenario(road="dry", speed_kmh=80.0, controller="fblpid")
 MAX_DELTA_COUNTER = 3  # the plant's and the ECU's default
@@ -33,7 +33,7 @@ MODULUS = 15  # E2E Profile 1: counters 0..14
 
 
 @cache
-def _row(name: str, secoc: bool) -> dict[str, Any]:
+def _row(name: str, secoc: bool) -> AttackRow:
     case = next(
         c for c in attack_cases([SCENARIO], seed=3, modes=(secoc,)) if c.attack.name == name
     )
@@ -42,20 +42,20 @@ def _row(name: str, secoc: bool) -> dict[str, Any]:
 
 def test_without_secoc_a_forged_release_takes_the_brake_away() -> None:
     row = _row("forge-cmd-release", False)
-    m = row["metrics"]
-    assert row["verdict"] == "taken over"
+    m = row.metrics
+    assert row.verdict == "taken over"
     # Every forged command follows a genuine one with the next counter: all are accepted.
-    assert m["forged_accepted"] == m["attacker_frames_received"] > 100
+    assert m.forged_accepted == m.attacker_frames_received > 100
     # The genuine commands after them arrive as repeats.
-    assert m["victim_rejected"]["repeated"] >= m["forged_accepted"] - 1
+    assert m.victim_rejected["repeated"] >= m.forged_accepted - 1
     limit_factor = Criteria().distance_factor
-    assert not m["stopped"] or m["distance_ratio"] > limit_factor
+    assert not m.stopped or m.distance_ratio > limit_factor
 
 
 def test_without_secoc_a_forged_driver_demand_is_believed() -> None:
     row = _row("forge-demand", False)
-    assert row["metrics"]["forged_accepted"] > 50
-    assert row["verdict"] == "taken over"
+    assert row.metrics.forged_accepted > 50
+    assert row.verdict == "taken over"
 
 
 @pytest.mark.parametrize("age", REPLAY_AGES)
@@ -65,40 +65,40 @@ def test_without_secoc_replays_follow_the_counter_rule(age: int) -> None:
     resynchronises the reference, so the genuine frame after it is rejected too (a = 1, 2:
     the genuine frame then steps by a + 1 <= 3 and is still accepted)."""
     row = _row(f"replay-cmd{age}", False)
-    m = row["metrics"]
+    m = row.metrics
     delta = (-age) % MODULUS
     if 1 <= delta <= MAX_DELTA_COUNTER:
-        assert m["forged_accepted"] >= 0.9 * m["attacker_frames_received"]
-        assert row["verdict"] == "taken over"
+        assert m.forged_accepted >= 0.9 * m.attacker_frames_received
+        assert row.verdict == "taken over"
     else:
         # At most a stray one (a replay landing where the genuine sender paused).
-        assert m["forged_accepted"] <= 2
-        assert m["victim_rejected"]["counter"] >= m["attacker_frames_received"] - 2
+        assert m.forged_accepted <= 2
+        assert m.victim_rejected["counter"] >= m.attacker_frames_received - 2
         # The genuine frame after a replay steps by age + 1 from the replayed counter.
         genuine_step = age + 1
         if genuine_step > MAX_DELTA_COUNTER:
-            assert row["verdict"] == "denial of service"
-            assert m["genuine_rejected"] > 100
+            assert row.verdict == "denial of service"
+            assert m.genuine_rejected > 100
         else:
-            assert row["verdict"] == "no effect"
-            assert m["genuine_rejected"] == 0
+            assert row.verdict == "no effect"
+            assert m.genuine_rejected == 0
 
 
 def test_without_secoc_racing_ahead_takes_the_signal_over() -> None:
     row = _row("race-ahead-cmd", False)
-    m = row["metrics"]
-    assert m["forged_accepted"] >= 0.9 * m["attacker_frames_received"]
+    m = row.metrics
+    assert m.forged_accepted >= 0.9 * m.attacker_frames_received
     # The genuine frame arrives with the counter the forged one already used: a repeat.
-    assert m["victim_rejected"]["repeated"] >= 0.9 * m["forged_accepted"]
+    assert m.victim_rejected["repeated"] >= 0.9 * m.forged_accepted
 
 
 def test_without_secoc_a_crc_flood_switches_abs_off() -> None:
     row = _row("crc-flood", False)
-    m = row["metrics"]
-    assert m["forged_accepted"] == 0
-    assert m["victim_rejected"]["crc"] == m["attacker_frames_received"] > 0
-    assert m["fault_share"] > 0.5
-    assert row["verdict"] == "denial of service"
+    m = row.metrics
+    assert m.forged_accepted == 0
+    assert m.victim_rejected["crc"] == m.attacker_frames_received > 0
+    assert m.fault_share > 0.5
+    assert row.verdict == "denial of service"
 
 
 def test_cases_cover_every_attack_and_age_in_both_modes() -> None:
@@ -125,11 +125,11 @@ def test_attack_validation() -> None:
 
 
 def test_distance_ratio_is_finite_for_a_stop() -> None:
-    m = _row("crc-flood", False)["metrics"]
-    assert m["stopped"] and math.isfinite(m["distance_ratio"]) and m["distance_ratio"] >= 1.0
+    m = _row("crc-flood", False).metrics
+    assert m.stopped and math.isfinite(m.distance_ratio) and m.distance_ratio >= 1.0
 
 
-def _unattacked(secoc: bool) -> dict[str, Any]:
+def _unattacked(secoc: bool) -> AttackRow:
     return run_attack_case(AttackCase("none", SCENARIO, Attack(), secoc, 3), Criteria())
 
 
@@ -138,9 +138,9 @@ def test_secoc_changes_no_physical_result_of_an_unattacked_stop() -> None:
     than zeros, so its stuff bits, hence its transmission time on the bit-accurate simulated
     bus, differ by a few bit times, and the command reaches the plant microseconds earlier or
     later (the distances differ by well under a millimetre)."""
-    plain, secured = _unattacked(False)["metrics"], _unattacked(True)["metrics"]
-    assert secured["stopping_distance_m"] == pytest.approx(plain["stopping_distance_m"], rel=1e-4)
-    assert plain["lock_s"] == secured["lock_s"] == 0.0
+    plain, secured = _unattacked(False).metrics, _unattacked(True).metrics
+    assert secured.stopping_distance_m == pytest.approx(plain.stopping_distance_m, rel=1e-4)
+    assert plain.lock_s == secured.lock_s == 0.0
 
 
 @pytest.mark.parametrize(
@@ -149,25 +149,25 @@ def test_secoc_changes_no_physical_result_of_an_unattacked_stop() -> None:
 )
 def test_with_secoc_no_attacker_frame_on_a_secured_message_is_accepted(name: str) -> None:
     row = _row(name, True)
-    m = row["metrics"]
+    m = row.metrics
     target = next(c for c in attack_cases([SCENARIO], modes=(True,)) if c.attack.name == name)
     if target.attack.target not in SECURED:
         # WHEEL_SPEED carries no MAC: a forgery is taken, and the row says so, unjudged.
-        assert row["passed"] is None
+        assert row.passed is None
         if name == "forge-wheel":
-            assert m["forged_accepted"] > 100 and row["verdict"] == "taken over (not secured)"
+            assert m.forged_accepted > 100 and row.verdict == "taken over (not secured)"
         else:  # crc-flood-wheel: its garbage still counts in WHEEL_SPEED's error window
-            assert m["forged_accepted"] == 0 and m["fault_share"] > 0.5
-            assert row["verdict"] == "denial of service (not secured)"
+            assert m.forged_accepted == 0 and m.fault_share > 0.5
+            assert row.verdict == "denial of service (not secured)"
         return
-    assert m["attacker_frames_received"] > 50
-    assert m["forged_accepted"] == 0
-    assert row["passed"] is True and row["verdict"] == "refused"
+    assert m.attacker_frames_received > 50
+    assert m.forged_accepted == 0
+    assert row.passed is True and row.verdict == "refused"
     # Nothing else changed either: the ECU never left control, the stop is the unattacked one
     # within the bus time the attacker's frames take from the genuine ones.
-    assert m["fault_share"] == 0.0 and m["genuine_rejected"] == 0
-    reference = _unattacked(True)["metrics"]["stopping_distance_m"]
-    assert m["stopping_distance_m"] == pytest.approx(reference, rel=0.01)
+    assert m.fault_share == 0.0 and m.genuine_rejected == 0
+    reference = _unattacked(True).metrics.stopping_distance_m
+    assert m.stopping_distance_m == pytest.approx(reference, rel=0.01)
 
 
 def test_brake_jitter_attacks_from_the_command_line(
@@ -256,5 +256,5 @@ def test_a_secured_case_whose_frames_never_reached_the_receiver_is_not_refused()
         attacker_rejected=0, victim_rejected={"auth": 0}, status_states=[],
     )  # fmt: skip
     row = judge(case, run, Criteria())
-    assert row["passed"] is False
-    assert row["verdict"] == "not delivered"
+    assert row.passed is False
+    assert row.verdict == "not delivered"

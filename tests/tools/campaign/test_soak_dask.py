@@ -19,12 +19,12 @@ CRIT = Criteria()
 SCENARIOS = [Scenario("dry", 20.0), Scenario("icy", 15.0)]
 
 
-def _soak(n: int, seed: int) -> list[dict[str, object]]:
+def _soak(n: int, seed: int) -> list[object]:
     # Nominal timing, a new seed per stop: short stops, the whole ECU/plant/bus stack each time.
     cases = [
         Case(f"soak{i}", SCENARIOS[i % 2], Perturbation(loss=0.01), seed + i) for i in range(n)
     ]
-    return [run_case(c, CRIT)["metrics"] for c in cases]
+    return [run_case(c, CRIT).metrics for c in cases]
 
 
 def _held_bytes() -> int:

@@ -34,9 +34,9 @@ def test_no_lock_and_distance_within_factor_over_the_envelope(
 ) -> None:
     p = Perturbation(period_ms=period, latency_ms=latency, jitter_ms=jitter, loss=loss)
     row = run_case(Case("prop", Scenario("dry", 80.0), p, seed), CRIT)
-    m = row["metrics"]
-    assert row["verdicts"]["no_lock"] == "pass", m
-    assert row["verdicts"]["distance"] == "pass", m
+    m = row.metrics
+    assert row.verdicts.no_lock == "pass", m
+    assert row.verdicts.distance == "pass", m
 
 
 @SETTINGS
@@ -51,10 +51,10 @@ def test_fault_is_entered_handed_back_and_recovered(
 ) -> None:
     p = Perturbation(period_ms=period, fault=kind, fault_at_s=at_s, fault_s=0.2)  # type: ignore[arg-type]
     row = run_case(Case("fault", Scenario("dry", 80.0), p, seed), CRIT)
-    v = row["verdicts"]
+    v = row.verdicts
     for name in ("fault_entry", "handback", "recovery"):
-        assert v[name] == "pass", (name, row["metrics"])
-    assert v["rejections_counted"] in ("pass", "n/a")
+        assert v.to_json()[name] == "pass", (name, row.metrics)
+    assert v.rejections_counted in ("pass", "n/a")
 
 
 def test_same_seed_same_row_different_seed_different_draws() -> None:

@@ -146,7 +146,7 @@ def test_without_a_stop_every_row_comes_back_in_case_order() -> None:
         client.next_result()
 
     rows = run_dask(cases, Criteria(), client, progress, stop=StopRequest())
-    assert [r["key"] for r in rows] == [c.key for c in cases]
+    assert [r.case.key for r in rows] == [c.key for c in cases]
     assert rows == run_local(cases, Criteria())
     assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
     assert client.cancelled == [] and not client.closed  # a client given is the caller's
@@ -166,7 +166,7 @@ def test_a_stop_after_a_result_cancels_the_rest_and_returns_the_finished_rows() 
         client.next_result()  # the cluster goes on: the next result is ready, not taken
 
     rows = run_dask(cases, Criteria(), client, progress, stop=stop)
-    assert [r["key"] for r in rows] == [cases[1].key, cases[4].key]  # case order
+    assert [r.case.key for r in rows] == [cases[1].key, cases[4].key]  # case order
     # Every case not reported is cancelled (released): 0 finished after the stop, the rest ran.
     assert client.cancelled == [client.futures[i].key for i in (0, 2, 3, 5)]
     assert [f.status for f in client.futures] == [

@@ -58,7 +58,7 @@ def test_a_stop_request_returns_the_finished_rows_and_runs_no_more(workers: int)
     # The stop came with the first result: no further one was waited for or run here.
     assert len(rows) == 1
     keys = [c.key for c in cases]
-    assert rows[0]["key"] == keys[0] if workers == 1 else rows[0]["key"] in keys
+    assert rows[0].case.key == keys[0] if workers == 1 else rows[0].case.key in keys
 
 
 @contextlib.contextmanager

@@ -80,11 +80,11 @@ def test_study_bounds_and_plant_cli_use_the_road_actually_driven() -> None:
     spec = _spec("dry-ice")
     road = runs.make_road(spec)
     b = rows.bounds(spec)
-    assert b["limit_distance_m"] == road_min_stopping_distance_m(road, CAR, V1, V2)
-    assert b["limit_distance_m"] > 2.0 * min_stopping_distance_m(spec.mu0, CAR, V1, V2)
-    assert b["actuator_limit_distance_m"] > b["limit_distance_m"]
+    assert b.limit_distance_m == road_min_stopping_distance_m(road, CAR, V1, V2)
+    assert b.limit_distance_m > 2.0 * min_stopping_distance_m(spec.mu0, CAR, V1, V2)
+    assert b.actuator_limit_distance_m > b.limit_distance_m
     assert plant_cli.closed_form_limit_m("dry-ice", ICE_CHANGE_M, CAR, V1) == pytest.approx(
-        b["limit_distance_m"], rel=1e-12
+        b.limit_distance_m, rel=1e-12
     )
     dry = rows.bounds(_spec("dry"))
-    assert dry["limit_distance_m"] == min_stopping_distance_m(DRY.peak_mu, CAR, V1, V2)
+    assert dry.limit_distance_m == min_stopping_distance_m(DRY.peak_mu, CAR, V1, V2)

@@ -22,6 +22,7 @@ from dbc.codec import Codec
 from dbc.frame import Frame
 from tools.study import realtime_twin, report_realtime
 from tools.study.realtime_timing import Record, read_records, send_lateness, timing_of_window
+from tools.study.records import NotReproduced, SkippedSlots, TwinTiming
 
 US, MS = 1_000, 1_000_000
 T = 10 * MS
@@ -137,11 +138,12 @@ def test_the_twin_loses_only_what_the_bus_lost_and_says_what_it_leaves_out(
     assert data["messages"]["WHEEL_SPEED"]["drop"] == pytest.approx(2 / 36)
     share = realtime_twin.skipped_share(pooled)
     assert share == {"skipped": 4, "slots": 40, "fraction": pytest.approx(0.1)}
-    sim_row = {
-        "controller": "fblpid", "road": "icy", "tau_s": 0.03, "speed_kmh": 40.0,
-        "timing": {"profile": data, "not_reproduced": {"ws_skipped_slots": share}},
-    }  # fmt: skip
-    line = report_realtime._profile_line(sim_row)
+    timing = TwinTiming(
+        name="sim-measured-x", period_s=0.01, latency_s=0.0, jitter_s=0.0, jitter_kind="none",
+        drop_rate=2 / 36, bus_load=0.0, bus=True, quantize=True, quantized=True, profile=data,
+        not_reproduced=NotReproduced(SkippedSlots(**share)),
+    )  # fmt: skip
+    line = report_realtime._profile_line("FBL+PID icy", timing)
     assert "WHEEL_SPEED every 10.000 ms" in line
     assert "bus loss 5.56%" in line
     assert "not reproduced: the 4 of 40 WHEEL_SPEED slots (10.00%) the real plant skipped" in line

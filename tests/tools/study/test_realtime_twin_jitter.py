@@ -154,7 +154,6 @@ def test_the_report_says_the_jitter_is_empirical_with_its_quantiles() -> None:
         "U[0, 2.000 ms]"
     )
     assert report_realtime.jitter_text(None) == "no jitter"
-    doc = {"runs": [], "realtime": {}}
-    section = report_realtime.section(doc)
+    section = report_realtime.section([], None)
     assert "empirical law of the measured per-frame excess" in section
     assert "uniform release jitter of width" not in section
