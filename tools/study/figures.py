@@ -18,6 +18,7 @@ import numpy as np
 
 from tools.common.presets import TIMINGS
 from tools.study.records import StudyRun
+from tools.study.rows import FigureTrace
 
 WHEEL_RADIUS_M = 0.3
 CONTROLLERS = (("fbl", "FBL"), ("fblpid", "FBL+PID"))
@@ -32,16 +33,16 @@ def _pyplot() -> Any:
     return plt
 
 
-def _trace_figure(traces: Mapping[str, Mapping[str, list[float]]], title: str, path: Path) -> None:
+def _trace_figure(traces: Mapping[str, FigureTrace], title: str, path: Path) -> None:
     plt = _pyplot()
     fig, axes = plt.subplots(3, 2, figsize=(11, 9), sharex="col")
     for col, (ctrl, label) in enumerate(CONTROLLERS):
         tr = traces.get(ctrl)
         if tr is None:
             continue
-        t = np.asarray(tr["t_s"])
-        v = np.asarray(tr["v_m_s"])
-        wheel = WHEEL_RADIUS_M * np.asarray(tr["omega_rad_s"])
+        t = np.asarray(tr.t_s)
+        v = np.asarray(tr.v_m_s)
+        wheel = WHEEL_RADIUS_M * np.asarray(tr.omega_rad_s)
         ax = axes[0][col]
         ax.plot(t, -np.gradient(v, t), "--", label="vehicle −dv/dt")
         ax.plot(t, -np.gradient(wheel, t), "-", lw=0.8, label="wheel −r dω/dt")
@@ -49,14 +50,14 @@ def _trace_figure(traces: Mapping[str, Mapping[str, list[float]]], title: str, p
         ax.set_title(f"{label}: {title}")
         ax.legend(fontsize=8)
         ax = axes[1][col]
-        ax.plot(t, tr["slip"], "-", lw=0.9, label="slip λ")
-        ax.plot(t, tr["lambda_d"], "--", label="λd (eq. 24)")
+        ax.plot(t, tr.slip, "-", lw=0.9, label="slip λ")
+        ax.plot(t, tr.lambda_d, "--", label="λd (eq. 24)")
         ax.set_ylabel("slip [-]")
-        ax.set_ylim(0.0, max(0.4, min(1.05, float(np.max(tr["slip"])) + 0.05)))
+        ax.set_ylim(0.0, max(0.4, min(1.05, float(np.max(tr.slip)) + 0.05)))
         ax.legend(fontsize=8)
         ax = axes[2][col]
-        ax.plot(t, tr["command_nm"], "-", lw=0.6, color="0.6", label="commanded kb·Pb")
-        ax.plot(t, tr["torque_nm"], "-", lw=1.0, label="actual Tb")
+        ax.plot(t, tr.command_nm, "-", lw=0.6, color="0.6", label="commanded kb·Pb")
+        ax.plot(t, tr.torque_nm, "-", lw=1.0, label="actual Tb")
         ax.set_ylabel("braking torque [Nm]")
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=8)
@@ -141,13 +142,13 @@ def _timing_figure(rows: Sequence[StudyRun], tau: float, path: Path) -> bool:
 
 def make_figures(
     rows: Sequence[StudyRun],
-    traces: Mapping[str, Mapping[str, list[float]]],
+    traces: Mapping[str, FigureTrace],
     out: Path,
 ) -> list[str]:
     """Write every figure into ``out``; returns their paths relative to ``out``'s parent."""
     out.mkdir(parents=True, exist_ok=True)
     written: list[str] = []
-    groups: dict[tuple[str, float, str], dict[str, Mapping[str, list[float]]]] = {}
+    groups: dict[tuple[str, float, str], dict[str, FigureTrace]] = {}
     for r in rows:
         tr = traces.get(r.key)
         if tr is None:

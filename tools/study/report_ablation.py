@@ -10,8 +10,8 @@ ratios between neighbours attribute the change to sampling, quantisation and the
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 from tools.study.records import Mechanism, StudyRun
 
@@ -34,7 +34,21 @@ def _index(rows: Sequence[Row]) -> dict[tuple[str, str, float, str], Row]:
             if r.group in ("core", "ablation")}  # fmt: skip
 
 
-def ablation(rows: Sequence[Row]) -> list[dict[str, Any]]:
+@dataclass(frozen=True, slots=True)
+class Chain:
+    """One controller, road, τ and period T along continuous → zoh-T → zohq-T → can-T."""
+
+    controller: str
+    road: str
+    tau_s: float
+    period_ms: float
+    rms: list[float]
+    """Steady-window torque RMS above 10 Hz (Hann) of each link [Nm]."""
+    distance: list[float]
+    """Stopping distance of each link [m]."""
+
+
+def ablation(rows: Sequence[Row]) -> list[Chain]:
     """One entry per (controller, road, τ, period) with all four runs present."""
     idx = _index(rows)
     periods = sorted({r.timing.period_s for r in rows if r.group == "ablation"})
@@ -50,9 +64,8 @@ def ablation(rows: Sequence[Row]) -> list[dict[str, Any]]:
                         continue
                     runs = [c for c in chain if c is not None]
                     distance = [c.metrics.stopping_distance_m for c in runs]
-                    out.append({"controller": label, "road": road, "tau_s": tau,
-                                "period_ms": period * 1e3, "rms": [_rms(c) for c in runs],
-                                "distance": distance})  # fmt: skip
+                    out.append(Chain(label, road, tau, period * 1e3, [_rms(c) for c in runs],
+                                     distance))  # fmt: skip
     return out
 
 
@@ -60,8 +73,8 @@ def _factor(a: float, b: float) -> float:
     return b / a if a > 0 else (1.0 if b == 0 else math.inf)
 
 
-def _dominant(entry: Mapping[str, Any]) -> str:
-    rms = entry["rms"]
+def _dominant(entry: Chain) -> str:
+    rms = entry.rms
     factors = [abs(math.log(max(_factor(rms[i], rms[i + 1]), 1e-300))) for i in range(3)]
     return STEPS[max(range(3), key=lambda i: factors[i])][1]
 
@@ -83,22 +96,22 @@ def section_ablation(rows: Sequence[Row], mech: Mechanism | None) -> list[str]:
             " × quantisation | × bus | dominant | distance cont / can m |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for e in entries:
-        r = e["rms"]
+        r = e.rms
         f = [_factor(r[i], r[i + 1]) for i in range(3)]
         out.append("| " + " | ".join([
-            e["controller"], e["road"], f"{e['tau_s']:g}", f"{e['period_ms']:g}",
+            e.controller, e.road, f"{e.tau_s:g}", f"{e.period_ms:g}",
             *[_g(x) for x in r], *[_g(x) for x in f], _dominant(e),
-            f"{e['distance'][0]:.2f} / {e['distance'][3]:.2f}",
+            f"{e.distance[0]:.2f} / {e.distance[3]:.2f}",
         ]) + " |")  # fmt: skip
     out.append("")
     for label in ("FBL", "FBL+PID"):
-        sel = [e for e in entries if e["controller"] == label]
+        sel = [e for e in entries if e.controller == label]
         if not sel:
             continue
         dom = [_dominant(e) for e in sel]
         parts = [f"{name} in {dom.count(name)}" for _, name in STEPS]
-        total = [_factor(e["rms"][0], e["rms"][3]) for e in sel]
-        q = [_factor(e["rms"][1], e["rms"][2]) for e in sel]
+        total = [_factor(e.rms[0], e.rms[3]) for e in sel]
+        q = [_factor(e.rms[1], e.rms[2]) for e in sel]
         out.append(
             f"- {label}: continuous → can changes the RMS by ×{_g(min(total))} to "
             f"×{_g(max(total))}; quantisation alone by ×{_g(min(q))} to ×{_g(max(q))}; the "

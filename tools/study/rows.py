@@ -9,6 +9,7 @@ FBL+PID amplifies the DBC resolution.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
@@ -136,7 +137,21 @@ def _bounds(road_name: str, lambda0: float, tau_s: float) -> Bounds:
     )
 
 
-def _decimate(trace: metrics.Trace, lambda_d: np.ndarray) -> dict[str, list[float]]:
+@dataclass(frozen=True, slots=True)
+class FigureTrace:
+    """A run's trace on a :data:`TRACE_STEP_S` grid for the figures (not in results.json),
+    values rounded to 5 decimals; units as named, ``command_nm`` held from the last command."""
+
+    t_s: list[float]
+    v_m_s: list[float]
+    omega_rad_s: list[float]
+    torque_nm: list[float]
+    slip: list[float]
+    lambda_d: list[float]
+    command_nm: list[float]
+
+
+def _decimate(trace: metrics.Trace, lambda_d: np.ndarray) -> FigureTrace:
     t = trace.t_s
     grid = np.arange(0.0, t[-1], TRACE_STEP_S)
     out = {"t_s": grid}
@@ -145,12 +160,7 @@ def _decimate(trace: metrics.Trace, lambda_d: np.ndarray) -> dict[str, list[floa
     out["lambda_d"] = np.interp(grid, t, lambda_d)
     idx = np.clip(np.searchsorted(trace.command_t_s, grid, side="right") - 1, 0, None)
     out["command_nm"] = trace.command_nm[idx] if trace.command_nm.size else grid * 0.0
-    return {k: [round(float(x), 5) for x in v] for k, v in out.items()}
-
-
-FigureTrace = dict[str, list[float]]
-"""A run's trace decimated to :data:`TRACE_STEP_S` for the figures (not in results.json):
-``t_s``, ``v_m_s``, ``omega_rad_s``, ``torque_nm``, ``slip``, ``lambda_d``, ``command_nm``."""
+    return FigureTrace(**{k: [round(float(x), 5) for x in v] for k, v in out.items()})
 
 
 def execute(spec: RunSpec, seed: int, out: Path) -> tuple[StudyRun, FigureTrace | None]:

@@ -181,8 +181,8 @@ def test_ablation_attributes_the_growth() -> None:
         pair = _pair(fbl, pid, group=group, timing={"name": timing, "period_s": period})
         rows += pair
     entries = report_ablation.ablation(rows)
-    assert [e["controller"] for e in entries] == ["FBL", "FBL+PID"]
-    assert entries[1]["rms"] == [1.0, 2.0, 200.0, 300.0]
+    assert [e.controller for e in entries] == ["FBL", "FBL+PID"]
+    assert entries[1].rms == [1.0, 2.0, 200.0, 300.0]
     assert report_ablation._dominant(entries[1]) == "quantisation"
     rows[-1] = _row(
         1e6,
