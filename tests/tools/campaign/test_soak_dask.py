@@ -59,7 +59,7 @@ cases = sample([Scenario("dry", 30.0)], 4, seed=5)
 with distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
     with distributed.Client(cluster) as client:
         rows = run_dask(cases, Criteria(), client)
-print(json.dumps(rows))
+print(json.dumps([row.to_json() for row in rows]))
 """
 
 
@@ -77,4 +77,4 @@ def test_dask_local_cluster_gives_the_local_rows() -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     remote = json.loads(proc.stdout.strip().splitlines()[-1])
     local = run_local(sample([Scenario("dry", 30.0)], 4, seed=5), CRIT, workers=1)
-    assert remote == json.loads(json.dumps(local))
+    assert remote == json.loads(json.dumps([row.to_json() for row in local]))
