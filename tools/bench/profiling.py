@@ -163,7 +163,7 @@ def aggregate(self_s: dict[FuncKey, float]) -> ProfileSide:
 
 def bench_profile(case: StopCase | None = None) -> ProfileBench:
     """Row 7: the per-package self time of one stop on the simulated bus and in the direct loop."""
-    case = StopCase("dry", 0.01) if case is None else case
+    case = StopCase.on("dry", 0.01) if case is None else case
     sim = aggregate(profile_call(functools.partial(run_sim_stop, case)))
     direct = aggregate(profile_call(functools.partial(run_direct_stop, case)))
     sim_minus_direct_ms = {

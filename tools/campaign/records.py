@@ -19,7 +19,7 @@ Verdict = Literal["pass", "fail", "n/a"]
 
 @dataclass(frozen=True, slots=True)
 class ScenarioRecord(Record):
-    """The braking scenario of a case (:class:`tools.campaign.cases.Scenario`)."""
+    """The stop of a case as the suite describes it (:func:`tools.campaign.cases.scenario_dict`)."""
 
     road: str = described("road: dry, icy, dry-ice (μ jump dry to ice) or ice-dry")
     speed_kmh: float = described("start speed of the panic stop [km/h]")

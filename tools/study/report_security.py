@@ -12,14 +12,14 @@ import math
 from collections.abc import Sequence
 
 from tools.campaign.attacks import AttackCase, attack_cases
-from tools.campaign.cases import Scenario
 from tools.campaign.criteria import Criteria
 from tools.campaign.records import AttackRow
+from tools.common.stop import Stop
 from tools.study.records import SecurityResults
 
 Row = AttackRow
 
-SCENARIO = Scenario(road="dry", speed_kmh=80.0, controller="fblpid", actuator="fast")
+SCENARIO = Stop(road="dry", speed_kmh=80.0, controller="fblpid")
 """The stop the study attacks."""
 
 
