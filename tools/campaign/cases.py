@@ -19,7 +19,7 @@ from __future__ import annotations
 import itertools
 import random
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -32,7 +32,9 @@ from ecu.node import EcuConfig
 from plant.driver import PanicStop
 from plant.node import PlantConfig, PlantNode, TraceSample
 from tools.campaign.inject import FAULT_KINDS, ContentFault, FaultInjector, FaultKind
+from tools.campaign.records import WallStats
 from tools.common.presets import MAX_RUN_S
+from tools.common.records import ABSENT, Absent
 from tools.common.runs import (
     BACKGROUND_IDS,
     run_stop,
@@ -298,7 +300,11 @@ class RunRecord:
     injector: FaultInjector
     dropped_inputs: int = 0
     ecu_rejected: int | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
+    #: Simulated target: the bus's utilisation and our ECU's final state (the row's fields).
+    bus_utilisation: float | Absent = ABSENT
+    ecu_final_state: str | Absent = ABSENT
+    #: Bus target: the wall-clock runner's tick statistics.
+    wall: WallStats | Absent = ABSENT
 
 
 def plant_config(case: Case) -> PlantConfig:
@@ -387,5 +393,6 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
     rec = record(plant, injector, samples)
     rec.dropped_inputs = sum(result.counters[n].dropped for n in INPUTS if n in result.counters)
     rec.ecu_rejected = ecu.rejected_total
-    rec.extra = {"bus_utilisation": result.utilisation, "ecu_final_state": ecu.state.value}
+    rec.bus_utilisation = result.utilisation
+    rec.ecu_final_state = ecu.state.value
     return rec

@@ -20,12 +20,12 @@ CRIT = Criteria()
 SCENARIOS = [Stop(road="dry", speed_kmh=20.0), Stop(road="icy", speed_kmh=15.0)]
 
 
-def _soak(n: int, seed: int) -> list[dict[str, object]]:
+def _soak(n: int, seed: int) -> list[object]:
     # Nominal timing, a new seed per stop: short stops, the whole ECU/plant/bus stack each time.
     cases = [
         Case(f"soak{i}", SCENARIOS[i % 2], Perturbation(loss=0.01), seed + i) for i in range(n)
     ]
-    return [run_case(c, CRIT)["metrics"] for c in cases]
+    return [run_case(c, CRIT).metrics for c in cases]
 
 
 def _held_bytes() -> int:
@@ -61,7 +61,7 @@ cases = sample([Stop(road="dry", speed_kmh=30.0)], 4, seed=5)
 with distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
     with distributed.Client(cluster) as client:
         rows = run_dask(cases, Criteria(), client)
-print(json.dumps(rows))
+print(json.dumps([row.to_json() for row in rows]))
 """
 
 
@@ -79,4 +79,4 @@ def test_dask_local_cluster_gives_the_local_rows() -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     remote = json.loads(proc.stdout.strip().splitlines()[-1])
     local = run_local(sample([Stop(road="dry", speed_kmh=30.0)], 4, seed=5), CRIT, workers=1)
-    assert remote == json.loads(json.dumps(local))
+    assert remote == json.loads(json.dumps([row.to_json() for row in local]))
