@@ -177,12 +177,22 @@ class FblPidController(FblController):
         time constant ``tracking_time_s``).
     tracking_time_s
         Back-calculation time constant Tt; None means Ti.
+    loop_gain_s
+        Speed-scheduled Kp of structure (a), as the PI baseline schedules its own: None
+        (default) keeps the PID's fixed ``kp`` in Nm; a value L [1/s] makes the effective gain
+        Kp(v) = L·J·v/r = L/g(v) (g of eq. 12), so the loop gain Kp·g = L at every speed
+        instead of growing twentyfold as the car slows from 80 to 4 km/h. Table 1's
+        Kp = 1487 Nm is L = Kp·r/(J·v) = 12.5 s⁻¹ at 80 km/h. The PID's integral and lead
+        states are those of the fixed-gain PID; only the output scales (U·L/(g·kp)), so
+        anti-windup acts as without scheduling. Structure (a) scheduled so is structure (c)
+        with ``kp`` = L (there U enters as −U/g): the same torque, by another name.
     """
 
     pid: LeadLagPid = field(default_factory=LeadLagPid)
     structure: Structure = "torque"
     anti_windup: AntiWindup = "none"
     tracking_time_s: float | None = None
+    loop_gain_s: float | None = None
 
     def __post_init__(self) -> None:
         FblController.__post_init__(self)
@@ -196,11 +206,21 @@ class FblPidController(FblController):
                 math.isfinite(self.tracking_time_s) and self.tracking_time_s > 0.0,
                 "tracking_time_s must be positive",
             )
+        if self.loop_gain_s is not None:
+            require(
+                math.isfinite(self.loop_gain_s) and self.loop_gain_s > 0.0,
+                "loop_gain_s must be None or positive",
+            )
+            require(self.structure == "torque", "loop_gain_s schedules structure (a) only")
+            require(self.pid.kp != 0.0, "loop_gain_s needs a non-zero pid kp (its scale)")
 
     def _affine(self, lin: _Linearised) -> tuple[float, float]:
         # Tb* = offset + slope·U: how the PID output U enters the torque in each structure.
         if self.structure == "torque":
             nu = lin.lambda_d_rate - self.kappa_per_s * lin.error
+            if self.loop_gain_s is not None:
+                # Kp(v) = L/g(v): U (computed with the PID's kp) rescaled to that gain.
+                return (nu - lin.drift) / lin.gain, -self.loop_gain_s / (lin.gain * self.pid.kp)
             return (nu - lin.drift) / lin.gain, -1.0
         kappa = self.kappa_per_s if self.structure == "both" else 0.0
         nu = lin.lambda_d_rate - kappa * lin.error
