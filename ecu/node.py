@@ -11,7 +11,10 @@ Triggering:
 - ``"event"``: one control step per valid ``WHEEL_SPEED``; ``dt`` is the time since the previous
   valid one (receive times), clamped to [``min_dt_factor``, ``timeout_factor``] x the expected
   period: a burst of two frames must not make a derivative explode, and a gap longer than the
-  timeout is a fault anyway. The first step uses the expected period.
+  timeout is a fault anyway. The first step uses the expected period. With
+  ``step_dt="counter"`` the step is instead the alive-counter delta to the previous valid
+  ``WHEEL_SPEED`` times the expected period (see :class:`EcuConfig`): the sender's sample
+  spacing, which receive jitter does not move.
 - ``"time"``: a control step at ``phase_ns + k * period_ns`` (k >= 0) with the latest valid
   sample (zero-order hold) and ``dt = period_ns``.
 
@@ -65,6 +68,7 @@ from ecu.status import EcuState, StatusEncoder
 from ecu.supervision import FAULT_BIT, Reason, RxSupervisor, SupervisionConfig
 
 Trigger = Literal["event", "time"]
+StepDt = Literal["receive", "counter"]
 
 _VALIDITY = {"WHEEL_SPEED": ("WheelSpeedValid", "VehicleSpeedValid"), "BRAKE_DEMAND": ()}
 
@@ -109,6 +113,16 @@ class EcuConfig:
         ``ECU_STATUS`` schedule; the period defaults to the DBC's (100 ms).
     min_dt_factor
         Lower clamp of the event-triggered ``dt`` as a fraction of the expected period.
+    step_dt
+        Where the event-triggered step's ``dt`` comes from. ``"receive"`` (default): the
+        difference of the receive times, so a 2 ms receive jitter on a 10 ms period moves the
+        lead term Td/dt of eq. (23) by -17 %..+25 % from one step to the next. ``"counter"``:
+        n·T, n the alive-counter delta (mod the DBC's counter modulus) from the previous valid
+        ``WHEEL_SPEED`` and T the expected period: the sender samples every T, so the controller
+        steps by the sampling instants, not by when the bus delivered them. Lost frames give
+        n > 1 (n·T is the real spacing); the counter wraps every modulus frames, so n is the
+        member of n + j·modulus (j >= 0) nearest the receive-time difference; the first frame
+        (no previous one) uses T. The result is clamped as the receive-time ``dt`` is.
     """
 
     controller: str = "fblpid"
@@ -127,9 +141,11 @@ class EcuConfig:
     error_window_frames: int = 10
     max_errors_in_window: int = 2
     recovery_keeps_reference: bool = True
+    step_dt: StepDt = "receive"
 
     def __post_init__(self) -> None:
         require(self.trigger in ("event", "time"), f"unknown trigger {self.trigger!r}")
+        require(self.step_dt in ("receive", "counter"), "step_dt: receive or counter")
         require(self.phase_ns >= 0 and self.status_phase_ns >= 0, "phases must be >= 0")
         for name in ("period_ns", "wheel_speed_period_ns", "brake_demand_period_ns"):
             value = getattr(self, name)
@@ -242,6 +258,9 @@ class EcuNode:
         self._ws_period_ns = self._rx["WHEEL_SPEED"].config.period_ns
         self._ws_timeout_ns = self._rx["WHEEL_SPEED"].config.timeout_ns
         self._min_dt_ns = cfg.min_dt_factor * self._ws_period_ns
+        self._counter_dt = cfg.step_dt == "counter"
+        self._ws_counter_modulus = self._rx["WHEEL_SPEED"].config.counter_modulus
+        self._ws_counter: int | None = None  # alive counter of the last valid WHEEL_SPEED
         self._event_triggered = cfg.trigger == "event"
         self._control_period_ns = cfg.period_ns if cfg.period_ns else self._ws_period_ns
         self._status_period_ns = cycle_time_ns(self._codec, "ECU_STATUS", cfg.status_period_ns)
@@ -414,12 +433,25 @@ class EcuNode:
             self._driver_bar = float(signals["DriverPressure"])
             return []
         self._wheel = (float(signals["WheelSpeed"]), float(signals["VehicleSpeed"]))
+        previous_counter, self._ws_counter = self._ws_counter, decoded.counter
         if not self._event_triggered:
             return []
         # The time since the last valid WHEEL_SPEED, clamped to [min_dt, timeout].
         dt_ns = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
+        if self._counter_dt and previous_ns is not None and previous_counter is not None:
+            dt_ns = self._counter_dt_ns(decoded.counter, previous_counter, dt_ns)
         dt_s = min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9
         return self._control(dt_s, now_ns)
+
+    def _counter_dt_ns(self, counter: int | None, previous: int, receive_dt_ns: int) -> int:
+        """``step_dt="counter"``: n·T for the counter delta n (see :class:`EcuConfig`)."""
+        if counter is None:
+            return receive_dt_ns
+        modulus, period = self._ws_counter_modulus, self._ws_period_ns
+        delta = (counter - previous) % modulus
+        # The wrap: of delta + j·modulus (j >= 0) the one nearest the receive-time spacing.
+        wraps = max(0, round((receive_dt_ns / period - delta) / modulus))
+        return (delta + wraps * modulus) * period
 
     def settle(self) -> None:
         """Finish the work a command left for later: the controller state of the next sample.

@@ -95,12 +95,19 @@ def make_car(spec: RunSpec) -> QuarterCar:
     return QuarterCar(VehicleParams(), ActuatorParams(time_constant_s=spec.tau_s), make_road(spec))
 
 
+NODE_OPTIONS = ("step_dt",)
+"""Options of a spec that configure the ECU node (:class:`ecu.node.EcuConfig`), not its
+controller: routed there on the bus, meaningless (and dropped) in the direct loop, whose
+step is fixed."""
+
+
 def controller_options(spec: RunSpec) -> dict[str, Any]:
-    """make_controller options: the ECU's nominal μ0/λ0 (start of the road), κ, the variant's."""
+    """make_controller options: the ECU's nominal μ0/λ0 (start of the road), κ, the variant's
+    (but :data:`NODE_OPTIONS`)."""
     opts: dict[str, Any] = {"mu0": spec.mu0, "lambda0": spec.lambda0}
     if spec.controller in ("fbl", "fblpid"):
         opts["kappa_per_s"] = spec.kappa
-    opts.update(spec.options)
+    opts.update({k: v for k, v in spec.options.items() if k not in NODE_OPTIONS})
     return opts
 
 
@@ -236,6 +243,7 @@ def spec_configs(spec: RunSpec, car: QuarterCar) -> tuple[PlantConfig, EcuConfig
         controller_options=controller_options(spec),
         trigger="event",
         wheel_speed_period_ns=period_ns,
+        **{k: v for k, v in spec.options.items() if k in NODE_OPTIONS},
     )
     return plant_config, ecu_config
 
