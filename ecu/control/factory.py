@@ -6,8 +6,9 @@ Options are routed by name: fields of :class:`~ecu.model.NominalModel` (``mu0``,
 fields of :class:`~ecu.reference.ReferenceModel` (``command_slip``, ``bandwidth_rad_s``) to the
 reference, fields of :class:`~ecu.control.pid.LeadLagPid` (``kp``, ``ti_s``, ``td_s``, ``psi``,
 ``discretisation``) to the FBL+PID's PID; the rest to the controller itself. Whole objects may be
-passed too (``model=NominalModel(...)``). An unknown option raises
-:class:`~ecu.errors.ParameterError`.
+passed too (``model=NominalModel(...)``). ``calibration`` (``pi``, ``rule`` only) names an
+entry of :data:`ecu.control.calibration.CALIBRATIONS` whose values the other options
+override. An unknown option raises :class:`~ecu.errors.ParameterError`.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Any
 
+from ecu.control.calibration import calibrated_options
 from ecu.control.fbl import FblController, FblPidController
 from ecu.control.gate import Gate
 from ecu.control.passthrough import PassThroughController
@@ -64,6 +66,9 @@ def make_controller(name: str, **options: Any) -> Controller[Any]:
     own = {f.name for f in fields(cls) if f.init}  # not the fields derived at construction
     kwargs: dict[str, Any] = {}
     remaining = dict(options)
+    calibration = remaining.pop("calibration", None)
+    if calibration is not None:
+        remaining = calibrated_options(name.lower(), str(calibration), remaining)
     for part, part_cls in _PARTS:
         if part not in own:
             continue
