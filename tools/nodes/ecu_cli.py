@@ -28,8 +28,10 @@ from collections.abc import Sequence
 from typing import Any, Literal
 
 from dbc.frame import Frame
+from ecu.control.calibration import CALIBRATED, CALIBRATIONS
 from ecu.control.factory import CONTROLLERS
 from ecu.control.fbl import FblPidController
+from ecu.control.pi import PiController
 from ecu.control.pid import LeadLagPid
 from ecu.model import NominalModel
 from ecu.node import EcuConfig, EcuNode
@@ -82,6 +84,9 @@ _OPTION_FLAGS = {
     "kp": "kp",
     "ti_s": "ti_s",
     "td_s": "td_s",
+    "discretisation": "discretisation",
+    "loop_gain_s": "loop_gain_s",
+    "calibration": "calibration",
 }
 
 #: Spellings ``--set`` takes for a boolean option (compared case-insensitively).
@@ -164,6 +169,24 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"PID derivative time of fblpid [s] (default {pid.td_s:g})",
     )
     ctl.add_argument(
+        "--discretisation",
+        choices=("backward_euler", "tustin"),
+        help=f"discretisation of the fblpid's PID, eq. (23) ({pid.discretisation})",
+    )
+    ctl.add_argument(
+        "--loop-gain-s",
+        type=positive_float,
+        help="speed-scheduled gain [1/s]: Kp(v) = L·J·v/r, so the loop gain Kp·r/(J·v) is L at "
+        "every speed (fblpid: structure torque; default fixed Kp. pi: default "
+        f"{_pi_loop_gain():g})",
+    )
+    ctl.add_argument(
+        "--calibration",
+        choices=sorted(CALIBRATIONS),
+        help="the baseline's calibration for the hydraulics it drives (pi, rule): table2 "
+        "(τ = 0.3 s, the defaults), fast (τ = 0.03 s), valves (docs/DESIGN.md)",
+    )
+    ctl.add_argument(
         "--set",
         metavar="KEY=VALUE",
         action="append",
@@ -186,6 +209,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     task.add_argument(
         "--phase-ms", type=non_negative_float, default=0.0, help="time-triggered phase (0)"
+    )
+    task.add_argument(
+        "--step-dt",
+        choices=("receive", "counter"),
+        default="receive",
+        help="event trigger: the step's dt from receive times, or the WHEEL_SPEED alive "
+        "counter's delta times the expected period (receive)",
     )
     task.add_argument(
         "--wheel-speed-period-ms",
@@ -221,6 +251,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _pi_loop_gain() -> float:
+    """The PI baseline's default loop gain (its class's, not copied)."""
+    default = {f.name: f.default for f in dataclasses.fields(PiController)}["loop_gain_s"]
+    assert isinstance(default, float)
+    return default
+
+
 def controller_option_types(controller: str) -> dict[str, Any]:
     """Every option ``make_controller(controller, ...)`` takes by name, with its type.
 
@@ -245,6 +282,8 @@ def controller_option_types(controller: str) -> dict[str, Any]:
             own[f.name] = kind
     for name, kind in own.items():
         options.setdefault(name, kind)  # a part's field of the same name wins, as in routing
+    if controller in CALIBRATED:
+        options["calibration"] = Literal[tuple(CALIBRATIONS)]  # the factory's own option
     return options
 
 
@@ -387,6 +426,7 @@ def ecu_config(args: argparse.Namespace) -> EcuConfig:
         wheel_speed_period_ns=_ms_to_ns(args.wheel_speed_period_ms),
         timeout_factor=args.timeout_factor,
         recovery_frames=args.recovery_frames,
+        step_dt=args.step_dt,
     )
 
 

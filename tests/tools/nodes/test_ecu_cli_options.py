@@ -8,6 +8,7 @@ from typing import Any
 
 import pytest
 
+from ecu.control.calibration import CALIBRATED
 from ecu.control.factory import CONTROLLERS, make_controller
 from ecu.control.fbl import FblPidController
 from ecu.errors import ParameterError
@@ -123,6 +124,9 @@ def _current_values(controller: Any) -> dict[str, Any]:
 def test_the_listed_options_are_the_ones_make_controller_takes(name: str) -> None:
     listed = ecu_cli.controller_option_types(name)
     values = _current_values(make_controller(name))
+    if name in CALIBRATED:  # the factory's own option, not a field: the defaults are table2's
+        assert "calibration" in listed
+        values["calibration"] = "table2"
     assert set(listed) == set(values)
     for option in listed:
         make_controller(name, **{option: values[option]})  # accepted, no "unknown option"
