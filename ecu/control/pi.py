@@ -15,8 +15,9 @@ so the loop gain Kp·g is 2 s⁻¹ at every speed: a crossover near 2 rad/s, bel
 actuator's corner 1/τ ≈ 3.3 rad/s, and far below the Nyquist rate of a 20 ms sample, which
 leaves phase margin for the lag. ``ti_s`` = 1 s puts the PI zero at 1 rad/s, under the
 crossover, so the integrator (which only trims the feed-forward) adds little phase lag. The
-same gains then serve the fast actuator (τ = 0.03 s) with more margin. ``loop_gain_s=None``
-restores a fixed ``kp_nm``.
+same gains then serve the fast actuator (τ = 0.03 s) with more margin than it needs;
+``make_controller("pi", calibration="fast")`` takes the gains searched for it
+(:mod:`ecu.control.calibration`). ``loop_gain_s=None`` restores a fixed ``kp_nm``.
 """
 
 from __future__ import annotations
