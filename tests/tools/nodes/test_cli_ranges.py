@@ -46,6 +46,7 @@ ECU_BAD = {
     "--kp": ("nan", "expected a finite number, got 'nan'"),
     "--ti-s": ("0", "must be positive, got '0'"),
     "--td-s": ("0", "must be positive, got '0'"),
+    "--loop-gain-s": ("0", "must be positive, got '0'"),
     "--period-ms": ("0", "must be in (0, 1000000), got '0'"),
     "--phase-ms": ("-1", "must be >= 0, got '-1'"),
     "--wheel-speed-period-ms": ("25", "must be in [1, 20], got '25'"),
