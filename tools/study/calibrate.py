@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from ecu.control.calibration import CALIBRATIONS, VALVES_BUILD_TAU_S
-from tools.common.presets import TIMINGS, RunSpec
+from tools.common.presets import TIMINGS
+from tools.common.stop import RunSpec, Stop
 from tools.study.rows import execute
 
 ACTUATOR_TAU_S = {"fast": 0.03, "valves": VALVES_BUILD_TAU_S}
@@ -43,8 +44,8 @@ def criterion(rows: Sequence[dict[str, Any]]) -> float:
 
 def _run(job: tuple[str, str, float, str, tuple[tuple[str, Any], ...]]) -> dict[str, Any]:
     actuator, controller, tau, road, options = job
-    spec = RunSpec("calibration", f"{controller}-{actuator}", controller, road, tau,
-                   TIMINGS["can-10ms"], options=dict(options))  # fmt: skip
+    stop = Stop(road=road, controller=controller, tau_s=tau, options=dict(options))
+    spec = RunSpec("calibration", f"{controller}-{actuator}", stop, TIMINGS["can-10ms"])
     row = execute(spec, 1, Path("."))
     return {"stopped": row["stopped"], "limit_ratio": row["limit_ratio"],
             "lock_fraction": row["lock_fraction"]}  # fmt: skip

@@ -17,18 +17,20 @@ from typing import Any
 
 import numpy as np
 
-from tools.common.presets import TIMINGS, RunSpec
+from tools.common.presets import TIMINGS
+from tools.common.stop import RunSpec, Stop
 from tools.study import control_facts as cf
 
 Row = Mapping[str, Any]
 
-CONTROL_VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
-    "fblpid-tustin": ("fblpid", {"discretisation": "tustin"}),
-    "fblpid-counter-dt": ("fblpid", {"step_dt": "counter"}),
-    "fblpid-scheduled": ("fblpid", {"loop_gain_s": 12.5}),
+CONTROL_VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
+    "fblpid-tustin": ({"discretisation": "tustin"}, {}),
+    "fblpid-counter-dt": ({}, {"step_dt": "counter"}),
+    "fblpid-scheduled": ({"loop_gain_s": 12.5}, {}),
 }
-"""The FBL+PID options compared with the default (backward Euler, receive-time dt, fixed Kp).
-12.5 s⁻¹ is Table 1's Kp·r/(J·v) at 80 km/h: the same gain at the start of the stop."""
+"""The FBL+PID options compared with the default (backward Euler, receive-time dt, fixed Kp):
+variant -> (controller options, :class:`tools.common.stop.Stop` fields). 12.5 s⁻¹ is Table 1's
+Kp·r/(J·v) at 80 km/h: the same gain at the start of the stop."""
 COMPARISON_TIMINGS = ("can-10ms", "can-10ms-jit2ms")
 COMPARISON_ROADS = ("dry", "icy")
 COMPARISON_TAUS = (0.03, 0.3)
@@ -40,8 +42,13 @@ SPEEDS_M_S = (1.2, 2.0, 5.0, 10.0, 20.0)
 def comparison_specs() -> list[RunSpec]:
     """The runs of the option tables (group ``control``)."""
     return [
-        RunSpec("control", variant, controller, road, tau, TIMINGS[timing], options=options)
-        for variant, (controller, options) in CONTROL_VARIANTS.items()
+        RunSpec(
+            "control",
+            variant,
+            Stop(road=road, controller="fblpid", tau_s=tau, options=options, **fields),
+            TIMINGS[timing],
+        )
+        for variant, (options, fields) in CONTROL_VARIANTS.items()
         for road in COMPARISON_ROADS
         for tau in COMPARISON_TAUS
         for timing in COMPARISON_TIMINGS
@@ -100,7 +107,7 @@ def _onset_traces() -> dict[str, Mapping[str, Sequence[float]]]:
 
 def _onset_specs() -> list[RunSpec]:
     return [
-        RunSpec("core", f"default-{c}", c, road, 0.03, TIMINGS[timing])
+        RunSpec("core", f"default-{c}", Stop(road=road, controller=c, tau_s=0.03), TIMINGS[timing])
         for c in ("fbl", "fblpid")
         for road in COMPARISON_ROADS
         for timing in ONSET_TIMINGS
@@ -119,13 +126,15 @@ def onset_lines(traces: Mapping[str, Mapping[str, Sequence[float]]] | None = Non
         tr = traces[spec.key]
         t, v, tq = (np.asarray(tr[k], dtype=np.float64) for k in ("t_s", "v_m_s", "torque_nm"))
         onset = cf.chattering_onset(t, v, tq, threshold_nm=ONSET_THRESHOLD_NM)
-        case = cf.LoopCase(spec.controller, spec.road, spec.tau_s, spec.timing.period_s)
+        stop = spec.stop
+        assert stop.controller is not None
+        case = cf.LoopCase(stop.controller, stop.road, stop.tau_s, spec.timing.period_s)
         chatter = (
             "none" if onset.speed_m_s is None
             else _speed(onset.speed_m_s, whole=onset.from_first_window)
         )  # fmt: skip
         lines.append(
-            f"| {spec.controller} | {spec.road} | {spec.timing.period_s * 1e3:g} | "
+            f"| {stop.controller} | {stop.road} | {spec.timing.period_s * 1e3:g} | "
             f"{_speed(cf.instability_speed(case))} | {chatter} |"
         )
     return lines
