@@ -12,7 +12,10 @@ Triggering:
 - ``"event"``: one control step per valid ``WHEEL_SPEED``; ``dt`` is the time since the previous
   valid one (receive times), clamped to [``min_dt_factor``, ``timeout_factor``] x the expected
   period: a burst of two frames must not make a derivative explode, and a gap longer than the
-  timeout is a fault anyway. The first step uses the expected period.
+  timeout is a fault anyway. The first step uses the expected period. With
+  ``step_dt="counter"`` the step is instead the alive-counter delta to the previous valid
+  ``WHEEL_SPEED`` times the expected period (see :class:`EcuConfig`): the sender's sample
+  spacing, which receive jitter does not move.
 - ``"time"``: a control step at ``phase_ns + k * period_ns`` (k >= 0) with the latest valid
   sample (zero-order hold) and ``dt = period_ns``.
 
@@ -87,6 +90,7 @@ from ecu.supervision import FAULT_BIT, Reason, RxSupervisor, SupervisionConfig
 
 Trigger = Literal["event", "time"]
 VehicleSpeedSource = Literal["measured", "estimated"]
+StepDt = Literal["receive", "counter"]
 
 _VALIDITY = {
     "WHEEL_SPEED": ("WheelSpeedValid", "VehicleSpeedValid"),
@@ -150,6 +154,16 @@ class EcuConfig:
         ``AbsActive`` 1) before the brake counts as released for the estimator's release
         phases (default 0.3 s: the paper's actuator time constant, by which its lag has dumped
         to 1/e and the fast actuator and the valves completely).
+    step_dt
+        Where the event-triggered step's ``dt`` comes from. ``"receive"`` (default): the
+        difference of the receive times, so a 2 ms receive jitter on a 10 ms period moves the
+        lead term Td/dt of eq. (23) by -17 %..+25 % from one step to the next. ``"counter"``:
+        n·T, n the alive-counter delta (mod the DBC's counter modulus) from the previous valid
+        ``WHEEL_SPEED`` and T the expected period: the sender samples every T, so the controller
+        steps by the sampling instants, not by when the bus delivered them. Lost frames give
+        n > 1 (n·T is the real spacing); the counter wraps every modulus frames, so n is the
+        member of n + j·modulus (j >= 0) nearest the receive-time difference; the first frame
+        (no previous one) uses T. The result is clamped as the receive-time ``dt`` is.
     """
 
     controller: str = "fblpid"
@@ -172,6 +186,7 @@ class EcuConfig:
     speed_estimator: SpeedEstimatorParams | None = None
     long_accel_period_ns: int | None = None
     release_hold_s: float = 0.3
+    step_dt: StepDt = "receive"
 
     def __post_init__(self) -> None:
         require(self.trigger in ("event", "time"), f"unknown trigger {self.trigger!r}")
@@ -179,6 +194,7 @@ class EcuConfig:
             self.vehicle_speed in ("measured", "estimated"),
             f"vehicle_speed must be measured or estimated, got {self.vehicle_speed!r}",
         )
+        require(self.step_dt in ("receive", "counter"), "step_dt: receive or counter")
         require(self.phase_ns >= 0 and self.status_phase_ns >= 0, "phases must be >= 0")
         for name in (
             "period_ns",
@@ -310,6 +326,9 @@ class EcuNode:
         self._ws_period_ns = self._rx["WHEEL_SPEED"].config.period_ns
         self._ws_timeout_ns = self._rx["WHEEL_SPEED"].config.timeout_ns
         self._min_dt_ns = cfg.min_dt_factor * self._ws_period_ns
+        self._counter_dt = cfg.step_dt == "counter"
+        self._ws_counter_modulus = self._rx["WHEEL_SPEED"].config.counter_modulus
+        self._ws_counter: int | None = None  # alive counter of the last valid WHEEL_SPEED
         self._event_triggered = cfg.trigger == "event"
         self._control_period_ns = cfg.period_ns if cfg.period_ns else self._ws_period_ns
         self._status_period_ns = cycle_time_ns(self._codec, "ECU_STATUS", cfg.status_period_ns)
@@ -508,26 +527,34 @@ class EcuNode:
             else:  # BRAKE_DEMAND
                 self._driver_bar = float(signals["DriverPressure"])
             return []
+        previous_counter, self._ws_counter = self._ws_counter, decoded.counter
+        dt_s = self._step_dt_s(now_ns, previous_ns, decoded.counter, previous_counter)
         if self._estimator is not None:
-            return self._estimated_step(float(signals["WheelSpeed"]), previous_ns, now_ns)
+            return self._estimated_step(float(signals["WheelSpeed"]), dt_s, now_ns)
         self._wheel = (float(signals["WheelSpeed"]), float(signals["VehicleSpeed"]))
         if not self._event_triggered:
             return []
-        # The time since the last valid WHEEL_SPEED, clamped to [min_dt, timeout].
-        dt_ns = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
-        dt_s = min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9
         return self._control(dt_s, now_ns)
 
-    def _estimated_step(
-        self, wheel_rad_s: float, previous_ns: int | None, now_ns: int
-    ) -> list[Frame]:
-        """A valid ``WHEEL_SPEED`` with the estimated vehicle speed: the filter's step, then
-        the control step (event trigger), then ``ECU_SPEED_ESTIMATE``."""
+    def _step_dt_s(
+        self,
+        now_ns: int,
+        previous_ns: int | None,
+        counter: int | None,
+        previous_counter: int | None,
+    ) -> float:
+        """The step of a valid ``WHEEL_SPEED`` [s]: the time since the last valid one (or n·T
+        of its alive counter, ``step_dt="counter"``), clamped to [min_dt, timeout]."""
+        dt_ns = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
+        if self._counter_dt and previous_ns is not None and previous_counter is not None:
+            dt_ns = self._counter_dt_ns(counter, previous_counter, dt_ns)
+        return min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9
+
+    def _estimated_step(self, wheel_rad_s: float, dt_s: float, now_ns: int) -> list[Frame]:
+        """A valid ``WHEEL_SPEED`` with the estimated vehicle speed: the filter's step over
+        ``dt_s``, then the control step (event trigger), then ``ECU_SPEED_ESTIMATE``."""
         estimator, estimate = self._estimator, self._estimate
         assert estimator is not None and estimate is not None
-        # The time since the last valid WHEEL_SPEED, clamped to [min_dt, timeout].
-        dt_ns = self._ws_period_ns if previous_ns is None else now_ns - previous_ns
-        dt_s = min(max(dt_ns, self._min_dt_ns), self._ws_timeout_ns) * 1e-9
         self._estimate = estimate = estimator.step(
             estimate, wheel_rad_s, self._accel_m_s2, dt_s, True, self._brake_released(now_ns)
         )
@@ -562,6 +589,16 @@ class EcuNode:
         )
         self._estimate_counter += 1
         return frame
+
+    def _counter_dt_ns(self, counter: int | None, previous: int, receive_dt_ns: int) -> int:
+        """``step_dt="counter"``: n·T for the counter delta n (see :class:`EcuConfig`)."""
+        if counter is None:
+            return receive_dt_ns
+        modulus, period = self._ws_counter_modulus, self._ws_period_ns
+        delta = (counter - previous) % modulus
+        # The wrap: of delta + j·modulus (j >= 0) the one nearest the receive-time spacing.
+        wraps = max(0, round((receive_dt_ns / period - delta) / modulus))
+        return (delta + wraps * modulus) * period
 
     def settle(self) -> None:
         """Finish the work a command left for later: the controller state of the next sample.

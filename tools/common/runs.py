@@ -199,7 +199,10 @@ def stop_ecu_config(stop: Stop, **options: Any) -> EcuConfig:
         raise ValueError("no controller of ours to configure (the ECU is not ours)")
     options.setdefault("vehicle_speed", stop.vehicle_speed)
     return EcuConfig(
-        controller=stop.controller, controller_options=stop.controller_options(), **options
+        controller=stop.controller,
+        controller_options=stop.controller_options(),
+        step_dt=stop.step_dt,
+        **options,
     )
 
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ecu.control import Controller, make_controller
+from ecu.node import StepDt
 from plant.actuator import ActuatorParams
 from plant.hydraulics import AUTHORITIES, Authority
 from plant.instruments import Hydraulics, VehicleSpeedSource, WheelSensor, option_problem
@@ -39,6 +40,8 @@ SLIP_CONTROLLERS = ("fbl", "fblpid")
 """The controllers that take the slip dynamics' κ and a friction knowledge."""
 FRICTIONS = ("nominal", "estimated")
 """A slip controller's friction knowledge (:mod:`ecu.estimation`)."""
+STEP_DTS: tuple[StepDt, ...] = ("receive", "counter")
+"""The ECU's sources of the event step's dt (:class:`ecu.node.EcuConfig`)."""
 _SET_BY_STOP = frozenset({"mu0", "lambda0", "kappa_per_s", "friction"})
 """Controller options a stop sets from its own fields (never in :attr:`Stop.options`)."""
 
@@ -91,6 +94,10 @@ class Stop:
         sensor (``ideal``, ``tone-wheel``), whether plant and ECU measure or estimate the
         vehicle speed (``measured``, ``estimated``; both nodes alike) and the plant's
         hydraulics (``lag``, ``valves``). Node options: they need the nodes on a bus.
+    step_dt
+        Where the ECU's event-triggered step takes its dt (:class:`ecu.node.EcuConfig`):
+        ``receive`` (receive times) or ``counter`` (alive-counter delta × period); on the bus
+        only, the direct loop's step is fixed.
     """
 
     road: str = "dry"
@@ -107,6 +114,7 @@ class Stop:
     wheel_sensor: WheelSensor = "ideal"
     vehicle_speed: VehicleSpeedSource = "measured"
     hydraulics: Hydraulics = "lag"
+    step_dt: StepDt = "receive"
 
     def __post_init__(self) -> None:
         if self.road not in ROADS:
@@ -131,6 +139,8 @@ class Stop:
         )
         if problem is not None:
             raise ValueError(problem)
+        if self.step_dt not in STEP_DTS:
+            raise ValueError(f"step_dt must be receive or counter, got {self.step_dt!r}")
         clash = _SET_BY_STOP.intersection(self.options)
         if clash:
             raise ValueError(f"options {', '.join(sorted(clash))}: set by the stop's own fields")
@@ -238,10 +248,13 @@ class Stop:
 
     def tuned_options(self) -> dict[str, Any]:
         """The controller options that differ from the defaults: :attr:`options`, then the
-        friction knowledge unless nominal (the study's ``options`` of a row)."""
+        friction knowledge unless nominal and the ECU's ``step_dt`` unless ``receive`` (the
+        study's ``options`` of a row)."""
         out = dict(self.options)
         if self.friction not in (None, "nominal"):
             out["friction"] = self.friction
+        if self.step_dt != "receive":
+            out["step_dt"] = self.step_dt
         return out
 
 
