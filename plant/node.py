@@ -202,6 +202,12 @@ class PlantNode:
             cfg.plant_state_phase_ns,
         ]
         self._period_at = [self._periods[name] for name in _PUBLISHED]
+        # Their frame makers, bound once (in _PUBLISHED's order).
+        self._frame_makers = (
+            self._wheel_speed_frame,
+            self._brake_demand_frame,
+            self._plant_state_frame,
+        )
         self._counters = [0, 0]  # alive counters of WHEEL_SPEED, BRAKE_DEMAND
         self.command_timeout_ns = cfg.command_timeout_factor * cycle_time_ns(
             self._codec, "BRAKE_PRESSURE_CMD", None
@@ -226,6 +232,9 @@ class PlantNode:
         # The pressure the ECU controls to (AbsActive 1 and PressureCmdInvalid 0), None when the
         # last command hands back to the driver.
         self._control_bar: float | None = None
+        # Its target torque (the actuator's steady state), computed once per accepted command:
+        # every integration segment under the command applies it.
+        self._control_target_nm = 0.0
         self._cmd_valid_ns: int | None = None
         # The timeout instant of the last valid command, in ns and in s (computed once).
         self._timeout_at_ns: int | None = None
@@ -450,6 +459,8 @@ class PlantNode:
         self._cmd_bar = bar = float(signals["PressureCmd"])
         controls = signals["AbsActive"] == 1 and signals["PressureCmdInvalid"] == 0
         self._control_bar = bar if controls else None
+        if controls:
+            self._control_target_nm = self._target_of(bar)
         self._cmd_valid_ns = now_ns
         self._timeout_at_ns = timeout_at = now_ns + self.command_timeout_ns
         self._timeout_at_s = timeout_at / 1e9
@@ -463,9 +474,7 @@ class PlantNode:
         Moves the schedules and counters on; ``on_tick``'s, and ``prepare``'s on copies of them.
         """
         out: list[Frame] = []
-        for index, make_frame in enumerate(
-            (self._wheel_speed_frame, self._brake_demand_frame, self._plant_state_frame)
-        ):
+        for index, make_frame in enumerate(self._frame_makers):
             due = self._due_at[index]
             if now_ns >= due:
                 self._due_at[index] = next_due_ns(due, self._period_at[index], now_ns)
@@ -552,7 +561,7 @@ class PlantNode:
             # The command is the wheel pressure over the whole segment: one call.
             self._state = self._advance_target(
                 self._state,
-                self._target_of(control),
+                self._control_target_nm,
                 end_s,
                 h,
                 STOP_SPEED_M_S,
