@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 
+import vbus.event_loop
 import vbus.sim
 from dbc import Frame
 from tests.vbus.simnodes import Burst, Echo, Periodic, Sink
@@ -104,9 +105,10 @@ def test_duplicated_and_lost_frames(drop: float, duplicate: float, sent: int) ->
 
 @contextmanager
 def _counting() -> Iterator[dict[str, int]]:
-    """Count vbus.sim's arbitrations (frame-duration calls) and heap pops, and the last pop."""
+    """Count the event loop's arbitrations (frame-duration calls), heap pops and the last pop."""
     seen = {"arbitrations": 0, "pops": 0, "last_pop_ns": -1}
-    count_frame_bits, heappop = vbus.sim.count_frame_bits, vbus.sim.heappop
+    loop = vbus.event_loop
+    count_frame_bits, heappop = loop.count_frame_bits, loop.heappop
 
     def counted_bits(frame: Frame) -> int:
         seen["arbitrations"] += 1
@@ -118,13 +120,19 @@ def _counting() -> Iterator[dict[str, int]]:
         seen["last_pop_ns"] = entry[0]
         return entry
 
-    vbus.sim.count_frame_bits, vbus.sim.heappop = counted_bits, counted_pop  # type: ignore[assignment]
+    loop.count_frame_bits, loop.heappop = counted_bits, counted_pop  # type: ignore[assignment]
     try:
         yield seen
     finally:
-        vbus.sim.count_frame_bits, vbus.sim.heappop = count_frame_bits, heappop
+        loop.count_frame_bits, loop.heappop = count_frame_bits, heappop
 
 
+# Counted by replacing the loop module's functions: a compiled loop calls its own (tools/native).
+# tests/tools/native compares the compiled loop's event counts with the interpreted one's.
+@pytest.mark.skipif(
+    vbus.event_loop.__file__ is None or not vbus.event_loop.__file__.endswith(".py"),
+    reason="vbus.event_loop is compiled: counted interpreted (BRAKE_INTERPRETED=1)",
+)
 @pytest.mark.parametrize("until_ns", [200 * MS, 200 * MS + 150 * US, 200 * MS + 370 * US])
 def test_events_equal_a_count_of_each_event(until_ns: int) -> None:
     # Delays, jitter, loss, bursts, duplicates and background load, ending anywhere.
