@@ -24,10 +24,21 @@ $(STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,plot,cluster]'
 	@touch $(STAMP)
 
-study: $(STAMP)
+# The hot modules compiled with mypyc, outside the source tree (tools/native/compiled.py, the
+# same list as its COMPILED_MODULES); rebuilt when one of them changes. A failed build leaves
+# everything interpreted, and the loader never uses a build whose sources have changed since.
+COMPILED_SRC := plant/vehicle.py plant/vehicle_fast.py ecu/control/fbl.py ecu/control/pid.py \
+	vbus/frame_time.py vbus/event_loop.py
+COMPILED := $(VENV)/.compiled
+
+$(COMPILED): $(COMPILED_SRC) tools/native/compiled.py tools/native/loader.py | $(STAMP)
+	-$(PY) -m tools.native.compiled
+	@touch $(COMPILED)
+
+study: $(STAMP) $(COMPILED)
 	$(VENV)/bin/brake-study --out $(OUT)
 
-test: $(STAMP)
+test: $(STAMP) $(COMPILED)
 	$(PY) -m pytest -m "not vcan"
 	bash tests/vcan_tier.sh
 
@@ -36,8 +47,10 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
-bench: $(STAMP)
+bench: $(STAMP) $(COMPILED)
 	$(VENV)/bin/brake-bench --out docs
 
 clean:
 	rm -rf out .pytest_cache .mypy_cache .ruff_cache
+	-$(PY) -m tools.native.compiled --remove
+	rm -f $(COMPILED)

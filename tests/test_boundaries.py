@@ -119,7 +119,7 @@ def test_dbc_imports_only_the_stdlib_and_its_listed_packages() -> None:
 # itself. No module of tools/ imports another's private names, and no two import each other,
 # directly or through others (imports inside functions count: they still tie the two together).
 TOOLS_SHARED_LAYER: dict[str, set[str]] = {"common": set(), "campaign": {"common"}}
-TOOLS_FEATURES = {"study", "jitter", "bench", "nodes"}
+TOOLS_FEATURES = {"study", "jitter", "bench", "nodes", "native"}
 
 
 def _tools_module_name(root: Path, path: Path) -> str:

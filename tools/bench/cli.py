@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import importlib
+import importlib.machinery
 import json
 import logging
 import os
@@ -83,7 +85,25 @@ def machine() -> dict[str, Any]:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(), **versions()}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "compiled": compiled_modules(),
+        **versions(),
+    }
+
+
+def compiled_modules() -> list[str]:
+    """The hot modules this process imports compiled (``tools/native``; none: interpreted)."""
+    hot = ("plant.vehicle", "plant.vehicle_fast", "ecu.control.fbl", "ecu.control.pid",
+           "vbus.frame_time", "vbus.event_loop")  # fmt: skip
+    found = []
+    for name in hot:
+        origin = getattr(importlib.import_module(name), "__file__", None) or ""
+        if origin.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES)):
+            found.append(name)
+    return found
 
 
 def _wall_cmd(args: argparse.Namespace, interface: str, channel: str, out: Path) -> list[str]:

@@ -304,7 +304,9 @@ def render(doc: dict[str, Any]) -> str:
         f"- date: {doc['date']}",
         f"- machine: {m['cpu']}, {m['cores']} cores, {m['platform']}",
         f"- python {m['python']}, numpy {m['numpy']}, cantools {m['cantools']}, "
-        f"python-can {m['python-can']}, brake-ecu-emulator {m['brake-ecu-emulator']}",
+        f"python-can {m['python-can']}, brake-ecu-emulator {m['brake-ecu-emulator']}; "
+        "compiled (mypyc, `tools/native`): "
+        + (", ".join(f"`{name}`" for name in m.get("compiled", [])) or "none, all interpreted"),
         "",
         "## Goals",
         "",

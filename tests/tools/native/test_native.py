@@ -1,0 +1,146 @@
+"""tools.native: compiled modules are used only for unchanged sources, and give the same bits."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tools.native import compiled, loader
+
+ROOT = Path(__file__).resolve().parents[3]
+
+
+def _fake_build(tmp_path: Path, source_text: str) -> tuple[Path, Path]:
+    """A checkout with one package module and a build directory recording its hash."""
+    root = tmp_path / "checkout"
+    (root / "pkg").mkdir(parents=True)
+    source = root / "pkg" / "mod.py"
+    source.write_text(source_text)
+    build = tmp_path / "build"
+    (build / "pkg").mkdir(parents=True)
+    (build / "pkg" / "mod.so").write_bytes(b"not loaded by these tests")
+    manifest = {
+        "root": str(root),
+        "cache_tag": sys.implementation.cache_tag,
+        "sources": {"pkg.mod": ["pkg/mod.py", loader.sha256_of(source)]},
+        "extensions": {"pkg.mod": "pkg/mod.so"},
+    }
+    (build / loader.MANIFEST).write_text(json.dumps(manifest))
+    return source, build
+
+
+def test_an_unchanged_source_uses_the_build(tmp_path: Path) -> None:
+    source, build = _fake_build(tmp_path, "X = 1\n")
+    manifest = loader.Manifest.read(build)
+    assert manifest is not None and manifest.usable() and manifest.stale() == []
+    finder = loader.CompiledFinder(manifest)
+    spec = finder.find_spec("pkg.mod", [str(source.parent)])
+    assert spec is not None and spec.origin == str(build / "pkg" / "mod.so")
+
+
+def test_an_edited_source_wins(tmp_path: Path) -> None:
+    source, build = _fake_build(tmp_path, "X = 1\n")
+    source.write_text("X = 2\n")
+    manifest = loader.Manifest.read(build)
+    assert manifest is not None
+    assert manifest.stale() == ["pkg.mod"] and not manifest.usable()
+    before = list(sys.meta_path)
+    assert loader.install(build) is None
+    assert sys.meta_path == before
+
+
+def test_a_deleted_source_or_another_interpreter_turns_the_build_off(tmp_path: Path) -> None:
+    source, build = _fake_build(tmp_path, "X = 1\n")
+    source.unlink()
+    manifest = loader.Manifest.read(build)
+    assert manifest is not None and not manifest.usable()
+    _, build = _fake_build(tmp_path / "other", "X = 1\n")
+    raw = json.loads((build / loader.MANIFEST).read_text())
+    raw["cache_tag"] = "cpython-0"
+    (build / loader.MANIFEST).write_text(json.dumps(raw))
+    other = loader.Manifest.read(build)
+    assert other is not None and not other.usable()
+
+
+def test_a_broken_manifest_is_no_build(tmp_path: Path) -> None:
+    (tmp_path / loader.MANIFEST).write_text("{not json")
+    assert loader.Manifest.read(tmp_path) is None
+    assert loader.install(tmp_path) is None
+
+
+def test_a_module_of_another_tree_is_not_served(tmp_path: Path) -> None:
+    _, build = _fake_build(tmp_path, "X = 1\n")
+    manifest = loader.Manifest.read(build)
+    assert manifest is not None
+    finder = loader.CompiledFinder(manifest)
+    assert finder.find_spec("pkg.mod", [str(tmp_path / "elsewhere" / "pkg")]) is None
+    assert finder.find_spec("pkg.other", [str(tmp_path / "checkout" / "pkg")]) is None
+
+
+def test_the_makefile_rebuilds_on_the_compiled_sources() -> None:
+    text = (ROOT / "Makefile").read_text().replace("\\\n", " ")
+    match = re.search(r"^COMPILED_SRC\s*:=\s*(.+)$", text, re.MULTILINE)
+    assert match is not None
+    assert tuple(match.group(1).split()) == compiled.COMPILED_MODULES
+
+
+_DIGEST = """
+import hashlib
+from dbc.codec import Codec
+from tools.bench.sim import StopCase, _sim_stop, _run_until_stopped
+digest = hashlib.sha256()
+for road in ("dry", "icy"):
+    for period_s in (0.01, 0.001):
+        sim, plant = _sim_stop(StopCase(road, period_s), 1, Codec())
+        result = _run_until_stopped(sim, plant)
+        for entry in result.log:
+            digest.update(repr((entry[0], entry[1], entry[2], entry[3])).encode())
+        digest.update(repr((plant.state, plant.stop_time_s, plant.stopping_distance_m)).encode())
+        digest.update(repr((result.counters, result.events, result.busy_ns)).encode())
+# The bus alone under delays, jitter, loss, bursts, duplicates and background load.
+from tests.vbus.simnodes import Echo, Periodic
+from vbus.sim import Simulation
+from vbus.timing import Burst, BusProfile, Jitter, MessageProfile, TimingProfile
+msg = MessageProfile(latency_ns=50_000, jitter=Jitter("normal", 500_000, 100_000), drop=0.02,
+                     duplicate=0.05, burst=Burst(0.01, 0.3))
+sim = Simulation(TimingProfile(default=msg, bus=BusProfile(background_load=0.4), seed=3))
+sim.add_node("tx", Periodic(0x100, 1_000_000))
+sim.add_node("echo", Echo(0x100, 0x200), processing_ns=100_000)
+result = sim.run(until_ns=200_370_000)
+digest.update(repr((result.log, result.lost, result.counters, result.events, result.end_ns,
+                    result.busy_ns, result.stopped)).encode())
+import plant.vehicle
+print(plant.vehicle.__file__, digest.hexdigest())
+"""
+
+
+def _digest(interpreted: bool) -> tuple[str, str]:
+    env = dict(os.environ)
+    env.pop(loader.DISABLE_ENV, None)
+    if interpreted:
+        env[loader.DISABLE_ENV] = "1"
+    done = subprocess.run(
+        [sys.executable, "-c", _DIGEST], cwd=ROOT, env=env, capture_output=True, text=True,
+        check=False, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    where, digest = done.stdout.split()
+    return where, digest
+
+
+@pytest.mark.skipif(
+    (m := loader.Manifest.read(loader.build_dir())) is None or not m.usable(),
+    reason="no usable compiled build in this interpreter (make builds it)",
+)
+def test_compiled_stops_give_the_interpreted_bits() -> None:
+    compiled_file, compiled_digest = _digest(interpreted=False)
+    source_file, source_digest = _digest(interpreted=True)
+    assert compiled_file.startswith(str(loader.build_dir()))
+    assert source_file == str(ROOT / "plant" / "vehicle.py")
+    assert compiled_digest == source_digest

@@ -1,0 +1,158 @@
+"""Build the hot modules with mypyc into the interpreter's prefix (``make`` runs this).
+
+``python -m tools.native.compiled`` copies the core packages' sources into a temporary
+directory, compiles :data:`COMPILED_MODULES` there with mypyc (unchanged source), moves the
+extension modules to :func:`tools.native.loader.build_dir` (never beside a source file, where
+a stale one would shadow an edited source) with a manifest of the sources' hashes, and writes
+the ``.pth`` file that installs :mod:`tools.native.loader` at interpreter start. Any failure
+(no compiler, a module mypyc refuses) leaves no build: everything runs interpreted, as the
+reference always can (``BRAKE_INTERPRETED=1``). ``--remove`` deletes the build.
+
+Not compiled: ``vbus/sim`` (its argument checks must raise the bus's own errors, where a
+compiled signature raises a bare ``TypeError``: its loop, ``vbus/event_loop``, is), the nodes
+and ``ecu/model`` (subclassed by interpreted code, which a compiled class refuses). What the
+build pays: docs/BENCHMARKS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from tools.native.loader import MANIFEST, build_dir, sha256_of
+
+ROOT = Path(__file__).resolve().parents[2]
+COMPILED_MODULES = (
+    "plant/vehicle.py",
+    "plant/vehicle_fast.py",
+    "ecu/control/fbl.py",
+    "ecu/control/pid.py",
+    "vbus/frame_time.py",
+    "vbus/event_loop.py",
+)
+"""Sources compiled, relative to the checkout (their imports stay interpreted)."""
+
+# Copied for mypyc's type check: the packages the compiled modules import from.
+_PACKAGES = ("dbc", "plant", "ecu", "vbus")
+PTH_NAME = "brake_compiled.pth"
+# Run by site at every interpreter start: a loader that cannot be imported (the checkout moved,
+# a package renamed) must not print a traceback in every process; it only means interpreted.
+PTH_LINE = (
+    'import sys; exec("try:\\n from tools.native.loader import install\\n'
+    'except ImportError:\\n pass\\nelse:\\n install()")\n'
+)
+
+
+def module_name(source: str) -> str:
+    """``plant/vehicle.py`` -> ``plant.vehicle``."""
+    return source.removesuffix(".py").replace("/", ".")
+
+
+def pth_path() -> Path:
+    """The ``.pth`` file in the interpreter's site-packages."""
+    return Path(sysconfig.get_paths()["purelib"]) / PTH_NAME
+
+
+def remove() -> None:
+    """Delete the build and its ``.pth`` file (everything then runs interpreted)."""
+    pth_path().unlink(missing_ok=True)
+    shutil.rmtree(build_dir(), ignore_errors=True)
+
+
+def build(root: Path = ROOT, sources: Sequence[str] = COMPILED_MODULES) -> Path:
+    """Compile ``sources`` of the checkout ``root``; returns the build directory.
+
+    Raises
+    ------
+    RuntimeError
+        mypyc failed (its output in the message); the previous build is removed either way.
+    """
+    remove()
+    with tempfile.TemporaryDirectory(prefix="brake-mypyc-") as tmp:
+        work = Path(tmp)
+        # Only the packages' sources: no pyproject.toml, whose metadata the setuptools of a
+        # mypyc build would validate (and refuse) although nothing is packaged.
+        for package in _PACKAGES:
+            for path in (root / package).rglob("*.py"):
+                target = work / path.relative_to(root)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(path, target)
+        done = subprocess.run(
+            [sys.executable, "-m", "mypyc", *sources],
+            cwd=work,
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if done.returncode != 0:
+            raise RuntimeError(f"mypyc failed:\n{done.stdout[-2000:]}{done.stderr[-2000:]}")
+        suffix = importlib_suffix()
+        staging = Path(tempfile.mkdtemp(prefix="brake-compiled-", dir=build_dir().parent))
+        try:
+            _install(root, sources, work, staging, suffix)
+        except BaseException:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
+    pth_path().write_text(PTH_LINE)
+    return build_dir()
+
+
+def _install(root: Path, sources: Sequence[str], work: Path, staging: Path, suffix: str) -> None:
+    """Move what mypyc built in ``work`` to ``staging`` with its manifest, then into place."""
+    extensions: dict[str, str] = {}
+    for source in sources:
+        built = work / (source.removesuffix(".py") + suffix)
+        relative = Path(source).with_name(built.name)
+        (staging / relative).parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(built, staging / relative)
+        extensions[module_name(source)] = str(relative)
+    # The group library the modules share, at the top level (its name is mypyc's).
+    for lib in work.glob(f"*__mypyc{suffix}"):
+        shutil.move(lib, staging / lib.name)
+        extensions[lib.name.removesuffix(suffix)] = lib.name
+    manifest = {
+        "root": str(root),
+        "cache_tag": sys.implementation.cache_tag,
+        # The hashes of the copies compiled: a source edited during the build is then stale.
+        "sources": {module_name(s): [s, sha256_of(work / s)] for s in sources},
+        "extensions": extensions,
+    }
+    (staging / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+    staging.rename(build_dir())
+
+
+def importlib_suffix() -> str:
+    """The extension-module file suffix of this interpreter (``.cpython-311-...so``)."""
+    suffix = sysconfig.get_config_var("EXT_SUFFIX")
+    return str(suffix) if suffix else ".so"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Build (or ``--remove``); a failed build is reported and leaves the interpreted code."""
+    p = argparse.ArgumentParser(prog="python -m tools.native.compiled", description=__doc__)
+    p.add_argument("--remove", action="store_true", help="delete the build")
+    args = p.parse_args(argv)
+    if args.remove:
+        remove()
+        return 0
+    start = time.perf_counter()
+    try:
+        where = build()
+    except (RuntimeError, OSError) as exc:
+        print(f"error: no compiled modules, everything runs interpreted: {exc}", file=sys.stderr)
+        return 1
+    took = time.perf_counter() - start
+    print(f"compiled {len(COMPILED_MODULES)} modules into {where} in {took:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
