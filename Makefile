@@ -27,8 +27,7 @@ $(STAMP): pyproject.toml | $(PY)
 # The hot modules compiled with mypyc, outside the source tree (tools/native/compiled.py, the
 # same list as its COMPILED_MODULES); rebuilt when one of them changes. A failed build leaves
 # everything interpreted, and the loader never uses a build whose sources have changed since.
-COMPILED_SRC := plant/vehicle.py plant/vehicle_fast.py ecu/control/fbl.py ecu/control/pid.py \
-	vbus/frame_time.py vbus/event_loop.py
+COMPILED_SRC := plant/vehicle.py plant/vehicle_fast.py vbus/frame_time.py
 COMPILED := $(VENV)/.compiled
 
 $(COMPILED): $(COMPILED_SRC) tools/native/compiled.py tools/native/loader.py | $(STAMP)

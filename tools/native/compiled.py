@@ -8,10 +8,13 @@ the ``.pth`` file that installs :mod:`tools.native.loader` at interpreter start.
 (no compiler, a module mypyc refuses) leaves no build: everything runs interpreted, as the
 reference always can (``BRAKE_INTERPRETED=1``). ``--remove`` deletes the build.
 
-Not compiled: ``vbus/sim`` (its argument checks must raise the bus's own errors, where a
-compiled signature raises a bare ``TypeError``: its loop, ``vbus/event_loop``, is), the nodes
-and ``ecu/model`` (subclassed by interpreted code, which a compiled class refuses). What the
-build pays: docs/BENCHMARKS.md.
+Not compiled, and why (each was tried): ``vbus/sim`` (its argument checks must raise the
+bus's own errors, where a compiled signature raises a bare ``TypeError``), ``vbus/event_loop``
+(a test replaces its frame-bit counter, which a compiled loop calls natively), the
+controllers ``ecu/control/fbl`` and ``pid`` (a compiled dataclass loses its field annotations,
+from which ``brake-ecu --set`` takes each option's type), the nodes and ``ecu/model``
+(subclassed by interpreted tests, which a compiled class refuses). What the build pays:
+docs/BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -33,10 +36,7 @@ ROOT = Path(__file__).resolve().parents[2]
 COMPILED_MODULES = (
     "plant/vehicle.py",
     "plant/vehicle_fast.py",
-    "ecu/control/fbl.py",
-    "ecu/control/pid.py",
     "vbus/frame_time.py",
-    "vbus/event_loop.py",
 )
 """Sources compiled, relative to the checkout (their imports stay interpreted)."""
 
