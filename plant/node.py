@@ -299,6 +299,9 @@ class PlantNode:
         # The pressure the ECU controls to (AbsActive 1 and PressureCmdInvalid 0), None when the
         # last command hands back to the driver.
         self._control_bar: float | None = None
+        # Its target torque (the actuator's steady state), computed once per accepted command:
+        # every integration segment under the command applies it.
+        self._control_target_nm = 0.0
         self._cmd_valid_ns: int | None = None
         # The timeout instant of the last valid command, in ns and in s (computed once).
         self._timeout_at_ns: int | None = None
@@ -539,6 +542,8 @@ class PlantNode:
         self._cmd_bar = bar = float(signals["PressureCmd"])
         controls = signals["AbsActive"] == 1 and signals["PressureCmdInvalid"] == 0
         self._control_bar = bar if controls else None
+        if controls:
+            self._control_target_nm = self._target_of(bar)
         self._cmd_valid_ns = now_ns
         self._timeout_at_ns = timeout_at = now_ns + self.command_timeout_ns
         self._timeout_at_s = timeout_at / 1e9
@@ -655,7 +660,7 @@ class PlantNode:
             # The command is the wheel pressure over the whole segment: one call.
             self._state = self._advance_target(
                 self._state,
-                self._target_of(control),
+                self._control_target_nm,
                 end_s,
                 h,
                 STOP_SPEED_M_S,

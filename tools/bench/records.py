@@ -42,6 +42,9 @@ class Machine(Record):
     cpu: str = described("CPU model (/proc/cpuinfo) or the platform's processor")
     cores: int | None = described("os.cpu_count()")
     platform: str = described("platform.platform()")
+    compiled: list[str] = described(
+        "the hot modules this process imported compiled (tools/native); [] all interpreted"
+    )
     python: str = described("interpreter version")
     numpy: str = described("numpy version")
     cantools: str = described("cantools version ('unknown' if not installed)")

@@ -331,7 +331,9 @@ def render(doc: BenchResults) -> str:
         f"- date: {doc.date}",
         f"- machine: {m.cpu}, {m.cores} cores, {m.platform}",
         f"- python {m.python}, numpy {m.numpy}, cantools {m.cantools}, "
-        f"python-can {m.python_can}, brake-ecu-emulator {m.package}",
+        f"python-can {m.python_can}, brake-ecu-emulator {m.package}; "
+        "compiled (mypyc, `tools/native`): "
+        + (", ".join(f"`{name}`" for name in m.compiled) or "none, all interpreted"),
         "",
         "## Goals",
         "",

@@ -18,6 +18,7 @@ MACHINE = {
     "cpu": "c",
     "cores": 2,
     "platform": "p",
+    "compiled": [],
     "python": "3",
     "numpy": "n",
     "cantools": "c",
