@@ -4,15 +4,17 @@ One place for the presets the study, the real-bus study, the jitter suite, the b
 the plant's command line build their runs from (:mod:`tools.common.runs` builds them): the
 roads of the paper (:data:`ROADS`, changed at :data:`ICE_CHANGE_M` or a given distance), the
 actuators (:data:`ACTUATORS`), the controller variants (:data:`VARIANTS`), the timings of the
-study (:data:`TIMINGS`, :data:`ABLATION_TIMINGS`), the panic stop's constants and one run of the
-study (:class:`RunSpec`).
+study (:data:`TIMINGS`, :data:`ABLATION_TIMINGS`), the panic stop's constants, the plant's tyre
+models (:data:`TYRES`), how the ECU's model may differ from the plant (:class:`EcuMismatch`) and
+one run of the study (:class:`RunSpec`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 from plant.actuator import ActuatorParams
 from plant.hydraulics import Authority
@@ -39,6 +41,70 @@ ACTUATORS: dict[str, Callable[[], ActuatorParams]] = {
     "table2": ActuatorParams.table2,
 }
 """Actuator presets by name (:mod:`plant.actuator`): τ = 0.03 s, and Table 2's τ = 0.3 s."""
+
+Tyre = Literal["paper", "burckhardt"]
+TYRES: tuple[Tyre, ...] = ("paper", "burckhardt")
+"""The plant's tyre model: ``paper``, eq. (6) corrected (what the ECU's model is, so the ECU
+knows the tyre exactly); ``burckhardt``, Burckhardt's eq. (5) with its speed term
+(:class:`plant.tyre.Burckhardt`) in the shape of :data:`BURCKHARDT_SHAPES`, scaled to the
+surface's μ0 (:func:`tools.common.runs.friction_of` builds either)."""
+
+BURCKHARDT_SHAPES: dict[float, str] = {0.85: "dry_asphalt", 0.2: "snow"}
+"""μ0 of a paper surface -> the Burckhardt coefficient set (:data:`plant.tyre.BURCKHARDT_SURFACES`)
+whose shape the ``burckhardt`` tyre takes on it. Dry asphalt for the paper's dry road; for its
+icy road (μ0 = 0.2) snow, the published set whose peak (0.19) is nearest: Burckhardt's ice
+peaks at 0.05 and, with c3 = 0, has no falling branch at all. The set's c1 and c3 are scaled so
+that the peak at v = 0 is the surface's μ0: the level stays the paper's (a wrong level is the
+μ0 mismatch of :class:`EcuMismatch`), the shape does not (dry: peak at λ = 0.17, μ(1) = 0.65 of
+the peak where eq. (6) gives 0.385; snow: peak at λ = 0.06, nearly flat beyond) and μ falls with
+speed by e^(−c4 λ v) (c4 = 0.02 s/m: 7 % at the dry peak from 80 km/h)."""
+
+
+@dataclass(frozen=True, slots=True)
+class EcuMismatch:
+    """How the ECU's model (:class:`ecu.model.NominalModel`) differs from the plant it drives.
+
+    The defaults are no mismatch: the ECU's μ0 is the road's at the start of the stop and its
+    m, r and kb are the plant's. A factor f makes the ECU's value f × the plant's.
+
+    Parameters
+    ----------
+    mu0
+        The μ0 the ECU's friction model uses; None: the road's at the start of the stop.
+    gain_factor, radius_factor, mass_factor
+        The ECU's kb, wheel radius r and mass m ÷ the plant's (> 0).
+    """
+
+    mu0: float | None = None
+    gain_factor: float = 1.0
+    radius_factor: float = 1.0
+    mass_factor: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.mu0 is not None and not (math.isfinite(self.mu0) and self.mu0 > 0.0):
+            raise ConfigError(f"EcuMismatch.mu0 must be positive, got {self.mu0!r}")
+        for name in ("gain_factor", "radius_factor", "mass_factor"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"EcuMismatch.{name} must be positive, got {value!r}")
+
+    @property
+    def key(self) -> str:
+        """The part of a run's key that names the mismatch ("" for none)."""
+        parts = [] if self.mu0 is None else [f"_ecumu0-{self.mu0:g}"]
+        for tag, value in (("kb", self.gain_factor), ("r", self.radius_factor),
+                           ("m", self.mass_factor)):  # fmt: skip
+            if value != 1.0:
+                parts.append(f"_ecu{tag}x{value:g}")
+        return "".join(parts)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The mismatch as a results.json object."""
+        return asdict(self)
+
+
+NO_MISMATCH = EcuMismatch()
+"""The ECU's model equal to the plant's."""
 
 PLANT_STEP_S = 1e-3
 """The plant's integration step of every simulated run [s]."""
@@ -173,6 +239,10 @@ class RunSpec:
     #: SecOC on the simulated bus (a key per run, :func:`vbus.secoc_store.run_key`); the
     #: physics is the same as without, only the frames' bytes 4-7 and their cost differ.
     secoc: bool = False
+    #: The plant's tyre model (:data:`TYRES`); the ECU's stays eq. (6).
+    tyre: Tyre = "paper"
+    #: How the ECU's model differs from the plant's (:class:`EcuMismatch`).
+    ecu_mismatch: EcuMismatch = NO_MISMATCH
 
     @property
     def mu0(self) -> float:
@@ -187,4 +257,7 @@ class RunSpec:
             extra += f"_l0-{self.lambda0:g}"
         if self.kappa != DEFAULT_KAPPA:
             extra += f"_k-{self.kappa:g}"
+        if self.tyre != "paper":
+            extra += f"_tyre-{self.tyre}"
+        extra += self.ecu_mismatch.key
         return f"{self.variant}_{self.road}_tau{self.tau_s:g}_{self.timing.name}{extra}"

@@ -34,18 +34,22 @@ from plant.node import PlantConfig, PlantNode, TraceSample
 from plant.params import VehicleParams
 from plant.road import Road, constant
 from plant.road import step as road_step
-from plant.tyre import PaperFriction
+from plant.tyre import BURCKHARDT_SURFACES, Burckhardt, FrictionModel, PaperFriction
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
 from tools.common import metrics
 from tools.common.direct_loop import SampleAndHold, run_direct_loop
 from tools.common.presets import (
+    BURCKHARDT_SHAPES,
     DEFAULT_LAMBDA0,
     DRIVER_PRESSURE_BAR,
     ICE_CHANGE_M,
     MAX_RUN_S,
     PLANT_STEP_S,
     ROADS,
+    ConfigError,
+    EcuMismatch,
     RunSpec,
+    Tyre,
 )
 from vbus.log import write_log
 from vbus.node import Node
@@ -74,32 +78,92 @@ WHEEL_SPEED and BRAKE_DEMAND, the rest lose to the control loop's frames. None i
 
 
 def make_road(spec: RunSpec) -> Road:
-    """The plant's road of ``spec`` (dry→ice changes at :data:`ICE_CHANGE_M`)."""
-    return make_road_of(spec.road, spec.lambda0)
+    """The plant's road of ``spec`` (dry→ice changes at :data:`ICE_CHANGE_M`), its tyre's."""
+    return make_road_of(spec.road, spec.lambda0, tyre=spec.tyre)
+
+
+def friction_of(
+    mu0: float, lambda0: float = DEFAULT_LAMBDA0, tyre: Tyre = "paper"
+) -> FrictionModel:
+    """The plant's friction model of a surface of peak ``mu0``
+    (:data:`tools.common.presets.TYRES`).
+
+    ``paper``: eq. (6) corrected with slip optimum ``lambda0``. ``burckhardt``: the Burckhardt
+    set of :data:`tools.common.presets.BURCKHARDT_SHAPES` for ``mu0`` with c1 and c3 multiplied
+    by μ0 ÷ the set's own peak, so that its peak at v = 0 is ``mu0`` (the set's peak slip and
+    speed term are its own; ``lambda0`` is not used).
+
+    Raises
+    ------
+    ConfigError
+        An unknown tyre, or a μ0 without a Burckhardt shape.
+    """
+    if tyre == "paper":
+        return PaperFriction(mu0=mu0, lambda0=lambda0)
+    if tyre != "burckhardt":
+        raise ConfigError(f"unknown tyre {tyre!r}; known: paper, burckhardt")
+    shape = BURCKHARDT_SHAPES.get(mu0)
+    if shape is None:
+        known = ", ".join(f"{m:g}" for m in BURCKHARDT_SHAPES)
+        raise ConfigError(f"no Burckhardt shape for μ0 = {mu0:g}; known: {known}")
+    base = BURCKHARDT_SURFACES[shape]
+    scale = mu0 / base.peak_mu
+    return Burckhardt(base.c1 * scale, base.c2, base.c3 * scale, base.c4)
 
 
 def make_road_of(
-    road_name: str, lambda0: float = DEFAULT_LAMBDA0, change_m: float = ICE_CHANGE_M
+    road_name: str,
+    lambda0: float = DEFAULT_LAMBDA0,
+    change_m: float = ICE_CHANGE_M,
+    *,
+    tyre: Tyre = "paper",
 ) -> Road:
     """The plant's road ``road_name`` of :data:`tools.common.presets.ROADS`: slip optimum
-    ``lambda0``, the surface changing ``change_m`` into the stop (by distance) if it changes."""
+    ``lambda0``, the surface changing ``change_m`` into the stop (by distance) if it changes,
+    each surface on the tyre model ``tyre`` (:func:`friction_of`)."""
     first, after = ROADS[road_name]
-    model = PaperFriction(mu0=first, lambda0=lambda0)
+    model = friction_of(first, lambda0, tyre)
     if after is None:
         return constant(model)
-    return road_step(model, PaperFriction(mu0=after, lambda0=lambda0), change_m, "distance")
+    return road_step(model, friction_of(after, lambda0, tyre), change_m, "distance")
+
+
+def plant_parameters(spec: RunSpec) -> tuple[VehicleParams, ActuatorParams]:
+    """The plant's vehicle (Table 2) and actuator (the spec's τ) of ``spec``."""
+    return VehicleParams(), ActuatorParams(time_constant_s=spec.tau_s)
 
 
 def make_car(spec: RunSpec) -> QuarterCar:
     """Quarter car of Table 2 with the spec's actuator and road."""
-    return QuarterCar(VehicleParams(), ActuatorParams(time_constant_s=spec.tau_s), make_road(spec))
+    return QuarterCar(*plant_parameters(spec), make_road(spec))
+
+
+def ecu_model_options(
+    mismatch: EcuMismatch, vehicle: VehicleParams, actuator: ActuatorParams
+) -> dict[str, float]:
+    """The ECU model's parameters that ``mismatch`` sets apart from the plant's
+    (``vehicle``, ``actuator``): each factor other than 1 times the plant's value, keyed as
+    the :class:`ecu.model.NominalModel` field it sets (none for no mismatch)."""
+    out: dict[str, float] = {}
+    for option, factor, plant_value in (
+        ("gain_nm_per_bar", mismatch.gain_factor, actuator.gain_nm_per_bar),
+        ("wheel_radius_m", mismatch.radius_factor, vehicle.wheel_radius_m),
+        ("mass_kg", mismatch.mass_factor, vehicle.mass_kg),
+    ):
+        if factor != 1.0:
+            out[option] = factor * plant_value
+    return out
 
 
 def controller_options(spec: RunSpec) -> dict[str, Any]:
-    """make_controller options: the ECU's nominal μ0/λ0 (start of the road), κ, the variant's."""
-    opts: dict[str, Any] = {"mu0": spec.mu0, "lambda0": spec.lambda0}
+    """make_controller options: the ECU's nominal μ0/λ0 (start of the road, or the mismatch's
+    μ0), κ, the mismatch's model parameters (:func:`ecu_model_options`), the variant's."""
+    mismatch = spec.ecu_mismatch
+    mu0 = spec.mu0 if mismatch.mu0 is None else mismatch.mu0
+    opts: dict[str, Any] = {"mu0": mu0, "lambda0": spec.lambda0}
     if spec.controller in ("fbl", "fblpid"):
         opts["kappa_per_s"] = spec.kappa
+    opts.update(ecu_model_options(mismatch, *plant_parameters(spec)))
     opts.update(spec.options)
     return opts
 

@@ -15,7 +15,7 @@ import multiprocessing
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +23,7 @@ from tools.campaign.runner import run_local
 from tools.common.output import make_output_dir
 from tools.common.progress import Progress
 from tools.common.versions import versions
-from tools.study import figures, matrix, report, report_security
+from tools.study import car, figures, figures_car, matrix, report, report_security
 from tools.study.rows import execute, mechanism
 from vbus.cli_common import add_bus_flags
 from vbus.errors import VbusError
@@ -101,13 +101,24 @@ def flag_conflict(args: argparse.Namespace) -> str | None:
     return f"{', '.join(unused)}: only with --realtime" if unused else None
 
 
+Execute = Callable[[matrix.RunSpec, int, Path], dict[str, Any]]
+"""A run of a spec: (spec, seed, output directory) -> its row."""
+
+
 def run_all(
-    specs: Sequence[matrix.RunSpec], seed: int, out: Path, workers: int
+    specs: Sequence[matrix.RunSpec],
+    seed: int,
+    out: Path,
+    workers: int,
+    *,
+    run: Execute = execute,
+    what: str = "runs",
 ) -> list[dict[str, Any]]:
-    """Run every spec (in a pool when ``workers`` > 1), in spec order, with a progress bar."""
-    jobs = [(spec, seed, str(out)) for spec in specs]
+    """Run every spec through ``run`` (in a pool when ``workers`` > 1), in spec order, with a
+    progress bar counting ``what``."""
+    jobs = [(run, spec, seed, str(out)) for spec in specs]
     rows: list[dict[str, Any]] = [{} for _ in jobs]
-    progress = Progress("runs", "brake-study: ")
+    progress = Progress(what, "brake-study: ")
     progress(0, len(jobs))
     if workers <= 1:
         for i, job in enumerate(jobs):
@@ -131,20 +142,27 @@ def _cost(spec: matrix.RunSpec) -> float:
     return road * bus
 
 
-def _job(job: tuple[matrix.RunSpec, int, str]) -> dict[str, Any]:
-    spec, seed, out = job
-    return execute(spec, seed, Path(out))
+_Job = tuple[Execute, matrix.RunSpec, int, str]
 
 
-def _indexed_job(item: tuple[int, tuple[matrix.RunSpec, int, str]]) -> tuple[int, dict[str, Any]]:
+def _job(job: _Job) -> dict[str, Any]:
+    run, spec, seed, out = job
+    return run(spec, seed, Path(out))
+
+
+def _indexed_job(item: tuple[int, _Job]) -> tuple[int, dict[str, Any]]:
     return item[0], _job(item[1])
 
 
 def study(args: argparse.Namespace) -> int:
     """Run the configured study and write every output; returns the exit code."""
     config: dict[str, Any] = dict(matrix.QUICK_CONFIG if args.quick else matrix.DEFAULT_CONFIG)
+    car_table = None
     if args.config:
         config.update(matrix.load_config(args.config))
+        car_table = config.pop("real_car", None)
+    car_cfg = car.car_config(car_table, bool(args.quick))
+    car_cells = car.build_cells(car_cfg)
     specs = matrix.build_matrix(config)
     if args.secoc:
         specs = [dataclasses.replace(spec, secoc=True) for spec in specs]
@@ -156,12 +174,15 @@ def study(args: argparse.Namespace) -> int:
     print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
     started = time.monotonic()
     rows = run_all(specs, seed, out, workers)
+    car_specs = car.unique_specs(car_cells)
+    car_runs = run_all(car_specs, seed, out, workers, run=car.execute, what="real-car runs")
     security_rows = run_local(
         report_security.cases(seed, bool(args.quick)), report_security.criteria(), workers=workers
     )
     periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
     traces = {row["key"]: row.pop("trace") for row in rows if "trace" in row}
     wall = time.monotonic() - started
+    real_car = car.section_doc(car_cfg, car_cells, {r["key"]: r for r in car_runs})
     doc = {
         "seed": seed,
         "versions": versions(),
@@ -172,11 +193,14 @@ def study(args: argparse.Namespace) -> int:
         "mechanism": mechanism(periods),
         "runs": rows,
         "security": {"cases": security_rows},
+        "real_car": real_car,
     }
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
     figure_files: list[str] = []
     if not args.no_figures:
         figure_files = figures.make_figures(rows, traces, out / "figures")
+        # listed for the report only: results.json is written before the figures
+        real_car["figures"] = figures_car.make_figures(real_car, out / "figures")
     text = report.render(doc, figure_files)
     (out / "report.md").write_text(text, encoding="utf-8")
     for line in report.headline(doc):

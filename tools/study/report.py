@@ -16,7 +16,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from tools.common.presets import TIMINGS
-from tools.study import paper, report_ablation, report_chattering, report_security
+from tools.study import paper, report_ablation, report_car, report_chattering, report_security
 
 TOLERANCE = 0.10
 """Relative distance within which a paper number counts as reproduced."""
@@ -388,6 +388,9 @@ def render(doc: Mapping[str, Any], figure_files: Sequence[str]) -> str:
     security = report_security.section(doc.get("security"))
     if security:
         lines += [*security, ""]
+    real_car = report_car.section(doc.get("real_car"))
+    if real_car:
+        lines += [*real_car, ""]
     if figure_files:
         lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figure_files] + [""]
     return "\n".join(lines)

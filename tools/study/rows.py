@@ -149,6 +149,13 @@ def _decimate(trace: metrics.Trace, lambda_d: np.ndarray) -> dict[str, list[floa
     return {k: [round(float(x), 5) for x in v] for k, v in out.items()}
 
 
+def slip_reference(t_s: np.ndarray) -> np.ndarray:
+    """λd at each of ``t_s``: eq. (24)'s closed form from t = 0 (the desired trajectory of every
+    run, independent of when the ECU's own copy starts)."""
+    ref = ReferenceModel()
+    return np.array([ref.closed_form(t) for t in t_s])
+
+
 def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
     """Run ``spec`` and return its results.json row (plus a ``trace`` for the figures)."""
     car = make_car(spec)
@@ -159,8 +166,7 @@ def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
         log_path = out / "logs" / f"{spec.key}.log" if spec.log else None
         states, cmd_t, cmd_nm, frames = run_can(spec, car, seed, log_path)
     trace = trace_of(car, states, cmd_t, cmd_nm)
-    ref = ReferenceModel()
-    lambda_d = np.array([ref.closed_form(t) for t in trace.t_s])
+    lambda_d = slip_reference(trace.t_s)
     row: dict[str, Any] = {
         "key": spec.key,
         "group": spec.group,

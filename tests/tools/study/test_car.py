@@ -1,0 +1,327 @@
+"""The "A real car" section: its matrix, the mismatch settings, the verdict, a small study."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from ecu.control import make_controller
+from plant.tyre import BURCKHARDT_SURFACES, Burckhardt, PaperFriction
+from tools.common import presets
+from tools.common.presets import ConfigError, EcuMismatch
+from tools.common.runs import (
+    controller_options,
+    friction_of,
+    make_car,
+    spec_configs,
+)
+from tools.study import car, report_car
+from tools.study import cli as study
+from tools.study.rows import execute as core_execute
+
+
+def _cell(cells: list[car.Cell], conf: str, variant: str, road: str) -> car.Cell:
+    return next(
+        c for c in cells if (c.configuration.name, c.variant, c.road) == (conf, variant, road)
+    )
+
+
+# --- the matrix ---------------------------------------------------------------------------
+
+
+def test_matrix_has_every_controller_road_and_available_configuration() -> None:
+    cells = car.build_cells(car.CarConfig())
+    confs = car.configurations()
+    available = [f.name for f in car.all_factors() if f.available]
+    expected = ["ideal", *available] + (["all"] if confs[-1].name == "all" else [])
+    assert [c.name for c in confs] == expected
+    assert len(cells) == len(confs) * len(car.ROADS_COMPARED) * len(car.CONTROLLERS)
+    for c in cells:
+        assert c.spec.group == car.GROUP
+        assert c.spec.timing.name == car.TIMING and c.spec.timing.on_bus
+        assert c.spec.tau_s == presets.ActuatorParams.fast().time_constant_s
+        assert (c.spec.controller, dict(c.spec.options)) == presets.VARIANTS[c.variant]
+    ideal = [c for c in cells if c.configuration.name == "ideal"]
+    assert all(c.spec.tyre == "paper" and c.spec.ecu_mismatch == EcuMismatch() for c in ideal)
+    assert {c.variant for c in cells} == {v for v, _ in car.CONTROLLERS}
+    assert {c.road for c in cells} == {"dry", "icy", "dry-ice"}
+
+
+def test_each_mismatch_case_sets_its_own_field() -> None:
+    cells = car.build_cells(car.CarConfig())
+    assert _cell(cells, "tyre", "default-fbl", "icy").spec.tyre == "burckhardt"
+    # the ECU believes the other surface: ice on dry, dry on ice, ice on dry->ice
+    mu = {
+        road: _cell(cells, "mu0", "rule", road).spec.ecu_mismatch.mu0
+        for road in ("dry", "icy", "dry-ice")
+    }
+    assert mu == {"dry": 0.2, "icy": 0.85, "dry-ice": 0.2}
+    kb = _cell(cells, "kb-25", "pi", "dry").spec
+    assert kb.ecu_mismatch == EcuMismatch(gain_factor=0.75) and kb.tyre == "paper"
+    assert _cell(cells, "r+3", "default-fblpid", "dry").spec.ecu_mismatch.radius_factor == 1.03
+    assert _cell(cells, "m-10", "default-fblpid", "dry").spec.ecu_mismatch.mass_factor == 0.9
+    # no two cells share a run, but "all" of a single available factor shares that factor's
+    keys = [c.spec.key for c in cells if c.configuration.name != "all"]
+    assert len(set(keys)) == len(keys)
+    parts = next(c for c in car.configurations() if c.name == "all").parts
+    if len(parts) == 1:
+        assert (
+            _cell(cells, "all", "pi", "icy").spec == _cell(cells, parts[0].name, "pi", "icy").spec
+        )
+
+
+def test_a_factor_drops_in_when_the_run_builder_has_its_fields(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    missing = car.Factor("sensor", "sensor", "x", lambda road: {"no_such": 1}, ("no_such",))
+    assert not missing.available
+    # A sensing factor the builder can set (a stand-in setting κ) is run, and two
+    # combinable factors make an "all" that sets both.
+    present = car.Factor("sensor", "sensor", "stand-in", lambda road: {"kappa": 20.0}, ("kappa",))
+    monkeypatch.setattr(car, "SENSOR_FACTORS", (present, missing))
+    confs = car.configurations()
+    assert [c.name for c in confs][:3] == ["ideal", "sensor", "tyre"] and confs[-1].name == "all"
+    assert confs[-1].settings("dry") == {"kappa": 20.0, "tyre": "burckhardt"}
+    assert [f.name for f in car.unavailable()] == ["sensor"]
+    only = car.configurations(["kb+25"])
+    assert [c.name for c in only] == ["ideal", "kb+25"]  # no "all" without a factor of it
+    assert [c.name for c in car.configurations(["tyre"])] == ["ideal", "tyre", "all"]
+
+
+def test_section_config_errors() -> None:
+    assert car.car_config(None, quick=True) == car.QUICK
+    got = car.car_config({"roads": ["icy"], "factors": ["mu0"]}, quick=False)
+    assert (
+        got.roads == ("icy",)
+        and got.factors == ("mu0",)
+        and got.variants == car.CarConfig().variants
+    )
+    for bad, message in (
+        ({"road": ["dry"]}, "unknown key"),
+        ({"roads": ["mars"]}, "unknown 'mars'"),
+        ({"factors": "tyre"}, "list of names"),
+        ([1], "expected a table"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            car.car_config(bad, quick=False)  # type: ignore[arg-type]
+
+
+# --- the mismatch settings ----------------------------------------------------------------
+
+
+def _base(variant: str = "default-fblpid", road: str = "dry") -> presets.RunSpec:
+    return car.base_spec(variant, road)
+
+
+@pytest.mark.parametrize("variant", [v for v, _ in car.CONTROLLERS])
+def test_mismatch_changes_the_ecu_model_and_not_the_plant(variant: str) -> None:
+    base = _base(variant)
+    spec = dataclasses.replace(
+        base,
+        ecu_mismatch=EcuMismatch(mu0=0.2, gain_factor=1.25, radius_factor=0.97, mass_factor=1.1),
+    )
+    for options in (
+        controller_options(spec),
+        spec_configs(spec, make_car(spec))[1].controller_options,
+    ):
+        model = make_controller(spec.controller, **options).model  # type: ignore[attr-defined]
+        nominal = make_controller(base.controller, **controller_options(base)).model  # type: ignore[attr-defined]
+        assert model.mu0 == 0.2 and nominal.mu0 == 0.85
+        assert model.gain_nm_per_bar == pytest.approx(1.25 * nominal.gain_nm_per_bar)
+        assert model.wheel_radius_m == pytest.approx(0.97 * nominal.wheel_radius_m)
+        assert model.mass_kg == pytest.approx(1.1 * nominal.mass_kg)
+        assert model.wheel_inertia_kg_m2 == nominal.wheel_inertia_kg_m2
+    plant, ideal = make_car(spec), make_car(base)
+    assert (plant.vehicle, plant.actuator, plant.road) == (
+        ideal.vehicle,
+        ideal.actuator,
+        ideal.road,
+    )
+    bus_plant = spec_configs(spec, plant)[0]
+    assert (bus_plant.vehicle, bus_plant.actuator) == (ideal.vehicle, ideal.actuator)
+
+
+def test_burckhardt_changes_the_plant_and_not_the_ecu() -> None:
+    base = _base(road="dry-ice")
+    spec = dataclasses.replace(base, tyre="burckhardt")
+    assert controller_options(spec) == controller_options(base)
+    assert spec_configs(spec, make_car(spec))[1] == spec_configs(base, make_car(base))[1]
+    road = make_car(spec).road
+    dry, ice = road.friction(0.0, 0.0), road.friction(0.0, 20.0)
+    assert isinstance(dry, Burckhardt) and isinstance(ice, Burckhardt)
+    assert isinstance(make_car(base).road.friction(0.0, 20.0), PaperFriction)
+    assert road.starts == make_car(base).road.starts
+
+
+@pytest.mark.parametrize(("mu0", "shape"), list(presets.BURCKHARDT_SHAPES.items()))
+def test_burckhardt_tyre_is_the_published_shape_at_the_paper_level(mu0: float, shape: str) -> None:
+    model = friction_of(mu0, tyre="burckhardt")
+    published = BURCKHARDT_SURFACES[shape]
+    assert isinstance(model, Burckhardt)
+    assert model.peak_mu == pytest.approx(mu0, rel=1e-12)
+    assert (model.c2, model.c4) == (published.c2, published.c4)
+    # the scaled curve is the published one times a constant, at every slip and speed
+    for lam, v in ((0.05, 0.0), (0.2, 10.0), (1.0, 22.2)):
+        assert model.mu(lam, v) == pytest.approx(mu0 / published.peak_mu * published.mu(lam, v))
+        assert model.mu(lam, v) == pytest.approx(model.mu(lam, 0.0) * math.exp(-0.02 * lam * v))
+    if shape == "dry_asphalt":  # the locked wheel keeps 0.65 of the peak (eq. 6: 0.385)
+        assert model.mu(1.0, 0.0) / mu0 == pytest.approx(0.65, abs=0.005)
+
+
+def test_unknown_tyre_or_level_is_an_error() -> None:
+    with pytest.raises(ConfigError, match="unknown tyre"):
+        friction_of(0.85, tyre="slick")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="no Burckhardt shape"):
+        friction_of(0.5, tyre="burckhardt")
+    with pytest.raises(ConfigError, match="gain_factor"):
+        EcuMismatch(gain_factor=0.0)
+
+
+def test_defaults_leave_the_runs_of_the_reproduction_as_they_were(tmp_path: Path) -> None:
+    base = _base("default-fbl", "dry")
+    assert base.key == "default-fbl_dry_tau0.03_can-10ms"
+    assert controller_options(base) == {"mu0": 0.85, "lambda0": 0.2, "kappa_per_s": 50.0}
+    # the ideal cell is the reproduction's core run: same stop to the last bit
+    core = dataclasses.replace(base, group="core")
+    ours, theirs = car.execute(base, 1, tmp_path), core_execute(core, 1, tmp_path)
+    assert ours["stopping_distance_m"] == theirs["stopping_distance_m"]
+    assert ours["limit_distance_m"] == pytest.approx(theirs["limit_distance_m"], rel=1e-12)
+    assert ours["lock_time_s"] == pytest.approx(theirs["lock_fraction"] * theirs["stopping_time_s"])
+
+
+# --- the verdict --------------------------------------------------------------------------
+
+
+def _row(conf: str, variant: str, road: str, ratio: float) -> car.CarRow:
+    return car.CarRow(
+        configuration=conf,
+        factor=conf if conf in ("ideal", "all") else "mismatch",
+        variant=variant,
+        controller=variant,
+        road=road,
+        key=f"{conf}-{variant}-{road}",
+        stopped=True,
+        stopping_distance_m=30.0 * ratio,
+        limit_distance_m=30.0,
+        limit_ratio=ratio,
+        stopping_time_s=3.0,
+        lock_time_s=0.0,
+        chattering_rms_nm=1.0,
+        chattering_fraction=0.01,
+        chattering_tv_per_s=10.0,
+        estimation_rms_m_s=None,
+        estimation_worst_m_s=None,
+    )
+
+
+def _rows(table: dict[str, dict[str, tuple[float, float]]]) -> list[car.CarRow]:
+    """{configuration: {road: (ratio of FBL+PID, ratio of FBL)}} as rows."""
+    return [
+        r
+        for conf, per in table.items()
+        for road, (pid, fbl) in per.items()
+        for r in (_row(conf, "default-fblpid", road, pid), _row(conf, "default-fbl", road, fbl))
+    ]
+
+
+def test_verdict_advantage_survives_and_the_factor_that_erodes_it_most_decides() -> None:
+    rows = _rows(
+        {
+            "ideal": {"dry": (1.0, 1.2), "icy": (1.0, 1.0)},  # +16.7 % on dry, even on icy
+            "tyre": {"dry": (1.1, 1.2), "icy": (1.0, 1.0)},  # +8.3 %: erodes 8.3 points
+            "kb-25": {"dry": (1.0, 1.15), "icy": (1.0, 1.0)},  # +13.0 %: erodes 3.6 points
+            "all": {"dry": (1.1, 1.25), "icy": (1.1, 1.0)},
+        }
+    )
+    (v,) = car.verdict(rows)
+    assert (v["a"], v["b"]) == ("default-fblpid", "default-fbl")
+    assert v["ideal_roads"] == ["dry"] and v["survives"] == "yes" and v["survives_on"] == ["dry"]
+    assert v["gains"]["ideal"]["dry"] == pytest.approx(1.0 - 1.0 / 1.2)
+    assert v["decisive"] == "tyre" and v["flips"] == {}
+    assert v["erosion"]["tyre"] == pytest.approx((1 - 1 / 1.2) - (1 - 1.1 / 1.2))
+    text = report_car.sentence(v, {"tyre": "Burckhardt"})
+    assert "survives a real car**" in text and "**tyre** (Burckhardt)" in text
+
+
+def test_verdict_advantage_lost_names_the_factor_that_ends_it() -> None:
+    rows = _rows(
+        {
+            "ideal": {"dry": (1.0, 1.2), "icy": (1.0, 1.1)},
+            "tyre": {"dry": (1.0, 1.19), "icy": (1.0, 1.09)},
+            "r+3": {"dry": (1.25, 1.2), "icy": (1.0, 1.1)},  # ends the advantage on dry
+            "all": {"dry": (1.3, 1.2), "icy": (1.1, 1.1)},
+        }
+    )
+    (v,) = car.verdict(rows)
+    assert v["survives"] == "no" and v["lost_on"] == ["dry", "icy"] and v["survives_on"] == []
+    assert v["decisive"] == "r+3" and v["flips"] == {"r+3": ["dry"]}
+    assert "does not survive" in report_car.sentence(v, {})
+    in_part = _rows(
+        {
+            "ideal": {"dry": (1.0, 1.2), "icy": (1.0, 1.1)},
+            "all": {"dry": (1.0, 1.2), "icy": (1.1, 1.1)},
+        }
+    )
+    assert car.verdict(in_part)[0]["survives"] == "in part"
+
+
+def test_verdict_without_an_advantage_to_begin_with() -> None:
+    rows = _rows(
+        {"ideal": {"dry": (1.2, 1.2)}, "tyre": {"dry": (1.0, 1.2)}, "all": {"dry": (1.0, 1.2)}}
+    )
+    rows += [_row(c, "rule", "dry", 1.1) for c in ("ideal", "tyre", "all")]
+    over_fbl, over_rule = car.verdict(rows)
+    assert over_fbl["survives"] == "nothing to survive" and over_fbl["ideal_roads"] == []
+    assert over_fbl["erosion"]["tyre"] == pytest.approx(-(1 - 1.0 / 1.2))  # it gains instead
+    assert "no advantage over FBL to survive" in report_car.sentence(over_fbl, {})
+    assert "No single factor lowers the gain" in report_car.sentence(over_fbl, {})
+    assert (over_rule["b"], over_rule["survives"]) == ("rule", "nothing to survive")
+    assert car.outcome(car.MARGIN) == "advantage" and car.outcome(-car.MARGIN) == "disadvantage"
+    assert car.outcome(0.0) == "even"
+
+
+# --- end to end ---------------------------------------------------------------------------
+
+
+def test_small_study_writes_the_section(tmp_path: Path) -> None:
+    config = tmp_path / "small.json"
+    config.write_text(
+        json.dumps(
+            {
+                "roads": ["dry"],
+                "core_variants": ["default-fbl"],
+                "core_timings": ["continuous"],
+                "ablation_variants": [],
+                "real_car": {
+                    "variants": ["default-fbl", "default-fblpid"],
+                    "roads": ["dry"],
+                    "factors": ["tyre", "kb+25"],
+                },
+            }
+        )
+    )
+    out = tmp_path / "out"
+    assert (
+        study.main(["--quick", "--config", str(config), "--out", str(out), "--workers", "1"]) == 0
+    )
+    doc = json.loads((out / "results.json").read_text())
+    assert "real_car" not in doc["config"]
+    section = doc["real_car"]
+    assert [c["name"] for c in section["configurations"]] == ["ideal", "tyre", "kb+25", "all"]
+    rows = car.rows_of(section)
+    assert len(rows) == 8 and all(r.stopped for r in rows)
+    assert [r.key for r in rows if r.configuration == "all"] == [
+        r.key for r in rows if r.configuration == "tyre"
+    ]
+    assert all(r.limit_ratio == r.stopping_distance_m / r.limit_distance_m > 1.0 for r in rows)
+    (v,) = section["verdict"]
+    assert v["gains"]["ideal"]["dry"] == pytest.approx(
+        1.0 - rows[1].limit_ratio / rows[0].limit_ratio
+    )
+    text = (out / "report.md").read_text()
+    assert "## A real car" in text and "### Verdict" in text
+    assert (out / "figures" / "car_distance.png").stat().st_size > 0

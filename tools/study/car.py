@@ -1,0 +1,523 @@
+"""The study's "A real car" section: the matrix of real-car factors, its runs and rows, the verdict.
+
+Every controller of :data:`CONTROLLERS` stops on every road of :data:`ROADS` behind the
+simulated CAN bus (:data:`TIMING`, the fast actuator τ = :data:`TAU_S`) under each
+configuration of :func:`configurations`: the *ideal* car of the paper's reproduction, each
+real-car factor alone (the wheel-speed sensor, the estimated vehicle speed, the valve
+hydraulics, and each model-mismatch case of :data:`MISMATCH_CASES`) and all of them together.
+
+A factor is data: the :class:`tools.common.presets.RunSpec` fields it sets. A factor whose
+fields the run builder does not have (yet) is listed as not available and runs nowhere, so a
+new factor drops in by the fields it names.
+
+Mismatch cases. The tyre (the plant on Burckhardt's model, the ECU on eq. 6) is the mismatch
+every real car has: it goes into *all*. The ECU's μ0 of the other paper surface (it believes
+ice on the dry road and dry on the icy one) is a wrong friction level in both directions; on
+dry→ice the ECU of every configuration already believes dry on the ice after the change. The
+calibration errors kb ±25 %, r ±3 % and m ±10 % each run in both directions: a calibration
+does not know the sign of its error, so *all* takes none of them (picking a sign would pick
+the answer).
+
+The verdict (:func:`verdict`) compares FBL+PID with FBL and with the rule-based ECU by the
+stopping distance ÷ its closed-form limit: the *gain* of FBL+PID over B is 1 − ratio(FBL+PID) ÷
+ratio(B); it is an *advantage* at or above :data:`MARGIN`, a *disadvantage* at or below
+−:data:`MARGIN`, *even* between. The advantage *survives a real car* on a road where it is an
+advantage in the ideal car and still one under *all*. The factor that *decides* it is the single
+factor (a mismatch case counts as one) whose configuration lowers the gain most, on average
+over the roads where the ideal car has the advantage (over all roads when it has none).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plant.actuator import ActuatorParams
+from plant.limits import road_min_stopping_distance_m
+from plant.vehicle import STOP_SPEED_M_S
+from tools.common import metrics
+from tools.common.presets import (
+    ROADS,
+    TIMINGS,
+    V0_KMH,
+    VARIANTS,
+    ConfigError,
+    EcuMismatch,
+    RunSpec,
+)
+from tools.common.runs import make_car, make_road, plant_parameters, run_can, trace_of
+from tools.study import report_chattering
+from tools.study.matrix import _names
+from tools.study.rows import slip_reference
+
+GROUP = "real-car"
+"""The :attr:`RunSpec.group` of the section's runs."""
+
+CONTROLLERS: tuple[tuple[str, str], ...] = (
+    ("default-fbl", "FBL"),
+    ("default-fblpid", "FBL+PID"),
+    ("pi", "PI"),
+    ("rule", "rule-based"),
+    ("no-abs", "no ABS"),
+)
+"""(variant of :data:`tools.common.presets.VARIANTS`, label) of every controller compared."""
+
+ROADS_COMPARED: tuple[str, ...] = ("dry", "icy", "dry-ice")
+"""The roads of the section."""
+
+TIMING = "can-10ms"
+"""The bus of every run: the ECU event-triggered on WHEEL_SPEED every 10 ms."""
+
+TAU_S = ActuatorParams.fast().time_constant_s
+"""The lag actuator's τ [s] (the fast one: the valves of a real car build and dump in tens of
+milliseconds, not in the paper's 0.3 s)."""
+
+MARGIN = 0.01
+"""|gain| below which two controllers' distances count as even (1 %: 0.3 m on dry, 1 m on ice)."""
+
+Settings = Callable[[str], Mapping[str, Any]]
+"""A factor's RunSpec field values for a road."""
+
+
+def _fixed(**fields: Any) -> Settings:
+    return lambda road: fields
+
+
+def other_surface_mu0(road: str) -> float:
+    """μ0 of the paper surface (dry or icy) the road does not start on."""
+    start = ROADS[road][0]
+    return next(mu for mu in (ROADS["dry"][0], ROADS["icy"][0]) if mu != start)
+
+
+@dataclass(frozen=True)
+class Factor:
+    """One real-car factor (or mismatch case) as the RunSpec fields it sets.
+
+    ``name`` is its results key, ``factor`` the factor it belongs to (``sensor``,
+    ``estimation``, ``valves``, ``mismatch``), ``label`` the report's words, ``settings`` the
+    field values per road, ``fields`` the RunSpec fields they need.
+    """
+
+    name: str
+    factor: str
+    label: str
+    settings: Settings
+    fields: tuple[str, ...]
+
+    @property
+    def available(self) -> bool:
+        """True when the run builder has every field the factor sets."""
+        have = {f.name for f in dataclasses.fields(RunSpec)}
+        return set(self.fields) <= have
+
+
+def _factor(name: str, factor: str, label: str, **fields: Any) -> Factor:
+    """A factor setting ``fields`` to the same values on every road."""
+    return Factor(name, factor, label, _fixed(**fields), tuple(fields))
+
+
+SENSOR_FACTORS: tuple[Factor, ...] = (
+    _factor("sensor", "sensor", "tone-wheel wheel-speed sensor", wheel_sensor="tone-wheel"),
+    _factor(
+        "estimation",
+        "estimation",
+        "vehicle speed estimated by the ECU (accelerometer)",
+        vehicle_speed="estimated",
+    ),
+    _factor("valves", "valves", "valve hydraulics", hydraulics="valves"),
+)
+"""The sensing and hydraulics factors of the nodes."""
+
+
+def _mismatch(name: str, label: str, **factors: float) -> Factor:
+    return _factor(name, "mismatch", label, ecu_mismatch=EcuMismatch(**factors))
+
+
+MISMATCH_CASES: tuple[Factor, ...] = (
+    _factor("tyre", "mismatch", "plant on Burckhardt's tyre, ECU on eq. (6)", tyre="burckhardt"),
+    Factor("mu0", "mismatch", "ECU's μ0 of the other surface (ice on dry, dry on ice)",
+           lambda road: {"ecu_mismatch": EcuMismatch(mu0=other_surface_mu0(road))},
+           ("ecu_mismatch",)),
+    _mismatch("kb-25", "ECU's kb −25 %", gain_factor=0.75),
+    _mismatch("kb+25", "ECU's kb +25 %", gain_factor=1.25),
+    _mismatch("r-3", "ECU's r −3 %", radius_factor=0.97),
+    _mismatch("r+3", "ECU's r +3 %", radius_factor=1.03),
+    _mismatch("m-10", "ECU's m −10 %", mass_factor=0.9),
+    _mismatch("m+10", "ECU's m +10 %", mass_factor=1.1),
+)  # fmt: skip
+"""The model-mismatch cases (see the module docstring for the choice)."""
+
+IN_ALL: tuple[str, ...] = ("sensor", "estimation", "valves", "tyre")
+"""The factors *all* combines (those available)."""
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """A set of factors run together: ``ideal`` (none), one factor, or ``all``."""
+
+    name: str
+    label: str
+    parts: tuple[Factor, ...]
+
+    def settings(self, road: str) -> dict[str, Any]:
+        """The RunSpec field values of the configuration on ``road``."""
+        out: dict[str, Any] = {}
+        for part in self.parts:
+            out.update(part.settings(road))
+        return out
+
+    @property
+    def factor(self) -> str:
+        """``ideal``, ``all`` or the factor of its one part."""
+        if self.name in ("ideal", "all"):
+            return self.name
+        return self.parts[0].factor
+
+
+def all_factors() -> tuple[Factor, ...]:
+    """Every factor and mismatch case, available or not."""
+    return SENSOR_FACTORS + MISMATCH_CASES
+
+
+def configurations(names: Sequence[str] | None = None) -> list[Configuration]:
+    """The ideal configuration, each available factor alone, and all together.
+
+    ``names``: keep only these factors (names of :func:`all_factors`); None: every one.
+    *all* combines the available factors of :data:`IN_ALL` among those kept (with one, it is
+    that factor's configuration again and shares its runs); it is left out without any.
+    """
+    factors = [f for f in all_factors() if f.available and (names is None or f.name in names)]
+    out = [Configuration("ideal", "ideal (the paper's car behind the bus)", ())]
+    out += [Configuration(f.name, f.label, (f,)) for f in factors]
+    combined = tuple(f for f in factors if f.name in IN_ALL)
+    if combined:
+        label = " + ".join(f.name for f in combined)
+        out.append(Configuration("all", f"all available together: {label}", combined))
+    return out
+
+
+def unavailable() -> list[Factor]:
+    """The factors the run builder cannot set (yet)."""
+    return [f for f in all_factors() if not f.available]
+
+
+@dataclass(frozen=True)
+class CarConfig:
+    """What the section runs: controllers (variants), roads and factors (None: all)."""
+
+    variants: tuple[str, ...] = tuple(v for v, _ in CONTROLLERS)
+    roads: tuple[str, ...] = ROADS_COMPARED
+    factors: tuple[str, ...] | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """The section's ``config`` in results.json."""
+        return {
+            "variants": list(self.variants),
+            "roads": list(self.roads),
+            "factors": None if self.factors is None else list(self.factors),
+        }
+
+
+QUICK = CarConfig(
+    variants=("default-fbl", "default-fblpid", "rule"), roads=("dry",), factors=("tyre",)
+)
+"""The section under ``--quick``: three controllers on dry, ideal and the tyre mismatch."""
+
+
+def car_config(table: Mapping[str, Any] | None, quick: bool) -> CarConfig:
+    """The section's configuration: the ``real_car`` table of a study config file
+    (``variants``, ``roads``, ``factors``: lists of names) over the default (or --quick) one."""
+    base = QUICK if quick else CarConfig()
+    if table is None:
+        return base
+    if not isinstance(table, Mapping):
+        raise ConfigError("real_car: expected a table")
+    unknown = set(table) - {"variants", "roads", "factors"}
+    if unknown:
+        raise ConfigError(f"real_car: unknown key(s): {', '.join(sorted(unknown))}")
+    known = {
+        "variants": [v for v, _ in CONTROLLERS],
+        "roads": list(ROADS),
+        "factors": [f.name for f in all_factors()],
+    }
+    chosen = {
+        key: tuple(_names({f"real_car.{key}": table[key]}, f"real_car.{key}", dict.fromkeys(names)))
+        for key, names in known.items()
+        if key in table
+    }
+    return dataclasses.replace(base, **chosen)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One (configuration, controller, road) of the matrix and the spec that runs it."""
+
+    configuration: Configuration
+    variant: str
+    road: str
+    spec: RunSpec
+
+
+def base_spec(variant: str, road: str) -> RunSpec:
+    """The ideal run of ``variant`` on ``road`` (:data:`TIMING`, τ = :data:`TAU_S`)."""
+    controller, options = VARIANTS[variant]
+    return RunSpec(GROUP, variant, controller, road, TAU_S, TIMINGS[TIMING], options=options)
+
+
+def build_cells(config: CarConfig) -> list[Cell]:
+    """Every cell of the section, configuration by configuration, road by road."""
+    cells = []
+    for conf in configurations(config.factors):
+        for road in config.roads:
+            for variant in config.variants:
+                spec = dataclasses.replace(base_spec(variant, road), **conf.settings(road))
+                cells.append(Cell(conf, variant, road, spec))
+    return cells
+
+
+def unique_specs(cells: Sequence[Cell]) -> list[RunSpec]:
+    """The cells' specs without repeats (a factor that leaves a run unchanged shares it)."""
+    return list({c.spec.key: c.spec for c in cells}.values())
+
+
+def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
+    """Run ``spec`` on the simulated bus; its measured figures, keyed as :class:`CarRow`'s.
+
+    The distance limit is the closed form on the road the plant drives
+    (:func:`plant.limits.road_min_stopping_distance_m`, each surface at its peak μ: Burckhardt's
+    speed term only lowers μ, so it stays a lower bound). ``out`` is unused (no logs).
+    """
+    del out
+    car = make_car(spec)
+    states, cmd_t, cmd_nm, _frames = run_can(spec, car, seed, None)
+    trace = trace_of(car, states, cmd_t, cmd_nm)
+    row = metrics.run_metrics(trace, slip_reference(trace.t_s))
+    vehicle, _ = plant_parameters(spec)
+    limit = road_min_stopping_distance_m(make_road(spec), vehicle, V0_KMH / 3.6, STOP_SPEED_M_S)
+    distance = float(row["stopping_distance_m"])  # type: ignore[arg-type]
+    t_stop = float(row["stopping_time_s"])  # type: ignore[arg-type]
+    steady = row["chattering_steady"]["torque"]  # type: ignore[index]
+    return {
+        "key": spec.key,
+        "stopped": bool(states[-1].v_m_s <= STOP_SPEED_M_S + 1e-9) and math.isfinite(distance),
+        "stopping_distance_m": distance,
+        "limit_distance_m": limit,
+        "limit_ratio": distance / limit,
+        "stopping_time_s": t_stop,
+        "lock_time_s": float(row["lock_fraction"]) * t_stop,  # type: ignore[arg-type]
+        "chattering_rms_nm": float(steady["rms_hf_hann_nm"]),
+        "chattering_fraction": report_chattering.fraction(row),
+        "chattering_tv_per_s": float(steady["tv_per_s"]),
+        "estimation_rms_m_s": None,
+        "estimation_worst_m_s": None,
+    }
+
+
+@dataclass(frozen=True)
+class CarRow:
+    """One row of the section (results.json ``real_car.rows``).
+
+    ====================  ==========================================================
+    field                 meaning
+    ====================  ==========================================================
+    configuration         ``ideal``, a factor or mismatch case, or ``all``
+    factor                ``ideal``, ``sensor``, ``estimation``, ``valves``,
+                          ``mismatch`` or ``all``
+    variant, controller   the variant (:data:`CONTROLLERS`) and its controller
+    road                  the road (:data:`ROADS_COMPARED`)
+    key                   the run's :attr:`RunSpec.key` (runs are shared by key)
+    stopped               reached 4 km/h within the time limit
+    stopping_distance_m   from 80 km/h to 4 km/h [m]
+    limit_distance_m      the closed-form limit on the plant's road [m]
+    limit_ratio           stopping distance ÷ limit
+    stopping_time_s       [s]
+    lock_time_s           time with λ > 0.9 [s] (lock fraction × stopping time)
+    chattering_rms_nm     steady-window torque RMS above 10 Hz, Hann [Nm]
+    chattering_fraction   that ÷ the window's mean torque (chatters at ≥ 1 %)
+    chattering_tv_per_s   steady-window torque total variation per second [Nm/s]
+    estimation_rms_m_s    RMS of the ECU's vehicle-speed estimate's error [m/s], or None
+                          when the ECU is given the speed
+    estimation_worst_m_s  its largest absolute error [m/s], or None
+    ====================  ==========================================================
+    """
+
+    configuration: str
+    factor: str
+    variant: str
+    controller: str
+    road: str
+    key: str
+    stopped: bool
+    stopping_distance_m: float
+    limit_distance_m: float
+    limit_ratio: float
+    stopping_time_s: float
+    lock_time_s: float
+    chattering_rms_nm: float
+    chattering_fraction: float
+    chattering_tv_per_s: float
+    estimation_rms_m_s: float | None
+    estimation_worst_m_s: float | None
+
+    def as_dict(self) -> dict[str, Any]:
+        """The row as a results.json object."""
+        return dataclasses.asdict(self)
+
+
+def make_rows(cells: Sequence[Cell], measured: Mapping[str, Mapping[str, Any]]) -> list[CarRow]:
+    """The rows of ``cells`` from the runs measured by :func:`execute` (by spec key)."""
+    rows = []
+    for c in cells:
+        m = measured[c.spec.key]
+        rows.append(
+            CarRow(
+                configuration=c.configuration.name,
+                factor=c.configuration.factor,
+                variant=c.variant,
+                controller=c.spec.controller,
+                road=c.road,
+                **{k: m[k] for k in _MEASURED},
+            )
+        )
+    return rows
+
+
+_MEASURED = tuple(
+    f.name
+    for f in dataclasses.fields(CarRow)
+    if f.name not in ("configuration", "factor", "variant", "controller", "road")
+)
+
+
+def _ratio(rows: Sequence[CarRow], configuration: str, variant: str, road: str) -> float | None:
+    for r in rows:
+        if (r.configuration, r.variant, r.road) == (configuration, variant, road):
+            return r.limit_ratio
+    return None
+
+
+def gain(rows: Sequence[CarRow], configuration: str, road: str, a: str, b: str) -> float | None:
+    """1 − ratio(a) ÷ ratio(b) in ``configuration`` on ``road`` (None without both runs)."""
+    ra, rb = (_ratio(rows, configuration, v, road) for v in (a, b))
+    if ra is None or rb is None:
+        return None
+    return 1.0 - ra / rb
+
+
+def outcome(value: float) -> str:
+    """``advantage``, ``disadvantage`` or ``even`` (see :data:`MARGIN`)."""
+    if value >= MARGIN:
+        return "advantage"
+    if value <= -MARGIN:
+        return "disadvantage"
+    return "even"
+
+
+def _mean(values: Sequence[float]) -> float:
+    return float(np.mean(values)) if values else 0.0
+
+
+def compare(rows: Sequence[CarRow], a: str, b: str) -> dict[str, Any]:
+    """The verdict of ``a`` against ``b`` (variants) over the rows (module docstring).
+
+    Returns ``gains`` {configuration: {road: gain}}, ``ideal_roads`` (roads with the advantage
+    in the ideal car), ``survives_on`` / ``lost_on`` (of those, under *all*; both empty
+    without an *all*), ``survives`` (``yes``, ``in part``, ``no``, ``nothing to survive`` or
+    ``not tested``: no *all*), ``decisive`` (the factor lowering the gain most), ``erosion`` {factor:
+    mean loss of gain}, ``flips`` {factor: roads where it alone ends an advantage of the
+    ideal car}.
+    """
+    configs = list(dict.fromkeys(r.configuration for r in rows))
+    roads = list(dict.fromkeys(r.road for r in rows))
+    gains: dict[str, dict[str, float]] = {}
+    for conf in configs:
+        per_road = {road: gain(rows, conf, road, a, b) for road in roads}
+        gains[conf] = {k: g for k, g in per_road.items() if g is not None}
+    ideal = gains.get("ideal", {})
+    ideal_roads = [rd for rd, g in ideal.items() if outcome(g) == "advantage"]
+    final = gains.get("all")
+    survives_on = [
+        rd for rd in ideal_roads if final and outcome(final.get(rd, -1.0)) == "advantage"
+    ]
+    lost_on = [rd for rd in ideal_roads if final is not None and rd not in survives_on]
+    if not ideal_roads:
+        survives = "nothing to survive"
+    elif final is None:
+        survives = "not tested"
+    else:
+        survives = "yes" if not lost_on else "in part" if survives_on else "no"
+    basis = ideal_roads or list(ideal)
+    erosion: dict[str, float] = {}
+    flips: dict[str, list[str]] = {}
+    for conf, by_road in gains.items():
+        if conf in ("ideal", "all"):
+            continue
+        erosion[conf] = _mean([ideal[rd] - by_road[rd] for rd in basis if rd in by_road])
+        ended = [rd for rd in ideal_roads if outcome(by_road.get(rd, -1.0)) != "advantage"]
+        if ended:
+            flips[conf] = ended
+    decisive = max(erosion, key=lambda k: erosion[k]) if erosion else None
+    return {
+        "a": a,
+        "b": b,
+        "gains": gains,
+        "ideal_roads": ideal_roads,
+        "survives_on": survives_on,
+        "lost_on": lost_on,
+        "survives": survives,
+        "decisive": decisive,
+        "erosion": erosion,
+        "flips": flips,
+    }
+
+
+PAIRS: tuple[tuple[str, str], ...] = (
+    ("default-fblpid", "default-fbl"),
+    ("default-fblpid", "rule"),
+)
+"""The comparisons of the verdict: FBL+PID against FBL and against the rule-based ECU."""
+
+
+def verdict(rows: Sequence[CarRow]) -> list[dict[str, Any]]:
+    """:func:`compare` for each pair of :data:`PAIRS` whose controllers both ran."""
+    ran = {r.variant for r in rows}
+    return [compare(rows, a, b) for a, b in PAIRS if a in ran and b in ran]
+
+
+def section_doc(
+    config: CarConfig, cells: Sequence[Cell], measured: Mapping[str, Mapping[str, Any]]
+) -> dict[str, Any]:
+    """The results.json ``real_car`` object: configuration, factors, rows and verdict."""
+    rows = make_rows(cells, measured)
+    confs = list({c.configuration.name: c.configuration for c in cells}.values())
+    return {
+        "config": config.as_dict(),
+        "timing": TIMING,
+        "tau_s": TAU_S,
+        "margin": MARGIN,
+        "configurations": [
+            {
+                "name": c.name,
+                "factor": c.factor,
+                "label": c.label,
+                "parts": [p.name for p in c.parts],
+            }
+            for c in confs
+        ],
+        "unavailable": [
+            {"name": f.name, "label": f.label, "fields": list(f.fields)} for f in unavailable()
+        ],
+        "rows": [r.as_dict() for r in rows],
+        "verdict": verdict(rows),
+    }
+
+
+def rows_of(section: Mapping[str, Any]) -> list[CarRow]:
+    """The typed rows of a results.json ``real_car`` object."""
+    return [CarRow(**r) for r in section["rows"]]
