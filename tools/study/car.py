@@ -429,9 +429,9 @@ def compare(rows: Sequence[CarRow], a: str, b: str) -> dict[str, Any]:
     Returns ``gains`` {configuration: {road: gain}}, ``ideal_roads`` (roads with the advantage
     in the ideal car), ``survives_on`` / ``lost_on`` (of those, under *all*; both empty
     without an *all*), ``survives`` (``yes``, ``in part``, ``no``, ``nothing to survive`` or
-    ``not tested``: no *all*), ``decisive`` (the factor lowering the gain most), ``erosion`` {factor:
-    mean loss of gain}, ``flips`` {factor: roads where it alone ends an advantage of the
-    ideal car}.
+    ``not tested``: no *all*), ``decisive`` (the factor lowering the gain most), ``erosion``
+    {factor: mean loss of gain}, ``flips`` {factor: roads where it alone ends an advantage of
+    the ideal car}.
     """
     configs = list(dict.fromkeys(r.configuration for r in rows))
     roads = list(dict.fromkeys(r.road for r in rows))
