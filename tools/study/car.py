@@ -289,13 +289,17 @@ def unique_specs(cells: Sequence[Cell]) -> list[RunSpec]:
 def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
     """Run ``spec`` on the simulated bus; its measured figures, keyed as :class:`CarRow`'s.
 
+    The estimation error is the one :func:`tools.common.runs.run_can` reports (the ECU's
+    logged reference speed against the plant's true speed), None when the ECU measures it.
+
     The distance limit is the closed form on the road the plant drives
     (:func:`plant.limits.road_min_stopping_distance_m`, each surface at its peak μ: Burckhardt's
     speed term only lowers μ, so it stays a lower bound). ``out`` is unused (no logs).
     """
     del out
     car = make_car(spec)
-    states, cmd_t, cmd_nm, _frames = run_can(spec, car, seed, None)
+    states, cmd_t, cmd_nm, frames = run_can(spec, car, seed, None)
+    estimate = frames.get("speed_estimate")  # only when the ECU estimates the speed
     trace = trace_of(car, states, cmd_t, cmd_nm)
     row = metrics.run_metrics(trace, slip_reference(trace.t_s))
     vehicle, _ = plant_parameters(spec)
@@ -314,8 +318,8 @@ def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
         "chattering_rms_nm": float(steady["rms_hf_hann_nm"]),
         "chattering_fraction": report_chattering.fraction(row),
         "chattering_tv_per_s": float(steady["tv_per_s"]),
-        "estimation_rms_m_s": None,
-        "estimation_worst_m_s": None,
+        "estimation_rms_m_s": None if estimate is None else float(estimate["rms_m_s"]),
+        "estimation_worst_m_s": None if estimate is None else float(estimate["worst_m_s"]),
     }
 
 

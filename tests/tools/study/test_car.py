@@ -290,38 +290,36 @@ def test_verdict_without_an_advantage_to_begin_with() -> None:
 def test_small_study_writes_the_section(tmp_path: Path) -> None:
     config = tmp_path / "small.json"
     config.write_text(
-        json.dumps(
-            {
-                "roads": ["dry"],
-                "core_variants": ["default-fbl"],
-                "core_timings": ["continuous"],
-                "ablation_variants": [],
-                "real_car": {
-                    "variants": ["default-fbl", "default-fblpid"],
-                    "roads": ["dry"],
-                    "factors": ["tyre", "kb+25"],
-                },
-            }
-        )
-    )
+        json.dumps({
+            "roads": ["dry"], "core_variants": ["default-fbl"], "core_timings": ["continuous"],
+            "ablation_variants": [],
+            "real_car": {"variants": ["default-fbl", "default-fblpid"], "roads": ["dry"],
+                         "factors": ["tyre", "kb+25", "estimation"]},
+        })
+    )  # fmt: skip
     out = tmp_path / "out"
-    assert (
-        study.main(["--quick", "--config", str(config), "--out", str(out), "--workers", "1"]) == 0
-    )
+    argv = ["--quick", "--config", str(config), "--out", str(out), "--workers", "1"]
+    assert study.main(argv) == 0
     doc = json.loads((out / "results.json").read_text())
     assert "real_car" not in doc["config"]
     section = doc["real_car"]
-    assert [c["name"] for c in section["configurations"]] == ["ideal", "tyre", "kb+25", "all"]
+    names = [c["name"] for c in section["configurations"]]
+    assert names == ["ideal", "estimation", "tyre", "kb+25", "all"]
+    assert section["configurations"][-1]["parts"] == ["estimation", "tyre"]
     rows = car.rows_of(section)
-    assert len(rows) == 8 and all(r.stopped for r in rows)
-    assert [r.key for r in rows if r.configuration == "all"] == [
-        r.key for r in rows if r.configuration == "tyre"
-    ]
+    assert len(rows) == 10 and all(r.stopped for r in rows)
     assert all(r.limit_ratio == r.stopping_distance_m / r.limit_distance_m > 1.0 for r in rows)
+    for r in rows:  # an estimation error exactly where the ECU estimates the speed
+        estimated = r.configuration in ("estimation", "all")
+        assert (r.estimation_rms_m_s is not None) == estimated
+        if r.estimation_rms_m_s is not None and r.estimation_worst_m_s is not None:
+            assert 0.0 < r.estimation_rms_m_s <= r.estimation_worst_m_s
     (v,) = section["verdict"]
+    ideal = [r for r in rows if r.configuration == "ideal"]
+    assert [r.variant for r in ideal] == ["default-fbl", "default-fblpid"]
     assert v["gains"]["ideal"]["dry"] == pytest.approx(
-        1.0 - rows[1].limit_ratio / rows[0].limit_ratio
+        1.0 - ideal[1].limit_ratio / ideal[0].limit_ratio
     )
     text = (out / "report.md").read_text()
-    assert "## A real car" in text and "### Verdict" in text
+    assert "## A real car" in text and "### Verdict" in text and "est. " in text
     assert (out / "figures" / "car_distance.png").stat().st_size > 0
