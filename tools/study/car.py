@@ -494,6 +494,26 @@ def verdict(rows: Sequence[CarRow]) -> list[dict[str, Any]]:
     return [compare(rows, a, b) for a, b in PAIRS if a in ran and b in ran]
 
 
+RMS_FLOOR_NM = next(f for key, _, f in report_chattering.METRICS if key == "rms_hf_hann_nm")
+"""Torque RMS at or below which a run counts as not chattering (the claim section's floor)."""
+
+
+def chattering_words(rows: Sequence[CarRow], a: str, b: str) -> dict[str, dict[str, str]]:
+    """{configuration: {road: word}}: ``a``'s steady-window torque RMS above 10 Hz against
+    ``b``'s by the claim section's rule (:func:`tools.study.report_chattering.compare`:
+    ``less``, ``more``, ``similar`` within ±10 %, ``both ≈ 0``)."""
+    by = {(r.configuration, r.road, r.variant): r for r in rows}
+    out: dict[str, dict[str, str]] = {}
+    for (conf, road, variant), row in by.items():
+        other = by.get((conf, road, b))
+        if variant == a and other is not None:
+            word = report_chattering.compare(
+                other.chattering_rms_nm, row.chattering_rms_nm, RMS_FLOOR_NM
+            )
+            out.setdefault(conf, {})[road] = word
+    return out
+
+
 def section_doc(
     config: CarConfig, cells: Sequence[Cell], measured: Mapping[str, Mapping[str, Any]]
 ) -> dict[str, Any]:
@@ -519,6 +539,7 @@ def section_doc(
         ],
         "rows": [r.as_dict() for r in rows],
         "verdict": verdict(rows),
+        "chattering": chattering_words(rows, "default-fblpid", "default-fbl"),
     }
 
 

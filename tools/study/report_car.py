@@ -7,11 +7,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from tools.study import report_chattering
 from tools.study.car import CONTROLLERS, CarRow, outcome, rows_of
-
-RMS_FLOOR_NM = next(floor for key, _, floor in report_chattering.METRICS if key == "rms_hf_hann_nm")
-"""Torque RMS at or below which a run counts as not chattering at all (the claim section's)."""
 
 
 def _label(variant: str) -> str:
@@ -79,13 +75,30 @@ def sentence(v: Mapping[str, Any], labels: Mapping[str, str]) -> str:
     return text
 
 
-def _chattering(rows: Sequence[CarRow], conf: str, road: str) -> str:
+def _chattering(section: Mapping[str, Any], rows: Sequence[CarRow], conf: str, road: str) -> str:
+    word = section.get("chattering", {}).get(conf, {}).get(road)
     by = {r.variant: r for r in rows if (r.configuration, r.road) == (conf, road)}
     fbl, pid = by.get("default-fbl"), by.get("default-fblpid")
-    if fbl is None or pid is None:
+    if word is None or fbl is None or pid is None:
         return "–"
-    word = report_chattering.compare(fbl.chattering_rms_nm, pid.chattering_rms_nm, RMS_FLOOR_NM)
     return f"{word} ({pid.chattering_rms_nm:.3g} vs {fbl.chattering_rms_nm:.3g} Nm)"
+
+
+def chattering_sentence(words: Mapping[str, Mapping[str, str]]) -> str:
+    """How often FBL+PID's torque chatters less or more than FBL's, in the ideal car and with
+    the real-car factors."""
+    if not words:
+        return "FBL+PID's chattering against FBL: not compared (either did not run)."
+    parts = []
+    for title, confs in (
+        ("ideal car", ["ideal"]),
+        ("with a real-car factor", [c for c in words if c != "ideal"]),
+    ):
+        cells = [w for c in confs for w in words.get(c, {}).values()]
+        if cells:
+            tally = ", ".join(f"{cells.count(w)} {w}" for w in dict.fromkeys(cells))
+            parts.append(f"{title}: {tally} (of {len(cells)} roads × configurations)")
+    return "FBL+PID's torque chattering against FBL's: " + "; ".join(parts) + "."
 
 
 def _gain_table(section: Mapping[str, Any], rows: Sequence[CarRow]) -> list[str]:
@@ -103,7 +116,7 @@ def _gain_table(section: Mapping[str, Any], rows: Sequence[CarRow]) -> list[str]
             for v in verdicts:
                 g = v["gains"].get(conf, {}).get(road)
                 cells.append("–" if g is None else f"{_pct(g)} ({outcome(g)})")
-            cells.append(_chattering(rows, conf, road))
+            cells.append(_chattering(section, rows, conf, road))
             out.append("| " + " | ".join(cells) + " |")
     return out
 
@@ -172,6 +185,7 @@ def section(doc_section: Mapping[str, Any] | None) -> list[str]:
         "",
     ]
     out += [f"- {sentence(v, labels)}" for v in doc_section["verdict"]]
+    out.append(f"- {chattering_sentence(doc_section.get('chattering', {}))}")
     out += ["", "### Gains", "", *_gain_table(doc_section, rows)]
     out += [
         "",

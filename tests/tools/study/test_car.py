@@ -323,3 +323,19 @@ def test_small_study_writes_the_section(tmp_path: Path) -> None:
     text = (out / "report.md").read_text()
     assert "## A real car" in text and "### Verdict" in text and "est. " in text
     assert (out / "figures" / "car_distance.png").stat().st_size > 0
+
+
+def test_chattering_words_follow_the_claim_sections_rule() -> None:
+    rows = _rows({"ideal": {"dry": (1.0, 1.2), "icy": (1.0, 1.0)}, "tyre": {"dry": (1.0, 1.1)}})
+    louder = [
+        dataclasses.replace(r, chattering_rms_nm=2.0)
+        if (r.variant, r.road, r.configuration) == ("default-fblpid", "dry", "ideal")
+        else r
+        for r in rows
+    ]
+    words = car.chattering_words(louder, "default-fblpid", "default-fbl")
+    assert words == {"ideal": {"dry": "more", "icy": "similar"}, "tyre": {"dry": "similar"}}
+    text = report_car.chattering_sentence(words)
+    assert (
+        "ideal car: 1 more, 1 similar (of 2" in text and "with a real-car factor: 1 similar" in text
+    )
