@@ -1,24 +1,25 @@
-"""The tables every tool shares: roads, actuators, controller variants, timings, run specs.
+"""The tables every tool shares: roads, actuators, controller variants, timings.
 
 One place for the presets the study, the real-bus study, the jitter suite, the benchmarks and
-the plant's command line build their runs from (:mod:`tools.common.runs` builds them): the
-roads of the paper (:data:`ROADS`, changed at :data:`ICE_CHANGE_M` or a given distance), the
-actuators (:data:`ACTUATORS`), the controller variants (:data:`VARIANTS`), the timings of the
-study (:data:`TIMINGS`, :data:`ABLATION_TIMINGS`), the panic stop's constants, the plant's tyre
-models (:data:`TYRES`), how the ECU's model may differ from the plant (:class:`EcuMismatch`) and
-one run of the study (:class:`RunSpec`).
+the plant's command line build their runs from (a :class:`tools.common.stop.Stop` names them,
+:mod:`tools.common.runs` builds them): the roads of the paper (:data:`ROADS`, built by
+:func:`make_road_of`), the actuators (:data:`ACTUATORS`), the controller variants
+(:data:`VARIANTS`), the timings of the study (:data:`TIMINGS`, :data:`ABLATION_TIMINGS`), the
+panic stop's constants, the plant's tyre models (:data:`TYRES`, :func:`friction_of`) and how the
+ECU's model may differ from the plant's (:class:`EcuMismatch`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 from plant.actuator import ActuatorParams
-from plant.hydraulics import Authority
-from plant.instruments import Hydraulics, VehicleSpeedSource, WheelSensor
+from plant.road import Road, constant
+from plant.road import step as road_step
+from plant.tyre import BURCKHARDT_SURFACES, Burckhardt, FrictionModel, PaperFriction
 
 V0_KMH = 80.0
 DEFAULT_LAMBDA0 = 0.2
@@ -35,20 +36,23 @@ ROADS: dict[str, tuple[float, float | None]] = {
 """Road name -> (μ0 at the start, μ0 after the change of surface or None): the paper's
 surfaces. The study changes at :data:`ICE_CHANGE_M`, the jitter suite halfway through the
 closed-form dry stop, the plant's command line at ``--change-m``
-(:func:`tools.common.runs.make_road_of` builds each)."""
+(:func:`make_road_of` builds each)."""
 
 ACTUATORS: dict[str, Callable[[], ActuatorParams]] = {
     "fast": ActuatorParams.fast,
     "table2": ActuatorParams.table2,
 }
 """Actuator presets by name (:mod:`plant.actuator`): τ = 0.03 s, and Table 2's τ = 0.3 s."""
+ACTUATOR_TAU = {name: preset().time_constant_s for name, preset in ACTUATORS.items()}
+"""Time constant [s] of each actuator preset."""
+
 
 Tyre = Literal["paper", "burckhardt"]
 TYRES: tuple[Tyre, ...] = ("paper", "burckhardt")
 """The plant's tyre model: ``paper``, eq. (6) corrected (what the ECU's model is, so the ECU
 knows the tyre exactly); ``burckhardt``, Burckhardt's eq. (5) with its speed term
 (:class:`plant.tyre.Burckhardt`) in the shape of :data:`BURCKHARDT_SHAPES`, scaled to the
-surface's μ0 (:func:`tools.common.runs.friction_of` builds either)."""
+surface's μ0 (:func:`friction_of` builds either)."""
 
 BURCKHARDT_SHAPES: dict[float, str] = {0.85: "dry_asphalt", 0.2: "snow"}
 """μ0 of a paper surface -> the Burckhardt coefficient set (:data:`plant.tyre.BURCKHARDT_SURFACES`)
@@ -107,6 +111,52 @@ class EcuMismatch:
 NO_MISMATCH = EcuMismatch()
 """The ECU's model equal to the plant's."""
 
+
+def friction_of(
+    mu0: float, lambda0: float = DEFAULT_LAMBDA0, tyre: Tyre = "paper"
+) -> FrictionModel:
+    """The plant's friction model of a surface of peak ``mu0`` (:data:`TYRES`).
+
+    ``paper``: eq. (6) corrected with slip optimum ``lambda0``. ``burckhardt``: the Burckhardt
+    set of :data:`BURCKHARDT_SHAPES` for ``mu0`` with c1 and c3 multiplied by μ0 ÷ the set's
+    own peak, so that its peak at v = 0 is ``mu0`` (the set's peak slip and speed term are its
+    own; ``lambda0`` is not used).
+
+    Raises
+    ------
+    ConfigError
+        An unknown tyre, or a μ0 without a Burckhardt shape.
+    """
+    if tyre == "paper":
+        return PaperFriction(mu0=mu0, lambda0=lambda0)
+    if tyre != "burckhardt":
+        raise ConfigError(f"unknown tyre {tyre!r}; known: {', '.join(TYRES)}")
+    shape = BURCKHARDT_SHAPES.get(mu0)
+    if shape is None:
+        known = ", ".join(f"{m:g}" for m in BURCKHARDT_SHAPES)
+        raise ConfigError(f"no Burckhardt shape for μ0 = {mu0:g}; known: {known}")
+    base = BURCKHARDT_SURFACES[shape]
+    scale = mu0 / base.peak_mu
+    return Burckhardt(base.c1 * scale, base.c2, base.c3 * scale, base.c4)
+
+
+def make_road_of(
+    road_name: str,
+    lambda0: float = DEFAULT_LAMBDA0,
+    change_m: float = ICE_CHANGE_M,
+    *,
+    tyre: Tyre = "paper",
+) -> Road:
+    """The plant's road ``road_name`` of :data:`ROADS`: slip optimum ``lambda0``, the surface
+    changing ``change_m`` into the stop (by distance) if it changes, each surface on the tyre
+    model ``tyre`` (:func:`friction_of`)."""
+    first, after = ROADS[road_name]
+    model = friction_of(first, lambda0, tyre)
+    if after is None:
+        return constant(model)
+    return road_step(model, friction_of(after, lambda0, tyre), change_m, "distance")
+
+
 PLANT_STEP_S = 1e-3
 """The plant's integration step of every simulated run [s]."""
 MAX_RUN_S = 30.0
@@ -114,20 +164,21 @@ MAX_RUN_S = 30.0
 DRIVER_PRESSURE_BAR = 150.0
 """A panic stop from t = 0 (a step): 150 bar × 10 Nm/bar > 1200 Nm, the driver cap never binds."""
 
-VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
-    "default-fbl": ("fbl", {}),
-    "default-fblpid": ("fblpid", {}),
-    "printed-eq12": ("fbl", {"slip_model": "printed"}),
-    "structure-b": ("fblpid", {"structure": "virtual"}),
-    "structure-c": ("fblpid", {"structure": "both"}),
-    "antiwindup": ("fblpid", {"anti_windup": "clamping"}),
-    "no-abs": ("none", {}),
-    "pi": ("pi", {}),
-    "rule": ("rule", {}),
-    "estimated-fbl": ("fbl", {"friction": "estimated"}),
-    "estimated-fblpid": ("fblpid", {"friction": "estimated"}),
+VARIANTS: dict[str, dict[str, Any]] = {
+    "default-fbl": {"controller": "fbl"},
+    "default-fblpid": {"controller": "fblpid"},
+    "printed-eq12": {"controller": "fbl", "options": {"slip_model": "printed"}},
+    "structure-b": {"controller": "fblpid", "options": {"structure": "virtual"}},
+    "structure-c": {"controller": "fblpid", "options": {"structure": "both"}},
+    "antiwindup": {"controller": "fblpid", "options": {"anti_windup": "clamping"}},
+    "no-abs": {"controller": "none"},
+    "pi": {"controller": "pi"},
+    "rule": {"controller": "rule"},
+    "estimated-fbl": {"controller": "fbl", "friction": "estimated"},
+    "estimated-fblpid": {"controller": "fblpid", "friction": "estimated"},
 }
-"""Variant name -> (controller, make_controller options)."""
+"""Variant name -> its fields of a :class:`tools.common.stop.Stop` (controller, friction
+knowledge, further make_controller options)."""
 
 
 class ConfigError(ValueError):
@@ -220,72 +271,3 @@ ABLATION_TIMINGS: dict[str, TimingSpec] = {
 """The direct loop at each bus period: exact (``zoh-``) and DBC-quantised (``zohq-``)."""
 
 ALL_TIMINGS: dict[str, TimingSpec] = {**TIMINGS, **ABLATION_TIMINGS}
-
-
-@dataclass(frozen=True, slots=True)
-class RunSpec:
-    """One run of the study (see the module docstring)."""
-
-    group: str
-    variant: str
-    controller: str
-    road: str
-    tau_s: float
-    timing: TimingSpec
-    lambda0: float = DEFAULT_LAMBDA0
-    kappa: float = DEFAULT_KAPPA
-    options: Mapping[str, Any] = field(default_factory=dict)
-    log: bool = False
-    hydraulics_authority: Authority = "conventional"
-    #: SecOC on the simulated bus (a key per run, :func:`vbus.secoc_store.run_key`); the
-    #: physics is the same as without, only the frames' bytes 4-7 and their cost differ.
-    secoc: bool = False
-    #: The real-car options (:mod:`plant.instruments`), on the simulated bus only: the
-    #: plant's wheel-speed sensor, whether plant and ECU measure or estimate the vehicle
-    #: speed (both nodes alike), and the plant's hydraulics. The defaults are the paper's.
-    wheel_sensor: WheelSensor = "ideal"
-    vehicle_speed: VehicleSpeedSource = "measured"
-    hydraulics: Hydraulics = "lag"
-    #: The plant's tyre model (:data:`TYRES`); the ECU's stays eq. (6).
-    tyre: Tyre = "paper"
-    #: How the ECU's model differs from the plant's (:class:`EcuMismatch`).
-    ecu_mismatch: EcuMismatch = NO_MISMATCH
-
-    def __post_init__(self) -> None:
-        real_car = self.real_car_suffix
-        if real_car and not self.timing.on_bus:
-            raise ConfigError(
-                f"{real_car.strip('_')}: the wheel sensor, speed estimation and valve "
-                "hydraulics are node options, for timings on the simulated bus only"
-            )
-
-    @property
-    def real_car_suffix(self) -> str:
-        """The non-default real-car options as a key suffix ('' at the defaults)."""
-        extra = ""
-        if self.wheel_sensor != "ideal":
-            extra += f"_ws-{self.wheel_sensor}"
-        if self.vehicle_speed != "measured":
-            extra += f"_v-{self.vehicle_speed}"
-        if self.hydraulics != "lag":
-            extra += f"_hyd-{self.hydraulics}"
-        return extra
-
-    @property
-    def mu0(self) -> float:
-        """μ0 at the start of the stop."""
-        return ROADS[self.road][0]
-
-    @property
-    def key(self) -> str:
-        """A unique, file-name-safe name."""
-        extra = ""
-        if self.lambda0 != DEFAULT_LAMBDA0:
-            extra += f"_l0-{self.lambda0:g}"
-        if self.kappa != DEFAULT_KAPPA:
-            extra += f"_k-{self.kappa:g}"
-        if self.tyre != "paper":
-            extra += f"_tyre-{self.tyre}"
-        extra += self.ecu_mismatch.key
-        extra += self.real_car_suffix
-        return f"{self.variant}_{self.road}_tau{self.tau_s:g}_{self.timing.name}{extra}"

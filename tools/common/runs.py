@@ -1,11 +1,12 @@
 """Building and running a stop: road, car, plant and ECU nodes, the simulated bus, the direct loop.
 
-The one way every tool builds a run. :func:`make_road_of` and :func:`make_car` build the
-physics from :mod:`tools.common.presets`; :func:`stop_nodes` the plant and ECU nodes (with
-SecOC on a key; a study run's configurations: :func:`spec_configs`), :func:`stop_simulation`
-the simulated bus that hosts them and :func:`run_stop` runs it to the end of the stop.
+The one way every tool builds a run. A :class:`tools.common.stop.Stop` builds its own physics
+(road, car, controller options); :func:`panic_stop_config` and :func:`stop_ecu_config` the
+plant's and the ECU's configurations, :func:`stop_nodes` the plant and ECU nodes (with SecOC on
+a key; a study run's configurations: :func:`spec_configs`), :func:`stop_simulation` the
+simulated bus that hosts them and :func:`run_stop` runs it to the end of the stop.
 :func:`run_continuous` and :func:`run_can` are a study run spec's two ways
-(:class:`tools.common.presets.RunSpec`):
+(:class:`tools.common.stop.RunSpec`):
 
 ``continuous`` runs the controller at the plant's step on exact measurements (the paper's
 setting, :mod:`tools.common.direct_loop`). The ablation timings (``zoh-``/``zohq-``) run the same
@@ -26,31 +27,15 @@ import numpy as np
 from dbc import load_database
 from dbc.codec import Codec
 from dbc.secoc import SecOcContext
-from ecu.control import Measurement, make_controller
+from ecu.control import Measurement
 from ecu.node import EcuConfig, EcuNode
-from plant.actuator import ActuatorParams
 from plant.driver import PanicStop
 from plant.node import PlantConfig, PlantNode, TraceSample
-from plant.params import VehicleParams
-from plant.road import Road, constant
-from plant.road import step as road_step
-from plant.tyre import BURCKHARDT_SURFACES, Burckhardt, FrictionModel, PaperFriction
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
 from tools.common import metrics
 from tools.common.direct_loop import SampleAndHold, run_direct_loop
-from tools.common.presets import (
-    BURCKHARDT_SHAPES,
-    DEFAULT_LAMBDA0,
-    DRIVER_PRESSURE_BAR,
-    ICE_CHANGE_M,
-    MAX_RUN_S,
-    PLANT_STEP_S,
-    ROADS,
-    ConfigError,
-    EcuMismatch,
-    RunSpec,
-    Tyre,
-)
+from tools.common.presets import DRIVER_PRESSURE_BAR, MAX_RUN_S, PLANT_STEP_S
+from tools.common.stop import RunSpec, Stop
 from vbus.log import write_log
 from vbus.node import Node
 from vbus.presets import profile_from_dict
@@ -75,97 +60,6 @@ BACKGROUND_IDS = _background_ids()
 ours, the second sits between BRAKE_PRESSURE_CMD and WHEEL_SPEED, the third between
 WHEEL_SPEED and BRAKE_DEMAND, the rest lose to the control loop's frames. None is a DBC id
 (`vbus.timing.BusProfile` rejects those)."""
-
-
-def make_road(spec: RunSpec) -> Road:
-    """The plant's road of ``spec`` (dry→ice changes at :data:`ICE_CHANGE_M`), its tyre's."""
-    return make_road_of(spec.road, spec.lambda0, tyre=spec.tyre)
-
-
-def friction_of(
-    mu0: float, lambda0: float = DEFAULT_LAMBDA0, tyre: Tyre = "paper"
-) -> FrictionModel:
-    """The plant's friction model of a surface of peak ``mu0``
-    (:data:`tools.common.presets.TYRES`).
-
-    ``paper``: eq. (6) corrected with slip optimum ``lambda0``. ``burckhardt``: the Burckhardt
-    set of :data:`tools.common.presets.BURCKHARDT_SHAPES` for ``mu0`` with c1 and c3 multiplied
-    by μ0 ÷ the set's own peak, so that its peak at v = 0 is ``mu0`` (the set's peak slip and
-    speed term are its own; ``lambda0`` is not used).
-
-    Raises
-    ------
-    ConfigError
-        An unknown tyre, or a μ0 without a Burckhardt shape.
-    """
-    if tyre == "paper":
-        return PaperFriction(mu0=mu0, lambda0=lambda0)
-    if tyre != "burckhardt":
-        raise ConfigError(f"unknown tyre {tyre!r}; known: paper, burckhardt")
-    shape = BURCKHARDT_SHAPES.get(mu0)
-    if shape is None:
-        known = ", ".join(f"{m:g}" for m in BURCKHARDT_SHAPES)
-        raise ConfigError(f"no Burckhardt shape for μ0 = {mu0:g}; known: {known}")
-    base = BURCKHARDT_SURFACES[shape]
-    scale = mu0 / base.peak_mu
-    return Burckhardt(base.c1 * scale, base.c2, base.c3 * scale, base.c4)
-
-
-def make_road_of(
-    road_name: str,
-    lambda0: float = DEFAULT_LAMBDA0,
-    change_m: float = ICE_CHANGE_M,
-    *,
-    tyre: Tyre = "paper",
-) -> Road:
-    """The plant's road ``road_name`` of :data:`tools.common.presets.ROADS`: slip optimum
-    ``lambda0``, the surface changing ``change_m`` into the stop (by distance) if it changes,
-    each surface on the tyre model ``tyre`` (:func:`friction_of`)."""
-    first, after = ROADS[road_name]
-    model = friction_of(first, lambda0, tyre)
-    if after is None:
-        return constant(model)
-    return road_step(model, friction_of(after, lambda0, tyre), change_m, "distance")
-
-
-def plant_parameters(spec: RunSpec) -> tuple[VehicleParams, ActuatorParams]:
-    """The plant's vehicle (Table 2) and actuator (the spec's τ) of ``spec``."""
-    return VehicleParams(), ActuatorParams(time_constant_s=spec.tau_s)
-
-
-def make_car(spec: RunSpec) -> QuarterCar:
-    """Quarter car of Table 2 with the spec's actuator and road."""
-    return QuarterCar(*plant_parameters(spec), make_road(spec))
-
-
-def ecu_model_options(
-    mismatch: EcuMismatch, vehicle: VehicleParams, actuator: ActuatorParams
-) -> dict[str, float]:
-    """The ECU model's parameters that ``mismatch`` sets apart from the plant's
-    (``vehicle``, ``actuator``): each factor other than 1 times the plant's value, keyed as
-    the :class:`ecu.model.NominalModel` field it sets (none for no mismatch)."""
-    out: dict[str, float] = {}
-    for option, factor, plant_value in (
-        ("gain_nm_per_bar", mismatch.gain_factor, actuator.gain_nm_per_bar),
-        ("wheel_radius_m", mismatch.radius_factor, vehicle.wheel_radius_m),
-        ("mass_kg", mismatch.mass_factor, vehicle.mass_kg),
-    ):
-        if factor != 1.0:
-            out[option] = factor * plant_value
-    return out
-
-
-def controller_options(spec: RunSpec) -> dict[str, Any]:
-    """make_controller options: the ECU's nominal μ0/λ0 (start of the road, or the mismatch's
-    μ0), κ, the mismatch's model parameters (:func:`ecu_model_options`), the variant's."""
-    mismatch = spec.ecu_mismatch
-    mu0 = spec.mu0 if mismatch.mu0 is None else mismatch.mu0
-    opts: dict[str, Any] = {"mu0": mu0, "lambda0": spec.lambda0}
-    if spec.controller in ("fbl", "fblpid"):
-        opts["kappa_per_s"] = spec.kappa
-    opts.update(ecu_model_options(mismatch, *plant_parameters(spec)))
-    opts.update(spec.options)
-    return opts
 
 
 @cache
@@ -206,8 +100,8 @@ def run_continuous(spec: RunSpec) -> tuple[list[State], list[float], list[float]
     Returns the plant states (the last one at the 4 km/h crossing), and the command times and
     torques (kb·Pb clipped to 1200 Nm, held until the next one).
     """
-    car = make_car(spec)
-    ctrl = make_controller(spec.controller, **controller_options(spec))
+    car = spec.stop.car()
+    ctrl = spec.stop.make_controller()
     if not spec.timing.continuous:
         every = round(spec.timing.period_s / PLANT_STEP_S)
         measure: Callable[[Measurement], Measurement] = (
@@ -290,27 +184,43 @@ def stop_nodes(
     return plant, ecu
 
 
+def stop_ecu_config(stop: Stop, **options: Any) -> EcuConfig:
+    """Our ECU in ``stop``: its controller with its options and the stop's vehicle-speed
+    source; ``options``: further :class:`ecu.node.EcuConfig` fields (trigger, period,
+    timeouts).
+
+    Raises
+    ------
+    ValueError
+        The stop's ECU is not ours (``controller`` None).
+    """
+    if stop.controller is None:
+        raise ValueError("no controller of ours to configure (the ECU is not ours)")
+    return EcuConfig(
+        controller=stop.controller,
+        controller_options=stop.controller_options(),
+        vehicle_speed=stop.vehicle_speed,
+        **options,
+    )
+
+
 def spec_configs(spec: RunSpec, car: QuarterCar) -> tuple[PlantConfig, EcuConfig]:
     """The plant and ECU of a study run on the bus (for :func:`stop_nodes`): ``car``'s panic
     stop and the spec's controller, event-triggered, at the spec's ``WHEEL_SPEED`` period,
     with the spec's wheel sensor, vehicle-speed source (the same on both nodes) and
     hydraulics."""
     period_ns = round(spec.timing.period_s * 1e9)
+    stop = spec.stop
     plant_config = panic_stop_config(
         car,
         period_ns,
-        hydraulics_authority=spec.hydraulics_authority,
-        wheel_sensor=spec.wheel_sensor,
-        vehicle_speed=spec.vehicle_speed,
-        hydraulics=spec.hydraulics,
+        initial_speed_m_s=stop.speed_m_s,
+        hydraulics_authority=stop.hydraulics_authority,
+        wheel_sensor=stop.wheel_sensor,
+        vehicle_speed=stop.vehicle_speed,
+        hydraulics=stop.hydraulics,
     )
-    ecu_config = EcuConfig(
-        controller=spec.controller,
-        controller_options=controller_options(spec),
-        trigger="event",
-        wheel_speed_period_ns=period_ns,
-        vehicle_speed=spec.vehicle_speed,
-    )
+    ecu_config = stop_ecu_config(stop, trigger="event", wheel_speed_period_ns=period_ns)
     return plant_config, ecu_config
 
 
@@ -367,7 +277,7 @@ def run_can(
     """ECU and plant nodes on the simulated bus; returns states, commands and frame counts."""
     samples: list[TraceSample] = []
     codec = Codec()
-    key = run_key(f"{seed}:{spec.key}") if spec.secoc else None
+    key = run_key(f"{seed}:{spec.key}") if spec.stop.secoc else None
     plant, ecu = stop_nodes(*spec_configs(spec, car), codec, secoc_key=key, trace=samples.append)
     profile = timing_profile(spec, seed)
     sim = stop_simulation(profile, codec, plant, ecu, ecu_processing_ns=profile.ecu.processing_ns)
@@ -387,7 +297,7 @@ def run_can(
         frames["speed_estimate"] = dict(
             zip(("rms_m_s", "worst_m_s", "samples"), estimate, strict=True)
         )
-    if spec.secoc:
+    if spec.stop.secoc:
         frames["auth_rejected"] = ecu.auth_failures + plant.rejected["auth"]
     return states, cmd_t[: len(states)], cmd_nm[: len(states)], frames
 

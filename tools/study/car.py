@@ -6,9 +6,9 @@ configuration of :func:`configurations`: the *ideal* car of the paper's reproduc
 real-car factor alone (the wheel-speed sensor, the estimated vehicle speed, the valve
 hydraulics, and each model-mismatch case of :data:`MISMATCH_CASES`) and all of them together.
 
-A factor is data: the :class:`tools.common.presets.RunSpec` fields it sets. A factor whose
-fields the run builder does not have (yet) is listed as not available and runs nowhere, so a
-new factor drops in by the fields it names.
+A factor is data: the :class:`tools.common.stop.Stop` fields it sets. A factor whose fields the
+stop does not have (yet) is listed as not available and runs nowhere, so a new factor drops in
+by the fields it names.
 
 Mismatch cases. The tyre (the plant on Burckhardt's model, the ECU on eq. 6) is the mismatch
 every real car has: it goes into *all*. The ECU's μ0 of the other paper surface (it believes
@@ -38,26 +38,27 @@ from typing import Any
 
 import numpy as np
 
-from plant.actuator import ActuatorParams
 from plant.limits import road_min_stopping_distance_m
+from plant.params import VehicleParams
 from plant.vehicle import STOP_SPEED_M_S
 from tools.common import metrics
 from tools.common.presets import (
+    ACTUATOR_TAU,
+    ICE_CHANGE_M,
     ROADS,
     TIMINGS,
-    V0_KMH,
     VARIANTS,
     ConfigError,
     EcuMismatch,
-    RunSpec,
 )
-from tools.common.runs import make_car, make_road, plant_parameters, run_can, trace_of
+from tools.common.runs import run_can, trace_of
+from tools.common.stop import RunSpec, Stop
 from tools.study import report_chattering
-from tools.study.matrix import _names
+from tools.study.matrix import config_names
 from tools.study.rows import slip_reference
 
 GROUP = "real-car"
-"""The :attr:`RunSpec.group` of the section's runs."""
+"""The :attr:`tools.common.stop.RunSpec.group` of the section's runs."""
 
 CONTROLLERS: tuple[tuple[str, str], ...] = (
     ("default-fbl", "FBL"),
@@ -74,7 +75,7 @@ ROADS_COMPARED: tuple[str, ...] = ("dry", "icy", "dry-ice")
 TIMING = "can-10ms"
 """The bus of every run: the ECU event-triggered on WHEEL_SPEED every 10 ms."""
 
-TAU_S = ActuatorParams.fast().time_constant_s
+TAU_S = ACTUATOR_TAU["fast"]
 """The lag actuator's τ [s] (the fast one: the valves of a real car build and dump in tens of
 milliseconds, not in the paper's 0.3 s)."""
 
@@ -82,7 +83,7 @@ MARGIN = 0.01
 """|gain| below which two controllers' distances count as even (1 %: 0.3 m on dry, 1 m on ice)."""
 
 Settings = Callable[[str], Mapping[str, Any]]
-"""A factor's RunSpec field values for a road."""
+"""A factor's Stop field values for a road."""
 
 
 def _fixed(**fields: Any) -> Settings:
@@ -97,11 +98,12 @@ def other_surface_mu0(road: str) -> float:
 
 @dataclass(frozen=True)
 class Factor:
-    """One real-car factor (or mismatch case) as the RunSpec fields it sets.
+    """One real-car factor (or mismatch case) as the :class:`tools.common.stop.Stop` fields it
+    sets.
 
     ``name`` is its results key, ``factor`` the factor it belongs to (``sensor``,
     ``estimation``, ``valves``, ``mismatch``), ``label`` the report's words, ``settings`` the
-    field values per road, ``fields`` the RunSpec fields they need.
+    field values per road, ``fields`` the Stop fields they need.
     """
 
     name: str
@@ -112,8 +114,8 @@ class Factor:
 
     @property
     def available(self) -> bool:
-        """True when the run builder has every field the factor sets."""
-        have = {f.name for f in dataclasses.fields(RunSpec)}
+        """True when a stop has every field the factor sets."""
+        have = {f.name for f in dataclasses.fields(Stop)}
         return set(self.fields) <= have
 
 
@@ -166,7 +168,7 @@ class Configuration:
     parts: tuple[Factor, ...]
 
     def settings(self, road: str) -> dict[str, Any]:
-        """The RunSpec field values of the configuration on ``road``."""
+        """The Stop field values of the configuration on ``road``."""
         out: dict[str, Any] = {}
         for part in self.parts:
             out.update(part.settings(road))
@@ -203,7 +205,7 @@ def configurations(names: Sequence[str] | None = None) -> list[Configuration]:
 
 
 def unavailable() -> list[Factor]:
-    """The factors the run builder cannot set (yet)."""
+    """The factors a stop cannot set (yet)."""
     return [f for f in all_factors() if not f.available]
 
 
@@ -247,7 +249,9 @@ def car_config(table: Mapping[str, Any] | None, quick: bool) -> CarConfig:
         "factors": [f.name for f in all_factors()],
     }
     chosen = {
-        key: tuple(_names({f"real_car.{key}": table[key]}, f"real_car.{key}", dict.fromkeys(names)))
+        key: tuple(
+            config_names({f"real_car.{key}": table[key]}, f"real_car.{key}", dict.fromkeys(names))
+        )
         for key, names in known.items()
         if key in table
     }
@@ -265,9 +269,10 @@ class Cell:
 
 
 def base_spec(variant: str, road: str) -> RunSpec:
-    """The ideal run of ``variant`` on ``road`` (:data:`TIMING`, τ = :data:`TAU_S`)."""
-    controller, options = VARIANTS[variant]
-    return RunSpec(GROUP, variant, controller, road, TAU_S, TIMINGS[TIMING], options=options)
+    """The ideal run of ``variant`` on ``road`` (:data:`TIMING`, τ = :data:`TAU_S`, the road
+    changing where the reproduction's does)."""
+    stop = Stop(**VARIANTS[variant], road=road, tau_s=TAU_S, change_m=ICE_CHANGE_M)
+    return RunSpec(GROUP, variant, stop, TIMINGS[TIMING])
 
 
 def build_cells(config: CarConfig) -> list[Cell]:
@@ -276,8 +281,9 @@ def build_cells(config: CarConfig) -> list[Cell]:
     for conf in configurations(config.factors):
         for road in config.roads:
             for variant in config.variants:
-                spec = dataclasses.replace(base_spec(variant, road), **conf.settings(road))
-                cells.append(Cell(conf, variant, road, spec))
+                base = base_spec(variant, road)
+                stop = dataclasses.replace(base.stop, **conf.settings(road))
+                cells.append(Cell(conf, variant, road, dataclasses.replace(base, stop=stop)))
     return cells
 
 
@@ -297,13 +303,14 @@ def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
     speed term only lowers μ, so it stays a lower bound). ``out`` is unused (no logs).
     """
     del out
-    car = make_car(spec)
+    car = spec.stop.car()
     states, cmd_t, cmd_nm, frames = run_can(spec, car, seed, None)
     estimate = frames.get("speed_estimate")  # only when the ECU estimates the speed
     trace = trace_of(car, states, cmd_t, cmd_nm)
     row = metrics.run_metrics(trace, slip_reference(trace.t_s))
-    vehicle, _ = plant_parameters(spec)
-    limit = road_min_stopping_distance_m(make_road(spec), vehicle, V0_KMH / 3.6, STOP_SPEED_M_S)
+    limit = road_min_stopping_distance_m(
+        spec.stop.road_model(), VehicleParams(), spec.stop.speed_m_s, STOP_SPEED_M_S
+    )
     distance = float(row["stopping_distance_m"])  # type: ignore[arg-type]
     t_stop = float(row["stopping_time_s"])  # type: ignore[arg-type]
     steady = row["chattering_steady"]["torque"]  # type: ignore[index]
@@ -335,7 +342,7 @@ class CarRow:
                           ``mismatch`` or ``all``
     variant, controller   the variant (:data:`CONTROLLERS`) and its controller
     road                  the road (:data:`ROADS_COMPARED`)
-    key                   the run's :attr:`RunSpec.key` (runs are shared by key)
+    key                   the run's RunSpec key (runs are shared by key)
     stopped               reached 4 km/h within the time limit
     stopping_distance_m   from 80 km/h to 4 km/h [m]
     limit_distance_m      the closed-form limit on the plant's road [m]
@@ -384,7 +391,7 @@ def make_rows(cells: Sequence[Cell], measured: Mapping[str, Mapping[str, Any]]) 
                 configuration=c.configuration.name,
                 factor=c.configuration.factor,
                 variant=c.variant,
-                controller=c.spec.controller,
+                controller=str(c.spec.stop.controller),
                 road=c.road,
                 **{k: m[k] for k in _MEASURED},
             )

@@ -22,7 +22,8 @@ WHEEL_RADIUS_M = 0.3
 CONTROLLERS = (("fbl", "FBL"), ("fblpid", "FBL+PID"))
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -32,7 +33,7 @@ def _pyplot() -> Any:
 
 
 def _trace_figure(traces: Mapping[str, Mapping[str, list[float]]], title: str, path: Path) -> None:
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 2, figsize=(11, 9), sharex="col")
     for col, (ctrl, label) in enumerate(CONTROLLERS):
         tr = traces.get(ctrl)
@@ -104,7 +105,7 @@ def _points(
 
 def _timing_figure(rows: Sequence[Mapping[str, Any]], tau: float, path: Path) -> bool:
     """Rows per road (dry, icy): steady-window torque RMS above 10 Hz (log) and distance."""
-    plt = _pyplot()
+    plt = pyplot()
     roads = [rd for rd in ("dry", "icy") if any(r["road"] == rd for r in rows)]
     if not roads:
         return False

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from tools.study.car import CONTROLLERS, rows_of
-from tools.study.figures import _pyplot
+from tools.study.figures import pyplot
 
 LOCKED_S = 0.1
 """Lock time [s] above which a bar is hatched."""
@@ -33,7 +33,7 @@ def _distance_figure(section: Mapping[str, Any], path: Path) -> bool:
     variants = list(dict.fromkeys(r.variant for r in rows))
     if not rows:
         return False
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(len(roads), 1, figsize=(12, 3.2 * len(roads)), squeeze=False)
     width = 0.8 / max(len(variants), 1)
     x = np.arange(len(confs))
@@ -69,7 +69,7 @@ def _gain_figure(section: Mapping[str, Any], path: Path) -> bool:
     verdicts = section["verdict"]
     if not verdicts:
         return False
-    plt = _pyplot()
+    plt = pyplot()
     confs = [c["name"] for c in section["configurations"]]
     margin = float(section["margin"])
     fig, axes = plt.subplots(1, len(verdicts), figsize=(6.5 * len(verdicts), 3.6), squeeze=False)

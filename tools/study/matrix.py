@@ -35,12 +35,13 @@ from tools.common.presets import (
     ALL_TIMINGS,
     DEFAULT_KAPPA,
     DEFAULT_LAMBDA0,
+    ICE_CHANGE_M,
     ROADS,
     TIMINGS,
     VARIANTS,
     ConfigError,
-    RunSpec,
 )
+from tools.common.stop import RunSpec, Stop
 
 __all__ = [
     "DEFAULT_CONFIG",
@@ -98,7 +99,8 @@ QUICK_CONFIG: dict[str, Any] = {
 }
 
 
-def _names(config: Mapping[str, Any], key: str, known: Mapping[str, Any]) -> list[str]:
+def config_names(config: Mapping[str, Any], key: str, known: Mapping[str, Any]) -> list[str]:
+    """``config[key]``: a list of names, each one of ``known`` (else :class:`ConfigError`)."""
     values = config[key]
     if not isinstance(values, list) or not all(isinstance(v, str) for v in values):
         raise ConfigError(f"{key}: expected a list of names")
@@ -124,9 +126,9 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
     if unknown:
         raise ConfigError(f"unknown config key(s): {', '.join(sorted(unknown))}")
     cfg = {**DEFAULT_CONFIG, **config}
-    roads = _names(cfg, "roads", ROADS)
+    roads = config_names(cfg, "roads", ROADS)
     taus = _numbers(cfg, "tau_s")
-    logged = set(_names(cfg, "log_timings", TIMINGS))
+    logged = set(config_names(cfg, "log_timings", TIMINGS))
     authority = cfg["hydraulics_authority"]
     if authority not in AUTHORITIES:
         raise ConfigError(f"hydraulics_authority: expected one of {', '.join(AUTHORITIES)}")
@@ -141,35 +143,34 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
         lambda0: float = DEFAULT_LAMBDA0,
         kappa: float = DEFAULT_KAPPA,
     ) -> None:
-        controller, options = VARIANTS[variant]
         is_log = group == "core" and timing in logged and road != "dry-ice" and tau == taus[0]
-        spec = RunSpec(group, variant, controller, road, tau, ALL_TIMINGS[timing],
-                       lambda0=lambda0, kappa=kappa, options=options, log=is_log,
-                       hydraulics_authority=authority)  # fmt: skip
+        stop = Stop(**VARIANTS[variant], road=road, tau_s=tau, lambda0=lambda0, kappa=kappa,
+                    change_m=ICE_CHANGE_M, hydraulics_authority=authority)  # fmt: skip
+        spec = RunSpec(group, variant, stop, ALL_TIMINGS[timing], log=is_log)
         specs.setdefault(spec.key, spec)
 
-    for variant in _names(cfg, "core_variants", VARIANTS):
+    for variant in config_names(cfg, "core_variants", VARIANTS):
         for road in roads:
             for tau in taus:
-                for timing in _names(cfg, "core_timings", TIMINGS):
+                for timing in config_names(cfg, "core_timings", TIMINGS):
                     add("core", variant, road, tau, timing)
-    for variant in _names(cfg, "extra_variants", VARIANTS):
+    for variant in config_names(cfg, "extra_variants", VARIANTS):
         for road in roads:
             for tau in taus:
-                for timing in _names(cfg, "extra_timings", TIMINGS):
+                for timing in config_names(cfg, "extra_timings", TIMINGS):
                     add("variant", variant, road, tau, timing)
     for variant in ("default-fbl", "default-fblpid"):
-        for road in _names(cfg, "sensitivity_roads", ROADS):
+        for road in config_names(cfg, "sensitivity_roads", ROADS):
             for tau in _numbers(cfg, "sensitivity_tau_s"):
                 for lam in _numbers(cfg, "lambda0"):
                     add("sensitivity", variant, road, tau, "continuous", lambda0=lam)
                 for kap in _numbers(cfg, "kappa"):
                     add("sensitivity", variant, road, tau, "continuous", kappa=kap)
     for group, kind in (("ablation", ABLATION_TIMINGS), ("estimated", TIMINGS)):
-        for variant in _names(cfg, f"{group}_variants", VARIANTS):
-            for road in _names(cfg, f"{group}_roads", ROADS):
+        for variant in config_names(cfg, f"{group}_variants", VARIANTS):
+            for road in config_names(cfg, f"{group}_roads", ROADS):
                 for tau in taus:
-                    for timing in _names(cfg, f"{group}_timings", kind):
+                    for timing in config_names(cfg, f"{group}_timings", kind):
                         add(group, variant, road, tau, timing)
     return list(specs.values())
 

@@ -7,12 +7,13 @@ import pytest
 from plant.limits import road_min_stopping_distance_m
 from plant.vehicle import STOP_SPEED_M_S
 from tools.common import runs
-from tools.common.presets import TIMINGS, ConfigError, RunSpec
+from tools.common.presets import ICE_CHANGE_M, TIMINGS, ConfigError
+from tools.common.stop import RunSpec, Stop
 
 
 def spec_of(**options: str) -> RunSpec:
-    return RunSpec("real-car", "default-fblpid", "fblpid", "dry", 0.03, TIMINGS["can-10ms"],
-                   **options)  # type: ignore[arg-type]  # fmt: skip
+    stop = Stop(controller="fblpid", road="dry", tau_s=0.03, change_m=ICE_CHANGE_M, **options)  # type: ignore[arg-type]
+    return RunSpec("real-car", "default-fblpid", stop, TIMINGS["can-10ms"])
 
 
 def test_defaults_keep_the_key_and_options_name_it() -> None:
@@ -20,7 +21,7 @@ def test_defaults_keep_the_key_and_options_name_it() -> None:
     assert plain.key == "default-fblpid_dry_tau0.03_can-10ms"
     real = spec_of(wheel_sensor="tone-wheel", vehicle_speed="estimated", hydraulics="valves")
     assert real.key == plain.key + "_ws-tone-wheel_v-estimated_hyd-valves"
-    plant_cfg, ecu_cfg = runs.spec_configs(real, runs.make_car(real))
+    plant_cfg, ecu_cfg = runs.spec_configs(real, real.stop.car())
     assert (plant_cfg.wheel_sensor, plant_cfg.vehicle_speed, plant_cfg.hydraulics) == (
         "tone-wheel", "estimated", "valves")  # fmt: skip
     assert ecu_cfg.vehicle_speed == "estimated"
@@ -28,7 +29,7 @@ def test_defaults_keep_the_key_and_options_name_it() -> None:
 
 def test_node_options_need_the_bus() -> None:
     with pytest.raises(ConfigError, match="simulated bus"):
-        RunSpec("g", "v", "fbl", "dry", 0.03, TIMINGS["continuous"], hydraulics="valves")
+        RunSpec("g", "v", Stop(controller="fbl", hydraulics="valves"), TIMINGS["continuous"])
 
 
 def test_real_car_dry_stop_completes_with_its_estimate_logged() -> None:
@@ -37,7 +38,7 @@ def test_real_car_dry_stop_completes_with_its_estimate_logged() -> None:
     estimate error is computed from the log (measured: RMS 0.09 m/s, worst 0.2 m/s; stated
     tolerance: RMS below 0.3 m/s, worst below 0.6 m/s on a dry stop)."""
     spec = spec_of(wheel_sensor="tone-wheel", vehicle_speed="estimated", hydraulics="valves")
-    car = runs.make_car(spec)
+    car = spec.stop.car()
     states, _, _, frames = runs.run_can(spec, car, 1, None)
     limit = road_min_stopping_distance_m(car.road, car.vehicle, states[0].v_m_s, STOP_SPEED_M_S)
     distance = states[-1].distance_m
@@ -51,5 +52,5 @@ def test_real_car_dry_stop_completes_with_its_estimate_logged() -> None:
 
 def test_default_run_logs_no_estimate() -> None:
     spec = spec_of()
-    _, _, _, frames = runs.run_can(spec, runs.make_car(spec), 1, None)
+    _, _, _, frames = runs.run_can(spec, spec.stop.car(), 1, None)
     assert "speed_estimate" not in frames

@@ -12,14 +12,10 @@ import pytest
 from ecu.control import make_controller
 from plant.tyre import BURCKHARDT_SURFACES, Burckhardt, PaperFriction
 from tools.common import presets
-from tools.common.presets import ConfigError, EcuMismatch
-from tools.common.runs import (
-    controller_options,
-    friction_of,
-    make_car,
-    spec_configs,
-)
-from tools.study import car, report_car
+from tools.common.presets import ConfigError, EcuMismatch, friction_of
+from tools.common.runs import spec_configs
+from tools.common.stop import RunSpec
+from tools.study import car, matrix, report_car
 from tools.study import cli as study
 from tools.study.rows import execute as core_execute
 
@@ -43,27 +39,44 @@ def test_matrix_has_every_controller_road_and_available_configuration() -> None:
     for c in cells:
         assert c.spec.group == car.GROUP
         assert c.spec.timing.name == car.TIMING and c.spec.timing.on_bus
-        assert c.spec.tau_s == presets.ActuatorParams.fast().time_constant_s
-        assert (c.spec.controller, dict(c.spec.options)) == presets.VARIANTS[c.variant]
-    ideal = [c for c in cells if c.configuration.name == "ideal"]
-    assert all(c.spec.tyre == "paper" and c.spec.ecu_mismatch == EcuMismatch() for c in ideal)
+        assert c.spec.stop.tau_s == presets.ActuatorParams.fast().time_constant_s
+        variant = presets.VARIANTS[c.variant]
+        assert c.spec.stop.controller == variant["controller"]
+        assert dict(c.spec.stop.options) == variant.get("options", {})
+    ideal = [c.spec.stop for c in cells if c.configuration.name == "ideal"]
+    assert all(s.tyre == "paper" and s.ecu_mismatch == EcuMismatch() for s in ideal)
+    assert all(s.real_car_suffix == "" for s in ideal)
     assert {c.variant for c in cells} == {v for v, _ in car.CONTROLLERS}
     assert {c.road for c in cells} == {"dry", "icy", "dry-ice"}
 
 
 def test_each_mismatch_case_sets_its_own_field() -> None:
     cells = car.build_cells(car.CarConfig())
-    assert _cell(cells, "tyre", "default-fbl", "icy").spec.tyre == "burckhardt"
+    assert _cell(cells, "tyre", "default-fbl", "icy").spec.stop.tyre == "burckhardt"
     # the ECU believes the other surface: ice on dry, dry on ice, ice on dry->ice
     mu = {
-        road: _cell(cells, "mu0", "rule", road).spec.ecu_mismatch.mu0
+        road: _cell(cells, "mu0", "rule", road).spec.stop.ecu_mismatch.mu0
         for road in ("dry", "icy", "dry-ice")
     }
     assert mu == {"dry": 0.2, "icy": 0.85, "dry-ice": 0.2}
-    kb = _cell(cells, "kb-25", "pi", "dry").spec
+    kb = _cell(cells, "kb-25", "pi", "dry").spec.stop
     assert kb.ecu_mismatch == EcuMismatch(gain_factor=0.75) and kb.tyre == "paper"
-    assert _cell(cells, "r+3", "default-fblpid", "dry").spec.ecu_mismatch.radius_factor == 1.03
-    assert _cell(cells, "m-10", "default-fblpid", "dry").spec.ecu_mismatch.mass_factor == 0.9
+    assert _cell(cells, "r+3", "default-fblpid", "dry").spec.stop.ecu_mismatch.radius_factor == 1.03
+    assert _cell(cells, "m-10", "default-fblpid", "dry").spec.stop.ecu_mismatch.mass_factor == 0.9
+    sensed = _cell(cells, "sensor", "rule", "icy").spec.stop
+    assert (sensed.wheel_sensor, sensed.vehicle_speed, sensed.hydraulics) == (
+        "tone-wheel",
+        "measured",
+        "lag",
+    )
+    both = _cell(cells, "all", "rule", "icy").spec.stop
+    assert (both.wheel_sensor, both.vehicle_speed, both.hydraulics, both.tyre) == (
+        "tone-wheel",
+        "estimated",
+        "valves",
+        "burckhardt",
+    )
+    assert both.ecu_mismatch == EcuMismatch()
     # no two cells share a run, but "all" of a single available factor shares that factor's
     keys = [c.spec.key for c in cells if c.configuration.name != "all"]
     assert len(set(keys)) == len(keys)
@@ -113,29 +126,27 @@ def test_section_config_errors() -> None:
 # --- the mismatch settings ----------------------------------------------------------------
 
 
-def _base(variant: str = "default-fblpid", road: str = "dry") -> presets.RunSpec:
+def _base(variant: str = "default-fblpid", road: str = "dry") -> RunSpec:
     return car.base_spec(variant, road)
 
 
 @pytest.mark.parametrize("variant", [v for v, _ in car.CONTROLLERS])
 def test_mismatch_changes_the_ecu_model_and_not_the_plant(variant: str) -> None:
     base = _base(variant)
-    spec = dataclasses.replace(
-        base,
-        ecu_mismatch=EcuMismatch(mu0=0.2, gain_factor=1.25, radius_factor=0.97, mass_factor=1.1),
-    )
+    mismatch = EcuMismatch(mu0=0.2, gain_factor=1.25, radius_factor=0.97, mass_factor=1.1)
+    spec = dataclasses.replace(base, stop=dataclasses.replace(base.stop, ecu_mismatch=mismatch))
     for options in (
-        controller_options(spec),
-        spec_configs(spec, make_car(spec))[1].controller_options,
+        spec.stop.controller_options(),
+        spec_configs(spec, spec.stop.car())[1].controller_options,
     ):
-        model = make_controller(spec.controller, **options).model  # type: ignore[attr-defined]
-        nominal = make_controller(base.controller, **controller_options(base)).model  # type: ignore[attr-defined]
+        model = make_controller(str(spec.stop.controller), **options).model  # type: ignore[attr-defined]
+        nominal = base.stop.make_controller().model  # type: ignore[attr-defined]
         assert model.mu0 == 0.2 and nominal.mu0 == 0.85
         assert model.gain_nm_per_bar == pytest.approx(1.25 * nominal.gain_nm_per_bar)
         assert model.wheel_radius_m == pytest.approx(0.97 * nominal.wheel_radius_m)
         assert model.mass_kg == pytest.approx(1.1 * nominal.mass_kg)
         assert model.wheel_inertia_kg_m2 == nominal.wheel_inertia_kg_m2
-    plant, ideal = make_car(spec), make_car(base)
+    plant, ideal = spec.stop.car(), base.stop.car()
     assert (plant.vehicle, plant.actuator, plant.road) == (
         ideal.vehicle,
         ideal.actuator,
@@ -147,14 +158,14 @@ def test_mismatch_changes_the_ecu_model_and_not_the_plant(variant: str) -> None:
 
 def test_burckhardt_changes_the_plant_and_not_the_ecu() -> None:
     base = _base(road="dry-ice")
-    spec = dataclasses.replace(base, tyre="burckhardt")
-    assert controller_options(spec) == controller_options(base)
-    assert spec_configs(spec, make_car(spec))[1] == spec_configs(base, make_car(base))[1]
-    road = make_car(spec).road
+    spec = dataclasses.replace(base, stop=dataclasses.replace(base.stop, tyre="burckhardt"))
+    assert spec.stop.controller_options() == base.stop.controller_options()
+    assert spec_configs(spec, spec.stop.car())[1] == spec_configs(base, base.stop.car())[1]
+    road = spec.stop.car().road
     dry, ice = road.friction(0.0, 0.0), road.friction(0.0, 20.0)
     assert isinstance(dry, Burckhardt) and isinstance(ice, Burckhardt)
-    assert isinstance(make_car(base).road.friction(0.0, 20.0), PaperFriction)
-    assert road.starts == make_car(base).road.starts
+    assert isinstance(base.stop.car().road.friction(0.0, 20.0), PaperFriction)
+    assert road.starts == base.stop.car().road.starts
 
 
 @pytest.mark.parametrize(("mu0", "shape"), list(presets.BURCKHARDT_SHAPES.items()))
@@ -184,9 +195,9 @@ def test_unknown_tyre_or_level_is_an_error() -> None:
 def test_defaults_leave_the_runs_of_the_reproduction_as_they_were(tmp_path: Path) -> None:
     base = _base("default-fbl", "dry")
     assert base.key == "default-fbl_dry_tau0.03_can-10ms"
-    assert controller_options(base) == {"mu0": 0.85, "lambda0": 0.2, "kappa_per_s": 50.0}
-    # the ideal cell is the reproduction's core run: same stop to the last bit
-    core = dataclasses.replace(base, group="core")
+    # the ideal cell is the reproduction's core run: the same stop, to the last bit
+    (core,) = [s for s in matrix.build_matrix(matrix.DEFAULT_CONFIG) if s.key == base.key]
+    assert core.group == "core" and core.stop == base.stop and core.timing == base.timing
     ours, theirs = car.execute(base, 1, tmp_path), core_execute(core, 1, tmp_path)
     assert ours["stopping_distance_m"] == theirs["stopping_distance_m"]
     assert ours["limit_distance_m"] == pytest.approx(theirs["limit_distance_m"], rel=1e-12)
