@@ -1,6 +1,6 @@
 """The study's "A real car" section: the matrix of real-car factors, its runs and rows, the verdict.
 
-Every controller of :data:`CONTROLLERS` stops on every road of :data:`ROADS` behind the
+Every controller of :data:`CONTROLLERS` stops on every road of :data:`ROADS_COMPARED` behind the
 simulated CAN bus (:data:`TIMING`, the fast actuator τ = :data:`TAU_S`) under each
 configuration of :func:`configurations`: the *ideal* car of the paper's reproduction, each
 real-car factor alone (the wheel-speed sensor, the estimated vehicle speed, the valve
