@@ -62,6 +62,17 @@ def scenario_dict(stop: Stop) -> dict[str, Any]:
         "actuator": stop.actuator,
         "friction": stop.friction,
         "hydraulics": stop.hydraulics_authority,
+        # The real-car options only where set (the suite's JSON stays what it was without);
+        # "hydraulics" is already the authority, so the model is "hydraulics_model".
+        **(
+            {
+                "wheel_sensor": stop.wheel_sensor,
+                "vehicle_speed": stop.vehicle_speed,
+                "hydraulics_model": stop.hydraulics,
+            }
+            if stop.real_car
+            else {}
+        ),
     }
 
 
@@ -189,6 +200,7 @@ def _key(s: Stop, p: Perturbation, extra: str = "") -> str:
         base += f"_{s.friction}"
     if s.hydraulics_authority != "conventional":
         base += f"_{s.hydraulics_authority}"
+    base += s.real_car_suffix
     if p.latency_ms != _DEFAULT.latency_ms:
         base += f"_L{p.latency_ms:g}"
     if p.loss != _DEFAULT.loss:
@@ -299,6 +311,7 @@ def plant_config(case: Case) -> PlantConfig:
         initial_speed_m_s=s.speed_m_s,
         driver=PanicStop(),
         hydraulics_authority=s.hydraulics_authority,
+        **s.real_car_options(),
         wheel_speed_period_ns=case.perturbation.period_ns,
         max_duration_ns=round(MAX_RUN_S * 1e9),
     )

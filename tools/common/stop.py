@@ -18,14 +18,7 @@ from typing import Any
 from ecu.control import Controller, make_controller
 from plant.actuator import ActuatorParams
 from plant.hydraulics import AUTHORITIES, Authority
-from plant.instruments import (
-    HYDRAULICS,
-    VEHICLE_SPEED_SOURCES,
-    WHEEL_SENSORS,
-    Hydraulics,
-    VehicleSpeedSource,
-    WheelSensor,
-)
+from plant.instruments import Hydraulics, VehicleSpeedSource, WheelSensor, option_problem
 from plant.limits import min_stopping_distance_m
 from plant.params import VehicleParams
 from plant.road import Road
@@ -38,7 +31,6 @@ from tools.common.presets import (
     ROADS,
     TYRES,
     V0_KMH,
-    ConfigError,
     EcuMismatch,
     TimingSpec,
     Tyre,
@@ -99,10 +91,10 @@ class Stop:
         SecOC on BRAKE_PRESSURE_CMD and BRAKE_DEMAND (in simulated time with a key per run,
         :func:`vbus.secoc_store.run_key`): the physics is the same as without.
     wheel_sensor, vehicle_speed, hydraulics
-        The real-car options of the nodes (:mod:`plant.instruments`), on the simulated bus
-        only: the plant's wheel-speed sensor, whether plant and ECU measure or estimate the
-        vehicle speed (both nodes alike), and the plant's hydraulics. The defaults are the
-        paper's.
+        The real-car options of the nodes (:mod:`plant.instruments`): the plant's wheel-speed
+        sensor (``ideal``, ``tone-wheel``), whether plant and ECU measure or estimate the
+        vehicle speed (``measured``, ``estimated``; both nodes alike) and the plant's
+        hydraulics (``lag``, ``valves``). Node options: they need the nodes on a bus.
     tyre
         The plant's tyre model (:data:`tools.common.presets.TYRES`); the ECU's stays eq. (6).
     ecu_mismatch
@@ -145,37 +137,18 @@ class Stop:
             )
         if self.change_m is not None and not self.change_m >= 0.0:
             raise ValueError(f"change_m must not be negative, got {self.change_m}")
+        problem = option_problem(
+            self.wheel_sensor, self.vehicle_speed, self.hydraulics, self.hydraulics_authority
+        )
+        if problem is not None:
+            raise ValueError(problem)
         clash = _SET_BY_STOP.intersection(self.options)
         if clash:
             raise ValueError(f"options {', '.join(sorted(clash))}: set by the stop's own fields")
-        for name, value, known in (
-            ("wheel_sensor", self.wheel_sensor, WHEEL_SENSORS),
-            ("vehicle_speed", self.vehicle_speed, VEHICLE_SPEED_SOURCES),
-            ("hydraulics", self.hydraulics, HYDRAULICS),
-            ("tyre", self.tyre, TYRES),
-        ):
-            if value not in known:
-                raise ValueError(f"unknown {name} {value!r}; known: {', '.join(known)}")
+        if self.tyre not in TYRES:
+            raise ValueError(f"unknown tyre {self.tyre!r}; known: {', '.join(TYRES)}")
         if not isinstance(self.ecu_mismatch, EcuMismatch):
             raise ValueError("ecu_mismatch must be an EcuMismatch")
-
-    @property
-    def real_car_suffix(self) -> str:
-        """The non-default node options as a key suffix ('' at the defaults)."""
-        extra = ""
-        if self.wheel_sensor != "ideal":
-            extra += f"_ws-{self.wheel_sensor}"
-        if self.vehicle_speed != "measured":
-            extra += f"_v-{self.vehicle_speed}"
-        if self.hydraulics != "lag":
-            extra += f"_hyd-{self.hydraulics}"
-        return extra
-
-    @property
-    def mismatch_suffix(self) -> str:
-        """The non-default tyre and ECU mismatch as a key suffix ('' at the defaults)."""
-        extra = "" if self.tyre == "paper" else f"_tyre-{self.tyre}"
-        return extra + self.ecu_mismatch.key
 
     @property
     def mu0(self) -> float:
@@ -215,6 +188,39 @@ class Stop:
             "speed": f"{self.speed_kmh:g}kmh",
         }
         return "_".join(parts[name] for name in names)
+
+    @property
+    def real_car(self) -> bool:
+        """True if any real-car option differs from the paper's idealisation."""
+        return bool(self.real_car_suffix)
+
+    @property
+    def real_car_suffix(self) -> str:
+        """The non-default real-car options as a key suffix (``_ws-…``, ``_v-…``, ``_hyd-…``;
+        '' at the defaults, so every existing key stays what it is)."""
+        extra = ""
+        if self.wheel_sensor != "ideal":
+            extra += f"_ws-{self.wheel_sensor}"
+        if self.vehicle_speed != "measured":
+            extra += f"_v-{self.vehicle_speed}"
+        if self.hydraulics != "lag":
+            extra += f"_hyd-{self.hydraulics}"
+        return extra
+
+    @property
+    def mismatch_suffix(self) -> str:
+        """The non-default tyre and ECU mismatch as a key suffix ('' at the defaults)."""
+        extra = "" if self.tyre == "paper" else f"_tyre-{self.tyre}"
+        return extra + self.ecu_mismatch.key
+
+    def real_car_options(self) -> dict[str, Any]:
+        """The real-car fields of :class:`plant.node.PlantConfig` (the ECU's,
+        ``vehicle_speed``, is set by :func:`tools.common.runs.stop_ecu_config`)."""
+        return {
+            "wheel_sensor": self.wheel_sensor,
+            "vehicle_speed": self.vehicle_speed,
+            "hydraulics": self.hydraulics,
+        }
 
     def road_model(self) -> Road:
         """The plant's road."""
@@ -293,17 +299,15 @@ class RunSpec:
     log: bool = False
 
     def __post_init__(self) -> None:
-        real_car = self.stop.real_car_suffix
-        if real_car and not self.timing.on_bus:
-            raise ConfigError(
-                f"{real_car.strip('_')}: the wheel sensor, speed estimation and valve "
-                "hydraulics are node options, for timings on the simulated bus only"
+        if self.stop.real_car and not self.timing.on_bus:
+            raise ValueError(
+                f"{self.stop.real_car_suffix.strip('_')}: the wheel sensor, speed estimation and "
+                f"valve hydraulics are node options; timing {self.timing.name} runs no nodes"
             )
 
     @property
     def key(self) -> str:
-        """A unique, file-name-safe name (the defaults of a stop's later settings add nothing,
-        so that the keys of the runs before them stay what they were)."""
+        """A unique, file-name-safe name."""
         stop = self.stop
         extra = ""
         if stop.lambda0 != DEFAULT_LAMBDA0:

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from plant.hydraulics import AUTHORITIES
+from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign import attacks as attack_suite
 from tools.campaign import runner as jitter_campaign
 from tools.campaign.attacks import ATTACK_KINDS, AttackCase, attack_cases
@@ -144,6 +145,26 @@ def build_parser() -> argparse.ArgumentParser:
         help="the plant's hydraulics: conventional (default: the wheel pressure never exceeds "
         "the driver's) or brake-by-wire (the ECU's command even above it)",
     )
+    p.add_argument(
+        "--wheel-sensor",
+        choices=WHEEL_SENSORS,
+        default="ideal",
+        help="the plant's wheel-speed sensor: ideal (default) or tone-wheel (edge timing)",
+    )
+    p.add_argument(
+        "--vehicle-speed",
+        choices=VEHICLE_SPEED_SOURCES,
+        default="measured",
+        help="measured (default: the ECU is told the true speed) or estimated (the plant sends "
+        "an accelerometer, our ECU estimates the speed; an ECU on the bus must do the same)",
+    )
+    p.add_argument(
+        "--hydraulics",
+        choices=HYDRAULICS,
+        default="lag",
+        help="the plant's hydraulics model: lag (default, --actuator) or valves (inlet/outlet "
+        "valve modulator, conventional authority only)",
+    )
     # Defaults None: with --target bus either flag is an error, the ECU there is not ours.
     p.add_argument(
         "--friction",
@@ -238,7 +259,9 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
     speeds = args.speeds or list(ATTACK_SPEEDS_KMH if attacks else DEFAULT_SPEEDS_KMH)
     scenarios = [
         Stop(road=r, speed_kmh=v, controller=controller, tau_s=ACTUATOR_TAU[args.actuator],
-             friction=friction, hydraulics_authority=args.hydraulics_authority)
+             friction=friction, hydraulics_authority=args.hydraulics_authority,
+             wheel_sensor=args.wheel_sensor, vehicle_speed=args.vehicle_speed,
+             hydraulics=args.hydraulics)
         for r in roads
         for v in speeds
     ]  # fmt: skip

@@ -7,12 +7,12 @@ import pytest
 from plant.limits import road_min_stopping_distance_m
 from plant.vehicle import STOP_SPEED_M_S
 from tools.common import runs
-from tools.common.presets import ICE_CHANGE_M, TIMINGS, ConfigError
+from tools.common.presets import TIMINGS
 from tools.common.stop import RunSpec, Stop
 
 
 def spec_of(**options: str) -> RunSpec:
-    stop = Stop(controller="fblpid", road="dry", tau_s=0.03, change_m=ICE_CHANGE_M, **options)  # type: ignore[arg-type]
+    stop = Stop(road="dry", controller="fblpid", tau_s=0.03, **options)  # type: ignore[arg-type]
     return RunSpec("real-car", "default-fblpid", stop, TIMINGS["can-10ms"])
 
 
@@ -28,8 +28,12 @@ def test_defaults_keep_the_key_and_options_name_it() -> None:
 
 
 def test_node_options_need_the_bus() -> None:
-    with pytest.raises(ConfigError, match="simulated bus"):
-        RunSpec("g", "v", Stop(controller="fbl", hydraulics="valves"), TIMINGS["continuous"])
+    with pytest.raises(ValueError, match="runs no nodes"):
+        RunSpec("g", "v", Stop(hydraulics="valves"), TIMINGS["continuous"])
+    with pytest.raises(ValueError, match="conventional"):
+        Stop(hydraulics="valves", hydraulics_authority="brake-by-wire")
+    with pytest.raises(ValueError, match="wheel_sensor must be one of"):
+        Stop(wheel_sensor="hall")  # type: ignore[arg-type]
 
 
 def test_real_car_dry_stop_completes_with_its_estimate_logged() -> None:
