@@ -24,7 +24,8 @@ ratio(B); it is an *advantage* at or above :data:`MARGIN`, a *disadvantage* at o
 −:data:`MARGIN`, *even* between. The advantage *survives a real car* on a road where it is an
 advantage in the ideal car and still one under *all*. The factor that *decides* it is the single
 factor (a mismatch case counts as one) whose configuration lowers the gain most, on average
-over the roads where the ideal car has the advantage (over all roads when it has none).
+over the roads where the ideal car has the advantage (over all roads when it has none). A road
+without an advantage in the ideal car where *all* makes FBL+PID worse is named beside.
 """
 
 from __future__ import annotations
@@ -439,7 +440,8 @@ def compare(rows: Sequence[CarRow], a: str, b: str) -> dict[str, Any]:
 
     Returns ``gains`` {configuration: {road: gain}}, ``ideal_roads`` (roads with the advantage
     in the ideal car), ``survives_on`` / ``lost_on`` (of those, under *all*; both empty
-    without an *all*), ``survives`` (``yes``, ``in part``, ``no``, ``nothing to survive`` or
+    without an *all*), ``worse_on`` (the other roads, where *all* turns it into a
+    disadvantage), ``survives`` (``yes``, ``in part``, ``no``, ``nothing to survive`` or
     ``not tested``: no *all*), ``decisive`` (the factor lowering the gain most), ``erosion``
     {factor: mean loss of gain}, ``flips`` {factor: roads where it alone ends an advantage of
     the ideal car}.
@@ -457,6 +459,8 @@ def compare(rows: Sequence[CarRow], a: str, b: str) -> dict[str, Any]:
         rd for rd in ideal_roads if final and outcome(final.get(rd, -1.0)) == "advantage"
     ]
     lost_on = [rd for rd in ideal_roads if final is not None and rd not in survives_on]
+    worse_on = [rd for rd, g in (final or {}).items()
+                if rd not in ideal_roads and outcome(g) == "disadvantage"]  # fmt: skip
     if not ideal_roads:
         survives = "nothing to survive"
     elif final is None:
@@ -481,6 +485,7 @@ def compare(rows: Sequence[CarRow], a: str, b: str) -> dict[str, Any]:
         "ideal_roads": ideal_roads,
         "survives_on": survives_on,
         "lost_on": lost_on,
+        "worse_on": worse_on,
         "survives": survives,
         "decisive": decisive,
         "erosion": erosion,

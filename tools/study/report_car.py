@@ -52,6 +52,9 @@ def sentence(v: Mapping[str, Any], labels: Mapping[str, str]) -> str:
         if v["lost_on"]:
             text += f" (lost on {', '.join(v['lost_on'])})"
         text += "."
+    if final is not None and v["worse_on"]:
+        text += (f" Where the ideal car has no advantage, all factors make {a} worse than {b}: "
+                 f"{_gains(final, v['worse_on'])}.")  # fmt: skip
     decisive = v["decisive"]
     if decisive is not None:
         loss = v["erosion"][decisive]
@@ -104,7 +107,7 @@ def chattering_sentence(words: Mapping[str, Mapping[str, str]]) -> str:
 def _gain_table(section: Mapping[str, Any], rows: Sequence[CarRow]) -> list[str]:
     verdicts = section["verdict"]
     head = (
-        "| configuration | road | "
+        "| configuration | road |"
         + "".join(f" FBL+PID over {_label(v['b'])} |" for v in verdicts)
         + " FBL+PID's chattering vs FBL |"
     )
@@ -178,7 +181,8 @@ def section(doc_section: Mapping[str, Any] | None) -> list[str]:
         f"*disadvantage* at ≤ −{100 * doc_section['margin']:g} %, *even* between. It survives "
         "a real car on a road where the ideal car has it and *all* keeps it; the deciding "
         "factor is the one whose configuration lowers the gain most on average over those "
-        "roads (over all roads if there are none). Chattering: steady-window torque RMS above "
+        "roads (over all roads if there are none); roads without an advantage in the ideal car "
+        "where *all* makes FBL+PID worse are named. Chattering: steady-window torque RMS above "
         "10 Hz (Hann), FBL+PID against FBL by the claim section's ±10 % rule.",
         "",
         "### Verdict",

@@ -251,11 +251,13 @@ def test_verdict_advantage_survives_and_the_factor_that_erodes_it_most_decides()
     (v,) = car.verdict(rows)
     assert (v["a"], v["b"]) == ("default-fblpid", "default-fbl")
     assert v["ideal_roads"] == ["dry"] and v["survives"] == "yes" and v["survives_on"] == ["dry"]
+    assert v["worse_on"] == ["icy"]  # even in the ideal car, 1 - 1.1/1.0 = -10 % with all
     assert v["gains"]["ideal"]["dry"] == pytest.approx(1.0 - 1.0 / 1.2)
     assert v["decisive"] == "tyre" and v["flips"] == {}
     assert v["erosion"]["tyre"] == pytest.approx((1 - 1 / 1.2) - (1 - 1.1 / 1.2))
     text = report_car.sentence(v, {"tyre": "Burckhardt"})
     assert "survives a real car**" in text and "**tyre** (Burckhardt)" in text
+    assert "all factors make FBL+PID worse than FBL: icy -10.0 %" in text
 
 
 def test_verdict_advantage_lost_names_the_factor_that_ends_it() -> None:
@@ -269,7 +271,7 @@ def test_verdict_advantage_lost_names_the_factor_that_ends_it() -> None:
     )
     (v,) = car.verdict(rows)
     assert v["survives"] == "no" and v["lost_on"] == ["dry", "icy"] and v["survives_on"] == []
-    assert v["decisive"] == "r+3" and v["flips"] == {"r+3": ["dry"]}
+    assert v["decisive"] == "r+3" and v["flips"] == {"r+3": ["dry"]} and v["worse_on"] == []
     assert "does not survive" in report_car.sentence(v, {})
     in_part = _rows(
         {
