@@ -4,20 +4,22 @@ One place for the presets the study, the real-bus study, the jitter suite, the b
 the plant's command line build their runs from (a :class:`tools.common.stop.Stop` names them,
 :mod:`tools.common.runs` builds them): the roads of the paper (:data:`ROADS`, built by
 :func:`make_road_of`), the actuators (:data:`ACTUATORS`), the controller variants
-(:data:`VARIANTS`), the timings of the study (:data:`TIMINGS`, :data:`ABLATION_TIMINGS`) and the
-panic stop's constants.
+(:data:`VARIANTS`), the timings of the study (:data:`TIMINGS`, :data:`ABLATION_TIMINGS`), the
+panic stop's constants, the plant's tyre models (:data:`TYRES`, :func:`friction_of`) and how the
+ECU's model may differ from the plant's (:class:`EcuMismatch`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Literal
 
 from plant.actuator import ActuatorParams
 from plant.road import Road, constant
 from plant.road import step as road_step
-from plant.tyre import PaperFriction
+from plant.tyre import BURCKHARDT_SURFACES, Burckhardt, FrictionModel, PaperFriction
 
 V0_KMH = 80.0
 DEFAULT_LAMBDA0 = 0.2
@@ -45,16 +47,114 @@ ACTUATOR_TAU = {name: preset().time_constant_s for name, preset in ACTUATORS.ite
 """Time constant [s] of each actuator preset."""
 
 
+Tyre = Literal["paper", "burckhardt"]
+TYRES: tuple[Tyre, ...] = ("paper", "burckhardt")
+"""The plant's tyre model: ``paper``, eq. (6) corrected (what the ECU's model is, so the ECU
+knows the tyre exactly); ``burckhardt``, Burckhardt's eq. (5) with its speed term
+(:class:`plant.tyre.Burckhardt`) in the shape of :data:`BURCKHARDT_SHAPES`, scaled to the
+surface's μ0 (:func:`friction_of` builds either)."""
+
+BURCKHARDT_SHAPES: dict[float, str] = {0.85: "dry_asphalt", 0.2: "snow"}
+"""μ0 of a paper surface -> the Burckhardt coefficient set (:data:`plant.tyre.BURCKHARDT_SURFACES`)
+whose shape the ``burckhardt`` tyre takes on it. Dry asphalt for the paper's dry road; for its
+icy road (μ0 = 0.2) snow, the published set whose peak (0.19) is nearest: Burckhardt's ice
+peaks at 0.05 and, with c3 = 0, has no falling branch at all. The set's c1 and c3 are scaled so
+that the peak at v = 0 is the surface's μ0: the level stays the paper's (a wrong level is the
+μ0 mismatch of :class:`EcuMismatch`), the shape does not (dry: peak at λ = 0.17, μ(1) = 0.65 of
+the peak where eq. (6) gives 0.385; snow: peak at λ = 0.06, nearly flat beyond) and μ falls with
+speed by e^(−c4 λ v) (c4 = 0.02 s/m: 7 % at the dry peak from 80 km/h)."""
+
+
+@dataclass(frozen=True, slots=True)
+class EcuMismatch:
+    """How the ECU's model (:class:`ecu.model.NominalModel`) differs from the plant it drives.
+
+    The defaults are no mismatch: the ECU's μ0 is the road's at the start of the stop and its
+    m, r and kb are the plant's. A factor f makes the ECU's value f × the plant's.
+
+    Parameters
+    ----------
+    mu0
+        The μ0 the ECU's friction model uses; None: the road's at the start of the stop.
+    gain_factor, radius_factor, mass_factor
+        The ECU's kb, wheel radius r and mass m ÷ the plant's (> 0).
+    """
+
+    mu0: float | None = None
+    gain_factor: float = 1.0
+    radius_factor: float = 1.0
+    mass_factor: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.mu0 is not None and not (math.isfinite(self.mu0) and self.mu0 > 0.0):
+            raise ConfigError(f"EcuMismatch.mu0 must be positive, got {self.mu0!r}")
+        for name in ("gain_factor", "radius_factor", "mass_factor"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"EcuMismatch.{name} must be positive, got {value!r}")
+
+    @property
+    def key(self) -> str:
+        """The part of a run's key that names the mismatch ("" for none)."""
+        parts = [] if self.mu0 is None else [f"_ecumu0-{self.mu0:g}"]
+        for tag, value in (("kb", self.gain_factor), ("r", self.radius_factor),
+                           ("m", self.mass_factor)):  # fmt: skip
+            if value != 1.0:
+                parts.append(f"_ecu{tag}x{value:g}")
+        return "".join(parts)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The mismatch as a results.json object."""
+        return asdict(self)
+
+
+NO_MISMATCH = EcuMismatch()
+"""The ECU's model equal to the plant's."""
+
+
+def friction_of(
+    mu0: float, lambda0: float = DEFAULT_LAMBDA0, tyre: Tyre = "paper"
+) -> FrictionModel:
+    """The plant's friction model of a surface of peak ``mu0`` (:data:`TYRES`).
+
+    ``paper``: eq. (6) corrected with slip optimum ``lambda0``. ``burckhardt``: the Burckhardt
+    set of :data:`BURCKHARDT_SHAPES` for ``mu0`` with c1 and c3 multiplied by μ0 ÷ the set's
+    own peak, so that its peak at v = 0 is ``mu0`` (the set's peak slip and speed term are its
+    own; ``lambda0`` is not used).
+
+    Raises
+    ------
+    ConfigError
+        An unknown tyre, or a μ0 without a Burckhardt shape.
+    """
+    if tyre == "paper":
+        return PaperFriction(mu0=mu0, lambda0=lambda0)
+    if tyre != "burckhardt":
+        raise ConfigError(f"unknown tyre {tyre!r}; known: {', '.join(TYRES)}")
+    shape = BURCKHARDT_SHAPES.get(mu0)
+    if shape is None:
+        known = ", ".join(f"{m:g}" for m in BURCKHARDT_SHAPES)
+        raise ConfigError(f"no Burckhardt shape for μ0 = {mu0:g}; known: {known}")
+    base = BURCKHARDT_SURFACES[shape]
+    scale = mu0 / base.peak_mu
+    return Burckhardt(base.c1 * scale, base.c2, base.c3 * scale, base.c4)
+
+
 def make_road_of(
-    road_name: str, lambda0: float = DEFAULT_LAMBDA0, change_m: float = ICE_CHANGE_M
+    road_name: str,
+    lambda0: float = DEFAULT_LAMBDA0,
+    change_m: float = ICE_CHANGE_M,
+    *,
+    tyre: Tyre = "paper",
 ) -> Road:
     """The plant's road ``road_name`` of :data:`ROADS`: slip optimum ``lambda0``, the surface
-    changing ``change_m`` into the stop (by distance) if it changes."""
+    changing ``change_m`` into the stop (by distance) if it changes, each surface on the tyre
+    model ``tyre`` (:func:`friction_of`)."""
     first, after = ROADS[road_name]
-    model = PaperFriction(mu0=first, lambda0=lambda0)
+    model = friction_of(first, lambda0, tyre)
     if after is None:
         return constant(model)
-    return road_step(model, PaperFriction(mu0=after, lambda0=lambda0), change_m, "distance")
+    return road_step(model, friction_of(after, lambda0, tyre), change_m, "distance")
 
 
 PLANT_STEP_S = 1e-3

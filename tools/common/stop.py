@@ -28,9 +28,13 @@ from tools.common.presets import (
     ACTUATOR_TAU,
     DEFAULT_KAPPA,
     DEFAULT_LAMBDA0,
+    NO_MISMATCH,
     ROADS,
+    TYRES,
     V0_KMH,
+    EcuMismatch,
     TimingSpec,
+    Tyre,
     make_road_of,
 )
 
@@ -98,6 +102,11 @@ class Stop:
         Where the ECU's event-triggered step takes its dt (:class:`ecu.node.EcuConfig`):
         ``receive`` (receive times) or ``counter`` (alive-counter delta × period); on the bus
         only, the direct loop's step is fixed.
+    tyre
+        The plant's tyre model (:data:`tools.common.presets.TYRES`); the ECU's stays eq. (6).
+    ecu_mismatch
+        How the ECU's model differs from the plant's
+        (:class:`tools.common.presets.EcuMismatch`; by default it does not).
     """
 
     road: str = "dry"
@@ -115,6 +124,8 @@ class Stop:
     vehicle_speed: VehicleSpeedSource = "measured"
     hydraulics: Hydraulics = "lag"
     step_dt: StepDt = "receive"
+    tyre: Tyre = "paper"
+    ecu_mismatch: EcuMismatch = NO_MISMATCH
 
     def __post_init__(self) -> None:
         if self.road not in ROADS:
@@ -144,6 +155,10 @@ class Stop:
         clash = _SET_BY_STOP.intersection(self.options)
         if clash:
             raise ValueError(f"options {', '.join(sorted(clash))}: set by the stop's own fields")
+        if self.tyre not in TYRES:
+            raise ValueError(f"unknown tyre {self.tyre!r}; known: {', '.join(TYRES)}")
+        if not isinstance(self.ecu_mismatch, EcuMismatch):
+            raise ValueError("ecu_mismatch must be an EcuMismatch")
 
     @property
     def mu0(self) -> float:
@@ -202,6 +217,12 @@ class Stop:
             extra += f"_hyd-{self.hydraulics}"
         return extra
 
+    @property
+    def mismatch_suffix(self) -> str:
+        """The non-default tyre and ECU mismatch as a key suffix ('' at the defaults)."""
+        extra = "" if self.tyre == "paper" else f"_tyre-{self.tyre}"
+        return extra + self.ecu_mismatch.key
+
     def real_car_options(self) -> dict[str, Any]:
         """The real-car fields of :class:`plant.node.PlantConfig` (the ECU's,
         ``vehicle_speed``, is set by :func:`tools.common.runs.stop_ecu_config`)."""
@@ -214,7 +235,9 @@ class Stop:
     def road_model(self) -> Road:
         """The plant's road."""
         change = self.change_at_m
-        return make_road_of(self.road, self.lambda0, 0.0 if change is None else change)
+        return make_road_of(
+            self.road, self.lambda0, 0.0 if change is None else change, tyre=self.tyre
+        )
 
     def actuator_params(self) -> ActuatorParams:
         """The plant's actuator."""
@@ -224,13 +247,32 @@ class Stop:
         """Quarter car of Table 2 with the stop's actuator and road."""
         return QuarterCar(VehicleParams(), self.actuator_params(), self.road_model())
 
+    def ecu_model_options(self) -> dict[str, float]:
+        """The ECU model's parameters that :attr:`ecu_mismatch` sets apart from the plant's
+        (:meth:`car`'s vehicle and actuator): each factor other than 1 times the plant's
+        value, keyed as the :class:`ecu.model.NominalModel` field it sets (none without a
+        mismatch)."""
+        vehicle, actuator, mismatch = VehicleParams(), self.actuator_params(), self.ecu_mismatch
+        out: dict[str, float] = {}
+        for option, factor, plant_value in (
+            ("gain_nm_per_bar", mismatch.gain_factor, actuator.gain_nm_per_bar),
+            ("wheel_radius_m", mismatch.radius_factor, vehicle.wheel_radius_m),
+            ("mass_kg", mismatch.mass_factor, vehicle.mass_kg),
+        ):
+            if factor != 1.0:
+                out[option] = factor * plant_value
+        return out
+
     def controller_options(self) -> dict[str, Any]:
         """Options of :func:`ecu.control.make_controller`: the ECU's nominal μ0 (start of the
-        road) and λ0, a slip controller's κ and friction, then :attr:`options`."""
-        opts: dict[str, Any] = {"mu0": self.mu0, "lambda0": self.lambda0}
+        road, or the mismatch's) and λ0, a slip controller's κ and friction, the mismatch's
+        model parameters (:meth:`ecu_model_options`), then :attr:`options`."""
+        mu0 = self.mu0 if self.ecu_mismatch.mu0 is None else self.ecu_mismatch.mu0
+        opts: dict[str, Any] = {"mu0": mu0, "lambda0": self.lambda0}
         if self.controller in SLIP_CONTROLLERS:
             opts["kappa_per_s"] = self.kappa
             opts["friction"] = self.friction
+        opts.update(self.ecu_model_options())
         opts.update(self.options)
         return opts
 
@@ -285,5 +327,5 @@ class RunSpec:
             extra += f"_l0-{stop.lambda0:g}"
         if stop.kappa != DEFAULT_KAPPA:
             extra += f"_k-{stop.kappa:g}"
-        extra += stop.real_car_suffix
+        extra += stop.mismatch_suffix + stop.real_car_suffix
         return f"{self.variant}_{stop.key_part('road', 'tau')}_{self.timing.name}{extra}"

@@ -14,9 +14,9 @@ import multiprocessing
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from tools.campaign.records import AttackRow
 from tools.campaign.runner import run_local
@@ -24,7 +24,7 @@ from tools.common.output import make_output_dir
 from tools.common.progress import Progress
 from tools.common.records import write_json
 from tools.common.versions import versions
-from tools.study import figures, matrix, report, report_security
+from tools.study import car, figures, figures_car, matrix, report, report_security
 from tools.study.records import (
     RealtimeRun,
     RealtimeSimRun,
@@ -112,12 +112,23 @@ def flag_conflict(args: argparse.Namespace) -> str | None:
 Done = tuple[StudyRun, FigureTrace | None]
 """A finished run: its row, and its trace when a figure draws it."""
 
+Result = TypeVar("Result")
 
-def run_all(specs: Sequence[matrix.RunSpec], seed: int, out: Path, workers: int) -> list[Done]:
-    """Run every spec (in a pool when ``workers`` > 1), in spec order, with a progress bar."""
-    jobs = [(spec, seed, str(out)) for spec in specs]
-    rows: list[Done | None] = [None for _ in jobs]
-    progress = Progress("runs", "brake-study: ")
+
+def run_all(
+    specs: Sequence[matrix.RunSpec],
+    seed: int,
+    out: Path,
+    workers: int,
+    *,
+    run: Callable[[matrix.RunSpec, int, Path], Result] = execute,  # type: ignore[assignment]
+    what: str = "runs",
+) -> list[Result]:
+    """Run every spec through ``run`` (in a pool when ``workers`` > 1), in spec order, with a
+    progress bar counting ``what``."""
+    jobs = [(run, spec, seed, str(out)) for spec in specs]
+    rows: list[Result | None] = [None for _ in jobs]
+    progress = Progress(what, "brake-study: ")
     progress(0, len(jobs))
     if workers <= 1:
         for i, job in enumerate(jobs):
@@ -141,20 +152,30 @@ def _cost(spec: matrix.RunSpec) -> float:
     return road * bus
 
 
-def _job(job: tuple[matrix.RunSpec, int, str]) -> Done:
-    spec, seed, out = job
-    return execute(spec, seed, Path(out))
+def _job(
+    job: tuple[Callable[[matrix.RunSpec, int, Path], Result], matrix.RunSpec, int, str],
+) -> Result:
+    run, spec, seed, out = job
+    return run(spec, seed, Path(out))
 
 
-def _indexed_job(item: tuple[int, tuple[matrix.RunSpec, int, str]]) -> tuple[int, Done]:
+def _indexed_job(
+    item: tuple[
+        int, tuple[Callable[[matrix.RunSpec, int, Path], Result], matrix.RunSpec, int, str]
+    ],
+) -> tuple[int, Result]:
     return item[0], _job(item[1])
 
 
 def study(args: argparse.Namespace) -> int:
     """Run the configured study and write every output; returns the exit code."""
     config: dict[str, Any] = dict(matrix.QUICK_CONFIG if args.quick else matrix.DEFAULT_CONFIG)
+    car_table = None
     if args.config:
         config.update(matrix.load_config(args.config))
+        car_table = config.pop("real_car", None)
+    car_cfg = car.car_config(car_table, bool(args.quick))
+    car_cells = car.build_cells(car_cfg)
     specs = matrix.build_matrix(config)
     if args.secoc:
         specs = [
@@ -168,7 +189,9 @@ def study(args: argparse.Namespace) -> int:
     out = make_output_dir(args.out, "logs")
     print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
     started = time.monotonic()
-    done = run_all(specs, seed, out, workers)
+    done: list[Done] = run_all(specs, seed, out, workers)
+    car_specs = car.unique_specs(car_cells)
+    car_runs = run_all(car_specs, seed, out, workers, run=car.execute, what="real-car runs")
     security_rows = run_local(
         report_security.cases(seed, bool(args.quick)), report_security.criteria(), workers=workers
     )
@@ -177,6 +200,7 @@ def study(args: argparse.Namespace) -> int:
     study_runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = list(rows)
     traces = {row.key: trace for row, trace in done if trace is not None}
     wall = time.monotonic() - started
+    real_car = car.section_doc(car_cfg, car_cells, {r["key"]: r for r in car_runs})
     doc = StudyResults(
         seed=seed,
         versions=versions(),
@@ -187,11 +211,14 @@ def study(args: argparse.Namespace) -> int:
         mechanism=mechanism(periods),
         runs=study_runs,
         security=SecurityResults([r for r in security_rows if isinstance(r, AttackRow)]),
+        real_car=real_car,
     )
     write_json(out / "results.json", doc)
     figure_files: list[str] = []
     if not args.no_figures:
         figure_files = figures.make_figures(rows, traces, out / "figures")
+        # listed for the report only: results.json is written before the figures
+        real_car["figures"] = figures_car.make_figures(real_car, out / "figures")
     text = report.render(doc, figure_files)
     (out / "report.md").write_text(text, encoding="utf-8")
     for line in report.headline(doc):

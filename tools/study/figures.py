@@ -24,7 +24,8 @@ WHEEL_RADIUS_M = 0.3
 CONTROLLERS = (("fbl", "FBL"), ("fblpid", "FBL+PID"))
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -34,7 +35,7 @@ def _pyplot() -> Any:
 
 
 def _trace_figure(traces: Mapping[str, FigureTrace], title: str, path: Path) -> None:
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 2, figsize=(11, 9), sharex="col")
     for col, (ctrl, label) in enumerate(CONTROLLERS):
         tr = traces.get(ctrl)
@@ -106,7 +107,7 @@ def _points(
 
 def _timing_figure(rows: Sequence[StudyRun], tau: float, path: Path) -> bool:
     """Rows per road (dry, icy): steady-window torque RMS above 10 Hz (log) and distance."""
-    plt = _pyplot()
+    plt = pyplot()
     roads = [rd for rd in ("dry", "icy") if any(r.road == rd for r in rows)]
     if not roads:
         return False

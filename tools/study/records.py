@@ -168,6 +168,11 @@ class StudyResults(Record):
         "one row per run, in matrix order; brake-study --realtime adds its rows at the end"
     )
     security: SecurityResults = described("the attack cases")
+    real_car: dict[str, JsonValue] | Absent = described(
+        "the section 'A real car' (tools.study.car.section_doc): its configuration, "
+        "configurations, rows (tools.study.car.CarRow's fields, read by car.rows_of) and verdict",
+        default=ABSENT,
+    )
     realtime: RealtimeMeta | Absent = described(
         "brake-study --realtime: the bus and its cases", default=ABSENT
     )

@@ -15,7 +15,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 
 from tools.common.presets import TIMINGS
-from tools.study import paper, report_ablation, report_chattering, report_security
+from tools.common.records import ABSENT
+from tools.study import paper, report_ablation, report_car, report_chattering, report_security
 from tools.study.records import StudyResults, StudyRun
 
 TOLERANCE = 0.10
@@ -390,6 +391,9 @@ def render(doc: StudyResults, figure_files: Sequence[str]) -> str:
     security = report_security.section(doc.security)
     if security:
         lines += [*security, ""]
+    real_car = report_car.section(None if doc.real_car is ABSENT else doc.real_car)
+    if real_car:
+        lines += [*real_car, ""]
     if figure_files:
         lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figure_files] + [""]
     return "\n".join(lines)

@@ -79,7 +79,11 @@ def _find(rows: Sequence[Row], group: str, variant: str, road: str, tau_s: float
 
 def fraction(row: Row, window: Window = "chattering_steady") -> float:
     """Torque RMS above 10 Hz (Hann) ÷ mean torque over ``window``."""
-    c = torque(row, window)
+    return torque_fraction(torque(row, window))
+
+
+def torque_fraction(c: Chattering) -> float:
+    """One window's torque RMS above 10 Hz (Hann) ÷ its mean torque (inf at zero torque)."""
     return c.rms_hf_hann_nm / c.mean_nm if c.mean_nm > 0 else math.inf
 
 

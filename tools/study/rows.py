@@ -156,6 +156,13 @@ def _decimate(trace: metrics.Trace, lambda_d: np.ndarray) -> FigureTrace:
     return FigureTrace(**{k: [round(float(x), 5) for x in v] for k, v in out.items()})
 
 
+def slip_reference(t_s: np.ndarray) -> np.ndarray:
+    """λd at each of ``t_s``: eq. (24)'s closed form from t = 0 (the desired trajectory of every
+    run, independent of when the ECU's own copy starts)."""
+    ref = ReferenceModel()
+    return np.array([ref.closed_form(t) for t in t_s])
+
+
 def execute(spec: RunSpec, seed: int, out: Path) -> tuple[StudyRun, FigureTrace | None]:
     """Run ``spec``: its results.json row, and its trace when the figures draw it."""
     stop = spec.stop
@@ -170,8 +177,7 @@ def execute(spec: RunSpec, seed: int, out: Path) -> tuple[StudyRun, FigureTrace 
         states, cmd_t, cmd_nm, counts = run_can(spec, car, seed, log_path)
         frames = BusFrames.from_json(counts, f"{spec.key}.frames")
     trace = trace_of(car, states, cmd_t, cmd_nm)
-    ref = ReferenceModel()
-    lambda_d = np.array([ref.closed_form(t) for t in trace.t_s])
+    lambda_d = slip_reference(trace.t_s)
     run_metrics = metrics.run_metrics(trace, lambda_d)
     limits = bounds(spec)
     finite = all(math.isfinite(v) for v in (run_metrics.ise, run_metrics.stopping_distance_m))
