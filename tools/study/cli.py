@@ -24,7 +24,16 @@ from tools.common.output import make_output_dir
 from tools.common.progress import Progress
 from tools.common.records import write_json
 from tools.common.versions import versions
-from tools.study import car, figures, figures_car, matrix, report, report_security
+from tools.study import (
+    car,
+    car_verdict,
+    figures,
+    figures_car,
+    matrix,
+    report,
+    report_control,
+    report_security,
+)
 from tools.study.records import (
     RealtimeRun,
     RealtimeSimRun,
@@ -177,6 +186,8 @@ def study(args: argparse.Namespace) -> int:
     car_cfg = car.car_config(car_table, bool(args.quick))
     car_cells = car.build_cells(car_cfg)
     specs = matrix.build_matrix(config)
+    if not args.quick:  # the control facts' option tables (FBL+PID's options)
+        specs += report_control.comparison_specs()
     if args.secoc:
         specs = [
             dataclasses.replace(spec, stop=dataclasses.replace(spec.stop, secoc=True))
@@ -200,7 +211,7 @@ def study(args: argparse.Namespace) -> int:
     study_runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = list(rows)
     traces = {row.key: trace for row, trace in done if trace is not None}
     wall = time.monotonic() - started
-    real_car = car.section_doc(car_cfg, car_cells, {r["key"]: r for r in car_runs})
+    real_car = car_verdict.section_doc(car_cfg, car_cells, {r["key"]: r for r in car_runs})
     doc = StudyResults(
         seed=seed,
         versions=versions(),
@@ -219,7 +230,7 @@ def study(args: argparse.Namespace) -> int:
         figure_files = figures.make_figures(rows, traces, out / "figures")
         # listed for the report only: results.json is written before the figures
         real_car["figures"] = figures_car.make_figures(real_car, out / "figures")
-    text = report.render(doc, figure_files)
+    text = report.render(doc, figure_files, traces)
     (out / "report.md").write_text(text, encoding="utf-8")
     for line in report.headline(doc):
         print(line, file=sys.stderr)

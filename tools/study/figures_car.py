@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from tools.study.car import CONTROLLERS, rows_of
+from tools.study.car import CONTROLLERS
+from tools.study.car_verdict import rows_of
 from tools.study.figures import pyplot
 
 LOCKED_S = 0.1

@@ -169,8 +169,9 @@ class StudyResults(Record):
     )
     security: SecurityResults = described("the attack cases")
     real_car: dict[str, JsonValue] | Absent = described(
-        "the section 'A real car' (tools.study.car.section_doc): its configuration, "
-        "configurations, rows (tools.study.car.CarRow's fields, read by car.rows_of) and verdict",
+        "the section 'A real car' (tools.study.car_verdict.section_doc): its configuration, "
+        "configurations, rows (the fields of tools.study.car_verdict.CarRow, read by its "
+        "rows_of) and verdict",
         default=ABSENT,
     )
     realtime: RealtimeMeta | Absent = described(

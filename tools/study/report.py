@@ -12,12 +12,20 @@ first whenever a bound shows it, whether or not the other reading is reproduced
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 from tools.common.presets import TIMINGS
 from tools.common.records import ABSENT
-from tools.study import paper, report_ablation, report_car, report_chattering, report_security
+from tools.study import (
+    paper,
+    report_ablation,
+    report_car,
+    report_chattering,
+    report_control,
+    report_security,
+)
 from tools.study.records import StudyResults, StudyRun
+from tools.study.rows import FigureTrace
 
 TOLERANCE = 0.10
 """Relative distance within which a paper number counts as reproduced."""
@@ -354,9 +362,16 @@ def _section_sanity(rows: Sequence[Row]) -> list[str]:
     ]  # fmt: skip
 
 
-def render(doc: StudyResults, figure_files: Sequence[str]) -> str:
+def render(
+    doc: StudyResults,
+    figure_files: Sequence[str],
+    traces: Mapping[str, FigureTrace] | None = None,
+) -> str:
     """The whole report.md from a results document (results.json's content; the rows of
-    ``brake-study --realtime`` have a section of their own, :mod:`tools.study.report_realtime`)."""
+    ``brake-study --realtime`` have a section of their own, :mod:`tools.study.report_realtime`).
+
+    ``traces`` (the runs' decimated traces by key) feed the control facts' chattering onset;
+    without them that table makes its own four runs."""
     rows = [r for r in doc.runs if isinstance(r, StudyRun)]
     taus = sorted({r.tau_s for r in rows if r.group == "core"}, reverse=True)
     v = doc.versions
@@ -388,6 +403,8 @@ def render(doc: StudyResults, figure_files: Sequence[str]) -> str:
         "structure-b/-c above.",
     ), ""]  # fmt: skip
     lines += [*_section_sanity(rows), ""]
+    if any(r.group == report_control.GROUP for r in rows):
+        lines += [*report_control.section_control(rows, traces), ""]
     security = report_security.section(doc.security)
     if security:
         lines += [*security, ""]

@@ -7,7 +7,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from tools.study.car import CONTROLLERS, CarRow, outcome, rows_of
+from tools.study.car import CONTROLLERS
+from tools.study.car_verdict import CarRow, outcome, rows_of
 
 
 def _label(variant: str) -> str:
@@ -23,7 +24,7 @@ def _gains(per_road: Mapping[str, float], roads: Sequence[str]) -> str:
 
 
 def sentence(v: Mapping[str, Any], labels: Mapping[str, str]) -> str:
-    """The verdict of one comparison (:func:`tools.study.car.compare`) in words."""
+    """The verdict of one comparison (:func:`tools.study.car_verdict.compare`) in words."""
     a, b = _label(v["a"]), _label(v["b"])
     ideal, final = v["gains"].get("ideal", {}), v["gains"].get("all")
     survives = v["survives"]

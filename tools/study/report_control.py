@@ -13,15 +13,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from tools.common.presets import TIMINGS
 from tools.common.stop import RunSpec, Stop
 from tools.study import control_facts as cf
+from tools.study.records import StudyRun
 
-Row = Mapping[str, Any]
+if TYPE_CHECKING:
+    from tools.study.rows import FigureTrace
+
+Row = StudyRun
 
 CONTROL_VARIANTS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "fblpid-tustin": ({"discretisation": "tustin"}, {}),
@@ -39,11 +43,15 @@ ONSET_THRESHOLD_NM = 10.0
 SPEEDS_M_S = (1.2, 2.0, 5.0, 10.0, 20.0)
 
 
+GROUP = "control"
+"""The study group of :func:`comparison_specs`' runs."""
+
+
 def comparison_specs() -> list[RunSpec]:
-    """The runs of the option tables (group ``control``)."""
+    """The runs of the option tables (group :data:`GROUP`)."""
     return [
         RunSpec(
-            "control",
+            GROUP,
             variant,
             Stop(road=road, controller="fblpid", tau_s=tau, options=options, **fields),
             TIMINGS[timing],
@@ -95,16 +103,14 @@ def damping_lines() -> list[str]:
     return lines
 
 
-def _onset_traces() -> dict[str, Mapping[str, Sequence[float]]]:
+def _onset_traces() -> dict[str, FigureTrace]:
     from tools.study.rows import execute  # the run builder, only when no traces are given
 
-    out: dict[str, Mapping[str, Sequence[float]]] = {}
+    out: dict[str, FigureTrace] = {}
     for spec in _onset_specs():
         _, trace = execute(spec, 1, Path("."))
         assert trace is not None  # the core group's runs draw their trace
-        out[spec.key] = {
-            "t_s": trace.t_s, "v_m_s": trace.v_m_s, "torque_nm": trace.torque_nm
-        }  # fmt: skip
+        out[spec.key] = trace
     return out
 
 
@@ -117,7 +123,7 @@ def _onset_specs() -> list[RunSpec]:
     ]
 
 
-def onset_lines(traces: Mapping[str, Mapping[str, Sequence[float]]] | None = None) -> list[str]:
+def onset_lines(traces: Mapping[str, FigureTrace] | None = None) -> list[str]:
     """Where the torque starts to chatter beside where the linear loop turns unstable."""
     if traces is None or not all(s.key in traces for s in _onset_specs()):
         traces = _onset_traces()
@@ -127,7 +133,7 @@ def onset_lines(traces: Mapping[str, Mapping[str, Sequence[float]]] | None = Non
     ]
     for spec in _onset_specs():
         tr = traces[spec.key]
-        t, v, tq = (np.asarray(tr[k], dtype=np.float64) for k in ("t_s", "v_m_s", "torque_nm"))
+        t, v, tq = (np.asarray(x, dtype=np.float64) for x in (tr.t_s, tr.v_m_s, tr.torque_nm))
         onset = cf.chattering_onset(t, v, tq, threshold_nm=ONSET_THRESHOLD_NM)
         stop = spec.stop
         assert stop.controller is not None
@@ -145,8 +151,7 @@ def onset_lines(traces: Mapping[str, Mapping[str, Sequence[float]]] | None = Non
 
 def _find(rows: Sequence[Row], variant: str, road: str, tau: float, timing: str) -> Row | None:
     for r in rows:
-        if (r["variant"], r["road"], r["tau_s"], r["timing"]["name"]) == (variant, road, tau,
-                                                                           timing):  # fmt: skip
+        if (r.variant, r.road, r.tau_s, r.timing.name) == (variant, road, tau, timing):
             return r
     return None
 
@@ -167,11 +172,10 @@ def option_lines(rows: Sequence[Row]) -> list[str]:
                     if r is None:
                         continue
                     found += variant != "default-fblpid"
-                    c = r["chattering_steady"]["torque"]
+                    c = r.metrics.chattering_steady.torque
                     lines.append(
-                        f"| {variant} | {road} | {tau:g} | {timing} | {r['limit_ratio']:.4f} | "
-                        f"{c['rms_hf_hann_nm']:.1f} | {c['tv_per_s']:.0f} | "
-                        f"{c['reversals_per_s']:.1f} |"
+                        f"| {variant} | {road} | {tau:g} | {timing} | {r.limit_ratio:.4f} | "
+                        f"{c.rms_hf_hann_nm:.1f} | {c.tv_per_s:.0f} | {c.reversals_per_s:.1f} |"
                     )
     if not found:
         return ["(no runs of the control options in this study: see comparison_specs)"]
@@ -179,11 +183,11 @@ def option_lines(rows: Sequence[Row]) -> list[str]:
 
 
 def section_control(
-    rows: Sequence[Row], traces: Mapping[str, Mapping[str, Sequence[float]]] | None = None
+    rows: Sequence[Row], traces: Mapping[str, FigureTrace] | None = None
 ) -> list[str]:
     """The report's subsection (module docstring)."""
     return [
-        "### The control facts",
+        "## The control facts",
         "",
         "The linearised sampled loop (`tools/study/control_facts.py`): the wheel, vehicle and "
         "tyre of eqs. (1)-(6) and the actuator lag τ of eq. (3) around the settled slip "

@@ -15,7 +15,7 @@ from tools.common import presets
 from tools.common.presets import ConfigError, EcuMismatch, friction_of
 from tools.common.runs import spec_configs
 from tools.common.stop import RunSpec
-from tools.study import car, matrix, report_car
+from tools.study import car, car_verdict, matrix, report_car
 from tools.study import cli as study
 from tools.study.rows import execute as core_execute
 
@@ -208,8 +208,8 @@ def test_defaults_leave_the_runs_of_the_reproduction_as_they_were(tmp_path: Path
 # --- the verdict --------------------------------------------------------------------------
 
 
-def _row(conf: str, variant: str, road: str, ratio: float) -> car.CarRow:
-    return car.CarRow(
+def _row(conf: str, variant: str, road: str, ratio: float) -> car_verdict.CarRow:
+    return car_verdict.CarRow(
         configuration=conf,
         factor=conf if conf in ("ideal", "all") else "mismatch",
         variant=variant,
@@ -230,7 +230,7 @@ def _row(conf: str, variant: str, road: str, ratio: float) -> car.CarRow:
     )
 
 
-def _rows(table: dict[str, dict[str, tuple[float, float]]]) -> list[car.CarRow]:
+def _rows(table: dict[str, dict[str, tuple[float, float]]]) -> list[car_verdict.CarRow]:
     """{configuration: {road: (ratio of FBL+PID, ratio of FBL)}} as rows."""
     return [
         r
@@ -249,7 +249,7 @@ def test_verdict_advantage_survives_and_the_factor_that_erodes_it_most_decides()
             "all": {"dry": (1.1, 1.25), "icy": (1.1, 1.0)},
         }
     )
-    (v,) = car.verdict(rows)
+    (v,) = car_verdict.verdict(rows)
     assert (v["a"], v["b"]) == ("default-fblpid", "default-fbl")
     assert v["ideal_roads"] == ["dry"] and v["survives"] == "yes" and v["survives_on"] == ["dry"]
     assert v["worse_on"] == ["icy"]  # even in the ideal car, 1 - 1.1/1.0 = -10 % with all
@@ -270,7 +270,7 @@ def test_verdict_advantage_lost_names_the_factor_that_ends_it() -> None:
             "all": {"dry": (1.3, 1.2), "icy": (1.1, 1.1)},
         }
     )
-    (v,) = car.verdict(rows)
+    (v,) = car_verdict.verdict(rows)
     assert v["survives"] == "no" and v["lost_on"] == ["dry", "icy"] and v["survives_on"] == []
     assert v["decisive"] == "r+3" and v["flips"] == {"r+3": ["dry"]} and v["worse_on"] == []
     assert "does not survive" in report_car.sentence(v, {})
@@ -280,7 +280,7 @@ def test_verdict_advantage_lost_names_the_factor_that_ends_it() -> None:
             "all": {"dry": (1.0, 1.2), "icy": (1.1, 1.1)},
         }
     )
-    assert car.verdict(in_part)[0]["survives"] == "in part"
+    assert car_verdict.verdict(in_part)[0]["survives"] == "in part"
 
 
 def test_verdict_without_an_advantage_to_begin_with() -> None:
@@ -288,14 +288,17 @@ def test_verdict_without_an_advantage_to_begin_with() -> None:
         {"ideal": {"dry": (1.2, 1.2)}, "tyre": {"dry": (1.0, 1.2)}, "all": {"dry": (1.0, 1.2)}}
     )
     rows += [_row(c, "rule", "dry", 1.1) for c in ("ideal", "tyre", "all")]
-    over_fbl, over_rule = car.verdict(rows)
+    over_fbl, over_rule = car_verdict.verdict(rows)
     assert over_fbl["survives"] == "nothing to survive" and over_fbl["ideal_roads"] == []
     assert over_fbl["erosion"]["tyre"] == pytest.approx(-(1 - 1.0 / 1.2))  # it gains instead
     assert "no advantage over FBL to survive" in report_car.sentence(over_fbl, {})
     assert "No single factor lowers the gain" in report_car.sentence(over_fbl, {})
     assert (over_rule["b"], over_rule["survives"]) == ("rule", "nothing to survive")
-    assert car.outcome(car.MARGIN) == "advantage" and car.outcome(-car.MARGIN) == "disadvantage"
-    assert car.outcome(0.0) == "even"
+    assert (
+        car_verdict.outcome(car.MARGIN) == "advantage"
+        and car_verdict.outcome(-car.MARGIN) == "disadvantage"
+    )
+    assert car_verdict.outcome(0.0) == "even"
 
 
 # --- end to end ---------------------------------------------------------------------------
@@ -320,7 +323,7 @@ def test_small_study_writes_the_section(tmp_path: Path) -> None:
     names = [c["name"] for c in section["configurations"]]
     assert names == ["ideal", "estimation", "tyre", "kb+25", "all"]
     assert section["configurations"][-1]["parts"] == ["estimation", "tyre"]
-    rows = car.rows_of(section)
+    rows = car_verdict.rows_of(section)
     assert len(rows) == 10 and all(r.stopped for r in rows)
     assert all(r.limit_ratio == r.stopping_distance_m / r.limit_distance_m > 1.0 for r in rows)
     for r in rows:  # an estimation error exactly where the ECU estimates the speed
@@ -347,7 +350,7 @@ def test_chattering_words_follow_the_claim_sections_rule() -> None:
         else r
         for r in rows
     ]
-    words = car.chattering_words(louder, "default-fblpid", "default-fbl")
+    words = car_verdict.chattering_words(louder, "default-fblpid", "default-fbl")
     assert words == {"ideal": {"dry": "more", "icy": "similar"}, "tyre": {"dry": "similar"}}
     text = report_car.chattering_sentence(words)
     assert (

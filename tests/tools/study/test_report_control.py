@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -9,10 +10,14 @@ import numpy as np
 from tools.study import report_control as rc
 
 
-def _row(variant: str, road: str, tau: float, timing: str, hf: float) -> dict[str, Any]:
-    chatter = {"rms_hf_hann_nm": hf, "tv_per_s": 100.0, "reversals_per_s": 2.0}
-    return {"variant": variant, "road": road, "tau_s": tau, "timing": {"name": timing},
-            "limit_ratio": 1.05, "chattering_steady": {"torque": chatter}}  # fmt: skip
+def _row(variant: str, road: str, tau: float, timing: str, hf: float) -> Any:
+    """The fields of a StudyRun the option table reads."""
+    chatter = SimpleNamespace(rms_hf_hann_nm=hf, tv_per_s=100.0, reversals_per_s=2.0)
+    steady = SimpleNamespace(chattering_steady=SimpleNamespace(torque=chatter))
+    return SimpleNamespace(
+        variant=variant, road=road, tau_s=tau, timing=SimpleNamespace(name=timing),
+        limit_ratio=1.05, metrics=steady,
+    )  # fmt: skip
 
 
 def test_comparison_specs_are_unique_and_in_the_control_group() -> None:
@@ -36,7 +41,7 @@ def test_option_table_lists_the_default_beside_each_option() -> None:
 def test_onset_table_reads_the_given_traces() -> None:
     # Quiet traces: no chattering anywhere; FBL+PID's instability speed is still reported.
     t = np.arange(0.0, 5.0, 2e-3)
-    quiet = {"t_s": t, "v_m_s": 20.0 - 3.0 * t, "torque_nm": np.full_like(t, 900.0)}
+    quiet = SimpleNamespace(t_s=t, v_m_s=20.0 - 3.0 * t, torque_nm=np.full_like(t, 900.0))
     traces = {spec.key: quiet for spec in rc._onset_specs()}
     lines = rc.onset_lines(traces)  # type: ignore[arg-type]
     assert len(lines) == 2 + len(traces)
