@@ -44,7 +44,11 @@ def criterion(rows: Sequence[dict[str, Any]]) -> float:
 
 def _run(job: tuple[str, str, float, str, tuple[tuple[str, Any], ...]]) -> dict[str, Any]:
     actuator, controller, tau, road, options = job
-    stop = Stop(road=road, controller=controller, tau_s=tau, options=dict(options))
+    # The valves are searched on the valve plant itself (their lag τ only caps the PI's gain).
+    hydraulics = "valves" if actuator == "valves" else "lag"
+    stop = Stop(
+        road=road, controller=controller, tau_s=tau, options=dict(options), hydraulics=hydraulics
+    )
     spec = RunSpec("calibration", f"{controller}-{actuator}", stop, TIMINGS["can-10ms"])
     row, _ = execute(spec, 1, Path("."))
     return {"stopped": row.stopped, "limit_ratio": row.limit_ratio,

@@ -281,9 +281,23 @@ def build_cells(config: CarConfig) -> list[Cell]:
         for road in config.roads:
             for variant in config.variants:
                 base = base_spec(variant, road)
-                stop = dataclasses.replace(base.stop, **conf.settings(road))
+                stop = calibrated(dataclasses.replace(base.stop, **conf.settings(road)))
                 cells.append(Cell(conf, variant, road, dataclasses.replace(base, stop=stop)))
     return cells
+
+
+CALIBRATED = ("pi", "rule")
+"""The baselines that take their calibration for the hydraulics they drive."""
+
+
+def calibrated(stop: Stop) -> Stop:
+    """``stop`` with a baseline ECU's calibration for its hydraulics, as a real ABS is
+    calibrated for its hydraulic unit (:mod:`ecu.control.calibration`): ``valves`` for the
+    valve modulator, ``fast`` for the lag of τ = :data:`TAU_S`; other controllers unchanged."""
+    if stop.controller not in CALIBRATED:
+        return stop
+    entry = "valves" if stop.hydraulics == "valves" else "fast"
+    return dataclasses.replace(stop, options={**stop.options, "calibration": entry})
 
 
 def unique_specs(cells: Sequence[Cell]) -> list[RunSpec]:

@@ -14,7 +14,7 @@ from plant.tyre import BURCKHARDT_SURFACES, Burckhardt, PaperFriction
 from tools.common import presets
 from tools.common.presets import ConfigError, EcuMismatch, friction_of
 from tools.common.runs import spec_configs
-from tools.common.stop import RunSpec
+from tools.common.stop import RunSpec, Stop
 from tools.study import car, car_verdict, matrix, report_car
 from tools.study import cli as study
 from tools.study.rows import execute as core_execute
@@ -42,7 +42,8 @@ def test_matrix_has_every_controller_road_and_available_configuration() -> None:
         assert c.spec.stop.tau_s == presets.ActuatorParams.fast().time_constant_s
         variant = presets.VARIANTS[c.variant]
         assert c.spec.stop.controller == variant["controller"]
-        assert dict(c.spec.stop.options) == variant.get("options", {})
+        options = {k: v for k, v in c.spec.stop.options.items() if k != "calibration"}
+        assert options == variant.get("options", {})
     ideal = [c.spec.stop for c in cells if c.configuration.name == "ideal"]
     assert all(s.tyre == "paper" and s.ecu_mismatch == EcuMismatch() for s in ideal)
     assert all(s.real_car_suffix == "" for s in ideal)
@@ -356,3 +357,20 @@ def test_chattering_words_follow_the_claim_sections_rule() -> None:
     assert (
         "ideal car: 1 more, 1 similar (of 2" in text and "with a real-car factor: 1 similar" in text
     )
+
+
+def test_the_baselines_run_on_their_calibration_for_the_hydraulics() -> None:
+    cells = car.build_cells(car.car_config(None, quick=False))
+    seen = set()
+    for cell in cells:
+        stop = cell.spec.stop
+        expected = None
+        if stop.controller in ("pi", "rule"):
+            expected = "valves" if stop.hydraulics == "valves" else "fast"
+        assert stop.options.get("calibration") == expected, cell.spec.key
+        seen.add((stop.controller, expected))
+    assert {("pi", "valves"), ("pi", "fast"), ("rule", "valves"), ("rule", "fast")} <= seen
+    # the calibration reaches the controller: the PI's gain is the fast entry's, not Table 2's
+    pi = next(c.spec.stop for c in cells if c.variant == "pi" and c.configuration.name == "ideal")
+    table2 = Stop(controller="pi", tau_s=pi.tau_s).make_controller()
+    assert (pi.make_controller().loop_gain_s, table2.loop_gain_s) == (32.0, 2.0)  # type: ignore[attr-defined]
