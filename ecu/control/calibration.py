@@ -14,11 +14,12 @@ on the study's bus (``can-10ms``) over the criterion J = mean over the dry and t
 infinite, on the first-order brake of the actuator's τ, and for the valves on the valve plant
 itself (their equivalent lag, the measured 10-90 % build time :data:`VALVES_BUILD_TAU_S`, only
 caps the PI's gain and is the rule's second pressure-model candidate). Searched: the PI's
-``loop_gain_s`` ∈ {2, 8, 16, 32, 64} s⁻¹ up to the actuator's corner 1/τ (its design rule:
-the crossover below the lag) × ``ti_s`` ∈ {0.03, 0.1, 0.3, 1} s; the rule's ``reapply_time_s`` ∈ {0.2, 0.3,
-0.45, 0.6} s × ``pressure_model_time_constant_s`` ∈ {the brake's τ, 0.3 s}. Not searched, the
-valves' measured dump rate (1587 bar/s over a 120 bar step) caps the rule's dump ramp. The
-grid contains the ``table2`` values, so by J an entry is never worse than reusing them.
+``loop_gain_s`` ∈ {2, 8, 16, 32, 64} s⁻¹ up to the actuator's corner 1/τ (its design rule: the
+crossover below the lag) × ``ti_s`` ∈ {0.03, 0.1, 0.3, 1} s; the rule's ``reapply_time_s`` ∈
+{0.2, 0.3, 0.45, 0.6} s × ``pressure_model_time_constant_s`` ∈ {the brake's τ, 0.3 s}. Not
+searched, the valves' measured dump rate (1587 bar/s over a 120 bar step) caps the rule's dump
+ramp. The grid contains the ``table2`` values, so by J an entry is never worse than reusing
+them.
 
 Results (J: table2 reused → calibrated): PI fast 1.0624 → 1.0382 (32 s⁻¹, 0.1 s), PI valves
 1.0717 → 1.0459 (16 s⁻¹, 0.03 s); the rule keeps Table 2's ramp and pressure model on the fast
