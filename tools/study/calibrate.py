@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ecu.control.calibration import CALIBRATIONS, VALVES_BUILD_TAU_S
+from plant.instruments import Hydraulics
 from tools.common.presets import TIMINGS
 from tools.common.stop import RunSpec, Stop
 from tools.study.rows import execute
@@ -45,7 +46,7 @@ def criterion(rows: Sequence[dict[str, Any]]) -> float:
 def _run(job: tuple[str, str, float, str, tuple[tuple[str, Any], ...]]) -> dict[str, Any]:
     actuator, controller, tau, road, options = job
     # The valves are searched on the valve plant itself (their lag τ only caps the PI's gain).
-    hydraulics = "valves" if actuator == "valves" else "lag"
+    hydraulics: Hydraulics = "valves" if actuator == "valves" else "lag"
     stop = Stop(
         road=road, controller=controller, tau_s=tau, options=dict(options), hydraulics=hydraulics
     )
