@@ -56,6 +56,8 @@ def check_real_car_run(results_path: Path, messages: Sequence[can.Message]) -> s
     """Assert the stop and the logged estimate; returns a line with the figures."""
     res = json.loads(results_path.read_text())
     assert res["settings"]["hydraulics"] == "valves", res["settings"]
+    # the first-order lag's actuator-limited distance is no bound behind the valves: not claimed
+    assert res["actuator_limited_m"] is None, res
     stop = res["stops"][0]
     assert stop["completed"], res
     distance = stop["stopping_distance_m"]

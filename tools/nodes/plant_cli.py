@@ -334,7 +334,13 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
 
     v0 = config.initial_speed_m_s
     limit_m = closed_form_limit_m(args.road, args.change_m, config.vehicle, v0)
-    act_limit_m = actuator_limit_m(args.road, args.change_m, config.vehicle, config.actuator, v0)
+    # The actuator-limited bound is the first-order lag's: behind the valves (another build
+    # law) it would not be a bound, so none is claimed.
+    act_limit_m = (
+        None
+        if args.hydraulics == "valves"
+        else actuator_limit_m(args.road, args.change_m, config.vehicle, config.actuator, v0)
+    )
 
     runner: list[WallRunner] = []
 
