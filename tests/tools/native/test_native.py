@@ -97,7 +97,7 @@ from tools.bench.sim import StopCase, _sim_stop, _run_until_stopped
 digest = hashlib.sha256()
 for road in ("dry", "icy"):
     for period_s in (0.01, 0.001):
-        sim, plant = _sim_stop(StopCase(road, period_s), 1, Codec())
+        sim, plant = _sim_stop(StopCase.on(road, period_s), 1, Codec())
         result = _run_until_stopped(sim, plant)
         for entry in result.log:
             digest.update(repr((entry[0], entry[1], entry[2], entry[3])).encode())
