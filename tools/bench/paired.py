@@ -32,7 +32,8 @@ _WORKER = """
 import importlib, json, statistics, sys, time
 module, road, period_s, what, warm_up, stops = sys.argv[1:7]
 bench = importlib.import_module(module)
-case = bench.StopCase(road, float(period_s))
+on = getattr(bench.StopCase, 'on', None)  # the unified case type; older trees: (road, T)
+case = on(road, float(period_s)) if on else bench.StopCase(road, float(period_s))
 call = {"sim": bench.run_sim_stop, "direct": bench.run_direct_stop}[what]
 for _ in range(int(warm_up)):
     call(case)
