@@ -1,11 +1,26 @@
-"""What both node command lines share: their configuration error and the DBC they load."""
+"""What both node command lines share: their configuration error, the DBC they load, their
+parser's bus and scheduling flags, and how they host their node on the bus."""
 
 from __future__ import annotations
+
+import argparse
+from typing import Any
 
 import cantools
 from cantools.database import Database
 
 from dbc.codec import Codec
+from dbc.secoc import SecOcContext
+from vbus.cli_common import (
+    StopRequest,
+    add_bus_arguments,
+    add_scheduling_arguments,
+    run_node,
+    warn_in_process_bus,
+)
+from vbus.node import Node
+from vbus.secoc_store import SecOcHost, SecOcPersistence, warn_unauthenticated
+from vbus.wall import WallStats
 
 
 class ConfigError(ValueError):
@@ -24,3 +39,43 @@ def load_codec(path: str | None) -> Codec:
     if not isinstance(database, Database):
         raise ConfigError(f"{path!r} is not a CAN database")
     return Codec(database)
+
+
+def node_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """A node command line's parser with the bus and scheduling flags both nodes take."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    add_bus_arguments(parser)
+    add_scheduling_arguments(parser)
+    return parser
+
+
+def host_node(
+    node: Node,
+    args: argparse.Namespace,
+    stop: StopRequest,
+    secoc: tuple[SecOcContext, SecOcPersistence] | None,
+    *,
+    prog: str,
+    **run_options: Any,
+) -> WallStats:
+    """:func:`vbus.cli_common.run_node` for a node with or without ``--secoc-key``.
+
+    First the warning of an in-process bus (:func:`vbus.cli_common.warn_in_process_bus`). With
+    SecOC (``secoc`` from :func:`vbus.secoc_store.secoc_from_args`) the node is hosted
+    behind :class:`SecOcHost` and its freshness state is saved a last time when the run ends;
+    without it the one unauthenticated warning is printed once the bus is open.
+    ``run_options`` are :func:`run_node`'s own keywords.
+    """
+    warn_in_process_bus(args, prog)
+    hosted = node if secoc is None else SecOcHost(node, secoc[1])
+    stats = run_node(
+        hosted,
+        args,
+        stop,
+        prog=prog,
+        on_open=(lambda: warn_unauthenticated(prog)) if secoc is None else None,
+        **run_options,
+    )
+    if secoc is not None:
+        secoc[1].close()  # the last save (each event has saved what it moved already)
+    return stats

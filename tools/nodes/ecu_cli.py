@@ -47,24 +47,9 @@ from tools.common.cli_args import (
     positive_int,
     wheel_speed_period_ms,
 )
-from tools.nodes.config import ConfigError, load_codec
-from vbus.cli_common import (
-    StopRequest,
-    add_bus_arguments,
-    add_scheduling_arguments,
-    bus_gone_exit,
-    check_output_paths,
-    run_cli,
-    run_node,
-    say,
-    warn_in_process_bus,
-)
-from vbus.secoc_store import (
-    SecOcHost,
-    add_secoc_key_argument,
-    secoc_from_args,
-    warn_unauthenticated,
-)
+from tools.nodes.config import ConfigError, host_node, load_codec, node_parser
+from vbus.cli_common import StopRequest, bus_gone_exit, check_output_paths, run_cli, say
+from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
 
 PROG = "brake-ecu"
 _MS = 1_000_000
@@ -99,13 +84,11 @@ _MAX_POLL_WINDOW_US = 1e6
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``brake-ecu`` (pure: builds the parser, parses nothing)."""
-    parser = argparse.ArgumentParser(
-        prog=PROG,
-        description="The ABS ECU as a CAN node: receives WHEEL_SPEED and BRAKE_DEMAND, sends "
+    parser = node_parser(
+        PROG,
+        "The ABS ECU as a CAN node: receives WHEEL_SPEED and BRAKE_DEMAND, sends "
         "BRAKE_PRESSURE_CMD and ECU_STATUS, runs until SIGINT, SIGTERM, SIGHUP or SIGQUIT.",
     )
-    add_bus_arguments(parser)
-    add_scheduling_arguments(parser)
     # The defaults shown are the classes' own (Table 1, eq. 24), read from them, not copied.
     fbl = {f.name: f.default for f in dataclasses.fields(FblPidController)}
     model, ref, pid = NominalModel(), ReferenceModel(), LeadLagPid()
@@ -521,19 +504,15 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     monitor = EcuMonitor(node, codec.frame_id("BRAKE_PRESSURE_CMD"))
     duration = args.duration_s
     window = args.poll_window_us
-    warn_in_process_bus(args, PROG)
-    hosted = monitor if secoc is None else SecOcHost(monitor, secoc[1])
-    stats = run_node(
-        hosted,
+    stats = host_node(
+        monitor,
         args,
         stop,
+        secoc,
+        prog=PROG,
         max_duration_ns=None if duration is None else round(duration * _S),
         poll_window_ns=None if window is None else round(window * 1_000),
-        prog=PROG,
-        on_open=(lambda: warn_unauthenticated(PROG)) if secoc is None else None,
     )
-    if secoc is not None:
-        secoc[1].close()  # the last save (each event has saved what it moved already)
     say(monitor.summary())
     gone = bus_gone_exit(stats, PROG)
     return 0 if gone is None else gone

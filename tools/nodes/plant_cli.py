@@ -50,30 +50,10 @@ from tools.common.cli_args import (
     wheel_speed_period_ms,
 )
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
-from tools.nodes.config import ConfigError, load_codec
-from tools.nodes.stop_series import (
-    REASON_TIMEOUT,
-    StopResult,
-    StopSeries,
-    result_line,
-)
-from vbus.cli_common import (
-    StopRequest,
-    add_bus_arguments,
-    add_scheduling_arguments,
-    bus_gone_exit,
-    check_output_paths,
-    run_cli,
-    run_node,
-    say,
-    warn_in_process_bus,
-)
-from vbus.secoc_store import (
-    SecOcHost,
-    add_secoc_key_argument,
-    secoc_from_args,
-    warn_unauthenticated,
-)
+from tools.nodes.config import ConfigError, host_node, load_codec, node_parser
+from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
+from vbus.cli_common import StopRequest, bus_gone_exit, check_output_paths, run_cli, say
+from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
 from vbus.wall import BUS_GONE, WallRunner, WallStats
 
 PROG = "brake-plant"
@@ -103,13 +83,11 @@ MAX_DRIVER_PRESSURE_BAR = driver_pressure_max_bar(Codec())
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``brake-plant`` (pure: builds the parser, parses nothing)."""
-    parser = argparse.ArgumentParser(
-        prog=PROG,
-        description="The quarter-car plant as a CAN node: runs braking stops against the ECU "
-        "on the bus and reports each stopping distance.",
+    parser = node_parser(
+        PROG,
+        "The quarter-car plant as a CAN node: runs braking stops against the ECU on the bus "
+        "and reports each stopping distance.",
     )
-    add_bus_arguments(parser)
-    add_scheduling_arguments(parser)
     stop = parser.add_argument_group("stops")
     stop.add_argument("--road", choices=sorted(ROADS), default="dry", help="surface (dry)")
     stop.add_argument(
@@ -330,7 +308,6 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         timeout_s = args.wait_ecu_s + args.stops * (args.max_stop_s + args.pause_s) + 1.0
     check_output_paths(args, "results")
     secoc = secoc_from_args(args, codec, PROG, ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
-    warn_in_process_bus(args, PROG)
 
     v0 = config.initial_speed_m_s
     limit_m = closed_form_limit_m(args.road, args.change_m, config.vehicle, v0)
@@ -381,18 +358,16 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         on_result=report,
         secoc=None if secoc is None else secoc[0],
     )
-    stats = run_node(
-        series if secoc is None else SecOcHost(series, secoc[1]),
+    stats = host_node(
+        series,
         args,
         stop,
+        secoc,
+        prog=PROG,
         stop_when=lambda: series.finished,
         max_duration_ns=round(timeout_s * _S),
-        prog=PROG,
-        on_open=(lambda: warn_unauthenticated(PROG)) if secoc is None else None,
         on_runner=runner.append,
     )
-    if secoc is not None:
-        secoc[1].close()  # the last save (each event has saved what it moved already)
     # A stop still running when the run ends is reported, not dropped (the series is inert
     # after, and a finished series has no stop running).
     if stats.stop_reason == "stopped":
