@@ -14,7 +14,6 @@ The sensor samples the true vehicle acceleration dv/dt (negative while braking) 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +21,7 @@ import numpy as np
 from plant.errors import (
     InputError,
     ParameterError,
+    finite_input,
     require_finite,
     require_non_negative,
     require_positive,
@@ -115,9 +115,9 @@ class Accelerometer:
     def __init__(self, params: AccelerometerParams, t0_s: float = 0.0, accel0_m_s2: float = 0.0):
         self.params = params
         self._rng = np.random.default_rng(params.seed)
-        self._t0 = _finite("t0_s", t0_s)
+        self._t0 = finite_input("t0_s", t0_s)
         self._t = self._t0
-        self._accel = _finite("accel0_m_s2", accel0_m_s2)
+        self._accel = finite_input("accel0_m_s2", accel0_m_s2)
         self._next_index = 0
         self._latest: AccelReading | None = None
         if params.phase_s == 0.0:
@@ -144,7 +144,7 @@ class Accelerometer:
         InputError
             If the time runs backwards or a value is not finite.
         """
-        t1, a1 = _finite("t_s", t_s), _finite("accel_m_s2", accel_m_s2)
+        t1, a1 = finite_input("t_s", t_s), finite_input("accel_m_s2", accel_m_s2)
         t0, a0 = self._t, self._accel
         if t1 < t0:
             raise InputError(f"t_s must not run backwards: {t1!r} after {t0!r}")
@@ -156,10 +156,3 @@ class Accelerometer:
     def reading(self) -> AccelReading | None:
         """The latest sample (held between samples); None before the first."""
         return self._latest
-
-
-def _finite(name: str, value: float) -> float:
-    x = float(value)
-    if not math.isfinite(x):
-        raise InputError(f"{name} must be finite, got {value!r}")
-    return x

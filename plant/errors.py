@@ -20,11 +20,12 @@ class InputError(PlantError, ValueError):
     """A run-time input is invalid (negative or non-finite pressure, time running backwards)."""
 
 
-def require_finite(name: str, value: float) -> float:
-    """Return ``value`` as a float, or raise :class:`ParameterError` if it is not finite."""
+def require_finite(name: str, value: float, error: type[PlantError] = ParameterError) -> float:
+    """Return ``value`` as a float, or raise ``error`` (:class:`ParameterError` unless told) if
+    it is not finite."""
     x = float(value)
     if x != x or x in (float("inf"), float("-inf")):
-        raise ParameterError(f"{name} must be finite, got {value!r}")
+        raise error(f"{name} must be finite, got {value!r}")
     return x
 
 
@@ -36,12 +37,25 @@ def require_positive(name: str, value: float) -> float:
     return x
 
 
-def require_non_negative(name: str, value: float) -> float:
-    """Return ``value`` if finite and >= 0, else raise :class:`ParameterError`."""
-    x = require_finite(name, value)
+def require_non_negative(
+    name: str, value: float, error: type[PlantError] = ParameterError
+) -> float:
+    """Return ``value`` if finite and >= 0, else raise ``error`` (:class:`ParameterError`
+    unless told)."""
+    x = require_finite(name, value, error)
     if x < 0.0:
-        raise ParameterError(f"{name} must be >= 0, got {value!r}")
+        raise error(f"{name} must be >= 0, got {value!r}")
     return x
+
+
+def finite_input(name: str, value: float) -> float:
+    """:func:`require_finite` for a run-time input: raises :class:`InputError`."""
+    return require_finite(name, value, InputError)
+
+
+def non_negative_input(name: str, value: float) -> float:
+    """:func:`require_non_negative` for a run-time input: raises :class:`InputError`."""
+    return require_non_negative(name, value, InputError)
 
 
 def range_checked(

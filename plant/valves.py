@@ -34,7 +34,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from plant.errors import InputError, ParameterError, require_positive
+from plant.errors import ParameterError, finite_input, non_negative_input, require_positive
 from plant.valve_params import M3_PER_CM3, PA_PER_BAR, HydraulicsParams, orifice_flow_m3_s
 
 __all__ = [
@@ -116,10 +116,8 @@ class ValveModulator:
 
     def initial_state(self, pressure_bar: float = 0.0, t_s: float = 0.0) -> HydraulicsState:
         """Valves at rest (build: the caliper follows the master cylinder), accumulator empty."""
-        p = _finite("pressure_bar", pressure_bar)
-        if p < 0.0:
-            raise InputError(f"pressure_bar must be >= 0, got {pressure_bar!r}")
-        return HydraulicsState(_finite("t_s", t_s), p, 0.0, Valve(), Valve(), "build")
+        p = non_negative_input("pressure_bar", pressure_bar)
+        return HydraulicsState(finite_input("t_s", t_s), p, 0.0, Valve(), Valve(), "build")
 
     def mode_for(self, pressure_cmd_bar: float, pressure_bar: float, master_bar: float) -> Mode:
         """The logic: build / hold / dump around the command with the deadband.
@@ -153,9 +151,9 @@ class ValveModulator:
         InputError
             On a negative or non-finite input.
         """
-        cmd = _non_negative("pressure_cmd_bar", pressure_cmd_bar)
-        p_mc = _non_negative("master_bar", master_bar)
-        dt = _non_negative("dt_s", dt_s)
+        cmd = non_negative_input("pressure_cmd_bar", pressure_cmd_bar)
+        p_mc = non_negative_input("master_bar", master_bar)
+        dt = non_negative_input("dt_s", dt_s)
         t, t_end = state.t_s, state.t_s + dt
         # The present flow lasts until the valves meet the coils: until a pending switch if
         # one is under way (the coils already ask for the next mode), else a dead time.
@@ -313,17 +311,3 @@ def build_and_dump_rates_bar_s(
     t_low, t_high = crossing_times(master_bar, 0.0)  # falling: 90 % is crossed first
     dump = (high - low) / (t_low - t_high)
     return build, dump
-
-
-def _finite(name: str, value: float) -> float:
-    x = float(value)
-    if not math.isfinite(x):
-        raise InputError(f"{name} must be finite, got {value!r}")
-    return x
-
-
-def _non_negative(name: str, value: float) -> float:
-    x = _finite(name, value)
-    if x < 0.0:
-        raise InputError(f"{name} must be >= 0, got {value!r}")
-    return x

@@ -41,7 +41,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant.errors import InputError, ParameterError, require_non_negative, require_positive
+from plant.errors import (
+    InputError,
+    ParameterError,
+    finite_input,
+    non_negative_input,
+    require_non_negative,
+    require_positive,
+)
 
 # An edge may move by at most this fraction of a pitch, so the edges stay in tooth order.
 _MAX_PITCH_ERROR = 0.25
@@ -142,8 +149,8 @@ class ToneWheelSensor:
         self._edge_angles = tuple(
             (k + 0.5 + e) * self._pitch for k, e in enumerate(params.edge_offsets())
         )
-        self._t = _finite("t0_s", t0_s)
-        self._omega = _speed(omega0_rad_s)
+        self._t = finite_input("t0_s", t0_s)
+        self._omega = non_negative_input("omega_rad_s", omega0_rad_s)
         self._angle = 0.0
         self._edges = 0  # edges passed so far
         self._next_edge_angle = self._edge_angles[0]
@@ -181,8 +188,8 @@ class ToneWheelSensor:
             If the time runs backwards or ω is negative or not finite (a tone wheel cannot
             tell the direction; the quarter car's wheel never turns backwards).
         """
-        t1 = _finite("t_s", t_s)
-        w1 = _speed(omega_rad_s)
+        t1 = finite_input("t_s", t_s)
+        w1 = non_negative_input("omega_rad_s", omega_rad_s)
         h = t1 - self._t
         if h < 0.0:
             raise InputError(f"t_s must not run backwards: {t1!r} after {self._t!r}")
@@ -225,17 +232,3 @@ class ToneWheelSensor:
     def _quantised(self, speed_rad_s: float) -> float:
         quantum = self.params.resolution_rad_s
         return speed_rad_s if quantum is None else round(speed_rad_s / quantum) * quantum
-
-
-def _finite(name: str, value: float) -> float:
-    x = float(value)
-    if not math.isfinite(x):
-        raise InputError(f"{name} must be finite, got {value!r}")
-    return x
-
-
-def _speed(omega_rad_s: float) -> float:
-    w = _finite("omega_rad_s", omega_rad_s)
-    if w < 0.0:
-        raise InputError(f"omega_rad_s must be >= 0, got {omega_rad_s!r}")
-    return w
