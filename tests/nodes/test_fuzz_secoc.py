@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import random
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import pytest
 
@@ -457,21 +457,21 @@ class _CommitFirstReceiver(FreshnessReceiver):
 
 
 @pytest.mark.parametrize("receiver_type", [_ReplayTolerantReceiver, _CommitFirstReceiver])
-def test_the_harness_fails_an_ecu_with_a_wrong_freshness_check(
+@pytest.mark.parametrize(
+    ("message", "seed", "run"),
+    [("BRAKE_DEMAND", 7, _ecu_run), ("BRAKE_PRESSURE_CMD", 8, _plant_run)],
+    ids=["ecu", "plant"],
+)
+def test_the_harness_fails_a_node_with_a_wrong_freshness_check(
     receiver_type: type[FreshnessReceiver],
+    message: str,
+    seed: int,
+    run: Callable[..., object],
 ) -> None:
-    context = _context_with(receiver_type, "BRAKE_DEMAND", key_for(7))
+    # The node that receives ``message`` checks its freshness with the wrong receiver.
+    context = _context_with(receiver_type, message, key_for(seed))
     with pytest.raises(AssertionError, match=r"freshness|attacker|genuine|counts"):
-        _ecu_run(7, MUTATION_FRAMES, context=context)
-
-
-@pytest.mark.parametrize("receiver_type", [_ReplayTolerantReceiver, _CommitFirstReceiver])
-def test_the_harness_fails_a_plant_with_a_wrong_freshness_check(
-    receiver_type: type[FreshnessReceiver],
-) -> None:
-    context = _context_with(receiver_type, "BRAKE_PRESSURE_CMD", key_for(8))
-    with pytest.raises(AssertionError, match=r"freshness|attacker|genuine|counts"):
-        _plant_run(8, MUTATION_FRAMES, context=context)
+        run(seed, MUTATION_FRAMES, context=context)
 
 
 class _AuthAsCrcEcu(EcuNode):
