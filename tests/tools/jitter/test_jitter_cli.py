@@ -12,6 +12,7 @@ from pathlib import Path
 import can
 import pytest
 
+from tests.helpers.cli import usage_error_lines
 from tools.campaign.cases import (
     Case,
     Envelope,
@@ -82,10 +83,8 @@ def test_sim_target_writes_one_log_per_case(
 def test_out_of_range_numbers_are_argument_errors(
     capsys: pytest.CaptureFixture[str], argv: list[str], message: str
 ) -> None:
-    with pytest.raises(SystemExit) as exc:
-        jitter.main(argv)
-    assert exc.value.code == 2
-    assert capsys.readouterr().err.strip().splitlines()[-1] == f"brake-jitter: error: {message}"
+    err = usage_error_lines(capsys, jitter.main, argv)
+    assert err[-1] == f"brake-jitter: error: {message}"
 
 
 def test_bad_outputs_fail_before_the_first_case(

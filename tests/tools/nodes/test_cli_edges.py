@@ -66,27 +66,6 @@ def test_a_log_suffix_other_than_log_asc_blf_is_refused(
     assert not target.exists()
 
 
-@pytest.mark.parametrize(
-    "argv,message",
-    [
-        (["--mu0", "0"], "argument --mu0: must be positive, got '0'"),
-        (["--mu0", "nan"], "argument --mu0: expected a finite number, got 'nan'"),
-        (["--lambda0", "0"], "argument --lambda0: must be in (0, 1), got '0'"),
-        (["--kappa", "-1"], "argument --kappa: must be >= 0, got '-1'"),
-        (["--timeout-factor", "0"], "argument --timeout-factor: must be at least 1, got '0'"),
-        (["--duration-s", "0"], "argument --duration-s: must be positive, got '0'"),
-    ],
-)
-def test_ecu_numbers_out_of_range_are_argument_errors(
-    capsys: pytest.CaptureFixture[str], argv: list[str], message: str
-) -> None:
-    with pytest.raises(SystemExit) as exc:
-        ecu_cli.main([*VIRTUAL, *argv])
-    assert exc.value.code == 2
-    _, err = _err_lines(capsys)
-    assert err[-1] == f"brake-ecu: error: {message}"
-
-
 def test_virtual_warns_that_no_other_process_sees_the_frames(
     capsys: pytest.CaptureFixture[str],
 ) -> None:

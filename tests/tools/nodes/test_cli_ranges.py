@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import pytest
 
+from tests.helpers.cli import usage_error_lines
 from tools.common.cli_args import WHEEL_SPEED_PERIOD_MS
 from tools.nodes import ecu_cli, plant_cli
 
@@ -59,11 +60,16 @@ CLIS = {
     "brake-plant": (plant_cli.build_parser, plant_cli.main, PLANT_BAD),
     "brake-ecu": (ecu_cli.build_parser, ecu_cli.main, ECU_BAD),
 }
+#: Further bad values of flags above: the other end of a range, a non-finite number.
+MORE_BAD = [
+    ("brake-ecu", "--mu0", "nan", "expected a finite number, got 'nan'"),
+    ("brake-ecu", "--lambda0", "0", "must be in (0, 1), got '0'"),
+]
 CASES = [
     (prog, flag, value, message)
     for prog, (_, _, bad) in CLIS.items()
     for flag, (value, message) in bad.items()
-]
+] + MORE_BAD
 
 
 def _typed_flags(parser: argparse.ArgumentParser) -> set[str]:
@@ -98,12 +104,8 @@ def test_a_flag_value_out_of_range_is_a_usage_error_naming_the_flag(
     capsys: pytest.CaptureFixture[str], prog: str, flag: str, value: str, message: str
 ) -> None:
     _, main, _ = CLIS[prog]
-    with pytest.raises(SystemExit) as exc:
-        main([*BOUNDED[prog], flag, value])
-    assert exc.value.code == 2
-    captured = capsys.readouterr()
-    err = captured.err.strip().splitlines()
-    assert captured.out == "" and err[0].startswith(f"usage: {prog} ")
+    err = usage_error_lines(capsys, main, [*BOUNDED[prog], flag, value])
+    assert err[0].startswith(f"usage: {prog} ")
     assert err[-1] == f"{prog}: error: argument {flag}: {message}"
 
 
@@ -117,10 +119,8 @@ def test_both_clis_refuse_the_same_wheel_speed_periods(
     prog: str,
     value: str,
 ) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main([*BOUNDED[prog], "--wheel-speed-period-ms", value])
-    assert exc.value.code == 2
-    assert "argument --wheel-speed-period-ms: must be in [1, 20]" in capsys.readouterr().err
+    err = usage_error_lines(capsys, main, [*BOUNDED[prog], "--wheel-speed-period-ms", value])
+    assert "argument --wheel-speed-period-ms: must be in [1, 20]" in err[-1]
 
 
 @pytest.mark.parametrize("build", [plant_cli.build_parser, ecu_cli.build_parser])
