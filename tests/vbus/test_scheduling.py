@@ -40,6 +40,11 @@ def _child(code: str) -> subprocess.CompletedProcess[str]:
     )
 
 
+def _cli_child(module: str, argv: list[str]) -> subprocess.CompletedProcess[str]:
+    """``module``'s ``main(argv)`` in a child process (scheduling changes the whole process)."""
+    return _child(f"import sys; from {module} import main\nsys.exit(main({argv!r}))")
+
+
 @pytest.mark.parametrize(
     ("text", "cpus"),
     [("1", {1}), ("0,2-3", {0, 2, 3}), ("3-3", {3}), (" 0 , 1 ", {0, 1}), ("1,1", {1})],
@@ -153,10 +158,7 @@ def test_an_out_of_range_priority_from_code_is_refused() -> None:
 @pytest.mark.parametrize("tool", ["tools.nodes.ecu_cli", "tools.nodes.plant_cli"])
 def test_cli_refuses_an_unavailable_cpu_in_one_error_line(tool: str) -> None:
     missing = max(os.sched_getaffinity(0)) + 1
-    out = _child(
-        f"import sys; from {tool} import main\n"
-        f"sys.exit(main(['-i', 'virtual', '--cpu', '{missing}']))"
-    )
+    out = _cli_child(tool, ["-i", "virtual", "--cpu", str(missing)])
     assert out.returncode == 1
     lines = out.stderr.strip().splitlines()
     errors = [line for line in lines if "error:" in line]
@@ -169,10 +171,7 @@ def test_cli_refuses_an_unavailable_cpu_in_one_error_line(tool: str) -> None:
 
 
 def test_a_bus_that_cannot_open_is_the_error_before_any_scheduling() -> None:
-    out = _child(
-        "import sys; from tools.nodes.plant_cli import main\n"
-        "sys.exit(main(['-i', 'no_such_adapter', '--rt-priority', '3']))"
-    )
+    out = _cli_child("tools.nodes.plant_cli", ["-i", "no_such_adapter", "--rt-priority", "3"])
     assert out.returncode == 1
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "unknown CAN interface 'no_such_adapter'" in lines[0], out.stderr
@@ -181,9 +180,8 @@ def test_a_bus_that_cannot_open_is_the_error_before_any_scheduling() -> None:
 @linux_only
 def test_cli_says_the_scheduling_it_applied() -> None:
     cpu = min(os.sched_getaffinity(0))
-    out = _child(
-        "import sys; from tools.nodes.ecu_cli import main\n"
-        f"sys.exit(main(['-i', 'virtual', '--cpu', '{cpu}', '--duration-s', '0.05']))"
+    out = _cli_child(
+        "tools.nodes.ecu_cli", ["-i", "virtual", "--cpu", str(cpu), "--duration-s", "0.05"]
     )
     assert out.returncode == 0, out.stderr
     assert f"brake-ecu: scheduling: CPUs {cpu}" in out.stderr.splitlines()
