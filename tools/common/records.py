@@ -38,7 +38,7 @@ import json
 import re
 import types
 import typing
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from functools import cache
 from pathlib import Path
 from typing import Any, ClassVar, Final, Literal, TypeVar, Union, cast, get_args, get_origin
@@ -169,6 +169,31 @@ def _fail(where: str, expected: str, value: object) -> RecordError:
     return RecordError(f"{where}: expected {expected}, got {_describe(value)}")
 
 
+class _Scalar(typing.NamedTuple):
+    """How a scalar field type is written in JSON."""
+
+    json_type: str  #: its JSON Schema type
+    takes: Callable[[object], bool]  #: does a decoded JSON value fit it
+    expected: str  #: what the error of a value that does not fit says was expected
+
+
+#: The scalar field types. A JSON true/false is no number (bool is an int subclass in
+#: Python); an integer is a number.
+_SCALARS: dict[type, _Scalar] = {
+    type(None): _Scalar("null", lambda data: data is None, "null"),
+    bool: _Scalar("boolean", lambda data: isinstance(data, bool), "true or false"),
+    int: _Scalar(
+        "integer", lambda data: isinstance(data, int) and not isinstance(data, bool), "an integer"
+    ),
+    float: _Scalar(
+        "number",
+        lambda data: isinstance(data, (int, float)) and not isinstance(data, bool),
+        "a number",
+    ),
+    str: _Scalar("string", lambda data: isinstance(data, str), "a string"),
+}
+
+
 def _from_json(tp: Any, data: object, where: str) -> Any:
     """``data`` checked against ``tp`` (and turned into records where ``tp`` says so)."""
     if tp is Any:
@@ -208,25 +233,10 @@ def _from_json(tp: Any, data: object, where: str) -> Any:
             raise _fail(where, "an object", data)
         item = get_args(tp)[1]
         return {k: _from_json(item, v, f"{where}.{k}") for k, v in data.items()}
-    if tp is type(None):
-        if data is not None:
-            raise _fail(where, "null", data)
-        return None
-    if tp is bool:
-        if not isinstance(data, bool):
-            raise _fail(where, "true or false", data)
-        return data
-    if tp is int:
-        if isinstance(data, bool) or not isinstance(data, int):
-            raise _fail(where, "an integer", data)
-        return data
-    if tp is float:
-        if isinstance(data, bool) or not isinstance(data, (int, float)):
-            raise _fail(where, "a number", data)
-        return data
-    if tp is str:
-        if not isinstance(data, str):
-            raise _fail(where, "a string", data)
+    scalar = _SCALARS.get(tp)
+    if scalar is not None:
+        if not scalar.takes(data):
+            raise _fail(where, scalar.expected, data)
         return data
     raise TypeError(f"{where}: field type {tp!r} is not supported by tools.common.records")
 
@@ -322,8 +332,7 @@ def _type_name(tp: Any) -> str:
         return f"list of {_type_name(get_args(tp)[0])}"
     if origin is dict:
         return f"object of {_type_name(get_args(tp)[1])}"
-    names = {type(None): "null", bool: "boolean", int: "integer", float: "number", str: "string"}
-    return names.get(tp, repr(tp))
+    return _SCALARS[tp].json_type if tp in _SCALARS else repr(tp)
 
 
 def _schema_of(tp: Any, defs: dict[str, Any]) -> dict[str, Any]:
@@ -345,8 +354,7 @@ def _schema_of(tp: Any, defs: dict[str, Any]) -> dict[str, Any]:
         return {"type": "array", "items": _schema_of(get_args(tp)[0], defs)}
     if origin is dict:
         return {"type": "object", "additionalProperties": _schema_of(get_args(tp)[1], defs)}
-    names = {type(None): "null", bool: "boolean", int: "integer", float: "number", str: "string"}
-    return {"type": names[tp]}
+    return {"type": _SCALARS[tp].json_type}
 
 
 def _summary(cls: type) -> str:
