@@ -24,6 +24,7 @@ from dbc.frame import Frame
 from ecu.node import EcuNode
 from tests.helpers.fuzz_frames import ALL_LENGTHS, GenuineSender
 from tests.helpers.rx_reference import brake_demand_rules, wheel_speed_rules
+from tests.vbus.clocked_bus import OFFSET_NS
 from vbus.clock import FakeClock
 from vbus.convert import from_message, is_classic_data
 from vbus.errors import FrameFormatError
@@ -31,7 +32,6 @@ from vbus.wall import WallRunner
 
 CODEC = Codec()
 MS = 1_000_000
-OFFSET_NS = 1_700_000_000 * 1_000_000_000  # realtime - monotonic of the fake clock
 EDGE_MESSAGES = 100_000
 RUNNER_MESSAGES = 20_000
 

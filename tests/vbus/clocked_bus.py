@@ -10,6 +10,9 @@ import can
 
 from vbus.clock import FakeClock
 
+#: realtime - monotonic of the runner tests' fake clocks (a realtime stamp is OFFSET_NS + ns).
+OFFSET_NS = 1_700_000_000 * 1_000_000_000
+
 
 class ClockedBus(can.BusABC):
     """The common part of the runner tests' fake buses: the clock, and ``sent`` (clock ns,
@@ -22,6 +25,11 @@ class ClockedBus(can.BusABC):
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.sent.append((self._clock.now_ns(), msg))
+
+    def _wait_end_ns(self, timeout: float | None) -> int:
+        """Clock ns at which a ``recv(timeout)`` from now times out."""
+        assert timeout is not None, "the runner always waits with a timeout"
+        return self._clock.now_ns() + round(timeout * 1e9)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         raise AssertionError("recv is overridden")

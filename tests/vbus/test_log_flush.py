@@ -17,12 +17,12 @@ import can
 import pytest
 
 from dbc.frame import Frame
+from tests.vbus.clocked_bus import OFFSET_NS
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
 from vbus.wall import LOG_FLUSH_PERIOD_NS, LOG_HORIZON_S, WallRunner
 
 MS = 1_000_000
-OFFSET_NS = 1_700_000_000 * 1_000_000_000
 BOUND_NS = round(LOG_HORIZON_S * 1e9) + LOG_FLUSH_PERIOD_NS
 
 

@@ -8,7 +8,8 @@ import can
 from dbc.codec import Codec
 from dbc.frame import Frame
 from plant.node import PlantConfig, PlantNode, TraceSample
-from tests.vbus.test_runner_fake_clock import OFFSET_NS, ScriptedBus
+from tests.vbus.clocked_bus import OFFSET_NS
+from tests.vbus.test_runner_fake_clock import ScriptedBus
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import FakeClock

@@ -8,8 +8,9 @@ import time
 import can
 
 from dbc.frame import Frame
+from tests.vbus.clocked_bus import OFFSET_NS
 from tests.vbus.multicast_bus import MulticastLike
-from tests.vbus.test_runner_fake_clock import OFFSET_NS, ScriptedBus
+from tests.vbus.test_runner_fake_clock import ScriptedBus
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import FakeClock
 from vbus.wall import WallRunner

@@ -6,14 +6,13 @@ import can
 import pytest
 
 from dbc.frame import Frame
-from tests.vbus.clocked_bus import ClockedBus
+from tests.vbus.clocked_bus import OFFSET_NS, ClockedBus
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
 from vbus.errors import NodeError
 from vbus.wall import WallRunner
 
 MS = 1_000_000
-OFFSET_NS = 1_700_000_000 * 1_000_000_000  # realtime - monotonic of the fake clock
 
 
 class ScriptedBus(ClockedBus):
@@ -37,8 +36,7 @@ class ScriptedBus(ClockedBus):
         self._arrivals = sorted(arrivals or [], key=lambda item: item[0])
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        assert timeout is not None, "the runner always waits with a timeout"
-        target = self._clock.now_ns() + round(timeout * 1e9)
+        target = self._wait_end_ns(timeout)
         if self._arrivals and self._arrivals[0][0] <= target:
             at, msg = self._arrivals.pop(0)
             self._clock.set(max(at, self._clock.now_ns()))

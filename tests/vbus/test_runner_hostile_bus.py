@@ -19,13 +19,12 @@ import can
 import pytest
 
 from dbc.frame import Frame
-from tests.vbus.clocked_bus import ClockedBus
+from tests.vbus.clocked_bus import OFFSET_NS, ClockedBus
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
 from vbus.wall import BUS_GONE, BUS_GONE_NS, WallRunner, recv_error_kind
 
 MS = 1_000_000
-OFFSET_NS = 1_700_000_000 * 1_000_000_000
 
 Event = Callable[[], can.Message | None]  # returns a frame or raises
 
@@ -74,9 +73,7 @@ class EventBus(ClockedBus):
         self._tail = tail
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        assert timeout is not None
-        now = self._clock.now_ns()
-        target = now + round(timeout * 1e9)
+        now, target = self._clock.now_ns(), self._wait_end_ns(timeout)
         if not self._script and self._tail is not None:
             return self._tail()  # at once: a failing interface does not wait
         if not self._script or self._next_ns > target:

@@ -9,9 +9,9 @@ an interface that fails, else anyone who can send a datagram ends the node from 
 
 from __future__ import annotations
 
+from tests.vbus.clocked_bus import OFFSET_NS
 from tests.vbus.test_runner_hostile_bus import (
     MS,
-    OFFSET_NS,
     EventBus,
     _socket_error,
     _undecodable,

@@ -18,14 +18,13 @@ import vbus.wall
 from dbc.codec import Codec
 from ecu.node import EcuConfig, EcuNode
 from ecu.status import EcuState
-from tests.vbus.clocked_bus import ClockedBus
+from tests.vbus.clocked_bus import OFFSET_NS, ClockedBus
 from tests.vbus.wall_dummy_node import PingNode
 from tools.nodes.ecu_cli import EcuMonitor
 from vbus.clock import FakeClock
 from vbus.wall import DRAIN_MAX_FRAMES, WallRunner
 
 MS = 1_000_000
-OFFSET_NS = 1_700_000_000 * 1_000_000_000  # realtime - monotonic of the fake clock
 
 
 class StallBus(ClockedBus):
@@ -53,9 +52,7 @@ class StallBus(ClockedBus):
         self._frozen = frozen
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        assert timeout is not None
-        now = self._clock.now_ns()
-        target = now + round(timeout * 1e9)
+        now, target = self._clock.now_ns(), self._wait_end_ns(timeout)
         first = self._arrivals[0][0] if self._arrivals else None
         stall = self._stall_at_ns
         if stall is not None and target >= stall and (first is None or first > stall):
