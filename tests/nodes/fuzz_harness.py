@@ -24,7 +24,8 @@ from ecu.control import Command, Measurement
 from ecu.node import EcuNode
 from ecu.status import EcuState
 from ecu.supervision import Reason
-from plant.node import PlantNode
+from plant.driver import PanicStop
+from plant.node import PlantConfig, PlantNode
 from tests.helpers.fuzz_frames import Traffic
 from tests.helpers.rx_reference import (
     AUTH,
@@ -40,6 +41,27 @@ from tests.helpers.rx_reference import (
 )
 
 CODEC = Codec()
+#: Frames of each run the mutation tests give a wrong node (or reference) to be caught in.
+MUTATION_FRAMES = 20_000
+# The plant's supervision does not depend on time but for the command timeout, which the
+# reference takes at the same times: its traffic is compressed 200x (and grouped on a 20 µs
+# grid) so that a chunk is well under a second of physics and the car, braked by whatever
+# commands are accepted, never stops inside a chunk.
+PLANT_TIME_DIVISOR = 200
+PLANT_TIME_GRID_NS = 20_000
+
+
+def plant_time_ns(t_ns: int) -> int:
+    """A receive time of the fuzz traffic on the plant's compressed time grid."""
+    return t_ns // PLANT_TIME_DIVISOR // PLANT_TIME_GRID_NS * PLANT_TIME_GRID_NS
+
+
+def fuzz_plant_config() -> PlantConfig:
+    """The plant the fuzz runs drive: 40 m/s, pedal released, no end of run (it never stops
+    inside a chunk)."""
+    return PlantConfig(initial_speed_m_s=40.0, driver=PanicStop(0.0), max_duration_ns=None)
+
+
 CMD = pressure_cmd_rules()
 CMD_PRESSURE = CMD.field("PressureCmd")
 STATUS_ID = CODEC.frame_id("ECU_STATUS")

@@ -50,11 +50,14 @@ from tests.helpers.rx_reference import (
     wheel_speed_rules,
 )
 from tests.nodes.fuzz_harness import (
+    MUTATION_FRAMES,
     STATUS_ID,
     RecordingController,
     Tally,
     drive_ecu,
     drive_plant,
+    fuzz_plant_config,
+    plant_time_ns,
 )
 from tools.campaign.cases import Case, Perturbation, make_plant, run_sim
 from tools.campaign.criteria import Criteria, evaluate
@@ -191,11 +194,6 @@ ECU_CHUNKS = 7
 ECU_CHUNK_FRAMES = 100_000
 PLANT_CHUNKS = 3
 PLANT_CHUNK_FRAMES = 100_000
-# The plant's supervision does not depend on time: its traffic is compressed 200x (and
-# grouped on a 20 µs grid) so that a chunk is well under a second of physics and the car,
-# braked by whatever commands are accepted, never stops inside a chunk.
-PLANT_TIME_DIVISOR = 200
-PLANT_TIME_GRID_NS = 20_000
 
 
 def _ecu_run(
@@ -219,16 +217,13 @@ def _ecu_run(
 def _plant_traffic(seed: int, n_frames: int, traffic: Traffic) -> Iterator[tuple[int, Frame]]:
     sender = GenuineSender(pressure_cmd_rules())
     for t_ns, frame in receiver_traffic(seed, [sender], n_frames, traffic):
-        yield t_ns // PLANT_TIME_DIVISOR // PLANT_TIME_GRID_NS * PLANT_TIME_GRID_NS, frame
+        yield plant_time_ns(t_ns), frame
 
 
 def _plant_run(
     seed: int, n_frames: int, config: PlantConfig | None = None
 ) -> tuple[PlantNode, PlantReference, Tally, Traffic]:
-    plant = PlantNode(
-        config or PlantConfig(initial_speed_m_s=40.0, driver=PanicStop(0.0), max_duration_ns=None),
-        codec=CODEC,
-    )
+    plant = PlantNode(config or fuzz_plant_config(), codec=CODEC)
     ref = PlantReference()
     traffic = Traffic()
     tally = drive_plant(plant, ref, _plant_traffic(seed, n_frames, traffic))
@@ -318,9 +313,6 @@ def test_rejected_frames_saturates_at_65535_on_ecu_status() -> None:
 # The harness fails wrong nodes (each comparison can fail)
 
 
-MUTATION_FRAMES = 20_000
-
-
 @pytest.mark.parametrize(
     "config",
     [
@@ -370,10 +362,7 @@ def test_the_harness_fails_an_ecu_that_takes_a_signal_from_a_rejected_frame() ->
 
 
 def test_the_harness_fails_a_plant_that_applies_a_repeated_command() -> None:
-    plant = _EagerPlant(
-        PlantConfig(initial_speed_m_s=40.0, driver=PanicStop(0.0), max_duration_ns=None),
-        codec=CODEC,
-    )
+    plant = _EagerPlant(fuzz_plant_config(), codec=CODEC)
     frames = _plant_traffic(7, MUTATION_FRAMES, Traffic())
     with pytest.raises(AssertionError, match="commanded pressure"):
         drive_plant(plant, PlantReference(), frames)

@@ -43,8 +43,7 @@ from dbc.secoc import (
 )
 from ecu.node import EcuConfig, EcuNode
 from ecu.supervision import Reason
-from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode
+from plant.node import PlantNode
 from tests.helpers.fuzz_frames import (
     MAX_SECOC_REPLAY_AGE,
     SECOC_ATTACK_KINDS,
@@ -69,11 +68,14 @@ from tests.helpers.rx_reference import (
 )
 from tests.nodes.fuzz_harness import (
     AUTH_MAX,
+    MUTATION_FRAMES,
     STATUS_ID,
     RecordingController,
     Tally,
     drive_ecu,
     drive_plant,
+    fuzz_plant_config,
+    plant_time_ns,
 )
 
 CODEC = Codec()
@@ -85,10 +87,6 @@ ECU_CHUNKS = 5
 ECU_CHUNK_FRAMES = 50_000
 PLANT_CHUNKS = 2
 PLANT_CHUNK_FRAMES = 50_000
-# As in test_fuzz: the plant's traffic compressed 200x on a 20 µs grid (the supervision does
-# not depend on time but for the command timeout, which the reference takes at the same times).
-PLANT_TIME_DIVISOR = 200
-PLANT_TIME_GRID_NS = 20_000
 # A faulty genuine sender: 1 % of its secured frames out of range (authentic: a range rejection).
 GENUINE_RANGE_P = 0.01
 
@@ -155,11 +153,7 @@ def _plant_traffic(
     for t_ns, frame in receiver_traffic(
         seed, [sender], n_frames, traffic, phases_table=SECOC_PHASES
     ):
-        yield t_ns // PLANT_TIME_DIVISOR // PLANT_TIME_GRID_NS * PLANT_TIME_GRID_NS, frame
-
-
-def _plant_config() -> PlantConfig:
-    return PlantConfig(initial_speed_m_s=40.0, driver=PanicStop(0.0), max_duration_ns=None)
+        yield plant_time_ns(t_ns), frame
 
 
 def _plant_run(
@@ -170,7 +164,7 @@ def _plant_run(
     ref: PlantReference | None = None,
 ) -> tuple[PlantNode, PlantReference, Tally, Traffic]:
     key = key_for(seed)
-    plant = plant_type(_plant_config(), codec=CODEC, secoc=context or SecOcContext(key))
+    plant = plant_type(fuzz_plant_config(), codec=CODEC, secoc=context or SecOcContext(key))
     ref = ref or PlantReference(key=key)
     traffic = Traffic()
     tally = drive_plant(plant, ref, _plant_traffic(seed, n_frames, key, traffic), traffic)
@@ -288,7 +282,7 @@ def test_a_jump_beyond_8_bits_is_refused_until_the_timeout_then_bridged() -> Non
     # jump: refused (auth) until its command timeout (40 ms after the last accepted command,
     # k = 49); a frame then re-arms the resynchronisation and the extra upper parts bridge it.
     key = key_for(77)
-    plant = PlantNode(_plant_config(), codec=CODEC, secoc=SecOcContext(key))
+    plant = PlantNode(fuzz_plant_config(), codec=CODEC, secoc=SecOcContext(key))
     ref = PlantReference(key=key)
     sender = GenuineSender(pressure_cmd_rules(), tx=_sender("BRAKE_PRESSURE_CMD", key))
     events: list[tuple[str, int, Frame]] = []
@@ -400,9 +394,6 @@ def test_a_timeout_is_registered_before_a_garbage_frame_that_arrives_after_it() 
 
 # ---------------------------------------------------------------------------------------------
 # The harness fails wrong nodes and a wrong reference (the SecOC assertions can fail)
-
-
-MUTATION_FRAMES = 20_000
 
 
 class _ReplayTolerantReceiver(FreshnessReceiver):
