@@ -257,3 +257,16 @@ def test_tools_rule_checker_catches_each_kind_of_violation(tmp_path: Path) -> No
         ["tools.bench.x", "tools.bench.y", "tools.bench.x"],
         ["tools.common.base", "tools.study.cli", "tools.jitter.cli", "tools.common.base"],
     ]
+
+
+TOOLS_MODULE_MAX_LINES = 500
+"""A module of tools/ longer than this is more than one concept: split it."""
+
+
+def test_no_module_of_tools_is_above_the_line_limit() -> None:
+    long = {
+        str(path.relative_to(ROOT)): n
+        for path in sorted((ROOT / "tools").rglob("*.py"))
+        if (n := len(path.read_text(encoding="utf-8").splitlines())) > TOOLS_MODULE_MAX_LINES
+    }
+    assert not long, f"modules of tools/ above {TOOLS_MODULE_MAX_LINES} lines: {long}"

@@ -20,7 +20,7 @@ from ecu.node import EcuConfig, EcuNode
 from ecu.status import EcuState
 from tests.vbus.clocked_bus import OFFSET_NS, ClockedBus
 from tests.vbus.wall_dummy_node import PingNode
-from tools.nodes.ecu_cli import EcuMonitor
+from tools.nodes.ecu_monitor import EcuMonitor
 from vbus.clock import FakeClock
 from vbus.wall import DRAIN_MAX_FRAMES, WallRunner
 

@@ -23,11 +23,9 @@ import dataclasses
 import math
 import types
 import typing
-from collections import Counter
 from collections.abc import Sequence
 from typing import Any, Literal
 
-from dbc.frame import Frame
 from ecu.control.calibration import CALIBRATED, CALIBRATIONS
 from ecu.control.factory import CONTROLLERS
 from ecu.control.fbl import FblPidController
@@ -36,7 +34,6 @@ from ecu.control.pid import LeadLagPid
 from ecu.model import NominalModel
 from ecu.node import EcuConfig, EcuNode
 from ecu.reference import ReferenceModel
-from ecu.status import EcuState
 from tools.common.cli_args import (
     WHEEL_SPEED_PERIOD_MS,
     finite_float,
@@ -48,10 +45,10 @@ from tools.common.cli_args import (
     wheel_speed_period_ms,
 )
 from tools.nodes.config import ConfigError, host_node, load_codec, node_parser
+from tools.nodes.ecu_monitor import PROG, EcuMonitor
 from vbus.cli_common import StopRequest, bus_gone_exit, check_output_paths, run_cli, say
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
 
-PROG = "brake-ecu"
 _MS = 1_000_000
 _S = 1_000_000_000
 
@@ -420,79 +417,6 @@ def ecu_config(args: argparse.Namespace) -> EcuConfig:
         vehicle_speed=args.vehicle_speed,
         step_dt=args.step_dt,
     )
-
-
-class EcuMonitor:
-    """An :class:`EcuNode` with its state changes watched (the Node protocol of ``vbus``).
-
-    Parameters
-    ----------
-    node
-        The hosted ECU.
-    command_id
-        Arbitration id of ``BRAKE_PRESSURE_CMD`` (to count commands apart from status).
-    echo
-        Print each state change on stderr as it happens.
-    """
-
-    def __init__(self, node: EcuNode, command_id: int, *, echo: bool = True) -> None:
-        self.node = node
-        self._echo = echo
-        self._last = node.state
-        self.transitions: Counter[tuple[str, str]] = Counter()
-        self.fault_entries = 0
-        self.commands = 0
-        self.status_frames = 0
-        self._cmd_id = command_id
-
-    def next_deadline_ns(self) -> int | None:
-        """The ECU's next deadline."""
-        return self.node.next_deadline_ns()
-
-    def expected_frame_ns(self) -> int | None:
-        """When the ECU expects its next ``WHEEL_SPEED`` (the runner's poll window)."""
-        return self.node.expected_frame_ns()
-
-    def settle(self) -> None:
-        """The ECU's deferred work, once its answer is on the bus (``EcuNode.settle``)."""
-        self.node.settle()
-
-    def on_tick(self, now_ns: int) -> list[Frame]:
-        """Tick the ECU and watch its state."""
-        return self._watch(self.node.on_tick(now_ns), now_ns)
-
-    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
-        """Give the ECU a frame and watch its state."""
-        return self._watch(self.node.on_frame(frame, now_ns), now_ns)
-
-    def _watch(self, frames: list[Frame], now_ns: int) -> list[Frame]:
-        for frame in frames:
-            if frame.arbitration_id == self._cmd_id:
-                self.commands += 1
-            else:
-                self.status_frames += 1
-        state = self.node.state
-        if state is not self._last:
-            self.transitions[(self._last.name, state.name)] += 1
-            if state is EcuState.FAULT:
-                self.fault_entries += 1
-            if self._echo:
-                faults = ",".join(sorted(self.node.faults(now_ns))) or "-"
-                say(
-                    f"{PROG}: {now_ns / 1e9:9.3f} s {self._last.name} -> {state.name} "
-                    f"(faults {faults})"
-                )
-            self._last = state
-        return frames
-
-    def summary(self) -> str:
-        """One line for humans: state, fault entries, rejected frames by reason."""
-        rejected = {r.value: n for r, n in self.node.rejected.items() if n}
-        return (
-            f"{PROG}: state {self.node.state.name}, fault entries {self.fault_entries}, "
-            f"commands {self.commands}, status frames {self.status_frames}, "
-            f"rejected {sum(rejected.values())} {rejected or ''}".rstrip()
-        )
 
 
 def _body(args: argparse.Namespace, stop: StopRequest) -> int:

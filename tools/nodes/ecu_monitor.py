@@ -1,0 +1,90 @@
+"""The ECU process's watch on its node: state changes and frame counts for the summary.
+
+:class:`EcuMonitor` hosts an :class:`ecu.node.EcuNode` for ``brake-ecu`` (it is a ``vbus``
+Node itself) and reports each state change as it happens.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+from dbc.frame import Frame
+from ecu.node import EcuNode
+from ecu.status import EcuState
+from vbus.cli_common import say
+
+PROG = "brake-ecu"
+"""The program name of every line the ECU process writes."""
+
+
+class EcuMonitor:
+    """An :class:`EcuNode` with its state changes watched (the Node protocol of ``vbus``).
+
+    Parameters
+    ----------
+    node
+        The hosted ECU.
+    command_id
+        Arbitration id of ``BRAKE_PRESSURE_CMD`` (to count commands apart from status).
+    echo
+        Print each state change on stderr as it happens.
+    """
+
+    def __init__(self, node: EcuNode, command_id: int, *, echo: bool = True) -> None:
+        self.node = node
+        self._echo = echo
+        self._last = node.state
+        self.transitions: Counter[tuple[str, str]] = Counter()
+        self.fault_entries = 0
+        self.commands = 0
+        self.status_frames = 0
+        self._cmd_id = command_id
+
+    def next_deadline_ns(self) -> int | None:
+        """The ECU's next deadline."""
+        return self.node.next_deadline_ns()
+
+    def expected_frame_ns(self) -> int | None:
+        """When the ECU expects its next ``WHEEL_SPEED`` (the runner's poll window)."""
+        return self.node.expected_frame_ns()
+
+    def settle(self) -> None:
+        """The ECU's deferred work, once its answer is on the bus (``EcuNode.settle``)."""
+        self.node.settle()
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        """Tick the ECU and watch its state."""
+        return self._watch(self.node.on_tick(now_ns), now_ns)
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        """Give the ECU a frame and watch its state."""
+        return self._watch(self.node.on_frame(frame, now_ns), now_ns)
+
+    def _watch(self, frames: list[Frame], now_ns: int) -> list[Frame]:
+        for frame in frames:
+            if frame.arbitration_id == self._cmd_id:
+                self.commands += 1
+            else:
+                self.status_frames += 1
+        state = self.node.state
+        if state is not self._last:
+            self.transitions[(self._last.name, state.name)] += 1
+            if state is EcuState.FAULT:
+                self.fault_entries += 1
+            if self._echo:
+                faults = ",".join(sorted(self.node.faults(now_ns))) or "-"
+                say(
+                    f"{PROG}: {now_ns / 1e9:9.3f} s {self._last.name} -> {state.name} "
+                    f"(faults {faults})"
+                )
+            self._last = state
+        return frames
+
+    def summary(self) -> str:
+        """One line for humans: state, fault entries, rejected frames by reason."""
+        rejected = {r.value: n for r, n in self.node.rejected.items() if n}
+        return (
+            f"{PROG}: state {self.node.state.name}, fault entries {self.fault_entries}, "
+            f"commands {self.commands}, status frames {self.status_frames}, "
+            f"rejected {sum(rejected.values())} {rejected or ''}".rstrip()
+        )
