@@ -8,6 +8,7 @@ simulated bus. Records: :mod:`tools.common.records`; the reference: ``docs/RESUL
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from tools.campaign.records import AttackRow
@@ -377,3 +378,21 @@ class RealtimeMeta(Record):
     seed: int = described("seed of the simulated twins")
     wall_time_s: float = described("wall time [s]")
     cases: list[RealtimeCaseRun] = described("each case")
+
+
+def find_run(
+    rows: Iterable[StudyRun],
+    group: str | None,
+    variant: str,
+    road: str,
+    tau_s: float,
+    timing: str,
+) -> StudyRun | None:
+    """The first run of ``group`` (None: any group) and ``variant`` on ``road`` at
+    τ = ``tau_s`` and the timing named ``timing`` (None if the study has none)."""
+    for row in rows:
+        if (row.variant, row.road, row.tau_s, row.timing.name) == (
+            variant, road, tau_s, timing
+        ) and group in (None, row.group):  # fmt: skip
+            return row
+    return None

@@ -12,7 +12,7 @@ first whenever a bound shows it, whether or not the other reading is reproduced
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 from tools.common.presets import TIMINGS
 from tools.common.records import ABSENT
@@ -24,7 +24,7 @@ from tools.study import (
     report_control,
     report_security,
 )
-from tools.study.records import StudyResults, StudyRun
+from tools.study.records import StudyResults, StudyRun, find_run
 from tools.study.rows import FigureTrace
 
 TOLERANCE = 0.10
@@ -100,21 +100,8 @@ def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
     return word, head + figures
 
 
-def find(
-    rows: Iterable[Row], group: str, variant: str, road: str, tau_s: float, timing: str
-) -> Row | None:
-    """The first run of ``group`` and ``variant`` on ``road`` at τ = ``tau_s`` and the timing
-    named ``timing``."""
-    for row in rows:
-        if (row.group, row.variant, row.road, row.tau_s, row.timing.name) == (
-            group, variant, road, tau_s, timing
-        ):  # fmt: skip
-            return row
-    return None
-
-
 def _core(rows: Sequence[Row], variant: str, road: str, tau: float, timing: str) -> Row | None:
-    return find(rows, "core", variant, road, tau, timing)
+    return find_run(rows, "core", variant, road, tau, timing)
 
 
 def _ours(item: paper.PaperValue, row: Row) -> str:

@@ -17,7 +17,7 @@ from typing import Literal
 
 from tools.common.metrics import Chattering
 from tools.study import paper
-from tools.study.records import StudyRun
+from tools.study.records import StudyRun, find_run
 
 Row = StudyRun
 Window = Literal["chattering_steady", "chattering"]
@@ -67,16 +67,6 @@ def _g(x: float) -> str:
     return f"{x:.3g}"
 
 
-def _find(rows: Sequence[Row], group: str, variant: str, road: str, tau_s: float,
-          timing: str) -> Row | None:  # fmt: skip
-    for row in rows:
-        if (row.group, row.variant, row.road, row.tau_s, row.timing.name) == (
-            group, variant, road, tau_s, timing
-        ):  # fmt: skip
-            return row
-    return None
-
-
 def fraction(row: Row, window: Window = "chattering_steady") -> float:
     """Torque RMS above 10 Hz (Hann) ÷ mean torque over ``window``."""
     return torque_fraction(torque(row, window))
@@ -112,7 +102,7 @@ def pairs(rows: Sequence[Row], group: str = "core") -> list[tuple[Row, Row]]:
     for fbl in rows:
         if fbl.group != group or fbl.variant != "default-fbl":
             continue
-        pid = _find(rows, group, "default-fblpid", fbl.road, fbl.tau_s, fbl.timing.name)
+        pid = find_run(rows, group, "default-fblpid", fbl.road, fbl.tau_s, fbl.timing.name)
         if pid is not None:
             out.append((fbl, pid))
     return out
@@ -132,8 +122,8 @@ def headline(rows: Sequence[Row]) -> list[str]:
     """The verdict at the paper's setting (continuous, τ = 0.3 s, dry and icy), one line each."""
     out = []
     for road in ("dry", "icy"):
-        fbl = _find(rows, "core", "default-fbl", road, PAPER_TAU_S, "continuous")
-        pid = _find(rows, "core", "default-fblpid", road, PAPER_TAU_S, "continuous")
+        fbl = find_run(rows, "core", "default-fbl", road, PAPER_TAU_S, "continuous")
+        pid = find_run(rows, "core", "default-fblpid", road, PAPER_TAU_S, "continuous")
         if fbl is None or pid is None:
             continue
         st = torque(fbl)
@@ -170,7 +160,7 @@ def conclusion(rows: Sequence[Row]) -> str:
     cases = []
     for road in ("dry", "icy"):
         for variant in ("default-fbl", "default-fblpid"):
-            row = _find(rows, "core", variant, road, PAPER_TAU_S, "continuous")
+            row = find_run(rows, "core", variant, road, PAPER_TAU_S, "continuous")
             if row is not None:
                 cases.append(row)
     if not cases:

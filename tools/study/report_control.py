@@ -20,7 +20,7 @@ import numpy as np
 from tools.common.presets import TIMINGS
 from tools.common.stop import RunSpec, Stop
 from tools.study import control_facts as cf
-from tools.study.records import StudyRun
+from tools.study.records import StudyRun, find_run
 
 if TYPE_CHECKING:
     from tools.study.rows import FigureTrace
@@ -149,13 +149,6 @@ def onset_lines(traces: Mapping[str, FigureTrace] | None = None) -> list[str]:
     return lines
 
 
-def _find(rows: Sequence[Row], variant: str, road: str, tau: float, timing: str) -> Row | None:
-    for r in rows:
-        if (r.variant, r.road, r.tau_s, r.timing.name) == (variant, road, tau, timing):
-            return r
-    return None
-
-
 def option_lines(rows: Sequence[Row]) -> list[str]:
     """FBL+PID's options against its default at 10 ms, without and with 2 ms jitter."""
     lines = [
@@ -168,7 +161,7 @@ def option_lines(rows: Sequence[Row]) -> list[str]:
         for tau in COMPARISON_TAUS:
             for timing in COMPARISON_TIMINGS:
                 for variant in ("default-fblpid", *CONTROL_VARIANTS):
-                    r = _find(rows, variant, road, tau, timing)
+                    r = find_run(rows, None, variant, road, tau, timing)
                     if r is None:
                         continue
                     found += variant != "default-fblpid"

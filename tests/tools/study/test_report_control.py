@@ -15,7 +15,7 @@ def _row(variant: str, road: str, tau: float, timing: str, hf: float) -> Any:
     chatter = SimpleNamespace(rms_hf_hann_nm=hf, tv_per_s=100.0, reversals_per_s=2.0)
     steady = SimpleNamespace(chattering_steady=SimpleNamespace(torque=chatter))
     return SimpleNamespace(
-        variant=variant, road=road, tau_s=tau, timing=SimpleNamespace(name=timing),
+        group="core", variant=variant, road=road, tau_s=tau, timing=SimpleNamespace(name=timing),
         limit_ratio=1.05, metrics=steady,
     )  # fmt: skip
 
