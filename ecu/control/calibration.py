@@ -9,25 +9,26 @@ with the calibration override its values. Without ``calibration`` nothing change
 
 How the entries were obtained (``python -m tools.study.calibrate`` repeats it and prints the
 grid; docs/DESIGN.md, "Controller options, calibration and the control facts"): a grid search
-on the study's bus (``can-10ms``) over the criterion J = mean over the dry and the icy stop of
-(stopping distance ÷ the friction limit + 10·lock fraction), an unfinished stop counting as
-infinite, on the first-order brake of the actuator's τ, and for the valves on the valve plant
-itself (their equivalent lag, the measured 10-90 % build time :data:`VALVES_BUILD_TAU_S`, only
-caps the PI's gain and is the rule's second pressure-model candidate). Searched: the PI's
-``loop_gain_s`` ∈ {2, 8, 16, 32, 64} s⁻¹ up to the actuator's corner 1/τ (its design rule: the
-crossover below the lag) × ``ti_s`` ∈ {0.03, 0.1, 0.3, 1} s; the rule's ``reapply_time_s`` ∈
-{0.2, 0.3, 0.45, 0.6} s × ``pressure_model_time_constant_s`` ∈ {the brake's τ, 0.3 s}. Not
-searched, the valves' measured dump rate (1587 bar/s over a 120 bar step) caps the rule's dump
-ramp. The grid contains the ``table2`` values, so by J an entry is never worse than reusing
-them.
+on the study's bus (``can-10ms``) over the criterion J = mean over the dry, the icy and the
+dry→ice stop (the μ jump 15 m into the stop: a calibration must hold through it) of (stopping
+distance ÷ the friction limit + 10·lock fraction), an unfinished stop counting as infinite, on
+the first-order brake of the actuator's τ, and for the valves on the valve plant itself (their
+equivalent lag, the measured 10-90 % build time :data:`VALVES_BUILD_TAU_S`, caps the PI's gain
+and is the rule's second pressure-model candidate). Searched: the PI's ``loop_gain_s`` ∈ {2, 8,
+16, 32, 64} s⁻¹ up to the actuator's corner 1/τ (its design rule: the crossover below the lag)
+× ``ti_s`` ∈ {0.03, 0.1, 0.3, 1} s; the rule's ``reapply_time_s`` ∈ {0.2, 0.3, 0.45, 0.6} s ×
+``pressure_model_time_constant_s`` ∈ {the brake's τ, 0.3 s}. Not searched, the valves' measured
+dump rate (1587 bar/s over a 120 bar step) caps the rule's dump ramp. The grid contains the
+``table2`` values, so by J an entry is never worse than reusing them.
 
-Results (J: table2 reused → calibrated): PI fast 1.0624 → 1.0382 (32 s⁻¹, 0.1 s), PI valves
-1.0717 → 1.0459 (16 s⁻¹, 0.03 s); the rule keeps Table 2's ramp and pressure model on the fast
-brake (J 1.0785): its wheel-pressure model at the brake's true τ makes the critical speed
-v_c ∝ τ of its speed scaling ten times lower, the scaling less conservative, and the icy stop
-9 % longer (J 1.1431 at τ = 0.03 s with the same ramp). On the valves the rule takes their
-equivalent τ and the slowest ramp, 0.6 s (J 1.1252 → 1.1094). The valves' two argmins lie on
-the grid's edge (Ti 0.03 s, ramp 0.6 s): a wider grid may find a little more.
+Results (J: table2 reused → calibrated): PI fast 3.3730 → 1.0617 (32 s⁻¹, Ti 0.1 s), PI valves
+3.3511 → 1.0814 (8 s⁻¹, Ti 0.03 s): Table 2's PI locks the wheel for 59 % of the dry→ice stop
+behind either brake. The rule-based ECU gains little from its grid: fast 1.1253 → 1.1239 (ramp
+0.45 s), valves 1.6439 → 1.6417 (ramp 0.2 s), both keeping Table 2's 0.3 s wheel-pressure
+model: at the brake's true τ its speed scaling is less conservative, the icy stop longer (fast:
+J 1.1361 at best) and on the valves the dry→ice stop does not finish. Two argmins lie on the
+grid's edge (the valves' PI Ti 0.03 s and rule ramp 0.2 s): a wider grid may find a little
+more.
 """
 
 from __future__ import annotations
@@ -53,12 +54,12 @@ _TABLE: dict[str, dict[str, dict[str, Any]]] = {
     },
     "fast": {
         "pi": {"loop_gain_s": 32.0, "ti_s": 0.1},
-        "rule": {"pressure_model_time_constant_s": 0.3, "reapply_time_s": 0.3,
+        "rule": {"pressure_model_time_constant_s": 0.3, "reapply_time_s": 0.45,
                  "dump_rate_bar_s": 2000.0},
     },
     "valves": {
-        "pi": {"loop_gain_s": 16.0, "ti_s": 0.03},
-        "rule": {"pressure_model_time_constant_s": VALVES_BUILD_TAU_S, "reapply_time_s": 0.6,
+        "pi": {"loop_gain_s": 8.0, "ti_s": 0.03},
+        "rule": {"pressure_model_time_constant_s": 0.3, "reapply_time_s": 0.2,
                  "dump_rate_bar_s": 1587.0},
     },
 }  # fmt: skip

@@ -1,12 +1,13 @@
 """``python -m tools.study.calibrate``: the grid search behind the baselines' calibrations.
 
-For each actuator (the fast brake, τ = 0.03 s; the valves' equivalent first-order brake,
-:data:`ecu.control.calibration.VALVES_BUILD_TAU_S`) and baseline (PI, rule-based) it runs the
-dry and the icy stop of the study on its bus (``can-10ms``) for every point of the grid and
-prints J = mean(stopping distance ÷ friction limit + 10·lock fraction) (inf if a stop does
-not finish) per point, and the argmin: the entry of the calibration table
+For each actuator (the fast brake, τ = 0.03 s; the valve plant, its equivalent first-order τ
+:data:`ecu.control.calibration.VALVES_BUILD_TAU_S` capping the PI's gain) and baseline (PI,
+rule-based) it runs the dry, the icy and the dry→ice stop of the study (the μ jump at 15 m: a
+calibration must hold through it) on its bus (``can-10ms``) for every point of the grid and
+prints J = mean(stopping distance ÷ friction limit + 10·lock fraction) (inf if a stop does not
+finish) per point, and the argmin: the entry of the calibration table
 (:mod:`ecu.control.calibration`, whose values outside the grid, the valves' dump rate, are
-taken from there). About 2 minutes on 2 cores (60 stops).
+taken from there). About 4 minutes on 2 cores (132 stops).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from typing import Any
 
 from ecu.control.calibration import CALIBRATIONS, VALVES_BUILD_TAU_S
 from plant.instruments import Hydraulics
-from tools.common.presets import TIMINGS
+from tools.common.presets import ICE_CHANGE_M, TIMINGS
 from tools.common.stop import RunSpec, Stop
 from tools.study.rows import execute
 
@@ -33,11 +34,11 @@ GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
 """The searched values; the PI's loop gains only up to the actuator's corner 1/τ, the rule's
 wheel-pressure time constant over the brake's own τ and Table 2's (see :func:`grid_points`)."""
 LOCK_WEIGHT = 10.0
-ROADS = ("dry", "icy")
+ROADS = ("dry", "icy", "dry-ice")
 
 
 def criterion(rows: Sequence[dict[str, Any]]) -> float:
-    """J of one grid point from its dry and icy rows."""
+    """J of one grid point from its rows of :data:`ROADS`."""
     if not all(r["stopped"] for r in rows):
         return math.inf
     return sum(r["limit_ratio"] + LOCK_WEIGHT * r["lock_fraction"] for r in rows) / len(rows)
@@ -47,8 +48,14 @@ def _run(job: tuple[str, str, float, str, tuple[tuple[str, Any], ...]]) -> dict[
     actuator, controller, tau, road, options = job
     # The valves are searched on the valve plant itself (their lag τ only caps the PI's gain).
     hydraulics: Hydraulics = "valves" if actuator == "valves" else "lag"
+    change_m = ICE_CHANGE_M if road == "dry-ice" else None  # where the study's road changes
     stop = Stop(
-        road=road, controller=controller, tau_s=tau, options=dict(options), hydraulics=hydraulics
+        road=road,
+        controller=controller,
+        tau_s=tau,
+        options=dict(options),
+        hydraulics=hydraulics,
+        change_m=change_m,
     )
     spec = RunSpec("calibration", f"{controller}-{actuator}", stop, TIMINGS["can-10ms"])
     row, _ = execute(spec, 1, Path("."))
