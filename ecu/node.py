@@ -48,11 +48,11 @@ is a FAULT. The filter runs on through a FAULT (on the held sample; it is a func
 measurements, and restarting it from a slipping wheel would start it low). After each step the
 ECU sends ``ECU_SPEED_ESTIMATE`` (the estimate, whether the wheel was used, the learnt offset,
 the time since the wheel was last used), behind the command. The filter is told when the brake
-is released: the slip controller has commanded 0 bar (``AbsActive`` 1) for ``release_hold_s``,
-long enough for the actuator to have dumped; a wheel rolling with the body then resynchronises
-the estimate (the release phases of :mod:`ecu.speed_estimator`). A torque threshold on the
-nominal model was tried and dropped: with the ECU's dry μ0 on ice it called a locking brake
-released.
+is released: the slip controller has commanded at most ``release_max_bar`` (``AbsActive`` 1)
+for ``release_hold_s``, long enough for the actuator to have dumped; a wheel rolling with the
+body then resynchronises the estimate (the release phases of :mod:`ecu.speed_estimator`). A
+torque threshold on the nominal model was tried and dropped: with the ECU's dry μ0 on ice it
+called a locking brake released.
 
 Restart on recovery: the controller's state was built on data that has since proven
 unreliable and has not tracked the wheel through the fault (integrators, filters, the
@@ -150,10 +150,15 @@ class EcuConfig:
     long_accel_period_ns
         Expected ``LONG_ACCEL`` period; default the DBC's ``GenMsgCycleTime``.
     release_hold_s
-        Estimated speed: how long the slip controller's command must have been 0 bar (with
-        ``AbsActive`` 1) before the brake counts as released for the estimator's release
-        phases (default 0.3 s: the paper's actuator time constant, by which its lag has dumped
-        to 1/e and the fast actuator and the valves completely).
+        Estimated speed: how long the slip controller's command must have been at most
+        ``release_max_bar`` (with ``AbsActive`` 1) before the brake counts as released for the
+        estimator's release phases (default 0.3 s: the paper's actuator time constant, by which
+        its lag has dumped to 1/e and the fast actuator and the valves completely).
+    release_max_bar
+        The command at or below which the brake counts as released (default 2 bar: a wheel
+        torque of a few tens of Nm, a tenth of what locks the wheel on the icy road's μ 0.2;
+        0 bar alone missed the rule-based ECU's residual command, and its estimate, whose
+        wheel was never taken again, ran away upward while the car rolled free).
     step_dt
         Where the event-triggered step's ``dt`` comes from. ``"receive"`` (default): the
         difference of the receive times, so a 2 ms receive jitter on a 10 ms period moves the
@@ -186,6 +191,7 @@ class EcuConfig:
     speed_estimator: SpeedEstimatorParams | None = None
     long_accel_period_ns: int | None = None
     release_hold_s: float = 0.3
+    release_max_bar: float = 2.0
     step_dt: StepDt = "receive"
 
     def __post_init__(self) -> None:
@@ -209,6 +215,10 @@ class EcuConfig:
         require(
             math.isfinite(self.release_hold_s) and self.release_hold_s >= 0.0,
             "release_hold_s must be >= 0",
+        )
+        require(
+            math.isfinite(self.release_max_bar) and self.release_max_bar >= 0.0,
+            "release_max_bar must be >= 0",
         )
 
 
@@ -363,7 +373,8 @@ class EcuNode:
         self._accel_m_s2: float | None = None  # the latest valid LONG_ACCEL sample
         self._estimate_counter = 0
         self._release_hold_ns = round(cfg.release_hold_s * 1e9)
-        self._released_since_ns: int | None = None  # the ABS command at 0 bar since then
+        self._released_since_ns: int | None = None  # the ABS command released since then
+        self._release_max_bar = cfg.release_max_bar
         if estimated:
             params = cfg.speed_estimator
             if params is None:
@@ -564,7 +575,8 @@ class EcuNode:
         return out
 
     def _brake_released(self, now_ns: int) -> bool:
-        """The ECU has commanded 0 bar with ``AbsActive`` 1 for at least ``release_hold_s``."""
+        """The ECU has commanded at most ``release_max_bar`` with ``AbsActive`` 1 for at least
+        ``release_hold_s``."""
         since = self._released_since_ns
         return since is not None and now_ns - since >= self._release_hold_ns
 
@@ -721,7 +733,7 @@ class EcuNode:
             self._ctrl_state, command = self._controller.step(self._ctrl_state, measurement, dt_s)
         self._state = EcuState.ACTIVE if command.abs_active else EcuState.STANDBY
         if self._estimator is not None:
-            if not (command.abs_active and command.pressure_bar <= 0.0):
+            if not (command.abs_active and command.pressure_bar <= self._release_max_bar):
                 self._released_since_ns = None
             elif self._released_since_ns is None:
                 self._released_since_ns = now_ns
