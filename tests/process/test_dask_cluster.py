@@ -258,7 +258,11 @@ def test_a_worker_killed_mid_campaign_changes_nothing(
     assert removed["worker"] not in cluster["workers"].values()
     assert removed.get("expected", False) is False  # a loss, not a retirement
     assert removed["processing-tasks"], "the kill interrupted no case: nothing was rescheduled"
-    assert removed["lost-computed-tasks"] == []
+    # A result is released once brake-jitter has taken it, so a finished case is lost with the
+    # worker only when it finished in the instant before the kill, before brake-jitter could
+    # take it: at most the one case the worker's single thread had just finished (it is run
+    # again, and the outputs below stay the same).
+    assert len(removed["lost-computed-tasks"]) <= 1, removed["lost-computed-tasks"]
 
     assert groups.output("dask", "out") == groups.output("local", "out")
     assert _jitter_lines(groups.output("dask")) == _jitter_lines(groups.output("local"))
