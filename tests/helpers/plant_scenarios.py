@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from plant.actuator import ActuatorParams
 from plant.road import Road
@@ -14,20 +14,20 @@ LAMBDA_D = 0.18
 
 @dataclass(frozen=True)
 class ConstantFriction:
-    """μ independent of slip and speed: the vehicle equation then has a closed-form solution."""
+    """μ independent of slip and speed: the vehicle equation then has a closed-form solution.
 
-    value: float
+    Parameters
+    ----------
+    peak_mu
+        The friction coefficient at every slip and speed, hence also its peak.
+    """
+
+    peak_mu: float
+    #: μ does not move with slip: dμ/dλ is 0 everywhere.
+    max_slope: float = field(default=0.0, init=False)
 
     def mu(self, slip: float, speed_m_s: float) -> float:
-        return self.value
-
-    @property
-    def peak_mu(self) -> float:
-        return self.value
-
-    @property
-    def max_slope(self) -> float:
-        return 0.0
+        return self.peak_mu
 
 
 def hold_slip_torque_nm(car: QuarterCar, state: State, lambda_d: float = LAMBDA_D) -> float:
