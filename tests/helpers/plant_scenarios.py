@@ -14,14 +14,9 @@ LAMBDA_D = 0.18
 
 @dataclass(frozen=True)
 class ConstantFriction:
-    """μ independent of slip and speed: the vehicle equation then has a closed-form solution.
+    """μ independent of slip and speed: the vehicle equation then has a closed-form solution."""
 
-    Parameters
-    ----------
-    peak_mu
-        The friction coefficient at every slip and speed, hence also its peak.
-    """
-
+    #: The friction coefficient at every slip and speed, hence also its peak.
     peak_mu: float
     #: μ does not move with slip: dμ/dλ is 0 everywhere.
     max_slope: float = field(default=0.0, init=False)
