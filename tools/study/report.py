@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+from tools.common.metrics import RunMetrics
 from tools.common.presets import TIMINGS
 from tools.common.records import ABSENT
 from tools.study import (
@@ -104,26 +105,19 @@ def _core(rows: Sequence[Row], variant: str, road: str, tau: float, timing: str)
     return find_run(rows, "core", variant, road, tau, timing)
 
 
-def _ours(item: paper.PaperValue, row: Row) -> str:
-    m = row.metrics
-    if item.quantity == "ise":
-        return f"{m.ise_pct2_s:.4g} (%²·s)"
-    if item.quantity == "integral_torque_sq":
-        return f"{m.integral_torque_sq / paper.TORQUE_SQ_PRINTED_SCALE:.3f} (×10⁵)"
-    if item.quantity == "stopping_distance_m":
-        return f"{m.stopping_distance_m:.1f}"
-    return f"{m.mean_torque_nm:.0f} (mean)"
-
-
-def _correct(item: paper.PaperValue, row: Row) -> str:
-    m = row.metrics
-    if item.quantity == "ise":
-        return f"{m.ise:.4g} s (λ ratio)"
-    if item.quantity == "integral_torque_sq":
-        return f"{m.integral_torque_sq:.4g} N²m²s"
-    if item.quantity == "stopping_distance_m":
-        return f"{m.stopping_distance_m:.2f} m"
-    return f"mean {m.mean_torque_nm:.0f} / peak {m.peak_torque_nm:.0f} Nm"
+def _ours(quantity: paper.Quantity, m: RunMetrics) -> tuple[str, str]:
+    """Our value of ``quantity`` in the paper's units and in SI units (the table's two kinds of
+    "ours" cells), the effective torque as the mean in the first and as mean and peak in the
+    second."""
+    if quantity == "ise":
+        return f"{m.ise_pct2_s:.4g} (%²·s)", f"{m.ise:.4g} s (λ ratio)"
+    if quantity == "integral_torque_sq":
+        scaled = m.integral_torque_sq / paper.TORQUE_SQ_PRINTED_SCALE
+        return f"{scaled:.3f} (×10⁵)", f"{m.integral_torque_sq:.4g} N²m²s"
+    if quantity == "stopping_distance_m":
+        return f"{m.stopping_distance_m:.1f}", f"{m.stopping_distance_m:.2f} m"
+    mean, peak = m.mean_torque_nm, m.peak_torque_nm
+    return f"{mean:.0f} (mean)", f"mean {mean:.0f} / peak {peak:.0f} Nm"
 
 
 def _empty_reason(rows: Sequence[Row], road: str, taus: Sequence[float]) -> str:
@@ -164,10 +158,10 @@ def paper_table(rows: Sequence[Row], road: str, taus: Sequence[float]) -> list[s
             continue
         word, reason = verdict(item, row)
         cells = [item.quantity, item.controller.upper(), f"{item.value:g} {item.unit}",
-                 _ours(item, row), _correct(item, row)]  # fmt: skip
+                 *_ours(item.quantity, row.metrics)]  # fmt: skip
         for t in other:
             alt = _core(rows, variant, road, t, "continuous")
-            cells.append(_correct(item, alt) if alt else "–")
+            cells.append(_ours(item.quantity, alt.metrics)[1] if alt else "–")
         cells += [f"**{word}**", reason]
         lines.append("| " + " | ".join(cells) + " |")
     if len(lines) == 2:
