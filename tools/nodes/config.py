@@ -1,5 +1,5 @@
-"""What both node command lines share: their configuration error, the DBC they load, their
-parser's bus and scheduling flags, and how they host their node on the bus."""
+"""What both node command lines share: their configuration error, the DBC they load and its
+flag, their parser's bus and scheduling flags, and how they host their node on the bus."""
 
 from __future__ import annotations
 
@@ -25,6 +25,11 @@ from vbus.wall import WallStats
 
 class ConfigError(ValueError):
     """A flag value that cannot work (one line for the user)."""
+
+
+def add_dbc_argument(group: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """Add ``--dbc FILE``, the DBC :func:`load_codec` reads (the shipped one without it)."""
+    group.add_argument("--dbc", metavar="FILE", help="a DBC to use instead of the shipped one")
 
 
 def load_codec(path: str | None) -> Codec:

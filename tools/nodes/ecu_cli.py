@@ -28,10 +28,10 @@ from typing import Any, Literal
 
 from ecu.control.calibration import CALIBRATED, CALIBRATIONS
 from ecu.control.factory import CONTROLLERS
-from ecu.control.fbl import FblPidController
+from ecu.control.fbl import AntiWindup, FblPidController, Friction, Structure
 from ecu.control.pi import PiController
-from ecu.control.pid import LeadLagPid
-from ecu.model import NominalModel
+from ecu.control.pid import Discretisation, LeadLagPid
+from ecu.model import NominalModel, SlipModel
 from ecu.node import EcuConfig, EcuNode
 from ecu.reference import ReferenceModel
 from tools.common.cli_args import (
@@ -44,7 +44,7 @@ from tools.common.cli_args import (
     positive_int,
     wheel_speed_period_ms,
 )
-from tools.nodes.config import ConfigError, host_node, load_codec, node_parser
+from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.ecu_monitor import PROG, EcuMonitor
 from vbus.cli_common import StopRequest, bus_gone_exit, check_output_paths, run_cli, say
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
@@ -86,7 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
         "The ABS ECU as a CAN node: receives WHEEL_SPEED and BRAKE_DEMAND, sends "
         "BRAKE_PRESSURE_CMD and ECU_STATUS, runs until SIGINT, SIGTERM, SIGHUP or SIGQUIT.",
     )
-    # The defaults shown are the classes' own (Table 1, eq. 24), read from them, not copied.
+    # The defaults shown are the classes' own (Table 1, eq. 24), read from them, not copied;
+    # so are the choices of an option whose type is a Literal.
     fbl = {f.name: f.default for f in dataclasses.fields(FblPidController)}
     model, ref, pid = NominalModel(), ReferenceModel(), LeadLagPid()
     ctl = parser.add_argument_group("controller")
@@ -103,18 +104,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ctl.add_argument(
         "--structure",
-        choices=("torque", "virtual", "both"),
+        choices=typing.get_args(Structure),
         help="FBL+PID combination, Figure 3 (a) torque, (b) virtual, (c) both "
         f"({fbl['structure']})",
     )
     ctl.add_argument(
         "--anti-windup",
-        choices=("none", "clamping", "back_calculation"),
+        choices=typing.get_args(AntiWindup),
         help=f"FBL+PID integrator anti-windup ({fbl['anti_windup']})",
     )
     ctl.add_argument(
         "--friction",
-        choices=("nominal", "estimated"),
+        choices=typing.get_args(Friction),
         help="friction the FBL uses: the nominal model's, or estimated from deceleration "
         f"({fbl['friction']})",
     )
@@ -128,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ctl.add_argument(
         "--slip-model",
-        choices=("corrected", "printed"),
+        choices=typing.get_args(SlipModel),
         help="slip dynamics the FBL is built on: corrected, or eq. (12) as printed "
         f"({model.slip_model})",
     )
@@ -150,7 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ctl.add_argument(
         "--discretisation",
-        choices=("backward_euler", "tustin"),
+        choices=typing.get_args(Discretisation),
         help=f"discretisation of the fblpid's PID, eq. (23) ({pid.discretisation})",
     )
     ctl.add_argument(
@@ -228,7 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive_float,
         help="stop cleanly after this many seconds (default: never)",
     )
-    task.add_argument("--dbc", metavar="FILE", help="a DBC to use instead of the shipped one")
+    add_dbc_argument(task)
     task.add_argument(
         "--poll-window-us",
         type=float_range(0.0, _MAX_POLL_WINDOW_US),

@@ -50,7 +50,7 @@ from tools.common.cli_args import (
     wheel_speed_period_ms,
 )
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
-from tools.nodes.config import ConfigError, host_node, load_codec, node_parser
+from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
 from vbus.cli_common import StopRequest, bus_gone_exit, check_output_paths, run_cli, say
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
@@ -200,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="end the whole run after this many seconds (default: wait + stops x max-stop-s)",
     )
     wire.add_argument("--results", metavar="FILE", help="write the stops' results as JSON")
-    wire.add_argument("--dbc", metavar="FILE", help="a DBC to use instead of the shipped one")
+    add_dbc_argument(wire)
     add_secoc_key_argument(wire)
     return parser
 
