@@ -15,18 +15,25 @@ checked too: authentic under the key, each freshness value one above the previou
 from __future__ import annotations
 
 import random
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 from dbc.codec import Codec
 from dbc.frame import Frame
+from dbc.secoc import FreshnessTransmitter, SecOcContext
 from ecu.control import Command, Measurement
-from ecu.node import EcuNode
+from ecu.node import EcuConfig, EcuNode
 from ecu.status import EcuState
 from ecu.supervision import Reason
 from plant.driver import PanicStop
 from plant.node import PlantConfig, PlantNode
-from tests.helpers.fuzz_frames import Traffic
+from tests.helpers.fuzz_frames import (
+    PHASES,
+    SECOC_PHASES,
+    GenuineSender,
+    Traffic,
+    receiver_traffic,
+)
 from tests.helpers.rx_reference import (
     AUTH,
     DATABASE,
@@ -35,9 +42,11 @@ from tests.helpers.rx_reference import (
     MessageReference,
     PlantReference,
     SecOcRules,
+    brake_demand_rules,
     cmac_truncated,
     keyed_cmac,
     pressure_cmd_rules,
+    wheel_speed_rules,
 )
 
 CODEC = Codec()
@@ -451,3 +460,103 @@ def drive_plant(
             got is not None and want is not None and abs(got - want) <= 1e-9
         ), f"{where}: commanded pressure {got}, last accepted {want}"
     return tally
+
+
+# ---------------------------------------------------------------------------------------------
+# Runs: generated traffic through a new node and the reference, with or without SecOC
+
+#: With SecOC on, a faulty genuine sender: this fraction of its secured frames out of range
+#: (authentic: a range rejection). It has no effect on an unsecured sender.
+GENUINE_RANGE_P = 0.01
+
+
+def key_for(seed: int) -> bytes:
+    """A key per test (the nodes and the reference share it; the attacker never sees it)."""
+    return random.Random(f"secoc-key:{seed}").randbytes(16)
+
+
+def transmitter(name: str, key: bytes) -> FreshnessTransmitter:
+    """The genuine sender's SecOC transmitter of message ``name`` under ``key``."""
+    spec = CODEC.secoc_spec(name)
+    assert spec is not None
+    return FreshnessTransmitter(spec, key)
+
+
+def ecu_senders(key: bytes | None = None, range_p: float = GENUINE_RANGE_P) -> list[GenuineSender]:
+    """The genuine WHEEL_SPEED and BRAKE_DEMAND senders; with ``key``, BRAKE_DEMAND secured
+    under it with ``range_p`` of its frames out of range (WHEEL_SPEED is not secured: the DBC)."""
+    assert CODEC.secoc_spec("WHEEL_SPEED") is None
+    tx = None if key is None else transmitter("BRAKE_DEMAND", key)
+    return [
+        GenuineSender(wheel_speed_rules()),
+        GenuineSender(brake_demand_rules(), tx=tx, range_p=range_p),
+    ]
+
+
+def ecu_run(
+    seed: int,
+    n_frames: int,
+    *,
+    secoc: bool = False,
+    config: EcuConfig | None = None,
+    ecu_type: type[EcuNode] = EcuNode,
+    context: SecOcContext | None = None,
+    ref: EcuReference | None = None,
+    recorded: bool = True,
+    stalls: bool = False,
+) -> tuple[EcuNode, EcuReference, Tally, Traffic]:
+    """``n_frames`` of the traffic of ``seed`` through a new ECU and the reference
+    (:func:`drive_ecu`).
+
+    ``secoc``: the ECU, the reference and the BRAKE_DEMAND sender keyed with :func:`key_for`
+    of ``seed``, the attacks of the SecOC phases. ``config``, ``ecu_type``, ``context`` (the
+    ECU's SecOC context) and ``ref`` replace the defaults, to run a wrong node or reference;
+    ``recorded``: the ECU steps a :class:`RecordingController`, else its own controller;
+    ``stalls``: deliveries after a host stall (:func:`drive_ecu`).
+    """
+    key = key_for(seed) if secoc else None
+    if context is None and key is not None:
+        context = SecOcContext(key)
+    recorder = RecordingController() if recorded else None
+    ecu = ecu_type(config or EcuConfig(), codec=CODEC, controller=recorder, secoc=context)
+    ref = ref or EcuReference.default(key=key)
+    traffic = Traffic()
+    phases = SECOC_PHASES if secoc else PHASES
+    frames = receiver_traffic(seed, ecu_senders(key), n_frames, traffic, phases_table=phases)
+    stall_rng = random.Random(f"stalls:{seed}") if stalls else None
+    tally = drive_ecu(ecu, ref, frames, recorder, stall_rng, labels=traffic)
+    return ecu, ref, tally, traffic
+
+
+def plant_traffic(
+    seed: int, n_frames: int, traffic: Traffic, key: bytes | None = None
+) -> Iterator[tuple[int, Frame]]:
+    """The BRAKE_PRESSURE_CMD traffic of ``seed`` on the plant's compressed time grid; with
+    ``key``, secured under it (:func:`ecu_senders` for the faulty frames), the SecOC phases."""
+    tx = None if key is None else transmitter("BRAKE_PRESSURE_CMD", key)
+    sender = GenuineSender(pressure_cmd_rules(), tx=tx, range_p=GENUINE_RANGE_P)
+    phases = PHASES if key is None else SECOC_PHASES
+    for t_ns, frame in receiver_traffic(seed, [sender], n_frames, traffic, phases_table=phases):
+        yield plant_time_ns(t_ns), frame
+
+
+def plant_run(
+    seed: int,
+    n_frames: int,
+    *,
+    secoc: bool = False,
+    config: PlantConfig | None = None,
+    plant_type: type[PlantNode] = PlantNode,
+    context: SecOcContext | None = None,
+    ref: PlantReference | None = None,
+) -> tuple[PlantNode, PlantReference, Tally, Traffic]:
+    """``n_frames`` of the traffic of ``seed`` through a new plant (:func:`fuzz_plant_config`)
+    and the reference (:func:`drive_plant`); the options as :func:`ecu_run`'s."""
+    key = key_for(seed) if secoc else None
+    if context is None and key is not None:
+        context = SecOcContext(key)
+    plant = plant_type(config or fuzz_plant_config(), codec=CODEC, secoc=context)
+    ref = ref or PlantReference(key=key)
+    traffic = Traffic()
+    tally = drive_plant(plant, ref, plant_traffic(seed, n_frames, traffic, key), traffic)
+    return plant, ref, tally, traffic

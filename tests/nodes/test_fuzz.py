@@ -46,18 +46,18 @@ from tests.helpers.rx_reference import (
     EcuReference,
     PlantReference,
     brake_demand_rules,
-    pressure_cmd_rules,
     wheel_speed_rules,
 )
 from tests.nodes.fuzz_harness import (
     MUTATION_FRAMES,
     STATUS_ID,
     RecordingController,
-    Tally,
     drive_ecu,
     drive_plant,
+    ecu_run,
     fuzz_plant_config,
-    plant_time_ns,
+    plant_run,
+    plant_traffic,
 )
 from tools.campaign.cases import Case, Perturbation, make_plant, run_sim
 from tools.campaign.criteria import Criteria, evaluate
@@ -196,40 +196,6 @@ PLANT_CHUNKS = 3
 PLANT_CHUNK_FRAMES = 100_000
 
 
-def _ecu_run(
-    seed: int,
-    n_frames: int,
-    config: EcuConfig | None = None,
-    recorded: bool = True,
-    stalls: bool = False,
-) -> tuple[EcuNode, EcuReference, Tally, Traffic]:
-    recorder = RecordingController() if recorded else None
-    ecu = EcuNode(config or EcuConfig(), codec=CODEC, controller=recorder)
-    ref = EcuReference.default()
-    senders = [GenuineSender(wheel_speed_rules()), GenuineSender(brake_demand_rules())]
-    traffic = Traffic()
-    frames = receiver_traffic(seed, senders, n_frames, traffic)
-    stall_rng = random.Random(f"stalls:{seed}") if stalls else None
-    tally = drive_ecu(ecu, ref, frames, recorder, stall_rng)
-    return ecu, ref, tally, traffic
-
-
-def _plant_traffic(seed: int, n_frames: int, traffic: Traffic) -> Iterator[tuple[int, Frame]]:
-    sender = GenuineSender(pressure_cmd_rules())
-    for t_ns, frame in receiver_traffic(seed, [sender], n_frames, traffic):
-        yield plant_time_ns(t_ns), frame
-
-
-def _plant_run(
-    seed: int, n_frames: int, config: PlantConfig | None = None
-) -> tuple[PlantNode, PlantReference, Tally, Traffic]:
-    plant = PlantNode(config or fuzz_plant_config(), codec=CODEC)
-    ref = PlantReference()
-    traffic = Traffic()
-    tally = drive_plant(plant, ref, _plant_traffic(seed, n_frames, traffic))
-    return plant, ref, tally, traffic
-
-
 def _assert_traffic_covered(traffic: Traffic) -> None:
     assert set(traffic.kinds) == {*ATTACK_KINDS, "genuine", "race"}, traffic.kinds
     assert traffic.replay_ages == set(range(MAX_REPLAY_AGE + 1))
@@ -242,7 +208,7 @@ def test_ecu_matches_the_reference_frame_by_frame(chunk: int) -> None:
     # random speeds), the others a recording one that shows every measurement stepped with.
     # Two chunks deliver some frames before the deadlines already due (a host stall).
     recorded = chunk != ECU_CHUNKS - 1
-    ecu, ref, tally, traffic = _ecu_run(
+    ecu, ref, tally, traffic = ecu_run(
         1000 + chunk, ECU_CHUNK_FRAMES, recorded=recorded, stalls=chunk in (2, 4)
     )
     assert tally.frames >= ECU_CHUNK_FRAMES
@@ -264,7 +230,7 @@ def test_ecu_matches_the_reference_frame_by_frame(chunk: int) -> None:
 
 @pytest.mark.parametrize("chunk", range(PLANT_CHUNKS))
 def test_plant_matches_the_reference_frame_by_frame(chunk: int) -> None:
-    plant, ref, tally, traffic = _plant_run(2000 + chunk, PLANT_CHUNK_FRAMES)
+    plant, ref, tally, traffic = plant_run(2000 + chunk, PLANT_CHUNK_FRAMES)
     assert tally.frames >= PLANT_CHUNK_FRAMES
     _assert_traffic_covered(traffic)
     assert ref.deltas == set(range(15))
@@ -327,7 +293,7 @@ def test_rejected_frames_saturates_at_65535_on_ecu_status() -> None:
 )
 def test_the_harness_fails_an_ecu_with_other_rules(config: EcuConfig) -> None:
     with pytest.raises(AssertionError):
-        _ecu_run(7, MUTATION_FRAMES, config)
+        ecu_run(7, MUTATION_FRAMES, config=config)
 
 
 class _EagerDemandEcu(EcuNode):
@@ -363,17 +329,17 @@ def test_the_harness_fails_an_ecu_that_takes_a_signal_from_a_rejected_frame() ->
 
 def test_the_harness_fails_a_plant_that_applies_a_repeated_command() -> None:
     plant = _EagerPlant(fuzz_plant_config(), codec=CODEC)
-    frames = _plant_traffic(7, MUTATION_FRAMES, Traffic())
+    frames = plant_traffic(7, MUTATION_FRAMES, Traffic())
     with pytest.raises(AssertionError, match="commanded pressure"):
         drive_plant(plant, PlantReference(), frames)
 
 
 def test_the_harness_fails_a_plant_with_another_counter_rule() -> None:
     with pytest.raises(AssertionError, match="plant counts"):
-        _plant_run(
+        plant_run(
             7,
             MUTATION_FRAMES,
-            PlantConfig(
+            config=PlantConfig(
                 initial_speed_m_s=40.0,
                 driver=PanicStop(0.0),
                 max_duration_ns=None,

@@ -34,14 +34,8 @@ import pytest
 
 from dbc.codec import Codec
 from dbc.frame import Frame
-from dbc.secoc import (
-    FreshnessReceiver,
-    FreshnessTransmitter,
-    SecOcContext,
-    SecOcSpec,
-    authenticator,
-)
-from ecu.node import EcuConfig, EcuNode
+from dbc.secoc import FreshnessReceiver, SecOcContext, SecOcSpec, authenticator
+from ecu.node import EcuNode
 from ecu.supervision import Reason
 from plant.node import PlantNode
 from tests.helpers.fuzz_frames import (
@@ -52,7 +46,6 @@ from tests.helpers.fuzz_frames import (
     Traffic,
     attack_frame,
     e2e_protect,
-    receiver_traffic,
 )
 from tests.helpers.rx_reference import (
     AUTH,
@@ -60,22 +53,22 @@ from tests.helpers.rx_reference import (
     EcuReference,
     FreshnessReference,
     PlantReference,
-    brake_demand_rules,
     cmac_truncated,
     pressure_cmd_rules,
     rebuilt_freshness,
-    wheel_speed_rules,
 )
 from tests.nodes.fuzz_harness import (
     AUTH_MAX,
     MUTATION_FRAMES,
     STATUS_ID,
     RecordingController,
-    Tally,
     drive_ecu,
-    drive_plant,
+    ecu_run,
+    ecu_senders,
     fuzz_plant_config,
-    plant_time_ns,
+    key_for,
+    plant_run,
+    transmitter,
 )
 
 CODEC = Codec()
@@ -87,19 +80,6 @@ ECU_CHUNKS = 5
 ECU_CHUNK_FRAMES = 50_000
 PLANT_CHUNKS = 2
 PLANT_CHUNK_FRAMES = 50_000
-# A faulty genuine sender: 1 % of its secured frames out of range (authentic: a range rejection).
-GENUINE_RANGE_P = 0.01
-
-
-def key_for(seed: int) -> bytes:
-    """A key per test (the nodes and the reference share it; the attacker never sees it)."""
-    return random.Random(f"secoc-key:{seed}").randbytes(16)
-
-
-def _sender(name: str, key: bytes) -> FreshnessTransmitter:
-    spec = CODEC.secoc_spec(name)
-    assert spec is not None
-    return FreshnessTransmitter(spec, key)
 
 
 def _secured_ecu(seed: int) -> tuple[bytes, EcuNode, EcuReference]:
@@ -108,67 +88,6 @@ def _secured_ecu(seed: int) -> tuple[bytes, EcuNode, EcuReference]:
     key = key_for(seed)
     ecu = EcuNode(codec=CODEC, controller=RecordingController(), secoc=SecOcContext(key))
     return key, ecu, EcuReference.default(key=key)
-
-
-def _ecu_senders(key: bytes, range_p: float = GENUINE_RANGE_P) -> list[GenuineSender]:
-    # WHEEL_SPEED is not secured (the DBC): its sender has no transmitter.
-    assert CODEC.secoc_spec("WHEEL_SPEED") is None
-    return [
-        GenuineSender(wheel_speed_rules()),
-        GenuineSender(brake_demand_rules(), tx=_sender("BRAKE_DEMAND", key), range_p=range_p),
-    ]
-
-
-def _ecu_run(
-    seed: int,
-    n_frames: int,
-    ecu_type: type[EcuNode] = EcuNode,
-    context: SecOcContext | None = None,
-    ref: EcuReference | None = None,
-    config: EcuConfig | None = None,
-    stalls: bool = False,
-) -> tuple[EcuNode, EcuReference, Tally, Traffic]:
-    key = key_for(seed)
-    recorder = RecordingController()
-    ecu = ecu_type(
-        config or EcuConfig(),
-        codec=CODEC,
-        controller=recorder,
-        secoc=context or SecOcContext(key),
-    )
-    ref = ref or EcuReference.default(key=key)
-    traffic = Traffic()
-    frames = receiver_traffic(seed, _ecu_senders(key), n_frames, traffic, phases_table=SECOC_PHASES)
-    stall_rng = random.Random(f"stalls:{seed}") if stalls else None
-    tally = drive_ecu(ecu, ref, frames, recorder, stall_rng, labels=traffic)
-    return ecu, ref, tally, traffic
-
-
-def _plant_traffic(
-    seed: int, n_frames: int, key: bytes, traffic: Traffic
-) -> Iterator[tuple[int, Frame]]:
-    sender = GenuineSender(
-        pressure_cmd_rules(), tx=_sender("BRAKE_PRESSURE_CMD", key), range_p=GENUINE_RANGE_P
-    )
-    for t_ns, frame in receiver_traffic(
-        seed, [sender], n_frames, traffic, phases_table=SECOC_PHASES
-    ):
-        yield plant_time_ns(t_ns), frame
-
-
-def _plant_run(
-    seed: int,
-    n_frames: int,
-    plant_type: type[PlantNode] = PlantNode,
-    context: SecOcContext | None = None,
-    ref: PlantReference | None = None,
-) -> tuple[PlantNode, PlantReference, Tally, Traffic]:
-    key = key_for(seed)
-    plant = plant_type(fuzz_plant_config(), codec=CODEC, secoc=context or SecOcContext(key))
-    ref = ref or PlantReference(key=key)
-    traffic = Traffic()
-    tally = drive_plant(plant, ref, _plant_traffic(seed, n_frames, key, traffic), traffic)
-    return plant, ref, tally, traffic
 
 
 def _assert_secoc_traffic_covered(traffic: Traffic) -> None:
@@ -188,7 +107,9 @@ def test_the_reference_reads_the_documented_resync_attempts() -> None:
 
 @pytest.mark.parametrize("chunk", range(ECU_CHUNKS))
 def test_ecu_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> None:
-    ecu, ref, tally, traffic = _ecu_run(3000 + chunk, ECU_CHUNK_FRAMES, stalls=chunk == 1)
+    ecu, ref, tally, traffic = ecu_run(
+        3000 + chunk, ECU_CHUNK_FRAMES, secoc=True, stalls=chunk == 1
+    )
     assert tally.frames >= ECU_CHUNK_FRAMES
     _assert_secoc_traffic_covered(traffic)
     ws, bd = ref.ws, ref.bd
@@ -214,7 +135,7 @@ def test_ecu_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> None
 
 @pytest.mark.parametrize("chunk", range(PLANT_CHUNKS))
 def test_plant_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> None:
-    plant, ref, tally, traffic = _plant_run(4000 + chunk, PLANT_CHUNK_FRAMES)
+    plant, ref, tally, traffic = plant_run(4000 + chunk, PLANT_CHUNK_FRAMES, secoc=True)
     assert tally.frames >= PLANT_CHUNK_FRAMES
     _assert_secoc_traffic_covered(traffic)
     reasons = {r for r, n in ref.counts.items() if n > 0}
@@ -233,7 +154,7 @@ def _flooded_demand(
     """Genuine WHEEL_SPEED (10 ms) and secured BRAKE_DEMAND (20 ms) on time, never lost, and
     ``per_period`` garbage BRAKE_DEMAND frames between each pair of WHEEL_SPEED periods."""
     rng = random.Random(f"flood:{seed}")
-    ws, bd = _ecu_senders(key, range_p=0.0)
+    ws, bd = ecu_senders(key, range_p=0.0)
     for k in range(1500):
         t = k * 10 * MS
         if k % 2 == 0:
@@ -284,7 +205,7 @@ def test_a_jump_beyond_8_bits_is_refused_until_the_timeout_then_bridged() -> Non
     key = key_for(77)
     plant = PlantNode(fuzz_plant_config(), codec=CODEC, secoc=SecOcContext(key))
     ref = PlantReference(key=key)
-    sender = GenuineSender(pressure_cmd_rules(), tx=_sender("BRAKE_PRESSURE_CMD", key))
+    sender = GenuineSender(pressure_cmd_rules(), tx=transmitter("BRAKE_PRESSURE_CMD", key))
     events: list[tuple[str, int, Frame]] = []
     for k in range(80):
         t = k * 10 * MS
@@ -324,7 +245,7 @@ def test_a_jump_beyond_8_bits_at_the_ecu_is_bridged_after_the_timeout() -> None:
     # the BRAKE_DEMAND timeout, then recovery once its frames are bridged; node and reference
     # agree on every frame (the harness; the genuine frames refused are the documented jump).
     key, ecu, ref = _secured_ecu(78)
-    ws, bd = _ecu_senders(key, range_p=0.0)
+    ws, bd = ecu_senders(key, range_p=0.0)
     rng = random.Random("jump")
     verdicts: list[str | None] = []
     for k in range(300):
@@ -366,7 +287,7 @@ def test_a_timeout_is_registered_before_a_garbage_frame_that_arrives_after_it() 
     # rejections since the last valid frame, none, and the garbage after it, an integrity
     # rejection on a hostile bus, is counted only: the status reports a timeout, no CRC fault.
     key, ecu, ref = _secured_ecu(13)
-    ws, bd = _ecu_senders(key, range_p=0.0)
+    ws, bd = ecu_senders(key, range_p=0.0)
     rng = random.Random("timeout-first")
     bd_times = [k * 20 * MS for k in range(10)] + [310 * MS, 330 * MS]
     last_bd = bd_times[-1]
@@ -450,7 +371,7 @@ class _CommitFirstReceiver(FreshnessReceiver):
 @pytest.mark.parametrize("receiver_type", [_ReplayTolerantReceiver, _CommitFirstReceiver])
 @pytest.mark.parametrize(
     ("message", "seed", "run"),
-    [("BRAKE_DEMAND", 7, _ecu_run), ("BRAKE_PRESSURE_CMD", 8, _plant_run)],
+    [("BRAKE_DEMAND", 7, ecu_run), ("BRAKE_PRESSURE_CMD", 8, plant_run)],
     ids=["ecu", "plant"],
 )
 def test_the_harness_fails_a_node_with_a_wrong_freshness_check(
@@ -462,7 +383,7 @@ def test_the_harness_fails_a_node_with_a_wrong_freshness_check(
     # The node that receives ``message`` checks its freshness with the wrong receiver.
     context = _context_with(receiver_type, message, key_for(seed))
     with pytest.raises(AssertionError, match=r"freshness|attacker|genuine|counts"):
-        run(seed, MUTATION_FRAMES, context=context)
+        run(seed, MUTATION_FRAMES, secoc=True, context=context)
 
 
 class _AuthAsCrcEcu(EcuNode):
@@ -489,12 +410,12 @@ class _AuthAsCrcPlant(PlantNode):
 
 def test_the_harness_fails_an_ecu_that_counts_auth_as_crc() -> None:
     with pytest.raises(AssertionError, match="ECU counts"):
-        _ecu_run(9, MUTATION_FRAMES, ecu_type=_AuthAsCrcEcu)
+        ecu_run(9, MUTATION_FRAMES, secoc=True, ecu_type=_AuthAsCrcEcu)
 
 
 def test_the_harness_fails_a_plant_that_counts_auth_as_crc() -> None:
     with pytest.raises(AssertionError, match="plant counts"):
-        _plant_run(9, MUTATION_FRAMES, plant_type=_AuthAsCrcPlant)
+        plant_run(9, MUTATION_FRAMES, secoc=True, plant_type=_AuthAsCrcPlant)
 
 
 class _GarbageQualifiesEcu(EcuNode):
@@ -510,7 +431,7 @@ class _GarbageQualifiesEcu(EcuNode):
 def test_the_harness_fails_an_ecu_whose_garbage_fills_the_secured_window() -> None:
     # BRAKE_DEMAND fails where the reference's does not: the state or the FAULT command differs.
     with pytest.raises(AssertionError, match=r"reference|FAULT command"):
-        _ecu_run(10, MUTATION_FRAMES, ecu_type=_GarbageQualifiesEcu)
+        ecu_run(10, MUTATION_FRAMES, secoc=True, ecu_type=_GarbageQualifiesEcu)
 
 
 class _ReplayTolerantReference(FreshnessReference):
@@ -537,4 +458,4 @@ def test_the_harness_fails_a_reference_that_accepts_replays() -> None:
     with pytest.raises(
         AssertionError, match="the reference accepted an attacker's replay frame past"
     ):
-        _ecu_run(11, MUTATION_FRAMES, ref=ref)
+        ecu_run(11, MUTATION_FRAMES, secoc=True, ref=ref)
