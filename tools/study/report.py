@@ -316,6 +316,26 @@ def _section_timing(rows: Sequence[Row], taus: Sequence[float]) -> list[str]:
     return out
 
 
+#: The sections that list the runs of one matrix group as metric rows, in the report's order:
+#: the group, the section's title and the note under it.
+_GROUP_SECTIONS = (
+    (
+        "variant",
+        "Variants and baselines",
+        "printed-eq12: FBL built on eq. (12) as printed; structure-b/-c: PID replaces κe / is "
+        "added to it in the virtual input; antiwindup: conditional integration; no-abs: the "
+        "driver's 150 bar passes through; pi, rule: baselines.",
+    ),
+    (
+        "sensitivity",
+        "Open parameters: λ0 and κ (continuous timing)",
+        "The paper gives neither λ0 (the friction peak's slip; default 0.2, applied to the road "
+        "and to the ECU's model alike) nor κ (eq. 16; default 50 s⁻¹). PID structure: see "
+        "structure-b/-c above.",
+    ),
+)
+
+
 def _section_other(rows: Sequence[Row], group: str, title: str, note: str) -> list[str]:
     sel = [r for r in rows if r.group == group]
     if not sel:
@@ -371,18 +391,8 @@ def render(
     lines += [*report_ablation.section_ablation(rows, doc.mechanism), ""]
     lines += [*_section_timing(rows, taus), ""]
     lines += [*report_ablation.section_estimated(rows), ""]
-    lines += [*_section_other(
-        rows, "variant", "Variants and baselines",
-        "printed-eq12: FBL built on eq. (12) as printed; structure-b/-c: PID replaces κe / is "
-        "added to it in the virtual input; antiwindup: conditional integration; no-abs: the "
-        "driver's 150 bar passes through; pi, rule: baselines.",
-    ), ""]  # fmt: skip
-    lines += [*_section_other(
-        rows, "sensitivity", "Open parameters: λ0 and κ (continuous timing)",
-        "The paper gives neither λ0 (the friction peak's slip; default 0.2, applied to the road "
-        "and to the ECU's model alike) nor κ (eq. 16; default 50 s⁻¹). PID structure: see "
-        "structure-b/-c above.",
-    ), ""]  # fmt: skip
+    for group, title, note in _GROUP_SECTIONS:
+        lines += [*_section_other(rows, group, title, note), ""]
     lines += [*_section_sanity(rows), ""]
     if any(r.group == report_control.GROUP for r in rows):
         lines += [*report_control.section_control(rows, traces), ""]
