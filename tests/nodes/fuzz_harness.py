@@ -548,7 +548,6 @@ def plant_run(
     config: PlantConfig | None = None,
     plant_type: type[PlantNode] = PlantNode,
     context: SecOcContext | None = None,
-    ref: PlantReference | None = None,
 ) -> tuple[PlantNode, PlantReference, Tally, Traffic]:
     """``n_frames`` of the traffic of ``seed`` through a new plant (:func:`fuzz_plant_config`)
     and the reference (:func:`drive_plant`); the options as :func:`ecu_run`'s."""
@@ -556,7 +555,7 @@ def plant_run(
     if context is None and key is not None:
         context = SecOcContext(key)
     plant = plant_type(config or fuzz_plant_config(), codec=CODEC, secoc=context)
-    ref = ref or PlantReference(key=key)
+    ref = PlantReference(key=key)
     traffic = Traffic()
     tally = drive_plant(plant, ref, plant_traffic(seed, n_frames, traffic, key), traffic)
     return plant, ref, tally, traffic
