@@ -32,7 +32,7 @@ from ecu.control.fbl import AntiWindup, FblPidController, Friction, Structure
 from ecu.control.pi import PiController
 from ecu.control.pid import Discretisation, LeadLagPid
 from ecu.model import NominalModel, SlipModel
-from ecu.node import EcuConfig, EcuNode
+from ecu.node import EcuConfig, EcuNode, StepDt, Trigger, VehicleSpeedSource
 from ecu.reference import ReferenceModel
 from tools.common.cli_args import (
     WHEEL_SPEED_PERIOD_MS,
@@ -179,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     ws_low, ws_high = WHEEL_SPEED_PERIOD_MS
     task.add_argument(
         "--trigger",
-        choices=("event", "time"),
+        choices=typing.get_args(Trigger),
         default="event",
         help="event: one step per WHEEL_SPEED; time: steps at --period-ms (event)",
     )
@@ -193,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     task.add_argument(
         "--step-dt",
-        choices=("receive", "counter"),
+        choices=typing.get_args(StepDt),
         default="receive",
         help="event trigger: the step's dt from receive times, or the WHEEL_SPEED alive "
         "counter's delta times the expected period (receive)",
@@ -206,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     task.add_argument(
         "--vehicle-speed",
-        choices=("measured", "estimated"),
+        choices=typing.get_args(VehicleSpeedSource),
         default="measured",
         help="measured: the controller takes VehicleSpeed of WHEEL_SPEED; estimated: it never "
         "reads it and uses its reference-speed filter on the wheel speed and LONG_ACCEL, sending "
