@@ -51,7 +51,7 @@ from tools.campaign import records
 from tools.campaign.cases import Case, RunRecord
 from tools.campaign.records import CaseRecord, JitterMetrics, JitterRow, JitterVerdicts
 from tools.common.config_file import read_table
-from tools.common.records import ABSENT, Absent, Record, described
+from tools.common.records import ABSENT, Absent, Record
 
 Verdict = records.Verdict
 
@@ -64,30 +64,21 @@ class CriteriaError(ValueError):
 class Criteria(Record):
     """The thresholds of the criteria (module docstring); the ``criteria`` of results.json."""
 
-    lock_slip: float = described("slip λ above which the wheel counts as locked [-]", default=0.9)
-    lock_min_speed_kmh: float = described(
-        "a lock counts only while the car is faster than this [km/h]", default=4.0
-    )
-    max_lock_s: float = described("no_lock: most locked time allowed [s]", default=0.05)
-    lock_grace_s: float = described(
-        "fault cases: the degraded window lasts this long after the recovery [s]", default=1.5
-    )
-    distance_factor: float = described(
-        "distance: most stopping distance allowed, × the closed-form limit [-]", default=1.3
-    )
-    fault_within_s: float = described(
-        "fault_entry: FAULT reported within this of the first bad frame [s]", default=0.15
-    )
-    handback_within_s: float = described(
-        "handback: the driver's pressure applies from this after the first bad frame [s]",
-        default=0.1,
-    )
-    handback_tolerance_bar: float = described(
-        "handback: largest |applied − driver| pressure allowed [bar]", default=1.0
-    )
-    recover_within_s: float = described(
-        "recovery: STANDBY or ACTIVE within this after the fault ended [s]", default=0.3
-    )
+    lock_slip: float = 0.9  #: slip λ above which the wheel counts as locked [-]
+    lock_min_speed_kmh: float = 4.0  #: a lock counts only while the car is faster than this [km/h]
+    max_lock_s: float = 0.05  #: no_lock: most locked time allowed [s]
+    #: fault cases: the degraded window lasts this long after the recovery [s]
+    lock_grace_s: float = 1.5
+    #: distance: most stopping distance allowed, × the closed-form limit [-]
+    distance_factor: float = 1.3
+    #: fault_entry: FAULT reported within this of the first bad frame [s]
+    fault_within_s: float = 0.15
+    #: handback: the driver's pressure applies from this after the first bad frame [s]
+    handback_within_s: float = 0.1
+    #: handback: largest |applied − driver| pressure allowed [bar]
+    handback_tolerance_bar: float = 1.0
+    #: recovery: STANDBY or ACTIVE within this after the fault ended [s]
+    recover_within_s: float = 0.3
 
     def __post_init__(self) -> None:
         for f in fields(self):

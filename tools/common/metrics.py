@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from tools.common.records import Record, described
+from tools.common.records import Record
 
 Array = NDArray[np.float64]
 
@@ -178,58 +178,49 @@ def reversals(y: Array, threshold: float = REVERSAL_NM) -> int:
 class Chattering(Record):
     """Chattering measures of one torque signal over one window (:func:`chattering`)."""
 
-    rms_hf_nm: float = described(
-        "RMS of the detrended signal's FFT components above 10 Hz, rectangular window "
-        "(Parseval; kept for continuity: the window's ends leak a transient above 10 Hz) [Nm]"
-    )
-    rms_hf_hann_nm: float = described(
-        "the same after a Hann taper, power divided by the taper's mean square (3/8): the "
-        "leakage-reduced figure the report uses [Nm]"
-    )
-    tv_per_s: float = described(
-        "total variation Σ|ΔT| of the 1 ms grid signal ÷ the window length [Nm/s]"
-    )
-    reversals_per_s: float = described(
-        "direction changes whose swing from the last turning point exceeds 5 Nm, ÷ the window "
-        "length [1/s]"
-    )
-    window_s: float = described("window length t_to_s − t_from_s (0 when shorter than 10 ms) [s]")
-    mean_nm: float = described("mean of the grid signal: the chattering threshold's reference [Nm]")
-    t_from_s: float = described("start of the window, from the start of braking [s]")
-    t_to_s: float = described("end of the window [s]")
+    #: RMS of the detrended signal's FFT components above 10 Hz, rectangular window
+    #: (Parseval; kept for continuity: the window's ends leak a transient above 10 Hz) [Nm]
+    rms_hf_nm: float
+    #: the same after a Hann taper, power divided by the taper's mean square (3/8): the
+    #: leakage-reduced figure the report uses [Nm]
+    rms_hf_hann_nm: float
+    tv_per_s: float  #: total variation Σ|ΔT| of the 1 ms grid signal ÷ the window length [Nm/s]
+    #: direction changes whose swing from the last turning point exceeds 5 Nm, ÷ the
+    #: window length [1/s]
+    reversals_per_s: float
+    window_s: float  #: window length t_to_s − t_from_s (0 when shorter than 10 ms) [s]
+    mean_nm: float  #: mean of the grid signal: the chattering threshold's reference [Nm]
+    t_from_s: float  #: start of the window, from the start of braking [s]
+    t_to_s: float  #: end of the window [s]
 
 
 @dataclass(frozen=True, slots=True)
 class ChatteringPair(Record):
     """The chattering of the actual and of the commanded brake torque over one window."""
 
-    torque: Chattering = described(
-        "the actuator's actual torque Tb (linear interpolation on the grid)"
-    )
-    command: Chattering = described(
-        "the commanded torque kb·Pb, clipped to the actuator's maximum (zero-order hold)"
-    )
+    torque: Chattering  #: the actuator's actual torque Tb (linear interpolation on the grid)
+    #: the commanded torque kb·Pb, clipped to the actuator's maximum (zero-order hold)
+    command: Chattering
 
 
 @dataclass(frozen=True, slots=True)
 class RunMetrics(Record):
     """The metrics of one stop computed from its trace (:func:`run_metrics`)."""
 
-    stopping_distance_m: float = described("distance from t = 0 to the 4 km/h crossing [m]")
-    stopping_time_s: float = described("time t_stop from the brake applied to 4 km/h [s]")
-    ise: float = described("ISE ∫(λ − λd)² dt over [0, t_stop], trapezoidal, λ a ratio [s]")
-    ise_pct2_s: float = described("the ISE with λ in percent: ise × 10⁴ [%²·s]")
-    integral_torque_sq: float = described("∫Tb² dt of the actual torque [N²m²s]")
-    torque_impulse_nm_s: float = described("∫Tb dt [Nm·s]")
-    mean_torque_nm: float = described("∫Tb dt / t_stop [Nm]")
-    peak_torque_nm: float = described("max Tb [Nm]")
-    peak_torque_t_s: float = described("time of the peak torque [s]")
-    peak_command_nm: float = described("largest commanded torque kb·Pb (0 without commands) [Nm]")
-    lock_fraction: float = described("share of [0, t_stop] with λ > 0.9 (interval-weighted) [-]")
-    chattering: ChatteringPair = described("chattering over the full window [0.5 s, t_stop]")
-    chattering_steady: ChatteringPair = described(
-        "chattering over the steady window [1.0 s, t_stop − 0.1 s] (without the transient)"
-    )
+    stopping_distance_m: float  #: distance from t = 0 to the 4 km/h crossing [m]
+    stopping_time_s: float  #: time t_stop from the brake applied to 4 km/h [s]
+    ise: float  #: ISE ∫(λ − λd)² dt over [0, t_stop], trapezoidal, λ a ratio [s]
+    ise_pct2_s: float  #: the ISE with λ in percent: ise × 10⁴ [%²·s]
+    integral_torque_sq: float  #: ∫Tb² dt of the actual torque [N²m²s]
+    torque_impulse_nm_s: float  #: ∫Tb dt [Nm·s]
+    mean_torque_nm: float  #: ∫Tb dt / t_stop [Nm]
+    peak_torque_nm: float  #: max Tb [Nm]
+    peak_torque_t_s: float  #: time of the peak torque [s]
+    peak_command_nm: float  #: largest commanded torque kb·Pb (0 without commands) [Nm]
+    lock_fraction: float  #: share of [0, t_stop] with λ > 0.9 (interval-weighted) [-]
+    chattering: ChatteringPair  #: chattering over the full window [0.5 s, t_stop]
+    #: chattering over the steady window [1.0 s, t_stop − 0.1 s] (without the transient)
+    chattering_steady: ChatteringPair
 
 
 def chattering(

@@ -11,37 +11,58 @@ the single source of its JSON form:
   every key and type, and raises :class:`RecordError` naming the path of the first bad value
   (``runs[3].chattering_steady.torque.rms_hf_hann_nm: expected a number, got 'x'``);
 - :func:`json_schema` and :func:`reference_markdown` describe it (JSON Schema 2020-12, and the
-  field tables of ``docs/RESULTS.md``) from the field types and their :func:`described` texts.
+  field tables of ``docs/RESULTS.md``) from the field types and their doc comments.
 
-A new record (pattern)::
+A new record (pattern): plain annotations, each documented by a ``#:`` doc comment (the
+Sphinx convention: on the field's line, or on the lines just above it), which the schema and
+the reference read from the source::
 
     @dataclass(frozen=True, slots=True)
     class CarRun(Record):
-        \"\"\"One stop of the car study (first docstring line: the schema's description).\"\"\"
+        \"\"\"One stop of the car study (first paragraph: the schema's description).\"\"\"
 
-        key: str = described("run name, unique in the file")
-        distance_m: float = described("stopping distance to 4 km/h [m]")
-        note: str | Absent = described("only when ...", default=ABSENT)
+        key: str  #: run name, unique in the file
+        distance_m: float  #: stopping distance to 4 km/h [m]
+        #: only when ... (a longer text: on the lines above the field)
+        note: str | Absent = ABSENT
 
 Supported field types: ``bool``, ``int``, ``float`` (an ``int`` is a number too), ``str``,
 ``None``, ``Literal`` of strings, ``list[T]``, ``tuple[T, ...]`` (written as a list),
 ``dict[str, T]``, another :class:`Record`, unions of these, :data:`Absent` (the key may be
-missing) and :data:`JsonValue` (any JSON value, not checked further). A field described with
-``empty_when_none=True`` is written ``{}`` for ``None`` (a shape older files have).
+missing) and :data:`JsonValue` (any JSON value, not checked further). How a field is written,
+when not as its own key: ``Annotated[R, INLINE]`` (record R's fields written into this
+object), ``Annotated[T | None, EMPTY_WHEN_NONE]`` (``None`` written ``{}``, a shape older files
+have), ``Annotated[T, JsonKey("p99.9")]`` (a key that is no Python name).
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import enum
+import inspect
+import io
 import json
 import re
+import textwrap
+import tokenize
 import types
 import typing
 from collections.abc import Callable, Iterator
 from functools import cache
 from pathlib import Path
-from typing import Any, ClassVar, Final, Literal, TypeVar, Union, cast, get_args, get_origin
+from typing import (
+    Annotated,
+    Any,
+    ClassVar,
+    Final,
+    Literal,
+    TypeVar,
+    Union,
+    cast,
+    get_args,
+    get_origin,
+)
 
 JsonValue = Any
 """Any JSON value (an object of user options, a configuration): written and read unchecked."""
@@ -65,28 +86,41 @@ ABSENT: Final = Absent.ABSENT
 """The value of a field that is not in the JSON object (``None`` is written as ``null``)."""
 
 
-def described(
-    text: str,
-    *,
-    default: Any = dataclasses.MISSING,
-    empty_when_none: bool = False,
-    inline: bool = False,
-    key: str | None = None,
-) -> Any:
-    """A dataclass field with its meaning (and unit) ``text``, for the schema and the docs.
+class _Mark(enum.Enum):
+    """Type of :data:`INLINE` and :data:`EMPTY_WHEN_NONE`."""
 
-    ``default``: the field's default (:data:`ABSENT` for a key that may be missing);
-    ``empty_when_none``: ``None`` is written as ``{}`` and ``{}`` read as ``None``;
-    ``inline``: a record whose fields are written into this object (not under the field's
-    name), e.g. the metrics shared by several kinds of row; ``key``: the JSON key when it is
-    not a Python name (``p99.9``, ``python-can``).
-    """
-    metadata = {"doc": text, "empty_when_none": empty_when_none, "inline": inline, "key": key}
-    return dataclasses.field(default=default, metadata=metadata)
+    INLINE = "inline"
+    EMPTY_WHEN_NONE = "empty_when_none"
+
+
+INLINE: Final = _Mark.INLINE
+"""``Annotated[R, INLINE]``: the fields of record R are written into this object, not under the
+field's name (e.g. the metrics shared by several kinds of row)."""
+
+EMPTY_WHEN_NONE: Final = _Mark.EMPTY_WHEN_NONE
+"""``Annotated[T | None, EMPTY_WHEN_NONE]``: ``None`` is written as ``{}`` and ``{}`` read as
+``None``."""
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class JsonKey:
+    """``Annotated[T, JsonKey("p99.9")]``: the JSON key of a field, when it is no Python name."""
+
+    key: str
+
+
+class FieldSpec(typing.NamedTuple):
+    """One field of a record as its JSON form sees it (:func:`record_fields`)."""
+
+    name: str  #: the attribute
+    key: str  #: the JSON key
+    type: Any  #: the value type (its ``Annotated`` marks taken off)
+    inline: bool  #: :data:`INLINE`
+    empty_when_none: bool  #: :data:`EMPTY_WHEN_NONE`
 
 
 class Record:
-    """Base of the result records (frozen dataclasses with :func:`described` fields)."""
+    """Base of the result records (frozen dataclasses, each field with a ``#:`` doc comment)."""
 
     __slots__ = ()
     __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
@@ -94,17 +128,17 @@ class Record:
     def to_json(self) -> dict[str, Any]:
         """The JSON object: keys in field order, :data:`ABSENT` fields left out."""
         out: dict[str, Any] = {}
-        for f in dataclasses.fields(self):
+        for f in record_fields(type(self)):
             value = getattr(self, f.name)
             if value is ABSENT:
                 continue
-            if f.metadata.get("inline"):
+            if f.inline:
                 out.update(value.to_json())
                 continue
-            if value is None and f.metadata.get("empty_when_none"):
-                out[_key(f)] = {}
+            if value is None and f.empty_when_none:
+                out[f.key] = {}
                 continue
-            out[_key(f)] = _to_json(value)
+            out[f.key] = _to_json(value)
         return out
 
     @classmethod
@@ -132,21 +166,83 @@ def _to_json(value: Any) -> Any:
     return value
 
 
-def _key(f: dataclasses.Field[Any]) -> str:
-    """The JSON key of field ``f``."""
-    return str(f.metadata.get("key") or f.name)
+def record_fields(cls: type[Record]) -> tuple[FieldSpec, ...]:
+    """The fields of ``cls`` in order, with their resolved types and JSON keys.
+
+    Raises
+    ------
+    TypeError
+        An ``Annotated`` mark this module does not know.
+    """
+    return _record_fields(cast("type", cls))
 
 
 @cache
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
-def record_fields(cls: type[Record]) -> Iterator[tuple[dataclasses.Field[Any], Any]]:
-    """Each field of ``cls`` with its resolved type."""
-    hints = _hints(cast("type", cls))
+def _record_fields(cls: type) -> tuple[FieldSpec, ...]:
+    hints = typing.get_type_hints(cls, include_extras=True)
+    out = []
     for f in dataclasses.fields(cls):
-        yield f, hints[f.name]
+        tp = hints[f.name]
+        marks: tuple[object, ...] = ()
+        if get_origin(tp) is Annotated:
+            tp, *extras = get_args(tp)
+            marks = tuple(extras)
+        keys = [m.key for m in marks if isinstance(m, JsonKey)]
+        if len(keys) > 1 or any(not isinstance(m, (JsonKey, _Mark)) for m in marks):
+            raise TypeError(f"{cls.__name__}.{f.name}: unknown Annotated marks {marks!r}")
+        key = keys[0] if keys else f.name
+        out.append(FieldSpec(f.name, key, tp, INLINE in marks, EMPTY_WHEN_NONE in marks))
+    return tuple(out)
+
+
+def field_docs(cls: type[Record]) -> dict[str, str]:
+    """The meaning (and unit) of each field of ``cls``: its ``#:`` doc comment, the comment's
+    lines joined by a space.
+
+    A field's doc comment stands after the field on its (last) line, or on the lines just above
+    it (the convention Sphinx's autodoc reads).
+
+    Raises
+    ------
+    TypeError
+        A field without a doc comment, or with both kinds.
+    """
+    return _field_docs(cast("type", cls))
+
+
+@cache
+def _field_docs(cls: type) -> dict[str, str]:
+    source = textwrap.dedent("".join(inspect.getsourcelines(cls)[0]))
+    comments: dict[int, tuple[bool, str]] = {}  # line -> (alone on its line, text)
+    code_lines: set[int] = set()
+    for tok in tokenize.generate_tokens(io.StringIO(source).readline):
+        if tok.type == tokenize.COMMENT and tok.string.startswith("#:"):
+            comments[tok.start[0]] = (tok.start[0] not in code_lines, tok.string[2:].strip())
+        elif tok.type not in _NOT_CODE:
+            code_lines.add(tok.start[0])
+    body = cast("ast.ClassDef", ast.parse(source).body[0]).body
+    spans = {st.target.id: (st.lineno, st.end_lineno or st.lineno) for st in body
+             if isinstance(st, ast.AnnAssign) and isinstance(st.target, ast.Name)}  # fmt: skip
+    out = {}
+    for f in dataclasses.fields(cls):
+        first, last = spans[f.name]
+        above: list[str] = []
+        line = first - 1
+        while line in comments and comments[line][0]:
+            above.insert(0, comments[line][1])
+            line -= 1
+        after = comments.get(last)
+        trailing = [after[1]] if after is not None and not after[0] else []
+        if bool(above) == bool(trailing):
+            kind = "two doc comments" if above else "no #: doc comment"
+            raise TypeError(f"{cls.__name__}.{f.name}: {kind} (one, on its line or above it)")
+        out[f.name] = " ".join(above or trailing)
+    return out
+
+
+#: Tokens that are no code (a ``#:`` comment after code documents that line's field).
+_NOT_CODE = {tokenize.COMMENT, tokenize.NL, tokenize.NEWLINE, tokenize.INDENT, tokenize.DEDENT,
+             tokenize.ENDMARKER}  # fmt: skip
 
 
 def _is_record(tp: Any) -> bool:
@@ -250,10 +346,10 @@ def _record_from_json(cls: type[Record], data: object, where: str) -> Record:
         raise RecordError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))} "
                           f"({cls.__name__} has {', '.join(sorted(known))})")  # fmt: skip
     kwargs: dict[str, Any] = {}
-    for f, tp in record_fields(cls):
-        name = _key(f)
+    for f in record_fields(cls):
+        name, tp = f.key, f.type
         path = f"{where}.{name}"
-        if f.metadata.get("inline"):
+        if f.inline:
             inner = _keys(tp)
             kwargs[f.name] = _record_from_json(tp, {k: v for k, v in data.items() if k in inner},
                                                where)  # fmt: skip
@@ -264,7 +360,7 @@ def _record_from_json(cls: type[Record], data: object, where: str) -> Record:
                 continue
             raise RecordError(f"{path}: missing")
         value = data[name]
-        if f.metadata.get("empty_when_none") and value == {}:
+        if f.empty_when_none and value == {}:
             kwargs[f.name] = None
             continue
         kwargs[f.name] = _from_json(tp, value, path)
@@ -277,8 +373,8 @@ def _record_from_json(cls: type[Record], data: object, where: str) -> Record:
 def _keys(cls: type[Record]) -> set[str]:
     """The JSON keys of ``cls``: its fields', an inline record's in its place."""
     out: set[str] = set()
-    for f, tp in record_fields(cls):
-        out |= _keys(tp) if f.metadata.get("inline") else {_key(f)}
+    for f in record_fields(cls):
+        out |= _keys(f.type) if f.inline else {f.key}
     return out
 
 
@@ -370,19 +466,20 @@ def _define(cls: type[Record], defs: dict[str, Any]) -> None:
     defs[cls.__name__] = {}  # placeholder: a record may contain itself
     props: dict[str, Any] = {}
     required = []
-    for f, tp in record_fields(cls):
-        if f.metadata.get("inline"):
+    for f in record_fields(cls):
+        tp = f.type
+        if f.inline:
             _define(tp, defs)
             props.update(defs[tp.__name__]["properties"])
             required += defs[tp.__name__]["required"]
             continue
         prop = _schema_of(tp, defs)
-        if f.metadata.get("empty_when_none"):
+        if f.empty_when_none:
             prop = {"anyOf": [s for s in prop.get("anyOf", [prop]) if s != {"type": "null"}]
                     + [{"type": "object", "maxProperties": 0}]}  # fmt: skip
-        props[_key(f)] = {"description": f.metadata.get("doc", ""), **prop}
+        props[f.key] = {"description": field_docs(cls)[f.name], **prop}
         if Absent not in _members(tp):
-            required.append(_key(f))
+            required.append(f.key)
     defs[cls.__name__] = {
         "type": "object",
         "description": _summary(cls),
@@ -418,8 +515,8 @@ def _reachable(cls: type[Record], seen: dict[str, type[Record]]) -> None:
     if cls.__name__ in seen:
         return
     seen[cls.__name__] = cls
-    for _, tp in record_fields(cls):
-        for inner in _inner_types(tp):
+    for f in record_fields(cls):
+        for inner in _inner_types(f.type):
             if _is_record(inner):
                 _reachable(inner, seen)
 
@@ -441,14 +538,14 @@ def reference_markdown(cls: type[Record]) -> str:
     for name, rec in seen.items():
         lines += [f"#### `{name}`", "", _summary(rec), "", "| field | type | meaning |",
                   "|---|---|---|"]  # fmt: skip
-        for f, tp in record_fields(rec):
-            meaning = " ".join(str(f.metadata.get("doc", "")).split()).replace("|", "\\|")
-            kind = _type_name(tp)
-            if f.metadata.get("inline"):
+        for f in record_fields(rec):
+            meaning = " ".join(field_docs(rec)[f.name].split()).replace("|", "\\|")
+            kind = _type_name(f.type)
+            if f.inline:
                 kind = f"the fields of {kind}, inline"
-            if f.metadata.get("empty_when_none"):
+            if f.empty_when_none:
                 kind = kind.replace("null", "`{}`")
-            lines.append(f"| `{_key(f)}` | {kind} | {meaning} |")
+            lines.append(f"| `{f.key}` | {kind} | {meaning} |")
         lines.append("")
     return "\n".join(lines)
 

@@ -10,21 +10,19 @@ from dataclasses import dataclass
 
 from tools.campaign.criteria import Criteria
 from tools.campaign.records import AttackRow, JitterRow
-from tools.common.records import Record, described
+from tools.common.records import Record
 
 
 @dataclass(frozen=True, slots=True)
 class JitterResults(Record):
     """A ``brake-jitter`` campaign: its settings and one row per case that ran, in case order."""
 
-    target: str = described("sim (our ECU in simulated time) or bus (an ECU on a python-can bus)")
-    seed: int = described("--seed: the seed the cases' seeds derive from")
-    criteria: Criteria = described("the pass/fail thresholds the cases were judged by")
-    cases_requested: int = described("cases the flags describe")
-    cases_run: int = described("cases that ran (fewer than requested: the campaign was stopped)")
-    stopped_by: str | None = described(
-        "the signal (or 'request') that stopped the campaign; null: it ran to the end"
-    )
-    cases: list[JitterRow | AttackRow] = described(
-        "one row per case run: JitterRow (grid, sample) or AttackRow (--attacks)"
-    )
+    target: str  #: sim (our ECU in simulated time) or bus (an ECU on a python-can bus)
+    seed: int  #: --seed: the seed the cases' seeds derive from
+    criteria: Criteria  #: the pass/fail thresholds the cases were judged by
+    cases_requested: int  #: cases the flags describe
+    cases_run: int  #: cases that ran (fewer than requested: the campaign was stopped)
+    #: the signal (or 'request') that stopped the campaign; null: it ran to the end
+    stopped_by: str | None
+    #: one row per case run: JitterRow (grid, sample) or AttackRow (--attacks)
+    cases: list[JitterRow | AttackRow]

@@ -10,174 +10,162 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Annotated
 
 from tools.campaign.records import AttackRow
 from tools.common.metrics import RunMetrics
-from tools.common.records import ABSENT, Absent, JsonValue, Record, described
+from tools.common.records import (
+    ABSENT,
+    EMPTY_WHEN_NONE,
+    INLINE,
+    Absent,
+    JsonValue,
+    Record,
+)
 
 
 @dataclass(frozen=True, slots=True)
 class TimingRecord(Record):
     """How the ECU saw the plant (:class:`tools.common.presets.TimingSpec`, plus ``quantized``)."""
 
-    name: str = described(
-        "timing name (tools.common.presets.ALL_TIMINGS): continuous, can-10ms, ..."
-    )
-    period_s: float = described("WHEEL_SPEED period (0: continuous, the paper's setting) [s]")
-    latency_s: float = described("fixed latency of every message [s]")
-    jitter_s: float = described("bound of the uniform release jitter of every message [s]")
-    drop_rate: float = described("independent loss probability of every frame [-]")
-    bus_load: float = described("background bus load, share of the bit rate [-]")
-    bus: bool = described(
-        "on the simulated CAN bus (false with a period: the ablation's direct loop)"
-    )
-    quantize: bool = described("ablation: measurements rounded to the DBC's resolutions")
-    quantized: bool = described("measurements passed the DBC scaling (on the bus, or zohq-)")
+    name: str  #: timing name (tools.common.presets.ALL_TIMINGS): continuous, can-10ms, ...
+    period_s: float  #: WHEEL_SPEED period (0: continuous, the paper's setting) [s]
+    latency_s: float  #: fixed latency of every message [s]
+    jitter_s: float  #: bound of the uniform release jitter of every message [s]
+    drop_rate: float  #: independent loss probability of every frame [-]
+    bus_load: float  #: background bus load, share of the bit rate [-]
+    bus: bool  #: on the simulated CAN bus (false with a period: the ablation's direct loop)
+    quantize: bool  #: ablation: measurements rounded to the DBC's resolutions
+    quantized: bool  #: measurements passed the DBC scaling (on the bus, or zohq-)
 
 
 @dataclass(frozen=True, slots=True)
 class MessageCounts(Record):
     """Frames of one DBC message on the simulated bus."""
 
-    sent: int = described("frames queued for sending")
-    delivered: int = described("frames delivered to the receivers")
-    dropped: int = described("frames lost before the bus (the timing's loss)")
+    sent: int  #: frames queued for sending
+    delivered: int  #: frames delivered to the receivers
+    dropped: int  #: frames lost before the bus (the timing's loss)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class BusFrames(Record):
     """Frame counts of a run on the simulated bus (``{}`` for a run without a bus)."""
 
-    sent: int = described("frames sent by every node, background traffic included")
-    received: int = described("frames delivered")
-    dropped: int = described("frames lost before the bus")
-    rejected: int = described("frames rejected by the ECU's and the plant's receive checks")
-    rejected_ecu: int = described("frames the ECU rejected (E2E, timeouts, range)")
-    rejected_plant: int = described("frames the plant rejected")
-    bus_utilisation: float = described("share of the bit time the bus was busy [-]")
-    by_message: dict[str, MessageCounts] = described("counts per DBC message (background left out)")
-    auth_rejected: int | Absent = described(
-        "brake-study --secoc: frames rejected for their SecOC MAC", default=ABSENT
-    )
+    sent: int  #: frames sent by every node, background traffic included
+    received: int  #: frames delivered
+    dropped: int  #: frames lost before the bus
+    rejected: int  #: frames rejected by the ECU's and the plant's receive checks
+    rejected_ecu: int  #: frames the ECU rejected (E2E, timeouts, range)
+    rejected_plant: int  #: frames the plant rejected
+    bus_utilisation: float  #: share of the bit time the bus was busy [-]
+    by_message: dict[str, MessageCounts]  #: counts per DBC message (background left out)
+    #: brake-study --secoc: frames rejected for their SecOC MAC
+    auth_rejected: int | Absent = ABSENT
 
 
 @dataclass(frozen=True, slots=True)
 class Bounds(Record):
     """Closed-form limits of a run's road, λ0 and actuator (:func:`tools.study.rows.bounds`)."""
 
-    limit_distance_m: float = described(
-        "shortest stop from 80 to 4 km/h at μ0 with drag, d = m/(2C)·ln[(μ0 m g + C v1²)/"
-        "(μ0 m g + C v2²)], piecewise at a change of surface [m]"
-    )
-    actuator_limit_distance_m: float = described(
-        "the same with the torque rising behind τ, Tb ≤ 1200(1 − e^(−t/τ)) [m]"
-    )
-    lock_free_torque_nm: float = described(
-        "largest torque the wheel carries at λ0 without locking, r μ0 Fz + J(1 − λ0)(μ0 Fz + "
-        "C v²)/(m r) − B ω, maximised over the stop's speeds [Nm]"
-    )
-    mu_low: float = described("the lower friction peak of the road's surfaces [-]")
+    #: shortest stop from 80 to 4 km/h at μ0 with drag,
+    #: d = m/(2C)·ln[(μ0 m g + C v1²)/(μ0 m g + C v2²)], piecewise at a change of surface [m]
+    limit_distance_m: float
+    #: the same with the torque rising behind τ, Tb ≤ 1200(1 − e^(−t/τ)) [m]
+    actuator_limit_distance_m: float
+    #: largest torque the wheel carries at λ0 without locking,
+    #: r μ0 Fz + J(1 − λ0)(μ0 Fz + C v²)/(m r) − B ω, maximised over the stop's speeds [Nm]
+    lock_free_torque_nm: float
+    mu_low: float  #: the lower friction peak of the road's surfaces [-]
 
 
 @dataclass(frozen=True, slots=True)
 class StudyRun(Record):
     """One run of the study matrix: a stop from 80 km/h to 4 km/h."""
 
-    key: str = described("run name, unique in the file: variant, road, τ and timing joined by _")
-    group: str = described("core, variant, sensitivity, ablation or estimated (tools.study.matrix)")
-    controller: str = described("make_controller name: fbl, fblpid, pi, rule, none")
-    variant: str = described(
-        "variant (tools.common.presets.VARIANTS): default-fbl, structure-b, ..."
-    )
-    options: dict[str, JsonValue] = described("the variant's make_controller options")
-    road: str = described("road: dry, icy or dry-ice (μ changes 15 m into the stop)")
-    mu0: float = described("the ECU's nominal friction peak μ0 (the start road's) [-]")
-    lambda0: float = described("slip λ0 at the friction peak (road and ECU model) [-]")
-    kappa: float = described("FBL gain κ of eq. (16) [1/s]")
-    tau_s: float = described("actuator time constant τ [s]")
-    timing: TimingRecord = described("how the ECU saw the plant")
-    hydraulics_authority: str = described("the plant's hydraulics: conventional or brake-by-wire")
-    stopped: bool = described("the car reached 4 km/h within the time limit, with finite metrics")
-    metrics: RunMetrics = described("the trace's metrics", inline=True)
-    impulse_residual: float = described(
-        "relative residual of ∫Tb dt = r[m(v0 − v_end) − C∫v² dt] − B∫ω dt + J(ω0 − ω_end) "
-        "(plant.limits.torque_impulse_residual) [-]"
-    )
-    bounds: Bounds = described("the closed-form bounds", inline=True)
-    limit_ratio: float = described("stopping_distance_m ÷ limit_distance_m [-]")
-    frames: BusFrames | None = described(
-        "frame counts on the simulated bus; {} for a run without a bus", empty_when_none=True
-    )
+    key: str  #: run name, unique in the file: variant, road, τ and timing joined by _
+    group: str  #: core, variant, sensitivity, ablation or estimated (tools.study.matrix)
+    controller: str  #: make_controller name: fbl, fblpid, pi, rule, none
+    variant: str  #: variant (tools.common.presets.VARIANTS): default-fbl, structure-b, ...
+    options: dict[str, JsonValue]  #: the variant's make_controller options
+    road: str  #: road: dry, icy or dry-ice (μ changes 15 m into the stop)
+    mu0: float  #: the ECU's nominal friction peak μ0 (the start road's) [-]
+    lambda0: float  #: slip λ0 at the friction peak (road and ECU model) [-]
+    kappa: float  #: FBL gain κ of eq. (16) [1/s]
+    tau_s: float  #: actuator time constant τ [s]
+    timing: TimingRecord  #: how the ECU saw the plant
+    hydraulics_authority: str  #: the plant's hydraulics: conventional or brake-by-wire
+    stopped: bool  #: the car reached 4 km/h within the time limit, with finite metrics
+    metrics: Annotated[RunMetrics, INLINE]  #: the trace's metrics
+    #: relative residual of ∫Tb dt = r[m(v0 − v_end) − C∫v² dt] − B∫ω dt + J(ω0 − ω_end)
+    #: (plant.limits.torque_impulse_residual) [-]
+    impulse_residual: float
+    bounds: Annotated[Bounds, INLINE]  #: the closed-form bounds
+    limit_ratio: float  #: stopping_distance_m ÷ limit_distance_m [-]
+    #: frame counts on the simulated bus; {} for a run without a bus
+    frames: Annotated[BusFrames | None, EMPTY_WHEN_NONE]
 
 
 @dataclass(frozen=True, slots=True)
 class SpeedQuantum(Record):
     """One WheelSpeed quantum's torque at one vehicle speed."""
 
-    v_m_s: float = described("vehicle speed v [m/s]")
-    slip_quantum: float = described("slip step of one quantum, r·Δω/v [-]")
-    nm_per_quantum: float = described("Kp/ψ × slip quantum [Nm]")
-    nm_per_quantum_discrete: dict[str, float] = described(
-        "first-sample discrete gain × slip quantum, keyed by the sample period in ms [Nm]"
-    )
+    v_m_s: float  #: vehicle speed v [m/s]
+    slip_quantum: float  #: slip step of one quantum, r·Δω/v [-]
+    nm_per_quantum: float  #: Kp/ψ × slip quantum [Nm]
+    #: first-sample discrete gain × slip quantum, keyed by the sample period in ms [Nm]
+    nm_per_quantum_discrete: dict[str, float]
 
 
 @dataclass(frozen=True, slots=True)
 class Mechanism(Record):
     """Why FBL+PID amplifies the DBC resolution: the PID's gain to one wheel-speed quantum."""
 
-    kp: float = described("PID gain Kp of eq. (23) (Table 1) [Nm per unit slip]")
-    psi: float = described("derivative filter ψ of eq. (23) [-]")
-    td_s: float = described("derivative time Td [s]")
-    ti_s: float = described("integral time Ti [s]")
-    hf_gain_nm_per_slip: float = described("high-frequency gain Kp/ψ [Nm per unit slip]")
-    discrete_gain_nm_per_slip: dict[str, float] = described(
-        "backward-Euler first-sample gain Kp(Td/T + 1)/(ψTd/T + 1), keyed by T in ms "
-        "[Nm per unit slip]"
-    )
-    wheel_speed_resolution_rad_s: float = described("DBC scale of WheelSpeed Δω [rad/s]")
-    vehicle_speed_resolution_m_s: float = described("DBC scale of VehicleSpeed [m/s]")
-    wheel_radius_m: float = described("wheel radius r (Table 2) [m]")
-    kappa_per_s: float = described("default FBL gain κ [1/s]")
-    wheel_inertia_kg_m2: float = described("wheel inertia J (Table 2) [kg·m²]")
-    fbl_nm_per_quantum: float = described("FBL's κ·J·Δω: its torque per quantum at any speed [Nm]")
-    by_speed: list[SpeedQuantum] = described("the quantum's torque at 80 km/h, 10, 5 m/s, 4 km/h")
+    kp: float  #: PID gain Kp of eq. (23) (Table 1) [Nm per unit slip]
+    psi: float  #: derivative filter ψ of eq. (23) [-]
+    td_s: float  #: derivative time Td [s]
+    ti_s: float  #: integral time Ti [s]
+    hf_gain_nm_per_slip: float  #: high-frequency gain Kp/ψ [Nm per unit slip]
+    #: backward-Euler first-sample gain Kp(Td/T + 1)/(ψTd/T + 1), keyed by T in ms
+    #: [Nm per unit slip]
+    discrete_gain_nm_per_slip: dict[str, float]
+    wheel_speed_resolution_rad_s: float  #: DBC scale of WheelSpeed Δω [rad/s]
+    vehicle_speed_resolution_m_s: float  #: DBC scale of VehicleSpeed [m/s]
+    wheel_radius_m: float  #: wheel radius r (Table 2) [m]
+    kappa_per_s: float  #: default FBL gain κ [1/s]
+    wheel_inertia_kg_m2: float  #: wheel inertia J (Table 2) [kg·m²]
+    fbl_nm_per_quantum: float  #: FBL's κ·J·Δω: its torque per quantum at any speed [Nm]
+    by_speed: list[SpeedQuantum]  #: the quantum's torque at 80 km/h, 10, 5 m/s, 4 km/h
 
 
 @dataclass(frozen=True, slots=True)
 class SecurityResults(Record):
     """The security section's attack cases (tools.study.report_security)."""
 
-    cases: list[AttackRow] = described("each attack on the study's stop, E2E only and with SecOC")
+    cases: list[AttackRow]  #: each attack on the study's stop, E2E only and with SecOC
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class StudyResults(Record):
     """A ``brake-study`` run: its settings, the mechanism, every run and the attack cases."""
 
-    seed: int = described("seed of the simulated bus")
-    versions: dict[str, str] = described("Python and package versions")
-    quick: bool = described("--quick: the small matrix")
-    secoc: bool = described("--secoc: SecOC on every simulated run")
-    config: dict[str, JsonValue] = described(
-        "the matrix configuration: tools.study.matrix.DEFAULT_CONFIG (or QUICK_CONFIG) with "
-        "--config's keys"
-    )
-    wall_time_s: float = described("wall time of the runs [s]")
-    mechanism: Mechanism = described("the PID's gain to one wheel-speed quantum")
-    runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = described(
-        "one row per run, in matrix order; brake-study --realtime adds its rows at the end"
-    )
-    security: SecurityResults = described("the attack cases")
-    real_car: dict[str, JsonValue] | Absent = described(
-        "the section 'A real car' (tools.study.car_verdict.section_doc): its configuration, "
-        "configurations, rows (the fields of tools.study.car_verdict.CarRow, read by its "
-        "rows_of) and verdict",
-        default=ABSENT,
-    )
-    realtime: RealtimeMeta | Absent = described(
-        "brake-study --realtime: the bus and its cases", default=ABSENT
-    )
+    seed: int  #: seed of the simulated bus
+    versions: dict[str, str]  #: Python and package versions
+    quick: bool  #: --quick: the small matrix
+    secoc: bool  #: --secoc: SecOC on every simulated run
+    #: the matrix configuration: tools.study.matrix.DEFAULT_CONFIG (or QUICK_CONFIG) with
+    #: --config's keys
+    config: dict[str, JsonValue]
+    wall_time_s: float  #: wall time of the runs [s]
+    mechanism: Mechanism  #: the PID's gain to one wheel-speed quantum
+    #: one row per run, in matrix order; brake-study --realtime adds its rows at the end
+    runs: list[StudyRun | RealtimeRun | RealtimeSimRun]
+    security: SecurityResults  #: the attack cases
+    #: the section 'A real car' (tools.study.car_verdict.section_doc): its configuration,
+    #: configurations, rows (the fields of tools.study.car_verdict.CarRow, read by its
+    #: rows_of) and verdict
+    real_car: dict[str, JsonValue] | Absent = ABSENT
+    realtime: RealtimeMeta | Absent = ABSENT  #: brake-study --realtime: the bus and its cases
 
 
 # --- brake-study --realtime: rows written by tools.study.realtime, read by report_realtime ---
@@ -187,197 +175,196 @@ class StudyResults(Record):
 class Quantiles(Record):
     """Median and 99th percentile of measured times (null without samples)."""
 
-    n: int = described("samples")
-    p50_s: float | None = described("median [s]")
-    p99_s: float | None = described("99th percentile [s]")
+    n: int  #: samples
+    p50_s: float | None  #: median [s]
+    p99_s: float | None  #: 99th percentile [s]
 
 
 @dataclass(frozen=True, slots=True)
 class PeriodJitter(Record):
     """The gaps of a periodic stream of frames against its nominal period T."""
 
-    period_s: float | None = described("median gap (null: fewer than two frames) [s]")
-    jitter: Quantiles = described("|gap − T|")
-    late: int = described("gaps above 1.5 T")
-    gaps: int = described("gaps")
+    period_s: float | None  #: median gap (null: fewer than two frames) [s]
+    jitter: Quantiles  #: |gap − T|
+    late: int  #: gaps above 1.5 T
+    gaps: int  #: gaps
 
 
 @dataclass(frozen=True, slots=True)
 class MeasuredTiming(Record):
     """The timing of one real stop, from both processes' logs (tools.study.realtime_timing)."""
 
-    period_ns: int = described("nominal WHEEL_SPEED period T [ns]")
-    ws_sent: PeriodJitter = described("WHEEL_SPEED as the plant sent it")
-    ws_received: PeriodJitter = described("WHEEL_SPEED as the ECU received it")
-    ws_lateness: Quantiles = described("send stamp − its slot on the sender's grid")
-    ws_skipped: int = described("grid slots without a send of their own (a host stall)")
-    ws_delay: Quantiles = described("WHEEL_SPEED receive − send stamp of the same frame")
-    ecu_latency: Quantiles = described("WHEEL_SPEED received → next BRAKE_PRESSURE_CMD sent")
-    cmd_delay: Quantiles = described("BRAKE_PRESSURE_CMD receive − send stamp")
-    loop_latency: Quantiles = described("WHEEL_SPEED sent → its command received")
-    late_commands: int = described("loop latencies above T")
-    ws_sent_n: int = described("WHEEL_SPEED frames sent in the stop")
-    ws_lost: int = described("WHEEL_SPEED frames sent and never received")
-    cmd_sent_n: int = described("BRAKE_PRESSURE_CMD frames sent")
-    cmd_lost: int = described("BRAKE_PRESSURE_CMD frames sent and never received")
-    unanswered_samples: int = described("received WHEEL_SPEED frames no command answered")
+    period_ns: int  #: nominal WHEEL_SPEED period T [ns]
+    ws_sent: PeriodJitter  #: WHEEL_SPEED as the plant sent it
+    ws_received: PeriodJitter  #: WHEEL_SPEED as the ECU received it
+    ws_lateness: Quantiles  #: send stamp − its slot on the sender's grid
+    ws_skipped: int  #: grid slots without a send of their own (a host stall)
+    ws_delay: Quantiles  #: WHEEL_SPEED receive − send stamp of the same frame
+    ecu_latency: Quantiles  #: WHEEL_SPEED received → next BRAKE_PRESSURE_CMD sent
+    cmd_delay: Quantiles  #: BRAKE_PRESSURE_CMD receive − send stamp
+    loop_latency: Quantiles  #: WHEEL_SPEED sent → its command received
+    late_commands: int  #: loop latencies above T
+    ws_sent_n: int  #: WHEEL_SPEED frames sent in the stop
+    ws_lost: int  #: WHEEL_SPEED frames sent and never received
+    cmd_sent_n: int  #: BRAKE_PRESSURE_CMD frames sent
+    cmd_lost: int  #: BRAKE_PRESSURE_CMD frames sent and never received
+    unanswered_samples: int  #: received WHEEL_SPEED frames no command answered
 
 
 @dataclass(frozen=True, slots=True)
 class StopMetrics(Record):
     """A real-bus stop's metrics and its closed-form limits (from its start speed)."""
 
-    metrics: RunMetrics = described("the trace's metrics", inline=True)
-    impulse_residual: float = described("relative residual of the torque impulse identity [-]")
-    limit_distance_m: float = described("closed-form shortest stop at μ0 with drag [m]")
-    actuator_limit_distance_m: float = described("the same behind the actuator's τ [m]")
-    limit_ratio: float = described("stopping_distance_m ÷ limit_distance_m [-]")
+    metrics: Annotated[RunMetrics, INLINE]  #: the trace's metrics
+    impulse_residual: float  #: relative residual of the torque impulse identity [-]
+    limit_distance_m: float  #: closed-form shortest stop at μ0 with drag [m]
+    actuator_limit_distance_m: float  #: the same behind the actuator's τ [m]
+    limit_ratio: float  #: stopping_distance_m ÷ limit_distance_m [-]
 
 
 @dataclass(frozen=True, slots=True)
 class RealTiming(Record):
     """The timing a real stop measured, in the fields of a study run's timing."""
 
-    name: str = described("realtime-<interface>")
-    period_s: float | None = described("median sent WHEEL_SPEED gap [s]")
-    latency_s: float | None = described("median WHEEL_SPEED one-way delay [s]")
-    jitter_s: float | None = described("99th percentile received |gap − T| [s]")
-    drop_rate: float = described("lost WHEEL_SPEED ÷ sent [-]")
-    bus_load: float = described("0: no background traffic is added on a real bus [-]")
-    bus: bool = described("true")
-    quantize: bool = described("true")
-    quantized: bool = described("true: the frames carry the DBC's resolutions")
-    interface: str = described("python-can interface")
+    name: str  #: realtime-<interface>
+    period_s: float | None  #: median sent WHEEL_SPEED gap [s]
+    latency_s: float | None  #: median WHEEL_SPEED one-way delay [s]
+    jitter_s: float | None  #: 99th percentile received |gap − T| [s]
+    drop_rate: float  #: lost WHEEL_SPEED ÷ sent [-]
+    bus_load: float  #: 0: no background traffic is added on a real bus [-]
+    bus: bool  #: true
+    quantize: bool  #: true
+    quantized: bool  #: true: the frames carry the DBC's resolutions
+    interface: str  #: python-can interface
 
 
 @dataclass(frozen=True, slots=True)
 class SkippedSlots(Record):
     """The WHEEL_SPEED slots the real plant skipped, which the twin does not reproduce."""
 
-    skipped: int = described("slots skipped")
-    slots: int = described("slots in the stops")
-    fraction: float = described("skipped ÷ slots [-]")
+    skipped: int  #: slots skipped
+    slots: int  #: slots in the stops
+    fraction: float  #: skipped ÷ slots [-]
 
 
 @dataclass(frozen=True, slots=True)
 class NotReproduced(Record):
     """What the simulated twin leaves out of the measured timing."""
 
-    ws_skipped_slots: SkippedSlots = described("the sender's skipped slots")
+    ws_skipped_slots: SkippedSlots  #: the sender's skipped slots
 
 
 @dataclass(frozen=True, slots=True)
 class TwinTiming(Record):
     """The simulated twin's timing, built from what the case measured."""
 
-    name: str = described("sim-measured-<interface>")
-    period_s: float = described("WHEEL_SPEED period [s]")
-    latency_s: float = described("WHEEL_SPEED latency [s]")
-    jitter_s: float = described("largest value of the release jitter J [s]")
-    jitter_kind: str = described("kind of J: empirical, uniform, none")
-    drop_rate: float = described("WHEEL_SPEED loss [-]")
-    bus_load: float = described("background load [-]")
-    bus: bool = described("true")
-    quantize: bool = described("true")
-    quantized: bool = described("true")
-    profile: JsonValue = described("the twin's vbus timing profile (vbus.presets format)")
-    not_reproduced: NotReproduced = described("what the profile leaves out")
+    name: str  #: sim-measured-<interface>
+    period_s: float  #: WHEEL_SPEED period [s]
+    latency_s: float  #: WHEEL_SPEED latency [s]
+    jitter_s: float  #: largest value of the release jitter J [s]
+    jitter_kind: str  #: kind of J: empirical, uniform, none
+    drop_rate: float  #: WHEEL_SPEED loss [-]
+    bus_load: float  #: background load [-]
+    bus: bool  #: true
+    quantize: bool  #: true
+    quantized: bool  #: true
+    profile: JsonValue  #: the twin's vbus timing profile (vbus.presets format)
+    not_reproduced: NotReproduced  #: what the profile leaves out
 
 
 @dataclass(frozen=True, slots=True)
 class RealFrames(Record):
     """Frames of a real stop, counted from the logs."""
 
-    sent: int = described("WHEEL_SPEED and BRAKE_PRESSURE_CMD frames sent")
-    received: int = described("of them received")
-    dropped: int = described("of them lost")
-    rejected: int = described("commands the plant rejected")
-    rejected_plant: int = described("the same, by the plant's own count")
+    sent: int  #: WHEEL_SPEED and BRAKE_PRESSURE_CMD frames sent
+    received: int  #: of them received
+    dropped: int  #: of them lost
+    rejected: int  #: commands the plant rejected
+    rejected_plant: int  #: the same, by the plant's own count
 
 
 @dataclass(frozen=True, slots=True)
 class FrameCounts(Record):
     """Frames of a simulated stop (tools.common.runs.frame_counts)."""
 
-    sent: int = described("frames sent")
-    received: int = described("frames delivered")
-    dropped: int = described("frames lost before the bus")
-    rejected: int = described("frames rejected by either node")
+    sent: int  #: frames sent
+    received: int  #: frames delivered
+    dropped: int  #: frames lost before the bus
+    rejected: int  #: frames rejected by either node
 
 
 @dataclass(frozen=True, slots=True)
 class RealtimeHead(Record):
     """The case part of a real-bus row (tools.study.realtime_cases.base_row)."""
 
-    key: str = described("<case>_<timing name>[_stop<n>]")
-    case: str = described("the real-bus case (controller, road, actuator, speed)")
-    group: str = described("realtime (a real stop) or realtime-sim (its simulated twin)")
-    controller: str = described("the ECU's controller")
-    variant: str = described("default-<controller>")
-    options: dict[str, JsonValue] = described("controller options (none)")
-    road: str = described("road")
-    mu0: float = described("the ECU's nominal μ0 [-]")
-    lambda0: float = described("λ0 [-]")
-    kappa: float = described("κ [1/s]")
-    tau_s: float = described("actuator time constant τ [s]")
-    speed_kmh: float = described("start speed [km/h]")
+    key: str  #: <case>_<timing name>[_stop<n>]
+    case: str  #: the real-bus case (controller, road, actuator, speed)
+    group: str  #: realtime (a real stop) or realtime-sim (its simulated twin)
+    controller: str  #: the ECU's controller
+    variant: str  #: default-<controller>
+    options: dict[str, JsonValue]  #: controller options (none)
+    road: str  #: road
+    mu0: float  #: the ECU's nominal μ0 [-]
+    lambda0: float  #: λ0 [-]
+    kappa: float  #: κ [1/s]
+    tau_s: float  #: actuator time constant τ [s]
+    speed_kmh: float  #: start speed [km/h]
 
 
 @dataclass(frozen=True, slots=True)
 class RealtimeRun(Record):
     """One stop on a real bus: the ECU and the plant as processes (group ``realtime``)."""
 
-    head: RealtimeHead = described("the case", inline=True)
-    timing: RealTiming = described("what the stop measured")
-    stop: int = described("the stop's number in the case, from 1")
-    trace_source: str = described("PLANT_STATE: the trace is the log's PLANT_STATE frames")
-    stopped: bool = described("the plant reported the stop completed")
-    metrics: StopMetrics = described("metrics and limits", inline=True)
-    measured_timing: MeasuredTiming = described("every timing figure of the stop")
-    ecu_fault_status_frames: int = described("ECU_STATUS frames reporting FAULT in the stop")
-    driver_fallback_s: float = described("time the hydraulics followed the driver [s]")
-    frames: RealFrames = described("frames of the stop")
+    head: Annotated[RealtimeHead, INLINE]  #: the case
+    timing: RealTiming  #: what the stop measured
+    stop: int  #: the stop's number in the case, from 1
+    trace_source: str  #: PLANT_STATE: the trace is the log's PLANT_STATE frames
+    stopped: bool  #: the plant reported the stop completed
+    metrics: Annotated[StopMetrics, INLINE]  #: metrics and limits
+    measured_timing: MeasuredTiming  #: every timing figure of the stop
+    ecu_fault_status_frames: int  #: ECU_STATUS frames reporting FAULT in the stop
+    driver_fallback_s: float  #: time the hydraulics followed the driver [s]
+    frames: RealFrames  #: frames of the stop
 
 
 @dataclass(frozen=True, slots=True)
 class RealtimeSimRun(Record):
     """A real-bus case's simulated twin (group ``realtime-sim``)."""
 
-    head: RealtimeHead = described("the case", inline=True)
-    timing: TwinTiming = described("the twin's timing")
-    trace_source: str = described("plant: the simulated plant's own 1 ms trace")
-    stopped: bool = described("the car reached 4 km/h")
-    metrics: StopMetrics = described("metrics and limits of the plant's trace", inline=True)
-    frames: FrameCounts = described("frames of the stop")
-    plant_state_metrics: StopMetrics | Absent = described(
-        "the same metrics from the twin's logged PLANT_STATE frames", default=ABSENT
-    )
+    head: Annotated[RealtimeHead, INLINE]  #: the case
+    timing: TwinTiming  #: the twin's timing
+    trace_source: str  #: plant: the simulated plant's own 1 ms trace
+    stopped: bool  #: the car reached 4 km/h
+    metrics: Annotated[StopMetrics, INLINE]  #: metrics and limits of the plant's trace
+    frames: FrameCounts  #: frames of the stop
+    #: the same metrics from the twin's logged PLANT_STATE frames
+    plant_state_metrics: StopMetrics | Absent = ABSENT
 
 
 @dataclass(frozen=True, slots=True)
 class RealtimeCaseRun(Record):
     """How one real-bus case ran."""
 
-    key: str = described("the case")
-    plant_exit: int = described("the plant process's exit code")
-    ecu_exit: int | None = described("the ECU process's exit code (null: killed)")
-    wall_s: float = described("wall time of the case [s]")
-    pooled_timing: JsonValue = described("the timing pooled over its stops (the twin's input)")
-    plant_log: str = described("the plant's log, relative to --out")
-    ecu_log: str = described("the ECU's log, relative to --out")
+    key: str  #: the case
+    plant_exit: int  #: the plant process's exit code
+    ecu_exit: int | None  #: the ECU process's exit code (null: killed)
+    wall_s: float  #: wall time of the case [s]
+    pooled_timing: JsonValue  #: the timing pooled over its stops (the twin's input)
+    plant_log: str  #: the plant's log, relative to --out
+    ecu_log: str  #: the ECU's log, relative to --out
 
 
 @dataclass(frozen=True, slots=True)
 class RealtimeMeta(Record):
     """``brake-study --realtime``: the bus and the cases."""
 
-    interface: str = described("python-can interface")
-    channel: str | None = described("python-can channel")
-    stops_per_case: int = described("--stops")
-    timeout_factor: float = described("receive and command timeouts, in periods")
-    seed: int = described("seed of the simulated twins")
-    wall_time_s: float = described("wall time [s]")
-    cases: list[RealtimeCaseRun] = described("each case")
+    interface: str  #: python-can interface
+    channel: str | None  #: python-can channel
+    stops_per_case: int  #: --stops
+    timeout_factor: float  #: receive and command timeouts, in periods
+    seed: int  #: seed of the simulated twins
+    wall_time_s: float  #: wall time [s]
+    cases: list[RealtimeCaseRun]  #: each case
 
 
 def find_run(

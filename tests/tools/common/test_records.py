@@ -6,17 +6,21 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 import jsonschema
 import pytest
 
 from tools.common.records import (
     ABSENT,
+    EMPTY_WHEN_NONE,
+    INLINE,
     Absent,
+    JsonKey,
     JsonValue,
     Record,
     RecordError,
-    described,
+    field_docs,
     json_schema,
     load,
     reference_markdown,
@@ -29,24 +33,27 @@ from tools.common.records import (
 class Inner(Record):
     """An inner record."""
 
-    a_m: float = described("a length [m]")
-    b: int = described("a count")
+    a_m: float  #: a length [m]
+    b: int  #: a count
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Outer(Record):
     """An outer record with every kind of field."""
 
-    name: str = described("a name")
-    inner: Inner = described("inline", inline=True)
-    maybe: float | None = described("null or a number")
-    items: list[Inner] = described("a list of records")
-    by_name: dict[str, int] = described("counts by name")
-    counts: Inner | None = described("{} when there is none", empty_when_none=True)
-    extra: str | Absent = described("only sometimes", default=ABSENT)
-    dotted: float | Absent = described("a key that is no Python name", default=ABSENT, key="p99.9")
-    free: JsonValue = described("anything")
-    kind: Inner | Absent = described("a record or nothing", default=ABSENT)
+    name: str  #: a name
+    inner: Annotated[Inner, INLINE]  #: inline
+    maybe: float | None  #: null or a number
+    items: list[Inner]  #: a list of records
+    by_name: dict[str, int]  #: counts by name
+    counts: Annotated[Inner | None, EMPTY_WHEN_NONE]  #: {} when there is none
+    extra: str | Absent = ABSENT  #: only sometimes
+    dotted: Annotated[float | Absent, JsonKey("p99.9")] = ABSENT  #: a key that is no Python name
+    # a plain comment above the doc comment is not part of it
+    #: anything: the text of a doc comment above its field,
+    #: its lines joined by a space
+    free: JsonValue
+    kind: Inner | Absent = ABSENT  #: a record or nothing
 
 
 def _outer(**kw: object) -> Outer:
@@ -153,3 +160,53 @@ def test_replace_block_needs_its_markers() -> None:
     assert replace_block(text, "x", "new") == "a\n<!-- begin x -->\n\nnew\n\n<!-- end x -->\nb\n"
     with pytest.raises(ValueError, match="no <!-- begin y -->"):
         replace_block(text, "y", "new")
+
+
+def test_a_field_is_documented_by_its_doc_comment_on_its_line_or_above_it() -> None:
+    docs = field_docs(Outer)
+    assert docs["name"] == "a name" and docs["dotted"] == "a key that is no Python name"
+    assert (
+        docs["free"]
+        == "anything: the text of a doc comment above its field, its lines joined by a space"
+    )
+    assert (
+        json_schema(Outer, "outer")["$defs"]["Outer"]["properties"]["free"]["description"]
+        == docs["free"]
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class Undocumented(Record):
+    """A field without a doc comment."""
+
+    a: int  # a plain comment is no doc comment
+
+
+@dataclass(frozen=True, slots=True)
+class TwiceDocumented(Record):
+    """A field with a doc comment above it and one on its line."""
+
+    #: above
+    a: int  #: and on its line
+
+
+@dataclass(frozen=True, slots=True)
+class UnknownMark(Record):
+    """A field with an ``Annotated`` mark the records do not know."""
+
+    a: Annotated[int, "inline"]  #: a string is no mark
+
+
+@pytest.mark.parametrize(
+    ("record", "message"),
+    [
+        (Undocumented, "Undocumented.a: no #: doc comment"),
+        (TwiceDocumented, "TwiceDocumented.a: two doc comments"),
+        (UnknownMark, "UnknownMark.a: unknown Annotated marks"),
+    ],
+)
+def test_a_record_needs_one_doc_comment_per_field_and_known_marks(
+    record: type[Record], message: str
+) -> None:
+    with pytest.raises(TypeError, match=message):
+        json_schema(record, "x")
