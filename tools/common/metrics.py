@@ -11,15 +11,15 @@ Definitions (repeated in the report):
   the braking transient (λd settles to within 0.1 % of λc by ln(1000)/10 = 0.69 s; the
   actuator's response to the initial step is down to e^(−1/0.3) = 3.6 % at 1 s for τ = 0.3 s;
   the last 0.1 s holds the last, partial control period and the interpolated 4 km/h crossing).
-  The signal is resampled to a uniform grid (step ``grid_s``, 1 ms: linear interpolation for the
+  The signal is resampled to a uniform grid (step ``GRID_S``, 1 ms: linear interpolation for the
   actual torque, zero-order hold for the commanded torque, which *is* piecewise constant) and its
   least-squares straight line is removed. ``rms_hf_nm``: RMS of the FFT components above
-  ``cutoff_hz`` (10 Hz) via Parseval over the rectangular window (kept for continuity: the
+  ``CUTOFF_HZ`` (10 Hz) via Parseval over the rectangular window (kept for continuity: the
   window's end discontinuities leak broadband power above 10 Hz, so a transient counts as
   chattering); ``rms_hf_hann_nm``: the same after a Hann taper, power divided by the taper's
   mean square (3/8), which is the leakage-reduced figure the report uses; ``tv_per_s``: total
   variation Σ|ΔT| of the grid signal divided by the window length; ``reversals_per_s``:
-  direction changes whose swing from the previous turning point exceeds ``reversal_nm`` (5 Nm),
+  direction changes whose swing from the previous turning point exceeds ``REVERSAL_NM`` (5 Nm),
   per second; ``mean_nm``: the grid signal's mean (the reference of the chattering threshold).
 - Lock fraction: share of [0, t_stop] with λ > 0.9.
 """
@@ -230,9 +230,6 @@ def chattering(
     *,
     hold: bool,
     t_from: float = WINDOW_FROM_S,
-    grid_s: float = GRID_S,
-    cutoff_hz: float = CUTOFF_HZ,
-    reversal_nm: float = REVERSAL_NM,
 ) -> Chattering:
     """The chattering measures of ``y`` over [t_from, t_stop] (see the module docstring).
 
@@ -240,14 +237,14 @@ def chattering(
     Returns zeros (and ``window_s`` 0) when the window is shorter than 10 grid steps.
     """
     window = t_stop - t_from
-    if window < 10 * grid_s or t_s.size < 2:
+    if window < 10 * GRID_S or t_s.size < 2:
         return Chattering(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, t_from_s=t_from, t_to_s=t_stop)
-    g = resample(t_s, y, t_from, t_stop, grid_s, hold=hold)
+    g = resample(t_s, y, t_from, t_stop, GRID_S, hold=hold)
     return Chattering(
-        rms_hf_nm=rms_above(g, grid_s, cutoff_hz),
-        rms_hf_hann_nm=rms_above(g, grid_s, cutoff_hz, hann=True),
+        rms_hf_nm=rms_above(g, GRID_S, CUTOFF_HZ),
+        rms_hf_hann_nm=rms_above(g, GRID_S, CUTOFF_HZ, hann=True),
         tv_per_s=total_variation(g) / window,
-        reversals_per_s=reversals(g, reversal_nm) / window,
+        reversals_per_s=reversals(g, REVERSAL_NM) / window,
         window_s=window,
         mean_nm=float(np.mean(g)),
         t_from_s=t_from,
