@@ -10,7 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from tools.bench.records import BenchResults
-from tools.common.records import Record, load, reference_markdown, replace_block, schema_text
+from tools.common.records import Record, load
+from tools.common.records_schema import reference_markdown, replace_block, schema_text
 from tools.jitter.records import JitterResults
 from tools.study.records import StudyResults
 

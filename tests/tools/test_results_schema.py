@@ -9,7 +9,7 @@ import pytest
 
 from tests.helpers.results_docs import DOCUMENTS, RESULTS_MD, check_output, results_md, schema_path
 from tools.bench import cli as bench
-from tools.common.records import schema_text
+from tools.common.records_schema import schema_text
 from tools.jitter import cli as jitter
 from tools.jitter.records import JitterResults
 

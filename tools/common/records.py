@@ -10,8 +10,8 @@ the single source of its JSON form:
 - :meth:`Record.from_json` (and :func:`load` for a file) builds the record back, checking
   every key and type, and raises :class:`RecordError` naming the path of the first bad value
   (``runs[3].chattering_steady.torque.rms_hf_hann_nm: expected a number, got 'x'``);
-- :func:`json_schema` and :func:`reference_markdown` describe it (JSON Schema 2020-12, and the
-  field tables of ``docs/RESULTS.md``) from the field types and their doc comments.
+- :mod:`tools.common.records_schema` describes it (JSON Schema 2020-12, and the field tables
+  of ``docs/RESULTS.md``) from the field types and their doc comments.
 
 A new record (pattern): plain annotations, each documented by a ``#:`` doc comment (the
 Sphinx convention: on the field's line, or on the lines just above it), which the schema and
@@ -37,18 +37,12 @@ have), ``Annotated[T, JsonKey("p99.9")]`` (a key that is no Python name).
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import enum
-import inspect
-import io
 import json
-import re
-import textwrap
-import tokenize
 import types
 import typing
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from functools import cache
 from pathlib import Path
 from typing import (
@@ -66,8 +60,6 @@ from typing import (
 
 JsonValue = Any
 """Any JSON value (an object of user options, a configuration): written and read unchecked."""
-
-SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
 R = TypeVar("R", bound="Record")
 
@@ -195,61 +187,11 @@ def _record_fields(cls: type) -> tuple[FieldSpec, ...]:
     return tuple(out)
 
 
-def field_docs(cls: type[Record]) -> dict[str, str]:
-    """The meaning (and unit) of each field of ``cls``: its ``#:`` doc comment, the comment's
-    lines joined by a space.
-
-    A field's doc comment stands after the field on its (last) line, or on the lines just above
-    it (the convention Sphinx's autodoc reads).
-
-    Raises
-    ------
-    TypeError
-        A field without a doc comment, or with both kinds.
-    """
-    return _field_docs(cast("type", cls))
-
-
-@cache
-def _field_docs(cls: type) -> dict[str, str]:
-    source = textwrap.dedent("".join(inspect.getsourcelines(cls)[0]))
-    comments: dict[int, tuple[bool, str]] = {}  # line -> (alone on its line, text)
-    code_lines: set[int] = set()
-    for tok in tokenize.generate_tokens(io.StringIO(source).readline):
-        if tok.type == tokenize.COMMENT and tok.string.startswith("#:"):
-            comments[tok.start[0]] = (tok.start[0] not in code_lines, tok.string[2:].strip())
-        elif tok.type not in _NOT_CODE:
-            code_lines.add(tok.start[0])
-    body = cast("ast.ClassDef", ast.parse(source).body[0]).body
-    spans = {st.target.id: (st.lineno, st.end_lineno or st.lineno) for st in body
-             if isinstance(st, ast.AnnAssign) and isinstance(st.target, ast.Name)}  # fmt: skip
-    out = {}
-    for f in dataclasses.fields(cls):
-        first, last = spans[f.name]
-        above: list[str] = []
-        line = first - 1
-        while line in comments and comments[line][0]:
-            above.insert(0, comments[line][1])
-            line -= 1
-        after = comments.get(last)
-        trailing = [after[1]] if after is not None and not after[0] else []
-        if bool(above) == bool(trailing):
-            kind = "two doc comments" if above else "no #: doc comment"
-            raise TypeError(f"{cls.__name__}.{f.name}: {kind} (one, on its line or above it)")
-        out[f.name] = " ".join(above or trailing)
-    return out
-
-
-#: Tokens that are no code (a ``#:`` comment after code documents that line's field).
-_NOT_CODE = {tokenize.COMMENT, tokenize.NL, tokenize.NEWLINE, tokenize.INDENT, tokenize.DEDENT,
-             tokenize.ENDMARKER}  # fmt: skip
-
-
-def _is_record(tp: Any) -> bool:
+def is_record(tp: Any) -> bool:
     return isinstance(tp, type) and issubclass(tp, Record)
 
 
-def _members(tp: Any) -> tuple[Any, ...]:
+def union_members(tp: Any) -> tuple[Any, ...]:
     """The alternatives of a union type (a 1-tuple for any other type)."""
     if get_origin(tp) in (Union, types.UnionType):
         return get_args(tp)
@@ -265,7 +207,7 @@ def _fail(where: str, expected: str, value: object) -> RecordError:
     return RecordError(f"{where}: expected {expected}, got {_describe(value)}")
 
 
-class _Scalar(typing.NamedTuple):
+class Scalar(typing.NamedTuple):
     """How a scalar field type is written in JSON."""
 
     json_type: str  #: its JSON Schema type
@@ -275,18 +217,18 @@ class _Scalar(typing.NamedTuple):
 
 #: The scalar field types. A JSON true/false is no number (bool is an int subclass in
 #: Python); an integer is a number.
-_SCALARS: dict[type, _Scalar] = {
-    type(None): _Scalar("null", lambda data: data is None, "null"),
-    bool: _Scalar("boolean", lambda data: isinstance(data, bool), "true or false"),
-    int: _Scalar(
+SCALARS: dict[type, Scalar] = {
+    type(None): Scalar("null", lambda data: data is None, "null"),
+    bool: Scalar("boolean", lambda data: isinstance(data, bool), "true or false"),
+    int: Scalar(
         "integer", lambda data: isinstance(data, int) and not isinstance(data, bool), "an integer"
     ),
-    float: _Scalar(
+    float: Scalar(
         "number",
         lambda data: isinstance(data, (int, float)) and not isinstance(data, bool),
         "a number",
     ),
-    str: _Scalar("string", lambda data: isinstance(data, str), "a string"),
+    str: Scalar("string", lambda data: isinstance(data, str), "a string"),
 }
 
 
@@ -294,7 +236,7 @@ def _from_json(tp: Any, data: object, where: str) -> Any:
     """``data`` checked against ``tp`` (and turned into records where ``tp`` says so)."""
     if tp is Any:
         return data
-    members = [m for m in _members(tp) if m is not Absent]
+    members = [m for m in union_members(tp) if m is not Absent]
     if len(members) > 1:
         errors: list[RecordError] = []
         for member in members:
@@ -304,15 +246,15 @@ def _from_json(tp: Any, data: object, where: str) -> Any:
                 errors.append(exc)
         # An object no record alternative takes: the complaint of the record whose keys it
         # matches best (fewest unknown keys) says why.
-        records = [(m, e) for m, e in zip(members, errors, strict=True) if _is_record(m)]
+        records = [(m, e) for m, e in zip(members, errors, strict=True) if is_record(m)]
         if records and isinstance(data, dict):
             raise min(records, key=lambda me: len(set(data) - _keys(me[0])))[1]
-        raise _fail(where, " or ".join(_type_name(m) for m in members), data)
+        raise _fail(where, " or ".join(type_name(m) for m in members), data)
     tp = members[0]
     if tp is Any:
         return data
     origin = get_origin(tp)
-    if _is_record(tp):
+    if is_record(tp):
         return _record_from_json(tp, data, where)
     if origin is Literal:
         if data not in get_args(tp) or isinstance(data, bool):
@@ -329,7 +271,7 @@ def _from_json(tp: Any, data: object, where: str) -> Any:
             raise _fail(where, "an object", data)
         item = get_args(tp)[1]
         return {k: _from_json(item, v, f"{where}.{k}") for k, v in data.items()}
-    scalar = _SCALARS.get(tp)
+    scalar = SCALARS.get(tp)
     if scalar is not None:
         if not scalar.takes(data):
             raise _fail(where, scalar.expected, data)
@@ -355,7 +297,7 @@ def _record_from_json(cls: type[Record], data: object, where: str) -> Record:
                                                where)  # fmt: skip
             continue
         if name not in data:
-            if Absent in _members(tp):
+            if Absent in union_members(tp):
                 kwargs[f.name] = ABSENT
                 continue
             raise RecordError(f"{path}: missing")
@@ -407,161 +349,22 @@ def write_json(path: str | Path, record: Record) -> None:
     Path(path).write_text(json.dumps(record.to_json(), indent=1) + "\n", encoding="utf-8")
 
 
-# --- description: JSON Schema and the Markdown reference -----------------------------------
-
-
-def _type_name(tp: Any) -> str:
+def type_name(tp: Any) -> str:
     """A reader's name of a field type (Markdown reference and error messages)."""
     if tp is Any:
         return "any JSON value"
-    members = _members(tp)
+    members = union_members(tp)
     if len(members) > 1:
-        alternatives = [_type_name(m) for m in members if m is not Absent] or ["any JSON value"]
+        alternatives = [type_name(m) for m in members if m is not Absent] or ["any JSON value"]
         missing = " (key may be missing)" if Absent in members else ""
         return " or ".join(alternatives) + missing
     origin = get_origin(tp)
-    if _is_record(tp):
+    if is_record(tp):
         return f"`{tp.__name__}`"
     if origin is Literal:
         return " \\| ".join(f'`"{a}"`' for a in get_args(tp))
     if origin in (list, tuple):
-        return f"list of {_type_name(get_args(tp)[0])}"
+        return f"list of {type_name(get_args(tp)[0])}"
     if origin is dict:
-        return f"object of {_type_name(get_args(tp)[1])}"
-    return _SCALARS[tp].json_type if tp in _SCALARS else repr(tp)
-
-
-def _schema_of(tp: Any, defs: dict[str, Any]) -> dict[str, Any]:
-    if tp is Any:
-        return {}
-    members = [m for m in _members(tp) if m is not Absent]
-    if len(members) > 1:
-        return {"anyOf": [_schema_of(m, defs) for m in members]}
-    tp = members[0]
-    if tp is Any:
-        return {}
-    origin = get_origin(tp)
-    if _is_record(tp):
-        _define(tp, defs)
-        return {"$ref": f"#/$defs/{tp.__name__}"}
-    if origin is Literal:
-        return {"enum": list(get_args(tp))}
-    if origin in (list, tuple):
-        return {"type": "array", "items": _schema_of(get_args(tp)[0], defs)}
-    if origin is dict:
-        return {"type": "object", "additionalProperties": _schema_of(get_args(tp)[1], defs)}
-    return {"type": _SCALARS[tp].json_type}
-
-
-def _summary(cls: type) -> str:
-    """The first paragraph of the class docstring, its reST markup as Markdown code."""
-    text = " ".join((cls.__doc__ or cls.__name__).strip().split("\n\n")[0].split())
-    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"`\1`", text)
-    return text.replace("``", "`")
-
-
-def _define(cls: type[Record], defs: dict[str, Any]) -> None:
-    if cls.__name__ in defs:
-        return
-    defs[cls.__name__] = {}  # placeholder: a record may contain itself
-    props: dict[str, Any] = {}
-    required = []
-    for f in record_fields(cls):
-        tp = f.type
-        if f.inline:
-            _define(tp, defs)
-            props.update(defs[tp.__name__]["properties"])
-            required += defs[tp.__name__]["required"]
-            continue
-        prop = _schema_of(tp, defs)
-        if f.empty_when_none:
-            prop = {"anyOf": [s for s in prop.get("anyOf", [prop]) if s != {"type": "null"}]
-                    + [{"type": "object", "maxProperties": 0}]}  # fmt: skip
-        props[f.key] = {"description": field_docs(cls)[f.name], **prop}
-        if Absent not in _members(tp):
-            required.append(f.key)
-    defs[cls.__name__] = {
-        "type": "object",
-        "description": _summary(cls),
-        "properties": props,
-        "required": required,
-        "additionalProperties": False,
-    }
-
-
-def json_schema(cls: type[Record], title: str) -> dict[str, Any]:
-    """The JSON Schema (2020-12) of a document of record type ``cls``.
-
-    Numbers that are not finite (``Infinity``, ``NaN``: Python's :mod:`json` writes them, e.g. a
-    distance ratio of a run that did not stop) are numbers to a validator of the parsed file.
-    """
-    defs: dict[str, Any] = {}
-    _define(cls, defs)
-    return {
-        "$schema": SCHEMA_DIALECT,
-        "title": title,
-        "description": _summary(cls),
-        "$ref": f"#/$defs/{cls.__name__}",
-        "$defs": defs,
-    }
-
-
-def schema_text(cls: type[Record], title: str) -> str:
-    """:func:`json_schema` as the committed file's text."""
-    return json.dumps(json_schema(cls, title), indent=1, ensure_ascii=False) + "\n"
-
-
-def _reachable(cls: type[Record], seen: dict[str, type[Record]]) -> None:
-    if cls.__name__ in seen:
-        return
-    seen[cls.__name__] = cls
-    for f in record_fields(cls):
-        for inner in _inner_types(f.type):
-            if _is_record(inner):
-                _reachable(inner, seen)
-
-
-def _inner_types(tp: Any) -> Iterator[Any]:
-    for member in _members(tp):
-        args = get_args(member)
-        if get_origin(member) in (list, tuple, dict) and args:
-            yield from _inner_types(args[-1] if get_origin(member) is dict else args[0])
-        else:
-            yield member
-
-
-def reference_markdown(cls: type[Record]) -> str:
-    """The field tables of ``cls`` and every record inside it (for ``docs/RESULTS.md``)."""
-    seen: dict[str, type[Record]] = {}
-    _reachable(cls, seen)
-    lines: list[str] = []
-    for name, rec in seen.items():
-        lines += [f"#### `{name}`", "", _summary(rec), "", "| field | type | meaning |",
-                  "|---|---|---|"]  # fmt: skip
-        for f in record_fields(rec):
-            meaning = " ".join(field_docs(rec)[f.name].split()).replace("|", "\\|")
-            kind = _type_name(f.type)
-            if f.inline:
-                kind = f"the fields of {kind}, inline"
-            if f.empty_when_none:
-                kind = kind.replace("null", "`{}`")
-            lines.append(f"| `{f.key}` | {kind} | {meaning} |")
-        lines.append("")
-    return "\n".join(lines)
-
-
-def replace_block(text: str, name: str, body: str) -> str:
-    """``text`` with the lines between ``<!-- begin NAME -->`` and ``<!-- end NAME -->``
-    replaced by ``body`` (the generated parts of ``docs/RESULTS.md``).
-
-    Raises
-    ------
-    ValueError
-        The markers are missing.
-    """
-    begin, end = f"<!-- begin {name} -->", f"<!-- end {name} -->"
-    head, sep, rest = text.partition(begin)
-    _, sep2, tail = rest.partition(end)
-    if not sep or not sep2:
-        raise ValueError(f"no {begin} ... {end} block")
-    return f"{head}{begin}\n\n{body.strip()}\n\n{end}{tail}"
+        return f"object of {type_name(get_args(tp)[1])}"
+    return SCALARS[tp].json_type if tp in SCALARS else repr(tp)

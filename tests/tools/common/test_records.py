@@ -20,13 +20,10 @@ from tools.common.records import (
     JsonValue,
     Record,
     RecordError,
-    field_docs,
-    json_schema,
     load,
-    reference_markdown,
-    replace_block,
     write_json,
 )
+from tools.common.records_schema import field_docs, json_schema, reference_markdown, replace_block
 
 
 @dataclass(frozen=True, slots=True)
