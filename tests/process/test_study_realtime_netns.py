@@ -13,11 +13,14 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 import pytest
 
 from plant.actuator import ActuatorParams
 from tests.helpers.netns import private_netns
+from tests.helpers.results_docs import schema_path
 from tests.process.procs import PY, ROOT
+from tools.common.records_schema import SCHEMA_DIALECT
 from tools.study.realtime import realtime_rows
 
 pytestmark = [pytest.mark.netns, pytest.mark.slow]
@@ -41,9 +44,19 @@ def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Pat
     real = [r for r in runs if r["timing"]["name"] == "realtime-udp_multicast"]
     sims = [r for r in runs if r["timing"]["name"] == "sim-measured-udp_multicast"]
     assert len(real) == 2 and len(sims) == 2
-    # Every real-bus row reads as its record, which writes the row's own text again.
+    # Every real-bus row reads as its record, which writes the row's own text again, and the
+    # rows and the bus's section match their definitions in the committed JSON Schema.
     rows = [r for r in runs if r["group"] in ("realtime", "realtime-sim")]
     assert [json.dumps(r.to_json()) for r in realtime_rows(doc)] == [json.dumps(r) for r in rows]
+    defs = json.loads(schema_path("study").read_text(encoding="utf-8"))["$defs"]
+
+    def validate(value: object, record: str) -> None:
+        schema = {"$schema": SCHEMA_DIALECT, "$defs": defs, "$ref": f"#/$defs/{record}"}
+        jsonschema.Draft202012Validator(schema).validate(value)
+
+    for row in rows:
+        validate(row, "RealtimeRun" if row["group"] == "realtime" else "RealtimeSimRun")
+    validate(doc["realtime"], "RealtimeMeta")
     assert {r["case"] for r in real} == {r["case"] for r in sims}
     for row in real:
         t = row["measured_timing"]

@@ -59,15 +59,16 @@ from tools.study.realtime_cases import (
     PAUSE_S,
     TIMEOUT_FACTOR,
     WAIT_ECU_S,
-    base_row,
+    case_head,
     case_key,
-    metrics_row,
     parse_cases,
+    stop_metrics,
 )
 from tools.study.realtime_timing import (
     RealtimeError,
     Record,
     StopEnd,
+    WindowTiming,
     decode,
     read_records,
     select,
@@ -76,8 +77,15 @@ from tools.study.realtime_timing import (
     trace_from_log,
     within,
 )
-from tools.study.realtime_twin import pool_timing, sim_row
-from tools.study.records import RealtimeMeta, RealtimeRun, RealtimeSimRun
+from tools.study.realtime_twin import pool_timing, twin_run
+from tools.study.records import (
+    RealFrames,
+    RealtimeCaseRun,
+    RealtimeMeta,
+    RealtimeRun,
+    RealtimeSimRun,
+    RealTiming,
+)
 from vbus.busconfig import open_bus
 from vbus.cli_common import IN_PROCESS_INTERFACES
 from vbus.secoc_store import read_key
@@ -195,7 +203,7 @@ def _status_faults(plant: Sequence[Record], codec: Codec, t0: int, t1: int) -> i
 
 def real_rows(
     run: RealRun, interface: str, codec: Codec
-) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+) -> tuple[list[RealtimeRun], dict[str, Any]]:
     """The results.json rows of a case's stops, and the case's pooled timing."""
     plant = read_records(run.plant_log, codec)
     ecu = read_records(run.ecu_log, codec)
@@ -209,60 +217,65 @@ def real_rows(
             f"{case_key(run.case)}: the plant received no BRAKE_PRESSURE_CMD from the ECU process "
             f"(see {run.ecu_log.with_suffix('.txt')})"
         )
-    rows: list[dict[str, Any]] = []
-    pooled_ws: list[dict[str, Any]] = []
+    rows: list[RealtimeRun] = []
+    stops: list[WindowTiming] = []
     for index, (window, result) in enumerate(zip(windows, stop_results, strict=False), start=1):
         t0, t1 = window[0].t_ns, window[-1].t_ns
-        timing = timing_of_window(plant, ecu, t0, t1, period_ns)
-        pooled_ws.append(timing)
+        measured = timing_of_window(plant, ecu, t0, t1, period_ns)
+        stops.append(measured)
+        timing = measured.timing
         end = StopEnd(result.get("stopping_distance_m"), result.get("stop_time_s"))
         trace, states = trace_from_log(window, commands, end, car, codec)
-        ws_lost, ws_n = timing["ws_lost"], timing["ws_sent_n"]
-        spec = {
-            "name": f"realtime-{interface}",
-            "period_s": timing["ws_sent"]["period_s"],
-            "latency_s": timing["ws_delay"]["p50_s"],
-            "jitter_s": timing["ws_received"]["jitter"]["p99_s"],
-            "drop_rate": ws_lost / ws_n if ws_n else 0.0,
-            "bus_load": 0.0, "bus": True, "quantize": True, "quantized": True,
-            "interface": interface,
-        }  # fmt: skip
-        row = base_row(run.case, "realtime", spec)
-        row["key"] += f"_stop{index}"
-        row["stop"] = index
-        row["trace_source"] = "PLANT_STATE"
-        row["stopped"] = bool(result.get("completed"))
-        row.update(metrics_row(run.case, trace, states, car))
-        row["measured_timing"] = timing
-        row["ecu_fault_status_frames"] = _status_faults(plant, codec, t0, t1)
-        row["driver_fallback_s"] = float(result.get("driver_fallback_s", 0.0))
+        ws_lost, ws_n = timing.ws_lost, timing.ws_sent_n
+        name = f"realtime-{interface}"
         rejected = sum(result.get("rejected_commands", {}).values())
-        row["frames"] = {
-            "sent": timing["ws_sent_n"] + timing["cmd_sent_n"],
-            "received": timing["ws_sent_n"] - ws_lost + timing["cmd_sent_n"] - timing["cmd_lost"],
-            "dropped": ws_lost + timing["cmd_lost"],
-            "rejected": rejected,
-            "rejected_plant": rejected,
-        }
-        rows.append(row)
+        rows.append(RealtimeRun(
+            head=case_head(run.case, "realtime", f"{name}_stop{index}"),
+            timing=RealTiming(
+                name=name,
+                period_s=timing.ws_sent.period_s,
+                latency_s=timing.ws_delay.p50_s,
+                jitter_s=timing.ws_received.jitter.p99_s,
+                drop_rate=ws_lost / ws_n if ws_n else 0.0,
+                bus_load=0.0, bus=True, quantize=True, quantized=True,
+                interface=interface,
+            ),
+            stop=index,
+            trace_source="PLANT_STATE",
+            stopped=bool(result.get("completed")),
+            metrics=stop_metrics(run.case, trace, states, car),
+            measured_timing=timing,
+            ecu_fault_status_frames=_status_faults(plant, codec, t0, t1),
+            driver_fallback_s=float(result.get("driver_fallback_s", 0.0)),
+            frames=RealFrames(
+                sent=ws_n + timing.cmd_sent_n,
+                received=ws_n - ws_lost + timing.cmd_sent_n - timing.cmd_lost,
+                dropped=ws_lost + timing.cmd_lost,
+                rejected=rejected,
+                rejected_plant=rejected,
+            ),
+        ))  # fmt: skip
     if not rows:
         raise RealtimeError(f"{case_key(run.case)}: no stop found in {run.plant_log}")
-    pooled = pool_timing(pooled_ws, period_ns)
-    for timing in pooled_ws:
-        del timing["_raw"]
-    return rows, pooled
+    return rows, pool_timing(stops, period_ns)
 
 
 # ----------------------------------------------------------------------------- output
-def merge_results(path: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any]:
-    """results.json with earlier realtime rows replaced by ``rows`` (a new file if none)."""
+def merge_results(
+    path: Path, rows: Sequence[RealtimeRun | RealtimeSimRun], meta: RealtimeMeta
+) -> dict[str, Any]:
+    """results.json with earlier realtime rows replaced by ``rows`` (a new file if none).
+
+    The document stays the file's own JSON: it may come from ``brake-study`` (a
+    :class:`tools.study.records.StudyResults`) or from an earlier ``--realtime`` alone, which
+    holds only ``runs``, ``realtime`` and ``seed``."""
     doc: dict[str, Any] = {}
     if path.is_file():
         doc = json.loads(path.read_text(encoding="utf-8"))
     kept = [r for r in doc.get("runs", []) if r.get("group") not in ("realtime", "realtime-sim")]
-    doc["runs"] = kept + rows
-    doc["realtime"] = meta
-    doc.setdefault("seed", meta["seed"])
+    doc["runs"] = kept + [row.to_json() for row in rows]
+    doc["realtime"] = meta.to_json()
+    doc.setdefault("seed", meta.seed)
     return doc
 
 
@@ -331,33 +344,33 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     print(f"brake-study --realtime: {len(cases)} case(s) x {stops} stop(s) on {interface} "
           f"{args.channel or ''} -> {out}", file=sys.stderr)  # fmt: skip
-    real: list[tuple[RealRun, list[dict[str, Any]], dict[str, Any]]] = []
+    real: list[tuple[RealRun, list[RealtimeRun], dict[str, Any]]] = []
     for i, case in enumerate(cases, start=1):
         print(f"  [{i}/{len(cases)}] {case_key(case)} on the bus ...", file=sys.stderr, flush=True)
         rr = run_real_case(case, bus, stops, logs, secoc=secoc)
         rows, pooled = real_rows(rr, interface, codec)
         real.append((rr, rows, pooled))
     # Simulations only after every real run: they would compete for the cores.
-    all_rows: list[dict[str, Any]] = []
+    all_rows: list[RealtimeRun | RealtimeSimRun] = []
     for rr, rows, pooled in real:
-        all_rows.append(sim_row(rr.case, pooled, interface, seed, logs, codec))
+        all_rows.append(twin_run(rr.case, pooled, interface, seed, logs, codec))
         all_rows += rows
     wall = time.monotonic() - started
-    meta = {
-        "interface": interface,
-        "channel": args.channel,
-        "stops_per_case": stops,
-        "timeout_factor": TIMEOUT_FACTOR,
-        "seed": seed,
-        "wall_time_s": wall,
-        "cases": [
-            {"key": case_key(rr.case), "plant_exit": rr.plant_rc, "ecu_exit": rr.ecu_rc,
-             "wall_s": rr.wall_s, "pooled_timing": pooled,
-             "plant_log": str(rr.plant_log.relative_to(out)),
-             "ecu_log": str(rr.ecu_log.relative_to(out))}
+    meta = RealtimeMeta(
+        interface=interface,
+        channel=args.channel,
+        stops_per_case=stops,
+        timeout_factor=TIMEOUT_FACTOR,
+        seed=seed,
+        wall_time_s=wall,
+        cases=[
+            RealtimeCaseRun(key=case_key(rr.case), plant_exit=rr.plant_rc, ecu_exit=rr.ecu_rc,
+                            wall_s=rr.wall_s, pooled_timing=pooled,
+                            plant_log=str(rr.plant_log.relative_to(out)),
+                            ecu_log=str(rr.ecu_log.relative_to(out)))
             for rr, _, pooled in real
         ],
-    }  # fmt: skip
+    )  # fmt: skip
     results = out / "results.json"
     doc = merge_results(results, all_rows, meta)
     results.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
@@ -365,10 +378,9 @@ def run(args: argparse.Namespace) -> int:
     old = report.read_text(encoding="utf-8") if report.is_file() else ""
     if not old:
         old = "# Chattering study: real bus\n"
-    typed = realtime_rows(doc)
-    section = report_realtime.section(typed, RealtimeMeta.from_json(doc["realtime"], "realtime"))
+    section = report_realtime.section(all_rows, meta)
     report.write_text(splice_section(old, section), encoding="utf-8")
-    for line in report_realtime.headline(typed):
+    for line in report_realtime.headline(all_rows):
         print(line, file=sys.stderr)
     print(f"brake-study --realtime: {len(cases)} case(s) in {wall:.1f} s; wrote {report}",
           file=sys.stderr)  # fmt: skip

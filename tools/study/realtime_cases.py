@@ -3,19 +3,15 @@
 A case is a :class:`tools.common.stop.Stop`: a controller on a road behind an actuator from a
 start speed (:func:`parse_cases` for ``--cases``, named by :func:`case_key`); the real stops
 (:mod:`tools.study.realtime`) and their simulated twin (:mod:`tools.study.realtime_twin`) run
-it with the same timeouts and pauses and make their rows with :func:`base_row` and
-:func:`metrics_row`.
+it with the same timeouts and pauses and make their rows with :func:`case_head` and
+:func:`stop_metrics`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
 
-import numpy as np
-
-from ecu.reference import ReferenceModel
 from plant.limits import (
     actuator_limited_stopping_distance_m,
     min_stopping_distance_m,
@@ -26,6 +22,8 @@ from tools.common import metrics
 from tools.common.presets import ACTUATOR_TAU
 from tools.common.stop import Stop
 from tools.study.realtime_timing import RealtimeError
+from tools.study.records import RealtimeHead, StopMetrics
+from tools.study.rows import slip_reference, stop_fields
 
 TIMEOUT_FACTOR = 10
 """Receive timeout (ECU) and command timeout (plant) in periods, in the real and the simulated
@@ -101,36 +99,40 @@ def parse_cases(text: str | None) -> list[Stop]:
     return cases
 
 
-def metrics_row(
+def stop_metrics(
     case: Stop, trace: metrics.Trace, states: Sequence[State], car: QuarterCar
-) -> dict[str, Any]:
-    """The study's result fields of one stop (tools.common.metrics; limits from its speed)."""
-    ref = ReferenceModel()
-    lambda_d = np.array([ref.closed_form(t) for t in trace.t_s])
-    row: dict[str, Any] = metrics.run_metrics(trace, lambda_d).to_json()
+) -> StopMetrics:
+    """The study's metrics of one stop (tools.common.metrics) and its closed-form limits from
+    the stop's start speed."""
+    run = metrics.run_metrics(trace, slip_reference(trace.t_s))
     v0 = case.speed_m_s
-    row["impulse_residual"] = torque_impulse_residual(car, list(states))
-    row["limit_distance_m"] = min_stopping_distance_m(case.mu0, car.vehicle, v0, STOP_SPEED_M_S)
-    row["actuator_limit_distance_m"] = actuator_limited_stopping_distance_m(
-        case.mu0, car.vehicle, car.actuator, v0, STOP_SPEED_M_S
+    limit_m = min_stopping_distance_m(case.mu0, car.vehicle, v0, STOP_SPEED_M_S)
+    return StopMetrics(
+        metrics=run,
+        impulse_residual=torque_impulse_residual(car, list(states)),
+        limit_distance_m=limit_m,
+        actuator_limit_distance_m=actuator_limited_stopping_distance_m(
+            case.mu0, car.vehicle, car.actuator, v0, STOP_SPEED_M_S
+        ),
+        limit_ratio=run.stopping_distance_m / limit_m,
     )
-    row["limit_ratio"] = row["stopping_distance_m"] / row["limit_distance_m"]
-    return row
 
 
-def base_row(case: Stop, group: str, timing: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "key": f"{case_key(case)}_{timing['name']}",
-        "case": case_key(case),
-        "group": group,
-        "controller": case.controller,
-        "variant": f"default-{case.controller}",
-        "options": case.tuned_options(),
-        "road": case.road,
-        "mu0": case.mu0,
-        "lambda0": case.lambda0,
-        "kappa": case.kappa,
-        "tau_s": case.tau_s,
-        "speed_kmh": case.speed_kmh,
-        "timing": timing,
-    }
+def case_head(case: Stop, group: str, key_suffix: str) -> RealtimeHead:
+    """The case part of a real-bus row of ``group``, keyed ``<case>_<key_suffix>``.
+
+    Raises
+    ------
+    RealtimeError
+        The case has no controller of ours.
+    """
+    if case.controller is None:
+        raise RealtimeError(f"{case_key(case)}: the real-bus study runs our own ECU")
+    return RealtimeHead(
+        key=f"{case_key(case)}_{key_suffix}",
+        case=case_key(case),
+        group=group,
+        variant=f"default-{case.controller}",
+        **stop_fields(case),
+        speed_kmh=case.speed_kmh,
+    )

@@ -13,7 +13,7 @@ import math
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import NamedTuple
 
 import can
 import numpy as np
@@ -23,6 +23,7 @@ from dbc.errors import FrameError
 from dbc.frame import Frame
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
 from tools.common import metrics
+from tools.study.records import MeasuredTiming, PeriodJitter, Quantiles
 
 _S = 1_000_000_000
 LATE_GAP_FACTOR = 1.5
@@ -85,16 +86,16 @@ def decode(codec: Codec, record: Record) -> dict[str, float | int | str]:
 
 
 # ----------------------------------------------------------------------------- timing
-def percentiles(values_ns: Sequence[int] | Sequence[float]) -> dict[str, float | int | None]:
+def percentiles(values_ns: Sequence[int] | Sequence[float]) -> Quantiles:
     """``n``, ``p50_s`` and ``p99_s`` of a sample of times in ns (None when it is empty)."""
     if len(values_ns) == 0:
-        return {"n": 0, "p50_s": None, "p99_s": None}
+        return Quantiles(n=0, p50_s=None, p99_s=None)
     arr = np.asarray(values_ns, dtype=np.float64) / 1e9
-    return {"n": int(arr.size), "p50_s": float(np.percentile(arr, 50)),
-            "p99_s": float(np.percentile(arr, 99))}  # fmt: skip
+    return Quantiles(n=int(arr.size), p50_s=float(np.percentile(arr, 50)),
+                     p99_s=float(np.percentile(arr, 99)))  # fmt: skip
 
 
-def period_jitter(times_ns: Sequence[int], period_ns: int) -> dict[str, Any]:
+def period_jitter(times_ns: Sequence[int], period_ns: int) -> PeriodJitter:
     """Gaps of a periodic stream: median gap, |gap − period| p50/p99, late gaps (> 1.5 T).
 
     Parameters
@@ -106,12 +107,12 @@ def period_jitter(times_ns: Sequence[int], period_ns: int) -> dict[str, Any]:
     """
     gaps = np.diff(np.asarray(times_ns, dtype=np.int64)).astype(np.int64)
     dev = np.abs(gaps - period_ns)
-    return {
-        "period_s": float(np.median(gaps.astype(np.float64))) / 1e9 if gaps.size else None,
-        "jitter": percentiles(dev.tolist()),
-        "late": int(np.sum(gaps.astype(np.float64) > LATE_GAP_FACTOR * period_ns)),
-        "gaps": int(gaps.size),
-    }
+    return PeriodJitter(
+        period_s=float(np.median(gaps.astype(np.float64))) / 1e9 if gaps.size else None,
+        jitter=percentiles(dev.tolist()),
+        late=int(np.sum(gaps.astype(np.float64) > LATE_GAP_FACTOR * period_ns)),
+        gaps=int(gaps.size),
+    )
 
 
 def usual_phase(times_ns: Sequence[int], period_ns: int) -> int:
@@ -231,9 +232,19 @@ def within(records: Sequence[Record], t0: int, t1: int) -> list[Record]:
     return [r for r in records if t0 <= r.t_ns <= t1]
 
 
+class WindowTiming(NamedTuple):
+    """The timing of one stop (:func:`timing_of_window`)."""
+
+    timing: MeasuredTiming  #: every figure, as a real-bus row of results.json holds it
+    #: the samples behind its percentiles [ns], which a case pools over its stops
+    #: (:func:`tools.study.realtime_twin.pool_timing`): ``ws_lateness``, ``ws_delay``,
+    #: ``ecu_latency``, ``cmd_delay`` and ``loop``
+    samples_ns: dict[str, list[int]]
+
+
 def timing_of_window(
     plant: Sequence[Record], ecu: Sequence[Record], t0_ns: int, t1_ns: int, period_ns: int
-) -> dict[str, Any]:
+) -> WindowTiming:
     """Every timing figure of the module docstring over the plant-time window [t0, t1].
 
     Parameters
@@ -264,25 +275,26 @@ def timing_of_window(
     cmd_delays, cmd_lost = match_delays(cmd_tx, cmd_rx_all)
     loop, _ = response_latencies([r.t_ns for r in ws_tx], [r.t_ns for r in cmd_rx_all])
     lateness, skipped = send_lateness([r.t_ns for r in ws_tx], period_ns)
-    return {
-        "period_ns": period_ns,
-        "ws_sent": period_jitter([r.t_ns for r in ws_tx], period_ns),
-        "ws_received": period_jitter([r.t_ns for r in ws_rx], period_ns),
-        "ws_lateness": percentiles(lateness),
-        "ws_skipped": skipped,
-        "ws_delay": percentiles(ws_delays),
-        "ecu_latency": percentiles(ecu_lat),
-        "cmd_delay": percentiles(cmd_delays),
-        "loop_latency": percentiles(loop),
-        "late_commands": sum(1 for x in loop if x > period_ns),
-        "ws_sent_n": len(ws_tx),
-        "ws_lost": len(ws_lost),
-        "cmd_sent_n": len(cmd_tx),
-        "cmd_lost": len(cmd_lost),
-        "unanswered_samples": unanswered,
-        "_raw": {"ws_lateness": lateness, "ws_delay": ws_delays, "ecu_latency": ecu_lat,
-                 "cmd_delay": cmd_delays, "loop": loop},
-    }  # fmt: skip
+    timing = MeasuredTiming(
+        period_ns=period_ns,
+        ws_sent=period_jitter([r.t_ns for r in ws_tx], period_ns),
+        ws_received=period_jitter([r.t_ns for r in ws_rx], period_ns),
+        ws_lateness=percentiles(lateness),
+        ws_skipped=skipped,
+        ws_delay=percentiles(ws_delays),
+        ecu_latency=percentiles(ecu_lat),
+        cmd_delay=percentiles(cmd_delays),
+        loop_latency=percentiles(loop),
+        late_commands=sum(1 for x in loop if x > period_ns),
+        ws_sent_n=len(ws_tx),
+        ws_lost=len(ws_lost),
+        cmd_sent_n=len(cmd_tx),
+        cmd_lost=len(cmd_lost),
+        unanswered_samples=unanswered,
+    )
+    samples = {"ws_lateness": lateness, "ws_delay": ws_delays, "ecu_latency": ecu_lat,
+               "cmd_delay": cmd_delays, "loop": loop}  # fmt: skip
+    return WindowTiming(timing, samples)
 
 
 def stop_windows(records: Sequence[Record], codec: Codec) -> list[list[Record]]:

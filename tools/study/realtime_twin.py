@@ -3,7 +3,7 @@
 :func:`pool_timing` pools a case's measured stop windows; :func:`measured_profile` turns them
 into a :mod:`vbus.timing` profile (medians as latencies, the excess above them as empirical
 release-jitter tables, :func:`excess_quantiles_ns`); :func:`simulate_case` runs the case on the
-simulated bus with that profile and :func:`sim_row` makes its results.json row, with the metrics
+simulated bus with that profile and :func:`twin_run` makes its results.json row, with the metrics
 taken both from the plant's 1 ms trace and from its log's ``PLANT_STATE`` frames.
 """
 
@@ -19,6 +19,7 @@ from dbc.codec import Codec
 from plant.node import TraceSample
 from plant.vehicle import State
 from tools.common import metrics
+from tools.common.records import ABSENT, Absent
 from tools.common.runs import (
     frame_counts,
     panic_stop_config,
@@ -33,17 +34,26 @@ from tools.common.stop import Stop
 from tools.study.realtime_cases import (
     MAX_STOP_S,
     TIMEOUT_FACTOR,
-    base_row,
+    case_head,
     case_key,
-    metrics_row,
+    stop_metrics,
 )
 from tools.study.realtime_timing import (
     Record,
     StopEnd,
+    WindowTiming,
     percentiles,
     select,
     stop_windows,
     trace_from_log,
+)
+from tools.study.records import (
+    FrameCounts,
+    NotReproduced,
+    RealtimeSimRun,
+    SkippedSlots,
+    StopMetrics,
+    TwinTiming,
 )
 from vbus.log import read_log
 from vbus.presets import profile_from_dict
@@ -64,7 +74,7 @@ def _ns(x: float | None) -> int:
 
 def _median_ns(values: Sequence[int]) -> int:
     """The p50 of a sample as the profile uses it (:func:`_ns` of its ``percentiles``)."""
-    return _ns(percentiles(values)["p50_s"])
+    return _ns(percentiles(values).p50_s)
 
 
 def excess_quantiles_ns(
@@ -117,27 +127,28 @@ def excess_quantiles_ns(
     return out
 
 
-def pool_timing(windows: Sequence[Mapping[str, Any]], period_ns: int) -> dict[str, Any]:
-    """A case's timing pooled over its stops (:func:`timing_of_window` results, ``_raw``
-    included): counts summed, percentiles over every stop's values, the median sent period,
+def pool_timing(windows: Sequence[WindowTiming], period_ns: int) -> dict[str, Any]:
+    """A case's timing pooled over its stops (:func:`timing_of_window` results, with their
+    samples): counts summed, percentiles over every stop's samples, the median sent period,
     and the twin's release-jitter quantile tables (:func:`excess_quantiles_ns`):
     ``WHEEL_SPEED`` of send lateness and one-way delay, ``BRAKE_PRESSURE_CMD`` of ECU latency
     and its one-way delay."""
     raw: dict[str, list[int]] = {k: [] for k in ("ws_lateness", "ws_delay", "ecu_latency",
                                                  "cmd_delay", "loop")}  # fmt: skip
-    for timing in windows:
-        for k, values in timing["_raw"].items():
+    for window in windows:
+        for k, values in window.samples_ns.items():
             raw[k] += values
+    stops = [w.timing for w in windows]
     return {
         "period_ns": period_ns,
-        "ws_sent_period_s": float(np.median([t["ws_sent"]["period_s"] for t in windows])),
-        "ws_sent_gaps": sum(t["ws_sent"]["gaps"] for t in windows),
-        "ws_sent_n": sum(t["ws_sent_n"] for t in windows),
-        "ws_lost": sum(t["ws_lost"] for t in windows),
-        "ws_skipped": sum(t["ws_skipped"] for t in windows),
-        "cmd_sent_n": sum(t["cmd_sent_n"] for t in windows),
-        "cmd_lost": sum(t["cmd_lost"] for t in windows),
-        **{k: percentiles(v) for k, v in raw.items()},
+        "ws_sent_period_s": float(np.median([t.ws_sent.period_s for t in stops])),
+        "ws_sent_gaps": sum(t.ws_sent.gaps for t in stops),
+        "ws_sent_n": sum(t.ws_sent_n for t in stops),
+        "ws_lost": sum(t.ws_lost for t in stops),
+        "ws_skipped": sum(t.ws_skipped for t in stops),
+        "cmd_sent_n": sum(t.cmd_sent_n for t in stops),
+        "cmd_lost": sum(t.cmd_lost for t in stops),
+        **{k: percentiles(v).to_json() for k, v in raw.items()},
         "twin_jitter_quantiles_ns": {
             "WHEEL_SPEED": excess_quantiles_ns(raw["ws_lateness"], raw["ws_delay"]),
             "BRAKE_PRESSURE_CMD": excess_quantiles_ns(raw["ecu_latency"], raw["cmd_delay"]),
@@ -199,12 +210,12 @@ def measured_profile(pooled: Mapping[str, Any], name: str, seed: int) -> dict[st
     }
 
 
-def skipped_share(pooled: Mapping[str, Any]) -> dict[str, Any]:
+def skipped_share(pooled: Mapping[str, Any]) -> SkippedSlots:
     """The sender's skipped ``WHEEL_SPEED`` slots of a case, which the twin does not reproduce
     (:func:`measured_profile`): ``skipped``, ``slots`` (sent + skipped) and their ratio."""
     skipped = int(pooled["ws_skipped"])
     slots = int(pooled["ws_sent_n"]) + skipped
-    return {"skipped": skipped, "slots": slots, "fraction": skipped / slots if slots else 0.0}
+    return SkippedSlots(skipped=skipped, slots=slots, fraction=skipped / slots if slots else 0.0)
 
 
 def simulate_case(
@@ -233,9 +244,9 @@ def simulate_case(
     return trace, states, end, frames
 
 
-def sim_row(
+def twin_run(
     case: Stop, pooled: Mapping[str, Any], interface: str, seed: int, logs: Path, codec: Codec
-) -> dict[str, Any]:
+) -> RealtimeSimRun:
     """The simulated twin of a case (:func:`measured_profile`) as a results.json row, with the
     same metrics from its log's ``PLANT_STATE`` under ``plant_state_metrics``."""
     name = f"sim-measured-{interface}"
@@ -245,28 +256,32 @@ def sim_row(
     trace, states, end, frames = simulate_case(case, profile, log_path, codec)
     car = case.car()
     ws = data["messages"]["WHEEL_SPEED"]
-    timing = {
-        "name": name,
-        "period_s": ws["period_ns"] / 1e9,
-        "latency_s": ws["latency_ns"] / 1e9,
-        "jitter_s": profile.message("WHEEL_SPEED").jitter.bound_ns / 1e9,  # J's largest value
-        "jitter_kind": profile.message("WHEEL_SPEED").jitter.kind,
-        "drop_rate": ws["drop"],
-        "bus_load": 0.0, "bus": True, "quantize": True, "quantized": True,
-        "profile": data,
-        "not_reproduced": {"ws_skipped_slots": skipped_share(pooled)},
-    }  # fmt: skip
-    row = base_row(case, "realtime-sim", timing)
-    row["trace_source"] = "plant"
-    row["stopped"] = end.distance_m is not None
-    row.update(metrics_row(case, trace, states, car))
-    row["frames"] = frames
+    timing = TwinTiming(
+        name=name,
+        period_s=ws["period_ns"] / 1e9,
+        latency_s=ws["latency_ns"] / 1e9,
+        jitter_s=profile.message("WHEEL_SPEED").jitter.bound_ns / 1e9,  # J's largest value
+        jitter_kind=profile.message("WHEEL_SPEED").jitter.kind,
+        drop_rate=ws["drop"],
+        bus_load=0.0, bus=True, quantize=True, quantized=True,
+        profile=data,
+        not_reproduced=NotReproduced(ws_skipped_slots=skipped_share(pooled)),
+    )  # fmt: skip
     logged = [Record(t, codec.message_name(f.arbitration_id) or "", True, f.data)
               for t, f in read_log(log_path)]  # fmt: skip
     windows = stop_windows(logged, codec)
+    plant_state_metrics: StopMetrics | Absent = ABSENT
     if windows:
         ps_trace, ps_states = trace_from_log(
             windows[0], select(logged, "BRAKE_PRESSURE_CMD"), end, car, codec
         )
-        row["plant_state_metrics"] = metrics_row(case, ps_trace, ps_states, car)
-    return row
+        plant_state_metrics = stop_metrics(case, ps_trace, ps_states, car)
+    return RealtimeSimRun(
+        head=case_head(case, "realtime-sim", name),
+        timing=timing,
+        trace_source="plant",
+        stopped=end.distance_m is not None,
+        metrics=stop_metrics(case, trace, states, car),
+        frames=FrameCounts(**frames),
+        plant_state_metrics=plant_state_metrics,
+    )

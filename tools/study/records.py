@@ -295,7 +295,7 @@ class FrameCounts(Record):
 
 @dataclass(frozen=True, slots=True)
 class RealtimeHead(Record):
-    """The case part of a real-bus row (tools.study.realtime_cases.base_row)."""
+    """The case part of a real-bus row (tools.study.realtime_cases.case_head)."""
 
     key: str  #: <case>_<timing name>[_stop<n>]
     case: str  #: the real-bus case (controller, road, actuator, speed)

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -156,6 +157,40 @@ def _decimate(trace: metrics.Trace, lambda_d: np.ndarray) -> FigureTrace:
     return FigureTrace(**{k: [round(float(x), 5) for x in v] for k, v in out.items()})
 
 
+class StopFields(TypedDict):
+    """The fields a study row takes from its run's :class:`Stop` (:func:`stop_fields`): a
+    :class:`StudyRun`'s and a real-bus row's (:class:`tools.study.records.RealtimeHead`)."""
+
+    controller: str
+    options: dict[str, Any]
+    road: str
+    mu0: float
+    lambda0: float
+    kappa: float
+    tau_s: float
+
+
+def stop_fields(stop: Stop) -> StopFields:
+    """The row fields of ``stop``.
+
+    Raises
+    ------
+    ValueError
+        The stop's ECU is not ours (no controller).
+    """
+    if stop.controller is None:
+        raise ValueError("a study row needs a controller of ours")
+    return StopFields(
+        controller=stop.controller,
+        options=stop.tuned_options(),
+        road=stop.road,
+        mu0=stop.mu0,
+        lambda0=stop.lambda0,
+        kappa=stop.kappa,
+        tau_s=stop.tau_s,
+    )
+
+
 def slip_reference(t_s: np.ndarray) -> np.ndarray:
     """λd at each of ``t_s``: eq. (24)'s closed form from t = 0 (the desired trajectory of every
     run, independent of when the ECU's own copy starts)."""
@@ -184,14 +219,8 @@ def execute(spec: RunSpec, seed: int, out: Path) -> tuple[StudyRun, FigureTrace 
     row = StudyRun(
         key=spec.key,
         group=spec.group,
-        controller=stop.controller,
         variant=spec.variant,
-        options=stop.tuned_options(),
-        road=stop.road,
-        mu0=stop.mu0,
-        lambda0=stop.lambda0,
-        kappa=stop.kappa,
-        tau_s=stop.tau_s,
+        **stop_fields(stop),
         timing=TimingRecord.from_json(spec.timing.as_dict(), f"{spec.key}.timing"),
         hydraulics_authority=stop.hydraulics_authority,
         stopped=bool(states[-1].v_m_s <= STOP_SPEED_M_S + 1e-9) and finite,

@@ -13,7 +13,6 @@ The log is written with python-can's candump writer and read back through
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -21,8 +20,14 @@ from dbc.codec import Codec
 from dbc.frame import Frame
 from tests.helpers.loop_logs import Entry, LoopDelays, add_sample, wheel_speed, write_log
 from tools.study import realtime_twin, report_realtime
-from tools.study.realtime_timing import Record, read_records, send_lateness, timing_of_window
-from tools.study.records import NotReproduced, SkippedSlots, TwinTiming
+from tools.study.realtime_timing import (
+    Record,
+    WindowTiming,
+    read_records,
+    send_lateness,
+    timing_of_window,
+)
+from tools.study.records import NotReproduced, TwinTiming
 
 US, MS = 1_000, 1_000_000
 T = 10 * MS
@@ -71,7 +76,7 @@ def logs(tmp_path: Path) -> tuple[list[Record], list[Record]]:
     return read_records(tmp_path / "plant.log", codec), read_records(tmp_path / "ecu.log", codec)
 
 
-def _window(logs: tuple[list[Record], list[Record]]) -> dict[str, Any]:
+def _window(logs: tuple[list[Record], list[Record]]) -> WindowTiming:
     plant, ecu = logs
     return timing_of_window(plant, ecu, BASE_NS + FIRST_LATE, BASE_NS + (N - 1) * T + ON_TIME, T)
 
@@ -79,17 +84,17 @@ def _window(logs: tuple[list[Record], list[Record]]) -> dict[str, Any]:
 def test_a_stall_is_skipped_slots_and_a_lost_frame_is_a_loss(
     logs: tuple[list[Record], list[Record]],
 ) -> None:
-    w = _window(logs)
+    w = _window(logs).timing
     sends = len(_send_offsets())
     assert sends == N - len(STALL)
     # The pause's frame is not the stop's: counted neither as sent nor as lost.
-    assert w["ws_sent_n"] == sends
-    assert w["ws_skipped"] == len(STALL)
-    assert w["ws_lost"] == 1
-    assert (w["cmd_sent_n"], w["cmd_lost"]) == (sends - 1, 0)
+    assert w.ws_sent_n == sends
+    assert w.ws_skipped == len(STALL)
+    assert w.ws_lost == 1
+    assert (w.cmd_sent_n, w.cmd_lost) == (sends - 1, 0)
     # At the ECU the stall (3.3 T), the nearly-a-period-late frame (1.97 T) and the lost frame
     # (2 T) each make one gap above 1.5 T: the gap alone does not tell them apart.
-    assert w["ws_received"]["late"] == 3
+    assert w.ws_received.late == 3
 
 
 def test_lateness_is_measured_from_the_usual_phase_not_from_the_first_send(
@@ -104,8 +109,8 @@ def test_lateness_is_measured_from_the_usual_phase_not_from_the_first_send(
     expected[NEARLY_A_PERIOD[0]] = NEARLY_A_PERIOD[1] - ON_TIME  # late for 10, not early for 11
     assert late == [expected[k] for k in sorted(expected)]
     w = _window(logs)
-    assert w["_raw"]["ws_lateness"] == late
-    assert w["ws_lateness"]["p50_s"] == 0.0
+    assert w.samples_ns["ws_lateness"] == late
+    assert w.timing.ws_lateness.p50_s == 0.0
 
 
 def test_the_twin_loses_only_what_the_bus_lost_and_says_what_it_leaves_out(
@@ -117,11 +122,11 @@ def test_the_twin_loses_only_what_the_bus_lost_and_says_what_it_leaves_out(
     data = realtime_twin.measured_profile(pooled, "sim-measured-x", seed=1)
     assert data["messages"]["WHEEL_SPEED"]["drop"] == pytest.approx(2 / 36)
     share = realtime_twin.skipped_share(pooled)
-    assert share == {"skipped": 4, "slots": 40, "fraction": pytest.approx(0.1)}
+    assert (share.skipped, share.slots, share.fraction) == (4, 40, pytest.approx(0.1))
     timing = TwinTiming(
         name="sim-measured-x", period_s=0.01, latency_s=0.0, jitter_s=0.0, jitter_kind="none",
         drop_rate=2 / 36, bus_load=0.0, bus=True, quantize=True, quantized=True, profile=data,
-        not_reproduced=NotReproduced(SkippedSlots(**share)),
+        not_reproduced=NotReproduced(share),
     )  # fmt: skip
     line = report_realtime._profile_line("FBL+PID icy", timing)
     assert "WHEEL_SPEED every 10.000 ms" in line

@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import math
 import random
-from typing import Any
 
 import numpy as np
 import pytest
 
 from tools.study import realtime_twin, report_realtime
+from tools.study.realtime_timing import WindowTiming, percentiles
 from tools.study.realtime_twin import TWIN_QUANTILE_STEPS, excess_quantiles_ns
+from tools.study.records import MeasuredTiming, PeriodJitter
 from vbus.impair import Impairment, message_rng
 from vbus.presets import profile_from_dict
 
@@ -73,14 +74,20 @@ def test_empty_samples() -> None:
         excess_quantiles_ns([1], steps=0)
 
 
-def _window(lateness: list[int], delay: list[int], ecu: list[int], cmd: list[int]) -> Any:
-    return {
-        "ws_sent": {"period_s": T / 1e9, "gaps": len(lateness) - 1},
-        "ws_sent_n": len(lateness), "ws_lost": len(lateness) - len(delay), "ws_skipped": 0,
-        "cmd_sent_n": len(cmd), "cmd_lost": 0,
-        "_raw": {"ws_lateness": lateness, "ws_delay": delay, "ecu_latency": ecu,
-                 "cmd_delay": cmd, "loop": []},
-    }  # fmt: skip
+def _window(lateness: list[int], delay: list[int], ecu: list[int], cmd: list[int]) -> WindowTiming:
+    """A stop's timing from its samples: every WHEEL_SPEED sent on its period, those without a
+    delay lost, every command received."""
+    sent = PeriodJitter(T / 1e9, percentiles([0] * (len(lateness) - 1)), 0, len(lateness) - 1)
+    timing = MeasuredTiming(
+        period_ns=T, ws_sent=sent, ws_received=sent, ws_lateness=percentiles(lateness),
+        ws_skipped=0, ws_delay=percentiles(delay), ecu_latency=percentiles(ecu),
+        cmd_delay=percentiles(cmd), loop_latency=percentiles([]), late_commands=0,
+        ws_sent_n=len(lateness), ws_lost=len(lateness) - len(delay), cmd_sent_n=len(cmd),
+        cmd_lost=0, unanswered_samples=0,
+    )  # fmt: skip
+    samples = {"ws_lateness": lateness, "ws_delay": delay, "ecu_latency": ecu, "cmd_delay": cmd,
+               "loop": []}  # fmt: skip
+    return WindowTiming(timing, samples)
 
 
 def test_the_twin_profile_takes_its_jitter_from_the_measured_lateness() -> None:

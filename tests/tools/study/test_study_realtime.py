@@ -76,10 +76,10 @@ def test_period_jitter_of_alternating_gaps_and_one_skipped_slot() -> None:
     times = [_send_time(k) for k in range(N) if k != SKIPPED]
     out = period_jitter(times, T)
     # 18 gaps: 17 of 11 or 9 ms (|gap - T| = 1 ms) and the 20 ms one across the skipped slot.
-    assert out["gaps"] == N - 2
-    assert out["jitter"]["p50_s"] == pytest.approx(1e-3)
-    assert out["late"] == 1
-    assert out["period_s"] in (pytest.approx(9e-3), pytest.approx(11e-3))
+    assert out.gaps == N - 2
+    assert out.jitter.p50_s == pytest.approx(1e-3)
+    assert out.late == 1
+    assert out.period_s in (pytest.approx(9e-3), pytest.approx(11e-3))
 
 
 def test_send_lateness_against_the_grid() -> None:
@@ -102,20 +102,24 @@ def test_delays_latencies_and_losses_in_closed_form(
     lat, unanswered = response_latencies([r.t_ns for r in ws_rx], cmd_tx)
     assert lat == [ECU_LAT] * (N - 2) and unanswered == 0
 
-    w = timing_of_window(plant, ecu, BASE_NS, _send_time(N - 1), T)
-    assert (w["ws_sent_n"], w["ws_lost"], w["ws_skipped"]) == (N - 1, 1, 1)
-    assert (w["cmd_sent_n"], w["cmd_lost"]) == (N - 2, 0)
-    assert w["ws_delay"]["p50_s"] == pytest.approx(WS_DELAY / 1e9)
-    assert w["ws_delay"]["p99_s"] == pytest.approx(WS_DELAY / 1e9)
-    assert w["ecu_latency"]["p50_s"] == pytest.approx(ECU_LAT / 1e9)
-    assert w["cmd_delay"]["p50_s"] == pytest.approx(CMD_DELAY / 1e9)
+    window = timing_of_window(plant, ecu, BASE_NS, _send_time(N - 1), T)
+    w = window.timing
+    assert (w.ws_sent_n, w.ws_lost, w.ws_skipped) == (N - 1, 1, 1)
+    assert (w.cmd_sent_n, w.cmd_lost) == (N - 2, 0)
+    assert w.ws_delay.p50_s == pytest.approx(WS_DELAY / 1e9)
+    assert w.ws_delay.p99_s == pytest.approx(WS_DELAY / 1e9)
+    assert w.ecu_latency.p50_s == pytest.approx(ECU_LAT / 1e9)
+    assert w.cmd_delay.p50_s == pytest.approx(CMD_DELAY / 1e9)
     loop = (WS_DELAY + ECU_LAT + CMD_DELAY) / 1e9
-    assert w["loop_latency"]["p50_s"] == pytest.approx(loop)
-    assert w["loop_latency"]["n"] == N - 2  # the lost sample has no answer
-    assert w["late_commands"] == 0
+    assert w.loop_latency.p50_s == pytest.approx(loop)
+    assert w.loop_latency.n == N - 2  # the lost sample has no answer
+    assert w.late_commands == 0
     # At the ECU the lost sample and the skipped slot each make one 2 T gap.
-    assert w["ws_received"]["late"] == 2
-    assert w["unanswered_samples"] == 0
+    assert w.ws_received.late == 2
+    assert w.unanswered_samples == 0
+    # The percentiles are those of the samples the case pools over its stops.
+    assert window.samples_ns["ws_delay"] == delays
+    assert window.samples_ns["ecu_latency"] == lat
 
 
 def test_the_profile_of_measured_timing_is_a_valid_vbus_profile() -> None:
