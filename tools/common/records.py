@@ -10,24 +10,29 @@ the single source of its JSON form:
 - :meth:`Record.from_json` (and :func:`load` for a file) builds the record back, checking
   every key and type, and raises :class:`RecordError` naming the path of the first bad value
   (``runs[3].chattering_steady.torque.rms_hf_hann_nm: expected a number, got 'x'``);
-- :func:`json_schema` and :func:`reference_markdown` describe it (JSON Schema 2020-12, and the
-  field tables of ``docs/RESULTS.md``) from the field types and their :func:`described` texts.
+- :mod:`tools.common.records_schema` describes it (JSON Schema 2020-12, and the field tables
+  of ``docs/RESULTS.md``) from the field types and their doc comments.
 
-A new record (pattern)::
+A new record (pattern): plain annotations, each documented by a ``#:`` doc comment (the
+Sphinx convention: on the field's line, or on the lines just above it), which the schema and
+the reference read from the source::
 
     @dataclass(frozen=True, slots=True)
     class CarRun(Record):
-        \"\"\"One stop of the car study (first docstring line: the schema's description).\"\"\"
+        \"\"\"One stop of the car study (first paragraph: the schema's description).\"\"\"
 
-        key: str = described("run name, unique in the file")
-        distance_m: float = described("stopping distance to 4 km/h [m]")
-        note: str | Absent = described("only when ...", default=ABSENT)
+        key: str  #: run name, unique in the file
+        distance_m: float  #: stopping distance to 4 km/h [m]
+        #: only when ... (a longer text: on the lines above the field)
+        note: str | Absent = ABSENT
 
 Supported field types: ``bool``, ``int``, ``float`` (an ``int`` is a number too), ``str``,
 ``None``, ``Literal`` of strings, ``list[T]``, ``tuple[T, ...]`` (written as a list),
 ``dict[str, T]``, another :class:`Record`, unions of these, :data:`Absent` (the key may be
-missing) and :data:`JsonValue` (any JSON value, not checked further). A field described with
-``empty_when_none=True`` is written ``{}`` for ``None`` (a shape older files have).
+missing) and :data:`JsonValue` (any JSON value, not checked further). How a field is written,
+when not as its own key: ``Annotated[R, INLINE]`` (record R's fields written into this
+object), ``Annotated[T | None, EMPTY_WHEN_NONE]`` (``None`` written ``{}``, a shape older files
+have), ``Annotated[T, JsonKey("p99.9")]`` (a key that is no Python name).
 """
 
 from __future__ import annotations
@@ -35,18 +40,26 @@ from __future__ import annotations
 import dataclasses
 import enum
 import json
-import re
 import types
 import typing
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from functools import cache
 from pathlib import Path
-from typing import Any, ClassVar, Final, Literal, TypeVar, Union, cast, get_args, get_origin
+from typing import (
+    Annotated,
+    Any,
+    ClassVar,
+    Final,
+    Literal,
+    TypeVar,
+    Union,
+    cast,
+    get_args,
+    get_origin,
+)
 
 JsonValue = Any
 """Any JSON value (an object of user options, a configuration): written and read unchecked."""
-
-SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
 R = TypeVar("R", bound="Record")
 
@@ -65,28 +78,41 @@ ABSENT: Final = Absent.ABSENT
 """The value of a field that is not in the JSON object (``None`` is written as ``null``)."""
 
 
-def described(
-    text: str,
-    *,
-    default: Any = dataclasses.MISSING,
-    empty_when_none: bool = False,
-    inline: bool = False,
-    key: str | None = None,
-) -> Any:
-    """A dataclass field with its meaning (and unit) ``text``, for the schema and the docs.
+class _Mark(enum.Enum):
+    """Type of :data:`INLINE` and :data:`EMPTY_WHEN_NONE`."""
 
-    ``default``: the field's default (:data:`ABSENT` for a key that may be missing);
-    ``empty_when_none``: ``None`` is written as ``{}`` and ``{}`` read as ``None``;
-    ``inline``: a record whose fields are written into this object (not under the field's
-    name), e.g. the metrics shared by several kinds of row; ``key``: the JSON key when it is
-    not a Python name (``p99.9``, ``python-can``).
-    """
-    metadata = {"doc": text, "empty_when_none": empty_when_none, "inline": inline, "key": key}
-    return dataclasses.field(default=default, metadata=metadata)
+    INLINE = "inline"
+    EMPTY_WHEN_NONE = "empty_when_none"
+
+
+INLINE: Final = _Mark.INLINE
+"""``Annotated[R, INLINE]``: the fields of record R are written into this object, not under the
+field's name (e.g. the metrics shared by several kinds of row)."""
+
+EMPTY_WHEN_NONE: Final = _Mark.EMPTY_WHEN_NONE
+"""``Annotated[T | None, EMPTY_WHEN_NONE]``: ``None`` is written as ``{}`` and ``{}`` read as
+``None``."""
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class JsonKey:
+    """``Annotated[T, JsonKey("p99.9")]``: the JSON key of a field, when it is no Python name."""
+
+    key: str
+
+
+class FieldSpec(typing.NamedTuple):
+    """One field of a record as its JSON form sees it (:func:`record_fields`)."""
+
+    name: str  #: the attribute
+    key: str  #: the JSON key
+    type: Any  #: the value type (its ``Annotated`` marks taken off)
+    inline: bool  #: :data:`INLINE`
+    empty_when_none: bool  #: :data:`EMPTY_WHEN_NONE`
 
 
 class Record:
-    """Base of the result records (frozen dataclasses with :func:`described` fields)."""
+    """Base of the result records (frozen dataclasses, each field with a ``#:`` doc comment)."""
 
     __slots__ = ()
     __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
@@ -94,17 +120,17 @@ class Record:
     def to_json(self) -> dict[str, Any]:
         """The JSON object: keys in field order, :data:`ABSENT` fields left out."""
         out: dict[str, Any] = {}
-        for f in dataclasses.fields(self):
+        for f in record_fields(type(self)):
             value = getattr(self, f.name)
             if value is ABSENT:
                 continue
-            if f.metadata.get("inline"):
+            if f.inline:
                 out.update(value.to_json())
                 continue
-            if value is None and f.metadata.get("empty_when_none"):
-                out[_key(f)] = {}
+            if value is None and f.empty_when_none:
+                out[f.key] = {}
                 continue
-            out[_key(f)] = _to_json(value)
+            out[f.key] = _to_json(value)
         return out
 
     @classmethod
@@ -132,28 +158,40 @@ def _to_json(value: Any) -> Any:
     return value
 
 
-def _key(f: dataclasses.Field[Any]) -> str:
-    """The JSON key of field ``f``."""
-    return str(f.metadata.get("key") or f.name)
+def record_fields(cls: type[Record]) -> tuple[FieldSpec, ...]:
+    """The fields of ``cls`` in order, with their resolved types and JSON keys.
+
+    Raises
+    ------
+    TypeError
+        An ``Annotated`` mark this module does not know.
+    """
+    return _record_fields(cast("type", cls))
 
 
 @cache
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
-def record_fields(cls: type[Record]) -> Iterator[tuple[dataclasses.Field[Any], Any]]:
-    """Each field of ``cls`` with its resolved type."""
-    hints = _hints(cast("type", cls))
+def _record_fields(cls: type) -> tuple[FieldSpec, ...]:
+    hints = typing.get_type_hints(cls, include_extras=True)
+    out = []
     for f in dataclasses.fields(cls):
-        yield f, hints[f.name]
+        tp = hints[f.name]
+        marks: tuple[object, ...] = ()
+        if get_origin(tp) is Annotated:
+            tp, *extras = get_args(tp)
+            marks = tuple(extras)
+        keys = [m.key for m in marks if isinstance(m, JsonKey)]
+        if len(keys) > 1 or any(not isinstance(m, (JsonKey, _Mark)) for m in marks):
+            raise TypeError(f"{cls.__name__}.{f.name}: unknown Annotated marks {marks!r}")
+        key = keys[0] if keys else f.name
+        out.append(FieldSpec(f.name, key, tp, INLINE in marks, EMPTY_WHEN_NONE in marks))
+    return tuple(out)
 
 
-def _is_record(tp: Any) -> bool:
+def is_record(tp: Any) -> bool:
     return isinstance(tp, type) and issubclass(tp, Record)
 
 
-def _members(tp: Any) -> tuple[Any, ...]:
+def union_members(tp: Any) -> tuple[Any, ...]:
     """The alternatives of a union type (a 1-tuple for any other type)."""
     if get_origin(tp) in (Union, types.UnionType):
         return get_args(tp)
@@ -169,7 +207,7 @@ def _fail(where: str, expected: str, value: object) -> RecordError:
     return RecordError(f"{where}: expected {expected}, got {_describe(value)}")
 
 
-class _Scalar(typing.NamedTuple):
+class Scalar(typing.NamedTuple):
     """How a scalar field type is written in JSON."""
 
     json_type: str  #: its JSON Schema type
@@ -179,18 +217,18 @@ class _Scalar(typing.NamedTuple):
 
 #: The scalar field types. A JSON true/false is no number (bool is an int subclass in
 #: Python); an integer is a number.
-_SCALARS: dict[type, _Scalar] = {
-    type(None): _Scalar("null", lambda data: data is None, "null"),
-    bool: _Scalar("boolean", lambda data: isinstance(data, bool), "true or false"),
-    int: _Scalar(
+SCALARS: dict[type, Scalar] = {
+    type(None): Scalar("null", lambda data: data is None, "null"),
+    bool: Scalar("boolean", lambda data: isinstance(data, bool), "true or false"),
+    int: Scalar(
         "integer", lambda data: isinstance(data, int) and not isinstance(data, bool), "an integer"
     ),
-    float: _Scalar(
+    float: Scalar(
         "number",
         lambda data: isinstance(data, (int, float)) and not isinstance(data, bool),
         "a number",
     ),
-    str: _Scalar("string", lambda data: isinstance(data, str), "a string"),
+    str: Scalar("string", lambda data: isinstance(data, str), "a string"),
 }
 
 
@@ -198,7 +236,7 @@ def _from_json(tp: Any, data: object, where: str) -> Any:
     """``data`` checked against ``tp`` (and turned into records where ``tp`` says so)."""
     if tp is Any:
         return data
-    members = [m for m in _members(tp) if m is not Absent]
+    members = [m for m in union_members(tp) if m is not Absent]
     if len(members) > 1:
         errors: list[RecordError] = []
         for member in members:
@@ -208,15 +246,15 @@ def _from_json(tp: Any, data: object, where: str) -> Any:
                 errors.append(exc)
         # An object no record alternative takes: the complaint of the record whose keys it
         # matches best (fewest unknown keys) says why.
-        records = [(m, e) for m, e in zip(members, errors, strict=True) if _is_record(m)]
+        records = [(m, e) for m, e in zip(members, errors, strict=True) if is_record(m)]
         if records and isinstance(data, dict):
             raise min(records, key=lambda me: len(set(data) - _keys(me[0])))[1]
-        raise _fail(where, " or ".join(_type_name(m) for m in members), data)
+        raise _fail(where, " or ".join(type_name(m) for m in members), data)
     tp = members[0]
     if tp is Any:
         return data
     origin = get_origin(tp)
-    if _is_record(tp):
+    if is_record(tp):
         return _record_from_json(tp, data, where)
     if origin is Literal:
         if data not in get_args(tp) or isinstance(data, bool):
@@ -233,7 +271,7 @@ def _from_json(tp: Any, data: object, where: str) -> Any:
             raise _fail(where, "an object", data)
         item = get_args(tp)[1]
         return {k: _from_json(item, v, f"{where}.{k}") for k, v in data.items()}
-    scalar = _SCALARS.get(tp)
+    scalar = SCALARS.get(tp)
     if scalar is not None:
         if not scalar.takes(data):
             raise _fail(where, scalar.expected, data)
@@ -250,21 +288,21 @@ def _record_from_json(cls: type[Record], data: object, where: str) -> Record:
         raise RecordError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))} "
                           f"({cls.__name__} has {', '.join(sorted(known))})")  # fmt: skip
     kwargs: dict[str, Any] = {}
-    for f, tp in record_fields(cls):
-        name = _key(f)
+    for f in record_fields(cls):
+        name, tp = f.key, f.type
         path = f"{where}.{name}"
-        if f.metadata.get("inline"):
+        if f.inline:
             inner = _keys(tp)
             kwargs[f.name] = _record_from_json(tp, {k: v for k, v in data.items() if k in inner},
                                                where)  # fmt: skip
             continue
         if name not in data:
-            if Absent in _members(tp):
+            if Absent in union_members(tp):
                 kwargs[f.name] = ABSENT
                 continue
             raise RecordError(f"{path}: missing")
         value = data[name]
-        if f.metadata.get("empty_when_none") and value == {}:
+        if f.empty_when_none and value == {}:
             kwargs[f.name] = None
             continue
         kwargs[f.name] = _from_json(tp, value, path)
@@ -277,8 +315,8 @@ def _record_from_json(cls: type[Record], data: object, where: str) -> Record:
 def _keys(cls: type[Record]) -> set[str]:
     """The JSON keys of ``cls``: its fields', an inline record's in its place."""
     out: set[str] = set()
-    for f, tp in record_fields(cls):
-        out |= _keys(tp) if f.metadata.get("inline") else {_key(f)}
+    for f in record_fields(cls):
+        out |= _keys(f.type) if f.inline else {f.key}
     return out
 
 
@@ -311,160 +349,22 @@ def write_json(path: str | Path, record: Record) -> None:
     Path(path).write_text(json.dumps(record.to_json(), indent=1) + "\n", encoding="utf-8")
 
 
-# --- description: JSON Schema and the Markdown reference -----------------------------------
-
-
-def _type_name(tp: Any) -> str:
+def type_name(tp: Any) -> str:
     """A reader's name of a field type (Markdown reference and error messages)."""
     if tp is Any:
         return "any JSON value"
-    members = _members(tp)
+    members = union_members(tp)
     if len(members) > 1:
-        alternatives = [_type_name(m) for m in members if m is not Absent] or ["any JSON value"]
+        alternatives = [type_name(m) for m in members if m is not Absent] or ["any JSON value"]
         missing = " (key may be missing)" if Absent in members else ""
         return " or ".join(alternatives) + missing
     origin = get_origin(tp)
-    if _is_record(tp):
+    if is_record(tp):
         return f"`{tp.__name__}`"
     if origin is Literal:
         return " \\| ".join(f'`"{a}"`' for a in get_args(tp))
     if origin in (list, tuple):
-        return f"list of {_type_name(get_args(tp)[0])}"
+        return f"list of {type_name(get_args(tp)[0])}"
     if origin is dict:
-        return f"object of {_type_name(get_args(tp)[1])}"
-    return _SCALARS[tp].json_type if tp in _SCALARS else repr(tp)
-
-
-def _schema_of(tp: Any, defs: dict[str, Any]) -> dict[str, Any]:
-    if tp is Any:
-        return {}
-    members = [m for m in _members(tp) if m is not Absent]
-    if len(members) > 1:
-        return {"anyOf": [_schema_of(m, defs) for m in members]}
-    tp = members[0]
-    if tp is Any:
-        return {}
-    origin = get_origin(tp)
-    if _is_record(tp):
-        _define(tp, defs)
-        return {"$ref": f"#/$defs/{tp.__name__}"}
-    if origin is Literal:
-        return {"enum": list(get_args(tp))}
-    if origin in (list, tuple):
-        return {"type": "array", "items": _schema_of(get_args(tp)[0], defs)}
-    if origin is dict:
-        return {"type": "object", "additionalProperties": _schema_of(get_args(tp)[1], defs)}
-    return {"type": _SCALARS[tp].json_type}
-
-
-def _summary(cls: type) -> str:
-    """The first paragraph of the class docstring, its reST markup as Markdown code."""
-    text = " ".join((cls.__doc__ or cls.__name__).strip().split("\n\n")[0].split())
-    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"`\1`", text)
-    return text.replace("``", "`")
-
-
-def _define(cls: type[Record], defs: dict[str, Any]) -> None:
-    if cls.__name__ in defs:
-        return
-    defs[cls.__name__] = {}  # placeholder: a record may contain itself
-    props: dict[str, Any] = {}
-    required = []
-    for f, tp in record_fields(cls):
-        if f.metadata.get("inline"):
-            _define(tp, defs)
-            props.update(defs[tp.__name__]["properties"])
-            required += defs[tp.__name__]["required"]
-            continue
-        prop = _schema_of(tp, defs)
-        if f.metadata.get("empty_when_none"):
-            prop = {"anyOf": [s for s in prop.get("anyOf", [prop]) if s != {"type": "null"}]
-                    + [{"type": "object", "maxProperties": 0}]}  # fmt: skip
-        props[_key(f)] = {"description": f.metadata.get("doc", ""), **prop}
-        if Absent not in _members(tp):
-            required.append(_key(f))
-    defs[cls.__name__] = {
-        "type": "object",
-        "description": _summary(cls),
-        "properties": props,
-        "required": required,
-        "additionalProperties": False,
-    }
-
-
-def json_schema(cls: type[Record], title: str) -> dict[str, Any]:
-    """The JSON Schema (2020-12) of a document of record type ``cls``.
-
-    Numbers that are not finite (``Infinity``, ``NaN``: Python's :mod:`json` writes them, e.g. a
-    distance ratio of a run that did not stop) are numbers to a validator of the parsed file.
-    """
-    defs: dict[str, Any] = {}
-    _define(cls, defs)
-    return {
-        "$schema": SCHEMA_DIALECT,
-        "title": title,
-        "description": _summary(cls),
-        "$ref": f"#/$defs/{cls.__name__}",
-        "$defs": defs,
-    }
-
-
-def schema_text(cls: type[Record], title: str) -> str:
-    """:func:`json_schema` as the committed file's text."""
-    return json.dumps(json_schema(cls, title), indent=1, ensure_ascii=False) + "\n"
-
-
-def _reachable(cls: type[Record], seen: dict[str, type[Record]]) -> None:
-    if cls.__name__ in seen:
-        return
-    seen[cls.__name__] = cls
-    for _, tp in record_fields(cls):
-        for inner in _inner_types(tp):
-            if _is_record(inner):
-                _reachable(inner, seen)
-
-
-def _inner_types(tp: Any) -> Iterator[Any]:
-    for member in _members(tp):
-        args = get_args(member)
-        if get_origin(member) in (list, tuple, dict) and args:
-            yield from _inner_types(args[-1] if get_origin(member) is dict else args[0])
-        else:
-            yield member
-
-
-def reference_markdown(cls: type[Record]) -> str:
-    """The field tables of ``cls`` and every record inside it (for ``docs/RESULTS.md``)."""
-    seen: dict[str, type[Record]] = {}
-    _reachable(cls, seen)
-    lines: list[str] = []
-    for name, rec in seen.items():
-        lines += [f"#### `{name}`", "", _summary(rec), "", "| field | type | meaning |",
-                  "|---|---|---|"]  # fmt: skip
-        for f, tp in record_fields(rec):
-            meaning = " ".join(str(f.metadata.get("doc", "")).split()).replace("|", "\\|")
-            kind = _type_name(tp)
-            if f.metadata.get("inline"):
-                kind = f"the fields of {kind}, inline"
-            if f.metadata.get("empty_when_none"):
-                kind = kind.replace("null", "`{}`")
-            lines.append(f"| `{_key(f)}` | {kind} | {meaning} |")
-        lines.append("")
-    return "\n".join(lines)
-
-
-def replace_block(text: str, name: str, body: str) -> str:
-    """``text`` with the lines between ``<!-- begin NAME -->`` and ``<!-- end NAME -->``
-    replaced by ``body`` (the generated parts of ``docs/RESULTS.md``).
-
-    Raises
-    ------
-    ValueError
-        The markers are missing.
-    """
-    begin, end = f"<!-- begin {name} -->", f"<!-- end {name} -->"
-    head, sep, rest = text.partition(begin)
-    _, sep2, tail = rest.partition(end)
-    if not sep or not sep2:
-        raise ValueError(f"no {begin} ... {end} block")
-    return f"{head}{begin}\n\n{body.strip()}\n\n{end}{tail}"
+        return f"object of {type_name(get_args(tp)[1])}"
+    return SCALARS[tp].json_type if tp in SCALARS else repr(tp)
