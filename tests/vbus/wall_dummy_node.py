@@ -11,39 +11,34 @@ import json
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import KW_ONLY, dataclass, field
 
 from dbc.frame import Frame
 from vbus.cli_common import StopRequest, add_bus_arguments, run_cli, run_node
 
 
+@dataclass(eq=False)  # a node with state: compared and hashed by identity
 class PingNode:
     """Sends ``[seq_lo, seq_hi, done]`` on ``tx_id`` every period; records what it receives.
 
     ``done`` is set once ``target_rx`` frames were received; the node is finished when it has
     sent a frame saying so and has seen a peer's frame saying so (a two-process handshake).
-    ``naive`` nodes only add one period after a late tick (to test the runner's guard).
+    ``naive`` nodes only add one period after a late tick (to test the runner's guard);
+    ``on_tick_count`` is told the number of ticks after each one.
     """
 
-    def __init__(
-        self,
-        tx_id: int = 0x100,
-        period_ns: int = 10_000_000,
-        *,
-        target_rx: int | None = None,
-        naive: bool = False,
-        on_tick_count: Callable[[int], None] | None = None,
-    ) -> None:
-        self.tx_id = tx_id
-        self.period_ns = period_ns
-        self.target_rx = target_rx
-        self.naive = naive
-        self.due = 0
-        self.seq = 0
-        self.tick_times: list[int] = []
-        self.received: list[tuple[Frame, int]] = []
-        self.peer_done = False
-        self.sent_done = 0
-        self._on_tick_count = on_tick_count
+    tx_id: int = 0x100
+    period_ns: int = 10_000_000
+    _: KW_ONLY
+    target_rx: int | None = None
+    naive: bool = False
+    on_tick_count: Callable[[int], None] | None = None
+    due: int = field(default=0, init=False)
+    seq: int = field(default=0, init=False)
+    tick_times: list[int] = field(default_factory=list, init=False)
+    received: list[tuple[Frame, int]] = field(default_factory=list, init=False)
+    peer_done: bool = field(default=False, init=False)
+    sent_done: int = field(default=0, init=False)
 
     def on_tick(self, now_ns: int) -> list[Frame]:
         self.tick_times.append(now_ns)
@@ -54,8 +49,8 @@ class PingNode:
         self.due += self.period_ns
         if not self.naive and self.due <= now_ns:
             self.due += ((now_ns - self.due) // self.period_ns + 1) * self.period_ns
-        if self._on_tick_count is not None:
-            self._on_tick_count(len(self.tick_times))
+        if self.on_tick_count is not None:
+            self.on_tick_count(len(self.tick_times))
         return [Frame(self.tx_id, data)]
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
