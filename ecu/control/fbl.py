@@ -151,10 +151,15 @@ class FblController:
     def step(
         self, state: FblState, measurement: Measurement, dt_s: float
     ) -> tuple[FblState, Command]:
-        """One FBL sample: Tb* = (ν − f)/g, ν = dλd/dt − κ·e, clipped, Pb = Tb*/kb."""
+        """One sample: the gate and the linearisation terms, then, while the slip controller
+        acts, the torque law of :meth:`_control`."""
         lin = self._front(state, measurement, dt_s)
         if not isinstance(lin, _Linearised):
             return lin
+        return self._control(state, lin, dt_s)
+
+    def _control(self, state: FblState, lin: _Linearised, dt_s: float) -> tuple[FblState, Command]:
+        """FBL: Tb* = (ν − f)/g, ν = dλd/dt − κ·e, clipped, Pb = Tb*/kb."""
         nu = lin.lambda_d_rate - self.kappa_per_s * lin.error
         torque = clip((nu - lin.drift) / lin.gain, 0.0, lin.limit_nm)
         return self._next_state(state, lin, state.pid), torque_command(torque, self.model, lin.slip)
@@ -226,13 +231,6 @@ class FblPidController(FblController):
         nu = lin.lambda_d_rate - kappa * lin.error
         return (nu - lin.drift) / lin.gain, -1.0 / lin.gain
 
-    def step(
-        self, state: FblState, measurement: Measurement, dt_s: float
-    ) -> tuple[FblState, Command]:
-        """One FBL+PID sample (eqs. 13, 16, 23), clipped, with the chosen anti-windup."""
-        command, pending = self.begin_step(state, measurement, dt_s)
-        return self.end_step(pending), command
-
     def begin_step(
         self, state: FblState, measurement: Measurement, dt_s: float
     ) -> tuple[Command, PendingState]:
@@ -243,20 +241,16 @@ class FblPidController(FblController):
         readable path is the only one), so ``pending`` is the next state itself; the split
         is the ECU node's protocol for controllers that can defer work past the command.
         """
-        next_state, command = self._step_general(state, measurement, dt_s)
+        next_state, command = self.step(state, measurement, dt_s)
         return command, next_state
 
     def end_step(self, pending: PendingState) -> FblState:
         """The state after the sample :meth:`begin_step` began (see there)."""
         return pending
 
-    def _step_general(
-        self, state: FblState, measurement: Measurement, dt_s: float
-    ) -> tuple[FblState, Command]:
-        """:meth:`step` for any configuration."""
-        lin = self._front(state, measurement, dt_s)
-        if not isinstance(lin, _Linearised):
-            return lin
+    def _control(self, state: FblState, lin: _Linearised, dt_s: float) -> tuple[FblState, Command]:
+        """FBL+PID (eqs. 13, 16, 23): the chosen structure, clipped, with the chosen
+        anti-windup."""
         offset, slope = self._affine(lin)
         u, pid_state = self.pid.step(state.pid, lin.error, dt_s)
         wanted = offset + slope * u

@@ -1,6 +1,6 @@
 """FblPidController.begin_step/end_step: the command first, the next state later, bit-identical.
 
-Whatever the configuration, begin_step + end_step must give exactly what the general step gives:
+Whatever the configuration, begin_step + end_step must give exactly what step gives:
 the ECU's commands, and so every simulated result, must not depend on which call ran.
 """
 
@@ -49,17 +49,16 @@ def _cases(seed: int, n: int) -> list[tuple[FblState, Measurement, float]]:
         {"friction": "estimated"},
     ],
 )
-def test_split_step_is_bit_identical_to_the_general_path(options: dict[str, object]) -> None:
+def test_split_step_is_bit_identical_to_step(options: dict[str, object]) -> None:
     ctl = make_controller("fblpid", **options)
     assert isinstance(ctl, FblPidController)
     active = 0
     for state, measurement, dt in _cases(7, 4000):
-        general = ctl._step_general(state, measurement, dt)
+        general = ctl.step(state, measurement, dt)
         command, pending = ctl.begin_step(state, measurement, dt)
         active += command.abs_active
         # repr() compares floats bit for bit (and NaN with NaN).
         assert repr((ctl.end_step(pending), command)) == repr(general)
-        assert repr(ctl.step(state, measurement, dt)) == repr(general)
     assert active > 300  # the cases reach the slip controller, not only the gate's hand-backs
 
 
@@ -83,6 +82,6 @@ def test_a_subclassed_part_splits_alike(part: dict[str, object]) -> None:
     ctl = make_controller("fblpid", **part)
     assert isinstance(ctl, FblPidController)
     for state, measurement, dt in _cases(8, 500):
-        general = ctl._step_general(state, measurement, dt)
+        general = ctl.step(state, measurement, dt)
         command, pending = ctl.begin_step(state, measurement, dt)
         assert repr((ctl.end_step(pending), command)) == repr(general)
