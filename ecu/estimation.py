@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ecu.errors import require
+from ecu.errors import require_positive
 from ecu.model import NominalModel
 
 
@@ -40,10 +40,7 @@ class FrictionEstimator:
     time_constant_s: float = 0.05
 
     def __post_init__(self) -> None:
-        require(
-            math.isfinite(self.time_constant_s) and self.time_constant_s > 0.0,
-            "time_constant_s must be positive",
-        )
+        require_positive(self, ("time_constant_s",))
 
     def initial_state(self) -> EstimatorState:
         """No sample yet, zero force (the vehicle is rolling freely before braking)."""

@@ -69,7 +69,6 @@ had not engaged) stays at 0.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -81,7 +80,7 @@ from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns, next_due_ns
 from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext
 from ecu.control import Command, Measurement, make_controller
-from ecu.errors import require
+from ecu.errors import require, require_non_negative
 from ecu.model import NominalModel
 from ecu.reference import ReferenceModel
 from ecu.speed_estimator import SpeedEstimate, SpeedEstimator, SpeedEstimatorParams
@@ -212,14 +211,7 @@ class EcuConfig:
             require(value is None or value > 0, f"{name} must be positive")
         require(self.status_period_ns is None or self.status_period_ns > 0, "bad status period")
         require(0.0 < self.min_dt_factor <= 1.0, "min_dt_factor must be in (0, 1]")
-        require(
-            math.isfinite(self.release_hold_s) and self.release_hold_s >= 0.0,
-            "release_hold_s must be >= 0",
-        )
-        require(
-            math.isfinite(self.release_max_bar) and self.release_max_bar >= 0.0,
-            "release_max_bar must be >= 0",
-        )
+        require_non_negative(self, ("release_hold_s", "release_max_bar"))
 
 
 def _pressure_max(codec: Codec) -> float:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ecu.errors import require
+from ecu.errors import require, require_positive
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,10 +31,7 @@ class ReferenceModel:
 
     def __post_init__(self) -> None:
         require(0.0 <= self.command_slip < 1.0, "command_slip must lie in [0, 1)")
-        require(
-            math.isfinite(self.bandwidth_rad_s) and self.bandwidth_rad_s > 0.0,
-            "bandwidth_rad_s must be positive",
-        )
+        require_positive(self, ("bandwidth_rad_s",))
 
     def initial_state(self) -> float:
         """λd(0) = 0: the reference starts from free rolling (eq. 24's initial condition)."""

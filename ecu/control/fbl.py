@@ -32,7 +32,7 @@ from ecu.control.gate import (
 )
 from ecu.control.pid import LeadLagPid, PidState
 from ecu.control.types import Command, Measurement
-from ecu.errors import require
+from ecu.errors import require, require_non_negative, require_positive
 from ecu.estimation import EstimatorState, FrictionEstimator, estimate
 from ecu.model import NominalModel
 from ecu.reference import ReferenceModel
@@ -99,7 +99,7 @@ class FblController:
     estimator_time_constant_s: float = 0.05
 
     def __post_init__(self) -> None:
-        require(math.isfinite(self.kappa_per_s) and self.kappa_per_s >= 0.0, "kappa >= 0")
+        require_non_negative(self, ("kappa_per_s",))
         require(self.friction in ("nominal", "estimated"), "friction: nominal or estimated")
         FrictionEstimator(self.model, self.estimator_time_constant_s)  # validates the constant
 
@@ -207,10 +207,7 @@ class FblPidController(FblController):
             "anti_windup: none, clamping or back_calculation",
         )
         if self.tracking_time_s is not None:
-            require(
-                math.isfinite(self.tracking_time_s) and self.tracking_time_s > 0.0,
-                "tracking_time_s must be positive",
-            )
+            require_positive(self, ("tracking_time_s",))
         if self.loop_gain_s is not None:
             require(
                 math.isfinite(self.loop_gain_s) and self.loop_gain_s > 0.0,

@@ -28,7 +28,7 @@ from typing import Literal
 
 from ecu.control.gate import Gate, clip, passive_command, require_dt, sanitise, torque_command
 from ecu.control.types import Command, Measurement
-from ecu.errors import require
+from ecu.errors import require, require_non_negative, require_positive
 from ecu.model import NominalModel
 from ecu.reference import ReferenceModel
 
@@ -71,8 +71,8 @@ class PiController:
     loop_gain_s: float | None = 2.0
 
     def __post_init__(self) -> None:
-        require(math.isfinite(self.kp_nm) and self.kp_nm >= 0.0, "kp_nm must be >= 0")
-        require(math.isfinite(self.ti_s) and self.ti_s > 0.0, "ti_s must be positive")
+        require_non_negative(self, ("kp_nm",))
+        require_positive(self, ("ti_s",))
         require(self.feedforward in ("static", "none"), "feedforward: static or none")
         require(self.anti_windup in ("none", "clamping"), "anti_windup: none or clamping")
         require(
