@@ -42,3 +42,14 @@ def require_non_negative(params: object, names: Iterable[str]) -> None:
     for name in names:
         value = getattr(params, name)
         require(math.isfinite(value) and value >= 0.0, f"{name} must be >= 0")
+
+
+def require_choice(params: object, name: str, choices: tuple[object, ...]) -> None:
+    """Raise :class:`ParameterError` unless the field ``name`` of ``params`` is one of
+    ``choices`` (the members of the field's ``Literal`` type: ``typing.get_args(T)``, so that
+    the type is the one list of the valid values)."""
+    value = getattr(params, name)
+    require(
+        value in choices,
+        f"{name} must be one of {', '.join(map(str, choices))}, got {value!r}",
+    )

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, get_args
 
-from ecu.errors import require, require_non_negative, require_positive
+from ecu.errors import require_choice, require_non_negative, require_positive
 
 SlipModel = Literal["corrected", "printed"]
 
@@ -55,7 +55,7 @@ class NominalModel:
              "gain_nm_per_bar", "max_torque_nm", "lambda0"),
         )  # fmt: skip
         require_non_negative(self, ("drag_coeff_kg_m", "bearing_friction_nm_s", "mu0"))
-        require(self.slip_model in ("corrected", "printed"), "slip_model: corrected or printed")
+        require_choice(self, "slip_model", get_args(SlipModel))
 
     @property
     def normal_force_n(self) -> float:

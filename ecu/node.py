@@ -71,7 +71,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from dbc.codec import Codec
 from dbc.database import signal_range
@@ -80,7 +80,7 @@ from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns, next_due_ns
 from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext
 from ecu.control import Command, Measurement, make_controller
-from ecu.errors import require, require_non_negative
+from ecu.errors import require, require_choice, require_non_negative
 from ecu.model import NominalModel
 from ecu.reference import ReferenceModel
 from ecu.speed_estimator import SpeedEstimate, SpeedEstimator, SpeedEstimatorParams
@@ -194,12 +194,9 @@ class EcuConfig:
     step_dt: StepDt = "receive"
 
     def __post_init__(self) -> None:
-        require(self.trigger in ("event", "time"), f"unknown trigger {self.trigger!r}")
-        require(
-            self.vehicle_speed in ("measured", "estimated"),
-            f"vehicle_speed must be measured or estimated, got {self.vehicle_speed!r}",
-        )
-        require(self.step_dt in ("receive", "counter"), "step_dt: receive or counter")
+        require_choice(self, "trigger", get_args(Trigger))
+        require_choice(self, "vehicle_speed", get_args(VehicleSpeedSource))
+        require_choice(self, "step_dt", get_args(StepDt))
         require(self.phase_ns >= 0 and self.status_phase_ns >= 0, "phases must be >= 0")
         for name in (
             "period_ns",

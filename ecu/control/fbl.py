@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 from ecu.control.gate import (
     Gate,
@@ -32,7 +32,7 @@ from ecu.control.gate import (
 )
 from ecu.control.pid import LeadLagPid, PidState
 from ecu.control.types import Command, Measurement
-from ecu.errors import require, require_non_negative, require_positive
+from ecu.errors import require, require_choice, require_non_negative, require_positive
 from ecu.estimation import EstimatorState, FrictionEstimator, estimate
 from ecu.model import NominalModel
 from ecu.reference import ReferenceModel
@@ -100,7 +100,7 @@ class FblController:
 
     def __post_init__(self) -> None:
         require_non_negative(self, ("kappa_per_s",))
-        require(self.friction in ("nominal", "estimated"), "friction: nominal or estimated")
+        require_choice(self, "friction", get_args(Friction))
         FrictionEstimator(self.model, self.estimator_time_constant_s)  # validates the constant
 
     def initial_state(self) -> FblState:
@@ -201,11 +201,8 @@ class FblPidController(FblController):
 
     def __post_init__(self) -> None:
         FblController.__post_init__(self)
-        require(self.structure in ("torque", "virtual", "both"), "structure: torque|virtual|both")
-        require(
-            self.anti_windup in ("none", "clamping", "back_calculation"),
-            "anti_windup: none, clamping or back_calculation",
-        )
+        require_choice(self, "structure", get_args(Structure))
+        require_choice(self, "anti_windup", get_args(AntiWindup))
         if self.tracking_time_s is not None:
             require_positive(self, ("tracking_time_s",))
         if self.loop_gain_s is not None:

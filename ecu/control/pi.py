@@ -24,13 +24,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, get_args
 
 from ecu.control.gate import Gate, clip, passive_command, require_dt, sanitise, torque_command
 from ecu.control.types import Command, Measurement
-from ecu.errors import require, require_non_negative, require_positive
+from ecu.errors import require, require_choice, require_non_negative, require_positive
 from ecu.model import NominalModel
 from ecu.reference import ReferenceModel
+
+Feedforward = Literal["static", "none"]
+PiAntiWindup = Literal["none", "clamping"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,15 +69,15 @@ class PiController:
     reference: ReferenceModel = field(default_factory=ReferenceModel)
     kp_nm: float = 1500.0
     ti_s: float = 1.0
-    feedforward: Literal["static", "none"] = "static"
-    anti_windup: Literal["none", "clamping"] = "clamping"
+    feedforward: Feedforward = "static"
+    anti_windup: PiAntiWindup = "clamping"
     loop_gain_s: float | None = 2.0
 
     def __post_init__(self) -> None:
         require_non_negative(self, ("kp_nm",))
         require_positive(self, ("ti_s",))
-        require(self.feedforward in ("static", "none"), "feedforward: static or none")
-        require(self.anti_windup in ("none", "clamping"), "anti_windup: none or clamping")
+        require_choice(self, "feedforward", get_args(Feedforward))
+        require_choice(self, "anti_windup", get_args(PiAntiWindup))
         require(
             self.loop_gain_s is None or (math.isfinite(self.loop_gain_s) and self.loop_gain_s >= 0),
             "loop_gain_s must be None or >= 0",

@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, get_args
 
-from ecu.errors import require, require_positive
+from ecu.errors import require, require_choice, require_positive
 
 Discretisation = Literal["backward_euler", "tustin"]
 
@@ -61,10 +61,7 @@ class LeadLagPid:
     def __post_init__(self) -> None:
         require(math.isfinite(self.kp), "kp must be finite")
         require_positive(self, ("ti_s", "td_s", "psi"))
-        require(
-            self.discretisation in ("backward_euler", "tustin"),
-            "discretisation: backward_euler or tustin",
-        )
+        require_choice(self, "discretisation", get_args(Discretisation))
 
     def initial_state(self) -> PidState:
         """At rest with zero error, as eq. (23)'s transfer function assumes."""
