@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import socket
 import threading
 import time
@@ -23,6 +24,19 @@ def _tracking_init(self: can.BusABC, *args: object, **kwargs: object) -> None:
 
 
 can.BusABC.__init__ = _tracking_init  # type: ignore[method-assign]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Give the processes the tests start the SIGINT a terminal gives them.
+
+    A shell without job control starts a background command with SIGINT ignored, and an ignored
+    signal stays ignored across ``exec``: ``python -m can.logger`` (which relies on Python's
+    KeyboardInterrupt) would then never stop on the SIGINT the process tiers send it. A caught
+    signal is reset to its default at ``exec``, so installing Python's own handler here makes
+    every child start as it would from a terminal.
+    """
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _has_socketcan_vcan0() -> bool:
