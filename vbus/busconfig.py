@@ -2,9 +2,9 @@
 
 The bus settings come from the flags, a ``--bus-config`` file, the environment and
 python-can's default configuration files; :func:`resolve_bus_settings` does the resolution (no
-bus is opened) and its docstring is the one statement of the precedence. A PCAN, Kvaser, Vector
-or SocketCAN adapter thus needs no code change, only configuration. :func:`open_resolved_bus`
-does the opening, :func:`open_bus` both.
+bus is opened) and its docstring is the one statement of the precedence; :func:`open_bus` opens
+the bus the resolved settings describe. A PCAN, Kvaser, Vector or SocketCAN adapter thus needs
+no code change, only configuration.
 
 ``udp_multicast`` gets two fixes: a 4 MiB socket receive buffer (:data:`UDP_RCVBUF_BYTES`), and
 the echo of our own frames removed by :class:`EchoFilterBus`.
@@ -184,28 +184,13 @@ def resolve_bus_settings(
     return BusSettings(interface=name, config=config, origins=origins)
 
 
-def open_bus(
-    interface: str | None = None,
-    channel: str | None = None,
-    bitrate: int | None = None,
-    *,
-    config_file: str | os.PathLike[str] | None = None,
-    context: str | None = None,
-    drop_own_echo: bool = True,
-) -> can.BusABC:
-    """Open a python-can bus; missing settings come from python-can's configuration.
-
-    :func:`resolve_bus_settings` (which states the precedence) then :func:`open_resolved_bus`.
+def open_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> can.BusABC:
+    """Open the bus ``settings`` describe (udp_multicast: receive buffer, echo filter).
 
     Parameters
     ----------
-    interface, channel, bitrate
-        python-can interface name, channel, bit rate (bit/s); ``None`` = from the configuration.
-    config_file
-        A python-can configuration file (INI, ``[default]`` section or ``context``) read instead
-        of the default locations.
-    context
-        Configuration section / environment suffix (python-can's ``config_context``).
+    settings
+        From :func:`resolve_bus_settings` (which states the precedence).
     drop_own_echo
         On ``udp_multicast`` wrap the bus in :class:`EchoFilterBus` (the bus otherwise
         receives every frame it sends).
@@ -218,23 +203,9 @@ def open_bus(
     Raises
     ------
     BusConfigError
-        Unknown or missing interface, missing channel, bad bit rate, unreadable config file,
-        or a bus that cannot be opened (nothing is left open and nothing else is logged).
-    """
-    settings = resolve_bus_settings(
-        interface, channel, bitrate, config_file=config_file, context=context
-    )
-    return open_resolved_bus(settings, drop_own_echo=drop_own_echo)
-
-
-def open_resolved_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> can.BusABC:
-    """Open the bus ``settings`` describe (udp_multicast: receive buffer, echo filter).
-
-    Raises
-    ------
-    BusConfigError
-        The bus cannot be opened; a half-constructed bus is shut down first, so python-can
-        logs no "was not properly shut down" warning later.
+        The bus cannot be opened (nothing is left open and nothing else is logged: a
+        half-constructed bus is shut down first, so python-can logs no "was not properly shut
+        down" warning later).
     """
     name = settings.interface
     channel = settings.config.get("channel")

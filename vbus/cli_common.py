@@ -109,7 +109,10 @@ def open_bus_from_args(args: argparse.Namespace) -> can.BusABC:
 
     The settings' precedence: :func:`vbus.busconfig.resolve_bus_settings`.
     """
-    return open_bus(args.interface, args.channel, args.bitrate, config_file=args.bus_config)
+    settings = resolve_bus_settings(
+        args.interface, args.channel, args.bitrate, config_file=args.bus_config
+    )
+    return open_bus(settings)
 
 
 def log_channel_from_args(args: argparse.Namespace) -> str | None:
@@ -342,7 +345,7 @@ def configured_interface(args: argparse.Namespace) -> str | None:
             getattr(args, "bitrate", None),
             config_file=getattr(args, "bus_config", None),
         )
-    except BusConfigError:  # an unknown or missing interface: open_bus says so in one line
+    except BusConfigError:  # an unknown or missing interface: opening says so in one line
         return None
     return settings.interface
 

@@ -10,7 +10,7 @@ import can
 import pytest
 
 from tests.vbus.multicast_bus import MulticastLike
-from vbus.busconfig import BusConfigError, EchoFilterBus, open_bus
+from vbus.busconfig import BusConfigError, EchoFilterBus, open_bus, resolve_bus_settings
 
 
 @pytest.fixture(autouse=True)
@@ -24,7 +24,7 @@ def _no_user_can_config(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None
 
 def test_unknown_interface_is_one_clear_line() -> None:
     with pytest.raises(BusConfigError) as info:
-        open_bus("no_such_adapter", "x")
+        resolve_bus_settings("no_such_adapter", "x")
     message = str(info.value)
     assert "unknown CAN interface 'no_such_adapter'" in message
     assert "socketcan" in message and "\n" not in message
@@ -34,17 +34,17 @@ def test_no_interface_at_all(tmp_path: Path) -> None:
     empty = tmp_path / "empty.ini"
     empty.write_text("")
     with pytest.raises(BusConfigError, match="no CAN interface given"):
-        open_bus(config_file=empty)
+        resolve_bus_settings(config_file=empty)
 
 
 def test_missing_channel() -> None:
     with pytest.raises(BusConfigError, match="'socketcan' needs a channel"):
-        open_bus("socketcan")
+        resolve_bus_settings("socketcan")
 
 
 def test_unreadable_config_file(tmp_path: Path) -> None:
     with pytest.raises(BusConfigError, match="cannot read bus config file"):
-        open_bus(config_file=tmp_path / "missing.ini")
+        resolve_bus_settings(config_file=tmp_path / "missing.ini")
 
 
 def test_bus_that_cannot_be_opened() -> None:
@@ -55,7 +55,7 @@ def test_bus_that_cannot_be_opened() -> None:
         except OSError:
             pass
     with pytest.raises(BusConfigError, match=r"cannot open socketcan bus channel 'vcan0': "):
-        open_bus("socketcan", "vcan0")
+        open_bus(resolve_bus_settings("socketcan", "vcan0"))
 
 
 def test_config_file_and_environment_fill_in(
@@ -63,19 +63,19 @@ def test_config_file_and_environment_fill_in(
 ) -> None:
     config = tmp_path / "can.ini"
     config.write_text("[default]\ninterface = virtual\nchannel = from_file\n")
-    bus = open_bus(config_file=config)
+    bus = open_bus(resolve_bus_settings(config_file=config))
     try:
         assert bus.channel_info.endswith("from_file")
     finally:
         bus.shutdown()
     monkeypatch.setenv("CAN_INTERFACE", "virtual")
     monkeypatch.setenv("CAN_CHANNEL", "from_env")
-    bus = open_bus()
+    bus = open_bus(resolve_bus_settings())
     try:
         assert bus.channel_info.endswith("from_env")
     finally:
         bus.shutdown()
-    bus = open_bus(channel="from_flag")  # a flag wins over the environment
+    bus = open_bus(resolve_bus_settings(channel="from_flag"))  # a flag wins over the environment
     try:
         assert bus.channel_info.endswith("from_flag")
     finally:

@@ -194,7 +194,8 @@ def test_open_bus_reads_the_real_environment(
 ) -> None:
     monkeypatch.setenv("CAN_INTERFACE", "udp_multicast")
     monkeypatch.setenv("CAN_CHANNEL", "239.74.163.2")
-    bus = open_bus("virtual")  # the env's udp channel must not reach the virtual bus
+    # The env's udp channel must not reach the virtual bus.
+    bus = open_bus(resolve_bus_settings("virtual"))
     try:
         assert bus.channel_info == "Virtual bus channel channel-0"
     finally:
@@ -279,7 +280,7 @@ def test_a_half_built_bus_is_shut_down_and_logs_nothing(
     _FailsAfterBaseInit.shut.clear()
     caplog.set_level(logging.DEBUG)
     with pytest.raises(BusConfigError) as info:
-        open_bus("virtual", "x")
+        open_bus(resolve_bus_settings("virtual", "x"))
     assert str(info.value) == (
         "cannot open virtual bus channel 'x': could not create socket ([Errno 22] Invalid argument)"
     )
@@ -306,7 +307,8 @@ def test_a_bus_that_fails_after_opening_is_shut_down(monkeypatch: pytest.MonkeyP
     monkeypatch.setattr(can, "Bus", fake_bus)
     monkeypatch.setattr(vbus.busconfig, "enlarge_receive_buffer", no_buffer)
     with pytest.raises(BusConfigError, match=r"^cannot set up udp_multicast bus channel '239"):
-        open_bus("udp_multicast", "239.74.163.2")  # can.Bus is faked: no socket is opened
+        # can.Bus is faked: no socket is opened.
+        open_bus(resolve_bus_settings("udp_multicast", "239.74.163.2"))
     assert opened and opened[0]._is_shutdown
 
 

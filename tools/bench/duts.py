@@ -31,7 +31,7 @@ from dbc.codec import Codec
 from ecu.node import EcuConfig, EcuNode
 from plant.driver import PanicStop
 from plant.node import PlantConfig, PlantNode
-from vbus.busconfig import open_bus
+from vbus.busconfig import open_bus, resolve_bus_settings
 from vbus.clock import MonotonicClock
 from vbus.convert import to_message
 from vbus.scheduling import SchedulingError, apply_scheduling, cpu_list, rt_priority
@@ -111,7 +111,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.role in ("echo", "periodic"):
         bus = can.Bus(interface=args.interface, channel=args.channel)
     else:
-        bus = open_bus(args.interface, args.channel)
+        bus = open_bus(resolve_bus_settings(args.interface, args.channel))
     try:
         if args.role == "ecu":
             ecu = EcuNode(EcuConfig(wheel_speed_period_ns=period_ns), codec=codec)

@@ -86,8 +86,7 @@ from tools.study.records import (
     RealtimeSimRun,
     RealTiming,
 )
-from vbus.busconfig import open_bus
-from vbus.cli_common import IN_PROCESS_INTERFACES
+from vbus.cli_common import IN_PROCESS_INTERFACES, open_bus_from_args
 from vbus.secoc_store import read_key
 
 LOG = logging.getLogger(__name__)
@@ -328,7 +327,7 @@ def run(args: argparse.Namespace) -> int:
     level = can_log.level
     can_log.setLevel(logging.CRITICAL)
     try:
-        open_bus(args.interface, args.channel, args.bitrate, config_file=args.bus_config).shutdown()
+        open_bus_from_args(args).shutdown()
     finally:
         can_log.setLevel(level)
     interface = args.interface or "configured"
