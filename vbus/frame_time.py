@@ -157,14 +157,13 @@ def unstuffed_bits(dlc: int, extended: bool = False) -> int:
 
 
 def max_stuff_bits(dlc: int, extended: bool = False) -> int:
-    """Worst-case stuff bits, floor((L - 1) / 4) over the L stuffed bits (Davis et al. 2007).
+    """Worst-case stuff bits of the data frame of :func:`unstuffed_bits` (same parameters):
+    floor((L - 1) / 4) over its L stuffed bits, SOF to the CRC (Davis et al. 2007).
 
-    Parameters
-    ----------
-    dlc : int
-        Payload length in bytes, 0 to 8.
-    extended : bool
-        True for a 29-bit id.
+    Returns
+    -------
+    int
+        floor((33 + 8·dlc) / 4) (11-bit id) or floor((53 + 8·dlc) / 4) (29-bit id).
     """
     region = unstuffed_bits(dlc, extended) - _TAIL_BITS - _INTERMISSION_BITS
     return (region - 1) // 4
