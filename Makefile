@@ -28,7 +28,9 @@ $(STAMP): pyproject.toml | $(PY)
 # The hot modules compiled with mypyc, outside the source tree (tools/native/compiled.py, the
 # same list as its COMPILED_MODULES); rebuilt when one of them changes. A failed build leaves
 # everything interpreted, and the loader never uses a build whose sources have changed since.
-COMPILED_SRC := plant/vehicle.py plant/vehicle_fast.py vbus/frame_time.py
+COMPILED_SRC := plant/vehicle.py plant/vehicle_fast.py vbus/frame_time.py vbus/event_loop.py \
+	vbus/result.py ecu/node.py ecu/supervision.py ecu/status.py plant/node.py plant/sensors.py \
+	plant/actuator.py plant/driver.py plant/hydraulics.py dbc/schedule.py
 COMPILED := $(VENV)/.compiled
 
 $(COMPILED): $(COMPILED_SRC) tools/native/compiled.py tools/native/loader.py | $(STAMP)

@@ -74,6 +74,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from mypy_extensions import mypyc_attr
+
 from dbc.codec import Codec
 from dbc.database import signal_range
 from dbc.errors import CrcError, FrameError, RangeError
@@ -236,6 +238,8 @@ def _pressure_max(codec: Codec) -> float:
     return float(maximum)
 
 
+# Compiled by tools/native: subclassed by interpreted code (tests), which needs this.
+@mypyc_attr(allow_interpreted_subclasses=True)
 class EcuNode:
     """The ABS ECU as a node (see the module docstring).
 

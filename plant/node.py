@@ -46,6 +46,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from mypy_extensions import mypyc_attr
+
 from dbc.codec import Codec
 from dbc.e2e import CounterStatus, counter_status
 from dbc.errors import CrcError, FrameError, LengthError, RangeError
@@ -201,6 +203,8 @@ class PlantConfig:
             raise ParameterError(problem)
 
 
+# Compiled by tools/native: subclassed by interpreted code (tests), which needs this.
+@mypyc_attr(allow_interpreted_subclasses=True)
 class PlantNode:
     """The quarter-car vehicle as a node (see the module docstring).
 

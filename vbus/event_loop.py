@@ -138,8 +138,12 @@ class EventLoop:
         bitrate: int,
         until_ns: int,
         stop: Callable[[], object] | None,
+        frame_bits: Callable[[Frame], int] = count_frame_bits,
     ) -> None:
         self.hosts = hosts
+        # A frame's bit count on the wire (its duration): a parameter, so that a caller can
+        # make the bus payload-independent even when this loop is compiled.
+        self.frame_bits = frame_bits
         self.make_channel = make_channel
         self.until_ns = until_ns
         self.stop = stop
@@ -205,7 +209,7 @@ class EventLoop:
             del pending[key]
         self.on_bus = output
         self.on_bus_start_ns = self.now_ns
-        self.on_bus_end_ns = self.now_ns + self.duration_ns[count_frame_bits(output.frame)]
+        self.on_bus_end_ns = self.now_ns + self.duration_ns[self.frame_bits(output.frame)]
 
     def end_transmission(self) -> None:
         """The frame on the bus reaches every listener but its sender, which may answer."""

@@ -28,6 +28,7 @@ from dbc import Frame
 from .background import BackgroundTraffic
 from .errors import VbusError
 from .event_loop import Channel, EventLoop, Host, arbitration_key
+from .frame_time import count_frame_bits
 from .impair import Impairment, message_rng
 from .node import Node
 from .result import SimResult
@@ -151,5 +152,9 @@ class Simulation:
         if bus.background_load > 0:
             traffic = BackgroundTraffic.from_profile(bus, message_rng(self.seed, BACKGROUND))
             self.add_node(BACKGROUND, traffic, profiled=False, listens=False)
-        loop = EventLoop(self._hosts, self._channel_factory(), bus.bitrate, until_ns, stop)
+        # The frame-bit counter read here, at each run: this module stays interpreted, so a
+        # replacement of it (a payload-independent bus in a test) holds with a compiled loop.
+        loop = EventLoop(
+            self._hosts, self._channel_factory(), bus.bitrate, until_ns, stop, count_frame_bits
+        )
         return loop.run()

@@ -107,8 +107,9 @@ def test_duplicated_and_lost_frames(drop: float, duplicate: float, sent: int) ->
 def _counting() -> Iterator[dict[str, int]]:
     """Count the event loop's arbitrations (frame-duration calls), heap pops and the last pop."""
     seen = {"arbitrations": 0, "pops": 0, "last_pop_ns": -1}
-    loop = vbus.event_loop
-    count_frame_bits, heappop = loop.count_frame_bits, loop.heappop
+    # The frame-bit counter is the one Simulation hands the loop; heappop the loop's own.
+    sim, loop = vbus.sim, vbus.event_loop
+    count_frame_bits, heappop = sim.count_frame_bits, loop.heappop
 
     def counted_bits(frame: Frame) -> int:
         seen["arbitrations"] += 1
@@ -120,14 +121,14 @@ def _counting() -> Iterator[dict[str, int]]:
         seen["last_pop_ns"] = entry[0]
         return entry
 
-    loop.count_frame_bits, loop.heappop = counted_bits, counted_pop  # type: ignore[assignment]
+    sim.count_frame_bits, loop.heappop = counted_bits, counted_pop  # type: ignore[assignment]
     try:
         yield seen
     finally:
-        loop.count_frame_bits, loop.heappop = count_frame_bits, heappop
+        sim.count_frame_bits, loop.heappop = count_frame_bits, heappop
 
 
-# Counted by replacing the loop module's functions: a compiled loop calls its own (tools/native).
+# Counted by replacing the loop module's heappop: a compiled loop calls its own (tools/native).
 # tests/tools/native compares the compiled loop's event counts with the interpreted one's.
 @pytest.mark.skipif(
     vbus.event_loop.__file__ is None or not vbus.event_loop.__file__.endswith(".py"),

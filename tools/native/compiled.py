@@ -37,6 +37,17 @@ COMPILED_MODULES = (
     "plant/vehicle.py",
     "plant/vehicle_fast.py",
     "vbus/frame_time.py",
+    "vbus/event_loop.py",
+    "vbus/result.py",
+    "ecu/node.py",
+    "ecu/supervision.py",
+    "ecu/status.py",
+    "plant/node.py",
+    "plant/sensors.py",
+    "plant/actuator.py",
+    "plant/driver.py",
+    "plant/hydraulics.py",
+    "dbc/schedule.py",
 )
 """Sources compiled, relative to the checkout (their imports stay interpreted)."""
 

@@ -23,7 +23,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-import vbus.event_loop
+import vbus.sim
 from dbc.frame import Frame
 from tools.campaign.cases import Case, Perturbation, RunRecord, run_sim, with_secoc
 from tools.common import presets
@@ -42,7 +42,7 @@ def payload_independent_bus(monkeypatch: pytest.MonkeyPatch) -> None:
         n = len(frame.data)
         return unstuffed_bits(n, frame.is_extended_id) + max_stuff_bits(n, frame.is_extended_id)
 
-    monkeypatch.setattr(vbus.event_loop, "count_frame_bits", worst_case_bits)
+    monkeypatch.setattr(vbus.sim, "count_frame_bits", worst_case_bits)
 
 
 @pytest.mark.usefixtures("payload_independent_bus")
