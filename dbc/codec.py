@@ -8,6 +8,7 @@ paths (:mod:`dbc.specialise`) and the general path, and that general path.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
@@ -66,6 +67,69 @@ _new_decoded: Callable[[str, dict[str, SignalValue], int | None], Decoded] = slo
 )
 
 
+class _Tables:
+    """A database's per-message tables and generated fast paths, shared by all its codecs.
+
+    Built on a database's first codec (:func:`_tables_of`), not per codec: construction and the
+    generation of the fast paths cost as much as a simulated stop's first milliseconds, and a
+    run builds a codec per node. Everything here is a pure function of the database, which is
+    read-only once loaded (:func:`dbc.load_database`).
+    """
+
+    def __init__(self, database: Database) -> None:
+        self.by_name: dict[str, Entry] = {}
+        # Standard and extended ids are different frames: one table each.
+        self.by_id: tuple[dict[int, Entry], dict[int, Entry]] = ({}, {})
+        # The generated per-message fast paths (dbc.specialise). Generated on a message's first
+        # use, not here: it costs as much as the rest of the construction, and many codecs
+        # (e.g. one to validate a timing profile's message names) never encode a frame.
+        self.fast_encode: dict[str, FastEncode] = {}
+        self.fast_decode: tuple[dict[int, FastDecode], dict[int, FastDecode]] = ({}, {})
+        for message in database.messages:
+            entry = entry_for(database, message)
+            self.by_name[message.name] = entry
+            self.by_id[bool(message.is_extended_frame)][message.frame_id] = entry
+            if entry.plan is not None:
+                self.fast_encode[entry.name] = partial(self._first_encode, entry)
+            if entry.decode_plan is not None:
+                by_id = self.fast_decode[entry.extended]
+                by_id[entry.frame_id] = partial(self._first_decode, entry)
+
+    def _first_encode(
+        self, entry: Entry, signals: Mapping[str, SignalValue], counter: int | None
+    ) -> Frame | None:
+        """Generate `entry`'s fast encode, put it in place of this stub, and run it."""
+        encode = encoder_for(entry)
+        if encode is None:
+            del self.fast_encode[entry.name]
+            return None
+        self.fast_encode[entry.name] = encode
+        return encode(signals, counter)
+
+    def _first_decode(self, entry: Entry, data: bytes) -> Decoded | None:
+        """Generate `entry`'s fast decode, put it in place of this stub, and run it."""
+        by_id = self.fast_decode[entry.extended]
+        decode = decoder_for(entry, _new_decoded)
+        if decode is None:
+            del by_id[entry.frame_id]
+            return None
+        by_id[entry.frame_id] = decode
+        result: Decoded | None = decode(data)
+        return result
+
+
+# Keyed by the database object (identity): a modified copy of a database gets its own tables.
+_TABLES: weakref.WeakKeyDictionary[Database, _Tables] = weakref.WeakKeyDictionary()
+
+
+def _tables_of(database: Database) -> _Tables:
+    """The shared tables of ``database``, built on its first codec."""
+    tables = _TABLES.get(database)
+    if tables is None:
+        tables = _TABLES[database] = _Tables(database)
+    return tables
+
+
 class Codec:
     """Strict encode/decode of the messages of a DBC, with E2E Profile 1.
 
@@ -77,45 +141,11 @@ class Codec:
 
     def __init__(self, database: Database | None = None) -> None:
         self.database = load_database() if database is None else database
-        self._by_name: dict[str, Entry] = {}
-        # Standard and extended ids are different frames: one table each.
-        self._by_id: tuple[dict[int, Entry], dict[int, Entry]] = ({}, {})
-        # The generated per-message fast paths (dbc.specialise). Generated on a message's first
-        # use, not here: it costs as much as the rest of the construction, and many codecs
-        # (e.g. one to validate a timing profile's message names) never encode a frame.
-        self._fast_encode: dict[str, FastEncode] = {}
-        self._fast_decode: tuple[dict[int, FastDecode], dict[int, FastDecode]] = ({}, {})
-        for message in self.database.messages:
-            entry = entry_for(self.database, message)
-            self._by_name[message.name] = entry
-            self._by_id[bool(message.is_extended_frame)][message.frame_id] = entry
-            if entry.plan is not None:
-                self._fast_encode[entry.name] = partial(self._first_encode, entry)
-            if entry.decode_plan is not None:
-                by_id = self._fast_decode[entry.extended]
-                by_id[entry.frame_id] = partial(self._first_decode, entry)
-
-    def _first_encode(
-        self, entry: Entry, signals: Mapping[str, SignalValue], counter: int | None
-    ) -> Frame | None:
-        """Generate `entry`'s fast encode, put it in place of this stub, and run it."""
-        encode = encoder_for(entry)
-        if encode is None:
-            del self._fast_encode[entry.name]
-            return None
-        self._fast_encode[entry.name] = encode
-        return encode(signals, counter)
-
-    def _first_decode(self, entry: Entry, data: bytes) -> Decoded | None:
-        """Generate `entry`'s fast decode, put it in place of this stub, and run it."""
-        by_id = self._fast_decode[entry.extended]
-        decode = decoder_for(entry, _new_decoded)
-        if decode is None:
-            del by_id[entry.frame_id]
-            return None
-        by_id[entry.frame_id] = decode
-        result: Decoded | None = decode(data)
-        return result
+        tables = _tables_of(self.database)
+        self._by_name = tables.by_name
+        self._by_id = tables.by_id
+        self._fast_encode = tables.fast_encode
+        self._fast_decode = tables.fast_decode
 
     def _lookup(self, name: str) -> Entry:
         try:
