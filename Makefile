@@ -30,7 +30,7 @@ $(STAMP): pyproject.toml | $(PY)
 # everything interpreted, and the loader never uses a build whose sources have changed since.
 COMPILED_SRC := plant/vehicle.py plant/vehicle_fast.py vbus/frame_time.py vbus/event_loop.py \
 	vbus/result.py ecu/node.py ecu/supervision.py ecu/status.py plant/node.py plant/sensors.py \
-	plant/actuator.py plant/driver.py plant/hydraulics.py dbc/schedule.py
+	plant/actuator.py plant/driver.py plant/hydraulics.py dbc/schedule.py dbc/e2e.py
 COMPILED := $(VENV)/.compiled
 
 $(COMPILED): $(COMPILED_SRC) tools/native/compiled.py tools/native/loader.py | $(STAMP)

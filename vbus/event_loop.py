@@ -9,7 +9,6 @@ docstring); :class:`vbus.sim.Simulation` checks the arguments of a run and build
 from collections import deque
 from collections.abc import Callable, Sequence
 from heapq import heappop, heappush
-from typing import NamedTuple
 
 from dbc import Frame
 
@@ -55,12 +54,15 @@ class Host:
         self.next_deadline_ns: Callable[[], int | None] = node.next_deadline_ns
 
 
-class Output(NamedTuple):
+class Output:
     """A frame a node output, on its way to the bus."""
 
-    frame: Frame
-    sender: Host
-    channel: "Channel"
+    __slots__ = ("channel", "frame", "sender")
+
+    def __init__(self, frame: Frame, sender: Host, channel: "Channel") -> None:
+        self.frame = frame
+        self.sender = sender
+        self.channel = channel
 
 
 class Channel:
@@ -96,22 +98,45 @@ class Channel:
 READY_ORDER, TICK_ORDER = 1, 2
 
 
-class FrameReady(NamedTuple):
+class Event:
+    """A heap event: ordered by time, then by kind (``order``), then by scheduling order.
+
+    A class of its own rather than a tuple: a compiled loop allocates and compares it natively.
+    """
+
+    __slots__ = ("at_ns", "order", "seq")
+
+    def __init__(self, at_ns: int, order: int, seq: int) -> None:
+        self.at_ns = at_ns
+        self.order = order
+        self.seq = seq
+
+    def __lt__(self, other: "Event") -> bool:
+        if self.at_ns != other.at_ns:
+            return self.at_ns < other.at_ns
+        if self.order != other.order:
+            return self.order < other.order
+        return self.seq < other.seq
+
+
+class FrameReady(Event):
     """Heap event: a delayed frame becomes ready for arbitration."""
 
-    at_ns: int
-    order: int  # READY_ORDER
-    seq: int
-    output: Output
+    __slots__ = ("output",)
+
+    def __init__(self, at_ns: int, seq: int, output: Output) -> None:
+        super().__init__(at_ns, READY_ORDER, seq)
+        self.output = output
 
 
-class Tick(NamedTuple):
+class Tick(Event):
     """Heap event: a node's deadline (stale if the node has moved it since)."""
 
-    at_ns: int
-    order: int  # TICK_ORDER
-    seq: int
-    host: Host
+    __slots__ = ("host",)
+
+    def __init__(self, at_ns: int, seq: int, host: Host) -> None:
+        super().__init__(at_ns, TICK_ORDER, seq)
+        self.host = host
 
 
 def arbitration_key(frame: Frame) -> int:
@@ -148,7 +173,7 @@ class EventLoop:
         self.until_ns = until_ns
         self.stop = stop
         self.now_ns = 0
-        self.heap: list[FrameReady | Tick] = []
+        self.heap: list[Event] = []
         self.seq = 0  # heap pushes: the scheduling order, and the count of heap events
         # Channels by arbitration_id << 1 | is_extended_id (an invalid id gets its own channel,
         # and its error from the first frame-time computation).
@@ -190,6 +215,7 @@ class EventLoop:
                 if isinstance(event, FrameReady):
                     self.enqueue(event.output)
                     continue  # no node was called
+                assert isinstance(event, Tick)
                 if not self.tick(event.host):
                     continue  # superseded by a later next_deadline_ns()
             else:
@@ -214,7 +240,8 @@ class EventLoop:
     def end_transmission(self) -> None:
         """The frame on the bus reaches every listener but its sender, which may answer."""
         assert self.on_bus is not None
-        frame, sender, channel = self.on_bus
+        output = self.on_bus
+        frame, sender, channel = output.frame, output.sender, output.channel
         self.on_bus = None
         now = self.now_ns = self.on_bus_end_ns
         start_ns = self.on_bus_start_ns
@@ -266,7 +293,7 @@ class EventLoop:
         """A tick of ``host`` at ``deadline_ns``; its earlier tick event, if any, goes stale."""
         host.scheduled = deadline_ns
         self.seq += 1
-        heappush(self.heap, Tick(deadline_ns, TICK_ORDER, self.seq, host))
+        heappush(self.heap, Tick(deadline_ns, self.seq, host))
 
     def channel_of(self, frame: Frame) -> Channel:
         """The per-id channel of ``frame``, made on its id's first frame."""
@@ -303,7 +330,7 @@ class EventLoop:
                     self.enqueue(output)
                 else:
                     self.seq += 1
-                    heappush(self.heap, FrameReady(ready_ns, READY_ORDER, self.seq, output))
+                    heappush(self.heap, FrameReady(ready_ns, self.seq, output))
 
     def enqueue(self, output: Output) -> None:
         """``output`` is ready: it joins its id's FIFO, and the next arbitration if idle."""

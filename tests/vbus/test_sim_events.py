@@ -118,7 +118,7 @@ def _counting() -> Iterator[dict[str, int]]:
     def counted_pop(heap: list[Any]) -> Any:
         entry = heappop(heap)
         seen["pops"] += 1
-        seen["last_pop_ns"] = entry[0]
+        seen["last_pop_ns"] = entry.at_ns
         return entry
 
     sim.count_frame_bits, loop.heappop = counted_bits, counted_pop  # type: ignore[assignment]

@@ -48,6 +48,7 @@ COMPILED_MODULES = (
     "plant/driver.py",
     "plant/hydraulics.py",
     "dbc/schedule.py",
+    "dbc/e2e.py",
 )
 """Sources compiled, relative to the checkout (their imports stay interpreted)."""
 
