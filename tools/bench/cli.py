@@ -11,6 +11,7 @@ import argparse
 import datetime
 import importlib
 import importlib.machinery
+import importlib.util
 import logging
 import os
 import platform
@@ -96,15 +97,31 @@ def machine() -> Machine:
     return Machine.from_json(data, "machine")
 
 
+# The core packages, whose modules tools/native may compile.
+_CORE_PACKAGES = ("dbc", "plant", "ecu", "vbus")
+
+
 def compiled_modules() -> list[str]:
-    """The hot modules this process imports compiled (``tools/native``; none: interpreted)."""
-    hot = ("plant.vehicle", "plant.vehicle_fast", "ecu.control.fbl", "ecu.control.pid",
-           "vbus.frame_time", "vbus.event_loop")  # fmt: skip
+    """The core modules this process imports compiled (``tools/native``; none: interpreted).
+
+    Asked of the import system module by module (the compiled build's finder answers first), so
+    the list is what runs, whatever the build compiled.
+    """
+    suffixes = tuple(importlib.machinery.EXTENSION_SUFFIXES)
     found = []
-    for name in hot:
-        origin = getattr(importlib.import_module(name), "__file__", None) or ""
-        if origin.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES)):
-            found.append(name)
+    for package in _CORE_PACKAGES:
+        spec = importlib.util.find_spec(package)
+        if spec is None or spec.origin is None:
+            continue
+        root = Path(spec.origin).parent
+        for path in sorted(root.rglob("*.py")):
+            parts = path.relative_to(root).with_suffix("").parts
+            if parts[-1] == "__init__" or parts[-1] == "__main__":
+                continue
+            name = ".".join((package, *parts))
+            module = importlib.util.find_spec(name)
+            if module is not None and (module.origin or "").endswith(suffixes):
+                found.append(name)
     return found
 
 

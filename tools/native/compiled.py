@@ -8,13 +8,22 @@ the ``.pth`` file that installs :mod:`tools.native.loader` at interpreter start.
 (no compiler, a module mypyc refuses) leaves no build: everything runs interpreted, as the
 reference always can (``BRAKE_INTERPRETED=1``). ``--remove`` deletes the build.
 
-Not compiled, and why (each was tried): ``vbus/sim`` (its argument checks must raise the
-bus's own errors, where a compiled signature raises a bare ``TypeError``), ``vbus/event_loop``
-(a test replaces its frame-bit counter, which a compiled loop calls natively), the
-controllers ``ecu/control/fbl`` and ``pid`` (a compiled dataclass loses its field annotations,
-from which ``brake-ecu --set`` takes each option's type), the nodes and ``ecu/model``
-(subclassed by interpreted tests, which a compiled class refuses). What the build pays:
-docs/BENCHMARKS.md.
+Compiled: the physics (``plant/vehicle``, its fast path ``plant/vehicle_fast``), the bus
+(``vbus/frame_time``, ``vbus/event_loop``, ``vbus/result``) and the two nodes with what they
+call for every frame (``ecu/node``, ``ecu/supervision``, ``ecu/status``, ``plant/node``,
+``plant/sensors``, ``plant/actuator``, ``plant/driver``, ``plant/hydraulics``,
+``dbc/schedule``, ``dbc/e2e``). The nodes allow interpreted subclasses (``mypyc_attr``: tests
+subclass them as wrong nodes); the event loop takes its frame-bit counter as an argument from
+``vbus/sim``, which stays interpreted: it checks a run's arguments, and must raise the bus's own
+errors where a compiled signature raises a bare ``TypeError``.
+
+Not compiled, and why: the controllers (``ecu/control/*``) and the models they call
+(``ecu/model``, ``ecu/reference``, ``ecu/estimation``): a compiled dataclass loses its field
+annotations (``Literal[...]`` and ``float | None`` become ``type``), from which ``brake-ecu
+--set`` takes each option's type; and they are the same work in the direct loop as on the bus,
+so compiling them would not make the CAN layer cheaper. ``dbc/codec``: its per-message
+encoders and decoders are Python generated at run time (``dbc/specialise``), which no build
+compiles; and it is subclassed by the bench's recorder. What the build pays: docs/BENCHMARKS.md.
 """
 
 from __future__ import annotations

@@ -144,3 +144,49 @@ def test_compiled_stops_give_the_interpreted_bits() -> None:
     assert compiled_file.startswith(str(loader.build_dir()))
     assert source_file == str(ROOT / "plant" / "vehicle.py")
     assert compiled_digest == source_digest
+
+
+_BUILT = loader.Manifest.read(loader.build_dir())
+_needs_build = pytest.mark.skipif(
+    _BUILT is None or not _BUILT.usable(),
+    reason="no usable compiled build in this interpreter (make builds it)",
+)
+
+
+@_needs_build
+def test_the_build_records_every_compiled_module_and_serves_each() -> None:
+    assert _BUILT is not None
+    assert sorted(_BUILT.sources) == sorted(map(compiled.module_name, compiled.COMPILED_MODULES))
+    modules = [compiled.module_name(s) for s in compiled.COMPILED_MODULES]
+    code = (
+        "import importlib, sys\nfor m in sys.argv[1:]:\n print(importlib.import_module(m).__file__)"
+    )
+    env = {k: v for k, v in os.environ.items() if k != loader.DISABLE_ENV}
+    done = subprocess.run(
+        [sys.executable, "-c", code, *modules], cwd=ROOT, env=env, capture_output=True,
+        text=True, check=True, timeout=120,
+    )  # fmt: skip
+    files = done.stdout.split()
+    assert len(files) == len(modules)
+    assert all(f.startswith(str(loader.build_dir())) for f in files), files
+
+
+@_needs_build
+@pytest.mark.parametrize("source", compiled.COMPILED_MODULES)
+def test_an_edit_of_any_compiled_source_turns_the_whole_build_off(
+    tmp_path: Path, source: str
+) -> None:
+    # The build's manifest with one source's recorded hash no longer that of its file: as if
+    # the file had been edited since the build.
+    raw = json.loads((loader.build_dir() / loader.MANIFEST).read_text())
+    module = compiled.module_name(source)
+    raw["sources"][module][1] = "0" * 64
+    for name, relative in raw["extensions"].items():  # the same extension files, by path
+        raw["extensions"][name] = str(loader.build_dir() / relative)
+    (tmp_path / loader.MANIFEST).write_text(json.dumps(raw))
+    edited = loader.Manifest.read(tmp_path)
+    assert edited is not None
+    assert edited.stale() == [module] and not edited.usable()
+    before = list(sys.meta_path)
+    assert loader.install(tmp_path) is None
+    assert sys.meta_path == before
