@@ -3,7 +3,9 @@
 ``python -m tools.native.compiled`` copies the core packages' sources into a temporary
 directory, compiles :data:`COMPILED_MODULES` there with mypyc (unchanged source), moves the
 extension modules to :func:`tools.native.loader.build_dir` (never beside a source file, where
-a stale one would shadow an edited source) with a manifest of the sources' hashes, and writes
+a stale one would shadow an edited source) with a manifest of the hashes of the compiled
+sources and of every other source of the core packages (mypyc compiled against their types),
+and writes
 the ``.pth`` file that installs :mod:`tools.native.loader` at interpreter start. Any failure
 (no compiler, a module mypyc refuses) leaves no build: everything runs interpreted, as the
 reference always can (``BRAKE_INTERPRETED=1``). ``--remove`` deletes the build.
@@ -145,6 +147,13 @@ def _install(root: Path, sources: Sequence[str], work: Path, staging: Path, suff
         # The hashes of the copies compiled: a source edited during the build is then stale.
         "sources": {module_name(s): [s, sha256_of(work / s)] for s in sources},
         "extensions": extensions,
+        # The rest of what mypyc read: the compiled code is specialised to its types.
+        "checked": {
+            str(path.relative_to(work)): sha256_of(path)
+            for package in _PACKAGES
+            for path in sorted((work / package).rglob("*.py"))
+            if str(path.relative_to(work)) not in sources
+        },
     }
     (staging / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
     staging.rename(build_dir())

@@ -2,7 +2,8 @@
 
 The build (:mod:`tools.native.compiled`) writes ``manifest.json`` beside the extension modules,
 outside the source tree: per compiled module its source file (relative to the checkout) and
-that file's SHA-256, and the group library the modules share. :func:`install` (run at
+that file's SHA-256, the group library the modules share, and the SHA-256 of every other
+source of the core packages, against whose types mypyc compiled them. :func:`install` (run at
 interpreter start by the ``.pth`` file of the build) reads it and, only if *every* recorded
 source still hashes to its recorded value, puts :class:`CompiledFinder` first on
 ``sys.meta_path``. All or nothing: compiled modules call each other natively, so a compiled
@@ -48,6 +49,9 @@ class Manifest:
     sources: dict[str, tuple[str, str]]  # module -> (source path relative to root, sha256)
     extensions: dict[str, str]  # module or group library -> extension path relative to build
     directory: Path  # the build directory
+    # Every other source the build type-checked the compiled ones against (path relative to
+    # root -> sha256): compiled code is specialised to their types, so an edit of one is stale.
+    checked: dict[str, str]
 
     @classmethod
     def read(cls, directory: Path) -> Manifest | None:
@@ -60,21 +64,27 @@ class Manifest:
                 {str(k): (str(v[0]), str(v[1])) for k, v in raw["sources"].items()},
                 {str(k): str(v) for k, v in raw["extensions"].items()},
                 directory,
+                {str(k): str(v) for k, v in raw["checked"].items()},
             )
         except (OSError, ValueError, KeyError, TypeError, IndexError):
             return None
 
     def stale(self) -> list[str]:
-        """The modules whose source is missing or no longer hashes to the recorded value."""
-        changed = []
-        for module, (source, digest) in self.sources.items():
-            path = self.root / source
-            try:
-                if sha256_of(path) != digest:
-                    changed.append(module)
-            except OSError:
-                changed.append(module)
+        """What changed since the build: the compiled modules whose source is missing or no
+        longer hashes to the recorded value, then the checked sources (by path) alike."""
+        changed = [
+            m for m, (source, digest) in self.sources.items() if self._edited(source, digest)
+        ]
+        changed += [
+            source for source, digest in self.checked.items() if self._edited(source, digest)
+        ]
         return changed
+
+    def _edited(self, source: str, digest: str) -> bool:
+        try:
+            return sha256_of(self.root / source) != digest
+        except OSError:
+            return True
 
     def usable(self) -> bool:
         """True if this interpreter can load the build and no source has changed since."""

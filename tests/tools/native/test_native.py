@@ -22,6 +22,8 @@ def _fake_build(tmp_path: Path, source_text: str) -> tuple[Path, Path]:
     (root / "pkg").mkdir(parents=True)
     source = root / "pkg" / "mod.py"
     source.write_text(source_text)
+    types = root / "pkg" / "types.py"  # a module it imports, checked by the build, not compiled
+    types.write_text("Y = 1\n")
     build = tmp_path / "build"
     (build / "pkg").mkdir(parents=True)
     (build / "pkg" / "mod.so").write_bytes(b"not loaded by these tests")
@@ -30,6 +32,7 @@ def _fake_build(tmp_path: Path, source_text: str) -> tuple[Path, Path]:
         "cache_tag": sys.implementation.cache_tag,
         "sources": {"pkg.mod": ["pkg/mod.py", loader.sha256_of(source)]},
         "extensions": {"pkg.mod": "pkg/mod.so"},
+        "checked": {"pkg/types.py": loader.sha256_of(types)},
     }
     (build / loader.MANIFEST).write_text(json.dumps(manifest))
     return source, build
@@ -53,6 +56,15 @@ def test_an_edited_source_wins(tmp_path: Path) -> None:
     before = list(sys.meta_path)
     assert loader.install(build) is None
     assert sys.meta_path == before
+
+
+def test_an_edited_checked_source_turns_the_build_off(tmp_path: Path) -> None:
+    source, build = _fake_build(tmp_path, "X = 1\n")
+    (source.parent / "types.py").write_text("Y = 2\n")
+    manifest = loader.Manifest.read(build)
+    assert manifest is not None
+    assert manifest.stale() == ["pkg/types.py"] and not manifest.usable()
+    assert loader.install(build) is None
 
 
 def test_a_deleted_source_or_another_interpreter_turns_the_build_off(tmp_path: Path) -> None:
@@ -88,6 +100,11 @@ def test_the_makefile_rebuilds_on_the_compiled_sources() -> None:
     match = re.search(r"^COMPILED_SRC\s*:=\s*(.+)$", text, re.MULTILINE)
     assert match is not None
     assert tuple(match.group(1).split()) == compiled.COMPILED_MODULES
+    # ... and on every other source of the core packages, which the loader checks too.
+    core = re.search(r"^CORE_SRC\s*:=\s*\$\(shell find (.+) -name '\*\.py'\)$", text, re.M)
+    assert core is not None and core.group(1).split() == ["dbc", "plant", "ecu", "vbus"]
+    rule = re.search(r"^\$\(COMPILED\):(.+)\|", text, re.MULTILINE)
+    assert rule is not None and {"$(COMPILED_SRC)", "$(CORE_SRC)"} <= set(rule.group(1).split())
 
 
 _DIGEST = """
@@ -157,6 +174,9 @@ _needs_build = pytest.mark.skipif(
 def test_the_build_records_every_compiled_module_and_serves_each() -> None:
     assert _BUILT is not None
     assert sorted(_BUILT.sources) == sorted(map(compiled.module_name, compiled.COMPILED_MODULES))
+    core = {str(p.relative_to(ROOT)) for pkg in ("dbc", "plant", "ecu", "vbus")
+            for p in (ROOT / pkg).rglob("*.py")}  # fmt: skip
+    assert set(_BUILT.checked) == core - set(compiled.COMPILED_MODULES)
     modules = [compiled.module_name(s) for s in compiled.COMPILED_MODULES]
     code = (
         "import importlib, sys\nfor m in sys.argv[1:]:\n print(importlib.import_module(m).__file__)"
