@@ -3,18 +3,29 @@
 ``python -m tools.native.compiled`` copies the core packages' sources into a temporary
 directory, compiles :data:`COMPILED_MODULES` there with mypyc (unchanged source), moves the
 extension modules to :func:`tools.native.loader.build_dir` (never beside a source file, where
-a stale one would shadow an edited source) with a manifest of the sources' hashes, and writes
+a stale one would shadow an edited source) with a manifest of the hashes of the compiled
+sources and of every other source of the core packages (mypyc compiled against their types),
+and writes
 the ``.pth`` file that installs :mod:`tools.native.loader` at interpreter start. Any failure
 (no compiler, a module mypyc refuses) leaves no build: everything runs interpreted, as the
 reference always can (``BRAKE_INTERPRETED=1``). ``--remove`` deletes the build.
 
-Not compiled, and why (each was tried): ``vbus/sim`` (its argument checks must raise the
-bus's own errors, where a compiled signature raises a bare ``TypeError``), ``vbus/event_loop``
-(a test replaces its frame-bit counter, which a compiled loop calls natively), the
-controllers ``ecu/control/fbl`` and ``pid`` (a compiled dataclass loses its field annotations,
-from which ``brake-ecu --set`` takes each option's type), the nodes and ``ecu/model``
-(subclassed by interpreted tests, which a compiled class refuses). What the build pays:
-docs/BENCHMARKS.md.
+Compiled: the physics (``plant/vehicle``, its fast path ``plant/vehicle_fast``), the bus
+(``vbus/frame_time``, ``vbus/event_loop``, ``vbus/result``) and the two nodes with what they
+call for every frame (``ecu/node``, ``ecu/supervision``, ``ecu/status``, ``plant/node``,
+``plant/sensors``, ``plant/actuator``, ``plant/driver``, ``plant/hydraulics``,
+``dbc/schedule``, ``dbc/e2e``). The nodes allow interpreted subclasses (``mypyc_attr``: tests
+subclass them as wrong nodes); the event loop takes its frame-bit counter as an argument from
+``vbus/sim``, which stays interpreted: it checks a run's arguments, and must raise the bus's own
+errors where a compiled signature raises a bare ``TypeError``.
+
+Not compiled, and why: the controllers (``ecu/control/*``) and the models they call
+(``ecu/model``, ``ecu/reference``, ``ecu/estimation``): a compiled dataclass loses its field
+annotations (``Literal[...]`` and ``float | None`` become ``type``), from which ``brake-ecu
+--set`` takes each option's type; and they are the same work in the direct loop as on the bus,
+so compiling them would not make the CAN layer cheaper. ``dbc/codec``: its per-message
+encoders and decoders are Python generated at run time (``dbc/specialise``), which no build
+compiles; and it is subclassed by the bench's recorder. What the build pays: docs/BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -37,6 +48,18 @@ COMPILED_MODULES = (
     "plant/vehicle.py",
     "plant/vehicle_fast.py",
     "vbus/frame_time.py",
+    "vbus/event_loop.py",
+    "vbus/result.py",
+    "ecu/node.py",
+    "ecu/supervision.py",
+    "ecu/status.py",
+    "plant/node.py",
+    "plant/sensors.py",
+    "plant/actuator.py",
+    "plant/driver.py",
+    "plant/hydraulics.py",
+    "dbc/schedule.py",
+    "dbc/e2e.py",
 )
 """Sources compiled, relative to the checkout (their imports stay interpreted)."""
 
@@ -124,6 +147,13 @@ def _install(root: Path, sources: Sequence[str], work: Path, staging: Path, suff
         # The hashes of the copies compiled: a source edited during the build is then stale.
         "sources": {module_name(s): [s, sha256_of(work / s)] for s in sources},
         "extensions": extensions,
+        # The rest of what mypyc read: the compiled code is specialised to its types.
+        "checked": {
+            str(path.relative_to(work)): sha256_of(path)
+            for package in _PACKAGES
+            for path in sorted((work / package).rglob("*.py"))
+            if str(path.relative_to(work)) not in sources
+        },
     }
     (staging / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
     staging.rename(build_dir())
