@@ -17,7 +17,7 @@ from typing import Literal
 
 Authority = Literal["conventional", "brake-by-wire"]
 AUTHORITIES: tuple[Authority, ...] = ("conventional", "brake-by-wire")
-"""The accepted values of :attr:`plant.node.PlantConfig.hydraulics_authority`."""
+"""The accepted values of :attr:`plant.config.PlantConfig.hydraulics_authority`."""
 
 
 def follows_command(authority: Authority, command_bar: float, driver_bar: float) -> bool:

@@ -1,6 +1,6 @@
 """The plant node's real-car options: tone-wheel sensor, accelerometer, valve hydraulics.
 
-Three choices of :class:`plant.node.PlantConfig`, each defaulting to the paper's idealisation:
+Three choices of :class:`plant.config.PlantConfig`, each defaulting to the paper's idealisation:
 
 - ``wheel_sensor``: ``"ideal"`` sends the true ω (quantised by the codec); ``"tone-wheel"``
   sends what an ABS wheel-speed interface measures (:mod:`plant.wheel_sensor`: 48-tooth ring,

@@ -295,7 +295,7 @@ class QuarterCar:
         """:meth:`advance` from its validated arguments, the pressure as its target torque.
 
         The plant node's per-event path: it checks its inputs once (a command is range-checked by
-        the codec, the step by :class:`plant.node.PlantConfig`) and keeps the target torque
+        the codec, the step by :class:`plant.config.PlantConfig`) and keeps the target torque
         of the held command, so each call skips the checks and ``target_torque_nm``.
         ``advance`` itself ends here: the same steps, the same bits.
         """

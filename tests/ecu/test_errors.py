@@ -7,12 +7,12 @@ from typing import Any, get_args
 
 import pytest
 
+from ecu.config import EcuConfig, StepDt, Trigger, VehicleSpeedSource
 from ecu.control.fbl import AntiWindup, FblController, FblPidController, Friction, Structure
 from ecu.control.pi import Feedforward, PiAntiWindup, PiController
 from ecu.control.pid import Discretisation, LeadLagPid
 from ecu.errors import ParameterError
 from ecu.model import NominalModel, SlipModel
-from ecu.node import EcuConfig, StepDt, Trigger, VehicleSpeedSource
 
 CHOICES: list[tuple[type, str, Any]] = [
     (NominalModel, "slip_model", SlipModel),

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from dbc.codec import Codec
 from dbc.frame import Frame
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
 from ecu.status import EcuState
 
 MS = 1_000_000

@@ -21,12 +21,14 @@ from dataclasses import dataclass, field
 from dbc.codec import Codec
 from dbc.frame import Frame
 from dbc.secoc import FreshnessTransmitter, SecOcContext
+from ecu.config import EcuConfig
 from ecu.control import Command, Measurement
-from ecu.node import EcuConfig, EcuNode
+from ecu.node import EcuNode
 from ecu.status import EcuState
 from ecu.supervision import Reason
+from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode
+from plant.node import PlantNode
 from tests.helpers.fuzz_frames import (
     PHASES,
     SECOC_PHASES,

@@ -38,8 +38,9 @@ from dbc.frame import Frame
 from ecu.node import EcuNode
 from ecu.status import EcuState
 from ecu.supervision import Reason
+from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode
+from plant.node import PlantNode
 from tests.helpers.fuzz_frames import GenuineSender, e2e_protect, forged_frame
 from tests.helpers.rx_reference import (
     MessageRules,

@@ -17,8 +17,9 @@ import pytest
 from dbc.codec import Codec
 from dbc.database import DBC_RESOURCE
 from dbc.frame import Frame
+from ecu.config import EcuConfig
 from ecu.errors import ParameterError
-from ecu.node import EcuConfig, EcuNode
+from ecu.node import EcuNode
 from ecu.status import EcuState
 from tests.nodes.nodekit import CODEC, MS, Recorder, brake_demand, wheel_speed
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from dbc.frame import Frame
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
 from ecu.status import EcuState, StatusEncoder
 from ecu.supervision import Reason
 from tests.nodes.nodekit import (

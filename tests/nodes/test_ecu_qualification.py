@@ -8,10 +8,11 @@ from dataclasses import replace
 import pytest
 
 from dbc.codec import Decoded
+from ecu.config import EcuConfig
 from ecu.control import Measurement, make_controller
 from ecu.control.fbl import FblState
 from ecu.errors import ParameterError
-from ecu.node import EcuConfig, EcuNode
+from ecu.node import EcuNode
 from ecu.reference import ReferenceModel
 from ecu.status import EcuState
 from ecu.supervision import Reason, RxSupervisor, SupervisionConfig

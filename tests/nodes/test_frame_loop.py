@@ -26,11 +26,13 @@ from typing import Any
 import cantools
 import pytest
 
+from ecu.config import EcuConfig
 from ecu.control import Command, Measurement, make_controller
-from ecu.node import EcuConfig, EcuNode
+from ecu.node import EcuNode
 from plant.actuator import ActuatorParams
+from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode
+from plant.node import PlantNode
 from plant.vehicle import QuarterCar
 from tests.helpers.frame_loop import SentFrame, run_stop
 from tests.nodes.nodekit import MS

@@ -29,10 +29,12 @@ import pytest
 from dbc.codec import Codec
 from dbc.errors import FrameError
 from dbc.frame import Frame
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
 from ecu.supervision import Reason
+from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode, TraceSample
+from plant.node import PlantNode, TraceSample
 from tests.helpers.frame_loop import SentFrame, run_frame_loop
 from tests.helpers.fuzz_frames import (
     ATTACK_KINDS,

@@ -14,7 +14,8 @@ import random
 
 import pytest
 
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
 from ecu.status import EcuState
 from tests.helpers.fuzz_frames import (
     bad_crc_frame,

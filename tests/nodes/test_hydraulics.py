@@ -35,12 +35,14 @@ from dataclasses import dataclass, field
 import pytest
 
 from dbc.frame import Frame
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
 from plant.actuator import ActuatorParams
+from plant.config import PlantConfig
 from plant.driver import DriverProfile, PanicStop, PressHoldRelease
 from plant.errors import ParameterError
 from plant.hydraulics import applied_pressure_bar
-from plant.node import PlantConfig, PlantNode, TraceSample
+from plant.node import PlantNode, TraceSample
 from tests.helpers.frame_loop import run_frame_loop
 from tests.nodes.nodekit import CODEC, MS, brake_demand, command, wheel_speed
 

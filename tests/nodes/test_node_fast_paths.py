@@ -16,10 +16,12 @@ import pytest
 from dbc.e2e import CounterStatus, counter_status
 from dbc.frame import Frame
 from dbc.schedule import next_due_ns
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
 from ecu.status import FAULT_BITS, EcuState, StatusEncoder
+from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode
+from plant.node import PlantNode
 from plant.sensors import SensorEncoder
 from tests.nodes.nodekit import CODEC, MS, Recorder, brake_demand, command, corrupt, wheel_speed
 

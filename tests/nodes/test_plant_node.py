@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode, TraceSample
+from plant.node import PlantNode, TraceSample
 from plant.vehicle import STOP_SPEED_M_S
 from tests.nodes.nodekit import CODEC, MS, command, corrupt
 

@@ -16,14 +16,16 @@ import pytest
 
 from dbc.codec import Codec
 from dbc.frame import Frame
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
 from ecu.status import EcuState
 from ecu.supervision import Reason
 from plant.accelerometer import AccelerometerParams
 from plant.actuator import ActuatorParams
+from plant.config import PlantConfig
 from plant.driver import PanicStop
 from plant.errors import ParameterError
-from plant.node import PlantConfig, PlantNode
+from plant.node import PlantNode
 from plant.params import VehicleParams
 from plant.valves import build_and_dump_rates_bar_s
 from plant.wheel_sensor import ToneWheelParams

@@ -12,10 +12,12 @@ import e2e.p01
 
 from dbc.frame import Frame
 from dbc.secoc import FreshnessTransmitter, SecOcContext
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
 from ecu.status import EcuState
 from ecu.supervision import Reason
-from plant.node import PlantConfig, PlantNode
+from plant.config import PlantConfig
+from plant.node import PlantNode
 from tests.nodes.nodekit import CODEC, MS, Recorder, brake_demand, command, wheel_speed
 
 KEY = bytes.fromhex("2b7e151628aed2a6abf7158809cf4f3c")

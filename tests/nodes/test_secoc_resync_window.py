@@ -21,8 +21,10 @@ from __future__ import annotations
 
 from dbc.frame import Frame
 from dbc.secoc import FreshnessTransmitter, SecOcContext, authenticator, reconstruct_freshness
-from ecu.node import EcuConfig, EcuNode
-from plant.node import PlantConfig, PlantNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
+from plant.config import PlantConfig
+from plant.node import PlantNode
 from tests.nodes.nodekit import CODEC, MS, Recorder, brake_demand, command, corrupt, wheel_speed
 
 KEY = bytes.fromhex("000102030405060708090a0b0c0d0e0f")

@@ -6,8 +6,9 @@ import random
 
 import pytest
 
+from ecu.config import EcuConfig
 from ecu.errors import EcuError
-from ecu.node import EcuConfig, EcuNode
+from ecu.node import EcuNode
 from tests.nodes.nodekit import MS, Recorder, brake_demand, wheel_speed
 
 PERIOD_NS = 10 * MS

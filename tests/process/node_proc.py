@@ -13,8 +13,10 @@ import sys
 
 from dbc.codec import Codec
 from dbc.frame import Frame
-from ecu.node import EcuConfig, EcuNode
-from plant.node import PlantConfig, PlantNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
+from plant.config import PlantConfig
+from plant.node import PlantNode
 from vbus.cli_common import add_bus_arguments, run_cli, run_node
 
 

@@ -7,7 +7,8 @@ import can
 
 from dbc.codec import Codec
 from dbc.frame import Frame
-from plant.node import PlantConfig, PlantNode, TraceSample
+from plant.config import PlantConfig
+from plant.node import PlantNode, TraceSample
 from tests.vbus.clocked_bus import OFFSET_NS
 from tests.vbus.test_runner_fake_clock import ScriptedBus
 from tests.vbus.wall_dummy_node import PingNode

@@ -16,7 +16,8 @@ import pytest
 
 import vbus.wall
 from dbc.codec import Codec
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
 from ecu.status import EcuState
 from tests.vbus.clocked_bus import OFFSET_NS, ClockedBus
 from tests.vbus.wall_dummy_node import PingNode

@@ -28,9 +28,11 @@ from types import FrameType
 import can
 
 from dbc.codec import Codec
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
+from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode
+from plant.node import PlantNode
 from vbus.busconfig import open_bus, resolve_bus_settings
 from vbus.clock import MonotonicClock
 from vbus.convert import to_message

@@ -28,9 +28,10 @@ from numpy.typing import NDArray
 
 from dbc.codec import Codec
 from dbc.secoc import SecOcContext
-from ecu.node import EcuConfig
+from ecu.config import EcuConfig
+from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode, TraceSample
+from plant.node import PlantNode, TraceSample
 from tools.campaign.inject import FAULT_KINDS, ContentFault, FaultInjector, FaultKind
 from tools.campaign.records import WallStats
 from tools.common.presets import MAX_RUN_S

@@ -28,10 +28,12 @@ from dbc import load_database
 from dbc.codec import Codec
 from dbc.schedule import cycle_time_ns
 from dbc.secoc import SecOcContext
+from ecu.config import EcuConfig
 from ecu.control import Measurement
-from ecu.node import EcuConfig, EcuNode
+from ecu.node import EcuNode
+from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantConfig, PlantNode, TraceSample
+from plant.node import PlantNode, TraceSample
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
 from tools.common import metrics
 from tools.common.direct_loop import SampleAndHold, run_direct_loop
@@ -150,7 +152,7 @@ def panic_stop_config(
 ) -> PlantConfig:
     """The plant of a panic stop of ``car`` (:data:`DRIVER_PRESSURE_BAR` from t = 0, the plant
     step :data:`PLANT_STEP_S`, ended after ``max_s``); ``options``: further
-    :class:`plant.node.PlantConfig` fields (start speed, hydraulics, timeouts)."""
+    :class:`plant.config.PlantConfig` fields (start speed, hydraulics, timeouts)."""
     return PlantConfig(
         vehicle=car.vehicle,
         actuator=car.actuator,
@@ -187,7 +189,7 @@ def stop_nodes(
 
 def stop_ecu_config(stop: Stop, **options: Any) -> EcuConfig:
     """Our ECU in ``stop``: its controller with its options and the stop's vehicle-speed
-    source; ``options``: further :class:`ecu.node.EcuConfig` fields (trigger, period,
+    source; ``options``: further :class:`ecu.config.EcuConfig` fields (trigger, period,
     timeouts).
 
     Raises

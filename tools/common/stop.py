@@ -15,8 +15,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ecu.config import StepDt
 from ecu.control import Controller, make_controller
-from ecu.node import StepDt
 from plant.actuator import ActuatorParams
 from plant.hydraulics import AUTHORITIES, Authority
 from plant.instruments import Hydraulics, VehicleSpeedSource, WheelSensor, option_problem
@@ -45,7 +45,7 @@ SLIP_CONTROLLERS = ("fbl", "fblpid")
 FRICTIONS = ("nominal", "estimated")
 """A slip controller's friction knowledge (:mod:`ecu.estimation`)."""
 STEP_DTS: tuple[StepDt, ...] = ("receive", "counter")
-"""The ECU's sources of the event step's dt (:class:`ecu.node.EcuConfig`)."""
+"""The ECU's sources of the event step's dt (:class:`ecu.config.EcuConfig`)."""
 _SET_BY_STOP = frozenset({"mu0", "lambda0", "kappa_per_s", "friction"})
 """Controller options a stop sets from its own fields (never in :attr:`Stop.options`)."""
 
@@ -99,7 +99,7 @@ class Stop:
         vehicle speed (``measured``, ``estimated``; both nodes alike) and the plant's
         hydraulics (``lag``, ``valves``). Node options: they need the nodes on a bus.
     step_dt
-        Where the ECU's event-triggered step takes its dt (:class:`ecu.node.EcuConfig`):
+        Where the ECU's event-triggered step takes its dt (:class:`ecu.config.EcuConfig`):
         ``receive`` (receive times) or ``counter`` (alive-counter delta × period); on the bus
         only, the direct loop's step is fixed.
     tyre
@@ -224,7 +224,7 @@ class Stop:
         return extra + self.ecu_mismatch.key
 
     def real_car_options(self) -> dict[str, Any]:
-        """The real-car fields of :class:`plant.node.PlantConfig` (the ECU's,
+        """The real-car fields of :class:`plant.config.PlantConfig` (the ECU's,
         ``vehicle_speed``, is set by :func:`tools.common.runs.stop_ecu_config`)."""
         return {
             "wheel_sensor": self.wheel_sensor,

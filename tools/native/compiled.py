@@ -19,7 +19,10 @@ subclass them as wrong nodes); the event loop takes its frame-bit counter as an 
 ``vbus/sim``, which stays interpreted: it checks a run's arguments, and must raise the bus's own
 errors where a compiled signature raises a bare ``TypeError``.
 
-Not compiled, and why: the controllers (``ecu/control/*``) and the models they call
+Not compiled, and why: the nodes' configurations (``ecu/config``, ``plant/config``): they are
+user input, and a wrongly typed option must meet their checks (a ``ParameterError`` naming it),
+where a compiled constructor raises a bare ``TypeError``; the nodes copy what they need when
+they are built, so reading them costs nothing per frame. The controllers (``ecu/control/*``) and the models they call
 (``ecu/model``, ``ecu/reference``, ``ecu/estimation``): a compiled dataclass loses its field
 annotations (``Literal[...]`` and ``float | None`` become ``type``), from which ``brake-ecu
 --set`` takes each option's type; and they are the same work in the direct loop as on the bus,

@@ -26,13 +26,14 @@ import typing
 from collections.abc import Sequence
 from typing import Any, Literal
 
+from ecu.config import EcuConfig, StepDt, Trigger, VehicleSpeedSource
 from ecu.control.calibration import CALIBRATED, CALIBRATIONS
 from ecu.control.factory import CONTROLLERS
 from ecu.control.fbl import AntiWindup, FblPidController, Friction, Structure
 from ecu.control.pi import PiController
 from ecu.control.pid import Discretisation, LeadLagPid
 from ecu.model import NominalModel, SlipModel
-from ecu.node import EcuConfig, EcuNode, StepDt, Trigger, VehicleSpeedSource
+from ecu.node import EcuNode
 from ecu.reference import ReferenceModel
 from tools.common.cli_args import (
     WHEEL_SPEED_PERIOD_MS,

@@ -33,11 +33,11 @@ from typing import Any
 
 from dbc.codec import Codec
 from plant.actuator import ActuatorParams
+from plant.config import PlantConfig
 from plant.driver import PanicStop
 from plant.hydraulics import AUTHORITIES
 from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from plant.limits import road_actuator_limited_stopping_distance_m, road_min_stopping_distance_m
-from plant.node import PlantConfig
 from plant.params import VehicleParams
 from plant.road import Road
 from plant.vehicle import STOP_SPEED_M_S

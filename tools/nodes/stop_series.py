@@ -19,7 +19,8 @@ from dbc.errors import FrameError
 from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns
 from dbc.secoc import SecOcContext
-from plant.node import PlantConfig, PlantNode, TraceSample
+from plant.config import PlantConfig
+from plant.node import PlantNode, TraceSample
 
 _MS = 1_000_000
 _S = 1_000_000_000

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from dbc.codec import Codec
-from ecu.node import EcuConfig
+from ecu.config import EcuConfig
 from tools.common.records import Absent
 from tools.study.records import (
     Quantiles,

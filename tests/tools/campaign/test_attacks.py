@@ -247,7 +247,8 @@ def test_a_secured_case_whose_frames_never_reached_the_receiver_is_not_refused()
     import numpy as np
 
     from dbc.codec import Codec
-    from plant.node import PlantConfig, PlantNode
+    from plant.config import PlantConfig
+    from plant.node import PlantNode
     from tools.campaign.attacks import AttackRun, judge
     from tools.campaign.cases import RunRecord
     from tools.campaign.inject import FaultInjector

@@ -5,9 +5,11 @@ from __future__ import annotations
 import pytest
 
 from dbc.codec import Codec
-from ecu.node import EcuConfig, EcuNode
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
 from ecu.status import EcuState
-from plant.node import PlantConfig, PlantNode
+from plant.config import PlantConfig
+from plant.node import PlantNode
 from tests.helpers.frame_loop import SentFrame, run_frame_loop
 from tools.campaign.inject import ContentFault, FaultInjector, SendImpairment
 from vbus.timing import MessageProfile

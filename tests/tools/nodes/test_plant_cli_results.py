@@ -19,7 +19,7 @@ import can
 import pytest
 
 from dbc.codec import Codec
-from plant.node import PlantConfig
+from plant.config import PlantConfig
 from tools.nodes import plant_cli
 
 MS = 1_000_000
