@@ -22,13 +22,14 @@ errors where a compiled signature raises a bare ``TypeError``.
 Not compiled, and why: the nodes' configurations (``ecu/config``, ``plant/config``): they are
 user input, and a wrongly typed option must meet their checks (a ``ParameterError`` naming it),
 where a compiled constructor raises a bare ``TypeError``; the nodes copy what they need when
-they are built, so reading them costs nothing per frame. The controllers (``ecu/control/*``) and the models they call
-(``ecu/model``, ``ecu/reference``, ``ecu/estimation``): a compiled dataclass loses its field
-annotations (``Literal[...]`` and ``float | None`` become ``type``), from which ``brake-ecu
---set`` takes each option's type; and they are the same work in the direct loop as on the bus,
-so compiling them would not make the CAN layer cheaper. ``dbc/codec``: its per-message
-encoders and decoders are Python generated at run time (``dbc/specialise``), which no build
-compiles; and it is subclassed by the bench's recorder. What the build pays: docs/BENCHMARKS.md.
+they are built, so reading them costs nothing per frame. The controllers (``ecu/control/*``) and
+the models they call (``ecu/model``, ``ecu/reference``, ``ecu/estimation``): a compiled
+dataclass loses its field annotations (``Literal[...]`` and ``float | None`` become ``type``),
+from which ``brake-ecu --set`` takes each option's type; and they are the same work in the
+direct loop as on the bus, so compiling them would not make the CAN layer cheaper.
+``dbc/codec``: its per-message encoders and decoders are Python generated at run time
+(``dbc/specialise``), which no build compiles; and it is subclassed by the bench's recorder.
+What the build pays: docs/BENCHMARKS.md.
 """
 
 from __future__ import annotations
