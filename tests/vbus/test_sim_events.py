@@ -5,8 +5,12 @@ tick, delayed frame ready, arbitration, transmission end); the instrumented one 
 arbitration (a frame-duration call) and each heap event as the loop does them.
 """
 
+import os
+import subprocess
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -128,12 +132,13 @@ def _counting() -> Iterator[dict[str, int]]:
         sim.count_frame_bits, loop.heappop = count_frame_bits, heappop
 
 
-# Counted by replacing the loop module's heappop: a compiled loop calls its own (tools/native).
-# tests/tools/native compares the compiled loop's event counts with the interpreted one's.
-@pytest.mark.skipif(
-    vbus.event_loop.__file__ is None or not vbus.event_loop.__file__.endswith(".py"),
-    reason="vbus.event_loop is compiled: counted interpreted (BRAKE_INTERPRETED=1)",
-)
+_LOOP_COMPILED = vbus.event_loop.__file__ is None or not vbus.event_loop.__file__.endswith(".py")
+
+
+# Counted by replacing the loop module's heappop: a compiled loop calls its own (tools/native),
+# so with the build on the count runs in an interpreted child (below); tests/tools/native
+# compares the compiled loop's event counts with the interpreted one's.
+@pytest.mark.skipif(_LOOP_COMPILED, reason="vbus.event_loop is compiled: counted in a child")
 @pytest.mark.parametrize("until_ns", [200 * MS, 200 * MS + 150 * US, 200 * MS + 370 * US])
 def test_events_equal_a_count_of_each_event(until_ns: int) -> None:
     # Delays, jitter, loss, bursts, duplicates and background load, ending anywhere.
@@ -151,3 +156,15 @@ def test_events_equal_a_count_of_each_event(until_ns: int) -> None:
     assert result.stopped == "until"
     assert sum(c.duplicated for c in result.counters.values()) > 0
     assert result.events == seen["arbitrations"] + len(result.log) + seen["pops"] - overdue
+
+
+@pytest.mark.skipif(not _LOOP_COMPILED, reason="vbus.event_loop is interpreted: counted above")
+def test_events_are_counted_interpreted_when_the_build_is_on() -> None:
+    env = dict(os.environ, BRAKE_INTERPRETED="1")
+    test = f"{__file__}::test_events_equal_a_count_of_each_event"
+    done = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", test],
+        cwd=Path(__file__).resolve().parents[2], env=env, capture_output=True, text=True,
+        check=False, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0 and "3 passed" in done.stdout, done.stdout[-3000:]
