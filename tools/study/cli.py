@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
+from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign.records import AttackRow
 from tools.campaign.runner import run_local
 from tools.common.output import make_output_dir
@@ -76,6 +77,26 @@ def build_parser() -> argparse.ArgumentParser:
         "dry from 80 km/h and icy from 40 km/h, fast actuator)",
     )
     p.add_argument("--stops", type=int, help="with --realtime: stops per case (2)")
+    # The real car of --realtime: brake-plant's flags (and brake-ecu's --vehicle-speed), for
+    # every case; unset: the ideal car of the paper (a row names the car only when not ideal).
+    p.add_argument(
+        "--wheel-sensor",
+        choices=WHEEL_SENSORS,
+        help="with --realtime: the plant's wheel-speed sensor (ideal; tone-wheel: a 48-tooth "
+        "tone wheel's edge timing)",
+    )
+    p.add_argument(
+        "--vehicle-speed",
+        choices=VEHICLE_SPEED_SOURCES,
+        help="with --realtime: plant and ECU measure the vehicle speed or the ECU estimates it "
+        "from the wheel speed and an accelerometer (measured)",
+    )
+    p.add_argument(
+        "--hydraulics",
+        choices=HYDRAULICS,
+        help="with --realtime: the plant's first-order actuator or the ABS modulator's "
+        "valves (lag)",
+    )
     p.add_argument(
         "--secoc",
         action="store_true",
@@ -94,6 +115,9 @@ _REALTIME_ONLY = {
     "bus_config": "--bus-config",
     "cases": "--cases",
     "stops": "--stops",
+    "wheel_sensor": "--wheel-sensor",
+    "vehicle_speed": "--vehicle-speed",
+    "hydraulics": "--hydraulics",
     "secoc_key": "--secoc-key",
 }
 _SIMULATED_ONLY = {

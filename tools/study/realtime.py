@@ -51,6 +51,7 @@ from typing import Any
 from dbc.codec import Codec
 from tools.common.output import make_output_dir
 from tools.common.presets import DRIVER_PRESSURE_BAR
+from tools.common.records import ABSENT
 from tools.common.stop import Stop
 from tools.study import report_realtime
 from tools.study.realtime_cases import (
@@ -61,7 +62,9 @@ from tools.study.realtime_cases import (
     WAIT_ECU_S,
     case_head,
     case_key,
+    on_car,
     parse_cases,
+    real_car_of,
     stop_metrics,
 )
 from tools.study.realtime_timing import (
@@ -132,35 +135,39 @@ def _stop_process(proc: subprocess.Popen[bytes], timeout_s: float = 10.0) -> int
         return None
 
 
-def run_real_case(
+def case_paths(case: Stop, logs: Path) -> dict[str, Path]:
+    """The files of a case's processes in ``logs``: CAN logs, the plant's results, outputs."""
+    stem = logs / case_key(case)
+    return {k: Path(f"{stem}_{k}") for k in ("plant.log", "ecu.log", "plant.json",
+                                              "plant.txt", "ecu.txt")}  # fmt: skip
+
+
+def case_commands(
     case: Stop,
     bus: Sequence[str],
     stops: int,
-    logs: Path,
+    paths: Mapping[str, Path],
     python: str = sys.executable,
     secoc: Sequence[str] = (),
-) -> RealRun:
-    """Run one case: ``python -m ecu`` in the background, ``python -m plant`` to the end.
+) -> tuple[list[str], list[str]]:
+    """The argv of a case's ECU and plant processes (:func:`run_real_case`).
 
-    stdout/stderr of both land in ``logs`` next to their CAN logs. ``secoc``: flags both
-    processes get (``--secoc-key FILE``: one key file, its freshness state shared).
+    The plant gets the case's wheel sensor, vehicle-speed source and hydraulics, the ECU the
+    same vehicle-speed source (both nodes measure or both estimate), as the simulated twin
+    configures them (:func:`tools.study.realtime_twin.twin_configs`).
 
     Raises
     ------
     RealtimeError
-        The plant wrote no results (its stderr's last line says why).
+        The case has no controller of ours.
     """
     if case.controller is None:
         raise RealtimeError(f"{case_key(case)}: the real-bus study runs our own ECU")
-    stem = logs / case_key(case)
-    paths = {k: Path(f"{stem}_{k}") for k in ("plant.log", "ecu.log", "plant.json",
-                                               "plant.txt", "ecu.txt")}  # fmt: skip
-    for p in paths.values():
-        p.unlink(missing_ok=True)
     ecu_cmd = [
         python, "-m", "ecu", *bus, "--controller", case.controller,
         "--mu0", f"{case.mu0:g}", "--lambda0", f"{case.lambda0:g}", "--kappa",
         f"{case.kappa:g}", "--timeout-factor", str(TIMEOUT_FACTOR),
+        "--vehicle-speed", case.vehicle_speed,
         "--log", str(paths["ecu.log"]), *secoc,
         "--duration-s", f"{WAIT_ECU_S + stops * (MAX_STOP_S + PAUSE_S) + 30.0:g}",
     ]  # fmt: skip
@@ -169,8 +176,37 @@ def run_real_case(
         "--actuator", case.actuator, "--stops", str(stops), "--pause-s", f"{PAUSE_S:g}",
         "--driver-pressure-bar", f"{DRIVER_PRESSURE_BAR:g}", "--max-stop-s", f"{MAX_STOP_S:g}",
         "--wait-ecu-s", f"{WAIT_ECU_S:g}", "--command-timeout-factor", str(TIMEOUT_FACTOR),
+        "--wheel-sensor", case.wheel_sensor, "--vehicle-speed", case.vehicle_speed,
+        "--hydraulics", case.hydraulics,
         "--log", str(paths["plant.log"]), "--results", str(paths["plant.json"]), *secoc,
     ]  # fmt: skip
+    return ecu_cmd, plant_cmd
+
+
+def run_real_case(
+    case: Stop,
+    bus: Sequence[str],
+    stops: int,
+    logs: Path,
+    python: str = sys.executable,
+    secoc: Sequence[str] = (),
+) -> RealRun:
+    """Run one case: ``python -m ecu`` in the background, ``python -m plant`` to the end
+    (:func:`case_commands`).
+
+    stdout/stderr of both land in ``logs`` next to their CAN logs. ``secoc``: flags both
+    processes get (``--secoc-key FILE``: one key file, its freshness state shared).
+
+    Raises
+    ------
+    RealtimeError
+        The case has no controller of ours; the plant wrote no results (its stderr's last
+        line says why).
+    """
+    paths = case_paths(case, logs)
+    ecu_cmd, plant_cmd = case_commands(case, bus, stops, paths, python, secoc)
+    for p in paths.values():
+        p.unlink(missing_ok=True)
     started = time.monotonic()
     with paths["ecu.txt"].open("wb") as ecu_out, paths["plant.txt"].open("wb") as plant_out:
         ecu = subprocess.Popen(ecu_cmd, stdout=ecu_out, stderr=subprocess.STDOUT,
@@ -312,7 +348,8 @@ def run(args: argparse.Namespace) -> int:
         A bad configuration, a bus that cannot be opened (``BusConfigError``), an ``--out``
         that cannot be made, a run without data.
     """
-    cases = parse_cases(args.cases)
+    cases = on_car(parse_cases(args.cases), *(getattr(args, dest, None) for dest in
+                   ("wheel_sensor", "vehicle_speed", "hydraulics")))  # fmt: skip
     stops = DEFAULT_STOPS if args.stops is None else args.stops
     if stops < 1:
         raise RealtimeError("--stops must be at least 1")
@@ -341,7 +378,9 @@ def run(args: argparse.Namespace) -> int:
         read_key(args.secoc_key)  # a bad key file is one line before any process starts
         secoc = ["--secoc-key", os.path.abspath(args.secoc_key)]
     started = time.monotonic()
-    print(f"brake-study --realtime: {len(cases)} case(s) x {stops} stop(s) on {interface} "
+    real_car = real_car_of(cases[0])  # the flags apply to every case alike
+    car = "" if real_car is ABSENT else f" on a real car ({report_realtime.car_text(real_car)})"
+    print(f"brake-study --realtime: {len(cases)} case(s) x {stops} stop(s){car} on {interface} "
           f"{args.channel or ''} -> {out}", file=sys.stderr)  # fmt: skip
     real: list[tuple[RealRun, list[RealtimeRun], dict[str, Any]]] = []
     for i, case in enumerate(cases, start=1):

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 
+from plant.instruments import Hydraulics, VehicleSpeedSource, WheelSensor
 from plant.limits import (
     actuator_limited_stopping_distance_m,
     min_stopping_distance_m,
@@ -20,9 +22,10 @@ from plant.limits import (
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
 from tools.common import metrics
 from tools.common.presets import ACTUATOR_TAU
+from tools.common.records import ABSENT, Absent
 from tools.common.stop import Stop
 from tools.study.realtime_timing import RealtimeError
-from tools.study.records import RealtimeHead, StopMetrics
+from tools.study.records import RealCar, RealtimeHead, StopMetrics
 from tools.study.rows import slip_reference, stop_fields
 
 TIMEOUT_FACTOR = 10
@@ -50,8 +53,10 @@ DEFAULT_SPEED_KMH = {"dry": 80.0, "icy": 40.0}
 
 
 def case_key(case: Stop) -> str:
-    """A file-name-safe name of a case."""
-    return case.key_part("controller", "road", "tau", "speed")
+    """A file-name-safe name of a case: controller, road, τ, speed, then the real-car options
+    that differ from the ideal car's (:attr:`tools.common.stop.Stop.real_car_suffix`; none on
+    the ideal car, whose keys stay what they were)."""
+    return case.key_part("controller", "road", "tau", "speed") + case.real_car_suffix
 
 
 def _case(controller: str, road: str, actuator: str, speed_kmh: float) -> Stop:
@@ -99,6 +104,41 @@ def parse_cases(text: str | None) -> list[Stop]:
     return cases
 
 
+def on_car(
+    cases: Sequence[Stop],
+    wheel_sensor: WheelSensor | None,
+    vehicle_speed: VehicleSpeedSource | None,
+    hydraulics: Hydraulics | None,
+) -> list[Stop]:
+    """``cases`` with the real-car options given (None: the case's own, the ideal car's):
+    ``--wheel-sensor``, ``--vehicle-speed``, ``--hydraulics`` of ``brake-study --realtime``.
+
+    Raises
+    ------
+    RealtimeError
+        A combination the nodes refuse (:func:`plant.instruments.option_problem`).
+    """
+    out = []
+    for case in cases:
+        try:
+            out.append(replace(
+                case,
+                wheel_sensor=case.wheel_sensor if wheel_sensor is None else wheel_sensor,
+                vehicle_speed=case.vehicle_speed if vehicle_speed is None else vehicle_speed,
+                hydraulics=case.hydraulics if hydraulics is None else hydraulics,
+            ))  # fmt: skip
+        except ValueError as exc:
+            raise RealtimeError(f"{case_key(case)}: {exc}") from None
+    return out
+
+
+def real_car_of(case: Stop) -> RealCar | Absent:
+    """The real-car options of a case for its rows; :data:`ABSENT` on the ideal car."""
+    if not case.real_car:
+        return ABSENT
+    return RealCar(case.wheel_sensor, case.vehicle_speed, case.hydraulics)
+
+
 def stop_metrics(
     case: Stop, trace: metrics.Trace, states: Sequence[State], car: QuarterCar
 ) -> StopMetrics:
@@ -111,7 +151,10 @@ def stop_metrics(
         metrics=run,
         impulse_residual=torque_impulse_residual(car, list(states)),
         limit_distance_m=limit_m,
-        actuator_limit_distance_m=actuator_limited_stopping_distance_m(
+        # the first-order lag's bound: behind the valves (another build law) it is none
+        actuator_limit_distance_m=None
+        if case.hydraulics == "valves"
+        else actuator_limited_stopping_distance_m(
             case.mu0, car.vehicle, car.actuator, v0, STOP_SPEED_M_S
         ),
         limit_ratio=run.stopping_distance_m / limit_m,
@@ -135,4 +178,5 @@ def case_head(case: Stop, group: str, key_suffix: str) -> RealtimeHead:
         variant=f"default-{case.controller}",
         **stop_fields(case),
         speed_kmh=case.speed_kmh,
+        real_car=real_car_of(case),
     )

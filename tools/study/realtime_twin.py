@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from dbc.codec import Codec
+from ecu.config import EcuConfig
+from plant.config import PlantConfig
 from plant.node import TraceSample
 from plant.vehicle import State
 from tools.common import metrics
@@ -218,22 +220,34 @@ def skipped_share(pooled: Mapping[str, Any]) -> SkippedSlots:
     return SkippedSlots(skipped=skipped, slots=slots, fraction=skipped / slots if slots else 0.0)
 
 
-def simulate_case(
-    case: Stop, profile: TimingProfile, log_path: Path, codec: Codec
-) -> tuple[metrics.Trace, list[State], StopEnd, dict[str, Any]]:
-    """One stop of ``case`` on the simulated bus under ``profile``; the log goes to
-    ``log_path``. Returns the plant's 1 ms trace, its states, the stop's end and frame counts."""
-    car = case.car()
-    samples: list[TraceSample] = []
+def twin_configs(case: Stop, wheel_speed_period_ns: int | None) -> tuple[PlantConfig, EcuConfig]:
+    """The simulated plant and ECU of ``case``, as its processes run on the real bus
+    (:func:`tools.study.realtime.case_commands`): the plant's panic stop at the case's start
+    speed with its hydraulics authority, wheel sensor, vehicle-speed source and hydraulics,
+    the ECU event-triggered with the same vehicle-speed source; both with the study's
+    timeouts."""
     plant_config = panic_stop_config(
-        car,
-        profile.message("WHEEL_SPEED").period_ns,
+        case.car(),
+        wheel_speed_period_ns,
         max_s=MAX_STOP_S,
         initial_speed_m_s=case.speed_m_s,
         hydraulics_authority=case.hydraulics_authority,
         command_timeout_factor=TIMEOUT_FACTOR,
+        **case.real_car_options(),
     )
     ecu_config = stop_ecu_config(case, trigger="event", timeout_factor=TIMEOUT_FACTOR)
+    return plant_config, ecu_config
+
+
+def simulate_case(
+    case: Stop, profile: TimingProfile, log_path: Path, codec: Codec
+) -> tuple[metrics.Trace, list[State], StopEnd, dict[str, Any]]:
+    """One stop of ``case`` on the simulated bus under ``profile`` (:func:`twin_configs`); the
+    log goes to ``log_path``. Returns the plant's 1 ms trace, its states, the stop's end and
+    frame counts."""
+    car = case.car()
+    samples: list[TraceSample] = []
+    plant_config, ecu_config = twin_configs(case, profile.message("WHEEL_SPEED").period_ns)
     plant, ecu = stop_nodes(plant_config, ecu_config, codec, trace=samples.append)
     sim = stop_simulation(profile, codec, plant, ecu, ecu_processing_ns=profile.ecu.processing_ns)
     result = run_stop(sim, plant, max_s=MAX_STOP_S, log_path=log_path)

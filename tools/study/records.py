@@ -218,7 +218,9 @@ class StopMetrics(Record):
     metrics: Annotated[RunMetrics, INLINE]  #: the trace's metrics
     impulse_residual: float  #: relative residual of the torque impulse identity [-]
     limit_distance_m: float  #: closed-form shortest stop at μ0 with drag [m]
-    actuator_limit_distance_m: float  #: the same behind the actuator's τ [m]
+    #: the same behind the actuator's τ [m]; null behind the valve hydraulics, whose build law
+    #: is not the first-order lag's (no bound is claimed)
+    actuator_limit_distance_m: float | None
     limit_ratio: float  #: stopping_distance_m ÷ limit_distance_m [-]
 
 
@@ -294,11 +296,22 @@ class FrameCounts(Record):
 
 
 @dataclass(frozen=True, slots=True)
+class RealCar(Record):
+    """The real-car options a real-bus case ran with (:class:`tools.common.stop.Stop`)."""
+
+    wheel_sensor: str  #: the plant's wheel-speed sensor: ideal or tone-wheel
+    vehicle_speed: str  #: plant and ECU: measured or estimated vehicle speed
+    hydraulics: str  #: the plant's hydraulics: lag (first-order actuator) or valves
+
+
+@dataclass(frozen=True, slots=True)
 class RealtimeHead(Record):
     """The case part of a real-bus row (tools.study.realtime_cases.case_head)."""
 
     key: str  #: <case>_<timing name>[_stop<n>]
-    case: str  #: the real-bus case (controller, road, actuator, speed)
+    #: the real-bus case (controller, road, actuator, speed, then the real-car options
+    #: that are not the ideal car's: _ws-<sensor>, _v-<source>, _hyd-<hydraulics>)
+    case: str
     group: str  #: realtime (a real stop) or realtime-sim (its simulated twin)
     controller: str  #: the ECU's controller
     variant: str  #: default-<controller>
@@ -309,6 +322,9 @@ class RealtimeHead(Record):
     kappa: float  #: κ [1/s]
     tau_s: float  #: actuator time constant τ [s]
     speed_kmh: float  #: start speed [km/h]
+    #: brake-study --realtime on a real car: the nodes' wheel sensor (ideal, tone-wheel),
+    #: vehicle speed (measured, estimated) and hydraulics (lag, valves); absent: the ideal car
+    real_car: RealCar | Absent = ABSENT
 
 
 @dataclass(frozen=True, slots=True)

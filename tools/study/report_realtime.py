@@ -14,9 +14,10 @@ from typing import Any
 
 from dbc.codec import Codec
 from ecu.config import EcuConfig
-from tools.common.records import Absent
+from tools.common.records import ABSENT, Absent
 from tools.study.records import (
     Quantiles,
+    RealCar,
     RealtimeMeta,
     RealtimeRun,
     RealtimeSimRun,
@@ -43,9 +44,16 @@ def _g(x: float) -> str:
     return f"{x:.3g}"
 
 
+def car_text(car: RealCar) -> str:
+    """The real-car options of a case in words."""
+    return (f"{car.wheel_sensor} wheel sensor, {car.vehicle_speed} vehicle speed, "
+            f"{car.hydraulics} hydraulics")  # fmt: skip
+
+
 def _case(row: Row) -> str:
     h = row.head
-    return f"{h.controller.upper()} {h.road} τ={h.tau_s:g} s {h.speed_kmh:g} km/h"
+    label = f"{h.controller.upper()} {h.road} τ={h.tau_s:g} s {h.speed_kmh:g} km/h"
+    return label if h.real_car is ABSENT else f"{label} ({car_text(h.real_car)})"
 
 
 TIMING_HEAD = [

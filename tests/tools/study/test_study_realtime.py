@@ -13,10 +13,12 @@ import pytest
 from dbc.codec import Codec
 from dbc.frame import Frame
 from tests.helpers.loop_logs import Entry, LoopDelays, add_sample, wheel_speed, write_log
+from tools.common.records import ABSENT
+from tools.common.stop import Stop
 from tools.study import cli as study
 from tools.study import realtime as study_realtime
 from tools.study.realtime import splice_section
-from tools.study.realtime_cases import DEFAULT_CASES, parse_cases
+from tools.study.realtime_cases import DEFAULT_CASES, case_head, on_car, parse_cases
 from tools.study.realtime_timing import (
     Record,
     match_delays,
@@ -27,7 +29,7 @@ from tools.study.realtime_timing import (
     stop_windows,
     timing_of_window,
 )
-from tools.study.realtime_twin import measured_profile
+from tools.study.realtime_twin import measured_profile, twin_configs
 from vbus.presets import profile_from_dict
 
 MS = 1_000_000
@@ -203,6 +205,10 @@ def test_an_in_process_interface_is_refused(
     [
         (["--cases", "fbl:dry"], "--cases"),
         (["--stops", "1"], "--stops"),
+        (
+            ["--wheel-sensor", "tone-wheel", "--hydraulics", "valves"],
+            "--wheel-sensor, --hydraulics",
+        ),
         (["-i", "socketcan", "-c", "vcan0"], "-i/--interface, -c/--channel"),
         (["-b", "500000"], "-b/--bitrate"),
         (["--bus-config", "can.ini"], "--bus-config"),
@@ -242,3 +248,54 @@ def test_the_shared_bus_flags_reach_the_ecu_and_plant_processes() -> None:
             "f.ini",
         )
     assert study_realtime.bus_flags(study.build_parser().parse_args(["--realtime"])) == []
+
+
+REAL_CAR = [
+    "--wheel-sensor",
+    "tone-wheel",
+    "--vehicle-speed",
+    "estimated",
+    "--hydraulics",
+    "valves",
+]
+
+
+def _car_cases(argv: list[str]) -> list[Stop]:
+    args = study.build_parser().parse_args(["--realtime", "--cases", "fbl:dry,fblpid:icy", *argv])
+    return on_car(parse_cases(args.cases), args.wheel_sensor, args.vehicle_speed, args.hydraulics)
+
+
+@pytest.mark.parametrize("argv", [[], REAL_CAR, ["--vehicle-speed", "estimated"]])
+def test_the_car_flags_reach_both_processes_and_the_twin_alike(
+    tmp_path: Path, argv: list[str]
+) -> None:
+    """What brake-plant and brake-ecu parse from their argv is what the twin's plant and ECU
+    are configured with, for every case; a flag not given keeps the ideal car's value."""
+    from tools.nodes import ecu_cli, plant_cli
+
+    given = dict(zip(argv[::2], argv[1::2], strict=True))
+    expected = {
+        "wheel_sensor": given.get("--wheel-sensor", "ideal"),
+        "vehicle_speed": given.get("--vehicle-speed", "measured"),
+        "hydraulics": given.get("--hydraulics", "lag"),
+    }
+    for case in _car_cases(argv):
+        paths = study_realtime.case_paths(case, tmp_path)
+        ecu_cmd, plant_cmd = study_realtime.case_commands(case, [], 2, paths, python="py")
+        assert ecu_cmd[:3] == ["py", "-m", "ecu"] and plant_cmd[:3] == ["py", "-m", "plant"]
+        plant_args = plant_cli.build_parser().parse_args(plant_cmd[3:])
+        ecu_args = ecu_cli.build_parser().parse_args(ecu_cmd[3:])
+        plant_config, ecu_config = twin_configs(case, T)
+        for name, value in expected.items():
+            assert getattr(plant_args, name) == getattr(plant_config, name) == value
+        assert ecu_args.vehicle_speed == ecu_config.vehicle_speed == expected["vehicle_speed"]
+        # the row names the car only when it is not the ideal one; the ideal keys stay as before
+        head = case_head(case, "realtime", "x")
+        base = f"{case.controller}_{case.road}_tau0.03_{case.speed_kmh:g}kmh"
+        if argv:
+            assert head.real_car != ABSENT
+            assert {k: getattr(head.real_car, k) for k in expected} == expected
+            assert head.case.startswith(base + "_") and head.case == base + case.real_car_suffix
+        else:
+            assert head.real_car is ABSENT and head.case == base
+            assert "real_car" not in head.to_json()
