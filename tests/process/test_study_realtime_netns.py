@@ -4,6 +4,11 @@ A tiny case set (FBL on dry from 80 km/h, FBL+PID on ice from 20 km/h, one stop 
 report's "Real bus" section and the results.json rows exist, and the measured figures sit in
 bands that hold on a loaded 2-core host (percentiles, never maxima; docs/BENCHMARKS.md: median
 round trip on udp_multicast 0.15-0.22 ms, p99 about 1 ms, stalls of 50-160 ms in long runs).
+
+Then one case on the real car (tone wheel, estimated vehicle speed, valves): FBL, as the
+process tiers' real-car run (tests/process/real_car.py), because FBL+PID behind the valves
+winds up through a lock and its distance follows the host's timing on a real bus; FBL's
+stays within the band of that run around its simulated twin.
 """
 
 from __future__ import annotations
@@ -16,12 +21,15 @@ from typing import Any
 import jsonschema
 import pytest
 
+from dbc.codec import Codec
 from plant.actuator import ActuatorParams
 from tests.helpers.netns import private_netns
 from tests.helpers.results_docs import schema_path
 from tests.process.procs import PY, ROOT
+from tests.process.real_car import BAND
 from tools.common.records_schema import SCHEMA_DIALECT
 from tools.study.realtime import realtime_rows
+from tools.study.realtime_timing import read_records
 
 pytestmark = [pytest.mark.netns, pytest.mark.slow]
 
@@ -29,10 +37,21 @@ CASES = "fbl:dry,fblpid:icy:fast:20"
 MS = 1e-3
 
 
-def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Path) -> None:
-    out = tmp_path / "study"
+REAL_CAR = [
+    "--wheel-sensor",
+    "tone-wheel",
+    "--vehicle-speed",
+    "estimated",
+    "--hydraulics",
+    "valves",
+]
+
+
+def _run_study(out: Path, cases: str, *extra: str) -> list[dict[str, Any]]:
+    """Run ``brake-study --realtime`` in a private namespace; check the report's section and
+    every real-bus row against its record and the committed JSON Schema; return the rows."""
     args = [PY, "-m", "tools.study.cli", "--realtime", "-i", "udp_multicast", "-c", "239.74.163.2",
-            "--out", str(out), "--cases", CASES, "--stops", "1"]  # fmt: skip
+            "--out", str(out), "--cases", cases, "--stops", "1", *extra]  # fmt: skip
     with private_netns("rtstudy") as ns:
         proc = ns.popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         _stdout, stderr = proc.communicate(timeout=100)
@@ -41,9 +60,6 @@ def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Pat
     assert "## Real bus" in report and "### Measured timing" in report
     doc = json.loads((out / "results.json").read_text(encoding="utf-8"))
     runs: list[dict[str, Any]] = doc["runs"]
-    real = [r for r in runs if r["timing"]["name"] == "realtime-udp_multicast"]
-    sims = [r for r in runs if r["timing"]["name"] == "sim-measured-udp_multicast"]
-    assert len(real) == 2 and len(sims) == 2
     # Every real-bus row reads as its record, which writes the row's own text again, and the
     # rows and the bus's section match their definitions in the committed JSON Schema.
     rows = [r for r in runs if r["group"] in ("realtime", "realtime-sim")]
@@ -57,6 +73,16 @@ def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Pat
     for row in rows:
         validate(row, "RealtimeRun" if row["group"] == "realtime" else "RealtimeSimRun")
     validate(doc["realtime"], "RealtimeMeta")
+    return rows
+
+
+def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Path) -> None:
+    out = tmp_path / "study"
+    rows = _run_study(out, CASES)
+    real = [r for r in rows if r["timing"]["name"] == "realtime-udp_multicast"]
+    sims = [r for r in rows if r["timing"]["name"] == "sim-measured-udp_multicast"]
+    assert len(real) == 2 and len(sims) == 2
+    assert all("real_car" not in r for r in rows)  # the ideal car: rows as before the option
     assert {r["case"] for r in real} == {r["case"] for r in sims}
     for row in real:
         t = row["measured_timing"]
@@ -88,3 +114,35 @@ def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Pat
         assert sim["timing"]["profile"]["messages"]["WHEEL_SPEED"]["period_ns"] > 0
         assert "plant_state_metrics" in sim
     assert len(list((out / "logs" / "realtime").glob("*_plant.log"))) == 2
+
+
+def test_realtime_study_on_the_real_car(tmp_path: Path) -> None:
+    out = tmp_path / "study"
+    rows = _run_study(out, "fbl:dry", *REAL_CAR)
+    car = {"wheel_sensor": "tone-wheel", "vehicle_speed": "estimated", "hydraulics": "valves"}
+    assert len(rows) == 2 and all(r["real_car"] == car for r in rows)
+    (real,) = [r for r in rows if r["group"] == "realtime"]
+    (sim,) = [r for r in rows if r["group"] == "realtime-sim"]
+    assert (
+        real["case"] == sim["case"] == "fbl_dry_tau0.03_80kmh_ws-tone-wheel_v-estimated_hyd-valves"
+    )
+    # Both processes ran the real car: the plant's own results say so, the plant sent the
+    # accelerometer on LONG_ACCEL and the ECU its estimate on ECU_SPEED_ESTIMATE.
+    logs = out / "logs" / "realtime"
+    settings = json.loads((logs / f"{real['case']}_plant.json").read_text())["settings"]
+    assert {k: settings[k] for k in car} == car
+    codec = Codec()
+    plant_sent = {r.name for r in read_records(logs / f"{real['case']}_plant.log", codec)
+                  if not r.is_rx}  # fmt: skip
+    ecu_sent = {r.name for r in read_records(logs / f"{real['case']}_ecu.log", codec)
+                if not r.is_rx}  # fmt: skip
+    assert "LONG_ACCEL" in plant_sent and "ECU_SPEED_ESTIMATE" in ecu_sent
+    # Behind the valves the first-order lag's bound is none; the closed-form limit still is.
+    assert real["actuator_limit_distance_m"] is None and sim["actuator_limit_distance_m"] is None
+    assert real["stopped"] and sim["stopped"]
+    assert real["limit_distance_m"] <= real["stopping_distance_m"]
+    ratio = real["stopping_distance_m"] / sim["stopping_distance_m"]
+    assert BAND[0] <= ratio <= BAND[1], (real["stopping_distance_m"], sim["stopping_distance_m"])
+    assert "wheel sensor tone-wheel, vehicle speed estimated, hydraulics valves" in (
+        out / "report.md"
+    ).read_text(encoding="utf-8")

@@ -1,7 +1,8 @@
 """``brake-study --realtime``: the key cases with the ECU as a separate process on a real bus.
 
-For each case (controller, road, actuator, start speed) this process starts ``python -m ecu``
-and then ``python -m plant --stops N`` on the given python-can bus, each with ``--log``. The
+For each case (controller, road, actuator, start speed, and the car: wheel sensor, vehicle
+speed, hydraulics) this process starts ``python -m ecu`` and then ``python -m plant --stops N``
+on the given python-can bus, each with ``--log`` (:func:`case_commands`). The
 plant's log holds its own frames stamped as sent and the ECU's stamped as received (kernel
 time), the ECU's log the reverse, all on this host's ``CLOCK_REALTIME``. From the two logs:
 

@@ -1,10 +1,11 @@
 """The cases of the real-bus study (``brake-study --realtime``) and the rows they share.
 
 A case is a :class:`tools.common.stop.Stop`: a controller on a road behind an actuator from a
-start speed (:func:`parse_cases` for ``--cases``, named by :func:`case_key`); the real stops
-(:mod:`tools.study.realtime`) and their simulated twin (:mod:`tools.study.realtime_twin`) run
-it with the same timeouts and pauses and make their rows with :func:`case_head` and
-:func:`stop_metrics`.
+start speed (:func:`parse_cases` for ``--cases``), on the ideal or a real car (:func:`on_car`
+for ``--wheel-sensor``, ``--vehicle-speed``, ``--hydraulics``), named by :func:`case_key`; the
+real stops (:mod:`tools.study.realtime`) and their simulated twin
+(:mod:`tools.study.realtime_twin`) run it with the same timeouts and pauses and make their rows
+with :func:`case_head` and :func:`stop_metrics`.
 """
 
 from __future__ import annotations

@@ -46,8 +46,8 @@ def _g(x: float) -> str:
 
 def car_text(car: RealCar) -> str:
     """The real-car options of a case in words."""
-    return (f"{car.wheel_sensor} wheel sensor, {car.vehicle_speed} vehicle speed, "
-            f"{car.hydraulics} hydraulics")  # fmt: skip
+    return (f"wheel sensor {car.wheel_sensor}, vehicle speed {car.vehicle_speed}, "
+            f"hydraulics {car.hydraulics}")  # fmt: skip
 
 
 def _case(row: Row) -> str:
