@@ -34,10 +34,12 @@ from tests.process.simref import simulated_stop_m
 from tools.common.runs import speed_estimate_errors
 from vbus.result import LoggedFrame
 
-PLANT_FLAGS = [
-    "--road", "dry", "--speed-kmh", "80", "--command-timeout-factor", "10",
+CAR_FLAGS = [
     "--wheel-sensor", "tone-wheel", "--vehicle-speed", "estimated", "--hydraulics", "valves",
 ]  # fmt: skip
+"""The real car's flags: brake-plant's (brake-ecu takes --vehicle-speed alike), also
+``brake-study --realtime``'s."""
+PLANT_FLAGS = ["--road", "dry", "--speed-kmh", "80", "--command-timeout-factor", "10", *CAR_FLAGS]
 ECU_FLAGS = ["--controller", "fbl", "--timeout-factor", "10", "--vehicle-speed", "estimated"]
 BAND = (0.97, 1.4)
 MAX_RMS_M_S, MAX_WORST_M_S = 0.3, 1.0

@@ -26,7 +26,7 @@ from plant.actuator import ActuatorParams
 from tests.helpers.netns import private_netns
 from tests.helpers.results_docs import schema_path
 from tests.process.procs import PY, ROOT
-from tests.process.real_car import BAND
+from tests.process.real_car import BAND, CAR_FLAGS
 from tools.common.records_schema import SCHEMA_DIALECT
 from tools.study.realtime import realtime_rows
 from tools.study.realtime_timing import read_records
@@ -35,16 +35,6 @@ pytestmark = [pytest.mark.netns, pytest.mark.slow]
 
 CASES = "fbl:dry,fblpid:icy:fast:20"
 MS = 1e-3
-
-
-REAL_CAR = [
-    "--wheel-sensor",
-    "tone-wheel",
-    "--vehicle-speed",
-    "estimated",
-    "--hydraulics",
-    "valves",
-]
 
 
 def _run_study(out: Path, cases: str, *extra: str) -> list[dict[str, Any]]:
@@ -118,7 +108,7 @@ def test_realtime_study_writes_real_bus_rows_beside_simulated_ones(tmp_path: Pat
 
 def test_realtime_study_on_the_real_car(tmp_path: Path) -> None:
     out = tmp_path / "study"
-    rows = _run_study(out, "fbl:dry", *REAL_CAR)
+    rows = _run_study(out, "fbl:dry", *CAR_FLAGS)
     car = {"wheel_sensor": "tone-wheel", "vehicle_speed": "estimated", "hydraulics": "valves"}
     assert len(rows) == 2 and all(r["real_car"] == car for r in rows)
     (real,) = [r for r in rows if r["group"] == "realtime"]

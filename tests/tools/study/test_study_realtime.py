@@ -13,6 +13,7 @@ import pytest
 from dbc.codec import Codec
 from dbc.frame import Frame
 from tests.helpers.loop_logs import Entry, LoopDelays, add_sample, wheel_speed, write_log
+from tests.process.real_car import CAR_FLAGS
 from tools.common.records import ABSENT
 from tools.common.stop import Stop
 from tools.study import cli as study
@@ -250,22 +251,12 @@ def test_the_shared_bus_flags_reach_the_ecu_and_plant_processes() -> None:
     assert study_realtime.bus_flags(study.build_parser().parse_args(["--realtime"])) == []
 
 
-REAL_CAR = [
-    "--wheel-sensor",
-    "tone-wheel",
-    "--vehicle-speed",
-    "estimated",
-    "--hydraulics",
-    "valves",
-]
-
-
 def _car_cases(argv: list[str]) -> list[Stop]:
     args = study.build_parser().parse_args(["--realtime", "--cases", "fbl:dry,fblpid:icy", *argv])
     return on_car(parse_cases(args.cases), args.wheel_sensor, args.vehicle_speed, args.hydraulics)
 
 
-@pytest.mark.parametrize("argv", [[], REAL_CAR, ["--vehicle-speed", "estimated"]])
+@pytest.mark.parametrize("argv", [[], CAR_FLAGS, ["--vehicle-speed", "estimated"]])
 def test_the_car_flags_reach_both_processes_and_the_twin_alike(
     tmp_path: Path, argv: list[str]
 ) -> None:
