@@ -18,6 +18,7 @@ from tools.common.records import ABSENT, Absent
 from tools.study.records import (
     Quantiles,
     RealCar,
+    RealtimeHead,
     RealtimeMeta,
     RealtimeRun,
     RealtimeSimRun,
@@ -51,8 +52,16 @@ def car_text(car: RealCar) -> str:
 
 
 def _case(row: Row) -> str:
-    h = row.head
-    label = f"{h.controller.upper()} {h.road} τ={h.tau_s:g} s {h.speed_kmh:g} km/h"
+    return case_label(row.head)
+
+
+def case_label(h: RealtimeHead) -> str:
+    """A case in words: controller, road, the lag's τ (not behind the valves), start speed and
+    the real car's options when it is not the ideal one."""
+    # Behind the valves the first-order lag, and so its τ, takes no part in the run.
+    valves = h.real_car is not ABSENT and h.real_car.hydraulics == "valves"
+    actuator = "" if valves else f" τ={h.tau_s:g} s"
+    label = f"{h.controller.upper()} {h.road}{actuator} {h.speed_kmh:g} km/h"
     return label if h.real_car is ABSENT else f"{label} ({car_text(h.real_car)})"
 
 

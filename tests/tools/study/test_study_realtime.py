@@ -18,6 +18,7 @@ from tools.common.records import ABSENT
 from tools.common.stop import Stop
 from tools.study import cli as study
 from tools.study import realtime as study_realtime
+from tools.study import report_realtime
 from tools.study.realtime import splice_section
 from tools.study.realtime_cases import DEFAULT_CASES, case_head, on_car, parse_cases
 from tools.study.realtime_timing import (
@@ -290,3 +291,7 @@ def test_the_car_flags_reach_both_processes_and_the_twin_alike(
         else:
             assert head.real_car is ABSENT and head.case == base
             assert "real_car" not in head.to_json()
+        # the report gives the lag's τ only where the lag runs
+        label = report_realtime.case_label(head)
+        assert ("τ=0.03 s" in label) == (expected["hydraulics"] == "lag"), label
+        assert ("valves" in label) == (expected["hydraulics"] == "valves"), label
