@@ -64,6 +64,7 @@ from tools.study.realtime_cases import (
     case_head,
     case_key,
     on_car,
+    own_controller,
     parse_cases,
     real_car_of,
     stop_metrics,
@@ -155,17 +156,11 @@ def case_commands(
 
     The plant gets the case's wheel sensor, vehicle-speed source and hydraulics, the ECU the
     same vehicle-speed source (both nodes measure or both estimate), as the simulated twin
-    configures them (:func:`tools.study.realtime_twin.twin_configs`).
-
-    Raises
-    ------
-    RealtimeError
-        The case has no controller of ours.
+    configures them (:func:`tools.study.realtime_twin.twin_configs`). A case without our
+    controller raises :class:`RealtimeError` (:func:`~tools.study.realtime_cases.own_controller`).
     """
-    if case.controller is None:
-        raise RealtimeError(f"{case_key(case)}: the real-bus study runs our own ECU")
     ecu_cmd = [
-        python, "-m", "ecu", *bus, "--controller", case.controller,
+        python, "-m", "ecu", *bus, "--controller", own_controller(case),
         "--mu0", f"{case.mu0:g}", "--lambda0", f"{case.lambda0:g}", "--kappa",
         f"{case.kappa:g}", "--timeout-factor", str(TIMEOUT_FACTOR),
         "--vehicle-speed", case.vehicle_speed,

@@ -162,8 +162,8 @@ def stop_metrics(
     )
 
 
-def case_head(case: Stop, group: str, key_suffix: str) -> RealtimeHead:
-    """The case part of a real-bus row of ``group``, keyed ``<case>_<key_suffix>``.
+def own_controller(case: Stop) -> str:
+    """The case's controller: the real-bus study runs our own ECU.
 
     Raises
     ------
@@ -172,11 +172,17 @@ def case_head(case: Stop, group: str, key_suffix: str) -> RealtimeHead:
     """
     if case.controller is None:
         raise RealtimeError(f"{case_key(case)}: the real-bus study runs our own ECU")
+    return case.controller
+
+
+def case_head(case: Stop, group: str, key_suffix: str) -> RealtimeHead:
+    """The case part of a real-bus row of ``group``, keyed ``<case>_<key_suffix>``
+    (:func:`own_controller` raises for a case without our controller)."""
     return RealtimeHead(
         key=f"{case_key(case)}_{key_suffix}",
         case=case_key(case),
         group=group,
-        variant=f"default-{case.controller}",
+        variant=f"default-{own_controller(case)}",
         **stop_fields(case),
         speed_kmh=case.speed_kmh,
         real_car=real_car_of(case),
