@@ -309,41 +309,49 @@ def speed_estimate_errors(
 ) -> tuple[float, float, int] | None:
     """RMS and worst |error| [m/s] of the ECU's logged speed estimate, and the sample count.
 
-    Each valid ``ECU_SPEED_ESTIMATE.ReferenceSpeed`` is compared with the
-    ``PLANT_STATE.TrueVehicleSpeed`` nearest to it in time (with both on the default
-    schedule, the one of the ``WHEEL_SPEED`` tick the estimate was computed from), if that
-    is at most ``max_gap_ns`` away (default: ``PLANT_STATE``'s DBC cycle time; an estimate
-    with no ground truth near it, as while brake-plant stands parked between stops, is left
-    out). None when no estimate could be compared (the ECU measured the vehicle speed). Both
-    signals are in their DBC resolutions (0.01 m/s), so an exact estimate shows errors up to
-    one quantum.
+    Each valid ``ECU_SPEED_ESTIMATE.ReferenceSpeed`` is compared with the ground truth of the
+    sample it was computed from: the latest ``WHEEL_SPEED`` logged before it, and the
+    ``PLANT_STATE.TrueVehicleSpeed`` nearest to that sample, which the plant sends in the same
+    tick, if at most ``max_gap_ns`` from it (default: half ``PLANT_STATE``'s DBC cycle time).
+    An estimate with no such ground truth is left out: one computed while brake-plant stands
+    parked between stops, also the last one before a stop starts, whose stop's first
+    ``PLANT_STATE`` a real bus can log within a cycle of it. None when no estimate could be
+    compared (the ECU measured the vehicle speed). Both signals are in their DBC resolutions
+    (0.01 m/s), so an exact estimate shows errors up to one quantum.
     """
-    gap_ns = cycle_time_ns(codec, "PLANT_STATE", None) if max_gap_ns is None else max_gap_ns
+    gap_ns = cycle_time_ns(codec, "PLANT_STATE", None) // 2 if max_gap_ns is None else max_gap_ns
     estimate_id = codec.frame_id("ECU_SPEED_ESTIMATE")
     truth_id = codec.frame_id("PLANT_STATE")
+    sample_id = codec.frame_id("WHEEL_SPEED")
     truth: list[tuple[int, float]] = []
     estimates: list[tuple[int, float]] = []
+    sample_times: list[int] = []
     for entry in log:
         ident = entry.frame.arbitration_id
         if ident == truth_id:
             speed = codec.decode(entry.frame).signals["TrueVehicleSpeed"]
             truth.append((entry.time_ns, float(speed)))
+        elif ident == sample_id:
+            sample_times.append(entry.time_ns)
         elif ident == estimate_id:
             signals = codec.decode(entry.frame).signals
             if signals["ReferenceSpeedValid"] == 1:
                 estimates.append((entry.time_ns, float(signals["ReferenceSpeed"])))
-    if not estimates or not truth:
+    if not estimates or not truth or not sample_times:
         return None
     times = np.array([t for t, _ in truth], dtype=np.int64)
     speeds = np.array([v for _, v in truth])
-    at = np.array([t for t, _ in estimates], dtype=np.int64)
+    samples = np.array(sample_times, dtype=np.int64)
+    source_index = np.searchsorted(samples, [t for t, _ in estimates], side="right") - 1
+    computed = source_index >= 0  # an estimate logged before any sample has no source
+    at = samples[np.maximum(source_index, 0)]
     right = np.clip(np.searchsorted(times, at), 1, len(times) - 1) if len(times) > 1 else None
     if right is None:
         nearest = np.zeros(len(at), dtype=np.int64)
     else:
         left = right - 1
         nearest = np.where(at - times[left] <= times[right] - at, left, right)
-    near = np.abs(times[nearest] - at) <= gap_ns
+    near = computed & (np.abs(times[nearest] - at) <= gap_ns)
     if not near.any():
         return None
     errors = (np.array([v for _, v in estimates]) - speeds[nearest])[near]
