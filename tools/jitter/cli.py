@@ -211,13 +211,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--fault-share", type=probability, default=0.2, help="share of faults (--sample)"
     )
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=1,
+        help="seed of the cases' bus timing and faults and of --sample's draw (1); the same "
+        "seed gives the same results",
+    )
     p.add_argument("--criteria", metavar="FILE", help="TOML/JSON overriding the criteria")
     p.add_argument("--print-criteria", action="store_true", help="print the criteria and exit")
     p.add_argument("--workers", type=positive_int, default=1, help="local processes (sim target)")
     p.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address (sim target)")
     p.add_argument("--out", metavar="DIR", help="write results.json and passmap.png here")
-    p.add_argument("--no-figure", action="store_true")
+    p.add_argument("--no-figure", action="store_true", help="with --out: skip passmap.png")
     p.add_argument(
         "--max-s", type=positive_float, default=30.0, help="bus target: per-case limit, s"
     )
