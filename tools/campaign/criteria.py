@@ -101,7 +101,10 @@ def load_criteria(path: str | Path | None) -> Criteria:
     unknown = sorted(set(data) - known)
     if unknown:
         raise CriteriaError(f"{p}: unknown criteria: {', '.join(unknown)}")
-    return Criteria(**data)
+    try:
+        return Criteria(**data)
+    except CriteriaError as exc:  # a bad value: name the file, as for an unknown key
+        raise CriteriaError(f"{p}: {exc}") from None
 
 
 def limit_distance_m(case: Case) -> float:
