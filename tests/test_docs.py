@@ -296,7 +296,8 @@ def test_every_repository_path_the_pages_cite_exists() -> None:
 
 # A plain clone has nothing outside it: no sibling checkout, no tracker, no private notes.
 OUTSIDE = re.compile(
-    r"\.\./shared|MEASURED\.md|shared workspace|outside this repository|\bissue \d+|(?<![\w&])#\d+\b",
+    r"\.\./shared|MEASURED\.md|shared workspace|outside this repository"
+    r"|\bissue \d+|(?<![\w&])#\d+\b",
     re.I,
 )
 
