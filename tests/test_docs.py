@@ -214,6 +214,8 @@ def test_readme_layout_table_lists_every_tools_folder() -> None:
         m.group(1) for row in _table_rows(layout) for m in re.finditer(r"`tools/(\w+)/`", row[0])
     }
     assert listed == _tools_folders()
+    tests = {p.name for p in (ROOT / "tests").iterdir() if p.is_dir() and p.name[0].isalpha()}
+    assert set(re.findall(r"`tests/(\w+)/", layout)) == tests
 
 
 def test_interfaces_lists_the_modules_of_each_feature() -> None:
@@ -339,3 +341,43 @@ def test_readme_mismatched_mu0_distances_are_what_a_simulated_stop_gives() -> No
         simulated_stop_m(plant, [*dry_model, "--friction", "estimated"]),
     ]
     assert [f"{d:.1f}" for d in distances] == list(quoted.groups())
+
+
+def _design() -> str:
+    return " ".join(_text("docs/DESIGN.md").split())
+
+
+def test_design_valve_rates_are_the_modulators() -> None:
+    from plant.valves import HydraulicsParams, build_and_dump_rates_bar_s
+
+    quoted = re.search(
+        r"full 120 bar step builds at (\d+) bar/s and dumps at (\d+) bar/s", _design()
+    )
+    assert quoted is not None, "the sentence with the valve rates moved"
+    build, dump = build_and_dump_rates_bar_s(HydraulicsParams(), 120.0)
+    assert [f"{build:.0f}", f"{dump:.0f}"] == list(quoted.groups())
+    readme = " ".join(_text("README.md").split())
+    assert f"build {build:.0f} bar/s, dump {dump:.0f} bar/s" in readme
+
+
+def test_design_instability_speeds_are_the_sampled_loops() -> None:
+    import tools.study.control_facts as facts
+
+    quoted = re.search(
+        r"unstable \(ρ > 1\) below ([\d.]+)/([\d.]+)/([\d.]+) m/s on dry and "
+        r"([\d.]+)/([\d.]+)/≥ (\d+) m/s on ice at T = 5/10/20 ms, stable at 1 ms; behind "
+        r"τ = 0.3 s only on ice at 20 ms below ([\d.]+) m/s",
+        _design(),
+    )
+    assert quoted is not None, "the sentence with the instability speeds moved"
+    *dry, ice5, ice10, ice20, slow = quoted.groups()
+
+    def below(road: str, tau_s: float, period_s: float) -> float | None:
+        return facts.instability_speed(facts.LoopCase("fblpid", road, tau_s, period_s))
+
+    assert [f"{below('dry', 0.03, t / 1000):.1f}" for t in (5, 10, 20)] == dry
+    assert [f"{below('icy', 0.03, t / 1000):.1f}" for t in (5, 10)] == [ice5, ice10]
+    assert below("icy", 0.03, 0.02) == facts.V_HIGH_M_S >= float(ice20)  # the scan's top
+    assert below("dry", 0.03, 0.001) is None and below("icy", 0.03, 0.001) is None
+    assert f"{below('icy', 0.3, 0.02):.1f}" == slow
+    assert below("dry", 0.3, 0.02) is None
