@@ -12,6 +12,7 @@ taken from there). About 4 minutes on 2 cores (132 stops).
 
 from __future__ import annotations
 
+import argparse
 import itertools
 import math
 import sys
@@ -44,7 +45,11 @@ def criterion(rows: Sequence[dict[str, Any]]) -> float:
     return sum(r["limit_ratio"] + LOCK_WEIGHT * r["lock_fraction"] for r in rows) / len(rows)
 
 
-def _run(job: tuple[str, str, float, str, tuple[tuple[str, Any], ...]]) -> dict[str, Any]:
+Job = tuple[str, str, float, str, tuple[tuple[str, Any], ...]]
+"""(actuator, controller, its τ, road, options): one stop of the search."""
+
+
+def _run(job: Job) -> dict[str, Any]:
     actuator, controller, tau, road, options = job
     # The valves are searched on the valve plant itself (their lag τ only caps the PI's gain).
     hydraulics: Hydraulics = "valves" if actuator == "valves" else "lag"
@@ -78,14 +83,32 @@ def grid_points(controller: str, actuator: str) -> list[tuple[tuple[str, Any], .
             for values in itertools.product(*grid.values())]  # fmt: skip
 
 
+def grid_jobs() -> list[Job]:
+    """Every stop of the search: each actuator, baseline and grid point on each of ROADS."""
+    return [
+        (actuator, controller, tau, road, point)
+        for actuator, tau in ACTUATOR_TAU_S.items()
+        for controller in GRIDS
+        for point in grid_points(controller, actuator)
+        for road in ROADS
+    ]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (no options: the grids are the module's, the table is the code's)."""
+    return argparse.ArgumentParser(
+        prog="python -m tools.study.calibrate",
+        description="The grid search behind ecu.control.calibration: the PI and rule-based "
+        "ECUs on the fast brake and on the valves, dry, icy and dry-ice stops on can-10ms; "
+        f"prints J per grid point and the argmin ({len(grid_jobs())} stops, minutes on 2 "
+        "workers).",
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the grids (2 workers) and print them with their argmin."""
-    del argv
-    jobs = []
-    for actuator, tau in ACTUATOR_TAU_S.items():
-        for controller in GRIDS:
-            for point in grid_points(controller, actuator):
-                jobs += [(actuator, controller, tau, road, point) for road in ROADS]
+    build_parser().parse_args(argv)
+    jobs = grid_jobs()
     with ProcessPoolExecutor(2) as pool:
         results = list(pool.map(_run, jobs))
     by_point: dict[tuple[str, str, tuple[tuple[str, Any], ...]], list[dict[str, Any]]] = {}
@@ -96,7 +119,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         j = criterion(rows)
         parts = " ".join(f"{r['limit_ratio']:.4f}/{r['lock_fraction']:.3f}" for r in rows)
         print(
-            f"{actuator:6s} {controller:4s} {dict(point)} J={j:.4f} (dry, icy ratio/lock {parts})"
+            f"{actuator:6s} {controller:4s} {dict(point)} J={j:.4f} "
+            f"({', '.join(ROADS)} ratio/lock {parts})"
         )
         if j < best.get((actuator, controller), (math.inf, {}))[0]:
             best[(actuator, controller)] = (j, dict(point))
