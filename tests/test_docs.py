@@ -90,11 +90,19 @@ def _spans(page: str) -> Iterator[tuple[int, str]]:
 
 
 def _commands(line: str) -> Iterator[list[str]]:
-    """The simple commands of a shell line (pipelines, lists, ``$(...)`` taken apart)."""
+    """The simple commands of a shell line (pipelines, lists, ``$(...)`` taken apart, without
+    their redirections)."""
     lexer = shlex.shlex(line, posix=True, punctuation_chars=True)
     lexer.whitespace_split = True
     words: list[str] = []
+    redirect = False
     for token in lexer:
+        if redirect:  # the file of a redirection is no argument
+            redirect = False
+            continue
+        if token in ("<", ">", ">>"):
+            redirect = True
+            continue
         if token and set(token) <= set("|&;()"):
             yield words
             words = []
@@ -127,6 +135,31 @@ def test_every_command_in_a_shell_block_parses() -> None:
                     pytest.fail(f"{page}:{number}: {tool} {shlex.join(argv)} does not parse")
                 checked += 1
     assert checked >= 15  # the pages show that many; fewer means this reader broke
+
+
+def _cantools_parser(subcommand: str) -> argparse.ArgumentParser:
+    """cantools' own parser of one subcommand (each is a module with ``add_subparser``)."""
+    parser = argparse.ArgumentParser(prog="cantools")
+    subparsers = parser.add_subparsers(dest="subcommand", required=True)
+    importlib.import_module(f"cantools.subparsers.{subcommand}").add_subparser(subparsers)
+    return parser
+
+
+def test_every_cantools_command_in_a_shell_block_parses() -> None:
+    # The README's ways to read our logs: cantools' flags have changed between its versions
+    # (monitor's -b is the bit rate now, the interface is -i), so check them with its parser.
+    checked = 0
+    for page in ALL_PAGES:
+        for number, line in _shell_lines(page):
+            for words in _commands(line):
+                if words[:3] != ["python", "-m", "cantools"]:
+                    continue
+                try:
+                    _cantools_parser(words[3]).parse_args(words[3:])
+                except SystemExit:
+                    pytest.fail(f"{page}:{number}: {shlex.join(words)} does not parse")
+                checked += 1
+    assert checked >= 4
 
 
 def test_every_flag_given_to_a_command_is_one_of_its_own() -> None:
