@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
 import re
 import shlex
 from collections.abc import Callable, Iterator
@@ -305,6 +306,40 @@ def test_every_dotted_name_the_pages_cite_exists() -> None:
         if not re.search(r"\.(?:log|json|dbc|py|md|toml)$", name) and not _resolves(name)
     ]
     assert not missing, "\n".join(missing)
+
+
+def _named(dotted: str) -> Callable[..., object]:
+    module, _, name = dotted.rpartition(".")
+    return getattr(importlib.import_module(module), name)
+
+
+def test_every_signature_the_pages_give_has_those_parameters() -> None:
+    # `tools.campaign.cases.Case(key, stop, perturbation, seed)`: each named parameter exists,
+    # and every parameter without a default is named (a new required one shows up here).
+    packages = "tools|ecu|plant|vbus|dbc"
+    wrong = []
+    for page in PAGES:
+        for number, span in _spans(page):
+            call = re.fullmatch(rf"((?:{packages})(?:\.\w+)+)\(([^()]*)\)(?: -> .*)?", span, re.S)
+            if call is None:
+                continue
+            target = _named(call.group(1))
+            params = inspect.signature(target).parameters
+            named = {
+                re.split(r"[:=]", item)[0].strip()
+                for item in call.group(2).split(",")
+                if item.strip() and not item.strip().startswith("*")
+            }
+            required = {
+                n
+                for n, p in params.items()
+                if p.default is p.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+            }
+            if not named <= set(params) or not required <= named:
+                wrong.append(
+                    f"{page}:{number}: {span} vs {call.group(1)}{inspect.signature(target)}"
+                )
+    assert not wrong, "\n".join(wrong)
 
 
 def test_every_repository_path_the_pages_cite_exists() -> None:
