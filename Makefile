@@ -8,7 +8,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-dev
 OUT    ?= out/study
 
-.PHONY: study test lint bench schema jitter clean help
+.PHONY: study test lint bench schema clean help
 
 help:
 	@echo "make study   run the chattering study (simulated time), report in $(OUT)/"
