@@ -30,6 +30,7 @@ from dataclasses import fields
 from pathlib import Path
 from typing import cast
 
+from ecu.control.factory import CONTROLLERS
 from plant.hydraulics import AUTHORITIES
 from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign import attacks as attack_suite
@@ -174,7 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
         f"or estimated; default: {_OUR_ECU.friction}",
     )
     p.add_argument(
-        "--controller", help=f"our ECU's controller (sim target); default: {_OUR_ECU.controller}"
+        "--controller",
+        choices=sorted(CONTROLLERS),
+        help=f"our ECU's controller (sim target); default: {_OUR_ECU.controller}",
     )
     p.add_argument("--periods", type=_floats, default=list(DEFAULT_PERIODS_MS),
                    help=f"ms, default: {_listed(DEFAULT_PERIODS_MS)}")  # fmt: skip

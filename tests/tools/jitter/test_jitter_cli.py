@@ -78,6 +78,12 @@ def test_sim_target_writes_one_log_per_case(
         (["--workers", "0"], "argument --workers: must be at least 1, got '0'"),
         (["--loss", "1.5"], "argument --loss: must be a probability in [0, 1], got '1.5'"),
         (["--latency", "-1"], "argument --latency: must be >= 0, got '-1'"),
+        # Before any case is built (it was an error line after "N cases, target sim").
+        (
+            ["--controller", "nosuch"],
+            "argument --controller: invalid choice: 'nosuch' "
+            "(choose from 'fbl', 'fblpid', 'none', 'pi', 'rule')",
+        ),
     ],
 )
 def test_out_of_range_numbers_are_argument_errors(
