@@ -25,10 +25,10 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import fields
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 from ecu.control.factory import CONTROLLERS
 from plant.hydraulics import AUTHORITIES
@@ -93,6 +93,30 @@ def _floats(text: str) -> list[float]:
         ) from None
 
 
+def _grid_list(
+    parse: Callable[[str], list[Any]], check: Callable[[Any], object]
+) -> Callable[[str], list[Any]]:
+    """An argparse type: a non-empty list whose every value ``check`` accepts (``check`` is the
+    class that owns the value's range, so the range is written once, there)."""
+
+    def convert(text: str) -> list[Any]:
+        values = parse(text)
+        if not values:
+            raise argparse.ArgumentTypeError(f"expected at least one value, got {text!r}")
+        for value in values:
+            try:
+                check(value)
+            except ValueError as exc:
+                raise argparse.ArgumentTypeError(str(exc)) from None
+        return values
+
+    return convert
+
+
+def _non_negative_floats(text: str) -> list[float]:
+    return [non_negative_float(x.strip()) for x in text.split(",") if x.strip()]
+
+
 def _at_least_one(text: str) -> float:
     value = positive_float(text)
     if value < 1.0:
@@ -113,6 +137,12 @@ def _names(text: str) -> list[str]:
     return [x.strip() for x in text.split(",") if x.strip()]
 
 
+_ROADS = _grid_list(_names, lambda road: Stop(road=road))
+_SPEEDS = _grid_list(_floats, lambda kmh: Stop(speed_kmh=kmh))
+_PERIODS = _grid_list(_floats, lambda ms: Perturbation(period_ms=ms))
+_JITTERS = _grid_list(_non_negative_floats, float)
+
+
 def _attack_kinds(text: str) -> list[str]:
     kinds = _names(text)
     unknown = [k for k in kinds if k not in ATTACK_KINDS]
@@ -128,10 +158,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``brake-jitter`` (pure)."""
     p = argparse.ArgumentParser(prog="brake-jitter", description=__doc__.split("\n\n")[0])
     p.add_argument("--target", choices=("sim", "bus"), default="sim", help="default: sim")
-    p.add_argument("--roads", type=_names,
+    p.add_argument("--roads", type=_ROADS,
                    help=f"default: {_listed(DEFAULT_ROADS)} (--attacks: "
                         f"{_listed(ATTACK_ROADS)})")  # fmt: skip
-    p.add_argument("--speeds", type=_floats,
+    p.add_argument("--speeds", type=_SPEEDS,
                    help=f"km/h, default: {_listed(DEFAULT_SPEEDS_KMH)} (--attacks: "
                         f"{_listed(ATTACK_SPEEDS_KMH)})")  # fmt: skip
     p.add_argument(
@@ -179,9 +209,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=sorted(CONTROLLERS),
         help=f"our ECU's controller (sim target); default: {_OUR_ECU.controller}",
     )
-    p.add_argument("--periods", type=_floats, default=list(DEFAULT_PERIODS_MS),
+    p.add_argument("--periods", type=_PERIODS, default=list(DEFAULT_PERIODS_MS),
                    help=f"ms, default: {_listed(DEFAULT_PERIODS_MS)}")  # fmt: skip
-    p.add_argument("--jitters", type=_floats, default=list(DEFAULT_JITTERS_MS),
+    p.add_argument("--jitters", type=_JITTERS, default=list(DEFAULT_JITTERS_MS),
                    help=f"ms, default: {_listed(DEFAULT_JITTERS_MS)}")  # fmt: skip
     p.add_argument("--latency", type=non_negative_float, default=0.0, help="ms, every grid case")
     p.add_argument("--loss", type=probability, default=0.0, help="independent loss probability")

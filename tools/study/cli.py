@@ -21,6 +21,7 @@ from typing import Any, TypeVar
 from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign.records import AttackRow
 from tools.campaign.runner import run_local
+from tools.common.cli_args import positive_int
 from tools.common.output import make_output_dir
 from tools.common.progress import Progress
 from tools.common.records import write_json
@@ -60,7 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/study", help="output directory (default out/study)")
     p.add_argument("--quick", action="store_true", help="a small subset for a fast look")
     p.add_argument("--config", metavar="FILE", help="JSON or TOML overriding matrix keys")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: cpu count)")
+    p.add_argument(
+        "--workers", type=positive_int, default=None, help="processes (default: cpu count)"
+    )
     p.add_argument("--seed", type=int, default=None, help="seed of the simulated bus")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument(
@@ -76,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --realtime: controller:road[:actuator[:kmh]],... (default fbl and fblpid on "
         "dry from 80 km/h and icy from 40 km/h, fast actuator)",
     )
-    p.add_argument("--stops", type=int, help="with --realtime: stops per case (2)")
+    p.add_argument("--stops", type=positive_int, help="with --realtime: stops per case (2)")
     # The real car of --realtime: brake-plant's flags (and brake-ecu's --vehicle-speed), for
     # every case; unset: the ideal car of the paper (a row names the car only when not ideal).
     p.add_argument(
@@ -219,8 +222,6 @@ def study(args: argparse.Namespace) -> int:
         ]
     seed = int(args.seed if args.seed is not None else config.get("seed", 1))
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise matrix.ConfigError("--workers must be at least 1")
     out = make_output_dir(args.out, "logs")
     print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
     started = time.monotonic()

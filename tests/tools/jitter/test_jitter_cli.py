@@ -93,6 +93,31 @@ def test_out_of_range_numbers_are_argument_errors(
     assert err[-1] == f"brake-jitter: error: {message}"
 
 
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--periods", "10,0"], "argument --periods: period_ms must be in [0.5, 100], got 0.0"),
+        (["--jitters", "0,-1"], "argument --jitters: must be >= 0, got '-1'"),
+        (["--speeds", "500"], "argument --speeds: speed_kmh must be in (4, 250], got 500.0"),
+        (
+            ["--roads", "dry,mars"],
+            "argument --roads: unknown road 'mars'; known: dry, icy, dry-ice, ice-dry",
+        ),  # fmt: skip
+        # An empty list is no grid, never the default grid in silence.
+        (["--roads", ""], "argument --roads: expected at least one value, got ''"),
+        (["--speeds", " "], "argument --speeds: expected at least one value, got ' '"),
+        (["--periods", ","], "argument --periods: expected at least one value, got ','"),
+    ],
+)
+def test_a_bad_grid_list_is_an_argument_error(
+    capsys: pytest.CaptureFixture[str], argv: list[str], message: str
+) -> None:
+    # Each value is checked by the class that owns its range (Perturbation, Stop), before any
+    # case is built: argparse's usage and one line, exit 2, as for a single number.
+    err = usage_error_lines(capsys, jitter.main, argv)
+    assert err[-1] == f"brake-jitter: error: {message}"
+
+
 def test_bad_outputs_fail_before_the_first_case(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -12,6 +12,7 @@ import pytest
 
 from dbc.codec import Codec
 from dbc.frame import Frame
+from tests.helpers.cli import usage_error_lines
 from tests.helpers.loop_logs import Entry, LoopDelays, add_sample, wheel_speed, write_log
 from tests.process.real_car import CAR_FLAGS
 from tools.common.records import ABSENT
@@ -216,7 +217,7 @@ def test_an_in_process_interface_is_refused(
         (["--bus-config", "can.ini"], "--bus-config"),
         (["--realtime", "--quick"], "--quick"),
         (["--realtime", "--config", "x.json"], "--config"),
-        (["--realtime", "--workers", "0"], "--workers"),
+        (["--realtime", "--workers", "1"], "--workers"),
         (["--realtime", "--no-figures"], "--no-figures"),
     ],
 )
@@ -295,3 +296,18 @@ def test_the_car_flags_reach_both_processes_and_the_twin_alike(
         label = report_realtime.case_label(head)
         assert ("τ=0.03 s" in label) == (expected["hydraulics"] == "lag"), label
         assert ("valves" in label) == (expected["hydraulics"] == "valves"), label
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--workers", "0"], "argument --workers: must be at least 1, got '0'"),
+        (["--realtime", "--stops", "0"], "argument --stops: must be at least 1, got '0'"),
+    ],
+)
+def test_a_count_out_of_range_is_an_argument_error(
+    capsys: pytest.CaptureFixture[str], argv: list[str], message: str
+) -> None:
+    # As brake-jitter's --workers and brake-plant's --stops: argparse's usage, one line, exit 2.
+    err = usage_error_lines(capsys, study.main, argv)
+    assert err[-1] == f"brake-study: error: {message}"
