@@ -253,7 +253,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--criteria", metavar="FILE", help="TOML/JSON overriding the criteria")
     p.add_argument("--print-criteria", action="store_true", help="print the criteria and exit")
-    p.add_argument("--workers", type=positive_int, default=1, help="local processes (sim target)")
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        help="local processes (sim target; 1: in this one)",
+    )
     p.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address (sim target)")
     p.add_argument("--out", metavar="DIR", help="write results.json and passmap.png here")
     p.add_argument("--no-figure", action="store_true", help="with --out: skip passmap.png")
