@@ -55,6 +55,12 @@ def test_quick_study(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     # The file matches its schema and reads back as the records that wrote it, byte for byte.
     results = check_output("study", out / "results.json")
     assert isinstance(results, StudyResults) and len(results.runs) == 8
+    # docs/RESULTS.md's "Reading a file" runs as shown, on this file.
+    page = (Path(__file__).resolve().parents[3] / "docs" / "RESULTS.md").read_text()
+    example = page.split("## Reading a file", 1)[1].split("```python\n", 1)[1].split("```")[0]
+    scope: dict[str, object] = {}
+    exec(example.replace('"out/study/results.json"', repr(str(out / "results.json"))), scope)
+    assert scope["fastest"] in results.runs
     # A file edited by hand (or written by another version) is refused with where it is wrong.
     doc["runs"][1]["chattering_steady"]["torque"]["rms_hf_hann_nm"] = "0.1"
     edited = tmp_path / "edited.json"
