@@ -102,7 +102,7 @@ def test_out_of_range_numbers_are_argument_errors(
         (
             ["--roads", "dry,mars"],
             "argument --roads: unknown road 'mars'; known: dry, icy, dry-ice, ice-dry",
-        ),  # fmt: skip
+        ),
         # An empty list is no grid, never the default grid in silence.
         (["--roads", ""], "argument --roads: expected at least one value, got ''"),
         (["--speeds", " "], "argument --speeds: expected at least one value, got ' '"),
