@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from tools.bench.codec import bench_codec
+from tools.bench.instructions import bench_instructions
 from tools.bench.profiling import bench_profile
 from tools.bench.records import BenchResults, Machine, StudyBench, Unavailable, WallBench
 from tools.bench.report import keep_notes, render
@@ -45,7 +46,7 @@ RUN_IN_VCAN = Path(
 )
 VCAN_UNAVAILABLE = 125
 UDP_GROUP = "239.74.163.77"
-ROWS = ("sim", "codec", "udp", "vcan", "study", "profile", "secoc")
+ROWS = ("sim", "codec", "udp", "vcan", "study", "profile", "secoc", "instructions")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -212,6 +213,9 @@ def run(args: argparse.Namespace) -> BenchResults:
         if "secoc" in only:
             LOG.info("row 8: SecOC per frame and per stop")
             doc["secoc"] = bench_secoc(args.repeats, args.codec_number)
+        if "instructions" in only:
+            LOG.info("row 9: instructions per stop (valgrind)")
+            doc["instructions"] = bench_instructions()
     return BenchResults(
         date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         machine=machine(),

@@ -226,6 +226,23 @@ class SecocBench(Record):
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class InstructionBench(Record):
+    """Row 9: instructions per call of rows 1–2's workloads (tools.bench.instructions)."""
+
+    case: str  #: the stop counted, <road>-<period>ms
+    tool: str  #: valgrind's version and tool
+    calls: int  #: counted calls per workload (after one warm-up call)
+    sim: float  #: the stop on the simulated bus [instructions]
+    direct: float  #: the same stop in the direct loop [instructions]
+    codec: float  #: the stop's codec calls replayed alone [instructions]
+    bus: float  #: the stop's frames replayed through the bus alone [instructions]
+    sim_vs_direct: float  #: the CAN-layer cost in instructions: sim ÷ direct [-]
+    codec_vs_direct: float  #: codec ÷ direct [-]
+    bus_vs_direct: float  #: bus ÷ direct [-]
+    nodes_vs_direct: float  #: the rest: (sim − codec − bus − direct) ÷ direct [-]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class BenchResults(Record):
     """A ``brake-bench`` run: the machine, the settings and the rows it measured."""
 
@@ -241,3 +258,4 @@ class BenchResults(Record):
     study: StudyBench | Absent = ABSENT  #: row 6
     profile: ProfileBench | Absent = ABSENT  #: row 7
     secoc: SecocBench | Absent = ABSENT  #: row 8
+    instructions: InstructionBench | Unavailable | Absent = ABSENT  #: row 9

@@ -6,6 +6,7 @@ from collections.abc import Callable
 
 from tools.bench.records import (
     BenchResults,
+    InstructionBench,
     PackageTime,
     Percentiles,
     Spread,
@@ -309,6 +310,43 @@ def _secoc(doc: BenchResults) -> list[str]:
     ]
 
 
+def _instructions(doc: BenchResults, goals: list[str]) -> list[str]:
+    row = doc.instructions
+    if isinstance(row, Absent):
+        return []
+    head = ["## 9. Instructions per simulated stop (valgrind): the CAN layer without noise", ""]
+    if isinstance(row, Unavailable):
+        return [*head, f"Not measured: {row.unavailable}.", ""]
+    goals.append(_instruction_goal(row))
+    counts = (row.sim, row.direct, row.codec, row.bus)
+    return [
+        *head,
+        f"{row.case}: instructions of one call ({row.tool}; environment pinned, the count of "
+        f"{row.calls} calls after a warm-up minus that of none, over {row.calls}), in millions, "
+        "and over the direct loop's. Repeatable to a few hundred instructions, whatever the "
+        "load: compare trees and designs here; the goal's figure is rows 1–2's wall time "
+        "(instructions do not see cache misses).",
+        "",
+        "| sim | direct | codec replay | bus replay | sim / direct | codec · bus · nodes "
+        "(/ direct) |",
+        "|---|---|---|---|---|---|",
+        "| "
+        + " | ".join(f"{c / 1e6:.1f}" for c in counts)
+        + f" | {row.sim_vs_direct:.2f} | {row.codec_vs_direct:.2f} · {row.bus_vs_direct:.2f} · "
+        f"{row.nodes_vs_direct:.2f} |",
+        "",
+    ]
+
+
+def _instruction_goal(row: InstructionBench) -> str:
+    """The CAN-layer goal's companion line, in instructions (not the goal's own figure)."""
+    return (
+        f"- (companion, not the goal's figure) CAN layer in instructions, {row.case}: "
+        f"{row.sim_vs_direct:.2f}× the direct loop (codec {row.codec_vs_direct:.2f} · bus "
+        f"{row.bus_vs_direct:.2f} · nodes {row.nodes_vs_direct:.2f}), row 9"
+    )
+
+
 def render(doc: BenchResults) -> str:
     """The Markdown page of one benchmark run."""
     m = doc.machine
@@ -320,6 +358,7 @@ def render(doc: BenchResults) -> str:
         *_study(doc),
         *_profile(doc),
         *_secoc(doc),
+        *_instructions(doc, goals),
     ]
     head = [
         "# Benchmarks",
