@@ -196,13 +196,6 @@ def run_cli(
     previous = _install_signal_handlers(stop)
     try:
         code = main_body(stop)
-        if stop.exit_code is not None:
-            say(
-                f"{prog + ': ' if prog else ''}{stop.second_signal_name} after "
-                f"{stop.signal_name}: exit {stop.exit_code}"
-            )
-            return stop.exit_code
-        return code
     except Exception as exc:
         if debug:
             traceback.print_exc()
@@ -213,6 +206,15 @@ def run_cli(
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+    # Only now, with the handlers given back: a signal noted by ours is in ``exit_code``, a
+    # later one takes its ordinary course (it was noted after this check, and lost, before).
+    if stop.exit_code is not None:
+        say(
+            f"{prog + ': ' if prog else ''}{stop.second_signal_name} after "
+            f"{stop.signal_name}: exit {stop.exit_code}"
+        )
+        return stop.exit_code
+    return code
 
 
 def run_node(
@@ -300,7 +302,13 @@ def _install_signal_handlers(
     previous: dict[int, signal.Handlers | int | None] = {}
     if threading.current_thread() is not threading.main_thread():
         return previous  # signal.signal only works in the main thread (e.g. in tests)
-    first: list[tuple[int, float]] = []  # (signal, when) of the request
+    # Every stop signal received, (signal, when), in arrival order. CPython runs a signal's
+    # handler inside another's when it arrives while that one runs (``kill -QUIT; kill -TERM``
+    # back to back), so the handler decides nothing from state it read before: it records its
+    # signal in one step (a list append) and then acts on the whole record, which a nested
+    # handler has completed. Each step below is idempotent, so the outer handler repeating
+    # them after a nested one is harmless.
+    received: list[tuple[int, float]] = []
     owner = os.getpid()
 
     def handle(signum: int, _frame: FrameType | None) -> None:
@@ -310,22 +318,31 @@ def _install_signal_handlers(
             signal.signal(signum, previous.get(signum) or signal.SIG_DFL)
             os.kill(os.getpid(), signum)
             return
-        if stop.requested:
-            if first and first[0][0] == signum and clock() - first[0][1] < REPEAT_WINDOW_S:
-                return  # the same request again (module constant REPEAT_WINDOW_S)
-            if stop.exit_code is None:
-                # Never cut the body short: it is stopping and writes its logs and results.
-                stop.exit_code = 128 + signum
-                stop.second_signal_name = signal.Signals(signum).name
-                return
-            raise SystemExit(128 + signum)  # a third signal: the body does not stop
-        first.append((signum, clock()))
-        stop.request(signal.Signals(signum).name)
+        received.append((signum, clock()))
+        requests = _distinct_requests(received)
+        stop.request(signal.Signals(requests[0]).name)
+        if len(requests) > 1 and stop.exit_code is None:
+            # Never cut the body short: it is stopping and writes its logs and results.
+            stop.second_signal_name = signal.Signals(requests[1]).name
+            stop.exit_code = 128 + requests[1]
+        if len(requests) > 2:
+            raise SystemExit(128 + requests[2])  # a third signal: the body does not stop
 
     for signum in STOP_SIGNALS:
         previous[signum] = signal.getsignal(signum)  # type: ignore[assignment]
         signal.signal(signum, handle)
     return previous
+
+
+def _distinct_requests(received: list[tuple[int, float]]) -> list[int]:
+    """The signals of ``received`` that are requests of their own: all but a repeat of the
+    first signal within :data:`REPEAT_WINDOW_S` of it (the same request delivered twice)."""
+    first_signum, first_s = received[0]
+    return [first_signum] + [
+        signum
+        for signum, when_s in received[1:]
+        if not (signum == first_signum and when_s - first_s < REPEAT_WINDOW_S)
+    ]
 
 
 # ------------------------------------------------------------------ checks before the bus opens

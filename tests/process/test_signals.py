@@ -8,12 +8,13 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import can
 import pytest
 
-from vbus.cli_common import REPEAT_WINDOW_S, StopRequest, _install_signal_handlers
+from vbus.cli_common import REPEAT_WINDOW_S, StopRequest, _install_signal_handlers, run_cli
 
 DUMMY = Path(__file__).resolve().parent.parent / "vbus" / "wall_dummy_node.py"
 
@@ -115,6 +116,102 @@ def test_a_second_signal_never_cuts_the_body_short_a_third_exits(first: signal.S
     assert exc.value.code == 128 + third
 
 
+def _deliver_inside(handler: Any, signum: int, at_line: int) -> bool:
+    """Run ``handler(signum)`` and, at its ``at_line``-th executed line (counting the lines of
+    :mod:`vbus.cli_common` it runs, e.g. in ``StopRequest.request``), run the handler of
+    ``SIGTERM`` inside it, as CPython does when a signal arrives while a handler runs (its
+    handlers nest). True if there was such a line."""
+    cli_common = _install_signal_handlers.__code__.co_filename
+    lines = [0]
+    delivered = [False]
+
+    def local(frame: FrameType, event: str, _arg: object) -> Any:
+        if event == "line" and not delivered[0]:
+            lines[0] += 1
+            if lines[0] == at_line:
+                delivered[0] = True
+                sys.settrace(None)
+                try:
+                    handler(signal.SIGTERM, None)
+                finally:
+                    sys.settrace(calls)
+        return local
+
+    def calls(frame: FrameType, event: str, _arg: object) -> Any:
+        return local if frame.f_code.co_filename == cli_common else None
+
+    previous = sys.gettrace()
+    sys.settrace(calls)
+    try:
+        handler(signum, None)
+    finally:
+        sys.settrace(previous)
+    return delivered[0]
+
+
+def test_a_second_signal_arriving_inside_the_first_ones_handler_is_never_lost() -> None:
+    # A SIGTERM sent right after a SIGQUIT may run inside the SIGQUIT handler (CPython nests
+    # handlers): wherever it lands, one of them is the request and the other the second signal.
+    at_line = 1
+    while True:
+        stop, handler = _handler_with_clock([7.0])
+        if not _deliver_inside(handler, signal.SIGQUIT, at_line):
+            break
+        assert stop.requested, at_line
+        names = {stop.signal_name, stop.second_signal_name}
+        assert names == {"SIGQUIT", "SIGTERM"}, (at_line, names)
+        assert stop.exit_code == 128 + signal.Signals[stop.second_signal_name or ""], at_line
+        at_line += 1
+    assert at_line > 3  # the handler ran lines, each of which was interrupted once
+
+
+def test_a_second_signal_as_run_cli_returns_is_reported_or_takes_its_default_action() -> None:
+    # A second signal at any line of run_cli after the body is done: either our handler notes
+    # it and run_cli returns its exit code, or the handlers are back to what they were and it
+    # takes its ordinary course (here: recorded); never noted and then dropped.
+    at_line = 1
+    while True:
+        lines = [0]
+        delivered: list[str] = []
+        body_done = [False]
+        ours: list[Any] = []
+
+        def body(stop: StopRequest) -> int:
+            ours.append(signal.getsignal(signal.SIGTERM))
+            handler = signal.getsignal(signal.SIGQUIT)
+            assert callable(handler)
+            handler(signal.SIGQUIT, None)  # the first signal: a stop
+            body_done[0] = True
+            return 0
+
+        def local(frame: FrameType, event: str, _arg: object) -> Any:
+            if event == "line" and body_done[0] and not delivered:
+                lines[0] += 1
+                if lines[0] == at_line:
+                    current = signal.getsignal(signal.SIGTERM)
+                    if current is ours[0]:
+                        delivered.append("ours")
+                        current(signal.SIGTERM, None)
+                    else:
+                        delivered.append("previous")
+            return local
+
+        def calls(frame: FrameType, event: str, _arg: object) -> Any:
+            return local if frame.f_code is run_cli.__code__ else None
+
+        previous = sys.gettrace()
+        sys.settrace(calls)
+        try:
+            code = run_cli(body, configure_logging=False)
+        finally:
+            sys.settrace(previous)
+        if not delivered:
+            break
+        assert delivered == ["previous"] or code == 128 + signal.SIGTERM, (at_line, code)
+        at_line += 1
+    assert at_line > 2
+
+
 def test_sighup_and_sigquit_are_handled_like_sigterm() -> None:
     stop, _ = _handler_with_clock([0.0])
     previous = _install_signal_handlers(stop)
@@ -159,3 +256,4 @@ def test_two_different_signals_still_leave_a_complete_log(
         f"{second.name} after {first.name}: exit {128 + second}" in err
         or f"{first.name} after {second.name}: exit {128 + first}" in err
     ), err
+
