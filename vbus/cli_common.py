@@ -283,6 +283,18 @@ def bus_gone_exit(stats: WallStats, prog: str) -> int | None:
     return 1
 
 
+def log_failed_exit(stats: WallStats, args: argparse.Namespace, prog: str) -> int | None:
+    """For a run whose ``--log`` failed (:data:`vbus.wall.LOG_ERRORS`; the node ran on): its
+    one ``error:`` line on stderr, and exit code 1; None if the log was written whole."""
+    if not stats.log_error:
+        return None
+    say(
+        f"{prog}: error: --log {args.log}: {stats.log_error}; the run went on, "
+        f"{stats.log_unwritten} records not written"
+    )
+    return 1
+
+
 #: A second signal this soon after the first, of the same kind, is the same request delivered
 #: twice, not an impatient user: ``timeout`` sends SIGTERM to its child and then to the child's
 #: process group, and ``kill PID; kill -- -PGID`` does the same.

@@ -219,6 +219,7 @@ class TimeOrderedLog:
         self._horizon_s = horizon_s
         self._pending: list[tuple[float, int, can.Message]] = []
         self._fed = 0
+        self._on_disk = 0  # records fed that the last flush pushed to the operating system
         self._newest_s = float("-inf")
         #: Records were fed since the last :meth:`flush` that left nothing pending.
         self.dirty = False
@@ -235,6 +236,12 @@ class TimeOrderedLog:
         while pending and pending[0][0] <= limit:
             write(heappop(pending)[2])
 
+    @property
+    def not_on_disk(self) -> int:
+        """Records fed since the last :meth:`flush` that succeeded: held back, or given to the
+        writer but maybe still in its buffers (all of them are lost if the file fails now)."""
+        return self._fed - self._on_disk
+
     def flush(self, now_s: float) -> None:
         """Write every record stamped at least the horizon before ``now_s`` (the bus's clock,
         s), then push the writer's buffers to the operating system (:func:`flush_writer`):
@@ -244,7 +251,22 @@ class TimeOrderedLog:
         while pending and pending[0][0] <= limit:
             write(heappop(pending)[2])
         flush_writer(write)
+        self._on_disk = self._fed - len(pending)
         self.dirty = bool(pending)
+
+    def abandon(self) -> None:
+        """:meth:`stop` after the file has failed: what it can still write is written, and
+        the file is closed whatever that raises (a writer whose last flush fails, BLF's, would
+        leave its file descriptor open)."""
+        try:
+            self.stop()
+        except (OSError, ValueError):
+            file = getattr(self._writer, "file", None)
+            if file is not None:
+                try:
+                    file.close()  # (closes the descriptor even when its flush fails)
+                except (OSError, ValueError):
+                    pass
 
     def stop(self) -> None:
         """Write what is held back, in order, then stop (flush and close) the writer."""

@@ -106,6 +106,16 @@ Periodic flush of the log
     window's end, at most ``2 * poll_window_ns``), and a blocking wait is cut short to the next
     flush while records are held.
 
+A log that fails
+    A log write or flush that raises (:data:`LOG_ERRORS`: a full disk, ENOSPC; an I/O error)
+    gives up the log, never the node: a brake does not stop braking because its log's disk
+    is full. The log is closed as far as it still can be (what reached the disk before stays
+    readable), the first error is kept in ``WallStats.log_error`` (and warned about once), and
+    the records it lost are counted in ``WallStats.log_unwritten``: those its last successful
+    flush had not pushed to the operating system, and every one after. The command-line tools
+    then end with an ``error:`` line and exit code 1 (:func:`vbus.cli_common.log_failed_exit`):
+    the run went on, its log is incomplete.
+
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
     :data:`PREPARE_MIN_NS` remain and no frame is waiting, which deadline comes next, so that
@@ -233,6 +243,11 @@ class WallStats:
     rx_dropped: Counter[str] = field(default_factory=Counter)
     #: Frames delivered before an overdue tick (module docstring, "After a host stall").
     drained_frames: int = 0
+    #: Why the log could no longer be written (module docstring, "A log that fails"); "": never.
+    log_error: str = ""
+    #: Records the log lost once it failed: those not pushed to the operating system by its
+    #: last successful flush (held back, or in the writer's buffers) and every later one.
+    log_unwritten: int = 0
 
     @property
     def rx_not_classic(self) -> int:
@@ -273,7 +288,35 @@ class WallStats:
             f"rx {self.frames_rx}, tx {self.frames_tx}, tx errors {self.tx_errors}, "
             f"own echoes dropped {self.own_echoes_dropped}"
             + (f", rx dropped {dict(sorted(self.rx_dropped.items()))}" if self.rx_dropped else "")
+            + (
+                f", log failed ({self.log_error}): {self.log_unwritten} records not written"
+                if self.log_error
+                else ""
+            )
         )
+
+
+#: What writing a log may raise (a full disk: ``OSError`` ENOSPC; a file closed under it:
+#: ``ValueError``): the log is then given up, never the run (module docstring).
+LOG_ERRORS: tuple[type[BaseException], ...] = (OSError, ValueError)
+
+
+class _FailedLog:
+    """What stands in for a log that could not be written: it counts what it is given."""
+
+    dirty = False
+
+    def __init__(self, stats: WallStats) -> None:
+        self._stats = stats
+
+    def __call__(self, msg: can.Message) -> None:
+        self._stats.log_unwritten += 1
+
+    def flush(self, now_s: float) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
 
 
 #: ``WallStats.stop_reason`` of a run ended because every receive failed for ``bus_gone_ns``.
@@ -369,7 +412,7 @@ class WallRunner:
         self._wake_deadline_ns: int | None = None
         self._last_node_deadline_ns = 0
         self._counted_stale_ns: int | None = None
-        self._writer: TimeOrderedLog | None = None
+        self._writer: TimeOrderedLog | _FailedLog | None = None
         self._flush_due_ns = _NEVER_NS
         self.stats = WallStats(late_threshold_ns=late_threshold_ns)
         # Receiving: the bus's own recv while it works; _recv_probing while receives fail, to
@@ -436,9 +479,26 @@ class WallRunner:
             if isinstance(self._bus, EchoFilterBus):
                 self.stats.own_echoes_dropped = self._bus.own_echoes_dropped
             if self._writer is not None:
-                self._writer.stop()
+                try:
+                    self._writer.stop()
+                except LOG_ERRORS as exc:
+                    self._log_failed(exc)
                 self._writer = None
         return self.stats
+
+    def _log_failed(self, exc: BaseException) -> None:
+        """The log could not be written (``exc``): give it up, count what it does not get, and
+        run on (module docstring, "A log that fails")."""
+        writer = self._writer
+        if not isinstance(writer, TimeOrderedLog):
+            return
+        self._writer = _FailedLog(self.stats)
+        self._flush_due_ns = _NEVER_NS
+        self.stats.log_unwritten += writer.not_on_disk
+        detail = f"{type(exc).__name__}: {one_line(exc)}"
+        self.stats.log_error = detail
+        log.warning("log %s: write failed (%s): no longer logging", self._log_path, detail)
+        writer.abandon()  # what it can still write of what it holds (a full disk: nothing)
 
     def _loop(self) -> str:
         while True:
@@ -586,7 +646,11 @@ class WallRunner:
     def _flush_log(self, now: int) -> None:
         """Write out the log's records older than its horizon and flush the file."""
         assert self._writer is not None
-        self._writer.flush((now + self._t0_ns + self._offset_ns) / 1e9)
+        try:
+            self._writer.flush((now + self._t0_ns + self._offset_ns) / 1e9)
+        except LOG_ERRORS as exc:
+            self._log_failed(exc)
+            return
         self._flush_due_ns = now + LOG_FLUSH_PERIOD_NS
 
     def _window(self, now: int, wake: int, cap: int) -> bool:
@@ -750,11 +814,11 @@ class WallRunner:
                 self._record(msg, is_rx=False)
 
     def _record(self, msg: can.Message, *, is_rx: bool) -> None:
-        if self._writer is None:
+        writer = self._writer
+        if writer is None:
             return
         # A copy: the writer must see our channel name, not a peer's echo marker.
-        self._writer(
-            can.Message(
+        message = can.Message(
                 timestamp=msg.timestamp,
                 arbitration_id=msg.arbitration_id,
                 is_extended_id=msg.is_extended_id,
@@ -766,4 +830,7 @@ class WallRunner:
                 is_fd=msg.is_fd,
                 is_rx=is_rx,
             )
-        )
+        try:
+            writer(message)
+        except LOG_ERRORS as exc:
+            self._log_failed(exc)

@@ -257,3 +257,21 @@ def test_two_different_signals_still_leave_a_complete_log(
         or f"{first.name} after {second.name}: exit {128 + first}" in err
     ), err
 
+
+def test_a_log_on_a_full_disk_ends_with_one_error_line_after_the_whole_run(
+    tmp_path: Path,
+) -> None:
+    log_path = tmp_path / "node.log"
+    log_path.symlink_to("/dev/full")  # every write fails with ENOSPC, as on a full disk
+    args = [sys.executable, str(DUMMY), "-i", "virtual", "-c", "solo", "--period-ms", "1"]
+    args += ["--max-s", "0.5", "--log", str(log_path)]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1, proc.stderr
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert report["stop_reason"] == "max duration"  # the node ran to its end, unlogged
+    assert report["tx"] > 0 and report["log_unwritten"] == report["tx"]
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last == (
+        f"wall-dummy-node: error: --log {log_path}: OSError: [Errno 28] No space left on "
+        f"device; the run went on, {report['tx']} records not written"
+    )

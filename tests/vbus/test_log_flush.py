@@ -12,6 +12,7 @@ time is unset.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import can
 import pytest
@@ -90,3 +91,61 @@ def test_the_log_on_disk_is_never_more_than_100_ms_behind(tmp_path: Path, suffix
     assert max(lags) >= round(LOG_HORIZON_S * 1e9)
     with can.LogReader(str(log_path)) as reader:
         assert len(list(reader)) == 100  # closed at the end: every frame
+
+
+@pytest.mark.parametrize("suffix", [".log", ".blf", ".asc"])
+def test_a_log_on_a_full_disk_is_given_up_and_the_node_runs_on(
+    tmp_path: Path, suffix: str
+) -> None:
+    # /dev/full: every write that reaches the device fails with ENOSPC, as on a full disk.
+    log_path = tmp_path / f"run{suffix}"
+    log_path.symlink_to("/dev/full")
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    node = PingNode(period_ns=10 * MS)
+    bus = QuietBus(clock)
+    runner = WallRunner(node, bus, clock, log_path, max_duration_ns=1_000 * MS, poll_window_ns=0)
+    stats = runner.run()
+    bus.shutdown()
+    # The node was ticked and sent to the end: a full disk does not stop a brake.
+    assert stats.stop_reason == "max duration"
+    assert stats.ticks == stats.frames_tx == 100
+    assert "No space left on device" in stats.log_error
+    assert stats.log_unwritten == 100  # nothing ever reached the device: every record lost
+    assert f"log failed ({stats.log_error}): 100 records not written" in stats.summary()
+
+
+def test_records_flushed_before_the_log_fails_are_not_counted_lost(tmp_path: Path) -> None:
+    # The disk fills after the first half second: what was flushed before is on disk.
+    log_path = tmp_path / "run.log"
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    full_at_ns = 500 * MS
+    swapped: list[int] = []
+    files: list[Any] = []
+
+    class FillingDisk(PingNode):
+        def on_tick(self, now_ns: int) -> list[Frame]:
+            writer = getattr(runner, "_writer", None)
+            if now_ns >= full_at_ns and not swapped and writer is not None:
+                # From now on the file's writes fail as a full disk's do.
+                file = writer._writer.file
+                files.append(file)
+                swapped.append(len(_on_disk(log_path)))
+
+                def full(*_args: object) -> int:
+                    raise OSError(28, "No space left on device")
+
+                file.write = full
+                file.flush = full
+            return super().on_tick(now_ns)
+
+    node = FillingDisk(period_ns=10 * MS)
+    bus = QuietBus(clock)
+    runner = WallRunner(node, bus, clock, log_path, max_duration_ns=1_000 * MS, poll_window_ns=0)
+    stats = runner.run()
+    bus.shutdown()
+    del files[0].write, files[0].flush  # the disk has room again: the test closes the file
+    files[0].close()
+    assert stats.ticks == stats.frames_tx == 100
+    on_disk = len(_on_disk(log_path))
+    assert on_disk == swapped[0] > 0  # nothing written after the disk filled, nothing unread
+    assert stats.log_unwritten == 100 - on_disk  # every other record counted lost

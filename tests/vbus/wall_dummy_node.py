@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import KW_ONLY, dataclass, field
 
 from dbc.frame import Frame
-from vbus.cli_common import StopRequest, add_bus_arguments, run_cli, run_node
+from vbus.cli_common import StopRequest, add_bus_arguments, log_failed_exit, run_cli, run_node
 
 
 @dataclass(eq=False)  # a node with state: compared and hashed by identity
@@ -91,11 +91,13 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         "echoes": stats.own_echoes_dropped,
         "late_ticks": stats.late_ticks,
         "rx_times": [t for _, t in node.received],
+        "log_unwritten": stats.log_unwritten,
     }
     # A body that takes this long to write its results after the run (a signal meanwhile).
     time.sleep(args.linger_s)
     print(json.dumps(report), flush=True)
-    return 0
+    failed = log_failed_exit(stats, args, "wall-dummy-node")
+    return 0 if failed is None else failed
 
 
 def main(argv: list[str] | None = None) -> int:

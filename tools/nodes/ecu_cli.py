@@ -9,7 +9,9 @@ terminal sees the ECU fall into FAULT when the plant goes away and recover when 
 Nothing received ends it: undecodable datagrams, error/remote/FD frames and interface errors
 are counted by kind (a warning for the first of each, the counts in the summary's
 ``rx dropped``); only a bus on which every receive fails for 2 s (``vbus.wall.BUS_GONE_NS``)
-ends the run, with its log closed, ``error: bus gone: ...`` and exit code 1.
+ends the run, with its log closed, ``error: bus gone: ...`` and exit code 1. A ``--log`` that
+cannot be written (a full disk) does not end it either: the ECU runs on unlogged, and ends with
+``error: --log FILE: ...`` and exit code 1.
 
 Exit code 0 on a clean stop; 1 with one ``error: ...`` line for a bad configuration (an option
 the controller does not have, a ``--set`` value not of the option's type, unreadable DBC, a bus
@@ -47,7 +49,14 @@ from tools.common.cli_args import (
 )
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.ecu_monitor import PROG, EcuMonitor
-from vbus.cli_common import StopRequest, bus_gone_exit, check_output_paths, run_cli, say
+from vbus.cli_common import (
+    StopRequest,
+    bus_gone_exit,
+    check_output_paths,
+    log_failed_exit,
+    run_cli,
+    say,
+)
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
 
 _MS = 1_000_000
@@ -441,7 +450,10 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     )
     say(monitor.summary())
     gone = bus_gone_exit(stats, PROG)
-    return 0 if gone is None else gone
+    if gone is not None:
+        return gone
+    failed = log_failed_exit(stats, args, PROG)
+    return 0 if failed is None else failed
 
 
 def main(argv: Sequence[str] | None = None) -> int:

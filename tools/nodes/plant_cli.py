@@ -6,8 +6,9 @@ closed-form limit (friction-limited with drag, ``plant.limits``). A stop that do
 4 km/h (``--max-stop-s`` or ``--timeout-s`` reached, or SIGINT/SIGTERM/SIGHUP/SIGQUIT while it
 runs) is a ``NOT COMPLETED`` line that says why. Exit code 0 when every stop reached 4 km/h (or
 after a clean stop by a signal), 3 when a stop or the whole run timed out, 1 with one
-``error: ...`` line for a bad configuration or a bus that is gone, 2 with argparse's usage for a
-flag value out of its range.
+``error: ...`` line for a bad configuration, a bus that is gone or a ``--log`` that could not be
+written (a full disk: the stops run on unlogged, ``wall.log_error`` and ``wall.log_unwritten``
+in the results), 2 with argparse's usage for a flag value out of its range.
 
 ``--results FILE`` is rewritten after every stop, atomically (a temporary file in the same
 directory, then ``os.replace``): a run killed at any moment leaves the last complete version,
@@ -52,7 +53,14 @@ from tools.common.cli_args import (
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
-from vbus.cli_common import StopRequest, bus_gone_exit, check_output_paths, run_cli, say
+from vbus.cli_common import (
+    StopRequest,
+    bus_gone_exit,
+    check_output_paths,
+    log_failed_exit,
+    run_cli,
+    say,
+)
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
 from vbus.wall import BUS_GONE, WallRunner, WallStats
 
@@ -290,6 +298,12 @@ def wall_summary(stats: WallStats) -> dict[str, Any]:
         "own_echoes_dropped": stats.own_echoes_dropped,
         "rx_dropped": dict(sorted(stats.rx_dropped.items())),
         "drained_frames": stats.drained_frames,
+        # Only when the log failed (vbus.wall, "A log that fails"): why, and what it lacks.
+        **(
+            {"log_error": stats.log_error, "log_unwritten": stats.log_unwritten}
+            if stats.log_error
+            else {}
+        ),
     }
 
 
@@ -393,6 +407,9 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     gone = bus_gone_exit(stats, PROG)
     if gone is not None:
         return gone
+    failed = log_failed_exit(stats, args, PROG)
+    if failed is not None:
+        return failed
     if stats.stop_reason == "stopped":
         say(f"{PROG}: stopped: {done} of {series.stops} stops completed")
         return 0
