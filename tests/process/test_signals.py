@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import selectors
 import signal
 import subprocess
@@ -163,6 +164,26 @@ def test_a_second_signal_arriving_inside_the_first_ones_handler_is_never_lost() 
         assert stop.exit_code == 128 + signal.Signals[stop.second_signal_name or ""], at_line
         at_line += 1
     assert at_line > 3  # the handler ran lines, each of which was interrupted once
+
+
+def test_two_signals_sent_back_to_back_by_another_process_are_both_handled() -> None:
+    # The real thing: `kill -QUIT PID; kill -TERM PID` from a shell, while this (main) thread
+    # runs Python code. Before the handler recorded its signal first, 27 of 2000 such pairs
+    # lost the second signal here (the SIGTERM handler ran inside the SIGQUIT one).
+    pid = os.getpid()
+    for attempt in range(500):
+        stop = StopRequest()
+        previous = _install_signal_handlers(stop)
+        try:
+            killer = subprocess.Popen(["/bin/sh", "-c", f"kill -QUIT {pid}; kill -TERM {pid}"])
+            while killer.poll() is None:
+                pass  # Python code running when the signals come: the handlers run here
+            for _ in range(10_000):  # (both are sent: one still pending runs its handler here)
+                pass
+        finally:
+            for signum, old in previous.items():
+                signal.signal(signum, old)
+        assert {stop.signal_name, stop.second_signal_name} == {"SIGQUIT", "SIGTERM"}, attempt
 
 
 def test_a_second_signal_as_run_cli_returns_is_reported_or_takes_its_default_action() -> None:
