@@ -10,6 +10,7 @@ import cantools
 from cantools.database import Database
 
 from dbc.codec import Codec
+from dbc.errors import DbcError
 from dbc.secoc import SecOcContext
 from vbus.cli_common import (
     StopRequest,
@@ -33,7 +34,16 @@ def add_dbc_argument(group: argparse.ArgumentParser | argparse._ArgumentGroup) -
 
 
 def load_codec(path: str | None) -> Codec:
-    """The codec of ``path`` (a DBC file) or of the shipped ``brake.dbc``."""
+    """The codec of ``path`` (a DBC file) or of the shipped ``brake.dbc``.
+
+    A DBC of its own must keep the contract the nodes are written against
+    (:func:`contract_problems`); its ids, bit positions, scaling and ranges are its own.
+
+    Raises
+    ------
+    ConfigError
+        An unreadable file, or one off the contract (its problems in one line).
+    """
     if path is None:
         return Codec()
     try:
@@ -43,7 +53,58 @@ def load_codec(path: str | None) -> Codec:
         raise ConfigError(f"cannot read DBC {path!r}: {reason}") from exc
     if not isinstance(database, Database):
         raise ConfigError(f"{path!r} is not a CAN database")
-    return Codec(database)
+    try:
+        codec = Codec(database)
+    except DbcError as exc:
+        raise ConfigError(f"DBC {path!r} does not fit the nodes: {exc}") from exc
+    problems = contract_problems(codec, Codec())
+    if problems:
+        raise ConfigError(f"DBC {path!r} does not fit the nodes: {'; '.join(problems)}")
+    return codec
+
+
+def contract_problems(codec: Codec, shipped: Codec) -> list[str]:
+    """How ``codec``'s DBC departs from the contract of the ``shipped`` one: each message of
+    the shipped DBC present by name, with the same signal names (the nodes encode every signal
+    and decode them by name), E2E protected exactly where the shipped one is (the nodes write
+    and check counters and CRCs by it), no signal of scale 0 (encoding divides by it), and no
+    two messages on one id (a frame would be read as the other).
+    Empty: it fits."""
+    problems: list[str] = []
+    owners: dict[tuple[int, bool], str] = {}
+    for message in codec.database.messages:
+        key = (message.frame_id, bool(message.is_extended_frame))
+        if key in owners:
+            problems.append(f"{message.name} has the id 0x{key[0]:X} of {owners[key]}")
+        owners.setdefault(key, message.name)
+    if problems:
+        return problems  # (the codec's tables by id then hold one of them: the rest misleads)
+    for message in shipped.database.messages:
+        name = message.name
+        try:
+            theirs = codec.database.get_message_by_name(name)
+        except KeyError:
+            problems.append(f"no message {name}")
+            continue
+        expected = {signal.name for signal in message.signals}
+        found = {signal.name for signal in theirs.signals}
+        problems += [f"{name} lacks signal {signal}" for signal in sorted(expected - found)]
+        problems += [
+            f"{name} has signal {signal}, which the nodes do not know"
+            for signal in sorted(found - expected)
+        ]
+        if codec.is_protected(name) != shipped.is_protected(name):
+            protected = "is" if codec.is_protected(name) else "is not"
+            problems.append(
+                f"{name} {protected} E2E protected (the shipped DBC's {name} is"
+                f"{'' if shipped.is_protected(name) else ' not'})"
+            )
+        problems += [
+            f"{name}.{signal.name} has scale 0"
+            for signal in theirs.signals
+            if signal.name in expected and signal.scale == 0
+        ]
+    return problems
 
 
 def node_parser(prog: str, description: str) -> argparse.ArgumentParser:
