@@ -292,6 +292,40 @@ def real_rows(
 
 
 # ----------------------------------------------------------------------------- output
+def existing_results(path: Path) -> dict[str, Any]:
+    """The results document at ``path`` that :func:`merge_results` adds to ({} if none).
+
+    Raises
+    ------
+    RealtimeError
+        It cannot be read, is not JSON, not a JSON object, or its ``runs`` is not a list of
+        objects: :func:`run` checks it before the first case, so that a file it could not
+        merge with never costs the rows of a whole run.
+    """
+    if not path.exists():
+        return {}
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise RealtimeError(f"{path}: is not UTF-8: not a results file; move it away") from None
+    except OSError as exc:
+        raise RealtimeError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+    try:
+        doc = json.loads(text)
+    except ValueError as exc:
+        raise RealtimeError(
+            f"{path}: is not JSON ({exc}): not a results file; move it away"
+        ) from None
+    if not isinstance(doc, dict):
+        raise RealtimeError(f"{path}: is not a JSON object: not a results file; move it away")
+    runs = doc.get("runs", [])
+    if not (isinstance(runs, list) and all(isinstance(row, dict) for row in runs)):
+        raise RealtimeError(
+            f"{path}: 'runs' is not a list of objects: not a results file; move it away"
+        )
+    return doc
+
+
 def merge_results(
     path: Path, rows: Sequence[RealtimeRun | RealtimeSimRun], meta: RealtimeMeta
 ) -> dict[str, Any]:
@@ -300,9 +334,7 @@ def merge_results(
     The document stays the file's own JSON: it may come from ``brake-study`` (a
     :class:`tools.study.records.StudyResults`) or from an earlier ``--realtime`` alone, which
     holds only ``runs``, ``realtime`` and ``seed``."""
-    doc: dict[str, Any] = {}
-    if path.is_file():
-        doc = json.loads(path.read_text(encoding="utf-8"))
+    doc = existing_results(path)
     kept = [r for r in doc.get("runs", []) if r.get("group") not in ("realtime", "realtime-sim")]
     doc["runs"] = kept + [row.to_json() for row in rows]
     doc["realtime"] = meta.to_json()
@@ -342,13 +374,14 @@ def run(args: argparse.Namespace) -> int:
     ------
     RealtimeError, vbus.errors.VbusError
         A bad configuration, a bus that cannot be opened (``BusConfigError``), an ``--out``
-        that cannot be made, a run without data.
+        that cannot be made or whose results.json cannot be added to, a run without data.
     """
     cases = on_car(parse_cases(args.cases), *(getattr(args, dest, None) for dest in
                    ("wheel_sensor", "vehicle_speed", "hydraulics")))  # fmt: skip
     stops = DEFAULT_STOPS if args.stops is None else args.stops
     if stops < 1:
         raise RealtimeError("--stops must be at least 1")
+    existing_results(Path(args.out) / "results.json")  # one it cannot add to: refused now
     if args.interface in IN_PROCESS_INTERFACES:
         raise RealtimeError(
             f"interface {args.interface!r} does not cross processes; use udp_multicast, "

@@ -295,3 +295,35 @@ def test_the_car_flags_reach_both_processes_and_the_twin_alike(
         label = report_realtime.case_label(head)
         assert ("τ=0.03 s" in label) == (expected["hydraulics"] == "lag"), label
         assert ("valves" in label) == (expected["hydraulics"] == "valves"), label
+
+
+HOSTILE_RESULTS = {
+    "not JSON": ("{not json", "is not JSON"),
+    "an array": ("[1, 2]", "is not a JSON object"),
+    "runs not a list": ('{"runs": 3}', "'runs' is not a list of objects"),
+    "a run not an object": ('{"runs": [1]}', "'runs' is not a list of objects"),
+    "not UTF-8": (b"\xff\xfe{}", "is not UTF-8"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE_RESULTS))
+def test_an_unusable_results_json_in_out_is_one_line_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+) -> None:
+    # It would be merged with the rows only after every real run: refused before the first.
+    content, problem = HOSTILE_RESULTS[case]
+    results = tmp_path / "results.json"
+    if isinstance(content, bytes):
+        results.write_bytes(content)
+    else:
+        results.write_text(content, encoding="utf-8")
+    before = results.read_bytes()
+    rc = study.main(["--realtime", "-i", "no_such_bus", "-c", "x", "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1 and len(err) == 1, err
+    assert err[0].startswith(f"brake-study: error: {results}: ") and problem in err[0], err
+    assert results.read_bytes() == before  # left as it was, for the user to look at
+    with pytest.raises(study_realtime.RealtimeError, match=problem):
+        study_realtime.merge_results(results, [], study_realtime.RealtimeMeta(
+            interface="x", channel=None, stops_per_case=1, timeout_factor=1.0, seed=1,
+            wall_time_s=0.0, cases=[]))  # fmt: skip
