@@ -110,9 +110,7 @@ def _run_ecu(frozen: str, stall_at_ns: int) -> tuple[EcuMonitor, WallRunner, int
     clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
     traffic = plant_traffic(codec, 300 * MS)
     bus = StallBus(clock, traffic, stall_at_ns=stall_at_ns, stall_ns=45 * MS, frozen=frozen)
-    monitor = EcuMonitor(
-        EcuNode(EcuConfig(), codec=codec), codec.frame_id("BRAKE_PRESSURE_CMD"), echo=False
-    )
+    monitor = EcuMonitor(EcuNode(EcuConfig(), codec=codec), codec, echo=False)
     runner = WallRunner(monitor, bus, clock, max_duration_ns=300 * MS, poll_window_ns=0)
     try:
         runner.run()

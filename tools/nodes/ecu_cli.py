@@ -436,7 +436,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     check_output_paths(args)
     secoc = secoc_from_args(args, codec, PROG, ["BRAKE_PRESSURE_CMD"], ["BRAKE_DEMAND"])
     node = EcuNode(config, codec=codec, secoc=None if secoc is None else secoc[0])
-    monitor = EcuMonitor(node, codec.frame_id("BRAKE_PRESSURE_CMD"))
+    monitor = EcuMonitor(node, codec)
     duration = args.duration_s
     window = args.poll_window_us
     stats = host_node(

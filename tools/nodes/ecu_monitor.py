@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections import Counter
 
+from dbc.codec import Codec
 from dbc.frame import Frame
 from ecu.node import EcuNode
 from ecu.status import EcuState
@@ -24,21 +25,26 @@ class EcuMonitor:
     ----------
     node
         The hosted ECU.
-    command_id
-        Arbitration id of ``BRAKE_PRESSURE_CMD`` (to count commands apart from status).
+    codec
+        The ECU's codec: the ids of the messages counted (``BRAKE_PRESSURE_CMD``,
+        ``ECU_STATUS``, ``ECU_SPEED_ESTIMATE``).
     echo
         Print each state change on stderr as it happens.
     """
 
-    def __init__(self, node: EcuNode, command_id: int, *, echo: bool = True) -> None:
+    def __init__(self, node: EcuNode, codec: Codec, *, echo: bool = True) -> None:
         self.node = node
         self._echo = echo
         self._last = node.state
         self.transitions: Counter[tuple[str, str]] = Counter()
         self.fault_entries = 0
+        #: Frames sent, by message: ``BRAKE_PRESSURE_CMD``, ``ECU_STATUS`` and (estimating the
+        #: vehicle speed) ``ECU_SPEED_ESTIMATE``.
         self.commands = 0
         self.status_frames = 0
-        self._cmd_id = command_id
+        self.speed_estimates = 0
+        self._cmd_id = codec.frame_id("BRAKE_PRESSURE_CMD")
+        self._status_id = codec.frame_id("ECU_STATUS")
 
     def next_deadline_ns(self) -> int | None:
         """The ECU's next deadline."""
@@ -62,10 +68,13 @@ class EcuMonitor:
 
     def _watch(self, frames: list[Frame], now_ns: int) -> list[Frame]:
         for frame in frames:
-            if frame.arbitration_id == self._cmd_id:
+            ident = frame.arbitration_id
+            if ident == self._cmd_id:
                 self.commands += 1
-            else:
+            elif ident == self._status_id:
                 self.status_frames += 1
+            else:  # the only other frame an ECU node sends
+                self.speed_estimates += 1
         state = self.node.state
         if state is not self._last:
             self.transitions[(self._last.name, state.name)] += 1
@@ -86,5 +95,6 @@ class EcuMonitor:
         return (
             f"{PROG}: state {self.node.state.name}, fault entries {self.fault_entries}, "
             f"commands {self.commands}, status frames {self.status_frames}, "
-            f"rejected {sum(rejected.values())} {rejected or ''}".rstrip()
+            + (f"speed estimates {self.speed_estimates}, " if self.speed_estimates else "")
+            + f"rejected {sum(rejected.values())} {rejected or ''}".rstrip()
         )
