@@ -1,12 +1,14 @@
 """The edge between the nodes' `dbc.Frame` and python-can's `can.Message`."""
 
+import numbers
+
 import can
 
 from dbc import Frame
 
 from .errors import FrameFormatError
 
-__all__ = ["from_message", "is_classic_data", "to_message"]
+__all__ = ["from_message", "has_integral_id", "is_classic_data", "to_message"]
 
 
 def to_message(
@@ -33,6 +35,15 @@ def to_message(
         channel=channel,
         is_rx=is_rx,
     )
+
+
+def has_integral_id(msg: can.Message) -> bool:
+    """Whether ``msg``'s arbitration id is an integer. python-can's udp_multicast receiver
+    makes a message of any msgpack map a peer sends that ``Message(check=True)`` takes, and
+    that checks values, not types: a float or NaN id passes, and breaks whatever formats it
+    as an id (the log writers: ``"{:X}"``)."""
+    ident = msg.arbitration_id
+    return type(ident) is int or isinstance(ident, numbers.Integral)
 
 
 def is_classic_data(msg: can.Message) -> bool:

@@ -138,7 +138,7 @@ import can
 from dbc.frame import Frame
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import Clock
-from vbus.convert import is_classic_data, to_message
+from vbus.convert import has_integral_id, is_classic_data, to_message
 from vbus.errors import NodeError, one_line
 from vbus.log import TimeOrderedLog
 from vbus.node import Node
@@ -170,7 +170,8 @@ BUS_GONE_NS = 2_000_000_000
 RECV_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueError, struct.error)
 #: The kinds of ``WallStats.rx_dropped``: an exception from ``recv`` whose cause is bad data
 #: (udp_multicast's unpack failure, a ``ValueError``), any other exception from ``recv`` (the
-#: interface), and received frames a classic-CAN node is not given.
+#: interface), and received frames a classic-CAN node is not given (``malformed_frame``: an id
+#: that is not an integer, which python-can's udp_multicast lets through from a peer).
 RX_DROP_KINDS = (
     "undecodable",
     "interface_error",
@@ -178,6 +179,7 @@ RX_DROP_KINDS = (
     "remote_frame",
     "fd_frame",
     "oversize_frame",
+    "malformed_frame",
 )
 #: A tick this long after the bus was last found empty first delivers the frames waiting.
 DRAIN_LATE_NS = 1_000_000
@@ -755,6 +757,11 @@ class WallRunner:
     def _receive(self, msg: can.Message) -> None:
         # On the reaction path (frame in -> answer out): no call that is not needed, and the
         # answer goes out before any bookkeeping of it (see _send_all).
+        if type(msg.arbitration_id) is not int and not has_integral_id(msg):
+            # A peer's datagram with a float id (vbus.convert.has_integral_id): no frame, and
+            # not loggable (the writers format the id as an integer).
+            self._count_drop("malformed_frame", f"id {msg.arbitration_id!r}")
+            return
         if self._writer is not None:
             self._record(msg, is_rx=True)
         if not is_classic_data(msg):
@@ -819,17 +826,17 @@ class WallRunner:
             return
         # A copy: the writer must see our channel name, not a peer's echo marker.
         message = can.Message(
-                timestamp=msg.timestamp,
-                arbitration_id=msg.arbitration_id,
-                is_extended_id=msg.is_extended_id,
-                is_remote_frame=msg.is_remote_frame,
-                is_error_frame=msg.is_error_frame,
-                channel=self._log_channel,
-                dlc=msg.dlc,
-                data=msg.data,
-                is_fd=msg.is_fd,
-                is_rx=is_rx,
-            )
+            timestamp=msg.timestamp,
+            arbitration_id=msg.arbitration_id,
+            is_extended_id=msg.is_extended_id,
+            is_remote_frame=msg.is_remote_frame,
+            is_error_frame=msg.is_error_frame,
+            channel=self._log_channel,
+            dlc=msg.dlc,
+            data=msg.data,
+            is_fd=msg.is_fd,
+            is_rx=is_rx,
+        )
         try:
             writer(message)
         except LOG_ERRORS as exc:

@@ -3,7 +3,8 @@
 Run it only inside a private network namespace (``tools.common.netns``): the datagrams go to the
 multicast group. Each round sends random bytes (1-200 bytes), an empty datagram, a huge one
 (60 000 random bytes, more than python-can's 4096-byte receive buffer), a msgpack map that is
-no CAN message, and python-can's own encoding of an error frame and of a remote frame. Prints
+no CAN message, python-can's own encoding of an error frame and of a remote frame, and that
+of a remote frame with a float id (which python-can's receiver lets through). Prints
 ``sent N`` (datagrams of each kind) as one JSON line when it gets SIGTERM or SIGINT.
 
     python tests/process/junk_sender.py 239.74.163.2 --rate-hz 200
@@ -26,7 +27,15 @@ from can.interfaces.udp_multicast.utils import pack_message
 
 PORT = 43113  # python-can's udp_multicast default port
 
-KINDS = ("random", "empty", "huge", "not_a_message", "error_frame", "remote_frame")
+KINDS = (
+    "random",
+    "empty",
+    "huge",
+    "not_a_message",
+    "error_frame",
+    "remote_frame",
+    "float_id",
+)
 
 
 def datagram(kind: str, rng: random.Random) -> bytes:
@@ -45,7 +54,18 @@ def datagram(kind: str, rng: random.Random) -> bytes:
     if kind == "remote_frame":
         msg = can.Message(arbitration_id=0x0B0, is_remote_frame=True, is_extended_id=False, dlc=8)
         return bytes(pack_message(msg))
+    if kind == "float_id":
+        # python-can's own fields with a float id: its receiver checks values, not types.
+        msg = can.Message(arbitration_id=0x0B0, is_remote_frame=True, is_extended_id=False, dlc=8)
+        return bytes(msgpack.packb({**_fields(msg), "arbitration_id": 176.5}))
     raise ValueError(kind)
+
+
+def _fields(msg: can.Message) -> dict[str, object]:
+    """The map python-can's udp_multicast sends for ``msg``."""
+    fields = msgpack.unpackb(pack_message(msg), raw=False)
+    assert isinstance(fields, dict)
+    return fields
 
 
 def main() -> int:

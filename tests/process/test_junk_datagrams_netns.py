@@ -3,7 +3,8 @@
 In a private network namespace, brake-ecu and brake-plant run a series of stops while a third
 process (``tests/process/junk_sender.py``) sends junk to the group's port from inside the
 namespace: random bytes, empty and 60 000-byte datagrams, a msgpack map that is no CAN message,
-python-can's encoding of error and remote frames. Both processes go on, every stop completes,
+python-can's encoding of error and remote frames, and of a remote frame with a float id (it
+ended both processes before such ids were dropped). Both processes go on, every stop completes,
 and the junk is counted by kind in the summaries and in ``--results`` (``wall.rx_dropped``).
 """
 
@@ -73,14 +74,16 @@ def test_junk_datagrams_are_counted_and_both_processes_go_on(tmp_path: Path) -> 
         # Every junk datagram that is not a frame is undecodable (python-can's udp_multicast
         # raises for it); the encoded error and remote frames are frames of their kind. The
         # counts are at most what was sent (neither process was up for all of it).
-        assert set(dropped) == {"undecodable", "error_frame", "remote_frame"}, (name, dropped)
+        kinds = {"undecodable", "error_frame", "remote_frame", "malformed_frame"}
+        assert set(dropped) == kinds, (name, dropped)
         undecodable = sent["random"] + sent["empty"] + sent["huge"] + sent["not_a_message"]
         assert 0 < dropped["undecodable"] <= undecodable, (name, dropped, sent)
         assert 0 < dropped["error_frame"] <= sent["error_frame"], (name, dropped, sent)
         assert 0 < dropped["remote_frame"] <= sent["remote_frame"], (name, dropped, sent)
+        assert 0 < dropped["malformed_frame"] <= sent["float_id"], (name, dropped, sent)
     ecu_dropped = _dropped(ecu_err)
     # One warning per kind, each line whole (no message glued to the next one).
-    for kind in ("undecodable", "error_frame", "remote_frame"):
+    for kind in ("undecodable", "error_frame", "remote_frame", "malformed_frame"):
         assert sum(f"received {kind} (" in line for line in lines.seen["ecu"]) == 1, ecu_err
     summary = [line for line in lines.seen["ecu"] if line.startswith("stopped: ")]
     assert len(summary) == 1, ecu_err

@@ -16,7 +16,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import can
+import msgpack
 import pytest
+from can.interfaces.udp_multicast.utils import unpack_message
 
 from dbc.frame import Frame
 from tests.vbus.clocked_bus import OFFSET_NS, ClockedBus
@@ -209,3 +211,48 @@ def test_bus_gone_time_is_a_parameter() -> None:
     with pytest.raises(ValueError, match="bus_gone_ns"):
         WallRunner(PingNode(), bus, clock, bus_gone_ns=0)
     assert Frame(0x1, b"") == Frame(0x1, b"")  # (the node protocol's frame type is unchanged)
+
+
+def _datagram(**fields: object) -> Event:
+    """A message as python-can's udp_multicast receiver makes it of a peer's datagram: any
+    msgpack map its ``Message(check=True)`` takes, which checks values, not their types (it
+    raises for a datagram it refuses: the test would then fail)."""
+
+    def event() -> can.Message:
+        base: dict[str, object] = {"timestamp": 0.0, "arbitration_id": 0x0B0, "data": bytes(8)}
+        return unpack_message(msgpack.packb({**base, **fields}), check=True)
+
+    return event
+
+
+#: Datagrams python-can accepts with an id no CAN frame has. Before they were dropped, the
+#: first one a log was given broke its writer ("Unknown format code 'X' for object of type
+#: 'float'", the run ended at the next flush), and a remote one ended the run at once.
+MALFORMED = {
+    "float id": _datagram(arbitration_id=176.0),
+    "fractional id": _datagram(arbitration_id=176.5),
+    "NaN id": _datagram(arbitration_id=float("nan")),
+    "remote, float id": _datagram(arbitration_id=176.5, is_remote_frame=True, data=b""),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MALFORMED))
+def test_a_datagram_with_fields_no_frame_has_is_dropped_not_fatal(
+    tmp_path: Path, name: str
+) -> None:
+    script = [_good(0), MALFORMED[name], _good(1), MALFORMED[name], _good(2)]
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    node = PingNode(period_ns=10 * MS)
+    bus = EventBus(clock, script)
+    log_path = tmp_path / "run.log"
+    runner = WallRunner(node, bus, clock, log_path, max_duration_ns=200 * MS)
+    stats = runner.run()
+    bus.shutdown()
+    assert stats.stop_reason == "max duration"
+    assert [f.data[0] for f, _ in node.received] == [0, 1, 2]  # nothing else reached the node
+    assert dict(stats.rx_dropped) == {"malformed_frame": 2}
+    assert stats.log_error == ""  # ...nor the log, which it would have broken
+    with can.LogReader(log_path) as reader:
+        logged = list(reader)
+    assert sum(m.arbitration_id == 0x200 for m in logged) == 3
+    assert len(logged) == 3 + stats.frames_tx
