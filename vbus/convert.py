@@ -8,7 +8,7 @@ from dbc import Frame
 
 from .errors import FrameFormatError
 
-__all__ = ["from_message", "has_integral_id", "is_classic_data", "to_message"]
+__all__ = ["from_message", "has_integer_fields", "is_classic_data", "to_message"]
 
 
 def to_message(
@@ -37,13 +37,16 @@ def to_message(
     )
 
 
-def has_integral_id(msg: can.Message) -> bool:
-    """Whether ``msg``'s arbitration id is an integer. python-can's udp_multicast receiver
-    makes a message of any msgpack map a peer sends that ``Message(check=True)`` takes, and
-    that checks values, not types: a float or NaN id passes, and breaks whatever formats it
-    as an id (the log writers: ``"{:X}"``)."""
-    ident = msg.arbitration_id
-    return type(ident) is int or isinstance(ident, numbers.Integral)
+def has_integer_fields(msg: can.Message) -> bool:
+    """Whether ``msg``'s arbitration id and DLC are integers. python-can's udp_multicast
+    receiver makes a message of any msgpack map a peer sends that ``Message(check=True)``
+    takes, and that checks values, not types: a float or NaN id, a DLC of 8.0, pass, and break
+    whatever formats or packs them as integers (the log writers: ``"{:X}"``, BLF's
+    ``struct.pack``)."""
+    return all(
+        type(value) is int or isinstance(value, numbers.Integral)
+        for value in (msg.arbitration_id, msg.dlc)
+    )
 
 
 def is_classic_data(msg: can.Message) -> bool:

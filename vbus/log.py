@@ -7,6 +7,7 @@ headers carry the wall-clock date of writing, so only their frame records are re
 """
 
 import os
+import struct
 from collections.abc import Iterable
 from heapq import heappop, heappush
 from pathlib import Path
@@ -260,7 +261,7 @@ class TimeOrderedLog:
         leave its file descriptor open)."""
         try:
             self.stop()
-        except (OSError, ValueError):
+        except (OSError, ValueError, struct.error):
             file = getattr(self._writer, "file", None)
             if file is not None:
                 try:

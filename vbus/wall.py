@@ -138,7 +138,7 @@ import can
 from dbc.frame import Frame
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import Clock
-from vbus.convert import has_integral_id, is_classic_data, to_message
+from vbus.convert import has_integer_fields, is_classic_data, to_message
 from vbus.errors import NodeError, one_line
 from vbus.log import TimeOrderedLog
 from vbus.node import Node
@@ -171,7 +171,7 @@ RECV_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueErro
 #: The kinds of ``WallStats.rx_dropped``: an exception from ``recv`` whose cause is bad data
 #: (udp_multicast's unpack failure, a ``ValueError``), any other exception from ``recv`` (the
 #: interface), and received frames a classic-CAN node is not given (``malformed_frame``: an id
-#: that is not an integer, which python-can's udp_multicast lets through from a peer).
+#: or DLC that is not an integer, which python-can's udp_multicast lets through from a peer).
 RX_DROP_KINDS = (
     "undecodable",
     "interface_error",
@@ -299,8 +299,9 @@ class WallStats:
 
 
 #: What writing a log may raise (a full disk: ``OSError`` ENOSPC; a file closed under it:
-#: ``ValueError``): the log is then given up, never the run (module docstring).
-LOG_ERRORS: tuple[type[BaseException], ...] = (OSError, ValueError)
+#: ``ValueError``; a record a binary writer cannot pack: ``struct.error``): the log is then
+#: given up, never the run (module docstring).
+LOG_ERRORS: tuple[type[BaseException], ...] = (OSError, ValueError, struct.error)
 
 
 class _FailedLog:
@@ -757,10 +758,12 @@ class WallRunner:
     def _receive(self, msg: can.Message) -> None:
         # On the reaction path (frame in -> answer out): no call that is not needed, and the
         # answer goes out before any bookkeeping of it (see _send_all).
-        if type(msg.arbitration_id) is not int and not has_integral_id(msg):
-            # A peer's datagram with a float id (vbus.convert.has_integral_id): no frame, and
-            # not loggable (the writers format the id as an integer).
-            self._count_drop("malformed_frame", f"id {msg.arbitration_id!r}")
+        if (type(msg.arbitration_id) is not int or type(msg.dlc) is not int) and not (
+            has_integer_fields(msg)
+        ):
+            # A peer's datagram with a float id or DLC (vbus.convert.has_integer_fields): no
+            # frame, and not loggable (the writers format and pack them as integers).
+            self._count_drop("malformed_frame", f"id {msg.arbitration_id!r}, dlc {msg.dlc!r}")
             return
         if self._writer is not None:
             self._record(msg, is_rx=True)

@@ -225,26 +225,30 @@ def _datagram(**fields: object) -> Event:
     return event
 
 
-#: Datagrams python-can accepts with an id no CAN frame has. Before they were dropped, the
-#: first one a log was given broke its writer ("Unknown format code 'X' for object of type
-#: 'float'", the run ended at the next flush), and a remote one ended the run at once.
+#: Datagrams python-can accepts with an id or DLC no CAN frame has. Before they were dropped,
+#: the first one a log was given broke its writer ("Unknown format code 'X' for object of type
+#: 'float'", the run ended at the next flush; BLF: struct.error), and a remote one with a float
+#: id ended the run at once.
 MALFORMED = {
     "float id": _datagram(arbitration_id=176.0),
     "fractional id": _datagram(arbitration_id=176.5),
     "NaN id": _datagram(arbitration_id=float("nan")),
     "remote, float id": _datagram(arbitration_id=176.5, is_remote_frame=True, data=b""),
+    "float dlc": _datagram(dlc=8.0),
+    "remote, float dlc": _datagram(dlc=8.0, is_remote_frame=True, data=b""),
 }
 
 
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
 @pytest.mark.parametrize("name", sorted(MALFORMED))
 def test_a_datagram_with_fields_no_frame_has_is_dropped_not_fatal(
-    tmp_path: Path, name: str
+    tmp_path: Path, name: str, suffix: str
 ) -> None:
     script = [_good(0), MALFORMED[name], _good(1), MALFORMED[name], _good(2)]
     clock = FakeClock(realtime_offset_ns=OFFSET_NS)
     node = PingNode(period_ns=10 * MS)
     bus = EventBus(clock, script)
-    log_path = tmp_path / "run.log"
+    log_path = tmp_path / f"run{suffix}"
     runner = WallRunner(node, bus, clock, log_path, max_duration_ns=200 * MS)
     stats = runner.run()
     bus.shutdown()
