@@ -136,6 +136,11 @@ class FakeClock:
         """Return the configured realtime offset (ns)."""
         return self._offset_ns
 
+    def step_realtime(self, delta_ns: int) -> None:
+        """Step the realtime clock by ``delta_ns`` (either sign), as NTP or an operator may:
+        ``realtime_offset_ns()`` changes by it, the monotonic time does not."""
+        self._offset_ns += delta_ns
+
     def advance(self, delta_ns: int) -> None:
         """Move time forward by ``delta_ns`` (must not be negative)."""
         if delta_ns < 0:

@@ -12,10 +12,14 @@ Receive timestamps
     python-can stamps received frames in seconds of ``CLOCK_REALTIME`` (virtual, udp_multicast,
     SocketCAN; the adapters' backends convert to it). The runner measures
     ``offset = realtime - monotonic`` once at start and maps a frame to
-    ``bus_ts_ns - offset - t0``. Two guards keep node time sane: a stamp more than
-    :data:`REANCHOR_NS` away from now (another timebase, or the realtime clock stepped) re-anchors
-    the offset on that frame (counted in ``rx_reanchored``), and a stamp is clamped into
-    ``[last time given to the node, now]`` so node time never goes back (``rx_clamped``).
+    ``bus_ts_ns - offset - t0``. Three guards keep node time sane: a stamp more than
+    :data:`REANCHOR_NS` away from now (another timebase) re-anchors the offset on that frame
+    (counted in ``rx_reanchored``); a stamp more than :data:`CLOCK_STEP_NS` outside
+    ``[last time given to the node, now]`` makes the runner measure the offset again, and a
+    changed offset (the realtime clock was stepped: NTP, an operator) is taken at once (counted
+    there too: before, a step back left every frame for the length of the step clamped to one
+    frozen instant, and an ECU timed its inputs out); and a stamp is clamped into that window
+    so node time never goes back (``rx_clamped``).
 
 Transmit timestamps
     A frame sent is stamped with the clock reading of the event it answers (the frame
@@ -158,6 +162,10 @@ POLL_NS = 20_000
 PREPARE_MIN_NS = 1_000_000
 #: A receive timestamp this far from now is taken to be on another timebase: re-anchor.
 REANCHOR_NS = 5_000_000_000
+#: A receive timestamp this far outside [last time given to the node, now] makes the runner
+#: measure the realtime offset again; a change of more than this is a step of the realtime
+#: clock, re-anchored at once (the offset is constant otherwise: NTP slews both clocks alike).
+CLOCK_STEP_NS = 2_000_000
 #: Default half-width of the expected-arrival poll window (module docstring).
 POLL_WINDOW_NS = 300_000
 #: Lateness resolution of the statistics.
@@ -786,8 +794,7 @@ class WallRunner:
             stamp = now
         last = self._last_node_ns
         if stamp < last or stamp > now:
-            stats.rx_clamped += 1
-            stamp = min(max(stamp, last), now)
+            stamp = self._outside_window(stamp, last, now)
         self._last_node_ns = stamp
         self._prepared_ns = None  # the frame may have changed what the node prepared
         out = self._node.on_frame(frame, stamp)
@@ -795,6 +802,25 @@ class WallRunner:
             self._send_all(out, now)
         if self._settle is not None:
             self._settle()  # the node's deferred work, now that its answer is on the bus
+
+    def _outside_window(self, stamp: int, last: int, now: int) -> int:
+        """A receive stamp before the last time given to the node or after now (node ns):
+        clamped into that window, after a re-anchor if the realtime clock has stepped (module
+        docstring, "Receive timestamps")."""
+        if stamp < last - CLOCK_STEP_NS or stamp > now + CLOCK_STEP_NS:
+            step = self._clock.realtime_offset_ns() - self._offset_ns
+            if abs(step) > CLOCK_STEP_NS:
+                log.warning(
+                    "the realtime clock stepped by %+.3f s: receive timestamps re-anchored",
+                    step / 1e9,
+                )
+                self._offset_ns += step
+                self.stats.rx_reanchored += 1
+                stamp -= step
+        if stamp < last or stamp > now:
+            self.stats.rx_clamped += 1
+            stamp = min(max(stamp, last), now)
+        return stamp
 
     def _send_all(self, frames: list[Frame], now: int) -> None:
         """Send the node's answer to the event of node time ``now`` (ns).
