@@ -6,6 +6,7 @@ python-can's writers are chosen by suffix (``.log`` candump ``-L`` format, ``.as
 headers carry the wall-clock date of writing, so only their frame records are reproducible.)
 """
 
+import contextlib
 import os
 import struct
 from collections.abc import Iterable
@@ -264,10 +265,8 @@ class TimeOrderedLog:
         except (OSError, ValueError, struct.error):
             file = getattr(self._writer, "file", None)
             if file is not None:
-                try:
+                with contextlib.suppress(OSError, ValueError):
                     file.close()  # (closes the descriptor even when its flush fails)
-                except (OSError, ValueError):
-                    pass
 
     def stop(self) -> None:
         """Write what is held back, in order, then stop (flush and close) the writer."""

@@ -186,46 +186,54 @@ def test_two_signals_sent_back_to_back_by_another_process_are_both_handled() -> 
         assert {stop.signal_name, stop.second_signal_name} == {"SIGQUIT", "SIGTERM"}, attempt
 
 
+def _run_cli_with_a_second_signal_at(at_line: int) -> tuple[list[str], int]:
+    """run_cli of a body stopped by SIGQUIT, with a SIGTERM at the ``at_line``-th line run_cli
+    executes after the body: delivered to our handler if it is still installed ("ours"), else
+    recorded as what it would be without us ("previous"). Returns that and the exit code."""
+    lines = [0]
+    delivered: list[str] = []
+    body_done = [False]
+    ours: list[Any] = []
+
+    def body(stop: StopRequest) -> int:
+        ours.append(signal.getsignal(signal.SIGTERM))
+        handler = signal.getsignal(signal.SIGQUIT)
+        assert callable(handler)
+        handler(signal.SIGQUIT, None)  # the first signal: a stop
+        body_done[0] = True
+        return 0
+
+    def local(frame: FrameType, event: str, _arg: object) -> Any:
+        if event == "line" and body_done[0] and not delivered:
+            lines[0] += 1
+            if lines[0] == at_line:
+                current = signal.getsignal(signal.SIGTERM)
+                if current is ours[0]:
+                    delivered.append("ours")
+                    current(signal.SIGTERM, None)
+                else:
+                    delivered.append("previous")
+        return local
+
+    def calls(frame: FrameType, event: str, _arg: object) -> Any:
+        return local if frame.f_code is run_cli.__code__ else None
+
+    previous = sys.gettrace()
+    sys.settrace(calls)
+    try:
+        code = run_cli(body, configure_logging=False)
+    finally:
+        sys.settrace(previous)
+    return delivered, code
+
+
 def test_a_second_signal_as_run_cli_returns_is_reported_or_takes_its_default_action() -> None:
     # A second signal at any line of run_cli after the body is done: either our handler notes
     # it and run_cli returns its exit code, or the handlers are back to what they were and it
     # takes its ordinary course (here: recorded); never noted and then dropped.
     at_line = 1
     while True:
-        lines = [0]
-        delivered: list[str] = []
-        body_done = [False]
-        ours: list[Any] = []
-
-        def body(stop: StopRequest) -> int:
-            ours.append(signal.getsignal(signal.SIGTERM))
-            handler = signal.getsignal(signal.SIGQUIT)
-            assert callable(handler)
-            handler(signal.SIGQUIT, None)  # the first signal: a stop
-            body_done[0] = True
-            return 0
-
-        def local(frame: FrameType, event: str, _arg: object) -> Any:
-            if event == "line" and body_done[0] and not delivered:
-                lines[0] += 1
-                if lines[0] == at_line:
-                    current = signal.getsignal(signal.SIGTERM)
-                    if current is ours[0]:
-                        delivered.append("ours")
-                        current(signal.SIGTERM, None)
-                    else:
-                        delivered.append("previous")
-            return local
-
-        def calls(frame: FrameType, event: str, _arg: object) -> Any:
-            return local if frame.f_code is run_cli.__code__ else None
-
-        previous = sys.gettrace()
-        sys.settrace(calls)
-        try:
-            code = run_cli(body, configure_logging=False)
-        finally:
-            sys.settrace(previous)
+        delivered, code = _run_cli_with_a_second_signal_at(at_line)
         if not delivered:
             break
         assert delivered == ["previous"] or code == 128 + signal.SIGTERM, (at_line, code)

@@ -94,9 +94,7 @@ def test_the_log_on_disk_is_never_more_than_100_ms_behind(tmp_path: Path, suffix
 
 
 @pytest.mark.parametrize("suffix", [".log", ".blf", ".asc"])
-def test_a_log_on_a_full_disk_is_given_up_and_the_node_runs_on(
-    tmp_path: Path, suffix: str
-) -> None:
+def test_a_log_on_a_full_disk_is_given_up_and_the_node_runs_on(tmp_path: Path, suffix: str) -> None:
     # /dev/full: every write that reaches the device fails with ENOSPC, as on a full disk.
     log_path = tmp_path / f"run{suffix}"
     log_path.symlink_to("/dev/full")
