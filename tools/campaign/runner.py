@@ -55,9 +55,23 @@ def _log_of(log: str | None, index: int, case: AnyCase) -> str | None:
     return None if log is None else case_log_path(log, index, case)
 
 
+#: In a pool worker: the shared array in which a worker writes its pid at the index of the job
+#: it starts (:func:`worker_pool`), so that the parent knows which case a dead worker took.
+_running: Any = None
+
+
 def _indexed(item: tuple[int, AnyCase, Criteria, str | None]) -> tuple[int, Row]:
     i, case, criteria, log = item
+    if _running is not None:
+        _running[i] = os.getpid()
     return i, run_case(case, criteria, _log_of(log, i, case))
+
+
+def _init_worker(running: Any) -> None:
+    """Pool initializer: :func:`_default_signals_in_worker`, and the array of who runs what."""
+    global _running
+    _default_signals_in_worker()
+    _running = running
 
 
 def _default_signals_in_worker() -> None:
@@ -70,11 +84,20 @@ def _default_signals_in_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def worker_pool(workers: int) -> multiprocessing.pool.Pool:
-    """A pool of ``workers`` processes with the default SIGTERM and SIGINT ignored (fork; spawn
-    on macOS, where fork is unsafe)."""
-    ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
-    return ctx.Pool(workers, initializer=_default_signals_in_worker)
+def _context() -> Any:
+    """The workers' start method: fork; spawn on macOS, where fork is unsafe."""
+    return multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
+
+
+def worker_pool(workers: int, running: Any = None) -> multiprocessing.pool.Pool:
+    """A pool of ``workers`` processes with the default SIGTERM and SIGINT ignored.
+
+    ``running``: a shared integer array (``RawArray("q", jobs)`` of :func:`_context`) in which
+    each worker writes its pid at the index of every job of :func:`_indexed` it starts."""
+    pool: multiprocessing.pool.Pool = _context().Pool(
+        workers, initializer=_init_worker, initargs=(running,)
+    )
+    return pool
 
 
 def run_local(
@@ -101,7 +124,68 @@ def run_local(
                 progress(i + 1, len(cases))
         return [r for r in rows if r is not None]
     jobs = [(i, c, criteria, log) for i, c in enumerate(cases)]
-    with worker_pool(workers) as pool:  # leaving the block terminates the workers
+    blamed: dict[int, int] = {}  # job index -> workers that died running it
+    given_up: dict[int, str] = {}  # job index -> how its last worker died
+    deaths = 0
+    while not (stop is not None and stop.requested):
+        pending = [job for job in jobs if rows[job[0]] is None and job[0] not in given_up]
+        if not pending:
+            break
+        death = _pool_round(pending, workers, rows, progress, stop)
+        if death is None:
+            break
+        deaths += 1
+        for i, how in death.items():
+            blamed[i] = blamed.get(i, 0) + 1
+            if blamed[i] > MAX_POOL_RESTARTS:
+                given_up[i] = how
+        if deaths > (MAX_POOL_RESTARTS + 1) * len(jobs):  # workers dying idle, again and again
+            given_up.update({job[0]: "workers kept dying" for job in pending})
+    finished = [r for r in rows if r is not None]
+    if given_up:
+        lost = "; ".join(f"case {cases[i].key} ({how})" for i, how in sorted(given_up.items()))
+        raise WorkerLostError(
+            f"{len(given_up)} case(s) lost, each worker running them died "
+            f"{MAX_POOL_RESTARTS + 1} times: {lost}: {len(finished)} of {len(cases)} cases "
+            "finished",
+            finished,
+        )
+    return finished
+
+
+#: A local worker that dies (killed: the OOM killer, a stray ``kill``) takes the case it was
+#: running with it, and ``multiprocessing.Pool`` never says so: its result never comes (and a
+#: worker killed while waiting for a job holds the job queue's lock for ever). The pool is
+#: then ended and the cases not finished run again on a new one (a case is a pure function of
+#: itself: the rows do not change). A case whose worker died this many times more is given up,
+#: the others run on, and the campaign ends with :class:`WorkerLostError`, not a loop.
+MAX_POOL_RESTARTS = 2
+
+
+class WorkerLostError(RuntimeError):
+    """Cases whose workers died more than :data:`MAX_POOL_RESTARTS` times were given up;
+    ``rows``: the rows of the cases that finished, in case order."""
+
+    def __init__(self, message: str, rows: list[Row]) -> None:
+        super().__init__(message)
+        self.rows = rows
+
+
+def _pool_round(
+    jobs: Sequence[tuple[int, AnyCase, Criteria, str | None]],
+    workers: int,
+    rows: list[Row | None],
+    progress: Progress | None,
+    stop: Stop | None,
+) -> dict[int, str] | None:
+    """Run ``jobs`` on a new pool, filling ``rows``. None: every job done, or a stop. Else a
+    worker died and the pool was ended: the jobs the dead workers were running (index -> how
+    the worker died; empty if it died between jobs)."""
+    running = _context().RawArray("q", len(rows))
+    with worker_pool(min(workers, len(jobs)), running) as pool:  # leaving it ends the workers
+        # The pool's workers are this process's only children; a replacement of a dead one
+        # is watched from the next poll on.
+        watched = set(multiprocessing.active_children())
         # chunksize 1: with more, imap_unordered returns a plain generator, without the
         # next(timeout) polled below (a case's work dwarfs the per-task overhead anyway).
         results = pool.imap_unordered(_indexed, jobs, chunksize=1)
@@ -112,12 +196,30 @@ def run_local(
                 # keep the stopped parent waiting for a worker's next result.
                 i, row = results.next(timeout=STOP_POLL_S)
             except multiprocessing.TimeoutError:
+                dead = {p.pid: _exit_text(p.exitcode) for p in watched if p.exitcode is not None}
+                if dead:
+                    return {
+                        job[0]: f"pid {running[job[0]]} {dead[running[job[0]]]}"
+                        for job in jobs
+                        if rows[job[0]] is None and running[job[0]] in dead
+                    }
+                watched.update(multiprocessing.active_children())
                 continue
             rows[i] = row
             done += 1
             if progress is not None:
-                progress(done, len(cases))
-    return [r for r in rows if r is not None]
+                progress(sum(r is not None for r in rows), len(rows))
+    return None
+
+
+def _exit_text(exitcode: int | None) -> str:
+    """How a process ended, from its ``exitcode`` (negative: the signal that killed it)."""
+    if exitcode is not None and exitcode < 0:
+        try:
+            return f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"killed by signal {-exitcode}"
+    return f"exited with {exitcode}"
 
 
 def run_dask(

@@ -17,7 +17,10 @@ Output: a summary table on stdout, ``DIR/results.json`` with every case, ``DIR/p
 (period × jitter per scenario) with ``--out DIR``; with ``--log FILE.SUF`` one frame log per
 case on either target, ``FILE-<index>-<case>.SUF`` (format by the suffix: .log, .asc, .blf);
 exit code 0 iff every case passed. ``--log`` and ``--out`` are checked before the first case.
-A SIGINT or SIGTERM stops the campaign: the finished cases are reported, exit code 1.
+A SIGINT or SIGTERM stops the campaign: the finished cases are reported, exit code 1. A local
+worker that dies (the OOM killer, a ``kill``) costs no case: the cases not finished run again on a
+new pool; one that keeps dying ends the campaign with an ``error:`` line, the finished cases
+reported and written (``"stopped_by": "worker lost"``), exit code 1.
 """
 
 from __future__ import annotations
@@ -363,6 +366,10 @@ def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
     return True
 
 
+#: ``stopped_by`` of a campaign whose local workers kept dying (:class:`WorkerLostError`).
+WORKER_LOST = "worker lost"
+
+
 def body(args: argparse.Namespace, stop: StopRequest) -> int:
     """Build, run, judge and report the cases; returns the exit code."""
     criteria = load_criteria(args.criteria)
@@ -378,13 +385,21 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
         check_output_dir(args.out, "--out")
     print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
     progress = Progress("cases", "brake-jitter: ")
+    lost: str | None = None
     if args.target == "bus":
         bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks there
         rows = jitter_campaign.run_bus(bus_cases, criteria, args, stop, progress)
     elif args.dask:
         rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log, stop)
     else:
-        rows = jitter_campaign.run_local(cases, criteria, args.workers, progress, args.log, stop)
+        try:
+            rows = jitter_campaign.run_local(
+                cases, criteria, args.workers, progress, args.log, stop
+            )
+        except jitter_campaign.WorkerLostError as exc:
+            # The finished cases are still reported and written: only the rest is missing.
+            rows, lost = exc.rows, WORKER_LOST
+            print(f"brake-jitter: error: {exc}", file=sys.stderr)
     if stop.requested:
         print(
             f"brake-jitter: stopped by {stop.signal_name or 'request'} after "
@@ -408,14 +423,14 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             # A reader of the file alone must see that cases are missing, and why.
             cases_requested=len(cases),
             cases_run=len(rows),
-            stopped_by=(stop.signal_name or "request") if stop.requested else None,
+            stopped_by=(stop.signal_name or "request") if stop.requested else lost,
             cases=list(rows),
         )
         write_json(out / "results.json", doc)
         if not args.no_figure and not attacked and pass_map(jitter_rows, out / "passmap.png"):
             print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
     # A stop is exit 1 even when it came after the last case: the campaign was interrupted.
-    complete = len(rows) == len(cases) and not stop.requested
+    complete = len(rows) == len(cases) and not stop.requested and lost is None
     # Attack cases without SecOC are not judged (passed None): they show what an attack does.
     return 0 if rows and all(r.passed is not False for r in rows) and complete else 1
 

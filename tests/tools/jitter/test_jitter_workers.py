@@ -16,6 +16,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -147,3 +148,96 @@ def test_a_signal_while_workers_run_stops_the_campaign(
     doc = json.loads((out_dir / "results.json").read_text())
     assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (40, done, signum.name)
     assert len(doc["cases"]) == done
+
+
+#: A campaign of 4 short cases in which the worker running case 1 is killed (SIGKILL, as the
+#: OOM killer does) the first ``KILLS`` times it runs it; prints the rows' keys, or the error.
+_KILLED_WORKER = """
+import os, signal, sys
+from pathlib import Path
+from tools.campaign import runner
+from tools.campaign.cases import sample
+from tools.campaign.criteria import Criteria
+from tools.common.stop import Stop
+
+flags, kills = Path(sys.argv[1]), int(sys.argv[2])
+cases = sample([Stop(road="dry", speed_kmh=20.0)], 4, seed=3)
+real = runner.run_case
+
+def run_case(case, criteria, log_path=None):
+    if case.key == cases[1].key:
+        flags.mkdir(exist_ok=True)
+        done = len(list(flags.iterdir()))
+        if done < kills:
+            (flags / str(done)).touch()
+            os.kill(os.getpid(), signal.SIGKILL)
+    return real(case, criteria, log_path)
+
+runner.run_case = run_case  # (the forked workers inherit it)
+try:
+    rows = runner.run_local(cases, Criteria(), 2)
+except runner.WorkerLostError as exc:
+    print("lost", len(exc.rows), exc)
+else:
+    print("rows", " ".join(r.case.key for r in rows) == " ".join(c.key for c in cases))
+"""
+
+
+def _campaign_with_a_killed_worker(tmp_path: Path, kills: int) -> str:
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _KILLED_WORKER, str(tmp_path / "kills"), str(kills)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        out, err = proc.communicate(timeout=EXIT_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        raise AssertionError("the campaign hung on the case its killed worker lost") from None
+    assert proc.returncode == 0, err
+    return out.strip()
+
+
+def test_a_worker_killed_mid_case_costs_no_case_and_no_hang(tmp_path: Path) -> None:
+    # Pool workers are not watched by multiprocessing: the killed one's case never came back,
+    # and the parent waited for it forever (130 of 144 cases, then nothing, in a real run).
+    assert _campaign_with_a_killed_worker(tmp_path, kills=1) == "rows True"
+
+
+def test_a_case_that_kills_every_worker_is_an_error_with_the_finished_rows(
+    tmp_path: Path,
+) -> None:
+    out = _campaign_with_a_killed_worker(tmp_path, kills=99)
+    assert out.startswith("lost 3 1 case(s) lost") and "killed by SIGKILL" in out, out
+
+
+def test_brake_jitter_writes_the_finished_cases_when_its_workers_keep_dying(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tools.campaign import runner
+    from tools.common.records import load
+    from tools.jitter import cli as jitter
+    from tools.jitter.records import JitterResults
+
+    real = runner.run_local
+
+    def dying(cases: list[Any], criteria: Criteria, *_args: Any, **_kw: Any) -> list[Any]:
+        finished = real(cases[:1], criteria, 1)
+        raise runner.WorkerLostError(
+            "1 case(s) lost, each worker running them died 3 times: case x (killed by SIGKILL)",
+            finished,
+        )
+
+    monkeypatch.setattr(runner, "run_local", dying)
+    out = tmp_path / "out"
+    argv = ["--roads", "dry", "--speeds", "20", "--periods", "10", "--jitters", "0,1"]
+    rc = jitter.main([*argv, "--workers", "2", "--out", str(out), "--no-figure"])
+    assert rc == 1
+    assert "brake-jitter: error: 1 case(s) lost" in capsys.readouterr().err
+    results = load(JitterResults, out / "results.json")
+    assert results.stopped_by == "worker lost"
+    assert results.cases_run == len(results.cases) == 1 < results.cases_requested
