@@ -7,7 +7,9 @@ when an address is given.
 Local workers drop the command line's signal handling as they start (:func:`worker_pool`; a
 forked worker holds the parent's handlers only until its pool initializer has run): the parent
 alone decides when a campaign stops, and ``Pool.terminate`` can always end a worker. A stop
-request ends a campaign run here or on Dask alike, with the rows of the finished cases.
+request ends a campaign run here or on Dask alike, with the rows of the finished cases. A local
+worker that dies costs no case (:data:`MAX_POOL_RESTARTS`): its case and the others not
+finished run again on a new pool.
 """
 
 from __future__ import annotations
