@@ -12,7 +12,9 @@ in the results), 2 with argparse's usage for a flag value out of its range.
 
 ``--results FILE`` is rewritten after every stop, atomically (a temporary file in the same
 directory, then ``os.replace``): a run killed at any moment leaves the last complete version,
-with every stop finished so far (``"stop_reason": null`` while the run goes on). Nothing
+with every stop finished so far (``"stop_reason": null`` while the run goes on); a save between
+stops that fails (a full disk) is one warning and does not end the series, a failing final save
+is the ``error:`` line. Nothing
 received ends the run (``vbus.wall``: undecodable datagrams, error/remote/FD frames and
 interface errors are counted by kind, ``wall.rx_dropped`` in the results); a bus on which every
 receive fails for 2 s ends it with ``"stop_reason": "bus gone"``, the reason in
@@ -364,10 +366,23 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
             "wall": None if live is None else wall_summary(live),
         }
 
+    unsaved: list[str] = []  # why the saves between stops failed (warned about once)
+
     def report(result: StopResult) -> None:
         print(result_line(result, limit_m, act_limit_m), flush=True)
         if args.results is not None and not series.finished:
-            _write_json(args.results, results(None))  # every finished stop, as it ends
+            try:
+                _write_json(args.results, results(None))  # every finished stop, as it ends
+            except OSError as exc:
+                # A full disk must not end the series: the stops run on, the file keeps its
+                # last version, and the save at the end (which raises) is tried as always.
+                if not unsaved:
+                    say(
+                        f"{PROG}: warning: --results {args.results} not saved after stop "
+                        f"{result.index} ({exc.strerror or exc}); the stops go on, the next "
+                        "save is tried after the next stop"
+                    )
+                unsaved.append(str(exc))
 
     series = StopSeries(
         config,

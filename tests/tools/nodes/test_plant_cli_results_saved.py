@@ -107,3 +107,28 @@ def test_the_results_file_is_never_written_through_a_planted_link(tmp_path: Path
     assert json.loads(target.read_text()) == {"stops": [1, 2]}
     leftovers = [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp") and p != planted]
     assert leftovers == []
+
+
+def test_a_full_disk_under_the_saves_between_stops_does_not_end_the_series(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The saves after stops 1 and 2 fail as on a full disk; room again for the final one.
+    results = tmp_path / "plant.json"
+    write = plant_cli._write_json
+    calls: list[int] = []
+
+    def full_then_room(path: str, data: dict[str, Any]) -> None:
+        calls.append(len(data["stops"]))
+        if len(calls) <= 2:
+            raise OSError(28, "No space left on device")
+        write(path, data)
+
+    monkeypatch.setattr(plant_cli, "_write_json", full_then_room)
+    argv = [*SHORT, "-c", "full-disk", "--stops", "3", "--pause-s", "0.1"]
+    assert plant_cli.main([*argv, "--results", str(results)]) == 0
+    err = capsys.readouterr().err
+    assert calls == [1, 2, 3]  # every stop ran, each save was tried
+    saved = json.loads(results.read_text(encoding="utf-8"))
+    assert [s["completed"] for s in saved["stops"]] == [True, True, True]
+    warnings = [line for line in err.splitlines() if "not saved" in line]
+    assert len(warnings) == 1 and "No space left on device" in warnings[0], err
