@@ -14,11 +14,10 @@ in the results), 2 with argparse's usage for a flag value out of its range.
 directory, then ``os.replace``): a run killed at any moment leaves the last complete version,
 with every stop finished so far (``"stop_reason": null`` while the run goes on); a save between
 stops that fails (a full disk) is one warning and does not end the series, a failing final save
-is the ``error:`` line. Nothing
-received ends the run (``vbus.wall``: undecodable datagrams, error/remote/FD frames and
-interface errors are counted by kind, ``wall.rx_dropped`` in the results); a bus on which every
-receive fails for 2 s ends it with ``"stop_reason": "bus gone"``, the reason in
-``"stop_detail"``, and the stop in progress recorded as not completed.
+is the ``error:`` line. Nothing received ends the run (``vbus.wall``: undecodable datagrams,
+error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropped`` in the
+results); a bus on which every receive fails for 2 s ends it with ``"stop_reason": "bus gone"``,
+the reason in ``"stop_detail"``, and the stop in progress recorded as not completed.
 
 A series of stops is one node on the bus, :class:`tools.nodes.stop_series.StopSeries`.
 """
