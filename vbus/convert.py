@@ -1,12 +1,14 @@
 """The edge between the nodes' `dbc.Frame` and python-can's `can.Message`."""
 
+import numbers
+
 import can
 
 from dbc import Frame
 
 from .errors import FrameFormatError
 
-__all__ = ["from_message", "is_classic_data", "to_message"]
+__all__ = ["from_message", "has_integer_fields", "is_classic_data", "to_message"]
 
 
 def to_message(
@@ -32,6 +34,18 @@ def to_message(
         data=frame.data,
         channel=channel,
         is_rx=is_rx,
+    )
+
+
+def has_integer_fields(msg: can.Message) -> bool:
+    """Whether ``msg``'s arbitration id and DLC are integers. python-can's udp_multicast
+    receiver makes a message of any msgpack map a peer sends that ``Message(check=True)``
+    takes, and that checks values, not types: a float or NaN id, a DLC of 8.0, pass, and break
+    whatever formats or packs them as integers (the log writers: ``"{:X}"``, BLF's
+    ``struct.pack``)."""
+    return all(
+        type(value) is int or isinstance(value, numbers.Integral)
+        for value in (msg.arbitration_id, msg.dlc)
     )
 
 

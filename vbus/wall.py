@@ -12,10 +12,14 @@ Receive timestamps
     python-can stamps received frames in seconds of ``CLOCK_REALTIME`` (virtual, udp_multicast,
     SocketCAN; the adapters' backends convert to it). The runner measures
     ``offset = realtime - monotonic`` once at start and maps a frame to
-    ``bus_ts_ns - offset - t0``. Two guards keep node time sane: a stamp more than
-    :data:`REANCHOR_NS` away from now (another timebase, or the realtime clock stepped) re-anchors
-    the offset on that frame (counted in ``rx_reanchored``), and a stamp is clamped into
-    ``[last time given to the node, now]`` so node time never goes back (``rx_clamped``).
+    ``bus_ts_ns - offset - t0``. Three guards keep node time sane: a stamp more than
+    :data:`REANCHOR_NS` away from now (another timebase) re-anchors the offset on that frame
+    (counted in ``rx_reanchored``); a stamp more than :data:`CLOCK_STEP_NS` outside
+    ``[last time given to the node, now]`` makes the runner measure the offset again, and a
+    changed offset (the realtime clock was stepped: NTP, an operator) is taken at once (counted
+    there too: before, a step back left every frame for the length of the step clamped to one
+    frozen instant, and an ECU timed its inputs out); and a stamp is clamped into that window
+    so node time never goes back (``rx_clamped``).
 
 Transmit timestamps
     A frame sent is stamped with the clock reading of the event it answers (the frame
@@ -106,6 +110,16 @@ Periodic flush of the log
     window's end, at most ``2 * poll_window_ns``), and a blocking wait is cut short to the next
     flush while records are held.
 
+A log that fails
+    A log write or flush that raises (:data:`LOG_ERRORS`: a full disk, ENOSPC; an I/O error)
+    gives up the log, never the node: a brake does not stop braking because its log's disk
+    is full. The log is closed as far as it still can be (what reached the disk before stays
+    readable), the first error is kept in ``WallStats.log_error`` (and warned about once), and
+    the records it lost are counted in ``WallStats.log_unwritten``: those its last successful
+    flush had not pushed to the operating system, and every one after. The command-line tools
+    then end with an ``error:`` line and exit code 1 (:func:`vbus.cli_common.log_failed_exit`):
+    the run went on, its log is incomplete.
+
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
     :data:`PREPARE_MIN_NS` remain and no frame is waiting, which deadline comes next, so that
@@ -128,7 +142,7 @@ import can
 from dbc.frame import Frame
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import Clock
-from vbus.convert import is_classic_data, to_message
+from vbus.convert import has_integer_fields, is_classic_data, to_message
 from vbus.errors import NodeError, one_line
 from vbus.log import TimeOrderedLog
 from vbus.node import Node
@@ -148,6 +162,10 @@ POLL_NS = 20_000
 PREPARE_MIN_NS = 1_000_000
 #: A receive timestamp this far from now is taken to be on another timebase: re-anchor.
 REANCHOR_NS = 5_000_000_000
+#: A receive timestamp this far outside [last time given to the node, now] makes the runner
+#: measure the realtime offset again; a change of more than this is a step of the realtime
+#: clock, re-anchored at once (the offset is constant otherwise: NTP slews both clocks alike).
+CLOCK_STEP_NS = 2_000_000
 #: Default half-width of the expected-arrival poll window (module docstring).
 POLL_WINDOW_NS = 300_000
 #: Lateness resolution of the statistics.
@@ -160,7 +178,8 @@ BUS_GONE_NS = 2_000_000_000
 RECV_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueError, struct.error)
 #: The kinds of ``WallStats.rx_dropped``: an exception from ``recv`` whose cause is bad data
 #: (udp_multicast's unpack failure, a ``ValueError``), any other exception from ``recv`` (the
-#: interface), and received frames a classic-CAN node is not given.
+#: interface), and received frames a classic-CAN node is not given (``malformed_frame``: an id
+#: or DLC that is not an integer, which python-can's udp_multicast lets through from a peer).
 RX_DROP_KINDS = (
     "undecodable",
     "interface_error",
@@ -168,6 +187,7 @@ RX_DROP_KINDS = (
     "remote_frame",
     "fd_frame",
     "oversize_frame",
+    "malformed_frame",
 )
 #: A tick this long after the bus was last found empty first delivers the frames waiting.
 DRAIN_LATE_NS = 1_000_000
@@ -233,6 +253,11 @@ class WallStats:
     rx_dropped: Counter[str] = field(default_factory=Counter)
     #: Frames delivered before an overdue tick (module docstring, "After a host stall").
     drained_frames: int = 0
+    #: Why the log could no longer be written (module docstring, "A log that fails"); "": never.
+    log_error: str = ""
+    #: Records the log lost once it failed: those not pushed to the operating system by its
+    #: last successful flush (held back, or in the writer's buffers) and every later one.
+    log_unwritten: int = 0
 
     @property
     def rx_not_classic(self) -> int:
@@ -273,7 +298,36 @@ class WallStats:
             f"rx {self.frames_rx}, tx {self.frames_tx}, tx errors {self.tx_errors}, "
             f"own echoes dropped {self.own_echoes_dropped}"
             + (f", rx dropped {dict(sorted(self.rx_dropped.items()))}" if self.rx_dropped else "")
+            + (
+                f", log failed ({self.log_error}): {self.log_unwritten} records not written"
+                if self.log_error
+                else ""
+            )
         )
+
+
+#: What writing a log may raise (a full disk: ``OSError`` ENOSPC; a file closed under it:
+#: ``ValueError``; a record a binary writer cannot pack: ``struct.error``): the log is then
+#: given up, never the run (module docstring).
+LOG_ERRORS: tuple[type[BaseException], ...] = (OSError, ValueError, struct.error)
+
+
+class _FailedLog:
+    """What stands in for a log that could not be written: it counts what it is given."""
+
+    dirty = False
+
+    def __init__(self, stats: WallStats) -> None:
+        self._stats = stats
+
+    def __call__(self, msg: can.Message) -> None:
+        self._stats.log_unwritten += 1
+
+    def flush(self, now_s: float) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
 
 
 #: ``WallStats.stop_reason`` of a run ended because every receive failed for ``bus_gone_ns``.
@@ -369,7 +423,7 @@ class WallRunner:
         self._wake_deadline_ns: int | None = None
         self._last_node_deadline_ns = 0
         self._counted_stale_ns: int | None = None
-        self._writer: TimeOrderedLog | None = None
+        self._writer: TimeOrderedLog | _FailedLog | None = None
         self._flush_due_ns = _NEVER_NS
         self.stats = WallStats(late_threshold_ns=late_threshold_ns)
         # Receiving: the bus's own recv while it works; _recv_probing while receives fail, to
@@ -436,9 +490,26 @@ class WallRunner:
             if isinstance(self._bus, EchoFilterBus):
                 self.stats.own_echoes_dropped = self._bus.own_echoes_dropped
             if self._writer is not None:
-                self._writer.stop()
+                try:
+                    self._writer.stop()
+                except LOG_ERRORS as exc:
+                    self._log_failed(exc)
                 self._writer = None
         return self.stats
+
+    def _log_failed(self, exc: BaseException) -> None:
+        """The log could not be written (``exc``): give it up, count what it does not get, and
+        run on (module docstring, "A log that fails")."""
+        writer = self._writer
+        if not isinstance(writer, TimeOrderedLog):
+            return
+        self._writer = _FailedLog(self.stats)
+        self._flush_due_ns = _NEVER_NS
+        self.stats.log_unwritten += writer.not_on_disk
+        detail = f"{type(exc).__name__}: {one_line(exc)}"
+        self.stats.log_error = detail
+        log.warning("log %s: write failed (%s): no longer logging", self._log_path, detail)
+        writer.abandon()  # what it can still write of what it holds (a full disk: nothing)
 
     def _loop(self) -> str:
         while True:
@@ -586,7 +657,11 @@ class WallRunner:
     def _flush_log(self, now: int) -> None:
         """Write out the log's records older than its horizon and flush the file."""
         assert self._writer is not None
-        self._writer.flush((now + self._t0_ns + self._offset_ns) / 1e9)
+        try:
+            self._writer.flush((now + self._t0_ns + self._offset_ns) / 1e9)
+        except LOG_ERRORS as exc:
+            self._log_failed(exc)
+            return
         self._flush_due_ns = now + LOG_FLUSH_PERIOD_NS
 
     def _window(self, now: int, wake: int, cap: int) -> bool:
@@ -691,6 +766,13 @@ class WallRunner:
     def _receive(self, msg: can.Message) -> None:
         # On the reaction path (frame in -> answer out): no call that is not needed, and the
         # answer goes out before any bookkeeping of it (see _send_all).
+        if (type(msg.arbitration_id) is not int or type(msg.dlc) is not int) and not (
+            has_integer_fields(msg)
+        ):
+            # A peer's datagram with a float id or DLC (vbus.convert.has_integer_fields): no
+            # frame, and not loggable (the writers format and pack them as integers).
+            self._count_drop("malformed_frame", f"id {msg.arbitration_id!r}, dlc {msg.dlc!r}")
+            return
         if self._writer is not None:
             self._record(msg, is_rx=True)
         if not is_classic_data(msg):
@@ -712,8 +794,7 @@ class WallRunner:
             stamp = now
         last = self._last_node_ns
         if stamp < last or stamp > now:
-            stats.rx_clamped += 1
-            stamp = min(max(stamp, last), now)
+            stamp = self._outside_window(stamp, last, now)
         self._last_node_ns = stamp
         self._prepared_ns = None  # the frame may have changed what the node prepared
         out = self._node.on_frame(frame, stamp)
@@ -721,6 +802,25 @@ class WallRunner:
             self._send_all(out, now)
         if self._settle is not None:
             self._settle()  # the node's deferred work, now that its answer is on the bus
+
+    def _outside_window(self, stamp: int, last: int, now: int) -> int:
+        """A receive stamp before the last time given to the node or after now (node ns):
+        clamped into that window, after a re-anchor if the realtime clock has stepped (module
+        docstring, "Receive timestamps")."""
+        if stamp < last - CLOCK_STEP_NS or stamp > now + CLOCK_STEP_NS:
+            step = self._clock.realtime_offset_ns() - self._offset_ns
+            if abs(step) > CLOCK_STEP_NS:
+                log.warning(
+                    "the realtime clock stepped by %+.3f s: receive timestamps re-anchored",
+                    step / 1e9,
+                )
+                self._offset_ns += step
+                self.stats.rx_reanchored += 1
+                stamp -= step
+        if stamp < last or stamp > now:
+            self.stats.rx_clamped += 1
+            stamp = min(max(stamp, last), now)
+        return stamp
 
     def _send_all(self, frames: list[Frame], now: int) -> None:
         """Send the node's answer to the event of node time ``now`` (ns).
@@ -750,20 +850,23 @@ class WallRunner:
                 self._record(msg, is_rx=False)
 
     def _record(self, msg: can.Message, *, is_rx: bool) -> None:
-        if self._writer is None:
+        writer = self._writer
+        if writer is None:
             return
         # A copy: the writer must see our channel name, not a peer's echo marker.
-        self._writer(
-            can.Message(
-                timestamp=msg.timestamp,
-                arbitration_id=msg.arbitration_id,
-                is_extended_id=msg.is_extended_id,
-                is_remote_frame=msg.is_remote_frame,
-                is_error_frame=msg.is_error_frame,
-                channel=self._log_channel,
-                dlc=msg.dlc,
-                data=msg.data,
-                is_fd=msg.is_fd,
-                is_rx=is_rx,
-            )
+        message = can.Message(
+            timestamp=msg.timestamp,
+            arbitration_id=msg.arbitration_id,
+            is_extended_id=msg.is_extended_id,
+            is_remote_frame=msg.is_remote_frame,
+            is_error_frame=msg.is_error_frame,
+            channel=self._log_channel,
+            dlc=msg.dlc,
+            data=msg.data,
+            is_fd=msg.is_fd,
+            is_rx=is_rx,
         )
+        try:
+            writer(message)
+        except LOG_ERRORS as exc:
+            self._log_failed(exc)

@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import json
+import os
 import selectors
 import signal
 import subprocess
 import sys
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import can
 import pytest
 
-from vbus.cli_common import REPEAT_WINDOW_S, StopRequest, _install_signal_handlers
+from vbus.cli_common import REPEAT_WINDOW_S, StopRequest, _install_signal_handlers, run_cli
 
 DUMMY = Path(__file__).resolve().parent.parent / "vbus" / "wall_dummy_node.py"
 
@@ -115,6 +117,130 @@ def test_a_second_signal_never_cuts_the_body_short_a_third_exits(first: signal.S
     assert exc.value.code == 128 + third
 
 
+def _deliver_inside(handler: Any, signum: int, at_line: int) -> bool:
+    """Run ``handler(signum)`` and, at its ``at_line``-th executed line (counting the lines of
+    :mod:`vbus.cli_common` it runs, e.g. in ``StopRequest.request``), run the handler of
+    ``SIGTERM`` inside it, as CPython does when a signal arrives while a handler runs (its
+    handlers nest). True if there was such a line."""
+    cli_common = _install_signal_handlers.__code__.co_filename
+    lines = [0]
+    delivered = [False]
+
+    def local(frame: FrameType, event: str, _arg: object) -> Any:
+        if event == "line" and not delivered[0]:
+            lines[0] += 1
+            if lines[0] == at_line:
+                delivered[0] = True
+                sys.settrace(None)
+                try:
+                    handler(signal.SIGTERM, None)
+                finally:
+                    sys.settrace(calls)
+        return local
+
+    def calls(frame: FrameType, event: str, _arg: object) -> Any:
+        return local if frame.f_code.co_filename == cli_common else None
+
+    previous = sys.gettrace()
+    sys.settrace(calls)
+    try:
+        handler(signum, None)
+    finally:
+        sys.settrace(previous)
+    return delivered[0]
+
+
+def test_a_second_signal_arriving_inside_the_first_ones_handler_is_never_lost() -> None:
+    # A SIGTERM sent right after a SIGQUIT may run inside the SIGQUIT handler (CPython nests
+    # handlers): wherever it lands, one of them is the request and the other the second signal.
+    at_line = 1
+    while True:
+        stop, handler = _handler_with_clock([7.0])
+        if not _deliver_inside(handler, signal.SIGQUIT, at_line):
+            break
+        assert stop.requested, at_line
+        names = {stop.signal_name, stop.second_signal_name}
+        assert names == {"SIGQUIT", "SIGTERM"}, (at_line, names)
+        assert stop.exit_code == 128 + signal.Signals[stop.second_signal_name or ""], at_line
+        at_line += 1
+    assert at_line > 3  # the handler ran lines, each of which was interrupted once
+
+
+def test_two_signals_sent_back_to_back_by_another_process_are_both_handled() -> None:
+    # The real thing: `kill -QUIT PID; kill -TERM PID` from a shell, while this (main) thread
+    # runs Python code. Before the handler recorded its signal first, 27 of 2000 such pairs
+    # lost the second signal here (the SIGTERM handler ran inside the SIGQUIT one).
+    pid = os.getpid()
+    for attempt in range(500):
+        stop = StopRequest()
+        previous = _install_signal_handlers(stop)
+        try:
+            killer = subprocess.Popen(["/bin/sh", "-c", f"kill -QUIT {pid}; kill -TERM {pid}"])
+            while killer.poll() is None:
+                pass  # Python code running when the signals come: the handlers run here
+            for _ in range(10_000):  # (both are sent: one still pending runs its handler here)
+                pass
+        finally:
+            for signum, old in previous.items():
+                signal.signal(signum, old)
+        assert {stop.signal_name, stop.second_signal_name} == {"SIGQUIT", "SIGTERM"}, attempt
+
+
+def _run_cli_with_a_second_signal_at(at_line: int) -> tuple[list[str], int]:
+    """run_cli of a body stopped by SIGQUIT, with a SIGTERM at the ``at_line``-th line run_cli
+    executes after the body: delivered to our handler if it is still installed ("ours"), else
+    recorded as what it would be without us ("previous"). Returns that and the exit code."""
+    lines = [0]
+    delivered: list[str] = []
+    body_done = [False]
+    ours: list[Any] = []
+
+    def body(stop: StopRequest) -> int:
+        ours.append(signal.getsignal(signal.SIGTERM))
+        handler = signal.getsignal(signal.SIGQUIT)
+        assert callable(handler)
+        handler(signal.SIGQUIT, None)  # the first signal: a stop
+        body_done[0] = True
+        return 0
+
+    def local(frame: FrameType, event: str, _arg: object) -> Any:
+        if event == "line" and body_done[0] and not delivered:
+            lines[0] += 1
+            if lines[0] == at_line:
+                current = signal.getsignal(signal.SIGTERM)
+                if current is ours[0]:
+                    delivered.append("ours")
+                    current(signal.SIGTERM, None)
+                else:
+                    delivered.append("previous")
+        return local
+
+    def calls(frame: FrameType, event: str, _arg: object) -> Any:
+        return local if frame.f_code is run_cli.__code__ else None
+
+    previous = sys.gettrace()
+    sys.settrace(calls)
+    try:
+        code = run_cli(body, configure_logging=False)
+    finally:
+        sys.settrace(previous)
+    return delivered, code
+
+
+def test_a_second_signal_as_run_cli_returns_is_reported_or_takes_its_default_action() -> None:
+    # A second signal at any line of run_cli after the body is done: either our handler notes
+    # it and run_cli returns its exit code, or the handlers are back to what they were and it
+    # takes its ordinary course (here: recorded); never noted and then dropped.
+    at_line = 1
+    while True:
+        delivered, code = _run_cli_with_a_second_signal_at(at_line)
+        if not delivered:
+            break
+        assert delivered == ["previous"] or code == 128 + signal.SIGTERM, (at_line, code)
+        at_line += 1
+    assert at_line > 2
+
+
 def test_sighup_and_sigquit_are_handled_like_sigterm() -> None:
     stop, _ = _handler_with_clock([0.0])
     previous = _install_signal_handlers(stop)
@@ -159,3 +285,22 @@ def test_two_different_signals_still_leave_a_complete_log(
         f"{second.name} after {first.name}: exit {128 + second}" in err
         or f"{first.name} after {second.name}: exit {128 + first}" in err
     ), err
+
+
+def test_a_log_on_a_full_disk_ends_with_one_error_line_after_the_whole_run(
+    tmp_path: Path,
+) -> None:
+    log_path = tmp_path / "node.log"
+    log_path.symlink_to("/dev/full")  # every write fails with ENOSPC, as on a full disk
+    args = [sys.executable, str(DUMMY), "-i", "virtual", "-c", "solo", "--period-ms", "1"]
+    args += ["--max-s", "0.5", "--log", str(log_path)]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1, proc.stderr
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert report["stop_reason"] == "max duration"  # the node ran to its end, unlogged
+    assert report["tx"] > 0 and report["log_unwritten"] == report["tx"]
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last == (
+        f"wall-dummy-node: error: --log {log_path}: OSError: [Errno 28] No space left on "
+        f"device; the run went on, {report['tx']} records not written"
+    )

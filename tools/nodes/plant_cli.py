@@ -6,16 +6,18 @@ closed-form limit (friction-limited with drag, ``plant.limits``). A stop that do
 4 km/h (``--max-stop-s`` or ``--timeout-s`` reached, or SIGINT/SIGTERM/SIGHUP/SIGQUIT while it
 runs) is a ``NOT COMPLETED`` line that says why. Exit code 0 when every stop reached 4 km/h (or
 after a clean stop by a signal), 3 when a stop or the whole run timed out, 1 with one
-``error: ...`` line for a bad configuration or a bus that is gone, 2 with argparse's usage for a
-flag value out of its range.
+``error: ...`` line for a bad configuration, a bus that is gone or a ``--log`` that could not be
+written (a full disk: the stops run on unlogged, ``wall.log_error`` and ``wall.log_unwritten``
+in the results), 2 with argparse's usage for a flag value out of its range.
 
 ``--results FILE`` is rewritten after every stop, atomically (a temporary file in the same
 directory, then ``os.replace``): a run killed at any moment leaves the last complete version,
-with every stop finished so far (``"stop_reason": null`` while the run goes on). Nothing
-received ends the run (``vbus.wall``: undecodable datagrams, error/remote/FD frames and
-interface errors are counted by kind, ``wall.rx_dropped`` in the results); a bus on which every
-receive fails for 2 s ends it with ``"stop_reason": "bus gone"``, the reason in
-``"stop_detail"``, and the stop in progress recorded as not completed.
+with every stop finished so far (``"stop_reason": null`` while the run goes on); a save between
+stops that fails (a full disk) is one warning and does not end the series, a failing final save
+is the ``error:`` line. Nothing received ends the run (``vbus.wall``: undecodable datagrams,
+error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropped`` in the
+results); a bus on which every receive fails for 2 s ends it with ``"stop_reason": "bus gone"``,
+the reason in ``"stop_detail"``, and the stop in progress recorded as not completed.
 
 A series of stops is one node on the bus, :class:`tools.nodes.stop_series.StopSeries`.
 """
@@ -52,7 +54,14 @@ from tools.common.cli_args import (
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
-from vbus.cli_common import StopRequest, bus_gone_exit, check_output_paths, run_cli, say
+from vbus.cli_common import (
+    StopRequest,
+    bus_gone_exit,
+    check_output_paths,
+    log_failed_exit,
+    run_cli,
+    say,
+)
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
 from vbus.wall import BUS_GONE, WallRunner, WallStats
 
@@ -290,6 +299,12 @@ def wall_summary(stats: WallStats) -> dict[str, Any]:
         "own_echoes_dropped": stats.own_echoes_dropped,
         "rx_dropped": dict(sorted(stats.rx_dropped.items())),
         "drained_frames": stats.drained_frames,
+        # Only when the log failed (vbus.wall, "A log that fails"): why, and what it lacks.
+        **(
+            {"log_error": stats.log_error, "log_unwritten": stats.log_unwritten}
+            if stats.log_error
+            else {}
+        ),
     }
 
 
@@ -350,10 +365,23 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
             "wall": None if live is None else wall_summary(live),
         }
 
+    unsaved: list[str] = []  # why the saves between stops failed (warned about once)
+
     def report(result: StopResult) -> None:
         print(result_line(result, limit_m, act_limit_m), flush=True)
         if args.results is not None and not series.finished:
-            _write_json(args.results, results(None))  # every finished stop, as it ends
+            try:
+                _write_json(args.results, results(None))  # every finished stop, as it ends
+            except OSError as exc:
+                # A full disk must not end the series: the stops run on, the file keeps its
+                # last version, and the save at the end (which raises) is tried as always.
+                if not unsaved:
+                    say(
+                        f"{PROG}: warning: --results {args.results} not saved after stop "
+                        f"{result.index} ({exc.strerror or exc}); the stops go on, the next "
+                        "save is tried after the next stop"
+                    )
+                unsaved.append(str(exc))
 
     series = StopSeries(
         config,
@@ -393,6 +421,9 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     gone = bus_gone_exit(stats, PROG)
     if gone is not None:
         return gone
+    failed = log_failed_exit(stats, args, PROG)
+    if failed is not None:
+        return failed
     if stats.stop_reason == "stopped":
         say(f"{PROG}: stopped: {done} of {series.stops} stops completed")
         return 0

@@ -311,3 +311,35 @@ def test_a_count_out_of_range_is_an_argument_error(
     # As brake-jitter's --workers and brake-plant's --stops: argparse's usage, one line, exit 2.
     err = usage_error_lines(capsys, study.main, argv)
     assert err[-1] == f"brake-study: error: {message}"
+
+
+HOSTILE_RESULTS = {
+    "not JSON": ("{not json", "is not JSON"),
+    "an array": ("[1, 2]", "is not a JSON object"),
+    "runs not a list": ('{"runs": 3}', "'runs' is not a list of objects"),
+    "a run not an object": ('{"runs": [1]}', "'runs' is not a list of objects"),
+    "not UTF-8": (b"\xff\xfe{}", "is not UTF-8"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE_RESULTS))
+def test_an_unusable_results_json_in_out_is_one_line_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+) -> None:
+    # It would be merged with the rows only after every real run: refused before the first.
+    content, problem = HOSTILE_RESULTS[case]
+    results = tmp_path / "results.json"
+    if isinstance(content, bytes):
+        results.write_bytes(content)
+    else:
+        results.write_text(content, encoding="utf-8")
+    before = results.read_bytes()
+    rc = study.main(["--realtime", "-i", "no_such_bus", "-c", "x", "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1 and len(err) == 1, err
+    assert err[0].startswith(f"brake-study: error: {results}: ") and problem in err[0], err
+    assert results.read_bytes() == before  # left as it was, for the user to look at
+    with pytest.raises(study_realtime.RealtimeError, match=problem):
+        study_realtime.merge_results(results, [], study_realtime.RealtimeMeta(
+            interface="x", channel=None, stops_per_case=1, timeout_factor=1.0, seed=1,
+            wall_time_s=0.0, cases=[]))  # fmt: skip
