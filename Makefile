@@ -32,11 +32,13 @@ COMPILED_SRC := plant/vehicle.py plant/vehicle_fast.py vbus/frame_time.py vbus/e
 	vbus/result.py ecu/node.py ecu/supervision.py ecu/status.py plant/node.py plant/sensors.py \
 	plant/actuator.py plant/driver.py plant/hydraulics.py dbc/schedule.py dbc/e2e.py
 # The other sources of the core packages: the build compiles against their types, and the
-# loader turns a build off when one of them changes, so they rebuild it too.
+# loader turns a build off when one of them changes, so they rebuild it too; and the DBC, from
+# which the build generates the codec's per-message functions (dbc/specialise.py) to compile.
 CORE_SRC := $(shell find dbc plant ecu vbus -name '*.py')
+DBC_SRC  := dbc/brake.dbc
 COMPILED := $(VENV)/.compiled
 
-$(COMPILED): $(COMPILED_SRC) $(CORE_SRC) tools/native/compiled.py tools/native/loader.py | $(STAMP)
+$(COMPILED): $(COMPILED_SRC) $(CORE_SRC) $(DBC_SRC) tools/native/compiled.py tools/native/loader.py | $(STAMP)
 	-$(PY) -m tools.native.compiled
 	@touch $(COMPILED)
 

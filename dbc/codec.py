@@ -9,7 +9,7 @@ paths (:mod:`dbc.specialise`) and the general path, and that general path.
 from __future__ import annotations
 
 import weakref
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import partial
 from typing import cast
@@ -32,7 +32,7 @@ from dbc.errors import (
 )
 from dbc.frame import Frame
 from dbc.layout import pack, unpack
-from dbc.specialise import FastDecode, FastEncode, decoder_for, encoder_for, slots_constructor
+from dbc.specialise import FastDecode, FastEncode, built_factories, decoder_for, encoder_for
 from dbc.table import Entry, entry_for
 
 __all__ = ["Codec", "Decoded", "SignalValue"]
@@ -61,12 +61,6 @@ class Decoded:
     counter: int | None
 
 
-# Decoded(...) without the frozen dataclass's __init__ (the generated decoders build one a frame).
-_new_decoded: Callable[[str, dict[str, SignalValue], int | None], Decoded] = slots_constructor(
-    Decoded
-)
-
-
 class _Tables:
     """A database's per-message tables and generated fast paths, shared by all its codecs.
 
@@ -85,6 +79,9 @@ class _Tables:
         # (e.g. one to validate a timing profile's message names) never encode a frame.
         self.fast_encode: dict[str, FastEncode] = {}
         self.fast_decode: tuple[dict[int, FastDecode], dict[int, FastDecode]] = ({}, {})
+        # The build's compiled factories of these functions, if this is the database it
+        # generated them from (dbc.specialise.built_factories); None: exec'd.
+        self.compiled = built_factories(database)
         for message in database.messages:
             entry = entry_for(database, message)
             self.by_name[message.name] = entry
@@ -99,7 +96,7 @@ class _Tables:
         self, entry: Entry, signals: Mapping[str, SignalValue], counter: int | None
     ) -> Frame | None:
         """Generate `entry`'s fast encode, put it in place of this stub, and run it."""
-        encode = encoder_for(entry)
+        encode = encoder_for(entry, self.compiled)
         if encode is None:
             del self.fast_encode[entry.name]
             return None
@@ -109,7 +106,7 @@ class _Tables:
     def _first_decode(self, entry: Entry, data: bytes) -> Decoded | None:
         """Generate `entry`'s fast decode, put it in place of this stub, and run it."""
         by_id = self.fast_decode[entry.extended]
-        decode = decoder_for(entry, _new_decoded)
+        decode = decoder_for(entry, Decoded, self.compiled)
         if decode is None:
             del by_id[entry.frame_id]
             return None
@@ -186,7 +183,7 @@ class Codec:
         if fast is None:  # unknown name (raises) or a message without a fast path
             return self._encode_general(self._lookup(name), name, signals, counter)
         # The generated encoder checks a plain dict's keys itself; None: the full path.
-        frame = fast(signals if signals.__class__ is dict else dict(signals), counter)
+        frame = fast(signals if type(signals) is dict else dict(signals), counter)
         if frame is not None:
             return frame
         return self._encode_general(self._by_name[name], name, signals, counter)

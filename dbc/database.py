@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+import hashlib
+import weakref
 from importlib import resources
 
 import cantools.database
@@ -10,7 +12,7 @@ from cantools.database.can import Database
 
 from dbc.errors import DatabaseError
 
-__all__ = ["DBC_RESOURCE", "load_database", "signal_range", "signal_scale"]
+__all__ = ["DBC_RESOURCE", "load_database", "signal_range", "signal_scale", "source_sha256"]
 
 #: File name of the DBC inside the ``dbc`` package.
 DBC_RESOURCE = "brake.dbc"
@@ -33,12 +35,27 @@ def load_database() -> Database:
     DatabaseError
         If the file is not a CAN database.
     """
-    text = resources.files("dbc").joinpath(DBC_RESOURCE).read_text(encoding="utf-8")
+    raw = resources.files("dbc").joinpath(DBC_RESOURCE).read_bytes()
+    # As read_text() would give it: UTF-8, universal newlines.
+    text = raw.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")
     # strict=True: overlapping signals or signals outside the frame are load errors.
     database = cantools.database.load_string(text, database_format="dbc", strict=True)
     if not isinstance(database, Database):
         raise DatabaseError(f"{DBC_RESOURCE} is not a CAN database")
+    _SOURCE_SHA256[database] = hashlib.sha256(raw).hexdigest()
     return database
+
+
+# The SHA-256 of the file each database of load_database() was read from.
+_SOURCE_SHA256: weakref.WeakKeyDictionary[Database, str] = weakref.WeakKeyDictionary()
+
+
+def source_sha256(database: Database) -> str | None:
+    """The SHA-256 of the file :func:`load_database` read `database` from, None for any other
+    database (one a caller loaded itself, or a copy): what tells the codec that a database is
+    the one the build compiled the generated functions of (:func:`dbc.specialise.built_factories`).
+    """
+    return _SOURCE_SHA256.get(database)
 
 
 def signal_range(database: Database, message: str, signal: str) -> tuple[float, float]:

@@ -12,10 +12,20 @@ which raises the precise error or builds the result the general way. Nothing her
 codec error by itself, except through the :meth:`.EncodeCheck.check` call the general path
 makes too.
 
+The source is typed, for mypyc: a value is tested for its exact class (``type(v) is float``,
+never ``isinstance``: a bool or a subclass takes the full path) and each class has a branch of
+its own, so that compiled, a float is compared and scaled as a C double and an int against
+integer bounds. The same text runs two ways. At run time, for any database, it is exec'd
+(each function is made by a factory whose parameters are the non-literal constants). At build
+time, ``make`` (:mod:`tools.native.compiled`) writes :func:`module_source` of ``dbc/brake.dbc``
+into the build directory and compiles it: :data:`BUILT_MODULE` holds the same factories,
+keyed by the SHA-256 of their text, and :func:`built_factories` hands them to the codecs of
+that database only. Either way a factory of a given text is called with the same constants.
+
 The E2E Profile 1 CRC of the common layout (CRC in byte 0, data-id modes ``BOTH``, ``ALT``
-and ``LOW``) is computed with the ``autosar-e2e`` package's CRC-8 routine, chained from the
-CRC of the data id, which is constant per message: the same value as ``e2e_p01_protect`` and
-``e2e_p01_check`` give, for a third of their call cost. Other layouts call the Profile 1
+and ``LOW``) is computed with the ``autosar-e2e`` package's CRC-8 routine (C), chained from
+the CRC of the data id, which is constant per message: the same value as ``e2e_p01_protect``
+and ``e2e_p01_check`` give, for a third of their call cost. Other layouts call the Profile 1
 functions themselves (:mod:`dbc.e2e`).
 """
 
@@ -23,27 +33,38 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
+import importlib
 import math
 import types
-from collections.abc import Callable, Mapping
-from typing import Any, TypeVar
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import e2e.crc
 import e2e.p01
+from cantools.database.can import Database
 
 from dbc import e2e as dbc_e2e
+from dbc.database import source_sha256
 from dbc.frame import Frame
-from dbc.table import DecodeStep, EncodeStep, Entry
+from dbc.table import DecodeStep, EncodeStep, Entry, entry_for
 
 __all__ = [
+    "BUILT_MODULE",
     "FastDecode",
     "FastEncode",
+    "built_factories",
     "decoder_for",
     "encoder_for",
-    "new_frame",
+    "module_source",
     "p01_start",
-    "slots_constructor",
+    "slot_setters",
+    "unit_key",
 ]
+
+#: The module the build compiles from :func:`module_source` of ``dbc/brake.dbc`` (served by
+#: :mod:`tools.native.loader` from the build directory; never a file of the source tree).
+BUILT_MODULE = "dbc_built_codec"
 
 # (signals, counter) -> Frame, or None: take the codec's full path.
 FastEncode = Callable[[Mapping[str, Any], "int | None"], "Frame | None"]
@@ -60,46 +81,31 @@ _CHAINED_MODES = (
 # Profile 1 treats alive counter 15 as invalid: e2e_p01_check fails on it whatever the CRC.
 _INVALID_COUNTER = 0x0F
 
-_T = TypeVar("_T")
 
+def slot_setters(cls: type[Any]) -> tuple[tuple[str, Callable[[Any, Any], None]], ...]:
+    """The fields of a slotted dataclass in ``__init__`` order, each with its slot's setter.
 
-def slots_constructor(cls: type[_T]) -> Callable[..., _T]:
-    """``cls(*values)``, every field given in order, without the dataclass's ``__init__``.
-
-    A frozen dataclass's ``__init__`` sets each field through ``object.__setattr__`` by name;
-    the slots' own descriptors set them directly, at half the cost. The result is the same
-    object in every way (type, fields, equality, hash, repr); the arguments must already be
-    valid field values. Refused (``TypeError``, when the constructor is made): a class that is
-    not a slotted dataclass, one with a field outside ``__init__``, and one with a
-    ``__post_init__``, whose checks or derived fields this would skip.
+    What the generated functions set after ``object.__new__(cls)`` to build their
+    :class:`.Frame` or ``Decoded`` (:meth:`_Source.construct`): a frozen dataclass's
+    ``__init__`` sets each field through ``object.__setattr__`` by name, the slots' own
+    descriptors set them directly, at half the cost, and the result is the same object in every
+    way (type, fields, equality, hash, repr); the values must already be valid field values.
+    Refused (``TypeError``): a class that is not a slotted dataclass, one with a field outside
+    ``__init__``, and one with a ``__post_init__``, whose checks or derived fields this would
+    skip.
     """
     if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
         raise TypeError(f"{cls!r} is not a dataclass")
     if hasattr(cls, "__post_init__"):
         raise TypeError(f"{cls.__name__} has a __post_init__: construct it with its __init__")
-    names = []
+    setters = []
     for f in dataclasses.fields(cls):
         if not f.init or not isinstance(cls.__dict__.get(f.name), types.MemberDescriptorType):
             raise TypeError(f"{cls.__name__}.{f.name} is not a slot set by __init__")
         if f.name.startswith("_sc_"):
             raise TypeError(f"{cls.__name__}.{f.name}: the _sc_ prefix is the constructor's own")
-        names.append(f.name)
-    # The callables as globals of the generated function, not closure cells: as fast as a
-    # module-level function (a cell costs a few percent of the call).
-    namespace: dict[str, Any] = {"_sc_new": object.__new__, "_sc_cls": cls}
-    lines = [f"def make({', '.join(names)}):", "    _sc_obj = _sc_new(_sc_cls)"]
-    for i, n in enumerate(names):
-        namespace[f"_sc_set{i}"] = cls.__dict__[n].__set__
-        lines.append(f"    _sc_set{i}(_sc_obj, {n})")
-    lines.append("    return _sc_obj")
-    exec(compile("\n".join(lines) + "\n", "<dbc.specialise>", "exec"), namespace)
-    make: Callable[..., _T] = namespace["make"]
-    make.__name__ = make.__qualname__ = f"new_{cls.__name__}"
-    return make
-
-
-#: ``Frame(arbitration_id, data, is_extended_id)`` at half the cost (:func:`slots_constructor`).
-new_frame: Callable[[int, bytes, bool], Frame] = slots_constructor(Frame)
+        setters.append((f.name, cls.__dict__[f.name].__set__))
+    return tuple(setters)
 
 
 def p01_start(data_id: int, data_id_mode: int, counter: int) -> int:
@@ -133,11 +139,15 @@ def _chained(spec: dbc_e2e.E2ESpec | None, length: int) -> bool:
 
 
 class _Source:
-    """Lines of one generated function and the non-literal constants it closes over."""
+    """Lines of one generated function and the non-literal constants it closes over.
+
+    The constants are the parameters of the function's factory, each with its type, so that
+    the same text runs exec'd (:func:`_exec_factory`) and compiled (:func:`module_source`).
+    """
 
     def __init__(self) -> None:
         self.lines: list[str] = []
-        self.constants: dict[str, object] = {}
+        self.constants: dict[str, tuple[object, str]] = {}
 
     def add(self, indent: int, line: str) -> None:
         self.lines.append("    " * indent + line)
@@ -146,34 +156,92 @@ class _Source:
         """Lines already indented (those of an f-string), after its leading newline."""
         self.lines.append(text[1:])
 
-    def constant(self, prefix: str, value: object) -> str:
-        """A literal for an exact number, else a name bound to `value` in the closure."""
+    def constant(self, prefix: str, value: object, annotation: str) -> str:
+        """A literal for an exact number, else a parameter of type `annotation` bound to
+        `value`."""
         if value.__class__ is int or value.__class__ is bool:
             return repr(value)
         if value.__class__ is float and math.isfinite(value):
             return repr(value)  # repr() of a float reads back as the same float
         name = f"{prefix}{len(self.constants)}"
-        self.constants[name] = value
+        self.constants[name] = (value, annotation)
         return name
 
-    def build(self, function: str) -> Callable[..., Any]:
+    def construct(self, indent: int, target: str, cls: type[Any], args: Sequence[str]) -> None:
+        """Lines setting `target` to ``cls(*args)``, slot by slot (:func:`slot_setters`)."""
+        setters = slot_setters(cls)
+        if len(args) != len(setters):
+            raise TypeError(f"{cls.__name__} takes {len(setters)} fields, got {len(args)}")
+        new = self.constant("new_", object.__new__, "Callable[[Any], Any]")
+        self.add(indent, f"{target} = {new}({self.constant('cls_', cls, 'Any')})")
+        for (field, setter), arg in zip(setters, args, strict=True):
+            put = self.constant(f"set_{field}_", setter, "Callable[[Any, Any], None]")
+            self.add(indent, f"{put}({target}, {arg})")
+
+    def unit(self, function: str, returns: str) -> str:
+        """The factory's source: ``def _factory(constants...)`` returning `function`."""
         names = sorted(self.constants)
+        params = ", ".join(f"{n}: {self.constants[n][1]}" for n in names)
         body = "\n".join(self.lines)
-        factory = _factory(f"def _factory({', '.join(names)}):\n{body}\n    return {function}\n")
-        return factory(*(self.constants[n] for n in names))  # type: ignore[no-any-return]
+        return f"def _factory({params}) -> {returns}:\n{body}\n    return {function}\n"
+
+    def build(self, unit: str, compiled: Mapping[str, Callable[..., Any]] | None) -> Any:
+        """The function of `unit`: the compiled factory of that very text, if `compiled` has
+        one, else the text exec'd; called with the constants."""
+        factory = None if compiled is None else compiled.get(unit_key(unit))
+        if factory is None:
+            factory = _exec_factory(unit)
+        return factory(*(self.constants[n][0] for n in sorted(self.constants)))
+
+
+def built_factories(database: Database) -> Mapping[str, Callable[..., Any]] | None:
+    """The compiled factories for `database`, None where it has none.
+
+    Only for the database :func:`dbc.load_database` read from the very DBC file the build
+    generated :data:`BUILT_MODULE` from (the file's SHA-256, :func:`dbc.database.source_sha256`,
+    against the module's ``DBC_SHA256``); any other database (a user's file, a modified copy)
+    and a process without the build (none made, stale, or ``BRAKE_INTERPRETED=1``: the
+    loader then serves no compiled module) get None: their functions are exec'd. Even then a
+    factory is used only for a text it was compiled from (:func:`unit_key`).
+    """
+    digest = source_sha256(database)
+    if digest is None:
+        return None
+    module = _built_module()
+    if module is None or getattr(module, "DBC_SHA256", None) != digest:
+        return None
+    factories: Mapping[str, Callable[..., Any]] = module.FACTORIES
+    return factories
 
 
 @functools.cache
-def _factory(source: str) -> Callable[..., Any]:
+def _built_module() -> types.ModuleType | None:
+    try:
+        return importlib.import_module(BUILT_MODULE)
+    except ImportError:
+        return None
+
+
+def unit_key(unit: str) -> str:
+    """What identifies a generated factory: the SHA-256 of its text."""
+    return hashlib.sha256(unit.encode("utf-8")).hexdigest()
+
+
+# Exec'd, a unit's annotations stay strings: nothing of the typing names is needed at run time.
+_FUTURE = "from __future__ import annotations\n"
+
+
+@functools.cache
+def _exec_factory(unit: str) -> Callable[..., Any]:
     # Codecs of one DBC generate the same source: compile it once per process.
     namespace: dict[str, Any] = {}
-    exec(compile(source, "<dbc.specialise>", "exec"), namespace)
+    exec(compile(_FUTURE + unit, "<dbc.specialise>", "exec"), namespace)
     return namespace["_factory"]  # type: ignore[no-any-return]
 
 
 def _crc_lines(src: _Source, indent: int, spec: dbc_e2e.E2ESpec, tail: str) -> str:
     """Lines computing the Profile 1 CRC of the bytes `tail` (bytes 1..); returns its name."""
-    crc8 = src.constant("crc8_", e2e.crc.calculate_crc8)
+    crc8 = src.constant("crc8_", e2e.crc.calculate_crc8, "Callable[[bytes, int, bool], int]")
     if spec.data_id_mode == e2e.p01.E2E_P01_DATAID_ALT:
         even = p01_start(spec.data_id, spec.data_id_mode, 0)
         odd = p01_start(spec.data_id, spec.data_id_mode, 1)
@@ -184,25 +252,69 @@ def _crc_lines(src: _Source, indent: int, spec: dbc_e2e.E2ESpec, tail: str) -> s
     return "crc"
 
 
-def encoder_for(entry: Entry) -> FastEncode | None:
+def _int_range(v: str, low: float, high: float) -> str:
+    """A test true for an ``int`` `v` exactly when ``low <= v <= high``, on ints only.
+
+    Python compares an int with a float exactly; the integer bounds ceil(low) and floor(high)
+    give the same answer without converting `v` to a float (which a compiled comparison would
+    do, overflowing on a huge int). "True" and "False" where every int passes or none does.
+    """
+    if math.isnan(low) or math.isnan(high) or low == math.inf or high == -math.inf:
+        return "False"
+    parts = [] if low == -math.inf else [repr(math.ceil(low))]
+    parts.append(v)
+    if high != math.inf:
+        parts.append(repr(math.floor(high)))
+    return "True" if len(parts) == 1 else " <= ".join(parts)
+
+
+def _range_check_lines(src: _Source, indent: int, test: str, action: str) -> None:
+    """``if not (test): action``, with the constant tests folded."""
+    if test == "True":
+        return
+    if test == "False":
+        src.add(indent, action)
+        return
+    src.add(indent, f"if not {test}:")
+    src.add(indent + 1, action)
+
+
+def encoder_for(
+    entry: Entry, compiled: Mapping[str, Callable[..., Any]] | None = None
+) -> FastEncode | None:
     """The generated fast encode of `entry`, None if it has no fast path.
 
     :meth:`.Codec.encode` of the common case, a plain ``dict`` of signals, in one pass: the
     same checks in the same order as :meth:`.Codec._encode_general`, and the same bytes as
     cantools would give (:func:`.layout.pack`). None (the full path) unless the dict holds
-    exactly the message's inputs, and for anything unusual (an ``int`` subclass as counter, a
-    value cantools converts otherwise, a raw value that does not fit). The values are fetched
-    before anything is checked, so a missing signal is reported as such, not as the failed
-    check of another. (``tests/dbc/test_dbc_specialise.py`` holds the same steps interpreted
-    from the plan, as the reference.)
+    exactly the message's inputs, and for anything unusual (an ``int`` subclass or a ``bool``
+    as counter or value, a value cantools converts otherwise, a raw value that does not fit).
+    The values are fetched before anything is checked, so a missing signal is reported as
+    such, not as the failed check of another. (``tests/dbc/test_dbc_specialise.py`` holds the
+    same steps interpreted from the plan, as the reference.) `compiled`: the build's factories
+    (:func:`unit_key` -> factory), used for a text found there.
     """
+    src = encoder_source(entry)
+    if src is None:
+        return None
+    encode: FastEncode = src.build(src.unit("encode", _ENCODE_TYPE), compiled)
+    return encode
+
+
+# The generated functions' types, as their factories declare them.
+_ENCODE_TYPE = "Callable[[dict[str, object], object], object]"
+_DECODE_TYPE = "Callable[[object], object]"
+
+
+def encoder_source(entry: Entry) -> _Source | None:
+    """The source of :func:`encoder_for`'s function, None if `entry` has no fast encode."""
     plan = entry.plan
     if plan is None:
         return None
     spec = entry.e2e
     src = _Source()
-    message = src.constant("message_", entry.name)
-    src.add(1, "def encode(signals, counter):")
+    message = src.constant("message_", entry.name, "str")
+    src.add(1, "def encode(signals: dict[str, object], counter: object) -> object:")
     src.add(2, f"if len(signals) != {len(plan)}:")
     src.add(3, "return None")
     src.add(2, "try:")
@@ -218,7 +330,8 @@ def encoder_for(entry: Entry) -> FastEncode | None:
         counter_field = entry.counter_field
         if counter_field is None:
             return None
-        src.add(2, "if counter.__class__ is not int:")
+        # type() is the exact class (a bool or an int subclass is not int): the full path.
+        src.add(2, "if type(counter) is not int:")
         src.add(3, "return None")
         src.add(2, f"packed = (counter % {spec.counter_modulus}) << {counter_field.start}")
     for i, step in enumerate(plan):
@@ -234,15 +347,14 @@ def encoder_for(entry: Entry) -> FastEncode | None:
         crc = _crc_lines(src, 2, spec, covered)
         src.add(2, f"data = (body << 8 | {crc}).to_bytes({entry.length}, 'little')")
     else:
-        protect = src.constant("protect_", dbc_e2e.protect)
-        e2e_spec = src.constant("spec_", spec)
+        protect = src.constant("protect_", dbc_e2e.protect, "Callable[[Any, bytearray], None]")
+        e2e_spec = src.constant("spec_", spec, "Any")
         src.add(2, f"buffer = bytearray(packed.to_bytes({entry.length}, 'little'))")
         src.add(2, f"{protect}({e2e_spec}, buffer)")
         src.add(2, "data = bytes(buffer)")
-    frame = src.constant("new_frame_", new_frame)
-    src.add(2, f"return {frame}({entry.frame_id}, data, {entry.extended!r})")
-    encode: FastEncode = src.build("encode")
-    return encode
+    src.construct(2, "frame", Frame, [repr(entry.frame_id), "data", repr(entry.extended)])
+    src.add(2, "return frame")
+    return src
 
 
 def _zero_shift(offset: float, scale: float) -> bool:
@@ -256,67 +368,102 @@ def _zero_shift(offset: float, scale: float) -> bool:
 
 
 def _encode_step_lines(src: _Source, i: int, step: EncodeStep, message: str) -> None:
-    """One input of the fast encode (one :data:`.EncodeStep` of the plan), unrolled."""
+    """One input of the fast encode (one :data:`.EncodeStep` of the plan), unrolled.
+
+    A float and an int value (their exact classes) take branches of their own, so that each
+    has its own type where compiled: a float is compared and scaled as a C double, an int
+    against integer bounds (:func:`_int_range`).
+    """
     (
         _name, low, high, check, scale, offset, unit, identity, conversion, names,
         start, mask, raw_low, raw_high,
     ) = step  # fmt: skip
     v = f"v{i}"
-    checker = src.constant("check_", check.check)
+    checker = src.constant("check_", check.check, "Callable[[str, object], None]")
+    convert = None
     if scale is not None:
-        shifted = v if _zero_shift(offset, scale) else f"({v} - {src.constant('offset_', offset)})"
-        to_raw = f"round({shifted} / {src.constant('scale_', scale)})"
+        shifted = (
+            v
+            if _zero_shift(offset, scale)
+            else f"({v} - {src.constant('offset_', offset, 'float')})"
+        )
+        float_raw = int_raw = f"round({shifted} / {src.constant('scale_', scale, 'float')})"
     else:
         if identity:
-            general = f"round({v})"  # IdentityConversion's numeric_scaled_to_raw
+            float_raw = f"round({v})"  # IdentityConversion's numeric_scaled_to_raw
         else:
             scaled_to_raw = conversion.numeric_scaled_to_raw  # type: ignore[attr-defined]
-            general = f"{src.constant('to_raw_', scaled_to_raw)}({v})"
-        to_raw = f"{v} if cls is int else {general}" if unit else general
-    low_, high_ = src.constant("low_", low), src.constant("high_", high)
+            convert = src.constant("to_raw_", scaled_to_raw, "Callable[[object], object]")
+            float_raw = f"{convert}({v})"
+        int_raw = v if unit else float_raw
+    low_ = src.constant("low_", low, "float")
+    high_ = src.constant("high_", high, "float")
     # Within [raw_low, raw_high] a non-negative raw value is its own field bits.
     bits = "raw" if raw_low >= 0 and raw_high <= mask else f"(raw & {mask})"
     shift = f" << {start}" if start else ""
-    src.block(
-        f"""
-        cls = {v}.__class__
-        if cls is float or cls is int:
-            if not {low_} <= {v} <= {high_}:
-                {checker}({message}, {v})  # raises unless a value-table raw value
-            raw = {to_raw}"""
-    )
+    raises = f"{checker}({message}, {v})  # raises unless a value-table raw value"
+    for keyword, cls, test, to_raw in (
+        ("if", "float", f"{low_} <= {v} <= {high_}", float_raw),
+        ("elif", "int", _int_range(v, low, high), int_raw),
+    ):
+        src.add(2, f"{keyword} type({v}) is {cls}:")
+        _range_check_lines(src, 3, test, raises)
+        if convert is not None and to_raw != v:
+            # Whatever the conversion returns: only an int is a raw value here.
+            src.add(3, f"converted = {to_raw}")
+            src.add(3, "if type(converted) is not int:")
+            src.add(4, "return None")
+            src.add(3, "raw = converted")
+        else:
+            src.add(3, f"raw = {to_raw}")
     if names is not None:
         src.block(
             f"""
-        elif cls is str:
-            raw = {src.constant("names_", names)}.get({v})
-            if raw is None:
+        elif type({v}) is str:
+            named = {src.constant("names_", names, "dict[str, int]")}.get({v})
+            if named is None:
                 {checker}({message}, {v})  # raises: no such value-table entry
-                return None"""
+                return None
+            raw = named"""
         )
     src.block(
         f"""
         else:
             return None
-        if raw.__class__ is not int or not {raw_low} <= raw <= {raw_high}:
+        if not {raw_low} <= raw <= {raw_high}:
             return None
         packed |= {bits}{shift}"""
     )
 
 
-def decoder_for(entry: Entry, make_decoded: Callable[..., Any]) -> FastDecode | None:
+def decoder_for(
+    entry: Entry, decoded: type[Any], compiled: Mapping[str, Callable[..., Any]] | None = None
+) -> FastDecode | None:
     """The generated fast decode of `entry`'s payload, None if it has no fast path.
 
     Same as :meth:`.Codec.decode` after the id lookup: None (the full path, which raises the
-    precise error or decodes the general way) for a wrong length, a failed E2E check, a value
-    out of range or outside its value table, an invalid counter.
+    precise error or decodes the general way) for a payload that is not exactly ``bytes``, a
+    wrong length, a failed E2E check, a value out of range or outside its value table, an
+    invalid counter. `decoded`: the slotted dataclass built as ``decoded(name, signals,
+    counter)``; `compiled` as in :func:`encoder_for`.
     """
+    src = decoder_source(entry, decoded)
+    if src is None:
+        return None
+    decode: FastDecode = src.build(src.unit("decode", _DECODE_TYPE), compiled)
+    return decode
+
+
+def decoder_source(entry: Entry, decoded: type[Any]) -> _Source | None:
+    """The source of :func:`decoder_for`'s function, None if `entry` has no fast decode."""
     plan = entry.decode_plan
     if plan is None:
         return None
     spec = entry.e2e
     src = _Source()
-    src.add(1, "def decode(data):")
+    src.add(1, "def decode(data: object) -> object:")
+    src.add(2, "if type(data) is not bytes:")
+    src.add(3, "return None")
     src.add(2, f"if len(data) != {entry.length}:")
     src.add(3, "return None")
     if spec is not None:
@@ -327,26 +474,25 @@ def decoder_for(entry: Entry, make_decoded: Callable[..., Any]) -> FastDecode | 
             crc = _crc_lines(src, 2, spec, covered)
             src.add(2, f"if data[0] != {crc} or (data[1] & 0x0F) == {_INVALID_COUNTER}:")
         else:
-            check = src.constant("check_", dbc_e2e.check)
-            src.add(2, f"if not {check}({src.constant('spec_', spec)}, data):")
+            check = src.constant("check_", dbc_e2e.check, "Callable[[Any, bytes], bool]")
+            src.add(2, f"if not {check}({src.constant('spec_', spec, 'Any')}, data):")
         src.add(3, "return None")
     src.add(2, "bits = int.from_bytes(data, 'little')")
     for i, step in enumerate(plan):
         _decode_step_lines(src, i, step)
     values = ", ".join(f"{step[0]!r}: x{i}" for i, step in enumerate(plan))
+    # Declared: each value keeps its own class (an int stays an int beside a float).
+    src.add(2, f"signals: dict[str, object] = {{{values}}}")
     counter = "None"
     if entry.decode_counter is not None:
         start, mask, low, high = entry.decode_counter
         src.add(2, f"counter = (bits >> {start}) & {mask}")
-        low_c, high_c = src.constant("low_", low), src.constant("high_", high)
-        src.add(2, f"if not {low_c} <= counter <= {high_c}:")
-        src.add(3, "return None")
+        _range_check_lines(src, 2, _int_range("counter", low, high), "return None")
         counter = "counter"
-    make = src.constant("make_decoded_", make_decoded)
-    name = src.constant("name_", entry.name)
-    src.add(2, f"return {make}({name}, {{{values}}}, {counter})")
-    decode: FastDecode = src.build("decode")
-    return decode
+    name = src.constant("name_", entry.name, "str")
+    src.construct(2, "result", decoded, [name, "signals", counter])
+    src.add(2, "return result")
+    return src
 
 
 def _decode_step_lines(src: _Source, i: int, step: DecodeStep) -> None:
@@ -358,20 +504,68 @@ def _decode_step_lines(src: _Source, i: int, step: DecodeStep) -> None:
         src.add(2, f"if {r} > {wrap}:")
         src.add(3, f"{r} -= {mask + 1}")
     if names is not None:
-        src.add(2, f"{x} = {src.constant('names_', names)}.get({r})")
+        src.add(2, f"{x} = {src.constant('names_', names, 'dict[int, str]')}.get({r})")
         src.add(2, f"if {x} is None:")
         src.add(3, "return None")
         return
     if scale is None:
         src.add(2, f"{x} = {r}")
-    elif offset == 0 and scale > 0 and (offset.__class__ is int or scale.__class__ is float):
-        # raw * scale is never -0.0 for scale > 0, so adding this zero changes neither the
-        # value nor its type.
-        src.add(2, f"{x} = {r} * {src.constant('scale_', scale)}")
+        integral = True
     else:
-        scaled = f"{r} * {src.constant('scale_', scale)} + {src.constant('offset_', offset)}"
-        src.add(2, f"{x} = {scaled}")
+        scale_ = src.constant("scale_", scale, "float")
+        if offset == 0 and scale > 0 and (offset.__class__ is int or scale.__class__ is float):
+            # raw * scale is never -0.0 for scale > 0, so adding this zero changes neither the
+            # value nor its type.
+            src.add(2, f"{x} = {r} * {scale_}")
+            integral = scale.__class__ is int
+        else:
+            src.add(2, f"{x} = {r} * {scale_} + {src.constant('offset_', offset, 'float')}")
+            integral = scale.__class__ is int and offset.__class__ is int
     if low == -math.inf and high == math.inf:
         return  # a finite number always passes
-    src.add(2, f"if not {src.constant('low_', low)} <= {x} <= {src.constant('high_', high)}:")
-    src.add(3, "return None")
+    if integral:
+        test = _int_range(x, low, high)
+    else:
+        test = (
+            f"{src.constant('low_', low, 'float')} <= {x} <= {src.constant('high_', high, 'float')}"
+        )
+    _range_check_lines(src, 2, test, "return None")
+
+
+def module_source(database: Database, dbc_sha256: str) -> str:
+    """The build's module of `database`'s generated functions (:data:`BUILT_MODULE`).
+
+    Every message's encode and decode factory, the very text :func:`encoder_for` and
+    :func:`decoder_for` generate and exec at run time, under a name of its own, typed for
+    mypyc; ``FACTORIES`` maps each text's :func:`unit_key` to it, ``DBC_SHA256`` is the hash
+    of the DBC file they were generated from.
+    """
+    from dbc.codec import Decoded  # the codec imports this module
+
+    units: list[str] = []
+    for message in database.messages:
+        entry = entry_for(database, message)
+        for src, returns in (
+            (encoder_source(entry), _ENCODE_TYPE),
+            (decoder_source(entry, Decoded), _DECODE_TYPE),
+        ):
+            if src is not None:
+                function = "encode" if returns == _ENCODE_TYPE else "decode"
+                units.append(src.unit(function, returns))
+    lines = [
+        '"""Generated by dbc.specialise.module_source from a DBC file: do not edit."""',
+        "",
+        _FUTURE.strip(),
+        "",
+        "from collections.abc import Callable",
+        "from typing import Any",
+        "",
+        f"DBC_SHA256 = {dbc_sha256!r}",
+        "",
+    ]
+    keys = []
+    for index, unit in enumerate(units):
+        lines += ["", unit.replace("def _factory(", f"def factory_{index}(", 1)]
+        keys.append(f"    {unit_key(unit)!r}: factory_{index},")
+    lines += ["", "FACTORIES: dict[str, Callable[..., Any]] = {", *keys, "}", ""]
+    return "\n".join(lines)

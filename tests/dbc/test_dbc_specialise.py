@@ -5,7 +5,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import e2e.p01
 import pytest
@@ -22,16 +23,24 @@ from tests.helpers.e2e_reference import p01_crc
 
 CODEC = Codec()
 NAMES = [m.name for m in CODEC.database.messages]
+# The generated functions exec'd, and compiled where this process has the build's module
+# (tests/tools/native compares the two directly).
+BUILT = specialise.built_factories(CODEC.database)
+WAYS = ["exec", *(["compiled"] if BUILT is not None else [])]
 
 
-def _fast_encoder(name: str) -> specialise.FastEncode:
-    encode = specialise.encoder_for(CODEC._lookup(name))
+def _factories(way: str) -> Mapping[str, Callable[..., Any]] | None:
+    return BUILT if way == "compiled" else None
+
+
+def _fast_encoder(name: str, way: str = "exec") -> specialise.FastEncode:
+    encode = specialise.encoder_for(CODEC._lookup(name), _factories(way))
     assert encode is not None  # every message of brake.dbc has one
     return encode
 
 
-def _fast_decoder(name: str) -> specialise.FastDecode:
-    decode = specialise.decoder_for(CODEC._lookup(name), Decoded)
+def _fast_decoder(name: str, way: str = "exec") -> specialise.FastDecode:
+    decode = specialise.decoder_for(CODEC._lookup(name), Decoded, _factories(way))
     assert decode is not None
     return decode
 
@@ -63,7 +72,7 @@ def _interpreted_encode(
         packed = 0
     else:
         counter_field = entry.counter_field
-        if counter.__class__ is not int or counter_field is None:
+        if type(counter) is not int or counter_field is None:
             return None
         packed = (counter % spec.counter_modulus) << counter_field.start  # type: ignore[operator]
     raw: object
@@ -72,7 +81,7 @@ def _interpreted_encode(
         start, mask, raw_low, raw_high,
     ) in plan:  # fmt: skip
         value = signals[signal_name]
-        cls = value.__class__
+        cls = type(value)
         if cls is float or cls is int:
             if not low <= value <= high:  # type: ignore[operator]
                 check.check(name, value)  # raises unless a value-table raw value
@@ -91,7 +100,7 @@ def _interpreted_encode(
                 return None
         else:
             return None
-        if raw.__class__ is not int or not raw_low <= raw <= raw_high:  # type: ignore[operator]
+        if type(raw) is not int or not raw_low <= raw <= raw_high:  # type: ignore[operator]
             return None
         packed |= (raw & mask) << start  # type: ignore[operator]
     if spec is None:
@@ -127,11 +136,12 @@ def _values(rng: random.Random, name: str) -> dict[str, object]:
     return values
 
 
+@pytest.mark.parametrize("way", WAYS)
 @pytest.mark.parametrize("name", NAMES)
-def test_generated_encode_is_the_interpreted_fast_path(name: str) -> None:
+def test_generated_encode_is_the_interpreted_fast_path(name: str, way: str) -> None:
     entry = CODEC._lookup(name)
     assert entry.plan is not None
-    fast = _fast_encoder(name)
+    fast = _fast_encoder(name, way)
     rng = random.Random(name)
     for _ in range(3000):
         values = _values(rng, name)
@@ -141,11 +151,12 @@ def test_generated_encode_is_the_interpreted_fast_path(name: str) -> None:
         assert got == want, (values, counter)
 
 
+@pytest.mark.parametrize("way", WAYS)
 @pytest.mark.parametrize("name", NAMES)
-def test_generated_encode_defers_on_wrong_keys(name: str) -> None:
+def test_generated_encode_defers_on_wrong_keys(name: str, way: str) -> None:
     entry = CODEC._lookup(name)
     values = _values(random.Random(1), name)
-    fast = _fast_encoder(name)
+    fast = _fast_encoder(name, way)
     counter = None if entry.e2e is None else 0
     assert fast(values | {"Bogus": 1.0}, counter) is None
     missing = dict(values)
@@ -155,10 +166,11 @@ def test_generated_encode_defers_on_wrong_keys(name: str) -> None:
     assert fast(swapped, counter) is None
 
 
+@pytest.mark.parametrize("way", WAYS)
 @pytest.mark.parametrize("name", NAMES)
-def test_generated_decode_is_the_full_path(name: str) -> None:
+def test_generated_decode_is_the_full_path(name: str, way: str) -> None:
     entry = CODEC._lookup(name)
-    fast = _fast_decoder(name)
+    fast = _fast_decoder(name, way)
     rng = random.Random(name)
     accepted = deferred = 0
     for _ in range(3000):
@@ -225,14 +237,7 @@ def test_nibble_mode_has_no_chained_crc() -> None:
         specialise.p01_start(0x1234, e2e.p01.E2E_P01_DATAID_NIBBLE, 0)
 
 
-def test_slots_constructor_builds_the_dataclass() -> None:
-    make = specialise.slots_constructor(Decoded)
-    made = make("M", {"a": 1.0}, 3)
-    assert type(made) is Decoded and made == Decoded("M", {"a": 1.0}, 3)
-    assert repr(made) == repr(Decoded("M", {"a": 1.0}, 3))
-
-
-def test_slots_constructor_refuses_what_it_would_skip() -> None:
+def test_slot_setters_refuse_what_they_would_skip() -> None:
     @dataclasses.dataclass(frozen=True, slots=True)
     class Checked:
         x: float
@@ -252,26 +257,22 @@ def test_slots_constructor_refuses_what_it_would_skip() -> None:
 
     for cls in (Checked, NoSlots, Derived, int):
         with pytest.raises(TypeError):
-            specialise.slots_constructor(cls)
+            specialise.slot_setters(cls)
+    assert [name for name, _ in specialise.slot_setters(Decoded)] == ["name", "signals", "counter"]
 
 
-def test_new_frame_is_a_frame() -> None:
-    made = specialise.new_frame(0x123, b"\x01\x02", True)
-    built = dbc.Frame(0x123, b"\x01\x02", True)
-    assert type(made) is dbc.Frame
-    assert made == built and hash(made) == hash(built) and repr(made) == repr(built)
-    assert not hasattr(made, "__dict__")
-
-
-def test_encoded_frames_and_decoded_results_are_plain() -> None:
-    frame = CODEC.encode(
-        "WHEEL_SPEED",
-        {"WheelSpeed": 1.0, "VehicleSpeed": 2.0, "WheelSpeedValid": 1, "VehicleSpeedValid": 1},
-        4,
-    )
-    assert type(frame) is dbc.Frame
-    decoded = CODEC.decode(frame)
+@pytest.mark.parametrize("way", WAYS)
+def test_encoded_frames_and_decoded_results_are_plain(way: str) -> None:
+    signals = {"WheelSpeed": 1.0, "VehicleSpeed": 2.0, "WheelSpeedValid": 1, "VehicleSpeedValid": 1}
+    frame = _fast_encoder("WHEEL_SPEED", way)(signals, 4)
+    built = dbc.Frame(frame.arbitration_id, frame.data, frame.is_extended_id)  # type: ignore[union-attr]
+    assert type(frame) is dbc.Frame and not hasattr(frame, "__dict__")
+    assert frame == built and hash(frame) == hash(built) and repr(frame) == repr(built)
+    assert frame == CODEC.encode("WHEEL_SPEED", signals, 4)
+    decode = _fast_decoder("WHEEL_SPEED", way)
+    decoded = decode(frame.data)  # type: ignore[union-attr]
     assert type(decoded) is Decoded
-    assert decoded == Decoded(decoded.name, dict(decoded.signals), decoded.counter)
+    rebuilt = Decoded(decoded.name, dict(decoded.signals), decoded.counter)
+    assert decoded == rebuilt and repr(decoded) == repr(rebuilt)
     # Each decode hands out its own dict.
-    assert CODEC.decode(frame).signals is not decoded.signals
+    assert decode(frame.data).signals is not decoded.signals  # type: ignore[union-attr]

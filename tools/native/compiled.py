@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -45,7 +46,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from tools.native.loader import MANIFEST, build_dir, sha256_of
+from dbc.specialise import BUILT_MODULE
+from tools.native.loader import DISABLE_ENV, MANIFEST, build_dir, sha256_of
 
 ROOT = Path(__file__).resolve().parents[2]
 COMPILED_MODULES = (
@@ -69,6 +71,22 @@ COMPILED_MODULES = (
 
 # Copied for mypyc's type check: the packages the compiled modules import from.
 _PACKAGES = ("dbc", "plant", "ecu", "vbus")
+# The DBC the build generates the codec's functions from (dbc.specialise.module_source); its
+# hash is recorded with the sources', so that an edited DBC turns the build off as well.
+DBC_SOURCE = "dbc/brake.dbc"
+GENERATED_SOURCE = f"{BUILT_MODULE}.py"
+# Run in the copy, interpreted: the generator and the DBC of the tree being built.
+_GENERATE = """
+import sys
+from pathlib import Path
+import dbc
+from dbc.database import source_sha256
+from dbc.specialise import module_source
+if Path(dbc.__file__).resolve().parent != Path.cwd().resolve() / "dbc":
+    sys.exit(f"imported {dbc.__file__}, not the copy being built")
+database = dbc.load_database()
+sys.stdout.write(module_source(database, source_sha256(database)))
+"""
 PTH_NAME = "brake_compiled.pth"
 # Run by site at every interpreter start: a loader that cannot be imported (the checkout moved,
 # a package renamed) must not print a traceback in every process; it only means interpreted.
@@ -112,8 +130,10 @@ def build(root: Path = ROOT, sources: Sequence[str] = COMPILED_MODULES) -> Path:
                 target = work / path.relative_to(root)
                 target.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copy2(path, target)
+        shutil.copy2(root / DBC_SOURCE, work / DBC_SOURCE)
+        (work / GENERATED_SOURCE).write_text(generate(work), encoding="utf-8")
         done = subprocess.run(
-            [sys.executable, "-m", "mypyc", *sources],
+            [sys.executable, "-m", "mypyc", *sources, GENERATED_SOURCE],
             cwd=work,
             capture_output=True,
             text=True,
@@ -132,10 +152,23 @@ def build(root: Path = ROOT, sources: Sequence[str] = COMPILED_MODULES) -> Path:
     return build_dir()
 
 
+def generate(work: Path) -> str:
+    """The source of :data:`~dbc.specialise.BUILT_MODULE` for the copy in ``work``: its
+    generator run on its DBC, in a process of its own (interpreted, importing the copy)."""
+    env = dict(os.environ, **{DISABLE_ENV: "1"})
+    done = subprocess.run(
+        [sys.executable, "-c", _GENERATE], cwd=work, env=env, capture_output=True, text=True,
+        check=False,
+    )  # fmt: skip
+    if done.returncode != 0:
+        raise RuntimeError(f"generating {GENERATED_SOURCE} failed:\n{done.stderr[-2000:]}")
+    return done.stdout
+
+
 def _install(root: Path, sources: Sequence[str], work: Path, staging: Path, suffix: str) -> None:
     """Move what mypyc built in ``work`` to ``staging`` with its manifest, then into place."""
     extensions: dict[str, str] = {}
-    for source in sources:
+    for source in (*sources, GENERATED_SOURCE):
         built = work / (source.removesuffix(".py") + suffix)
         relative = Path(source).with_name(built.name)
         (staging / relative).parent.mkdir(parents=True, exist_ok=True)
@@ -145,6 +178,8 @@ def _install(root: Path, sources: Sequence[str], work: Path, staging: Path, suff
     for lib in work.glob(f"*__mypyc{suffix}"):
         shutil.move(lib, staging / lib.name)
         extensions[lib.name.removesuffix(suffix)] = lib.name
+    # The generated module's source, beside its extension: what was compiled, for the record.
+    shutil.copy2(work / GENERATED_SOURCE, staging / GENERATED_SOURCE)
     manifest = {
         "root": str(root),
         "cache_tag": sys.implementation.cache_tag,
@@ -158,6 +193,9 @@ def _install(root: Path, sources: Sequence[str], work: Path, staging: Path, suff
             for path in sorted((work / package).rglob("*.py"))
             if str(path.relative_to(work)) not in sources
         },
+        # The other files the build read: the DBC the generated module comes from.
+        "data": {DBC_SOURCE: sha256_of(work / DBC_SOURCE)},
+        "generated": {BUILT_MODULE: [GENERATED_SOURCE, sha256_of(work / GENERATED_SOURCE)]},
     }
     (staging / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
     staging.rename(build_dir())
@@ -184,7 +222,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: no compiled modules, everything runs interpreted: {exc}", file=sys.stderr)
         return 1
     took = time.perf_counter() - start
-    print(f"compiled {len(COMPILED_MODULES)} modules into {where} in {took:.0f} s")
+    print(
+        f"compiled {len(COMPILED_MODULES)} modules and {GENERATED_SOURCE} (from {DBC_SOURCE})"
+        f" into {where} in {took:.0f} s"
+    )
     return 0
 
 

@@ -2,13 +2,15 @@
 
 The build (:mod:`tools.native.compiled`) writes ``manifest.json`` beside the extension modules,
 outside the source tree: per compiled module its source file (relative to the checkout) and
-that file's SHA-256, the group library the modules share, and the SHA-256 of every other
-source of the core packages, against whose types mypyc compiled them. :func:`install` (run at
-interpreter start by the ``.pth`` file of the build) reads it and, only if *every* recorded
-source still hashes to its recorded value, puts :class:`CompiledFinder` first on
+that file's SHA-256, the group library the modules share, the SHA-256 of every other source
+of the core packages, against whose types mypyc compiled them, and that of the DBC file from
+which the build generated the codec's module (:data:`dbc.specialise.BUILT_MODULE`, which has
+no source in the tree). :func:`install` (run at interpreter start by the ``.pth`` file of the
+build) reads it and, only if *every* recorded file still hashes to its recorded value, puts
+:class:`CompiledFinder` first on
 ``sys.meta_path``. All or nothing: compiled modules call each other natively, so a compiled
 module must never run beside a stale copy of another. An edited source therefore turns the
-whole set off until the next build (``make`` rebuilds when a source changes). Only the
+whole set off until the next build (``make`` rebuilds when a source or the DBC changes). Only the
 standard library is used here: this runs before anything else is imported.
 """
 
@@ -52,6 +54,9 @@ class Manifest:
     # Every other source the build type-checked the compiled ones against (path relative to
     # root -> sha256): compiled code is specialised to their types, so an edit of one is stale.
     checked: dict[str, str]
+    # The other files the build read (path relative to root -> sha256): the DBC the generated
+    # codec module is made from; an edit of one is stale too.
+    data: dict[str, str]
 
     @classmethod
     def read(cls, directory: Path) -> Manifest | None:
@@ -65,19 +70,20 @@ class Manifest:
                 {str(k): str(v) for k, v in raw["extensions"].items()},
                 directory,
                 {str(k): str(v) for k, v in raw["checked"].items()},
+                {str(k): str(v) for k, v in raw["data"].items()},
             )
         except (OSError, ValueError, KeyError, TypeError, IndexError):
             return None
 
     def stale(self) -> list[str]:
         """What changed since the build: the compiled modules whose source is missing or no
-        longer hashes to the recorded value, then the checked sources (by path) alike."""
+        longer hashes to the recorded value, then the checked sources and the data files (by
+        path) alike."""
         changed = [
             m for m, (source, digest) in self.sources.items() if self._edited(source, digest)
         ]
-        changed += [
-            source for source, digest in self.checked.items() if self._edited(source, digest)
-        ]
+        for recorded in (self.checked, self.data):
+            changed += [path for path, digest in recorded.items() if self._edited(path, digest)]
         return changed
 
     def _edited(self, source: str, digest: str) -> bool:

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from dbc import load_database, specialise
+from dbc.database import source_sha256
 from tools.native import compiled, loader
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -24,6 +26,8 @@ def _fake_build(tmp_path: Path, source_text: str) -> tuple[Path, Path]:
     source.write_text(source_text)
     types = root / "pkg" / "types.py"  # a module it imports, checked by the build, not compiled
     types.write_text("Y = 1\n")
+    table = root / "pkg" / "table.dbc"  # a data file the build read (the codec's DBC)
+    table.write_text("BO_ 1 M: 8 N\n")
     build = tmp_path / "build"
     (build / "pkg").mkdir(parents=True)
     (build / "pkg" / "mod.so").write_bytes(b"not loaded by these tests")
@@ -33,6 +37,7 @@ def _fake_build(tmp_path: Path, source_text: str) -> tuple[Path, Path]:
         "sources": {"pkg.mod": ["pkg/mod.py", loader.sha256_of(source)]},
         "extensions": {"pkg.mod": "pkg/mod.so"},
         "checked": {"pkg/types.py": loader.sha256_of(types)},
+        "data": {"pkg/table.dbc": loader.sha256_of(table)},
     }
     (build / loader.MANIFEST).write_text(json.dumps(manifest))
     return source, build
@@ -65,6 +70,26 @@ def test_an_edited_checked_source_turns_the_build_off(tmp_path: Path) -> None:
     assert manifest is not None
     assert manifest.stale() == ["pkg/types.py"] and not manifest.usable()
     assert loader.install(build) is None
+
+
+def test_an_edited_data_file_turns_the_build_off(tmp_path: Path) -> None:
+    source, build = _fake_build(tmp_path, "X = 1\n")
+    (source.parent / "table.dbc").write_text("BO_ 2 M: 8 N\n")
+    manifest = loader.Manifest.read(build)
+    assert manifest is not None
+    assert manifest.stale() == ["pkg/table.dbc"] and not manifest.usable()
+    assert loader.install(build) is None
+    (source.parent / "table.dbc").unlink()
+    missing = loader.Manifest.read(build)
+    assert missing is not None and missing.stale() == ["pkg/table.dbc"]
+
+
+def test_a_manifest_without_the_data_files_is_no_build(tmp_path: Path) -> None:
+    _, build = _fake_build(tmp_path, "X = 1\n")
+    raw = json.loads((build / loader.MANIFEST).read_text())
+    del raw["data"]
+    (build / loader.MANIFEST).write_text(json.dumps(raw))
+    assert loader.Manifest.read(build) is None
 
 
 def test_a_deleted_source_or_another_interpreter_turns_the_build_off(tmp_path: Path) -> None:
@@ -103,8 +128,12 @@ def test_the_makefile_rebuilds_on_the_compiled_sources() -> None:
     # ... and on every other source of the core packages, which the loader checks too.
     core = re.search(r"^CORE_SRC\s*:=\s*\$\(shell find (.+) -name '\*\.py'\)$", text, re.M)
     assert core is not None and core.group(1).split() == ["dbc", "plant", "ecu", "vbus"]
+    # ... and on the DBC the codec's generated module is made from.
+    dbc_src = re.search(r"^DBC_SRC\s*:=\s*(\S+)$", text, re.MULTILINE)
+    assert dbc_src is not None and dbc_src.group(1) == compiled.DBC_SOURCE
     rule = re.search(r"^\$\(COMPILED\):(.+)\|", text, re.MULTILINE)
-    assert rule is not None and {"$(COMPILED_SRC)", "$(CORE_SRC)"} <= set(rule.group(1).split())
+    assert rule is not None
+    assert {"$(COMPILED_SRC)", "$(CORE_SRC)", "$(DBC_SRC)"} <= set(rule.group(1).split())
 
 
 _DIGEST = """
@@ -177,7 +206,9 @@ def test_the_build_records_every_compiled_module_and_serves_each() -> None:
     core = {str(p.relative_to(ROOT)) for pkg in ("dbc", "plant", "ecu", "vbus")
             for p in (ROOT / pkg).rglob("*.py")}  # fmt: skip
     assert set(_BUILT.checked) == core - set(compiled.COMPILED_MODULES)
+    assert _BUILT.data == {compiled.DBC_SOURCE: loader.sha256_of(ROOT / compiled.DBC_SOURCE)}
     modules = [compiled.module_name(s) for s in compiled.COMPILED_MODULES]
+    modules.append(specialise.BUILT_MODULE)
     code = (
         "import importlib, sys\nfor m in sys.argv[1:]:\n print(importlib.import_module(m).__file__)"
     )
@@ -207,6 +238,51 @@ def test_an_edit_of_any_compiled_source_turns_the_whole_build_off(
     edited = loader.Manifest.read(tmp_path)
     assert edited is not None
     assert edited.stale() == [module] and not edited.usable()
+    before = list(sys.meta_path)
+    assert loader.install(tmp_path) is None
+    assert sys.meta_path == before
+
+
+@_needs_build
+def test_the_built_codec_module_is_the_run_time_generators_text() -> None:
+    # What the build compiled is what the generator of this tree makes of its DBC, and it lives
+    # in the build directory only, never in the source tree.
+    built = loader.build_dir() / compiled.GENERATED_SOURCE
+    database = load_database()
+    text = specialise.module_source(database, source_sha256(database) or "")
+    assert built.read_text(encoding="utf-8") == text
+    raw = json.loads((loader.build_dir() / loader.MANIFEST).read_text())
+    assert raw["generated"] == {
+        specialise.BUILT_MODULE: [compiled.GENERATED_SOURCE, loader.sha256_of(built)]
+    }
+    for package in ("dbc", "plant", "ecu", "vbus", "tools", "tests"):
+        assert not list((ROOT / package).rglob(f"{specialise.BUILT_MODULE}*")), package
+    tracked = subprocess.run(
+        ["git", "ls-files", f"*{specialise.BUILT_MODULE}*"], cwd=ROOT, capture_output=True,
+        text=True, check=True,
+    ).stdout  # fmt: skip
+    assert tracked == ""
+
+
+@_needs_build
+@pytest.mark.parametrize(
+    ("section", "path"),
+    [("data", compiled.DBC_SOURCE), ("checked", "dbc/specialise.py"), ("checked", "dbc/table.py")],
+)
+def test_an_edited_dbc_or_generator_turns_the_whole_build_off(
+    tmp_path: Path, section: str, path: str
+) -> None:
+    # The build's manifest with the DBC's (or the generator's) recorded hash no longer that of
+    # its file: as if it had been edited since the build. Nothing compiled is served then, the
+    # codec's module included: every codec exec's its functions.
+    raw = json.loads((loader.build_dir() / loader.MANIFEST).read_text())
+    raw[section][path] = "0" * 64
+    for name, relative in raw["extensions"].items():
+        raw["extensions"][name] = str(loader.build_dir() / relative)
+    (tmp_path / loader.MANIFEST).write_text(json.dumps(raw))
+    edited = loader.Manifest.read(tmp_path)
+    assert edited is not None
+    assert edited.stale() == [path] and not edited.usable()
     before = list(sys.meta_path)
     assert loader.install(tmp_path) is None
     assert sys.meta_path == before
