@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from dbc.specialise import BUILT_MODULE
 from tools.bench.codec import bench_codec
 from tools.bench.profiling import bench_profile
 from tools.bench.records import BenchResults, Machine, StudyBench, Unavailable, WallBench
@@ -102,7 +103,8 @@ _CORE_PACKAGES = ("dbc", "plant", "ecu", "vbus")
 
 
 def compiled_modules() -> list[str]:
-    """The core modules this process imports compiled (``tools/native``; none: interpreted).
+    """The core modules this process imports compiled (``tools/native``; none: interpreted),
+    and the codec's generated module (:data:`dbc.specialise.BUILT_MODULE`) if it is served.
 
     Asked of the import system module by module (the compiled build's finder answers first), so
     the list is what runs, whatever the build compiled.
@@ -122,6 +124,9 @@ def compiled_modules() -> list[str]:
             module = importlib.util.find_spec(name)
             if module is not None and (module.origin or "").endswith(suffixes):
                 found.append(name)
+    generated = importlib.util.find_spec(BUILT_MODULE)
+    if generated is not None and (generated.origin or "").endswith(suffixes):
+        found.append(BUILT_MODULE)
     return found
 
 

@@ -1,20 +1,23 @@
 """Build the hot modules with mypyc into the interpreter's prefix (``make`` runs this).
 
-``python -m tools.native.compiled`` copies the core packages' sources into a temporary
-directory, compiles :data:`COMPILED_MODULES` there with mypyc (unchanged source), moves the
-extension modules to :func:`tools.native.loader.build_dir` (never beside a source file, where
-a stale one would shadow an edited source) with a manifest of the hashes of the compiled
-sources and of every other source of the core packages (mypyc compiled against their types),
-and writes
-the ``.pth`` file that installs :mod:`tools.native.loader` at interpreter start. Any failure
-(no compiler, a module mypyc refuses) leaves no build: everything runs interpreted, as the
-reference always can (``BRAKE_INTERPRETED=1``). ``--remove`` deletes the build.
+``python -m tools.native.compiled`` copies the core packages' sources and ``dbc/brake.dbc``
+into a temporary directory, writes there the codec's generated module
+(:func:`dbc.specialise.module_source` of that DBC, :data:`~dbc.specialise.BUILT_MODULE`: the
+per-message encode and decode functions the codec otherwise generates and execs at run time),
+compiles it and :data:`COMPILED_MODULES` with mypyc (unchanged source), moves the extension
+modules (and the generated source, for the record) to :func:`tools.native.loader.build_dir`
+(never beside a source file, where a stale one would shadow an edited source) with a manifest
+of the hashes of the compiled sources, of every other source of the core packages (mypyc
+compiled against their types) and of the DBC, and writes the ``.pth`` file that installs
+:mod:`tools.native.loader` at interpreter start. Any failure (no compiler, a module mypyc
+refuses) leaves no build: everything runs interpreted, as the reference always can
+(``BRAKE_INTERPRETED=1``). ``--remove`` deletes the build.
 
 Compiled: the physics (``plant/vehicle``, its fast path ``plant/vehicle_fast``), the bus
 (``vbus/frame_time``, ``vbus/event_loop``, ``vbus/result``) and the two nodes with what they
 call for every frame (``ecu/node``, ``ecu/supervision``, ``ecu/status``, ``plant/node``,
 ``plant/sensors``, ``plant/actuator``, ``plant/driver``, ``plant/hydraulics``,
-``dbc/schedule``, ``dbc/e2e``). The nodes allow interpreted subclasses (``mypyc_attr``: tests
+``dbc/schedule``, ``dbc/e2e``), and the codec's generated module. The nodes allow interpreted subclasses (``mypyc_attr``: tests
 subclass them as wrong nodes); the event loop takes its frame-bit counter as an argument from
 ``vbus/sim``, which stays interpreted: it checks a run's arguments, and must raise the bus's own
 errors where a compiled signature raises a bare ``TypeError``.
@@ -27,8 +30,9 @@ the models they call (``ecu/model``, ``ecu/reference``, ``ecu/estimation``): a c
 dataclass loses its field annotations (``Literal[...]`` and ``float | None`` become ``type``),
 from which ``brake-ecu --set`` takes each option's type; and they are the same work in the
 direct loop as on the bus, so compiling them would not make the CAN layer cheaper.
-``dbc/codec``: its per-message encoders and decoders are Python generated at run time
-(``dbc/specialise``), which no build compiles; and it is subclassed by the bench's recorder.
+``dbc/codec`` itself (the dispatch around the generated functions, and the general path): it is
+subclassed by the bench's recorder, and its per-frame work is the generated functions, which
+are compiled (above).
 What the build pays: docs/BENCHMARKS.md.
 """
 
