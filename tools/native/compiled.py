@@ -17,10 +17,11 @@ Compiled: the physics (``plant/vehicle``, its fast path ``plant/vehicle_fast``),
 (``vbus/frame_time``, ``vbus/event_loop``, ``vbus/result``) and the two nodes with what they
 call for every frame (``ecu/node``, ``ecu/supervision``, ``ecu/status``, ``plant/node``,
 ``plant/sensors``, ``plant/actuator``, ``plant/driver``, ``plant/hydraulics``,
-``dbc/schedule``, ``dbc/e2e``), and the codec's generated module. The nodes allow interpreted subclasses (``mypyc_attr``: tests
-subclass them as wrong nodes); the event loop takes its frame-bit counter as an argument from
-``vbus/sim``, which stays interpreted: it checks a run's arguments, and must raise the bus's own
-errors where a compiled signature raises a bare ``TypeError``.
+``dbc/schedule``, ``dbc/e2e``), and the codec's generated module. The nodes allow interpreted
+subclasses (``mypyc_attr``: tests subclass them as wrong nodes); the event loop takes its
+frame-bit counter as an argument from ``vbus/sim``, which stays interpreted: it checks a run's
+arguments, and must raise the bus's own errors where a compiled signature raises a bare
+``TypeError``.
 
 Not compiled, and why: the nodes' configurations (``ecu/config``, ``plant/config``): they are
 user input, and a wrongly typed option must meet their checks (a ``ParameterError`` naming it),
@@ -79,6 +80,7 @@ _PACKAGES = ("dbc", "plant", "ecu", "vbus")
 # hash is recorded with the sources', so that an edited DBC turns the build off as well.
 DBC_SOURCE = "dbc/brake.dbc"
 GENERATED_SOURCE = f"{BUILT_MODULE}.py"
+_GENERATED_DIR = "generated"  # in the build's temporary directory, beside the packages' copy
 # Run in the copy, interpreted: the generator and the DBC of the tree being built.
 _GENERATE = """
 import sys
@@ -135,16 +137,27 @@ def build(root: Path = ROOT, sources: Sequence[str] = COMPILED_MODULES) -> Path:
                 target.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copy2(path, target)
         shutil.copy2(root / DBC_SOURCE, work / DBC_SOURCE)
-        (work / GENERATED_SOURCE).write_text(generate(work), encoding="utf-8")
-        done = subprocess.run(
-            [sys.executable, "-m", "mypyc", *sources, GENERATED_SOURCE],
-            cwd=work,
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-        if done.returncode != 0:
-            raise RuntimeError(f"mypyc failed:\n{done.stdout[-2000:]}{done.stderr[-2000:]}")
+        # The generated module imports nothing of the packages: compiled on its own (its own
+        # directory, a mypyc run and C library of its own) beside the modules, so that it adds
+        # a process on the other core instead of growing the modules' one C file, whose compile
+        # time grows faster than its size (+23 s of CPU in it, against 12 s alone).
+        generated = work / _GENERATED_DIR
+        generated.mkdir()
+        (generated / GENERATED_SOURCE).write_text(generate(work), encoding="utf-8")
+        runs = [
+            subprocess.Popen(
+                [sys.executable, "-m", "mypyc", *names],
+                cwd=where,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
+            for where, names in ((work, sources), (generated, [GENERATED_SOURCE]))
+        ]
+        outputs = [run.communicate()[0] for run in runs]
+        for run, output in zip(runs, outputs, strict=True):
+            if run.returncode != 0:
+                raise RuntimeError(f"mypyc failed:\n{output[-4000:]}")
         suffix = importlib_suffix()
         staging = Path(tempfile.mkdtemp(prefix="brake-compiled-", dir=build_dir().parent))
         try:
@@ -172,8 +185,9 @@ def generate(work: Path) -> str:
 def _install(root: Path, sources: Sequence[str], work: Path, staging: Path, suffix: str) -> None:
     """Move what mypyc built in ``work`` to ``staging`` with its manifest, then into place."""
     extensions: dict[str, str] = {}
-    for source in (*sources, GENERATED_SOURCE):
-        built = work / (source.removesuffix(".py") + suffix)
+    built_in = {source: work for source in sources} | {GENERATED_SOURCE: work / _GENERATED_DIR}
+    for source, where in built_in.items():
+        built = where / (source.removesuffix(".py") + suffix)
         relative = Path(source).with_name(built.name)
         (staging / relative).parent.mkdir(parents=True, exist_ok=True)
         shutil.move(built, staging / relative)
@@ -183,7 +197,7 @@ def _install(root: Path, sources: Sequence[str], work: Path, staging: Path, suff
         shutil.move(lib, staging / lib.name)
         extensions[lib.name.removesuffix(suffix)] = lib.name
     # The generated module's source, beside its extension: what was compiled, for the record.
-    shutil.copy2(work / GENERATED_SOURCE, staging / GENERATED_SOURCE)
+    shutil.copy2(work / _GENERATED_DIR / GENERATED_SOURCE, staging / GENERATED_SOURCE)
     manifest = {
         "root": str(root),
         "cache_tag": sys.implementation.cache_tag,
@@ -199,7 +213,7 @@ def _install(root: Path, sources: Sequence[str], work: Path, staging: Path, suff
         },
         # The other files the build read: the DBC the generated module comes from.
         "data": {DBC_SOURCE: sha256_of(work / DBC_SOURCE)},
-        "generated": {BUILT_MODULE: [GENERATED_SOURCE, sha256_of(work / GENERATED_SOURCE)]},
+        "generated": {BUILT_MODULE: [GENERATED_SOURCE, sha256_of(staging / GENERATED_SOURCE)]},
     }
     (staging / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
     staging.rename(build_dir())
