@@ -34,7 +34,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import importlib
 import math
 import types
 from collections.abc import Callable, Mapping, Sequence
@@ -216,10 +215,14 @@ def built_factories(database: Database) -> Mapping[str, Callable[..., Any]] | No
 
 @functools.cache
 def _built_module() -> types.ModuleType | None:
+    # Not on sys.path: only the build's finder (tools/native/loader.py) serves it, while the
+    # build is usable; the name is BUILT_MODULE's (tests/test_boundaries.py holds them equal).
     try:
-        return importlib.import_module(BUILT_MODULE)
+        import dbc_built_codec  # type: ignore[import-not-found]
     except ImportError:
         return None
+    module: types.ModuleType = dbc_built_codec
+    return module
 
 
 def unit_key(unit: str) -> str:

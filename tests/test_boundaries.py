@@ -101,15 +101,35 @@ def test_ecu_never_names_plant_state() -> None:
 DBC_THIRD_PARTY = {"cantools", "e2e", "cryptography"}
 
 
+# The codec's generated module, which the build compiles from the DBC into the build directory
+# (tools/native): only the generator imports it, by that name.
+DBC_BUILT = {"dbc/specialise.py": "dbc_built_codec"}
+
+
 def test_dbc_imports_only_the_stdlib_and_its_listed_packages() -> None:
     allowed = DBC_THIRD_PARTY | {"dbc", "__future__"} | set(sys.stdlib_module_names)
     violations = [
         f"{path.relative_to(ROOT)}:{line} imports {module}"
         for path in _sources("dbc")
         for module, line in _imported_top_level_modules(path)
-        if module not in allowed
+        if module not in allowed and DBC_BUILT.get(str(path.relative_to(ROOT))) != module
     ]
     assert not violations, "dbc imports outside its table:\n" + "\n".join(violations)
+
+
+def test_the_generated_module_is_imported_by_its_name() -> None:
+    from dbc import specialise
+
+    assert set(DBC_BUILT.values()) == {specialise.BUILT_MODULE}
+    path = ROOT / "dbc" / "specialise.py"
+    assert (specialise.BUILT_MODULE, _line_of(path, f"import {specialise.BUILT_MODULE}")) in (
+        _imported_top_level_modules(path)
+    )
+
+
+def _line_of(path: Path, text: str) -> int:
+    lines = path.read_text(encoding="utf-8").splitlines()
+    return next(i for i, line in enumerate(lines, start=1) if line.strip().startswith(text))
 
 
 # ------------------------------------------------------------------------------------ tools/
