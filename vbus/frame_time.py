@@ -14,6 +14,7 @@ an 8-byte frame occupies 111 to 135 bits.
 """
 
 import re
+from typing import Final
 
 from dbc import Frame
 
@@ -50,7 +51,7 @@ def _crc15_table() -> tuple[int, ...]:
     return tuple(table)
 
 
-_TABLE = _crc15_table()
+_TABLE: Final = _crc15_table()
 
 
 def crc15(data: bytes) -> int:
@@ -223,8 +224,10 @@ def _carried_stuff_table(width: int) -> tuple[int, ...]:
     return tuple(table)
 
 
-_CARRIED8 = _carried_stuff_table(8)
-_CARRIED7 = _carried_stuff_table(7)
+# The tables are Final: a compiled module then reads them from C statics, not from its
+# namespace dict at every use (what the per-frame count_frame_bits is made of).
+_CARRIED8: Final = _carried_stuff_table(8)
+_CARRIED7: Final = _carried_stuff_table(7)
 
 
 def _crc15_position_tables() -> tuple[tuple[int, ...], ...]:
@@ -237,14 +240,22 @@ def _crc15_position_tables() -> tuple[tuple[int, ...], ...]:
     return tuple(tuple(crc15(bytes((byte,)) + bytes(k)) for byte in range(256)) for k in range(8))
 
 
-_CRC_AT = _crc15_position_tables()
-_CRC_AT0, _CRC_AT1, _CRC_AT2, _CRC_AT3, _CRC_AT4, _CRC_AT5, _CRC_AT6, _CRC_AT7 = _CRC_AT
+_CRC_AT: Final = _crc15_position_tables()
+# Each position's table under its own name, for the 8-byte expression of count_frame_bits.
+_CRC_AT0: Final = _CRC_AT[0]
+_CRC_AT1: Final = _CRC_AT[1]
+_CRC_AT2: Final = _CRC_AT[2]
+_CRC_AT3: Final = _CRC_AT[3]
+_CRC_AT4: Final = _CRC_AT[4]
+_CRC_AT5: Final = _CRC_AT[5]
+_CRC_AT6: Final = _CRC_AT[6]
+_CRC_AT7: Final = _CRC_AT[7]
 # Headers by (id, format, DLC), and those of 8-byte frames by id << 1 | format: an int key
 # (injective over all ints, so an invalid id never meets a valid one's entry) costs less than
 # building and hashing a tuple, on the path every frame of the brake bus takes.
-_HEADS: dict[tuple[int, bool, int], tuple[int, int, int]] = {}
-_HEADS8: dict[int, tuple[int, int, int]] = {}
-_HEADS_MAX = 4096
+_HEADS: Final[dict[tuple[int, bool, int], tuple[int, int, int]]] = {}
+_HEADS8: Final[dict[int, tuple[int, int, int]]] = {}
+_HEADS_MAX: Final = 4096
 
 
 def _head(frame: Frame, n: int) -> tuple[int, int, int]:
