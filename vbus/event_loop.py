@@ -167,8 +167,11 @@ class EventLoop:
     ) -> None:
         self.hosts = hosts
         # A frame's bit count on the wire (its duration): a parameter, so that a caller can
-        # make the bus payload-independent even when this loop is compiled.
+        # make the bus payload-independent even when this loop is compiled. The bus's own
+        # counter is called directly (compiled, a native call; through the attribute it would
+        # go through the Python call protocol, boxing its argument and result).
         self.frame_bits = frame_bits
+        self.counts_own_bits = frame_bits is count_frame_bits
         self.make_channel = make_channel
         self.until_ns = until_ns
         self.stop = stop
@@ -235,7 +238,9 @@ class EventLoop:
             del pending[key]
         self.on_bus = output
         self.on_bus_start_ns = self.now_ns
-        self.on_bus_end_ns = self.now_ns + self.duration_ns[self.frame_bits(output.frame)]
+        frame = output.frame
+        bits = count_frame_bits(frame) if self.counts_own_bits else self.frame_bits(frame)
+        self.on_bus_end_ns = self.now_ns + self.duration_ns[bits]
 
     def end_transmission(self) -> None:
         """The frame on the bus reaches every listener but its sender, which may answer."""
