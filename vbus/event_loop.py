@@ -88,7 +88,7 @@ class Channel:
         self.last_ready_ns = 0
         # Its MessageCounters, counted in place: queued, sent, delivered, dropped, duplicated.
         self.queued = self.sent = self.delivered = self.dropped = self.duplicated = 0
-        # The FIFO of its ready frames; in the loop's `pending` while not empty.
+        # The FIFO of its ready frames; the channel is in the loop's `pending` while not empty.
         self.queue: deque[Output] = deque()
 
 
@@ -181,8 +181,9 @@ class EventLoop:
         # Channels by arbitration_id << 1 | is_extended_id (an invalid id gets its own channel,
         # and its error from the first frame-time computation).
         self.channels: dict[int, Channel] = {}
-        # The non-empty per-id FIFOs by arbitration key: the candidates of an arbitration.
-        self.pending: dict[int, deque[Output]] = {}
+        # The channels with ready frames, lowest arbitration key first: the candidates of an
+        # arbitration, its winner at the front (a sorted list of a few, not a dict and a min()).
+        self.pending: list[Channel] = []
         self.arbitration_due = False  # frames became ready while the bus was idle
         # The frame holding the bus (None: idle), from on_bus_start_ns to on_bus_end_ns.
         self.on_bus: Output | None = None
@@ -230,12 +231,10 @@ class EventLoop:
     def arbitrate(self) -> None:
         """The lowest ready arbitration key takes the idle bus."""
         self.arbitration_due = False
-        pending = self.pending
-        key = min(pending)
-        queue = pending[key]
-        output = queue.popleft()
-        if not queue:
-            del pending[key]
+        channel = self.pending[0]
+        output = channel.queue.popleft()
+        if not channel.queue:
+            self.pending.pop(0)
         self.on_bus = output
         self.on_bus_start_ns = self.now_ns
         frame = output.frame
@@ -339,12 +338,20 @@ class EventLoop:
 
     def enqueue(self, output: Output) -> None:
         """``output`` is ready: it joins its id's FIFO, and the next arbitration if idle."""
-        queue = output.channel.queue
-        if not queue:
-            self.pending[output.channel.key] = queue
-        queue.append(output)
+        channel = output.channel
+        if not channel.queue:
+            self.add_pending(channel)
+        channel.queue.append(output)
         if self.on_bus is None:
             self.arbitration_due = True
+
+    def add_pending(self, channel: Channel) -> None:
+        """``channel`` has a ready frame: it takes its place in ``pending`` by its key."""
+        pending = self.pending
+        index = len(pending)
+        while index > 0 and pending[index - 1].key > channel.key:
+            index -= 1
+        pending.insert(index, channel)
 
     def result(self, stopped: StopReason, *, overdue_pop: bool) -> SimResult:
         """The result of a run that ends now; ``overdue_pop``: a heap event past ``until_ns``
