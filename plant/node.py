@@ -210,7 +210,6 @@ class PlantNode:
         self._authority: Authority = cfg.hydraulics_authority
         # Conventional hydraulics cut the integration where the driver's ramp crosses the command.
         self._capped_by_driver = cfg.hydraulics_authority == "conventional"
-        self._advance_target = self.car.advance_target
         self._cmd_counter: int | None = None
         # The timeout instant the SecOC receiver was last resynchronised for.
         self._resynced_for: int | None = None
@@ -507,9 +506,8 @@ class PlantNode:
         state = self._state
         t0 = state.t_s
         timeout_s = self._timeout_at_s
-        segment = self._segment if self._modulator is None else self._valve_segment
         if t0 >= self._last_breakpoint_s and (timeout_s is None or not t0 < timeout_s < t1):
-            reached = segment(t1)  # nothing to cut at
+            reached = self._integrate(t1)  # nothing to cut at
         else:
             inside = [t for t in self._breakpoints_s if t0 < t < t1]
             if timeout_s is not None and t0 < timeout_s < t1:
@@ -524,7 +522,7 @@ class PlantNode:
                 # Where min(command, driver) switches between the two while the command holds.
                 inside.extend(self._driver.level_crossings_s(control, t0, min(t1, timeout_s)))
             points = sorted({*inside, t1}) if inside else [t1]
-            reached = any(segment(end) for end in points)
+            reached = any(self._integrate(end) for end in points)
         if reached:
             self._finished = True
             self.stop_time_s = self._state.t_s
@@ -533,6 +531,11 @@ class PlantNode:
         self._t_ns = until_ns
         if limit is not None and until_ns >= limit:
             self._finished = True
+
+    def _integrate(self, end_s: float) -> bool:
+        """One piece of :meth:`_advance`: :meth:`_segment`, or :meth:`_valve_segment` with the
+        valve modulator."""
+        return self._segment(end_s) if self._modulator is None else self._valve_segment(end_s)
 
     def _segment(self, end_s: float) -> bool:
         """Integrate to ``end_s`` with one pressure source; True if 4 km/h was reached.
@@ -553,7 +556,7 @@ class PlantNode:
             and follows_command(self._authority, control, driver.pressure_at(0.5 * (start + end_s)))
         ):
             # The command is the wheel pressure over the whole segment: one call.
-            self._state = self._advance_target(
+            self._state = self.car.advance_target(
                 self._state,
                 self._control_target_nm,
                 end_s,
@@ -576,7 +579,7 @@ class PlantNode:
         for a, b in spans:
             pressure = driver.pressure_at(0.5 * (a + b))
             # advance() without its argument checks: target_torque_nm checks the pressure.
-            self._state = self._advance_target(
+            self._state = self.car.advance_target(
                 self._state,
                 self._target_of(pressure),
                 b,
@@ -619,7 +622,7 @@ class PlantNode:
             torque = self._target_of(0.5 * (p0 + hyd.pressure_bar))
             s = self._state
             held = State(s.t_s, s.v_m_s, s.omega_rad_s, torque, s.distance_m)
-            self._state = self._advance_target(
+            self._state = self.car.advance_target(
                 held, torque, b, h, STOP_SPEED_M_S, self._sink(command)
             )
             if self._state.t_s < b or self._state.v_m_s <= _STOP_REACHED_M_S:
