@@ -28,6 +28,7 @@ from typing import Any
 import can
 
 from vbus.clock import monotonic_s
+from vbus.convert import copy_message
 from vbus.errors import VbusError, one_line
 
 log = logging.getLogger(__name__)
@@ -443,19 +444,7 @@ class EchoFilterBus(can.BusABC):
         if msg.channel == self.marker:
             self._inner.send(msg, timeout)
             return
-        marked = can.Message(
-            timestamp=msg.timestamp,
-            arbitration_id=msg.arbitration_id,
-            is_extended_id=msg.is_extended_id,
-            is_remote_frame=msg.is_remote_frame,
-            is_error_frame=msg.is_error_frame,
-            channel=self.marker,
-            dlc=msg.dlc,
-            data=msg.data,
-            is_fd=msg.is_fd,
-            bitrate_switch=msg.bitrate_switch,
-            error_state_indicator=msg.error_state_indicator,
-        )
+        marked = copy_message(msg, self.marker)
         self._inner.send(marked, timeout)
 
     def recv(self, timeout: float | None = None) -> can.Message | None:

@@ -8,7 +8,7 @@ from dbc import Frame
 
 from .errors import FrameFormatError
 
-__all__ = ["from_message", "has_integer_fields", "is_classic_data", "to_message"]
+__all__ = ["copy_message", "from_message", "has_integer_fields", "is_classic_data", "to_message"]
 
 
 def to_message(
@@ -34,6 +34,27 @@ def to_message(
         data=frame.data,
         channel=channel,
         is_rx=is_rx,
+    )
+
+
+def copy_message(
+    msg: can.Message, channel: can.typechecking.Channel | None, *, is_rx: bool = True
+) -> can.Message:
+    """A copy of ``msg`` on ``channel``, in direction ``is_rx`` (python-can's default for a new
+    message: True), every other field as it is; the caller's message is never modified."""
+    return can.Message(
+        timestamp=msg.timestamp,
+        arbitration_id=msg.arbitration_id,
+        is_extended_id=msg.is_extended_id,
+        is_remote_frame=msg.is_remote_frame,
+        is_error_frame=msg.is_error_frame,
+        channel=channel,
+        dlc=msg.dlc,
+        data=msg.data,
+        is_fd=msg.is_fd,
+        is_rx=is_rx,
+        bitrate_switch=msg.bitrate_switch,
+        error_state_indicator=msg.error_state_indicator,
     )
 
 

@@ -142,7 +142,7 @@ import can
 from dbc.frame import Frame
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import Clock
-from vbus.convert import has_integer_fields, is_classic_data, to_message
+from vbus.convert import copy_message, has_integer_fields, is_classic_data, to_message
 from vbus.errors import NodeError, one_line
 from vbus.log import TimeOrderedLog
 from vbus.node import Node
@@ -854,18 +854,7 @@ class WallRunner:
         if writer is None:
             return
         # A copy: the writer must see our channel name, not a peer's echo marker.
-        message = can.Message(
-            timestamp=msg.timestamp,
-            arbitration_id=msg.arbitration_id,
-            is_extended_id=msg.is_extended_id,
-            is_remote_frame=msg.is_remote_frame,
-            is_error_frame=msg.is_error_frame,
-            channel=self._log_channel,
-            dlc=msg.dlc,
-            data=msg.data,
-            is_fd=msg.is_fd,
-            is_rx=is_rx,
-        )
+        message = copy_message(msg, self._log_channel, is_rx=is_rx)
         try:
             writer(message)
         except LOG_ERRORS as exc:

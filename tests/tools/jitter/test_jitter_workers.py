@@ -63,12 +63,17 @@ def test_a_stop_request_returns_the_finished_rows_and_runs_no_more(workers: int)
     assert rows[0].case.key == keys[0] if workers == 1 else rows[0].case.key in keys
 
 
+def _jitter(*argv: str) -> contextlib.AbstractContextManager[subprocess.Popen[str]]:
+    """``brake-jitter`` in its own session (:func:`_in_own_session`)."""
+    return _in_own_session([sys.executable, "-m", "tools.jitter.cli", *argv])
+
+
 @contextlib.contextmanager
-def _jitter(*argv: str) -> Iterator[subprocess.Popen[str]]:
-    """``brake-jitter`` in its own session, so that a Ctrl-C can go to the whole group, workers
+def _in_own_session(command: list[str]) -> Iterator[subprocess.Popen[str]]:
+    """``command`` in its own session, so that a Ctrl-C can go to the whole group, workers
     included, and leftovers be looked for; whatever the test's outcome, the group is killed."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "tools.jitter.cli", *argv],
+        command,
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -184,20 +189,12 @@ else:
 
 
 def _campaign_with_a_killed_worker(tmp_path: Path, kills: int) -> str:
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _KILLED_WORKER, str(tmp_path / "kills"), str(kills)],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    try:
-        out, err = proc.communicate(timeout=EXIT_TIMEOUT_S)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        raise AssertionError("the campaign hung on the case its killed worker lost") from None
+    command = [sys.executable, "-c", _KILLED_WORKER, str(tmp_path / "kills"), str(kills)]
+    with _in_own_session(command) as proc:
+        try:
+            out, err = proc.communicate(timeout=EXIT_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            raise AssertionError("the campaign hung on the case its killed worker lost") from None
     assert proc.returncode == 0, err
     return out.strip()
 

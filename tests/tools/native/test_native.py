@@ -8,6 +8,7 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -232,12 +233,18 @@ def test_an_edit_of_any_compiled_source_turns_the_whole_build_off(
     raw = json.loads((loader.build_dir() / loader.MANIFEST).read_text())
     module = compiled.module_name(source)
     raw["sources"][module][1] = "0" * 64
+    _assert_refused(tmp_path, raw, stale=module)
+
+
+def _assert_refused(tmp_path: Path, raw: dict[str, Any], stale: str) -> None:
+    """The manifest ``raw`` (the build's, one recorded hash changed), written to ``tmp_path``
+    with the build's extension files: it names ``stale`` as stale, and installs nothing."""
     for name, relative in raw["extensions"].items():  # the same extension files, by path
         raw["extensions"][name] = str(loader.build_dir() / relative)
     (tmp_path / loader.MANIFEST).write_text(json.dumps(raw))
     edited = loader.Manifest.read(tmp_path)
     assert edited is not None
-    assert edited.stale() == [module] and not edited.usable()
+    assert edited.stale() == [stale] and not edited.usable()
     before = list(sys.meta_path)
     assert loader.install(tmp_path) is None
     assert sys.meta_path == before
@@ -277,12 +284,4 @@ def test_an_edited_dbc_or_generator_turns_the_whole_build_off(
     # codec's module included: every codec exec's its functions.
     raw = json.loads((loader.build_dir() / loader.MANIFEST).read_text())
     raw[section][path] = "0" * 64
-    for name, relative in raw["extensions"].items():
-        raw["extensions"][name] = str(loader.build_dir() / relative)
-    (tmp_path / loader.MANIFEST).write_text(json.dumps(raw))
-    edited = loader.Manifest.read(tmp_path)
-    assert edited is not None
-    assert edited.stale() == [path] and not edited.usable()
-    before = list(sys.meta_path)
-    assert loader.install(tmp_path) is None
-    assert sys.meta_path == before
+    _assert_refused(tmp_path, raw, stale=path)
