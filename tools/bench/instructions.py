@@ -116,7 +116,7 @@ def bench_instructions(
     direct = counts["direct"]
     return InstructionBench(
         case=case.name,
-        tool=f"{_valgrind_version()} cachegrind --cache-sim=no",
+        tool=f"{_valgrind_version()} cachegrind, no cache simulation",
         calls=calls,
         sim=counts["sim"],
         direct=direct,

@@ -83,7 +83,7 @@ def test_a_wrong_command_line_prints_the_usage(capsys: pytest.CaptureFixture[str
 def test_the_row_reports_counts_ratios_and_the_goals_companion() -> None:
     # Made-up counts: the report's arithmetic is the ratios' own, checked against them.
     row = InstructionBench(
-        case="dry-10ms", tool="valgrind-3.19.0 cachegrind --cache-sim=no", calls=5,
+        case="dry-10ms", tool="valgrind-3.19.0 cachegrind, no cache simulation", calls=5,
         sim=90e6, direct=30e6, codec=24e6, bus=21e6,
         sim_vs_direct=3.0, codec_vs_direct=0.8, bus_vs_direct=0.7, nodes_vs_direct=0.5,
     )  # fmt: skip
