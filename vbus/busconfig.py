@@ -21,7 +21,6 @@ import secrets
 import socket
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from types import TracebackType
 from typing import Any
 
@@ -30,6 +29,7 @@ import can
 from vbus.clock import monotonic_s
 from vbus.convert import copy_message
 from vbus.errors import VbusError, one_line
+from vbus.input_file import open_regular_file
 
 log = logging.getLogger(__name__)
 
@@ -245,8 +245,6 @@ def _sources(
     sections = [context, "default"] if context and context != "default" else ["default"]
     if config_file is not None:
         path = os.fspath(config_file)
-        if not Path(path).is_file() or not os.access(path, os.R_OK):
-            raise BusConfigError(f"cannot read bus config file {path!r}")
         sources += [_file_source([path], path, section) for section in sections]
     suffixes = [f"_{context}", ""] if context else [""]
     sources += [_environment_source(environ, suffix) for suffix in suffixes]
@@ -263,10 +261,24 @@ def _file_source(files: Sequence[str], shown: str | None, section: str) -> _Sour
         parser = configparser.ConfigParser(interpolation=None)
         parser.optionxform = str  # type: ignore[assignment,method-assign]  # keep the case
         try:
-            read = parser.read(os.path.expanduser(name))
+            # Opened by us, not by ConfigParser.read: a FIFO or a device must be an error, not
+            # a read that blocks. A default file that does not exist is skipped (as
+            # ConfigParser.read skips it); the --bus-config file must exist.
+            with open_regular_file(os.path.expanduser(name)) as raw:
+                parser.read_string(raw.read().decode("utf-8"), source=name)
+        except FileNotFoundError as exc:
+            if shown is not None:
+                raise BusConfigError(
+                    f"cannot read bus config file {name!r}: {exc.strerror}"
+                ) from None
+            continue
+        except OSError as exc:
+            raise BusConfigError(
+                f"cannot read bus config file {name!r}: {exc.strerror or one_line(exc)}"
+            ) from None
         except (configparser.Error, UnicodeDecodeError) as exc:
             raise BusConfigError(f"cannot read bus config file {name!r}: {one_line(exc)}") from exc
-        if not read or not parser.has_section(section):
+        if not parser.has_section(section):
             continue
         found = _clean(dict(parser.items(section)))
         values.update(found)

@@ -65,6 +65,7 @@ from typing import Any
 from dbc.codec import Codec
 from dbc.secoc import FRESHNESS_MAX, KEY_BYTES, RX, TX, SecOcContext
 from vbus.errors import VbusError
+from vbus.input_file import open_regular_file
 from vbus.node import Node
 
 __all__ = [
@@ -110,12 +111,12 @@ def read_key(path: str | os.PathLike[str]) -> bytes:
     Raises
     ------
     SecOcError
-        Missing or unreadable file, permissions that let group or others access it, or
-        content other than 32 hex digits.
+        Missing or unreadable file, not a regular file (a FIFO would block), permissions
+        that let group or others access it, or content other than 32 hex digits.
     """
     name = os.fspath(path)
     try:
-        with open(name, "rb") as handle:
+        with open_regular_file(name) as handle:
             mode = os.fstat(handle.fileno()).st_mode
             if mode & (stat.S_IRWXG | stat.S_IRWXO):
                 raise SecOcError(

@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from vbus.input_file import open_regular_file
+
 
 def read_table(path: str | Path, what: str, error: type[ValueError]) -> dict[str, Any]:
     """The top-level table of the ``.json`` or ``.toml`` file ``path``.
@@ -24,17 +26,23 @@ def read_table(path: str | Path, what: str, error: type[ValueError]) -> dict[str
     Raises
     ------
     error
-        The file cannot be read, has another suffix, does not parse (TOML needs Python 3.11),
-        or its top level is not a table.
+        The file cannot be read (or is not a regular file: a FIFO would block), is not UTF-8,
+        has another suffix, does not parse (TOML needs Python 3.11), or its top level is not
+        a table.
     """
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix not in (".json", ".toml"):
         raise error(f"{p}: {what} must be a .json or .toml file")
     try:
-        text = p.read_text(encoding="utf-8")
+        with open_regular_file(p) as handle:
+            raw = handle.read()
     except OSError as exc:
         raise error(f"{p}: cannot read: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")
+    except UnicodeDecodeError as exc:
+        raise error(f"{p}: cannot read: not UTF-8 ({exc.reason})") from None
     if suffix == ".toml" and sys.version_info < (3, 11):  # pragma: no cover
         raise error(f"{p}: TOML needs Python 3.11; use a .json file")
     try:

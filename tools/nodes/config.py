@@ -4,6 +4,7 @@ flag, their parser's bus and scheduling flags, and how they host their node on t
 from __future__ import annotations
 
 import argparse
+import io
 from typing import Any
 
 import cantools
@@ -19,6 +20,8 @@ from vbus.cli_common import (
     run_node,
     warn_in_process_bus,
 )
+from vbus.errors import one_line
+from vbus.input_file import open_regular_file
 from vbus.node import Node
 from vbus.secoc_store import SecOcHost, SecOcPersistence, warn_unauthenticated
 from vbus.wall import WallStats
@@ -47,7 +50,16 @@ def load_codec(path: str | None) -> Codec:
     if path is None:
         return Codec()
     try:
-        database = cantools.database.load_file(path, database_format="dbc", strict=True)
+        # Opened here, not by cantools.database.load_file: a FIFO or device must be an error,
+        # not a read that blocks. Decoded as load_file does for a DBC (cp1252, bad bytes
+        # replaced).
+        with (
+            open_regular_file(path) as raw,
+            io.TextIOWrapper(raw, encoding="cp1252", errors="replace") as handle,
+        ):
+            database = cantools.database.load(handle, database_format="dbc", strict=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot read DBC {path!r}: {exc.strerror or one_line(exc)}") from exc
     except Exception as exc:  # cantools raises OSError, ParseError, UnicodeError, ...
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise ConfigError(f"cannot read DBC {path!r}: {reason}") from exc

@@ -1,0 +1,94 @@
+"""An input file the user names at start-up that is not a regular file (a FIFO with no writer,
+a directory): one clear ``error:`` line and a prompt exit, never a hang.
+
+Opening a FIFO for reading blocks until a writer comes, so each tool runs in a subprocess; a
+tool that blocks is killed at the timeout and the test fails (the timeout is a guard against a
+hang, not a measured duration).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from vbus.input_file import NOT_REGULAR, NotRegularFileError, open_regular_file
+
+HANG_GUARD_S = 120
+VIRTUAL = ["-i", "virtual", "-c", "not-regular"]
+MAINS = {
+    "brake-ecu": "tools.nodes.ecu_cli",
+    "brake-plant": "tools.nodes.plant_cli",
+    "brake-jitter": "tools.jitter.cli",
+}
+
+
+def _run(prog: str, argv: list[str]) -> subprocess.CompletedProcess[str]:
+    code = f"import sys; from {MAINS[prog]} import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.run(
+        [sys.executable, "-c", code, *argv],
+        capture_output=True,
+        text=True,
+        timeout=HANG_GUARD_S,
+        stdin=subprocess.DEVNULL,
+        check=False,
+    )
+
+
+def _fifo(tmp_path: Path, name: str) -> Path:
+    path = tmp_path / name
+    os.mkfifo(path)
+    return path
+
+
+def _error_lines(result: subprocess.CompletedProcess[str]) -> list[str]:
+    return [line for line in result.stderr.splitlines() if "error:" in line]
+
+
+@pytest.mark.parametrize("prog", ["brake-ecu", "brake-plant"])
+def test_a_fifo_as_secoc_key_is_one_error(tmp_path: Path, prog: str) -> None:
+    key = _fifo(tmp_path, "key")
+    result = _run(prog, [*VIRTUAL, "--secoc-key", str(key)])
+    assert result.returncode == 1, result.stderr
+    assert _error_lines(result) == [f"{prog}: error: key file {key}: {NOT_REGULAR}"]
+
+
+def test_a_fifo_as_dbc_is_one_error(tmp_path: Path) -> None:
+    dbc = _fifo(tmp_path, "brake.dbc")
+    result = _run("brake-ecu", [*VIRTUAL, "--dbc", str(dbc)])
+    assert result.returncode == 1, result.stderr
+    assert _error_lines(result) == [
+        f"brake-ecu: error: cannot read DBC {str(dbc)!r}: {NOT_REGULAR}"
+    ]
+
+
+def test_a_fifo_as_bus_config_is_one_error(tmp_path: Path) -> None:
+    ini = _fifo(tmp_path, "can.ini")
+    result = _run("brake-ecu", ["--bus-config", str(ini)])
+    assert result.returncode == 1, result.stderr
+    assert _error_lines(result) == [
+        f"brake-ecu: error: cannot read bus config file {str(ini)!r}: {NOT_REGULAR}"
+    ]
+
+
+def test_a_fifo_as_jitter_criteria_is_one_error(tmp_path: Path) -> None:
+    criteria = _fifo(tmp_path, "criteria.toml")
+    result = _run("brake-jitter", ["--criteria", str(criteria), "--out", str(tmp_path / "out")])
+    assert result.returncode == 1, result.stderr
+    assert _error_lines(result) == [f"brake-jitter: error: {criteria}: cannot read: {NOT_REGULAR}"]
+
+
+def test_a_directory_or_a_device_is_refused_and_a_regular_file_read(tmp_path: Path) -> None:
+    for path in (tmp_path, Path(os.devnull)):
+        with pytest.raises(NotRegularFileError) as caught:
+            open_regular_file(path)
+        assert caught.value.strerror == NOT_REGULAR and caught.value.filename == str(path)
+    regular = tmp_path / "file"
+    regular.write_bytes(b"abc\n")
+    with open_regular_file(regular) as handle:
+        assert handle.read() == b"abc\n"
+    with pytest.raises(FileNotFoundError):
+        open_regular_file(tmp_path / "missing")
