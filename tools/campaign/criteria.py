@@ -208,7 +208,9 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
     )
     return JitterRow(
         case=CaseRecord.from_json(case.as_dict(), case.key),
-        passed=all(x != "fail" for x in v.values()),
+        # A bus run that lost its bus or its log is not a measurement that passed.
+        passed=all(x != "fail" for x in v.values())
+        and (isinstance(rec.wall, Absent) or rec.wall.run_fault() is None),
         verdicts=JitterVerdicts(**v),
         metrics=metrics,
         bus_utilisation=rec.bus_utilisation,

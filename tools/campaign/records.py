@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Annotated, Literal
 
 from tools.common.records import ABSENT, INLINE, Absent, Record
+from vbus.wall import BUS_GONE
 
 Verdict = Literal["pass", "fail", "n/a"]
 
@@ -111,6 +112,21 @@ class WallStats(Record):
     late_ticks: int  #: ticks later than their deadline
     lateness_p50_ns: int  #: median tick lateness (upper bin edge) [ns]
     lateness_p99_ns: int  #: 99th percentile tick lateness (upper bin edge) [ns]
+    #: what ended the run: finished, max duration, stopped, or bus gone (every receive failed
+    #: for vbus.wall.BUS_GONE_NS: no measurement)
+    stop_reason: str
+    stop_detail: str  #: what ended the run, in words, when the reason alone does not say it
+    #: why the case's log could no longer be written (null: written whole, or no log)
+    log_error: str | None
+    log_unwritten: int  #: log records lost once the log failed
+
+    def run_fault(self) -> str | None:
+        """Why this run is not a whole measurement (bus gone, log not written), or None."""
+        if self.stop_reason == BUS_GONE:
+            return f"{BUS_GONE}: {self.stop_detail}"
+        if self.log_error is not None:
+            return f"log failed: {self.log_error}; {self.log_unwritten} records not written"
+        return None
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,7 +134,9 @@ class JitterRow(Record):
     """One judged case of the timing-jitter suite."""
 
     case: Annotated[CaseRecord, INLINE]  #: the case
-    passed: bool  #: no verdict is fail
+    #: no verdict is fail and, on the bus target, the run was whole (wall.run_fault: the bus
+    #: was not gone, the log was written)
+    passed: bool
     verdicts: JitterVerdicts  #: each criterion's verdict
     metrics: JitterMetrics  #: the figures behind the verdicts
     #: simulated target: share of the bus's bit time used [-]

@@ -27,6 +27,8 @@ from tools.campaign.attacks import AttackCase, run_attack_case
 from tools.campaign.cases import Case, case_log_path, run_sim
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.records import AttackRow, JitterRow, WallStats
+from tools.common.records import Absent
+from vbus.wall import BUS_GONE
 
 Row = JitterRow | AttackRow
 AnyCase = Case | AttackCase
@@ -314,7 +316,8 @@ def run_bus(
 
     Our plant (behind :class:`tools.campaign.inject.FaultInjector` with send-side impairments) is
     hosted by :class:`vbus.wall.WallRunner` on the bus of the shared flags ``args``; a stop
-    request ends the campaign after the current case. The ECU must be configured for each case's
+    request ends the campaign after the current case, and so does a bus that is gone (the
+    case's row says so: ``wall.stop_reason``). The ECU must be configured for each case's
     ``WHEEL_SPEED`` period; background load is not injected on a real bus. ``args.log``
     (a path template) logs each case to :func:`tools.campaign.cases.case_log_path`.
     ``args.secoc_key``: SecOC with that key file, one freshness state for the whole campaign
@@ -363,15 +366,47 @@ def run_bus(
                 late_ticks=stats.late_ticks,
                 lateness_p50_ns=stats.lateness_percentile_ns(50),
                 lateness_p99_ns=stats.lateness_percentile_ns(99),
+                stop_reason=stats.stop_reason,
+                stop_detail=stats.stop_detail,
+                log_error=stats.log_error or None,
+                log_unwritten=stats.log_unwritten,
             )
             rows.append(evaluate(case, rec, criteria))
             if progress is not None:
                 progress(i + 1, len(cases))
+            if stats.stop_reason == BUS_GONE:
+                break  # every later case would wait BUS_GONE_NS on the same dead bus
     finally:
         bus.shutdown()
         if secoc is not None:
             secoc[1].close()
     return rows
+
+
+def report_bus_faults(rows: Sequence[Row], log_template: str | None) -> str | None:
+    """The runs of :func:`run_bus` that were not whole measurements, as brake-ecu and
+    brake-plant report them: one ``error:`` line for a bus that is gone (it ended the campaign:
+    returns :data:`vbus.wall.BUS_GONE`, the ``stopped_by`` of the results) and one for the
+    cases whose ``--log`` failed (the runs went on; None returned)."""
+    walls = [
+        (r.case.key, r.wall)
+        for r in rows
+        if isinstance(r, JitterRow) and not isinstance(r.wall, Absent)
+    ]
+    unlogged = [(key, wall) for key, wall in walls if wall.log_error is not None]
+    if unlogged:
+        key, first = unlogged[0]
+        lost_records = sum(wall.log_unwritten for _, wall in unlogged)
+        print(
+            f"brake-jitter: error: --log {log_template}: {len(unlogged)} case(s) not logged whole "
+            f"({lost_records} records not written), the first {key}: {first.log_error}",
+            file=sys.stderr,
+        )
+    gone = next((wall for _, wall in walls if wall.stop_reason == BUS_GONE), None)
+    if gone is None:
+        return None
+    print(f"brake-jitter: error: {BUS_GONE}: {gone.stop_detail}", file=sys.stderr)
+    return BUS_GONE
 
 
 def _finished(injector: Any) -> Callable[[], bool]:

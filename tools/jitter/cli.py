@@ -11,7 +11,11 @@ FILE``). Targets:
 - ``--target bus``: any ECU on a python-can bus (``-i -c -b``), wall clock: our plant drives it,
   injecting the perturbations on the sending side (background load is not injected there).
   That ECU's controller is not ours to know: its cases are named ``bus_...`` and their
-  scenarios in ``results.json`` have ``controller`` and ``friction`` null.
+  scenarios in ``results.json`` have ``controller`` and ``friction`` null. A case whose bus went
+  away (every receive failed for 2 s) or whose log could not be written fails, its row saying
+  why (``wall.stop_reason``, ``wall.log_error``), with one ``error:`` line each, as brake-ecu
+  and brake-plant report them; a bus that is gone ends the campaign (``"stopped_by": "bus
+  gone"``).
 
 Output: a summary table on stdout, ``DIR/results.json`` with every case, ``DIR/passmap.png``
 (period × jitter per scenario) with ``--out DIR``; with ``--log FILE.SUF`` one frame log per
@@ -433,6 +437,7 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
     if args.target == "bus":
         bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks there
         rows = jitter_campaign.run_bus(bus_cases, criteria, args, stop, progress)
+        lost = jitter_campaign.report_bus_faults(rows, args.log)
     elif args.dask:
         rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log, stop)
     else:

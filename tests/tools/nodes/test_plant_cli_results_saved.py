@@ -8,14 +8,13 @@ stop from 30 km/h takes about a second of wall-clock time).
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 from typing import Any
 
-import can
 import pytest
 
 import vbus.cli_common
+from tests.helpers.buses import GoneAfter
 from tools.nodes import plant_cli
 from vbus.wall import BUS_GONE, BUS_GONE_NS
 
@@ -44,30 +43,6 @@ def test_results_are_saved_after_every_stop(
     assert saved[0]["wall"]["frames_tx"] > 0 and saved[0]["wall"]["rx_dropped"] == {}
     assert saved[-1] == json.loads(results.read_text(encoding="utf-8"))
     assert [p.name for p in tmp_path.iterdir()] == ["plant.json"]  # no temporary file left
-
-
-class GoneAfter(can.BusABC):
-    """A virtual bus on which every receive fails (``OSError``) from ``after_s`` on."""
-
-    def __init__(self, channel: str, after_s: float) -> None:
-        self._inner = can.Bus(interface="virtual", channel=channel)
-        self._fail_at = time.monotonic() + after_s
-        super().__init__(channel=channel)
-
-    def recv(self, timeout: float | None = None) -> can.Message | None:
-        if time.monotonic() >= self._fail_at:
-            raise can.CanOperationError("Failed to wait for IP/UDP socket: gone")
-        return self._inner.recv(timeout)
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._inner.send(msg, timeout)
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        raise AssertionError("recv is overridden")
-
-    def shutdown(self) -> None:
-        super().shutdown()
-        self._inner.shutdown()
 
 
 def test_a_bus_that_is_gone_ends_the_run_with_the_reason_and_the_finished_stops(

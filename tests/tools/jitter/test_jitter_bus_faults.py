@@ -1,0 +1,101 @@
+"""``brake-jitter --target bus``: a run whose bus went away or whose log could not be written
+is no measurement. Its row says why (``wall``), it does not pass its criteria, and the command
+line ends with an ``error:`` line and exit code 1, as brake-ecu and brake-plant report these.
+
+In-process runs on python-can's ``virtual`` bus with no ECU on it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+import vbus.cli_common
+from tests.helpers.buses import GoneAfter
+from tools.campaign.cases import case_log_path, run_sim
+from tools.campaign.criteria import evaluate, load_criteria
+from tools.campaign.records import WallStats
+from tools.jitter import cli as jitter
+from vbus.wall import BUS_GONE
+
+SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
+BUS = ["--target", "bus", "-i", "virtual", "--max-s", "0.2", "--no-figure"]
+
+
+def _wall(**faults: object) -> WallStats:
+    whole = WallStats(
+        ticks=10, late_ticks=0, lateness_p50_ns=0, lateness_p99_ns=0,
+        stop_reason="finished", stop_detail="", log_error=None, log_unwritten=0,
+    )  # fmt: skip
+    return dataclasses.replace(whole, **faults)
+
+
+@pytest.mark.parametrize(
+    "faults",
+    [
+        {"stop_reason": BUS_GONE, "stop_detail": "every receive failed for 2.0 s"},
+        {"log_error": "[Errno 28] No space left on device", "log_unwritten": 7},
+    ],
+)
+def test_a_run_that_lost_its_bus_or_its_log_does_not_pass(faults: dict[str, object]) -> None:
+    (case,) = jitter.build_cases(jitter.build_parser().parse_args(SMALL))
+    criteria = load_criteria(None)
+    rec = run_sim(case)
+    rec.wall = _wall()
+    whole = evaluate(case, rec, criteria)
+    assert whole.passed and "fail" not in dataclasses.astuple(whole.verdicts)
+    rec.wall = _wall(**faults)
+    broken = evaluate(case, rec, criteria)
+    # The same figures and verdicts: only the run's fault keeps it from passing.
+    assert broken.verdicts == whole.verdicts and broken.metrics == whole.metrics
+    assert not broken.passed
+    assert broken.wall == rec.wall and rec.wall.run_fault() is not None
+
+
+def _errors(err: str) -> list[str]:
+    return [line for line in err.splitlines() if "error:" in line]
+
+
+def test_a_case_whose_log_failed_says_so_in_its_row_and_the_exit_code(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    template = str(tmp_path / "run.log")
+    (case,) = jitter.build_cases(jitter.build_parser().parse_args([*SMALL, "--target", "bus"]))
+    # /dev/full: every write that reaches the device fails with ENOSPC, as on a full disk.
+    os.symlink("/dev/full", case_log_path(template, 0, case))
+    out = tmp_path / "out"
+    argv = [*SMALL, *BUS, "-c", "jitter-log-full", "--log", template, "--out", str(out)]
+    rc = jitter.main(argv)
+    err = capsys.readouterr().err
+    assert rc == 1
+    (row,) = json.loads((out / "results.json").read_text(encoding="utf-8"))["cases"]
+    assert "No space left on device" in row["wall"]["log_error"]
+    assert row["wall"]["log_unwritten"] > 0 and row["wall"]["stop_reason"] == "max duration"
+    assert not row["passed"]
+    (line,) = _errors(err)
+    assert line.startswith(f"brake-jitter: error: --log {template}: 1 case(s) not logged whole")
+    assert f"the first {case.key}: " in line and "No space left on device" in line
+
+
+def test_a_bus_that_is_gone_ends_the_campaign_with_the_reason(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(vbus.cli_common, "open_bus_from_args", lambda _args: GoneAfter("g", 0.0))
+    out = tmp_path / "out"
+    # Two cases; the bus is gone in the first, so the second never runs. --max-s is above the
+    # 2 s the runner waits before it calls the bus gone.
+    argv = [*SMALL[:-3], "0,5", *SMALL[-2:], *BUS, "--max-s", "30", "--out", str(out)]
+    rc = jitter.main(argv)
+    err = capsys.readouterr().err
+    assert rc == 1
+    doc = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (2, 1, BUS_GONE)
+    (row,) = doc["cases"]
+    assert row["wall"]["stop_reason"] == BUS_GONE and not row["passed"]
+    assert row["wall"]["stop_detail"].startswith("every receive failed for 2.0 s")
+    (line,) = _errors(err)
+    assert line.startswith("brake-jitter: error: bus gone: every receive failed for 2.0 s")
