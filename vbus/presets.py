@@ -69,6 +69,7 @@ from typing import Any
 from dbc import Codec, DbcError
 
 from .errors import ProfileError
+from .input_file import open_regular_file
 from .timing import Burst, BusProfile, EcuTask, Jitter, MessageProfile, TimingProfile
 
 __all__ = ["PRESETS", "load_profile", "preset", "profile_from_dict", "resolve_profile"]
@@ -463,7 +464,7 @@ def _read_toml(path: Path) -> Any:
                 f"{path}: reading TOML needs Python 3.11 or the tomli package; use a .json file"
             ) from None
     try:
-        with path.open("rb") as fh:
+        with open_regular_file(path) as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ProfileError(f"{path}: invalid TOML: {exc}") from None
@@ -475,7 +476,8 @@ def load_profile(path: str | Path) -> TimingProfile:
     Raises
     ------
     ProfileError
-        Unreadable file, unknown suffix, syntax error or invalid content.
+        Unreadable file (or not a regular file: a FIFO would block), unknown suffix, syntax
+        error or invalid content.
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -483,14 +485,16 @@ def load_profile(path: str | Path) -> TimingProfile:
         raise ProfileError(f"{path}: a timing profile must be a .toml or .json file")
     try:
         if suffix == ".json":
-            with path.open(encoding="utf-8") as fh:
-                data = json.load(fh)
+            with open_regular_file(path) as fh:
+                data = json.loads(fh.read().decode("utf-8"))
         else:
             data = _read_toml(path)
     except OSError as exc:
         raise ProfileError(f"{path}: cannot read: {exc.strerror}") from None
     except json.JSONDecodeError as exc:
         raise ProfileError(f"{path}: invalid JSON: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ProfileError(f"{path}: cannot read: not UTF-8 ({exc.reason})") from None
     try:
         return profile_from_dict(data, name=path.stem)
     except ProfileError as exc:

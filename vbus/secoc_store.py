@@ -211,15 +211,16 @@ class FreshnessStore:
 
     def _read(self) -> dict[str, int]:
         try:
-            text = self.path.read_text(encoding="utf-8")
+            with open_regular_file(self.path) as handle:
+                raw = handle.read()
         except FileNotFoundError:
             self._first_read = False
             return {}
         except OSError as exc:
             raise SecOcError(f"freshness state {self.path}: {exc.strerror or exc}") from None
         try:
-            data = json.loads(text)
-        except json.JSONDecodeError:
+            data = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
             raise SecOcError(f"freshness state {self.path} is not JSON: {_START_OVER}") from None
         found = data.get("fingerprint") if isinstance(data, dict) else None
         first, self._first_read = self._first_read, False

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from vbus.input_file import NOT_REGULAR, NotRegularFileError, open_regular_file
+from vbus.secoc_store import create_key_file, state_path
 
 HANG_GUARD_S = 120
 VIRTUAL = ["-i", "virtual", "-c", "not-regular"]
@@ -54,6 +55,31 @@ def test_a_fifo_as_secoc_key_is_one_error(tmp_path: Path, prog: str) -> None:
     result = _run(prog, [*VIRTUAL, "--secoc-key", str(key)])
     assert result.returncode == 1, result.stderr
     assert _error_lines(result) == [f"{prog}: error: key file {key}: {NOT_REGULAR}"]
+
+
+def test_a_fifo_as_the_keys_freshness_state_is_one_error(tmp_path: Path) -> None:
+    key = tmp_path / "key"
+    create_key_file(key)
+    os.mkfifo(state_path(key))
+    result = _run("brake-ecu", [*VIRTUAL, "--secoc-key", str(key)])
+    assert result.returncode == 1, result.stderr
+    assert _error_lines(result) == [
+        f"brake-ecu: error: freshness state {state_path(key)}: {NOT_REGULAR}"
+    ]
+
+
+@pytest.mark.parametrize("suffix", [".json", ".toml"])
+def test_a_fifo_as_a_timing_profile_is_a_profile_error(tmp_path: Path, suffix: str) -> None:
+    profile = _fifo(tmp_path, f"profile{suffix}")
+    code = (
+        "import sys; from vbus.errors import ProfileError; from vbus.presets import load_profile\n"
+        "try:\n    load_profile(sys.argv[1])\nexcept ProfileError as exc:\n    sys.exit(str(exc))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code, str(profile)],
+        capture_output=True, text=True, timeout=HANG_GUARD_S, check=False,
+    )  # fmt: skip
+    assert (result.returncode, result.stderr) == (1, f"{profile}: cannot read: {NOT_REGULAR}\n")
 
 
 def test_a_fifo_as_dbc_is_one_error(tmp_path: Path) -> None:
