@@ -22,8 +22,8 @@ class JitterResults(Record):
     criteria: Criteria  #: the pass/fail thresholds the cases were judged by
     cases_requested: int  #: cases the flags describe
     cases_run: int  #: cases that ran (fewer than requested: the campaign was stopped)
-    #: the signal (or 'request') that stopped the campaign, or 'worker lost' (its local
-    #: workers kept dying); null: it ran to the end
+    #: the signal (or 'request') that stopped the campaign, 'worker lost' (its local workers
+    #: kept dying) or 'bus gone' (bus target: every receive failed); null: it ran to the end
     stopped_by: str | None
     #: one row per case run: JitterRow (grid, sample) or AttackRow (--attacks)
     cases: list[JitterRow | AttackRow]
