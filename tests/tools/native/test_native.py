@@ -64,25 +64,25 @@ def test_an_edited_source_wins(tmp_path: Path) -> None:
     assert sys.meta_path == before
 
 
-def test_an_edited_checked_source_turns_the_build_off(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("name", "edited"), [("types.py", "Y = 2\n"), ("table.dbc", "BO_ 2 M: 8 N\n")]
+)
+def test_an_edited_checked_source_or_data_file_turns_the_build_off(
+    tmp_path: Path, name: str, edited: str
+) -> None:
     source, build = _fake_build(tmp_path, "X = 1\n")
-    (source.parent / "types.py").write_text("Y = 2\n")
+    (source.parent / name).write_text(edited)
     manifest = loader.Manifest.read(build)
     assert manifest is not None
-    assert manifest.stale() == ["pkg/types.py"] and not manifest.usable()
+    assert manifest.stale() == [f"pkg/{name}"] and not manifest.usable()
     assert loader.install(build) is None
 
 
-def test_an_edited_data_file_turns_the_build_off(tmp_path: Path) -> None:
+def test_a_deleted_data_file_turns_the_build_off(tmp_path: Path) -> None:
     source, build = _fake_build(tmp_path, "X = 1\n")
-    (source.parent / "table.dbc").write_text("BO_ 2 M: 8 N\n")
-    manifest = loader.Manifest.read(build)
-    assert manifest is not None
-    assert manifest.stale() == ["pkg/table.dbc"] and not manifest.usable()
-    assert loader.install(build) is None
     (source.parent / "table.dbc").unlink()
     missing = loader.Manifest.read(build)
-    assert missing is not None and missing.stale() == ["pkg/table.dbc"]
+    assert missing is not None and missing.stale() == ["pkg/table.dbc"] and not missing.usable()
 
 
 def test_a_manifest_without_the_data_files_is_no_build(tmp_path: Path) -> None:
