@@ -115,26 +115,32 @@ def _commands(line: str) -> Iterator[list[str]]:
     yield words
 
 
+def _shell_commands() -> Iterator[tuple[str, int, list[str]]]:
+    """Every command of every page's ``sh`` blocks: (page, line number, words)."""
+    for page in ALL_PAGES:
+        for number, line in _shell_lines(page):
+            for words in _commands(line):
+                yield page, number, words
+
+
 def test_every_command_in_a_shell_block_parses() -> None:
     # What a user pastes: each of our commands in a ```sh block, parsed by its own parser (an
     # unknown flag, a bad choice or a value out of range exits, which fails the test).
     checked = 0
-    for page in ALL_PAGES:
-        for number, line in _shell_lines(page):
-            for words in _commands(line):
-                while words and re.fullmatch(r"[A-Z_]+=\S*", words[0]):
-                    words.pop(0)  # VAR=value before the command
-                if words[:3] == ["python", "-m", "dbc"]:
-                    tool, argv = "python -m dbc", words[3:]
-                elif words and words[0] in PARSERS:
-                    tool, argv = words[0], words[1:]
-                else:
-                    continue
-                try:
-                    PARSERS[tool]().parse_args(argv)
-                except SystemExit:
-                    pytest.fail(f"{page}:{number}: {tool} {shlex.join(argv)} does not parse")
-                checked += 1
+    for page, number, words in _shell_commands():
+        while words and re.fullmatch(r"[A-Z_]+=\S*", words[0]):
+            words.pop(0)  # VAR=value before the command
+        if words[:3] == ["python", "-m", "dbc"]:
+            tool, argv = "python -m dbc", words[3:]
+        elif words and words[0] in PARSERS:
+            tool, argv = words[0], words[1:]
+        else:
+            continue
+        try:
+            PARSERS[tool]().parse_args(argv)
+        except SystemExit:
+            pytest.fail(f"{page}:{number}: {tool} {shlex.join(argv)} does not parse")
+        checked += 1
     assert checked >= 15  # the pages show that many; fewer means this reader broke
 
 
@@ -150,16 +156,14 @@ def test_every_cantools_command_in_a_shell_block_parses() -> None:
     # The README's ways to read our logs: cantools' flags have changed between its versions
     # (monitor's -b is the bit rate now, the interface is -i), so check them with its parser.
     checked = 0
-    for page in ALL_PAGES:
-        for number, line in _shell_lines(page):
-            for words in _commands(line):
-                if words[:3] != ["python", "-m", "cantools"]:
-                    continue
-                try:
-                    _cantools_parser(words[3]).parse_args(words[3:])
-                except SystemExit:
-                    pytest.fail(f"{page}:{number}: {shlex.join(words)} does not parse")
-                checked += 1
+    for page, number, words in _shell_commands():
+        if words[:3] != ["python", "-m", "cantools"]:
+            continue
+        try:
+            _cantools_parser(words[3]).parse_args(words[3:])
+        except SystemExit:
+            pytest.fail(f"{page}:{number}: {shlex.join(words)} does not parse")
+        checked += 1
     assert checked >= 4
 
 
