@@ -147,9 +147,22 @@ def _tools_module_name(root: Path, path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
+def _absolute_module(root: Path, path: Path, node: ast.ImportFrom) -> str:
+    """The module a ``from`` import of ``path`` names, a relative one (``from ..x import y``)
+    resolved against the package of ``path``, so that it meets the same rules."""
+    if node.level == 0:
+        return node.module or ""
+    package = _tools_module_name(root, path).split(".")
+    if path.name != "__init__.py":
+        package = package[:-1]
+    base = package[: len(package) - (node.level - 1)]
+    return ".".join([*base, node.module] if node.module else base)
+
+
 def _tools_imports(root: Path, path: Path) -> list[tuple[str, list[str], int]]:
     """(imported tools module, names taken from it, line) for each import of ``tools`` in
-    ``path``; ``from tools.x import y`` names the module ``tools.x.y`` when that is a file."""
+    ``path``, relative imports resolved; ``from tools.x import y`` names the module
+    ``tools.x.y`` when that is a file."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     found: list[tuple[str, list[str], int]] = []
     for node in ast.walk(tree):
@@ -159,19 +172,20 @@ def _tools_imports(root: Path, path: Path) -> list[tuple[str, list[str], int]]:
                 for alias in node.names
                 if alias.name.split(".")[0] == "tools"
             )
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            if node.module.split(".")[0] != "tools":
+        elif isinstance(node, ast.ImportFrom):
+            module = _absolute_module(root, path, node)
+            if module.split(".")[0] != "tools":
                 continue
             names = []
             for alias in node.names:
-                sub = f"{node.module}.{alias.name}"
+                sub = f"{module}.{alias.name}"
                 as_file = root.joinpath(*sub.split("."))
                 if as_file.with_suffix(".py").is_file() or (as_file / "__init__.py").is_file():
                     found.append((sub, [], node.lineno))
                 else:
                     names.append(alias.name)
             if names:
-                found.append((node.module, names, node.lineno))
+                found.append((module, names, node.lineno))
     return found
 
 
@@ -264,6 +278,9 @@ def test_tools_rule_checker_catches_each_kind_of_violation(tmp_path: Path) -> No
             "tools/bench/__init__.py": "",
             "tools/bench/x.py": "def f() -> None:\n    from tools.bench import y\n",
             "tools/bench/y.py": "import tools.bench.x\n",
+            "tools/nodes/__init__.py": "",
+            "tools/nodes/cli.py": "from ..study import cli\nfrom . import config\n",
+            "tools/nodes/config.py": "from ..other import x\n",
         },
     )
     problems = "\n".join(_tools_rule_violations(tmp_path))
@@ -272,6 +289,9 @@ def test_tools_rule_checker_catches_each_kind_of_violation(tmp_path: Path) -> No
     assert "tools.study.cli:1 imports tools.jitter.cli" in problems
     assert "tools.study.cli:2 imports tools.bench.x" in problems
     assert "takes private ['_private']" in problems
+    assert "tools.nodes.cli:1 imports tools.study.cli" in problems  # relative imports too
+    assert "tools.nodes.cli:2" not in problems  # its own package, relatively
+    assert "tools.nodes.config:1 imports tools.other" in problems
     assert "tools.campaign.cases" not in problems  # campaign may use common
     assert sorted(_tools_cycles(tmp_path)) == [
         ["tools.bench.x", "tools.bench.y", "tools.bench.x"],
