@@ -64,10 +64,9 @@ class Decoded:
 class _Tables:
     """A database's per-message tables and generated fast paths, shared by all its codecs.
 
-    Built on a database's first codec (:func:`_tables_of`), not per codec: construction and the
-    generation of the fast paths cost as much as a simulated stop's first milliseconds, and a
-    run builds a codec per node. Everything here is a pure function of the database, which is
-    read-only once loaded (:func:`dbc.load_database`).
+    Built on a database's first codec (:func:`_tables_of`), not per codec: a run builds a codec
+    per node, and none of them generates the fast paths again. Everything here is a pure
+    function of the database, which is read-only once loaded (:func:`dbc.load_database`).
     """
 
     def __init__(self, database: Database) -> None:

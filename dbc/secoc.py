@@ -245,8 +245,8 @@ def data_to_authenticate(spec: SecOcSpec, payload: bytes, freshness: int) -> byt
 
 
 def _keyed(key: bytes) -> CMAC:
-    """A CMAC context keyed once: each MAC is computed on a copy (a third of a new context's
-    cost, measured 0.4 against 1.1-2.9 µs)."""
+    """A CMAC context keyed once: each MAC is computed on a copy, cheaper than keying a new
+    context per frame (docs/BENCHMARKS.md, "Measurements behind the code")."""
     return CMAC(_cipher(key))
 
 

@@ -371,7 +371,7 @@ def _zero_shift(offset: float, scale: float) -> bool:
 
 
 def _encode_step_lines(src: _Source, i: int, step: EncodeStep, message: str) -> None:
-    """One input of the fast encode (one :data:`.EncodeStep` of the plan), unrolled.
+    """One input of the fast encode (one :data:`.EncodeStep` of the plan), as generated lines.
 
     A float and an int value (their exact classes) take branches of their own, so that each
     has its own type where compiled: a float is compared and scaled as a C double, an int
@@ -499,7 +499,7 @@ def decoder_source(entry: Entry, decoded: type[Any]) -> _Source | None:
 
 
 def _decode_step_lines(src: _Source, i: int, step: DecodeStep) -> None:
-    """One signal of the fast decode (one :data:`.DecodeStep` of the plan), unrolled."""
+    """One signal of the fast decode (one :data:`.DecodeStep` of the plan), as generated lines."""
     _name, start, mask, wrap, scale, offset, names, low, high = step
     r, x = f"r{i}", f"x{i}"
     src.add(2, f"{r} = (bits >> {start}) & {mask}" if start else f"{r} = bits & {mask}")

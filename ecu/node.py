@@ -50,9 +50,9 @@ ECU sends ``ECU_SPEED_ESTIMATE`` (the estimate, whether the wheel was used, the 
 the time since the wheel was last used), behind the command. The filter is told when the brake
 is released: the slip controller has commanded at most ``release_max_bar`` (``AbsActive`` 1)
 for ``release_hold_s``, long enough for the actuator to have dumped; a wheel rolling with the
-body then resynchronises the estimate (the release phases of :mod:`ecu.speed_estimator`). A
-torque threshold on the nominal model was tried and dropped: with the ECU's dry μ0 on ice it
-called a locking brake released.
+body then resynchronises the estimate (the release phases of :mod:`ecu.speed_estimator`). Not
+a torque threshold on the nominal model: with the ECU's dry μ0 on ice it would call a locking
+brake released.
 
 Restart on recovery: the controller's state was built on data that has since proven
 unreliable and has not tracked the wheel through the fault (integrators, filters, the

@@ -46,8 +46,8 @@ excursion, where it turns from spinning down to spinning up, do not qualify), a 
 slip gate is the vehicle speed, not a slip
 excursion, and the estimate restarts from it as above. Without it an estimate that has drifted
 high stays high: the controller, holding its slip on the wrong speed, releases the brake, and
-the free-rolling wheel, below the gate, is never used again (measured on ice with FBL+PID: the
-stop did not end in 30 s).
+the free-rolling wheel, below the gate, is never used again (on ice with FBL+PID the stop then
+does not end in 30 s).
 
 Contracts the tests check: with exact inputs a constant deceleration is tracked exactly; an
 update moves the estimate to between the prediction and the wheel (0 <= K₁ <= 1), so one sample

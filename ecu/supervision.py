@@ -142,7 +142,7 @@ class SupervisionConfig:
         Received frames the error window looks back on (default 10, E2E_SM ``WindowSize``).
     max_errors_in_window
         Errors tolerated in the window (default 2, E2E_SM ``MaxErrorStateValid``); one more
-        fails the message. 0 fails on the first error (the behaviour before qualification).
+        fails the message. 0 fails on the first error (no qualification).
     integrity_errors_qualify
         True (default): CRC, LENGTH and AUTH rejections are window errors. False (a hostile
         bus, SecOC on): they are counted only (module docstring).

@@ -319,9 +319,9 @@ class PlantNode:
 
         The frames of a tick at exactly the deadline are made here too (signals, alive
         counters, CRC, the schedules after it): that tick only returns them. A late tick must
-        send the state of its own instant, so it encodes as an unprepared one does (reusing a
-        prepared frame whose raw values had not changed was measured no cheaper than the
-        codec's encode, so it is not tried).
+        send the state of its own instant, so it encodes as an unprepared one does (it does not
+        reuse a prepared frame whose raw values have not changed: that is no cheaper than the
+        codec's encode, docs/BENCHMARKS.md, "Measurements behind the code").
 
         With a stateful sensor (tone wheel, accelerometer) or the valve hydraulics it does
         nothing: their state is not set aside, so ``on_tick`` integrates as it would unprepared.

@@ -347,7 +347,9 @@ def test_every_signature_the_pages_give_has_those_parameters() -> None:
 
 
 def test_every_repository_path_the_pages_cite_exists() -> None:
-    generated = ("out/", "DIR/", "sys.prefix/")
+    # What runs write (out/), placeholders, and the build's output in the venv (absent until
+    # `make` has compiled, and on a host without a C compiler).
+    generated = ("out/", "DIR/", "sys.prefix/", ".venv/")
     not_paths = {"dist/lim"}  # a column of brake-jitter's table
     missing = []
     for page in ALL_PAGES:

@@ -207,7 +207,8 @@ def run_cli(
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     # Only now, with the handlers given back: a signal noted by ours is in ``exit_code``, a
-    # later one takes its ordinary course (it was noted after this check, and lost, before).
+    # later one takes its ordinary course (checked earlier, one noted after the check would be
+    # lost).
     if stop.exit_code is not None:
         say(
             f"{prog + ': ' if prog else ''}{stop.second_signal_name} after "

@@ -308,8 +308,10 @@ def count_frame_bits(frame: Frame) -> int:
     data = frame.data
     carried = _CARRIED8
     if len(data) == 8:
-        # The classic 8-byte frame of the brake bus, unrolled into two expressions (no local
-        # stored and reloaded per byte): the hot path of the bus.
+        # The classic 8-byte frame of the brake bus, the bus's hot path: two expressions over
+        # the eight bytes (no local stored and reloaded per byte); the loop below is the same
+        # count for every other length (why both: docs/BENCHMARKS.md, "The simulated bus's own
+        # cost").
         try:
             crc, entry, bits = _HEADS8[frame.arbitration_id << 1 | frame.is_extended_id]
         except KeyError:

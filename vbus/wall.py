@@ -17,9 +17,9 @@ Receive timestamps
     (counted in ``rx_reanchored``); a stamp more than :data:`CLOCK_STEP_NS` outside
     ``[last time given to the node, now]`` makes the runner measure the offset again, and a
     changed offset (the realtime clock was stepped: NTP, an operator) is taken at once (counted
-    there too: before, a step back left every frame for the length of the step clamped to one
-    frozen instant, and an ECU timed its inputs out); and a stamp is clamped into that window
-    so node time never goes back (``rx_clamped``).
+    there too: kept, a step back would clamp every frame for the length of the step to one
+    frozen instant, and an ECU would time its inputs out); and a stamp is clamped into that
+    window so node time never goes back (``rx_clamped``).
 
 Transmit timestamps
     A frame sent is stamped with the clock reading of the event it answers (the frame
@@ -465,8 +465,9 @@ class WallRunner:
         Exceptions from the bus or the node propagate, after the log has been closed.
         """
         # Everything alive at start-up (the DBC, the codec tables, python-can, numpy: some 30 000
-        # objects) is moved out of the cyclic collector's reach: a full collection traversing
-        # them takes ~6 ms and a middle one ~0.3 ms, a stall that would land on a random frame.
+        # objects) is moved out of the cyclic collector's reach: a collection traversing them
+        # stalls the loop for milliseconds (docs/BENCHMARKS.md, "Measurements behind the code")
+        # at a random frame.
         # The loop itself makes little cyclic garbage, so only young objects are ever scanned.
         # Undone at the end unless the caller had frozen the heap itself.
         gc.collect()

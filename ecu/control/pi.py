@@ -8,8 +8,8 @@ is backward Euler, kept in Nm, with conditional-integration anti-windup by defau
 
 Gain choice. The slip dynamics dλ/dt = f + g·Tb have the input gain g = r/(J·v) (eq. 12), which
 grows 20-fold from 80 to 4 km/h, and the brake reaches the wheel through the actuator lag τ
-(0.3 s for Table 2). A fixed Kp tuned at speed is unstable behind that lag at low speed (the old
-Kp = 1500 Nm gave Kp·g ≈ 13 s⁻¹ at 80 km/h and ≈ 250 s⁻¹ at 4 km/h: the wheel locked). By
+(0.3 s for Table 2). A fixed Kp tuned at speed is unstable behind that lag at low speed (the fixed
+``kp_nm`` = 1500 Nm gives Kp·g ≈ 13 s⁻¹ at 80 km/h and ≈ 250 s⁻¹ at 4 km/h: the wheel locks). By
 default Kp is therefore scheduled on the measured vehicle speed, Kp(v) = ``loop_gain_s``/g(v),
 so the loop gain Kp·g is 2 s⁻¹ at every speed: a crossover near 2 rad/s, below the slow
 actuator's corner 1/τ ≈ 3.3 rad/s, and far below the Nyquist rate of a 20 ms sample, which
