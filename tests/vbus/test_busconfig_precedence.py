@@ -1,8 +1,7 @@
 """Where the bus settings come from: precedence, pairing, the no-interface hint, one-line errors.
 
-Precedence (highest first): flags > ``--bus-config FILE`` > ``CAN_*`` environment > python-can's
-default files; channel, bit rate and other settings only from the interface's source or a
-higher one. Resolution is tested as a pure function (:func:`resolve_bus_settings` with an
+The precedence these tests check is stated once, in the docstring of
+:func:`vbus.busconfig.resolve_bus_settings`. Resolution is tested as a pure function (:func:`resolve_bus_settings` with an
 explicit environment and default-file list): no kvaser or other adapter is ever opened.
 udp_multicast is opened only inside a private network namespace.
 """
