@@ -1,8 +1,8 @@
 """The results documentation generated from the record types: JSON Schemas and field tables.
 
 ``python -m tests.helpers.results_docs`` (``make schema``) rewrites ``docs/schema/*.schema.json``
-and the generated blocks of ``docs/RESULTS.md``; ``tests/tools/test_results_schema.py`` fails
-when the committed files differ from what the records give.
+and the generated blocks of ``docs/RESULTS.md``; ``tests/tools/common/test_results_schema.py``
+fails when the committed files differ from what the records give.
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """Where the bus settings come from: precedence, pairing, the no-interface hint, one-line errors.
 
 The precedence these tests check is stated once, in the docstring of
-:func:`vbus.busconfig.resolve_bus_settings`. Resolution is tested as a pure function (:func:`resolve_bus_settings` with an
-explicit environment and default-file list): no kvaser or other adapter is ever opened.
-udp_multicast is opened only inside a private network namespace.
+:func:`vbus.busconfig.resolve_bus_settings`. Resolution is tested as a pure function
+(:func:`resolve_bus_settings` with an explicit environment and default-file list): no kvaser or
+other adapter is ever opened. udp_multicast is opened only inside a private network namespace.
 """
 
 from __future__ import annotations

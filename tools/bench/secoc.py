@@ -6,7 +6,7 @@
 - Per stop: one simulated dry stop from 80 km/h at 10 ms (row 1's case) with and without
   SecOC, timed alternately (:func:`tools.bench.stats.interleaved`); the ratio pairs the two
   runs of each repeat. Both stops are the same physics but for the MAC bytes' bit stuffing
-  (``tests/tools/study/test_secoc_physics.py``).
+  (``tests/tools/common/test_secoc_physics.py``).
 """
 
 from __future__ import annotations

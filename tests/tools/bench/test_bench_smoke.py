@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from dbc.codec import Codec
+from tests.helpers.results_docs import check_output
 from tools.bench import cli as bench
 from tools.bench.profiling import OURS, PACKAGES, REST, classify
 from tools.bench.records import BenchResults
@@ -57,6 +58,7 @@ def test_stop_rows_have_every_loop_and_ratio() -> None:
 def test_profile_section_and_json(tmp_path: Path) -> None:
     argv = ["--out", str(tmp_path), "--repeats", "2", "--codec-number", "20"]
     assert bench.main([*argv, "--only", "codec", "profile"]) == 0
+    check_output("bench", tmp_path / "benchmarks.json")
     doc = json.loads((tmp_path / "benchmarks.json").read_text())
     profile = doc["profile"]
     assert {"case", "profiler", "note", "sim", "direct", "sim_minus_direct_ms"} <= profile.keys()
@@ -116,6 +118,7 @@ def test_the_bus_replay_carries_the_stop_frame_for_frame_at_the_same_instants() 
 def test_secoc_row_times_every_operation_and_renders(tmp_path: Path) -> None:
     assert bench.main(["--out", str(tmp_path), "--only", "secoc", "--repeats", "1",
                        "--codec-number", "50"]) == 0  # fmt: skip
+    check_output("bench", tmp_path / "benchmarks.json")
     doc = json.loads((tmp_path / "benchmarks.json").read_text())
     frame, stop = doc["secoc"]["frame"], doc["secoc"]["stop"]
     for name in ("encode", "encode_secure", "decode", "verify_decode", "secure_us", "verify_us"):

@@ -9,6 +9,7 @@ import pytest
 
 from tests.helpers.results_docs import DOCUMENTS, RESULTS_MD, check_output, results_md, schema_path
 from tools.bench import cli as bench
+from tools.bench.records import BenchResults
 from tools.common.records_schema import schema_text
 from tools.jitter import cli as jitter
 from tools.jitter.records import JitterResults
@@ -43,6 +44,13 @@ def test_an_attack_campaign_matches_its_schema(tmp_path: Path) -> None:
     assert jitter.main(argv) == 0
     doc = check_output("jitter", tmp_path / "results.json")
     assert isinstance(doc, JitterResults) and len(doc.cases) == 4
+
+
+def test_the_committed_benchmark_run_matches_its_schema() -> None:
+    # docs/benchmarks.json is a whole `make bench` run: every row kind (the stops, the wall-clock
+    # rows, the study, the profile, SecOC, instructions) as the bench wrote it.
+    doc = check_output("bench", RESULTS_MD.parent / "benchmarks.json")
+    assert isinstance(doc, BenchResults) and doc.stops
 
 
 def test_a_benchmark_run_matches_its_schema(tmp_path: Path) -> None:
