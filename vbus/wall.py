@@ -17,9 +17,9 @@ Receive timestamps
     (counted in ``rx_reanchored``); a stamp more than :data:`CLOCK_STEP_NS` outside
     ``[last time given to the node, now]`` makes the runner measure the offset again, and a
     changed offset (the realtime clock was stepped: NTP, an operator) is taken at once (counted
-    there too: kept, a step back would clamp every frame for the length of the step to one
-    frozen instant, and an ECU would time its inputs out); and a stamp is clamped into that
-    window so node time never goes back (``rx_clamped``).
+    there too: with the old offset kept, a step back would clamp every frame for the length of
+    the step to one frozen instant, and an ECU would time its inputs out); and a stamp is
+    clamped into that window so node time never goes back (``rx_clamped``).
 
 Transmit timestamps
     A frame sent is stamped with the clock reading of the event it answers (the frame
