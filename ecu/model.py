@@ -18,7 +18,7 @@ SlipModel = Literal["corrected", "printed"]
 
 @dataclass(frozen=True, slots=True)
 class NominalModel:
-    """Nominal vehicle, tyre and actuator parameters of the ECU (Table 2, ERRATA.md).
+    """Nominal vehicle, tyre and actuator parameters of the ECU (Table 2, docs/ERRATA.md).
 
     Parameters
     ----------

@@ -76,7 +76,7 @@ def actuator_limited_stopping_distance_m(
 
     Notes
     -----
-    As in ERRATA.md (≈ 31.4 m dry, τ = 0.3 s, 80 → 4 km/h) the bound takes F ≤ Tb/r. The
+    As in docs/ERRATA.md (≈ 31.4 m dry, τ = 0.3 s, 80 → 4 km/h) the bound takes F ≤ Tb/r. The
     wheel's spin-down keeps that conservative: r F = Tb + b ω + J ω̇ (eq. 1), and while the
     wheel slows (ω̇ < 0) its angular momentum is removed by the brake torque, which is then
     not all passed to the road. Bearing drag b ω acts as extra braking torque on the wheel

@@ -1,6 +1,6 @@
 """Feedback linearization (eqs. 13, 15, 16) and the hybrid FBL+PID (eq. 23, ERRATA readings).
 
-FBL: with the slip dynamics dλ/dt = f + g·Tb (eq. 12, corrected in ERRATA.md), the torque
+FBL: with the slip dynamics dλ/dt = f + g·Tb (eq. 12, corrected in docs/ERRATA.md), the torque
 Tb* = (ν − f)/g (eq. 13) with ν = dλd/dt − κ·e (eq. 16), e = λ − λd (eq. 15) gives
 de/dt + κ·e = 0 (eq. 17) when the model is exact and the torque acts at once.
 
@@ -167,7 +167,7 @@ class FblController:
 
 @dataclass(frozen=True, slots=True)
 class FblPidController(FblController):
-    """Hybrid FBL+PID, eq. (23) in structure (a), (b) or (c) of ERRATA.md.
+    """Hybrid FBL+PID, eq. (23) in structure (a), (b) or (c) of docs/ERRATA.md.
 
     Parameters
     ----------
