@@ -6,10 +6,11 @@ when an address is given.
 
 Local workers drop the command line's signal handling as they start (:func:`worker_pool`; a
 forked worker holds the parent's handlers only until its pool initializer has run): the parent
-alone decides when a campaign stops, and ``Pool.terminate`` can always end a worker. A stop
-request ends a campaign run here or on Dask alike, with the rows of the finished cases. A local
-worker that dies costs no case (:data:`MAX_POOL_RESTARTS`): its case and the others not
-finished run again on a new pool.
+alone decides when a campaign stops, and ``Pool.terminate`` can always end a worker. So a stop
+signal sent to the whole process group (Ctrl-C, a closed terminal's SIGHUP, Ctrl-\\) ends a
+campaign exactly as one sent to the parent alone. A stop request ends a campaign run here or
+on Dask alike, with the rows of the finished cases. A local worker that dies costs no case
+(:data:`MAX_POOL_RESTARTS`): its case and the others not finished run again on a new pool.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from tools.campaign.cases import Case, case_log_path, run_sim
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.records import AttackRow, JitterRow, WallStats
 from tools.common.records import Absent
+from vbus.cli_common import STOP_SIGNALS
 from vbus.wall import BUS_GONE
 
 Row = JitterRow | AttackRow
@@ -82,10 +84,16 @@ def _default_signals_in_worker() -> None:
     """Pool initializer: a forked worker would inherit the parent's handlers, and
     :func:`vbus.cli_common.run_cli`'s only sets a stop flag on the first SIGTERM, so the one
     SIGTERM of ``Pool.terminate`` left a worker blocked on the task queue's lock alive and the
-    parent waiting for it forever. SIGTERM kills a worker again; SIGINT (Ctrl-C reaches the
-    whole process group) is ignored, so the parent alone handles it and stops the campaign."""
+    parent waiting for it forever. SIGTERM kills a worker again (``Pool.terminate`` relies on
+    it). The other stop signals (:data:`vbus.cli_common.STOP_SIGNALS`: SIGINT, SIGHUP,
+    SIGQUIT) are ignored: they reach the whole process group (Ctrl-C, a closed terminal,
+    Ctrl-\\), the parent alone handles them and ends the pool in order. A worker they killed
+    could hold a lock of the pool's queues, on which the parent's ``Pool.terminate`` then
+    waits forever."""
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for signum in STOP_SIGNALS:
+        if signum != signal.SIGTERM:
+            signal.signal(signum, signal.SIG_IGN)
 
 
 def _context() -> Any:
@@ -94,7 +102,8 @@ def _context() -> Any:
 
 
 def worker_pool(workers: int, running: Any = None) -> multiprocessing.pool.Pool:
-    """A pool of ``workers`` processes with the default SIGTERM and SIGINT ignored.
+    """A pool of ``workers`` processes with the default SIGTERM and the other stop signals
+    ignored (:func:`_default_signals_in_worker`).
 
     ``running``: a shared integer array (``RawArray("q", jobs)`` of :func:`_context`) in which
     each worker writes its pid at the index of every job of :func:`_indexed` it starts."""

@@ -21,10 +21,12 @@ Output: a summary table on stdout, ``DIR/results.json`` with every case, ``DIR/p
 (period × jitter per scenario) with ``--out DIR``; with ``--log FILE.SUF`` one frame log per
 case on either target, ``FILE-<index>-<case>.SUF`` (format by the suffix: .log, .asc, .blf);
 exit code 0 iff every case passed. ``--log`` and ``--out`` are checked before the first case.
-A SIGINT or SIGTERM stops the campaign: the finished cases are reported, exit code 1. A local
-worker that dies (the OOM killer, a ``kill``) costs no case: the cases not finished run again on a
-new pool; one that keeps dying ends the campaign with an ``error:`` line, the finished cases
-reported and written (``"stopped_by": "worker lost"``), exit code 1.
+A SIGINT, SIGTERM, SIGHUP or SIGQUIT stops the campaign, sent to brake-jitter or to its whole
+process group (Ctrl-C, a closed terminal): the finished cases are reported, exit code 1; local
+workers ignore all but SIGTERM, with which the parent ends them. A local worker that dies (the
+OOM killer, a ``kill``) costs no case: the cases not finished run again on a new pool; one that
+keeps dying ends the campaign with an ``error:`` line, the finished cases reported and written
+(``"stopped_by": "worker lost"``), exit code 1.
 """
 
 from __future__ import annotations

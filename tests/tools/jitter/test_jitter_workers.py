@@ -24,7 +24,7 @@ from tools.campaign.cases import sample
 from tools.campaign.criteria import Criteria
 from tools.campaign.runner import run_local, worker_pool
 from tools.common.stop import Stop
-from vbus.cli_common import StopRequest, run_cli
+from vbus.cli_common import STOP_SIGNALS, StopRequest, run_cli
 
 ROOT = Path(__file__).resolve().parents[3]
 # Generous, as only a hang should reach it (the runs below take seconds), and below pytest's
@@ -34,22 +34,32 @@ EXIT_TIMEOUT_S = 60
 SHORT = [Stop(road="dry", speed_kmh=20.0)]
 
 
-def _handlers_in_a_worker() -> list[int]:
-    """What a pool worker started inside ``run_cli`` sees for SIGTERM and SIGINT."""
-    seen: list[int] = []
+def _handlers_in_a_worker() -> dict[str, object]:
+    """What a pool worker started inside ``run_cli`` sees for each stop signal."""
+    seen: dict[str, object] = {}
 
     def body(_stop: StopRequest) -> int:
         with worker_pool(2) as pool:
             # An inherited Python handler would not even come back (a closure does not pickle).
-            seen.extend(int(h) for h in pool.map(signal.getsignal, [signal.SIGTERM, signal.SIGINT]))
+            handlers = pool.map(signal.getsignal, STOP_SIGNALS)
+        seen.update(
+            {signal.Signals(s).name: h for s, h in zip(STOP_SIGNALS, handlers, strict=True)}
+        )
         return 0
 
     assert run_cli(body, prog="test") == 0
     return seen
 
 
-def test_workers_die_on_sigterm_and_leave_sigint_to_the_parent() -> None:
-    assert _handlers_in_a_worker() == [int(signal.SIG_DFL), int(signal.SIG_IGN)]
+def test_workers_die_on_sigterm_and_leave_the_other_stop_signals_to_the_parent() -> None:
+    # SIGHUP and SIGQUIT were the parent's handler, inherited: a group SIGHUP (the terminal
+    # closed) killed the workers by the default action while the parent stopped.
+    assert _handlers_in_a_worker() == {
+        "SIGINT": signal.SIG_IGN,
+        "SIGTERM": signal.SIG_DFL,
+        "SIGHUP": signal.SIG_IGN,
+        "SIGQUIT": signal.SIG_IGN,
+    }
 
 
 @pytest.mark.parametrize("workers", [1, 2])
@@ -121,7 +131,7 @@ def test_a_two_worker_sample_exits_with_every_case(tmp_path: Path) -> None:
     assert len(doc["cases"]) == 8
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT])
 def test_a_signal_while_workers_run_stops_the_campaign(
     signum: signal.Signals, tmp_path: Path
 ) -> None:
@@ -138,20 +148,87 @@ def test_a_signal_while_workers_run_stops_the_campaign(
                 break
         else:
             raise AssertionError(f"no progress line; rc {proc.wait()}")
-        if signum == signal.SIGINT:
-            os.killpg(proc.pid, signum)  # Ctrl-C: the terminal signals the whole group
-        else:
+        if signum == signal.SIGTERM:
             proc.send_signal(signum)  # `timeout`, `kill`: the parent alone
+        else:
+            # Ctrl-C, Ctrl-\, the terminal closed: the terminal signals the whole group
+            os.killpg(proc.pid, signum)
         out, err = _finish(proc, f"after {signum.name}")
         assert _group_is_gone(proc.pid), "a worker outlived brake-jitter"  # ended, not orphaned
     stopped = re.search(rf"stopped by {signum.name} after (\d+)/40 cases", err)
     assert stopped, err
     done = int(stopped.group(1))
+    # One line says so, and nothing else (no worker's death): the rest of stderr is progress.
+    progress = re.compile(r"brake-jitter: \d+/40 cases.*")
+    others = [line for line in err.splitlines() if not progress.fullmatch(line)]
+    assert others == [f"brake-jitter: stopped by {signum.name} after {done}/40 cases"], err
     assert 0 < done < 40
     assert out.splitlines()[-1] == f"{out.count('PASS')}/{done} cases passed", out
     assert proc.returncode == 1  # not every case ran
     doc = json.loads((out_dir / "results.json").read_text())
     assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (40, done, signum.name)
+    assert len(doc["cases"]) == done
+
+
+#: brake-jitter (its ``main``, argv after the first two arguments) in which the first worker
+#: to start a case sends the stop signal SIGNAL: to its whole process group (as a terminal
+#: does) or to the parent alone (as ``kill`` does), and then, if it is still alive, writes its
+#: pid to MARKER: a deterministic "signal while a worker is mid-case".
+_SIGNAL_FROM_A_WORKER = """
+import os, signal, sys
+from pathlib import Path
+from tools.campaign import runner
+from tools.jitter import cli
+
+marker, signum, target = Path(sys.argv[1]), getattr(signal, sys.argv[2]), sys.argv[3]
+real = runner.run_case
+
+def run_case(case, criteria, log_path=None):
+    try:
+        os.close(os.open(f"{marker}.sent", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        return real(case, criteria, log_path)
+    if target == "group":
+        os.killpg(os.getpgrp(), signum)
+    else:
+        os.kill(os.getppid(), signum)
+    marker.write_text(str(os.getpid()))
+    return real(case, criteria, log_path)
+
+runner.run_case = run_case  # (the forked workers inherit it)
+sys.exit(cli.main(sys.argv[4:]))
+"""
+
+
+@pytest.mark.parametrize(
+    ("name", "target"),
+    [("SIGTERM", "parent"), ("SIGHUP", "group"), ("SIGQUIT", "group"), ("SIGINT", "group")],
+)
+def test_a_group_stop_signal_ends_the_campaign_as_a_sigterm_to_the_parent(
+    name: str, target: str, tmp_path: Path
+) -> None:
+    """The worker that got the group's signal runs on until the parent ends the pool, and the
+    campaign ends as after a SIGTERM to the parent: one line, the finished rows, exit 1."""
+    marker, out_dir = tmp_path / "survivor", tmp_path / "out"
+    grid = ["--sample", "8", "--seed", "7", "--workers", "2", "--roads", "dry", "--speeds", "20"]
+    command = [sys.executable, "-c", _SIGNAL_FROM_A_WORKER, str(marker), name, target, *grid]
+    with _in_own_session([*command, "--out", str(out_dir), "--no-figure"]) as proc:
+        out, err = _finish(proc, f"after {name}")
+        assert _group_is_gone(proc.pid), "a worker outlived brake-jitter"
+    # Before, the group's SIGHUP or SIGQUIT killed the worker by the default action (no
+    # marker) and the pool's end could wait forever on a queue lock the dead worker held.
+    assert marker.read_text().isdigit(), f"the worker died of its group's {name}"
+    stopped = re.search(rf"brake-jitter: stopped by {name} after (\d+)/8 cases", err)
+    assert stopped, err
+    done = int(stopped.group(1))
+    progress = re.compile(r"brake-jitter: (\d+/8 cases.*|8 cases, target sim)")
+    assert [line for line in err.splitlines() if not progress.fullmatch(line)] == [
+        stopped.group(0)
+    ], err
+    assert proc.returncode == 1
+    assert out.splitlines()[-1] == f"{out.count('PASS')}/{done} cases passed", out
+    doc = json.loads((out_dir / "results.json").read_text())
+    assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (8, done, name)
     assert len(doc["cases"]) == done
 
 
