@@ -94,6 +94,13 @@ class TraceSample:
 TraceSink = Callable[[TraceSample], None]
 
 
+def command_timeout_ns(config: PlantConfig, codec: Codec) -> int:
+    """How long a command holds: ``command_timeout_factor`` times ``BRAKE_PRESSURE_CMD``'s
+    nominal period (the DBC's ``GenMsgCycleTime``); no valid command for that long (threshold
+    included) and the hydraulics follow the driver."""
+    return config.command_timeout_factor * cycle_time_ns(codec, "BRAKE_PRESSURE_CMD", None)
+
+
 # Compiled by tools/native: subclassed by interpreted code (tests), which needs this.
 @mypyc_attr(allow_interpreted_subclasses=True)
 class PlantNode:
@@ -171,9 +178,7 @@ class PlantNode:
         if cfg.hydraulics == "valves":
             self._modulator = ValveModulator(cfg.valves)
             self._hydraulics = self._modulator.initial_state(0.0, 0.0)
-        self.command_timeout_ns = cfg.command_timeout_factor * cycle_time_ns(
-            self._codec, "BRAKE_PRESSURE_CMD", None
-        )
+        self.command_timeout_ns = command_timeout_ns(cfg, self._codec)
         self._cmd_id = self._codec.frame_id("BRAKE_PRESSURE_CMD")
         spec = self._codec.e2e_spec("BRAKE_PRESSURE_CMD")
         if spec is None:
