@@ -19,7 +19,10 @@ error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropp
 results); a bus on which every receive fails for 2 s ends it with ``"stop_reason": "bus gone"``,
 the reason in ``"stop_detail"``, and the stop in progress recorded as not completed.
 
-A series of stops is one node on the bus, :class:`tools.nodes.stop_series.StopSeries`.
+A series of stops is one node on the bus, :class:`tools.nodes.stop_series.StopSeries`. Its
+first stop waits for a ready ECU (:mod:`tools.nodes.ecu_readiness`: a run of E2E-consistent
+``ECU_STATUS`` frames and, with ``--secoc-key``, an authenticated ``BRAKE_PRESSURE_CMD``); the
+status frames it rejected are in the results (``rejected_status``) and on stderr.
 """
 
 from __future__ import annotations
@@ -53,6 +56,7 @@ from tools.common.cli_args import (
 )
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
+from tools.nodes.ecu_readiness import READY_STATUS_FRAMES, EcuReadiness
 from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
 from vbus.cli_common import (
     StopRequest,
@@ -198,9 +202,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--wait-ecu-s",
         type=non_negative_float,
         default=10.0,
-        help="before the first stop, stand parked (0 km/h, pedal released) until an ECU "
-        "reports STANDBY or ACTIVE, at most this long, then start anyway (the hydraulics then "
-        "follow the driver's pressure); 0: start at once (10 s)",
+        help="before the first stop, stand parked (0 km/h, pedal released) until the ECU is "
+        f"ready: {READY_STATUS_FRAMES} ECU_STATUS frames in a row with a valid E2E CRC and "
+        "alive counter, each STANDBY or ACTIVE, and with --secoc-key an authenticated "
+        "BRAKE_PRESSURE_CMD too; at most this long, then start anyway (the hydraulics then "
+        "follow the driver's pressure); 0: start at once (10 s). Without --secoc-key the "
+        "ECU's identity cannot be proven (ECU_STATUS carries no MAC): E2E stops a one-off "
+        "or replayed frame, not a forger sending a consistent status stream",
     )
     wire.add_argument(
         "--timeout-s",
@@ -308,6 +316,24 @@ def wall_summary(stats: WallStats) -> dict[str, Any]:
     }
 
 
+def _counts(counts: dict[str, int]) -> str:
+    """``"counter 2, crc 1"``: the non-zero counts of ``counts``, by name."""
+    return ", ".join(f"{name} {n}" for name, n in counts.items() if n)
+
+
+def readiness_line(readiness: EcuReadiness) -> str | None:
+    """The stderr line of what the readiness checks rejected (None: nothing was)."""
+    said = []
+    if sum(readiness.status_rejected.values()):
+        said.append(f"ECU_STATUS rejected: {_counts(readiness.status_rejected)}")
+    if readiness.commands_rejected_auth:
+        said.append(
+            f"BRAKE_PRESSURE_CMD between stops failed authentication: "
+            f"{readiness.commands_rejected_auth}"
+        )
+    return f"{PROG}: {'; '.join(said)}" if said else None
+
+
 # ---------------------------------------------------------------------------- main
 def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     codec = load_codec(args.dbc)
@@ -362,6 +388,9 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
             "stop_reason": None if stats is None else stats.stop_reason,
             "stop_detail": None if stats is None else stats.stop_detail or None,
             "stops": [vars(r) for r in series.results],
+            # The whole run's (each stop's share is in its "rejected_status").
+            "rejected_status": dict(series.readiness.status_rejected),
+            "rejected_commands_between_stops": {"auth": series.readiness.commands_rejected_auth},
             "wall": None if live is None else wall_summary(live),
         }
 
@@ -416,6 +445,9 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
             f"{PROG}: warning: no ECU ready within {args.wait_ecu_s:g} s; the first stop "
             "started anyway"
         )
+    rejected = readiness_line(series.readiness)
+    if rejected is not None:
+        say(rejected)
     if args.results is not None:
         _write_json(args.results, results(stats))
     gone = bus_gone_exit(stats, PROG)

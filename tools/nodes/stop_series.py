@@ -7,6 +7,12 @@ keeps publishing ``WHEEL_SPEED`` (0 m/s) and ``BRAKE_DEMAND`` (0 bar) with alive
 run on across stops: a silent pause, or counters restarting at 0, would make the ECU's receive
 supervision fail (timeout, counter jump) and the next stop would begin with the ECU in FAULT.
 A released pedal resets the ECU's controller, so every stop of a series starts alike.
+
+The first stop starts once the ECU is ready (:mod:`tools.nodes.ecu_readiness`: an
+E2E-consistent run of ``ECU_STATUS`` frames saying STANDBY or ACTIVE and, with SecOC, an
+authenticated ``BRAKE_PRESSURE_CMD``), or when the wait is over; later stops start after the
+pause, and each result says whether the ECU was ready as it started. The status frames rejected
+on the way are counted per stop (those since the previous stop ended) and for the series.
 """
 
 from __future__ import annotations
@@ -15,12 +21,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from dbc.codec import Codec
-from dbc.errors import FrameError
 from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns
 from dbc.secoc import SecOcContext
 from plant.config import PlantConfig
-from plant.node import PlantNode, TraceSample
+from plant.node import PlantNode, TraceSample, command_timeout_ns
+from tools.nodes.ecu_readiness import STATUS_REJECTIONS, EcuReadiness
 
 _MS = 1_000_000
 _S = 1_000_000_000
@@ -47,6 +53,9 @@ class StopResult:
     driver_fallback_s: float
     started_at_s: float
     ecu_ready_at_start: bool
+    #: ``ECU_STATUS`` frames rejected since the previous stop ended (or the series began), by
+    #: reason (:data:`tools.nodes.ecu_readiness.STATUS_REJECTIONS`).
+    rejected_status: dict[str, int] = field(default_factory=dict)
     #: Why the stop did not complete (:data:`REASON_MAX_STOP`, :data:`REASON_TIMEOUT`,
     #: ``"stopped by SIGINT"``, ...); None when it did.
     incomplete_reason: str | None = None
@@ -71,7 +80,7 @@ class StopSeries:
     pause_ns
         Standstill between two stops.
     wait_ecu_ns
-        Before the first stop, wait at most this long for an ``ECU_STATUS`` frame (0: don't).
+        Before the first stop, wait at most this long for the ECU to be ready (0: don't).
     codec
         Shared codec.
     on_result
@@ -79,7 +88,9 @@ class StopSeries:
     secoc
         SecOC on: every stop's node verifies commands with it, and the series secures the
         ``BRAKE_DEMAND`` it sends (renumbered or parked) with its one transmitter, so the
-        freshness value runs on across stops as the alive counters do.
+        freshness value runs on across stops as the alive counters do. Readiness then needs
+        an authenticated ``BRAKE_PRESSURE_CMD`` too, verified between stops with the same
+        context's receiver (:mod:`tools.nodes.ecu_readiness`).
     """
 
     def __init__(
@@ -102,7 +113,13 @@ class StopSeries:
         self._pause_ns = pause_ns
         self._codec = codec
         self._on_result = on_result
-        self._status_id = (codec.frame_id("ECU_STATUS"), False)
+        cmd_spec = codec.secoc_spec("BRAKE_PRESSURE_CMD")
+        self._cmd_rx = None if secoc is None or cmd_spec is None else secoc.receiver(cmd_spec)
+        self.readiness = EcuReadiness(
+            codec, config.max_delta_counter, command_timeout_ns(config, codec), self._cmd_rx
+        )
+        # Status rejections counted when the previous stop ended (a result's are the rest).
+        self._status_rejected_before = dict.fromkeys(STATUS_REJECTIONS, 0)
         # LONG_ACCEL too when the plant has no speed sensor (the ECU then consumes it).
         self._counted = _COUNTED + (("LONG_ACCEL",) if config.vehicle_speed == "estimated" else ())
         self._measured_speed = int(config.vehicle_speed == "measured")
@@ -115,7 +132,6 @@ class StopSeries:
         }
         self.results: list[StopResult] = []
         self._ended = False
-        self.ecu_ready = False
         self._running: _Running | None = None
         # While waiting or pausing: when the next stop starts and when parked frames are due.
         self._start_at_ns: int | None = wait_ecu_ns if wait_ecu_ns > 0 else 0
@@ -171,15 +187,24 @@ class StopSeries:
         return out
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
-        """Give the running stop its commands; note the ECU's status frames."""
-        if (frame.arbitration_id, frame.is_extended_id) == self._status_id:
-            self.ecu_ready = self._ecu_ready(frame)
-            if self._waiting and self.ecu_ready:
-                return self._start(now_ns)
+        """Give the running stop its commands; note the ECU's status and, between stops, its
+        commands (:class:`EcuReadiness`); start the first stop once the ECU is ready."""
+        key = (frame.arbitration_id, frame.is_extended_id)
+        readiness = self.readiness
+        if key == readiness.status_id:
+            readiness.on_status(frame)
         run = self._running
         if run is None:
+            if key == readiness.command_id:
+                readiness.on_idle_command(frame, now_ns)
+            if self._waiting and readiness.ready(now_ns):
+                return self._start(now_ns)
             return []
+        rx = self._cmd_rx
+        verified = 0 if rx is None else rx.accepted
         out = self._recount(run.node.on_frame(frame, now_ns - run.start_ns))
+        if rx is not None and rx.accepted > verified:
+            readiness.authenticated(now_ns)
         self._check_finished(now_ns)
         return out
 
@@ -195,14 +220,6 @@ class StopSeries:
             self._record(run, reason)
 
     # ------------------------------------------------------------------ internals
-    def _ecu_ready(self, frame: Frame) -> bool:
-        """An ECU_STATUS of an ECU that supervises us healthily (STANDBY or ACTIVE)."""
-        try:
-            state = self._codec.decode(frame).signals.get("EcuState")
-        except FrameError:
-            return False  # a corrupt status says nothing; the next one will
-        return state in ("STANDBY", "ACTIVE")
-
     def _start(self, now_ns: int) -> list[Frame]:
         self._waiting = False
         self._start_at_ns = None
@@ -222,7 +239,7 @@ class StopSeries:
         node = PlantNode(self.config, codec=self._codec, trace=trace, secoc=self._secoc)
         node_ref.append(node)
         self._running = _Running(node, now_ns, fallback)
-        self._ecu_ready_at_start = self.ecu_ready
+        self._ecu_ready_at_start = self.readiness.ready(now_ns)
         out = self._recount(node.on_tick(0))
         self._check_finished(now_ns)
         return out
@@ -253,12 +270,19 @@ class StopSeries:
             driver_fallback_s=run.fallback_s[0],
             started_at_s=run.start_ns / 1e9,
             ecu_ready_at_start=self._ecu_ready_at_start,
+            rejected_status=self._status_rejected_since_last_stop(),
             incomplete_reason=incomplete_reason,
         )
         self.results.append(result)
         self._running = None
         if self._on_result is not None:
             self._on_result(result)
+
+    def _status_rejected_since_last_stop(self) -> dict[str, int]:
+        total = self.readiness.status_rejected
+        since = {k: n - self._status_rejected_before[k] for k, n in total.items()}
+        self._status_rejected_before = dict(total)
+        return since
 
     def _parked(self, now_ns: int) -> list[Frame]:
         due = self._parked_due
@@ -332,4 +356,7 @@ def result_line(result: StopResult, limit_m: float, actuator_limit_m: float | No
     rejected = sum(result.rejected_commands.values())
     if rejected:
         head += f", rejected {rejected}"
+    rejected_status = sum(result.rejected_status.values())
+    if rejected_status:
+        head += f", ECU_STATUS rejected {rejected_status}"
     return head

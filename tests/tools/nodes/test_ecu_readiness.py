@@ -1,0 +1,305 @@
+"""brake-plant's wait for a ready ECU: a forged ECU_STATUS alone does not start a stop.
+
+Before, any ECU_STATUS that decoded with STANDBY or ACTIVE started the first stop: one frame
+from anyone on the bus. Now the status must be an E2E-consistent run of
+:data:`~tools.nodes.ecu_readiness.READY_STATUS_FRAMES` frames, and with SecOC an authenticated
+BRAKE_PRESSURE_CMD must have come too (:mod:`tools.nodes.ecu_readiness`). The attacker here has
+the DBC and the codec (so valid CRCs), not the key.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import can
+import pytest
+
+from dbc.codec import Codec
+from dbc.frame import Frame
+from dbc.secoc import FreshnessTransmitter, SecOcContext, SecOcSpec
+from ecu.config import EcuConfig
+from ecu.node import EcuNode
+from plant.config import PlantConfig
+from tests.nodes.nodekit import corrupt, out_of_range
+from tools.nodes import plant_cli
+from tools.nodes.ecu_readiness import READY_STATUS_FRAMES, STATUS_REJECTIONS, EcuReadiness
+from tools.nodes.stop_series import StopSeries
+from vbus.presets import preset
+from vbus.sim import Simulation
+
+CODEC = Codec()
+MS = 1_000_000
+S = 1_000_000_000
+KEY = bytes.fromhex("2b7e151628aed2a6abf7158809cf4f3c")
+OTHER_KEY = bytes(16)
+STATUS_PERIOD_NS = CODEC.period_ns("ECU_STATUS") or 0
+WAIT_NS = 5 * S
+COUNTER_VALUES = range(15)  # Profile 1's alive counter, 0..14
+
+
+def status(counter: int, state: str = "STANDBY") -> Frame:
+    """An ECU_STATUS frame as anyone with the DBC can make it (valid CRC)."""
+    signals: dict[str, float | int | str] = {
+        "EcuState": state,
+        "Controller": "FBLPID",
+        "FaultRxTimeout": 0,
+        "FaultCrc": 0,
+        "FaultCounter": 0,
+        "FaultRange": 0,
+        "RejectedFrames": 0,
+        "SlipEstimate": 0.0,
+        "AuthFailures": 0,
+    }
+    return CODEC.encode("ECU_STATUS", signals, counter)
+
+
+def command(counter: int) -> Frame:
+    signals = {"PressureCmd": 50.0, "AbsActive": 1, "PressureCmdInvalid": 0}
+    return CODEC.encode("BRAKE_PRESSURE_CMD", signals, counter)
+
+
+def series(secoc: SecOcContext | None = None, stops: int = 1, pause_ns: int = 0) -> StopSeries:
+    return StopSeries(PlantConfig(), stops, pause_ns, WAIT_NS, CODEC, secoc=secoc)
+
+
+def run_to(node: StopSeries, end_ns: int) -> None:
+    """Tick the series alone at its deadlines up to ``end_ns``."""
+    now = 0
+    while now <= end_ns and not node.finished:
+        node.on_tick(now)
+        deadline = node.next_deadline_ns()
+        if deadline is None:
+            break
+        now = max(deadline, now + 1)
+
+
+# ------------------------------------------------------------------ forged and replayed status
+def test_one_forged_status_frame_never_starts_the_stop() -> None:
+    early = 0
+    tried = 0
+    for state in ("STANDBY", "ACTIVE"):
+        for counter in COUNTER_VALUES:
+            node = series()
+            node.on_frame(status(counter, state), 50 * MS)
+            tried += 1
+            early += node.running is not None
+    # Before: 30 of 30 (every one-off frame started the stop at once).
+    assert (tried, early) == (30, 0)
+
+
+def test_the_wait_still_ends_in_a_stop_after_a_forged_frame() -> None:
+    """The --wait-ecu-s fallback: the stop starts anyway once the wait is over, not ready."""
+    node = series()
+    node.on_frame(status(0), 50 * MS)
+    run_to(node, WAIT_NS - 1)
+    assert node.running is None
+    run_to(node, WAIT_NS)
+    assert node.running is not None
+    node.end("stopped")
+    (result,) = node.results
+    assert result.started_at_s == WAIT_NS / S and not result.ecu_ready_at_start
+
+
+def test_a_standby_frame_injected_into_the_ecus_init_stream_does_not_start_it() -> None:
+    """The ECU is up but not ready (INIT, counters 0, 1, ...); a STANDBY frame with any
+    counter among them, and the ECU's own frames after, never make a run of three."""
+    for forged_counter in COUNTER_VALUES:
+        node = series()
+        t = 0
+        for counter in range(12):
+            node.on_frame(status(counter, "INIT"), t)
+            if counter == 5:
+                node.on_frame(status(forged_counter), t + 1)
+            t += STATUS_PERIOD_NS
+        assert node.running is None, forged_counter
+
+
+def test_a_replayed_status_frame_is_rejected_and_does_not_start_it() -> None:
+    node = series()
+    recorded = status(7)
+    for i in range(5):
+        node.on_frame(recorded, i * STATUS_PERIOD_NS)
+    assert node.running is None
+    assert node.readiness.status_rejected["repeated"] == 4
+
+
+def test_rejected_status_frames_are_counted_by_reason_and_restart_the_run() -> None:
+    readiness = EcuReadiness(CODEC, max_delta_counter=3, command_timeout_ns=40 * MS)
+    # Raw values (cantools' encoding of the DBC's physical ones): STANDBY, FBLPID, slip 3.0.
+    standby = {"EcuState": 1, "Controller": 2, "RejectedFrames": 0, "AuthFailures": 0}
+    standby |= {bit: 0 for bit in ("FaultRxTimeout", "FaultCrc", "FaultCounter", "FaultRange")}
+    frames = [
+        status(0),
+        corrupt(status(1)),  # crc
+        Frame(status(1).arbitration_id, status(1).data[:7]),  # length
+        out_of_range("ECU_STATUS", {**standby, "SlipEstimate": 3.0}, 1),  # range
+        status(1),  # the reference is still 0 (a rejected frame's counter is not taken)
+        status(1),  # repeated
+        status(6),  # counter: 5 ahead, above max_delta_counter 3
+        status(7),
+        status(8),
+    ]
+    for frame in frames:
+        readiness.on_status(frame)
+    assert not readiness.ready(0)  # status(7), status(8): two in a row after the break
+    readiness.on_status(status(9))
+    assert readiness.ready(0)
+    expected = {"crc": 1, "length": 1, "range": 1, "repeated": 1, "counter": 1}
+    assert readiness.status_rejected == expected
+
+
+def test_without_secoc_a_consistent_forged_stream_does_start_it() -> None:
+    """The stated limit: without SecOC the ECU's identity cannot be proven, and a forger that
+    sends its own E2E-consistent stream is an ECU to the plant. The stop starts at the third
+    frame, not before."""
+    node = series()
+    for counter in range(READY_STATUS_FRAMES):
+        assert node.running is None
+        node.on_frame(status(counter), (counter + 1) * STATUS_PERIOD_NS)
+    assert node.running is not None
+    node.end("stopped")
+    assert node.results[0].ecu_ready_at_start
+
+
+# ------------------------------------------------------------------ SecOC
+def test_with_secoc_a_forged_status_stream_with_valid_e2e_does_not_start_it() -> None:
+    node = series(SecOcContext(KEY))
+    forger = FreshnessTransmitter(_cmd_spec(), OTHER_KEY)
+    t = 0
+    for counter in range(30):  # 3 s of a perfect status stream
+        t += STATUS_PERIOD_NS
+        node.on_frame(status(counter), t)
+        # ... and commands, secured with a key that is not the plant's
+        node.on_frame(_secured(forger, command(counter)), t)
+    assert node.running is None
+    assert node.readiness.commands_rejected_auth == 30
+    assert sum(node.readiness.status_rejected.values()) == 0
+    run_to(node, WAIT_NS)  # the wait ends: started anyway, and said so
+    node.end("stopped")
+    assert not node.results[0].ecu_ready_at_start
+
+
+def test_with_secoc_an_authenticated_command_makes_the_status_stream_count() -> None:
+    """The authenticated command must be recent: older than the command timeout it does not
+    count (the plant's hydraulics would no longer follow it either)."""
+    context = SecOcContext(KEY)
+    node = series(context)
+    ecu_tx = FreshnessTransmitter(_cmd_spec(), KEY)
+    node.on_frame(_secured(ecu_tx, command(0)), 0)
+    for counter in range(READY_STATUS_FRAMES):
+        node.on_frame(status(counter), (counter + 1) * STATUS_PERIOD_NS)
+    assert node.running is None  # the command came 300 ms ago, beyond the 40 ms timeout
+    t = READY_STATUS_FRAMES * STATUS_PERIOD_NS + 5 * MS
+    node.on_frame(_secured(ecu_tx, command(1)), t)
+    assert node.running is not None  # status run complete, a command just verified
+    # The freshness values moved on as the stop's node would have moved them.
+    assert context.receiver(_cmd_spec()).latest == ecu_tx.latest == 2
+
+
+def _cmd_spec() -> SecOcSpec:
+    spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
+    assert spec is not None
+    return spec
+
+
+def _secured(tx: FreshnessTransmitter, frame: Frame) -> Frame:
+    out = tx.secure(frame)
+    assert out is not None
+    return out
+
+
+# ------------------------------------------------------------------ a real ECU
+def _with_ecu(secoc: bool, stops: int = 1, pause_ns: int = 0) -> StopSeries:
+    node = series(SecOcContext(KEY) if secoc else None, stops, pause_ns)
+    sim = Simulation(preset("ideal"), message_name=CODEC.message_name)
+    sim.add_node("plant", node)
+    sim.add_node(
+        "ecu",
+        EcuNode(
+            EcuConfig(controller="fblpid"), codec=CODEC, secoc=SecOcContext(KEY) if secoc else None
+        ),
+    )
+    sim.run(until_ns=60 * S, stop=lambda: node.finished)
+    return node
+
+
+@pytest.mark.parametrize("secoc", [False, True], ids=["e2e", "secoc"])
+def test_a_real_ecu_still_starts_the_stop(secoc: bool) -> None:
+    node = _with_ecu(secoc)
+    (result,) = node.results
+    assert result.completed and result.ecu_ready_at_start
+    # Its third STANDBY status (100 ms apart), well before the wait ends.
+    assert (READY_STATUS_FRAMES - 1) * STATUS_PERIOD_NS <= result.started_at_s * S < WAIT_NS
+    # The first stop's commands verified as ever: the wait's did not use their freshness up.
+    assert result.commands_accepted > 100
+    assert result.rejected_commands == dict.fromkeys(result.rejected_commands, 0)
+    assert result.rejected_status == dict.fromkeys(STATUS_REJECTIONS, 0)
+    assert node.readiness.commands_rejected_auth == 0
+
+
+def test_with_secoc_the_stop_after_a_long_pause_verifies_its_commands() -> None:
+    """A pause longer than the 256 commands an 8-bit freshness value bridges (10 ms each):
+    the commands of the pause are verified between stops, so the receiver keeps up. Before,
+    nothing verified them and every command of the second stop failed authentication."""
+    node = _with_ecu(True, stops=2, pause_ns=3 * S)
+    first, second = node.results
+    assert first.completed and second.completed and second.ecu_ready_at_start
+    assert second.commands_accepted > 100 and second.rejected_commands["auth"] == 0
+
+
+# ------------------------------------------------------------------ brake-plant on a bus
+def test_brake_plant_starts_anyway_after_the_wait_when_only_forged_status_came(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A forger on the virtual bus sends a STANDBY ECU_STATUS and one with a bad CRC as soon as
+    the plant is on the bus; the plant waits --wait-ecu-s out, starts anyway and says so, and
+    reports the rejected frame."""
+    channel = "ecu-readiness-forged"
+    results = tmp_path / "plant.json"
+    sent = threading.Event()
+
+    def forge() -> None:
+        with can.Bus(interface="virtual", channel=channel, receive_own_messages=False) as bus:
+            if bus.recv(timeout=10.0) is None:  # the parked plant's first frame
+                return
+            for frame in (status(0), corrupt(status(1))):
+                standard = can.Message(
+                    arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False
+                )
+                bus.send(standard)
+            sent.set()
+
+    forger = threading.Thread(target=forge)
+    forger.start()
+    wait_s = 0.5
+    argv = ["-i", "virtual", "-c", channel, "--wait-ecu-s", str(wait_s), "--max-stop-s", "0.1"]
+    rc = plant_cli.main([*argv, "--results", str(results)])
+    forger.join()
+    assert sent.is_set()
+    err = capsys.readouterr().err.splitlines()
+    assert rc == plant_cli.EXIT_INCOMPLETE  # no ECU: 0.1 s of braking does not stop the car
+    doc = json.loads(results.read_text())
+    (stop,) = doc["stops"]
+    assert not stop["ecu_ready_at_start"] and stop["started_at_s"] >= wait_s
+    assert (
+        f"brake-plant: warning: no ECU ready within {wait_s:g} s; the first stop started anyway"
+        in err
+    )
+    crc_only = dict.fromkeys(STATUS_REJECTIONS, 0) | {"crc": 1}
+    assert (stop["rejected_status"], doc["rejected_status"]) == (crc_only, crc_only)
+    assert doc["rejected_commands_between_stops"] == {"auth": 0}
+    assert "brake-plant: ECU_STATUS rejected: crc 1" in err
+
+
+def test_the_readiness_line_names_every_rejection() -> None:
+    readiness = EcuReadiness(CODEC, 3, 40 * MS, SecOcContext(KEY).receiver(_cmd_spec()))
+    assert plant_cli.readiness_line(readiness) is None
+    readiness.on_status(status(0))
+    readiness.on_status(status(0))
+    readiness.on_idle_command(_secured(FreshnessTransmitter(_cmd_spec(), OTHER_KEY), command(0)), 0)
+    assert plant_cli.readiness_line(readiness) == (
+        "brake-plant: ECU_STATUS rejected: repeated 1; "
+        "BRAKE_PRESSURE_CMD between stops failed authentication: 1"
+    )

@@ -1,0 +1,173 @@
+"""Whether the ECU on the bus is ready for a stop, judged from what it sends.
+
+``brake-plant`` waits for a ready ECU before its first stop (``--wait-ecu-s``). A stranger on
+the bus can send frames too, so one frame never makes the ECU ready:
+
+- ``ECU_STATUS`` must form an E2E-consistent stream: :data:`READY_STATUS_FRAMES` frames in a
+  row, each with a valid CRC, length and range, its alive counter 1..``max_delta_counter``
+  above the previous one's (:func:`dbc.e2e.counter_status`), each saying STANDBY or ACTIVE. A
+  frame that fails a check is rejected (counted in :attr:`EcuReadiness.status_rejected` by
+  reason) and the run starts again; so does a frame saying INIT or FAULT (not a rejection).
+  E2E is not authentication: it stops a one-off injected or replayed frame, and a replayed
+  pair, but a forger who sends its own consistent stream (or replays a recorded run of
+  frames) cannot be told from the ECU. ``ECU_STATUS`` carries no MAC (its 8 bytes are full),
+  so without SecOC the ECU's identity cannot be proven.
+- With SecOC, readiness also rests on an authenticated frame: a ``BRAKE_PRESSURE_CMD`` that
+  verified (freshness and MAC) less than the plant's command timeout ago, the same test that
+  makes the plant's hydraulics follow the ECU's command. A real ECU in STANDBY sends one per
+  control step (per ``WHEEL_SPEED``, which the parked plant keeps sending); a forged status
+  stream alone never makes the ECU ready.
+
+Between stops no :class:`plant.node.PlantNode` runs, so the commands are verified here, with
+the receiver of the plant's :class:`dbc.secoc.SecOcContext`: the one every stop's node verifies
+with. An authentic command moves its freshness value on as a stop's node would, so the first
+command of the next stop verifies as the next one of the stream; one that fails changes
+nothing (:meth:`dbc.secoc.FreshnessReceiver.accept`). While a stop runs, its node verifies and
+the series reports each command that verified (:meth:`EcuReadiness.authenticated`).
+
+Why three status frames: two is the least that has a counter to check; with three, neither a
+one-off frame nor a replayed pair of recorded ones is enough, and a frame injected into the
+ECU's own stream (a STANDBY among its INIT frames) ends the run rather than completes it: the
+ECU's next frame says INIT, or is out of sequence after the injected one. More would only delay
+the start: the status comes every 100 ms (the DBC's cycle time), so three take 0.2 s after the
+first of them, against ``--wait-ecu-s``' 10 s.
+"""
+
+from __future__ import annotations
+
+from dbc.codec import Codec
+from dbc.e2e import CounterStatus, counter_status
+from dbc.errors import CrcError, FrameError, LengthError, RangeError
+from dbc.frame import Frame
+from dbc.secoc import FreshnessReceiver
+
+#: ``ECU_STATUS`` frames in a row, E2E-consistent and ready, before the ECU counts as ready.
+READY_STATUS_FRAMES = 3
+
+#: The ``EcuState`` values of an ECU that supervises the plant healthily.
+READY_STATES = ("STANDBY", "ACTIVE")
+
+#: Why a status frame was rejected: its checks (:meth:`dbc.codec.Codec.decode`) and counter.
+STATUS_REJECTIONS = ("crc", "length", "range", "repeated", "counter")
+
+
+class EcuReadiness:
+    """The ECU's readiness from its ``ECU_STATUS`` and, with SecOC, its commands (module
+    docstring). Pure: frames and their receive times in, nothing out.
+
+    Parameters
+    ----------
+    codec
+        The shared codec (``ECU_STATUS`` must be E2E protected in its DBC).
+    max_delta_counter
+        Largest accepted alive-counter step (the plant's, :class:`plant.config.PlantConfig`).
+    command_timeout_ns
+        An authenticated command older than this no longer makes the ECU ready (the plant's
+        command timeout, :func:`plant.node.command_timeout_ns`).
+    command_receiver
+        SecOC on: the plant's ``BRAKE_PRESSURE_CMD`` receiver (None: SecOC off, the status
+        alone decides).
+    status_frames
+        :data:`READY_STATUS_FRAMES` by default.
+
+    Raises
+    ------
+    ValueError
+        ``ECU_STATUS`` not E2E protected, ``max_delta_counter`` outside the counter's range,
+        ``status_frames`` below 1.
+    """
+
+    def __init__(
+        self,
+        codec: Codec,
+        max_delta_counter: int,
+        command_timeout_ns: int,
+        command_receiver: FreshnessReceiver | None = None,
+        status_frames: int = READY_STATUS_FRAMES,
+    ) -> None:
+        spec = codec.e2e_spec("ECU_STATUS")
+        if spec is None:
+            raise ValueError("ECU_STATUS must be E2E protected in the DBC")
+        if not 1 <= max_delta_counter < spec.counter_modulus:
+            raise ValueError(f"max_delta_counter must be 1..{spec.counter_modulus - 1}")
+        if status_frames < 1:
+            raise ValueError("status_frames must be at least 1")
+        self._codec = codec
+        self._modulus = spec.counter_modulus
+        self._max_delta = max_delta_counter
+        self._timeout_ns = command_timeout_ns
+        self._receiver = command_receiver
+        self._needed = status_frames
+        self.status_id = (codec.frame_id("ECU_STATUS"), False)
+        self.command_id = (codec.frame_id("BRAKE_PRESSURE_CMD"), False)
+        self._last_counter: int | None = None
+        #: Ready status frames in a row, the last one included.
+        self._run = 0
+        #: Receive time of the last authenticated command (None: none yet).
+        self._authenticated_ns: int | None = None
+        # The authenticated command whose timeout re-armed the receiver's resynchronisation.
+        self._resynced_for: int | None = None
+        #: Status frames rejected, by reason (:data:`STATUS_REJECTIONS`).
+        self.status_rejected: dict[str, int] = dict.fromkeys(STATUS_REJECTIONS, 0)
+        #: Commands verified here (between stops) that failed authentication.
+        self.commands_rejected_auth = 0
+
+    def ready(self, now_ns: int) -> bool:
+        """True if the ECU counts as ready at ``now_ns`` (module docstring)."""
+        if self._run < self._needed:
+            return False
+        if self._receiver is None:
+            return True
+        at = self._authenticated_ns
+        return at is not None and now_ns < at + self._timeout_ns
+
+    def on_status(self, frame: Frame) -> None:
+        """Take an ``ECU_STATUS`` frame: extend the run of ready frames, or end it."""
+        try:
+            decoded = self._codec.decode(frame)
+        except CrcError:
+            self._reject("crc")  # its counter is not to be trusted: the reference stays
+            return
+        except RangeError:
+            self._reject("range")
+            return
+        except (LengthError, FrameError):
+            self._reject("length")
+            return
+        counter = decoded.counter
+        assert counter is not None  # a protected message (checked in __init__)
+        status = counter_status(self._last_counter, counter, self._modulus, self._max_delta)
+        self._last_counter = counter  # Profile 1: the new reference whatever the result
+        if status is CounterStatus.REPEATED:
+            self._reject("repeated")
+        elif status is CounterStatus.WRONG_SEQUENCE:
+            self._reject("counter")
+        elif decoded.signals.get("EcuState") in READY_STATES:
+            self._run += 1
+        else:
+            self._run = 0  # INIT or FAULT: consistent, but not ready
+
+    def on_idle_command(self, frame: Frame, now_ns: int) -> None:
+        """A ``BRAKE_PRESSURE_CMD`` while no stop runs: verified with the plant's receiver
+        (SecOC on; without SecOC nothing is done, a command proves nothing)."""
+        receiver = self._receiver
+        if receiver is None:
+            return
+        last = self._authenticated_ns
+        if last is not None and now_ns >= last + self._timeout_ns and self._resynced_for != last:
+            # As a stop's node does once its commands timed out: the ECU may have run on
+            # further than the truncated freshness value bridges. Once per gap.
+            receiver.resynchronise()
+            self._resynced_for = last
+        if receiver.accept(frame.data):
+            self._authenticated_ns = now_ns
+        else:
+            self.commands_rejected_auth += 1
+
+    def authenticated(self, now_ns: int) -> None:
+        """A stop's node accepted an authenticated command at ``now_ns``."""
+        self._authenticated_ns = now_ns
+
+    def _reject(self, reason: str) -> None:
+        self.status_rejected[reason] += 1
+        self._run = 0
