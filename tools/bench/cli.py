@@ -35,6 +35,7 @@ from tools.bench.stats import summary
 from tools.bench.wall import RT_PRIORITY, rt_priority_or_none
 from tools.common.cli_args import positive_float, positive_int
 from tools.common.netns import netns_unavailable_reason, private_netns
+from tools.common.output import write_text_atomic
 from tools.common.records import RecordError, load, write_json
 from tools.common.versions import versions
 
@@ -248,7 +249,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     write_json(out / "benchmarks.json", doc)
     page = out / "BENCHMARKS.md"
     previous = page.read_text(encoding="utf-8") if page.is_file() else None
-    page.write_text(keep_notes(previous, render(doc)), encoding="utf-8")
+    write_text_atomic(page, keep_notes(previous, render(doc)))
     print(
         f"brake-bench: wrote {out / 'BENCHMARKS.md'} and {out / 'benchmarks.json'}", file=sys.stderr
     )

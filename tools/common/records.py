@@ -58,6 +58,8 @@ from typing import (
     get_origin,
 )
 
+from tools.common.output import write_text_atomic
+
 JsonValue = Any
 """Any JSON value (an object of user options, a configuration): written and read unchecked."""
 
@@ -345,8 +347,9 @@ def load(cls: type[R], path: str | Path) -> R:
 
 def write_json(path: str | Path, record: Record) -> None:
     """Write ``record`` to ``path`` as the tools' results files are written (indent 1, ASCII,
-    a final newline)."""
-    Path(path).write_text(json.dumps(record.to_json(), indent=1) + "\n", encoding="utf-8")
+    a final newline), atomically (:func:`tools.common.output.write_text_atomic`): a crash or a
+    full disk while writing leaves the previous file whole."""
+    write_text_atomic(path, json.dumps(record.to_json(), indent=1) + "\n")
 
 
 def type_name(tp: Any) -> str:

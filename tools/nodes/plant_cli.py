@@ -25,12 +25,8 @@ A series of stops is one node on the bus, :class:`tools.nodes.stop_series.StopSe
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import os
-import secrets
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 from dbc.codec import Codec
@@ -51,6 +47,7 @@ from tools.common.cli_args import (
     positive_int,
     wheel_speed_period_ms,
 )
+from tools.common.output import write_text_atomic
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
@@ -263,27 +260,12 @@ def actuator_limit_m(
 
 
 def _write_json(path: str, data: dict[str, Any]) -> None:
-    """Replace ``path`` with ``data`` atomically: a reader, or a process killed at any moment,
-    sees the old file or the new one whole, never a part (temporary file in the same
-    directory, then ``os.replace``). No ``fsync``: this runs between two events of the run
-    (after each stop), where a disk flush could stall the loop for tens of ms; the rename is
-    atomic for every crash of the process, only not for a power cut."""
-    target = Path(path)
-    # A name nobody can guess (process id and random bits: two plants writing one path never
-    # share a temporary file), created new (O_EXCL) and never through a symlink (O_NOFOLLOW):
-    # in a shared directory another user cannot plant a file or a link to be written through.
-    # Its mode is any file's the user writes (umask), not private as mkstemp's.
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
-    fd = os.open(tmp, flags, 0o666)  # raises before anything of ours exists to clean up
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as out:
-            out.write(json.dumps(data, indent=2) + "\n")
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    """Replace ``path`` with ``data`` atomically (:func:`tools.common.output.write_text_atomic`):
+    a reader, or a process killed at any moment, sees the old file or the new one whole. No
+    ``fsync``: this runs between two events of the run (after each stop), where a disk flush
+    could stall the loop for tens of ms; the rename is atomic for every crash of the process,
+    only not for a power cut."""
+    write_text_atomic(path, json.dumps(data, indent=2) + "\n", durable=False)
 
 
 def wall_summary(stats: WallStats) -> dict[str, Any]:

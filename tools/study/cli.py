@@ -22,7 +22,7 @@ from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign.records import AttackRow
 from tools.campaign.runner import run_local
 from tools.common.cli_args import positive_int
-from tools.common.output import make_output_dir
+from tools.common.output import make_output_dir, write_text_atomic
 from tools.common.progress import Progress
 from tools.common.records import write_json
 from tools.common.versions import versions
@@ -256,7 +256,7 @@ def study(args: argparse.Namespace) -> int:
         # listed for the report only: results.json is written before the figures
         real_car["figures"] = figures_car.make_figures(real_car, out / "figures")
     text = report.render(doc, figure_files, traces)
-    (out / "report.md").write_text(text, encoding="utf-8")
+    write_text_atomic(out / "report.md", text)
     for line in report.headline(doc):
         print(line, file=sys.stderr)
     print(f"brake-study: {len(rows)} runs in {wall:.1f} s; wrote {out}/report.md", file=sys.stderr)

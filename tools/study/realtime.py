@@ -50,7 +50,7 @@ from pathlib import Path
 from typing import Any
 
 from dbc.codec import Codec
-from tools.common.output import make_output_dir
+from tools.common.output import make_output_dir, write_text_atomic
 from tools.common.presets import DRIVER_PRESSURE_BAR
 from tools.common.records import ABSENT
 from tools.common.stop import Stop
@@ -440,13 +440,13 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     results = out / "results.json"
     doc = merge_results(results, all_rows, meta)
-    results.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    write_text_atomic(results, json.dumps(doc, indent=1) + "\n")
     report = out / "report.md"
     old = report.read_text(encoding="utf-8") if report.is_file() else ""
     if not old:
         old = "# Chattering study: real bus\n"
     section = report_realtime.section(all_rows, meta)
-    report.write_text(splice_section(old, section), encoding="utf-8")
+    write_text_atomic(report, splice_section(old, section))
     for line in report_realtime.headline(all_rows):
         print(line, file=sys.stderr)
     print(f"brake-study --realtime: {len(cases)} case(s) in {wall:.1f} s; wrote {report}",

@@ -1,0 +1,108 @@
+"""A results file is replaced whole or not at all: a writer killed or failing mid-write (here a
+file size limit, ``RLIMIT_FSIZE``, cuts the write at a known byte) leaves the previous file as
+it was. Before, ``write_json`` truncated the file first: a crash left the first bytes of the new
+one and the old results were gone."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from tools.common.output import write_text_atomic
+
+#: Bytes a child may write to one file: far less than the new document, more than the old one.
+LIMIT_BYTES = 4096
+
+# The child writes a large record with write_json (the study's, the jitter suite's and the
+# benchmarks' results files) under the limit. With SIGXFSZ at the kernel's default it is killed
+# at the write that crosses the limit (a crash mid-write); ignored, that write raises EFBIG (as
+# a full disk raises ENOSPC).
+CHILD = textwrap.dedent(
+    """
+    import resource, signal, sys
+    from dataclasses import dataclass
+    from tools.common.records import Record, write_json
+
+    @dataclass(frozen=True, slots=True)
+    class Rows(Record):
+        values: list[int]
+
+    # (Python starts with SIGXFSZ ignored.)
+    signal.signal(signal.SIGXFSZ, signal.SIG_DFL if sys.argv[2] == "kill" else signal.SIG_IGN)
+    limit = int(sys.argv[3])
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    write_json(sys.argv[1], Rows(list(range(20_000))))
+    """
+)
+
+
+def _write_in_child(target: Path, mode: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-c", CHILD, str(target), mode, str(LIMIT_BYTES)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=Path(__file__).resolve().parents[3],
+    )
+
+
+def _old_results(tmp_path: Path) -> tuple[Path, bytes]:
+    target = tmp_path / "results.json"
+    old = (json.dumps({"values": [1, 2, 3]}, indent=1) + "\n").encode()
+    target.write_bytes(old)
+    return target, old
+
+
+def test_a_writer_killed_mid_write_leaves_the_previous_results_whole(tmp_path: Path) -> None:
+    target, old = _old_results(tmp_path)
+    done = _write_in_child(target, "kill")
+    assert done.returncode == -signal.SIGXFSZ, done.stderr
+    assert target.read_bytes() == old  # before: the new file's first 4096 bytes
+
+
+def test_a_write_that_fails_leaves_the_previous_results_and_no_temporary_file(
+    tmp_path: Path,
+) -> None:
+    target, old = _old_results(tmp_path)
+    done = _write_in_child(target, "error")
+    assert done.returncode == 1
+    assert "File too large" in done.stderr
+    assert target.read_bytes() == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+
+
+def test_the_file_is_replaced_whole_with_the_users_mode(tmp_path: Path) -> None:
+    target = tmp_path / "out.json"
+    write_text_atomic(target, "one\n")
+    write_text_atomic(target, "two\n", durable=False)
+    assert target.read_text(encoding="utf-8") == "two\n"
+    umask = os.umask(0)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
+
+
+def test_a_symlink_planted_at_the_path_is_replaced_and_its_target_never_written(
+    tmp_path: Path,
+) -> None:
+    victim = tmp_path / "victim"
+    victim.write_text("precious\n", encoding="utf-8")
+    link = tmp_path / "results.json"
+    link.symlink_to(victim)
+    write_text_atomic(link, "{}\n")
+    assert victim.read_text(encoding="utf-8") == "precious\n"
+    assert not link.is_symlink()
+    assert link.read_text(encoding="utf-8") == "{}\n"
+
+
+def test_a_missing_directory_is_an_os_error_and_creates_nothing(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError):
+        write_text_atomic(tmp_path / "gone" / "results.json", "{}\n")
+    assert list(tmp_path.iterdir()) == []
