@@ -68,7 +68,7 @@ from tools.common.records import Absent, write_json
 from tools.common.stop import BUS_PREFIX, Stop
 from tools.jitter.records import JitterResults
 from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
-from vbus.log import check_log_path, check_output_dir
+from vbus.log import check_log_path, check_output_dir, check_output_file
 from vbus.secoc_store import add_secoc_key_argument
 
 LOG = logging.getLogger(__name__)
@@ -431,6 +431,10 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
         check_log_path(args.log, "--log")
     if args.out:
         check_output_dir(args.out, "--out")
+        if Path(args.out).is_dir():
+            # A name in the way (a directory results.json) would fail only after the last case.
+            for name in ("results.json", "passmap.png"):
+                check_output_file(Path(args.out) / name, "--out")
     print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
     progress = Progress("cases", "brake-jitter: ")
     lost: str | None = None

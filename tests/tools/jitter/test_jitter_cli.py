@@ -134,6 +134,21 @@ def test_bad_outputs_fail_before_the_first_case(
     assert captured.out == "" and "unsupported suffix '.txt'" in captured.err
 
 
+@pytest.mark.parametrize("name", ["results.json", "passmap.png"])
+def test_a_directory_in_the_way_of_an_output_file_fails_before_the_first_case(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    # Before: every case ran, then 'error: [Errno 21] Is a directory' and no results.json.
+    out = tmp_path / "out"
+    (out / name).mkdir(parents=True)
+    assert jitter.main([*SMALL, "--out", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""  # no case ran: no table
+    assert captured.err.strip().splitlines()[-1] == (
+        f"brake-jitter: error: --out {out / name}: is a directory"
+    )
+
+
 def test_the_criteria_limit_on_a_mu_jump_lies_between_the_two_surfaces() -> None:
     # The ice starts halfway through the dry closed-form stop, so the split limit is that half
     # plus the icy stop from the speed left there: above the all-dry, below the all-icy stop.
