@@ -176,6 +176,11 @@ BUS_GONE_NS = 2_000_000_000
 #: (python-can's ``CanError`` covers ``CanOperationError``; a backend decoding raw bytes may
 #: raise ``ValueError`` or ``struct.error``; a socket ``OSError``).
 RECV_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueError, struct.error)
+#: What ``bus.send`` may raise for a frame it could not put on the bus: counted in
+#: ``WallStats.tx_errors``, never fatal. Not only ``CanError``: python-can's ``serial`` backend
+#: raises ``ValueError`` for a timestamp it cannot pack (its frames carry milliseconds in 32
+#: bits), a backend writing to a device may let an ``OSError`` through.
+SEND_ERRORS: tuple[type[BaseException], ...] = RECV_ERRORS
 #: The kinds of ``WallStats.rx_dropped``: an exception from ``recv`` whose cause is bad data
 #: (udp_multicast's unpack failure, a ``ValueError``), any other exception from ``recv`` (the
 #: interface), and received frames a classic-CAN node is not given (``malformed_frame``: an id
@@ -839,8 +844,9 @@ class WallRunner:
             msg = to_message(frame, stamp_s, channel=channel, is_rx=False)
             try:
                 send(msg)
-            except can.CanError as exc:
-                # A full transmit queue or a bus-off must not kill the node: count, go on.
+            except SEND_ERRORS as exc:
+                # A full transmit queue, a bus-off, a frame the backend cannot pack must not
+                # kill the node: count, go on.
                 if not self.stats.tx_errors:
                     log.warning("send failed (further failures only counted): %s", exc)
                 self.stats.tx_errors += 1

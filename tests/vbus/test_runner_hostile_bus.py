@@ -260,3 +260,62 @@ def test_a_datagram_with_fields_no_frame_has_is_dropped_not_fatal(
         logged = list(reader)
     assert sum(m.arbitration_id == 0x200 for m in logged) == 3
     assert len(logged) == 3 + stats.frames_tx
+
+
+class RefusingBus(EventBus):
+    """An EventBus whose ``send`` raises ``refusals[i]`` on the i-th send (None: sent)."""
+
+    def __init__(self, clock: FakeClock, refusals: list[BaseException | None]) -> None:
+        super().__init__(clock, [])
+        self._refusals = list(refusals)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        refusal = self._refusals.pop(0) if self._refusals else None
+        if refusal is not None:
+            raise refusal
+        super().send(msg, timeout)
+
+
+def _unpackable_timestamp() -> ValueError:
+    # What python-can's serial backend raises for every frame stamped on the realtime clock:
+    # it packs the timestamp in ms as 32 bits (struct.pack("<I", int(timestamp * 1000))).
+    try:
+        struct.pack("<I", int(1.7e9 * 1000))
+    except struct.error:
+        return ValueError("Timestamp is out of range: 1700000000.0")
+    raise AssertionError("packed")
+
+
+SEND_REFUSALS: list[BaseException] = [
+    can.CanOperationError("Transmit buffer full"),
+    OSError(105, "No buffer space available"),
+    _unpackable_timestamp(),
+    struct.error("argument out of range"),
+]
+
+
+def test_a_bus_that_raises_on_send_is_counted_and_the_node_runs_on(
+    caplog: pytest.LogCaptureFixture, tmp_path: Path
+) -> None:
+    # Before: only CanError was caught; the OSError of the second send ended the run (and so
+    # the ECU or plant process) with that error.
+    refusals: list[BaseException | None] = []
+    for refusal in SEND_REFUSALS:
+        refusals += [refusal, None]
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    node = PingNode(period_ns=10 * MS)
+    bus = RefusingBus(clock, refusals)
+    ticks = 20
+    runner = WallRunner(node, bus, clock, tmp_path / "run.log", max_duration_ns=ticks * 10 * MS)
+    with caplog.at_level(logging.WARNING, logger="vbus.wall"):
+        stats = runner.run()
+    bus.shutdown()
+    assert stats.stop_reason == "max duration"
+    assert stats.ticks == ticks
+    assert stats.tx_errors == len(SEND_REFUSALS)
+    assert stats.frames_tx == len(bus.sent) == ticks - len(SEND_REFUSALS)
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert sum("send failed" in w for w in warnings) == 1, warnings
+    # What was sent is logged, what was refused is not.
+    with can.LogReader(tmp_path / "run.log") as reader:
+        assert len(list(reader)) == len(bus.sent)
