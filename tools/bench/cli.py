@@ -33,7 +33,7 @@ from tools.bench.secoc import bench_secoc
 from tools.bench.sim import StopCase, bench_stops
 from tools.bench.stats import summary
 from tools.bench.wall import RT_PRIORITY, rt_priority_or_none
-from tools.common.cli_args import positive_float, positive_int
+from tools.common.cli_args import positive_int, positive_seconds
 from tools.common.netns import netns_unavailable_reason, private_netns
 from tools.common.output import write_text_atomic
 from tools.common.records import RecordError, load, write_json
@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=positive_int, default=5, help="repeats of the timed rows")
     p.add_argument("--wall-repeats", type=positive_int, default=3, help="repeats of rows 4-5")
     p.add_argument(
-        "--wall-span-s", type=positive_float, default=3.0, help="seconds per process, rows 4-5"
+        "--wall-span-s", type=positive_seconds, default=3.0, help="seconds per process, rows 4-5"
     )
     p.add_argument(
         "--rt-priority",

@@ -7,13 +7,16 @@ import math
 from collections.abc import Callable
 
 __all__ = [
+    "MAX_SECONDS",
     "WHEEL_SPEED_PERIOD_MS",
     "finite_float",
     "float_range",
     "non_negative_float",
+    "non_negative_seconds",
     "open_unit_float",
     "positive_float",
     "positive_int",
+    "positive_seconds",
     "probability",
     "wheel_speed_period_ms",
 ]
@@ -97,6 +100,16 @@ def float_range(
 
 #: argparse type of ``--wheel-speed-period-ms`` (both command lines).
 wheel_speed_period_ms = float_range(*WHEEL_SPEED_PERIOD_MS)
+
+#: The longest time a flag in seconds may give (about 31.7 years): the tools turn it into
+#: integer nanoseconds, which a finite number of any size is not (``round(1e308 * 1e9)`` is an
+#: ``OverflowError``, once an ``error: cannot convert float infinity to integer`` line).
+MAX_SECONDS = 1e9
+
+#: argparse type: a time in seconds in (0, :data:`MAX_SECONDS`].
+positive_seconds = float_range(0.0, MAX_SECONDS, low_open=True)
+#: argparse type: a time in seconds in [0, :data:`MAX_SECONDS`].
+non_negative_seconds = float_range(0.0, MAX_SECONDS)
 
 
 def positive_int(text: str) -> int:

@@ -60,6 +60,7 @@ from tools.common.cli_args import (
     non_negative_float,
     positive_float,
     positive_int,
+    positive_seconds,
     probability,
 )
 from tools.common.presets import ACTUATOR_TAU
@@ -270,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write results.json and passmap.png here")
     p.add_argument("--no-figure", action="store_true", help="with --out: skip passmap.png")
     p.add_argument(
-        "--max-s", type=positive_float, default=30.0, help="bus target: per-case limit, s"
+        "--max-s", type=positive_seconds, default=30.0, help="bus target: per-case limit, s"
     )
     p.add_argument(
         "--secoc",

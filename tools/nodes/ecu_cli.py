@@ -45,6 +45,7 @@ from tools.common.cli_args import (
     open_unit_float,
     positive_float,
     positive_int,
+    positive_seconds,
     wheel_speed_period_ms,
 )
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
@@ -84,8 +85,12 @@ _OPTION_FLAGS = {
 #: Spellings ``--set`` takes for a boolean option (compared case-insensitively).
 _BOOLEANS = {"true": True, "false": False, "1": True, "0": False}
 
-#: Largest --period-ms / --poll-window-us: beyond any sensible period, and ns stay small ints.
+#: Largest --period-ms / --phase-ms / --poll-window-us: beyond any sensible period, and ns
+#: stay small ints.
 _MAX_PERIOD_MS = 1e6
+#: Smallest --period-ms (1 µs): a period that rounds to 0 ns is no schedule (it was an 'error:
+#: period_ns must be positive' line after the parse).
+_MIN_PERIOD_MS = 1e-3
 _MAX_POLL_WINDOW_US = 1e6
 
 
@@ -195,11 +200,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     task.add_argument(
         "--period-ms",
-        type=float_range(0.0, _MAX_PERIOD_MS, low_open=True, high_open=True),
+        type=float_range(_MIN_PERIOD_MS, _MAX_PERIOD_MS, high_open=True),
         help="time-triggered control period (10 ms)",
     )
     task.add_argument(
-        "--phase-ms", type=non_negative_float, default=0.0, help="time-triggered phase (0)"
+        "--phase-ms",
+        type=float_range(0.0, _MAX_PERIOD_MS, high_open=True),
+        default=0.0,
+        help="time-triggered phase (0)",
     )
     task.add_argument(
         "--step-dt",
@@ -236,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     task.add_argument(
         "--duration-s",
-        type=positive_float,
+        type=positive_seconds,
         help="stop cleanly after this many seconds (default: never)",
     )
     add_dbc_argument(task)

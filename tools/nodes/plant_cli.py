@@ -43,8 +43,10 @@ from tools.common.cli_args import (
     WHEEL_SPEED_PERIOD_MS,
     float_range,
     non_negative_float,
+    non_negative_seconds,
     positive_float,
     positive_int,
+    positive_seconds,
     wheel_speed_period_ms,
 )
 from tools.common.output import write_text_atomic
@@ -167,11 +169,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--stops", type=positive_int, default=1, help="number of stops in the series (1)"
     )
     stop.add_argument(
-        "--pause-s", type=non_negative_float, default=1.0, help="standstill between stops (1 s)"
+        "--pause-s", type=non_negative_seconds, default=1.0, help="standstill between stops (1 s)"
     )
     stop.add_argument(
         "--max-stop-s",
-        type=positive_float,
+        type=positive_seconds,
         default=60.0,
         help="a stop not done by then fails (60 s)",
     )
@@ -193,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     wire.add_argument(
         "--wait-ecu-s",
-        type=non_negative_float,
+        type=non_negative_seconds,
         default=10.0,
         help="before the first stop, stand parked (0 km/h, pedal released) until an ECU "
         "reports STANDBY or ACTIVE, at most this long, then start anyway (the hydraulics then "
@@ -201,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     wire.add_argument(
         "--timeout-s",
-        type=positive_float,
+        type=positive_seconds,
         default=None,
         help="end the whole run after this many seconds (default: wait + stops x max-stop-s)",
     )

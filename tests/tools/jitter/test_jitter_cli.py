@@ -78,6 +78,9 @@ def test_sim_target_writes_one_log_per_case(
         (["--workers", "0"], "argument --workers: must be at least 1, got '0'"),
         (["--loss", "1.5"], "argument --loss: must be a probability in [0, 1], got '1.5'"),
         (["--latency", "-1"], "argument --latency: must be >= 0, got '-1'"),
+        # No number of nanoseconds (before: 'error: cannot convert float infinity to integer'
+        # once the bus was open).
+        (["--max-s", "1e308"], "argument --max-s: must be in (0, 1000000000], got '1e308'"),
         # Before any case is built (it was an error line after "N cases, target sim").
         (
             ["--controller", "nosuch"],

@@ -32,12 +32,12 @@ PLANT_BAD = {
     "--driver-pressure-bar": ("-5", "must be in (0, 250], got '-5'"),
     "--ramp-s": ("-1", "must be >= 0, got '-1'"),
     "--stops": ("0", "must be at least 1, got '0'"),
-    "--pause-s": ("-1", "must be >= 0, got '-1'"),
-    "--max-stop-s": ("0", "must be positive, got '0'"),
+    "--pause-s": ("-1", "must be in [0, 1000000000], got '-1'"),
+    "--max-stop-s": ("0", "must be in (0, 1000000000], got '0'"),
     "--wheel-speed-period-ms": ("25", "must be in [1, 20], got '25'"),
     "--command-timeout-factor": ("0", "must be at least 1, got '0'"),
-    "--wait-ecu-s": ("-1", "must be >= 0, got '-1'"),
-    "--timeout-s": ("0", "must be positive, got '0'"),
+    "--wait-ecu-s": ("-1", "must be in [0, 1000000000], got '-1'"),
+    "--timeout-s": ("0", "must be in (0, 1000000000], got '0'"),
 }
 ECU_BAD = {
     "--kappa": ("-1", "must be >= 0, got '-1'"),
@@ -48,12 +48,12 @@ ECU_BAD = {
     "--ti-s": ("0", "must be positive, got '0'"),
     "--td-s": ("0", "must be positive, got '0'"),
     "--loop-gain-s": ("0", "must be positive, got '0'"),
-    "--period-ms": ("0", "must be in (0, 1000000), got '0'"),
-    "--phase-ms": ("-1", "must be >= 0, got '-1'"),
+    "--period-ms": ("0", "must be in [0.001, 1000000), got '0'"),
+    "--phase-ms": ("-1", "must be in [0, 1000000), got '-1'"),
     "--wheel-speed-period-ms": ("25", "must be in [1, 20], got '25'"),
     "--timeout-factor": ("0", "must be at least 1, got '0'"),
     "--recovery-frames": ("0", "must be at least 1, got '0'"),
-    "--duration-s": ("0", "must be positive, got '0'"),
+    "--duration-s": ("0", "must be in (0, 1000000000], got '0'"),
     "--poll-window-us": ("2e6", "must be in [0, 1000000], got '2e6'"),
 }
 CLIS = {
@@ -64,6 +64,20 @@ CLIS = {
 MORE_BAD = [
     ("brake-ecu", "--mu0", "nan", "expected a finite number, got 'nan'"),
     ("brake-ecu", "--lambda0", "0", "must be in (0, 1), got '0'"),
+    # Finite, but no number of nanoseconds (before: exit 1, 'error: cannot convert float
+    # infinity to integer' after the bus was opened).
+    *[
+        ("brake-plant", flag, "1e308", "must be in [0, 1000000000], got '1e308'")
+        for flag in ("--pause-s", "--wait-ecu-s")
+    ],
+    *[
+        ("brake-plant", flag, "1e308", "must be in (0, 1000000000], got '1e308'")
+        for flag in ("--max-stop-s", "--timeout-s")
+    ],
+    ("brake-ecu", "--duration-s", "1e308", "must be in (0, 1000000000], got '1e308'"),
+    ("brake-ecu", "--phase-ms", "1e308", "must be in [0, 1000000), got '1e308'"),
+    # 0 ns after rounding (before: exit 1, 'error: period_ns must be positive').
+    ("brake-ecu", "--period-ms", "1e-320", "must be in [0.001, 1000000), got '1e-320'"),
 ]
 CASES = [
     (prog, flag, value, message)
