@@ -11,6 +11,7 @@ what is their own; :mod:`tools.common.runs` builds the nodes and the bus of a st
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,6 +30,7 @@ from tools.common.presets import (
     DEFAULT_KAPPA,
     DEFAULT_LAMBDA0,
     NO_MISMATCH,
+    PLANT_STEP_S,
     ROADS,
     TYRES,
     V0_KMH,
@@ -75,13 +77,16 @@ class Stop:
         (the jitter suite's bus target), so nothing is claimed about it.
     tau_s
         The actuator's time constant [s] (:data:`tools.common.presets.ACTUATOR_TAU`: ``fast``
-        0.03 s, the default: a production hydraulic unit; ``table2`` 0.3 s as printed).
+        0.03 s, the default: a production hydraulic unit; ``table2`` 0.3 s as printed); finite
+        and at least the plant's integration step :data:`tools.common.presets.PLANT_STEP_S`
+        (RK4 on the lag is unstable for a step above 2.8 τ).
     friction
         A slip controller's friction knowledge: ``nominal`` (the start road's μ0, the paper's
         assumption) or ``estimated`` (from the measured deceleration); None with no controller.
     lambda0, kappa
-        The ECU's slip optimum λ0 (also the plant's tyre, every surface) and the slip
-        dynamics' κ [1/s] (slip controllers only).
+        The ECU's slip optimum λ0 (also the plant's tyre, every surface; in (0, 1), as
+        ``brake-ecu --lambda0``) and the slip dynamics' κ [1/s] (slip controllers only; finite,
+        >= 0, as ``--kappa``).
     options
         Further options of the controller (``slip_model``, ``structure``, ``anti_windup``);
         not μ0, λ0, κ or friction, which are the fields above.
@@ -132,8 +137,15 @@ class Stop:
             raise ValueError(f"unknown road {self.road!r}; known: {', '.join(ROADS)}")
         if not 4.0 < self.speed_kmh <= 250.0:
             raise ValueError(f"speed_kmh must be in (4, 250], got {self.speed_kmh}")
-        if not self.tau_s > 0.0:
-            raise ValueError(f"tau_s must be positive, got {self.tau_s}")
+        if not PLANT_STEP_S <= self.tau_s < math.inf:
+            raise ValueError(
+                f"tau_s must be a finite number >= the plant's step {PLANT_STEP_S:g} s, "
+                f"got {self.tau_s}"
+            )
+        if not 0.0 < self.lambda0 < 1.0:
+            raise ValueError(f"lambda0 must be in (0, 1), got {self.lambda0}")
+        if not 0.0 <= self.kappa < math.inf:
+            raise ValueError(f"kappa must be a finite number >= 0, got {self.kappa}")
         if self.controller is None:
             if self.friction is not None:
                 raise ValueError("friction is the ECU's: None when the controller is not ours")

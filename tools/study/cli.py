@@ -220,7 +220,7 @@ def study(args: argparse.Namespace) -> int:
             dataclasses.replace(spec, stop=dataclasses.replace(spec.stop, secoc=True))
             for spec in specs
         ]
-    seed = int(args.seed if args.seed is not None else config.get("seed", 1))
+    seed = args.seed if args.seed is not None else matrix.config_seed(config)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     out = make_output_dir(args.out, "logs")
     print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)

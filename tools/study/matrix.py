@@ -24,6 +24,7 @@ t = 0, above the ECU's 120 bar torque cap) the conventional cap never binds.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -113,11 +114,29 @@ def config_names(config: Mapping[str, Any], key: str, known: Mapping[str, Any]) 
 def _numbers(config: Mapping[str, Any], key: str) -> list[float]:
     values = config[key]
     ok = isinstance(values, list) and all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0 for v in values
+        isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < math.inf for v in values
     )
     if not ok:
-        raise ConfigError(f"{key}: expected a list of positive numbers")
+        raise ConfigError(f"{key}: expected a list of finite positive numbers")
     return [float(v) for v in values]
+
+
+#: The config's lists of numbers, by the :class:`Stop` field each value goes to.
+_NUMBER_FIELDS = {
+    "tau_s": "tau_s",
+    "sensitivity_tau_s": "tau_s",
+    "lambda0": "lambda0",
+    "kappa": "kappa",
+}
+
+
+def config_seed(config: Mapping[str, Any]) -> int:
+    """``config["seed"]`` (default 1): an integer, never a float truncated, a boolean or a
+    string (else :class:`ConfigError`)."""
+    seed = config.get("seed", 1)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ConfigError(f"seed: expected an integer, got {seed!r}")
+    return seed
 
 
 def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
@@ -132,6 +151,13 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
     authority = cfg["hydraulics_authority"]
     if authority not in AUTHORITIES:
         raise ConfigError(f"hydraulics_authority: expected one of {', '.join(AUTHORITIES)}")
+    # Every number of the file in its stop field's range, also one no run uses (Stop's checks).
+    for key, stop_field in _NUMBER_FIELDS.items():
+        for value in _numbers(cfg, key):
+            try:
+                Stop(**{stop_field: value})
+            except ValueError as exc:
+                raise ConfigError(f"{key}: {exc}") from None
     specs: dict[str, RunSpec] = {}
 
     def add(

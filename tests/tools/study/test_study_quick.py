@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -84,6 +85,40 @@ def test_user_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     out = tmp_path / "rt"
     assert study.main(["--realtime", "-i", "virtual", "-c", "x", "--out", str(out)]) == 1
     assert "does not cross processes" in capsys.readouterr().err
+    assert not out.exists()
+
+
+#: A config file's hostile values and the one line each is refused with, before any run.
+#: Before: a list seed was a TypeError traceback; a NaN or text seed an error naming no key
+#: ('cannot convert float NaN to integer'); a float or boolean seed was truncated in silence;
+#: tau_s Infinity and 1e-320 failed inside the runs, after the output directory was made
+#: ('time_constant_s must be finite', 'no brake torque in the trace'); lambda0 5 or Infinity
+#: ran 336 runs on a tyre with its optimum outside (0, 1) (--quick: ignored in silence).
+BAD_CONFIG_VALUES = [
+    ({"seed": [1]}, "seed: expected an integer, got [1]"),
+    ({"seed": math.nan}, "seed: expected an integer, got nan"),
+    ({"seed": "abc"}, "seed: expected an integer, got 'abc'"),
+    ({"seed": 1e300}, "seed: expected an integer, got 1e+300"),
+    ({"seed": True}, "seed: expected an integer, got True"),
+    ({"tau_s": [math.inf]}, "tau_s: expected a list of finite positive numbers"),
+    ({"lambda0": [math.inf]}, "lambda0: expected a list of finite positive numbers"),
+    (
+        {"tau_s": [1e-320]},
+        "tau_s: tau_s must be a finite number >= the plant's step 0.001 s, got 1e-320",
+    ),
+    ({"lambda0": [5]}, "lambda0: lambda0 must be in (0, 1), got 5.0"),  # no --quick run uses it
+]
+
+
+@pytest.mark.parametrize(("config", "message"), BAD_CONFIG_VALUES)
+def test_a_bad_config_value_is_one_line_naming_it_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], config: dict[str, object], message: str
+) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(config), encoding="utf-8")  # NaN, Infinity: Python's JSON
+    out = tmp_path / "o"
+    assert study.main(["--quick", "--config", str(path), "--out", str(out)]) == 1
+    assert capsys.readouterr().err == f"brake-study: error: {message}\n"
     assert not out.exists()
 
 
