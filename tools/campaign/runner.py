@@ -311,6 +311,7 @@ def run_bus(
     args: Any,
     stop: Any,
     progress: Progress | None = None,
+    on_row: Callable[[list[Row]], object] | None = None,
 ) -> list[Row]:
     """Run ``cases`` one after the other against an ECU on a real bus, on the wall clock.
 
@@ -321,7 +322,8 @@ def run_bus(
     ``WHEEL_SPEED`` period; background load is not injected on a real bus. ``args.log``
     (a path template) logs each case to :func:`tools.campaign.cases.case_log_path`.
     ``args.secoc_key``: SecOC with that key file, one freshness state for the whole campaign
-    (the ECU's runs on across cases), persisted as ``brake-plant`` does.
+    (the ECU's runs on across cases), persisted as ``brake-plant`` does. ``on_row`` is given
+    the rows so far after each case (the caller saves them).
     """
     from dbc.codec import Codec
     from plant.node import TraceSample
@@ -372,6 +374,8 @@ def run_bus(
                 log_unwritten=stats.log_unwritten,
             )
             rows.append(evaluate(case, rec, criteria))
+            if on_row is not None:
+                on_row(rows)
             if progress is not None:
                 progress(i + 1, len(cases))
             if stats.stop_reason == BUS_GONE:

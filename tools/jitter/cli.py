@@ -65,9 +65,9 @@ from tools.common.cli_args import (
 )
 from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
-from tools.common.records import Absent, write_json
+from tools.common.records import Absent
 from tools.common.stop import BUS_PREFIX, Stop
-from tools.jitter.records import JitterResults
+from tools.jitter.output import ResultsFile
 from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
 from vbus.log import check_log_path, check_output_dir, check_output_file
 from vbus.secoc_store import add_secoc_key_argument
@@ -439,9 +439,14 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
     print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
     progress = Progress("cases", "brake-jitter: ")
     lost: str | None = None
+    results = None
+    if args.out:
+        results = ResultsFile(Path(args.out), args.target, args.seed, criteria, len(cases))
     if args.target == "bus":
         bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks there
-        rows = jitter_campaign.run_bus(bus_cases, criteria, args, stop, progress)
+        # Seconds of wall clock per case: each finished one is saved at once.
+        on_row = None if results is None else results.save_running
+        rows = jitter_campaign.run_bus(bus_cases, criteria, args, stop, progress, on_row)
         lost = jitter_campaign.report_bus_faults(rows, args.log)
     elif args.dask:
         rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log, stop)
@@ -467,20 +472,9 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
     if args.log is not None and rows:
         first = case_log_path(args.log, 0, cases[0])
         print(f"brake-jitter: {len(rows)} log file(s), the first {first}", file=sys.stderr)
-    if args.out:
+    if results is not None:
         out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        doc = JitterResults(
-            target=args.target,
-            seed=args.seed,
-            criteria=criteria,
-            # A reader of the file alone must see that cases are missing, and why.
-            cases_requested=len(cases),
-            cases_run=len(rows),
-            stopped_by=(stop.signal_name or "request") if stop.requested else lost,
-            cases=list(rows),
-        )
-        write_json(out / "results.json", doc)
+        results.write(rows, (stop.signal_name or "request") if stop.requested else lost)
         if not args.no_figure and not attacked and pass_map(jitter_rows, out / "passmap.png"):
             print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
     # A stop is exit 1 even when it came after the last case: the campaign was interrupted.

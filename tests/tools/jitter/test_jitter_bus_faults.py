@@ -10,6 +10,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -20,6 +23,7 @@ from tools.campaign.cases import case_log_path, run_sim
 from tools.campaign.criteria import evaluate, load_criteria
 from tools.campaign.records import WallStats
 from tools.jitter import cli as jitter
+from tools.jitter.records import RUNNING
 from vbus.wall import BUS_GONE
 
 SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
@@ -99,3 +103,30 @@ def test_a_bus_that_is_gone_ends_the_campaign_with_the_reason(
     assert row["wall"]["stop_detail"].startswith("every receive failed for 2.0 s")
     (line,) = _errors(err)
     assert line.startswith("brake-jitter: error: bus gone: every receive failed for 2.0 s")
+
+
+def test_a_bus_campaign_killed_mid_run_leaves_every_finished_case(tmp_path: Path) -> None:
+    # Before: results.json was written once, after the last case: a SIGKILL (the OOM killer, a
+    # closed laptop lid's power cut) at any point of a campaign of hours lost every row.
+    out = tmp_path / "out"
+    speeds = ",".join(str(v) for v in range(40, 140, 10))  # 10 cases of --max-s 0.5 s each
+    argv = [*SMALL[:2], "--speeds", speeds, *SMALL[4:], *BUS, "--max-s", "0.5"]
+    child = subprocess.Popen(
+        [sys.executable, "-m", "tools.jitter", *argv, "-c", "jitter-kill", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=Path(__file__).resolve().parents[3],
+    )
+    results = out / "results.json"
+    try:
+        deadline = time.monotonic() + 120
+        while not results.exists() and child.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        child.kill()
+    finally:
+        child.wait(timeout=30)
+    doc = json.loads(results.read_text(encoding="utf-8"))  # whole: replaced atomically
+    assert doc["cases_requested"] == 10
+    assert 1 <= doc["cases_run"] == len(doc["cases"]) < 10
+    assert doc["stopped_by"] == RUNNING
+    assert doc["cases"][0]["key"] == "bus_dry_40kmh_T10_J0"

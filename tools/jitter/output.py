@@ -1,0 +1,66 @@
+"""``brake-jitter --out DIR``'s ``results.json``: written whole (atomically) at the end of the
+campaign and, on the bus target, after every case, so that a campaign killed at any moment
+(SIGKILL, the OOM killer, a power cut after the rename) leaves every case it finished."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from tools.campaign.criteria import Criteria
+from tools.campaign.records import AttackRow, JitterRow
+from tools.common.records import write_json
+from tools.jitter.records import RUNNING, JitterResults
+
+Row = JitterRow | AttackRow
+
+
+class ResultsFile:
+    """``DIR/results.json`` of one campaign (its settings fixed, its rows given each time).
+
+    Parameters
+    ----------
+    out
+        The ``--out`` directory (made when first written).
+    target, seed, criteria, cases_requested
+        :class:`tools.jitter.records.JitterResults`'s fields of the campaign.
+    """
+
+    def __init__(
+        self, out: Path, target: str, seed: int, criteria: Criteria, cases_requested: int
+    ) -> None:
+        self.path = out / "results.json"
+        self._fields = (target, seed, criteria, cases_requested)
+        self._warned = False
+
+    def write(self, rows: Sequence[Row], stopped_by: str | None) -> None:
+        """Replace the file with ``rows`` and ``stopped_by`` (``OSError`` if it cannot be)."""
+        target, seed, criteria, requested = self._fields
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        doc = JitterResults(
+            target=target,
+            seed=seed,
+            criteria=criteria,
+            # A reader of the file alone must see that cases are missing, and why.
+            cases_requested=requested,
+            cases_run=len(rows),
+            stopped_by=stopped_by,
+            cases=list(rows),
+        )
+        write_json(self.path, doc)
+
+    def save_running(self, rows: Sequence[Row]) -> None:
+        """The file after a finished case, ``stopped_by`` :data:`RUNNING`. A save that fails
+        (a full disk) is one warning and the campaign goes on: the final write is tried anyway
+        and its failure is the error."""
+        try:
+            self.write(rows, RUNNING)
+        except OSError as exc:
+            if not self._warned:
+                self._warned = True
+                print(
+                    f"brake-jitter: warning: {self.path}: cannot save the finished cases "
+                    f"({exc.strerror or exc}); trying again after the next one",
+                    file=sys.stderr,
+                )
