@@ -27,9 +27,11 @@ import can
 
 from vbus.busconfig import BusConfigError, open_bus, resolve_bus_settings
 from vbus.clock import MonotonicClock, monotonic_s
+from vbus.errors import VbusError
 from vbus.log import check_log_path, check_output_file
 from vbus.node import Node
 from vbus.scheduling import ProcessScheduling, apply_scheduling, cpu_list, rt_priority
+from vbus.secoc_store import state_path
 from vbus.wall import BUS_GONE, WallRunner, WallStats
 
 log = logging.getLogger(__name__)
@@ -389,18 +391,64 @@ def warn_in_process_bus(args: argparse.Namespace, prog: str) -> None:
         )
 
 
+#: The input-file options an output must not overwrite: (flag, ``args`` dest).
+INPUT_FILE_OPTIONS = (
+    ("--secoc-key", "secoc_key"),
+    ("--dbc", "dbc"),
+    ("--bus-config", "bus_config"),
+)
+
+
 def check_output_paths(args: argparse.Namespace, *files: str) -> None:
-    """Before anything runs: ``--log`` has a supported suffix and every output's directory
-    exists writable (``files``: the dests of further output-file options, e.g. ``results``).
+    """Before anything runs: ``--log`` has a supported suffix, every output's directory
+    exists writable (``files``: the dests of further output-file options, e.g. ``results``),
+    and no output is the file of another output, of an input (:data:`INPUT_FILE_OPTIONS`) or
+    the SecOC key's freshness state and locks: writing it would destroy that file (``--results
+    KEY`` replaced the key with the results) or the other output (``--results`` the log).
 
     Raises
     ------
     vbus.errors.VbusError
-        ``"--results /nonexistent/x.json: directory does not exist"`` and the like.
+        ``"--results /nonexistent/x.json: directory does not exist"``, ``"--results k.key: the
+        same file as --secoc-key k.key, which it would overwrite"`` and the like.
     """
+    outputs: list[tuple[str, str]] = []
     if args.log is not None:
         check_log_path(args.log, "--log")
+        outputs.append(("--log", os.fspath(args.log)))
     for dest in files:
         value = getattr(args, dest)
         if value is not None:
             check_output_file(value, "--" + dest.replace("_", "-"))
+            outputs.append(("--" + dest.replace("_", "-"), os.fspath(value)))
+    inputs = [
+        (flag, os.fspath(path))
+        for flag, dest in INPUT_FILE_OPTIONS
+        if (path := getattr(args, dest, None)) is not None
+    ]
+    key = getattr(args, "secoc_key", None)
+    state = None if key is None else os.path.realpath(state_path(key))
+    for index, (flag, path) in enumerate(outputs):
+        for other_flag, other in outputs[:index] + inputs:
+            if _same_file(path, other):
+                raise VbusError(
+                    f"{flag} {path}: the same file as {other_flag} {other}, which it would "
+                    "overwrite"
+                )
+        real = os.path.realpath(path)
+        if state is not None and (real == state or real.startswith(state + ".")):
+            raise VbusError(
+                f"{flag} {path}: the freshness state of --secoc-key {key} (or one of its "
+                "locks), which it would overwrite"
+            )
+
+
+def _same_file(a: str, b: str) -> bool:
+    """Whether paths ``a`` and ``b`` name one file: the same path once symlinks are resolved,
+    or (both existing) the same inode, a hard link."""
+    try:
+        if os.path.samefile(a, b):
+            return True
+    except OSError:
+        pass  # one of them does not exist (yet)
+    return os.path.realpath(a) == os.path.realpath(b)
