@@ -396,6 +396,7 @@ INPUT_FILE_OPTIONS = (
     ("--secoc-key", "secoc_key"),
     ("--dbc", "dbc"),
     ("--bus-config", "bus_config"),
+    ("--criteria", "criteria"),
 )
 
 
@@ -421,6 +422,19 @@ def check_output_paths(args: argparse.Namespace, *files: str) -> None:
         if value is not None:
             check_output_file(value, "--" + dest.replace("_", "-"))
             outputs.append(("--" + dest.replace("_", "-"), os.fspath(value)))
+    check_no_overwrite(args, outputs)
+
+
+def check_no_overwrite(args: argparse.Namespace, outputs: list[tuple[str, str]]) -> None:
+    """No output of ``outputs`` ((flag, path), in order) is the file of an earlier one, of an
+    input (:data:`INPUT_FILE_OPTIONS` in ``args``) or the SecOC key's freshness state and
+    locks (:func:`check_output_paths`).
+
+    Raises
+    ------
+    vbus.errors.VbusError
+        Naming the output and the file it would overwrite.
+    """
     inputs = [
         (flag, os.fspath(path))
         for flag, dest in INPUT_FILE_OPTIONS

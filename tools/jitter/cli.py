@@ -68,7 +68,7 @@ from tools.common.progress import Progress
 from tools.common.records import Absent
 from tools.common.stop import BUS_PREFIX, Stop
 from tools.jitter.output import ResultsFile
-from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
+from vbus.cli_common import StopRequest, add_bus_arguments, check_no_overwrite, run_cli
 from vbus.log import check_log_path, check_output_dir, check_output_file
 from vbus.secoc_store import add_secoc_key_argument
 
@@ -436,6 +436,8 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             # A name in the way (a directory results.json) would fail only after the last case.
             for name in ("results.json", "passmap.png"):
                 check_output_file(Path(args.out) / name, "--out")
+        files = [("--out", str(Path(args.out) / n)) for n in ("results.json", "passmap.png")]
+        check_no_overwrite(args, files)  # e.g. --criteria DIR/results.json
     print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
     progress = Progress("cases", "brake-jitter: ")
     lost: str | None = None

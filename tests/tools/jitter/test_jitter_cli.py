@@ -152,6 +152,24 @@ def test_a_directory_in_the_way_of_an_output_file_fails_before_the_first_case(
     )
 
 
+def test_an_output_that_is_the_criteria_file_fails_before_the_first_case(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: every case ran, then results.json replaced the user's criteria file.
+    out = tmp_path / "out"
+    out.mkdir()
+    criteria = out / "results.json"
+    criteria.write_text('{"max_lock_s": 0.1}\n', encoding="utf-8")
+    assert jitter.main([*SMALL, "--criteria", str(criteria), "--out", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""  # no case ran: no table
+    assert captured.err.strip().splitlines()[-1] == (
+        f"brake-jitter: error: --out {criteria}: the same file as --criteria {criteria}, "
+        "which it would overwrite"
+    )
+    assert criteria.read_text(encoding="utf-8") == '{"max_lock_s": 0.1}\n'
+
+
 def test_the_criteria_limit_on_a_mu_jump_lies_between_the_two_surfaces() -> None:
     # The ice starts halfway through the dry closed-form stop, so the split limit is that half
     # plus the icy stop from the speed left there: above the all-dry, below the all-icy stop.
