@@ -154,8 +154,9 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
     # Every number of the file in its stop field's range, also one no run uses (Stop's checks).
     for key, stop_field in _NUMBER_FIELDS.items():
         for value in _numbers(cfg, key):
+            probe: dict[str, Any] = {stop_field: value}
             try:
-                Stop(**{stop_field: value})
+                Stop(**probe)
             except ValueError as exc:
                 raise ConfigError(f"{key}: {exc}") from None
     specs: dict[str, RunSpec] = {}
