@@ -397,6 +397,7 @@ INPUT_FILE_OPTIONS = (
     ("--dbc", "dbc"),
     ("--bus-config", "bus_config"),
     ("--criteria", "criteria"),
+    ("--config", "config"),
 )
 
 

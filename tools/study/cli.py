@@ -22,7 +22,7 @@ from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign.records import AttackRow
 from tools.campaign.runner import run_local
 from tools.common.cli_args import positive_int
-from tools.common.output import make_output_dir, write_text_atomic
+from tools.common.output import OUTPUT_FILES, make_output_dir, write_text_atomic
 from tools.common.progress import Progress
 from tools.common.records import write_json
 from tools.common.versions import versions
@@ -44,7 +44,7 @@ from tools.study.records import (
     StudyRun,
 )
 from tools.study.rows import FigureTrace, execute, mechanism
-from vbus.cli_common import add_bus_flags
+from vbus.cli_common import add_bus_flags, check_no_overwrite
 from vbus.errors import VbusError
 from vbus.log import check_output_dir
 from vbus.secoc_store import add_secoc_key_argument
@@ -284,6 +284,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _error(conflict)
     try:
         check_output_dir(args.out, "--out")
+        # e.g. --config out/results.json: the results would replace it after the last run.
+        check_no_overwrite(args, [("--out", str(Path(args.out) / n)) for n in OUTPUT_FILES])
     except VbusError as exc:
         return _error(exc)
     if args.realtime:

@@ -122,6 +122,23 @@ def test_a_bad_config_value_is_one_line_naming_it_before_any_run(
     assert not out.exists()
 
 
+def test_a_config_file_where_the_results_go_is_one_line_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: the study ran and its results.json replaced the config file it was run from.
+    out = tmp_path / "o"
+    out.mkdir()
+    config = out / "results.json"
+    config.write_text('{"roads": ["dry"]}\n', encoding="utf-8")
+    assert study.main(["--quick", "--config", str(config), "--out", str(out)]) == 1
+    assert capsys.readouterr().err == (
+        f"brake-study: error: --out {config}: the same file as --config {config}, which it "
+        "would overwrite\n"
+    )
+    assert config.read_text(encoding="utf-8") == '{"roads": ["dry"]}\n'
+    assert sorted(p.name for p in out.iterdir()) == ["results.json"]
+
+
 def test_an_output_directory_that_cannot_be_made_is_one_line_before_any_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
