@@ -306,6 +306,9 @@ class RunRecord:
     ecu_final_state: str | Absent = ABSENT
     #: Bus target: the wall-clock runner's tick statistics.
     wall: WallStats | Absent = ABSENT
+    #: Bus target: the commands the plant took, and refused by reason.
+    commands_accepted: int | Absent = ABSENT
+    commands_rejected: dict[str, int] | Absent = ABSENT
 
 
 def plant_config(case: Case) -> PlantConfig:

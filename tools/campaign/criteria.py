@@ -198,6 +198,8 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
         # Evidence that the ECU answered at all: statuses reached the injector, commands the plant.
         status_frames=len(status),
         commands_received=rec.injector.recording.commands,
+        commands_accepted=rec.commands_accepted,
+        commands_rejected=rec.commands_rejected,
         faulted_frames=len(faulted),
         ecu_rejected_internal=rec.ecu_rejected,
         fault_entry_s=fault_entry_s,

@@ -88,6 +88,11 @@ class JitterMetrics(Record):
     max_rejected_reported: int  #: largest RejectedFrames on ECU_STATUS [frames]
     status_frames: int  #: ECU_STATUS frames that reached the plant side
     commands_received: int  #: BRAKE_PRESSURE_CMD frames the plant received
+    #: bus target: the received commands our plant took (absent: simulated target)
+    commands_accepted: int | Absent = ABSENT
+    #: bus target: the received commands our plant refused, by reason (crc, length, range,
+    #: repeated, counter, auth): an ECU whose commands were all refused never braked the wheel
+    commands_rejected: dict[str, int] | Absent = ABSENT
     faulted_frames: int  #: input frames the content fault hit
     #: frames our ECU rejected, by its own count (null: an ECU on a bus)
     ecu_rejected_internal: int | None

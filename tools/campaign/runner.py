@@ -21,7 +21,7 @@ import queue
 import signal
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 from tools.campaign.attacks import AttackCase, run_attack_case
 from tools.campaign.cases import Case, case_log_path, run_sim
@@ -363,6 +363,8 @@ def run_bus(
             stats = runner.run()
             rec = record(plant, injector, samples)
             rec.dropped_inputs = impair.dropped
+            rec.commands_accepted = plant.commands_accepted
+            rec.commands_rejected = dict(plant.rejected)
             rec.wall = WallStats(
                 ticks=stats.ticks,
                 late_ticks=stats.late_ticks,
@@ -391,7 +393,8 @@ def report_bus_faults(rows: Sequence[Row], log_template: str | None) -> str | No
     """The runs of :func:`run_bus` that were not whole measurements, as brake-ecu and
     brake-plant report them: one ``error:`` line for a bus that is gone (it ended the campaign:
     returns :data:`vbus.wall.BUS_GONE`, the ``stopped_by`` of the results) and one for the
-    cases whose ``--log`` failed (the runs went on; None returned)."""
+    cases whose ``--log`` failed (the runs went on; None returned); a warning for the cases in
+    which the plant took none of the ECU's commands."""
     walls = [
         (r.case.key, r.wall)
         for r in rows
@@ -406,11 +409,35 @@ def report_bus_faults(rows: Sequence[Row], log_template: str | None) -> str | No
             f"({lost_records} records not written), the first {key}: {first.log_error}",
             file=sys.stderr,
         )
+    _report_refused_commands(rows)
     gone = next((wall for _, wall in walls if wall.stop_reason == BUS_GONE), None)
     if gone is None:
         return None
     print(f"brake-jitter: error: {BUS_GONE}: {gone.stop_detail}", file=sys.stderr)
     return BUS_GONE
+
+
+def _report_refused_commands(rows: Sequence[Row]) -> None:
+    """One warning for the bus cases whose ECU sent commands of which the plant took none:
+    their verdicts judge the driver braking alone, not that ECU's control (a DBC or SecOC
+    key that does not fit, a counter that never runs)."""
+    refused = [
+        r
+        for r in rows
+        if isinstance(r, JitterRow)
+        and r.metrics.commands_received > 0
+        and r.metrics.commands_accepted == 0
+    ]
+    if not refused:
+        return
+    first = refused[0].metrics
+    reasons = {k: n for k, n in sorted(cast(dict[str, int], first.commands_rejected).items()) if n}
+    print(
+        f"brake-jitter: warning: {len(refused)} case(s) in which the plant took none of the "
+        f"ECU's commands, the first {refused[0].case.key}: {first.commands_received} received, "
+        f"rejected {reasons}; do the ECU's frames fit the DBC (and the SecOC key)?",
+        file=sys.stderr,
+    )
 
 
 def _finished(injector: Any) -> Callable[[], bool]:

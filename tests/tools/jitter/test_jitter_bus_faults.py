@@ -12,12 +12,15 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
+import can
 import pytest
 
 import vbus.cli_common
+from dbc.codec import Codec
 from tests.helpers.buses import GoneAfter
 from tools.campaign.cases import case_log_path, run_sim
 from tools.campaign.criteria import evaluate, load_criteria
@@ -130,3 +133,45 @@ def test_a_bus_campaign_killed_mid_run_leaves_every_finished_case(tmp_path: Path
     assert 1 <= doc["cases_run"] == len(doc["cases"]) < 10
     assert doc["stopped_by"] == RUNNING
     assert doc["cases"][0]["key"] == "bus_dry_40kmh_T10_J0"
+
+
+def test_an_ecu_whose_commands_the_plant_refuses_is_named_not_judged_as_braking(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A DUT that answers every WHEEL_SPEED period with a BRAKE_PRESSURE_CMD whose CRC does not
+    # fit (another DBC, another data id). Before: the row said commands_received N and failed
+    # no_lock, as if that ECU's control had locked the wheel; nothing said the plant had
+    # refused every command.
+    codec = Codec()
+    good = codec.encode(
+        "BRAKE_PRESSURE_CMD", {"PressureCmd": 10.0, "AbsActive": 1, "PressureCmdInvalid": 0}, 0
+    )
+    bad = bytearray(good.data)
+    bad[0] ^= 0xFF  # the E2E CRC byte
+    done = threading.Event()
+
+    def dut() -> None:
+        with can.Bus(interface="virtual", channel="jitter-refused") as bus:
+            while not done.wait(0.01):
+                bus.send(can.Message(arbitration_id=good.arbitration_id, data=bytes(bad),
+                                     is_extended_id=False))  # fmt: skip
+
+    sender = threading.Thread(target=dut, daemon=True)
+    sender.start()
+    out = tmp_path / "out"
+    try:
+        rc = jitter.main([*SMALL, *BUS, "-c", "jitter-refused", "--out", str(out)])
+    finally:
+        done.set()
+        sender.join(timeout=10)
+    err = capsys.readouterr().err
+    assert rc == 1
+    (row,) = json.loads((out / "results.json").read_text(encoding="utf-8"))["cases"]
+    metrics = row["metrics"]
+    assert metrics["commands_received"] > 0 and metrics["commands_accepted"] == 0
+    assert metrics["commands_rejected"]["crc"] == metrics["commands_received"]
+    (warning,) = [line for line in err.splitlines() if "took none" in line]
+    assert warning.startswith(
+        "brake-jitter: warning: 1 case(s) in which the plant took none of the ECU's commands, "
+        f"the first {row['key']}: {metrics['commands_received']} received, rejected {{'crc': "
+    )
