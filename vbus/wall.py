@@ -118,7 +118,9 @@ A log that fails
     the records it lost are counted in ``WallStats.log_unwritten``: those its last successful
     flush had not pushed to the operating system, and every one after. The command-line tools
     then end with an ``error:`` line and exit code 1 (:func:`vbus.cli_common.log_failed_exit`):
-    the run went on, its log is incomplete.
+    the run went on, its log is incomplete. So does a log file deleted (or replaced, or its
+    directory deleted) during the run, found at the next flush or at the end (:data:`LOG_GONE`):
+    whatever was written to it is in a file nobody can open.
 
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
@@ -129,6 +131,7 @@ Preparation (optional node method)
 
 from __future__ import annotations
 
+import errno
 import gc
 import logging
 import os
@@ -343,6 +346,21 @@ _NEVER_NS = 1 << 62
 INTERFACE_RETRY_NS = 1_000_000
 
 
+#: ``WallStats.log_error`` of a log whose file was deleted (or replaced) during the run.
+LOG_GONE = "the log file was deleted or replaced during the run"
+
+
+def _file_identity(path: str | os.PathLike[str] | None) -> tuple[int, int] | None:
+    """(device, inode) of the file at ``path``; None if there is none."""
+    if path is None:
+        return None
+    try:
+        status = os.stat(path)
+    except OSError:
+        return None
+    return status.st_dev, status.st_ino
+
+
 def _stamp_of(msg: can.Message) -> float:
     return float(msg.timestamp)
 
@@ -429,6 +447,9 @@ class WallRunner:
         self._last_node_deadline_ns = 0
         self._counted_stale_ns: int | None = None
         self._writer: TimeOrderedLog | _FailedLog | None = None
+        # (device, inode) of the log file once opened: a path that names another one (or none)
+        # at a flush means the file was deleted or replaced under the run.
+        self._log_identity: tuple[int, int] | None = None
         self._flush_due_ns = _NEVER_NS
         self.stats = WallStats(late_threshold_ns=late_threshold_ns)
         # Receiving: the bus's own recv while it works; _recv_probing while receives fail, to
@@ -485,6 +506,7 @@ class WallRunner:
         if self._log_path is not None:
             self._writer = TimeOrderedLog(can.Logger(self._log_path), horizon_s=LOG_HORIZON_S)
             self._flush_due_ns = LOG_FLUSH_PERIOD_NS
+            self._log_identity = _file_identity(self._log_path)
         try:
             self.stats.stop_reason = self._loop()
             self.stats.stop_detail = self._bus_gone
@@ -500,7 +522,15 @@ class WallRunner:
                 except LOG_ERRORS as exc:
                     self._log_failed(exc)
                 self._writer = None
+                if not self.stats.log_error and self._log_gone():
+                    self.stats.log_error = LOG_GONE  # in the last flush period
         return self.stats
+
+    def _log_gone(self) -> bool:
+        """Whether the log's path no longer names the file being written (deleted, its
+        directory deleted, or replaced): what is written goes to a file nobody can open."""
+        identity = self._log_identity
+        return identity is not None and _file_identity(self._log_path) != identity
 
     def _log_failed(self, exc: BaseException) -> None:
         """The log could not be written (``exc``): give it up, count what it does not get, and
@@ -666,6 +696,9 @@ class WallRunner:
             self._writer.flush((now + self._t0_ns + self._offset_ns) / 1e9)
         except LOG_ERRORS as exc:
             self._log_failed(exc)
+            return
+        if self._log_gone():
+            self._log_failed(FileNotFoundError(errno.ENOENT, LOG_GONE))
             return
         self._flush_due_ns = now + LOG_FLUSH_PERIOD_NS
 

@@ -21,7 +21,7 @@ from dbc.frame import Frame
 from tests.vbus.clocked_bus import OFFSET_NS
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
-from vbus.wall import LOG_FLUSH_PERIOD_NS, LOG_HORIZON_S, WallRunner
+from vbus.wall import LOG_FLUSH_PERIOD_NS, LOG_GONE, LOG_HORIZON_S, WallRunner
 
 MS = 1_000_000
 BOUND_NS = round(LOG_HORIZON_S * 1e9) + LOG_FLUSH_PERIOD_NS
@@ -147,3 +147,49 @@ def test_records_flushed_before_the_log_fails_are_not_counted_lost(tmp_path: Pat
     on_disk = len(_on_disk(log_path))
     assert on_disk == swapped[0] > 0  # nothing written after the disk filled, nothing unread
     assert stats.log_unwritten == 100 - on_disk  # every other record counted lost
+
+
+@pytest.mark.parametrize("what", ["file", "directory", "replaced"])
+def test_a_log_deleted_during_the_run_is_a_log_error_not_a_silent_loss(
+    tmp_path: Path, what: str
+) -> None:
+    # Before: the writer went on into the unlinked file, the run ended with log_error "" (the
+    # tools: exit 0, no error line) and no log anywhere.
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    directory = tmp_path / "logs"
+    directory.mkdir()
+    log_path = directory / "run.log"
+
+    def delete_at(ticks: int) -> None:
+        if ticks != 20:
+            return
+        if what == "file":
+            log_path.unlink()
+        elif what == "directory":
+            log_path.unlink()
+            directory.rmdir()
+        else:
+            replacement = directory / "other.log"
+            replacement.write_text("")
+            replacement.replace(log_path)
+
+    node = PingNode(period_ns=10 * MS, on_tick_count=delete_at)
+    bus = QuietBus(clock)
+    runner = WallRunner(node, bus, clock, log_path, max_duration_ns=500 * MS)
+    stats = runner.run()
+    bus.shutdown()
+    assert stats.stop_reason == "max duration" and stats.ticks == 50  # the node ran on
+    assert stats.log_error == f"FileNotFoundError: [Errno 2] {LOG_GONE}"
+    # At least every frame after the deletion; those before are in the unlinked file too.
+    assert stats.log_unwritten >= 50 - 20
+
+
+def test_a_log_deleted_in_the_last_flush_period_is_found_at_the_end(tmp_path: Path) -> None:
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    log_path = tmp_path / "run.log"
+    node = PingNode(period_ns=10 * MS, on_tick_count=lambda n: n == 10 and log_path.unlink())
+    bus = QuietBus(clock)
+    stats = WallRunner(node, bus, clock, log_path, max_duration_ns=100 * MS).run()
+    bus.shutdown()
+    assert stats.log_error  # by the flush after the tick, or else by the end's check
+    assert LOG_GONE in stats.log_error
