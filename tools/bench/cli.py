@@ -38,6 +38,8 @@ from tools.common.netns import netns_unavailable_reason, private_netns
 from tools.common.output import write_text_atomic
 from tools.common.records import RecordError, load, write_json
 from tools.common.versions import versions
+from vbus.errors import VbusError
+from vbus.log import check_output_file
 
 LOG = logging.getLogger(__name__)
 #: The vcan VM script, where ``make test`` looks for it too (``tests/vcan_tier.sh``): beside the
@@ -240,16 +242,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OSError(f"--out {args.out}: cannot create it ({exc.strerror or exc})") from exc
+        page = out / "BENCHMARKS.md"
+        # A name in the way (a directory benchmarks.json) is found now, not after minutes.
+        for path in (out / "benchmarks.json", page):
+            check_output_file(path, "--out")
         doc = run(args)
-    except (OSError, RuntimeError, RecordError, subprocess.CalledProcessError) as exc:
+        write_json(out / "benchmarks.json", doc)
+        previous = page.read_text(encoding="utf-8") if page.is_file() else None
+        write_text_atomic(page, keep_notes(previous, render(doc)))
+    except (OSError, RuntimeError, RecordError, VbusError, subprocess.CalledProcessError) as exc:
         if args.debug:
             raise
         print(f"brake-bench: error: {exc}", file=sys.stderr)
         return 1
-    write_json(out / "benchmarks.json", doc)
-    page = out / "BENCHMARKS.md"
-    previous = page.read_text(encoding="utf-8") if page.is_file() else None
-    write_text_atomic(page, keep_notes(previous, render(doc)))
     print(
         f"brake-bench: wrote {out / 'BENCHMARKS.md'} and {out / 'benchmarks.json'}", file=sys.stderr
     )

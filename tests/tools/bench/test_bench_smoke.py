@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from dbc.codec import Codec
 from tools.bench import cli as bench
 from tools.bench.profiling import OURS, PACKAGES, REST, classify
@@ -33,6 +35,37 @@ def test_bench_writes_markdown_and_json(tmp_path: Path) -> None:
         assert doc["codec"][key]["n"] == 2
     text = (tmp_path / "BENCHMARKS.md").read_text()
     assert "# Benchmarks" in text and "## 3. Frame codec" in text
+
+
+@pytest.mark.parametrize("name", ["benchmarks.json", "BENCHMARKS.md"])
+def test_a_directory_in_the_way_of_an_output_fails_before_any_benchmark(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    # Before: every benchmark ran (minutes), then an IsADirectoryError traceback, nothing written.
+    def must_not_run(args: object) -> object:
+        raise AssertionError("the benchmarks ran")
+
+    monkeypatch.setattr(bench, "run", must_not_run)
+    (tmp_path / name).mkdir()
+    assert bench.main(["--out", str(tmp_path), "--only", "codec"]) == 1
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"brake-bench: error: --out {tmp_path / name}: is a directory"
+    )
+
+
+def test_a_write_that_fails_at_the_end_is_one_error_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: a full disk at the end was an OSError traceback.
+    def full(path: object, record: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(bench, "write_json", full)
+    argv = ["--out", str(tmp_path), "--repeats", "2", "--codec-number", "20", "--only", "codec"]
+    assert bench.main(argv) == 1
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "brake-bench: error: [Errno 28] No space left on device"
+    )
 
 
 def test_stop_rows_have_every_loop_and_ratio() -> None:
