@@ -33,10 +33,13 @@ from tools.bench.secoc import bench_secoc
 from tools.bench.sim import StopCase, bench_stops
 from tools.bench.stats import summary
 from tools.bench.wall import RT_PRIORITY, rt_priority_or_none
-from tools.common.cli_args import positive_float, positive_int
+from tools.common.cli_args import positive_int, positive_seconds
 from tools.common.netns import netns_unavailable_reason, private_netns
+from tools.common.output import write_text_atomic
 from tools.common.records import RecordError, load, write_json
 from tools.common.versions import versions
+from vbus.errors import VbusError
+from vbus.log import check_output_file
 
 LOG = logging.getLogger(__name__)
 #: The vcan VM script, where ``make test`` looks for it too (``tests/vcan_tier.sh``): beside the
@@ -57,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=positive_int, default=5, help="repeats of the timed rows")
     p.add_argument("--wall-repeats", type=positive_int, default=3, help="repeats of rows 4-5")
     p.add_argument(
-        "--wall-span-s", type=positive_float, default=3.0, help="seconds per process, rows 4-5"
+        "--wall-span-s", type=positive_seconds, default=3.0, help="seconds per process, rows 4-5"
     )
     p.add_argument(
         "--rt-priority",
@@ -239,16 +242,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OSError(f"--out {args.out}: cannot create it ({exc.strerror or exc})") from exc
+        page = out / "BENCHMARKS.md"
+        # A name in the way (a directory benchmarks.json) is found now, not after minutes.
+        for path in (out / "benchmarks.json", page):
+            check_output_file(path, "--out")
         doc = run(args)
-    except (OSError, RuntimeError, RecordError, subprocess.CalledProcessError) as exc:
+        write_json(out / "benchmarks.json", doc)
+        previous = page.read_text(encoding="utf-8") if page.is_file() else None
+        write_text_atomic(page, keep_notes(previous, render(doc)))
+    except (OSError, RuntimeError, RecordError, VbusError, subprocess.CalledProcessError) as exc:
         if args.debug:
             raise
         print(f"brake-bench: error: {exc}", file=sys.stderr)
         return 1
-    write_json(out / "benchmarks.json", doc)
-    page = out / "BENCHMARKS.md"
-    previous = page.read_text(encoding="utf-8") if page.is_file() else None
-    page.write_text(keep_notes(previous, render(doc)), encoding="utf-8")
     print(
         f"brake-bench: wrote {out / 'BENCHMARKS.md'} and {out / 'benchmarks.json'}", file=sys.stderr
     )

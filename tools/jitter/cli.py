@@ -62,15 +62,16 @@ from tools.common.cli_args import (
     non_negative_float,
     positive_float,
     positive_int,
+    positive_seconds,
     probability,
 )
 from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
-from tools.common.records import Absent, write_json
+from tools.common.records import Absent
 from tools.common.stop import BUS_PREFIX, Stop
-from tools.jitter.records import JitterResults
-from vbus.cli_common import StopRequest, add_bus_arguments, run_cli
-from vbus.log import check_log_path, check_output_dir
+from tools.jitter.output import ResultsFile
+from vbus.cli_common import StopRequest, add_bus_arguments, check_no_overwrite, run_cli
+from vbus.log import check_log_path, check_output_dir, check_output_file
 from vbus.secoc_store import add_secoc_key_argument
 
 LOG = logging.getLogger(__name__)
@@ -272,7 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write results.json and passmap.png here")
     p.add_argument("--no-figure", action="store_true", help="with --out: skip passmap.png")
     p.add_argument(
-        "--max-s", type=positive_float, default=30.0, help="bus target: per-case limit, s"
+        "--max-s", type=positive_seconds, default=30.0, help="bus target: per-case limit, s"
     )
     p.add_argument(
         "--secoc",
@@ -433,12 +434,23 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
         check_log_path(args.log, "--log")
     if args.out:
         check_output_dir(args.out, "--out")
+        if Path(args.out).is_dir():
+            # A name in the way (a directory results.json) would fail only after the last case.
+            for name in ("results.json", "passmap.png"):
+                check_output_file(Path(args.out) / name, "--out")
+        files = [("--out", str(Path(args.out) / n)) for n in ("results.json", "passmap.png")]
+        check_no_overwrite(args, files)  # e.g. --criteria DIR/results.json
     print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
     progress = Progress("cases", "brake-jitter: ")
     lost: str | None = None
+    results = None
+    if args.out:
+        results = ResultsFile(Path(args.out), args.target, args.seed, criteria, len(cases))
     if args.target == "bus":
         bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks there
-        rows = jitter_campaign.run_bus(bus_cases, criteria, args, stop, progress)
+        # Seconds of wall clock per case: each finished one is saved at once.
+        on_row = None if results is None else results.save_running
+        rows = jitter_campaign.run_bus(bus_cases, criteria, args, stop, progress, on_row)
         lost = jitter_campaign.report_bus_faults(rows, args.log)
     elif args.dask:
         rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log, stop)
@@ -464,20 +476,9 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
     if args.log is not None and rows:
         first = case_log_path(args.log, 0, cases[0])
         print(f"brake-jitter: {len(rows)} log file(s), the first {first}", file=sys.stderr)
-    if args.out:
+    if results is not None:
         out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        doc = JitterResults(
-            target=args.target,
-            seed=args.seed,
-            criteria=criteria,
-            # A reader of the file alone must see that cases are missing, and why.
-            cases_requested=len(cases),
-            cases_run=len(rows),
-            stopped_by=(stop.signal_name or "request") if stop.requested else lost,
-            cases=list(rows),
-        )
-        write_json(out / "results.json", doc)
+        results.write(rows, (stop.signal_name or "request") if stop.requested else lost)
         if not args.no_figure and not attacked and pass_map(jitter_rows, out / "passmap.png"):
             print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
     # A stop is exit 1 even when it came after the last case: the campaign was interrupted.

@@ -28,12 +28,8 @@ status frames it rejected are in the results (``rejected_status``) and on stderr
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import os
-import secrets
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 from dbc.codec import Codec
@@ -50,10 +46,13 @@ from tools.common.cli_args import (
     WHEEL_SPEED_PERIOD_MS,
     float_range,
     non_negative_float,
+    non_negative_seconds,
     positive_float,
     positive_int,
+    positive_seconds,
     wheel_speed_period_ms,
 )
+from tools.common.output import write_text_atomic
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.ecu_readiness import READY_STATUS_FRAMES, EcuReadiness
@@ -174,11 +173,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--stops", type=positive_int, default=1, help="number of stops in the series (1)"
     )
     stop.add_argument(
-        "--pause-s", type=non_negative_float, default=1.0, help="standstill between stops (1 s)"
+        "--pause-s", type=non_negative_seconds, default=1.0, help="standstill between stops (1 s)"
     )
     stop.add_argument(
         "--max-stop-s",
-        type=positive_float,
+        type=positive_seconds,
         default=60.0,
         help="a stop not done by then fails (60 s)",
     )
@@ -200,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     wire.add_argument(
         "--wait-ecu-s",
-        type=non_negative_float,
+        type=non_negative_seconds,
         default=10.0,
         help="before the first stop, stand parked (0 km/h, pedal released) until the ECU is "
         f"ready: {READY_STATUS_FRAMES} ECU_STATUS frames in a row with a valid E2E CRC and "
@@ -212,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     wire.add_argument(
         "--timeout-s",
-        type=positive_float,
+        type=positive_seconds,
         default=None,
         help="end the whole run after this many seconds (default: wait + stops x max-stop-s)",
     )
@@ -271,27 +270,12 @@ def actuator_limit_m(
 
 
 def _write_json(path: str, data: dict[str, Any]) -> None:
-    """Replace ``path`` with ``data`` atomically: a reader, or a process killed at any moment,
-    sees the old file or the new one whole, never a part (temporary file in the same
-    directory, then ``os.replace``). No ``fsync``: this runs between two events of the run
-    (after each stop), where a disk flush could stall the loop for tens of ms; the rename is
-    atomic for every crash of the process, only not for a power cut."""
-    target = Path(path)
-    # A name nobody can guess (process id and random bits: two plants writing one path never
-    # share a temporary file), created new (O_EXCL) and never through a symlink (O_NOFOLLOW):
-    # in a shared directory another user cannot plant a file or a link to be written through.
-    # Its mode is any file's the user writes (umask), not private as mkstemp's.
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
-    fd = os.open(tmp, flags, 0o666)  # raises before anything of ours exists to clean up
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as out:
-            out.write(json.dumps(data, indent=2) + "\n")
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    """Replace ``path`` with ``data`` atomically (:func:`tools.common.output.write_text_atomic`):
+    a reader, or a process killed at any moment, sees the old file or the new one whole. No
+    ``fsync``: this runs between two events of the run (after each stop), where a disk flush
+    could stall the loop for tens of ms; the rename is atomic for every crash of the process,
+    only not for a power cut."""
+    write_text_atomic(path, json.dumps(data, indent=2) + "\n", durable=False)
 
 
 def wall_summary(stats: WallStats) -> dict[str, Any]:

@@ -10,16 +10,23 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import subprocess
+import sys
+import threading
+import time
 from pathlib import Path
 
+import can
 import pytest
 
 import vbus.cli_common
+from dbc.codec import Codec
 from tests.helpers.buses import GoneAfter
 from tools.campaign.cases import case_log_path, run_sim
 from tools.campaign.criteria import evaluate, load_criteria
 from tools.campaign.records import WallStats
 from tools.jitter import cli as jitter
+from tools.jitter.records import RUNNING
 from vbus.wall import BUS_GONE
 
 SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
@@ -99,3 +106,72 @@ def test_a_bus_that_is_gone_ends_the_campaign_with_the_reason(
     assert row["wall"]["stop_detail"].startswith("every receive failed for 2.0 s")
     (line,) = _errors(err)
     assert line.startswith("brake-jitter: error: bus gone: every receive failed for 2.0 s")
+
+
+def test_a_bus_campaign_killed_mid_run_leaves_every_finished_case(tmp_path: Path) -> None:
+    # Before: results.json was written once, after the last case: a SIGKILL (the OOM killer, a
+    # closed laptop lid's power cut) at any point of a campaign of hours lost every row.
+    out = tmp_path / "out"
+    speeds = ",".join(str(v) for v in range(40, 140, 10))  # 10 cases of --max-s 0.5 s each
+    argv = [*SMALL[:2], "--speeds", speeds, *SMALL[4:], *BUS, "--max-s", "0.5"]
+    child = subprocess.Popen(
+        [sys.executable, "-m", "tools.jitter", *argv, "-c", "jitter-kill", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=Path(__file__).resolve().parents[3],
+    )
+    results = out / "results.json"
+    try:
+        deadline = time.monotonic() + 120
+        while not results.exists() and child.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        child.kill()
+    finally:
+        child.wait(timeout=30)
+    doc = json.loads(results.read_text(encoding="utf-8"))  # whole: replaced atomically
+    assert doc["cases_requested"] == 10
+    assert 1 <= doc["cases_run"] == len(doc["cases"]) < 10
+    assert doc["stopped_by"] == RUNNING
+    assert doc["cases"][0]["key"] == "bus_dry_40kmh_T10_J0"
+
+
+def test_an_ecu_whose_commands_the_plant_refuses_is_named_not_judged_as_braking(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A DUT that answers every WHEEL_SPEED period with a BRAKE_PRESSURE_CMD whose CRC does not
+    # fit (another DBC, another data id). Before: the row said commands_received N and failed
+    # no_lock, as if that ECU's control had locked the wheel; nothing said the plant had
+    # refused every command.
+    codec = Codec()
+    good = codec.encode(
+        "BRAKE_PRESSURE_CMD", {"PressureCmd": 10.0, "AbsActive": 1, "PressureCmdInvalid": 0}, 0
+    )
+    bad = bytearray(good.data)
+    bad[0] ^= 0xFF  # the E2E CRC byte
+    done = threading.Event()
+
+    def dut() -> None:
+        with can.Bus(interface="virtual", channel="jitter-refused") as bus:
+            while not done.wait(0.01):
+                bus.send(can.Message(arbitration_id=good.arbitration_id, data=bytes(bad),
+                                     is_extended_id=False))  # fmt: skip
+
+    sender = threading.Thread(target=dut, daemon=True)
+    sender.start()
+    out = tmp_path / "out"
+    try:
+        rc = jitter.main([*SMALL, *BUS, "-c", "jitter-refused", "--out", str(out)])
+    finally:
+        done.set()
+        sender.join(timeout=10)
+    err = capsys.readouterr().err
+    assert rc == 1
+    (row,) = json.loads((out / "results.json").read_text(encoding="utf-8"))["cases"]
+    metrics = row["metrics"]
+    assert metrics["commands_received"] > 0 and metrics["commands_accepted"] == 0
+    assert metrics["commands_rejected"]["crc"] == metrics["commands_received"]
+    (warning,) = [line for line in err.splitlines() if "took none" in line]
+    assert warning.startswith(
+        "brake-jitter: warning: 1 case(s) in which the plant took none of the ECU's commands, "
+        f"the first {row['key']}: {metrics['commands_received']} received, rejected {{'crc': "
+    )

@@ -78,6 +78,9 @@ def test_sim_target_writes_one_log_per_case(
         (["--workers", "0"], "argument --workers: must be at least 1, got '0'"),
         (["--loss", "1.5"], "argument --loss: must be a probability in [0, 1], got '1.5'"),
         (["--latency", "-1"], "argument --latency: must be >= 0, got '-1'"),
+        # No number of nanoseconds (before: 'error: cannot convert float infinity to integer'
+        # once the bus was open).
+        (["--max-s", "1e308"], "argument --max-s: must be in (0, 1000000000], got '1e308'"),
         # Before any case is built (it was an error line after "N cases, target sim").
         (
             ["--controller", "nosuch"],
@@ -132,6 +135,39 @@ def test_bad_outputs_fail_before_the_first_case(
     assert jitter.main([*SMALL, "--log", str(tmp_path / "jb.txt")]) == 1
     captured = capsys.readouterr()
     assert captured.out == "" and "unsupported suffix '.txt'" in captured.err
+
+
+@pytest.mark.parametrize("name", ["results.json", "passmap.png"])
+def test_a_directory_in_the_way_of_an_output_file_fails_before_the_first_case(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    # Before: every case ran, then 'error: [Errno 21] Is a directory' and no results.json.
+    out = tmp_path / "out"
+    (out / name).mkdir(parents=True)
+    assert jitter.main([*SMALL, "--out", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""  # no case ran: no table
+    assert captured.err.strip().splitlines()[-1] == (
+        f"brake-jitter: error: --out {out / name}: is a directory"
+    )
+
+
+def test_an_output_that_is_the_criteria_file_fails_before_the_first_case(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: every case ran, then results.json replaced the user's criteria file.
+    out = tmp_path / "out"
+    out.mkdir()
+    criteria = out / "results.json"
+    criteria.write_text('{"max_lock_s": 0.1}\n', encoding="utf-8")
+    assert jitter.main([*SMALL, "--criteria", str(criteria), "--out", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""  # no case ran: no table
+    assert captured.err.strip().splitlines()[-1] == (
+        f"brake-jitter: error: --out {criteria}: the same file as --criteria {criteria}, "
+        "which it would overwrite"
+    )
+    assert criteria.read_text(encoding="utf-8") == '{"max_lock_s": 0.1}\n'
 
 
 def test_the_criteria_limit_on_a_mu_jump_lies_between_the_two_surfaces() -> None:
