@@ -53,6 +53,7 @@ from tools.common.presets import (
 from tools.common.runs import run_can, trace_of
 from tools.common.stop import RunSpec, Stop
 from tools.study import report_chattering
+from tools.study.car_records import CarSectionConfig
 from tools.study.matrix import config_names
 from tools.study.rows import slip_reference
 
@@ -216,13 +217,13 @@ class CarConfig:
     roads: tuple[str, ...] = ROADS_COMPARED
     factors: tuple[str, ...] | None = None
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_record(self) -> CarSectionConfig:
         """The section's ``config`` in results.json."""
-        return {
-            "variants": list(self.variants),
-            "roads": list(self.roads),
-            "factors": None if self.factors is None else list(self.factors),
-        }
+        return CarSectionConfig(
+            variants=list(self.variants),
+            roads=list(self.roads),
+            factors=None if self.factors is None else list(self.factors),
+        )
 
 
 QUICK = CarConfig(
@@ -306,7 +307,8 @@ def unique_specs(cells: Sequence[Cell]) -> list[RunSpec]:
 
 
 def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
-    """Run ``spec`` on the simulated bus; its measured figures, keyed as :class:`CarRow`'s.
+    """Run ``spec`` on the simulated bus; its measured figures, keyed as the fields of
+    :class:`tools.study.car_records.CarRow`.
 
     The estimation error is the one :func:`tools.common.runs.run_can` reports (the ECU's
     logged reference speed against the plant's true speed), None when the ECU measures it.

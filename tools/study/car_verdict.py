@@ -1,73 +1,31 @@
 r"""The section 'A real car': its rows and the verdict computed from them.
 
 The runs are :mod:`tools.study.car`'s (its factors, configurations and cells); this module turns
-their measured figures into :class:`CarRow`\ s, compares FBL+PID with FBL and with the
-rule-based ECU per configuration and road, and writes the results.json ``real_car`` object
-(the rule is stated in :mod:`tools.study.car`'s docstring).
+their measured figures into :class:`tools.study.car_records.CarRow`\ s, compares FBL+PID with FBL
+and with the rule-based ECU per configuration and road, and builds the results.json
+``real_car`` object, a :class:`tools.study.car_records.CarSection` (the rule is stated in
+:mod:`tools.study.car`'s docstring).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from tools.study import report_chattering
 from tools.study.car import MARGIN, TAU_S, TIMING, CarConfig, Cell, unavailable
-
-
-@dataclass(frozen=True)
-class CarRow:
-    """One row of the section (results.json ``real_car.rows``).
-
-    ====================  ==========================================================
-    field                 meaning
-    ====================  ==========================================================
-    configuration         ``ideal``, a factor or mismatch case, or ``all``
-    factor                ``ideal``, ``sensor``, ``estimation``, ``valves``,
-                          ``mismatch`` or ``all``
-    variant, controller   the variant (:data:`CONTROLLERS`) and its controller
-    road                  the road (:data:`ROADS_COMPARED`)
-    key                   the run's RunSpec key (runs are shared by key)
-    stopped               reached 4 km/h within the time limit
-    stopping_distance_m   from 80 km/h to 4 km/h [m]
-    limit_distance_m      the closed-form limit on the plant's road [m]
-    limit_ratio           stopping distance ÷ limit
-    stopping_time_s       [s]
-    lock_time_s           time with λ > 0.9 [s] (lock fraction × stopping time)
-    chattering_rms_nm     steady-window torque RMS above 10 Hz, Hann [Nm]
-    chattering_fraction   that ÷ the window's mean torque (chatters at ≥ 1 %)
-    chattering_tv_per_s   steady-window torque total variation per second [Nm/s]
-    estimation_rms_m_s    RMS of the ECU's vehicle-speed estimate's error [m/s], or None
-                          when the ECU is given the speed
-    estimation_worst_m_s  its largest absolute error [m/s], or None
-    ====================  ==========================================================
-    """
-
-    configuration: str
-    factor: str
-    variant: str
-    controller: str
-    road: str
-    key: str
-    stopped: bool
-    stopping_distance_m: float
-    limit_distance_m: float
-    limit_ratio: float
-    stopping_time_s: float
-    lock_time_s: float
-    chattering_rms_nm: float
-    chattering_fraction: float
-    chattering_tv_per_s: float
-    estimation_rms_m_s: float | None
-    estimation_worst_m_s: float | None
-
-    def as_dict(self) -> dict[str, Any]:
-        """The row as a results.json object."""
-        return dataclasses.asdict(self)
+from tools.study.car_records import (
+    CarConfiguration,
+    CarRow,
+    CarSection,
+    CarUnavailable,
+    CarVerdict,
+    ChatteringWord,
+    Survival,
+)
 
 
 def make_rows(cells: Sequence[Cell], measured: Mapping[str, Mapping[str, Any]]) -> list[CarRow]:
@@ -123,14 +81,14 @@ def _mean(values: Sequence[float]) -> float:
     return float(np.mean(values)) if values else 0.0
 
 
-def compare(rows: Sequence[CarRow], a: str, b: str) -> dict[str, Any]:
+def compare(rows: Sequence[CarRow], a: str, b: str) -> CarVerdict:
     """The verdict of ``a`` against ``b`` (variants) over the rows (module docstring).
 
-    Returns ``gains`` {configuration: {road: gain}}, ``ideal_roads`` (roads with the advantage
-    in the ideal car), ``survives_on`` / ``lost_on`` (of those, under *all*; both empty
-    without an *all*), ``worse_on`` (the other roads, where *all* turns it into a
-    disadvantage), ``survives`` (``yes``, ``in part``, ``no``, ``nothing to survive`` or
-    ``not tested``: no *all*), ``decisive`` (the factor lowering the gain most), ``erosion``
+    Its ``gains`` are {configuration: {road: gain}}, ``ideal_roads`` the roads with the
+    advantage in the ideal car, ``survives_on`` / ``lost_on`` those of them that keep or lose it
+    under *all* (both empty without an *all*), ``worse_on`` the other roads, where *all* turns
+    it into a disadvantage, ``survives`` ``yes``, ``in part``, ``no``, ``nothing to survive`` or
+    ``not tested`` (no *all*), ``decisive`` the factor lowering the gain most, ``erosion``
     {factor: mean loss of gain}, ``flips`` {factor: roads where it alone ends an advantage of
     the ideal car}.
     """
@@ -149,6 +107,7 @@ def compare(rows: Sequence[CarRow], a: str, b: str) -> dict[str, Any]:
     lost_on = [rd for rd in ideal_roads if final is not None and rd not in survives_on]
     worse_on = [rd for rd, g in (final or {}).items()
                 if rd not in ideal_roads and outcome(g) == "disadvantage"]  # fmt: skip
+    survives: Survival
     if not ideal_roads:
         survives = "nothing to survive"
     elif final is None:
@@ -166,19 +125,19 @@ def compare(rows: Sequence[CarRow], a: str, b: str) -> dict[str, Any]:
         if ended:
             flips[conf] = ended
     decisive = max(erosion, key=lambda k: erosion[k]) if erosion else None
-    return {
-        "a": a,
-        "b": b,
-        "gains": gains,
-        "ideal_roads": ideal_roads,
-        "survives_on": survives_on,
-        "lost_on": lost_on,
-        "worse_on": worse_on,
-        "survives": survives,
-        "decisive": decisive,
-        "erosion": erosion,
-        "flips": flips,
-    }
+    return CarVerdict(
+        a=a,
+        b=b,
+        gains=gains,
+        ideal_roads=ideal_roads,
+        survives_on=survives_on,
+        lost_on=lost_on,
+        worse_on=worse_on,
+        survives=survives,
+        decisive=decisive,
+        erosion=erosion,
+        flips=flips,
+    )
 
 
 PAIRS: tuple[tuple[str, str], ...] = (
@@ -188,7 +147,7 @@ PAIRS: tuple[tuple[str, str], ...] = (
 """The comparisons of the verdict: FBL+PID against FBL and against the rule-based ECU."""
 
 
-def verdict(rows: Sequence[CarRow]) -> list[dict[str, Any]]:
+def verdict(rows: Sequence[CarRow]) -> list[CarVerdict]:
     """:func:`compare` for each pair of :data:`PAIRS` whose controllers both ran."""
     ran = {r.variant for r in rows}
     return [compare(rows, a, b) for a, b in PAIRS if a in ran and b in ran]
@@ -198,12 +157,14 @@ RMS_FLOOR_NM = next(f for key, _, f, _ in report_chattering.METRICS if key == "r
 """Torque RMS at or below which a run counts as not chattering (the claim section's floor)."""
 
 
-def chattering_words(rows: Sequence[CarRow], a: str, b: str) -> dict[str, dict[str, str]]:
+def chattering_words(
+    rows: Sequence[CarRow], a: str, b: str
+) -> dict[str, dict[str, ChatteringWord]]:
     """{configuration: {road: word}}: ``a``'s steady-window torque RMS above 10 Hz against
     ``b``'s by the claim section's rule (:func:`tools.study.report_chattering.compare`:
     ``less``, ``more``, ``similar`` within ±10 %, ``both ≈ 0``)."""
     by = {(r.configuration, r.road, r.variant): r for r in rows}
-    out: dict[str, dict[str, str]] = {}
+    out: dict[str, dict[str, ChatteringWord]] = {}
     for (conf, road, variant), row in by.items():
         other = by.get((conf, road, b))
         if variant == a and other is not None:
@@ -216,33 +177,25 @@ def chattering_words(rows: Sequence[CarRow], a: str, b: str) -> dict[str, dict[s
 
 def section_doc(
     config: CarConfig, cells: Sequence[Cell], measured: Mapping[str, Mapping[str, Any]]
-) -> dict[str, Any]:
+) -> CarSection:
     """The results.json ``real_car`` object: configuration, factors, rows and verdict."""
     rows = make_rows(cells, measured)
     confs = list({c.configuration.name: c.configuration for c in cells}.values())
-    return {
-        "config": config.as_dict(),
-        "timing": TIMING,
-        "tau_s": TAU_S,
-        "margin": MARGIN,
-        "configurations": [
-            {
-                "name": c.name,
-                "factor": c.factor,
-                "label": c.label,
-                "parts": [p.name for p in c.parts],
-            }
+    return CarSection(
+        config=config.as_record(),
+        timing=TIMING,
+        tau_s=TAU_S,
+        margin=MARGIN,
+        configurations=[
+            CarConfiguration(
+                name=c.name, factor=c.factor, label=c.label, parts=[p.name for p in c.parts]
+            )
             for c in confs
         ],
-        "unavailable": [
-            {"name": f.name, "label": f.label, "fields": list(f.fields)} for f in unavailable()
+        unavailable=[
+            CarUnavailable(name=f.name, label=f.label, fields=list(f.fields)) for f in unavailable()
         ],
-        "rows": [r.as_dict() for r in rows],
-        "verdict": verdict(rows),
-        "chattering": chattering_words(rows, "default-fblpid", "default-fbl"),
-    }
-
-
-def rows_of(section: Mapping[str, Any]) -> list[CarRow]:
-    """The typed rows of a results.json ``real_car`` object."""
-    return [CarRow(**r) for r in section["rows"]]
+        rows=rows,
+        verdict=verdict(rows),
+        chattering=chattering_words(rows, "default-fblpid", "default-fbl"),
+    )

@@ -251,11 +251,11 @@ def study(args: argparse.Namespace) -> int:
     )
     write_json(out / "results.json", doc)
     figure_files: list[str] = []
+    car_figures: list[str] = []  # the report's only: results.json is written before the figures
     if not args.no_figures:
         figure_files = figures.make_figures(rows, traces, out / "figures")
-        # listed for the report only: results.json is written before the figures
-        real_car["figures"] = figures_car.make_figures(real_car, out / "figures")
-    text = report.render(doc, figure_files, traces)
+        car_figures = figures_car.make_figures(real_car, out / "figures")
+    text = report.render(doc, figure_files, traces, car_figures)
     (out / "report.md").write_text(text, encoding="utf-8")
     for line in report.headline(doc):
         print(line, file=sys.stderr)

@@ -9,14 +9,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from tools.study.car import CONTROLLERS
-from tools.study.car_verdict import rows_of
+from tools.study.car_records import CarSection
 from tools.study.figures import pyplot
 
 LOCKED_S = 0.1
@@ -27,10 +25,10 @@ def _labels() -> dict[str, str]:
     return dict(CONTROLLERS)
 
 
-def _distance_figure(section: Mapping[str, Any], path: Path) -> bool:
-    rows = rows_of(section)
+def _distance_figure(section: CarSection, path: Path) -> bool:
+    rows = section.rows
     roads = list(dict.fromkeys(r.road for r in rows))
-    confs = [c["name"] for c in section["configurations"]]
+    confs = [c.name for c in section.configurations]
     variants = list(dict.fromkeys(r.variant for r in rows))
     if not rows:
         return False
@@ -66,28 +64,26 @@ def _distance_figure(section: Mapping[str, Any], path: Path) -> bool:
     return True
 
 
-def _gain_figure(section: Mapping[str, Any], path: Path) -> bool:
-    verdicts = section["verdict"]
+def _gain_figure(section: CarSection, path: Path) -> bool:
+    verdicts = section.verdict
     if not verdicts:
         return False
     plt = pyplot()
-    confs = [c["name"] for c in section["configurations"]]
-    margin = float(section["margin"])
+    confs = [c.name for c in section.configurations]
+    margin = float(section.margin)
     fig, axes = plt.subplots(1, len(verdicts), figsize=(6.5 * len(verdicts), 3.6), squeeze=False)
     labels = _labels()
     for ax, v in zip(axes[0], verdicts, strict=True):
-        roads = list(dict.fromkeys(rd for per in v["gains"].values() for rd in per))
+        roads = list(dict.fromkeys(rd for per in v.gains.values() for rd in per))
         x = np.arange(len(confs))
         for road in roads:
-            ys = [100.0 * v["gains"].get(c, {}).get(road, np.nan) for c in confs]
+            ys = [100.0 * v.gains.get(c, {}).get(road, np.nan) for c in confs]
             ax.plot(x, ys, "-o", ms=4, label=road)
         ax.axhspan(-100.0 * margin, 100.0 * margin, color="0.85")
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_xticks(x, confs, rotation=45, ha="right", fontsize=8)
         ax.set_ylabel("gain in distance ÷ limit [%]", fontsize=8)
-        ax.set_title(
-            f"{labels.get(v['a'], v['a'])} against {labels.get(v['b'], v['b'])}", fontsize=9
-        )
+        ax.set_title(f"{labels.get(v.a, v.a)} against {labels.get(v.b, v.b)}", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
@@ -96,7 +92,7 @@ def _gain_figure(section: Mapping[str, Any], path: Path) -> bool:
     return True
 
 
-def make_figures(section: Mapping[str, Any], out: Path) -> list[str]:
+def make_figures(section: CarSection, out: Path) -> list[str]:
     """Write the section's figures into ``out``; their paths relative to ``out``'s parent."""
     out.mkdir(parents=True, exist_ok=True)
     written = []

@@ -3,7 +3,8 @@
 :class:`StudyResults` is the document; each run of the matrix is a :class:`StudyRun`: the run
 spec (controller, road, actuator, timing), its metrics (:class:`tools.common.metrics.RunMetrics`,
 inline), the closed-form bounds (:class:`Bounds`, inline) and the frame counts of a run on the
-simulated bus. Records: :mod:`tools.common.records`; the reference: ``docs/RESULTS.md``.
+simulated bus; the section 'A real car' is a :class:`tools.study.car_records.CarSection`.
+Records: :mod:`tools.common.records`; the reference: ``docs/RESULTS.md``.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from tools.common.records import (
     JsonValue,
     Record,
 )
+from tools.study.car_records import CarSection
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,9 +164,8 @@ class StudyResults(Record):
     runs: list[StudyRun | RealtimeRun | RealtimeSimRun]
     security: SecurityResults  #: the attack cases
     #: the section 'A real car' (tools.study.car_verdict.section_doc): its configuration,
-    #: configurations, rows (the fields of tools.study.car_verdict.CarRow, read by its
-    #: rows_of) and verdict
-    real_car: dict[str, JsonValue] | Absent = ABSENT
+    #: configurations, rows and verdict
+    real_car: CarSection | Absent = ABSENT
     realtime: RealtimeMeta | Absent = ABSENT  #: brake-study --realtime: the bus and its cases
 
 

@@ -367,12 +367,14 @@ def render(
     doc: StudyResults,
     figure_files: Sequence[str],
     traces: Mapping[str, FigureTrace] | None = None,
+    car_figures: Sequence[str] = (),
 ) -> str:
     """The whole report.md from a results document (results.json's content; the rows of
     ``brake-study --realtime`` have a section of their own, :mod:`tools.study.report_realtime`).
 
     ``traces`` (the runs' decimated traces by key) feed the control facts' chattering onset;
-    without them that table makes its own four runs."""
+    without them that table makes its own four runs. ``car_figures``: the figures of the
+    section 'A real car' (:func:`tools.study.figures_car.make_figures`), shown in it."""
     rows = [r for r in doc.runs if isinstance(r, StudyRun)]
     taus = sorted({r.tau_s for r in rows if r.group == "core"}, reverse=True)
     v = doc.versions
@@ -399,7 +401,7 @@ def render(
     security = report_security.section(doc.security)
     if security:
         lines += [*security, ""]
-    real_car = report_car.section(None if doc.real_car is ABSENT else doc.real_car)
+    real_car = report_car.section(None if doc.real_car is ABSENT else doc.real_car, car_figures)
     if real_car:
         lines += [*real_car, ""]
     if figure_files:

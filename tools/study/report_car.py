@@ -1,14 +1,14 @@
 """report.md section "A real car": the factor matrix's rows and its verdict, in words computed
-from the results.json ``real_car`` object (:mod:`tools.study.car` builds it and states the
-verdict's rules)."""
+from the results.json ``real_car`` object, a :class:`tools.study.car_records.CarSection`
+(:mod:`tools.study.car` states the verdict's rules)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 from tools.study.car import CONTROLLERS
-from tools.study.car_verdict import CarRow, outcome, rows_of
+from tools.study.car_records import CarRow, CarSection, CarVerdict
+from tools.study.car_verdict import outcome
 
 
 def _label(variant: str) -> str:
@@ -23,11 +23,11 @@ def _gains(per_road: Mapping[str, float], roads: Sequence[str]) -> str:
     return ", ".join(f"{rd} {_pct(per_road[rd])}" for rd in roads if rd in per_road)
 
 
-def sentence(v: Mapping[str, Any], labels: Mapping[str, str]) -> str:
+def sentence(v: CarVerdict, labels: Mapping[str, str]) -> str:
     """The verdict of one comparison (:func:`tools.study.car_verdict.compare`) in words."""
-    a, b = _label(v["a"]), _label(v["b"])
-    ideal, final = v["gains"].get("ideal", {}), v["gains"].get("all")
-    survives = v["survives"]
+    a, b = _label(v.a), _label(v.b)
+    ideal, final = v.gains.get("ideal", {}), v.gains.get("all")
+    survives = v.survives
     if survives == "nothing to survive":
         text = (
             f"{a} has no advantage over {b} to survive: in the ideal car the gains are "
@@ -38,7 +38,7 @@ def sentence(v: Mapping[str, Any], labels: Mapping[str, str]) -> str:
         text += "."
     elif survives == "not tested":
         text = (
-            f"{a}'s advantage over {b} (ideal car: {_gains(ideal, v['ideal_roads'])}) is not "
+            f"{a}'s advantage over {b} (ideal car: {_gains(ideal, v.ideal_roads)}) is not "
             "tested together: no factor of *all* is available."
         )
     else:
@@ -48,18 +48,18 @@ def sentence(v: Mapping[str, Any], labels: Mapping[str, str]) -> str:
             "in part": "survives a real car only in part",
             "no": "does not survive a real car",
         }[survives]
-        text = f"**{a}'s advantage over {b} {head}**: ideal car {_gains(ideal, v['ideal_roads'])}"
-        text += f"; all factors {_gains(final, v['ideal_roads'])}"
-        if v["lost_on"]:
-            text += f" (lost on {', '.join(v['lost_on'])})"
+        text = f"**{a}'s advantage over {b} {head}**: ideal car {_gains(ideal, v.ideal_roads)}"
+        text += f"; all factors {_gains(final, v.ideal_roads)}"
+        if v.lost_on:
+            text += f" (lost on {', '.join(v.lost_on)})"
         text += "."
-    if final is not None and v["worse_on"]:
+    if final is not None and v.worse_on:
         text += (f" Where the ideal car has no advantage, all factors make {a} worse than {b}: "
-                 f"{_gains(final, v['worse_on'])}.")  # fmt: skip
-    decisive = v["decisive"]
+                 f"{_gains(final, v.worse_on)}.")  # fmt: skip
+    decisive = v.decisive
     if decisive is not None:
-        loss = v["erosion"][decisive]
-        basis = ", ".join(v["ideal_roads"]) or "all roads"
+        loss = v.erosion[decisive]
+        basis = ", ".join(v.ideal_roads) or "all roads"
         if loss <= 0.0:
             text += f" No single factor lowers the gain (mean over {basis})."
         else:
@@ -67,21 +67,21 @@ def sentence(v: Mapping[str, Any], labels: Mapping[str, str]) -> str:
                 f" The factor that decides it: **{decisive}** ({labels.get(decisive, decisive)}"
                 f"), lowering the gain by {100.0 * loss:.1f} points on average over {basis}"
             )
-            ended = v["flips"].get(decisive)
+            ended = v.flips.get(decisive)
             text += f"; alone it ends the advantage on {', '.join(ended)}." if ended else "."
-        others = [f for f in v["flips"] if f != decisive]
+        others = [f for f in v.flips if f != decisive]
         if others:
             text += (
                 " Alone, "
-                + "; ".join(f"{f} ends it on {', '.join(v['flips'][f])}" for f in others)
+                + "; ".join(f"{f} ends it on {', '.join(v.flips[f])}" for f in others)
                 + "."
             )
     return text
 
 
-def _chattering(section: Mapping[str, Any], rows: Sequence[CarRow], conf: str, road: str) -> str:
-    word = section.get("chattering", {}).get(conf, {}).get(road)
-    by = {r.variant: r for r in rows if (r.configuration, r.road) == (conf, road)}
+def _chattering(section: CarSection, conf: str, road: str) -> str:
+    word = section.chattering.get(conf, {}).get(road)
+    by = {r.variant: r for r in section.rows if (r.configuration, r.road) == (conf, road)}
     fbl, pid = by.get("default-fbl"), by.get("default-fblpid")
     if word is None or fbl is None or pid is None:
         return "–"
@@ -105,22 +105,22 @@ def chattering_sentence(words: Mapping[str, Mapping[str, str]]) -> str:
     return "FBL+PID's torque chattering against FBL's: " + "; ".join(parts) + "."
 
 
-def _gain_table(section: Mapping[str, Any], rows: Sequence[CarRow]) -> list[str]:
-    verdicts = section["verdict"]
+def _gain_table(section: CarSection) -> list[str]:
+    verdicts = section.verdict
     head = (
         "| configuration | road |"
-        + "".join(f" FBL+PID over {_label(v['b'])} |" for v in verdicts)
+        + "".join(f" FBL+PID over {_label(v.b)} |" for v in verdicts)
         + " FBL+PID's chattering vs FBL |"
     )
     out = [head, "|" + "---|" * (head.count("|") - 1)]
-    roads = list(dict.fromkeys(r.road for r in rows))
-    for conf in (c["name"] for c in section["configurations"]):
+    roads = list(dict.fromkeys(r.road for r in section.rows))
+    for conf in (c.name for c in section.configurations):
         for road in roads:
             cells = [conf, road]
             for v in verdicts:
-                g = v["gains"].get(conf, {}).get(road)
+                g = v.gains.get(conf, {}).get(road)
                 cells.append("–" if g is None else f"{_pct(g)} ({outcome(g)})")
-            cells.append(_chattering(section, rows, conf, road))
+            cells.append(_chattering(section, conf, road))
             out.append("| " + " | ".join(cells) + " |")
     return out
 
@@ -132,42 +132,46 @@ def _cell(r: CarRow) -> str:
     return text if r.stopped else text + " (not stopped)"
 
 
-def _road_table(section: Mapping[str, Any], rows: Sequence[CarRow], road: str) -> list[str]:
-    variants = list(dict.fromkeys(r.variant for r in rows))
+def _road_table(section: CarSection, road: str) -> list[str]:
+    variants = list(dict.fromkeys(r.variant for r in section.rows))
     head = "| configuration | " + " | ".join(_label(v) for v in variants) + " |"
     out = [head, "|" + "---|" * (len(variants) + 1)]
-    for conf in (c["name"] for c in section["configurations"]):
-        by = {r.variant: r for r in rows if (r.configuration, r.road) == (conf, road)}
+    for conf in (c.name for c in section.configurations):
+        by = {r.variant: r for r in section.rows if (r.configuration, r.road) == (conf, road)}
         out.append(
             "| " + " | ".join([conf, *(_cell(by[v]) if v in by else "–" for v in variants)]) + " |"
         )
     return out
 
 
-def section(doc_section: Mapping[str, Any] | None) -> list[str]:
-    """The section's lines; none without a ``real_car`` object (an older results.json)."""
-    if not doc_section:
+def section(doc_section: CarSection | None, figures: Sequence[str] = ()) -> list[str]:
+    """The section's lines; none without a ``real_car`` object (an older results.json).
+
+    ``figures``: the section's figure files (:func:`tools.study.figures_car.make_figures`),
+    relative to the report."""
+    if doc_section is None:
         return []
-    rows = rows_of(doc_section)
-    labels = {c["name"]: c["label"] for c in doc_section["configurations"]}
+    rows = doc_section.rows
+    labels = {c.name: c.label for c in doc_section.configurations}
     out = ["## A real car", ""]
     out.append(
-        f"Every controller on every road behind the simulated CAN bus ({doc_section['timing']}: "
+        f"Every controller on every road behind the simulated CAN bus ({doc_section.timing}: "
         f"WHEEL_SPEED every 10 ms, event-triggered ECU) with the fast actuator "
-        f"(τ = {doc_section['tau_s']:g} s), in the ideal car of the reproduction and with each "
+        f"(τ = {doc_section.tau_s:g} s), in the ideal car of the reproduction and with each "
         "real-car factor alone, then together. Configurations:"
     )
-    out += [""] + [f"- **{c['name']}**: {c['label']}" for c in doc_section["configurations"]]
-    missing = doc_section["unavailable"]
+    out += [""] + [f"- **{c.name}**: {c.label}" for c in doc_section.configurations]
+    missing = doc_section.unavailable
     if missing:
         out += [
             "",
             "Not yet available in this build (the run builder has no "
-            + ", ".join(f"`{f}`" for m in missing for f in m["fields"])
+            + ", ".join(f"`{f}`" for m in missing for f in m.fields)
             + "): "
-            + "; ".join(m["label"] for m in missing)
+            + "; ".join(m.label for m in missing)
             + ".",
         ]
+    margin = doc_section.margin
     out += [
         "",
         "Mismatch cases: the plant on Burckhardt's tyre (dry asphalt, snow on ice, scaled to the "
@@ -178,8 +182,8 @@ def section(doc_section: Mapping[str, Any] | None) -> list[str]:
         "calibration does not know the sign of its error).",
         "",
         f"Verdict rule: the gain of FBL+PID over B is 1 − (distance ÷ limit of FBL+PID) ÷ "
-        f"(that of B); an *advantage* at ≥ {100 * doc_section['margin']:g} %, a "
-        f"*disadvantage* at ≤ −{100 * doc_section['margin']:g} %, *even* between. It survives "
+        f"(that of B); an *advantage* at ≥ {100 * margin:g} %, a "
+        f"*disadvantage* at ≤ −{100 * margin:g} %, *even* between. It survives "
         "a real car on a road where the ideal car has it and *all* keeps it; the deciding "
         "factor is the one whose configuration lowers the gain most on average over those "
         "roads (over all roads if there are none); roads without an advantage in the ideal car "
@@ -189,17 +193,16 @@ def section(doc_section: Mapping[str, Any] | None) -> list[str]:
         "### Verdict",
         "",
     ]
-    out += [f"- {sentence(v, labels)}" for v in doc_section["verdict"]]
-    out.append(f"- {chattering_sentence(doc_section.get('chattering', {}))}")
-    out += ["", "### Gains", "", *_gain_table(doc_section, rows)]
+    out += [f"- {sentence(v, labels)}" for v in doc_section.verdict]
+    out.append(f"- {chattering_sentence(doc_section.chattering)}")
+    out += ["", "### Gains", "", *_gain_table(doc_section)]
     out += [
         "",
         "Cells: distance ÷ limit · lock time (λ > 0.9) · torque chattering (steady RMS "
         "above 10 Hz ÷ mean torque)" + " · estimation error RMS/worst when estimated.",
     ]
     for road in dict.fromkeys(r.road for r in rows):
-        out += ["", f"### {road}", "", *_road_table(doc_section, rows, road)]
-    figures = doc_section.get("figures") or []
+        out += ["", f"### {road}", "", *_road_table(doc_section, road)]
     if figures:
         out += [""] + [f"![{f}]({f})" for f in figures]
     return out

@@ -17,6 +17,7 @@ from typing import Literal
 
 from tools.common.metrics import Chattering
 from tools.study import paper
+from tools.study.car_records import ChatteringWord
 from tools.study.records import StudyRun, find_run
 
 Row = StudyRun
@@ -82,8 +83,9 @@ def chatters(row: Row, window: Window = "chattering_steady") -> bool:
     return fraction(row, window) >= CHATTER_FRACTION
 
 
-def compare(fbl: float, pid: float, floor: float) -> str:
-    """``less``, ``more`` or ``similar``: FBL+PID against FBL (see the module docstring)."""
+def compare(fbl: float, pid: float, floor: float) -> ChatteringWord:
+    """``less``, ``more``, ``similar`` or ``both ≈ 0``: FBL+PID against FBL (see the module
+    docstring)."""
     if fbl <= floor and pid <= floor:
         return "both ≈ 0"
     if fbl <= floor:

@@ -11,12 +11,16 @@ import pytest
 
 from ecu.control import make_controller
 from plant.tyre import BURCKHARDT_SURFACES, Burckhardt, PaperFriction
+from tests.helpers.results_docs import check_output
 from tools.common import presets
 from tools.common.presets import ConfigError, EcuMismatch, friction_of
+from tools.common.records import RecordError, load
 from tools.common.runs import spec_configs
 from tools.common.stop import RunSpec, Stop
 from tools.study import car, car_verdict, matrix, report_car
 from tools.study import cli as study
+from tools.study.car_records import CarRow, CarSection
+from tools.study.records import StudyResults
 from tools.study.rows import execute as core_execute
 
 
@@ -209,8 +213,8 @@ def test_defaults_leave_the_runs_of_the_reproduction_as_they_were(tmp_path: Path
 # --- the verdict --------------------------------------------------------------------------
 
 
-def _row(conf: str, variant: str, road: str, ratio: float) -> car_verdict.CarRow:
-    return car_verdict.CarRow(
+def _row(conf: str, variant: str, road: str, ratio: float) -> CarRow:
+    return CarRow(
         configuration=conf,
         factor=conf if conf in ("ideal", "all") else "mismatch",
         variant=variant,
@@ -231,7 +235,7 @@ def _row(conf: str, variant: str, road: str, ratio: float) -> car_verdict.CarRow
     )
 
 
-def _rows(table: dict[str, dict[str, tuple[float, float]]]) -> list[car_verdict.CarRow]:
+def _rows(table: dict[str, dict[str, tuple[float, float]]]) -> list[CarRow]:
     """{configuration: {road: (ratio of FBL+PID, ratio of FBL)}} as rows."""
     return [
         r
@@ -251,12 +255,12 @@ def test_verdict_advantage_survives_and_the_factor_that_erodes_it_most_decides()
         }
     )
     (v,) = car_verdict.verdict(rows)
-    assert (v["a"], v["b"]) == ("default-fblpid", "default-fbl")
-    assert v["ideal_roads"] == ["dry"] and v["survives"] == "yes" and v["survives_on"] == ["dry"]
-    assert v["worse_on"] == ["icy"]  # even in the ideal car, 1 - 1.1/1.0 = -10 % with all
-    assert v["gains"]["ideal"]["dry"] == pytest.approx(1.0 - 1.0 / 1.2)
-    assert v["decisive"] == "tyre" and v["flips"] == {}
-    assert v["erosion"]["tyre"] == pytest.approx((1 - 1 / 1.2) - (1 - 1.1 / 1.2))
+    assert (v.a, v.b) == ("default-fblpid", "default-fbl")
+    assert v.ideal_roads == ["dry"] and v.survives == "yes" and v.survives_on == ["dry"]
+    assert v.worse_on == ["icy"]  # even in the ideal car, 1 - 1.1/1.0 = -10 % with all
+    assert v.gains["ideal"]["dry"] == pytest.approx(1.0 - 1.0 / 1.2)
+    assert v.decisive == "tyre" and v.flips == {}
+    assert v.erosion["tyre"] == pytest.approx((1 - 1 / 1.2) - (1 - 1.1 / 1.2))
     text = report_car.sentence(v, {"tyre": "Burckhardt"})
     assert "survives a real car**" in text and "**tyre** (Burckhardt)" in text
     assert "all factors make FBL+PID worse than FBL: icy -10.0 %" in text
@@ -272,8 +276,8 @@ def test_verdict_advantage_lost_names_the_factor_that_ends_it() -> None:
         }
     )
     (v,) = car_verdict.verdict(rows)
-    assert v["survives"] == "no" and v["lost_on"] == ["dry", "icy"] and v["survives_on"] == []
-    assert v["decisive"] == "r+3" and v["flips"] == {"r+3": ["dry"]} and v["worse_on"] == []
+    assert v.survives == "no" and v.lost_on == ["dry", "icy"] and v.survives_on == []
+    assert v.decisive == "r+3" and v.flips == {"r+3": ["dry"]} and v.worse_on == []
     assert "does not survive" in report_car.sentence(v, {})
     in_part = _rows(
         {
@@ -281,7 +285,7 @@ def test_verdict_advantage_lost_names_the_factor_that_ends_it() -> None:
             "all": {"dry": (1.0, 1.2), "icy": (1.1, 1.1)},
         }
     )
-    assert car_verdict.verdict(in_part)[0]["survives"] == "in part"
+    assert car_verdict.verdict(in_part)[0].survives == "in part"
 
 
 def test_verdict_without_an_advantage_to_begin_with() -> None:
@@ -290,11 +294,11 @@ def test_verdict_without_an_advantage_to_begin_with() -> None:
     )
     rows += [_row(c, "rule", "dry", 1.1) for c in ("ideal", "tyre", "all")]
     over_fbl, over_rule = car_verdict.verdict(rows)
-    assert over_fbl["survives"] == "nothing to survive" and over_fbl["ideal_roads"] == []
-    assert over_fbl["erosion"]["tyre"] == pytest.approx(-(1 - 1.0 / 1.2))  # it gains instead
+    assert over_fbl.survives == "nothing to survive" and over_fbl.ideal_roads == []
+    assert over_fbl.erosion["tyre"] == pytest.approx(-(1 - 1.0 / 1.2))  # it gains instead
     assert "no advantage over FBL to survive" in report_car.sentence(over_fbl, {})
     assert "No single factor lowers the gain" in report_car.sentence(over_fbl, {})
-    assert (over_rule["b"], over_rule["survives"]) == ("rule", "nothing to survive")
+    assert (over_rule.b, over_rule.survives) == ("rule", "nothing to survive")
     assert (
         car_verdict.outcome(car.MARGIN) == "advantage"
         and car_verdict.outcome(-car.MARGIN) == "disadvantage"
@@ -318,13 +322,15 @@ def test_small_study_writes_the_section(tmp_path: Path) -> None:
     out = tmp_path / "out"
     argv = ["--quick", "--config", str(config), "--out", str(out), "--workers", "1"]
     assert study.main(argv) == 0
-    doc = json.loads((out / "results.json").read_text())
-    assert "real_car" not in doc["config"]
-    section = doc["real_car"]
-    names = [c["name"] for c in section["configurations"]]
+    # The file matches its schema and reads back as the records that wrote it, byte for byte.
+    doc = check_output("study", out / "results.json")
+    assert isinstance(doc, StudyResults) and "real_car" not in doc.config
+    section = doc.real_car
+    assert isinstance(section, CarSection)
+    names = [c.name for c in section.configurations]
     assert names == ["ideal", "estimation", "tyre", "kb+25", "all"]
-    assert section["configurations"][-1]["parts"] == ["estimation", "tyre"]
-    rows = car_verdict.rows_of(section)
+    assert section.configurations[-1].parts == ["estimation", "tyre"]
+    rows = section.rows
     assert len(rows) == 10 and all(r.stopped for r in rows)
     assert all(r.limit_ratio == r.stopping_distance_m / r.limit_distance_m > 1.0 for r in rows)
     for r in rows:  # an estimation error exactly where the ECU estimates the speed
@@ -332,15 +338,23 @@ def test_small_study_writes_the_section(tmp_path: Path) -> None:
         assert (r.estimation_rms_m_s is not None) == estimated
         if r.estimation_rms_m_s is not None and r.estimation_worst_m_s is not None:
             assert 0.0 < r.estimation_rms_m_s <= r.estimation_worst_m_s
-    (v,) = section["verdict"]
+    (v,) = section.verdict
     ideal = [r for r in rows if r.configuration == "ideal"]
     assert [r.variant for r in ideal] == ["default-fbl", "default-fblpid"]
-    assert v["gains"]["ideal"]["dry"] == pytest.approx(
+    assert v.gains["ideal"]["dry"] == pytest.approx(
         1.0 - ideal[1].limit_ratio / ideal[0].limit_ratio
     )
     text = (out / "report.md").read_text()
     assert "## A real car" in text and "### Verdict" in text and "est. " in text
     assert (out / "figures" / "car_distance.png").stat().st_size > 0
+    assert "![figures/car_distance.png](figures/car_distance.png)" in text
+    # The section is typed: a value off its record is refused with where it is.
+    raw = json.loads((out / "results.json").read_text())
+    raw["real_car"]["verdict"][0]["survives"] = "maybe"
+    edited = tmp_path / "edited.json"
+    edited.write_text(json.dumps(raw), encoding="utf-8")
+    with pytest.raises(RecordError, match=r"real_car\.verdict\[0\]\.survives: expected one of"):
+        load(StudyResults, edited)
 
 
 def test_chattering_words_follow_the_claim_sections_rule() -> None:
