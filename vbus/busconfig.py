@@ -12,6 +12,7 @@ the echo of our own frames removed by :class:`EchoFilterBus`.
 
 from __future__ import annotations
 
+import collections
 import configparser
 import contextlib
 import json
@@ -408,16 +409,58 @@ def enlarge_receive_buffer(bus: can.BusABC, size: int = UDP_RCVBUF_BYTES) -> int
     return granted
 
 
+#: How many sends await their echo at most: udp_multicast returns an echo within about a
+#: millisecond, while a handful of sends are in flight; an echo that never comes (a datagram
+#: the kernel dropped) is forgotten once this many later sends await theirs.
+ECHO_OUTSTANDING_MAX = 256
+
+#: What identifies a frame's echo (:func:`echo_key`): every field udp_multicast carries but the
+#: timestamp (its receiver replaces it) and the channel (the marker, compared first).
+EchoKey = tuple[int, bool, bool, bool, bool, bool, bool, int, bytes]
+
+
+def echo_key(msg: can.Message) -> EchoKey:
+    """The fields by which an echo is matched to a frame sent (:data:`EchoKey`)."""
+    return (
+        msg.arbitration_id,
+        msg.is_extended_id,
+        msg.is_remote_frame,
+        msg.is_error_frame,
+        msg.is_fd,
+        msg.bitrate_switch,
+        msg.error_state_indicator,
+        msg.dlc,
+        bytes(msg.data),
+    )
+
+
 class EchoFilterBus(can.BusABC):
     """Wrap a bus that receives its own frames back (udp_multicast) and drop those echoes.
 
-    Method: a per-bus marker. Every frame sent carries ``channel = marker``, a random token
-    unique to this bus object (udp_multicast transmits ``Message.channel`` in its datagram; its
-    receive side replaces only the timestamp). A received frame whose channel equals the marker
-    is our own echo and is dropped and counted in :attr:`own_echoes_dropped`. A peer's frame,
-    even with identical id and data, carries the peer's marker (or python-can's ``None``) and is
-    always delivered. Remembering sent payloads instead would be ambiguous exactly when a peer
-    sends the same bytes.
+    An echo is dropped only if it is one: a received frame that carries this bus's marker
+    *and* matches a frame this bus sent whose echo is still outstanding.
+
+    Marker: every frame sent carries ``channel = marker``, a random token unique to this bus
+    object (udp_multicast transmits ``Message.channel`` in its datagram; its receive side
+    replaces only the timestamp). A peer's frame, even with identical id and data, carries the
+    peer's marker (or python-can's ``None``) and is always delivered.
+
+    Outstanding sends: the marker is in every datagram, so anyone on the multicast group can
+    copy it. Each frame sent is therefore also remembered (:func:`echo_key`, in send order, at
+    most :data:`ECHO_OUTSTANDING_MAX`: a lost echo cannot grow the record) until its echo
+    comes back. A received frame with our marker that matches no outstanding send is not an
+    echo: it is delivered like any stranger's frame (logged, decoded and supervised by the
+    node) and counted in :attr:`forged_echoes` (the first one is also a logging warning). What
+    a stranger can still have dropped is a marked copy byte-identical to a frame of ours whose
+    echo is outstanding: it takes the place of that echo, which then comes in as forged (of
+    two identical frames one is delivered and counted), or, if the echo was lost, it is
+    dropped in its stead: a frame identical to one this bus sent (and its runner logged).
+    The marker alone would hide any frame; the sent frames alone would hide a peer's frame
+    whenever it sends the same bytes as we do.
+
+    Cost: one key (a tuple and a copy of the data bytes) and a ``deque.append`` per send; per
+    marked frame received one key and a ``deque.remove``, which finds an echo at the front
+    (echoes come back in send order) and scans the outstanding sends only for a forgery.
 
     The marker has no spaces and is not a number, so a third-party ``python -m can.logger``
     writes it as the channel column of a candump line that ``cantools decode`` still parses.
@@ -432,11 +475,17 @@ class EchoFilterBus(can.BusABC):
 
     def __init__(self, inner: can.BusABC, marker: str | None = None) -> None:
         self._inner = inner
+        self._inner_send = inner.send
         self.marker = marker or f"vbus{os.getpid()}x{secrets.token_hex(4)}"
+        #: Echoes of our own frames received and dropped.
         self.own_echoes_dropped = 0
-        #: Sends a message that already carries :attr:`marker` (``WallRunner`` builds them so):
-        #: the inner bus's own ``send``, one call and one test less than :meth:`send`.
-        self.send_marked = inner.send
+        #: Received frames with our marker that matched no outstanding send: delivered.
+        self.forged_echoes = 0
+        # The sends awaiting their echo, oldest first. deque.append and deque.remove are each
+        # one step under the GIL, so a send_periodic thread may send while recv runs.
+        self._outstanding: collections.deque[EchoKey] = collections.deque(
+            maxlen=ECHO_OUTSTANDING_MAX
+        )
         self.channel_info = f"{inner.channel_info} (own echo dropped)"
         self._can_protocol = inner.protocol
         # The inner bus is read through its _recv_internal when it keeps python-can's template
@@ -447,17 +496,27 @@ class EchoFilterBus(can.BusABC):
         )
         super().__init__(channel=inner.channel_info)
 
+    @property
+    def outstanding_echoes(self) -> int:
+        """Sends whose echo has not come back (yet, or ever: at most
+        :data:`ECHO_OUTSTANDING_MAX`)."""
+        return len(self._outstanding)
+
+    def send_marked(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send a message that already carries :attr:`marker` as its channel (``WallRunner``
+        builds them so): no copy, one test less than :meth:`send`. Its echo is awaited once
+        the inner bus has taken it (a send that raises awaits none)."""
+        self._inner_send(msg, timeout)
+        self._outstanding.append(echo_key(msg))
+
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Send ``msg`` marked as ours (the caller's message object is not modified).
 
-        A message that already carries :attr:`marker` as its channel (``WallRunner`` builds
-        them so) is sent as it is; any other is sent as a marked copy.
+        A message that already carries :attr:`marker` as its channel is sent as it is; any
+        other is sent as a marked copy.
         """
-        if msg.channel == self.marker:
-            self._inner.send(msg, timeout)
-            return
-        marked = copy_message(msg, self.marker)
-        self._inner.send(marked, timeout)
+        marked = msg if msg.channel == self.marker else copy_message(msg, self.marker)
+        self.send_marked(marked, timeout)
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """Receive the next frame that is not our own echo (None when ``timeout`` runs out).
@@ -493,9 +552,25 @@ class EchoFilterBus(can.BusABC):
         else:
             msg = inner.recv(timeout)
         if msg is not None and msg.channel == self.marker:
+            try:
+                self._outstanding.remove(echo_key(msg))
+            except ValueError:
+                self._forged(msg)
+                return msg, False
             self.own_echoes_dropped += 1
             return None, True
         return msg, False
+
+    def _forged(self, msg: can.Message) -> None:
+        """Count a frame with our marker that matches no outstanding send (warn on the first)."""
+        if not self.forged_echoes:
+            log.warning(
+                "received a frame with this bus's echo marker that matches no frame it sent "
+                "(id %s, data %s): delivered as a stranger's frame, further ones only counted",
+                f"0x{ident:X}" if type(ident := msg.arbitration_id) is int else repr(ident),
+                bytes(msg.data).hex(),
+            )
+        self.forged_echoes += 1
 
     def fileno(self) -> int:
         """The inner bus's file descriptor (for ``select``), or -1."""

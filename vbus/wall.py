@@ -245,6 +245,9 @@ class WallStats:
     frames_tx: int = 0
     tx_errors: int = 0
     own_echoes_dropped: int = 0
+    #: Received frames with the echo filter's marker that matched no frame sent: delivered to
+    #: the node and logged like any other (``vbus.busconfig.EchoFilterBus``).
+    forged_echoes: int = 0
     rx_clamped: int = 0
     rx_reanchored: int = 0
     duration_ns: int = 0
@@ -304,7 +307,7 @@ class WallStats:
             f"late >{self.late_threshold_ns / 1e6:g} ms {self.late_ticks}, "
             f"lateness p50 {p50:.2f} ms p99 {p99:.2f} ms max {self.max_lateness_ns / 1e6:.2f} ms, "
             f"rx {self.frames_rx}, tx {self.frames_tx}, tx errors {self.tx_errors}, "
-            f"own echoes dropped {self.own_echoes_dropped}"
+            f"own echoes dropped {self.own_echoes_dropped}, forged echoes {self.forged_echoes}"
             + (f", rx dropped {dict(sorted(self.rx_dropped.items()))}" if self.rx_dropped else "")
             + (
                 f", log failed ({self.log_error}): {self.log_unwritten} records not written"
@@ -517,6 +520,7 @@ class WallRunner:
             self.stats.duration_ns = self.now_ns()
             if isinstance(self._bus, EchoFilterBus):
                 self.stats.own_echoes_dropped = self._bus.own_echoes_dropped
+                self.stats.forged_echoes = self._bus.forged_echoes
             if self._writer is not None:
                 try:
                     self._writer.stop()

@@ -89,6 +89,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         "rx": stats.frames_rx,
         "node_rx": len(node.received),
         "echoes": stats.own_echoes_dropped,
+        "forged": stats.forged_echoes,
         "late_ticks": stats.late_ticks,
         "rx_times": [t for _, t in node.received],
         "log_unwritten": stats.log_unwritten,

@@ -1,0 +1,174 @@
+"""The echo filter drops only echoes of frames it sent: a stranger copying its marker is seen.
+
+udp_multicast puts the echo filter's marker in every datagram, so anyone on the group can copy
+it. A marked frame that matches no outstanding send is delivered (logged, given to the node)
+and counted as a forged echo, in the filter and in the runner's statistics.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+from pathlib import Path
+
+import can
+import pytest
+
+from tests.vbus.multicast_bus import MulticastLike
+from tests.vbus.wall_dummy_node import PingNode
+from vbus.busconfig import ECHO_OUTSTANDING_MAX, EchoFilterBus
+from vbus.clock import MonotonicClock
+from vbus.wall import WallRunner
+
+MS = 1_000_000
+FORGED_ID = 0x7F0
+
+
+def _frame(ident: int, payload: bytes, channel: str | None = None) -> can.Message:
+    return can.Message(arbitration_id=ident, data=payload, is_extended_id=False, channel=channel)
+
+
+def _drain(bus: can.BusABC) -> list[can.Message]:
+    received = []
+    while (msg := bus.recv(timeout=0.05)) is not None:
+        received.append(msg)
+    return received
+
+
+def test_a_marked_frame_it_did_not_send_is_delivered_and_counted(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    # Before: every frame carrying the marker was dropped as an own echo, and counted as one.
+    members: list[queue.Queue[can.Message]] = []
+    mine = EchoFilterBus(MulticastLike(members))
+    stranger = MulticastLike(members)  # a plain member of the group: sends what it likes
+    try:
+        for k in range(2):
+            mine.send(_frame(0x100, bytes([k])))
+        for k in range(3):
+            stranger.send(_frame(FORGED_ID, bytes([0xEE, k]), channel=mine.marker))
+        with caplog.at_level(logging.WARNING, logger="vbus.busconfig"):
+            received = _drain(mine)
+    finally:
+        mine.shutdown()
+        stranger.shutdown()
+    assert [(m.arbitration_id, bytes(m.data)) for m in received] == [
+        (FORGED_ID, bytes([0xEE, k])) for k in range(3)
+    ]
+    assert mine.own_echoes_dropped == 2
+    assert mine.forged_echoes == 3
+    assert mine.outstanding_echoes == 0
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1 and "echo marker" in warnings[0], warnings
+
+
+@pytest.mark.parametrize("forged_first", [False, True], ids=["echo-first", "forgery-first"])
+def test_a_marked_copy_of_a_frame_in_flight_leaves_one_of_the_two_delivered(
+    forged_first: bool,
+) -> None:
+    members: list[queue.Queue[can.Message]] = []
+    mine = EchoFilterBus(MulticastLike(members))
+    stranger = MulticastLike(members)
+    ours = _frame(0x100, b"\x01\x02")
+    copy = _frame(0x100, b"\x01\x02", channel=mine.marker)  # byte-identical, our marker
+    try:
+        if forged_first:
+            # Queued before our echo, the copy takes the echo's place; the echo comes as forged.
+            mine.send(ours)
+            echo = members[0].get_nowait()  # our echo, out of the way for a moment
+            stranger.send(copy)
+            members[0].put(echo)
+        else:
+            mine.send(ours)
+            stranger.send(copy)
+        received = _drain(mine)
+    finally:
+        mine.shutdown()
+        stranger.shutdown()
+    assert [(m.arbitration_id, bytes(m.data)) for m in received] == [(0x100, b"\x01\x02")]
+    assert (mine.own_echoes_dropped, mine.forged_echoes, mine.outstanding_echoes) == (1, 1, 0)
+
+
+class _NoEcho(can.BusABC):
+    """A bus that loses every echo: sends go nowhere; ``incoming`` is what recv returns."""
+
+    def __init__(self) -> None:
+        self.incoming: queue.Queue[can.Message] = queue.Queue()
+        super().__init__(channel="lossy")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        pass
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        try:
+            return self.incoming.get(timeout=timeout), False
+        except queue.Empty:
+            return None, False
+
+
+def test_lost_echoes_are_forgotten_after_a_bounded_number_of_sends() -> None:
+    inner = _NoEcho()
+    mine = EchoFilterBus(inner)
+    extra = 10
+    try:
+        for k in range(ECHO_OUTSTANDING_MAX + extra):
+            mine.send(_frame(0x100, k.to_bytes(2, "little")))
+        assert mine.outstanding_echoes == ECHO_OUTSTANDING_MAX  # bounded, however many are lost
+        # A marked copy of a frame whose echo was forgotten is a stranger's frame again; one of
+        # a frame still awaited is taken for its echo (a frame identical to one we sent).
+        forgotten = _frame(0x100, (extra - 1).to_bytes(2, "little"), channel=mine.marker)
+        awaited = _frame(0x100, extra.to_bytes(2, "little"), channel=mine.marker)
+        inner.incoming.put(forgotten)
+        inner.incoming.put(awaited)
+        received = _drain(mine)
+    finally:
+        mine.shutdown()
+    assert [bytes(m.data) for m in received] == [(extra - 1).to_bytes(2, "little")]
+    assert (mine.own_echoes_dropped, mine.forged_echoes) == (1, 1)
+    assert mine.outstanding_echoes == ECHO_OUTSTANDING_MAX - 1
+
+
+def test_a_send_that_raises_awaits_no_echo() -> None:
+    class Refusing(_NoEcho):
+        def send(self, msg: can.Message, timeout: float | None = None) -> None:
+            raise can.CanOperationError("Transmit buffer full")
+
+    mine = EchoFilterBus(Refusing())
+    try:
+        with pytest.raises(can.CanOperationError):
+            mine.send(_frame(0x100, b"\x01"))
+        assert mine.outstanding_echoes == 0
+    finally:
+        mine.shutdown()
+
+
+def test_the_runner_logs_delivers_and_counts_forged_echoes(tmp_path: Path) -> None:
+    # The test engineer's view: frames a stranger sent with our marker are in the log, reach
+    # the node, and are counted (before: dropped unseen, counted as our own echoes).
+    members: list[queue.Queue[can.Message]] = []
+    bus = EchoFilterBus(MulticastLike(members))
+    stranger = MulticastLike(members)
+    forged = [bytes([0xEE, k]) for k in range(5)]
+    for payload in forged:
+        stranger.send(_frame(FORGED_ID, payload, channel=bus.marker))
+    node = PingNode(period_ns=5 * MS)
+    log_path = tmp_path / "victim.log"
+    runner = WallRunner(node, bus, MonotonicClock(), log_path, max_duration_ns=60 * MS)
+    try:
+        stats = runner.run()
+    finally:
+        bus.shutdown()
+        stranger.shutdown()
+    assert stats.forged_echoes == len(forged)
+    assert [(f.arbitration_id, f.data) for f, _ in node.received] == [
+        (FORGED_ID, payload) for payload in forged
+    ]
+    assert stats.frames_rx == len(forged)
+    assert stats.frames_tx == stats.ticks > 0
+    # Every frame sent had its echo dropped, except those still in flight at the end.
+    assert stats.own_echoes_dropped + bus.outstanding_echoes == stats.frames_tx
+    assert f"forged echoes {len(forged)}" in stats.summary()
+    with can.LogReader(log_path) as reader:
+        logged = list(reader)
+    assert [bytes(m.data) for m in logged if m.is_rx] == forged
+    assert sum(not m.is_rx for m in logged) == stats.frames_tx
