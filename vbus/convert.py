@@ -38,12 +38,17 @@ def to_message(
 
 
 def copy_message(
-    msg: can.Message, channel: can.typechecking.Channel | None, *, is_rx: bool = True
+    msg: can.Message,
+    channel: can.typechecking.Channel | None,
+    *,
+    is_rx: bool = True,
+    timestamp_s: float | None = None,
 ) -> can.Message:
     """A copy of ``msg`` on ``channel``, in direction ``is_rx`` (python-can's default for a new
-    message: True), every other field as it is; the caller's message is never modified."""
+    message: True), at ``timestamp_s`` (None: ``msg``'s), every other field as it is; the
+    caller's message is never modified."""
     return can.Message(
-        timestamp=msg.timestamp,
+        timestamp=msg.timestamp if timestamp_s is None else timestamp_s,
         arbitration_id=msg.arbitration_id,
         is_extended_id=msg.is_extended_id,
         is_remote_frame=msg.is_remote_frame,

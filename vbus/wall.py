@@ -22,9 +22,12 @@ Receive timestamps
     clamped into that window so node time never goes back (``rx_clamped``).
 
 Transmit timestamps
-    A frame sent is stamped with the clock reading of the event it answers (the frame
+    A frame sent is logged with the clock reading of the event it answers (the frame
     received, the tick), a few tens of µs before it is sent: no clock read of its own on the
-    reaction path (see ``WallRunner._send_all``).
+    reaction path (see ``WallRunner._send_all``). The message handed to ``bus.send`` carries
+    :data:`TX_TIMESTAMP_S` instead: python-can's receivers stamp frames themselves and most
+    interfaces ignore a transmit timestamp, but the ``serial`` interface packs it as
+    milliseconds in 32 bits, which a realtime stamp (1.7e12 ms) overflows: every send failed.
 
 Late wake-ups
     The node is ticked once with the current time, however late, and is expected to move its
@@ -180,10 +183,15 @@ BUS_GONE_NS = 2_000_000_000
 #: raise ``ValueError`` or ``struct.error``; a socket ``OSError``).
 RECV_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueError, struct.error)
 #: What ``bus.send`` may raise for a frame it could not put on the bus: counted in
-#: ``WallStats.tx_errors``, never fatal. Not only ``CanError``: python-can's ``serial`` backend
-#: raises ``ValueError`` for a timestamp it cannot pack (its frames carry milliseconds in 32
-#: bits), a backend writing to a device may let an ``OSError`` through.
+#: ``WallStats.tx_errors``, never fatal. Not only ``CanError``: a backend packing a field may
+#: raise ``ValueError`` or ``struct.error`` (python-can's ``serial`` one does for a timestamp
+#: beyond its 32 bits of milliseconds), a backend writing to a device may let an ``OSError``
+#: through.
 SEND_ERRORS: tuple[type[BaseException], ...] = RECV_ERRORS
+#: The timestamp of every message handed to ``bus.send`` (the log keeps the frame's true time):
+#: python-can's default for a new message, which every interface accepts (module docstring,
+#: "Transmit timestamps").
+TX_TIMESTAMP_S = 0.0
 #: The kinds of ``WallStats.rx_dropped``: an exception from ``recv`` whose cause is bad data
 #: (udp_multicast's unpack failure, a ``ValueError``), any other exception from ``recv`` (the
 #: interface), and received frames a classic-CAN node is not given (``malformed_frame``: an id
@@ -868,18 +876,19 @@ class WallRunner:
     def _send_all(self, frames: list[Frame], now: int) -> None:
         """Send the node's answer to the event of node time ``now`` (ns).
 
-        The frames are stamped with ``now``, the time the runner read for that event, not
+        The frames are logged with ``now``, the time the runner read for that event, not
         with a clock read of their own: between a frame in and the answer out there is no
         clock read that the answer does not need (on a User-Mode-Linux host, the vcan VM, one
-        is a ~24 µs system call). The stamps (logs; udp_multicast and SocketCAN receivers stamp
-        frames themselves) thus precede the send by the node's processing time, tens of µs.
-        Each frame is on the bus before its counting and logging.
+        is a ~24 µs system call). The logged stamps thus precede the send by the node's
+        processing time, tens of µs. The message sent carries :data:`TX_TIMESTAMP_S` (module
+        docstring, "Transmit timestamps"). Each frame is on the bus before its counting and
+        logging.
         """
         send = self._tx_send
         channel = self._tx_channel
         stamp_s = (now + self._t0_ns + self._offset_ns) / 1e9
         for frame in frames:
-            msg = to_message(frame, stamp_s, channel=channel, is_rx=False)
+            msg = to_message(frame, TX_TIMESTAMP_S, channel=channel, is_rx=False)
             try:
                 send(msg)
             except SEND_ERRORS as exc:
@@ -891,14 +900,15 @@ class WallRunner:
                 continue
             self.stats.frames_tx += 1
             if self._writer is not None:
-                self._record(msg, is_rx=False)
+                self._record(msg, is_rx=False, timestamp_s=stamp_s)
 
-    def _record(self, msg: can.Message, *, is_rx: bool) -> None:
+    def _record(self, msg: can.Message, *, is_rx: bool, timestamp_s: float | None = None) -> None:
+        """Log ``msg`` at ``timestamp_s`` (None: its own timestamp, that of a frame received)."""
         writer = self._writer
         if writer is None:
             return
         # A copy: the writer must see our channel name, not a peer's echo marker.
-        message = copy_message(msg, self._log_channel, is_rx=is_rx)
+        message = copy_message(msg, self._log_channel, is_rx=is_rx, timestamp_s=timestamp_s)
         try:
             writer(message)
         except LOG_ERRORS as exc:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import time
+from pathlib import Path
 
 import can
 
@@ -13,7 +14,7 @@ from tests.vbus.multicast_bus import MulticastLike
 from tests.vbus.test_runner_fake_clock import ScriptedBus
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import FakeClock
-from vbus.wall import WallRunner
+from vbus.wall import TX_TIMESTAMP_S, WallRunner
 
 MS = 1_000_000
 
@@ -41,7 +42,9 @@ class SettlingNode:
         self.log.append(f"settle, {len(self.bus.sent)} sent")
 
 
-def test_settle_runs_after_the_answer_is_sent_and_the_heap_is_frozen_meanwhile() -> None:
+def test_settle_runs_after_the_answer_is_sent_and_the_heap_is_frozen_meanwhile(
+    tmp_path: Path,
+) -> None:
     clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
     stamp_s = [(OFFSET_NS + k * MS) / 1e9 for k in (1, 2)]
     arrivals = [
@@ -51,7 +54,8 @@ def test_settle_runs_after_the_answer_is_sent_and_the_heap_is_frozen_meanwhile()
     bus = ScriptedBus(clock, arrivals=arrivals)
     node = SettlingNode(bus)
     before = gc.get_freeze_count()
-    runner = WallRunner(node, bus, clock, max_duration_ns=5 * MS)  # type: ignore[arg-type]
+    log_path = tmp_path / "run.log"
+    runner = WallRunner(node, bus, clock, log_path, max_duration_ns=5 * MS)  # type: ignore[arg-type]
     try:
         runner.run()
     finally:
@@ -59,8 +63,14 @@ def test_settle_runs_after_the_answer_is_sent_and_the_heap_is_frozen_meanwhile()
     assert node.log == ["frame, 0 sent", "settle, 1 sent", "frame, 1 sent", "settle, 2 sent"]
     assert all(count > 0 for count in node.frozen_while_running)
     assert gc.get_freeze_count() == before  # undone at the end
-    # Sent frames carry the time of the event they answer (no clock read of their own).
-    assert [m.timestamp for _, m in bus.sent] == [m.timestamp for _, m in arrivals]
+    # Sent frames are logged at the time of the event they answer (no clock read of their
+    # own); the messages handed to the bus carry python-can's default stamp, which every
+    # interface can pack (the serial one cannot pack a realtime stamp).
+    assert [m.timestamp for _, m in bus.sent] == [TX_TIMESTAMP_S] * 2 == [0.0, 0.0]
+    with can.LogReader(log_path) as reader:
+        logged = [(m.is_rx, round(m.timestamp * 1e6)) for m in reader]
+    arrived_us = [round(m.timestamp * 1e6) for _, m in arrivals]  # (candump: microseconds)
+    assert logged == [(rx, stamp) for stamp in arrived_us for rx in (True, False)]
 
 
 def test_echo_filter_waits_out_the_timeout_after_dropping_an_echo() -> None:

@@ -277,8 +277,8 @@ class RefusingBus(EventBus):
 
 
 def _unpackable_timestamp() -> ValueError:
-    # What python-can's serial backend raises for every frame stamped on the realtime clock:
-    # it packs the timestamp in ms as 32 bits (struct.pack("<I", int(timestamp * 1000))).
+    # What python-can's serial backend raises for a frame stamped on the realtime clock (as
+    # the runner's were): it packs the timestamp in ms as 32 bits (struct.pack("<I", ...)).
     try:
         struct.pack("<I", int(1.7e9 * 1000))
     except struct.error:
