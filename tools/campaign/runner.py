@@ -94,6 +94,9 @@ def _default_signals_in_worker() -> None:
     for signum in STOP_SIGNALS:
         if signum != signal.SIGTERM:
             signal.signal(signum, signal.SIG_IGN)
+    # Blocked since the fork (worker_pool): one that came in between is now discarded if
+    # ignored, or ends the worker if it was Pool.terminate's SIGTERM.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
 
 def _context() -> Any:
@@ -107,9 +110,19 @@ def worker_pool(workers: int, running: Any = None) -> multiprocessing.pool.Pool:
 
     ``running``: a shared integer array (``RawArray("q", jobs)`` of :func:`_context`) in which
     each worker writes its pid at the index of every job of :func:`_indexed` it starts."""
-    pool: multiprocessing.pool.Pool = _context().Pool(
-        workers, initializer=_init_worker, initargs=(running,)
-    )
+    # A worker is forked with the parent's handlers and runs them until its initializer has
+    # replaced them: a group signal in that window would run the parent's handler in the
+    # worker (SIGINT: a KeyboardInterrupt traceback, or a dead worker). So the stop signals
+    # are blocked while the pool is made: its workers start with them blocked (the initializer
+    # unblocks them), and so do the pool's own threads, which fork every later worker; the
+    # parent's main thread gets a signal that came meanwhile once they are unblocked again.
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        pool: multiprocessing.pool.Pool = _context().Pool(
+            workers, initializer=_init_worker, initargs=(running,)
+        )
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
     return pool
 
 

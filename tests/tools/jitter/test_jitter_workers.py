@@ -20,6 +20,7 @@ from typing import Any
 
 import pytest
 
+import tools.campaign.runner as runner_module
 from tools.campaign.cases import sample
 from tools.campaign.criteria import Criteria
 from tools.campaign.runner import run_local, worker_pool
@@ -60,6 +61,42 @@ def test_workers_die_on_sigterm_and_leave_the_other_stop_signals_to_the_parent()
         "SIGHUP": signal.SIG_IGN,
         "SIGQUIT": signal.SIG_IGN,
     }
+
+
+_INIT_WORKER = runner_module._init_worker
+
+
+def _signal_before_the_initializer(running: Any) -> None:
+    """A pool initializer that first gets a group's SIGINT: the window between a worker's fork
+    and its own handlers."""
+    os.kill(os.getpid(), signal.SIGINT)
+    _INIT_WORKER(running)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_stop_signal_between_fork_and_initializer_leaves_the_worker_alive(
+    workers: int, monkeypatch: pytest.MonkeyPatch, capfd: pytest.CaptureFixture[str]
+) -> None:
+    # Before: the worker ran the parent's inherited handler, which re-raised SIGINT as Python's
+    # default: a KeyboardInterrupt traceback and a dead worker (every replacement too, so the
+    # task below never ran).
+    monkeypatch.setattr(runner_module, "_init_worker", _signal_before_the_initializer)
+    pids: list[int] = []
+
+    def body(_stop: StopRequest) -> int:
+        with worker_pool(workers) as pool:
+            pids.extend(pool.map_async(_worker_pid, range(workers)).get(timeout=EXIT_TIMEOUT_S))
+        return 0
+
+    assert run_cli(body, prog="test") == 0
+    assert len(pids) == workers and os.getpid() not in pids
+    assert "KeyboardInterrupt" not in capfd.readouterr().err
+    # The parent's own mask is as it was: the stop signals still reach its handlers.
+    assert not set(STOP_SIGNALS) & signal.pthread_sigmask(signal.SIG_BLOCK, [])
+
+
+def _worker_pid(_index: int) -> int:
+    return os.getpid()
 
 
 @pytest.mark.parametrize("workers", [1, 2])
