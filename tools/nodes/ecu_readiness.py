@@ -8,6 +8,9 @@ the bus can send frames too, so one frame never makes the ECU ready:
   above the previous one's (:func:`dbc.e2e.counter_status`), each saying STANDBY or ACTIVE. A
   frame that fails a check is rejected (counted in :attr:`EcuReadiness.status_rejected` by
   reason) and the run starts again; so does a frame saying INIT or FAULT (not a rejection).
+  The run also has to be current: an ECU whose last status is older than the status timeout
+  (``command_timeout_factor`` times ``ECU_STATUS``'s DBC period, the rule the plant applies to
+  commands) is not ready, whatever it said before it went silent.
   E2E is not authentication: it stops a one-off injected or replayed frame, and a replayed
   pair, but a forger who sends its own consistent stream (or replays a recorded run of
   frames) cannot be told from the ECU. ``ECU_STATUS`` carries no MAC (its 8 bytes are full),
@@ -39,7 +42,9 @@ from dbc.codec import Codec
 from dbc.e2e import CounterStatus, counter_status
 from dbc.errors import CrcError, FrameError, LengthError, RangeError
 from dbc.frame import Frame
+from dbc.schedule import cycle_time_ns
 from dbc.secoc import FreshnessReceiver
+from plant.config import PlantConfig
 
 #: ``ECU_STATUS`` frames in a row, E2E-consistent and ready, before the ECU counts as ready.
 READY_STATUS_FRAMES = 3
@@ -49,6 +54,13 @@ READY_STATES = ("STANDBY", "ACTIVE")
 
 #: Why a status frame was rejected: its checks (:meth:`dbc.codec.Codec.decode`) and counter.
 STATUS_REJECTIONS = ("crc", "length", "range", "repeated", "counter")
+
+
+def status_timeout_ns(config: PlantConfig, codec: Codec) -> int:
+    """How long a ready status holds: ``command_timeout_factor`` times ``ECU_STATUS``'s nominal
+    period (the DBC's ``GenMsgCycleTime``), as :func:`plant.node.command_timeout_ns` for the
+    commands."""
+    return config.command_timeout_factor * cycle_time_ns(codec, "ECU_STATUS", None)
 
 
 class EcuReadiness:
@@ -64,6 +76,9 @@ class EcuReadiness:
     command_timeout_ns
         An authenticated command older than this no longer makes the ECU ready (the plant's
         command timeout, :func:`plant.node.command_timeout_ns`).
+    status_timeout_ns
+        A run of status frames whose last one is older than this no longer makes the ECU
+        ready (:func:`status_timeout_ns`).
     command_receiver
         SecOC on: the plant's ``BRAKE_PRESSURE_CMD`` receiver (None: SecOC off, the status
         alone decides).
@@ -74,7 +89,7 @@ class EcuReadiness:
     ------
     ValueError
         ``ECU_STATUS`` not E2E protected, ``max_delta_counter`` outside the counter's range,
-        ``status_frames`` below 1.
+        ``status_frames`` below 1, ``status_timeout_ns`` not positive.
     """
 
     def __init__(
@@ -82,6 +97,7 @@ class EcuReadiness:
         codec: Codec,
         max_delta_counter: int,
         command_timeout_ns: int,
+        status_timeout_ns: int,
         command_receiver: FreshnessReceiver | None = None,
         status_frames: int = READY_STATUS_FRAMES,
     ) -> None:
@@ -92,10 +108,13 @@ class EcuReadiness:
             raise ValueError(f"max_delta_counter must be 1..{spec.counter_modulus - 1}")
         if status_frames < 1:
             raise ValueError("status_frames must be at least 1")
+        if status_timeout_ns <= 0:
+            raise ValueError("status_timeout_ns must be positive")
         self._codec = codec
         self._modulus = spec.counter_modulus
         self._max_delta = max_delta_counter
         self._timeout_ns = command_timeout_ns
+        self._status_timeout_ns = status_timeout_ns
         self._receiver = command_receiver
         self._needed = status_frames
         self.status_id = (codec.frame_id("ECU_STATUS"), False)
@@ -103,6 +122,8 @@ class EcuReadiness:
         self._last_counter: int | None = None
         #: Ready status frames in a row, the last one included.
         self._run = 0
+        #: Receive time of the last status frame of the run (None: none yet).
+        self._last_status_ns: int | None = None
         #: Receive time of the last authenticated command (None: none yet).
         self._authenticated_ns: int | None = None
         # The authenticated command whose timeout re-armed the receiver's resynchronisation.
@@ -116,13 +137,17 @@ class EcuReadiness:
         """True if the ECU counts as ready at ``now_ns`` (module docstring)."""
         if self._run < self._needed:
             return False
+        last = self._last_status_ns
+        if last is None or now_ns >= last + self._status_timeout_ns:
+            return False  # gone silent: what it said last no longer holds
         if self._receiver is None:
             return True
         at = self._authenticated_ns
         return at is not None and now_ns < at + self._timeout_ns
 
-    def on_status(self, frame: Frame) -> None:
-        """Take an ``ECU_STATUS`` frame: extend the run of ready frames, or end it."""
+    def on_status(self, frame: Frame, now_ns: int) -> None:
+        """Take an ``ECU_STATUS`` frame received at ``now_ns``: extend the run of ready frames,
+        or end it."""
         try:
             decoded = self._codec.decode(frame)
         except CrcError:
@@ -144,6 +169,7 @@ class EcuReadiness:
             self._reject("counter")
         elif decoded.signals.get("EcuState") in READY_STATES:
             self._run += 1
+            self._last_status_ns = now_ns
         else:
             self._run = 0  # INIT or FAULT: consistent, but not ready
 

@@ -26,7 +26,7 @@ from dbc.schedule import cycle_time_ns
 from dbc.secoc import SecOcContext
 from plant.config import PlantConfig
 from plant.node import PlantNode, TraceSample, command_timeout_ns
-from tools.nodes.ecu_readiness import STATUS_REJECTIONS, EcuReadiness
+from tools.nodes.ecu_readiness import STATUS_REJECTIONS, EcuReadiness, status_timeout_ns
 
 _MS = 1_000_000
 _S = 1_000_000_000
@@ -116,7 +116,11 @@ class StopSeries:
         cmd_spec = codec.secoc_spec("BRAKE_PRESSURE_CMD")
         self._cmd_rx = None if secoc is None or cmd_spec is None else secoc.receiver(cmd_spec)
         self.readiness = EcuReadiness(
-            codec, config.max_delta_counter, command_timeout_ns(config, codec), self._cmd_rx
+            codec,
+            config.max_delta_counter,
+            command_timeout_ns(config, codec),
+            status_timeout_ns(config, codec),
+            self._cmd_rx,
         )
         # Status rejections counted when the previous stop ended (a result's are the rest).
         self._status_rejected_before = dict.fromkeys(STATUS_REJECTIONS, 0)
@@ -192,7 +196,7 @@ class StopSeries:
         key = (frame.arbitration_id, frame.is_extended_id)
         readiness = self.readiness
         if key == readiness.status_id:
-            readiness.on_status(frame)
+            readiness.on_status(frame, now_ns)
         run = self._running
         if run is None:
             if key == readiness.command_id:

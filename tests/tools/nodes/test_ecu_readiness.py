@@ -24,7 +24,12 @@ from ecu.node import EcuNode
 from plant.config import PlantConfig
 from tests.nodes.nodekit import corrupt, out_of_range
 from tools.nodes import plant_cli
-from tools.nodes.ecu_readiness import READY_STATUS_FRAMES, STATUS_REJECTIONS, EcuReadiness
+from tools.nodes.ecu_readiness import (
+    READY_STATUS_FRAMES,
+    STATUS_REJECTIONS,
+    EcuReadiness,
+    status_timeout_ns,
+)
 from tools.nodes.stop_series import StopSeries
 from vbus.presets import preset
 from vbus.sim import Simulation
@@ -126,7 +131,9 @@ def test_a_replayed_status_frame_is_rejected_and_does_not_start_it() -> None:
 
 
 def test_rejected_status_frames_are_counted_by_reason_and_restart_the_run() -> None:
-    readiness = EcuReadiness(CODEC, max_delta_counter=3, command_timeout_ns=40 * MS)
+    readiness = EcuReadiness(
+        CODEC, max_delta_counter=3, command_timeout_ns=40 * MS, status_timeout_ns=400 * MS
+    )
     # Raw values (cantools' encoding of the DBC's physical ones): STANDBY, FBLPID, slip 3.0.
     standby = {"EcuState": 1, "Controller": 2, "RejectedFrames": 0, "AuthFailures": 0}
     standby |= {bit: 0 for bit in ("FaultRxTimeout", "FaultCrc", "FaultCounter", "FaultRange")}
@@ -142,9 +149,9 @@ def test_rejected_status_frames_are_counted_by_reason_and_restart_the_run() -> N
         status(8),
     ]
     for frame in frames:
-        readiness.on_status(frame)
+        readiness.on_status(frame, 0)
     assert not readiness.ready(0)  # status(7), status(8): two in a row after the break
-    readiness.on_status(status(9))
+    readiness.on_status(status(9), 0)
     assert readiness.ready(0)
     expected = {"crc": 1, "length": 1, "range": 1, "repeated": 1, "counter": 1}
     assert readiness.status_rejected == expected
@@ -161,6 +168,23 @@ def test_without_secoc_a_consistent_forged_stream_does_start_it() -> None:
     assert node.running is not None
     node.end("stopped")
     assert node.results[0].ecu_ready_at_start
+
+
+def test_an_ecu_gone_silent_is_no_longer_ready() -> None:
+    """A ready run holds for the status timeout after its last frame (the plant's
+    command_timeout_factor times ECU_STATUS's DBC period) and not after: before, an ECU that
+    stopped sending during a pause was still reported ready at the next stop's start."""
+    timeout_ns = status_timeout_ns(PlantConfig(), CODEC)
+    assert timeout_ns == PlantConfig().command_timeout_factor * STATUS_PERIOD_NS
+    readiness = EcuReadiness(CODEC, 3, 40 * MS, timeout_ns)
+    for counter in range(READY_STATUS_FRAMES):
+        readiness.on_status(status(counter), counter * STATUS_PERIOD_NS)
+    last_ns = (READY_STATUS_FRAMES - 1) * STATUS_PERIOD_NS
+    assert readiness.ready(last_ns + timeout_ns - 1)
+    assert not readiness.ready(last_ns + timeout_ns)
+    # The next frame of the same stream makes it current again.
+    readiness.on_status(status(READY_STATUS_FRAMES), last_ns + timeout_ns + STATUS_PERIOD_NS)
+    assert readiness.ready(last_ns + timeout_ns + STATUS_PERIOD_NS)
 
 
 # ------------------------------------------------------------------ SecOC
@@ -239,6 +263,39 @@ def test_a_real_ecu_still_starts_the_stop(secoc: bool) -> None:
     assert node.readiness.commands_rejected_auth == 0
 
 
+class _SilentAfter(EcuNode):
+    """A real ECU that sends nothing from ``silent_ns`` on (powered off, unplugged)."""
+
+    def __init__(self, silent_ns: int) -> None:
+        super().__init__(EcuConfig(controller="fblpid"), codec=CODEC)
+        self.silent_ns = silent_ns
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        out = super().on_tick(now_ns)
+        return out if now_ns < self.silent_ns else []
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        out = super().on_frame(frame, now_ns)
+        return out if now_ns < self.silent_ns else []
+
+
+def test_the_stop_after_a_pause_in_which_the_ecu_went_silent_is_not_ready_at_start() -> None:
+    """Before, the first stop's ready status held for good: the second stop, 2 s after the ECU
+    went silent, was reported ``ecu_ready_at_start``."""
+    pause_ns = 3 * S
+    node = series(stops=2, pause_ns=pause_ns)
+    # Silent 1 s into the pause: well past the status timeout when the second stop starts.
+    first_end_s = _with_ecu(False).results[0]
+    silent_ns = round((first_end_s.started_at_s + (first_end_s.stop_time_s or 0.0)) * S) + S
+    sim = Simulation(preset("ideal"), message_name=CODEC.message_name)
+    sim.add_node("plant", node)
+    sim.add_node("ecu", _SilentAfter(silent_ns))
+    sim.run(until_ns=60 * S, stop=lambda: node.finished)
+    first, second = node.results
+    assert first.ecu_ready_at_start and not second.ecu_ready_at_start
+    assert second.started_at_s * S - silent_ns > status_timeout_ns(PlantConfig(), CODEC)
+
+
 def test_with_secoc_the_stop_after_a_long_pause_verifies_its_commands() -> None:
     """A pause longer than the 256 commands an 8-bit freshness value bridges (10 ms each):
     the commands of the pause are verified between stops, so the receiver keeps up. Before,
@@ -294,10 +351,10 @@ def test_brake_plant_starts_anyway_after_the_wait_when_only_forged_status_came(
 
 
 def test_the_readiness_line_names_every_rejection() -> None:
-    readiness = EcuReadiness(CODEC, 3, 40 * MS, SecOcContext(KEY).receiver(_cmd_spec()))
+    readiness = EcuReadiness(CODEC, 3, 40 * MS, 400 * MS, SecOcContext(KEY).receiver(_cmd_spec()))
     assert plant_cli.readiness_line(readiness) is None
-    readiness.on_status(status(0))
-    readiness.on_status(status(0))
+    readiness.on_status(status(0), 0)
+    readiness.on_status(status(0), 0)
     readiness.on_idle_command(_secured(FreshnessTransmitter(_cmd_spec(), OTHER_KEY), command(0)), 0)
     assert plant_cli.readiness_line(readiness) == (
         "brake-plant: ECU_STATUS rejected: repeated 1; "
