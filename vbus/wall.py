@@ -19,7 +19,12 @@ Receive timestamps
     changed offset (the realtime clock was stepped: NTP, an operator) is taken at once (counted
     there too: with the old offset kept, a step back would clamp every frame for the length of
     the step to one frozen instant, and an ECU would time its inputs out); and a stamp is
-    clamped into that window so node time never goes back (``rx_clamped``).
+    clamped into that window so node time never goes back (``rx_clamped``). A stamp of exactly
+    0.0 is python-can's "no timestamp" (``can.Message``'s default): an interface that passes
+    the sender's stamp on (``serial`` does, and python-can senders, ours included, send 0.0)
+    gives it. Such a frame gets the time it was read (``now``), in node time and in the log,
+    and is counted in ``rx_unstamped``; mapped as a stamp, it would re-anchor the offset at
+    every frame and freeze node time at the first one's instant.
 
 Transmit timestamps
     A frame sent is logged with the clock reading of the event it answers (the frame
@@ -258,6 +263,8 @@ class WallStats:
     forged_echoes: int = 0
     rx_clamped: int = 0
     rx_reanchored: int = 0
+    #: Received frames stamped 0.0 (no timestamp): given the time they were read.
+    rx_unstamped: int = 0
     duration_ns: int = 0
     poll_window_ns: int = 0
     poll_windows: int = 0
@@ -317,6 +324,7 @@ class WallStats:
             f"rx {self.frames_rx}, tx {self.frames_tx}, tx errors {self.tx_errors}, "
             f"own echoes dropped {self.own_echoes_dropped}, forged echoes {self.forged_echoes}"
             + (f", rx dropped {dict(sorted(self.rx_dropped.items()))}" if self.rx_dropped else "")
+            + (f", rx unstamped {self.rx_unstamped}" if self.rx_unstamped else "")
             + (
                 f", log failed ({self.log_error}): {self.log_unwritten} records not written"
                 if self.log_error
@@ -824,8 +832,16 @@ class WallRunner:
             # frame, and not loggable (the writers format and pack them as integers).
             self._count_drop("malformed_frame", f"id {msg.arbitration_id!r}, dlc {msg.dlc!r}")
             return
+        unstamped = msg.timestamp == 0.0  # python-can's "no timestamp" (module docstring)
+        read_ns = self._now_ns() if unstamped else 0
+        if unstamped:
+            self.stats.rx_unstamped += 1
         if self._writer is not None:
-            self._record(msg, is_rx=True)
+            self._record(
+                msg,
+                is_rx=True,
+                timestamp_s=(read_ns + self._offset_ns) / 1e9 if unstamped else None,
+            )
         if not is_classic_data(msg):
             # Error, remote or CAN FD frames: logged, never given to a classic-CAN node.
             self._count_drop(frame_drop_kind(msg), f"id 0x{msg.arbitration_id:X}")
@@ -834,8 +850,8 @@ class WallRunner:
         stats = self.stats
         stats.frames_rx += 1
         t0 = self._t0_ns
-        now = self._now_ns() - t0
-        stamp = round(msg.timestamp * 1e9) - self._offset_ns - t0
+        now = (read_ns if unstamped else self._now_ns()) - t0
+        stamp = now if unstamped else round(msg.timestamp * 1e9) - self._offset_ns - t0
         if abs(stamp - now) > REANCHOR_NS:
             log.warning(
                 "receive timestamps are %.3f s off the clock: re-anchored", (stamp - now) / 1e9

@@ -290,6 +290,7 @@ def wall_summary(stats: WallStats) -> dict[str, Any]:
         "tx_errors": stats.tx_errors,
         "own_echoes_dropped": stats.own_echoes_dropped,
         "forged_echoes": stats.forged_echoes,
+        "rx_unstamped": stats.rx_unstamped,
         "rx_dropped": dict(sorted(stats.rx_dropped.items())),
         "drained_frames": stats.drained_frames,
         # Only when the log failed (vbus.wall, "A log that fails"): why, and what it lacks.
