@@ -8,7 +8,11 @@ the bus can send frames too, so one frame never makes the ECU ready:
   above the previous one's (:func:`dbc.e2e.counter_status`), each saying STANDBY or ACTIVE. A
   frame that fails a check is rejected (counted in :attr:`EcuReadiness.status_rejected` by
   reason) and the run starts again; so does a frame saying INIT or FAULT (not a rejection).
-  The run also has to be current: an ECU whose last status is older than the status timeout
+  The run has to keep the ECU's pace: a frame less than half ``ECU_STATUS``'s DBC period after
+  the previous one of the run is rejected (``early``) and ends it, so a forger cannot make a run
+  of its own in a burst between two of the ECU's frames (a FAULT or INIT ECU's next frame is
+  then out of sequence, and the stop would already run). The run also has to be current: an
+  ECU whose last status is older than the status timeout
   (``command_timeout_factor`` times ``ECU_STATUS``'s DBC period, the rule the plant applies to
   commands) is not ready, whatever it said before it went silent.
   E2E is not authentication: it stops a one-off injected or replayed frame, and a replayed
@@ -53,7 +57,7 @@ READY_STATUS_FRAMES = 3
 READY_STATES = ("STANDBY", "ACTIVE")
 
 #: Why a status frame was rejected: its checks (:meth:`dbc.codec.Codec.decode`) and counter.
-STATUS_REJECTIONS = ("crc", "length", "range", "repeated", "counter")
+STATUS_REJECTIONS = ("crc", "length", "range", "repeated", "counter", "early")
 
 
 def status_timeout_ns(config: PlantConfig, codec: Codec) -> int:
@@ -115,6 +119,9 @@ class EcuReadiness:
         self._max_delta = max_delta_counter
         self._timeout_ns = command_timeout_ns
         self._status_timeout_ns = status_timeout_ns
+        # The least spacing of a run's frames: half the DBC period (a real ECU's jitter is far
+        # less; a burst is far closer).
+        self._min_spacing_ns = cycle_time_ns(codec, "ECU_STATUS", None) // 2
         self._receiver = command_receiver
         self._needed = status_frames
         self.status_id = (codec.frame_id("ECU_STATUS"), False)
@@ -167,6 +174,12 @@ class EcuReadiness:
             self._reject("repeated")
         elif status is CounterStatus.WRONG_SEQUENCE:
             self._reject("counter")
+        elif (
+            self._run
+            and self._last_status_ns is not None
+            and now_ns - self._last_status_ns < self._min_spacing_ns
+        ):
+            self._reject("early")
         elif decoded.signals.get("EcuState") in READY_STATES:
             self._run += 1
             self._last_status_ns = now_ns

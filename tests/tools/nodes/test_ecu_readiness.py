@@ -148,12 +148,13 @@ def test_rejected_status_frames_are_counted_by_reason_and_restart_the_run() -> N
         status(7),
         status(8),
     ]
-    for frame in frames:
-        readiness.on_status(frame, 0)
-    assert not readiness.ready(0)  # status(7), status(8): two in a row after the break
-    readiness.on_status(status(9), 0)
-    assert readiness.ready(0)
-    expected = {"crc": 1, "length": 1, "range": 1, "repeated": 1, "counter": 1}
+    for k, frame in enumerate(frames):
+        readiness.on_status(frame, k * STATUS_PERIOD_NS)
+    now = len(frames) * STATUS_PERIOD_NS
+    assert not readiness.ready(now)  # status(7), status(8): two in a row after the break
+    readiness.on_status(status(9), now)
+    assert readiness.ready(now)
+    expected = {"crc": 1, "length": 1, "range": 1, "repeated": 1, "counter": 1, "early": 0}
     assert readiness.status_rejected == expected
 
 
@@ -168,6 +169,31 @@ def test_without_secoc_a_consistent_forged_stream_does_start_it() -> None:
     assert node.running is not None
     node.end("stopped")
     assert node.results[0].ecu_ready_at_start
+
+
+@pytest.mark.parametrize("secoc", [False, True], ids=["e2e", "secoc"])
+def test_a_burst_of_forged_ready_frames_after_a_fault_status_is_not_ready(secoc: bool) -> None:
+    """The ECU says FAULT; a forger sends the next three counters as STANDBY, 10 us apart,
+    before the ECU's next frame. Before, the burst made the ECU ready, with SecOC too (a FAULT
+    ECU still sends authenticated hand-back commands, so the command test passes)."""
+    receiver = SecOcContext(KEY).receiver(_cmd_spec()) if secoc else None
+    readiness = EcuReadiness(CODEC, 3, 40 * MS, 400 * MS, receiver)
+    readiness.on_status(status(5, "FAULT"), 0)
+    if secoc:
+        readiness.authenticated(0)  # the faulted ECU's authentic hand-back command
+    for counter in (6, 7, 8):
+        readiness.on_status(status(counter), (counter - 5) * 10_000)
+        assert not readiness.ready((counter - 5) * 10_000)
+    assert readiness.status_rejected["early"] == 1
+    # The ECU's own next frame is out of sequence after the burst: still not ready.
+    readiness.on_status(status(6, "FAULT"), STATUS_PERIOD_NS)
+    assert not readiness.ready(STATUS_PERIOD_NS)
+    # A real ECU's pace is not early: 100 ms apart, with 20 ms of jitter either way. (Three
+    # frames at least half a period apart span a whole one: a burst must straddle an ECU frame.)
+    paced = EcuReadiness(CODEC, 3, 40 * MS, 400 * MS)
+    for counter, jitter_ms in enumerate((0, 20, -20)):
+        paced.on_status(status(counter), counter * STATUS_PERIOD_NS + jitter_ms * MS)
+    assert paced.ready(2 * STATUS_PERIOD_NS) and paced.status_rejected["early"] == 0
 
 
 def test_an_ecu_gone_silent_is_no_longer_ready() -> None:
