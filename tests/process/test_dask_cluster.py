@@ -210,6 +210,15 @@ def _start_cluster(groups: ProcessGroups, tmp_path: Path, env: dict[str, str]) -
     return scheduler_file
 
 
+def _saved(campaign_dir: Path, cases: int) -> dict[str, Any] | None:
+    """The campaign's results.json once it holds at least ``cases`` rows (None before)."""
+    try:
+        doc: dict[str, Any] = json.loads((campaign_dir / "out" / "results.json").read_text())
+    except (FileNotFoundError, ValueError):
+        return None
+    return doc if doc["cases_run"] >= cases else None
+
+
 def _jitter_lines(stderr: str) -> list[str]:
     """brake-jitter's own stderr lines, the elapsed seconds of progress lines blanked."""
     lines = [line for line in stderr.splitlines() if line.startswith("brake-jitter: ")]
@@ -248,6 +257,11 @@ def test_a_worker_killed_mid_campaign_changes_nothing(
                                lambda: campaign.poll() is None)  # fmt: skip
     groups.kill("a")
     assert campaign.poll() is None and 0 < done_at_kill < CASES
+    # The finished cases are saved as they come (a kill of brake-jitter itself would leave
+    # them), at the latest one poll after each.
+    saved = _wait_until("the finished cases saved", lambda: _saved(dask_dir, done_at_kill),
+                        CAMPAIGN_S, lambda: campaign.poll() is None)  # fmt: skip
+    assert saved["stopped_by"] == "running" and saved["cases_requested"] == CASES
 
     assert campaign.wait(timeout=CAMPAIGN_S) == groups.procs["local"].wait(timeout=CAMPAIGN_S)
     # The kill was seen and lost running cases, which the survivor ran; no finished result

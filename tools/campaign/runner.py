@@ -11,6 +11,8 @@ signal sent to the whole process group (Ctrl-C, a closed terminal's SIGHUP, Ctrl
 campaign exactly as one sent to the parent alone. A stop request ends a campaign run here or
 on Dask alike, with the rows of the finished cases. A local worker that dies costs no case
 (:data:`MAX_POOL_RESTARTS`): its case and the others not finished run again on a new pool.
+A campaign's caller can save the finished rows as they come (``on_row``, :class:`SaveThrottle`),
+so that a campaign killed outright (SIGKILL, the OOM killer, a power cut) leaves them.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import os
 import queue
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, cast
 
@@ -36,9 +39,71 @@ Row = JitterRow | AttackRow
 AnyCase = Case | AttackCase
 """A jitter-suite case or an attack case: both carry a ``key`` and their own seed."""
 Progress = Callable[[int, int], None]
+OnRow = Callable[[list[Row]], object]
+"""Given the rows of the finished cases, in case order (the caller saves them)."""
 
 STOP_POLL_S = 0.2
 """How often a campaign looks for a stop request while its workers (local or Dask) compute."""
+
+
+SAVE_GAP_FACTOR = 19.0
+"""After an ``on_row`` call that took d seconds, the next waits until this many times d have
+passed (:class:`SaveThrottle`): saving takes at most a twentieth of the campaign's time however
+large the file grows (the save is the parent's CPU time, taken from its workers on a small
+host: at a tenth, 1000 cases ran 4 % slower), and a small file (the default grid's 72 rows,
+90 kB: 5-10 ms a save) is still saved every few cases."""
+
+
+class SaveThrottle:
+    """The ``on_row`` of a campaign, throttled: called with every finished row (case order).
+
+    Writing the whole file after every case costs as much as all the rows so far: with
+    thousands of cases (``--sample``) the saves alone would outlast the campaign. So a save
+    comes at the first finished case, then at the first one (or the first :meth:`idle` call:
+    the runners call it each :data:`STOP_POLL_S` they wait) once :data:`SAVE_GAP_FACTOR` times
+    the previous save's duration has passed, and always once the campaign ends
+    (:meth:`flush`). A kill therefore loses at most the cases that finished in that gap and
+    the next poll (and, in-process, until the next case finishes).
+
+    Parameters
+    ----------
+    on_row
+        The save, given the rows so far; None: nothing is saved.
+    rows
+        The campaign's rows by case index, None while unfinished (read at each save).
+    clock
+        Seconds, monotonic: when the next save is due.
+    """
+
+    def __init__(
+        self,
+        on_row: OnRow | None,
+        rows: Sequence[Row | None],
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._on_row, self._rows, self._clock = on_row, rows, clock
+        self._due_s = -float("inf")
+        self._unsaved = False
+
+    def finished(self) -> None:
+        """A case finished: save now if a save is due."""
+        self._unsaved = True
+        self.idle()
+
+    def idle(self) -> None:
+        """Save the cases finished since the last save if a save is due."""
+        if self._unsaved and self._clock() >= self._due_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Save the cases finished since the last save, due or not."""
+        if not self._unsaved or self._on_row is None:
+            return
+        start_s = self._clock()
+        self._on_row([r for r in self._rows if r is not None])
+        end_s = self._clock()
+        self._due_s = end_s + SAVE_GAP_FACTOR * (end_s - start_s)
+        self._unsaved = False
 
 
 class Stop(Protocol):
@@ -133,19 +198,41 @@ def run_local(
     progress: Progress | None = None,
     log: str | None = None,
     stop: Stop | None = None,
+    on_row: OnRow | None = None,
 ) -> list[Row]:
     """Rows of ``cases`` (in case order), over ``workers`` processes (1: in this process).
 
     ``log``: a log path template; case ``i`` writes :func:`tools.campaign.cases.case_log_path`.
     ``stop``: once it is requested no case starts (in this process) or the workers are
     terminated (pool, within :data:`STOP_POLL_S`); the rows of the finished cases are returned.
+    ``on_row``: given the finished rows as they come, throttled (:class:`SaveThrottle`), and
+    all of them before this returns or raises :class:`WorkerLostError`.
     """
     rows: list[Row | None] = [None] * len(cases)
+    saver = SaveThrottle(on_row, rows)
+    try:
+        return _run_local(cases, criteria, workers, progress, log, stop, rows, saver)
+    finally:
+        saver.flush()
+
+
+def _run_local(
+    cases: Sequence[AnyCase],
+    criteria: Criteria,
+    workers: int,
+    progress: Progress | None,
+    log: str | None,
+    stop: Stop | None,
+    rows: list[Row | None],
+    saver: SaveThrottle,
+) -> list[Row]:
+    """:func:`run_local`, filling ``rows`` and telling ``saver`` of each finished case."""
     if workers <= 1 or len(cases) <= 1:
         for i, case in enumerate(cases):
             if stop is not None and stop.requested:
                 break
             rows[i] = run_case(case, criteria, _log_of(log, i, case))
+            saver.finished()
             if progress is not None:
                 progress(i + 1, len(cases))
         return [r for r in rows if r is not None]
@@ -157,7 +244,7 @@ def run_local(
         pending = [job for job in jobs if rows[job[0]] is None and job[0] not in given_up]
         if not pending:
             break
-        death = _pool_round(pending, workers, rows, progress, stop)
+        death = _pool_round(pending, workers, rows, progress, stop, saver)
         if death is None:
             break
         deaths += 1
@@ -203,8 +290,10 @@ def _pool_round(
     rows: list[Row | None],
     progress: Progress | None,
     stop: Stop | None,
+    saver: SaveThrottle,
 ) -> dict[int, str] | None:
-    """Run ``jobs`` on a new pool, filling ``rows``. None: every job done, or a stop. Else a
+    """Run ``jobs`` on a new pool, filling ``rows`` (and telling ``saver``). None: every job
+    done, or a stop. Else a
     worker died and the pool was ended: the jobs the dead workers were running (index -> how
     the worker died; empty if it died between jobs)."""
     running = _context().RawArray("q", len(rows))
@@ -222,6 +311,7 @@ def _pool_round(
                 # keep the stopped parent waiting for a worker's next result.
                 i, row = results.next(timeout=STOP_POLL_S)
             except multiprocessing.TimeoutError:
+                saver.idle()
                 dead = {p.pid: _exit_text(p.exitcode) for p in watched if p.exitcode is not None}
                 if dead:
                     return {
@@ -233,6 +323,7 @@ def _pool_round(
                 continue
             rows[i] = row
             done += 1
+            saver.finished()
             if progress is not None:
                 progress(sum(r is not None for r in rows), len(rows))
     return None
@@ -255,6 +346,7 @@ def run_dask(
     progress: Progress | None = None,
     log: str | None = None,
     stop: Stop | None = None,
+    on_row: OnRow | None = None,
 ) -> list[Row]:
     """Rows of ``cases`` (in case order) computed on a Dask cluster: a scheduler address or a
     ``Client``.
@@ -267,6 +359,7 @@ def run_dask(
     ``stop``: once it is requested (looked for every :data:`STOP_POLL_S` while waiting) no
     further result is waited for and the unfinished cases are cancelled; the rows of the
     finished cases are returned. The cases left unfinished by an error are cancelled too.
+    ``on_row`` as for :func:`run_local`.
 
     Raises
     ------
@@ -303,24 +396,28 @@ def run_dask(
         for f in futures:
             f.add_done_callback(finished.put)
         rows: list[Row | None] = [None] * len(cases)
+        saver = SaveThrottle(on_row, rows)
         done = 0
         try:
             while done < len(futures) and not (stop is not None and stop.requested):
                 try:
                     future = finished.get(timeout=STOP_POLL_S)
                 except queue.Empty:
+                    saver.idle()
                     continue
                 rows[index[future.key]] = future.result()
                 # Released once taken: a result the cluster still held would be recomputed,
                 # for nothing, if the worker holding it were lost before the campaign ends.
                 future.release()
                 done += 1
+                saver.finished()
                 if progress is not None:
                     progress(done, len(cases))
         finally:
             unfinished = [f for f in futures if rows[index[f.key]] is None]
             if unfinished:
                 client.cancel(unfinished)
+            saver.flush()
         return [r for r in rows if r is not None]
     finally:
         if own:

@@ -17,10 +17,11 @@ FILE``). Targets:
   and brake-plant report them; a bus that is gone ends the campaign (``"stopped_by": "bus
   gone"``).
 
-Output: a summary table on stdout, ``DIR/results.json`` with every case, ``DIR/passmap.png``
-(period × jitter per scenario) with ``--out DIR``; with ``--log FILE.SUF`` one frame log per
-case on either target, ``FILE-<index>-<case>.SUF`` (format by the suffix: .log, .asc, .blf);
-exit code 0 iff every case passed. ``--log`` and ``--out`` are checked before the first case.
+Output: a summary table on stdout, ``DIR/results.json`` with every case (also saved as cases
+finish: :mod:`tools.jitter.output`), ``DIR/passmap.png`` (period × jitter per scenario) with
+``--out DIR``; with ``--log FILE.SUF`` one frame log per case on either target,
+``FILE-<index>-<case>.SUF`` (format by the suffix: .log, .asc, .blf); exit code 0 iff every
+case passed. ``--log`` and ``--out`` are checked before the first case.
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT stops the campaign, sent to brake-jitter or to its whole
 process group (Ctrl-C, a closed terminal): the finished cases are reported, exit code 1; local
 workers ignore all but SIGTERM, with which the parent ends them. A local worker that dies (the
@@ -446,18 +447,19 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
     results = None
     if args.out:
         results = ResultsFile(Path(args.out), args.target, args.seed, criteria, len(cases))
+    on_row = None if results is None else results.save_running  # the finished cases so far
     if args.target == "bus":
         bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks there
-        # Seconds of wall clock per case: each finished one is saved at once.
-        on_row = None if results is None else results.save_running
         rows = jitter_campaign.run_bus(bus_cases, criteria, args, stop, progress, on_row)
         lost = jitter_campaign.report_bus_faults(rows, args.log)
     elif args.dask:
-        rows = jitter_campaign.run_dask(cases, criteria, args.dask, progress, args.log, stop)
+        rows = jitter_campaign.run_dask(
+            cases, criteria, args.dask, progress, args.log, stop, on_row
+        )
     else:
         try:
             rows = jitter_campaign.run_local(
-                cases, criteria, args.workers, progress, args.log, stop
+                cases, criteria, args.workers, progress, args.log, stop, on_row
             )
         except jitter_campaign.WorkerLostError as exc:
             # The finished cases are still reported and written: only the rest is missing.

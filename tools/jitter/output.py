@@ -1,6 +1,10 @@
 """``brake-jitter --out DIR``'s ``results.json``: written whole (atomically) at the end of the
-campaign and, on the bus target, after every case, so that a campaign killed at any moment
-(SIGKILL, the OOM killer, a power cut after the rename) leaves every case it finished."""
+campaign and after every case as it finishes (:meth:`ResultsFile.save_running`), so that a
+campaign killed at any moment (SIGKILL, the OOM killer, a power cut after the rename) leaves
+the cases it finished. On the bus target every case is saved (it lasts seconds of wall
+clock); on the simulated target, whose cases can come by the hundred a second, the saves are
+throttled to a twentieth of the campaign's time (:class:`tools.campaign.runner.SaveThrottle`:
+a kill loses at most the cases that finished in the last 19 save durations and a poll)."""
 
 from __future__ import annotations
 

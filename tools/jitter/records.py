@@ -12,7 +12,7 @@ from tools.campaign.criteria import Criteria
 from tools.campaign.records import AttackRow, JitterRow
 from tools.common.records import Record
 
-#: ``JitterResults.stopped_by`` of the file saved between two cases of a bus campaign.
+#: ``JitterResults.stopped_by`` of the file saved while the campaign runs, as cases finish.
 RUNNING = "running"
 
 
@@ -26,9 +26,9 @@ class JitterResults(Record):
     cases_requested: int  #: cases the flags describe
     cases_run: int  #: cases that ran (fewer than requested: the campaign was stopped)
     #: the signal (or 'request') that stopped the campaign, 'worker lost' (its local workers
-    #: kept dying), 'bus gone' (bus target: every receive failed) or 'running' (bus target:
-    #: the file as saved after each case; a file that still says so was cut short by a kill);
-    #: null: it ran to the end
+    #: kept dying), 'bus gone' (bus target: every receive failed) or 'running' (the file as
+    #: saved while cases finish; a file that still says so was cut short by a kill); null: it
+    #: ran to the end
     stopped_by: str | None
     #: one row per case run: JitterRow (grid, sample) or AttackRow (--attacks)
     cases: list[JitterRow | AttackRow]

@@ -7,7 +7,9 @@ to the test (no cluster, no threads, no timing).
 
 from __future__ import annotations
 
+import json
 import sys
+import time
 import types
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -156,6 +158,49 @@ def test_without_a_stop_every_row_comes_back_in_case_order() -> None:
 
 
 @pytest.mark.usefixtures("fake_dask")
+def test_each_finished_row_is_given_to_be_saved_in_case_order(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Before: run_dask took no save: brake-jitter --dask wrote results.json at the end only.
+    monkeypatch.setattr(jitter_campaign, "SAVE_GAP_FACTOR", 0.0)  # every finished case saved
+    cases = sample(SHORT, 4, seed=3)
+    client = FakeClient(order=[2, 0, 3, 1])
+    saved: list[list[str]] = []
+
+    def on_row(rows: list[Any]) -> None:
+        saved.append([r.case.key for r in rows])
+
+    rows = run_dask(cases, Criteria(), client, lambda *_: client.next_result(), on_row=on_row)
+    keys = [c.key for c in cases]
+    assert [r.case.key for r in rows] == keys
+    assert saved == [[keys[2]], [keys[0], keys[2]], [keys[0], keys[2], keys[3]], keys]
+
+
+@pytest.mark.usefixtures("fake_dask")
+def test_a_stop_saves_the_rows_finished_so_far(monkeypatch: pytest.MonkeyPatch) -> None:
+    # A save not yet due when the stop came is made before run_dask returns: the caller's
+    # final write may never come (a second signal, a kill).
+    monkeypatch.setattr(jitter_campaign, "SAVE_GAP_FACTOR", 1e9)  # after the first: none due
+    cases = sample(SHORT, 4, seed=3)
+    client = FakeClient(order=[1, 3, 0, 2])
+    stop = StopRequest()
+    saved: list[list[str]] = []
+
+    def progress(done: int, _total: int) -> None:
+        if done == 2:
+            stop.request("SIGTERM")
+        client.next_result()
+
+    def on_row(rows: list[Any]) -> None:
+        saved.append([r.case.key for r in rows])
+        time.sleep(0.001)  # a save that takes time: the next is due 1e6 s later
+
+    rows = run_dask(cases, Criteria(), client, progress, stop=stop, on_row=on_row)
+    assert saved == [[cases[1].key], [cases[1].key, cases[3].key]]
+    assert [r.case.key for r in rows] == saved[-1]
+
+
+@pytest.mark.usefixtures("fake_dask")
 def test_a_stop_after_a_result_cancels_the_rest_and_returns_the_finished_rows() -> None:
     cases = sample(SHORT, 6, seed=3)
     client = FakeClient(order=[4, 1, 0, 2, 3, 5])
@@ -253,3 +298,25 @@ def test_a_stop_is_exit_1_even_after_the_last_case(
     captured = capsys.readouterr()
     assert "stopped by SIGTERM after 2/2 cases" in captured.err
     assert captured.out.splitlines()[-1] == "2/2 cases passed"
+
+
+def test_brake_jitter_on_dask_saves_results_json_as_cases_finish(
+    fake_dask: list[FakeClient], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from tools.jitter import output
+    from tools.jitter.records import RUNNING
+
+    monkeypatch.setattr(jitter_campaign, "SAVE_GAP_FACTOR", 0.0)  # every finished case saved
+    saved: list[dict[str, Any]] = []
+    real = output.ResultsFile.save_running
+
+    def save_running(self: output.ResultsFile, rows: Any) -> None:
+        real(self, rows)
+        saved.append(json.loads(self.path.read_text(encoding="utf-8")))
+
+    monkeypatch.setattr(output.ResultsFile, "save_running", save_running)
+    argv = [*PASSING, "--dask", "tcp://scheduler:8786", "--out", str(tmp_path), "--no-figure"]
+    assert _body(argv, StopRequest()) == 0
+    assert [(doc["cases_run"], doc["stopped_by"]) for doc in saved] == [(1, RUNNING), (2, RUNNING)]
+    final = json.loads((tmp_path / "results.json").read_text(encoding="utf-8"))
+    assert final["stopped_by"] is None and final["cases"] == saved[-1]["cases"]

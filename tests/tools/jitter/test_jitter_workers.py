@@ -14,6 +14,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -205,6 +206,45 @@ def test_a_signal_while_workers_run_stops_the_campaign(
     doc = json.loads((out_dir / "results.json").read_text())
     assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (40, done, signum.name)
     assert len(doc["cases"]) == done
+
+
+def test_a_campaign_killed_outright_leaves_its_finished_cases(tmp_path: Path) -> None:
+    # Before: the simulated target wrote results.json after its last case only, and a SIGKILL
+    # (the OOM killer, as it kills: the parent alone) lost every finished case.
+    from tests.helpers.results_docs import check_output
+    from tools.jitter.cli import build_cases, build_parser
+    from tools.jitter.records import RUNNING, JitterResults
+
+    out_dir = tmp_path / "out"
+    argv = ["--sample", "40", "--workers", "2", "--roads", "icy", "--speeds", "80",
+            "--out", str(out_dir), "--no-figure"]  # fmt: skip
+    results = out_dir / "results.json"
+    with _jitter(*argv) as proc:
+        assert proc.stderr is not None
+        reported = 0
+        for line in proc.stderr:
+            progress = re.search(r"(\d+)/40 cases", line)
+            if progress and int(progress.group(1)) >= 2:
+                reported = int(progress.group(1))
+                break
+        else:
+            raise AssertionError(f"no progress line; rc {proc.wait()}")
+        # A save may wait for the next poll (the throttle): the file catches up within it.
+        deadline = time.monotonic() + EXIT_TIMEOUT_S
+        while proc.poll() is None and time.monotonic() < deadline:
+            with contextlib.suppress(FileNotFoundError, ValueError):
+                if json.loads(results.read_text())["cases_run"] >= reported:
+                    break
+            time.sleep(0.02)
+        assert proc.poll() is None, "the campaign ended before it could be killed"
+        proc.kill()
+        assert proc.wait(timeout=EXIT_TIMEOUT_S) == -signal.SIGKILL
+    doc = check_output("jitter", results)  # whole, valid: each save replaced it atomically
+    assert isinstance(doc, JitterResults) and doc.stopped_by == RUNNING
+    assert doc.cases_requested == 40 and reported <= doc.cases_run == len(doc.cases) < 40
+    keys = [case.key for case in build_cases(build_parser().parse_args(argv))]
+    saved = [row.case.key for row in doc.cases]
+    assert saved == [key for key in keys if key in saved]  # the final file's order
 
 
 #: brake-jitter (its ``main``, argv after the first two arguments) in which the first worker
