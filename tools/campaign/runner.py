@@ -23,7 +23,6 @@ import os
 import queue
 import signal
 import sys
-import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, cast
 
@@ -31,6 +30,7 @@ from tools.campaign.attacks import AttackCase, run_attack_case
 from tools.campaign.cases import Case, case_log_path, run_sim
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.records import AttackRow, JitterRow, WallStats
+from tools.campaign.save_throttle import OnRow, SaveThrottle
 from tools.common.records import Absent
 from vbus.cli_common import STOP_SIGNALS
 from vbus.wall import BUS_GONE
@@ -39,71 +39,9 @@ Row = JitterRow | AttackRow
 AnyCase = Case | AttackCase
 """A jitter-suite case or an attack case: both carry a ``key`` and their own seed."""
 Progress = Callable[[int, int], None]
-OnRow = Callable[[list[Row]], object]
-"""Given the rows of the finished cases, in case order (the caller saves them)."""
 
 STOP_POLL_S = 0.2
 """How often a campaign looks for a stop request while its workers (local or Dask) compute."""
-
-
-SAVE_GAP_FACTOR = 19.0
-"""After an ``on_row`` call that took d seconds, the next waits until this many times d have
-passed (:class:`SaveThrottle`): saving takes at most a twentieth of the campaign's time however
-large the file grows (the save is the parent's CPU time, taken from its workers on a small
-host: at a tenth, 1000 cases ran 4 % slower), and a small file (the default grid's 72 rows,
-90 kB: 5-10 ms a save) is still saved every few cases."""
-
-
-class SaveThrottle:
-    """The ``on_row`` of a campaign, throttled: called with every finished row (case order).
-
-    Writing the whole file after every case costs as much as all the rows so far: with
-    thousands of cases (``--sample``) the saves alone would outlast the campaign. So a save
-    comes at the first finished case, then at the first one (or the first :meth:`idle` call:
-    the runners call it each :data:`STOP_POLL_S` they wait) once :data:`SAVE_GAP_FACTOR` times
-    the previous save's duration has passed, and always once the campaign ends
-    (:meth:`flush`). A kill therefore loses at most the cases that finished in that gap and
-    the next poll (and, in-process, until the next case finishes).
-
-    Parameters
-    ----------
-    on_row
-        The save, given the rows so far; None: nothing is saved.
-    rows
-        The campaign's rows by case index, None while unfinished (read at each save).
-    clock
-        Seconds, monotonic: when the next save is due.
-    """
-
-    def __init__(
-        self,
-        on_row: OnRow | None,
-        rows: Sequence[Row | None],
-        clock: Callable[[], float] = time.monotonic,
-    ) -> None:
-        self._on_row, self._rows, self._clock = on_row, rows, clock
-        self._due_s = -float("inf")
-        self._unsaved = False
-
-    def finished(self) -> None:
-        """A case finished: save now if a save is due."""
-        self._unsaved = True
-        self.idle()
-
-    def idle(self) -> None:
-        """Save the cases finished since the last save if a save is due."""
-        if self._unsaved and self._clock() >= self._due_s:
-            self.flush()
-
-    def flush(self) -> None:
-        """Save the cases finished since the last save, due or not."""
-        if not self._unsaved or self._on_row is None:
-            return
-        start_s = self._clock()
-        self._on_row([r for r in self._rows if r is not None])
-        end_s = self._clock()
-        self._due_s = end_s + SAVE_GAP_FACTOR * (end_s - start_s)
-        self._unsaved = False
 
 
 class Stop(Protocol):
@@ -210,23 +148,6 @@ def run_local(
     """
     rows: list[Row | None] = [None] * len(cases)
     saver = SaveThrottle(on_row, rows)
-    try:
-        return _run_local(cases, criteria, workers, progress, log, stop, rows, saver)
-    finally:
-        saver.flush()
-
-
-def _run_local(
-    cases: Sequence[AnyCase],
-    criteria: Criteria,
-    workers: int,
-    progress: Progress | None,
-    log: str | None,
-    stop: Stop | None,
-    rows: list[Row | None],
-    saver: SaveThrottle,
-) -> list[Row]:
-    """:func:`run_local`, filling ``rows`` and telling ``saver`` of each finished case."""
     if workers <= 1 or len(cases) <= 1:
         for i, case in enumerate(cases):
             if stop is not None and stop.requested:
@@ -235,6 +156,7 @@ def _run_local(
             saver.finished()
             if progress is not None:
                 progress(i + 1, len(cases))
+        saver.flush()
         return [r for r in rows if r is not None]
     jobs = [(i, c, criteria, log) for i, c in enumerate(cases)]
     blamed: dict[int, int] = {}  # job index -> workers that died running it
@@ -255,6 +177,7 @@ def _run_local(
         if deaths > (MAX_POOL_RESTARTS + 1) * len(jobs):  # workers dying idle, again and again
             given_up.update({job[0]: "workers kept dying" for job in pending})
     finished = [r for r in rows if r is not None]
+    saver.flush()
     if given_up:
         lost = "; ".join(f"case {cases[i].key} ({how})" for i, how in sorted(given_up.items()))
         raise WorkerLostError(

@@ -3,8 +3,9 @@ campaign and after every case as it finishes (:meth:`ResultsFile.save_running`),
 campaign killed at any moment (SIGKILL, the OOM killer, a power cut after the rename) leaves
 the cases it finished. On the bus target every case is saved (it lasts seconds of wall
 clock); on the simulated target, whose cases can come by the hundred a second, the saves are
-throttled to a twentieth of the campaign's time (:class:`tools.campaign.runner.SaveThrottle`:
-a kill loses at most the cases that finished in the last 19 save durations and a poll)."""
+kept to a twentieth of the campaign's time
+(:class:`tools.campaign.save_throttle.SaveThrottle`: a kill loses at most the cases that
+finished in the last 19 save durations and a poll)."""
 
 from __future__ import annotations
 

@@ -18,6 +18,7 @@ from typing import Any, ClassVar
 import pytest
 
 from tools.campaign import runner as jitter_campaign
+from tools.campaign import save_throttle
 from tools.campaign.cases import case_log_path, sample
 from tools.campaign.criteria import Criteria
 from tools.campaign.runner import run_dask, run_local
@@ -162,7 +163,7 @@ def test_each_finished_row_is_given_to_be_saved_in_case_order(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     # Before: run_dask took no save: brake-jitter --dask wrote results.json at the end only.
-    monkeypatch.setattr(jitter_campaign, "SAVE_GAP_FACTOR", 0.0)  # every finished case saved
+    monkeypatch.setattr(save_throttle, "SAVE_GAP_FACTOR", 0.0)  # every finished case saved
     cases = sample(SHORT, 4, seed=3)
     client = FakeClient(order=[2, 0, 3, 1])
     saved: list[list[str]] = []
@@ -180,7 +181,7 @@ def test_each_finished_row_is_given_to_be_saved_in_case_order(
 def test_a_stop_saves_the_rows_finished_so_far(monkeypatch: pytest.MonkeyPatch) -> None:
     # A save not yet due when the stop came is made before run_dask returns: the caller's
     # final write may never come (a second signal, a kill).
-    monkeypatch.setattr(jitter_campaign, "SAVE_GAP_FACTOR", 1e9)  # after the first: none due
+    monkeypatch.setattr(save_throttle, "SAVE_GAP_FACTOR", 1e9)  # after the first: none due
     cases = sample(SHORT, 4, seed=3)
     client = FakeClient(order=[1, 3, 0, 2])
     stop = StopRequest()
@@ -306,7 +307,7 @@ def test_brake_jitter_on_dask_saves_results_json_as_cases_finish(
     from tools.jitter import output
     from tools.jitter.records import RUNNING
 
-    monkeypatch.setattr(jitter_campaign, "SAVE_GAP_FACTOR", 0.0)  # every finished case saved
+    monkeypatch.setattr(save_throttle, "SAVE_GAP_FACTOR", 0.0)  # every finished case saved
     saved: list[dict[str, Any]] = []
     real = output.ResultsFile.save_running
 

@@ -18,10 +18,11 @@ from typing import Any
 import pytest
 
 from tests.helpers.results_docs import check_output
-from tools.campaign import runner
+from tools.campaign import save_throttle
 from tools.campaign.cases import sample
 from tools.campaign.criteria import Criteria
-from tools.campaign.runner import SaveThrottle, run_local
+from tools.campaign.runner import run_local
+from tools.campaign.save_throttle import SaveThrottle
 from tools.common.stop import Stop
 from tools.jitter import cli as jitter
 from tools.jitter import output
@@ -63,7 +64,7 @@ def test_a_save_waits_19_times_its_own_duration_and_none_is_lost() -> None:
     rows[2] = "c2"
     throttle.finished()  # the first finished case is saved at once
     assert saves.given == [["c2"]]
-    due_s = clock.now_s + runner.SAVE_GAP_FACTOR * 0.5  # 9.5 s after that 0.5 s save ended
+    due_s = clock.now_s + save_throttle.SAVE_GAP_FACTOR * 0.5  # 9.5 s after that 0.5 s save ended
     clock.now_s = due_s - 0.01
     rows[0] = "c0"
     throttle.finished()
@@ -94,15 +95,15 @@ def test_a_slower_save_spaces_the_next_ones_out_more() -> None:
     rows[0] = "c0"
     throttle.finished()
     saves.save_s = 0.625
-    clock.now_s += runner.SAVE_GAP_FACTOR * 0.0625
+    clock.now_s += save_throttle.SAVE_GAP_FACTOR * 0.0625
     rows[1] = "c1"
     throttle.finished()
     assert len(saves.given) == 2
-    clock.now_s += runner.SAVE_GAP_FACTOR * 0.0625
+    clock.now_s += save_throttle.SAVE_GAP_FACTOR * 0.0625
     rows[2] = "c2"
     throttle.finished()
     assert len(saves.given) == 2  # the 0.625 s save asks for 11.875 s
-    clock.now_s += runner.SAVE_GAP_FACTOR * 0.625 - runner.SAVE_GAP_FACTOR * 0.0625
+    clock.now_s += save_throttle.SAVE_GAP_FACTOR * (0.625 - 0.0625)
     throttle.idle()
     assert saves.given[-1] == ["c0", "c1", "c2"]
 
@@ -117,7 +118,7 @@ def test_without_a_save_the_throttle_does_nothing() -> None:
 def test_run_local_gives_every_finished_row_in_case_order(
     workers: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(runner, "SAVE_GAP_FACTOR", 0.0)  # every finished case saved
+    monkeypatch.setattr(save_throttle, "SAVE_GAP_FACTOR", 0.0)  # every finished case saved
     cases = sample(SHORT, 5, seed=3)
     given: list[list[str]] = []
     rows = run_local(
@@ -142,7 +143,7 @@ def _saved_documents(monkeypatch: pytest.MonkeyPatch) -> list[dict[str, Any]]:
         saved.append(json.loads(self.path.read_text(encoding="utf-8")))
 
     monkeypatch.setattr(output.ResultsFile, "save_running", save_running)
-    monkeypatch.setattr(runner, "SAVE_GAP_FACTOR", 0.0)
+    monkeypatch.setattr(save_throttle, "SAVE_GAP_FACTOR", 0.0)
     return saved
 
 
@@ -178,7 +179,7 @@ def test_a_save_that_fails_is_one_warning_and_the_campaign_goes_on(
         real(path, doc)
 
     monkeypatch.setattr(output, "write_json", full_disk)
-    monkeypatch.setattr(runner, "SAVE_GAP_FACTOR", 0.0)
+    monkeypatch.setattr(save_throttle, "SAVE_GAP_FACTOR", 0.0)
     assert jitter.main([*GRID, "--out", str(tmp_path)]) == 0
     warnings = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
     assert warnings == [
