@@ -11,6 +11,8 @@ signal sent to the whole process group (Ctrl-C, a closed terminal's SIGHUP, Ctrl
 campaign exactly as one sent to the parent alone. A stop request ends a campaign run here or
 on Dask alike, with the rows of the finished cases. A local worker that dies costs no case
 (:data:`MAX_POOL_RESTARTS`): its case and the others not finished run again on a new pool.
+A campaign's caller can save the finished rows as they come (``on_row``, :class:`SaveThrottle`),
+so that a campaign killed outright (SIGKILL, the OOM killer, a power cut) leaves them.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from tools.campaign.attacks import AttackCase, run_attack_case
 from tools.campaign.cases import Case, case_log_path, run_sim
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.records import AttackRow, JitterRow, WallStats
+from tools.campaign.save_throttle import OnRow, SaveThrottle
 from tools.common.records import Absent
 from vbus.cli_common import STOP_SIGNALS
 from vbus.wall import BUS_GONE
@@ -133,21 +136,27 @@ def run_local(
     progress: Progress | None = None,
     log: str | None = None,
     stop: Stop | None = None,
+    on_row: OnRow | None = None,
 ) -> list[Row]:
     """Rows of ``cases`` (in case order), over ``workers`` processes (1: in this process).
 
     ``log``: a log path template; case ``i`` writes :func:`tools.campaign.cases.case_log_path`.
     ``stop``: once it is requested no case starts (in this process) or the workers are
     terminated (pool, within :data:`STOP_POLL_S`); the rows of the finished cases are returned.
+    ``on_row``: given the finished rows as they come, throttled (:class:`SaveThrottle`), and
+    all of them before this returns or raises :class:`WorkerLostError`.
     """
     rows: list[Row | None] = [None] * len(cases)
+    saver = SaveThrottle(on_row, rows)
     if workers <= 1 or len(cases) <= 1:
         for i, case in enumerate(cases):
             if stop is not None and stop.requested:
                 break
             rows[i] = run_case(case, criteria, _log_of(log, i, case))
+            saver.finished()
             if progress is not None:
                 progress(i + 1, len(cases))
+        saver.flush()
         return [r for r in rows if r is not None]
     jobs = [(i, c, criteria, log) for i, c in enumerate(cases)]
     blamed: dict[int, int] = {}  # job index -> workers that died running it
@@ -157,7 +166,7 @@ def run_local(
         pending = [job for job in jobs if rows[job[0]] is None and job[0] not in given_up]
         if not pending:
             break
-        death = _pool_round(pending, workers, rows, progress, stop)
+        death = _pool_round(pending, workers, rows, progress, stop, saver)
         if death is None:
             break
         deaths += 1
@@ -168,6 +177,7 @@ def run_local(
         if deaths > (MAX_POOL_RESTARTS + 1) * len(jobs):  # workers dying idle, again and again
             given_up.update({job[0]: "workers kept dying" for job in pending})
     finished = [r for r in rows if r is not None]
+    saver.flush()
     if given_up:
         lost = "; ".join(f"case {cases[i].key} ({how})" for i, how in sorted(given_up.items()))
         raise WorkerLostError(
@@ -203,8 +213,10 @@ def _pool_round(
     rows: list[Row | None],
     progress: Progress | None,
     stop: Stop | None,
+    saver: SaveThrottle,
 ) -> dict[int, str] | None:
-    """Run ``jobs`` on a new pool, filling ``rows``. None: every job done, or a stop. Else a
+    """Run ``jobs`` on a new pool, filling ``rows`` (and telling ``saver``). None: every job
+    done, or a stop. Else a
     worker died and the pool was ended: the jobs the dead workers were running (index -> how
     the worker died; empty if it died between jobs)."""
     running = _context().RawArray("q", len(rows))
@@ -222,6 +234,7 @@ def _pool_round(
                 # keep the stopped parent waiting for a worker's next result.
                 i, row = results.next(timeout=STOP_POLL_S)
             except multiprocessing.TimeoutError:
+                saver.idle()
                 dead = {p.pid: _exit_text(p.exitcode) for p in watched if p.exitcode is not None}
                 if dead:
                     return {
@@ -233,6 +246,7 @@ def _pool_round(
                 continue
             rows[i] = row
             done += 1
+            saver.finished()
             if progress is not None:
                 progress(sum(r is not None for r in rows), len(rows))
     return None
@@ -255,6 +269,7 @@ def run_dask(
     progress: Progress | None = None,
     log: str | None = None,
     stop: Stop | None = None,
+    on_row: OnRow | None = None,
 ) -> list[Row]:
     """Rows of ``cases`` (in case order) computed on a Dask cluster: a scheduler address or a
     ``Client``.
@@ -267,6 +282,7 @@ def run_dask(
     ``stop``: once it is requested (looked for every :data:`STOP_POLL_S` while waiting) no
     further result is waited for and the unfinished cases are cancelled; the rows of the
     finished cases are returned. The cases left unfinished by an error are cancelled too.
+    ``on_row`` as for :func:`run_local`.
 
     Raises
     ------
@@ -303,24 +319,28 @@ def run_dask(
         for f in futures:
             f.add_done_callback(finished.put)
         rows: list[Row | None] = [None] * len(cases)
+        saver = SaveThrottle(on_row, rows)
         done = 0
         try:
             while done < len(futures) and not (stop is not None and stop.requested):
                 try:
                     future = finished.get(timeout=STOP_POLL_S)
                 except queue.Empty:
+                    saver.idle()
                     continue
                 rows[index[future.key]] = future.result()
                 # Released once taken: a result the cluster still held would be recomputed,
                 # for nothing, if the worker holding it were lost before the campaign ends.
                 future.release()
                 done += 1
+                saver.finished()
                 if progress is not None:
                     progress(done, len(cases))
         finally:
             unfinished = [f for f in futures if rows[index[f.key]] is None]
             if unfinished:
                 client.cancel(unfinished)
+            saver.flush()
         return [r for r in rows if r is not None]
     finally:
         if own:
