@@ -504,10 +504,19 @@ class EchoFilterBus(can.BusABC):
 
     def send_marked(self, msg: can.Message, timeout: float | None = None) -> None:
         """Send a message that already carries :attr:`marker` as its channel (``WallRunner``
-        builds them so): no copy, one test less than :meth:`send`. Its echo is awaited once
-        the inner bus has taken it (a send that raises awaits none)."""
-        self._inner_send(msg, timeout)
-        self._outstanding.append(echo_key(msg))
+        builds them so): no copy, one test less than :meth:`send`. Its echo is awaited from
+        before the inner send, which may deliver it before it returns (udp_multicast queues
+        the loopback copy inside ``sendto``, which a ``recv`` in another thread can read); a
+        send that raises awaits none."""
+        key = echo_key(msg)
+        outstanding = self._outstanding
+        outstanding.append(key)
+        try:
+            self._inner_send(msg, timeout)
+        except BaseException:
+            with contextlib.suppress(ValueError):  # its echo came back meanwhile: taken
+                outstanding.remove(key)
+            raise
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Send ``msg`` marked as ours (the caller's message object is not modified).

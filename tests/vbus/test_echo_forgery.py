@@ -142,6 +142,26 @@ def test_a_send_that_raises_awaits_no_echo() -> None:
         mine.shutdown()
 
 
+def test_an_echo_read_before_the_send_returns_is_still_our_own() -> None:
+    """udp_multicast queues the loopback copy inside ``sendto``: a ``recv`` in another thread
+    (or a send that returns late) reads the echo before the send has returned. Before, the
+    echo was awaited only after the send, so it was delivered as a stranger's forged echo."""
+    read_meanwhile: list[can.Message | None] = []
+
+    class EchoesBeforeReturning(MulticastLike):
+        def send(self, msg: can.Message, timeout: float | None = None) -> None:
+            super().send(msg, timeout)
+            read_meanwhile.append(mine.recv(timeout=0))  # the other thread's read
+
+    mine = EchoFilterBus(EchoesBeforeReturning())
+    try:
+        mine.send(_frame(0x100, b"\x01"))
+        assert read_meanwhile == [None]  # the echo was ours: dropped, nothing delivered
+        assert (mine.own_echoes_dropped, mine.forged_echoes, mine.outstanding_echoes) == (1, 0, 0)
+    finally:
+        mine.shutdown()
+
+
 def test_the_runner_logs_delivers_and_counts_forged_echoes(tmp_path: Path) -> None:
     # The test engineer's view: frames a stranger sent with our marker are in the log, reach
     # the node, and are counted (before: dropped unseen, counted as our own echoes).
