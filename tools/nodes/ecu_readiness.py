@@ -56,6 +56,9 @@ READY_STATUS_FRAMES = 3
 #: The ``EcuState`` values of an ECU that supervises the plant healthily.
 READY_STATES = ("STANDBY", "ACTIVE")
 
+#: Why a command verified between stops was rejected (:attr:`EcuReadiness.commands_rejected`).
+COMMAND_REJECTIONS = ("crc", "length", "auth")
+
 #: Why a status frame was rejected: its checks (:meth:`dbc.codec.Codec.decode`) and counter.
 STATUS_REJECTIONS = ("crc", "length", "range", "repeated", "counter", "early")
 
@@ -137,8 +140,10 @@ class EcuReadiness:
         self._resynced_for: int | None = None
         #: Status frames rejected, by reason (:data:`STATUS_REJECTIONS`).
         self.status_rejected: dict[str, int] = dict.fromkeys(STATUS_REJECTIONS, 0)
-        #: Commands verified here (between stops) that failed authentication.
-        self.commands_rejected_auth = 0
+        #: Commands verified here (between stops) and rejected, by reason: ``crc`` and
+        #: ``length`` (checked first, as the plant's node does, so that junk costs no MAC) and
+        #: ``auth`` (freshness or MAC).
+        self.commands_rejected: dict[str, int] = dict.fromkeys(COMMAND_REJECTIONS, 0)
 
     def ready(self, now_ns: int) -> bool:
         """True if the ECU counts as ready at ``now_ns`` (module docstring)."""
@@ -198,10 +203,20 @@ class EcuReadiness:
             # further than the truncated freshness value bridges. Once per gap.
             receiver.resynchronise()
             self._resynced_for = last
+        try:
+            self._codec.decode(frame)
+        except CrcError:
+            self.commands_rejected["crc"] += 1
+            return
+        except RangeError:
+            pass  # authenticated first, as the plant's node does (a forged one is an auth failure)
+        except FrameError:
+            self.commands_rejected["length"] += 1
+            return
         if receiver.accept(frame.data):
             self._authenticated_ns = now_ns
         else:
-            self.commands_rejected_auth += 1
+            self.commands_rejected["auth"] += 1
 
     def authenticated(self, now_ns: int) -> None:
         """A stop's node accepted an authenticated command at ``now_ns``."""

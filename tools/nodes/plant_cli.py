@@ -312,10 +312,9 @@ def readiness_line(readiness: EcuReadiness) -> str | None:
     said = []
     if sum(readiness.status_rejected.values()):
         said.append(f"ECU_STATUS rejected: {_counts(readiness.status_rejected)}")
-    if readiness.commands_rejected_auth:
+    if sum(readiness.commands_rejected.values()):
         said.append(
-            f"BRAKE_PRESSURE_CMD between stops failed authentication: "
-            f"{readiness.commands_rejected_auth}"
+            f"BRAKE_PRESSURE_CMD between stops rejected: {_counts(readiness.commands_rejected)}"
         )
     return f"{PROG}: {'; '.join(said)}" if said else None
 
@@ -376,7 +375,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
             "stops": [vars(r) for r in series.results],
             # The whole run's (each stop's share is in its "rejected_status").
             "rejected_status": dict(series.readiness.status_rejected),
-            "rejected_commands_between_stops": {"auth": series.readiness.commands_rejected_auth},
+            "rejected_commands_between_stops": dict(series.readiness.commands_rejected),
             "wall": None if live is None else wall_summary(live),
         }
 

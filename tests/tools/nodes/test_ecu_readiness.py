@@ -12,19 +12,21 @@ from __future__ import annotations
 import json
 import threading
 from pathlib import Path
+from typing import cast
 
 import can
 import pytest
 
 from dbc.codec import Codec
 from dbc.frame import Frame
-from dbc.secoc import FreshnessTransmitter, SecOcContext, SecOcSpec
+from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext, SecOcSpec
 from ecu.config import EcuConfig
 from ecu.node import EcuNode
 from plant.config import PlantConfig
 from tests.nodes.nodekit import corrupt, out_of_range
 from tools.nodes import plant_cli
 from tools.nodes.ecu_readiness import (
+    COMMAND_REJECTIONS,
     READY_STATUS_FRAMES,
     STATUS_REJECTIONS,
     EcuReadiness,
@@ -224,11 +226,43 @@ def test_with_secoc_a_forged_status_stream_with_valid_e2e_does_not_start_it() ->
         # ... and commands, secured with a key that is not the plant's
         node.on_frame(_secured(forger, command(counter)), t)
     assert node.running is None
-    assert node.readiness.commands_rejected_auth == 30
+    assert node.readiness.commands_rejected == {"crc": 0, "length": 0, "auth": 30}
     assert sum(node.readiness.status_rejected.values()) == 0
     run_to(node, WAIT_NS)  # the wait ends: started anyway, and said so
     node.end("stopped")
     assert not node.results[0].ecu_ready_at_start
+
+
+class _CountingReceiver:
+    """The plant's receiver, counting the frames it is asked to verify (MAC checks)."""
+
+    def __init__(self, inner: FreshnessReceiver) -> None:
+        self.inner = inner
+        self.verified = 0
+
+    def accept(self, data: bytes) -> bool:
+        self.verified += 1
+        return self.inner.accept(data)
+
+    def resynchronise(self) -> None:
+        self.inner.resynchronise()
+
+
+def test_between_stops_a_command_failing_its_crc_or_length_costs_no_mac() -> None:
+    """Checked as the plant's node checks a command: length and CRC before the MAC. Before,
+    every frame on the command's id was given to the receiver, which, unsynchronised, tries
+    up to 65 MACs per frame: a flood of junk starved the loop."""
+    receiver = _CountingReceiver(SecOcContext(KEY).receiver(_cmd_spec()))
+    readiness = EcuReadiness(CODEC, 3, 40 * MS, 400 * MS, cast(FreshnessReceiver, receiver))
+    genuine = _secured(FreshnessTransmitter(_cmd_spec(), KEY), command(0))
+    short = Frame(genuine.arbitration_id, genuine.data[:5])
+    for t, frame in enumerate((corrupt(genuine), short, corrupt(genuine))):
+        readiness.on_idle_command(frame, t)
+    assert receiver.verified == 0
+    assert readiness.commands_rejected == {"crc": 2, "length": 1, "auth": 0}
+    readiness.on_idle_command(genuine, 10)
+    assert receiver.verified == 1 and readiness.commands_rejected["auth"] == 0
+    assert readiness.ready(10) is False  # no status yet: the command alone is not enough
 
 
 def test_with_secoc_an_authenticated_command_makes_the_status_stream_count() -> None:
@@ -286,7 +320,7 @@ def test_a_real_ecu_still_starts_the_stop(secoc: bool) -> None:
     assert result.commands_accepted > 100
     assert result.rejected_commands == dict.fromkeys(result.rejected_commands, 0)
     assert result.rejected_status == dict.fromkeys(STATUS_REJECTIONS, 0)
-    assert node.readiness.commands_rejected_auth == 0
+    assert node.readiness.commands_rejected == dict.fromkeys(COMMAND_REJECTIONS, 0)
 
 
 class _SilentAfter(EcuNode):
@@ -372,7 +406,7 @@ def test_brake_plant_starts_anyway_after_the_wait_when_only_forged_status_came(
     )
     crc_only = dict.fromkeys(STATUS_REJECTIONS, 0) | {"crc": 1}
     assert (stop["rejected_status"], doc["rejected_status"]) == (crc_only, crc_only)
-    assert doc["rejected_commands_between_stops"] == {"auth": 0}
+    assert doc["rejected_commands_between_stops"] == {"crc": 0, "length": 0, "auth": 0}
     assert "brake-plant: ECU_STATUS rejected: crc 1" in err
 
 
@@ -384,5 +418,5 @@ def test_the_readiness_line_names_every_rejection() -> None:
     readiness.on_idle_command(_secured(FreshnessTransmitter(_cmd_spec(), OTHER_KEY), command(0)), 0)
     assert plant_cli.readiness_line(readiness) == (
         "brake-plant: ECU_STATUS rejected: repeated 1; "
-        "BRAKE_PRESSURE_CMD between stops failed authentication: 1"
+        "BRAKE_PRESSURE_CMD between stops rejected: auth 1"
     )
