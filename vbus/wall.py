@@ -126,9 +126,14 @@ A log that fails
     the records it lost are counted in ``WallStats.log_unwritten``: those its last successful
     flush had not pushed to the operating system, and every one after. The command-line tools
     then end with an ``error:`` line and exit code 1 (:func:`vbus.cli_common.log_failed_exit`):
-    the run went on, its log is incomplete. So does a log file deleted (or replaced, or its
-    directory deleted) during the run, found at the next flush or at the end (:data:`LOG_GONE`):
-    whatever was written to it is in a file nobody can open.
+    the run went on, its log is incomplete. So does a log file that is no longer linked
+    anywhere (deleted, its directory deleted, or replaced by a file renamed over it), found at
+    the next flush or at the end (:data:`LOG_GONE`): whatever was written to it is in a file
+    nobody can open. The runner decides that from the file it writes (its link count, through
+    a descriptor of its own), not from the path: a log renamed during the run (``mv``,
+    logrotate's rotation that renames and creates a new file) is still a file, and is written
+    to the end, with one warning that the path now names another file or none; a path that
+    cannot be looked up for a while (an I/O error) says nothing about the file.
 
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
@@ -369,15 +374,17 @@ INTERFACE_RETRY_NS = 1_000_000
 LOG_GONE = "the log file was deleted or replaced during the run"
 
 
-def _file_identity(path: str | os.PathLike[str] | None) -> tuple[int, int] | None:
-    """(device, inode) of the file at ``path``; None if there is none."""
-    if path is None:
+def _hold_file(writer: can.Listener) -> int | None:
+    """A descriptor of the file a python-can writer writes to, its own (a duplicate: it stays
+    open after the writer closes its file), or None for a writer without a file descriptor."""
+    file = getattr(writer, "file", None)
+    fileno = getattr(file, "fileno", None)
+    if not callable(fileno):
         return None
     try:
-        status = os.stat(path)
-    except OSError:
+        return os.dup(fileno())
+    except (OSError, ValueError):  # io.UnsupportedOperation is both
         return None
-    return status.st_dev, status.st_ino
 
 
 def _stamp_of(msg: can.Message) -> float:
@@ -466,9 +473,10 @@ class WallRunner:
         self._last_node_deadline_ns = 0
         self._counted_stale_ns: int | None = None
         self._writer: TimeOrderedLog | _FailedLog | None = None
-        # (device, inode) of the log file once opened: a path that names another one (or none)
-        # at a flush means the file was deleted or replaced under the run.
-        self._log_identity: tuple[int, int] | None = None
+        # A descriptor of the log file being written, held to see whether that file is still
+        # linked anywhere (module docstring, "A log that fails"); closed at the end of run().
+        self._log_fd: int | None = None
+        self._log_moved_warned = False
         self._flush_due_ns = _NEVER_NS
         self.stats = WallStats(late_threshold_ns=late_threshold_ns)
         # Receiving: the bus's own recv while it works; _recv_probing while receives fail, to
@@ -524,9 +532,10 @@ class WallRunner:
         self._offset_ns = self._clock.realtime_offset_ns()
         self.stats.poll_window_ns = self._poll_window_ns if self._expected is not None else 0
         if self._log_path is not None:
-            self._writer = TimeOrderedLog(can.Logger(self._log_path), horizon_s=LOG_HORIZON_S)
+            file_writer = can.Logger(self._log_path)
+            self._writer = TimeOrderedLog(file_writer, horizon_s=LOG_HORIZON_S)
             self._flush_due_ns = LOG_FLUSH_PERIOD_NS
-            self._log_identity = _file_identity(self._log_path)
+            self._log_fd = _hold_file(file_writer)
         try:
             self.stats.stop_reason = self._loop()
             self.stats.stop_detail = self._bus_gone
@@ -537,21 +546,62 @@ class WallRunner:
             if isinstance(self._bus, EchoFilterBus):
                 self.stats.own_echoes_dropped = self._bus.own_echoes_dropped
                 self.stats.forged_echoes = self._bus.forged_echoes
-            if self._writer is not None:
-                try:
-                    self._writer.stop()
-                except LOG_ERRORS as exc:
-                    self._log_failed(exc)
-                self._writer = None
-                if not self.stats.log_error and self._log_gone():
-                    self.stats.log_error = LOG_GONE  # in the last flush period
+            try:
+                if self._writer is not None:
+                    try:
+                        self._writer.stop()
+                    except LOG_ERRORS as exc:
+                        self._log_failed(exc)
+                    self._writer = None
+                    if not self.stats.log_error and self._log_gone():
+                        self.stats.log_error = LOG_GONE  # in the last flush period
+            finally:
+                if self._log_fd is not None:
+                    os.close(self._log_fd)
+                    self._log_fd = None
         return self.stats
 
     def _log_gone(self) -> bool:
-        """Whether the log's path no longer names the file being written (deleted, its
-        directory deleted, or replaced): what is written goes to a file nobody can open."""
-        identity = self._log_identity
-        return identity is not None and _file_identity(self._log_path) != identity
+        """Whether the file being written is linked nowhere any more (deleted, its directory
+        deleted, or a file renamed over it): what is written goes to a file nobody can open.
+
+        A file only renamed is not gone: it is written on, and the first time the path is
+        found naming another file or none, a warning says so. A status that cannot be read
+        (of the file or of the path) is no proof of loss: the log is kept.
+        """
+        fd = self._log_fd
+        if fd is None:
+            return False
+        try:
+            status = os.fstat(fd)
+        except OSError:
+            return False
+        if status.st_nlink == 0:
+            return True
+        if not self._log_moved_warned:
+            self._warn_if_moved(status)
+        return False
+
+    def _warn_if_moved(self, status: os.stat_result) -> None:
+        """Warn (once) if the log's path names another file than ``status``'s, or none."""
+        try:
+            at_path = os.stat(self._log_path) if self._log_path is not None else None
+        except FileNotFoundError:
+            at_path = None
+        except OSError:
+            return  # cannot tell now: maybe at the next flush
+        if at_path is not None and (at_path.st_dev, at_path.st_ino) == (
+            status.st_dev,
+            status.st_ino,
+        ):
+            return
+        self._log_moved_warned = True
+        now_names = "another file" if at_path is not None else "no file"
+        log.warning(
+            "log %s: the path now names %s; still writing to the log file under its new name",
+            self._log_path,
+            now_names,
+        )
 
     def _log_failed(self, exc: BaseException) -> None:
         """The log could not be written (``exc``): give it up, count what it does not get, and

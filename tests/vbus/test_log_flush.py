@@ -11,6 +11,8 @@ time is unset.
 
 from __future__ import annotations
 
+import errno
+import os
 from pathlib import Path
 from typing import Any
 
@@ -193,3 +195,89 @@ def test_a_log_deleted_in_the_last_flush_period_is_found_at_the_end(tmp_path: Pa
     bus.shutdown()
     assert stats.log_error  # by the flush after the tick, or else by the end's check
     assert LOG_GONE in stats.log_error
+
+
+def _sent_seqs(path: Path) -> list[int]:
+    """The sequence numbers (``PingNode``: bytes 0-1) of the frames in a closed log."""
+    with can.LogReader(str(path)) as reader:
+        return [msg.data[0] | msg.data[1] << 8 for msg in reader]
+
+
+@pytest.mark.parametrize("rotation", ["renamed", "renamed and recreated"])
+def test_a_log_renamed_during_the_run_keeps_every_record(
+    tmp_path: Path, rotation: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    # ``mv run.log keep.log``, or logrotate's "create" (rename, then a new empty file at the
+    # path): the file being written still exists under its new name, nothing is lost. Before,
+    # the path's changed (device, inode) gave the log up: log_error set (the tools: exit 1),
+    # and every later record only counted.
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    log_path = tmp_path / "run.log"
+    kept = tmp_path / "keep.log"
+
+    def rotate_at(ticks: int) -> None:
+        if ticks == 20:
+            log_path.rename(kept)
+            if rotation == "renamed and recreated":
+                log_path.write_text("")
+
+    node = PingNode(period_ns=10 * MS, on_tick_count=rotate_at)
+    bus = QuietBus(clock)
+    runner = WallRunner(node, bus, clock, log_path, max_duration_ns=500 * MS, poll_window_ns=0)
+    stats = runner.run()
+    bus.shutdown()
+    assert stats.stop_reason == "max duration" and stats.ticks == stats.frames_tx == 50
+    assert stats.log_error == "" and stats.log_unwritten == 0
+    assert _sent_seqs(kept) == list(range(50))  # every frame, in order, in the renamed file
+    if rotation == "renamed and recreated":
+        assert log_path.read_text() == ""  # the new file is not ours: left alone
+    else:
+        assert not log_path.exists()
+    moved = [r for r in caplog.records if "still writing" in r.getMessage()]
+    assert len(moved) == 1  # said once, not at every flush
+
+
+def test_a_path_that_cannot_be_stat_ed_does_not_drop_the_log(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A transient failure to stat the path (EIO, EACCES on a directory whose permissions are
+    # being changed) says nothing about the file being written.
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    log_path = tmp_path / "run.log"
+    real_stat = os.stat
+    failing = [False]
+
+    def flaky_stat(path: Any, *args: Any, **kwargs: Any) -> os.stat_result:
+        if failing[0] and os.fspath(path) == os.fspath(log_path):
+            raise OSError(errno.EIO, "Input/output error", os.fspath(path))
+        return real_stat(path, *args, **kwargs)
+
+    def fail_between(ticks: int) -> None:
+        failing[0] = 10 <= ticks < 30
+
+    monkeypatch.setattr(os, "stat", flaky_stat)
+    node = PingNode(period_ns=10 * MS, on_tick_count=fail_between)
+    bus = QuietBus(clock)
+    stats = WallRunner(node, bus, clock, log_path, max_duration_ns=500 * MS).run()
+    bus.shutdown()
+    assert stats.log_error == "" and stats.log_unwritten == 0
+    assert _sent_seqs(log_path) == list(range(50))
+
+
+def test_a_log_with_another_link_left_is_not_gone(tmp_path: Path) -> None:
+    # ``ln run.log keep.log; rm run.log``: the file is still reachable by its other name.
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    log_path = tmp_path / "run.log"
+    kept = tmp_path / "keep.log"
+
+    def relink_at(ticks: int) -> None:
+        if ticks == 20:
+            os.link(log_path, kept)
+            log_path.unlink()
+
+    node = PingNode(period_ns=10 * MS, on_tick_count=relink_at)
+    bus = QuietBus(clock)
+    stats = WallRunner(node, bus, clock, log_path, max_duration_ns=500 * MS).run()
+    bus.shutdown()
+    assert stats.log_error == "" and stats.log_unwritten == 0
+    assert _sent_seqs(kept) == list(range(50))
