@@ -4,8 +4,10 @@ and the one way a results file is written (:func:`write_text_atomic`)."""
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import secrets
+import stat
 from pathlib import Path
 
 from vbus.errors import VbusError
@@ -52,8 +54,15 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
     Its name nobody can guess (process id and random bits: two writers of one path never share
     it), it is created new (``O_EXCL``) and never through a symlink (``O_NOFOLLOW``), so in a
     shared directory another user cannot plant a file or a link to be written through; and a
-    symlink at ``path`` itself is replaced, its target never written. The mode is any file's
-    the user writes (umask), not private as ``mkstemp``'s.
+    symlink at ``path`` itself is replaced, its target never written.
+
+    An existing regular file at ``path`` is treated as ``open(path, "w")`` would treat it,
+    although the rename only needs a writable directory: one we may not write
+    (``os.access``), or with no write bit for anyone (``chmod 444``: refused even for root,
+    for whom ``os.access`` is always true), is refused with ``PermissionError`` (EACCES) and
+    left as it is; otherwise the new file gets its permission bits (set-user/group-ID dropped
+    if another user owned it: the new file is ours). A new file gets the umask's mode, as any
+    file the user writes, not a private one as ``mkstemp``'s.
 
     Parameters
     ----------
@@ -69,15 +78,25 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
 
     Raises
     ------
+    PermissionError
+        ``path`` is a file we may not write, or a read-only one; nothing was written.
     OSError
         The write failed; ``path`` is as it was and the temporary file is removed.
     """
     target = Path(path)
+    mode = _replaced_mode(target)
     tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
     fd = os.open(tmp, flags, 0o666)  # raises before anything of ours exists to clean up
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as out:
+        try:
+            if mode is not None:
+                os.fchmod(fd, mode)
+            out = os.fdopen(fd, "w", encoding="utf-8")
+        except BaseException:
+            os.close(fd)  # no file object owns it yet
+            raise
+        with out:
             out.write(text)
             if durable:
                 out.flush()
@@ -87,3 +106,21 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def _replaced_mode(target: Path) -> int | None:
+    """The permission bits for the file replacing ``target`` (None: none there, or not a
+    regular file: the umask's), or PermissionError if ``target`` may not be written
+    (:func:`write_text_atomic`)."""
+    try:
+        status = os.lstat(target)
+    except OSError:
+        return None  # nothing there (or a directory in the way: os.open will say)
+    if not stat.S_ISREG(status.st_mode):
+        return None
+    if status.st_mode & 0o222 == 0 or not os.access(target, os.W_OK):
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), os.fspath(target))
+    mode = status.st_mode & 0o7777
+    if status.st_uid != os.geteuid():
+        mode &= ~(stat.S_ISUID | stat.S_ISGID)
+    return mode

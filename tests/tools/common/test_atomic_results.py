@@ -5,6 +5,7 @@ one and the old results were gone."""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import signal
@@ -106,3 +107,86 @@ def test_a_missing_directory_is_an_os_error_and_creates_nothing(tmp_path: Path) 
     with pytest.raises(FileNotFoundError):
         write_text_atomic(tmp_path / "gone" / "results.json", "{}\n")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_read_only_results_file_is_refused_as_open_refused_it(tmp_path: Path) -> None:
+    # ``chmod 444 results.json`` protects a good result: before the atomic write, open() raised
+    # PermissionError; os.replace needs only a writable directory and replaced it. The mode
+    # bits decide even for root (these tests run as root, for whom os.access is always True).
+    target, old = _old_results(tmp_path)
+    target.chmod(0o444)
+    with pytest.raises(PermissionError) as raised:
+        write_text_atomic(target, "{}\n")
+    assert raised.value.errno == errno.EACCES
+    assert raised.value.filename == str(target)
+    assert target.read_bytes() == old
+    assert target.stat().st_mode & 0o777 == 0o444
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+
+
+def test_a_file_the_user_may_not_write_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Another user's 0o644 file in a directory we may write: os.access says no (simulated: the
+    # tests run as root), and the file is left as it is.
+    target, old = _old_results(tmp_path)
+    asked: list[tuple[str, int]] = []
+
+    def access(path: object, mode: int, **kwargs: object) -> bool:
+        asked.append((os.fspath(path), mode))  # type: ignore[arg-type]
+        return False
+
+    monkeypatch.setattr(os, "access", access)
+    with pytest.raises(PermissionError):
+        write_text_atomic(target, "{}\n")
+    assert asked == [(str(target), os.W_OK)]
+    assert target.read_bytes() == old
+
+
+@pytest.mark.parametrize("mode", [0o600, 0o640, 0o664, 0o604], ids=oct)
+def test_an_existing_files_mode_is_kept(tmp_path: Path, mode: int) -> None:
+    # Before: the new file had the umask's mode (0o644 here), a private 0o600 file became
+    # readable by everyone.
+    target, _ = _old_results(tmp_path)
+    target.chmod(mode)
+    umask = os.umask(0o022)
+    try:
+        write_text_atomic(target, "{}\n")
+    finally:
+        os.umask(umask)
+    assert target.read_text(encoding="utf-8") == "{}\n"
+    assert target.stat().st_mode & 0o7777 == mode
+
+
+def _open_fds() -> set[str]:
+    return set(os.listdir("/proc/self/fd"))
+
+
+def test_a_failing_fdopen_leaks_no_descriptor(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    target, old = _old_results(tmp_path)
+
+    def fdopen(*_args: object, **_kwargs: object) -> object:
+        raise MemoryError
+
+    before = _open_fds()
+    monkeypatch.setattr(os, "fdopen", fdopen)
+    with pytest.raises(MemoryError):
+        write_text_atomic(target, "{}\n")
+    monkeypatch.undo()
+    assert _open_fds() == before  # before: the temporary file's descriptor stayed open
+    assert target.read_bytes() == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="giving the file to another user needs root")
+def test_set_id_bits_of_another_users_file_are_not_given_to_ours(tmp_path: Path) -> None:
+    # The new file is owned by the writer: a set-user-ID bit kept from another user's file
+    # would make it set-user-ID to the writer (root here).
+    target, _ = _old_results(tmp_path)
+    os.chown(target, 65534, 65534)
+    target.chmod(0o6644)
+    write_text_atomic(target, "{}\n")
+    status = target.stat()
+    assert (status.st_uid, status.st_mode & 0o7777) == (os.geteuid(), 0o644)
