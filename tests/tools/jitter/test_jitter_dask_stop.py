@@ -17,6 +17,7 @@ from typing import Any, ClassVar
 
 import pytest
 
+from tests.helpers.jitter_saves import saved_documents
 from tools.campaign import runner as jitter_campaign
 from tools.campaign import save_throttle
 from tools.campaign.cases import case_log_path, sample
@@ -304,18 +305,9 @@ def test_a_stop_is_exit_1_even_after_the_last_case(
 def test_brake_jitter_on_dask_saves_results_json_as_cases_finish(
     fake_dask: list[FakeClient], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from tools.jitter import output
     from tools.jitter.records import RUNNING
 
-    monkeypatch.setattr(save_throttle, "SAVE_GAP_FACTOR", 0.0)  # every finished case saved
-    saved: list[dict[str, Any]] = []
-    real = output.ResultsFile.save_running
-
-    def save_running(self: output.ResultsFile, rows: Any) -> None:
-        real(self, rows)
-        saved.append(json.loads(self.path.read_text(encoding="utf-8")))
-
-    monkeypatch.setattr(output.ResultsFile, "save_running", save_running)
+    saved = saved_documents(monkeypatch)
     argv = [*PASSING, "--dask", "tcp://scheduler:8786", "--out", str(tmp_path), "--no-figure"]
     assert _body(argv, StopRequest()) == 0
     assert [(doc["cases_run"], doc["stopped_by"]) for doc in saved] == [(1, RUNNING), (2, RUNNING)]

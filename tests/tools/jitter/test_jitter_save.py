@@ -17,6 +17,7 @@ from typing import Any
 
 import pytest
 
+from tests.helpers.jitter_saves import saved_documents
 from tests.helpers.results_docs import check_output
 from tools.campaign import save_throttle
 from tools.campaign.cases import sample
@@ -133,26 +134,12 @@ def test_run_local_gives_every_finished_row_in_case_order(
         assert set(before) < set(after)
 
 
-def _saved_documents(monkeypatch: pytest.MonkeyPatch) -> list[dict[str, Any]]:
-    """The documents of every :meth:`ResultsFile.save_running` of the campaign, as written."""
-    saved: list[dict[str, Any]] = []
-    real = output.ResultsFile.save_running
-
-    def save_running(self: output.ResultsFile, rows: Any) -> None:
-        real(self, rows)
-        saved.append(json.loads(self.path.read_text(encoding="utf-8")))
-
-    monkeypatch.setattr(output.ResultsFile, "save_running", save_running)
-    monkeypatch.setattr(save_throttle, "SAVE_GAP_FACTOR", 0.0)
-    return saved
-
-
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_a_simulated_campaign_is_saved_as_its_cases_finish(
     workers: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # Before: the simulated target gave the runner no save; results.json came at the end only.
-    saved = _saved_documents(monkeypatch)
+    saved = saved_documents(monkeypatch)
     assert jitter.main([*GRID, "--workers", workers, "--out", str(tmp_path)]) == 0
     final = check_output("jitter", tmp_path / "results.json")
     assert isinstance(final, JitterResults) and final.stopped_by is None
