@@ -14,7 +14,8 @@ the bus can send frames too, so one frame never makes the ECU ready:
   then out of sequence, and the stop would already run). The run also has to be current: an
   ECU whose last status is older than the status timeout
   (``command_timeout_factor`` times ``ECU_STATUS``'s DBC period, the rule the plant applies to
-  commands) is not ready, whatever it said before it went silent.
+  commands) is not ready, whatever it said before it went silent, and after such a silence a
+  new run starts.
   E2E is not authentication: it stops a one-off injected or replayed frame, and a replayed
   pair, but a forger who sends its own consistent stream (or replays a recorded run of
   frames) cannot be told from the ECU. ``ECU_STATUS`` carries no MAC (its 8 bytes are full),
@@ -186,6 +187,9 @@ class EcuReadiness:
         ):
             self._reject("early")
         elif decoded.signals.get("EcuState") in READY_STATES:
+            last = self._last_status_ns
+            if last is not None and now_ns - last >= self._status_timeout_ns:
+                self._run = 0  # after a silence: a new run, of frames that are all current
             self._run += 1
             self._last_status_ns = now_ns
         else:

@@ -210,9 +210,13 @@ def test_an_ecu_gone_silent_is_no_longer_ready() -> None:
     last_ns = (READY_STATUS_FRAMES - 1) * STATUS_PERIOD_NS
     assert readiness.ready(last_ns + timeout_ns - 1)
     assert not readiness.ready(last_ns + timeout_ns)
-    # The next frame of the same stream makes it current again.
-    readiness.on_status(status(READY_STATUS_FRAMES), last_ns + timeout_ns + STATUS_PERIOD_NS)
-    assert readiness.ready(last_ns + timeout_ns + STATUS_PERIOD_NS)
+    # After the silence a new run starts: the next frames of the same stream make it ready
+    # again only once there are READY_STATUS_FRAMES of them.
+    back_ns = last_ns + timeout_ns + STATUS_PERIOD_NS
+    for k in range(READY_STATUS_FRAMES):
+        assert not readiness.ready(back_ns + k * STATUS_PERIOD_NS)
+        readiness.on_status(status(READY_STATUS_FRAMES + k), back_ns + k * STATUS_PERIOD_NS)
+    assert readiness.ready(back_ns + (READY_STATUS_FRAMES - 1) * STATUS_PERIOD_NS)
 
 
 # ------------------------------------------------------------------ SecOC
