@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import errno
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,7 @@ from dbc.frame import Frame
 from tests.vbus.clocked_bus import OFFSET_NS
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock
-from vbus.wall import LOG_FLUSH_PERIOD_NS, LOG_GONE, LOG_HORIZON_S, WallRunner
+from vbus.wall import LOG_FLUSH_PERIOD_NS, LOG_GONE, LOG_HORIZON_S, WallRunner, WallStats
 
 MS = 1_000_000
 BOUND_NS = round(LOG_HORIZON_S * 1e9) + LOG_FLUSH_PERIOD_NS
@@ -151,13 +152,28 @@ def test_records_flushed_before_the_log_fails_are_not_counted_lost(tmp_path: Pat
     assert stats.log_unwritten == 100 - on_disk  # every other record counted lost
 
 
+def _run_logging(
+    log_path: Path, on_tick_count: Callable[[int], object], duration_ms: int = 500, **runner: Any
+) -> WallStats:
+    """A ping node ticking every 10 ms for ``duration_ms`` on a quiet bus, logging to
+    ``log_path``; ``on_tick_count`` does to the log what the test is about."""
+    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
+    node = PingNode(period_ns=10 * MS, on_tick_count=on_tick_count)
+    bus = QuietBus(clock)
+    try:
+        return WallRunner(
+            node, bus, clock, log_path, max_duration_ns=duration_ms * MS, **runner
+        ).run()
+    finally:
+        bus.shutdown()
+
+
 @pytest.mark.parametrize("what", ["file", "directory", "replaced"])
 def test_a_log_deleted_during_the_run_is_a_log_error_not_a_silent_loss(
     tmp_path: Path, what: str
 ) -> None:
     # Before: the writer went on into the unlinked file, the run ended with log_error "" (the
     # tools: exit 0, no error line) and no log anywhere.
-    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
     directory = tmp_path / "logs"
     directory.mkdir()
     log_path = directory / "run.log"
@@ -175,11 +191,7 @@ def test_a_log_deleted_during_the_run_is_a_log_error_not_a_silent_loss(
             replacement.write_text("")
             replacement.replace(log_path)
 
-    node = PingNode(period_ns=10 * MS, on_tick_count=delete_at)
-    bus = QuietBus(clock)
-    runner = WallRunner(node, bus, clock, log_path, max_duration_ns=500 * MS)
-    stats = runner.run()
-    bus.shutdown()
+    stats = _run_logging(log_path, delete_at)
     assert stats.stop_reason == "max duration" and stats.ticks == 50  # the node ran on
     assert stats.log_error == f"FileNotFoundError: [Errno 2] {LOG_GONE}"
     # At least every frame after the deletion; those before are in the unlinked file too.
@@ -187,12 +199,8 @@ def test_a_log_deleted_during_the_run_is_a_log_error_not_a_silent_loss(
 
 
 def test_a_log_deleted_in_the_last_flush_period_is_found_at_the_end(tmp_path: Path) -> None:
-    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
     log_path = tmp_path / "run.log"
-    node = PingNode(period_ns=10 * MS, on_tick_count=lambda n: n == 10 and log_path.unlink())
-    bus = QuietBus(clock)
-    stats = WallRunner(node, bus, clock, log_path, max_duration_ns=100 * MS).run()
-    bus.shutdown()
+    stats = _run_logging(log_path, lambda n: n == 10 and log_path.unlink(), duration_ms=100)
     assert stats.log_error  # by the flush after the tick, or else by the end's check
     assert LOG_GONE in stats.log_error
 
@@ -211,7 +219,6 @@ def test_a_log_renamed_during_the_run_keeps_every_record(
     # path): the file being written still exists under its new name, nothing is lost. Before,
     # the path's changed (device, inode) gave the log up: log_error set (the tools: exit 1),
     # and every later record only counted.
-    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
     log_path = tmp_path / "run.log"
     kept = tmp_path / "keep.log"
 
@@ -221,11 +228,7 @@ def test_a_log_renamed_during_the_run_keeps_every_record(
             if rotation == "renamed and recreated":
                 log_path.write_text("")
 
-    node = PingNode(period_ns=10 * MS, on_tick_count=rotate_at)
-    bus = QuietBus(clock)
-    runner = WallRunner(node, bus, clock, log_path, max_duration_ns=500 * MS, poll_window_ns=0)
-    stats = runner.run()
-    bus.shutdown()
+    stats = _run_logging(log_path, rotate_at, poll_window_ns=0)
     assert stats.stop_reason == "max duration" and stats.ticks == stats.frames_tx == 50
     assert stats.log_error == "" and stats.log_unwritten == 0
     assert _sent_seqs(kept) == list(range(50))  # every frame, in order, in the renamed file
@@ -242,7 +245,6 @@ def test_a_path_that_cannot_be_stat_ed_does_not_drop_the_log(
 ) -> None:
     # A transient failure to stat the path (EIO, EACCES on a directory whose permissions are
     # being changed) says nothing about the file being written.
-    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
     log_path = tmp_path / "run.log"
     real_stat = os.stat
     failing = [False]
@@ -256,17 +258,13 @@ def test_a_path_that_cannot_be_stat_ed_does_not_drop_the_log(
         failing[0] = 10 <= ticks < 30
 
     monkeypatch.setattr(os, "stat", flaky_stat)
-    node = PingNode(period_ns=10 * MS, on_tick_count=fail_between)
-    bus = QuietBus(clock)
-    stats = WallRunner(node, bus, clock, log_path, max_duration_ns=500 * MS).run()
-    bus.shutdown()
+    stats = _run_logging(log_path, fail_between)
     assert stats.log_error == "" and stats.log_unwritten == 0
     assert _sent_seqs(log_path) == list(range(50))
 
 
 def test_a_log_with_another_link_left_is_not_gone(tmp_path: Path) -> None:
     # ``ln run.log keep.log; rm run.log``: the file is still reachable by its other name.
-    clock = FakeClock(realtime_offset_ns=OFFSET_NS)
     log_path = tmp_path / "run.log"
     kept = tmp_path / "keep.log"
 
@@ -275,9 +273,6 @@ def test_a_log_with_another_link_left_is_not_gone(tmp_path: Path) -> None:
             os.link(log_path, kept)
             log_path.unlink()
 
-    node = PingNode(period_ns=10 * MS, on_tick_count=relink_at)
-    bus = QuietBus(clock)
-    stats = WallRunner(node, bus, clock, log_path, max_duration_ns=500 * MS).run()
-    bus.shutdown()
+    stats = _run_logging(log_path, relink_at)
     assert stats.log_error == "" and stats.log_unwritten == 0
     assert _sent_seqs(kept) == list(range(50))
