@@ -2,12 +2,11 @@
 
 A tool's ``main`` looks like::
 
-    def main(argv: list[str] | None = None) -> int:
-        args = build_parser().parse_args(argv)  # build_parser() calls add_bus_arguments()
-        return run_cli(lambda stop: body(args, stop), debug=args.debug)
+    def main(argv: Sequence[str] | None = None) -> int:
+        return run_command(build_parser(), body, argv)  # build_parser() calls add_bus_arguments()
 
-and ``body`` hosts its node with :func:`run_node`, which stops cleanly on SIGINT, SIGTERM,
-SIGHUP or SIGQUIT (:data:`STOP_SIGNALS`).
+and ``body(args, stop)`` hosts its node with :func:`run_node`, which stops cleanly on SIGINT,
+SIGTERM, SIGHUP or SIGQUIT (:data:`STOP_SIGNALS`), and ends with :func:`failed_run_exit`.
 """
 
 from __future__ import annotations
@@ -20,7 +19,7 @@ import signal
 import sys
 import threading
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from types import FrameType
 
 import can
@@ -220,6 +219,21 @@ def run_cli(
     return code
 
 
+def run_command(
+    parser: argparse.ArgumentParser,
+    body: Callable[[argparse.Namespace, StopRequest], int],
+    argv: Sequence[str] | None = None,
+) -> int:
+    """A tool's ``main``: ``argv`` (None: the process's) parsed by ``parser``, then
+    ``body(args, stop)`` run by :func:`run_cli` with ``--debug`` and the parser's ``prog``.
+
+    A flag value the parser refuses is argparse's usage and exit code 2 (``SystemExit``), before
+    anything runs; otherwise the exit code is :func:`run_cli`'s.
+    """
+    args = parser.parse_args(None if argv is None else list(argv))
+    return run_cli(lambda stop: body(args, stop), debug=args.debug, prog=parser.prog)
+
+
 def run_node(
     node: Node,
     args: argparse.Namespace,
@@ -296,6 +310,14 @@ def log_failed_exit(stats: WallStats, args: argparse.Namespace, prog: str) -> in
         f"{stats.log_unwritten} records not written"
     )
     return 1
+
+
+def failed_run_exit(stats: WallStats, args: argparse.Namespace, prog: str) -> int | None:
+    """For a node's run that failed, :func:`bus_gone_exit`'s error line and exit code, else
+    :func:`log_failed_exit`'s (a run whose log failed before its bus went is reported by the
+    bus, which ended it); None for a run that did neither."""
+    gone = bus_gone_exit(stats, prog)
+    return gone if gone is not None else log_failed_exit(stats, args, prog)
 
 
 #: A second signal this soon after the first, of the same kind, is the same request delivered

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import KW_ONLY, dataclass, field
 
 from dbc.frame import Frame
-from vbus.cli_common import StopRequest, add_bus_arguments, log_failed_exit, run_cli, run_node
+from vbus.cli_common import StopRequest, add_bus_arguments, log_failed_exit, run_command, run_node
 
 
 @dataclass(eq=False)  # a node with state: compared and hashed by identity
@@ -110,8 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-s", type=float, default=30.0)
     parser.add_argument("--announce", type=int, default=0, help="print 'ticks N' after N ticks")
     parser.add_argument("--linger-s", type=float, default=0.0, help="wait before the report")
-    args = parser.parse_args(argv)
-    return run_cli(lambda stop: _body(args, stop), debug=args.debug, prog=parser.prog)
+    return run_command(parser, _body, argv)
 
 
 if __name__ == "__main__":

@@ -71,7 +71,7 @@ from tools.common.progress import Progress
 from tools.common.records import Absent
 from tools.common.stop import BUS_PREFIX, Stop
 from tools.jitter.output import ResultsFile
-from vbus.cli_common import StopRequest, add_bus_arguments, check_no_overwrite, run_cli
+from vbus.cli_common import StopRequest, add_bus_arguments, check_no_overwrite, run_command
 from vbus.log import check_log_path, check_output_dir, check_output_file
 from vbus.secoc_store import add_secoc_key_argument
 
@@ -491,8 +491,7 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``brake-jitter``."""
-    args = build_parser().parse_args(argv)
-    return run_cli(lambda stop: body(args, stop), debug=args.debug, prog="brake-jitter")
+    return run_command(build_parser(), body, argv)
 
 
 if __name__ == "__main__":

@@ -50,14 +50,7 @@ from tools.common.cli_args import (
 )
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.ecu_monitor import PROG, EcuMonitor
-from vbus.cli_common import (
-    StopRequest,
-    bus_gone_exit,
-    check_output_paths,
-    log_failed_exit,
-    run_cli,
-    say,
-)
+from vbus.cli_common import StopRequest, check_output_paths, failed_run_exit, run_command, say
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
 
 _MS = 1_000_000
@@ -457,14 +450,10 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         poll_window_ns=None if window is None else round(window * 1_000),
     )
     say(monitor.summary())
-    gone = bus_gone_exit(stats, PROG)
-    if gone is not None:
-        return gone
-    failed = log_failed_exit(stats, args, PROG)
+    failed = failed_run_exit(stats, args, PROG)
     return 0 if failed is None else failed
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``brake-ecu``; returns the exit code (module docstring)."""
-    args = build_parser().parse_args(None if argv is None else list(argv))
-    return run_cli(lambda stop: _body(args, stop), debug=args.debug, prog=PROG)
+    return run_command(build_parser(), _body, argv)

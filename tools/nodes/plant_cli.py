@@ -57,14 +57,7 @@ from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.ecu_readiness import READY_STATUS_FRAMES, EcuReadiness
 from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
-from vbus.cli_common import (
-    StopRequest,
-    bus_gone_exit,
-    check_output_paths,
-    log_failed_exit,
-    run_cli,
-    say,
-)
+from vbus.cli_common import StopRequest, check_output_paths, failed_run_exit, run_command, say
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
 from vbus.wall import BUS_GONE, WallRunner, WallStats
 
@@ -435,10 +428,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         say(rejected)
     if args.results is not None:
         _write_json(args.results, results(stats))
-    gone = bus_gone_exit(stats, PROG)
-    if gone is not None:
-        return gone
-    failed = log_failed_exit(stats, args, PROG)
+    failed = failed_run_exit(stats, args, PROG)
     if failed is not None:
         return failed
     if stats.stop_reason == "stopped":
@@ -452,5 +442,4 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``brake-plant``; returns the exit code (module docstring)."""
-    args = build_parser().parse_args(None if argv is None else list(argv))
-    return run_cli(lambda stop: _body(args, stop), debug=args.debug, prog=PROG)
+    return run_command(build_parser(), _body, argv)
