@@ -12,7 +12,7 @@ from pathlib import Path
 import can
 import pytest
 
-from tests.helpers.cli import usage_error_lines
+from tests.helpers.cli import assert_input_in_out_refused, usage_error_lines
 from tools.campaign.cases import (
     Case,
     Envelope,
@@ -156,18 +156,15 @@ def test_an_output_that_is_the_criteria_file_fails_before_the_first_case(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # Before: every case ran, then results.json replaced the user's criteria file.
-    out = tmp_path / "out"
-    out.mkdir()
-    criteria = out / "results.json"
-    criteria.write_text('{"max_lock_s": 0.1}\n', encoding="utf-8")
-    assert jitter.main([*SMALL, "--criteria", str(criteria), "--out", str(out)]) == 1
-    captured = capsys.readouterr()
-    assert captured.out == ""  # no case ran: no table
-    assert captured.err.strip().splitlines()[-1] == (
-        f"brake-jitter: error: --out {criteria}: the same file as --criteria {criteria}, "
-        "which it would overwrite"
+    assert_input_in_out_refused(
+        capsys,
+        jitter.main,
+        SMALL,
+        prog="brake-jitter",
+        flag="--criteria",
+        out=tmp_path / "out",
+        content='{"max_lock_s": 0.1}\n',
     )
-    assert criteria.read_text(encoding="utf-8") == '{"max_lock_s": 0.1}\n'
 
 
 def test_the_criteria_limit_on_a_mu_jump_lies_between_the_two_surfaces() -> None:

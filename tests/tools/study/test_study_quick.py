@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers.cli import assert_input_in_out_refused
 from tests.helpers.results_docs import check_output
 from tools.common.records import RecordError, load
 from tools.study import cli as study
@@ -126,17 +127,15 @@ def test_a_config_file_where_the_results_go_is_one_line_before_any_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # Before: the study ran and its results.json replaced the config file it was run from.
-    out = tmp_path / "o"
-    out.mkdir()
-    config = out / "results.json"
-    config.write_text('{"roads": ["dry"]}\n', encoding="utf-8")
-    assert study.main(["--quick", "--config", str(config), "--out", str(out)]) == 1
-    assert capsys.readouterr().err == (
-        f"brake-study: error: --out {config}: the same file as --config {config}, which it "
-        "would overwrite\n"
+    assert_input_in_out_refused(
+        capsys,
+        study.main,
+        ["--quick"],
+        prog="brake-study",
+        flag="--config",
+        out=tmp_path / "o",
+        content='{"roads": ["dry"]}\n',
     )
-    assert config.read_text(encoding="utf-8") == '{"roads": ["dry"]}\n'
-    assert sorted(p.name for p in out.iterdir()) == ["results.json"]
 
 
 def test_an_output_directory_that_cannot_be_made_is_one_line_before_any_run(
