@@ -57,18 +57,30 @@ class Saves:
         self.clock.now_s += self.save_s
 
 
+class Campaign:
+    """A :class:`SaveThrottle` over ``cases`` row slots on a :class:`FakeClock`, whose saves
+    (:class:`Saves`) take ``save_s``; :meth:`finish` is a case finishing."""
+
+    def __init__(self, cases: int, save_s: float) -> None:
+        self.clock = FakeClock()
+        self.saves = Saves(self.clock, save_s)
+        self.rows: list[str | None] = [None] * cases
+        self.throttle = SaveThrottle(self.saves, self.rows, self.clock)  # type: ignore[arg-type]
+
+    def finish(self, index: int) -> None:
+        """Case ``index`` finishes: its row ``c<index>`` is set, and the throttle told."""
+        self.rows[index] = f"c{index}"
+        self.throttle.finished()
+
+
 def test_a_save_waits_19_times_its_own_duration_and_none_is_lost() -> None:
-    clock = FakeClock()
-    saves = Saves(clock, save_s=0.5)
-    rows: list[str | None] = [None] * 5
-    throttle = SaveThrottle(saves, rows, clock)  # type: ignore[arg-type]
-    rows[2] = "c2"
-    throttle.finished()  # the first finished case is saved at once
+    run = Campaign(5, save_s=0.5)
+    clock, saves, throttle = run.clock, run.saves, run.throttle
+    run.finish(2)  # the first finished case is saved at once
     assert saves.given == [["c2"]]
     due_s = clock.now_s + save_throttle.SAVE_GAP_FACTOR * 0.5  # 9.5 s after that 0.5 s save ended
     clock.now_s = due_s - 0.01
-    rows[0] = "c0"
-    throttle.finished()
+    run.finish(0)
     throttle.idle()
     assert saves.given == [["c2"]]  # not yet due: the save's cost stays a twentieth of the time
     clock.now_s = due_s
@@ -78,10 +90,8 @@ def test_a_save_waits_19_times_its_own_duration_and_none_is_lost() -> None:
     throttle.idle()  # nothing finished since: nothing to save
     throttle.flush()
     assert len(saves.given) == 2
-    rows[4] = "c4"
-    throttle.finished()  # long since due
-    rows[1] = "c1"
-    throttle.finished()  # 9.5 s have not passed
+    run.finish(4)  # long since due
+    run.finish(1)  # 9.5 s have not passed
     throttle.flush()  # the campaign's end: the last rows whether due or not
     assert saves.given[2:] == [["c0", "c2", "c4"], ["c0", "c1", "c2", "c4"]]
 
@@ -89,23 +99,18 @@ def test_a_save_waits_19_times_its_own_duration_and_none_is_lost() -> None:
 def test_a_slower_save_spaces_the_next_ones_out_more() -> None:
     # The gap follows the last save's cost: a file grown 10 times larger waits 10 times longer.
     # (Durations in binary fractions: the clock's sums are exact.)
-    clock = FakeClock()
-    saves = Saves(clock, save_s=0.0625)
-    rows: list[str | None] = [None] * 4
-    throttle = SaveThrottle(saves, rows, clock)  # type: ignore[arg-type]
-    rows[0] = "c0"
-    throttle.finished()
+    run = Campaign(4, save_s=0.0625)
+    clock, saves = run.clock, run.saves
+    run.finish(0)
     saves.save_s = 0.625
     clock.now_s += save_throttle.SAVE_GAP_FACTOR * 0.0625
-    rows[1] = "c1"
-    throttle.finished()
+    run.finish(1)
     assert len(saves.given) == 2
     clock.now_s += save_throttle.SAVE_GAP_FACTOR * 0.0625
-    rows[2] = "c2"
-    throttle.finished()
+    run.finish(2)
     assert len(saves.given) == 2  # the 0.625 s save asks for 11.875 s
     clock.now_s += save_throttle.SAVE_GAP_FACTOR * (0.625 - 0.0625)
-    throttle.idle()
+    run.throttle.idle()
     assert saves.given[-1] == ["c0", "c1", "c2"]
 
 
