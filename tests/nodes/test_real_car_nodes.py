@@ -25,6 +25,7 @@ from plant.actuator import ActuatorParams
 from plant.config import PlantConfig
 from plant.driver import PanicStop
 from plant.errors import ParameterError
+from plant.instruments import Hydraulics
 from plant.node import PlantNode
 from plant.params import VehicleParams
 from plant.valves import build_and_dump_rates_bar_s
@@ -342,3 +343,60 @@ def test_stop_series_start_after_parked_standstill_with_estimated_speed() -> Non
     assert result.completed and result.ecu_ready_at_start
     assert single.stopping_distance_m is not None and result.stopping_distance_m is not None
     assert result.stopping_distance_m == pytest.approx(single.stopping_distance_m, rel=0.15)
+
+
+def real_car(hydraulics: Hydraulics) -> PlantConfig:
+    """The 80 km/h panic stop on dry asphalt with the tone wheel, the estimated speed and
+    ``hydraulics``."""
+    return PlantConfig(
+        actuator=ActuatorParams.fast(),
+        driver=PanicStop(pressure_bar=150.0, ramp_s=0.0),
+        wheel_sensor="tone-wheel",
+        vehicle_speed="estimated",
+        hydraulics=hydraulics,
+    )
+
+
+class _Received(EcuNode):
+    """The ECU, noting every WHEEL_SPEED and LONG_ACCEL it is given: (time, name, signals)."""
+
+    def __init__(self, config: EcuConfig) -> None:
+        super().__init__(config, codec=CODEC)
+        self.received: list[tuple[int, str, dict[str, float | int | str]]] = []
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        name = CODEC.message_name(frame.arbitration_id)
+        if name in ("WHEEL_SPEED", "LONG_ACCEL"):
+            self.received.append((now_ns, name, dict(CODEC.decode(frame).signals)))
+        return super().on_frame(frame, now_ns)
+
+
+def test_stop_series_start_on_the_parked_schedule_sends_only_the_stops_frames() -> None:
+    """The wait for the ECU ends before it is ready (100 ms: it needs three status frames,
+    100 ms apart): the stop starts on the parked schedule, at an instant a parked WHEEL_SPEED
+    and LONG_ACCEL are due too. Only the stop's are sent then, so the ECU never pairs the
+    standing wheel with the braking car's first LONG_ACCEL, and its estimate learns no offset
+    (the offset is learnt only while coasting, below 1 m/s², and the car brakes from the
+    start). Before, the parked WHEEL_SPEED (0 rad/s) went out behind the stop's first
+    LONG_ACCEL (-0.96 m/s², coasting by that rule): a car decelerating at standstill, from
+    which the estimator learnt an offset of -0.0034 m/s²."""
+    plant_cfg = real_car("valves")
+    ecu = _Received(EcuConfig(controller="fblpid", vehicle_speed="estimated"))
+    wait_ns = 100 * MS
+    series = StopSeries(plant_cfg, 1, 1_000_000_000, wait_ns, CODEC)
+    sim = Simulation(preset("ideal"), message_name=CODEC.message_name)
+    sim.add_node("plant", series)
+    sim.add_node("ecu", ecu)
+    sim.run(until_ns=wait_ns + 50 * MS)
+    running = series.running
+    assert running is not None and not series.readiness.ready(wait_ns)
+    period_ns = series.wheel_speed_period_ns
+    at_start = {
+        name: [s for t, n, s in ecu.received if n == name and 0 <= t - wait_ns < period_ns]
+        for name in ("WHEEL_SPEED", "LONG_ACCEL")
+    }
+    assert [len(frames) for frames in at_start.values()] == [1, 1], at_start
+    assert float(at_start["WHEEL_SPEED"][0]["WheelSpeed"]) > 0.0  # the stop's, at speed
+    estimate = ecu.speed_estimate
+    assert estimate is not None and estimate.speed_m_s > 0.9 * plant_cfg.initial_speed_m_s
+    assert estimate.bias_m_s2 == 0.0

@@ -11,8 +11,10 @@ A released pedal resets the ECU's controller, so every stop of a series starts a
 The first stop starts once the ECU is ready (:mod:`tools.nodes.ecu_readiness`: an
 E2E-consistent run of ``ECU_STATUS`` frames saying STANDBY or ACTIVE and, with SecOC, an
 authenticated ``BRAKE_PRESSURE_CMD``), or when the wait is over; later stops start after the
-pause, and each result says whether the ECU was ready as it started. The status frames rejected
-on the way are counted per stop (those since the previous stop ended) and for the series.
+pause, and each result says whether the ECU was ready as it started. The status frames
+rejected on the way are counted per stop (those since the previous stop ended) and for the
+series. At the instant a stop starts its own first frames are the car's samples: no parked
+frame is sent then (the ECU would see the car standing and at speed at once).
 """
 
 from __future__ import annotations
@@ -185,10 +187,13 @@ class StopSeries:
             out = self._recount(run.node.on_tick(now_ns - run.start_ns))
             self._check_finished(now_ns)
             return out
-        out = self._parked(now_ns)
         if self._start_at_ns is not None and now_ns >= self._start_at_ns:
-            out += self._start(now_ns)
-        return out
+            # The stop's first frames are this instant's samples. A parked frame due now too
+            # would put a standing car and one at speed on the wire at the same instant: the
+            # ECU would pair the standing wheel with the stop's first LONG_ACCEL and read the
+            # car as decelerating at standstill (its estimator learnt an offset from that).
+            return self._start(now_ns)
+        return self._parked(now_ns)
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         """Give the running stop its commands; note the ECU's status and, between stops, its
