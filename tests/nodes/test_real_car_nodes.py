@@ -26,9 +26,11 @@ from plant.config import PlantConfig
 from plant.driver import PanicStop
 from plant.errors import ParameterError
 from plant.instruments import Hydraulics
+from plant.limits import road_min_stopping_distance_m
 from plant.node import PlantNode
 from plant.params import VehicleParams
 from plant.valves import build_and_dump_rates_bar_s
+from plant.vehicle import STOP_SPEED_M_S
 from plant.wheel_sensor import ToneWheelParams
 from tests.nodes.nodekit import MS, brake_demand, command, corrupt, wheel_speed
 from tools.nodes.stop_series import StopSeries
@@ -310,39 +312,42 @@ def test_measured_ecu_ignores_long_accel_and_needs_vehicle_speed() -> None:
     assert ecu.speed_estimate is None
 
 
-def test_stop_series_start_after_parked_standstill_with_estimated_speed() -> None:
-    """brake-plant's stop series stands parked (0 rad/s, LONG_ACCEL 0) until the ECU is
-    ready, then the car is at 80 km/h at once: the estimate converged on the standing wheel
-    restarts from the wheel, and the stop is the single stop's (within 15 %).
+#: The valve car's stopping distance over microscopic differences of its start [m]: the
+#: lowest and highest of the single stop over its first frame's instant, the tone wheel's
+#: phase and the accelerometer's seed, and of the series' stop over its start instant
+#: (test_stop_series_start_after_parked_standstill_with_estimated_speed), rounded outward.
+VALVE_STOP_RANGE_M = (30.1, 37.4)
 
-    The tolerance is the spread of this stop over its start instant, not of the series: with
-    the tone wheel, the valves and the estimated speed, stops started 0.1, 0.2, 0.3, 0.4 and
-    1.0 s after the ECU measured 31.4, 34.6, 36.1, 30.5 and 30.5 m against the single stop's
-    32.8 m (5 % held for the 0.1 s start on the first STANDBY status; the ready ECU's three
-    consistent status frames start it at 0.3 s)."""
-    plant_cfg = PlantConfig(
-        actuator=ActuatorParams.fast(),
-        driver=PanicStop(pressure_bar=150.0, ramp_s=0.0),
-        wheel_sensor="tone-wheel",
-        vehicle_speed="estimated",
-        hydraulics="valves",
-    )
-    ecu_cfg = EcuConfig(controller="fblpid", vehicle_speed="estimated")
 
-    def run(plant: Node, stop: Callable[[], bool]) -> None:
-        sim = Simulation(preset("ideal"), message_name=CODEC.message_name)
-        sim.add_node("plant", plant)
-        sim.add_node("ecu", EcuNode(ecu_cfg, codec=CODEC))
-        sim.run(until_ns=40_000_000_000, stop=stop)
+class _Sampled:
+    """A node whose plant's (v, distance) is sampled after every call it gets."""
 
-    single = PlantNode(plant_cfg, codec=CODEC)
-    run(single, lambda: single.finished)
-    series = StopSeries(plant_cfg, 1, 1_000_000_000, 10_000_000_000, CODEC)
-    run(series, lambda: series.finished)
-    result = series.results[0]
-    assert result.completed and result.ecu_ready_at_start
-    assert single.stopping_distance_m is not None and result.stopping_distance_m is not None
-    assert result.stopping_distance_m == pytest.approx(single.stopping_distance_m, rel=0.15)
+    def __init__(self, node: Node, plant_of: Callable[[], PlantNode | None]) -> None:
+        self.node = node
+        self._plant_of = plant_of
+        self.samples: list[tuple[float, float]] = []
+
+    def _sample(self, out: list[Frame]) -> list[Frame]:
+        plant = self._plant_of()
+        if plant is not None:
+            self.samples.append((plant.state.v_m_s, plant.state.distance_m))
+        return out
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        return self._sample(self.node.on_frame(frame, now_ns))
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        return self._sample(self.node.on_tick(now_ns))
+
+    def next_deadline_ns(self) -> int | None:
+        return self.node.next_deadline_ns()
+
+    def distance_at_m(self, speed_m_s: float) -> float:
+        """The distance travelled when the car first slowed to ``speed_m_s`` (interpolated)."""
+        for (v0, d0), (v1, d1) in itertools.pairwise(self.samples):
+            if v0 >= speed_m_s > v1:
+                return d0 + (v0 - speed_m_s) / (v0 - v1) * (d1 - d0)
+        raise AssertionError(f"the car never slowed to {speed_m_s} m/s")
 
 
 def real_car(hydraulics: Hydraulics) -> PlantConfig:
@@ -355,6 +360,79 @@ def real_car(hydraulics: Hydraulics) -> PlantConfig:
         vehicle_speed="estimated",
         hydraulics=hydraulics,
     )
+
+
+def single_and_series_stop(hydraulics: Hydraulics) -> tuple[_Sampled, _Sampled, float, float]:
+    """:func:`real_car`'s stop alone (a fresh plant and ECU), and as the first stop of
+    brake-plant's series (standing parked until the ECU is ready). Returns both sampled and
+    both stopping distances."""
+    plant_cfg = real_car(hydraulics)
+    ecu_cfg = EcuConfig(controller="fblpid", vehicle_speed="estimated")
+
+    def run(plant: _Sampled, stop: Callable[[], bool]) -> None:
+        sim = Simulation(preset("ideal"), message_name=CODEC.message_name)
+        sim.add_node("plant", plant)
+        sim.add_node("ecu", EcuNode(ecu_cfg, codec=CODEC))
+        sim.run(until_ns=40_000_000_000, stop=stop)
+
+    single = PlantNode(plant_cfg, codec=CODEC)
+    sampled_single = _Sampled(single, lambda: single)
+    run(sampled_single, lambda: single.finished)
+    series = StopSeries(plant_cfg, 1, 1_000_000_000, 10_000_000_000, CODEC)
+    sampled_series = _Sampled(series, lambda: series.running)
+    run(sampled_series, lambda: series.finished)
+    result = series.results[0]
+    assert result.completed and result.ecu_ready_at_start
+    assert single.stopping_distance_m is not None and result.stopping_distance_m is not None
+    return sampled_single, sampled_series, single.stopping_distance_m, result.stopping_distance_m
+
+
+def test_stop_series_start_after_parked_standstill_with_estimated_speed() -> None:
+    """brake-plant's stop series stands parked (0 rad/s, LONG_ACCEL 0) until the ECU is
+    ready, then the car is at 80 km/h at once: the estimate converged on the standing wheel
+    restarts from the wheel, and the stop is the single stop's.
+
+    Behind the first-order hydraulics (tone wheel and estimated speed still on) that holds to
+    1 %: started 0.1 to 1.0 s into the wait (10 ms steps) the series' stop is 29.62 to 29.81 m
+    against the single stop's 29.71 m, and the single stop itself moves from 29.49 to 29.84 m
+    over the instant of its first frames (0 to 3.9 ms after the pedal step, 0.1 ms steps).
+
+    Behind the valves the stopping distance is not one number, whichever way the stop starts.
+    The modulator's build/hold/dump logic switches on thresholds with a 5 ms minimum on-time:
+    commands of 87.5 and 87.0 bar (estimates 1e-4 m/s apart) at 131 ms met a caliper at
+    85.1 bar; one held, the other fired a dump pulse, and 10 ms later the calipers were at 88.1
+    and 71.8 bar. So any microscopic difference (a frame some µs later, the tone wheel's
+    phase) gives another pulse train. Down to 30 km/h it averages out: the series reaches it
+    within 1.2 % of the single stop's 25.96 m, the single stop over its first frames' instant
+    within 25.85 to 26.35 m. Below about 20 km/h the pulse train decides whether a dump falls
+    while the low-pressure accumulator is full: pump-limited, it keeps the wheel locked for
+    some 0.3 s, FBL+PID's integral (no anti-windup, as in the paper) winds up through the
+    lock, and after it the brake stays released for up to a second while the integral
+    unwinds, the car rolling at about 13 km/h. So the whole stop lies anywhere in the range
+    the same microscopic differences give the single stop: 30.17 to 36.29 m over its first
+    frames' instant, 30.22 to 35.81 m over the tone wheel's phase (40 phases, 1/40 of a
+    pitch apart), 30.33 to 36.01 m over the accelerometer's noise seed, 30.53 to 36.26 m over its
+    initial speed (0.1 mm/s steps); the series' over start instants: 30.28 to 36.78 m on the
+    parked schedule, 30.19 to 37.34 m half a period off it. With clamping anti-windup the
+    range over the first frames' instant is 30.90 to 32.21 m. Asserted: above the closed-form
+    limit and inside the measured range (VALVE_STOP_RANGE_M), not a tolerance around one
+    sample of it."""
+    single, series, single_m, series_m = single_and_series_stop("lag")
+    assert series_m == pytest.approx(single_m, rel=0.01)
+
+    single, series, single_m, series_m = single_and_series_stop("valves")
+    to_30_kmh = 30.0 / 3.6
+    assert series.distance_at_m(to_30_kmh) == pytest.approx(
+        single.distance_at_m(to_30_kmh), rel=0.02
+    )
+    car = real_car("valves")
+    limit_m = road_min_stopping_distance_m(
+        car.road, car.vehicle, car.initial_speed_m_s, STOP_SPEED_M_S
+    )
+    low_m, high_m = VALVE_STOP_RANGE_M
+    for distance_m in (single_m, series_m):
+        assert distance_m > limit_m
+        assert low_m <= distance_m <= high_m
 
 
 class _Received(EcuNode):
