@@ -12,7 +12,11 @@ campaign exactly as one sent to the parent alone. A stop request ends a campaign
 on Dask alike, with the rows of the finished cases. A local worker that dies costs no case
 (:data:`MAX_POOL_RESTARTS`): its case and the others not finished run again on a new pool.
 A campaign's caller can save the finished rows as they come (``on_row``, :class:`SaveThrottle`),
-so that a campaign killed outright (SIGKILL, the OOM killer, a power cut) leaves them.
+so that a campaign killed outright (SIGKILL, the OOM killer, a power cut) leaves them. An
+exception in a case (here, on the workers, on Dask, or in :func:`tools.campaign.bus.run_bus`)
+ends the campaign with :class:`CampaignError`, which carries the rows of the cases that
+finished (given to ``on_row`` first) and names the case: the caller saves and reports them as
+the campaign's end, not as a campaign still running.
 """
 
 from __future__ import annotations
@@ -24,16 +28,15 @@ import queue
 import signal
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol, cast
+from typing import Any, Protocol
 
 from tools.campaign.attacks import AttackCase, run_attack_case
 from tools.campaign.cases import Case, case_log_path, run_sim
 from tools.campaign.criteria import Criteria, evaluate
-from tools.campaign.records import AttackRow, JitterRow, WallStats
+from tools.campaign.records import AttackRow, JitterRow
 from tools.campaign.save_throttle import OnRow, SaveThrottle
-from tools.common.records import Absent
 from vbus.cli_common import STOP_SIGNALS
-from vbus.wall import BUS_GONE
+from vbus.errors import one_line
 
 Row = JitterRow | AttackRow
 AnyCase = Case | AttackCase
@@ -54,13 +57,51 @@ class Stop(Protocol):
 def run_case(case: AnyCase, criteria: Criteria, log_path: str | None = None) -> Row:
     """Run one case in simulated time and evaluate it (a picklable top-level function);
     ``log_path``: also write its frames there (format by suffix). An attack case is run and
-    judged by :mod:`tools.campaign.attacks`."""
-    if isinstance(case, AttackCase):
-        return run_attack_case(case, criteria, log_path)
-    return evaluate(case, run_sim(case, log_path), criteria)
+    judged by :mod:`tools.campaign.attacks`.
+
+    Raises
+    ------
+    CaseError
+        The case raised: the message names it (the exception crosses a worker's pickling
+        with its message alone).
+    """
+    try:
+        if isinstance(case, AttackCase):
+            return run_attack_case(case, criteria, log_path)
+        return evaluate(case, run_sim(case, log_path), criteria)
+    except Exception as exc:
+        raise CaseError(f"case {case.key}: {one_line(exc)}") from exc
 
 
-def _log_of(log: str | None, index: int, case: AnyCase) -> str | None:
+class CaseError(RuntimeError):
+    """A case raised an exception; the message is ``case <key>: <its one line>``."""
+
+
+class CampaignError(RuntimeError):
+    """An exception ended a campaign before its last case; ``rows``: the rows of the cases that
+    finished, in case order (already given to the campaign's ``on_row``)."""
+
+    def __init__(self, message: str, rows: list[Row]) -> None:
+        super().__init__(message)
+        self.rows = rows
+
+
+def _ended_by(exc: Exception, rows: Sequence[Row | None], saver: SaveThrottle) -> CampaignError:
+    """The :class:`CampaignError` of a campaign that ``exc`` ended, its finished ``rows``
+    saved first (a save failing is :meth:`tools.jitter.output.ResultsFile.save_running`'s
+    warning, not a second error hiding the first)."""
+    saver.flush()
+    return CampaignError(_message(exc), [r for r in rows if r is not None])
+
+
+def _message(exc: Exception) -> str:
+    """``exc`` in one line: a :class:`CaseError`'s own message (one line already; from a worker
+    its cause is the remote traceback, not a reason), else :func:`vbus.errors.one_line`."""
+    return str(exc) if isinstance(exc, CaseError) else one_line(exc)
+
+
+def log_of(log: str | None, index: int, case: AnyCase) -> str | None:
+    """Case ``index``'s log path of the template ``log`` (None: no log)."""
     return None if log is None else case_log_path(log, index, case)
 
 
@@ -73,7 +114,7 @@ def _indexed(item: tuple[int, AnyCase, Criteria, str | None]) -> tuple[int, Row]
     i, case, criteria, log = item
     if _running is not None:
         _running[i] = os.getpid()
-    return i, run_case(case, criteria, _log_of(log, i, case))
+    return i, run_case(case, criteria, log_of(log, i, case))
 
 
 def _init_worker(running: Any) -> None:
@@ -144,20 +185,40 @@ def run_local(
     ``stop``: once it is requested no case starts (in this process) or the workers are
     terminated (pool, within :data:`STOP_POLL_S`); the rows of the finished cases are returned.
     ``on_row``: given the finished rows as they come, throttled (:class:`SaveThrottle`), and
-    all of them before this returns or raises :class:`WorkerLostError`.
+    all of them before this returns or raises :class:`WorkerLostError` or
+    :class:`CampaignError` (a case raised).
     """
     rows: list[Row | None] = [None] * len(cases)
     saver = SaveThrottle(on_row, rows)
-    if workers <= 1 or len(cases) <= 1:
-        for i, case in enumerate(cases):
-            if stop is not None and stop.requested:
-                break
-            rows[i] = run_case(case, criteria, _log_of(log, i, case))
-            saver.finished()
-            if progress is not None:
-                progress(i + 1, len(cases))
-        saver.flush()
-        return [r for r in rows if r is not None]
+    try:
+        if workers <= 1 or len(cases) <= 1:
+            for i, case in enumerate(cases):
+                if stop is not None and stop.requested:
+                    break
+                rows[i] = run_case(case, criteria, log_of(log, i, case))
+                saver.finished()
+                if progress is not None:
+                    progress(i + 1, len(cases))
+            saver.flush()
+            return [r for r in rows if r is not None]
+        return _run_pools(cases, criteria, workers, progress, log, stop, rows, saver)
+    except CampaignError:
+        raise
+    except Exception as exc:
+        raise _ended_by(exc, rows, saver) from exc
+
+
+def _run_pools(
+    cases: Sequence[AnyCase],
+    criteria: Criteria,
+    workers: int,
+    progress: Progress | None,
+    log: str | None,
+    stop: Stop | None,
+    rows: list[Row | None],
+    saver: SaveThrottle,
+) -> list[Row]:
+    """:func:`run_local` on ``workers`` processes, a new pool whenever a worker dies."""
     jobs = [(i, c, criteria, log) for i, c in enumerate(cases)]
     blamed: dict[int, int] = {}  # job index -> workers that died running it
     given_up: dict[int, str] = {}  # job index -> how its last worker died
@@ -198,13 +259,9 @@ def run_local(
 MAX_POOL_RESTARTS = 2
 
 
-class WorkerLostError(RuntimeError):
+class WorkerLostError(CampaignError):
     """Cases whose workers died more than :data:`MAX_POOL_RESTARTS` times were given up;
     ``rows``: the rows of the cases that finished, in case order."""
-
-    def __init__(self, message: str, rows: list[Row]) -> None:
-        super().__init__(message)
-        self.rows = rows
 
 
 def _pool_round(
@@ -288,6 +345,8 @@ def run_dask(
     ------
     RuntimeError
         ``distributed`` is not installed.
+    CampaignError
+        A case raised (on its worker), or the cluster failed while the cases ran.
     """
     try:
         from distributed import Client
@@ -305,7 +364,7 @@ def run_dask(
                 run_case,
                 case,
                 criteria,
-                _log_of(log, i, case),
+                log_of(log, i, case),
                 key=f"jitter-{i}-{case.key}",
                 pure=False,
             )
@@ -336,6 +395,8 @@ def run_dask(
                 saver.finished()
                 if progress is not None:
                     progress(done, len(cases))
+        except Exception as exc:
+            raise CampaignError(_message(exc), [r for r in rows if r is not None]) from exc
         finally:
             unfinished = [f for f in futures if rows[index[f.key]] is None]
             if unfinished:
@@ -345,143 +406,3 @@ def run_dask(
     finally:
         if own:
             client.close()
-
-
-def run_bus(
-    cases: Sequence[Case],
-    criteria: Criteria,
-    args: Any,
-    stop: Any,
-    progress: Progress | None = None,
-    on_row: Callable[[list[Row]], object] | None = None,
-) -> list[Row]:
-    """Run ``cases`` one after the other against an ECU on a real bus, on the wall clock.
-
-    Our plant (behind :class:`tools.campaign.inject.FaultInjector` with send-side impairments) is
-    hosted by :class:`vbus.wall.WallRunner` on the bus of the shared flags ``args``; a stop
-    request ends the campaign after the current case, and so does a bus that is gone (the
-    case's row says so: ``wall.stop_reason``). The ECU must be configured for each case's
-    ``WHEEL_SPEED`` period; background load is not injected on a real bus. ``args.log``
-    (a path template) logs each case to :func:`tools.campaign.cases.case_log_path`.
-    ``args.secoc_key``: SecOC with that key file, one freshness state for the whole campaign
-    (the ECU's runs on across cases), persisted as ``brake-plant`` does. ``on_row`` is given
-    the rows so far after each case (the caller saves them).
-    """
-    from dbc.codec import Codec
-    from plant.node import TraceSample
-    from tools.campaign.cases import INPUTS, make_plant, record
-    from tools.campaign.inject import FaultInjector, SendImpairment
-    from vbus.cli_common import log_channel_from_args, open_bus_from_args
-    from vbus.clock import MonotonicClock
-    from vbus.secoc_store import SecOcHost, secoc_from_args, warn_unauthenticated
-    from vbus.wall import WallRunner
-
-    rows: list[Row] = []
-    secoc = secoc_from_args(args, Codec(), "brake-jitter", ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
-    bus = open_bus_from_args(args)
-    if secoc is None:
-        warn_unauthenticated("brake-jitter")
-    try:
-        for i, case in enumerate(cases):
-            if stop.requested:
-                break
-            codec = Codec()
-            samples: list[TraceSample] = []
-            plant = make_plant(case, codec, samples, None if secoc is None else secoc[0])
-            profile = case.perturbation.timing_profile(case.seed)
-            impair = SendImpairment({n: profile.message(n) for n in INPUTS}, codec, case.seed)
-            injector = FaultInjector(
-                plant, codec, case.perturbation.content_fault(), impair, case.seed
-            )
-            log_path = _log_of(args.log, i, case)
-            hosted: Any = injector if secoc is None else SecOcHost(injector, secoc[1])
-            runner = WallRunner(
-                hosted, bus, MonotonicClock(), log_path,
-                stop_when=_finished(injector),
-                max_duration_ns=round(args.max_s * 1e9),
-                log_channel=log_channel_from_args(args),
-            )  # fmt: skip
-            stop.on_stop(runner.stop)
-            stats = runner.run()
-            rec = record(plant, injector, samples)
-            rec.dropped_inputs = impair.dropped
-            rec.commands_accepted = plant.commands_accepted
-            rec.commands_rejected = dict(plant.rejected)
-            rec.wall = WallStats(
-                ticks=stats.ticks,
-                late_ticks=stats.late_ticks,
-                lateness_p50_ns=stats.lateness_percentile_ns(50),
-                lateness_p99_ns=stats.lateness_percentile_ns(99),
-                stop_reason=stats.stop_reason,
-                stop_detail=stats.stop_detail,
-                log_error=stats.log_error or None,
-                log_unwritten=stats.log_unwritten,
-            )
-            rows.append(evaluate(case, rec, criteria))
-            if on_row is not None:
-                on_row(rows)
-            if progress is not None:
-                progress(i + 1, len(cases))
-            if stats.stop_reason == BUS_GONE:
-                break  # every later case would wait BUS_GONE_NS on the same dead bus
-    finally:
-        bus.shutdown()
-        if secoc is not None:
-            secoc[1].close()
-    return rows
-
-
-def report_bus_faults(rows: Sequence[Row], log_template: str | None) -> str | None:
-    """The runs of :func:`run_bus` that were not whole measurements, as brake-ecu and
-    brake-plant report them: one ``error:`` line for a bus that is gone (it ended the campaign:
-    returns :data:`vbus.wall.BUS_GONE`, the ``stopped_by`` of the results) and one for the
-    cases whose ``--log`` failed (the runs went on; None returned); a warning for the cases in
-    which the plant took none of the ECU's commands."""
-    walls = [
-        (r.case.key, r.wall)
-        for r in rows
-        if isinstance(r, JitterRow) and not isinstance(r.wall, Absent)
-    ]
-    unlogged = [(key, wall) for key, wall in walls if wall.log_error is not None]
-    if unlogged:
-        key, first = unlogged[0]
-        lost_records = sum(wall.log_unwritten for _, wall in unlogged)
-        print(
-            f"brake-jitter: error: --log {log_template}: {len(unlogged)} case(s) not logged whole "
-            f"({lost_records} records not written), the first {key}: {first.log_error}",
-            file=sys.stderr,
-        )
-    _report_refused_commands(rows)
-    gone = next((wall for _, wall in walls if wall.stop_reason == BUS_GONE), None)
-    if gone is None:
-        return None
-    print(f"brake-jitter: error: {BUS_GONE}: {gone.stop_detail}", file=sys.stderr)
-    return BUS_GONE
-
-
-def _report_refused_commands(rows: Sequence[Row]) -> None:
-    """One warning for the bus cases whose ECU sent commands of which the plant took none:
-    their verdicts judge the driver braking alone, not that ECU's control (a DBC or SecOC
-    key that does not fit, a counter that never runs)."""
-    refused = [
-        r
-        for r in rows
-        if isinstance(r, JitterRow)
-        and r.metrics.commands_received > 0
-        and r.metrics.commands_accepted == 0
-    ]
-    if not refused:
-        return
-    first = refused[0].metrics
-    reasons = {k: n for k, n in sorted(cast(dict[str, int], first.commands_rejected).items()) if n}
-    print(
-        f"brake-jitter: warning: {len(refused)} case(s) in which the plant took none of the "
-        f"ECU's commands, the first {refused[0].case.key}: {first.commands_received} received, "
-        f"rejected {reasons}; do the ECU's frames fit the DBC (and the SecOC key)?",
-        file=sys.stderr,
-    )
-
-
-def _finished(injector: Any) -> Callable[[], bool]:
-    """``injector.finished`` as a predicate bound to this injector (not the loop variable)."""
-    return lambda: bool(injector.finished)

@@ -27,7 +27,10 @@ process group (Ctrl-C, a closed terminal): the finished cases are reported, exit
 workers ignore all but SIGTERM, with which the parent ends them. A local worker that dies (the
 OOM killer, a ``kill``) costs no case: the cases not finished run again on a new pool; one that
 keeps dying ends the campaign with an ``error:`` line, the finished cases reported and written
-(``"stopped_by": "worker lost"``), exit code 1.
+(``"stopped_by": "worker lost"``), exit code 1. So does any other exception once the campaign
+has started (a case that raises, on either target; a bus that will not open; a lost Dask
+scheduler): one ``error:`` line, the finished cases reported and written with
+``"stopped_by": "error"`` and the message in ``"error"``, never left saying ``"running"``.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import fields
 from pathlib import Path
@@ -44,6 +48,7 @@ from ecu.control.factory import CONTROLLERS
 from plant.hydraulics import AUTHORITIES
 from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign import attacks as attack_suite
+from tools.campaign import bus as bus_campaign
 from tools.campaign import runner as jitter_campaign
 from tools.campaign.attacks import ATTACK_KINDS, AttackCase, attack_cases
 from tools.campaign.cases import (
@@ -68,10 +73,12 @@ from tools.common.cli_args import (
 )
 from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
-from tools.common.records import Absent
-from tools.common.stop import BUS_PREFIX, Stop
+from tools.common.stop import Stop
 from tools.jitter.output import ResultsFile
+from tools.jitter.records import ERROR
+from tools.jitter.report import pass_map, summary
 from vbus.cli_common import StopRequest, add_bus_arguments, check_no_overwrite, run_cli
+from vbus.errors import one_line
 from vbus.log import check_log_path, check_output_dir, check_output_file
 from vbus.secoc_store import add_secoc_key_argument
 
@@ -85,8 +92,6 @@ DEFAULT_JITTERS_MS = (0.0, 1.0, 2.0)
 ATTACK_ROADS = ("dry",)
 ATTACK_SPEEDS_KMH = (80.0,)
 _OUR_ECU = Stop()  # the controller and friction of our ECU unless told otherwise
-NOT_JUDGED = "*"
-"""Marks a table cell whose criterion does not apply to the case."""
 
 
 def _listed(values: Sequence[object]) -> str:
@@ -351,73 +356,6 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
     return with_secoc(cases) if secured else cases
 
 
-def summary(rows: Sequence[JitterRow]) -> str:
-    """The stdout table: one line per case, then the totals.
-
-    A ``dist/lim`` the distance criterion did not judge (a fault case) is marked
-    :data:`NOT_JUDGED`, with a legend under the table.
-    """
-    width = max([len("case"), *(len(r.case.key) for r in rows)])
-    head = (
-        f"{'case':{width}} {'result':6} {'lock s':>7} {'dist/lim':>8} {'fault s':>7} {'recov s':>7}"
-    )
-    head += "  failed"
-    lines = [head, "-" * len(head)]
-
-    def num(x: float | Absent | None) -> str:
-        return "-" if x is None or isinstance(x, Absent) else f"{x:.3f}"
-
-    exempt_rows = 0
-    for r in rows:
-        m = r.metrics
-        failed = ",".join(k for k, v in r.verdicts.to_json().items() if v == "fail")
-        exempt = r.verdicts.distance == "n/a"
-        exempt_rows += exempt
-        lines.append(
-            f"{r.case.key:{width}} {'PASS' if r.passed else 'FAIL':6} {m.lock_s:7.3f} "
-            f"{m.distance_ratio:7.3f}{NOT_JUDGED if exempt else ' '} "
-            f"{num(m.fault_entry_s):>7} {num(m.recovery_s):>7}  {failed}"
-        )
-    if exempt_rows:
-        lines.append(
-            f"{NOT_JUDGED} dist/lim not judged: fault cases are exempt from the distance criterion"
-        )
-    n_pass = sum(r.passed for r in rows)
-    lines.append(f"{n_pass}/{len(rows)} cases passed")
-    return "\n".join(lines)
-
-
-def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
-    """PNG of pass/fail over period × jitter, one panel per scenario (False: nothing to map)."""
-    cells: dict[str, dict[tuple[float, float], bool]] = {}
-    for r in rows:
-        p, s = r.case.perturbation, r.case.scenario
-        if p.fault != "none":
-            continue
-        name = f"{s.controller or BUS_PREFIX} {s.road} {s.speed_kmh:g} km/h"
-        cells.setdefault(name, {})[(p.period_ms, p.jitter_ms)] = r.passed
-    if not cells:
-        return False
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(cells), figsize=(3.2 * len(cells), 3.0), squeeze=False)
-    for ax, (name, grid_cells) in zip(axes[0], cells.items(), strict=True):
-        for (period, jit), ok in grid_cells.items():
-            ax.scatter(period, jit, marker="s", s=220, c="tab:green" if ok else "tab:red")
-        ax.set_title(name, fontsize=9)
-        ax.set_xlabel("WHEEL_SPEED period [ms]")
-        ax.set_ylabel("jitter bound [ms]")
-        ax.margins(0.2)
-    fig.suptitle("brake-jitter: pass (green) / fail (red)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
-
-
 #: ``stopped_by`` of a campaign whose local workers kept dying (:class:`WorkerLostError`).
 WORKER_LOST = "worker lost"
 
@@ -444,27 +382,33 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
     print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
     progress = Progress("cases", "brake-jitter: ")
     lost: str | None = None
+    error: str | None = None
     results = None
     if args.out:
         results = ResultsFile(Path(args.out), args.target, args.seed, criteria, len(cases))
     on_row = None if results is None else results.save_running  # the finished cases so far
-    if args.target == "bus":
-        bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks there
-        rows = jitter_campaign.run_bus(bus_cases, criteria, args, stop, progress, on_row)
-        lost = jitter_campaign.report_bus_faults(rows, args.log)
-    elif args.dask:
-        rows = jitter_campaign.run_dask(
-            cases, criteria, args.dask, progress, args.log, stop, on_row
-        )
-    else:
-        try:
+    try:
+        if args.target == "bus":
+            bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks
+            rows = bus_campaign.run_bus(bus_cases, criteria, args, stop, progress, on_row)
+            lost = bus_campaign.report_bus_faults(rows, args.log)
+        elif args.dask:
+            rows = jitter_campaign.run_dask(
+                cases, criteria, args.dask, progress, args.log, stop, on_row
+            )
+        else:
             rows = jitter_campaign.run_local(
                 cases, criteria, args.workers, progress, args.log, stop, on_row
             )
-        except jitter_campaign.WorkerLostError as exc:
-            # The finished cases are still reported and written: only the rest is missing.
-            rows, lost = exc.rows, WORKER_LOST
-            print(f"brake-jitter: error: {exc}", file=sys.stderr)
+    except Exception as exc:
+        # The finished cases are still reported and written, with how the campaign ended: a
+        # file left saying "running" would tell its reader the campaign is still going.
+        if args.debug:
+            traceback.print_exception(exc)
+        finished = exc.rows if isinstance(exc, jitter_campaign.CampaignError) else []
+        rows, error = finished, one_line(exc)
+        lost = WORKER_LOST if isinstance(exc, jitter_campaign.WorkerLostError) else ERROR
+        print(f"brake-jitter: error: {error}", file=sys.stderr)
     if stop.requested:
         print(
             f"brake-jitter: stopped by {stop.signal_name or 'request'} after "
@@ -480,11 +424,13 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
         print(f"brake-jitter: {len(rows)} log file(s), the first {first}", file=sys.stderr)
     if results is not None:
         out = Path(args.out)
-        results.write(rows, (stop.signal_name or "request") if stop.requested else lost)
+        # An error says how the campaign ended even if a stop had been asked for meanwhile.
+        signal_name = (stop.signal_name or "request") if stop.requested else None
+        results.write(rows, lost if error is not None else signal_name or lost, error)
         if not args.no_figure and not attacked and pass_map(jitter_rows, out / "passmap.png"):
             print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
     # A stop is exit 1 even when it came after the last case: the campaign was interrupted.
-    complete = len(rows) == len(cases) and not stop.requested and lost is None
+    complete = len(rows) == len(cases) and not stop.requested and lost is None and error is None
     # Attack cases without SecOC are not judged (passed None): they show what an attack does.
     return 0 if rows and all(r.passed is not False for r in rows) and complete else 1
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from tools.campaign.criteria import Criteria
 from tools.campaign.records import AttackRow, JitterRow
-from tools.common.records import write_json
+from tools.common.records import ABSENT, write_json
 from tools.jitter.records import RUNNING, JitterResults
 
 Row = JitterRow | AttackRow
@@ -39,8 +39,9 @@ class ResultsFile:
         self._fields = (target, seed, criteria, cases_requested)
         self._warned = False
 
-    def write(self, rows: Sequence[Row], stopped_by: str | None) -> None:
-        """Replace the file with ``rows`` and ``stopped_by`` (``OSError`` if it cannot be)."""
+    def write(self, rows: Sequence[Row], stopped_by: str | None, error: str | None = None) -> None:
+        """Replace the file with ``rows``, ``stopped_by`` and the ``error`` that ended the
+        campaign (None: none, the key left out) (``OSError`` if it cannot be)."""
         target, seed, criteria, requested = self._fields
         self.path.parent.mkdir(parents=True, exist_ok=True)
         doc = JitterResults(
@@ -52,6 +53,7 @@ class ResultsFile:
             cases_run=len(rows),
             stopped_by=stopped_by,
             cases=list(rows),
+            error=ABSENT if error is None else error,
         )
         write_json(self.path, doc)
 

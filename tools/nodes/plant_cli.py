@@ -17,7 +17,10 @@ stops that fails (a full disk) is one warning and does not end the series, a fai
 is the ``error:`` line. Nothing received ends the run (``vbus.wall``: undecodable datagrams,
 error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropped`` in the
 results); a bus on which every receive fails for 2 s ends it with ``"stop_reason": "bus gone"``,
-the reason in ``"stop_detail"``, and the stop in progress recorded as not completed.
+the reason in ``"stop_detail"``, and the stop in progress recorded as not completed. An
+exception that ends the run (the ``error:`` line) is written too, ``"stop_reason": "error"``
+with the message in ``"stop_detail"`` and the stops finished before it: a file left saying
+``null`` would say the run is still going.
 
 A series of stops is one node on the bus, :class:`tools.nodes.stop_series.StopSeries`. Its
 first stop waits for a ready ECU (:mod:`tools.nodes.ecu_readiness`: a run of E2E-consistent
@@ -65,8 +68,12 @@ from vbus.cli_common import (
     run_cli,
     say,
 )
+from vbus.errors import one_line
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
 from vbus.wall import BUS_GONE, WallRunner, WallStats
+
+#: ``"stop_reason"`` of a ``--results`` file whose run an exception ended.
+STOP_REASON_ERROR = "error"
 
 PROG = "brake-plant"
 _MS = 1_000_000
@@ -406,16 +413,26 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         on_result=report,
         secoc=None if secoc is None else secoc[0],
     )
-    stats = host_node(
-        series,
-        args,
-        stop,
-        secoc,
-        prog=PROG,
-        stop_when=lambda: series.finished,
-        max_duration_ns=round(timeout_s * _S),
-        on_runner=runner.append,
-    )
+    try:
+        stats = host_node(
+            series,
+            args,
+            stop,
+            secoc,
+            prog=PROG,
+            stop_when=lambda: series.finished,
+            max_duration_ns=round(timeout_s * _S),
+            on_runner=runner.append,
+        )
+    except Exception as exc:
+        if args.results is not None:
+            ended = results(None)
+            ended["stop_reason"], ended["stop_detail"] = STOP_REASON_ERROR, one_line(exc)
+            try:
+                _write_json(args.results, ended)
+            except OSError as save_error:  # the error that ended the run is the one to report
+                say(f"{PROG}: warning: --results {args.results} not saved ({save_error})")
+        raise
     # A stop still running when the run ends is reported, not dropped (the series is inert
     # after, and a finished series has no stop running).
     if stats.stop_reason == "stopped":

@@ -24,6 +24,7 @@ from tools.campaign.cases import (
 )
 from tools.common.stop import Stop
 from tools.jitter import cli as jitter
+from tools.jitter.report import NOT_JUDGED
 
 SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
 
@@ -263,9 +264,9 @@ def test_the_table_marks_the_distance_a_fault_case_is_not_judged_on(
     column = lines[0].index("dist/lim") + len("dist/lim")  # the cell's last character
     (plain,) = [x for x in lines if x.startswith("fblpid_dry_50kmh_T10_J0 ")]
     (fault,) = [x for x in lines if x.startswith("fblpid_dry_50kmh_T10_J0_crc ")]
-    assert plain[column - 1] != jitter.NOT_JUDGED
-    assert fault[column - 1] == jitter.NOT_JUDGED
-    assert lines[-2].startswith(f"{jitter.NOT_JUDGED} dist/lim not judged")
+    assert plain[column - 1] != NOT_JUDGED
+    assert fault[column - 1] == NOT_JUDGED
+    assert lines[-2].startswith(f"{NOT_JUDGED} dist/lim not judged")
     jitter.main(SMALL)
     assert "not judged" not in capsys.readouterr().out  # no marked cell, no legend
 

@@ -41,6 +41,7 @@ class FakeFuture:
         self.callbacks: list[Callable[[FakeFuture], None]] = []
         self.status = "pending"
         self.value: Any = None
+        self.error: Exception | None = None  # what the call raised, raised again by result()
         self.released = False
 
     def add_done_callback(self, fn: Callable[[FakeFuture], None]) -> None:
@@ -51,6 +52,8 @@ class FakeFuture:
 
     def result(self) -> Any:
         assert self.status == "finished", f"{self.key}: result() of a {self.status} future"
+        if self.error is not None:
+            raise self.error
         return self.value
 
     def release(self) -> None:
@@ -89,7 +92,11 @@ class FakeClient:
 
     def finish(self, i: int) -> None:
         future = self.futures[i]
-        future.value, future.status = future._call(), "finished"
+        try:
+            future.value = future._call()
+        except Exception as exc:  # as Dask: the future holds the error, result() raises it
+            future.error = exc
+        future.status = "finished"
         for fn in future.callbacks:
             fn(future)
 
@@ -221,6 +228,34 @@ def test_a_stop_after_a_result_cancels_the_rest_and_returns_the_finished_rows() 
         "finished", "finished", "cancelled", "cancelled", "finished", "cancelled",
     ]  # fmt: skip
     assert [f.released for f in client.futures] == [i in (1, 4) for i in range(6)]  # taken
+
+
+@pytest.mark.usefixtures("fake_dask")
+def test_a_case_that_raises_ends_the_campaign_with_the_finished_rows(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Before: the worker's exception left run_dask as it was: the rows finished were lost to
+    # the caller, whose results.json kept saying "running".
+    cases = sample(SHORT, 3, seed=3)
+    real = jitter_campaign.run_sim
+
+    def broken(case: Any, *args: Any) -> Any:
+        if case.key == cases[1].key:
+            raise ZeroDivisionError("division by zero")
+        return real(case, *args)
+
+    monkeypatch.setattr(jitter_campaign, "run_sim", broken)
+    client = FakeClient(order=[0, 1, 2])
+    saved: list[list[str]] = []
+    with pytest.raises(jitter_campaign.CampaignError) as raised:
+        run_dask(
+            cases, Criteria(), client, lambda *_: client.next_result(),
+            on_row=lambda rows: saved.append([r.case.key for r in rows]),
+        )  # fmt: skip
+    assert str(raised.value) == f"case {cases[1].key}: division by zero"
+    assert [r.case.key for r in raised.value.rows] == [cases[0].key] == saved[-1]
+    # The rest is not left running (the failed one is cancelled too: Dask ignores that).
+    assert client.cancelled == [client.futures[1].key, client.futures[2].key]
 
 
 @pytest.mark.usefixtures("fake_dask")

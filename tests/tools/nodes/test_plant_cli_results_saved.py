@@ -107,3 +107,28 @@ def test_a_full_disk_under_the_saves_between_stops_does_not_end_the_series(
     assert [s["completed"] for s in saved["stops"]] == [True, True, True]
     warnings = [line for line in err.splitlines() if "not saved" in line]
     assert len(warnings) == 1 and "No space left on device" in warnings[0], err
+
+
+def test_an_exception_that_ends_the_run_is_written_with_the_finished_stops(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: the error: line and exit 1, and --results still said "stop_reason": null (the
+    # run still going) with stop 1.
+    real = plant_cli.result_line
+
+    def breaks_at_stop_2(result: Any, *args: Any) -> str:
+        if result.index == 2:
+            raise ZeroDivisionError("division by zero")
+        return real(result, *args)
+
+    monkeypatch.setattr(plant_cli, "result_line", breaks_at_stop_2)
+    results = tmp_path / "plant.json"
+    argv = [*SHORT, "-c", "raises", "--stops", "3", "--pause-s", "0.1"]
+    assert plant_cli.main([*argv, "--results", str(results)]) == 1
+    err = capsys.readouterr().err
+    data = json.loads(results.read_text(encoding="utf-8"))
+    assert (data["stop_reason"], data["stop_detail"]) == ("error", "division by zero")
+    assert len(data["stops"]) == 2 and data["stops"][0]["completed"], data["stops"]
+    assert [line for line in err.splitlines() if "error:" in line] == [
+        "brake-plant: error: division by zero"
+    ]

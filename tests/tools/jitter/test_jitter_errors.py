@@ -1,0 +1,116 @@
+"""An exception that ends a ``brake-jitter`` campaign (a case that raises, on either target, in
+this process or on a local worker; a bus that will not open) is the campaign's end: one
+``error:`` line, exit code 1, and ``results.json`` written with the finished cases,
+``"stopped_by": "error"`` and the message, never left saying ``"running"`` (which tells its
+reader the campaign is still going).
+
+In-process runs; the bus target on python-can's ``virtual`` bus with no ECU on it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import tools.campaign.cases
+import tools.campaign.runner
+import vbus.cli_common
+from tools.jitter import cli as jitter
+
+# Three cases (50, 60, 70 km/h) of one road and timing; the one at 60 km/h raises.
+THREE = ["--roads", "dry", "--speeds", "50,60,70", "--periods", "10", "--jitters", "0"]
+SIM = [*THREE, "--faults", "", "--no-figure"]
+BUS = [*SIM, "--target", "bus", "-i", "virtual", "--max-s", "0.2"]
+BROKEN_SPEED_KMH = 60.0
+
+
+def _errors(err: str) -> list[str]:
+    return [line for line in err.splitlines() if "error:" in line]
+
+
+def _breaks_at_60(real: Any) -> Any:
+    """``real`` (a function taking a case first) that raises
+    ZeroDivisionError for the case at :data:`BROKEN_SPEED_KMH`."""
+
+    def broken(first: Any, *args: Any, **kwargs: Any) -> Any:
+        if first.stop.speed_kmh == BROKEN_SPEED_KMH:
+            raise ZeroDivisionError("division by zero")
+        return real(first, *args, **kwargs)
+
+    return broken
+
+
+def _campaign(argv: list[str], out: Path, capsys: pytest.CaptureFixture[str]) -> Any:
+    rc = jitter.main([*argv, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1
+    (line,) = _errors(err)
+    return json.loads((out / "results.json").read_text(encoding="utf-8")), line
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_case_that_raises_in_simulated_time_ends_the_campaign_as_an_error(
+    workers: int,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # Before: the campaign's error: line, exit 1, and results.json still "running" (1 row).
+    # Local workers are forked: they run the patched function too.
+    broken = _breaks_at_60(tools.campaign.runner.run_sim)
+    monkeypatch.setattr(tools.campaign.runner, "run_sim", broken)
+    doc, line = _campaign([*SIM, "--workers", str(workers)], tmp_path / "out", capsys)
+    assert doc["stopped_by"] == "error" and doc["cases_requested"] == 3
+    assert doc["error"] == "case fblpid_dry_60kmh_T10_J0: division by zero"
+    assert line == f"brake-jitter: error: {doc['error']}"
+    assert doc["cases_run"] == len(doc["cases"])
+    # The finished cases are kept, in case order; in-process the first one is always done.
+    keys = [row["key"] for row in doc["cases"]]
+    assert set(keys) <= {"fblpid_dry_50kmh_T10_J0", "fblpid_dry_70kmh_T10_J0"}
+    assert keys == sorted(keys)
+    if workers == 1:
+        assert keys == ["fblpid_dry_50kmh_T10_J0"]
+
+
+def test_a_case_that_raises_on_the_bus_ends_the_campaign_as_an_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: "stopped_by": "running", 1 case, after the error: line and exit 1.
+    real = tools.campaign.cases.make_plant
+    monkeypatch.setattr(tools.campaign.cases, "make_plant", _breaks_at_60(real))
+    doc, line = _campaign([*BUS, "-c", "jitter-error"], tmp_path / "out", capsys)
+    assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (3, 1, "error")
+    assert [row["key"] for row in doc["cases"]] == ["bus_dry_50kmh_T10_J0"]
+    assert doc["error"] == "case bus_dry_60kmh_T10_J0: division by zero"
+    assert line == f"brake-jitter: error: {doc['error']}"
+
+
+def test_a_bus_that_will_not_open_is_written_as_an_error_with_no_case(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    # A file of an earlier campaign in the same directory must not outlive this one's end.
+    (out / "results.json").write_text('{"stopped_by": "running"}\n', encoding="utf-8")
+
+    def refuse(_args: object) -> None:
+        raise OSError("no such interface")
+
+    monkeypatch.setattr(vbus.cli_common, "open_bus_from_args", refuse)
+    doc, line = _campaign([*BUS, "-c", "jitter-closed"], out, capsys)
+    assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (3, 0, "error")
+    assert doc["cases"] == [] and doc["error"] == "no such interface"
+    assert line == "brake-jitter: error: no such interface"
+
+
+def test_a_campaign_that_ends_well_has_no_error_key(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    assert jitter.main([*SIM[:3], "50", *SIM[4:], "--out", str(out)]) == 0
+    capsys.readouterr()
+    doc = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert doc["stopped_by"] is None and "error" not in doc and doc["cases_run"] == 1

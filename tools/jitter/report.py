@@ -1,0 +1,81 @@
+"""What ``brake-jitter`` shows of its rows: the stdout table (:func:`summary`) and the pass map
+(:func:`pass_map`)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from tools.campaign.records import JitterRow
+from tools.common.records import Absent
+from tools.common.stop import BUS_PREFIX
+
+NOT_JUDGED = "*"
+"""Marks a table cell whose criterion does not apply to the case."""
+
+
+def summary(rows: Sequence[JitterRow]) -> str:
+    """The stdout table: one line per case, then the totals.
+
+    A ``dist/lim`` the distance criterion did not judge (a fault case) is marked
+    :data:`NOT_JUDGED`, with a legend under the table.
+    """
+    width = max([len("case"), *(len(r.case.key) for r in rows)])
+    head = (
+        f"{'case':{width}} {'result':6} {'lock s':>7} {'dist/lim':>8} {'fault s':>7} {'recov s':>7}"
+    )
+    head += "  failed"
+    lines = [head, "-" * len(head)]
+
+    def num(x: float | Absent | None) -> str:
+        return "-" if x is None or isinstance(x, Absent) else f"{x:.3f}"
+
+    exempt_rows = 0
+    for r in rows:
+        m = r.metrics
+        failed = ",".join(k for k, v in r.verdicts.to_json().items() if v == "fail")
+        exempt = r.verdicts.distance == "n/a"
+        exempt_rows += exempt
+        lines.append(
+            f"{r.case.key:{width}} {'PASS' if r.passed else 'FAIL':6} {m.lock_s:7.3f} "
+            f"{m.distance_ratio:7.3f}{NOT_JUDGED if exempt else ' '} "
+            f"{num(m.fault_entry_s):>7} {num(m.recovery_s):>7}  {failed}"
+        )
+    if exempt_rows:
+        lines.append(
+            f"{NOT_JUDGED} dist/lim not judged: fault cases are exempt from the distance criterion"
+        )
+    n_pass = sum(r.passed for r in rows)
+    lines.append(f"{n_pass}/{len(rows)} cases passed")
+    return "\n".join(lines)
+
+
+def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
+    """PNG of pass/fail over period × jitter, one panel per scenario (False: nothing to map)."""
+    cells: dict[str, dict[tuple[float, float], bool]] = {}
+    for r in rows:
+        p, s = r.case.perturbation, r.case.scenario
+        if p.fault != "none":
+            continue
+        name = f"{s.controller or BUS_PREFIX} {s.road} {s.speed_kmh:g} km/h"
+        cells.setdefault(name, {})[(p.period_ms, p.jitter_ms)] = r.passed
+    if not cells:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(cells), figsize=(3.2 * len(cells), 3.0), squeeze=False)
+    for ax, (name, grid_cells) in zip(axes[0], cells.items(), strict=True):
+        for (period, jit), ok in grid_cells.items():
+            ax.scatter(period, jit, marker="s", s=220, c="tab:green" if ok else "tab:red")
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("WHEEL_SPEED period [ms]")
+        ax.set_ylabel("jitter bound [ms]")
+        ax.margins(0.2)
+    fig.suptitle("brake-jitter: pass (green) / fail (red)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
