@@ -22,7 +22,12 @@ the latest value's truncated bits, else ``(upper(latest) + 1) | truncated``; it 
 only if that value is above ``latest`` (always so by construction, unless it leaves 64 bits)
 and the MAC computed with it matches. So a frame replayed at any age carries a rebuilt value
 that is not the one it was made with: its MAC fails. A value is only committed once the frame
-has verified (:meth:`FreshnessReceiver.verify` touches no state).
+has verified (:meth:`FreshnessReceiver.verify` leaves the freshness value as it is).
+
+An unsynchronised receiver also tries further upper parts (:class:`FreshnessReceiver`), a MAC
+each: those extra MACs are rationed in node time (a budget of :data:`RESYNC_ATTEMPTS` per
+:data:`RESYNC_WINDOW_NS`), so frames anyone can send cost one MAC each, as they do a
+synchronised receiver.
 
 Everything here is pure (no clock, no file): where the freshness values are kept across runs
 is the edge's business (``vbus.secoc_store``).
@@ -50,6 +55,7 @@ __all__ = [
     "FRESHNESS_MAX",
     "KEY_BYTES",
     "RESYNC_ATTEMPTS",
+    "RESYNC_WINDOW_NS",
     "FreshnessReceiver",
     "FreshnessTransmitter",
     "SecOcContext",
@@ -70,10 +76,22 @@ KEY_BYTES = 16
 #: Upper parts a receiver tries beyond the reconstructed one until its first frame verifies
 #: (:class:`FreshnessReceiver`): bridges 64 x 256 frames of a transmitter that ran on.
 RESYNC_ATTEMPTS = 64
+#: Node time in which a receiver's resynchronisation budget (the extra MACs of
+#: :data:`RESYNC_ATTEMPTS` upper parts) refills after a whole search (:class:`FreshnessReceiver`):
+#: at most 640 extra MACs a second per message whatever arrives, and an authentic frame of a
+#: sender that ran on resynchronises at most this long (and one period) after a flood of
+#: forged frames ends.
+RESYNC_WINDOW_NS = 100_000_000
 #: The full freshness value is 64 bits (8 bytes in the data to authenticate).
 FRESHNESS_MAX = (1 << 64) - 1
 _FRESHNESS_BYTES = 8
 _CMAC_BYTES = 16
+#: The data of the CMAC whose bytes draw a receiver's probes (:class:`FreshnessReceiver`),
+#: followed by the block's number (8 bytes BE): 26 bytes, no frame's data to authenticate
+#: (data id, authentic PDU, freshness: at most 2 + 8 + 8 bytes here), and never sent.
+_PROBE_LABEL = b"SecOC resync probe"
+#: Bytes of a probe's draw (8 probes a CMAC).
+_PROBE_BYTES = 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -250,11 +268,16 @@ def _keyed(key: bytes) -> CMAC:
     return CMAC(_cipher(key))
 
 
+def _cmac(keyed: CMAC, data: bytes) -> bytes:
+    """The (whole, 16-byte) CMAC of `data`: every MAC this module computes."""
+    mac = keyed.copy()
+    mac.update(data)
+    return mac.finalize()
+
+
 def _mac(spec: SecOcSpec, keyed: CMAC, payload: bytes, freshness: int) -> bytes:
     """The truncated CMAC of `payload`'s authentic PDU with `freshness`."""
-    mac = keyed.copy()
-    mac.update(data_to_authenticate(spec, payload, freshness))
-    return mac.finalize()[: spec.mac_bytes]
+    return _cmac(keyed, data_to_authenticate(spec, payload, freshness))[: spec.mac_bytes]
 
 
 def _secured(spec: SecOcSpec, keyed: CMAC, payload: bytes, freshness: int) -> bytes:
@@ -369,9 +392,30 @@ class FreshnessReceiver:
     next `resync_attempts` upper parts of the freshness value (``value + k * 256``), as
     SecOC's verification attempts do; after that, only the one value of the reconstruction
     rule. A node re-arms this with :meth:`resynchronise` once the message has timed out (the
-    frames it missed may be more than 256). The price is a forgery chance `resync_attempts`
-    times 2**-24 per frame while unsynchronised (a replayed old frame still fails: every
-    candidate is above ``latest``).
+    frames it missed may be more than 256).
+
+    Each of those upper parts is one more MAC, and anyone on the bus can send CRC-valid frames
+    on the message's id: without a bound, a flood of forged frames while unsynchronised (no
+    sender yet, or after a timeout) would cost 65 MACs a frame, the receiving node's CPU. So
+    the extra MACs are a budget in node time: a frame gets the search only when the budget is
+    whole (``resync_attempts`` MACs), and a search that tried ``n`` of them spends ``n``, the
+    budget refilling at ``resync_attempts`` per ``resync_window_ns``. A frame that fails its
+    reconstructed value while the budget is short gets one *probe* instead: one upper part
+    drawn from a keyed sequence (bytes of a CMAC of :data:`_PROBE_LABEL` and a block number,
+    8 draws a CMAC), which no one without the key can predict; failing it too, the frame is
+    refused (:attr:`search_refused`, counted in :attr:`searches_refused`). So whatever
+    arrives, a receiver computes at most 2 1/8 MACs a frame (a synchronised one: 1) plus
+    ``resync_attempts`` per ``resync_window_ns``. An authentic frame of a sender within 256
+    values is never refused (its reconstructed value is always tried); one of a sender that
+    ran on further resynchronises at its first frame once the budget is whole, at most
+    ``resync_window_ns`` (and one period) after forged frames stop; and while they go on
+    (timed to take every search, one a window suffices) each of its frames still has a
+    1/``resync_attempts`` chance by its probe: with 64, half of such senders resynchronise
+    within 44 frames, 99 % within 293 (2.9 s of a 10 ms message). Node time that goes back
+    (a node that starts a new time base, as each stop of a series does) makes the budget
+    whole. The price is a forgery chance `resync_attempts` times 2**-24 per searched frame
+    (at most one a window) and twice 2**-24 per probed one (a replayed old frame still fails:
+    every candidate is above ``latest``).
 
     Parameters
     ----------
@@ -382,9 +426,26 @@ class FreshnessReceiver:
     resync_attempts : int
         Extra upper parts tried before the first frame verifies (default
         :data:`RESYNC_ATTEMPTS`: 64 x 256 frames, 2.7 minutes of a 10 ms message).
+    resync_window_ns : int
+        Node time in which the budget of ``resync_attempts`` extra MACs refills (default
+        :data:`RESYNC_WINDOW_NS`); 0: no bound (every unsynchronised frame searched).
     """
 
-    __slots__ = ("_keyed", "accepted", "latest", "resync_attempts", "spec", "synchronised")
+    __slots__ = (
+        "_keyed",
+        "_probe_block",
+        "_probes",
+        "_refill_ns",
+        "_searched_ns",
+        "accepted",
+        "latest",
+        "resync_attempts",
+        "resync_window_ns",
+        "search_refused",
+        "searches_refused",
+        "spec",
+        "synchronised",
+    )
 
     def __init__(
         self,
@@ -392,25 +453,51 @@ class FreshnessReceiver:
         key: bytes,
         latest: int = 0,
         resync_attempts: int = RESYNC_ATTEMPTS,
+        resync_window_ns: int = RESYNC_WINDOW_NS,
     ) -> None:
         if not 0 <= latest <= FRESHNESS_MAX:
             raise ValueError(f"freshness {latest} outside 64 bits")
         if resync_attempts < 0:
             raise ValueError("resync_attempts must be >= 0")
+        if resync_window_ns < 0:
+            raise ValueError("resync_window_ns must be >= 0")
         self.spec = spec
         self._keyed = _keyed(key)
         self.latest = latest
         self.resync_attempts = resync_attempts
+        self.resync_window_ns = resync_window_ns
         #: False until a frame verified (the extra attempts apply until then).
         self.synchronised = False
         #: Frames that verified (and moved :attr:`latest` on).
         self.accepted = 0
+        #: The last :meth:`verify` failed unsearched: unsynchronised, the budget short.
+        self.search_refused = False
+        #: Frames that :meth:`verify` refused unsearched since start.
+        self.searches_refused = 0
+        # The last search's node time (None: none yet) and how long its spending takes to
+        # refill: the budget is short from the one for the other.
+        self._searched_ns: int | None = None
+        self._refill_ns = 0
+        # The probes' draws not used yet, and the number of the next block to draw.
+        self._probes = b""
+        self._probe_block = 0
 
-    def verify(self, data: bytes) -> int | None:
-        """The full freshness value of an authentic, fresh frame; None otherwise. No state change.
+    def verify(self, data: bytes, now_ns: int) -> int | None:
+        """The full freshness value of an authentic, fresh frame; None otherwise.
 
-        `data` must already have the message's length (the caller's length check comes first).
+        The freshness value is left as it is (:meth:`commit` moves it on); an unsynchronised
+        receiver's search spends its budget, and a refusal for want of it sets
+        :attr:`search_refused` (class docstring). `data` must already have the message's
+        length (the caller's length check comes first).
+
+        Parameters
+        ----------
+        data : bytes
+            The received frame's data.
+        now_ns : int
+            Node time of its arrival [ns]: when the budget was spent and refills.
         """
+        self.search_refused = False
         spec = self.spec
         start = spec.authentic_length
         if len(data) != spec.length:
@@ -418,15 +505,46 @@ class FreshnessReceiver:
         truncated = int.from_bytes(data[start : start + spec.freshness_bytes], "big")
         value = reconstruct_freshness(self.latest, truncated, spec.freshness_bits)
         received = data[spec.mac_offset : spec.mac_offset + spec.mac_bytes]
+        if value > FRESHNESS_MAX:
+            return None
+        if hmac.compare_digest(_mac(spec, self._keyed, data, value), received):
+            return value
         attempts = 0 if self.synchronised else self.resync_attempts
+        if attempts == 0:
+            return None
         step = 1 << spec.freshness_bits
-        for candidate in range(value, value + (attempts + 1) * step, step):
-            if candidate > FRESHNESS_MAX:
-                return None
-            expected = _mac(spec, self._keyed, data, candidate)
-            if hmac.compare_digest(expected, received):
+        searched = self._searched_ns
+        if searched is not None and searched <= now_ns < searched + self._refill_ns:
+            candidate = value + self._probe(attempts) * step
+            if candidate <= FRESHNESS_MAX and hmac.compare_digest(
+                _mac(spec, self._keyed, data, candidate), received
+            ):
                 return candidate
-        return None
+            self.search_refused = True
+            self.searches_refused += 1
+            return None
+        found: int | None = None
+        tried = 0
+        for candidate in range(value + step, value + (attempts + 1) * step, step):
+            if candidate > FRESHNESS_MAX:
+                break
+            tried += 1
+            if hmac.compare_digest(_mac(spec, self._keyed, data, candidate), received):
+                found = candidate
+                break
+        # The budget refills at `attempts` MACs per window: `tried` of them take their share.
+        self._searched_ns = now_ns
+        self._refill_ns = -(-tried * self.resync_window_ns // attempts)
+        return found
+
+    def _probe(self, attempts: int) -> int:
+        """The next probe's upper part, 1..`attempts`, from the keyed sequence (class doc)."""
+        if not self._probes:
+            block = self._probe_block.to_bytes(8, "big")
+            self._probes = _cmac(self._keyed, _PROBE_LABEL + block)
+            self._probe_block += 1
+        draw, self._probes = self._probes[:_PROBE_BYTES], self._probes[_PROBE_BYTES:]
+        return 1 + int.from_bytes(draw, "big") % attempts
 
     def commit(self, freshness: int) -> None:
         """Take `freshness` (a value :meth:`verify` returned) as the latest accepted one."""
@@ -439,9 +557,9 @@ class FreshnessReceiver:
         """Try the extra upper parts again until the next frame verifies (class docstring)."""
         self.synchronised = False
 
-    def accept(self, data: bytes) -> bool:
+    def accept(self, data: bytes, now_ns: int) -> bool:
         """:meth:`verify`, then :meth:`commit` if it passed; True if the frame is authentic."""
-        value = self.verify(data)
+        value = self.verify(data, now_ns)
         if value is None:
             return False
         self.commit(value)
@@ -472,6 +590,9 @@ class SecOcContext:
     resync_attempts : int
         The receivers' :attr:`FreshnessReceiver.resync_attempts` (default
         :data:`RESYNC_ATTEMPTS`).
+    resync_window_ns : int
+        The receivers' :attr:`FreshnessReceiver.resync_window_ns` (default
+        :data:`RESYNC_WINDOW_NS`).
     """
 
     def __init__(
@@ -480,9 +601,11 @@ class SecOcContext:
         initial: Mapping[tuple[str, str], int] | None = None,
         limits: Mapping[str, int] | None = None,
         resync_attempts: int = RESYNC_ATTEMPTS,
+        resync_window_ns: int = RESYNC_WINDOW_NS,
     ) -> None:
         _cipher(key)  # the key's length, checked once here
         self.resync_attempts = resync_attempts
+        self.resync_window_ns = resync_window_ns
         self.key = key
         self._initial = dict(initial or {})
         self._limits = dict(limits or {})
@@ -506,7 +629,11 @@ class SecOcContext:
         rx = self.receivers.get(name)
         if rx is None:
             rx = FreshnessReceiver(
-                spec, self.key, self._initial.get((name, RX), 0), self.resync_attempts
+                spec,
+                self.key,
+                self._initial.get((name, RX), 0),
+                self.resync_attempts,
+                self.resync_window_ns,
             )
             self.receivers[name] = rx
         return rx

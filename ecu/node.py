@@ -304,8 +304,10 @@ class EcuNode:
 
     @property
     def auth_failures(self) -> int:
-        """Consumed frames that failed SecOC authentication since start (0 without SecOC)."""
-        return sum(s.rejected[Reason.AUTH] for s in self._rx.values())
+        """Consumed frames that failed SecOC authentication since start (0 without SecOC):
+        ``AUTH`` and ``RESYNC`` rejections (refused unsearched, the resynchronisation budget
+        short: no more authentic than the others, and as much an intrusion's sign)."""
+        return sum(s.rejected[Reason.AUTH] + s.rejected[Reason.RESYNC] for s in self._rx.values())
 
     @property
     def secoc(self) -> SecOcContext | None:
@@ -395,16 +397,16 @@ class EcuNode:
             if (
                 verifier is not None
                 and isinstance(exc, RangeError)
-                and not verifier.accept(frame.data)
+                and not verifier.accept(frame.data, now_ns)
             ):
-                sup.reject(Reason.AUTH)
+                sup.reject(Reason.RESYNC if verifier.search_refused else Reason.AUTH)
             else:
                 self._reject(sup, exc)
             self._refresh(now_ns)
             return []
-        if verifier is not None and not verifier.accept(frame.data):
+        if verifier is not None and not verifier.accept(frame.data, now_ns):
             # Discarded before the counter, validity or any signal is looked at.
-            sup.reject(Reason.AUTH)
+            sup.reject(Reason.RESYNC if verifier.search_refused else Reason.AUTH)
             self._refresh(now_ns)
             return []
         previous_ns = sup.last_valid_ns

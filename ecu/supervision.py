@@ -92,14 +92,27 @@ class Reason(enum.Enum):
     COUNTER = "counter"  # counter jump > max_delta_counter
     TIMEOUT = "timeout"
     AUTH = "auth"  # SecOC: MAC or freshness verification failed
+    # SecOC, unsynchronised: the reconstructed freshness value failed and the resynchronisation
+    # budget was short, so no further value was tried (dbc.secoc.FreshnessReceiver)
+    RESYNC = "resync"
 
 
 ERROR_REASONS: frozenset[Reason] = frozenset(
-    {Reason.CRC, Reason.LENGTH, Reason.RANGE, Reason.INVALID, Reason.COUNTER, Reason.AUTH}
+    {
+        Reason.CRC,
+        Reason.LENGTH,
+        Reason.RANGE,
+        Reason.INVALID,
+        Reason.COUNTER,
+        Reason.AUTH,
+        Reason.RESYNC,
+    }
 )
 """Rejections that count against the error window (a REPEATED duplicate does not)."""
 
-INTEGRITY_REASONS: frozenset[Reason] = frozenset({Reason.CRC, Reason.LENGTH, Reason.AUTH})
+INTEGRITY_REASONS: frozenset[Reason] = frozenset(
+    {Reason.CRC, Reason.LENGTH, Reason.AUTH, Reason.RESYNC}
+)
 """Rejections anyone on the bus can cause: outside the window on a hostile bus (module doc)."""
 
 FAULT_BIT: Mapping[Reason, str] = {
@@ -115,6 +128,7 @@ FAULT_BIT: Mapping[Reason, str] = {
     # An unauthentic frame is an integrity failure, as a bad CRC (it also has its own count,
     # ECU_STATUS.AuthFailures).
     Reason.AUTH: "FaultCrc",
+    Reason.RESYNC: "FaultCrc",  # a frame that did not authenticate, as AUTH
 }
 """Which ``ECU_STATUS`` fault bit reports each reason."""
 
@@ -213,7 +227,8 @@ class RxSupervisor:
         return bool(self.faults)
 
     def reject(self, reason: Reason) -> None:
-        """Count a frame rejected before its counter could be read (CRC, length, auth, range)."""
+        """Count a frame rejected before its counter could be read (CRC, length, auth, resync,
+        range)."""
         self._rejected(reason)
 
     def accept(self, decoded: Decoded, now_ns: int) -> Reason | None:

@@ -11,7 +11,8 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
   resynchronised as in AUTOSAR E2E Profile 1). With SecOC on (``secoc``, :mod:`dbc.secoc`) the
   command is authenticated (freshness and MAC) after length and CRC and before its range and
   counter are looked at, and ``BRAKE_DEMAND`` is sent secured. A rejected command changes
-  nothing and is counted (``rejected``: crc, length, range, repeated, counter, auth). Other
+  nothing and is counted (``rejected``: crc, length, range, repeated, counter, auth, resync:
+  refused unsearched while unsynchronised, the resynchronisation budget short). Other
   frames are ignored.
 - Hydraulics (:mod:`plant.hydraulics`): the ECU controls only with a command that has
   ``AbsActive`` 1 and ``PressureCmdInvalid`` 0 and has not timed out; the wheel pressure then
@@ -219,7 +220,7 @@ class PlantNode:
         # The timeout instant the SecOC receiver was last resynchronised for.
         self._resynced_for: int | None = None
         self.rejected: dict[str, int] = dict.fromkeys(
-            ("crc", "length", "range", "repeated", "counter", "auth"), 0
+            ("crc", "length", "range", "repeated", "counter", "auth", "resync"), 0
         )
         self.secoc = secoc
         self._cmd_rx: FreshnessReceiver | None = None
@@ -414,8 +415,8 @@ class PlantNode:
         except RangeError:
             # Authenticated first: a forged out-of-range command is an auth rejection.
             verifier = self._cmd_rx
-            if verifier is not None and not verifier.accept(frame.data):
-                self.rejected["auth"] += 1
+            if verifier is not None and not verifier.accept(frame.data, now_ns):
+                self.rejected["resync" if verifier.search_refused else "auth"] += 1
             else:
                 self.rejected["range"] += 1
             return []
@@ -423,9 +424,9 @@ class PlantNode:
             self.rejected["length"] += 1
             return []
         verifier = self._cmd_rx
-        if verifier is not None and not verifier.accept(frame.data):
+        if verifier is not None and not verifier.accept(frame.data, now_ns):
             # Discarded before its counter or pressure is looked at: it changes nothing.
-            self.rejected["auth"] += 1
+            self.rejected["resync" if verifier.search_refused else "auth"] += 1
             return []
         counter = decoded.counter
         last, self._cmd_counter = self._cmd_counter, counter

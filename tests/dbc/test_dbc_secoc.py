@@ -21,6 +21,7 @@ from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, reconstruct_fresh
 CODEC = dbc.Codec()
 DBC_PATH = Path(__file__).resolve().parents[2] / "dbc" / "brake.dbc"
 KEY = bytes.fromhex("000102030405060708090a0b0c0d0e0f")
+WINDOW_NS = secoc.RESYNC_WINDOW_NS
 OTHER_KEY = bytes.fromhex("f0e0d0c0b0a090807060504030201000")
 SECURED = ("BRAKE_PRESSURE_CMD", "BRAKE_DEMAND")
 SIGNALS = {
@@ -104,7 +105,7 @@ def test_a_new_key_starts_at_0_and_the_first_frame_carries_1() -> None:
     tx, rx = transmitter("BRAKE_DEMAND"), receiver("BRAKE_DEMAND")
     frame = tx.secure(CODEC.encode("BRAKE_DEMAND", SIGNALS["BRAKE_DEMAND"], 0))
     assert frame is not None and frame.data[4] == 1 and tx.latest == 1
-    assert rx.accept(frame.data) and rx.latest == 1
+    assert rx.accept(frame.data, 0) and rx.latest == 1
 
 
 @pytest.mark.parametrize(
@@ -134,7 +135,7 @@ def test_every_frame_across_low_byte_wraps_is_accepted() -> None:
             CODEC.encode("BRAKE_PRESSURE_CMD", SIGNALS["BRAKE_PRESSURE_CMD"], counter)
         )
         assert frame is not None
-        assert rx.accept(frame.data)
+        assert rx.accept(frame.data, 0)
         assert rx.latest == tx.latest
     assert rx.latest == 950  # past three wraps of the low byte
 
@@ -145,7 +146,7 @@ def test_lost_frames_below_a_wrap_are_tolerated() -> None:
         for _ in range(lost):
             tx.secure(CODEC.encode("BRAKE_DEMAND", SIGNALS["BRAKE_DEMAND"], 0))
         frame = tx.secure(CODEC.encode("BRAKE_DEMAND", SIGNALS["BRAKE_DEMAND"], 0))
-        assert frame is not None and rx.accept(frame.data) and rx.latest == tx.latest
+        assert frame is not None and rx.accept(frame.data, 0) and rx.latest == tx.latest
 
 
 def test_replay_at_every_age_is_rejected_and_changes_nothing() -> None:
@@ -153,12 +154,12 @@ def test_replay_at_every_age_is_rejected_and_changes_nothing() -> None:
     sent = []
     for counter in range(600):
         frame = tx.secure(CODEC.encode("BRAKE_DEMAND", SIGNALS["BRAKE_DEMAND"], counter))
-        assert frame is not None and rx.accept(frame.data)
+        assert frame is not None and rx.accept(frame.data, 0)
         sent.append(frame)
     for age in range(1, 301):  # age 1: the latest frame again
         replayed = sent[-age]
-        assert rx.verify(replayed.data) is None, age
-        assert not rx.accept(replayed.data)
+        assert rx.verify(replayed.data, 0) is None, age
+        assert not rx.accept(replayed.data, 0)
         assert rx.latest == 600
     assert rx.accepted == 600
 
@@ -172,12 +173,12 @@ def test_a_new_receiver_resynchronises_once_then_bridges_only_256() -> None:
     rx = receiver("BRAKE_PRESSURE_CMD")
     assert not rx.synchronised
     frame = tx.secure(plain)
-    assert frame is not None and rx.accept(frame.data) and rx.latest == 5001
+    assert frame is not None and rx.accept(frame.data, 0) and rx.latest == 5001
     assert rx.synchronised
     # Synchronised: a gap of 300 frames (more than one low-byte period) is no longer bridged.
     tx.latest += 300
     frame = tx.secure(plain)
-    assert frame is not None and not rx.accept(frame.data) and rx.latest == 5001
+    assert frame is not None and not rx.accept(frame.data, 0) and rx.latest == 5001
 
 
 def test_resynchronisation_is_bounded_and_never_accepts_a_replay() -> None:
@@ -187,28 +188,33 @@ def test_resynchronisation_is_bounded_and_never_accepts_a_replay() -> None:
     old = [FreshnessTransmitter(spec, KEY, latest=v).secure(plain) for v in range(0, 900, 7)]
     # A restarted receiver (latest from its state file, not yet synchronised).
     rx = FreshnessReceiver(spec, KEY, latest=900)
-    assert all(f is not None and rx.verify(f.data) is None for f in old)
+    # Each frame a window after the last: every one finds the resynchronisation budget whole.
+    assert all(
+        f is not None and rx.verify(f.data, i * WINDOW_NS) is None for i, f in enumerate(old)
+    )
     reach = secoc.RESYNC_ATTEMPTS * 256
     beyond = FreshnessTransmitter(spec, KEY, latest=900 + reach + 256).secure(plain)
     within = FreshnessTransmitter(spec, KEY, latest=900 + reach).secure(plain)
-    assert beyond is not None and rx.verify(beyond.data) is None
-    assert within is not None and rx.verify(within.data) == 901 + reach
+    assert beyond is not None and rx.verify(beyond.data, len(old) * WINDOW_NS) is None
+    assert not rx.search_refused
+    assert within is not None and rx.verify(within.data, (len(old) + 1) * WINDOW_NS) == 901 + reach
 
 
 def test_wrong_key_forged_mac_and_altered_pdu_are_rejected() -> None:
     plain = CODEC.encode("BRAKE_DEMAND", SIGNALS["BRAKE_DEMAND"], 1)
     rx = receiver("BRAKE_DEMAND")
     other = transmitter("BRAKE_DEMAND", key=OTHER_KEY).secure(plain)
-    assert other is not None and not rx.accept(other.data)
-    assert not rx.accept(plain.data)  # unauthenticated: fields 0
+    assert other is not None and not rx.accept(other.data, 0)
+    assert not rx.accept(plain.data, WINDOW_NS)  # unauthenticated: fields 0
     genuine = transmitter("BRAKE_DEMAND").secure(plain)
     assert genuine is not None
     for index in range(8):
         altered = bytearray(genuine.data)
         altered[index] ^= 0x01
-        assert rx.verify(bytes(altered)) is None, index
+        assert rx.verify(bytes(altered), (2 + index) * WINDOW_NS) is None, index
+        assert not rx.search_refused, index  # searched: refused for its MAC, not unsearched
     assert rx.latest == 0 and rx.accepted == 0
-    assert rx.accept(genuine.data)
+    assert rx.accept(genuine.data, 10 * WINDOW_NS)
 
 
 def test_transmitter_never_passes_its_limit() -> None:

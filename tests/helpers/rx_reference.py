@@ -41,7 +41,7 @@ from cryptography.hazmat.primitives.cmac import CMAC
 import dbc
 from tests.helpers.e2e_reference import crc8_sae_j1850
 
-CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, TIMEOUT, AUTH = (
+CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, TIMEOUT, AUTH, RESYNC = (
     "crc",
     "length",
     "range",
@@ -50,12 +50,13 @@ CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, TIMEOUT, AUTH = (
     "counter",
     "timeout",
     "auth",
+    "resync",
 )
-FRAME_REASONS = (CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, AUTH)
+FRAME_REASONS = (CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, AUTH, RESYNC)
 """Why a frame is rejected (a timeout is a message failure, not a frame's)."""
-ERRORS = frozenset({CRC, LENGTH, RANGE, INVALID, COUNTER, AUTH})
+ERRORS = frozenset({CRC, LENGTH, RANGE, INVALID, COUNTER, AUTH, RESYNC})
 """Rejections that count against the error window (a repeated frame is not an error)."""
-INTEGRITY = frozenset({CRC, LENGTH, AUTH})
+INTEGRITY = frozenset({CRC, LENGTH, AUTH, RESYNC})
 """Rejections anyone on the bus can cause: no window slot on a secured message, SecOC on."""
 FAULT_BIT = {
     CRC: "FaultCrc",
@@ -66,6 +67,7 @@ FAULT_BIT = {
     COUNTER: "FaultCounter",
     TIMEOUT: "FaultRxTimeout",
     AUTH: "FaultCrc",
+    RESYNC: "FaultCrc",
 }
 """The ``ECU_STATUS`` fault bit of each failure reason (the DBC's comments)."""
 
@@ -307,6 +309,8 @@ def rebuilt_freshness(latest: int, truncated: int, bits: int) -> int:
 #: Upper parts beyond the rebuilt one a receiver also tries until a frame verifies (at start,
 #: and again once its message has timed out): the ``dbc.secoc`` docstring's 64.
 RESYNC_ATTEMPTS = 64
+#: The node time in which those extra MACs' budget refills (``dbc.secoc``: 100 ms).
+RESYNC_WINDOW_NS = 100_000_000
 
 
 @dataclass
@@ -315,8 +319,12 @@ class FreshnessReference:
 
     ``latest`` is 0 with a new key (the first authentic frame, freshness 1, is accepted).
     Until a frame verifies (:attr:`synced` False: at start, and after the node re-arms it once
-    the message has timed out) the next :data:`RESYNC_ATTEMPTS` upper parts are tried too.
-    A value is committed only once the frame verified.
+    the message has timed out) the next :data:`RESYNC_ATTEMPTS` upper parts are tried too,
+    but only by a frame that finds their budget whole: one tried part costs 1/64 of it, which
+    comes back in 1/64 of :data:`RESYNC_WINDOW_NS`. A frame that finds it short tries one
+    probe, the upper part ``1 + draw % 64`` of the next 2-byte draw of the CMACs of
+    ``b"SecOC resync probe" || block number (8 bytes BE)``, blocks 0, 1, ... in order; failing
+    it, it is refused (:attr:`refused`). A value is committed only once the frame verified.
     """
 
     rules: SecOcRules
@@ -327,11 +335,18 @@ class FreshnessReference:
     accepted: int = 0
     #: Whether the last frame judged was judged synchronised (no extra attempts).
     last_synced: bool = False
+    #: Whether the last frame was refused after the rebuilt value alone (budget short).
+    refused: bool = False
+    #: The budget, in tried parts, and when it was last counted [ns].
+    budget: float = RESYNC_ATTEMPTS
+    budget_ns: int = 0
+    #: Probes drawn so far.
+    probes: int = 0
 
     def __post_init__(self) -> None:
         self.keyed = keyed_cmac(self.key)
 
-    def accept(self, data: bytes) -> bool:
+    def accept(self, data: bytes, now_ns: int) -> bool:
         """Verify; commit the value if authentic. True if authentic and fresh."""
         rules = self.rules
         start = rules.authentic_length
@@ -339,18 +354,49 @@ class FreshnessReference:
         value = rebuilt_freshness(self.latest, truncated, rules.freshness_bits)
         received = data[rules.mac_offset : rules.mac_offset + rules.mac_bytes]
         self.last_synced = self.synced
-        extra = 0 if self.synced else self.attempts
+        self.refused = False
         step = 1 << rules.freshness_bits
-        for k in range(extra + 1):
+        if now_ns < self.budget_ns:  # time went back (a new time base): the budget is whole
+            self.budget = self.attempts
+        refill = max(0, now_ns - self.budget_ns) * self.attempts / RESYNC_WINDOW_NS
+        self.budget, self.budget_ns = min(self.attempts, self.budget + refill), now_ns
+        for k in range(self.attempts + 1):
             candidate = value + k * step
             if candidate >= 1 << 64:
                 return False
+            if k == 1:  # the search beyond the rebuilt value
+                if self.synced:
+                    return False
+                if self.budget < self.attempts - 1e-9:
+                    return self._probe(data, value, received)
+            if k >= 1:
+                self.budget -= 1
             if cmac_truncated(rules, self.keyed, data, candidate) == received:
                 assert candidate > self.latest
                 self.latest = candidate
                 self.accepted += 1
                 self.synced = True
                 return True
+        return False
+
+    def _probe(self, data: bytes, value: int, received: bytes) -> bool:
+        """One drawn upper part (class docstring); refused if it does not verify either."""
+        block, offset = divmod(self.probes, 8)
+        self.probes += 1
+        mac = self.keyed.copy()
+        mac.update(b"SecOC resync probe" + block.to_bytes(8, "big"))
+        draw = int.from_bytes(mac.finalize()[2 * offset : 2 * offset + 2], "big")
+        candidate = value + (1 + draw % self.attempts) * (1 << self.rules.freshness_bits)
+        if (
+            candidate < 1 << 64
+            and cmac_truncated(self.rules, self.keyed, data, candidate) == received
+        ):
+            assert candidate > self.latest
+            self.latest = candidate
+            self.accepted += 1
+            self.synced = True
+            return True
+        self.refused = True
         return False
 
 
@@ -418,6 +464,8 @@ class MessageReference:
     counter: CounterReference = field(init=False)
     last_valid_ns: int | None = None
     timed_out_of: int | None = None
+    #: The last valid frame's time whose timeout re-armed the SecOC resynchronisation.
+    resynced_of: int | None = None
     recent: deque[str | None] = field(init=False)
     failure: set[str] = field(default_factory=set)
     streak: int = 0
@@ -454,7 +502,7 @@ class MessageReference:
             self.failure |= {TIMEOUT} | self.since_valid
             self.streak = 0
 
-    def judge(self, data: bytes) -> tuple[str | None, dict[str, int]]:
+    def judge(self, data: bytes, now_ns: int) -> tuple[str | None, dict[str, int]]:
         """Why the frame is rejected (None: valid) and its raw values; moves the counter.
 
         Length, E2E, then (SecOC on) authentication, then range, counter, validity.
@@ -462,8 +510,8 @@ class MessageReference:
         reason, counter, raws = self.rules.decode(data)
         if reason in (LENGTH, CRC):
             return reason, raws
-        if self.secoc is not None and not self.secoc.accept(data):
-            return AUTH, {}
+        if self.secoc is not None and not self.secoc.accept(data, now_ns):
+            return RESYNC if self.secoc.refused else AUTH, {}
         if reason is not None:
             return reason, raws
         assert counter is not None
@@ -481,10 +529,17 @@ class MessageReference:
         self.advance(now_ns)
         secoc = self.secoc
         last = self.last_valid_ns
-        if secoc is not None and last is not None and now_ns >= last + self.timeout_ns:
-            # Timed out: the receiver tries the extra upper parts again (dbc.secoc).
+        if (
+            secoc is not None
+            and last is not None
+            and now_ns >= last + self.timeout_ns
+            and self.resynced_of != last
+        ):
+            # Timed out: the receiver tries the extra upper parts again (dbc.secoc), once per
+            # timeout (a frame after it that fails does not re-arm it).
             secoc.synced = False
-        reason, raws = self.judge(data)
+            self.resynced_of = last
+        reason, raws = self.judge(data, now_ns)
         if reason is None:
             self.recent.append(None)
             self.since_valid.clear()
@@ -564,7 +619,7 @@ class EcuReference:
         return sum(self.ws.counts.values()) + sum(self.bd.counts.values())
 
     def auth_total(self) -> int:
-        return self.ws.counts[AUTH] + self.bd.counts[AUTH]
+        return sum(m.counts.get(AUTH, 0) + m.counts.get(RESYNC, 0) for m in (self.ws, self.bd))
 
 
 def freshness_reference(name: str, key: bytes | None) -> FreshnessReference | None:
@@ -591,7 +646,9 @@ class PlantReference:
     timeout_factor: int = 4
     counter: CounterReference = field(init=False)
     counts: dict[str, int] = field(
-        default_factory=lambda: dict.fromkeys((CRC, LENGTH, RANGE, REPEATED, COUNTER, AUTH), 0)
+        default_factory=lambda: dict.fromkeys(
+            (CRC, LENGTH, RANGE, REPEATED, COUNTER, AUTH, RESYNC), 0
+        )
     )
     values: dict[str, int] | None = None
     accepted: int = 0
@@ -616,8 +673,8 @@ class PlantReference:
             last = self.last_accepted_ns
             if last is not None and now_ns >= last + self.timeout_factor * self.rules.period_ns:
                 secoc.synced = False
-            if not secoc.accept(data):
-                reason = AUTH
+            if not secoc.accept(data, now_ns):
+                reason = RESYNC if secoc.refused else AUTH
         if reason is None:
             assert counter is not None
             reason, delta = self.counter.judge(counter)

@@ -236,8 +236,10 @@ def test_plant_matches_the_reference_frame_by_frame(chunk: int) -> None:
     assert tally.frames >= PLANT_CHUNK_FRAMES
     _assert_traffic_covered(traffic)
     assert ref.deltas == set(range(15))
-    # Every reason but auth (no key: nothing is authenticated).
-    assert all(n > 0 for r, n in ref.counts.items() if r != "auth") and ref.counts["auth"] == 0
+    # Every reason but auth and resync (no key: nothing is authenticated).
+    unauthenticated = ("auth", "resync")
+    assert all(n > 0 for r, n in ref.counts.items() if r not in unauthenticated)
+    assert all(ref.counts[r] == 0 for r in unauthenticated)
     assert ref.accepted > 1000
     assert sum(plant.rejected.values()) == sum(ref.counts.values())
 

@@ -49,7 +49,9 @@ from tests.helpers.fuzz_frames import (
 )
 from tests.helpers.rx_reference import (
     AUTH,
+    RESYNC,
     RESYNC_ATTEMPTS,
+    RESYNC_WINDOW_NS,
     EcuReference,
     FreshnessReference,
     PlantReference,
@@ -103,6 +105,7 @@ def test_the_reference_reads_the_documented_resync_attempts() -> None:
     from dbc import secoc
 
     assert secoc.RESYNC_ATTEMPTS == RESYNC_ATTEMPTS == 64
+    assert secoc.RESYNC_WINDOW_NS == RESYNC_WINDOW_NS == 100 * MS
 
 
 @pytest.mark.parametrize("chunk", range(ECU_CHUNKS))
@@ -116,9 +119,10 @@ def test_ecu_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> None
     # The reasons at BRAKE_DEMAND, auth included: a genuine sender's restart makes the counter
     # errors (and, when its counter lands on the last one, a repeat); range: the faulty
     # sender's authentic frames only (an attacker's out-of-range frame is unauthentic, and
-    # that is checked first).
+    # that is checked first); resync: forged frames while unsynchronised, the budget spent.
     reasons = {r for r, n in bd.counts.items() if n > 0}
-    assert reasons - {"repeated"} == {"crc", "length", "range", "counter", AUTH}, reasons
+    # (resync: the frames while unsynchronised, within the budget's refill after a search)
+    assert reasons - {"repeated", RESYNC} == {"crc", "length", "range", "counter", AUTH}, reasons
     assert ws.counts[AUTH] == 0
     # Garbage never failed BRAKE_DEMAND: its only failures are timeouts (silent sender).
     assert bd.failures_by_window == 0 and bd.failures_by_timeout > 0
@@ -129,7 +133,8 @@ def test_ecu_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> None
     assert tally.attacks_refused > 5000 and tally.genuine_secured > 1000
     assert ref.auth_total() > AUTH_MAX  # AuthFailures saturated on ECU_STATUS
     assert tally.command_auth is not None and tally.command_auth.checked > 1000
-    assert ecu.rejected[Reason.AUTH] == ecu.auth_failures == ref.auth_total()
+    unauthentic = ecu.rejected[Reason.AUTH] + ecu.rejected[Reason.RESYNC]
+    assert unauthentic == ecu.auth_failures == ref.auth_total()
     assert ecu.rejected_total == ref.rejected_total()
 
 
@@ -139,7 +144,8 @@ def test_plant_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> No
     assert tally.frames >= PLANT_CHUNK_FRAMES
     _assert_secoc_traffic_covered(traffic)
     reasons = {r for r, n in ref.counts.items() if n > 0}
-    assert reasons - {"repeated"} == {"crc", "length", "range", "counter", AUTH}, reasons
+    # (resync: the frames while unsynchronised, within the budget's refill after a search)
+    assert reasons - {"repeated", RESYNC} == {"crc", "length", "range", "counter", AUTH}, reasons
     assert plant.rejected == {**dict.fromkeys(plant.rejected, 0), **ref.counts}
     assert tally.attacks_refused > 5000 and tally.genuine_secured > 5000
     assert plant.commands_accepted == ref.accepted > 5000
@@ -202,6 +208,8 @@ def test_a_jump_beyond_8_bits_is_refused_until_the_timeout_then_bridged() -> Non
     # value with a margin) and resumes at once. The plant's reconstruction cannot bridge the
     # jump: refused (auth) until its command timeout (40 ms after the last accepted command,
     # k = 49); a frame then re-arms the resynchronisation and the extra upper parts bridge it.
+    # The replay delivered first at the timeout takes that search: the frames after it get a
+    # probe each (refused: resync) until the budget is whole again, 100 ms later (k = 63).
     key = key_for(77)
     plant = PlantNode(fuzz_plant_config(), codec=CODEC, secoc=SecOcContext(key))
     ref = PlantReference(key=key)
@@ -233,10 +241,14 @@ def test_a_jump_beyond_8_bits_is_refused_until_the_timeout_then_bridged() -> Non
     genuine = [r for label, r in verdicts if label == "genuine"]
     assert genuine[50:53] == [AUTH] * 3  # k = 50, 51, 52: before the timeout
     assert [r for label, r in verdicts if label == "replay"] == [AUTH, AUTH]
-    # The refused k = 51, delivered late, is taken (its counter 1 after the last accepted 4:
-    # a counter error); the genuine k = 53 after it is then authentic and in sequence.
-    assert [r for label, r in verdicts if label == "refused-replay"] == ["counter"]
-    assert genuine[53] is None and all(r is None for r in genuine[54:])
+    # The refused k = 51, delivered late, had its probe only (a probe that hit would take it:
+    # its counter 1 after the last accepted 4, a counter error).
+    assert [r for label, r in verdicts if label == "refused-replay"] in (["counter"], [RESYNC])
+    # Bridged at the latest once the budget is whole (k = 63, 100 ms after the search); the
+    # frames before, probed only, refused unless a probe hit; every frame after it valid.
+    bridged = next(k for k in range(53, 80) if genuine[k] != RESYNC)
+    assert bridged <= 53 + RESYNC_WINDOW_NS // (10 * MS), genuine[53:]
+    assert genuine[bridged] in ("counter", None) and all(r is None for r in genuine[bridged + 1 :])
     assert plant.commanded_pressure_bar == pytest.approx((100 + 79) * 0.01)
 
 
@@ -327,8 +339,8 @@ class _ReplayTolerantReceiver(FreshnessReceiver):
         super().__init__(spec, key)
         self._key = key
 
-    def verify(self, data: bytes) -> int | None:
-        value = super().verify(data)
+    def verify(self, data: bytes, now_ns: int) -> int | None:
+        value = super().verify(data, now_ns)
         if value is not None:
             return value
         step = 1 << self.spec.freshness_bits
@@ -356,13 +368,13 @@ def _context_with(receiver_type: type[FreshnessReceiver], name: str, key: bytes)
 class _CommitFirstReceiver(FreshnessReceiver):
     """A wrong receiver: commits the rebuilt freshness value before the MAC is checked."""
 
-    def accept(self, data: bytes) -> bool:
+    def accept(self, data: bytes, now_ns: int) -> bool:
         spec = self.spec
         truncated = data[spec.authentic_length]
         step = 1 << spec.freshness_bits
         low = self.latest % step
         rebuilt = (self.latest // step + (0 if truncated > low else 1)) * step + truncated
-        ok = super().accept(data)
+        ok = super().accept(data, now_ns)
         if not ok:
             self.latest = max(self.latest, rebuilt)
         return ok
@@ -438,8 +450,8 @@ class _ReplayTolerantReference(FreshnessReference):
     """A wrong reference: also takes a MAC that matches the previous upper part (a replay of
     up to 256 values back), and commits nothing for it."""
 
-    def accept(self, data: bytes) -> bool:
-        if super().accept(data):
+    def accept(self, data: bytes, now_ns: int) -> bool:
+        if super().accept(data, now_ns):
             return True
         rules = self.rules
         step = 1 << rules.freshness_bits

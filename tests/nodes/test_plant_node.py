@@ -82,6 +82,7 @@ def test_bad_crc_or_counter_command_updates_nothing() -> None:
         "repeated": 1,
         "counter": 1,
         "auth": 0,
+        "resync": 0,
     }
     timeout = command_timeout_ns()
     node.on_tick(timeout - 1)

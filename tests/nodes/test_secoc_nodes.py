@@ -88,7 +88,7 @@ def test_ecu_accepts_genuine_and_secures_its_commands() -> None:
     out = node.on_frame(wheel_speed(1), 11 * MS)
     (cmd,) = out
     plant_side = SecOcContext(KEY).receiver(CODEC.secoc_spec("BRAKE_PRESSURE_CMD"))  # type: ignore[arg-type]
-    assert plant_side.accept(cmd.data) and plant_side.latest == 2  # the second command
+    assert plant_side.accept(cmd.data, 0) and plant_side.latest == 2  # the second command
     assert node.auth_failures == 0
 
 
@@ -197,7 +197,10 @@ def test_wrong_key_ecu_faults_by_timeout_not_by_applying() -> None:
         if k % 2 == 0:
             feed.demand(k * 10 * MS + 2 * MS)
     assert node.state is EcuState.INIT and not recorder.calls  # never got a valid demand
-    assert node.rejected[Reason.AUTH] == 5
+    # Unsynchronised: the first is searched; the next 4 come within the budget's 100 ms refill
+    # and are refused after one MAC each. All 5 are authentication failures on ECU_STATUS.
+    assert (node.rejected[Reason.AUTH], node.rejected[Reason.RESYNC]) == (1, 4)
+    assert node.auth_failures == 5
 
 
 # ------------------------------------------------------------------ plant
@@ -229,7 +232,10 @@ def test_plant_refuses_replayed_commands() -> None:
     for age in range(1, 301):
         node.on_frame(sent[-age], 400 * MS)
     assert node.commanded_pressure_bar == held
-    assert node.rejected["auth"] == 300 and node.commands_accepted == 300
+    # By 400 ms the commands have timed out: the receiver searches again, the first replay
+    # spends the budget, and the 299 others are refused after one MAC each.
+    assert (node.rejected["auth"], node.rejected["resync"]) == (1, 299)
+    assert node.commands_accepted == 300
 
 
 def test_plant_secures_its_demand_and_prepared_ticks_use_each_value_once() -> None:
@@ -249,7 +255,7 @@ def test_plant_secures_its_demand_and_prepared_ticks_use_each_value_once() -> No
         t = deadline
         for frame in node.on_tick(t):
             if frame.arbitration_id == demand_id:
-                assert ecu_side.accept(frame.data)
+                assert ecu_side.accept(frame.data, 0)
                 seen.append(frame.data[4])
     assert seen == list(range(1, len(seen) + 1)) and len(seen) >= 5
 

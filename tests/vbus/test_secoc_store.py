@@ -164,7 +164,7 @@ def test_a_restarted_receiver_keeps_its_latest_and_refuses_the_replay(key_file: 
     context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
     rx = context.receiver(spec)
     for frame in frames:
-        assert frame is not None and rx.accept(frame.data)
+        assert frame is not None and rx.accept(frame.data, 0)
         persistence.after_event()
     # A crash (no close): the value of the last accepted frame was already written; the
     # kernel drops the process's locks.
@@ -172,7 +172,7 @@ def test_a_restarted_receiver_keeps_its_latest_and_refuses_the_replay(key_file: 
     context, _ = open_secoc(key_file, CODEC, *ECU_ROLE)
     rx = context.receiver(spec)
     assert rx.latest == 40
-    assert all(not rx.accept(f.data) for f in frames if f is not None)
+    assert all(not rx.accept(f.data, 0) for f in frames if f is not None)
 
 
 def test_a_new_key_ignores_the_old_state(tmp_path: Path, key_file: Path) -> None:
@@ -209,7 +209,7 @@ def _role(key: str, ecu: bool, rounds: int, out: multiprocessing.Queue[dict[str,
     for i in range(rounds):
         assert tx.secure(make(i)) is not None
         frame = peer.secure(peer_make(i))
-        assert frame is not None and rx.accept(frame.data)
+        assert frame is not None and rx.accept(frame.data, 0)
         persistence.after_event()
     persistence.close()
     assert tx.limit is not None

@@ -67,7 +67,7 @@ def bench_secoc(repeats: int, number: int) -> SecocBench:
 
     def verify_decode() -> None:
         frame = next(stream)
-        if rx.accept(frame.data):
+        if rx.accept(frame.data, 0):  # in order: synchronised from the first, never searched
             codec.decode(frame)
 
     cases: dict[str, Callable[[], None]] = {

@@ -58,7 +58,7 @@ READY_STATUS_FRAMES = 3
 READY_STATES = ("STANDBY", "ACTIVE")
 
 #: Why a command verified between stops was rejected (:attr:`EcuReadiness.commands_rejected`).
-COMMAND_REJECTIONS = ("crc", "length", "auth")
+COMMAND_REJECTIONS = ("crc", "length", "auth", "resync")
 
 #: Why a status frame was rejected: its checks (:meth:`dbc.codec.Codec.decode`) and counter.
 STATUS_REJECTIONS = ("crc", "length", "range", "repeated", "counter", "early")
@@ -217,10 +217,10 @@ class EcuReadiness:
         except FrameError:
             self.commands_rejected["length"] += 1
             return
-        if receiver.accept(frame.data):
+        if receiver.accept(frame.data, now_ns):
             self._authenticated_ns = now_ns
         else:
-            self.commands_rejected["auth"] += 1
+            self.commands_rejected["resync" if receiver.search_refused else "auth"] += 1
 
     def authenticated(self, now_ns: int) -> None:
         """A stop's node accepted an authenticated command at ``now_ns``."""

@@ -230,7 +230,7 @@ def test_with_secoc_a_forged_status_stream_with_valid_e2e_does_not_start_it() ->
         # ... and commands, secured with a key that is not the plant's
         node.on_frame(_secured(forger, command(counter)), t)
     assert node.running is None
-    assert node.readiness.commands_rejected == {"crc": 0, "length": 0, "auth": 30}
+    assert node.readiness.commands_rejected == {"crc": 0, "length": 0, "auth": 30, "resync": 0}
     assert sum(node.readiness.status_rejected.values()) == 0
     run_to(node, WAIT_NS)  # the wait ends: started anyway, and said so
     node.end("stopped")
@@ -244,9 +244,13 @@ class _CountingReceiver:
         self.inner = inner
         self.verified = 0
 
-    def accept(self, data: bytes) -> bool:
+    def accept(self, data: bytes, now_ns: int) -> bool:
         self.verified += 1
-        return self.inner.accept(data)
+        return self.inner.accept(data, now_ns)
+
+    @property
+    def search_refused(self) -> bool:
+        return self.inner.search_refused
 
     def resynchronise(self) -> None:
         self.inner.resynchronise()
@@ -263,7 +267,7 @@ def test_between_stops_a_command_failing_its_crc_or_length_costs_no_mac() -> Non
     for t, frame in enumerate((corrupt(genuine), short, corrupt(genuine))):
         readiness.on_idle_command(frame, t)
     assert receiver.verified == 0
-    assert readiness.commands_rejected == {"crc": 2, "length": 1, "auth": 0}
+    assert readiness.commands_rejected == {"crc": 2, "length": 1, "auth": 0, "resync": 0}
     readiness.on_idle_command(genuine, 10)
     assert receiver.verified == 1 and readiness.commands_rejected["auth"] == 0
     assert readiness.ready(10) is False  # no status yet: the command alone is not enough
@@ -410,7 +414,7 @@ def test_brake_plant_starts_anyway_after_the_wait_when_only_forged_status_came(
     )
     crc_only = dict.fromkeys(STATUS_REJECTIONS, 0) | {"crc": 1}
     assert (stop["rejected_status"], doc["rejected_status"]) == (crc_only, crc_only)
-    assert doc["rejected_commands_between_stops"] == {"crc": 0, "length": 0, "auth": 0}
+    assert doc["rejected_commands_between_stops"] == {"crc": 0, "length": 0, "auth": 0, "resync": 0}
     assert "brake-plant: ECU_STATUS rejected: crc 1" in err
 
 
