@@ -7,7 +7,9 @@ headers carry the wall-clock date of writing, so only their frame records are re
 """
 
 import contextlib
+import errno
 import os
+import stat
 import struct
 from collections.abc import Iterable
 from heapq import heappop, heappush
@@ -27,6 +29,8 @@ __all__ = [
     "check_log_path",
     "check_output_dir",
     "check_output_file",
+    "check_planted_log",
+    "create_log_file",
     "read_log",
     "write_log",
 ]
@@ -87,8 +91,92 @@ def check_output_dir(path: str | os.PathLike[str], option: str) -> None:
         raise VbusError(f"{shown}: cannot create it ({ancestor} is not writable)")
 
 
+def _shared_directory(directory: Path) -> os.stat_result | None:
+    """The status of ``directory`` if anyone may create names in it but only remove their own
+    (sticky and world-writable: ``/tmp``, ``/var/tmp``, ``/dev/shm``), else None."""
+    try:
+        status = os.stat(directory)
+    except OSError:
+        return None
+    shared = stat.S_ISVTX | stat.S_IWOTH
+    return status if stat.S_ISDIR(status.st_mode) and status.st_mode & shared == shared else None
+
+
+def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> None:
+    """Refuse a log path that another user may have planted: in a sticky world-writable
+    directory (:func:`_shared_directory`), a symbolic link or an existing file (or FIFO) at
+    ``path`` owned neither by us nor by the directory's owner. Creates nothing.
+
+    That is the kernel's ``fs.protected_symlinks`` and ``fs.protected_regular`` rule, kept
+    here whatever the host's settings (both are off on many hosts and containers, and do not
+    exist on others): ``--log /tmp/brake.log`` must not write through another user's link to
+    a file of their choosing (with our, possibly root's, rights), nor into their file or FIFO.
+    A link of our own, or of the directory's owner, is followed as always; elsewhere (a
+    directory of our own) nothing changes. A world-writable directory without the sticky bit
+    protects nothing (anyone may replace any name in it): log elsewhere.
+
+    Raises
+    ------
+    VbusError
+        ``"--log /tmp/x.log: a symbolic link of another user (uid 1000) in the shared
+        directory /tmp: not followed (it may point at any file we may write); remove it or
+        log elsewhere"``, or the same for a file of another user.
+    """
+    target = Path(path)
+    directory = _shared_directory(target.parent)
+    if directory is None:
+        return
+    try:
+        status = os.lstat(target)
+    except OSError:
+        return  # nothing there yet (or unreadable: the open will say)
+    owners = {os.geteuid(), directory.st_uid}
+    if status.st_uid in owners:
+        return
+    shown = f"{option} {os.fspath(path)}"
+    where = f"of another user (uid {status.st_uid}) in the shared directory {target.parent}"
+    if stat.S_ISLNK(status.st_mode):
+        raise VbusError(
+            f"{shown}: a symbolic link {where}: not followed (it may point at any file we may "
+            "write); remove it or log elsewhere"
+        )
+    raise VbusError(f"{shown}: a file {where}: not written; remove it or log elsewhere")
+
+
+def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> None:
+    """Make ``path`` safe for a writer that opens it by name (python-can's writers do).
+
+    In a sticky world-writable directory: :func:`check_planted_log`, then, if nothing is there,
+    the file is created here new and never through a link (``O_CREAT | O_EXCL |
+    O_NOFOLLOW``): a name we own there can be removed or replaced by no other user (the
+    sticky bit) but the directory's owner, so the writer's open that follows finds our file,
+    or our own link, however the others race it. Elsewhere nothing is done.
+
+    Raises
+    ------
+    VbusError
+        A link or file another user planted (:func:`check_planted_log`), also one planted
+        between the check and the creation.
+    """
+    if _shared_directory(Path(path).parent) is None:
+        return
+    check_planted_log(path, option)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+    try:
+        os.close(os.open(path, flags, 0o666))
+    except FileExistsError:
+        check_planted_log(path, option)  # there now: whose is it?
+    except OSError as exc:
+        if exc.errno != errno.ELOOP:
+            raise VbusError(
+                f"{option} {os.fspath(path)}: cannot create it ({exc.strerror})"
+            ) from exc
+        check_planted_log(path, option)
+
+
 def check_log_path(path: str | os.PathLike[str], option: str = "--log") -> None:
-    """Check a ``--log`` path: a suffix of :data:`LOG_SUFFIXES`, a writable directory.
+    """Check a ``--log`` path: a suffix of :data:`LOG_SUFFIXES`, a writable directory, no link
+    or file another user planted in a shared directory (:func:`check_planted_log`).
 
     Raises
     ------
@@ -104,6 +192,7 @@ def check_log_path(path: str | os.PathLike[str], option: str = "--log") -> None:
             f"{option} {os.fspath(path)}: {what}; use {', '.join(kinds[:-1])} or {kinds[-1]}"
         )
     check_output_file(path, option)
+    check_planted_log(path, option)
 
 
 def write_log(
@@ -131,10 +220,12 @@ def write_log(
     Raises
     ------
     VbusError
-        Unknown suffix or a file that cannot be written.
+        Unknown suffix, a file that cannot be written, or a link or file another user planted
+        at ``path`` in a shared directory (:func:`create_log_file`).
     """
     records = frames.log if isinstance(frames, SimResult) else frames
     count = 0
+    create_log_file(path)
     try:
         writer = can.Logger(str(path))
     except ValueError as exc:

@@ -1,0 +1,139 @@
+"""``--log PATH`` in a shared directory (sticky and world-writable, as ``/tmp``) never writes
+through a symbolic link, or into a file, that another user planted at PATH: the kernel's
+``fs.protected_symlinks`` / ``fs.protected_regular`` rule, kept whatever the host's settings
+(this host has both off). A link of our own, or anything in a directory of our own, is as
+before.
+
+Another user's link is made by ``lchown``: root only (skipped otherwise).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from dbc.frame import Frame
+from tools.nodes import ecu_cli, plant_cli
+from vbus.errors import VbusError
+from vbus.log import check_log_path, create_log_file, read_log, write_log
+from vbus.result import LoggedFrame
+
+OTHER_UID = 4242  # a user who is not us
+FRAMES = [LoggedFrame(1_000_000, "ecu", Frame(0x100, b"\x01\x02"), 900_000)]
+PRECIOUS = "the victim's own file\n"
+needs_root = pytest.mark.skipif(os.geteuid() != 0, reason="lchown to another user needs root")
+
+
+def _shared(tmp_path: Path) -> Path:
+    """A sticky world-writable directory, as /tmp."""
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o1777)
+    return shared
+
+
+def _victim(tmp_path: Path) -> Path:
+    """A file of ours elsewhere that another user would like our node to overwrite."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text(PRECIOUS, encoding="utf-8")
+    return victim
+
+
+def _planted_link(at: Path, to: Path, uid: int = OTHER_UID) -> Path:
+    at.symlink_to(to)
+    os.lchown(at, uid, uid)
+    return at
+
+
+@needs_root
+def test_a_link_another_user_planted_in_a_shared_directory_is_not_written_through(
+    tmp_path: Path,
+) -> None:
+    # Before: write_log followed the link and replaced the victim's content with the log.
+    victim = _victim(tmp_path)
+    link = _planted_link(_shared(tmp_path) / "brake.log", victim)
+    with pytest.raises(VbusError) as raised:
+        write_log(FRAMES, link)
+    assert str(raised.value) == (
+        f"--log {link}: a symbolic link of another user (uid {OTHER_UID}) in the shared "
+        f"directory {link.parent}: not followed (it may point at any file we may write); "
+        "remove it or log elsewhere"
+    )
+    assert victim.read_text(encoding="utf-8") == PRECIOUS and link.is_symlink()
+    with pytest.raises(VbusError, match="a symbolic link of another user"):
+        check_log_path(link)  # the command lines' check, before any work
+
+
+@needs_root
+def test_a_file_another_user_planted_in_a_shared_directory_is_not_written(
+    tmp_path: Path,
+) -> None:
+    planted = _shared(tmp_path) / "brake.log"
+    planted.write_text(PRECIOUS, encoding="utf-8")
+    os.chown(planted, OTHER_UID, OTHER_UID)
+    with pytest.raises(VbusError, match=rf"a file of another user \(uid {OTHER_UID}\)"):
+        write_log(FRAMES, planted)
+    assert planted.read_text(encoding="utf-8") == PRECIOUS
+
+
+@needs_root
+@pytest.mark.parametrize(
+    "main,extra", [(plant_cli.main, ["--wait-ecu-s", "0"]), (ecu_cli.main, ["--duration-s", "5"])]
+)
+def test_the_node_commands_refuse_it_in_one_line_before_any_work(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    main: Callable[[list[str]], int],
+    extra: list[str],
+) -> None:
+    victim = _victim(tmp_path)
+    link = _planted_link(_shared(tmp_path) / "node.log", victim)
+    assert main(["-i", "virtual", "-c", "log-links", "--log", str(link), *extra]) == 1
+    captured = capsys.readouterr()
+    (line,) = captured.err.strip().splitlines()
+    assert line.endswith(
+        f"error: --log {link}: a symbolic link of another user (uid {OTHER_UID}) in the "
+        f"shared directory {link.parent}: not followed (it may point at any file we may "
+        "write); remove it or log elsewhere"
+    )
+    assert captured.out == "" and victim.read_text(encoding="utf-8") == PRECIOUS
+
+
+def test_our_own_link_in_a_shared_directory_is_followed(tmp_path: Path) -> None:
+    target = tmp_path / "mine.log"
+    link = _shared(tmp_path) / "brake.log"
+    link.symlink_to(target)  # ours: the kernel's rule follows it too
+    assert write_log(FRAMES, link) == 1
+    assert [frame for _, frame in read_log(target)] == [FRAMES[0].frame]
+
+
+@needs_root
+def test_the_directory_owners_link_is_followed(tmp_path: Path) -> None:
+    shared = _shared(tmp_path)
+    os.chown(shared, OTHER_UID, OTHER_UID)  # their directory: their links are theirs to make
+    target = tmp_path / "theirs.log"
+    link = _planted_link(shared / "brake.log", target)
+    assert write_log(FRAMES, link) == 1 and target.exists()
+
+
+@needs_root
+def test_a_directory_of_our_own_is_as_before(tmp_path: Path) -> None:
+    # Not shared (no sticky bit, not world-writable): a link is followed, whoever made it.
+    victim = _victim(tmp_path)
+    link = _planted_link(tmp_path / "brake.log", victim)
+    assert write_log(FRAMES, link) == 1
+    assert [frame for _, frame in read_log(link)] == [FRAMES[0].frame]
+
+
+def test_a_new_log_in_a_shared_directory_is_created_by_us_not_through_a_link(
+    tmp_path: Path,
+) -> None:
+    path = _shared(tmp_path) / "new.log"
+    create_log_file(path)
+    status = os.lstat(path)
+    assert path.is_file() and not path.is_symlink() and status.st_uid == os.geteuid()
+    assert status.st_size == 0
+    assert write_log(FRAMES, path) == 1  # then written by python-can, by name, as before
