@@ -6,8 +6,10 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import re
 import secrets
 import stat
+import time
 from pathlib import Path
 
 from vbus.errors import VbusError
@@ -15,6 +17,15 @@ from vbus.log import check_output_dir, check_output_file
 
 OUTPUT_FILES = ("results.json", "report.md")
 """The files every mode writes directly in ``--out``."""
+
+STALE_TEMP_S = 3600.0
+"""Age (modification time) from which a temporary file of :func:`write_text_atomic` is a dead
+writer's leftover, removed by the next save of the same file: a save takes milliseconds (a
+6 MB results file, tens), so only a writer killed mid-save leaves one this old (or a clock
+stepped by an hour: that writer's rename then fails, an error, never a torn file)."""
+
+# The absolute paths whose directory this process has swept of stale temporaries (once each).
+_swept: set[str] = set()
 
 
 def make_output_dir(out: str | os.PathLike[str], *subdirs: str) -> Path:
@@ -51,10 +62,15 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
     never a part. A results file a crash truncated would lose the previous good one.
 
     The text goes to a temporary file in the same directory, then ``os.replace``-s the target.
-    Its name nobody can guess (process id and random bits: two writers of one path never share
-    it), it is created new (``O_EXCL``) and never through a symlink (``O_NOFOLLOW``), so in a
-    shared directory another user cannot plant a file or a link to be written through; and a
-    symlink at ``path`` itself is replaced, its target never written.
+    Its name, ``.<name>.<pid>.<8 hex digits>.tmp`` (``.results.json.4242.9f3ac1d2.tmp``),
+    nobody can guess (process id and 32 random bits: two writers of one path, on one host or
+    several, never share it), it is created new (``O_EXCL``) and never through a symlink
+    (``O_NOFOLLOW``), so in a shared directory another user cannot plant a file or a link to be
+    written through; and a symlink at ``path`` itself is replaced, its target never written.
+    A writer killed between the creation and the rename (SIGKILL, the OOM killer, a power cut)
+    leaves its temporary file; the first save of the same path by a later process removes
+    those of this pattern that are ours (owner), regular files and older than
+    :data:`STALE_TEMP_S` (:func:`_remove_stale_temps`), and leaves every other file alone.
 
     An existing regular file at ``path`` is treated as ``open(path, "w")`` would treat it,
     although the rename only needs a writable directory: one we may not write
@@ -106,6 +122,32 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+    _remove_stale_temps(target)
+
+
+def _remove_stale_temps(target: Path) -> None:
+    """Remove the temporary files a killed :func:`write_text_atomic` of ``target`` left beside
+    it: its name pattern exactly, our own, regular files (not links), older than
+    :data:`STALE_TEMP_S`. Once per path and process (one directory listing, in a save that
+    may run between two events of a wall-clock run); any error leaves them be."""
+    key = os.path.abspath(target)
+    if key in _swept:
+        return
+    _swept.add(key)
+    pattern = re.compile(rf"\.{re.escape(target.name)}\.[0-9]+\.[0-9a-f]{{8}}\.tmp")
+    cutoff_s = time.time() - STALE_TEMP_S
+    with contextlib.suppress(OSError), os.scandir(target.parent) as entries:
+        for entry in entries:
+            if not pattern.fullmatch(entry.name):
+                continue
+            with contextlib.suppress(OSError):
+                status = entry.stat(follow_symlinks=False)
+                if (
+                    stat.S_ISREG(status.st_mode)
+                    and status.st_uid == os.geteuid()
+                    and status.st_mtime < cutoff_s
+                ):
+                    os.unlink(entry.path)
 
 
 def _replaced_mode(target: Path) -> int | None:

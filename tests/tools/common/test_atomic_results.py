@@ -8,15 +8,18 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
 
-from tools.common.output import write_text_atomic
+from tools.common import output
+from tools.common.output import STALE_TEMP_S, write_text_atomic
 
 #: Bytes a child may write to one file: far less than the new document, more than the old one.
 LIMIT_BYTES = 4096
@@ -190,3 +193,53 @@ def test_set_id_bits_of_another_users_file_are_not_given_to_ours(tmp_path: Path)
     write_text_atomic(target, "{}\n")
     status = target.stat()
     assert (status.st_uid, status.st_mode & 0o7777) == (os.geteuid(), 0o644)
+
+
+TEMP_NAME = re.compile(r"\.results\.json\.[0-9]+\.[0-9a-f]{8}\.tmp")
+
+
+def _age(path: Path, seconds: float) -> None:
+    """Set ``path``'s modification time ``seconds`` in the past (not following a link)."""
+    then = time.time() - seconds
+    os.utime(path, (then, then), follow_symlinks=False)
+
+
+def test_a_writer_killed_mid_save_leaves_a_named_temporary_the_next_save_removes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Before: the killed writer's temporary file stayed beside the results for ever.
+    target, _ = _old_results(tmp_path)
+    assert _write_in_child(target, "kill").returncode == -signal.SIGXFSZ
+    (leftover,) = [p for p in tmp_path.iterdir() if p != target]
+    assert TEMP_NAME.fullmatch(leftover.name), leftover.name  # the documented name
+    write_text_atomic(target, "new\n")  # while it is recent it may be a live writer's: kept
+    assert leftover.exists()
+    _age(leftover, STALE_TEMP_S + 60)
+    write_text_atomic(tmp_path / "other.json", "x\n")  # another file's save: not its leftover
+    assert leftover.exists()
+    monkeypatch.setattr(output, "_swept", set())  # a later process (each sweeps a path once)
+    write_text_atomic(target, "newer\n")
+    assert not leftover.exists() and target.read_text(encoding="utf-8") == "newer\n"
+
+
+def test_only_our_own_stale_temporaries_of_the_file_are_removed(tmp_path: Path) -> None:
+    target = tmp_path / "results.json"
+    stale = tmp_path / ".results.json.4242.9f3ac1d2.tmp"
+    kept = {
+        "fresh": tmp_path / ".results.json.4243.00000000.tmp",  # a live writer's, perhaps
+        "another file's": tmp_path / ".report.md.4242.9f3ac1d2.tmp",
+        "not our pattern": tmp_path / ".results.json.4242.NOTHEX00.tmp",
+        "no dot": tmp_path / "results.json.4242.9f3ac1d2.tmp",
+    }
+    for path in [stale, *kept.values()]:
+        path.write_text("partial", encoding="utf-8")
+    link = tmp_path / ".results.json.4244.9f3ac1d2.tmp"
+    link.symlink_to(tmp_path / "elsewhere")  # a link of the pattern: never removed
+    for path in [stale, link, *(p for name, p in kept.items() if name != "fresh")]:
+        _age(path, STALE_TEMP_S + 60)
+    write_text_atomic(target, "new\n")
+    assert not stale.exists()
+    assert all(path.exists() for path in kept.values()) and link.is_symlink()
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [target.name, link.name, *(p.name for p in kept.values())]
+    )
