@@ -4,24 +4,21 @@ A case carries its own seed and a run depends on nothing else, so the three ways
 rows in the same (case) order. Dask (``distributed``, the ``cluster`` extra) is imported only
 when an address is given.
 
-Local workers drop the command line's signal handling as they start (:func:`worker_pool`; a
-forked worker holds the parent's handlers only until its pool initializer has run): the parent
-alone decides when a campaign stops, and ``Pool.terminate`` can always end a worker. So a stop
-signal sent to the whole process group (Ctrl-C, a closed terminal's SIGHUP, Ctrl-\\) ends a
-campaign exactly as one sent to the parent alone. A stop request ends a campaign run here or
-on Dask alike, with the rows of the finished cases. A local worker that dies costs no case
-(:data:`MAX_POOL_RESTARTS`): its case and the others not finished run again on a new pool.
+Local workers (:class:`tools.campaign.local_pool.WorkerPool`) leave the stop signals to the
+parent: a stop signal sent to the whole process group (Ctrl-C, a closed terminal's SIGHUP,
+Ctrl-\\) ends a campaign exactly as one sent to the parent alone. A stop request ends a
+campaign run here or on Dask alike, with the rows of the finished cases. A local worker that
+dies at any moment (killed: the OOM killer, a stray ``kill``) costs no case and cannot hang the
+campaign: its case runs again on a new worker (:data:`tools.campaign.local_pool.MAX_RERUNS`
+times at most, then :class:`WorkerLostError`), the other workers run on.
 A campaign's caller can save the finished rows as they come (``on_row``, :class:`SaveThrottle`),
 so that a campaign killed outright (SIGKILL, the OOM killer, a power cut) leaves them.
 """
 
 from __future__ import annotations
 
-import multiprocessing
-import multiprocessing.pool
 import os
 import queue
-import signal
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, cast
@@ -29,10 +26,10 @@ from typing import Any, Protocol, cast
 from tools.campaign.attacks import AttackCase, run_attack_case
 from tools.campaign.cases import Case, case_log_path, run_sim
 from tools.campaign.criteria import Criteria, evaluate
+from tools.campaign.local_pool import MAX_RERUNS, WorkerPool
 from tools.campaign.records import AttackRow, JitterRow, WallStats
 from tools.campaign.save_throttle import OnRow, SaveThrottle
 from tools.common.records import Absent
-from vbus.cli_common import STOP_SIGNALS
 from vbus.wall import BUS_GONE
 
 Row = JitterRow | AttackRow
@@ -64,69 +61,9 @@ def _log_of(log: str | None, index: int, case: AnyCase) -> str | None:
     return None if log is None else case_log_path(log, index, case)
 
 
-#: In a pool worker: the shared array in which a worker writes its pid at the index of the job
-#: it starts (:func:`worker_pool`), so that the parent knows which case a dead worker took.
-_running: Any = None
-
-
-def _indexed(item: tuple[int, AnyCase, Criteria, str | None]) -> tuple[int, Row]:
-    i, case, criteria, log = item
-    if _running is not None:
-        _running[i] = os.getpid()
-    return i, run_case(case, criteria, _log_of(log, i, case))
-
-
-def _init_worker(running: Any) -> None:
-    """Pool initializer: :func:`_default_signals_in_worker`, and the array of who runs what."""
-    global _running
-    _default_signals_in_worker()
-    _running = running
-
-
-def _default_signals_in_worker() -> None:
-    """Pool initializer: a forked worker would inherit the parent's handlers, and
-    :func:`vbus.cli_common.run_cli`'s only sets a stop flag on the first SIGTERM, so the one
-    SIGTERM of ``Pool.terminate`` left a worker blocked on the task queue's lock alive and the
-    parent waiting for it forever. SIGTERM kills a worker again (``Pool.terminate`` relies on
-    it). The other stop signals (:data:`vbus.cli_common.STOP_SIGNALS`: SIGINT, SIGHUP,
-    SIGQUIT) are ignored: they reach the whole process group (Ctrl-C, a closed terminal,
-    Ctrl-\\), the parent alone handles them and ends the pool in order. A worker they killed
-    could hold a lock of the pool's queues, on which the parent's ``Pool.terminate`` then
-    waits forever."""
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    for signum in STOP_SIGNALS:
-        if signum != signal.SIGTERM:
-            signal.signal(signum, signal.SIG_IGN)
-    # Blocked since the fork (worker_pool): one that came in between is now discarded if
-    # ignored, or ends the worker if it was Pool.terminate's SIGTERM.
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
-
-
-def _context() -> Any:
-    """The workers' start method: fork; spawn on macOS, where fork is unsafe."""
-    return multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
-
-
-def worker_pool(workers: int, running: Any = None) -> multiprocessing.pool.Pool:
-    """A pool of ``workers`` processes with the default SIGTERM and the other stop signals
-    ignored (:func:`_default_signals_in_worker`).
-
-    ``running``: a shared integer array (``RawArray("q", jobs)`` of :func:`_context`) in which
-    each worker writes its pid at the index of every job of :func:`_indexed` it starts."""
-    # A worker is forked with the parent's handlers and runs them until its initializer has
-    # replaced them: a group signal in that window would run the parent's handler in the
-    # worker (SIGINT: a KeyboardInterrupt traceback, or a dead worker). So the stop signals
-    # are blocked while the pool is made: its workers start with them blocked (the initializer
-    # unblocks them), and so do the pool's own threads, which fork every later worker; the
-    # parent's main thread gets a signal that came meanwhile once they are unblocked again.
-    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
-    try:
-        pool: multiprocessing.pool.Pool = _context().Pool(
-            workers, initializer=_init_worker, initargs=(running,)
-        )
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
-    return pool
+def _run_job(job: tuple[AnyCase, Criteria, str | None]) -> Row:
+    """A job of :func:`run_local`'s workers: :func:`run_case` (looked up as it runs)."""
+    return run_case(*job)
 
 
 def run_local(
@@ -158,108 +95,38 @@ def run_local(
                 progress(i + 1, len(cases))
         saver.flush()
         return [r for r in rows if r is not None]
-    jobs = [(i, c, criteria, log) for i, c in enumerate(cases)]
-    blamed: dict[int, int] = {}  # job index -> workers that died running it
-    given_up: dict[int, str] = {}  # job index -> how its last worker died
-    deaths = 0
-    while not (stop is not None and stop.requested):
-        pending = [job for job in jobs if rows[job[0]] is None and job[0] not in given_up]
-        if not pending:
-            break
-        death = _pool_round(pending, workers, rows, progress, stop, saver)
-        if death is None:
-            break
-        deaths += 1
-        for i, how in death.items():
-            blamed[i] = blamed.get(i, 0) + 1
-            if blamed[i] > MAX_POOL_RESTARTS:
-                given_up[i] = how
-        if deaths > (MAX_POOL_RESTARTS + 1) * len(jobs):  # workers dying idle, again and again
-            given_up.update({job[0]: "workers kept dying" for job in pending})
+    jobs = [(case, criteria, _log_of(log, i, case)) for i, case in enumerate(cases)]
+    with WorkerPool(_run_job, min(workers, len(cases))) as pool:  # leaving it ends the workers
+        for i, row in pool.results(
+            jobs,
+            stopped=lambda: stop is not None and stop.requested,
+            waited=saver.idle,
+            poll_s=STOP_POLL_S,
+        ):
+            rows[i] = row
+            saver.finished()
+            if progress is not None:
+                progress(sum(r is not None for r in rows), len(rows))
     finished = [r for r in rows if r is not None]
     saver.flush()
-    if given_up:
-        lost = "; ".join(f"case {cases[i].key} ({how})" for i, how in sorted(given_up.items()))
+    if pool.lost:
+        lost = "; ".join(f"case {cases[i].key} ({how})" for i, how in sorted(pool.lost.items()))
         raise WorkerLostError(
-            f"{len(given_up)} case(s) lost, each worker running them died "
-            f"{MAX_POOL_RESTARTS + 1} times: {lost}: {len(finished)} of {len(cases)} cases "
+            f"{len(pool.lost)} case(s) lost, each worker running them died "
+            f"{MAX_RERUNS + 1} times: {lost}: {len(finished)} of {len(cases)} cases "
             "finished",
             finished,
         )
     return finished
 
 
-#: A local worker that dies (killed: the OOM killer, a stray ``kill``) takes the case it was
-#: running with it, and ``multiprocessing.Pool`` never says so: its result never comes (and a
-#: worker killed while waiting for a job holds the job queue's lock for ever). The pool is
-#: then ended and the cases not finished run again on a new one (a case is a pure function of
-#: itself: the rows do not change). A case whose worker died this many times more is given up,
-#: the others run on, and the campaign ends with :class:`WorkerLostError`, not a loop.
-MAX_POOL_RESTARTS = 2
-
-
 class WorkerLostError(RuntimeError):
-    """Cases whose workers died more than :data:`MAX_POOL_RESTARTS` times were given up;
-    ``rows``: the rows of the cases that finished, in case order."""
+    """Cases whose workers died more than :data:`tools.campaign.local_pool.MAX_RERUNS` times
+    were given up; ``rows``: the rows of the cases that finished, in case order."""
 
     def __init__(self, message: str, rows: list[Row]) -> None:
         super().__init__(message)
         self.rows = rows
-
-
-def _pool_round(
-    jobs: Sequence[tuple[int, AnyCase, Criteria, str | None]],
-    workers: int,
-    rows: list[Row | None],
-    progress: Progress | None,
-    stop: Stop | None,
-    saver: SaveThrottle,
-) -> dict[int, str] | None:
-    """Run ``jobs`` on a new pool, filling ``rows`` (and telling ``saver``). None: every job
-    done, or a stop. Else a
-    worker died and the pool was ended: the jobs the dead workers were running (index -> how
-    the worker died; empty if it died between jobs)."""
-    running = _context().RawArray("q", len(rows))
-    with worker_pool(min(workers, len(jobs)), running) as pool:  # leaving it ends the workers
-        # The pool's workers are this process's only children; a replacement of a dead one
-        # is watched from the next poll on.
-        watched = set(multiprocessing.active_children())
-        # chunksize 1: with more, imap_unordered returns a plain generator, without the
-        # next(timeout) polled below (a case's work dwarfs the per-task overhead anyway).
-        results = pool.imap_unordered(_indexed, jobs, chunksize=1)
-        done = 0
-        while done < len(jobs) and not (stop is not None and stop.requested):
-            try:
-                # A timeout, because a signal handler only sets the flag: a plain next() would
-                # keep the stopped parent waiting for a worker's next result.
-                i, row = results.next(timeout=STOP_POLL_S)
-            except multiprocessing.TimeoutError:
-                saver.idle()
-                dead = {p.pid: _exit_text(p.exitcode) for p in watched if p.exitcode is not None}
-                if dead:
-                    return {
-                        job[0]: f"pid {running[job[0]]} {dead[running[job[0]]]}"
-                        for job in jobs
-                        if rows[job[0]] is None and running[job[0]] in dead
-                    }
-                watched.update(multiprocessing.active_children())
-                continue
-            rows[i] = row
-            done += 1
-            saver.finished()
-            if progress is not None:
-                progress(sum(r is not None for r in rows), len(rows))
-    return None
-
-
-def _exit_text(exitcode: int | None) -> str:
-    """How a process ended, from its ``exitcode`` (negative: the signal that killed it)."""
-    if exitcode is not None and exitcode < 0:
-        try:
-            return f"killed by {signal.Signals(-exitcode).name}"
-        except ValueError:
-            return f"killed by signal {-exitcode}"
-    return f"exited with {exitcode}"
 
 
 def run_dask(

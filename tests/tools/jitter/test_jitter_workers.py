@@ -1,8 +1,11 @@
-"""brake-jitter's local worker pool: signals belong to the parent, a stop ends the campaign.
+"""brake-jitter's local workers: signals belong to the parent, a stop ends the campaign, and
+a worker that dies at any moment costs no case and hangs nothing.
 
-The hang this guards against: forked workers inherited :func:`vbus.cli_common.run_cli`'s
+The hangs this guards against: forked workers inherited :func:`vbus.cli_common.run_cli`'s
 handler, which only sets a flag on the first SIGTERM, so ``Pool.terminate``'s one SIGTERM did
-not end a worker waiting for the task queue's lock and the parent waited for it forever.
+not end a worker waiting for the task queue's lock and the parent waited for it forever; and
+a worker of ``multiprocessing.Pool`` killed while idle took that lock with it, so that no task
+was taken again and ``Pool.terminate`` waited for the lock forever.
 """
 
 from __future__ import annotations
@@ -21,10 +24,11 @@ from typing import Any
 
 import pytest
 
-import tools.campaign.runner as runner_module
+import tools.campaign.local_pool as local_pool
 from tools.campaign.cases import sample
 from tools.campaign.criteria import Criteria
-from tools.campaign.runner import run_local, worker_pool
+from tools.campaign.local_pool import MAX_RERUNS, WorkerPool
+from tools.campaign.runner import run_local
 from tools.common.stop import Stop
 from vbus.cli_common import STOP_SIGNALS, StopRequest, run_cli
 
@@ -41,12 +45,10 @@ def _handlers_in_a_worker() -> dict[str, object]:
     seen: dict[str, object] = {}
 
     def body(_stop: StopRequest) -> int:
-        with worker_pool(2) as pool:
+        with WorkerPool(signal.getsignal, 2) as pool:
             # An inherited Python handler would not even come back (a closure does not pickle).
-            handlers = pool.map(signal.getsignal, STOP_SIGNALS)
-        seen.update(
-            {signal.Signals(s).name: h for s, h in zip(STOP_SIGNALS, handlers, strict=True)}
-        )
+            handlers = dict(pool.results(STOP_SIGNALS))
+        seen.update({signal.Signals(STOP_SIGNALS[i]).name: h for i, h in handlers.items()})
         return 0
 
     assert run_cli(body, prog="test") == 0
@@ -64,14 +66,14 @@ def test_workers_die_on_sigterm_and_leave_the_other_stop_signals_to_the_parent()
     }
 
 
-_INIT_WORKER = runner_module._init_worker
+_INIT_WORKER = local_pool._init_worker
 
 
-def _signal_before_the_initializer(running: Any) -> None:
-    """A pool initializer that first gets a group's SIGINT: the window between a worker's fork
+def _signal_before_the_initializer() -> None:
+    """A worker's set-up that first gets a group's SIGINT: the window between a worker's fork
     and its own handlers."""
     os.kill(os.getpid(), signal.SIGINT)
-    _INIT_WORKER(running)
+    _INIT_WORKER()
 
 
 @pytest.mark.parametrize("workers", [1, 2])
@@ -81,16 +83,18 @@ def test_a_stop_signal_between_fork_and_initializer_leaves_the_worker_alive(
     # Before: the worker ran the parent's inherited handler, which re-raised SIGINT as Python's
     # default: a KeyboardInterrupt traceback and a dead worker (every replacement too, so the
     # task below never ran).
-    monkeypatch.setattr(runner_module, "_init_worker", _signal_before_the_initializer)
+    monkeypatch.setattr(local_pool, "_init_worker", _signal_before_the_initializer)
     pids: list[int] = []
+    lost: dict[int, str] = {}
 
     def body(_stop: StopRequest) -> int:
-        with worker_pool(workers) as pool:
-            pids.extend(pool.map_async(_worker_pid, range(workers)).get(timeout=EXIT_TIMEOUT_S))
+        with WorkerPool(_worker_pid, workers) as pool:
+            pids.extend(pid for _, pid in pool.results(range(workers)))
+        lost.update(pool.lost)
         return 0
 
     assert run_cli(body, prog="test") == 0
-    assert len(pids) == workers and os.getpid() not in pids
+    assert len(pids) == workers and os.getpid() not in pids and not lost
     assert "KeyboardInterrupt" not in capfd.readouterr().err
     # The parent's own mask is as it was: the stop signals still reach its handlers.
     assert not set(STOP_SIGNALS) & signal.pthread_sigmask(signal.SIG_BLOCK, [])
@@ -169,9 +173,19 @@ def test_a_two_worker_sample_exits_with_every_case(tmp_path: Path) -> None:
     assert len(doc["cases"]) == 8
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT])
+@pytest.mark.parametrize(
+    ("signum", "to_group"),
+    [
+        (signal.SIGTERM, False),
+        # `timeout`'s SIGTERM to the group: the workers die of it, the parent stops
+        (signal.SIGTERM, True),
+        (signal.SIGINT, True),
+        (signal.SIGHUP, True),
+        (signal.SIGQUIT, True),
+    ],
+)
 def test_a_signal_while_workers_run_stops_the_campaign(
-    signum: signal.Signals, tmp_path: Path
+    signum: signal.Signals, to_group: bool, tmp_path: Path
 ) -> None:
     # Stops on icy roads take seconds of simulation each: 40 cases outlast the signal, sent as
     # soon as the first results are in (so the workers are mid-case).
@@ -186,11 +200,11 @@ def test_a_signal_while_workers_run_stops_the_campaign(
                 break
         else:
             raise AssertionError(f"no progress line; rc {proc.wait()}")
-        if signum == signal.SIGTERM:
-            proc.send_signal(signum)  # `timeout`, `kill`: the parent alone
-        else:
+        if to_group:
             # Ctrl-C, Ctrl-\, the terminal closed: the terminal signals the whole group
             os.killpg(proc.pid, signum)
+        else:
+            proc.send_signal(signum)  # `kill`: the parent alone
         out, err = _finish(proc, f"after {signum.name}")
         assert _group_is_gone(proc.pid), "a worker outlived brake-jitter"  # ended, not orphaned
     stopped = re.search(rf"stopped by {signum.name} after (\d+)/40 cases", err)
@@ -364,6 +378,99 @@ def test_a_case_that_kills_every_worker_is_an_error_with_the_finished_rows(
 ) -> None:
     out = _campaign_with_a_killed_worker(tmp_path, kills=99)
     assert out.startswith("lost 3 1 case(s) lost") and "killed by SIGKILL" in out, out
+
+
+#: A campaign of 2 short cases on 2 workers in which the worker that ran case 0 is killed
+#: (SIGKILL) once it is idle: from case 1's worker, after the parent has taken case 0's row
+#: (``progress``) and a moment more, by when the idle worker is waiting for its next task.
+#: ``multiprocessing.Pool``'s idle worker waits for a task holding the task queue's lock: the
+#: kill took the lock with it. Prints whether the rows came, whole and in case order.
+_IDLE_WORKER_KILLED = """
+import os, signal, sys, time
+from pathlib import Path
+from tools.campaign import runner
+from tools.campaign.cases import sample
+from tools.campaign.criteria import Criteria
+from tools.common.stop import Stop
+
+flags = Path(sys.argv[1])
+flags.mkdir()
+cases = sample([Stop(road="dry", speed_kmh=20.0)], 2, seed=3)
+real = runner.run_case
+
+def run_case(case, criteria, log_path=None):
+    if case.key == cases[0].key:
+        (flags / "idle.pid").write_text(str(os.getpid()))
+    else:
+        while not (flags / "row0").exists():
+            time.sleep(0.01)
+        time.sleep(0.2)
+        os.kill(int((flags / "idle.pid").read_text()), signal.SIGKILL)
+    return real(case, criteria, log_path)
+
+runner.run_case = run_case  # (the forked workers inherit it)
+rows = runner.run_local(cases, Criteria(), 2, lambda done, total: (flags / "row0").touch())
+print("rows", [r.case.key for r in rows] == [c.key for c in cases])
+"""
+
+
+def test_a_worker_killed_while_idle_hangs_nothing(tmp_path: Path) -> None:
+    # Before (multiprocessing.Pool): 10 of 10 runs hung here, in Pool.terminate.
+    command = [sys.executable, "-c", _IDLE_WORKER_KILLED, str(tmp_path / "flags")]
+    with _in_own_session(command) as proc:
+        out, err = _finish(proc, "after its idle worker was killed")
+    assert proc.returncode == 0, err
+    assert out.strip() == "rows True"
+
+
+#: A campaign of many short cases on 2 workers, told to print the rows' keys.
+_SHORT_CAMPAIGN = """
+import sys
+from tools.campaign import runner
+from tools.campaign.cases import sample
+from tools.campaign.criteria import Criteria
+from tools.common.stop import Stop
+
+cases = sample([Stop(road="dry", speed_kmh=20.0)], int(sys.argv[1]), seed=5)
+print("ready", flush=True)
+rows = runner.run_local(cases, Criteria(), 2)
+print("rows", [r.case.key for r in rows] == [c.key for c in cases], len(rows))
+"""
+
+
+def _children(pid: int) -> list[int]:
+    """The processes ``pid`` forked (its worker processes) as Linux lists them."""
+    return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+
+
+@pytest.mark.skipif(
+    not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists(),
+    reason="needs Linux's /proc/PID/task/TID/children",
+)
+@pytest.mark.parametrize("seed", range(5))
+def test_workers_killed_at_random_moments_cost_no_case_and_hang_nothing(
+    seed: int, tmp_path: Path
+) -> None:
+    """SIGKILL a worker, idle or busy, at a random moment, :data:`MAX_RERUNS` times a
+    campaign: no case can be given up, and every row must come, in case order."""
+    import random
+
+    rng = random.Random(seed)
+    cases = 60
+    with _in_own_session([sys.executable, "-c", _SHORT_CAMPAIGN, str(cases)]) as proc:
+        assert proc.stdout is not None and proc.stdout.readline() == "ready\n"
+        kills = 0
+        while kills < MAX_RERUNS and proc.poll() is None:
+            time.sleep(rng.uniform(0.0, 0.4))
+            with contextlib.suppress(FileNotFoundError, ProcessLookupError):
+                workers = _children(proc.pid)
+                if workers:
+                    os.kill(rng.choice(workers), signal.SIGKILL)
+                    kills += 1
+        out, err = _finish(proc, f"after {kills} of its workers were killed (seed {seed})")
+    assert kills == MAX_RERUNS, "the campaign ended before its workers were killed"
+    assert proc.returncode == 0, err
+    assert out.strip() == f"rows True {cases}", (out, err)
 
 
 def test_brake_jitter_writes_the_finished_cases_when_its_workers_keep_dying(

@@ -1,0 +1,104 @@
+"""The local worker pool itself: results by index, a job's exception, a reply that does not
+pickle, a worker that dies (the campaign-level kills are in tests/tools/jitter)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from pathlib import Path
+
+import pytest
+
+from tools.campaign.local_pool import MAX_RERUNS, WorkerError, WorkerPool
+
+
+def _square(x: int) -> int:
+    return x * x
+
+
+def _fails(x: int) -> int:
+    if x == 2:
+        raise ValueError(f"bad item {x}")
+    return x
+
+
+def _lock(_x: int) -> threading.Lock:
+    return threading.Lock()  # does not pickle
+
+
+def _dies_on_three(x: int) -> int:
+    if x == 3:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+def _dies_once_on_one(path: str) -> str:
+    """Killed the first time it runs item "1" (a flag file says it ran)."""
+    flag = Path(path)
+    if flag.name == "1" and not flag.exists():
+        flag.touch()
+        os.kill(os.getpid(), signal.SIGKILL)
+    return flag.name
+
+
+def _children() -> list[int]:
+    pid = os.getpid()
+    return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+
+
+@pytest.mark.parametrize("workers", [1, 2, 5])
+def test_every_item_comes_once_at_its_index(workers: int) -> None:
+    items = list(range(9))
+    with WorkerPool(_square, workers) as pool:
+        got = list(pool.results(items))
+    assert sorted(i for i, _ in got) == items
+    assert dict(got) == {i: i * i for i in items}
+    assert pool.lost == {}
+
+
+def test_a_jobs_exception_is_raised_with_the_workers_traceback() -> None:
+    with pytest.raises(ValueError, match="bad item 2") as caught, WorkerPool(_fails, 2) as pool:
+        list(pool.results(range(5)))
+    cause = caught.value.__cause__
+    assert isinstance(cause, WorkerError) and "in _fails" in str(cause)
+
+
+def test_a_reply_that_does_not_pickle_is_an_error_not_a_dead_worker() -> None:
+    with pytest.raises(RuntimeError, match="did not pickle"), WorkerPool(_lock, 2) as pool:
+        list(pool.results(range(2)))
+
+
+def test_a_job_that_kills_every_worker_is_given_up_and_the_others_come() -> None:
+    with WorkerPool(_dies_on_three, 2) as pool:
+        got = dict(pool.results(range(6)))
+    assert got == {i: i for i in range(6) if i != 3}
+    assert list(pool.lost) == [3] and pool.lost[3].endswith("killed by SIGKILL")
+
+
+def test_a_job_whose_worker_died_once_runs_again(tmp_path: Path) -> None:
+    items = [str(tmp_path / str(i)) for i in range(4)]
+    with WorkerPool(_dies_once_on_one, 2) as pool:
+        got = dict(pool.results(items))
+    assert got == {i: str(i) for i in range(4)} and pool.lost == {}
+    assert MAX_RERUNS >= 1
+
+
+@pytest.mark.skipif(
+    not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists(),
+    reason="needs Linux's /proc/PID/task/TID/children",
+)
+def test_a_stop_ends_the_iteration_and_leaving_the_pool_ends_its_workers() -> None:
+    before = set(_children())
+    taken: list[int] = []
+    with WorkerPool(_square, 2) as pool:
+        for i, _ in pool.results(range(50), stopped=lambda: len(taken) >= 3):
+            taken.append(i)
+        assert set(_children()) - before  # the workers are still there
+    assert len(taken) == 3
+    assert set(_children()) <= before  # gone, and reaped
+
+
+def test_a_pool_needs_a_worker() -> None:
+    with pytest.raises(ValueError, match="at least 1"):
+        WorkerPool(_square, 0)
