@@ -151,11 +151,22 @@ def _finish(proc: subprocess.Popen[str], what: str) -> tuple[str, str]:
 
 
 def _group_is_gone(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return True
-    return False
+    """No live process is left in group ``pgid`` (a zombie is none: an orphan waits for
+    whichever process reaps orphans here)."""
+    proc = Path("/proc")
+    if not proc.is_dir():
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        return False
+    for stat in proc.glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):
+            # pid (comm) state ppid pgrp ...: comm may hold spaces, so split after its ")"
+            state, _ppid, pgrp = stat.read_text().rpartition(")")[2].split()[:3]
+            if int(pgrp) == pgid and state != "Z":
+                return False
+    return True
 
 
 def test_a_two_worker_sample_exits_with_every_case(tmp_path: Path) -> None:
@@ -253,6 +264,12 @@ def test_a_campaign_killed_outright_leaves_its_finished_cases(tmp_path: Path) ->
         assert proc.poll() is None, "the campaign ended before it could be killed"
         proc.kill()
         assert proc.wait(timeout=EXIT_TIMEOUT_S) == -signal.SIGKILL
+        # Its workers see it gone once their case is done, and end (a worker that kept a copy
+        # of the parent's end of a pipe would wait for a task forever).
+        deadline = time.monotonic() + EXIT_TIMEOUT_S
+        while not _group_is_gone(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _group_is_gone(proc.pid), "a worker outlived its killed brake-jitter"
     doc = check_output("jitter", results)  # whole, valid: each save replaced it atomically
     assert isinstance(doc, JitterResults) and doc.stopped_by == RUNNING
     assert doc.cases_requested == 40 and reported <= doc.cases_run == len(doc.cases) < 40
