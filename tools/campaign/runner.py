@@ -4,12 +4,12 @@ A case carries its own seed and a run depends on nothing else, so the three ways
 rows in the same (case) order. Dask (``distributed``, the ``cluster`` extra) is imported only
 when an address is given.
 
-Local workers (:class:`tools.campaign.local_pool.WorkerPool`) leave the stop signals to the
+Local workers (:class:`tools.common.worker_pool.WorkerPool`) leave the stop signals to the
 parent: a stop signal sent to the whole process group (Ctrl-C, a closed terminal's SIGHUP,
 Ctrl-\\) ends a campaign exactly as one sent to the parent alone. A stop request ends a
 campaign run here or on Dask alike, with the rows of the finished cases. A local worker that
 dies at any moment (killed: the OOM killer, a stray ``kill``) costs no case and cannot hang the
-campaign: its case runs again on a new worker (:data:`tools.campaign.local_pool.MAX_RERUNS`
+campaign: its case runs again on a new worker (:data:`tools.common.worker_pool.MAX_RERUNS`
 times at most, then :class:`WorkerLostError`), the other workers run on.
 A campaign's caller can save the finished rows as they come (``on_row``, :class:`SaveThrottle`),
 so that a campaign killed outright (SIGKILL, the OOM killer, a power cut) leaves them. An
@@ -29,9 +29,9 @@ from typing import Any, Protocol
 from tools.campaign.attacks import AttackCase, run_attack_case
 from tools.campaign.cases import Case, case_log_path, run_sim
 from tools.campaign.criteria import Criteria, evaluate
-from tools.campaign.local_pool import MAX_RERUNS, WorkerPool
 from tools.campaign.records import AttackRow, JitterRow
 from tools.campaign.save_throttle import OnRow, SaveThrottle
+from tools.common.worker_pool import MAX_RERUNS, WorkerPool
 from vbus.errors import one_line
 
 Row = JitterRow | AttackRow
@@ -167,7 +167,7 @@ def run_local(
 
 
 class WorkerLostError(CampaignError):
-    """Cases whose workers died more than :data:`tools.campaign.local_pool.MAX_RERUNS` times
+    """Cases whose workers died more than :data:`tools.common.worker_pool.MAX_RERUNS` times
     were given up; ``rows``: the rows of the cases that finished, in case order."""
 
 

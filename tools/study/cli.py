@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-import multiprocessing
 import os
 import sys
 import time
@@ -26,6 +25,7 @@ from tools.common.output import OUTPUT_FILES, make_output_dir, write_text_atomic
 from tools.common.progress import Progress
 from tools.common.records import write_json
 from tools.common.versions import versions
+from tools.common.worker_pool import WorkerPool
 from tools.study import (
     car,
     car_verdict,
@@ -173,13 +173,18 @@ def run_all(
         return [r for r in rows if r is not None]
     # Longest runs (icy, simulated bus) first keep both cores busy to the end.
     order = sorted(range(len(jobs)), key=lambda i: -_cost(specs[i]))
-    ctx = multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
-    with ctx.Pool(workers) as pool:
-        results = pool.imap_unordered(_indexed_job, [(i, jobs[i]) for i in order])
-        for done, (i, row) in enumerate(results, start=1):
-            rows[i] = row
+    with WorkerPool[_Job[Result], Result](_job, workers) as pool:  # leaving it ends the workers
+        for done, (k, row) in enumerate(pool.results([jobs[i] for i in order]), start=1):
+            rows[order[k]] = row
             progress(done, len(jobs))
+    if pool.lost:
+        lost = "; ".join(f"{specs[order[k]].key} ({how})" for k, how in sorted(pool.lost.items()))
+        raise RunsLostError(f"{len(pool.lost)} of {len(jobs)} {what} lost: {lost}")
     return [r for r in rows if r is not None]
+
+
+class RunsLostError(RuntimeError):
+    """Runs whose worker died more than :data:`tools.common.worker_pool.MAX_RERUNS` times."""
 
 
 def _cost(spec: matrix.RunSpec) -> float:
@@ -188,19 +193,13 @@ def _cost(spec: matrix.RunSpec) -> float:
     return road * bus
 
 
-def _job(
-    job: tuple[Callable[[matrix.RunSpec, int, Path], Result], matrix.RunSpec, int, str],
-) -> Result:
+_Job = tuple[Callable[[matrix.RunSpec, int, Path], Result], matrix.RunSpec, int, str]
+"""A run for a worker: what runs it, its spec, the seed and the output folder."""
+
+
+def _job(job: _Job[Result]) -> Result:
     run, spec, seed, out = job
     return run(spec, seed, Path(out))
-
-
-def _indexed_job(
-    item: tuple[
-        int, tuple[Callable[[matrix.RunSpec, int, Path], Result], matrix.RunSpec, int, str]
-    ],
-) -> tuple[int, Result]:
-    return item[0], _job(item[1])
 
 
 def study(args: argparse.Namespace) -> int:
@@ -300,7 +299,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _error(exc)
     try:
         return study(args)
-    except (matrix.ConfigError, VbusError, OSError, ValueError) as exc:
+    except (matrix.ConfigError, VbusError, OSError, ValueError, RunsLostError) as exc:
         if args.debug:
             raise
         return _error(exc)

@@ -24,12 +24,12 @@ from typing import Any
 
 import pytest
 
-import tools.campaign.local_pool as local_pool
+import tools.common.worker_pool as worker_pool
 from tools.campaign.cases import sample
 from tools.campaign.criteria import Criteria
-from tools.campaign.local_pool import MAX_RERUNS, WorkerPool
 from tools.campaign.runner import run_local
 from tools.common.stop import Stop
+from tools.common.worker_pool import MAX_RERUNS, WorkerPool
 from vbus.cli_common import STOP_SIGNALS, StopRequest, run_cli
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -66,7 +66,7 @@ def test_workers_die_on_sigterm_and_leave_the_other_stop_signals_to_the_parent()
     }
 
 
-_INIT_WORKER = local_pool._init_worker
+_INIT_WORKER = worker_pool._init_worker
 
 
 def _signal_before_the_initializer() -> None:
@@ -83,7 +83,7 @@ def test_a_stop_signal_between_fork_and_initializer_leaves_the_worker_alive(
     # Before: the worker ran the parent's inherited handler, which re-raised SIGINT as Python's
     # default: a KeyboardInterrupt traceback and a dead worker (every replacement too, so the
     # task below never ran).
-    monkeypatch.setattr(local_pool, "_init_worker", _signal_before_the_initializer)
+    monkeypatch.setattr(worker_pool, "_init_worker", _signal_before_the_initializer)
     pids: list[int] = []
     lost: dict[int, str] = {}
 

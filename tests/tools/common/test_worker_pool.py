@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tools.campaign.local_pool import MAX_RERUNS, WorkerError, WorkerPool
+from tools.common.worker_pool import MAX_RERUNS, WorkerError, WorkerPool
 
 
 def _square(x: int) -> int:
