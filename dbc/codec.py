@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Mapping
-from dataclasses import dataclass
 from functools import partial
 from typing import cast
 
@@ -30,35 +29,12 @@ from dbc.errors import (
     UnknownIdError,
     UnknownMessageError,
 )
-from dbc.frame import Frame
+from dbc.frame import Decoded, Frame, SignalValue
 from dbc.layout import pack, unpack
 from dbc.specialise import FastDecode, FastEncode, built_factories, decoder_for, encoder_for
 from dbc.table import Entry, entry_for
 
 __all__ = ["Codec", "Decoded", "SignalValue"]
-
-SignalValue = float | int | str
-
-
-@dataclass(frozen=True, slots=True)
-class Decoded:
-    """A decoded, validated frame.
-
-    Attributes
-    ----------
-    name : str
-        Message name.
-    signals : dict[str, float | int | str]
-        Physical values; value-table signals by their name. The E2E CRC and counter and the
-        SecOC freshness value and MAC (:mod:`dbc.secoc`, checked on the raw frame) are not in
-        it, so ``codec.encode(d.name, d.signals, d.counter)`` rebuilds the frame.
-    counter : int or None
-        E2E alive counter, None for an unprotected message.
-    """
-
-    name: str
-    signals: dict[str, SignalValue]
-    counter: int | None
 
 
 class _Tables:

@@ -31,7 +31,6 @@ functions themselves (:mod:`dbc.e2e`).
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import hashlib
 import math
@@ -57,7 +56,6 @@ __all__ = [
     "encoder_for",
     "module_source",
     "p01_start",
-    "slot_setters",
     "unit_key",
 ]
 
@@ -79,32 +77,6 @@ _CHAINED_MODES = (
 )
 # Profile 1 treats alive counter 15 as invalid: e2e_p01_check fails on it whatever the CRC.
 _INVALID_COUNTER = 0x0F
-
-
-def slot_setters(cls: type[Any]) -> tuple[tuple[str, Callable[[Any, Any], None]], ...]:
-    """The fields of a slotted dataclass in ``__init__`` order, each with its slot's setter.
-
-    What the generated functions set after ``object.__new__(cls)`` to build their
-    :class:`.Frame` or ``Decoded`` (:meth:`_Source.construct`): a frozen dataclass's
-    ``__init__`` sets each field through ``object.__setattr__`` by name, the slots' own
-    descriptors set them directly, at half the cost, and the result is the same object in every
-    way (type, fields, equality, hash, repr); the values must already be valid field values.
-    Refused (``TypeError``): a class that is not a slotted dataclass, one with a field outside
-    ``__init__``, and one with a ``__post_init__``, whose checks or derived fields this would
-    skip.
-    """
-    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
-        raise TypeError(f"{cls!r} is not a dataclass")
-    if hasattr(cls, "__post_init__"):
-        raise TypeError(f"{cls.__name__} has a __post_init__: construct it with its __init__")
-    setters = []
-    for f in dataclasses.fields(cls):
-        if not f.init or not isinstance(cls.__dict__.get(f.name), types.MemberDescriptorType):
-            raise TypeError(f"{cls.__name__}.{f.name} is not a slot set by __init__")
-        if f.name.startswith("_sc_"):
-            raise TypeError(f"{cls.__name__}.{f.name}: the _sc_ prefix is the constructor's own")
-        setters.append((f.name, cls.__dict__[f.name].__set__))
-    return tuple(setters)
 
 
 def p01_start(data_id: int, data_id_mode: int, counter: int) -> int:
@@ -167,15 +139,10 @@ class _Source:
         return name
 
     def construct(self, indent: int, target: str, cls: type[Any], args: Sequence[str]) -> None:
-        """Lines setting `target` to ``cls(*args)``, slot by slot (:func:`slot_setters`)."""
-        setters = slot_setters(cls)
-        if len(args) != len(setters):
-            raise TypeError(f"{cls.__name__} takes {len(setters)} fields, got {len(args)}")
-        new = self.constant("new_", object.__new__, "Callable[[Any], Any]")
-        self.add(indent, f"{target} = {new}({self.constant('cls_', cls, 'Any')})")
-        for (field, setter), arg in zip(setters, args, strict=True):
-            put = self.constant(f"set_{field}_", setter, "Callable[[Any, Any], None]")
-            self.add(indent, f"{put}({target}, {arg})")
+        """A line setting `target` to ``cls(*args)``: one call of the class (a value class of
+        :mod:`dbc.frame`, which the build compiles to a native class)."""
+        make = self.constant("cls_", cls, "Callable[..., Any]")
+        self.add(indent, f"{target} = {make}({', '.join(args)})")
 
     def unit(self, function: str, returns: str) -> str:
         """The factory's source: ``def _factory(constants...)`` returning `function`."""
@@ -447,7 +414,7 @@ def decoder_for(
     Same as :meth:`.Codec.decode` after the id lookup: None (the full path, which raises the
     precise error or decodes the general way) for a payload that is not exactly ``bytes``, a
     wrong length, a failed E2E check, a value out of range or outside its value table, an
-    invalid counter. `decoded`: the slotted dataclass built as ``decoded(name, signals,
+    invalid counter. `decoded`: the class built as ``decoded(name, signals,
     counter)``; `compiled` as in :func:`encoder_for`.
     """
     src = decoder_source(entry, decoded)

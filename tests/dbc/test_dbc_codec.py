@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
+import pickle
 
 import cantools
 import pytest
@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dbc
+import dbc.frame
 from dbc import e2e
 from tests.helpers.e2e_reference import p01_crc
 
@@ -173,7 +174,7 @@ def test_wrong_crc_raises_crc_error() -> None:
         corrupt = bytearray(frame.data)
         corrupt[index] ^= 0x01
         with pytest.raises(dbc.CrcError):
-            CODEC.decode(dataclasses.replace(frame, data=bytes(corrupt)))
+            CODEC.decode(dbc.Frame(frame.arbitration_id, bytes(corrupt), frame.is_extended_id))
         assert not e2e.verify(CODEC.database, frame.arbitration_id, bytes(corrupt))
 
 
@@ -272,14 +273,47 @@ def test_lookups() -> None:
         e2e.verify(CODEC.database, CODEC.frame_id("PLANT_STATE"), bytes(8))
 
 
-def test_frame_and_decoded_are_frozen() -> None:
+def test_frame_and_decoded_are_values() -> None:
     frame = CODEC.encode("WHEEL_SPEED", WHEEL, 0)
     decoded = CODEC.decode(frame)
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    # Slotted: no attribute besides the fields.
+    for value in (frame, decoded):
+        assert not hasattr(value, "__dict__")
+        with pytest.raises(AttributeError):
+            value.extra = 1  # type: ignore[attr-defined]
+    if dbc.frame.__file__.endswith(".py"):
+        pytest.skip("interpreted: the fields are Final for mypy, assignable at run time")
+    with pytest.raises(AttributeError):
         frame.data = b""  # type: ignore[misc]
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(AttributeError):
         decoded.counter = 1  # type: ignore[misc]
-    assert not hasattr(frame, "__dict__")
+
+
+def test_frame_and_decoded_compare_hash_and_pickle_by_fields() -> None:
+    frame = CODEC.encode("WHEEL_SPEED", WHEEL, 0)
+    same = dbc.Frame(frame.arbitration_id, bytes(frame.data), False)
+    assert frame == same and hash(frame) == hash(same) and repr(frame) == repr(same)
+    assert repr(same) == f"Frame(arbitration_id=176, data={frame.data!r}, is_extended_id=False)"
+    assert frame != dbc.Frame(frame.arbitration_id, frame.data, True)
+    assert frame != (frame.arbitration_id, frame.data, False)
+    assert pickle.loads(pickle.dumps(frame)) == frame
+    decoded = CODEC.decode(frame)
+    again = dbc.Decoded(decoded.name, dict(decoded.signals), decoded.counter)
+    assert decoded == again and repr(decoded) == repr(again)
+    assert decoded != dbc.Decoded(decoded.name, decoded.signals, None)
+    assert pickle.loads(pickle.dumps(decoded)) == decoded
+    with pytest.raises(TypeError):
+        hash(decoded)  # its signals are a dict
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [(0x100, bytearray(2)), (0x100, memoryview(b"ab")), (0x100, b"", 1), (1.0, b""), ("1", b"")],
+)
+def test_frame_refuses_fields_of_other_types(fields: tuple[object, ...]) -> None:
+    # The same refusal interpreted and compiled: a payload is bytes, the id flag a bool.
+    with pytest.raises(TypeError):
+        dbc.Frame(*fields)  # type: ignore[arg-type]
 
 
 def test_error_family() -> None:

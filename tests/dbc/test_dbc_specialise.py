@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import random
 from collections.abc import Callable, Mapping
@@ -235,30 +234,6 @@ def test_chained_crc_is_the_library_crc(data_id: int, mode: int, tail: bytes) ->
 def test_nibble_mode_has_no_chained_crc() -> None:
     with pytest.raises(ValueError):
         specialise.p01_start(0x1234, e2e.p01.E2E_P01_DATAID_NIBBLE, 0)
-
-
-def test_slot_setters_refuse_what_they_would_skip() -> None:
-    @dataclasses.dataclass(frozen=True, slots=True)
-    class Checked:
-        x: float
-
-        def __post_init__(self) -> None:
-            if self.x < 0:
-                raise ValueError("x < 0")
-
-    @dataclasses.dataclass(frozen=True)
-    class NoSlots:
-        x: float
-
-    @dataclasses.dataclass(frozen=True, slots=True)
-    class Derived:
-        x: float
-        y: float = dataclasses.field(init=False, default=0.0)
-
-    for cls in (Checked, NoSlots, Derived, int):
-        with pytest.raises(TypeError):
-            specialise.slot_setters(cls)
-    assert [name for name, _ in specialise.slot_setters(Decoded)] == ["name", "signals", "counter"]
 
 
 @pytest.mark.parametrize("way", WAYS)

@@ -71,6 +71,7 @@ COMPILED_MODULES = (
     "plant/hydraulics.py",
     "dbc/schedule.py",
     "dbc/e2e.py",
+    "dbc/frame.py",
 )
 """Sources compiled, relative to the checkout (their imports stay interpreted)."""
 
