@@ -31,7 +31,7 @@ $(STAMP): pyproject.toml | $(PY)
 COMPILED_SRC := plant/vehicle.py plant/vehicle_fast.py vbus/frame_time.py vbus/event_loop.py \
 	vbus/result.py ecu/node.py ecu/supervision.py ecu/status.py plant/node.py plant/sensors.py \
 	plant/actuator.py plant/driver.py plant/hydraulics.py dbc/schedule.py dbc/e2e.py \
-	dbc/frame.py
+	dbc/frame.py dbc/message_codec.py
 # The other sources of the core packages: the build compiles against their types, and the
 # loader turns a build off when one of them changes, so they rebuild it too; and the DBC, from
 # which the build generates the codec's per-message functions (dbc/specialise.py) to compile.

@@ -63,10 +63,11 @@ __all__ = [
 #: :mod:`tools.native.loader` from the build directory; never a file of the source tree).
 BUILT_MODULE = "dbc_built_codec"
 
-# (signals, counter) -> Frame, or None: take the codec's full path.
-FastEncode = Callable[[Mapping[str, Any], "int | None"], "Frame | None"]
+# (signals, counter) -> Frame, or None: take the codec's full path. As the factories declare it:
+# any counter (the function checks it).
+FastEncode = Callable[[dict[str, Any], object], object]
 # payload -> Decoded, or None: take the codec's full path.
-FastDecode = Callable[[bytes], Any]
+FastDecode = Callable[[bytes], object]
 
 _CRC_XOR = 0xFF
 # Modes whose data-id contribution is a constant (or one of two, by counter parity) CRC prefix.

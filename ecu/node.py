@@ -77,6 +77,7 @@ from dbc.codec import Codec
 from dbc.database import signal_range
 from dbc.errors import CrcError, FrameError, RangeError
 from dbc.frame import Frame
+from dbc.message_codec import MessageDecoder
 from dbc.schedule import cycle_time_ns, next_due_ns
 from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext
 from ecu.config import EcuConfig
@@ -97,8 +98,8 @@ _VALIDITY = {
 _ESTIMATED_WHEEL_VALIDITY = ("WheelSpeedValid",)
 
 # A consumed message: its supervisor, is it WHEEL_SPEED, its SecOC receiver (None: not secured,
-# or SecOC off), is it LONG_ACCEL.
-_Consumed = tuple[RxSupervisor, bool, FreshnessReceiver | None, bool]
+# or SecOC off), is it LONG_ACCEL, its decoder.
+_Consumed = tuple[RxSupervisor, bool, FreshnessReceiver | None, bool, MessageDecoder]
 
 
 def _pressure_max(codec: Codec) -> float:
@@ -210,6 +211,7 @@ class EcuNode:
                 name == "WHEEL_SPEED",
                 verifiers.get(name),
                 name == "LONG_ACCEL",
+                self._codec.decoder(name),
             )
         self._consumed = by_ext
         self._ws_sup = self._rx["WHEEL_SPEED"]
@@ -224,6 +226,8 @@ class EcuNode:
         self._control_period_ns = cfg.period_ns if cfg.period_ns else self._ws_period_ns
         self._status_period_ns = cycle_time_ns(self._codec, "ECU_STATUS", cfg.status_period_ns)
         self._pressure_max = _pressure_max(self._codec)
+        self._command_encoder = self._codec.encoder("BRAKE_PRESSURE_CMD")
+        self._estimate_encoder = self._codec.encoder("ECU_SPEED_ESTIMATE") if estimated else None
         self._fault_cmd_period_ns = cycle_time_ns(self._codec, "BRAKE_PRESSURE_CMD", None)
         self._fault_cmd_due_ns: int | None = None  # next FAULT command from on_tick
         self._next_status_ns = cfg.status_phase_ns
@@ -374,7 +378,7 @@ class EcuNode:
         if consumed is None:
             return []
         self._deadline_ns = None  # supervision changes: next_deadline_ns() recomputes
-        sup, wheel_speed, verifier, long_accel = consumed
+        sup, wheel_speed, verifier, long_accel, decoder = consumed
         deadline = sup.timeout_at_ns()
         if deadline is not None and now_ns >= deadline:
             # Time first: a timeout reached is registered before the frame is judged (as
@@ -388,7 +392,7 @@ class EcuNode:
                 verifier.resynchronise()
                 self._resynced_for[id(sup)] = deadline
         try:
-            decoded = self._codec.decode(frame)
+            decoded = decoder.decode(frame)
         except FrameError as exc:
             # A secured frame that passed length and CRC is authenticated before its values
             # are judged: a forged out-of-range value is an AUTH rejection, not a RANGE one.
@@ -469,8 +473,8 @@ class EcuNode:
             low, high = lim[name]
             return min(max(value, low), high)
 
-        frame = self._codec.encode(
-            "ECU_SPEED_ESTIMATE",
+        assert self._estimate_encoder is not None  # made with the estimator
+        frame = self._estimate_encoder.encode(
             {
                 "ReferenceSpeedValid": int(estimate.initialised),
                 "WheelUsed": int(estimate.wheel_used),
@@ -640,8 +644,7 @@ class EcuNode:
         self._last_pressure_valid = pressure_valid
         # Within the signal's range (a NaN stays NaN).
         pressure = min(max(command.pressure_bar, 0.0), self._pressure_max)
-        frame = self._codec.encode(
-            "BRAKE_PRESSURE_CMD",
+        frame = self._command_encoder.encode(
             {
                 "PressureCmd": pressure,
                 "AbsActive": int(command.abs_active),

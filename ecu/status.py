@@ -47,7 +47,7 @@ class StatusEncoder:
     """
 
     def __init__(self, codec: Codec, controller: str) -> None:
-        self._codec = codec
+        self._encoder = codec.encoder("ECU_STATUS")
         self.controller = controller.upper()
         choices = codec.database.get_message_by_name("ECU_STATUS").get_signal_by_name("Controller")
         names = {str(v) for v in (choices.choices or {}).values()}
@@ -86,6 +86,6 @@ class StatusEncoder:
         }
         for bit in FAULT_BITS:
             signals[bit] = 1 if bit in active else 0
-        frame = self._codec.encode("ECU_STATUS", signals, self._counter)
+        frame = self._encoder.encode(signals, self._counter)
         self._counter += 1
         return frame

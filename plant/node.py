@@ -180,6 +180,14 @@ class PlantNode:
             self._hydraulics = self._modulator.initial_state(0.0, 0.0)
         self.command_timeout_ns = command_timeout_ns(cfg, self._codec)
         self._cmd_id = self._codec.frame_id("BRAKE_PRESSURE_CMD")
+        self._cmd_decoder = self._codec.decoder("BRAKE_PRESSURE_CMD")
+        # The encoders of the published messages.
+        self._wheel_speed_encoder = self._codec.encoder("WHEEL_SPEED")
+        self._brake_demand_encoder = self._codec.encoder("BRAKE_DEMAND")
+        self._plant_state_encoder = self._codec.encoder("PLANT_STATE")
+        self._long_accel_encoder = (
+            self._codec.encoder("LONG_ACCEL") if cfg.vehicle_speed == "estimated" else None
+        )
         spec = self._codec.e2e_spec("BRAKE_PRESSURE_CMD")
         if spec is None:
             raise ParameterError("BRAKE_PRESSURE_CMD must be E2E protected in the DBC")
@@ -407,7 +415,7 @@ class PlantNode:
             self._cmd_rx.resynchronise()
             self._resynced_for = timeout_at
         try:
-            decoded = self._codec.decode(frame)
+            decoded = self._cmd_decoder.decode(frame)
         except CrcError:
             self.rejected["crc"] += 1
             return []
@@ -472,26 +480,26 @@ class PlantNode:
             if instruments is None
             else instruments.wheel_speed(state)
         )
-        frame = self._codec.encode("WHEEL_SPEED", signals, self._counters[0])
+        frame = self._wheel_speed_encoder.encode(signals, self._counters[0])
         self._counters[0] += 1
         return frame
 
     def _long_accel_frame(self, state: State) -> Frame:
-        assert self._instruments is not None
-        frame = self._codec.encode("LONG_ACCEL", self._instruments.long_accel(), self._counters[2])
+        assert self._instruments is not None and self._long_accel_encoder is not None
+        frame = self._long_accel_encoder.encode(self._instruments.long_accel(), self._counters[2])
         self._counters[2] += 1
         return frame
 
     def _brake_demand_frame(self, state: State) -> Frame | None:
         """None: no SecOC freshness value left (counted in its transmitter); not sent."""
         signals = self._sensors.brake_demand(self._driver.pressure_at(state.t_s))
-        frame = self._codec.encode("BRAKE_DEMAND", signals, self._counters[1])
+        frame = self._brake_demand_encoder.encode(signals, self._counters[1])
         self._counters[1] += 1
         tx = self._demand_tx
         return frame if tx is None else tx.secure(frame)
 
     def _plant_state_frame(self, state: State) -> Frame:
-        return self._codec.encode("PLANT_STATE", self._sensors.plant_state(state))
+        return self._plant_state_encoder.encode(self._sensors.plant_state(state))
 
     def _snapshot(self) -> _Advanced:
         return (self._state, self._t_ns, self._finished, self.stop_time_s, self.stopping_distance_m)

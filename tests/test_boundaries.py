@@ -97,8 +97,9 @@ def test_ecu_never_names_plant_state() -> None:
 
 
 # Third-party packages the wire layer may import (docs/INTERFACES.md's table): cantools for the
-# DBC, autosar-e2e for the E2E CRC, cryptography for SecOC's AES-CMAC.
-DBC_THIRD_PARTY = {"cantools", "e2e", "cryptography"}
+# DBC, autosar-e2e for the E2E CRC, cryptography for SecOC's AES-CMAC, mypy_extensions for the
+# build's class annotations (mypyc_attr, a no-op interpreted), as the nodes use it.
+DBC_THIRD_PARTY = {"cantools", "e2e", "cryptography", "mypy_extensions"}
 
 
 # The codec's generated module, which the build compiles from the DBC into the build directory

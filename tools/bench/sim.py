@@ -17,6 +17,7 @@ from typing import Any
 
 from dbc.codec import Codec, Decoded, SignalValue
 from dbc.frame import Frame
+from dbc.message_codec import MessageDecoder, MessageEncoder
 from plant.node import PlantNode
 from tools.bench.naive import run_naive_stop
 from tools.bench.records import BusWork, CodecWork, LoopTimes, SimulatedSeconds, StopBench
@@ -93,7 +94,8 @@ def run_sim_stop(case: StopCase, seed: int = 1, secoc: bool = False) -> float:
 
 
 class _RecordingCodec(Codec):
-    """A :class:`Codec` that records every encode call and which of its frames were decoded."""
+    """A :class:`Codec` that records every encode call and which of its frames were decoded,
+    through its own methods and the encoders and decoders it hands to the nodes."""
 
     def __init__(self) -> None:
         super().__init__()
@@ -101,21 +103,65 @@ class _RecordingCodec(Codec):
         self.decoded: list[bool] = []
         self._index: dict[int, int] = {}  # id(frame) -> its encode call; frames kept alive
         self._frames: list[Frame] = []
+        self._recording_encoders: dict[str, _RecordingEncoder] = {}
+
+    def encoder(self, name: str) -> MessageEncoder:
+        encoder = self._recording_encoders.get(name)
+        if encoder is None:
+            encoder = _RecordingEncoder(super().encoder(name), self)
+            self._recording_encoders[name] = encoder
+        return encoder
+
+    def decoder(self, name: str) -> MessageDecoder:
+        return _RecordingDecoder(super().decoder(name), self)
 
     def encode(
         self, name: str, signals: Mapping[str, SignalValue], counter: int | None = None
     ) -> Frame:
-        frame = super().encode(name, signals, counter)
-        self._index[id(frame)] = len(self.encodes)
-        self._frames.append(frame)
-        self.encodes.append((name, dict(signals), counter))
-        self.decoded.append(False)
-        return frame
+        return self.encoder(name).encode(signals, counter)
 
     def decode(self, frame: Frame) -> Decoded:
+        self.record_decode(frame)
+        return super().decode(frame)
+
+    def record_encode(
+        self, name: str, signals: Mapping[str, SignalValue], counter: object, frame: Frame
+    ) -> None:
+        """One encode call and its frame."""
+        self._index[id(frame)] = len(self.encodes)
+        self._frames.append(frame)
+        self.encodes.append((name, dict(signals), counter if isinstance(counter, int) else None))
+        self.decoded.append(False)
+
+    def record_decode(self, frame: Frame) -> None:
+        """``frame`` was decoded (if it is one of the recorded encodes' frames)."""
         index = self._index.get(id(frame))
         if index is not None:
             self.decoded[index] = True
+
+
+class _RecordingEncoder(MessageEncoder):
+    """A message's encoder that records each call in its :class:`_RecordingCodec`."""
+
+    def __init__(self, inner: MessageEncoder, codec: _RecordingCodec) -> None:
+        super().__init__(inner.name, inner.generated, inner.general)
+        self._codec = codec
+
+    def encode(self, signals: Mapping[str, SignalValue], counter: object = None) -> Frame:
+        frame = super().encode(signals, counter)
+        self._codec.record_encode(self.name, signals, counter, frame)
+        return frame
+
+
+class _RecordingDecoder(MessageDecoder):
+    """A message's decoder that records each frame it decodes in its :class:`_RecordingCodec`."""
+
+    def __init__(self, inner: MessageDecoder, codec: _RecordingCodec) -> None:
+        super().__init__(inner.name, inner.frame_id, inner.extended, inner.generated, inner.general)
+        self._codec = codec
+
+    def decode(self, frame: Frame) -> Decoded:
+        self._codec.record_decode(frame)
         return super().decode(frame)
 
 
@@ -223,12 +269,15 @@ def record_stop_work(case: StopCase, seed: int = 1) -> StopWork:
 
 def replay_codec_work(work: StopWork, codec: Codec) -> None:
     """The codec work of one stop alone: each encode call again, and a decode of each frame
-    that a node decoded (no bus, no nodes)."""
-    encode, decode = codec.encode, codec.decode
+    that a node decoded (no bus, no nodes), through each message's encoder and decoder, as
+    the nodes call them."""
+    names = {name for name, _, _ in work.encodes}
+    encoders = {name: codec.encoder(name) for name in names}
+    decoders = {name: codec.decoder(name) for name in names}
     for (name, signals, counter), decoded in zip(work.encodes, work.decoded, strict=True):
-        frame = encode(name, signals, counter)
+        frame = encoders[name].encode(signals, counter)
         if decoded:
-            decode(frame)
+            decoders[name].decode(frame)
 
 
 def replay_bus(work: StopWork) -> SimResult:

@@ -72,6 +72,7 @@ COMPILED_MODULES = (
     "dbc/schedule.py",
     "dbc/e2e.py",
     "dbc/frame.py",
+    "dbc/message_codec.py",
 )
 """Sources compiled, relative to the checkout (their imports stay interpreted)."""
 

@@ -191,7 +191,7 @@ def test_another_database_gets_exec_d_functions(tmp_path: Path) -> None:
     codec = Codec(same)
     frame = codec.encode("WHEEL_SPEED", _WHEEL_SPEED, 3)
     assert frame == CODEC.encode("WHEEL_SPEED", _WHEEL_SPEED, 3)
-    assert type(codec._fast_encode["WHEEL_SPEED"]).__name__ == "function"
+    assert type(codec.encoder("WHEEL_SPEED").generated).__name__ == "function"
 
 
 def test_a_factory_is_used_only_for_its_own_text() -> None:
@@ -262,7 +262,7 @@ for _ in range(6000):
         except Exception as exc:
             outcome = repr((type(exc), str(exc)))
         digest.update(outcome.encode())
-kind = type(codec._fast_encode["WHEEL_SPEED"]).__module__
+kind = type(codec.encoder("WHEEL_SPEED").generated).__module__
 print(kind, digest.hexdigest())
 """
 
