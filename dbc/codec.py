@@ -2,8 +2,9 @@
 
 Everything about a message that decode needs is resolved once, at construction, into a
 per-id table (:mod:`dbc.table`), because decode is on the simulation's hot path (one call per
-frame per node). Here: the public codec, its dispatch between the generated per-message fast
-paths (:mod:`dbc.specialise`) and the general path, and that general path.
+frame per node). Here: the public codec, which finds a message's encoder or decoder
+(:mod:`dbc.message_codec`: its generated function, :mod:`dbc.specialise`, and behind it the
+general path), and that general path.
 """
 
 from __future__ import annotations
