@@ -71,6 +71,8 @@ COMPILED_MODULES = (
     "plant/hydraulics.py",
     "dbc/schedule.py",
     "dbc/e2e.py",
+    "dbc/frame.py",
+    "dbc/message_codec.py",
 )
 """Sources compiled, relative to the checkout (their imports stay interpreted)."""
 
