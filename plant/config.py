@@ -49,7 +49,8 @@ class PlantConfig:
     wheel_speed_phase_ns, brake_demand_phase_ns, plant_state_phase_ns
         First publishing instants.
     max_step_s
-        Largest integration step (the plant's default, 1 ms).
+        Largest integration step (the plant's default, 1 ms); with the valves also the
+        period of the fixed grid their hydraulics and torque coupling step on.
     command_timeout_factor
         Command timeout = this multiple of the DBC's nominal ``BRAKE_PRESSURE_CMD`` period
         (4: two lost commands ride through, as in the ECU's supervision).

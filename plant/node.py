@@ -27,6 +27,10 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
   piece the wheel pressure is either the command (one constant) or the driver's, and on a
   driver ramp the pressure is held per integration step at its mid-step value (the step's
   mean pressure).
+- With the valve hydraulics (``hydraulics="valves"``) the modulator and its torque coupling
+  step on a fixed grid of the plant's time (multiples of ``max_step_s``) and its logic decides
+  on its own (:mod:`plant.valves`): where frames cut the integration changes neither, only the
+  car's own integration ends a step there.
 - ``finished`` once the vehicle is at 4 km/h (the crossing located inside the integration
   step) or the run time is up; nothing is published after.
 - ``prepare(deadline)`` (optional, for a wall-clock runner with time to spare) integrates ahead
@@ -76,6 +80,17 @@ _Ticked = tuple[list[Frame], list[int], list[int], int | None]
 
 # advance() lands v on 4 km/h within 1e-12 m/s: at or below this, the stop speed is reached.
 _STOP_REACHED_M_S = STOP_SPEED_M_S + 1e-9
+
+
+@dataclass(frozen=True, slots=True)
+class _CouplingStep:
+    """A grid step of the valve hydraulics, integrated ahead: its end [s], the modulator's
+    state there, the brake torque held over it [N·m] and the modulator's command [bar]."""
+
+    end_s: float
+    hydraulics: HydraulicsState
+    torque_nm: float
+    command_bar: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,10 +189,15 @@ class PlantNode:
         self._period_at = [self._periods[name] for name in published]
         self._counters = [0, 0, 0]  # alive counters of WHEEL_SPEED, BRAKE_DEMAND, LONG_ACCEL
         self._modulator: ValveModulator | None = None
+        # With the valves: their state at the coupling grid instant the car is at or past
+        # (_valve_segment), the step from there integrated ahead, and that instant's index.
         self._hydraulics: HydraulicsState | None = None
+        self._coupling: _CouplingStep | None = None
+        self._coupling_index = 0
         if cfg.hydraulics == "valves":
             self._modulator = ValveModulator(cfg.valves)
-            self._hydraulics = self._modulator.initial_state(0.0, 0.0)
+            self._hydraulics = self._modulator.initial_state(0.0, self._state.t_s)
+            self._coupling_index = math.floor(self._state.t_s / cfg.max_step_s)
         self.command_timeout_ns = command_timeout_ns(cfg, self._codec)
         self._cmd_id = self._codec.frame_id("BRAKE_PRESSURE_CMD")
         spec = self._codec.e2e_spec("BRAKE_PRESSURE_CMD")
@@ -309,8 +329,16 @@ class PlantNode:
         return self._instruments
 
     @property
+    def hydraulics(self) -> HydraulicsState | None:
+        """The valve modulator's state at the last instant of its coupling grid (multiples of
+        ``max_step_s``) the car has reached, at or before :attr:`time_ns` (None with the lag
+        hydraulics)."""
+        return self._hydraulics
+
+    @property
     def caliper_pressure_bar(self) -> float | None:
-        """The valve modulator's caliper pressure (None with the lag hydraulics)."""
+        """The valve modulator's caliper pressure at that instant (None with the lag
+        hydraulics)."""
         return None if self._hydraulics is None else self._hydraulics.pressure_bar
 
     def prepare(self, deadline_ns: int) -> None:
@@ -599,40 +627,52 @@ class PlantNode:
     def _valve_segment(self, end_s: float) -> bool:
         """:meth:`_segment` with the valve modulator: True if 4 km/h was reached.
 
-        Steps of at most ``max_step_s``. At each step's start the modulator's logic takes the
-        pressure the ECU controls to (while its command holds: ``_advance`` cuts at the
-        timeout) or, when it does not control, the driver's (valves at rest: the caliper
-        follows the master cylinder); the master-cylinder pressure is the driver's at the
-        step's midpoint. The brake torque over the step is kb times the step's mean caliper
-        pressure (the trapezoid of its ends), held: the car's lag state is set to that torque
-        with the same target, so eq. (3) does not act.
+        The hydraulics and their torque coupling step on a fixed grid, the multiples of
+        ``max_step_s`` (plant time), so that where frames cut the integration changes neither
+        (the modulator's logic has its own fixed instants, :mod:`plant.valves`). A grid step
+        ``[g, g + max_step_s]`` is integrated whole when the car enters it: the modulator's
+        command is the pressure the ECU controls to if its command holds at ``g``, else the
+        driver's (valves at rest: the caliper follows the master cylinder); the
+        master-cylinder pressure is the driver's at the grid step's midpoint. The brake
+        torque over the grid step is kb times its mean caliper pressure (the trapezoid of its
+        ends), held: the car's lag state is set to that torque with the same target, so eq.
+        (3) does not act. A cut inside a grid step (``end_s``) only ends the car's piece there.
         """
-        modulator, hyd = self._modulator, self._hydraulics
-        assert modulator is not None and hyd is not None
-        start = self._state.t_s
+        modulator = self._modulator
+        assert modulator is not None
+        h = self._max_step_s
+        while True:
+            step = self._coupling
+            if step is None:
+                step = self._coupling = self._coupling_step(modulator, h)
+            s = self._state
+            piece_end = min(end_s, step.end_s)
+            held = State(s.t_s, s.v_m_s, s.omega_rad_s, step.torque_nm, s.distance_m)
+            self._state = self.car.advance_target(
+                held, step.torque_nm, piece_end, h, STOP_SPEED_M_S, self._sink(step.command_bar)
+            )
+            if self._state.t_s < piece_end or self._state.v_m_s <= _STOP_REACHED_M_S:
+                return True
+            if piece_end == step.end_s:
+                self._hydraulics, self._coupling = step.hydraulics, None
+                self._coupling_index += 1
+            if piece_end == end_s:
+                return False
+
+    def _coupling_step(self, modulator: ValveModulator, h: float) -> _CouplingStep:
+        """The hydraulics over the grid step from ``self._hydraulics`` (:meth:`_valve_segment`)."""
+        hyd = self._hydraulics
+        assert hyd is not None
+        start = hyd.t_s
+        grid_end = (self._coupling_index + 1) * h
         timeout_s = self._timeout_at_s
         control = self._control_bar
+        master = self._driver.pressure_at(0.5 * (start + grid_end))
         controls = control is not None and timeout_s is not None and start < timeout_s
-        h = self._max_step_s
-        driver = self._driver
-        n = max(1, math.ceil((end_s - start) / h * (1.0 - 1e-12)))
-        for k in range(n):
-            a = start + (end_s - start) * k / n
-            b = end_s if k == n - 1 else start + (end_s - start) * (k + 1) / n
-            master = driver.pressure_at(0.5 * (a + b))
-            command = control if controls and control is not None else master
-            p0 = hyd.pressure_bar
-            hyd = modulator.step(hyd, command, master, b - a)
-            self._hydraulics = hyd
-            torque = self._target_of(0.5 * (p0 + hyd.pressure_bar))
-            s = self._state
-            held = State(s.t_s, s.v_m_s, s.omega_rad_s, torque, s.distance_m)
-            self._state = self.car.advance_target(
-                held, torque, b, h, STOP_SPEED_M_S, self._sink(command)
-            )
-            if self._state.t_s < b or self._state.v_m_s <= _STOP_REACHED_M_S:
-                return True
-        return False
+        command = control if controls and control is not None else master
+        end = modulator.step(hyd, command, master, grid_end - start)
+        torque = self._target_of(0.5 * (hyd.pressure_bar + end.pressure_bar))
+        return _CouplingStep(grid_end, end, torque, command)
 
     def _sink(self, applied_bar: float) -> Callable[[State], None] | None:
         trace = self._trace

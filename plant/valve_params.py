@@ -55,6 +55,11 @@ class HydraulicsParams:
         Shortest time a coil stays energised once energised [s].
     deadband_bar : float
         Width of the logic's hold band around the command [bar].
+    logic_period_s : float
+        Period of the valve logic's own loop [s]: it decides at the multiples of it (in the
+        modulator's time), whenever it is stepped. 1 ms: a modulator's valve driver runs on a
+        fixed millisecond loop, a third of the dead time and a fifth of the minimum on-time
+        (so both are resolved to a third and a fifth), ten times the ECU's 10 ms command period.
     max_substep_s : float
         Longest integration sub-step [s].
     """
@@ -72,6 +77,7 @@ class HydraulicsParams:
     dead_time_s: float = 3e-3
     min_on_time_s: float = 5e-3
     deadband_bar: float = 2.0
+    logic_period_s: float = 1e-3
     max_substep_s: float = 2e-4
 
     def __post_init__(self) -> None:
@@ -82,6 +88,7 @@ class HydraulicsParams:
             "outlet_diameter_m",
             "caliper_linear_bar_per_cm3",
             "accumulator_capacity_cm3",
+            "logic_period_s",
             "max_substep_s",
         ):
             require_positive(name, getattr(self, name))

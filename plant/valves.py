@@ -17,11 +17,13 @@ deadband/2``, dump above ``command + deadband/2``, hold between. It judges the p
 valves will meet when they switch, ``p + ṗ·Δt`` (ṗ the rate the valves give now, Δt the dead
 time, or the time left to a switch already under way), so the dead time does not carry every
 build and dump through the band. It knows the caliper pressure (a real modulator estimates it
-from its valve timing; here the model's value is used). The logic runs once per
-:meth:`ValveModulator.step` call, at the call's start; a valve's effective state follows its
-coil ``dead_time_s`` later, exactly (the step is cut at the switching time), and a coil once
-energised stays so for ``min_on_time_s``. Build is limited by the master cylinder: inlet flow
-stops at ``p = p_mc``; the integration cannot overshoot it.
+from its valve timing; here the model's value is used). The logic runs on its own fixed
+loop: at every multiple of ``logic_period_s`` (in the modulator's time), however
+:meth:`ValveModulator.step` is called, the mode holding between two of them; so where a caller
+cuts its steps (a frame arriving at the plant) changes no decision. A valve's effective state
+follows its coil ``dead_time_s`` later, exactly (the step is cut at the switching time), and a
+coil once energised stays so for ``min_on_time_s``. Build is limited by the master cylinder:
+inlet flow stops at ``p = p_mc``; the integration cannot overshoot it.
 
 Integration: with one open path the sub-step is exact for a locally constant caliper stiffness
 k (``√|p_s − p|`` falls linearly in time at ``k·Cd·A·√(2/ρ)/2``); with two (a transient while
@@ -83,7 +85,12 @@ class Valve:
 
 @dataclass(frozen=True, slots=True)
 class HydraulicsState:
-    """Caliper pressure [bar], accumulator fluid [cm³], the two valves, the logic's mode, t [s]."""
+    """Caliper pressure [bar], accumulator fluid [cm³], the two valves, the logic's mode, t [s].
+
+    ``next_logic_index``: the logic's next decision is at ``next_logic_index ·
+    logic_period_s`` (>= ``t_s``; equal: not yet taken at ``t_s``). An index, not a sum of
+    periods, so the instants are the same floats however the time was stepped.
+    """
 
     t_s: float
     pressure_bar: float
@@ -91,6 +98,7 @@ class HydraulicsState:
     inlet: Valve
     outlet: Valve
     mode: Mode
+    next_logic_index: int
 
 
 _COILS: dict[Mode, tuple[bool, bool]] = {
@@ -115,9 +123,19 @@ class ValveModulator:
         self._c_out = self.params.orifice_factor(self.params.outlet_diameter_m)
 
     def initial_state(self, pressure_bar: float = 0.0, t_s: float = 0.0) -> HydraulicsState:
-        """Valves at rest (build: the caliper follows the master cylinder), accumulator empty."""
+        """Valves at rest (build: the caliper follows the master cylinder), accumulator empty.
+
+        The logic's first decision is at the first multiple of ``logic_period_s`` at or after
+        ``t_s`` (at ``t_s = 0``: at once).
+        """
         p = non_negative_input("pressure_bar", pressure_bar)
-        return HydraulicsState(finite_input("t_s", t_s), p, 0.0, Valve(), Valve(), "build")
+        t = finite_input("t_s", t_s)
+        index = math.ceil(t / self.params.logic_period_s)
+        return HydraulicsState(t, p, 0.0, Valve(), Valve(), "build", index)
+
+    def logic_instant_s(self, index: int) -> float:
+        """The logic's ``index``-th decision instant [s]: ``index · logic_period_s``."""
+        return index * self.params.logic_period_s
 
     def mode_for(self, pressure_cmd_bar: float, pressure_bar: float, master_bar: float) -> Mode:
         """The logic: build / hold / dump around the command with the deadband.
@@ -133,14 +151,20 @@ class ValveModulator:
     def step(
         self, state: HydraulicsState, pressure_cmd_bar: float, master_bar: float, dt_s: float
     ) -> HydraulicsState:
-        """Run the valve logic at ``state.t_s`` and integrate the hydraulics over ``dt_s``.
+        """Integrate the hydraulics over ``dt_s``, the logic deciding at its instants in it.
+
+        The logic decides (:meth:`decide`) at each of its instants in ``[t, t + dt)``, with
+        this call's command; between two, the mode and the coils it asked for hold. A call
+        may be any length: cutting one call into several at arbitrary instants changes no
+        decision's instant or input.
 
         Parameters
         ----------
         state : HydraulicsState
             The previous state.
         pressure_cmd_bar : float
-            Commanded caliper pressure [bar] (>= 0).
+            Commanded caliper pressure [bar] (>= 0), the logic's input at its instants in
+            the step.
         master_bar : float
             Master-cylinder pressure, the driver's [bar] (>= 0), held over the step.
         dt_s : float
@@ -154,20 +178,50 @@ class ValveModulator:
         cmd = non_negative_input("pressure_cmd_bar", pressure_cmd_bar)
         p_mc = non_negative_input("master_bar", master_bar)
         dt = non_negative_input("dt_s", dt_s)
-        t, t_end = state.t_s, state.t_s + dt
+        t_end = state.t_s + dt
+        while True:
+            decision_s = self.logic_instant_s(state.next_logic_index)
+            if decision_s >= t_end:
+                return self._integrate(state, p_mc, t_end)
+            state = self.decide(self._integrate(state, p_mc, decision_s), cmd, p_mc)
+
+    def decide(
+        self, state: HydraulicsState, pressure_cmd_bar: float, master_bar: float
+    ) -> HydraulicsState:
+        """The logic at ``state.t_s`` (one of its instants): the mode and the coils for it.
+
+        The mode is :meth:`mode_for` the pressure the valves will meet when they switch,
+        ``p + ṗ·Δt``. The next decision is the instant after this one.
+        """
+        t = state.t_s
+        p_mc = master_bar
         # The present flow lasts until the valves meet the coils: until a pending switch if
         # one is under way (the coils already ask for the next mode), else a dead time.
         pending = [v.switch_at_s for v in (state.inlet, state.outlet) if v.switch_at_s is not None]
         lasts_s = min(pending) - t if pending else self.params.dead_time_s
         rate_bar_s = self.pressure_rate_bar_s(state, p_mc)
         predicted = state.pressure_bar + rate_bar_s * max(lasts_s, 0.0)
-        mode = self.mode_for(cmd, predicted, p_mc)
+        mode = self.mode_for(pressure_cmd_bar, predicted, p_mc)
         coil_in, coil_out = _COILS[mode]
         # .at(t) after the command too: a zero dead time switches at once.
         outlet = state.outlet.at(t).commanded(coil_out, t, self.params).at(t)
         # The inlet opens only once the outlet's coil is released (an outlet held open by its
         # minimum on-time would otherwise pass master-cylinder fluid to the accumulator).
         inlet = state.inlet.at(t).commanded(coil_in or outlet.coil, t, self.params).at(t)
+        return HydraulicsState(
+            t,
+            state.pressure_bar,
+            state.accumulator_cm3,
+            inlet,
+            outlet,
+            mode,
+            state.next_logic_index + 1,
+        )
+
+    def _integrate(self, state: HydraulicsState, p_mc: float, t_end: float) -> HydraulicsState:
+        """The hydraulics from ``state.t_s`` to ``t_end`` with the coils as they are."""
+        t = state.t_s
+        inlet, outlet = state.inlet, state.outlet
         p, acc = state.pressure_bar, state.accumulator_cm3
         while t < t_end:
             switches = [v.switch_at_s for v in (inlet, outlet) if v.switch_at_s is not None]
@@ -181,7 +235,7 @@ class ValveModulator:
                 p, acc = self._substep(p, acc, p_mc, inlet.energised, outlet.energised, h)
                 t = t + h if segment_end - (t + h) > 1e-15 else segment_end
             inlet, outlet = inlet.at(t), outlet.at(t)
-        return HydraulicsState(t_end, p, acc, inlet, outlet, mode)
+        return HydraulicsState(t_end, p, acc, inlet, outlet, state.mode, state.next_logic_index)
 
     def pressure_rate_bar_s(self, state: HydraulicsState, master_bar: float) -> float:
         """dp/dt of the caliper with the valves as they are now [bar/s] (k·ΣQ)."""

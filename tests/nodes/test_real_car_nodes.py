@@ -29,7 +29,7 @@ from plant.instruments import Hydraulics
 from plant.limits import road_min_stopping_distance_m
 from plant.node import PlantNode
 from plant.params import VehicleParams
-from plant.valves import build_and_dump_rates_bar_s
+from plant.valves import HydraulicsState, build_and_dump_rates_bar_s
 from plant.vehicle import STOP_SPEED_M_S
 from plant.wheel_sensor import ToneWheelParams
 from tests.nodes.nodekit import MS, brake_demand, command, corrupt, wheel_speed
@@ -314,9 +314,10 @@ def test_measured_ecu_ignores_long_accel_and_needs_vehicle_speed() -> None:
 
 #: The valve car's stopping distance over microscopic differences of its start [m]: the
 #: lowest and highest of the single stop over its first frame's instant, the tone wheel's
-#: phase and the accelerometer's seed, and of the series' stop over its start instant
-#: (test_stop_series_start_after_parked_standstill_with_estimated_speed), rounded outward.
-VALVE_STOP_RANGE_M = (30.1, 37.4)
+#: phase, the accelerometer's seed and its initial speed, and of the series' stop over its
+#: start instant (test_stop_series_start_after_parked_standstill_with_estimated_speed),
+#: rounded outward.
+VALVE_STOP_RANGE_M = (30.1, 36.8)
 
 
 class _Sampled:
@@ -399,31 +400,35 @@ def test_stop_series_start_after_parked_standstill_with_estimated_speed() -> Non
 
     Behind the valves the stopping distance is not one number, whichever way the stop starts.
     The modulator's build/hold/dump logic switches on thresholds with a 5 ms minimum on-time:
-    commands of 87.5 and 87.0 bar (estimates 1e-4 m/s apart) at 131 ms met a caliper at
-    85.1 bar; one held, the other fired a dump pulse, and 10 ms later the calipers were at 88.1
-    and 71.8 bar. So any microscopic difference (a frame some µs later, the tone wheel's
-    phase) gives another pulse train. Down to 30 km/h it averages out: the series reaches it
-    within 1.2 % of the single stop's 25.96 m, the single stop over its first frames' instant
-    within 25.85 to 26.35 m. Below about 20 km/h the pulse train decides whether a dump falls
-    while the low-pressure accumulator is full: pump-limited, it keeps the wheel locked for
-    some 0.3 s, FBL+PID's integral (no anti-windup, as in the paper) winds up through the
-    lock, and after it the brake stays released for up to a second while the integral
-    unwinds, the car rolling at about 13 km/h. So the whole stop lies anywhere in the range
-    the same microscopic differences give the single stop: 30.17 to 36.29 m over its first
-    frames' instant, 30.22 to 35.81 m over the tone wheel's phase (40 phases, 1/40 of a
-    pitch apart), 30.33 to 36.01 m over the accelerometer's noise seed, 30.53 to 36.26 m over its
-    initial speed (0.1 mm/s steps); the series' over start instants: 30.28 to 36.78 m on the
-    parked schedule, 30.19 to 37.34 m half a period off it. With clamping anti-windup the
-    range over the first frames' instant is 30.90 to 32.21 m. Asserted: above the closed-form
-    limit and inside the measured range (VALVE_STOP_RANGE_M), not a tolerance around one
-    sample of it."""
+    a command a fraction of a bar apart at one of its 1 ms decisions holds in one run and
+    fires a dump pulse (at least 5 ms of dump) in the other. So any microscopic difference of the start (the first frames' instant, the tone wheel's
+    phase, the accelerometer's noise) gives another pulse train. (The plant's integration
+    adds none of its own: the logic decides on its fixed grid wherever frames cut the
+    integration, test_a_valve_stop_does_not_depend_on_where_the_integration_is_cut; the tone
+    wheel, interpolating ω between integration points, still sees the cuts.) Down to 30 km/h
+    it averages out: the series reaches it within 0.2 % of the single stop's 26.04 m, the
+    single stop over its first frames' instant within 25.96 to 26.16 m. Below about 20 km/h
+    the pulse train decides whether a dump falls while the low-pressure accumulator is full:
+    pump-limited, it keeps the wheel locked for some 0.3 s, FBL+PID's integral (no
+    anti-windup, as in the paper) winds up through the lock, and after it the brake stays
+    released for up to a second while the integral unwinds, the car rolling at about 13 km/h.
+    So the whole stop lies anywhere in the range the same microscopic differences give the
+    single stop: 30.23 to 36.42 m over its first frames' instant (40 instants, 0 to 3.9 ms),
+    30.33 to 36.73 m over the tone wheel's phase (40 phases, 1/40 of a pitch apart), 30.21 to
+    36.30 m over the accelerometer's noise seed (40 seeds), 30.18 to 36.28 m over its initial
+    speed (40 speeds, 0.1 mm/s steps); the series' over start instants (0.1 to 1.0 s into the
+    wait, 10 ms steps): 32.06 to 35.69 m on the parked schedule, 32.06 to 35.64 m half a
+    period off it. With clamping anti-windup the range over the first frames' instant is
+    30.96 to 32.41 m. Asserted: the distance to 30 km/h within 1 %, both stops above the
+    closed-form limit and inside the measured range (VALVE_STOP_RANGE_M), not a tolerance
+    around one sample of it."""
     single, series, single_m, series_m = single_and_series_stop("lag")
     assert series_m == pytest.approx(single_m, rel=0.01)
 
     single, series, single_m, series_m = single_and_series_stop("valves")
     to_30_kmh = 30.0 / 3.6
     assert series.distance_at_m(to_30_kmh) == pytest.approx(
-        single.distance_at_m(to_30_kmh), rel=0.02
+        single.distance_at_m(to_30_kmh), rel=0.01
     )
     car = real_car("valves")
     limit_m = road_min_stopping_distance_m(
@@ -433,6 +438,82 @@ def test_stop_series_start_after_parked_standstill_with_estimated_speed() -> Non
     for distance_m in (single_m, series_m):
         assert distance_m > limit_m
         assert low_m <= distance_m <= high_m
+
+
+class _ExtraCuts:
+    """The plant, ticked also at ``first_ns + k·every_ns`` (between its own deadlines: it
+    publishes nothing there, only integrates to that instant). Notes the valve hydraulics
+    after every call."""
+
+    def __init__(self, plant: PlantNode, first_ns: int, every_ns: int) -> None:
+        self.plant = plant
+        self._next_cut_ns, self._every_ns = first_ns, every_ns
+        self.hydraulics: list[HydraulicsState] = []
+
+    def _note(self, out: list[Frame]) -> list[Frame]:
+        state = self.plant.hydraulics
+        if state is not None and (not self.hydraulics or self.hydraulics[-1] is not state):
+            self.hydraulics.append(state)
+        return out
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        return self._note(self.plant.on_frame(frame, now_ns))
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        while self._every_ns and self._next_cut_ns <= now_ns:
+            self._next_cut_ns += self._every_ns
+        return self._note(self.plant.on_tick(now_ns))
+
+    def next_deadline_ns(self) -> int | None:
+        deadline = self.plant.next_deadline_ns()
+        if deadline is None or not self._every_ns:
+            return deadline
+        return min(deadline, self._next_cut_ns)
+
+
+@pytest.mark.parametrize(("first_ns", "every_ns"), [(123_457, 700_001), (50_000, 333_333)])
+def test_a_valve_stop_does_not_depend_on_where_the_integration_is_cut(
+    first_ns: int, every_ns: int
+) -> None:
+    """The 80 km/h valve stop (FBL+PID, ideal sensors, measured speed), and the same with the
+    plant also advanced to extra instants where nothing happens (every 0.7 or 0.33 ms, off
+    every schedule): the valve logic decides on its own 1 ms grid and the hydraulics and their
+    torque step on the plant's max_step_s grid, so the cuts change no decision. Asserted: the
+    modulator's state at every grid instant, bit for bit (so every mode, coil and switch
+    instant), and the stopping distance within 1e-4 m: the car's own integration does end a
+    step at each cut (measured 2.4e-5 m). When the logic decided at every call's start and
+    the steps were cut at every frame, the cuts moved the second mode switch by 4 µs and the
+    distance by 1.4 and 4.3 m.
+
+    Ideal sensors: the tone wheel interpolates ω linearly between the car's integration
+    points, so a cut moves its edge times slightly, the command by a quantum, and then the
+    pulse train; the accelerometer and estimator do not (measured speed off, estimated on:
+    the decisions' inputs agree bit for bit for 2.4 s, distances within 4e-8 m)."""
+    cfg = PlantConfig(
+        actuator=ActuatorParams.fast(),
+        driver=PanicStop(pressure_bar=150.0, ramp_s=0.0),
+        hydraulics="valves",
+    )
+
+    def run(cut_every_ns: int) -> tuple[_ExtraCuts, float]:
+        plant = PlantNode(cfg, codec=CODEC)
+        cut = _ExtraCuts(plant, first_ns, cut_every_ns)
+        sim = Simulation(preset("ideal"), message_name=CODEC.message_name)
+        sim.add_node("plant", cut)
+        sim.add_node("ecu", EcuNode(EcuConfig(controller="fblpid"), codec=CODEC))
+        sim.run(until_ns=40_000_000_000, stop=lambda: plant.finished)
+        assert plant.stopping_distance_m is not None
+        return cut, plant.stopping_distance_m
+
+    plain, plain_m = run(0)
+    cut, cut_m = run(every_ns)
+    assert cut_m == pytest.approx(plain_m, abs=1e-4)
+    # Seen at every frame's instant (about every 6 ms), the cut run's also between them.
+    assert len(plain.hydraulics) > 300 and len(cut.hydraulics) > 2 * len(plain.hydraulics)
+    seen = {state.t_s for state in plain.hydraulics}
+    common = [state for state in cut.hydraulics if state.t_s in seen]
+    assert common == plain.hydraulics
+    assert {state.mode for state in common} == {"build", "hold", "dump"}
 
 
 class _Received(EcuNode):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ import pytest
 from plant.errors import InputError, ParameterError
 from plant.valves import (
     HydraulicsParams,
+    HydraulicsState,
     ValveModulator,
     build_and_dump_rates_bar_s,
     orifice_flow_m3_s,
@@ -207,3 +209,49 @@ def test_a_held_command_settles_without_a_limit_cycle(command_bar: float) -> Non
     assert changes <= 2  # build, then hold (perhaps one correcting pulse)
     assert abs(state.pressure_bar - command_bar) <= 0.5 * DEFAULT.deadband_bar
     assert state.mode == "hold"
+
+
+def test_the_logic_decides_on_its_own_grid_however_the_steps_are_cut() -> None:
+    """The same inputs stepped in 1 ms calls and in calls of random length (0.01-3 ms, the
+    command changing only at 10 ms boundaries, where both are cut): the logic decides at the
+    same instants, the multiples of logic_period_s, with the same modes. Asserted: the
+    sequence of (decision instant, mode) is identical, every coil energised on the grid, and
+    the pressure at each 10 ms boundary equal within 0.01 bar: the cuts only move the
+    hydraulics' sub-steps, exact for a caliper stiffness held over each (measured: up to
+    0.007 bar apart at 30-80 bar)."""
+    period = DEFAULT.logic_period_s
+    rng = np.random.default_rng(7)
+    commands = [float(c) for c in rng.uniform(10.0, 110.0, 40)]
+
+    class Recording(ValveModulator):
+        def __init__(self) -> None:
+            super().__init__(DEFAULT)
+            self.decisions: list[tuple[float, str]] = []
+
+        def decide(self, state: HydraulicsState, cmd: float, master: float) -> HydraulicsState:
+            out = super().decide(state, cmd, master)
+            self.decisions.append((out.t_s, out.mode))
+            return out
+
+    def run(pieces_s: Callable[[], float]) -> tuple[Recording, list[HydraulicsState]]:
+        modulator = Recording()
+        state = modulator.initial_state(0.0)
+        boundaries = []
+        for k, cmd in enumerate(commands):
+            end_s = (k + 1) * 10e-3
+            while state.t_s < end_s:
+                state = modulator.step(state, cmd, 120.0, min(pieces_s(), end_s - state.t_s))
+            boundaries.append(state)
+        return modulator, boundaries
+
+    regular, at_regular = run(lambda: period)
+    cut, at_cut = run(lambda: float(rng.uniform(1e-5, 3e-3)))
+    assert cut.decisions == regular.decisions
+    assert [t for t, _ in regular.decisions] == [k * period for k in range(400)]
+    assert len({mode for _, mode in regular.decisions}) == 3  # build, hold and dump all met
+    for a, b in zip(at_regular, at_cut, strict=True):
+        assert b.pressure_bar == pytest.approx(a.pressure_bar, abs=0.01)
+        for valve in (b.inlet, b.outlet):
+            assert valve.coil_on_at_s == -math.inf or valve.coil_on_at_s / period == round(
+                valve.coil_on_at_s / period
+            )
