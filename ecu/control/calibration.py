@@ -22,9 +22,10 @@ dump rate (1587 bar/s over a 120 bar step) caps the rule's dump ramp. The grid c
 ``table2`` values, so by J an entry is never worse than reusing them.
 
 Results (J: table2 reused → calibrated): PI fast 3.3730 → 1.0617 (32 s⁻¹, Ti 0.1 s), PI valves
-3.3511 → 1.0814 (8 s⁻¹, Ti 0.03 s): Table 2's PI locks the wheel for 59 % of the dry→ice stop
+3.3415 → 1.0807 (8 s⁻¹, Ti 0.03 s; the grid's 16 s⁻¹ at Ti 0.03 s gives 1.0742, 0.6 % less,
+from one stop per road: not retuned): Table 2's PI locks the wheel for 59 % of the dry→ice stop
 behind either brake. The rule-based ECU gains little from its grid: fast 1.1253 → 1.1239 (ramp
-0.45 s), valves 1.6439 → 1.6417 (ramp 0.2 s), both keeping Table 2's 0.3 s wheel-pressure
+0.45 s), valves 1.6426 → 1.6360 (ramp 0.2 s), both keeping Table 2's 0.3 s wheel-pressure
 model: at the brake's true τ its speed scaling is less conservative, the icy stop longer (fast:
 J 1.1361 at best) and on the valves the dry→ice stop does not finish. Two argmins lie on the
 grid's edge (the valves' PI Ti 0.03 s and rule ramp 0.2 s): a wider grid may find a little

@@ -401,12 +401,13 @@ def test_stop_series_start_after_parked_standstill_with_estimated_speed() -> Non
     Behind the valves the stopping distance is not one number, whichever way the stop starts.
     The modulator's build/hold/dump logic switches on thresholds with a 5 ms minimum on-time:
     a command a fraction of a bar apart at one of its 1 ms decisions holds in one run and
-    fires a dump pulse (at least 5 ms of dump) in the other. So any microscopic difference of the start (the first frames' instant, the tone wheel's
-    phase, the accelerometer's noise) gives another pulse train. (The plant's integration
-    adds none of its own: the logic decides on its fixed grid wherever frames cut the
-    integration, test_a_valve_stop_does_not_depend_on_where_the_integration_is_cut; the tone
-    wheel, interpolating ω between integration points, still sees the cuts.) Down to 30 km/h
-    it averages out: the series reaches it within 0.2 % of the single stop's 26.04 m, the
+    fires a dump pulse (at least 5 ms of dump) in the other. So any microscopic difference of
+    the start (the first frames' instant, the tone wheel's phase, the accelerometer's noise)
+    gives another pulse train. (The plant's integration adds none of its own: the logic
+    decides on its fixed grid wherever frames cut the integration,
+    test_a_valve_stop_does_not_depend_on_where_the_integration_is_cut; the tone wheel,
+    interpolating ω between integration points, still sees the cuts.) Down to 30 km/h it
+    averages out: the series reaches it within 0.2 % of the single stop's 26.04 m, the
     single stop over its first frames' instant within 25.96 to 26.16 m. Below about 20 km/h
     the pulse train decides whether a dump falls while the low-pressure accumulator is full:
     pump-limited, it keeps the wheel locked for some 0.3 s, FBL+PID's integral (no

@@ -190,6 +190,7 @@ def test_bad_inputs_raise() -> None:
         {"inlet_diameter_m": 0.0},
         {"dead_time_s": -1.0},
         {"caliper_linear_bar_per_cm3": 0.0},
+        {"logic_period_s": 0.0},
     ):
         with pytest.raises(ParameterError):
             HydraulicsParams(**bad)  # type: ignore[arg-type]
