@@ -17,6 +17,7 @@ or DBC-quantised measurements. Every other timing runs :class:`ecu.node.EcuNode`
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from functools import cache
 from pathlib import Path
@@ -208,11 +209,59 @@ def stop_ecu_config(stop: Stop, **options: Any) -> EcuConfig:
     )
 
 
-def spec_configs(spec: RunSpec, car: QuarterCar) -> tuple[PlantConfig, EcuConfig]:
+@dataclasses.dataclass(frozen=True, slots=True)
+class StartShift:
+    """What a real car does not control about the start of a stop: when the pedal falls in the
+    bus schedule, and the accelerometer's noise.
+
+    Parameters
+    ----------
+    schedule_offset_ns
+        Every schedule of the plant (``PlantConfig``'s ``*_phase_ns``) starts this long after
+        the pedal (the pedal stays at t = 0, where the distance is counted from), so the first
+        frames come that much later after it [ns]; >= 0.
+    noise_seed_offset
+        Added to the accelerometer's default noise seed; >= 0.
+
+    The default shifts nothing: the plant is the unshifted one, field for field.
+    """
+
+    schedule_offset_ns: int = 0
+    noise_seed_offset: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("schedule_offset_ns", "noise_seed_offset"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+
+    def apply(self, plant_config: PlantConfig) -> PlantConfig:
+        """``plant_config`` with the shift (itself when there is none)."""
+        if self == NO_SHIFT:
+            return plant_config
+        phases = {
+            f.name: getattr(plant_config, f.name) + self.schedule_offset_ns
+            for f in dataclasses.fields(plant_config)
+            if f.name.endswith("_phase_ns")
+        }
+        accelerometer = plant_config.accelerometer
+        seeded = dataclasses.replace(
+            accelerometer, seed=accelerometer.seed + self.noise_seed_offset
+        )
+        return dataclasses.replace(plant_config, accelerometer=seeded, **phases)
+
+
+NO_SHIFT = StartShift()
+"""The stop as every tool starts it: frames from the pedal on, the default noise seed."""
+
+
+def spec_configs(
+    spec: RunSpec, car: QuarterCar, shift: StartShift = NO_SHIFT
+) -> tuple[PlantConfig, EcuConfig]:
     """The plant and ECU of a study run on the bus (for :func:`stop_nodes`): ``car``'s panic
     stop and the spec's controller, event-triggered, at the spec's ``WHEEL_SPEED`` period,
     with the spec's wheel sensor, vehicle-speed source (the same on both nodes) and
-    hydraulics."""
+    hydraulics; ``shift``: the plant's start shifted (:class:`StartShift`)."""
     period_ns = round(spec.timing.period_s * 1e9)
     stop = spec.stop
     plant_config = panic_stop_config(
@@ -223,7 +272,7 @@ def spec_configs(spec: RunSpec, car: QuarterCar) -> tuple[PlantConfig, EcuConfig
         **stop.real_car_options(),
     )
     ecu_config = stop_ecu_config(stop, trigger="event", wheel_speed_period_ns=period_ns)
-    return plant_config, ecu_config
+    return shift.apply(plant_config), ecu_config
 
 
 def stop_simulation(
@@ -274,13 +323,19 @@ def frame_counts(result: SimResult, ecu: EcuNode, plant: PlantNode) -> dict[str,
 
 
 def run_can(
-    spec: RunSpec, car: QuarterCar, seed: int, log_path: Path | None
+    spec: RunSpec,
+    car: QuarterCar,
+    seed: int,
+    log_path: Path | None,
+    shift: StartShift = NO_SHIFT,
 ) -> tuple[list[State], list[float], list[float], dict[str, Any]]:
-    """ECU and plant nodes on the simulated bus; returns states, commands and frame counts."""
+    """ECU and plant nodes on the simulated bus; returns states, commands and frame counts.
+    ``shift``: the plant's start shifted (:class:`StartShift`)."""
     samples: list[TraceSample] = []
     codec = Codec()
     key = run_key(f"{seed}:{spec.key}") if spec.stop.secoc else None
-    plant, ecu = stop_nodes(*spec_configs(spec, car), codec, secoc_key=key, trace=samples.append)
+    configs = spec_configs(spec, car, shift)
+    plant, ecu = stop_nodes(*configs, codec, secoc_key=key, trace=samples.append)
     profile = timing_profile(spec, seed)
     sim = stop_simulation(profile, codec, plant, ecu, ecu_processing_ns=profile.ecu.processing_ns)
     result = run_stop(sim, plant, log_path=log_path)

@@ -18,14 +18,25 @@ calibration errors kb ±25 %, r ±3 % and m ±10 % each run in both directions: 
 does not know the sign of its error, so *all* takes none of them (picking a sign would pick
 the answer).
 
-The verdict (:func:`verdict`) compares FBL+PID with FBL and with the rule-based ECU by the
-stopping distance ÷ its closed-form limit: the *gain* of FBL+PID over B is 1 − ratio(FBL+PID) ÷
-ratio(B); it is an *advantage* at or above :data:`MARGIN`, a *disadvantage* at or below
-−:data:`MARGIN`, *even* between. The advantage *survives a real car* on a road where it is an
-advantage in the ideal car and still one under *all*. The factor that *decides* it is the single
-factor (a mismatch case counts as one) whose configuration lowers the gain most, on average
-over the roads where the ideal car has the advantage (over all roads when it has none). A road
-without an advantage in the ideal car where *all* makes FBL+PID worse is named beside.
+Replicas. A stop behind the valve modulator has no single stopping distance: the valve logic
+switches on thresholds, so a frame some microseconds later or another accelerometer noise gives
+another pulse train and, through a late wheel lock, a distance some ±10 % away. So every cell
+runs :attr:`CarConfig.replicas` times (:class:`Replica`), the replicas differing in what a real
+car does not control: replica k of N starts the plant's schedules k/N of the WHEEL_SPEED period
+after the pedal and seeds the accelerometer's noise (and the bus) k further. Replica 0 is the
+unshifted run, so one replica is the single run of before.
+
+The verdict (:func:`tools.study.car_verdict.verdict`) compares FBL+PID with FBL and with the
+rule-based ECU by the stopping distance ÷ its closed-form limit: the *gain* of FBL+PID over B
+is 1 − ratio(FBL+PID) ÷ ratio(B), per replica pair (the same k for both). It is an *advantage*
+when the gain is at or above :data:`MARGIN` in every replica, a *disadvantage* at or below
+−:data:`MARGIN` in every replica, *even* when every replica is within ±:data:`MARGIN`, and
+*within the spread* when the replicas disagree. The advantage *survives a real car* on a road
+where it is an advantage in the ideal car and still one under *all*. The factor that *decides*
+it is the single factor (a mismatch case counts as one) whose configuration lowers the median
+gain most, on average over the roads where the ideal car has the advantage (over all roads when
+it has none); it is settled only when it lowers the gain most in every replica. A road without
+an advantage in the ideal car where *all* makes FBL+PID worse is named beside.
 """
 
 from __future__ import annotations
@@ -49,8 +60,9 @@ from tools.common.presets import (
     VARIANTS,
     ConfigError,
     EcuMismatch,
+    TimingSpec,
 )
-from tools.common.runs import run_can, trace_of
+from tools.common.runs import StartShift, run_can, trace_of
 from tools.common.stop import RunSpec, Stop
 from tools.study import report_chattering
 from tools.study.car_records import CarSectionConfig
@@ -81,6 +93,16 @@ milliseconds, not in the paper's 0.3 s)."""
 
 MARGIN = 0.01
 """|gain| below which two controllers' distances count as even (1 %: 0.3 m on dry, 1 m on ice)."""
+
+REPLICAS = 5
+"""Replicas of every cell by default (:class:`Replica`): each costs one more pass of the
+section's runs (about 30 s on two cores)."""
+
+QUICK_REPLICAS = 2
+"""Replicas of every cell under ``--quick``."""
+
+MAX_REPLICAS = 100
+"""The most replicas a config file may ask for (one more pass of the section's runs each)."""
 
 Settings = Callable[[str], Mapping[str, Any]]
 """A factor's Stop field values for a road."""
@@ -211,11 +233,13 @@ def unavailable() -> list[Factor]:
 
 @dataclass(frozen=True)
 class CarConfig:
-    """What the section runs: controllers (variants), roads and factors (None: all)."""
+    """What the section runs: controllers (variants), roads, factors (None: all) and the
+    replicas of every cell (:class:`Replica`)."""
 
     variants: tuple[str, ...] = tuple(v for v, _ in CONTROLLERS)
     roads: tuple[str, ...] = ROADS_COMPARED
     factors: tuple[str, ...] | None = None
+    replicas: int = REPLICAS
 
     def as_record(self) -> CarSectionConfig:
         """The section's ``config`` in results.json."""
@@ -223,32 +247,49 @@ class CarConfig:
             variants=list(self.variants),
             roads=list(self.roads),
             factors=None if self.factors is None else list(self.factors),
+            replicas=self.replicas,
         )
 
 
 QUICK = CarConfig(
-    variants=("default-fbl", "default-fblpid", "rule"), roads=("dry",), factors=("tyre",)
+    variants=("default-fbl", "default-fblpid", "rule"),
+    roads=("dry",),
+    factors=("tyre",),
+    replicas=QUICK_REPLICAS,
 )
 """The section under ``--quick``: three controllers on dry, ideal and the tyre mismatch."""
 
 
+def config_replicas(value: Any) -> int:
+    """``real_car.replicas``: an integer in [1, :data:`MAX_REPLICAS`], never a float truncated,
+    a boolean or a string (else :class:`ConfigError`)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_REPLICAS:
+        raise ConfigError(
+            f"real_car.replicas: expected an integer from 1 to {MAX_REPLICAS}, got {value!r}"
+        )
+    return value
+
+
 def car_config(table: Mapping[str, Any] | None, quick: bool) -> CarConfig:
     """The section's configuration: the ``real_car`` table of a study config file
-    (``variants``, ``roads``, ``factors``: lists of names) over the default (or --quick) one."""
+    (``variants``, ``roads``, ``factors``: lists of names; ``replicas``: an integer) over the
+    default (or --quick) one."""
     base = QUICK if quick else CarConfig()
     if table is None:
         return base
     if not isinstance(table, Mapping):
         raise ConfigError("real_car: expected a table")
-    unknown = set(table) - {"variants", "roads", "factors"}
+    unknown = set(table) - {"variants", "roads", "factors", "replicas"}
     if unknown:
         raise ConfigError(f"real_car: unknown key(s): {', '.join(sorted(unknown))}")
+    if "replicas" in table:
+        base = dataclasses.replace(base, replicas=config_replicas(table["replicas"]))
     known = {
         "variants": [v for v, _ in CONTROLLERS],
         "roads": list(ROADS),
         "factors": [f.name for f in all_factors()],
     }
-    chosen = {
+    chosen: dict[str, Any] = {
         key: tuple(
             config_names({f"real_car.{key}": table[key]}, f"real_car.{key}", dict.fromkeys(names))
         )
@@ -306,9 +347,59 @@ def unique_specs(cells: Sequence[Cell]) -> list[RunSpec]:
     return list({c.spec.key: c.spec for c in cells}.values())
 
 
-def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
-    """Run ``spec`` on the simulated bus; its measured figures, keyed as the fields of
-    :class:`tools.study.car_records.CarRow`.
+@dataclass(frozen=True)
+class Replica:
+    """Replica ``index`` of ``count`` of a cell's run ``spec``: the same stop, started at
+    another instant of the bus schedule and with another noise (module docstring).
+
+    It stands for its spec where the study's runner reads one (``key``, ``stop``, ``timing``).
+    """
+
+    spec: RunSpec
+    index: int
+    count: int
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.index < self.count:
+            raise ValueError(f"replica {self.index} of {self.count}: out of range")
+
+    @property
+    def key(self) -> str:
+        """The spec's key and the replica's (unique over a section's runs)."""
+        return f"{self.spec.key}_rep{self.index}of{self.count}"
+
+    @property
+    def stop(self) -> Stop:
+        """The spec's stop."""
+        return self.spec.stop
+
+    @property
+    def timing(self) -> TimingSpec:
+        """The spec's timing."""
+        return self.spec.timing
+
+    @property
+    def shift(self) -> StartShift:
+        """The plant's start: ``index``/``count`` of the WHEEL_SPEED period after the pedal,
+        the accelerometer's seed ``index`` further (replica 0: unshifted)."""
+        period_ns = round(self.spec.timing.period_s * 1e9)
+        return StartShift(
+            schedule_offset_ns=self.index * period_ns // self.count, noise_seed_offset=self.index
+        )
+
+    def bus_seed(self, seed: int) -> int:
+        """The simulated bus's seed: the study's ``index`` further."""
+        return seed + self.index
+
+
+def replicas(specs: Sequence[RunSpec], count: int) -> list[Replica]:
+    """``count`` replicas of each spec, spec by spec."""
+    return [Replica(spec, k, count) for spec in specs for k in range(count)]
+
+
+def execute(replica: Replica, seed: int, out: Path) -> dict[str, Any]:
+    """Run ``replica`` on the simulated bus; its measured figures, keyed as the fields of
+    :class:`tools.study.car_records.CarReplica` and its spec's ``key``.
 
     The estimation error is the one :func:`tools.common.runs.run_can` reports (the ECU's
     logged reference speed against the plant's true speed), None when the ECU measures it.
@@ -318,8 +409,10 @@ def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
     speed term only lowers μ, so it stays a lower bound). ``out`` is unused (no logs).
     """
     del out
+    spec = replica.spec
     car = spec.stop.car()
-    states, cmd_t, cmd_nm, frames = run_can(spec, car, seed, None)
+    shift = replica.shift
+    states, cmd_t, cmd_nm, frames = run_can(spec, car, replica.bus_seed(seed), None, shift)
     estimate = frames.get("speed_estimate")  # only when the ECU estimates the speed
     trace = trace_of(car, states, cmd_t, cmd_nm)
     row = metrics.run_metrics(trace, slip_reference(trace.t_s))
@@ -331,6 +424,9 @@ def execute(spec: RunSpec, seed: int, out: Path) -> dict[str, Any]:
     steady = row.chattering_steady.torque
     return {
         "key": spec.key,
+        "index": replica.index,
+        "start_offset_ns": shift.schedule_offset_ns,
+        "noise_seed_offset": shift.noise_seed_offset,
         "stopped": bool(states[-1].v_m_s <= STOP_SPEED_M_S + 1e-9) and math.isfinite(distance),
         "stopping_distance_m": distance,
         "limit_distance_m": limit,

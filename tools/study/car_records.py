@@ -3,8 +3,9 @@
 :class:`CarSection` is the ``real_car`` object (:func:`tools.study.car_verdict.section_doc`
 builds it; :mod:`tools.study.report_car` and :mod:`tools.study.figures_car` read it): what ran,
 the configurations of real-car factors, one :class:`CarRow` per controller, road and
-configuration, and the :class:`CarVerdict` of FBL+PID against each other controller (the rule:
-:mod:`tools.study.car`). Records: :mod:`tools.common.records`; the reference:
+configuration (its figures the medians over the cell's replicas, each replica a
+:class:`CarReplica`), and the :class:`CarVerdict` of FBL+PID against each other controller
+(the rule: :mod:`tools.study.car`). Records: :mod:`tools.common.records`; the reference:
 ``docs/RESULTS.md``.
 """
 
@@ -19,7 +20,12 @@ ChatteringWord = Literal["less", "more", "similar", "both ≈ 0"]
 """FBL+PID's steady-window torque chattering against FBL's, by the claim section's rule
 (:func:`tools.study.report_chattering.compare`)."""
 
-Survival = Literal["yes", "in part", "no", "nothing to survive", "not tested"]
+Outcome = Literal["advantage", "disadvantage", "even", "within the spread"]
+"""A gain over the replicas: at or above the margin in every replica, at or below minus the
+margin in every replica, within ± the margin in every replica, or none of these
+(:func:`tools.study.car_verdict.outcome`)."""
+
+Survival = Literal["yes", "in part", "no", "within the spread", "nothing to survive", "not tested"]
 """Whether FBL+PID's advantage in the ideal car survives a real car
 (:func:`tools.study.car_verdict.compare`)."""
 
@@ -31,6 +37,7 @@ class CarSectionConfig(Record):
     variants: list[str]  #: the controllers compared (variants of tools.study.car.CONTROLLERS)
     roads: list[str]  #: the roads (of tools.study.car.ROADS_COMPARED)
     factors: list[str] | None  #: the real-car factors kept (null: every available one)
+    replicas: int  #: the runs of every cell (tools.study.car.Replica)
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,19 +60,38 @@ class CarUnavailable(Record):
 
 
 @dataclass(frozen=True, slots=True)
+class CarReplica(Record):
+    """One replica of a cell: the run started at another instant of the bus schedule, with
+    another noise (tools.study.car.Replica)."""
+
+    index: int  #: k of 0 … replicas − 1 (0: the unshifted run)
+    #: the plant's frames start this long after the pedal: k ÷ replicas of the WHEEL_SPEED
+    #: period [ns]
+    start_offset_ns: int
+    noise_seed_offset: int  #: added to the accelerometer's and the bus's seeds: k
+    stopped: bool  #: reached 4 km/h within the time limit
+    stopping_distance_m: float  #: from 80 km/h to 4 km/h [m]
+    limit_ratio: float  #: stopping_distance_m ÷ the row's limit_distance_m [-]
+    lock_time_s: float  #: time with λ > 0.9 [s]
+
+
+@dataclass(frozen=True, slots=True)
 class CarRow(Record):
-    """One row of the section: a controller on a road under one configuration."""
+    """One row of the section: a controller on a road under one configuration, its figures
+    the medians over the cell's replicas (with one replica: that run's)."""
 
     configuration: str  #: ideal, a factor or mismatch case, or all
     factor: str  #: ideal, sensor, estimation, valves, mismatch or all
     variant: str  #: the variant (of tools.study.car.CONTROLLERS)
     controller: str  #: its controller (make_controller name)
     road: str  #: the road (of tools.study.car.ROADS_COMPARED)
-    key: str  #: the run's RunSpec key (rows of equal runs share it, and the run)
-    stopped: bool  #: reached 4 km/h within the time limit
-    stopping_distance_m: float  #: from 80 km/h to 4 km/h [m]
+    key: str  #: the run's RunSpec key (rows of equal runs share it, and the runs)
+    stopped: bool  #: every replica reached 4 km/h within the time limit
+    stopping_distance_m: float  #: from 80 km/h to 4 km/h, median over the replicas [m]
+    stopping_distance_min_m: float  #: the shortest replica's [m]
+    stopping_distance_max_m: float  #: the longest replica's [m]
     limit_distance_m: float  #: the closed-form limit on the plant's road [m]
-    limit_ratio: float  #: stopping_distance_m ÷ limit_distance_m [-]
+    limit_ratio: float  #: the replicas' stopping distance ÷ limit_distance_m, median [-]
     stopping_time_s: float  #: stopping time [s]
     lock_time_s: float  #: time with λ > 0.9: lock fraction × stopping time [s]
     chattering_rms_nm: float  #: steady-window torque RMS above 10 Hz, Hann [Nm]
@@ -76,6 +102,7 @@ class CarRow(Record):
     #: [m/s]
     estimation_rms_m_s: float | None
     estimation_worst_m_s: float | None  #: its largest absolute error; null likewise [m/s]
+    replicas: list[CarReplica]  #: every replica, in index order
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,22 +112,40 @@ class CarVerdict(Record):
 
     a: str  #: the variant judged (default-fblpid)
     b: str  #: the variant it is compared with
-    #: {configuration: {road: gain}}, gain = 1 − limit_ratio(a) ÷ limit_ratio(b) [-]
+    #: {configuration: {road: gain}}, the median over the replica pairs (the same index for
+    #: a and b) of gain = 1 − limit_ratio(a) ÷ limit_ratio(b) [-]
     gains: dict[str, dict[str, float]]
-    ideal_roads: list[str]  #: the roads where a has the advantage in the ideal car
-    #: of them, those where all the factors together keep it (empty without an all)
+    #: {configuration: {road: [lowest, highest]}} gain over the replica pairs [-]
+    gain_ranges: dict[str, dict[str, list[float]]]
+    #: {configuration: {road: outcome}} of the gains over the replica pairs
+    outcomes: dict[str, dict[str, Outcome]]
+    #: the roads where a has the advantage in the ideal car (in every replica)
+    ideal_roads: list[str]
+    #: the roads where the ideal car's gain is within the spread
+    ideal_unsettled: list[str]
+    #: of ideal_roads, those where all the factors together keep it (empty without an all)
     survives_on: list[str]
-    lost_on: list[str]  #: of them, those where all the factors together end it (likewise)
+    #: of them, those where all the factors together end it (even or a disadvantage in every
+    #: replica; likewise)
+    lost_on: list[str]
+    #: of them, those where the gain with all the factors together is within the spread
+    unsettled_on: list[str]
     #: the other roads, where all the factors together make a worse than b
     worse_on: list[str]
     #: does the advantage survive a real car (not tested: no configuration all)
     survives: Survival
-    #: the factor whose configuration lowers the gain most (null: no factor alone ran)
+    #: the factor whose configuration lowers the median gain most (null: no factor alone ran)
     decisive: str | None
-    #: {factor: mean loss of gain against the ideal car} over ideal_roads (all roads when
-    #: there are none) [-]
+    #: per replica index, the factor whose configuration lowers that replica's gain most
+    #: (decisive is settled when every one is decisive)
+    decisive_per_replica: list[str]
+    #: {factor: mean loss of median gain against the ideal car} over ideal_roads (all roads
+    #: when there are none) [-]
     erosion: dict[str, float]
-    #: {factor: roads where it alone ends an advantage of the ideal car}
+    #: {factor: [lowest, highest]} of that loss over the replicas (each replica's gains) [-]
+    erosion_ranges: dict[str, list[float]]
+    #: {factor: roads where it alone ends an advantage of the ideal car (even or a disadvantage
+    #: in every replica)}
     flips: dict[str, list[str]]
 
 
@@ -113,6 +158,7 @@ class CarSection(Record):
     timing: str  #: the bus of every run (tools.study.car.TIMING)
     tau_s: float  #: the lag actuator's time constant τ of every run [s]
     margin: float  #: |gain| below which two controllers count as even [-]
+    replicas: int  #: the runs of every cell (tools.study.car.Replica)
     configurations: list[CarConfiguration]  #: in the report's order, ideal first
     unavailable: list[CarUnavailable]  #: the factors this build cannot run
     rows: list[CarRow]  #: one per configuration, road and controller

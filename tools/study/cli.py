@@ -15,15 +15,17 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign.records import AttackRow
 from tools.campaign.runner import run_local
 from tools.common.cli_args import positive_int
 from tools.common.output import OUTPUT_FILES, make_output_dir, write_text_atomic
+from tools.common.presets import TimingSpec
 from tools.common.progress import Progress
 from tools.common.records import write_json
+from tools.common.stop import Stop
 from tools.common.versions import versions
 from tools.common.worker_pool import WorkerPool
 from tools.study import (
@@ -151,13 +153,30 @@ Done = tuple[StudyRun, FigureTrace | None]
 Result = TypeVar("Result")
 
 
+class _Spec(Protocol):
+    """What the runner reads of a run: a :class:`tools.common.stop.RunSpec` or what stands
+    for one (:class:`tools.study.car.Replica`)."""
+
+    @property
+    def key(self) -> str: ...
+
+    @property
+    def stop(self) -> Stop: ...
+
+    @property
+    def timing(self) -> TimingSpec: ...
+
+
+Spec = TypeVar("Spec", bound=_Spec)
+
+
 def run_all(
-    specs: Sequence[matrix.RunSpec],
+    specs: Sequence[Spec],
     seed: int,
     out: Path,
     workers: int,
     *,
-    run: Callable[[matrix.RunSpec, int, Path], Result] = execute,  # type: ignore[assignment]
+    run: Callable[[Spec, int, Path], Result] = execute,  # type: ignore[assignment]
     what: str = "runs",
 ) -> list[Result]:
     """Run every spec through ``run`` (in a pool when ``workers`` > 1), in spec order, with a
@@ -187,13 +206,13 @@ class RunsLostError(RuntimeError):
     """Runs whose worker died more than :data:`tools.common.worker_pool.MAX_RERUNS` times."""
 
 
-def _cost(spec: matrix.RunSpec) -> float:
+def _cost(spec: _Spec) -> float:
     road = 4.0 if spec.stop.road == "icy" else 1.5 if spec.stop.road == "dry-ice" else 1.0
     bus = 3.0 + 0.01 / max(spec.timing.period_s, 1e-3) if spec.timing.on_bus else 1.0
     return road * bus
 
 
-_Job = tuple[Callable[[matrix.RunSpec, int, Path], Result], matrix.RunSpec, int, str]
+_Job = tuple[Callable[[Any, int, Path], Result], Any, int, str]
 """A run for a worker: what runs it, its spec, the seed and the output folder."""
 
 
@@ -225,7 +244,7 @@ def study(args: argparse.Namespace) -> int:
     print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
     started = time.monotonic()
     done: list[Done] = run_all(specs, seed, out, workers)
-    car_specs = car.unique_specs(car_cells)
+    car_specs = car.replicas(car.unique_specs(car_cells), car_cfg.replicas)
     car_runs = run_all(car_specs, seed, out, workers, run=car.execute, what="real-car runs")
     security_rows = run_local(
         report_security.cases(seed, bool(args.quick)), report_security.criteria(), workers=workers
@@ -235,7 +254,7 @@ def study(args: argparse.Namespace) -> int:
     study_runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = list(rows)
     traces = {row.key: trace for row, trace in done if trace is not None}
     wall = time.monotonic() - started
-    real_car = car_verdict.section_doc(car_cfg, car_cells, {r["key"]: r for r in car_runs})
+    real_car = car_verdict.section_doc(car_cfg, car_cells, car_verdict.group_replicas(car_runs))
     doc = StudyResults(
         seed=seed,
         versions=versions(),

@@ -1,10 +1,12 @@
 """PNG figures of the "A real car" section (matplotlib, Agg backend, as :mod:`tools.study.figures`).
 
 - ``car_distance.png``: per road, stopping distance ÷ the closed-form limit of every controller
-  under each configuration (grouped bars; a locked run's bar is hatched).
+  under each configuration (grouped bars at the median over the replicas, whiskers from the
+  lowest to the highest replica; a locked run's bar is hatched).
 - ``car_gain.png``: per comparison of the verdict (FBL+PID against FBL, against the rule-based
-  ECU), the gain 1 − ratio(FBL+PID) ÷ ratio(other) per configuration and road, with the band
-  ±margin inside which the two count as even.
+  ECU), the gain 1 − ratio(FBL+PID) ÷ ratio(other) per configuration and road (the median over
+  the replica pairs, whiskers from the lowest to the highest), with the band ±margin inside
+  which the two count as even.
 """
 
 from __future__ import annotations
@@ -39,11 +41,17 @@ def _distance_figure(section: CarSection, path: Path) -> bool:
     for ax, road in zip(axes[:, 0], roads, strict=True):
         for i, variant in enumerate(variants):
             by_conf = {r.configuration: r for r in rows if r.road == road and r.variant == variant}
-            ratios = [by_conf[c].limit_ratio if c in by_conf else np.nan for c in confs]
+            ratios = np.array([by_conf[c].limit_ratio if c in by_conf else np.nan for c in confs])
+            low = np.array([by_conf[c].stopping_distance_min_m / by_conf[c].limit_distance_m
+                            if c in by_conf else np.nan for c in confs])  # fmt: skip
+            high = np.array([by_conf[c].stopping_distance_max_m / by_conf[c].limit_distance_m
+                             if c in by_conf else np.nan for c in confs])  # fmt: skip
             bars = ax.bar(
                 x + (i - (len(variants) - 1) / 2) * width,
                 ratios,
                 width,
+                yerr=np.vstack([ratios - low, high - ratios]) if section.replicas > 1 else None,
+                error_kw={"elinewidth": 0.6, "capsize": 1.5},
                 label=_labels().get(variant, variant),
             )
             for bar, c in zip(bars, confs, strict=True):
@@ -77,8 +85,12 @@ def _gain_figure(section: CarSection, path: Path) -> bool:
         roads = list(dict.fromkeys(rd for per in v.gains.values() for rd in per))
         x = np.arange(len(confs))
         for road in roads:
-            ys = [100.0 * v.gains.get(c, {}).get(road, np.nan) for c in confs]
-            ax.plot(x, ys, "-o", ms=4, label=road)
+            ys = np.array([100.0 * v.gains.get(c, {}).get(road, np.nan) for c in confs])
+            spans = [v.gain_ranges.get(c, {}).get(road, [np.nan, np.nan]) for c in confs]
+            low = np.array([100.0 * lo for lo, _ in spans])
+            high = np.array([100.0 * hi for _, hi in spans])
+            yerr = np.vstack([ys - low, high - ys]) if section.replicas > 1 else None
+            ax.errorbar(x, ys, yerr=yerr, fmt="-o", ms=4, capsize=2, elinewidth=0.8, label=road)
         ax.axhspan(-100.0 * margin, 100.0 * margin, color="0.85")
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_xticks(x, confs, rotation=45, ha="right", fontsize=8)

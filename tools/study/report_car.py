@@ -8,7 +8,6 @@ from collections.abc import Mapping, Sequence
 
 from tools.study.car import CONTROLLERS
 from tools.study.car_records import CarRow, CarSection, CarVerdict
-from tools.study.car_verdict import outcome
 
 
 def _label(variant: str) -> str:
@@ -19,63 +18,104 @@ def _pct(x: float) -> str:
     return f"{100.0 * x:+.1f} %"
 
 
-def _gains(per_road: Mapping[str, float], roads: Sequence[str]) -> str:
-    return ", ".join(f"{rd} {_pct(per_road[rd])}" for rd in roads if rd in per_road)
+def _gain(v: CarVerdict, conf: str, road: str, replicas: int) -> str:
+    """The median gain, with its lowest and highest over more than one replica."""
+    text = _pct(v.gains[conf][road])
+    if replicas > 1:
+        low, high = v.gain_ranges[conf][road]
+        text += f" [{100.0 * low:+.1f} … {100.0 * high:+.1f}]"
+    return text
 
 
-def sentence(v: CarVerdict, labels: Mapping[str, str]) -> str:
-    """The verdict of one comparison (:func:`tools.study.car_verdict.compare`) in words."""
+def _gains(v: CarVerdict, conf: str, roads: Sequence[str], replicas: int) -> str:
+    per_road = v.gains.get(conf, {})
+    return ", ".join(f"{rd} {_gain(v, conf, rd, replicas)}" for rd in roads if rd in per_road)
+
+
+_HEADS = {
+    "yes": "survives a real car",
+    "in part": "survives a real car only in part",
+    "no": "does not survive a real car",
+    "within the spread": "is neither kept nor lost in a real car beyond the replicas' spread",
+}
+"""The verdict's words for a :data:`tools.study.car_records.Survival` with something to
+survive."""
+
+
+def sentence(v: CarVerdict, labels: Mapping[str, str], replicas: int = 1) -> str:
+    """The verdict of one comparison (:func:`tools.study.car_verdict.compare`) in words: the
+    median gains, with their lowest and highest over ``replicas`` > 1, and where a result is
+    within the spread of the replicas."""
     a, b = _label(v.a), _label(v.b)
     ideal, final = v.gains.get("ideal", {}), v.gains.get("all")
     survives = v.survives
     if survives == "nothing to survive":
         text = (
             f"{a} has no advantage over {b} to survive: in the ideal car the gains are "
-            f"{_gains(ideal, list(ideal))}"
+            f"{_gains(v, 'ideal', list(ideal), replicas)}"
         )
+        if v.ideal_unsettled:
+            text += f" (within the spread on {', '.join(v.ideal_unsettled)})"
         if final is not None:
-            text += f"; with all factors {_gains(final, list(final))}"
+            text += f"; with all factors {_gains(v, 'all', list(final), replicas)}"
         text += "."
     elif survives == "not tested":
         text = (
-            f"{a}'s advantage over {b} (ideal car: {_gains(ideal, v.ideal_roads)}) is not "
-            "tested together: no factor of *all* is available."
+            f"{a}'s advantage over {b} (ideal car: {_gains(v, 'ideal', v.ideal_roads, replicas)})"
+            " is not tested together: no factor of *all* is available."
         )
     else:
         assert final is not None
-        head = {
-            "yes": "survives a real car",
-            "in part": "survives a real car only in part",
-            "no": "does not survive a real car",
-        }[survives]
-        text = f"**{a}'s advantage over {b} {head}**: ideal car {_gains(ideal, v.ideal_roads)}"
-        text += f"; all factors {_gains(final, v.ideal_roads)}"
-        if v.lost_on:
-            text += f" (lost on {', '.join(v.lost_on)})"
-        text += "."
+        text = (
+            f"**{a}'s advantage over {b} {_HEADS[survives]}**: ideal car "
+            f"{_gains(v, 'ideal', v.ideal_roads, replicas)}; all factors "
+            f"{_gains(v, 'all', v.ideal_roads, replicas)}"
+        )
+        notes = [f"lost on {', '.join(v.lost_on)}"] if v.lost_on else []
+        if v.unsettled_on:
+            notes.append(f"within the spread on {', '.join(v.unsettled_on)}")
+        text += (f" ({'; '.join(notes)})" if notes else "") + "."
     if final is not None and v.worse_on:
         text += (f" Where the ideal car has no advantage, all factors make {a} worse than {b}: "
-                 f"{_gains(final, v.worse_on)}.")  # fmt: skip
+                 f"{_gains(v, 'all', v.worse_on, replicas)}.")  # fmt: skip
+    return text + _decisive(v, labels, replicas)
+
+
+def _decisive(v: CarVerdict, labels: Mapping[str, str], replicas: int) -> str:
+    """The sentences on the factor that decides the verdict (none without one)."""
     decisive = v.decisive
-    if decisive is not None:
-        loss = v.erosion[decisive]
-        basis = ", ".join(v.ideal_roads) or "all roads"
-        if loss <= 0.0:
-            text += f" No single factor lowers the gain (mean over {basis})."
-        else:
-            text += (
-                f" The factor that decides it: **{decisive}** ({labels.get(decisive, decisive)}"
-                f"), lowering the gain by {100.0 * loss:.1f} points on average over {basis}"
-            )
-            ended = v.flips.get(decisive)
-            text += f"; alone it ends the advantage on {', '.join(ended)}." if ended else "."
-        others = [f for f in v.flips if f != decisive]
-        if others:
-            text += (
-                " Alone, "
-                + "; ".join(f"{f} ends it on {', '.join(v.flips[f])}" for f in others)
-                + "."
-            )
+    if decisive is None:
+        return ""
+    loss = v.erosion[decisive]
+    basis = ", ".join(v.ideal_roads) or "all roads"
+    if loss <= 0.0:
+        return f" No single factor lowers the gain (mean over {basis})."
+    amount = f"{100.0 * loss:.1f} points"
+    if replicas > 1 and decisive in v.erosion_ranges:
+        low, high = v.erosion_ranges[decisive]
+        amount += f" [{100.0 * low:.1f} … {100.0 * high:.1f}]"
+    label = labels.get(decisive, decisive)
+    others = [d for d in v.decisive_per_replica if d != decisive]
+    if not others:
+        text = (
+            f" The factor that decides it: **{decisive}** ({label}), lowering the gain by "
+            f"{amount} on average over {basis}"
+        )
+    else:
+        tally = ", ".join(f"{d} in {others.count(d)}" for d in dict.fromkeys(others))
+        text = (
+            f" The factor lowering the median gain most: **{decisive}** ({label}), by {amount} "
+            f"on average over {basis}, but that is within the spread: it lowers the gain most in "
+            f"{len(v.decisive_per_replica) - len(others)} of {len(v.decisive_per_replica)} "
+            f"replicas ({tally})"
+        )
+    ended = v.flips.get(decisive)
+    text += f"; alone it ends the advantage on {', '.join(ended)}." if ended else "."
+    flipped = [f for f in v.flips if f != decisive]
+    if flipped:
+        text += (
+            " Alone, " + "; ".join(f"{f} ends it on {', '.join(v.flips[f])}" for f in flipped) + "."
+        )
     return text
 
 
@@ -106,7 +146,7 @@ def chattering_sentence(words: Mapping[str, Mapping[str, str]]) -> str:
 
 
 def _gain_table(section: CarSection) -> list[str]:
-    verdicts = section.verdict
+    verdicts, replicas = section.verdict, section.replicas
     head = (
         "| configuration | road |"
         + "".join(f" FBL+PID over {_label(v.b)} |" for v in verdicts)
@@ -118,8 +158,11 @@ def _gain_table(section: CarSection) -> list[str]:
         for road in roads:
             cells = [conf, road]
             for v in verdicts:
-                g = v.gains.get(conf, {}).get(road)
-                cells.append("–" if g is None else f"{_pct(g)} ({outcome(g)})")
+                if road in v.gains.get(conf, {}):
+                    word = v.outcomes[conf][road]
+                    cells.append(f"{_gain(v, conf, road, replicas)} ({word})")
+                else:
+                    cells.append("–")
             cells.append(_chattering(section, conf, road))
             out.append("| " + " | ".join(cells) + " |")
     return out
@@ -127,6 +170,11 @@ def _gain_table(section: CarSection) -> list[str]:
 
 def _cell(r: CarRow) -> str:
     text = f"{r.limit_ratio:.3f} · {r.lock_time_s:.2f} s · {100.0 * r.chattering_fraction:.1f} %"
+    if len(r.replicas) > 1:
+        text = (
+            f"{r.stopping_distance_m:.1f} m [{r.stopping_distance_min_m:.1f}–"
+            f"{r.stopping_distance_max_m:.1f}] · {text}"
+        )
     if r.estimation_rms_m_s is not None and r.estimation_worst_m_s is not None:
         text += f" · est. {r.estimation_rms_m_s:.2f}/{r.estimation_worst_m_s:.2f} m/s"
     return text if r.stopped else text + " (not stopped)"
@@ -171,8 +219,17 @@ def section(doc_section: CarSection | None, figures: Sequence[str] = ()) -> list
             + "; ".join(m.label for m in missing)
             + ".",
         ]
-    margin = doc_section.margin
+    margin, replicas = doc_section.margin, doc_section.replicas
     out += [
+        "",
+        f"Replicas: every cell runs {replicas} time(s), the replicas differing in what a real "
+        "car does not control: replica k of N starts the plant's frames k/N of the WHEEL_SPEED "
+        "period after the pedal and seeds the accelerometer's noise (and the bus) k further "
+        "(replica 0 is the unshifted run). Behind the valve modulator a stop's distance spreads "
+        "by some ±10 % over such differences (its pulse train flips, and FBL+PID without "
+        "anti-windup amplifies a late wheel lock), behind the first-order lag by well under 1 %. "
+        "Figures are medians over the replicas, with [lowest – highest] where there are more "
+        "than one.",
         "",
         "Mismatch cases: the plant on Burckhardt's tyre (dry asphalt, snow on ice, scaled to the "
         "paper's μ0, with its speed term) against the ECU's eq. (6) is the mismatch every real "
@@ -182,24 +239,29 @@ def section(doc_section: CarSection | None, figures: Sequence[str] = ()) -> list
         "calibration does not know the sign of its error).",
         "",
         f"Verdict rule: the gain of FBL+PID over B is 1 − (distance ÷ limit of FBL+PID) ÷ "
-        f"(that of B); an *advantage* at ≥ {100 * margin:g} %, a "
-        f"*disadvantage* at ≤ −{100 * margin:g} %, *even* between. It survives "
-        "a real car on a road where the ideal car has it and *all* keeps it; the deciding "
-        "factor is the one whose configuration lowers the gain most on average over those "
-        "roads (over all roads if there are none); roads without an advantage in the ideal car "
-        "where *all* makes FBL+PID worse are named. Chattering: steady-window torque RMS above "
-        "10 Hz (Hann), FBL+PID against FBL by the claim section's ±10 % rule.",
+        "(that of B), per replica pair (the same k for both); an *advantage* when it is "
+        f"≥ {100 * margin:g} % in every replica, a *disadvantage* when ≤ −{100 * margin:g} % in "
+        f"every replica, *even* when within ±{100 * margin:g} % in every replica, *within the "
+        "spread* otherwise. It survives a real car on a road where the ideal car has it and "
+        "*all* keeps it; the deciding factor is the one whose configuration lowers the median "
+        "gain most on average over those roads (over all roads if there are none), settled "
+        "only if it lowers the gain most in every replica; roads without an advantage in the "
+        "ideal car where *all* makes FBL+PID worse are named. Chattering: steady-window torque "
+        "RMS above 10 Hz (Hann), FBL+PID against FBL by the claim section's ±10 % rule.",
         "",
         "### Verdict",
         "",
     ]
-    out += [f"- {sentence(v, labels)}" for v in doc_section.verdict]
+    out += [f"- {sentence(v, labels, replicas)}" for v in doc_section.verdict]
     out.append(f"- {chattering_sentence(doc_section.chattering)}")
     out += ["", "### Gains", "", *_gain_table(doc_section)]
     out += [
         "",
-        "Cells: distance ÷ limit · lock time (λ > 0.9) · torque chattering (steady RMS "
-        "above 10 Hz ÷ mean torque)" + " · estimation error RMS/worst when estimated.",
+        "Cells: "
+        + ("stopping distance [lowest–highest] · " if replicas > 1 else "")
+        + "distance ÷ limit · lock time (λ > 0.9) · torque chattering (steady RMS "
+        "above 10 Hz ÷ mean torque) · estimation error RMS/worst when estimated"
+        + (" (medians over the replicas)." if replicas > 1 else "."),
     ]
     for road in dict.fromkeys(r.road for r in rows):
         out += ["", f"### {road}", "", *_road_table(doc_section, road)]

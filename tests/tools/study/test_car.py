@@ -7,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ecu.control import make_controller
@@ -19,7 +20,7 @@ from tools.common.runs import spec_configs
 from tools.common.stop import RunSpec, Stop
 from tools.study import car, car_verdict, matrix, report_car
 from tools.study import cli as study
-from tools.study.car_records import CarRow, CarSection
+from tools.study.car_records import CarReplica, CarRow, CarSection
 from tools.study.records import StudyResults
 from tools.study.rows import execute as core_execute
 
@@ -112,6 +113,10 @@ def test_a_factor_drops_in_when_the_run_builder_has_its_fields(
 
 def test_section_config_errors() -> None:
     assert car.car_config(None, quick=True) == car.QUICK
+    assert car.car_config(None, quick=False).replicas == car.REPLICAS
+    assert car.QUICK.replicas == car.QUICK_REPLICAS < car.REPLICAS
+    assert car.car_config({"replicas": 1}, quick=True) == dataclasses.replace(car.QUICK, replicas=1)
+    assert car.car_config({"replicas": 7}, quick=False).replicas == 7
     got = car.car_config({"roads": ["icy"], "factors": ["mu0"]}, quick=False)
     assert (
         got.roads == ("icy",)
@@ -123,6 +128,12 @@ def test_section_config_errors() -> None:
         ({"roads": ["mars"]}, "unknown 'mars'"),
         ({"factors": "tyre"}, "list of names"),
         ([1], "expected a table"),
+        ({"replicas": 0}, "replicas: expected an integer from 1"),
+        ({"replicas": -2}, "replicas: expected an integer from 1"),
+        ({"replicas": car.MAX_REPLICAS + 1}, "replicas: expected an integer from 1"),
+        ({"replicas": 2.0}, "replicas: expected an integer"),
+        ({"replicas": True}, "replicas: expected an integer"),
+        ({"replicas": "3"}, "replicas: expected an integer"),
     ):
         with pytest.raises(ConfigError, match=message):
             car.car_config(bad, quick=False)  # type: ignore[arg-type]
@@ -203,7 +214,8 @@ def test_defaults_leave_the_runs_of_the_reproduction_as_they_were(tmp_path: Path
     # the ideal cell is the reproduction's core run: the same stop, to the last bit
     (core,) = [s for s in matrix.build_matrix(matrix.DEFAULT_CONFIG) if s.key == base.key]
     assert core.group == "core" and core.stop == base.stop and core.timing == base.timing
-    ours, (theirs, _) = car.execute(base, 1, tmp_path), core_execute(core, 1, tmp_path)
+    ours = car.execute(car.Replica(base, 0, 1), 1, tmp_path)
+    theirs, _ = core_execute(core, 1, tmp_path)
     m = theirs.metrics
     assert ours["stopping_distance_m"] == m.stopping_distance_m
     assert ours["limit_distance_m"] == pytest.approx(theirs.bounds.limit_distance_m, rel=1e-12)
@@ -213,7 +225,25 @@ def test_defaults_leave_the_runs_of_the_reproduction_as_they_were(tmp_path: Path
 # --- the verdict --------------------------------------------------------------------------
 
 
-def _row(conf: str, variant: str, road: str, ratio: float) -> CarRow:
+Ratios = float | tuple[float, ...]
+"""A cell's distance ÷ limit: one run, or one per replica."""
+
+
+def _row(conf: str, variant: str, road: str, ratio: Ratios) -> CarRow:
+    ratios = (ratio,) if isinstance(ratio, float) else ratio
+    replicas = [
+        CarReplica(
+            index=k,
+            start_offset_ns=k * 10_000_000 // len(ratios),
+            noise_seed_offset=k,
+            stopped=True,
+            stopping_distance_m=30.0 * r,
+            limit_ratio=r,
+            lock_time_s=0.0,
+        )
+        for k, r in enumerate(ratios)
+    ]
+    distances = [30.0 * r for r in ratios]
     return CarRow(
         configuration=conf,
         factor=conf if conf in ("ideal", "all") else "mismatch",
@@ -222,9 +252,11 @@ def _row(conf: str, variant: str, road: str, ratio: float) -> CarRow:
         road=road,
         key=f"{conf}-{variant}-{road}",
         stopped=True,
-        stopping_distance_m=30.0 * ratio,
+        stopping_distance_m=float(np.median(distances)),
+        stopping_distance_min_m=min(distances),
+        stopping_distance_max_m=max(distances),
         limit_distance_m=30.0,
-        limit_ratio=ratio,
+        limit_ratio=float(np.median(ratios)),
         stopping_time_s=3.0,
         lock_time_s=0.0,
         chattering_rms_nm=1.0,
@@ -232,11 +264,12 @@ def _row(conf: str, variant: str, road: str, ratio: float) -> CarRow:
         chattering_tv_per_s=10.0,
         estimation_rms_m_s=None,
         estimation_worst_m_s=None,
+        replicas=replicas,
     )
 
 
-def _rows(table: dict[str, dict[str, tuple[float, float]]]) -> list[CarRow]:
-    """{configuration: {road: (ratio of FBL+PID, ratio of FBL)}} as rows."""
+def _rows(table: dict[str, dict[str, tuple[Ratios, Ratios]]]) -> list[CarRow]:
+    """{configuration: {road: (ratio(s) of FBL+PID, ratio(s) of FBL)}} as rows."""
     return [
         r
         for conf, per in table.items()
@@ -332,7 +365,17 @@ def test_small_study_writes_the_section(tmp_path: Path) -> None:
     assert section.configurations[-1].parts == ["estimation", "tyre"]
     rows = section.rows
     assert len(rows) == 10 and all(r.stopped for r in rows)
-    assert all(r.limit_ratio == r.stopping_distance_m / r.limit_distance_m > 1.0 for r in rows)
+    assert section.replicas == section.config.replicas == car.QUICK_REPLICAS == 2
+    for r in rows:  # the replicas start 0 and half a WHEEL_SPEED period after the pedal
+        assert [(p.index, p.start_offset_ns, p.noise_seed_offset) for p in r.replicas] == [
+            (0, 0, 0),
+            (1, 5_000_000, 1),
+        ]
+        distances = [p.stopping_distance_m for p in r.replicas]
+        assert r.stopping_distance_min_m == min(distances) <= r.stopping_distance_m
+        assert r.stopping_distance_m <= max(distances) == r.stopping_distance_max_m
+    assert all(r.limit_ratio == pytest.approx(r.stopping_distance_m / r.limit_distance_m, rel=1e-12)
+               and r.limit_ratio > 1.0 for r in rows)  # fmt: skip
     for r in rows:  # an estimation error exactly where the ECU estimates the speed
         estimated = r.configuration in ("estimation", "all")
         assert (r.estimation_rms_m_s is not None) == estimated
@@ -341,9 +384,10 @@ def test_small_study_writes_the_section(tmp_path: Path) -> None:
     (v,) = section.verdict
     ideal = [r for r in rows if r.configuration == "ideal"]
     assert [r.variant for r in ideal] == ["default-fbl", "default-fblpid"]
-    assert v.gains["ideal"]["dry"] == pytest.approx(
-        1.0 - ideal[1].limit_ratio / ideal[0].limit_ratio
-    )
+    pairs = zip(ideal[1].replicas, ideal[0].replicas, strict=True)
+    per_pair = [1.0 - pid.limit_ratio / fbl.limit_ratio for pid, fbl in pairs]
+    assert v.gains["ideal"]["dry"] == pytest.approx(float(np.median(per_pair)))
+    assert v.gain_ranges["ideal"]["dry"] == [min(per_pair), max(per_pair)]
     text = (out / "report.md").read_text()
     assert "## A real car" in text and "### Verdict" in text and "est. " in text
     assert (out / "figures" / "car_distance.png").stat().st_size > 0
