@@ -60,8 +60,14 @@ def _distance_figure(section: CarSection, path: Path) -> bool:
         ax.axhline(1.0, color="k", lw=0.6)
         ax.set_xticks(x, confs, fontsize=8)
         ax.set_ylabel("distance ÷ limit", fontsize=8)
+        spread = (
+            f"median of {section.replicas} replicas, whiskers lowest–highest; "
+            if section.replicas > 1
+            else ""
+        )
         ax.set_title(
-            f"{road}: stopping distance ÷ closed-form limit (hatched: locks > {LOCKED_S:g} s)",
+            f"{road}: stopping distance ÷ closed-form limit ({spread}hatched: locks > "
+            f"{LOCKED_S:g} s)",
             fontsize=9,
         )
         ax.grid(alpha=0.3, axis="y")
@@ -95,7 +101,10 @@ def _gain_figure(section: CarSection, path: Path) -> bool:
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_xticks(x, confs, rotation=45, ha="right", fontsize=8)
         ax.set_ylabel("gain in distance ÷ limit [%]", fontsize=8)
-        ax.set_title(f"{labels.get(v.a, v.a)} against {labels.get(v.b, v.b)}", fontsize=9)
+        spread = (
+            f" (median, whiskers over {section.replicas} replicas)" if section.replicas > 1 else ""
+        )
+        ax.set_title(f"{labels.get(v.a, v.a)} against {labels.get(v.b, v.b)}{spread}", fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
