@@ -89,12 +89,36 @@ def _decisive(v: CarVerdict, labels: Mapping[str, str], replicas: int) -> str:
     loss = v.erosion[decisive]
     basis = ", ".join(v.ideal_roads) or "all roads"
     if loss <= 0.0:
-        return f" No single factor lowers the gain (mean over {basis})."
-    amount = f"{100.0 * loss:.1f} points"
+        text = f" No single factor lowers the gain (mean over {basis})."
+    else:
+        text = _decider(v, decisive, labels.get(decisive, decisive), basis, replicas)
+    flipped = [f for f in v.flips if f != decisive]
+    if flipped:
+        text += (
+            " Alone, " + "; ".join(f"{f} ends it on {', '.join(v.flips[f])}" for f in flipped) + "."
+        )
+    unsettled = {
+        conf: roads
+        for conf, per in v.outcomes.items()
+        if conf not in ("ideal", "all")
+        and (roads := [rd for rd in v.ideal_roads if per.get(rd) == "within the spread"])
+    }
+    if unsettled:
+        text += (
+            " Within the spread alone: "
+            + "; ".join(f"{f} on {', '.join(roads)}" for f, roads in unsettled.items())
+            + "."
+        )
+    return text
+
+
+def _decider(v: CarVerdict, decisive: str, label: str, basis: str, replicas: int) -> str:
+    """The sentence on the factor lowering the median gain most, settled or within the
+    spread (:attr:`tools.study.car_records.CarVerdict.decisive_per_replica`)."""
+    amount = f"{100.0 * v.erosion[decisive]:.1f} points"
     if replicas > 1 and decisive in v.erosion_ranges:
         low, high = v.erosion_ranges[decisive]
         amount += f" [{100.0 * low:.1f} … {100.0 * high:.1f}]"
-    label = labels.get(decisive, decisive)
     others = [d for d in v.decisive_per_replica if d != decisive]
     if not others:
         text = (
@@ -110,13 +134,7 @@ def _decisive(v: CarVerdict, labels: Mapping[str, str], replicas: int) -> str:
             f"replicas ({tally})"
         )
     ended = v.flips.get(decisive)
-    text += f"; alone it ends the advantage on {', '.join(ended)}." if ended else "."
-    flipped = [f for f in v.flips if f != decisive]
-    if flipped:
-        text += (
-            " Alone, " + "; ".join(f"{f} ends it on {', '.join(v.flips[f])}" for f in flipped) + "."
-        )
-    return text
+    return text + (f"; alone it ends the advantage on {', '.join(ended)}." if ended else ".")
 
 
 def _chattering(section: CarSection, conf: str, road: str) -> str:

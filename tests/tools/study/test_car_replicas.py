@@ -164,6 +164,13 @@ def test_a_deciding_factor_not_first_in_every_replica_is_within_the_spread() -> 
     text = report_car.sentence(v, {}, replicas=3)
     assert "The factor lowering the median gain most: **tyre**" in text
     assert "within the spread: it lowers the gain most in 2 of 3 replicas (kb-25 in 1)" in text
+    # a factor that alone leaves the advantage within the spread is named so, not as ending it
+    unsettling = ((1.0, 1.0, 1.19), (1.2, 1.2, 1.2))  # +16.7, +16.7, +0.8 %
+    unsettled = _verdict(
+        {"ideal": {"dry": ideal}, "m+10": {"dry": unsettling}, "all": {"dry": ideal}}
+    )
+    assert unsettled.outcomes["m+10"]["dry"] == "within the spread" and unsettled.flips == {}
+    assert "Within the spread alone: m+10 on dry." in report_car.sentence(unsettled, {}, 3)
     once = ((1.1,) * 3, (1.2,) * 3)
     settled = _verdict({"ideal": {"dry": ideal}, "tyre": {"dry": once}, "all": {"dry": ideal}})
     assert "The factor that decides it: **tyre**" in report_car.sentence(settled, {}, replicas=3)
