@@ -156,7 +156,8 @@ class ValveModulator:
         The logic decides (:meth:`decide`) at each of its instants in ``[t, t + dt)``, with
         this call's command; between two, the mode and the coils it asked for hold. A call
         may be any length: cutting one call into several at arbitrary instants changes no
-        decision's instant or input.
+        decision's instant, and a decision's pressure input only by the sub-step error (the
+        sub-steps restart at each call).
 
         Parameters
         ----------
