@@ -68,7 +68,8 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
     (``O_NOFOLLOW``), so in a shared directory another user cannot plant a file or a link to be
     written through; and a symlink at ``path`` itself is replaced, its target never written.
     A writer killed between the creation and the rename (SIGKILL, the OOM killer, a power cut)
-    leaves its temporary file; the first save of the same path by a later process removes
+    leaves its temporary file; the first save of the same path by a later process, before it
+    writes (so also a save that then fails, as on the full disk a leftover fills), removes
     those of this pattern that are ours (owner), regular files and older than
     :data:`STALE_TEMP_S` (:func:`_remove_stale_temps`), and leaves every other file alone.
 
@@ -101,6 +102,9 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
     """
     target = Path(path)
     mode = _replaced_mode(target)
+    # Before the write, not after it: on a full disk, to which a leftover may add, the write
+    # fails, and a sweep that waited for a success would never run.
+    _remove_stale_temps(target)
     tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
     fd = os.open(tmp, flags, 0o666)  # raises before anything of ours exists to clean up
@@ -122,7 +126,6 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-    _remove_stale_temps(target)
 
 
 def _remove_stale_temps(target: Path) -> None:

@@ -243,3 +243,24 @@ def test_only_our_own_stale_temporaries_of_the_file_are_removed(tmp_path: Path) 
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
         [target.name, link.name, *(p.name for p in kept.values())]
     )
+
+
+def test_a_save_that_fails_still_removes_the_stale_temporaries(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Before: the sweep ran only after a save succeeded, so on a full disk (which a leftover
+    # helps fill) every save failed and the leftover stayed.
+    target, old = _old_results(tmp_path)
+    stale = tmp_path / ".results.json.4242.9f3ac1d2.tmp"
+    stale.write_text("partial", encoding="utf-8")
+    _age(stale, STALE_TEMP_S + 60)
+
+    def disk_full(_fd: int) -> None:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(output.os, "fsync", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        write_text_atomic(target, "new\n")
+    assert not stale.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+    assert target.read_bytes() == old
