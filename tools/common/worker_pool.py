@@ -21,11 +21,13 @@ from __future__ import annotations
 import collections
 import multiprocessing
 import multiprocessing.connection
+import pickle
 import signal
 import sys
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from multiprocessing.reduction import ForkingPickler
 from typing import Any, Generic, TypeVar
 
 from vbus.cli_common import STOP_SIGNALS
@@ -90,15 +92,32 @@ def _serve(conn: multiprocessing.connection.Connection, inherited: Sequence[Any]
         except Exception as exc:
             reply = (False, exc, traceback.format_exc())
         try:
-            conn.send(reply)  # pickled whole before a byte is written
+            conn.send_bytes(_readable(reply))  # pickled whole before a byte is written
         except (EOFError, OSError):
             return
-        except Exception as exc:  # the result or the exception does not pickle
+
+
+def _readable(reply: tuple[Any, ...]) -> bytes:
+    """``reply`` pickled, once it is known to unpickle too (the parent reads it so): an object
+    can pickle and yet not unpickle, as an exception whose ``__init__`` needs more arguments
+    than its ``args`` hold, which the parent's ``recv`` would meet as a bare ``TypeError``
+    with no word of the job. What does not go both ways is replaced by a ``RuntimeError``
+    saying what it was, with the job's traceback if it raised, else the pickling one."""
+    try:
+        data = bytes(ForkingPickler.dumps(reply))
+        pickle.loads(data)
+    except Exception as exc:
+        if reply[0]:
+            error: Exception = RuntimeError(f"a job's result did not pickle and unpickle: {exc!r}")
             text = traceback.format_exc()
-            try:
-                conn.send((False, RuntimeError(f"a job's reply did not pickle: {exc!r}"), text))
-            except (EOFError, OSError):
-                return
+        else:
+            job_exc = reply[1]
+            error = RuntimeError(
+                f"{type(job_exc).__name__}: {job_exc} (it did not pickle and unpickle: {exc!r})"
+            )
+            text = reply[2]
+        data = bytes(ForkingPickler.dumps((False, error, text)))
+    return data
 
 
 @dataclass
@@ -237,11 +256,18 @@ class WorkerPool(Generic[Item, Result]):
     @staticmethod
     def _reply(worker: _Worker) -> Any:
         """A busy worker's reply, now that its pipe is readable; None: it died before its
-        reply was whole (its pipe ended)."""
+        reply was whole (its pipe ended). A reply that does not unpickle (the worker checks
+        that it does: :func:`_readable`; this is the last guard) is a :class:`WorkerError`
+        naming the job, not whatever unpickling raised."""
         try:
             return worker.conn.recv()
         except (EOFError, OSError):
             return None
+        except Exception as exc:
+            raise WorkerError(
+                f"the reply of job {worker.job} (pid {worker.process.pid}) could not be read: "
+                f"{type(exc).__name__}: {exc}"
+            ) from exc
 
     def _start(self) -> None:
         """Start one worker."""

@@ -27,6 +27,38 @@ def _lock(_x: int) -> threading.Lock:
     return threading.Lock()  # does not pickle
 
 
+class _NeedsTwoArgumentsError(Exception):
+    """Pickles (its ``args``: one message) but does not unpickle: ``__init__`` wants two."""
+
+    def __init__(self, what: str, why: str) -> None:
+        super().__init__(f"{what}: {why}")
+
+
+def _raises_needing_two_arguments(x: int) -> int:
+    if x == 1:
+        raise _NeedsTwoArgumentsError("case 1", "bad road")
+    return x
+
+
+_PARENT_PID = os.getpid()
+
+
+class _UnreadableInTheParent:
+    """Pickles and unpickles in a worker, but its unpickling raises in the parent: a reply
+    only the parent's guard can catch."""
+
+    def __setstate__(self, _state: object) -> None:
+        if os.getpid() == _PARENT_PID:
+            raise ValueError("cannot be read here")
+
+    def __getstate__(self) -> object:
+        return {"any": 1}
+
+
+def _unreadable(_x: int) -> _UnreadableInTheParent:
+    return _UnreadableInTheParent()
+
+
 def _dies_on_three(x: int) -> int:
     if x == 3:
         os.kill(os.getpid(), signal.SIGKILL)
@@ -67,6 +99,27 @@ def test_a_jobs_exception_is_raised_with_the_workers_traceback() -> None:
 def test_a_reply_that_does_not_pickle_is_an_error_not_a_dead_worker() -> None:
     with pytest.raises(RuntimeError, match="did not pickle"), WorkerPool(_lock, 2) as pool:
         list(pool.results(range(2)))
+
+
+def test_an_exception_that_does_not_unpickle_is_named_with_the_workers_traceback() -> None:
+    # Before: the parent's recv raised a bare TypeError (__init__() missing 1 required
+    # positional argument) with no cause and no word of the job.
+    with (
+        pytest.raises(RuntimeError, match="_NeedsTwoArgumentsError: case 1: bad road") as caught,
+        WorkerPool(_raises_needing_two_arguments, 2) as pool,
+    ):
+        list(pool.results(range(3)))
+    cause = caught.value.__cause__
+    assert isinstance(cause, WorkerError) and "in _raises_needing_two_arguments" in str(cause)
+
+
+def test_a_reply_the_parent_cannot_unpickle_is_a_worker_error_naming_the_job() -> None:
+    with (
+        pytest.raises(WorkerError, match=r"reply of job 0 .* ValueError: cannot be read") as caught,
+        WorkerPool(_unreadable, 1) as pool,
+    ):
+        list(pool.results(range(1)))
+    assert isinstance(caught.value.__cause__, ValueError)
 
 
 def test_a_job_that_kills_every_worker_is_given_up_and_the_others_come() -> None:
