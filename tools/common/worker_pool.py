@@ -282,16 +282,20 @@ class WorkerPool(Generic[Item, Result]):
         # run the parent's handler in the worker (SIGINT: a KeyboardInterrupt traceback, or a
         # dead worker). So the stop signals are blocked while it forks (the worker unblocks
         # them); the parent gets one that came meanwhile once they are unblocked again.
+        # It is one of the pool's workers before the mask is restored: a signal delivered
+        # then (a KeyboardInterrupt) leaves it where close() kills it and closes its pipe.
         blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
         try:
-            process.start()
-        except BaseException:
-            parent_end.close()
-            raise
+            try:
+                process.start()
+            except BaseException:
+                parent_end.close()
+                raise
+            finally:
+                child_end.close()  # the worker's alone: its death closes the pipe
+            self._workers.append(_Worker(process, parent_end))
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
-            child_end.close()  # the worker's alone: its death closes the pipe
-        self._workers.append(_Worker(process, parent_end))
 
     def _bury(self, worker: _Worker) -> str:
         """A worker that died (its sentinel is ready, or its pipe ended, which it closes only

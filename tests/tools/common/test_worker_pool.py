@@ -155,3 +155,30 @@ def test_a_stop_ends_the_iteration_and_leaving_the_pool_ends_its_workers() -> No
 def test_a_pool_needs_a_worker() -> None:
     with pytest.raises(ValueError, match="at least 1"):
         WorkerPool(_square, 0)
+
+
+def test_a_signal_at_the_end_of_a_start_leaves_the_worker_to_close(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Before: a KeyboardInterrupt delivered as the mask was restored, after the fork, left the
+    # new worker out of the pool: close() did not kill it and its pipe leaked.
+    real_sigmask = signal.pthread_sigmask
+
+    def interrupted_on_restore(how: int, mask: object) -> object:
+        old = real_sigmask(how, mask)  # type: ignore[arg-type]
+        if how == signal.SIG_SETMASK and os.getpid() == _PARENT_PID:
+            raise KeyboardInterrupt
+        return old
+
+    pool = WorkerPool(_square, 1)
+    monkeypatch.setattr(signal, "pthread_sigmask", interrupted_on_restore)
+    with pytest.raises(KeyboardInterrupt):
+        pool._start()
+    monkeypatch.undo()
+    assert len(pool._workers) == 1
+    worker = pool._workers[0]
+    pid, conn = worker.process.pid, worker.conn
+    pool.close()
+    assert conn.closed
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)  # killed and reaped
