@@ -11,9 +11,13 @@ again on a new worker, and the workers are ended by SIGKILL, which nothing block
 for a task: a worker killed then takes the lock with it, no worker gets a task again, and
 ``Pool.terminate``, which takes that lock to drain the queue, waits for ever.)
 
-Workers leave the stop signals to the parent (:func:`_default_signals_in_worker`): the parent
-alone decides when a campaign stops, so a signal to the whole process group (Ctrl-C, a closed
-terminal's SIGHUP, Ctrl-\\) ends a campaign as one to the parent does.
+A worker leaves to the parent the stop signals the parent handles (or ignores) when the
+worker starts (:func:`_default_signals_in_worker`): a parent that handles them decides alone
+when a campaign stops, so a signal to the whole process group (Ctrl-C, a closed terminal's
+SIGHUP, Ctrl-\\) ends a campaign as one to the parent does. A stop signal the parent leaves at
+its default action keeps it in the workers too: the closed terminal that kills the parent
+kills its workers, rather than leave them running orphaned. SIGTERM always kills a worker. A
+worker whose parent died otherwise sees its pipe end once its current job is done, and ends.
 """
 
 from __future__ import annotations
@@ -47,25 +51,42 @@ class WorkerError(RuntimeError):
     exception :meth:`WorkerPool.results` raises again in the parent)."""
 
 
-def _init_worker() -> None:
+def _init_worker(ignored: Sequence[int]) -> None:
     """What a worker does first: :func:`_default_signals_in_worker` (a separate name, so that
     a test can put something before it)."""
-    _default_signals_in_worker()
+    _default_signals_in_worker(ignored)
 
 
-def _default_signals_in_worker() -> None:
+def _parents_stop_signals() -> tuple[int, ...]:
+    """The stop signals (:data:`vbus.cli_common.STOP_SIGNALS` but SIGTERM) that the parent
+    handles or ignores, now: a Python handler (:func:`vbus.cli_common.run_cli`'s, or
+    Python's own SIGINT one, which raises ``KeyboardInterrupt`` and so leaves the pool and
+    ends its workers) or ``SIG_IGN``. A worker ignores these (:func:`_default_signals_in_worker`)
+    and keeps the default action of the others: a signal that would kill the parent kills
+    its workers too, rather than leave them running orphaned."""
+    return tuple(
+        signum
+        for signum in STOP_SIGNALS
+        if signum != signal.SIGTERM
+        and (callable(signal.getsignal(signum)) or signal.getsignal(signum) == signal.SIG_IGN)
+    )
+
+
+def _default_signals_in_worker(ignored: Sequence[int]) -> None:
     """A forked worker would inherit the parent's handlers (:func:`vbus.cli_common.run_cli`'s
     only set a stop flag), so SIGTERM gets its default action back: a worker dies of it, as of
-    a ``timeout``'s SIGTERM to the whole group. The other stop signals
-    (:data:`vbus.cli_common.STOP_SIGNALS`: SIGINT, SIGHUP, SIGQUIT) are ignored: they reach the
-    whole process group (Ctrl-C, a closed terminal, Ctrl-\\), and the parent alone handles
-    them and ends the workers in order."""
+    a ``timeout``'s SIGTERM to the whole group. Of the other stop signals
+    (:data:`vbus.cli_common.STOP_SIGNALS`: SIGINT, SIGHUP, SIGQUIT), which reach the whole
+    process group (Ctrl-C, a closed terminal, Ctrl-\\), those the parent handled or ignored
+    when the worker started (``ignored``: :func:`_parents_stop_signals`) are ignored, the
+    parent alone handling them and ending the workers in order; the others keep their default
+    action, which ends the worker as it ends the parent."""
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     for signum in STOP_SIGNALS:
         if signum != signal.SIGTERM:
-            signal.signal(signum, signal.SIG_IGN)
+            signal.signal(signum, signal.SIG_IGN if signum in ignored else signal.SIG_DFL)
     # Blocked since the fork (WorkerPool._start): one that came in between is now discarded
-    # if ignored, or ends the worker if it was a SIGTERM.
+    # if ignored, or ends the worker if its action is the default.
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
 
 
@@ -74,14 +95,19 @@ def _context() -> Any:
     return multiprocessing.get_context("spawn" if sys.platform == "darwin" else "fork")
 
 
-def _serve(conn: multiprocessing.connection.Connection, inherited: Sequence[Any]) -> None:
+def _serve(
+    conn: multiprocessing.connection.Connection,
+    inherited: Sequence[Any],
+    ignored: Sequence[int],
+) -> None:
     """A worker's life: run the jobs ``(function, item)`` that come on ``conn``, one at a
     time, and send back ``(True, result)`` or ``(False, exception, traceback text)``.
     ``inherited``: the parent's ends of the workers' pipes, copies of which a forked worker
-    holds (closed, so that a worker sees the end of the parent, the only other holder)."""
+    holds (closed, so that a worker sees the end of the parent, the only other holder).
+    ``ignored``: the stop signals the worker ignores (:func:`_default_signals_in_worker`)."""
     for parent_end in inherited:
         parent_end.close()
-    _init_worker()
+    _init_worker(ignored)
     while True:
         try:
             function, item = conn.recv()
@@ -276,7 +302,9 @@ class WorkerPool(Generic[Item, Result]):
         # a spawned one holds none.
         fork = self._ctx.get_start_method() == "fork"
         inherited = [parent_end, *(w.conn for w in self._workers)] if fork else []
-        process = self._ctx.Process(target=_serve, args=(child_end, inherited), daemon=True)
+        process = self._ctx.Process(
+            target=_serve, args=(child_end, inherited, _parents_stop_signals()), daemon=True
+        )
         # A worker is forked with the parent's handlers and runs them until
         # _default_signals_in_worker has replaced them: a group signal in that window would
         # run the parent's handler in the worker (SIGINT: a KeyboardInterrupt traceback, or a

@@ -5,7 +5,12 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
+import textwrap
 import threading
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -182,3 +187,93 @@ def test_a_signal_at_the_end_of_a_start_leaves_the_worker_to_close(
     assert conn.closed
     with pytest.raises(ProcessLookupError):
         os.kill(pid, 0)  # killed and reaped
+
+
+@pytest.fixture
+def default_stop_signals() -> Iterator[None]:
+    """SIGHUP and SIGQUIT at their default action, as in a program that sets no handler
+    (whatever the test runner was started with), SIGINT at Python's own handler."""
+    names = ("SIGHUP", "SIGQUIT")
+    saved = {name: signal.getsignal(getattr(signal, name)) for name in names}
+    for name in names:
+        signal.signal(getattr(signal, name), signal.SIG_DFL)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        for name, handler in saved.items():
+            signal.signal(getattr(signal, name), handler)
+        signal.signal(signal.SIGINT, before)
+
+
+@pytest.mark.usefixtures("default_stop_signals")
+def test_workers_keep_the_default_action_of_a_stop_signal_their_parent_does_not_handle() -> None:
+    signums = [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT]
+    with WorkerPool(signal.getsignal, 2) as pool:
+        handlers = dict(pool.results(signums))
+    assert {signal.Signals(signums[i]).name: h for i, h in handlers.items()} == {
+        "SIGINT": signal.SIG_IGN,  # Python's handler: a KeyboardInterrupt in the parent
+        "SIGTERM": signal.SIG_DFL,
+        "SIGHUP": signal.SIG_DFL,
+        "SIGQUIT": signal.SIG_DFL,
+    }
+
+
+#: A program with no signal handlers of its own: a pool of two workers each writing its pid
+#: into the directory argv[1] and then running a long job.
+NO_HANDLERS = textwrap.dedent(
+    """
+    import os, signal, sys, time
+    from pathlib import Path
+    from tools.common.worker_pool import WorkerPool
+
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)  # as a terminal starts it, whatever we are
+
+    def job(directory):
+        Path(directory, str(os.getpid())).write_text("", encoding="utf-8")
+        time.sleep(120)
+        return os.getpid()
+
+    with WorkerPool(job, 2) as pool:
+        list(pool.results([sys.argv[1]] * 2))
+    """
+)
+
+
+def _alive(pid: int) -> bool:
+    """``pid`` runs (not gone, not a zombie waiting to be reaped)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux's /proc")
+def test_a_closed_terminal_ends_the_workers_of_a_parent_without_handlers(tmp_path: Path) -> None:
+    # Before: the workers ignored SIGHUP whatever the parent did; a parent without a handler
+    # (brake-study) died of it and its workers ran on, orphaned, writing into its output.
+    proc = subprocess.Popen(
+        [sys.executable, "-c", NO_HANDLERS, str(tmp_path)],
+        cwd=Path(__file__).resolve().parents[3],
+        start_new_session=True,
+    )
+    pids: list[int] = []
+    try:
+        deadline = time.monotonic() + 60
+        while len(pids) < 2 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.02)
+            pids = [int(p.name) for p in tmp_path.iterdir()]
+        assert len(pids) == 2, f"the workers did not start; rc {proc.poll()}"
+        os.killpg(proc.pid, signal.SIGHUP)  # the terminal closed: to the whole group
+        assert proc.wait(timeout=60) == -signal.SIGHUP
+        deadline = time.monotonic() + 60
+        while any(map(_alive, pids)) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert not any(map(_alive, pids)), "a worker outlived its parent"
+    finally:
+        for pid in pids:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

@@ -18,7 +18,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -69,11 +69,11 @@ def test_workers_die_on_sigterm_and_leave_the_other_stop_signals_to_the_parent()
 _INIT_WORKER = worker_pool._init_worker
 
 
-def _signal_before_the_initializer() -> None:
+def _signal_before_the_initializer(ignored: Sequence[int]) -> None:
     """A worker's set-up that first gets a group's SIGINT: the window between a worker's fork
     and its own handlers."""
     os.kill(os.getpid(), signal.SIGINT)
-    _INIT_WORKER()
+    _INIT_WORKER(ignored)
 
 
 @pytest.mark.parametrize("workers", [1, 2])
