@@ -70,13 +70,14 @@ def _dies_on_three(x: int) -> int:
     return x
 
 
-def _dies_once_on_one(path: str) -> str:
-    """Killed the first time it runs item "1" (a flag file says it ran)."""
+def _dies_once_on_one(path: str) -> tuple[str, int]:
+    """Killed the first time it runs item "1" (a flag file with its pid says it ran); the
+    item's name and the pid of the worker that finished it."""
     flag = Path(path)
     if flag.name == "1" and not flag.exists():
-        flag.touch()
+        flag.write_text(str(os.getpid()), encoding="utf-8")
         os.kill(os.getpid(), signal.SIGKILL)
-    return flag.name
+    return flag.name, os.getpid()
 
 
 def _children() -> list[int]:
@@ -138,8 +139,13 @@ def test_a_job_whose_worker_died_once_runs_again(tmp_path: Path) -> None:
     items = [str(tmp_path / str(i)) for i in range(4)]
     with WorkerPool(_dies_once_on_one, 2) as pool:
         got = dict(pool.results(items))
-    assert got == {i: str(i) for i in range(4)} and pool.lost == {}
+    assert {i: name for i, (name, _) in got.items()} == {i: str(i) for i in range(4)}
+    assert pool.lost == {}
+    # Item 1's first worker died (its flag names it), and another finished it. (Before, the
+    # test asserted only that MAX_RERUNS >= 1: it passed had no worker died.)
     assert MAX_RERUNS >= 1
+    died = int(Path(items[1]).read_text(encoding="utf-8"))
+    assert died != got[1][1]
 
 
 @pytest.mark.skipif(
