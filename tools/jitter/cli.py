@@ -24,13 +24,14 @@ finish: :mod:`tools.jitter.output`), ``DIR/passmap.png`` (period × jitter per s
 case passed. ``--log`` and ``--out`` are checked before the first case.
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT stops the campaign, sent to brake-jitter or to its whole
 process group (Ctrl-C, a closed terminal): the finished cases are reported, exit code 1; local
-workers ignore all but SIGTERM, with which the parent ends them. A local worker that dies (the
-OOM killer, a ``kill``) costs no case: the cases not finished run again on a new pool; one that
-keeps dying ends the campaign with an ``error:`` line, the finished cases reported and written
-(``"stopped_by": "worker lost"``), exit code 1. So does any other exception once the campaign
-has started (a case that raises, on either target; a bus that will not open; a lost Dask
-scheduler): one ``error:`` line, the finished cases reported and written with
-``"stopped_by": "error"`` and the message in ``"error"``, never left saying ``"running"``.
+workers ignore all but SIGTERM, and the parent ends them with SIGKILL. A local worker that dies
+(the OOM killer, a ``kill``) costs no case: the case it ran runs again on a new worker, the
+others run on; a case whose workers keep dying ends the campaign with an ``error:`` line,
+the finished cases reported and written (``"stopped_by": "worker lost"``), exit code 1. So
+does any other exception once the campaign has started (a case that raises, on either target;
+a bus that will not open; a lost Dask scheduler): one ``error:`` line, the finished cases
+reported and written with ``"stopped_by": "error"`` and the message in ``"error"``, never left
+saying ``"running"``.
 """
 
 from __future__ import annotations
