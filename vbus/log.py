@@ -16,6 +16,7 @@ from heapq import heappop, heappush
 from pathlib import Path
 
 import can
+from can.io.generic import MessageWriter
 
 from dbc import Frame
 
@@ -31,6 +32,7 @@ __all__ = [
     "check_output_file",
     "check_planted_log",
     "create_log_file",
+    "open_log_writer",
     "read_log",
     "write_log",
 ]
@@ -102,6 +104,19 @@ def _shared_directory(directory: Path) -> os.stat_result | None:
     return status if stat.S_ISDIR(status.st_mode) and status.st_mode & shared == shared else None
 
 
+def _refuse_planted(
+    path: str | os.PathLike[str], option: str, status: os.stat_result, directory: Path
+) -> None:
+    shown = f"{option} {os.fspath(path)}"
+    where = f"of another user (uid {status.st_uid}) in the shared directory {directory}"
+    if stat.S_ISLNK(status.st_mode):
+        raise VbusError(
+            f"{shown}: a symbolic link {where}: not followed (it may point at any file we may "
+            "write); remove it or log elsewhere"
+        )
+    raise VbusError(f"{shown}: a file {where}: not written; remove it or log elsewhere")
+
+
 def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> None:
     """Refuse a log path that another user may have planted: in a sticky world-writable
     directory (:func:`_shared_directory`), a symbolic link or an existing file (or FIFO) at
@@ -130,48 +145,114 @@ def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> No
         status = os.lstat(target)
     except OSError:
         return  # nothing there yet (or unreadable: the open will say)
-    owners = {os.geteuid(), directory.st_uid}
-    if status.st_uid in owners:
-        return
-    shown = f"{option} {os.fspath(path)}"
-    where = f"of another user (uid {status.st_uid}) in the shared directory {target.parent}"
-    if stat.S_ISLNK(status.st_mode):
-        raise VbusError(
-            f"{shown}: a symbolic link {where}: not followed (it may point at any file we may "
-            "write); remove it or log elsewhere"
-        )
-    raise VbusError(f"{shown}: a file {where}: not written; remove it or log elsewhere")
+    if status.st_uid not in {os.geteuid(), directory.st_uid}:
+        _refuse_planted(path, option, status, target.parent)
 
 
-def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> None:
+CREATE_TRIES = 8
+"""How often :func:`create_log_file` tries to create a log anew when it finds nothing at a
+name whose creation had just failed (another user removing and re-planting a link there)."""
+
+
+def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> tuple[int, int] | None:
     """Make ``path`` safe for a writer that opens it by name (python-can's writers do).
 
-    In a sticky world-writable directory: :func:`check_planted_log`, then, if nothing is there,
-    the file is created here new and never through a link (``O_CREAT | O_EXCL |
-    O_NOFOLLOW``): a name we own there can be removed or replaced by no other user (the
+    In a sticky world-writable directory the log is either created here, new and never through
+    a link (``O_CREAT | O_EXCL | O_NOFOLLOW``), or found there as a file or link of our own (or
+    of the directory's owner) and used as it is; a link or file of another user is refused
+    (:func:`check_planted_log`). When the creation fails because something is at the name but
+    nothing is there when it is looked at (another user removing and re-planting a link), the
+    creation is tried again, :data:`CREATE_TRIES` times in all: this never returns with the
+    name unchecked. A name we own there can be removed or replaced by no other user (the
     sticky bit) but the directory's owner, so the writer's open that follows finds our file,
-    or our own link, however the others race it. Elsewhere nothing is done.
+    or our own link; :func:`open_log_writer` also checks, once the writer has opened it, that
+    it is the file found here. Elsewhere nothing is done.
+
+    Returns
+    -------
+    tuple of int or None
+        ``(st_dev, st_ino)`` of the file created or found (through our own link: its target),
+        in a shared directory; None elsewhere, or for a link of ours to nothing yet.
 
     Raises
     ------
     VbusError
         A link or file another user planted (:func:`check_planted_log`), also one planted
-        between the check and the creation.
+        between the check and the creation; or a name emptied and re-filled at every try.
     """
-    if _shared_directory(Path(path).parent) is None:
-        return
-    check_planted_log(path, option)
+    target = Path(path)
+    directory = _shared_directory(target.parent)
+    if directory is None:
+        return None
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+    for _ in range(CREATE_TRIES):
+        try:
+            fd = os.open(path, flags, 0o666)
+        except FileExistsError:
+            pass
+        except OSError as exc:
+            if exc.errno != errno.ELOOP:
+                raise VbusError(
+                    f"{option} {os.fspath(path)}: cannot create it ({exc.strerror})"
+                ) from exc
+        else:
+            try:
+                created = os.fstat(fd)
+            finally:
+                os.close(fd)
+            return created.st_dev, created.st_ino
+        try:
+            status = os.lstat(path)  # there now: whose is it?
+        except FileNotFoundError:
+            continue  # gone again: create it ourselves, never open it by name unchecked
+        if status.st_uid not in {os.geteuid(), directory.st_uid}:
+            _refuse_planted(path, option, status, target.parent)
+        if not stat.S_ISLNK(status.st_mode):
+            return status.st_dev, status.st_ino
+        try:
+            followed = os.stat(path)  # our own link (or the directory owner's): followed
+        except FileNotFoundError:
+            return None  # to nothing yet: the writer creates its target, as without the check
+        return followed.st_dev, followed.st_ino
+    raise VbusError(
+        f"{option} {os.fspath(path)}: something at that name in the shared directory "
+        f"{target.parent} vanished each time, {CREATE_TRIES} times (another user racing us?); "
+        "log elsewhere"
+    )
+
+
+def open_log_writer(path: str | os.PathLike[str], option: str = "--log") -> MessageWriter:
+    """``can.Logger(path)``, the file made safe first (:func:`create_log_file`) and checked
+    after: the file python-can opened by name must be the one created or found there (same
+    ``st_dev``, ``st_ino``), else the writer is closed and the run refused.
+
+    Raises
+    ------
+    VbusError
+        As :func:`create_log_file`, or ``"--log /tmp/x.log: the file opened is not the one
+        created there (replaced in between); log elsewhere"``.
+    ValueError, OSError
+        From ``can.Logger`` (an unknown suffix, a file that cannot be opened).
+    """
+    expected = create_log_file(path, option)
+    writer = can.Logger(str(path))
+    if expected is None:
+        return writer
+    file = getattr(writer, "file", None)
+    fileno = getattr(file, "fileno", None)
     try:
-        os.close(os.open(path, flags, 0o666))
-    except FileExistsError:
-        check_planted_log(path, option)  # there now: whose is it?
-    except OSError as exc:
-        if exc.errno != errno.ELOOP:
-            raise VbusError(
-                f"{option} {os.fspath(path)}: cannot create it ({exc.strerror})"
-            ) from exc
-        check_planted_log(path, option)
+        opened = os.fstat(fileno()) if callable(fileno) else os.stat(path)
+        same = (opened.st_dev, opened.st_ino) == expected
+    except (OSError, ValueError):  # io.UnsupportedOperation is both
+        same = False
+    if not same:
+        with contextlib.suppress(OSError, ValueError):
+            writer.stop()
+        raise VbusError(
+            f"{option} {os.fspath(path)}: the file opened is not the one created there "
+            "(replaced in between); log elsewhere"
+        )
+    return writer
 
 
 def check_log_path(path: str | os.PathLike[str], option: str = "--log") -> None:
@@ -221,13 +302,12 @@ def write_log(
     ------
     VbusError
         Unknown suffix, a file that cannot be written, or a link or file another user planted
-        at ``path`` in a shared directory (:func:`create_log_file`).
+        at ``path`` in a shared directory (:func:`open_log_writer`).
     """
     records = frames.log if isinstance(frames, SimResult) else frames
     count = 0
-    create_log_file(path)
     try:
-        writer = can.Logger(str(path))
+        writer = open_log_writer(path)
     except ValueError as exc:
         raise VbusError(f"{path}: {exc}") from None
     except OSError as exc:

@@ -160,7 +160,7 @@ from vbus.busconfig import EchoFilterBus
 from vbus.clock import Clock
 from vbus.convert import copy_message, has_integer_fields, is_classic_data, to_message
 from vbus.errors import NodeError, one_line
-from vbus.log import TimeOrderedLog, create_log_file
+from vbus.log import TimeOrderedLog, open_log_writer
 from vbus.node import Node
 
 log = logging.getLogger(__name__)
@@ -532,8 +532,7 @@ class WallRunner:
         self._offset_ns = self._clock.realtime_offset_ns()
         self.stats.poll_window_ns = self._poll_window_ns if self._expected is not None else 0
         if self._log_path is not None:
-            create_log_file(self._log_path)  # not through another user's planted link
-            file_writer = can.Logger(self._log_path)
+            file_writer = open_log_writer(self._log_path)  # not through a planted link
             self._writer = TimeOrderedLog(file_writer, horizon_s=LOG_HORIZON_S)
             self._flush_due_ns = LOG_FLUSH_PERIOD_NS
             self._log_fd = _hold_file(file_writer)

@@ -13,12 +13,14 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
+import can
 import pytest
+from can.io.generic import MessageWriter
 
 from dbc.frame import Frame
 from tools.nodes import ecu_cli, plant_cli
 from vbus.errors import VbusError
-from vbus.log import check_log_path, create_log_file, read_log, write_log
+from vbus.log import CREATE_TRIES, check_log_path, create_log_file, read_log, write_log
 from vbus.result import LoggedFrame
 
 OTHER_UID = 4242  # a user who is not us
@@ -137,3 +139,101 @@ def test_a_new_log_in_a_shared_directory_is_created_by_us_not_through_a_link(
     assert path.is_file() and not path.is_symlink() and status.st_uid == os.geteuid()
     assert status.st_size == 0
     assert write_log(FRAMES, path) == 1  # then written by python-can, by name, as before
+
+
+class _Racer:
+    """Another user racing our creation of ``at``: a link to ``to`` is planted just before our
+    ``O_EXCL`` create, and, the first ``hides`` times we look at the name, removed for that
+    look and planted again right after (the reviewer's simulated race: os.open and os.lstat
+    wrapped)."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, at: Path, to: Path, hides: int) -> None:
+        self.at, self.to, self.hides = at, to, hides
+        self.real_open, self.real_lstat = os.open, os.lstat
+        monkeypatch.setattr(os, "open", self.open)
+        monkeypatch.setattr(os, "lstat", self.lstat)
+
+    def _there(self) -> bool:
+        try:
+            self.real_lstat(self.at)
+        except FileNotFoundError:
+            return False
+        return True
+
+    def plant(self) -> None:
+        if not self._there():
+            self.at.symlink_to(self.to)
+            if os.geteuid() == 0:
+                os.lchown(self.at, OTHER_UID, OTHER_UID)
+
+    def open(self, path: str | os.PathLike[str], flags: int, *args: int) -> int:
+        if os.fspath(path) == os.fspath(self.at) and flags & os.O_EXCL:
+            self.plant()
+        return self.real_open(path, flags, *args)
+
+    def lstat(
+        self, path: str | os.PathLike[str], *args: object, **kwargs: object
+    ) -> os.stat_result:
+        if os.fspath(path) == os.fspath(self.at) and self.hides and self._there():
+            self.hides -= 1
+            self.at.unlink()
+            try:
+                return self.real_lstat(path)
+            finally:
+                self.plant()
+        return self.real_lstat(path, *args, **kwargs)  # type: ignore[arg-type]
+
+
+@needs_root
+def test_a_link_removed_and_planted_again_while_we_look_is_still_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Before: the look after the failed create found nothing, create_log_file returned, and
+    # python-can opened the name, through the link planted again: the victim was overwritten.
+    victim = _victim(tmp_path)
+    link = _shared(tmp_path) / "brake.asc"
+    racer = _Racer(monkeypatch, link, victim, hides=1)
+    with pytest.raises(VbusError, match=rf"a symbolic link of another user \(uid {OTHER_UID}\)"):
+        write_log(FRAMES, link)
+    assert racer.hides == 0  # the race did happen
+    monkeypatch.undo()
+    assert victim.read_text(encoding="utf-8") == PRECIOUS
+
+
+def test_a_name_emptied_at_every_look_ends_in_a_clear_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    victim = _victim(tmp_path)
+    link = _shared(tmp_path) / "brake.log"
+    _Racer(monkeypatch, link, victim, hides=CREATE_TRIES)
+    with pytest.raises(VbusError) as raised:
+        write_log(FRAMES, link)
+    assert str(raised.value) == (
+        f"--log {link}: something at that name in the shared directory {link.parent} "
+        f"vanished each time, {CREATE_TRIES} times (another user racing us?); log elsewhere"
+    )
+    monkeypatch.undo()
+    assert victim.read_text(encoding="utf-8") == PRECIOUS
+
+
+def test_a_file_replaced_between_our_creation_and_the_writers_open_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Only the directory's owner (here: us) or root can replace our name in a sticky directory;
+    # if it is replaced anyway, the writer's file is not the one created, and nothing is written.
+    path = _shared(tmp_path) / "brake.log"
+    real_logger = can.Logger
+
+    def replacing_logger(filename: str) -> MessageWriter:
+        os.rename(filename, f"{filename}.ours")  # (kept: its inode is not reused)
+        Path(filename).write_text("", encoding="utf-8")  # another file at the name
+        return real_logger(filename)
+
+    monkeypatch.setattr(can, "Logger", replacing_logger)
+    with pytest.raises(VbusError) as raised:
+        write_log(FRAMES, path)
+    assert str(raised.value) == (
+        f"--log {path}: the file opened is not the one created there (replaced in between); "
+        "log elsewhere"
+    )
+    assert path.read_text(encoding="utf-8") == ""
