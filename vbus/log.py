@@ -104,6 +104,65 @@ def _shared_directory(directory: Path) -> os.stat_result | None:
     return status if stat.S_ISDIR(status.st_mode) and status.st_mode & shared == shared else None
 
 
+MAX_LINKS = 40
+"""Symbolic links followed resolving a log's directory before giving up (Linux's limit)."""
+
+
+def _log_directory(path: str | os.PathLike[str], option: str) -> Path:
+    """The directory a log at ``path`` goes into, every symbolic link on the way resolved,
+    each checked as the kernel's ``fs.protected_symlinks`` does: a link in a sticky
+    world-writable directory (:func:`_shared_directory`) owned neither by us nor by that
+    directory's owner is refused, wherever it is on the way (``/tmp/logs`` in
+    ``/tmp/logs/brake.log``, or inside a link's target). A name that does not exist yet ends
+    the walk (nothing there to follow).
+
+    Raises
+    ------
+    VbusError
+        ``"--log /tmp/logs/x.log: /tmp/logs is a symbolic link of another user (uid 1000) in
+        the shared directory /tmp: not followed (it may lead to any directory); remove it or
+        log elsewhere"``, or more than :data:`MAX_LINKS` links on the way.
+    """
+    shown = f"{option} {os.fspath(path)}"
+    parent = os.path.dirname(os.path.join(os.getcwd(), os.fspath(path)))
+    pending = parent.split(os.sep)
+    current = os.sep  # a real path: no link in it
+    links = 0
+    while pending:
+        name = pending.pop(0)
+        if name in ("", "."):
+            continue
+        if name == "..":
+            current = os.path.dirname(current)
+            continue
+        candidate = os.path.join(current, name)
+        try:
+            status = os.lstat(candidate)
+        except OSError:
+            return Path(os.path.join(candidate, *pending))  # nothing there (yet) to follow
+        if not stat.S_ISLNK(status.st_mode):
+            current = candidate
+            continue
+        directory = _shared_directory(Path(current))
+        if directory is not None and status.st_uid not in {os.geteuid(), directory.st_uid}:
+            raise VbusError(
+                f"{shown}: {candidate} is a symbolic link of another user (uid {status.st_uid})"
+                f" in the shared directory {current}: not followed (it may lead to any "
+                "directory); remove it or log elsewhere"
+            )
+        links += 1
+        if links > MAX_LINKS:
+            raise VbusError(f"{shown}: more than {MAX_LINKS} symbolic links on the way")
+        try:
+            target = os.readlink(candidate)
+        except OSError:  # gone since: nothing there to follow
+            return Path(os.path.join(candidate, *pending))
+        if os.path.isabs(target):
+            current = os.sep
+        pending = target.split(os.sep) + pending
+    return Path(current)
+
+
 def _refuse_planted(
     path: str | os.PathLike[str], option: str, status: os.stat_result, directory: Path
 ) -> None:
@@ -120,7 +179,8 @@ def _refuse_planted(
 def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> None:
     """Refuse a log path that another user may have planted: in a sticky world-writable
     directory (:func:`_shared_directory`), a symbolic link or an existing file (or FIFO) at
-    ``path`` owned neither by us nor by the directory's owner. Creates nothing.
+    ``path`` owned neither by us nor by the directory's owner; and the same for every link on
+    the way to ``path``'s directory (:func:`_log_directory`). Creates nothing.
 
     That is the kernel's ``fs.protected_symlinks`` and ``fs.protected_regular`` rule, kept
     here whatever the host's settings (both are off on many hosts and containers, and do not
@@ -138,7 +198,8 @@ def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> No
         log elsewhere"``, or the same for a file of another user.
     """
     target = Path(path)
-    directory = _shared_directory(target.parent)
+    parent = _log_directory(path, option)
+    directory = _shared_directory(parent)
     if directory is None:
         return
     try:
@@ -146,7 +207,7 @@ def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> No
     except OSError:
         return  # nothing there yet (or unreadable: the open will say)
     if status.st_uid not in {os.geteuid(), directory.st_uid}:
-        _refuse_planted(path, option, status, target.parent)
+        _refuse_planted(path, option, status, parent)
 
 
 CREATE_TRIES = 8
@@ -180,8 +241,8 @@ def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> tupl
         A link or file another user planted (:func:`check_planted_log`), also one planted
         between the check and the creation; or a name emptied and re-filled at every try.
     """
-    target = Path(path)
-    directory = _shared_directory(target.parent)
+    parent = _log_directory(path, option)
+    directory = _shared_directory(parent)
     if directory is None:
         return None
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
@@ -206,7 +267,7 @@ def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> tupl
         except FileNotFoundError:
             continue  # gone again: create it ourselves, never open it by name unchecked
         if status.st_uid not in {os.geteuid(), directory.st_uid}:
-            _refuse_planted(path, option, status, target.parent)
+            _refuse_planted(path, option, status, parent)
         if not stat.S_ISLNK(status.st_mode):
             return status.st_dev, status.st_ino
         try:
@@ -216,7 +277,7 @@ def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> tupl
         return followed.st_dev, followed.st_ino
     raise VbusError(
         f"{option} {os.fspath(path)}: something at that name in the shared directory "
-        f"{target.parent} vanished each time, {CREATE_TRIES} times (another user racing us?); "
+        f"{parent} vanished each time, {CREATE_TRIES} times (another user racing us?); "
         "log elsewhere"
     )
 

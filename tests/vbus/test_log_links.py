@@ -237,3 +237,45 @@ def test_a_file_replaced_between_our_creation_and_the_writers_open_is_refused(
         "log elsewhere"
     )
     assert path.read_text(encoding="utf-8") == ""
+
+
+@needs_root
+def test_a_directory_link_another_user_planted_on_the_way_is_not_followed(
+    tmp_path: Path,
+) -> None:
+    # Before: only the last name was checked, and its directory was looked at through the
+    # link (/tmp/logs -> their own directory, where brake.asc links to the victim): the log
+    # was written over the victim.
+    victim = _victim(tmp_path)
+    theirs = tmp_path / "their_dir"
+    theirs.mkdir()
+    os.chown(theirs, OTHER_UID, OTHER_UID)
+    _planted_link(theirs / "brake.asc", victim)
+    logs = _planted_link(_shared(tmp_path) / "logs", theirs)
+    path = logs / "brake.asc"
+    expected = (
+        f"--log {path}: {logs} is a symbolic link of another user (uid {OTHER_UID}) in the "
+        f"shared directory {logs.parent}: not followed (it may lead to any directory); remove "
+        "it or log elsewhere"
+    )
+    for attempt in (check_log_path, lambda p: write_log(FRAMES, p)):
+        with pytest.raises(VbusError) as raised:
+            attempt(path)
+        assert str(raised.value) == expected
+    assert victim.read_text(encoding="utf-8") == PRECIOUS
+
+
+def test_our_own_directory_link_in_a_shared_directory_is_followed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Ours: followed, also through a relative path; the directory it leads to (shared as
+    # well here) is where the rule applies: the new log is created there by us.
+    (tmp_path / "elsewhere").mkdir()
+    inner = _shared(tmp_path / "elsewhere")
+    link = _shared(tmp_path) / "logs"
+    link.symlink_to(inner)
+    monkeypatch.chdir(tmp_path)
+    relative = Path("shared") / "logs" / "." / "brake.log"
+    assert write_log(FRAMES, relative) == 1
+    assert (inner / "brake.log").is_file() and not (inner / "brake.log").is_symlink()
+    assert [frame for _, frame in read_log(inner / "brake.log")] == [FRAMES[0].frame]
