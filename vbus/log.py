@@ -164,10 +164,26 @@ def _log_directory(path: str | os.PathLike[str], option: str) -> Path:
 
 
 def _refuse_planted(
-    path: str | os.PathLike[str], option: str, status: os.stat_result, directory: Path
+    path: str | os.PathLike[str],
+    option: str,
+    status: os.stat_result,
+    directory: os.stat_result,
+    parent: Path,
 ) -> None:
+    """Refuse what ``os.lstat`` found at ``path`` in the shared directory ``parent`` (status
+    ``directory``) if another user may have put it there: a link or file owned neither by us
+    nor by the directory's owner, or a file of any owner with more than one hard link (another
+    user's hard link to a file of ours has our owner)."""
     shown = f"{option} {os.fspath(path)}"
-    where = f"of another user (uid {status.st_uid}) in the shared directory {directory}"
+    if status.st_uid in {os.geteuid(), directory.st_uid}:
+        if not stat.S_ISLNK(status.st_mode) and status.st_nlink > 1:
+            raise VbusError(
+                f"{shown}: a file with {status.st_nlink} hard links in the shared directory "
+                f"{parent}: not written (another user may have linked a file of ours there); "
+                "remove it or log elsewhere"
+            )
+        return
+    where = f"of another user (uid {status.st_uid}) in the shared directory {parent}"
     if stat.S_ISLNK(status.st_mode):
         raise VbusError(
             f"{shown}: a symbolic link {where}: not followed (it may point at any file we may "
@@ -180,7 +196,9 @@ def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> No
     """Refuse a log path that another user may have planted: in a sticky world-writable
     directory (:func:`_shared_directory`), a symbolic link or an existing file (or FIFO) at
     ``path`` owned neither by us nor by the directory's owner; and the same for every link on
-    the way to ``path``'s directory (:func:`_log_directory`). Creates nothing.
+    the way to ``path``'s directory (:func:`_log_directory`); and an existing file there with
+    more than one hard link, whoever owns it (another user's hard link to a file of ours is
+    ours: ``fs.protected_hardlinks`` would not have let them make it). Creates nothing.
 
     That is the kernel's ``fs.protected_symlinks`` and ``fs.protected_regular`` rule, kept
     here whatever the host's settings (both are off on many hosts and containers, and do not
@@ -195,7 +213,8 @@ def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> No
     VbusError
         ``"--log /tmp/x.log: a symbolic link of another user (uid 1000) in the shared
         directory /tmp: not followed (it may point at any file we may write); remove it or
-        log elsewhere"``, or the same for a file of another user.
+        log elsewhere"``, the same for a file of another user, a file with hard links, or a
+        link on the way (:func:`_log_directory`).
     """
     target = Path(path)
     parent = _log_directory(path, option)
@@ -206,8 +225,7 @@ def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> No
         status = os.lstat(target)
     except OSError:
         return  # nothing there yet (or unreadable: the open will say)
-    if status.st_uid not in {os.geteuid(), directory.st_uid}:
-        _refuse_planted(path, option, status, parent)
+    _refuse_planted(path, option, status, directory, parent)
 
 
 CREATE_TRIES = 8
@@ -266,8 +284,7 @@ def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> tupl
             status = os.lstat(path)  # there now: whose is it?
         except FileNotFoundError:
             continue  # gone again: create it ourselves, never open it by name unchecked
-        if status.st_uid not in {os.geteuid(), directory.st_uid}:
-            _refuse_planted(path, option, status, parent)
+        _refuse_planted(path, option, status, directory, parent)
         if not stat.S_ISLNK(status.st_mode):
             return status.st_dev, status.st_ino
         try:

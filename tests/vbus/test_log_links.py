@@ -279,3 +279,23 @@ def test_our_own_directory_link_in_a_shared_directory_is_followed(
     assert write_log(FRAMES, relative) == 1
     assert (inner / "brake.log").is_file() and not (inner / "brake.log").is_symlink()
     assert [frame for _, frame in read_log(inner / "brake.log")] == [FRAMES[0].frame]
+
+
+def test_a_hard_link_to_a_file_of_ours_in_a_shared_directory_is_not_written(
+    tmp_path: Path,
+) -> None:
+    # Another user may hard-link a file of ours into /tmp (fs.protected_hardlinks off): it has
+    # our owner, so only its link count tells. Before: write_log truncated the victim.
+    victim = _victim(tmp_path)
+    planted = _shared(tmp_path) / "brake.log"
+    os.link(victim, planted)
+    with pytest.raises(VbusError) as raised:
+        write_log(FRAMES, planted)
+    assert str(raised.value) == (
+        f"--log {planted}: a file with 2 hard links in the shared directory {planted.parent}: "
+        "not written (another user may have linked a file of ours there); remove it or log "
+        "elsewhere"
+    )
+    with pytest.raises(VbusError, match="a file with 2 hard links"):
+        check_log_path(planted)
+    assert victim.read_text(encoding="utf-8") == PRECIOUS
