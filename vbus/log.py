@@ -192,7 +192,9 @@ def _refuse_planted(
     raise VbusError(f"{shown}: a file {where}: not written; remove it or log elsewhere")
 
 
-def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> None:
+def check_planted_log(
+    path: str | os.PathLike[str], option: str = "--log", *, _links: int = 0
+) -> None:
     """Refuse a log path that another user may have planted: in a sticky world-writable
     directory (:func:`_shared_directory`), a symbolic link or an existing file (or FIFO) at
     ``path`` owned neither by us nor by the directory's owner; and the same for every link on
@@ -204,7 +206,8 @@ def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> No
     here whatever the host's settings (both are off on many hosts and containers, and do not
     exist on others): ``--log /tmp/brake.log`` must not write through another user's link to
     a file of their choosing (with our, possibly root's, rights), nor into their file or FIFO.
-    A link of our own, or of the directory's owner, is followed as always; elsewhere (a
+    A link of our own, or of the directory's owner, is followed as always (and the rule
+    applies again where it leads, as the kernel's does); elsewhere (a
     directory of our own) nothing changes. A world-writable directory without the sticky bit
     protects nothing (anyone may replace any name in it): log elsewhere.
 
@@ -226,6 +229,8 @@ def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> No
     except OSError:
         return  # nothing there yet (or unreadable: the open will say)
     _refuse_planted(path, option, status, directory, parent)
+    if stat.S_ISLNK(status.st_mode):  # ours (or the owner's): where it leads, the rule again
+        check_planted_log(_link_target(path, option, parent, _links), option, _links=_links + 1)
 
 
 CREATE_TRIES = 8
@@ -233,7 +238,24 @@ CREATE_TRIES = 8
 name whose creation had just failed (another user removing and re-planting a link there)."""
 
 
-def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> tuple[int, int] | None:
+def _link_target(path: str | os.PathLike[str], option: str, parent: Path, links: int) -> str:
+    """Where the link at ``path`` (in the real directory ``parent``) leads, after ``links``
+    links already followed on the way to it."""
+    if links >= MAX_LINKS:
+        raise VbusError(
+            f"{option} {os.fspath(path)}: more than {MAX_LINKS} symbolic links on the way"
+        )
+    try:
+        return os.path.join(parent, os.readlink(path))
+    except OSError as exc:
+        raise VbusError(
+            f"{option} {os.fspath(path)}: cannot read the link ({exc.strerror})"
+        ) from exc
+
+
+def create_log_file(
+    path: str | os.PathLike[str], option: str = "--log", *, _links: int = 0
+) -> tuple[int, int] | None:
     """Make ``path`` safe for a writer that opens it by name (python-can's writers do).
 
     In a sticky world-writable directory the log is either created here, new and never through
@@ -244,8 +266,9 @@ def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> tupl
     creation is tried again, :data:`CREATE_TRIES` times in all: this never returns with the
     name unchecked. A name we own there can be removed or replaced by no other user (the
     sticky bit) but the directory's owner, so the writer's open that follows finds our file,
-    or our own link; :func:`open_log_writer` also checks, once the writer has opened it, that
-    it is the file found here. Elsewhere nothing is done.
+    or our own link (where it leads, the same is done again); :func:`open_log_writer` also
+    checks, once the writer has opened it, that it is the file found here. Elsewhere nothing
+    is done.
 
     Returns
     -------
@@ -287,8 +310,13 @@ def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> tupl
         _refuse_planted(path, option, status, directory, parent)
         if not stat.S_ISLNK(status.st_mode):
             return status.st_dev, status.st_ino
+        # Our own link (or the directory owner's): followed, the rule applied where it leads.
+        linked = _link_target(path, option, parent, _links)
+        found = create_log_file(linked, option, _links=_links + 1)
+        if found is not None:
+            return found
         try:
-            followed = os.stat(path)  # our own link (or the directory owner's): followed
+            followed = os.stat(path)
         except FileNotFoundError:
             return None  # to nothing yet: the writer creates its target, as without the check
         return followed.st_dev, followed.st_ino

@@ -299,3 +299,36 @@ def test_a_hard_link_to_a_file_of_ours_in_a_shared_directory_is_not_written(
     with pytest.raises(VbusError, match="a file with 2 hard links"):
         check_log_path(planted)
     assert victim.read_text(encoding="utf-8") == PRECIOUS
+
+
+@needs_root
+def test_where_our_own_link_leads_the_rule_applies_again(tmp_path: Path) -> None:
+    # Our link /tmp/brake.log -> /var/tmp/logs/brake.log, /var/tmp/logs another user's link to
+    # their directory: the kernel refuses it there; before, it was followed unchecked.
+    victim = _victim(tmp_path)
+    theirs = tmp_path / "their_dir"
+    theirs.mkdir()
+    os.chown(theirs, OTHER_UID, OTHER_UID)
+    _planted_link(theirs / "brake.log", victim)
+    (tmp_path / "other").mkdir()
+    logs = _planted_link(_shared(tmp_path / "other") / "logs", theirs)
+    ours = _shared(tmp_path) / "brake.log"
+    ours.symlink_to(logs / "brake.log")
+    for attempt in (check_log_path, lambda p: write_log(FRAMES, p)):
+        with pytest.raises(VbusError, match=rf"{logs} is a symbolic link of another user"):
+            attempt(ours)
+    assert victim.read_text(encoding="utf-8") == PRECIOUS
+
+
+def test_our_own_link_to_a_new_name_in_a_shared_directory_creates_it_there(
+    tmp_path: Path,
+) -> None:
+    (tmp_path / "other").mkdir()
+    there = _shared(tmp_path / "other") / "brake.log"
+    ours = _shared(tmp_path) / "brake.log"
+    ours.symlink_to(there)
+    found = create_log_file(ours)
+    status = os.lstat(there)
+    assert found == (status.st_dev, status.st_ino) and not there.is_symlink()
+    assert write_log(FRAMES, ours) == 1
+    assert [frame for _, frame in read_log(there)] == [FRAMES[0].frame]
