@@ -8,15 +8,18 @@ headers carry the wall-clock date of writing, so only their frame records are re
 
 import contextlib
 import errno
+import locale
 import os
 import stat
 import struct
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from heapq import heappop, heappush
 from pathlib import Path
+from typing import IO, Any
 
 import can
 from can.io.generic import MessageWriter
+from can.io.logger import MESSAGE_WRITERS
 
 from dbc import Frame
 
@@ -327,10 +330,52 @@ def create_log_file(
     )
 
 
+_FILE_WRITERS: dict[type[MessageWriter], str] = {
+    can.CanutilsLogWriter: "w",
+    can.ASCWriter: "w",
+    can.BLFWriter: "wb",
+    can.CSVWriter: "w",
+    can.TRCWriter: "w",
+    can.Printer: "w",
+}
+"""python-can's writers that take an open file object instead of a name, with the mode they
+would open a name in (text modes in the locale's encoding, as they do)."""
+
+
+def _open_checked(
+    path: str | os.PathLike[str], option: str, expected: tuple[int, int], mode: str
+) -> IO[Any]:
+    """``path`` opened for writing, checked to be the file ``expected`` (st_dev, st_ino)
+    before it is truncated."""
+    refused = VbusError(
+        f"{option} {os.fspath(path)}: the file opened is not the one created there "
+        "(replaced in between); log elsewhere"
+    )
+    try:
+        fd = os.open(path, os.O_WRONLY | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise refused from None
+    try:
+        opened = os.fstat(fd)
+        if (opened.st_dev, opened.st_ino) != expected:
+            raise refused
+        os.ftruncate(fd, 0)
+        if "b" in mode:
+            return os.fdopen(fd, mode)
+        return os.fdopen(fd, mode, encoding=locale.getpreferredencoding(False))
+    except BaseException:
+        os.close(fd)
+        raise
+
+
 def open_log_writer(path: str | os.PathLike[str], option: str = "--log") -> MessageWriter:
-    """``can.Logger(path)``, the file made safe first (:func:`create_log_file`) and checked
-    after: the file python-can opened by name must be the one created or found there (same
-    ``st_dev``, ``st_ino``), else the writer is closed and the run refused.
+    """``can.Logger(path)``, the file made safe first (:func:`create_log_file`): in a shared
+    directory the file created or found there is opened here, checked to be that file (same
+    ``st_dev``, ``st_ino``) before anything is truncated or written, and handed to the writer
+    open (the writers of :data:`_FILE_WRITERS`: ``.log``, ``.asc``, ``.blf``, ``.csv``,
+    ``.trc``, ``.txt``); another writer (``.gz``, ``.db``, ``.mf4``) opens it by name, and the
+    file it opened is checked the same way after. A file replaced in between (only the
+    directory's owner or root can replace our name in a sticky directory) is refused.
 
     Raises
     ------
@@ -338,14 +383,23 @@ def open_log_writer(path: str | os.PathLike[str], option: str = "--log") -> Mess
         As :func:`create_log_file`, or ``"--log /tmp/x.log: the file opened is not the one
         created there (replaced in between); log elsewhere"``.
     ValueError, OSError
-        From ``can.Logger`` (an unknown suffix, a file that cannot be opened).
+        From python-can (an unknown suffix, a file that cannot be opened).
     """
     expected = create_log_file(path, option)
-    writer = can.Logger(str(path))
     if expected is None:
-        return writer
-    file = getattr(writer, "file", None)
-    fileno = getattr(file, "fileno", None)
+        return can.Logger(str(path))
+    writer_class = MESSAGE_WRITERS.get(Path(path).suffix.lower())
+    mode = _FILE_WRITERS.get(writer_class) if writer_class is not None else None
+    if writer_class is not None and mode is not None:
+        file = _open_checked(path, option, expected, mode)
+        make_writer: Callable[..., MessageWriter] = writer_class  # (typed for names only)
+        try:
+            return make_writer(file=file)
+        except BaseException:
+            file.close()
+            raise
+    writer = can.Logger(str(path))
+    fileno = getattr(getattr(writer, "file", None), "fileno", None)
     try:
         opened = os.fstat(fileno()) if callable(fileno) else os.stat(path)
         same = (opened.st_dev, opened.st_ino) == expected

@@ -17,10 +17,18 @@ import can
 import pytest
 from can.io.generic import MessageWriter
 
+import vbus.log
 from dbc.frame import Frame
 from tools.nodes import ecu_cli, plant_cli
 from vbus.errors import VbusError
-from vbus.log import CREATE_TRIES, check_log_path, create_log_file, read_log, write_log
+from vbus.log import (
+    CREATE_TRIES,
+    LOG_SUFFIXES,
+    check_log_path,
+    create_log_file,
+    read_log,
+    write_log,
+)
 from vbus.result import LoggedFrame
 
 OTHER_UID = 4242  # a user who is not us
@@ -216,12 +224,39 @@ def test_a_name_emptied_at_every_look_ends_in_a_clear_error(
     assert victim.read_text(encoding="utf-8") == PRECIOUS
 
 
-def test_a_file_replaced_between_our_creation_and_the_writers_open_is_refused(
+def test_a_file_replaced_after_our_creation_is_refused_before_it_is_truncated(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # Only the directory's owner (here: us) or root can replace our name in a sticky directory;
-    # if it is replaced anyway, the writer's file is not the one created, and nothing is written.
+    # if it is replaced anyway (here by a link to the victim), the file opened is not the one
+    # created: refused before it is truncated. Before: python-can truncated and wrote the victim.
+    victim = _victim(tmp_path)
     path = _shared(tmp_path) / "brake.log"
+    real_create = vbus.log.create_log_file
+
+    def create_then_replace(
+        at: str | os.PathLike[str], option: str = "--log"
+    ) -> tuple[int, int] | None:
+        found = real_create(at, option)
+        os.rename(at, f"{os.fspath(at)}.ours")  # (kept: its inode is not reused)
+        Path(at).symlink_to(victim)
+        return found
+
+    monkeypatch.setattr(vbus.log, "create_log_file", create_then_replace)
+    with pytest.raises(VbusError) as raised:
+        write_log(FRAMES, path)
+    assert str(raised.value) == (
+        f"--log {path}: the file opened is not the one created there (replaced in between); "
+        "log elsewhere"
+    )
+    assert victim.read_text(encoding="utf-8") == PRECIOUS
+
+
+def test_a_file_a_writer_opened_by_name_is_checked_after(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A writer that only takes a name (gzip-compressed logs): the file it opened is compared.
+    path = _shared(tmp_path) / "brake.log.gz"
     real_logger = can.Logger
 
     def replacing_logger(filename: str) -> MessageWriter:
@@ -230,13 +265,10 @@ def test_a_file_replaced_between_our_creation_and_the_writers_open_is_refused(
         return real_logger(filename)
 
     monkeypatch.setattr(can, "Logger", replacing_logger)
-    with pytest.raises(VbusError) as raised:
+    with pytest.raises(VbusError, match="the file opened is not the one created there"):
         write_log(FRAMES, path)
-    assert str(raised.value) == (
-        f"--log {path}: the file opened is not the one created there (replaced in between); "
-        "log elsewhere"
-    )
-    assert path.read_text(encoding="utf-8") == ""
+    monkeypatch.undo()
+    assert write_log(FRAMES, tmp_path / "shared" / "other.log.gz") == 1  # unreplaced: written
 
 
 @needs_root
@@ -332,3 +364,26 @@ def test_our_own_link_to_a_new_name_in_a_shared_directory_creates_it_there(
     assert found == (status.st_dev, status.st_ino) and not there.is_symlink()
     assert write_log(FRAMES, ours) == 1
     assert [frame for _, frame in read_log(there)] == [FRAMES[0].frame]
+
+
+@pytest.mark.parametrize("suffix", sorted(LOG_SUFFIXES))
+def test_every_log_format_written_in_a_shared_directory_reads_back(
+    tmp_path: Path, suffix: str
+) -> None:
+    # There the writer is handed the file we opened, not its name.
+    path = _shared(tmp_path) / f"brake{suffix}"
+    path.write_bytes(b"stale content longer than nothing\\n" * 100)  # ours: truncated, reused
+    assert write_log(FRAMES, path) == 1
+    assert [frame for _, frame in read_log(path)] == [FRAMES[0].frame]  # (ASC/BLF: times from 0)
+
+
+@pytest.mark.parametrize("suffix", [".log", ".blf"])
+def test_a_node_logs_into_a_shared_directory_through_the_file_it_opened(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], suffix: str
+) -> None:
+    # The wall-clock runner's log: handed the file checked there, flushed and closed as usual.
+    path = _shared(tmp_path) / f"ecu{suffix}"
+    argv = ["-i", "virtual", "-c", "log-shared", "--log", str(path), "--duration-s", "0.3"]
+    assert ecu_cli.main(argv) == 0, capsys.readouterr().err
+    assert not path.is_symlink() and os.lstat(path).st_uid == os.geteuid()
+    assert len(read_log(path)) > 0  # the ECU's periodic frames
