@@ -179,7 +179,7 @@ def _refuse_planted(
     user's hard link to a file of ours has our owner)."""
     shown = f"{option} {os.fspath(path)}"
     if status.st_uid in {os.geteuid(), directory.st_uid}:
-        if not stat.S_ISLNK(status.st_mode) and status.st_nlink > 1:
+        if stat.S_ISREG(status.st_mode) and status.st_nlink > 1:
             raise VbusError(
                 f"{shown}: a file with {status.st_nlink} hard links in the shared directory "
                 f"{parent}: not written (another user may have linked a file of ours there); "
@@ -359,7 +359,8 @@ def _open_checked(
         opened = os.fstat(fd)
         if (opened.st_dev, opened.st_ino) != expected:
             raise refused
-        os.ftruncate(fd, 0)
+        if stat.S_ISREG(opened.st_mode):  # (a FIFO of ours is written as it is)
+            os.ftruncate(fd, 0)
         if "b" in mode:
             return os.fdopen(fd, mode)
         return os.fdopen(fd, mode, encoding=locale.getpreferredencoding(False))

@@ -387,3 +387,23 @@ def test_a_node_logs_into_a_shared_directory_through_the_file_it_opened(
     assert ecu_cli.main(argv) == 0, capsys.readouterr().err
     assert not path.is_symlink() and os.lstat(path).st_uid == os.geteuid()
     assert len(read_log(path)) > 0  # the ECU's periodic frames
+
+
+def test_a_fifo_of_ours_in_a_shared_directory_is_written_into(tmp_path: Path) -> None:
+    # Ours, not a regular file: neither truncated nor counted as hard-linked; a reader gets it.
+    fifo = _shared(tmp_path) / "brake.log"
+    os.mkfifo(fifo)
+    reader = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)  # so that the writer's open returns
+    try:
+        assert write_log(FRAMES, fifo) == 1
+        assert os.read(reader, 4096).decode().startswith("(0.001000) vcan0 100#0102")
+    finally:
+        os.close(reader)
+
+
+def test_a_directory_at_the_name_is_not_taken_for_hard_links(tmp_path: Path) -> None:
+    (_shared(tmp_path) / "brake.log").mkdir()  # st_nlink 2, as every directory
+    with pytest.raises(VbusError, match="is a directory"):
+        check_log_path(tmp_path / "shared" / "brake.log")
+    with pytest.raises(VbusError, match="cannot write: Is a directory"):
+        write_log(FRAMES, tmp_path / "shared" / "brake.log")
