@@ -8,14 +8,18 @@ headers carry the wall-clock date of writing, so only their frame records are re
 
 import contextlib
 import errno
+import locale
 import os
 import stat
 import struct
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from heapq import heappop, heappush
 from pathlib import Path
+from typing import IO, Any
 
 import can
+from can.io.generic import MessageWriter
+from can.io.logger import MESSAGE_WRITERS
 
 from dbc import Frame
 
@@ -31,6 +35,7 @@ __all__ = [
     "check_output_file",
     "check_planted_log",
     "create_log_file",
+    "open_log_writer",
     "read_log",
     "write_log",
 ]
@@ -102,39 +107,86 @@ def _shared_directory(directory: Path) -> os.stat_result | None:
     return status if stat.S_ISDIR(status.st_mode) and status.st_mode & shared == shared else None
 
 
-def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> None:
-    """Refuse a log path that another user may have planted: in a sticky world-writable
-    directory (:func:`_shared_directory`), a symbolic link or an existing file (or FIFO) at
-    ``path`` owned neither by us nor by the directory's owner. Creates nothing.
+MAX_LINKS = 40
+"""Symbolic links followed resolving a log's directory before giving up (Linux's limit)."""
 
-    That is the kernel's ``fs.protected_symlinks`` and ``fs.protected_regular`` rule, kept
-    here whatever the host's settings (both are off on many hosts and containers, and do not
-    exist on others): ``--log /tmp/brake.log`` must not write through another user's link to
-    a file of their choosing (with our, possibly root's, rights), nor into their file or FIFO.
-    A link of our own, or of the directory's owner, is followed as always; elsewhere (a
-    directory of our own) nothing changes. A world-writable directory without the sticky bit
-    protects nothing (anyone may replace any name in it): log elsewhere.
+
+def _log_directory(path: str | os.PathLike[str], option: str) -> Path:
+    """The directory a log at ``path`` goes into, every symbolic link on the way resolved,
+    each checked as the kernel's ``fs.protected_symlinks`` does: a link in a sticky
+    world-writable directory (:func:`_shared_directory`) owned neither by us nor by that
+    directory's owner is refused, wherever it is on the way (``/tmp/logs`` in
+    ``/tmp/logs/brake.log``, or inside a link's target). A name that does not exist yet ends
+    the walk (nothing there to follow).
 
     Raises
     ------
     VbusError
-        ``"--log /tmp/x.log: a symbolic link of another user (uid 1000) in the shared
-        directory /tmp: not followed (it may point at any file we may write); remove it or
-        log elsewhere"``, or the same for a file of another user.
+        ``"--log /tmp/logs/x.log: /tmp/logs is a symbolic link of another user (uid 1000) in
+        the shared directory /tmp: not followed (it may lead to any directory); remove it or
+        log elsewhere"``, or more than :data:`MAX_LINKS` links on the way.
     """
-    target = Path(path)
-    directory = _shared_directory(target.parent)
-    if directory is None:
-        return
-    try:
-        status = os.lstat(target)
-    except OSError:
-        return  # nothing there yet (or unreadable: the open will say)
-    owners = {os.geteuid(), directory.st_uid}
-    if status.st_uid in owners:
-        return
     shown = f"{option} {os.fspath(path)}"
-    where = f"of another user (uid {status.st_uid}) in the shared directory {target.parent}"
+    parent = os.path.dirname(os.path.join(os.getcwd(), os.fspath(path)))
+    pending = parent.split(os.sep)
+    current = os.sep  # a real path: no link in it
+    links = 0
+    while pending:
+        name = pending.pop(0)
+        if name in ("", "."):
+            continue
+        if name == "..":
+            current = os.path.dirname(current)
+            continue
+        candidate = os.path.join(current, name)
+        try:
+            status = os.lstat(candidate)
+        except OSError:
+            return Path(os.path.join(candidate, *pending))  # nothing there (yet) to follow
+        if not stat.S_ISLNK(status.st_mode):
+            current = candidate
+            continue
+        directory = _shared_directory(Path(current))
+        if directory is not None and status.st_uid not in {os.geteuid(), directory.st_uid}:
+            raise VbusError(
+                f"{shown}: {candidate} is a symbolic link of another user (uid {status.st_uid})"
+                f" in the shared directory {current}: not followed (it may lead to any "
+                "directory); remove it or log elsewhere"
+            )
+        links += 1
+        if links > MAX_LINKS:
+            raise VbusError(f"{shown}: more than {MAX_LINKS} symbolic links on the way")
+        try:
+            target = os.readlink(candidate)
+        except OSError:  # gone since: nothing there to follow
+            return Path(os.path.join(candidate, *pending))
+        if os.path.isabs(target):
+            current = os.sep
+        pending = target.split(os.sep) + pending
+    return Path(current)
+
+
+def _refuse_planted(
+    path: str | os.PathLike[str],
+    option: str,
+    status: os.stat_result,
+    directory: os.stat_result,
+    parent: Path,
+) -> None:
+    """Refuse what ``os.lstat`` found at ``path`` in the shared directory ``parent`` (status
+    ``directory``) if another user may have put it there: a link or file owned neither by us
+    nor by the directory's owner, or a file of any owner with more than one hard link (another
+    user's hard link to a file of ours has our owner)."""
+    shown = f"{option} {os.fspath(path)}"
+    if status.st_uid in {os.geteuid(), directory.st_uid}:
+        if stat.S_ISREG(status.st_mode) and status.st_nlink > 1:
+            raise VbusError(
+                f"{shown}: a file with {status.st_nlink} hard links in the shared directory "
+                f"{parent}: not written (another user may have linked a file of ours there); "
+                "remove it or log elsewhere"
+            )
+        return
+    where = f"of another user (uid {status.st_uid}) in the shared directory {parent}"
     if stat.S_ISLNK(status.st_mode):
         raise VbusError(
             f"{shown}: a symbolic link {where}: not followed (it may point at any file we may "
@@ -143,35 +195,225 @@ def check_planted_log(path: str | os.PathLike[str], option: str = "--log") -> No
     raise VbusError(f"{shown}: a file {where}: not written; remove it or log elsewhere")
 
 
-def create_log_file(path: str | os.PathLike[str], option: str = "--log") -> None:
+def check_planted_log(
+    path: str | os.PathLike[str], option: str = "--log", *, _links: int = 0
+) -> None:
+    """Refuse a log path that another user may have planted: in a sticky world-writable
+    directory (:func:`_shared_directory`), a symbolic link or an existing file (or FIFO) at
+    ``path`` owned neither by us nor by the directory's owner; and the same for every link on
+    the way to ``path``'s directory (:func:`_log_directory`); and an existing file there with
+    more than one hard link, whoever owns it (another user's hard link to a file of ours is
+    ours: ``fs.protected_hardlinks`` would not have let them make it). Creates nothing.
+
+    That is the kernel's ``fs.protected_symlinks`` and ``fs.protected_regular`` rule, kept
+    here whatever the host's settings (both are off on many hosts and containers, and do not
+    exist on others): ``--log /tmp/brake.log`` must not write through another user's link to
+    a file of their choosing (with our, possibly root's, rights), nor into their file or FIFO.
+    A link of our own, or of the directory's owner, is followed as always (and the rule
+    applies again where it leads, as the kernel's does); elsewhere (a
+    directory of our own) nothing changes. A world-writable directory without the sticky bit
+    protects nothing (anyone may replace any name in it): log elsewhere.
+
+    Raises
+    ------
+    VbusError
+        ``"--log /tmp/x.log: a symbolic link of another user (uid 1000) in the shared
+        directory /tmp: not followed (it may point at any file we may write); remove it or
+        log elsewhere"``, the same for a file of another user, a file with hard links, or a
+        link on the way (:func:`_log_directory`).
+    """
+    target = Path(path)
+    parent = _log_directory(path, option)
+    directory = _shared_directory(parent)
+    if directory is None:
+        return
+    try:
+        status = os.lstat(target)
+    except OSError:
+        return  # nothing there yet (or unreadable: the open will say)
+    _refuse_planted(path, option, status, directory, parent)
+    if stat.S_ISLNK(status.st_mode):  # ours (or the owner's): where it leads, the rule again
+        check_planted_log(_link_target(path, option, parent, _links), option, _links=_links + 1)
+
+
+CREATE_TRIES = 8
+"""How often :func:`create_log_file` tries to create a log anew when it finds nothing at a
+name whose creation had just failed (another user removing and re-planting a link there)."""
+
+
+def _link_target(path: str | os.PathLike[str], option: str, parent: Path, links: int) -> str:
+    """Where the link at ``path`` (in the real directory ``parent``) leads, after ``links``
+    links already followed on the way to it."""
+    if links >= MAX_LINKS:
+        raise VbusError(
+            f"{option} {os.fspath(path)}: more than {MAX_LINKS} symbolic links on the way"
+        )
+    try:
+        return os.path.join(parent, os.readlink(path))
+    except OSError as exc:
+        raise VbusError(
+            f"{option} {os.fspath(path)}: cannot read the link ({exc.strerror})"
+        ) from exc
+
+
+def create_log_file(
+    path: str | os.PathLike[str], option: str = "--log", *, _links: int = 0
+) -> tuple[int, int] | None:
     """Make ``path`` safe for a writer that opens it by name (python-can's writers do).
 
-    In a sticky world-writable directory: :func:`check_planted_log`, then, if nothing is there,
-    the file is created here new and never through a link (``O_CREAT | O_EXCL |
-    O_NOFOLLOW``): a name we own there can be removed or replaced by no other user (the
+    In a sticky world-writable directory the log is either created here, new and never through
+    a link (``O_CREAT | O_EXCL | O_NOFOLLOW``), or found there as a file or link of our own (or
+    of the directory's owner) and used as it is; a link or file of another user is refused
+    (:func:`check_planted_log`). When the creation fails because something is at the name but
+    nothing is there when it is looked at (another user removing and re-planting a link), the
+    creation is tried again, :data:`CREATE_TRIES` times in all: this never returns with the
+    name unchecked. A name we own there can be removed or replaced by no other user (the
     sticky bit) but the directory's owner, so the writer's open that follows finds our file,
-    or our own link, however the others race it. Elsewhere nothing is done.
+    or our own link (where it leads, the same is done again); :func:`open_log_writer` also
+    checks, once the writer has opened it, that it is the file found here. Elsewhere nothing
+    is done.
+
+    Returns
+    -------
+    tuple of int or None
+        ``(st_dev, st_ino)`` of the file created or found (through our own link: its target),
+        in a shared directory; None elsewhere, or for a link of ours to nothing yet.
 
     Raises
     ------
     VbusError
         A link or file another user planted (:func:`check_planted_log`), also one planted
-        between the check and the creation.
+        between the check and the creation; or a name emptied and re-filled at every try.
     """
-    if _shared_directory(Path(path).parent) is None:
-        return
-    check_planted_log(path, option)
+    parent = _log_directory(path, option)
+    directory = _shared_directory(parent)
+    if directory is None:
+        return None
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+    for _ in range(CREATE_TRIES):
+        try:
+            fd = os.open(path, flags, 0o666)
+        except FileExistsError:
+            pass
+        except OSError as exc:
+            if exc.errno != errno.ELOOP:
+                raise VbusError(
+                    f"{option} {os.fspath(path)}: cannot create it ({exc.strerror})"
+                ) from exc
+        else:
+            try:
+                created = os.fstat(fd)
+            finally:
+                os.close(fd)
+            return created.st_dev, created.st_ino
+        try:
+            status = os.lstat(path)  # there now: whose is it?
+        except FileNotFoundError:
+            continue  # gone again: create it ourselves, never open it by name unchecked
+        _refuse_planted(path, option, status, directory, parent)
+        if not stat.S_ISLNK(status.st_mode):
+            return status.st_dev, status.st_ino
+        # Our own link (or the directory owner's): followed, the rule applied where it leads.
+        linked = _link_target(path, option, parent, _links)
+        found = create_log_file(linked, option, _links=_links + 1)
+        if found is not None:
+            return found
+        try:
+            followed = os.stat(path)
+        except FileNotFoundError:
+            return None  # to nothing yet: the writer creates its target, as without the check
+        return followed.st_dev, followed.st_ino
+    raise VbusError(
+        f"{option} {os.fspath(path)}: something at that name in the shared directory "
+        f"{parent} vanished each time, {CREATE_TRIES} times (another user racing us?); "
+        "log elsewhere"
+    )
+
+
+_FILE_WRITERS: dict[type[MessageWriter], str] = {
+    can.CanutilsLogWriter: "w",
+    can.ASCWriter: "w",
+    can.BLFWriter: "wb",
+    can.CSVWriter: "w",
+    can.TRCWriter: "w",
+    can.Printer: "w",
+}
+"""python-can's writers that take an open file object instead of a name, with the mode they
+would open a name in (text modes in the locale's encoding, as they do)."""
+
+
+def _open_checked(
+    path: str | os.PathLike[str], option: str, expected: tuple[int, int], mode: str
+) -> IO[Any]:
+    """``path`` opened for writing, checked to be the file ``expected`` (st_dev, st_ino)
+    before it is truncated."""
+    refused = VbusError(
+        f"{option} {os.fspath(path)}: the file opened is not the one created there "
+        "(replaced in between); log elsewhere"
+    )
     try:
-        os.close(os.open(path, flags, 0o666))
-    except FileExistsError:
-        check_planted_log(path, option)  # there now: whose is it?
-    except OSError as exc:
-        if exc.errno != errno.ELOOP:
-            raise VbusError(
-                f"{option} {os.fspath(path)}: cannot create it ({exc.strerror})"
-            ) from exc
-        check_planted_log(path, option)
+        fd = os.open(path, os.O_WRONLY | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise refused from None
+    try:
+        opened = os.fstat(fd)
+        if (opened.st_dev, opened.st_ino) != expected:
+            raise refused
+        if stat.S_ISREG(opened.st_mode):  # (a FIFO of ours is written as it is)
+            os.ftruncate(fd, 0)
+        if "b" in mode:
+            return os.fdopen(fd, mode)
+        return os.fdopen(fd, mode, encoding=locale.getpreferredencoding(False))
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def open_log_writer(path: str | os.PathLike[str], option: str = "--log") -> MessageWriter:
+    """``can.Logger(path)``, the file made safe first (:func:`create_log_file`): in a shared
+    directory the file created or found there is opened here, checked to be that file (same
+    ``st_dev``, ``st_ino``) before anything is truncated or written, and handed to the writer
+    open (the writers of :data:`_FILE_WRITERS`: ``.log``, ``.asc``, ``.blf``, ``.csv``,
+    ``.trc``, ``.txt``); another writer (``.gz``, ``.db``, ``.mf4``) opens it by name, and the
+    file it opened is checked the same way after. A file replaced in between (only the
+    directory's owner or root can replace our name in a sticky directory) is refused.
+
+    Raises
+    ------
+    VbusError
+        As :func:`create_log_file`, or ``"--log /tmp/x.log: the file opened is not the one
+        created there (replaced in between); log elsewhere"``.
+    ValueError, OSError
+        From python-can (an unknown suffix, a file that cannot be opened).
+    """
+    expected = create_log_file(path, option)
+    if expected is None:
+        return can.Logger(str(path))
+    writer_class = MESSAGE_WRITERS.get(Path(path).suffix.lower())
+    mode = _FILE_WRITERS.get(writer_class) if writer_class is not None else None
+    if writer_class is not None and mode is not None:
+        file = _open_checked(path, option, expected, mode)
+        make_writer: Callable[..., MessageWriter] = writer_class  # (typed for names only)
+        try:
+            return make_writer(file=file)
+        except BaseException:
+            file.close()
+            raise
+    writer = can.Logger(str(path))
+    fileno = getattr(getattr(writer, "file", None), "fileno", None)
+    try:
+        opened = os.fstat(fileno()) if callable(fileno) else os.stat(path)
+        same = (opened.st_dev, opened.st_ino) == expected
+    except (OSError, ValueError):  # io.UnsupportedOperation is both
+        same = False
+    if not same:
+        with contextlib.suppress(OSError, ValueError):
+            writer.stop()
+        raise VbusError(
+            f"{option} {os.fspath(path)}: the file opened is not the one created there "
+            "(replaced in between); log elsewhere"
+        )
+    return writer
 
 
 def check_log_path(path: str | os.PathLike[str], option: str = "--log") -> None:
@@ -221,13 +463,12 @@ def write_log(
     ------
     VbusError
         Unknown suffix, a file that cannot be written, or a link or file another user planted
-        at ``path`` in a shared directory (:func:`create_log_file`).
+        at ``path`` in a shared directory (:func:`open_log_writer`).
     """
     records = frames.log if isinstance(frames, SimResult) else frames
     count = 0
-    create_log_file(path)
     try:
-        writer = can.Logger(str(path))
+        writer = open_log_writer(path)
     except ValueError as exc:
         raise VbusError(f"{path}: {exc}") from None
     except OSError as exc:
