@@ -47,7 +47,7 @@ from tools.study.records import (
 )
 from tools.study.rows import FigureTrace, execute, mechanism
 from vbus.cli_common import add_bus_flags, check_no_overwrite
-from vbus.errors import VbusError
+from vbus.errors import VbusError, one_line
 from vbus.log import check_output_dir
 from vbus.secoc_store import add_secoc_key_argument
 
@@ -217,8 +217,17 @@ _Job = tuple[Callable[[Any, int, Path], Result], Any, int, str]
 
 
 def _job(job: _Job[Result]) -> Result:
+    """Run one job; an exception in it becomes a :class:`RunError` that names the run (one
+    message, so that it crosses a worker's pickling whole)."""
     run, spec, seed, out = job
-    return run(spec, seed, Path(out))
+    try:
+        return run(spec, seed, Path(out))
+    except Exception as exc:
+        raise RunError(f"run {spec.key}: {one_line(exc)}") from exc
+
+
+class RunError(RuntimeError):
+    """A run of the study raised; the message is ``run <key>: <its one line>``."""
 
 
 def study(args: argparse.Namespace) -> int:
@@ -318,7 +327,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _error(exc)
     try:
         return study(args)
-    except (matrix.ConfigError, VbusError, OSError, ValueError, RunsLostError) as exc:
+    except (matrix.ConfigError, VbusError, OSError, ValueError, RunsLostError, RunError) as exc:
         if args.debug:
             raise
         return _error(exc)

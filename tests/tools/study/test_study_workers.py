@@ -15,7 +15,7 @@ import pytest
 
 from tools.common.worker_pool import MAX_RERUNS
 from tools.study import matrix
-from tools.study.cli import RunsLostError, run_all
+from tools.study.cli import RunError, RunsLostError, run_all
 
 
 def _specs() -> list[matrix.RunSpec]:
@@ -52,3 +52,18 @@ def test_a_run_that_kills_every_worker_is_given_up_with_an_error(tmp_path: Path)
     with pytest.raises(RunsLostError, match=rf"1 of 3 runs lost: {specs[1].key} \("):
         run_all(specs, 7, tmp_path, 2, run=_always_killed)
     assert (tmp_path / "attempts").read_text() == "x" * (MAX_RERUNS + 1)
+
+
+def _raises(spec: matrix.RunSpec, seed: int, out: Path) -> tuple[str, int]:
+    if spec.key == _specs()[2].key:
+        raise ZeroDivisionError("division by zero")
+    return spec.key, seed
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_run_that_raises_is_one_error_naming_the_run(tmp_path: Path, workers: int) -> None:
+    """In this process and on the workers alike (a worker's exception crosses pickling as
+    its message): what ran, and why, in one line for the CLI's ``error:``."""
+    key = _specs()[2].key
+    with pytest.raises(RunError, match=rf"^run {key}: division by zero$"):
+        run_all(_specs(), 7, tmp_path, workers, run=_raises)
