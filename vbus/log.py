@@ -361,9 +361,10 @@ def _open_checked(
             raise refused
         if stat.S_ISREG(opened.st_mode):  # (a FIFO of ours is written as it is)
             os.ftruncate(fd, 0)
-        if "b" in mode:
-            return os.fdopen(fd, mode)
-        return os.fdopen(fd, mode, encoding=locale.getpreferredencoding(False))
+        # open() on the checked descriptor (the opener ignores the name and flags) rather than
+        # os.fdopen: the file's ``name`` is the path, which some writers read (TRC's header).
+        encoding = None if "b" in mode else locale.getpreferredencoding(False)
+        return open(path, mode, encoding=encoding, opener=lambda _name, _flags: fd)
     except BaseException:
         os.close(fd)
         raise

@@ -20,12 +20,14 @@ from can.io.generic import MessageWriter
 import vbus.log
 from dbc.frame import Frame
 from tools.nodes import ecu_cli, plant_cli
+from vbus.convert import to_message
 from vbus.errors import VbusError
 from vbus.log import (
     CREATE_TRIES,
     LOG_SUFFIXES,
     check_log_path,
     create_log_file,
+    open_log_writer,
     read_log,
     write_log,
 )
@@ -375,6 +377,22 @@ def test_every_log_format_written_in_a_shared_directory_reads_back(
     path.write_bytes(b"stale content longer than nothing\\n" * 100)  # ours: truncated, reused
     assert write_log(FRAMES, path) == 1
     assert [frame for _, frame in read_log(path)] == [FRAMES[0].frame]  # (ASC/BLF: times from 0)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".trc", ".txt"])
+def test_every_writer_handed_our_file_writes_in_a_shared_directory(
+    tmp_path: Path, suffix: str
+) -> None:
+    # The library's other python-can formats go through the same open file; the file's name
+    # stays the path (the TRC writer reads it: an os.fdopen'ed file, named by its fd, crashed
+    # it with a TypeError).
+    path = _shared(tmp_path) / f"brake{suffix}"
+    writer = open_log_writer(path)
+    try:
+        writer.on_message_received(to_message(FRAMES[0].frame, 0.001))
+    finally:
+        writer.stop()
+    assert path.stat().st_size > 0
 
 
 @pytest.mark.parametrize("suffix", [".log", ".blf"])
