@@ -70,6 +70,27 @@ def option_problem(
     return None
 
 
+def wire_accelerometer(codec: Codec, accelerometer: AccelerometerParams) -> AccelerometerParams:
+    """``accelerometer`` as it reads on the wire: the output quantum is ``LONG_ACCEL.LongAccel``'s
+    scale, and its range is kept inside the signal's.
+
+    Raises
+    ------
+    ParameterError
+        If the DBC's ``LongAccel`` range does not include 0.
+    """
+    db = codec.database
+    low, high = signal_range(db, "LONG_ACCEL", "LongAccel")
+    span = min(accelerometer.range_m_s2, -low, high)
+    if span <= 0.0:
+        raise ParameterError("LONG_ACCEL.LongAccel needs a range around 0 in the DBC")
+    return dataclasses.replace(
+        accelerometer,
+        resolution_m_s2=signal_scale(db, "LONG_ACCEL", "LongAccel"),
+        range_m_s2=span,
+    )
+
+
 class Instruments:
     """The plant's stateful sensors, fed after every integration step.
 
@@ -124,16 +145,9 @@ class Instruments:
             self.tone_wheel = sensor
         self.accelerometer: Accelerometer | None = None
         if vehicle_speed == "estimated":
-            low, high = signal_range(db, "LONG_ACCEL", "LongAccel")
-            span = min(accelerometer.range_m_s2, -low, high)
-            if span <= 0.0:
-                raise ParameterError("LONG_ACCEL.LongAccel needs a range around 0 in the DBC")
-            params_a = dataclasses.replace(
-                accelerometer,
-                resolution_m_s2=signal_scale(db, "LONG_ACCEL", "LongAccel"),
-                range_m_s2=span,
+            self.accelerometer = Accelerometer(
+                wire_accelerometer(codec, accelerometer), 0.0, self.true_accel_m_s2(initial)
             )
-            self.accelerometer = Accelerometer(params_a, 0.0, self.true_accel_m_s2(initial))
 
     @property
     def stateful(self) -> bool:

@@ -314,10 +314,12 @@ def test_measured_ecu_ignores_long_accel_and_needs_vehicle_speed() -> None:
 
 #: The valve car's stopping distance over microscopic differences of its start [m]: the
 #: lowest and highest of the single stop over its first frame's instant, the tone wheel's
-#: phase, the accelerometer's seed and its initial speed, and of the series' stop over its
-#: start instant (test_stop_series_start_after_parked_standstill_with_estimated_speed),
-#: rounded outward.
+#: phase, the accelerometer's seed and its initial speed, rounded outward
+#: (test_stop_series_start_after_parked_standstill_with_estimated_speed).
 VALVE_STOP_RANGE_M = (30.1, 36.8)
+#: The same of the series' stop over its start instant, which starts with the offset the ECU
+#: learnt from the parked car's accelerometer, rounded outward.
+SERIES_VALVE_STOP_RANGE_M = (30.6, 38.5)
 
 
 class _Sampled:
@@ -389,12 +391,12 @@ def single_and_series_stop(hydraulics: Hydraulics) -> tuple[_Sampled, _Sampled, 
 
 
 def test_stop_series_start_after_parked_standstill_with_estimated_speed() -> None:
-    """brake-plant's stop series stands parked (0 rad/s, LONG_ACCEL 0) until the ECU is
-    ready, then the car is at 80 km/h at once: the estimate converged on the standing wheel
-    restarts from the wheel, and the stop is the single stop's.
+    """brake-plant's stop series stands parked (0 rad/s, the accelerometer at rest) until the
+    ECU is ready, then the car is at 80 km/h at once: the estimate converged on the standing
+    wheel restarts from the wheel, and the stop is the single stop's.
 
     Behind the first-order hydraulics (tone wheel and estimated speed still on) that holds to
-    1 %: started 0.1 to 1.0 s into the wait (10 ms steps) the series' stop is 29.62 to 29.81 m
+    1 %: started 0.1 to 1.0 s into the wait (10 ms steps) the series' stop is 29.52 to 29.80 m
     against the single stop's 29.71 m, and the single stop itself moves from 29.49 to 29.84 m
     over the instant of its first frames (0 to 3.9 ms after the pedal step, 0.1 ms steps).
 
@@ -413,16 +415,19 @@ def test_stop_series_start_after_parked_standstill_with_estimated_speed() -> Non
     pump-limited, it keeps the wheel locked for some 0.3 s, FBL+PID's integral (no
     anti-windup, as in the paper) winds up through the lock, and after it the brake stays
     released for up to a second while the integral unwinds, the car rolling at about 13 km/h.
-    So the whole stop lies anywhere in the range the same microscopic differences give the
-    single stop: 30.23 to 36.42 m over its first frames' instant (40 instants, 0 to 3.9 ms),
-    30.33 to 36.73 m over the tone wheel's phase (40 phases, 1/40 of a pitch apart), 30.21 to
-    36.30 m over the accelerometer's noise seed (40 seeds), 30.18 to 36.28 m over its initial
-    speed (40 speeds, 0.1 mm/s steps); the series' over start instants (0.1 to 1.0 s into the
-    wait, 10 ms steps): 32.06 to 35.69 m on the parked schedule, 32.06 to 35.64 m half a
-    period off it. With clamping anti-windup the range over the first frames' instant is
-    30.96 to 32.41 m. Asserted: the distance to 30 km/h within 1 %, both stops above the
-    closed-form limit and inside the measured range (VALVE_STOP_RANGE_M), not a tolerance
-    around one sample of it."""
+    So the whole stop lies anywhere in the range the same microscopic differences give it:
+    the single stop 30.23 to 36.42 m over its first frames' instant (40 instants, 0 to
+    3.9 ms), 30.33 to 36.73 m over the tone wheel's phase (40 phases, 1/40 of a pitch apart),
+    30.21 to 36.30 m over the accelerometer's noise seed (40 seeds), 30.18 to 36.28 m over its
+    initial speed (40 speeds, 0.1 mm/s steps). The series' stop starts from another state
+    again: the ECU has learnt the accelerometer's offset from the parked car (0.013 m/s² after
+    0.1 s standing, 0.095 m/s² from 0.5 s on: the sensor's 0.1 m/s² bias, less its noise),
+    which the single stop's ECU starts without; over its start instant (0.1 to 1.0 s into the
+    wait, 10 ms steps) it is 30.81 to 38.41 m on the parked schedule, 30.63 to 38.41 m half a
+    period off it. With clamping anti-windup the single stop's range over the first frames'
+    instant is 30.96 to 32.41 m. Asserted: the distance to 30 km/h within 1 %, both stops
+    above the closed-form limit and inside their measured ranges (VALVE_STOP_RANGE_M,
+    SERIES_VALVE_STOP_RANGE_M), not a tolerance around one sample of them."""
     single, series, single_m, series_m = single_and_series_stop("lag")
     assert series_m == pytest.approx(single_m, rel=0.01)
 
@@ -435,8 +440,10 @@ def test_stop_series_start_after_parked_standstill_with_estimated_speed() -> Non
     limit_m = road_min_stopping_distance_m(
         car.road, car.vehicle, car.initial_speed_m_s, STOP_SPEED_M_S
     )
-    low_m, high_m = VALVE_STOP_RANGE_M
-    for distance_m in (single_m, series_m):
+    for distance_m, (low_m, high_m) in (
+        (single_m, VALVE_STOP_RANGE_M),
+        (series_m, SERIES_VALVE_STOP_RANGE_M),
+    ):
         assert distance_m > limit_m
         assert low_m <= distance_m <= high_m
 
@@ -518,28 +525,67 @@ def test_a_valve_stop_does_not_depend_on_where_the_integration_is_cut(
 
 
 class _Received(EcuNode):
-    """The ECU, noting every WHEEL_SPEED and LONG_ACCEL it is given: (time, name, signals)."""
+    """The ECU, noting every WHEEL_SPEED and LONG_ACCEL it is given: (time, name, signals),
+    and the offset its speed estimate holds after each frame: (time, offset)."""
 
     def __init__(self, config: EcuConfig) -> None:
         super().__init__(config, codec=CODEC)
         self.received: list[tuple[int, str, dict[str, float | int | str]]] = []
+        self.offsets: list[tuple[int, float]] = []
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         name = CODEC.message_name(frame.arbitration_id)
         if name in ("WHEEL_SPEED", "LONG_ACCEL"):
             self.received.append((now_ns, name, dict(CODEC.decode(frame).signals)))
-        return super().on_frame(frame, now_ns)
+        out = super().on_frame(frame, now_ns)
+        if self.speed_estimate is not None:
+            self.offsets.append((now_ns, self.speed_estimate.bias_m_s2))
+        return out
+
+
+def parked_long_accel(accelerometer: AccelerometerParams, wait_ns: int) -> list[float]:
+    """The LongAccel of every LONG_ACCEL a stop series sends while it waits, parked, for an
+    ECU that never comes (all of them valid)."""
+    cfg = PlantConfig(vehicle_speed="estimated", accelerometer=accelerometer)
+    series = StopSeries(cfg, 1, 1_000_000_000, wait_ns, CODEC)
+    sim = Simulation(preset("ideal"), message_name=CODEC.message_name)
+    sim.add_node("plant", series)
+    log = sim.run(until_ns=wait_ns - 1).log
+    decoded = [CODEC.decode(entry.frame) for entry in log]
+    accel = [d.signals for d in decoded if d.name == "LONG_ACCEL"]
+    assert accel and all(signals["LongAccelValid"] == 1 for signals in accel)
+    return [float(signals["LongAccel"]) for signals in accel]
+
+
+def test_parked_long_accel_reads_the_accelerometer_at_rest() -> None:
+    """A car standing on a level road has no acceleration, so its accelerometer reads its bias
+    and noise: noise-free, exactly the bias in the DBC's resolution, every frame; with noise,
+    a mean within 4 standard errors of the bias. Before, the parked series sent LongAccel 0
+    exactly whatever the sensor, and an ECU learning the offset at standstill learnt 0."""
+    bias_m_s2, noise_m_s2 = 0.1, 0.05
+    exact = parked_long_accel(
+        AccelerometerParams(bias_m_s2=bias_m_s2, noise_std_m_s2=0.0), 500 * MS
+    )
+    assert len(exact) == 50
+    assert exact == [pytest.approx(round(bias_m_s2 / ACCEL_QUANTUM) * ACCEL_QUANTUM)] * 50
+    noisy = parked_long_accel(
+        AccelerometerParams(bias_m_s2=bias_m_s2, noise_std_m_s2=noise_m_s2), 2_000 * MS
+    )
+    mean = sum(noisy) / len(noisy)
+    assert mean == pytest.approx(bias_m_s2, abs=4 * noise_m_s2 / math.sqrt(len(noisy)))
+    assert len(set(noisy)) > 3  # noise, not a constant
 
 
 def test_stop_series_start_on_the_parked_schedule_sends_only_the_stops_frames() -> None:
     """The wait for the ECU ends before it is ready (100 ms: it needs three status frames,
     100 ms apart): the stop starts on the parked schedule, at an instant a parked WHEEL_SPEED
     and LONG_ACCEL are due too. Only the stop's are sent then, so the ECU never pairs the
-    standing wheel with the braking car's first LONG_ACCEL, and its estimate learns no offset
-    (the offset is learnt only while coasting, below 1 m/s², and the car brakes from the
-    start). Before, the parked WHEEL_SPEED (0 rad/s) went out behind the stop's first
-    LONG_ACCEL (-0.96 m/s², coasting by that rule): a car decelerating at standstill, from
-    which the estimator learnt an offset of -0.0034 m/s²."""
+    standing wheel with the braking car's first LONG_ACCEL, and its estimate learns nothing
+    from the stop's start: the offset it learnt from the parked car's accelerometer (its bias,
+    while standing) is the one it brakes with (the offset is learnt only while coasting, below
+    1 m/s², and the car brakes from the start). Before, the parked WHEEL_SPEED (0 rad/s) went
+    out behind the stop's first LONG_ACCEL (-0.96 m/s², coasting by that rule): a car
+    decelerating at standstill, from which the estimator learnt an offset of -0.0034 m/s²."""
     plant_cfg = real_car("valves")
     ecu = _Received(EcuConfig(controller="fblpid", vehicle_speed="estimated"))
     wait_ns = 100 * MS
@@ -559,4 +605,6 @@ def test_stop_series_start_on_the_parked_schedule_sends_only_the_stops_frames() 
     assert float(at_start["WHEEL_SPEED"][0]["WheelSpeed"]) > 0.0  # the stop's, at speed
     estimate = ecu.speed_estimate
     assert estimate is not None and estimate.speed_m_s > 0.9 * plant_cfg.initial_speed_m_s
-    assert estimate.bias_m_s2 == 0.0
+    parked_offsets = [offset for t, offset in ecu.offsets if t < wait_ns]
+    assert parked_offsets[-1] > 0.0  # learning the sensor's bias while parked
+    assert estimate.bias_m_s2 == parked_offsets[-1]

@@ -3,9 +3,11 @@
 A series is hosted as one node, :class:`StopSeries`, on one bus and one log: each stop is a
 fresh :class:`plant.node.PlantNode` whose time is shifted to the instant the stop starts.
 Between stops the car stands still with the pedal released for ``--pause-s``, and the plant
-keeps publishing ``WHEEL_SPEED`` (0 m/s) and ``BRAKE_DEMAND`` (0 bar) with alive counters that
-run on across stops: a silent pause, or counters restarting at 0, would make the ECU's receive
-supervision fail (timeout, counter jump) and the next stop would begin with the ECU in FAULT.
+keeps publishing ``WHEEL_SPEED`` (0 m/s) and ``BRAKE_DEMAND`` (0 bar), and with the estimated
+vehicle speed ``LONG_ACCEL`` (the accelerometer at rest: its bias and noise), with alive
+counters that run on across stops: a silent pause, or counters restarting at 0, would make the
+ECU's receive supervision fail (timeout, counter jump) and the next stop would begin with the
+ECU in FAULT.
 A released pedal resets the ECU's controller, so every stop of a series starts alike.
 
 The first stop starts once the ECU is ready (:mod:`tools.nodes.ecu_readiness`: an
@@ -19,6 +21,7 @@ frame is sent then (the ECU would see the car standing and at speed at once).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,7 +29,9 @@ from dbc.codec import Codec
 from dbc.frame import Frame
 from dbc.schedule import cycle_time_ns
 from dbc.secoc import SecOcContext
+from plant.accelerometer import Accelerometer
 from plant.config import PlantConfig
+from plant.instruments import wire_accelerometer
 from plant.node import PlantNode, TraceSample, command_timeout_ns
 from tools.nodes.ecu_readiness import STATUS_REJECTIONS, EcuReadiness, status_timeout_ns
 
@@ -129,6 +134,19 @@ class StopSeries:
         # LONG_ACCEL too when the plant has no speed sensor (the ECU then consumes it).
         self._counted = _COUNTED + (("LONG_ACCEL",) if config.vehicle_speed == "estimated" else ())
         self._measured_speed = int(config.vehicle_speed == "measured")
+        # Standing on a level road the accelerometer reads its bias and noise, so an ECU that
+        # learns the offset at standstill learns the sensor's. The stops' sensor, with a noise
+        # stream of its own (every stop's repeats ``seed``'s from its start).
+        self._parked_accel = (
+            Accelerometer(
+                dataclasses.replace(
+                    wire_accelerometer(codec, config.accelerometer),
+                    seed=config.accelerometer.seed + 1,
+                )
+            )
+            if config.vehicle_speed == "estimated"
+            else None
+        )
         self._counters = dict.fromkeys(self._counted, 0)
         # The periods every stop's PlantNode publishes at, so the pauses keep the same rate.
         self._periods = {
@@ -311,12 +329,23 @@ class StopSeries:
                     "VehicleSpeedValid": self._measured_speed,
                 }
             elif name == "LONG_ACCEL":
-                signals = {"LongAccel": 0.0, "LongAccelValid": 1}  # parked on a level road
+                signals = self._parked_long_accel(now_ns)
             else:
                 signals = {"DriverPressure": 0.0, "PedalPressed": 0}
             self._append_secured(out, name, self._codec.encode(name, signals, self._counters[name]))
             self._counters[name] += 1
         return out
+
+    def _parked_long_accel(self, now_ns: int) -> dict[str, float | int | str]:
+        """``LONG_ACCEL`` of the car standing on a level road: the accelerometer's latest
+        sample of a true acceleration of 0 (invalid before its first, as a stop's)."""
+        sensor = self._parked_accel
+        assert sensor is not None  # made whenever LONG_ACCEL is sent
+        sensor.update(now_ns / 1e9, 0.0)
+        reading = sensor.reading()
+        if reading is None:
+            return {"LongAccel": 0.0, "LongAccelValid": 0}
+        return {"LongAccel": reading.accel_m_s2, "LongAccelValid": 1}
 
     def _append_secured(self, out: list[Frame], name: str, frame: Frame) -> None:
         """Append `frame`, secured first if it is a BRAKE_DEMAND and SecOC is on (a frame
