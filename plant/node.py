@@ -323,7 +323,13 @@ class PlantNode:
         """Next publishing instant, command-timeout instant or end of the run."""
         if self._finished:
             return None
-        best = min(self._due_at)
+        # A loop, not min(): compiled, these are native compares, where min() of a list is
+        # the generic builtin over boxed ints (asked after every event: docs/BENCHMARKS.md).
+        due_at = self._due_at
+        best = due_at[0]
+        for due in due_at:
+            if due < best:
+                best = due
         timeout_at = self._timeout_at_ns
         if timeout_at is not None and self._t_ns < timeout_at < best:
             best = timeout_at  # command_active(now) and earlier

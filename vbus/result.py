@@ -1,7 +1,10 @@
 """What a simulated run returns: the frame log and per-message counters."""
 
+from __future__ import annotations
+
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Literal, NamedTuple
+from typing import Final, Literal
 
 from dbc import Frame
 
@@ -10,8 +13,13 @@ __all__ = ["LoggedFrame", "MessageCounters", "SimResult", "StopReason"]
 StopReason = Literal["stop", "until", "idle"]
 
 
-class LoggedFrame(NamedTuple):
+class LoggedFrame:
     """One frame on the simulated bus (or one lost before reaching it).
+
+    A value, as :class:`dbc.Frame` is (``Final`` attributes, compared and hashed by its
+    fields), and a plain class for the same reason: the compiled event loop builds one per
+    transmission with one native call (as a ``NamedTuple`` its constructor was a Python
+    function). It unpacks as the tuple it was: ``time_ns, sender, frame, start_ns = entry``.
 
     Attributes
     ----------
@@ -26,10 +34,34 @@ class LoggedFrame(NamedTuple):
         Start of transmission (SOF); equals ``time_ns`` for a lost frame.
     """
 
-    time_ns: int
-    sender: str
-    frame: Frame
-    start_ns: int
+    __slots__ = ("frame", "sender", "start_ns", "time_ns")
+
+    def __init__(self, time_ns: int, sender: str, frame: Frame, start_ns: int) -> None:
+        self.time_ns: Final = time_ns
+        self.sender: Final = sender
+        self.frame: Final = frame
+        self.start_ns: Final = start_ns
+
+    def _fields(self) -> tuple[int, str, Frame, int]:
+        return (self.time_ns, self.sender, self.frame, self.start_ns)
+
+    def __iter__(self) -> Iterator[int | str | Frame]:
+        return iter(self._fields())
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, LoggedFrame):
+            return NotImplemented
+        return self._fields() == other._fields()
+
+    def __hash__(self) -> int:
+        return hash(self._fields())
+
+    def __repr__(self) -> str:
+        time_ns, sender, frame, start_ns = self._fields()
+        return f"LoggedFrame({time_ns=}, {sender=}, {frame=}, {start_ns=})"
+
+    def __reduce__(self) -> tuple[type[LoggedFrame], tuple[int, str, Frame, int]]:
+        return (type(self), self._fields())
 
 
 @dataclass(frozen=True, slots=True)
