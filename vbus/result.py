@@ -19,7 +19,8 @@ class LoggedFrame:
     A value, as :class:`dbc.Frame` is (``Final`` attributes, compared and hashed by its
     fields), and a plain class for the same reason: the compiled event loop builds one per
     transmission with one native call (as a ``NamedTuple`` its constructor was a Python
-    function). It unpacks as the tuple it was: ``time_ns, sender, frame, start_ns = entry``.
+    function). It unpacks and indexes as the tuple it was: ``time_ns, sender, frame, start_ns =
+    entry``, ``entry[0]``.
 
     Attributes
     ----------
@@ -47,6 +48,12 @@ class LoggedFrame:
 
     def __iter__(self) -> Iterator[int | str | Frame]:
         return iter(self._fields())
+
+    def __len__(self) -> int:
+        return 4
+
+    def __getitem__(self, index: int) -> int | str | Frame:
+        return self._fields()[index]
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, LoggedFrame):

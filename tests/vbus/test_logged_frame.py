@@ -28,8 +28,11 @@ def test_a_logged_frame_is_a_value_of_its_fields() -> None:
 
 
 def test_a_logged_frame_unpacks_and_prints_as_its_fields() -> None:
-    time_ns, sender, frame, start_ns = LoggedFrame(5, "plant", FRAME, 3)
+    entry = LoggedFrame(5, "plant", FRAME, 3)
+    time_ns, sender, frame, start_ns = entry
     assert (time_ns, sender, frame, start_ns) == (5, "plant", FRAME, 3)
+    assert (entry[0], entry[1], entry[2], entry[3], entry[-1]) == (5, "plant", FRAME, 3, 3)
+    assert len(entry) == 4 and tuple(entry) == (5, "plant", FRAME, 3)
     text = repr(LoggedFrame(5, "plant", FRAME, 3))
     assert text.startswith("LoggedFrame(time_ns=5, sender='plant', frame=Frame(")
     assert text.endswith("start_ns=3)")
