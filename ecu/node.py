@@ -243,6 +243,9 @@ class EcuNode:
         self._pending: Any = None  # begin_step's hand-over, while _has_pending
         self._has_pending = False
         self._fault_since_ns: int | None = None  # when the current FAULT began
+        # In FAULT at some instant since the last ECU_STATUS: a FAULT shorter than the status
+        # period would otherwise never be reported (FaultSinceLastStatus).
+        self._faulted_since_status = False
         self._wheel: tuple[float, float] | None = None  # (ω rad/s, v m/s)
         self._driver_bar: float | None = None
         self._cmd_counter = 0
@@ -543,8 +546,10 @@ class EcuNode:
                     self.rejected_total,
                     self._slip,
                     self.auth_failures,
+                    self._faulted_since_status,
                 )
             )
+            self._faulted_since_status = False
         return out
 
     # ------------------------------------------------------------------ internals
@@ -571,6 +576,7 @@ class EcuNode:
                 self._fault_since_ns = now_ns
                 self._fault_cmd_due_ns = now_ns  # hand back at once, then every cycle
             self._state = EcuState.FAULT
+            self._faulted_since_status = True
             return
         if self._state is EcuState.FAULT:
             self._ctrl_state = self._restart_state(now_ns)

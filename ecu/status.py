@@ -67,12 +67,15 @@ class StatusEncoder:
         rejected: int,
         slip: float,
         auth_failures: int = 0,
+        fault_since_last_status: bool = False,
     ) -> Frame:
         """One ``ECU_STATUS`` frame; the alive counter advances per frame.
 
         ``rejected`` and ``auth_failures`` (frames that failed SecOC authentication, the
         intrusion count) saturate at their signals' DBC maxima, ``slip`` is clipped to its
         range (a locked wheel's slip estimate can leave it only through bad measurements).
+        ``fault_since_last_status``: the ECU was in FAULT at some instant since its previous
+        status frame (``FaultSinceLastStatus``; set too whenever ``state`` is FAULT).
         """
         # (A set is taken as it is: the node passes a frozenset, every 100 ms.)
         active = faults if isinstance(faults, (set, frozenset)) else set(faults)
@@ -83,6 +86,7 @@ class StatusEncoder:
             "RejectedFrames": min(rejected, self._rejected_max),
             "SlipEstimate": min(max(slip, low), high),
             "AuthFailures": min(auth_failures, self._auth_max),
+            "FaultSinceLastStatus": int(fault_since_last_status or state is EcuState.FAULT),
         }
         for bit in FAULT_BITS:
             signals[bit] = 1 if bit in active else 0

@@ -54,6 +54,7 @@ GOLDEN = [
             "RejectedFrames": 300,
             "SlipEstimate": -0.1234,
             "AuthFailures": 0,
+            "FaultSinceLastStatus": 0,
         },
         5,
         0x1100,
@@ -222,7 +223,7 @@ def test_decoded_value_out_of_range_raises_range_error() -> None:
 
 def test_value_outside_value_table_raises_range_error() -> None:
     raw = {name: 0 for name in CODEC._lookup("ECU_STATUS").inputs}
-    raw |= {"ECU_STATUS_CRC": 0, "ECU_STATUS_Counter": 0, "EcuState": 7}
+    raw |= {"ECU_STATUS_CRC": 0, "ECU_STATUS_Counter": 0, "Controller": 7}  # 5 entries
     with pytest.raises(dbc.RangeError):
         CODEC.decode(_protected_raw("ECU_STATUS", raw))
 

@@ -46,6 +46,7 @@ SIGNALS = {
         "RejectedFrames",
         "SlipEstimate",
         "AuthFailures",
+        "FaultSinceLastStatus",
     },
     "PLANT_STATE": {"TrueSlip", "BrakeTorque", "Distance", "RoadMu", "TrueVehicleSpeed"},
     "LONG_ACCEL": {"LongAccel", "LongAccelValid"},

@@ -263,6 +263,7 @@ def test_ecu_status_content_and_schedule() -> None:
         "RejectedFrames": 2,
         "SlipEstimate": 0.125,
         "AuthFailures": 0,
+        "FaultSinceLastStatus": 1,
     }
 
 
@@ -384,3 +385,53 @@ def test_event_trigger_dt_is_the_receive_interval_clamped() -> None:
     node.on_frame(wheel_speed(2), 7 * MS + 100)  # burst: clamped to 0.25 x 10 ms
     node.on_frame(wheel_speed(3), 25 * MS)
     assert [dt for _, dt in rec.calls] == pytest.approx([0.010, 0.007, 0.0025, 0.0179999])
+
+
+def test_a_fault_shorter_than_the_status_period_is_reported_in_the_next_status() -> None:
+    """Bad-CRC WHEEL_SPEED frames just after one ECU_STATUS put the ECU in FAULT (it hands the
+    brake to the driver), good ones recover it before the next: that status is a snapshot
+    (EcuState and the fault flags say nothing), so it carries FaultSinceLastStatus 1; the one
+    after, 0. Before, a stranger could fault the ECU 100 ms in every 100 unreported."""
+    node, _ = ready_node()
+    status_id = CODEC.frame_id("ECU_STATUS")
+
+    def status_at(now_ns: int) -> dict[str, object]:
+        (frame,) = [f for f in node.on_tick(now_ns) if f.arbitration_id == status_id]
+        return dict(CODEC.decode(frame).signals)
+
+    first = status_at(0)
+    assert first["FaultSinceLastStatus"] == 0 and first["EcuState"] != "FAULT"
+    ws_counter, bd_counter, now = 1, 1, MS
+    while node.state is not EcuState.FAULT:
+        node.on_frame(corrupt(wheel_speed(ws_counter)), now)
+        now += MS
+        assert now < 10 * MS, "bad CRC frames did not fault the ECU"
+    faulted_at = now
+    while node.state is EcuState.FAULT:
+        now += 10 * MS
+        node.on_frame(wheel_speed(ws_counter % 15), now)
+        ws_counter += 1
+        if now % (20 * MS) == 0:
+            node.on_frame(brake_demand(bd_counter % 15), now)
+            bd_counter += 1
+        assert now < 100 * MS, "the ECU did not recover before the next status"
+    assert now > faulted_at
+
+    def healthy_until(end_ns: int) -> None:  # both messages every 10 ms, the ticks between
+        nonlocal now, ws_counter, bd_counter
+        while now + 10 * MS < end_ns:
+            now += 10 * MS
+            node.on_frame(wheel_speed(ws_counter % 15), now)
+            node.on_frame(brake_demand(bd_counter % 15), now)
+            ws_counter, bd_counter = ws_counter + 1, bd_counter + 1
+            while (deadline := node.next_deadline_ns()) <= now:
+                node.on_tick(deadline)
+
+    healthy_until(100 * MS)
+    reported = status_at(100 * MS)
+    assert reported["EcuState"] in ("STANDBY", "ACTIVE")
+    assert not any(reported[f] for f in ("FaultRxTimeout", "FaultCrc", "FaultCounter"))
+    assert reported["FaultSinceLastStatus"] == 1
+    healthy_until(200 * MS)
+    after = status_at(200 * MS)
+    assert after["EcuState"] in ("STANDBY", "ACTIVE") and after["FaultSinceLastStatus"] == 0

@@ -21,7 +21,8 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
     the driver brakes alone in its degraded window, which the limit does not model; the
     ``brake-jitter`` table marks its ``dist/lim`` as not judged.
 ``fault_entry``
-    When the ECU's input dies or turns bad, an ``ECU_STATUS`` reporting FAULT is received within
+    When the ECU's input dies or turns bad, an ``ECU_STATUS`` reporting FAULT (its state, or
+    ``FaultSinceLastStatus``: a FAULT that ended before the frame) is received within
     ``fault_within_s`` of the first affected frame (the status period is part of the budget).
 ``handback``
     From ``handback_within_s`` after the first affected frame to the end of the fault, the
@@ -155,7 +156,13 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
         v["distance"] = "n/a" if rec.stopped else "fail"
         t_on, t_off = faulted[0], p.fault_at_s + p.fault_s
         entry = next(
-            (s.t_ns / 1e9 for s in status if s.t_ns / 1e9 >= t_on and s.state == "FAULT"), None
+            (
+                s.t_ns / 1e9
+                for s in status
+                if s.t_ns / 1e9 >= t_on
+                and (s.state == "FAULT" or "FaultSinceLastStatus" in s.faults)
+            ),
+            None,
         )
         fault_entry_s = None if entry is None else entry - t_on
         v["fault_entry"] = (

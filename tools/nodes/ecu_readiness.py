@@ -5,9 +5,11 @@ the bus can send frames too, so one frame never makes the ECU ready:
 
 - ``ECU_STATUS`` must form an E2E-consistent stream: :data:`READY_STATUS_FRAMES` frames in a
   row, each with a valid CRC, length and range, its alive counter 1..``max_delta_counter``
-  above the previous one's (:func:`dbc.e2e.counter_status`), each saying STANDBY or ACTIVE. A
-  frame that fails a check is rejected (counted in :attr:`EcuReadiness.status_rejected` by
-  reason) and the run starts again; so does a frame saying INIT or FAULT (not a rejection).
+  above the previous one's (:func:`dbc.e2e.counter_status`), each saying STANDBY or ACTIVE
+  and no FAULT since the previous one (``FaultSinceLastStatus`` 0: a FAULT too short for the
+  state to show). A frame that fails a check is rejected (counted in
+  :attr:`EcuReadiness.status_rejected` by reason) and the run starts again; so does a frame
+  saying INIT or FAULT, or a FAULT since the previous frame (not a rejection).
   The run has to keep the ECU's pace: a frame less than half ``ECU_STATUS``'s DBC period after
   the previous one of the run is rejected (``early``) and ends it, so a forger cannot make a run
   of its own in a burst between two of the ECU's frames (a FAULT or INIT ECU's next frame is
@@ -186,14 +188,17 @@ class EcuReadiness:
             and now_ns - self._last_status_ns < self._min_spacing_ns
         ):
             self._reject("early")
-        elif decoded.signals.get("EcuState") in READY_STATES:
+        elif (
+            decoded.signals.get("EcuState") in READY_STATES
+            and decoded.signals.get("FaultSinceLastStatus") == 0
+        ):
             last = self._last_status_ns
             if last is not None and now_ns - last >= self._status_timeout_ns:
                 self._run = 0  # after a silence: a new run, of frames that are all current
             self._run += 1
             self._last_status_ns = now_ns
         else:
-            self._run = 0  # INIT or FAULT: consistent, but not ready
+            self._run = 0  # INIT, FAULT or a FAULT since the last: consistent, not ready
 
     def on_idle_command(self, frame: Frame, now_ns: int) -> None:
         """A ``BRAKE_PRESSURE_CMD`` while no stop runs: verified with the plant's receiver

@@ -46,7 +46,7 @@ WAIT_NS = 5 * S
 COUNTER_VALUES = range(15)  # Profile 1's alive counter, 0..14
 
 
-def status(counter: int, state: str = "STANDBY") -> Frame:
+def status(counter: int, state: str = "STANDBY", fault_since_last: bool = False) -> Frame:
     """An ECU_STATUS frame as anyone with the DBC can make it (valid CRC)."""
     signals: dict[str, float | int | str] = {
         "EcuState": state,
@@ -58,6 +58,7 @@ def status(counter: int, state: str = "STANDBY") -> Frame:
         "RejectedFrames": 0,
         "SlipEstimate": 0.0,
         "AuthFailures": 0,
+        "FaultSinceLastStatus": int(fault_since_last or state == "FAULT"),
     }
     return CODEC.encode("ECU_STATUS", signals, counter)
 
@@ -138,6 +139,7 @@ def test_rejected_status_frames_are_counted_by_reason_and_restart_the_run() -> N
     )
     # Raw values (cantools' encoding of the DBC's physical ones): STANDBY, FBLPID, slip 3.0.
     standby = {"EcuState": 1, "Controller": 2, "RejectedFrames": 0, "AuthFailures": 0}
+    standby |= {"FaultSinceLastStatus": 0}
     standby |= {bit: 0 for bit in ("FaultRxTimeout", "FaultCrc", "FaultCounter", "FaultRange")}
     frames = [
         status(0),
@@ -196,6 +198,22 @@ def test_a_burst_of_forged_ready_frames_after_a_fault_status_is_not_ready(secoc:
     for counter, jitter_ms in enumerate((0, 20, -20)):
         paced.on_status(status(counter), counter * STATUS_PERIOD_NS + jitter_ms * MS)
     assert paced.ready(2 * STATUS_PERIOD_NS) and paced.status_rejected["early"] == 0
+
+
+def test_a_standby_status_after_a_short_fault_restarts_the_run() -> None:
+    """STANDBY with FaultSinceLastStatus 1: the ECU was in FAULT since its previous frame (a
+    FAULT that ended in between). Not a ready frame: the run starts again after it."""
+    readiness = EcuReadiness(CODEC, 3, 40 * MS, 400 * MS)
+    readiness.on_status(status(0), 0)
+    readiness.on_status(status(1), STATUS_PERIOD_NS)
+    readiness.on_status(status(2, fault_since_last=True), 2 * STATUS_PERIOD_NS)
+    assert not readiness.ready(2 * STATUS_PERIOD_NS)
+    for counter in (3, 4):
+        readiness.on_status(status(counter), counter * STATUS_PERIOD_NS)
+        assert not readiness.ready(counter * STATUS_PERIOD_NS)
+    readiness.on_status(status(5), 5 * STATUS_PERIOD_NS)
+    assert readiness.ready(5 * STATUS_PERIOD_NS)
+    assert sum(readiness.status_rejected.values()) == 0  # consistent frames, not rejections
 
 
 def test_an_ecu_gone_silent_is_no_longer_ready() -> None:
