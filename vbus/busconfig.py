@@ -6,8 +6,10 @@ bus is opened) and its docstring is the one statement of the precedence; :func:`
 the bus the resolved settings describe. A PCAN, Kvaser, Vector or SocketCAN adapter thus needs
 no code change, only configuration.
 
-``udp_multicast`` gets two fixes: a 4 MiB socket receive buffer (:data:`UDP_RCVBUF_BYTES`), and
-the echo of our own frames removed by :class:`EchoFilterBus`.
+``udp_multicast`` gets three fixes: a 4 MiB socket receive buffer (:data:`UDP_RCVBUF_BYTES`),
+the echo of our own frames removed by :class:`EchoFilterBus`, and datagrams unpacked by
+:func:`unpack_datagram` (:class:`ScreenedUdpMulticastBus`), which refuses a ``data`` field that
+python-can's own unpacking would take as a size to allocate.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from types import TracebackType
 from typing import Any
 
 import can
+import msgpack
+from can.interfaces.udp_multicast import UdpMulticastBus
 
 from vbus.clock import monotonic_s
 from vbus.convert import copy_message
@@ -187,7 +191,8 @@ def resolve_bus_settings(
 
 
 def open_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> can.BusABC:
-    """Open the bus ``settings`` describe (udp_multicast: receive buffer, echo filter).
+    """Open the bus ``settings`` describe (udp_multicast: receive buffer, echo filter, datagrams
+    unpacked by :func:`unpack_datagram`).
 
     Parameters
     ----------
@@ -214,6 +219,9 @@ def open_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> can.BusABC
     where = f" channel {channel!r}" if channel is not None else ""
     try:
         bus = can.Bus(ignore_config=True, **settings.config)
+        if type(bus) is UdpMulticastBus:
+            # Its datagrams unpacked by unpack_datagram: the subclass adds that one method.
+            bus.__class__ = ScreenedUdpMulticastBus
     except Exception as exc:  # python-can backends raise anything from OSError to ImportError
         _shut_down_half_built(exc.__traceback__)
         raise BusConfigError(f"cannot open {name} bus{where}: {one_line(exc)}") from exc
@@ -407,6 +415,58 @@ def enlarge_receive_buffer(bus: can.BusABC, size: int = UDP_RCVBUF_BYTES) -> int
             size,
         )
     return granted
+
+
+#: The types a udp_multicast datagram's ``data`` may have (:func:`unpack_datagram`): msgpack's
+#: bin (python-can's senders pack it so), or an array of byte values.
+DATAGRAM_DATA_TYPES = (bytes, list)
+
+
+def unpack_datagram(datagram: bytes, timestamp_s: float) -> can.Message:
+    """The frame of a udp_multicast datagram received at ``timestamp_s``: python-can's own
+    unpacking (``unpack_message(..., replace={"timestamp": ...}, check=True)``), with one more
+    check first.
+
+    python-can builds the message with ``Message(**fields)``, whose ``bytearray(data)`` takes a
+    number as a size: a 157-byte datagram with ``"data": 300000000`` made the receiving process
+    allocate and zero 300 MB (0.3 s of CPU) before ``check`` refused the length, and a larger
+    number exhausts the host's memory. Here ``data`` must be None or one of
+    :data:`DATAGRAM_DATA_TYPES` (bounded by the datagram's own size) before a message is made.
+
+    Raises
+    ------
+    can.CanOperationError
+        The datagram is not a CAN message: what python-can's receiver raises, from the
+        exception that says why (an undecodable datagram for :func:`vbus.wall.recv_error_kind`,
+        not an interface error).
+    """
+    try:
+        fields = msgpack.unpackb(datagram, raw=False)
+        if not isinstance(fields, dict):
+            raise TypeError(f"a datagram must be a map, got {type(fields).__name__}")
+        data = fields.get("data")
+        if data is not None and not isinstance(data, DATAGRAM_DATA_TYPES):
+            raise TypeError(f"data must be bytes or a list of bytes, got {type(data).__name__}")
+        fields["timestamp"] = timestamp_s
+        return can.Message(check=True, **fields)
+    except Exception as exc:  # as python-can's receiver: whatever msgpack or Message raise
+        raise can.CanOperationError("could not unpack received message") from exc
+
+
+class ScreenedUdpMulticastBus(UdpMulticastBus):
+    """python-can's udp_multicast bus whose datagrams are unpacked by :func:`unpack_datagram`
+    (its receive otherwise as python-can's: a CAN FD frame on a bus opened without FD support
+    is skipped)."""
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        result = self._multicast.recv(timeout)
+        if not result:
+            return None, False
+        datagram, _, timestamp = result
+        msg = unpack_datagram(datagram, timestamp)
+        if self._can_protocol is not can.CanProtocol.CAN_FD and msg.is_fd:
+            return None, False
+        return msg, False
 
 
 #: How many sends await their echo at most: udp_multicast returns an echo within about a
