@@ -85,8 +85,9 @@ Garbage collector
 Hostile or broken bus
     Nothing a bus delivers ends the run. An exception from ``bus.recv`` of the kinds a backend
     raises for bad input or a failing interface (:data:`RECV_ERRORS`: python-can's
-    ``CanError``, ``OSError``, ``ValueError``, ``struct.error``; udp_multicast raises
-    ``CanOperationError`` for a datagram it cannot unpack), and a received frame that is not a
+    ``CanError``, ``OSError``, ``ValueError``, ``struct.error``, ``TypeError``; udp_multicast
+    raises ``CanOperationError`` for a datagram it cannot unpack, serial a ``TypeError`` for a
+    frame cut short), and a received frame that is not a
     classic data frame (error, remote, CAN FD, over 8 bytes), are counted by kind in
     ``WallStats.rx_dropped`` (kinds: :data:`RX_DROP_KINDS`), the first of each kind is a logging
     warning, and the loop goes on. The ``try`` around each ``recv`` costs nothing while nothing
@@ -188,24 +189,27 @@ POLL_WINDOW_NS = 300_000
 LATENESS_BIN_NS = 10_000
 #: Every receive failing for this long, with no success in between, is a bus that is gone.
 BUS_GONE_NS = 2_000_000_000
-#: What ``bus.recv`` may raise for bad input or a failing interface: counted, never fatal
-#: (python-can's ``CanError`` covers ``CanOperationError``; a backend decoding raw bytes may
-#: raise ``ValueError`` or ``struct.error``; a socket ``OSError``).
-RECV_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueError, struct.error)
 #: What ``bus.send`` may raise for a frame it could not put on the bus: counted in
 #: ``WallStats.tx_errors``, never fatal. Not only ``CanError``: a backend packing a field may
 #: raise ``ValueError`` or ``struct.error`` (python-can's ``serial`` one does for a timestamp
 #: beyond its 32 bits of milliseconds), a backend writing to a device may let an ``OSError``
 #: through.
-SEND_ERRORS: tuple[type[BaseException], ...] = RECV_ERRORS
+SEND_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueError, struct.error)
+#: What ``bus.recv`` may raise for bad input or a failing interface: counted, never fatal
+#: (python-can's ``CanError`` covers ``CanOperationError``; a backend decoding raw bytes may
+#: raise ``ValueError`` or ``struct.error``, or ``TypeError``: python-can's ``serial`` receiver
+#: does ``ord()`` of the read that timed out when a frame stops before its end byte, which
+#: ended the run; a socket ``OSError``).
+RECV_ERRORS: tuple[type[BaseException], ...] = (*SEND_ERRORS, TypeError)
 #: The timestamp of every message handed to ``bus.send`` (the log keeps the frame's true time):
 #: python-can's default for a new message, which every interface accepts (module docstring,
 #: "Transmit timestamps").
 TX_TIMESTAMP_S = 0.0
 #: The kinds of ``WallStats.rx_dropped``: an exception from ``recv`` whose cause is bad data
-#: (udp_multicast's unpack failure, a ``ValueError``), any other exception from ``recv`` (the
-#: interface), and received frames a classic-CAN node is not given (``malformed_frame``: an id
-#: or DLC that is not an integer, which python-can's udp_multicast lets through from a peer).
+#: (udp_multicast's unpack failure, a ``ValueError``, serial's ``TypeError``), any other
+#: exception from ``recv`` (the interface), and received frames a classic-CAN node is not given
+#: (``malformed_frame``: an id or DLC that is not an integer, which python-can's udp_multicast
+#: lets through from a peer).
 RX_DROP_KINDS = (
     "undecodable",
     "interface_error",
@@ -228,11 +232,11 @@ LOG_HORIZON_S = 0.075
 def recv_error_kind(exc: BaseException) -> str:
     """The :data:`RX_DROP_KINDS` kind of an exception raised by ``bus.recv``.
 
-    ``"undecodable"`` when the data was bad: a ``ValueError``/``struct.error``, or a
-    ``CanError`` raised from one that is not an ``OSError`` (udp_multicast's "could not unpack
-    received message" wraps msgpack's error); ``"interface_error"`` otherwise.
+    ``"undecodable"`` when the data was bad: a ``ValueError``, ``struct.error`` or ``TypeError``,
+    or a ``CanError`` raised from one that is not an ``OSError`` (udp_multicast's "could not
+    unpack received message" wraps msgpack's error); ``"interface_error"`` otherwise.
     """
-    if isinstance(exc, (ValueError, struct.error)):
+    if isinstance(exc, (ValueError, struct.error, TypeError)):
         return "undecodable"
     cause = exc.__cause__
     if isinstance(exc, can.CanError) and cause is not None and not isinstance(cause, OSError):

@@ -155,6 +155,7 @@ def test_hostile_input_between_good_frames_is_counted_by_kind_and_the_run_goes_o
     [
         (ValueError("x"), "undecodable"),
         (struct.error("x"), "undecodable"),
+        (TypeError("ord() expected a character"), "undecodable"),  # serial: a frame cut short
         (OSError(1, "x"), "interface_error"),
         (can.CanOperationError("x"), "interface_error"),
         (can.CanInitializationError("x"), "interface_error"),

@@ -9,10 +9,12 @@ was read.
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import can
 
+from dbc.frame import Frame
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.busconfig import open_bus, resolve_bus_settings
 from vbus.clock import MonotonicClock
@@ -69,3 +71,42 @@ def test_the_runner_sends_on_the_serial_interface_and_logs_the_true_time(tmp_pat
     stamps = [m.timestamp for m in records]
     assert stamps == sorted(stamps)
     assert stamps[-1] - stamps[0] <= stats.duration_ns / 1e9
+
+
+class _SendsOnceAt:
+    """Sends one frame at ``at_ns`` and records what it receives."""
+
+    def __init__(self, at_ns: int) -> None:
+        self.at_ns: int | None = at_ns
+        self.received: list[Frame] = []
+
+    def next_deadline_ns(self) -> int | None:
+        return self.at_ns
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        self.at_ns = None
+        return [Frame(0x100, b"\x01\x02", False)]
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        self.received.append(frame)
+        return []
+
+
+def test_a_frame_cut_short_on_the_serial_line_is_dropped_and_the_run_goes_on() -> None:
+    # Start byte, stamp, DLC, id and data, then silence: no end byte. python-can's serial
+    # receiver does ord() of the read that timed out, a TypeError; before, it ended the run
+    # (and brake-ecu / brake-plant with it).
+    settings = resolve_bus_settings("serial", "loop://", environ={}, config_files=[])
+    bus = open_bus(settings)
+    cut = b"\xaa" + struct.pack("<I", 5) + b"\x08" + struct.pack("<I", 0x123) + bytes(8)
+    bus._ser.write(cut)  # what the peer sent before it stopped
+    node = _SendsOnceAt(400 * MS)
+    runner = WallRunner(node, bus, MonotonicClock(), max_duration_ns=1_500 * MS)
+    try:
+        stats = runner.run()
+    finally:
+        bus.shutdown()
+    assert stats.stop_reason == "max duration", stats.summary()
+    assert dict(stats.rx_dropped) == {"undecodable": 1}
+    # The line is read on: the frame sent after the cut one comes back.
+    assert [(f.arbitration_id, f.data) for f in node.received] == [(0x100, b"\x01\x02")]
