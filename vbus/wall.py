@@ -14,7 +14,8 @@ Receive timestamps
     ``offset = realtime - monotonic`` once at start and maps a frame to
     ``bus_ts_ns - offset - t0``. Three guards keep node time sane: a stamp more than
     :data:`REANCHOR_NS` away from now (another timebase) re-anchors the offset on that frame
-    (counted in ``rx_reanchored``); a stamp more than :data:`CLOCK_STEP_NS` outside
+    (counted in ``rx_reanchored``; the first re-anchor of either kind is a logging warning, the
+    others are only counted); a stamp more than :data:`CLOCK_STEP_NS` outside
     ``[last time given to the node, now]`` makes the runner measure the offset again, and a
     changed offset (the realtime clock was stepped: NTP, an operator) is taken at once (counted
     there too: with the old offset kept, a step back would clamp every frame for the length of
@@ -907,11 +908,8 @@ class WallRunner:
         now = (read_ns if unstamped else self._now_ns()) - t0
         stamp = now if unstamped else round(msg.timestamp * 1e9) - self._offset_ns - t0
         if abs(stamp - now) > REANCHOR_NS:
-            log.warning(
-                "receive timestamps are %.3f s off the clock: re-anchored", (stamp - now) / 1e9
-            )
+            self._reanchored(f"receive timestamps are {(stamp - now) / 1e9:.3f} s off the clock")
             self._offset_ns += stamp - now
-            stats.rx_reanchored += 1
             stamp = now
         last = self._last_node_ns
         if stamp < last or stamp > now:
@@ -924,6 +922,18 @@ class WallRunner:
         if self._settle is not None:
             self._settle()  # the node's deferred work, now that its answer is on the bus
 
+    def _reanchored(self, why: str) -> None:
+        """Count a re-anchor of the receive timestamps (``why``); only the first is a warning.
+
+        Once per event would be a line on stderr per frame of a peer whose stamps jump between
+        timebases (a ``serial`` peer's are its own: 200 frames alternating between two, 100 s
+        apart, were 200 warnings).
+        """
+        stats = self.stats
+        if not stats.rx_reanchored:
+            log.warning("%s: receive timestamps re-anchored (further re-anchors only counted)", why)
+        stats.rx_reanchored += 1
+
     def _outside_window(self, stamp: int, last: int, now: int) -> int:
         """A receive stamp before the last time given to the node or after now (node ns):
         clamped into that window, after a re-anchor if the realtime clock has stepped (module
@@ -931,12 +941,8 @@ class WallRunner:
         if stamp < last - CLOCK_STEP_NS or stamp > now + CLOCK_STEP_NS:
             step = self._clock.realtime_offset_ns() - self._offset_ns
             if abs(step) > CLOCK_STEP_NS:
-                log.warning(
-                    "the realtime clock stepped by %+.3f s: receive timestamps re-anchored",
-                    step / 1e9,
-                )
+                self._reanchored(f"the realtime clock stepped by {step / 1e9:+.3f} s")
                 self._offset_ns += step
-                self.stats.rx_reanchored += 1
                 stamp -= step
         if stamp < last or stamp > now:
             self.stats.rx_clamped += 1

@@ -9,10 +9,12 @@ was read.
 
 from __future__ import annotations
 
+import logging
 import struct
 from pathlib import Path
 
 import can
+import pytest
 
 from dbc.frame import Frame
 from tests.vbus.wall_dummy_node import PingNode
@@ -110,3 +112,47 @@ def test_a_frame_cut_short_on_the_serial_line_is_dropped_and_the_run_goes_on() -
     assert dict(stats.rx_dropped) == {"undecodable": 1}
     # The line is read on: the frame sent after the cut one comes back.
     assert [(f.arbitration_id, f.data) for f in node.received] == [(0x100, b"\x01\x02")]
+
+
+class _Listener:
+    """Records what it receives, never ticks."""
+
+    def __init__(self) -> None:
+        self.received: list[tuple[Frame, int]] = []
+
+    def next_deadline_ns(self) -> int | None:
+        return None
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        return []
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        self.received.append((frame, now_ns))
+        return []
+
+
+def test_stamps_jumping_between_timebases_are_counted_with_one_warning(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    # A serial peer's stamps are its own: here they alternate between two timebases 100 s
+    # apart, so every frame re-anchors. Before, each re-anchor was a warning: 200 lines.
+    settings = resolve_bus_settings("serial", "loop://", environ={}, config_files=[])
+    bus = open_bus(settings)
+    frames = 200
+    for k in range(frames):
+        stamp_ms = 1_000 + (100_000 if k % 2 else 0) + k
+        head = b"\xaa" + struct.pack("<I", stamp_ms) + b"\x02" + struct.pack("<I", 0x123)
+        bus._ser.write(head + bytes([k % 256, 0]) + b"\xbb")
+    node = _Listener()
+    runner = WallRunner(node, bus, MonotonicClock(), max_duration_ns=500 * MS)
+    try:
+        with caplog.at_level(logging.WARNING, logger="vbus.wall"):
+            stats = runner.run()
+    finally:
+        bus.shutdown()
+    assert [f.data[0] for f, _ in node.received] == [k % 256 for k in range(frames)]
+    times = [t for _, t in node.received]
+    assert times == sorted(times)  # node time never went back
+    assert stats.rx_reanchored == frames
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1 and "re-anchored" in warnings[0], warnings
