@@ -9,7 +9,8 @@ no code change, only configuration.
 ``udp_multicast`` gets three fixes: a 4 MiB socket receive buffer (:data:`UDP_RCVBUF_BYTES`),
 the echo of our own frames removed by :class:`EchoFilterBus`, and datagrams unpacked by
 :func:`unpack_datagram` (:class:`ScreenedUdpMulticastBus`), which refuses a ``data`` field that
-python-can's own unpacking would take as a size to allocate.
+python-can's own unpacking would take as a size to allocate. On ``serial`` a garbled frame is
+undecodable input, not an interface error (:class:`ScreenedSerialBus`).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from typing import Any
 
 import can
 import msgpack
+from can.interfaces.serial.serial_can import SerialBus
 from can.interfaces.udp_multicast import UdpMulticastBus
 
 from vbus.clock import monotonic_s
@@ -219,9 +221,9 @@ def open_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> can.BusABC
     where = f" channel {channel!r}" if channel is not None else ""
     try:
         bus = can.Bus(ignore_config=True, **settings.config)
-        if type(bus) is UdpMulticastBus:
-            # Its datagrams unpacked by unpack_datagram: the subclass adds that one method.
-            bus.__class__ = ScreenedUdpMulticastBus
+        screened = _SCREENED.get(type(bus))
+        if screened is not None:
+            bus.__class__ = screened  # a subclass that only receives differently (_SCREENED)
     except Exception as exc:  # python-can backends raise anything from OSError to ImportError
         _shut_down_half_built(exc.__traceback__)
         raise BusConfigError(f"cannot open {name} bus{where}: {one_line(exc)}") from exc
@@ -467,6 +469,35 @@ class ScreenedUdpMulticastBus(UdpMulticastBus):
         if self._can_protocol is not can.CanProtocol.CAN_FD and msg.is_fd:
             return None, False
         return msg, False
+
+
+class ScreenedSerialBus(SerialBus):
+    """python-can's serial bus, whose garbled frames are undecodable input, not interface
+    errors.
+
+    Its receiver raises ``CanOperationError`` without a cause for a frame whose end byte is
+    wrong, and ``TypeError`` (``ord()`` of the read that timed out) for one cut short: bytes that
+    arrived, which :func:`vbus.wall.recv_error_kind` took for a failing interface, so a peer
+    that sent nothing but such frames ended the run as a gone bus after 2 s. Raised here from
+    that error, they are undecodable; an error of the port itself (python-can raises it from
+    pyserial's ``SerialException``) is raised as it is.
+    """
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        try:
+            return super()._recv_internal(timeout)
+        except (TypeError, can.CanOperationError) as exc:
+            if exc.__cause__ is not None:
+                raise  # the port's own failure
+            raise can.CanOperationError(f"garbled frame: {exc}") from exc
+
+
+#: The bus classes :func:`open_bus` gives a receive of their own: python-can's, and the
+#: subclass that replaces them (one method, no state of its own).
+_SCREENED: dict[type[can.BusABC], type[can.BusABC]] = {
+    UdpMulticastBus: ScreenedUdpMulticastBus,
+    SerialBus: ScreenedSerialBus,
+}
 
 
 #: How many sends await their echo at most: udp_multicast returns an echo within about a

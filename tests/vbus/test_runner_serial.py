@@ -11,16 +11,18 @@ from __future__ import annotations
 
 import logging
 import struct
+import threading
 from pathlib import Path
 
 import can
 import pytest
+import serial
 
 from dbc.frame import Frame
 from tests.vbus.wall_dummy_node import PingNode
-from vbus.busconfig import open_bus, resolve_bus_settings
+from vbus.busconfig import ScreenedSerialBus, open_bus, resolve_bus_settings
 from vbus.clock import MonotonicClock
-from vbus.wall import WallRunner
+from vbus.wall import WallRunner, recv_error_kind
 
 MS = 1_000_000
 FRAMES = 5
@@ -156,3 +158,51 @@ def test_stamps_jumping_between_timebases_are_counted_with_one_warning(
     assert stats.rx_reanchored == frames
     warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
     assert len(warnings) == 1 and "re-anchored" in warnings[0], warnings
+
+
+def test_a_peer_sending_only_garbled_frames_never_makes_the_bus_gone() -> None:
+    # Frames whose end byte is wrong, back to back: python-can raises CanOperationError for
+    # each, without a cause. Before, the runner took them for a failing interface and ended the
+    # run as "bus gone" once bus_gone_ns had passed; they are bytes that arrived.
+    settings = resolve_bus_settings("serial", "loop://", environ={}, config_files=[])
+    bus = open_bus(settings)
+    head = b"\xaa" + struct.pack("<I", 5) + b"\x02" + struct.pack("<I", 0x123)
+    garbled = head + b"\x01\x02" + b"\x00"  # end byte 0x00, not 0xBB
+    done = threading.Event()
+
+    def peer() -> None:
+        while not done.is_set():
+            bus._ser.write(garbled * 10)
+            done.wait(0.005)
+
+    thread = threading.Thread(target=peer)
+    node = _Listener()
+    runner = WallRunner(
+        node, bus, MonotonicClock(), max_duration_ns=1_000 * MS, bus_gone_ns=200 * MS
+    )
+    thread.start()
+    try:
+        stats = runner.run()
+    finally:
+        done.set()
+        thread.join()
+        bus.shutdown()
+    assert stats.stop_reason == "max duration", stats.summary()
+    assert set(stats.rx_dropped) == {"undecodable"} and stats.rx_dropped["undecodable"] > 10
+    assert node.received == []
+
+
+class _FailingPort:
+    """A serial port that has gone: every read raises pyserial's SerialException."""
+
+    def read(self, size: int = 1) -> bytes:
+        raise serial.SerialException("device reports readiness to read but returned no data")
+
+
+def test_an_error_of_the_port_itself_stays_an_interface_error() -> None:
+    bus = ScreenedSerialBus.__new__(ScreenedSerialBus)  # no port opened: not __init__
+    bus._ser = _FailingPort()
+    bus._is_shutdown = True  # nothing to shut down
+    with pytest.raises(can.CanOperationError) as info:
+        bus._recv_internal(0.0)
+    assert recv_error_kind(info.value) == "interface_error"  # counts towards a gone bus
