@@ -6,8 +6,11 @@ bus is opened) and its docstring is the one statement of the precedence; :func:`
 the bus the resolved settings describe. A PCAN, Kvaser, Vector or SocketCAN adapter thus needs
 no code change, only configuration.
 
-``udp_multicast`` gets two fixes: a 4 MiB socket receive buffer (:data:`UDP_RCVBUF_BYTES`), and
-the echo of our own frames removed by :class:`EchoFilterBus`.
+``udp_multicast`` gets three fixes: a 4 MiB socket receive buffer (:data:`UDP_RCVBUF_BYTES`),
+the echo of our own frames removed by :class:`EchoFilterBus`, and datagrams unpacked by
+:func:`unpack_datagram` (:class:`ScreenedUdpMulticastBus`), which refuses a ``data`` field that
+python-can's own unpacking would take as a size to allocate. On ``serial`` a garbled frame is
+undecodable input, not an interface error (:class:`ScreenedSerialBus`).
 """
 
 from __future__ import annotations
@@ -26,6 +29,9 @@ from types import TracebackType
 from typing import Any
 
 import can
+import msgpack
+from can.interfaces.serial.serial_can import SerialBus
+from can.interfaces.udp_multicast import UdpMulticastBus
 
 from vbus.clock import monotonic_s
 from vbus.convert import copy_message
@@ -187,7 +193,8 @@ def resolve_bus_settings(
 
 
 def open_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> can.BusABC:
-    """Open the bus ``settings`` describe (udp_multicast: receive buffer, echo filter).
+    """Open the bus ``settings`` describe (udp_multicast: receive buffer, echo filter, datagrams
+    unpacked by :func:`unpack_datagram`).
 
     Parameters
     ----------
@@ -214,6 +221,9 @@ def open_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> can.BusABC
     where = f" channel {channel!r}" if channel is not None else ""
     try:
         bus = can.Bus(ignore_config=True, **settings.config)
+        screened = _SCREENED.get(type(bus))
+        if screened is not None:
+            bus.__class__ = screened  # a subclass that only receives differently (_SCREENED)
     except Exception as exc:  # python-can backends raise anything from OSError to ImportError
         _shut_down_half_built(exc.__traceback__)
         raise BusConfigError(f"cannot open {name} bus{where}: {one_line(exc)}") from exc
@@ -407,6 +417,87 @@ def enlarge_receive_buffer(bus: can.BusABC, size: int = UDP_RCVBUF_BYTES) -> int
             size,
         )
     return granted
+
+
+#: The types a udp_multicast datagram's ``data`` may have (:func:`unpack_datagram`): msgpack's
+#: bin (python-can's senders pack it so), or an array of byte values.
+DATAGRAM_DATA_TYPES = (bytes, list)
+
+
+def unpack_datagram(datagram: bytes, timestamp_s: float) -> can.Message:
+    """The frame of a udp_multicast datagram received at ``timestamp_s``: python-can's own
+    unpacking (``unpack_message(..., replace={"timestamp": ...}, check=True)``), with one more
+    check first.
+
+    python-can builds the message with ``Message(**fields)``, whose ``bytearray(data)`` takes a
+    number as a size: a 157-byte datagram with ``"data": 300000000`` made the receiving process
+    allocate and zero 300 MB (0.3 s of CPU) before ``check`` refused the length, and a larger
+    number exhausts the host's memory. Here ``data`` must be None or one of
+    :data:`DATAGRAM_DATA_TYPES` (bounded by the datagram's own size) before a message is made.
+
+    Raises
+    ------
+    can.CanOperationError
+        The datagram is not a CAN message: what python-can's receiver raises, from the
+        exception that says why (an undecodable datagram for :func:`vbus.wall.recv_error_kind`,
+        not an interface error).
+    """
+    try:
+        fields = msgpack.unpackb(datagram, raw=False)
+        if not isinstance(fields, dict):
+            raise TypeError(f"a datagram must be a map, got {type(fields).__name__}")
+        data = fields.get("data")
+        if data is not None and not isinstance(data, DATAGRAM_DATA_TYPES):
+            raise TypeError(f"data must be bytes or a list of bytes, got {type(data).__name__}")
+        fields["timestamp"] = timestamp_s
+        return can.Message(check=True, **fields)
+    except Exception as exc:  # as python-can's receiver: whatever msgpack or Message raise
+        raise can.CanOperationError("could not unpack received message") from exc
+
+
+class ScreenedUdpMulticastBus(UdpMulticastBus):
+    """python-can's udp_multicast bus whose datagrams are unpacked by :func:`unpack_datagram`
+    (its receive otherwise as python-can's: a CAN FD frame on a bus opened without FD support
+    is skipped)."""
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        result = self._multicast.recv(timeout)
+        if not result:
+            return None, False
+        datagram, _, timestamp = result
+        msg = unpack_datagram(datagram, timestamp)
+        if self._can_protocol is not can.CanProtocol.CAN_FD and msg.is_fd:
+            return None, False
+        return msg, False
+
+
+class ScreenedSerialBus(SerialBus):
+    """python-can's serial bus, whose garbled frames are undecodable input, not interface
+    errors.
+
+    Its receiver raises ``CanOperationError`` without a cause for a frame whose end byte is
+    wrong, and ``TypeError`` (``ord()`` of the read that timed out) for one cut short: bytes that
+    arrived, which :func:`vbus.wall.recv_error_kind` took for a failing interface, so a peer
+    that sent nothing but such frames ended the run as a gone bus after 2 s. Raised here from
+    that error, they are undecodable; an error of the port itself (python-can raises it from
+    pyserial's ``SerialException``) is raised as it is.
+    """
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        try:
+            return super()._recv_internal(timeout)
+        except (TypeError, can.CanOperationError) as exc:
+            if exc.__cause__ is not None:
+                raise  # the port's own failure
+            raise can.CanOperationError(f"garbled frame: {exc}") from exc
+
+
+#: The bus classes :func:`open_bus` gives a receive of their own: python-can's, and the
+#: subclass that replaces them (one method, no state of its own).
+_SCREENED: dict[type[can.BusABC], type[can.BusABC]] = {
+    UdpMulticastBus: ScreenedUdpMulticastBus,
+    SerialBus: ScreenedSerialBus,
+}
 
 
 #: How many sends await their echo at most: udp_multicast returns an echo within about a

@@ -14,7 +14,8 @@ Receive timestamps
     ``offset = realtime - monotonic`` once at start and maps a frame to
     ``bus_ts_ns - offset - t0``. Three guards keep node time sane: a stamp more than
     :data:`REANCHOR_NS` away from now (another timebase) re-anchors the offset on that frame
-    (counted in ``rx_reanchored``); a stamp more than :data:`CLOCK_STEP_NS` outside
+    (counted in ``rx_reanchored``; the first re-anchor of either kind is a logging warning, the
+    others are only counted); a stamp more than :data:`CLOCK_STEP_NS` outside
     ``[last time given to the node, now]`` makes the runner measure the offset again, and a
     changed offset (the realtime clock was stepped: NTP, an operator) is taken at once (counted
     there too: with the old offset kept, a step back would clamp every frame for the length of
@@ -85,8 +86,9 @@ Garbage collector
 Hostile or broken bus
     Nothing a bus delivers ends the run. An exception from ``bus.recv`` of the kinds a backend
     raises for bad input or a failing interface (:data:`RECV_ERRORS`: python-can's
-    ``CanError``, ``OSError``, ``ValueError``, ``struct.error``; udp_multicast raises
-    ``CanOperationError`` for a datagram it cannot unpack), and a received frame that is not a
+    ``CanError``, ``OSError``, ``ValueError``, ``struct.error``, ``TypeError``; udp_multicast
+    raises ``CanOperationError`` for a datagram it cannot unpack, serial a ``TypeError`` for a
+    frame cut short), and a received frame that is not a
     classic data frame (error, remote, CAN FD, over 8 bytes), are counted by kind in
     ``WallStats.rx_dropped`` (kinds: :data:`RX_DROP_KINDS`), the first of each kind is a logging
     warning, and the loop goes on. The ``try`` around each ``recv`` costs nothing while nothing
@@ -188,24 +190,27 @@ POLL_WINDOW_NS = 300_000
 LATENESS_BIN_NS = 10_000
 #: Every receive failing for this long, with no success in between, is a bus that is gone.
 BUS_GONE_NS = 2_000_000_000
-#: What ``bus.recv`` may raise for bad input or a failing interface: counted, never fatal
-#: (python-can's ``CanError`` covers ``CanOperationError``; a backend decoding raw bytes may
-#: raise ``ValueError`` or ``struct.error``; a socket ``OSError``).
-RECV_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueError, struct.error)
 #: What ``bus.send`` may raise for a frame it could not put on the bus: counted in
 #: ``WallStats.tx_errors``, never fatal. Not only ``CanError``: a backend packing a field may
 #: raise ``ValueError`` or ``struct.error`` (python-can's ``serial`` one does for a timestamp
 #: beyond its 32 bits of milliseconds), a backend writing to a device may let an ``OSError``
 #: through.
-SEND_ERRORS: tuple[type[BaseException], ...] = RECV_ERRORS
+SEND_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueError, struct.error)
+#: What ``bus.recv`` may raise for bad input or a failing interface: counted, never fatal
+#: (python-can's ``CanError`` covers ``CanOperationError``; a backend decoding raw bytes may
+#: raise ``ValueError`` or ``struct.error``, or ``TypeError``: python-can's ``serial`` receiver
+#: does ``ord()`` of the read that timed out when a frame stops before its end byte, which
+#: ended the run; a socket ``OSError``).
+RECV_ERRORS: tuple[type[BaseException], ...] = (*SEND_ERRORS, TypeError)
 #: The timestamp of every message handed to ``bus.send`` (the log keeps the frame's true time):
 #: python-can's default for a new message, which every interface accepts (module docstring,
 #: "Transmit timestamps").
 TX_TIMESTAMP_S = 0.0
 #: The kinds of ``WallStats.rx_dropped``: an exception from ``recv`` whose cause is bad data
-#: (udp_multicast's unpack failure, a ``ValueError``), any other exception from ``recv`` (the
-#: interface), and received frames a classic-CAN node is not given (``malformed_frame``: an id
-#: or DLC that is not an integer, which python-can's udp_multicast lets through from a peer).
+#: (udp_multicast's unpack failure, a ``ValueError``, serial's ``TypeError``), any other
+#: exception from ``recv`` (the interface), and received frames a classic-CAN node is not given
+#: (``malformed_frame``: an id or DLC that is not an integer, which python-can's udp_multicast
+#: lets through from a peer).
 RX_DROP_KINDS = (
     "undecodable",
     "interface_error",
@@ -228,11 +233,11 @@ LOG_HORIZON_S = 0.075
 def recv_error_kind(exc: BaseException) -> str:
     """The :data:`RX_DROP_KINDS` kind of an exception raised by ``bus.recv``.
 
-    ``"undecodable"`` when the data was bad: a ``ValueError``/``struct.error``, or a
-    ``CanError`` raised from one that is not an ``OSError`` (udp_multicast's "could not unpack
-    received message" wraps msgpack's error); ``"interface_error"`` otherwise.
+    ``"undecodable"`` when the data was bad: a ``ValueError``, ``struct.error`` or ``TypeError``,
+    or a ``CanError`` raised from one that is not an ``OSError`` (udp_multicast's "could not
+    unpack received message" wraps msgpack's error); ``"interface_error"`` otherwise.
     """
-    if isinstance(exc, (ValueError, struct.error)):
+    if isinstance(exc, (ValueError, struct.error, TypeError)):
         return "undecodable"
     cause = exc.__cause__
     if isinstance(exc, can.CanError) and cause is not None and not isinstance(cause, OSError):
@@ -903,11 +908,8 @@ class WallRunner:
         now = (read_ns if unstamped else self._now_ns()) - t0
         stamp = now if unstamped else round(msg.timestamp * 1e9) - self._offset_ns - t0
         if abs(stamp - now) > REANCHOR_NS:
-            log.warning(
-                "receive timestamps are %.3f s off the clock: re-anchored", (stamp - now) / 1e9
-            )
+            self._reanchored(f"receive timestamps are {(stamp - now) / 1e9:.3f} s off the clock")
             self._offset_ns += stamp - now
-            stats.rx_reanchored += 1
             stamp = now
         last = self._last_node_ns
         if stamp < last or stamp > now:
@@ -920,6 +922,18 @@ class WallRunner:
         if self._settle is not None:
             self._settle()  # the node's deferred work, now that its answer is on the bus
 
+    def _reanchored(self, why: str) -> None:
+        """Count a re-anchor of the receive timestamps (``why``); only the first is a warning.
+
+        Once per event would be a line on stderr per frame of a peer whose stamps jump between
+        timebases (a ``serial`` peer's are its own: 200 frames alternating between two, 100 s
+        apart, were 200 warnings).
+        """
+        stats = self.stats
+        if not stats.rx_reanchored:
+            log.warning("%s: receive timestamps re-anchored (further re-anchors only counted)", why)
+        stats.rx_reanchored += 1
+
     def _outside_window(self, stamp: int, last: int, now: int) -> int:
         """A receive stamp before the last time given to the node or after now (node ns):
         clamped into that window, after a re-anchor if the realtime clock has stepped (module
@@ -927,12 +941,8 @@ class WallRunner:
         if stamp < last - CLOCK_STEP_NS or stamp > now + CLOCK_STEP_NS:
             step = self._clock.realtime_offset_ns() - self._offset_ns
             if abs(step) > CLOCK_STEP_NS:
-                log.warning(
-                    "the realtime clock stepped by %+.3f s: receive timestamps re-anchored",
-                    step / 1e9,
-                )
+                self._reanchored(f"the realtime clock stepped by {step / 1e9:+.3f} s")
                 self._offset_ns += step
-                self.stats.rx_reanchored += 1
                 stamp -= step
         if stamp < last or stamp > now:
             self.stats.rx_clamped += 1

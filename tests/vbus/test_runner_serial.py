@@ -9,14 +9,20 @@ was read.
 
 from __future__ import annotations
 
+import logging
+import struct
+import threading
 from pathlib import Path
 
 import can
+import pytest
+import serial
 
+from dbc.frame import Frame
 from tests.vbus.wall_dummy_node import PingNode
-from vbus.busconfig import open_bus, resolve_bus_settings
+from vbus.busconfig import ScreenedSerialBus, open_bus, resolve_bus_settings
 from vbus.clock import MonotonicClock
-from vbus.wall import WallRunner
+from vbus.wall import WallRunner, recv_error_kind
 
 MS = 1_000_000
 FRAMES = 5
@@ -69,3 +75,134 @@ def test_the_runner_sends_on_the_serial_interface_and_logs_the_true_time(tmp_pat
     stamps = [m.timestamp for m in records]
     assert stamps == sorted(stamps)
     assert stamps[-1] - stamps[0] <= stats.duration_ns / 1e9
+
+
+class _SendsOnceAt:
+    """Sends one frame at ``at_ns`` and records what it receives."""
+
+    def __init__(self, at_ns: int) -> None:
+        self.at_ns: int | None = at_ns
+        self.received: list[Frame] = []
+
+    def next_deadline_ns(self) -> int | None:
+        return self.at_ns
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        self.at_ns = None
+        return [Frame(0x100, b"\x01\x02", False)]
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        self.received.append(frame)
+        return []
+
+
+def test_a_frame_cut_short_on_the_serial_line_is_dropped_and_the_run_goes_on() -> None:
+    # Start byte, stamp, DLC, id and data, then silence: no end byte. python-can's serial
+    # receiver does ord() of the read that timed out, a TypeError; before, it ended the run
+    # (and brake-ecu / brake-plant with it).
+    settings = resolve_bus_settings("serial", "loop://", environ={}, config_files=[])
+    bus = open_bus(settings)
+    cut = b"\xaa" + struct.pack("<I", 5) + b"\x08" + struct.pack("<I", 0x123) + bytes(8)
+    bus._ser.write(cut)  # what the peer sent before it stopped
+    node = _SendsOnceAt(400 * MS)
+    runner = WallRunner(node, bus, MonotonicClock(), max_duration_ns=1_500 * MS)
+    try:
+        stats = runner.run()
+    finally:
+        bus.shutdown()
+    assert stats.stop_reason == "max duration", stats.summary()
+    assert dict(stats.rx_dropped) == {"undecodable": 1}
+    # The line is read on: the frame sent after the cut one comes back.
+    assert [(f.arbitration_id, f.data) for f in node.received] == [(0x100, b"\x01\x02")]
+
+
+class _Listener:
+    """Records what it receives, never ticks."""
+
+    def __init__(self) -> None:
+        self.received: list[tuple[Frame, int]] = []
+
+    def next_deadline_ns(self) -> int | None:
+        return None
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        return []
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        self.received.append((frame, now_ns))
+        return []
+
+
+def test_stamps_jumping_between_timebases_are_counted_with_one_warning(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    # A serial peer's stamps are its own: here they alternate between two timebases 100 s
+    # apart, so every frame re-anchors. Before, each re-anchor was a warning: 200 lines.
+    settings = resolve_bus_settings("serial", "loop://", environ={}, config_files=[])
+    bus = open_bus(settings)
+    frames = 200
+    for k in range(frames):
+        stamp_ms = 1_000 + (100_000 if k % 2 else 0) + k
+        head = b"\xaa" + struct.pack("<I", stamp_ms) + b"\x02" + struct.pack("<I", 0x123)
+        bus._ser.write(head + bytes([k % 256, 0]) + b"\xbb")
+    node = _Listener()
+    runner = WallRunner(node, bus, MonotonicClock(), max_duration_ns=500 * MS)
+    try:
+        with caplog.at_level(logging.WARNING, logger="vbus.wall"):
+            stats = runner.run()
+    finally:
+        bus.shutdown()
+    assert [f.data[0] for f, _ in node.received] == [k % 256 for k in range(frames)]
+    times = [t for _, t in node.received]
+    assert times == sorted(times)  # node time never went back
+    assert stats.rx_reanchored == frames
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1 and "re-anchored" in warnings[0], warnings
+
+
+def test_a_peer_sending_only_garbled_frames_never_makes_the_bus_gone() -> None:
+    # Frames whose end byte is wrong, back to back: python-can raises CanOperationError for
+    # each, without a cause. Before, the runner took them for a failing interface and ended the
+    # run as "bus gone" once bus_gone_ns had passed; they are bytes that arrived.
+    settings = resolve_bus_settings("serial", "loop://", environ={}, config_files=[])
+    bus = open_bus(settings)
+    head = b"\xaa" + struct.pack("<I", 5) + b"\x02" + struct.pack("<I", 0x123)
+    garbled = head + b"\x01\x02" + b"\x00"  # end byte 0x00, not 0xBB
+    done = threading.Event()
+
+    def peer() -> None:
+        while not done.is_set():
+            bus._ser.write(garbled * 10)
+            done.wait(0.005)
+
+    thread = threading.Thread(target=peer)
+    node = _Listener()
+    runner = WallRunner(
+        node, bus, MonotonicClock(), max_duration_ns=1_000 * MS, bus_gone_ns=200 * MS
+    )
+    thread.start()
+    try:
+        stats = runner.run()
+    finally:
+        done.set()
+        thread.join()
+        bus.shutdown()
+    assert stats.stop_reason == "max duration", stats.summary()
+    assert set(stats.rx_dropped) == {"undecodable"} and stats.rx_dropped["undecodable"] > 10
+    assert node.received == []
+
+
+class _FailingPort:
+    """A serial port that has gone: every read raises pyserial's SerialException."""
+
+    def read(self, size: int = 1) -> bytes:
+        raise serial.SerialException("device reports readiness to read but returned no data")
+
+
+def test_an_error_of_the_port_itself_stays_an_interface_error() -> None:
+    bus = ScreenedSerialBus.__new__(ScreenedSerialBus)  # no port opened: not __init__
+    bus._ser = _FailingPort()
+    bus._is_shutdown = True  # nothing to shut down
+    with pytest.raises(can.CanOperationError) as info:
+        bus._recv_internal(0.0)
+    assert recv_error_kind(info.value) == "interface_error"  # counts towards a gone bus
