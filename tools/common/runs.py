@@ -367,10 +367,12 @@ def speed_estimate_errors(
     Each valid ``ECU_SPEED_ESTIMATE.ReferenceSpeed`` is compared with the ground truth of the
     sample it was computed from: the latest ``WHEEL_SPEED`` logged before it, and the
     ``PLANT_STATE.TrueVehicleSpeed`` nearest to that sample, which the plant sends in the same
-    tick, if at most ``max_gap_ns`` from it (default: half ``PLANT_STATE``'s DBC cycle time).
+    tick, if at most ``max_gap_ns`` from it (default: half ``PLANT_STATE``'s DBC cycle time)
+    and logged before the next ``WHEEL_SPEED`` (a later tick's truth is not this sample's).
     An estimate with no such ground truth is left out: one computed while brake-plant stands
-    parked between stops, also the last one before a stop starts, whose stop's first
-    ``PLANT_STATE`` a real bus can log within a cycle of it. None when no estimate could be
+    parked between stops (no ``PLANT_STATE`` then), also the last one before a stop starts,
+    whose stop's first ``PLANT_STATE`` a real bus can log within a cycle of it, but after the
+    stop's first ``WHEEL_SPEED``. None when no estimate could be
     compared (the ECU measured the vehicle speed). Both signals are in their DBC resolutions
     (0.01 m/s), so an exact estimate shows errors up to one quantum.
     """
@@ -406,7 +408,10 @@ def speed_estimate_errors(
     else:
         left = right - 1
         nearest = np.where(at - times[left] <= times[right] - at, left, right)
-    near = computed & (np.abs(times[nearest] - at) <= gap_ns)
+    # The next sample after each source (none after the last): a truth at or after it is
+    # that later tick's, such as a stop's first PLANT_STATE after the last parked sample.
+    following = np.append(samples[1:], np.iinfo(np.int64).max)[np.maximum(source_index, 0)]
+    near = computed & (np.abs(times[nearest] - at) <= gap_ns) & (times[nearest] < following)
     if not near.any():
         return None
     errors = (np.array([v for _, v in estimates]) - speeds[nearest])[near]
