@@ -10,7 +10,8 @@ no code change, only configuration.
 the echo of our own frames removed by :class:`EchoFilterBus`, and datagrams unpacked by
 :func:`unpack_datagram` (:class:`ScreenedUdpMulticastBus`), which refuses a ``data`` field that
 python-can's own unpacking would take as a size to allocate. On ``serial`` a garbled frame is
-undecodable input, not an interface error (:class:`ScreenedSerialBus`).
+undecodable input, not an interface error, and a receive on a serial device lasts the
+caller's timeout, not the port's (:class:`ScreenedSerialBus`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import json
 import logging
 import os
 import secrets
+import select
 import socket
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -481,15 +483,39 @@ class ScreenedSerialBus(SerialBus):
     that sent nothing but such frames ended the run as a gone bus after 2 s. Raised here from
     that error, they are undecodable; an error of the port itself (python-can raises it from
     pyserial's ``SerialException``) is raised as it is.
+
+    python-can's receive ignores the caller's timeout and waits the port's (its ``timeout``
+    setting, 0.1 s by default) for a frame's first byte: a runner polling for the next 10 ms
+    deadline was held 0.1 s by every empty read. On a device with a file descriptor (a real
+    serial port, a pty) the wait for that byte is the caller's timeout; the rest of a frame is
+    read with the port's. A port without one (pyserial's URL ports such as ``loop://``) keeps
+    python-can's behaviour.
     """
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if timeout is not None and not self._readable_within(timeout):
+            return None, False
         try:
             return super()._recv_internal(timeout)
         except (TypeError, can.CanOperationError) as exc:
             if exc.__cause__ is not None:
                 raise  # the port's own failure
             raise can.CanOperationError(f"garbled frame: {exc}") from exc
+
+    def _readable_within(self, timeout_s: float) -> bool:
+        """Whether a byte is there or arrives within ``timeout_s``. True, to read as python-can
+        does, where the port has no descriptor to wait on or fails to say: its read then
+        raises the port's own error, which python-can turns into an interface error."""
+        port = self._ser
+        try:
+            if port.in_waiting:
+                return True
+            descriptor = port.fileno()
+            readable, _, _ = select.select([descriptor], [], [], max(timeout_s, 0.0))
+        except (AttributeError, ValueError, OSError):
+            # OSError: pyserial's SerialException, and a URL port's io.UnsupportedOperation.
+            return True
+        return bool(readable)
 
 
 #: The bus classes :func:`open_bus` gives a receive of their own: python-can's, and the

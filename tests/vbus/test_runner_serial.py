@@ -10,8 +10,10 @@ was read.
 from __future__ import annotations
 
 import logging
+import os
 import struct
 import threading
+import tty
 from pathlib import Path
 
 import can
@@ -206,3 +208,43 @@ def test_an_error_of_the_port_itself_stays_an_interface_error() -> None:
     with pytest.raises(can.CanOperationError) as info:
         bus._recv_internal(0.0)
     assert recv_error_kind(info.value) == "interface_error"  # counts towards a gone bus
+
+
+def _serial_frame(arbitration_id: int, data: bytes) -> bytes:
+    """A frame as python-can's serial interface writes it."""
+    return (
+        b"\xaa"
+        + struct.pack("<I", 7)
+        + bytes([len(data)])
+        + struct.pack("<I", arbitration_id)
+        + data
+        + b"\xbb"
+    )
+
+
+def test_a_receive_on_a_serial_device_waits_the_callers_timeout_not_the_ports() -> None:
+    """On a device with a descriptor (a pty here, as a real port), an empty receive returns at
+    once for timeout 0: python-can's read, which waits the port's 0.1 s whatever the caller
+    asked, is not reached (before, every empty poll of a 10 ms runner blocked 0.1 s). A frame
+    that is there is read whole."""
+    master, slave = os.openpty()
+    bus = ScreenedSerialBus(os.ttyname(slave))
+    try:
+        tty.setraw(slave)
+        reads: list[int] = []
+        real_read = bus._ser.read
+
+        def counted_read(size: int = 1) -> bytes:
+            reads.append(size)
+            return real_read(size)
+
+        bus._ser.read = counted_read
+        assert bus.recv(timeout=0.0) is None
+        assert reads == []  # nothing there: the port's timeout was not waited
+        os.write(master, _serial_frame(0x123, b"\x01\x02"))
+        msg = bus.recv(timeout=1.0)
+        assert msg is not None and msg.arbitration_id == 0x123 and bytes(msg.data) == b"\x01\x02"
+    finally:
+        bus.shutdown()
+        os.close(master)
+        os.close(slave)
