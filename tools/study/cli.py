@@ -3,6 +3,9 @@
 Each run stops a quarter car from 80 km/h to 4 km/h under one controller, road, actuator and
 timing (:mod:`tools.common.presets`); runs are spread over a process pool. Outputs in ``--out``:
 ``results.json``, ``report.md``, ``figures/*.png`` and ``logs/*.log`` (candump, simulated runs).
+A SIGINT, SIGTERM, SIGHUP or SIGQUIT (to brake-study or its process group) stops the simulated
+study before its next run, its workers ended: one line saying how far it got, exit code 1, and
+results.json and report.md not written (they are written whole, at the end).
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ from tools.study.records import (
     StudyRun,
 )
 from tools.study.rows import FigureTrace, execute, mechanism
-from vbus.cli_common import add_bus_flags, check_no_overwrite
+from vbus.cli_common import StopRequest, add_bus_flags, check_no_overwrite, run_cli
 from vbus.errors import VbusError, one_line
 from vbus.log import check_output_dir
 from vbus.secoc_store import add_secoc_key_argument
@@ -178,24 +181,37 @@ def run_all(
     *,
     run: Callable[[Spec, int, Path], Result] = execute,  # type: ignore[assignment]
     what: str = "runs",
+    stop: StopRequest | None = None,
 ) -> list[Result]:
     """Run every spec through ``run`` (in a pool when ``workers`` > 1), in spec order, with a
-    progress bar counting ``what``."""
+    progress bar counting ``what``. Once ``stop`` is requested no run starts and the pool's
+    workers are ended (within its poll, 0.2 s): :class:`StudyStoppedError`."""
     jobs = [(run, spec, seed, str(out)) for spec in specs]
     rows: list[Result | None] = [None for _ in jobs]
     progress = Progress(what, "brake-study: ")
     progress(0, len(jobs))
+
+    def stopped() -> bool:
+        return stop is not None and stop.requested
+
     if workers <= 1:
         for i, job in enumerate(jobs):
+            if stopped():
+                raise StudyStoppedError(stop, f"{i} of {len(jobs)} {what}")
             rows[i] = _job(job)
             progress(i + 1, len(jobs))
         return [r for r in rows if r is not None]
     # Longest runs (icy, simulated bus) first keep both cores busy to the end.
     order = sorted(range(len(jobs)), key=lambda i: -_cost(specs[i]))
     with WorkerPool[_Job[Result], Result](_job, workers) as pool:  # leaving it ends the workers
-        for done, (k, row) in enumerate(pool.results([jobs[i] for i in order]), start=1):
+        for done, (k, row) in enumerate(
+            pool.results([jobs[i] for i in order], stopped=stopped), start=1
+        ):
             rows[order[k]] = row
             progress(done, len(jobs))
+    if stopped():
+        finished = sum(r is not None for r in rows)
+        raise StudyStoppedError(stop, f"{finished} of {len(jobs)} {what}")
     if pool.lost:
         lost = "; ".join(f"{specs[order[k]].key} ({how})" for k, how in sorted(pool.lost.items()))
         raise RunsLostError(f"{len(pool.lost)} of {len(jobs)} {what} lost: {lost}")
@@ -204,6 +220,16 @@ def run_all(
 
 class RunsLostError(RuntimeError):
     """Runs whose worker died more than :data:`tools.common.worker_pool.MAX_RERUNS` times."""
+
+
+class StudyStoppedError(Exception):
+    """A stop signal (:class:`vbus.cli_common.StopRequest`) ended the study before its last
+    run; the message says which and how far it got. Nothing of ``--out`` but the logs of the
+    finished runs is written: the results and the report are written whole, at the end."""
+
+    def __init__(self, stop: StopRequest | None, progress: str) -> None:
+        name = stop.signal_name if stop is not None else None
+        super().__init__(f"stopped by {name or 'request'} after {progress}")
 
 
 def _cost(spec: _Spec) -> float:
@@ -230,8 +256,9 @@ class RunError(RuntimeError):
     """A run of the study raised; the message is ``run <key>: <its one line>``."""
 
 
-def study(args: argparse.Namespace) -> int:
-    """Run the configured study and write every output; returns the exit code."""
+def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
+    """Run the configured study and write every output; returns the exit code. ``stop``: once
+    requested, :class:`StudyStoppedError` before the next run (:func:`run_all`)."""
     config: dict[str, Any] = dict(matrix.QUICK_CONFIG if args.quick else matrix.DEFAULT_CONFIG)
     car_table = None
     if args.config:
@@ -252,12 +279,19 @@ def study(args: argparse.Namespace) -> int:
     out = make_output_dir(args.out, "logs")
     print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
     started = time.monotonic()
-    done: list[Done] = run_all(specs, seed, out, workers)
+    done: list[Done] = run_all(specs, seed, out, workers, stop=stop)
     car_specs = car.replicas(car.unique_specs(car_cells), car_cfg.replicas)
-    car_runs = run_all(car_specs, seed, out, workers, run=car.execute, what="real-car runs")
-    security_rows = run_local(
-        report_security.cases(seed, bool(args.quick)), report_security.criteria(), workers=workers
+    car_runs = run_all(
+        car_specs, seed, out, workers, run=car.execute, what="real-car runs", stop=stop
     )
+    security_cases = report_security.cases(seed, bool(args.quick))
+    security_rows = run_local(
+        security_cases, report_security.criteria(), workers=workers, stop=stop
+    )
+    if stop is not None and stop.requested:  # run_local returns the cases it finished
+        raise StudyStoppedError(
+            stop, f"{len(security_rows)} of {len(security_cases)} security cases"
+        )
     periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
     rows = [row for row, _ in done]
     study_runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = list(rows)
@@ -325,8 +359,24 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.debug:
                 raise
             return _error(exc)
+    # A stop signal (Ctrl-C, SIGTERM, a closed terminal's SIGHUP) ends the study in one line,
+    # its workers ended; anything else unforeseen is one error line too (run_cli).
+    return run_cli(
+        lambda stop: _simulated(args, stop), debug=args.debug, prog=PROG, configure_logging=False
+    )
+
+
+def _simulated(args: argparse.Namespace, stop: StopRequest) -> int:
+    """The simulated study of ``main`` (:func:`study`): its errors, or a stop, in one line."""
     try:
-        return study(args)
+        return study(args, stop)
+    except StudyStoppedError as exc:
+        print(
+            f"{PROG}: {exc}; results.json and report.md not written (the study writes them "
+            "whole, at the end)",
+            file=sys.stderr,
+        )
+        return 1
     except (matrix.ConfigError, VbusError, OSError, ValueError, RunsLostError, RunError) as exc:
         if args.debug:
             raise
