@@ -296,7 +296,7 @@ def _environment_source(environ: Mapping[str, str], suffix: str) -> _Source:
     if text:
         try:
             loaded = json.loads(text)
-        except ValueError as exc:
+        except (ValueError, RecursionError) as exc:  # (nested too deeply)
             raise BusConfigError(f"{config_name} is not valid JSON: {one_line(exc)}") from exc
         if not isinstance(loaded, dict):
             raise BusConfigError(f"{config_name} must be a JSON object, e.g. '{{\"fd\": true}}'")

@@ -466,7 +466,7 @@ def _read_toml(path: Path) -> Any:
     try:
         with open_regular_file(path) as fh:
             return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:  # (nested too deeply)
         raise ProfileError(f"{path}: invalid TOML: {exc}") from None
 
 
@@ -491,7 +491,7 @@ def load_profile(path: str | Path) -> TimingProfile:
             data = _read_toml(path)
     except OSError as exc:
         raise ProfileError(f"{path}: cannot read: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, RecursionError) as exc:  # (nested too deeply)
         raise ProfileError(f"{path}: invalid JSON: {exc}") from None
     except UnicodeDecodeError as exc:
         raise ProfileError(f"{path}: cannot read: not UTF-8 ({exc.reason})") from None

@@ -220,7 +220,7 @@ class FreshnessStore:
             raise SecOcError(f"freshness state {self.path}: {exc.strerror or exc}") from None
         try:
             data = json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError):
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
             raise SecOcError(f"freshness state {self.path} is not JSON: {_START_OVER}") from None
         found = data.get("fingerprint") if isinstance(data, dict) else None
         first, self._first_read = self._first_read, False

@@ -227,6 +227,9 @@ def test_a_bad_can_config_is_one_line() -> None:
         _resolve(environ={"CAN_CONFIG": "{nope"})
     with pytest.raises(BusConfigError, match="CAN_CONFIG must be a JSON object"):
         _resolve(environ={"CAN_CONFIG": "[1]"})
+    # Nested too deeply for json (a RecursionError, not a ValueError): named all the same.
+    with pytest.raises(BusConfigError, match="CAN_CONFIG is not valid JSON"):
+        _resolve(environ={"CAN_CONFIG": "[" * 100_000 + "]" * 100_000})
 
 
 def test_cli_refuses_can_bitrate_abc_in_one_line(

@@ -188,8 +188,10 @@ def test_a_new_key_ignores_the_old_state(tmp_path: Path, key_file: Path) -> None
     assert context.transmitter(spec).latest == 0
 
 
-def test_a_corrupt_state_is_one_line_not_a_restart_from_0(key_file: Path) -> None:
-    state_path(key_file).write_text("{not json")
+@pytest.mark.parametrize("text", ["{not json", "[" * 100_000 + "]" * 100_000])
+def test_a_corrupt_state_is_one_line_not_a_restart_from_0(key_file: Path, text: str) -> None:
+    # (Nested too deeply, json raises RecursionError, not a ValueError.)
+    state_path(key_file).write_text(text)
     with pytest.raises(SecOcError, match="not JSON"):
         open_secoc(key_file, CODEC, *ECU_ROLE)
 

@@ -134,6 +134,15 @@ def test_bad_files_raise(tmp_path: Path) -> None:
     broken.write_text("{")
     with pytest.raises(ProfileError, match="invalid JSON"):
         load_profile(broken)
+    # Nested too deeply for the parsers: a RecursionError, refused as any syntax error.
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ProfileError, match=r"deep\.json: invalid JSON"):
+        load_profile(deep)
+    deep_toml = tmp_path / "deep.toml"
+    deep_toml.write_text("a = " + "[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ProfileError, match=r"deep\.toml: invalid TOML"):
+        load_profile(deep_toml)
     with pytest.raises(ProfileError, match="cannot read"):
         load_profile(tmp_path / "missing.toml")
     with pytest.raises(ProfileError, match=r"\.toml or \.json"):

@@ -52,7 +52,9 @@ def read_table(path: str | Path, what: str, error: type[ValueError]) -> dict[str
             if suffix == ".json"
             else importlib.import_module("tomllib").loads(text)
         )
-    except ValueError as exc:  # json.JSONDecodeError and tomllib.TOMLDecodeError
+    # json.JSONDecodeError and tomllib.TOMLDecodeError; RecursionError: nested too deeply for
+    # either parser (a few thousand brackets), as malformed as any other syntax error.
+    except (ValueError, RecursionError) as exc:
         raise error(f"{p}: invalid {p.suffix[1:]}: {exc}") from None
     if not isinstance(data, dict):
         raise error(f"{p}: the top level must be a table/object")

@@ -337,7 +337,7 @@ def load(cls: type[R], path: str | Path) -> R:
         raise RecordError(f"{path}: cannot read it ({exc.strerror or exc})") from exc
     try:
         data = json.loads(text)
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:  # (nested too deeply)
         raise RecordError(f"{path}: not JSON ({exc})") from exc
     try:
         return cls.from_json(data)

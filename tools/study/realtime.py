@@ -312,7 +312,7 @@ def existing_results(path: Path) -> dict[str, Any]:
         raise RealtimeError(f"{path}: cannot read it ({exc.strerror or exc})") from None
     try:
         doc = json.loads(text)
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:  # (nested too deeply)
         raise RealtimeError(
             f"{path}: is not JSON ({exc}): not a results file; move it away"
         ) from None

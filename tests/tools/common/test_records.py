@@ -115,6 +115,9 @@ def test_load_names_the_file_and_refuses_what_is_not_json(tmp_path: Path) -> Non
     bad.write_text("{", encoding="utf-8")
     with pytest.raises(RecordError, match=r"bad.json: not JSON"):
         load(Outer, bad)
+    bad.write_text("[" * 100_000 + "]" * 100_000, encoding="utf-8")  # (a RecursionError)
+    with pytest.raises(RecordError, match=r"bad.json: not JSON"):
+        load(Outer, bad)
     bad.write_text(json.dumps({**_outer().to_json(), "b": "2"}), encoding="utf-8")
     with pytest.raises(RecordError, match=r"bad.json: Outer.b: expected an integer"):
         load(Outer, bad)

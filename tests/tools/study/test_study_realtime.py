@@ -319,6 +319,8 @@ HOSTILE_RESULTS = {
     "runs not a list": ('{"runs": 3}', "'runs' is not a list of objects"),
     "a run not an object": ('{"runs": [1]}', "'runs' is not a list of objects"),
     "not UTF-8": (b"\xff\xfe{}", "is not UTF-8"),
+    # More brackets than json's recursion allows: a RecursionError, not a ValueError.
+    "nested too deeply": ("[" * 100_000 + "]" * 100_000, "is not JSON"),
 }
 
 
