@@ -12,6 +12,7 @@ SIGTERM, SIGHUP or SIGQUIT (:data:`STOP_SIGNALS`), and ends with :func:`failed_r
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import re
@@ -19,7 +20,7 @@ import signal
 import sys
 import threading
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from types import FrameType
 
 import can
@@ -331,6 +332,52 @@ STOP_SIGNALS = tuple(
     for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
     if hasattr(signal, name)
 )
+
+
+class StopSignalError(BaseException):
+    """A stop signal raised where the main thread was (:func:`stop_signals_raise`); the
+    message is ``stopped by <signal>``. A ``BaseException``, as ``KeyboardInterrupt``: the
+    ``except Exception`` of the code it interrupts must not take it for that code's error."""
+
+    def __init__(self, signum: int) -> None:
+        self.signal_name = signal.Signals(signum).name
+        super().__init__(f"stopped by {self.signal_name}")
+
+
+@contextlib.contextmanager
+def stop_signals_raise() -> Iterator[None]:
+    """Inside, the first stop signal (:data:`STOP_SIGNALS`) raises :class:`StopSignalError`
+    where the main thread is, as Ctrl-C's ``KeyboardInterrupt`` does, for SIGTERM, SIGHUP and
+    SIGQUIT too: for a body with no point at which to look for a :class:`StopRequest` (a
+    benchmark's loop, a subprocess waited for). Its ``with`` and ``finally`` blocks run as it
+    unwinds (``subprocess.run`` kills its child, a temporary directory is removed), which a
+    SIGTERM's default action would skip, leaving children running; the signals after the
+    first are ignored meanwhile. A forked child that inherited the handler gets the signal's
+    previous action. The handlers are given back on leaving."""
+    previous: dict[int, signal.Handlers | int | None] = {}
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal.signal only works in the main thread (e.g. in tests)
+        return
+    owner = os.getpid()
+    raised: list[int] = []
+
+    def handle(signum: int, _frame: FrameType | None) -> None:
+        if os.getpid() != owner:
+            signal.signal(signum, previous.get(signum) or signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        if not raised:
+            raised.append(signum)
+            raise StopSignalError(signum)
+
+    for signum in STOP_SIGNALS:
+        previous[signum] = signal.getsignal(signum)  # type: ignore[assignment]
+        signal.signal(signum, handle)
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _install_signal_handlers(

@@ -2,7 +2,8 @@
 
 Writes ``BENCHMARKS.md`` and ``benchmarks.json`` into ``--out`` (``make bench``: ``docs``) with
 the machine, the date and the rows below, each a median with its spread over repeats and
-a ratio to its baseline measured in the same run. No benchmark is a test.
+a ratio to its baseline measured in the same run. No benchmark is a test. A SIGINT, SIGTERM,
+SIGHUP or SIGQUIT stops it (its subprocesses killed): one line, exit code 1, nothing written.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from tools.common.netns import netns_unavailable_reason, private_netns
 from tools.common.output import write_text_atomic
 from tools.common.records import RecordError, load, write_json
 from tools.common.versions import versions
+from vbus.cli_common import StopSignalError, stop_signals_raise
 from vbus.errors import VbusError
 from vbus.log import check_output_file
 
@@ -246,10 +248,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         # A name in the way (a directory benchmarks.json) is found now, not after minutes.
         for path in (out / "benchmarks.json", page):
             check_output_file(path, "--out")
-        doc = run(args)
+        with stop_signals_raise():  # its subprocesses killed, its temporary files removed
+            doc = run(args)
         write_json(out / "benchmarks.json", doc)
         previous = page.read_text(encoding="utf-8") if page.is_file() else None
         write_text_atomic(page, keep_notes(previous, render(doc)))
+    except StopSignalError as exc:
+        print(f"brake-bench: {exc}: BENCHMARKS.md and benchmarks.json not written", file=sys.stderr)
+        return 1
     except (OSError, RuntimeError, RecordError, VbusError, subprocess.CalledProcessError) as exc:
         if args.debug:
             raise

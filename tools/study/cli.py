@@ -5,7 +5,8 @@ timing (:mod:`tools.common.presets`); runs are spread over a process pool. Outpu
 ``results.json``, ``report.md``, ``figures/*.png`` and ``logs/*.log`` (candump, simulated runs).
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT (to brake-study or its process group) stops the simulated
 study before its next run, its workers ended: one line saying how far it got, exit code 1, and
-results.json and report.md not written (they are written whole, at the end).
+results.json and report.md not written (they are written whole, at the end). With
+``--realtime`` the case under way is ended (its processes stopped) and nothing is added.
 """
 
 from __future__ import annotations
@@ -49,7 +50,14 @@ from tools.study.records import (
     StudyRun,
 )
 from tools.study.rows import FigureTrace, execute, mechanism
-from vbus.cli_common import StopRequest, add_bus_flags, check_no_overwrite, run_cli
+from vbus.cli_common import (
+    StopRequest,
+    StopSignalError,
+    add_bus_flags,
+    check_no_overwrite,
+    run_cli,
+    stop_signals_raise,
+)
 from vbus.errors import VbusError, one_line
 from vbus.log import check_output_dir
 from vbus.secoc_store import add_secoc_key_argument
@@ -354,7 +362,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         from tools.study.realtime_timing import RealtimeError
 
         try:
-            return study_realtime.run(args)
+            # A stop signal unwinds the case under way: its plant process killed, its ECU
+            # stopped (SIGTERM: its log closed), none left running.
+            with stop_signals_raise():
+                return study_realtime.run(args)
+        except StopSignalError as exc:
+            print(f"{PROG}: {exc} (--realtime adds its rows only at the end)", file=sys.stderr)
+            return 1
         except (RealtimeError, VbusError, OSError) as exc:
             if args.debug:
                 raise

@@ -6,6 +6,7 @@ the worker pool's wait, and a SIGTERM or SIGHUP ended it silently by their defau
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -60,7 +61,9 @@ def test_a_stop_ends_the_pool_before_the_last_run(tmp_path: Path) -> None:
         run_all(_specs(), 7, tmp_path, 2, run=_marks_the_second, stop=stop)
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize(
+    "signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=lambda s: signal.Signals(s).name
+)
 def test_a_signal_mid_study_is_one_line_and_exit_1(tmp_path: Path, signum: int) -> None:
     out = tmp_path / "out"
     code = "import sys; from tools.study.cli import main; sys.exit(main(sys.argv[1:]))"
@@ -92,3 +95,51 @@ def test_a_signal_mid_study_is_one_line_and_exit_1(tmp_path: Path, signum: int) 
     assert len(lines) == 1, err
     assert lines[0].startswith(f"brake-study: stopped by {name} after ")
     assert not (out / "results.json").exists()
+
+
+def test_a_signal_mid_realtime_study_ends_its_processes_in_one_line(tmp_path: Path) -> None:
+    """--realtime waits for its plant process: the signal unwinds that wait (the process is
+    killed) rather than end brake-study by its default action, which left the ECU and plant
+    processes running, orphaned. (In a child process: before, the signal ended it.)"""
+    pid_file = tmp_path / "pid"
+    plant = (
+        f"import os, time; open({str(pid_file)!r}, 'w').write(str(os.getpid())); time.sleep(600)"
+    )
+    code = f"""
+import os, signal, subprocess, sys, threading, time
+from tools.study import cli, realtime
+
+def signal_once_started():
+    while not os.path.exists({str(pid_file)!r}) or not open({str(pid_file)!r}).read():
+        time.sleep(0.01)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+def case_under_way(_args):
+    threading.Thread(target=signal_once_started, daemon=True).start()
+    # The plant process, waited for as run_real_case waits for it.
+    subprocess.run([sys.executable, "-c", {plant!r}], check=False, timeout={HANG_GUARD_S},
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return 0
+
+realtime.run = case_under_way
+sys.exit(cli.main(["--realtime", "-i", "udp_multicast", "--out", {str(tmp_path / "out")!r}]))
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=HANG_GUARD_S,
+        check=False,
+        env={**os.environ, "BRAKE_INTERPRETED": "1"},
+    )
+    plant_pid = int(pid_file.read_text())
+    try:
+        assert done.returncode == 1, done.stderr
+        assert done.stderr.strip().splitlines() == [
+            "brake-study: stopped by SIGTERM (--realtime adds its rows only at the end)"
+        ], done.stderr
+        with pytest.raises(ProcessLookupError):  # killed and reaped
+            os.kill(plant_pid, 0)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(plant_pid, signal.SIGKILL)  # an orphan of a failed run
