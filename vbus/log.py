@@ -8,6 +8,7 @@ headers carry the wall-clock date of writing, so only their frame records are re
 
 import contextlib
 import errno
+import fcntl
 import locale
 import os
 import stat
@@ -343,23 +344,28 @@ would open a name in (text modes in the locale's encoding, as they do)."""
 
 
 def _open_checked(
-    path: str | os.PathLike[str], option: str, expected: tuple[int, int], mode: str
+    path: str | os.PathLike[str], option: str, expected: tuple[int, int] | None, mode: str
 ) -> IO[Any]:
-    """``path`` opened for writing, checked to be the file ``expected`` (st_dev, st_ino)
-    before it is truncated."""
+    """``path`` opened for writing (created if ``expected`` is None), checked to be the file
+    ``expected`` (st_dev, st_ino) if given, and locked (:func:`_lock_log`), before it is
+    truncated."""
     refused = VbusError(
         f"{option} {os.fspath(path)}: the file opened is not the one created there "
         "(replaced in between); log elsewhere"
     )
+    create = os.O_CREAT if expected is None else 0
     try:
-        fd = os.open(path, os.O_WRONLY | getattr(os, "O_CLOEXEC", 0))
+        fd = os.open(path, os.O_WRONLY | create | getattr(os, "O_CLOEXEC", 0), 0o666)
     except FileNotFoundError:
+        if expected is None:
+            raise
         raise refused from None
     try:
         opened = os.fstat(fd)
-        if (opened.st_dev, opened.st_ino) != expected:
+        if expected is not None and (opened.st_dev, opened.st_ino) != expected:
             raise refused
         if stat.S_ISREG(opened.st_mode):  # (a FIFO of ours is written as it is)
+            _lock_log(fd, path, option)
             os.ftruncate(fd, 0)
         # open() on the checked descriptor (the opener ignores the name and flags) rather than
         # os.fdopen: the file's ``name`` is the path, which some writers read (TRC's header).
@@ -370,6 +376,20 @@ def _open_checked(
         raise
 
 
+def _lock_log(fd: int, path: str | os.PathLike[str], option: str) -> None:
+    """Take the log file open on ``fd`` for this process alone (``flock``, exclusive; held
+    until the file is closed, also by a SIGKILL), or refuse it: two runs given one ``--log``
+    would each truncate it and write over the other's frames at their own offsets, leaving a
+    file neither reads back (NUL bytes where one's frames were)."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise VbusError(
+            f"{option} {os.fspath(path)}: another process is writing this log (two runs "
+            "logging into one file would destroy each other's frames); log elsewhere"
+        ) from None
+
+
 def open_log_writer(path: str | os.PathLike[str], option: str = "--log") -> MessageWriter:
     """``can.Logger(path)``, the file made safe first (:func:`create_log_file`): in a shared
     directory the file created or found there is opened here, checked to be that file (same
@@ -378,20 +398,24 @@ def open_log_writer(path: str | os.PathLike[str], option: str = "--log") -> Mess
     ``.trc``, ``.txt``); another writer (``.gz``, ``.db``, ``.mf4``) opens it by name, and the
     file it opened is checked the same way after. A file replaced in between (only the
     directory's owner or root can replace our name in a sticky directory) is refused.
+    Elsewhere too a writer of :data:`_FILE_WRITERS` is handed the file opened here, and a
+    regular file is locked for this process before it is truncated (:func:`_lock_log`): a
+    log another run is writing is refused, never truncated.
 
     Raises
     ------
     VbusError
-        As :func:`create_log_file`, or ``"--log /tmp/x.log: the file opened is not the one
-        created there (replaced in between); log elsewhere"``.
+        As :func:`create_log_file`, ``"--log /tmp/x.log: the file opened is not the one
+        created there (replaced in between); log elsewhere"``, or ``"--log x.log: another
+        process is writing this log (...); log elsewhere"``.
     ValueError, OSError
         From python-can (an unknown suffix, a file that cannot be opened).
     """
     expected = create_log_file(path, option)
-    if expected is None:
-        return can.Logger(str(path))
     writer_class = MESSAGE_WRITERS.get(Path(path).suffix.lower())
     mode = _FILE_WRITERS.get(writer_class) if writer_class is not None else None
+    if expected is None and (writer_class is None or mode is None):
+        return can.Logger(str(path))
     if writer_class is not None and mode is not None:
         file = _open_checked(path, option, expected, mode)
         make_writer: Callable[..., MessageWriter] = writer_class  # (typed for names only)
