@@ -498,13 +498,23 @@ def write_log(
         raise VbusError(f"{path}: {exc}") from None
     except OSError as exc:
         raise VbusError(f"{path}: cannot write: {exc.strerror}") from None
-    with writer:
-        for record in records:
-            # Simulated time starts at 0; a monitor on the bus sees every frame as received.
-            writer.on_message_received(
-                to_message(record.frame, record.time_ns / 1e9, channel=channel, is_rx=True)
-            )
-            count += 1
+    try:
+        with writer:
+            for record in records:
+                # Simulated time starts at 0; a monitor on the bus sees every frame as received.
+                writer.on_message_received(
+                    to_message(record.frame, record.time_ns / 1e9, channel=channel, is_rx=True)
+                )
+                count += 1
+    except OSError as exc:  # (a full disk, an I/O error): the file is left incomplete
+        file = getattr(writer, "file", None)
+        if file is not None:  # (BLF's stop raises before it closes its file)
+            with contextlib.suppress(OSError, ValueError):
+                file.close()
+        raise VbusError(
+            f"{path}: cannot write: {exc.strerror or exc} (after {count} frames: the file is "
+            "incomplete)"
+        ) from None
     return count
 
 
