@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import fcntl
 import os
 import re
 import secrets
 import stat
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 from vbus.errors import VbusError
@@ -54,6 +56,34 @@ def make_output_dir(out: str | os.PathLike[str], *subdirs: str) -> Path:
     for name in OUTPUT_FILES:
         check_output_file(base / name, "--out")
     return base
+
+
+@contextlib.contextmanager
+def claimed_output_dir(out: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold the existing directory ``out`` for this run alone while inside: an exclusive
+    ``flock`` on the directory itself (no lock file left in it), released on leaving, or by
+    the kernel when the process dies (SIGKILL too). Two runs given one ``--out`` would replace
+    each other's ``results.json`` at every save and mix their logs, the last save winning
+    without a word: the second is refused before its first run.
+
+    Raises
+    ------
+    VbusError
+        ``"--out DIR: another run is writing into it; wait for it to end or choose another
+        --out"``.
+    """
+    fd = os.open(out, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise VbusError(
+                f"--out {os.fspath(out)}: another run is writing into it; wait for it to end or "
+                "choose another --out"
+            ) from None
+        yield
+    finally:
+        os.close(fd)
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool = True) -> None:

@@ -21,7 +21,8 @@ Output: a summary table on stdout, ``DIR/results.json`` with every case (also sa
 finish: :mod:`tools.jitter.output`), ``DIR/passmap.png`` (period × jitter per scenario) with
 ``--out DIR``; with ``--log FILE.SUF`` one frame log per case on either target,
 ``FILE-<index>-<case>.SUF`` (format by the suffix: .log, .asc, .blf); exit code 0 iff every
-case passed. ``--log`` and ``--out`` are checked before the first case.
+case passed. ``--log`` and ``--out`` are checked before the first case; an ``--out`` another
+run is writing into (:func:`tools.common.output.claimed_output_dir`) is refused then.
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT stops the campaign, sent to brake-jitter or to its whole
 process group (Ctrl-C, a closed terminal): the finished cases are reported, exit code 1; local
 workers ignore all but SIGTERM, and the parent ends them with SIGKILL. A local worker that dies
@@ -37,6 +38,7 @@ saying ``"running"``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import sys
 import traceback
@@ -72,6 +74,7 @@ from tools.common.cli_args import (
     positive_seconds,
     probability,
 )
+from tools.common.output import claimed_output_dir
 from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
 from tools.common.stop import Stop
@@ -79,7 +82,7 @@ from tools.jitter.output import ResultsFile
 from tools.jitter.records import ERROR
 from tools.jitter.report import pass_map, summary
 from vbus.cli_common import StopRequest, add_bus_arguments, check_no_overwrite, run_command
-from vbus.errors import one_line
+from vbus.errors import VbusError, one_line
 from vbus.log import check_log_path, check_output_dir, check_output_file
 from vbus.secoc_store import add_secoc_key_argument
 
@@ -380,60 +383,68 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
                 check_output_file(Path(args.out) / name, "--out")
         files = [("--out", str(Path(args.out) / n)) for n in ("results.json", "passmap.png")]
         check_no_overwrite(args, files)  # e.g. --criteria DIR/results.json
-    print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
-    progress = Progress("cases", "brake-jitter: ")
-    lost: str | None = None
-    error: str | None = None
-    results = None
-    if args.out:
-        results = ResultsFile(Path(args.out), args.target, args.seed, criteria, len(cases))
-    on_row = None if results is None else results.save_running  # the finished cases so far
-    try:
-        if args.target == "bus":
-            bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks
-            rows = bus_campaign.run_bus(bus_cases, criteria, args, stop, progress, on_row)
-            lost = bus_campaign.report_bus_faults(rows, args.log)
-        elif args.dask:
-            rows = jitter_campaign.run_dask(
-                cases, criteria, args.dask, progress, args.log, stop, on_row
+    claims = contextlib.ExitStack()
+    if args.out:  # two campaigns into one --out: the second refused before its first case
+        try:
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise VbusError(f"--out {args.out}: cannot create it ({exc.strerror or exc})") from exc
+        claims.enter_context(claimed_output_dir(args.out))
+    with claims:
+        print(f"brake-jitter: {len(cases)} cases, target {args.target}", file=sys.stderr)
+        progress = Progress("cases", "brake-jitter: ")
+        lost: str | None = None
+        error: str | None = None
+        results = None
+        if args.out:
+            results = ResultsFile(Path(args.out), args.target, args.seed, criteria, len(cases))
+        on_row = None if results is None else results.save_running  # the finished cases so far
+        try:
+            if args.target == "bus":
+                bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks
+                rows = bus_campaign.run_bus(bus_cases, criteria, args, stop, progress, on_row)
+                lost = bus_campaign.report_bus_faults(rows, args.log)
+            elif args.dask:
+                rows = jitter_campaign.run_dask(
+                    cases, criteria, args.dask, progress, args.log, stop, on_row
+                )
+            else:
+                rows = jitter_campaign.run_local(
+                    cases, criteria, args.workers, progress, args.log, stop, on_row
+                )
+        except Exception as exc:
+            # The finished cases are still reported and written, with how the campaign ended: a
+            # file left saying "running" would tell its reader the campaign is still going.
+            if args.debug:
+                traceback.print_exception(exc)
+            finished = exc.rows if isinstance(exc, jitter_campaign.CampaignError) else []
+            rows, error = finished, one_line(exc)
+            lost = WORKER_LOST if isinstance(exc, jitter_campaign.WorkerLostError) else ERROR
+            print(f"brake-jitter: error: {error}", file=sys.stderr)
+        if stop.requested:
+            print(
+                f"brake-jitter: stopped by {stop.signal_name or 'request'} after "
+                f"{len(rows)}/{len(cases)} cases",
+                file=sys.stderr,
             )
-        else:
-            rows = jitter_campaign.run_local(
-                cases, criteria, args.workers, progress, args.log, stop, on_row
-            )
-    except Exception as exc:
-        # The finished cases are still reported and written, with how the campaign ended: a
-        # file left saying "running" would tell its reader the campaign is still going.
-        if args.debug:
-            traceback.print_exception(exc)
-        finished = exc.rows if isinstance(exc, jitter_campaign.CampaignError) else []
-        rows, error = finished, one_line(exc)
-        lost = WORKER_LOST if isinstance(exc, jitter_campaign.WorkerLostError) else ERROR
-        print(f"brake-jitter: error: {error}", file=sys.stderr)
-    if stop.requested:
-        print(
-            f"brake-jitter: stopped by {stop.signal_name or 'request'} after "
-            f"{len(rows)}/{len(cases)} cases",
-            file=sys.stderr,
-        )
-    attacked = bool(cases) and isinstance(cases[0], AttackCase)
-    attack_rows = [r for r in rows if isinstance(r, AttackRow)]
-    jitter_rows = [r for r in rows if isinstance(r, JitterRow)]
-    print(attack_suite.summary(attack_rows) if attacked else summary(jitter_rows))
-    if args.log is not None and rows:
-        first = case_log_path(args.log, 0, cases[0])
-        print(f"brake-jitter: {len(rows)} log file(s), the first {first}", file=sys.stderr)
-    if results is not None:
-        out = Path(args.out)
-        # An error says how the campaign ended even if a stop had been asked for meanwhile.
-        signal_name = (stop.signal_name or "request") if stop.requested else None
-        results.write(rows, lost if error is not None else signal_name or lost, error)
-        if not args.no_figure and not attacked and pass_map(jitter_rows, out / "passmap.png"):
-            print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
-    # A stop is exit 1 even when it came after the last case: the campaign was interrupted.
-    complete = len(rows) == len(cases) and not stop.requested and lost is None and error is None
-    # Attack cases without SecOC are not judged (passed None): they show what an attack does.
-    return 0 if rows and all(r.passed is not False for r in rows) and complete else 1
+        attacked = bool(cases) and isinstance(cases[0], AttackCase)
+        attack_rows = [r for r in rows if isinstance(r, AttackRow)]
+        jitter_rows = [r for r in rows if isinstance(r, JitterRow)]
+        print(attack_suite.summary(attack_rows) if attacked else summary(jitter_rows))
+        if args.log is not None and rows:
+            first = case_log_path(args.log, 0, cases[0])
+            print(f"brake-jitter: {len(rows)} log file(s), the first {first}", file=sys.stderr)
+        if results is not None:
+            out = Path(args.out)
+            # An error says how the campaign ended even if a stop had been asked for meanwhile.
+            signal_name = (stop.signal_name or "request") if stop.requested else None
+            results.write(rows, lost if error is not None else signal_name or lost, error)
+            if not args.no_figure and not attacked and pass_map(jitter_rows, out / "passmap.png"):
+                print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
+        # A stop is exit 1 even when it came after the last case: the campaign was interrupted.
+        complete = len(rows) == len(cases) and not stop.requested and lost is None and error is None
+        # Attack cases without SecOC are not judged (passed None): they show what an attack does.
+        return 0 if rows and all(r.passed is not False for r in rows) and complete else 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -6,7 +6,9 @@ timing (:mod:`tools.common.presets`); runs are spread over a process pool. Outpu
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT (to brake-study or its process group) stops the simulated
 study before its next run, its workers ended: one line saying how far it got, exit code 1, and
 results.json and report.md not written (they are written whole, at the end). With
-``--realtime`` the case under way is ended (its processes stopped) and nothing is added.
+``--realtime`` the case under way is ended (its processes stopped) and nothing is added. An
+``--out`` another run is writing into is refused before the first run
+(:func:`tools.common.output.claimed_output_dir`).
 """
 
 from __future__ import annotations
@@ -25,7 +27,12 @@ from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign.records import AttackRow
 from tools.campaign.runner import run_local
 from tools.common.cli_args import positive_int
-from tools.common.output import OUTPUT_FILES, make_output_dir, write_text_atomic
+from tools.common.output import (
+    OUTPUT_FILES,
+    claimed_output_dir,
+    make_output_dir,
+    write_text_atomic,
+)
 from tools.common.presets import TimingSpec
 from tools.common.progress import Progress
 from tools.common.records import write_json
@@ -285,51 +292,54 @@ def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
     seed = args.seed if args.seed is not None else matrix.config_seed(config)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     out = make_output_dir(args.out, "logs")
-    print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
-    started = time.monotonic()
-    done: list[Done] = run_all(specs, seed, out, workers, stop=stop)
-    car_specs = car.replicas(car.unique_specs(car_cells), car_cfg.replicas)
-    car_runs = run_all(
-        car_specs, seed, out, workers, run=car.execute, what="real-car runs", stop=stop
-    )
-    security_cases = report_security.cases(seed, bool(args.quick))
-    security_rows = run_local(
-        security_cases, report_security.criteria(), workers=workers, stop=stop
-    )
-    if stop is not None and stop.requested:  # run_local returns the cases it finished
-        raise StudyStoppedError(
-            stop, f"{len(security_rows)} of {len(security_cases)} security cases"
+    with claimed_output_dir(out):  # two studies into one --out: the second refused
+        print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
+        started = time.monotonic()
+        done: list[Done] = run_all(specs, seed, out, workers, stop=stop)
+        car_specs = car.replicas(car.unique_specs(car_cells), car_cfg.replicas)
+        car_runs = run_all(
+            car_specs, seed, out, workers, run=car.execute, what="real-car runs", stop=stop
         )
-    periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
-    rows = [row for row, _ in done]
-    study_runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = list(rows)
-    traces = {row.key: trace for row, trace in done if trace is not None}
-    wall = time.monotonic() - started
-    real_car = car_verdict.section_doc(car_cfg, car_cells, car_verdict.group_replicas(car_runs))
-    doc = StudyResults(
-        seed=seed,
-        versions=versions(),
-        quick=bool(args.quick),
-        secoc=bool(args.secoc),
-        config=config,
-        wall_time_s=wall,
-        mechanism=mechanism(periods),
-        runs=study_runs,
-        security=SecurityResults([r for r in security_rows if isinstance(r, AttackRow)]),
-        real_car=real_car,
-    )
-    write_json(out / "results.json", doc)
-    figure_files: list[str] = []
-    car_figures: list[str] = []  # the report's only: results.json is written before the figures
-    if not args.no_figures:
-        figure_files = figures.make_figures(rows, traces, out / "figures")
-        car_figures = figures_car.make_figures(real_car, out / "figures")
-    text = report.render(doc, figure_files, traces, car_figures)
-    write_text_atomic(out / "report.md", text)
-    for line in report.headline(doc):
-        print(line, file=sys.stderr)
-    print(f"brake-study: {len(rows)} runs in {wall:.1f} s; wrote {out}/report.md", file=sys.stderr)
-    return 0
+        security_cases = report_security.cases(seed, bool(args.quick))
+        security_rows = run_local(
+            security_cases, report_security.criteria(), workers=workers, stop=stop
+        )
+        if stop is not None and stop.requested:  # run_local returns the cases it finished
+            raise StudyStoppedError(
+                stop, f"{len(security_rows)} of {len(security_cases)} security cases"
+            )
+        periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
+        rows = [row for row, _ in done]
+        study_runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = list(rows)
+        traces = {row.key: trace for row, trace in done if trace is not None}
+        wall = time.monotonic() - started
+        real_car = car_verdict.section_doc(car_cfg, car_cells, car_verdict.group_replicas(car_runs))
+        doc = StudyResults(
+            seed=seed,
+            versions=versions(),
+            quick=bool(args.quick),
+            secoc=bool(args.secoc),
+            config=config,
+            wall_time_s=wall,
+            mechanism=mechanism(periods),
+            runs=study_runs,
+            security=SecurityResults([r for r in security_rows if isinstance(r, AttackRow)]),
+            real_car=real_car,
+        )
+        write_json(out / "results.json", doc)
+        figure_files: list[str] = []
+        car_figures: list[str] = []  # the report's only: results.json is written before the figures
+        if not args.no_figures:
+            figure_files = figures.make_figures(rows, traces, out / "figures")
+            car_figures = figures_car.make_figures(real_car, out / "figures")
+        text = report.render(doc, figure_files, traces, car_figures)
+        write_text_atomic(out / "report.md", text)
+        for line in report.headline(doc):
+            print(line, file=sys.stderr)
+        print(
+            f"brake-study: {len(rows)} runs in {wall:.1f} s; wrote {out}/report.md", file=sys.stderr
+        )
+        return 0
 
 
 PROG = "brake-study"
