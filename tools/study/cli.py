@@ -3,6 +3,12 @@
 Each run stops a quarter car from 80 km/h to 4 km/h under one controller, road, actuator and
 timing (:mod:`tools.common.presets`); runs are spread over a process pool. Outputs in ``--out``:
 ``results.json``, ``report.md``, ``figures/*.png`` and ``logs/*.log`` (candump, simulated runs).
+A SIGINT, SIGTERM, SIGHUP or SIGQUIT (to brake-study or its process group) stops the simulated
+study before its next run, its workers ended: one line saying how far it got, exit code 1, and
+results.json and report.md not written (they are written whole, at the end). With
+``--realtime`` the case under way is ended (its processes stopped) and nothing is added. An
+``--out`` another run is writing into is refused before the first run
+(:func:`tools.common.output.claimed_output_dir`).
 """
 
 from __future__ import annotations
@@ -21,7 +27,12 @@ from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign.records import AttackRow
 from tools.campaign.runner import run_local
 from tools.common.cli_args import positive_int
-from tools.common.output import OUTPUT_FILES, make_output_dir, write_text_atomic
+from tools.common.output import (
+    OUTPUT_FILES,
+    claimed_output_dir,
+    make_output_dir,
+    write_text_atomic,
+)
 from tools.common.presets import TimingSpec
 from tools.common.progress import Progress
 from tools.common.records import write_json
@@ -46,7 +57,14 @@ from tools.study.records import (
     StudyRun,
 )
 from tools.study.rows import FigureTrace, execute, mechanism
-from vbus.cli_common import add_bus_flags, check_no_overwrite
+from vbus.cli_common import (
+    StopRequest,
+    StopSignalError,
+    add_bus_flags,
+    check_no_overwrite,
+    run_cli,
+    stop_signals_raise,
+)
 from vbus.errors import VbusError, one_line
 from vbus.log import check_output_dir
 from vbus.secoc_store import add_secoc_key_argument
@@ -178,24 +196,37 @@ def run_all(
     *,
     run: Callable[[Spec, int, Path], Result] = execute,  # type: ignore[assignment]
     what: str = "runs",
+    stop: StopRequest | None = None,
 ) -> list[Result]:
     """Run every spec through ``run`` (in a pool when ``workers`` > 1), in spec order, with a
-    progress bar counting ``what``."""
+    progress bar counting ``what``. Once ``stop`` is requested no run starts and the pool's
+    workers are ended (within its poll, 0.2 s): :class:`StudyStoppedError`."""
     jobs = [(run, spec, seed, str(out)) for spec in specs]
     rows: list[Result | None] = [None for _ in jobs]
     progress = Progress(what, "brake-study: ")
     progress(0, len(jobs))
+
+    def stopped() -> bool:
+        return stop is not None and stop.requested
+
     if workers <= 1:
         for i, job in enumerate(jobs):
+            if stopped():
+                raise StudyStoppedError(stop, f"{i} of {len(jobs)} {what}")
             rows[i] = _job(job)
             progress(i + 1, len(jobs))
         return [r for r in rows if r is not None]
     # Longest runs (icy, simulated bus) first keep both cores busy to the end.
     order = sorted(range(len(jobs)), key=lambda i: -_cost(specs[i]))
     with WorkerPool[_Job[Result], Result](_job, workers) as pool:  # leaving it ends the workers
-        for done, (k, row) in enumerate(pool.results([jobs[i] for i in order]), start=1):
+        for done, (k, row) in enumerate(
+            pool.results([jobs[i] for i in order], stopped=stopped), start=1
+        ):
             rows[order[k]] = row
             progress(done, len(jobs))
+    if stopped():
+        finished = sum(r is not None for r in rows)
+        raise StudyStoppedError(stop, f"{finished} of {len(jobs)} {what}")
     if pool.lost:
         lost = "; ".join(f"{specs[order[k]].key} ({how})" for k, how in sorted(pool.lost.items()))
         raise RunsLostError(f"{len(pool.lost)} of {len(jobs)} {what} lost: {lost}")
@@ -204,6 +235,16 @@ def run_all(
 
 class RunsLostError(RuntimeError):
     """Runs whose worker died more than :data:`tools.common.worker_pool.MAX_RERUNS` times."""
+
+
+class StudyStoppedError(Exception):
+    """A stop signal (:class:`vbus.cli_common.StopRequest`) ended the study before its last
+    run; the message says which and how far it got. Nothing of ``--out`` but the logs of the
+    finished runs is written: the results and the report are written whole, at the end."""
+
+    def __init__(self, stop: StopRequest | None, progress: str) -> None:
+        name = stop.signal_name if stop is not None else None
+        super().__init__(f"stopped by {name or 'request'} after {progress}")
 
 
 def _cost(spec: _Spec) -> float:
@@ -230,8 +271,9 @@ class RunError(RuntimeError):
     """A run of the study raised; the message is ``run <key>: <its one line>``."""
 
 
-def study(args: argparse.Namespace) -> int:
-    """Run the configured study and write every output; returns the exit code."""
+def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
+    """Run the configured study and write every output; returns the exit code. ``stop``: once
+    requested, :class:`StudyStoppedError` before the next run (:func:`run_all`)."""
     config: dict[str, Any] = dict(matrix.QUICK_CONFIG if args.quick else matrix.DEFAULT_CONFIG)
     car_table = None
     if args.config:
@@ -250,44 +292,54 @@ def study(args: argparse.Namespace) -> int:
     seed = args.seed if args.seed is not None else matrix.config_seed(config)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     out = make_output_dir(args.out, "logs")
-    print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
-    started = time.monotonic()
-    done: list[Done] = run_all(specs, seed, out, workers)
-    car_specs = car.replicas(car.unique_specs(car_cells), car_cfg.replicas)
-    car_runs = run_all(car_specs, seed, out, workers, run=car.execute, what="real-car runs")
-    security_rows = run_local(
-        report_security.cases(seed, bool(args.quick)), report_security.criteria(), workers=workers
-    )
-    periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
-    rows = [row for row, _ in done]
-    study_runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = list(rows)
-    traces = {row.key: trace for row, trace in done if trace is not None}
-    wall = time.monotonic() - started
-    real_car = car_verdict.section_doc(car_cfg, car_cells, car_verdict.group_replicas(car_runs))
-    doc = StudyResults(
-        seed=seed,
-        versions=versions(),
-        quick=bool(args.quick),
-        secoc=bool(args.secoc),
-        config=config,
-        wall_time_s=wall,
-        mechanism=mechanism(periods),
-        runs=study_runs,
-        security=SecurityResults([r for r in security_rows if isinstance(r, AttackRow)]),
-        real_car=real_car,
-    )
-    write_json(out / "results.json", doc)
-    figure_files: list[str] = []
-    car_figures: list[str] = []  # the report's only: results.json is written before the figures
-    if not args.no_figures:
-        figure_files = figures.make_figures(rows, traces, out / "figures")
-        car_figures = figures_car.make_figures(real_car, out / "figures")
-    text = report.render(doc, figure_files, traces, car_figures)
-    write_text_atomic(out / "report.md", text)
-    for line in report.headline(doc):
-        print(line, file=sys.stderr)
-    print(f"brake-study: {len(rows)} runs in {wall:.1f} s; wrote {out}/report.md", file=sys.stderr)
-    return 0
+    with claimed_output_dir(out):  # two studies into one --out: the second refused
+        print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
+        started = time.monotonic()
+        done: list[Done] = run_all(specs, seed, out, workers, stop=stop)
+        car_specs = car.replicas(car.unique_specs(car_cells), car_cfg.replicas)
+        car_runs = run_all(
+            car_specs, seed, out, workers, run=car.execute, what="real-car runs", stop=stop
+        )
+        security_cases = report_security.cases(seed, bool(args.quick))
+        security_rows = run_local(
+            security_cases, report_security.criteria(), workers=workers, stop=stop
+        )
+        if stop is not None and stop.requested:  # run_local returns the cases it finished
+            raise StudyStoppedError(
+                stop, f"{len(security_rows)} of {len(security_cases)} security cases"
+            )
+        periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
+        rows = [row for row, _ in done]
+        study_runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = list(rows)
+        traces = {row.key: trace for row, trace in done if trace is not None}
+        wall = time.monotonic() - started
+        real_car = car_verdict.section_doc(car_cfg, car_cells, car_verdict.group_replicas(car_runs))
+        doc = StudyResults(
+            seed=seed,
+            versions=versions(),
+            quick=bool(args.quick),
+            secoc=bool(args.secoc),
+            config=config,
+            wall_time_s=wall,
+            mechanism=mechanism(periods),
+            runs=study_runs,
+            security=SecurityResults([r for r in security_rows if isinstance(r, AttackRow)]),
+            real_car=real_car,
+        )
+        write_json(out / "results.json", doc)
+        figure_files: list[str] = []
+        car_figures: list[str] = []  # the report's only: results.json is written before the figures
+        if not args.no_figures:
+            figure_files = figures.make_figures(rows, traces, out / "figures")
+            car_figures = figures_car.make_figures(real_car, out / "figures")
+        text = report.render(doc, figure_files, traces, car_figures)
+        write_text_atomic(out / "report.md", text)
+        for line in report.headline(doc):
+            print(line, file=sys.stderr)
+        print(
+            f"brake-study: {len(rows)} runs in {wall:.1f} s; wrote {out}/report.md", file=sys.stderr
+        )
+        return 0
 
 
 PROG = "brake-study"
@@ -320,13 +372,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         from tools.study.realtime_timing import RealtimeError
 
         try:
-            return study_realtime.run(args)
+            # A stop signal unwinds the case under way: its plant process killed, its ECU
+            # stopped (SIGTERM: its log closed), none left running.
+            with stop_signals_raise():
+                return study_realtime.run(args)
+        except StopSignalError as exc:
+            print(f"{PROG}: {exc} (--realtime adds its rows only at the end)", file=sys.stderr)
+            return 1
         except (RealtimeError, VbusError, OSError) as exc:
             if args.debug:
                 raise
             return _error(exc)
+    # A stop signal (Ctrl-C, SIGTERM, a closed terminal's SIGHUP) ends the study in one line,
+    # its workers ended; anything else unforeseen is one error line too (run_cli).
+    return run_cli(
+        lambda stop: _simulated(args, stop), debug=args.debug, prog=PROG, configure_logging=False
+    )
+
+
+def _simulated(args: argparse.Namespace, stop: StopRequest) -> int:
+    """The simulated study of ``main`` (:func:`study`): its errors, or a stop, in one line."""
     try:
-        return study(args)
+        return study(args, stop)
+    except StudyStoppedError as exc:
+        print(
+            f"{PROG}: {exc}; results.json and report.md not written (the study writes them "
+            "whole, at the end)",
+            file=sys.stderr,
+        )
+        return 1
     except (matrix.ConfigError, VbusError, OSError, ValueError, RunsLostError, RunError) as exc:
         if args.debug:
             raise
