@@ -376,18 +376,31 @@ def _open_checked(
         raise
 
 
-def _lock_log(fd: int, path: str | os.PathLike[str], option: str) -> None:
-    """Take the log file open on ``fd`` for this process alone (``flock``, exclusive; held
-    until the file is closed, also by a SIGKILL), or refuse it: two runs given one ``--log``
-    would each truncate it and write over the other's frames at their own offsets, leaving a
-    file neither reads back (NUL bytes where one's frames were)."""
+def lock_or_refuse(fd: int, refusal: str) -> None:
+    """Take the file (or directory) open on ``fd`` for this process alone: an exclusive
+    ``flock``, held until the descriptor is closed, also by a SIGKILL.
+
+    Raises
+    ------
+    VbusError
+        ``refusal``, if another process holds it.
+    """
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
-        raise VbusError(
-            f"{option} {os.fspath(path)}: another process is writing this log (two runs "
-            "logging into one file would destroy each other's frames); log elsewhere"
-        ) from None
+        raise VbusError(refusal) from None
+
+
+def _lock_log(fd: int, path: str | os.PathLike[str], option: str) -> None:
+    """Take the log file open on ``fd`` for this process alone (:func:`lock_or_refuse`), or
+    refuse it: two runs given one ``--log`` would each truncate it and write over the other's
+    frames at their own offsets, leaving a file neither reads back (NUL bytes where one's
+    frames were)."""
+    lock_or_refuse(
+        fd,
+        f"{option} {os.fspath(path)}: another process is writing this log (two runs logging "
+        "into one file would destroy each other's frames); log elsewhere",
+    )
 
 
 def open_log_writer(path: str | os.PathLike[str], option: str = "--log") -> MessageWriter:

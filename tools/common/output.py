@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import fcntl
 import os
 import re
 import secrets
@@ -15,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from vbus.errors import VbusError
-from vbus.log import check_output_dir, check_output_file
+from vbus.log import check_output_dir, check_output_file, lock_or_refuse
 
 OUTPUT_FILES = ("results.json", "report.md")
 """The files every mode writes directly in ``--out``."""
@@ -74,13 +73,11 @@ def claimed_output_dir(out: str | os.PathLike[str]) -> Iterator[None]:
     """
     fd = os.open(out, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_CLOEXEC", 0))
     try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise VbusError(
-                f"--out {os.fspath(out)}: another run is writing into it; wait for it to end or "
-                "choose another --out"
-            ) from None
+        lock_or_refuse(
+            fd,
+            f"--out {os.fspath(out)}: another run is writing into it; wait for it to end or "
+            "choose another --out",
+        )
         yield
     finally:
         os.close(fd)

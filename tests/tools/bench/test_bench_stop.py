@@ -6,13 +6,13 @@ default action without a word (and left the ``brake-study`` of row 6 running, or
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from tests.helpers.cli import signalled_after_first_line
 
 HANG_GUARD_S = 120
 
@@ -34,25 +34,10 @@ def test_a_signal_mid_bench_is_one_line_and_exit_1(tmp_path: Path, signum: int) 
         "--out",
         str(tmp_path),
     ]
-    proc = subprocess.Popen(
-        argv,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "BRAKE_INTERPRETED": "1"},
-        # Python ignores SIGINT if it starts ignored (a background job of a shell).
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    returncode, err = signalled_after_first_line(
+        argv, signum, first_line_has="rows 1-2", timeout_s=HANG_GUARD_S
     )
-    assert proc.stderr is not None
-    first = proc.stderr.readline()
-    assert "rows 1-2" in first, first
-    proc.send_signal(signum)
-    try:
-        _, err = proc.communicate(timeout=HANG_GUARD_S)
-    finally:
-        proc.kill()
-    assert proc.returncode == 1, err
+    assert returncode == 1, err
     assert err.strip().splitlines() == [
         f"brake-bench: stopped by {signal.Signals(signum).name}: BENCHMARKS.md and "
         "benchmarks.json not written"

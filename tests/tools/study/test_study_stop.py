@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers.cli import signalled_after_first_line
 from tools.study import matrix
 from tools.study.cli import StudyStoppedError, run_all
 from vbus.cli_common import StopRequest
@@ -67,29 +68,13 @@ def test_a_stop_ends_the_pool_before_the_last_run(tmp_path: Path) -> None:
 def test_a_signal_mid_study_is_one_line_and_exit_1(tmp_path: Path, signum: int) -> None:
     out = tmp_path / "out"
     code = "import sys; from tools.study.cli import main; sys.exit(main(sys.argv[1:]))"
-    env = {**os.environ, "BRAKE_INTERPRETED": "1"}
     # The default study lasts minutes: the signal comes long before its last run.
     argv = [sys.executable, "-c", code, "--out", str(out), "--workers", "2", "--no-figures"]
-    proc = subprocess.Popen(
-        argv,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-        # Python ignores SIGINT if it starts ignored (a background job of a shell).
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    returncode, err = signalled_after_first_line(
+        argv, signum, first_line_has="runs on 2 worker(s)", timeout_s=HANG_GUARD_S
     )
-    assert proc.stderr is not None
-    first = proc.stderr.readline()
-    assert "runs on 2 worker(s)" in first, first
-    proc.send_signal(signum)
-    try:
-        _, err = proc.communicate(timeout=HANG_GUARD_S)
-    finally:
-        proc.kill()
     name = signal.Signals(signum).name
-    assert proc.returncode == 1, err
+    assert returncode == 1, err
     assert "Traceback" not in err
     lines = [line for line in err.replace("\r", "\n").splitlines() if "stopped" in line]
     assert len(lines) == 1, err
