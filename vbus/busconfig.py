@@ -479,14 +479,14 @@ class ScreenedSerialBus(SerialBus):
 
     Its receiver raises ``CanOperationError`` without a cause for a frame whose end byte is
     wrong, and ``TypeError`` (``ord()`` of the read that timed out) for one cut short: bytes that
-    arrived, which :func:`vbus.wall.recv_error_kind` took for a failing interface, so a peer
-    that sent nothing but such frames ended the run as a gone bus after 2 s. Raised here from
-    that error, they are undecodable; an error of the port itself (python-can raises it from
-    pyserial's ``SerialException``) is raised as it is.
+    arrived, which :func:`vbus.wall.recv_error_kind` would take for a failing interface (a peer
+    sending nothing else would make the bus gone). Raised here from that error, they are
+    undecodable; an error of the port itself (python-can raises it from pyserial's
+    ``SerialException``) is raised as it is.
 
     python-can's receive ignores the caller's timeout and waits the port's (its ``timeout``
-    setting, 0.1 s by default) for a frame's first byte: a runner polling for the next 10 ms
-    deadline was held 0.1 s by every empty read. On a device with a file descriptor (a real
+    setting, 0.1 s by default) for a frame's first byte, which would hold a runner polling for
+    its next 10 ms deadline 0.1 s at every empty read. On a device with a file descriptor (a real
     serial port, a pty) the wait for that byte is the caller's timeout; the rest of a frame is
     read with the port's. A port without one (pyserial's URL ports such as ``loop://``) keeps
     python-can's behaviour.

@@ -199,8 +199,8 @@ SEND_ERRORS: tuple[type[BaseException], ...] = (can.CanError, OSError, ValueErro
 #: What ``bus.recv`` may raise for bad input or a failing interface: counted, never fatal
 #: (python-can's ``CanError`` covers ``CanOperationError``; a backend decoding raw bytes may
 #: raise ``ValueError`` or ``struct.error``, or ``TypeError``: python-can's ``serial`` receiver
-#: does ``ord()`` of the read that timed out when a frame stops before its end byte, which
-#: ended the run; a socket ``OSError``).
+#: does ``ord()`` of the read that timed out when a frame stops before its end byte, input, not
+#: the end of the run; a socket ``OSError``).
 RECV_ERRORS: tuple[type[BaseException], ...] = (*SEND_ERRORS, TypeError)
 #: The timestamp of every message handed to ``bus.send`` (the log keeps the frame's true time):
 #: python-can's default for a new message, which every interface accepts (module docstring,
@@ -925,9 +925,8 @@ class WallRunner:
     def _reanchored(self, why: str) -> None:
         """Count a re-anchor of the receive timestamps (``why``); only the first is a warning.
 
-        Once per event would be a line on stderr per frame of a peer whose stamps jump between
-        timebases (a ``serial`` peer's are its own: 200 frames alternating between two, 100 s
-        apart, were 200 warnings).
+        A warning per event would be a line on stderr per frame of a peer whose stamps jump
+        between timebases (a ``serial`` peer's stamps are its own).
         """
         stats = self.stats
         if not stats.rx_reanchored:

@@ -3,7 +3,8 @@
 Writes ``BENCHMARKS.md`` and ``benchmarks.json`` into ``--out`` (``make bench``: ``docs``) with
 the machine, the date and the rows below, each a median with its spread over repeats and
 a ratio to its baseline measured in the same run. No benchmark is a test. A SIGINT, SIGTERM,
-SIGHUP or SIGQUIT stops it (its subprocesses killed): one line, exit code 1, nothing written.
+SIGHUP or SIGQUIT stops it (its subprocesses and what they started ended): one line, exit
+code 1, nothing written.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from tools.bench.secoc import bench_secoc
 from tools.bench.sim import StopCase, bench_stops
 from tools.bench.stats import summary
 from tools.bench.wall import RT_PRIORITY, rt_priority_or_none
+from tools.common.children import run_child
 from tools.common.cli_args import positive_int, positive_seconds
 from tools.common.netns import netns_unavailable_reason, private_netns
 from tools.common.output import write_text_atomic
@@ -151,7 +153,7 @@ def bench_udp(args: argparse.Namespace, tmp: Path) -> WallBench | Unavailable:
         return Unavailable(reason)
     out = tmp / "udp.json"
     with private_netns() as ns:
-        subprocess.run(ns.command(_wall_cmd(args, "udp_multicast", UDP_GROUP, out)), check=True)
+        run_child(ns.command(_wall_cmd(args, "udp_multicast", UDP_GROUP, out)), check=True)
     return load(WallBench, out)
 
 
@@ -163,7 +165,7 @@ def bench_vcan(args: argparse.Namespace, tmp: Path) -> WallBench | Unavailable:
     # The VM writes only below the current directory: the result goes there, then moves.
     out = Path.cwd() / f".bench-vcan-{os.getpid()}.json"
     cmd = ["bash", str(script), *_wall_cmd(args, "socketcan", "vcan0", out)]
-    proc = subprocess.run(cmd, check=False)
+    proc = run_child(cmd)
     try:
         if proc.returncode == VCAN_UNAVAILABLE:
             return Unavailable("the vcan VM could not boot (exit 125)")
@@ -184,7 +186,7 @@ def bench_study(args: argparse.Namespace, tmp: Path) -> StudyBench:
         if args.quick_study:
             cmd.append("--quick")
         start = time.perf_counter()
-        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        run_child(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         times[workers] = time.perf_counter() - start
     return StudyBench(
         mode="--quick" if args.quick_study else "default",
@@ -248,7 +250,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         # A name in the way (a directory benchmarks.json) is found now, not after minutes.
         for path in (out / "benchmarks.json", page):
             check_output_file(path, "--out")
-        with stop_signals_raise():  # its subprocesses killed, its temporary files removed
+        # Its subprocesses and what they started ended (run_child), its temporary files removed.
+        with stop_signals_raise():
             doc = run(args)
         write_json(out / "benchmarks.json", doc)
         previous = page.read_text(encoding="utf-8") if page.is_file() else None

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from dbc import load_database
 from dbc.codec import Codec
@@ -368,7 +369,9 @@ def speed_estimate_errors(
     sample it was computed from: the latest ``WHEEL_SPEED`` logged before it, and the
     ``PLANT_STATE.TrueVehicleSpeed`` nearest to that sample, which the plant sends in the same
     tick, if at most ``max_gap_ns`` from it (default: half ``PLANT_STATE``'s DBC cycle time)
-    and logged before the next ``WHEEL_SPEED`` (a later tick's truth is not this sample's).
+    and nearer to it than to any other sample (another tick's truth is not this sample's: with
+    ``WHEEL_SPEED`` faster than ``PLANT_STATE``, only the samples with a ``PLANT_STATE`` of
+    their own are judged).
     An estimate with no such ground truth is left out: one computed while brake-plant stands
     parked between stops (no ``PLANT_STATE`` then), also the last one before a stop starts,
     whose stop's first ``PLANT_STATE`` a real bus can log within a cycle of it, but after the
@@ -402,20 +405,31 @@ def speed_estimate_errors(
     source_index = np.searchsorted(samples, [t for t, _ in estimates], side="right") - 1
     computed = source_index >= 0  # an estimate logged before any sample has no source
     at = samples[np.maximum(source_index, 0)]
-    right = np.clip(np.searchsorted(times, at), 1, len(times) - 1) if len(times) > 1 else None
-    if right is None:
-        nearest = np.zeros(len(at), dtype=np.int64)
-    else:
-        left = right - 1
-        nearest = np.where(at - times[left] <= times[right] - at, left, right)
-    # The next sample after each source (none after the last): a truth at or after it is
-    # that later tick's, such as a stop's first PLANT_STATE after the last parked sample.
-    following = np.append(samples[1:], np.iinfo(np.int64).max)[np.maximum(source_index, 0)]
-    near = computed & (np.abs(times[nearest] - at) <= gap_ns) & (times[nearest] < following)
+    nearest = _nearest_index(times, at)
+    # Each truth is the sample's nearest to it, of its own tick: one nearer to another sample
+    # is that sample's (a stop's first PLANT_STATE is its first WHEEL_SPEED's, not the last
+    # parked one's; at a WHEEL_SPEED period shorter than PLANT_STATE's, a neighbour's).
+    owner = _nearest_index(samples, times)
+    near = (
+        computed
+        & (np.abs(times[nearest] - at) <= gap_ns)
+        & (owner[nearest] == np.maximum(source_index, 0))
+    )
     if not near.any():
         return None
     errors = (np.array([v for _, v in estimates]) - speeds[nearest])[near]
     return float(np.sqrt(np.mean(errors**2))), float(np.max(np.abs(errors))), len(errors)
+
+
+def _nearest_index(
+    sorted_ns: npt.NDArray[np.int64], query_ns: npt.NDArray[np.int64]
+) -> npt.NDArray[np.int64]:
+    """Per query time, the index of the nearest of ``sorted_ns`` (the earlier at a tie)."""
+    if len(sorted_ns) == 1:
+        return np.zeros(len(query_ns), dtype=np.int64)
+    right = np.clip(np.searchsorted(sorted_ns, query_ns), 1, len(sorted_ns) - 1)
+    left = right - 1
+    return np.where(query_ns - sorted_ns[left] <= sorted_ns[right] - query_ns, left, right)
 
 
 def trace_of(

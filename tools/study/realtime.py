@@ -50,7 +50,7 @@ from pathlib import Path
 from typing import Any
 
 from dbc.codec import Codec
-from tools.common.output import make_output_dir, write_text_atomic
+from tools.common.output import claimed_output_dir, make_output_dir, write_text_atomic
 from tools.common.presets import DRIVER_PRESSURE_BAR
 from tools.common.records import ABSENT
 from tools.common.stop import Stop
@@ -396,9 +396,17 @@ def run(args: argparse.Namespace) -> int:
         open_bus_from_args(args).shutdown()
     finally:
         can_log.setLevel(level)
+    out = make_output_dir(args.out, "logs/realtime")
+    # A simulated study (or another --realtime) writing into the same --out would replace this
+    # one's results.json, or have it replaced: the second is refused.
+    with claimed_output_dir(out):
+        return _run_cases(args, cases, stops, out)
+
+
+def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Path) -> int:
+    """The body of :func:`run`, ``out`` made and held: the cases, then results and report."""
     interface = args.interface or "configured"
     seed = 1 if args.seed is None else int(args.seed)
-    out = make_output_dir(args.out, "logs/realtime")
     logs = out / "logs" / "realtime"
     codec = Codec()
     bus = bus_flags(args)

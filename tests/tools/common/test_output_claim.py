@@ -61,3 +61,33 @@ def test_a_second_study_into_one_out_is_refused(
         f"brake-study: error: --out {tmp_path}: another run is writing into it; wait for it "
         "to end or choose another --out"
     ]
+
+
+class _NoBus:
+    def shutdown(self) -> None:
+        pass
+
+
+def test_a_realtime_study_into_an_out_being_written_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """--realtime adds its rows to results.json at its end: another run writing into the same
+        --out would be replaced by it, or replace it. Refused before any process starts (before,
+        it did not claim the directory). The bus check is a stand-in and no case may start: no
+    socket is opened, no process started."""
+    from tools.study import realtime
+
+    monkeypatch.setattr(realtime, "open_bus_from_args", lambda args: _NoBus())
+
+    def no_process(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a case started: its processes would use the real bus")
+
+    monkeypatch.setattr(realtime, "run_real_case", no_process)
+    with claimed_output_dir(tmp_path):  # the first run, still writing
+        rc = study_cli.main(["--realtime", "-i", "udp_multicast", "--out", str(tmp_path)])
+    assert rc == 1
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"brake-study: error: --out {tmp_path}: another run is writing into it; wait for it "
+        "to end or choose another --out"
+    ]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["logs"]

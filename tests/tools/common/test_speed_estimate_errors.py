@@ -59,3 +59,22 @@ def test_the_last_parked_estimate_is_not_judged_against_the_stops_first_truth() 
     rms, worst, samples = errors
     assert samples == 3
     assert rms == pytest.approx(0.01, abs=1e-9) and worst == pytest.approx(0.01, abs=1e-9)
+
+
+def test_with_samples_faster_than_the_truth_only_the_samples_with_their_own_are_judged() -> None:
+    """WHEEL_SPEED every 1 ms, PLANT_STATE every 10 ms (each right after its tick's sample):
+    a sample judged against a neighbour's truth, before or after it, would be off by the
+    deceleration over the gap; only the samples of the PLANT_STATE ticks are judged, exactly."""
+    log = []
+    for k in range(40):
+        t_ns = k * MS
+        speed = V0_M_S - 0.01 * k  # 10 m/s2
+        log.append(_sample(t_ns, k % 15, speed / 0.3))
+        if k % 10 == 0:
+            log.append(_truth(t_ns + 100_000, speed))
+        log.append(_estimate(t_ns + 500_000, k % 15, speed))
+    errors = speed_estimate_errors(log, CODEC)
+    assert errors is not None
+    rms, worst, samples = errors
+    assert samples == 4
+    assert rms == pytest.approx(0.0, abs=1e-9) and worst == pytest.approx(0.0, abs=1e-9)

@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -56,10 +57,24 @@ def test_a_stop_between_runs_starts_no_other_run(tmp_path: Path) -> None:
         run_all(_specs(), 7, tmp_path, 1, run=_marks_the_second, stop=stop)
 
 
+def _marks_the_second_the_others_after_it(
+    spec: matrix.RunSpec, seed: int, out: Path
+) -> tuple[str, int]:
+    """The second run leaves the marker; every other run ends only once it is there (a
+    guard of 30 s), so no worker can be handed the last run before the stop is requested."""
+    if spec.key != _specs()[1].key:
+        deadline = time.monotonic() + 30.0
+        while not (out / "stop").exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+    return _marks_the_second(spec, seed, out)
+
+
 def test_a_stop_ends_the_pool_before_the_last_run(tmp_path: Path) -> None:
+    """Two workers, the stop requested during the second run: the pool hands out no other run
+    (the two under way ended, or finished, and one more at most), and says how far it got."""
     stop = MarkerStop(tmp_path / "stop")
-    with pytest.raises(StudyStoppedError, match=r"^stopped by SIGTERM after [0-9] of 4 runs$"):
-        run_all(_specs(), 7, tmp_path, 2, run=_marks_the_second, stop=stop)
+    with pytest.raises(StudyStoppedError, match=r"^stopped by SIGTERM after [0-3] of 4 runs$"):
+        run_all(_specs(), 7, tmp_path, 2, run=_marks_the_second_the_others_after_it, stop=stop)
 
 
 @pytest.mark.parametrize(
