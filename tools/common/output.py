@@ -83,6 +83,51 @@ def claimed_output_dir(out: str | os.PathLike[str]) -> Iterator[None]:
         os.close(fd)
 
 
+def results_lock_path(path: str | os.PathLike[str]) -> Path:
+    """The lock file of a results file ``path`` that :func:`claimed_output_file` holds:
+    ``.<name>.lock`` beside it (``.results.json.lock``)."""
+    target = Path(path)
+    return target.with_name(f".{target.name}.lock")
+
+
+@contextlib.contextmanager
+def claimed_output_file(path: str | os.PathLike[str] | None, option: str) -> Iterator[None]:
+    """Hold the results file ``path`` for this run alone while inside: an exclusive ``flock``
+    on its lock file (:func:`results_lock_path`, created empty if missing and left there),
+    released on leaving or by the kernel when the process dies (SIGKILL too). The file itself
+    cannot carry the lock: each :func:`write_text_atomic` replaces it with a new one. Two runs
+    given one ``option`` file would replace each other's results at every save, the last
+    winning without a word: the second is refused before it runs. Nothing is held for ``path``
+    None or in a directory that does not exist (which the option's own check reports).
+
+    Raises
+    ------
+    VbusError
+        ``"OPTION FILE: another run is writing these results; wait for it to end or write
+        them elsewhere"``.
+    """
+    if path is None or not Path(path).parent.is_dir():
+        yield
+        return
+    lock = results_lock_path(path)
+    flags = os.O_RDONLY | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(lock, flags, 0o600)
+    except OSError as exc:
+        raise VbusError(
+            f"{option} {os.fspath(path)}: cannot open its lock file {lock} ({exc.strerror or exc})"
+        ) from exc
+    try:
+        lock_or_refuse(
+            fd,
+            f"{option} {os.fspath(path)}: another run is writing these results; wait for it "
+            "to end or write them elsewhere",
+        )
+        yield
+    finally:
+        os.close(fd)
+
+
 def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool = True) -> None:
     """Replace ``path`` with ``text`` (UTF-8) atomically: a reader, or a process killed at any
     moment (SIGKILL, a full disk, a file size limit), sees the old file or the new one whole,

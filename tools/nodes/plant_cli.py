@@ -11,9 +11,11 @@ written (a full disk: the stops run on unlogged, ``wall.log_error`` and ``wall.l
 in the results), 2 with argparse's usage for a flag value out of its range.
 
 ``--results FILE`` is rewritten after every stop, atomically (a temporary file in the same
-directory, then ``os.replace``): a run killed at any moment leaves the last complete version,
-with every stop finished so far (``"stop_reason": null`` while the run goes on); a save between
-stops that fails (a full disk) is one warning and does not end the series, a failing final save
+directory, then ``os.replace``), by this run alone (another given the same file is refused:
+:func:`tools.common.output.claimed_output_file`): a run killed at any moment leaves the last
+complete version, with every stop finished so far (``"stop_reason": null`` while the run
+goes on); a save between stops that fails (a full disk) is one warning and does not end the
+series, a failing final save
 is the ``error:`` line. Nothing received ends the run (``vbus.wall``: undecodable datagrams,
 error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropped`` in the
 results); a bus on which every receive fails for 2 s ends it with ``"stop_reason": "bus gone"``,
@@ -55,7 +57,7 @@ from tools.common.cli_args import (
     positive_seconds,
     wheel_speed_period_ms,
 )
-from tools.common.output import write_text_atomic
+from tools.common.output import claimed_output_file, write_text_atomic
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.ecu_readiness import READY_STATUS_FRAMES, EcuReadiness
@@ -321,6 +323,12 @@ def readiness_line(readiness: EcuReadiness) -> str | None:
 
 # ---------------------------------------------------------------------------- main
 def _body(args: argparse.Namespace, stop: StopRequest) -> int:
+    # Another brake-plant saving into the same --results would replace these at every save.
+    with claimed_output_file(args.results, "--results"):
+        return _series_body(args, stop)
+
+
+def _series_body(args: argparse.Namespace, stop: StopRequest) -> int:
     codec = load_codec(args.dbc)
     pressure_max = driver_pressure_max_bar(codec)
     if args.driver_pressure_bar > pressure_max:

@@ -20,6 +20,7 @@ import pytest
 
 from dbc.codec import Codec
 from plant.config import PlantConfig
+from tools.common import output
 from tools.nodes import plant_cli
 
 MS = 1_000_000
@@ -168,3 +169,28 @@ def test_the_series_publishes_wheel_speed_at_the_period_it_reports() -> None:
     assert series.wheel_speed_period_ns == 5 * MS
     sent = _tick_until(series, 100 * MS)
     assert sent == list(range(0, 101 * MS, 5 * MS))
+
+
+def test_a_second_plant_saving_into_one_results_file_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """While one brake-plant holds its --results file (its lock file beside it, as a run does),
+    another given the same file is refused before it runs, the first's results left whole.
+    Before, both saved after every stop, each replacing the other's file without a word (a
+    90 km/h run's results replaced by a 50 km/h one's)."""
+    results = tmp_path / "plant.json"
+    results.write_text('{"the first run": "still saving"}\n', encoding="utf-8")
+    argv = ["-i", "virtual", "-c", "claimed", "--wait-ecu-s", "0", "--timeout-s", "0.1"]
+    with output.claimed_output_file(results, "--results"):
+        rc = plant_cli.main([*argv, "--results", str(results)])
+    assert rc == 1
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"brake-plant: error: --results {results}: another run is writing these results; wait "
+        "for it to end or write them elsewhere"
+    )
+    assert results.read_text(encoding="utf-8") == '{"the first run": "still saving"}\n'
+    # Released when the holder ended: the next run saves its own.
+    rc, saved = _run(tmp_path, "claimed-after", "--timeout-s", "0.1")
+    assert rc == plant_cli.EXIT_INCOMPLETE and saved["stops"][0]["completed"] is False
+    assert output.results_lock_path(results).is_file()  # left beside it, empty
+    assert output.results_lock_path(results).read_bytes() == b""

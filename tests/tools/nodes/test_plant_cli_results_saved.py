@@ -42,7 +42,8 @@ def test_results_are_saved_after_every_stop(
     assert all(s["stops"][0]["completed"] for s in saved)
     assert saved[0]["wall"]["frames_tx"] > 0 and saved[0]["wall"]["rx_dropped"] == {}
     assert saved[-1] == json.loads(results.read_text(encoding="utf-8"))
-    assert [p.name for p in tmp_path.iterdir()] == ["plant.json"]  # no temporary file left
+    # No temporary file left (the lock file stays: claimed_output_file).
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".plant.json.lock", "plant.json"]
 
 
 def test_a_bus_that_is_gone_ends_the_run_with_the_reason_and_the_finished_stops(
