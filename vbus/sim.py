@@ -21,6 +21,7 @@ Lost frames never reach the bus (no node sees them, the log does not show them; 
 `vbus.event_loop`.
 """
 
+import gc
 from collections.abc import Callable
 
 from dbc import Frame
@@ -142,6 +143,12 @@ class Simulation:
         ------
         NodeError
             A node does not advance its deadline after a tick.
+
+        Notes
+        -----
+        During the run, every object alive before it is in the cyclic collector's permanent
+        generation (``gc.freeze``); after it, returned or raised, the collector is as before. A
+        caller that froze the heap itself keeps its own frozen set, and the run leaves it alone.
         """
         if self._ran:
             raise VbusError("a Simulation runs once (its nodes keep their state); make a new one")
@@ -157,4 +164,17 @@ class Simulation:
         loop = EventLoop(
             self._hosts, self._channel_factory(), bus.bitrate, until_ns, stop, count_frame_bits
         )
-        return loop.run()
+        if gc.get_freeze_count() > 0:
+            return loop.run()  # the caller manages the collector's permanent generation
+        # Everything alive before the run (the DBC, the codec tables, numpy, python-can: tens of
+        # thousands of objects) is out of the cyclic collector's reach during it: the run's log
+        # grows into the oldest generation, and each full collection that triggers would
+        # traverse all of that heap (docs/BENCHMARKS.md, "Measurements behind the code").
+        # Moving the generations in and out of the permanent one costs nothing (a list splice);
+        # unlike vbus.wall there is no gc.collect() first, which would cost a full collection
+        # per run, as much as it saves.
+        gc.freeze()
+        try:
+            return loop.run()
+        finally:
+            gc.unfreeze()
