@@ -64,7 +64,7 @@ def _planted_link(at: Path, to: Path, uid: int = OTHER_UID) -> Path:
 def test_a_link_another_user_planted_in_a_shared_directory_is_not_written_through(
     tmp_path: Path,
 ) -> None:
-    # Before: write_log followed the link and replaced the victim's content with the log.
+    # write_log must not follow the link: the victim's content stays, the link stays a link.
     victim = _victim(tmp_path)
     link = _planted_link(_shared(tmp_path) / "brake.log", victim)
     with pytest.raises(VbusError) as raised:
@@ -194,36 +194,41 @@ class _Racer:
         return self.real_lstat(path, *args, **kwargs)  # type: ignore[arg-type]
 
 
+def _raced_write(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, name: str, hides: int
+) -> tuple[VbusError, _Racer, Path]:
+    """``write_log`` to ``name`` in a shared directory while a :class:`_Racer` (``hides``)
+    plants a link there to the victim: the error it must raise, the racer and the path, once
+    the victim is checked untouched."""
+    victim = _victim(tmp_path)
+    path = _shared(tmp_path) / name
+    racer = _Racer(monkeypatch, path, victim, hides=hides)
+    with pytest.raises(VbusError) as raised:
+        write_log(FRAMES, path)
+    monkeypatch.undo()
+    assert victim.read_text(encoding="utf-8") == PRECIOUS
+    return raised.value, racer, path
+
+
 @needs_root
 def test_a_link_removed_and_planted_again_while_we_look_is_still_refused(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # Before: the look after the failed create found nothing, create_log_file returned, and
-    # python-can opened the name, through the link planted again: the victim was overwritten.
-    victim = _victim(tmp_path)
-    link = _shared(tmp_path) / "brake.asc"
-    racer = _Racer(monkeypatch, link, victim, hides=1)
-    with pytest.raises(VbusError, match=rf"a symbolic link of another user \(uid {OTHER_UID}\)"):
-        write_log(FRAMES, link)
+    # The link vanishes between the failed create and the look that follows, then is planted
+    # again: the look is retried until it sees the link, and the victim is never opened.
+    error, racer, _ = _raced_write(tmp_path, monkeypatch, "brake.asc", hides=1)
+    assert f"a symbolic link of another user (uid {OTHER_UID})" in str(error)
     assert racer.hides == 0  # the race did happen
-    monkeypatch.undo()
-    assert victim.read_text(encoding="utf-8") == PRECIOUS
 
 
 def test_a_name_emptied_at_every_look_ends_in_a_clear_error(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    victim = _victim(tmp_path)
-    link = _shared(tmp_path) / "brake.log"
-    _Racer(monkeypatch, link, victim, hides=CREATE_TRIES)
-    with pytest.raises(VbusError) as raised:
-        write_log(FRAMES, link)
-    assert str(raised.value) == (
+    error, _, link = _raced_write(tmp_path, monkeypatch, "brake.log", hides=CREATE_TRIES)
+    assert str(error) == (
         f"--log {link}: something at that name in the shared directory {link.parent} "
         f"vanished each time, {CREATE_TRIES} times (another user racing us?); log elsewhere"
     )
-    monkeypatch.undo()
-    assert victim.read_text(encoding="utf-8") == PRECIOUS
 
 
 def test_a_file_replaced_after_our_creation_is_refused_before_it_is_truncated(
@@ -231,7 +236,7 @@ def test_a_file_replaced_after_our_creation_is_refused_before_it_is_truncated(
 ) -> None:
     # Only the directory's owner (here: us) or root can replace our name in a sticky directory;
     # if it is replaced anyway (here by a link to the victim), the file opened is not the one
-    # created: refused before it is truncated. Before: python-can truncated and wrote the victim.
+    # created: refused before it is truncated, so the victim is neither truncated nor written.
     victim = _victim(tmp_path)
     path = _shared(tmp_path) / "brake.log"
     real_create = vbus.log.create_log_file
@@ -277,9 +282,8 @@ def test_a_file_a_writer_opened_by_name_is_checked_after(
 def test_a_directory_link_another_user_planted_on_the_way_is_not_followed(
     tmp_path: Path,
 ) -> None:
-    # Before: only the last name was checked, and its directory was looked at through the
-    # link (/tmp/logs -> their own directory, where brake.asc links to the victim): the log
-    # was written over the victim.
+    # Every directory on the way is checked, not only the last name: /tmp/logs links to their
+    # own directory, where brake.asc links to the victim, and the log must not reach it.
     victim = _victim(tmp_path)
     theirs = tmp_path / "their_dir"
     theirs.mkdir()
@@ -319,7 +323,7 @@ def test_a_hard_link_to_a_file_of_ours_in_a_shared_directory_is_not_written(
     tmp_path: Path,
 ) -> None:
     # Another user may hard-link a file of ours into /tmp (fs.protected_hardlinks off): it has
-    # our owner, so only its link count tells. Before: write_log truncated the victim.
+    # our owner, so only its link count tells; refused on it, the victim is not truncated.
     victim = _victim(tmp_path)
     planted = _shared(tmp_path) / "brake.log"
     os.link(victim, planted)

@@ -114,8 +114,8 @@ def test_a_bus_that_is_gone_ends_the_campaign_with_the_reason(
 
 
 def test_a_bus_campaign_killed_mid_run_leaves_every_finished_case(tmp_path: Path) -> None:
-    # Before: results.json was written once, after the last case: a SIGKILL (the OOM killer, a
-    # closed laptop lid's power cut) at any point of a campaign of hours lost every row.
+    # results.json is saved as cases finish: a SIGKILL (the OOM killer, a closed laptop lid's
+    # power cut) at any point of a campaign of hours loses none of the finished rows.
     out = tmp_path / "out"
     speeds = ",".join(str(v) for v in range(40, 140, 10))  # 10 cases of --max-s 0.5 s each
     argv = [*SMALL[:2], "--speeds", speeds, *SMALL[4:], *BUS, "--max-s", "0.5"]
@@ -147,11 +147,19 @@ def _bad_crc(frame: Frame) -> Frame:
     return Frame(frame.arbitration_id, bytes(data))
 
 
-def _campaign_beside_a_dut(
-    tmp_path: Path, channel: str, period_s: float, frame_at: Callable[[int], Frame], *argv: str
-) -> tuple[int, dict[str, Any]]:
-    """One bus case with a DUT on ``channel`` sending ``frame_at(k)`` every ``period_s``:
-    brake-jitter's exit code and the case's row of results.json."""
+def _failed_beside_a_dut(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    channel: str,
+    period_s: float,
+    frame_at: Callable[[int], Frame],
+    *argv: str,
+    in_which: str,
+) -> tuple[dict[str, Any], str]:
+    """One bus case with a DUT on ``channel`` sending ``frame_at(k)`` every ``period_s``, which
+    brake-jitter must fail (exit 1) and name in one warning, ``1 case(s) in which <in_which>,
+    the first <key>: <detail>``: the metrics of the case's row of results.json, and the
+    detail."""
     done = threading.Event()
 
     def dut() -> None:
@@ -171,63 +179,61 @@ def _campaign_beside_a_dut(
     finally:
         done.set()
         sender.join(timeout=10)
+    assert rc == 1
     (row,) = json.loads((out / "results.json").read_text(encoding="utf-8"))["cases"]
-    return rc, row
+    (warning,) = [line for line in capsys.readouterr().err.splitlines() if in_which in line]
+    named = f"brake-jitter: warning: 1 case(s) in which {in_which}, the first {row['key']}: "
+    assert warning.startswith(named), warning
+    return row["metrics"], warning.removeprefix(named)
 
 
 def test_an_ecu_whose_commands_the_plant_refuses_is_named_not_judged_as_braking(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # A DUT that answers every WHEEL_SPEED period with a BRAKE_PRESSURE_CMD whose CRC does not
-    # fit (another DBC, another data id). Before: the row said commands_received N and failed
-    # no_lock, as if that ECU's control had locked the wheel; nothing said the plant had
-    # refused every command.
+    # fit (another DBC, another data id). The row counts them received and all rejected, and
+    # a warning says that the plant took none of them: its no_lock verdict judges the driver,
+    # not that ECU's control.
     bad = _bad_crc(
         Codec().encode(
             "BRAKE_PRESSURE_CMD", {"PressureCmd": 10.0, "AbsActive": 1, "PressureCmdInvalid": 0}, 0
         )
     )
-    rc, row = _campaign_beside_a_dut(tmp_path, "jitter-refused", 0.01, lambda _: bad)
-    err = capsys.readouterr().err
-    assert rc == 1
-    metrics = row["metrics"]
+    metrics, detail = _failed_beside_a_dut(
+        tmp_path,
+        capsys,
+        "jitter-refused",
+        0.01,
+        lambda _: bad,
+        in_which="the plant took none of the ECU's commands",
+    )
     assert metrics["commands_received"] > 0 and metrics["commands_accepted"] == 0
     assert metrics["commands_rejected"]["crc"] == metrics["commands_received"]
-    (warning,) = [line for line in err.splitlines() if "took none" in line]
-    assert warning.startswith(
-        "brake-jitter: warning: 1 case(s) in which the plant took none of the ECU's commands, "
-        f"the first {row['key']}: {metrics['commands_received']} received, rejected {{'crc': "
-    )
+    assert detail.startswith(f"{metrics['commands_received']} received, rejected {{'crc': ")
 
 
 def test_an_ecu_whose_status_frames_all_fail_their_checks_is_named(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # A DUT that sends its ECU_STATUS every 100 ms with a CRC that does not fit (another DBC,
-    # another data id). Before: the row said status_frames 0, as for an ECU that sent none, and
-    # a fault case failed fault_entry as if the ECU had never reported its FAULT; nothing said
-    # that statuses came and were refused.
+    # another data id). The row tells them from an ECU that sent none (status_frames 0 but
+    # status_refused counted), and a warning says that statuses came and were refused.
     codec = Codec()
     signals = {"EcuState": "STANDBY", "Controller": "FBLPID", "FaultRxTimeout": 0, "FaultCrc": 0,
                "FaultCounter": 0, "FaultRange": 0, "RejectedFrames": 0, "SlipEstimate": 0.0,
                "AuthFailures": 0, "FaultSinceLastStatus": 0}  # fmt: skip
-    rc, row = _campaign_beside_a_dut(
+    metrics, detail = _failed_beside_a_dut(
         tmp_path,
+        capsys,
         "jitter-status-refused",
         0.1,
         lambda k: _bad_crc(codec.encode("ECU_STATUS", signals, k)),
         "--max-s",
         "0.5",
+        in_which="every ECU_STATUS received failed its checks",
     )
-    err = capsys.readouterr().err
-    assert rc == 1
-    metrics = row["metrics"]
     assert metrics["status_frames"] == 0 and metrics["status_refused"] >= 3
-    (warning,) = [line for line in err.splitlines() if "ECU_STATUS" in line]
-    assert warning.startswith(
-        "brake-jitter: warning: 1 case(s) in which every ECU_STATUS received failed its checks, "
-        f"the first {row['key']}: {metrics['status_refused']} refused; "
-    )
+    assert detail.startswith(f"{metrics['status_refused']} refused; ")
 
 
 def test_a_case_whose_wait_for_a_ready_ecu_ran_out_says_so(
@@ -247,8 +253,8 @@ def test_a_case_whose_wait_for_a_ready_ecu_ran_out_says_so(
         "brake-jitter: warning: 1 case(s) started with no ECU ready when the wait for it ran "
         f"out, the first {row['key']}"
     )
-    # Before: a case in which the ECU sent no command at all failed no_lock with no word that
-    # its verdicts judged the driver braking alone (only the refused commands were named).
+    # A case in which the ECU sent no command at all is named too: its verdicts judge the
+    # driver braking alone.
     assert row["metrics"]["commands_received"] == 0
     (silent,) = [line for line in err.splitlines() if "sent no BRAKE_PRESSURE_CMD" in line]
     assert silent == (
