@@ -131,15 +131,16 @@ def test_fuzz_on_every_id_is_rejected_and_counted(seed: int) -> None:
 
 def test_fuzz_on_foreign_ids_changes_nothing() -> None:
     # With no bus time (frame loop), frames on ids the nodes do not consume are ignored and not
-    # counted. (The plant integrates up to each frame's arrival, so its RK4 steps land
-    # elsewhere and the numbers move in the last digits, not more.)
+    # counted, and change nothing: the plant's integration is cut only by a command it takes,
+    # so the stop is the same to the bit.
     fuzz = FuzzNode(CODEC, [0x000, 0x123, 0x7FF], 3, gap_ns=MS // 4, mix={"random": 1.0})
     clean_plant, clean_ecu, clean = _loop(None)
     plant, ecu, fuzzed = _loop(fuzz)
     assert sum(fuzz.sent.values()) > 1000
     assert ecu.rejected_total == clean_ecu.rejected_total == 0
     assert sum(plant.rejected.values()) == 0
-    assert plant.stopping_distance_m == pytest.approx(clean_plant.stopping_distance_m, rel=1e-3)
+    assert plant.stopping_distance_m == clean_plant.stopping_distance_m
+    assert plant.state == clean_plant.state
 
     def cmd_times(fs: list[SentFrame]) -> list[int]:
         return [f.t_ns for f in fs if f.sender == 1]
