@@ -33,8 +33,8 @@ def signed_pressure_dbc(tmp_path: Path) -> Path:
 def test_a_negative_pressure_command_is_a_counted_range_rejection(
     signed_pressure_dbc: Path,
 ) -> None:
-    # Before: PlantNode.on_frame raised InputError ('pressure_bar must be finite and >= 0, got
-    # -10.0') for the first such command of the ECU.
+    # A DBC whose PressureCmd is signed lets an ECU send -10 bar: the plant rejects it as out
+    # of range (counted), it does not raise from on_frame.
     codec = load_codec(str(signed_pressure_dbc))
     node = PlantNode(PlantConfig(), codec=codec)
     node.on_tick(0)

@@ -65,7 +65,8 @@ def _budget_bound(frames: int, gap_ns: int) -> float:
 
 
 def test_a_plant_with_no_ecu_pays_about_two_macs_per_forged_command() -> None:
-    # Before: 65 MACs for each forged command while the plant waits for its ECU.
+    # While the plant waits for its ECU, a flood of forged commands costs at most the budget
+    # (about two MACs a frame): one resync search a window, not one a frame.
     plant = PlantNode(PlantConfig(), secoc=SecOcContext(KEY))
     assert plant.secoc is not None
     counting = _counted(plant.secoc.receiver(CODEC.secoc_spec("BRAKE_PRESSURE_CMD")))  # type: ignore[arg-type]

@@ -67,5 +67,5 @@ def test_a_number_as_data_is_refused_unallocated_and_the_next_frame_arrives() ->
     report = json.loads(done.stdout.strip().splitlines()[-1])
     assert report["datagram_bytes"] < 200
     assert report["first"] == "undecodable"
-    assert report["peak_bytes"] < 1 << 20  # before: 64 MiB and more
+    assert report["peak_bytes"] < 1 << 20  # the 64 MiB the datagram claims is never allocated
     assert report["second"] == [0xB0, bytes(range(8)).hex()]

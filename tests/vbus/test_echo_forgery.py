@@ -38,7 +38,8 @@ def _drain(bus: can.BusABC) -> list[can.Message]:
 def test_a_marked_frame_it_did_not_send_is_delivered_and_counted(
     caplog: pytest.LogCaptureFixture,
 ) -> None:
-    # Before: every frame carrying the marker was dropped as an own echo, and counted as one.
+    # Only what this bus sent is an own echo: a stranger's frame carrying the marker is
+    # delivered, and counted as forged, not as an echo.
     members: list[queue.Queue[can.Message]] = []
     mine = EchoFilterBus(MulticastLike(members))
     stranger = MulticastLike(members)  # a plain member of the group: sends what it likes
@@ -164,7 +165,7 @@ def test_an_echo_read_before_the_send_returns_is_still_our_own() -> None:
 
 def test_the_runner_logs_delivers_and_counts_forged_echoes(tmp_path: Path) -> None:
     # The test engineer's view: frames a stranger sent with our marker are in the log, reach
-    # the node, and are counted (before: dropped unseen, counted as our own echoes).
+    # the node, and are counted as forged (not dropped unseen as our own echoes).
     members: list[queue.Queue[can.Message]] = []
     bus = EchoFilterBus(MulticastLike(members))
     stranger = MulticastLike(members)

@@ -172,8 +172,8 @@ def _run_logging(
 def test_a_log_deleted_during_the_run_is_a_log_error_not_a_silent_loss(
     tmp_path: Path, what: str
 ) -> None:
-    # Before: the writer went on into the unlinked file, the run ended with log_error "" (the
-    # tools: exit 0, no error line) and no log anywhere.
+    # A log deleted under the writer is a log_error (the tools: an error line, exit 1), not a
+    # run that writes on into an unlinked file and ends as if logged.
     directory = tmp_path / "logs"
     directory.mkdir()
     log_path = directory / "run.log"

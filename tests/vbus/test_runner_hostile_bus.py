@@ -298,8 +298,8 @@ SEND_REFUSALS: list[BaseException] = [
 def test_a_bus_that_raises_on_send_is_counted_and_the_node_runs_on(
     caplog: pytest.LogCaptureFixture, tmp_path: Path
 ) -> None:
-    # Before: only CanError was caught; the OSError of the second send ended the run (and so
-    # the ECU or plant process) with that error.
+    # Any refusal of a send, an OSError as well as a CanError, is counted: none ends the run
+    # (and so the ECU or plant process).
     refusals: list[BaseException | None] = []
     for refusal in SEND_REFUSALS:
         refusals += [refusal, None]

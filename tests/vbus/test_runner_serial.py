@@ -31,8 +31,8 @@ FRAMES = 5
 
 
 def test_the_runner_sends_on_the_serial_interface_and_logs_the_true_time(tmp_path: Path) -> None:
-    # Before: every send raised "Timestamp is out of range" (counted in tx_errors), nothing
-    # reached the port, and the node waited for frames until max_duration_ns.
+    # The serial interface takes the runner's frames (no "Timestamp is out of range" send
+    # error): they reach the port, come back through loop://, and the log has their true time.
     settings = resolve_bus_settings("serial", "loop://", environ={}, config_files=[])
     bus = open_bus(settings)  # loop://: what is written is read back
     node = PingNode(period_ns=10 * MS)

@@ -372,10 +372,10 @@ def test_a_key_replaced_under_a_running_process_keeps_the_new_keys_state(
     key_file: Path,
 ) -> None:
     # The key file is replaced while a plant with the old key runs on; an ECU started with the
-    # new key reserves its values. The old plant's next save used to read the new key's state
-    # as "another key's", write its own over it and so erase the new ECU's reservation: after
-    # a crash that ECU resumed at 0 and reused values it had sent. The old process's saves are
-    # refused instead (counted, its senders stop at their reservation).
+    # new key reserves its values. The old plant's saves must not overwrite the new key's
+    # state (that would erase the new ECU's reservation, and after a crash that ECU would
+    # resume at 0 and reuse values it had sent): they are refused (counted, its senders stop
+    # at their reservation).
     old_context, old_plant = open_secoc(key_file, CODEC, *PLANT_ROLE)
     old_plant.after_event()
     key_file.unlink()

@@ -42,7 +42,7 @@ def test_bench_writes_markdown_and_json(tmp_path: Path) -> None:
 def test_a_directory_in_the_way_of_an_output_fails_before_any_benchmark(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], name: str
 ) -> None:
-    # Before: every benchmark ran (minutes), then an IsADirectoryError traceback, nothing written.
+    # Refused before any benchmark runs (they take minutes), not a traceback at the end.
     def must_not_run(args: object) -> object:
         raise AssertionError("the benchmarks ran")
 
@@ -57,7 +57,7 @@ def test_a_directory_in_the_way_of_an_output_fails_before_any_benchmark(
 def test_a_write_that_fails_at_the_end_is_one_error_line(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Before: a full disk at the end was an OSError traceback.
+    # A full disk at the end is one error line, not a traceback.
     def full(path: object, record: object) -> None:
         raise OSError(28, "No space left on device")
 

@@ -70,11 +70,11 @@ CRC_CASE = Case(
 
 @pytest.mark.parametrize("stuck", [0, 1000])
 def test_an_ecu_whose_rejected_count_does_not_move_fails_rejections_counted(stuck: int) -> None:
-    # Before: the criterion took the first status showing the largest RejectedFrames and asked
-    # for the bad frames delivered before it. A count that never moves is largest at the first
-    # status, before the fault, so 0 bad frames were asked for: an ECU that counted nothing
-    # (RejectedFrames 0 throughout) passed, and so did one reporting 1000 from the start (or an
-    # ECU on a bus, which runs on across a campaign's cases, on the earlier cases' count).
+    # A count that never moves must fail: judged at the first status showing the largest
+    # RejectedFrames, it would be judged before the fault, against 0 bad frames, and an ECU
+    # that counted nothing (RejectedFrames 0 throughout) would pass, as would one reporting
+    # 1000 from the start (or an ECU on a bus, which runs on across a campaign's cases, on the
+    # earlier cases' count).
     honest = _run(CRC_CASE, EcuNode(ecu_config(CRC_CASE), codec=CODEC))
     assert honest.verdicts.rejections_counted == "pass"
     expected = honest.metrics.rejections_expected_at_least

@@ -68,7 +68,7 @@ def test_a_writer_killed_mid_write_leaves_the_previous_results_whole(tmp_path: P
     target, old = _old_results(tmp_path)
     done = _write_in_child(target, "kill")
     assert done.returncode == -signal.SIGXFSZ, done.stderr
-    assert target.read_bytes() == old  # before: the new file's first 4096 bytes
+    assert target.read_bytes() == old  # not the new file's first bytes
 
 
 def test_a_write_that_fails_leaves_the_previous_results_and_no_temporary_file(
@@ -148,8 +148,8 @@ def test_a_file_the_user_may_not_write_is_refused(
 
 @pytest.mark.parametrize("mode", [0o600, 0o640, 0o664, 0o604], ids=oct)
 def test_an_existing_files_mode_is_kept(tmp_path: Path, mode: int) -> None:
-    # Before: the new file had the umask's mode (0o644 here), a private 0o600 file became
-    # readable by everyone.
+    # The replacement keeps the file's mode, not the umask's (0o644 here): a private 0o600
+    # file stays private.
     target, _ = _old_results(tmp_path)
     target.chmod(mode)
     umask = os.umask(0o022)
@@ -178,7 +178,7 @@ def test_a_failing_fdopen_leaks_no_descriptor(
     with pytest.raises(MemoryError):
         write_text_atomic(target, "{}\n")
     monkeypatch.undo()
-    assert _open_fds() == before  # before: the temporary file's descriptor stayed open
+    assert _open_fds() == before  # the temporary file's descriptor is closed too
     assert target.read_bytes() == old
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
 
@@ -207,7 +207,7 @@ def _age(path: Path, seconds: float) -> None:
 def test_a_writer_killed_mid_save_leaves_a_named_temporary_the_next_save_removes(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # Before: the killed writer's temporary file stayed beside the results for ever.
+    # A killed writer's temporary file does not stay beside the results for ever.
     target, _ = _old_results(tmp_path)
     assert _write_in_child(target, "kill").returncode == -signal.SIGXFSZ
     (leftover,) = [p for p in tmp_path.iterdir() if p != target]
@@ -248,8 +248,8 @@ def test_only_our_own_stale_temporaries_of_the_file_are_removed(tmp_path: Path) 
 def test_a_save_that_fails_still_removes_the_stale_temporaries(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # Before: the sweep ran only after a save succeeded, so on a full disk (which a leftover
-    # helps fill) every save failed and the leftover stayed.
+    # The sweep runs whether the save succeeds or not: on a full disk (which a leftover helps
+    # fill) every save fails, and the leftover must still go.
     target, old = _old_results(tmp_path)
     stale = tmp_path / ".results.json.4242.9f3ac1d2.tmp"
     stale.write_text("partial", encoding="utf-8")

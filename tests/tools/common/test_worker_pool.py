@@ -114,8 +114,8 @@ def test_a_reply_that_does_not_pickle_is_an_error_not_a_dead_worker() -> None:
 
 
 def test_an_exception_that_does_not_unpickle_is_named_with_the_workers_traceback() -> None:
-    # Before: the parent's recv raised a bare TypeError (__init__() missing 1 required
-    # positional argument) with no cause and no word of the job.
+    # An exception the parent cannot unpickle still names its type, the job and the
+    # worker's traceback (not a bare TypeError from the parent's recv).
     with (
         pytest.raises(RuntimeError, match="_NeedsTwoArgumentsError: case 1: bad road") as caught,
         WorkerPool(_raises_needing_two_arguments, 2) as pool,
@@ -177,8 +177,8 @@ def test_a_pool_needs_a_worker() -> None:
 def test_a_signal_at_the_end_of_a_start_leaves_the_worker_to_close(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    # Before: a KeyboardInterrupt delivered as the mask was restored, after the fork, left the
-    # new worker out of the pool: close() did not kill it and its pipe leaked.
+    # A KeyboardInterrupt delivered as the mask is restored, after the fork, must not leave
+    # the new worker out of the pool: close() still ends it and closes its pipe.
     real_sigmask = signal.pthread_sigmask
 
     def interrupted_on_restore(how: int, mask: object) -> object:
@@ -262,8 +262,8 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux's /proc")
 def test_a_closed_terminal_ends_the_workers_of_a_parent_without_handlers(tmp_path: Path) -> None:
-    # Before: the workers ignored SIGHUP whatever the parent did; a parent without a handler
-    # (brake-study) died of it and its workers ran on, orphaned, writing into its output.
+    # A parent without a handler (brake-study) dies of SIGHUP: its workers must die with it,
+    # not run on, orphaned, writing into its output.
     proc = subprocess.Popen(
         [sys.executable, "-c", NO_HANDLERS, str(tmp_path)],
         cwd=Path(__file__).resolve().parents[3],

@@ -33,11 +33,11 @@ PAUSE_S = 0.5
 def test_every_case_starts_parked_on_running_counters_with_the_ecu_ready(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Before: each case's plant started at speed with the pedal pressed the moment the previous
-    # case's plant finished, its alive counters at 0 again after a silence. The ECU counted a
-    # counter error per message at each boundary (rejected_total 2 after two cases, 4 after
-    # three) and began most later cases in FAULT (rx timeout and counter fault), handing the
-    # first tenth of a second of the stop to the driver.
+    # A plant that started at speed with the pedal pressed the moment the previous case's
+    # plant finished, its alive counters at 0 again after a silence, would cost the ECU a
+    # counter error per message at each boundary and start later cases in FAULT, handing the
+    # first tenth of a second of the stop to the driver. Each case starts parked instead,
+    # counters running on, once the ECU is ready: no rejection, no FAULT at a boundary.
     channel = "jitter-case-start"
     ecu = EcuNode(EcuConfig(controller="fblpid"), codec=CODEC)
     done = threading.Event()

@@ -79,10 +79,9 @@ def test_sim_target_writes_one_log_per_case(
         (["--workers", "0"], "argument --workers: must be at least 1, got '0'"),
         (["--loss", "1.5"], "argument --loss: must be a probability in [0, 1], got '1.5'"),
         (["--latency", "-1"], "argument --latency: must be >= 0, got '-1'"),
-        # No number of nanoseconds (before: 'error: cannot convert float infinity to integer'
-        # once the bus was open).
+        # No number of nanoseconds: refused by the parser, before the bus is open.
         (["--max-s", "1e308"], "argument --max-s: must be in (0, 1000000000], got '1e308'"),
-        # Before any case is built (it was an error line after "N cases, target sim").
+        # Refused by the parser, before any case is built.
         (
             ["--controller", "nosuch"],
             "argument --controller: invalid choice: 'nosuch' "
@@ -142,7 +141,7 @@ def test_bad_outputs_fail_before_the_first_case(
 def test_a_directory_in_the_way_of_an_output_file_fails_before_the_first_case(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
 ) -> None:
-    # Before: every case ran, then 'error: [Errno 21] Is a directory' and no results.json.
+    # Refused before the first case runs, not after the last one.
     out = tmp_path / "out"
     (out / name).mkdir(parents=True)
     assert jitter.main([*SMALL, "--out", str(out)]) == 1
@@ -156,7 +155,7 @@ def test_a_directory_in_the_way_of_an_output_file_fails_before_the_first_case(
 def test_an_output_that_is_the_criteria_file_fails_before_the_first_case(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Before: every case ran, then results.json replaced the user's criteria file.
+    # Refused before the first case: results.json must never replace the user's criteria file.
     assert_input_in_out_refused(
         capsys,
         jitter.main,

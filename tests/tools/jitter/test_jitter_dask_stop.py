@@ -170,7 +170,7 @@ def test_without_a_stop_every_row_comes_back_in_case_order() -> None:
 def test_each_finished_row_is_given_to_be_saved_in_case_order(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    # Before: run_dask took no save: brake-jitter --dask wrote results.json at the end only.
+    # run_dask hands each finished row to the save, so brake-jitter --dask saves as it goes.
     monkeypatch.setattr(save_throttle, "SAVE_GAP_FACTOR", 0.0)  # every finished case saved
     cases = sample(SHORT, 4, seed=3)
     client = FakeClient(order=[2, 0, 3, 1])
@@ -234,8 +234,8 @@ def test_a_stop_after_a_result_cancels_the_rest_and_returns_the_finished_rows() 
 def test_a_case_that_raises_ends_the_campaign_with_the_finished_rows(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    # Before: the worker's exception left run_dask as it was: the rows finished were lost to
-    # the caller, whose results.json kept saying "running".
+    # A worker's exception ends run_dask with the rows finished handed to the caller, whose
+    # results.json then says how it stopped, not "running".
     cases = sample(SHORT, 3, seed=3)
     real = jitter_campaign.run_sim
 

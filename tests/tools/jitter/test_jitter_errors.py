@@ -60,7 +60,7 @@ def test_a_case_that_raises_in_simulated_time_ends_the_campaign_as_an_error(
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    # Before: the campaign's error: line, exit 1, and results.json still "running" (1 row).
+    # Besides the campaign's error: line and exit 1, results.json says it stopped by an error.
     # Local workers are forked: they run the patched function too.
     broken = _breaks_at_60(tools.campaign.runner.run_sim)
     monkeypatch.setattr(tools.campaign.runner, "run_sim", broken)
@@ -80,7 +80,8 @@ def test_a_case_that_raises_in_simulated_time_ends_the_campaign_as_an_error(
 def test_a_case_that_raises_on_the_bus_ends_the_campaign_as_an_error(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Before: "stopped_by": "running", 1 case, after the error: line and exit 1.
+    # Besides the error: line and exit 1, results.json says it stopped by an error, with the
+    # case finished before it.
     real = tools.campaign.cases.make_plant
     monkeypatch.setattr(tools.campaign.cases, "make_plant", _breaks_at_60(real))
     doc, line = _campaign([*BUS, "-c", "jitter-error"], tmp_path / "out", capsys)

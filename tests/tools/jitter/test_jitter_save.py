@@ -143,7 +143,7 @@ def test_run_local_gives_every_finished_row_in_case_order(
 def test_a_simulated_campaign_is_saved_as_its_cases_finish(
     workers: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    # Before: the simulated target gave the runner no save; results.json came at the end only.
+    # The simulated target saves results.json as each case finishes, not at the end only.
     saved = saved_documents(monkeypatch)
     assert jitter.main([*GRID, "--workers", workers, "--out", str(tmp_path)]) == 0
     final = check_output("jitter", tmp_path / "results.json")

@@ -80,9 +80,9 @@ def _signal_before_the_initializer(ignored: Sequence[int]) -> None:
 def test_a_stop_signal_between_fork_and_initializer_leaves_the_worker_alive(
     workers: int, monkeypatch: pytest.MonkeyPatch, capfd: pytest.CaptureFixture[str]
 ) -> None:
-    # Before: the worker ran the parent's inherited handler, which re-raised SIGINT as Python's
-    # default: a KeyboardInterrupt traceback and a dead worker (every replacement too, so the
-    # task below never ran).
+    # A worker must not run the parent's inherited handler, which re-raises SIGINT as
+    # Python's default (a KeyboardInterrupt traceback and a dead worker, every replacement
+    # too): the worker lives and the task below runs.
     monkeypatch.setattr(worker_pool, "_init_worker", _signal_before_the_initializer)
     pids: list[int] = []
     lost: dict[int, str] = {}
@@ -237,8 +237,8 @@ def test_a_signal_while_workers_run_stops_the_campaign(
 
 
 def test_a_campaign_killed_outright_leaves_its_finished_cases(tmp_path: Path) -> None:
-    # Before: the simulated target wrote results.json after its last case only, and a SIGKILL
-    # (the OOM killer, as it kills: the parent alone) lost every finished case.
+    # The simulated target saves results.json as its cases finish: a SIGKILL (the OOM killer,
+    # as it kills: the parent alone) loses none of the finished cases.
     from tests.helpers.results_docs import check_output
     from tools.jitter.cli import build_cases, build_parser
     from tools.jitter.records import RUNNING, JitterResults

@@ -64,8 +64,7 @@ CLIS = {
 MORE_BAD = [
     ("brake-ecu", "--mu0", "nan", "expected a finite number, got 'nan'"),
     ("brake-ecu", "--lambda0", "0", "must be in (0, 1), got '0'"),
-    # Finite, but no number of nanoseconds (before: exit 1, 'error: cannot convert float
-    # infinity to integer' after the bus was opened).
+    # Finite, but no number of nanoseconds: refused by the parser, before a bus is opened.
     *[
         ("brake-plant", flag, "1e308", "must be in [0, 1000000000], got '1e308'")
         for flag in ("--pause-s", "--wait-ecu-s")
@@ -76,7 +75,7 @@ MORE_BAD = [
     ],
     ("brake-ecu", "--duration-s", "1e308", "must be in (0, 1000000000], got '1e308'"),
     ("brake-ecu", "--phase-ms", "1e308", "must be in [0, 1000000), got '1e308'"),
-    # 0 ns after rounding (before: exit 1, 'error: period_ns must be positive').
+    # 0 ns after rounding: refused by the parser, as no schedule.
     ("brake-ecu", "--period-ms", "1e-320", "must be in [0.001, 1000000), got '1e-320'"),
 ]
 CASES = [

@@ -93,7 +93,7 @@ def test_one_forged_status_frame_never_starts_the_stop() -> None:
             node.on_frame(status(counter, state), 50 * MS)
             tried += 1
             early += node.running is not None
-    # Before: 30 of 30 (every one-off frame started the stop at once).
+    # No one-off frame starts the stop.
     assert (tried, early) == (30, 0)
 
 

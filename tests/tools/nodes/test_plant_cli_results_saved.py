@@ -113,8 +113,8 @@ def test_a_full_disk_under_the_saves_between_stops_does_not_end_the_series(
 def test_an_exception_that_ends_the_run_is_written_with_the_finished_stops(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Before: the error: line and exit 1, and --results still said "stop_reason": null (the
-    # run still going) with stop 1.
+    # Besides the error: line and exit 1, --results records the stops finished and a
+    # stop_reason, not a run still going ("stop_reason": null).
     real = plant_cli.result_line
 
     def breaks_at_stop_2(result: Any, *args: Any) -> str:

@@ -54,9 +54,9 @@ def _stop(ecu_class: type[EcuNode]) -> StopResult:
 
 
 def test_a_stop_says_how_long_the_ecus_command_set_the_pressure() -> None:
-    # Before: an ECU whose every command handed back to the driver got "commands 573, driver
-    # fallback 0.000 s" (61.93 m, against 29.92 m for our ECU): the fallback counts only the
-    # time no command held, so nothing said that the ECU never took the brake.
+    # The driver fallback counts only the time no command held, so an ECU whose every command
+    # hands back to the driver shows almost none; the time its commands set the pressure
+    # tells it apart from ours.
     ours, stuck = _stop(EcuNode), _stop(_HandsBack)
     assert ours.completed and stuck.completed
     # Its commands held all along: under a millisecond (its first command's latency) of fallback.

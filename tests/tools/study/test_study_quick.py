@@ -90,11 +90,10 @@ def test_user_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
 
 
 #: A config file's hostile values and the one line each is refused with, before any run.
-#: Before: a list seed was a TypeError traceback; a NaN or text seed an error naming no key
-#: ('cannot convert float NaN to integer'); a float or boolean seed was truncated in silence;
-#: tau_s Infinity and 1e-320 failed inside the runs, after the output directory was made
-#: ('time_constant_s must be finite', 'no brake torque in the trace'); lambda0 5 or Infinity
-#: ran 336 runs on a tyre with its optimum outside (0, 1) (--quick: ignored in silence).
+#: Each is one line naming its key, before any run and before the output directory is made:
+#: a seed that is no integer (a list, NaN, text, a float, a boolean: never truncated in
+#: silence), a tau_s or lambda0 that is not finite and positive, a tau_s below the plant's
+#: step, a lambda0 outside (0, 1) (a tyre with its optimum outside the slip range).
 BAD_CONFIG_VALUES = [
     ({"seed": [1]}, "seed: expected an integer, got [1]"),
     ({"seed": math.nan}, "seed: expected an integer, got nan"),
@@ -126,7 +125,7 @@ def test_a_bad_config_value_is_one_line_naming_it_before_any_run(
 def test_a_config_file_where_the_results_go_is_one_line_before_any_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Before: the study ran and its results.json replaced the config file it was run from.
+    # Refused before any run: results.json must never replace the config file it is run from.
     assert_input_in_out_refused(
         capsys,
         study.main,
