@@ -2,17 +2,18 @@
 
 The reference is :class:`plant.vehicle.QuarterCar`'s general integrator (``_integrate`` →
 ``_rk4`` → ``_rates`` → :meth:`plant.tyre.PaperFriction.mu`): :func:`rolling_steps` does the
-same floating-point operations in the same order, with the four RK4 stages written out, so
-it gives the same bits (``tests/plant/test_fast_path.py`` compares the two), for the regime
-it covers only: a single eq. (6) surface, v > 0 and ω > 0 at every stage, no event inside
-the step. It stays because it pays: ``docs/BENCHMARKS.md``, "Fast paths".
+same floating-point operations in the same order, on one surface's constants
+(:meth:`RollingConstants.rates`: no friction-model dispatch, no lock or standstill branches),
+so it gives the same bits (``tests/plant/test_fast_path.py`` compares the two), for the
+regime it covers only: a single eq. (6) surface, v > 0 and ω > 0 at every stage, no event
+inside the step. It stays because it pays: ``docs/BENCHMARKS.md``, "Fast paths".
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from dataclasses import dataclass
 
 Vector = tuple[float, float, float, float]
 """(v [m/s], ω [rad/s], Tb [N m], s [m])."""
@@ -21,7 +22,8 @@ StepSink = Callable[[float, Vector], None]
 """Called with the time and the state after every step it takes."""
 
 
-class RollingConstants(NamedTuple):
+@dataclass(frozen=True, slots=True)
+class RollingConstants:
     """What :func:`rolling_steps` reads, from the car, its surface and its integrator."""
 
     wheel_radius_m: float
@@ -38,6 +40,23 @@ class RollingConstants(NamedTuple):
     slip_floor_m_s: float
     stable_hk: float
     max_substeps: int
+
+    def rates(self, v: float, w: float, tb: float, target: float) -> tuple[float, float, float]:
+        """(v̇, ω̇, Ṫb) at (v, ω, Tb) towards ``target``: ``QuarterCar._rates`` on this
+        surface for v > 0 and ω > 0, the same operations in the same order."""
+        r = self.wheel_radius_m
+        wheel = r * w
+        den = v if v > wheel else wheel
+        floor = self.slip_floor_m_s
+        if den < floor:
+            den = floor
+        lam = (v - wheel) / den
+        fx = self.mu_numerator * lam / (self.lambda0_squared + lam * lam) * self.normal_force_n
+        return (
+            -(fx + self.drag_coeff_kg_m * v * v) / self.mass_kg,
+            (r * fx - self.bearing_friction_nm_s * w - tb) / self.wheel_inertia_kg_m2,
+            (target - tb) / self.time_constant_s,
+        )
 
 
 def rolling_steps(
@@ -60,22 +79,12 @@ def rolling_steps(
     ω ≤ 0, or an event inside the step: lock, standstill, stop speed ``stop``), and that
     step's index, for the general integrator to take; ``n + 1`` once all are done.
     """
-    (
-        r,
-        fz,
-        bear,
-        inertia,
-        drag,
-        mass,
-        tau,
-        num,
-        lam0_sq,
-        stiff_slope,
-        slope,
-        floor,
-        stable_hk,
-        max_substeps,
-    ) = constants
+    r = constants.wheel_radius_m
+    floor = constants.slip_floor_m_s
+    stiff_slope = constants.stiffness_per_slope
+    slope = constants.max_slope
+    stable_hk = constants.stable_hk
+    max_substeps = constants.max_substeps
     v0, w0, tb0, s0 = x
     while k <= n:
         if not (v0 > 0.0 and w0 > 0.0):
@@ -98,64 +107,19 @@ def rolling_steps(
             if i and not (v > 0.0 and w > 0.0):
                 ok = False
                 break
-            # Stage 1 at (v, w, tb).
-            wheel = r * w
-            den = v if v > wheel else wheel
-            if den < floor:
-                den = floor
-            lam = (v - wheel) / den
-            fx = num * lam / (lam0_sq + lam * lam) * fz
-            b1 = (r * fx - bear * w - tb) / inertia
-            a1 = -(fx + drag * v * v) / mass
-            c1 = (target - tb) / tau
-            # Stage 2.
-            v2 = v + half * a1
-            w2 = w + half * b1
-            tb2 = tb + half * c1
-            if not (v2 > 0.0 and w2 > 0.0):
+            # The four stages of _rk4. The rates hold for v > 0 and ω > 0 only: a stage point
+            # outside declines the whole step (nothing of it is kept), checked once all four
+            # are evaluated (the rates stay finite there: the slip's denominator is >= floor).
+            a1, b1, c1 = constants.rates(v, w, tb, target)
+            v2, w2, tb2 = v + half * a1, w + half * b1, tb + half * c1
+            a2, b2, c2 = constants.rates(v2, w2, tb2, target)
+            v3, w3, tb3 = v + half * a2, w + half * b2, tb + half * c2
+            a3, b3, c3 = constants.rates(v3, w3, tb3, target)
+            v4, w4, tb4 = v + hs * a3, w + hs * b3, tb + hs * c3
+            a4, b4, c4 = constants.rates(v4, w4, tb4, target)
+            if not (v2 > 0.0 and w2 > 0.0 and v3 > 0.0 and w3 > 0.0 and v4 > 0.0 and w4 > 0.0):
                 ok = False
                 break
-            wheel = r * w2
-            den = v2 if v2 > wheel else wheel
-            if den < floor:
-                den = floor
-            lam = (v2 - wheel) / den
-            fx = num * lam / (lam0_sq + lam * lam) * fz
-            b2 = (r * fx - bear * w2 - tb2) / inertia
-            a2 = -(fx + drag * v2 * v2) / mass
-            c2 = (target - tb2) / tau
-            # Stage 3.
-            v3 = v + half * a2
-            w3 = w + half * b2
-            tb3 = tb + half * c2
-            if not (v3 > 0.0 and w3 > 0.0):
-                ok = False
-                break
-            wheel = r * w3
-            den = v3 if v3 > wheel else wheel
-            if den < floor:
-                den = floor
-            lam = (v3 - wheel) / den
-            fx = num * lam / (lam0_sq + lam * lam) * fz
-            b3 = (r * fx - bear * w3 - tb3) / inertia
-            a3 = -(fx + drag * v3 * v3) / mass
-            c3 = (target - tb3) / tau
-            # Stage 4.
-            v4 = v + hs * a3
-            w4 = w + hs * b3
-            tb4 = tb + hs * c3
-            if not (v4 > 0.0 and w4 > 0.0):
-                ok = False
-                break
-            wheel = r * w4
-            den = v4 if v4 > wheel else wheel
-            if den < floor:
-                den = floor
-            lam = (v4 - wheel) / den
-            fx = num * lam / (lam0_sq + lam * lam) * fz
-            b4 = (r * fx - bear * w4 - tb4) / inertia
-            a4 = -(fx + drag * v4 * v4) / mass
-            c4 = (target - tb4) / tau
             sixth = hs / 6.0
             s += sixth * (v + 2.0 * (v2 + v3) + v4)
             v += sixth * (a1 + 2.0 * (a2 + a3) + a4)
