@@ -81,8 +81,8 @@ _BOOLEANS = {"true": True, "false": False, "1": True, "0": False}
 #: Largest --period-ms / --phase-ms / --poll-window-us: beyond any sensible period, and ns
 #: stay small ints.
 _MAX_PERIOD_MS = 1e6
-#: Smallest --period-ms (1 µs): a period that rounds to 0 ns is no schedule (it was an 'error:
-#: period_ns must be positive' line after the parse).
+#: Smallest --period-ms (1 µs): a period that rounds to 0 ns is no schedule, so the parser
+#: refuses it rather than the node's configuration after the parse.
 _MIN_PERIOD_MS = 1e-3
 _MAX_POLL_WINDOW_US = 1e6
 
