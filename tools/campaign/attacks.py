@@ -188,7 +188,9 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
         secoc_key=secoc_key(case),
         trace=samples.append,
     )
-    injector = FaultInjector(plant, codec, seed=case.seed)
+    injector = FaultInjector(
+        plant, codec, seed=case.seed, max_delta_counter=plant.config.max_delta_counter
+    )
     attacker = Attacker(case.attack, codec, case.seed, plant.config.vehicle.wheel_radius_m)
     target = case.attack.target
     plant_host: Any = injector

@@ -223,6 +223,7 @@ def run_bus(
                     case.perturbation.content_fault(),
                     impair,
                     case.seed,
+                    plant.config.max_delta_counter,
                 )
                 cmd_spec = codec.secoc_spec("BRAKE_PRESSURE_CMD")
                 receiver = (
@@ -259,7 +260,7 @@ def run_bus(
                 rec.lost_fault_times_ns = injector.lost_fault_times_ns(impair.lost)
                 rec.commands_accepted = plant.commands_accepted
                 rec.commands_rejected = dict(plant.rejected)
-                rec.status_refused = injector.recording.bad_status
+                rec.status_refused = injector.recording.status_refused
                 rec.wall = WallStats(
                     ticks=stats.ticks,
                     late_ticks=stats.late_ticks,

@@ -312,7 +312,11 @@ class RunRecord:
     #: Bus target: the commands the plant took, and refused by reason.
     commands_accepted: int | Absent = ABSENT
     commands_rejected: dict[str, int] | Absent = ABSENT
-    #: Bus target: the ECU_STATUS frames received that failed their checks.
+    #: The ECU_STATUS frames received and not believed (a bad CRC, length or range, a stale
+    #: alive counter: :attr:`tools.campaign.inject.Recording.status_refused`). Always on the
+    #: bus target; on the simulated target only when there were any (the simulated bus does
+    #: not impair ECU_STATUS: our ECU's stream is whole, and only a stranger's frames, or the
+    #: ECU's own next frame after one, are refused).
     status_refused: int | Absent = ABSENT
 
 
@@ -359,11 +363,13 @@ def record(plant: PlantNode, injector: FaultInjector, samples: Sequence[TraceSam
     ).reshape(-1, 4)
     driver = plant.config.driver
     drv = np.array([driver.pressure_at(float(t)) for t in arr[:, 0]], dtype=np.float64)
+    refused = injector.recording.status_refused
     return RunRecord(
         arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], drv,
         stopped=plant.stopping_distance_m is not None,
         stopping_distance_m=plant.stopping_distance_m,
         injector=injector,
+        status_refused=refused if refused else ABSENT,
     )  # fmt: skip
 
 
@@ -396,7 +402,13 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
     samples: list[TraceSample] = []
     key = run_key(case.seed) if case.stop.secoc else None
     plant, ecu = stop_nodes(plant_config(case), ecu_cfg, codec, secoc_key=key, trace=samples.append)
-    injector = FaultInjector(plant, codec, case.perturbation.content_fault(), seed=case.seed)
+    injector = FaultInjector(
+        plant,
+        codec,
+        case.perturbation.content_fault(),
+        seed=case.seed,
+        max_delta_counter=plant.config.max_delta_counter,
+    )
     sim = stop_simulation(case.perturbation.timing_profile(case.seed), codec, injector, ecu)
     result = run_stop(sim, plant, log_path=log_path)
     rec = record(plant, injector, samples)

@@ -41,6 +41,14 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
     each case's own rejections (the expected figure, ``rejections_expected_at_least``, is in
     the count's own terms: the count before the fault plus the bad frames, at most the DBC's
     saturation value; a count already saturated before the fault can only pass).
+
+``fault_entry``, ``recovery`` and ``rejections_counted`` (:data:`STATUS_CRITERIA`) read the
+``ECU_STATUS`` frames the injector believed: those that decoded and whose alive counter followed
+the stream's, the rule brake-plant's readiness applies
+(:class:`tools.common.ecu_readiness.StatusStream`). A frame replayed, or forged with a valid
+CRC but a stale counter, is refused, never read; the row counts what was refused
+(``metrics.status_refused``), and the ``brake-jitter`` table marks a case judged on statuses
+with some refused. E2E is not authentication: a forger sending the next counter is believed.
 """
 
 from __future__ import annotations
@@ -70,6 +78,10 @@ Verdict = records.Verdict
 #: ``ECU_STATUS.RejectedFrames`` saturates at its DBC maximum: a count judged against more can
 #: show no more.
 REJECTED_FRAMES_MAX = int(signal_range(load_database(), "ECU_STATUS", "RejectedFrames")[1])
+
+
+#: The criteria judged on the ``ECU_STATUS`` frames the injector believed (module docstring).
+STATUS_CRITERIA = ("fault_entry", "recovery", "rejections_counted")
 
 
 class CriteriaError(ValueError):

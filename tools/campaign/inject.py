@@ -10,7 +10,9 @@ the simulated bus and, under the wall clock, on a real bus against any ECU:
   duplicates, latency, jitter) with :class:`vbus.impair.Impairment`, the simulated bus's own
   model, where the bus is real and cannot do it for us.
 - :class:`FaultInjector` hosts the plant behind those two and records what a test bench sees of
-  the ECU (its ``ECU_STATUS`` frames) and of the vehicle (the plant trace).
+  the ECU (its ``ECU_STATUS`` frames, each believed only if it passes brake-plant's checks of
+  the stream, :class:`tools.common.ecu_readiness.StatusStream`) and of the vehicle (the plant
+  trace).
 - :class:`FuzzNode` sends random frames (random ids, lengths, payloads; bad CRCs; E2E-valid
   frames with out-of-range values; replays), up to a flood at full bus rate.
 """
@@ -27,7 +29,9 @@ from dbc import e2e
 from dbc.codec import Codec
 from dbc.errors import FrameError
 from dbc.frame import Frame
+from plant.config import PlantConfig
 from plant.node import TraceSample
+from tools.common.ecu_readiness import StatusStream
 from vbus.impair import Impairment
 from vbus.timing import MessageProfile
 
@@ -245,10 +249,22 @@ class StatusRecord:
 class Recording:
     """What the injector saw of a run (plain data: it goes into the case's JSON)."""
 
+    #: The ``ECU_STATUS`` frames believed: each decoded and its alive counter followed the
+    #: stream's (:class:`tools.common.ecu_readiness.StatusStream`). The criteria read these.
     status: list[StatusRecord] = field(default_factory=list)
-    bad_status: int = 0  # ECU_STATUS frames that did not decode
+    #: ``ECU_STATUS`` frames that did not decode (a bad CRC, length or range), not recorded.
+    bad_status: int = 0
+    #: ``ECU_STATUS`` frames that decoded but whose alive counter repeated the previous one's
+    #: or jumped beyond the largest step (a replayed or forged frame with a stale counter, or
+    #: the ECU's own next frame after one), not recorded.
+    status_out_of_sequence: int = 0
     commands: int = 0
     wheel_speed_sent: list[int] = field(default_factory=list)
+
+    @property
+    def status_refused(self) -> int:
+        """Every ``ECU_STATUS`` received and not recorded (not believed), for either reason."""
+        return self.bad_status + self.status_out_of_sequence
 
 
 class Plant(Protocol):
@@ -276,7 +292,9 @@ class Plant(Protocol):
 class FaultInjector:
     """The plant node behind content faults and (optionally) send-side impairments.
 
-    A node: host it instead of the plant. It records every ``ECU_STATUS`` it receives and the
+    A node: host it instead of the plant. It records every ``ECU_STATUS`` it receives that
+    passes the checks of the stream (:class:`tools.common.ecu_readiness.StatusStream`: E2E and
+    the alive counter, the rule brake-plant's readiness applies) and counts the others; and the
     send time of every ``WHEEL_SPEED`` that left it.
 
     Parameters
@@ -292,6 +310,14 @@ class FaultInjector:
         Send-side impairments (None on the simulated bus, which impairs frames itself).
     seed
         Seed of the fault's random stream.
+    max_delta_counter
+        Largest alive-counter step of an ``ECU_STATUS`` believed (the plant's
+        :attr:`plant.config.PlantConfig.max_delta_counter`; None: the default plant's).
+
+    Raises
+    ------
+    ValueError
+        ``max_delta_counter`` outside the counter's range.
     """
 
     def __init__(
@@ -301,12 +327,16 @@ class FaultInjector:
         fault: ContentFault | None = None,
         impairment: SendImpairment | None = None,
         seed: int = 0,
+        max_delta_counter: int | None = None,
     ) -> None:
         self.plant = plant
         self._codec = codec
         self._faulter = _Faulter(fault or ContentFault(), codec, random.Random(f"fault:{seed}"))
         self._impair = impairment
         self._status_id = codec.frame_id("ECU_STATUS")
+        if max_delta_counter is None:
+            max_delta_counter = PlantConfig().max_delta_counter
+        self._status_stream = StatusStream(codec, max_delta_counter)
         self._cmd_id = codec.frame_id("BRAKE_PRESSURE_CMD")
         self._ws_id = codec.frame_id("WHEEL_SPEED")
         self.recording = Recording()
@@ -363,11 +393,14 @@ class FaultInjector:
         return faulted
 
     def _record_status(self, frame: Frame, now_ns: int) -> None:
-        try:
-            signals = self._codec.decode(frame).signals
-        except FrameError:
-            self.recording.bad_status += 1
+        decoded = self._status_stream.check(frame)
+        if isinstance(decoded, str):
+            if decoded in ("repeated", "counter"):
+                self.recording.status_out_of_sequence += 1
+            else:
+                self.recording.bad_status += 1
             return
+        signals = decoded.signals
         faults = tuple(k for k in sorted(signals) if k.startswith("Fault") and signals[k] == 1)
         self.recording.status.append(
             StatusRecord(now_ns, str(signals["EcuState"]), int(signals["RejectedFrames"]), faults)

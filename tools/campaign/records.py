@@ -86,10 +86,14 @@ class JitterMetrics(Record):
     limit_distance_m: float
     distance_ratio: float  #: stopping distance ÷ limit (Infinity when the car did not stop) [-]
     max_rejected_reported: int  #: largest RejectedFrames on ECU_STATUS [frames]
-    status_frames: int  #: ECU_STATUS frames that reached the plant side
-    #: bus target: ECU_STATUS frames received during the stop that failed their CRC, length or
-    #: range check, so not judged (absent: simulated target): an ECU all of whose statuses
-    #: were refused reported nothing the criteria could read
+    #: ECU_STATUS frames that reached the plant side and were believed (they decoded and their
+    #: alive counter followed the stream's): the statuses the criteria read
+    status_frames: int
+    #: ECU_STATUS frames received during the stop and refused, so not judged: a bad CRC, length
+    #: or range, or an alive counter repeated or beyond the largest step (a replayed or forged
+    #: frame, or the ECU's own next frame after one); always on the bus target, on the
+    #: simulated target only when some were (absent: none): an ECU all of whose statuses were
+    #: refused reported nothing the criteria could read
     status_refused: int | Absent = ABSENT
     commands_received: int  #: BRAKE_PRESSURE_CMD frames the plant received
     #: bus target: the received commands our plant took (absent: simulated target)

@@ -48,7 +48,7 @@ from __future__ import annotations
 from dbc.codec import Codec
 from dbc.e2e import CounterStatus, counter_status
 from dbc.errors import CrcError, FrameError, LengthError, RangeError
-from dbc.frame import Frame
+from dbc.frame import Decoded, Frame
 from dbc.schedule import cycle_time_ns
 from dbc.secoc import FreshnessReceiver
 from plant.config import PlantConfig
@@ -64,6 +64,64 @@ COMMAND_REJECTIONS = ("crc", "length", "auth", "resync")
 
 #: Why a status frame was rejected: its checks (:meth:`dbc.codec.Codec.decode`) and counter.
 STATUS_REJECTIONS = ("crc", "length", "range", "repeated", "counter", "early")
+
+
+class StatusStream:
+    """The checks of an ``ECU_STATUS`` stream that do not depend on what a frame says: it
+    decodes (CRC, length and range: :meth:`dbc.codec.Codec.decode`) and its alive counter is
+    1..``max_delta_counter`` above the previous frame's (:func:`dbc.e2e.counter_status`). As in
+    Profile 1 a frame that decoded is the new reference whatever its counter; one that did not
+    leaves the reference as it was (its counter is not to be trusted).
+
+    One rule for every reader of the ECU's status (:class:`EcuReadiness`, the jitter suite's
+    injector): a frame that a forger replays, or forges with a valid CRC but a stale, repeated
+    or frozen counter, is refused by all of them alike.
+
+    Parameters
+    ----------
+    codec
+        The shared codec (``ECU_STATUS`` must be E2E protected in its DBC).
+    max_delta_counter
+        Largest accepted alive-counter step (the plant's, :class:`plant.config.PlantConfig`).
+
+    Raises
+    ------
+    ValueError
+        ``ECU_STATUS`` not E2E protected, ``max_delta_counter`` outside the counter's range.
+    """
+
+    def __init__(self, codec: Codec, max_delta_counter: int) -> None:
+        spec = codec.e2e_spec("ECU_STATUS")
+        if spec is None:
+            raise ValueError("ECU_STATUS must be E2E protected in the DBC")
+        if not 1 <= max_delta_counter < spec.counter_modulus:
+            raise ValueError(f"max_delta_counter must be 1..{spec.counter_modulus - 1}")
+        self._codec = codec
+        self._modulus = spec.counter_modulus
+        self._max_delta = max_delta_counter
+        self._last_counter: int | None = None
+
+    def check(self, frame: Frame) -> Decoded | str:
+        """``frame`` decoded if it passes, else why it was refused: ``crc``, ``range``,
+        ``length`` (it did not decode), ``repeated`` or ``counter`` (its alive counter: the same
+        as the previous frame's, or more than ``max_delta_counter`` above it)."""
+        try:
+            decoded = self._codec.decode(frame)
+        except CrcError:
+            return "crc"  # its counter is not to be trusted: the reference stays
+        except RangeError:
+            return "range"
+        except (LengthError, FrameError):
+            return "length"
+        counter = decoded.counter
+        assert counter is not None  # a protected message (checked in __init__)
+        status = counter_status(self._last_counter, counter, self._modulus, self._max_delta)
+        self._last_counter = counter  # Profile 1: the new reference whatever the result
+        if status is CounterStatus.REPEATED:
+            return "repeated"
+        if status is CounterStatus.WRONG_SEQUENCE:
+            return "counter"
+        return decoded
 
 
 def status_timeout_ns(config: PlantConfig, codec: Codec) -> int:
@@ -111,18 +169,12 @@ class EcuReadiness:
         command_receiver: FreshnessReceiver | None = None,
         status_frames: int = READY_STATUS_FRAMES,
     ) -> None:
-        spec = codec.e2e_spec("ECU_STATUS")
-        if spec is None:
-            raise ValueError("ECU_STATUS must be E2E protected in the DBC")
-        if not 1 <= max_delta_counter < spec.counter_modulus:
-            raise ValueError(f"max_delta_counter must be 1..{spec.counter_modulus - 1}")
+        self._stream = StatusStream(codec, max_delta_counter)
         if status_frames < 1:
             raise ValueError("status_frames must be at least 1")
         if status_timeout_ns <= 0:
             raise ValueError("status_timeout_ns must be positive")
         self._codec = codec
-        self._modulus = spec.counter_modulus
-        self._max_delta = max_delta_counter
         self._timeout_ns = command_timeout_ns
         self._status_timeout_ns = status_timeout_ns
         # The least spacing of a run's frames: half the DBC period (a real ECU's jitter is far
@@ -132,7 +184,6 @@ class EcuReadiness:
         self._needed = status_frames
         self.status_id = (codec.frame_id("ECU_STATUS"), False)
         self.command_id = (codec.frame_id("BRAKE_PRESSURE_CMD"), False)
-        self._last_counter: int | None = None
         #: Ready status frames in a row, the last one included.
         self._run = 0
         #: Receive time of the last status frame of the run (None: none yet).
@@ -173,25 +224,9 @@ class EcuReadiness:
     def on_status(self, frame: Frame, now_ns: int) -> None:
         """Take an ``ECU_STATUS`` frame received at ``now_ns``: extend the run of ready frames,
         or end it."""
-        try:
-            decoded = self._codec.decode(frame)
-        except CrcError:
-            self._reject("crc")  # its counter is not to be trusted: the reference stays
-            return
-        except RangeError:
-            self._reject("range")
-            return
-        except (LengthError, FrameError):
-            self._reject("length")
-            return
-        counter = decoded.counter
-        assert counter is not None  # a protected message (checked in __init__)
-        status = counter_status(self._last_counter, counter, self._modulus, self._max_delta)
-        self._last_counter = counter  # Profile 1: the new reference whatever the result
-        if status is CounterStatus.REPEATED:
-            self._reject("repeated")
-        elif status is CounterStatus.WRONG_SEQUENCE:
-            self._reject("counter")
+        decoded = self._stream.check(frame)
+        if isinstance(decoded, str):
+            self._reject(decoded)
         elif (
             self._run
             and self._last_status_ns is not None

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from tools.campaign.criteria import STATUS_CRITERIA
 from tools.campaign.records import JitterRow
 from tools.common.records import Absent
 from tools.common.stop import BUS_PREFIX
@@ -13,12 +14,30 @@ from tools.common.stop import BUS_PREFIX
 NOT_JUDGED = "*"
 """Marks a table cell whose criterion does not apply to the case."""
 
+STATUS_REFUSED = "!"
+"""Marks a case judged on its ECU_STATUS frames while some of them were refused."""
+
+
+def judged_on_refused_status(row: JitterRow) -> bool:
+    """``row`` has a criterion of :data:`tools.campaign.criteria.STATUS_CRITERIA` judged (not
+    n/a) while ECU_STATUS frames were refused (``metrics.status_refused``): its verdicts read
+    only the statuses believed, and what was refused may have been the ECU's."""
+    refused = row.metrics.status_refused
+    verdicts = row.verdicts.to_json()
+    return (
+        isinstance(refused, int)
+        and refused > 0
+        and any(verdicts[name] != "n/a" for name in STATUS_CRITERIA)
+    )
+
 
 def summary(rows: Sequence[JitterRow]) -> str:
     """The stdout table: one line per case, then the totals.
 
     A ``dist/lim`` the distance criterion did not judge (a fault case) is marked
-    :data:`NOT_JUDGED`, with a legend under the table. ``lock km/h`` is the highest speed of
+    :data:`NOT_JUDGED`, with a legend under the table; so is a result judged on ECU_STATUS
+    frames with some refused (:func:`judged_on_refused_status`, :data:`STATUS_REFUSED`).
+    ``lock km/h`` is the highest speed of
     the locked time ``lock s`` counts: a lock only in a stop's last km/h reads differently
     from one at speed.
     """
@@ -34,13 +53,17 @@ def summary(rows: Sequence[JitterRow]) -> str:
         return "-" if x is None or isinstance(x, Absent) else f"{x:.{digits}f}"
 
     exempt_rows = 0
+    refused_rows = 0
     for r in rows:
         m = r.metrics
         failed = ",".join(k for k, v in r.verdicts.to_json().items() if v == "fail")
         exempt = r.verdicts.distance == "n/a"
         exempt_rows += exempt
+        refused = judged_on_refused_status(r)
+        refused_rows += refused
+        result = ("PASS" if r.passed else "FAIL") + (STATUS_REFUSED if refused else "")
         lines.append(
-            f"{r.case.key:{width}} {'PASS' if r.passed else 'FAIL':6} {m.lock_s:7.3f} "
+            f"{r.case.key:{width}} {result:6} {m.lock_s:7.3f} "
             f"{num(m.lock_top_speed_kmh, 1):>9} "
             f"{m.distance_ratio:7.3f}{NOT_JUDGED if exempt else ' '} "
             f"{num(m.fault_entry_s):>7} {num(m.recovery_s):>7}  {failed}"
@@ -48,6 +71,11 @@ def summary(rows: Sequence[JitterRow]) -> str:
     if exempt_rows:
         lines.append(
             f"{NOT_JUDGED} dist/lim not judged: fault cases are exempt from the distance criterion"
+        )
+    if refused_rows:
+        lines.append(
+            f"{STATUS_REFUSED} judged on the ECU_STATUS frames believed: some were refused (a bad "
+            "CRC, length or range, a stale alive counter: metrics.status_refused)"
         )
     n_pass = sum(r.passed for r in rows)
     lines.append(f"{n_pass}/{len(rows)} cases passed")
