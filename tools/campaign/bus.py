@@ -36,6 +36,8 @@ PAUSE_S = 1.0
 WAIT_ECU_S = 10.0
 #: ``WallStats.stop_reason`` of a case whose stop ran out of ``--max-s`` (the runner's own).
 MAX_DURATION = "max duration"
+#: :attr:`vbus.wall.WallStats.stop_reason` of a run that a stop request ended.
+STOPPED = "stopped"
 
 
 class OnRunningCounters:
@@ -175,8 +177,10 @@ def run_bus(
 
     Our plant (behind :class:`tools.campaign.inject.FaultInjector` with send-side impairments) is
     hosted by :class:`vbus.wall.WallRunner` on the bus of the shared flags ``args``; a stop
-    request ends the campaign after the current case, and so does a bus that is gone (the
-    case's row says so: ``wall.stop_reason``). The ECU must be configured for each case's
+    request ends the campaign at once: the case it interrupts has no row (it was not run, not
+    judged: an interrupted stop is no verdict on the ECU), and no case starts after it. A bus
+    that is gone ends the campaign after the current case (the case's row says so:
+    ``wall.stop_reason``). The ECU must be configured for each case's
     ``WHEEL_SPEED`` period; background load is not injected on a real bus. ``args.log``
     (a path template) logs each case to :func:`tools.campaign.cases.case_log_path`.
     ``args.secoc_key``: SecOC with that key file, one freshness state for the whole campaign
@@ -255,6 +259,10 @@ def run_bus(
                 )  # fmt: skip
                 stop.on_stop(runner.stop)
                 stats = runner.run()
+                if stats.stop_reason == STOPPED and stop.requested:
+                    # Interrupted: not a measurement of the ECU, whatever it would say. The
+                    # case was not run, as those after it (the caller says how many).
+                    break
                 rec = record(plant, injector, samples)
                 rec.dropped_inputs = impair.dropped
                 rec.lost_fault_times_ns = injector.lost_fault_times_ns(impair.lost)

@@ -29,7 +29,8 @@ checked before the first case; an ``--out`` another run is writing into
 (:func:`tools.common.output.claimed_output_dir`) is refused then.
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT stops the campaign, sent to brake-jitter or to its whole
 process group (Ctrl-C, a closed terminal): the finished cases are reported (the table, then
-how many cases were not run), exit code 1; local workers ignore all but SIGTERM, and the
+how many cases were not run: on the bus target the case the signal interrupted among them,
+never judged), exit code 1; local workers ignore all but SIGTERM, and the
 parent ends them with SIGKILL. A local worker that dies
 (the OOM killer, a ``kill``) costs no case: the case it ran runs again on a new worker, the
 others run on; a case whose workers keep dying ends the campaign with an ``error:`` line,
