@@ -21,7 +21,7 @@ import random
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -378,6 +378,31 @@ class Keyed(Protocol):
 
     @property
     def key(self) -> str: ...
+
+
+KeyedCases = TypeVar("KeyedCases", bound=Sequence[Keyed])
+
+
+def unique_keys(cases: KeyedCases) -> KeyedCases:
+    """``cases``, if no two share a key (a case's key is unique in a campaign).
+
+    Raises
+    ------
+    ValueError
+        Two cases of one key: a value given twice (``--periods 10,10``), or values the key
+        cannot tell apart (it shows numbers to 6 significant digits). They would be one setting
+        judged and counted twice.
+    """
+    counts: dict[str, int] = {}
+    for case in cases:
+        counts[case.key] = counts.get(case.key, 0) + 1
+    shared = next(((key, n) for key, n in counts.items() if n > 1), None)
+    if shared is not None:
+        raise ValueError(
+            f"{shared[1]} cases named {shared[0]}: a value given twice, or values its name "
+            "cannot tell apart (6 significant digits); give each setting once"
+        )
+    return cases
 
 
 def case_log_path(template: str, index: int, case: Keyed) -> str:

@@ -27,8 +27,8 @@ def read_table(path: str | Path, what: str, error: type[ValueError]) -> dict[str
     ------
     error
         The file cannot be read (or is not a regular file: a FIFO would block), is not UTF-8,
-        has another suffix, does not parse (TOML needs Python 3.11), or its top level is not
-        a table.
+        has another suffix, does not parse (TOML needs Python 3.11; a key given twice in one
+        table does not parse, in JSON as in TOML), or its top level is not a table.
     """
     p = Path(path)
     suffix = p.suffix.lower()
@@ -48,7 +48,7 @@ def read_table(path: str | Path, what: str, error: type[ValueError]) -> dict[str
     try:
         # tomllib imported by name: mypy checks for Python 3.10, which has no tomllib.
         data = (
-            json.loads(text)
+            json.loads(text, object_pairs_hook=_each_key_once)
             if suffix == ".json"
             else importlib.import_module("tomllib").loads(text)
         )
@@ -59,3 +59,14 @@ def read_table(path: str | Path, what: str, error: type[ValueError]) -> dict[str
     if not isinstance(data, dict):
         raise error(f"{p}: the top level must be a table/object")
     return data
+
+
+def _each_key_once(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object from its ``pairs``, refusing a key given twice (json's own default keeps
+    the last silently; TOML refuses it): ``ValueError``, reported as the file not parsing."""
+    table: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in table:
+            raise ValueError(f"key {key!r} given twice in one object")
+        table[key] = value
+    return table

@@ -30,15 +30,14 @@ checked before the first case; an ``--out`` another run is writing into
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT stops the campaign, sent to brake-jitter or to its whole
 process group (Ctrl-C, a closed terminal): the finished cases are reported (the table, then
 how many cases were not run: on the bus target the case the signal interrupted among them,
-never judged), exit code 1; local workers ignore all but SIGTERM, and the
-parent ends them with SIGKILL. A local worker that dies
-(the OOM killer, a ``kill``) costs no case: the case it ran runs again on a new worker, the
-others run on; a case whose workers keep dying ends the campaign with an ``error:`` line,
-the finished cases reported and written (``"stopped_by": "worker lost"``), exit code 1. So
-does any other exception once the campaign has started (a case that raises, on either target;
-a bus that will not open; a lost Dask scheduler): one ``error:`` line, the finished cases
-reported and written with ``"stopped_by": "error"`` and the message in ``"error"``, never left
-saying ``"running"``.
+never judged), exit code 1; local workers ignore all but SIGTERM, and the parent ends them
+with SIGKILL. A local worker that dies (the OOM killer, a ``kill``) costs no case: the case it
+ran runs again on a new worker, the others run on; a case whose workers keep dying ends the
+campaign with an ``error:`` line, the finished cases reported and written (``"stopped_by":
+"worker lost"``), exit code 1. So does any other exception once the campaign has started (a
+case that raises, on either target; a bus that will not open; a lost Dask scheduler): one
+``error:`` line, the finished cases reported and written with ``"stopped_by": "error"`` and
+the message in ``"error"``, never left saying ``"running"``.
 """
 
 from __future__ import annotations
@@ -68,6 +67,7 @@ from tools.campaign.cases import (
     case_log_path,
     grid,
     sample,
+    unique_keys,
     with_secoc,
 )
 from tools.campaign.criteria import Criteria, load_criteria
@@ -329,7 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
-    """The cases the flags describe."""
+    """The cases the flags describe (ValueError: flags that do not fit, two cases of one name)."""
     unknown = [f for f in args.faults if f not in FAULT_KINDS[1:]]
     if unknown:
         raise ValueError(
@@ -369,7 +369,7 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
             raise ValueError("--attacks runs our own ECU in simulated time (sim target only)")
         if args.sample is not None:
             raise ValueError("--attacks and --sample are two kinds of campaign: choose one")
-        return attack_cases(scenarios, args.seed, kinds=args.attacks)
+        return unique_keys(attack_cases(scenarios, args.seed, kinds=args.attacks))
     if args.sample is not None:
         env = Envelope(fault_share=args.fault_share,
                        faults=tuple(cast("list[FaultKind]", args.faults)))  # fmt: skip
@@ -383,7 +383,7 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
         cases = grid(scenarios, args.periods, args.jitters, base, faults, args.seed)
     # On a bus SecOC is the key file's: the cases are named and marked as such too.
     secured = args.secoc or (args.target == "bus" and args.secoc_key is not None)
-    return with_secoc(cases) if secured else cases
+    return unique_keys(with_secoc(cases) if secured else cases)
 
 
 #: ``stopped_by`` of a campaign whose local workers kept dying (:class:`WorkerLostError`).
