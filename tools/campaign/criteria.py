@@ -17,9 +17,16 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
 ``distance``
     The stopping distance (to 4 km/h) is at most ``distance_factor`` × the closed-form limit
     (:func:`plant.limits.min_stopping_distance_m`, piecewise at a μ jump). A run that does not
-    stop fails. A fault case (its fault hit at least one frame) is otherwise exempt, ``n/a``:
-    the driver brakes alone in its degraded window, which the limit does not model; the
-    ``brake-jitter`` table marks its ``dist/lim`` as not judged.
+    stop fails. A fault case (its fault hit at least one frame) is judged with its
+    driver-fallback window accounted for: the degraded window of ``no_lock`` (from the first
+    bad frame to ``lock_grace_s`` after the recovery), in which the driver brakes alone, may
+    add the distance of a window in which nothing brakes at all, the worst the fallback can
+    do: T seconds of coasting from the speed v at the first bad frame, then braking at the
+    peak from that same speed, stop v T longer than the limit (v T + v²/2a against v²/2a). So
+    the distance is at most ``distance_factor`` × limit + v T (``fallback_allowance_m``). An ECU
+    that never reports its recovery leaves the whole rest of the stop to the driver: its
+    distance is ``n/a`` (its ``recovery`` judges it), and the ``brake-jitter`` table marks its
+    ``dist/lim`` as not judged.
 ``fault_entry``
     When the ECU's input dies or turns bad, an ``ECU_STATUS`` reporting FAULT (its state, or
     ``FaultSinceLastStatus``: a FAULT that ended before the frame) is received within
@@ -189,12 +196,12 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
     recovery_s: float | Absent | None = ABSENT
     expected: int | Absent = ABSENT
     exclude: tuple[float, float] | None = None
+    allowance_m: float | Absent = ABSENT
     if p.fault == "none" or not faulted:
         v["distance"] = "pass" if rec.stopped and distance_ratio <= crit.distance_factor else "fail"
         for name in ("fault_entry", "handback", "recovery", "rejections_counted"):
             v[name] = "n/a"
     else:
-        v["distance"] = "n/a" if rec.stopped else "fail"
         t_on, t_off = faulted[0], p.fault_at_s + p.fault_s
         entry = next(
             (
@@ -232,6 +239,13 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
         else:
             v["recovery"] = "n/a" if end_t < t_off + crit.recover_within_s else "fail"
         exclude = (t_on, (back if back is not None else end_t) + crit.lock_grace_s)
+        if back is None:
+            v["distance"] = "n/a" if rec.stopped else "fail"  # the driver's stop from the fault on
+        else:
+            allowance_m = fallback_allowance_m(rec.t_s, rec.v_m_s, exclude)
+            allowed_m = crit.distance_factor * limit + allowance_m
+            distance_m = rec.stopping_distance_m
+            v["distance"] = "pass" if distance_m is not None and distance_m <= allowed_m else "fail"
         v["rejections_counted"], expected = _counted(case, rec, faulted)
     lock = lock_of(rec.t_s, rec.slip, rec.v_m_s, crit, exclude)
     v["no_lock"] = "pass" if lock.seconds <= crit.max_lock_s else "fail"
@@ -242,6 +256,7 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
         stopping_distance_m=rec.stopping_distance_m,
         limit_distance_m=limit,
         distance_ratio=distance_ratio,
+        fallback_allowance_m=allowance_m,
         max_rejected_reported=max((s.rejected for s in status), default=0),
         # Evidence that the ECU answered at all: statuses reached the injector, commands the plant.
         status_frames=len(status),
@@ -269,6 +284,18 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
         ecu_final_state=rec.ecu_final_state,
         wall=rec.wall,
     )
+
+
+def fallback_allowance_m(
+    t_s: NDArray[np.float64], v_m_s: NDArray[np.float64], window: tuple[float, float]
+) -> float:
+    """What a driver-fallback ``window`` [s] may add to a stop (module docstring,
+    ``distance``): the car's speed at its start times its length, the extra distance of a
+    window in which nothing brakes (0 for an empty trace)."""
+    if t_s.size == 0:
+        return 0.0
+    start_s, end_s = window
+    return float(np.interp(start_s, t_s, v_m_s)) * (end_s - start_s)
 
 
 def _counted(case: Case, rec: RunRecord, faulted: list[float]) -> tuple[Verdict, int | Absent]:

@@ -67,7 +67,8 @@ class CaseRecord(Record):
 class JitterVerdicts(Record):
     """Each criterion's verdict (:mod:`tools.campaign.criteria`): pass, fail or n/a."""
 
-    #: stopping distance ≤ distance_factor × closed-form limit (n/a for a fault case that stopped)
+    #: stopping distance ≤ distance_factor × closed-form limit (a fault case: plus
+    #: fallback_allowance_m; n/a for one whose ECU never recovered and that stopped)
     distance: Verdict
     fault_entry: Verdict  #: FAULT reported within fault_within_s of the first bad frame
     handback: Verdict  #: applied pressure = the driver's during the fault
@@ -85,6 +86,10 @@ class JitterMetrics(Record):
     #: closed-form shortest stop on the case's road, piecewise at a μ jump [m]
     limit_distance_m: float
     distance_ratio: float  #: stopping distance ÷ limit (Infinity when the car did not stop) [-]
+    #: fault cases whose ECU recovered: what the driver-fallback window may add to the
+    #: allowed distance, the speed at the first bad frame × the window (from it to
+    #: lock_grace_s after the recovery) [m]
+    fallback_allowance_m: float | Absent = ABSENT
     max_rejected_reported: int  #: largest RejectedFrames on ECU_STATUS [frames]
     #: ECU_STATUS frames that reached the plant side and were believed (they decoded and their
     #: alive counter followed the stream's): the statuses the criteria read

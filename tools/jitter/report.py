@@ -14,6 +14,10 @@ from tools.common.stop import BUS_PREFIX
 NOT_JUDGED = "*"
 """Marks a table cell whose criterion does not apply to the case."""
 
+WITH_ALLOWANCE = "+"
+"""Marks a fault case's ``dist/lim``: judged against the limit plus the driver-fallback
+allowance (``metrics.fallback_allowance_m``), not against ``distance_factor`` alone."""
+
 STATUS_REFUSED = "!"
 """Marks a case judged on its ECU_STATUS frames while some of them were refused."""
 
@@ -34,10 +38,11 @@ def judged_on_refused_status(row: JitterRow) -> bool:
 def summary(rows: Sequence[JitterRow]) -> str:
     """The stdout table: one line per case, then the totals.
 
-    A ``dist/lim`` the distance criterion did not judge (a fault case) is marked
-    :data:`NOT_JUDGED`, with a legend under the table; so is a result judged on ECU_STATUS
-    frames with some refused (:func:`judged_on_refused_status`, :data:`STATUS_REFUSED`).
-    ``lock km/h`` is the highest speed of
+    A ``dist/lim`` the distance criterion did not judge (a fault case whose ECU never
+    recovered) is marked :data:`NOT_JUDGED`, one judged with the driver-fallback allowance (a
+    fault case) :data:`WITH_ALLOWANCE`, each with a legend under the table; so is a result
+    judged on ECU_STATUS frames with some refused (:func:`judged_on_refused_status`,
+    :data:`STATUS_REFUSED`). ``lock km/h`` is the highest speed of
     the locked time ``lock s`` counts: a lock only in a stop's last km/h reads differently
     from one at speed.
     """
@@ -53,24 +58,34 @@ def summary(rows: Sequence[JitterRow]) -> str:
         return "-" if x is None or isinstance(x, Absent) else f"{x:.{digits}f}"
 
     exempt_rows = 0
+    allowed_rows = 0
     refused_rows = 0
     for r in rows:
         m = r.metrics
         failed = ",".join(k for k, v in r.verdicts.to_json().items() if v == "fail")
         exempt = r.verdicts.distance == "n/a"
         exempt_rows += exempt
+        allowed = not isinstance(m.fallback_allowance_m, Absent)
+        allowed_rows += allowed
+        mark = NOT_JUDGED if exempt else WITH_ALLOWANCE if allowed else " "
         refused = judged_on_refused_status(r)
         refused_rows += refused
         result = ("PASS" if r.passed else "FAIL") + (STATUS_REFUSED if refused else "")
         lines.append(
             f"{r.case.key:{width}} {result:6} {m.lock_s:7.3f} "
             f"{num(m.lock_top_speed_kmh, 1):>9} "
-            f"{m.distance_ratio:7.3f}{NOT_JUDGED if exempt else ' '} "
+            f"{m.distance_ratio:7.3f}{mark} "
             f"{num(m.fault_entry_s):>7} {num(m.recovery_s):>7}  {failed}"
+        )
+    if allowed_rows:
+        lines.append(
+            f"{WITH_ALLOWANCE} dist/lim of a fault case: allowed distance_factor x the limit plus "
+            "the driver-fallback window coasting (metrics.fallback_allowance_m)"
         )
     if exempt_rows:
         lines.append(
-            f"{NOT_JUDGED} dist/lim not judged: fault cases are exempt from the distance criterion"
+            f"{NOT_JUDGED} dist/lim not judged: the ECU never reported its recovery, the driver "
+            "braked alone from the fault on"
         )
     if refused_rows:
         lines.append(

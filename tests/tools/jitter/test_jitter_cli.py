@@ -24,7 +24,7 @@ from tools.campaign.cases import (
 )
 from tools.common.stop import Stop
 from tools.jitter import cli as jitter
-from tools.jitter.report import NOT_JUDGED
+from tools.jitter.report import NOT_JUDGED, WITH_ALLOWANCE
 
 SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
 
@@ -253,7 +253,7 @@ def test_the_bus_targets_outputs_agree_on_the_case_name(
     assert table[2].split()[0] == row["key"]
 
 
-def test_the_table_marks_the_distance_a_fault_case_is_not_judged_on(
+def test_the_table_marks_the_distance_a_fault_case_is_judged_with_its_allowance(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     jitter.main([*SMALL[:-1], "crc"])
@@ -261,11 +261,13 @@ def test_the_table_marks_the_distance_a_fault_case_is_not_judged_on(
     column = lines[0].index("dist/lim") + len("dist/lim")  # the cell's last character
     (plain,) = [x for x in lines if x.startswith("fblpid_dry_50kmh_T10_J0 ")]
     (fault,) = [x for x in lines if x.startswith("fblpid_dry_50kmh_T10_J0_crc ")]
-    assert plain[column - 1] != NOT_JUDGED
-    assert fault[column - 1] == NOT_JUDGED
-    assert lines[-2].startswith(f"{NOT_JUDGED} dist/lim not judged")
+    assert plain[column - 1] == " "
+    assert fault[column - 1] == WITH_ALLOWANCE
+    assert lines[-2].startswith(f"{WITH_ALLOWANCE} dist/lim of a fault case")
+    assert NOT_JUDGED not in "".join(lines)  # the ECU recovered: its distance was judged
     jitter.main(SMALL)
-    assert "not judged" not in capsys.readouterr().out  # no marked cell, no legend
+    out = capsys.readouterr().out
+    assert "fault case" not in out and "not judged" not in out  # no marked cell, no legend
 
 
 @pytest.mark.parametrize("dest", ["roads", "speeds", "periods", "jitters", "faults"])
