@@ -21,7 +21,7 @@ import random
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -312,7 +312,11 @@ class RunRecord:
     #: Bus target: the commands the plant took, and refused by reason.
     commands_accepted: int | Absent = ABSENT
     commands_rejected: dict[str, int] | Absent = ABSENT
-    #: Bus target: the ECU_STATUS frames received that failed their checks.
+    #: The ECU_STATUS frames received and not believed (a bad CRC, length or range, a stale
+    #: alive counter: :attr:`tools.campaign.inject.Recording.status_refused`). Always on the
+    #: bus target; on the simulated target only when there were any (the simulated bus does
+    #: not impair ECU_STATUS: our ECU's stream is whole, and only a stranger's frames, or the
+    #: ECU's own next frame after one, are refused).
     status_refused: int | Absent = ABSENT
 
 
@@ -359,11 +363,13 @@ def record(plant: PlantNode, injector: FaultInjector, samples: Sequence[TraceSam
     ).reshape(-1, 4)
     driver = plant.config.driver
     drv = np.array([driver.pressure_at(float(t)) for t in arr[:, 0]], dtype=np.float64)
+    refused = injector.recording.status_refused
     return RunRecord(
         arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], drv,
         stopped=plant.stopping_distance_m is not None,
         stopping_distance_m=plant.stopping_distance_m,
         injector=injector,
+        status_refused=refused if refused else ABSENT,
     )  # fmt: skip
 
 
@@ -372,6 +378,31 @@ class Keyed(Protocol):
 
     @property
     def key(self) -> str: ...
+
+
+KeyedCases = TypeVar("KeyedCases", bound=Sequence[Keyed])
+
+
+def unique_keys(cases: KeyedCases) -> KeyedCases:
+    """``cases``, if no two share a key (a case's key is unique in a campaign).
+
+    Raises
+    ------
+    ValueError
+        Two cases of one key: a value given twice (``--periods 10,10``), or values the key
+        cannot tell apart (it shows numbers to 6 significant digits). They would be one setting
+        judged and counted twice.
+    """
+    counts: dict[str, int] = {}
+    for case in cases:
+        counts[case.key] = counts.get(case.key, 0) + 1
+    shared = next(((key, n) for key, n in counts.items() if n > 1), None)
+    if shared is not None:
+        raise ValueError(
+            f"{shared[1]} cases named {shared[0]}: a value given twice, or values its name "
+            "cannot tell apart (6 significant digits); give each setting once"
+        )
+    return cases
 
 
 def case_log_path(template: str, index: int, case: Keyed) -> str:
@@ -396,7 +427,13 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
     samples: list[TraceSample] = []
     key = run_key(case.seed) if case.stop.secoc else None
     plant, ecu = stop_nodes(plant_config(case), ecu_cfg, codec, secoc_key=key, trace=samples.append)
-    injector = FaultInjector(plant, codec, case.perturbation.content_fault(), seed=case.seed)
+    injector = FaultInjector(
+        plant,
+        codec,
+        case.perturbation.content_fault(),
+        seed=case.seed,
+        max_delta_counter=plant.config.max_delta_counter,
+    )
     sim = stop_simulation(case.perturbation.timing_profile(case.seed), codec, injector, ecu)
     result = run_stop(sim, plant, log_path=log_path)
     rec = record(plant, injector, samples)
