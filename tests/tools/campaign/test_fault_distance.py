@@ -16,13 +16,11 @@ import pytest
 from dbc.codec import Codec
 from dbc.frame import Frame
 from ecu.node import EcuNode
-from plant.node import TraceSample
-from tools.campaign.cases import Case, Perturbation, ecu_config, make_plant, record, run_sim
+from tests.helpers.foreign_ecu import RewritingEcu, judge
+from tools.campaign.cases import Case, Perturbation, run_sim
 from tools.campaign.criteria import Criteria, evaluate, limit_distance_m
-from tools.campaign.inject import FaultInjector
 from tools.campaign.records import JitterRow
 from tools.common.records import Absent
-from tools.common.runs import run_stop, stop_simulation
 from tools.common.stop import Stop
 
 CODEC = Codec()
@@ -35,14 +33,14 @@ def _case(road: str, speed_kmh: float, fault: str) -> Case:
     return Case(f"{road}_{speed_kmh:g}_{fault}", stop, Perturbation(fault=fault), 11)
 
 
-class _Capped(EcuNode):
+class _Capped(RewritingEcu):
     """Our ECU, but its ``PressureCmd`` never above :data:`CAP_BAR` (a weak ECU: it stops the
     car, far later than it could)."""
 
     def __init__(self, case: Case) -> None:
-        super().__init__(ecu_config(case), codec=CODEC)
+        super().__init__(case, CODEC)
 
-    def _capped(self, frames: list[Frame]) -> list[Frame]:
+    def rewritten(self, frames: list[Frame], now_ns: int) -> list[Frame]:
         out = []
         for frame in frames:
             if frame.arbitration_id == CMD_ID:
@@ -59,26 +57,15 @@ class _Capped(EcuNode):
             out.append(frame)
         return out
 
-    def on_tick(self, now_ns: int) -> list[Frame]:
-        return self._capped(super().on_tick(now_ns))
-
-    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
-        return self._capped(super().on_frame(frame, now_ns))
-
 
 def _run(case: Case, ecu: EcuNode) -> JitterRow:
-    samples: list[TraceSample] = []
-    plant = make_plant(case, CODEC, samples)
-    injector = FaultInjector(plant, CODEC, case.perturbation.content_fault(), seed=case.seed)
-    sim = stop_simulation(case.perturbation.timing_profile(case.seed), CODEC, injector, ecu)
-    run_stop(sim, plant)
-    return evaluate(case, record(plant, injector, samples), Criteria())
+    return judge(case, ecu, CODEC)[0]
 
 
 @pytest.mark.parametrize("fault", ["frozen-counter", "crc", "sensor-stop"])
 def test_an_ecu_capped_at_20_bar_fails_the_distance_of_a_dry_fault_case(fault: str) -> None:
-    # Before: fault cases were exempt (distance n/a), so this ECU passed every dry fault case
-    # at 3.7x the closed-form limit, and failed only the same stops without a fault.
+    # A fault does not exempt a case from the distance: this ECU stops at about 3.7x the
+    # closed-form limit with or without one, and fails both.
     case = _case("dry", 80.0, fault)
     row = _run(case, _Capped(case))
     assert row.metrics.distance_ratio > 3.0  # it stops, far too late

@@ -13,12 +13,9 @@ import pytest
 from dbc.codec import Codec
 from dbc.frame import Frame
 from ecu.node import EcuNode
-from plant.node import TraceSample
-from tools.campaign.cases import Case, Perturbation, ecu_config, make_plant, record
-from tools.campaign.criteria import Criteria, evaluate
-from tools.campaign.inject import FaultInjector
+from tests.helpers.foreign_ecu import RewritingEcu, judge
+from tools.campaign.cases import Case, Perturbation, ecu_config
 from tools.campaign.records import JitterRow
-from tools.common.runs import run_stop, stop_simulation
 from tools.common.stop import Stop
 
 CODEC = Codec()
@@ -26,24 +23,19 @@ STATUS_ID = CODEC.frame_id("ECU_STATUS")
 
 
 def _run(case: Case, ecu: EcuNode) -> JitterRow:
-    """``case`` judged against ``ecu`` (run_sim's wiring with another ECU node)."""
-    samples: list[TraceSample] = []
-    plant = make_plant(case, CODEC, samples)
-    injector = FaultInjector(plant, CODEC, case.perturbation.content_fault(), seed=case.seed)
-    sim = stop_simulation(case.perturbation.timing_profile(case.seed), CODEC, injector, ecu)
-    run_stop(sim, plant)
-    return evaluate(case, record(plant, injector, samples), Criteria())
+    """``case`` judged against ``ecu``."""
+    return judge(case, ecu, CODEC)[0]
 
 
-class _StuckRejectedCount(EcuNode):
+class _StuckRejectedCount(RewritingEcu):
     """Our ECU, but its ``ECU_STATUS`` says ``RejectedFrames`` = ``stuck`` whatever it
     rejected (a counter that is stuck, or left from an earlier run)."""
 
     def __init__(self, case: Case, stuck: int) -> None:
-        super().__init__(ecu_config(case), codec=CODEC)
+        super().__init__(case, CODEC)
         self.stuck = stuck
 
-    def _rewritten(self, frames: list[Frame]) -> list[Frame]:
+    def rewritten(self, frames: list[Frame], now_ns: int) -> list[Frame]:
         out = []
         for frame in frames:
             if frame.arbitration_id == STATUS_ID:
@@ -52,12 +44,6 @@ class _StuckRejectedCount(EcuNode):
                 frame = CODEC.encode("ECU_STATUS", signals, decoded.counter)
             out.append(frame)
         return out
-
-    def on_tick(self, now_ns: int) -> list[Frame]:
-        return self._rewritten(super().on_tick(now_ns))
-
-    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
-        return self._rewritten(super().on_frame(frame, now_ns))
 
 
 CRC_CASE = Case(
@@ -93,9 +79,9 @@ def test_rejections_counted_before_the_fault_are_not_the_faults() -> None:
     # An ECU that had counted 30 rejections before the fault began (a bus ECU's earlier cases)
     # and counts each bad frame of this one: judged on what it added.
     class _Offset(_StuckRejectedCount):
-        def _rewritten(self, frames: list[Frame]) -> list[Frame]:
+        def rewritten(self, frames: list[Frame], now_ns: int) -> list[Frame]:
             self.stuck = min(30 + self.rejected_total, 65535)
-            return super()._rewritten(frames)
+            return super().rewritten(frames, now_ns)
 
     row = _run(CRC_CASE, _Offset(CRC_CASE, 30))
     honest = _run(CRC_CASE, EcuNode(ecu_config(CRC_CASE), codec=CODEC))
@@ -112,14 +98,14 @@ def test_a_count_that_stops_part_way_through_the_fault_fails() -> None:
     before the status where the count stopped."""
 
     class _Freezing(_StuckRejectedCount):
-        def _rewritten(self, frames: list[Frame]) -> list[Frame]:
+        def rewritten(self, frames: list[Frame], now_ns: int) -> list[Frame]:
             if (
                 self.stuck < 0
                 and self.rejected_total > 0
                 and any(f.arbitration_id == STATUS_ID for f in frames)
             ):
                 self.stuck = self.rejected_total  # what this status shows, and every later one
-            return super()._rewritten(frames) if self.stuck >= 0 else frames
+            return super().rewritten(frames, now_ns) if self.stuck >= 0 else frames
 
     row = _run(CRC_CASE, _Freezing(CRC_CASE, -1))
     frozen = row.metrics.max_rejected_reported

@@ -18,12 +18,10 @@ import pytest
 from dbc.codec import Codec
 from dbc.frame import Frame
 from ecu.node import EcuNode
-from plant.node import TraceSample
-from tools.campaign.cases import Case, Perturbation, ecu_config, make_plant, record
-from tools.campaign.criteria import Criteria, evaluate
+from tests.helpers.foreign_ecu import RewritingEcu, judge
+from tools.campaign.cases import Case, Perturbation, ecu_config
 from tools.campaign.inject import FaultInjector
 from tools.campaign.records import JitterRow
-from tools.common.runs import run_stop, stop_simulation
 from tools.common.stop import Stop
 from tools.jitter.report import STATUS_REFUSED, summary
 
@@ -83,7 +81,7 @@ def _forged_count(signals: Signals, now_ns: int) -> Signals | None:
     return None if now_ns < FAULT_OFF_NS else {**signals, "RejectedFrames": 1000}
 
 
-class _Forged(EcuNode):
+class _Forged(RewritingEcu):
     """Our ECU with its statuses rewritten by ``rewrite``, each followed (in the same step:
     the bus sends it right after) by a stranger's frame of ``forge``'s signals whose counter is
     the ECU's ``age`` frames back (0: the one just sent, a repeat; 1 or more: older)."""
@@ -94,13 +92,13 @@ class _Forged(EcuNode):
         forge: Callable[[Signals, int], Signals | None] | None,
         age: int = 0,
     ) -> None:
-        super().__init__(ecu_config(CASE), codec=CODEC)
+        super().__init__(CASE, CODEC)
         self._rewrite = rewrite
         self._forge = forge
         self._age = age
         self.forged = 0
 
-    def _rewritten(self, frames: list[Frame], now_ns: int) -> list[Frame]:
+    def rewritten(self, frames: list[Frame], now_ns: int) -> list[Frame]:
         out = []
         for frame in frames:
             if frame.arbitration_id != STATUS_ID:
@@ -117,21 +115,10 @@ class _Forged(EcuNode):
                 self.forged += 1
         return out
 
-    def on_tick(self, now_ns: int) -> list[Frame]:
-        return self._rewritten(super().on_tick(now_ns), now_ns)
-
-    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
-        return self._rewritten(super().on_frame(frame, now_ns), now_ns)
-
 
 def _run(ecu: EcuNode) -> tuple[JitterRow, FaultInjector]:
-    """``CASE`` judged against ``ecu`` (run_sim's wiring with another ECU node)."""
-    samples: list[TraceSample] = []
-    plant = make_plant(CASE, CODEC, samples)
-    injector = FaultInjector(plant, CODEC, CASE.perturbation.content_fault(), seed=CASE.seed)
-    sim = stop_simulation(CASE.perturbation.timing_profile(CASE.seed), CODEC, injector, ecu)
-    run_stop(sim, plant)
-    return evaluate(CASE, record(plant, injector, samples), Criteria()), injector
+    """``CASE`` judged against ``ecu``, and the injector that recorded it."""
+    return judge(CASE, ecu, CODEC)
 
 
 @pytest.mark.parametrize(
@@ -149,9 +136,8 @@ def test_a_forged_status_with_a_stale_counter_does_not_make_a_criterion_pass(
     forge: Callable[[Signals, int], Signals | None],
     age: int,
 ) -> None:
-    # Before: any CRC-valid ECU_STATUS was recorded, so one forged FAULT (or STANDBY) frame with
-    # a repeated or older counter after each of the ECU's statuses made fault_entry (recovery)
-    # pass for an ECU that fails it.
+    # A forged FAULT (or STANDBY) frame with a repeated or older counter after each of the
+    # ECU's statuses is refused, so the criterion the ECU fails alone still fails.
     alone, _ = _run(_Forged(rewrite, None))
     assert getattr(alone.verdicts, criterion) == "fail"
 

@@ -49,9 +49,8 @@ def test_a_case_interrupted_by_a_signal_is_not_run_not_failed(
     signum: signal.Signals,
     at: int,
 ) -> None:
-    # Before: the interrupted case was evaluated like a whole run, so its row was the ECU's
-    # FAIL (the car had not stopped, wall.stop_reason "stopped"), counted in the table's
-    # "k/n cases passed" and in results.json among the finished cases.
+    # The interrupted case (the car had not stopped, wall.stop_reason "stopped") is not
+    # judged: no row, not in the table's "k/n cases passed", not among results.json's cases.
     runner = type("Runner", (_SignalledRunner,), {"at": at, "signum": signum, "runs": 0})
     monkeypatch.setattr(vbus.wall, "WallRunner", runner)
     out = tmp_path / "out"

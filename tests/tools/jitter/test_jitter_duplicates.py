@@ -37,8 +37,8 @@ def _argv(**given: str) -> list[str]:
 def test_a_grid_value_given_twice_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, values: str, key: str
 ) -> None:
-    # Before: `--periods 10,10` ran two cases both named fblpid_dry_50kmh_T10_J0: the table
-    # said "2/2 cases passed" of one setting, results.json had two rows of one key, exit 0.
+    # `--periods 10,10` would be two cases named fblpid_dry_50kmh_T10_J0 (two rows of one key,
+    # "2/2 cases passed" of one setting): refused before any case runs.
     args = jitter.build_parser().parse_args(_argv(**{flag: values}))
     with pytest.raises(ValueError, match=rf"^2 cases named {key}: a value given twice"):
         jitter.build_cases(args)
@@ -65,7 +65,7 @@ def test_an_attack_given_twice_is_one_attack() -> None:
 
 
 def test_a_criteria_file_giving_a_key_twice_is_refused(tmp_path: Path) -> None:
-    # Before: JSON's last value won silently (distance_factor 5.0 here, the 1.3 above unused).
+    # A key given twice has no right value to keep (JSON's parser would keep the last, 5.0).
     path = tmp_path / "criteria.json"
     path.write_text('{"distance_factor": 1.3, "max_lock_s": 0.05, "distance_factor": 5.0}')
     with pytest.raises(CriteriaError, match=r"criteria\.json: .*distance_factor.* twice"):
