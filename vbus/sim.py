@@ -149,6 +149,8 @@ class Simulation:
         During the run, every object alive before it is in the cyclic collector's permanent
         generation (``gc.freeze``); after it, returned or raised, the collector is as before. A
         caller that froze the heap itself keeps its own frozen set, and the run leaves it alone.
+        The collector is the process's: runs in threads of one process share it, and one run's
+        ``gc.unfreeze`` may end another's freeze early (a cost in speed only, never in results).
         """
         if self._ran:
             raise VbusError("a Simulation runs once (its nodes keep their state); make a new one")
@@ -173,8 +175,8 @@ class Simulation:
         # Moving the generations in and out of the permanent one costs nothing (a list splice);
         # unlike vbus.wall there is no gc.collect() first, which would cost a full collection
         # per run, as much as it saves.
-        gc.freeze()
         try:
+            gc.freeze()
             return loop.run()
         finally:
             gc.unfreeze()

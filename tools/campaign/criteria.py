@@ -19,14 +19,16 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
     (:func:`plant.limits.min_stopping_distance_m`, piecewise at a μ jump). A run that does not
     stop fails. A fault case (its fault hit at least one frame) is judged with its
     driver-fallback window accounted for: the degraded window of ``no_lock`` (from the first
-    bad frame to ``lock_grace_s`` after the recovery), in which the driver brakes alone, may
-    add the distance of a window in which nothing brakes at all, the worst the fallback can
-    do: T seconds of coasting from the speed v at the first bad frame, then braking at the
+    bad frame to ``lock_grace_s`` after the recovery: the driver braking alone, then the ECU
+    taking the brake back, un-locking the wheel) may add the distance of a window in which
+    nothing brakes at all, the worst the fallback can do: T seconds of coasting from the speed v at the first bad frame, then braking at the
     peak from that same speed, stop v T longer than the limit (v T + v²/2a against v²/2a). So
     the distance is at most ``distance_factor`` × limit + v T (``fallback_allowance_m``). An ECU
     that never reports its recovery leaves the whole rest of the stop to the driver: its
     distance is ``n/a`` (its ``recovery`` judges it), and the ``brake-jitter`` table marks its
-    ``dist/lim`` as not judged.
+    ``dist/lim`` as not judged. The allowance is lenient on purpose (an ECU that does not brake
+    for up to ``lock_grace_s`` after its recovery is not caught by distance); without it our
+    own ECU's icy and dry→ice fault cases, which re-converge after the recovery, would fail.
 ``fault_entry``
     When the ECU's input dies or turns bad, an ``ECU_STATUS`` reporting FAULT (its state, or
     ``FaultSinceLastStatus``: a FAULT that ended before the frame) is received within
@@ -54,8 +56,12 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
 the stream's, the rule brake-plant's readiness applies
 (:class:`tools.common.ecu_readiness.StatusStream`). A frame replayed, or forged with a valid
 CRC but a stale counter, is refused, never read; the row counts what was refused
-(``metrics.status_refused``), and the ``brake-jitter`` table marks a case judged on statuses
-with some refused. E2E is not authentication: a forger sending the next counter is believed.
+(``metrics.status_refused``). E2E is not authentication: a forger sending the next counter
+is believed, and so is a replay of a frame 12 to 14 statuses old (Profile 1's counter runs
+0..14 and a step of up to ``max_delta_counter`` is fresh), after which the ECU's own frames
+are the ones refused. So a case whose status criteria were judged while any status was refused
+is never a pass (:func:`judged_on_refused_status`; the ``brake-jitter`` table marks it ``!``):
+what was refused may have been the ECU's, and what was believed a stranger's.
 """
 
 from __future__ import annotations
@@ -102,7 +108,8 @@ class Criteria(Record):
     lock_slip: float = 0.9  #: slip λ above which the wheel counts as locked [-]
     lock_min_speed_kmh: float = 4.0  #: a lock counts only while the car is faster than this [km/h]
     max_lock_s: float = 0.05  #: no_lock: most locked time allowed [s]
-    #: fault cases: the degraded window lasts this long after the recovery [s]
+    #: fault cases: the degraded window lasts this long after the recovery [s] (no_lock
+    #: excludes the window, the distance allowance covers it)
     lock_grace_s: float = 1.5
     #: distance: most stopping distance allowed, × the closed-form limit [-]
     distance_factor: float = 1.3
@@ -273,16 +280,31 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
         lock_s=lock.seconds,
         lock_top_speed_kmh=lock.top_speed_kmh,
     )
+    verdicts = JitterVerdicts(**v)
     return JitterRow(
         case=CaseRecord.from_json(case.as_dict(), case.key),
-        # A bus run that lost its bus or its log is not a measurement that passed.
+        # A bus run that lost its bus or its log is not a measurement that passed, nor is one
+        # judged on statuses some of which were refused.
         passed=all(x != "fail" for x in v.values())
+        and not judged_on_refused_status(verdicts, rec.status_refused)
         and (isinstance(rec.wall, Absent) or rec.wall.run_fault() is None),
-        verdicts=JitterVerdicts(**v),
+        verdicts=verdicts,
         metrics=metrics,
         bus_utilisation=rec.bus_utilisation,
         ecu_final_state=rec.ecu_final_state,
         wall=rec.wall,
+    )
+
+
+def judged_on_refused_status(verdicts: JitterVerdicts, status_refused: int | Absent) -> bool:
+    """A criterion of :data:`STATUS_CRITERIA` was judged (not n/a) while ECU_STATUS frames were
+    refused: its verdicts read only the statuses believed (module docstring), so the case is
+    not a pass whatever they say."""
+    judged = verdicts.to_json()
+    return (
+        isinstance(status_refused, int)
+        and status_refused > 0
+        and any(judged[name] != "n/a" for name in STATUS_CRITERIA)
     )
 
 

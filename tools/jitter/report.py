@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from tools.campaign.criteria import STATUS_CRITERIA
+from tools.campaign import criteria
 from tools.campaign.records import JitterRow
 from tools.common.records import Absent
 from tools.common.stop import BUS_PREFIX
@@ -23,16 +23,9 @@ STATUS_REFUSED = "!"
 
 
 def judged_on_refused_status(row: JitterRow) -> bool:
-    """``row`` has a criterion of :data:`tools.campaign.criteria.STATUS_CRITERIA` judged (not
-    n/a) while ECU_STATUS frames were refused (``metrics.status_refused``): its verdicts read
-    only the statuses believed, and what was refused may have been the ECU's."""
-    refused = row.metrics.status_refused
-    verdicts = row.verdicts.to_json()
-    return (
-        isinstance(refused, int)
-        and refused > 0
-        and any(verdicts[name] != "n/a" for name in STATUS_CRITERIA)
-    )
+    """``row`` was judged on its ECU_STATUS frames while some were refused (never a pass:
+    :func:`tools.campaign.criteria.judged_on_refused_status`)."""
+    return criteria.judged_on_refused_status(row.verdicts, row.metrics.status_refused)
 
 
 def summary(rows: Sequence[JitterRow]) -> str:
@@ -89,8 +82,8 @@ def summary(rows: Sequence[JitterRow]) -> str:
         )
     if refused_rows:
         lines.append(
-            f"{STATUS_REFUSED} judged on the ECU_STATUS frames believed: some were refused (a bad "
-            "CRC, length or range, a stale alive counter: metrics.status_refused)"
+            f"{STATUS_REFUSED} not a pass: judged on the ECU_STATUS frames believed while some were "
+            "refused (a bad CRC, length or range, a stale alive counter: metrics.status_refused)"
         )
     n_pass = sum(r.passed for r in rows)
     lines.append(f"{n_pass}/{len(rows)} cases passed")

@@ -163,7 +163,36 @@ def test_a_forged_status_with_a_stale_counter_does_not_make_a_criterion_pass(
     # The table says the verdict was judged on the statuses believed, some being refused.
     line = next(x for x in summary([row]).splitlines() if x.startswith(CASE.key))
     assert line.split()[1] == f"FAIL{STATUS_REFUSED}"
-    assert f"{STATUS_REFUSED} judged on the ECU_STATUS frames believed" in summary([row])
+    assert f"{STATUS_REFUSED} not a pass: judged on the ECU_STATUS frames believed" in summary(
+        [row]
+    )
+
+
+@pytest.mark.parametrize(
+    ("rewrite", "forge"),
+    [
+        (_healthy, _forged_fault),
+        (_never_recovering, _forged_recovery),
+        (_never_counting, _forged_count),
+    ],
+)
+@pytest.mark.parametrize("age", range(15))
+def test_a_forged_status_of_any_age_never_makes_the_case_pass(
+    rewrite: Callable[[Signals, int], Signals],
+    forge: Callable[[Signals, int], Signals | None],
+    age: int,
+) -> None:
+    # Profile 1's counter runs 0..14, so a frame 12 to 14 statuses old steps 1 to 3 from the
+    # latest and is fresh by the counter rule: believed, and the ECU's own next frame refused.
+    # Whichever way the counter rule falls, a case judged on statuses with any refused is not
+    # a pass.
+    ecu = _Forged(rewrite, forge, age)
+    row, injector = _run(ecu)
+    assert ecu.forged >= 2
+    assert injector.recording.status_out_of_sequence > 0
+    assert not row.passed
+    line = next(x for x in summary([row]).splitlines() if x.startswith(CASE.key))
+    assert line.split()[1] == f"FAIL{STATUS_REFUSED}"
 
 
 def test_an_honest_ecu_has_no_status_refused() -> None:

@@ -478,7 +478,9 @@ def test_workers_killed_at_random_moments_cost_no_case_and_hang_nothing(
     import random
 
     rng = random.Random(seed)
-    cases = 60
+    # Enough cases that the campaign outlasts the kills on a fast or a loaded host: with 60 it
+    # sometimes ended before the first of them under load.
+    cases = 200
     with _in_own_session([sys.executable, "-c", _SHORT_CAMPAIGN, str(cases)]) as proc:
         assert proc.stdout is not None and proc.stdout.readline() == "ready\n"
         kills = 0
