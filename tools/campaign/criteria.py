@@ -21,14 +21,15 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
     driver-fallback window accounted for: the degraded window of ``no_lock`` (from the first
     bad frame to ``lock_grace_s`` after the recovery: the driver braking alone, then the ECU
     taking the brake back, un-locking the wheel) may add the distance of a window in which
-    nothing brakes at all, the worst the fallback can do: T seconds of coasting from the speed v at the first bad frame, then braking at the
-    peak from that same speed, stop v T longer than the limit (v T + v²/2a against v²/2a). So
-    the distance is at most ``distance_factor`` × limit + v T (``fallback_allowance_m``). An ECU
-    that never reports its recovery leaves the whole rest of the stop to the driver: its
-    distance is ``n/a`` (its ``recovery`` judges it), and the ``brake-jitter`` table marks its
-    ``dist/lim`` as not judged. The allowance is lenient on purpose (an ECU that does not brake
-    for up to ``lock_grace_s`` after its recovery is not caught by distance); without it our
-    own ECU's icy and dry→ice fault cases, which re-converge after the recovery, would fail.
+    nothing brakes at all, the worst the fallback can do: T seconds of coasting from the speed
+    v at the first bad frame, then braking at the peak from that same speed, stop v T longer
+    than the limit (v T + v²/2a against v²/2a). So the distance is at most
+    ``distance_factor`` × limit + v T (``fallback_allowance_m``). An ECU that never reports its
+    recovery leaves the whole rest of the stop to the driver: its distance is ``n/a`` (its
+    ``recovery`` judges it), and the ``brake-jitter`` table marks its ``dist/lim`` as not
+    judged. The allowance is lenient on purpose (an ECU that does not brake for up to
+    ``lock_grace_s`` after its recovery is not caught by distance); without it our own ECU's
+    icy and dry→ice fault cases, which re-converge after the recovery, would fail.
 ``fault_entry``
     When the ECU's input dies or turns bad, an ``ECU_STATUS`` reporting FAULT (its state, or
     ``FaultSinceLastStatus``: a FAULT that ended before the frame) is received within

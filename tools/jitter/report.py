@@ -82,8 +82,9 @@ def summary(rows: Sequence[JitterRow]) -> str:
         )
     if refused_rows:
         lines.append(
-            f"{STATUS_REFUSED} not a pass: judged on the ECU_STATUS frames believed while some were "
-            "refused (a bad CRC, length or range, a stale alive counter: metrics.status_refused)"
+            f"{STATUS_REFUSED} not a pass: judged on the ECU_STATUS frames believed while some "
+            "were refused (a bad CRC, length or range, a stale alive counter: "
+            "metrics.status_refused)"
         )
     n_pass = sum(r.passed for r in rows)
     lines.append(f"{n_pass}/{len(rows)} cases passed")
