@@ -371,6 +371,10 @@ class _FailedLog:
 
 #: ``WallStats.stop_reason`` of a run ended because every receive failed for ``bus_gone_ns``.
 BUS_GONE = "bus gone"
+#: ``WallStats.stop_reason`` of a run that a stop request (:meth:`WallRunner.stop`) ended.
+STOPPED = "stopped"
+#: ``WallStats.stop_reason`` of a run that reached its ``max_duration_ns``.
+MAX_DURATION = "max duration"
 #: A flush time that never comes (no log).
 _NEVER_NS = 1 << 62
 #: After an interface error, the next receive is tried this much later (ns).
@@ -627,7 +631,7 @@ class WallRunner:
     def _loop(self) -> str:
         while True:
             if self._stop_requested:
-                return BUS_GONE if self._bus_gone else "stopped"
+                return BUS_GONE if self._bus_gone else STOPPED
             if self._stop_when is not None and self._stop_when():
                 return "finished"
             now = self._now_ns() - self._t0_ns
@@ -638,7 +642,7 @@ class WallRunner:
                     self._flush_log(now)
             end = self._max_duration_ns
             if end is not None and now >= end:
-                return "max duration"
+                return MAX_DURATION
             deadline = self._effective_deadline()
             if deadline is not None and deadline <= now:
                 self._overdue(now, deadline)

@@ -237,8 +237,7 @@ def test_an_error_restarts_recovery_a_duplicate_does_not() -> None:
 def test_a_timeout_during_recovery_restarts_it_whatever_failed_first(first: str) -> None:
     # Failed (by a timeout, or by bad CRCs), one good frame, then silence past the timeout
     # again: the message has timed out anew, so recovery needs recovery_frames good frames
-    # from there. (It used to, after a CRC failure, but not when the failure already had the
-    # timeout among its reasons: 1 + 4 frames spanning a second timeout recovered.)
+    # from there, whether or not the failure already had the timeout among its reasons.
     node, _ = ready()
     if first == "timeout":
         t = FACTOR * P

@@ -74,8 +74,8 @@ print(msg.channel, flush=True)
 
 def test_frames_a_stranger_sends_with_our_echo_marker_are_seen(tmp_path: Path) -> None:
     # The marker is in every datagram: a stranger that copies it must not make its frames
-    # vanish as "own echoes". Before, the victim dropped all of them, never finished (its
-    # handshake needs them) and logged none.
+    # vanish as "own echoes": the victim gets and logs them, and finishes (its handshake
+    # needs them).
     group, count = "239.74.163.2", 5
     victim = [sys.executable, str(DUMMY), "-i", "udp_multicast", "-c", group]
     victim += ["--tx-id", "0x100", "--period-ms", "5", "--target-rx", str(count)]

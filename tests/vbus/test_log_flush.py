@@ -216,9 +216,9 @@ def test_a_log_renamed_during_the_run_keeps_every_record(
     tmp_path: Path, rotation: str, caplog: pytest.LogCaptureFixture
 ) -> None:
     # ``mv run.log keep.log``, or logrotate's "create" (rename, then a new empty file at the
-    # path): the file being written still exists under its new name, nothing is lost. Before,
-    # the path's changed (device, inode) gave the log up: log_error set (the tools: exit 1),
-    # and every later record only counted.
+    # path): the file being written still exists under its new name, nothing is lost; the
+    # path's changed (device, inode) does not give the log up (no log_error, no record only
+    # counted).
     log_path = tmp_path / "run.log"
     kept = tmp_path / "keep.log"
 

@@ -342,7 +342,7 @@ def test_a_hard_link_to_a_file_of_ours_in_a_shared_directory_is_not_written(
 @needs_root
 def test_where_our_own_link_leads_the_rule_applies_again(tmp_path: Path) -> None:
     # Our link /tmp/brake.log -> /var/tmp/logs/brake.log, /var/tmp/logs another user's link to
-    # their directory: the kernel refuses it there; before, it was followed unchecked.
+    # their directory: the kernel refuses to follow it there, and so must the log's opening.
     victim = _victim(tmp_path)
     theirs = tmp_path / "their_dir"
     theirs.mkdir()

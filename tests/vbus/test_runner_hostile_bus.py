@@ -226,10 +226,10 @@ def _datagram(**fields: object) -> Event:
     return event
 
 
-#: Datagrams python-can accepts with an id or DLC no CAN frame has. Before they were dropped,
-#: the first one a log was given broke its writer ("Unknown format code 'X' for object of type
-#: 'float'", the run ended at the next flush; BLF: struct.error), and a remote one with a float
-#: id ended the run at once.
+#: Datagrams python-can accepts with an id or DLC no CAN frame has: dropped and counted before
+#: the node or a log sees them (given to a log writer, one breaks it: "Unknown format code 'X'
+#: for object of type 'float'", BLF: struct.error), and a remote one with a float id must not
+#: end the run.
 MALFORMED = {
     "float id": _datagram(arbitration_id=176.0),
     "fractional id": _datagram(arbitration_id=176.5),

@@ -58,8 +58,8 @@ def test_the_runner_sends_on_the_serial_interface_and_logs_the_true_time(tmp_pat
         (0x100, False, payload) for payload in sent
     ]
     # The frames read back carry the 0.0 they were sent with: python-can's "no timestamp".
-    # They get the time they were read. Before, each one re-anchored the realtime offset and
-    # node time stood still at the first one's instant.
+    # They get the time they were read; none re-anchors the realtime offset (node time would
+    # stand still at the first one's instant).
     assert stats.rx_unstamped == stats.frames_rx == len(node.received)
     assert stats.rx_reanchored == 0 and stats.rx_clamped == 0
     received_ns = [t for _, t in node.received]
@@ -139,7 +139,7 @@ def test_stamps_jumping_between_timebases_are_counted_with_one_warning(
     caplog: pytest.LogCaptureFixture,
 ) -> None:
     # A serial peer's stamps are its own: here they alternate between two timebases 100 s
-    # apart, so every frame re-anchors. Before, each re-anchor was a warning: 200 lines.
+    # apart, so every frame re-anchors: counted, and warned once, not once per frame.
     settings = resolve_bus_settings("serial", "loop://", environ={}, config_files=[])
     bus = open_bus(settings)
     frames = 200
@@ -164,8 +164,8 @@ def test_stamps_jumping_between_timebases_are_counted_with_one_warning(
 
 def test_a_peer_sending_only_garbled_frames_never_makes_the_bus_gone() -> None:
     # Frames whose end byte is wrong, back to back: python-can raises CanOperationError for
-    # each, without a cause. Before, the runner took them for a failing interface and ended the
-    # run as "bus gone" once bus_gone_ns had passed; they are bytes that arrived.
+    # each, without a cause. They are bytes that arrived, not a failing interface: counted,
+    # and the run is not ended as "bus gone" after bus_gone_ns.
     settings = resolve_bus_settings("serial", "loop://", environ={}, config_files=[])
     bus = open_bus(settings)
     head = b"\xaa" + struct.pack("<I", 5) + b"\x02" + struct.pack("<I", 0x123)

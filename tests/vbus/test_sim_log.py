@@ -72,9 +72,8 @@ def test_bad_log_paths_raise(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
 def test_a_log_the_disk_cannot_take_is_an_error_naming_it(tmp_path: Path, suffix: str) -> None:
-    # /dev/full fails every write with ENOSPC, as a full disk. Before, the OSError of the
-    # writer's flush came out bare ("run <key>: [Errno 28] No space left on device" in the
-    # study), naming no file.
+    # /dev/full fails every write with ENOSPC, as a full disk: the error names the file (a
+    # bare OSError of the writer's flush, "[Errno 28] No space left on device", names none).
     sim = Simulation()
     sim.add_node("tx", Periodic(0x100, 1 * MS))
     result = sim.run(until_ns=2_000 * MS)

@@ -28,16 +28,12 @@ from tools.common.ecu_readiness import EcuReadiness, status_timeout_ns
 from tools.common.parked import ParkedCar
 from tools.common.records import Absent
 from vbus.errors import one_line
-from vbus.wall import BUS_GONE
+from vbus.wall import BUS_GONE, MAX_DURATION, STOPPED
 
 #: Defaults of ``--pause-s`` and ``--wait-ecu-s`` (brake-plant's): the standstill before each
 #: case, and how much longer it waits for a ready ECU.
 PAUSE_S = 1.0
 WAIT_ECU_S = 10.0
-#: ``WallStats.stop_reason`` of a case whose stop ran out of ``--max-s`` (the runner's own).
-MAX_DURATION = "max duration"
-#: :attr:`vbus.wall.WallStats.stop_reason` of a run that a stop request ended.
-STOPPED = "stopped"
 
 
 class OnRunningCounters:
@@ -162,6 +158,9 @@ class BusCase:
         self._car.leave()
         self.start_ns = now_ns
         self.ecu_ready_at_start = self._readiness.ready(now_ns)
+        # The stop's first status is judged against the counter readiness last saw, so that a
+        # stale or repeated one is refused as it would have been while parked.
+        self._injector.follow_status(self._readiness.status_stream)
         return self._injector.on_tick(0)
 
 

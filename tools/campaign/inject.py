@@ -341,6 +341,11 @@ class FaultInjector:
         self._ws_id = codec.frame_id("WHEEL_SPEED")
         self.recording = Recording()
 
+    def follow_status(self, stream: StatusStream) -> None:
+        """Judge the next ``ECU_STATUS`` against ``stream``'s alive-counter reference (a bus
+        case's readiness, which heard the ECU before the stop: :meth:`StatusStream.follow`)."""
+        self._status_stream.follow(stream)
+
     @property
     def finished(self) -> bool:
         """The plant's stop."""

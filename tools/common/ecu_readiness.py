@@ -101,6 +101,12 @@ class StatusStream:
         self._max_delta = max_delta_counter
         self._last_counter: int | None = None
 
+    def follow(self, other: StatusStream) -> None:
+        """Take ``other``'s reference counter: a reader that starts listening part way (the
+        injector at a stop's start) judges the next frame against the stream as ``other`` saw
+        it, not as a first frame, which any counter would pass."""
+        self._last_counter = other._last_counter
+
     def check(self, frame: Frame) -> Decoded | str:
         """``frame`` decoded if it passes, else why it was refused: ``crc``, ``range``,
         ``length`` (it did not decode), ``repeated`` or ``counter`` (its alive counter: the same
@@ -169,7 +175,8 @@ class EcuReadiness:
         command_receiver: FreshnessReceiver | None = None,
         status_frames: int = READY_STATUS_FRAMES,
     ) -> None:
-        self._stream = StatusStream(codec, max_delta_counter)
+        #: The checks of the status frames (their alive-counter reference included).
+        self.status_stream = StatusStream(codec, max_delta_counter)
         if status_frames < 1:
             raise ValueError("status_frames must be at least 1")
         if status_timeout_ns <= 0:
@@ -224,7 +231,7 @@ class EcuReadiness:
     def on_status(self, frame: Frame, now_ns: int) -> None:
         """Take an ``ECU_STATUS`` frame received at ``now_ns``: extend the run of ready frames,
         or end it."""
-        decoded = self._stream.check(frame)
+        decoded = self.status_stream.check(frame)
         if isinstance(decoded, str):
             self._reject(decoded)
         elif (

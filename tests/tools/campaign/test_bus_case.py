@@ -107,9 +107,9 @@ def test_a_ready_ecu_gets_each_stop_at_the_end_of_the_pause_on_running_counters(
 @pytest.mark.parametrize("fault", ["crc", "frozen-counter", "replay", "sensor-stop"])
 def test_the_content_fault_reaches_the_ecu_through_the_renumbering(fault: str) -> None:
     # The fault acts on the renumbered frames: a frozen counter stays frozen, a replayed frame
-    # is an old one, a bad CRC stays bad. Before, with the renumbering after the injector, a
-    # crc case raised (the renumbering decoded the faulted frame: 'WHEEL_SPEED: E2E CRC
-    # mismatch') and a frozen counter or a replay would have been renumbered into good frames.
+    # is an old one, a bad CRC stays bad (a renumbering after the injector would decode the
+    # faulted frame and raise on a bad CRC, and renumber a frozen counter or a replay into
+    # good frames).
     ecu = _Watched()
     hosted = _host(_case(fault), {}, 500 * MS, 5 * S)
     _run(hosted.node, ecu)
@@ -126,3 +126,36 @@ def test_with_no_ecu_the_stop_starts_when_the_wait_is_over() -> None:
     _run(hosted.node, None)
     assert hosted.node.start_ns == 500 * MS and hosted.node.ecu_ready_at_start is False
     assert hosted.node.finished
+
+
+def _status(counter: int, rejected: int = 0) -> Frame:
+    signals = {
+        "EcuState": "STANDBY",
+        "FaultSinceLastStatus": 0,
+        "Controller": 0,
+        "FaultRxTimeout": 0,
+        "FaultCrc": 0,
+        "FaultCounter": 0,
+        "FaultRange": 0,
+        "RejectedFrames": rejected,
+        "SlipEstimate": 0.0,
+        "AuthFailures": 0,
+    }
+    return CODEC.encode("ECU_STATUS", signals, counter)
+
+
+def test_the_first_status_of_a_stop_is_judged_against_the_counter_heard_while_parked() -> None:
+    # Three ready statuses start the stop (no pause); a stranger then repeats the last counter
+    # with a count of 9999 before the ECU's next frame: refused by readiness and by the stop's
+    # injector alike, which does not take it for the first frame of a new stream.
+    hosted = _host(_case(), {}, 0, 10 * S)
+    node, injector = hosted.node, hosted.injector
+    for i in range(3):
+        node.on_frame(_status(i), i * S // 10)
+    assert node.start_ns is not None
+    node.on_frame(_status(2, rejected=9999), 250_000_000)
+    node.on_frame(_status(3), 300_000_000)
+    believed = [s.rejected for s in injector.recording.status]
+    assert 9999 not in believed
+    assert injector.recording.status_out_of_sequence == 1
+    assert believed == [0]  # the ECU's own next frame: 3 steps 1 from the 2 heard parked

@@ -147,8 +147,8 @@ def test_a_job_whose_worker_died_once_runs_again(tmp_path: Path) -> None:
         got = dict(pool.results(items))
     assert {i: name for i, (name, _) in got.items()} == {i: str(i) for i in range(4)}
     assert pool.lost == {}
-    # Item 1's first worker died (its flag names it), and another finished it. (Before, the
-    # test asserted only that MAX_RERUNS >= 1: it passed had no worker died.)
+    # Item 1's first worker died (its flag names it), and another finished it: the test
+    # fails if no worker died.
     assert MAX_RERUNS >= 1
     died = int(Path(items[1]).read_text(encoding="utf-8"))
     assert died != got[1][1]

@@ -326,8 +326,8 @@ def test_a_group_stop_signal_ends_the_campaign_as_a_sigterm_to_the_parent(
     with _in_own_session([*command, "--out", str(out_dir), "--no-figure"]) as proc:
         out, err = _finish(proc, f"after {name}")
         assert _group_is_gone(proc.pid), "a worker outlived brake-jitter"
-    # Before, the group's SIGHUP or SIGQUIT killed the worker by the default action (no
-    # marker) and the pool's end could wait forever on a queue lock the dead worker held.
+    # The worker survives its group's SIGHUP or SIGQUIT (it leaves its marker): killed by the
+    # default action, it could die holding a queue lock the pool's end would wait on forever.
     assert marker.read_text().isdigit(), f"the worker died of its group's {name}"
     stopped = re.search(rf"brake-jitter: stopped by {name} after (\d+)/8 cases", err)
     assert stopped, err
@@ -437,7 +437,8 @@ print("rows", [r.case.key for r in rows] == [c.key for c in cases])
 
 
 def test_a_worker_killed_while_idle_hangs_nothing(tmp_path: Path) -> None:
-    # Before (multiprocessing.Pool): 10 of 10 runs hung here, in Pool.terminate.
+    # A pool whose end waits on a dead idle worker (multiprocessing.Pool's terminate does)
+    # would hang here.
     command = [sys.executable, "-c", _IDLE_WORKER_KILLED, str(tmp_path / "flags")]
     with _in_own_session(command) as proc:
         out, err = _finish(proc, "after its idle worker was killed")
