@@ -50,7 +50,8 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
     fails, and an ECU on a bus, whose count runs on across a campaign's cases, is judged on
     each case's own rejections (the expected figure, ``rejections_expected_at_least``, is in
     the count's own terms: the count before the fault plus the bad frames, at most the DBC's
-    saturation value; a count already saturated before the fault can only pass).
+    saturation value; a count already saturated before the fault cannot show the fault's
+    rejections and is ``n/a``).
 
 ``fault_entry``, ``recovery`` and ``rejections_counted`` (:data:`STATUS_CRITERIA`) read the
 ``ECU_STATUS`` frames the injector believed: those that decoded and whose alive counter followed
@@ -350,6 +351,10 @@ def _counted(case: Case, rec: RunRecord, faulted: list[float]) -> tuple[Verdict,
     expected = sum(1 for t in faulted if t < cutoff_s) - lost
     if kind == "replay":
         expected = min(expected, 1)
+    if baseline >= REJECTED_FRAMES_MAX and expected > 0:
+        # Saturated before the fault: the count cannot show what it rejects now, so it is no
+        # evidence either way (never a pass by default).
+        return "n/a", REJECTED_FRAMES_MAX
     expected = min(REJECTED_FRAMES_MAX, baseline + expected)
     return ("pass" if judged.rejected >= expected else "fail"), expected
 

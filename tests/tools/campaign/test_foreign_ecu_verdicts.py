@@ -15,6 +15,7 @@ from dbc.frame import Frame
 from ecu.node import EcuNode
 from tests.helpers.foreign_ecu import RewritingEcu, judge
 from tools.campaign.cases import Case, Perturbation, ecu_config
+from tools.campaign.criteria import REJECTED_FRAMES_MAX
 from tools.campaign.records import JitterRow
 from tools.common.stop import Stop
 
@@ -112,3 +113,12 @@ def test_a_count_that_stops_part_way_through_the_fault_fails() -> None:
     assert 0 < frozen < row.metrics.faulted_frames  # it did stop part way
     assert row.metrics.rejections_expected_at_least == row.metrics.faulted_frames
     assert row.verdicts.rejections_counted == "fail" and not row.passed
+
+
+def test_a_count_saturated_before_the_fault_is_no_evidence() -> None:
+    """An ECU whose ``RejectedFrames`` sits at its saturation value from the start cannot show
+    the fault's rejections: not judged (n/a), neither a pass nor a fail."""
+    row = _run(CRC_CASE, _StuckRejectedCount(CRC_CASE, REJECTED_FRAMES_MAX))
+    assert row.metrics.faulted_frames > 0
+    assert row.verdicts.rejections_counted == "n/a"
+    assert row.metrics.rejections_expected_at_least == REJECTED_FRAMES_MAX
