@@ -194,7 +194,7 @@ def run_bus(
     from dbc.codec import Codec
     from plant.node import TraceSample
     from tools.campaign.cases import INPUTS, make_plant, record
-    from tools.campaign.inject import SendImpairment
+    from tools.campaign.send_impairment import SendImpairment
     from vbus.cli_common import log_channel_from_args, open_bus_from_args
     from vbus.clock import MonotonicClock
     from vbus.secoc_store import SecOcHost, secoc_from_args, warn_unauthenticated

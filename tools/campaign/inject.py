@@ -6,9 +6,9 @@ the simulated bus and, under the wall clock, on a real bus against any ECU:
 - :class:`ContentFault` rewrites the frames of one message inside a time window: a frozen alive
   counter, a corrupted CRC, a sensor that stops (frames suppressed), replayed old frames. Frames
   are rewritten through the DBC (raw signal values), never by byte offset.
-- :class:`SendImpairment` applies a :class:`vbus.timing.MessageProfile` (loss, bursts,
-  duplicates, latency, jitter) with :class:`vbus.impair.Impairment`, the simulated bus's own
-  model, where the bus is real and cannot do it for us.
+- :class:`tools.campaign.send_impairment.SendImpairment` (its own module) applies a
+  :class:`vbus.timing.MessageProfile` (loss, bursts, duplicates, latency, jitter) with the
+  simulated bus's own model, where the bus is real and cannot do it for us.
 - :class:`FaultInjector` hosts the plant behind those two and records what a test bench sees of
   the ECU (its ``ECU_STATUS`` frames, each believed only if it passes brake-plant's checks of
   the stream, :class:`tools.common.ecu_readiness.StatusStream`) and of the vehicle (the plant
@@ -19,7 +19,6 @@ the simulated bus and, under the wall clock, on a real bus against any ECU:
 
 from __future__ import annotations
 
-import heapq
 import random
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -31,9 +30,8 @@ from dbc.errors import FrameError
 from dbc.frame import Frame
 from plant.config import PlantConfig
 from plant.node import TraceSample
+from tools.campaign.send_impairment import SendImpairment
 from tools.common.ecu_readiness import StatusStream
-from vbus.impair import Impairment
-from vbus.timing import MessageProfile
 
 FaultKind = Literal["none", "frozen-counter", "crc", "sensor-stop", "replay"]
 FAULT_KINDS: tuple[FaultKind, ...] = ("none", "frozen-counter", "crc", "sensor-stop", "replay")
@@ -174,67 +172,6 @@ class _Faulter:
         return with_counter(self._codec, frame, self._frozen)
 
 
-class SendImpairment:
-    """Loss, bursts, duplicates, latency and jitter of a real sender, per message.
-
-    Parameters
-    ----------
-    profiles
-        Message name -> its timing profile (messages not listed pass untouched).
-    codec
-        For the message names.
-    seed
-        Seed of the per-message random streams (:func:`vbus.impair.message_rng` naming).
-    """
-
-    def __init__(self, profiles: dict[str, MessageProfile], codec: Codec, seed: int) -> None:
-        from vbus.impair import message_rng
-
-        self._impair = {
-            codec.frame_id(name): Impairment(p, message_rng(seed, name))
-            for name, p in profiles.items()
-            if p.impaired
-        }
-        self._queue: list[tuple[int, int, Frame]] = []
-        self._seq = 0
-        self._last_ready: dict[int, int] = {}
-        self.dropped = 0
-        self.duplicated = 0
-        #: (output time, frame) of every frame lost, in order.
-        self.lost: list[tuple[int, Frame]] = []
-
-    def submit(self, frames: Sequence[Frame], now_ns: int) -> None:
-        """Queue ``frames`` output at ``now_ns`` (lost ones never reach the queue)."""
-        for frame in frames:
-            impair = self._impair.get(frame.arbitration_id)
-            ready, copies = now_ns, 1
-            if impair is not None:
-                if impair.lost():
-                    self.dropped += 1
-                    self.lost.append((now_ns, frame))
-                    continue
-                copies = impair.copies()
-                self.duplicated += copies - 1
-                ready += impair.delay_ns()
-            # Frames of one id keep their order, as in a sender's transmit queue.
-            ready = max(ready, self._last_ready.get(frame.arbitration_id, 0))
-            self._last_ready[frame.arbitration_id] = ready
-            for _ in range(copies):
-                self._seq += 1
-                heapq.heappush(self._queue, (ready, self._seq, frame))
-
-    def release(self, now_ns: int) -> list[Frame]:
-        """Frames whose delay has passed at ``now_ns``, in release order."""
-        out: list[Frame] = []
-        while self._queue and self._queue[0][0] <= now_ns:
-            out.append(heapq.heappop(self._queue)[2])
-        return out
-
-    def next_release_ns(self) -> int | None:
-        """When the next delayed frame is due, None if none is waiting."""
-        return self._queue[0][0] if self._queue else None
-
-
 @dataclass
 class StatusRecord:
     """One ``ECU_STATUS`` frame as the injector received it."""
@@ -358,7 +295,8 @@ class FaultInjector:
 
     def lost_fault_times_ns(self, lost: Iterable[tuple[int, Frame]]) -> list[int]:
         """Send times of the bad frames among ``lost``: frames lost before the bus, each with
-        its output time (:attr:`vbus.result.SimResult.lost`, :attr:`SendImpairment.lost`).
+        its output time (:attr:`vbus.result.SimResult.lost`,
+        :attr:`tools.campaign.send_impairment.SendImpairment.lost`).
         A bad frame is known by that time and by identity: a replayed frame is an earlier
         frame's object, sent (or lost) again at another time."""
         bad = {(t, id(frame)) for t, frame in self._faulter.sent_bad}

@@ -11,7 +11,8 @@ from ecu.status import EcuState
 from plant.config import PlantConfig
 from plant.node import PlantNode
 from tests.helpers.frame_loop import SentFrame, run_frame_loop
-from tools.campaign.inject import ContentFault, FaultInjector, SendImpairment
+from tools.campaign.inject import ContentFault, FaultInjector
+from tools.campaign.send_impairment import SendImpairment
 from vbus.timing import MessageProfile
 
 MS = 1_000_000
