@@ -38,6 +38,8 @@ from tools.common.presets import MAX_RUN_S
 from tools.common.records import ABSENT, Absent
 from tools.common.runs import (
     BACKGROUND_IDS,
+    NO_SHIFT,
+    StartShift,
     run_stop,
     stop_ecu_config,
     stop_nodes,
@@ -412,10 +414,12 @@ def case_log_path(template: str, index: int, case: Keyed) -> str:
     return str(path.with_name(f"{path.stem}-{index:04d}-{case.key}{path.suffix}"))
 
 
-def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
+def run_sim(case: Case, log_path: str | None = None, shift: StartShift = NO_SHIFT) -> RunRecord:
     """Run ``case`` with our ECU node in simulated time (deterministic for the case's seed).
 
     ``log_path``: write every frame there (:func:`vbus.log.write_log`, format by suffix).
+    ``shift``: the plant's start shifted (:class:`tools.common.runs.StartShift`: a replica,
+    :mod:`tools.campaign.replicas`); the pedal, the fault window and the ECU stay as they are.
 
     Raises
     ------
@@ -426,7 +430,8 @@ def run_sim(case: Case, log_path: str | None = None) -> RunRecord:
     codec = Codec()
     samples: list[TraceSample] = []
     key = run_key(case.seed) if case.stop.secoc else None
-    plant, ecu = stop_nodes(plant_config(case), ecu_cfg, codec, secoc_key=key, trace=samples.append)
+    plant_cfg = shift.apply(plant_config(case))
+    plant, ecu = stop_nodes(plant_cfg, ecu_cfg, codec, secoc_key=key, trace=samples.append)
     injector = FaultInjector(
         plant,
         codec,

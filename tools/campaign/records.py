@@ -160,15 +160,48 @@ class WallStats(Record):
 
 
 @dataclass(frozen=True, slots=True)
+class ReplicaRun(Record):
+    """One replica of a case (:mod:`tools.campaign.replicas`): replica k of N."""
+
+    index: int  #: k, from 0 (the case's own run, whose verdicts and metrics the row has)
+    #: the plant's schedules started this long after the pedal: k/N of the WHEEL_SPEED
+    #: period, rounded down [ns]
+    start_offset_ns: int
+    #: the seed of the run: the case's plus k (its bus's draws, the fault's hits, the SecOC
+    #: key); the accelerometer's noise seed is k further too
+    seed: int
+    passed: bool  #: no verdict of this replica is fail
+    failed_criteria: list[str]  #: the criteria this replica failed, in verdict order
+    lock_s: float  #: metrics.lock_s of this replica [s]
+    distance_ratio: float  #: metrics.distance_ratio of this replica (Infinity: no stop) [-]
+
+
+@dataclass(frozen=True, slots=True)
+class ReplicaOutcome(Record):
+    """How the N replicas of a case came out (``brake-jitter --replicas N``, N > 1)."""
+
+    runs: int  #: N, the replicas run (each started k/N of the WHEEL_SPEED period later)
+    failed: int  #: replicas that failed: 0 < failed < runs, the replicas disagree
+    #: per criterion that failed in some replica, in how many, in verdict order (none
+    #: failed: empty; a replica judged on refused statuses can fail with none)
+    failed_criteria: dict[str, int]
+    per_replica: list[ReplicaRun]  #: every replica, in index order
+
+
+@dataclass(frozen=True, slots=True)
 class JitterRow(Record):
     """One judged case of the timing-jitter suite."""
 
     case: Annotated[CaseRecord, INLINE]  #: the case
     #: no verdict is fail and, on the bus target, the run was whole (wall.run_fault: the bus
-    #: was not gone, the log was written)
+    #: was not gone, the log was written); with replicas, every replica passed (the verdicts
+    #: and metrics are replica 0's: see replicas)
     passed: bool
     verdicts: JitterVerdicts  #: each criterion's verdict
     metrics: JitterMetrics  #: the figures behind the verdicts
+    #: --replicas N above 1 (simulated target): how the case's N replicas came out
+    #: (absent: one run, the case's own)
+    replicas: ReplicaOutcome | Absent = ABSENT
     #: simulated target: share of the bus's bit time used [-]
     bus_utilisation: float | Absent = ABSENT
     #: simulated target: our ECU's state at the end (STANDBY, ACTIVE, FAULT, ...)

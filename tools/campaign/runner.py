@@ -17,6 +17,9 @@ exception in a case (here, on the workers, on Dask, or in :func:`tools.campaign.
 ends the campaign with :class:`CampaignError`, which carries the rows of the cases that
 finished (given to ``on_row`` first) and names the case: the caller saves and reports them as
 the campaign's end, not as a campaign still running.
+With ``replicas`` above 1 every replica of a case is a job of its own (here, on a worker, on
+Dask: :mod:`tools.campaign.replicas`) and a case's row comes once all its replicas are in: the
+rows stay in case order, and a case some of whose replicas did not run has none.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from tools.campaign.attacks import AttackCase, run_attack_case
 from tools.campaign.cases import Case, case_log_path, run_sim
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.records import AttackRow, JitterRow
+from tools.campaign.replicas import CaseReplica, Gather, Unit, run_replica, units
 from tools.campaign.save_throttle import OnRow, SaveThrottle
 from tools.common.worker_pool import MAX_RERUNS, WorkerPool
 from vbus.errors import one_line
@@ -50,10 +54,11 @@ class Stop(Protocol):
     def requested(self) -> bool: ...
 
 
-def run_case(case: AnyCase, criteria: Criteria, log_path: str | None = None) -> Row:
+def run_case(case: Unit, criteria: Criteria, log_path: str | None = None) -> Row:
     """Run one case in simulated time and evaluate it (a picklable top-level function);
     ``log_path``: also write its frames there (format by suffix). An attack case is run and
-    judged by :mod:`tools.campaign.attacks`.
+    judged by :mod:`tools.campaign.attacks`, a replica of a case by
+    :func:`tools.campaign.replicas.run_replica` (the replica's own row).
 
     Raises
     ------
@@ -64,6 +69,8 @@ def run_case(case: AnyCase, criteria: Criteria, log_path: str | None = None) -> 
     try:
         if isinstance(case, AttackCase):
             return run_attack_case(case, criteria, log_path)
+        if isinstance(case, CaseReplica):
+            return run_replica(case, criteria, log_path)
         return evaluate(case, run_sim(case, log_path), criteria)
     except Exception as exc:
         raise CaseError(f"case {case.key}: {one_line(exc)}") from exc
@@ -96,12 +103,13 @@ def _message(exc: Exception) -> str:
     return str(exc) if isinstance(exc, CaseError) else one_line(exc)
 
 
-def log_of(log: str | None, index: int, case: AnyCase) -> str | None:
-    """Case ``index``'s log path of the template ``log`` (None: no log)."""
+def log_of(log: str | None, index: int, case: Unit) -> str | None:
+    """Case ``index``'s log path of the template ``log`` (None: no log); a replica's
+    (:class:`tools.campaign.replicas.CaseReplica`) is named by its key."""
     return None if log is None else case_log_path(log, index, case)
 
 
-def _run_job(job: tuple[AnyCase, Criteria, str | None]) -> Row:
+def _run_job(job: tuple[Unit, Criteria, str | None]) -> Row:
     """A job of :func:`run_local`'s workers: :func:`run_case` (looked up as it runs)."""
     return run_case(*job)
 
@@ -114,6 +122,7 @@ def run_local(
     log: str | None = None,
     stop: Stop | None = None,
     on_row: OnRow | None = None,
+    replicas: int = 1,
 ) -> list[Row]:
     """Rows of ``cases`` (in case order), over ``workers`` processes (1: in this process).
 
@@ -123,28 +132,38 @@ def run_local(
     ``on_row``: given the finished rows as they come, throttled (:class:`SaveThrottle`), and
     all of them before this returns or raises :class:`WorkerLostError` or
     :class:`CampaignError` (a case raised).
+    ``replicas``: runs of each case, each a job (:mod:`tools.campaign.replicas`; 1: the case's
+    own run); a case's row, and its progress, come once its last replica is in.
     """
+    runs = units(cases, replicas)
+    gather = Gather(cases, replicas)
     rows: list[Row | None] = [None] * len(cases)
     saver = SaveThrottle(on_row, rows)
     try:
-        if workers <= 1 or len(cases) <= 1:
-            for i, case in enumerate(cases):
+        if workers <= 1 or len(runs) <= 1:
+            for i, unit in runs:
                 if stop is not None and stop.requested:
                     break
-                rows[i] = run_case(case, criteria, log_of(log, i, case))
-                saver.finished()
-                if progress is not None:
-                    progress(i + 1, len(cases))
+                row = gather.add(i, unit, run_case(unit, criteria, log_of(log, i, unit)))
+                if row is not None:
+                    rows[i] = row
+                    saver.finished()
+                    if progress is not None:
+                        progress(i + 1, len(cases))
             saver.flush()
             return [r for r in rows if r is not None]
-        jobs = [(case, criteria, log_of(log, i, case)) for i, case in enumerate(cases)]
-        with WorkerPool(_run_job, min(workers, len(cases))) as pool:  # leaving it ends the workers
-            for i, row in pool.results(
+        jobs = [(unit, criteria, log_of(log, i, unit)) for i, unit in runs]
+        with WorkerPool(_run_job, min(workers, len(jobs))) as pool:  # leaving it ends the workers
+            for j, result in pool.results(
                 jobs,
                 stopped=lambda: stop is not None and stop.requested,
                 waited=saver.idle,
                 poll_s=STOP_POLL_S,
             ):
+                i, unit = runs[j]
+                row = gather.add(i, unit, result)
+                if row is None:
+                    continue  # more replicas of the case to come
                 rows[i] = row
                 saver.finished()
                 if progress is not None:
@@ -156,9 +175,10 @@ def run_local(
     finished = [r for r in rows if r is not None]
     saver.flush()
     if pool.lost:
-        lost = "; ".join(f"case {cases[i].key} ({how})" for i, how in sorted(pool.lost.items()))
+        lost = "; ".join(f"case {runs[j][1].key} ({how})" for j, how in sorted(pool.lost.items()))
+        what = "case(s)" if replicas == 1 else "replica(s)"
         raise WorkerLostError(
-            f"{len(pool.lost)} case(s) lost, each worker running them died "
+            f"{len(pool.lost)} {what} lost, each worker running them died "
             f"{MAX_RERUNS + 1} times: {lost}: {len(finished)} of {len(cases)} cases "
             "finished",
             finished,
@@ -179,6 +199,7 @@ def run_dask(
     log: str | None = None,
     stop: Stop | None = None,
     on_row: OnRow | None = None,
+    replicas: int = 1,
 ) -> list[Row]:
     """Rows of ``cases`` (in case order) computed on a Dask cluster: a scheduler address or a
     ``Client``.
@@ -191,7 +212,7 @@ def run_dask(
     ``stop``: once it is requested (looked for every :data:`STOP_POLL_S` while waiting) no
     further result is waited for and the unfinished cases are cancelled; the rows of the
     finished cases are returned. The cases left unfinished by an error are cancelled too.
-    ``on_row`` as for :func:`run_local`.
+    ``on_row`` and ``replicas`` (each replica a task of its own) as for :func:`run_local`.
 
     Raises
     ------
@@ -211,18 +232,19 @@ def run_dask(
     own = not isinstance(address, Client)
     client = Client(address) if own else address  # type: ignore[no-untyped-call]
     try:
+        runs = units(cases, replicas)
         futures = [
             client.submit(
                 run_case,
-                case,
+                unit,
                 criteria,
-                log_of(log, i, case),
-                key=f"jitter-{i}-{case.key}",
+                log_of(log, i, unit),
+                key=f"jitter-{i}-{unit.key}",
                 pure=False,
             )
-            for i, case in enumerate(cases)
+            for i, unit in runs
         ]
-        index = {f.key: i for i, f in enumerate(futures)}
+        index = {f.key: j for j, f in enumerate(futures)}
         # Each future puts itself here when it finishes (from a client thread): a get with a
         # timeout, because a signal handler only sets the stop flag, and a plain wait for the
         # next result would keep the stopped parent waiting for a worker.
@@ -231,18 +253,25 @@ def run_dask(
             f.add_done_callback(finished.put)
         rows: list[Row | None] = [None] * len(cases)
         saver = SaveThrottle(on_row, rows)
+        gather = Gather(cases, replicas)
+        taken: set[str] = set()  # the keys of the futures whose result is in
         done = 0
         try:
-            while done < len(futures) and not (stop is not None and stop.requested):
+            while len(taken) < len(futures) and not (stop is not None and stop.requested):
                 try:
                     future = finished.get(timeout=STOP_POLL_S)
                 except queue.Empty:
                     saver.idle()
                     continue
-                rows[index[future.key]] = future.result()
+                i, unit = runs[index[future.key]]
+                row = gather.add(i, unit, future.result())
                 # Released once taken: a result the cluster still held would be recomputed,
                 # for nothing, if the worker holding it were lost before the campaign ends.
                 future.release()
+                taken.add(future.key)
+                if row is None:
+                    continue  # more replicas of the case to come
+                rows[i] = row
                 done += 1
                 saver.finished()
                 if progress is not None:
@@ -250,7 +279,7 @@ def run_dask(
         except Exception as exc:
             raise CampaignError(_message(exc), [r for r in rows if r is not None]) from exc
         finally:
-            unfinished = [f for f in futures if rows[index[f.key]] is None]
+            unfinished = [f for f in futures if f.key not in taken]
             if unfinished:
                 client.cancel(unfinished)
             saver.flush()

@@ -236,6 +236,25 @@ class StartShift:
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
 
+    @classmethod
+    def of_replica(cls, index: int, count: int, period_ns: int) -> StartShift:
+        """Replica ``index`` of ``count`` of a stop whose ``WHEEL_SPEED`` comes every
+        ``period_ns``: the plant's schedules ``index``/``count`` of that period after the
+        pedal, the accelerometer's seed ``index`` further (replica 0: :data:`NO_SHIFT`, the
+        unshifted run). The rule of every tool that replicates a stop (the study's real-car
+        cells, ``brake-jitter --replicas``); each seeds its bus ``index`` further too.
+
+        Raises
+        ------
+        ValueError
+            ``index`` not in ``[0, count)``, or ``period_ns`` not positive.
+        """
+        if not 0 <= index < count:
+            raise ValueError(f"replica {index} of {count}: out of range")
+        if period_ns <= 0:
+            raise ValueError(f"period_ns must be positive, got {period_ns}")
+        return cls(schedule_offset_ns=index * period_ns // count, noise_seed_offset=index)
+
     def apply(self, plant_config: PlantConfig) -> PlantConfig:
         """``plant_config`` with the shift (itself when there is none)."""
         if self == NO_SHIFT:

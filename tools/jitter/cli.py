@@ -57,6 +57,7 @@ from plant.hydraulics import AUTHORITIES
 from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign import attacks as attack_suite
 from tools.campaign import bus as bus_campaign
+from tools.campaign import replicas as case_replicas
 from tools.campaign import runner as jitter_campaign
 from tools.campaign.attacks import ATTACK_KINDS, AttackCase, attack_cases
 from tools.campaign.cases import (
@@ -86,7 +87,7 @@ from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
 from tools.common.stop import Stop
 from tools.jitter.output import ResultsFile
-from tools.jitter.records import ERROR
+from tools.jitter.records import ERROR, WORKER_LOST
 from tools.jitter.report import pass_map, summary
 from vbus.cli_common import StopRequest, add_bus_arguments, check_no_overwrite, run_command
 from vbus.errors import VbusError, one_line
@@ -317,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="sim target: AUTOSAR SecOC on BRAKE_PRESSURE_CMD and BRAKE_DEMAND with a key "
         "derived from each case's seed (cases named <case>_secoc)",
     )
+    case_replicas.add_argument(p)
     add_secoc_key_argument(p)
     add_bus_arguments(p)
     for action in p._actions:  # the shared --log help, plus where each case's file goes
@@ -346,6 +348,7 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
         controller = args.controller or _OUR_ECU.controller
         friction = args.friction or _OUR_ECU.friction
     attacks = getattr(args, "attacks", None) is not None
+    case_replicas.check(args.replicas, args.target, attacks)
     roads = args.roads or list(ATTACK_ROADS if attacks else DEFAULT_ROADS)
     speeds = args.speeds or list(ATTACK_SPEEDS_KMH if attacks else DEFAULT_SPEEDS_KMH)
     scenarios = [
@@ -384,10 +387,6 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
     # On a bus SecOC is the key file's: the cases are named and marked as such too.
     secured = args.secoc or (args.target == "bus" and args.secoc_key is not None)
     return unique_keys(with_secoc(cases) if secured else cases)
-
-
-#: ``stopped_by`` of a campaign whose local workers kept dying (:class:`WorkerLostError`).
-WORKER_LOST = "worker lost"
 
 
 def body(args: argparse.Namespace, stop: StopRequest) -> int:
@@ -433,11 +432,11 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
                 lost = bus_campaign.report_bus_faults(rows, args.log, waited)
             elif args.dask:
                 rows = jitter_campaign.run_dask(
-                    cases, criteria, args.dask, progress, args.log, stop, on_row
+                    cases, criteria, args.dask, progress, args.log, stop, on_row, args.replicas
                 )
             else:
                 rows = jitter_campaign.run_local(
-                    cases, criteria, args.workers, progress, args.log, stop, on_row
+                    cases, criteria, args.workers, progress, args.log, stop, on_row, args.replicas
                 )
         except Exception as exc:
             # The finished cases are still reported and written, with how the campaign ended: a
@@ -468,8 +467,8 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             )
             print(f"{len(cases) - len(rows)} of {len(cases)} cases not run: the campaign was {how}")
         if args.log is not None and rows:
-            first = case_log_path(args.log, 0, cases[0])
-            print(f"brake-jitter: {len(rows)} log file(s), the first {first}", file=sys.stderr)
+            first, logs = case_log_path(args.log, 0, cases[0]), len(rows) * args.replicas
+            print(f"brake-jitter: {logs} log file(s), the first {first}", file=sys.stderr)
         if results is not None:
             out = Path(args.out)
             # An error says how the campaign ended even if a stop had been asked for meanwhile.

@@ -16,6 +16,9 @@ from tools.common.records import ABSENT, Absent, Record
 RUNNING = "running"
 #: ``JitterResults.stopped_by`` of a campaign that an exception ended (``JitterResults.error``).
 ERROR = "error"
+#: ``JitterResults.stopped_by`` of a campaign whose local workers kept dying
+#: (:class:`tools.campaign.runner.WorkerLostError`).
+WORKER_LOST = "worker lost"
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,6 +22,27 @@ STATUS_REFUSED = "!"
 """Marks a case judged on its ECU_STATUS frames while some of them were refused."""
 
 
+def replica_cells(row: JitterRow) -> tuple[str, str]:
+    """A case's ``fails`` and ``failed`` cells with replicas (``--replicas N``, N > 1):
+    ``k/N``, the replicas that failed, and each criterion that failed in some replica with
+    the number of replicas it failed in (``no_lock(2)``); ``-`` and replica 0's failed
+    criteria for a row of one run."""
+    if isinstance(row.replicas, Absent):
+        return "-", ",".join(k for k, v in row.verdicts.to_json().items() if v == "fail")
+    outcome = row.replicas
+    failed = ",".join(f"{name}({n})" for name, n in outcome.failed_criteria.items())
+    return f"{outcome.failed}/{outcome.runs}", failed
+
+
+def disagreeing(rows: Sequence[JitterRow]) -> list[JitterRow]:
+    """The rows whose replicas disagree: some failed, some passed (``fails`` k/N, 0 < k < N)."""
+    return [
+        r
+        for r in rows
+        if not isinstance(r.replicas, Absent) and 0 < r.replicas.failed < r.replicas.runs
+    ]
+
+
 def judged_on_refused_status(row: JitterRow) -> bool:
     """``row`` was judged on its ECU_STATUS frames while some were refused (never a pass:
     :func:`tools.campaign.criteria.judged_on_refused_status`)."""
@@ -37,13 +58,14 @@ def summary(rows: Sequence[JitterRow]) -> str:
     judged on ECU_STATUS frames with some refused (:func:`judged_on_refused_status`,
     :data:`STATUS_REFUSED`). ``lock km/h`` is the highest speed of
     the locked time ``lock s`` counts: a lock only in a stop's last km/h reads differently
-    from one at speed.
+    from one at speed. Rows with replicas (``--replicas N``, N > 1) add a ``fails`` column,
+    ``k/N`` (:func:`replica_cells`), their figures replica 0's, and the totals say how many
+    cases the replicas disagree on (:func:`disagreeing`); a table of single runs is as it was.
     """
     width = max([len("case"), *(len(r.case.key) for r in rows)])
-    head = (
-        f"{'case':{width}} {'result':6} {'lock s':>7} {'lock km/h':>9} {'dist/lim':>8} "
-        f"{'fault s':>7} {'recov s':>7}"
-    )
+    replicated = any(not isinstance(r.replicas, Absent) for r in rows)
+    head = f"{'case':{width}} {'result':6} " + (f"{'fails':>7} " if replicated else "")
+    head += f"{'lock s':>7} {'lock km/h':>9} {'dist/lim':>8} {'fault s':>7} {'recov s':>7}"
     head += "  failed"
     lines = [head, "-" * len(head)]
 
@@ -55,7 +77,7 @@ def summary(rows: Sequence[JitterRow]) -> str:
     refused_rows = 0
     for r in rows:
         m = r.metrics
-        failed = ",".join(k for k, v in r.verdicts.to_json().items() if v == "fail")
+        fails, failed = replica_cells(r)
         exempt = r.verdicts.distance == "n/a"
         exempt_rows += exempt
         allowed = not isinstance(m.fallback_allowance_m, Absent)
@@ -65,8 +87,9 @@ def summary(rows: Sequence[JitterRow]) -> str:
         refused_rows += refused
         result = ("PASS" if r.passed else "FAIL") + (STATUS_REFUSED if refused else "")
         lines.append(
-            f"{r.case.key:{width}} {result:6} {m.lock_s:7.3f} "
-            f"{num(m.lock_top_speed_kmh, 1):>9} "
+            f"{r.case.key:{width}} {result:6} "
+            + (f"{fails:>7} " if replicated else "")
+            + f"{m.lock_s:7.3f} {num(m.lock_top_speed_kmh, 1):>9} "
             f"{m.distance_ratio:7.3f}{mark} "
             f"{num(m.fault_entry_s):>7} {num(m.recovery_s):>7}  {failed}"
         )
@@ -87,7 +110,19 @@ def summary(rows: Sequence[JitterRow]) -> str:
             "metrics.status_refused)"
         )
     n_pass = sum(r.passed for r in rows)
-    lines.append(f"{n_pass}/{len(rows)} cases passed")
+    if not replicated:
+        lines.append(f"{n_pass}/{len(rows)} cases passed")
+        return "\n".join(lines)
+    counts = sorted({r.replicas.runs for r in rows if not isinstance(r.replicas, Absent)})
+    runs = "/".join(map(str, counts))
+    lines.append(
+        "fails k/N: the case failed in k of its N replicas (replica k started k/N of the "
+        "WHEEL_SPEED period later); its figures are replica 0's, failed(n): in n replicas"
+    )
+    lines.append(
+        f"{n_pass}/{len(rows)} cases passed in every one of {runs} replicas; "
+        f"{len(disagreeing(rows))} cases failed in some replicas only (0 < k < N)"
+    )
     return "\n".join(lines)
 
 

@@ -383,9 +383,7 @@ class Replica:
         """The plant's start: ``index``/``count`` of the WHEEL_SPEED period after the pedal,
         the accelerometer's seed ``index`` further (replica 0: unshifted)."""
         period_ns = round(self.spec.timing.period_s * 1e9)
-        return StartShift(
-            schedule_offset_ns=self.index * period_ns // self.count, noise_seed_offset=self.index
-        )
+        return StartShift.of_replica(self.index, self.count, period_ns)
 
     def bus_seed(self, seed: int) -> int:
         """The simulated bus's seed: the study's ``index`` further."""

@@ -377,3 +377,17 @@ def test_a_campaign_stopped_part_way_says_so_on_stdout(
         "1/1 cases passed",
         "2 of 3 cases not run: the campaign was stopped by SIGINT",
     ]
+
+
+@pytest.mark.usefixtures("fake_dask")
+def test_each_replica_is_a_task_and_the_rows_are_the_local_ones() -> None:
+    cases = sample(SHORT, 2, seed=3)
+    rows = run_dask(cases, Criteria(), "tcp://scheduler:8786", replicas=3)
+    (client,) = FakeClient.made
+    assert [f.key for f in client.futures] == [
+        f"jitter-{i}-{c.key}{suffix}"
+        for i, c in enumerate(cases)
+        for suffix in ("", "_rep1of3", "_rep2of3")
+    ]
+    assert rows == run_local(cases, Criteria(), replicas=3)
+    assert all(f.released for f in client.futures) and client.cancelled == []
