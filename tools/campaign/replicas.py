@@ -111,7 +111,7 @@ def units(cases: Sequence[Case | AttackCase], count: int) -> list[tuple[int, Uni
     return out
 
 
-def _failed(row: JitterRow) -> list[str]:
+def failed_criteria(row: JitterRow) -> list[str]:
     """The criteria ``row`` failed, in verdict order."""
     return [name for name, verdict in row.verdicts.to_json().items() if verdict == "fail"]
 
@@ -141,7 +141,7 @@ def merge(case: Case, rows: Sequence[JitterRow]) -> JitterRow:
                 start_offset_ns=CaseReplica(case, k, count).shift.schedule_offset_ns,
                 seed=row.case.seed,
                 passed=row.passed,
-                failed_criteria=_failed(row),
+                failed_criteria=failed_criteria(row),
                 lock_s=row.metrics.lock_s,
                 distance_ratio=row.metrics.distance_ratio,
             )

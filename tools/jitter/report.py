@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from tools.campaign import criteria
+from tools.campaign import criteria, replicas
 from tools.campaign.records import JitterRow
 from tools.common.records import Absent
 from tools.common.stop import BUS_PREFIX
@@ -28,7 +28,7 @@ def replica_cells(row: JitterRow) -> tuple[str, str]:
     the number of replicas it failed in (``no_lock(2)``); ``-`` and replica 0's failed
     criteria for a row of one run."""
     if isinstance(row.replicas, Absent):
-        return "-", ",".join(k for k, v in row.verdicts.to_json().items() if v == "fail")
+        return "-", ",".join(replicas.failed_criteria(row))
     outcome = row.replicas
     failed = ",".join(f"{name}({n})" for name, n in outcome.failed_criteria.items())
     return f"{outcome.failed}/{outcome.runs}", failed

@@ -53,7 +53,7 @@ def test_one_replica_is_the_default_campaign_byte_for_byte(
 def test_a_case_on_the_edge_fails_in_some_replicas_only(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    alone, single_table, _ = _campaign([*EDGE, "--no-figure"], tmp_path / "single", capsys)
+    alone, single_table, single = _campaign([*EDGE, "--no-figure"], tmp_path / "single", capsys)
     assert alone == 0 and single_table.splitlines()[-1] == "1/1 cases passed"  # one run: PASS
     argv = [*EDGE, "--replicas", "4", "--no-figure"]
     code, table, files = _campaign(argv, tmp_path / "out", capsys)
@@ -78,11 +78,12 @@ def test_a_case_on_the_edge_fails_in_some_replicas_only(
         "0/1 cases passed in every one of 4 replicas; 1 cases failed in some replicas only "
         "(0 < k < N)"
     )
-    # One log per replica: replica 0 the case's own name.
+    # One log per replica: replica 0's is the case's own, the single run's byte for byte.
     logs = sorted(n for n in files if n.endswith(".log"))
     assert logs == [f"jb-0000-{EDGE_KEY}.log"] + [
         f"jb-0000-{EDGE_KEY}_rep{k}of4.log" for k in (1, 2, 3)
     ]
+    assert files[logs[0]] == single[logs[0]] and len({files[n] for n in logs}) == 4
 
 
 @pytest.mark.parametrize(
