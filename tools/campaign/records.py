@@ -171,7 +171,9 @@ class ReplicaRun(Record):
     #: key); the accelerometer's noise seed is k further too
     seed: int
     passed: bool  #: no verdict of this replica is fail
-    failed_criteria: list[str]  #: the criteria this replica failed, in verdict order
+    #: the criteria this replica failed, in verdict order, then ``status_refused`` if it was
+    #: judged on statuses some of which were refused (never a pass)
+    failed_criteria: list[str]
     lock_s: float  #: metrics.lock_s of this replica [s]
     distance_ratio: float  #: metrics.distance_ratio of this replica (Infinity: no stop) [-]
 
@@ -181,7 +183,7 @@ class ReplicaOutcome(Record):
     """How the N replicas of a case came out (``brake-jitter --replicas N``, N > 1)."""
 
     runs: int  #: N, the replicas run (each started k/N of the WHEEL_SPEED period later)
-    failed: int  #: replicas that failed: 0 < failed < runs, the replicas disagree
+    failed: int  #: replicas that failed, 0..runs (0 < failed < runs: the replicas disagree)
     #: per criterion that failed in some replica, in how many, in verdict order (none
     #: failed: empty; a replica judged on refused statuses can fail with none)
     failed_criteria: dict[str, int]

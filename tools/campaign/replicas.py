@@ -3,13 +3,16 @@
 One simulated run of a case is one draw of what a real car does not control: where the pedal
 falls in the bus schedule, and the accelerometer's noise. A case near a criterion's threshold
 passes in one draw and fails in the next (a frame some microseconds away cuts an RK4 step
-elsewhere, and a locked time of 0.146 s becomes 0), so one run's PASS or FAIL says nothing
+elsewhere, and a locked time of 0.048 s becomes 0.196 s), so one run's PASS or FAIL says nothing
 of how robust it is. ``brake-jitter --replicas N`` runs each case N times
 (:class:`CaseReplica`) by the study's rule (:meth:`tools.common.runs.StartShift.of_replica`):
 replica k of N starts the plant's schedules k/N of the ``WHEEL_SPEED`` period after the pedal,
-its accelerometer's noise seed and the case's seed (the bus's draws, the fault's hits, the
-SecOC key) k further. The pedal, the fault window and the ECU stay as they are. Replica 0 is
-the case's own run, so one replica is the single run of before, row and log byte for byte.
+its accelerometer's noise seed and the case's seed k further. The case's seed fixes the bus's
+draws, the fault's hits (when ``fault_rate`` < 1) and, with SecOC, the key, so all of these
+move with it (a SecOC case without bus randomness moves mostly by its key); replica k of case
+i has case i+k's seed, so the replicas differ from each other but are not independent draws.
+The pedal, the fault window and the ECU stay as they are. Replica 0 is the case's own run:
+``--replicas 1`` is the case's single run, row and log byte for byte.
 
 The verdict (:func:`merge`): a case passes only if every replica passes. Its row keeps replica
 0's verdicts and metrics and adds :class:`tools.campaign.records.ReplicaOutcome` (how many
@@ -34,10 +37,10 @@ from dataclasses import dataclass
 
 from tools.campaign.attacks import AttackCase
 from tools.campaign.cases import Case, run_sim
-from tools.campaign.criteria import Criteria, evaluate
+from tools.campaign.criteria import Criteria, evaluate, judged_on_refused_status
 from tools.campaign.records import AttackRow, JitterRow, ReplicaOutcome, ReplicaRun
-from tools.common.cli_args import positive_int
-from tools.common.runs import StartShift
+from tools.common.cli_args import int_range
+from tools.common.runs import MAX_REPLICAS, StartShift
 
 Row = JitterRow | AttackRow
 
@@ -112,8 +115,13 @@ def units(cases: Sequence[Case | AttackCase], count: int) -> list[tuple[int, Uni
 
 
 def failed_criteria(row: JitterRow) -> list[str]:
-    """The criteria ``row`` failed, in verdict order."""
-    return [name for name, verdict in row.verdicts.to_json().items() if verdict == "fail"]
+    """The criteria ``row`` failed, in verdict order, then ``status_refused`` if it was judged
+    on statuses some of which were refused (never a pass:
+    :func:`tools.campaign.criteria.judged_on_refused_status`)."""
+    failed = [name for name, verdict in row.verdicts.to_json().items() if verdict == "fail"]
+    if judged_on_refused_status(row.verdicts, row.metrics.status_refused):
+        failed.append("status_refused")
+    return failed
 
 
 def merge(case: Case, rows: Sequence[JitterRow]) -> JitterRow:
@@ -193,7 +201,7 @@ def add_argument(parser: argparse.ArgumentParser) -> None:
     """``--replicas N`` on ``parser`` (``brake-jitter``'s)."""
     parser.add_argument(
         "--replicas",
-        type=positive_int,
+        type=int_range(1, MAX_REPLICAS),
         default=1,
         metavar="N",
         help="sim target: run each case N times, replica k of N with the plant's schedules "

@@ -210,6 +210,10 @@ def stop_ecu_config(stop: Stop, **options: Any) -> EcuConfig:
     )
 
 
+#: The most replicas of one run a tool asks for (each is one more run of every case or cell).
+MAX_REPLICAS = 100
+
+
 @dataclasses.dataclass(frozen=True, slots=True)
 class StartShift:
     """What a real car does not control about the start of a stop: when the pedal falls in the

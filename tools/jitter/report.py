@@ -60,7 +60,8 @@ def summary(rows: Sequence[JitterRow]) -> str:
     the locked time ``lock s`` counts: a lock only in a stop's last km/h reads differently
     from one at speed. Rows with replicas (``--replicas N``, N > 1) add a ``fails`` column,
     ``k/N`` (:func:`replica_cells`), their figures replica 0's, and the totals say how many
-    cases the replicas disagree on (:func:`disagreeing`); a table of single runs is as it was.
+    cases the replicas disagree on (:func:`disagreeing`); a table of single runs has no
+    ``fails`` column.
     """
     width = max([len("case"), *(len(r.case.key) for r in rows)])
     replicated = any(not isinstance(r.replicas, Absent) for r in rows)

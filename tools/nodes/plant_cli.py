@@ -65,7 +65,7 @@ from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, resu
 from vbus.cli_common import StopRequest, check_output_paths, failed_run_exit, run_command, say
 from vbus.errors import one_line
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
-from vbus.wall import BUS_GONE, WallRunner, WallStats
+from vbus.wall import BUS_GONE, MAX_DURATION, STOPPED, WallRunner, WallStats
 
 #: ``"stop_reason"`` of a ``--results`` file whose run an exception ended.
 STOP_REASON_ERROR = "error"
@@ -436,9 +436,9 @@ def _series_body(args: argparse.Namespace, stop: StopRequest) -> int:
         raise
     # A stop still running when the run ends is reported, not dropped (the series is inert
     # after, and a finished series has no stop running).
-    if stats.stop_reason == "stopped":
+    if stats.stop_reason == STOPPED:
         series.end(f"stopped by {stop.signal_name}" if stop.signal_name else "stopped")
-    elif stats.stop_reason == "max duration":
+    elif stats.stop_reason == MAX_DURATION:
         series.end(REASON_TIMEOUT)
     elif stats.stop_reason == BUS_GONE:
         series.end(f"{BUS_GONE}: {stats.stop_detail}")
@@ -456,7 +456,7 @@ def _series_body(args: argparse.Namespace, stop: StopRequest) -> int:
     failed = failed_run_exit(stats, args, PROG)
     if failed is not None:
         return failed
-    if stats.stop_reason == "stopped":
+    if stats.stop_reason == STOPPED:
         say(f"{PROG}: stopped: {done} of {series.stops} stops completed")
         return 0
     if done < series.stops:

@@ -62,7 +62,7 @@ from tools.common.presets import (
     EcuMismatch,
     TimingSpec,
 )
-from tools.common.runs import StartShift, run_can, trace_of
+from tools.common.runs import MAX_REPLICAS, StartShift, run_can, trace_of
 from tools.common.stop import RunSpec, Stop
 from tools.study import report_chattering
 from tools.study.car_records import CarSectionConfig
@@ -100,9 +100,6 @@ section's runs (about 30 s on two cores)."""
 
 QUICK_REPLICAS = 2
 """Replicas of every cell under ``--quick``."""
-
-MAX_REPLICAS = 100
-"""The most replicas a config file may ask for (one more pass of the section's runs each)."""
 
 Settings = Callable[[str], Mapping[str, Any]]
 """A factor's Stop field values for a road."""

@@ -16,7 +16,14 @@ from tools.campaign.attacks import attack_cases
 from tools.campaign.cases import Case, grid, plant_config
 from tools.campaign.criteria import Criteria
 from tools.campaign.records import JitterRow, ReplicaOutcome
-from tools.campaign.replicas import CaseReplica, Gather, merge, run_replica, units
+from tools.campaign.replicas import (
+    CaseReplica,
+    Gather,
+    failed_criteria,
+    merge,
+    run_replica,
+    units,
+)
 from tools.campaign.runner import run_case, run_local
 from tools.common.records import ABSENT
 from tools.common.runs import NO_SHIFT, StartShift
@@ -153,3 +160,17 @@ def test_workers_give_the_rows_of_one_process_in_case_order() -> None:
     pooled = run_local(cases, CRIT, 2, lambda done, total: seen.append((done, total)), replicas=2)
     assert pooled == alone and [r.case.key for r in pooled] == [c.key for c in cases]
     assert seen == [(k, len(cases)) for k in range(1, len(cases) + 1)]  # cases, not replicas
+
+
+def test_a_replica_judged_on_refused_statuses_says_so() -> None:
+    """A replica that is no pass only because statuses were refused lists ``status_refused``
+    among its failed criteria (the table's cell and the row's counts read that list)."""
+    ok = run_case(_case(10.0), CRIT)
+    assert isinstance(ok, JitterRow) and failed_criteria(ok) == []
+    judged = dataclasses.replace(ok.verdicts, fault_entry="pass")  # a status criterion judged
+    refused = dataclasses.replace(
+        ok, verdicts=judged, metrics=dataclasses.replace(ok.metrics, status_refused=2)
+    )
+    assert failed_criteria(refused) == ["status_refused"]
+    believed = dataclasses.replace(refused.metrics, status_refused=0)
+    assert failed_criteria(dataclasses.replace(refused, metrics=believed)) == []

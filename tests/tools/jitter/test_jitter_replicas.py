@@ -101,7 +101,9 @@ def test_replicas_where_they_do_not_apply_are_one_error_line(
     assert len(err) == 1 and err[0].startswith("brake-jitter: error: " + message)
 
 
-def test_replicas_must_be_a_positive_integer(capsys: pytest.CaptureFixture[str]) -> None:
-    for bad in ("0", "-1", "2.5", "x"):
+def test_replicas_must_be_an_integer_from_1_to_100(capsys: pytest.CaptureFixture[str]) -> None:
+    # At most 100: every replica is built before the first runs (a million of each of the
+    # default grid's cases would fill the memory first).
+    for bad in ("0", "-1", "2.5", "x", "101"):
         last = usage_error_lines(capsys, jitter.main, ["--replicas", bad])[-1]
         assert last.startswith("brake-jitter: error: argument --replicas: "), last
