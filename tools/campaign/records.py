@@ -184,8 +184,9 @@ class ReplicaOutcome(Record):
 
     runs: int  #: N, the replicas run (each started k/N of the WHEEL_SPEED period later)
     failed: int  #: replicas that failed, 0..runs (0 < failed < runs: the replicas disagree)
-    #: per criterion that failed in some replica, in how many, in verdict order (none
-    #: failed: empty; a replica judged on refused statuses can fail with none)
+    #: per criterion that failed in some replica, in how many, in verdict order, and
+    #: ``status_refused``: in how many a case judged on refused statuses was no pass (none
+    #: failed: empty)
     failed_criteria: dict[str, int]
     per_replica: list[ReplicaRun]  #: every replica, in index order
 

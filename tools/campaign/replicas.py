@@ -128,8 +128,9 @@ def merge(case: Case, rows: Sequence[JitterRow]) -> JitterRow:
     """The row of ``case`` from the rows of its replicas (index order): replica 0's, passed
     only if every replica passed, with their :class:`ReplicaOutcome`; one row: that row.
 
-    A replica can fail with no criterion failed: judged on statuses some of which were refused
-    (:func:`tools.campaign.criteria.judged_on_refused_status`).
+    A replica can be no pass with no criterion failed: judged on statuses some of which were
+    refused (:func:`tools.campaign.criteria.judged_on_refused_status`); :func:`failed_criteria`
+    then names ``status_refused``.
 
     Raises
     ------
