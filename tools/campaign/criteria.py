@@ -56,14 +56,15 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
 ``fault_entry``, ``recovery`` and ``rejections_counted`` (:data:`STATUS_CRITERIA`) read the
 ``ECU_STATUS`` frames the injector believed: those that decoded and whose alive counter followed
 the stream's, the rule brake-plant's readiness applies
-(:class:`tools.common.ecu_readiness.StatusStream`). A frame replayed, or forged with a valid
-CRC but a stale counter, is refused, never read; the row counts what was refused
-(``metrics.status_refused``). E2E is not authentication: a forger sending the next counter
-is believed, and so is a replay of a frame 12 to 14 statuses old (Profile 1's counter runs
-0..14 and a step of up to ``max_delta_counter`` is fresh), after which the ECU's own frames
-are the ones refused. So a case whose status criteria were judged while any status was refused
-is never a pass (:func:`judged_on_refused_status`; the ``brake-jitter`` table marks it ``!``):
-what was refused may have been the ECU's, and what was believed a stranger's.
+(:class:`tools.common.ecu_readiness.StatusStream`). A frame forged with a valid CRC and a
+repeated or stale counter (a replay 0 to 11 frames old) is refused, never read; the row
+counts what was refused (``metrics.status_refused``). E2E is not authentication: a forger
+sending the next counter is believed, and so is a replay of a frame 12 to 14 statuses old
+(Profile 1's counter runs 0..14 and a step of up to ``max_delta_counter`` is fresh), after
+which the ECU's own frames are the ones refused. So a case whose status criteria were judged
+while any status was refused is never a pass (:func:`judged_on_refused_status`; the
+``brake-jitter`` table marks it ``!``): what was refused may have been the ECU's, and what
+was believed a stranger's.
 """
 
 from __future__ import annotations
