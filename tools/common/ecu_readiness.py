@@ -74,8 +74,9 @@ class StatusStream:
     leaves the reference as it was (its counter is not to be trusted).
 
     One rule for every reader of the ECU's status (:class:`EcuReadiness`, the jitter suite's
-    injector): a frame that a forger replays, or forges with a valid CRC but a stale, repeated
-    or frozen counter, is refused by all of them alike.
+    injector): a frame that a forger forges with a valid CRC but a stale, repeated or frozen
+    counter is refused by all of them alike. It is not authentication: a replay 12 to 14
+    frames old steps 1 to 3 on the counter and passes, as does a forger's next counter.
 
     Parameters
     ----------
