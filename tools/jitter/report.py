@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from tools.campaign import criteria, replicas
@@ -127,11 +128,61 @@ def summary(rows: Sequence[JitterRow]) -> str:
     return "\n".join(lines)
 
 
-def pass_cells(rows: Sequence[JitterRow]) -> dict[str, dict[tuple[float, float], bool]]:
-    """{scenario: {(period ms, jitter ms): passed}} of the cases without a content fault; a
-    cell several cases fall in (a ``--sample`` draw rounds period and jitter) passes only if
-    every one of them passed: a later case passing never paints over one that failed."""
-    cells: dict[str, dict[tuple[float, float], bool]] = {}
+PASS_COLOUR, FAIL_COLOUR, SOME_REPLICAS_COLOUR = "tab:green", "tab:red", "tab:orange"
+"""The pass map's colours: every run passed; some case failed in all its runs; failures
+in some replicas only."""
+
+
+@dataclass(frozen=True, slots=True)
+class PassCell:
+    """The runs of the cases that fall in one cell of the pass map (a ``--sample`` draw rounds
+    period and jitter, so several cases may).
+
+    Attributes
+    ----------
+    runs
+        Runs of those cases: one a case, N a case of ``--replicas N``.
+    failed
+        How many of those runs failed.
+    failed_throughout
+        Some case of the cell failed in every one of its runs.
+    """
+
+    runs: int
+    failed: int
+    failed_throughout: bool
+
+    @property
+    def colour(self) -> str:
+        """Green: every run passed; red: some case failed in all its runs; orange: the
+        failures are some replicas' only (the case's verdict is a draw of its start)."""
+        if self.failed == 0:
+            return PASS_COLOUR
+        return FAIL_COLOUR if self.failed_throughout else SOME_REPLICAS_COLOUR
+
+    def with_row(self, row: JitterRow) -> PassCell:
+        """The cell with ``row``'s runs added."""
+        runs, failed = row_runs(row)
+        return PassCell(
+            self.runs + runs, self.failed + failed, self.failed_throughout or failed == runs
+        )
+
+
+EMPTY_CELL = PassCell(runs=0, failed=0, failed_throughout=False)
+
+
+def row_runs(row: JitterRow) -> tuple[int, int]:
+    """``(runs, failed)`` of a case: its replicas', or ``(1, 0 or 1)`` for a single run."""
+    if isinstance(row.replicas, Absent):
+        return 1, int(not row.passed)
+    return row.replicas.runs, row.replicas.failed
+
+
+def pass_cells(rows: Sequence[JitterRow]) -> dict[str, dict[tuple[float, float], PassCell]]:
+    """{scenario: {(period ms, jitter ms): cell}} of the cases without a content fault; a cell
+    several cases fall in is the sum of their runs, so that a later case passing never paints
+    over one that failed."""
+    cells: dict[str, dict[tuple[float, float], PassCell]] = {}
     for r in rows:
         p, s = r.case.perturbation, r.case.scenario
         if p.fault != "none":
@@ -139,13 +190,15 @@ def pass_cells(rows: Sequence[JitterRow]) -> dict[str, dict[tuple[float, float],
         name = f"{s.controller or BUS_PREFIX} {s.road} {s.speed_kmh:g} km/h"
         panel = cells.setdefault(name, {})
         cell = (p.period_ms, p.jitter_ms)
-        panel[cell] = panel.get(cell, True) and r.passed
+        panel[cell] = panel.get(cell, EMPTY_CELL).with_row(r)
     return cells
 
 
 def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
     """PNG of pass/fail over period × jitter, one panel per scenario (:func:`pass_cells`;
-    False: nothing to map)."""
+    False: nothing to map). With replicas (``--replicas N``, N > 1) a cell that failed in some
+    runs only is orange and every cell with a failed run reads ``k/N``, its failed runs of its
+    runs; a map of single runs is green and red only, without text."""
     cells = pass_cells(rows)
     if not cells:
         return False
@@ -154,15 +207,27 @@ def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    replicated = any(not isinstance(r.replicas, Absent) for r in rows)
     fig, axes = plt.subplots(1, len(cells), figsize=(3.2 * len(cells), 3.0), squeeze=False)
     for ax, (name, grid_cells) in zip(axes[0], cells.items(), strict=True):
-        for (period, jit), ok in grid_cells.items():
-            ax.scatter(period, jit, marker="s", s=220, c="tab:green" if ok else "tab:red")
+        for (period, jit), cell in grid_cells.items():
+            ax.scatter(period, jit, marker="s", s=220, c=cell.colour)
+            if replicated and cell.failed:
+                ax.annotate(
+                    f"{cell.failed}/{cell.runs}",
+                    (period, jit),
+                    ha="center",
+                    va="center",
+                    fontsize=6,
+                )
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("WHEEL_SPEED period [ms]")
         ax.set_ylabel("jitter bound [ms]")
         ax.margins(0.2)
-    fig.suptitle("brake-jitter: pass (green) / fail (red)", fontsize=10)
+    title = "brake-jitter: pass (green) / fail (red)"
+    if replicated:
+        title += " / failed in some replicas only (orange); k/N: failed runs of all runs"
+    fig.suptitle(title, fontsize=10 if not replicated else 8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -1,4 +1,5 @@
-"""passmap.png: a cell that a failed case falls in is red, whatever else falls in it.
+"""passmap.png: a cell that a failed case falls in is red, whatever else falls in it; with
+replicas, one that failed in some of its runs only is orange, and failed cells read k/N.
 
 Two cases of one scenario with the same period and jitter (a ``--sample`` draw rounds them to
 0.1 and 0.01 ms: seed 1's 1000 cases hold such a pair), the first judged failed: the map drew
@@ -7,6 +8,7 @@ the last case's colour over the first's, green over red.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +17,7 @@ import pytest
 
 from tools.campaign.cases import Case, Perturbation, run_sim
 from tools.campaign.criteria import Criteria, evaluate
+from tools.campaign.records import JitterRow, ReplicaOutcome
 from tools.common.stop import Stop
 from tools.jitter.report import pass_map
 
@@ -36,3 +39,67 @@ def test_a_failed_case_is_not_painted_over(tmp_path: Path, monkeypatch: pytest.M
     monkeypatch.setattr(matplotlib.axes.Axes, "scatter", scatter)
     assert pass_map([failed, passed], tmp_path / "passmap.png")
     assert colours == ["tab:red"]
+
+
+def _replicated(row: JitterRow, runs: int, failed: int) -> JitterRow:
+    """``row`` as a case of ``runs`` replicas of which ``failed`` failed (the map reads only
+    the counts)."""
+    outcome = ReplicaOutcome(
+        runs=runs, failed=failed, failed_criteria={"distance": failed} if failed else {},
+        per_replica=[],
+    )  # fmt: skip
+    return dataclasses.replace(row, replicas=outcome, passed=failed == 0)
+
+
+def _drawn(monkeypatch: pytest.MonkeyPatch) -> tuple[list[Any], list[str]]:
+    """The colours of the squares and the texts drawn into the pass map."""
+    colours: list[Any] = []
+    texts: list[str] = []
+    real_scatter, real_annotate = matplotlib.axes.Axes.scatter, matplotlib.axes.Axes.annotate
+
+    def scatter(self: matplotlib.axes.Axes, *args: Any, **kwargs: Any) -> Any:
+        colours.append(kwargs.get("c"))
+        return real_scatter(self, *args, **kwargs)
+
+    def annotate(self: matplotlib.axes.Axes, text: str, *args: Any, **kwargs: Any) -> Any:
+        texts.append(text)
+        return real_annotate(self, text, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "scatter", scatter)
+    monkeypatch.setattr(matplotlib.axes.Axes, "annotate", annotate)
+    return colours, texts
+
+
+def test_replicas_that_disagree_are_their_own_colour_with_k_of_n(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    stop = Stop(road="dry", speed_kmh=50.0)
+    row = evaluate(
+        Case("a", stop, Perturbation(period_ms=10.0), 1),
+        run_sim(Case("a", stop, Perturbation(period_ms=10.0), 1)),
+        Criteria(),
+    )
+
+    # One cell per (period, jitter): the map reads the cell from the case's perturbation.
+    def at(jitter_ms: float, runs: int, failed: int) -> JitterRow:
+        moved = dataclasses.replace(
+            row.case, perturbation=dataclasses.replace(row.case.perturbation, jitter_ms=jitter_ms)
+        )
+        return _replicated(dataclasses.replace(row, case=moved), runs, failed)
+
+    rows = [at(0.0, 4, 0), at(1.0, 4, 2), at(2.0, 4, 4), at(3.0, 4, 0), at(3.0, 4, 4)]
+    colours, texts = _drawn(monkeypatch)
+    assert pass_map(rows, tmp_path / "passmap.png")
+    # passed in all four; failed in two of four (orange); failed in all four (red); a cell two
+    # cases fall in, one of them failed in every replica (red over green, its runs summed).
+    assert colours == ["tab:green", "tab:orange", "tab:red", "tab:red"]
+    assert texts == ["2/4", "4/4", "4/8"]
+
+
+def test_a_map_of_single_runs_has_no_text(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    stop = Stop(road="dry", speed_kmh=50.0)
+    case = Case("a", stop, Perturbation(period_ms=10.0), 1)
+    failed = evaluate(case, run_sim(case), Criteria(distance_factor=1.0))
+    colours, texts = _drawn(monkeypatch)
+    assert pass_map([failed], tmp_path / "passmap.png")
+    assert (colours, texts) == (["tab:red"], [])
