@@ -158,21 +158,29 @@ def _steady(stop: StopMetrics) -> tuple[float, float]:
 
 
 def comparison(sim: RealtimeSimRun, real: Sequence[RealtimeRun]) -> str:
-    """One sentence per case: real stops' medians against the simulated twin."""
+    """One sentence per case: the medians of the real stops that reached 4 km/h against the
+    simulated twin. A stop the run's limit ended first is left out of them: its distance is
+    only how far the car had come, so counting it would make the median shorter."""
     if not real:
         return f"- {_case(sim)}: no real stop recorded."
-    d_real = statistics.median(r.metrics.metrics.stopping_distance_m for r in real)
+    finished = [r for r in real if r.stopped]
+    if not finished:
+        return (
+            f"- {_case(sim)}: none of the {len(real)} real stops reached 4 km/h: no distance "
+            "or torque to compare with the simulated twin."
+        )
+    d_real = statistics.median(r.metrics.metrics.stopping_distance_m for r in finished)
     d_sim = sim.metrics.metrics.stopping_distance_m
     ps = sim.metrics if isinstance(sim.plant_state_metrics, Absent) else sim.plant_state_metrics
-    tv_real = statistics.median(_steady(r.metrics)[0] for r in real)
-    rev_real = statistics.median(_steady(r.metrics)[1] for r in real)
+    tv_real = statistics.median(_steady(r.metrics)[0] for r in finished)
+    rev_real = statistics.median(_steady(r.metrics)[1] for r in finished)
     tv_sim, rev_sim = _steady(ps)
-    done = sum(1 for r in real if r.stopped)
     return (
-        f"- {_case(sim)}: {done} of {len(real)} real stops reached 4 km/h; median real distance "
-        f"{d_real:.2f} m vs simulated {d_sim:.2f} m ({100 * (d_real - d_sim) / d_sim:+.1f} %); "
-        f"steady torque TV (both from PLANT_STATE) median real {tv_real:.3g} vs simulated "
-        f"{tv_sim:.3g} Nm/s, reversals {rev_real:.3g} vs {rev_sim:.3g} /s."
+        f"- {_case(sim)}: {len(finished)} of {len(real)} real stops reached 4 km/h; their "
+        f"median distance {d_real:.2f} m vs simulated {d_sim:.2f} m "
+        f"({100 * (d_real - d_sim) / d_sim:+.1f} %); steady torque TV (both from PLANT_STATE) "
+        f"median real {tv_real:.3g} vs simulated {tv_sim:.3g} Nm/s, reversals {rev_real:.3g} "
+        f"vs {rev_sim:.3g} /s."
     )
 
 
