@@ -36,10 +36,9 @@ from tools.campaign.inject import FAULT_KINDS, ContentFault, FaultInjector, Faul
 from tools.campaign.records import WallStats
 from tools.common.presets import MAX_RUN_S
 from tools.common.records import ABSENT, Absent
+from tools.common.replica import NO_SHIFT, StartShift
 from tools.common.runs import (
     BACKGROUND_IDS,
-    NO_SHIFT,
-    StartShift,
     run_stop,
     stop_ecu_config,
     stop_nodes,
@@ -418,7 +417,7 @@ def run_sim(case: Case, log_path: str | None = None, shift: StartShift = NO_SHIF
     """Run ``case`` with our ECU node in simulated time (deterministic for the case's seed).
 
     ``log_path``: write every frame there (:func:`vbus.log.write_log`, format by suffix).
-    ``shift``: the plant's start shifted (:class:`tools.common.runs.StartShift`: a replica,
+    ``shift``: the plant's start shifted (:class:`tools.common.replica.StartShift`: a replica,
     :mod:`tools.campaign.replicas`); the pedal, the fault window and the ECU stay as they are.
 
     Raises

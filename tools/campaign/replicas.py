@@ -5,7 +5,7 @@ falls in the bus schedule, and the accelerometer's noise. A case near a criterio
 passes in one draw and fails in the next (a frame some microseconds away cuts an RK4 step
 elsewhere, and a locked time of 0.048 s becomes 0.196 s), so one run's PASS or FAIL says nothing
 of how robust it is. ``brake-jitter --replicas N`` runs each case N times
-(:class:`CaseReplica`) by the study's rule (:meth:`tools.common.runs.StartShift.of_replica`):
+(:class:`CaseReplica`) by the study's rule (:class:`tools.common.replica.StopReplica`):
 replica k of N starts the plant's schedules k/N of the ``WHEEL_SPEED`` period after the pedal,
 its accelerometer's noise seed and the case's seed k further. The case's seed fixes the bus's
 draws, the fault's hits (when ``fault_rate`` < 1) and, with SecOC, the key, so all of these
@@ -40,47 +40,36 @@ from tools.campaign.cases import Case, run_sim
 from tools.campaign.criteria import Criteria, evaluate, judged_on_refused_status
 from tools.campaign.records import AttackRow, JitterRow, ReplicaOutcome, ReplicaRun
 from tools.common.cli_args import int_range
-from tools.common.runs import MAX_REPLICAS, StartShift
+from tools.common.replica import MAX_REPLICAS, StartShift, StopReplica
 
 Row = JitterRow | AttackRow
 
 
 @dataclass(frozen=True, slots=True)
-class CaseReplica:
+class CaseReplica(StopReplica):
     """Replica ``index`` of ``count`` of ``case`` (module docstring); 0 is the case's own run.
-
-    Raises
-    ------
-    ValueError
-        ``index`` not in ``[0, count)``.
-    """
+    ``index`` and ``count`` are checked and read by :class:`tools.common.replica.StopReplica`."""
 
     case: Case
-    index: int
-    count: int
-
-    def __post_init__(self) -> None:
-        if not 0 <= self.index < self.count:
-            raise ValueError(f"replica {self.index} of {self.count}: out of range")
 
     @property
     def key(self) -> str:
         """The case's key (replica 0), else ``<key>_rep<k>of<N>``: its log file's name."""
         if self.index == 0:
             return self.case.key
-        return f"{self.case.key}_rep{self.index}of{self.count}"
+        return self.replica_key(self.case.key)
 
     @property
     def shift(self) -> StartShift:
         """The plant's start: ``index``/``count`` of the ``WHEEL_SPEED`` period after the
         pedal, the accelerometer's seed ``index`` further."""
-        return StartShift.of_replica(self.index, self.count, self.case.perturbation.period_ns)
+        return self.start_shift(self.case.perturbation.period_ns)
 
     @property
     def run_case(self) -> Case:
         """The case as this replica runs it: its seed (the bus's draws) ``index`` further, as
         the study seeds a replica's bus."""
-        return dataclasses.replace(self.case, seed=self.case.seed + self.index)
+        return dataclasses.replace(self.case, seed=self.bus_seed(self.case.seed))
 
 
 def run_replica(replica: CaseReplica, criteria: Criteria, log_path: str | None = None) -> JitterRow:
@@ -110,7 +99,7 @@ def units(cases: Sequence[Case | AttackCase], count: int) -> list[tuple[int, Uni
     for i, case in enumerate(cases):
         if not isinstance(case, Case):
             raise ValueError(f"case {case.key}: an attack case is run once, not in replicas")
-        out.extend((i, CaseReplica(case, k, count)) for k in range(count))
+        out.extend((i, CaseReplica(case, index=k, count=count)) for k in range(count))
     return out
 
 
@@ -147,7 +136,7 @@ def merge(case: Case, rows: Sequence[JitterRow]) -> JitterRow:
         per_replica.append(
             ReplicaRun(
                 index=k,
-                start_offset_ns=CaseReplica(case, k, count).shift.schedule_offset_ns,
+                start_offset_ns=CaseReplica(case, index=k, count=count).shift.schedule_offset_ns,
                 seed=row.case.seed,
                 passed=row.passed,
                 failed_criteria=failed_criteria(row),

@@ -17,7 +17,6 @@ or DBC-quantised measurements. Every other timing runs :class:`ecu.node.EcuNode`
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Sequence
 from functools import cache
 from pathlib import Path
@@ -40,6 +39,7 @@ from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
 from tools.common import metrics
 from tools.common.direct_loop import SampleAndHold, run_direct_loop
 from tools.common.presets import DRIVER_PRESSURE_BAR, MAX_RUN_S, PLANT_STEP_S
+from tools.common.replica import NO_SHIFT, StartShift
 from tools.common.stop import RunSpec, Stop
 from vbus.log import write_log
 from vbus.node import Node
@@ -210,82 +210,14 @@ def stop_ecu_config(stop: Stop, **options: Any) -> EcuConfig:
     )
 
 
-#: The most replicas of one run a tool asks for (each is one more run of every case or cell).
-MAX_REPLICAS = 100
-
-
-@dataclasses.dataclass(frozen=True, slots=True)
-class StartShift:
-    """What a real car does not control about the start of a stop: when the pedal falls in the
-    bus schedule, and the accelerometer's noise.
-
-    Parameters
-    ----------
-    schedule_offset_ns
-        Every schedule of the plant (``PlantConfig``'s ``*_phase_ns``) starts this long after
-        the pedal (the pedal stays at t = 0, where the distance is counted from), so the first
-        frames come that much later after it [ns]; >= 0.
-    noise_seed_offset
-        Added to the accelerometer's default noise seed; >= 0.
-
-    The default shifts nothing: the plant is the unshifted one, field for field.
-    """
-
-    schedule_offset_ns: int = 0
-    noise_seed_offset: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("schedule_offset_ns", "noise_seed_offset"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
-
-    @classmethod
-    def of_replica(cls, index: int, count: int, period_ns: int) -> StartShift:
-        """Replica ``index`` of ``count`` of a stop whose ``WHEEL_SPEED`` comes every
-        ``period_ns``: the plant's schedules ``index``/``count`` of that period after the
-        pedal, the accelerometer's seed ``index`` further (replica 0: :data:`NO_SHIFT`, the
-        unshifted run). The rule of every tool that replicates a stop (the study's real-car
-        cells, ``brake-jitter --replicas``); each seeds its bus ``index`` further too.
-
-        Raises
-        ------
-        ValueError
-            ``index`` not in ``[0, count)``, or ``period_ns`` not positive.
-        """
-        if not 0 <= index < count:
-            raise ValueError(f"replica {index} of {count}: out of range")
-        if period_ns <= 0:
-            raise ValueError(f"period_ns must be positive, got {period_ns}")
-        return cls(schedule_offset_ns=index * period_ns // count, noise_seed_offset=index)
-
-    def apply(self, plant_config: PlantConfig) -> PlantConfig:
-        """``plant_config`` with the shift (itself when there is none)."""
-        if self == NO_SHIFT:
-            return plant_config
-        phases = {
-            f.name: getattr(plant_config, f.name) + self.schedule_offset_ns
-            for f in dataclasses.fields(plant_config)
-            if f.name.endswith("_phase_ns")
-        }
-        accelerometer = plant_config.accelerometer
-        seeded = dataclasses.replace(
-            accelerometer, seed=accelerometer.seed + self.noise_seed_offset
-        )
-        return dataclasses.replace(plant_config, accelerometer=seeded, **phases)
-
-
-NO_SHIFT = StartShift()
-"""The stop as every tool starts it: frames from the pedal on, the default noise seed."""
-
-
 def spec_configs(
     spec: RunSpec, car: QuarterCar, shift: StartShift = NO_SHIFT
 ) -> tuple[PlantConfig, EcuConfig]:
     """The plant and ECU of a study run on the bus (for :func:`stop_nodes`): ``car``'s panic
     stop and the spec's controller, event-triggered, at the spec's ``WHEEL_SPEED`` period,
     with the spec's wheel sensor, vehicle-speed source (the same on both nodes) and
-    hydraulics; ``shift``: the plant's start shifted (:class:`StartShift`)."""
+    hydraulics; ``shift``: the plant's start shifted
+    (:class:`tools.common.replica.StartShift`)."""
     period_ns = round(spec.timing.period_s * 1e9)
     stop = spec.stop
     plant_config = panic_stop_config(
@@ -354,7 +286,7 @@ def run_can(
     shift: StartShift = NO_SHIFT,
 ) -> tuple[list[State], list[float], list[float], dict[str, Any]]:
     """ECU and plant nodes on the simulated bus; returns states, commands and frame counts.
-    ``shift``: the plant's start shifted (:class:`StartShift`)."""
+    ``shift``: the plant's start shifted (:class:`tools.common.replica.StartShift`)."""
     samples: list[TraceSample] = []
     codec = Codec()
     key = run_key(f"{seed}:{spec.key}") if spec.stop.secoc else None

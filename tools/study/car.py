@@ -62,7 +62,8 @@ from tools.common.presets import (
     EcuMismatch,
     TimingSpec,
 )
-from tools.common.runs import MAX_REPLICAS, StartShift, run_can, trace_of
+from tools.common.replica import MAX_REPLICAS, StartShift, StopReplica
+from tools.common.runs import run_can, trace_of
 from tools.common.stop import RunSpec, Stop
 from tools.study import report_chattering
 from tools.study.car_records import CarSectionConfig
@@ -344,26 +345,21 @@ def unique_specs(cells: Sequence[Cell]) -> list[RunSpec]:
     return list({c.spec.key: c.spec for c in cells}.values())
 
 
-@dataclass(frozen=True)
-class Replica:
+@dataclass(frozen=True, slots=True)
+class Replica(StopReplica):
     """Replica ``index`` of ``count`` of a cell's run ``spec``: the same stop, started at
     another instant of the bus schedule and with another noise (module docstring).
 
     It stands for its spec where the study's runner reads one (``key``, ``stop``, ``timing``).
+    ``index`` and ``count`` are checked and read by :class:`tools.common.replica.StopReplica`.
     """
 
     spec: RunSpec
-    index: int
-    count: int
-
-    def __post_init__(self) -> None:
-        if not 0 <= self.index < self.count:
-            raise ValueError(f"replica {self.index} of {self.count}: out of range")
 
     @property
     def key(self) -> str:
         """The spec's key and the replica's (unique over a section's runs)."""
-        return f"{self.spec.key}_rep{self.index}of{self.count}"
+        return self.replica_key(self.spec.key)
 
     @property
     def stop(self) -> Stop:
@@ -379,17 +375,12 @@ class Replica:
     def shift(self) -> StartShift:
         """The plant's start: ``index``/``count`` of the WHEEL_SPEED period after the pedal,
         the accelerometer's seed ``index`` further (replica 0: unshifted)."""
-        period_ns = round(self.spec.timing.period_s * 1e9)
-        return StartShift.of_replica(self.index, self.count, period_ns)
-
-    def bus_seed(self, seed: int) -> int:
-        """The simulated bus's seed: the study's ``index`` further."""
-        return seed + self.index
+        return self.start_shift(round(self.spec.timing.period_s * 1e9))
 
 
 def replicas(specs: Sequence[RunSpec], count: int) -> list[Replica]:
     """``count`` replicas of each spec, spec by spec."""
-    return [Replica(spec, k, count) for spec in specs for k in range(count)]
+    return [Replica(spec, index=k, count=count) for spec in specs for k in range(count)]
 
 
 def execute(replica: Replica, seed: int, out: Path) -> dict[str, Any]:

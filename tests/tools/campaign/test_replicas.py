@@ -26,7 +26,7 @@ from tools.campaign.replicas import (
 )
 from tools.campaign.runner import run_case, run_local
 from tools.common.records import ABSENT
-from tools.common.runs import NO_SHIFT, StartShift
+from tools.common.replica import NO_SHIFT, StartShift
 from tools.common.stop import Stop
 from vbus.frame_time import frame_duration_ns
 
@@ -55,7 +55,7 @@ def test_replica_k_starts_the_plant_k_over_n_of_the_period_after_the_pedal(tmp_p
     unshifted = plant_config(case)
     firsts = []
     for k in range(4):
-        replica = CaseReplica(case, k, 4)
+        replica = CaseReplica(case, index=k, count=4)
         assert replica.shift == StartShift(k * 2_500_000, k)  # 10 ms / 4, the seed k further
         assert replica.run_case == dataclasses.replace(case, seed=case.seed + k)
         shifted = replica.shift.apply(unshifted)
@@ -67,18 +67,18 @@ def test_replica_k_starts_the_plant_k_over_n_of_the_period_after_the_pedal(tmp_p
         log = tmp_path / f"replica{k}.log"
         run_replica(replica, CRIT, str(log))
         firsts.append(_first_frame_start_ns(log, "WHEEL_SPEED"))
-    assert CaseReplica(case, 0, 4).shift == NO_SHIFT
+    assert CaseReplica(case, index=0, count=4).shift == NO_SHIFT
     # On the bus: replica k's first WHEEL_SPEED starts k/N of the period after the pedal (the
     # unshifted one at t = 0, ahead of the ECU's first status; the others on an idle bus).
     assert firsts == [0, 2_500_000, 5_000_000, 7_500_000]
     # A period N does not divide: the offset is rounded down to the nanosecond.
-    assert CaseReplica(_case(10.0), 1, 3).shift.schedule_offset_ns == 3_333_333
+    assert CaseReplica(_case(10.0), index=1, count=3).shift.schedule_offset_ns == 3_333_333
 
 
 def test_replica_zero_is_the_cases_own_run_row_and_log(tmp_path: Path) -> None:
     case = _case(20.0)
     single = run_case(case, CRIT, str(tmp_path / "single.log"))
-    zero = run_replica(CaseReplica(case, 0, 4), CRIT, str(tmp_path / "zero.log"))
+    zero = run_replica(CaseReplica(case, index=0, count=4), CRIT, str(tmp_path / "zero.log"))
     assert zero == single
     assert (tmp_path / "zero.log").read_bytes() == (tmp_path / "single.log").read_bytes()
     assert run_local([case], CRIT, replicas=1) == [single]  # one replica: the case's own run
@@ -144,7 +144,7 @@ def test_each_replica_is_a_unit_and_a_cases_row_comes_with_its_last_replica() ->
     merged = gather.add(0, runs[1][1], row)  # the last of the case's three, in any order
     assert merged is not None and merged.replicas != ABSENT
     with pytest.raises(ValueError, match="out of range"):
-        CaseReplica(cases[0], 3, 3)
+        CaseReplica(cases[0], index=3, count=3)
     with pytest.raises(ValueError, match="at least 1"):
         units(cases, 0)
     (attack, *_) = attack_cases([SHORT], 1, kinds=["crc-flood"])

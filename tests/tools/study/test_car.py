@@ -214,7 +214,7 @@ def test_defaults_leave_the_runs_of_the_reproduction_as_they_were(tmp_path: Path
     # the ideal cell is the reproduction's core run: the same stop, to the last bit
     (core,) = [s for s in matrix.build_matrix(matrix.DEFAULT_CONFIG) if s.key == base.key]
     assert core.group == "core" and core.stop == base.stop and core.timing == base.timing
-    ours = car.execute(car.Replica(base, 0, 1), 1, tmp_path)
+    ours = car.execute(car.Replica(base, index=0, count=1), 1, tmp_path)
     theirs, _ = core_execute(core, 1, tmp_path)
     m = theirs.metrics
     assert ours["stopping_distance_m"] == m.stopping_distance_m

@@ -12,6 +12,7 @@ import pytest
 from dbc.codec import Codec
 from plant.accelerometer import AccelerometerParams
 from tools.common import runs
+from tools.common.replica import NO_SHIFT, StartShift
 from tools.study import car, car_verdict, report_car
 from tools.study.car_records import CarRow
 
@@ -34,7 +35,7 @@ def test_each_replica_starts_at_its_phase_of_the_schedule_with_its_seed() -> Non
     assert len({r.key for r in replicas}) == 4
     for k, replica in enumerate(replicas):
         offset_ns = k * period_ns // 4
-        assert replica.shift == runs.StartShift(offset_ns, k)
+        assert replica.shift == StartShift(offset_ns, k)
         assert replica.bus_seed(1) == 1 + k
         plant_cfg, ecu_cfg = runs.spec_configs(spec, spec.stop.car(), replica.shift)
         assert ecu_cfg == unshifted_ecu  # the ECU is the same; only the plant's start moves
@@ -46,11 +47,11 @@ def test_each_replica_starts_at_its_phase_of_the_schedule_with_its_seed() -> Non
         plant, _ = runs.stop_nodes(plant_cfg, ecu_cfg, Codec())
         assert plant.next_deadline_ns() == offset_ns  # its first frames come then
         if k == 0:
-            assert replica.shift == runs.NO_SHIFT and plant_cfg == unshifted_plant
+            assert replica.shift == NO_SHIFT and plant_cfg == unshifted_plant
     with pytest.raises(ValueError, match="out of range"):
-        car.Replica(spec, 2, 2)
+        car.Replica(spec, index=2, count=2)
     with pytest.raises(ValueError, match="schedule_offset_ns"):
-        runs.StartShift(-1, 0)
+        StartShift(-1, 0)
 
 
 def _single_run_distance_m(spec: car.RunSpec, seed: int) -> float:
@@ -65,8 +66,8 @@ def _single_run_distance_m(spec: car.RunSpec, seed: int) -> float:
 
 def test_replica_zero_is_the_single_run_and_the_others_differ(tmp_path: Path) -> None:
     spec = _spec()
-    alone = car.execute(car.Replica(spec, 0, 1), 1, tmp_path)
-    first, second = (car.execute(car.Replica(spec, k, 2), 1, tmp_path) for k in (0, 1))
+    alone = car.execute(car.Replica(spec, index=0, count=1), 1, tmp_path)
+    first, second = (car.execute(car.Replica(spec, index=k, count=2), 1, tmp_path) for k in (0, 1))
     assert alone == first  # replica 0 of any count is the same run
     assert alone["stopping_distance_m"] == _single_run_distance_m(spec, 1)
     assert (second["start_offset_ns"], second["noise_seed_offset"]) == (5_000_000, 1)
