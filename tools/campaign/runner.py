@@ -27,6 +27,7 @@ from __future__ import annotations
 import os
 import queue
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 from tools.campaign.attacks import AttackCase, run_attack_case
@@ -52,6 +53,40 @@ class Stop(Protocol):
 
     @property
     def requested(self) -> bool: ...
+
+
+@dataclass(frozen=True)
+class CampaignOptions:
+    """What a campaign does beside running its cases, wherever they run (:func:`run_local`,
+    :func:`run_dask`); the defaults: nothing.
+
+    Parameters
+    ----------
+    progress
+        Called with (finished cases, all cases) as each case's row comes.
+    log
+        A log path template; case ``i`` writes :func:`tools.campaign.cases.case_log_path`.
+    stop
+        Once it is requested no further case starts or is waited for; the rows of the
+        finished cases are returned.
+    on_row
+        Given the finished rows as they come, throttled (:class:`SaveThrottle`), and all of
+        them before the campaign returns or raises.
+    replicas
+        Runs of each case, each a job of its own (:mod:`tools.campaign.replicas`; 1: the
+        case's own run); a case's row, and its progress, come once its last replica is in.
+    """
+
+    progress: Progress | None = None
+    log: str | None = None
+    stop: Stop | None = None
+    on_row: OnRow | None = None
+    replicas: int = 1
+
+    @property
+    def stopped(self) -> bool:
+        """Whether a stop was requested."""
+        return self.stop is not None and self.stop.requested
 
 
 def run_case(case: Unit, criteria: Criteria, log_path: str | None = None) -> Row:
@@ -118,45 +153,37 @@ def run_local(
     cases: Sequence[AnyCase],
     criteria: Criteria,
     workers: int = 1,
-    progress: Progress | None = None,
-    log: str | None = None,
-    stop: Stop | None = None,
-    on_row: OnRow | None = None,
-    replicas: int = 1,
+    options: CampaignOptions = CampaignOptions(),
 ) -> list[Row]:
     """Rows of ``cases`` (in case order), over ``workers`` processes (1: in this process).
 
-    ``log``: a log path template; case ``i`` writes :func:`tools.campaign.cases.case_log_path`.
-    ``stop``: once it is requested no case starts (in this process) or the workers are
-    terminated (pool, within :data:`STOP_POLL_S`); the rows of the finished cases are returned.
-    ``on_row``: given the finished rows as they come, throttled (:class:`SaveThrottle`), and
-    all of them before this returns or raises :class:`WorkerLostError` or
+    ``options`` (:class:`CampaignOptions`): once its stop is requested no case starts (in this
+    process) or the workers are terminated (pool, within :data:`STOP_POLL_S`); its ``on_row``
+    has every finished row before this returns or raises :class:`WorkerLostError` or
     :class:`CampaignError` (a case raised).
-    ``replicas``: runs of each case, each a job (:mod:`tools.campaign.replicas`; 1: the case's
-    own run); a case's row, and its progress, come once its last replica is in.
     """
-    runs = units(cases, replicas)
-    gather = Gather(cases, replicas)
+    runs = units(cases, options.replicas)
+    gather = Gather(cases, options.replicas)
     rows: list[Row | None] = [None] * len(cases)
-    saver = SaveThrottle(on_row, rows)
+    saver = SaveThrottle(options.on_row, rows)
     try:
         if workers <= 1 or len(runs) <= 1:
             for i, unit in runs:
-                if stop is not None and stop.requested:
+                if options.stopped:
                     break
-                row = gather.add(i, unit, run_case(unit, criteria, log_of(log, i, unit)))
+                row = gather.add(i, unit, run_case(unit, criteria, log_of(options.log, i, unit)))
                 if row is not None:
                     rows[i] = row
                     saver.finished()
-                    if progress is not None:
-                        progress(i + 1, len(cases))
+                    if options.progress is not None:
+                        options.progress(i + 1, len(cases))
             saver.flush()
             return [r for r in rows if r is not None]
-        jobs = [(unit, criteria, log_of(log, i, unit)) for i, unit in runs]
+        jobs = [(unit, criteria, log_of(options.log, i, unit)) for i, unit in runs]
         with WorkerPool(_run_job, min(workers, len(jobs))) as pool:  # leaving it ends the workers
             for j, result in pool.results(
                 jobs,
-                stopped=lambda: stop is not None and stop.requested,
+                stopped=lambda: options.stopped,
                 waited=saver.idle,
                 poll_s=STOP_POLL_S,
             ):
@@ -166,8 +193,8 @@ def run_local(
                     continue  # more replicas of the case to come
                 rows[i] = row
                 saver.finished()
-                if progress is not None:
-                    progress(sum(r is not None for r in rows), len(rows))
+                if options.progress is not None:
+                    options.progress(sum(r is not None for r in rows), len(rows))
     except CampaignError:
         raise
     except Exception as exc:
@@ -176,7 +203,7 @@ def run_local(
     saver.flush()
     if pool.lost:
         lost = "; ".join(f"case {runs[j][1].key} ({how})" for j, how in sorted(pool.lost.items()))
-        what = "case(s)" if replicas == 1 else "replica(s)"
+        what = "case(s)" if options.replicas == 1 else "replica(s)"
         raise WorkerLostError(
             f"{len(pool.lost)} {what} lost, each worker running them died "
             f"{MAX_RERUNS + 1} times: {lost}: {len(finished)} of {len(cases)} cases "
@@ -195,24 +222,19 @@ def run_dask(
     cases: Sequence[AnyCase],
     criteria: Criteria,
     address: Any,
-    progress: Progress | None = None,
-    log: str | None = None,
-    stop: Stop | None = None,
-    on_row: OnRow | None = None,
-    replicas: int = 1,
+    options: CampaignOptions = CampaignOptions(),
 ) -> list[Row]:
     """Rows of ``cases`` (in case order) computed on a Dask cluster: a scheduler address or a
     ``Client``.
 
-    ``log`` as for :func:`run_local`; the workers write the files, on their own hosts, at
-    the path made absolute here (a worker's own directory is not the one the user checked).
-    A lost worker costs only the cases it was running: Dask runs them again elsewhere (a case
-    is a pure function of itself, so the rows do not change), and a result is released from
-    the cluster as soon as it is taken.
-    ``stop``: once it is requested (looked for every :data:`STOP_POLL_S` while waiting) no
-    further result is waited for and the unfinished cases are cancelled; the rows of the
-    finished cases are returned. The cases left unfinished by an error are cancelled too.
-    ``on_row`` and ``replicas`` (each replica a task of its own) as for :func:`run_local`.
+    ``options`` (:class:`CampaignOptions`): the workers write the logs, on their own hosts, at
+    the template made absolute here (a worker's own directory is not the one the user checked);
+    each replica is a task of its own; once the stop is requested (looked for every
+    :data:`STOP_POLL_S` while waiting) no further result is waited for and the unfinished cases
+    are cancelled. A lost worker costs only the cases it was running: Dask runs them again
+    elsewhere (a case is a pure function of itself, so the rows do not change), and a result is
+    released from the cluster as soon as it is taken. The cases left unfinished by an error are
+    cancelled too.
 
     Raises
     ------
@@ -227,12 +249,11 @@ def run_dask(
         raise RuntimeError(
             "--dask needs Dask distributed: pip install 'brake-ecu-emulator[cluster]'"
         ) from None
-    if log is not None:
-        log = os.path.abspath(log)
+    log = None if options.log is None else os.path.abspath(options.log)
     own = not isinstance(address, Client)
     client = Client(address) if own else address  # type: ignore[no-untyped-call]
     try:
-        runs = units(cases, replicas)
+        runs = units(cases, options.replicas)
         futures = [
             client.submit(
                 run_case,
@@ -252,12 +273,12 @@ def run_dask(
         for f in futures:
             f.add_done_callback(finished.put)
         rows: list[Row | None] = [None] * len(cases)
-        saver = SaveThrottle(on_row, rows)
-        gather = Gather(cases, replicas)
+        saver = SaveThrottle(options.on_row, rows)
+        gather = Gather(cases, options.replicas)
         taken: set[str] = set()  # the keys of the futures whose result is in
         done = 0
         try:
-            while len(taken) < len(futures) and not (stop is not None and stop.requested):
+            while len(taken) < len(futures) and not options.stopped:
                 try:
                     future = finished.get(timeout=STOP_POLL_S)
                 except queue.Empty:
@@ -274,8 +295,8 @@ def run_dask(
                 rows[i] = row
                 done += 1
                 saver.finished()
-                if progress is not None:
-                    progress(done, len(cases))
+                if options.progress is not None:
+                    options.progress(done, len(cases))
         except Exception as exc:
             raise CampaignError(_message(exc), [r for r in rows if r is not None]) from exc
         finally:

@@ -430,14 +430,14 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
                 rows = bus_campaign.run_bus(bus_cases, criteria, args, stop, progress, on_row)
                 waited = args.pause_s + args.wait_ecu_s > 0  # else each stop started at once
                 lost = bus_campaign.report_bus_faults(rows, args.log, waited)
-            elif args.dask:
-                rows = jitter_campaign.run_dask(
-                    cases, criteria, args.dask, progress, args.log, stop, on_row, args.replicas
-                )
             else:
-                rows = jitter_campaign.run_local(
-                    cases, criteria, args.workers, progress, args.log, stop, on_row, args.replicas
+                options = jitter_campaign.CampaignOptions(
+                    progress, args.log, stop, on_row, args.replicas
                 )
+                if args.dask:
+                    rows = jitter_campaign.run_dask(cases, criteria, args.dask, options)
+                else:
+                    rows = jitter_campaign.run_local(cases, criteria, args.workers, options)
         except Exception as exc:
             # The finished cases are still reported and written, with how the campaign ended: a
             # file left saying "running" would tell its reader the campaign is still going.

@@ -25,7 +25,7 @@ from typing import Any, Protocol, TypeVar
 
 from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign.records import AttackRow
-from tools.campaign.runner import run_local
+from tools.campaign.runner import CampaignOptions, run_local
 from tools.common.cli_args import positive_int
 from tools.common.output import (
     OUTPUT_FILES,
@@ -302,7 +302,7 @@ def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
         )
         security_cases = report_security.cases(seed, bool(args.quick))
         security_rows = run_local(
-            security_cases, report_security.criteria(), workers=workers, stop=stop
+            security_cases, report_security.criteria(), workers, CampaignOptions(stop=stop)
         )
         if stop is not None and stop.requested:  # run_local returns the cases it finished
             raise StudyStoppedError(

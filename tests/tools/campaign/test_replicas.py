@@ -24,7 +24,7 @@ from tools.campaign.replicas import (
     run_replica,
     units,
 )
-from tools.campaign.runner import run_case, run_local
+from tools.campaign.runner import CampaignOptions, run_case, run_local
 from tools.common.records import ABSENT
 from tools.common.replica import NO_SHIFT, StartShift
 from tools.common.stop import Stop
@@ -81,8 +81,9 @@ def test_replica_zero_is_the_cases_own_run_row_and_log(tmp_path: Path) -> None:
     zero = run_replica(CaseReplica(case, index=0, count=4), CRIT, str(tmp_path / "zero.log"))
     assert zero == single
     assert (tmp_path / "zero.log").read_bytes() == (tmp_path / "single.log").read_bytes()
-    assert run_local([case], CRIT, replicas=1) == [single]  # one replica: the case's own run
-    (row,) = run_local([case], CRIT, replicas=4)
+    # One replica: the case's own run.
+    assert run_local([case], CRIT, options=CampaignOptions(replicas=1)) == [single]
+    (row,) = run_local([case], CRIT, options=CampaignOptions(replicas=4))
     assert isinstance(row, JitterRow) and isinstance(row.replicas, ReplicaOutcome)
     # The row is replica 0's but for the verdict over all of them and the replicas' outcome.
     assert dataclasses.replace(row, passed=single.passed, replicas=ABSENT) == single
@@ -155,9 +156,11 @@ def test_each_replica_is_a_unit_and_a_cases_row_comes_with_its_last_replica() ->
 
 def test_workers_give_the_rows_of_one_process_in_case_order() -> None:
     cases = grid([SHORT], [10.0, 20.0], [0.0, 1.0])
-    alone = run_local(cases, CRIT, workers=1, replicas=2)
+    alone = run_local(cases, CRIT, workers=1, options=CampaignOptions(replicas=2))
     seen: list[tuple[int, int]] = []
-    pooled = run_local(cases, CRIT, 2, lambda done, total: seen.append((done, total)), replicas=2)
+    pooled = run_local(
+        cases, CRIT, 2, CampaignOptions(lambda done, total: seen.append((done, total)), replicas=2)
+    )
     assert pooled == alone and [r.case.key for r in pooled] == [c.key for c in cases]
     assert seen == [(k, len(cases)) for k in range(1, len(cases) + 1)]  # cases, not replicas
 

@@ -22,7 +22,7 @@ from tools.campaign import runner as jitter_campaign
 from tools.campaign import save_throttle
 from tools.campaign.cases import case_log_path, sample
 from tools.campaign.criteria import Criteria
-from tools.campaign.runner import run_dask, run_local
+from tools.campaign.runner import CampaignOptions, run_dask, run_local
 from tools.common.stop import Stop
 from tools.jitter import cli as jitter
 from vbus.cli_common import StopRequest
@@ -157,7 +157,7 @@ def test_without_a_stop_every_row_comes_back_in_case_order() -> None:
         seen.append((done, total))
         client.next_result()
 
-    rows = run_dask(cases, Criteria(), client, progress, stop=StopRequest())
+    rows = run_dask(cases, Criteria(), client, CampaignOptions(progress, stop=StopRequest()))
     assert [r.case.key for r in rows] == [c.key for c in cases]
     assert rows == run_local(cases, Criteria())
     assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
@@ -179,7 +179,8 @@ def test_each_finished_row_is_given_to_be_saved_in_case_order(
     def on_row(rows: list[Any]) -> None:
         saved.append([r.case.key for r in rows])
 
-    rows = run_dask(cases, Criteria(), client, lambda *_: client.next_result(), on_row=on_row)
+    options = CampaignOptions(lambda *_: client.next_result(), on_row=on_row)
+    rows = run_dask(cases, Criteria(), client, options)
     keys = [c.key for c in cases]
     assert [r.case.key for r in rows] == keys
     assert saved == [[keys[2]], [keys[0], keys[2]], [keys[0], keys[2], keys[3]], keys]
@@ -204,7 +205,7 @@ def test_a_stop_saves_the_rows_finished_so_far(monkeypatch: pytest.MonkeyPatch) 
         saved.append([r.case.key for r in rows])
         time.sleep(0.001)  # a save that takes time: the next is due 1e6 s later
 
-    rows = run_dask(cases, Criteria(), client, progress, stop=stop, on_row=on_row)
+    rows = run_dask(cases, Criteria(), client, CampaignOptions(progress, stop=stop, on_row=on_row))
     assert saved == [[cases[1].key], [cases[1].key, cases[3].key]]
     assert [r.case.key for r in rows] == saved[-1]
 
@@ -220,7 +221,7 @@ def test_a_stop_after_a_result_cancels_the_rest_and_returns_the_finished_rows() 
             stop.request("SIGINT")
         client.next_result()  # the cluster goes on: the next result is ready, not taken
 
-    rows = run_dask(cases, Criteria(), client, progress, stop=stop)
+    rows = run_dask(cases, Criteria(), client, CampaignOptions(progress, stop=stop))
     assert [r.case.key for r in rows] == [cases[1].key, cases[4].key]  # case order
     # Every case not reported is cancelled (released): 0 finished after the stop, the rest ran.
     assert client.cancelled == [client.futures[i].key for i in (0, 2, 3, 5)]
@@ -247,11 +248,12 @@ def test_a_case_that_raises_ends_the_campaign_with_the_finished_rows(
     monkeypatch.setattr(jitter_campaign, "run_sim", broken)
     client = FakeClient(order=[0, 1, 2])
     saved: list[list[str]] = []
+    options = CampaignOptions(
+        lambda *_: client.next_result(),
+        on_row=lambda rows: saved.append([r.case.key for r in rows]),
+    )
     with pytest.raises(jitter_campaign.CampaignError) as raised:
-        run_dask(
-            cases, Criteria(), client, lambda *_: client.next_result(),
-            on_row=lambda rows: saved.append([r.case.key for r in rows]),
-        )  # fmt: skip
+        run_dask(cases, Criteria(), client, options)
     assert str(raised.value) == f"case {cases[1].key}: division by zero"
     assert [r.case.key for r in raised.value.rows] == [cases[0].key] == saved[-1]
     # The rest is not left running (the failed one is cancelled too: Dask ignores that).
@@ -263,14 +265,16 @@ def test_a_stop_while_no_result_comes_is_seen_and_cancels_every_case() -> None:
     cases = sample(SHORT, 3, seed=3)
     client = FakeClient(order=[])  # nothing ever finishes: only polling sees the stop
     stop = CountingStop(after=3)
-    assert run_dask(cases, Criteria(), client, stop=stop) == []
+    assert run_dask(cases, Criteria(), client, CampaignOptions(stop=stop)) == []
     assert stop.looks == 3  # looked for again while waiting, not only between results
     assert client.cancelled == [f.key for f in client.futures] and len(client.cancelled) == 3
 
 
 def test_an_address_gets_its_own_client_closed_after_a_stop(fake_dask: list[FakeClient]) -> None:
     cases = sample(SHORT, 3, seed=3)
-    rows = run_dask(cases, Criteria(), "tcp://scheduler:8786", stop=CountingStop(after=1))
+    rows = run_dask(
+        cases, Criteria(), "tcp://scheduler:8786", CampaignOptions(stop=CountingStop(after=1))
+    )
     (client,) = fake_dask
     assert client.address == "tcp://scheduler:8786" and client.closed
     assert rows == [] and len(client.cancelled) == 3
@@ -285,7 +289,9 @@ def test_a_relative_log_template_reaches_the_workers_absolute(
     monkeypatch.chdir(tmp_path)
     cases = sample(SHORT, 2, seed=3)
     client = FakeClient(order=[])  # nothing runs: only the submitted arguments matter
-    run_dask(cases, Criteria(), client, log="logs/c.log", stop=CountingStop(after=1))
+    run_dask(
+        cases, Criteria(), client, CampaignOptions(log="logs/c.log", stop=CountingStop(after=1))
+    )
     template = str(tmp_path / "logs" / "c.log")
     assert [args[2] for args in client.submitted] == [
         case_log_path(template, i, c) for i, c in enumerate(cases)
@@ -382,12 +388,12 @@ def test_a_campaign_stopped_part_way_says_so_on_stdout(
 @pytest.mark.usefixtures("fake_dask")
 def test_each_replica_is_a_task_and_the_rows_are_the_local_ones() -> None:
     cases = sample(SHORT, 2, seed=3)
-    rows = run_dask(cases, Criteria(), "tcp://scheduler:8786", replicas=3)
+    rows = run_dask(cases, Criteria(), "tcp://scheduler:8786", CampaignOptions(replicas=3))
     (client,) = FakeClient.made
     assert [f.key for f in client.futures] == [
         f"jitter-{i}-{c.key}{suffix}"
         for i, c in enumerate(cases)
         for suffix in ("", "_rep1of3", "_rep2of3")
     ]
-    assert rows == run_local(cases, Criteria(), replicas=3)
+    assert rows == run_local(cases, Criteria(), options=CampaignOptions(replicas=3))
     assert all(f.released for f in client.futures) and client.cancelled == []

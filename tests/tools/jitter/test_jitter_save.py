@@ -22,7 +22,7 @@ from tests.helpers.results_docs import check_output
 from tools.campaign import save_throttle
 from tools.campaign.cases import sample
 from tools.campaign.criteria import Criteria
-from tools.campaign.runner import run_local
+from tools.campaign.runner import CampaignOptions, run_local
 from tools.campaign.save_throttle import SaveThrottle
 from tools.common.stop import Stop
 from tools.jitter import cli as jitter
@@ -128,7 +128,10 @@ def test_run_local_gives_every_finished_row_in_case_order(
     cases = sample(SHORT, 5, seed=3)
     given: list[list[str]] = []
     rows = run_local(
-        cases, Criteria(), workers, on_row=lambda r: given.append([x.case.key for x in r])
+        cases,
+        Criteria(),
+        workers,
+        CampaignOptions(on_row=lambda r: given.append([x.case.key for x in r])),
     )
     keys = [c.key for c in cases]
     assert [r.case.key for r in rows] == keys

@@ -27,7 +27,7 @@ import pytest
 import tools.common.worker_pool as worker_pool
 from tools.campaign.cases import sample
 from tools.campaign.criteria import Criteria
-from tools.campaign.runner import run_local
+from tools.campaign.runner import CampaignOptions, run_local
 from tools.common.stop import Stop
 from tools.common.worker_pool import MAX_RERUNS, WorkerPool
 from vbus.cli_common import STOP_SIGNALS, StopRequest, run_cli
@@ -108,7 +108,9 @@ def _worker_pid(_index: int) -> int:
 def test_a_stop_request_returns_the_finished_rows_and_runs_no_more(workers: int) -> None:
     cases = sample(SHORT, 12, seed=3)
     stop = StopRequest()
-    rows = run_local(cases, Criteria(), workers, lambda done, total: stop.request(), stop=stop)
+    rows = run_local(
+        cases, Criteria(), workers, CampaignOptions(lambda done, total: stop.request(), stop=stop)
+    )
     # The stop came with the first result: no further one was waited for or run here.
     assert len(rows) == 1
     keys = [c.key for c in cases]
@@ -431,7 +433,8 @@ def run_case(case, criteria, log_path=None):
     return real(case, criteria, log_path)
 
 runner.run_case = run_case  # (the forked workers inherit it)
-rows = runner.run_local(cases, Criteria(), 2, lambda done, total: (flags / "row0").touch())
+options = runner.CampaignOptions(lambda done, total: (flags / "row0").touch())
+rows = runner.run_local(cases, Criteria(), 2, options)
 print("rows", [r.case.key for r in rows] == [c.key for c in cases])
 """
 
