@@ -491,7 +491,8 @@ def check_output_paths(args: argparse.Namespace, *files: str) -> None:
     for dest in files:
         value = getattr(args, dest)
         if value is not None:
-            check_output_file(value, "--" + dest.replace("_", "-"))
+            # A results file replaces what is at its path: no device or FIFO may be there.
+            check_output_file(value, "--" + dest.replace("_", "-"), replaced=True)
             outputs.append(("--" + dest.replace("_", "-"), os.fspath(value)))
     check_no_overwrite(args, outputs)
 

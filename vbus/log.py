@@ -35,6 +35,7 @@ __all__ = [
     "check_output_dir",
     "check_output_file",
     "check_planted_log",
+    "check_replaced_file",
     "create_log_file",
     "open_log_writer",
     "read_log",
@@ -58,20 +59,62 @@ def _writable_dir(directory: Path, shown: str) -> None:
         raise VbusError(f"{shown}: directory is not writable")
 
 
-def check_output_file(path: str | os.PathLike[str], option: str) -> None:
+def check_output_file(path: str | os.PathLike[str], option: str, *, replaced: bool = False) -> None:
     """Check, before any work, that the file ``path`` given with ``option`` can be created.
+
+    ``replaced``: the file is written by replacing whatever is at ``path`` (a results file,
+    ``tools.common.output.write_text_atomic``), so a device, FIFO or socket there (or a link
+    to one: ``/dev/stdout``) is refused too (:func:`check_replaced_file`). A log is opened and
+    written through, so a FIFO of it gets the frames.
 
     Raises
     ------
     VbusError
         ``"<option> <path>: directory does not exist"`` (or is not a directory, not writable),
-        or the path is an existing directory.
+        or the path is an existing directory, or (``replaced``) not a regular file.
     """
     target = Path(path)
     shown = f"{option} {os.fspath(path)}"
     if target.is_dir():
         raise VbusError(f"{shown}: is a directory")
     _writable_dir(target.parent, shown)
+    if replaced:
+        refusal = check_replaced_file(path)
+        if refusal is not None:
+            raise VbusError(f"{shown}: {refusal}")
+
+
+_SPECIAL_FILES = (
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def check_replaced_file(path: str | os.PathLike[str]) -> str | None:
+    """Why a file written by replacing ``path`` (a rename onto it) must not be written there,
+    None if it may: nothing there, a regular file, a directory (which the rename refuses), or
+    a link to one of those or to nothing (the link is replaced, its target never written).
+
+    A device, FIFO or socket at ``path``, or a link to one, would be removed and replaced by a
+    regular file, not written into: ``--results /dev/null`` run as root would delete
+    ``/dev/null`` for the whole host, ``--results /dev/stdout`` its link; a FIFO's reader
+    would get nothing.
+    """
+    try:
+        status = os.lstat(path)
+        if stat.S_ISLNK(status.st_mode):
+            status = os.stat(path)
+    except OSError:
+        return None  # nothing there, or a link to nothing: the rename creates the file
+    for is_kind, kind in _SPECIAL_FILES:
+        if is_kind(status.st_mode):
+            return (
+                f"not a regular file ({kind}), which writing the results would replace, not "
+                "write into; give the path of a regular file"
+            )
+    return None
 
 
 def check_output_dir(path: str | os.PathLike[str], option: str) -> None:

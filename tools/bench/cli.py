@@ -249,7 +249,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         page = out / "BENCHMARKS.md"
         # A name in the way (a directory benchmarks.json) is found now, not after minutes.
         for path in (out / "benchmarks.json", page):
-            check_output_file(path, "--out")
+            check_output_file(path, "--out", replaced=True)  # both replaced whole
         # Its subprocesses and what they started ended (run_child), its temporary files removed.
         with stop_signals_raise():
             doc = run(args)

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from vbus.errors import VbusError
-from vbus.log import check_output_dir, check_output_file, lock_or_refuse
+from vbus.log import check_output_dir, check_output_file, check_replaced_file, lock_or_refuse
 
 OUTPUT_FILES = ("results.json", "report.md")
 """The files every mode writes directly in ``--out``."""
@@ -53,7 +53,7 @@ def make_output_dir(out: str | os.PathLike[str], *subdirs: str) -> Path:
                 f"--out {os.fspath(out)}: cannot create {what} ({exc.strerror or exc})"
             ) from exc
     for name in OUTPUT_FILES:
-        check_output_file(base / name, "--out")
+        check_output_file(base / name, "--out", replaced=True)
     return base
 
 
@@ -138,7 +138,8 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
     nobody can guess (process id and 32 random bits: two writers of one path, on one host or
     several, never share it), it is created new (``O_EXCL``) and never through a symlink
     (``O_NOFOLLOW``), so in a shared directory another user cannot plant a file or a link to be
-    written through; and a symlink at ``path`` itself is replaced, its target never written.
+    written through; and a symlink at ``path`` itself is replaced, its target never written
+    (a device, FIFO or socket, or a link to one, is refused: the rename would remove it).
     A writer killed between the creation and the rename (SIGKILL, the OOM killer, a power cut)
     leaves its temporary file; the first save of the same path by a later process, before it
     writes (so also a save that then fails, as on the full disk a leftover fills), removes
@@ -169,6 +170,9 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
     ------
     PermissionError
         ``path`` is a file we may not write, or a read-only one; nothing was written.
+    OSError
+        EINVAL: ``path`` is a device, FIFO or socket, or a link to one (``/dev/null``,
+        ``/dev/stdout``), which the rename would remove; nothing was written.
     OSError
         The write failed; ``path`` is as it was and the temporary file is removed.
     """
@@ -227,8 +231,12 @@ def _remove_stale_temps(target: Path) -> None:
 
 def _replaced_mode(target: Path) -> int | None:
     """The permission bits for the file replacing ``target`` (None: none there, or not a
-    regular file: the umask's), or PermissionError if ``target`` may not be written
-    (:func:`write_text_atomic`)."""
+    regular file: the umask's), or PermissionError if ``target`` may not be written, or
+    OSError (EINVAL) if it is a device, FIFO or socket, or a link to one, which the rename
+    would remove (:func:`vbus.log.check_replaced_file`) (:func:`write_text_atomic`)."""
+    refusal = check_replaced_file(target)
+    if refusal is not None:  # a device, FIFO or socket would be removed, not written
+        raise OSError(errno.EINVAL, refusal, os.fspath(target))
     try:
         status = os.lstat(target)
     except OSError:

@@ -405,7 +405,8 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
         if Path(args.out).is_dir():
             # A name in the way (a directory results.json) would fail only after the last case.
             for name in ("results.json", "passmap.png"):
-                check_output_file(Path(args.out) / name, "--out")
+                # results.json replaces what is at its path: no device or FIFO may be there.
+                check_output_file(Path(args.out) / name, "--out", replaced=name == "results.json")
         files = [("--out", str(Path(args.out) / n)) for n in ("results.json", "passmap.png")]
         check_no_overwrite(args, files)  # e.g. --criteria DIR/results.json
     claims = contextlib.ExitStack()

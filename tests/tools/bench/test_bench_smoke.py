@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import stat
 from pathlib import Path
 
 import pytest
@@ -52,6 +54,26 @@ def test_a_directory_in_the_way_of_an_output_fails_before_any_benchmark(
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
         f"brake-bench: error: --out {tmp_path / name}: is a directory"
     )
+
+
+@pytest.mark.parametrize("name", ["benchmarks.json", "BENCHMARKS.md"])
+def test_a_fifo_at_an_output_fails_before_any_benchmark(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    # Both are replaced whole: a FIFO there would be removed, not written into.
+    def must_not_run(args: object) -> object:
+        raise AssertionError("the benchmarks ran")
+
+    monkeypatch.setattr(bench, "run", must_not_run)
+    os.mkfifo(tmp_path / name)
+    assert bench.main(["--out", str(tmp_path), "--only", "codec"]) == 1
+    assert (
+        capsys.readouterr()
+        .err.strip()
+        .splitlines()[-1]
+        .startswith(f"brake-bench: error: --out {tmp_path / name}: not a regular file (a FIFO)")
+    )
+    assert stat.S_ISFIFO(os.lstat(tmp_path / name).st_mode)
 
 
 def test_a_write_that_fails_at_the_end_is_one_error_line(

@@ -10,6 +10,7 @@ import json
 import os
 import re
 import signal
+import stat
 import subprocess
 import sys
 import textwrap
@@ -264,3 +265,33 @@ def test_a_save_that_fails_still_removes_the_stale_temporaries(
     assert not stale.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
     assert target.read_bytes() == old
+
+
+@pytest.mark.parametrize("through_link", [False, True])
+def test_a_fifo_at_the_path_or_behind_a_link_is_refused_and_left_as_it_is(
+    tmp_path: Path, through_link: bool
+) -> None:
+    # The rename would replace it by a regular file: as root, ``/dev/null`` would go for the
+    # whole host (``/dev/stdout``, a link, likewise). Refused, nothing written, nothing left.
+    fifo = tmp_path / "results.json"
+    os.mkfifo(fifo)
+    target = fifo
+    if through_link:
+        target = tmp_path / "link.json"
+        target.symlink_to(fifo)
+    with pytest.raises(OSError, match="not a regular file \\(a FIFO\\)") as caught:
+        write_text_atomic(target, "{}\n")
+    assert caught.value.errno == errno.EINVAL
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    assert not through_link or os.readlink(target) == str(fifo)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted({fifo.name, target.name})
+
+
+def test_a_link_to_a_character_device_is_refused_and_left_as_it_is(tmp_path: Path) -> None:
+    # /dev/null itself is never at risk here: the link beside us is what the rename would take.
+    link = tmp_path / "results.json"
+    link.symlink_to(os.devnull)
+    with pytest.raises(OSError, match="a character device"):
+        write_text_atomic(link, "{}\n")
+    assert os.readlink(link) == os.devnull
+    assert stat.S_ISCHR(os.stat(os.devnull).st_mode)

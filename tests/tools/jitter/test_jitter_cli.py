@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 import re
+import stat
 from dataclasses import replace
 from pathlib import Path
 
@@ -150,6 +152,26 @@ def test_a_directory_in_the_way_of_an_output_file_fails_before_the_first_case(
     assert captured.err.strip().splitlines()[-1] == (
         f"brake-jitter: error: --out {out / name}: is a directory"
     )
+
+
+def test_a_fifo_at_results_json_fails_before_the_first_case(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # results.json replaces what is at its path: a FIFO there would be removed, not written.
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "results.json")
+    assert jitter.main([*SMALL, "--out", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""  # no case ran: no table
+    assert (
+        captured.err.strip()
+        .splitlines()[-1]
+        .startswith(
+            f"brake-jitter: error: --out {out / 'results.json'}: not a regular file (a FIFO)"
+        )
+    )
+    assert stat.S_ISFIFO(os.lstat(out / "results.json").st_mode)
 
 
 def test_an_output_that_is_the_criteria_file_fails_before_the_first_case(

@@ -7,7 +7,9 @@ which does not cross processes.
 from __future__ import annotations
 
 import argparse
+import os
 import re
+import stat
 from collections.abc import Callable
 from pathlib import Path
 
@@ -123,3 +125,20 @@ def test_readme_does_not_offer_virtual_as_a_two_process_bus() -> None:
     bus_list = two_process[: two_process.index(".")]
     assert "virtual" not in bus_list
     assert "`virtual`" in first and "one process" in first
+
+
+def test_results_at_a_fifo_fail_before_the_first_stop_and_leave_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A results file replaces what is at its path: a FIFO (or a device: --results /dev/null
+    # as root) would be removed, not written into. Refused before anything runs.
+    target = tmp_path / "x.json"
+    os.mkfifo(target)
+    rc = plant_cli.main([*VIRTUAL, "--wait-ecu-s", "0", "--results", str(target)])
+    out, err = _err_lines(capsys)
+    assert rc == 1 and out == ""  # no stop line: nothing ran
+    assert err == [
+        f"brake-plant: error: --results {target}: not a regular file (a FIFO), which writing "
+        "the results would replace, not write into; give the path of a regular file"
+    ]
+    assert stat.S_ISFIFO(os.lstat(target).st_mode)

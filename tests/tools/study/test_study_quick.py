@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import stat
 from pathlib import Path
 
 import pytest
@@ -164,6 +166,19 @@ def test_an_output_directory_that_fails_only_when_made_is_one_line_with_the_flag
     err = capsys.readouterr().err.strip().splitlines()
     why = "cannot create it (No such file or directory)"
     assert err == [f"brake-study: error: --out {target}: {why}"]
+
+
+@pytest.mark.parametrize("name", ["results.json", "report.md"])
+def test_a_fifo_at_an_output_file_is_one_line_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    # Both are replaced whole: a FIFO there would be removed, not written into.
+    os.mkfifo(tmp_path / name)
+    assert study.main(["--quick", "--out", str(tmp_path), "--workers", "1"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert err[0].startswith(f"brake-study: error: --out {tmp_path / name}: not a regular file")
+    assert stat.S_ISFIFO(os.lstat(tmp_path / name).st_mode)
 
 
 def test_an_output_file_in_the_way_is_one_line_before_any_run(
