@@ -158,18 +158,25 @@ def _steady(stop: StopMetrics) -> tuple[float, float]:
 
 
 def comparison(sim: RealtimeSimRun, real: Sequence[RealtimeRun]) -> str:
-    """One sentence per case: real stops' medians against the simulated twin."""
+    """One sentence per case: the medians of the real stops that reached 4 km/h against the
+    simulated twin. A stop cut short (``--max-stop-s``, a signal, a lost bus) has no stopping
+    distance, only where it was cut, so it is counted, never in a median; with none complete,
+    or a twin that did not stop, nothing is compared."""
     if not real:
         return f"- {_case(sim)}: no real stop recorded."
-    d_real = statistics.median(r.metrics.metrics.stopping_distance_m for r in real)
+    done = [r for r in real if r.stopped]
+    reached = f"{len(done)} of {len(real)} real stops reached 4 km/h"
+    if not done or not sim.stopped:
+        why = "the simulated twin did not" if done else "none did"
+        return f"- {_case(sim)}: {reached}; no distance or chattering compared ({why})."
+    d_real = statistics.median(r.metrics.metrics.stopping_distance_m for r in done)
     d_sim = sim.metrics.metrics.stopping_distance_m
     ps = sim.metrics if isinstance(sim.plant_state_metrics, Absent) else sim.plant_state_metrics
-    tv_real = statistics.median(_steady(r.metrics)[0] for r in real)
-    rev_real = statistics.median(_steady(r.metrics)[1] for r in real)
+    tv_real = statistics.median(_steady(r.metrics)[0] for r in done)
+    rev_real = statistics.median(_steady(r.metrics)[1] for r in done)
     tv_sim, rev_sim = _steady(ps)
-    done = sum(1 for r in real if r.stopped)
     return (
-        f"- {_case(sim)}: {done} of {len(real)} real stops reached 4 km/h; median real distance "
+        f"- {_case(sim)}: {reached}; their median distance "
         f"{d_real:.2f} m vs simulated {d_sim:.2f} m ({100 * (d_real - d_sim) / d_sim:+.1f} %); "
         f"steady torque TV (both from PLANT_STATE) median real {tv_real:.3g} vs simulated "
         f"{tv_sim:.3g} Nm/s, reversals {rev_real:.3g} vs {rev_sim:.3g} /s."
