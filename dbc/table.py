@@ -8,6 +8,7 @@ the hot path reads tables (or generated code) instead of asking cantools.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import cast
@@ -119,10 +120,16 @@ def _encode_check(signal: Signal) -> EncodeCheck:
 
 
 def _range_check(signal: Signal) -> tuple[str, float, float] | None:
-    """Return the decode range check of `signal`, None if no raw value can violate it."""
+    """Return the decode range check of `signal`, None if no raw value can violate it.
+
+    No value that is not finite is a measurement, so the range is finite even where the DBC
+    gives none: a float signal decodes every bit pattern, ±inf and NaN among them, and a
+    scaling as large as 1e305 takes a 16-bit raw value to inf (NaN fails every comparison).
+    """
     slack = abs(signal.conversion.scale) * _RANGE_SLACK
     low = -math.inf if signal.minimum is None else signal.minimum - slack
     high = math.inf if signal.maximum is None else signal.maximum + slack
+    low, high = max(low, -sys.float_info.max), min(high, sys.float_info.max)
     if not signal.is_float:
         raw_low, raw_high = (
             (-(1 << (signal.length - 1)), (1 << (signal.length - 1)) - 1)
