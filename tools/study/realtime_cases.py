@@ -78,11 +78,13 @@ def parse_cases(text: str | None) -> list[Stop]:
     Raises
     ------
     RealtimeError
-        An unknown controller, road or actuator, or a bad speed.
+        An unknown controller, road or actuator, a bad speed, or a case given twice (two
+        items of one :func:`case_key`: its rows would share a key and its logs one name).
     """
     if text is None:
         return list(DEFAULT_CASES)
-    cases = []
+    cases: list[Stop] = []
+    items: dict[str, str] = {}  # case key -> the item that gave it
     for item in (part.strip() for part in text.split(",")):
         bits = item.split(":")
         if not 2 <= len(bits) <= 4:
@@ -101,7 +103,14 @@ def parse_cases(text: str | None) -> list[Stop]:
             raise RealtimeError(f"--cases: speed {bits[3]!r} is not a number") from None
         if not (math.isfinite(speed) and STOP_SPEED_M_S * 3.6 < speed <= 120.0):
             raise RealtimeError(f"--cases: speed {speed:g} km/h is not in (4, 120]")
-        cases.append(_case(controller, road, actuator, speed))
+        case = _case(controller, road, actuator, speed)
+        key = case_key(case)
+        if key in items:
+            raise RealtimeError(
+                f"--cases: {item!r} is the case {key} again (as {items[key]!r}); give each once"
+            )
+        items[key] = item
+        cases.append(case)
     return cases
 
 

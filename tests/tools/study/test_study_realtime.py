@@ -178,6 +178,16 @@ def test_parse_cases_defaults_and_errors() -> None:
             parse_cases(bad)
 
 
+@pytest.mark.parametrize(
+    "text", ["fbl:dry,fbl:dry", "fbl:dry, fbl:dry:fast:80", "fbl:icy:fast:40,fbl:icy"]
+)
+def test_a_case_given_twice_is_refused(text: str) -> None:
+    # Its rows would share one key, its logs one name (the second stop's overwriting the
+    # first's), and the report would pool both cases' stops against each twin.
+    with pytest.raises(study_realtime.RealtimeError, match="again .*give each once"):
+        parse_cases(text)
+
+
 def test_splice_section_replaces_an_earlier_real_bus_section() -> None:
     text = "# R\n\n## A\n\na\n\n## Real bus\n\nold\n\n## Z\n\nz\n"
     out = splice_section(text, "## Real bus\n\nnew\n")
