@@ -86,6 +86,7 @@ from tools.common.output import claimed_output_dir
 from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
 from tools.common.stop import Stop
+from tools.jitter.flags import check_flags
 from tools.jitter.output import ResultsFile
 from tools.jitter.records import ERROR, WORKER_LOST
 from tools.jitter.report import pass_map, summary
@@ -337,12 +338,8 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
         raise ValueError(
             f"unknown fault(s) {', '.join(unknown)}; known: {', '.join(FAULT_KINDS[1:])}"
         )
+    check_flags(args, build_parser())
     if args.target == "bus":
-        if args.controller is not None or args.friction is not None:
-            raise ValueError(
-                "--controller and --friction configure our ECU (sim target); "
-                "the ECU on the bus is configured on its own side"
-            )
         controller, friction = None, None
     else:
         controller = args.controller or _OUR_ECU.controller
@@ -359,19 +356,7 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
         for r in roads
         for v in speeds
     ]  # fmt: skip
-    if args.target == "bus" and args.secoc:
-        raise ValueError("--secoc is for simulated time; on a bus give --secoc-key FILE")
-    if args.target == "sim" and args.secoc_key is not None:
-        raise ValueError(
-            "--secoc-key is for --target bus; in simulated time --secoc uses a per-case key"
-        )
     if attacks:
-        if args.secoc:
-            raise ValueError("--attacks runs every attack both with and without SecOC")
-        if args.target == "bus":
-            raise ValueError("--attacks runs our own ECU in simulated time (sim target only)")
-        if args.sample is not None:
-            raise ValueError("--attacks and --sample are two kinds of campaign: choose one")
         return unique_keys(attack_cases(scenarios, args.seed, kinds=args.attacks))
     if args.sample is not None:
         env = Envelope(fault_share=args.fault_share,
