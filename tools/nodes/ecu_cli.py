@@ -417,6 +417,10 @@ def ecu_config(args: argparse.Namespace) -> EcuConfig:
     """
     if args.period_ms is not None and args.trigger != "time":
         raise ConfigError("--period-ms sets the time trigger's period: add --trigger time")
+    if args.phase_ms != 0.0 and args.trigger != "time":
+        raise ConfigError("--phase-ms sets the time trigger's phase: add --trigger time")
+    if args.step_dt != "receive" and args.trigger != "event":
+        raise ConfigError("--step-dt sets the event trigger's step dt, not the time trigger's")
     return EcuConfig(
         controller=args.controller,
         controller_options=controller_options(args),

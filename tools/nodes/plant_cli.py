@@ -72,6 +72,8 @@ STOP_REASON_ERROR = "error"
 
 PROG = "brake-plant"
 _MS = 1_000_000
+#: --change-m's default [m]: where a split road changes surface, from the start.
+CHANGE_M = 15.0
 _S = 1_000_000_000
 
 
@@ -107,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     stop.add_argument(
         "--change-m",
         type=positive_float,
-        default=15.0,
+        default=CHANGE_M,
         help="where dry-ice / ice-dry change surface, distance from the start (15 m)",
     )
     stop_kmh = STOP_SPEED_M_S * 3.6
@@ -232,7 +234,11 @@ def make_road(name: str, change_m: float) -> Road:
 
 def plant_config(args: argparse.Namespace) -> PlantConfig:
     """The :class:`PlantConfig` of one stop as the flags describe it (their argparse types
-    have checked the ranges)."""
+    have checked the ranges; ConfigError: ``--change-m`` on a road of one surface)."""
+    if args.change_m != CHANGE_M and ROADS[args.road][1] is None:
+        raise ConfigError(
+            f"--change-m is where dry-ice or ice-dry changes surface; --road {args.road} has one"
+        )
     ms = args.wheel_speed_period_ms
     period_ns = None if ms is None else round(ms * _MS)
     return PlantConfig(

@@ -142,3 +142,39 @@ def test_results_at_a_fifo_fail_before_the_first_stop_and_leave_it(
         "the results would replace, not write into; give the path of a regular file"
     ]
     assert stat.S_ISFIFO(os.lstat(target).st_mode)
+
+
+@pytest.mark.parametrize(
+    "main,argv,message",
+    [
+        (
+            ecu_cli.main,
+            ["--phase-ms", "2"],
+            "brake-ecu: error: --phase-ms sets the time trigger's phase: add --trigger time",
+        ),
+        (
+            ecu_cli.main,
+            ["--trigger", "time", "--step-dt", "counter"],
+            "brake-ecu: error: --step-dt sets the event trigger's step dt, not the time trigger's",
+        ),
+        (
+            plant_cli.main,
+            ["--road", "icy", "--change-m", "30", "--wait-ecu-s", "0"],
+            "brake-plant: error: --change-m is where dry-ice or ice-dry changes surface; "
+            "--road icy has one",
+        ),
+    ],
+)
+def test_a_flag_the_run_would_not_use_is_one_error_before_it_runs(
+    capsys: pytest.CaptureFixture[str],
+    main: Callable[[list[str]], int],
+    argv: list[str],
+    message: str,
+) -> None:
+    # Each was taken and did nothing: the event trigger has no phase, the time trigger's dt is
+    # its period, a road of one surface never changes.
+    limit = ["--duration-s", "0.05"] if main is ecu_cli.main else ["--timeout-s", "0.05"]
+    assert main([*VIRTUAL, *limit, *argv]) == 1
+    out, err = _err_lines(capsys)
+    assert out == ""  # nothing ran: no stop line
+    assert [line for line in err if "warning" not in line] == [message]
