@@ -86,6 +86,40 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: The rows each row-setting flag (its dest) changes: one given for none of the rows run would
+#: change nothing, and benchmarks.json's settings would claim it.
+FLAG_ROWS: dict[str, tuple[str, ...]] = {
+    "repeats": ("sim", "codec", "secoc"),
+    "codec_number": ("codec", "secoc"),
+    "wall_repeats": ("udp", "vcan"),
+    "wall_span_s": ("udp", "vcan"),
+    "rt_priority": ("udp", "vcan"),
+    "quick_study": ("study",),
+    "run_in_vcan": ("vcan",),
+}
+
+
+def check_flags(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    """Refuse a flag given (not its default) for none of the rows ``--only`` runs, and a
+    ``--run-in-vcan`` script given that is not there: the user asked for that VM.
+
+    Raises
+    ------
+    ValueError
+        ``"--quick-study: sets row(s) study, not run by --only codec"`` and the like.
+    """
+    only = set(args.only) if args.only is not None else set(ROWS)
+    for dest, rows in FLAG_ROWS.items():
+        if getattr(args, dest) != parser.get_default(dest) and not only & set(rows):
+            flag = "--" + dest.replace("_", "-")
+            raise ValueError(
+                f"{flag}: sets row(s) {', '.join(rows)}, not run by --only {' '.join(args.only)}"
+            )
+    given = args.run_in_vcan != parser.get_default("run_in_vcan")
+    if given and "vcan" in only and not Path(args.run_in_vcan).is_file():
+        raise ValueError(f"--run-in-vcan {args.run_in_vcan}: no such file")
+
+
 def machine() -> Machine:
     """CPU, cores, interpreter and package versions."""
     cpu = platform.processor() or platform.machine()
@@ -238,9 +272,15 @@ def run(args: argparse.Namespace) -> BenchResults:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks and write ``BENCHMARKS.md`` and ``benchmarks.json``."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.debug else logging.INFO, format="%(message)s")
     out = Path(args.out)
+    try:
+        check_flags(args, parser)
+    except ValueError as exc:  # before any benchmark: each row takes minutes
+        print(f"brake-bench: error: {exc}", file=sys.stderr)
+        return 1
     try:
         try:
             out.mkdir(parents=True, exist_ok=True)

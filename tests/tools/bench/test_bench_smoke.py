@@ -180,3 +180,34 @@ def test_secoc_row_times_every_operation_and_renders(tmp_path: Path) -> None:
         assert frame[name]["median"] > 0 or name.endswith("_us"), name
     assert stop["case"] == "dry-10ms" and stop["secoc_wall_s"]["median"] > 0
     assert "## 8. SecOC" in (tmp_path / "BENCHMARKS.md").read_text()
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--only", "codec", "--quick-study"], "--quick-study: sets row(s) study, not run by"),
+        (["--only", "codec", "--rt-priority", "10"], "--rt-priority: sets row(s) udp, vcan"),
+        (["--only", "sim", "--wall-span-s", "5"], "--wall-span-s: sets row(s) udp, vcan"),
+        (["--only", "study", "profile", "--repeats", "2"], "--repeats: sets row(s) sim, codec"),
+        (["--only", "udp", "--codec-number", "10"], "--codec-number: sets row(s) codec, secoc"),
+        (["--only", "codec", "--run-in-vcan", "/bin/true"], "--run-in-vcan: sets row(s) vcan"),
+        (["--only", "vcan", "--run-in-vcan", "/nonexistent"], "--run-in-vcan /nonexistent: no"),
+    ],
+)
+def test_a_flag_for_no_row_run_is_one_error_before_any_benchmark(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    argv: list[str],
+    message: str,
+) -> None:
+    # Each was taken and changed nothing (the vcan row said "unavailable", exit 0), while
+    # benchmarks.json's settings claimed it.
+    def must_not_run(args: object) -> object:
+        raise AssertionError("the benchmarks ran")
+
+    monkeypatch.setattr(bench, "run", must_not_run)
+    assert bench.main(["--out", str(tmp_path), *argv]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f"brake-bench: error: {message}"), line
+    assert list(tmp_path.iterdir()) == []  # nothing written
