@@ -53,6 +53,10 @@ any of them. Each criterion of :func:`evaluate` is ``pass``, ``fail`` or ``n/a``
     saturation value; a count already saturated before the fault cannot show the fault's
     rejections and is ``n/a``).
 
+A fault case whose fault hit no frame (its stop ended before the fault window) is never a pass
+(:func:`fault_not_applied`): it shows nothing of what the case is for, and its fault criteria
+are ``n/a``.
+
 ``fault_entry``, ``recovery`` and ``rejections_counted`` (:data:`STATUS_CRITERIA`) read the
 ``ECU_STATUS`` frames the injector believed: those that decoded and whose alive counter followed
 the stream's, the rule brake-plant's readiness applies
@@ -290,6 +294,7 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
         # judged on statuses some of which were refused.
         passed=all(x != "fail" for x in v.values())
         and not judged_on_refused_status(verdicts, rec.status_refused)
+        and not fault_not_applied(p.fault, len(faulted))
         and (isinstance(rec.wall, Absent) or rec.wall.run_fault() is None),
         verdicts=verdicts,
         metrics=metrics,
@@ -297,6 +302,13 @@ def evaluate(case: Case, rec: RunRecord, crit: Criteria) -> JitterRow:
         ecu_final_state=rec.ecu_final_state,
         wall=rec.wall,
     )
+
+
+def fault_not_applied(fault: str, faulted_frames: int) -> bool:
+    """A fault case (``fault`` not ``"none"``) whose fault hit none of its frames: the stop
+    ended before the fault window, so the case tested nothing of the fault and is never a
+    pass, whatever its other verdicts say."""
+    return fault != "none" and faulted_frames == 0
 
 
 def judged_on_refused_status(verdicts: JitterVerdicts, status_refused: int | Absent) -> bool:

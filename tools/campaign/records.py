@@ -172,7 +172,8 @@ class ReplicaRun(Record):
     seed: int
     passed: bool  #: no verdict of this replica is fail
     #: the criteria this replica failed, in verdict order, then ``status_refused`` if it was
-    #: judged on statuses some of which were refused (never a pass)
+    #: judged on statuses some of which were refused, ``fault_not_applied`` if its fault hit
+    #: no frame (each never a pass)
     failed_criteria: list[str]
     lock_s: float  #: metrics.lock_s of this replica [s]
     distance_ratio: float  #: metrics.distance_ratio of this replica (Infinity: no stop) [-]
@@ -185,8 +186,8 @@ class ReplicaOutcome(Record):
     runs: int  #: N, the replicas run (each started k/N of the WHEEL_SPEED period later)
     failed: int  #: replicas that failed, 0..runs (0 < failed < runs: the replicas disagree)
     #: per criterion that failed in some replica, in how many, in verdict order, and
-    #: ``status_refused``: in how many a case judged on refused statuses was no pass (none
-    #: failed: empty)
+    #: ``status_refused``: in how many a case judged on refused statuses was no pass, and
+    #: ``fault_not_applied``: in how many the fault hit no frame (none failed: empty)
     failed_criteria: dict[str, int]
     per_replica: list[ReplicaRun]  #: every replica, in index order
 
@@ -196,9 +197,10 @@ class JitterRow(Record):
     """One judged case of the timing-jitter suite."""
 
     case: Annotated[CaseRecord, INLINE]  #: the case
-    #: no verdict is fail and, on the bus target, the run was whole (wall.run_fault: the bus
-    #: was not gone, the log was written); with replicas, every replica passed (the verdicts
-    #: and metrics are replica 0's: see replicas)
+    #: no verdict is fail, none judged on refused statuses, a fault case's fault hit a frame
+    #: and, on the bus target, the run was whole (wall.run_fault: the bus was not gone, the
+    #: log was written); with replicas, every replica passed (the verdicts and metrics are
+    #: replica 0's: see replicas)
     passed: bool
     verdicts: JitterVerdicts  #: each criterion's verdict
     metrics: JitterMetrics  #: the figures behind the verdicts

@@ -37,7 +37,12 @@ from dataclasses import dataclass
 
 from tools.campaign.attacks import AttackCase
 from tools.campaign.cases import Case, run_sim
-from tools.campaign.criteria import Criteria, evaluate, judged_on_refused_status
+from tools.campaign.criteria import (
+    Criteria,
+    evaluate,
+    fault_not_applied,
+    judged_on_refused_status,
+)
 from tools.campaign.records import AttackRow, JitterRow, ReplicaOutcome, ReplicaRun
 from tools.common.cli_args import int_range
 from tools.common.runs import MAX_REPLICAS, StartShift
@@ -114,13 +119,22 @@ def units(cases: Sequence[Case | AttackCase], count: int) -> list[tuple[int, Uni
     return out
 
 
+#: What makes a row no pass besides a failed criterion, after the criteria in
+#: :func:`failed_criteria`'s lists.
+NO_PASS_REASONS = ("status_refused", "fault_not_applied")
+
+
 def failed_criteria(row: JitterRow) -> list[str]:
     """The criteria ``row`` failed, in verdict order, then ``status_refused`` if it was judged
-    on statuses some of which were refused (never a pass:
-    :func:`tools.campaign.criteria.judged_on_refused_status`)."""
+    on statuses some of which were refused, and ``fault_not_applied`` if it is a fault case
+    whose fault hit no frame (each never a pass:
+    :func:`tools.campaign.criteria.judged_on_refused_status`,
+    :func:`tools.campaign.criteria.fault_not_applied`)."""
     failed = [name for name, verdict in row.verdicts.to_json().items() if verdict == "fail"]
     if judged_on_refused_status(row.verdicts, row.metrics.status_refused):
         failed.append("status_refused")
+    if fault_not_applied(row.case.perturbation.fault, row.metrics.faulted_frames):
+        failed.append("fault_not_applied")
     return failed
 
 
@@ -155,9 +169,9 @@ def merge(case: Case, rows: Sequence[JitterRow]) -> JitterRow:
                 distance_ratio=row.metrics.distance_ratio,
             )
         )
-    in_replicas = {  # in verdict order, as each row's verdicts
+    in_replicas = {  # in verdict order, as each row's verdicts, then the other reasons
         name: sum(name in r.failed_criteria for r in per_replica)
-        for name in rows[0].verdicts.to_json()
+        for name in (*rows[0].verdicts.to_json(), *NO_PASS_REASONS)
     }
     outcome = ReplicaOutcome(
         runs=count,

@@ -104,6 +104,11 @@ def summary(rows: Sequence[JitterRow]) -> str:
             f"{NOT_JUDGED} dist/lim not judged: the ECU never reported its recovery, the driver "
             "braked alone from the fault on"
         )
+    if any("fault_not_applied" in replicas.failed_criteria(r) for r in rows):
+        lines.append(
+            "fault_not_applied: not a pass: the stop ended before the fault window, so the "
+            "fault hit no frame (metrics.faulted_frames 0) and the case tested nothing of it"
+        )
     if refused_rows:
         lines.append(
             f"{STATUS_REFUSED} not a pass: judged on the ECU_STATUS frames believed while some "
