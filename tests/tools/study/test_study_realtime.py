@@ -184,7 +184,7 @@ def test_parse_cases_defaults_and_errors() -> None:
 def test_a_case_given_twice_is_refused(text: str) -> None:
     # Its rows would share one key, its logs one name (the second stop's overwriting the
     # first's), and the report would pool both cases' stops against each twin.
-    with pytest.raises(study_realtime.RealtimeError, match="again .*give each once"):
+    with pytest.raises(study_realtime.RealtimeError, match=r"again .*give each once"):
         parse_cases(text)
 
 
