@@ -97,8 +97,9 @@ def claimed_output_file(path: str | os.PathLike[str] | None, option: str) -> Ite
     released on leaving or by the kernel when the process dies (SIGKILL too). The file itself
     cannot carry the lock: each :func:`write_text_atomic` replaces it with a new one. Two runs
     given one ``option`` file would replace each other's results at every save, the last
-    winning without a word: the second is refused before it runs. Nothing is held for ``path``
-    None or in a directory that does not exist (which the option's own check reports).
+    winning without a word: the second is refused before it runs. Nothing is held (no lock
+    file made) for ``path`` None, in a directory that does not exist, or at a device, FIFO or
+    socket (:func:`vbus.log.check_replaced_file`): the option's own check reports those.
 
     Raises
     ------
@@ -106,7 +107,7 @@ def claimed_output_file(path: str | os.PathLike[str] | None, option: str) -> Ite
         ``"OPTION FILE: another run is writing these results; wait for it to end or write
         them elsewhere"``.
     """
-    if path is None or not Path(path).parent.is_dir():
+    if path is None or not Path(path).parent.is_dir() or check_replaced_file(path) is not None:
         yield
         return
     lock = results_lock_path(path)

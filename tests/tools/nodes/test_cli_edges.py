@@ -142,6 +142,7 @@ def test_results_at_a_fifo_fail_before_the_first_stop_and_leave_it(
         "the results would replace, not write into; give the path of a regular file"
     ]
     assert stat.S_ISFIFO(os.lstat(target).st_mode)
+    assert [p.name for p in tmp_path.iterdir()] == ["x.json"]  # no lock file made beside it
 
 
 @pytest.mark.parametrize(
