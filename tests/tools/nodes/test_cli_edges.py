@@ -7,7 +7,9 @@ which does not cross processes.
 from __future__ import annotations
 
 import argparse
+import os
 import re
+import stat
 from collections.abc import Callable
 from pathlib import Path
 
@@ -123,3 +125,57 @@ def test_readme_does_not_offer_virtual_as_a_two_process_bus() -> None:
     bus_list = two_process[: two_process.index(".")]
     assert "virtual" not in bus_list
     assert "`virtual`" in first and "one process" in first
+
+
+def test_results_at_a_fifo_fail_before_the_first_stop_and_leave_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A results file replaces what is at its path: a FIFO (or a device: --results /dev/null
+    # as root) would be removed, not written into. Refused before anything runs.
+    target = tmp_path / "x.json"
+    os.mkfifo(target)
+    rc = plant_cli.main([*VIRTUAL, "--wait-ecu-s", "0", "--results", str(target)])
+    out, err = _err_lines(capsys)
+    assert rc == 1 and out == ""  # no stop line: nothing ran
+    assert err == [
+        f"brake-plant: error: --results {target}: not a regular file (a FIFO), which writing "
+        "the results would replace, not write into; give the path of a regular file"
+    ]
+    assert stat.S_ISFIFO(os.lstat(target).st_mode)
+    assert [p.name for p in tmp_path.iterdir()] == ["x.json"]  # no lock file made beside it
+
+
+@pytest.mark.parametrize(
+    "main,argv,message",
+    [
+        (
+            ecu_cli.main,
+            ["--phase-ms", "2"],
+            "brake-ecu: error: --phase-ms sets the time trigger's phase: add --trigger time",
+        ),
+        (
+            ecu_cli.main,
+            ["--trigger", "time", "--step-dt", "counter"],
+            "brake-ecu: error: --step-dt sets the event trigger's step dt, not the time trigger's",
+        ),
+        (
+            plant_cli.main,
+            ["--road", "icy", "--change-m", "30", "--wait-ecu-s", "0"],
+            "brake-plant: error: --change-m is where dry-ice or ice-dry changes surface; "
+            "--road icy has one",
+        ),
+    ],
+)
+def test_a_flag_the_run_would_not_use_is_one_error_before_it_runs(
+    capsys: pytest.CaptureFixture[str],
+    main: Callable[[list[str]], int],
+    argv: list[str],
+    message: str,
+) -> None:
+    # Each was taken and did nothing: the event trigger has no phase, the time trigger's dt is
+    # its period, a road of one surface never changes.
+    limit = ["--duration-s", "0.05"] if main is ecu_cli.main else ["--timeout-s", "0.05"]
+    assert main([*VIRTUAL, *limit, *argv]) == 1
+    out, err = _err_lines(capsys)
+    assert out == ""  # nothing ran: no stop line
+    assert [line for line in err if "warning" not in line] == [message]
