@@ -226,7 +226,9 @@ def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
         ax.margins(0.2)
     title = "brake-jitter: pass (green) / fail (red)"
     if replicated:
-        title += " / failed in some replicas only (orange); k/N: failed runs of all runs"
+        # One short line each: the title is the map's only legend, and one panel is 3.2
+        # inches wide (a single line of it at 8 pt is twice that, cut off at both sides).
+        title += "\nfailed in some replicas only (orange)\nk/N: failed runs of all runs"
     fig.suptitle(title, fontsize=10 if not replicated else 8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

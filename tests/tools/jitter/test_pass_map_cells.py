@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib.axes
+import matplotlib.figure
 import pytest
 
 from tools.campaign.cases import Case, Perturbation, run_sim
@@ -103,3 +104,26 @@ def test_a_map_of_single_runs_has_no_text(tmp_path: Path, monkeypatch: pytest.Mo
     colours, texts = _drawn(monkeypatch)
     assert pass_map([failed], tmp_path / "passmap.png")
     assert (colours, texts) == (["tab:red"], [])
+
+
+def test_the_legend_of_a_one_panel_map_with_replicas_fits_the_figure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The title is the map's only legend of orange and k/N: on one panel (3.2 inches wide: one
+    road, one speed) it was one line of 8 pt text twice that wide, cut off at both sides."""
+    stop = Stop(road="dry", speed_kmh=50.0)
+    case = Case("a", stop, Perturbation(period_ms=10.0), 1)
+    row = _replicated(evaluate(case, run_sim(case), Criteria()), 4, 2)
+    extents: list[tuple[float, float, float]] = []
+    real_savefig = matplotlib.figure.Figure.savefig
+
+    def savefig(self: matplotlib.figure.Figure, *args: Any, **kwargs: Any) -> Any:
+        (title,) = [t for t in self.texts if t.get_text() == self.get_suptitle()]
+        box = title.get_window_extent()  # as laid out, in pixels
+        extents.append((box.x0, box.x1, self.bbox.width))
+        return real_savefig(self, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    assert pass_map([row], tmp_path / "passmap.png")
+    ((left, right, width),) = extents
+    assert 0 <= left < right <= width
