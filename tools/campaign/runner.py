@@ -55,7 +55,7 @@ class Stop(Protocol):
     def requested(self) -> bool: ...
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class CampaignOptions:
     """What a campaign does beside running its cases, wherever they run (:func:`run_local`,
     :func:`run_dask`); the defaults: nothing.

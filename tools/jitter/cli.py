@@ -418,7 +418,11 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
                 lost = bus_campaign.report_bus_faults(rows, args.log, waited)
             else:
                 options = jitter_campaign.CampaignOptions(
-                    progress, args.log, stop, on_row, args.replicas
+                    progress=progress,
+                    log=args.log,
+                    stop=stop,
+                    on_row=on_row,
+                    replicas=args.replicas,
                 )
                 if args.dask:
                     rows = jitter_campaign.run_dask(cases, criteria, args.dask, options)

@@ -159,7 +159,10 @@ def test_workers_give_the_rows_of_one_process_in_case_order() -> None:
     alone = run_local(cases, CRIT, workers=1, options=CampaignOptions(replicas=2))
     seen: list[tuple[int, int]] = []
     pooled = run_local(
-        cases, CRIT, 2, CampaignOptions(lambda done, total: seen.append((done, total)), replicas=2)
+        cases,
+        CRIT,
+        2,
+        CampaignOptions(progress=lambda done, total: seen.append((done, total)), replicas=2),
     )
     assert pooled == alone and [r.case.key for r in pooled] == [c.key for c in cases]
     assert seen == [(k, len(cases)) for k in range(1, len(cases) + 1)]  # cases, not replicas

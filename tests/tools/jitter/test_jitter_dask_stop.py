@@ -157,7 +157,9 @@ def test_without_a_stop_every_row_comes_back_in_case_order() -> None:
         seen.append((done, total))
         client.next_result()
 
-    rows = run_dask(cases, Criteria(), client, CampaignOptions(progress, stop=StopRequest()))
+    rows = run_dask(
+        cases, Criteria(), client, CampaignOptions(progress=progress, stop=StopRequest())
+    )
     assert [r.case.key for r in rows] == [c.key for c in cases]
     assert rows == run_local(cases, Criteria())
     assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
@@ -179,7 +181,7 @@ def test_each_finished_row_is_given_to_be_saved_in_case_order(
     def on_row(rows: list[Any]) -> None:
         saved.append([r.case.key for r in rows])
 
-    options = CampaignOptions(lambda *_: client.next_result(), on_row=on_row)
+    options = CampaignOptions(progress=lambda *_: client.next_result(), on_row=on_row)
     rows = run_dask(cases, Criteria(), client, options)
     keys = [c.key for c in cases]
     assert [r.case.key for r in rows] == keys
@@ -205,7 +207,9 @@ def test_a_stop_saves_the_rows_finished_so_far(monkeypatch: pytest.MonkeyPatch) 
         saved.append([r.case.key for r in rows])
         time.sleep(0.001)  # a save that takes time: the next is due 1e6 s later
 
-    rows = run_dask(cases, Criteria(), client, CampaignOptions(progress, stop=stop, on_row=on_row))
+    rows = run_dask(
+        cases, Criteria(), client, CampaignOptions(progress=progress, stop=stop, on_row=on_row)
+    )
     assert saved == [[cases[1].key], [cases[1].key, cases[3].key]]
     assert [r.case.key for r in rows] == saved[-1]
 
@@ -221,7 +225,7 @@ def test_a_stop_after_a_result_cancels_the_rest_and_returns_the_finished_rows() 
             stop.request("SIGINT")
         client.next_result()  # the cluster goes on: the next result is ready, not taken
 
-    rows = run_dask(cases, Criteria(), client, CampaignOptions(progress, stop=stop))
+    rows = run_dask(cases, Criteria(), client, CampaignOptions(progress=progress, stop=stop))
     assert [r.case.key for r in rows] == [cases[1].key, cases[4].key]  # case order
     # Every case not reported is cancelled (released): 0 finished after the stop, the rest ran.
     assert client.cancelled == [client.futures[i].key for i in (0, 2, 3, 5)]
@@ -249,7 +253,7 @@ def test_a_case_that_raises_ends_the_campaign_with_the_finished_rows(
     client = FakeClient(order=[0, 1, 2])
     saved: list[list[str]] = []
     options = CampaignOptions(
-        lambda *_: client.next_result(),
+        progress=lambda *_: client.next_result(),
         on_row=lambda rows: saved.append([r.case.key for r in rows]),
     )
     with pytest.raises(jitter_campaign.CampaignError) as raised:

@@ -109,7 +109,10 @@ def test_a_stop_request_returns_the_finished_rows_and_runs_no_more(workers: int)
     cases = sample(SHORT, 12, seed=3)
     stop = StopRequest()
     rows = run_local(
-        cases, Criteria(), workers, CampaignOptions(lambda done, total: stop.request(), stop=stop)
+        cases,
+        Criteria(),
+        workers,
+        CampaignOptions(progress=lambda done, total: stop.request(), stop=stop),
     )
     # The stop came with the first result: no further one was waited for or run here.
     assert len(rows) == 1
@@ -433,7 +436,7 @@ def run_case(case, criteria, log_path=None):
     return real(case, criteria, log_path)
 
 runner.run_case = run_case  # (the forked workers inherit it)
-options = runner.CampaignOptions(lambda done, total: (flags / "row0").touch())
+options = runner.CampaignOptions(progress=lambda done, total: (flags / "row0").touch())
 rows = runner.run_local(cases, Criteria(), 2, options)
 print("rows", [r.case.key for r in rows] == [c.key for c in cases])
 """
