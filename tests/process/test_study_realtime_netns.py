@@ -14,6 +14,7 @@ stays within the band of that run around its simulated twin.
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -136,3 +137,39 @@ def test_realtime_study_on_the_real_car(tmp_path: Path) -> None:
     assert "wheel sensor tone-wheel, vehicle speed estimated, hydraulics valves" in (
         out / "report.md"
     ).read_text(encoding="utf-8")
+
+
+def test_a_signal_mid_run_keeps_the_cases_that_finished(tmp_path: Path) -> None:
+    """Ctrl-C in the second case: the first case's measurement (minutes of a real bus in a
+    long run) is written with its twin, results.json and the report say the run was stopped
+    and which cases did not run, and the exit code is 1."""
+    out = tmp_path / "study"
+    args = [PY, "-m", "tools.study.cli", "--realtime", "-i", "udp_multicast", "-c", "239.74.163.2",
+            "--out", str(out), "--cases", "fbl:dry,fblpid:icy:fast:20", "--stops", "1"]  # fmt: skip
+    with private_netns("rtstop") as ns:
+        proc = ns.popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert proc.stderr is not None
+        seen: list[str] = []
+        for line in proc.stderr:
+            seen.append(line)
+            if "[2/2]" in line:
+                proc.send_signal(signal.SIGINT)
+                break
+        _stdout, stderr = proc.communicate(timeout=100)
+    stderr = "".join(seen) + stderr
+    assert proc.returncode == 1, stderr
+    assert "stopped by SIGINT during case 2; writing the 1 case(s) that finished" in stderr
+    doc = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    rows = [r for r in doc["runs"] if r["group"] in ("realtime", "realtime-sim")]
+    assert sorted(r["group"] for r in rows) == ["realtime", "realtime-sim"]
+    assert {r["case"] for r in rows} == {"fbl_dry_tau0.03_80kmh"}
+    meta = doc["realtime"]
+    assert meta["stopped_by"] == "SIGINT"
+    assert meta["cases_not_run"] == ["fblpid_icy_tau0.03_20kmh"]
+    assert [c["key"] for c in meta["cases"]] == ["fbl_dry_tau0.03_80kmh"]
+    defs = json.loads(schema_path("study").read_text(encoding="utf-8"))["$defs"]
+    schema = {"$schema": SCHEMA_DIALECT, "$defs": defs, "$ref": "#/$defs/RealtimeMeta"}
+    jsonschema.Draft202012Validator(schema).validate(meta)
+    report = (out / "report.md").read_text(encoding="utf-8")
+    assert "**Stopped by SIGINT** before its last case" in report
+    assert "fblpid_icy_tau0.03_20kmh" in report

@@ -6,7 +6,8 @@ timing (:mod:`tools.common.presets`); runs are spread over a process pool. Outpu
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT (to brake-study or its process group) stops the simulated
 study before its next run, its workers ended: one line saying how far it got, exit code 1, and
 results.json and report.md not written (they are written whole, at the end). With
-``--realtime`` the case under way is ended (its processes stopped) and nothing is added. An
+``--realtime`` the case under way is ended (its processes stopped) and the cases that finished
+are written (:func:`tools.study.realtime.run`; stopped in its first case, nothing is added). An
 ``--out`` another run is writing into is refused before the first run
 (:func:`tools.common.output.claimed_output_dir`).
 """
@@ -377,7 +378,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             with stop_signals_raise():
                 return study_realtime.run(args)
         except StopSignalError as exc:
-            print(f"{PROG}: {exc} (--realtime adds its rows only at the end)", file=sys.stderr)
+            print(
+                f"{PROG}: {exc} (no --realtime case had finished: nothing added)", file=sys.stderr
+            )
             return 1
         except (RealtimeError, VbusError, OSError) as exc:
             if args.debug:

@@ -91,7 +91,7 @@ from tools.study.records import (
     RealtimeSimRun,
     RealTiming,
 )
-from vbus.cli_common import IN_PROCESS_INTERFACES, open_bus_from_args
+from vbus.cli_common import IN_PROCESS_INTERFACES, StopSignalError, open_bus_from_args
 from vbus.secoc_store import read_key
 
 LOG = logging.getLogger(__name__)
@@ -368,13 +368,17 @@ def splice_section(text: str, section: str, heading: str = report_realtime.HEADI
 
 
 def run(args: argparse.Namespace) -> int:
-    """``brake-study --realtime``: run the cases, write results.json rows and the report section.
+    """``brake-study --realtime``: run the cases, write results.json rows and the report section;
+    returns the exit code (0; 1 when a stop signal ended it after its first case: the cases
+    that finished are written, ``RealtimeMeta.stopped_by`` says so).
 
     Raises
     ------
     RealtimeError, vbus.errors.VbusError
         A bad configuration, a bus that cannot be opened (``BusConfigError``), an ``--out``
         that cannot be made or whose results.json cannot be added to, a run without data.
+    vbus.cli_common.StopSignalError
+        A stop signal (under :func:`vbus.cli_common.stop_signals_raise`) during the first case.
     """
     cases = on_car(parse_cases(args.cases), *(getattr(args, dest, None) for dest in
                    ("wheel_sensor", "vehicle_speed", "hydraulics")))  # fmt: skip
@@ -420,17 +424,31 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
     print(f"brake-study --realtime: {len(cases)} case(s) x {stops} stop(s){car} on {interface} "
           f"{args.channel or ''} -> {out}", file=sys.stderr)  # fmt: skip
     real: list[tuple[RealRun, list[RealtimeRun], dict[str, Any]]] = []
+    stopped: StopSignalError | None = None
     for i, case in enumerate(cases, start=1):
         print(f"  [{i}/{len(cases)}] {case_key(case)} on the bus ...", file=sys.stderr, flush=True)
-        rr = run_real_case(case, bus, stops, logs, secoc=secoc)
-        rows, pooled = real_rows(rr, interface, codec)
+        try:
+            rr = run_real_case(case, bus, stops, logs, secoc=secoc)
+            rows, pooled = real_rows(rr, interface, codec)
+        except StopSignalError as exc:
+            # The case under way is no measurement (its processes were ended mid-stop); the
+            # finished ones are, and minutes of a real bus are not thrown away with it: they
+            # are written below (stop_signals_raise ignores the signals after the first).
+            stopped = exc
+            break
         real.append((rr, rows, pooled))
+    if stopped is not None:
+        if not real:
+            raise stopped
+        print(f"brake-study --realtime: {stopped} during case {len(real) + 1}; writing the "
+              f"{len(real)} case(s) that finished", file=sys.stderr)  # fmt: skip
     # Simulations only after every real run: they would compete for the cores.
     all_rows: list[RealtimeRun | RealtimeSimRun] = []
     for rr, rows, pooled in real:
         all_rows.append(twin_run(rr.case, pooled, interface, seed, logs, codec))
         all_rows += rows
     wall = time.monotonic() - started
+    not_run = [case_key(c) for c in cases[len(real) :]]
     meta = RealtimeMeta(
         interface=interface,
         channel=args.channel,
@@ -445,6 +463,8 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
                             ecu_log=str(rr.ecu_log.relative_to(out)))
             for rr, _, pooled in real
         ],
+        stopped_by=ABSENT if stopped is None else stopped.signal_name,
+        cases_not_run=ABSENT if stopped is None else not_run,
     )  # fmt: skip
     results = out / "results.json"
     doc = merge_results(results, all_rows, meta)
@@ -457,6 +477,11 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
     write_text_atomic(report, splice_section(old, section))
     for line in report_realtime.headline(all_rows):
         print(line, file=sys.stderr)
+    if stopped is not None:
+        print(f"brake-study --realtime: {stopped}: {len(real)} of {len(cases)} case(s) in "
+              f"{wall:.1f} s; wrote {report}; not run: {', '.join(not_run)}",
+              file=sys.stderr)  # fmt: skip
+        return 1
     print(f"brake-study --realtime: {len(cases)} case(s) in {wall:.1f} s; wrote {report}",
           file=sys.stderr)  # fmt: skip
     return 0

@@ -388,7 +388,12 @@ class RealtimeMeta(Record):
     timeout_factor: float  #: receive and command timeouts, in periods
     seed: int  #: seed of the simulated twins
     wall_time_s: float  #: wall time [s]
-    cases: list[RealtimeCaseRun]  #: each case
+    cases: list[RealtimeCaseRun]  #: each case that ran to its end
+    #: the stop signal (SIGINT, SIGTERM, ...) that ended the run before its last case (absent:
+    #: every case ran); the finished cases' rows are written, the case under way has none
+    stopped_by: str | Absent = ABSENT
+    #: with stopped_by: the cases not run, the one the signal interrupted first
+    cases_not_run: list[str] | Absent = ABSENT
 
 
 def find_run(

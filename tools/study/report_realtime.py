@@ -194,6 +194,18 @@ def default_timeout_note() -> str:
     )
 
 
+def _stopped_lines(meta: RealtimeMeta | None) -> list[str]:
+    """A paragraph on a run a stop signal ended before its last case (none otherwise)."""
+    if meta is None or isinstance(meta.stopped_by, Absent):
+        return []
+    not_run = [] if isinstance(meta.cases_not_run, Absent) else meta.cases_not_run
+    return [
+        f"**Stopped by {meta.stopped_by}** before its last case: the cases below are those that "
+        f"finished; not run (the first one interrupted, no row of it): {', '.join(not_run)}.",
+        "",
+    ]
+
+
 def section(rows: Sequence[Row], meta: RealtimeMeta | None) -> str:
     """The whole "Real bus" section (markdown) of the real-bus ``rows`` and their ``meta``."""
     real = [r for r in rows if isinstance(r, RealtimeRun)]
@@ -211,6 +223,7 @@ def section(rows: Sequence[Row], meta: RealtimeMeta | None) -> str:
         f"{len(real)} stop(s) recorded, {wall:.1f} s wall time. Receive "
         f"and command timeouts at {factor} periods in the real and the "
         f"simulated runs alike ({default_timeout_note()}).", "",
+        *_stopped_lines(meta),
         "Timing from the frame timestamps of both processes' `--log` files (one host clock): "
         "*sent* = the plant's send stamps, *at ECU* = the ECU's receive stamps; jitter = "
         "|gap − T| with T the nominal WHEEL_SPEED period; *send lateness* = send stamp − its "

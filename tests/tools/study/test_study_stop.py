@@ -136,7 +136,7 @@ sys.exit(cli.main(["--realtime", "-i", "udp_multicast", "--out", {str(tmp_path /
     try:
         assert done.returncode == 1, done.stderr
         assert done.stderr.strip().splitlines() == [
-            "brake-study: stopped by SIGTERM (--realtime adds its rows only at the end)"
+            "brake-study: stopped by SIGTERM (no --realtime case had finished: nothing added)"
         ], done.stderr
         with pytest.raises(ProcessLookupError):  # killed and reaped
             os.kill(plant_pid, 0)
