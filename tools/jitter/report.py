@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -199,6 +200,17 @@ def pass_cells(rows: Sequence[JitterRow]) -> dict[str, dict[tuple[float, float],
     return cells
 
 
+_SQUARE_PT2 = 220.0
+"""A cell's square on the pass map, its area in pt² (matplotlib's marker size)."""
+
+
+def _label_pt(label: str) -> float:
+    """The font size [pt] at which ``label`` (digits and a slash) fits a cell's square: 6 pt,
+    smaller for a label of more than three characters ("12/20", "100/100"). A character of
+    this font is at most 0.62 of its size wide; the square's side is √(area)."""
+    return min(6.0, math.sqrt(_SQUARE_PT2) * 0.9 / (0.62 * len(label)))
+
+
 def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
     """PNG of pass/fail over period × jitter, one panel per scenario (:func:`pass_cells`;
     False: nothing to map). With replicas (``--replicas N``, N > 1) a cell that failed in some
@@ -216,14 +228,11 @@ def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
     fig, axes = plt.subplots(1, len(cells), figsize=(3.2 * len(cells), 3.0), squeeze=False)
     for ax, (name, grid_cells) in zip(axes[0], cells.items(), strict=True):
         for (period, jit), cell in grid_cells.items():
-            ax.scatter(period, jit, marker="s", s=220, c=cell.colour)
+            ax.scatter(period, jit, marker="s", s=_SQUARE_PT2, c=cell.colour)
             if replicated and cell.failed:
+                label = f"{cell.failed}/{cell.runs}"
                 ax.annotate(
-                    f"{cell.failed}/{cell.runs}",
-                    (period, jit),
-                    ha="center",
-                    va="center",
-                    fontsize=6,
+                    label, (period, jit), ha="center", va="center", fontsize=_label_pt(label)
                 )
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("WHEEL_SPEED period [ms]")

@@ -9,6 +9,7 @@ the last case's colour over the first's, green over red.
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ from tools.campaign.cases import Case, Perturbation, run_sim
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.records import JitterRow, ReplicaOutcome
 from tools.common.stop import Stop
+from tools.jitter import report
 from tools.jitter.report import pass_map
 
 
@@ -127,3 +129,35 @@ def test_the_legend_of_a_one_panel_map_with_replicas_fits_the_figure(
     assert pass_map([row], tmp_path / "passmap.png")
     ((left, right, width),) = extents
     assert 0 <= left < right <= width
+
+
+def test_a_label_of_many_replicas_fits_its_square(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """At 6 pt "37/100" and "100/100" were wider than the square they label."""
+    stop = Stop(road="dry", speed_kmh=50.0)
+    case = Case("a", stop, Perturbation(period_ms=10.0), 1)
+    row = evaluate(case, run_sim(case), Criteria())
+    moved = dataclasses.replace(
+        row.case, perturbation=dataclasses.replace(row.case.perturbation, jitter_ms=2.0)
+    )
+    rows = [
+        _replicated(row, 4, 2),
+        _replicated(row, 100, 37),  # the same cell: 39/104
+        _replicated(dataclasses.replace(row, case=moved), 100, 100),
+    ]
+    widths: list[tuple[str, float, float]] = []
+    real_savefig = matplotlib.figure.Figure.savefig
+
+    def savefig(self: matplotlib.figure.Figure, *args: Any, **kwargs: Any) -> Any:
+        side_px = math.sqrt(report._SQUARE_PT2) * self.dpi / 72  # points to pixels
+        for ax in self.axes:
+            for text in ax.texts:
+                widths.append((text.get_text(), text.get_window_extent().width, side_px))
+        return real_savefig(self, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    assert pass_map(rows, tmp_path / "passmap.png")
+    assert [w[0] for w in widths] == ["39/104", "100/100"]
+    for label, width, side in widths:
+        assert 0 < width <= side, (label, width, side)
