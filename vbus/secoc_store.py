@@ -12,16 +12,17 @@ Freshness state: ``KEYFILE.freshness`` beside the key, JSON
 ``{"fingerprint": ..., "entries": {"BRAKE_PRESSURE_CMD/tx": n, ...}}``. The fingerprint is a
 hash of the key, so a new key (or a state file of another key) starts every value at 0; a
 state of this key that is not JSON (an empty file after a power loss) or holds an entry that is
-not a value 0..2**64-1 (a hand edit) is refused, never read as 0. One
+not a value 0..2**64-1 (a hand edit) is refused, never read as 0, and so is a state file that
+group or others can write (whoever lowers a receiver's entry has recorded frames replayed). One
 entry per message and direction, each written only by the process that owns it (the ECU owns
 ``BRAKE_PRESSURE_CMD/tx`` and ``BRAKE_DEMAND/rx``, the plant the other two), so an ECU and a
 plant that share one key file never touch each other's entries: every update locks
 ``KEYFILE.freshness.lock`` (``fcntl.flock``), reads the file, merges its own entries (never
-lowering a value), writes a temporary file and ``os.replace``-s it. Each transmitted message
-has one owner: a process that transmits it holds ``KEYFILE.freshness.MESSAGE.tx.lock``
-(``flock``, dropped by the kernel at any exit) for its whole run, and a second transmitter of
-it with the same key is refused (both would resume above the same reservation and send the
-same values).
+lowering a value but for the give-back below), writes a temporary file and ``os.replace``-s
+it. Each transmitted message has one owner: a process that transmits it holds
+``KEYFILE.freshness.MESSAGE.tx.lock`` (``flock``, dropped by the kernel at any exit) for its
+whole run, and a second transmitter of it with the same key is refused (both would resume
+above the same reservation and send the same values).
 
 - Transmitter (``/tx``): the entry is a *reservation*, an upper bound of the values the
   process may use. It is written (the file and its directory fsync-ed, so that a power loss
@@ -30,7 +31,10 @@ same values).
   restart or a crash the transmitter resumes above the stored reservation: no value is ever
   used twice, whatever moment the process died at. The jump it makes (at most one block, 128)
   stays under the 256 values a receiver's 8-bit reconstruction bridges, with room for frames
-  lost around the restart; the fsync (a few ms) comes once per half block.
+  lost around the restart; the fsync (a few ms) comes once per half block. A process that
+  ends (:meth:`SecOcPersistence.close`, also after an error) lowers its entry to the last
+  value it used, durably and while it still owns it: the jumps of failed starts would
+  otherwise add up beyond any receiver's resynchronisation.
 - Receiver (``/rx``): the latest accepted value, written after each event that moved it, in
   the runner's after-send phase (:class:`SecOcHost` calls it from ``settle``), never between a
   frame and its answer. A crash loses at most the frame accepted just before it (its replay
@@ -212,15 +216,26 @@ class FreshnessStore:
     def _read(self) -> dict[str, int]:
         try:
             with open_regular_file(self.path) as handle:
+                mode = stat.S_IMODE(os.fstat(handle.fileno()).st_mode)
                 raw = handle.read()
         except FileNotFoundError:
             self._first_read = False
             return {}
         except OSError as exc:
             raise SecOcError(f"freshness state {self.path}: {exc.strerror or exc}") from None
+        if mode & (stat.S_IWGRP | stat.S_IWOTH):
+            # Not secret (the values travel on the bus), but whoever can lower a receiver's
+            # entry makes it accept the replay of every frame recorded since.
+            raise SecOcError(
+                f"freshness state {self.path}: permissions {mode:04o} let group or others "
+                f"write it (a lowered value would let recorded frames be replayed); "
+                f"chmod 600 {self.path}"
+            )
         try:
             data = json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+        except (UnicodeDecodeError, ValueError, RecursionError):
+            # ValueError: json.JSONDecodeError, and an integer of more digits than Python
+            # converts (sys.get_int_max_str_digits()), which is no freshness value either.
             raise SecOcError(f"freshness state {self.path} is not JSON: {_START_OVER}") from None
         found = data.get("fingerprint") if isinstance(data, dict) else None
         first, self._first_read = self._first_read, False
@@ -260,16 +275,22 @@ class FreshnessStore:
         with self._locked():
             return self._read()
 
-    def update(self, entries: dict[str, int], sync: bool = False) -> None:
+    def update(
+        self, entries: dict[str, int], sync: bool = False, given_back: Iterable[str] = ()
+    ) -> None:
         """Merge `entries` into the file (read, raise each to at least its value, replace).
 
         Only the given entries change: the other processes' are written back as read under
-        the lock. `sync` makes the new file durable before it replaces the old one.
+        the lock. `sync` makes the new file durable before it replaces the old one. The entries
+        named in `given_back` are written as given even when that lowers them: a transmitter
+        that owns its entry returning the part of its reservation it never used
+        (:meth:`SecOcPersistence.close`).
         """
+        lowered = set(given_back)
         with self._locked():
             merged = self._read()
             for name, value in entries.items():
-                merged[name] = max(value, merged.get(name, 0))
+                merged[name] = value if name in lowered else max(value, merged.get(name, 0))
             text = json.dumps(
                 {"fingerprint": self._fingerprint, "entries": dict(sorted(merged.items()))},
                 indent=1,
@@ -316,12 +337,16 @@ class SecOcPersistence:
         saved_rx: dict[str, int],
         block: int = RESERVATION_BLOCK,
         owner_locks: Iterable[int] = (),
+        resumed_tx: dict[str, int] | None = None,
     ) -> None:
         self.context = context
         self.store = store
         self._block = block
         self._saved_rx = dict(saved_rx)
         self._owner_locks = list(owner_locks)
+        #: Each owned transmitted message's value at the start (the stored reservation it
+        #: resumed above): its last used value until the node makes its transmitter.
+        self._resumed_tx = dict(resumed_tx or {})
         #: State writes that failed (:meth:`after_event`).
         self.write_failures = 0
 
@@ -368,12 +393,42 @@ class SecOcPersistence:
             self._saved_rx[name] = rx.latest
 
     def close(self) -> None:
-        """The last save (the receivers' values; the reservations stay as they are), then
-        :meth:`release`."""
+        """The last save, then :meth:`release`: the receivers' values, and each transmitter's
+        reservation lowered to the last value it used (durably, while this process still owns
+        it), so that the next run resumes right above that value.
+
+        Without the give-back every run would leave its unused values behind, up to a block
+        each, and a run that ended before it sent anything (a bus that would not open, a log
+        another run holds) a whole block: some 130 such starts put the transmitter beyond the
+        16384 values a receiver resynchronises over, and every genuine frame after that would
+        be refused. A process that dies (no close) keeps its reservation, as it must.
+        """
         try:
             self.after_event()
+            self._give_back()
         finally:
             self.release()
+
+    def _give_back(self) -> None:
+        """The unused part of each reservation (:meth:`close`); a failed write keeps it (safe:
+        values above the stored entry only are used next)."""
+        if not self._owner_locks:
+            return  # released already: another process may own the entries now
+        transmitters = self.context.transmitters
+        used = {
+            entry_name(name, TX): start if name not in transmitters else transmitters[name].latest
+            for name, start in self._resumed_tx.items()
+        }
+        if not used:
+            return
+        try:
+            self.store.update(used, sync=True, given_back=used)
+        except (OSError, SecOcError):
+            self.write_failures += 1  # warned about at the first failure, if any, as always
+            return
+        for name in self._resumed_tx:
+            if name in transmitters:
+                transmitters[name].limit = transmitters[name].latest  # what the file now allows
 
     def release(self) -> None:
         """Give up the transmitters' ownership locks (:func:`open_secoc`) without saving: what
@@ -471,7 +526,8 @@ def _open_owned(
     if reserve:
         store.update(reserve, sync=True)
     context = SecOcContext(key, initial, limits)
-    return context, SecOcPersistence(context, store, saved_rx, block, owner_locks)
+    resumed_tx = {name: initial[(name, TX)] for name in transmits}
+    return context, SecOcPersistence(context, store, saved_rx, block, owner_locks, resumed_tx)
 
 
 def add_secoc_key_argument(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:

@@ -134,6 +134,35 @@ def test_a_restarted_transmitter_resumes_above_its_reservation(key_file: Path) -
     assert again[0] - first[-1] <= RESERVATION_BLOCK + 1 < 256
 
 
+def test_a_closed_transmitter_gives_back_what_it_did_not_use(key_file: Path) -> None:
+    # Each run that ended normally left the rest of its reservation unused, and one that sent
+    # nothing a whole block (128 values): after some 130 of those, its receiver (at 0 here)
+    # was beyond its 16384-value resynchronisation and refused every genuine frame for good.
+    starts = 200
+    for _ in range(starts):
+        _, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+        persistence.close()
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    assert _send(context, persistence, 5) == [1, 2, 3, 4, 5]
+    persistence.close()
+    assert json.loads(state_path(key_file).read_text())["entries"] == {"BRAKE_PRESSURE_CMD/tx": 5}
+    spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
+    assert spec is not None
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    tx = context.transmitter(spec)
+    plant = FreshnessReceiver(spec, read_key(key_file))
+    accepted = []
+    for i in range(10):
+        frame = tx.secure(cmd(i))
+        assert frame is not None
+        accepted.append(plant.accept(frame.data, i * 10_000_000))
+    assert accepted == [True] * 10 and tx.latest == 15
+    persistence.release()  # a crash now keeps the reservation: the values above 15 stay taken
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    assert _send(context, persistence, 1) == [5 + RESERVATION_BLOCK + 1]
+    persistence.close()
+
+
 def _crashing_sender(key: str, n: int, out: Connection) -> None:
     context, persistence = open_secoc(key, CODEC, *ECU_ROLE)
     out.send(_send(context, persistence, n))  # a pipe's send is done when it returns
@@ -188,12 +217,30 @@ def test_a_new_key_ignores_the_old_state(tmp_path: Path, key_file: Path) -> None
     assert context.transmitter(spec).latest == 0
 
 
-@pytest.mark.parametrize("text", ["{not json", "[" * 100_000 + "]" * 100_000])
+@pytest.mark.parametrize(
+    "text",
+    ["{not json", "[" * 100_000 + "]" * 100_000, '{"fingerprint": 1' + "0" * 5000 + "}"],
+    ids=["not json", "nested", "5001 digits"],
+)
 def test_a_corrupt_state_is_one_line_not_a_restart_from_0(key_file: Path, text: str) -> None:
-    # (Nested too deeply, json raises RecursionError, not a ValueError.)
+    # (Nested too deeply, json raises RecursionError, not a ValueError; a number of more
+    # digits than Python converts raised a ValueError whose message was Python's own.)
     state_path(key_file).write_text(text)
     with pytest.raises(SecOcError, match="not JSON"):
         open_secoc(key_file, CODEC, *ECU_ROLE)
+
+
+@pytest.mark.parametrize("mode", [0o620, 0o602, 0o666])
+def test_a_state_others_can_write_is_refused_in_one_line(key_file: Path, mode: int) -> None:
+    # Whoever can lower a receiver's entry makes it accept every frame recorded since; the
+    # state was read whatever its permissions.
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    _send(context, persistence, 3)
+    persistence.close()
+    state_path(key_file).chmod(mode)
+    with pytest.raises(SecOcError, match=f"permissions {mode:04o} let group or others") as info:
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+    assert "\n" not in str(info.value) and "chmod 600" in str(info.value)
 
 
 def _role(key: str, ecu: bool, rounds: int, out: multiprocessing.Queue[dict[str, int]]) -> None:
@@ -365,7 +412,7 @@ def test_a_full_disk_stops_the_sender_at_its_reservation_not_the_process(
     assert tx.secure(cmd(0)) is not None
     persistence.close()
     stored = json.loads(state_path(key_file).read_text())["entries"]["BRAKE_PRESSURE_CMD/tx"]
-    assert stored > tx.latest
+    assert stored >= tx.latest  # (the close gives back the values above the last one used)
 
 
 def test_a_key_replaced_under_a_running_process_keeps_the_new_keys_state(

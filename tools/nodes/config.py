@@ -170,14 +170,18 @@ def host_node(
     """
     warn_in_process_bus(args, prog)
     hosted = node if secoc is None else SecOcHost(node, secoc[1])
-    stats = run_node(
-        hosted,
-        args,
-        stop,
-        prog=prog,
-        on_open=(lambda: warn_unauthenticated(prog)) if secoc is None else None,
-        **run_options,
-    )
-    if secoc is not None:
-        secoc[1].close()  # the last save (each event has saved what it moved already)
-    return stats
+    try:
+        return run_node(
+            hosted,
+            args,
+            stop,
+            prog=prog,
+            on_open=(lambda: warn_unauthenticated(prog)) if secoc is None else None,
+            **run_options,
+        )
+    finally:
+        if secoc is not None:
+            # The last save and the unused reservation given back, also when the run ended
+            # in an error (a bus that would not open): otherwise each failed start would
+            # leave a whole block of freshness values behind.
+            secoc[1].close()

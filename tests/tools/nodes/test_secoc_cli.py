@@ -10,6 +10,7 @@ import pytest
 from tools.jitter import cli as jitter
 from tools.nodes import ecu_cli, plant_cli
 from tools.study import cli as study
+from vbus.log import open_log_writer
 from vbus.secoc_store import RESERVATION_BLOCK, create_key_file, state_path
 
 VIRTUAL = ["-i", "virtual", "-c", "secoc-cli-test"]
@@ -35,9 +36,10 @@ def test_ecu_with_a_key_reserves_its_freshness_and_does_not_warn(
     assert ecu_cli.main([*VIRTUAL, "--duration-s", "0.2", "--secoc-key", str(key)]) == 0
     assert not any("unauthenticated" in line for line in _stderr_lines(capsys))
     entries = json.loads(state_path(key).read_text())["entries"]
-    # Its first reservation, written before anything was sent (a receiver's entry appears
-    # once it has accepted a frame).
-    assert entries == {"BRAKE_PRESSURE_CMD/tx": RESERVATION_BLOCK}
+    # No plant, so nothing was sent: the run's first reservation (written before anything
+    # could be) was given back whole at its end (a receiver's entry appears once it has
+    # accepted a frame).
+    assert entries == {"BRAKE_PRESSURE_CMD/tx": 0}
 
 
 def test_plant_with_a_key_reserves_its_own_entries(
@@ -49,8 +51,35 @@ def test_plant_with_a_key_reserves_its_own_entries(
     assert plant_cli.main(args) in (0, 3)  # no ECU: the stop may not finish in 0.2 s
     assert not any("unauthenticated" in line for line in _stderr_lines(capsys))
     entries = json.loads(state_path(key).read_text())["entries"]
-    # It sent BRAKE_DEMAND (secured) for 0.2 s: 10 frames under its first reservation.
-    assert entries == {"BRAKE_DEMAND/tx": RESERVATION_BLOCK}
+    # It sent BRAKE_DEMAND (secured) for 0.2 s, about 10 frames under its first reservation,
+    # and gave back the rest of it: the entry is the last value it used.
+    assert set(entries) == {"BRAKE_DEMAND/tx"}
+    assert 1 <= entries["BRAKE_DEMAND/tx"] < RESERVATION_BLOCK
+
+
+@pytest.mark.parametrize("tool", ["ecu", "plant"])
+def test_a_start_that_fails_after_the_key_is_read_leaves_no_freshness_values_behind(
+    tool: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A run that ended in an error before it sent anything (here: its log held by another
+    # run; as well a bus that would not open) kept the whole block reserved at its start, 128
+    # values: about 130 such starts (a service restarted in a loop) put the sender beyond the
+    # 16384 values its receiver resynchronises over, and every genuine frame was then refused.
+    key = tmp_path / "brake.key"
+    create_key_file(key)
+    log = tmp_path / "held.log"
+    holder = open_log_writer(log)  # the other run, still writing
+    main = ecu_cli.main if tool == "ecu" else plant_cli.main
+    extra = [] if tool == "ecu" else ["--wait-ecu-s", "0"]
+    try:
+        for _ in range(3):
+            assert main([*VIRTUAL, *extra, "--log", str(log), "--secoc-key", str(key)]) == 1
+    finally:
+        holder.stop()
+    assert "another process is writing this log" in capsys.readouterr().err
+    message = "BRAKE_PRESSURE_CMD" if tool == "ecu" else "BRAKE_DEMAND"
+    entries = json.loads(state_path(key).read_text())["entries"]
+    assert entries == {f"{message}/tx": 0}  # the next run's first frame carries 1
 
 
 @pytest.mark.parametrize("tool", ["ecu", "plant"])
