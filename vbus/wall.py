@@ -533,7 +533,14 @@ class WallRunner:
         # stalls the loop for milliseconds (docs/BENCHMARKS.md, "Measurements behind the code")
         # at a random frame.
         # The loop itself makes little cyclic garbage, so only young objects are ever scanned.
-        # Undone at the end unless the caller had frozen the heap itself.
+        # Undone at the end unless the caller had frozen the heap itself. The log is opened
+        # first: a log refused (another run's, a planted link) raises before the freeze, which
+        # only the try below undoes.
+        if self._log_path is not None:
+            file_writer = open_log_writer(self._log_path)  # not through a planted link
+            self._writer = TimeOrderedLog(file_writer, horizon_s=LOG_HORIZON_S)
+            self._flush_due_ns = LOG_FLUSH_PERIOD_NS
+            self._log_fd = _hold_file(file_writer)
         gc.collect()
         freeze = gc.get_freeze_count() == 0
         gc.freeze()
@@ -542,11 +549,6 @@ class WallRunner:
         self._t0_ns = self._clock.now_ns()
         self._offset_ns = self._clock.realtime_offset_ns()
         self.stats.poll_window_ns = self._poll_window_ns if self._expected is not None else 0
-        if self._log_path is not None:
-            file_writer = open_log_writer(self._log_path)  # not through a planted link
-            self._writer = TimeOrderedLog(file_writer, horizon_s=LOG_HORIZON_S)
-            self._flush_due_ns = LOG_FLUSH_PERIOD_NS
-            self._log_fd = _hold_file(file_writer)
         try:
             self.stats.stop_reason = self._loop()
             self.stats.stop_detail = self._bus_gone

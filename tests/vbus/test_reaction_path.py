@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import can
+import pytest
 
 from dbc.frame import Frame
 from tests.vbus.clocked_bus import OFFSET_NS
@@ -14,6 +15,8 @@ from tests.vbus.multicast_bus import MulticastLike
 from tests.vbus.test_runner_fake_clock import ScriptedBus
 from vbus.busconfig import EchoFilterBus
 from vbus.clock import FakeClock
+from vbus.errors import VbusError
+from vbus.log import open_log_writer
 from vbus.wall import TX_TIMESTAMP_S, WallRunner
 
 MS = 1_000_000
@@ -71,6 +74,26 @@ def test_settle_runs_after_the_answer_is_sent_and_the_heap_is_frozen_meanwhile(
         logged = [(m.is_rx, round(m.timestamp * 1e6)) for m in reader]
     arrived_us = [round(m.timestamp * 1e6) for _, m in arrivals]  # (candump: microseconds)
     assert logged == [(rx, stamp) for stamp in arrived_us for rx in (True, False)]
+
+
+def test_a_log_that_cannot_be_opened_leaves_the_heap_unfrozen(tmp_path: Path) -> None:
+    # The heap was frozen before the log was opened, outside the try that undoes it: a run
+    # refused for its log (another run holding it, a planted link) left every object alive
+    # then in the permanent generation of the process (its cyclic garbage never collected),
+    # which a campaign or a test session that goes on would keep.
+    clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
+    bus = ScriptedBus(clock, arrivals=[])
+    log_path = tmp_path / "held.log"
+    holder = open_log_writer(log_path)  # another run, still writing
+    before = gc.get_freeze_count()
+    runner = WallRunner(SettlingNode(bus), bus, clock, log_path, max_duration_ns=5 * MS)  # type: ignore[arg-type]
+    try:
+        with pytest.raises(VbusError, match="another process is writing this log"):
+            runner.run()
+    finally:
+        holder.stop()
+        bus.shutdown()
+    assert gc.get_freeze_count() == before
 
 
 def test_echo_filter_waits_out_the_timeout_after_dropping_an_echo() -> None:
