@@ -1,10 +1,13 @@
-"""How much of its log a SIGKILLed ``brake-ecu`` loses, against a third-party recorder.
+"""How much of its log a SIGKILLed ``brake-ecu`` (or ``brake-plant``) loses, against a
+third-party recorder.
 
 In a private network namespace: ``python -m can.logger`` records the udp_multicast bus, a
 ``brake-plant`` runs a long series of stops, and ``brake-ecu --log FILE`` is started, killed
-with SIGKILL at a random moment, started again, and so on. Each killed ECU's log is then
-compared with the recorder's log (the ECU's frames are the recorder's frames whose channel is
-the ECU's echo marker, ``vbus<pid>x...``; the plant's are all the others):
+with SIGKILL at a random moment, started again, and so on (``--role plant``: an ECU runs on,
+and the plant is the one killed, each time once it has finished its first stop). Each killed
+ECU's log is then compared with the recorder's log (the ECU's frames are the recorder's frames
+whose channel is the ECU's echo marker, ``vbus<pid>x...``; the plant's are all the others; the
+same with the roles swapped for ``--role plant``):
 
 ``lost_frames``
     Frames of the ECU's traffic (sent or received) that the recorder stamped between the
@@ -51,6 +54,13 @@ BUS = ["-i", "udp_multicast", "-c", GROUP]
 #: A long series of stops: traffic for as many ECUs as the kills need.
 PLANT_FLAGS = ["--road", "icy", "--speed-kmh", "60", "--stops", "1000", "--pause-s", "0.5"]
 PLANT_FLAGS += ["--wait-ecu-s", "0", "--actuator", "fast"]
+ECU_FLAGS = ["--controller", "fbl"]
+#: When the killed process is running: the ECU's first state change on stderr, the plant's first
+#: stop on stdout.
+RUNNING = {
+    "ecu": ("", re.compile(r"-> (STANDBY|ACTIVE)")),
+    "plant": ("-out", re.compile(r"^stop 1\b")),
+}
 #: Frames of the recorder and of the ECU's log are the same frame when their stamps are this
 #: close (the ECU stamps what it sends before sending it; the recorder on arrival).
 MATCH_S = 0.05
@@ -185,9 +195,19 @@ def run_kills(
     *,
     python: str = PY,
     cwd: Path = ROOT,
+    role: str = "ecu",
 ) -> list[KillResult]:
     """``kills`` SIGKILLs per suffix of a ``brake-ecu --log`` at random moments (0.3-1.5 s
-    after it reported STANDBY or ACTIVE); ``python``/``cwd``: which checkout's ECU to run."""
+    after it reported STANDBY or ACTIVE); ``python``/``cwd``: which checkout's ECU to run.
+    ``role="plant"``: the plant is the one killed, 0.3-1.5 s after its first stop, while an ECU
+    runs on."""
+    killed = (
+        ["-m", "ecu", *BUS, *ECU_FLAGS] if role == "ecu" else ["-m", "plant", *BUS, *PLANT_FLAGS]
+    )
+    other = (
+        ["-m", "plant", *BUS, *PLANT_FLAGS] if role == "ecu" else ["-m", "ecu", *BUS, *ECU_FLAGS]
+    )
+    stream, running = RUNNING[role]
     rng = random.Random(seed)
     traffic = tmp / "traffic.log"
     lines = Lines()
@@ -197,36 +217,36 @@ def run_kills(
         lines.follow("logger", logger.stdout)
         lines.follow("logger-err", logger.stderr)
         lines.wait_for("logger", r"Started")
-        plant = ns.popen(
-            [python, "-m", "plant", *BUS, *PLANT_FLAGS],
+        peer = ns.popen(
+            [python, *other],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
             cwd=cwd,
         )
-        lines.follow("plant", plant.stdout)
-        lines.follow("plant-err", plant.stderr)
+        lines.follow("peer", peer.stdout)
+        lines.follow("peer-err", peer.stderr)
         for round_index in range(kills):
             for suffix in suffixes:
-                name = f"ecu-{round_index}-{suffix[1:]}"
+                name = f"{role}-{round_index}-{suffix[1:]}"
                 path = tmp / f"{name}{suffix}"
-                ecu: subprocess.Popen[str] = ns.popen(
-                    [python, "-m", "ecu", *BUS, "--controller", "fbl", "--log", str(path)],
+                victim: subprocess.Popen[str] = ns.popen(
+                    [python, *killed, "--log", str(path)],
                     stdout=subprocess.PIPE,
                     stderr=subprocess.PIPE,
                     text=True,
                     cwd=cwd,
                 )
-                lines.follow(name, ecu.stderr)
-                lines.follow(f"{name}-out", ecu.stdout)
-                _wait_line(lines, name, re.compile(r"-> (STANDBY|ACTIVE)"), timeout_s=60)
+                lines.follow(name, victim.stderr)
+                lines.follow(f"{name}-out", victim.stdout)
+                _wait_line(lines, name + stream, running, timeout_s=60)
                 time.sleep(rng.uniform(0.3, 1.5))
                 kill_s = time.time()
-                ecu.send_signal(signal.SIGKILL)
-                ecu.wait(timeout=10)
-                kills_done.append((suffix, path, f"vbus{ecu.pid}x", kill_s))
-        plant.send_signal(signal.SIGINT)
-        plant.wait(timeout=30)
+                victim.send_signal(signal.SIGKILL)
+                victim.wait(timeout=10)
+                kills_done.append((suffix, path, f"vbus{victim.pid}x", kill_s))
+        peer.send_signal(signal.SIGINT)
+        peer.wait(timeout=30)
         logger.send_signal(signal.SIGINT)
         logger.wait(timeout=30)
     lines.close()
@@ -259,12 +279,19 @@ def main() -> int:
     parser.add_argument("--kills", type=int, default=5, help="kills per format")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--checkout", type=Path, default=ROOT, help="whose brake-ecu to run")
+    parser.add_argument("--role", choices=sorted(RUNNING), default="ecu", help="who is killed")
     parser.add_argument("--out", type=Path, required=True, help="a directory for the logs")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     python = str(args.checkout / ".venv" / "bin" / "python")
     results = run_kills(
-        args.out, [".log", ".asc", ".blf"], args.kills, args.seed, python=python, cwd=args.checkout
+        args.out,
+        [".log", ".asc", ".blf"],
+        args.kills,
+        args.seed,
+        python=python,
+        cwd=args.checkout,
+        role=args.role,
     )
     for r in results:
         print(json.dumps(asdict(r)))
