@@ -458,19 +458,20 @@ def unpack_datagram(datagram: bytes, timestamp_s: float) -> can.Message:
 
 
 class ScreenedUdpMulticastBus(UdpMulticastBus):
-    """python-can's udp_multicast bus whose datagrams are unpacked by :func:`unpack_datagram`
-    (its receive otherwise as python-can's: a CAN FD frame on a bus opened without FD support
-    is skipped)."""
+    """python-can's udp_multicast bus whose datagrams are unpacked by :func:`unpack_datagram`.
+
+    A CAN FD frame is delivered also on a bus opened without FD support (``"fd": false``),
+    where python-can's receive skips it: skipped there, it was neither counted nor logged by
+    the runner (which counts and logs every FD frame as ``fd_frame``), and its ``None`` ended a
+    drain of the frames waiting behind it as if the bus were empty.
+    """
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         result = self._multicast.recv(timeout)
         if not result:
             return None, False
         datagram, _, timestamp = result
-        msg = unpack_datagram(datagram, timestamp)
-        if self._can_protocol is not can.CanProtocol.CAN_FD and msg.is_fd:
-            return None, False
-        return msg, False
+        return unpack_datagram(datagram, timestamp), False
 
 
 class ScreenedSerialBus(SerialBus):

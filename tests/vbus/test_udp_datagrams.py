@@ -19,7 +19,7 @@ import pytest
 from can.interfaces.udp_multicast.utils import pack_message, unpack_message
 
 from vbus.busconfig import ScreenedUdpMulticastBus, unpack_datagram
-from vbus.wall import recv_error_kind
+from vbus.wall import frame_drop_kind, recv_error_kind
 
 MIB = 1 << 20
 
@@ -137,8 +137,11 @@ def test_the_bus_receives_through_unpack_datagram() -> None:
     assert bus._recv_internal(0.0) == (None, False)  # nothing waiting
 
 
-def test_a_bus_without_fd_skips_fd_frames_as_python_cans_does() -> None:
+def test_a_bus_without_fd_delivers_fd_frames_for_the_runner_to_count() -> None:
+    # python-can's receive skips them there (None, as if nothing had come): with CAN_CONFIG
+    # '{"fd": false}' an ECU given 1053 FD datagrams counted and logged none of them.
     bus = _bus([pack_message(FRAMES[2]), pack_message(FRAMES[1])], can.CanProtocol.CAN_20)
-    assert bus._recv_internal(0.0) == (None, False)
+    msg, _ = bus._recv_internal(0.0)
+    assert msg is not None and msg.is_fd and frame_drop_kind(msg) == "fd_frame"
     msg, _ = bus._recv_internal(0.0)
     assert msg is not None and msg.arbitration_id == FRAMES[1].arbitration_id
