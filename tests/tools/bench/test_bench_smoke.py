@@ -27,6 +27,17 @@ from tools.bench.sim import (
 SUMMARY_KEYS = {"median", "min", "max", "p25", "p75", "n"}
 
 
+@pytest.fixture
+def no_benchmark(monkeypatch: pytest.MonkeyPatch) -> None:
+    """brake-bench's benchmarks fail the test if they run: a refusal must come before them
+    (they take minutes), not as a traceback at the end."""
+
+    def must_not_run(args: object) -> object:
+        raise AssertionError("the benchmarks ran")
+
+    monkeypatch.setattr(bench, "run", must_not_run)
+
+
 def test_bench_writes_markdown_and_json(tmp_path: Path) -> None:
     argv = ["--out", str(tmp_path), "--repeats", "2", "--codec-number", "20", "--only", "codec"]
     assert bench.main(argv) == 0
@@ -41,14 +52,10 @@ def test_bench_writes_markdown_and_json(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("name", ["benchmarks.json", "BENCHMARKS.md"])
+@pytest.mark.usefixtures("no_benchmark")
 def test_a_directory_in_the_way_of_an_output_fails_before_any_benchmark(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], name: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
 ) -> None:
-    # Refused before any benchmark runs (they take minutes), not a traceback at the end.
-    def must_not_run(args: object) -> object:
-        raise AssertionError("the benchmarks ran")
-
-    monkeypatch.setattr(bench, "run", must_not_run)
     (tmp_path / name).mkdir()
     assert bench.main(["--out", str(tmp_path), "--only", "codec"]) == 1
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
@@ -57,14 +64,11 @@ def test_a_directory_in_the_way_of_an_output_fails_before_any_benchmark(
 
 
 @pytest.mark.parametrize("name", ["benchmarks.json", "BENCHMARKS.md"])
+@pytest.mark.usefixtures("no_benchmark")
 def test_a_fifo_at_an_output_fails_before_any_benchmark(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], name: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
 ) -> None:
     # Both are replaced whole: a FIFO there would be removed, not written into.
-    def must_not_run(args: object) -> object:
-        raise AssertionError("the benchmarks ran")
-
-    monkeypatch.setattr(bench, "run", must_not_run)
     os.mkfifo(tmp_path / name)
     assert bench.main(["--out", str(tmp_path), "--only", "codec"]) == 1
     assert (
@@ -194,19 +198,15 @@ def test_secoc_row_times_every_operation_and_renders(tmp_path: Path) -> None:
         (["--only", "vcan", "--run-in-vcan", "/nonexistent"], "--run-in-vcan /nonexistent: no"),
     ],
 )
+@pytest.mark.usefixtures("no_benchmark")
 def test_a_flag_for_no_row_run_is_one_error_before_any_benchmark(
     tmp_path: Path,
-    monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
     argv: list[str],
     message: str,
 ) -> None:
     # Each was taken and changed nothing (the vcan row said "unavailable", exit 0), while
     # benchmarks.json's settings claimed it.
-    def must_not_run(args: object) -> object:
-        raise AssertionError("the benchmarks ran")
-
-    monkeypatch.setattr(bench, "run", must_not_run)
     assert bench.main(["--out", str(tmp_path), *argv]) == 1
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith(f"brake-bench: error: {message}"), line

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -14,6 +15,19 @@ from vbus.log import open_log_writer
 from vbus.secoc_store import RESERVATION_BLOCK, create_key_file, state_path
 
 VIRTUAL = ["-i", "virtual", "-c", "secoc-cli-test"]
+
+
+@pytest.fixture
+def key(tmp_path: Path) -> Path:
+    """A new key file, ``brake.key`` in the test's directory (no freshness state yet)."""
+    path = tmp_path / "brake.key"
+    create_key_file(path)
+    return path
+
+
+def _main(tool: str) -> Callable[[list[str]], int]:
+    """The ``main`` of ``brake-ecu`` or ``brake-plant``."""
+    return ecu_cli.main if tool == "ecu" else plant_cli.main
 
 
 def _stderr_lines(capsys: pytest.CaptureFixture[str]) -> list[str]:
@@ -29,10 +43,8 @@ def test_ecu_without_a_key_says_once_that_commands_are_unauthenticated(
 
 
 def test_ecu_with_a_key_reserves_its_freshness_and_does_not_warn(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    key: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    key = tmp_path / "brake.key"
-    create_key_file(key)
     assert ecu_cli.main([*VIRTUAL, "--duration-s", "0.2", "--secoc-key", str(key)]) == 0
     assert not any("unauthenticated" in line for line in _stderr_lines(capsys))
     entries = json.loads(state_path(key).read_text())["entries"]
@@ -43,10 +55,8 @@ def test_ecu_with_a_key_reserves_its_freshness_and_does_not_warn(
 
 
 def test_plant_with_a_key_reserves_its_own_entries(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    key: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    key = tmp_path / "brake.key"
-    create_key_file(key)
     args = [*VIRTUAL, "--wait-ecu-s", "0", "--max-stop-s", "0.2", "--secoc-key", str(key)]
     assert plant_cli.main(args) in (0, 3)  # no ECU: the stop may not finish in 0.2 s
     assert not any("unauthenticated" in line for line in _stderr_lines(capsys))
@@ -59,17 +69,15 @@ def test_plant_with_a_key_reserves_its_own_entries(
 
 @pytest.mark.parametrize("tool", ["ecu", "plant"])
 def test_a_start_that_fails_after_the_key_is_read_leaves_no_freshness_values_behind(
-    tool: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tool: str, key: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # A run that ended in an error before it sent anything (here: its log held by another
     # run; as well a bus that would not open) kept the whole block reserved at its start, 128
     # values: about 130 such starts (a service restarted in a loop) put the sender beyond the
     # 16384 values its receiver resynchronises over, and every genuine frame was then refused.
-    key = tmp_path / "brake.key"
-    create_key_file(key)
     log = tmp_path / "held.log"
     holder = open_log_writer(log)  # the other run, still writing
-    main = ecu_cli.main if tool == "ecu" else plant_cli.main
+    main = _main(tool)
     extra = [] if tool == "ecu" else ["--wait-ecu-s", "0"]
     try:
         for _ in range(3):
@@ -84,12 +92,10 @@ def test_a_start_that_fails_after_the_key_is_read_leaves_no_freshness_values_beh
 
 @pytest.mark.parametrize("tool", ["ecu", "plant"])
 def test_a_key_others_can_read_is_one_error_line(
-    tool: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tool: str, key: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    key = tmp_path / "brake.key"
-    create_key_file(key)
     key.chmod(0o644)
-    main = ecu_cli.main if tool == "ecu" else plant_cli.main
+    main = _main(tool)
     assert main([*VIRTUAL, "--secoc-key", str(key)]) == 1
     lines = _stderr_lines(capsys)
     assert len(lines) == 1, lines
@@ -99,10 +105,8 @@ def test_a_key_others_can_read_is_one_error_line(
 
 
 def test_jitter_takes_secoc_in_simulated_time_and_a_key_on_a_bus(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    key: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    key = tmp_path / "brake.key"
-    create_key_file(key)
     assert jitter.main(["--secoc-key", str(key), "--periods", "10", "--jitters", "0"]) == 1
     assert "--secoc-key is for --target bus" in capsys.readouterr().err
     assert jitter.main(["--target", "bus", "--secoc", *VIRTUAL]) == 1
@@ -112,7 +116,7 @@ def test_jitter_takes_secoc_in_simulated_time_and_a_key_on_a_bus(
     assert cases and all(c.stop.secoc and c.key.endswith("_secoc") for c in cases)
 
 
-def test_study_flags_are_for_their_mode() -> None:
+def test_study_flags_are_for_their_mode(key: Path) -> None:
     assert study.flag_conflict(study.build_parser().parse_args(["--secoc", "--realtime"]))
     assert study.flag_conflict(study.build_parser().parse_args(["--secoc-key", "k"]))
     assert study.flag_conflict(study.build_parser().parse_args(["--secoc"])) is None
