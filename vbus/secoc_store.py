@@ -6,7 +6,10 @@ given a key from a file and a life longer than one process.
 Key file: 32 hex digits (one AES-128 key; whitespace around them ignored), readable by its
 owner only. A file that group or others may access is refused, as ssh refuses a private key
 (:func:`read_key`); :func:`create_key_file` writes a new one with mode 0600 and never
-overwrites.
+overwrites. A key file has one name: a symbolic link to one, or one with a hard link, is
+refused too (the freshness state and the senders' locks below go by the name, so a second name
+would be a second state, and two senders of one message, one per name, would send the same
+values).
 
 Freshness state: ``KEYFILE.freshness`` beside the key, JSON
 ``{"fingerprint": ..., "entries": {"BRAKE_PRESSURE_CMD/tx": n, ...}}``. The fingerprint is a
@@ -115,13 +118,23 @@ def read_key(path: str | os.PathLike[str]) -> bytes:
     Raises
     ------
     SecOcError
-        Missing or unreadable file, not a regular file (a FIFO would block), permissions
-        that let group or others access it, or content other than 32 hex digits.
+        Missing or unreadable file, not a regular file (a FIFO would block), a symbolic link
+        or a file of more than one name (each name would have its own freshness state),
+        permissions that let group or others access it, or content other than 32 hex digits.
     """
     name = os.fspath(path)
     try:
+        named = os.lstat(name)
+        if stat.S_ISLNK(named.st_mode):
+            raise SecOcError(_second_name(name, "is a symbolic link"))
         with open_regular_file(name) as handle:
-            mode = os.fstat(handle.fileno()).st_mode
+            status = os.fstat(handle.fileno())
+            mode = status.st_mode
+            if (status.st_dev, status.st_ino) != (named.st_dev, named.st_ino):
+                # Replaced by something else (a link) between the two looks: look again.
+                raise SecOcError(f"key file {name}: replaced while it was read; try again")
+            if status.st_nlink != 1:
+                raise SecOcError(_second_name(name, f"has {status.st_nlink} names (hard links)"))
             if mode & (stat.S_IRWXG | stat.S_IRWXO):
                 raise SecOcError(
                     f"key file {name}: permissions {stat.S_IMODE(mode):04o} are too open "
@@ -138,6 +151,17 @@ def read_key(path: str | os.PathLike[str]) -> bytes:
     if len(key) != KEY_BYTES or len(digits) != 2 * KEY_BYTES:
         raise SecOcError(f"key file {name}: expected {2 * KEY_BYTES} hex digits (AES-128)")
     return key
+
+
+def _second_name(name: str, what: str) -> str:
+    """The one line refusing a key file reached by, or having, a second name."""
+    # The freshness state and the senders' ownership locks are found by the key file's name
+    # (:func:`state_path`): under a second name the same key has a second state and a second
+    # lock, and two senders of one message, one per name, would send the same values.
+    return (
+        f"key file {name}: {what}; its freshness state and sender lock go by its name, so a "
+        "second name would let two senders reuse freshness values: give the file itself"
+    )
 
 
 def create_key_file(path: str | os.PathLike[str]) -> bytes:

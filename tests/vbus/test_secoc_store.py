@@ -313,6 +313,30 @@ def test_two_live_transmitters_of_one_message_never_share_a_value(key_file: Path
     assert min(used_second) > max(used_first)
 
 
+def test_a_second_name_of_the_key_file_is_refused_not_a_second_state(key_file: Path) -> None:
+    # The state and the senders' ownership locks are found by the key file's name: through a
+    # second name of the same key (a link beside it) a second ECU got a state and a lock of
+    # its own, was not refused while the first ran, and both sent freshness 1, 2, 3...: the
+    # same frames byte for byte, each a replay of the other's.
+    link = key_file.with_name("ecu.key")
+    link.symlink_to(key_file.name)
+    first, first_persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    assert _send(first, first_persistence, 3) == [1, 2, 3]
+    try:
+        with pytest.raises(SecOcError, match="is a symbolic link") as info:
+            open_secoc(link, CODEC, *ECU_ROLE)
+        assert "\n" not in str(info.value)
+    finally:
+        first_persistence.close()
+    assert not state_path(link).exists()
+    # A hard link is a second name too: neither name can tell which state is the key's.
+    link.unlink()
+    os.link(key_file, link)
+    for name in (key_file, link):
+        with pytest.raises(SecOcError, match="has 2 names"):
+            open_secoc(name, CODEC, *ECU_ROLE)
+
+
 def _hold_transmitter(key: str, ready: Connection, done: Connection) -> None:
     open_secoc(key, CODEC, *ECU_ROLE)
     ready.send(True)
