@@ -206,7 +206,14 @@ def run_bus(
     pause_s = getattr(args, "pause_s", PAUSE_S)
     wait_s = getattr(args, "wait_ecu_s", WAIT_ECU_S)
     counters: dict[str, int] = {}  # the plant's alive counters, running on across the cases
-    bus = open_bus_from_args(args)
+    try:
+        bus = open_bus_from_args(args)
+    except BaseException:
+        if secoc is not None:
+            # The reservation made at the start given back, as for a campaign that ran: each
+            # start whose bus would not open kept a whole block of freshness values otherwise.
+            secoc[1].close()
+        raise
     if secoc is None:
         warn_unauthenticated("brake-jitter")
     try:

@@ -82,6 +82,32 @@ def test_a_start_that_fails_after_the_key_is_read_leaves_no_freshness_values_beh
     assert entries == {f"{message}/tx": 0}  # the next run's first frame carries 1
 
 
+def test_a_bus_campaign_whose_bus_does_not_open_leaves_no_freshness_values_behind(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # brake-jitter --target bus reserved its block before opening the bus, outside the try
+    # that gives it back: three starts on a serial port that is not there left 384 values
+    # (and in one process the first start's sender lock, never let go, refused the others).
+    key = tmp_path / "brake.key"
+    create_key_file(key)
+    missing = ["-i", "serial", "-c", str(tmp_path / "no-such-port")]
+    for i in range(3):
+        args = [
+            "--target",
+            "bus",
+            *missing,
+            "--secoc-key",
+            str(key),
+            "--out",
+            str(tmp_path / f"{i}"),
+        ]
+        assert jitter.main(args) == 1
+    # Each start failed on its bus (the one before had let go of its sender's lock too).
+    assert capsys.readouterr().err.count("cannot open serial bus channel") == 3
+    entries = json.loads(state_path(key).read_text())["entries"]
+    assert entries == {"BRAKE_DEMAND/tx": 0}  # the next campaign's first frame carries 1
+
+
 @pytest.mark.parametrize("tool", ["ecu", "plant"])
 def test_a_key_others_can_read_is_one_error_line(
     tool: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
