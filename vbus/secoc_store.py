@@ -16,7 +16,9 @@ Freshness state: ``KEYFILE.freshness`` beside the key, JSON
 hash of the key, so a new key (or a state file of another key) starts every value at 0; a
 state of this key that is not JSON (an empty file after a power loss) or holds an entry that is
 not a value 0..2**64-1 (a hand edit) is refused, never read as 0, and so is a state file that
-group or others can write (whoever lowers a receiver's entry has recorded frames replayed). One
+group or others can write (whoever lowers a receiver's entry has recorded frames replayed;
+the directory is not checked: whoever can write it can rename or delete the state, which no
+process can tell from a first run, so it must be writable by its owner only). One
 entry per message and direction, each written only by the process that owns it (the ECU owns
 ``BRAKE_PRESSURE_CMD/tx`` and ``BRAKE_DEMAND/rx``, the plant the other two), so an ECU and a
 plant that share one key file never touch each other's entries: every update locks
