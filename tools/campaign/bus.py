@@ -206,17 +206,11 @@ def run_bus(
     pause_s = getattr(args, "pause_s", PAUSE_S)
     wait_s = getattr(args, "wait_ecu_s", WAIT_ECU_S)
     counters: dict[str, int] = {}  # the plant's alive counters, running on across the cases
+    bus = None
     try:
         bus = open_bus_from_args(args)
-    except BaseException:
-        if secoc is not None:
-            # The reservation made at the start given back, as for a campaign that ran: each
-            # start whose bus would not open kept a whole block of freshness values otherwise.
-            secoc[1].close()
-        raise
-    if secoc is None:
-        warn_unauthenticated("brake-jitter")
-    try:
+        if secoc is None:
+            warn_unauthenticated("brake-jitter")
         for i, case in enumerate(cases):
             if stop.requested:
                 break
@@ -297,8 +291,11 @@ def run_bus(
             if stats.stop_reason == BUS_GONE:
                 break  # every later case would wait BUS_GONE_NS on the same dead bus
     finally:
-        bus.shutdown()
+        if bus is not None:
+            bus.shutdown()
         if secoc is not None:
+            # The last save and the reservation's unused part given back, also when the bus
+            # would not open: each such start kept a whole block of freshness values otherwise.
             secoc[1].close()
     return rows
 

@@ -177,14 +177,12 @@ class Gather:
 
     Parameters
     ----------
-    cases
-        The campaign's cases, in case order.
     count
         Replicas per case (1: a unit's row is its case's).
     """
 
-    def __init__(self, cases: Sequence[Case | AttackCase], count: int) -> None:
-        self._cases, self._count = cases, count
+    def __init__(self, count: int) -> None:
+        self._count = count
         self._parts: dict[int, dict[int, JitterRow]] = {}
 
     def add(self, case_index: int, unit: Unit, row: Row) -> Row | None:

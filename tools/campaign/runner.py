@@ -163,7 +163,7 @@ def run_local(
     :class:`CampaignError` (a case raised).
     """
     runs = units(cases, options.replicas)
-    gather = Gather(cases, options.replicas)
+    gather = Gather(options.replicas)
     rows: list[Row | None] = [None] * len(cases)
     saver = SaveThrottle(options.on_row, rows)
     try:
@@ -274,7 +274,7 @@ def run_dask(
             f.add_done_callback(finished.put)
         rows: list[Row | None] = [None] * len(cases)
         saver = SaveThrottle(options.on_row, rows)
-        gather = Gather(cases, options.replicas)
+        gather = Gather(options.replicas)
         taken: set[str] = set()  # the keys of the futures whose result is in
         done = 0
         try:

@@ -140,7 +140,7 @@ def test_each_replica_is_a_unit_and_a_cases_row_comes_with_its_last_replica() ->
     assert [u.key for _, u in runs][:3] == [cases[0].key, f"{cases[0].key}_rep1of3",
                                             f"{cases[0].key}_rep2of3"]  # fmt: skip
     row = run_case(cases[0], CRIT)
-    gather = Gather(cases, 3)
+    gather = Gather(3)
     assert gather.add(0, runs[2][1], row) is None and gather.add(0, runs[0][1], row) is None
     merged = gather.add(0, runs[1][1], row)  # the last of the case's three, in any order
     assert merged is not None and merged.replicas != ABSENT
