@@ -567,19 +567,31 @@ def add_secoc_key_argument(parser: argparse.ArgumentParser | argparse._ArgumentG
     )
 
 
+@contextlib.contextmanager
 def secoc_from_args(
     args: argparse.Namespace,
     codec: Codec,
     prog: str,
     transmits: Iterable[str],
     receives: Iterable[str],
-) -> tuple[SecOcContext, SecOcPersistence] | None:
-    """:func:`open_secoc` for ``--secoc-key``; None without it (the tool then says so once
-    with :func:`warn_unauthenticated`, after its bus opened)."""
+) -> Iterator[tuple[SecOcContext, SecOcPersistence] | None]:
+    """:func:`open_secoc` for ``--secoc-key`` as a context: None without it (the tool then
+    says so once with :func:`warn_unauthenticated`, after its bus opened).
+
+    :meth:`SecOcPersistence.close` runs when the ``with`` block ends, however it ends: the
+    block reserved at the start is given back and the senders' locks let go even when
+    what follows the open (the node, its bus) fails, so that failed starts leave no values
+    behind.
+    """
     key_path = getattr(args, "secoc_key", None)
     if key_path is None:
-        return None
-    return open_secoc(key_path, codec, transmits, receives)
+        yield None
+        return
+    context, persistence = open_secoc(key_path, codec, transmits, receives)
+    try:
+        yield context, persistence
+    finally:
+        persistence.close()
 
 
 def warn_unauthenticated(prog: str) -> None:

@@ -201,102 +201,102 @@ def run_bus(
     from vbus.wall import WallRunner
 
     rows: list[Row] = []
-    secoc = secoc_from_args(args, Codec(), "brake-jitter", ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
-    context = None if secoc is None else secoc[0]
-    pause_s = getattr(args, "pause_s", PAUSE_S)
-    wait_s = getattr(args, "wait_ecu_s", WAIT_ECU_S)
-    counters: dict[str, int] = {}  # the plant's alive counters, running on across the cases
-    bus = None
-    try:
-        bus = open_bus_from_args(args)
-        if secoc is None:
-            warn_unauthenticated("brake-jitter")
-        for i, case in enumerate(cases):
-            if stop.requested:
-                break
-            try:
-                codec = Codec()
-                samples: list[TraceSample] = []
-                plant = make_plant(case, codec, samples, context)
-                profile = case.perturbation.timing_profile(case.seed)
-                impair = SendImpairment({n: profile.message(n) for n in INPUTS}, codec, case.seed)
-                car = ParkedCar(plant.config, codec, context, counters)
-                injector = FaultInjector(
-                    OnRunningCounters(plant, car),
-                    codec,
-                    case.perturbation.content_fault(),
-                    impair,
-                    case.seed,
-                    plant.config.max_delta_counter,
-                )
-                cmd_spec = codec.secoc_spec("BRAKE_PRESSURE_CMD")
-                receiver = (
-                    None if context is None or cmd_spec is None else context.receiver(cmd_spec)
-                )
-                readiness = EcuReadiness(
-                    codec,
-                    plant.config.max_delta_counter,
-                    plant.command_timeout_ns,
-                    status_timeout_ns(plant.config, codec),
-                    receiver,
-                )
-                node = BusCase(
-                    injector,
-                    car,
-                    readiness,
-                    round(pause_s * 1e9),
-                    round(wait_s * 1e9),
-                    round(args.max_s * 1e9),
-                )
-                log_path = log_of(args.log, i, case)
-                hosted: Any = node if secoc is None else SecOcHost(node, secoc[1])
-                runner = WallRunner(
-                    hosted, bus, MonotonicClock(), log_path,
-                    stop_when=_finished(node),
-                    # A backstop: the case ends itself max_s after its stop started.
-                    max_duration_ns=round((pause_s + wait_s + args.max_s + 1.0) * 1e9),
-                    log_channel=log_channel_from_args(args),
-                )  # fmt: skip
-                stop.on_stop(runner.stop)
-                stats = runner.run()
-                if stats.stop_reason == STOPPED and stop.requested:
-                    # Interrupted: not a measurement of the ECU, whatever it would say. The
-                    # case was not run, as those after it (the caller says how many).
+    with secoc_from_args(
+        args, Codec(), "brake-jitter", ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"]
+    ) as secoc:
+        context = None if secoc is None else secoc[0]
+        pause_s = getattr(args, "pause_s", PAUSE_S)
+        wait_s = getattr(args, "wait_ecu_s", WAIT_ECU_S)
+        counters: dict[str, int] = {}  # the plant's alive counters, running on across the cases
+        bus = None
+        try:
+            bus = open_bus_from_args(args)
+            if secoc is None:
+                warn_unauthenticated("brake-jitter")
+            for i, case in enumerate(cases):
+                if stop.requested:
                     break
-                rec = record(plant, injector, samples)
-                rec.dropped_inputs = impair.dropped
-                rec.lost_fault_times_ns = injector.lost_fault_times_ns(impair.lost)
-                rec.commands_accepted = plant.commands_accepted
-                rec.commands_rejected = dict(plant.rejected)
-                rec.status_refused = injector.recording.status_refused
-                rec.wall = WallStats(
-                    ticks=stats.ticks,
-                    late_ticks=stats.late_ticks,
-                    lateness_p50_ns=stats.lateness_percentile_ns(50),
-                    lateness_p99_ns=stats.lateness_percentile_ns(99),
-                    stop_reason=MAX_DURATION if node.timed_out else stats.stop_reason,
-                    stop_detail=stats.stop_detail,
-                    log_error=stats.log_error or None,
-                    log_unwritten=stats.log_unwritten,
-                    ecu_ready_at_start=bool(node.ecu_ready_at_start),
-                    stop_started_s=None if node.start_ns is None else node.start_ns / 1e9,
-                )
-                rows.append(evaluate(case, rec, criteria))
-            except Exception as exc:  # the plant, the injector, the runner, the log
-                raise CampaignError(f"case {case.key}: {one_line(exc)}", rows) from exc
-            if on_row is not None:
-                on_row(rows)
-            if progress is not None:
-                progress(i + 1, len(cases))
-            if stats.stop_reason == BUS_GONE:
-                break  # every later case would wait BUS_GONE_NS on the same dead bus
-    finally:
-        if bus is not None:
-            bus.shutdown()
-        if secoc is not None:
-            # The last save and the reservation's unused part given back, also when the bus
-            # would not open: each such start kept a whole block of freshness values otherwise.
-            secoc[1].close()
+                try:
+                    codec = Codec()
+                    samples: list[TraceSample] = []
+                    plant = make_plant(case, codec, samples, context)
+                    profile = case.perturbation.timing_profile(case.seed)
+                    impair = SendImpairment(
+                        {n: profile.message(n) for n in INPUTS}, codec, case.seed
+                    )
+                    car = ParkedCar(plant.config, codec, context, counters)
+                    injector = FaultInjector(
+                        OnRunningCounters(plant, car),
+                        codec,
+                        case.perturbation.content_fault(),
+                        impair,
+                        case.seed,
+                        plant.config.max_delta_counter,
+                    )
+                    cmd_spec = codec.secoc_spec("BRAKE_PRESSURE_CMD")
+                    receiver = (
+                        None if context is None or cmd_spec is None else context.receiver(cmd_spec)
+                    )
+                    readiness = EcuReadiness(
+                        codec,
+                        plant.config.max_delta_counter,
+                        plant.command_timeout_ns,
+                        status_timeout_ns(plant.config, codec),
+                        receiver,
+                    )
+                    node = BusCase(
+                        injector,
+                        car,
+                        readiness,
+                        round(pause_s * 1e9),
+                        round(wait_s * 1e9),
+                        round(args.max_s * 1e9),
+                    )
+                    log_path = log_of(args.log, i, case)
+                    hosted: Any = node if secoc is None else SecOcHost(node, secoc[1])
+                    runner = WallRunner(
+                        hosted, bus, MonotonicClock(), log_path,
+                        stop_when=_finished(node),
+                        # A backstop: the case ends itself max_s after its stop started.
+                        max_duration_ns=round((pause_s + wait_s + args.max_s + 1.0) * 1e9),
+                        log_channel=log_channel_from_args(args),
+                    )  # fmt: skip
+                    stop.on_stop(runner.stop)
+                    stats = runner.run()
+                    if stats.stop_reason == STOPPED and stop.requested:
+                        # Interrupted: not a measurement of the ECU, whatever it would say. The
+                        # case was not run, as those after it (the caller says how many).
+                        break
+                    rec = record(plant, injector, samples)
+                    rec.dropped_inputs = impair.dropped
+                    rec.lost_fault_times_ns = injector.lost_fault_times_ns(impair.lost)
+                    rec.commands_accepted = plant.commands_accepted
+                    rec.commands_rejected = dict(plant.rejected)
+                    rec.status_refused = injector.recording.status_refused
+                    rec.wall = WallStats(
+                        ticks=stats.ticks,
+                        late_ticks=stats.late_ticks,
+                        lateness_p50_ns=stats.lateness_percentile_ns(50),
+                        lateness_p99_ns=stats.lateness_percentile_ns(99),
+                        stop_reason=MAX_DURATION if node.timed_out else stats.stop_reason,
+                        stop_detail=stats.stop_detail,
+                        log_error=stats.log_error or None,
+                        log_unwritten=stats.log_unwritten,
+                        ecu_ready_at_start=bool(node.ecu_ready_at_start),
+                        stop_started_s=None if node.start_ns is None else node.start_ns / 1e9,
+                    )
+                    rows.append(evaluate(case, rec, criteria))
+                except Exception as exc:  # the plant, the injector, the runner, the log
+                    raise CampaignError(f"case {case.key}: {one_line(exc)}", rows) from exc
+                if on_row is not None:
+                    on_row(rows)
+                if progress is not None:
+                    progress(i + 1, len(cases))
+                if stats.stop_reason == BUS_GONE:
+                    break  # every later case would wait BUS_GONE_NS on the same dead bus
+        finally:
+            if bus is not None:
+                bus.shutdown()
     return rows
 
 

@@ -163,25 +163,18 @@ def host_node(
     """:func:`vbus.cli_common.run_node` for a node with or without ``--secoc-key``.
 
     First the warning of an in-process bus (:func:`vbus.cli_common.warn_in_process_bus`). With
-    SecOC (``secoc`` from :func:`vbus.secoc_store.secoc_from_args`) the node is hosted
-    behind :class:`SecOcHost` and its freshness state is saved a last time when the run ends;
+    SecOC (``secoc`` from :func:`vbus.secoc_store.secoc_from_args`, whose context saves the
+    freshness state a last time when it ends) the node is hosted behind :class:`SecOcHost`;
     without it the one unauthenticated warning is printed once the bus is open.
     ``run_options`` are :func:`run_node`'s own keywords.
     """
     warn_in_process_bus(args, prog)
     hosted = node if secoc is None else SecOcHost(node, secoc[1])
-    try:
-        return run_node(
-            hosted,
-            args,
-            stop,
-            prog=prog,
-            on_open=(lambda: warn_unauthenticated(prog)) if secoc is None else None,
-            **run_options,
-        )
-    finally:
-        if secoc is not None:
-            # The last save and the unused reservation given back, also when the run ended
-            # in an error (a bus that would not open): otherwise each failed start would
-            # leave a whole block of freshness values behind.
-            secoc[1].close()
+    return run_node(
+        hosted,
+        args,
+        stop,
+        prog=prog,
+        on_open=(lambda: warn_unauthenticated(prog)) if secoc is None else None,
+        **run_options,
+    )

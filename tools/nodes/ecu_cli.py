@@ -439,20 +439,20 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     codec = load_codec(args.dbc)
     config = ecu_config(args)
     check_output_paths(args)
-    secoc = secoc_from_args(args, codec, PROG, ["BRAKE_PRESSURE_CMD"], ["BRAKE_DEMAND"])
-    node = EcuNode(config, codec=codec, secoc=None if secoc is None else secoc[0])
-    monitor = EcuMonitor(node, codec)
     duration = args.duration_s
     window = args.poll_window_us
-    stats = host_node(
-        monitor,
-        args,
-        stop,
-        secoc,
-        prog=PROG,
-        max_duration_ns=None if duration is None else round(duration * _S),
-        poll_window_ns=None if window is None else round(window * 1_000),
-    )
+    with secoc_from_args(args, codec, PROG, ["BRAKE_PRESSURE_CMD"], ["BRAKE_DEMAND"]) as secoc:
+        node = EcuNode(config, codec=codec, secoc=None if secoc is None else secoc[0])
+        monitor = EcuMonitor(node, codec)
+        stats = host_node(
+            monitor,
+            args,
+            stop,
+            secoc,
+            prog=PROG,
+            max_duration_ns=None if duration is None else round(duration * _S),
+            poll_window_ns=None if window is None else round(window * 1_000),
+        )
     say(monitor.summary())
     failed = failed_run_exit(stats, args, PROG)
     return 0 if failed is None else failed

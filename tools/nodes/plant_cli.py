@@ -38,6 +38,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from dbc.codec import Codec
+from dbc.secoc import SecOcContext
 from plant.actuator import ActuatorParams
 from plant.config import PlantConfig
 from plant.driver import PanicStop
@@ -64,7 +65,7 @@ from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_co
 from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
 from vbus.cli_common import StopRequest, check_output_paths, failed_run_exit, run_command, say
 from vbus.errors import one_line
-from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
+from vbus.secoc_store import SecOcPersistence, add_secoc_key_argument, secoc_from_args
 from vbus.wall import BUS_GONE, MAX_DURATION, STOPPED, WallRunner, WallStats
 
 #: ``"stop_reason"`` of a ``--results`` file whose run an exception ended.
@@ -347,8 +348,19 @@ def _series_body(args: argparse.Namespace, stop: StopRequest) -> int:
     if timeout_s is None:
         timeout_s = args.wait_ecu_s + args.stops * (args.max_stop_s + args.pause_s) + 1.0
     check_output_paths(args, "results")
-    secoc = secoc_from_args(args, codec, PROG, ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"])
+    with secoc_from_args(args, codec, PROG, ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"]) as secoc:
+        return _run_series(args, stop, codec, config, timeout_s, secoc)
 
+
+def _run_series(
+    args: argparse.Namespace,
+    stop: StopRequest,
+    codec: Codec,
+    config: PlantConfig,
+    timeout_s: float,
+    secoc: tuple[SecOcContext, SecOcPersistence] | None,
+) -> int:
+    """The series of stops on the bus, its results and exit code (``secoc`` open)."""
     v0 = config.initial_speed_m_s
     limit_m = closed_form_limit_m(args.road, args.change_m, config.vehicle, v0)
     # The actuator-limited bound is the first-order lag's: behind the valves (another build

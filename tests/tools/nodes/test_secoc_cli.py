@@ -90,6 +90,27 @@ def test_a_start_that_fails_after_the_key_is_read_leaves_no_freshness_values_beh
     assert entries == {f"{message}/tx": 0}  # the next run's first frame carries 1
 
 
+@pytest.mark.parametrize("tool", ["ecu", "plant"])
+def test_a_node_that_cannot_be_built_gives_its_reservation_and_sender_lock_back(
+    tool: str, key: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The reservation was taken before the node was built, and given back only by the host
+    # the node was then handed to: anything that raised in between kept the block (and the
+    # sender's lock, so a second start in the same process was refused as a second sender).
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("node construction failed")
+
+    monkeypatch.setattr(ecu_cli, "EcuNode", refuse)
+    monkeypatch.setattr(plant_cli, "StopSeries", refuse)
+    main = _main(tool)
+    for _ in range(3):
+        assert main([*VIRTUAL, "--secoc-key", str(key)]) == 1
+    assert capsys.readouterr().err.count("node construction failed") == 3
+    message = "BRAKE_PRESSURE_CMD" if tool == "ecu" else "BRAKE_DEMAND"
+    entries = json.loads(state_path(key).read_text())["entries"]
+    assert entries == {f"{message}/tx": 0}  # the next run's first frame carries 1
+
+
 def test_a_bus_campaign_whose_bus_does_not_open_leaves_no_freshness_values_behind(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
