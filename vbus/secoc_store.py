@@ -383,21 +383,75 @@ class SecOcPersistence:
         :attr:`write_failures`, and changes nothing: a reservation that cannot be extended
         stops its transmitter at its limit.
         """
-        changes: dict[str, int] = {}
+        changes = self._receiver_changes()
         limits: dict[str, int] = {}
         for name, tx in self.context.transmitters.items():
             limit = tx.limit
             if limit is not None and limit - tx.latest < self._block // 2:
                 limits[name] = tx.latest + self._block
                 changes[entry_name(name, TX)] = limits[name]
-        for name, rx in self.context.receivers.items():
-            if rx.latest != self._saved_rx.get(name):
-                changes[entry_name(name, RX)] = rx.latest
-        if not changes:
-            return
         # A reservation must be durable before a value under it is used.
+        if not changes or not self._write(changes, sync=bool(limits)):
+            return
+        for name, limit in limits.items():
+            self.context.transmitters[name].limit = limit
+        self._receivers_saved()
+
+    def close(self) -> None:
+        """The last save, then :meth:`release`: the receivers' values, and each transmitter's
+        reservation lowered to the last value it used (durably, while this process still owns
+        it), so that the next run resumes right above that value; one write for both.
+
+        Without the give-back every run would leave its unused values behind, up to a block
+        each, and a run that ended before it sent anything (a bus that would not open, a log
+        another run holds) a whole block: some 130 such starts put the transmitter beyond the
+        16384 values a receiver resynchronises over, and every genuine frame after that would
+        be refused. A process that dies (no close) keeps its reservation, as it must. A failed
+        write keeps the reservation (safe: values above the stored entry only are used next).
+        """
         try:
-            self.store.update(changes, sync=bool(limits))
+            used = self._used_tx()
+            if not used:
+                self.after_event()
+                return
+            if not self._write(self._receiver_changes() | used, sync=True, given_back=used):
+                return
+            transmitters = self.context.transmitters
+            for name in self._resumed_tx:
+                if name in transmitters:
+                    transmitters[name].limit = transmitters[name].latest  # what the file allows
+            self._receivers_saved()
+        finally:
+            self.release()
+
+    def _receiver_changes(self) -> dict[str, int]:
+        """The receivers' entries whose value moved since it was last saved."""
+        return {
+            entry_name(name, RX): rx.latest
+            for name, rx in self.context.receivers.items()
+            if rx.latest != self._saved_rx.get(name)
+        }
+
+    def _receivers_saved(self) -> None:
+        for name, rx in self.context.receivers.items():
+            self._saved_rx[name] = rx.latest
+
+    def _used_tx(self) -> dict[str, int]:
+        """Each owned transmitter's entry at the last value it used (:meth:`close`); empty
+        once released: another process may own the entries then."""
+        if not self._owner_locks:
+            return {}
+        transmitters = self.context.transmitters
+        return {
+            entry_name(name, TX): start if name not in transmitters else transmitters[name].latest
+            for name, start in self._resumed_tx.items()
+        }
+
+    def _write(self, changes: dict[str, int], sync: bool, given_back: Iterable[str] = ()) -> bool:
+        """:meth:`FreshnessStore.update`; False (warned about at the first failure, counted in
+        :attr:`write_failures`) when it failed."""
+        try:
+            self.store.update(changes, sync=sync, given_back=given_back)
         except (OSError, SecOcError) as exc:
             # Disk full, directory gone read-only, the key replaced under this process:
             # nothing moves. The transmitters stop at their limits (no value is ever used
@@ -412,49 +466,8 @@ class SecOcPersistence:
                     reason,
                 )
             self.write_failures += 1
-            return
-        for name, limit in limits.items():
-            self.context.transmitters[name].limit = limit
-        for name, rx in self.context.receivers.items():
-            self._saved_rx[name] = rx.latest
-
-    def close(self) -> None:
-        """The last save, then :meth:`release`: the receivers' values, and each transmitter's
-        reservation lowered to the last value it used (durably, while this process still owns
-        it), so that the next run resumes right above that value.
-
-        Without the give-back every run would leave its unused values behind, up to a block
-        each, and a run that ended before it sent anything (a bus that would not open, a log
-        another run holds) a whole block: some 130 such starts put the transmitter beyond the
-        16384 values a receiver resynchronises over, and every genuine frame after that would
-        be refused. A process that dies (no close) keeps its reservation, as it must.
-        """
-        try:
-            self.after_event()
-            self._give_back()
-        finally:
-            self.release()
-
-    def _give_back(self) -> None:
-        """The unused part of each reservation (:meth:`close`); a failed write keeps it (safe:
-        values above the stored entry only are used next)."""
-        if not self._owner_locks:
-            return  # released already: another process may own the entries now
-        transmitters = self.context.transmitters
-        used = {
-            entry_name(name, TX): start if name not in transmitters else transmitters[name].latest
-            for name, start in self._resumed_tx.items()
-        }
-        if not used:
-            return
-        try:
-            self.store.update(used, sync=True, given_back=used)
-        except (OSError, SecOcError):
-            self.write_failures += 1  # warned about at the first failure, if any, as always
-            return
-        for name in self._resumed_tx:
-            if name in transmitters:
-                transmitters[name].limit = transmitters[name].latest  # what the file now allows
+            return False
+        return True
 
     def release(self) -> None:
         """Give up the transmitters' ownership locks (:func:`open_secoc`) without saving: what

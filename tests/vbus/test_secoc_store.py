@@ -163,6 +163,38 @@ def test_a_closed_transmitter_gives_back_what_it_did_not_use(key_file: Path) -> 
     persistence.close()
 
 
+@pytest.mark.parametrize("sent", [0, 70])
+def test_close_writes_the_state_once(
+    key_file: Path, sent: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The last save (a receiver's value not saved yet; 70 values sent: a reservation running
+    # low, which it extended, durably) and the give-back were two writes, the first one of
+    # them fsync-ed for nothing when the reservation ran low: the give-back lowers it again.
+    spec = CODEC.secoc_spec("BRAKE_DEMAND")
+    assert spec is not None
+    plant = FreshnessTransmitter(spec, read_key(key_file))
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    _send(context, persistence, 0)  # the node's transmitter, made
+    tx = next(iter(context.transmitters.values()))
+    for i in range(sent):
+        assert tx.secure(cmd(i)) is not None  # not persisted since
+    frame = plant.secure(demand(0))
+    assert frame is not None and context.receiver(spec).accept(frame.data, 0)
+    replaced: list[str] = []
+    replace = os.replace
+
+    def counted(src: str, dst: str) -> None:
+        replaced.append(os.fspath(dst))
+        replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", counted)
+    persistence.close()
+    assert replaced == [str(state_path(key_file))]
+    entries = json.loads(state_path(key_file).read_text())["entries"]
+    assert entries == {"BRAKE_PRESSURE_CMD/tx": sent, "BRAKE_DEMAND/rx": 1}
+    assert tx.limit == sent  # what the file now allows
+
+
 def _crashing_sender(key: str, n: int, out: Connection) -> None:
     context, persistence = open_secoc(key, CODEC, *ECU_ROLE)
     out.send(_send(context, persistence, n))  # a pipe's send is done when it returns
