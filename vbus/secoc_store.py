@@ -16,9 +16,11 @@ Freshness state: ``KEYFILE.freshness`` beside the key, JSON
 hash of the key, so a new key (or a state file of another key) starts every value at 0; a
 state of this key that is not JSON (an empty file after a power loss) or holds an entry that is
 not a value 0..2**64-1 (a hand edit) is refused, never read as 0, and so is a state file that
-group or others can write (whoever lowers a receiver's entry has recorded frames replayed;
-the directory is not checked: whoever can write it can rename or delete the state, which no
-process can tell from a first run, so it must be writable by its owner only). One
+group or others can write (whoever lowers a receiver's entry has recorded frames replayed).
+Its directory is checked as OpenSSH's StrictModes does (:func:`open_secoc`): it must be owned
+by the process's effective user or root, and not writable by group or others unless it has
+the sticky bit (as ``/tmp``); whoever could rename or delete the state in it would roll a
+receiver back to an older value or to 0, which no process can tell from a first run. One
 entry per message and direction, each written only by the process that owns it (the ECU owns
 ``BRAKE_PRESSURE_CMD/tx`` and ``BRAKE_DEMAND/rx``, the plant the other two), so an ECU and a
 plant that share one key file never touch each other's entries: every update locks
@@ -340,6 +342,39 @@ class FreshnessStore:
             self.writes += 1
 
 
+def _check_state_directory(directory: str | os.PathLike[str]) -> None:
+    """Refuse a directory in which another user could rename or delete the freshness state.
+
+    As OpenSSH's StrictModes: the directory must be owned by this process's effective user or
+    root, and not writable by group or others unless it has the sticky bit (as ``/tmp``: there
+    only a file's owner may rename or delete it).
+
+    Raises
+    ------
+    SecOcError
+        A directory that cannot be looked at, or one that fails the rule above.
+    """
+    name = os.fspath(directory)
+    try:
+        status = os.stat(name)
+    except OSError as exc:
+        raise SecOcError(f"freshness state directory {name}: {exc.strerror or exc}") from None
+    mode = status.st_mode
+    # Whoever renames the state away and back, or deletes it, rolls a receiver back to an
+    # older value or to 0 (no process can tell that from a first run): replayed frames.
+    rolls_back = "could rename or delete the state and have recorded frames replayed"
+    if mode & (stat.S_IWGRP | stat.S_IWOTH) and not mode & stat.S_ISVTX:
+        raise SecOcError(
+            f"freshness state directory {name}: permissions {stat.S_IMODE(mode):04o} let group "
+            f"or others write it (they {rolls_back}); chmod go-w {name}"
+        )
+    if status.st_uid not in (os.geteuid(), 0):
+        raise SecOcError(
+            f"freshness state directory {name}: owned by uid {status.st_uid}, neither this "
+            f"user nor root (its owner {rolls_back}); keep the key in a directory of your own"
+        )
+
+
 def _fsync_directory(directory: Path) -> None:
     fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
     try:
@@ -519,11 +554,12 @@ def open_secoc(
     Raises
     ------
     SecOcError
-        A bad key file or state, or a transmitted message another process already sends with
-        this key.
+        A bad key file or state, a directory others could rename the state in (module
+        docstring), or a transmitted message another process already sends with this key.
     """
     key = read_key(key_path)
     store = FreshnessStore(state_path(key_path), key)
+    _check_state_directory(store.path.parent)
     transmits = list(transmits)
     owner_locks: list[int] = []
     try:

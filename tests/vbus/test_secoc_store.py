@@ -275,6 +275,51 @@ def test_a_state_others_can_write_is_refused_in_one_line(key_file: Path, mode: i
     assert "\n" not in str(info.value) and "chmod 600" in str(info.value)
 
 
+def _key_in(directory: Path, mode: int) -> Path:
+    """A new key file in `directory` (made), the directory then given `mode`."""
+    directory.mkdir()
+    key = directory / "brake.key"
+    create_key_file(key)
+    directory.chmod(mode)
+    return key
+
+
+@pytest.mark.parametrize("mode", [0o775, 0o777, 0o730, 0o703])
+def test_a_state_directory_others_can_write_is_refused_in_one_line(
+    tmp_path: Path, mode: int
+) -> None:
+    # Whoever can write the directory can rename the state away and back, or delete it, and
+    # roll a receiver back to an older value or to 0: its recorded frames replayed. The
+    # directory was not checked.
+    directory = tmp_path / "keys"
+    key = _key_in(directory, mode)
+    with pytest.raises(SecOcError, match=f"directory {directory}: permissions {mode:04o}") as info:
+        open_secoc(key, CODEC, *ECU_ROLE)
+    assert "\n" not in str(info.value) and f"chmod go-w {directory}" in str(info.value)
+    assert not state_path(key).exists()  # refused before anything was written
+
+
+@pytest.mark.parametrize("mode", [0o700, 0o755, 0o1777, 0o1770])
+def test_a_state_directory_only_its_owner_can_rename_in_is_accepted(
+    tmp_path: Path, mode: int
+) -> None:
+    # The sticky bit (as /tmp): others may write the directory but not rename or delete the
+    # files they do not own.
+    key = _key_in(tmp_path / "keys", mode)
+    context, persistence = open_secoc(key, CODEC, *ECU_ROLE)
+    assert _send(context, persistence, 2) == [1, 2]
+    persistence.close()
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="giving a directory to another user needs root")
+def test_a_state_directory_of_another_user_is_refused(tmp_path: Path) -> None:
+    directory = tmp_path / "keys"
+    key = _key_in(directory, 0o755)
+    os.chown(directory, 4321, -1)  # not this process's user, nor root
+    with pytest.raises(SecOcError, match=f"directory {directory}: owned by uid 4321"):
+        open_secoc(key, CODEC, *ECU_ROLE)
+
+
 def _role(key: str, ecu: bool, rounds: int, out: multiprocessing.Queue[dict[str, int]]) -> None:
     """One node's traffic: its transmitter and receiver move, persisted after every event."""
     transmits, receives = ECU_ROLE if ecu else PLANT_ROLE
