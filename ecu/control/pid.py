@@ -18,11 +18,10 @@ converge to eq. (23) as dt → 0 (tested against the continuous step response).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-from ecu.errors import require, require_choice, require_positive
+from ecu.errors import require_choice, require_non_negative, require_positive
 
 Discretisation = Literal["backward_euler", "tustin"]
 
@@ -43,11 +42,14 @@ class LeadLagPid:
     Parameters
     ----------
     kp
-        Proportional gain (output units per unit error; Nm per unit slip in structure (a)).
+        Proportional gain (output units per unit error; Nm per unit slip in structure (a)),
+        >= 0: with e = λ − λd (eq. 15) a negative gain feeds the error back with the wrong
+        sign. 0 is the PID off (its output is 0 at every step).
     ti_s, td_s
-        Integral and derivative times.
+        Integral and derivative times, > 0 (Ti divides the integral; Td = 0 would take the
+        lead-lag pole 1/(ψ·Td) to infinity).
     psi
-        Lead-lag ratio ψ: the derivative filter pole is at 1/(ψ·Td).
+        Lead-lag ratio ψ > 0: the derivative filter pole is at 1/(ψ·Td).
     discretisation
         ``"backward_euler"`` (default) or ``"tustin"``; see the module docstring.
     """
@@ -59,7 +61,7 @@ class LeadLagPid:
     discretisation: Discretisation = "backward_euler"
 
     def __post_init__(self) -> None:
-        require(math.isfinite(self.kp), "kp must be finite")
+        require_non_negative(self, ("kp",))
         require_positive(self, ("ti_s", "td_s", "psi"))
         require_choice(self, "discretisation", get_args(Discretisation))
 

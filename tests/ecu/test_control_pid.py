@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from ecu.control.factory import make_controller
 from ecu.control.pid import LeadLagPid
 from ecu.errors import EcuError
 
@@ -82,10 +83,36 @@ def test_frozen_integral_and_back_calculation() -> None:
     assert bled.integral == pytest.approx(-0.1)
 
 
-@pytest.mark.parametrize("kwargs", [{"ti_s": 0.0}, {"psi": -1.0}, {"discretisation": "zoh"}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"ti_s": 0.0},
+        {"ti_s": -0.1255},
+        {"td_s": -0.25},
+        {"psi": -1.0},
+        {"kp": -1487.0},
+        {"kp": -math.inf},
+        {"kp": math.nan},
+        {"discretisation": "zoh"},
+    ],
+)
 def test_bad_parameters_raise(kwargs: dict[str, object]) -> None:
-    with pytest.raises(EcuError):
+    with pytest.raises(EcuError, match=next(iter(kwargs))):
         LeadLagPid(**kwargs)  # type: ignore[arg-type]
+
+
+def test_a_negative_kp_is_refused_by_every_controller_made_with_it() -> None:
+    # Table 1's gains are positive: with e = λ − λd (eq. 15) a negative Kp feeds the slip
+    # error back with the wrong sign. The study's and the jitter suite's configurations make
+    # their controllers through make_controller, so the dataclass's check is theirs too.
+    with pytest.raises(EcuError, match="kp must be >= 0"):
+        make_controller("fblpid", kp=-1.0)
+
+
+def test_kp_0_is_the_pid_off() -> None:
+    pid = LeadLagPid(kp=0.0)
+    output, _ = pid.step(pid.initial_state(), 0.3, 0.01)
+    assert output == 0.0
 
 
 def test_continuous_reference_is_self_consistent() -> None:

@@ -39,7 +39,6 @@ from ecu.node import EcuNode
 from ecu.reference import ReferenceModel
 from tools.common.cli_args import (
     WHEEL_SPEED_PERIOD_MS,
-    finite_float,
     float_range,
     non_negative_float,
     open_unit_float,
@@ -146,7 +145,11 @@ def build_parser() -> argparse.ArgumentParser:
         type=float_range(0.0, 1.0, high_open=True),  # ReferenceModel's range
         help=f"reference slip λ* (reference model; default {ref.command_slip:g})",
     )
-    ctl.add_argument("--kp", type=finite_float, help=f"PID gain of fblpid (default {pid.kp:g})")
+    ctl.add_argument(
+        "--kp",
+        type=non_negative_float,
+        help=f"PID gain of fblpid, >= 0 (0 turns the PID off: its output is 0; default {pid.kp:g})",
+    )
     ctl.add_argument(
         "--ti-s",
         type=positive_float,

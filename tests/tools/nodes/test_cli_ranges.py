@@ -44,7 +44,7 @@ ECU_BAD = {
     "--mu0": ("0", "must be positive, got '0'"),
     "--lambda0": ("1", "must be in (0, 1), got '1'"),
     "--command-slip": ("1", "must be in [0, 1), got '1'"),
-    "--kp": ("nan", "expected a finite number, got 'nan'"),
+    "--kp": ("-1", "must be >= 0, got '-1'"),
     "--ti-s": ("0", "must be positive, got '0'"),
     "--td-s": ("0", "must be positive, got '0'"),
     "--loop-gain-s": ("0", "must be positive, got '0'"),
@@ -64,6 +64,8 @@ CLIS = {
 MORE_BAD = [
     ("brake-ecu", "--mu0", "nan", "expected a finite number, got 'nan'"),
     ("brake-ecu", "--lambda0", "0", "must be in (0, 1), got '0'"),
+    ("brake-ecu", "--kp", "nan", "expected a finite number, got 'nan'"),
+    ("brake-ecu", "--kp", "-1487", "must be >= 0, got '-1487'"),
     # Finite, but no number of nanoseconds: refused by the parser, before a bus is opened.
     *[
         ("brake-plant", flag, "1e308", "must be in [0, 1000000000], got '1e308'")
@@ -158,3 +160,21 @@ def test_plant_choice_flags_show_their_default_in_help() -> None:
         if action.choices is not None and action.default is not None:
             assert action.help is not None
             assert action.help.endswith(f"({action.default})"), action.option_strings
+
+
+def test_a_negative_pid_gain_by_set_is_refused_as_by_its_flag(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # A negative Kp turns eq. (23)'s feedback positive: the slip error grows instead of
+    # shrinking. It was accepted by --kp and by --set kp.
+    assert ecu_cli.main([*BOUNDED["brake-ecu"], "--set", "kp=-5"]) == 1
+    err = capsys.readouterr().err
+    assert "--set kp: must be >= 0, got '-5' (as --kp)" in err
+
+
+def test_kp_0_is_accepted_and_its_help_says_what_it_does() -> None:
+    # Kp = 0 is the PID off (eq. 23 times 0): fblpid is then the FBL alone.
+    args = ecu_cli.build_parser().parse_args(["--kp", "0"])
+    assert args.kp == 0.0
+    (action,) = [a for a in ecu_cli.build_parser()._actions if "--kp" in a.option_strings]
+    assert action.help is not None and "0 turns the PID off" in action.help
