@@ -387,12 +387,22 @@ def _shut_down_half_built(tb: TracebackType | None) -> None:
         tb = tb.tb_next
 
 
+def udp_multicast_socket(bus: can.BusABC) -> socket.socket | None:
+    """The socket of a python-can udp_multicast bus, None for any other bus.
+
+    python-can does not expose it: it lives at ``bus._multicast._socket``
+    (``can.interfaces.udp_multicast.bus.GeneralPurposeUdpMulticastBus``); a python-can that
+    keeps it elsewhere gives None."""
+    sock = getattr(getattr(bus, "_multicast", None), "_socket", None)
+    return sock if isinstance(sock, socket.socket) else None
+
+
 def enlarge_receive_buffer(bus: can.BusABC, size: int = UDP_RCVBUF_BYTES) -> int:
     """Enlarge a udp_multicast bus's socket receive buffer; return the size the kernel granted.
 
-    python-can has no option for it; the socket lives at ``bus._multicast._socket``
-    (``can.interfaces.udp_multicast.bus.GeneralPurposeUdpMulticastBus``). ``SO_RCVBUFFORCE``
-    (root) passes ``net.core.rmem_max``; otherwise ``SO_RCVBUF`` is capped by it.
+    python-can has no option for it; the socket is :func:`udp_multicast_socket`'s.
+    ``SO_RCVBUFFORCE`` (root) passes ``net.core.rmem_max``; otherwise ``SO_RCVBUF`` is capped
+    by it.
 
     Returns
     -------
@@ -400,8 +410,8 @@ def enlarge_receive_buffer(bus: can.BusABC, size: int = UDP_RCVBUF_BYTES) -> int
         The granted buffer size in bytes (the kernel reports twice the payload size), or 0 when
         the bus exposes no socket.
     """
-    sock = getattr(getattr(bus, "_multicast", None), "_socket", None)
-    if not isinstance(sock, socket.socket):
+    sock = udp_multicast_socket(bus)
+    if sock is None:
         log.debug("bus %s exposes no socket; receive buffer left as is", bus)
         return 0
     force = getattr(socket, "SO_RCVBUFFORCE", None)
@@ -613,6 +623,11 @@ class EchoFilterBus(can.BusABC):
             cls._recv_internal is not can.BusABC._recv_internal
         )
         super().__init__(channel=inner.channel_info)
+
+    @property
+    def inner(self) -> can.BusABC:
+        """The wrapped bus."""
+        return self._inner
 
     @property
     def outstanding_echoes(self) -> int:

@@ -137,6 +137,15 @@ A log that fails
     to the end, with one warning that the path now names another file or none; a path that
     cannot be looked up for a while (an I/O error) says nothing about the file.
 
+Frames the kernel dropped
+    A frame that reaches a receive socket whose buffer is full (a flood, the process stalled or
+    stopped) is dropped by the kernel: the runner never reads it, so no other count has it. The
+    runner reads the socket's own drop counter when it is made and at the end of :meth:`run`
+    (:mod:`vbus.kernel_drops`: ``/proc/net/udp`` for udp_multicast, ``SO_MEMINFO`` for
+    socketcan), never per frame, and keeps the difference in ``WallStats.rx_kernel_dropped``
+    (None on an interface where it is not measurable); a non-zero count is a logging warning
+    and is in the summary line.
+
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
     :data:`PREPARE_MIN_NS` remain and no frame is waiting, which deadline comes next, so that
@@ -162,6 +171,7 @@ from vbus.busconfig import EchoFilterBus
 from vbus.clock import Clock
 from vbus.convert import copy_message, has_integer_fields, is_classic_data, to_message
 from vbus.errors import NodeError, one_line
+from vbus.kernel_drops import KernelDrops
 from vbus.log import TimeOrderedLog, open_log_writer
 from vbus.node import Node
 
@@ -294,6 +304,10 @@ class WallStats:
     #: Records the log lost once it failed: those not pushed to the operating system by its
     #: last successful flush (held back, or in the writer's buffers) and every later one.
     log_unwritten: int = 0
+    #: Frames the kernel dropped at the bus's receive socket, its buffer full, since the
+    #: runner was made: never read, in no other count (module docstring, "Frames the kernel
+    #: dropped"). None: not measurable on this interface (or the reading failed).
+    rx_kernel_dropped: int | None = None
 
     @property
     def rx_not_classic(self) -> int:
@@ -334,7 +348,12 @@ class WallStats:
             f"late >{self.late_threshold_ns / 1e6:g} ms {self.late_ticks}, "
             f"lateness p50 {p50:.2f} ms p99 {p99:.2f} ms max {self.max_lateness_ns / 1e6:.2f} ms, "
             f"rx {self.frames_rx}, tx {self.frames_tx}, tx errors {self.tx_errors}, "
-            f"own echoes dropped {self.own_echoes_dropped}, forged echoes {self.forged_echoes}"
+            f"own echoes dropped {self.own_echoes_dropped}, forged echoes {self.forged_echoes}, "
+            + (
+                "kernel dropped: not measurable on this interface"
+                if self.rx_kernel_dropped is None
+                else f"kernel dropped {self.rx_kernel_dropped}"
+            )
             + (f", rx dropped {dict(sorted(self.rx_dropped.items()))}" if self.rx_dropped else "")
             + (f", rx unstamped {self.rx_unstamped}" if self.rx_unstamped else "")
             + (
@@ -513,6 +532,9 @@ class WallRunner:
         # Our frames go out already carrying the echo filter's marker: it need not copy them.
         self._tx_channel = bus.marker if isinstance(bus, EchoFilterBus) else None
         self._tx_send = bus.send_marked if isinstance(bus, EchoFilterBus) else bus.send
+        self._kernel_drops = KernelDrops(bus)  # from here on (module docstring)
+        self._kernel_drops_warned = False
+        self._kernel_drops_final = False  # read at the end of run(): the count is final
 
     def stop(self) -> None:
         """Ask the loop to end (safe from a signal handler or another thread)."""
@@ -522,6 +544,25 @@ class WallRunner:
     def now_ns(self) -> int:
         """Current node time (ns)."""
         return self._clock.now_ns() - self._t0_ns
+
+    def count_kernel_drops(self) -> int | None:
+        """Read the frames the kernel has dropped at the bus's receive socket so far into
+        ``stats.rx_kernel_dropped`` and return it (None: not measurable); the first non-zero
+        count is a logging warning. :meth:`run` reads it at its end; a tool that saves results
+        during the run calls it before each save (a read of ``/proc`` or a ``getsockopt``:
+        never on the path of a frame). After :meth:`run` it returns the count read at its
+        end (the bus may be shut down since)."""
+        if self._kernel_drops_final:
+            return self.stats.rx_kernel_dropped
+        dropped = self.stats.rx_kernel_dropped = self._kernel_drops.since_start()
+        if dropped and not self._kernel_drops_warned:
+            self._kernel_drops_warned = True
+            log.warning(
+                "the kernel dropped %d frames at the bus's receive socket (its buffer was full: "
+                "a flood, or this process stalled): never received, further drops only counted",
+                dropped,
+            )
+        return dropped
 
     def run(self) -> WallStats:
         """Run the loop; return the statistics (also kept in :attr:`stats`).
@@ -556,6 +597,8 @@ class WallRunner:
             if freeze:
                 gc.unfreeze()
             self.stats.duration_ns = self.now_ns()
+            self.count_kernel_drops()
+            self._kernel_drops_final = True
             if isinstance(self._bus, EchoFilterBus):
                 self.stats.own_echoes_dropped = self._bus.own_echoes_dropped
                 self.stats.forged_echoes = self._bus.forged_echoes
