@@ -18,8 +18,10 @@ goes on); a save between stops that fails (a full disk) is one warning and does 
 series, a failing final save
 is the ``error:`` line. Nothing received ends the run (``vbus.wall``: undecodable datagrams,
 error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropped`` in the
-results); a bus on which every receive fails for 2 s ends it with ``"stop_reason": "bus gone"``,
-the reason in ``"stop_detail"``, and the stop in progress recorded as not completed. An
+results, and frames the kernel dropped at the bus's socket, its buffer full, are
+``wall.rx_kernel_dropped``: null where not measurable); a bus on which every receive fails for
+2 s ends it with ``"stop_reason": "bus gone"``, the reason in ``"stop_detail"``, and the stop
+in progress recorded as not completed. An
 exception that ends the run (the ``error:`` line) is written too, ``"stop_reason": "error"``
 with the message in ``"stop_detail"`` and the stops finished before it: a file left saying
 ``null`` would say the run is still going.
@@ -301,6 +303,8 @@ def wall_summary(stats: WallStats) -> dict[str, Any]:
         "rx_unstamped": stats.rx_unstamped,
         "rx_dropped": dict(sorted(stats.rx_dropped.items())),
         "drained_frames": stats.drained_frames,
+        # Frames the kernel dropped at the bus's socket (null: not measurable on the interface).
+        "rx_kernel_dropped": stats.rx_kernel_dropped,
         # Only when the log failed (vbus.wall, "A log that fails"): why, and what it lacks.
         **(
             {"log_error": stats.log_error, "log_unwritten": stats.log_unwritten}
@@ -363,6 +367,8 @@ def _series_body(args: argparse.Namespace, stop: StopRequest) -> int:
 
     def results(stats: WallStats | None) -> dict[str, Any]:
         """The results file: ``stats`` None while the run goes on."""
+        if stats is None and runner:
+            runner[0].count_kernel_drops()  # the count so far, into the statistics saved
         live = stats if stats is not None else (runner[0].stats if runner else None)
         return {
             "settings": {
