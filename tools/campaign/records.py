@@ -149,6 +149,9 @@ class WallStats(Record):
     #: how long the car stood parked before the case's stop started [s] (null: it never
     #: started)
     stop_started_s: float | Absent | None = ABSENT
+    #: frames the kernel dropped at the bus's receive socket during the case, its buffer full
+    #: (vbus.kernel_drops; null: not measurable on the interface)
+    rx_kernel_dropped: int | Absent | None = ABSENT
 
     def run_fault(self) -> str | None:
         """Why this run is not a whole measurement (bus gone, log not written), or None."""
