@@ -16,23 +16,30 @@ import pytest
 import vbus.cli_common
 from tests.helpers.buses import GoneAfter
 from tools.nodes import plant_cli
+from vbus import wall
 from vbus.wall import BUS_GONE, BUS_GONE_NS
 
 SHORT = ["-i", "virtual", "--wait-ecu-s", "0", "--speed-kmh", "30"]
 
 
-def test_results_are_saved_after_every_stop(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    results = tmp_path / "plant.json"
-    saved: list[dict[str, Any]] = []
+@pytest.fixture
+def saved(monkeypatch: pytest.MonkeyPatch) -> list[dict[str, Any]]:
+    """Every version of the results file written, in order, as a reader sees it."""
+    versions: list[dict[str, Any]] = []
     write = plant_cli._write_json
 
     def spy(path: str, data: dict[str, Any]) -> None:
         write(path, data)
-        saved.append(json.loads(Path(path).read_text(encoding="utf-8")))  # what a reader sees
+        versions.append(json.loads(Path(path).read_text(encoding="utf-8")))
 
     monkeypatch.setattr(plant_cli, "_write_json", spy)
+    return versions
+
+
+def test_results_are_saved_after_every_stop(
+    tmp_path: Path, saved: list[dict[str, Any]], capsys: pytest.CaptureFixture[str]
+) -> None:
+    results = tmp_path / "plant.json"
     argv = [*SHORT, "-c", "saved-each", "--stops", "3", "--pause-s", "0.1"]
     assert plant_cli.main([*argv, "--results", str(results)]) == 0
     capsys.readouterr()
@@ -41,9 +48,36 @@ def test_results_are_saved_after_every_stop(
     assert [s["stop_reason"] for s in saved] == [None, None, "finished"]
     assert all(s["stops"][0]["completed"] for s in saved)
     assert saved[0]["wall"]["frames_tx"] > 0 and saved[0]["wall"]["rx_dropped"] == {}
+    assert saved[0]["wall"]["rx_kernel_dropped"] is None  # virtual: not measurable
     assert saved[-1] == json.loads(results.read_text(encoding="utf-8"))
     # No temporary file left (the lock file stays: claimed_output_file).
     assert sorted(p.name for p in tmp_path.iterdir()) == [".plant.json.lock", "plant.json"]
+
+
+class _GrowingDrops:
+    """Stands in for vbus.kernel_drops.KernelDrops: 10 more drops at each reading."""
+
+    def __init__(self, bus: object) -> None:
+        self._read = 0
+
+    def since_start(self) -> int:
+        self._read += 1
+        return 10 * self._read
+
+
+def test_the_saves_between_stops_carry_the_kernel_drops_so_far(
+    tmp_path: Path,
+    saved: list[dict[str, Any]],
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    results = tmp_path / "plant.json"
+    monkeypatch.setattr(wall, "KernelDrops", _GrowingDrops)
+    argv = [*SHORT, "-c", "saved-drops", "--stops", "2", "--pause-s", "0.1"]
+    assert plant_cli.main([*argv, "--results", str(results)]) == 0
+    assert "kernel dropped 20" in capsys.readouterr().err
+    # Read for the save after stop 1, then at the end of the run (the final save).
+    assert [s["wall"]["rx_kernel_dropped"] for s in saved] == [10, 20]
 
 
 def test_a_bus_that_is_gone_ends_the_run_with_the_reason_and_the_finished_stops(
