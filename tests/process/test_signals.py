@@ -8,6 +8,7 @@ import selectors
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -178,7 +179,10 @@ def test_two_signals_sent_back_to_back_by_another_process_are_both_handled() -> 
             killer = subprocess.Popen(["/bin/sh", "-c", f"kill -QUIT {pid}; kill -TERM {pid}"])
             while killer.poll() is None:
                 pass  # Python code running when the signals come: the handlers run here
-            for _ in range(10_000):  # (both are sent: one still pending runs its handler here)
+            # Both are sent; one may still be pending on a loaded host: its handler runs in
+            # this loop. Bounded, so that a signal really lost fails the assertion below.
+            give_up = time.monotonic() + 2.0
+            while stop.second_signal_name is None and time.monotonic() < give_up:
                 pass
         finally:
             for signum, old in previous.items():

@@ -425,18 +425,19 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
           f"{args.channel or ''} -> {out}", file=sys.stderr)  # fmt: skip
     real: list[tuple[RealRun, list[RealtimeRun], dict[str, Any]]] = []
     stopped: StopSignalError | None = None
-    for i, case in enumerate(cases, start=1):
-        print(f"  [{i}/{len(cases)}] {case_key(case)} on the bus ...", file=sys.stderr, flush=True)
-        try:
+    # The whole loop is the try: a signal raises wherever it lands, also in the line that
+    # announces a case (a Ctrl-C prompted by it arrives there) or between two cases.
+    try:
+        for i, case in enumerate(cases, start=1):
+            print(f"  [{i}/{len(cases)}] {case_key(case)} on the bus ...", file=sys.stderr,
+                  flush=True)  # fmt: skip
             rr = run_real_case(case, bus, stops, logs, secoc=secoc)
-            rows, pooled = real_rows(rr, interface, codec)
-        except StopSignalError as exc:
-            # The case under way is no measurement (its processes were ended mid-stop); the
-            # finished ones are, and minutes of a real bus are not thrown away with it: they
-            # are written below (stop_signals_raise ignores the signals after the first).
-            stopped = exc
-            break
-        real.append((rr, rows, pooled))
+            real.append((rr, *real_rows(rr, interface, codec)))
+    except StopSignalError as exc:
+        # The case under way is no measurement (its processes were ended mid-stop); the
+        # finished ones are, and minutes of a real bus are not thrown away with it: they are
+        # written below (stop_signals_raise ignores the signals after the first).
+        stopped = exc
     if stopped is not None:
         if not real:
             raise stopped
