@@ -146,6 +146,17 @@ Frames the kernel dropped
     (None on an interface where it is not measurable); a non-zero count is a logging warning
     and is in the summary line.
 
+Frames waiting at the stop
+    When the run ends (a stop request, ``stop_when``, ``max_duration_ns``; not a bus that is
+    gone, nor an exception), the frames that had already reached the bus's receive queue but
+    were not read yet are read without waiting (``recv(0)`` until it returns None) and written
+    to the log as received frames, never given to the node (a stopping node acts on nothing),
+    so that the log is complete up to the stop. They are counted in
+    ``WallStats.rx_drained_at_stop``. The read is bounded, :data:`STOP_DRAIN_MAX_FRAMES`
+    frames or :data:`STOP_DRAIN_BUDGET_NS` of wall time, whichever comes first, so a flood
+    cannot keep a stopping process alive; an interface error ends it too (junk is read past,
+    counted in ``rx_dropped`` as in the run).
+
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
     :data:`PREPARE_MIN_NS` remain and no frame is waiting, which deadline comes next, so that
@@ -234,6 +245,10 @@ RX_DROP_KINDS = (
 DRAIN_LATE_NS = 1_000_000
 #: At most this many waiting frames are delivered before an overdue tick.
 DRAIN_MAX_FRAMES = 100
+#: At the end of a run, at most this many frames waiting on the bus are read and logged...
+STOP_DRAIN_MAX_FRAMES = 4096
+#: ...for at most this long (ns): a flood cannot keep a stopping process alive.
+STOP_DRAIN_BUDGET_NS = 50_000_000
 #: The log is written out and flushed this often (ns)...
 LOG_FLUSH_PERIOD_NS = 25_000_000
 #: ...holding records this long (s) to write them in timestamp order: 75 + 25 = 100 ms of lag.
@@ -299,6 +314,9 @@ class WallStats:
     rx_dropped: Counter[str] = field(default_factory=Counter)
     #: Frames delivered before an overdue tick (module docstring, "After a host stall").
     drained_frames: int = 0
+    #: Frames read when the run ended, waiting on the bus at the stop: logged as received,
+    #: never given to the node (module docstring, "Frames waiting at the stop").
+    rx_drained_at_stop: int = 0
     #: Why the log could no longer be written (module docstring, "A log that fails"); "": never.
     log_error: str = ""
     #: Records the log lost once it failed: those not pushed to the operating system by its
@@ -356,6 +374,11 @@ class WallStats:
             )
             + (f", rx dropped {dict(sorted(self.rx_dropped.items()))}" if self.rx_dropped else "")
             + (f", rx unstamped {self.rx_unstamped}" if self.rx_unstamped else "")
+            + (
+                f", drained at stop {self.rx_drained_at_stop} (logged, not handled)"
+                if self.rx_drained_at_stop
+                else ""
+            )
             + (
                 f", log failed ({self.log_error}): {self.log_unwritten} records not written"
                 if self.log_error
@@ -591,8 +614,10 @@ class WallRunner:
         self._offset_ns = self._clock.realtime_offset_ns()
         self.stats.poll_window_ns = self._poll_window_ns if self._expected is not None else 0
         try:
-            self.stats.stop_reason = self._loop()
+            reason = self.stats.stop_reason = self._loop()
             self.stats.stop_detail = self._bus_gone
+            if reason != BUS_GONE:
+                self._drain_at_stop()
         finally:
             if freeze:
                 gc.unfreeze()
@@ -769,6 +794,35 @@ class WallRunner:
         for msg in batch:
             self._receive(msg)
         return held
+
+    def _drain_at_stop(self) -> None:
+        """Log the frames waiting on the bus as the run ends, without giving them to the node:
+        at most :data:`STOP_DRAIN_MAX_FRAMES`, for at most :data:`STOP_DRAIN_BUDGET_NS` (module
+        docstring, "Frames waiting at the stop")."""
+        now_ns = self._now_ns
+        until = now_ns() + STOP_DRAIN_BUDGET_NS
+        for _ in range(STOP_DRAIN_MAX_FRAMES):
+            try:
+                msg = self._recv(0.0)
+            except RECV_ERRORS as exc:
+                kind = recv_error_kind(exc)
+                self._count_drop(kind, f"{type(exc).__name__}: {one_line(exc, cause_type=True)}")
+                if kind == "interface_error":
+                    break
+                continue
+            if msg is None:
+                break
+            if not has_integer_fields(msg):
+                self._count_drop("malformed_frame", f"id {msg.arbitration_id!r}, dlc {msg.dlc!r}")
+            else:
+                unstamped = msg.timestamp == 0.0
+                if unstamped:
+                    self.stats.rx_unstamped += 1
+                stamp_s = (now_ns() + self._offset_ns) / 1e9 if unstamped else None
+                self._record(msg, is_rx=True, timestamp_s=stamp_s)
+                self.stats.rx_drained_at_stop += 1
+            if now_ns() >= until:
+                break
 
     def _recv_probing(self, timeout: float) -> can.Message | None:
         """``bus.recv`` while receives fail: the first one that does not raise ends the run of

@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DBC = ROOT / "dbc" / "brake.dbc"
 PY = sys.executable
 _SUMMARY = re.compile(r"rx (?P<rx>\d+), tx (?P<tx>\d+)")
+_DRAINED = re.compile(r"drained at stop (\d+)")
 
 
 class Lines:
@@ -96,10 +97,14 @@ class Lines:
 
 
 def summary_counts(stderr_text: str) -> tuple[int, int]:
-    """``(rx, tx)`` from a runner summary line on stderr."""
+    """``(rx, tx)`` logged, from a runner summary line on stderr: ``rx`` counts the frames
+    given to the node and those read at the stop (``drained at stop N``), both logged."""
     matches = list(_SUMMARY.finditer(stderr_text))
     assert matches, f"no runner summary in: {stderr_text}"
-    return int(matches[-1]["rx"]), int(matches[-1]["tx"])
+    line = stderr_text[matches[-1].start() :].split("\n", 1)[0]
+    drained = _DRAINED.search(line)
+    at_stop = int(drained[1]) if drained else 0
+    return int(matches[-1]["rx"]) + at_stop, int(matches[-1]["tx"])
 
 
 def read_log(path: Path) -> list[can.Message]:

@@ -43,14 +43,15 @@ def test_two_processes_exchange_frames_and_ignore_their_own_echo(tmp_path: Path)
         assert me["stop_reason"] == "finished", reports
         assert me["node_rx"] >= TARGET_RX
         # No echo leaked through: we never received more than the peer sent.
-        assert me["rx"] <= peer["tx"]
+        assert me["rx"] + me["rx_drained_at_stop"] <= peer["tx"]
         # Our echoes came back and were dropped (the last one or two may still be in flight).
         assert me["tx"] - 3 <= me["echoes"] <= me["tx"]
     for k, report in enumerate(reports):
         with can.LogReader(tmp_path / f"node{k}.log") as reader:
             logged = list(reader)
-        assert len(logged) == report["tx"] + report["rx"]
-        assert sum(m.is_rx for m in logged) == report["rx"]
+        received = report["rx"] + report["rx_drained_at_stop"]  # (logged at the stop)
+        assert len(logged) == report["tx"] + received
+        assert sum(m.is_rx for m in logged) == received
 
 
 #: A stranger on the group: copies the marker of the first frame with id 0x100 it sees, sends

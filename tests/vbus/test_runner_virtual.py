@@ -65,11 +65,13 @@ def test_runner_exchanges_frames_and_logs_them(tmp_path: Path, suffix: str) -> N
     assert stats.lateness_percentile_ns(50) < 20 * MS
     with can.LogReader(log_path) as reader:
         logged = list(reader)
-    assert len(logged) == stats.frames_tx + stats.frames_rx
+    # The replies given to the node, and those that were waiting when it finished: logged.
+    received = stats.frames_rx + stats.rx_drained_at_stop
+    assert len(logged) == stats.frames_tx + received
     tx = [m for m in logged if m.arbitration_id == 0x100]
     rx = [m for m in logged if m.arbitration_id == REPLY_ID]
     assert len(tx) == stats.frames_tx
-    assert len(rx) == stats.frames_rx
+    assert len(rx) == received
     assert [bytes(m.data) for m in tx[:3]] == [bytes([k, 0, 0]) for k in range(3)]
     if suffix == ".log":
         assert all(not m.is_rx for m in tx) and all(m.is_rx for m in rx)

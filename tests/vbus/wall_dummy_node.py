@@ -87,6 +87,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         "ticks": stats.ticks,
         "tx": stats.frames_tx,
         "rx": stats.frames_rx,
+        "rx_drained_at_stop": stats.rx_drained_at_stop,
         "node_rx": len(node.received),
         "echoes": stats.own_echoes_dropped,
         "forged": stats.forged_echoes,

@@ -9,7 +9,9 @@ terminal sees the ECU fall into FAULT when the plant goes away and recover when 
 Nothing received ends it: undecodable datagrams, error/remote/FD frames and interface errors
 are counted by kind (a warning for the first of each, the counts in the summary's
 ``rx dropped``), and so are the frames the kernel dropped at the bus's socket, its buffer full
-(a warning, ``kernel dropped N`` in the summary; ``vbus.kernel_drops``); only a bus on which
+(a warning, ``kernel dropped N`` in the summary; ``vbus.kernel_drops``). The frames waiting
+in the bus's receive queue when the run ends are read then and logged, not handled
+(``drained at stop N`` in the summary; ``vbus.wall``). Only a bus on which
 every receive fails for 2 s (``vbus.wall.BUS_GONE_NS``) ends the run, with its log closed,
 ``error: bus gone: ...`` and exit code 1. A ``--log`` that cannot be written (a full disk)
 does not end it either: the ECU runs on unlogged, and ends with ``error: --log FILE: ...`` and

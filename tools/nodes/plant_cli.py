@@ -19,12 +19,13 @@ series, a failing final save
 is the ``error:`` line. Nothing received ends the run (``vbus.wall``: undecodable datagrams,
 error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropped`` in the
 results, and frames the kernel dropped at the bus's socket, its buffer full, are
-``wall.rx_kernel_dropped``: null where not measurable); a bus on which every receive fails for
-2 s ends it with ``"stop_reason": "bus gone"``, the reason in ``"stop_detail"``, and the stop
-in progress recorded as not completed. An
-exception that ends the run (the ``error:`` line) is written too, ``"stop_reason": "error"``
-with the message in ``"stop_detail"`` and the stops finished before it: a file left saying
-``null`` would say the run is still going.
+``wall.rx_kernel_dropped``: null where not measurable; the frames waiting on the bus when
+the run ends are logged, not handled, ``wall.rx_drained_at_stop``); a bus on which every
+receive fails for 2 s ends it with ``"stop_reason": "bus gone"``, the reason in
+``"stop_detail"``, and the stop in progress recorded as not completed. An exception that
+ends the run (the ``error:`` line) is written too, ``"stop_reason": "error"`` with the message
+in ``"stop_detail"`` and the stops finished before it: a file left saying ``null`` would say
+the run is still going.
 
 A series of stops is one node on the bus, :class:`tools.nodes.stop_series.StopSeries`. Its
 first stop waits for a ready ECU (:mod:`tools.common.ecu_readiness`: a run of E2E-consistent
@@ -304,6 +305,8 @@ def wall_summary(stats: WallStats) -> dict[str, Any]:
         "rx_unstamped": stats.rx_unstamped,
         "rx_dropped": dict(sorted(stats.rx_dropped.items())),
         "drained_frames": stats.drained_frames,
+        # Frames waiting on the bus at the end, logged, not given to the plant (vbus.wall).
+        "rx_drained_at_stop": stats.rx_drained_at_stop,
         # Frames the kernel dropped at the bus's socket (null: not measurable on the interface).
         "rx_kernel_dropped": stats.rx_kernel_dropped,
         # Only when the log failed (vbus.wall, "A log that fails"): why, and what it lacks.
