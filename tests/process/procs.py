@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -157,6 +158,17 @@ def stop_process(proc: subprocess.Popen[Any], sig: int, timeout_s: float = 30.0)
     """Send ``sig`` and wait for the process to end."""
     proc.send_signal(sig)
     proc.wait(timeout=timeout_s)
+
+
+def wait_stopped(pid: int, timeout_s: float = 10.0) -> None:
+    """Wait until process ``pid`` is stopped (state T in /proc/PID/stat)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        if stat[stat.rindex(")") + 2] in "Tt":
+            return
+        time.sleep(0.001)
+    raise AssertionError(f"process {pid} not stopped within {timeout_s} s")
 
 
 def popen_in(ns: Netns, args: list[str]) -> subprocess.Popen[str]:

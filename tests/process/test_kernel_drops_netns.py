@@ -16,14 +16,13 @@ import json
 import re
 import signal
 import subprocess
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from tests.helpers.netns import Netns, private_netns
-from tests.process.procs import PY, ROOT, Lines, popen_in, stop_process
+from tests.process.procs import PY, ROOT, Lines, popen_in, stop_process, wait_stopped
 
 pytestmark = [pytest.mark.netns, pytest.mark.slow]
 
@@ -52,17 +51,6 @@ def _kernel_dropped(summary: str) -> int:
     found = _KERNEL.search(summary)
     assert found, f"no 'kernel dropped N' in: {summary}"
     return int(found[1])
-
-
-def _wait_stopped(pid: int, timeout_s: float = 10.0) -> None:
-    """Wait until process ``pid`` is stopped (state T in /proc/PID/stat)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-        if stat[stat.rindex(")") + 2] in "Tt":
-            return
-        time.sleep(0.001)
-    raise AssertionError(f"process {pid} not stopped within {timeout_s} s")
 
 
 def _send(ns: Netns, *args: str) -> int:
@@ -109,7 +97,7 @@ def test_a_flood_while_stopped_is_counted_as_kernel_drops(tmp_path: Path) -> Non
         lines.wait_for("plant", r"^stop 1: ", timeout_s=60)  # both runners are running
         for proc in (ecu, plant):
             proc.send_signal(signal.SIGSTOP)
-            _wait_stopped(proc.pid)
+            wait_stopped(proc.pid)
         sent = _send(ns, "--count", str(BURST))
         for proc in (ecu, plant):
             proc.send_signal(signal.SIGCONT)

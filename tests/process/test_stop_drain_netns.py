@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from tests.helpers.netns import Netns, private_netns
-from tests.process.procs import PY, ROOT, Lines, popen_in, read_log
+from tests.process.procs import PY, ROOT, Lines, popen_in, read_log, wait_stopped
 
 pytestmark = pytest.mark.netns
 
@@ -34,17 +34,6 @@ with can.Bus(interface="udp_multicast", channel={GROUP!r}) as bus:
         bus.send(can.Message(arbitration_id={PEER_ID}, data=k.to_bytes(2, "little"),
                              is_extended_id=False))
 """
-
-
-def _wait_stopped(pid: int, timeout_s: float = 10.0) -> None:
-    """Wait until process ``pid`` is stopped (state T in /proc/PID/stat)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-        if stat[stat.rindex(")") + 2] in "Tt":
-            return
-        time.sleep(0.001)
-    raise AssertionError(f"process {pid} not stopped within {timeout_s} s")
 
 
 def _send(ns: Netns, count: int) -> None:
@@ -65,7 +54,7 @@ def test_frames_queued_at_sigterm_are_logged(tmp_path: Path) -> None:
             _send(ns, 1)
             time.sleep(0.1)
         ecu.send_signal(signal.SIGSTOP)
-        _wait_stopped(ecu.pid)
+        wait_stopped(ecu.pid)
         stopped_s = time.time()
         _send(ns, FRAMES)
         ecu.send_signal(signal.SIGTERM)

@@ -17,7 +17,7 @@ import vbus.wall
 from tests.vbus.clocked_bus import OFFSET_NS, ClockedBus
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.clock import FakeClock, MonotonicClock
-from vbus.wall import STOP_DRAIN_BUDGET_NS, STOP_DRAIN_MAX_FRAMES, WallRunner
+from vbus.wall import STOP_DRAIN_BUDGET_NS, STOP_DRAIN_MAX_FRAMES, WallRunner, WallStats
 
 MS = 1_000_000
 PEER_ID = 0x321
@@ -35,24 +35,40 @@ def _logged_rx(path: Path) -> list[can.Message]:
         return [m for m in reader if m.arbitration_id == PEER_ID]
 
 
+def _run_with_frames_waiting(
+    channel: str,
+    count: int,
+    log_path: Path | None,
+    *,
+    stop_after_rx: int | None = None,
+) -> tuple[PingNode, WallStats]:
+    """A runner on a virtual bus whose queue already holds ``count`` frames of a peer. It
+    finishes once the node has received ``stop_after_rx`` frames; None: its stop is requested
+    before it runs (as a SIGTERM would be, the frames already in the queue)."""
+    node_bus = can.Bus(interface="virtual", channel=f"stop-drain-{channel}")
+    peer = can.Bus(interface="virtual", channel=f"stop-drain-{channel}")
+    node = PingNode(period_ns=1_000 * MS)
+    try:
+        for msg in _peer_frames(count):
+            peer.send(msg)
+        limit = stop_after_rx
+        stop_when = None if limit is None else (lambda: len(node.received) >= limit)
+        runner = WallRunner(node, node_bus, MonotonicClock(), log_path=log_path,
+                            stop_when=stop_when, poll_window_ns=0)  # fmt: skip
+        if stop_when is None:
+            runner.stop()
+        return node, runner.run()
+    finally:
+        node_bus.shutdown()
+        peer.shutdown()
+
+
 @pytest.mark.parametrize("suffix", [".log", ".blf"])
 def test_frames_waiting_at_a_stop_request_are_logged_not_handled(
     tmp_path: Path, suffix: str, request: pytest.FixtureRequest
 ) -> None:
-    channel = f"stop-drain-{request.node.name}"
-    node_bus = can.Bus(interface="virtual", channel=channel)
-    peer = can.Bus(interface="virtual", channel=channel)
     log_path = tmp_path / f"node{suffix}"
-    node = PingNode(period_ns=1_000 * MS)
-    try:
-        for msg in _peer_frames(25):
-            peer.send(msg)
-        runner = WallRunner(node, node_bus, MonotonicClock(), log_path=log_path)
-        runner.stop()  # as a SIGTERM would, with the frames already in the node's queue
-        stats = runner.run()
-    finally:
-        node_bus.shutdown()
-        peer.shutdown()
+    node, stats = _run_with_frames_waiting(request.node.name, 25, log_path)
     assert stats.stop_reason == "stopped"
     assert node.received == [] and node.tick_times == []  # the node was not called
     assert stats.frames_rx == 0
@@ -66,26 +82,8 @@ def test_frames_waiting_at_a_stop_request_are_logged_not_handled(
 def test_frames_after_the_stop_condition_are_logged_not_handled(
     tmp_path: Path, request: pytest.FixtureRequest
 ) -> None:
-    channel = f"stop-drain-{request.node.name}"
-    node_bus = can.Bus(interface="virtual", channel=channel)
-    peer = can.Bus(interface="virtual", channel=channel)
     log_path = tmp_path / "node.log"
-    node = PingNode(period_ns=1_000 * MS)
-    try:
-        for msg in _peer_frames(5):
-            peer.send(msg)
-        runner = WallRunner(
-            node,
-            node_bus,
-            MonotonicClock(),
-            log_path=log_path,
-            stop_when=lambda: len(node.received) >= 1,
-            poll_window_ns=0,
-        )
-        stats = runner.run()
-    finally:
-        node_bus.shutdown()
-        peer.shutdown()
+    node, stats = _run_with_frames_waiting(request.node.name, 5, log_path, stop_after_rx=1)
     assert stats.stop_reason == "finished"
     assert len(node.received) == 1 and stats.frames_rx == 1
     assert stats.rx_drained_at_stop == 4
@@ -93,13 +91,7 @@ def test_frames_after_the_stop_condition_are_logged_not_handled(
 
 
 def test_nothing_waiting_says_nothing(request: pytest.FixtureRequest) -> None:
-    bus = can.Bus(interface="virtual", channel=f"stop-drain-{request.node.name}")
-    try:
-        runner = WallRunner(PingNode(), bus, MonotonicClock())
-        runner.stop()
-        stats = runner.run()
-    finally:
-        bus.shutdown()
+    _, stats = _run_with_frames_waiting(request.node.name, 0, None)
     assert stats.rx_drained_at_stop == 0
     assert "drained at stop" not in stats.summary()
 
@@ -108,18 +100,7 @@ def test_the_drain_at_stop_is_bounded_in_frames(
     tmp_path: Path, request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setattr(vbus.wall, "STOP_DRAIN_MAX_FRAMES", 10)
-    channel = f"stop-drain-{request.node.name}"
-    node_bus = can.Bus(interface="virtual", channel=channel)
-    peer = can.Bus(interface="virtual", channel=channel)
-    try:
-        for msg in _peer_frames(25):
-            peer.send(msg)
-        runner = WallRunner(PingNode(), node_bus, MonotonicClock(), log_path=tmp_path / "n.log")
-        runner.stop()
-        stats = runner.run()
-    finally:
-        node_bus.shutdown()
-        peer.shutdown()
+    _, stats = _run_with_frames_waiting(request.node.name, 25, tmp_path / "n.log")
     assert stats.rx_drained_at_stop == 10
     assert len(_logged_rx(tmp_path / "n.log")) == 10
 
