@@ -17,9 +17,11 @@ hash of the key, so a new key (or a state file of another key) starts every valu
 state of this key that is not JSON (an empty file after a power loss) or holds an entry that is
 not a value 0..2**64-1 (a hand edit) is refused, never read as 0, and so is a state file that
 group or others can write (whoever lowers a receiver's entry has recorded frames replayed).
-Its directory is checked as OpenSSH's StrictModes does (:func:`open_secoc`): it must be owned
-by the process's effective user or root, and not writable by group or others unless it has
-the sticky bit (as ``/tmp``); whoever could rename or delete the state in it would roll a
+Its directory, and every directory above it up to ``/``, is checked as OpenSSH's StrictModes
+does (:func:`check_state_directory`, from :func:`open_secoc`, and by ``brake-keygen`` before
+it writes a key): each must be owned by the process's effective user or root, and not
+writable by group or others unless it has the sticky bit (as ``/tmp``); whoever could rename
+or delete the state, or rename its directory (or one above) away and back, would roll a
 receiver back to an older value or to 0, which no process can tell from a first run. One
 entry per message and direction, each written only by the process that owns it (the ECU owns
 ``BRAKE_PRESSURE_CMD/tx`` and ``BRAKE_DEMAND/rx``, the plant the other two), so an ECU and a
@@ -86,6 +88,7 @@ __all__ = [
     "SecOcHost",
     "SecOcPersistence",
     "add_secoc_key_argument",
+    "check_state_directory",
     "create_key_file",
     "fingerprint",
     "open_secoc",
@@ -342,36 +345,59 @@ class FreshnessStore:
             self.writes += 1
 
 
-def _check_state_directory(directory: str | os.PathLike[str]) -> None:
-    """Refuse a directory in which another user could rename or delete the freshness state.
+def check_state_directory(directory: str | os.PathLike[str]) -> None:
+    """Refuse a directory in which another user could rename or delete the freshness state,
+    or rename the directory itself (or one above it) away and back.
 
-    As OpenSSH's StrictModes: the directory must be owned by this process's effective user or
-    root, and not writable by group or others unless it has the sticky bit (as ``/tmp``: there
-    only a file's owner may rename or delete it).
+    As OpenSSH's StrictModes: the directory and every one above it up to ``/`` must be owned
+    by this process's effective user or root, and not writable by group or others unless it
+    has the sticky bit (as ``/tmp``: there only an entry's owner may rename or delete it). The
+    directories checked are those of the path as given (made absolute; a symbolic link on it
+    can be pointed elsewhere by whoever writes the directory it is in) and those of the path
+    the links resolve to.
 
     Raises
     ------
     SecOcError
-        A directory that cannot be looked at, or one that fails the rule above.
+        A directory that cannot be looked at, or one that fails the rule above: one line naming
+        the state's directory and the directory that fails.
     """
     name = os.fspath(directory)
+    given = Path(os.path.abspath(name))
+    checked: set[Path] = set()
+    for start in (given, Path(os.path.realpath(name))):
+        for each in (start, *start.parents):
+            if each not in checked:
+                checked.add(each)
+                _check_one_directory(name, os.fspath(each))
+
+
+def _check_one_directory(state_directory: str, name: str) -> None:
+    """The StrictModes rule (:func:`check_state_directory`) for ``name``, one directory on
+    the way to ``state_directory``."""
+    where = (
+        f"freshness state directory {name}"
+        if os.path.abspath(state_directory) == name
+        else f"freshness state directory {state_directory}: on its path, directory {name}"
+    )
     try:
         status = os.stat(name)
     except OSError as exc:
-        raise SecOcError(f"freshness state directory {name}: {exc.strerror or exc}") from None
+        raise SecOcError(f"{where}: {exc.strerror or exc}") from None
     mode = status.st_mode
-    # Whoever renames the state away and back, or deletes it, rolls a receiver back to an
-    # older value or to 0 (no process can tell that from a first run): replayed frames.
+    # Whoever renames the state (or its directory) away and back, or deletes it, rolls a
+    # receiver back to an older value or to 0 (no process can tell that from a first run):
+    # replayed frames.
     rolls_back = "could rename or delete the state and have recorded frames replayed"
     if mode & (stat.S_IWGRP | stat.S_IWOTH) and not mode & stat.S_ISVTX:
         raise SecOcError(
-            f"freshness state directory {name}: permissions {stat.S_IMODE(mode):04o} let group "
-            f"or others write it (they {rolls_back}); chmod go-w {name}"
+            f"{where}: permissions {stat.S_IMODE(mode):04o} let group or others write it "
+            f"(they {rolls_back}); chmod go-w {name}"
         )
     if status.st_uid not in (os.geteuid(), 0):
         raise SecOcError(
-            f"freshness state directory {name}: owned by uid {status.st_uid}, neither this "
-            f"user nor root (its owner {rolls_back}); keep the key in a directory of your own"
+            f"{where}: owned by uid {status.st_uid}, neither this user nor root (its owner "
+            f"{rolls_back}); keep the key in a directory of your own"
         )
 
 
@@ -559,7 +585,7 @@ def open_secoc(
     """
     key = read_key(key_path)
     store = FreshnessStore(state_path(key_path), key)
-    _check_state_directory(store.path.parent)
+    check_state_directory(store.path.parent)
     transmits = list(transmits)
     owner_locks: list[int] = []
     try:

@@ -284,18 +284,31 @@ def _key_in(directory: Path, mode: int) -> Path:
     return key
 
 
+@pytest.mark.parametrize("where", ["directory", "parent"])
 @pytest.mark.parametrize("mode", [0o775, 0o777, 0o730, 0o703])
-def test_a_state_directory_others_can_write_is_refused_in_one_line(
-    tmp_path: Path, mode: int
+def test_a_directory_on_the_state_path_others_can_write_is_refused_in_one_line(
+    tmp_path: Path, mode: int, where: str
 ) -> None:
-    # Whoever can write the directory can rename the state away and back, or delete it, and
-    # roll a receiver back to an older value or to 0: its recorded frames replayed. The
-    # directory was not checked.
-    directory = tmp_path / "keys"
-    key = _key_in(directory, mode)
-    with pytest.raises(SecOcError, match=f"directory {directory}: permissions {mode:04o}") as info:
-        open_secoc(key, CODEC, *ECU_ROLE)
-    assert "\n" not in str(info.value) and f"chmod go-w {directory}" in str(info.value)
+    # Whoever can write the state's directory can rename the state away and back, or delete
+    # it; whoever can write a directory above it can rename the whole key directory away and
+    # back (a copy of an older state in it): a receiver rolled back to an older value or to 0,
+    # its recorded frames replayed. As OpenSSH's StrictModes, every directory up to / counts;
+    # only the state's own directory was checked.
+    parent = tmp_path / "shared"
+    parent.mkdir()
+    key = _key_in(parent / "keys", 0o700)
+    culprit = key.parent if where == "directory" else parent
+    culprit.chmod(mode)
+    try:
+        with pytest.raises(
+            SecOcError, match=f"directory {culprit}: permissions {mode:04o}"
+        ) as info:
+            open_secoc(key, CODEC, *ECU_ROLE)
+    finally:
+        culprit.chmod(0o700)
+    message = str(info.value)
+    assert "\n" not in message and message.endswith(f"chmod go-w {culprit}")
+    assert message.startswith(f"freshness state directory {key.parent}")
     assert not state_path(key).exists()  # refused before anything was written
 
 
@@ -318,6 +331,66 @@ def test_a_state_directory_of_another_user_is_refused(tmp_path: Path) -> None:
     os.chown(directory, 4321, -1)  # not this process's user, nor root
     with pytest.raises(SecOcError, match=f"directory {directory}: owned by uid 4321"):
         open_secoc(key, CODEC, *ECU_ROLE)
+
+
+def _key_under(parent: Path, mode: int) -> Path:
+    """A new key file in ``parent/keys`` (0700, of this user), ``parent`` then given ``mode``."""
+    parent.mkdir()
+    key = _key_in(parent / "keys", 0o700)
+    parent.chmod(mode)
+    return key
+
+
+def test_a_sticky_parent_others_can_write_is_accepted(tmp_path: Path) -> None:
+    key = _key_under(tmp_path / "shared", 0o1777)  # as /tmp
+    context, persistence = open_secoc(key, CODEC, *ECU_ROLE)
+    assert _send(context, persistence, 1) == [1]
+    persistence.close()
+
+
+def test_a_link_in_a_directory_others_can_write_is_refused(tmp_path: Path) -> None:
+    # The key directory itself is safe, but the link naming it lies in a directory anyone can
+    # write: the link can be pointed at an older copy of the state.
+    key = _key_in(tmp_path / "keys", 0o700)
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    (shared / "link").symlink_to(key.parent)
+    shared.chmod(0o777)
+    try:
+        with pytest.raises(SecOcError, match=f"directory {shared}: permissions 0777"):
+            open_secoc(shared / "link" / key.name, CODEC, *ECU_ROLE)
+    finally:
+        shared.chmod(0o700)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="giving a directory to another user needs root")
+def test_a_parent_directory_of_another_user_is_refused(tmp_path: Path) -> None:
+    parent = tmp_path / "theirs"
+    key = _key_under(parent, 0o755)
+    os.chown(parent, 4321, -1)
+    with pytest.raises(SecOcError, match=f"directory {parent}: owned by uid 4321"):
+        open_secoc(key, CODEC, *ECU_ROLE)
+
+
+@pytest.mark.parametrize("where", ["directory", "parent"])
+def test_keygen_refuses_a_directory_others_could_rename_the_state_in(
+    tmp_path: Path, where: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Told at keygen time, not at the first use of the key by brake-ecu or brake-plant.
+    parent = tmp_path / "shared"
+    directory = parent / "keys"
+    directory.mkdir(parents=True)
+    culprit = directory if where == "directory" else parent
+    culprit.chmod(0o777)
+    path = directory / "brake.key"
+    try:
+        assert secoc_keygen.main([str(path)]) == 1
+    finally:
+        culprit.chmod(0o700)
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and err[0].startswith("brake-keygen: error: "), err
+    assert err[0].endswith(f"chmod go-w {culprit}"), err
+    assert not path.exists()
 
 
 def _role(key: str, ecu: bool, rounds: int, out: multiprocessing.Queue[dict[str, int]]) -> None:
