@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DBC = ROOT / "dbc" / "brake.dbc"
 PY = sys.executable
 _SUMMARY = re.compile(r"rx (?P<rx>\d+), tx (?P<tx>\d+)")
+_DRAINED = re.compile(r"drained at stop (\d+)")
 
 
 class Lines:
@@ -96,10 +98,14 @@ class Lines:
 
 
 def summary_counts(stderr_text: str) -> tuple[int, int]:
-    """``(rx, tx)`` from a runner summary line on stderr."""
+    """``(rx, tx)`` logged, from a runner summary line on stderr: ``rx`` counts the frames
+    given to the node and those read at the stop (``drained at stop N``), both logged."""
     matches = list(_SUMMARY.finditer(stderr_text))
     assert matches, f"no runner summary in: {stderr_text}"
-    return int(matches[-1]["rx"]), int(matches[-1]["tx"])
+    line = stderr_text[matches[-1].start() :].split("\n", 1)[0]
+    drained = _DRAINED.search(line)
+    at_stop = int(drained[1]) if drained else 0
+    return int(matches[-1]["rx"]) + at_stop, int(matches[-1]["tx"])
 
 
 def read_log(path: Path) -> list[can.Message]:
@@ -152,6 +158,17 @@ def stop_process(proc: subprocess.Popen[Any], sig: int, timeout_s: float = 30.0)
     """Send ``sig`` and wait for the process to end."""
     proc.send_signal(sig)
     proc.wait(timeout=timeout_s)
+
+
+def wait_stopped(pid: int, timeout_s: float = 10.0) -> None:
+    """Wait until process ``pid`` is stopped (state T in /proc/PID/stat)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        if stat[stat.rindex(")") + 2] in "Tt":
+            return
+        time.sleep(0.001)
+    raise AssertionError(f"process {pid} not stopped within {timeout_s} s")
 
 
 def popen_in(ns: Netns, args: list[str]) -> subprocess.Popen[str]:
