@@ -285,6 +285,7 @@ def run_bus(
                         ecu_ready_at_start=bool(node.ecu_ready_at_start),
                         stop_started_s=None if node.start_ns is None else node.start_ns / 1e9,
                         rx_kernel_dropped=stats.rx_kernel_dropped,
+                        rx_drained_at_stop=stats.rx_drained_at_stop,
                     )
                     rows.append(evaluate(case, rec, criteria))
                 except Exception as exc:  # the plant, the injector, the runner, the log

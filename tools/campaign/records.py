@@ -152,6 +152,9 @@ class WallStats(Record):
     #: frames the kernel dropped at the bus's receive socket during the case, its buffer full
     #: (vbus.kernel_drops; null: not measurable on the interface)
     rx_kernel_dropped: int | Absent | None = ABSENT
+    #: frames waiting on the bus when the case's run ended, read then and written to its log,
+    #: never given to the case (vbus.wall, "Frames waiting at the stop")
+    rx_drained_at_stop: int | Absent = ABSENT
 
     def run_fault(self) -> str | None:
         """Why this run is not a whole measurement (bus gone, log not written), or None."""

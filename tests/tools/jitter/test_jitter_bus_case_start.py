@@ -63,6 +63,10 @@ def test_every_case_starts_parked_on_running_counters_with_the_ecu_ready(
     for row in rows:
         assert row["wall"]["ecu_ready_at_start"] is True
         assert row["wall"]["stop_started_s"] >= PAUSE_S
+        # Every frame is in some count: none dropped by a kernel here (virtual: not
+        # measurable, null), and those still waiting as a case ended are its own.
+        assert row["wall"]["rx_kernel_dropped"] is None
+        assert row["wall"]["rx_drained_at_stop"] >= 0
         assert row["metrics"]["stopped"] and row["metrics"]["commands_accepted"] > 50
     assert rc == (0 if all(row["passed"] for row in rows) else 1)
     # No counter error at any E2E receiver. (An rx timeout in the few tens of ms between two
