@@ -38,13 +38,16 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 from vbus.clock import monotonic_s
 from vbus.convert import copy_message
 from vbus.errors import VbusError, one_line
-from vbus.input_file import open_regular_file
+from vbus.input_file import read_regular_file
 
 log = logging.getLogger(__name__)
 
 #: Receive buffer asked for on udp_multicast: without it a host stall of ~100 ms overflows the
 #: default (about 256 datagrams) and frames are lost (docs/BENCHMARKS.md, measurements).
 UDP_RCVBUF_BYTES = 4 * 1024 * 1024
+
+#: The largest bus configuration file read (bytes); python-can's hold a few lines.
+BUS_CONFIG_MAX_BYTES = 1 << 20
 
 #: Interfaces whose python-can backend has no usable default channel.
 NEEDS_CHANNEL = frozenset({"socketcan", "slcan", "serial", "vector", "seeedstudio", "robotell"})
@@ -277,8 +280,8 @@ def _file_source(files: Sequence[str], shown: str | None, section: str) -> _Sour
             # Opened by us, not by ConfigParser.read: a FIFO or a device must be an error, not
             # a read that blocks. A default file that does not exist is skipped (as
             # ConfigParser.read skips it); the --bus-config file must exist.
-            with open_regular_file(os.path.expanduser(name)) as raw:
-                parser.read_string(raw.read().decode("utf-8"), source=name)
+            raw = read_regular_file(os.path.expanduser(name), BUS_CONFIG_MAX_BYTES)
+            parser.read_string(raw.decode("utf-8"), source=name)
         except FileNotFoundError as exc:
             if shown is not None:
                 raise BusConfigError(

@@ -3,7 +3,9 @@
 A FIFO without a writer blocks ``open`` for reading until a writer comes (and a read of a
 device or a FIFO can block for ever), so a tool given one at start-up would hang before it says
 anything. :func:`open_regular_file` opens without blocking and checks the open descriptor
-(``fstat``), so there is no window between a check and the open.
+(``fstat``), so there is no window between a check and the open. A regular file can still be
+far larger than its kind ever is (a sparse file, a log named as a config):
+:func:`read_regular_file` refuses one over a limit before reading it.
 """
 
 from __future__ import annotations
@@ -13,7 +15,14 @@ import os
 import stat
 from typing import BinaryIO
 
-__all__ = ["NOT_REGULAR", "NotRegularFileError", "open_regular_file"]
+__all__ = [
+    "NOT_REGULAR",
+    "FileTooLargeError",
+    "NotRegularFileError",
+    "open_regular_file",
+    "read_bounded",
+    "read_regular_file",
+]
 
 #: The ``strerror`` of :class:`NotRegularFileError`.
 NOT_REGULAR = "not a regular file"
@@ -21,6 +30,10 @@ NOT_REGULAR = "not a regular file"
 
 class NotRegularFileError(OSError):
     """The path names a FIFO, a directory, a device or a socket, not a regular file."""
+
+
+class FileTooLargeError(OSError):
+    """The file is larger than the limit for its kind (``strerror``: ``"larger than N bytes"``)."""
 
 
 def open_regular_file(path: str | os.PathLike[str]) -> BinaryIO:
@@ -40,7 +53,43 @@ def open_regular_file(path: str | os.PathLike[str]) -> BinaryIO:
     try:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             raise NotRegularFileError(errno.EINVAL, NOT_REGULAR, name)
-        return os.fdopen(fd, "rb")
+        # open() on the checked descriptor rather than os.fdopen: the file's ``name`` is the path.
+        return open(name, "rb", opener=lambda _name, _flags: fd)
     except BaseException:
         os.close(fd)
         raise
+
+
+def read_regular_file(path: str | os.PathLike[str], max_bytes: int) -> bytes:
+    """The bytes of ``path``, a regular file of at most ``max_bytes`` bytes.
+
+    Raises
+    ------
+    NotRegularFileError
+        ``path`` is not a regular file (:func:`open_regular_file`).
+    FileTooLargeError
+        It holds more than ``max_bytes`` bytes: refused from its size, unread (also one that
+        grows past the limit while it is read).
+    OSError
+        ``path`` cannot be opened or read (missing, no permission...).
+    """
+    with open_regular_file(path) as handle:
+        return read_bounded(handle, max_bytes)
+
+
+def read_bounded(handle: BinaryIO, max_bytes: int) -> bytes:
+    """The rest of ``handle``, a regular file opened by :func:`open_regular_file`, if it is
+    at most ``max_bytes`` bytes.
+
+    Raises
+    ------
+    FileTooLargeError
+        The file holds more than ``max_bytes`` bytes (as :func:`read_regular_file`).
+    """
+    if os.fstat(handle.fileno()).st_size <= max_bytes:
+        data = handle.read(max_bytes + 1)
+        if len(data) <= max_bytes:
+            return data
+    mib, rest = divmod(max_bytes, 1 << 20)
+    limit = f"{mib} MiB" if mib and not rest else f"{max_bytes} bytes"
+    raise FileTooLargeError(errno.EFBIG, f"larger than {limit}", os.fspath(handle.name))

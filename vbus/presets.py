@@ -69,7 +69,7 @@ from typing import Any
 from dbc import Codec, DbcError
 
 from .errors import ProfileError
-from .input_file import open_regular_file
+from .input_file import read_regular_file
 from .timing import Burst, BusProfile, EcuTask, Jitter, MessageProfile, TimingProfile
 
 __all__ = ["PRESETS", "load_profile", "preset", "profile_from_dict", "resolve_profile"]
@@ -77,6 +77,9 @@ __all__ = ["PRESETS", "load_profile", "preset", "profile_from_dict", "resolve_pr
 _MS = 1_000_000
 _US = 1_000
 _UNIT = {"_ns": 1, "_us": _US, "_ms": _MS}
+
+#: The largest timing profile file read (bytes); one holds a few tables, a few kilobytes.
+PROFILE_MAX_BYTES = 4 << 20
 
 
 def _loaded_background_ids() -> list[int]:
@@ -464,8 +467,7 @@ def _read_toml(path: Path) -> Any:
                 f"{path}: reading TOML needs Python 3.11 or the tomli package; use a .json file"
             ) from None
     try:
-        with open_regular_file(path) as fh:
-            return tomllib.load(fh)
+        return tomllib.loads(read_regular_file(path, PROFILE_MAX_BYTES).decode("utf-8"))
     except (tomllib.TOMLDecodeError, RecursionError) as exc:  # (nested too deeply)
         raise ProfileError(f"{path}: invalid TOML: {exc}") from None
 
@@ -476,8 +478,8 @@ def load_profile(path: str | Path) -> TimingProfile:
     Raises
     ------
     ProfileError
-        Unreadable file (or not a regular file: a FIFO would block), unknown suffix, syntax
-        error or invalid content.
+        Unreadable file (or not a regular file: a FIFO would block; or larger than
+        :data:`PROFILE_MAX_BYTES`), unknown suffix, syntax error or invalid content.
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -485,8 +487,7 @@ def load_profile(path: str | Path) -> TimingProfile:
         raise ProfileError(f"{path}: a timing profile must be a .toml or .json file")
     try:
         if suffix == ".json":
-            with open_regular_file(path) as fh:
-                data = json.loads(fh.read().decode("utf-8"))
+            data = json.loads(read_regular_file(path, PROFILE_MAX_BYTES).decode("utf-8"))
         else:
             data = _read_toml(path)
     except OSError as exc:

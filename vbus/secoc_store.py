@@ -78,7 +78,7 @@ from typing import Any
 from dbc.codec import Codec
 from dbc.secoc import FRESHNESS_MAX, KEY_BYTES, RX, TX, SecOcContext
 from vbus.errors import VbusError
-from vbus.input_file import open_regular_file
+from vbus.input_file import open_regular_file, read_bounded
 from vbus.node import Node
 
 __all__ = [
@@ -101,6 +101,9 @@ __all__ = [
 
 #: Freshness values reserved ahead by a transmitter per persisted write (module docstring).
 RESERVATION_BLOCK = 128
+
+#: The largest freshness state read (bytes); one holds a few values, a few hundred bytes.
+STATE_MAX_BYTES = 1 << 20
 
 _STATE_SUFFIX = ".freshness"
 _LOCK_SUFFIX = ".lock"
@@ -248,7 +251,7 @@ class FreshnessStore:
         try:
             with open_regular_file(self.path) as handle:
                 mode = stat.S_IMODE(os.fstat(handle.fileno()).st_mode)
-                raw = handle.read()
+                raw = read_bounded(handle, STATE_MAX_BYTES)
         except FileNotFoundError:
             self._first_read = False
             return {}

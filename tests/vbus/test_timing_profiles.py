@@ -153,6 +153,15 @@ def test_bad_files_raise(tmp_path: Path) -> None:
         load_profile(wrong)
 
 
+@pytest.mark.parametrize("suffix", [".toml", ".json"])
+def test_a_huge_profile_is_refused_by_its_size(tmp_path: Path, suffix: str) -> None:
+    huge = tmp_path / f"huge{suffix}"
+    with huge.open("wb") as handle:
+        handle.truncate(200 << 20)  # sparse: nothing on disk, 200 MB once read
+    with pytest.raises(ProfileError, match=rf"huge\{suffix}: cannot read: larger than 4 MiB$"):
+        load_profile(huge)
+
+
 @pytest.mark.parametrize(
     "key", ["WHEEL_SPEDD", "wheel_speed", "0x0A0", "0x7f0", "0x800", "0xZZZ", "", "default"]
 )

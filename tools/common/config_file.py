@@ -8,7 +8,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from vbus.input_file import open_regular_file
+from vbus.input_file import read_regular_file
+
+#: The largest configuration file read (bytes): a config or criteria file is a few hundred
+#: bytes; one larger than this is refused unread, not parsed in memory.
+CONFIG_MAX_BYTES = 4 << 20
 
 
 def read_table(path: str | Path, what: str, error: type[ValueError]) -> dict[str, Any]:
@@ -26,17 +30,17 @@ def read_table(path: str | Path, what: str, error: type[ValueError]) -> dict[str
     Raises
     ------
     error
-        The file cannot be read (or is not a regular file: a FIFO would block), is not UTF-8,
-        has another suffix, does not parse (TOML needs Python 3.11; a key given twice in one
-        table does not parse, in JSON as in TOML), or its top level is not a table.
+        The file cannot be read (or is not a regular file: a FIFO would block; or is larger
+        than :data:`CONFIG_MAX_BYTES`), is not UTF-8, has another suffix, does not parse (TOML
+        needs Python 3.11; a key given twice in one table does not parse, in JSON as in TOML),
+        or its top level is not a table.
     """
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix not in (".json", ".toml"):
         raise error(f"{p}: {what} must be a .json or .toml file")
     try:
-        with open_regular_file(p) as handle:
-            raw = handle.read()
+        raw = read_regular_file(p, CONFIG_MAX_BYTES)
     except OSError as exc:
         raise error(f"{p}: cannot read: {exc.strerror}") from None
     try:

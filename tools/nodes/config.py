@@ -22,10 +22,13 @@ from vbus.cli_common import (
     warn_in_process_bus,
 )
 from vbus.errors import one_line
-from vbus.input_file import open_regular_file
+from vbus.input_file import read_regular_file
 from vbus.node import Node
 from vbus.secoc_store import SecOcHost, SecOcPersistence, warn_unauthenticated
 from vbus.wall import WallStats
+
+#: The largest DBC file read (bytes): the shipped one is 16 KiB, a whole car's a few MiB.
+DBC_MAX_BYTES = 32 << 20
 
 
 class ConfigError(ValueError):
@@ -51,13 +54,11 @@ def load_codec(path: str | None) -> Codec:
     if path is None:
         return Codec()
     try:
-        # Opened here, not by cantools.database.load_file: a FIFO or device must be an error,
-        # not a read that blocks. Decoded as load_file does for a DBC (cp1252, bad bytes
-        # replaced).
-        with (
-            open_regular_file(path) as raw,
-            io.TextIOWrapper(raw, encoding="cp1252", errors="replace") as handle,
-        ):
+        # Read here, not by cantools.database.load_file: a FIFO or device must be an error,
+        # not a read that blocks, and a huge file one too, not a read into memory. Decoded as
+        # load_file does for a DBC (cp1252, bad bytes replaced).
+        raw = read_regular_file(path, DBC_MAX_BYTES)
+        with io.TextIOWrapper(io.BytesIO(raw), encoding="cp1252", errors="replace") as handle:
             database = cantools.database.load(handle, database_format="dbc", strict=True)
     except OSError as exc:
         raise ConfigError(f"cannot read DBC {path!r}: {exc.strerror or one_line(exc)}") from exc

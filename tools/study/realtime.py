@@ -52,7 +52,7 @@ from typing import Any
 from dbc.codec import Codec
 from tools.common.output import claimed_output_dir, make_output_dir, write_text_atomic
 from tools.common.presets import DRIVER_PRESSURE_BAR
-from tools.common.records import ABSENT
+from tools.common.records import ABSENT, RESULTS_MAX_BYTES
 from tools.common.stop import Stop
 from tools.study import report_realtime
 from tools.study.realtime_cases import (
@@ -92,6 +92,7 @@ from tools.study.records import (
     RealTiming,
 )
 from vbus.cli_common import IN_PROCESS_INTERFACES, StopSignalError, open_bus_from_args
+from vbus.input_file import read_regular_file
 from vbus.secoc_store import read_key
 
 LOG = logging.getLogger(__name__)
@@ -298,14 +299,15 @@ def existing_results(path: Path) -> dict[str, Any]:
     Raises
     ------
     RealtimeError
-        It cannot be read, is not JSON, not a JSON object, or its ``runs`` is not a list of
-        objects: :func:`run` checks it before the first case, so that a file it could not
-        merge with never costs the rows of a whole run.
+        It cannot be read (or is not a regular file: a FIFO would block; or is larger than
+        :data:`tools.common.records.RESULTS_MAX_BYTES`), is not JSON, not a JSON object, or its
+        ``runs`` is not a list of objects: :func:`run` checks it before the first case, so
+        that a file it could not merge with never costs the rows of a whole run.
     """
     if not path.exists():
         return {}
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_regular_file(path, RESULTS_MAX_BYTES).decode("utf-8")
     except UnicodeDecodeError:
         raise RealtimeError(f"{path}: is not UTF-8: not a results file; move it away") from None
     except OSError as exc:

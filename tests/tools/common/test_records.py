@@ -123,6 +123,10 @@ def test_load_names_the_file_and_refuses_what_is_not_json(tmp_path: Path) -> Non
         load(Outer, bad)
     with pytest.raises(RecordError, match=r"missing.json: cannot read it"):
         load(Outer, tmp_path / "missing.json")
+    with bad.open("wb") as handle:
+        handle.truncate(200 << 20)  # sparse: nothing on disk, 200 MB once read
+    with pytest.raises(RecordError, match=r"bad.json: cannot read it \(larger than 64 MiB\)"):
+        load(Outer, bad)
 
 
 def test_the_schema_accepts_what_the_record_writes_and_rejects_what_it_refuses() -> None:

@@ -6,6 +6,9 @@ back through :func:`tools.study.realtime_timing.read_records`, as the real run d
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -15,7 +18,7 @@ from dbc.frame import Frame
 from tests.helpers.cli import usage_error_lines
 from tests.helpers.loop_logs import Entry, LoopDelays, add_sample, wheel_speed, write_log
 from tests.process.real_car import CAR_FLAGS
-from tools.common.records import ABSENT
+from tools.common.records import ABSENT, RESULTS_MAX_BYTES
 from tools.common.stop import Stop
 from tools.study import cli as study
 from tools.study import realtime as study_realtime
@@ -33,6 +36,7 @@ from tools.study.realtime_timing import (
     timing_of_window,
 )
 from tools.study.realtime_twin import measured_profile, twin_configs
+from vbus.input_file import NOT_REGULAR
 from vbus.presets import profile_from_dict
 
 MS = 1_000_000
@@ -332,6 +336,37 @@ HOSTILE_RESULTS = {
     # More brackets than json's recursion allows: a RecursionError, not a ValueError.
     "nested too deeply": ("[" * 100_000 + "]" * 100_000, "is not JSON"),
 }
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "huge"])
+def test_a_results_json_that_is_no_file_to_read_whole_is_one_line_before_any_run(
+    tmp_path: Path, kind: str
+) -> None:
+    # A FIFO would block the read for ever, a link to /dev/zero never end, a huge (sparse) file
+    # be read whole: in a subprocess, its address space limited, a timeout guarding a hang.
+    results = tmp_path / "results.json"
+    if kind == "fifo":
+        os.mkfifo(results)
+    elif kind == "device":
+        results.symlink_to("/dev/zero")
+    else:
+        with results.open("wb") as handle:
+            handle.truncate(200 << 20)
+    code = (
+        "import resource, sys\n"
+        "resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))\n"
+        "from tools.study.cli import main\nsys.exit(main(sys.argv[1:]))"
+    )
+    argv = ["--realtime", "-i", "no_such_bus", "-c", "x", "--out", str(tmp_path)]
+    done = subprocess.run(
+        [sys.executable, "-c", code, *argv],
+        capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL, check=False,
+    )  # fmt: skip
+    reason = f"larger than {RESULTS_MAX_BYTES >> 20} MiB" if kind == "huge" else NOT_REGULAR
+    assert (done.returncode, done.stderr) == (
+        1,
+        f"brake-study: error: {results}: cannot read it ({reason})\n",
+    )
 
 
 @pytest.mark.parametrize("case", sorted(HOSTILE_RESULTS))
