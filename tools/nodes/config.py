@@ -30,6 +30,9 @@ from vbus.wall import WallStats
 #: The largest DBC file read (bytes): the shipped one is 16 KiB, a whole car's a few MiB.
 DBC_MAX_BYTES = 32 << 20
 
+#: The most characters of a parser's message shown: a syntax error quotes its whole line.
+REASON_MAX_CHARS = 200
+
 
 class ConfigError(ValueError):
     """A flag value that cannot work (one line for the user)."""
@@ -63,8 +66,7 @@ def load_codec(path: str | None) -> Codec:
     except OSError as exc:
         raise ConfigError(f"cannot read DBC {path!r}: {exc.strerror or one_line(exc)}") from exc
     except Exception as exc:  # cantools raises OSError, ParseError, UnicodeError, ...
-        reason = " ".join(str(exc).split()) or type(exc).__name__
-        raise ConfigError(f"cannot read DBC {path!r}: {reason}") from exc
+        raise ConfigError(f"cannot read DBC {path!r}: {_shown(exc)}") from exc
     if not isinstance(database, Database):
         raise ConfigError(f"{path!r} is not a CAN database")
     try:
@@ -75,6 +77,14 @@ def load_codec(path: str | None) -> Codec:
     if problems:
         raise ConfigError(f"DBC {path!r} does not fit the nodes: {'; '.join(problems)}")
     return codec
+
+
+def _shown(exc: Exception) -> str:
+    """``exc``'s message as one printable line of at most about :data:`REASON_MAX_CHARS`
+    characters (a binary file's bytes would otherwise reach the terminal)."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    text = "".join(c if c.isprintable() else "?" for c in text)
+    return text if len(text) <= REASON_MAX_CHARS else text[:REASON_MAX_CHARS] + "..."
 
 
 def contract_problems(codec: Codec, shipped: Codec) -> list[str]:

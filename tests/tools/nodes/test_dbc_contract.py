@@ -122,3 +122,15 @@ def test_brake_plant_refuses_it_before_the_run(tmp_path: Path) -> None:
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("brake-plant: error: DBC "), proc.stderr
     assert "WHEEL_SPEED.WheelSpeed has scale 0" in lines[0]
+
+
+def test_a_binary_file_as_dbc_is_one_short_printable_line(tmp_path: Path) -> None:
+    # cantools' syntax error quotes the whole offending line: a file of one 1 MB line of control
+    # bytes would put all of it on the terminal.
+    dbc = tmp_path / "garbage.dbc"
+    dbc.write_bytes(b"\x00\x1b[2J\x07" * 250_000)
+    with pytest.raises(ConfigError) as caught:
+        load_codec(str(dbc))
+    message = str(caught.value)
+    assert message.startswith(f"cannot read DBC {str(dbc)!r}: ") and "Invalid syntax" in message
+    assert len(message) < 400 and message.isprintable(), message[:400]
