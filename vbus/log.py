@@ -9,6 +9,7 @@ headers carry the wall-clock date of writing, so only their frame records are re
 import contextlib
 import errno
 import fcntl
+import io
 import locale
 import os
 import stat
@@ -19,13 +20,16 @@ from pathlib import Path
 from typing import IO, Any
 
 import can
-from can.io.generic import MessageWriter
+from can.io.blf import BLFParseError
+from can.io.generic import BinaryIOMessageReader, MessageWriter
 from can.io.logger import MESSAGE_WRITERS
+from can.io.player import MESSAGE_READERS
 
 from dbc import Frame
 
 from .convert import from_message, to_message
-from .errors import VbusError
+from .errors import VbusError, one_line
+from .input_file import open_regular_file
 from .result import LoggedFrame, SimResult
 
 __all__ = [
@@ -39,6 +43,7 @@ __all__ = [
     "create_log_file",
     "open_log_writer",
     "read_log",
+    "read_messages",
     "write_log",
 ]
 
@@ -580,15 +585,45 @@ def read_log(path: str | Path) -> list[tuple[int, Frame]]:
     Raises
     ------
     VbusError
-        Unknown suffix, unreadable file, or a frame that is not a classic data frame.
+        As :func:`read_messages`, or a frame that is not a classic data frame.
     """
     try:
-        with can.LogReader(str(path)) as reader:
-            return [(round(msg.timestamp * 1e9), from_message(msg)) for msg in reader]
+        return [(round(msg.timestamp * 1e9), from_message(msg)) for msg in read_messages(path)]
     except ValueError as exc:
         raise VbusError(f"{path}: {exc}") from None
+
+
+def read_messages(path: str | os.PathLike[str]) -> list[can.Message]:
+    """The messages of a log of :data:`LOG_SUFFIXES` format (by suffix), in file order, as
+    python-can's reader of the format gives them.
+
+    Raises
+    ------
+    VbusError
+        Another suffix; a file that cannot be read or is not a regular file (a FIFO would
+        block, a device never end); or one that is not a log of its format (a line, a record
+        or a header that does not parse).
+    """
+    suffix = Path(path).suffix.lower()
+    if suffix not in LOG_SUFFIXES:
+        raise VbusError(f"{path}: cannot read: not a log (.log, .asc or .blf)")
+    # Each reader of these formats takes an open file as well as a name (typed for a name).
+    reader_class: Any = MESSAGE_READERS[suffix]
+    try:
+        with open_regular_file(path) as raw:
+            # Text readers in the locale's encoding, as python-can opens a name.
+            file = (
+                raw
+                if issubclass(reader_class, BinaryIOMessageReader)
+                else io.TextIOWrapper(raw, encoding=locale.getpreferredencoding(False))
+            )
+            with reader_class(file) as reader:
+                return list(reader)
     except OSError as exc:
-        raise VbusError(f"{path}: cannot read: {exc.strerror}") from None
+        raise VbusError(f"{path}: cannot read: {exc.strerror or one_line(exc)}") from None
+    # ValueError (UnicodeDecodeError too): a bad line; struct.error: a record cut short.
+    except (ValueError, struct.error, BLFParseError) as exc:
+        raise VbusError(f"{path}: not a {LOG_SUFFIXES[suffix]} log: {one_line(exc)}") from None
 
 
 #: :class:`TimeOrderedLog` writes a frame once one stamped this much later was recorded (s).

@@ -1,5 +1,8 @@
 """Candump logs of simulated runs and the Frame <-> can.Message edge (vbus.log, vbus.convert)."""
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import can
@@ -9,7 +12,7 @@ from dbc import Frame
 from tests.vbus.simnodes import Echo, Periodic
 from vbus.convert import from_message, is_classic_data, to_message
 from vbus.errors import FrameFormatError, VbusError
-from vbus.log import read_log, write_log
+from vbus.log import read_log, read_messages, write_log
 from vbus.sim import Simulation
 
 MS = 1_000_000
@@ -103,3 +106,51 @@ def test_is_classic_data_is_exactly_what_from_message_accepts(kwargs: dict[str, 
     else:
         accepted = True
     assert is_classic_data(msg) is accepted
+
+
+#: Files that are no log of their suffix's format: (name, content, what the error says).
+NOT_LOGS = {
+    "a line that is not candump": (
+        "bad.log",
+        b"(1.0) vcan0 0B0#00\nnot candump at all\n",
+        "not a candump -L log",
+    ),
+    "ASC of binary bytes": ("bad.asc", bytes(range(128, 256)) * 8, "not a Vector ASC log"),
+    "BLF of garbage": ("bad.blf", b"LOGG" + bytes(200), "not a Vector BLF log"),
+    "BLF cut in its header": ("cut.blf", b"LOGG" + bytes(40), "not a Vector BLF log"),
+    "empty BLF": ("empty.blf", b"", "not a Vector BLF log"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(NOT_LOGS))
+def test_a_file_that_is_not_a_log_is_one_error_naming_it(tmp_path: Path, case: str) -> None:
+    name, content, problem = NOT_LOGS[case]
+    path = tmp_path / name
+    path.write_bytes(content)
+    for read in (read_messages, read_log):
+        with pytest.raises(VbusError) as caught:
+            read(path)
+        assert str(caught.value).startswith(f"{path}: {problem}: "), caught.value
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+def test_a_log_that_is_not_a_regular_file_is_refused_unread(tmp_path: Path, kind: str) -> None:
+    # Reading a FIFO without a writer blocks for ever, a device never ends: in a subprocess,
+    # its address space limited and a timeout as a guard against a hang.
+    path = tmp_path / f"{kind}.log"
+    if kind == "fifo":
+        os.mkfifo(path)
+    else:
+        path.symlink_to("/dev/zero")
+    code = (
+        "import resource, sys\n"
+        "resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))\n"
+        "from vbus.errors import VbusError\nfrom vbus.log import read_log, read_messages\n"
+        "for read in (read_messages, read_log):\n"
+        "    try:\n        read(sys.argv[1])\n    except VbusError as exc:\n        print(exc)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(path)],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert done.stdout.splitlines() == [f"{path}: cannot read: not a regular file"] * 2, done

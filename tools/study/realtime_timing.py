@@ -15,7 +15,6 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import can
 import numpy as np
 
 from dbc.codec import Codec
@@ -24,6 +23,7 @@ from dbc.frame import Frame
 from plant.vehicle import STOP_SPEED_M_S, QuarterCar, State
 from tools.common import metrics
 from tools.study.records import MeasuredTiming, PeriodJitter, Quantiles
+from vbus.log import read_messages
 
 _S = 1_000_000_000
 LATE_GAP_FACTOR = 1.5
@@ -58,17 +58,22 @@ class Record:
 
 
 def read_records(path: str | os.PathLike[str], codec: Codec) -> list[Record]:
-    """The frames of a log written by ``--log`` (any python-can format), in file order.
+    """The frames of a log written by ``--log`` (a format of :data:`vbus.log.LOG_SUFFIXES`),
+    in file order.
 
     Frames of ids the DBC does not know are skipped.
+
+    Raises
+    ------
+    vbus.errors.VbusError
+        A file that is not such a log (:func:`vbus.log.read_messages`).
     """
     out = []
-    with can.LogReader(os.fspath(path)) as reader:
-        for msg in reader:
-            name = codec.message_name(msg.arbitration_id)
-            if name is None or msg.is_error_frame or msg.is_remote_frame:
-                continue
-            out.append(Record(round(msg.timestamp * 1e9), name, bool(msg.is_rx), bytes(msg.data)))
+    for msg in read_messages(path):
+        name = codec.message_name(msg.arbitration_id)
+        if name is None or msg.is_error_frame or msg.is_remote_frame:
+            continue
+        out.append(Record(round(msg.timestamp * 1e9), name, bool(msg.is_rx), bytes(msg.data)))
     return out
 
 
