@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import math
 from typing import Any
 
 import cantools
@@ -91,7 +92,8 @@ def contract_problems(codec: Codec, shipped: Codec) -> list[str]:
     """How ``codec``'s DBC departs from the contract of the ``shipped`` one: each message of
     the shipped DBC present by name, with the same signal names (the nodes encode every signal
     and decode them by name), E2E protected exactly where the shipped one is (the nodes write
-    and check counters and CRCs by it), no signal of scale 0 (encoding divides by it), and no
+    and check counters and CRCs by it), no signal of scale 0 (encoding divides by it) nor with a
+    range its bits cannot carry (the first frame of a value near that end would fail), and no
     two messages on one id (a frame would be read as the other).
     Empty: it fits."""
     problems: list[str] = []
@@ -128,12 +130,33 @@ def contract_problems(codec: Codec, shipped: Codec) -> list[str]:
             for signal in theirs.signals
             if signal.name in expected and signal.scale == 0
         ]
+        problems += [
+            f"{name}.{signal.name}: its range [{signal.minimum:g}, {signal.maximum:g}] does not "
+            f"fit its {signal.length} bits at scale {signal.scale:g}, offset {signal.offset:g}"
+            for signal in theirs.signals
+            if signal.name in expected and not _range_fits(signal)
+        ]
         for signal in message.signals:
             if signal.name in found:
                 problems += _value_table_problems(
                     name, signal, theirs.get_signal_by_name(signal.name)
                 )
     return problems
+
+
+def _range_fits(signal: Signal) -> bool:
+    """Whether each end of ``signal``'s declared range encodes in its bits (as cantools
+    rounds): the nodes keep what they send within the range, and a value the bits cannot
+    carry fails on the first frame. True for a float signal, scale 0, or no range."""
+    if signal.is_float or signal.scale == 0 or signal.minimum is None or signal.maximum is None:
+        return True
+    bits = signal.length - 1 if signal.is_signed else signal.length
+    low, high = (-(1 << bits), (1 << bits) - 1) if signal.is_signed else (0, (1 << bits) - 1)
+    for value in (signal.minimum, signal.maximum):
+        raw = (value - signal.offset) / signal.scale
+        if not (math.isfinite(raw) and low <= round(raw) <= high):
+            return False
+    return True
 
 
 def _value_table(signal: Signal) -> dict[int, str]:

@@ -38,11 +38,20 @@ def _without_message(name: str) -> str:
 
 
 WHEEL_SPEED = _signal_line("WheelSpeed")
+#: The problem of a WheelSpeed whose range its 16 bits cannot carry: the plant died on its
+#: first WHEEL_SPEED with "error: WHEEL_SPEED: can't convert negative int to unsigned".
+UNFIT = "WHEEL_SPEED.WheelSpeed: its range [0, 400] does not fit its 16 bits"
+
+
+def _wheel_speed_scaled(scale_offset: str) -> str:
+    return SHIPPED.replace(WHEEL_SPEED, WHEEL_SPEED.replace("(0.01,0)", scale_offset))
+
+
 MUTANTS = {
-    "scale 0": (
-        SHIPPED.replace(WHEEL_SPEED, WHEEL_SPEED.replace("(0.01,0)", "(0,0)")),
-        "WHEEL_SPEED.WheelSpeed has scale 0",
-    ),
+    "scale 0": (_wheel_speed_scaled("(0,0)"), "WHEEL_SPEED.WheelSpeed has scale 0"),
+    "offset beyond the bits": (_wheel_speed_scaled("(1e300,1e300)"), UNFIT),
+    "negative scale": (_wheel_speed_scaled("(-0.01,0)"), UNFIT),
+    "scale too fine for the bits": (_wheel_speed_scaled("(0.001,0)"), UNFIT),
     "message missing": (_without_message("PLANT_STATE"), "no message PLANT_STATE"),
     "signal missing": (
         SHIPPED.replace(WHEEL_SPEED + "\n", "").replace(
