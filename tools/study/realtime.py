@@ -328,6 +328,26 @@ def existing_results(path: Path) -> dict[str, Any]:
     return doc
 
 
+def existing_report(path: Path) -> str:
+    """The report at ``path`` that the run's section is spliced into ("" if none).
+
+    Raises
+    ------
+    RealtimeError
+        It cannot be read (or is not a regular file, or is larger than
+        :data:`tools.common.records.RESULTS_MAX_BYTES`) or is not UTF-8: :func:`run` checks it
+        before the first case, as :func:`existing_results`.
+    """
+    if not path.exists():
+        return ""
+    try:
+        return read_regular_file(path, RESULTS_MAX_BYTES).decode("utf-8")
+    except UnicodeDecodeError:
+        raise RealtimeError(f"{path}: is not UTF-8: not a report; move it away") from None
+    except OSError as exc:
+        raise RealtimeError(f"{path}: cannot read it ({exc.strerror or exc})") from None
+
+
 def merge_results(
     path: Path, rows: Sequence[RealtimeRun | RealtimeSimRun], meta: RealtimeMeta
 ) -> dict[str, Any]:
@@ -388,6 +408,7 @@ def run(args: argparse.Namespace) -> int:
     if stops < 1:
         raise RealtimeError("--stops must be at least 1")
     existing_results(Path(args.out) / "results.json")  # one it cannot add to: refused now
+    existing_report(Path(args.out) / "report.md")  # (likewise)
     if args.interface in IN_PROCESS_INTERFACES:
         raise RealtimeError(
             f"interface {args.interface!r} does not cross processes; use udp_multicast, "
@@ -473,7 +494,7 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
     doc = merge_results(results, all_rows, meta)
     write_text_atomic(results, json.dumps(doc, indent=1) + "\n")
     report = out / "report.md"
-    old = report.read_text(encoding="utf-8") if report.is_file() else ""
+    old = existing_report(report)
     if not old:
         old = "# Chattering study: real bus\n"
     section = report_realtime.section(all_rows, meta)

@@ -369,6 +369,23 @@ def test_a_results_json_that_is_no_file_to_read_whole_is_one_line_before_any_run
     )
 
 
+def test_a_report_md_that_is_not_utf8_is_one_line_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The run's section is spliced into it after the last case: a traceback then, the report
+    # unwritten, had it not been refused first.
+    report = tmp_path / "report.md"
+    report.write_bytes(b"# Study\n\xff\xfe\n")
+    rc = study.main(["--realtime", "-i", "no_such_bus", "-c", "x", "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert (rc, err) == (
+        1,
+        [f"brake-study: error: {report}: is not UTF-8: not a report; move it away"],
+    )
+    with pytest.raises(study_realtime.RealtimeError, match="is not UTF-8"):
+        study_realtime.existing_report(report)
+
+
 @pytest.mark.parametrize("case", sorted(HOSTILE_RESULTS))
 def test_an_unusable_results_json_in_out_is_one_line_before_any_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
