@@ -29,7 +29,7 @@ from tests.helpers.results_docs import schema_path
 from tests.process.procs import PY, ROOT
 from tests.process.real_car import BAND, CAR_FLAGS
 from tools.common.records_schema import SCHEMA_DIALECT
-from tools.study.realtime import realtime_rows
+from tools.study.realtime_output import realtime_rows
 from tools.study.realtime_timing import read_records
 
 pytestmark = [pytest.mark.netns, pytest.mark.slow]

@@ -22,9 +22,9 @@ from tools.common.records import ABSENT, RESULTS_MAX_BYTES
 from tools.common.stop import Stop
 from tools.study import cli as study
 from tools.study import realtime as study_realtime
-from tools.study import report_realtime
-from tools.study.realtime import splice_section
+from tools.study import realtime_output, report_realtime
 from tools.study.realtime_cases import DEFAULT_CASES, case_head, on_car, parse_cases
+from tools.study.realtime_output import splice_section
 from tools.study.realtime_timing import (
     Record,
     match_delays,
@@ -383,7 +383,7 @@ def test_a_report_md_that_is_not_utf8_is_one_line_before_any_run(
         [f"brake-study: error: {report}: is not UTF-8: not a report; move it away"],
     )
     with pytest.raises(study_realtime.RealtimeError, match="is not UTF-8"):
-        study_realtime.existing_report(report)
+        realtime_output.existing_report(report)
 
 
 @pytest.mark.parametrize("case", sorted(HOSTILE_RESULTS))
@@ -404,6 +404,6 @@ def test_an_unusable_results_json_in_out_is_one_line_before_any_run(
     assert err[0].startswith(f"brake-study: error: {results}: ") and problem in err[0], err
     assert results.read_bytes() == before  # left as it was, for the user to look at
     with pytest.raises(study_realtime.RealtimeError, match=problem):
-        study_realtime.merge_results(results, [], study_realtime.RealtimeMeta(
+        realtime_output.merge_results(results, [], study_realtime.RealtimeMeta(
             interface="x", channel=None, stops_per_case=1, timeout_factor=1.0, seed=1,
             wall_time_s=0.0, cases=[]))  # fmt: skip
