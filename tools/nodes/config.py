@@ -35,6 +35,39 @@ DBC_MAX_BYTES = 32 << 20
 REASON_MAX_CHARS = 200
 
 
+#: A flag signal: the nodes send both 0 and 1.
+_FLAG = (0.0, 1.0)
+
+#: What the nodes send without clamping it into the DBC's range, by (message, signal): a
+#: ``--dbc`` whose range of one of these does not contain it would fail at the first encode.
+#: (Every Profile 1 CRC takes all of [0, 255] too: :func:`contract_problems` adds them.) The
+#: ranges of the other signals are the DBC's to narrow: the nodes clamp measurements,
+#: estimates, the command's upper end and the counts' into the DBC's range, encode a
+#: value-table signal by its names (the table is the shipped one), wrap E2E counters at the
+#: DBC's maximum, and write SecOC freshness and MAC fields raw.
+SENT_RANGES: dict[tuple[str, str], tuple[float, float]] = {
+    ("BRAKE_PRESSURE_CMD", "AbsActive"): _FLAG,
+    ("BRAKE_PRESSURE_CMD", "PressureCmdInvalid"): _FLAG,
+    ("BRAKE_PRESSURE_CMD", "PressureCmd"): (0.0, 0.0),  # clamped into [0, its maximum]
+    ("WHEEL_SPEED", "WheelSpeedValid"): _FLAG,
+    ("WHEEL_SPEED", "VehicleSpeedValid"): _FLAG,
+    ("LONG_ACCEL", "LongAccelValid"): _FLAG,
+    ("BRAKE_DEMAND", "PedalPressed"): _FLAG,
+    ("ECU_STATUS", "FaultSinceLastStatus"): _FLAG,
+    ("ECU_STATUS", "FaultRxTimeout"): _FLAG,
+    ("ECU_STATUS", "FaultCrc"): _FLAG,
+    ("ECU_STATUS", "FaultCounter"): _FLAG,
+    ("ECU_STATUS", "FaultRange"): _FLAG,
+    ("ECU_STATUS", "RejectedFrames"): (0.0, 0.0),  # saturating at its maximum
+    ("ECU_STATUS", "AuthFailures"): (0.0, 0.0),  # saturating at its maximum
+    ("ECU_SPEED_ESTIMATE", "ReferenceSpeedValid"): _FLAG,
+    ("ECU_SPEED_ESTIMATE", "WheelUsed"): _FLAG,
+}
+
+#: The values of a Profile 1 CRC byte.
+_CRC_RANGE = (0.0, 255.0)
+
+
 class ConfigError(ValueError):
     """A flag value that cannot work (one line for the user)."""
 
@@ -93,8 +126,9 @@ def contract_problems(codec: Codec, shipped: Codec) -> list[str]:
     the shipped DBC present by name, with the same signal names (the nodes encode every signal
     and decode them by name), E2E protected exactly where the shipped one is (the nodes write
     and check counters and CRCs by it), no signal of scale 0 (encoding divides by it) nor with a
-    range its bits cannot carry (the first frame of a value near that end would fail), and no
-    two messages on one id (a frame would be read as the other).
+    range its bits cannot carry (the first frame of a value near that end would fail) or without
+    what a node sends in it unclamped (:data:`SENT_RANGES`), and no two messages on one id (a
+    frame would be read as the other).
     Empty: it fits."""
     problems: list[str] = []
     owners: dict[tuple[int, bool], str] = {}
@@ -136,12 +170,37 @@ def contract_problems(codec: Codec, shipped: Codec) -> list[str]:
             for signal in theirs.signals
             if signal.name in expected and not _range_fits(signal)
         ]
+        sent = {sig: need for (msg, sig), need in SENT_RANGES.items() if msg == name}
+        spec = shipped.e2e_spec(name)
+        if spec is not None:
+            sent[spec.crc_signal] = _CRC_RANGE
         for signal in message.signals:
             if signal.name in found:
-                problems += _value_table_problems(
-                    name, signal, theirs.get_signal_by_name(signal.name)
-                )
+                mine = theirs.get_signal_by_name(signal.name)
+                problems += _value_table_problems(name, signal, mine)
+                if signal.name in sent:
+                    sender = "/".join(message.senders)
+                    problems += _sent_range_problems(name, sender, mine, sent[signal.name])
     return problems
+
+
+def _sent_range_problems(
+    message: str, sender: str, signal: Signal, sent: tuple[float, float]
+) -> list[str]:
+    """``signal``'s DBC range must contain ``sent`` [low, high], which ``sender`` puts in it
+    unclamped (an end the DBC does not give: no limit there, as cantools encodes)."""
+    low, high = sent
+    if (signal.minimum is None or signal.minimum <= low) and (
+        signal.maximum is None or high <= signal.maximum
+    ):
+        return []
+    minimum = "-inf" if signal.minimum is None else f"{signal.minimum:g}"
+    maximum = "inf" if signal.maximum is None else f"{signal.maximum:g}"
+    needed = f"{low:g}" if low == high else f"[{low:g}, {high:g}]"
+    return [
+        f"{message}.{signal.name}: its DBC range [{minimum}, {maximum}] does not contain "
+        f"{needed}, which the {sender} sends"
+    ]
 
 
 def _range_fits(signal: Signal) -> bool:

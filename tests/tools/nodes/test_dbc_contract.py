@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from tools.nodes.config import ConfigError, load_codec
+from dbc.codec import Codec
+from tools.nodes.config import SENT_RANGES, ConfigError, load_codec
 
 ROOT = Path(__file__).resolve().parents[3]
 SHIPPED = (ROOT / "dbc" / "brake.dbc").read_text(encoding="utf-8")
@@ -87,6 +88,44 @@ MUTANTS = {
 }
 
 
+def _narrowed(signal: str, old: str, new: str) -> str:
+    line = _signal_line(signal)
+    assert old in line
+    return SHIPPED.replace(line, line.replace(old, new))
+
+
+# A range narrower than what a node sends unclamped: each ran and then died at its first
+# encode ("brake-ecu: error: ECU_STATUS.FaultRxTimeout: 0 outside [1, 1]", the same for
+# PressureCmd's 0 and the plant's PedalPressed 0), or ran with every frame of its CRC above
+# the range rejected by the receiver (the plant: 253 range rejections in one stop).
+MUTANTS |= {
+    "PressureCmd above 0": (
+        _narrowed("PressureCmd", "[0|250]", "[5|250]"),
+        "BRAKE_PRESSURE_CMD.PressureCmd: its DBC range [5, 250] does not contain 0, "
+        "which the ECU sends",
+    ),
+    "fault flag always set": (
+        _narrowed("FaultRxTimeout", "[0|1]", "[1|1]"),
+        "ECU_STATUS.FaultRxTimeout: its DBC range [1, 1] does not contain [0, 1], "
+        "which the ECU sends",
+    ),
+    "count above 0": (
+        _narrowed("AuthFailures", "[0|255]", "[1|255]"),
+        "ECU_STATUS.AuthFailures: its DBC range [1, 255] does not contain 0, which the ECU sends",
+    ),
+    "pedal flag always set": (
+        _narrowed("PedalPressed", "[0|1]", "[1|1]"),
+        "BRAKE_DEMAND.PedalPressed: its DBC range [1, 1] does not contain [0, 1], "
+        "which the PLANT sends",
+    ),
+    "CRC narrowed": (
+        _narrowed("BRAKE_PRESSURE_CMD_CRC", "[0|255]", "[0|100]"),
+        "BRAKE_PRESSURE_CMD.BRAKE_PRESSURE_CMD_CRC: its DBC range [0, 100] does not contain "
+        "[0, 255], which the ECU sends",
+    ),
+}
+
+
 @pytest.mark.parametrize("case", sorted(MUTANTS))
 def test_a_dbc_off_the_contract_is_one_config_error(tmp_path: Path, case: str) -> None:
     text, problem = MUTANTS[case]
@@ -143,3 +182,49 @@ def test_a_binary_file_as_dbc_is_one_short_printable_line(tmp_path: Path) -> Non
     message = str(caught.value)
     assert message.startswith(f"cannot read DBC {str(dbc)!r}: ") and "Invalid syntax" in message
     assert len(message) < 400 and message.isprintable(), message[:400]
+
+
+#: Narrowed ranges of what the nodes clamp into the DBC's range, encode by name or wrap at the
+#: DBC's maximum: the DBC's own to choose.
+CLAMPED = {
+    "WheelSpeed": ("[0|400]", "[0|50]"),
+    "DriverPressure": ("[0|250]", "[5|100]"),
+    "PressureCmd": ("[0|250]", "[0|100]"),
+    "SlipEstimate": ("[-2|2]", "[0.1|1]"),
+    "RejectedFrames": ("[0|65535]", "[0|10]"),
+    "EcuState": ("[0|3]", "[1|3]"),
+    "WHEEL_SPEED_Counter": ("[0|14]", "[0|7]"),
+    "TrueSlip": ("[-1|1]", "[0.1|1]"),
+}
+
+
+@pytest.mark.parametrize("signal", sorted(CLAMPED))
+def test_a_narrower_range_of_what_the_nodes_clamp_is_accepted(tmp_path: Path, signal: str) -> None:
+    path = tmp_path / "narrow.dbc"
+    path.write_text(_narrowed(signal, *CLAMPED[signal]), encoding="utf-8")
+    load_codec(str(path))
+
+
+def test_brake_ecu_refuses_a_range_it_cannot_send_before_the_run(tmp_path: Path) -> None:
+    path = tmp_path / "narrow.dbc"
+    path.write_text(MUTANTS["fault flag always set"][0], encoding="utf-8")
+    proc = subprocess.run(
+        [sys.executable, "-m", "ecu", "-i", "virtual", "--dbc", str(path), "--duration-s", "1"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines() == [
+        f"brake-ecu: error: DBC {str(path)!r} does not fit the nodes: "
+        + MUTANTS["fault flag always set"][1]
+    ]
+
+
+def test_each_range_sent_unclamped_names_a_signal_the_shipped_dbc_contains() -> None:
+    database = Codec().database
+    for (message, signal), (low, high) in SENT_RANGES.items():
+        found = database.get_message_by_name(message).get_signal_by_name(signal)
+        assert found.minimum is not None and found.minimum <= low <= high
+        assert found.maximum is not None and high <= found.maximum
