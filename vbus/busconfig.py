@@ -38,7 +38,7 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 from vbus.clock import monotonic_s
 from vbus.convert import copy_message
 from vbus.errors import VbusError, one_line
-from vbus.input_file import read_regular_file
+from vbus.input_file import not_utf8, read_regular_file
 
 log = logging.getLogger(__name__)
 
@@ -292,7 +292,9 @@ def _file_source(files: Sequence[str], shown: str | None, section: str) -> _Sour
             raise BusConfigError(
                 f"cannot read bus config file {name!r}: {exc.strerror or one_line(exc)}"
             ) from None
-        except (configparser.Error, UnicodeDecodeError) as exc:
+        except UnicodeDecodeError as exc:
+            raise BusConfigError(f"cannot read bus config file {name!r}: {not_utf8(exc)}") from exc
+        except configparser.Error as exc:
             raise BusConfigError(f"cannot read bus config file {name!r}: {one_line(exc)}") from exc
         if not parser.has_section(section):
             continue

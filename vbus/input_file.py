@@ -19,6 +19,7 @@ __all__ = [
     "NOT_REGULAR",
     "FileTooLargeError",
     "NotRegularFileError",
+    "not_utf8",
     "open_regular_file",
     "read_bounded",
     "read_regular_file",
@@ -93,3 +94,9 @@ def read_bounded(handle: BinaryIO, max_bytes: int) -> bytes:
     mib, rest = divmod(max_bytes, 1 << 20)
     limit = f"{mib} MiB" if mib and not rest else f"{max_bytes} bytes"
     raise FileTooLargeError(errno.EFBIG, f"larger than {limit}", os.fspath(handle.name))
+
+
+def not_utf8(exc: UnicodeDecodeError) -> str:
+    """Why a file's bytes are not text, as the user reads it (not Python's codec message):
+    ``not UTF-8 text (byte 0xfd at offset 35)``, the first byte that is not UTF-8."""
+    return f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})"

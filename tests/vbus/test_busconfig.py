@@ -47,6 +47,17 @@ def test_unreadable_config_file(tmp_path: Path) -> None:
         resolve_bus_settings(config_file=tmp_path / "missing.ini")
 
 
+def test_a_config_file_not_utf8_is_one_plain_line(tmp_path: Path) -> None:
+    # Not Python's codec message ("'utf-8' codec can't decode byte 0xfd in position 35: ...").
+    path = tmp_path / "bus.ini"
+    path.write_bytes(b"[default]\ninterface = virtual\n# caf\xfd\n")
+    with pytest.raises(BusConfigError) as info:
+        resolve_bus_settings(config_file=path)
+    assert str(info.value) == (
+        f"cannot read bus config file {str(path)!r}: not UTF-8 text (byte 0xfd at offset 35)"
+    )
+
+
 def test_bus_that_cannot_be_opened() -> None:
     if hasattr(socket, "AF_CAN"):
         try:
