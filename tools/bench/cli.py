@@ -43,6 +43,7 @@ from tools.common.records import RecordError, load, write_json
 from tools.common.versions import versions
 from vbus.cli_common import StopSignalError, stop_signals_raise
 from vbus.errors import VbusError
+from vbus.input_file import not_utf8, read_regular_file
 from vbus.log import check_output_file
 
 LOG = logging.getLogger(__name__)
@@ -55,6 +56,8 @@ RUN_IN_VCAN = Path(
 VCAN_UNAVAILABLE = 125
 UDP_GROUP = "239.74.163.77"
 ROWS = ("sim", "codec", "udp", "vcan", "study", "profile", "secoc", "instructions")
+#: The largest previous ``BENCHMARKS.md`` read for its notes (the page is some 50 KiB).
+PAGE_MAX_BYTES = 1 << 20
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -270,6 +273,28 @@ def run(args: argparse.Namespace) -> BenchResults:
     )
 
 
+def previous_page(page: Path) -> str | None:
+    """The ``BENCHMARKS.md`` at ``page`` that the run replaces, whose notes it keeps
+    (:func:`tools.bench.report.keep_notes`); None if there is none.
+
+    Raises
+    ------
+    OSError
+        It cannot be read (or is not a regular file, or is larger than
+        :data:`PAGE_MAX_BYTES`) or is not UTF-8: :func:`main` checks it before the first row.
+    """
+    try:
+        return read_regular_file(page, PAGE_MAX_BYTES).decode("utf-8")
+    except FileNotFoundError:
+        return None
+    except UnicodeDecodeError as exc:
+        raise OSError(
+            f"--out {page}: {not_utf8(exc)}: not a page whose notes can be kept; move it away"
+        ) from None
+    except OSError as exc:
+        raise OSError(f"--out {page}: cannot read it ({exc.strerror or exc})") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks and write ``BENCHMARKS.md`` and ``benchmarks.json``."""
     parser = build_parser()
@@ -290,12 +315,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         # A name in the way (a directory benchmarks.json) is found now, not after minutes.
         for path in (out / "benchmarks.json", page):
             check_output_file(path, "--out", replaced=True)  # both replaced whole
+        # A previous page whose notes cannot be kept is refused now; read again at the end, so notes
+        # edited during the run are kept.
+        previous_page(page)
         # Its subprocesses and what they started ended (run_child), its temporary files removed.
         with stop_signals_raise():
             doc = run(args)
         write_json(out / "benchmarks.json", doc)
-        previous = page.read_text(encoding="utf-8") if page.is_file() else None
-        write_text_atomic(page, keep_notes(previous, render(doc)))
+        write_text_atomic(page, keep_notes(previous_page(page), render(doc)))
     except StopSignalError as exc:
         print(f"brake-bench: {exc}: BENCHMARKS.md and benchmarks.json not written", file=sys.stderr)
         return 1

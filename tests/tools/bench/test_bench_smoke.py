@@ -63,6 +63,41 @@ def test_a_directory_in_the_way_of_an_output_fails_before_any_benchmark(
     )
 
 
+@pytest.mark.usefixtures("no_benchmark")
+def test_a_previous_page_not_utf8_fails_before_any_benchmark(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Its notes are kept: it was read with read_text after every row had run, a
+    # UnicodeDecodeError traceback at the end of the whole benchmark.
+    page = tmp_path / "BENCHMARKS.md"
+    page.write_bytes(b"# x\n\xff")
+    assert bench.main(["--out", str(tmp_path), "--only", "codec"]) == 1
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"brake-bench: error: --out {page}: not UTF-8 text (byte 0xff at offset 4): not a page "
+        "whose notes can be kept; move it away"
+    )
+
+
+@pytest.mark.usefixtures("no_benchmark")
+def test_a_huge_previous_page_fails_before_any_benchmark(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    page = tmp_path / "BENCHMARKS.md"
+    with page.open("wb") as handle:
+        handle.truncate(bench.PAGE_MAX_BYTES + 1)  # sparse: nothing is written
+    assert bench.main(["--out", str(tmp_path), "--only", "codec"]) == 1
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"brake-bench: error: --out {page}: cannot read it (larger than 1 MiB)"
+    )
+
+
+def test_the_notes_of_the_previous_page_are_read_bounded(tmp_path: Path) -> None:
+    page = tmp_path / "BENCHMARKS.md"
+    assert bench.previous_page(page) is None
+    page.write_text("# Benchmarks\n\nold\n", encoding="utf-8")
+    assert bench.previous_page(page) == "# Benchmarks\n\nold\n"
+
+
 @pytest.mark.parametrize("name", ["benchmarks.json", "BENCHMARKS.md"])
 @pytest.mark.usefixtures("no_benchmark")
 def test_a_fifo_at_an_output_fails_before_any_benchmark(
