@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Iterable
 
 from dbc.codec import Codec
@@ -34,6 +35,14 @@ def _limits(codec: Codec, message: str, signal: str) -> tuple[float, float]:
     return signal_range(codec.database, message, signal)
 
 
+def _count_max(codec: Codec, signal: str) -> int:
+    """The DBC maximum of the ``ECU_STATUS`` count ``signal``: it saturates there, so it
+    must exist."""
+    maximum = _limits(codec, "ECU_STATUS", signal)[1]
+    require(math.isfinite(maximum), f"ECU_STATUS.{signal} needs a DBC maximum (it saturates there)")
+    return int(maximum)
+
+
 class StatusEncoder:
     """Builds ``ECU_STATUS`` frames; saturation limits come from the DBC.
 
@@ -55,9 +64,9 @@ class StatusEncoder:
             self.controller in names,
             f"controller {controller!r} has no ECU_STATUS.Controller entry",
         )
-        self._rejected_max = int(_limits(codec, "ECU_STATUS", "RejectedFrames")[1])
+        self._rejected_max = _count_max(codec, "RejectedFrames")
         self._slip_limits = _limits(codec, "ECU_STATUS", "SlipEstimate")
-        self._auth_max = int(_limits(codec, "ECU_STATUS", "AuthFailures")[1])
+        self._auth_max = _count_max(codec, "AuthFailures")
         self._counter = 0
 
     def encode(

@@ -12,6 +12,8 @@ from pathlib import Path
 import pytest
 
 from dbc.codec import Codec
+from ecu.errors import ParameterError
+from ecu.status import StatusEncoder
 from tools.nodes.config import SENT_RANGES, ConfigError, load_codec
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -228,3 +230,15 @@ def test_each_range_sent_unclamped_names_a_signal_the_shipped_dbc_contains() -> 
         found = database.get_message_by_name(message).get_signal_by_name(signal)
         assert found.minimum is not None and found.minimum <= low <= high
         assert found.maximum is not None and high <= found.maximum
+
+
+@pytest.mark.parametrize("signal", ["RejectedFrames", "AuthFailures"])
+def test_a_count_without_a_dbc_maximum_is_one_clear_error(tmp_path: Path, signal: str) -> None:
+    # A DBC range [0|0] is none (cantools): brake-ecu said only "error: cannot convert float
+    # infinity to integer", the ECU saturating the count at that maximum.
+    old = "[0|65535]" if signal == "RejectedFrames" else "[0|255]"
+    path = tmp_path / "no_range.dbc"
+    path.write_text(_narrowed(signal, old, "[0|0]"), encoding="utf-8")
+    with pytest.raises(ParameterError) as caught:
+        StatusEncoder(load_codec(str(path)), "fblpid")
+    assert str(caught.value) == f"ECU_STATUS.{signal} needs a DBC maximum (it saturates there)"
