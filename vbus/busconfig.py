@@ -38,7 +38,7 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 from vbus.clock import monotonic_s
 from vbus.convert import copy_message
 from vbus.errors import VbusError, one_line
-from vbus.input_file import not_utf8, read_regular_file
+from vbus.input_file import read_regular_text
 
 log = logging.getLogger(__name__)
 
@@ -280,8 +280,8 @@ def _file_source(files: Sequence[str], shown: str | None, section: str) -> _Sour
             # Opened by us, not by ConfigParser.read: a FIFO or a device must be an error, not
             # a read that blocks. A default file that does not exist is skipped (as
             # ConfigParser.read skips it); the --bus-config file must exist.
-            raw = read_regular_file(os.path.expanduser(name), BUS_CONFIG_MAX_BYTES)
-            parser.read_string(raw.decode("utf-8"), source=name)
+            text = read_regular_text(os.path.expanduser(name), BUS_CONFIG_MAX_BYTES)
+            parser.read_string(text, source=name)
         except FileNotFoundError as exc:
             if shown is not None:
                 raise BusConfigError(
@@ -292,8 +292,6 @@ def _file_source(files: Sequence[str], shown: str | None, section: str) -> _Sour
             raise BusConfigError(
                 f"cannot read bus config file {name!r}: {exc.strerror or one_line(exc)}"
             ) from None
-        except UnicodeDecodeError as exc:
-            raise BusConfigError(f"cannot read bus config file {name!r}: {not_utf8(exc)}") from exc
         except configparser.Error as exc:
             raise BusConfigError(f"cannot read bus config file {name!r}: {one_line(exc)}") from exc
         if not parser.has_section(section):

@@ -19,10 +19,11 @@ __all__ = [
     "NOT_REGULAR",
     "FileTooLargeError",
     "NotRegularFileError",
-    "not_utf8",
+    "NotTextError",
     "open_regular_file",
     "read_bounded",
     "read_regular_file",
+    "read_regular_text",
 ]
 
 #: The ``strerror`` of :class:`NotRegularFileError`.
@@ -31,6 +32,11 @@ NOT_REGULAR = "not a regular file"
 
 class NotRegularFileError(OSError):
     """The path names a FIFO, a directory, a device or a socket, not a regular file."""
+
+
+class NotTextError(OSError):
+    """The file is not UTF-8 text (``strerror``: ``"not UTF-8 text (byte 0xfd at offset 35)"``,
+    the first byte that is not, rather than Python's codec message)."""
 
 
 class FileTooLargeError(OSError):
@@ -96,7 +102,19 @@ def read_bounded(handle: BinaryIO, max_bytes: int) -> bytes:
     raise FileTooLargeError(errno.EFBIG, f"larger than {limit}", os.fspath(handle.name))
 
 
-def not_utf8(exc: UnicodeDecodeError) -> str:
-    """Why a file's bytes are not text, as the user reads it (not Python's codec message):
-    ``not UTF-8 text (byte 0xfd at offset 35)``, the first byte that is not UTF-8."""
-    return f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})"
+def read_regular_text(path: str | os.PathLike[str], max_bytes: int) -> str:
+    """The UTF-8 text of ``path``, a regular file of at most ``max_bytes`` bytes.
+
+    Raises
+    ------
+    NotTextError
+        Its bytes are not UTF-8.
+    OSError
+        As :func:`read_regular_file`.
+    """
+    raw = read_regular_file(path, max_bytes)
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        bad = f"byte 0x{raw[exc.start]:02x} at offset {exc.start}"
+        raise NotTextError(errno.EILSEQ, f"not UTF-8 text ({bad})", os.fspath(path)) from None

@@ -43,7 +43,7 @@ from tools.common.records import RecordError, load, write_json
 from tools.common.versions import versions
 from vbus.cli_common import StopSignalError, stop_signals_raise
 from vbus.errors import VbusError
-from vbus.input_file import not_utf8, read_regular_file
+from vbus.input_file import read_regular_text
 from vbus.log import check_output_file
 
 LOG = logging.getLogger(__name__)
@@ -284,15 +284,12 @@ def previous_page(page: Path) -> str | None:
         :data:`PAGE_MAX_BYTES`) or is not UTF-8: :func:`main` checks it before the first row.
     """
     try:
-        return read_regular_file(page, PAGE_MAX_BYTES).decode("utf-8")
+        return read_regular_text(page, PAGE_MAX_BYTES)
     except FileNotFoundError:
         return None
-    except UnicodeDecodeError as exc:
-        raise OSError(
-            f"--out {page}: {not_utf8(exc)}: not a page whose notes can be kept; move it away"
-        ) from None
     except OSError as exc:
-        raise OSError(f"--out {page}: cannot read it ({exc.strerror or exc})") from None
+        reason = exc.strerror or exc
+        raise OSError(f"--out {page}: {reason}: its notes cannot be kept; move it away") from None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -73,8 +73,8 @@ def test_a_previous_page_not_utf8_fails_before_any_benchmark(
     page.write_bytes(b"# x\n\xff")
     assert bench.main(["--out", str(tmp_path), "--only", "codec"]) == 1
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
-        f"brake-bench: error: --out {page}: not UTF-8 text (byte 0xff at offset 4): not a page "
-        "whose notes can be kept; move it away"
+        f"brake-bench: error: --out {page}: not UTF-8 text (byte 0xff at offset 4): its notes "
+        "cannot be kept; move it away"
     )
 
 
@@ -87,7 +87,8 @@ def test_a_huge_previous_page_fails_before_any_benchmark(
         handle.truncate(bench.PAGE_MAX_BYTES + 1)  # sparse: nothing is written
     assert bench.main(["--out", str(tmp_path), "--only", "codec"]) == 1
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
-        f"brake-bench: error: --out {page}: cannot read it (larger than 1 MiB)"
+        f"brake-bench: error: --out {page}: larger than 1 MiB: its notes cannot be kept; move it "
+        "away"
     )
 
 

@@ -158,16 +158,21 @@ def test_the_shipped_dbc_and_one_with_other_ids_and_positions_are_accepted(
     assert codec.frame_id("WHEEL_SPEED") == 177
 
 
-def test_brake_plant_refuses_it_before_the_run(tmp_path: Path) -> None:
-    path = tmp_path / "scale0.dbc"
-    path.write_text(MUTANTS["scale 0"][0], encoding="utf-8")
-    proc = subprocess.run(
-        [sys.executable, "-m", "plant", "-i", "virtual", "--dbc", str(path), "--timeout-s", "1"],
+def _node_on_virtual(module: str, dbc: Path, *flags: str) -> subprocess.CompletedProcess[str]:
+    """``python -m <module> -i virtual --dbc <dbc> <flags>``, run to its end."""
+    return subprocess.run(
+        [sys.executable, "-m", module, "-i", "virtual", "--dbc", str(dbc), *flags],
         cwd=ROOT,
         capture_output=True,
         text=True,
         timeout=60,
     )
+
+
+def test_brake_plant_refuses_it_before_the_run(tmp_path: Path) -> None:
+    path = tmp_path / "scale0.dbc"
+    path.write_text(MUTANTS["scale 0"][0], encoding="utf-8")
+    proc = _node_on_virtual("plant", path, "--timeout-s", "1")
     assert proc.returncode == 1
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("brake-plant: error: DBC "), proc.stderr
@@ -210,13 +215,7 @@ def test_a_narrower_range_of_what_the_nodes_clamp_is_accepted(tmp_path: Path, si
 def test_brake_ecu_refuses_a_range_it_cannot_send_before_the_run(tmp_path: Path) -> None:
     path = tmp_path / "narrow.dbc"
     path.write_text(MUTANTS["fault flag always set"][0], encoding="utf-8")
-    proc = subprocess.run(
-        [sys.executable, "-m", "ecu", "-i", "virtual", "--dbc", str(path), "--duration-s", "1"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    proc = _node_on_virtual("ecu", path, "--duration-s", "1")
     assert proc.returncode == 1
     assert proc.stderr.strip().splitlines() == [
         f"brake-ecu: error: DBC {str(path)!r} does not fit the nodes: "
