@@ -96,34 +96,27 @@ def _narrowed(signal: str, old: str, new: str) -> str:
     return SHIPPED.replace(line, line.replace(old, new))
 
 
+def _unsent(signal: str, old: str, new: str, needed: str, sender: str = "ECU") -> tuple[str, str]:
+    """A mutant whose ``signal`` (``MESSAGE.name``) has the range ``new`` (``[low|high]``)
+    instead of ``old``, without ``needed``, which ``sender`` sends; and its problem."""
+    shown = new.replace("|", ", ")
+    problem = f"{signal}: its DBC range {shown} does not contain {needed}, which the {sender} sends"
+    return _narrowed(signal.split(".")[1], old, new), problem
+
+
 # A range narrower than what a node sends unclamped: each ran and then died at its first
 # encode ("brake-ecu: error: ECU_STATUS.FaultRxTimeout: 0 outside [1, 1]", the same for
 # PressureCmd's 0 and the plant's PedalPressed 0), or ran with every frame of its CRC above
 # the range rejected by the receiver (the plant: 253 range rejections in one stop).
 MUTANTS |= {
-    "PressureCmd above 0": (
-        _narrowed("PressureCmd", "[0|250]", "[5|250]"),
-        "BRAKE_PRESSURE_CMD.PressureCmd: its DBC range [5, 250] does not contain 0, "
-        "which the ECU sends",
+    "PressureCmd above 0": _unsent("BRAKE_PRESSURE_CMD.PressureCmd", "[0|250]", "[5|250]", "0"),
+    "fault flag always set": _unsent("ECU_STATUS.FaultRxTimeout", "[0|1]", "[1|1]", "[0, 1]"),
+    "count above 0": _unsent("ECU_STATUS.AuthFailures", "[0|255]", "[1|255]", "0"),
+    "pedal flag always set": _unsent(
+        "BRAKE_DEMAND.PedalPressed", "[0|1]", "[1|1]", "[0, 1]", "PLANT"
     ),
-    "fault flag always set": (
-        _narrowed("FaultRxTimeout", "[0|1]", "[1|1]"),
-        "ECU_STATUS.FaultRxTimeout: its DBC range [1, 1] does not contain [0, 1], "
-        "which the ECU sends",
-    ),
-    "count above 0": (
-        _narrowed("AuthFailures", "[0|255]", "[1|255]"),
-        "ECU_STATUS.AuthFailures: its DBC range [1, 255] does not contain 0, which the ECU sends",
-    ),
-    "pedal flag always set": (
-        _narrowed("PedalPressed", "[0|1]", "[1|1]"),
-        "BRAKE_DEMAND.PedalPressed: its DBC range [1, 1] does not contain [0, 1], "
-        "which the PLANT sends",
-    ),
-    "CRC narrowed": (
-        _narrowed("BRAKE_PRESSURE_CMD_CRC", "[0|255]", "[0|100]"),
-        "BRAKE_PRESSURE_CMD.BRAKE_PRESSURE_CMD_CRC: its DBC range [0, 100] does not contain "
-        "[0, 255], which the ECU sends",
+    "CRC narrowed": _unsent(
+        "BRAKE_PRESSURE_CMD.BRAKE_PRESSURE_CMD_CRC", "[0|255]", "[0|100]", "[0, 255]"
     ),
 }
 
@@ -191,24 +184,26 @@ def test_a_binary_file_as_dbc_is_one_short_printable_line(tmp_path: Path) -> Non
     assert len(message) < 400 and message.isprintable(), message[:400]
 
 
-#: Narrowed ranges of what the nodes clamp into the DBC's range, encode by name or wrap at the
-#: DBC's maximum: the DBC's own to choose.
-CLAMPED = {
-    "WheelSpeed": ("[0|400]", "[0|50]"),
-    "DriverPressure": ("[0|250]", "[5|100]"),
-    "PressureCmd": ("[0|250]", "[0|100]"),
-    "SlipEstimate": ("[-2|2]", "[0.1|1]"),
-    "RejectedFrames": ("[0|65535]", "[0|10]"),
-    "EcuState": ("[0|3]", "[1|3]"),
-    "WHEEL_SPEED_Counter": ("[0|14]", "[0|7]"),
-    "TrueSlip": ("[-1|1]", "[0.1|1]"),
-}
+#: Narrowed ranges (signal, shipped, narrowed) of what the nodes clamp into the DBC's range,
+#: encode by name or wrap at the DBC's maximum: the DBC's own to choose.
+CLAMPED = [
+    ("WheelSpeed", "[0|400]", "[0|50]"),
+    ("DriverPressure", "[0|250]", "[5|100]"),
+    ("PressureCmd", "[0|250]", "[0|100]"),
+    ("SlipEstimate", "[-2|2]", "[0.1|1]"),
+    ("RejectedFrames", "[0|65535]", "[0|10]"),
+    ("EcuState", "[0|3]", "[1|3]"),
+    ("WHEEL_SPEED_Counter", "[0|14]", "[0|7]"),
+    ("TrueSlip", "[-1|1]", "[0.1|1]"),
+]
 
 
-@pytest.mark.parametrize("signal", sorted(CLAMPED))
-def test_a_narrower_range_of_what_the_nodes_clamp_is_accepted(tmp_path: Path, signal: str) -> None:
+@pytest.mark.parametrize(("signal", "shipped", "narrowed"), CLAMPED)
+def test_a_narrower_range_of_what_the_nodes_clamp_is_accepted(
+    tmp_path: Path, signal: str, shipped: str, narrowed: str
+) -> None:
     path = tmp_path / "narrow.dbc"
-    path.write_text(_narrowed(signal, *CLAMPED[signal]), encoding="utf-8")
+    path.write_text(_narrowed(signal, shipped, narrowed), encoding="utf-8")
     load_codec(str(path))
 
 
