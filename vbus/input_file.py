@@ -19,9 +19,11 @@ __all__ = [
     "NOT_REGULAR",
     "FileTooLargeError",
     "NotRegularFileError",
+    "NotTextError",
     "open_regular_file",
     "read_bounded",
     "read_regular_file",
+    "read_regular_text",
 ]
 
 #: The ``strerror`` of :class:`NotRegularFileError`.
@@ -30,6 +32,11 @@ NOT_REGULAR = "not a regular file"
 
 class NotRegularFileError(OSError):
     """The path names a FIFO, a directory, a device or a socket, not a regular file."""
+
+
+class NotTextError(OSError):
+    """The file is not UTF-8 text (``strerror``: ``"not UTF-8 text (byte 0xfd at offset 35)"``,
+    the first byte that is not, rather than Python's codec message)."""
 
 
 class FileTooLargeError(OSError):
@@ -93,3 +100,21 @@ def read_bounded(handle: BinaryIO, max_bytes: int) -> bytes:
     mib, rest = divmod(max_bytes, 1 << 20)
     limit = f"{mib} MiB" if mib and not rest else f"{max_bytes} bytes"
     raise FileTooLargeError(errno.EFBIG, f"larger than {limit}", os.fspath(handle.name))
+
+
+def read_regular_text(path: str | os.PathLike[str], max_bytes: int) -> str:
+    """The UTF-8 text of ``path``, a regular file of at most ``max_bytes`` bytes.
+
+    Raises
+    ------
+    NotTextError
+        Its bytes are not UTF-8.
+    OSError
+        As :func:`read_regular_file`.
+    """
+    raw = read_regular_file(path, max_bytes)
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        bad = f"byte 0x{raw[exc.start]:02x} at offset {exc.start}"
+        raise NotTextError(errno.EILSEQ, f"not UTF-8 text ({bad})", os.fspath(path)) from None

@@ -11,7 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from tools.nodes.config import ConfigError, load_codec
+from dbc.codec import Codec
+from ecu.errors import ParameterError
+from ecu.status import StatusEncoder
+from tools.nodes.config import SENT_RANGES, ConfigError, load_codec
 
 ROOT = Path(__file__).resolve().parents[3]
 SHIPPED = (ROOT / "dbc" / "brake.dbc").read_text(encoding="utf-8")
@@ -87,6 +90,37 @@ MUTANTS = {
 }
 
 
+def _narrowed(signal: str, old: str, new: str) -> str:
+    line = _signal_line(signal)
+    assert old in line
+    return SHIPPED.replace(line, line.replace(old, new))
+
+
+def _unsent(signal: str, old: str, new: str, needed: str, sender: str = "ECU") -> tuple[str, str]:
+    """A mutant whose ``signal`` (``MESSAGE.name``) has the range ``new`` (``[low|high]``)
+    instead of ``old``, without ``needed``, which ``sender`` sends; and its problem."""
+    shown = new.replace("|", ", ")
+    problem = f"{signal}: its DBC range {shown} does not contain {needed}, which the {sender} sends"
+    return _narrowed(signal.split(".")[1], old, new), problem
+
+
+# A range narrower than what a node sends unclamped: each ran and then died at its first
+# encode ("brake-ecu: error: ECU_STATUS.FaultRxTimeout: 0 outside [1, 1]", the same for
+# PressureCmd's 0 and the plant's PedalPressed 0), or ran with every frame of its CRC above
+# the range rejected by the receiver (the plant: 253 range rejections in one stop).
+MUTANTS |= {
+    "PressureCmd above 0": _unsent("BRAKE_PRESSURE_CMD.PressureCmd", "[0|250]", "[5|250]", "0"),
+    "fault flag always set": _unsent("ECU_STATUS.FaultRxTimeout", "[0|1]", "[1|1]", "[0, 1]"),
+    "count above 0": _unsent("ECU_STATUS.AuthFailures", "[0|255]", "[1|255]", "0"),
+    "pedal flag always set": _unsent(
+        "BRAKE_DEMAND.PedalPressed", "[0|1]", "[1|1]", "[0, 1]", "PLANT"
+    ),
+    "CRC narrowed": _unsent(
+        "BRAKE_PRESSURE_CMD.BRAKE_PRESSURE_CMD_CRC", "[0|255]", "[0|100]", "[0, 255]"
+    ),
+}
+
+
 @pytest.mark.parametrize("case", sorted(MUTANTS))
 def test_a_dbc_off_the_contract_is_one_config_error(tmp_path: Path, case: str) -> None:
     text, problem = MUTANTS[case]
@@ -117,16 +151,21 @@ def test_the_shipped_dbc_and_one_with_other_ids_and_positions_are_accepted(
     assert codec.frame_id("WHEEL_SPEED") == 177
 
 
-def test_brake_plant_refuses_it_before_the_run(tmp_path: Path) -> None:
-    path = tmp_path / "scale0.dbc"
-    path.write_text(MUTANTS["scale 0"][0], encoding="utf-8")
-    proc = subprocess.run(
-        [sys.executable, "-m", "plant", "-i", "virtual", "--dbc", str(path), "--timeout-s", "1"],
+def _node_on_virtual(module: str, dbc: Path, *flags: str) -> subprocess.CompletedProcess[str]:
+    """``python -m <module> -i virtual --dbc <dbc> <flags>``, run to its end."""
+    return subprocess.run(
+        [sys.executable, "-m", module, "-i", "virtual", "--dbc", str(dbc), *flags],
         cwd=ROOT,
         capture_output=True,
         text=True,
         timeout=60,
     )
+
+
+def test_brake_plant_refuses_it_before_the_run(tmp_path: Path) -> None:
+    path = tmp_path / "scale0.dbc"
+    path.write_text(MUTANTS["scale 0"][0], encoding="utf-8")
+    proc = _node_on_virtual("plant", path, "--timeout-s", "1")
     assert proc.returncode == 1
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("brake-plant: error: DBC "), proc.stderr
@@ -143,3 +182,57 @@ def test_a_binary_file_as_dbc_is_one_short_printable_line(tmp_path: Path) -> Non
     message = str(caught.value)
     assert message.startswith(f"cannot read DBC {str(dbc)!r}: ") and "Invalid syntax" in message
     assert len(message) < 400 and message.isprintable(), message[:400]
+
+
+#: Narrowed ranges (signal, shipped, narrowed) of what the nodes clamp into the DBC's range,
+#: encode by name or wrap at the DBC's maximum: the DBC's own to choose.
+CLAMPED = [
+    ("WheelSpeed", "[0|400]", "[0|50]"),
+    ("DriverPressure", "[0|250]", "[5|100]"),
+    ("PressureCmd", "[0|250]", "[0|100]"),
+    ("SlipEstimate", "[-2|2]", "[0.1|1]"),
+    ("RejectedFrames", "[0|65535]", "[0|10]"),
+    ("EcuState", "[0|3]", "[1|3]"),
+    ("WHEEL_SPEED_Counter", "[0|14]", "[0|7]"),
+    ("TrueSlip", "[-1|1]", "[0.1|1]"),
+]
+
+
+@pytest.mark.parametrize(("signal", "shipped", "narrowed"), CLAMPED)
+def test_a_narrower_range_of_what_the_nodes_clamp_is_accepted(
+    tmp_path: Path, signal: str, shipped: str, narrowed: str
+) -> None:
+    path = tmp_path / "narrow.dbc"
+    path.write_text(_narrowed(signal, shipped, narrowed), encoding="utf-8")
+    load_codec(str(path))
+
+
+def test_brake_ecu_refuses_a_range_it_cannot_send_before_the_run(tmp_path: Path) -> None:
+    path = tmp_path / "narrow.dbc"
+    path.write_text(MUTANTS["fault flag always set"][0], encoding="utf-8")
+    proc = _node_on_virtual("ecu", path, "--duration-s", "1")
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines() == [
+        f"brake-ecu: error: DBC {str(path)!r} does not fit the nodes: "
+        + MUTANTS["fault flag always set"][1]
+    ]
+
+
+def test_each_range_sent_unclamped_names_a_signal_the_shipped_dbc_contains() -> None:
+    database = Codec().database
+    for (message, signal), (low, high) in SENT_RANGES.items():
+        found = database.get_message_by_name(message).get_signal_by_name(signal)
+        assert found.minimum is not None and found.minimum <= low <= high
+        assert found.maximum is not None and high <= found.maximum
+
+
+@pytest.mark.parametrize("signal", ["RejectedFrames", "AuthFailures"])
+def test_a_count_without_a_dbc_maximum_is_one_clear_error(tmp_path: Path, signal: str) -> None:
+    # A DBC range [0|0] is none (cantools): brake-ecu said only "error: cannot convert float
+    # infinity to integer", the ECU saturating the count at that maximum.
+    old = "[0|65535]" if signal == "RejectedFrames" else "[0|255]"
+    path = tmp_path / "no_range.dbc"
+    path.write_text(_narrowed(signal, old, "[0|0]"), encoding="utf-8")
+    with pytest.raises(ParameterError) as caught:
+        StatusEncoder(load_codec(str(path)), "fblpid")
+    assert str(caught.value) == f"ECU_STATUS.{signal} needs a DBC maximum (it saturates there)"
