@@ -204,8 +204,16 @@ def run_key(seed: int | str) -> bytes:
 
 
 def state_path(key_path: str | os.PathLike[str]) -> Path:
-    """Where the freshness state of a key file lives: beside it."""
+    """Where the freshness state of a key file lives: beside it.
+
+    Raises
+    ------
+    SecOcError
+        ``key_path`` names no file (``.``, ``/``, empty): there is no "beside" it.
+    """
     key = Path(key_path)
+    if not key.name:
+        raise SecOcError(f"key file {os.fspath(key_path)!r}: names a directory, not a file")
     return key.with_name(key.name + _STATE_SUFFIX)
 
 
@@ -348,6 +356,10 @@ class FreshnessStore:
             self.writes += 1
 
 
+#: The most symbolic links followed on the way to a state directory (the kernel's own limit).
+_MAX_LINKS = 40
+
+
 def check_state_directory(directory: str | os.PathLike[str]) -> None:
     """Refuse a directory in which another user could rename or delete the freshness state,
     or rename the directory itself (or one above it) away and back.
@@ -356,8 +368,8 @@ def check_state_directory(directory: str | os.PathLike[str]) -> None:
     by this process's effective user or root, and not writable by group or others unless it
     has the sticky bit (as ``/tmp``: there only an entry's owner may rename or delete it). The
     directories checked are those of the path as given (made absolute; a symbolic link on it
-    can be pointed elsewhere by whoever writes the directory it is in) and those of the path
-    the links resolve to.
+    can be pointed elsewhere by whoever writes the directory it is in), those of each link's
+    target in turn (a chain of links), and those of the path they all resolve to.
 
     Raises
     ------
@@ -366,13 +378,27 @@ def check_state_directory(directory: str | os.PathLike[str]) -> None:
         the state's directory and the directory that fails.
     """
     name = os.fspath(directory)
-    given = Path(os.path.abspath(name))
     checked: set[Path] = set()
-    for start in (given, Path(os.path.realpath(name))):
+    # Each link on the way is followed one hop at a time, so that the directories of every
+    # path in a chain of links are checked, not only those of the first and the last.
+    pending = [Path(os.path.abspath(name)), Path(os.path.realpath(name))]
+    links = 0
+    while pending:
+        start = pending.pop()
         for each in (start, *start.parents):
-            if each not in checked:
-                checked.add(each)
-                _check_one_directory(name, os.fspath(each))
+            if each in checked:
+                continue
+            checked.add(each)
+            _check_one_directory(name, os.fspath(each))
+            if each.is_symlink():
+                links += 1
+                if links > _MAX_LINKS:
+                    raise SecOcError(f"freshness state directory {name}: too many symbolic links")
+                try:
+                    target = os.readlink(each)
+                except OSError as exc:  # replaced meanwhile
+                    raise SecOcError(f"freshness state directory {name}: {exc}") from None
+                pending.append(Path(os.path.abspath(each.parent / target)))
 
 
 def _check_one_directory(state_directory: str, name: str) -> None:

@@ -150,8 +150,9 @@ Frames waiting at the stop
     When the run ends (a stop request, ``stop_when``, ``max_duration_ns``; not a bus that is
     gone, nor an exception), the frames that had already reached the bus's receive queue but
     were not read yet are read without waiting (``recv(0)`` until it returns None) and written
-    to the log as received frames, never given to the node (a stopping node acts on nothing),
-    so that the log is complete up to the stop. They are counted in
+    to the log (when there is one) as received frames, never given to the node (a stopping
+    node acts on nothing), so that the log is complete up to the stop and a campaign's next
+    run does not get the frames of this one. They are counted in
     ``WallStats.rx_drained_at_stop``. The read is bounded, :data:`STOP_DRAIN_MAX_FRAMES`
     frames or :data:`STOP_DRAIN_BUDGET_NS` of wall time, whichever comes first, so a flood
     cannot keep a stopping process alive; an interface error ends it too (junk is read past,
@@ -314,8 +315,9 @@ class WallStats:
     rx_dropped: Counter[str] = field(default_factory=Counter)
     #: Frames delivered before an overdue tick (module docstring, "After a host stall").
     drained_frames: int = 0
-    #: Frames read when the run ended, waiting on the bus at the stop: logged as received,
-    #: never given to the node (module docstring, "Frames waiting at the stop").
+    #: Frames read when the run ended, waiting on the bus at the stop: logged as received
+    #: (when there is a log), never given to the node (module docstring, "Frames waiting at
+    #: the stop").
     rx_drained_at_stop: int = 0
     #: Why the log could no longer be written (module docstring, "A log that fails"); "": never.
     log_error: str = ""
@@ -375,7 +377,7 @@ class WallStats:
             + (f", rx dropped {dict(sorted(self.rx_dropped.items()))}" if self.rx_dropped else "")
             + (f", rx unstamped {self.rx_unstamped}" if self.rx_unstamped else "")
             + (
-                f", drained at stop {self.rx_drained_at_stop} (logged, not handled)"
+                f", drained at stop {self.rx_drained_at_stop} (read after the stop, not handled)"
                 if self.rx_drained_at_stop
                 else ""
             )

@@ -355,12 +355,31 @@ def test_a_link_in_a_directory_others_can_write_is_refused(tmp_path: Path) -> No
     shared = tmp_path / "shared"
     shared.mkdir()
     (shared / "link").symlink_to(key.parent)
-    shared.chmod(0o777)
+    _refused_while_open_to_all(shared, shared / "link" / key.name)
+
+
+def test_a_link_in_the_middle_of_a_chain_in_a_directory_others_can_write_is_refused(
+    tmp_path: Path,
+) -> None:
+    # first/link1 -> middle/link2 -> keys: the path as given and the path it resolves to
+    # pass through neither middle, whose writer can repoint link2 at an older state.
+    key = _key_in(tmp_path / "keys", 0o700)
+    first, middle = tmp_path / "first", tmp_path / "middle"
+    first.mkdir()
+    middle.mkdir()
+    (middle / "link2").symlink_to(key.parent)
+    (first / "link1").symlink_to(middle / "link2")
+    _refused_while_open_to_all(middle, first / "link1" / key.name)
+
+
+def _refused_while_open_to_all(directory: Path, key: Path) -> None:
+    """``key`` is refused, naming ``directory``, while ``directory`` is 0777 (then 0700)."""
+    directory.chmod(0o777)
     try:
-        with pytest.raises(SecOcError, match=f"directory {shared}: permissions 0777"):
-            open_secoc(shared / "link" / key.name, CODEC, *ECU_ROLE)
+        with pytest.raises(SecOcError, match=f"directory {directory}: permissions 0777"):
+            open_secoc(key, CODEC, *ECU_ROLE)
     finally:
-        shared.chmod(0o700)
+        directory.chmod(0o700)
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="giving a directory to another user needs root")
@@ -370,6 +389,16 @@ def test_a_parent_directory_of_another_user_is_refused(tmp_path: Path) -> None:
     os.chown(parent, 4321, -1)
     with pytest.raises(SecOcError, match=f"directory {parent}: owned by uid 4321"):
         open_secoc(key, CODEC, *ECU_ROLE)
+
+
+@pytest.mark.parametrize("name", [".", "/", ""])
+def test_keygen_of_a_path_that_names_no_file_is_one_error_line(
+    name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Path(".").with_name raised ValueError: a traceback instead of the error line.
+    assert secoc_keygen.main([name]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"brake-keygen: error: key file {name!r}: names a directory, not a file"]
 
 
 @pytest.mark.parametrize("where", ["directory", "parent"])

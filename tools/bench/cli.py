@@ -318,8 +318,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Its subprocesses and what they started ended (run_child), its temporary files removed.
         with stop_signals_raise():
             doc = run(args)
+        # The page first: one whose notes can no longer be kept leaves both files as they were.
+        text = keep_notes(previous_page(page), render(doc))
         write_json(out / "benchmarks.json", doc)
-        write_text_atomic(page, keep_notes(previous_page(page), render(doc)))
+        write_text_atomic(page, text)
     except StopSignalError as exc:
         print(f"brake-bench: {exc}: BENCHMARKS.md and benchmarks.json not written", file=sys.stderr)
         return 1

@@ -43,8 +43,9 @@ _FLAG = (0.0, 1.0)
 #: (Every Profile 1 CRC takes all of [0, 255] too: :func:`contract_problems` adds them.) The
 #: ranges of the other signals are the DBC's to narrow: the nodes clamp measurements,
 #: estimates, the command's upper end and the counts' into the DBC's range, encode a
-#: value-table signal by its names (the table is the shipped one), wrap E2E counters at the
-#: DBC's maximum, and write SecOC freshness and MAC fields raw.
+#: value-table signal by its names (the table is the shipped one) and wrap E2E counters at the
+#: DBC's maximum. (SecOC freshness and MAC fields are written raw: they take every value of
+#: their bits, which :func:`contract_problems` adds too.)
 SENT_RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("BRAKE_PRESSURE_CMD", "AbsActive"): _FLAG,
     ("BRAKE_PRESSURE_CMD", "PressureCmdInvalid"): _FLAG,
@@ -174,6 +175,10 @@ def contract_problems(codec: Codec, shipped: Codec) -> list[str]:
         spec = shipped.e2e_spec(name)
         if spec is not None:
             sent[spec.crc_signal] = _CRC_RANGE
+        secured = shipped.secoc_spec(name)
+        if secured is not None:  # written raw: every value of their bits
+            sent[secured.freshness_signal] = (0.0, float((1 << secured.freshness_bits) - 1))
+            sent[secured.mac_signal] = (0.0, float((1 << secured.authenticator_bits) - 1))
         for signal in message.signals:
             if signal.name in found:
                 mine = theirs.get_signal_by_name(signal.name)
@@ -194,13 +199,18 @@ def _sent_range_problems(
         signal.maximum is None or high <= signal.maximum
     ):
         return []
-    minimum = "-inf" if signal.minimum is None else f"{signal.minimum:g}"
-    maximum = "inf" if signal.maximum is None else f"{signal.maximum:g}"
-    needed = f"{low:g}" if low == high else f"[{low:g}, {high:g}]"
+    minimum = "-inf" if signal.minimum is None else _range_end(signal.minimum)
+    maximum = "inf" if signal.maximum is None else _range_end(signal.maximum)
+    needed = _range_end(low) if low == high else f"[{_range_end(low)}, {_range_end(high)}]"
     return [
         f"{message}.{signal.name}: its DBC range [{minimum}, {maximum}] does not contain "
         f"{needed}, which the {sender} sends"
     ]
+
+
+def _range_end(value: float) -> str:
+    """A range end as the DBC writes it: a whole number in full (a 24-bit MAC's 16777215)."""
+    return str(int(value)) if float(value).is_integer() else f"{value:g}"
 
 
 def _range_fits(signal: Signal) -> bool:

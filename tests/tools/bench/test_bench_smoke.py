@@ -131,6 +131,24 @@ def test_a_write_that_fails_at_the_end_is_one_error_line(
     )
 
 
+def test_a_page_unreadable_at_the_end_leaves_both_outputs_as_they_were(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The page is read again at the end (notes edited during the run are kept): one that
+    # turned unreadable meanwhile must not leave a new benchmarks.json beside the old page.
+    page = tmp_path / "BENCHMARKS.md"
+
+    def spoil_the_page(args: object) -> object:
+        page.write_bytes(b"# x\n\xff")
+        return {}
+
+    monkeypatch.setattr(bench, "run", spoil_the_page)
+    assert bench.main(["--out", str(tmp_path), "--only", "codec"]) == 1
+    assert "not UTF-8 text" in capsys.readouterr().err
+    assert not (tmp_path / "benchmarks.json").exists()
+    assert page.read_bytes() == b"# x\n\xff"
+
+
 def test_stop_rows_have_every_loop_and_ratio() -> None:
     rows = bench_stops([StopCase.on("dry", 0.01)], repeats=1)
     row = rows[0].to_json()

@@ -118,6 +118,14 @@ MUTANTS |= {
     "CRC narrowed": _unsent(
         "BRAKE_PRESSURE_CMD.BRAKE_PRESSURE_CMD_CRC", "[0|255]", "[0|100]", "[0, 255]"
     ),
+    # Written raw with a key: a decoder that range-checks them (a DBC that takes the codec's
+    # general path) would reject genuine frames as out of range.
+    "SecOC MAC narrowed": _unsent(
+        "BRAKE_PRESSURE_CMD.BRAKE_PRESSURE_CMD_MAC", "[0|16777215]", "[0|1000]", "[0, 16777215]"
+    ),
+    "SecOC freshness narrowed": _unsent(
+        "BRAKE_DEMAND.BRAKE_DEMAND_Freshness", "[0|255]", "[0|15]", "[0, 255]", "PLANT"
+    ),
 }
 
 
