@@ -16,7 +16,7 @@ from tools.common.records import RESULTS_MAX_BYTES
 from tools.study import report_realtime
 from tools.study.realtime_timing import RealtimeError
 from tools.study.records import RealtimeMeta, RealtimeRun, RealtimeSimRun
-from vbus.input_file import read_regular_file
+from vbus.input_file import NotTextError, read_regular_text
 
 
 def existing_results(path: Path) -> dict[str, Any]:
@@ -33,8 +33,8 @@ def existing_results(path: Path) -> dict[str, Any]:
     if not path.exists():
         return {}
     try:
-        text = read_regular_file(path, RESULTS_MAX_BYTES).decode("utf-8")
-    except UnicodeDecodeError:
+        text = read_regular_text(path, RESULTS_MAX_BYTES)
+    except NotTextError:
         raise RealtimeError(f"{path}: is not UTF-8: not a results file; move it away") from None
     except OSError as exc:
         raise RealtimeError(f"{path}: cannot read it ({exc.strerror or exc})") from None
@@ -67,8 +67,8 @@ def existing_report(path: Path) -> str:
     if not path.exists():
         return ""
     try:
-        return read_regular_file(path, RESULTS_MAX_BYTES).decode("utf-8")
-    except UnicodeDecodeError:
+        return read_regular_text(path, RESULTS_MAX_BYTES)
+    except NotTextError:
         raise RealtimeError(f"{path}: is not UTF-8: not a report; move it away") from None
     except OSError as exc:
         raise RealtimeError(f"{path}: cannot read it ({exc.strerror or exc})") from None
