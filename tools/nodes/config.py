@@ -41,19 +41,26 @@ _FLAG = (0.0, 1.0)
 #: What the nodes send without clamping it into the DBC's range, by (message, signal): a
 #: ``--dbc`` whose range of one of these does not contain it would fail at the first encode.
 #: (Every Profile 1 CRC takes all of [0, 255] too: :func:`contract_problems` adds them.) The
-#: ranges of the other signals are the DBC's to narrow: the nodes clamp measurements,
-#: estimates, the command's upper end and the counts' into the DBC's range, encode a
-#: value-table signal by its names (the table is the shipped one) and wrap E2E counters at the
-#: DBC's maximum. (SecOC freshness and MAC fields are written raw: they take every value of
-#: their bits, which :func:`contract_problems` adds too.)
+#: rest values a receiving node acts on are among them: the ECU's 0 bar and the plant's
+#: released pedal (0 bar with ``PedalPressed`` 0) and standing wheel and car (0 rad/s, 0 m/s),
+#: sent as they are while parked, clamped up to a minimum above 0 within a stop, would show a
+#: pressure nobody applies or a locked wheel turning. The ranges of the other signals are the
+#: DBC's to narrow: the nodes clamp measurements (these at their upper end), the logger's
+#: ground truth and estimates, the command's upper end and the counts' into the DBC's range,
+#: encode a value-table signal by its names (the table is the shipped one) and wrap E2E
+#: counters at the DBC's maximum. (SecOC freshness and MAC fields are written raw: they take
+#: every value of their bits, which :func:`contract_problems` adds too.)
 SENT_RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("BRAKE_PRESSURE_CMD", "AbsActive"): _FLAG,
     ("BRAKE_PRESSURE_CMD", "PressureCmdInvalid"): _FLAG,
     ("BRAKE_PRESSURE_CMD", "PressureCmd"): (0.0, 0.0),  # clamped into [0, its maximum]
     ("WHEEL_SPEED", "WheelSpeedValid"): _FLAG,
     ("WHEEL_SPEED", "VehicleSpeedValid"): _FLAG,
+    ("WHEEL_SPEED", "WheelSpeed"): (0.0, 0.0),  # clamped into [0, its maximum]
+    ("WHEEL_SPEED", "VehicleSpeed"): (0.0, 0.0),  # clamped into [0, its maximum]
     ("LONG_ACCEL", "LongAccelValid"): _FLAG,
     ("BRAKE_DEMAND", "PedalPressed"): _FLAG,
+    ("BRAKE_DEMAND", "DriverPressure"): (0.0, 0.0),  # clamped into [0, its maximum]
     ("ECU_STATUS", "FaultSinceLastStatus"): _FLAG,
     ("ECU_STATUS", "FaultRxTimeout"): _FLAG,
     ("ECU_STATUS", "FaultCrc"): _FLAG,

@@ -115,6 +115,19 @@ MUTANTS |= {
     "pedal flag always set": _unsent(
         "BRAKE_DEMAND.PedalPressed", "[0|1]", "[1|1]", "[0, 1]", "PLANT"
     ),
+    # The plant sends a released pedal's 0 bar (with PedalPressed 0) and a standing wheel's
+    # and car's 0: parked before a stop unclamped (it died there with "error:
+    # BRAKE_DEMAND.DriverPressure: 0.0 outside [5, 250]"), within a stop clamped up to the
+    # minimum (a pressure the driver is not applying, a locked wheel shown turning).
+    "released pedal's pressure above 0": _unsent(
+        "BRAKE_DEMAND.DriverPressure", "[0|250]", "[5|250]", "0", "PLANT"
+    ),
+    "standing wheel's speed above 0": _unsent(
+        "WHEEL_SPEED.WheelSpeed", "[0|400]", "[1|400]", "0", "PLANT"
+    ),
+    "standing car's speed above 0": _unsent(
+        "WHEEL_SPEED.VehicleSpeed", "[0|120]", "[1|120]", "0", "PLANT"
+    ),
     "CRC narrowed": _unsent(
         "BRAKE_PRESSURE_CMD.BRAKE_PRESSURE_CMD_CRC", "[0|255]", "[0|100]", "[0, 255]"
     ),
@@ -196,7 +209,8 @@ def test_a_binary_file_as_dbc_is_one_short_printable_line(tmp_path: Path) -> Non
 #: encode by name or wrap at the DBC's maximum: the DBC's own to choose.
 CLAMPED = [
     ("WheelSpeed", "[0|400]", "[0|50]"),
-    ("DriverPressure", "[0|250]", "[5|100]"),
+    ("DriverPressure", "[0|250]", "[0|100]"),
+    ("VehicleSpeed", "[0|120]", "[0|50]"),
     ("PressureCmd", "[0|250]", "[0|100]"),
     ("SlipEstimate", "[-2|2]", "[0.1|1]"),
     ("RejectedFrames", "[0|65535]", "[0|10]"),
