@@ -224,14 +224,19 @@ def run_command(
     parser: argparse.ArgumentParser,
     body: Callable[[argparse.Namespace, StopRequest], int],
     argv: Sequence[str] | None = None,
+    check: Callable[[argparse.Namespace], str | None] | None = None,
 ) -> int:
     """A tool's ``main``: ``argv`` (None: the process's) parsed by ``parser``, then
     ``body(args, stop)`` run by :func:`run_cli` with ``--debug`` and the parser's ``prog``.
 
-    A flag value the parser refuses is argparse's usage and exit code 2 (``SystemExit``), before
-    anything runs; otherwise the exit code is :func:`run_cli`'s.
+    A flag value the parser refuses, or flags that ``check`` (given the parsed flags) says do
+    not go together, is argparse's usage and exit code 2 (``SystemExit``), before anything
+    runs; otherwise the exit code is :func:`run_cli`'s.
     """
     args = parser.parse_args(None if argv is None else list(argv))
+    problem = None if check is None else check(args)
+    if problem is not None:
+        parser.error(problem)
     return run_cli(lambda stop: body(args, stop), debug=args.debug, prog=parser.prog)
 
 

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
 __all__ = [
     "MAX_SECONDS",
     "WHEEL_SPEED_PERIOD_MS",
+    "actuator_unused",
+    "add_actuator_argument",
     "finite_float",
     "float_range",
     "non_negative_float",
@@ -130,3 +133,43 @@ def int_range(low: int, high: int | None = None) -> Callable[[str], int]:
 
 #: argparse type: an integer >= 1.
 positive_int = int_range(1)
+
+
+class _StoreGiven(argparse.Action):
+    """Store the value, and ``<dest>_given`` True: the flag is on the command line (its default,
+    shown in ``--help``, is no choice the user made)."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: str | Sequence[Any] | None,
+        option_string: str | None = None,
+    ) -> None:
+        setattr(namespace, self.dest, values)
+        setattr(namespace, f"{self.dest}_given", True)
+
+
+def add_actuator_argument(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup,
+    choices: Sequence[str],
+    default: str,
+    help: str,
+) -> None:
+    """Add ``--actuator`` (a first-order lag preset of ``--hydraulics lag``) with ``default``;
+    ``args.actuator_given`` says whether it was given (:func:`actuator_unused`)."""
+    parser.add_argument(
+        "--actuator", choices=choices, default=default, action=_StoreGiven, help=help
+    )
+    parser.set_defaults(actuator_given=False)
+
+
+def actuator_unused(args: argparse.Namespace) -> str | None:
+    """The usage error of an ``--actuator`` given (:func:`add_actuator_argument`) with
+    ``--hydraulics valves``, which has no first-order lag; None if there is none."""
+    if args.hydraulics == "valves" and args.actuator_given:
+        return (
+            "argument --actuator: sets the first-order lag of --hydraulics lag; "
+            "--hydraulics valves has none (leave --actuator out)"
+        )
+    return None

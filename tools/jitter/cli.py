@@ -75,6 +75,8 @@ from tools.campaign.criteria import Criteria, load_criteria
 from tools.campaign.inject import FAULT_KINDS, FaultKind
 from tools.campaign.records import AttackRow, JitterRow
 from tools.common.cli_args import (
+    actuator_unused,
+    add_actuator_argument,
     non_negative_float,
     non_negative_seconds,
     positive_float,
@@ -193,11 +195,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speeds", type=_SPEEDS,
                    help=f"km/h, default: {_listed(DEFAULT_SPEEDS_KMH)} (--attacks: "
                         f"{_listed(ATTACK_SPEEDS_KMH)})")  # fmt: skip
-    p.add_argument(
-        "--actuator",
-        choices=["fast", "table2"],
-        default="fast",
-        help="brake actuator: fast (τ = 0.03 s, default) or table2 (τ = 0.3 s, the paper's)",
+    add_actuator_argument(
+        p,
+        ["fast", "table2"],
+        "fast",
+        "brake actuator of --hydraulics lag: fast (τ = 0.03 s, default) or table2 (τ = 0.3 s, "
+        "the paper's)",
     )
     p.add_argument(
         "--hydraulics-authority",
@@ -224,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=HYDRAULICS,
         default="lag",
         help="the plant's hydraulics model: lag (default, --actuator) or valves (inlet/outlet "
-        "valve modulator, conventional authority only)",
+        "valve modulator, conventional authority only; an --actuator with it is an error)",
     )
     # Defaults None: with --target bus either flag is an error, the ECU there is not ours.
     p.add_argument(
@@ -482,7 +485,7 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``brake-jitter``."""
-    return run_command(build_parser(), body, argv)
+    return run_command(build_parser(), body, argv, check=actuator_unused)
 
 
 if __name__ == "__main__":

@@ -53,6 +53,8 @@ from plant.road import Road
 from plant.vehicle import STOP_SPEED_M_S
 from tools.common.cli_args import (
     WHEEL_SPEED_PERIOD_MS,
+    actuator_unused,
+    add_actuator_argument,
     float_range,
     non_negative_float,
     non_negative_seconds,
@@ -125,11 +127,11 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"initial speed, above {stop_kmh:g} (where a stop ends) and at most "
         f"{MAX_SPEED_KMH:g} km/h (80 km/h)",
     )
-    stop.add_argument(
-        "--actuator",
-        choices=sorted(ACTUATORS),
-        default="table2",
-        help="hydraulic lag: table2 τ = 0.3 s (the paper), fast τ = 0.03 s (table2)",
+    add_actuator_argument(
+        stop,
+        sorted(ACTUATORS),
+        "table2",
+        "hydraulic lag of --hydraulics lag: table2 τ = 0.3 s (the paper), fast τ = 0.03 s (table2)",
     )
     stop.add_argument(
         "--driver-pressure-bar",
@@ -160,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="lag: the first-order actuator of --actuator (the paper's); valves: the ABS "
         "modulator's inlet/outlet valves realise the pressure command (orifice flow, caliper "
         "curve, dead time, minimum on-time, accumulator and return pump; conventional "
-        "authority only, --actuator is then unused) (lag)",
+        "authority only; an --actuator with it is an error) (lag)",
     )
     stop.add_argument(
         "--wheel-sensor",
@@ -494,4 +496,4 @@ def _run_series(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``brake-plant``; returns the exit code (module docstring)."""
-    return run_command(build_parser(), _body, argv)
+    return run_command(build_parser(), _body, argv, check=actuator_unused)

@@ -98,7 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--cases",
         metavar="LIST",
         help="with --realtime: controller:road[:actuator[:kmh]],... (default fbl and fblpid on "
-        "dry from 80 km/h and icy from 40 km/h, fast actuator)",
+        "dry from 80 km/h and icy from 40 km/h, fast actuator; an empty actuator is fast; "
+        "with --hydraulics valves, which has no actuator lag, name none)",
     )
     p.add_argument("--stops", type=positive_int, help="with --realtime: stops per case (2)")
     # The real car of --realtime: brake-plant's flags (and brake-ecu's --vehicle-speed), for
@@ -119,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--hydraulics",
         choices=HYDRAULICS,
         help="with --realtime: the plant's first-order actuator or the ABS modulator's "
-        "valves (lag)",
+        "valves (lag; valves: no --cases actuator)",
     )
     p.add_argument(
         "--secoc",

@@ -175,7 +175,9 @@ def case_commands(
     ]  # fmt: skip
     plant_cmd = [
         python, "-m", "plant", *bus, "--road", case.road, "--speed-kmh", f"{case.speed_kmh:g}",
-        "--actuator", case.actuator, "--stops", str(stops), "--pause-s", f"{PAUSE_S:g}",
+        # (the valves have no first-order lag: brake-plant refuses an --actuator with them)
+        *(["--actuator", case.actuator] if case.hydraulics == "lag" else []),
+        "--stops", str(stops), "--pause-s", f"{PAUSE_S:g}",
         "--driver-pressure-bar", f"{DRIVER_PRESSURE_BAR:g}", "--max-stop-s", f"{MAX_STOP_S:g}",
         "--wait-ecu-s", f"{WAIT_ECU_S:g}", "--command-timeout-factor", str(TIMEOUT_FACTOR),
         "--wheel-sensor", case.wheel_sensor, "--vehicle-speed", case.vehicle_speed,
@@ -310,8 +312,10 @@ def run(args: argparse.Namespace) -> int:
     vbus.cli_common.StopSignalError
         A stop signal (under :func:`vbus.cli_common.stop_signals_raise`) during the first case.
     """
-    cases = on_car(parse_cases(args.cases), *(getattr(args, dest, None) for dest in
-                   ("wheel_sensor", "vehicle_speed", "hydraulics")))  # fmt: skip
+    hydraulics = getattr(args, "hydraulics", None)
+    cases = on_car(parse_cases(args.cases, valves=hydraulics == "valves"),
+                   getattr(args, "wheel_sensor", None), getattr(args, "vehicle_speed", None),
+                   hydraulics)  # fmt: skip
     stops = DEFAULT_STOPS if args.stops is None else args.stops
     if stops < 1:
         raise RealtimeError("--stops must be at least 1")

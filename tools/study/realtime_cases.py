@@ -69,17 +69,20 @@ DEFAULT_CASES = tuple(
 )
 
 
-def parse_cases(text: str | None) -> list[Stop]:
+def parse_cases(text: str | None, *, valves: bool = False) -> list[Stop]:
     """Cases from ``controller:road[:actuator[:speed_kmh]]``, comma-separated.
 
-    ``actuator`` is ``fast`` (τ = 0.03 s, default) or ``table2`` (τ = 0.3 s); the speed
-    defaults to 80 km/h on dry and 40 km/h on icy. ``None`` gives :data:`DEFAULT_CASES`.
+    ``actuator`` is ``fast`` (τ = 0.03 s, the default, also when the field is empty) or
+    ``table2`` (τ = 0.3 s); the speed defaults to 80 km/h on dry and 40 km/h on icy. ``None``
+    gives :data:`DEFAULT_CASES`. ``valves``: the cases run behind ``--hydraulics valves``,
+    which has no first-order lag, so an item may not name an actuator.
 
     Raises
     ------
     RealtimeError
-        An unknown controller, road or actuator, a bad speed, or a case given twice (two
-        items of one :func:`case_key`: its rows would share a key and its logs one name).
+        An unknown controller, road or actuator, an actuator named with ``valves``, a bad
+        speed, or a case given twice (two items of one :func:`case_key`: its rows would share
+        a key and its logs one name).
     """
     if text is None:
         return list(DEFAULT_CASES)
@@ -90,11 +93,17 @@ def parse_cases(text: str | None) -> list[Stop]:
         if not 2 <= len(bits) <= 4:
             raise RealtimeError(f"--cases: {item!r} is not controller:road[:actuator[:kmh]]")
         controller, road = bits[0], bits[1]
-        actuator = bits[2] if len(bits) > 2 else "fast"
+        actuator = bits[2] if len(bits) > 2 and bits[2] else "fast"
         if controller not in ("fbl", "fblpid"):
             raise RealtimeError(f"--cases: controller {controller!r} is not fbl or fblpid")
         if road not in ("dry", "icy"):
             raise RealtimeError(f"--cases: road {road!r} is not dry or icy")
+        if valves and len(bits) > 2 and bits[2]:
+            raise RealtimeError(
+                f"--cases: {item!r} names an actuator, the first-order lag of --hydraulics "
+                f"lag; --hydraulics valves has none (write {controller}:{road} or, with a "
+                f"speed, {controller}:{road}::kmh)"
+            )
         if actuator not in ACTUATOR_TAU:
             raise RealtimeError(f"--cases: actuator {actuator!r} is not fast or table2")
         try:
