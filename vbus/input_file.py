@@ -24,6 +24,7 @@ __all__ = [
     "read_bounded",
     "read_regular_file",
     "read_regular_text",
+    "utf8_text",
 ]
 
 #: The ``strerror`` of :class:`NotRegularFileError`.
@@ -112,7 +113,19 @@ def read_regular_text(path: str | os.PathLike[str], max_bytes: int) -> str:
     OSError
         As :func:`read_regular_file`.
     """
-    raw = read_regular_file(path, max_bytes)
+    return utf8_text(read_regular_file(path, max_bytes), path)
+
+
+def utf8_text(raw: bytes, path: str | os.PathLike[str]) -> str:
+    """``raw``, the bytes read of ``path``, as UTF-8 text: what :func:`read_regular_text`
+    gives, for a reader that checks the open file itself before reading it
+    (:func:`read_bounded`).
+
+    Raises
+    ------
+    NotTextError
+        ``raw`` is not UTF-8.
+    """
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -69,7 +69,7 @@ from typing import Any
 from dbc import Codec, DbcError
 
 from .errors import ProfileError
-from .input_file import read_regular_file
+from .input_file import read_regular_text
 from .timing import Burst, BusProfile, EcuTask, Jitter, MessageProfile, TimingProfile
 
 __all__ = ["PRESETS", "load_profile", "preset", "profile_from_dict", "resolve_profile"]
@@ -467,7 +467,7 @@ def _read_toml(path: Path) -> Any:
                 f"{path}: reading TOML needs Python 3.11 or the tomli package; use a .json file"
             ) from None
     try:
-        return tomllib.loads(read_regular_file(path, PROFILE_MAX_BYTES).decode("utf-8"))
+        return tomllib.loads(read_regular_text(path, PROFILE_MAX_BYTES))
     except (tomllib.TOMLDecodeError, RecursionError) as exc:  # (nested too deeply)
         raise ProfileError(f"{path}: invalid TOML: {exc}") from None
 
@@ -478,8 +478,9 @@ def load_profile(path: str | Path) -> TimingProfile:
     Raises
     ------
     ProfileError
-        Unreadable file (or not a regular file: a FIFO would block; or larger than
-        :data:`PROFILE_MAX_BYTES`), unknown suffix, syntax error or invalid content.
+        Unreadable file (or not a regular file: a FIFO would block; larger than
+        :data:`PROFILE_MAX_BYTES`; not UTF-8 text), unknown suffix, syntax error or invalid
+        content.
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -487,15 +488,13 @@ def load_profile(path: str | Path) -> TimingProfile:
         raise ProfileError(f"{path}: a timing profile must be a .toml or .json file")
     try:
         if suffix == ".json":
-            data = json.loads(read_regular_file(path, PROFILE_MAX_BYTES).decode("utf-8"))
+            data = json.loads(read_regular_text(path, PROFILE_MAX_BYTES))
         else:
             data = _read_toml(path)
-    except OSError as exc:
+    except OSError as exc:  # (NotTextError too: not UTF-8)
         raise ProfileError(f"{path}: cannot read: {exc.strerror}") from None
     except (json.JSONDecodeError, RecursionError) as exc:  # (nested too deeply)
         raise ProfileError(f"{path}: invalid JSON: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ProfileError(f"{path}: cannot read: not UTF-8 ({exc.reason})") from None
     try:
         return profile_from_dict(data, name=path.stem)
     except ProfileError as exc:

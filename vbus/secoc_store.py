@@ -78,7 +78,7 @@ from typing import Any
 from dbc.codec import Codec
 from dbc.secoc import FRESHNESS_MAX, KEY_BYTES, RX, TX, SecOcContext
 from vbus.errors import VbusError
-from vbus.input_file import open_regular_file, read_bounded
+from vbus.input_file import NotTextError, open_regular_file, read_bounded, utf8_text
 from vbus.node import Node
 
 __all__ = [
@@ -105,6 +105,12 @@ RESERVATION_BLOCK = 128
 #: The largest freshness state read (bytes); one holds a few values, a few hundred bytes.
 STATE_MAX_BYTES = 1 << 20
 
+#: The largest key file read (bytes); one holds 32 hex digits and a newline.
+KEY_MAX_BYTES = 4096
+
+#: The whitespace around a key's digits: ASCII's (``bytes.strip``'s), as ``bytes.fromhex``.
+_ASCII_SPACE = " \t\n\r\x0b\x0c"
+
 _STATE_SUFFIX = ".freshness"
 _LOCK_SUFFIX = ".lock"
 _FINGERPRINT_LABEL = b"brake-ecu-emulator SecOC freshness state v1\x00"
@@ -130,7 +136,9 @@ def read_key(path: str | os.PathLike[str]) -> bytes:
     SecOcError
         Missing or unreadable file, not a regular file (a FIFO would block), a symbolic link
         or a file of more than one name (each name would have its own freshness state),
-        permissions that let group or others access it, or content other than 32 hex digits.
+        permissions that let group or others access it, more than :data:`KEY_MAX_BYTES`, not
+        UTF-8 text (:class:`vbus.input_file.NotTextError`'s words), or content other than 32
+        hex digits.
     """
     name = os.fspath(path)
     try:
@@ -150,13 +158,13 @@ def read_key(path: str | os.PathLike[str]) -> bytes:
                     f"key file {name}: permissions {stat.S_IMODE(mode):04o} are too open "
                     f"(group or others can access it); chmod 600 {name}"
                 )
-            text = handle.read(4096)
-    except OSError as exc:
+            text = utf8_text(read_bounded(handle, KEY_MAX_BYTES), name)
+    except OSError as exc:  # (NotTextError too: not UTF-8)
         raise SecOcError(f"key file {name}: {exc.strerror or exc}") from None
-    digits = text.strip()
+    digits = text.strip(_ASCII_SPACE)
     try:
-        key = bytes.fromhex(digits.decode("ascii"))
-    except (UnicodeDecodeError, ValueError):
+        key = bytes.fromhex(digits)
+    except ValueError:
         key = b""
     if len(key) != KEY_BYTES or len(digits) != 2 * KEY_BYTES:
         raise SecOcError(f"key file {name}: expected {2 * KEY_BYTES} hex digits (AES-128)")
@@ -274,8 +282,12 @@ class FreshnessStore:
                 f"chmod 600 {self.path}"
             )
         try:
-            data = json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, ValueError, RecursionError):
+            data = json.loads(utf8_text(raw, self.path))
+        except NotTextError as exc:
+            raise SecOcError(
+                f"freshness state {self.path}: {exc.strerror}: {_START_OVER}"
+            ) from None
+        except (ValueError, RecursionError):
             # ValueError: json.JSONDecodeError, and an integer of more digits than Python
             # converts (sys.get_int_max_str_digits()), which is no freshness value either.
             raise SecOcError(f"freshness state {self.path} is not JSON: {_START_OVER}") from None

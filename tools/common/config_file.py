@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from vbus.input_file import read_regular_file
+from vbus.input_file import read_regular_text
 
 #: The largest configuration file read (bytes): a config or criteria file is a few hundred
 #: bytes; one larger than this is refused unread, not parsed in memory.
@@ -40,13 +40,10 @@ def read_table(path: str | Path, what: str, error: type[ValueError]) -> dict[str
     if suffix not in (".json", ".toml"):
         raise error(f"{p}: {what} must be a .json or .toml file")
     try:
-        raw = read_regular_file(p, CONFIG_MAX_BYTES)
-    except OSError as exc:
+        text = read_regular_text(p, CONFIG_MAX_BYTES)
+    except OSError as exc:  # (NotTextError too: not UTF-8)
         raise error(f"{p}: cannot read: {exc.strerror}") from None
-    try:
-        text = raw.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")
-    except UnicodeDecodeError as exc:
-        raise error(f"{p}: cannot read: not UTF-8 ({exc.reason})") from None
+    text = text.replace("\r\n", "\n").replace("\r", "\n")
     if suffix == ".toml" and sys.version_info < (3, 11):  # pragma: no cover
         raise error(f"{p}: TOML needs Python 3.11; use a .json file")
     try:

@@ -59,7 +59,7 @@ from typing import (
 )
 
 from tools.common.output import write_text_atomic
-from vbus.input_file import read_regular_file
+from vbus.input_file import read_regular_text
 
 #: The largest results document read (bytes): a whole study's is under 2 MiB.
 RESULTS_MAX_BYTES = 64 << 20
@@ -332,17 +332,17 @@ def load(cls: type[R], path: str | Path) -> R:
     Raises
     ------
     RecordError
-        The file cannot be read (or is not a regular file, or is larger than
-        :data:`RESULTS_MAX_BYTES`), is not JSON, or does not match ``cls`` (the message names
-        the file and the path of the first bad value).
+        The file cannot be read (or is not a regular file, is larger than
+        :data:`RESULTS_MAX_BYTES` or is not UTF-8 text), is not JSON, or does not match ``cls``
+        (the message names the file and the path of the first bad value).
     """
     try:
-        raw = read_regular_file(path, RESULTS_MAX_BYTES)
-    except OSError as exc:
+        text = read_regular_text(path, RESULTS_MAX_BYTES)
+    except OSError as exc:  # (NotTextError too: not UTF-8)
         raise RecordError(f"{path}: cannot read it ({exc.strerror or exc})") from exc
     try:
-        data = json.loads(raw.decode("utf-8"))
-    # ValueError: also UnicodeDecodeError; RecursionError: nested too deeply.
+        data = json.loads(text)
+    # RecursionError: nested too deeply.
     except (ValueError, RecursionError) as exc:
         raise RecordError(f"{path}: not JSON ({exc})") from exc
     try:
