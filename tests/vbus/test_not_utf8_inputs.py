@@ -61,23 +61,27 @@ def test_a_results_file(tmp_path: Path) -> None:
     assert str(caught.value) == f"{path}: cannot read it ({NOT_TEXT})"
 
 
-def test_a_secoc_key_file(tmp_path: Path) -> None:
+#: A key file of 32 hex digits but for one byte that is not UTF-8.
+NOT_TEXT_KEY = b"00" * 5 + BAD + b"0" * 21 + b"\n"
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        (NOT_TEXT_KEY, NOT_TEXT),
+        # Its size limit kept: 4096 bytes were read of it and the rest ignored, so a key
+        # followed by anything passed.
+        (b"00" * 16 + b"\n" + b" " * 5000, "larger than 4096 bytes"),
+    ],
+    ids=["not text", "too large"],
+)
+def test_a_secoc_key_file(tmp_path: Path, content: bytes, problem: str) -> None:
     path = tmp_path / "brake.key"
-    path.write_bytes(b"00" * 5 + BAD + b"0" * 21 + b"\n")
+    path.write_bytes(content)
     path.chmod(0o600)
     with pytest.raises(SecOcError) as caught:
         read_key(path)
-    assert str(caught.value) == f"key file {path}: {NOT_TEXT}"
-
-
-def test_a_secoc_key_file_keeps_its_size_limit(tmp_path: Path) -> None:
-    # 4096 bytes were read of it and the rest ignored: a key followed by anything passed.
-    path = tmp_path / "brake.key"
-    path.write_text("00" * 16 + "\n" + " " * 5000)
-    path.chmod(0o600)
-    with pytest.raises(SecOcError) as caught:
-        read_key(path)
-    assert str(caught.value) == f"key file {path}: larger than 4096 bytes"
+    assert str(caught.value) == f"key file {path}: {problem}"
 
 
 def test_a_secoc_freshness_state(tmp_path: Path) -> None:
@@ -106,16 +110,10 @@ def test_each_tool_says_it_in_one_error_line(tmp_path: Path, module: str, argv: 
     if named.suffix:
         _not_text(named)
     else:
-        named.write_bytes(b"00" * 5 + BAD + b"0" * 21 + b"\n")
+        named.write_bytes(NOT_TEXT_KEY)
         named.chmod(0o600)
-    done = subprocess.run(
-        [sys.executable, "-m", module, *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    command = [sys.executable, "-m", module, *args]
+    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 1, done.stderr
     lines = [x for x in done.stderr.splitlines() if ": warning: " not in x]
     assert len(lines) == 1, done.stderr
