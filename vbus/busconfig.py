@@ -542,7 +542,8 @@ _SCREENED: dict[type[can.BusABC], type[can.BusABC]] = {
 
 #: How many sends await their echo at most: udp_multicast returns an echo within about a
 #: millisecond, while a handful of sends are in flight; an echo that never comes (a datagram
-#: the kernel dropped) is forgotten once this many later sends await theirs.
+#: the kernel dropped) is forgotten once this many later sends await theirs (counted in
+#: ``EchoFilterBus.echoes_forgotten``).
 ECHO_OUTSTANDING_MAX = 256
 
 #: What identifies a frame's echo (:func:`echo_key`): every field udp_multicast carries but the
@@ -578,11 +579,12 @@ class EchoFilterBus(can.BusABC):
 
     Outstanding sends: the marker is in every datagram, so anyone on the multicast group can
     copy it. Each frame sent is therefore also remembered (:func:`echo_key`, in send order, at
-    most :data:`ECHO_OUTSTANDING_MAX`: a lost echo cannot grow the record) until its echo
-    comes back. A received frame with our marker that matches no outstanding send is not an
-    echo: it is delivered like any stranger's frame (logged, decoded and supervised by the
-    node) and counted in :attr:`forged_echoes` (the first one is also a logging warning). What
-    a stranger can still have dropped is a marked copy byte-identical to a frame of ours whose
+    most :data:`ECHO_OUTSTANDING_MAX`: a lost echo cannot grow the record; the oldest is
+    forgotten to make room, counted in :attr:`echoes_forgotten`) until its echo comes back. A
+    received frame with our marker that matches no outstanding send is not an echo: it is
+    delivered like any stranger's frame (logged, decoded and supervised by the node) and
+    counted in :attr:`forged_echoes` (the first one is also a logging warning). What a
+    stranger can still have dropped is a marked copy byte-identical to a frame of ours whose
     echo is outstanding: it takes the place of that echo, which then comes in as forged (of
     two identical frames one is delivered and counted), or, if the echo was lost, it is
     dropped in its stead: a frame identical to one this bus sent (and its runner logged).
@@ -612,6 +614,10 @@ class EchoFilterBus(can.BusABC):
         self.own_echoes_dropped = 0
         #: Received frames with our marker that matched no outstanding send: delivered.
         self.forged_echoes = 0
+        #: Sends forgotten unechoed, the oldest, to make room for a new one (at most
+        #: :data:`ECHO_OUTSTANDING_MAX` await their echo): sent = echoes dropped + forgotten +
+        #: :attr:`outstanding_echoes`.
+        self.echoes_forgotten = 0
         # The sends awaiting their echo, oldest first. deque.append and deque.remove are each
         # one step under the GIL, so a send_periodic thread may send while recv runs.
         self._outstanding: collections.deque[EchoKey] = collections.deque(
@@ -646,6 +652,10 @@ class EchoFilterBus(can.BusABC):
         send that raises awaits none."""
         key = echo_key(msg)
         outstanding = self._outstanding
+        if len(outstanding) == ECHO_OUTSTANDING_MAX:
+            # append() drops the oldest (maxlen) in the same step. (A recv in another thread
+            # taking an echo in between makes this count one too many: never one too few.)
+            self.echoes_forgotten += 1
         outstanding.append(key)
         try:
             self._inner_send(msg, timeout)

@@ -628,6 +628,13 @@ def read_messages(path: str | os.PathLike[str]) -> list[can.Message]:
 
 #: :class:`TimeOrderedLog` writes a frame once one stamped this much later was recorded (s).
 REORDER_HORIZON_S = 0.1
+#: :class:`TimeOrderedLog` holds at most this many records: past it, the oldest is written at
+#: once (counted in ``written_early``). A classic CAN bus at 1 Mbit/s fills the wall-clock
+#: runner's 0.1 s (horizon and flush period) with at most about 2 000 frames, a udp_multicast
+#: flood read as fast as this process can with some thousands; what holds more has stamps ahead
+#: of the log's clock (a peer's own timebase passed on), which would otherwise be held, every
+#: one, until that clock reached them.
+REORDER_MAX_PENDING = 16_384
 
 
 def flush_writer(writer: can.Listener) -> None:
@@ -665,6 +672,10 @@ class TimeOrderedLog:
     far on, and :meth:`stop` writes the rest: every record is written, in timestamp order
     (feeding order at equal stamps), unless one was held back longer than the horizon.
 
+    Bounded: at most :data:`REORDER_MAX_PENDING` records are held; one more writes the oldest
+    held at once, before its horizon has passed (counted in :attr:`written_early`: written,
+    but a record fed later with an earlier stamp then follows it in the file).
+
     Parameters
     ----------
     writer
@@ -683,6 +694,9 @@ class TimeOrderedLog:
         self._newest_s = float("-inf")
         #: Records were fed since the last :meth:`flush` that left nothing pending.
         self.dirty = False
+        #: Records written before their horizon had passed, the log holding
+        #: :data:`REORDER_MAX_PENDING` (class docstring).
+        self.written_early = 0
 
     def __call__(self, msg: can.Message) -> None:
         """Record ``msg``; write every record older than the horizon."""
@@ -695,6 +709,14 @@ class TimeOrderedLog:
         pending, write = self._pending, self._writer
         while pending and pending[0][0] <= limit:
             write(heappop(pending)[2])
+        if len(pending) > REORDER_MAX_PENDING:
+            self.written_early += 1
+            write(heappop(pending)[2])
+
+    @property
+    def pending(self) -> int:
+        """Records held back (at most :data:`REORDER_MAX_PENDING`)."""
+        return len(self._pending)
 
     @property
     def not_on_disk(self) -> int:

@@ -120,6 +120,17 @@ Periodic flush of the log
     window's end, at most ``2 * poll_window_ns``), and a blocking wait is cut short to the next
     flush while records are held.
 
+Bounded state
+    Nothing the runner keeps grows with the frames or ticks of a run, whatever the bus
+    delivers (2048 ids, extended ids, random payloads, error and remote frames: none is a key
+    of anything): ``WallStats.rx_dropped`` has at most the :data:`RX_DROP_KINDS` keys,
+    ``WallStats.lateness_bins`` at most :data:`LATENESS_BINS` + 1 (a tick later than their
+    span is counted in the last, ``WallStats.ticks_beyond_bins``), the log holds at most
+    :data:`vbus.log.REORDER_MAX_PENDING` records (past it the oldest is written early, counted
+    in ``WallStats.log_written_early``), and the echo filter awaits at most
+    :data:`vbus.busconfig.ECHO_OUTSTANDING_MAX` echoes (the oldest forgotten, counted in
+    ``WallStats.echoes_forgotten``). A count past a bound, never a silent loss.
+
 A log that fails
     A log write or flush that raises (:data:`LOG_ERRORS`: a full disk, ENOSPC; an I/O error)
     gives up the log, never the node: a brake does not stop braking because its log's disk
@@ -210,6 +221,10 @@ CLOCK_STEP_NS = 2_000_000
 POLL_WINDOW_NS = 300_000
 #: Lateness resolution of the statistics.
 LATENESS_BIN_NS = 10_000
+#: Lateness bins kept (``WallStats.lateness_bins``): 10 000 x 10 µs = 0..100 ms to a bin; a
+#: tick later than that is counted in one last bin (``WallStats.ticks_beyond_bins``), so the
+#: statistics hold at most this many + 1 entries however the lateness spreads over a long run.
+LATENESS_BINS = 10_000
 #: Every receive failing for this long, with no success in between, is a bus that is gone.
 BUS_GONE_NS = 2_000_000_000
 #: What ``bus.send`` may raise for a frame it could not put on the bus: counted in
@@ -297,6 +312,11 @@ class WallStats:
     #: Received frames with the echo filter's marker that matched no frame sent: delivered to
     #: the node and logged like any other (``vbus.busconfig.EchoFilterBus``).
     forged_echoes: int = 0
+    #: Frames sent whose echo had not come back when :data:`vbus.busconfig.ECHO_OUTSTANDING_MAX`
+    #: later sends awaited theirs: forgotten, so that lost echoes hold no memory (an echo that
+    #: still comes after is delivered as forged). ``own_echoes_dropped + echoes_forgotten +``
+    #: the echoes still outstanding at the end = the frames sent.
+    echoes_forgotten: int = 0
     rx_clamped: int = 0
     rx_reanchored: int = 0
     #: Received frames stamped 0.0 (no timestamp): given the time they were read.
@@ -310,6 +330,8 @@ class WallStats:
     #: What ended the run, in words, when the reason alone does not say it (``"bus gone"``).
     stop_detail: str = ""
     max_lateness_ns: int = 0
+    #: Ticks by lateness // :data:`LATENESS_BIN_NS`, at most :data:`LATENESS_BINS` + 1 keys:
+    #: key :data:`LATENESS_BINS` holds every tick later than the bins' span.
     lateness_bins: Counter[int] = field(default_factory=Counter)
     #: Received input that was not given to the node, by kind (:data:`RX_DROP_KINDS`).
     rx_dropped: Counter[str] = field(default_factory=Counter)
@@ -324,6 +346,10 @@ class WallStats:
     #: Records the log lost once it failed: those not pushed to the operating system by its
     #: last successful flush (held back, or in the writer's buffers) and every later one.
     log_unwritten: int = 0
+    #: Records the log wrote before their reorder horizon had passed, because it held
+    #: :data:`vbus.log.REORDER_MAX_PENDING` already (stamps far ahead of its clock, a flood):
+    #: written, maybe out of timestamp order (:class:`vbus.log.TimeOrderedLog`).
+    log_written_early: int = 0
     #: Frames the kernel dropped at the bus's receive socket, its buffer full, since the
     #: runner was made: never read, in no other count (module docstring, "Frames the kernel
     #: dropped"). None: not measurable on this interface (or the reading failed).
@@ -338,15 +364,21 @@ class WallStats:
         """Count one tick that came ``lateness_ns`` after its deadline."""
         self.ticks += 1
         lateness_ns = max(0, lateness_ns)
-        self.lateness_bins[lateness_ns // LATENESS_BIN_NS] += 1
+        self.lateness_bins[min(lateness_ns // LATENESS_BIN_NS, LATENESS_BINS)] += 1
         self.max_lateness_ns = max(self.max_lateness_ns, lateness_ns)
         if lateness_ns > self.late_threshold_ns:
             self.late_ticks += 1
 
+    @property
+    def ticks_beyond_bins(self) -> int:
+        """Ticks later than the bins' span (:data:`LATENESS_BINS` x :data:`LATENESS_BIN_NS`)."""
+        return self.lateness_bins.get(LATENESS_BINS, 0)
+
     def lateness_percentile_ns(self, q: float) -> int:
         """Tick lateness not exceeded by ``q`` percent of ticks (ns; 0 if none): the upper edge of
         its bin, or the largest lateness if that is less (the bin holding the largest lateness
-        ends above it: 100 ticks on time are not a median of 10 µs beside a maximum of 0)."""
+        ends above it: 100 ticks on time are not a median of 10 µs beside a maximum of 0). A
+        percentile among the ticks beyond the bins' span is the largest lateness."""
         if not self.ticks:
             return 0
         rank = q / 100.0 * self.ticks
@@ -354,6 +386,8 @@ class WallStats:
         for bin_index in sorted(self.lateness_bins):
             seen += self.lateness_bins[bin_index]
             if seen >= rank:
+                if bin_index >= LATENESS_BINS:
+                    break
                 return min((bin_index + 1) * LATENESS_BIN_NS, self.max_lateness_ns)
         return self.max_lateness_ns
 
@@ -376,6 +410,18 @@ class WallStats:
             )
             + (f", rx dropped {dict(sorted(self.rx_dropped.items()))}" if self.rx_dropped else "")
             + (f", rx unstamped {self.rx_unstamped}" if self.rx_unstamped else "")
+            + (f", echoes forgotten {self.echoes_forgotten}" if self.echoes_forgotten else "")
+            + (
+                f", {self.ticks_beyond_bins} ticks beyond "
+                f"{LATENESS_BINS * LATENESS_BIN_NS / 1e6:g} ms late"
+                if self.ticks_beyond_bins
+                else ""
+            )
+            + (
+                f", log records written early (out of order) {self.log_written_early}"
+                if self.log_written_early
+                else ""
+            )
             + (
                 f", drained at stop {self.rx_drained_at_stop} (read after the stop, not handled)"
                 if self.rx_drained_at_stop
@@ -528,6 +574,7 @@ class WallRunner:
         self._last_node_deadline_ns = 0
         self._counted_stale_ns: int | None = None
         self._writer: TimeOrderedLog | _FailedLog | None = None
+        self._ordered: TimeOrderedLog | None = None  # the log opened by run(), failed or not
         # A descriptor of the log file being written, held to see whether that file is still
         # linked anywhere (module docstring, "A log that fails"); closed at the end of run().
         self._log_fd: int | None = None
@@ -604,7 +651,7 @@ class WallRunner:
         # only the try below undoes.
         if self._log_path is not None:
             file_writer = open_log_writer(self._log_path)  # not through a planted link
-            self._writer = TimeOrderedLog(file_writer, horizon_s=LOG_HORIZON_S)
+            self._writer = self._ordered = TimeOrderedLog(file_writer, horizon_s=LOG_HORIZON_S)
             self._flush_due_ns = LOG_FLUSH_PERIOD_NS
             self._log_fd = _hold_file(file_writer)
         gc.collect()
@@ -629,6 +676,7 @@ class WallRunner:
             if isinstance(self._bus, EchoFilterBus):
                 self.stats.own_echoes_dropped = self._bus.own_echoes_dropped
                 self.stats.forged_echoes = self._bus.forged_echoes
+                self.stats.echoes_forgotten = self._bus.echoes_forgotten
             try:
                 if self._writer is not None:
                     try:
@@ -636,6 +684,8 @@ class WallRunner:
                     except LOG_ERRORS as exc:
                         self._log_failed(exc)
                     self._writer = None
+                    if self._ordered is not None:
+                        self.stats.log_written_early = self._ordered.written_early
                     if not self.stats.log_error and self._log_gone():
                         self.stats.log_error = LOG_GONE  # in the last flush period
             finally:

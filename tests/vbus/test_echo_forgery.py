@@ -127,6 +127,7 @@ def test_lost_echoes_are_forgotten_after_a_bounded_number_of_sends() -> None:
     assert [bytes(m.data) for m in received] == [(extra - 1).to_bytes(2, "little")]
     assert (mine.own_echoes_dropped, mine.forged_echoes) == (1, 1)
     assert mine.outstanding_echoes == ECHO_OUTSTANDING_MAX - 1
+    assert mine.echoes_forgotten == extra  # counted, not lost unseen
 
 
 def test_a_send_that_raises_awaits_no_echo() -> None:
@@ -188,6 +189,7 @@ def test_the_runner_logs_delivers_and_counts_forged_echoes(tmp_path: Path) -> No
     assert stats.frames_tx == stats.ticks > 0
     # Every frame sent had its echo dropped, except those still in flight at the end.
     assert stats.own_echoes_dropped + bus.outstanding_echoes == stats.frames_tx
+    assert stats.echoes_forgotten == bus.echoes_forgotten == 0
     assert f"forged echoes {len(forged)}" in stats.summary()
     with can.LogReader(log_path) as reader:
         logged = list(reader)
