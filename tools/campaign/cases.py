@@ -314,7 +314,8 @@ class RunRecord:
     commands_accepted: int | Absent = ABSENT
     commands_rejected: dict[str, int] | Absent = ABSENT
     #: The ECU_STATUS frames received and not believed (a bad CRC, length or range, a stale
-    #: alive counter: :attr:`tools.campaign.inject.Recording.status_refused`). Always on the
+    #: alive counter, past the recording's bound:
+    #: :attr:`tools.campaign.inject.Recording.status_refused`). Always on the
     #: bus target; on the simulated target only when there were any (the simulated bus does
     #: not impair ECU_STATUS: our ECU's stream is whole, and only a stranger's frames, or the
     #: ECU's own next frame after one, are refused).

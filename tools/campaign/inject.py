@@ -172,6 +172,14 @@ class _Faulter:
         return with_counter(self._codec, frame, self._frozen)
 
 
+#: ``ECU_STATUS`` frames a :class:`Recording` keeps at most (some 150 bytes each: 10 MB), 11
+#: minutes of a status every 10 ms against a stop's 30 s (``--max-s``). Past it a status that
+#: passes the stream's checks is refused, counted in :attr:`Recording.status_beyond_limit`: a
+#: stranger flooding a consistent stream (E2E is no authentication, ``ECU_STATUS`` carries no
+#: MAC) cannot grow it, and the case is one judged on refused statuses.
+STATUS_RECORDS_MAX = 65_536
+
+
 @dataclass
 class StatusRecord:
     """One ``ECU_STATUS`` frame as the injector received it."""
@@ -195,13 +203,17 @@ class Recording:
     #: or jumped beyond the largest step (a replayed or forged frame with a stale counter, or
     #: the ECU's own next frame after one), not recorded.
     status_out_of_sequence: int = 0
+    #: ``ECU_STATUS`` frames that passed the checks once :attr:`status` held
+    #: :data:`STATUS_RECORDS_MAX`: not recorded.
+    status_beyond_limit: int = 0
     commands: int = 0
     wheel_speed_sent: list[int] = field(default_factory=list)
 
     @property
     def status_refused(self) -> int:
-        """Every ``ECU_STATUS`` received and not recorded (not believed), for either reason."""
-        return self.bad_status + self.status_out_of_sequence
+        """Every ``ECU_STATUS`` received and not recorded (not believed, or beyond the
+        limit)."""
+        return self.bad_status + self.status_out_of_sequence + self.status_beyond_limit
 
 
 class Plant(Protocol):
@@ -342,6 +354,9 @@ class FaultInjector:
                 self.recording.status_out_of_sequence += 1
             else:
                 self.recording.bad_status += 1
+            return
+        if len(self.recording.status) >= STATUS_RECORDS_MAX:
+            self.recording.status_beyond_limit += 1
             return
         signals = decoded.signals
         faults = tuple(k for k in sorted(signals) if k.startswith("Fault") and signals[k] == 1)

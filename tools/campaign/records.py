@@ -95,8 +95,9 @@ class JitterMetrics(Record):
     #: alive counter followed the stream's): the statuses the criteria read
     status_frames: int
     #: ECU_STATUS frames received during the stop and refused, so not judged: a bad CRC, length
-    #: or range, or an alive counter repeated or beyond the largest step (a replayed or forged
-    #: frame, or the ECU's own next frame after one); always on the bus target, on the
+    #: or range, an alive counter repeated or beyond the largest step (a replayed or forged
+    #: frame, or the ECU's own next frame after one), or one past the 65 536 a case records (a
+    #: flood: tools.campaign.inject.STATUS_RECORDS_MAX); always on the bus target, on the
     #: simulated target only when some were (absent: none): an ECU all of whose statuses were
     #: refused reported nothing the criteria could read
     status_refused: int | Absent = ABSENT
