@@ -302,6 +302,7 @@ def wall_summary(stats: WallStats) -> dict[str, Any]:
         "tx_errors": stats.tx_errors,
         "own_echoes_dropped": stats.own_echoes_dropped,
         "forged_echoes": stats.forged_echoes,
+        "echoes_forgotten": stats.echoes_forgotten,  # never echoed (vbus.wall)
         "rx_unstamped": stats.rx_unstamped,
         "rx_dropped": dict(sorted(stats.rx_dropped.items())),
         "drained_frames": stats.drained_frames,
@@ -315,6 +316,8 @@ def wall_summary(stats: WallStats) -> dict[str, Any]:
             if stats.log_error
             else {}
         ),
+        # Only when the log held its most records (vbus.log.REORDER_MAX_PENDING).
+        **({"log_written_early": stats.log_written_early} if stats.log_written_early else {}),
     }
 
 

@@ -49,6 +49,7 @@ def test_results_are_saved_after_every_stop(
     assert all(s["stops"][0]["completed"] for s in saved)
     assert saved[0]["wall"]["frames_tx"] > 0 and saved[0]["wall"]["rx_dropped"] == {}
     assert saved[0]["wall"]["rx_kernel_dropped"] is None  # virtual: not measurable
+    assert saved[0]["wall"]["echoes_forgotten"] == 0  # virtual: no echo filter, none awaited
     assert saved[-1] == json.loads(results.read_text(encoding="utf-8"))
     # No temporary file left (the lock file stays: claimed_output_file).
     assert sorted(p.name for p in tmp_path.iterdir()) == [".plant.json.lock", "plant.json"]
