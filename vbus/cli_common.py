@@ -250,8 +250,9 @@ def run_node(
     """Open the bus from the shared flags, host ``node`` until done, close everything.
 
     Applies ``--cpu``/``--rt-priority`` once the bus is open (:func:`apply_scheduling_from_args`;
-    ``prog`` prefixes its line). Prints the run's one-line summary on stderr. A stop request ends
-    the run cleanly.
+    ``prog`` prefixes its line). Prints the run's one-line summary on stderr, also when the run
+    raised (``stop_reason`` :data:`vbus.wall.ERROR`; the exception then propagates). A stop
+    request ends the run cleanly.
     ``poll_window_ns``: the runner's expected-arrival poll window (None: its default,
     :data:`vbus.wall.POLL_WINDOW_NS`, none under a real-time policy; 0 disables it).
     ``on_open``: called once the bus is open and the scheduling applied (a tool's notes that
@@ -285,7 +286,13 @@ def run_node(
         stop.on_stop(runner.stop)
         if on_runner is not None:
             on_runner(runner)
-        stats = runner.run()
+        try:
+            stats = runner.run()
+        except Exception:
+            # The run's figures up to the exception (the frames drained after it among them),
+            # before the error line that run_cli makes of it.
+            say(runner.stats.summary())
+            raise
     finally:
         bus.shutdown()
     say(stats.summary())

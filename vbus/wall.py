@@ -147,16 +147,24 @@ Frames the kernel dropped
     and is in the summary line.
 
 Frames waiting at the stop
-    When the run ends (a stop request, ``stop_when``, ``max_duration_ns``; not a bus that is
-    gone, nor an exception), the frames that had already reached the bus's receive queue but
-    were not read yet are read without waiting (``recv(0)`` until it returns None) and written
-    to the log (when there is one) as received frames, never given to the node (a stopping
-    node acts on nothing), so that the log is complete up to the stop and a campaign's next
-    run does not get the frames of this one. They are counted in
+    When the run ends (a stop request, ``stop_when``, ``max_duration_ns``, or an exception out
+    of the loop: the node's, from ``on_frame``, ``on_tick``, ``prepare``, ``next_deadline_ns``
+    or its other methods, or the runner's :class:`vbus.errors.NodeError`; not a bus that is
+    gone), the frames that had already reached the bus's receive queue but were not read yet
+    are read without waiting (``recv(0)`` until it returns None) and written to the log (when
+    there is one) as received frames, never given to the node (a stopping node acts on
+    nothing, a failed one is not called again), so that the log is complete up to the end and
+    a campaign's next run does not get the frames of this one. Frames the runner had read but
+    not yet given to the node (those behind the one the node raised at, in a drain after a
+    host stall) are logged first, on a bus that is gone too. All are counted in
     ``WallStats.rx_drained_at_stop``. The read is bounded, :data:`STOP_DRAIN_MAX_FRAMES`
     frames or :data:`STOP_DRAIN_BUDGET_NS` of wall time, whichever comes first, so a flood
     cannot keep a stopping process alive; an interface error ends it too (junk is read past,
-    counted in ``rx_dropped`` as in the run).
+    counted in ``rx_dropped`` as in the run). After an exception, ``stop_reason`` is
+    :data:`ERROR` and ``stop_detail`` the exception in one line, and the exception then
+    propagates unchanged (the same object, its traceback); a drain that fails on something
+    else (a bus raising what no backend should) is a logging warning and ends the drain,
+    never replacing the node's exception.
 
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
@@ -172,7 +180,7 @@ import gc
 import logging
 import os
 import struct
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -419,6 +427,9 @@ BUS_GONE = "bus gone"
 STOPPED = "stopped"
 #: ``WallStats.stop_reason`` of a run that reached its ``max_duration_ns``.
 MAX_DURATION = "max duration"
+#: ``WallStats.stop_reason`` of a run that an exception ended (the node's, the runner's
+#: :class:`vbus.errors.NodeError`); ``stop_detail``: the exception in one line.
+ERROR = "error"
 #: A flush time that never comes (no log).
 _NEVER_NS = 1 << 62
 #: After an interface error, the next receive is tried this much later (ns).
@@ -541,6 +552,9 @@ class WallRunner:
         self._failing_since_ns: int | None = None
         self._bus_gone = ""
         self._empty_at_ns = 0  # node time at which a receive last found nothing waiting
+        # Frames read from the bus and not given to the node yet (a drain before an overdue
+        # tick): logged as drained if the run ends first, by an exception included.
+        self._read_ahead: deque[can.Message] = deque()
         self._polling = False  # the last loop turn polled inside a poll window
         prepare = getattr(node, "prepare", None)
         self._prepare: Callable[[int], object] | None = prepare if callable(prepare) else None
@@ -592,7 +606,9 @@ class WallRunner:
     def run(self) -> WallStats:
         """Run the loop; return the statistics (also kept in :attr:`stats`).
 
-        Exceptions from the bus or the node propagate, after the log has been closed.
+        Exceptions from the bus or the node propagate, unchanged, after the frames waiting have
+        been drained (module docstring, "Frames waiting at the stop") and the log closed;
+        :attr:`stats` then has ``stop_reason`` :data:`ERROR`.
         """
         # Everything alive at start-up (the DBC, the codec tables, python-can, numpy: some 30 000
         # objects) is moved out of the cyclic collector's reach: a collection traversing them
@@ -616,10 +632,13 @@ class WallRunner:
         self._offset_ns = self._clock.realtime_offset_ns()
         self.stats.poll_window_ns = self._poll_window_ns if self._expected is not None else 0
         try:
-            reason = self.stats.stop_reason = self._loop()
+            try:
+                reason = self.stats.stop_reason = self._loop()
+            except Exception as exc:
+                self._ended_by_error(exc)
+                raise  # the exception unchanged: the drain's own failure never replaces it
             self.stats.stop_detail = self._bus_gone
-            if reason != BUS_GONE:
-                self._drain_at_stop()
+            self._drain_at_stop(read_bus=reason != BUS_GONE)
         finally:
             if freeze:
                 gc.unfreeze()
@@ -766,6 +785,7 @@ class WallRunner:
         if moved is not None and moved <= now:
             self._tick(now, moved)
         if held is not None:
+            self._read_ahead.popleft()  # (held: the only frame left there)
             self._receive(held)
 
     def _drain(self, now: int) -> can.Message | None:
@@ -793,14 +813,41 @@ class WallRunner:
             batch.append(msg)
         batch.sort(key=_stamp_of)  # stable: arrival order at equal stamps
         self.stats.drained_frames += len(batch)
-        for msg in batch:
-            self._receive(msg)
+        pending = self._read_ahead
+        pending.extend(batch)
+        if held is not None:
+            pending.append(held)  # given by the caller after the tick
+        for _ in batch:
+            self._receive(pending.popleft())
         return held
 
-    def _drain_at_stop(self) -> None:
-        """Log the frames waiting on the bus as the run ends, without giving them to the node:
-        at most :data:`STOP_DRAIN_MAX_FRAMES`, for at most :data:`STOP_DRAIN_BUDGET_NS` (module
-        docstring, "Frames waiting at the stop")."""
+    def _ended_by_error(self, exc: Exception) -> None:
+        """The loop raised ``exc`` (the node's exception, the runner's :class:`NodeError`):
+        say so in the statistics and drain as at a stop, unless the bus is gone; a drain that
+        fails is a warning (module docstring, "Frames waiting at the stop")."""
+        self.stats.stop_reason = ERROR
+        self.stats.stop_detail = f"{type(exc).__name__}: {one_line(exc)}"
+        try:
+            self._drain_at_stop(read_bus=not self._bus_gone)
+        except Exception as drain_exc:
+            log.warning(
+                "reading the frames waiting on the bus after the run's error failed "
+                "(%s: %s): %d read, the others not logged",
+                type(drain_exc).__name__,
+                one_line(drain_exc),
+                self.stats.rx_drained_at_stop,
+            )
+
+    def _drain_at_stop(self, *, read_bus: bool) -> None:
+        """Log the frames waiting as the run ends, without giving them to the node: those
+        already read but not given (``_read_ahead``), then, if ``read_bus`` (not on a bus that
+        is gone), those waiting on the bus, at most :data:`STOP_DRAIN_MAX_FRAMES`, for at most
+        :data:`STOP_DRAIN_BUDGET_NS` (module docstring, "Frames waiting at the stop")."""
+        read_ahead = self._read_ahead
+        while read_ahead:
+            self._log_at_stop(read_ahead.popleft())
+        if not read_bus:
+            return
         now_ns = self._now_ns
         until = now_ns() + STOP_DRAIN_BUDGET_NS
         for _ in range(STOP_DRAIN_MAX_FRAMES):
@@ -814,17 +861,21 @@ class WallRunner:
                 continue
             if msg is None:
                 break
-            if not has_integer_fields(msg):
-                self._count_drop("malformed_frame", f"id {msg.arbitration_id!r}, dlc {msg.dlc!r}")
-            else:
-                unstamped = msg.timestamp == 0.0
-                if unstamped:
-                    self.stats.rx_unstamped += 1
-                stamp_s = (now_ns() + self._offset_ns) / 1e9 if unstamped else None
-                self._record(msg, is_rx=True, timestamp_s=stamp_s)
-                self.stats.rx_drained_at_stop += 1
+            self._log_at_stop(msg)
             if now_ns() >= until:
                 break
+
+    def _log_at_stop(self, msg: can.Message) -> None:
+        """Log ``msg``, read as the run ends, as received and count it (never to the node)."""
+        if not has_integer_fields(msg):
+            self._count_drop("malformed_frame", f"id {msg.arbitration_id!r}, dlc {msg.dlc!r}")
+            return
+        unstamped = msg.timestamp == 0.0
+        if unstamped:
+            self.stats.rx_unstamped += 1
+        stamp_s = (self._now_ns() + self._offset_ns) / 1e9 if unstamped else None
+        self._record(msg, is_rx=True, timestamp_s=stamp_s)
+        self.stats.rx_drained_at_stop += 1
 
     def _recv_probing(self, timeout: float) -> can.Message | None:
         """``bus.recv`` while receives fail: the first one that does not raise ends the run of

@@ -1,0 +1,251 @@
+"""A run that the node's exception ends still logs and counts the frames waiting on the bus.
+
+python-can's ``virtual`` bus (a channel per test) holds a peer's frames in the node bus's queue
+until they are read: ``N + M`` frames sent before the run, a node that raises at its ``N``-th
+leaves ``M`` behind it. They are read as at a stop (logged as received, counted in
+``rx_drained_at_stop``, never given to the node), and the node's exception then propagates
+unchanged: the same object, its traceback still ending in the node.
+"""
+
+from __future__ import annotations
+
+import traceback
+from pathlib import Path
+
+import can
+import pytest
+
+from dbc.frame import Frame
+from tests.vbus.clocked_bus import OFFSET_NS, ClockedBus
+from tests.vbus.wall_dummy_node import PingNode
+from vbus.clock import FakeClock, MonotonicClock
+from vbus.errors import NodeError
+from vbus.log import read_messages
+from vbus.wall import WallRunner
+
+MS = 1_000_000
+PEER_ID = 0x321
+
+
+class NodeFaultError(RuntimeError):
+    """What the failing node raises."""
+
+
+class RaisesAtFrame(PingNode):
+    """Raises :class:`NodeFaultError` when given its ``fail_at``-th frame (from 1)."""
+
+    fail_at = 1
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        super().on_frame(frame, now_ns)
+        if len(self.received) == self.fail_at:
+            raise NodeFaultError(f"fault at frame {self.fail_at}")
+        return []
+
+
+def _peer_frames(count: int) -> list[can.Message]:
+    return [
+        can.Message(arbitration_id=PEER_ID, data=bytes([k & 0xFF, k >> 8]), is_extended_id=False)
+        for k in range(count)
+    ]
+
+
+def _logged_rx(path: Path) -> list[bytes]:
+    return [bytes(m.data) for m in read_messages(path) if m.arbitration_id == PEER_ID]
+
+
+def _run_failing(
+    channel: str, node: PingNode, count: int, log_path: Path | None
+) -> tuple[WallRunner, BaseException]:
+    """``node`` on a virtual bus whose queue holds ``count`` frames of a peer; the run must
+    raise: the runner and what it raised."""
+    node_bus = can.Bus(interface="virtual", channel=f"error-drain-{channel}")
+    peer = can.Bus(interface="virtual", channel=f"error-drain-{channel}")
+    try:
+        for msg in _peer_frames(count):
+            peer.send(msg)
+        runner = WallRunner(node, node_bus, MonotonicClock(), log_path=log_path, poll_window_ns=0)
+        with pytest.raises(Exception) as raised:
+            runner.run()
+        return runner, raised.value
+    finally:
+        node_bus.shutdown()
+        peer.shutdown()
+
+
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
+@pytest.mark.parametrize(("fail_at", "behind"), [(1, 40), (7, 13)])
+def test_frames_behind_a_node_that_raises_are_logged_and_counted(
+    tmp_path: Path, request: pytest.FixtureRequest, suffix: str, fail_at: int, behind: int
+) -> None:
+    node = type("Node", (RaisesAtFrame,), {"fail_at": fail_at})(period_ns=1_000 * MS)
+    log_path = tmp_path / f"node{suffix}"
+    runner, exc = _run_failing(request.node.name, node, fail_at + behind, log_path)
+    assert type(exc) is NodeFaultError and str(exc) == f"fault at frame {fail_at}"
+    # The traceback is the node's: its last frame is the raise in on_frame.
+    assert traceback.extract_tb(exc.__traceback__)[-1].name == "on_frame"
+    assert len(node.received) == fail_at  # none of those behind it was given to the node
+    stats = runner.stats
+    assert stats.frames_rx == fail_at
+    assert stats.rx_drained_at_stop == behind
+    assert stats.stop_reason == "error"
+    assert f"drained at stop {behind} " in stats.summary()
+    assert _logged_rx(log_path) == [bytes(m.data) for m in _peer_frames(fail_at + behind)]
+
+
+def test_without_a_log_the_frames_are_counted(request: pytest.FixtureRequest) -> None:
+    runner, exc = _run_failing(request.node.name, RaisesAtFrame(period_ns=1_000 * MS), 9, None)
+    assert isinstance(exc, NodeFaultError)
+    assert runner.stats.rx_drained_at_stop == 8
+
+
+class QueueBus(ClockedBus):
+    """A bus on a fake clock holding ``waiting`` frames (stamped now as they are read); an empty
+    receive lasts its timeout."""
+
+    def __init__(self, clock: FakeClock, channel: str, waiting: int) -> None:
+        super().__init__(clock, channel)
+        self.waiting = [bytes([k]) for k in range(waiting)]
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        if not self.waiting:
+            self._clock.advance(round((timeout or 0.0) * 1e9))
+            return None
+        stamp_s = (self._clock.now_ns() + OFFSET_NS) / 1e9
+        data = self.waiting.pop(0)
+        return can.Message(arbitration_id=PEER_ID, data=data, is_extended_id=False,
+                           timestamp=stamp_s)  # fmt: skip
+
+
+class StuckDeadline(PingNode):
+    """Never moves its deadline after a tick: the runner's own :class:`NodeError`."""
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        self.tick_times.append(now_ns)
+        return []
+
+
+def test_the_runners_node_error_drains_too(tmp_path: Path) -> None:
+    clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
+    bus = QueueBus(clock, "stuck", 3)
+    node = StuckDeadline(period_ns=1_000 * MS)
+    runner = WallRunner(node, bus, clock, log_path=tmp_path / "n.log", poll_window_ns=0)
+    try:
+        with pytest.raises(NodeError, match="did not advance its deadline"):
+            runner.run()
+    finally:
+        bus.shutdown()
+    assert runner.stats.rx_drained_at_stop == 3 - len(node.received)
+    assert len(_logged_rx(tmp_path / "n.log")) == 3
+
+
+class BrokenAfterRaise(QueueBus):
+    """A bus whose receive raises what no backend raises once the node has failed."""
+
+    broken = False
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        if self.broken:
+            raise RuntimeError("the bus broke as well")
+        return super().recv(timeout)
+
+
+class BreaksTheBus(PingNode):
+    bus: BrokenAfterRaise | None = None
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        assert self.bus is not None
+        self.bus.broken = True
+        raise NodeFaultError("first")
+
+
+def test_a_drain_that_fails_never_replaces_the_nodes_exception() -> None:
+    clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
+    bus = BrokenAfterRaise(clock, "broken", 2)
+    node = BreaksTheBus(period_ns=1_000 * MS)
+    node.bus = bus
+    runner = WallRunner(node, bus, clock, poll_window_ns=0)
+    try:
+        with pytest.raises(NodeFaultError, match=r"^first$") as raised:
+            runner.run()
+    finally:
+        bus.shutdown()
+    assert raised.value.__context__ is None  # nothing of the drain's failure hangs on it
+    assert runner.stats.rx_drained_at_stop == 0
+
+
+class StallBus(ClockedBus):
+    """A bus on a fake clock whose first blocking receive stalls the process ``stall_ns`` and
+    returns nothing; meanwhile ``count`` frames arrived, stamped before the stall's end, and
+    one more stamped 1 ms after it (read by the drain before the overdue tick, given after)."""
+
+    def __init__(self, clock: FakeClock, count: int, stall_ns: int = 30 * MS) -> None:
+        super().__init__(clock, "stall")
+        self._count = count
+        self._stall_ns = stall_ns
+        self.waiting: list[can.Message] = []
+        self.stalled = False
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        if self.waiting:
+            return self.waiting.pop(0)
+        if timeout and not self.stalled:
+            self.stalled = True
+            start = self._clock.now_ns()
+            self._clock.advance(self._stall_ns)
+            stamps = [start + (k + 1) * MS for k in range(self._count)]
+            stamps.append(self._clock.now_ns() + MS)
+            self.waiting = [
+                can.Message(
+                    arbitration_id=PEER_ID,
+                    data=bytes([k]),
+                    is_extended_id=False,
+                    timestamp=(t + OFFSET_NS) / 1e9,
+                )
+                for k, t in enumerate(stamps)
+            ]
+            return None
+        self._clock.advance(round((timeout or 0.0) * 1e9))
+        return None
+
+
+class FailsAfterStall(PingNode):
+    """Raises at its ``fail_at``-th frame, or (``fail_at`` 0) at its second tick."""
+
+    fail_at = 0
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        super().on_frame(frame, now_ns)
+        if len(self.received) == self.fail_at:
+            raise NodeFaultError("at a drained frame")
+        return []
+
+    def on_tick(self, now_ns: int) -> list[Frame]:
+        if self.fail_at == 0 and self.tick_times:
+            raise NodeFaultError("at the overdue tick")
+        return super().on_tick(now_ns)
+
+
+@pytest.mark.parametrize(
+    ("fail_at", "given", "behind"),
+    [
+        (2, 2, 4),  # at the second of 5 drained frames: 3 of them and the one held behind it
+        (0, 5, 1),  # at the tick after the drain: the frame held for after the tick
+    ],
+)
+def test_frames_read_ahead_of_a_node_that_raises_are_logged_and_counted(
+    tmp_path: Path, fail_at: int, given: int, behind: int
+) -> None:
+    clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
+    bus = StallBus(clock, 5)
+    node = type("Node", (FailsAfterStall,), {"fail_at": fail_at})(period_ns=10 * MS)
+    runner = WallRunner(node, bus, clock, log_path=tmp_path / "n.log", poll_window_ns=0)
+    try:
+        with pytest.raises(NodeFaultError):
+            runner.run()
+    finally:
+        bus.shutdown()
+    assert bus.stalled and runner.stats.drained_frames > 0  # the drain after a stall ran
+    assert len(node.received) == given
+    assert runner.stats.rx_drained_at_stop == behind
+    assert _logged_rx(tmp_path / "n.log") == [bytes([k]) for k in range(6)]
