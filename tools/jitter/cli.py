@@ -65,7 +65,6 @@ from tools.campaign.cases import (
     Case,
     Envelope,
     Perturbation,
-    case_log_path,
     grid,
     sample,
     unique_keys,
@@ -87,6 +86,7 @@ from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
 from tools.common.stop import Stop
 from tools.jitter.flags import check_flags
+from tools.jitter.logs import CampaignLogs
 from tools.jitter.output import ResultsFile
 from tools.jitter.records import ERROR, WORKER_LOST
 from tools.jitter.report import pass_map, summary
@@ -410,6 +410,8 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
         if args.out:
             results = ResultsFile(Path(args.out), args.target, args.seed, criteria, len(cases))
         on_row = None if results is None else results.save_running  # the finished cases so far
+        # What is at the logs' names before the first case: what the campaign wrote is counted.
+        logs = None if args.log is None else CampaignLogs(args.log, cases, args.replicas)
         try:
             if args.target == "bus":
                 bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks
@@ -456,9 +458,9 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
                 else f"ended by: {error or lost}"
             )
             print(f"{len(cases) - len(rows)} of {len(cases)} cases not run: the campaign was {how}")
-        if args.log is not None and rows:
-            first, logs = case_log_path(args.log, 0, cases[0]), len(rows) * args.replicas
-            print(f"brake-jitter: {logs} log file(s), the first {first}", file=sys.stderr)
+        logs_line = None if logs is None else logs.line({r.case.key for r in rows})
+        if logs_line is not None:
+            print(logs_line, file=sys.stderr)
         if results is not None:
             out = Path(args.out)
             # An error says how the campaign ended even if a stop had been asked for meanwhile.

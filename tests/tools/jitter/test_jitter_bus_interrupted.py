@@ -69,3 +69,17 @@ def test_a_case_interrupted_by_a_signal_is_not_run_not_failed(
     assert f"/{at} cases passed" in captured.out  # the table counts the finished cases
     assert f"brake-jitter: stopped by {signum.name} after {at}/2 cases" in captured.err
     assert rc == 1  # a stopped campaign's exit code, as on the simulated target
+
+
+def test_the_log_of_the_interrupted_case_is_counted(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Case 0 runs whole; case 1 gets SIGTERM as it starts: its log, up to the stop, is written.
+    runner = type("Runner", (_SignalledRunner,), {"at": 1, "signum": signal.SIGTERM, "runs": 0})
+    monkeypatch.setattr(vbus.wall, "WallRunner", runner)
+    argv = [*SMALL, "--speeds", "50,60", *BUS, "-c", "jitter-interrupted-log",
+            "--log", str(tmp_path / "jb.log")]  # fmt: skip
+    jitter.main(argv)
+    err = capsys.readouterr().err
+    assert len(list(tmp_path.glob("jb-*.log"))) == 2
+    assert "brake-jitter: 2 log file(s) (1 of a case with no row: " in err, err
