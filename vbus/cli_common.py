@@ -6,7 +6,16 @@ A tool's ``main`` looks like::
         return run_command(build_parser(), body, argv)  # build_parser() calls add_bus_arguments()
 
 and ``body(args, stop)`` hosts its node with :func:`run_node`, which stops cleanly on SIGINT,
-SIGTERM, SIGHUP or SIGQUIT (:data:`STOP_SIGNALS`), and ends with :func:`failed_run_exit`.
+SIGTERM, SIGHUP or SIGQUIT (:data:`STOP_SIGNALS`), and ends with :func:`failed_run_exit`, then
+:func:`stopped_run_exit`.
+
+Exit codes, every tool alike: 0 for a run that did what it was asked; 1 with one ``error:``
+line for an error (a bad configuration, a bus gone, a log or results that could not be
+written, an exception), also when a stop signal came as well; a run that a stop signal ended,
+what it had saved (logs closed whole, results written), 128 + that signal
+(:func:`interrupted_exit_code`: 130 SIGINT, 143 SIGTERM), as a second signal during the wind-down
+is 128 + that one; 2 with argparse's usage for a flag value it refuses. A tool may have codes of
+its own besides (brake-plant's 3, a stop that timed out; brake-jitter's 1, a case failed).
 """
 
 from __future__ import annotations
@@ -32,7 +41,7 @@ from vbus.log import check_log_path, check_output_file
 from vbus.node import Node
 from vbus.scheduling import ProcessScheduling, apply_scheduling, cpu_list, rt_priority
 from vbus.secoc_store import state_path
-from vbus.wall import BUS_GONE, WallRunner, WallStats
+from vbus.wall import BUS_GONE, STOPPED, WallRunner, WallStats
 
 log = logging.getLogger(__name__)
 
@@ -128,6 +137,13 @@ def log_channel_from_args(args: argparse.Namespace) -> str | None:
     return None
 
 
+def interrupted_exit_code(signal_name: str) -> int:
+    """The exit code of a run that the stop signal ``signal_name`` ended, what it had saved:
+    128 + the signal's number, as a shell reports a process that signal killed (130 SIGINT,
+    143 SIGTERM, 129 SIGHUP, 131 SIGQUIT); an error of the run is exit 1 instead."""
+    return 128 + signal.Signals[signal_name]
+
+
 class StopRequest:
     """A stop asked for by a signal (or by code); callbacks run once, at the request."""
 
@@ -144,6 +160,13 @@ class StopRequest:
         self._callbacks.append(callback)
         if self.requested:
             callback()
+
+    @property
+    def interrupted_exit_code(self) -> int | None:
+        """:func:`interrupted_exit_code` of the signal that requested the stop; None: no signal
+        did (no stop, or one asked for by code)."""
+        name = self.signal_name if self.requested else None
+        return None if name is None else interrupted_exit_code(name)
 
     def request(self, signal_name: str | None = None) -> None:
         """Request the stop; callbacks must be signal-safe (set a flag, nothing more)."""
@@ -165,7 +188,8 @@ def run_cli(
     """Run a tool's body with graceful SIGINT/SIGTERM/SIGHUP/SIGQUIT and one-line errors.
 
     The first signal of :data:`STOP_SIGNALS` requests a stop (the body finishes, logs are
-    closed, exit code as the body returns: 0 on a clean stop). A second one never cuts the
+    closed, exit code as the body returns: a run the signal ended, what it had saved,
+    :attr:`StopRequest.interrupted_exit_code`, 128 + the signal). A second one never cuts the
     body short: the logs and results are still written whole, and the exit code is then
     128 + that signal (the same signal again within :data:`REPEAT_WINDOW_S` is the same request:
     ``timeout`` delivers its SIGTERM twice, to the process and to its group). Only a third
@@ -320,6 +344,13 @@ def log_failed_exit(stats: WallStats, args: argparse.Namespace, prog: str) -> in
     return 1
 
 
+def stopped_run_exit(stats: WallStats, stop: StopRequest) -> int | None:
+    """For a node's run that a stop signal ended (``stop_reason`` :data:`vbus.wall.STOPPED`),
+    :attr:`StopRequest.interrupted_exit_code` (130 SIGINT, 143 SIGTERM); None for any other
+    end, a stop asked for by code included."""
+    return stop.interrupted_exit_code if stats.stop_reason == STOPPED else None
+
+
 def failed_run_exit(stats: WallStats, args: argparse.Namespace, prog: str) -> int | None:
     """For a node's run that failed, :func:`bus_gone_exit`'s error line and exit code, else
     :func:`log_failed_exit`'s (a run whose log failed before its bus went is reported by the
@@ -348,6 +379,8 @@ class StopSignalError(BaseException):
 
     def __init__(self, signum: int) -> None:
         self.signal_name = signal.Signals(signum).name
+        #: The exit code of the run it ends (:func:`interrupted_exit_code`).
+        self.exit_code = interrupted_exit_code(self.signal_name)
         super().__init__(f"stopped by {self.signal_name}")
 
 

@@ -79,12 +79,17 @@ def _start_pair(
 
 
 def _ended(
-    lines: Lines, ecu: subprocess.Popen[str], plant: subprocess.Popen[str], results_path: Path
+    lines: Lines,
+    ecu: subprocess.Popen[str],
+    plant: subprocess.Popen[str],
+    results_path: Path,
+    plant_exit: int,
 ) -> dict[str, Any]:
-    """Once both have ended: their exit codes 0, and the plant's results' ``wall``."""
+    """Once both have ended: their exit codes (the ECU's 143, 128 + its SIGTERM; the plant's
+    ``plant_exit``), and the plant's results' ``wall``."""
     lines.close()
-    assert ecu.returncode == 0, lines.text("ecu")
-    assert plant.returncode == 0, lines.text("plant-err")
+    assert ecu.returncode == 143, lines.text("ecu")
+    assert plant.returncode == plant_exit, lines.text("plant-err")
     wall: dict[str, Any] = json.loads(results_path.read_text())["wall"]
     return wall
 
@@ -106,7 +111,7 @@ def test_a_flood_while_stopped_is_counted_as_kernel_drops(tmp_path: Path) -> Non
             lines.wait_for(name, r"received error_frame \(", timeout_s=60)
         stop_process(plant, signal.SIGTERM)
         stop_process(ecu, signal.SIGTERM)
-    wall = _ended(lines, ecu, plant, results_path)
+    wall = _ended(lines, ecu, plant, results_path, 143)
     assert sent == BURST
 
     ecu_summary = _summary(lines, "ecu")
@@ -136,7 +141,7 @@ def test_a_run_without_flood_counts_no_kernel_drops(tmp_path: Path) -> None:
         ecu, plant = _start_pair(ns, lines, 1, results_path)
         plant.wait(timeout=120)
         stop_process(ecu, signal.SIGTERM)
-    wall = _ended(lines, ecu, plant, results_path)
+    wall = _ended(lines, ecu, plant, results_path, 0)  # (the plant ran its stop to the end)
     assert wall["rx_kernel_dropped"] == 0, wall
     assert wall["frames_rx"] > 0
     assert _kernel_dropped(_summary(lines, "plant-err")) == 0

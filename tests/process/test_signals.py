@@ -1,4 +1,5 @@
-"""SIGTERM/SIGINT to a process hosting a node: complete, cleanly closed log and exit code 0."""
+"""SIGTERM/SIGINT to a process hosting a node: complete, cleanly closed log and exit code
+128 + the signal (130 SIGINT, 143 SIGTERM: ``vbus.cli_common``)."""
 
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ def _read_line(proc: subprocess.Popen[str], timeout_s: float) -> str:
     ("suffix", "signum"),
     [(".log", signal.SIGTERM), (".blf", signal.SIGTERM), (".asc", signal.SIGINT)],
 )
-def test_signal_leaves_a_complete_log_and_exit_0(
+def test_signal_leaves_a_complete_log_and_exit_128_plus_the_signal(
     tmp_path: Path, suffix: str, signum: signal.Signals
 ) -> None:
     log_path = tmp_path / f"node{suffix}"
@@ -46,7 +47,7 @@ def test_signal_leaves_a_complete_log_and_exit_0(
         assert _read_line(proc, 30) == "ticks 50\n"
         proc.send_signal(signum)
         out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 0, err
+    assert proc.returncode == 128 + signum == {signal.SIGINT: 130, signal.SIGTERM: 143}[signum], err
     report = json.loads(out.strip().splitlines()[-1])
     assert report["stop_reason"] == "stopped"
     assert report["tx"] >= 50

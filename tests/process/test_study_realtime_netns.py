@@ -142,7 +142,7 @@ def test_realtime_study_on_the_real_car(tmp_path: Path) -> None:
 def test_a_signal_mid_run_keeps_the_cases_that_finished(tmp_path: Path) -> None:
     """Ctrl-C in the second case: the first case's measurement (minutes of a real bus in a
     long run) is written with its twin, results.json and the report say the run was stopped
-    and which cases did not run, and the exit code is 1."""
+    and which cases did not run, and the exit code is 130 (128 + SIGINT)."""
     out = tmp_path / "study"
     args = [PY, "-m", "tools.study.cli", "--realtime", "-i", "udp_multicast", "-c", "239.74.163.2",
             "--out", str(out), "--cases", "fbl:dry,fblpid:icy:fast:20", "--stops", "1"]  # fmt: skip
@@ -157,7 +157,7 @@ def test_a_signal_mid_run_keeps_the_cases_that_finished(tmp_path: Path) -> None:
                 break
         _stdout, stderr = proc.communicate(timeout=100)
     stderr = "".join(seen) + stderr
-    assert proc.returncode == 1, stderr
+    assert proc.returncode == 130, stderr
     assert "stopped by SIGINT during case 2; writing the 1 case(s) that finished" in stderr
     doc = json.loads((out / "results.json").read_text(encoding="utf-8"))
     rows = [r for r in doc["runs"] if r["group"] in ("realtime", "realtime-sim")]

@@ -14,7 +14,14 @@ from collections.abc import Callable
 from dataclasses import KW_ONLY, dataclass, field
 
 from dbc.frame import Frame
-from vbus.cli_common import StopRequest, add_bus_arguments, log_failed_exit, run_command, run_node
+from vbus.cli_common import (
+    StopRequest,
+    add_bus_arguments,
+    log_failed_exit,
+    run_command,
+    run_node,
+    stopped_run_exit,
+)
 
 
 @dataclass(eq=False)  # a node with state: compared and hashed by identity
@@ -99,7 +106,10 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     time.sleep(args.linger_s)
     print(json.dumps(report), flush=True)
     failed = log_failed_exit(stats, args, "wall-dummy-node")
-    return 0 if failed is None else failed
+    if failed is not None:
+        return failed
+    stopped = stopped_run_exit(stats, stop)
+    return 0 if stopped is None else stopped
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,7 +4,7 @@ Writes ``BENCHMARKS.md`` and ``benchmarks.json`` into ``--out`` (``make bench``:
 the machine, the date and the rows below, each a median with its spread over repeats and
 a ratio to its baseline measured in the same run. No benchmark is a test. A SIGINT, SIGTERM,
 SIGHUP or SIGQUIT stops it (its subprocesses and what they started ended): one line, exit
-code 1, nothing written.
+code 128 + the signal (130 SIGINT, 143 SIGTERM: ``vbus.cli_common``), nothing written.
 """
 
 from __future__ import annotations
@@ -324,7 +324,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         write_text_atomic(page, text)
     except StopSignalError as exc:
         print(f"brake-bench: {exc}: BENCHMARKS.md and benchmarks.json not written", file=sys.stderr)
-        return 1
+        return exc.exit_code
     except (OSError, RuntimeError, RecordError, VbusError, subprocess.CalledProcessError) as exc:
         if args.debug:
             raise

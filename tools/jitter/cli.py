@@ -30,7 +30,8 @@ checked before the first case; an ``--out`` another run is writing into
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT stops the campaign, sent to brake-jitter or to its whole
 process group (Ctrl-C, a closed terminal): the finished cases are reported (the table, then
 how many cases were not run: on the bus target the case the signal interrupted among them,
-never judged), exit code 1; local workers ignore all but SIGTERM, and the parent ends them
+never judged), exit code 128 + the signal (130 SIGINT, 143 SIGTERM; ``vbus.cli_common``), unless
+an error ended it too (exit 1); local workers ignore all but SIGTERM, and the parent ends them
 with SIGKILL. A local worker that dies (the OOM killer, a ``kill``) costs no case: the case it
 ran runs again on a new worker, the others run on; a case whose workers keep dying ends the
 campaign with an ``error:`` line, the finished cases reported and written (``"stopped_by":
@@ -468,8 +469,12 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             results.write(rows, lost if error is not None else signal_name or lost, error)
             if not args.no_figure and not attacked and pass_map(jitter_rows, out / "passmap.png"):
                 print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
-        # A stop is exit 1 even when it came after the last case: the campaign was interrupted.
-        complete = len(rows) == len(cases) and not stop.requested and lost is None and error is None
+        ended = lost is not None or error is not None  # (its error line is out): exit 1
+        # A stop signal, even after the last case: the campaign was interrupted, and said so.
+        interrupted = None if ended else stop.interrupted_exit_code
+        if interrupted is not None:
+            return interrupted
+        complete = len(rows) == len(cases) and not stop.requested and not ended
         # Attack cases without SecOC, or on WHEEL_SPEED, are not judged (passed None): they
         # show what an attack does. A campaign that judged none of its cases passed nothing.
         judged = [r for r in rows if r.passed is not None]

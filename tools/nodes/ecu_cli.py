@@ -17,9 +17,11 @@ every receive fails for 2 s (``vbus.wall.BUS_GONE_NS``) ends the run, with its l
 does not end it either: the ECU runs on unlogged, and ends with ``error: --log FILE: ...`` and
 exit code 1.
 
-Exit code 0 on a clean stop; 1 with one ``error: ...`` line for a bad configuration (an option
-the controller does not have, a ``--set`` value not of the option's type, unreadable DBC, a bus
-that cannot be opened, ...); 2 with argparse's usage for a flag value out of its range.
+Exit code 128 + the signal after a stop by one (130 SIGINT, 143 SIGTERM: the log closed whole;
+``vbus.cli_common``), 0 at the end of ``--duration-s``; 1 with one ``error: ...`` line for a bad
+configuration (an option the controller does not have, a ``--set`` value not of the option's
+type, unreadable DBC, a bus that cannot be opened, ...); 2 with argparse's usage for a flag
+value out of its range.
 """
 
 from __future__ import annotations
@@ -53,7 +55,14 @@ from tools.common.cli_args import (
 )
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.ecu_monitor import PROG, EcuMonitor
-from vbus.cli_common import StopRequest, check_output_paths, failed_run_exit, run_command, say
+from vbus.cli_common import (
+    StopRequest,
+    check_output_paths,
+    failed_run_exit,
+    run_command,
+    say,
+    stopped_run_exit,
+)
 from vbus.secoc_store import add_secoc_key_argument, secoc_from_args
 
 _MS = 1_000_000
@@ -462,7 +471,10 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
         )
     say(monitor.summary())
     failed = failed_run_exit(stats, args, PROG)
-    return 0 if failed is None else failed
+    if failed is not None:
+        return failed
+    stopped = stopped_run_exit(stats, stop)
+    return 0 if stopped is None else stopped
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -4,8 +4,9 @@ Runs one stop or a series of stops (``--stops N``) of the quarter car against wh
 on the bus, and prints one line per stop on stdout: stopping distance, stop time and the
 closed-form limit (friction-limited with drag, ``plant.limits``). A stop that does not reach
 4 km/h (``--max-stop-s`` or ``--timeout-s`` reached, or SIGINT/SIGTERM/SIGHUP/SIGQUIT while it
-runs) is a ``NOT COMPLETED`` line that says why. Exit code 0 when every stop reached 4 km/h (or
-after a clean stop by a signal), 3 when a stop or the whole run timed out, 1 with one
+runs) is a ``NOT COMPLETED`` line that says why. Exit code 0 when every stop reached 4 km/h,
+128 + the signal after a stop by one (130 SIGINT, 143 SIGTERM: the log closed, the results
+written; ``vbus.cli_common``), 3 when a stop or the whole run timed out, 1 with one
 ``error: ...`` line for a bad configuration, a bus that is gone or a ``--log`` that could not be
 written (a full disk: the stops run on unlogged, ``wall.log_error`` and ``wall.log_unwritten``
 in the results), 2 with argparse's usage for a flag value out of its range.
@@ -485,7 +486,7 @@ def _run_series(
         return failed
     if stats.stop_reason == STOPPED:
         say(f"{PROG}: stopped: {done} of {series.stops} stops completed")
-        return 0
+        return stop.interrupted_exit_code or 0  # (128 + the signal; a stop by code: 0)
     if done < series.stops:
         say(f"{PROG}: {done} of {series.stops} stops completed ({stats.stop_reason})")
         return EXIT_INCOMPLETE

@@ -4,11 +4,12 @@ Each run stops a quarter car from 80 km/h to 4 km/h under one controller, road, 
 timing (:mod:`tools.common.presets`); runs are spread over a process pool. Outputs in ``--out``:
 ``results.json``, ``report.md``, ``figures/*.png`` and ``logs/*.log`` (candump, simulated runs).
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT (to brake-study or its process group) stops the simulated
-study before its next run, its workers ended: one line saying how far it got, exit code 1, and
-results.json and report.md not written (they are written whole, at the end). With
-``--realtime`` the case under way is ended (its processes stopped) and the cases that finished
-are written (:func:`tools.study.realtime.run`; stopped in its first case, nothing is added). An
-``--out`` another run is writing into is refused before the first run
+study before its next run, its workers ended: one line saying how far it got, exit code 128 +
+the signal (130 SIGINT, 143 SIGTERM: ``vbus.cli_common``), and results.json and report.md not
+written (they are written whole, at the end). With ``--realtime`` the case under way is ended
+(its processes stopped) and the cases that finished are written
+(:func:`tools.study.realtime.run`; stopped in its first case, nothing is added), the same exit
+code. An ``--out`` another run is writing into is refused before the first run
 (:func:`tools.common.output.claimed_output_dir`).
 """
 
@@ -245,6 +246,9 @@ class StudyStoppedError(Exception):
 
     def __init__(self, stop: StopRequest | None, progress: str) -> None:
         name = stop.signal_name if stop is not None else None
+        #: The study's exit code: 128 + the signal (``vbus.cli_common.interrupted_exit_code``),
+        #: 1 for a stop asked for by code.
+        self.exit_code = (None if stop is None else stop.interrupted_exit_code) or 1
         super().__init__(f"stopped by {name or 'request'} after {progress}")
 
 
@@ -381,7 +385,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(
                 f"{PROG}: {exc} (no --realtime case had finished: nothing added)", file=sys.stderr
             )
-            return 1
+            return exc.exit_code
         except (RealtimeError, VbusError, OSError) as exc:
             if args.debug:
                 raise
@@ -403,7 +407,7 @@ def _simulated(args: argparse.Namespace, stop: StopRequest) -> int:
             "whole, at the end)",
             file=sys.stderr,
         )
-        return 1
+        return exc.exit_code
     except (matrix.ConfigError, VbusError, OSError, ValueError, RunsLostError, RunError) as exc:
         if args.debug:
             raise

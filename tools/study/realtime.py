@@ -299,8 +299,9 @@ def real_rows(
 
 def run(args: argparse.Namespace) -> int:
     """``brake-study --realtime``: run the cases, write results.json rows and the report section;
-    returns the exit code (0; 1 when a stop signal ended it after its first case: the cases
-    that finished are written, ``RealtimeMeta.stopped_by`` says so).
+    returns the exit code (0; 128 + the signal when a stop signal ended it after its first
+    case, ``StopSignalError.exit_code``: the cases that finished are written,
+    ``RealtimeMeta.stopped_by`` says so).
 
     Raises
     ------
@@ -413,7 +414,7 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
         print(f"brake-study --realtime: {stopped}: {len(real)} of {len(cases)} case(s) in "
               f"{wall:.1f} s; wrote {report}; not run: {', '.join(not_run)}",
               file=sys.stderr)  # fmt: skip
-        return 1
+        return stopped.exit_code
     print(f"brake-study --realtime: {len(cases)} case(s) in {wall:.1f} s; wrote {report}",
           file=sys.stderr)  # fmt: skip
     return 0

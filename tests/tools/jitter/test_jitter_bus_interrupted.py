@@ -68,7 +68,7 @@ def test_a_case_interrupted_by_a_signal_is_not_run_not_failed(
     )
     assert f"/{at} cases passed" in captured.out  # the table counts the finished cases
     assert f"brake-jitter: stopped by {signum.name} after {at}/2 cases" in captured.err
-    assert rc == 1  # a stopped campaign's exit code, as on the simulated target
+    assert rc == 128 + signum  # a stopped campaign's exit code, as on the simulated target
 
 
 def test_the_log_of_the_interrupted_case_is_counted(

@@ -342,17 +342,18 @@ def _signal_on_progress(
 
 @pytest.mark.usefixtures("fake_dask")
 @pytest.mark.parametrize("path", ["local", "dask"])
-def test_a_stop_is_exit_1_even_after_the_last_case(
+def test_a_stop_is_exit_143_even_after_the_last_case(
     path: str,
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     """The signal arrives as the last result is taken: every case ran and passed, yet the
-    campaign was stopped, so brake-jitter reports it and exits 1 (as the README says)."""
+    campaign was stopped, so brake-jitter reports it and exits 128 + SIGTERM (as the README
+    says)."""
     stop = StopRequest()
     _signal_on_progress(monkeypatch, stop, "SIGTERM", lambda done, total: done == total)
     argv = [*PASSING, "--dask", "tcp://scheduler:8786"] if path == "dask" else PASSING
-    assert _body(argv, stop) == 1
+    assert _body(argv, stop) == 143
     captured = capsys.readouterr()
     assert "stopped by SIGTERM after 2/2 cases" in captured.err
     assert captured.out.splitlines()[-1] == "2/2 cases passed"
@@ -381,7 +382,7 @@ def test_a_campaign_stopped_part_way_says_so_on_stdout(
     _signal_on_progress(monkeypatch, stop, "SIGINT", lambda done, total: True)
     three = ["--roads", "dry", "--speeds", "60", "--periods", "10", "--jitters", "0,0.5,1",
              "--faults", ""]  # fmt: skip
-    assert _body(three, stop) == 1
+    assert _body(three, stop) == 130  # (128 + SIGINT)
     lines = capsys.readouterr().out.splitlines()
     assert lines[-2:] == [
         "1/1 cases passed",

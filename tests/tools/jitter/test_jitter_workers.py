@@ -235,7 +235,7 @@ def test_a_signal_while_workers_run_stops_the_campaign(
         f"{out.count('PASS')}/{done} cases passed",
         f"{40 - done} of 40 cases not run: the campaign was stopped by {signum.name}",
     ], out
-    assert proc.returncode == 1  # not every case ran
+    assert proc.returncode == 128 + signum  # stopped: not every case ran
     doc = json.loads((out_dir / "results.json").read_text())
     assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (40, done, signum.name)
     assert len(doc["cases"]) == done
@@ -324,7 +324,8 @@ def test_a_group_stop_signal_ends_the_campaign_as_a_sigterm_to_the_parent(
     name: str, target: str, tmp_path: Path
 ) -> None:
     """The worker that got the group's signal runs on until the parent ends the pool, and the
-    campaign ends as after a SIGTERM to the parent: one line, the finished rows, exit 1."""
+    campaign ends as after a SIGTERM to the parent: one line, the finished rows, exit 128 + the
+    signal."""
     marker, out_dir = tmp_path / "survivor", tmp_path / "out"
     grid = ["--sample", "8", "--seed", "7", "--workers", "2", "--roads", "dry", "--speeds", "20"]
     command = [sys.executable, "-c", _SIGNAL_FROM_A_WORKER, str(marker), name, target, *grid]
@@ -341,7 +342,7 @@ def test_a_group_stop_signal_ends_the_campaign_as_a_sigterm_to_the_parent(
     assert [line for line in err.splitlines() if not progress.fullmatch(line)] == [
         stopped.group(0)
     ], err
-    assert proc.returncode == 1
+    assert proc.returncode == 128 + signal.Signals[name]
     not_run = [f"{8 - done} of 8 cases not run: the campaign was stopped by {name}"]
     table_end = [f"{out.count('PASS')}/{done} cases passed", *(not_run if done < 8 else [])]
     assert out.splitlines()[-len(table_end) :] == table_end, out

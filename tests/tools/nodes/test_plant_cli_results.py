@@ -82,7 +82,7 @@ def _signal_once_braking(channel: str, signum: int, failures: list[str]) -> None
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT])
-def test_a_stop_cut_by_a_signal_is_reported_and_the_exit_stays_0(
+def test_a_stop_cut_by_a_signal_is_reported_and_the_exit_is_128_plus_the_signal(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], signum: signal.Signals
 ) -> None:
     channel = f"results-{signum.name}"
@@ -96,7 +96,7 @@ def test_a_stop_cut_by_a_signal_is_reported_and_the_exit_stays_0(
     assert failures == []
     captured = capsys.readouterr()
     out = captured.out.splitlines()
-    assert rc == 0
+    assert rc == 128 + signum
     assert len(out) == 1
     assert out[0].startswith(f"stop 1: NOT COMPLETED (stopped by {signum.name}): ")
     (stop,) = results["stops"]

@@ -80,7 +80,9 @@ def test_a_stop_ends_the_pool_before_the_last_run(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     "signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=lambda s: signal.Signals(s).name
 )
-def test_a_signal_mid_study_is_one_line_and_exit_1(tmp_path: Path, signum: int) -> None:
+def test_a_signal_mid_study_is_one_line_and_exit_128_plus_the_signal(
+    tmp_path: Path, signum: int
+) -> None:
     out = tmp_path / "out"
     code = "import sys; from tools.study.cli import main; sys.exit(main(sys.argv[1:]))"
     # The default study lasts minutes: the signal comes long before its last run.
@@ -89,7 +91,7 @@ def test_a_signal_mid_study_is_one_line_and_exit_1(tmp_path: Path, signum: int) 
         argv, signum, first_line_has="runs on 2 worker(s)", timeout_s=HANG_GUARD_S
     )
     name = signal.Signals(signum).name
-    assert returncode == 1, err
+    assert returncode == 128 + signum, err
     assert "Traceback" not in err
     lines = [line for line in err.replace("\r", "\n").splitlines() if "stopped" in line]
     assert len(lines) == 1, err
@@ -134,7 +136,7 @@ sys.exit(cli.main(["--realtime", "-i", "udp_multicast", "--out", {str(tmp_path /
     )
     plant_pid = int(pid_file.read_text())
     try:
-        assert done.returncode == 1, done.stderr
+        assert done.returncode == 143, done.stderr  # (128 + SIGTERM)
         assert done.stderr.strip().splitlines() == [
             "brake-study: stopped by SIGTERM (no --realtime case had finished: nothing added)"
         ], done.stderr
