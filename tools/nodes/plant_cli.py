@@ -5,11 +5,10 @@ on the bus, and prints one line per stop on stdout: stopping distance, stop time
 closed-form limit (friction-limited with drag, ``plant.limits``). A stop that does not reach
 4 km/h (``--max-stop-s`` or ``--timeout-s`` reached, or SIGINT/SIGTERM/SIGHUP/SIGQUIT while it
 runs) is a ``NOT COMPLETED`` line that says why. Exit code 0 when every stop reached 4 km/h,
-128 + the signal after a stop by one (130 SIGINT, 143 SIGTERM: the log closed, the results
-written; ``vbus.cli_common``), 3 when a stop or the whole run timed out, 1 with one
-``error: ...`` line for a bad configuration, a bus that is gone or a ``--log`` that could not be
-written (a full disk: the stops run on unlogged, ``wall.log_error`` and ``wall.log_unwritten``
-in the results), 2 with argparse's usage for a flag value out of its range.
+128 + the signal after a stop by one (130 SIGINT, 143 SIGTERM), 3 when a stop or the run timed
+out, 1 with one ``error: ...`` line for a bad configuration, a bus that is gone or a ``--log``
+that could not be written (a full disk: the stops run on unlogged, ``wall.log_error`` and
+``wall.log_unwritten`` in the results), 2 with argparse's usage for a flag value out of its range.
 
 ``--results FILE`` is rewritten after every stop, atomically (a temporary file in the same
 directory, then ``os.replace``), by this run alone (another given the same file is refused:
