@@ -30,7 +30,8 @@ checked before the first case; an ``--out`` another run is writing into
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT stops the campaign, sent to brake-jitter or to its whole
 process group (Ctrl-C, a closed terminal): the finished cases are reported (the table, then
 how many cases were not run: on the bus target the case the signal interrupted among them,
-never judged), exit code 1; local workers ignore all but SIGTERM, and the parent ends them
+never judged), exit code 128 + the signal (130 SIGINT, 143 SIGTERM; ``vbus.cli_common``), unless
+an error ended it too (exit 1); local workers ignore all but SIGTERM, and the parent ends them
 with SIGKILL. A local worker that dies (the OOM killer, a ``kill``) costs no case: the case it
 ran runs again on a new worker, the others run on; a case whose workers keep dying ends the
 campaign with an ``error:`` line, the finished cases reported and written (``"stopped_by":
@@ -65,7 +66,6 @@ from tools.campaign.cases import (
     Case,
     Envelope,
     Perturbation,
-    case_log_path,
     grid,
     sample,
     unique_keys,
@@ -89,6 +89,7 @@ from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
 from tools.common.stop import Stop
 from tools.jitter.flags import check_flags
+from tools.jitter.logs import CampaignLogs
 from tools.jitter.output import ResultsFile
 from tools.jitter.records import ERROR, WORKER_LOST
 from tools.jitter.report import pass_map, summary
@@ -413,6 +414,8 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
         if args.out:
             results = ResultsFile(Path(args.out), args.target, args.seed, criteria, len(cases))
         on_row = None if results is None else results.save_running  # the finished cases so far
+        # What is at the logs' names before the first case: what the campaign wrote is counted.
+        logs = None if args.log is None else CampaignLogs(args.log, cases, args.replicas)
         try:
             if args.target == "bus":
                 bus_cases = [c for c in cases if isinstance(c, Case)]  # build_cases: no attacks
@@ -459,9 +462,9 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
                 else f"ended by: {error or lost}"
             )
             print(f"{len(cases) - len(rows)} of {len(cases)} cases not run: the campaign was {how}")
-        if args.log is not None and rows:
-            first, logs = case_log_path(args.log, 0, cases[0]), len(rows) * args.replicas
-            print(f"brake-jitter: {logs} log file(s), the first {first}", file=sys.stderr)
+        logs_line = None if logs is None else logs.line({r.case.key for r in rows})
+        if logs_line is not None:
+            print(logs_line, file=sys.stderr)
         if results is not None:
             out = Path(args.out)
             # An error says how the campaign ended even if a stop had been asked for meanwhile.
@@ -469,8 +472,12 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             results.write(rows, lost if error is not None else signal_name or lost, error)
             if not args.no_figure and not attacked and pass_map(jitter_rows, out / "passmap.png"):
                 print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
-        # A stop is exit 1 even when it came after the last case: the campaign was interrupted.
-        complete = len(rows) == len(cases) and not stop.requested and lost is None and error is None
+        ended = lost is not None or error is not None  # (its error line is out): exit 1
+        # A stop signal, even after the last case: the campaign was interrupted, and said so.
+        interrupted = None if ended else stop.interrupted_exit_code
+        if interrupted is not None:
+            return interrupted
+        complete = len(rows) == len(cases) and not stop.requested and not ended
         # Attack cases without SecOC, or on WHEEL_SPEED, are not judged (passed None): they
         # show what an attack does. A campaign that judged none of its cases passed nothing.
         judged = [r for r in rows if r.passed is not None]
