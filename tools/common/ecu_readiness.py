@@ -284,6 +284,19 @@ class EcuReadiness:
         """A stop's node accepted an authenticated command at ``now_ns``."""
         self._authenticated_ns = now_ns
 
+    def rejections(self) -> str | None:
+        """What the checks rejected, by message and reason, in one line
+        (``"ECU_STATUS rejected: counter 2, crc 1"``); None: nothing was."""
+        said = [
+            f"{what} rejected: " + ", ".join(f"{reason} {n}" for reason, n in counts.items() if n)
+            for what, counts in (
+                ("ECU_STATUS", self.status_rejected),
+                ("BRAKE_PRESSURE_CMD between stops", self.commands_rejected),
+            )
+            if sum(counts.values())
+        ]
+        return "; ".join(said) if said else None
+
     def _reject(self, reason: str) -> None:
         self.status_rejected[reason] += 1
         self._run = 0

@@ -63,7 +63,7 @@ from tools.common.cli_args import (
     positive_seconds,
     wheel_speed_period_ms,
 )
-from tools.common.ecu_readiness import READY_STATUS_FRAMES, EcuReadiness
+from tools.common.ecu_readiness import READY_STATUS_FRAMES
 from tools.common.output import claimed_output_file, write_text_atomic
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
@@ -323,23 +323,6 @@ def wall_summary(stats: WallStats) -> dict[str, Any]:
     }
 
 
-def _counts(counts: dict[str, int]) -> str:
-    """``"counter 2, crc 1"``: the non-zero counts of ``counts``, by name."""
-    return ", ".join(f"{name} {n}" for name, n in counts.items() if n)
-
-
-def readiness_line(readiness: EcuReadiness) -> str | None:
-    """The stderr line of what the readiness checks rejected (None: nothing was)."""
-    said = []
-    if sum(readiness.status_rejected.values()):
-        said.append(f"ECU_STATUS rejected: {_counts(readiness.status_rejected)}")
-    if sum(readiness.commands_rejected.values()):
-        said.append(
-            f"BRAKE_PRESSURE_CMD between stops rejected: {_counts(readiness.commands_rejected)}"
-        )
-    return f"{PROG}: {'; '.join(said)}" if said else None
-
-
 # ---------------------------------------------------------------------------- main
 def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     # Another brake-plant saving into the same --results would replace these at every save.
@@ -395,7 +378,7 @@ def _run_series(
                 "road": args.road,
                 "change_m": args.change_m,
                 "speed_kmh": args.speed_kmh,
-                "actuator": args.actuator,
+                "actuator": None if args.hydraulics == "valves" else args.actuator,  # (unused)
                 "driver_pressure_bar": args.driver_pressure_bar,
                 "ramp_s": args.ramp_s,
                 "hydraulics_authority": args.hydraulics_authority,
@@ -480,9 +463,9 @@ def _run_series(
             f"{PROG}: warning: no ECU ready within {args.wait_ecu_s:g} s; the first stop "
             "started anyway"
         )
-    rejected = readiness_line(series.readiness)
+    rejected = series.readiness.rejections()
     if rejected is not None:
-        say(rejected)
+        say(f"{PROG}: {rejected}")
     if args.results is not None:
         _write_json(args.results, results(stats))
     failed = failed_run_exit(stats, args, PROG)

@@ -6,6 +6,7 @@ default stays shown in ``--help`` and is no choice made: ``--hydraulics valves``
 from __future__ import annotations
 
 import argparse
+import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -82,3 +83,16 @@ def test_brake_study_runs_the_valve_plant_without_actuator(tmp_path: Path) -> No
         assert [x for i in at for x in plant_cmd[i : i + 2]] == expected
         args = plant_cli.build_parser().parse_args(plant_cmd[3:])
         assert actuator_unused(args) is None
+
+
+@pytest.mark.parametrize(("hydraulics", "recorded"), [("valves", None), ("lag", "table2")])
+def test_brake_plant_results_name_no_actuator_behind_the_valves(
+    tmp_path: Path, hydraulics: str, recorded: str | None
+) -> None:
+    # The settings say what the run used: behind the valves the default lag is no actuator.
+    results = tmp_path / "plant.json"
+    argv = ["-i", "virtual", "-c", f"valves-results-{hydraulics}", "--hydraulics", hydraulics]
+    argv += ["--stops", "1", "--wait-ecu-s", "0", "--max-stop-s", "0.05"]
+    assert plant_cli.main([*argv, "--results", str(results)]) == plant_cli.EXIT_INCOMPLETE
+    settings = json.loads(results.read_text())["settings"]
+    assert (settings["hydraulics"], settings["actuator"]) == (hydraulics, recorded)

@@ -438,11 +438,10 @@ def test_brake_plant_starts_anyway_after_the_wait_when_only_forged_status_came(
 
 def test_the_readiness_line_names_every_rejection() -> None:
     readiness = EcuReadiness(CODEC, 3, 40 * MS, 400 * MS, SecOcContext(KEY).receiver(_cmd_spec()))
-    assert plant_cli.readiness_line(readiness) is None
+    assert readiness.rejections() is None
     readiness.on_status(status(0), 0)
     readiness.on_status(status(0), 0)
     readiness.on_idle_command(_secured(FreshnessTransmitter(_cmd_spec(), OTHER_KEY), command(0)), 0)
-    assert plant_cli.readiness_line(readiness) == (
-        "brake-plant: ECU_STATUS rejected: repeated 1; "
-        "BRAKE_PRESSURE_CMD between stops rejected: auth 1"
+    assert readiness.rejections() == (
+        "ECU_STATUS rejected: repeated 1; BRAKE_PRESSURE_CMD between stops rejected: auth 1"
     )
