@@ -15,7 +15,8 @@ written, an exception), also when a stop signal came as well; a run that a stop 
 what it had saved (logs closed whole, results written), 128 + that signal
 (:func:`interrupted_exit_code`: 130 SIGINT, 143 SIGTERM), as a second signal during the wind-down
 is 128 + that one; 2 with argparse's usage for a flag value it refuses. A tool may have codes of
-its own besides (brake-plant's 3, a stop that timed out; brake-jitter's 1, a case failed).
+its own besides (brake-plant's 3, a stop that timed out; brake-jitter's 1, a case failed;
+brake-ecu's 0 for a signal when it runs until stopped, the end asked for).
 """
 
 from __future__ import annotations

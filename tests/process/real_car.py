@@ -106,7 +106,7 @@ def run_over_udp_multicast(tmp_path: Path) -> str:
     lines.close()
     assert plant.returncode == 0, p_err
     assert "stop 1:" in p_out
-    assert ecu.returncode == 130, lines.text("ecu")  # (128 + SIGINT)
+    assert ecu.returncode == 0, lines.text("ecu")  # (it runs until stopped)
     recorded = procs.read_log(traffic)
     assert procs.assert_decodes_and_passes_e2e(traffic, recorded) > 500
     return check_real_car_run(results, recorded)

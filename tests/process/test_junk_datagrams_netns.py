@@ -62,7 +62,7 @@ def test_junk_datagrams_are_counted_and_both_processes_go_on(tmp_path: Path) -> 
     lines.close()
     plant_err, ecu_err = lines.text("plant-err"), lines.text("ecu")
     assert plant.returncode == 0, plant_err
-    assert ecu.returncode == 143, ecu_err  # (128 + SIGTERM)
+    assert ecu.returncode == 0, ecu_err  # (it runs until stopped)
     sent = json.loads(lines.text("junk").splitlines()[-1])
     assert min(sent.values()) > 20, sent
 

@@ -85,10 +85,10 @@ def _ended(
     results_path: Path,
     plant_exit: int,
 ) -> dict[str, Any]:
-    """Once both have ended: their exit codes (the ECU's 143, 128 + its SIGTERM; the plant's
+    """Once both have ended: their exit codes (the ECU's 0, it runs until stopped; the plant's
     ``plant_exit``), and the plant's results' ``wall``."""
     lines.close()
-    assert ecu.returncode == 143, lines.text("ecu")
+    assert ecu.returncode == 0, lines.text("ecu")  # (it runs until stopped)
     assert plant.returncode == plant_exit, lines.text("plant-err")
     wall: dict[str, Any] = json.loads(results_path.read_text())["wall"]
     return wall

@@ -73,7 +73,7 @@ def test_an_authenticated_pair_survives_a_plant_restart_and_refuses_forgeries(
             results.append(json.loads(out.read_text()))
         stop_process(ecu, signal.SIGINT)
     lines.close()
-    assert ecu.returncode == 130, lines.text("ecu")  # (128 + SIGINT)
+    assert ecu.returncode == 0, lines.text("ecu")  # (it runs until stopped)
     assert "unauthenticated" not in lines.text("ecu")
     assert "auth" not in lines.text("ecu")  # every BRAKE_DEMAND verified: no auth rejection
     for run, res in enumerate(results):

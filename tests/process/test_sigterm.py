@@ -3,10 +3,11 @@
 Both commands run over udp_multicast in a private network namespace, each with ``--log``. The
 plant brakes on ice from 80 km/h (a stop of about ten seconds); once the ECU reports ACTIVE the
 plant gets SIGTERM, then, once the ECU has noticed it gone (FAULT on the receive timeout), the
-ECU gets SIGTERM. For each process: exit code 143 (128 + SIGTERM), its log reads back whole with
-:class:`can.LogReader`, it holds as many frames as the process reported (``rx N, tx M`` on
-stderr), and it reaches the end of the traffic: every frame the other side logged as received
-from it is among its own sent frames, in order, up to the last one.
+ECU gets SIGTERM. For each process: its exit code (the plant 143, 128 + SIGTERM; the ECU, which
+runs until stopped, 0), its log reads back whole with :class:`can.LogReader`, it holds as many
+frames as the process reported (``rx N, tx M`` on stderr), and it reaches the end of the
+traffic: every frame the other side logged as received from it is among its own sent frames, in
+order, up to the last one.
 """
 
 from __future__ import annotations
@@ -109,7 +110,7 @@ def test_sigterm_mid_stop_leaves_complete_logs(tmp_path: Path, suffixes: dict[st
     lines.close()
     plant_err, ecu_err = lines.text("plant-err"), lines.text("ecu")
     assert plant.returncode == 143, plant_err
-    assert ecu.returncode == 143, ecu_err
+    assert ecu.returncode == 0, ecu_err  # (it runs until stopped)
     assert "stopped: 0 of 1 stops completed" in plant_err, plant_err
     # The stop it interrupted is reported, not dropped: not completed, and why.
     stop_lines = [line for line in lines.seen["plant"] if line.startswith("stop ")]

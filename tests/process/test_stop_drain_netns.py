@@ -62,7 +62,7 @@ def test_frames_queued_at_sigterm_are_logged(tmp_path: Path) -> None:
         ecu.wait(timeout=30)
     lines.close()
     text = lines.text("ecu")
-    assert ecu.returncode == 143, text  # (128 + SIGTERM)
+    assert ecu.returncode == 0, text  # (it runs until stopped)
     # The frames sent before the stop, and the burst queued at SIGTERM (payloads 0..FRAMES-1).
     peer = [m for m in read_log(log_path) if m.arbitration_id == PEER_ID]
     burst = [m for m in peer if m.timestamp >= stopped_s]

@@ -93,7 +93,7 @@ def test_dry_and_icy_stops_match_simulation_and_the_recorded_traffic_decodes(
         stop_process(ecu, signal.SIGINT)
         stop_process(logger, signal.SIGINT)
     lines.close()
-    assert ecu.returncode == 130, lines.text("ecu")  # (128 + SIGINT)
+    assert ecu.returncode == 0, lines.text("ecu")  # (it runs until stopped)
     ecu_text = lines.text("ecu")
     assert "FAULT -> STANDBY" in ecu_text, ecu_text
 
@@ -157,7 +157,7 @@ def test_plant_first_then_the_ecu_killed_and_restarted_mid_series(tmp_path: Path
         stop_process(second, signal.SIGTERM)
     lines.close()
     assert plant.returncode == 0, lines.text("plant-err")
-    assert second.returncode == 143, lines.text("ecu2")  # (128 + SIGTERM)
+    assert second.returncode == 0, lines.text("ecu2")  # (it runs until stopped)
     series = json.loads(res_file.read_text())
     stops = series["stops"]
     assert len(stops) == n_stops and all(s["completed"] for s in stops), stops

@@ -17,8 +17,10 @@ every receive fails for 2 s (``vbus.wall.BUS_GONE_NS``) ends the run, with its l
 does not end it either: the ECU runs on unlogged, and ends with ``error: --log FILE: ...`` and
 exit code 1.
 
-Exit code 128 + the signal after a stop by one (130 SIGINT, 143 SIGTERM: the log closed whole;
-``vbus.cli_common``), 0 at the end of ``--duration-s``; 1 with one ``error: ...`` line for a bad
+Exit code 0 after a stop by a signal (the log closed whole): without ``--duration-s`` the ECU
+runs until it is stopped, as candump does, so that is the end asked for; 0 at the end of
+``--duration-s`` too, and 128 + the signal (130 SIGINT, 143 SIGTERM; ``vbus.cli_common``) for
+a signal before it; 1 with one ``error: ...`` line for a bad
 configuration (an option the controller does not have, a ``--set`` value not of the option's
 type, unreadable DBC, a bus that cannot be opened, ...); 2 with argparse's usage for a flag
 value out of its range.
@@ -474,7 +476,8 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     if failed is not None:
         return failed
     stopped = stopped_run_exit(stats, stop)
-    return 0 if stopped is None else stopped
+    # Without --duration-s the ECU runs until it is stopped: a stop signal is the end asked for.
+    return 0 if stopped is None or duration is None else stopped
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,6 +1,7 @@
 """Exit codes of an interrupted run, every tool alike (``vbus.cli_common``): a run that a stop
 signal ended, what it had saved, is 128 + the signal (130 SIGINT, 143 SIGTERM); one that also
-failed is exit 1; one that ended by itself is 0.
+failed is exit 1; one that ended by itself is 0, and so is brake-ecu without ``--duration-s``
+stopped by a signal (it runs until stopped: the end asked for).
 
 brake-ecu in this process on python-can's ``virtual`` bus; the signal is a real one, sent by
 this process to itself as the runner starts (caught by the CLI's handler). The other tools'
@@ -80,6 +81,23 @@ def test_brake_ecu_interrupted_exits_128_plus_the_signal(
     err = capsys.readouterr().err
     assert rc == expected, err
     assert ("stopped: " if signum is not None else "max duration: ") in err
+    assert log.is_file()
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_brake_ecu_without_a_duration_stopped_by_a_signal_exits_0(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    signum: int,
+) -> None:
+    # It runs until it is stopped, as candump does: the signal is the end it was asked for.
+    monkeypatch.setattr(vbus.cli_common, "WallRunner", _signalled_runner(signum, 0.2))
+    log = tmp_path / "ecu.log"
+    rc = ecu_cli.main(["-i", "virtual", "-c", f"until-stopped-{signum}", "--log", str(log)])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "stopped: " in err
     assert log.is_file()
 
 
