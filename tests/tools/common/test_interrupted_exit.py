@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -44,13 +45,27 @@ def test_the_code_is_128_plus_the_signal() -> None:
     assert StopSignalError(signal.SIGINT).exit_code == 130
 
 
-def _signalled_runner(signum: int | None, after_s: float = 0.0) -> type[vbus.wall.WallRunner]:
-    """The wall-clock runner, ``signum`` sent to this process ``after_s`` into its run."""
+def _signalled_runner(
+    signum: int | None, after_s: float = 0.0, after_tx: int = 0
+) -> type[vbus.wall.WallRunner]:
+    """The wall-clock runner, ``signum`` sent to this process ``after_s`` into its run, or once
+    it has sent ``after_tx`` frames (not by time: a loaded host can stall the run's start for
+    longer than any delay chosen here)."""
 
     class Runner(vbus.wall.WallRunner):
+        def _signal_after_tx(self) -> None:
+            for _ in range(10_000):  # at most 10 s (a run that never sends fails its test)
+                if self.stats.frames_tx >= after_tx:
+                    break
+                time.sleep(0.001)
+            os.kill(os.getpid(), signum)  # type: ignore[arg-type]
+
         def run(self) -> vbus.wall.WallStats:
-            timer = None
-            if signum is not None and after_s == 0.0:
+            timer: threading.Thread | None = None
+            if signum is not None and after_tx:
+                timer = threading.Thread(target=self._signal_after_tx)
+                timer.start()
+            elif signum is not None and after_s == 0.0:
                 os.kill(os.getpid(), signum)
             elif signum is not None:
                 timer = threading.Timer(after_s, os.kill, (os.getpid(), signum))
@@ -105,7 +120,9 @@ def test_an_interrupted_run_that_failed_too_is_exit_1(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # The signal once the ECU has sent frames, which its log fails to write.
-    monkeypatch.setattr(vbus.cli_common, "WallRunner", _signalled_runner(signal.SIGTERM, 0.2))
+    monkeypatch.setattr(
+        vbus.cli_common, "WallRunner", _signalled_runner(signal.SIGTERM, after_tx=3)
+    )
     log = tmp_path / "ecu.log"
     log.symlink_to("/dev/full")  # every write fails with ENOSPC, as on a full disk
     argv = ["-i", "virtual", "-c", "interrupted-full", "--log", str(log), "--duration-s", "5"]
