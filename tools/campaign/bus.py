@@ -19,6 +19,7 @@ from typing import Any, cast
 
 from dbc.frame import Frame
 from plant.node import PlantNode
+from tools.campaign import trace
 from tools.campaign.cases import Case
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.inject import FaultInjector
@@ -192,7 +193,6 @@ def run_bus(
         A case raised: the rows of the cases before it (given to ``on_row`` already).
     """
     from dbc.codec import Codec
-    from plant.node import TraceSample
     from tools.campaign.cases import INPUTS, make_plant, record
     from tools.campaign.send_impairment import SendImpairment
     from vbus.cli_common import log_channel_from_args, open_bus_from_args
@@ -218,7 +218,7 @@ def run_bus(
                     break
                 try:
                     codec = Codec()
-                    samples: list[TraceSample] = []
+                    samples = trace.BoundedTrace()
                     plant = make_plant(case, codec, samples, context)
                     profile = case.perturbation.timing_profile(case.seed)
                     impair = SendImpairment(
@@ -286,6 +286,7 @@ def run_bus(
                         stop_started_s=None if node.start_ns is None else node.start_ns / 1e9,
                         rx_kernel_dropped=stats.rx_kernel_dropped,
                         rx_drained_at_stop=stats.rx_drained_at_stop,
+                        trace_samples_beyond_limit=samples.beyond_limit,
                     )
                     rows.append(evaluate(case, rec, criteria))
                 except Exception as exc:  # the plant, the injector, the runner, the log
@@ -331,6 +332,11 @@ def report_bus_faults(
     if waited_for_ecu:
         _report_unready(rows)
     _report_refused_status(rows)
+    _warn_cases(
+        rows,
+        lambda r: not isinstance(r.wall, Absent) and r.wall.trace_samples_beyond_limit != 0,
+        _trace_cut,
+    )
     gone = next((wall for _, wall in walls if wall.stop_reason == BUS_GONE), None)
     if gone is None:
         return None
@@ -346,6 +352,15 @@ def _warn_cases(
     picked = [r for r in rows if isinstance(r, JitterRow) and applies(r)]
     if picked:
         print(f"brake-jitter: warning: {len(picked)} {says(picked[0])}", file=sys.stderr)
+
+
+def _trace_cut(row: JitterRow) -> str:
+    wall = cast(WallStats, row.wall)
+    return (
+        f"case(s) in which the plant's trace outgrew its bound, the first {row.case.key}: "
+        f"{wall.trace_samples_beyond_limit} samples past the {trace.TRACE_SAMPLES_MAX} kept: not "
+        "judged on the whole trace"
+    )
 
 
 def _report_refused_commands(rows: Sequence[Row]) -> None:

@@ -34,6 +34,7 @@ from plant.driver import PanicStop
 from plant.node import PlantNode, TraceSample
 from tools.campaign.inject import FAULT_KINDS, ContentFault, FaultInjector, FaultKind
 from tools.campaign.records import WallStats
+from tools.campaign.trace import BoundedTrace, columns
 from tools.common.presets import MAX_RUN_S
 from tools.common.records import ABSENT, Absent
 from tools.common.replica import NO_SHIFT, StartShift
@@ -352,17 +353,20 @@ def ecu_config(case: Case) -> EcuConfig:
 
 
 def make_plant(
-    case: Case, codec: Codec, sink: list[TraceSample], secoc: SecOcContext | None = None
+    case: Case,
+    codec: Codec,
+    sink: list[TraceSample] | BoundedTrace,
+    secoc: SecOcContext | None = None,
 ) -> PlantNode:
     """The plant of ``case`` with the trace going to ``sink`` (and SecOC with ``secoc``)."""
     return PlantNode(plant_config(case), codec=codec, trace=sink.append, secoc=secoc)
 
 
-def record(plant: PlantNode, injector: FaultInjector, samples: Sequence[TraceSample]) -> RunRecord:
+def record(
+    plant: PlantNode, injector: FaultInjector, samples: list[TraceSample] | BoundedTrace
+) -> RunRecord:
     """Turn a finished run's trace into a :class:`RunRecord`."""
-    arr = np.array(
-        [(s.t_s, s.v_m_s, s.slip, s.applied_pressure_bar) for s in samples], dtype=np.float64
-    ).reshape(-1, 4)
+    arr = samples.columns() if isinstance(samples, BoundedTrace) else columns(samples)
     driver = plant.config.driver
     drv = np.array([driver.pressure_at(float(t)) for t in arr[:, 0]], dtype=np.float64)
     refused = injector.recording.status_refused

@@ -156,13 +156,20 @@ class WallStats(Record):
     #: frames waiting on the bus when the case's run ended, read then and written to its log,
     #: never given to the case (vbus.wall, "Frames waiting at the stop")
     rx_drained_at_stop: int | Absent = ABSENT
+    #: samples of the plant's trace past the bound a case keeps (tools.campaign.trace,
+    #: TRACE_SAMPLES_MAX: a flood of commands adds one each), counted, not kept; above 0 the
+    #: case was not judged on its whole trace and does not pass
+    trace_samples_beyond_limit: int | Absent = ABSENT
 
     def run_fault(self) -> str | None:
-        """Why this run is not a whole measurement (bus gone, log not written), or None."""
+        """Why this run is not a whole measurement (bus gone, log not written, trace cut), or
+        None."""
         if self.stop_reason == BUS_GONE:
             return f"{BUS_GONE}: {self.stop_detail}"
         if self.log_error is not None:
             return f"log failed: {self.log_error}; {self.log_unwritten} records not written"
+        if isinstance(self.trace_samples_beyond_limit, int) and self.trace_samples_beyond_limit:
+            return f"trace cut: {self.trace_samples_beyond_limit} samples not kept"
         return None
 
 
@@ -206,7 +213,8 @@ class JitterRow(Record):
     case: Annotated[CaseRecord, INLINE]  #: the case
     #: no verdict is fail, none judged on refused statuses, a fault case's fault hit a frame
     #: and, on the bus target, the run was whole (wall.run_fault: the bus was not gone, the
-    #: log was written); with replicas, every replica passed (the verdicts and metrics are
+    #: log was written, the trace was kept whole); with replicas, every replica passed (the
+    #: verdicts and metrics are
     #: replica 0's: see replicas)
     passed: bool
     verdicts: JitterVerdicts  #: each criterion's verdict

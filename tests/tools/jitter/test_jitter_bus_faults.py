@@ -21,6 +21,7 @@ from typing import Any
 import can
 import pytest
 
+import tools.campaign.trace
 import vbus.cli_common
 from dbc.codec import Codec
 from dbc.frame import Frame
@@ -51,6 +52,7 @@ def _wall(**faults: object) -> WallStats:
     [
         {"stop_reason": BUS_GONE, "stop_detail": "every receive failed for 2.0 s"},
         {"log_error": "[Errno 28] No space left on device", "log_unwritten": 7},
+        {"trace_samples_beyond_limit": 1},
     ],
 )
 def test_a_run_that_lost_its_bus_or_its_log_does_not_pass(faults: dict[str, object]) -> None:
@@ -158,8 +160,7 @@ def _failed_beside_a_dut(
 ) -> tuple[dict[str, Any], str]:
     """One bus case with a DUT on ``channel`` sending ``frame_at(k)`` every ``period_s``, which
     brake-jitter must fail (exit 1) and name in one warning, ``1 case(s) in which <in_which>,
-    the first <key>: <detail>``: the metrics of the case's row of results.json, and the
-    detail."""
+    the first <key>: <detail>``: the case's row of results.json, and the detail."""
     done = threading.Event()
 
     def dut() -> None:
@@ -184,7 +185,7 @@ def _failed_beside_a_dut(
     (warning,) = [line for line in capsys.readouterr().err.splitlines() if in_which in line]
     named = f"brake-jitter: warning: 1 case(s) in which {in_which}, the first {row['key']}: "
     assert warning.startswith(named), warning
-    return row["metrics"], warning.removeprefix(named)
+    return row, warning.removeprefix(named)
 
 
 def test_an_ecu_whose_commands_the_plant_refuses_is_named_not_judged_as_braking(
@@ -199,7 +200,7 @@ def test_an_ecu_whose_commands_the_plant_refuses_is_named_not_judged_as_braking(
             "BRAKE_PRESSURE_CMD", {"PressureCmd": 10.0, "AbsActive": 1, "PressureCmdInvalid": 0}, 0
         )
     )
-    metrics, detail = _failed_beside_a_dut(
+    row, detail = _failed_beside_a_dut(
         tmp_path,
         capsys,
         "jitter-refused",
@@ -207,9 +208,38 @@ def test_an_ecu_whose_commands_the_plant_refuses_is_named_not_judged_as_braking(
         lambda _: bad,
         in_which="the plant took none of the ECU's commands",
     )
+    metrics = row["metrics"]
     assert metrics["commands_received"] > 0 and metrics["commands_accepted"] == 0
     assert metrics["commands_rejected"]["crc"] == metrics["commands_received"]
     assert detail.startswith(f"{metrics['commands_received']} received, rejected {{'crc': ")
+
+
+def test_a_command_flood_past_the_trace_bound_is_counted_and_never_passes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A peer flooding consistent commands (no SecOC) every 1 ms: each one taken adds a sample.
+    # Past the bound (lowered here) the samples are counted, the case flagged, not passed.
+    monkeypatch.setattr(tools.campaign.trace, "TRACE_SAMPLES_MAX", 100)
+    codec = Codec()
+    forged = [
+        codec.encode(
+            "BRAKE_PRESSURE_CMD", {"PressureCmd": 0.0, "AbsActive": 1, "PressureCmdInvalid": 0}, k
+        )
+        for k in range(15)
+    ]
+    row, detail = _failed_beside_a_dut(
+        tmp_path,
+        capsys,
+        "jitter-trace-flood",
+        0.001,
+        lambda k: forged[k % 15],
+        in_which="the plant's trace outgrew its bound",
+    )
+    assert row["metrics"]["commands_accepted"] > 0 and not row["passed"]
+    beyond = row["wall"]["trace_samples_beyond_limit"]
+    assert beyond > 0 and detail == (
+        f"{beyond} samples past the 100 kept: not judged on the whole trace"
+    )
 
 
 def test_an_ecu_whose_status_frames_all_fail_their_checks_is_named(
@@ -222,7 +252,7 @@ def test_an_ecu_whose_status_frames_all_fail_their_checks_is_named(
     signals = {"EcuState": "STANDBY", "Controller": "FBLPID", "FaultRxTimeout": 0, "FaultCrc": 0,
                "FaultCounter": 0, "FaultRange": 0, "RejectedFrames": 0, "SlipEstimate": 0.0,
                "AuthFailures": 0, "FaultSinceLastStatus": 0}  # fmt: skip
-    metrics, detail = _failed_beside_a_dut(
+    row, detail = _failed_beside_a_dut(
         tmp_path,
         capsys,
         "jitter-status-refused",
@@ -232,6 +262,7 @@ def test_an_ecu_whose_status_frames_all_fail_their_checks_is_named(
         "0.5",
         in_which="every ECU_STATUS received failed its checks",
     )
+    metrics = row["metrics"]
     assert metrics["status_frames"] == 0 and metrics["status_refused"] >= 3
     assert detail.startswith(f"{metrics['status_refused']} refused; ")
 
