@@ -158,24 +158,28 @@ Frames the kernel dropped
     and is in the summary line.
 
 Frames waiting at the stop
-    When the run ends (a stop request, ``stop_when``, ``max_duration_ns``, or an exception out
-    of the loop: the node's, from ``on_frame``, ``on_tick``, ``prepare``, ``next_deadline_ns``
-    or its other methods, or the runner's :class:`vbus.errors.NodeError`; not a bus that is
-    gone), the frames that had already reached the bus's receive queue but were not read yet
-    are read without waiting (``recv(0)`` until it returns None) and written to the log (when
-    there is one) as received frames, never given to the node (a stopping node acts on
-    nothing, a failed one is not called again), so that the log is complete up to the end and
-    a campaign's next run does not get the frames of this one. Frames the runner had read but
-    not yet given to the node (those behind the one the node raised at, in a drain after a
-    host stall) are logged first, on a bus that is gone too. All are counted in
-    ``WallStats.rx_drained_at_stop``. The read is bounded, :data:`STOP_DRAIN_MAX_FRAMES`
-    frames or :data:`STOP_DRAIN_BUDGET_NS` of wall time, whichever comes first, so a flood
-    cannot keep a stopping process alive; an interface error ends it too (junk is read past,
-    counted in ``rx_dropped`` as in the run). After an exception, ``stop_reason`` is
-    :data:`ERROR` and ``stop_detail`` the exception in one line, and the exception then
-    propagates unchanged (the same object, its traceback); a drain that fails on something
-    else (a bus raising what no backend should) is a logging warning and ends the drain,
-    never replacing the node's exception.
+    When the run ends (a stop request, ``stop_when``, ``max_duration_ns``, or an exception out of
+    the loop: the node's, from ``on_frame``, ``on_tick``, ``prepare``, ``next_deadline_ns`` or its
+    other methods, the runner's :class:`vbus.errors.NodeError`, or one that is no ``Exception``
+    raised where the loop was: Ctrl-C's ``KeyboardInterrupt`` with Python's own handler,
+    :class:`vbus.cli_common.StopSignalError`, the ``SystemExit`` of a third stop signal; not a bus
+    that is gone), the frames that had already reached the bus's receive queue but were not read yet
+    are read without waiting (``recv(0)`` until it returns None) and written to the log (when there
+    is one) as received frames, never given to the node (a stopping node acts on nothing, a failed
+    one is not called again), so that the log is complete up to the end and a campaign's next run
+    does not get the frames of this one. Frames the runner had read but not yet given to the node
+    (those behind the one the node raised at, in a drain after a host stall) are logged first, on a
+    bus that is gone too. All are counted in ``WallStats.rx_drained_at_stop``. The read is bounded,
+    :data:`STOP_DRAIN_MAX_FRAMES` frames or :data:`STOP_DRAIN_BUDGET_NS` of wall time, whichever
+    comes first, so a flood cannot keep a stopping process alive; an interface error ends it too
+    (junk is read past, counted in ``rx_dropped`` as in the run). After an exception,
+    ``stop_reason`` is :data:`ERROR` and ``stop_detail`` the exception in one line, and the
+    exception then propagates unchanged (the same object, its traceback); a drain that fails on
+    something else (a bus raising what no backend should) is a logging warning and ends the drain,
+    never replacing the node's exception. The third signal's "exit at once" is kept: the drain is
+    bounded as above, and one more signal (a second ``KeyboardInterrupt``, a fourth stop signal's
+    ``SystemExit``) raises inside it and ends it where it is, that exception then propagating (the
+    first as its context), the log closed as on any exit.
 
 Preparation (optional node method)
     A node with a ``prepare(deadline_ns)`` method is told once per deadline, when at least
@@ -681,7 +685,7 @@ class WallRunner:
         try:
             try:
                 reason = self.stats.stop_reason = self._loop()
-            except Exception as exc:
+            except BaseException as exc:  # a KeyboardInterrupt, a SystemExit too (docstring)
                 self._ended_by_error(exc)
                 raise  # the exception unchanged: the drain's own failure never replaces it
             self.stats.stop_detail = self._bus_gone
@@ -871,10 +875,11 @@ class WallRunner:
             self._receive(pending.popleft())
         return held
 
-    def _ended_by_error(self, exc: Exception) -> None:
-        """The loop raised ``exc`` (the node's exception, the runner's :class:`NodeError`):
-        say so in the statistics and drain as at a stop, unless the bus is gone; a drain that
-        fails is a warning (module docstring, "Frames waiting at the stop")."""
+    def _ended_by_error(self, exc: BaseException) -> None:
+        """The loop raised ``exc`` (the node's exception, the runner's :class:`NodeError`, a
+        ``KeyboardInterrupt``, ``SystemExit`` or stop signal raised where the loop was): say so
+        in the statistics and drain as at a stop, unless the bus is gone; a drain that fails
+        is a warning (module docstring, "Frames waiting at the stop")."""
         self.stats.stop_reason = ERROR
         self.stats.stop_detail = f"{type(exc).__name__}: {one_line(exc)}"
         try:

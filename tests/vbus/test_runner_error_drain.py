@@ -9,6 +9,7 @@ unchanged: the same object, its traceback still ending in the node.
 
 from __future__ import annotations
 
+import signal
 import traceback
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import pytest
 from dbc.frame import Frame
 from tests.vbus.clocked_bus import OFFSET_NS, ClockedBus
 from tests.vbus.wall_dummy_node import PingNode
+from vbus.cli_common import StopSignalError
 from vbus.clock import FakeClock, MonotonicClock
 from vbus.errors import NodeError
 from vbus.log import read_messages
@@ -65,7 +67,7 @@ def _run_failing(
         for msg in _peer_frames(count):
             peer.send(msg)
         runner = WallRunner(node, node_bus, MonotonicClock(), log_path=log_path, poll_window_ns=0)
-        with pytest.raises(Exception) as raised:
+        with pytest.raises(BaseException) as raised:
             runner.run()
         return runner, raised.value
     finally:
@@ -91,6 +93,40 @@ def test_frames_behind_a_node_that_raises_are_logged_and_counted(
     assert stats.stop_reason == "error"
     assert f"drained at stop {behind} " in stats.summary()
     assert _logged_rx(log_path) == [bytes(m.data) for m in _peer_frames(fail_at + behind)]
+
+
+class RaisesGiven(PingNode):
+    """Raises ``self.raised`` when given its 3rd frame."""
+
+    raised: BaseException = NodeFaultError()
+
+    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
+        super().on_frame(frame, now_ns)
+        if len(self.received) == 3:
+            raise self.raised
+        return []
+
+
+@pytest.mark.parametrize(
+    "raised",
+    [KeyboardInterrupt(), StopSignalError(signal.SIGTERM), SystemExit(143)],
+    ids=["KeyboardInterrupt", "StopSignalError", "SystemExit"],
+)
+def test_a_run_ended_by_a_base_exception_drains_too(
+    tmp_path: Path, request: pytest.FixtureRequest, raised: BaseException
+) -> None:
+    # Ctrl-C without a handler, a stop signal under stop_signals_raise, the third stop signal's
+    # SystemExit: the frames waiting are logged and counted, the exception propagates as is.
+    node = RaisesGiven(period_ns=1_000 * MS)
+    node.raised = raised
+    log_path = tmp_path / "node.log"
+    runner, exc = _run_failing(request.node.name, node, 3 + 11, log_path)
+    assert exc is raised
+    assert traceback.extract_tb(exc.__traceback__)[-1].name == "on_frame"
+    stats = runner.stats
+    assert (stats.frames_rx, stats.rx_drained_at_stop) == (3, 11)
+    assert stats.stop_reason == "error" and stats.stop_detail.startswith(type(raised).__name__)
+    assert _logged_rx(log_path) == [bytes(m.data) for m in _peer_frames(3 + 11)]
 
 
 def test_without_a_log_the_frames_are_counted(request: pytest.FixtureRequest) -> None:
@@ -249,3 +285,33 @@ def test_frames_read_ahead_of_a_node_that_raises_are_logged_and_counted(
     assert len(node.received) == given
     assert runner.stats.rx_drained_at_stop == behind
     assert _logged_rx(tmp_path / "n.log") == [bytes([k]) for k in range(6)]
+
+
+class InterruptedAgain(QueueBus):
+    """A bus whose drain is cut by a second Ctrl-C after ``drained`` frames."""
+
+    node: RaisesGiven | None = None
+    drained = 2
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        assert self.node is not None
+        if len(self.node.received) == 3 and len(self.waiting) == 10 - 3 - self.drained:
+            raise KeyboardInterrupt("second")
+        return super().recv(timeout)
+
+
+def test_one_more_interrupt_ends_the_drain_where_it_is(tmp_path: Path) -> None:
+    # The exit at once that a further signal asks for: the drain is cut, the log still closed.
+    clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
+    bus = InterruptedAgain(clock, "again", 10)
+    node = bus.node = RaisesGiven(period_ns=1_000 * MS)
+    first = node.raised = KeyboardInterrupt("first")
+    runner = WallRunner(node, bus, clock, log_path=tmp_path / "n.log", poll_window_ns=0)
+    try:
+        with pytest.raises(KeyboardInterrupt, match="second") as raised:
+            runner.run()
+    finally:
+        bus.shutdown()
+    assert raised.value.__context__ is first
+    assert runner.stats.rx_drained_at_stop == 2
+    assert len(_logged_rx(tmp_path / "n.log")) == 3 + 2
