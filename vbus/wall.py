@@ -654,6 +654,17 @@ class WallRunner:
             )
         return dropped
 
+    def count_echoes(self) -> None:
+        """Copy the echo filter's counts so far (``vbus.busconfig.EchoFilterBus``: own echoes
+        dropped, forged echoes, echoes forgotten) into :attr:`stats`; nothing on another bus.
+        :meth:`run` copies them at its end; a tool that saves results during the run calls it
+        before each save (three attribute reads)."""
+        bus = self._bus
+        if isinstance(bus, EchoFilterBus):
+            self.stats.own_echoes_dropped = bus.own_echoes_dropped
+            self.stats.forged_echoes = bus.forged_echoes
+            self.stats.echoes_forgotten = bus.echoes_forgotten
+
     def run(self) -> WallStats:
         """Run the loop; return the statistics (also kept in :attr:`stats`).
 
@@ -696,10 +707,7 @@ class WallRunner:
             self.stats.duration_ns = self.now_ns()
             self.count_kernel_drops()
             self._kernel_drops_final = True
-            if isinstance(self._bus, EchoFilterBus):
-                self.stats.own_echoes_dropped = self._bus.own_echoes_dropped
-                self.stats.forged_echoes = self._bus.forged_echoes
-                self.stats.echoes_forgotten = self._bus.echoes_forgotten
+            self.count_echoes()
             try:
                 if self._writer is not None:
                     try:

@@ -371,7 +371,8 @@ def _run_series(
     def results(stats: WallStats | None) -> dict[str, Any]:
         """The results file: ``stats`` None while the run goes on."""
         if stats is None and runner:
-            runner[0].count_kernel_drops()  # the count so far, into the statistics saved
+            runner[0].count_kernel_drops()  # the counts so far, into the statistics saved
+            runner[0].count_echoes()
         live = stats if stats is not None else (runner[0].stats if runner else None)
         return {
             "settings": {

@@ -15,8 +15,10 @@ import pytest
 
 import vbus.cli_common
 from tests.helpers.buses import GoneAfter
+from tests.vbus.multicast_bus import MulticastLike
 from tools.nodes import plant_cli
 from vbus import wall
+from vbus.busconfig import EchoFilterBus
 from vbus.wall import BUS_GONE, BUS_GONE_NS
 
 SHORT = ["-i", "virtual", "--wait-ecu-s", "0", "--speed-kmh", "30"]
@@ -66,19 +68,31 @@ class _GrowingDrops:
         return 10 * self._read
 
 
-def test_the_saves_between_stops_carry_the_kernel_drops_so_far(
+def test_the_saves_between_stops_carry_the_counts_so_far(
     tmp_path: Path,
     saved: list[dict[str, Any]],
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    results = tmp_path / "plant.json"
+    # A bus that gives every frame sent back, marked, as udp_multicast does: the echo filter
+    # drops them. Each save reads its counts, and the kernel's drops, as they are then.
+    buses: list[EchoFilterBus] = []
+
+    def echoing(_args: object) -> EchoFilterBus:
+        buses.append(EchoFilterBus(MulticastLike()))
+        return buses[-1]
+
+    monkeypatch.setattr(vbus.cli_common, "open_bus_from_args", echoing)
     monkeypatch.setattr(wall, "KernelDrops", _GrowingDrops)
-    argv = [*SHORT, "-c", "saved-drops", "--stops", "2", "--pause-s", "0.1"]
-    assert plant_cli.main([*argv, "--results", str(results)]) == 0
+    argv = [*SHORT, "-c", "saved-counts", "--stops", "2", "--pause-s", "0.1"]
+    assert plant_cli.main([*argv, "--results", str(tmp_path / "plant.json")]) == 0
     assert "kernel dropped 20" in capsys.readouterr().err
     # Read for the save after stop 1, then at the end of the run (the final save).
     assert [s["wall"]["rx_kernel_dropped"] for s in saved] == [10, 20]
+    dropped = [s["wall"]["own_echoes_dropped"] for s in saved]
+    assert len(dropped) == 2 and 0 < dropped[0] < dropped[1] == buses[0].own_echoes_dropped
+    assert saved[0]["wall"]["own_echoes_dropped"] <= saved[0]["wall"]["frames_tx"]
+    assert [s["wall"]["forged_echoes"] for s in saved] == [0, 0]
 
 
 def test_a_bus_that_is_gone_ends_the_run_with_the_reason_and_the_finished_stops(
