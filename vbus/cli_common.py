@@ -42,7 +42,7 @@ from vbus.log import check_log_path, check_output_file
 from vbus.node import Node
 from vbus.scheduling import ProcessScheduling, apply_scheduling, cpu_list, rt_priority
 from vbus.secoc_store import state_path
-from vbus.wall import BUS_GONE, STOPPED, WallRunner, WallStats
+from vbus.wall import BUS_GONE, ERROR, STOPPED, WallRunner, WallStats
 
 log = logging.getLogger(__name__)
 
@@ -236,7 +236,7 @@ def run_cli(
     # Only now, with the handlers given back: a signal noted by ours is in ``exit_code``, a
     # later one takes its ordinary course (checked earlier, one noted after the check would be
     # lost).
-    if stop.exit_code is not None:
+    if stop.exit_code is not None and code != 1:  # (an error stays exit 1, as an exception's)
         say(
             f"{prog + ': ' if prog else ''}{stop.second_signal_name} after "
             f"{stop.signal_name}: exit {stop.exit_code}"
@@ -320,8 +320,10 @@ def run_node(
             stats = runner.run()
         except Exception:
             # The run's figures up to the exception (the frames drained after it among them),
-            # before the error line that run_cli makes of it.
-            say(runner.stats.summary())
+            # before the error line that run_cli makes of it; none for a run that never started
+            # (a log refused before the loop: the error line alone).
+            if runner.stats.stop_reason == ERROR:
+                say(runner.stats.summary())
             raise
     finally:
         bus.shutdown()

@@ -349,9 +349,10 @@ class WallStats:
     rx_dropped: Counter[str] = field(default_factory=Counter)
     #: Frames delivered before an overdue tick (module docstring, "After a host stall").
     drained_frames: int = 0
-    #: Frames read when the run ended, waiting on the bus at the stop: logged as received
-    #: (when there is a log), never given to the node (module docstring, "Frames waiting at
-    #: the stop").
+    #: Frames not given to the node when the run ended: those waiting on the bus, and those
+    #: read but not given yet (behind the one the node raised at, in a drain after a stall):
+    #: logged as received (when there is a log), never given to the node (module docstring,
+    #: "Frames waiting at the stop").
     rx_drained_at_stop: int = 0
     #: Why the log could no longer be written (module docstring, "A log that fails"); "": never.
     log_error: str = ""
@@ -854,7 +855,9 @@ class WallRunner:
         """Deliver the frames waiting on the bus stamped at or before ``now`` (node time), in
         stamp order, at most :data:`DRAIN_MAX_FRAMES` reads; return the first frame stamped
         after ``now`` (for the caller to deliver after the tick), or None."""
-        batch: list[can.Message] = []
+        # Each frame read is kept in _read_ahead until it is given: a run that ends meanwhile
+        # (an exception from the bus or the node) logs what is there (_drain_at_stop).
+        pending = self._read_ahead  # (empty here: the caller gave the last drain's held frame)
         held: can.Message | None = None
         t0_offset = self._t0_ns + self._offset_ns
         for _ in range(DRAIN_MAX_FRAMES):
@@ -872,14 +875,14 @@ class WallRunner:
             if 0 < ahead_ns <= REANCHOR_NS:  # (one far off is re-anchored when delivered)
                 held = msg
                 break
-            batch.append(msg)
-        batch.sort(key=_stamp_of)  # stable: arrival order at equal stamps
-        self.stats.drained_frames += len(batch)
-        pending = self._read_ahead
+            pending.append(msg)
+        batch = sorted(pending, key=_stamp_of)  # stable: arrival order at equal stamps
+        pending.clear()
         pending.extend(batch)
         if held is not None:
             pending.append(held)  # given by the caller after the tick
         for _ in batch:
+            self.stats.drained_frames += 1  # (given: one the node raises at is not logged twice)
             self._receive(pending.popleft())
         return held
 

@@ -27,8 +27,8 @@ FLOOD = 100_000
 
 
 def test_lateness_bins_are_bounded_over_any_spread_of_lateness() -> None:
-    # A loaded host over hours: ticks late by every amount from 0 to 1 s, each its own bin on
-    # the old code (one dict entry per distinct 10 µs of lateness).
+    # A loaded host over hours: ticks late by every amount from 0 to 1 s, which one bin per
+    # distinct 10 µs of lateness would hold as 100 000 entries.
     stats = WallStats(late_threshold_ns=2_000_000)
     for k in range(FLOOD):
         stats.record_tick(k * LATENESS_BIN_NS)
@@ -106,7 +106,7 @@ class _Lines(can.Listener):
 
 def test_the_ordered_log_holds_a_bounded_number_of_records() -> None:
     # Frames stamped ahead of the flush clock (a peer's own timebase, passed on by its
-    # interface) were held until their time came: a flood of them, all of them.
+    # interface) wait for their time to come: a flood of them must not all be held.
     lines = _Lines()
     log = TimeOrderedLog(lines, horizon_s=0.075)
     now_s = 1_000.0

@@ -79,6 +79,8 @@ def test_a_second_node_on_the_same_log_is_one_error_line_and_exit_1(tmp_path: Pa
         holder.stop()
     assert done.returncode == 1, done.stderr
     assert "Traceback" not in done.stderr
+    # The error line alone: no summary of a run that never started.
+    assert not [line for line in done.stderr.splitlines() if "ticks 0" in line], done.stderr
     assert done.stderr.strip().splitlines()[-1] == (
         f"brake-ecu: error: --log {path}: another process is writing this log (two runs "
         "logging into one file would destroy each other's frames); log elsewhere"

@@ -69,8 +69,8 @@ NOT_TEXT_KEY = b"00" * 5 + BAD + b"0" * 21 + b"\n"
     ("content", "problem"),
     [
         (NOT_TEXT_KEY, NOT_TEXT),
-        # Its size limit kept: 4096 bytes were read of it and the rest ignored, so a key
-        # followed by anything passed.
+        # Its size limit: a file larger is refused whole, never read in part (a key followed
+        # by anything must not pass).
         (b"00" * 16 + b"\n" + b" " * 5000, "larger than 4096 bytes"),
     ],
     ids=["not text", "too large"],

@@ -195,7 +195,9 @@ class BreaksTheBus(PingNode):
         raise NodeFaultError("first")
 
 
-def test_a_drain_that_fails_never_replaces_the_nodes_exception() -> None:
+def test_a_drain_that_fails_never_replaces_the_nodes_exception(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
     clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
     bus = BrokenAfterRaise(clock, "broken", 2)
     node = BreaksTheBus(period_ns=1_000 * MS)
@@ -208,6 +210,9 @@ def test_a_drain_that_fails_never_replaces_the_nodes_exception() -> None:
         bus.shutdown()
     assert raised.value.__context__ is None  # nothing of the drain's failure hangs on it
     assert runner.stats.rx_drained_at_stop == 0
+    (warning,) = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert warning.startswith("reading the frames waiting on the bus after the run's error")
+    assert "RuntimeError: the bus broke as well" in warning
 
 
 class StallBus(ClockedBus):
@@ -281,9 +286,40 @@ def test_frames_read_ahead_of_a_node_that_raises_are_logged_and_counted(
             runner.run()
     finally:
         bus.shutdown()
-    assert bus.stalled and runner.stats.drained_frames > 0  # the drain after a stall ran
+    assert bus.stalled  # the drain after a stall ran
     assert len(node.received) == given
+    assert runner.stats.drained_frames == given  # those given, none counted twice
     assert runner.stats.rx_drained_at_stop == behind
+    assert _logged_rx(tmp_path / "n.log") == [bytes([k]) for k in range(6)]
+
+
+class BreaksMidDrain(StallBus):
+    """A :class:`StallBus` whose receive raises what no backend raises at the 4th read of the
+    drain after the stall, once; the frames are still there after it."""
+
+    reads = 0
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        if self.waiting:
+            self.reads += 1
+            if self.reads == 4:
+                raise RuntimeError("the bus broke mid-drain")
+        return super().recv(timeout)
+
+
+def test_frames_read_before_the_bus_raises_mid_drain_are_logged(tmp_path: Path) -> None:
+    clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
+    bus = BreaksMidDrain(clock, 5)
+    node = PingNode(period_ns=10 * MS)
+    runner = WallRunner(node, bus, clock, log_path=tmp_path / "n.log", poll_window_ns=0)
+    try:
+        with pytest.raises(RuntimeError, match="mid-drain"):
+            runner.run()
+    finally:
+        bus.shutdown()
+    assert node.received == [] and runner.stats.drained_frames == 0
+    # The 3 read before the exception, then the 3 the stop's drain reads after it.
+    assert runner.stats.rx_drained_at_stop == 6
     assert _logged_rx(tmp_path / "n.log") == [bytes([k]) for k in range(6)]
 
 

@@ -371,7 +371,9 @@ class RealtimeCaseRun(Record):
 
     key: str  #: the case
     plant_exit: int  #: the plant process's exit code
-    ecu_exit: int | None  #: the ECU process's exit code (null: killed)
+    #: the ECU process's exit code: 143 once the plant is done (it is sent SIGTERM before the end
+    #: of its --duration-s safety bound); null: killed
+    ecu_exit: int | None
     wall_s: float  #: wall time of the case [s]
     pooled_timing: JsonValue  #: the timing pooled over its stops (the twin's input)
     plant_log: str  #: the plant's log, relative to --out

@@ -131,3 +131,20 @@ def test_an_interrupted_run_that_failed_too_is_exit_1(
     assert rc == 1
     assert any(line.startswith("stopped: ") for line in err), err  # (the signal ended it)
     assert err[-1].startswith(f"brake-ecu: error: --log {log}: "), err
+
+
+@pytest.mark.parametrize(("body_code", "expected"), [(0, 130), (143, 130), (1, 1)])
+def test_a_second_signal_sets_the_exit_code_unless_the_run_failed(
+    capsys: pytest.CaptureFixture[str], body_code: int, expected: int
+) -> None:
+    # SIGTERM then SIGINT while the body runs: the second one's 128 + SIGINT, but a body that
+    # failed (its error line written, exit 1) stays exit 1, as an exception does.
+    def body(stop: StopRequest) -> int:
+        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signal.SIGINT)
+        assert stop.requested and stop.second_signal_name == "SIGINT"
+        return body_code
+
+    assert vbus.cli_common.run_cli(body, configure_logging=False, prog="tool") == expected
+    said = capsys.readouterr().err
+    assert ("tool: SIGINT after SIGTERM: exit 130" in said) == (expected == 130), said

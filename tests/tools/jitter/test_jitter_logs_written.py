@@ -56,7 +56,7 @@ def test_after_a_stop_the_count_has_the_logs_of_the_case_that_was_running(
     assert int(line.group(1)) == 3
     assert line.group(2) == " (1 of a case with no row: not finished when the campaign ended)"
     assert line.group(3) == str(logs / "jb-0000-fblpid_dry_50kmh_T10_J0.log")
-    assert rc != 0
+    assert rc == 130  # (128 + SIGINT)
 
 
 def test_a_whole_campaign_counts_every_replica_log(

@@ -116,9 +116,9 @@ MUTANTS |= {
         "BRAKE_DEMAND.PedalPressed", "[0|1]", "[1|1]", "[0, 1]", "PLANT"
     ),
     # The plant sends a released pedal's 0 bar (with PedalPressed 0) and a standing wheel's
-    # and car's 0: parked before a stop unclamped (it died there with "error:
-    # BRAKE_DEMAND.DriverPressure: 0.0 outside [5, 250]"), within a stop clamped up to the
-    # minimum (a pressure the driver is not applying, a locked wheel shown turning).
+    # and car's 0, parked before a stop, unclamped: a DBC whose minimum is above 0 cannot
+    # carry them (and a clamp up to it would show a pressure the driver is not applying, a
+    # locked wheel turning).
     "released pedal's pressure above 0": _unsent(
         "BRAKE_DEMAND.DriverPressure", "[0|250]", "[5|250]", "0", "PLANT"
     ),
