@@ -214,8 +214,7 @@ class JitterRow(Record):
     #: no verdict is fail, none judged on refused statuses, a fault case's fault hit a frame
     #: and, on the bus target, the run was whole (wall.run_fault: the bus was not gone, the
     #: log was written, the trace was kept whole); with replicas, every replica passed (the
-    #: verdicts and metrics are
-    #: replica 0's: see replicas)
+    #: verdicts and metrics are replica 0's: see replicas)
     passed: bool
     verdicts: JitterVerdicts  #: each criterion's verdict
     metrics: JitterMetrics  #: the figures behind the verdicts
