@@ -83,7 +83,9 @@ class BusCase:
         The stop starts once the ECU is ready from ``pause_ns`` on, at ``pause_ns + wait_ns``
         at the latest (0 and 0: at once).
     max_stop_ns
-        The stop ends after this long if the car has not stopped (:attr:`timed_out`).
+        The stop ends after this long if the car has not stopped (:attr:`timed_out`), at a tick
+        or a frame: the plant's own limit (:func:`run_bus`: the case's ``--max-s`` too) is
+        never reached first.
     """
 
     def __init__(
@@ -150,6 +152,9 @@ class BusCase:
         self._readiness.on_frame(frame, now_ns, parked=start is None)
         if start is None:
             return self._start(now_ns) if self._may_start(now_ns) else []
+        if now_ns - start >= self._max_stop_ns:  # the plant's own limit, reached here first
+            self.timed_out = True
+            return []
         return self._injector.on_frame(frame, now_ns - start)
 
     def _may_start(self, now_ns: int) -> bool:
@@ -181,7 +186,9 @@ def run_bus(
     judged: an interrupted stop is no verdict on the ECU), and no case starts after it. A bus
     that is gone ends the campaign after the current case (the case's row says so:
     ``wall.stop_reason``). The ECU must be configured for each case's
-    ``WHEEL_SPEED`` period; background load is not injected on a real bus. ``args.log``
+    ``WHEEL_SPEED`` period; background load is not injected on a real bus. Each stop ends
+    ``args.max_s`` after its start if the car still moves (its plant's limit too, not the
+    simulated target's :data:`tools.common.presets.MAX_RUN_S`). ``args.log``
     (a path template) logs each case to :func:`tools.campaign.cases.case_log_path`.
     ``args.secoc_key``: SecOC with that key file, one freshness state for the whole campaign
     (the ECU's runs on across cases), persisted as ``brake-plant`` does. ``on_row`` is given
@@ -219,7 +226,7 @@ def run_bus(
                 try:
                     codec = Codec()
                     samples = trace.BoundedTrace()
-                    plant = make_plant(case, codec, samples, context)
+                    plant = make_plant(case, codec, samples, context, args.max_s)
                     profile = case.perturbation.timing_profile(case.seed)
                     impair = SendImpairment(
                         {n: profile.message(n) for n in INPUTS}, codec, case.seed

@@ -323,9 +323,11 @@ class RunRecord:
     status_refused: int | Absent = ABSENT
 
 
-def plant_config(case: Case) -> PlantConfig:
+def plant_config(case: Case, max_s: float | None = None) -> PlantConfig:
     """The plant of ``case``: its stop at its perturbation's ``WHEEL_SPEED`` period, the
-    driver's panic stop with :class:`plant.driver.PanicStop`'s own ramp."""
+    driver's panic stop with :class:`plant.driver.PanicStop`'s own ramp, ended after ``max_s``
+    if the car still moves (None: :data:`tools.common.presets.MAX_RUN_S`, the simulated
+    target's; a bus case's ``--max-s``)."""
     s = case.stop
     return PlantConfig(
         actuator=s.actuator_params(),
@@ -335,7 +337,7 @@ def plant_config(case: Case) -> PlantConfig:
         hydraulics_authority=s.hydraulics_authority,
         **s.real_car_options(),
         wheel_speed_period_ns=case.perturbation.period_ns,
-        max_duration_ns=round(MAX_RUN_S * 1e9),
+        max_duration_ns=round((MAX_RUN_S if max_s is None else max_s) * 1e9),
     )
 
 
@@ -357,9 +359,11 @@ def make_plant(
     codec: Codec,
     sink: list[TraceSample] | BoundedTrace,
     secoc: SecOcContext | None = None,
+    max_s: float | None = None,
 ) -> PlantNode:
-    """The plant of ``case`` with the trace going to ``sink`` (and SecOC with ``secoc``)."""
-    return PlantNode(plant_config(case), codec=codec, trace=sink.append, secoc=secoc)
+    """The plant of ``case`` with the trace going to ``sink`` (and SecOC with ``secoc``), its
+    stop ended after ``max_s`` (:func:`plant_config`)."""
+    return PlantNode(plant_config(case, max_s), codec=codec, trace=sink.append, secoc=secoc)
 
 
 def record(

@@ -173,11 +173,12 @@ class _Faulter:
 
 
 #: ``ECU_STATUS`` frames a :class:`Recording` keeps at most (some 150 bytes each: 10 MB), 1.8
-#: hours of the DBC's status every 100 ms, and 11 minutes even at 10 ms, against a stop's 30 s
-#: at most (the plant's ``MAX_RUN_S``, whatever ``--max-s`` says). Past it a status that
-#: passes the stream's checks is refused, counted in :attr:`Recording.status_beyond_limit`: a
-#: stranger flooding a consistent stream (E2E is no authentication, ``ECU_STATUS`` carries no
-#: MAC) cannot grow it, and the case is one judged on refused statuses.
+#: hours of the DBC's status every 100 ms, and 11 minutes even at 10 ms, against a simulated
+#: stop's 30 s at most (the plant's ``MAX_RUN_S``) and a bus case's ``--max-s`` (30 s by
+#: default). Past it a status that passes the stream's checks is refused, counted in
+#: :attr:`Recording.status_beyond_limit`: a stranger flooding a consistent stream (E2E is no
+#: authentication, ``ECU_STATUS`` carries no MAC) cannot grow it, and the case is one judged
+#: on refused statuses.
 STATUS_RECORDS_MAX = 65_536
 
 

@@ -25,8 +25,8 @@ from plant.node import TraceSample
 #: Samples a :class:`BoundedTrace` keeps at most (8 MB of columns). A genuine stop holds some
 #: 1 100 samples a second at the DBC's 10 ms periods (1 ms steps, a cut at every frame and
 #: tick), 3 600 at the shortest 1 ms ``WHEEL_SPEED`` period; over the longest stop the plant
-#: runs (:data:`tools.common.presets.MAX_RUN_S`, 30 s) that is 33 000 and 108 000: the bound is
-#: 8 times the first and more than twice the second.
+#: runs by default (:data:`tools.common.presets.MAX_RUN_S`, ``--max-s``: 30 s) that is 33 000
+#: and 108 000: the bound is 8 times the first and more than twice the second.
 TRACE_SAMPLES_MAX = 262_144
 
 #: Columns of :func:`columns`.

@@ -159,3 +159,15 @@ def test_the_first_status_of_a_stop_is_judged_against_the_counter_heard_while_pa
     assert 9999 not in believed
     assert injector.recording.status_out_of_sequence == 1
     assert believed == [0]  # the ECU's own next frame: 3 steps 1 from the 2 heard parked
+
+
+def test_a_frame_at_the_end_of_the_stop_ends_it_as_timed_out() -> None:
+    # The plant's own limit is the case's (--max-s): a frame at the end must not take the plant
+    # there first and end the case as if it had finished, its reason lost.
+    hosted = _host(_case(), {}, 0, 0)
+    node = hosted.node
+    node.on_tick(0)
+    assert node.start_ns == 0
+    assert node.on_frame(_status(0), 10 * S) == []
+    assert node.timed_out and node.finished
+    assert hosted.plant.time_ns < 10 * S
