@@ -10,9 +10,10 @@
   ``WallRunner``: publishes ``WHEEL_SPEED`` every P.
 - ``periodic``: python-can's ``send_periodic`` of one ``WHEEL_SPEED`` frame every P.
 
-Each prints ``ready`` on stdout once its bus is open, runs for D seconds (or until SIGTERM)
-and exits 0. ``--cpu LIST`` and ``--rt-priority N`` apply :mod:`vbus.scheduling` first (the
-same calls as ``brake-ecu``/``brake-plant`` make for those flags), whatever the role.
+Each prints ``ready`` on stdout once its bus is open, runs for D seconds (or until a stop
+signal: SIGINT, SIGTERM, SIGHUP or SIGQUIT, :data:`vbus.cli_common.STOP_SIGNALS`) and exits 0.
+``--cpu LIST`` and ``--rt-priority N`` apply :mod:`vbus.scheduling` first (the same calls as
+``brake-ecu``/``brake-plant`` make for those flags), whatever the role.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from types import FrameType
 
 import can
@@ -34,6 +35,7 @@ from plant.config import PlantConfig
 from plant.driver import PanicStop
 from plant.node import PlantNode
 from vbus.busconfig import open_bus, resolve_bus_settings
+from vbus.cli_common import STOP_SIGNALS
 from vbus.clock import MonotonicClock
 from vbus.convert import to_message
 from vbus.scheduling import SchedulingError, apply_scheduling, cpu_list, rt_priority
@@ -60,25 +62,27 @@ def _ready() -> None:
     sys.stdout.flush()
 
 
-def _on_term(stop: threading.Event) -> None:
-    def handler(signum: int, frame: FrameType | None) -> None:
-        stop.set()
+def _on_stop(stop: Callable[[], object]) -> None:
+    """Every stop signal of the project (:data:`vbus.cli_common.STOP_SIGNALS`) calls ``stop``:
+    the run ends, the bus is shut down, exit code 0."""
 
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
+    def handler(signum: int, frame: FrameType | None) -> None:
+        stop()
+
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, handler)
 
 
 def _run_node(node: EcuNode | PlantNode, bus: can.BusABC, duration_s: float) -> None:
     runner = WallRunner(node, bus, MonotonicClock(), max_duration_ns=round(duration_s * 1e9))
-    signal.signal(signal.SIGTERM, lambda signum, frame: runner.stop())
-    signal.signal(signal.SIGINT, lambda signum, frame: runner.stop())
+    _on_stop(runner.stop)
     _ready()
     runner.run()
 
 
 def _echo(bus: can.BusABC, duration_s: float, codec: Codec) -> None:
     stop = threading.Event()
-    _on_term(stop)
+    _on_stop(stop.set)
     ws_id, cmd_id = codec.frame_id("WHEEL_SPEED"), codec.frame_id("BRAKE_PRESSURE_CMD")
     end = time.monotonic() + duration_s
     _ready()
@@ -90,7 +94,7 @@ def _echo(bus: can.BusABC, duration_s: float, codec: Codec) -> None:
 
 def _periodic(bus: can.BusABC, period_s: float, duration_s: float, codec: Codec) -> None:
     stop = threading.Event()
-    _on_term(stop)
+    _on_stop(stop.set)
     signals = {"WheelSpeed": 70.0, "VehicleSpeed": 22.0, "WheelSpeedValid": 1}
     frame = codec.encode("WHEEL_SPEED", signals | {"VehicleSpeedValid": 1}, 0)
     task = bus.send_periodic(to_message(frame, 0.0, is_rx=False), period_s)
