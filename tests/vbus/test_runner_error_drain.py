@@ -75,6 +75,25 @@ def _run_failing(
         peer.shutdown()
 
 
+def _run_raising(
+    node: PingNode,
+    bus: ClockedBus,
+    clock: FakeClock,
+    log_path: Path | None,
+    expected: type[BaseException],
+    match: str | None = None,
+) -> tuple[WallRunner, BaseException]:
+    """``node`` on ``bus`` and its ``clock``; the run must raise ``expected`` (matching
+    ``match``): the runner and what it raised."""
+    runner = WallRunner(node, bus, clock, log_path=log_path, poll_window_ns=0)
+    try:
+        with pytest.raises(expected, match=match) as raised:
+            runner.run()
+    finally:
+        bus.shutdown()
+    return runner, raised.value
+
+
 @pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
 @pytest.mark.parametrize(("fail_at", "behind"), [(1, 40), (7, 13)])
 def test_frames_behind_a_node_that_raises_are_logged_and_counted(
@@ -165,12 +184,7 @@ def test_the_runners_node_error_drains_too(tmp_path: Path) -> None:
     clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
     bus = QueueBus(clock, "stuck", 3)
     node = StuckDeadline(period_ns=1_000 * MS)
-    runner = WallRunner(node, bus, clock, log_path=tmp_path / "n.log", poll_window_ns=0)
-    try:
-        with pytest.raises(NodeError, match="did not advance its deadline"):
-            runner.run()
-    finally:
-        bus.shutdown()
+    runner, _ = _run_raising(node, bus, clock, tmp_path / "n.log", NodeError, "did not advance")
     assert runner.stats.rx_drained_at_stop == 3 - len(node.received)
     assert len(_logged_rx(tmp_path / "n.log")) == 3
 
@@ -202,13 +216,8 @@ def test_a_drain_that_fails_never_replaces_the_nodes_exception(
     bus = BrokenAfterRaise(clock, "broken", 2)
     node = BreaksTheBus(period_ns=1_000 * MS)
     node.bus = bus
-    runner = WallRunner(node, bus, clock, poll_window_ns=0)
-    try:
-        with pytest.raises(NodeFaultError, match=r"^first$") as raised:
-            runner.run()
-    finally:
-        bus.shutdown()
-    assert raised.value.__context__ is None  # nothing of the drain's failure hangs on it
+    runner, raised = _run_raising(node, bus, clock, None, NodeFaultError, r"^first$")
+    assert raised.__context__ is None  # nothing of the drain's failure hangs on it
     assert runner.stats.rx_drained_at_stop == 0
     (warning,) = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
     assert warning.startswith("reading the frames waiting on the bus after the run's error")
@@ -280,12 +289,7 @@ def test_frames_read_ahead_of_a_node_that_raises_are_logged_and_counted(
     clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
     bus = StallBus(clock, 5)
     node = type("Node", (FailsAfterStall,), {"fail_at": fail_at})(period_ns=10 * MS)
-    runner = WallRunner(node, bus, clock, log_path=tmp_path / "n.log", poll_window_ns=0)
-    try:
-        with pytest.raises(NodeFaultError):
-            runner.run()
-    finally:
-        bus.shutdown()
+    runner, _ = _run_raising(node, bus, clock, tmp_path / "n.log", NodeFaultError)
     assert bus.stalled  # the drain after a stall ran
     assert len(node.received) == given
     assert runner.stats.drained_frames == given  # those given, none counted twice
@@ -311,12 +315,7 @@ def test_frames_read_before_the_bus_raises_mid_drain_are_logged(tmp_path: Path) 
     clock = FakeClock(start_ns=0, realtime_offset_ns=OFFSET_NS)
     bus = BreaksMidDrain(clock, 5)
     node = PingNode(period_ns=10 * MS)
-    runner = WallRunner(node, bus, clock, log_path=tmp_path / "n.log", poll_window_ns=0)
-    try:
-        with pytest.raises(RuntimeError, match="mid-drain"):
-            runner.run()
-    finally:
-        bus.shutdown()
+    runner, _ = _run_raising(node, bus, clock, tmp_path / "n.log", RuntimeError, "mid-drain")
     assert node.received == [] and runner.stats.drained_frames == 0
     # The 3 read before the exception, then the 3 the stop's drain reads after it.
     assert runner.stats.rx_drained_at_stop == 6
@@ -342,12 +341,7 @@ def test_one_more_interrupt_ends_the_drain_where_it_is(tmp_path: Path) -> None:
     bus = InterruptedAgain(clock, "again", 10)
     node = bus.node = RaisesGiven(period_ns=1_000 * MS)
     first = node.raised = KeyboardInterrupt("first")
-    runner = WallRunner(node, bus, clock, log_path=tmp_path / "n.log", poll_window_ns=0)
-    try:
-        with pytest.raises(KeyboardInterrupt, match="second") as raised:
-            runner.run()
-    finally:
-        bus.shutdown()
-    assert raised.value.__context__ is first
+    runner, raised = _run_raising(node, bus, clock, tmp_path / "n.log", KeyboardInterrupt, "second")
+    assert raised.__context__ is first
     assert runner.stats.rx_drained_at_stop == 2
     assert len(_logged_rx(tmp_path / "n.log")) == 3 + 2
