@@ -20,10 +20,9 @@ exit code 1.
 Exit code 0 after a stop by a signal (the log closed whole): without ``--duration-s`` the ECU
 runs until it is stopped, as candump does, so that is the end asked for; 0 at the end of
 ``--duration-s`` too, and 128 + the signal (130 SIGINT, 143 SIGTERM; ``vbus.cli_common``) for
-a signal before it; 1 with one ``error: ...`` line for a bad
-configuration (an option the controller does not have, a ``--set`` value not of the option's
-type, unreadable DBC, a bus that cannot be opened, ...); 2 with argparse's usage for a flag
-value out of its range.
+a signal before it; 1 with one ``error: ...`` line for a bad configuration (an option the
+controller does not have, a ``--set`` value not of the option's type, unreadable DBC, a bus
+that cannot be opened, ...); 2 with argparse's usage for a flag value out of its range.
 """
 
 from __future__ import annotations
