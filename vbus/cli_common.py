@@ -281,8 +281,9 @@ def run_node(
 
     Applies ``--cpu``/``--rt-priority`` once the bus is open (:func:`apply_scheduling_from_args`;
     ``prog`` prefixes its line). Prints the run's one-line summary on stderr, also when the run
-    raised (``stop_reason`` :data:`vbus.wall.ERROR`; the exception then propagates). A stop
-    request ends the run cleanly.
+    raised, a ``SystemExit`` or ``KeyboardInterrupt`` too (``stop_reason``
+    :data:`vbus.wall.ERROR`; the exception then propagates). A stop request ends the run
+    cleanly.
     ``poll_window_ns``: the runner's expected-arrival poll window (None: its default,
     :data:`vbus.wall.POLL_WINDOW_NS`, none under a real-time policy; 0 disables it).
     ``on_open``: called once the bus is open and the scheduling applied (a tool's notes that
@@ -318,10 +319,11 @@ def run_node(
             on_runner(runner)
         try:
             stats = runner.run()
-        except Exception:
+        except BaseException:
             # The run's figures up to the exception (the frames drained after it among them),
-            # before the error line that run_cli makes of it; none for a run that never started
-            # (a log refused before the loop: the error line alone).
+            # before the error line that run_cli makes of it, or before the exit a third stop
+            # signal asks for at once; none for a run that never started (a log refused before
+            # the loop: the error line alone).
             if runner.stats.stop_reason == ERROR:
                 say(runner.stats.summary())
             raise

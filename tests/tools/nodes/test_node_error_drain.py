@@ -48,6 +48,7 @@ def _queueing_runner(channel: str) -> type[vbus.wall.WallRunner]:
 
 def _fails_at_peer_frame(
     on_frame: Callable[[object, Frame, int], list[Frame]],
+    raised: BaseException | None = None,
 ) -> Callable[[object, Frame, int], list[Frame]]:
     seen: list[Frame] = []
 
@@ -55,7 +56,7 @@ def _fails_at_peer_frame(
         if frame.arbitration_id == PEER_ID:
             seen.append(frame)
             if len(seen) == FAIL_AT:
-                raise NodeFaultError(f"fault at peer frame {FAIL_AT}")
+                raise raised or NodeFaultError(f"fault at peer frame {FAIL_AT}")
         return on_frame(self, frame, now_ns)
 
     return failing
@@ -89,5 +90,26 @@ def test_a_node_that_raises_leaves_the_frames_behind_it_logged_and_said(
     assert len(summary) == 1, err
     assert f"drained at stop {BEHIND} " in summary[0]
     assert err[-1] == f"{tool}: error: fault at peer frame {FAIL_AT}"
+    logged = [bytes(m.data) for m in read_messages(log) if m.arbitration_id == PEER_ID]
+    assert logged == [bytes([k]) for k in range(FAIL_AT + BEHIND)]
+
+
+def test_a_run_that_must_exit_at_once_still_says_its_summary(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The SystemExit a third stop signal raises where the loop is: the summary of what the
+    # run logged (the frames drained after it among them) before the process exits.
+    channel = "node-error-drain-exit"
+    monkeypatch.setattr(vbus.cli_common, "WallRunner", _queueing_runner(channel))
+    third = SystemExit(131)
+    monkeypatch.setattr(EcuMonitor, "on_frame", _fails_at_peer_frame(EcuMonitor.on_frame, third))
+    log = tmp_path / "run.log"
+    with pytest.raises(SystemExit) as exited:
+        ecu_cli.main(["-i", "virtual", "-c", channel, "--log", str(log), "--duration-s", "5"])
+    assert exited.value is third
+    err = capsys.readouterr().err.strip().splitlines()
+    summary = [line for line in err if line.startswith("error (SystemExit: ")]
+    assert len(summary) == 1, err
+    assert f"drained at stop {BEHIND} " in summary[0]
     logged = [bytes(m.data) for m in read_messages(log) if m.arbitration_id == PEER_ID]
     assert logged == [bytes([k]) for k in range(FAIL_AT + BEHIND)]
