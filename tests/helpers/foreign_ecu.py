@@ -7,11 +7,11 @@ from __future__ import annotations
 from dbc.codec import Codec
 from dbc.frame import Frame
 from ecu.node import EcuNode
-from plant.node import TraceSample
 from tools.campaign.cases import Case, ecu_config, make_plant, record
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.inject import FaultInjector
 from tools.campaign.records import JitterRow
+from tools.campaign.trace import BoundedTrace
 from tools.common.runs import run_stop, stop_simulation
 
 
@@ -36,7 +36,7 @@ class RewritingEcu(EcuNode):
 def judge(case: Case, ecu: EcuNode, codec: Codec) -> tuple[JitterRow, FaultInjector]:
     """``case`` run against ``ecu`` and judged by the default criteria (run_sim's wiring with
     another ECU node), and the injector that recorded it."""
-    samples: list[TraceSample] = []
+    samples = BoundedTrace(limit=None)  # as run_sim keeps it
     plant = make_plant(case, codec, samples)
     injector = FaultInjector(plant, codec, case.perturbation.content_fault(), seed=case.seed)
     sim = stop_simulation(case.perturbation.timing_profile(case.seed), codec, injector, ecu)

@@ -34,7 +34,7 @@ from ecu.node import EcuNode
 from ecu.supervision import Reason
 from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantNode, TraceSample
+from plant.node import PlantNode
 from tests.helpers.frame_loop import SentFrame, run_frame_loop
 from tests.helpers.fuzz_frames import (
     ATTACK_KINDS,
@@ -155,9 +155,10 @@ def test_flood_at_full_bus_rate_below_our_priority_keeps_braking() -> None:
     rec = run_sim(case)
     baseline = evaluate(case, rec, Criteria())
     from tools.campaign.inject import FaultInjector
+    from tools.campaign.trace import BoundedTrace
     from vbus.sim import Simulation
 
-    samples: list[TraceSample] = []
+    samples = BoundedTrace(limit=None)  # as run_sim keeps it
     plant = make_plant(case, CODEC, samples)
     injector = FaultInjector(plant, CODEC)
     ecu = EcuNode(EcuConfig(controller_options=case.stop.controller_options()), codec=CODEC)

@@ -53,7 +53,6 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from dbc.codec import Codec
-from plant.node import TraceSample
 from tools.campaign.attack_node import (
     ATTACK_KINDS,
     REPLAY_AGES,
@@ -74,6 +73,7 @@ from tools.campaign.cases import (
 from tools.campaign.criteria import Criteria, limit_distance_m, lock_of
 from tools.campaign.inject import FaultInjector
 from tools.campaign.records import AttackCaseRecord, AttackMetrics, AttackRow
+from tools.campaign.trace import BoundedTrace
 from tools.common.runs import run_stop, stop_ecu_config, stop_nodes, stop_simulation
 from tools.common.stop import Stop
 from vbus.secoc_store import run_key
@@ -178,7 +178,7 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
     if case.stop.controller is None:
         raise ValueError(f"case {case.key}: attacks run against our own ECU only")
     codec = Codec()
-    samples: list[TraceSample] = []
+    samples = BoundedTrace(limit=None)  # the simulated stop's length bounds it
     jitter_case = case.jitter_case()
     ecu_config = stop_ecu_config(case.stop)
     plant, ecu = stop_nodes(

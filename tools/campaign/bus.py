@@ -225,7 +225,7 @@ def run_bus(
                     break
                 try:
                     codec = Codec()
-                    samples = trace.BoundedTrace()
+                    samples = trace.BoundedTrace(trace.TRACE_SAMPLES_MAX)
                     plant = make_plant(case, codec, samples, context, args.max_s)
                     profile = case.perturbation.timing_profile(case.seed)
                     impair = SendImpairment(

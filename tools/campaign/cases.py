@@ -31,10 +31,10 @@ from dbc.secoc import SecOcContext
 from ecu.config import EcuConfig
 from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantNode, TraceSample
+from plant.node import PlantNode
 from tools.campaign.inject import FAULT_KINDS, ContentFault, FaultInjector, FaultKind
 from tools.campaign.records import WallStats
-from tools.campaign.trace import BoundedTrace, columns
+from tools.campaign.trace import BoundedTrace
 from tools.common.presets import MAX_RUN_S
 from tools.common.records import ABSENT, Absent
 from tools.common.replica import NO_SHIFT, StartShift
@@ -357,7 +357,7 @@ def ecu_config(case: Case) -> EcuConfig:
 def make_plant(
     case: Case,
     codec: Codec,
-    sink: list[TraceSample] | BoundedTrace,
+    sink: BoundedTrace,
     secoc: SecOcContext | None = None,
     max_s: float | None = None,
 ) -> PlantNode:
@@ -366,11 +366,9 @@ def make_plant(
     return PlantNode(plant_config(case, max_s), codec=codec, trace=sink.append, secoc=secoc)
 
 
-def record(
-    plant: PlantNode, injector: FaultInjector, samples: list[TraceSample] | BoundedTrace
-) -> RunRecord:
+def record(plant: PlantNode, injector: FaultInjector, samples: BoundedTrace) -> RunRecord:
     """Turn a finished run's trace into a :class:`RunRecord`."""
-    arr = samples.columns() if isinstance(samples, BoundedTrace) else columns(samples)
+    arr = samples.columns()
     driver = plant.config.driver
     drv = np.array([driver.pressure_at(float(t)) for t in arr[:, 0]], dtype=np.float64)
     refused = injector.recording.status_refused
@@ -436,7 +434,7 @@ def run_sim(case: Case, log_path: str | None = None, shift: StartShift = NO_SHIF
     """
     ecu_cfg = ecu_config(case)
     codec = Codec()
-    samples: list[TraceSample] = []
+    samples = BoundedTrace(limit=None)  # the simulated stop's length bounds it
     key = run_key(case.seed) if case.stop.secoc else None
     plant_cfg = shift.apply(plant_config(case))
     plant, ecu = stop_nodes(plant_cfg, ecu_cfg, codec, secoc_key=key, trace=samples.append)

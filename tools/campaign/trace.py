@@ -1,9 +1,11 @@
 """The plant's trace as the criteria read it: four columns of floats, bounded on a real bus.
 
-:func:`columns` turns :class:`plant.node.TraceSample` objects into the ``(n, 4)`` array the
-criteria read (time, car speed, slip, applied pressure); :class:`BoundedTrace` keeps a run's
-trace in that form as it comes (32 bytes a sample instead of some 240 for the object, the list
-slot included) and at most :data:`TRACE_SAMPLES_MAX` samples of it.
+:class:`BoundedTrace` is the plant's trace sink in every campaign: it keeps each
+:class:`plant.node.TraceSample` as the four floats the criteria read (time, car speed, slip,
+applied pressure; 32 bytes a sample instead of some 240 for the object, the list slot
+included), and gives them as an ``(n, 4)`` array. On the bus target it keeps at most
+:data:`TRACE_SAMPLES_MAX` samples; in simulated time (``limit=None``) the run's length bounds
+the trace: the plant ends a stop after its ``max_s`` of simulated time.
 
 The plant takes one integration step per received frame besides its own (each frame cuts the
 integration where it arrives), so on a bus without SecOC a peer flooding consistent
@@ -15,6 +17,7 @@ the run's beginning only, and the case is one not judged on its whole trace
 
 from __future__ import annotations
 
+import sys
 from array import array
 
 import numpy as np
@@ -29,28 +32,20 @@ from plant.node import TraceSample
 #: and 108 000: the bound is 8 times the first and more than twice the second.
 TRACE_SAMPLES_MAX = 262_144
 
-#: Columns of :func:`columns`.
+#: Columns of :meth:`BoundedTrace.columns`.
 COLUMNS = ("t_s", "v_m_s", "slip", "applied_pressure_bar")
 
 
-def columns(samples: list[TraceSample]) -> NDArray[np.float64]:
-    """The ``(n, 4)`` array of ``samples``' :data:`COLUMNS` (``n`` = 0 included)."""
-    return np.array(
-        [(s.t_s, s.v_m_s, s.slip, s.applied_pressure_bar) for s in samples], dtype=np.float64
-    ).reshape(-1, 4)
-
-
 class BoundedTrace:
-    """A run's trace as :func:`columns` gives it, its first ``limit`` samples kept
-    (:data:`TRACE_SAMPLES_MAX` by default) and the rest counted (module docstring). ``append``
-    is the plant's trace sink."""
+    """A run's trace as the :data:`COLUMNS` of its samples, the first ``limit`` kept (the bus
+    target's :data:`TRACE_SAMPLES_MAX`; ``None``: all) and the rest counted (module docstring).
+    ``append`` is the plant's trace sink."""
 
-    def __init__(self, limit: int | None = None) -> None:
-        if limit is None:
-            limit = TRACE_SAMPLES_MAX
-        if limit < 0:
-            raise ValueError(f"limit must be >= 0, not {limit}")
-        self._limit = limit
+    def __init__(self, limit: int | None) -> None:
+        if limit is not None and limit < 0:
+            raise ValueError(f"limit must be >= 0 or None, not {limit}")
+        # Floats kept at most: the check of every append is one comparison.
+        self._capacity = sys.maxsize if limit is None else limit * len(COLUMNS)
         self._data = array("d")
         #: Samples given past the limit, not kept.
         self.beyond_limit = 0
@@ -66,11 +61,12 @@ class BoundedTrace:
 
     def append(self, sample: TraceSample) -> None:
         """Keep ``sample`` if fewer than the limit are, else count it."""
-        if len(self._data) >= self._limit * len(COLUMNS):
+        if len(self._data) >= self._capacity:
             self.beyond_limit += 1
             return
         self._data.extend((sample.t_s, sample.v_m_s, sample.slip, sample.applied_pressure_bar))
 
     def columns(self) -> NDArray[np.float64]:
-        """The kept samples as :func:`columns` gives them (a copy)."""
+        """The kept samples, an ``(n, 4)`` array of :data:`COLUMNS` (``n`` = 0 included; a
+        copy)."""
         return np.array(self._data, dtype=np.float64).reshape(-1, len(COLUMNS))

@@ -13,12 +13,13 @@ from dbc.frame import Frame
 from ecu.config import EcuConfig
 from ecu.node import EcuNode
 from ecu.status import EcuState
-from plant.node import PlantNode, TraceSample
+from plant.node import PlantNode
 from tools.campaign.bus import BusCase, OnRunningCounters
 from tools.campaign.cases import Case, Perturbation, make_plant, record
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.inject import FaultInjector
 from tools.campaign.records import JitterRow
+from tools.campaign.trace import TRACE_SAMPLES_MAX, BoundedTrace
 from tools.common.ecu_readiness import EcuReadiness, status_timeout_ns
 from tools.common.parked import ParkedCar
 from tools.common.stop import Stop
@@ -43,14 +44,14 @@ class _Hosted:
     node: BusCase
     plant: PlantNode
     injector: FaultInjector
-    samples: list[TraceSample] = field(default_factory=list)
+    samples: BoundedTrace = field(default_factory=lambda: BoundedTrace(TRACE_SAMPLES_MAX))
 
     def row(self) -> JitterRow:
         return evaluate(self.case, record(self.plant, self.injector, self.samples), Criteria())
 
 
 def _host(case: Case, counters: dict[str, int], pause_ns: int, wait_ns: int) -> _Hosted:
-    samples: list[TraceSample] = []
+    samples = BoundedTrace(TRACE_SAMPLES_MAX)  # the bus target's
     plant = make_plant(case, CODEC, samples)
     readiness = EcuReadiness(
         CODEC,

@@ -5,18 +5,16 @@ far below the bound and judged exactly as on the unbounded list."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
 
 import tools.campaign.cases as cases
 from dbc.codec import Codec
 from dbc.frame import Frame
-from plant.node import PlantNode, TraceSample
-from tools.campaign.cases import RunRecord, make_plant, run_sim
+from plant.node import TraceSample
+from tools.campaign.cases import make_plant, run_sim
 from tools.campaign.criteria import evaluate, load_criteria
 from tools.campaign.inject import FaultInjector
-from tools.campaign.trace import TRACE_SAMPLES_MAX, BoundedTrace, columns
+from tools.campaign.trace import TRACE_SAMPLES_MAX, BoundedTrace
 from tools.jitter import cli as jitter
 
 CODEC = Codec()
@@ -50,31 +48,39 @@ def test_a_command_flood_past_the_bound_is_counted_not_kept() -> None:
     assert len(rec.t_s) == limit and rec.t_s[-1] < flood * 100e-6
 
 
-def test_a_genuine_default_case_is_judged_as_on_the_whole_list(
+def test_a_genuine_default_case_is_judged_as_with_the_whole_trace(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     case = _case("--faults", "", "--controller", "fblpid")
-    seen: list[list[TraceSample]] = []
-    record = cases.record
+    whole = run_sim(case)  # the simulated target keeps the whole trace
+    # A 30 s stop at this rate (the longest the plant runs) is far below the bus's bound.
+    assert len(whole.t_s) / whole.t_s[-1] * 30.0 < TRACE_SAMPLES_MAX / 4
+    traces: list[BoundedTrace] = []
 
-    def keep(plant: PlantNode, injector: FaultInjector, samples: list[TraceSample]) -> RunRecord:
-        seen.append(list(samples))
-        return record(plant, injector, samples)
+    def bounded(limit: int | None) -> BoundedTrace:
+        traces.append(BoundedTrace(TRACE_SAMPLES_MAX))  # the bus target's bound
+        return traces[-1]
 
-    monkeypatch.setattr(cases, "record", keep)
-    rec = run_sim(case)
-    (samples,) = seen
-    # A 30 s stop at this rate (the longest the plant runs) is far below the bound.
-    assert len(samples) / rec.t_s[-1] * 30.0 < TRACE_SAMPLES_MAX / 4
-    bounded = BoundedTrace()
-    for sample in samples:
-        bounded.append(sample)
-    assert bounded.beyond_limit == 0
-    assert (bounded.columns() == columns(samples)).all()
-    plant = rec.injector.plant
-    assert isinstance(plant, PlantNode)
-    kept = record(plant, rec.injector, bounded)
+    monkeypatch.setattr(cases, "BoundedTrace", bounded)
+    kept = run_sim(case)
+    (trace,) = traces
+    assert trace.beyond_limit == 0
     arrays = ("t_s", "v_m_s", "slip", "applied_bar", "driver_bar")
-    again = dataclasses.replace(rec, **{name: getattr(kept, name) for name in arrays})
+    for name in arrays:
+        assert (getattr(kept, name) == getattr(whole, name)).all(), name
     criteria = load_criteria(None)
-    assert evaluate(case, again, criteria) == evaluate(case, rec, criteria)
+    assert evaluate(case, kept, criteria) == evaluate(case, whole, criteria)
+
+
+def test_an_unbounded_trace_keeps_every_sample_as_four_floats() -> None:
+    trace = BoundedTrace(limit=None)
+    samples = [TraceSample(0.001 * k, 20.0 - k, 1.0, 0.01 * k, 5.0, 0.1, None) for k in range(5000)]
+    for sample in samples:
+        trace.append(sample)
+    assert len(trace) == len(samples) and trace.beyond_limit == 0
+    assert trace.nbytes == len(samples) * 4 * 8
+    expected = [(s.t_s, s.v_m_s, s.slip, s.applied_pressure_bar) for s in samples]
+    assert trace.columns().tolist() == [list(row) for row in expected]
+    assert BoundedTrace(limit=None).columns().shape == (0, 4)
+    with pytest.raises(ValueError, match="limit"):
+        BoundedTrace(-1)
