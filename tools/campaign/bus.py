@@ -25,7 +25,7 @@ from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.inject import FaultInjector
 from tools.campaign.records import JitterRow, WallStats
 from tools.campaign.runner import CampaignError, Progress, Row, log_of
-from tools.common.ecu_readiness import EcuReadiness, status_timeout_ns
+from tools.common.ecu_readiness import EcuReadiness
 from tools.common.parked import ParkedCar
 from tools.common.records import Absent
 from vbus.errors import one_line
@@ -244,13 +244,7 @@ def run_bus(
                     receiver = (
                         None if context is None or cmd_spec is None else context.receiver(cmd_spec)
                     )
-                    readiness = EcuReadiness(
-                        codec,
-                        plant.config.max_delta_counter,
-                        plant.command_timeout_ns,
-                        status_timeout_ns(plant.config, codec),
-                        receiver,
-                    )
+                    readiness = EcuReadiness.of_plant(plant.config, codec, receiver)
                     node = BusCase(
                         injector,
                         car,

@@ -52,6 +52,7 @@ from dbc.frame import Decoded, Frame
 from dbc.schedule import cycle_time_ns
 from dbc.secoc import FreshnessReceiver
 from plant.config import PlantConfig
+from plant.node import command_timeout_ns
 
 #: ``ECU_STATUS`` frames in a row, E2E-consistent and ready, before the ECU counts as ready.
 READY_STATUS_FRAMES = 3
@@ -206,6 +207,24 @@ class EcuReadiness:
         #: ``length`` (checked first, as the plant's node does, so that junk costs no MAC) and
         #: ``auth`` (freshness or MAC).
         self.commands_rejected: dict[str, int] = dict.fromkeys(COMMAND_REJECTIONS, 0)
+
+    @classmethod
+    def of_plant(
+        cls,
+        config: PlantConfig,
+        codec: Codec,
+        command_receiver: FreshnessReceiver | None = None,
+    ) -> EcuReadiness:
+        """The readiness the plant of ``config`` waits for: its ``max_delta_counter``, its
+        command timeout (:func:`plant.node.command_timeout_ns`) and the status timeout of the
+        same rule (:func:`status_timeout_ns`); ``command_receiver`` as in the class."""
+        return cls(
+            codec,
+            config.max_delta_counter,
+            command_timeout_ns(config, codec),
+            status_timeout_ns(config, codec),
+            command_receiver,
+        )
 
     def ready(self, now_ns: int) -> bool:
         """True if the ECU counts as ready at ``now_ns`` (module docstring)."""

@@ -26,8 +26,8 @@ from dbc.codec import Codec
 from dbc.frame import Frame
 from dbc.secoc import SecOcContext
 from plant.config import PlantConfig
-from plant.node import PlantNode, TraceSample, command_timeout_ns
-from tools.common.ecu_readiness import STATUS_REJECTIONS, EcuReadiness, status_timeout_ns
+from plant.node import PlantNode, TraceSample
+from tools.common.ecu_readiness import STATUS_REJECTIONS, EcuReadiness
 from tools.common.parked import ParkedCar
 
 _MS = 1_000_000
@@ -119,13 +119,7 @@ class StopSeries:
         self._on_result = on_result
         cmd_spec = codec.secoc_spec("BRAKE_PRESSURE_CMD")
         self._cmd_rx = None if secoc is None or cmd_spec is None else secoc.receiver(cmd_spec)
-        self.readiness = EcuReadiness(
-            codec,
-            config.max_delta_counter,
-            command_timeout_ns(config, codec),
-            status_timeout_ns(config, codec),
-            self._cmd_rx,
-        )
+        self.readiness = EcuReadiness.of_plant(config, codec, self._cmd_rx)
         # Status rejections counted when the previous stop ended (a result's are the rest).
         self._status_rejected_before = dict.fromkeys(STATUS_REJECTIONS, 0)
         # The standstill's frames and the stops' renumbering, on counters that run on.

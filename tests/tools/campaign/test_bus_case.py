@@ -19,7 +19,7 @@ from tools.campaign.cases import Case, Perturbation, make_plant, record
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.inject import FaultInjector
 from tools.campaign.records import JitterRow
-from tools.common.ecu_readiness import EcuReadiness, status_timeout_ns
+from tools.common.ecu_readiness import EcuReadiness
 from tools.common.parked import ParkedCar
 from tools.common.stop import Stop
 from vbus.presets import preset
@@ -52,12 +52,7 @@ class _Hosted:
 def _host(case: Case, counters: dict[str, int], pause_ns: int, wait_ns: int) -> _Hosted:
     samples: list[TraceSample] = []
     plant = make_plant(case, CODEC, samples)
-    readiness = EcuReadiness(
-        CODEC,
-        plant.config.max_delta_counter,
-        plant.command_timeout_ns,
-        status_timeout_ns(plant.config, CODEC),
-    )
+    readiness = EcuReadiness.of_plant(plant.config, CODEC)
     car = ParkedCar(plant.config, CODEC, None, counters)
     fault = case.perturbation.content_fault()
     injector = FaultInjector(OnRunningCounters(plant, car), CODEC, fault, seed=case.seed)

@@ -23,6 +23,7 @@ from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext, Sec
 from ecu.config import EcuConfig
 from ecu.node import EcuNode
 from plant.config import PlantConfig
+from plant.node import command_timeout_ns
 from tests.nodes.nodekit import corrupt, out_of_range
 from tools.common.ecu_readiness import (
     COMMAND_REJECTIONS,
@@ -235,6 +236,29 @@ def test_an_ecu_gone_silent_is_no_longer_ready() -> None:
         assert not readiness.ready(back_ns + k * STATUS_PERIOD_NS)
         readiness.on_status(status(READY_STATUS_FRAMES + k), back_ns + k * STATUS_PERIOD_NS)
     assert readiness.ready(back_ns + (READY_STATUS_FRAMES - 1) * STATUS_PERIOD_NS)
+
+
+def test_the_readiness_of_a_plant_config_applies_its_counter_step_and_both_timeouts() -> None:
+    """EcuReadiness.of_plant: the alive-counter step and the command timeout of the plant of
+    ``config`` (plant.node.command_timeout_ns), the status timeout of the same rule."""
+    config = PlantConfig(command_timeout_factor=2, max_delta_counter=1)
+    status_timeout = status_timeout_ns(config, CODEC)
+    command_timeout = command_timeout_ns(config, CODEC)
+    readiness = EcuReadiness.of_plant(config, CODEC, SecOcContext(KEY).receiver(_cmd_spec()))
+    readiness.on_status(status(0), 0)
+    readiness.on_status(status(2), STATUS_PERIOD_NS)  # a step of 2: more than 1
+    assert readiness.status_rejected["counter"] == 1
+    for k in range(READY_STATUS_FRAMES):
+        readiness.on_status(status(3 + k), (2 + k) * STATUS_PERIOD_NS)
+    last_ns = (1 + READY_STATUS_FRAMES) * STATUS_PERIOD_NS
+    assert not readiness.ready(last_ns)  # SecOC on: no authenticated command yet
+    readiness.authenticated(last_ns)
+    assert command_timeout < status_timeout
+    assert readiness.ready(last_ns + command_timeout - 1)
+    assert not readiness.ready(last_ns + command_timeout)
+    readiness.authenticated(last_ns + status_timeout - 1)
+    assert readiness.ready(last_ns + status_timeout - 1)
+    assert not readiness.ready(last_ns + status_timeout)
 
 
 # ------------------------------------------------------------------ SecOC
