@@ -477,6 +477,17 @@ def key_for(seed: int) -> bytes:
     return random.Random(f"secoc-key:{seed}").randbytes(16)
 
 
+def run_keying(
+    seed: int, secoc: bool, context: SecOcContext | None
+) -> tuple[bytes | None, SecOcContext | None]:
+    """The key of a run of ``seed`` (:func:`key_for`; None without ``secoc``) and the node's
+    SecOC context: ``context`` if given, else one under that key (None without SecOC)."""
+    key = key_for(seed) if secoc else None
+    if context is None and key is not None:
+        context = SecOcContext(key)
+    return key, context
+
+
 def transmitter(name: str, key: bytes) -> FreshnessTransmitter:
     """The genuine sender's SecOC transmitter of message ``name`` under ``key``."""
     spec = CODEC.secoc_spec(name)
@@ -516,9 +527,7 @@ def ecu_run(
     ``recorded``: the ECU steps a :class:`RecordingController`, else its own controller;
     ``stalls``: deliveries after a host stall (:func:`drive_ecu`).
     """
-    key = key_for(seed) if secoc else None
-    if context is None and key is not None:
-        context = SecOcContext(key)
+    key, context = run_keying(seed, secoc, context)
     recorder = RecordingController() if recorded else None
     ecu = ecu_type(config or EcuConfig(), codec=CODEC, controller=recorder, secoc=context)
     ref = ref or EcuReference.default(key=key)
@@ -553,9 +562,7 @@ def plant_run(
 ) -> tuple[PlantNode, PlantReference, Tally, Traffic]:
     """``n_frames`` of the traffic of ``seed`` through a new plant (:func:`fuzz_plant_config`)
     and the reference (:func:`drive_plant`); the options as :func:`ecu_run`'s."""
-    key = key_for(seed) if secoc else None
-    if context is None and key is not None:
-        context = SecOcContext(key)
+    key, context = run_keying(seed, secoc, context)
     plant = plant_type(config or fuzz_plant_config(), codec=CODEC, secoc=context)
     ref = PlantReference(key=key)
     traffic = Traffic()
