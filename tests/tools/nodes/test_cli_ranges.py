@@ -87,11 +87,17 @@ CASES = [
 ] + MORE_BAD
 
 
-def _typed_flags(parser: argparse.ArgumentParser) -> set[str]:
+def _typed_flags(
+    parser: argparse.ArgumentParser, types: tuple[object, ...] | None = None
+) -> set[str]:
+    """The flags of ``parser`` that take a typed value (with ``types``: one of these), but the
+    SHARED ones."""
     return {
         action.option_strings[-1]
         for action in parser._actions
-        if action.type is not None and action.option_strings
+        if action.type is not None
+        and (types is None or action.type in types)
+        and action.option_strings
     } - SHARED
 
 
@@ -106,12 +112,7 @@ def test_every_typed_flag_has_an_out_of_range_case(prog: str) -> None:
 def test_no_typed_flag_takes_any_float_or_int(prog: str) -> None:
     # type=float accepts nan and any range; type=int any integer: the run would then fail late.
     build, _, _ = CLIS[prog]
-    loose = {
-        action.option_strings[-1]
-        for action in build()._actions
-        if action.type in (float, int) and action.option_strings
-    } - SHARED
-    assert loose == set()
+    assert _typed_flags(build(), (float, int)) == set()
 
 
 @pytest.mark.parametrize(("prog", "flag", "value", "message"), CASES)
