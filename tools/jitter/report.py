@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -162,9 +162,14 @@ class PassCell:
     def colour(self) -> str:
         """Green: every run passed; red: some case failed in all its runs; orange: the
         failures are some replicas' only (the case's verdict is a draw of its start)."""
+        return (PASS_COLOUR, SOME_REPLICAS_COLOUR, FAIL_COLOUR)[self.severity]
+
+    @property
+    def severity(self) -> int:
+        """0 green, 1 orange, 2 red (:attr:`colour`): the order the map draws the squares in."""
         if self.failed == 0:
-            return PASS_COLOUR
-        return FAIL_COLOUR if self.failed_throughout else SOME_REPLICAS_COLOUR
+            return 0
+        return 2 if self.failed_throughout else 1
 
     def with_row(self, row: JitterRow) -> PassCell:
         """The cell with ``row``'s runs added."""
@@ -201,14 +206,25 @@ def pass_cells(rows: Sequence[JitterRow]) -> dict[str, dict[tuple[float, float],
 
 
 _SQUARE_PT2 = 220.0
-"""A cell's square on the pass map, its area in pt² (matplotlib's marker size)."""
+"""A cell's square on the pass map of a grid, its area in pt² (matplotlib's marker size)."""
+
+_SAMPLED_SQUARE_PT2 = 50.0
+"""A cell's square on a panel whose cells are not a grid (``--sample`` draws them anywhere):
+smaller, so that near cells overlap less."""
 
 
-def _label_pt(label: str) -> float:
-    """The font size [pt] at which ``label`` (digits and a slash) fits a cell's square: 6 pt,
-    smaller for a label of more than three characters ("12/20", "100/100"). A character of
-    this font is at most 0.62 of its size wide; the square's side is √(area)."""
-    return min(6.0, math.sqrt(_SQUARE_PT2) * 0.9 / (0.62 * len(label)))
+def _on_grid(cells: Iterable[tuple[float, float]]) -> bool:
+    """Whether ``cells`` (period, jitter) fill the grid of their periods × jitters."""
+    points = set(cells)
+    return len(points) == len({p for p, _ in points}) * len({j for _, j in points})
+
+
+def _label_pt(label: str, square_pt2: float = _SQUARE_PT2) -> float:
+    """The font size [pt] at which ``label`` (digits and a slash) fits a cell's square of
+    ``square_pt2``: 6 pt at most, smaller for a label of more characters ("12/20",
+    "100/100"). A character of this font is at most 0.62 of its size wide; the square's side
+    is √(area)."""
+    return min(6.0, math.sqrt(square_pt2) * 0.9 / (0.62 * len(label)))
 
 
 def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
@@ -227,13 +243,15 @@ def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
     replicated = any(not isinstance(r.replicas, Absent) for r in rows)
     fig, axes = plt.subplots(1, len(cells), figsize=(3.2 * len(cells), 3.0), squeeze=False)
     for ax, (name, grid_cells) in zip(axes[0], cells.items(), strict=True):
-        for (period, jit), cell in grid_cells.items():
-            ax.scatter(period, jit, marker="s", s=_SQUARE_PT2, c=cell.colour)
+        # Squares of near cells overlap (``--sample`` draws off the grid) and a square covers
+        # those drawn before it: the failed ones go last, so that no pass hides a failure.
+        square_pt2 = _SQUARE_PT2 if _on_grid(grid_cells) else _SAMPLED_SQUARE_PT2
+        for (period, jit), cell in sorted(grid_cells.items(), key=lambda item: item[1].severity):
+            ax.scatter(period, jit, marker="s", s=square_pt2, c=cell.colour)
             if replicated and cell.failed:
                 label = f"{cell.failed}/{cell.runs}"
-                ax.annotate(
-                    label, (period, jit), ha="center", va="center", fontsize=_label_pt(label)
-                )
+                size_pt = _label_pt(label, square_pt2)
+                ax.annotate(label, (period, jit), ha="center", va="center", fontsize=size_pt)
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("WHEEL_SPEED period [ms]")
         ax.set_ylabel("jitter bound [ms]")

@@ -161,3 +161,56 @@ def test_a_label_of_many_replicas_fits_its_square(
     assert [w[0] for w in widths] == ["39/104", "100/100"]
     for label, width, side in widths:
         assert 0 < width <= side, (label, width, side)
+
+
+def test_a_failed_square_is_drawn_over_the_passed_ones_it_overlaps(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--sample`` draws periods and jitters off the grid: squares of near cells overlap, and
+    one drawn later covers the one before. A failed case's square, drawn first (its row came
+    first), was painted over by its passing neighbours' squares. The squares are drawn green,
+    then orange, then red, whatever the order of the rows."""
+    stop = Stop(road="dry", speed_kmh=50.0)
+    case = Case("a", stop, Perturbation(period_ms=10.0, jitter_ms=1.0), 1)
+    run = run_sim(case)
+    failed = evaluate(case, run, Criteria(distance_factor=1.0))
+    passed = evaluate(case, run, Criteria())
+
+    def at(row: JitterRow, period_ms: float) -> JitterRow:
+        moved = dataclasses.replace(row.case.perturbation, period_ms=period_ms)
+        return dataclasses.replace(row, case=dataclasses.replace(row.case, perturbation=moved))
+
+    half_failed = _replicated(at(passed, 10.2), 4, 2)
+    rows = [at(failed, 10.0), at(passed, 10.1), half_failed, at(passed, 9.9)]
+    colours, _ = _drawn(monkeypatch)
+    assert pass_map(rows, tmp_path / "passmap.png")
+    assert colours == ["tab:green", "tab:green", "tab:orange", "tab:red"]
+
+
+def test_cells_off_a_grid_get_smaller_squares(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A grid's cells (every period with every jitter) are the large squares; a panel of
+    ``--sample`` draws, whose cells do not fill the grid of their values, the smaller ones."""
+    stop = Stop(road="dry", speed_kmh=50.0)
+    case = Case("a", stop, Perturbation(period_ms=10.0, jitter_ms=1.0), 1)
+    row = evaluate(case, run_sim(case), Criteria())
+
+    def at(period_ms: float, jitter_ms: float) -> JitterRow:
+        moved = dataclasses.replace(row.case.perturbation, period_ms=period_ms, jitter_ms=jitter_ms)
+        return dataclasses.replace(row, case=dataclasses.replace(row.case, perturbation=moved))
+
+    sizes: list[Any] = []
+    real_scatter = matplotlib.axes.Axes.scatter
+
+    def scatter(self: matplotlib.axes.Axes, *args: Any, **kwargs: Any) -> Any:
+        sizes.append(kwargs.get("s"))
+        return real_scatter(self, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "scatter", scatter)
+    grid = [at(p, j) for p in (5.0, 10.0) for j in (0.0, 1.0)]
+    assert pass_map(grid, tmp_path / "grid.png")
+    assert sizes == [report._SQUARE_PT2] * 4
+    sizes.clear()
+    assert pass_map([at(10.0, 1.0), at(10.3, 1.2), at(4.1, 0.3)], tmp_path / "sampled.png")
+    assert sizes == [report._SAMPLED_SQUARE_PT2] * 3 and report._SAMPLED_SQUARE_PT2 < 220.0
