@@ -25,6 +25,19 @@ from tools.jitter import report
 from tools.jitter.report import pass_map
 
 
+def _scattered(monkeypatch: pytest.MonkeyPatch, keyword: str) -> list[Any]:
+    """The ``keyword`` argument (``c`` the colour, ``s`` the size) of every square drawn."""
+    seen: list[Any] = []
+    real_scatter = matplotlib.axes.Axes.scatter
+
+    def scatter(self: matplotlib.axes.Axes, *args: Any, **kwargs: Any) -> Any:
+        seen.append(kwargs.get(keyword))
+        return real_scatter(self, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "scatter", scatter)
+    return seen
+
+
 def test_a_failed_case_is_not_painted_over(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     stop, timing = Stop(road="dry", speed_kmh=50.0), Perturbation(period_ms=10.0, jitter_ms=1.0)
     first, second = Case("a", stop, timing, 1), Case("b", stop, timing, 2)
@@ -32,14 +45,7 @@ def test_a_failed_case_is_not_painted_over(tmp_path: Path, monkeypatch: pytest.M
     failed = evaluate(first, run_sim(first), Criteria(distance_factor=1.0))
     passed = evaluate(second, run_sim(second), Criteria())
     assert (failed.passed, passed.passed) == (False, True)
-    colours: list[Any] = []
-    real_scatter = matplotlib.axes.Axes.scatter
-
-    def scatter(self: matplotlib.axes.Axes, *args: Any, **kwargs: Any) -> Any:
-        colours.append(kwargs.get("c"))
-        return real_scatter(self, *args, **kwargs)
-
-    monkeypatch.setattr(matplotlib.axes.Axes, "scatter", scatter)
+    colours = _scattered(monkeypatch, "c")
     assert pass_map([failed, passed], tmp_path / "passmap.png")
     assert colours == ["tab:red"]
 
@@ -56,19 +62,14 @@ def _replicated(row: JitterRow, runs: int, failed: int) -> JitterRow:
 
 def _drawn(monkeypatch: pytest.MonkeyPatch) -> tuple[list[Any], list[str]]:
     """The colours of the squares and the texts drawn into the pass map."""
-    colours: list[Any] = []
+    colours = _scattered(monkeypatch, "c")
     texts: list[str] = []
-    real_scatter, real_annotate = matplotlib.axes.Axes.scatter, matplotlib.axes.Axes.annotate
-
-    def scatter(self: matplotlib.axes.Axes, *args: Any, **kwargs: Any) -> Any:
-        colours.append(kwargs.get("c"))
-        return real_scatter(self, *args, **kwargs)
+    real_annotate = matplotlib.axes.Axes.annotate
 
     def annotate(self: matplotlib.axes.Axes, text: str, *args: Any, **kwargs: Any) -> Any:
         texts.append(text)
         return real_annotate(self, text, *args, **kwargs)
 
-    monkeypatch.setattr(matplotlib.axes.Axes, "scatter", scatter)
     monkeypatch.setattr(matplotlib.axes.Axes, "annotate", annotate)
     return colours, texts
 
@@ -200,14 +201,7 @@ def test_cells_off_a_grid_get_smaller_squares(
         moved = dataclasses.replace(row.case.perturbation, period_ms=period_ms, jitter_ms=jitter_ms)
         return dataclasses.replace(row, case=dataclasses.replace(row.case, perturbation=moved))
 
-    sizes: list[Any] = []
-    real_scatter = matplotlib.axes.Axes.scatter
-
-    def scatter(self: matplotlib.axes.Axes, *args: Any, **kwargs: Any) -> Any:
-        sizes.append(kwargs.get("s"))
-        return real_scatter(self, *args, **kwargs)
-
-    monkeypatch.setattr(matplotlib.axes.Axes, "scatter", scatter)
+    sizes = _scattered(monkeypatch, "s")
     grid = [at(p, j) for p in (5.0, 10.0) for j in (0.0, 1.0)]
     assert pass_map(grid, tmp_path / "grid.png")
     assert sizes == [report._SQUARE_PT2] * 4
