@@ -10,13 +10,15 @@ SIGTERM, SIGHUP or SIGQUIT (:data:`STOP_SIGNALS`), and ends with :func:`failed_r
 :func:`stopped_run_exit`.
 
 Exit codes, every tool alike: 0 for a run that did what it was asked; 1 with one ``error:``
-line for an error (a bad configuration, a bus gone, a log or results that could not be
-written, an exception), also when a stop signal came as well; a run that a stop signal ended,
-what it had saved (logs closed whole, results written), 128 + that signal
-(:func:`interrupted_exit_code`: 130 SIGINT, 143 SIGTERM), as a second signal during the wind-down
-is 128 + that one; 2 with argparse's usage for a flag value it refuses. A tool may have codes of
-its own besides (brake-plant's 3, a stop that timed out; brake-jitter's 1, a case failed;
-brake-ecu's 0 for a signal when it runs until stopped, the end asked for).
+line for an error (a configuration file, key or DBC that cannot work, a bus gone, a log or
+results that could not be written, an exception), also when a stop signal came as well; a run
+that a stop signal ended, what it had saved (logs closed whole, results written), 128 + that
+signal (:func:`interrupted_exit_code`: 130 SIGINT, 143 SIGTERM), as a second signal during the
+wind-down is 128 + that one; 2 with argparse's usage for a problem the command line alone
+decides, a flag's value or flags that do not go together (:func:`parse_checked`), before
+anything runs or is written. A tool may have codes of its own besides (brake-plant's 3, a stop
+that timed out; brake-jitter's 1, a case failed; brake-ecu's 0 for a signal when it runs until
+stopped, the end asked for).
 """
 
 from __future__ import annotations
@@ -245,23 +247,40 @@ def run_cli(
     return code
 
 
-def run_command(
-    parser: argparse.ArgumentParser,
-    body: Callable[[argparse.Namespace, StopRequest], int],
-    argv: Sequence[str] | None = None,
-    check: Callable[[argparse.Namespace], str | None] | None = None,
-) -> int:
-    """A tool's ``main``: ``argv`` (None: the process's) parsed by ``parser``, then
-    ``body(args, stop)`` run by :func:`run_cli` with ``--debug`` and the parser's ``prog``.
+#: A tool's check of its parsed flags: the message of a problem the command line alone decides
+#: (flags that do not go together, a value its configuration refuses), or None.
+Check = Callable[[argparse.Namespace], str | None]
 
-    A flag value the parser refuses, or flags that ``check`` (given the parsed flags) says do
-    not go together, is argparse's usage and exit code 2 (``SystemExit``), before anything
-    runs; otherwise the exit code is :func:`run_cli`'s.
+
+def parse_checked(
+    parser: argparse.ArgumentParser, argv: Sequence[str] | None, check: Check | None = None
+) -> argparse.Namespace:
+    """``argv`` (None: the process's) parsed by ``parser``, then given to ``check``.
+
+    A flag value the parser refuses, or a problem ``check`` returns, is argparse's usage error:
+    the ``usage:`` line, ``PROG: error: MESSAGE`` and exit code 2 (``SystemExit``), before
+    anything runs or is written. A problem that needs a file or the DBC is no ``check``'s: the
+    tool's body reports it, ``error:`` and exit code 1.
     """
     args = parser.parse_args(None if argv is None else list(argv))
     problem = None if check is None else check(args)
     if problem is not None:
         parser.error(problem)
+    return args
+
+
+def run_command(
+    parser: argparse.ArgumentParser,
+    body: Callable[[argparse.Namespace, StopRequest], int],
+    argv: Sequence[str] | None = None,
+    check: Check | None = None,
+) -> int:
+    """A tool's ``main``: ``argv`` parsed by ``parser`` and checked (:func:`parse_checked`:
+    a problem of the command line alone is argparse's usage error, exit code 2), then
+    ``body(args, stop)`` run by :func:`run_cli` with ``--debug`` and the parser's ``prog``;
+    the exit code is :func:`run_cli`'s.
+    """
+    args = parse_checked(parser, argv, check)
     return run_cli(lambda stop: body(args, stop), debug=args.debug, prog=parser.prog)
 
 

@@ -4,7 +4,10 @@ Writes ``BENCHMARKS.md`` and ``benchmarks.json`` into ``--out`` (``make bench``:
 the machine, the date and the rows below, each a median with its spread over repeats and
 a ratio to its baseline measured in the same run. No benchmark is a test. A SIGINT, SIGTERM,
 SIGHUP or SIGQUIT stops it (its subprocesses and what they started ended): one line, exit
-code 128 + the signal (130 SIGINT, 143 SIGTERM: ``vbus.cli_common``), nothing written.
+code 128 + the signal (130 SIGINT, 143 SIGTERM: ``vbus.cli_common``), nothing written. A flag
+of no row that runs is argparse's usage error, exit code 2 (:func:`unused_row_flag`); any other
+error, a ``--run-in-vcan`` script that is not there among them, is one ``error:`` line, exit
+code 1; both before the first row.
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ from tools.common.netns import netns_unavailable_reason, private_netns
 from tools.common.output import write_text_atomic
 from tools.common.records import RecordError, load, write_json
 from tools.common.versions import versions
-from vbus.cli_common import StopSignalError, stop_signals_raise
+from vbus.cli_common import StopSignalError, parse_checked, stop_signals_raise
 from vbus.errors import VbusError
 from vbus.input_file import read_regular_text
 from vbus.log import check_output_file
@@ -102,22 +105,28 @@ FLAG_ROWS: dict[str, tuple[str, ...]] = {
 }
 
 
-def check_flags(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
-    """Refuse a flag given (not its default) for none of the rows ``--only`` runs, and a
-    ``--run-in-vcan`` script given that is not there: the user asked for that VM.
-
-    Raises
-    ------
-    ValueError
-        ``"--quick-study: sets row(s) study, not run by --only codec"`` and the like.
-    """
+def unused_row_flag(args: argparse.Namespace, parser: argparse.ArgumentParser) -> str | None:
+    """``brake-bench``'s check (:func:`vbus.cli_common.parse_checked`): the usage error of a
+    flag given (not its default) for none of the rows ``--only`` runs, None if there is none:
+    ``"--quick-study: sets row(s) study, not run by --only codec"`` and the like."""
     only = set(args.only) if args.only is not None else set(ROWS)
     for dest, rows in FLAG_ROWS.items():
         if getattr(args, dest) != parser.get_default(dest) and not only & set(rows):
             flag = "--" + dest.replace("_", "-")
-            raise ValueError(
-                f"{flag}: sets row(s) {', '.join(rows)}, not run by --only {' '.join(args.only)}"
-            )
+            return f"{flag}: sets row(s) {', '.join(rows)}, not run by --only {' '.join(args.only)}"
+    return None
+
+
+def check_vcan_script(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    """Refuse a ``--run-in-vcan`` script given that is not there, for a run of the vcan row:
+    the user asked for that VM.
+
+    Raises
+    ------
+    ValueError
+        ``"--run-in-vcan PATH: no such file"``.
+    """
+    only = set(args.only) if args.only is not None else set(ROWS)
     given = args.run_in_vcan != parser.get_default("run_in_vcan")
     if given and "vcan" in only and not Path(args.run_in_vcan).is_file():
         raise ValueError(f"--run-in-vcan {args.run_in_vcan}: no such file")
@@ -295,11 +304,11 @@ def previous_page(page: Path) -> str | None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmarks and write ``BENCHMARKS.md`` and ``benchmarks.json``."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parse_checked(parser, argv, lambda parsed: unused_row_flag(parsed, parser))
     logging.basicConfig(level=logging.DEBUG if args.debug else logging.INFO, format="%(message)s")
     out = Path(args.out)
     try:
-        check_flags(args, parser)
+        check_vcan_script(args, parser)
     except ValueError as exc:  # before any benchmark: each row takes minutes
         print(f"brake-bench: error: {exc}", file=sys.stderr)
         return 1

@@ -1,4 +1,6 @@
-"""argparse types shared by the command lines: a bad value is a one-line usage error (exit 2)."""
+"""argparse types shared by the command lines: a bad value is a one-line usage error (exit 2);
+so is a problem a tool's check (:data:`vbus.cli_common.Check`) finds in flags that do not go
+together (:func:`actuator_unused`, :func:`refused_by`)."""
 
 from __future__ import annotations
 
@@ -6,6 +8,8 @@ import argparse
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
+
+from vbus.errors import one_line
 
 __all__ = [
     "MAX_SECONDS",
@@ -21,6 +25,7 @@ __all__ = [
     "positive_int",
     "positive_seconds",
     "probability",
+    "refused_by",
     "wheel_speed_period_ms",
 ]
 
@@ -172,4 +177,15 @@ def actuator_unused(args: argparse.Namespace) -> str | None:
             "argument --actuator: sets the first-order lag of --hydraulics lag; "
             "--hydraulics valves has none (leave --actuator out)"
         )
+    return None
+
+
+def refused_by(build: Callable[[], object]) -> str | None:
+    """For a tool's check (:data:`vbus.cli_common.Check`): the one-line message of the
+    ``ValueError`` that ``build()`` raises (it builds what the flags alone describe, a
+    configuration or the cases, which refuses what cannot work), None if it raises none."""
+    try:
+        build()
+    except ValueError as exc:
+        return one_line(exc)
     return None

@@ -24,9 +24,10 @@ finish: :mod:`tools.jitter.output`), ``DIR/passmap.png`` (period × jitter per s
 ``--out DIR``; with ``--log FILE.SUF`` one frame log per case on either target,
 ``FILE-<index>-<case>.SUF`` (format by the suffix: .log, .asc, .blf); exit code 0 iff every
 judged case passed and one was (``--attacks``: the E2E-only cases and those on ``WHEEL_SPEED``
-are not judged, so ``--attacks forge-wheel`` alone is exit 1). ``--log`` and ``--out`` are
-checked before the first case; an ``--out`` another run is writing into
-(:func:`tools.common.output.claimed_output_dir`) is refused then.
+are not judged, so ``--attacks forge-wheel`` alone is exit 1); flags that do not go together
+are argparse's usage error, exit code 2, before anything runs (:func:`usage_problem`).
+``--log`` and ``--out`` are checked before the first case; an ``--out`` another run is
+writing into (:func:`tools.common.output.claimed_output_dir`) is refused then.
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT stops the campaign, sent to brake-jitter or to its whole
 process group (Ctrl-C, a closed terminal): the finished cases are reported (the table, then
 how many cases were not run: on the bus target the case the signal interrupted among them,
@@ -48,10 +49,10 @@ import contextlib
 import logging
 import sys
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import fields
 from pathlib import Path
-from typing import Any, cast
+from typing import cast
 
 from ecu.control.factory import CONTROLLERS
 from plant.hydraulics import AUTHORITIES
@@ -79,16 +80,26 @@ from tools.common.cli_args import (
     add_actuator_argument,
     non_negative_float,
     non_negative_seconds,
-    positive_float,
     positive_int,
     positive_seconds,
     probability,
+    refused_by,
 )
 from tools.common.output import claimed_output_dir
 from tools.common.presets import ACTUATOR_TAU
 from tools.common.progress import Progress
 from tools.common.stop import Stop
-from tools.jitter.flags import check_flags
+from tools.jitter.flags import (
+    JITTER_LIST,
+    PERIOD_LIST,
+    ROAD_LIST,
+    SPEED_LIST,
+    at_least_one,
+    attack_kinds,
+    check_flags,
+    load_share,
+    names,
+)
 from tools.jitter.logs import CampaignLogs
 from tools.jitter.output import ResultsFile
 from tools.jitter.records import ERROR, WORKER_LOST
@@ -116,84 +127,14 @@ def _listed(values: Sequence[object]) -> str:
     return text or "''"
 
 
-def _floats(text: str) -> list[float]:
-    try:
-        return [float(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected comma-separated numbers, got {text!r}"
-        ) from None
-
-
-def _grid_list(
-    parse: Callable[[str], list[Any]], check: Callable[[Any], object]
-) -> Callable[[str], list[Any]]:
-    """An argparse type: a non-empty list whose every value ``check`` accepts (``check`` is the
-    class that owns the value's range, so the range is written once, there)."""
-
-    def convert(text: str) -> list[Any]:
-        values = parse(text)
-        if not values:
-            raise argparse.ArgumentTypeError(f"expected at least one value, got {text!r}")
-        for value in values:
-            try:
-                check(value)
-            except ValueError as exc:
-                raise argparse.ArgumentTypeError(str(exc)) from None
-        return values
-
-    return convert
-
-
-def _non_negative_floats(text: str) -> list[float]:
-    return [non_negative_float(x.strip()) for x in text.split(",") if x.strip()]
-
-
-def _at_least_one(text: str) -> float:
-    value = positive_float(text)
-    if value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {text!r}")
-    return value
-
-
-def _load(text: str) -> float:
-    value = probability(text)
-    if value >= 1.0:
-        raise argparse.ArgumentTypeError(
-            f"must be in [0, 1) (a share of the bit rate), got {text!r}"
-        )
-    return value
-
-
-def _names(text: str) -> list[str]:
-    return [x.strip() for x in text.split(",") if x.strip()]
-
-
-_ROADS = _grid_list(_names, lambda road: Stop(road=road))
-_SPEEDS = _grid_list(_floats, lambda kmh: Stop(speed_kmh=kmh))
-_PERIODS = _grid_list(_floats, lambda ms: Perturbation(period_ms=ms))
-_JITTERS = _grid_list(_non_negative_floats, float)
-
-
-def _attack_kinds(text: str) -> list[str]:
-    kinds = _names(text)
-    unknown = [k for k in kinds if k not in ATTACK_KINDS]
-    if unknown or not kinds:
-        raise argparse.ArgumentTypeError(
-            f"unknown attack(s) {', '.join(unknown) or repr(text)}; "
-            f"known: {', '.join(ATTACK_KINDS)}"
-        )
-    return kinds
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``brake-jitter`` (pure)."""
     p = argparse.ArgumentParser(prog="brake-jitter", description=__doc__.split("\n\n")[0])
     p.add_argument("--target", choices=("sim", "bus"), default="sim", help="default: sim")
-    p.add_argument("--roads", type=_ROADS,
+    p.add_argument("--roads", type=ROAD_LIST,
                    help=f"default: {_listed(DEFAULT_ROADS)} (--attacks: "
                         f"{_listed(ATTACK_ROADS)})")  # fmt: skip
-    p.add_argument("--speeds", type=_SPEEDS,
+    p.add_argument("--speeds", type=SPEED_LIST,
                    help=f"km/h, default: {_listed(DEFAULT_SPEEDS_KMH)} (--attacks: "
                         f"{_listed(ATTACK_SPEEDS_KMH)})")  # fmt: skip
     add_actuator_argument(
@@ -242,23 +183,23 @@ def build_parser() -> argparse.ArgumentParser:
         choices=sorted(CONTROLLERS),
         help=f"our ECU's controller (sim target); default: {_OUR_ECU.controller}",
     )
-    p.add_argument("--periods", type=_PERIODS, default=list(DEFAULT_PERIODS_MS),
+    p.add_argument("--periods", type=PERIOD_LIST, default=list(DEFAULT_PERIODS_MS),
                    help=f"ms, default: {_listed(DEFAULT_PERIODS_MS)}")  # fmt: skip
-    p.add_argument("--jitters", type=_JITTERS, default=list(DEFAULT_JITTERS_MS),
+    p.add_argument("--jitters", type=JITTER_LIST, default=list(DEFAULT_JITTERS_MS),
                    help=f"ms, default: {_listed(DEFAULT_JITTERS_MS)}")  # fmt: skip
     p.add_argument("--latency", type=non_negative_float, default=0.0, help="ms, every grid case")
     p.add_argument("--loss", type=probability, default=0.0, help="independent loss probability")
     p.add_argument("--burst", type=probability, default=0.0, help="probability of entering a burst")
-    p.add_argument("--burst-frames", type=_at_least_one, default=4.0, help="mean burst length")
+    p.add_argument("--burst-frames", type=at_least_one, default=4.0, help="mean burst length")
     p.add_argument("--duplicate", type=probability, default=0.0, help="duplicate probability")
     p.add_argument(
         "--load",
-        type=_load,
+        type=load_share,
         default=0.0,
         help="background bus load, share of the bit rate in [0, 1) (sim)",
     )
     kinds = ", ".join(FAULT_KINDS[1:])
-    p.add_argument("--faults", type=_names, default=list(DEFAULT_FAULTS),
+    p.add_argument("--faults", type=names, default=list(DEFAULT_FAULTS),
                    help=f"content-fault cases, of {kinds}; '' for none; "
                         f"default: {_listed(DEFAULT_FAULTS)}")  # fmt: skip
     p.add_argument(
@@ -268,7 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--attacks",
         nargs="?",
         const=",".join(ATTACK_KINDS),
-        type=_attack_kinds,
+        type=attack_kinds,
         metavar="LIST",
         help="the attack cases instead of the grid (sim target), each with E2E only and with "
         f"E2E + SecOC; LIST: some of {','.join(ATTACK_KINDS)} (default: all; replay-cmd at "
@@ -376,6 +317,16 @@ def build_cases(args: argparse.Namespace) -> list[Case] | list[AttackCase]:
     # On a bus SecOC is the key file's: the cases are named and marked as such too.
     secured = args.secoc or (args.target == "bus" and args.secoc_key is not None)
     return unique_keys(with_secoc(cases) if secured else cases)
+
+
+def usage_problem(args: argparse.Namespace) -> str | None:
+    """``brake-jitter``'s check (:func:`vbus.cli_common.parse_checked`): the usage error of
+    flags that do not go together, None if there are none: an ``--actuator`` behind the valves
+    (:func:`tools.common.cli_args.actuator_unused`), or what :func:`build_cases`, from the
+    flags alone, refuses (a flag the campaign would not use, :func:`tools.jitter.flags.check_flags`;
+    an unknown fault, ``--replicas`` where it does not apply, a value given twice). A
+    ``--criteria`` file is read by the campaign: its problems are ``error:`` lines."""
+    return actuator_unused(args) or refused_by(lambda: build_cases(args))
 
 
 def body(args: argparse.Namespace, stop: StopRequest) -> int:
@@ -492,7 +443,7 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``brake-jitter``."""
-    return run_command(build_parser(), body, argv, check=actuator_unused)
+    return run_command(build_parser(), body, argv, check=usage_problem)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,7 @@
-"""The ``brake-jitter`` flags that fit together: a flag the campaign would not use is an error
-before anything runs, never silently ignored (:func:`check_flags`).
+"""The ``brake-jitter`` flags: the types of their values (a bad value is argparse's usage error)
+and the flags that fit together: a flag the campaign would not use is a usage error before
+anything runs (exit code 2: :func:`tools.jitter.cli.usage_problem`), never silently ignored
+(:func:`check_flags`).
 
 A flag counts as given when its value differs from the parser's default: a user who writes the
 default gets what the flag says either way.
@@ -8,6 +10,89 @@ default gets what the flag says either way.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+from typing import Any
+
+from tools.campaign.attacks import ATTACK_KINDS
+from tools.campaign.cases import Perturbation
+from tools.common.cli_args import non_negative_float, positive_float, probability
+from tools.common.stop import Stop
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+
+
+def _grid_list(
+    parse: Callable[[str], list[Any]], check: Callable[[Any], object]
+) -> Callable[[str], list[Any]]:
+    """An argparse type: a non-empty list whose every value ``check`` accepts (``check`` is the
+    class that owns the value's range, so the range is written once, there)."""
+
+    def convert(text: str) -> list[Any]:
+        values = parse(text)
+        if not values:
+            raise argparse.ArgumentTypeError(f"expected at least one value, got {text!r}")
+        for value in values:
+            try:
+                check(value)
+            except ValueError as exc:
+                raise argparse.ArgumentTypeError(str(exc)) from None
+        return values
+
+    return convert
+
+
+def _non_negative_floats(text: str) -> list[float]:
+    return [non_negative_float(x.strip()) for x in text.split(",") if x.strip()]
+
+
+def at_least_one(text: str) -> float:
+    """argparse type: a number >= 1 (``--burst-frames``)."""
+    value = positive_float(text)
+    if value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text!r}")
+    return value
+
+
+def load_share(text: str) -> float:
+    """argparse type: a share of the bit rate in [0, 1) (``--load``)."""
+    value = probability(text)
+    if value >= 1.0:
+        raise argparse.ArgumentTypeError(
+            f"must be in [0, 1) (a share of the bit rate), got {text!r}"
+        )
+    return value
+
+
+def names(text: str) -> list[str]:
+    """argparse type: comma-separated names (``--faults``; ``''`` for none)."""
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
+#: argparse types of the grid's list flags, each value checked by the class that owns it.
+ROAD_LIST = _grid_list(names, lambda road: Stop(road=road))
+SPEED_LIST = _grid_list(_floats, lambda kmh: Stop(speed_kmh=kmh))
+PERIOD_LIST = _grid_list(_floats, lambda ms: Perturbation(period_ms=ms))
+JITTER_LIST = _grid_list(_non_negative_floats, float)
+
+
+def attack_kinds(text: str) -> list[str]:
+    """argparse type: some of :data:`tools.campaign.attacks.ATTACK_KINDS` (``--attacks``)."""
+    kinds = names(text)
+    unknown = [k for k in kinds if k not in ATTACK_KINDS]
+    if unknown or not kinds:
+        raise argparse.ArgumentTypeError(
+            f"unknown attack(s) {', '.join(unknown) or repr(text)}; "
+            f"known: {', '.join(ATTACK_KINDS)}"
+        )
+    return kinds
+
 
 #: The grid's timing and impairment flags (dest names): ``--sample`` draws its own from the
 #: envelope (:class:`tools.campaign.cases.Envelope`), ``--attacks`` has cases of its own.

@@ -20,9 +20,11 @@ exit code 1.
 Exit code 0 after a stop by a signal (the log closed whole): without ``--duration-s`` the ECU
 runs until it is stopped, as candump does, so that is the end asked for; 0 at the end of
 ``--duration-s`` too, and 128 + the signal (130 SIGINT, 143 SIGTERM; ``vbus.cli_common``) for
-a signal before it; 1 with one ``error: ...`` line for a bad configuration (an option the
-controller does not have, a ``--set`` value not of the option's type, unreadable DBC, a bus
-that cannot be opened, ...); 2 with argparse's usage for a flag value out of its range.
+a signal before it; 1 with one ``error: ...`` line for a configuration that needs a file
+(an unreadable DBC or SecOC key, a ``--log`` that cannot be written, ...) or a bus that cannot
+be opened; 2 with argparse's usage, before anything runs, for flags the ECU cannot be
+configured with (a value out of its range, a task flag of the other trigger, an option the
+controller does not have, a ``--set`` value not of the option's type: :func:`usage_problem`).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from typing import Any, Literal
 
 from ecu.config import EcuConfig, StepDt, Trigger, VehicleSpeedSource
 from ecu.control.calibration import CALIBRATED, CALIBRATIONS
-from ecu.control.factory import CONTROLLERS
+from ecu.control.factory import CONTROLLERS, make_controller
 from ecu.control.fbl import AntiWindup, FblPidController, Friction, Structure
 from ecu.control.pi import PiController
 from ecu.control.pid import Discretisation, LeadLagPid
@@ -52,6 +54,7 @@ from tools.common.cli_args import (
     positive_float,
     positive_int,
     positive_seconds,
+    refused_by,
     wheel_speed_period_ms,
 )
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
@@ -452,6 +455,19 @@ def ecu_config(args: argparse.Namespace) -> EcuConfig:
     )
 
 
+def usage_problem(args: argparse.Namespace) -> str | None:
+    """``brake-ecu``'s check (:func:`vbus.cli_common.parse_checked`): the usage error of flags
+    the ECU cannot be configured with, None if there is none. The configuration and the
+    controller are built from the flags alone (:func:`ecu_config`, ``make_controller``), so
+    their refusals are the messages: a task flag of the other trigger, an option the controller
+    does not have, a ``--set`` value not of its option's type or out of its range."""
+    return refused_by(lambda: _controller(ecu_config(args)))
+
+
+def _controller(config: EcuConfig) -> object:
+    return make_controller(config.controller, **dict(config.controller_options))
+
+
 def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     codec = load_codec(args.dbc)
     config = ecu_config(args)
@@ -481,4 +497,4 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``brake-ecu``; returns the exit code (module docstring)."""
-    return run_command(build_parser(), _body, argv)
+    return run_command(build_parser(), _body, argv, check=usage_problem)

@@ -6,9 +6,11 @@ closed-form limit (friction-limited with drag, ``plant.limits``). A stop that do
 4 km/h (``--max-stop-s`` or ``--timeout-s`` reached, or SIGINT/SIGTERM/SIGHUP/SIGQUIT while it
 runs) is a ``NOT COMPLETED`` line that says why. Exit code 0 when every stop reached 4 km/h,
 128 + the signal after a stop by one (130 SIGINT, 143 SIGTERM), 3 when a stop or the run timed
-out, 1 with one ``error: ...`` line for a bad configuration, a bus that is gone or a ``--log``
-that could not be written (a full disk: the stops run on unlogged, ``wall.log_error`` and
-``wall.log_unwritten`` in the results), 2 with argparse's usage for a flag value out of its range.
+out, 1 with one ``error: ...`` line for a configuration that needs a file (a DBC, a SecOC key,
+an output path) and does not work, a bus that is gone or a ``--log`` that could not be written
+(a full disk: the stops run on unlogged, ``wall.log_error`` and ``wall.log_unwritten`` in the
+results), 2 with argparse's usage, before anything runs or is written, for a flag value out of
+its range or flags that do not go together (:func:`usage_problem`).
 
 ``--results FILE`` is rewritten after every stop, atomically (a temporary file in the same
 directory, then ``os.replace``), by this run alone (another given the same file is refused:
@@ -61,6 +63,7 @@ from tools.common.cli_args import (
     positive_float,
     positive_int,
     positive_seconds,
+    refused_by,
     wheel_speed_period_ms,
 )
 from tools.common.ecu_readiness import READY_STATUS_FRAMES
@@ -261,6 +264,15 @@ def plant_config(args: argparse.Namespace) -> PlantConfig:
         vehicle_speed=args.vehicle_speed,
         hydraulics=args.hydraulics,
     )
+
+
+def usage_problem(args: argparse.Namespace) -> str | None:
+    """``brake-plant``'s check (:func:`vbus.cli_common.parse_checked`): the usage error of flags
+    that do not go together, None if there are none: an ``--actuator`` behind the valves
+    (:func:`tools.common.cli_args.actuator_unused`), or what :func:`plant_config`, built from
+    the flags alone, refuses (``--change-m`` on a road of one surface, the valves with the
+    brake-by-wire authority). The DBC's range of the pedal is checked once it is loaded."""
+    return actuator_unused(args) or refused_by(lambda: plant_config(args))
 
 
 def closed_form_limit_m(road: str, change_m: float, vehicle: VehicleParams, v0_m_s: float) -> float:
@@ -483,4 +495,4 @@ def _run_series(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``brake-plant``; returns the exit code (module docstring)."""
-    return run_command(build_parser(), _body, argv, check=actuator_unused)
+    return run_command(build_parser(), _body, argv, check=usage_problem)

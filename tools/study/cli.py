@@ -10,7 +10,9 @@ written (they are written whole, at the end). With ``--realtime`` the case under
 (its processes stopped) and the cases that finished are written
 (:func:`tools.study.realtime.run`; stopped in its first case, nothing is added), the same exit
 code. An ``--out`` another run is writing into is refused before the first run
-(:func:`tools.common.output.claimed_output_dir`).
+(:func:`tools.common.output.claimed_output_dir`). Flags that do not go together are argparse's
+usage error, exit code 2, before anything runs (:func:`usage_problem`); any other error is one
+``error:`` line, exit code 1.
 """
 
 from __future__ import annotations
@@ -64,6 +66,7 @@ from vbus.cli_common import (
     StopSignalError,
     add_bus_flags,
     check_no_overwrite,
+    parse_checked,
     run_cli,
     stop_signals_raise,
 )
@@ -166,6 +169,20 @@ def flag_conflict(args: argparse.Namespace) -> str | None:
         return f"{', '.join(unused)}: not with --realtime" if unused else None
     unused = [flag for dest, flag in _REALTIME_ONLY.items() if _given(getattr(args, dest))]
     return f"{', '.join(unused)}: only with --realtime" if unused else None
+
+
+def usage_problem(args: argparse.Namespace) -> str | None:
+    """``brake-study``'s check (:func:`vbus.cli_common.parse_checked`): the usage error of flags
+    that do not go together, None if there are none: flags of the other mode
+    (:func:`flag_conflict`), ``--realtime`` flags that cannot work
+    (:func:`tools.study.realtime.usage_problem`). A ``--config`` file is read by the study: its
+    problems are ``error:`` lines."""
+    conflict = flag_conflict(args)
+    if conflict is not None or not args.realtime:
+        return conflict
+    from tools.study import realtime as study_realtime  # the simulated study does without it
+
+    return study_realtime.usage_problem(args)
 
 
 Done = tuple[StudyRun, FigureTrace | None]
@@ -359,14 +376,11 @@ def _error(message: object) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``brake-study``."""
-    args = build_parser().parse_args(argv)
+    args = parse_checked(build_parser(), argv, usage_problem)
     logging.basicConfig(
         level=logging.DEBUG if args.debug else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
-    conflict = flag_conflict(args)
-    if conflict is not None:
-        return _error(conflict)
     try:
         check_output_dir(args.out, "--out")
         # e.g. --config out/results.json: the results would replace it after the last run.

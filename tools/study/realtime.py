@@ -50,6 +50,7 @@ from pathlib import Path
 from typing import Any
 
 from dbc.codec import Codec
+from tools.common.cli_args import refused_by
 from tools.common.output import claimed_output_dir, make_output_dir, write_text_atomic
 from tools.common.presets import DRIVER_PRESSURE_BAR
 from tools.common.records import ABSENT
@@ -299,6 +300,29 @@ def real_rows(
     return rows, pool_timing(stops, period_ns)
 
 
+def realtime_cases(args: argparse.Namespace) -> list[Stop]:
+    """The cases of ``--cases`` (:func:`~tools.study.realtime_cases.parse_cases`) on the car
+    of ``--wheel-sensor``, ``--vehicle-speed`` and ``--hydraulics``
+    (:func:`~tools.study.realtime_cases.on_car`); RealtimeError for flags they refuse."""
+    hydraulics = getattr(args, "hydraulics", None)
+    return on_car(parse_cases(args.cases, valves=hydraulics == "valves"),
+                  getattr(args, "wheel_sensor", None), getattr(args, "vehicle_speed", None),
+                  hydraulics)  # fmt: skip
+
+
+def usage_problem(args: argparse.Namespace) -> str | None:
+    """The usage error of ``--realtime`` flags that cannot work, None if there is none (part of
+    ``brake-study``'s check, before anything runs): an interface that does not cross
+    processes, or what :func:`realtime_cases` refuses (``--cases`` items that do not parse or
+    name a case twice, an actuator behind the valves)."""
+    if args.interface in IN_PROCESS_INTERFACES:
+        return (
+            f"interface {args.interface!r} does not cross processes; use udp_multicast, "
+            "socketcan or an adapter"
+        )
+    return refused_by(lambda: realtime_cases(args))
+
+
 def run(args: argparse.Namespace) -> int:
     """``brake-study --realtime``: run the cases, write results.json rows and the report section;
     returns the exit code (0; 128 + the signal when a stop signal ended it after its first
@@ -313,20 +337,15 @@ def run(args: argparse.Namespace) -> int:
     vbus.cli_common.StopSignalError
         A stop signal (under :func:`vbus.cli_common.stop_signals_raise`) during the first case.
     """
-    hydraulics = getattr(args, "hydraulics", None)
-    cases = on_car(parse_cases(args.cases, valves=hydraulics == "valves"),
-                   getattr(args, "wheel_sensor", None), getattr(args, "vehicle_speed", None),
-                   hydraulics)  # fmt: skip
+    problem = usage_problem(args)  # (brake-study's check refuses it first, exit code 2)
+    if problem is not None:
+        raise RealtimeError(problem)
+    cases = realtime_cases(args)
     stops = DEFAULT_STOPS if args.stops is None else args.stops
     if stops < 1:
         raise RealtimeError("--stops must be at least 1")
     existing_results(Path(args.out) / "results.json")  # one it cannot add to: refused now
     existing_report(Path(args.out) / "report.md")  # (likewise)
-    if args.interface in IN_PROCESS_INTERFACES:
-        raise RealtimeError(
-            f"interface {args.interface!r} does not cross processes; use udp_multicast, "
-            "socketcan or an adapter"
-        )
     # Open the bus once here: a bad interface or channel is one line before any process starts.
     # python-can logs its own ERROR line before raising; the user gets ours alone.
     can_log = logging.getLogger("can")

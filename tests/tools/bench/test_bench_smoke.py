@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from dbc.codec import Codec
+from tests.helpers.cli import usage_error_lines
 from tests.helpers.results_docs import check_output
 from tools.bench import cli as bench
 from tools.bench.profiling import OURS, PACKAGES, REST, classify
@@ -249,11 +250,10 @@ def test_secoc_row_times_every_operation_and_renders(tmp_path: Path) -> None:
         (["--only", "study", "profile", "--repeats", "2"], "--repeats: sets row(s) sim, codec"),
         (["--only", "udp", "--codec-number", "10"], "--codec-number: sets row(s) codec, secoc"),
         (["--only", "codec", "--run-in-vcan", "/bin/true"], "--run-in-vcan: sets row(s) vcan"),
-        (["--only", "vcan", "--run-in-vcan", "/nonexistent"], "--run-in-vcan /nonexistent: no"),
     ],
 )
 @pytest.mark.usefixtures("no_benchmark")
-def test_a_flag_for_no_row_run_is_one_error_before_any_benchmark(
+def test_a_flag_for_no_row_run_is_a_usage_error_before_any_benchmark(
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
     argv: list[str],
@@ -261,7 +261,18 @@ def test_a_flag_for_no_row_run_is_one_error_before_any_benchmark(
 ) -> None:
     # Each was taken and changed nothing (the vcan row said "unavailable", exit 0), while
     # benchmarks.json's settings claimed it.
-    assert bench.main(["--out", str(tmp_path), *argv]) == 1
+    err = usage_error_lines(capsys, bench.main, ["--out", str(tmp_path), *argv])
+    assert err[-1].startswith(f"brake-bench: error: {message}"), err
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+@pytest.mark.usefixtures("no_benchmark")
+def test_a_vcan_script_not_there_is_one_error_line_before_any_benchmark(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A file named is no matter of the command line alone: exit 1, its error line.
+    argv = ["--out", str(tmp_path), "--only", "vcan", "--run-in-vcan", "/nonexistent"]
+    assert bench.main(argv) == 1
     (line,) = capsys.readouterr().err.strip().splitlines()
-    assert line.startswith(f"brake-bench: error: {message}"), line
+    assert line == "brake-bench: error: --run-in-vcan /nonexistent: no such file"
     assert list(tmp_path.iterdir()) == []  # nothing written

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers.cli import usage_error_lines
 from tools.campaign.criteria import CriteriaError, load_criteria
 from tools.jitter import cli as jitter
 
@@ -43,12 +44,9 @@ def test_a_grid_value_given_twice_is_refused(
     with pytest.raises(ValueError, match=rf"^2 cases named {key}: a value given twice"):
         jitter.build_cases(args)
     out = tmp_path / "out"
-    rc = jitter.main([*_argv(**{flag: values}), "--out", str(out)])
-    err = capsys.readouterr().err
-    assert rc == 1
-    (line,) = err.splitlines()
-    assert line.startswith(f"brake-jitter: error: 2 cases named {key}: a value given twice")
-    assert not (out / "results.json").exists()  # refused before the first case
+    err = usage_error_lines(capsys, jitter.main, [*_argv(**{flag: values}), "--out", str(out)])
+    assert err[-1].startswith(f"brake-jitter: error: 2 cases named {key}: a value given twice")
+    assert not out.exists()  # refused before the first case
 
 
 def test_an_attack_given_twice_is_one_attack() -> None:

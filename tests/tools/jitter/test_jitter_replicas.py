@@ -93,12 +93,11 @@ def test_a_case_on_the_edge_fails_in_some_replicas_only(
         (["--attacks", "crc-flood"], "--replicas is for the grid and --sample cases"),
     ],
 )
-def test_replicas_where_they_do_not_apply_are_one_error_line(
+def test_replicas_where_they_do_not_apply_are_a_usage_error(
     argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert jitter.main([*argv, "--replicas", "2"]) == 1
-    err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and err[0].startswith("brake-jitter: error: " + message)
+    err = usage_error_lines(capsys, jitter.main, [*argv, "--replicas", "2"])
+    assert err[-1].startswith("brake-jitter: error: " + message)
 
 
 def test_replicas_must_be_an_integer_from_1_to_100(capsys: pytest.CaptureFixture[str]) -> None:

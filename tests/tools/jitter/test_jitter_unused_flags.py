@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import pytest
 
+from tests.helpers.cli import usage_error_lines
 from tools.jitter import cli as jitter
 
 SMALL = ["--roads", "dry", "--speeds", "50"]
@@ -54,11 +55,9 @@ def test_flags_the_campaign_uses_are_taken(argv: list[str]) -> None:
     assert _build(argv)
 
 
-def test_the_refusal_is_one_error_line_before_any_case(capsys: pytest.CaptureFixture[str]) -> None:
-    assert jitter.main([*SMALL, "--sample", "2", "--loss", "0.2"]) == 1
-    captured = capsys.readouterr()
-    assert captured.out == ""  # no case ran: no table
-    assert captured.err.strip().splitlines() == [
+def test_the_refusal_is_a_usage_error_before_any_case(capsys: pytest.CaptureFixture[str]) -> None:
+    err = usage_error_lines(capsys, jitter.main, [*SMALL, "--sample", "2", "--loss", "0.2"])
+    assert err[-1] == (  # no case ran: no table (usage_error_lines)
         "brake-jitter: error: --loss: set the grid; --sample draws each case's timing and "
         "impairments from its own envelope: give one or the other"
-    ]
+    )

@@ -16,6 +16,7 @@ from pathlib import Path
 import can.util
 import pytest
 
+from tests.helpers.cli import usage_error_lines
 from tools.nodes import ecu_cli, plant_cli
 from vbus import cli_common
 
@@ -166,7 +167,7 @@ def test_results_at_a_fifo_fail_before_the_first_stop_and_leave_it(
         ),
     ],
 )
-def test_a_flag_the_run_would_not_use_is_one_error_before_it_runs(
+def test_a_flag_the_run_would_not_use_is_a_usage_error_before_it_runs(
     capsys: pytest.CaptureFixture[str],
     main: Callable[[list[str]], int],
     argv: list[str],
@@ -175,7 +176,5 @@ def test_a_flag_the_run_would_not_use_is_one_error_before_it_runs(
     # Each was taken and did nothing: the event trigger has no phase, the time trigger's dt is
     # its period, a road of one surface never changes.
     limit = ["--duration-s", "0.05"] if main is ecu_cli.main else ["--timeout-s", "0.05"]
-    assert main([*VIRTUAL, *limit, *argv]) == 1
-    out, err = _err_lines(capsys)
-    assert out == ""  # nothing ran: no stop line
-    assert [line for line in err if "warning" not in line] == [message]
+    err = usage_error_lines(capsys, main, [*VIRTUAL, *limit, *argv])  # nothing ran: no stop line
+    assert err[0].startswith("usage: ") and err[-1] == message

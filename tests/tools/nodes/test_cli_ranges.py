@@ -167,9 +167,8 @@ def test_a_negative_pid_gain_by_set_is_refused_as_by_its_flag(
 ) -> None:
     # A negative Kp turns eq. (23)'s feedback positive: the slip error grows instead of
     # shrinking. It was accepted by --kp and by --set kp.
-    assert ecu_cli.main([*BOUNDED["brake-ecu"], "--set", "kp=-5"]) == 1
-    err = capsys.readouterr().err
-    assert "--set kp: must be >= 0, got '-5' (as --kp)" in err
+    err = usage_error_lines(capsys, ecu_cli.main, [*BOUNDED["brake-ecu"], "--set", "kp=-5"])
+    assert err[-1] == "brake-ecu: error: --set kp: must be >= 0, got '-5' (as --kp)"
 
 
 def test_kp_0_is_accepted_and_its_help_says_what_it_does() -> None:

@@ -12,6 +12,7 @@ from ecu.control.calibration import CALIBRATED
 from ecu.control.factory import CONTROLLERS, make_controller
 from ecu.control.fbl import FblPidController
 from ecu.errors import ParameterError
+from tests.helpers.cli import usage_error_lines
 from tools.nodes import ecu_cli
 from tools.nodes.plant_cli import ConfigError
 
@@ -44,13 +45,11 @@ def test_any_other_boolean_spelling_is_an_error_not_true(text: str) -> None:
     )
 
 
-def test_a_bad_boolean_is_one_error_line_and_exit_1(capsys: pytest.CaptureFixture[str]) -> None:
-    assert ecu_cli.main([*VIRTUAL, "--duration-s", "0.05", "--set", "cap_to_driver=no"]) == 1
-    captured = capsys.readouterr()
-    assert captured.out == ""
-    assert captured.err.strip().splitlines() == [
+def test_a_bad_boolean_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = [*VIRTUAL, "--duration-s", "0.05", "--set", "cap_to_driver=no"]
+    assert usage_error_lines(capsys, ecu_cli.main, argv)[-1] == (
         "brake-ecu: error: --set cap_to_driver: expected true, false, 1 or 0 (any case), got 'no'"
-    ]
+    )
 
 
 @pytest.mark.parametrize(

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers.cli import usage_error_lines
 from tools.jitter import cli as jitter
 from tools.nodes import ecu_cli, plant_cli
 from tools.study import cli as study
@@ -154,10 +155,10 @@ def test_a_key_others_can_read_is_one_error_line(
 def test_jitter_takes_secoc_in_simulated_time_and_a_key_on_a_bus(
     key: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert jitter.main(["--secoc-key", str(key), "--periods", "10", "--jitters", "0"]) == 1
-    assert "--secoc-key is for --target bus" in capsys.readouterr().err
-    assert jitter.main(["--target", "bus", "--secoc", *VIRTUAL]) == 1
-    assert "--secoc is for simulated time" in capsys.readouterr().err
+    argv = ["--secoc-key", str(key), "--periods", "10", "--jitters", "0"]
+    assert "--secoc-key is for --target bus" in usage_error_lines(capsys, jitter.main, argv)[-1]
+    argv = ["--target", "bus", "--secoc", *VIRTUAL]
+    assert "--secoc is for simulated time" in usage_error_lines(capsys, jitter.main, argv)[-1]
     args = jitter.build_parser().parse_args(["--secoc", "--periods", "10", "--jitters", "0"])
     cases = jitter.build_cases(args)
     assert cases and all(c.stop.secoc and c.key.endswith("_secoc") for c in cases)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers.cli import assert_input_in_out_refused
+from tests.helpers.cli import assert_input_in_out_refused, usage_error_lines
 from tests.helpers.results_docs import check_output
 from tools.common.records import RecordError, load
 from tools.study import cli as study
@@ -86,8 +86,8 @@ def test_user_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert study.main(["--config", str(bad), "--out", str(tmp_path / "o")]) == 1
     assert capsys.readouterr().err.startswith("brake-study: error: roads: unknown 'mars'")
     out = tmp_path / "rt"
-    assert study.main(["--realtime", "-i", "virtual", "-c", "x", "--out", str(out)]) == 1
-    assert "does not cross processes" in capsys.readouterr().err
+    argv = ["--realtime", "-i", "virtual", "-c", "x", "--out", str(out)]
+    assert "does not cross processes" in usage_error_lines(capsys, study.main, argv)[-1]
     assert not out.exists()
 
 

@@ -212,9 +212,9 @@ def test_a_bad_interface_is_one_line_and_exit_1(
 def test_an_in_process_interface_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    rc = study.main(["--realtime", "-i", "virtual", "-c", "x", "--out", str(tmp_path)])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 1 and len(err) == 1 and "does not cross processes" in err[0]
+    argv = ["--realtime", "-i", "virtual", "-c", "x", "--out", str(tmp_path / "out")]
+    assert "does not cross processes" in usage_error_lines(capsys, study.main, argv)[-1]
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize(
@@ -235,15 +235,14 @@ def test_an_in_process_interface_is_refused(
         (["--realtime", "--no-figures"], "--no-figures"),
     ],
 )
-def test_flags_of_the_other_mode_are_one_line_and_exit_1(
+def test_flags_of_the_other_mode_are_a_usage_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str], flags: str
 ) -> None:
-    """A flag that would do nothing in this mode is an error, before anything runs."""
+    """A flag that would do nothing in this mode is a usage error, before anything runs."""
     out = tmp_path / "out"
-    assert study.main([*argv, "--out", str(out)]) == 1
-    err = capsys.readouterr().err.strip().splitlines()
+    err = usage_error_lines(capsys, study.main, [*argv, "--out", str(out)])
     mode = "not with --realtime" if "--realtime" in argv else "only with --realtime"
-    assert err == [f"brake-study: error: {flags}: {mode}"]
+    assert err[-1] == f"brake-study: error: {flags}: {mode}"
     assert not out.exists()
 
 
