@@ -77,13 +77,19 @@ def add_bus_flags(
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the shared flags: :func:`add_bus_flags`, then ``--log`` and ``--debug``."""
+    """Add the shared flags: :func:`add_bus_flags`, ``--log``, then :func:`add_debug_argument`."""
     add_bus_flags(parser)
     parser.add_argument(
         "--log",
         metavar="FILE",
         help="log every frame; format by suffix: .log (candump -L), .asc or .blf (others refused)",
     )
+    add_debug_argument(parser)
+
+
+def add_debug_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--debug`` (every tool's): DEBUG logging, and the traceback of an error besides its
+    one line (:func:`run_cli`'s ``debug``)."""
     parser.add_argument("--debug", action="store_true", help="debug logging, tracebacks on error")
 
 

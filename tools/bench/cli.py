@@ -44,7 +44,7 @@ from tools.common.netns import netns_unavailable_reason, private_netns
 from tools.common.output import write_text_atomic
 from tools.common.records import RecordError, load, write_json
 from tools.common.versions import versions
-from vbus.cli_common import StopSignalError, parse_checked, stop_signals_raise
+from vbus.cli_common import StopSignalError, add_debug_argument, parse_checked, stop_signals_raise
 from vbus.errors import VbusError
 from vbus.input_file import read_regular_text
 from vbus.log import check_output_file
@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="row 6 times brake-study --quick instead of the default study (make study)",
     )
     p.add_argument("--run-in-vcan", default=str(RUN_IN_VCAN), help="the vcan VM script")
-    p.add_argument("--debug", action="store_true", help="tracebacks and debug logging")
+    add_debug_argument(p)
     return p
 
 

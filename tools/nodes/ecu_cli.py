@@ -121,74 +121,40 @@ def build_parser() -> argparse.ArgumentParser:
         default="fblpid",
         help="slip controller: fbl, fblpid (the paper's hybrid), pi, rule, none (fblpid)",
     )
-    ctl.add_argument(
-        "--kappa",
-        type=non_negative_float,
-        help=f"FBL error gain κ [1/s] (fbl, fblpid; {fbl['kappa_per_s']:g})",
-    )
-    ctl.add_argument(
-        "--structure",
-        choices=typing.get_args(Structure),
-        help="FBL+PID combination, Figure 3 (a) torque, (b) virtual, (c) both "
-        f"({fbl['structure']})",
-    )
-    ctl.add_argument(
-        "--anti-windup",
-        choices=typing.get_args(AntiWindup),
-        help=f"FBL+PID integrator anti-windup ({fbl['anti_windup']})",
-    )
-    ctl.add_argument(
-        "--friction",
-        choices=typing.get_args(Friction),
-        help="friction the FBL uses: the nominal model's, or estimated from deceleration "
-        f"({fbl['friction']})",
-    )
-    ctl.add_argument(
-        "--mu0", type=positive_float, help=f"nominal model's peak friction μ0 ({model.mu0:g})"
-    )
-    ctl.add_argument(
-        "--lambda0",
-        type=open_unit_float,
-        help=f"nominal model's optimal slip λ0 ({model.lambda0:g})",
-    )
-    ctl.add_argument(
-        "--slip-model",
-        choices=typing.get_args(SlipModel),
-        help="slip dynamics the FBL is built on: corrected, or eq. (12) as printed "
-        f"({model.slip_model})",
-    )
-    ctl.add_argument(
-        "--command-slip",
-        type=float_range(0.0, 1.0, high_open=True),  # ReferenceModel's range
-        help=f"reference slip λ* (reference model; default {ref.command_slip:g})",
-    )
-    ctl.add_argument(
-        "--kp",
-        type=non_negative_float,
-        help=f"PID gain of fblpid, >= 0 (0 turns the PID off: its output is 0; default {pid.kp:g})",
-    )
-    ctl.add_argument(
-        "--ti-s",
-        type=positive_float,
-        help=f"PID integral time of fblpid [s] (default {pid.ti_s:g})",
-    )
-    ctl.add_argument(
-        "--td-s",
-        type=positive_float,
-        help=f"PID derivative time of fblpid [s] (default {pid.td_s:g})",
-    )
-    ctl.add_argument(
-        "--discretisation",
-        choices=typing.get_args(Discretisation),
-        help=f"discretisation of the fblpid's PID, eq. (23) ({pid.discretisation})",
-    )
-    ctl.add_argument(
-        "--loop-gain-s",
-        type=positive_float,
-        help="speed-scheduled gain [1/s]: Kp(v) = L·J·v/r, so the loop gain Kp·r/(J·v) is L at "
-        "every speed (fblpid: structure torque; default fixed Kp. pi: default "
-        f"{_pi_loop_gain():g})",
-    )
+    # The controller options that have a flag of their own (_OPTION_FLAGS; --calibration, the
+    # factory's, below): flag, value (an argparse type, or a Literal whose values are the
+    # choices), help.
+    options: list[tuple[str, Any, str]] = [
+        ("--kappa", non_negative_float,
+         f"FBL error gain κ [1/s] (fbl, fblpid; {fbl['kappa_per_s']:g})"),
+        ("--structure", Structure,
+         f"FBL+PID combination, Figure 3 (a) torque, (b) virtual, (c) both ({fbl['structure']})"),
+        ("--anti-windup", AntiWindup, f"FBL+PID integrator anti-windup ({fbl['anti_windup']})"),
+        ("--friction", Friction,
+         "friction the FBL uses: the nominal model's, or estimated from deceleration "
+         f"({fbl['friction']})"),
+        ("--mu0", positive_float, f"nominal model's peak friction μ0 ({model.mu0:g})"),
+        ("--lambda0", open_unit_float, f"nominal model's optimal slip λ0 ({model.lambda0:g})"),
+        ("--slip-model", SlipModel,
+         "slip dynamics the FBL is built on: corrected, or eq. (12) as printed "
+         f"({model.slip_model})"),
+        ("--command-slip", float_range(0.0, 1.0, high_open=True),  # ReferenceModel's range
+         f"reference slip λ* (reference model; default {ref.command_slip:g})"),
+        ("--kp", non_negative_float,
+         f"PID gain of fblpid, >= 0 (0 turns the PID off: its output is 0; default {pid.kp:g})"),
+        ("--ti-s", positive_float, f"PID integral time of fblpid [s] (default {pid.ti_s:g})"),
+        ("--td-s", positive_float, f"PID derivative time of fblpid [s] (default {pid.td_s:g})"),
+        ("--discretisation", Discretisation,
+         f"discretisation of the fblpid's PID, eq. (23) ({pid.discretisation})"),
+        ("--loop-gain-s", positive_float,
+         "speed-scheduled gain [1/s]: Kp(v) = L·J·v/r, so the loop gain Kp·r/(J·v) is L at "
+         "every speed (fblpid: structure torque; default fixed Kp. pi: default "
+         f"{_pi_loop_gain():g})"),
+    ]  # fmt: skip
+    for flag, kind, text in options:
+        literal = typing.get_origin(kind) is Literal
+        value = {"choices": typing.get_args(kind)} if literal else {"type": kind}
+        ctl.add_argument(flag, **value, help=text)
     ctl.add_argument(
         "--calibration",
         choices=sorted(CALIBRATIONS),

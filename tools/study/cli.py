@@ -65,6 +65,7 @@ from vbus.cli_common import (
     StopRequest,
     StopSignalError,
     add_bus_flags,
+    add_debug_argument,
     check_no_overwrite,
     parse_checked,
     run_cli,
@@ -133,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
         "per run derived from the seed; the physics is the same as without)",
     )
     add_secoc_key_argument(p)
-    p.add_argument("--debug", action="store_true", help="tracebacks and debug logging")
+    add_debug_argument(p)
     return p
 
 
