@@ -106,6 +106,32 @@ def _signal(message: Message, name: str) -> Signal:
         raise DatabaseError(f"{message.name}: E2E protected but has no signal {name}") from None
 
 
+def _bits(signal: Signal) -> set[int]:
+    """The bits ``signal`` occupies, numbered as a little-endian start bit is (byte * 8 + bit,
+    bit 0 the least significant)."""
+    if signal.byte_order == "little_endian":
+        return set(range(signal.start, signal.start + signal.length))
+    bits: set[int] = set()
+    bit = signal.start  # big-endian: from its most significant bit down
+    for _ in range(signal.length):
+        bits.add(bit)
+        bit = bit - 1 if bit % 8 else bit + 15  # bit 0 of a byte: bit 7 of the next one
+    return bits
+
+
+def _check_nibble_free(message: Message, first: int) -> None:
+    """Profile 1's NIBBLE mode writes the data id's bits 8-11 into bits ``first`` ..
+    ``first + 3`` (the high nibble of the counter's byte): a signal there would be sent with
+    the data id's bits in it, and every frame whose signal differs from them fail the check."""
+    nibble = set(range(first, first + 4))
+    over = [signal.name for signal in message.signals if _bits(signal) & nibble]
+    if over:
+        raise DatabaseError(
+            f"{message.name}: {DATA_ID_MODE_ATTRIBUTE} NIBBLE writes the data id's bits 8-11 "
+            f"into bits {first}-{first + 3}, where its signals {', '.join(over)} are"
+        )
+
+
 def spec_for(database: Database, message: Message) -> E2ESpec | None:
     """Read the E2E Profile 1 configuration of `message` from `database`.
 
@@ -123,7 +149,8 @@ def spec_for(database: Database, message: Message) -> E2ESpec | None:
     Raises
     ------
     DatabaseError
-        If the message is protected but its data id, CRC or counter is missing or misplaced.
+        If the message is protected but its data id, CRC or counter is missing or misplaced,
+        or in the ``NIBBLE`` data-id mode with a signal where that mode writes the data id.
     """
     profile = message_attribute(database, message, PROFILE_ATTRIBUTE)
     if profile != PROFILE_1:
@@ -150,6 +177,8 @@ def spec_for(database: Database, message: Message) -> E2ESpec | None:
     )
     if not (crc_ok and counter_ok and offset + 2 <= message.length):
         raise DatabaseError(f"{message.name}: CRC/counter placement violates E2E Profile 1")
+    if mode_name == "NIBBLE":
+        _check_nibble_free(message, 8 * (offset + 1) + 4)
     data_length = message_attribute(database, message, DATA_LENGTH_ATTRIBUTE)
     if data_length in (None, 0):
         data_length = message.length

@@ -177,12 +177,24 @@ def spec_for(database: Database, message: Message) -> SecOcSpec | None:
     ------
     DatabaseError
         If the message is secured but its attributes or signals are missing, not byte aligned,
-        do not follow each other, or its E2E CRC does not cover exactly the authentic PDU.
+        do not follow each other, or its E2E CRC does not cover exactly the authentic PDU; or
+        it is not secured but has the secured layout's ``<MESSAGE>_Freshness`` or
+        ``<MESSAGE>_MAC``.
     """
     authenticator_bits = _int_attribute(database, message, AUTHENTICATOR_BITS_ATTRIBUTE)
-    if authenticator_bits == 0:
-        return None
     name = message.name
+    if authenticator_bits == 0:
+        # The fields' names are the secured layout's: unsecured, they would be plain signals
+        # that no sender of a secured message gives (its first encode fails).
+        fields = [
+            s.name for s in message.signals if s.name in (f"{name}_Freshness", f"{name}_MAC")
+        ]
+        if fields:
+            raise DatabaseError(
+                f"{name}: {AUTHENTICATOR_BITS_ATTRIBUTE} 0 (not secured), but it has the SecOC "
+                f"fields {', '.join(fields)}"
+            )
+        return None
     freshness_bits = _int_attribute(database, message, FRESHNESS_BITS_ATTRIBUTE)
     data_id = _int_attribute(database, message, DATA_ID_ATTRIBUTE)
     if not 0 <= data_id <= 0xFFFF:
