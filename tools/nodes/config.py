@@ -15,6 +15,7 @@ from cantools.database.can.signal import Signal
 from dbc.codec import Codec
 from dbc.errors import DbcError
 from dbc.secoc import SecOcContext
+from tools.common.cli_args import WHEEL_SPEED_PERIOD_MS
 from vbus.cli_common import (
     StopRequest,
     add_bus_arguments,
@@ -74,6 +75,24 @@ SENT_RANGES: dict[tuple[str, str], tuple[float, float]] = {
 
 #: The values of a Profile 1 CRC byte.
 _CRC_RANGE = (0.0, 255.0)
+
+#: The ``GenMsgCycleTime`` [ms] each message whose period a node reads must have, within both
+#: ends: the schedule a sender keeps and a receiver's timeout supervision (``timeout_factor``
+#: or ``command_timeout_factor`` periods) rest on it. The control loop's messages take the
+#: ``WHEEL_SPEED`` periods ``--wheel-speed-period-ms`` takes and the study covers (1-20 ms):
+#: ``LONG_ACCEL`` is sent in ``WHEEL_SPEED``'s tick and fused with it, ``BRAKE_PRESSURE_CMD``'s
+#: is the nominal one command per ``WHEEL_SPEED`` by which the plant times a silent ECU out
+#: (4 periods: 80 ms at most, then the driver brakes), ``BRAKE_DEMAND`` carries the pedal the
+#: ECU controls with, and ``PLANT_STATE`` samples the stop for the logger. ``ECU_STATUS`` only
+#: tells the plant the ECU is ready (three in a row, within ``--wait-ecu-s``' 10 s): up to 1 s.
+PERIOD_RANGES_MS: dict[str, tuple[float, float]] = {
+    "WHEEL_SPEED": WHEEL_SPEED_PERIOD_MS,
+    "LONG_ACCEL": WHEEL_SPEED_PERIOD_MS,
+    "BRAKE_PRESSURE_CMD": WHEEL_SPEED_PERIOD_MS,
+    "BRAKE_DEMAND": WHEEL_SPEED_PERIOD_MS,
+    "PLANT_STATE": WHEEL_SPEED_PERIOD_MS,
+    "ECU_STATUS": (1.0, 1000.0),
+}
 
 
 class ConfigError(ValueError):
@@ -135,8 +154,9 @@ def contract_problems(codec: Codec, shipped: Codec) -> list[str]:
     and decode them by name), E2E protected exactly where the shipped one is (the nodes write
     and check counters and CRCs by it), no signal of scale 0 (encoding divides by it) nor with a
     range its bits cannot carry (the first frame of a value near that end would fail) or without
-    what a node sends in it unclamped (:data:`SENT_RANGES`), and no two messages on one id (a
-    frame would be read as the other).
+    what a node sends in it unclamped (:data:`SENT_RANGES`), a ``GenMsgCycleTime`` within
+    :data:`PERIOD_RANGES_MS` where a node reads it, and no two messages on one id (a frame
+    would be read as the other).
     Empty: it fits."""
     problems: list[str] = []
     owners: dict[tuple[int, bool], str] = {}
@@ -178,6 +198,8 @@ def contract_problems(codec: Codec, shipped: Codec) -> list[str]:
             for signal in theirs.signals
             if signal.name in expected and not _range_fits(signal)
         ]
+        if name in PERIOD_RANGES_MS:
+            problems += _period_problems(name, theirs.cycle_time, PERIOD_RANGES_MS[name])
         sent = {sig: need for (msg, sig), need in SENT_RANGES.items() if msg == name}
         spec = shipped.e2e_spec(name)
         if spec is not None:
@@ -194,6 +216,24 @@ def contract_problems(codec: Codec, shipped: Codec) -> list[str]:
                     sender = "/".join(message.senders)
                     problems += _sent_range_problems(name, sender, mine, sent[signal.name])
     return problems
+
+
+def _period_problems(
+    message: str, cycle_time_ms: float | None, limits: tuple[float, float]
+) -> list[str]:
+    """``message``'s ``GenMsgCycleTime`` (None or 0: none) must lie in ``limits`` [ms]."""
+    low, high = limits
+    if not cycle_time_ms:
+        return [
+            f"{message} has no GenMsgCycleTime (the nodes need one in "
+            f"[{_range_end(low)}, {_range_end(high)}] ms)"
+        ]
+    if low <= cycle_time_ms <= high:
+        return []
+    return [
+        f"{message}'s GenMsgCycleTime {_range_end(cycle_time_ms)} ms is outside "
+        f"[{_range_end(low)}, {_range_end(high)}] ms"
+    ]
 
 
 def _sent_range_problems(
