@@ -33,6 +33,7 @@ from dbc.codec import Codec
 from dbc.database import signal_range, signal_scale
 from plant.accelerometer import Accelerometer, AccelerometerParams
 from plant.errors import ParameterError
+from plant.sensors import VEHICLE_SPEED, WHEEL_SPEED, measured
 from plant.vehicle import QuarterCar, State
 from plant.wheel_sensor import ToneWheelParams, ToneWheelSensor
 
@@ -124,6 +125,8 @@ class Instruments:
         wheel_speed_period_s: float,
     ) -> None:
         self._car = car
+        #: Values sent at their DBC range's end, as :attr:`plant.sensors.SensorEncoder.saturated`.
+        self.saturated: dict[str, int] = {}
         db = codec.database
         self._ws_limits = signal_range(db, "WHEEL_SPEED", "WheelSpeed")
         self._v_limits = signal_range(db, "WHEEL_SPEED", "VehicleSpeed")
@@ -169,7 +172,6 @@ class Instruments:
 
     def wheel_speed(self, state: State) -> Signals:
         """``WHEEL_SPEED`` at ``state`` (the instruments fed up to its time)."""
-        w_low, w_high = self._ws_limits
         sensor = self.tone_wheel
         if sensor is None:
             omega, valid = state.omega_rad_s, 1
@@ -177,12 +179,14 @@ class Instruments:
             reading = sensor.sample()
             omega, valid = reading.speed_rad_s, int(reading.valid)
         if self._measured_v:
-            v_low, v_high = self._v_limits
-            speed, speed_valid = min(max(state.v_m_s, v_low), v_high), 1
+            speed, speed_valid = measured(
+                self.saturated, VEHICLE_SPEED, state.v_m_s, 1, self._v_limits
+            )
         else:
             speed, speed_valid = 0.0, 0  # no vehicle-speed sensor on a real car
+        omega, valid = measured(self.saturated, WHEEL_SPEED, omega, valid, self._ws_limits)
         return {
-            "WheelSpeed": min(max(omega, w_low), w_high),
+            "WheelSpeed": omega,
             "VehicleSpeed": speed,
             "WheelSpeedValid": valid,
             "VehicleSpeedValid": speed_valid,

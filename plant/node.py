@@ -57,6 +57,7 @@ from dataclasses import dataclass
 from mypy_extensions import mypyc_attr
 
 from dbc.codec import Codec
+from dbc.database import signal_range
 from dbc.e2e import CounterStatus, counter_status
 from dbc.errors import CrcError, FrameError, LengthError, RangeError
 from dbc.frame import Frame
@@ -120,6 +121,45 @@ def command_timeout_ns(config: PlantConfig, codec: Codec) -> int:
     return config.command_timeout_factor * cycle_time_ns(codec, "BRAKE_PRESSURE_CMD", None)
 
 
+def wire_range_problems(config: PlantConfig, codec: Codec) -> list[str]:
+    """What the plant of ``config`` would send outside ``codec``'s DBC ranges in its run: the
+    car's start speed (``VehicleSpeed``, when measured), the wheel's (``WheelSpeed``, free
+    rolling: v0 / r) and the driver's peak pressure (``DriverPressure``, the profile's largest
+    value at its breakpoints: it is piecewise linear). The car only slows, so these bound what
+    the ideal sensors send; a value beyond a range anyway is sent at its end, invalid and
+    counted (:mod:`plant.sensors`). Empty: the ranges carry the run."""
+    v0 = config.initial_speed_m_s
+    driver = config.driver
+    sent = [
+        ("WheelSpeed", v0 / config.vehicle.wheel_radius_m, "rad/s", "the wheel's start speed"),
+        (
+            "DriverPressure",
+            max(driver.pressure_at(t) for t in (0.0, *driver.breakpoints_s)),
+            "bar",
+            "the driver's peak pressure",
+        ),
+    ]
+    if config.vehicle_speed == "measured":
+        sent.insert(0, ("VehicleSpeed", v0, "m/s", "the start speed"))
+    problems = []
+    for signal, value, unit, what in sent:
+        message = "BRAKE_DEMAND" if signal == "DriverPressure" else "WHEEL_SPEED"
+        low, high = signal_range(codec.database, message, signal)
+        if not low <= value <= high:
+            problems.append(
+                f"the plant would send {value:.4g} {unit} ({what}) in {message}.{signal}, "
+                f"outside its DBC range [{low:g}, {high:g}]"
+            )
+    return problems
+
+
+def require_wire_ranges(config: PlantConfig, codec: Codec) -> None:
+    """Raise :class:`ParameterError` (one line) if :func:`wire_range_problems` finds any."""
+    problems = wire_range_problems(config, codec)
+    if problems:
+        raise ParameterError("; ".join(problems))
+
+
 # Compiled by tools/native: subclassed by interpreted code (tests), which needs this.
 @mypyc_attr(allow_interpreted_subclasses=True)
 class PlantNode:
@@ -148,6 +188,7 @@ class PlantNode:
     ) -> None:
         self.config = cfg = config if config is not None else PlantConfig()
         self._codec = codec if codec is not None else Codec()
+        require_wire_ranges(cfg, self._codec)
         self.car = QuarterCar(cfg.vehicle, cfg.actuator, cfg.road)
         self._sensors = SensorEncoder(self._codec, self.car)
         self._trace = trace
@@ -340,6 +381,16 @@ class PlantNode:
         if limit is not None and limit < best:
             best = limit
         return best
+
+    @property
+    def saturated(self) -> dict[str, int]:
+        """Measurements sent at their DBC range's end (invalid where they have a validity
+        bit), by ``MESSAGE.signal``: none while the DBC's ranges carry the run."""
+        counts = dict(self._sensors.saturated)
+        if self._instruments is not None:
+            for name, count in self._instruments.saturated.items():
+                counts[name] = counts.get(name, 0) + count
+        return counts
 
     @property
     def instruments(self) -> Instruments | None:

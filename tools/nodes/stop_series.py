@@ -26,7 +26,7 @@ from dbc.codec import Codec
 from dbc.frame import Frame
 from dbc.secoc import SecOcContext
 from plant.config import PlantConfig
-from plant.node import PlantNode, TraceSample
+from plant.node import PlantNode, TraceSample, require_wire_ranges
 from tools.common.ecu_readiness import STATUS_REJECTIONS, EcuReadiness
 from tools.common.parked import ParkedCar
 
@@ -111,6 +111,7 @@ class StopSeries:
         on_result: Any = None,
         secoc: SecOcContext | None = None,
     ) -> None:
+        require_wire_ranges(config, codec)  # here, not at the first stop's start
         self.config = config
         self._secoc = secoc
         self.stops = stops
