@@ -186,9 +186,7 @@ def spec_for(database: Database, message: Message) -> SecOcSpec | None:
     if authenticator_bits == 0:
         # The fields' names are the secured layout's: unsecured, they would be plain signals
         # that no sender of a secured message gives (its first encode fails).
-        fields = [
-            s.name for s in message.signals if s.name in (f"{name}_Freshness", f"{name}_MAC")
-        ]
+        fields = [s.name for s in message.signals if s.name in (f"{name}_Freshness", f"{name}_MAC")]
         if fields:
             raise DatabaseError(
                 f"{name}: {AUTHENTICATOR_BITS_ATTRIBUTE} 0 (not secured), but it has the SecOC "

@@ -40,7 +40,8 @@ def test_nibble_mode_with_the_nibble_free_round_trips() -> None:
         "VehicleSpeedValid : 13|1@1+", "VehicleSpeedValid : 49|1@1+"
     )
     codec = _codec(moved)
-    signals = {"WheelSpeedValid": 0, "VehicleSpeedValid": 1, "WheelSpeed": 50.0, "VehicleSpeed": 15.0}
+    signals = {"WheelSpeedValid": 0, "VehicleSpeedValid": 1, "WheelSpeed": 50.0}
+    signals["VehicleSpeed"] = 15.0
     frame = codec.encode("WHEEL_SPEED", signals, 3)
     assert frame.data[1] >> 4 == (3872 >> 8) & 0xF  # the nibble on the wire
     assert codec.decode(frame).signals == signals

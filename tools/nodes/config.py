@@ -46,10 +46,12 @@ _FLAG = (0.0, 1.0)
 #: released pedal (0 bar with ``PedalPressed`` 0) and standing wheel and car (0 rad/s, 0 m/s),
 #: sent as they are while parked, clamped up to a minimum above 0 within a stop, would show a
 #: pressure nobody applies or a locked wheel turning. The ranges of the other signals are the
-#: DBC's to narrow: the nodes clamp measurements (these at their upper end), the logger's
-#: ground truth and estimates, the command's upper end and the counts' into the DBC's range,
-#: encode a value-table signal by its names (the table is the shipped one) and wrap E2E
-#: counters at the DBC's maximum. (SecOC freshness and MAC fields are written raw: they take
+#: DBC's to narrow: the plant refuses a run whose start speed or pedal these cannot carry
+#: (:func:`plant.node.wire_range_problems`) and sends a measurement beyond them at the range's
+#: end, invalid (:mod:`plant.sensors`); the nodes clamp the logger's ground truth and
+#: estimates, the command's upper end and the counts' into the DBC's range, encode a
+#: value-table signal by its names (the table is the shipped one) and wrap E2E counters at the
+#: DBC's maximum. (SecOC freshness and MAC fields are written raw: they take
 #: every value of their bits, which :func:`contract_problems` adds too.)
 SENT_RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("BRAKE_PRESSURE_CMD", "AbsActive"): _FLAG,

@@ -15,8 +15,7 @@ from dbc.codec import Codec
 from plant.config import PlantConfig
 from plant.errors import ParameterError
 from plant.node import PlantNode
-from tools.nodes import ecu_cli, plant_cli
-from tools.nodes import config
+from tools.nodes import config, ecu_cli, plant_cli
 from tools.nodes.config import ConfigError, load_codec
 from tools.nodes.stop_series import StopSeries
 
