@@ -66,6 +66,10 @@ class StopResult:
     #: then the command, capped by the driver's in conventional hydraulics) [s]. The rest of
     #: the stop, less :attr:`driver_fallback_s`, the ECU handed the brake back to the driver.
     ecu_control_s: float = 0.0
+    #: Measurements the plant sent at their DBC range's end, invalid where they have a validity
+    #: bit (:attr:`plant.node.PlantNode.saturated`), by ``MESSAGE.signal``: none while the
+    #: DBC's ranges carry the stop.
+    saturated_measurements: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass
@@ -268,6 +272,7 @@ class StopSeries:
             rejected_status=self._status_rejected_since_last_stop(),
             incomplete_reason=incomplete_reason,
             ecu_control_s=run.control_s[0],
+            saturated_measurements=node.saturated,
         )
         self.results.append(result)
         self._running = None
@@ -306,4 +311,7 @@ def result_line(result: StopResult, limit_m: float, actuator_limit_m: float | No
     rejected_status = sum(result.rejected_status.values())
     if rejected_status:
         head += f", ECU_STATUS rejected {rejected_status}"
+    saturated = sum(result.saturated_measurements.values())
+    if saturated:
+        head += f", measurements beyond the DBC's range {saturated}"
     return head

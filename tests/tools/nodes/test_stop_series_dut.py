@@ -7,6 +7,8 @@ the simulated bus.
 
 from __future__ import annotations
 
+import dataclasses
+
 from dbc.codec import Codec
 from dbc.frame import Frame
 from ecu.config import EcuConfig
@@ -67,3 +69,12 @@ def test_a_stop_says_how_long_the_ecus_command_set_the_pressure() -> None:
     assert ours.stop_time_s is not None
     assert ours.stop_time_s - 0.05 < ours.ecu_control_s < ours.stop_time_s
     assert ours.ecu_control_s + ours.driver_fallback_s <= ours.stop_time_s + 1e-9
+
+
+def test_a_stop_says_how_many_measurements_left_the_dbcs_range() -> None:
+    # None on the shipped DBC; a stop that had some says how many on its line.
+    ours = _stop(EcuNode)
+    assert ours.saturated_measurements == {}
+    assert "beyond the DBC's range" not in result_line(ours, 27.79, None)
+    some = dataclasses.replace(ours, saturated_measurements={"WHEEL_SPEED.VehicleSpeed": 3})
+    assert result_line(some, 27.79, None).endswith(", measurements beyond the DBC's range 3")
