@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 
 
 class EcuError(Exception):
@@ -42,6 +42,14 @@ def require_non_negative(params: object, names: Iterable[str]) -> None:
     for name in names:
         value = getattr(params, name)
         require(math.isfinite(value) and value >= 0.0, f"{name} must be >= 0")
+
+
+def require_within(params: object, ranges: Mapping[str, tuple[float, float]]) -> None:
+    """Raise :class:`ParameterError` naming the first field of ``params`` (the keys of
+    ``ranges``) outside its closed interval ``[low, high]`` (a NaN is outside any)."""
+    for name, (low, high) in ranges.items():
+        value = getattr(params, name)
+        require(low <= value <= high, f"{name} must lie in [{low:g}, {high:g}], got {value!r}")
 
 
 def require_choice(params: object, name: str, choices: tuple[object, ...]) -> None:

@@ -11,14 +11,38 @@ import math
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-from ecu.errors import require_choice, require_non_negative, require_positive
+from ecu.errors import require_choice, require_within
 
 SlipModel = Literal["corrected", "printed"]
+
+PLAUSIBLE_RANGES: dict[str, tuple[float, float]] = {
+    "mass_kg": (1.0, 1e5),
+    "wheel_inertia_kg_m2": (1e-3, 1e3),
+    "wheel_radius_m": (0.01, 10.0),
+    "drag_coeff_kg_m": (0.0, 1e3),
+    "bearing_friction_nm_s": (0.0, 1e3),
+    "gravity_m_s2": (0.1, 100.0),
+    "gain_nm_per_bar": (1e-3, 1e4),
+    "max_torque_nm": (1e-3, 1e6),
+    "mu0": (0.0, 10.0),
+    "lambda0": (1e-3, 1.0),
+}
+"""The closed range of each numeric field of :class:`NominalModel` (SI units, as the field).
+
+Physical plausibility with orders of magnitude to spare: a quarter of anything from a scooter
+to a loaded truck, on any planet one brakes on, λ0 a slip. Finite and positive is not enough:
+a 1e300 m wheel passed those checks and r² raised OverflowError in the ECU's first control
+step. Within these ranges every term of eqs. (6) and (12) is finite (below 1e16) and ``g``
+non-zero for any slip and any speeds the wire carries (v of at least 0.01 m/s, its quantum,
+ω up to 1e6 rad/s), and λ0² does not underflow to 0 (μ(0) = 0/0).
+"""
 
 
 @dataclass(frozen=True, slots=True)
 class NominalModel:
     """Nominal vehicle, tyre and actuator parameters of the ECU (Table 2, docs/ERRATA.md).
+
+    Each numeric field must lie in its :data:`PLAUSIBLE_RANGES` entry.
 
     Parameters
     ----------
@@ -49,12 +73,7 @@ class NominalModel:
     slip_model: SlipModel = "corrected"
 
     def __post_init__(self) -> None:
-        require_positive(
-            self,
-            ("mass_kg", "wheel_inertia_kg_m2", "wheel_radius_m", "gravity_m_s2",
-             "gain_nm_per_bar", "max_torque_nm", "lambda0"),
-        )  # fmt: skip
-        require_non_negative(self, ("drag_coeff_kg_m", "bearing_friction_nm_s", "mu0"))
+        require_within(self, PLAUSIBLE_RANGES)
         require_choice(self, "slip_model", get_args(SlipModel))
 
     @property

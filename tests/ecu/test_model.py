@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from ecu.errors import ParameterError
-from ecu.model import NominalModel
+from ecu.model import PLAUSIBLE_RANGES, NominalModel
 from plant.actuator import ActuatorParams
 from plant.params import VehicleParams
 from plant.tyre import DRY
@@ -32,3 +32,37 @@ def test_the_default_nominal_model_is_the_plants_table_2() -> None:
 def test_a_belief_out_of_range_is_refused(field: str, bad: float) -> None:
     with pytest.raises(ParameterError, match=field):
         NominalModel(**{field: bad})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("field", "absurd"),
+    [
+        ("wheel_radius_m", 1e300),  # r² overflows: the first control step raised OverflowError
+        ("wheel_radius_m", 1e-300),
+        ("bearing_friction_nm_s", 1e300),
+        ("mass_kg", 1e300),
+        ("wheel_inertia_kg_m2", 1e-300),
+        ("drag_coeff_kg_m", 1e300),
+        ("gravity_m_s2", 1e300),
+        ("gain_nm_per_bar", 1e-300),
+        ("max_torque_nm", 1e300),
+        ("mu0", 1e300),
+        ("lambda0", 1e-200),  # λ0² underflows to 0: μ(0) = 0/0
+        ("lambda0", 2.0),  # an optimal slip beyond a locked wheel
+    ],
+)
+def test_a_belief_no_vehicle_could_have_is_refused_by_name(field: str, absurd: float) -> None:
+    # Finite and positive is not enough: the model's formulas must stay finite for every
+    # measurement the wire can carry, and a 1e300 m wheel is no wheel.
+    with pytest.raises(ParameterError, match=rf"^{field} must lie in \[.*\], got "):
+        NominalModel(**{field: absurd})  # type: ignore[arg-type]
+
+
+def test_every_field_of_the_model_has_a_plausible_range_holding_table_2() -> None:
+    ranges = PLAUSIBLE_RANGES
+    numeric = [f.name for f in dataclasses.fields(NominalModel) if f.name != "slip_model"]
+    assert sorted(ranges) == sorted(numeric)
+    for name, (low, high) in ranges.items():
+        assert low <= getattr(NominalModel(), name) <= high, name
+        NominalModel(**{name: low})  # the bounds themselves are valid
+        NominalModel(**{name: high})

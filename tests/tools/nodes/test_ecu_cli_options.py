@@ -132,3 +132,23 @@ def test_the_listed_options_are_the_ones_make_controller_takes(name: str) -> Non
         make_controller(name, **{option: values[option]})  # accepted, no "unknown option"
     with pytest.raises(ParameterError, match="unknown option"):
         make_controller(name, kappa=1.0)  # the flag's name is not an option
+
+
+@pytest.mark.parametrize(
+    ("item", "name"),
+    [
+        ("wheel_radius_m=1e300", "wheel_radius_m"),  # was accepted, then OverflowError
+        ("wheel_radius_m=1e-300", "wheel_radius_m"),
+        ("bearing_friction_nm_s=1e300", "bearing_friction_nm_s"),
+        ("mass_kg=1e-300", "mass_kg"),
+    ],
+)
+def test_a_model_no_vehicle_has_is_refused_before_the_run(
+    item: str, name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A configuration check of the body (the model's, not a flag's): error line, exit 1.
+    assert ecu_cli.main([*VIRTUAL, "--duration-s", "0.05", "--set", item]) == 1
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"brake-ecu: error: {name} must lie in [")
