@@ -64,11 +64,23 @@ restarting from λd = 0. Restarting it would make the controller first drive the
 towards 0, releasing the brake it has just got back, and re-ramp with a = 10 s⁻¹ (a few
 tenths of a second of under-braking per fault). A reference that never started (λd = 0: ABS
 had not engaged) stays at 0.
+
+Controller faults: a control step (``step``, or ``begin_step`` and ``end_step``) that raises an
+arithmetic error (``ArithmeticError``: overflow, division by zero; ``ValueError``: a math
+domain error), or whose ``pressure_bar`` is not a finite number, does not end the ECU. It is
+counted (:attr:`EcuNode.controller_faults`, the error in :attr:`EcuNode.last_controller_error`)
+and is a FAULT as above: the step's command is the FAULT command (the driver's pressure,
+``AbsActive`` 0), sent at once and then every cycle, and the controller is not stepped for the
+next ``recovery_frames`` control steps; then it restarts as on recovery. ``ECU_STATUS`` shows
+``EcuState`` FAULT and ``FaultSinceLastStatus``, no fault bit (none of them is this). The
+configuration's checks (:data:`ecu.model.PLAUSIBLE_RANGES`) keep the shipped controllers'
+formulas finite; this is the defence behind them, at no cost to a step that succeeds.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 from mypy_extensions import mypyc_attr
@@ -263,6 +275,10 @@ class EcuNode:
         self._release_hold_ns = round(cfg.release_hold_s * 1e9)
         self._released_since_ns: int | None = None  # the ABS command released since then
         self._release_max_bar = cfg.release_max_bar
+        self._recovery_steps = cfg.recovery_frames
+        self._controller_hold = 0  # control steps left in FAULT after a controller fault
+        self._controller_faults = 0
+        self._controller_error: str | None = None
         if estimated:
             params = cfg.speed_estimator
             if params is None:
@@ -293,6 +309,17 @@ class EcuNode:
         """True if the last ``BRAKE_PRESSURE_CMD`` sent claimed a valid pressure
         (``PressureCmdInvalid`` 0); False before the first."""
         return self._last_pressure_valid
+
+    @property
+    def controller_faults(self) -> int:
+        """Control steps that raised an arithmetic error or commanded a pressure that is not
+        a finite number, since start (module docstring, "Controller faults")."""
+        return self._controller_faults
+
+    @property
+    def last_controller_error(self) -> str | None:
+        """The last controller fault, ``"<exception type>: <message>"``; None before one."""
+        return self._controller_error
 
     @property
     def speed_estimate(self) -> SpeedEstimate | None:
@@ -514,7 +541,12 @@ class EcuNode:
         """
         if self._has_pending:
             self._has_pending = False
-            self._ctrl_state = self._end_step(self._pending)
+            try:
+                self._ctrl_state = self._end_step(self._pending)
+            except (ArithmeticError, ValueError) as exc:
+                # The command went out; the state the next sample needs is lost. No time is
+                # known here: the FAULT command is due at once (the next on_tick).
+                self._controller_failed(exc, None)
             self._pending = None
 
     def on_tick(self, now_ns: int) -> list[Frame]:
@@ -572,19 +604,39 @@ class EcuNode:
             missing = missing or sup.missing
             faulted = faulted or bool(sup.faults)
         if faulted:
-            if self._state is not EcuState.FAULT:
-                self._fault_since_ns = now_ns
-                self._fault_cmd_due_ns = now_ns  # hand back at once, then every cycle
-            self._state = EcuState.FAULT
-            self._faulted_since_status = True
+            self._enter_fault(now_ns)
             return
         if self._state is EcuState.FAULT:
+            if self._controller_hold:
+                self._faulted_since_status = True  # a controller fault holds the FAULT
+                return
             self._ctrl_state = self._restart_state(now_ns)
             self._fault_cmd_due_ns = None
         if missing:
             self._state = EcuState.INIT  # a message has never arrived
         elif self._state in (EcuState.INIT, EcuState.FAULT):
             self._state = EcuState.STANDBY
+
+    def _enter_fault(self, now_ns: int | None) -> None:
+        """Be in FAULT; on entry the FAULT command is due at once (``now_ns``; None: at the
+        next tick), then every cycle."""
+        if self._state is not EcuState.FAULT:
+            self._fault_since_ns = now_ns
+            self._fault_cmd_due_ns = 0 if now_ns is None else now_ns
+            self._deadline_ns = None
+        self._state = EcuState.FAULT
+        self._faulted_since_status = True
+
+    def _controller_failed(self, exc: Exception, now_ns: int | None) -> None:
+        """Count a controller fault and hold a FAULT for ``recovery_frames`` control steps
+        (module docstring, "Controller faults")."""
+        self._has_pending = False
+        self._pending = None
+        self._controller_faults += 1
+        self._controller_error = f"{type(exc).__name__}: {exc}"
+        self._controller_hold = self._recovery_steps
+        self._released_since_ns = None
+        self._enter_fault(now_ns)
 
     def _restart_state(self, now_ns: int) -> Any:
         """The controller state after a FAULT (module docstring, "Restart on recovery")."""
@@ -613,24 +665,44 @@ class EcuNode:
         if self._state is EcuState.INIT:
             return []
         if self._state is EcuState.FAULT:
+            if self._controller_hold:
+                self._controller_hold -= 1
             # The periodic FAULT command restarts its cycle from this one.
             self._fault_cmd_due_ns = now_ns + self._fault_cmd_period_ns
             return self._fault_command()
         assert self._wheel is not None and self._driver_bar is not None
         measurement = Measurement(self._wheel[0], self._wheel[1], self._driver_bar)
-        if self._begin_step is not None:
-            # The next controller state is left to settle(): after the command is sent.
-            command, self._pending = self._begin_step(self._ctrl_state, measurement, dt_s)
-            self._has_pending = True
-        else:
-            self._ctrl_state, command = self._controller.step(self._ctrl_state, measurement, dt_s)
+        try:
+            if self._begin_step is not None:
+                # The next controller state is left to settle(): after the command is sent.
+                command, self._pending = self._begin_step(self._ctrl_state, measurement, dt_s)
+                self._has_pending = True
+            else:
+                self._ctrl_state, command = self._controller.step(
+                    self._ctrl_state, measurement, dt_s
+                )
+        except (ArithmeticError, ValueError) as exc:
+            return self._control_failed(exc, now_ns)
+        pressure = command.pressure_bar
+        if not 0.0 <= pressure <= self._pressure_max:  # out of range, or not a number
+            if not math.isfinite(pressure):
+                return self._control_failed(
+                    ArithmeticError(f"pressure_bar {pressure!r}, not a finite number"), now_ns
+                )
+            pressure = min(max(pressure, 0.0), self._pressure_max)
         self._state = EcuState.ACTIVE if command.abs_active else EcuState.STANDBY
         if self._estimator is not None:
             if not (command.abs_active and command.pressure_bar <= self._release_max_bar):
                 self._released_since_ns = None
             elif self._released_since_ns is None:
                 self._released_since_ns = now_ns
-        return self._send(command)
+        return self._send(command, pressure)
+
+    def _control_failed(self, exc: Exception, now_ns: int) -> list[Frame]:
+        """A control step failed: the FAULT command at once, the cycle restarted from it."""
+        self._controller_failed(exc, now_ns)
+        self._fault_cmd_due_ns = now_ns + self._fault_cmd_period_ns
+        return self._fault_command()
 
     def _fault_command(self) -> list[Frame]:
         """FAULT command, ``AbsActive = 0`` (none before any driver pressure was received).
@@ -642,16 +714,19 @@ class EcuNode:
         if self._driver_bar is None:
             return []
         if self._demand_sup.faults:
-            return self._send(Command(0.0, 0.0, False, self._slip), pressure_valid=False)
+            return self._send(Command(0.0, 0.0, False, self._slip), 0.0, pressure_valid=False)
         pressure = self._driver_bar
-        return self._send(Command(pressure, pressure * self._kb, False, self._slip))
+        sent = min(max(pressure, 0.0), self._pressure_max)  # within the signal's range
+        return self._send(Command(pressure, pressure * self._kb, False, self._slip), sent)
 
-    def _send(self, command: Command, *, pressure_valid: bool = True) -> list[Frame]:
+    def _send(
+        self, command: Command, pressure: float, *, pressure_valid: bool = True
+    ) -> list[Frame]:
+        """``BRAKE_PRESSURE_CMD`` of ``command`` with ``PressureCmd`` ``pressure`` (its
+        ``pressure_bar`` within the signal's range, the caller's to make so)."""
         self._slip = command.slip_estimate
         self._last_command = command
         self._last_pressure_valid = pressure_valid
-        # Within the signal's range (a NaN stays NaN).
-        pressure = min(max(command.pressure_bar, 0.0), self._pressure_max)
         frame = self._command_encoder.encode(
             {
                 "PressureCmd": pressure,

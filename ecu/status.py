@@ -82,13 +82,16 @@ class StatusEncoder:
 
         ``rejected`` and ``auth_failures`` (frames that failed SecOC authentication, the
         intrusion count) saturate at their signals' DBC maxima, ``slip`` is clipped to its
-        range (a locked wheel's slip estimate can leave it only through bad measurements).
+        range (a locked wheel's slip estimate can leave it only through bad measurements), a
+        NaN, which a command's contract excludes, is sent as 0 (the frame must go out).
         ``fault_since_last_status``: the ECU was in FAULT at some instant since its previous
         status frame (``FaultSinceLastStatus``; set too whenever ``state`` is FAULT).
         """
         # (A set is taken as it is: the node passes a frozenset, every 100 ms.)
         active = faults if isinstance(faults, (set, frozenset)) else set(faults)
         low, high = self._slip_limits
+        if slip != slip:  # no controller of ours gives one: a NaN has no slip to report
+            slip = 0.0
         signals: dict[str, float | int | str] = {
             "EcuState": state.value,
             "Controller": self.controller,

@@ -36,6 +36,7 @@ class EcuMonitor:
         self.node = node
         self._echo = echo
         self._last = node.state
+        self._controller_faults = 0  # the node's count at the last state change
         self.transitions: Counter[tuple[str, str]] = Counter()
         self.fault_entries = 0
         #: Frames sent, by message: ``BRAKE_PRESSURE_CMD``, ``ECU_STATUS`` and (estimating the
@@ -80,21 +81,33 @@ class EcuMonitor:
             self.transitions[(self._last.name, state.name)] += 1
             if state is EcuState.FAULT:
                 self.fault_entries += 1
+            controller_faults = self.node.controller_faults
             if self._echo:
                 faults = ",".join(sorted(self.node.faults(now_ns))) or "-"
+                if controller_faults != self._controller_faults:
+                    faults += f", controller fault: {self.node.last_controller_error}"
                 say(
                     f"{PROG}: {now_ns / 1e9:9.3f} s {self._last.name} -> {state.name} "
                     f"(faults {faults})"
                 )
+            self._controller_faults = controller_faults
             self._last = state
         return frames
 
     def summary(self) -> str:
-        """One line for humans: state, fault entries, rejected frames by reason."""
-        rejected = {r.value: n for r, n in self.node.rejected.items() if n}
+        """One line for humans: state, fault entries, controller faults (the last one's
+        error; only if any), frames sent, rejected frames by reason."""
+        node = self.node
+        rejected = {r.value: n for r, n in node.rejected.items() if n}
+        controller = node.controller_faults
         return (
-            f"{PROG}: state {self.node.state.name}, fault entries {self.fault_entries}, "
-            f"commands {self.commands}, status frames {self.status_frames}, "
+            f"{PROG}: state {node.state.name}, fault entries {self.fault_entries}, "
+            + (
+                f"controller faults {controller} (last: {node.last_controller_error}), "
+                if controller
+                else ""
+            )
+            + f"commands {self.commands}, status frames {self.status_frames}, "
             + (f"speed estimates {self.speed_estimates}, " if self.speed_estimates else "")
             + f"rejected {sum(rejected.values())} {rejected or ''}".rstrip()
         )

@@ -6,6 +6,7 @@ import pytest
 
 from dbc.codec import Codec
 from ecu.config import EcuConfig
+from ecu.control import make_controller
 from ecu.node import EcuNode
 from tools.nodes.ecu_monitor import EcuMonitor
 
@@ -42,3 +43,28 @@ def test_status_frames_are_ecu_status_frames_only(vehicle_speed: str) -> None:
     summary = monitor.summary()
     assert f"status frames {monitor.status_frames}," in summary
     assert ("speed estimates 100" in summary) == (vehicle_speed == "estimated")
+
+
+def test_the_summary_counts_controller_faults_with_the_last_error() -> None:
+    codec = Codec()
+    controller = make_controller("fblpid")
+    object.__setattr__(controller.model, "wheel_radius_m", 1e300)  # type: ignore[attr-defined]
+    monitor = EcuMonitor(EcuNode(codec=codec, controller=controller), codec, echo=False)
+    assert "controller faults" not in monitor.summary()
+    for k in range(3):
+        now = k * 10 * MS
+        monitor.on_frame(
+            codec.encode("BRAKE_DEMAND", {"DriverPressure": 100.0, "PedalPressed": 1}, k), now
+        )
+        monitor.on_frame(
+            codec.encode(
+                "WHEEL_SPEED",
+                {"WheelSpeed": 60.0, "VehicleSpeed": 20.0, "WheelSpeedValid": 1,
+                 "VehicleSpeedValid": 1},
+                k,
+            ),
+            now,
+        )  # fmt: skip
+    summary = monitor.summary()
+    assert "controller faults 1 (last: OverflowError: " in summary
+    assert monitor.fault_entries == 1
