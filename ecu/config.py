@@ -42,7 +42,8 @@ class EcuConfig:
     max_delta_counter
         Largest accepted alive-counter step (default 3, two lost frames).
     recovery_frames
-        Consecutive valid frames of every failed message that end a FAULT (default 5).
+        Consecutive valid frames of every failed message that end a FAULT (default 5); also
+        the control steps a controller fault holds the FAULT for (:mod:`ecu.node`).
     error_window_frames
         Error window of each consumed message, in received frames (default 10).
     max_errors_in_window
