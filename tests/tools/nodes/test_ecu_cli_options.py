@@ -134,6 +134,17 @@ def test_the_listed_options_are_the_ones_make_controller_takes(name: str) -> Non
         make_controller(name, kappa=1.0)  # the flag's name is not an option
 
 
+def _refused(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[object, list[str]]:
+    """brake-ecu's exit code for ``argv`` (returned, or argparse's SystemExit) and stderr."""
+    try:
+        code: object = ecu_cli.main([*VIRTUAL, "--duration-s", "0.05", *argv])
+    except SystemExit as exc:
+        code = exc.code
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    return code, captured.err.strip().splitlines()
+
+
 @pytest.mark.parametrize(
     ("item", "name"),
     [
@@ -146,9 +157,10 @@ def test_the_listed_options_are_the_ones_make_controller_takes(name: str) -> Non
 def test_a_model_no_vehicle_has_is_refused_before_the_run(
     item: str, name: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # A configuration check of the body (the model's, not a flag's): error line, exit 1.
-    assert ecu_cli.main([*VIRTUAL, "--duration-s", "0.05", "--set", item]) == 1
-    captured = capsys.readouterr()
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1, lines
-    assert lines[0].startswith(f"brake-ecu: error: {name} must lie in [")
+    # Refused as a --set value not of its option's type is (the same exit code, the same
+    # form), with the model's message naming the field; it never runs.
+    code, lines = _refused(capsys, "--set", item)
+    like_code, like_lines = _refused(capsys, "--set", "cap_to_driver=no")
+    assert code == like_code != 0
+    assert len(lines) == len(like_lines)
+    assert lines[-1].startswith(f"brake-ecu: error: {name} must lie in [")
