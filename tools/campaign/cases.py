@@ -262,11 +262,29 @@ class Envelope:
     faults: tuple[FaultKind, ...] = DEFAULT_FAULTS
 
 
+MAX_SAMPLE_CASES = 10_000
+"""The most cases :func:`sample` draws. The cases are all drawn before the first one runs, and
+a stop signal is looked for only then: 10 000 take about 0.4 s and 5 MB to draw (30-40 µs and
+0.5 kB a case), and some hours to run on one core (about a second a case), so a stop is honoured
+promptly and the memory stays small; an unbounded ``n`` would draw for minutes, deaf to stop
+signals, until the memory ran out. More cases: more campaigns, each of its own ``seed``."""
+
+
 def sample(scenarios: Sequence[Stop], n: int, seed: int, env: Envelope | None = None) -> list[Case]:
     """``n`` cases drawn uniformly in the envelope, scenarios in turn; same seed, same cases.
 
     Names are grid names plus ``_r<index>``: rounded draws of two cases could coincide.
+
+    Raises
+    ------
+    ValueError
+        ``n`` above :data:`MAX_SAMPLE_CASES`, before any case is drawn.
     """
+    if n > MAX_SAMPLE_CASES:
+        raise ValueError(
+            f"a sample of {n} cases is too many: at most {MAX_SAMPLE_CASES} (all are drawn "
+            "before the first runs); for more, run more campaigns, each with its own --seed"
+        )
     env = env or Envelope()
     rng = random.Random(f"jitter-sample:{seed}")
     cases: list[Case] = []
