@@ -540,10 +540,14 @@ _SCREENED: dict[type[can.BusABC], type[can.BusABC]] = {
 }
 
 
-#: How many sends await their echo at most: udp_multicast returns an echo within about a
-#: millisecond, while a handful of sends are in flight; an echo that never comes (a datagram
-#: the kernel dropped) is forgotten once this many later sends await theirs (counted in
-#: ``EchoFilterBus.echoes_forgotten``).
+#: How many sends await their echo at most: udp_multicast queues the echo as it sends, and
+#: what awaits its echo is what was sent since the last read. ``vbus.wall.WallRunner`` reads
+#: at least every millisecond even when every tick is overdue (``DRAIN_LATE_NS``), and a read
+#: goes past our echoes (:meth:`EchoFilterBus.recv`), so at most what one millisecond of
+#: back-to-back sends holds awaits: 30 for ``brake-ecu --trigger time`` at a 1 µs period on
+#: udp_multicast, 124 for a node that does nothing but send, in process on an in-memory bus.
+#: An echo that never comes (a datagram the kernel dropped) is forgotten once this many later
+#: sends await theirs (counted in ``EchoFilterBus.echoes_forgotten``).
 ECHO_OUTSTANDING_MAX = 256
 
 #: What identifies a frame's echo (:func:`echo_key`): every field udp_multicast carries but the
@@ -679,9 +683,24 @@ class EchoFilterBus(can.BusABC):
         BusABC's generic loop, specialised (when no filters are set on this wrapper): it
         would add a logging call and a filter test to every frame, on the reaction path (frame
         in -> answer out). As there, an echo does not end the wait: the time left is waited.
+        Unlike there, an echo read when the time is up (``timeout=0``: a poll) does not end
+        the receive either: the frames already waiting behind it are read, without waiting,
+        until one is not an echo or none is left (at most the sends outstanding). So None
+        means that no frame but our echoes was waiting: a poller told "empty" behind its own
+        echoes would send on without reading, and its echoes would pile up past the record
+        (:data:`ECHO_OUTSTANDING_MAX`), the oldest forgotten, then delivered as forged.
         """
         if self._filters is not None:
             return super().recv(timeout)
+        return self._recv_frame(timeout)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        # None only if nothing but echoes was there (recv): BusABC.recv then waits again for
+        # the time left.
+        return self._recv_frame(timeout), False
+
+    def _recv_frame(self, timeout: float | None) -> can.Message | None:
+        """The next frame that is not our echo, waiting at most ``timeout`` (:meth:`recv`)."""
         start = monotonic_s()
         left = timeout
         while True:
@@ -689,13 +708,7 @@ class EchoFilterBus(can.BusABC):
             if not echo:
                 return msg
             if timeout is not None:
-                left = timeout - (monotonic_s() - start)
-                if left <= 0:
-                    return None
-
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        # An echo returns (None, False): BusABC.recv then waits again for the time left.
-        return self._recv_one(timeout)[0], False
+                left = max(0.0, timeout - (monotonic_s() - start))  # 0: what is waiting
 
     def _recv_one(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         """One read of the inner bus: (frame or None, whether it was our echo, dropped)."""

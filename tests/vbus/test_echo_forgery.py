@@ -195,3 +195,47 @@ def test_the_runner_logs_delivers_and_counts_forged_echoes(tmp_path: Path) -> No
         logged = list(reader)
     assert [bytes(m.data) for m in logged if m.is_rx] == forged
     assert sum(not m.is_rx for m in logged) == stats.frames_tx
+
+
+def test_a_poll_reads_past_our_echoes_to_the_frame_behind_them() -> None:
+    # recv(0) asks for a frame if one is waiting: one waits behind our echoes, so it is given
+    # (a poll that returned None there told the runner the bus was empty: it sent on, not
+    # reading, and its echoes piled up until the oldest were forgotten).
+    members: list[queue.Queue[can.Message]] = []
+    mine = EchoFilterBus(MulticastLike(members))
+    peer = MulticastLike(members)
+    try:
+        for k in range(3):
+            mine.send(_frame(0x100, bytes([k])))
+        peer.send(_frame(0x200, b"\x01"))
+        got = mine.recv(timeout=0)
+        assert got is not None and (got.arbitration_id, bytes(got.data)) == (0x200, b"\x01")
+        assert mine.recv(timeout=0) is None  # nothing left but nothing
+        mine.send(_frame(0x100, b"\x09"))
+        assert mine.recv(timeout=0.01) is None  # only an echo: the wait ends empty
+    finally:
+        mine.shutdown()
+        peer.shutdown()
+    assert (mine.own_echoes_dropped, mine.forged_echoes, mine.outstanding_echoes) == (4, 0, 0)
+
+
+def test_a_node_sending_as_fast_as_it_can_sees_no_forged_echo() -> None:
+    # A node whose every tick is overdue (period 1 us) sends as fast as it can while a peer
+    # sends too: every echo comes back, none is forgotten, none is taken for a forgery.
+    members: list[queue.Queue[can.Message]] = []
+    bus = EchoFilterBus(MulticastLike(members))
+    peer = MulticastLike(members)
+    for k in range(50):
+        peer.send(_frame(0x300, bytes([k])))
+    node = PingNode(period_ns=1_000)
+    runner = WallRunner(node, bus, MonotonicClock(), None, max_duration_ns=300 * MS)
+    try:
+        stats = runner.run()
+    finally:
+        bus.shutdown()
+        peer.shutdown()
+    assert stats.frames_tx > 4 * ECHO_OUTSTANDING_MAX  # more than the record could hold
+    assert stats.forged_echoes == 0
+    assert stats.echoes_forgotten == 0
+    assert stats.own_echoes_dropped + bus.outstanding_echoes == stats.frames_tx
+    assert len(node.received) == 50
