@@ -43,7 +43,12 @@ above the same reservation and send the same values).
   lost around the restart; the fsync (a few ms) comes once per half block. A process that
   ends (:meth:`SecOcPersistence.close`, also after an error) lowers its entry to the last
   value it used, durably and while it still owns it: the jumps of failed starts would
-  otherwise add up beyond any receiver's resynchronisation.
+  otherwise add up beyond any receiver's resynchronisation. Values end at 2**64-1
+  (:data:`dbc.secoc.FRESHNESS_MAX`): no reservation is ever written above it, a transmitter
+  with fewer than a block left there is refused at the start (``freshness of MESSAGE
+  exhausted``: a new key is needed), and one that started with a block or more uses every
+  value up to it, its last reservations capped there, then stops sending (counted in its
+  ``exhausted``).
 - Receiver (``/rx``): the latest accepted value, written after each event that moved it, in
   the runner's after-send phase (:class:`SecOcHost` calls it from ``settle``), never between a
   frame and its answer. A crash loses at most the frame accepted just before it (its replay
@@ -490,8 +495,12 @@ class SecOcPersistence:
         for name, tx in self.context.transmitters.items():
             limit = tx.limit
             if limit is not None and limit - tx.latest < self._block // 2:
-                limits[name] = tx.latest + self._block
-                changes[entry_name(name, TX)] = limits[name]
+                # Never beyond the last value of the key: its last block is used up, then
+                # the transmitter stops there (counted in its ``exhausted``).
+                extended = min(tx.latest + self._block, FRESHNESS_MAX)
+                if extended > limit:
+                    limits[name] = extended
+                    changes[entry_name(name, TX)] = extended
         # A reservation must be durable before a value under it is used.
         if not changes or not self._write(changes, sync=bool(limits)):
             return
@@ -622,7 +631,8 @@ def open_secoc(
     ------
     SecOcError
         A bad key file or state, a directory others could rename the state in (module
-        docstring), or a transmitted message another process already sends with this key.
+        docstring), a transmitted message another process already sends with this key, or
+        one with fewer than ``block`` values left below :data:`dbc.secoc.FRESHNESS_MAX`.
     """
     key = read_key(key_path)
     store = FreshnessStore(state_path(key_path), key)
@@ -658,6 +668,15 @@ def _open_owned(
         if codec.secoc_spec(name) is None:
             raise SecOcError(f"{name} is not SecOC-secured in the DBC")
         resume = stored.get(entry_name(name, TX), 0)
+        left = FRESHNESS_MAX - resume
+        if left < block:
+            # A reservation past 2**64-1 could not be stored (every later start would refuse
+            # the state), and a run on the last few values would stop sending at once.
+            raise SecOcError(
+                f"freshness state {store.path}: freshness of {name} exhausted: {left} "
+                f"value{'' if left == 1 else 's'} left, fewer than the {block} a run "
+                "reserves; create a new key with brake-keygen (for both ends)"
+            )
         initial[(name, TX)] = resume
         limits[name] = resume + block
         reserve[entry_name(name, TX)] = limits[name]

@@ -15,7 +15,7 @@ import pytest
 
 from dbc.codec import Codec
 from dbc.frame import Frame
-from dbc.secoc import FreshnessReceiver, FreshnessTransmitter, SecOcContext
+from dbc.secoc import FRESHNESS_MAX, FreshnessReceiver, FreshnessTransmitter, SecOcContext
 from tools.nodes import secoc_keygen
 from vbus.secoc_store import (
     RESERVATION_BLOCK,
@@ -661,3 +661,67 @@ def test_a_stale_state_of_an_old_key_is_replaced_once(tmp_path: Path, key_file: 
     assert json.loads(state_path(key_file).read_text())["fingerprint"] == fingerprint(
         read_key(key_file)
     )
+
+
+# ---------------------------------------------------------------------------- the end of a key
+def _stored_tx(key_file: Path, value: int) -> None:
+    state = {"fingerprint": fingerprint(read_key(key_file)), "entries": {TX_ENTRY: value}}
+    state_path(key_file).write_text(json.dumps(state))
+    state_path(key_file).chmod(0o600)
+
+
+TX_ENTRY = "BRAKE_PRESSURE_CMD/tx"
+
+
+@pytest.mark.parametrize("left", [0, 1, 116, RESERVATION_BLOCK - 1])
+def test_a_key_with_fewer_values_left_than_a_run_reserves_is_refused_at_the_start(
+    key_file: Path, left: int
+) -> None:
+    # The reservation above the stored entry would pass 2**64-1: written, every later start
+    # refused the state as damaged. Refused at the start instead, the state as it was.
+    _stored_tx(key_file, FRESHNESS_MAX - left)
+    before = state_path(key_file).read_text()
+    with pytest.raises(
+        SecOcError,
+        match=rf"freshness of BRAKE_PRESSURE_CMD exhausted: {left} values? left, fewer than "
+        rf"the {RESERVATION_BLOCK} a run reserves; create a new key with brake-keygen",
+    ):
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+    assert state_path(key_file).read_text() == before
+
+
+def test_the_last_values_of_a_key_are_used_and_never_reserved_beyond_the_maximum(
+    key_file: Path,
+) -> None:
+    # Started with a block and some left, a run uses every value up to 2**64-1, its
+    # reservations capped there; then its sender stops (counted), and the next start is refused.
+    left = RESERVATION_BLOCK + 72
+    _stored_tx(key_file, FRESHNESS_MAX - left)
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
+    assert spec is not None
+    tx = context.transmitter(spec)
+    writes = []
+    for i in range(left):
+        assert tx.secure(cmd(i)) is not None
+        persistence.after_event()
+        writes.append(persistence.store.writes)
+        stored = json.loads(state_path(key_file).read_text())["entries"][TX_ENTRY]
+        assert tx.latest <= tx.limit <= stored <= FRESHNESS_MAX
+    assert tx.latest == FRESHNESS_MAX
+    assert writes[-1] - writes[0] <= 2  # capped at the maximum: not one write per frame
+    assert tx.secure(cmd(0)) is None and tx.exhausted == 1
+    persistence.close()
+    assert json.loads(state_path(key_file).read_text())["entries"] == {TX_ENTRY: FRESHNESS_MAX}
+    with pytest.raises(SecOcError, match="exhausted: 0 values left"):
+        open_secoc(key_file, CODEC, *ECU_ROLE)
+
+
+def test_a_key_with_a_block_left_still_runs(key_file: Path) -> None:
+    _stored_tx(key_file, FRESHNESS_MAX - RESERVATION_BLOCK)
+    context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
+    assert json.loads(state_path(key_file).read_text())["entries"][TX_ENTRY] == FRESHNESS_MAX
+    assert _send(context, persistence, 3) == [
+        FRESHNESS_MAX - RESERVATION_BLOCK + k for k in (1, 2, 3)
+    ]
+    persistence.close()
