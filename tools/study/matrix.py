@@ -130,6 +130,10 @@ _NUMBER_FIELDS = {
 }
 
 
+#: The config's lists that choose no run of their own (which runs are logged).
+_NOT_A_SELECTION = frozenset({"log_timings"})
+
+
 def config_seed(config: Mapping[str, Any]) -> int:
     """``config["seed"]`` (default 1): an integer, never a float truncated, a boolean or a
     string (else :class:`ConfigError`)."""
@@ -140,7 +144,14 @@ def config_seed(config: Mapping[str, Any]) -> int:
 
 
 def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
-    """The run specs of a (validated) configuration, core runs first, without duplicates."""
+    """The run specs of a (validated) configuration, core runs first, without duplicates.
+
+    Raises
+    ------
+    ConfigError
+        A key, name or number the study does not know, or a configuration that selects no run
+        (the message names its empty lists).
+    """
     unknown = set(config) - set(DEFAULT_CONFIG)
     if unknown:
         raise ConfigError(f"unknown config key(s): {', '.join(sorted(unknown))}")
@@ -199,6 +210,15 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
                 for tau in taus:
                     for timing in config_names(cfg, f"{group}_timings", kind):
                         add(group, variant, road, tau, timing)
+    if not specs:
+        # Refused here, when the config is read: a study of no run would run its other parts
+        # and write its results before its report found nothing to report on.
+        empty = [k for k, v in cfg.items() if v == [] and k not in _NOT_A_SELECTION]
+        raise ConfigError(
+            f"the config selects no run: {', '.join(empty)} "
+            f"{'is' if len(empty) == 1 else 'are'} empty (each group of runs needs every list "
+            "it is made of)"
+        )
     return list(specs.values())
 
 
