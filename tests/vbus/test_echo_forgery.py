@@ -20,7 +20,7 @@ from tests.vbus.wall_dummy_node import PingNode
 from vbus.busconfig import ECHO_OUTSTANDING_MAX, EchoFilterBus
 from vbus.clock import MonotonicClock
 from vbus.convert import copy_message
-from vbus.wall import WallRunner
+from vbus.wall import WallRunner, WallStats
 
 MS = 1_000_000
 FORGED_ID = 0x7F0
@@ -35,6 +35,16 @@ def _drain(bus: can.BusABC) -> list[can.Message]:
     while (msg := bus.recv(timeout=0.05)) is not None:
         received.append(msg)
     return received
+
+
+def _run(node: PingNode, bus: can.BusABC, peer: can.BusABC, log: Path | None, ms: int) -> WallStats:
+    """``node`` run ``ms`` on ``bus`` (logged to ``log``); both buses shut down after."""
+    runner = WallRunner(node, bus, MonotonicClock(), log, max_duration_ns=ms * MS)
+    try:
+        return runner.run()
+    finally:
+        bus.shutdown()
+        peer.shutdown()
 
 
 def test_a_marked_frame_it_did_not_send_is_delivered_and_counted(
@@ -177,12 +187,7 @@ def test_the_runner_logs_delivers_and_counts_forged_echoes(tmp_path: Path) -> No
         stranger.send(_frame(FORGED_ID, payload, channel=bus.marker))
     node = PingNode(period_ns=5 * MS)
     log_path = tmp_path / "victim.log"
-    runner = WallRunner(node, bus, MonotonicClock(), log_path, max_duration_ns=60 * MS)
-    try:
-        stats = runner.run()
-    finally:
-        bus.shutdown()
-        stranger.shutdown()
+    stats = _run(node, bus, stranger, log_path, 60)
     assert stats.forged_echoes == len(forged)
     assert [(f.arbitration_id, f.data) for f, _ in node.received] == [
         (FORGED_ID, payload) for payload in forged
@@ -239,12 +244,7 @@ def test_a_node_sending_as_fast_as_it_can_sees_no_forged_echo() -> None:
     for k in range(50):
         peer.send(_frame(0x300, bytes([k])))
     node = PingNode(period_ns=1_000)
-    runner = WallRunner(node, bus, MonotonicClock(), None, max_duration_ns=300 * MS)
-    try:
-        stats = runner.run()
-    finally:
-        bus.shutdown()
-        peer.shutdown()
+    stats = _run(node, bus, peer, None, 300)
     assert stats.frames_tx > 1_000
     assert peak[0] <= ECHO_OUTSTANDING_MAX // 4
     assert stats.forged_echoes == 0

@@ -8,6 +8,7 @@ import multiprocessing
 import os
 import stat
 import tempfile
+from collections.abc import Callable
 from multiprocessing.connection import Connection
 from pathlib import Path
 
@@ -106,8 +107,14 @@ def test_a_new_key_starts_at_0_and_reserves_before_use(key_file: Path) -> None:
     assert used_value(tx.secure(cmd(0))) == 1
 
 
-def _send(context: SecOcContext, persistence: object, n: int) -> list[int]:
-    """n commands as the runner would send them (persistence after each); the values used."""
+def _send(
+    context: SecOcContext,
+    persistence: object,
+    n: int,
+    each: Callable[[FreshnessTransmitter], None] | None = None,
+) -> list[int]:
+    """n commands as the runner would send them (persistence after each, then ``each`` given
+    the transmitter); the values used."""
     spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
     assert spec is not None
     tx = context.transmitter(spec)
@@ -116,6 +123,8 @@ def _send(context: SecOcContext, persistence: object, n: int) -> list[int]:
         assert tx.secure(cmd(i)) is not None
         values.append(tx.latest)
         persistence.after_event()  # type: ignore[attr-defined]
+        if each is not None:
+            each(tx)
     return values
 
 
@@ -698,18 +707,17 @@ def test_the_last_values_of_a_key_are_used_and_never_reserved_beyond_the_maximum
     left = RESERVATION_BLOCK + 72
     _stored_tx(key_file, FRESHNESS_MAX - left)
     context, persistence = open_secoc(key_file, CODEC, *ECU_ROLE)
-    spec = CODEC.secoc_spec("BRAKE_PRESSURE_CMD")
-    assert spec is not None
-    tx = context.transmitter(spec)
     writes = []
-    for i in range(left):
-        assert tx.secure(cmd(i)) is not None
-        persistence.after_event()
+
+    def reserved_within_the_maximum(tx: FreshnessTransmitter) -> None:
         writes.append(persistence.store.writes)
         stored = json.loads(state_path(key_file).read_text())["entries"][TX_ENTRY]
-        assert tx.latest <= tx.limit <= stored <= FRESHNESS_MAX
-    assert tx.latest == FRESHNESS_MAX
+        assert tx.limit is not None and tx.latest <= tx.limit <= stored <= FRESHNESS_MAX
+
+    values = _send(context, persistence, left, reserved_within_the_maximum)
+    assert values[-1] == FRESHNESS_MAX
     assert writes[-1] - writes[0] <= 2  # capped at the maximum: not one write per frame
+    (tx,) = context.transmitters.values()
     assert tx.secure(cmd(0)) is None and tx.exhausted == 1
     persistence.close()
     assert json.loads(state_path(key_file).read_text())["entries"] == {TX_ENTRY: FRESHNESS_MAX}
