@@ -25,7 +25,6 @@ import os
 import secrets
 import select
 import socket
-import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
@@ -541,19 +540,15 @@ _SCREENED: dict[type[can.BusABC], type[can.BusABC]] = {
 }
 
 
-#: How many of the last sends :class:`EchoFilterBus` remembers: a send whose echo has not come
-#: back when this many later sends were made is forgotten (counted in
-#: ``EchoFilterBus.echoes_forgotten``), so that echoes that never come (datagrams the kernel
-#: dropped) hold no memory; at most this many sends await their echo. udp_multicast queues the
-#: echo as it sends, so an echo comes back as soon as its sender reads what arrived before it.
-#: ``vbus.wall.WallRunner`` reads at least every millisecond even when every tick is overdue
-#: (``DRAIN_LATE_NS``), and a read goes past our echoes (:meth:`EchoFilterBus.recv`): an echo
-#: is late by what one millisecond of back-to-back sends holds, measured at most 30 sends for
-#: ``brake-ecu --trigger time`` at a 1 µs period on udp_multicast and 124 for a node that
-#: does nothing but send, in process on an in-memory bus; 1000 at 1 µs a send, which no
-#: ``sendto`` is as fast as. This bound covers four times that, in at most about 1 MB (a
-#: remembered send is its key, about 250 bytes with its index entry).
-ECHO_OUTSTANDING_MAX = 4096
+#: How many sends await their echo at most: udp_multicast queues the echo as it sends, and
+#: what awaits its echo is what was sent since the last read. ``vbus.wall.WallRunner`` reads
+#: at least every millisecond even when every tick is overdue (``DRAIN_LATE_NS``), and a read
+#: goes past our echoes (:meth:`EchoFilterBus.recv`), so at most what one millisecond of
+#: back-to-back sends holds awaits: 30 for ``brake-ecu --trigger time`` at a 1 µs period on
+#: udp_multicast, 124 for a node that does nothing but send, in process on an in-memory bus.
+#: An echo that never comes (a datagram the kernel dropped) is forgotten once this many later
+#: sends await theirs (counted in ``EchoFilterBus.echoes_forgotten``).
+ECHO_OUTSTANDING_MAX = 256
 
 #: What identifies a frame's echo (:func:`echo_key`): every field udp_multicast carries but the
 #: timestamp (its receiver replaces it) and the channel (the marker, compared first).
@@ -587,12 +582,9 @@ class EchoFilterBus(can.BusABC):
     peer's marker (or python-can's ``None``) and is always delivered.
 
     Outstanding sends: the marker is in every datagram, so anyone on the multicast group can
-    copy it. Each frame sent is therefore also remembered (:func:`echo_key`) until its echo
-    comes back, for at most :data:`ECHO_OUTSTANDING_MAX` later sends: a lost echo cannot grow
-    the record; a send still unechoed when it leaves the record is forgotten, counted in
-    :attr:`echoes_forgotten`. Identical frames are interchangeable: an echo is taken for the
-    oldest of the remembered sends of its key, and a send leaving the record is forgotten only
-    if none of the sends of its key remembered with it has had its echo. A
+    copy it. Each frame sent is therefore also remembered (:func:`echo_key`, in send order, at
+    most :data:`ECHO_OUTSTANDING_MAX`: a lost echo cannot grow the record; the oldest is
+    forgotten to make room, counted in :attr:`echoes_forgotten`) until its echo comes back. A
     received frame with our marker that matches no outstanding send is not an echo: it is
     delivered like any stranger's frame (logged, decoded and supervised by the node) and
     counted in :attr:`forged_echoes` (the first one is also a logging warning). What a
@@ -603,11 +595,9 @@ class EchoFilterBus(can.BusABC):
     The marker alone would hide any frame; the sent frames alone would hide a peer's frame
     whenever it sends the same bytes as we do.
 
-    Cost: one key (a tuple and a copy of the data bytes), a ``deque.append`` and a dict update
-    per send (with a ``popleft`` once the record is full); per marked frame received one key
-    and a dict look-up, an echo's or a forgery's alike, however many sends are remembered.
-    A lock makes a send and a receive in two threads safe (a ``send_periodic`` thread while
-    another receives); it is never held across the inner bus's send or receive.
+    Cost: one key (a tuple and a copy of the data bytes) and a ``deque.append`` per send; per
+    marked frame received one key and a ``deque.remove``, which finds an echo at the front
+    (echoes come back in send order) and scans the outstanding sends only for a forgery.
 
     The marker has no spaces and is not a number, so a third-party ``python -m can.logger``
     writes it as the channel column of a candump line that ``cantools decode`` still parses.
@@ -628,16 +618,15 @@ class EchoFilterBus(can.BusABC):
         self.own_echoes_dropped = 0
         #: Received frames with our marker that matched no outstanding send: delivered.
         self.forged_echoes = 0
-        #: Sends forgotten unechoed, :data:`ECHO_OUTSTANDING_MAX` later sends on: sent =
-        #: echoes dropped + forgotten + :attr:`outstanding_echoes`.
+        #: Sends forgotten unechoed, the oldest, to make room for a new one (at most
+        #: :data:`ECHO_OUTSTANDING_MAX` await their echo): sent = echoes dropped + forgotten +
+        #: :attr:`outstanding_echoes`.
         self.echoes_forgotten = 0
-        # The last sends' keys, oldest first (at most ECHO_OUTSTANDING_MAX), and for each key
-        # among them [its sends there, those of them awaiting their echo]: an echo or a
-        # forgery is one look-up. Guarded by _lock (send and recv may run in two threads).
-        self._sent: collections.deque[EchoKey] = collections.deque()
-        self._awaited: dict[EchoKey, list[int]] = {}
-        self._outstanding = 0
-        self._lock = threading.Lock()
+        # The sends awaiting their echo, oldest first. deque.append and deque.remove are each
+        # one step under the GIL, so a send_periodic thread may send while recv runs.
+        self._outstanding: collections.deque[EchoKey] = collections.deque(
+            maxlen=ECHO_OUTSTANDING_MAX
+        )
         self.channel_info = f"{inner.channel_info} (own echo dropped)"
         self._can_protocol = inner.protocol
         # The inner bus is read through its _recv_internal when it keeps python-can's template
@@ -657,7 +646,7 @@ class EchoFilterBus(can.BusABC):
     def outstanding_echoes(self) -> int:
         """Sends whose echo has not come back (yet, or ever: at most
         :data:`ECHO_OUTSTANDING_MAX`)."""
-        return self._outstanding
+        return len(self._outstanding)
 
     def send_marked(self, msg: can.Message, timeout: float | None = None) -> None:
         """Send a message that already carries :attr:`marker` as its channel (``WallRunner``
@@ -666,45 +655,18 @@ class EchoFilterBus(can.BusABC):
         the loopback copy inside ``sendto``, which a ``recv`` in another thread can read); a
         send that raises awaits none."""
         key = echo_key(msg)
-        with self._lock:
-            self._remember(key)
+        outstanding = self._outstanding
+        if len(outstanding) == ECHO_OUTSTANDING_MAX:
+            # append() drops the oldest (maxlen) in the same step. (A recv in another thread
+            # taking an echo in between makes this count one too many: never one too few.)
+            self.echoes_forgotten += 1
+        outstanding.append(key)
         try:
             self._inner_send(msg, timeout)
         except BaseException:
-            with self._lock:
-                self._take(key)  # (unless its echo came back meanwhile: taken then)
+            with contextlib.suppress(ValueError):  # its echo came back meanwhile: taken
+                outstanding.remove(key)
             raise
-
-    def _remember(self, key: EchoKey) -> None:
-        """Await the echo of a send of ``key``; forget the oldest send past the bound."""
-        sent = self._sent
-        counts = self._awaited.get(key)
-        if counts is None:
-            self._awaited[key] = [1, 1]
-        else:
-            counts[0] += 1
-            counts[1] += 1
-        sent.append(key)
-        self._outstanding += 1
-        if len(sent) > ECHO_OUTSTANDING_MAX:
-            oldest = sent.popleft()
-            counts = self._awaited[oldest]
-            if counts[1] == counts[0]:  # no send of its key here has had its echo: not this one
-                counts[1] -= 1
-                self._outstanding -= 1
-                self.echoes_forgotten += 1
-            counts[0] -= 1
-            if not counts[0]:
-                del self._awaited[oldest]
-
-    def _take(self, key: EchoKey) -> bool:
-        """Whether a send of ``key`` awaited its echo (then it no longer does)."""
-        counts = self._awaited.get(key)
-        if counts is None or not counts[1]:
-            return False
-        counts[1] -= 1
-        self._outstanding -= 1
-        return True
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Send ``msg`` marked as ours (the caller's message object is not modified).
@@ -758,10 +720,9 @@ class EchoFilterBus(can.BusABC):
         else:
             msg = inner.recv(timeout)
         if msg is not None and msg.channel == self.marker:
-            key = echo_key(msg)
-            with self._lock:
-                echo = self._take(key)
-            if not echo:
+            try:
+                self._outstanding.remove(echo_key(msg))
+            except ValueError:
                 self._forged(msg)
                 return msg, False
             self.own_echoes_dropped += 1

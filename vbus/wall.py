@@ -127,9 +127,9 @@ Bounded state
     ``WallStats.lateness_bins`` at most :data:`LATENESS_BINS` + 1 (a tick later than their
     span is counted in the last, ``WallStats.ticks_beyond_bins``), the log holds at most
     :data:`vbus.log.REORDER_MAX_PENDING` records (past it the oldest is written early, counted
-    in ``WallStats.log_written_early``), and the echo filter remembers at most the last
-    :data:`vbus.busconfig.ECHO_OUTSTANDING_MAX` sends (one unechoed past them forgotten, counted
-    in ``WallStats.echoes_forgotten``). A count past a bound, never a silent loss.
+    in ``WallStats.log_written_early``), and the echo filter awaits at most
+    :data:`vbus.busconfig.ECHO_OUTSTANDING_MAX` echoes (the oldest forgotten, counted in
+    ``WallStats.echoes_forgotten``). A count past a bound, never a silent loss.
 
 A log that fails
     A log write or flush that raises (:data:`LOG_ERRORS`: a full disk, ENOSPC; an I/O error)
@@ -325,7 +325,7 @@ class WallStats:
     #: the node and logged like any other (``vbus.busconfig.EchoFilterBus``).
     forged_echoes: int = 0
     #: Frames sent whose echo had not come back when :data:`vbus.busconfig.ECHO_OUTSTANDING_MAX`
-    #: later frames were sent: forgotten, so that lost echoes hold no memory (an echo that
+    #: later sends awaited theirs: forgotten, so that lost echoes hold no memory (an echo that
     #: still comes after is delivered as forged). ``own_echoes_dropped + echoes_forgotten +``
     #: the echoes still outstanding at the end = the frames sent.
     echoes_forgotten: int = 0

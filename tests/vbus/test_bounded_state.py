@@ -79,7 +79,7 @@ def test_a_flood_of_forged_and_duplicated_echoes_keeps_nothing() -> None:
                 stranger.send(
                     can.Message(arbitration_id=0x100, data=frame.data, channel=mine.marker)
                 )
-            while not members[0].empty():  # (recv(0): a forged copy, or None at the end)
+            while not members[0].empty():  # (an echo read makes recv(0) return None)
                 mine.recv(timeout=0)
     finally:
         mine.shutdown()

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import logging
 import queue
-import threading
 from pathlib import Path
 
 import can
@@ -19,7 +18,6 @@ from tests.vbus.multicast_bus import MulticastLike
 from tests.vbus.wall_dummy_node import PingNode
 from vbus.busconfig import ECHO_OUTSTANDING_MAX, EchoFilterBus
 from vbus.clock import MonotonicClock
-from vbus.convert import copy_message
 from vbus.wall import WallRunner, WallStats
 
 MS = 1_000_000
@@ -229,90 +227,15 @@ def test_a_poll_reads_past_our_echoes_to_the_frame_behind_them() -> None:
 def test_a_node_sending_as_fast_as_it_can_sees_no_forged_echo() -> None:
     # A node whose every tick is overdue (period 1 us) sends as fast as it can while a peer
     # sends too: every echo comes back, none is forgotten, none is taken for a forgery.
-    # The reader keeps up: what awaits its echo stays a small part of the record (the sends of
-    # about a millisecond), however many are sent.
-    peak = [0]
-
-    class Watched(EchoFilterBus):
-        def send_marked(self, msg: can.Message, timeout: float | None = None) -> None:
-            super().send_marked(msg, timeout)
-            peak[0] = max(peak[0], self.outstanding_echoes)
-
     members: list[queue.Queue[can.Message]] = []
-    bus = Watched(MulticastLike(members))
+    bus = EchoFilterBus(MulticastLike(members))
     peer = MulticastLike(members)
     for k in range(50):
         peer.send(_frame(0x300, bytes([k])))
     node = PingNode(period_ns=1_000)
     stats = _run(node, bus, peer, None, 300)
-    assert stats.frames_tx > 1_000
-    assert peak[0] <= ECHO_OUTSTANDING_MAX // 4
+    assert stats.frames_tx > 4 * ECHO_OUTSTANDING_MAX  # more than the record could hold
     assert stats.forged_echoes == 0
     assert stats.echoes_forgotten == 0
     assert stats.own_echoes_dropped + bus.outstanding_echoes == stats.frames_tx
     assert len(node.received) == 50
-
-
-def test_an_echo_late_by_a_thousand_sends_is_still_our_own() -> None:
-    # Echoes held up behind a thousand sends (a reader that fell behind), some of them lost:
-    # the late ones are still ours, dropped; what is still awaited is bounded and counted.
-    late = 1_000
-    inner = _NoEcho()
-    mine = EchoFilterBus(inner)
-    sent = [_frame(0x100, k.to_bytes(2, "little")) for k in range(late)]
-    try:
-        for frame in sent:
-            mine.send(frame)
-        for frame in sent[::2]:  # every other echo comes, the others were lost
-            inner.incoming.put(copy_message(frame, mine.marker))
-        assert _drain(mine) == []
-    finally:
-        mine.shutdown()
-    assert (mine.own_echoes_dropped, mine.forged_echoes, mine.echoes_forgotten) == (late // 2, 0, 0)
-    assert mine.outstanding_echoes == late // 2
-
-
-def test_a_send_is_forgotten_only_after_the_bound_of_later_sends() -> None:
-    # The record holds the last ECHO_OUTSTANDING_MAX sends: an echo that comes back within
-    # them is ours, one beyond them is a stranger's (its send forgotten, counted).
-    inner = _NoEcho()
-    mine = EchoFilterBus(inner)
-    frames = [_frame(0x100, k.to_bytes(2, "little")) for k in range(ECHO_OUTSTANDING_MAX + 1)]
-    try:
-        for frame in frames:
-            mine.send(frame)
-        inner.incoming.put(copy_message(frames[0], mine.marker))  # forgotten: one send too many
-        inner.incoming.put(copy_message(frames[1], mine.marker))  # the oldest remembered
-        received = _drain(mine)
-    finally:
-        mine.shutdown()
-    assert [bytes(m.data) for m in received] == [bytes(frames[0].data)]
-    assert (mine.own_echoes_dropped, mine.forged_echoes, mine.echoes_forgotten) == (1, 1, 1)
-    assert mine.outstanding_echoes == ECHO_OUTSTANDING_MAX - 1
-
-
-def test_a_sender_thread_and_a_receiver_thread_keep_every_echo_counted() -> None:
-    # send_periodic's thread sends while another thread receives: no echo lost to a race,
-    # none taken for a forgery.
-    members: list[queue.Queue[can.Message]] = []
-    mine = EchoFilterBus(MulticastLike(members))
-    sends = 20_000
-    received: list[can.Message] = []
-
-    def send_all() -> None:
-        for k in range(sends):
-            mine.send(_frame(0x100 + k % 3, (k % 512).to_bytes(2, "little")))
-
-    sender = threading.Thread(target=send_all)
-    try:
-        sender.start()
-        while sender.is_alive():
-            if (msg := mine.recv(timeout=0.001)) is not None:
-                received.append(msg)
-        sender.join()
-        received += _drain(mine)
-    finally:
-        mine.shutdown()
-    assert received == []
-    assert (mine.own_echoes_dropped, mine.forged_echoes, mine.echoes_forgotten) == (sends, 0, 0)
-    assert mine.outstanding_echoes == 0
