@@ -64,6 +64,7 @@ from tools.campaign import runner as jitter_campaign
 from tools.campaign.attacks import ATTACK_KINDS, AttackCase, attack_cases
 from tools.campaign.cases import (
     DEFAULT_FAULTS,
+    MAX_SAMPLE_CASES,
     Case,
     Envelope,
     Perturbation,
@@ -78,6 +79,7 @@ from tools.campaign.records import AttackRow, JitterRow
 from tools.common.cli_args import (
     actuator_unused,
     add_actuator_argument,
+    int_range,
     non_negative_float,
     non_negative_seconds,
     positive_int,
@@ -203,7 +205,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"content-fault cases, of {kinds}; '' for none; "
                         f"default: {_listed(DEFAULT_FAULTS)}")  # fmt: skip
     p.add_argument(
-        "--sample", type=positive_int, metavar="N", help="N random cases instead of the grid"
+        "--sample",
+        type=int_range(1, MAX_SAMPLE_CASES),
+        metavar="N",
+        help=f"N random cases instead of the grid (at most {MAX_SAMPLE_CASES})",
     )
     p.add_argument(
         "--attacks",

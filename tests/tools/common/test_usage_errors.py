@@ -54,7 +54,7 @@ brake-ecu | --set kp | --set wants KEY=VALUE, got 'kp'
 brake-ecu | --set nope=1 | --set nope: no such option for controller 'fblpid'
 brake-ecu | --set cap_to_driver=no | --set cap_to_driver: expected true, false, 1 or 0 (any case)
 brake-ecu | --set kp=-5 | --set kp: must be >= 0, got '-5' (as --kp)
-brake-ecu | --set mass_kg=-1 | mass_kg must be positive
+brake-ecu | --set mass_kg=-1 | mass_kg must lie in [1, 100000], got -1.0
 # brake-plant
 brake-plant | --road icy --change-m 30 | --change-m is where dry-ice or ice-dry changes surface;
 brake-plant | --hydraulics valves --hydraulics-authority brake-by-wire | hydraulics 'valves' builds

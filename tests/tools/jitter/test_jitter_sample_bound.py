@@ -41,21 +41,21 @@ def test_a_sample_above_the_maximum_is_refused_before_any_case_is_drawn(
 
 
 @pytest.mark.timeout(20)
-def test_brake_jitter_refuses_a_sample_above_the_maximum_with_one_error_line(
+def test_brake_jitter_refuses_a_sample_above_the_maximum_as_a_usage_error(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.setattr(tools.campaign.runner, "run_case", _no_case_may_run)
+    monkeypatch.setattr(jitter_cases, "Perturbation", _no_case_may_run)  # none drawn either
     out = tmp_path / "out"
-    n = jitter_cases.MAX_SAMPLE_CASES + 1
-    try:
-        code = jitter.main(["--sample", str(n), "--no-figure", "--out", str(out)])
-    except SystemExit as exc:  # where the tool's check makes it argparse's usage error
-        code = exc.code
-    assert code in (1, 2)  # exit 1: the error line alone; 2: after the usage
-    err = capsys.readouterr().err
-    (line,) = [x for x in err.splitlines() if "error:" in x]
-    assert line.startswith(f"brake-jitter: error: a sample of {n} cases")
-    assert "at most 10000" in line
+    for n in (jitter_cases.MAX_SAMPLE_CASES + 1, 99_999_999_999):
+        with pytest.raises(SystemExit) as exit_info:
+            jitter.main(["--sample", str(n), "--no-figure", "--out", str(out)])
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err.splitlines()
+        assert err[0].startswith("usage: brake-jitter")
+        assert err[-1] == (
+            f"brake-jitter: error: argument --sample: must be from 1 to 10000, got '{n}'"
+        )
     assert not out.exists()  # refused before anything is written
 
 

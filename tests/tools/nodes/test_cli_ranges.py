@@ -48,7 +48,7 @@ ECU_BAD = {
     "--ti-s": ("0", "must be positive, got '0'"),
     "--td-s": ("0", "must be positive, got '0'"),
     "--loop-gain-s": ("0", "must be positive, got '0'"),
-    "--period-ms": ("0", "must be in [0.001, 1000000), got '0'"),
+    "--period-ms": ("0.5", "must be in [1, 1000000), got '0.5'"),
     "--phase-ms": ("-1", "must be in [0, 1000000), got '-1'"),
     "--wheel-speed-period-ms": ("25", "must be in [1, 20], got '25'"),
     "--timeout-factor": ("0", "must be at least 1, got '0'"),
@@ -77,8 +77,8 @@ MORE_BAD = [
     ],
     ("brake-ecu", "--duration-s", "1e308", "must be in (0, 1000000000], got '1e308'"),
     ("brake-ecu", "--phase-ms", "1e308", "must be in [0, 1000000), got '1e308'"),
-    # 0 ns after rounding: refused by the parser, as no schedule.
-    ("brake-ecu", "--period-ms", "1e-320", "must be in [0.001, 1000000), got '1e-320'"),
+    # Below the shortest control period of the DBC contract (and 0 ns after rounding).
+    ("brake-ecu", "--period-ms", "1e-320", "must be in [1, 1000000), got '1e-320'"),
 ]
 CASES = [
     (prog, flag, value, message)
