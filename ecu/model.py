@@ -30,11 +30,11 @@ PLAUSIBLE_RANGES: dict[str, tuple[float, float]] = {
 """The closed range of each numeric field of :class:`NominalModel` (SI units, as the field).
 
 Physical plausibility with orders of magnitude to spare: a quarter of anything from a scooter
-to a loaded truck, on any planet one brakes on, λ0 a slip. Finite and positive is not enough:
-a 1e300 m wheel passed those checks and r² raised OverflowError in the ECU's first control
-step. Within these ranges every term of eqs. (6) and (12) is finite (below 1e16) and ``g``
-non-zero for any slip and any speeds the wire carries (v of at least 0.01 m/s, its quantum,
-ω up to 1e6 rad/s), and λ0² does not underflow to 0 (μ(0) = 0/0).
+to a loaded truck, on any planet one brakes on, λ0 a slip. Finite and positive is not enough
+(r = 1e300 m is finite and r² overflows). Within these ranges every term of eqs. (6) and
+(12) is finite (below 1e16) and ``g`` non-zero for any slip and any speeds the wire carries
+(v of at least 0.01 m/s, its quantum, ω up to 1e6 rad/s), and λ0² does not underflow to 0
+(μ(0) = 0/0).
 """
 
 

@@ -253,6 +253,7 @@ class EcuNode:
         self._begin_step: Any = begin if split else None
         self._end_step: Any = end if split else None
         self._pending: Any = None  # begin_step's hand-over, while _has_pending
+        self._pending_ns = 0  # the time of the step that left it
         self._has_pending = False
         self._fault_since_ns: int | None = None  # when the current FAULT began
         # In FAULT at some instant since the last ECU_STATUS: a FAULT shorter than the status
@@ -483,9 +484,13 @@ class EcuNode:
         ``dt_s``, then the control step (event trigger), then ``ECU_SPEED_ESTIMATE``."""
         estimator, estimate = self._estimator, self._estimate
         assert estimator is not None and estimate is not None
-        self._estimate = estimate = estimator.step(
-            estimate, wheel_rad_s, self._accel_m_s2, dt_s, True, self._brake_released(now_ns)
-        )
+        try:
+            estimate = estimator.step(
+                estimate, wheel_rad_s, self._accel_m_s2, dt_s, True, self._brake_released(now_ns)
+            )
+        except (ArithmeticError, ValueError) as exc:  # a fault of the control law, as its own
+            return self._control_failed(exc, now_ns)  # the last estimate kept
+        self._estimate = estimate
         self._wheel = (wheel_rad_s, estimate.speed_m_s)
         out = self._control(dt_s, now_ns) if self._event_triggered else []
         out.append(self._estimate_frame(estimate))
@@ -544,9 +549,9 @@ class EcuNode:
             try:
                 self._ctrl_state = self._end_step(self._pending)
             except (ArithmeticError, ValueError) as exc:
-                # The command went out; the state the next sample needs is lost. No time is
-                # known here: the FAULT command is due at once (the next on_tick).
-                self._controller_failed(exc, None)
+                # The command went out; the state the next sample needs is lost: a FAULT
+                # since that step, its command due at once (the next on_tick).
+                self._controller_failed(exc, self._pending_ns)
             self._pending = None
 
     def on_tick(self, now_ns: int) -> list[Frame]:
@@ -677,6 +682,7 @@ class EcuNode:
                 # The next controller state is left to settle(): after the command is sent.
                 command, self._pending = self._begin_step(self._ctrl_state, measurement, dt_s)
                 self._has_pending = True
+                self._pending_ns = now_ns
             else:
                 self._ctrl_state, command = self._controller.step(
                     self._ctrl_state, measurement, dt_s

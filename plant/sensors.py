@@ -5,7 +5,8 @@ outside its DBC range is sent at the range end, as a real sensor's output stage 
 counted (:attr:`SensorEncoder.saturated`); a measurement with a validity bit is then sent
 invalid, because the range end is not what the car is doing (the ECU would believe it). A run
 whose start values the DBC's ranges cannot carry is refused before it starts
-(:func:`plant.node.wire_range_problems`), so this is only what is left over.
+(:func:`plant.node.wire_range_problems`), so this is only what is left over. (The
+accelerometer, :mod:`plant.instruments`, saturates at its own range and stays valid.)
 """
 
 from __future__ import annotations

@@ -544,10 +544,10 @@ _SCREENED: dict[type[can.BusABC], type[can.BusABC]] = {
 #: what awaits its echo is what was sent since the last read. ``vbus.wall.WallRunner`` reads
 #: at least every millisecond even when every tick is overdue (``DRAIN_LATE_NS``), and a read
 #: goes past our echoes (:meth:`EchoFilterBus.recv`), so at most what one millisecond of
-#: back-to-back sends holds awaits: 30 for ``brake-ecu --trigger time`` at a 1 µs period on
-#: udp_multicast, 124 for a node that does nothing but send, in process on an in-memory bus.
-#: An echo that never comes (a datagram the kernel dropped) is forgotten once this many later
-#: sends await theirs (counted in ``EchoFilterBus.echoes_forgotten``).
+#: back-to-back sends holds awaits (a node that does nothing but send, in process on an
+#: in-memory bus: about half this bound; see docs/BENCHMARKS.md). An echo that never comes (a
+#: datagram the kernel dropped) is forgotten once this many later sends await theirs (counted
+#: in ``EchoFilterBus.echoes_forgotten``).
 ECHO_OUTSTANDING_MAX = 256
 
 #: What identifies a frame's echo (:func:`echo_key`): every field udp_multicast carries but the

@@ -1,15 +1,16 @@
 """The ECU never dies of its own arithmetic: a control step that raises or gives a command
 that is not a number is a controller fault, counted, handed back to the driver as a FAULT.
 
-Synthetic frames on a simulated clock, no bus. The review's crash (``wheel_radius_m=1e300``:
-``r**2`` raised OverflowError out of ``on_frame`` at the first control step) is refused at
-construction now; its model is rebuilt here behind the checks to show the run-time guard.
+Synthetic frames on a simulated clock, no bus. A model whose formulas overflow
+(``wheel_radius_m=1e300``: ``r**2`` raises OverflowError at every control step) is refused at
+construction; it is rebuilt here behind the checks to show the run-time guard.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import pytest
 
@@ -18,6 +19,7 @@ from ecu.config import EcuConfig
 from ecu.control import Command, Measurement, make_controller
 from ecu.errors import ParameterError
 from ecu.node import EcuNode
+from ecu.speed_estimator import SpeedEstimate, SpeedEstimator
 from ecu.status import EcuState
 from tests.nodes.nodekit import CODEC, MS, brake_demand, wheel_speed
 
@@ -82,13 +84,13 @@ def commands(out: list[tuple[int, dict[str, object]]]) -> dict[int, tuple[object
     }
 
 
-def test_the_reviewed_configuration_is_refused_at_construction() -> None:
-    # It was accepted (finite, > 0) and killed the ECU at its first control step.
+def test_an_overflowing_model_is_refused_at_construction() -> None:
+    # Finite and > 0, yet r**2 overflows.
     with pytest.raises(ParameterError, match="wheel_radius_m must lie in"):
         EcuNode(EcuConfig(controller_options={"wheel_radius_m": 1e300}))
 
 
-def test_the_reviewed_overflow_is_a_counted_fault_not_a_crash() -> None:
+def test_an_overflowing_model_is_a_counted_fault_not_a_crash() -> None:
     # The same control law with r = 1e300 built behind the model's checks: r**2 raises
     # OverflowError at every step. The ECU hands back to the driver and keeps running.
     controller = make_controller("fblpid")
@@ -186,3 +188,41 @@ def test_a_slip_estimate_that_is_not_a_number_does_not_end_the_status() -> None:
     out = drive(node, 30)
     statuses = [s for _, s in out if s["name"] == "ECU_STATUS"]
     assert statuses and all(s["SlipEstimate"] == 0.0 for s in statuses)
+
+
+class FailingEstimator(SpeedEstimator):
+    """The reference-speed filter, raising OverflowError at its calls in ``FAIL_AT``."""
+
+    FAIL_AT = frozenset({3})
+    calls: ClassVar[list[int]] = []
+
+    def step(self, state: SpeedEstimate, *args: Any, **kwargs: Any) -> SpeedEstimate:
+        FailingEstimator.calls.append(1)
+        if len(FailingEstimator.calls) - 1 in self.FAIL_AT:
+            math.exp(1e6)
+        return super().step(state, *args, **kwargs)
+
+
+def test_a_failed_speed_estimate_is_a_controller_fault_too() -> None:
+    node = EcuNode(EcuConfig(vehicle_speed="estimated"), controller=Failing("unused", frozenset()))
+    FailingEstimator.calls.clear()
+    node._estimator = FailingEstimator()
+    sent = commands(drive(node, 30))
+    assert node.controller_faults == 1
+    assert node.last_controller_error == "OverflowError: math range error"
+    # Without LONG_ACCEL the estimated ECU does not control (no command); the failed estimate
+    # is a FAULT: the driver's pressure for recovery_frames steps, then as before.
+    assert sent == {k: (DRIVER_BAR, 0, 0) for k in range(3, 4 + RECOVERY)}
+    assert len(FailingEstimator.calls) == 30  # the filter is not held: it sees every frame
+
+
+def test_a_split_controller_fault_counts_from_the_step_that_left_its_state() -> None:
+    # The FAULT starts at the step whose end_step failed (its time known), so the reference
+    # kept over the FAULT advances by the whole FAULT's duration, as after any FAULT.
+    controller = SplitFailing("unused")
+    node = EcuNode(controller=controller)
+    drive(node, 3)
+    node.on_frame(wheel_speed(3), 30 * MS)  # step 4: its end_step fails when settled
+    node.settle()
+    assert node.controller_faults == 1 and node.state is EcuState.FAULT
+    assert node._fault_since_ns == 30 * MS

@@ -686,8 +686,8 @@ TX_ENTRY = "BRAKE_PRESSURE_CMD/tx"
 def test_a_key_with_fewer_values_left_than_a_run_reserves_is_refused_at_the_start(
     key_file: Path, left: int
 ) -> None:
-    # The reservation above the stored entry would pass 2**64-1: written, every later start
-    # refused the state as damaged. Refused at the start instead, the state as it was.
+    # The reservation above the stored entry would pass 2**64-1, a state every later start
+    # must refuse as damaged: refused at the start instead, the state as it was.
     _stored_tx(key_file, FRESHNESS_MAX - left)
     before = state_path(key_file).read_text()
     with pytest.raises(

@@ -84,15 +84,16 @@ _CRC_RANGE = (0.0, 255.0)
 #: ``WHEEL_SPEED`` periods ``--wheel-speed-period-ms`` takes and the study covers (1-20 ms):
 #: ``LONG_ACCEL`` is sent in ``WHEEL_SPEED``'s tick and fused with it, ``BRAKE_PRESSURE_CMD``'s
 #: is the nominal one command per ``WHEEL_SPEED`` by which the plant times a silent ECU out
-#: (4 periods: 80 ms at most, then the driver brakes), ``BRAKE_DEMAND`` carries the pedal the
-#: ECU controls with, and ``PLANT_STATE`` samples the stop for the logger. ``ECU_STATUS`` only
-#: tells the plant the ECU is ready (three in a row, within ``--wait-ecu-s``' 10 s): up to 1 s.
+#: (4 periods: 80 ms at most, then the driver brakes). ``BRAKE_DEMAND`` carries the pedal,
+#: which the ECU times out after 4 periods: up to 100 ms (the pedal held 0.4 s at most after
+#: the plant fell silent). ``ECU_STATUS`` only tells the plant the ECU is ready (three in a
+#: row, within ``--wait-ecu-s``' 10 s): up to 1 s. ``PLANT_STATE`` (the logger's samples of the
+#: stop) is supervised by no node: any period.
 PERIOD_RANGES_MS: dict[str, tuple[float, float]] = {
     "WHEEL_SPEED": WHEEL_SPEED_PERIOD_MS,
     "LONG_ACCEL": WHEEL_SPEED_PERIOD_MS,
     "BRAKE_PRESSURE_CMD": WHEEL_SPEED_PERIOD_MS,
-    "BRAKE_DEMAND": WHEEL_SPEED_PERIOD_MS,
-    "PLANT_STATE": WHEEL_SPEED_PERIOD_MS,
+    "BRAKE_DEMAND": (1.0, 100.0),
     "ECU_STATUS": (1.0, 1000.0),
 }
 

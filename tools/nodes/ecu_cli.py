@@ -99,8 +99,7 @@ _BOOLEANS = {"true": True, "false": False, "1": True, "0": False}
 _MAX_PERIOD_MS = 1e6
 #: Smallest --period-ms: the shortest control period the DBC contract takes for the messages
 #: of the loop (``tools.nodes.config.PERIOD_RANGES_MS``). A faster task only repeats steps on
-#: the same measurements and fills the bus with commands (at 1 µs, 10^5 frames in 6 s that
-#: the bus and the plant's kernel buffer could not carry).
+#: the same measurements and fills the bus with commands that it cannot carry.
 _MIN_PERIOD_MS = 1.0
 _MAX_POLL_WINDOW_US = 1e6
 

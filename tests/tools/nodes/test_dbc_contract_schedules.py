@@ -21,7 +21,13 @@ from tools.nodes.stop_series import StopSeries
 
 ROOT = Path(__file__).resolve().parents[3]
 SHIPPED = (ROOT / "dbc" / "brake.dbc").read_text(encoding="utf-8")
-IDS = {"BRAKE_PRESSURE_CMD": 160, "WHEEL_SPEED": 176, "BRAKE_DEMAND": 192, "ECU_STATUS": 512}
+IDS = {
+    "BRAKE_PRESSURE_CMD": 160,
+    "WHEEL_SPEED": 176,
+    "BRAKE_DEMAND": 192,
+    "ECU_STATUS": 512,
+    "PLANT_STATE": 1280,
+}
 
 
 def _attribute(name: str, message: str, old: str, new: str | None) -> str:
@@ -181,3 +187,13 @@ def test_every_builder_of_a_plant_refuses_it(tmp_path: Path, case: str) -> None:
 def test_a_slow_enough_stop_fits_the_narrow_dbc(tmp_path: Path) -> None:
     codec = load_codec(_write(tmp_path, NARROW["VehicleSpeed at most 15 m/s"][0]))
     PlantNode(PlantConfig(initial_speed_m_s=15.0), codec=codec)
+
+
+def test_slower_pedal_and_logger_messages_are_accepted(tmp_path: Path) -> None:
+    # BRAKE_DEMAND's period sets only the ECU's pedal timeout (4 periods), and no node
+    # supervises PLANT_STATE: a DBC sending them every 50 ms (or the log every second) fits.
+    for name, period in (("BRAKE_DEMAND", "50"), ("PLANT_STATE", "50"), ("PLANT_STATE", "1000")):
+        codec = load_codec(_write(tmp_path, _cycle(name, period)))
+        assert codec.database.get_message_by_name(name).cycle_time == int(period)
+    with pytest.raises(ConfigError, match=r"BRAKE_DEMAND's GenMsgCycleTime 200 ms is outside"):
+        load_codec(_write(tmp_path, _cycle("BRAKE_DEMAND", "200")))

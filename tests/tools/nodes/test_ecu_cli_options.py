@@ -147,7 +147,7 @@ def _refused(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[object, li
 @pytest.mark.parametrize(
     ("item", "name"),
     [
-        ("wheel_radius_m=1e300", "wheel_radius_m"),  # was accepted, then OverflowError
+        ("wheel_radius_m=1e300", "wheel_radius_m"),  # finite, > 0, and r**2 overflows
         ("wheel_radius_m=1e-300", "wheel_radius_m"),
         ("bearing_friction_nm_s=1e300", "bearing_friction_nm_s"),
         ("mass_kg=1e-300", "mass_kg"),
