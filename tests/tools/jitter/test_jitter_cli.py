@@ -77,7 +77,7 @@ def test_sim_target_writes_one_log_per_case(
 @pytest.mark.parametrize(
     "argv,message",
     [
-        (["--sample", "0"], "argument --sample: must be at least 1, got '0'"),
+        (["--sample", "0"], "argument --sample: must be from 1 to 10000, got '0'"),
         (["--workers", "0"], "argument --workers: must be at least 1, got '0'"),
         (["--loss", "1.5"], "argument --loss: must be a probability in [0, 1], got '1.5'"),
         (["--latency", "-1"], "argument --latency: must be >= 0, got '-1'"),
