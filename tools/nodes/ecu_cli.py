@@ -408,6 +408,11 @@ def ecu_config(args: argparse.Namespace) -> EcuConfig:
         raise ConfigError("--phase-ms sets the time trigger's phase: add --trigger time")
     if args.step_dt != "receive" and args.trigger != "event":
         raise ConfigError("--step-dt sets the event trigger's step dt, not the time trigger's")
+    if args.poll_window_us is not None and args.trigger != "event":
+        raise ConfigError(
+            "--poll-window-us polls around the event trigger's expected WHEEL_SPEED; the time "
+            "trigger expects none"
+        )
     return EcuConfig(
         controller=args.controller,
         controller_options=controller_options(args),

@@ -48,6 +48,7 @@ USAGE_ERRORS = """
 brake-ecu | --period-ms 5 | --period-ms sets the time trigger's period: add --trigger time
 brake-ecu | --phase-ms 2 | --phase-ms sets the time trigger's phase: add --trigger time
 brake-ecu | --trigger time --step-dt counter | --step-dt sets the event trigger's step dt, not
+brake-ecu | --trigger time --poll-window-us 100 | --poll-window-us polls around the event trigger's
 # brake-ecu: the controller's options
 brake-ecu | --controller pi --kappa 5 | --kappa applies to controller fbl, fblpid, not 'pi'
 brake-ecu | --set kp | --set wants KEY=VALUE, got 'kp'
