@@ -426,7 +426,11 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
             # An error says how the campaign ended even if a stop had been asked for meanwhile.
             signal_name = (stop.signal_name or "request") if stop.requested else None
             results.write(rows, lost if error is not None else signal_name or lost, error)
-            if not args.no_figure and not attacked and pass_map(jitter_rows, out / "passmap.png"):
+            if (
+                not args.no_figure
+                and not attacked
+                and pass_map(jitter_rows, out / "passmap.png", sampled=args.sample is not None)
+            ):
                 print(f"brake-jitter: wrote {out}/results.json, {out}/passmap.png", file=sys.stderr)
         ended = lost is not None or error is not None  # (its error line is out): exit 1
         # A stop signal, even after the last case: the campaign was interrupted, and said so.

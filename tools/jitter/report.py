@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -209,14 +209,8 @@ _SQUARE_PT2 = 220.0
 """A cell's square on the pass map of a grid, its area in pt² (matplotlib's marker size)."""
 
 _SAMPLED_SQUARE_PT2 = 50.0
-"""A cell's square on a panel whose cells are not a grid (``--sample`` draws them anywhere):
+"""A cell's square on the pass map of a ``--sample`` campaign, whose cells lie anywhere:
 smaller, so that near cells overlap less."""
-
-
-def _on_grid(cells: Iterable[tuple[float, float]]) -> bool:
-    """Whether ``cells`` (period, jitter) fill the grid of their periods × jitters."""
-    points = set(cells)
-    return len(points) == len({p for p, _ in points}) * len({j for _, j in points})
 
 
 def _label_pt(label: str, square_pt2: float = _SQUARE_PT2) -> float:
@@ -227,11 +221,12 @@ def _label_pt(label: str, square_pt2: float = _SQUARE_PT2) -> float:
     return min(6.0, math.sqrt(square_pt2) * 0.9 / (0.62 * len(label)))
 
 
-def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
+def pass_map(rows: Sequence[JitterRow], path: Path, *, sampled: bool = False) -> bool:
     """PNG of pass/fail over period × jitter, one panel per scenario (:func:`pass_cells`;
     False: nothing to map). With replicas (``--replicas N``, N > 1) a cell that failed in some
     runs only is orange and every cell with a failed run reads ``k/N``, its failed runs of its
-    runs; a map of single runs is green and red only, without text."""
+    runs; a map of single runs is green and red only, without text. ``sampled``: the cases of
+    a ``--sample`` campaign, drawn anywhere in the envelope, get smaller squares."""
     cells = pass_cells(rows)
     if not cells:
         return False
@@ -241,11 +236,11 @@ def pass_map(rows: Sequence[JitterRow], path: Path) -> bool:
     import matplotlib.pyplot as plt
 
     replicated = any(not isinstance(r.replicas, Absent) for r in rows)
+    square_pt2 = _SAMPLED_SQUARE_PT2 if sampled else _SQUARE_PT2
     fig, axes = plt.subplots(1, len(cells), figsize=(3.2 * len(cells), 3.0), squeeze=False)
     for ax, (name, grid_cells) in zip(axes[0], cells.items(), strict=True):
         # Squares of near cells overlap (``--sample`` draws off the grid) and a square covers
         # those drawn before it: the failed ones go last, so that no pass hides a failure.
-        square_pt2 = _SQUARE_PT2 if _on_grid(grid_cells) else _SAMPLED_SQUARE_PT2
         for (period, jit), cell in sorted(grid_cells.items(), key=lambda item: item[1].severity):
             ax.scatter(period, jit, marker="s", s=square_pt2, c=cell.colour)
             if replicated and cell.failed:

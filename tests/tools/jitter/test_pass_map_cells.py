@@ -21,6 +21,7 @@ from tools.campaign.cases import Case, Perturbation, run_sim
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.records import JitterRow, ReplicaOutcome
 from tools.common.stop import Stop
+from tools.jitter import cli as jitter_cli
 from tools.jitter import report
 from tools.jitter.report import pass_map
 
@@ -188,11 +189,11 @@ def test_a_failed_square_is_drawn_over_the_passed_ones_it_overlaps(
     assert colours == ["tab:green", "tab:green", "tab:orange", "tab:red"]
 
 
-def test_cells_off_a_grid_get_smaller_squares(
+def test_a_sampled_campaigns_cells_get_smaller_squares(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A grid's cells (every period with every jitter) are the large squares; a panel of
-    ``--sample`` draws, whose cells do not fill the grid of their values, the smaller ones."""
+    """A grid campaign's cells are the large squares, also where the grid has holes (a
+    campaign stopped part way); a ``--sample`` campaign's, drawn anywhere, the smaller ones."""
     stop = Stop(road="dry", speed_kmh=50.0)
     case = Case("a", stop, Perturbation(period_ms=10.0, jitter_ms=1.0), 1)
     row = evaluate(case, run_sim(case), Criteria())
@@ -202,9 +203,28 @@ def test_cells_off_a_grid_get_smaller_squares(
         return dataclasses.replace(row, case=dataclasses.replace(row.case, perturbation=moved))
 
     sizes = _scattered(monkeypatch, "s")
-    grid = [at(p, j) for p in (5.0, 10.0) for j in (0.0, 1.0)]
+    grid = [at(p, j) for p in (5.0, 10.0) for j in (0.0, 1.0)][:3]  # one cell not run
     assert pass_map(grid, tmp_path / "grid.png")
-    assert sizes == [report._SQUARE_PT2] * 4
+    assert sizes == [report._SQUARE_PT2] * 3
     sizes.clear()
-    assert pass_map([at(10.0, 1.0), at(10.3, 1.2), at(4.1, 0.3)], tmp_path / "sampled.png")
+    sampled = [at(10.0, 1.0), at(10.3, 1.2), at(4.1, 0.3)]
+    assert pass_map(sampled, tmp_path / "sampled.png", sampled=True)
     assert sizes == [report._SAMPLED_SQUARE_PT2] * 3 and report._SAMPLED_SQUARE_PT2 < 220.0
+
+
+@pytest.mark.parametrize(("flags", "sampled"), [(["--sample", "2"], True), ([], False)])
+def test_brake_jitter_says_whether_its_map_is_of_a_sample(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, flags: list[str], sampled: bool
+) -> None:
+    seen: list[bool] = []
+    real_pass_map = report.pass_map
+
+    def recorded(rows: Any, path: Path, *, sampled: bool = False) -> bool:
+        seen.append(sampled)
+        return real_pass_map(rows, path, sampled=sampled)
+
+    monkeypatch.setattr(jitter_cli, "pass_map", recorded)
+    grid = [] if sampled else ["--periods", "10", "--jitters", "0"]
+    argv = ["--roads", "dry", "--speeds", "50", "--faults", "", *grid, *flags]
+    jitter_cli.main([*argv, "--out", str(tmp_path / "out")])
+    assert seen == [sampled]
