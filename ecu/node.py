@@ -503,7 +503,8 @@ class EcuNode:
         return since is not None and now_ns - since >= self._release_hold_ns
 
     def _estimate_frame(self, estimate: SpeedEstimate) -> Frame:
-        """``ECU_SPEED_ESTIMATE`` of ``estimate``, each value clipped to its DBC range."""
+        """``ECU_SPEED_ESTIMATE`` of ``estimate``, each value clipped to its DBC range, with
+        the alive counter of the ``WHEEL_SPEED`` it was computed from."""
         lim = self._estimate_limits
 
         def clip(name: str, value: float) -> float:
@@ -511,6 +512,8 @@ class EcuNode:
             return min(max(value, low), high)
 
         assert self._estimate_encoder is not None  # made with the estimator
+        sample_counter = self._ws_counter
+        assert sample_counter is not None  # sent after a valid, E2E-protected WHEEL_SPEED
         frame = self._estimate_encoder.encode(
             {
                 "ReferenceSpeedValid": int(estimate.initialised),
@@ -518,6 +521,8 @@ class EcuNode:
                 "ReferenceSpeed": clip("ReferenceSpeed", estimate.speed_m_s),
                 "AccelOffset": clip("AccelOffset", estimate.bias_m_s2),
                 "ExtrapolationTime": clip("ExtrapolationTime", estimate.extrapolated_s),
+                # The sample it was computed from, so a log pairs them whatever the delays.
+                "SampleCounter": sample_counter,
             },
             self._estimate_counter,
         )

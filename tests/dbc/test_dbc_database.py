@@ -56,6 +56,7 @@ SIGNALS = {
         "WheelUsed",
         "AccelOffset",
         "ExtrapolationTime",
+        "SampleCounter",
     },
 }
 # Plant envelope: 300 km/h at r = 0.3 m.

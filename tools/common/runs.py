@@ -23,11 +23,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from dbc import load_database
 from dbc.codec import Codec
-from dbc.schedule import cycle_time_ns
 from dbc.secoc import SecOcContext
 from ecu.config import EcuConfig
 from ecu.control import Measurement
@@ -316,75 +314,70 @@ def run_can(
 
 
 def speed_estimate_errors(
-    log: Sequence[LoggedFrame], codec: Codec, max_gap_ns: int | None = None
+    log: Sequence[LoggedFrame], codec: Codec
 ) -> tuple[float, float, int] | None:
     """RMS and worst |error| [m/s] of the ECU's logged speed estimate, and the sample count.
 
     Each valid ``ECU_SPEED_ESTIMATE.ReferenceSpeed`` is compared with the ground truth of the
-    sample it was computed from: the latest ``WHEEL_SPEED`` logged before it, and the
-    ``PLANT_STATE.TrueVehicleSpeed`` nearest to that sample, which the plant sends in the same
-    tick, if at most ``max_gap_ns`` from it (default: half ``PLANT_STATE``'s DBC cycle time)
-    and nearer to it than to any other sample (another tick's truth is not this sample's: with
-    ``WHEEL_SPEED`` faster than ``PLANT_STATE``, only the samples with a ``PLANT_STATE`` of
-    their own are judged).
-    An estimate with no such ground truth is left out: one computed while brake-plant stands
-    parked between stops (no ``PLANT_STATE`` then), also the last one before a stop starts,
-    whose stop's first ``PLANT_STATE`` a real bus can log within a cycle of it, but after the
-    stop's first ``WHEEL_SPEED``. None when no estimate could be
-    compared (the ECU measured the vehicle speed). Both signals are in their DBC resolutions
-    (0.01 m/s), so an exact estimate shows errors up to one quantum.
+    sample it was computed from: the ``WHEEL_SPEED`` whose alive counter its ``SampleCounter``
+    names, the latest such logged before it (within one cycle of the counter: a sample
+    further back is not told apart from a later one), and that sample's tick's
+    ``PLANT_STATE.TrueVehicleSpeed``: the first ``PLANT_STATE`` logged after the sample and
+    before the next (brake-plant sends a tick's ``PLANT_STATE`` after its ``WHEEL_SPEED``).
+    Pairing by the log's order and the counters, not by time, holds on a bus that delays
+    either node: an ECU that lags a sample or more behind, a plant preempted between its two
+    frames. An estimate with no ground truth is left out: one computed from a sample without a
+    ``PLANT_STATE`` of its own (the car parked between stops, a ``WHEEL_SPEED`` period
+    shorter than ``PLANT_STATE``'s), or from a sample not in the log. None when no estimate
+    could be compared (the ECU measured the vehicle speed). Both signals are in their DBC
+    resolutions (0.01 m/s), so an exact estimate shows errors up to one quantum.
     """
-    gap_ns = cycle_time_ns(codec, "PLANT_STATE", None) // 2 if max_gap_ns is None else max_gap_ns
     estimate_id = codec.frame_id("ECU_SPEED_ESTIMATE")
     truth_id = codec.frame_id("PLANT_STATE")
     sample_id = codec.frame_id("WHEEL_SPEED")
-    truth: list[tuple[int, float]] = []
+    counters = codec.e2e_spec("WHEEL_SPEED")
+    if counters is None:  # no alive counter to pair by (a DBC off the nodes' contract)
+        return None
+    cycle = counters.counter_modulus
+    sample_counters: list[int | None] = []
+    truth_of_sample: list[float | None] = []  # per logged sample, its tick's true speed
+    # (the index of its sample, its speed) per judged estimate: the sample's truth may be
+    # logged after the estimate (the ECU's frames outrank PLANT_STATE on the bus)
     estimates: list[tuple[int, float]] = []
-    sample_times: list[int] = []
     for entry in log:
         ident = entry.frame.arbitration_id
-        if ident == truth_id:
-            speed = codec.decode(entry.frame).signals["TrueVehicleSpeed"]
-            truth.append((entry.time_ns, float(speed)))
-        elif ident == sample_id:
-            sample_times.append(entry.time_ns)
+        if ident == sample_id:
+            sample_counters.append(codec.decode(entry.frame).counter)
+            truth_of_sample.append(None)
+        elif ident == truth_id:
+            if truth_of_sample and truth_of_sample[-1] is None:
+                speed = codec.decode(entry.frame).signals["TrueVehicleSpeed"]
+                truth_of_sample[-1] = float(speed)
         elif ident == estimate_id:
             signals = codec.decode(entry.frame).signals
-            if signals["ReferenceSpeedValid"] == 1:
-                estimates.append((entry.time_ns, float(signals["ReferenceSpeed"])))
-    if not estimates or not truth or not sample_times:
+            if signals["ReferenceSpeedValid"] != 1:
+                continue
+            source = _source_index(sample_counters, int(signals["SampleCounter"]), cycle)
+            if source is not None:
+                estimates.append((source, float(signals["ReferenceSpeed"])))
+    errors = [
+        speed - truth
+        for source, speed in estimates
+        if (truth := truth_of_sample[source]) is not None
+    ]
+    if not errors:
         return None
-    times = np.array([t for t, _ in truth], dtype=np.int64)
-    speeds = np.array([v for _, v in truth])
-    samples = np.array(sample_times, dtype=np.int64)
-    source_index = np.searchsorted(samples, [t for t, _ in estimates], side="right") - 1
-    computed = source_index >= 0  # an estimate logged before any sample has no source
-    at = samples[np.maximum(source_index, 0)]
-    nearest = _nearest_index(times, at)
-    # Each truth is the sample's nearest to it, of its own tick: one nearer to another sample
-    # is that sample's (a stop's first PLANT_STATE is its first WHEEL_SPEED's, not the last
-    # parked one's; at a WHEEL_SPEED period shorter than PLANT_STATE's, a neighbour's).
-    owner = _nearest_index(samples, times)
-    near = (
-        computed
-        & (np.abs(times[nearest] - at) <= gap_ns)
-        & (owner[nearest] == np.maximum(source_index, 0))
-    )
-    if not near.any():
-        return None
-    errors = (np.array([v for _, v in estimates]) - speeds[nearest])[near]
-    return float(np.sqrt(np.mean(errors**2))), float(np.max(np.abs(errors))), len(errors)
+    values = np.array(errors)
+    return float(np.sqrt(np.mean(values**2))), float(np.max(np.abs(values))), len(values)
 
 
-def _nearest_index(
-    sorted_ns: npt.NDArray[np.int64], query_ns: npt.NDArray[np.int64]
-) -> npt.NDArray[np.int64]:
-    """Per query time, the index of the nearest of ``sorted_ns`` (the earlier at a tie)."""
-    if len(sorted_ns) == 1:
-        return np.zeros(len(query_ns), dtype=np.int64)
-    right = np.clip(np.searchsorted(sorted_ns, query_ns), 1, len(sorted_ns) - 1)
-    left = right - 1
-    return np.where(query_ns - sorted_ns[left] <= sorted_ns[right] - query_ns, left, right)
+def _source_index(sample_counters: Sequence[int | None], counter: int, cycle: int) -> int | None:
+    """The index of the latest logged sample whose alive counter is ``counter``, looked for
+    among the last ``cycle`` samples (None: not among them)."""
+    for index in range(len(sample_counters) - 1, max(len(sample_counters) - cycle, 0) - 1, -1):
+        if sample_counters[index] == counter:
+            return index
+    return None
 
 
 def trace_of(

@@ -73,6 +73,7 @@ SENT_RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("ECU_STATUS", "AuthFailures"): (0.0, 0.0),  # saturating at its maximum
     ("ECU_SPEED_ESTIMATE", "ReferenceSpeedValid"): _FLAG,
     ("ECU_SPEED_ESTIMATE", "WheelUsed"): _FLAG,
+    ("ECU_SPEED_ESTIMATE", "SampleCounter"): (0.0, 14.0),  # a Profile 1 alive counter
 }
 
 #: The values of a Profile 1 CRC byte.

@@ -34,9 +34,9 @@ def _truth(t_ns: int, speed_m_s: float) -> LoggedFrame:
     return _entry(t_ns, "PLANT_STATE", signals | {"TrueVehicleSpeed": speed_m_s}, 0)
 
 
-def _estimate(t_ns: int, counter: int, speed_m_s: float) -> LoggedFrame:
+def _estimate(t_ns: int, counter: int, speed_m_s: float, sample_counter: int) -> LoggedFrame:
     signals = {"ReferenceSpeedValid": 1, "WheelUsed": 1, "ReferenceSpeed": speed_m_s}
-    signals |= {"AccelOffset": 0.0, "ExtrapolationTime": 0.0}
+    signals |= {"AccelOffset": 0.0, "ExtrapolationTime": 0.0, "SampleCounter": sample_counter}
     return _entry(t_ns, "ECU_SPEED_ESTIMATE", signals, counter)
 
 
@@ -49,11 +49,11 @@ def test_the_last_parked_estimate_is_not_judged_against_the_stops_first_truth() 
     5 ms after a parked sample)."""
     log = []
     for k, t_ms in enumerate((0, 10, 20)):  # parked
-        log += [_sample(t_ms * MS, k, 0.0), _estimate(t_ms * MS + MS, k, 0.0)]
+        log += [_sample(t_ms * MS, k, 0.0), _estimate(t_ms * MS + MS, k, 0.0, k)]
     for k, t_ms in enumerate((23, 33, 43)):  # the stop, each tick's truth after its sample
         speed = V0_M_S - 0.1 * k
         log += [_sample(t_ms * MS, 3 + k, speed / 0.3), _truth(t_ms * MS + 300_000, speed)]
-        log.append(_estimate(t_ms * MS + MS, 3 + k, speed + 0.01))
+        log.append(_estimate(t_ms * MS + MS, 3 + k, speed + 0.01, 3 + k))
     errors = speed_estimate_errors(log, CODEC)
     assert errors is not None
     rms, worst, samples = errors
@@ -72,9 +72,71 @@ def test_with_samples_faster_than_the_truth_only_the_samples_with_their_own_are_
         log.append(_sample(t_ns, k % 15, speed / 0.3))
         if k % 10 == 0:
             log.append(_truth(t_ns + 100_000, speed))
-        log.append(_estimate(t_ns + 500_000, k % 15, speed))
+        log.append(_estimate(t_ns + 500_000, k % 15, speed, k % 15))
     errors = speed_estimate_errors(log, CODEC)
     assert errors is not None
     rms, worst, samples = errors
     assert samples == 4
     assert rms == pytest.approx(0.0, abs=1e-9) and worst == pytest.approx(0.0, abs=1e-9)
+
+
+def _stop_with_a_lagging_ecu(lag_samples: int) -> list[LoggedFrame]:
+    """Parked three samples (0 m/s, no PLANT_STATE), then a stop of 30 samples at 10 m/s2,
+    each tick's PLANT_STATE 4 ms after its sample (the plant preempted between its two
+    frames); the ECU's estimate of each sample (exact but for +0.01 m/s) logged only after
+    ``lag_samples`` more samples, as an ECU on a starved host sends it."""
+    ticks: list[tuple[int, float | None]] = [(k * 10 * MS, None) for k in range(3)]
+    ticks += [((30 + 10 * k) * MS, V0_M_S - 0.1 * k) for k in range(30)]
+    log: list[LoggedFrame] = []
+    for index, (t_ns, speed) in enumerate(ticks):
+        wheel = 0.0 if speed is None else speed / 0.3
+        log.append(_sample(t_ns, index % 15, wheel))
+        if speed is not None:
+            log.append(_truth(t_ns + 4 * MS, speed))
+        source = index - lag_samples
+        if source >= 0:
+            source_speed = ticks[source][1]
+            estimate = 0.0 if source_speed is None else source_speed + 0.01
+            log.append(_estimate(t_ns + 6 * MS, source % 15, estimate, source % 15))
+    return log
+
+
+@pytest.mark.parametrize("lag_samples", [0, 1, 2, 5])
+def test_a_lagging_ecu_and_a_preempted_plant_pair_each_estimate_with_its_own_sample(
+    lag_samples: int,
+) -> None:
+    """By the counters and the log's order, not by time: an estimate logged samples after the
+    one it came from is judged against that one's truth, a PLANT_STATE logged 4 ms after its
+    sample (more than half its cycle) is still that sample's, and the parked samples' estimates
+    (0 m/s, logged after the stop began) have no truth. Paired by time instead, the last
+    parked estimate met the stop's first truth: an error of 22.22 m/s (a real-bus test failed
+    on it when its host starved the ECU)."""
+    errors = speed_estimate_errors(_stop_with_a_lagging_ecu(lag_samples), CODEC)
+    assert errors is not None
+    rms, worst, samples = errors
+    assert samples == 30 - lag_samples  # the last estimates are not yet logged
+    assert rms == pytest.approx(0.01, abs=1e-9) and worst == pytest.approx(0.01, abs=1e-9)
+
+
+def test_an_estimate_whose_sample_is_not_in_the_log_is_left_out() -> None:
+    """Its sample dropped before the logger saw it (or one counter cycle back): no truth to
+    judge it by, rather than a neighbour's."""
+    log = _stop_with_a_lagging_ecu(0)
+    dropped = next(i for i, e in enumerate(log) if e.frame.arbitration_id == 0xB0 and i > 20)
+    del log[dropped]
+    errors = speed_estimate_errors(log, CODEC)
+    assert errors is not None
+    assert errors[2] == 29
+
+
+def test_a_truth_logged_after_the_estimate_is_still_its_samples() -> None:
+    """The ECU's frames outrank PLANT_STATE on the bus, so the estimate can be logged between
+    its sample and that sample's PLANT_STATE: still that sample's truth."""
+    log = _stop_with_a_lagging_ecu(0)
+    truth_id = CODEC.frame_id("PLANT_STATE")
+    truths = [i for i, e in enumerate(log[:-1]) if e.frame.arbitration_id == truth_id]
+    for index in truths:  # each followed by its sample's estimate
+        log[index], log[index + 1] = log[index + 1], log[index]
+    errors = speed_estimate_errors(log, CODEC)
+    assert errors is not None
+    assert errors[2] == 30 and errors[1] == pytest.approx(0.01, abs=1e-9)
