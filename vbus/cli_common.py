@@ -40,7 +40,7 @@ import can
 from vbus.busconfig import BusConfigError, open_bus, resolve_bus_settings
 from vbus.clock import MonotonicClock, monotonic_s
 from vbus.errors import VbusError
-from vbus.log import check_log_path, check_output_file
+from vbus.log import check_log_path, check_output_file, log_suffix_problem
 from vbus.node import Node
 from vbus.scheduling import ProcessScheduling, apply_scheduling, cpu_list, rt_priority
 from vbus.secoc_store import state_path
@@ -82,9 +82,20 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--log",
         metavar="FILE",
+        type=log_file,
         help="log every frame; format by suffix: .log (candump -L), .asc or .blf (others refused)",
     )
     add_debug_argument(parser)
+
+
+def log_file(value: str) -> str:
+    """``--log``'s argparse type: a path whose suffix names a log format (a usage error
+    otherwise, before anything runs); its directory is checked with the other outputs'
+    (:func:`check_output_paths`)."""
+    problem = log_suffix_problem(value)
+    if problem is not None:
+        raise argparse.ArgumentTypeError(f"{value}: {problem}")
+    return value
 
 
 def add_debug_argument(parser: argparse.ArgumentParser) -> None:

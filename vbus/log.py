@@ -502,6 +502,17 @@ def open_log_writer(path: str | os.PathLike[str], option: str = "--log") -> Mess
     return writer
 
 
+def log_suffix_problem(path: str | os.PathLike[str]) -> str | None:
+    """What is wrong with ``path``'s suffix for a log (None: one of :data:`LOG_SUFFIXES`): the
+    command line alone decides it, so a tool reports it as a usage error."""
+    suffix = Path(path).suffix.lower()
+    if suffix in LOG_SUFFIXES:
+        return None
+    kinds = [f"{k} ({v})" for k, v in LOG_SUFFIXES.items()]
+    what = f"unsupported suffix {suffix!r}" if suffix else "no suffix"
+    return f"{what}; use {', '.join(kinds[:-1])} or {kinds[-1]}"
+
+
 def check_log_path(path: str | os.PathLike[str], option: str = "--log") -> None:
     """Check a ``--log`` path: a suffix of :data:`LOG_SUFFIXES`, a writable directory, no link
     or file another user planted in a shared directory (:func:`check_planted_log`).
@@ -512,13 +523,9 @@ def check_log_path(path: str | os.PathLike[str], option: str = "--log") -> None:
         E.g. ``"--log ecu.txt: unsupported suffix '.txt'; use .log (candump -L), .asc
         (Vector ASC) or .blf (Vector BLF)"``.
     """
-    suffix = Path(path).suffix.lower()
-    if suffix not in LOG_SUFFIXES:
-        kinds = [f"{k} ({v})" for k, v in LOG_SUFFIXES.items()]
-        what = f"unsupported suffix {suffix!r}" if suffix else "no suffix"
-        raise VbusError(
-            f"{option} {os.fspath(path)}: {what}; use {', '.join(kinds[:-1])} or {kinds[-1]}"
-        )
+    problem = log_suffix_problem(path)
+    if problem is not None:
+        raise VbusError(f"{option} {os.fspath(path)}: {problem}")
     check_output_file(path, option)
     check_planted_log(path, option)
 

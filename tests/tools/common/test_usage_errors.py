@@ -56,6 +56,10 @@ brake-ecu | --set nope=1 | --set nope: no such option for controller 'fblpid'
 brake-ecu | --set cap_to_driver=no | --set cap_to_driver: expected true, false, 1 or 0 (any case)
 brake-ecu | --set kp=-5 | --set kp: must be >= 0, got '-5' (as --kp)
 brake-ecu | --set mass_kg=-1 | mass_kg must lie in [1, 100000], got -1.0
+# every node tool's --log: a suffix that names no log format
+brake-ecu | --log x.txt | argument --log: x.txt: unsupported suffix '.txt'; use .log (candump -L)
+brake-plant | --log x | argument --log: x: no suffix; use .log (candump -L), .asc (Vector ASC) or
+brake-jitter | --log x.csv | argument --log: x.csv: unsupported suffix '.csv'; use .log
 # brake-plant
 brake-plant | --road icy --change-m 30 | --change-m is where dry-ice or ice-dry changes surface;
 brake-plant | --hydraulics valves --hydraulics-authority brake-by-wire | hydraulics 'valves' builds

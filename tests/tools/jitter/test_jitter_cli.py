@@ -134,9 +134,8 @@ def test_bad_outputs_fail_before_the_first_case(
     assert captured.err.strip().splitlines()[-1] == (
         f"brake-jitter: error: --out {blocker / 'out'}: {blocker} is not a directory"
     )
-    assert jitter.main([*SMALL, "--log", str(tmp_path / "jb.txt")]) == 1
-    captured = capsys.readouterr()
-    assert captured.out == "" and "unsupported suffix '.txt'" in captured.err
+    lines = usage_error_lines(capsys, jitter.main, [*SMALL, "--log", str(tmp_path / "jb.txt")])
+    assert "unsupported suffix '.txt'" in lines[-1]
 
 
 @pytest.mark.parametrize("name", ["results.json", "passmap.png"])

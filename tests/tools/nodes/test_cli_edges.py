@@ -62,10 +62,10 @@ def test_a_log_suffix_other_than_log_asc_blf_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], suffix: str
 ) -> None:
     target = tmp_path / f"ecu{suffix}"
-    assert ecu_cli.main([*VIRTUAL, "--duration-s", "5", "--log", str(target)]) == 1
-    _, err = _err_lines(capsys)
-    assert len(err) == 1 and err[0].startswith(f"brake-ecu: error: --log {target}: ")
-    assert all(s in err[0] for s in (".log", ".asc", ".blf"))
+    argv = [*VIRTUAL, "--duration-s", "5", "--log", str(target)]
+    err = usage_error_lines(capsys, ecu_cli.main, argv)  # the command line alone decides it
+    assert err[-1].startswith(f"brake-ecu: error: argument --log: {target}: ")
+    assert all(s in err[-1] for s in (".log", ".asc", ".blf"))
     assert not target.exists()
 
 

@@ -22,8 +22,9 @@ BOUNDED = {
     "brake-ecu": [*VIRTUAL, "--duration-s", "0.05"],
 }
 
-#: Typed flags added by vbus.cli_common (the bus and scheduling groups): checked there.
-SHARED = {"--bitrate", "--cpu", "--rt-priority"}
+#: Typed flags added by vbus.cli_common (the bus and scheduling groups, --log): checked there
+#: and in tests/tools/common/test_usage_errors.py.
+SHARED = {"--bitrate", "--cpu", "--rt-priority", "--log"}
 
 #: One out-of-range value per typed flag, with the message argparse must print for it.
 PLANT_BAD = {
