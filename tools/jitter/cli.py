@@ -39,7 +39,8 @@ campaign with an ``error:`` line, the finished cases reported and written (``"st
 "worker lost"``), exit code 1. So does any other exception once the campaign has started (a
 case that raises, on either target; a bus that will not open; a lost Dask scheduler): one
 ``error:`` line, the finished cases reported and written with ``"stopped_by": "error"`` and
-the message in ``"error"``, never left saying ``"running"``.
+the message in ``"error"``, never left saying ``"running"``; when no case finished, nothing is
+written, and what an earlier campaign left in ``--out`` stays as it was.
 """
 
 from __future__ import annotations
@@ -421,11 +422,22 @@ def body(args: argparse.Namespace, stop: StopRequest) -> int:
         logs_line = None if logs is None else logs.line({r.case.key for r in rows})
         if logs_line is not None:
             print(logs_line, file=sys.stderr)
-        if results is not None:
+        if results is not None and not rows and error is not None:
+            # No case ran (the bus would not open, the first case failed): an earlier
+            # campaign's results there are worth more than a file of none.
+            print(
+                f"brake-jitter: no case ran: {results.path} not written (what is there is "
+                "left as it was)",
+                file=sys.stderr,
+            )
+        elif results is not None:
             out = Path(args.out)
             # An error says how the campaign ended even if a stop had been asked for meanwhile.
             signal_name = (stop.signal_name or "request") if stop.requested else None
-            results.write(rows, lost if error is not None else signal_name or lost, error)
+            try:
+                results.write(rows, lost if error is not None else signal_name or lost, error)
+            except OSError as exc:
+                raise VbusError(results.unsaved(exc)) from exc
             if (
                 not args.no_figure
                 and not attacked

@@ -38,6 +38,8 @@ class ResultsFile:
         self.path = out / "results.json"
         self._fields = (target, seed, criteria, cases_requested)
         self._warned = False
+        #: The cases in this campaign's last save that reached the file (None: none did).
+        self.saved_cases: int | None = None
 
     def write(self, rows: Sequence[Row], stopped_by: str | None, error: str | None = None) -> None:
         """Replace the file with ``rows``, ``stopped_by`` and the ``error`` that ended the
@@ -57,12 +59,24 @@ class ResultsFile:
         )
         write_json(self.path, doc)
 
+    def unsaved(self, exc: OSError) -> str:
+        """The final write failed with ``exc``: why, and what the file holds instead."""
+        why = exc.strerror or str(exc)  # (not the temporary file's name the OSError carries)
+        held = (
+            "no save of this campaign reached it"
+            if self.saved_cases is None
+            else f'it holds this campaign\'s save after {self.saved_cases} case(s) ("stopped_by": '
+            f'"{RUNNING}"), not the end'
+        )
+        return f"{self.path}: not saved ({why}); {held}"
+
     def save_running(self, rows: Sequence[Row]) -> None:
         """The file after a finished case, ``stopped_by`` :data:`RUNNING`. A save that fails
         (a full disk) is one warning and the campaign goes on: the final write is tried anyway
         and its failure is the error."""
         try:
             self.write(rows, RUNNING)
+            self.saved_cases = len(rows)
         except OSError as exc:
             if not self._warned:
                 self._warned = True

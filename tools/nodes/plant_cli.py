@@ -18,7 +18,8 @@ directory, then ``os.replace``), by this run alone (another given the same file 
 complete version, with every stop finished so far (``"stop_reason": null`` while the run
 goes on); a save between stops that fails (a full disk) is one warning and does not end the
 series, a failing final save
-is the ``error:`` line. Nothing received ends the run (``vbus.wall``: undecodable datagrams,
+is the ``error:`` line, which names the file and what it holds instead (this run's save after
+stop N, or none). Nothing received ends the run (``vbus.wall``: undecodable datagrams,
 error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropped`` in the
 results, and frames the kernel dropped at the bus's socket, its buffer full, are
 ``wall.rx_kernel_dropped``: null where not measurable; the frames waiting on the bus when
@@ -27,7 +28,8 @@ receive fails for 2 s ends it with ``"stop_reason": "bus gone"``, the reason in
 ``"stop_detail"``, and the stop in progress recorded as not completed. An exception that
 ends the run (the ``error:`` line) is written too, ``"stop_reason": "error"`` with the message
 in ``"stop_detail"`` and the stops finished before it: a file left saying ``null`` would say
-the run is still going.
+the run is still going. A run that never began (the bus or the log would not open) leaves an
+existing ``--results`` file as it was.
 
 A series of stops is one node on the bus, :class:`tools.nodes.stop_series.StopSeries`. Its
 first stop waits for a ready ECU (:mod:`tools.common.ecu_readiness`: a run of E2E-consistent
@@ -72,7 +74,7 @@ from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
 from vbus.cli_common import StopRequest, check_output_paths, failed_run_exit, run_command, say
-from vbus.errors import one_line
+from vbus.errors import VbusError, one_line
 from vbus.secoc_store import SecOcPersistence, add_secoc_key_argument, secoc_from_args
 from vbus.wall import BUS_GONE, MAX_DURATION, STOPPED, WallRunner, WallStats
 
@@ -304,6 +306,18 @@ def _write_json(path: str, data: dict[str, Any]) -> None:
     write_text_atomic(path, json.dumps(data, indent=2) + "\n", durable=False)
 
 
+def _unsaved(path: str, exc: OSError, saved: list[int]) -> str:
+    """The final save of ``--results`` failed: why, and what the file holds instead (this run's
+    last save, after ``saved[0]`` stops, which says ``"stop_reason": null``, or none)."""
+    why = exc.strerror or one_line(exc)  # (not the temporary file's name the OSError carries)
+    held = (
+        f'it holds this run\'s save after stop {saved[0]} ("stop_reason": null), not the end'
+        if saved
+        else "no save of this run reached it"
+    )
+    return f"--results {path}: not saved ({why}); {held}"
+
+
 def wall_summary(stats: WallStats) -> dict[str, Any]:
     """The runner's statistics as the results file gives them."""
     return {
@@ -416,12 +430,14 @@ def _run_series(
         }
 
     unsaved: list[str] = []  # why the saves between stops failed (warned about once)
+    saved: list[int] = []  # the stops finished at this run's last save that reached the file
 
     def report(result: StopResult) -> None:
         print(result_line(result, limit_m, act_limit_m), flush=True)
         if args.results is not None and not series.finished:
             try:
                 _write_json(args.results, results(None))  # every finished stop, as it ends
+                saved[:] = [result.index]
             except OSError as exc:
                 # A full disk must not end the series: the stops run on, the file keeps its
                 # last version, and the save at the end (which raises) is tried as always.
@@ -454,13 +470,17 @@ def _run_series(
             on_runner=runner.append,
         )
     except Exception as exc:
-        if args.results is not None:
+        # A run that never began (the bus or the log would not open) leaves an existing
+        # --results as it was: it ran nothing to replace it with.
+        if args.results is not None and not runner:
+            say(f"{PROG}: the run never began: --results {args.results} left as it was")
+        elif args.results is not None:
             ended = results(None)
             ended["stop_reason"], ended["stop_detail"] = STOP_REASON_ERROR, one_line(exc)
             try:
                 _write_json(args.results, ended)
             except OSError as save_error:  # the error that ended the run is the one to report
-                say(f"{PROG}: warning: --results {args.results} not saved ({save_error})")
+                say(f"{PROG}: warning: {_unsaved(args.results, save_error, saved)}")
         raise
     # A stop still running when the run ends is reported, not dropped (the series is inert
     # after, and a finished series has no stop running).
@@ -480,7 +500,10 @@ def _run_series(
     if rejected is not None:
         say(f"{PROG}: {rejected}")
     if args.results is not None:
-        _write_json(args.results, results(stats))
+        try:
+            _write_json(args.results, results(stats))
+        except OSError as exc:
+            raise VbusError(_unsaved(args.results, exc, saved)) from exc
     failed = failed_run_exit(stats, args, PROG)
     if failed is not None:
         return failed

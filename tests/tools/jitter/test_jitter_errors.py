@@ -19,6 +19,7 @@ import tools.campaign.cases
 import tools.campaign.runner
 import vbus.cli_common
 from tools.jitter import cli as jitter
+from tools.jitter.output import ResultsFile
 
 # Three cases (50, 60, 70 km/h) of one road and timing; the one at 60 km/h raises.
 THREE = ["--roads", "dry", "--speeds", "50,60,70", "--periods", "10", "--jitters", "0"]
@@ -64,7 +65,15 @@ def test_a_case_that_raises_in_simulated_time_ends_the_campaign_as_an_error(
     # Local workers are forked: they run the patched function too.
     broken = _breaks_at_60(tools.campaign.runner.run_sim)
     monkeypatch.setattr(tools.campaign.runner, "run_sim", broken)
-    doc, line = _campaign([*SIM, "--workers", str(workers)], tmp_path / "out", capsys)
+    out = tmp_path / "out"
+    assert jitter.main([*SIM, "--workers", str(workers), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    (line,) = _errors(err)
+    if not (out / "results.json").exists():  # two workers: the broken case ended it first
+        assert workers == 2 and "no case ran" in err
+        assert line == "brake-jitter: error: case fblpid_dry_60kmh_T10_J0: division by zero"
+        return
+    doc = json.loads((out / "results.json").read_text(encoding="utf-8"))
     assert doc["stopped_by"] == "error" and doc["cases_requested"] == 3
     assert doc["error"] == "case fblpid_dry_60kmh_T10_J0: division by zero"
     assert line == f"brake-jitter: error: {doc['error']}"
@@ -91,22 +100,48 @@ def test_a_case_that_raises_on_the_bus_ends_the_campaign_as_an_error(
     assert line == f"brake-jitter: error: {doc['error']}"
 
 
-def test_a_bus_that_will_not_open_is_written_as_an_error_with_no_case(
+def test_a_bus_that_will_not_open_leaves_an_earlier_campaigns_results_as_they_were(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
     out.mkdir()
-    # A file of an earlier campaign in the same directory must not outlive this one's end.
-    (out / "results.json").write_text('{"stopped_by": "running"}\n', encoding="utf-8")
+    # An earlier campaign's results: a campaign that ran no case has nothing to replace them
+    # with (before, they became a file of no case).
+    earlier = '{"stopped_by": null, "cases": [{"key": "k"}]}\n'
+    (out / "results.json").write_text(earlier, encoding="utf-8")
 
     def refuse(_args: object) -> None:
         raise OSError("no such interface")
 
     monkeypatch.setattr(vbus.cli_common, "open_bus_from_args", refuse)
-    doc, line = _campaign([*BUS, "-c", "jitter-closed"], out, capsys)
-    assert (doc["cases_requested"], doc["cases_run"], doc["stopped_by"]) == (3, 0, "error")
-    assert doc["cases"] == [] and doc["error"] == "no such interface"
-    assert line == "brake-jitter: error: no such interface"
+    assert jitter.main([*BUS, "-c", "jitter-closed", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert _errors(err) == ["brake-jitter: error: no such interface"]
+    assert f"no case ran: {out / 'results.json'} not written" in err
+    assert (out / "results.json").read_text(encoding="utf-8") == earlier
+    assert not (out / "passmap.png").exists()
+
+
+def test_a_final_save_that_fails_names_the_file_and_what_it_holds(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The disk fills after the first case's save: the final write fails; the error line names
+    # results.json (not the temporary file) and the save it holds instead.
+    out = tmp_path / "out"
+    write = ResultsFile.write
+
+    def full_at_the_end(self: ResultsFile, rows: Any, stopped_by: Any, error: Any = None) -> None:
+        if stopped_by != "running":
+            raise OSError(28, "No space left on device", str(out / ".results.json.1.ab.tmp"))
+        write(self, rows, stopped_by, error)
+
+    monkeypatch.setattr(ResultsFile, "write", full_at_the_end)
+    assert jitter.main([*SIM, "--workers", "1", "--out", str(out)]) == 1
+    assert _errors(capsys.readouterr().err) == [
+        f"brake-jitter: error: {out / 'results.json'}: not saved (No space left on device); it "
+        'holds this campaign\'s save after 3 case(s) ("stopped_by": "running"), not the end'
+    ]
+    assert json.loads((out / "results.json").read_text(encoding="utf-8"))["cases_run"] == 3
 
 
 def test_a_campaign_that_ends_well_has_no_error_key(

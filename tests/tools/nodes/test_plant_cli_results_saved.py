@@ -182,3 +182,44 @@ def test_an_exception_that_ends_the_run_is_written_with_the_finished_stops(
     assert [line for line in err.splitlines() if "error:" in line] == [
         "brake-plant: error: division by zero"
     ]
+
+
+def test_a_failing_final_save_names_the_file_and_what_it_holds(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The disk fills after stop 1's save: the final save fails. The error line names the
+    # results file (not the temporary file the OSError carries) and what the file holds
+    # instead: the save after stop 1, which says the run goes on.
+    results = tmp_path / "plant.json"
+    write = plant_cli._write_json
+
+    def room_then_full(path: str, data: dict[str, Any]) -> None:
+        if len(data["stops"]) >= 2:
+            raise OSError(28, "No space left on device", str(tmp_path / ".plant.json.1.ab.tmp"))
+        write(path, data)
+
+    monkeypatch.setattr(plant_cli, "_write_json", room_then_full)
+    argv = [*SHORT, "-c", "final-full", "--stops", "2", "--pause-s", "0.1"]
+    assert plant_cli.main([*argv, "--results", str(results)]) == 1
+    errors = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]
+    assert errors == [
+        f"brake-plant: error: --results {results}: not saved (No space left on device); it "
+        'holds this run\'s save after stop 1 ("stop_reason": null), not the end'
+    ]
+    assert len(json.loads(results.read_text(encoding="utf-8"))["stops"]) == 1
+
+
+def test_a_run_that_never_began_leaves_the_previous_results_as_they_were(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The bus does not open (no such SocketCAN device, or none at all): nothing ran, so the
+    # results of an earlier run at that path stay whole (before, they became an empty error run).
+    results = tmp_path / "plant.json"
+    earlier = '{"stops": [{"completed": true}], "stop_reason": "finished"}\n'
+    results.write_text(earlier, encoding="utf-8")
+    argv = ["-i", "socketcan", "-c", "nonexistent-can9", "--wait-ecu-s", "0"]
+    assert plant_cli.main([*argv, "--results", str(results)]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == f"brake-plant: the run never began: --results {results} left as it was"
+    assert err[-1].startswith("brake-plant: error: ")
+    assert results.read_text(encoding="utf-8") == earlier
