@@ -5,9 +5,12 @@ timing (:mod:`tools.common.presets`); runs are spread over a process pool. Outpu
 ``results.json``, ``report.md``, ``figures/*.png`` and ``logs/*.log`` (candump, simulated runs).
 A SIGINT, SIGTERM, SIGHUP or SIGQUIT (to brake-study or its process group) stops the simulated
 study before its next run, its workers ended: one line saying how far it got, exit code 128 +
-the signal (130 SIGINT, 143 SIGTERM: ``vbus.cli_common``), and results.json and report.md not
-written (they are written whole, at the end). With ``--realtime`` the case under way is ended
-(its processes stopped) and the cases that finished are written
+the signal (130 SIGINT, 143 SIGTERM: ``vbus.cli_common``); a run that raises (or whose workers
+keep dying) ends it with its ``error:`` line, exit code 1. Either way results.json is written
+with the runs that finished, marked partial (``stopped_by``, ``error``, ``runs_not_run``), and
+report.md says the study is partial and draws no verdict; no figures (:func:`write_partial`).
+A study that runs to its end writes none of these keys. With ``--realtime`` the case under
+way is ended (its processes stopped) and the cases that finished are written
 (:func:`tools.study.realtime.run`; stopped in its first case, nothing is added), the same exit
 code. An ``--out`` another run is writing into is refused before the first run
 (:func:`tools.common.output.claimed_output_dir`). Flags that do not go together are argparse's
@@ -39,7 +42,7 @@ from tools.common.output import (
 )
 from tools.common.presets import TimingSpec
 from tools.common.progress import Progress
-from tools.common.records import write_json
+from tools.common.records import ABSENT, write_json
 from tools.common.stop import Stop
 from tools.common.versions import versions
 from tools.common.worker_pool import WorkerPool
@@ -230,41 +233,61 @@ def run_all(
     def stopped() -> bool:
         return stop is not None and stop.requested
 
-    if workers <= 1:
-        for i, job in enumerate(jobs):
-            if stopped():
-                raise StudyStoppedError(stop, f"{i} of {len(jobs)} {what}")
-            rows[i] = _job(job)
-            progress(i + 1, len(jobs))
+    try:
+        if workers <= 1:
+            for i, job in enumerate(jobs):
+                if stopped():
+                    raise StudyStoppedError(stop, f"{i} of {len(jobs)} {what}")
+                rows[i] = _job(job)
+                progress(i + 1, len(jobs))
+            return [r for r in rows if r is not None]
+        # Longest runs (icy, simulated bus) first keep both cores busy to the end.
+        order = sorted(range(len(jobs)), key=lambda i: -_cost(specs[i]))
+        with WorkerPool[_Job[Result], Result](_job, workers) as pool:  # leaving it ends them
+            for done, (k, row) in enumerate(
+                pool.results([jobs[i] for i in order], stopped=stopped), start=1
+            ):
+                rows[order[k]] = row
+                progress(done, len(jobs))
+        if stopped():
+            finished = sum(r is not None for r in rows)
+            raise StudyStoppedError(stop, f"{finished} of {len(jobs)} {what}")
+        if pool.lost:
+            lost = "; ".join(
+                f"{specs[order[k]].key} ({how})" for k, how in sorted(pool.lost.items())
+            )
+            raise RunsLostError(f"{len(pool.lost)} of {len(jobs)} {what} lost: {lost}")
         return [r for r in rows if r is not None]
-    # Longest runs (icy, simulated bus) first keep both cores busy to the end.
-    order = sorted(range(len(jobs)), key=lambda i: -_cost(specs[i]))
-    with WorkerPool[_Job[Result], Result](_job, workers) as pool:  # leaving it ends the workers
-        for done, (k, row) in enumerate(
-            pool.results([jobs[i] for i in order], stopped=stopped), start=1
-        ):
-            rows[order[k]] = row
-            progress(done, len(jobs))
-    if stopped():
-        finished = sum(r is not None for r in rows)
-        raise StudyStoppedError(stop, f"{finished} of {len(jobs)} {what}")
-    if pool.lost:
-        lost = "; ".join(f"{specs[order[k]].key} ({how})" for k, how in sorted(pool.lost.items()))
-        raise RunsLostError(f"{len(pool.lost)} of {len(jobs)} {what} lost: {lost}")
-    return [r for r in rows if r is not None]
+    except StudyCutShortError as exc:
+        exc.finished = [r for r in rows if r is not None]
+        exc.not_run = [spec.key for spec, r in zip(specs, rows, strict=True) if r is None]
+        raise
 
 
-class RunsLostError(RuntimeError):
+class StudyCutShortError(Exception):
+    """What ended :func:`run_all` before its last run. ``finished``: the results of the runs
+    that finished, in spec order; ``not_run``: the keys of the others (both set by
+    :func:`run_all` as it raises). ``written``: what :func:`study` wrote of them (the partial
+    results.json and report.md), for the line that reports it."""
+
+    finished: Sequence[Any] = ()
+    not_run: Sequence[str] = ()
+    written: str = ""
+
+
+class RunsLostError(StudyCutShortError, RuntimeError):
     """Runs whose worker died more than :data:`tools.common.worker_pool.MAX_RERUNS` times."""
 
 
-class StudyStoppedError(Exception):
+class StudyStoppedError(StudyCutShortError):
     """A stop signal (:class:`vbus.cli_common.StopRequest`) ended the study before its last
-    run; the message says which and how far it got. Nothing of ``--out`` but the logs of the
-    finished runs is written: the results and the report are written whole, at the end."""
+    run; the message says which and how far it got. :func:`study` writes the finished runs as
+    a partial results.json (:func:`write_partial`)."""
 
     def __init__(self, stop: StopRequest | None, progress: str) -> None:
         name = stop.signal_name if stop is not None else None
+        #: the signal's name, 'request' for a stop asked for by code (results' stopped_by)
+        self.stop_name = name or "request"
         #: The study's exit code: 128 + the signal (``vbus.cli_common.interrupted_exit_code``),
         #: 1 for a stop asked for by code.
         self.exit_code = (None if stop is None else stop.interrupted_exit_code) or 1
@@ -291,7 +314,7 @@ def _job(job: _Job[Result]) -> Result:
         raise RunError(f"run {spec.key}: {one_line(exc)}") from exc
 
 
-class RunError(RuntimeError):
+class RunError(StudyCutShortError, RuntimeError):
     """A run of the study raised; the message is ``run <key>: <its one line>``."""
 
 
@@ -319,20 +342,54 @@ def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
     with claimed_output_dir(out):  # two studies into one --out: the second refused
         print(f"brake-study: {len(specs)} runs on {workers} worker(s) -> {out}", file=sys.stderr)
         started = time.monotonic()
-        done: list[Done] = run_all(specs, seed, out, workers, stop=stop)
+        periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
         car_specs = car.replicas(car.unique_specs(car_cells), car_cfg.replicas)
-        car_runs = run_all(
-            car_specs, seed, out, workers, run=car.execute, what="real-car runs", stop=stop
-        )
         security_cases = report_security.cases(seed, bool(args.quick))
-        security_rows = run_local(
+        # Every phase's results so far: a phase cut short leaves its finished runs (matrix,
+        # security) or none (the real car: its verdict needs them all) and no later phase.
+        done: list[Done] = []
+        car_runs: list[dict[str, Any]] | None = None
+        security_rows: list[AttackRow] = []
+        later = [s.key for s in car_specs] + [c.key for c in security_cases]
+
+        def partial(cut: StudyCutShortError, not_run: list[str]) -> StudyCutShortError:
+            doc = StudyResults(
+                seed=seed, versions=versions(), quick=bool(args.quick), secoc=bool(args.secoc),
+                config=config, wall_time_s=time.monotonic() - started,
+                mechanism=mechanism(periods), runs=[row for row, _ in done],
+                security=SecurityResults(security_rows),
+                real_car=ABSENT if car_runs is None else car_verdict.section_doc(
+                    car_cfg, car_cells, car_verdict.group_replicas(car_runs)),
+                stopped_by=(cut.stop_name if isinstance(cut, StudyStoppedError) else "error"),
+                error=ABSENT if isinstance(cut, StudyStoppedError) else _one_line(cut),
+                runs_not_run=not_run,
+            )  # fmt: skip
+            cut.written = write_partial(out, doc)
+            return cut
+
+        try:
+            done = run_all(specs, seed, out, workers, stop=stop)
+        except StudyCutShortError as cut:
+            done = list(cut.finished)
+            raise partial(cut, [*cut.not_run, *later]) from None
+        try:
+            car_runs = run_all(
+                car_specs, seed, out, workers, run=car.execute, what="real-car runs", stop=stop
+            )
+        except StudyCutShortError as cut:
+            raise partial(cut, later) from None
+        rows_done = run_local(
             security_cases, report_security.criteria(), workers, CampaignOptions(stop=stop)
         )
+        security_rows = [r for r in rows_done if isinstance(r, AttackRow)]
         if stop is not None and stop.requested:  # run_local returns the cases it finished
-            raise StudyStoppedError(
-                stop, f"{len(security_rows)} of {len(security_cases)} security cases"
+            finished = {r.case.key for r in security_rows}
+            raise partial(
+                StudyStoppedError(
+                    stop, f"{len(security_rows)} of {len(security_cases)} security cases"
+                ),
+                [c.key for c in security_cases if c.key not in finished],
             )
-        periods = sorted({s.timing.period_s for s in specs if s.timing.period_s > 0})
         rows = [row for row, _ in done]
         study_runs: list[StudyRun | RealtimeRun | RealtimeSimRun] = list(rows)
         traces = {row.key: trace for row, trace in done if trace is not None}
@@ -347,7 +404,7 @@ def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
             wall_time_s=wall,
             mechanism=mechanism(periods),
             runs=study_runs,
-            security=SecurityResults([r for r in security_rows if isinstance(r, AttackRow)]),
+            security=SecurityResults(security_rows),
             real_car=real_car,
         )
         write_json(out / "results.json", doc)
@@ -364,6 +421,28 @@ def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
             f"brake-study: {len(rows)} runs in {wall:.1f} s; wrote {out}/report.md", file=sys.stderr
         )
         return 0
+
+
+def write_partial(out: Path, doc: StudyResults) -> str:
+    """Write the results.json of a study cut short (``doc.stopped_by`` set) and a report.md
+    that says so and draws no verdict (:func:`tools.study.report.render_partial`); no figures.
+    Returns what was written, for the line that reports the stop or the error; a file that
+    cannot be written is said there too (the study's own exit code stands)."""
+    try:
+        write_json(out / "results.json", doc)
+    except OSError as exc:
+        return f"partial results.json not written ({_one_line(exc)})"
+    n_not_run = len(doc.runs_not_run) if isinstance(doc.runs_not_run, list) else 0
+    what = f"partial results.json ({len(doc.runs)} finished runs, {n_not_run} not run)"
+    try:
+        write_text_atomic(out / "report.md", report.render_partial(doc))
+    except OSError as exc:
+        return f"wrote {what}; report.md not written ({_one_line(exc)})"
+    return f"wrote {what} and a report.md that says so"
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 PROG = "brake-study"
@@ -418,13 +497,13 @@ def _simulated(args: argparse.Namespace, stop: StopRequest) -> int:
     try:
         return study(args, stop)
     except StudyStoppedError as exc:
-        print(
-            f"{PROG}: {exc}; results.json and report.md not written (the study writes them "
-            "whole, at the end)",
-            file=sys.stderr,
-        )
+        print(f"{PROG}: {exc}; {exc.written}", file=sys.stderr)
         return exc.exit_code
-    except (matrix.ConfigError, VbusError, OSError, ValueError, RunsLostError, RunError) as exc:
+    except (RunsLostError, RunError) as exc:
+        if args.debug:
+            raise
+        return _error(f"{exc}; {exc.written}" if exc.written else exc)
+    except (matrix.ConfigError, VbusError, OSError, ValueError) as exc:
         if args.debug:
             raise
         return _error(exc)

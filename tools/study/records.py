@@ -174,6 +174,16 @@ class StudyResults(Record):
     #: configurations, rows and verdict
     real_car: CarSection | Absent = ABSENT
     realtime: RealtimeMeta | Absent = ABSENT  #: brake-study --realtime: the bus and its cases
+    #: a study cut short: the stop signal (SIGINT, SIGTERM, ...) or 'error' (a run raised or its
+    #: workers kept dying: see error) that ended it before its last run; runs holds the matrix
+    #: runs that finished, real_car is absent unless all its runs finished, security the attack
+    #: cases that finished; absent: every run ran
+    stopped_by: str | Absent = ABSENT
+    #: stopped_by 'error': the error that ended the study, as its error: line gave it
+    error: str | Absent = ABSENT
+    #: with stopped_by: the keys of the runs whose rows this file lacks, in the order they would
+    #: have run: matrix runs, real-car runs (replicas), attack cases
+    runs_not_run: list[str] | Absent = ABSENT
 
 
 # --- brake-study --realtime: rows written by tools.study.realtime, read by report_realtime ---

@@ -455,3 +455,26 @@ def headline(doc: StudyResults) -> list[str]:
     out += report_chattering.headline(rows)
     out.append(report_chattering.conclusion(rows))
     return out
+
+
+def render_partial(doc: StudyResults) -> str:
+    """The report.md of a study cut short (``doc.stopped_by`` set): what stopped it, the runs
+    that finished and those that did not, and no verdict, table or figure (they compare runs
+    that did not all run). A complete study's report is :func:`render`."""
+    how = f"an error ({doc.error})" if doc.stopped_by == "error" else str(doc.stopped_by)
+    not_run = doc.runs_not_run if isinstance(doc.runs_not_run, list) else []
+    rows = [r for r in doc.runs if isinstance(r, StudyRun)]
+    lines = [
+        f"# Chattering study: partial, stopped by {how}", "",
+        f"The study was cut short: {len(rows)} runs finished, {len(not_run)} did not "
+        f"(seed {doc.seed}" + (", --quick" if doc.quick else "") + "). results.json holds the "
+        "finished runs, its `stopped_by` and `runs_not_run` say how it stopped and which runs "
+        "are missing. This report draws no verdict: run the study to its end for one.", "",
+        "## Finished runs", "",
+        *(f"- `{r.key}`" for r in rows), *([] if rows else ["(none)"]), "",
+        "## Not run", "",
+        *(f"- `{key}`" for key in not_run), "",
+    ]  # fmt: skip
+    if doc.security.cases:
+        lines += [f"{len(doc.security.cases)} attack cases finished (results.json).", ""]
+    return "\n".join(lines)

@@ -7,6 +7,7 @@ the worker pool's wait, and a SIGTERM or SIGHUP ended it silently by their defau
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -96,7 +97,9 @@ def test_a_signal_mid_study_is_one_line_and_exit_128_plus_the_signal(
     lines = [line for line in err.replace("\r", "\n").splitlines() if "stopped" in line]
     assert len(lines) == 1, err
     assert lines[0].startswith(f"brake-study: stopped by {name} after ")
-    assert not (out / "results.json").exists()
+    assert "wrote partial results.json" in lines[0], err
+    doc = json.loads((out / "results.json").read_text())  # the finished runs, marked partial
+    assert doc["stopped_by"] == name and doc["runs_not_run"]
 
 
 def test_a_signal_mid_realtime_study_ends_its_processes_in_one_line(tmp_path: Path) -> None:

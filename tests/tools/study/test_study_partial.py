@@ -1,0 +1,111 @@
+"""A simulated study cut short keeps what it finished: a partial results.json, marked.
+
+A stop signal or one run's error used to end brake-study with nothing written but the logs:
+the finished runs of a long study were lost. Now results.json holds them, with
+``stopped_by`` (the signal, or ``"error"`` and ``error``) and ``runs_not_run``; report.md
+says the study is partial and draws no verdict; the exit code is as before (128 + the
+signal; 1 for the error). A complete study writes none of these keys.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.helpers.results_docs import check_output
+from tools.study import cli as study
+from tools.study import matrix
+from tools.study.records import StudyResults
+
+FINISHED = 3
+
+
+def _run_with(monkeypatch: pytest.MonkeyPatch, run: Any) -> None:
+    """The study's matrix runs through ``run`` (run_all's default runner)."""
+    defaults = dict(study.run_all.__kwdefaults__ or {})
+    monkeypatch.setattr(study.run_all, "__kwdefaults__", {**defaults, "run": run})
+
+
+def _quick_keys() -> list[str]:
+    return [s.key for s in matrix.build_matrix(matrix.QUICK_CONFIG)]
+
+
+def test_a_signal_after_three_runs_keeps_them(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    real = study.execute
+    calls: list[str] = []
+    holder: dict[str, Any] = {}
+
+    def counted(spec: matrix.RunSpec, seed: int, out: Path) -> Any:
+        row = real(spec, seed, out)
+        calls.append(spec.key)
+        if len(calls) == FINISHED:  # as the SIGTERM handler does (vbus.cli_common)
+            holder["stop"].request("SIGTERM")
+        return row
+
+    _run_with(monkeypatch, counted)
+    original = study.study
+
+    def with_stop(args: Any, stop: Any = None) -> int:
+        holder["stop"] = stop
+        return original(args, stop)
+
+    monkeypatch.setattr(study, "study", with_stop)
+    out = tmp_path / "out"
+    code = study.main(["--quick", "--no-figures", "--workers", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 143, err
+    keys = _quick_keys()
+    assert f"stopped by SIGTERM after {FINISHED} of {len(keys)} runs" in err
+    assert "partial results.json" in err
+    doc = json.loads((out / "results.json").read_text())
+    assert [r["key"] for r in doc["runs"]] == keys[:FINISHED]
+    assert doc["stopped_by"] == "SIGTERM"
+    assert "error" not in doc
+    assert doc["runs_not_run"][: len(keys) - FINISHED] == keys[FINISHED:]
+    assert "real_car" not in doc  # its runs never ran: no verdict over them
+    assert doc["security"]["cases"] == []
+    check_output("study", out / "results.json")
+    report = (out / "report.md").read_text()
+    assert "partial" in report.splitlines()[0].lower()
+    assert "SIGTERM" in report and "Verdict" not in report
+
+
+def test_one_runs_error_keeps_the_runs_before_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    real = study.execute
+    calls: list[str] = []
+
+    def full_disk_at_the_fourth(spec: matrix.RunSpec, seed: int, out: Path) -> Any:
+        if len(calls) == FINISHED:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        calls.append(spec.key)
+        return real(spec, seed, out)
+
+    _run_with(monkeypatch, full_disk_at_the_fourth)
+    out = tmp_path / "out"
+    code = study.main(["--quick", "--no-figures", "--workers", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    keys = _quick_keys()
+    assert f"error: run {keys[FINISHED]}: " in err and "No space left on device" in err
+    doc = json.loads((out / "results.json").read_text())
+    assert [r["key"] for r in doc["runs"]] == keys[:FINISHED]
+    assert doc["stopped_by"] == "error"
+    assert keys[FINISHED] in doc["error"] and "No space left on device" in doc["error"]
+    assert doc["runs_not_run"][: len(keys) - FINISHED] == keys[FINISHED:]
+    check_output("study", out / "results.json")
+    assert "partial" in (out / "report.md").read_text().splitlines()[0].lower()
+
+
+def test_a_complete_study_has_no_partial_keys() -> None:
+    fields = set(StudyResults.__dataclass_fields__)
+    assert {"stopped_by", "error", "runs_not_run"} <= fields
+    for name in ("stopped_by", "error", "runs_not_run"):
+        assert StudyResults.__dataclass_fields__[name].default is not None
