@@ -22,7 +22,13 @@ time), the ECU's log the reverse, all on this host's ``CLOCK_REALTIME``. From th
   *late* command arrived more than one period T after the sample it answers.
 
 Only frames inside a stop count (a stop spans the plant's ``PLANT_STATE`` frames, which it
-publishes during stops only). The control metrics of each stop come from ``PLANT_STATE``
+publishes during stops only), and only the frames each process sent of its own messages (the
+DBC's senders): a frame on one of them that its log received came from another device on the
+bus; it is counted (``RealtimeCaseRun.foreign_frames``, a warning line, the report) and never
+part of a trace or a timing, nor is a frame one process received of the other's messages that
+the other's log does not hold (by its bytes: :func:`~tools.study.realtime_timing.sent_by`).
+The stops found pair with the plant's stop results one to one.
+The control metrics of each stop come from ``PLANT_STATE``
 (TrueSlip, BrakeTorque, Distance, TrueVehicleSpeed; every 10 ms) and the commands the plant
 received, through :func:`tools.common.metrics.run_metrics`; the exact stopping distance and time
 come from the plant's ``--results`` JSON.
@@ -47,7 +53,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from dbc.codec import Codec
 from tools.common.cli_args import refused_by
@@ -82,8 +88,11 @@ from tools.study.realtime_timing import (
     StopEnd,
     WindowTiming,
     decode,
+    foreign_frames,
+    own_messages,
     read_records,
     select,
+    sent_by,
     stop_windows,
     timing_of_window,
     trace_from_log,
@@ -233,25 +242,52 @@ def run_real_case(
                    plant.returncode, ecu_rc, wall)  # fmt: skip
 
 
-def _status_faults(plant: Sequence[Record], codec: Codec, t0: int, t1: int) -> int:
-    return sum(
-        1
-        for r in within(select(plant, "ECU_STATUS", is_rx=True), t0, t1)
-        if decode(codec, r).get("EcuState") == "FAULT"
+def _status_faults(
+    plant: Sequence[Record], ecu: Sequence[Record], codec: Codec, t0: int, t1: int
+) -> int:
+    received = sent_by(
+        select(plant, "ECU_STATUS", is_rx=True), select(ecu, "ECU_STATUS", is_rx=False)
     )
+    return sum(1 for r in within(received, t0, t1) if decode(codec, r).get("EcuState") == "FAULT")
 
 
-def real_rows(
-    run: RealRun, interface: str, codec: Codec
-) -> tuple[list[RealtimeRun], dict[str, Any]]:
-    """The results.json rows of a case's stops, and the case's pooled timing."""
+class CaseRows(NamedTuple):
+    """What :func:`real_rows` makes of a case's logs."""
+
+    rows: list[RealtimeRun]  #: a row per stop
+    pooled: dict[str, Any]  #: the timing pooled over its stops (the twin's input)
+    #: frames on the plant's (or the ECU's) own messages that its log received: another
+    #: sender's, by message name (:func:`~tools.study.realtime_timing.foreign_frames`)
+    foreign: dict[str, int]
+
+
+def real_rows(run: RealRun, interface: str, codec: Codec) -> CaseRows:
+    """The results.json rows of a case's stops, its pooled timing and the other senders'
+    frames on its nodes' messages. Only the plant's transmitted frames make a stop's trace
+    and timing; its windows pair with the plant's stop results one to one.
+
+    Raises
+    ------
+    RealtimeError
+        No command reached the plant, no stop was found, or the stops in the plant's
+        ``PLANT_STATE`` frames and in its results differ in number (they cannot be paired).
+    """
     plant = read_records(run.plant_log, codec)
     ecu = read_records(run.ecu_log, codec)
+    foreign = foreign_frames(plant, own_messages(codec, "PLANT"))
+    foreign.update(foreign_frames(ecu, own_messages(codec, "ECU")))
     period_ns = int(codec.period_ns("WHEEL_SPEED") or 10_000_000)
     car = run.case.car()
     windows = stop_windows(plant, codec)
     stop_results = run.results.get("stops", [])
-    commands = select(plant, "BRAKE_PRESSURE_CMD", is_rx=True)
+    if windows and len(windows) != len(stop_results):
+        raise RealtimeError(
+            f"{case_key(run.case)}: {len(windows)} stop(s) in its PLANT_STATE frames, "
+            f"{len(stop_results)} in the plant's results ({run.plant_log}): not paired"
+        )
+    # The ECU process's commands as the plant received them (another sender's are not its).
+    commands = sent_by(select(plant, "BRAKE_PRESSURE_CMD", is_rx=True),
+                       select(ecu, "BRAKE_PRESSURE_CMD", is_rx=False))  # fmt: skip
     if not commands:
         raise RealtimeError(
             f"{case_key(run.case)}: the plant received no BRAKE_PRESSURE_CMD from the ECU process "
@@ -259,7 +295,7 @@ def real_rows(
         )
     rows: list[RealtimeRun] = []
     stops: list[WindowTiming] = []
-    for index, (window, result) in enumerate(zip(windows, stop_results, strict=False), start=1):
+    for index, (window, result) in enumerate(zip(windows, stop_results, strict=True), start=1):
         t0, t1 = window[0].t_ns, window[-1].t_ns
         measured = timing_of_window(plant, ecu, t0, t1, period_ns)
         stops.append(measured)
@@ -285,7 +321,7 @@ def real_rows(
             stopped=bool(result.get("completed")),
             metrics=stop_metrics(run.case, trace, states, car),
             measured_timing=timing,
-            ecu_fault_status_frames=_status_faults(plant, codec, t0, t1),
+            ecu_fault_status_frames=_status_faults(plant, ecu, codec, t0, t1),
             driver_fallback_s=float(result.get("driver_fallback_s", 0.0)),
             frames=RealFrames(
                 sent=ws_n + timing.cmd_sent_n,
@@ -297,7 +333,7 @@ def real_rows(
         ))  # fmt: skip
     if not rows:
         raise RealtimeError(f"{case_key(run.case)}: no stop found in {run.plant_log}")
-    return rows, pool_timing(stops, period_ns)
+    return CaseRows(rows, pool_timing(stops, period_ns), foreign)
 
 
 def realtime_cases(args: argparse.Namespace) -> list[Stop]:
@@ -378,7 +414,7 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
     car = "" if real_car is ABSENT else f" on a real car ({report_realtime.car_text(real_car)})"
     print(f"brake-study --realtime: {len(cases)} case(s) x {stops} stop(s){car} on {interface} "
           f"{args.channel or ''} -> {out}", file=sys.stderr)  # fmt: skip
-    real: list[tuple[RealRun, list[RealtimeRun], dict[str, Any]]] = []
+    real: list[tuple[RealRun, CaseRows]] = []
     stopped: StopSignalError | None = None
     # The whole loop is the try: a signal raises wherever it lands, also in the line that
     # announces a case (a Ctrl-C prompted by it arrives there) or between two cases.
@@ -387,7 +423,10 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
             print(f"  [{i}/{len(cases)}] {case_key(case)} on the bus ...", file=sys.stderr,
                   flush=True)  # fmt: skip
             rr = run_real_case(case, bus, stops, logs, secoc=secoc)
-            real.append((rr, *real_rows(rr, interface, codec)))
+            made = real_rows(rr, interface, codec)
+            real.append((rr, made))
+            for line in report_realtime.foreign_lines({case_key(case): made.foreign}):
+                print(f"brake-study --realtime: warning: {line}", file=sys.stderr, flush=True)
     except StopSignalError as exc:
         # The case under way is no measurement (its processes were ended mid-stop); the
         # finished ones are, and minutes of a real bus are not thrown away with it: they are
@@ -400,9 +439,9 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
               f"{len(real)} case(s) that finished", file=sys.stderr)  # fmt: skip
     # Simulations only after every real run: they would compete for the cores.
     all_rows: list[RealtimeRun | RealtimeSimRun] = []
-    for rr, rows, pooled in real:
-        all_rows.append(twin_run(rr.case, pooled, interface, seed, logs, codec))
-        all_rows += rows
+    for rr, made in real:
+        all_rows.append(twin_run(rr.case, made.pooled, interface, seed, logs, codec))
+        all_rows += made.rows
     wall = time.monotonic() - started
     not_run = [case_key(c) for c in cases[len(real) :]]
     meta = RealtimeMeta(
@@ -414,10 +453,11 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
         wall_time_s=wall,
         cases=[
             RealtimeCaseRun(key=case_key(rr.case), plant_exit=rr.plant_rc, ecu_exit=rr.ecu_rc,
-                            wall_s=rr.wall_s, pooled_timing=pooled,
+                            wall_s=rr.wall_s, pooled_timing=made.pooled,
                             plant_log=str(rr.plant_log.relative_to(out)),
-                            ecu_log=str(rr.ecu_log.relative_to(out)))
-            for rr, _, pooled in real
+                            ecu_log=str(rr.ecu_log.relative_to(out)),
+                            foreign_frames=made.foreign)
+            for rr, made in real
         ],
         stopped_by=ABSENT if stopped is None else stopped.signal_name,
         cases_not_run=ABSENT if stopped is None else not_run,

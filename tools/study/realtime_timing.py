@@ -233,6 +233,13 @@ def response_latencies(
     return latencies, unanswered
 
 
+def sent_by(received: Iterable[Record], sent: Iterable[Record]) -> list[Record]:
+    """The records of ``received`` whose bytes (alive counter and CRC included) one of
+    ``sent``, the sending process's own log, has: the others came from another sender."""
+    data = {r.data for r in sent}
+    return [r for r in received if r.data in data]
+
+
 def within(records: Sequence[Record], t0: int, t1: int) -> list[Record]:
     return [r for r in records if t0 <= r.t_ns <= t1]
 
@@ -262,7 +269,7 @@ def timing_of_window(
         Nominal ``WHEEL_SPEED`` period T.
     """
     ws_tx_all = select(plant, "WHEEL_SPEED", is_rx=False)
-    ws_rx_all = select(ecu, "WHEEL_SPEED", is_rx=True)
+    ws_rx_all = sent_by(select(ecu, "WHEEL_SPEED", is_rx=True), ws_tx_all)
     # The stop's first WHEEL_SPEED leaves in the same tick as, and just before, its first
     # PLANT_STATE (ids in arbitration order): include it, and only it (at a stop's start the
     # pause before it may send its own last frame at the same instant).
@@ -272,7 +279,7 @@ def timing_of_window(
     # The ECU's receives of this window's samples: those within the window shifted by delays.
     ws_rx = within(ws_rx_all, t0_ns - MATCH_TOLERANCE_NS, t1_ns + (max(ws_delays, default=0)))
     cmd_tx_all = select(ecu, "BRAKE_PRESSURE_CMD", is_rx=False)
-    cmd_rx_all = select(plant, "BRAKE_PRESSURE_CMD", is_rx=True)
+    cmd_rx_all = sent_by(select(plant, "BRAKE_PRESSURE_CMD", is_rx=True), cmd_tx_all)
     ecu_lat, unanswered = response_latencies([r.t_ns for r in ws_rx], [r.t_ns for r in cmd_tx_all])
     # The window's commands: those sent up to the answer to its last received sample.
     cmd_end = (ws_rx[-1].t_ns if ws_rx else t1_ns) + max(ecu_lat, default=0)
@@ -302,13 +309,31 @@ def timing_of_window(
     return WindowTiming(timing, samples)
 
 
+def own_messages(codec: Codec, node: str) -> frozenset[str]:
+    """The messages the DBC has ``node`` (``PLANT``, ``ECU``) send: on the bus, a frame of one
+    of them that ``node``'s log received came from another sender."""
+    return frozenset(m.name for m in codec.database.messages if node in (m.senders or ()))
+
+
+def foreign_frames(records: Iterable[Record], own: frozenset[str]) -> dict[str, int]:
+    """Received frames of the messages ``own`` (:func:`own_messages`) in a node's log, counted
+    by message name (the node never receives its own: another sender's, which no trace or
+    timing uses)."""
+    counts: dict[str, int] = {}
+    for r in records:
+        if r.is_rx and r.name in own:
+            counts[r.name] = counts.get(r.name, 0) + 1
+    return dict(sorted(counts.items()))
+
+
 def stop_windows(records: Sequence[Record], codec: Codec) -> list[list[Record]]:
-    """``PLANT_STATE`` records split into stops (a gap above :data:`STOP_GAP_NS`, or the
-    Distance signal falling, starts the next stop)."""
+    """The plant's own (transmitted) ``PLANT_STATE`` records split into stops (a gap above
+    :data:`STOP_GAP_NS`, or the Distance signal falling, starts the next stop); received ones,
+    another sender's, are never part of a stop (:func:`foreign_frames`)."""
     stops: list[list[Record]] = []
     last_t: int | None = None
     last_d = -1.0
-    for rec in select(records, "PLANT_STATE"):
+    for rec in select(records, "PLANT_STATE", is_rx=False):
         d = float(decode(codec, rec).get("Distance", math.nan))
         if last_t is None or rec.t_ns - last_t > STOP_GAP_NS or d < last_d:
             stops.append([])

@@ -388,6 +388,9 @@ class RealtimeCaseRun(Record):
     pooled_timing: JsonValue  #: the timing pooled over its stops (the twin's input)
     plant_log: str  #: the plant's log, relative to --out
     ecu_log: str  #: the ECU's log, relative to --out
+    #: frames of the plant's (or the ECU's) own messages that its log received, by message
+    #: name: another sender's on the bus, counted and never used ({}: none)
+    foreign_frames: dict[str, int]
 
 
 @dataclass(frozen=True, slots=True)

@@ -206,6 +206,24 @@ def _stopped_lines(meta: RealtimeMeta | None) -> list[str]:
     ]
 
 
+def foreign_lines(foreign: Mapping[str, Mapping[str, int]]) -> list[str]:
+    """A line per case whose logs hold another sender's frames on its nodes' own messages
+    (``foreign``: case key -> message name -> count; none for a case without)."""
+    return [
+        f"{key}: {sum(counts.values())} frame(s) on the plant's or the ECU's own messages came "
+        f"from another sender on the bus ("
+        + ", ".join(f"{n} {name}" for name, n in counts.items())
+        + "); not used in its trace or timing"
+        for key, counts in foreign.items()
+        if counts
+    ]
+
+
+def _foreign_paragraph(meta: RealtimeMeta | None) -> list[str]:
+    lines = foreign_lines({c.key: c.foreign_frames for c in meta.cases}) if meta else []
+    return [*(f"**Another sender:** {line}." for line in lines), *([""] if lines else [])]
+
+
 def section(rows: Sequence[Row], meta: RealtimeMeta | None) -> str:
     """The whole "Real bus" section (markdown) of the real-bus ``rows`` and their ``meta``."""
     real = [r for r in rows if isinstance(r, RealtimeRun)]
@@ -224,6 +242,7 @@ def section(rows: Sequence[Row], meta: RealtimeMeta | None) -> str:
         f"and command timeouts at {factor} periods in the real and the "
         f"simulated runs alike ({default_timeout_note()}).", "",
         *_stopped_lines(meta),
+        *_foreign_paragraph(meta),
         "Timing from the frame timestamps of both processes' `--log` files (one host clock): "
         "*sent* = the plant's send stamps, *at ECU* = the ECU's receive stamps; jitter = "
         "|gap − T| with T the nominal WHEEL_SPEED period; *send lateness* = send stamp − its "
