@@ -173,3 +173,36 @@ def test_a_signal_mid_run_keeps_the_cases_that_finished(tmp_path: Path) -> None:
     report = (out / "report.md").read_text(encoding="utf-8")
     assert "**Stopped by SIGINT** before its last case" in report
     assert "fblpid_icy_tau0.03_20kmh" in report
+
+
+def test_another_senders_plant_state_is_counted_not_taken_for_the_stop(tmp_path: Path) -> None:
+    """A device sending PLANT_STATE every 10 ms (1500 Nm, Distance cycling 1.00-1.49 m) on the
+    bus: the stop's row is the plant's own (its torque, its WHEEL_SPEED), the other sender's
+    frames are counted in the case's results, a warning line and the report. (It became
+    "stop 1" before: peak and mean torque 1500 Nm, about 26 gaps measured.)"""
+    out = tmp_path / "study"
+    args = [PY, "-m", "tools.study.cli", "--realtime", "-i", "udp_multicast", "-c", "239.74.163.2",
+            "--out", str(out), "--cases", "fbl:dry", "--stops", "1"]  # fmt: skip
+    spoof = [PY, "-m", "tests.process.plant_state_spoofer", "239.74.163.2"]
+    with private_netns("rtspoof") as ns:
+        spoofer = ns.popen(spoof, cwd=ROOT, stdout=subprocess.PIPE, text=True)
+        assert spoofer.stdout is not None
+        assert spoofer.stdout.readline().strip() == "ready"
+        try:
+            proc = ns.popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+            _stdout, stderr = proc.communicate(timeout=100)
+        finally:
+            spoofer.send_signal(signal.SIGTERM)
+            spoofer.communicate(timeout=10)
+    assert proc.returncode == 0, stderr
+    doc = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    (case,) = doc["realtime"]["cases"]
+    assert case["foreign_frames"]["PLANT_STATE"] > 50, case["foreign_frames"]
+    warnings = [line for line in stderr.splitlines() if "warning:" in line]
+    assert len(warnings) == 1 and "PLANT_STATE" in warnings[0], stderr
+    assert "**Another sender:**" in (out / "report.md").read_text(encoding="utf-8")
+    (real,) = [r for r in doc["runs"] if r["group"] == "realtime"]
+    assert real["stop"] == 1 and real["stopped"]
+    assert real["peak_torque_nm"] < 1400 and real["mean_torque_nm"] < 1400
+    assert real["measured_timing"]["ws_sent"]["gaps"] > 100
