@@ -281,7 +281,9 @@ def twin_run(
         profile=data,
         not_reproduced=NotReproduced(ws_skipped_slots=skipped_share(pooled)),
     )  # fmt: skip
-    logged = [Record(t, codec.message_name(f.arbitration_id) or "", True, f.data)
+    # The simulated bus's log holds the frames of its two nodes alone: each one sent by the
+    # node it belongs to, as a real plant's log marks its own (stop_windows takes those).
+    logged = [Record(t, codec.message_name(f.arbitration_id) or "", False, f.data)
               for t, f in read_log(log_path)]  # fmt: skip
     windows = stop_windows(logged, codec)
     plant_state_metrics: StopMetrics | Absent = ABSENT

@@ -19,9 +19,10 @@ import pytest
 from dbc.codec import Codec
 from dbc.frame import Frame
 from tests.helpers.loop_logs import LoopDelays, add_sample, wheel_speed
+from tools.common.records import Absent
 from tools.common.stop import Stop
 from tools.study import realtime as study_realtime
-from tools.study import report_realtime
+from tools.study import realtime_twin, report_realtime
 from tools.study.realtime_timing import (
     RealtimeError,
     Record,
@@ -141,3 +142,16 @@ def test_the_report_and_stderr_name_the_foreign_frames() -> None:
     text = "\n".join(lines)
     assert "fbl_dry" in text and "266 PLANT_STATE" in text and "icy" not in text
     assert report_realtime.foreign_lines({"icy": {}}) == []
+
+
+def test_the_twins_plant_state_metrics_come_from_its_own_log(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """The simulated bus's log holds its two nodes' frames alone, read as sent: the twin's
+    PLANT_STATE makes its stop (the windows take sent frames only)."""
+    made = _rows(monkeypatch, False, ONE_STOP)
+    codec = Codec()
+    case = Stop(controller="fbl", road="dry", speed_kmh=80.0)
+    twin = realtime_twin.twin_run(case, made.pooled, "udp_multicast", 1, tmp_path, codec)
+    assert not isinstance(twin.plant_state_metrics, Absent)
+    assert twin.plant_state_metrics.metrics.peak_torque_nm > 0
