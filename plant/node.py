@@ -17,6 +17,10 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
   resynchronisation budget short). Frames of other ids are ignored before anything else: they
   neither advance the integration nor drop a prepared tick, and a rejected command does
   neither either: no junk, forged or stale frame, nor its timing, moves the plant's physics.
+  A frame on an id the plant itself sends (:func:`published_ids`) is counted
+  (``foreign_on_own_ids``): the node never receives its own frames (a wall runner drops its
+  echoes, a simulated bus does not deliver them), so it came from another sender on our ids,
+  a bus conflict or a spoofer, and the ECU saw its inputs besides ours.
 - Hydraulics (:mod:`plant.hydraulics`): the ECU controls only with a command that has
   ``AbsActive`` 1 and ``PressureCmdInvalid`` 0 and has not timed out; the wheel pressure then
   builds towards min(command, driver) (``hydraulics_authority="conventional"``, the default:
@@ -25,7 +29,9 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
   timeout) it follows the driver's pressure, as a hydraulic unit does with its valves
   de-energised, whatever ``PressureCmd`` says.
 - Command timeout: no valid command for ``command_timeout_factor`` times the nominal
-  ``BRAKE_PRESSURE_CMD`` period (threshold included).
+  ``BRAKE_PRESSURE_CMD`` period (threshold included); each time a held command times out
+  before the next one (or the end of the stop) is counted (``command_timeouts``: an ECU that
+  went silent or late after it had commanded).
 - The physics is cut exactly at the timeout instant, at the driver profile's breakpoints and,
   with conventional hydraulics, where the driver's ramp crosses the held command; so on every
   piece the wheel pressure is either the command (one constant) or the driver's, and on a
@@ -119,6 +125,17 @@ def command_timeout_ns(config: PlantConfig, codec: Codec) -> int:
     nominal period (the DBC's ``GenMsgCycleTime``); no valid command for that long (threshold
     included) and the hydraulics follow the driver."""
     return config.command_timeout_factor * cycle_time_ns(codec, "BRAKE_PRESSURE_CMD", None)
+
+
+def published_messages(config: PlantConfig) -> tuple[str, ...]:
+    """The messages a plant of ``config`` sends, in arbitration order (``LONG_ACCEL`` only with
+    ``vehicle_speed`` "estimated")."""
+    return ("LONG_ACCEL", *_PUBLISHED) if config.vehicle_speed == "estimated" else _PUBLISHED
+
+
+def published_ids(config: PlantConfig, codec: Codec) -> frozenset[int]:
+    """The (11-bit) frame ids of :func:`published_messages` in ``codec``'s DBC."""
+    return frozenset(codec.frame_id(name) for name in published_messages(config))
 
 
 def wire_range_problems(config: PlantConfig, codec: Codec) -> list[str]:
@@ -221,12 +238,11 @@ class PlantNode:
                 accelerometer=cfg.accelerometer,
                 wheel_speed_period_s=self._periods["WHEEL_SPEED"] / 1e9,
             )
-        published = list(_PUBLISHED)
+        published = list(published_messages(cfg))
         if cfg.vehicle_speed == "estimated":
             self._periods["LONG_ACCEL"] = cycle_time_ns(
                 self._codec, "LONG_ACCEL", cfg.long_accel_period_ns
             )
-            published.insert(0, "LONG_ACCEL")
             self._makers.insert(0, self._long_accel_frame)
             self._due_at.insert(0, cfg.long_accel_phase_ns)
         # The schedules of the published messages, as lists in their order: read after every
@@ -245,6 +261,11 @@ class PlantNode:
             self._coupling_index = math.floor(self._state.t_s / cfg.max_step_s)
         self.command_timeout_ns = command_timeout_ns(cfg, self._codec)
         self._cmd_id = self._codec.frame_id("BRAKE_PRESSURE_CMD")
+        self._own_ids = published_ids(cfg, self._codec)
+        #: Frames received on an id this plant sends (module docstring): another sender's.
+        self.foreign_on_own_ids = 0
+        # Held commands that timed out before the next one came (command_timeouts).
+        self._timeouts_before = 0
         self._cmd_decoder = self._codec.decoder("BRAKE_PRESSURE_CMD")
         # The encoders of the published messages.
         self._wheel_speed_encoder = self._codec.encoder("WHEEL_SPEED")
@@ -351,6 +372,16 @@ class PlantNode:
         return (
             self._cmd_valid_ns is not None and t_ns < self._cmd_valid_ns + self.command_timeout_ns
         )
+
+    @property
+    def command_timeouts(self) -> int:
+        """Held commands that timed out (no valid command for :attr:`command_timeout_ns`,
+        threshold included) before the next valid one or before the physics' present instant
+        (:attr:`state`'s time: the stop's end once finished): 0 while the ECU commanded
+        without a gap, or never commanded."""
+        timeout_at = self._timeout_at_ns
+        expired = timeout_at is not None and round(self._state.t_s * 1e9) >= timeout_at
+        return self._timeouts_before + int(expired)
 
     @property
     def applied_pressure_bar(self) -> float:
@@ -494,6 +525,8 @@ class PlantNode:
         taken advances the integration to its arrival.
         """
         if frame.is_extended_id or frame.arbitration_id != self._cmd_id:
+            if not frame.is_extended_id and frame.arbitration_id in self._own_ids:
+                self.foreign_on_own_ids += 1
             return []
         if self._finished:
             return []
@@ -557,6 +590,8 @@ class PlantNode:
         self._control_bar = bar if controls else None
         if controls:
             self._control_target_nm = self._target_of(bar)
+        if timeout_at is not None and now_ns >= timeout_at:
+            self._timeouts_before += 1
         self._cmd_valid_ns = now_ns
         self._timeout_at_ns = timeout_at = now_ns + self.command_timeout_ns
         self._timeout_at_s = timeout_at / 1e9
