@@ -18,8 +18,9 @@ from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 from dbc.frame import Frame
-from plant.node import PlantNode
+from plant.node import PlantNode, published_ids
 from tools.campaign import trace
+from tools.campaign.bus_watch import report_plant_watch, warn_cases
 from tools.campaign.cases import Case
 from tools.campaign.criteria import Criteria, evaluate
 from tools.campaign.inject import FaultInjector
@@ -27,6 +28,7 @@ from tools.campaign.records import JitterRow, WallStats
 from tools.campaign.runner import CampaignError, Progress, Row, log_of
 from tools.common.ecu_readiness import EcuReadiness
 from tools.common.parked import ParkedCar
+from tools.common.plant_watch import ControlTimes, schedule_late
 from tools.common.records import Absent
 from vbus.errors import one_line
 from vbus.wall import BUS_GONE, MAX_DURATION, STOPPED
@@ -86,6 +88,10 @@ class BusCase:
         The stop ends after this long if the car has not stopped (:attr:`timed_out`), at a tick
         or a frame: the plant's own limit (:func:`run_bus`: the case's ``--max-s`` too) is
         never reached first.
+    own_ids
+        The ids the plant sends (:func:`plant.node.published_ids`): a frame on one received
+        while parked is another sender's, counted in :attr:`foreign_on_own_ids_parked` (the
+        plant counts those of the stop).
     """
 
     def __init__(
@@ -96,8 +102,12 @@ class BusCase:
         pause_ns: int,
         wait_ns: int,
         max_stop_ns: int,
+        own_ids: frozenset[int] = frozenset(),
     ) -> None:
         self._injector = injector
+        self._own_ids = own_ids
+        #: Frames on the plant's ids received while parked (another sender's).
+        self.foreign_on_own_ids_parked = 0
         self._car = car
         self._readiness = readiness
         self._ready_from_ns = pause_ns
@@ -151,6 +161,8 @@ class BusCase:
         start = self.start_ns
         self._readiness.on_frame(frame, now_ns, parked=start is None)
         if start is None:
+            if not frame.is_extended_id and frame.arbitration_id in self._own_ids:
+                self.foreign_on_own_ids_parked += 1
             return self._start(now_ns) if self._may_start(now_ns) else []
         if now_ns - start >= self._max_stop_ns:  # the plant's own limit, reached here first
             self.timed_out = True
@@ -226,7 +238,9 @@ def run_bus(
                 try:
                     codec = Codec()
                     samples = trace.BoundedTrace(trace.TRACE_SAMPLES_MAX)
-                    plant = make_plant(case, codec, samples, context, args.max_s)
+                    times = ControlTimes()
+                    plant = make_plant(case, codec, samples, context, args.max_s, also=times)
+                    times.bind(plant)
                     profile = case.perturbation.timing_profile(case.seed)
                     impair = SendImpairment(
                         {n: profile.message(n) for n in INPUTS}, codec, case.seed
@@ -252,6 +266,7 @@ def run_bus(
                         round(pause_s * 1e9),
                         round(wait_s * 1e9),
                         round(args.max_s * 1e9),
+                        published_ids(plant.config, codec),
                     )
                     log_path = log_of(args.log, i, case)
                     hosted: Any = node if secoc is None else SecOcHost(node, secoc[1])
@@ -288,6 +303,15 @@ def run_bus(
                         rx_kernel_dropped=stats.rx_kernel_dropped,
                         rx_drained_at_stop=stats.rx_drained_at_stop,
                         trace_samples_beyond_limit=samples.beyond_limit,
+                        foreign_on_own_ids=plant.foreign_on_own_ids
+                        + node.foreign_on_own_ids_parked,
+                        schedule_late=schedule_late(
+                            stats.lateness_percentile_ns(99),
+                            round(case.perturbation.period_ms * 1e6),
+                        ),
+                        ecu_control_s=times.ecu_control_s,
+                        driver_fallback_s=times.driver_fallback_s,
+                        command_timeouts=plant.command_timeouts,
                     )
                     rows.append(evaluate(case, rec, criteria))
                 except Exception as exc:  # the plant, the injector, the runner, the log
@@ -333,7 +357,8 @@ def report_bus_faults(
     if waited_for_ecu:
         _report_unready(rows)
     _report_refused_status(rows)
-    _warn_cases(
+    report_plant_watch(rows)
+    warn_cases(
         rows,
         lambda r: not isinstance(r.wall, Absent) and r.wall.trace_samples_beyond_limit != 0,
         _trace_cut,
@@ -343,16 +368,6 @@ def report_bus_faults(
         return None
     print(f"brake-jitter: error: {BUS_GONE}: {gone.stop_detail}", file=sys.stderr)
     return BUS_GONE
-
-
-def _warn_cases(
-    rows: Sequence[Row], applies: Callable[[JitterRow], bool], says: Callable[[JitterRow], str]
-) -> None:
-    """One warning line for the bus cases ``applies`` picks: how many, and what ``says`` of
-    the first (``"case(s) ..."`` follows the count)."""
-    picked = [r for r in rows if isinstance(r, JitterRow) and applies(r)]
-    if picked:
-        print(f"brake-jitter: warning: {len(picked)} {says(picked[0])}", file=sys.stderr)
 
 
 def _trace_cut(row: JitterRow) -> str:
@@ -369,7 +384,7 @@ def _report_refused_commands(rows: Sequence[Row]) -> None:
     ECU sent commands of which the plant took none: their verdicts judge the driver braking
     alone, not that ECU's control (an ECU ready but silent; a DBC or SecOC key that does not
     fit, a counter that never runs)."""
-    _warn_cases(
+    warn_cases(
         rows,
         lambda r: r.metrics.commands_received == 0,
         lambda r: (
@@ -387,7 +402,7 @@ def _report_refused_commands(rows: Sequence[Row]) -> None:
             "frames fit the DBC (and the SecOC key)?"
         )
 
-    _warn_cases(
+    warn_cases(
         rows,
         lambda r: r.metrics.commands_received > 0 and r.metrics.commands_accepted == 0,
         refused,
@@ -397,7 +412,7 @@ def _report_refused_commands(rows: Sequence[Row]) -> None:
 def _report_refused_status(rows: Sequence[Row]) -> None:
     """One warning for the bus cases in which ECU_STATUS frames came and every one failed its
     checks: their criteria read no status at all (a DBC that does not fit, another data id)."""
-    _warn_cases(
+    warn_cases(
         rows,
         lambda r: (
             r.metrics.status_frames == 0
@@ -414,7 +429,7 @@ def _report_refused_status(rows: Sequence[Row]) -> None:
 def _report_unready(rows: Sequence[Row]) -> None:
     """One warning for the bus cases whose stop started because the wait for a ready ECU ran
     out (as brake-plant warns of its first stop): that ECU did not say it was ready."""
-    _warn_cases(
+    warn_cases(
         rows,
         lambda r: not isinstance(r.wall, Absent) and r.wall.ecu_ready_at_start is False,
         lambda r: (

@@ -31,7 +31,7 @@ from dbc.secoc import SecOcContext
 from ecu.config import EcuConfig
 from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantNode
+from plant.node import PlantNode, TraceSample, TraceSink
 from tools.campaign.inject import FAULT_KINDS, ContentFault, FaultInjector, FaultKind
 from tools.campaign.records import WallStats
 from tools.campaign.trace import BoundedTrace
@@ -378,10 +378,20 @@ def make_plant(
     sink: BoundedTrace,
     secoc: SecOcContext | None = None,
     max_s: float | None = None,
+    also: TraceSink | None = None,
 ) -> PlantNode:
-    """The plant of ``case`` with the trace going to ``sink`` (and SecOC with ``secoc``), its
+    """The plant of ``case`` with the trace going to ``sink`` (and to ``also`` after it: the
+    bus target's :class:`tools.common.plant_watch.ControlTimes`) and SecOC with ``secoc``, its
     stop ended after ``max_s`` (:func:`plant_config`)."""
-    return PlantNode(plant_config(case, max_s), codec=codec, trace=sink.append, secoc=secoc)
+    trace: TraceSink = sink.append
+    if also is not None:
+        keep, then = sink.append, also
+
+        def trace(sample: TraceSample) -> None:
+            keep(sample)
+            then(sample)
+
+    return PlantNode(plant_config(case, max_s), codec=codec, trace=trace, secoc=secoc)
 
 
 def record(plant: PlantNode, injector: FaultInjector, samples: BoundedTrace) -> RunRecord:

@@ -160,6 +160,22 @@ class WallStats(Record):
     #: TRACE_SAMPLES_MAX: a flood of commands adds one each), counted, not kept; above 0 the
     #: case was not judged on its whole trace and does not pass
     trace_samples_beyond_limit: int | Absent = ABSENT
+    #: frames received during the case (parked and stopping) on an id the plant sends
+    #: (plant.node.published_ids): not its own, whose echoes never reach it, so another
+    #: sender's, a bus conflict or a spoofer; above 0 the ECU did not see our frames alone
+    foreign_on_own_ids: int | Absent = ABSENT
+    #: the plant's p99 tick lateness above a quarter of the case's WHEEL_SPEED period
+    #: (tools.common.plant_watch.schedule_late): its frames went out late, so the ECU's inputs
+    #: had that jitter besides the case's injected one
+    schedule_late: bool | Absent = ABSENT
+    #: time of the stop the ECU's command set the wheel pressure [s]
+    ecu_control_s: float | Absent = ABSENT
+    #: time of the stop the hydraulics followed the driver because no valid command held (the
+    #: ECU absent, silent or late) [s]
+    driver_fallback_s: float | Absent = ABSENT
+    #: held commands that timed out during the stop before the next one came or the stop
+    #: ended (plant.node.PlantNode.command_timeouts): the ECU went silent or late
+    command_timeouts: int | Absent = ABSENT
 
     def run_fault(self) -> str | None:
         """Why this run is not a whole measurement (bus gone, log not written, trace cut), or

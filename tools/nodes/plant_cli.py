@@ -71,6 +71,7 @@ from tools.common.output import claimed_output_file, write_text_atomic
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
+from tools.nodes.stop_warnings import StopLateness, run_warnings
 from vbus.cli_common import StopRequest, check_output_paths, failed_run_exit, run_command, say
 from vbus.errors import one_line
 from vbus.secoc_store import SecOcPersistence, add_secoc_key_argument, secoc_from_args
@@ -84,7 +85,6 @@ _MS = 1_000_000
 #: --change-m's default [m]: where a split road changes surface, from the start.
 CHANGE_M = 15.0
 _S = 1_000_000_000
-
 
 #: Exit code when a stop or the run timed out.
 EXIT_INCOMPLETE = 3
@@ -412,12 +412,17 @@ def _run_series(
             # The whole run's (each stop's share is in its "rejected_status").
             "rejected_status": dict(series.readiness.status_rejected),
             "rejected_commands_between_stops": dict(series.readiness.commands_rejected),
+            # Another sender's frames on our ids (the stops' "foreign_on_own_ids" and parked).
+            "foreign_on_own_ids": series.foreign_on_own_ids,
             "wall": None if live is None else wall_summary(live),
         }
 
     unsaved: list[str] = []  # why the saves between stops failed (warned about once)
+    lateness = StopLateness()
 
     def report(result: StopResult) -> None:
+        if runner:
+            lateness.mark(result, runner[0].stats, series.wheel_speed_period_ns)
         print(result_line(result, limit_m, act_limit_m), flush=True)
         if args.results is not None and not series.finished:
             try:
@@ -471,14 +476,11 @@ def _run_series(
     elif stats.stop_reason == BUS_GONE:
         series.end(f"{BUS_GONE}: {stats.stop_detail}")
     done = sum(r.completed for r in series.results)
-    if args.wait_ecu_s > 0 and series.results and not series.results[0].ecu_ready_at_start:
-        say(
-            f"{PROG}: warning: no ECU ready within {args.wait_ecu_s:g} s; the first stop "
-            "started anyway"
-        )
     rejected = series.readiness.rejections()
     if rejected is not None:
         say(f"{PROG}: {rejected}")
+    for warning in run_warnings(series, stats, args.wait_ecu_s):
+        say(f"{PROG}: warning: {warning}")
     if args.results is not None:
         _write_json(args.results, results(stats))
     failed = failed_run_exit(stats, args, PROG)

@@ -26,9 +26,10 @@ from dbc.codec import Codec
 from dbc.frame import Frame
 from dbc.secoc import SecOcContext
 from plant.config import PlantConfig
-from plant.node import PlantNode, TraceSample, require_wire_ranges
+from plant.node import PlantNode, published_ids, require_wire_ranges
 from tools.common.ecu_readiness import STATUS_REJECTIONS, EcuReadiness
 from tools.common.parked import ParkedCar
+from tools.common.plant_watch import ControlTimes
 
 _MS = 1_000_000
 _S = 1_000_000_000
@@ -70,14 +71,28 @@ class StopResult:
     #: bit (:attr:`plant.node.PlantNode.saturated`), by ``MESSAGE.signal``: none while the
     #: DBC's ranges carry the stop.
     saturated_measurements: dict[str, int] = field(default_factory=dict)
+    #: Frames received during the stop on an id the plant sends (WHEEL_SPEED, BRAKE_DEMAND,
+    #: PLANT_STATE, LONG_ACCEL when estimated): not its own (its echoes never reach it), so
+    #: another sender's, a bus conflict or a spoofer
+    #: (:attr:`plant.node.PlantNode.foreign_on_own_ids`).
+    foreign_on_own_ids: int = 0
+    #: Held commands that timed out during the stop before the next one came or the stop
+    #: ended (:attr:`plant.node.PlantNode.command_timeouts`): the ECU went silent or late.
+    command_timeouts: int = 0
+    #: The runner's p99 tick lateness over the stop and the pause before it (brake-plant on a
+    #: bus; None: not measured) [ms].
+    lateness_p99_ms: float | None = None
+    #: That p99 above a quarter of the WHEEL_SPEED period
+    #: (:func:`tools.common.plant_watch.schedule_late`): the plant's frames went out late, the
+    #: ECU saw their lateness as input jitter (None: not measured).
+    schedule_late: bool | None = None
 
 
 @dataclass
 class _Running:
     node: PlantNode
     start_ns: int
-    fallback_s: list[float] = field(default_factory=lambda: [0.0])
-    control_s: list[float] = field(default_factory=lambda: [0.0])
+    times: ControlTimes
 
 
 class StopSeries:
@@ -130,6 +145,10 @@ class StopSeries:
         # The standstill's frames and the stops' renumbering, on counters that run on.
         self._car = ParkedCar(config, codec, secoc)
         self.results: list[StopResult] = []
+        self._own_ids = published_ids(config, codec)
+        #: Frames on the plant's ids received while no stop ran (standing parked): another
+        #: sender's, as a stop's :attr:`StopResult.foreign_on_own_ids`.
+        self.foreign_on_own_ids_parked = 0
         self._ended = False
         self._running: _Running | None = None
         # While waiting or pausing: when the next stop starts.
@@ -152,6 +171,17 @@ class StopSeries:
         """The ``WHEEL_SPEED`` period the series publishes at: the configured one, else the
         DBC's."""
         return self._car.periods["WHEEL_SPEED"]
+
+    @property
+    def foreign_on_own_ids(self) -> int:
+        """Frames on the plant's ids from another sender over the series so far: the finished
+        stops', the running stop's and those received standing parked."""
+        run = self._running
+        return (
+            sum(r.foreign_on_own_ids for r in self.results)
+            + (0 if run is None else run.node.foreign_on_own_ids)
+            + self.foreign_on_own_ids_parked
+        )
 
     @property
     def running(self) -> PlantNode | None:
@@ -192,6 +222,8 @@ class StopSeries:
         run = self._running
         readiness.on_frame(frame, now_ns, parked=run is None)
         if run is None:
+            if not frame.is_extended_id and frame.arbitration_id in self._own_ids:
+                self.foreign_on_own_ids_parked += 1
             if self._waiting and readiness.ready(now_ns):
                 return self._start(now_ns)
             return []
@@ -219,25 +251,10 @@ class StopSeries:
         self._waiting = False
         self._start_at_ns = None
         self._car.leave()
-        fallback, control = [0.0], [0.0]
-        node_ref: list[PlantNode] = []
-        last_t = [0.0]
-
-        def trace(sample: TraceSample) -> None:
-            # Time the hydraulics followed the driver because no valid command held (ECU
-            # absent, restarting or late), and time the ECU's command set the pressure, judged
-            # at mid-step, where the segment cut it.
-            mid_ns = round(0.5 * (last_t[0] + sample.t_s) * 1e9)
-            step_s = sample.t_s - last_t[0]
-            if not node_ref[0].command_active(mid_ns):
-                fallback[0] += step_s
-            elif node_ref[0].ecu_controls(mid_ns):
-                control[0] += step_s
-            last_t[0] = sample.t_s
-
-        node = PlantNode(self.config, codec=self._codec, trace=trace, secoc=self._secoc)
-        node_ref.append(node)
-        self._running = _Running(node, now_ns, fallback, control)
+        times = ControlTimes()
+        node = PlantNode(self.config, codec=self._codec, trace=times, secoc=self._secoc)
+        times.bind(node)
+        self._running = _Running(node, now_ns, times)
         self._ecu_ready_at_start = self.readiness.ready(now_ns)
         out = self._car.renumber(node.on_tick(0))
         self._check_finished(now_ns)
@@ -266,13 +283,15 @@ class StopSeries:
             speed_at_end_m_s=node.state.v_m_s,
             commands_accepted=node.commands_accepted,
             rejected_commands=dict(node.rejected),
-            driver_fallback_s=run.fallback_s[0],
+            driver_fallback_s=run.times.driver_fallback_s,
             started_at_s=run.start_ns / 1e9,
             ecu_ready_at_start=self._ecu_ready_at_start,
             rejected_status=self._status_rejected_since_last_stop(),
             incomplete_reason=incomplete_reason,
-            ecu_control_s=run.control_s[0],
+            ecu_control_s=run.times.ecu_control_s,
             saturated_measurements=node.saturated,
+            foreign_on_own_ids=node.foreign_on_own_ids,
+            command_timeouts=node.command_timeouts,
         )
         self.results.append(result)
         self._running = None
@@ -314,4 +333,10 @@ def result_line(result: StopResult, limit_m: float, actuator_limit_m: float | No
     saturated = sum(result.saturated_measurements.values())
     if saturated:
         head += f", measurements beyond the DBC's range {saturated}"
+    if result.command_timeouts:
+        head += f", command timeouts {result.command_timeouts}"
+    if result.foreign_on_own_ids:
+        head += f", frames on our ids from another sender {result.foreign_on_own_ids}"
+    if result.schedule_late:
+        head += f", LATE SCHEDULE (tick lateness p99 {result.lateness_p99_ms:.2f} ms)"
     return head

@@ -1,0 +1,158 @@
+"""brake-plant names what its stop lines alone do not tell: another sender on the plant's own
+ids, an ECU that never commands, an ECU whose commands stop mid-stop, and the plant's own
+schedule running late.
+
+On python-can's ``virtual`` bus inside this process (it delivers no echo of a frame to its
+sender), with a device under test in a thread.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import can
+import pytest
+
+import vbus.wall
+from dbc.codec import Codec
+from dbc.frame import Frame
+from tools.nodes import plant_cli
+
+CODEC = Codec()
+WHEEL_SPEED_ID = CODEC.frame_id("WHEEL_SPEED")
+PREFIX = "brake-plant: warning: "
+
+
+def _command(k: int) -> Frame:
+    signals = {"PressureCmd": 20.0, "AbsActive": 1, "PressureCmdInvalid": 0}
+    return CODEC.encode("BRAKE_PRESSURE_CMD", signals, k % 15)
+
+
+def _spoofed(k: int) -> Frame:
+    signals = {"WheelSpeed": 10.0, "VehicleSpeed": 10.0, "WheelSpeedValid": 1,
+               "VehicleSpeedValid": 1}  # fmt: skip
+    return CODEC.encode("WHEEL_SPEED", signals, k % 15)
+
+
+def _dut(
+    channel: str, frames: Callable[[int], Frame | None], period_s: float, done: threading.Event
+) -> None:
+    """Wait for the plant's first WHEEL_SPEED (its stop started), then send ``frames(k)`` every
+    ``period_s`` until it returns None or ``done`` is set."""
+    with can.Bus(interface="virtual", channel=channel) as bus:
+        while not done.is_set():
+            msg = bus.recv(timeout=0.1)
+            if msg is not None and msg.arbitration_id == WHEEL_SPEED_ID:
+                break
+        k = 0
+        while not done.wait(period_s):
+            frame = frames(k)
+            if frame is None:
+                return
+            bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
+                                 is_extended_id=frame.is_extended_id))  # fmt: skip
+            k += 1
+
+
+def _run(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    channel: str,
+    frames: Callable[[int], Frame | None] | None,
+    period_s: float = 0.005,
+    timeout_s: str = "0.4",
+) -> tuple[int, dict[str, Any], list[str], list[str]]:
+    """brake-plant's exit code, --results, stdout lines and warnings beside a DUT."""
+    done = threading.Event()
+    sender = None
+    if frames is not None:
+        sender = threading.Thread(target=_dut, args=(channel, frames, period_s, done))
+        sender.start()
+    results = tmp_path / "plant.json"
+    argv = ["-i", "virtual", "-c", channel, "--wait-ecu-s", "0", "--speed-kmh", "200",
+            "--timeout-s", timeout_s, "--results", str(results)]  # fmt: skip
+    try:
+        rc = plant_cli.main(argv)
+    finally:
+        done.set()
+        if sender is not None:
+            sender.join(timeout=10)
+    out, err = capsys.readouterr()
+    warnings = [line.removeprefix(PREFIX) for line in err.splitlines() if line.startswith(PREFIX)]
+    doc = json.loads(results.read_text(encoding="utf-8"))
+    return rc, doc, out.splitlines(), warnings
+
+
+def test_a_spoofer_on_the_plants_ids_is_counted_and_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A DUT sending valid WHEEL_SPEED frames every 5 ms: none is the plant's (the virtual bus
+    # echoes nothing), so every one that arrived is counted, per stop and for the run.
+    _, doc, out, warnings = _run(tmp_path, capsys, "watch-spoof", _spoofed)
+    (stop,) = doc["stops"]
+    assert stop["foreign_on_own_ids"] > 10
+    assert doc["foreign_on_own_ids"] == stop["foreign_on_own_ids"]
+    assert f"frames on our ids from another sender {stop['foreign_on_own_ids']}" in out[0]
+    (named,) = [w for w in warnings if "on the ids the plant sends" in w]
+    assert named.startswith(f"{doc['foreign_on_own_ids']} frames on the ids the plant sends ")
+    assert "spoofer" in named
+
+
+def test_an_ecu_that_never_commands_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # No ECU at all, and one sending its commands on a 29-bit id: the plant took none.
+    for channel, frames in [("watch-silent", None),
+                            ("watch-extended", lambda k: Frame(0x10000A0, _command(k).data,
+                                                               True))]:  # fmt: skip
+        _, doc, _, warnings = _run(tmp_path, capsys, channel, frames, timeout_s="0.2")
+        assert doc["stops"][0]["commands_accepted"] == 0
+        assert doc["foreign_on_own_ids"] == 0
+        (named,) = [w for w in warnings if "took no BRAKE_PRESSURE_CMD" in w]
+        assert named.startswith("the plant took no BRAKE_PRESSURE_CMD in 1 stop(s) (1): ")
+
+
+def test_an_ecu_that_goes_silent_mid_stop_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 10 valid commands, 10 ms apart, then nothing: its last command times out, the driver
+    # brakes from then on.
+    _, doc, out, warnings = _run(
+        tmp_path, capsys, "watch-dies", lambda k: _command(k) if k < 10 else None, 0.01
+    )
+    (stop,) = doc["stops"]
+    assert stop["commands_accepted"] > 0 and stop["command_timeouts"] == 1
+    assert stop["ecu_control_s"] > 0.0 and stop["driver_fallback_s"] > 0.1
+    assert "command timeouts 1" in out[0]
+    (named,) = [w for w in warnings if "commands timed out" in w]
+    assert named.startswith("the ECU's commands timed out in 1 stop(s) (1): it went silent ")
+
+
+@pytest.fixture
+def late_ticks(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """Every tick percentile 9 ms: what a host flooded by the DUT measured."""
+    monkeypatch.setattr(vbus.wall.WallStats, "lateness_percentile_ns", lambda self, q: 9_000_000)
+    yield
+
+
+def test_a_late_schedule_is_marked_and_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], late_ticks: None
+) -> None:
+    _, doc, out, warnings = _run(tmp_path, capsys, "watch-late", None, timeout_s="0.1")
+    (stop,) = doc["stops"]
+    assert stop["schedule_late"] is True and stop["lateness_p99_ms"] == 9.0
+    assert "LATE SCHEDULE (tick lateness p99 9.00 ms)" in out[0]
+    (named,) = [w for w in warnings if "schedule was late" in w]
+    assert named.startswith("the plant's schedule was late in 1 stop(s) (1): stop 1: tick ")
+
+
+def test_a_stop_on_time_has_no_mark(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _, doc, _out, warnings = _run(tmp_path, capsys, "watch-on-time", None, timeout_s="0.1")
+    (stop,) = doc["stops"]
+    assert stop["schedule_late"] is (stop["lateness_p99_ms"] > 2.5)
+    assert stop["foreign_on_own_ids"] == 0 and stop["command_timeouts"] == 0
+    assert not any("on the ids the plant sends" in w for w in warnings)

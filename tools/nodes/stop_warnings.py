@@ -1,0 +1,92 @@
+"""What brake-plant warns of after a series of stops, besides its stop lines: the stops in
+which the plant took no command, those whose ECU's commands timed out, those whose plant's own
+schedule ran late (:func:`tools.common.plant_watch.schedule_late`, per stop from the runner's
+lateness bins) and the frames another sender put on the plant's ids."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+
+from tools.common.plant_watch import foreign_frames_detail, schedule_late, schedule_late_detail
+from tools.nodes.stop_series import StopResult, StopSeries
+from vbus.wall import WallStats
+
+
+def lateness_p99_since(stats: WallStats, before: Counter[int]) -> int:
+    """The p99 tick lateness [ns] of the ticks ``stats`` counted since its lateness bins were
+    ``before`` (:meth:`vbus.wall.WallStats.lateness_percentile_ns` over the difference; its
+    largest lateness is the run's, so a percentile in the last bin is at most that)."""
+    since = stats.lateness_bins - before
+    part = WallStats(
+        late_threshold_ns=stats.late_threshold_ns,
+        ticks=sum(since.values()),
+        lateness_bins=since,
+        max_lateness_ns=stats.max_lateness_ns,
+    )
+    return part.lateness_percentile_ns(99)
+
+
+class StopLateness:
+    """Each stop's share of the runner's tick lateness: the ticks since the previous stop
+    ended (the pause before the stop included)."""
+
+    def __init__(self) -> None:
+        self._bins_before: Counter[int] = Counter()
+
+    def mark(self, result: StopResult, stats: WallStats, wheel_speed_period_ns: int) -> None:
+        """Set ``result``'s ``lateness_p99_ms`` and ``schedule_late`` from ``stats`` now."""
+        p99_ns = lateness_p99_since(stats, self._bins_before)
+        self._bins_before = Counter(stats.lateness_bins)
+        result.lateness_p99_ms = p99_ns / 1e6
+        result.schedule_late = schedule_late(p99_ns, wheel_speed_period_ns)
+
+
+def run_warnings(series: StopSeries, stats: WallStats, wait_ecu_s: float) -> list[str]:
+    """The warnings (without the ``brake-plant: warning: `` prefix) of ``series`` run with
+    ``stats``: a first stop that started with no ECU ready when the wait (``wait_ecu_s``, 0:
+    none) ran out, stops in which the plant took no command (none sent, on another id, or all
+    rejected: the driver braked alone), stops in which the ECU's commands timed out (it went
+    silent or late), stops whose own schedule was late
+    (:func:`tools.common.plant_watch.schedule_late`; the whole run's if no stop's was) and the
+    frames another sender put on the plant's ids
+    (:attr:`tools.nodes.stop_series.StopSeries.foreign_on_own_ids`)."""
+    results: Sequence[StopResult] = series.results
+    warnings = []
+    if wait_ecu_s > 0 and results and not results[0].ecu_ready_at_start:
+        warnings.append(f"no ECU ready within {wait_ecu_s:g} s; the first stop started anyway")
+
+    def stops(picked: list[StopResult]) -> str:
+        return ", ".join(str(r.index) for r in picked)
+
+    silent = [r for r in results if r.commands_accepted == 0]
+    if silent:
+        warnings.append(
+            f"the plant took no BRAKE_PRESSURE_CMD in {len(silent)} stop(s) ({stops(silent)}): "
+            "the ECU sent none on the DBC's id, or all were rejected; the driver braked alone"
+        )
+    timed_out = [r for r in results if r.command_timeouts and r.commands_accepted]
+    if timed_out:
+        first = timed_out[0]
+        warnings.append(
+            f"the ECU's commands timed out in {len(timed_out)} stop(s) ({stops(timed_out)}): "
+            f"it went silent or late; stop {first.index}: {first.command_timeouts} timeout(s), "
+            f"driver fallback {first.driver_fallback_s:.3f} s, ECU in control "
+            f"{first.ecu_control_s:.3f} s"
+        )
+    late = [r for r in results if r.schedule_late]
+    if late:
+        first = late[0]
+        assert first.lateness_p99_ms is not None
+        warnings.append(
+            f"the plant's schedule was late in {len(late)} stop(s) ({stops(late)}): stop "
+            f"{first.index}: tick lateness p99 {first.lateness_p99_ms:.2f} ms; the ECU's inputs "
+            "had that jitter, the distances are no measurement at the nominal timing"
+        )
+    period_ns = series.wheel_speed_period_ns
+    p99_ns = stats.lateness_percentile_ns(99)
+    if not late and stats.ticks and schedule_late(p99_ns, period_ns):
+        warnings.append(schedule_late_detail(p99_ns, period_ns))
+    if series.foreign_on_own_ids:
+        warnings.append(foreign_frames_detail(series.foreign_on_own_ids))
+    return warnings
