@@ -31,24 +31,13 @@ def report_plant_watch(rows: Sequence[Row]) -> None:
     the case's injected jitter is not what the ECU saw) and in which the ECU's commands timed
     out after it had commanded (it went silent or late: the driver braked meanwhile)."""
 
-    def wall(r: JitterRow) -> WallStats | None:
-        return None if isinstance(r.wall, Absent) else r.wall
-
     def foreign(r: JitterRow) -> str:
         count = cast(int, cast(WallStats, r.wall).foreign_on_own_ids)
         return f"case(s) with frames of another sender on our ids, the first {r.case.key}: " + (
             foreign_frames_detail(count)
         )
 
-    warn_cases(
-        rows,
-        lambda r: (
-            (w := wall(r)) is not None
-            and isinstance(w.foreign_on_own_ids, int)
-            and w.foreign_on_own_ids > 0
-        ),
-        foreign,
-    )
+    warn_cases(rows, lambda r: _wall_count(r, "foreign_on_own_ids") > 0, foreign)
 
     def late(r: JitterRow) -> str:
         w = cast(WallStats, r.wall)
@@ -59,7 +48,7 @@ def report_plant_watch(rows: Sequence[Row]) -> None:
             f"{r.case.perturbation.jitter_ms:g} ms jitter is not what the ECU saw"
         )
 
-    warn_cases(rows, lambda r: (w := wall(r)) is not None and w.schedule_late is True, late)
+    warn_cases(rows, lambda r: _wall_count(r, "schedule_late") > 0, late)
 
     def timed_out(r: JitterRow) -> str:
         w = cast(WallStats, r.wall)
@@ -72,11 +61,12 @@ def report_plant_watch(rows: Sequence[Row]) -> None:
 
     warn_cases(
         rows,
-        lambda r: (
-            (w := wall(r)) is not None
-            and isinstance(w.command_timeouts, int)
-            and w.command_timeouts > 0
-            and r.metrics.commands_accepted != 0
-        ),
+        lambda r: _wall_count(r, "command_timeouts") > 0 and r.metrics.commands_accepted != 0,
         timed_out,
     )
+
+
+def _wall_count(row: JitterRow, name: str) -> int:
+    """The bus row's ``wall.<name>`` as a count (a flag: 0 or 1), 0 where it has none."""
+    value = None if isinstance(row.wall, Absent) else getattr(row.wall, name)
+    return int(value) if isinstance(value, int) else 0

@@ -9,53 +9,18 @@ sender), with a device under test in a thread.
 from __future__ import annotations
 
 import json
-import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import can
 import pytest
 
 import vbus.wall
-from dbc.codec import Codec
 from dbc.frame import Frame
+from tests.helpers.bus_dut import command, dut_on, spoofed_wheel_speed, warnings_of
 from tools.nodes import plant_cli
 
-CODEC = Codec()
-WHEEL_SPEED_ID = CODEC.frame_id("WHEEL_SPEED")
 PREFIX = "brake-plant: warning: "
-
-
-def _command(k: int) -> Frame:
-    signals = {"PressureCmd": 20.0, "AbsActive": 1, "PressureCmdInvalid": 0}
-    return CODEC.encode("BRAKE_PRESSURE_CMD", signals, k % 15)
-
-
-def _spoofed(k: int) -> Frame:
-    signals = {"WheelSpeed": 10.0, "VehicleSpeed": 10.0, "WheelSpeedValid": 1,
-               "VehicleSpeedValid": 1}  # fmt: skip
-    return CODEC.encode("WHEEL_SPEED", signals, k % 15)
-
-
-def _dut(
-    channel: str, frames: Callable[[int], Frame | None], period_s: float, done: threading.Event
-) -> None:
-    """Wait for the plant's first WHEEL_SPEED (its stop started), then send ``frames(k)`` every
-    ``period_s`` until it returns None or ``done`` is set."""
-    with can.Bus(interface="virtual", channel=channel) as bus:
-        while not done.is_set():
-            msg = bus.recv(timeout=0.1)
-            if msg is not None and msg.arbitration_id == WHEEL_SPEED_ID:
-                break
-        k = 0
-        while not done.wait(period_s):
-            frame = frames(k)
-            if frame is None:
-                return
-            bus.send(can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
-                                 is_extended_id=frame.is_extended_id))  # fmt: skip
-            k += 1
 
 
 def _run(
@@ -67,24 +32,14 @@ def _run(
     timeout_s: str = "0.4",
 ) -> tuple[int, dict[str, Any], list[str], list[str]]:
     """brake-plant's exit code, --results, stdout lines and warnings beside a DUT."""
-    done = threading.Event()
-    sender = None
-    if frames is not None:
-        sender = threading.Thread(target=_dut, args=(channel, frames, period_s, done))
-        sender.start()
     results = tmp_path / "plant.json"
     argv = ["-i", "virtual", "-c", channel, "--wait-ecu-s", "0", "--speed-kmh", "200",
             "--timeout-s", timeout_s, "--results", str(results)]  # fmt: skip
-    try:
+    with dut_on(channel, frames, period_s):
         rc = plant_cli.main(argv)
-    finally:
-        done.set()
-        if sender is not None:
-            sender.join(timeout=10)
     out, err = capsys.readouterr()
-    warnings = [line.removeprefix(PREFIX) for line in err.splitlines() if line.startswith(PREFIX)]
     doc = json.loads(results.read_text(encoding="utf-8"))
-    return rc, doc, out.splitlines(), warnings
+    return rc, doc, out.splitlines(), warnings_of(err, PREFIX)
 
 
 def test_a_spoofer_on_the_plants_ids_is_counted_and_named(
@@ -92,7 +47,7 @@ def test_a_spoofer_on_the_plants_ids_is_counted_and_named(
 ) -> None:
     # A DUT sending valid WHEEL_SPEED frames every 5 ms: none is the plant's (the virtual bus
     # echoes nothing), so every one that arrived is counted, per stop and for the run.
-    _, doc, out, warnings = _run(tmp_path, capsys, "watch-spoof", _spoofed)
+    _, doc, out, warnings = _run(tmp_path, capsys, "watch-spoof", spoofed_wheel_speed)
     (stop,) = doc["stops"]
     assert stop["foreign_on_own_ids"] > 10
     assert doc["foreign_on_own_ids"] == stop["foreign_on_own_ids"]
@@ -107,7 +62,7 @@ def test_an_ecu_that_never_commands_is_named(
 ) -> None:
     # No ECU at all, and one sending its commands on a 29-bit id: the plant took none.
     for channel, frames in [("watch-silent", None),
-                            ("watch-extended", lambda k: Frame(0x10000A0, _command(k).data,
+                            ("watch-extended", lambda k: Frame(0x10000A0, command(k).data,
                                                                True))]:  # fmt: skip
         _, doc, _, warnings = _run(tmp_path, capsys, channel, frames, timeout_s="0.2")
         assert doc["stops"][0]["commands_accepted"] == 0
@@ -122,7 +77,7 @@ def test_an_ecu_that_goes_silent_mid_stop_is_named(
     # 10 valid commands, 10 ms apart, then nothing: its last command times out, the driver
     # brakes from then on.
     _, doc, out, warnings = _run(
-        tmp_path, capsys, "watch-dies", lambda k: _command(k) if k < 10 else None, 0.01
+        tmp_path, capsys, "watch-dies", lambda k: command(k) if k < 10 else None, 0.01
     )
     (stop,) = doc["stops"]
     assert stop["commands_accepted"] > 0 and stop["command_timeouts"] == 1
