@@ -40,7 +40,6 @@ status frames it rejected are in the results (``rejected_status``) and on stderr
 from __future__ import annotations
 
 import argparse
-import json
 from collections.abc import Sequence
 from typing import Any
 
@@ -69,10 +68,12 @@ from tools.common.cli_args import (
     wheel_speed_period_ms,
 )
 from tools.common.ecu_readiness import READY_STATUS_FRAMES
-from tools.common.output import claimed_output_file, write_text_atomic
+from tools.common.output import claimed_output_file
 from tools.common.presets import ACTUATORS, ROADS, make_road_of
+from tools.nodes import plant_results
 from tools.nodes.config import ConfigError, add_dbc_argument, host_node, load_codec, node_parser
 from tools.nodes.stop_series import REASON_TIMEOUT, StopResult, StopSeries, result_line
+from tools.nodes.stop_warnings import StopLateness, run_warnings
 from vbus.cli_common import StopRequest, check_output_paths, failed_run_exit, run_command, say
 from vbus.errors import VbusError, one_line
 from vbus.secoc_store import SecOcPersistence, add_secoc_key_argument, secoc_from_args
@@ -86,7 +87,6 @@ _MS = 1_000_000
 #: --change-m's default [m]: where a split road changes surface, from the start.
 CHANGE_M = 15.0
 _S = 1_000_000_000
-
 
 #: Exit code when a stop or the run timed out.
 EXIT_INCOMPLETE = 3
@@ -297,58 +297,6 @@ def actuator_limit_m(
     )
 
 
-def _write_json(path: str, data: dict[str, Any]) -> None:
-    """Replace ``path`` with ``data`` atomically (:func:`tools.common.output.write_text_atomic`):
-    a reader, or a process killed at any moment, sees the old file or the new one whole. No
-    ``fsync``: this runs between two events of the run (after each stop), where a disk flush
-    could stall the loop for tens of ms; the rename is atomic for every crash of the process,
-    only not for a power cut."""
-    write_text_atomic(path, json.dumps(data, indent=2) + "\n", durable=False)
-
-
-def _unsaved(path: str, exc: OSError, saved: list[int]) -> str:
-    """The final save of ``--results`` failed: why, and what the file holds instead (this run's
-    last save, after ``saved[0]`` stops, which says ``"stop_reason": null``, or none)."""
-    why = exc.strerror or one_line(exc)  # (not the temporary file's name the OSError carries)
-    held = (
-        f'it holds this run\'s save after stop {saved[0]} ("stop_reason": null), not the end'
-        if saved
-        else "no save of this run reached it"
-    )
-    return f"--results {path}: not saved ({why}); {held}"
-
-
-def wall_summary(stats: WallStats) -> dict[str, Any]:
-    """The runner's statistics as the results file gives them."""
-    return {
-        "ticks": stats.ticks,
-        "late_ticks": stats.late_ticks,
-        "lateness_p50_ms": stats.lateness_percentile_ns(50) / 1e6,
-        "lateness_p99_ms": stats.lateness_percentile_ns(99) / 1e6,
-        "frames_rx": stats.frames_rx,
-        "frames_tx": stats.frames_tx,
-        "tx_errors": stats.tx_errors,
-        "own_echoes_dropped": stats.own_echoes_dropped,
-        "forged_echoes": stats.forged_echoes,
-        "echoes_forgotten": stats.echoes_forgotten,  # never echoed (vbus.wall)
-        "rx_unstamped": stats.rx_unstamped,
-        "rx_dropped": dict(sorted(stats.rx_dropped.items())),
-        "drained_frames": stats.drained_frames,
-        # Frames waiting on the bus at the end, logged, not given to the plant (vbus.wall).
-        "rx_drained_at_stop": stats.rx_drained_at_stop,
-        # Frames the kernel dropped at the bus's socket (null: not measurable on the interface).
-        "rx_kernel_dropped": stats.rx_kernel_dropped,
-        # Only when the log failed (vbus.wall, "A log that fails"): why, and what it lacks.
-        **(
-            {"log_error": stats.log_error, "log_unwritten": stats.log_unwritten}
-            if stats.log_error
-            else {}
-        ),
-        # Only when the log held its most records (vbus.log.REORDER_MAX_PENDING).
-        **({"log_written_early": stats.log_written_early} if stats.log_written_early else {}),
-    }
-
-
 # ---------------------------------------------------------------------------- main
 def _body(args: argparse.Namespace, stop: StopRequest) -> int:
     # Another brake-plant saving into the same --results would replace these at every save.
@@ -426,17 +374,23 @@ def _run_series(
             # The whole run's (each stop's share is in its "rejected_status").
             "rejected_status": dict(series.readiness.status_rejected),
             "rejected_commands_between_stops": dict(series.readiness.commands_rejected),
-            "wall": None if live is None else wall_summary(live),
+            # Another sender's frames on our ids (the stops' "foreign_on_own_ids" and parked).
+            "foreign_on_own_ids": series.foreign_on_own_ids,
+            "wall": None if live is None else plant_results.wall_summary(live),
         }
 
     unsaved: list[str] = []  # why the saves between stops failed (warned about once)
     saved: list[int] = []  # the stops finished at this run's last save that reached the file
+    lateness = StopLateness()
 
     def report(result: StopResult) -> None:
+        if runner:
+            lateness.mark(result, runner[0].stats, series.wheel_speed_period_ns)
         print(result_line(result, limit_m, act_limit_m), flush=True)
         if args.results is not None and not series.finished:
             try:
-                _write_json(args.results, results(None))  # every finished stop, as it ends
+                # every finished stop, as it ends
+                plant_results.write_results(args.results, results(None))
                 saved[:] = [result.index]
             except OSError as exc:
                 # A full disk must not end the series: the stops run on, the file keeps its
@@ -478,9 +432,10 @@ def _run_series(
             ended = results(None)
             ended["stop_reason"], ended["stop_detail"] = STOP_REASON_ERROR, one_line(exc)
             try:
-                _write_json(args.results, ended)
+                plant_results.write_results(args.results, ended)
             except OSError as save_error:  # the error that ended the run is the one to report
-                say(f"{PROG}: warning: {_unsaved(args.results, save_error, saved)}")
+                line = plant_results.unsaved_line(args.results, save_error, saved)
+                say(f"{PROG}: warning: {line}")
         raise
     # A stop still running when the run ends is reported, not dropped (the series is inert
     # after, and a finished series has no stop running).
@@ -491,19 +446,16 @@ def _run_series(
     elif stats.stop_reason == BUS_GONE:
         series.end(f"{BUS_GONE}: {stats.stop_detail}")
     done = sum(r.completed for r in series.results)
-    if args.wait_ecu_s > 0 and series.results and not series.results[0].ecu_ready_at_start:
-        say(
-            f"{PROG}: warning: no ECU ready within {args.wait_ecu_s:g} s; the first stop "
-            "started anyway"
-        )
     rejected = series.readiness.rejections()
     if rejected is not None:
         say(f"{PROG}: {rejected}")
+    for warning in run_warnings(series, stats, args.wait_ecu_s):
+        say(f"{PROG}: warning: {warning}")
     if args.results is not None:
         try:
-            _write_json(args.results, results(stats))
+            plant_results.write_results(args.results, results(stats))
         except OSError as exc:
-            raise VbusError(_unsaved(args.results, exc, saved)) from exc
+            raise VbusError(plant_results.unsaved_line(args.results, exc, saved)) from exc
     failed = failed_run_exit(stats, args, PROG)
     if failed is not None:
         return failed

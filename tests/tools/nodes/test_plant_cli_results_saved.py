@@ -16,7 +16,7 @@ import pytest
 import vbus.cli_common
 from tests.helpers.buses import GoneAfter
 from tests.vbus.multicast_bus import MulticastLike
-from tools.nodes import plant_cli
+from tools.nodes import plant_cli, plant_results
 from vbus import wall
 from vbus.busconfig import EchoFilterBus
 from vbus.wall import BUS_GONE, BUS_GONE_NS
@@ -28,13 +28,13 @@ SHORT = ["-i", "virtual", "--wait-ecu-s", "0", "--speed-kmh", "30"]
 def saved(monkeypatch: pytest.MonkeyPatch) -> list[dict[str, Any]]:
     """Every version of the results file written, in order, as a reader sees it."""
     versions: list[dict[str, Any]] = []
-    write = plant_cli._write_json
+    write = plant_results.write_results
 
     def spy(path: str, data: dict[str, Any]) -> None:
         write(path, data)
         versions.append(json.loads(Path(path).read_text(encoding="utf-8")))
 
-    monkeypatch.setattr(plant_cli, "_write_json", spy)
+    monkeypatch.setattr(plant_results, "write_results", spy)
     return versions
 
 
@@ -126,7 +126,7 @@ def test_the_results_file_is_never_written_through_a_planted_link(tmp_path: Path
     target = tmp_path / "plant.json"
     planted = tmp_path / f".plant.json.{os.getpid()}.tmp"
     planted.symlink_to(victim)
-    plant_cli._write_json(str(target), {"stops": [1, 2]})
+    plant_results.write_results(str(target), {"stops": [1, 2]})
     assert victim.read_text() == "precious\n"
     assert planted.is_symlink()
     assert json.loads(target.read_text()) == {"stops": [1, 2]}
@@ -139,7 +139,7 @@ def test_a_full_disk_under_the_saves_between_stops_does_not_end_the_series(
 ) -> None:
     # The saves after stops 1 and 2 fail as on a full disk; room again for the final one.
     results = tmp_path / "plant.json"
-    write = plant_cli._write_json
+    write = plant_results.write_results
     calls: list[int] = []
 
     def full_then_room(path: str, data: dict[str, Any]) -> None:
@@ -148,7 +148,7 @@ def test_a_full_disk_under_the_saves_between_stops_does_not_end_the_series(
             raise OSError(28, "No space left on device")
         write(path, data)
 
-    monkeypatch.setattr(plant_cli, "_write_json", full_then_room)
+    monkeypatch.setattr(plant_results, "write_results", full_then_room)
     argv = [*SHORT, "-c", "full-disk", "--stops", "3", "--pause-s", "0.1"]
     assert plant_cli.main([*argv, "--results", str(results)]) == 0
     err = capsys.readouterr().err
@@ -191,14 +191,14 @@ def test_a_failing_final_save_names_the_file_and_what_it_holds(
     # results file (not the temporary file the OSError carries) and what the file holds
     # instead: the save after stop 1, which says the run goes on.
     results = tmp_path / "plant.json"
-    write = plant_cli._write_json
+    write = plant_results.write_results
 
     def room_then_full(path: str, data: dict[str, Any]) -> None:
         if len(data["stops"]) >= 2:
             raise OSError(28, "No space left on device", str(tmp_path / ".plant.json.1.ab.tmp"))
         write(path, data)
 
-    monkeypatch.setattr(plant_cli, "_write_json", room_then_full)
+    monkeypatch.setattr(plant_results, "write_results", room_then_full)
     argv = [*SHORT, "-c", "final-full", "--stops", "2", "--pause-s", "0.1"]
     assert plant_cli.main([*argv, "--results", str(results)]) == 1
     errors = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]
