@@ -20,6 +20,7 @@ from tests.helpers.results_docs import check_output
 from tools.study import cli as study
 from tools.study import matrix
 from tools.study.records import StudyResults
+from tools.study.rows import execute
 
 FINISHED = 3
 
@@ -37,7 +38,7 @@ def _quick_keys() -> list[str]:
 def test_a_signal_after_three_runs_keeps_them(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    real = study.execute
+    real = execute
     calls: list[str] = []
     holder: dict[str, Any] = {}
 
@@ -79,7 +80,7 @@ def test_a_signal_after_three_runs_keeps_them(
 def test_one_runs_error_keeps_the_runs_before_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    real = study.execute
+    real = execute
     calls: list[str] = []
 
     def full_disk_at_the_fourth(spec: matrix.RunSpec, seed: int, out: Path) -> Any:

@@ -19,7 +19,7 @@ import pytest
 
 from tests.helpers.cli import signalled_after_first_line
 from tools.study import matrix
-from tools.study.cli import StudyStoppedError, run_all
+from tools.study.runner import StudyStoppedError, run_all
 from vbus.cli_common import StopRequest
 
 HANG_GUARD_S = 120

@@ -15,7 +15,7 @@ import pytest
 
 from tools.common.worker_pool import MAX_RERUNS
 from tools.study import matrix
-from tools.study.cli import RunError, RunsLostError, run_all
+from tools.study.runner import RunError, RunsLostError, run_all
 
 
 def _specs() -> list[matrix.RunSpec]:
