@@ -28,7 +28,7 @@ from tools.campaign.records import JitterRow, WallStats
 from tools.campaign.runner import CampaignError, Progress, Row, log_of
 from tools.common.ecu_readiness import EcuReadiness
 from tools.common.parked import ParkedCar
-from tools.common.plant_watch import ControlTimes, schedule_late
+from tools.common.plant_watch import LATE_PERCENTILE, ControlTimes, schedule_late
 from tools.common.records import Absent
 from vbus.errors import one_line
 from vbus.wall import BUS_GONE, MAX_DURATION, STOPPED
@@ -306,9 +306,10 @@ def run_bus(
                         foreign_on_own_ids=plant.foreign_on_own_ids
                         + node.foreign_on_own_ids_parked,
                         schedule_late=schedule_late(
-                            stats.lateness_percentile_ns(99),
+                            stats.lateness_percentile_ns(LATE_PERCENTILE),
                             round(case.perturbation.period_ms * 1e6),
                         ),
+                        lateness_p90_ns=stats.lateness_percentile_ns(LATE_PERCENTILE),
                         ecu_control_s=times.ecu_control_s,
                         driver_fallback_s=times.driver_fallback_s,
                         command_timeouts=plant.command_timeouts,

@@ -44,7 +44,7 @@ def report_plant_watch(rows: Sequence[Row]) -> None:
         period_ns = round(r.case.perturbation.period_ms * 1e6)
         return (
             f"case(s) whose plant schedule was late, the first {r.case.key}: "
-            f"{schedule_late_detail(w.lateness_p99_ns, period_ns)}; its injected "
+            f"{schedule_late_detail(cast(int, w.lateness_p90_ns), period_ns)}; its injected "
             f"{r.case.perturbation.jitter_ms:g} ms jitter is not what the ECU saw"
         )
 

@@ -164,10 +164,13 @@ class WallStats(Record):
     #: (plant.node.published_ids): not its own, whose echoes never reach it, so another
     #: sender's, a bus conflict or a spoofer; above 0 the ECU did not see our frames alone
     foreign_on_own_ids: int | Absent = ABSENT
-    #: the plant's p99 tick lateness above a quarter of the case's WHEEL_SPEED period
+    #: the plant's p90 tick lateness above a quarter of the case's WHEEL_SPEED period
     #: (tools.common.plant_watch.schedule_late): its frames went out late, so the ECU's inputs
     #: had that jitter besides the case's injected one
     schedule_late: bool | Absent = ABSENT
+    #: 90th percentile tick lateness (upper edge of its 10 µs bin, at most the largest) [ns]:
+    #: what schedule_late judges
+    lateness_p90_ns: int | Absent = ABSENT
     #: time of the stop the ECU's command set the wheel pressure [s]
     ecu_control_s: float | Absent = ABSENT
     #: time of the stop the hydraulics followed the driver because no valid command held (the

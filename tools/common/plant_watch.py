@@ -1,4 +1,4 @@
-"""What a plant on a real bus watches besides the physics, shared by ``brake-plant``
+r"""What a plant on a real bus watches besides the physics, shared by ``brake-plant``
 (:mod:`tools.nodes.stop_series`, :mod:`tools.nodes.plant_cli`) and ``brake-jitter --target
 bus`` (:mod:`tools.campaign.bus`): who held the brake, whether the plant kept its own schedule,
 and whether another sender used the plant's ids.
@@ -7,32 +7,37 @@ and whether another sender used the plant's ids.
   command set the pressure and the time the hydraulics followed the driver because no valid
   command held (the ECU absent, silent, restarting or late).
 - :func:`schedule_late`: the rule by which the plant's own sending was too late for a run to be
-  a measurement at the timing it describes: the 99th percentile of its tick lateness above
-  :data:`LATE_SHARE_OF_PERIOD` of the ``WHEEL_SPEED`` period (2.5 ms at the DBC's 10 ms). A
-  host or a flood that delays the plant's own frames adds a jitter of that size to every
-  input of the ECU: a case injecting 0 ms of jitter is then no 0 ms measurement.
+  a measurement at the timing it describes: the :data:`LATE_PERCENTILE`\ th percentile of its
+  tick lateness above :data:`LATE_SHARE_OF_PERIOD` of the ``WHEEL_SPEED`` period (2.5 ms at the
+  DBC's 10 ms). A host or a flood that delays the plant's own frames adds a jitter of that size
+  to the ECU's inputs: a case injecting 0 ms of jitter is then no 0 ms measurement. The 90th,
+  not the 99th: a stop of a few hundred ticks has a p99 of its two or three worst, which a
+  host's lone stalls set; a tenth of the ticks late is the schedule itself late.
 """
 
 from __future__ import annotations
 
 from plant.node import PlantNode, TraceSample
 
-#: The share of the ``WHEEL_SPEED`` period the plant's p99 tick lateness may reach
-#: (:func:`schedule_late`).
+#: The share of the ``WHEEL_SPEED`` period the plant's tick lateness at
+#: :data:`LATE_PERCENTILE` may reach (:func:`schedule_late`).
 LATE_SHARE_OF_PERIOD = 0.25
+#: The percentile of the plant's tick lateness judged (:func:`schedule_late`).
+LATE_PERCENTILE = 90
 
 
-def schedule_late(lateness_p99_ns: int, wheel_speed_period_ns: int) -> bool:
-    """True if the plant's sends were too late for its schedule: the p99 of its tick lateness
-    above :data:`LATE_SHARE_OF_PERIOD` of the ``WHEEL_SPEED`` period (module docstring)."""
-    return lateness_p99_ns > LATE_SHARE_OF_PERIOD * wheel_speed_period_ns
+def schedule_late(lateness_p90_ns: int, wheel_speed_period_ns: int) -> bool:
+    """True if the plant's sends were too late for its schedule: the :data:`LATE_PERCENTILE`
+    of its tick lateness above :data:`LATE_SHARE_OF_PERIOD` of the ``WHEEL_SPEED`` period
+    (module docstring)."""
+    return lateness_p90_ns > LATE_SHARE_OF_PERIOD * wheel_speed_period_ns
 
 
-def schedule_late_detail(lateness_p99_ns: int, wheel_speed_period_ns: int) -> str:
-    """The words of a late schedule: the p99 against the bound it passed."""
+def schedule_late_detail(lateness_p90_ns: int, wheel_speed_period_ns: int) -> str:
+    """The words of a late schedule: the p90 against the bound it passed."""
     bound_ms = LATE_SHARE_OF_PERIOD * wheel_speed_period_ns / 1e6
     return (
-        f"the plant's own tick lateness p99 {lateness_p99_ns / 1e6:.2f} ms, above "
+        f"the plant's own tick lateness p{LATE_PERCENTILE} {lateness_p90_ns / 1e6:.2f} ms, above "
         f"{bound_ms:g} ms (a quarter of its {wheel_speed_period_ns / 1e6:g} ms WHEEL_SPEED "
         "period): its frames went out late"
     )

@@ -79,10 +79,10 @@ class StopResult:
     #: Held commands that timed out during the stop before the next one came or the stop
     #: ended (:attr:`plant.node.PlantNode.command_timeouts`): the ECU went silent or late.
     command_timeouts: int = 0
-    #: The runner's p99 tick lateness over the stop and the pause before it (brake-plant on a
+    #: The runner's p90 tick lateness over the stop and the pause before it (brake-plant on a
     #: bus; None: not measured) [ms].
-    lateness_p99_ms: float | None = None
-    #: That p99 above a quarter of the WHEEL_SPEED period
+    lateness_p90_ms: float | None = None
+    #: That p90 above a quarter of the WHEEL_SPEED period
     #: (:func:`tools.common.plant_watch.schedule_late`): the plant's frames went out late, the
     #: ECU saw their lateness as input jitter (None: not measured).
     schedule_late: bool | None = None
@@ -338,5 +338,5 @@ def result_line(result: StopResult, limit_m: float, actuator_limit_m: float | No
     if result.foreign_on_own_ids:
         head += f", frames on our ids from another sender {result.foreign_on_own_ids}"
     if result.schedule_late:
-        head += f", LATE SCHEDULE (tick lateness p99 {result.lateness_p99_ms:.2f} ms)"
+        head += f", LATE SCHEDULE (tick lateness p90 {result.lateness_p90_ms:.2f} ms)"
     return head

@@ -8,15 +8,21 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Sequence
 
-from tools.common.plant_watch import foreign_frames_detail, schedule_late, schedule_late_detail
+from tools.common.plant_watch import (
+    LATE_PERCENTILE,
+    foreign_frames_detail,
+    schedule_late,
+    schedule_late_detail,
+)
 from tools.nodes.stop_series import StopResult, StopSeries
 from vbus.wall import WallStats
 
 
-def lateness_p99_since(stats: WallStats, before: Counter[int]) -> int:
-    """The p99 tick lateness [ns] of the ticks ``stats`` counted since its lateness bins were
-    ``before`` (:meth:`vbus.wall.WallStats.lateness_percentile_ns` over the difference; its
-    largest lateness is the run's, so a percentile in the last bin is at most that)."""
+def lateness_p90_since(stats: WallStats, before: Counter[int]) -> int:
+    """The p90 (:data:`~tools.common.plant_watch.LATE_PERCENTILE`) tick lateness [ns] of the
+    ticks ``stats`` counted since its lateness bins were ``before``
+    (:meth:`vbus.wall.WallStats.lateness_percentile_ns` over the difference; its largest
+    lateness is the run's, so a percentile in the last bin is at most that)."""
     since = stats.lateness_bins - before
     part = WallStats(
         late_threshold_ns=stats.late_threshold_ns,
@@ -24,7 +30,7 @@ def lateness_p99_since(stats: WallStats, before: Counter[int]) -> int:
         lateness_bins=since,
         max_lateness_ns=stats.max_lateness_ns,
     )
-    return part.lateness_percentile_ns(99)
+    return part.lateness_percentile_ns(LATE_PERCENTILE)
 
 
 class StopLateness:
@@ -35,11 +41,11 @@ class StopLateness:
         self._bins_before: Counter[int] = Counter()
 
     def mark(self, result: StopResult, stats: WallStats, wheel_speed_period_ns: int) -> None:
-        """Set ``result``'s ``lateness_p99_ms`` and ``schedule_late`` from ``stats`` now."""
-        p99_ns = lateness_p99_since(stats, self._bins_before)
+        """Set ``result``'s ``lateness_p90_ms`` and ``schedule_late`` from ``stats`` now."""
+        p90_ns = lateness_p90_since(stats, self._bins_before)
         self._bins_before = Counter(stats.lateness_bins)
-        result.lateness_p99_ms = p99_ns / 1e6
-        result.schedule_late = schedule_late(p99_ns, wheel_speed_period_ns)
+        result.lateness_p90_ms = p90_ns / 1e6
+        result.schedule_late = schedule_late(p90_ns, wheel_speed_period_ns)
 
 
 def run_warnings(series: StopSeries, stats: WallStats, wait_ecu_s: float) -> list[str]:
@@ -77,16 +83,16 @@ def run_warnings(series: StopSeries, stats: WallStats, wait_ecu_s: float) -> lis
     late = [r for r in results if r.schedule_late]
     if late:
         first = late[0]
-        assert first.lateness_p99_ms is not None
+        assert first.lateness_p90_ms is not None
         warnings.append(
             f"the plant's schedule was late in {len(late)} stop(s) ({stops(late)}): stop "
-            f"{first.index}: tick lateness p99 {first.lateness_p99_ms:.2f} ms; the ECU's inputs "
+            f"{first.index}: tick lateness p90 {first.lateness_p90_ms:.2f} ms; the ECU's inputs "
             "had that jitter, the distances are no measurement at the nominal timing"
         )
     period_ns = series.wheel_speed_period_ns
-    p99_ns = stats.lateness_percentile_ns(99)
-    if not late and stats.ticks and schedule_late(p99_ns, period_ns):
-        warnings.append(schedule_late_detail(p99_ns, period_ns))
+    p90_ns = stats.lateness_percentile_ns(LATE_PERCENTILE)
+    if not late and stats.ticks and schedule_late(p90_ns, period_ns):
+        warnings.append(schedule_late_detail(p90_ns, period_ns))
     if series.foreign_on_own_ids:
         warnings.append(foreign_frames_detail(series.foreign_on_own_ids))
     return warnings

@@ -80,7 +80,7 @@ def test_a_late_plant_schedule_marks_the_case_and_is_named(
     assert row["wall"]["schedule_late"] is True
     assert _warning(warnings, "schedule was late") == (
         f"case(s) whose plant schedule was late, the first {row['key']}: the plant's own tick "
-        "lateness p99 9.37 ms, above 2.5 ms (a quarter of its 10 ms WHEEL_SPEED period): its "
+        "lateness p90 9.37 ms, above 2.5 ms (a quarter of its 10 ms WHEEL_SPEED period): its "
         "frames went out late; its injected 0 ms jitter is not what the ECU saw"
     )
 

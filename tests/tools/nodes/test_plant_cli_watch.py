@@ -99,8 +99,8 @@ def test_a_late_schedule_is_marked_and_named(
 ) -> None:
     _, doc, out, warnings = _run(tmp_path, capsys, "watch-late", None, timeout_s="0.1")
     (stop,) = doc["stops"]
-    assert stop["schedule_late"] is True and stop["lateness_p99_ms"] == 9.0
-    assert "LATE SCHEDULE (tick lateness p99 9.00 ms)" in out[0]
+    assert stop["schedule_late"] is True and stop["lateness_p90_ms"] == 9.0
+    assert "LATE SCHEDULE (tick lateness p90 9.00 ms)" in out[0]
     (named,) = [w for w in warnings if "schedule was late" in w]
     assert named.startswith("the plant's schedule was late in 1 stop(s) (1): stop 1: tick ")
 
@@ -108,6 +108,6 @@ def test_a_late_schedule_is_marked_and_named(
 def test_a_stop_on_time_has_no_mark(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     _, doc, _out, warnings = _run(tmp_path, capsys, "watch-on-time", None, timeout_s="0.1")
     (stop,) = doc["stops"]
-    assert stop["schedule_late"] is (stop["lateness_p99_ms"] > 2.5)
+    assert stop["schedule_late"] is (stop["lateness_p90_ms"] > 2.5)
     assert stop["foreign_on_own_ids"] == 0 and stop["command_timeouts"] == 0
     assert not any("on the ids the plant sends" in w for w in warnings)
