@@ -1,7 +1,11 @@
 """The ECU process's watch on its node: state changes and frame counts for the summary.
 
 :class:`EcuMonitor` hosts an :class:`ecu.node.EcuNode` for ``brake-ecu`` (it is a ``vbus``
-Node itself) and reports each state change as it happens.
+Node itself) and reports each state change as it happens. It also counts the frames it
+receives on the ids the ECU itself sends (``BRAKE_PRESSURE_CMD``, ``ECU_STATUS``,
+``ECU_SPEED_ESTIMATE``): the ECU never receives its own (a wall runner drops its echoes), so
+they came from another sender on its ids, a second ECU or a spoofer, whose commands the plant
+saw besides ours (a warning at the first, the count in the summary).
 """
 
 from __future__ import annotations
@@ -46,6 +50,13 @@ class EcuMonitor:
         self.speed_estimates = 0
         self._cmd_id = codec.frame_id("BRAKE_PRESSURE_CMD")
         self._status_id = codec.frame_id("ECU_STATUS")
+        self._own_ids = frozenset(
+            codec.frame_id(name)
+            for name in ("BRAKE_PRESSURE_CMD", "ECU_STATUS", "ECU_SPEED_ESTIMATE")
+        )
+        #: Frames received on an id the ECU sends, by message (module docstring).
+        self.foreign_on_own_ids: Counter[str] = Counter()
+        self._codec = codec
 
     def next_deadline_ns(self) -> int | None:
         """The ECU's next deadline."""
@@ -64,7 +75,17 @@ class EcuMonitor:
         return self._watch(self.node.on_tick(now_ns), now_ns)
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
-        """Give the ECU a frame and watch its state."""
+        """Give the ECU a frame and watch its state; count it if it is on one of the ECU's own
+        ids (module docstring)."""
+        if not frame.is_extended_id and frame.arbitration_id in self._own_ids:
+            name = self._codec.message_name(frame.arbitration_id) or hex(frame.arbitration_id)
+            if not self.foreign_on_own_ids and self._echo:
+                say(
+                    f"{PROG}: warning: {now_ns / 1e9:.3f} s: a {name} frame from another sender "
+                    "on the ids the ECU sends (a second ECU or a spoofer: the plant sees its "
+                    "frames besides ours); counted in the summary"
+                )
+            self.foreign_on_own_ids[name] += 1
         return self._watch(self.node.on_frame(frame, now_ns), now_ns)
 
     def _watch(self, frames: list[Frame], now_ns: int) -> list[Frame]:
@@ -96,7 +117,8 @@ class EcuMonitor:
 
     def summary(self) -> str:
         """One line for humans: state, fault entries, controller faults (the last one's
-        error; only if any), frames sent, rejected frames by reason."""
+        error; only if any), frames sent, rejected frames by reason, frames on our ids from
+        another sender (only if any)."""
         node = self.node
         rejected = {r.value: n for r, n in node.rejected.items() if n}
         controller = node.controller_faults
@@ -110,4 +132,9 @@ class EcuMonitor:
             + f"commands {self.commands}, status frames {self.status_frames}, "
             + (f"speed estimates {self.speed_estimates}, " if self.speed_estimates else "")
             + f"rejected {sum(rejected.values())} {rejected or ''}".rstrip()
+            + (
+                f", frames on our ids from another sender {sum(foreign.values())} {dict(foreign)}"
+                if (foreign := self.foreign_on_own_ids)
+                else ""
+            )
         )

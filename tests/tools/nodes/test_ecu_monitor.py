@@ -68,3 +68,43 @@ def test_the_summary_counts_controller_faults_with_the_last_error() -> None:
     summary = monitor.summary()
     assert "controller faults 1 (last: OverflowError: " in summary
     assert monitor.fault_entries == 1
+
+
+def test_frames_of_another_sender_on_the_ecus_ids_are_counted_and_warned_of_once(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A second ECU on the bus: its commands and status frames reach ours (never our own,
+    whose echoes the runner drops). Counted by message, one warning at the first, the count
+    in the summary; the node itself ignores them (its state and commands unchanged)."""
+    codec = Codec()
+    other = EcuNode(EcuConfig(), codec=codec)
+    monitor = EcuMonitor(EcuNode(EcuConfig(), codec=codec), codec)
+    assert "another sender" not in monitor.summary()
+    foreign: list[str] = []
+    for k in range(30):
+        now = k * 10 * MS
+        demand = codec.encode("BRAKE_DEMAND", {"DriverPressure": 100.0, "PedalPressed": 1}, k)
+        sample = codec.encode(
+            "WHEEL_SPEED",
+            {"WheelSpeed": 60.0, "VehicleSpeed": 20.0, "WheelSpeedValid": 1,
+             "VehicleSpeedValid": 1},
+            k,
+        )  # fmt: skip
+        sent = []
+        for frame in (demand, sample):
+            monitor.on_frame(frame, now)
+            sent += other.on_frame(frame, now)
+        while other.next_deadline_ns() <= now:
+            sent += other.on_tick(now)
+        for frame in sent:  # the second ECU's frames reach ours
+            foreign.append(codec.message_name(frame.arbitration_id) or "?")
+            monitor.on_frame(frame, now)
+    counts = {name: foreign.count(name) for name in set(foreign)}
+    assert counts["BRAKE_PRESSURE_CMD"] == 30 and counts["ECU_STATUS"] >= 3
+    assert dict(monitor.foreign_on_own_ids) == counts
+    assert monitor.node.rejected_total == 0  # not the ECU's input: nothing rejected either
+    err = capsys.readouterr().err.splitlines()
+    warned = [line for line in err if "another sender" in line]
+    assert len(warned) == 1 and "warning:" in warned[0], err
+    total = sum(counts.values())
+    assert f"frames on our ids from another sender {total} " in monitor.summary()
