@@ -175,6 +175,49 @@ def test_a_signal_mid_run_keeps_the_cases_that_finished(tmp_path: Path) -> None:
     assert "fblpid_icy_tau0.03_20kmh" in report
 
 
+#: brake-study whose second case (the icy one) gives no measurement, as a case whose stops the
+#: plant's logs and results do not pair does.
+_SECOND_CASE_FAILS = """
+import sys
+from tools.study import realtime
+measured = realtime.real_rows
+def real_rows(run, interface, codec):
+    if run.case.road == "icy":
+        raise realtime.RealtimeError("case fblpid_icy: no stop found")
+    return measured(run, interface, codec)
+realtime.real_rows = real_rows
+from tools.study.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_case_that_gives_no_measurement_keeps_the_cases_that_finished(tmp_path: Path) -> None:
+    """The second case fails (no stop found): the first case's measurement is written with its
+    twin, results.json and the report say an error ended the run and which cases did not run,
+    and the study ends with the error's line and exit code 1 (before, the finished case was
+    lost with it)."""
+    out = tmp_path / "study"
+    args = [PY, "-c", _SECOND_CASE_FAILS, "--realtime", "-i", "udp_multicast", "-c",
+            "239.74.163.2", "--out", str(out), "--cases", CASES, "--stops", "1"]  # fmt: skip
+    with private_netns("rterror") as ns:
+        proc = ns.popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _stdout, stderr = proc.communicate(timeout=100)
+    assert proc.returncode == 1, stderr
+    assert "error: case fblpid_icy: no stop found during case 2; writing the 1 case(s)" in stderr
+    assert stderr.strip().splitlines()[-1] == "brake-study: error: case fblpid_icy: no stop found"
+    doc = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    rows = [r for r in doc["runs"] if r["group"] in ("realtime", "realtime-sim")]
+    assert {r["case"] for r in rows} == {"fbl_dry_tau0.03_80kmh"}
+    meta = doc["realtime"]
+    assert (meta["stopped_by"], meta["error"]) == ("error", "case fblpid_icy: no stop found")
+    assert meta["cases_not_run"] == ["fblpid_icy_tau0.03_20kmh"]
+    defs = json.loads(schema_path("study").read_text(encoding="utf-8"))["$defs"]
+    schema = {"$schema": SCHEMA_DIALECT, "$defs": defs, "$ref": "#/$defs/RealtimeMeta"}
+    jsonschema.Draft202012Validator(schema).validate(meta)
+    report = (out / "report.md").read_text(encoding="utf-8")
+    assert "**Stopped by an error (case fblpid_icy: no stop found)** before its last" in report
+
+
 def test_another_senders_plant_state_is_counted_not_taken_for_the_stop(tmp_path: Path) -> None:
     """A device sending PLANT_STATE every 10 ms (1500 Nm, Distance cycling 1.00-1.49 m) on the
     bus: the stop's row is the plant's own (its torque, its WHEEL_SPEED), the other sender's

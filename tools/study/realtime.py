@@ -416,6 +416,7 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
           f"{args.channel or ''} -> {out}", file=sys.stderr)  # fmt: skip
     real: list[tuple[RealRun, CaseRows]] = []
     stopped: StopSignalError | None = None
+    failed: RealtimeError | None = None  # a case that gave no measurement
     # The whole loop is the try: a signal raises wherever it lands, also in the line that
     # announces a case (a Ctrl-C prompted by it arrives there) or between two cases.
     try:
@@ -432,11 +433,15 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
         # finished ones are, and minutes of a real bus are not thrown away with it: they are
         # written below (stop_signals_raise ignores the signals after the first).
         stopped = exc
-    if stopped is not None:
+    except RealtimeError as exc:
+        failed = exc  # so for a case that gave none: the finished ones are written, then raised
+    ended = stopped or failed
+    if ended is not None:
         if not real:
-            raise stopped
-        print(f"brake-study --realtime: {stopped} during case {len(real) + 1}; writing the "
-              f"{len(real)} case(s) that finished", file=sys.stderr)  # fmt: skip
+            raise ended
+        print(f"brake-study --realtime: {'error: ' if failed else ''}{ended} during case "
+              f"{len(real) + 1}; writing the {len(real)} case(s) that finished",
+              file=sys.stderr)  # fmt: skip
     # Simulations only after every real run: they would compete for the cores.
     all_rows: list[RealtimeRun | RealtimeSimRun] = []
     for rr, made in real:
@@ -459,8 +464,9 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
                             foreign_frames=made.foreign)
             for rr, made in real
         ],
-        stopped_by=ABSENT if stopped is None else stopped.signal_name,
-        cases_not_run=ABSENT if stopped is None else not_run,
+        stopped_by=stopped.signal_name if stopped else "error" if failed else ABSENT,
+        cases_not_run=ABSENT if ended is None else not_run,
+        error=ABSENT if failed is None else " ".join(str(failed).split()),
     )  # fmt: skip
     results = out / "results.json"
     doc = merge_results(results, all_rows, meta)
@@ -473,10 +479,13 @@ def _run_cases(args: argparse.Namespace, cases: list[Stop], stops: int, out: Pat
     write_text_atomic(report, splice_section(old, section))
     for line in report_realtime.headline(all_rows):
         print(line, file=sys.stderr)
-    if stopped is not None:
-        print(f"brake-study --realtime: {stopped}: {len(real)} of {len(cases)} case(s) in "
+    if ended is not None:
+        print(f"brake-study --realtime: {ended}: {len(real)} of {len(cases)} case(s) in "
               f"{wall:.1f} s; wrote {report}; not run: {', '.join(not_run)}",
               file=sys.stderr)  # fmt: skip
+        if failed is not None:
+            raise failed  # the study's error: line and exit code 1
+        assert stopped is not None
         return stopped.exit_code
     print(f"brake-study --realtime: {len(cases)} case(s) in {wall:.1f} s; wrote {report}",
           file=sys.stderr)  # fmt: skip

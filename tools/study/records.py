@@ -404,11 +404,14 @@ class RealtimeMeta(Record):
     seed: int  #: seed of the simulated twins
     wall_time_s: float  #: wall time [s]
     cases: list[RealtimeCaseRun]  #: each case that ran to its end
-    #: the stop signal (SIGINT, SIGTERM, ...) that ended the run before its last case (absent:
-    #: every case ran); the finished cases' rows are written, the case under way has none
+    #: the stop signal (SIGINT, SIGTERM, ...) that ended the run before its last case, or
+    #: "error": a case that gave no measurement (absent: every case ran); the finished cases'
+    #: rows are written, the case under way has none
     stopped_by: str | Absent = ABSENT
-    #: with stopped_by: the cases not run, the one the signal interrupted first
+    #: with stopped_by: the cases not run, the one the signal or the error interrupted first
     cases_not_run: list[str] | Absent = ABSENT
+    #: with stopped_by "error": the error's message (the study's error: line)
+    error: str | Absent = ABSENT
 
 
 def find_run(

@@ -199,8 +199,9 @@ def _stopped_lines(meta: RealtimeMeta | None) -> list[str]:
     if meta is None or isinstance(meta.stopped_by, Absent):
         return []
     not_run = [] if isinstance(meta.cases_not_run, Absent) else meta.cases_not_run
+    how = f"an error ({meta.error})" if not isinstance(meta.error, Absent) else meta.stopped_by
     return [
-        f"**Stopped by {meta.stopped_by}** before its last case: the cases below are those that "
+        f"**Stopped by {how}** before its last case: the cases below are those that "
         f"finished; not run (the first one interrupted, no row of it): {', '.join(not_run)}.",
         "",
     ]
