@@ -32,7 +32,7 @@ from typing import Any
 
 from plant.instruments import HYDRAULICS, VEHICLE_SPEED_SOURCES, WHEEL_SENSORS
 from tools.campaign.records import AttackRow
-from tools.campaign.runner import CampaignOptions, run_local
+from tools.campaign.runner import CampaignError, CampaignOptions, WorkerLostError, run_local
 from tools.common.cli_args import positive_int
 from tools.common.output import (
     OUTPUT_FILES,
@@ -256,9 +256,18 @@ def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
             )
         except StudyCutShortError as cut:
             raise partial(cut, later) from None
-        rows_done = run_local(
-            security_cases, report_security.criteria(), workers, CampaignOptions(stop=stop)
-        )
+        try:
+            rows_done = run_local(
+                security_cases, report_security.criteria(), workers, CampaignOptions(stop=stop)
+            )
+        except CampaignError as exc:  # a case raised, or its workers kept dying
+            security_rows = [r for r in exc.rows if isinstance(r, AttackRow)]
+            finished = {r.case.key for r in security_rows}
+            kind = RunsLostError if isinstance(exc, WorkerLostError) else RunError
+            raise partial(
+                kind(f"security: {_one_line(exc)}"),
+                [c.key for c in security_cases if c.key not in finished],
+            ) from None
         security_rows = [r for r in rows_done if isinstance(r, AttackRow)]
         if stop is not None and stop.requested:  # run_local returns the cases it finished
             finished = {r.case.key for r in security_rows}

@@ -16,6 +16,7 @@ from typing import Any
 
 import pytest
 
+import tools.campaign.runner as campaign_runner
 from tests.helpers.results_docs import check_output
 from tools.study import cli as study
 from tools.study import matrix
@@ -110,3 +111,32 @@ def test_a_complete_study_has_no_partial_keys() -> None:
     assert {"stopped_by", "error", "runs_not_run"} <= fields
     for name in ("stopped_by", "error", "runs_not_run"):
         assert StudyResults.__dataclass_fields__[name].default is not None
+
+
+def test_an_attack_case_that_raises_keeps_the_security_cases_before_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The security phase's third case raises: every matrix and real-car run is kept, and so
+    are the two security cases before it (before, the study ended with nothing written)."""
+    real = campaign_runner.run_attack_case
+    seen: list[str] = []
+
+    def third_raises(case: Any, *args: Any, **kwargs: Any) -> Any:
+        seen.append(case.key)
+        if len(seen) == 3:
+            raise ZeroDivisionError("division by zero")
+        return real(case, *args, **kwargs)
+
+    monkeypatch.setattr(campaign_runner, "run_attack_case", third_raises)
+    out = tmp_path / "out"
+    code = study.main(["--quick", "--no-figures", "--workers", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert f"error: security: case {seen[2]}: division by zero" in err, err
+    doc = json.loads((out / "results.json").read_text())
+    assert [r["key"] for r in doc["runs"]] == _quick_keys()
+    assert "real_car" in doc
+    assert [c["key"] for c in doc["security"]["cases"]] == seen[:2]
+    assert doc["stopped_by"] == "error" and seen[2] in doc["error"]
+    assert doc["runs_not_run"][0] == seen[2]
+    check_output("study", out / "results.json")
