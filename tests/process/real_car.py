@@ -12,9 +12,10 @@ stop must complete within a band of the simulated-time run of the same flags
 through still holds a stale command on the valves) and never below the closed-form limit; the
 ECU's estimate must be on the wire (ECU_SPEED_ESTIMATE) with a computable error against
 PLANT_STATE's true speed, below the stated tolerance of a dry stop on a real bus (RMS 0.3 m/s,
-worst 1 m/s; measured over udp_multicast: RMS 0.13-0.15 m/s, worst 0.30-0.60 m/s, the worst
-after host stalls, during which the filter extrapolates on a late sample; simulated 0.14 and
-0.25 m/s).
+worst 1 m/s; measured over udp_multicast, each estimate paired with its own sample by its
+SampleCounter: RMS 0.027-0.030 m/s, worst 0.08-0.09 m/s over 262-322 samples; simulated 0.13
+and 0.23 m/s over 254; a host stall, during which the filter extrapolates on a late sample,
+raises the worst).
 """
 
 from __future__ import annotations
