@@ -175,11 +175,20 @@ class StopRequest:
         self.second_signal_name: str | None = None
         self._callbacks: list[Callable[[], None]] = []
 
-    def on_stop(self, callback: Callable[[], None]) -> None:
-        """Call ``callback`` when a stop is requested (at once if it already was)."""
+    def on_stop(self, callback: Callable[[], None]) -> Callable[[], None]:
+        """Call ``callback`` when a stop is requested (at once if it already was). Returns what
+        takes it back: a callback whose object lives shorter than the request (a campaign
+        case's runner) is taken back when it ends, else the request keeps every one, and all
+        they hold, to the end of the process."""
         self._callbacks.append(callback)
         if self.requested:
             callback()
+        return lambda: self._forget(callback)
+
+    def _forget(self, callback: Callable[[], None]) -> None:
+        # One list operation: a signal handler's request() runs between two of them.
+        with contextlib.suppress(ValueError):
+            self._callbacks.remove(callback)
 
     @property
     def interrupted_exit_code(self) -> int | None:

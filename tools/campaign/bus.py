@@ -277,8 +277,11 @@ def run_bus(
                         max_duration_ns=round((pause_s + wait_s + args.max_s + 1.0) * 1e9),
                         log_channel=log_channel_from_args(args),
                     )  # fmt: skip
-                    stop.on_stop(runner.stop)
-                    stats = runner.run()
+                    forget = stop.on_stop(runner.stop)
+                    try:
+                        stats = runner.run()
+                    finally:
+                        forget()  # the case's runner, node and trace are not kept after it
                     if stats.stop_reason == STOPPED and stop.requested:
                         # Interrupted: not a measurement of the ECU, whatever it would say. The
                         # case was not run, as those after it (the caller says how many).
