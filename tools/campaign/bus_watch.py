@@ -29,7 +29,8 @@ def report_plant_watch(rows: Sequence[Row]) -> None:
     """One warning each for the bus cases in which another sender used the plant's ids, in
     which the plant's own schedule was late (:func:`tools.common.plant_watch.schedule_late`:
     the case's injected jitter is not what the ECU saw) and in which the ECU's commands timed
-    out after it had commanded (it went silent or late: the driver braked meanwhile)."""
+    out after it had commanded (it went silent or late: the driver braked meanwhile), and in
+    which the commands it took never set the brake (all of them FAULT or STANDBY ones)."""
 
     def foreign(r: JitterRow) -> str:
         count = cast(int, cast(WallStats, r.wall).foreign_on_own_ids)
@@ -63,6 +64,24 @@ def report_plant_watch(rows: Sequence[Row]) -> None:
         rows,
         lambda r: _wall_count(r, "command_timeouts") > 0 and r.metrics.commands_accepted != 0,
         timed_out,
+    )
+
+    def never(r: JitterRow) -> str:
+        return (
+            f"case(s) in which the ECU's commands never set the brake, the first {r.case.key}: "
+            f"{r.metrics.commands_accepted} commands taken, each with AbsActive 0 or "
+            "PressureCmdInvalid 1 (the ECU in FAULT or STANDBY): ECU in control 0.000 s, "
+            "the driver braked alone"
+        )
+
+    warn_cases(
+        rows,
+        lambda r: (
+            r.metrics.commands_accepted != 0
+            and not isinstance(r.wall, Absent)
+            and r.wall.ecu_control_s == 0.0
+        ),
+        never,
     )
 
 

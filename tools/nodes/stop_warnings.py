@@ -51,25 +51,41 @@ class StopLateness:
 def run_warnings(series: StopSeries, stats: WallStats, wait_ecu_s: float) -> list[str]:
     """The warnings (without the ``brake-plant: warning: `` prefix) of ``series`` run with
     ``stats``: a first stop that started with no ECU ready when the wait (``wait_ecu_s``, 0:
-    none) ran out, stops in which the plant took no command (none sent, on another id, or all
-    rejected: the driver braked alone), stops in which the ECU's commands timed out (it went
-    silent or late), stops whose own schedule was late
+    none) ran out, and later stops that did, stops in which the plant took no command (none
+    sent, on another id, or all rejected: the driver braked alone), stops whose commands never
+    set the brake (all of them FAULT or STANDBY ones), stops in which the ECU's commands timed
+    out (it went silent or late), stops whose own schedule was late
     (:func:`tools.common.plant_watch.schedule_late`; the whole run's if no stop's was) and the
     frames another sender put on the plant's ids
     (:attr:`tools.nodes.stop_series.StopSeries.foreign_on_own_ids`)."""
     results: Sequence[StopResult] = series.results
     warnings = []
-    if wait_ecu_s > 0 and results and not results[0].ecu_ready_at_start:
-        warnings.append(f"no ECU ready within {wait_ecu_s:g} s; the first stop started anyway")
 
     def stops(picked: list[StopResult]) -> str:
         return ", ".join(str(r.index) for r in picked)
+
+    if wait_ecu_s > 0 and results and not results[0].ecu_ready_at_start:
+        warnings.append(f"no ECU ready within {wait_ecu_s:g} s; the first stop started anyway")
+    unready = [r for r in results[1:] if not r.ecu_ready_at_start]
+    if wait_ecu_s > 0 and unready:  # (0: the user runs the plant without waiting for one)
+        warnings.append(
+            f"{len(unready)} later stop(s) started with no ECU ready ({stops(unready)}): its "
+            "status was not STANDBY or ACTIVE in a row when the pause ended (in FAULT, or "
+            "silent)"
+        )
 
     silent = [r for r in results if r.commands_accepted == 0]
     if silent:
         warnings.append(
             f"the plant took no BRAKE_PRESSURE_CMD in {len(silent)} stop(s) ({stops(silent)}): "
             "the ECU sent none on the DBC's id, or all were rejected; the driver braked alone"
+        )
+    never = [r for r in results if r.commands_accepted and r.ecu_control_s == 0.0]
+    if never:
+        warnings.append(
+            f"the ECU's commands never set the brake in {len(never)} stop(s) ({stops(never)}): "
+            "each had AbsActive 0 or PressureCmdInvalid 1 (the ECU in FAULT or STANDBY, see "
+            "its stderr); ECU in control 0.000 s, the driver braked alone"
         )
     timed_out = [r for r in results if r.command_timeouts and r.commands_accepted]
     if timed_out:

@@ -16,7 +16,7 @@ import pytest
 
 import vbus.wall
 from dbc.frame import Frame
-from tests.helpers.bus_dut import command, dut_on, spoofed_wheel_speed, warnings_of
+from tests.helpers.bus_dut import CODEC, command, dut_on, spoofed_wheel_speed, warnings_of
 from tools.jitter import cli as jitter
 
 SMALL = ["--roads", "dry", "--speeds", "50", "--periods", "10", "--jitters", "0", "--faults", ""]
@@ -94,3 +94,19 @@ def test_a_case_on_time_alone_on_the_bus_is_not_marked(
     assert wall["schedule_late"] is False and wall["foreign_on_own_ids"] == 0
     assert wall["command_timeouts"] == 0 and wall["ecu_control_s"] == 0.0
     assert not any("schedule was late" in w or "our ids" in w for w in warnings)
+
+
+def test_an_ecu_whose_commands_never_set_the_brake_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # An ECU stuck in FAULT: valid commands every 10 ms, each AbsActive 0 (the driver's
+    # pressure); taken, none controlling.
+    def fault_command(k: int) -> Frame:
+        signals = {"PressureCmd": 150.0, "AbsActive": 0, "PressureCmdInvalid": 0}
+        return CODEC.encode("BRAKE_PRESSURE_CMD", signals, k % 15)
+
+    row, warnings = _case(tmp_path / "jwatch-fault", capsys, fault_command)
+    assert row["metrics"]["commands_accepted"] > 0 and row["wall"]["ecu_control_s"] == 0.0
+    assert _warning(warnings, "never set the brake").startswith(
+        f"case(s) in which the ECU's commands never set the brake, the first {row['key']}: "
+    )

@@ -17,7 +17,7 @@ import pytest
 
 import vbus.wall
 from dbc.frame import Frame
-from tests.helpers.bus_dut import command, dut_on, spoofed_wheel_speed, warnings_of
+from tests.helpers.bus_dut import CODEC, command, dut_on, spoofed_wheel_speed, warnings_of
 from tools.nodes import plant_cli
 
 PREFIX = "brake-plant: warning: "
@@ -71,6 +71,26 @@ def test_an_ecu_that_never_commands_is_named(
         assert named.startswith("the plant took no BRAKE_PRESSURE_CMD in 1 stop(s) (1): ")
 
 
+def _fault_command(k: int) -> Frame:
+    """A valid ``BRAKE_PRESSURE_CMD`` of an ECU in FAULT: the driver's pressure, AbsActive 0."""
+    signals = {"PressureCmd": 150.0, "AbsActive": 0, "PressureCmdInvalid": 0}
+    return CODEC.encode("BRAKE_PRESSURE_CMD", signals, k % 15)
+
+
+def test_an_ecu_whose_commands_never_set_the_brake_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # An ECU stuck in FAULT (its WHEEL_SPEED period, or its speed mode, not the plant's): it
+    # commands every 10 ms, each command valid and taken, none of them controlling. Before,
+    # the stop read as normal and nothing was said.
+    _, doc, _, warnings = _run(tmp_path, capsys, "watch-fault", _fault_command, 0.01)
+    (stop,) = doc["stops"]
+    assert stop["commands_accepted"] > 0 and stop["ecu_control_s"] == 0.0
+    (named,) = [w for w in warnings if "never set the brake" in w]
+    assert named.startswith("the ECU's commands never set the brake in 1 stop(s) (1): ")
+    assert not any("took no BRAKE_PRESSURE_CMD" in w for w in warnings)
+
+
 def test_an_ecu_that_goes_silent_mid_stop_is_named(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -111,3 +131,17 @@ def test_a_stop_on_time_has_no_mark(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert stop["schedule_late"] is (stop["lateness_p90_ms"] > 2.5)
     assert stop["foreign_on_own_ids"] == 0 and stop["command_timeouts"] == 0
     assert not any("on the ids the plant sends" in w for w in warnings)
+
+
+def test_later_stops_that_start_with_no_ecu_ready_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # No ECU: the first stop starts when the wait runs out (said before), and so does every
+    # later one after its pause (before, only the first was named).
+    argv = ["-i", "virtual", "-c", "watch-unready", "--wait-ecu-s", "0.1", "--speed-kmh", "20",
+            "--stops", "3", "--pause-s", "0.05", "--results", str(tmp_path / "p.json")]  # fmt: skip
+    plant_cli.main(argv)
+    warnings = warnings_of(capsys.readouterr().err, PREFIX)
+    assert "no ECU ready within 0.1 s; the first stop started anyway" in warnings
+    (named,) = [w for w in warnings if "later stop(s)" in w]
+    assert named.startswith("2 later stop(s) started with no ECU ready (2, 3): ")
