@@ -6,20 +6,49 @@ receives on the ids the ECU itself sends (``BRAKE_PRESSURE_CMD``, ``ECU_STATUS``
 ``ECU_SPEED_ESTIMATE``): the ECU never receives its own (a wall runner drops its echoes), so
 they came from another sender on its ids, a second ECU or a spoofer, whose commands the plant
 saw besides ours (a warning at the first, the count in the summary).
+
+It also warns once each (on stderr, nothing else changes) of what the node's own output
+would leave cryptic when the plant is configured otherwise than the ECU:
+
+- ``WHEEL_SPEED`` arriving at another period than the one the ECU expects (the DBC's, or
+  ``--wheel-speed-period-ms``): the median of the last :data:`PERIOD_SAMPLES` intervals
+  between valid arrivals more than :data:`PERIOD_TOLERANCE` off it (the timeouts are then
+  wrong, and ``--step-dt counter`` steps the controller by the wrong time);
+- a consumed message never received while others are (the plant is there), or received but
+  never valid, while the ECU has waited in INIT or FAULT for :data:`INPUT_WARNING_NS`: the
+  message, and the flag that usually explains it (``--vehicle-speed``);
+- the first SecOC rejection (``auth`` or ``resync``) of a consumed message.
+
+The bookkeeping of a received frame is done in :meth:`EcuMonitor.settle`, after the ECU's
+answer is on the bus (or at the next call), so it adds nothing to the reaction time.
 """
 
 from __future__ import annotations
 
-from collections import Counter
+import statistics
+from collections import Counter, deque
 
 from dbc.codec import Codec
+from dbc.errors import FrameError
 from dbc.frame import Frame
+from dbc.schedule import cycle_time_ns
 from ecu.node import EcuNode
 from ecu.status import EcuState
+from ecu.supervision import Reason
 from vbus.cli_common import say
 
 PROG = "brake-ecu"
 """The program name of every line the ECU process writes."""
+
+PERIOD_SAMPLES = 20
+"""Intervals between valid ``WHEEL_SPEED`` arrivals whose median is the measured period."""
+PERIOD_TOLERANCE = 0.25
+"""Relative difference of the measured from the expected ``WHEEL_SPEED`` period warned of."""
+INPUT_WARNING_NS = 1_000_000_000
+"""Time in INIT or FAULT, an input never received or never valid, before the warning."""
+
+_WAITING = (EcuState.INIT, EcuState.FAULT)
+_SECOC_REASONS = frozenset({Reason.AUTH.value, Reason.RESYNC.value})
 
 
 class EcuMonitor:
@@ -57,6 +86,30 @@ class EcuMonitor:
         #: Frames received on an id the ECU sends, by message (module docstring).
         self.foreign_on_own_ids: Counter[str] = Counter()
         self._codec = codec
+        self._warned: set[str] = set()
+        config = node.config
+        consumed = ["WHEEL_SPEED", "BRAKE_DEMAND"]
+        if config.vehicle_speed == "estimated":
+            consumed.append("LONG_ACCEL")
+        self._consumed = {
+            (
+                codec.frame_id(name),
+                bool(codec.database.get_message_by_name(name).is_extended_frame),
+            ): name
+            for name in consumed
+        }
+        self._ws_expected_ns = cycle_time_ns(codec, "WHEEL_SPEED", config.wheel_speed_period_ns)
+        self._ws_intervals: deque[int] = deque(maxlen=PERIOD_SAMPLES)
+        self._ws_last_ns: int | None = None  # the last valid WHEEL_SPEED's arrival
+        self._pending: tuple[str, Frame, int] | None = None  # a consumed frame to account
+        self._rejected_seen = node.rejected_total
+        self._auth_seen = node.auth_failures
+        self._first_input_ns: int | None = None  # the first consumed frame of any message
+        self._received: set[str] = set()
+        #: Per consumed message: the first rejection since its last valid frame, and the last.
+        self._unusable_since: dict[str, int] = {}
+        self._last_rejected: dict[str, Frame] = {}
+        self._waiting_since_ns: int | None = None  # when the ECU last entered INIT or FAULT
 
     def next_deadline_ns(self) -> int | None:
         """The ECU's next deadline."""
@@ -67,16 +120,22 @@ class EcuMonitor:
         return self.node.expected_frame_ns()
 
     def settle(self) -> None:
-        """The ECU's deferred work, once its answer is on the bus (``EcuNode.settle``)."""
+        """The ECU's deferred work, once its answer is on the bus (``EcuNode.settle``), and
+        the monitor's: the accounting of the last consumed frame (module docstring)."""
         self.node.settle()
+        self._account()
 
     def on_tick(self, now_ns: int) -> list[Frame]:
         """Tick the ECU and watch its state."""
-        return self._watch(self.node.on_tick(now_ns), now_ns)
+        self._account()
+        frames = self._watch(self.node.on_tick(now_ns), now_ns)
+        self._check_inputs(now_ns)
+        return frames
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
         """Give the ECU a frame and watch its state; count it if it is on one of the ECU's own
         ids (module docstring)."""
+        self._account()
         if not frame.is_extended_id and frame.arbitration_id in self._own_ids:
             name = self._codec.message_name(frame.arbitration_id) or hex(frame.arbitration_id)
             if not self.foreign_on_own_ids and self._echo:
@@ -86,7 +145,147 @@ class EcuMonitor:
                     "frames besides ours); counted in the summary"
                 )
             self.foreign_on_own_ids[name] += 1
-        return self._watch(self.node.on_frame(frame, now_ns), now_ns)
+        frames = self._watch(self.node.on_frame(frame, now_ns), now_ns)
+        consumed = self._consumed.get((frame.arbitration_id, frame.is_extended_id))
+        if consumed is not None:
+            self._pending = (consumed, frame, now_ns)
+        return frames
+
+    def _warn(self, key: str, text: str | None) -> None:
+        """Say ``text`` as a warning, once per ``key`` in a run (None: nothing to add, and
+        nothing later either)."""
+        if key not in self._warned:
+            self._warned.add(key)
+            if self._echo and text is not None:
+                say(f"{PROG}: warning: {text}")
+
+    def _account(self) -> None:
+        """The last consumed frame given to the node: valid or rejected (its counts), the
+        ``WHEEL_SPEED`` period, SecOC, the inputs of a waiting ECU (module docstring)."""
+        if self._pending is None:
+            return
+        name, frame, now_ns = self._pending
+        self._pending = None
+        if self._first_input_ns is None:
+            self._first_input_ns = now_ns
+        self._received.add(name)
+        total = self.node.rejected_total
+        if total == self._rejected_seen:  # accepted: valid
+            self._unusable_since.pop(name, None)
+            if name == "WHEEL_SPEED":
+                self._wheel_speed_arrival(now_ns)
+        else:
+            self._rejected_seen = total
+            self._unusable_since.setdefault(name, now_ns)
+            self._last_rejected[name] = frame
+            auth = self.node.auth_failures
+            if auth != self._auth_seen:
+                self._auth_seen = auth
+                self._warn(
+                    "secoc",
+                    f"{name} failed SecOC authentication (the two processes' keys differ, one "
+                    "side has none, or a forger): counted in the summary",
+                )
+        self._check_inputs(now_ns)
+
+    def _wheel_speed_arrival(self, now_ns: int) -> None:
+        """A valid ``WHEEL_SPEED`` at ``now_ns``: its interval, the period warning."""
+        last, self._ws_last_ns = self._ws_last_ns, now_ns
+        if last is None or "period" in self._warned:
+            return
+        intervals = self._ws_intervals
+        intervals.append(now_ns - last)
+        if len(intervals) < PERIOD_SAMPLES:
+            return
+        measured = statistics.median(intervals)
+        expected = self._ws_expected_ns
+        if abs(measured - expected) <= PERIOD_TOLERANCE * expected:
+            return
+        override = self.node.config.wheel_speed_period_ns
+        source = (
+            "the DBC's; --wheel-speed-period-ms"
+            if override is None
+            else f"--wheel-speed-period-ms {override / 1e6:g}"
+        )
+        counter = ""
+        config = self.node.config
+        if config.step_dt == "counter" and config.trigger == "event":
+            counter = (
+                f"; --step-dt counter steps the controller {expected / 1e6:g} ms a frame, "
+                f"{expected / measured:.2f} times the real time"
+            )
+        self._warn(
+            "period",
+            f"WHEEL_SPEED arrives every {measured / 1e6:.1f} ms (median of {len(intervals)}), "
+            f"the ECU expects {expected / 1e6:g} ms ({source}): give both processes the same "
+            f"period{counter}",
+        )
+
+    def _check_inputs(self, now_ns: int) -> None:
+        """Warn of each consumed message never received (others are) or never valid, once
+        the ECU has waited in INIT or FAULT for :data:`INPUT_WARNING_NS`."""
+        state = self.node.state
+        if state not in _WAITING:
+            self._waiting_since_ns = None
+            return
+        if self._waiting_since_ns is None:
+            self._waiting_since_ns = now_ns
+        first = self._first_input_ns
+        if first is None:  # no plant at all: nothing to single out
+            return
+        if first is None or now_ns - self._waiting_since_ns < INPUT_WARNING_NS:
+            return  # no plant at all (nothing to single out), or not waited long enough
+        for name in self._consumed.values():
+            if name in self._warned:
+                continue
+            if name not in self._received:
+                since: int | None = first
+                problem = self._never_received
+            else:
+                since = self._unusable_since.get(name)
+                problem = self._never_valid
+            if since is not None and now_ns - since >= INPUT_WARNING_NS:
+                self._warn(name, problem(name, state, now_ns - since))
+
+    def _never_received(self, name: str, state: EcuState, for_ns: int) -> str | None:
+        """The warning of a consumed message not received in ``for_ns`` of the plant's
+        traffic."""
+        if name == "LONG_ACCEL":
+            hint = "does the plant run with --vehicle-speed estimated?"
+        else:
+            hint = "does the plant send it with the same DBC (--dbc)?"
+        return (
+            f"{name} never received in {for_ns / 1e9:.1f} s of the plant's traffic (the ECU "
+            f"waits in {state.name} for it): {hint}"
+        )
+
+    def _never_valid(self, name: str, state: EcuState, for_ns: int) -> str | None:
+        """The warning of a consumed message received but rejected for ``for_ns``: its
+        validity bits at 0 (decoded from its last rejected frame) or its rejections; None
+        when they are SecOC rejections only (the SecOC warning has named them)."""
+        rejected = {r.value: n for r, n in self.node.rejected_by_message[name].items() if n}
+        if set(rejected) <= _SECOC_REASONS:
+            return None
+        try:
+            signals = self._codec.decode(self._last_rejected[name]).signals
+        except FrameError:
+            signals = {}
+        zeros = [s for s, v in signals.items() if s.endswith("Valid") and v == 0]
+        if self.node.config.vehicle_speed == "estimated" and "VehicleSpeedValid" in zeros:
+            zeros.remove("VehicleSpeedValid")  # not read: not why it is rejected
+        what = " ".join(f"{z} 0" for z in zeros) if zeros else "never valid"
+        text = (
+            f"{name} {what} for {for_ns / 1e9:.1f} s (the ECU waits in {state.name}; rejected "
+            f"{rejected})"
+        )
+        if name == "WHEEL_SPEED" and zeros == ["VehicleSpeedValid"]:
+            return (
+                f"{text}: the plant has no vehicle-speed sensor, give brake-ecu --vehicle-speed "
+                "estimated (or the plant --vehicle-speed measured)"
+            )
+        if zeros:
+            return f"{text}: its sender declares it invalid"
+        return f"{text}: counted in the summary"
 
     def _watch(self, frames: list[Frame], now_ns: int) -> list[Frame]:
         for frame in frames:
@@ -119,6 +318,7 @@ class EcuMonitor:
         """One line for humans: state, fault entries, controller faults (the last one's
         error; only if any), frames sent, rejected frames by reason, frames on our ids from
         another sender (only if any)."""
+        self._account()
         node = self.node
         rejected = {r.value: n for r, n in node.rejected.items() if n}
         controller = node.controller_faults
