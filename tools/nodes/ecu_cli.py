@@ -5,6 +5,8 @@ SIGHUP or SIGQUIT (or ``--duration-s``), then closes the log and prints a summar
 the runner's tick lateness and frame counts, the ECU's state changes, fault entries and
 rejected frames. Each state change is also printed as it happens, so an engineer watching the
 terminal sees the ECU fall into FAULT when the plant goes away and recover when it comes back.
+A plant configured otherwise is warned of once each (:mod:`tools.nodes.ecu_monitor`): another
+``WHEEL_SPEED`` period, an input never received or never valid, a SecOC rejection.
 
 Nothing received ends it: undecodable datagrams, error/remote/FD frames and interface errors
 are counted by kind (a warning for the first of each, the counts in the summary's
