@@ -12,13 +12,19 @@ an output path) and does not work, a bus that is gone or a ``--log`` that could 
 results), 2 with argparse's usage, before anything runs or is written, for a flag value out of
 its range or flags that do not go together (:func:`usage_problem`).
 
-``--results FILE`` is rewritten after every stop, atomically (a temporary file in the same
+``--results FILE`` is rewritten between stops, atomically (a temporary file in the same
 directory, then ``os.replace``), by this run alone (another given the same file is refused:
-:func:`tools.common.output.claimed_output_file`): a run killed at any moment leaves the last
-complete version, with every stop finished so far (``"stop_reason": null`` while the run
-goes on); a save between stops that fails (a full disk) is one warning and does not end the
-series, a failing final save
-is the ``error:`` line, which names the file and what it holds instead (this run's save after
+:func:`tools.common.output.claimed_output_file`), and always at the end. A save is made after
+the first stop, then after the first stop once 19 times the previous save's duration has passed
+since it ended (:class:`tools.nodes.plant_results.StopSaves`): those saves take at most a
+twentieth of the run's wall time, each stop encoded once. One that stalled the run loop longer
+than :data:`SAVE_STALL_PERIODS` WHEEL_SPEED periods (half the ECU's receive timeout) ends the
+saves between stops, with a warning. A run killed at any moment leaves the last complete
+version (``"stop_reason": null`` while the run goes on): every stop finished up to the last
+save, losing at most the stops finished since (none while each save takes under a nineteenth
+of a stop and its pause; all since the stalling save after one stalled). A save between stops
+that fails (a full disk) is one warning and does not end the series, a failing final save is
+the ``error:`` line, which names the file and what it holds instead (this run's save after
 stop N, or none). Nothing received ends the run (``vbus.wall``: undecodable datagrams,
 error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropped`` in the
 results, and frames the kernel dropped at the bus's socket, its buffer full, are
@@ -90,6 +96,10 @@ _S = 1_000_000_000
 
 #: Exit code when a stop or the run timed out.
 EXIT_INCOMPLETE = 3
+
+#: The longest stall of the run loop a save of ``--results`` between stops may cause, in
+#: WHEEL_SPEED periods: half the ECU's receive timeout (``ecu.config``: 4 periods).
+SAVE_STALL_PERIODS = 2
 
 #: Highest --speed-kmh: far above any car, and the closed-form limits stay well-behaved.
 MAX_SPEED_KMH = 400.0
@@ -383,14 +393,16 @@ def _run_series(
     saved: list[int] = []  # the stops finished at this run's last save that reached the file
     lateness = StopLateness()
 
+    saves: list[plant_results.StopSaves] = []  # the saves between stops (made with the series)
+
     def report(result: StopResult) -> None:
         if runner:
             lateness.mark(result, runner[0].stats, series.wheel_speed_period_ns)
         print(result_line(result, limit_m, act_limit_m), flush=True)
-        if args.results is not None and not series.finished:
+        if args.results is not None and not series.finished and saves[0].due():
             try:
-                # every finished stop, as it ends
-                plant_results.write_results(args.results, results(None))
+                # every finished stop, as it ends, while a save is due (StopSaves)
+                saves[0].save(lambda: results(None))
                 saved[:] = [result.index]
             except OSError as exc:
                 # A full disk must not end the series: the stops run on, the file keeps its
@@ -399,9 +411,15 @@ def _run_series(
                     say(
                         f"{PROG}: warning: --results {args.results} not saved after stop "
                         f"{result.index} ({exc.strerror or exc}); the stops go on, the next "
-                        "save is tried after the next stop"
+                        "save is tried after a later stop"
                     )
                 unsaved.append(str(exc))
+            if saves[0].stalling is not None:
+                say(
+                    f"{PROG}: warning: --results {args.results}: the save after stop "
+                    f"{result.index} took {saves[0].stalling * 1e3:.1f} ms, over "
+                    f"{SAVE_STALL_PERIODS} WHEEL_SPEED periods; no more saves until the run ends"
+                )
 
     series = StopSeries(
         config,
@@ -412,6 +430,9 @@ def _run_series(
         on_result=report,
         secoc=None if secoc is None else secoc[0],
     )
+    if args.results is not None:
+        stall_max_s = SAVE_STALL_PERIODS * series.wheel_speed_period_ns / _S
+        saves.append(plant_results.StopSaves(args.results, stall_max_s))
     try:
         stats = host_node(
             series,

@@ -30,8 +30,8 @@ def saved(monkeypatch: pytest.MonkeyPatch) -> list[dict[str, Any]]:
     versions: list[dict[str, Any]] = []
     write = plant_results.write_results
 
-    def spy(path: str, data: dict[str, Any]) -> None:
-        write(path, data)
+    def spy(path: str, data: dict[str, Any], **kw: Any) -> None:
+        write(path, data, **kw)
         versions.append(json.loads(Path(path).read_text(encoding="utf-8")))
 
     monkeypatch.setattr(plant_results, "write_results", spy)
@@ -142,11 +142,11 @@ def test_a_full_disk_under_the_saves_between_stops_does_not_end_the_series(
     write = plant_results.write_results
     calls: list[int] = []
 
-    def full_then_room(path: str, data: dict[str, Any]) -> None:
+    def full_then_room(path: str, data: dict[str, Any], **kw: Any) -> None:
         calls.append(len(data["stops"]))
         if len(calls) <= 2:
             raise OSError(28, "No space left on device")
-        write(path, data)
+        write(path, data, **kw)
 
     monkeypatch.setattr(plant_results, "write_results", full_then_room)
     argv = [*SHORT, "-c", "full-disk", "--stops", "3", "--pause-s", "0.1"]
@@ -193,10 +193,10 @@ def test_a_failing_final_save_names_the_file_and_what_it_holds(
     results = tmp_path / "plant.json"
     write = plant_results.write_results
 
-    def room_then_full(path: str, data: dict[str, Any]) -> None:
+    def room_then_full(path: str, data: dict[str, Any], **kw: Any) -> None:
         if len(data["stops"]) >= 2:
             raise OSError(28, "No space left on device", str(tmp_path / ".plant.json.1.ab.tmp"))
-        write(path, data)
+        write(path, data, **kw)
 
     monkeypatch.setattr(plant_results, "write_results", room_then_full)
     argv = [*SHORT, "-c", "final-full", "--stops", "2", "--pause-s", "0.1"]
