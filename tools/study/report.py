@@ -80,7 +80,9 @@ def verdict(item: paper.PaperValue, row: Row) -> tuple[str, str]:
             return "impossible under the model", (
                 f"{p:g} m < {bound:.1f} m, the shortest stop behind a τ = {row.tau_s:g} s "
                 f"actuator (closed-form limit without actuator {b.limit_distance_m:.1f} m"
-                f"; the bound ignores the wheel's own angular momentum, worth a fraction of a m)"
+                "; the wheel's spin-down keeps the bound conservative; it neglects bearing drag, "
+                "extra braking torque of about 6 N m at 80 km/h, with which it is a few cm "
+                "shorter: plant.limits)"
             )
         ok = close(ours, p)
         return ("reproduced" if ok else "not reproduced"), f"ours {ours:.1f} m ({_rel(ours, p)})"
@@ -321,7 +323,9 @@ def _section_paper(rows: Sequence[Row], taus: Sequence[float]) -> list[str]:
 
 def _section_timing(rows: Sequence[Row], taus: Sequence[float]) -> list[str]:
     out = ["## Timing sensitivity (core runs)", ""]
-    out.append("Timings: " + "; ".join(_timing_label(n) for n in TIMINGS) + ".")
+    ran = dict.fromkeys(r.timing.name for r in rows if r.group == "core")
+    names = [n for n in TIMINGS if n in ran] + [n for n in ran if n not in TIMINGS]
+    out.append("Timings: " + "; ".join(_timing_label(n) for n in names) + ".")
     out.append(
         "Latency and jitter apply to every message, so the sensor-to-actuator loop sees both the "
         "WHEEL_SPEED frame's and the BRAKE_PRESSURE_CMD frame's; loss is independent per frame "

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import cast
 
-from tools.campaign.attacks import AttackCase, attack_cases
+from tools.campaign.attacks import SECURED, Attack, AttackCase, AttackKind, attack_cases
 from tools.campaign.criteria import Criteria
 from tools.campaign.records import AttackRow
 from tools.common.stop import Stop
@@ -41,6 +42,41 @@ def _cell(row: Row | None) -> str:
     ratio = m.distance_ratio
     dist = "no stop" if not math.isfinite(ratio) else f"{ratio:.2f}"
     return f"{row.verdict} | {m.forged_accepted} | {dist} | {m.lock_s:.2f}"
+
+
+#: What an attack on WHEEL_SPEED (no MAC) still does with SecOC on, by attack.
+_UNSECURED_EFFECT = {
+    "forge-wheel": "a forged wheel speed is still taken with SecOC on",
+    "crc-flood-wheel": "its bad-CRC frames still count against it, so a flood still drives the "
+    "ECU to FAULT",
+}
+
+
+def _target(row: Row) -> str | None:
+    """The message the row's attack sends (None: no attack)."""
+    attack = row.case.attack
+    return Attack(cast(AttackKind, attack.kind), age=attack.age).target
+
+
+def _unsecured(rows: Sequence[Row]) -> str:
+    """The sentence on the rows of attacks on messages SecOC does not protect (none: none)."""
+    ran = dict.fromkeys(r.case.attack.kind for r in rows if _target(r) not in SECURED)
+    ran.pop("none", None)  # the unattacked reference sends nothing
+    kinds = [k for k in _UNSECURED_EFFECT if k in ran] + [
+        k for k in ran if k not in _UNSECURED_EFFECT
+    ]
+    if not kinds:
+        return ""
+    targets = ", ".join(sorted({str(_target(r)) for r in rows if r.case.attack.kind in kinds}))
+    named = " and ".join(f"`{k}`" for k in kinds)
+    effects = ", and ".join(_UNSECURED_EFFECT[k] for k in kinds if k in _UNSECURED_EFFECT)
+    rows_word = "both rows" if len(kinds) == 2 else ("the row" if len(kinds) == 1 else "the rows")
+    return (
+        f"{named} attack{'s' if len(kinds) == 1 else ''} {targets}, which carries no MAC (two of "
+        f"its eight bytes are free, Profile 1 needs four){': ' + effects if effects else ''} "
+        f"({rows_word} not judged; a real system would move {targets} to CAN FD or add an "
+        "authenticator PDU). "
+    )
 
 
 def section(security: SecurityResults | None) -> list[str]:
@@ -73,11 +109,7 @@ def section(security: SecurityResults | None) -> list[str]:
         "",
         f"**Verdict: with SecOC {refused}/{len(judged)} attacks on the secured messages "
         "(BRAKE_PRESSURE_CMD, BRAKE_DEMAND) had no frame accepted.** Without SecOC the table "
-        "shows what each attack does. `forge-wheel` and `crc-flood-wheel` attack WHEEL_SPEED, "
-        "which carries no MAC (two of its eight bytes are free, Profile 1 needs four): a "
-        "forged wheel speed is still taken with SecOC on, and its bad-CRC frames still count "
-        "against it, so a flood still drives the ECU to FAULT (both rows not judged; a real "
-        "system would move WHEEL_SPEED to CAN FD or add an authenticator PDU). On the secured "
+        f"shows what each attack does. {_unsecured(rows)}On the secured "
         "messages garbage no longer counts once SecOC is on: only their timeout fails them.",
         "",
         "| attack | E2E: verdict | forged ok | dist/lim | lock s "
