@@ -53,7 +53,8 @@ def run_warnings(series: StopSeries, stats: WallStats, wait_ecu_s: float) -> lis
     ``stats``: a first stop that started with no ECU ready when the wait (``wait_ecu_s``, 0:
     none) ran out, and later stops that did, stops in which the plant took no command (none
     sent, on another id, or all rejected: the driver braked alone), stops whose commands never
-    set the brake (all of them FAULT or STANDBY ones), stops in which the ECU's commands timed
+    set the brake (all of them FAULT or STANDBY ones), stops with commands that failed SecOC
+    authentication (the keys differ, or a forger), stops in which the ECU's commands timed
     out (it went silent or late), stops whose own schedule was late
     (:func:`tools.common.plant_watch.schedule_late`; the whole run's if no stop's was) and the
     frames another sender put on the plant's ids
@@ -79,6 +80,18 @@ def run_warnings(series: StopSeries, stats: WallStats, wait_ecu_s: float) -> lis
         warnings.append(
             f"the plant took no BRAKE_PRESSURE_CMD in {len(silent)} stop(s) ({stops(silent)}): "
             "the ECU sent none on the DBC's id, or all were rejected; the driver braked alone"
+        )
+
+    def unauthentic_of(r: StopResult) -> int:  # refused by the MAC, or unsearched while lost
+        return r.rejected_commands.get("auth", 0) + r.rejected_commands.get("resync", 0)
+
+    unauthentic = [r for r in results if unauthentic_of(r)]
+    if unauthentic:
+        first = unauthentic[0]
+        warnings.append(
+            f"commands failed SecOC authentication in {len(unauthentic)} stop(s) "
+            f"({stops(unauthentic)}; stop {first.index}: {unauthentic_of(first)}): "
+            "the two processes' keys differ, the ECU has none, or a forger"
         )
     never = [r for r in results if r.commands_accepted and r.ecu_control_s == 0.0]
     if never:

@@ -19,6 +19,7 @@ import vbus.wall
 from dbc.frame import Frame
 from tests.helpers.bus_dut import CODEC, command, dut_on, spoofed_wheel_speed, warnings_of
 from tools.nodes import plant_cli
+from vbus.secoc_store import create_key_file
 
 PREFIX = "brake-plant: warning: "
 
@@ -145,3 +146,21 @@ def test_later_stops_that_start_with_no_ecu_ready_are_named(
     assert "no ECU ready within 0.1 s; the first stop started anyway" in warnings
     (named,) = [w for w in warnings if "later stop(s)" in w]
     assert named.startswith("2 later stop(s) started with no ECU ready (2, 3): ")
+
+
+def test_commands_that_fail_secoc_authentication_are_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The plant has a key, the ECU none (or another): its commands carry no valid MAC. Before,
+    # only the stop line's rejection counts said so.
+    key = tmp_path / "brake.key"
+    create_key_file(key)
+    argv = ["-i", "virtual", "-c", "watch-auth", "--wait-ecu-s", "0", "--speed-kmh", "200",
+            "--timeout-s", "0.3", "--secoc-key", str(key),
+            "--results", str(tmp_path / "p.json")]  # fmt: skip
+    with dut_on("watch-auth", command, 0.01):
+        plant_cli.main(argv)
+    warnings = warnings_of(capsys.readouterr().err, PREFIX)
+    (named,) = [w for w in warnings if "SecOC authentication" in w]
+    assert named.startswith("commands failed SecOC authentication in 1 stop(s) (1; stop 1: ")
+    assert named.endswith("the two processes' keys differ, the ECU has none, or a forger")
