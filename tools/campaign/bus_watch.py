@@ -57,7 +57,8 @@ def report_plant_watch(rows: Sequence[Row]) -> None:
             f"case(s) in which the ECU's commands timed out (it went silent or late), the first "
             f"{r.case.key}: {w.command_timeouts} timeout(s), driver fallback "
             f"{cast(float, w.driver_fallback_s):.3f} s, ECU in control "
-            f"{cast(float, w.ecu_control_s):.3f} s after {r.metrics.commands_received} commands"
+            f"{cast(float, w.ecu_control_s):.3f} s after {r.metrics.commands_accepted} commands "
+            "taken"
         )
 
     warn_cases(
@@ -70,8 +71,8 @@ def report_plant_watch(rows: Sequence[Row]) -> None:
         return (
             f"case(s) in which the ECU's commands never set the brake, the first {r.case.key}: "
             f"{r.metrics.commands_accepted} commands taken, each with AbsActive 0 or "
-            "PressureCmdInvalid 1 (the ECU in FAULT or STANDBY): ECU in control 0.000 s, "
-            "the driver braked alone"
+            "PressureCmdInvalid 1 (an ECU in FAULT or STANDBY, or one with no ABS): ECU in "
+            "control 0.000 s, the driver braked alone"
         )
 
     warn_cases(

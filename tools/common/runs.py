@@ -26,6 +26,7 @@ import numpy as np
 
 from dbc import load_database
 from dbc.codec import Codec
+from dbc.errors import FrameError
 from dbc.secoc import SecOcContext
 from ecu.config import EcuConfig
 from ecu.control import Measurement
@@ -320,15 +321,17 @@ def speed_estimate_errors(
 
     Each valid ``ECU_SPEED_ESTIMATE.ReferenceSpeed`` is compared with the ground truth of the
     sample it was computed from: the ``WHEEL_SPEED`` whose alive counter its ``SampleCounter``
-    names, the latest such logged before it (within one cycle of the counter: a sample
-    further back is not told apart from a later one), and that sample's tick's
+    names, the latest such logged before it, no more counter steps back than the latest
+    logged sample is ahead (:func:`_source_index`: an ECU lagging up to half a counter cycle),
+    and that sample's tick's
     ``PLANT_STATE.TrueVehicleSpeed``: the first ``PLANT_STATE`` logged after the sample and
     before the next (brake-plant sends a tick's ``PLANT_STATE`` after its ``WHEEL_SPEED``).
     Pairing by the log's order and the counters, not by time, holds on a bus that delays
     either node: an ECU that lags a sample or more behind, a plant preempted between its two
     frames. An estimate with no ground truth is left out: one computed from a sample without a
     ``PLANT_STATE`` of its own (the car parked between stops, a ``WHEEL_SPEED`` period
-    shorter than ``PLANT_STATE``'s), or from a sample not in the log. None when no estimate
+    shorter than ``PLANT_STATE``'s), or from a sample not in the log (a frame that fails its
+    CRC or range counts as not logged). None when no estimate
     could be compared (the ECU measured the vehicle speed). Both signals are in their DBC
     resolutions (0.01 m/s), so an exact estimate shows errors up to one quantum.
     """
@@ -346,15 +349,20 @@ def speed_estimate_errors(
     estimates: list[tuple[int, float]] = []
     for entry in log:
         ident = entry.frame.arbitration_id
+        if ident not in (sample_id, truth_id, estimate_id):
+            continue
+        try:
+            decoded = codec.decode(entry.frame)
+        except FrameError:  # a frame of a real bus's log that fails its CRC or range: none
+            continue
         if ident == sample_id:
-            sample_counters.append(codec.decode(entry.frame).counter)
+            sample_counters.append(decoded.counter)
             truth_of_sample.append(None)
         elif ident == truth_id:
             if truth_of_sample and truth_of_sample[-1] is None:
-                speed = codec.decode(entry.frame).signals["TrueVehicleSpeed"]
-                truth_of_sample[-1] = float(speed)
-        elif ident == estimate_id:
-            signals = codec.decode(entry.frame).signals
+                truth_of_sample[-1] = float(decoded.signals["TrueVehicleSpeed"])
+        else:
+            signals = decoded.signals
             if signals["ReferenceSpeedValid"] != 1:
                 continue
             source = _source_index(sample_counters, int(signals["SampleCounter"]), cycle)
@@ -372,9 +380,22 @@ def speed_estimate_errors(
 
 
 def _source_index(sample_counters: Sequence[int | None], counter: int, cycle: int) -> int | None:
-    """The index of the latest logged sample whose alive counter is ``counter``, looked for
-    among the last ``cycle`` samples (None: not among them)."""
-    for index in range(len(sample_counters) - 1, max(len(sample_counters) - cycle, 0) - 1, -1):
+    """The index of the logged sample an estimate of ``counter`` came from, or None.
+
+    The estimate is logged after its sample, so its sample is the latest logged one whose
+    counter is ``counter`` no further back than the counter steps from it to the latest logged
+    sample, ``(latest - counter) mod cycle``: further back is a sample of an earlier counter
+    cycle, the estimate's own missing from the log. Those steps are the ECU's lag in samples;
+    more than half a cycle is no lag but a sample missing at the end of the log (the latest
+    logged is then before the estimate's own): left out too.
+    """
+    if not sample_counters or sample_counters[-1] is None:
+        return None
+    steps = (sample_counters[-1] - counter) % cycle
+    if steps > cycle // 2:
+        return None
+    last = len(sample_counters) - 1
+    for index in range(last, max(last - steps, 0) - 1, -1):
         if sample_counters[index] == counter:
             return index
     return None

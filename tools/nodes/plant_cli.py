@@ -17,15 +17,16 @@ directory, then ``os.replace``), by this run alone (another given the same file 
 :func:`tools.common.output.claimed_output_file`), and always at the end. A save is made after
 the first stop, then after the first stop once 19 times the previous save's duration has passed
 since it ended (:class:`tools.nodes.plant_results.StopSaves`): those saves take at most a
-twentieth of the run's wall time, each stop encoded once. One that stalled the run loop longer
-than :data:`SAVE_STALL_PERIODS` WHEEL_SPEED periods (half the ECU's receive timeout) ends the
-saves between stops, with a warning. A run killed at any moment leaves the last complete
-version (``"stop_reason": null`` while the run goes on): every stop finished up to the last
-save, losing at most the stops finished since (none while each save takes under a nineteenth
-of a stop and its pause; all since the stalling save after one stalled). A save between stops
-that fails (a full disk) is one warning and does not end the series, a failing final save is
-the ``error:`` line, which names the file and what it holds instead (this run's save after
-stop N, or none). Nothing received ends the run (``vbus.wall``: undecodable datagrams,
+twentieth of the run's wall time, each stop encoded once. Two in a row that stalled the run loop
+longer than :data:`SAVE_STALL_PERIODS` WHEEL_SPEED periods (half the ECU's receive timeout) end
+the saves between stops, with a warning (one alone may be the host's). A run killed at any
+moment leaves the last complete version (``"stop_reason": null`` while the run goes on): every
+stop finished up to the last save, losing at most the stops finished since (none while each save
+takes under a nineteenth of a stop and its pause; all since the stalling saves after two
+stalled). A save between stops that fails (a full disk) is one warning and does not end the
+series, a failing final save is the ``error:`` line, which names the file and what it holds
+instead (this run's save after stop N, or none). Nothing received ends the run (``vbus.wall``:
+undecodable datagrams,
 error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropped`` in the
 results, and frames the kernel dropped at the bus's socket, its buffer full, are
 ``wall.rx_kernel_dropped``: null where not measurable; the frames waiting on the bus when

@@ -70,8 +70,9 @@ class StopSaves:
     (:func:`results_text`), and a save is due after the first stop, then after the first stop
     once :data:`SAVE_GAP_FACTOR` times the previous save's duration (its encoding included)
     has passed since it ended: the saves between stops take at most a twentieth of the run's
-    wall time. A save that took longer than ``stall_max_s`` ends the saves between stops
-    (:attr:`stalling`): another would stall the loop as long or longer. The final save is the
+    wall time. Two saves in a row that took longer than ``stall_max_s`` end the saves between
+    stops (:attr:`stalling`): another would stall the loop as long or longer (one alone may be
+    a host's preemption during it, which the next save does not meet). The final save is the
     caller's, always made.
 
     Parameters
@@ -92,6 +93,7 @@ class StopSaves:
         self._due_s = -float("inf")
         #: The duration of the save that ended the saves between stops [s]; None: none did.
         self.stalling: float | None = None
+        self._slow_in_a_row = 0  # saves longer than stall_max_s since the last quicker one
 
     def due(self) -> bool:
         """Whether a save between stops is to be made now."""
@@ -106,7 +108,9 @@ class StopSaves:
         finally:
             end_s = self._clock()
             self._due_s = end_s + SAVE_GAP_FACTOR * (end_s - start_s)
-            if end_s - start_s > self._stall_max_s:
+            slow = end_s - start_s > self._stall_max_s
+            self._slow_in_a_row = self._slow_in_a_row + 1 if slow else 0
+            if self._slow_in_a_row >= 2:
                 self.stalling = end_s - start_s
 
 

@@ -97,8 +97,9 @@ def run_warnings(series: StopSeries, stats: WallStats, wait_ecu_s: float) -> lis
     if never:
         warnings.append(
             f"the ECU's commands never set the brake in {len(never)} stop(s) ({stops(never)}): "
-            "each had AbsActive 0 or PressureCmdInvalid 1 (the ECU in FAULT or STANDBY, see "
-            "its stderr); ECU in control 0.000 s, the driver braked alone"
+            "each had AbsActive 0 or PressureCmdInvalid 1 (an ECU in FAULT or STANDBY, see its "
+            "stderr, or one with no ABS, --controller none); ECU in control 0.000 s, the driver "
+            "braked alone"
         )
     timed_out = [r for r in results if r.command_timeouts and r.commands_accepted]
     if timed_out:

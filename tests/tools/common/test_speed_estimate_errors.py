@@ -140,3 +140,34 @@ def test_a_truth_logged_after_the_estimate_is_still_its_samples() -> None:
     errors = speed_estimate_errors(log, CODEC)
     assert errors is not None
     assert errors[2] == 30 and errors[1] == pytest.approx(0.01, abs=1e-9)
+
+
+@pytest.mark.parametrize("dropped_tick", [8, 20, 25, 32])
+def test_a_dropped_sample_leaves_its_estimate_out_wherever_it_is(dropped_tick: int) -> None:
+    """A sample missing from the log, any tick of the stop (the 15th sample back has the
+    same counter: 150 ms off, an error of 1.49 m/s when it was taken for the dropped one's),
+    the last one included: its estimate is left out, every other judged exactly."""
+    log = _stop_with_a_lagging_ecu(0)
+    samples = [
+        i for i, e in enumerate(log) if e.frame.arbitration_id == CODEC.frame_id("WHEEL_SPEED")
+    ]
+    del log[samples[dropped_tick]]
+    errors = speed_estimate_errors(log, CODEC)
+    assert errors is not None
+    rms, worst, count = errors
+    assert count == 29
+    assert rms == pytest.approx(0.01, abs=1e-9) and worst == pytest.approx(0.01, abs=1e-9)
+
+
+def test_a_frame_that_fails_its_crc_is_no_sample_and_no_crash() -> None:
+    log = _stop_with_a_lagging_ecu(0)
+    index = next(
+        i
+        for i, e in enumerate(log)
+        if e.frame.arbitration_id == CODEC.frame_id("WHEEL_SPEED") and i > 30
+    )
+    bad = log[index]
+    corrupt = bytes([bad.frame.data[0] ^ 0xFF]) + bad.frame.data[1:]
+    log[index] = LoggedFrame(bad.time_ns, "", Frame(bad.frame.arbitration_id, corrupt), bad.time_ns)
+    errors = speed_estimate_errors(log, CODEC)
+    assert errors is not None and errors[2] == 29

@@ -1,6 +1,6 @@
 """brake-plant's saves of ``--results`` between stops cost a bounded share of the run: each stop
 is encoded once, a save waits for :data:`plant_results.SAVE_GAP_FACTOR` times the previous
-one's duration, and one that stalls the loop past two WHEEL_SPEED periods ends them.
+one's duration, and two in a row that stall the loop past two WHEEL_SPEED periods end them.
 
 Times come from a fake clock: each stop advances it by ``STOP_S``, each save by the duration
 the spied save reports (in-process runs on python-can's ``virtual`` bus, no ECU).
@@ -84,21 +84,36 @@ def test_a_save_waits_for_nineteen_times_the_last_ones_duration(
     assert len(json.loads(results.read_text(encoding="utf-8"))["stops"]) == 5
 
 
-def test_a_save_that_stalls_the_loop_ends_the_saves_between_stops_not_the_final_one(
+def test_two_saves_in_a_row_that_stall_the_loop_end_the_saves_between_stops_not_the_final_one(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Stop 1's save reports 50 ms, past two 10 ms periods: no save until the run ends.
-    fake = _Fake(monkeypatch, [0.05])
+    # The saves after stops 1 and 11 report 50 ms each, past two 10 ms periods: no save until
+    # the run ends (the second is due 19 x 50 ms after the first, ten 100 ms stops later).
+    fake = _Fake(monkeypatch, [0.05, 0.05])
     results = tmp_path / "plant.json"
-    argv = [*SHORT, "-c", "saves-stall", "--stops", "4", "--results", str(results)]
+    argv = [*SHORT, "-c", "saves-stall", "--stops", "14", "--results", str(results)]
     assert plant_cli.main(argv) == 0
     err = capsys.readouterr().err
-    assert fake.saved == [(1, None), (4, "finished")]
+    assert fake.saved == [(1, None), (11, None), (14, "finished")]
     warnings = [line for line in err.splitlines() if "no more saves" in line]
     assert warnings == [
-        f"brake-plant: warning: --results {results}: the save after stop 1 took 50.0 ms, over "
+        f"brake-plant: warning: --results {results}: the save after stop 11 took 50.0 ms, over "
         "2 WHEEL_SPEED periods; no more saves until the run ends"
     ], err
+
+
+def test_one_save_that_stalls_alone_does_not_end_the_saves(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Stop 1's save reports 50 ms (a host's preemption during it), the next ones nothing: the
+    # saves go on once the gap after the slow one has passed.
+    fake = _Fake(monkeypatch, [0.05])
+    results = tmp_path / "plant.json"
+    argv = [*SHORT, "-c", "saves-one-slow", "--stops", "14", "--results", str(results)]
+    assert plant_cli.main(argv) == 0
+    err = capsys.readouterr().err
+    assert fake.saved == [(1, None), (11, None), (12, None), (13, None), (14, "finished")]
+    assert "no more saves" not in err
 
 
 def test_the_saves_gate_on_the_fake_clock() -> None:
