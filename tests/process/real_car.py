@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import signal
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -44,6 +45,7 @@ PLANT_FLAGS = ["--road", "dry", "--speed-kmh", "80", "--command-timeout-factor",
 ECU_FLAGS = ["--controller", "fbl", "--timeout-factor", "10", "--vehicle-speed", "estimated"]
 BAND = (0.97, 1.4)
 MAX_RMS_M_S, MAX_WORST_M_S = 0.3, 1.0
+WHEEL_SPEED_PERIOD_S = 0.01  # the DBC's, which the flags above keep
 
 
 def logged(messages: Sequence[can.Message]) -> list[LoggedFrame]:
@@ -73,7 +75,11 @@ def check_real_car_run(results_path: Path, messages: Sequence[can.Message]) -> s
     errors = speed_estimate_errors(logged(messages), codec)
     assert errors is not None
     rms, worst, samples = errors
-    assert samples > 200
+    # Judged over most of the stop: at least half its WHEEL_SPEED periods (a starved host's
+    # stalls leave some without an estimate); what the log held, to tell why if not.
+    periods = stop["stop_time_s"] / WHEEL_SPEED_PERIOD_S
+    held = Counter(codec.message_name(m.arbitration_id) for m in messages)
+    assert samples >= periods / 2, (samples, round(periods), dict(held), res["wall"], stop)
     assert rms < MAX_RMS_M_S and worst < MAX_WORST_M_S, errors
     return (
         f"real car: {distance:.2f} m (simulated {sim_m:.2f} m, limit "
