@@ -40,6 +40,15 @@ def _estimate(t_ns: int, counter: int, speed_m_s: float, sample_counter: int) ->
     return _entry(t_ns, "ECU_SPEED_ESTIMATE", signals, counter)
 
 
+def _judged(log: list[LoggedFrame], samples: int, error_m_s: float) -> None:
+    """``log``'s estimates are judged over ``samples`` samples, every error ``error_m_s``."""
+    errors = speed_estimate_errors(log, CODEC)
+    assert errors is not None
+    rms, worst, judged = errors
+    assert judged == samples
+    assert rms == pytest.approx(error_m_s, abs=1e-9) and worst == pytest.approx(error_m_s, abs=1e-9)
+
+
 def test_the_last_parked_estimate_is_not_judged_against_the_stops_first_truth() -> None:
     """Parked (0 m/s, no PLANT_STATE) until a stop starts 3 ms after the last parked sample:
     the estimate computed from that sample (0 m/s) has the stop's first PLANT_STATE (22.22 m/s)
@@ -54,11 +63,7 @@ def test_the_last_parked_estimate_is_not_judged_against_the_stops_first_truth() 
         speed = V0_M_S - 0.1 * k
         log += [_sample(t_ms * MS, 3 + k, speed / 0.3), _truth(t_ms * MS + 300_000, speed)]
         log.append(_estimate(t_ms * MS + MS, 3 + k, speed + 0.01, 3 + k))
-    errors = speed_estimate_errors(log, CODEC)
-    assert errors is not None
-    rms, worst, samples = errors
-    assert samples == 3
-    assert rms == pytest.approx(0.01, abs=1e-9) and worst == pytest.approx(0.01, abs=1e-9)
+    _judged(log, 3, 0.01)
 
 
 def test_with_samples_faster_than_the_truth_only_the_samples_with_their_own_are_judged() -> None:
@@ -73,11 +78,7 @@ def test_with_samples_faster_than_the_truth_only_the_samples_with_their_own_are_
         if k % 10 == 0:
             log.append(_truth(t_ns + 100_000, speed))
         log.append(_estimate(t_ns + 500_000, k % 15, speed, k % 15))
-    errors = speed_estimate_errors(log, CODEC)
-    assert errors is not None
-    rms, worst, samples = errors
-    assert samples == 4
-    assert rms == pytest.approx(0.0, abs=1e-9) and worst == pytest.approx(0.0, abs=1e-9)
+    _judged(log, 4, 0.0)
 
 
 def _stop_with_a_lagging_ecu(lag_samples: int) -> list[LoggedFrame]:
@@ -111,11 +112,8 @@ def test_a_lagging_ecu_and_a_preempted_plant_pair_each_estimate_with_its_own_sam
     (0 m/s, logged after the stop began) have no truth. Paired by time instead, the last
     parked estimate met the stop's first truth: an error of 22.22 m/s (a real-bus test failed
     on it when its host starved the ECU)."""
-    errors = speed_estimate_errors(_stop_with_a_lagging_ecu(lag_samples), CODEC)
-    assert errors is not None
-    rms, worst, samples = errors
-    assert samples == 30 - lag_samples  # the last estimates are not yet logged
-    assert rms == pytest.approx(0.01, abs=1e-9) and worst == pytest.approx(0.01, abs=1e-9)
+    # the last estimates are not yet logged
+    _judged(_stop_with_a_lagging_ecu(lag_samples), 30 - lag_samples, 0.01)
 
 
 def test_an_estimate_whose_sample_is_not_in_the_log_is_left_out() -> None:
@@ -152,11 +150,7 @@ def test_a_dropped_sample_leaves_its_estimate_out_wherever_it_is(dropped_tick: i
         i for i, e in enumerate(log) if e.frame.arbitration_id == CODEC.frame_id("WHEEL_SPEED")
     ]
     del log[samples[dropped_tick]]
-    errors = speed_estimate_errors(log, CODEC)
-    assert errors is not None
-    rms, worst, count = errors
-    assert count == 29
-    assert rms == pytest.approx(0.01, abs=1e-9) and worst == pytest.approx(0.01, abs=1e-9)
+    _judged(log, 29, 0.01)
 
 
 def test_a_frame_that_fails_its_crc_is_no_sample_and_no_crash() -> None:
