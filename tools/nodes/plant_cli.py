@@ -430,6 +430,7 @@ def _run_series(
         codec,
         on_result=report,
         secoc=None if secoc is None else secoc[0],
+        on_start=lambda: lateness.start(runner[0].stats) if runner else None,
     )
     if args.results is not None:
         stall_max_s = SAVE_STALL_PERIODS * series.wheel_speed_period_ns / _S

@@ -19,6 +19,7 @@ frame is sent then (the ECU would see the car standing and at speed at once).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -79,8 +80,8 @@ class StopResult:
     #: Held commands that timed out during the stop before the next one came or the stop
     #: ended (:attr:`plant.node.PlantNode.command_timeouts`): the ECU went silent or late.
     command_timeouts: int = 0
-    #: The runner's p90 tick lateness over the stop and the pause before it (brake-plant on a
-    #: bus; None: not measured) [ms].
+    #: The runner's p90 tick lateness over the stop, from its start to its end (brake-plant on
+    #: a bus; None: not measured) [ms].
     lateness_p90_ms: float | None = None
     #: That p90 above a quarter of the WHEEL_SPEED period
     #: (:func:`tools.common.plant_watch.schedule_late`): the plant's frames went out late, the
@@ -118,6 +119,9 @@ class StopSeries:
         freshness value runs on across stops as the alive counters do. Readiness then needs
         an authenticated ``BRAKE_PRESSURE_CMD`` too, verified between stops with the same
         context's receiver (:mod:`tools.common.ecu_readiness`).
+    on_start
+        Called as each stop starts, before its first frame (a runner's per-stop statistics
+        start there).
     """
 
     def __init__(
@@ -129,6 +133,7 @@ class StopSeries:
         codec: Codec,
         on_result: Any = None,
         secoc: SecOcContext | None = None,
+        on_start: Callable[[], None] | None = None,
     ) -> None:
         require_wire_ranges(config, codec)  # here, not at the first stop's start
         self.config = config
@@ -137,6 +142,7 @@ class StopSeries:
         self._pause_ns = pause_ns
         self._codec = codec
         self._on_result = on_result
+        self._on_start = on_start
         cmd_spec = codec.secoc_spec("BRAKE_PRESSURE_CMD")
         self._cmd_rx = None if secoc is None or cmd_spec is None else secoc.receiver(cmd_spec)
         self.readiness = EcuReadiness.of_plant(config, codec, self._cmd_rx)
@@ -256,6 +262,8 @@ class StopSeries:
         times.bind(node)
         self._running = _Running(node, now_ns, times)
         self._ecu_ready_at_start = self.readiness.ready(now_ns)
+        if self._on_start is not None:
+            self._on_start()
         out = self._car.renumber(node.on_tick(0))
         self._check_finished(now_ns)
         return out

@@ -34,14 +34,21 @@ def lateness_p90_since(stats: WallStats, before: Counter[int]) -> int:
 
 
 class StopLateness:
-    """Each stop's share of the runner's tick lateness: the ticks since the previous stop
-    ended (the pause before the stop included)."""
+    """Each stop's share of the runner's tick lateness: the ticks from the stop's start
+    (:meth:`start`) to its end (:meth:`mark`). The waits and pauses between stops are no
+    stop's: a host stall while the car stands parked does not mark the next stop late (the
+    run's own p90, :func:`run_warnings`, covers them)."""
 
     def __init__(self) -> None:
         self._bins_before: Counter[int] = Counter()
 
+    def start(self, stats: WallStats) -> None:
+        """A stop starts now: its ticks are those ``stats`` counts from here."""
+        self._bins_before = Counter(stats.lateness_bins)
+
     def mark(self, result: StopResult, stats: WallStats, wheel_speed_period_ns: int) -> None:
-        """Set ``result``'s ``lateness_p90_ms`` and ``schedule_late`` from ``stats`` now."""
+        """Set ``result``'s ``lateness_p90_ms`` and ``schedule_late`` from the ticks ``stats``
+        counted since :meth:`start` (since the previous mark if none came)."""
         p90_ns = lateness_p90_since(stats, self._bins_before)
         self._bins_before = Counter(stats.lateness_bins)
         result.lateness_p90_ms = p90_ns / 1e6
