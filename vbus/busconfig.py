@@ -49,8 +49,13 @@ UDP_RCVBUF_BYTES = 4 * 1024 * 1024
 #: The largest bus configuration file read (bytes); python-can's hold a few lines.
 BUS_CONFIG_MAX_BYTES = 1 << 20
 
-#: Interfaces whose python-can backend has no usable default channel.
-NEEDS_CHANNEL = frozenset({"socketcan", "slcan", "serial", "vector", "seeedstudio", "robotell"})
+#: Interfaces whose python-can backend has no usable default channel: its bus class takes
+#: ``channel`` without a default (socketcan's ``""`` names no interface), so without one it
+#: would fail with a Python argument error instead of saying what to give.
+NEEDS_CHANNEL = frozenset({
+    "cantact", "etas", "gs_usb", "iscan", "ixxat", "kvaser", "neousys", "neovi", "nican",
+    "robotell", "seeedstudio", "serial", "slcan", "socketcan", "socketcand", "systec", "vector",
+})  # fmt: skip
 
 #: python-can's environment variables for single settings (``CAN_CONFIG`` holds a JSON object).
 _ENV_KEYS = {"interface": "CAN_INTERFACE", "channel": "CAN_CHANNEL", "bitrate": "CAN_BITRATE"}
@@ -224,6 +229,13 @@ def open_bus(settings: BusSettings, *, drop_own_echo: bool = True) -> can.BusABC
     name = settings.interface
     channel = settings.config.get("channel")
     where = f" channel {channel!r}" if channel is not None else ""
+    if channel is None and name == "udp_multicast":
+        # python-can's default group is IPv6: a host or namespace that routes only IPv4
+        # multicast fails with "No such device", which alone does not say what was tried.
+        where = (
+            f" (no -c: python-can's default group {UdpMulticastBus.DEFAULT_GROUP_IPv6}, IPv6;"
+            f" an IPv4 group is given as -c {UdpMulticastBus.DEFAULT_GROUP_IPv4})"
+        )
     try:
         bus = can.Bus(ignore_config=True, **settings.config)
         screened = _SCREENED.get(type(bus))

@@ -2,15 +2,25 @@
 
 from __future__ import annotations
 
+import importlib
+import inspect
 import queue
 import socket
 from pathlib import Path
 
 import can
 import pytest
+from can.interfaces import BACKENDS
+from can.interfaces.udp_multicast import UdpMulticastBus
 
 from tests.vbus.multicast_bus import MulticastLike
-from vbus.busconfig import BusConfigError, EchoFilterBus, open_bus, resolve_bus_settings
+from vbus.busconfig import (
+    NEEDS_CHANNEL,
+    BusConfigError,
+    EchoFilterBus,
+    open_bus,
+    resolve_bus_settings,
+)
 
 
 @pytest.fixture(autouse=True)
@@ -112,3 +122,35 @@ def test_echo_filter_drops_own_frames_and_keeps_a_peers_identical_ones() -> None
     finally:
         mine.shutdown()
         peer.shutdown()
+
+
+def test_every_backend_with_no_default_channel_needs_one() -> None:
+    # Each importable python-can backend whose bus takes `channel` without a default is named
+    # in NEEDS_CHANNEL: without a channel, one line saying so, not a Python argument error.
+    required = set()
+    for name, (module, cls) in BACKENDS.items():
+        try:
+            bus_class = getattr(importlib.import_module(module), cls)
+        except Exception:  # a backend whose driver library is missing here
+            continue
+        param = inspect.signature(bus_class.__init__).parameters.get("channel")
+        if param is not None and param.default is inspect.Parameter.empty:
+            required.add(name)
+    assert "kvaser" in required
+    assert required <= NEEDS_CHANNEL, sorted(required - NEEDS_CHANNEL)
+    with pytest.raises(BusConfigError, match="'kvaser' needs a channel: use -c/--channel"):
+        resolve_bus_settings("kvaser")
+
+
+def test_udp_multicast_without_a_group_names_the_default_it_tried() -> None:
+    def no_route(*args: object, **kwargs: object) -> None:
+        raise OSError(19, "No such device")
+
+    settings = resolve_bus_settings("udp_multicast")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(can, "Bus", no_route)
+        with pytest.raises(BusConfigError) as caught:
+            open_bus(settings)
+    message = str(caught.value)
+    assert UdpMulticastBus.DEFAULT_GROUP_IPv6 in message and "-c 239.74.163.2" in message
+    assert "No such device" in message

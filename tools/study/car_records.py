@@ -134,11 +134,12 @@ class CarVerdict(Record):
     worse_on: list[str]
     #: does the advantage survive a real car (not tested: no configuration all)
     survives: Survival
-    #: the factor whose configuration lowers the median gain most (null: no factor alone ran)
+    #: the factor whose configuration lowers the median gain most (null: no factor alone ran,
+    #: or none lowers it: each leaves the gain or raises it)
     decisive: str | None
-    #: per replica index, the factor whose configuration lowers that replica's gain most
-    #: (decisive is settled when every one is decisive)
-    decisive_per_replica: list[str]
+    #: per replica index, the factor whose configuration lowers that replica's gain most (null
+    #: where none does; decisive is settled when every one is decisive)
+    decisive_per_replica: list[str | None]
     #: {factor: mean loss of median gain against the ideal car} over ideal_roads (all roads
     #: when there are none) [-]
     erosion: dict[str, float]

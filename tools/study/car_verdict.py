@@ -119,9 +119,11 @@ def _mean(values: Sequence[float]) -> float:
     return float(np.mean(values)) if values else 0.0
 
 
-def _most(losses: Mapping[str, Sequence[float]], k: int) -> str:
-    """The factor of the largest loss in replica ``k`` (the first of equal ones)."""
-    return max(losses, key=lambda factor: losses[factor][k])
+def _most(losses: Mapping[str, Sequence[float]], k: int) -> str | None:
+    """The factor of the largest loss in replica ``k`` (the first of equal ones); None when
+    no factor's loss there is positive (none lowers the gain: each leaves or raises it)."""
+    factor = max(losses, key=lambda f: losses[f][k])
+    return factor if losses[factor][k] > 0.0 else None
 
 
 def _survival(
@@ -149,9 +151,10 @@ def compare(rows: Sequence[CarRow], a: str, b: str) -> CarVerdict:
     other roads, where *all* turns it into a disadvantage, ``survives`` ``yes``, ``in part``
     (it survives on some), ``no`` (lost on every one), ``within the spread`` (lost on none for
     sure, kept on none), ``nothing to survive`` or ``not tested`` (no *all*), ``decisive`` the
-    factor lowering the median gain most and ``decisive_per_replica`` the one lowering each
-    replica's, ``erosion`` {factor: mean loss of median gain} (``erosion_ranges`` over the
-    replicas), ``flips`` {factor: roads where it alone surely ends an advantage of the ideal
+    factor lowering the median gain most (None when none lowers it, or no factor alone ran)
+    and ``decisive_per_replica`` the one lowering each replica's (None where none does),
+    ``erosion`` {factor: mean loss of median gain} (``erosion_ranges`` over the replicas),
+    ``flips`` {factor: roads where it alone surely ends an advantage of the ideal
     car}.
     """
     configs = list(dict.fromkeys(r.configuration for r in rows))
@@ -195,6 +198,8 @@ def compare(rows: Sequence[CarRow], a: str, b: str) -> CarVerdict:
         if ended:
             flips[conf] = ended
     decisive = max(erosion, key=lambda k: erosion[k]) if erosion else None
+    if decisive is not None and erosion[decisive] <= 0.0:
+        decisive = None  # no factor lowers the gain: none decides it
     n_replicas = min((len(v) for v in by_replica.values()), default=0)
     decisive_per_replica = [_most(by_replica, k) for k in range(n_replicas)]
     return CarVerdict(

@@ -297,9 +297,16 @@ def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
         write_json(out / "results.json", doc)
         figure_files: list[str] = []
         car_figures: list[str] = []  # the report's only: results.json is written before the figures
-        if not args.no_figures:
+
+        def stopped() -> bool:
+            return stop is not None and stop.requested
+
+        # A stop signal after the runs (results.json whole) skips the figures not yet made, and
+        # the report is still written, with those made: the study was interrupted all the same.
+        if not args.no_figures and not stopped():
             figure_files = figures.make_figures(rows, traces, out / "figures")
-            car_figures = figures_car.make_figures(real_car, out / "figures")
+            if not stopped():
+                car_figures = figures_car.make_figures(real_car, out / "figures")
         text = report.render(doc, figure_files, traces, car_figures)
         write_text_atomic(out / "report.md", text)
         for line in report.headline(doc):
@@ -307,6 +314,15 @@ def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
         print(
             f"brake-study: {len(rows)} runs in {wall:.1f} s; wrote {out}/report.md", file=sys.stderr
         )
+        interrupted = None if stop is None else stop.interrupted_exit_code
+        if stop is not None and interrupted is not None:
+            skipped = "" if args.no_figures else " (figures not yet made skipped)"
+            print(
+                f"brake-study: stopped by {stop.signal_name} after the runs: "
+                f"results.json complete, report.md written{skipped}",
+                file=sys.stderr,
+            )
+            return interrupted
         return 0
 
 

@@ -169,7 +169,11 @@ def build_matrix(config: Mapping[str, Any]) -> list[RunSpec]:
             try:
                 Stop(**probe)
             except ValueError as exc:
-                raise ConfigError(f"{key}: {exc}") from None
+                # The key once (`tau_s must be ...`), or which key gave the field its value.
+                said = str(exc)
+                raise ConfigError(
+                    said if said.startswith(f"{key} ") else f"{key}: {said}"
+                ) from None
     specs: dict[str, RunSpec] = {}
 
     def add(

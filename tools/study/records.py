@@ -93,7 +93,9 @@ class StudyRun(Record):
     """One run of the study matrix: a stop from 80 km/h to 4 km/h."""
 
     key: str  #: run name, unique in the file: variant, road, τ and timing joined by _
-    group: str  #: core, variant, sensitivity, ablation or estimated (tools.study.matrix)
+    #: core, variant, sensitivity, ablation or estimated (tools.study.matrix), or control (the
+    #: control facts' option runs, tools.study.report_control)
+    group: str
     controller: str  #: make_controller name: fbl, fblpid, pi, rule, none
     variant: str  #: variant (tools.common.presets.VARIANTS): default-fbl, structure-b, ...
     options: dict[str, JsonValue]  #: the variant's make_controller options

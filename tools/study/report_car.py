@@ -84,11 +84,10 @@ def sentence(v: CarVerdict, labels: Mapping[str, str], replicas: int = 1) -> str
 def _decisive(v: CarVerdict, labels: Mapping[str, str], replicas: int) -> str:
     """The sentences on the factor that decides the verdict (none without one)."""
     decisive = v.decisive
-    if decisive is None:
-        return ""
-    loss = v.erosion[decisive]
+    if not v.erosion:
+        return ""  # no factor alone ran
     basis = ", ".join(v.ideal_roads) or "all roads"
-    if loss <= 0.0:
+    if decisive is None:
         text = f" No single factor lowers the gain (mean over {basis})."
     else:
         text = _decider(v, decisive, labels.get(decisive, decisive), basis, replicas)
@@ -126,7 +125,7 @@ def _decider(v: CarVerdict, decisive: str, label: str, basis: str, replicas: int
             f"{amount} on average over {basis}"
         )
     else:
-        tally = ", ".join(f"{d} in {others.count(d)}" for d in dict.fromkeys(others))
+        tally = ", ".join(f"{d or 'none'} in {others.count(d)}" for d in dict.fromkeys(others))
         text = (
             f" The factor lowering the median gain most: **{decisive}** ({label}), by {amount} "
             f"on average over {basis}, but that is within the spread: it lowers the gain most in "

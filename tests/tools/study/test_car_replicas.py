@@ -184,3 +184,25 @@ def test_one_replica_reads_as_the_single_run_of_before() -> None:
     assert v.gains["ideal"]["dry"] == 1.0 - 1.0 / 1.2
     assert v.gain_ranges["ideal"]["dry"] == [1.0 - 1.0 / 1.2] * 2
     assert "[" not in report_car.sentence(v, {})  # no range to show
+
+
+def test_no_factor_decides_when_none_lowers_the_gain() -> None:
+    # Each factor alone raises FBL+PID's gain (+16.7 % ideal; tyre +25 %, kb-25 +20 %): none
+    # lowers it, so none is named the deciding factor, in the JSON as in the report.
+    v = _verdict({
+        "ideal": {"dry": ((1.0, 1.0), (1.2, 1.2))},
+        "tyre": {"dry": ((0.9, 0.9), (1.2, 1.2))},
+        "kb-25": {"dry": ((0.96, 0.96), (1.2, 1.2))},
+        "all": {"dry": ((1.0, 1.0), (1.2, 1.2))},
+    })  # fmt: skip
+    assert v.erosion["tyre"] < 0.0 and v.erosion["kb-25"] < 0.0
+    assert v.decisive is None and v.decisive_per_replica == [None, None]
+    text = report_car.sentence(v, {}, replicas=2)
+    assert "No single factor lowers the gain (mean over dry)." in text
+    # One replica in which a factor lowers it: that replica names it, the other none.
+    mixed = _verdict({
+        "ideal": {"dry": ((1.0, 1.0), (1.2, 1.2))},
+        "tyre": {"dry": ((1.1, 0.9), (1.2, 1.2))},  # loses 8.3 points, then gains 8.3
+        "all": {"dry": ((1.0, 1.0), (1.2, 1.2))},
+    })  # fmt: skip
+    assert mixed.decisive_per_replica == ["tyre", None]

@@ -140,3 +140,40 @@ def test_an_attack_case_that_raises_keeps_the_security_cases_before_it(
     assert doc["stopped_by"] == "error" and seen[2] in doc["error"]
     assert doc["runs_not_run"][0] == seen[2]
     check_output("study", out / "results.json")
+
+
+def test_a_signal_during_the_figures_is_the_exit_code_and_skips_the_rest(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # results.json is whole when the figures start; a SIGINT then must not be swallowed (exit
+    # 0, every figure made): the figures not yet made are skipped, report.md written, exit 130.
+    holder: dict[str, Any] = {}
+    original = study.study
+
+    def with_stop(args: Any, stop: Any = None) -> int:
+        holder["stop"] = stop
+        return original(args, stop)
+
+    made: list[str] = []
+
+    def first_figures(*args: Any, **kwargs: Any) -> list[str]:
+        made.append("matrix")
+        holder["stop"].request("SIGINT")  # as the SIGINT handler does (vbus.cli_common)
+        return []
+
+    def car_figures(*args: Any, **kwargs: Any) -> list[str]:
+        made.append("car")
+        return []
+
+    monkeypatch.setattr(study, "study", with_stop)
+    monkeypatch.setattr(study.figures, "make_figures", first_figures)
+    monkeypatch.setattr(study.figures_car, "make_figures", car_figures)
+    out = tmp_path / "out"
+    code = study.main(["--quick", "--workers", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 130, err
+    assert made == ["matrix"]
+    assert "stopped by SIGINT after the runs: results.json complete, report.md written" in err
+    doc = json.loads((out / "results.json").read_text())
+    assert "stopped_by" not in doc and len(doc["runs"]) == len(_quick_keys())
+    assert (out / "report.md").is_file()

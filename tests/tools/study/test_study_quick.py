@@ -104,11 +104,12 @@ BAD_CONFIG_VALUES = [
     ({"seed": True}, "seed: expected an integer, got True"),
     ({"tau_s": [math.inf]}, "tau_s: expected a list of finite positive numbers"),
     ({"lambda0": [math.inf]}, "lambda0: expected a list of finite positive numbers"),
+    ({"tau_s": [1e-320]}, "tau_s must be a finite number >= the plant's step 0.001 s, got 1e-320"),
     (
-        {"tau_s": [1e-320]},
-        "tau_s: tau_s must be a finite number >= the plant's step 0.001 s, got 1e-320",
+        {"sensitivity_tau_s": [1e-320]},  # the key that gave the field its value is named
+        "sensitivity_tau_s: tau_s must be a finite number >= the plant's step 0.001 s, got 1e-320",
     ),
-    ({"lambda0": [5]}, "lambda0: lambda0 must be in (0, 1), got 5.0"),  # no --quick run uses it
+    ({"lambda0": [5]}, "lambda0 must be in (0, 1), got 5.0"),  # no --quick run uses it
 ]
 
 
