@@ -10,7 +10,7 @@ import re
 import secrets
 import stat
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from vbus.errors import VbusError
@@ -129,7 +129,9 @@ def claimed_output_file(path: str | os.PathLike[str] | None, option: str) -> Ite
         os.close(fd)
 
 
-def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool = True) -> None:
+def write_text_atomic(
+    path: str | os.PathLike[str], text: str | Sequence[str], *, durable: bool = True
+) -> None:
     """Replace ``path`` with ``text`` (UTF-8) atomically: a reader, or a process killed at any
     moment (SIGKILL, a full disk, a file size limit), sees the old file or the new one whole,
     never a part. A results file a crash truncated would lose the previous good one.
@@ -160,7 +162,8 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
     path
         The file to replace (or create).
     text
-        Its whole new content.
+        Its whole new content, or that content in pieces, written one after the other (a
+        large file without one large string made of it).
     durable
         ``fsync`` the file before the rename (default), so that a power cut too leaves the old
         or the new file; False where the write runs between two events of a wall-clock run,
@@ -194,7 +197,10 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, *, durable: bool 
             os.close(fd)  # no file object owns it yet
             raise
         with out:
-            out.write(text)
+            if isinstance(text, str):
+                out.write(text)
+            else:
+                out.writelines(text)
             if durable:
                 out.flush()
                 os.fsync(out.fileno())

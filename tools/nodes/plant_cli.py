@@ -15,19 +15,17 @@ its range or flags that do not go together (:func:`usage_problem`).
 ``--results FILE`` is rewritten between stops, atomically (a temporary file in the same
 directory, then ``os.replace``), by this run alone (another given the same file is refused:
 :func:`tools.common.output.claimed_output_file`), and always at the end. A save is made after
-the first stop, then after the first stop once 19 times the previous save's duration has passed
-since it ended (:class:`tools.nodes.plant_results.StopSaves`): those saves take at most a
-twentieth of the run's wall time, each stop encoded once. Two in a row that stalled the run loop
-longer than :data:`SAVE_STALL_PERIODS` WHEEL_SPEED periods (half the ECU's receive timeout) end
-the saves between stops, with a warning (one alone may be the host's). A run killed at any
+the first stop, then after the first stop once the previous one is written and 19 times its
+duration has passed since it ended (:class:`tools.nodes.plant_results.StopSaves`): a writer
+thread writes them while the stops run on (the run loop only encodes each stop once), and they
+take at most a twentieth of the run's wall time, however long the run. A run killed at any
 moment leaves the last complete version (``"stop_reason": null`` while the run goes on): every
 stop finished up to the last save, losing at most the stops finished since (none while each save
-takes under a nineteenth of a stop and its pause; all since the stalling saves after two
-stalled). A save between stops that fails (a full disk) is one warning and does not end the
-series, a failing final save is the ``error:`` line, which names the file and what it holds
-instead (this run's save after stop N, or none). Nothing received ends the run (``vbus.wall``:
-undecodable datagrams,
-error/remote/FD frames and interface errors are counted by kind, ``wall.rx_dropped`` in the
+takes under a nineteenth of a stop and its pause). A save between stops that fails (a full disk)
+is one warning and does not end the series, a failing final save is the ``error:`` line, which
+names the file and what it holds instead (this run's save after stop N, or none). Nothing
+received ends the run (``vbus.wall``: undecodable datagrams, error/remote/FD frames and
+interface errors are counted by kind, ``wall.rx_dropped`` in the
 results, and frames the kernel dropped at the bus's socket, its buffer full, are
 ``wall.rx_kernel_dropped``: null where not measurable; the frames waiting on the bus when
 the run ends are logged, not handled, ``wall.rx_drained_at_stop``); a bus on which every
@@ -97,10 +95,6 @@ _S = 1_000_000_000
 
 #: Exit code when a stop or the run timed out.
 EXIT_INCOMPLETE = 3
-
-#: The longest stall of the run loop a save of ``--results`` between stops may cause, in
-#: WHEEL_SPEED periods: half the ECU's receive timeout (``ecu.config``: 4 periods).
-SAVE_STALL_PERIODS = 2
 
 #: Highest --speed-kmh: far above any car, and the closed-form limits stay well-behaved.
 MAX_SPEED_KMH = 400.0
@@ -391,7 +385,6 @@ def _run_series(
         }
 
     unsaved: list[str] = []  # why the saves between stops failed (warned about once)
-    saved: list[int] = []  # the stops finished at this run's last save that reached the file
     lateness = StopLateness()
 
     saves: list[plant_results.StopSaves] = []  # the saves between stops (made with the series)
@@ -400,27 +393,23 @@ def _run_series(
         if runner:
             lateness.mark(result, runner[0].stats, series.wheel_speed_period_ns)
         print(result_line(result, limit_m, act_limit_m), flush=True)
-        if args.results is not None and not series.finished and saves[0].due():
-            try:
-                # every finished stop, as it ends, while a save is due (StopSaves)
-                saves[0].save(lambda: results(None))
-                saved[:] = [result.index]
-            except OSError as exc:
-                # A full disk must not end the series: the stops run on, the file keeps its
-                # last version, and the save at the end (which raises) is tried as always.
-                if not unsaved:
-                    say(
-                        f"{PROG}: warning: --results {args.results} not saved after stop "
-                        f"{result.index} ({exc.strerror or exc}); the stops go on, the next "
-                        "save is tried after a later stop"
-                    )
-                unsaved.append(str(exc))
-            if saves[0].stalling is not None:
+        if args.results is not None and not series.finished:
+            between_stops_failed(saves[0])
+            if saves[0].due():  # every finished stop, as it ends, while a save is due
+                saves[0].save(results(None), result.index)
+
+    def between_stops_failed(saves: plant_results.StopSaves) -> None:
+        # A full disk must not end the series: the stops run on, the file keeps its last
+        # version, and the save at the end (which raises) is tried as always.
+        failed = saves.failure()
+        if failed is not None:
+            if not unsaved:
                 say(
-                    f"{PROG}: warning: --results {args.results}: the save after stop "
-                    f"{result.index} took {saves[0].stalling * 1e3:.1f} ms, over "
-                    f"{SAVE_STALL_PERIODS} WHEEL_SPEED periods; no more saves until the run ends"
+                    f"{PROG}: warning: --results {args.results} not saved after stop "
+                    f"{failed[0]} ({failed[1].strerror or failed[1]}); the stops go on, the "
+                    "next save is tried after a later stop"
                 )
+            unsaved.append(str(failed[1]))
 
     series = StopSeries(
         config,
@@ -433,8 +422,15 @@ def _run_series(
         on_start=lambda: lateness.start(runner[0].stats) if runner else None,
     )
     if args.results is not None:
-        stall_max_s = SAVE_STALL_PERIODS * series.wheel_speed_period_ns / _S
-        saves.append(plant_results.StopSaves(args.results, stall_max_s))
+        saves.append(plant_results.StopSaves(args.results))
+
+    def saved(*, warn: bool = True) -> list[int]:
+        # The stops at this run's last save that reached the file, once none is in flight.
+        saves[0].finish()
+        if warn:
+            between_stops_failed(saves[0])
+        return [] if saves[0].saved_after is None else [saves[0].saved_after]
+
     try:
         stats = host_node(
             series,
@@ -454,10 +450,11 @@ def _run_series(
         elif args.results is not None:
             ended = results(None)
             ended["stop_reason"], ended["stop_detail"] = STOP_REASON_ERROR, one_line(exc)
+            held = saved(warn=False)  # (the final save is the last write)
             try:
                 plant_results.write_results(args.results, ended)
             except OSError as save_error:  # the error that ended the run is the one to report
-                line = plant_results.unsaved_line(args.results, save_error, saved)
+                line = plant_results.unsaved_line(args.results, save_error, held)
                 say(f"{PROG}: warning: {line}")
         raise
     # A stop still running when the run ends is reported, not dropped (the series is inert
@@ -475,10 +472,11 @@ def _run_series(
     for warning in run_warnings(series, stats, args.wait_ecu_s):
         say(f"{PROG}: warning: {warning}")
     if args.results is not None:
+        held = saved()  # (the final save is the last write)
         try:
             plant_results.write_results(args.results, results(stats))
         except OSError as exc:
-            raise VbusError(plant_results.unsaved_line(args.results, exc, saved)) from exc
+            raise VbusError(plant_results.unsaved_line(args.results, exc, held)) from exc
     failed = failed_run_exit(stats, args, PROG)
     if failed is not None:
         return failed

@@ -4,6 +4,7 @@ statistics, a save that failed). The file's fields: docs/RESULTS.md."""
 from __future__ import annotations
 
 import json
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -17,20 +18,15 @@ from vbus.wall import WallStats
 SAVE_GAP_FACTOR = 19.0
 
 
-def write_results(
-    path: str, data: dict[str, Any], *, encoded_stops: list[str] | None = None
-) -> None:
-    """Replace ``path`` with ``data`` atomically (:func:`tools.common.output.write_text_atomic`):
-    a reader, or a process killed at any moment, sees the old file or the new one whole. No
-    ``fsync``: this runs between two events of the run (after each stop), where a disk flush
-    could stall the loop for tens of ms; the rename is atomic for every crash of the process,
-    only not for a power cut. ``encoded_stops``: ``json.dumps(stop, indent=2)`` of the first
-    stops of ``data["stops"]``, in order (:class:`StopSaves` keeps them; extended here with the
-    rest); the text written is ``json.dumps(data, indent=2)`` either way."""
-    text = (
-        json.dumps(data, indent=2) if encoded_stops is None else results_text(data, encoded_stops)
-    )
-    write_text_atomic(path, text + "\n", durable=False)
+def write_results(path: str, data: dict[str, Any], *, parts: list[str] | None = None) -> None:
+    """Replace ``path`` with ``json.dumps(data, indent=2)`` atomically
+    (:func:`tools.common.output.write_text_atomic`): a reader, or a process killed at any
+    moment, sees the old file or the new one whole. ``parts``: that text already made, in
+    pieces (:func:`results_parts`), written one after the other. No ``fsync``: saves run while
+    the run goes on, where a disk flush could take tens of ms; the rename is atomic for every
+    crash of the process, only not for a power cut."""
+    text = [json.dumps(data, indent=2)] if parts is None else parts
+    write_text_atomic(path, [*text, "\n"], durable=False)
 
 
 def _nested(text: str, spaces: int) -> str:
@@ -39,79 +35,117 @@ def _nested(text: str, spaces: int) -> str:
     return text.replace("\n", "\n" + " " * spaces)
 
 
-def results_text(data: dict[str, Any], encoded_stops: list[str]) -> str:
-    """``json.dumps(data, indent=2)``, its ``"stops"`` from ``encoded_stops`` (the stops' own
-    ``json.dumps(stop, indent=2)``, extended with those of ``data["stops"]`` beyond them):
-    each stop is encoded once in a run, not at every save."""
+def results_parts(data: dict[str, Any], encoded_stops: list[str]) -> list[str]:
+    """``json.dumps(data, indent=2)`` in pieces, its ``"stops"`` from ``encoded_stops``: each
+    stop's text as it stands in the file (with the separator before it), extended here with
+    those of ``data["stops"]`` beyond them, so that each stop is encoded once in a run, not at
+    every save, and a save of a long run joins no large string."""
     stops = data.get("stops")
     if not isinstance(stops, list) or not data:
-        return json.dumps(data, indent=2)
-    encoded_stops.extend(json.dumps(stop, indent=2) for stop in stops[len(encoded_stops) :])
-    parts = []
-    for key, value in data.items():
-        if key == "stops":
-            texts = encoded_stops[: len(stops)]
-            body = (
-                "[\n" + ",\n".join("    " + _nested(t, 4) for t in texts) + "\n  ]"
-                if texts
-                else "[]"
-            )
-        else:
-            body = _nested(json.dumps(value, indent=2), 2)
-        parts.append(f"  {json.dumps(key)}: {body}")
-    return "{\n" + ",\n".join(parts) + "\n}"
+        return [json.dumps(data, indent=2)]
+    for stop in stops[len(encoded_stops) :]:
+        separator = ",\n" if encoded_stops else ""
+        encoded_stops.append(separator + "    " + _nested(json.dumps(stop, indent=2), 4))
+    keys = list(data)
+    at = keys.index("stops")
+    # The other keys as they stand in the file, those before "stops" and those after it.
+    items = [
+        f"  {json.dumps(k)}: {_nested(json.dumps(data[k], indent=2), 2)}"
+        for k in keys
+        if k != "stops"
+    ]
+    before, after = items[:at], items[at:]
+    texts = encoded_stops[: len(stops)]
+    if not texts:
+        return ["{\n" + ",\n".join([*before, '  "stops": []', *after]) + "\n}"]
+    opening = "{\n" + "".join(b + ",\n" for b in before) + '  "stops": [\n'
+    closing = "\n  ]" + "".join(",\n" + a for a in after) + "\n}"
+    return [opening, *texts, closing]
+
+
+def results_text(data: dict[str, Any], encoded_stops: list[str]) -> str:
+    """:func:`results_parts` joined: ``json.dumps(data, indent=2)``."""
+    return "".join(results_parts(data, encoded_stops))
 
 
 class StopSaves:
-    """The saves of ``--results`` between stops, at a bounded cost.
+    """The saves of ``--results`` between stops, made by a writer thread at a bounded cost.
 
-    Writing the whole file after every stop costs as much as all the stops so far, and stalls
-    the run loop (the plant's ``WHEEL_SPEED`` stream) that long. So each stop is encoded once
-    (:func:`results_text`), and a save is due after the first stop, then after the first stop
-    once :data:`SAVE_GAP_FACTOR` times the previous save's duration (its encoding included)
-    has passed since it ended: the saves between stops take at most a twentieth of the run's
-    wall time. Two saves in a row that took longer than ``stall_max_s`` end the saves between
-    stops (:attr:`stalling`): another would stall the loop as long or longer (one alone may be
-    a host's preemption during it, which the next save does not meet). The final save is the
-    caller's, always made.
+    Writing the whole file after every stop costs as much as all the stops so far, and made in
+    the run loop it stalled the plant's ``WHEEL_SPEED`` stream that long (past the ECU's
+    receive timeout in a long run at a 1 ms period). So a save hands the text to a
+    thread that replaces the file (:func:`write_results`), each stop encoded once, by the
+    run loop (:func:`results_parts`); the loop goes on at once. A save is due after the first stop,
+    then after the first stop once no save is in flight and :data:`SAVE_GAP_FACTOR` times the
+    previous save's duration has passed since it ended: the saves take at most a twentieth of
+    the run's wall time, however large the file grows. The data handed over must not change
+    after (a finished stop's result does not). :meth:`finish` waits for the save in flight:
+    the caller's final save, always made, is then the last write.
 
     Parameters
     ----------
     path
         The ``--results`` file.
-    stall_max_s
-        The longest stall of the run loop a save between stops may cause [s].
     clock
         Seconds, monotonic: each save's duration, and when the next is due.
     """
 
-    def __init__(
-        self, path: str, stall_max_s: float, clock: Callable[[], float] = time.monotonic
-    ) -> None:
-        self._path, self._stall_max_s, self._clock = path, stall_max_s, clock
-        self._encoded: list[str] = []
+    def __init__(self, path: str, clock: Callable[[], float] = time.monotonic) -> None:
+        self._path, self._clock = path, clock
+        self._encoded: list[str] = []  # each stop's text in the file (results_parts)
         self._due_s = -float("inf")
-        #: The duration of the save that ended the saves between stops [s]; None: none did.
-        self.stalling: float | None = None
-        self._slow_in_a_row = 0  # saves longer than stall_max_s since the last quicker one
+        self._writer: threading.Thread | None = None
+        self._failed: tuple[int, OSError] | None = None  # not yet reported
+        self._broken: Exception | None = None  # a save's error other than OSError: a bug
+        #: The stops finished at the last save that reached the file (None: none did).
+        self.saved_after: int | None = None
 
     def due(self) -> bool:
         """Whether a save between stops is to be made now."""
-        return self.stalling is None and self._clock() >= self._due_s
+        in_flight = self._writer is not None and self._writer.is_alive()
+        return not in_flight and self._clock() >= self._due_s
 
-    def save(self, data: Callable[[], dict[str, Any]]) -> None:
-        """Write ``data()`` (raises the save's ``OSError``); its duration sets the next one's
-        due time."""
+    def save(self, data: dict[str, Any], stops: int) -> None:
+        """Write ``data`` (the run after ``stops`` stops) in the writer thread; encoded here,
+        the new stops only (Python code in the writer would hold the interpreter's lock for
+        its switch interval, 5 ms, against the run loop; its writes release it)."""
+        self.finish()  # (none is in flight when due)
         start_s = self._clock()
+        parts = results_parts(data, self._encoded)
+        self._writer = threading.Thread(
+            target=self._write,
+            args=(data, parts, stops, start_s),
+            name="brake-plant --results",
+            daemon=True,
+        )
+        self._writer.start()
+
+    def _write(self, data: dict[str, Any], parts: list[str], stops: int, start_s: float) -> None:
         try:
-            write_results(self._path, data(), encoded_stops=self._encoded)
+            write_results(self._path, data, parts=parts)
+            self.saved_after = stops
+        except OSError as exc:
+            self._failed = (stops, exc)
+        except Exception as exc:  # handed to the run loop, which raises it (finish, failure)
+            self._broken = exc
         finally:
             end_s = self._clock()
             self._due_s = end_s + SAVE_GAP_FACTOR * (end_s - start_s)
-            slow = end_s - start_s > self._stall_max_s
-            self._slow_in_a_row = self._slow_in_a_row + 1 if slow else 0
-            if self._slow_in_a_row >= 2:
-                self.stalling = end_s - start_s
+
+    def failure(self) -> tuple[int, OSError] | None:
+        """A save that failed since the last call (the stops it held, its error), once; a
+        save's error other than an ``OSError`` is raised."""
+        broken, self._broken = self._broken, None
+        if broken is not None:
+            raise broken
+        failed, self._failed = self._failed, None
+        return failed
+
+    def finish(self) -> None:
+        """Wait for the save in flight, if any (its failure stays for :meth:`failure`)."""
+        if self._writer is not None:
+            self._writer.join()
+            self._writer = None
 
 
 def unsaved_line(path: str, exc: OSError, saved: list[int]) -> str:

@@ -1,6 +1,6 @@
 """brake-plant's saves of ``--results`` between stops cost a bounded share of the run: each stop
 is encoded once, a save waits for :data:`plant_results.SAVE_GAP_FACTOR` times the previous
-one's duration, and two in a row that stall the loop past two WHEEL_SPEED periods end them.
+one's duration, and a writer thread writes it while the stops run on.
 
 Times come from a fake clock: each stop advances it by ``STOP_S``, each save by the duration
 the spied save reports (in-process runs on python-can's ``virtual`` bus, no ECU).
@@ -9,6 +9,7 @@ the spied save reports (in-process runs on python-can's ``virtual`` bus, no ECU)
 from __future__ import annotations
 
 import json
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -42,14 +43,17 @@ def test_the_text_with_stops_encoded_once_is_json_dumps_text() -> None:
 
 
 class _Fake:
-    """The fake clock, and the spied save that advances it by the duration it reports."""
+    """The fake clock, and the spied save that advances it by the duration it reports. A stop's
+    line waits for the save in flight first, so each save ends before the next is considered
+    (the writer thread then runs as a stop that outlasts it would see it)."""
 
     def __init__(self, monkeypatch: pytest.MonkeyPatch, durations_s: list[float]) -> None:
         self.now_s = 0.0
         self.saved: list[tuple[int, str | None]] = []  # stops, stop_reason of each save
         self._durations_s = durations_s
-        write, real_line, made = plant_results.write_results, plant_cli.result_line, []
+        write, real_line = plant_results.write_results, plant_cli.result_line
         gate = plant_results.StopSaves
+        made: list[plant_results.StopSaves] = []
 
         def spy(path: str, data: dict[str, Any], **kw: Any) -> None:
             write(path, data, **kw)
@@ -57,14 +61,15 @@ class _Fake:
             self.now_s += self._durations_s.pop(0) if self._durations_s else 0.0
 
         def a_stop_takes_time(*args: Any) -> str:
+            for saves in made:
+                saves.finish()
             self.now_s += STOP_S
             return real_line(*args)
 
-        def saves(path: str, stall_max_s: float) -> plant_results.StopSaves:
-            made.append(stall_max_s)
-            return gate(path, stall_max_s, clock=lambda: self.now_s)
+        def saves(path: str) -> plant_results.StopSaves:
+            made.append(gate(path, clock=lambda: self.now_s))
+            return made[-1]
 
-        self.stall_max_s = made
         monkeypatch.setattr(plant_results, "write_results", spy)
         monkeypatch.setattr(plant_cli, "result_line", a_stop_takes_time)
         monkeypatch.setattr(plant_results, "StopSaves", saves)
@@ -80,53 +85,86 @@ def test_a_save_waits_for_nineteen_times_the_last_ones_duration(
     assert plant_cli.main(argv) == 0
     capsys.readouterr()
     assert fake.saved == [(1, None), (3, None), (5, "finished")]
-    assert fake.stall_max_s == [2 * 0.010]  # two periods of the DBC's 10 ms WHEEL_SPEED
     assert len(json.loads(results.read_text(encoding="utf-8"))["stops"]) == 5
 
 
-def test_two_saves_in_a_row_that_stall_the_loop_end_the_saves_between_stops_not_the_final_one(
+def test_saves_go_on_however_long_each_takes(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # The saves after stops 1 and 11 report 50 ms each, past two 10 ms periods: no save until
-    # the run ends (the second is due 19 x 50 ms after the first, ten 100 ms stops later).
-    fake = _Fake(monkeypatch, [0.05, 0.05])
+    # Every save reports 50 ms (five WHEEL_SPEED periods): written beside the run loop, none
+    # stalls it, so none ends the saves (two of them did, in the loop); each waits 19 x 50 ms.
+    fake = _Fake(monkeypatch, [0.05] * 10)
     results = tmp_path / "plant.json"
-    argv = [*SHORT, "-c", "saves-stall", "--stops", "14", "--results", str(results)]
+    argv = [*SHORT, "-c", "saves-slow", "--stops", "25", "--results", str(results)]
     assert plant_cli.main(argv) == 0
     err = capsys.readouterr().err
-    assert fake.saved == [(1, None), (11, None), (14, "finished")]
-    warnings = [line for line in err.splitlines() if "no more saves" in line]
-    assert warnings == [
-        f"brake-plant: warning: --results {results}: the save after stop 11 took 50.0 ms, over "
-        "2 WHEEL_SPEED periods; no more saves until the run ends"
-    ], err
+    assert fake.saved == [(1, None), (11, None), (21, None), (25, "finished")]
+    assert "no more saves" not in err and "not saved" not in err, err
 
 
-def test_one_save_that_stalls_alone_does_not_end_the_saves(
+def test_the_run_loop_does_not_wait_for_a_save(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Stop 1's save reports 50 ms (a host's preemption during it), the next ones nothing: the
-    # saves go on once the gap after the slow one has passed.
-    fake = _Fake(monkeypatch, [0.05])
+    # The save after stop 1 cannot finish before stop 3 has ended: written in the run loop it
+    # would hold the stops up (the wait times out, 10 s); beside it, stop 3 ends and frees it.
+    stop_3_ended = threading.Event()
+    waited: list[bool] = []
+    versions: list[tuple[int, str | None]] = []
+    write, real_line = plant_results.write_results, plant_cli.result_line
+
+    def held(path: str, data: dict[str, Any], **kw: Any) -> None:
+        if not waited:
+            waited.append(stop_3_ended.wait(10.0))
+        write(path, data, **kw)
+        versions.append((len(data["stops"]), data["stop_reason"]))
+
+    def line(result: Any, *args: Any) -> str:
+        if result.index == 3:
+            stop_3_ended.set()
+        return real_line(result, *args)
+
+    monkeypatch.setattr(plant_results, "write_results", held)
+    monkeypatch.setattr(plant_cli, "result_line", line)
     results = tmp_path / "plant.json"
-    argv = [*SHORT, "-c", "saves-one-slow", "--stops", "14", "--results", str(results)]
+    argv = [*SHORT, "-c", "saves-beside", "--stops", "4", "--results", str(results)]
     assert plant_cli.main(argv) == 0
-    err = capsys.readouterr().err
-    assert fake.saved == [(1, None), (11, None), (12, None), (13, None), (14, "finished")]
-    assert "no more saves" not in err
+    capsys.readouterr()
+    assert waited == [True]
+    # No second save while the first was in flight; the final one after it, whole.
+    assert versions[0] == (1, None) and versions[-1] == (4, "finished")
+    assert len(json.loads(results.read_text(encoding="utf-8"))["stops"]) == 4
 
 
-def test_the_saves_gate_on_the_fake_clock() -> None:
+def test_the_saves_gate_on_the_fake_clock(monkeypatch: pytest.MonkeyPatch) -> None:
     now = [0.0]
-    saves = plant_results.StopSaves("unused", 1.0, clock=lambda: now[0])
-    assert saves.due()
+    saves = plant_results.StopSaves("unused", clock=lambda: now[0])
+    assert saves.due() and saves.saved_after is None
 
-    def failing() -> dict[str, Any]:
-        now[0] += 0.5  # the save's work, then the failure (a full disk)
+    def full_disk(path: str, data: dict[str, Any], **kw: Any) -> None:
+        now[0] += 0.5  # the save's work, then the failure
         raise OSError(28, "No space left on device")
 
-    with pytest.raises(OSError):
-        saves.save(failing)
-    assert not saves.due() and saves.stalling is None
+    monkeypatch.setattr(plant_results, "write_results", full_disk)
+    saves.save({"stops": [{}]}, 1)
+    saves.finish()
+    failed = saves.failure()
+    assert failed is not None and failed[0] == 1 and failed[1].errno == 28
+    assert saves.failure() is None  # reported once
+    assert not saves.due() and saves.saved_after is None
     now[0] = 0.5 + 19 * 0.5
     assert saves.due()
+
+
+def test_a_save_that_breaks_otherwise_is_raised_in_the_run_loop(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    saves = plant_results.StopSaves("unused")
+
+    def broken(path: str, data: dict[str, Any], **kw: Any) -> None:
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(plant_results, "write_results", broken)
+    saves.save({"stops": []}, 1)
+    saves.finish()
+    with pytest.raises(ZeroDivisionError):
+        saves.failure()
