@@ -445,7 +445,7 @@ class EcuNode:
             self._refresh(now_ns)
             return []
         previous_ns = sup.last_valid_ns
-        rejected = sup.accept(decoded, now_ns)
+        rejected = sup.accept(decoded, now_ns, frame.data)
         self._refresh(now_ns)
         if rejected is not None:
             return []

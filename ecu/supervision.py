@@ -12,6 +12,10 @@ per consumed message. The checks, in order, for each received frame:
    repeated (stale or duplicated) frame; ``1 <= delta <= max_delta_counter`` is accepted
    (``delta > 1``: frames were lost);
    ``delta > max_delta_counter`` is a counter error (a replayed old frame lands here too).
+   A frame with ``delta == 0`` whose bytes differ from the frame that set the reference is no
+   duplicate but a *conflict*: two senders on one id, as when a spoofer sends the next counter
+   just before the genuine frame, which then arrives repeated (dropped as a duplicate, every
+   genuine frame would be, and the spoofer's values used unnoticed);
    As in Profile 1 the reference is resynchronised to the received counter after a counter
    error, otherwise one lost burst would fail every later frame; the first frame after start
    is accepted with any counter;
@@ -35,7 +39,8 @@ metres of stopping distance at 1 % loss). A message is *failed* when
   hostile bus, below, a garbage frame then adds nothing), or
 - (b) the *error window* trips: more than ``max_errors_in_window`` of the last
   ``error_window_frames`` received frames of the message were errors. Errors are CRC, LENGTH,
-  RANGE, INVALID and COUNTER rejections. A REPEATED frame (delta 0) is a duplicate: counted,
+  RANGE, INVALID, COUNTER and CONFLICT rejections. A REPEATED frame (delta 0, the same bytes)
+  is a duplicate: counted,
   dropped, and it takes a window slot, but it is not an error (a bus-level repeat says nothing
   bad about the sender; a sender that only repeats is caught by the timeout). The failure
   reports the error reasons in the window.
@@ -88,7 +93,10 @@ class Reason(enum.Enum):
     LENGTH = "length"
     RANGE = "range"
     INVALID = "invalid"  # validity bit 0
-    REPEATED = "repeated"  # counter delta 0
+    REPEATED = "repeated"  # counter delta 0, the same bytes: a duplicate
+    # counter delta 0 with other bytes: a second sender on the id (a spoofer that sent the next
+    # counter before the genuine frame)
+    CONFLICT = "conflict"
     COUNTER = "counter"  # counter jump > max_delta_counter
     TIMEOUT = "timeout"
     AUTH = "auth"  # SecOC: MAC or freshness verification failed
@@ -104,6 +112,7 @@ ERROR_REASONS: frozenset[Reason] = frozenset(
         Reason.RANGE,
         Reason.INVALID,
         Reason.COUNTER,
+        Reason.CONFLICT,
         Reason.AUTH,
         Reason.RESYNC,
     }
@@ -124,6 +133,7 @@ FAULT_BIT: Mapping[Reason, str] = {
     Reason.INVALID: "FaultRange",
     Reason.REPEATED: "FaultCounter",
     Reason.COUNTER: "FaultCounter",
+    Reason.CONFLICT: "FaultCounter",
     Reason.TIMEOUT: "FaultRxTimeout",
     # An unauthentic frame is an integrity failure, as a bad CRC (it also has its own count,
     # ECU_STATUS.AuthFailures).
@@ -198,6 +208,8 @@ class RxSupervisor:
 
     config: SupervisionConfig
     last_counter: int | None = None
+    #: The bytes of the frame that set :attr:`last_counter` (a repeat of other bytes conflicts).
+    last_data: bytes = b""
     last_valid_ns: int | None = None
     good_streak: int = 0
     #: Reasons of the current failure; empty when the message is healthy.
@@ -231,7 +243,7 @@ class RxSupervisor:
         range)."""
         self._rejected(reason)
 
-    def accept(self, decoded: Decoded, now_ns: int) -> Reason | None:
+    def accept(self, decoded: Decoded, now_ns: int, data: bytes) -> Reason | None:
         """Check counter and validity of a frame that decoded cleanly.
 
         Parameters
@@ -240,6 +252,8 @@ class RxSupervisor:
             The frame as decoded by the codec (length, CRC and range already passed).
         now_ns
             Receive time [ns].
+        data
+            The frame's bytes (a repeated counter with other bytes is a conflict).
 
         Returns
         -------
@@ -253,9 +267,10 @@ class RxSupervisor:
         counter = decoded.counter
         if counter is not None:
             last, self.last_counter = self.last_counter, counter
+            previous, self.last_data = self.last_data, data
             status = counter_status(last, counter, config.counter_modulus, config.max_delta_counter)
             if status is CounterStatus.REPEATED:
-                reason = Reason.REPEATED
+                reason = Reason.REPEATED if data == previous else Reason.CONFLICT
             elif status is CounterStatus.WRONG_SEQUENCE:
                 reason = Reason.COUNTER
         if reason is None:

@@ -9,7 +9,8 @@ recovery state. The nodes' code is never called.
 The checks, in order, per received frame of a consumed message: length (the DBC length), E2E
 (CRC correct and alive counter 0..14: Profile 1 has no counter 15, the E2E library refuses it
 as it refuses a wrong CRC), range (every signal's decoded value within its DBC min/max), alive
-counter (``delta = (received - reference) mod 15``: 0 repeated, 1..3 accepted, more a counter
+counter (``delta = (received - reference) mod 15``: 0 repeated, or a conflict at the ECU when
+the bytes differ from those of the frame that set the reference, 1..3 accepted, more a counter
 error; the reference follows every frame that passed E2E and range, as Profile 1 resyncs),
 validity bits.
 
@@ -41,20 +42,21 @@ from cryptography.hazmat.primitives.cmac import CMAC
 import dbc
 from tests.helpers.e2e_reference import crc8_sae_j1850
 
-CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, TIMEOUT, AUTH, RESYNC = (
+CRC, LENGTH, RANGE, INVALID, REPEATED, CONFLICT, COUNTER, TIMEOUT, AUTH, RESYNC = (
     "crc",
     "length",
     "range",
     "invalid",
     "repeated",
+    "conflict",
     "counter",
     "timeout",
     "auth",
     "resync",
 )
-FRAME_REASONS = (CRC, LENGTH, RANGE, INVALID, REPEATED, COUNTER, AUTH, RESYNC)
+FRAME_REASONS = (CRC, LENGTH, RANGE, INVALID, REPEATED, CONFLICT, COUNTER, AUTH, RESYNC)
 """Why a frame is rejected (a timeout is a message failure, not a frame's)."""
-ERRORS = frozenset({CRC, LENGTH, RANGE, INVALID, COUNTER, AUTH, RESYNC})
+ERRORS = frozenset({CRC, LENGTH, RANGE, INVALID, CONFLICT, COUNTER, AUTH, RESYNC})
 """Rejections that count against the error window (a repeated frame is not an error)."""
 INTEGRITY = frozenset({CRC, LENGTH, AUTH, RESYNC})
 """Rejections anyone on the bus can cause: no window slot on a secured message, SecOC on."""
@@ -64,6 +66,7 @@ FAULT_BIT = {
     RANGE: "FaultRange",
     INVALID: "FaultRange",
     REPEATED: "FaultCounter",
+    CONFLICT: "FaultCounter",
     COUNTER: "FaultCounter",
     TIMEOUT: "FaultRxTimeout",
     AUTH: "FaultCrc",
@@ -430,15 +433,20 @@ class CounterReference:
     modulus: int
     max_delta: int = 3
     reference: int | None = None
+    #: The bytes of the frame that set the reference.
+    reference_data: bytes = b""
 
-    def judge(self, counter: int) -> tuple[str | None, int | None]:
-        """(REPEATED, COUNTER or None, the delta or None for the first frame); resyncs."""
+    def judge(self, counter: int, data: bytes | None = None) -> tuple[str | None, int | None]:
+        """(REPEATED, CONFLICT, COUNTER or None, the delta or None for the first frame);
+        resyncs. ``data``: the frame's bytes, for the ECU's rule (a repeat of other bytes is
+        a CONFLICT); None: the plant's (every repeat is REPEATED)."""
         last, self.reference = self.reference, counter
+        previous, self.reference_data = self.reference_data, data or b""
         if last is None:
             return None, None
         delta = (counter - last) % self.modulus
         if delta == 0:
-            return REPEATED, 0
+            return (CONFLICT if data is not None and data != previous else REPEATED), 0
         if delta > self.max_delta:
             return COUNTER, delta
         return None, delta
@@ -515,7 +523,7 @@ class MessageReference:
         if reason is not None:
             return reason, raws
         assert counter is not None
-        reason, delta = self.counter.judge(counter)
+        reason, delta = self.counter.judge(counter, data)
         if delta is not None:
             self.deltas.add(delta)
         if reason is not None:

@@ -19,9 +19,18 @@ again right after it (age 0: a duplicate of the latest). Its delta is ``(-a) mod
   ages 3-11. Two such replays within the ECU's error window (10 frames) are three errors:
   the message fails and the ECU goes to FAULT (a denial of service, not a takeover).
 
+The ECU tells a repeat from a conflict: a frame at delta 0 whose bytes differ from those of the
+frame that set the reference is no duplicate but a second sender (a *conflict*: dropped, and an
+error). So at the ECU the repeated verdicts above are conflicts unless the bytes are the same
+(the duplicate at age 0): a replay at age 15 or 30, and the genuine frame after an accepted
+replay at age 14. The plant drops every delta 0 as repeated.
+
 A *race-ahead* frame carries the counter the real sender will use next and arrives just before
-it: delta 1, accepted; the genuine frame is then delta 0, dropped as repeated, which is not an
-error. An attacker who does this every period owns the signal and nothing is ever faulted.
+it: delta 1, accepted; the genuine frame is then delta 0. At the plant it is dropped as
+repeated, which is not an error: an attacker who does this every period owns the command and
+nothing is ever faulted. At the ECU each genuine frame is a conflict: the third in its error
+window fails the message and the ECU goes to FAULT, handing the brake back to the driver (a
+denial of service, not a takeover; the attacker's values steered two control steps).
 
 No counter rule can do better with 4 bits: only authentication (a MAC over a freshness value
 the attacker cannot predict) tells a genuine frame from a replayed or forged one.
@@ -68,6 +77,16 @@ def verdict(delta: int) -> str | None:
 def replay_verdicts(age: int) -> tuple[str | None, str | None]:
     """(the replay, the genuine frame after it) for a replay at ``age`` (module docstring)."""
     return verdict(-age % MODULUS), verdict((age + 1) % MODULUS)
+
+
+def ecu_replay_verdicts(age: int) -> tuple[str | None, str | None]:
+    """:func:`replay_verdicts` at the ECU: a repeat is a conflict unless its bytes are those of
+    the frame that set the reference (only the replay at age 0 is: a duplicate)."""
+    replay, after = replay_verdicts(age)
+    return (
+        "conflict" if replay == "repeated" and age != 0 else replay,
+        "conflict" if after == "repeated" else after,
+    )
 
 
 def test_the_stated_rule_in_a_table() -> None:
@@ -138,7 +157,7 @@ def test_ecu_replay_at_every_age(name: str, age: int) -> None:
     sender = bench.ws if name == "WHEEL_SPEED" else bench.bd
     stale = sender.history[-1 - age]
     stale_raw = CODEC.decode(stale).signals
-    expect_replay, expect_next = replay_verdicts(age)
+    expect_replay, expect_next = ecu_replay_verdicts(age)
     before = bench.ecu.rejected_by_message[name]
     out = bench.deliver(stale, bench.k * 10 * MS - 5 * MS)
     assert _delivered_verdict(before, bench.ecu.rejected_by_message[name]) == expect_replay
@@ -184,27 +203,30 @@ def test_two_stale_replays_within_the_window_fault_the_ecu(age: int) -> None:
     assert EcuState.FAULT in bench.states
 
 
-def test_ecu_race_ahead_owns_the_signal_and_nothing_is_faulted() -> None:
+def test_ecu_race_ahead_is_a_conflict_that_faults_the_message() -> None:
     bench = _EcuBench()
     for _ in range(WARMUP_FRAMES):
         bench.period()
     rng = random.Random("race")
     periods = 50
-    for _ in range(periods):
+    max_errors = bench.ecu.config.max_errors_in_window
+    faulted_at = None
+    for i in range(periods):
         t = bench.k * 10 * MS
         forged = forged_frame(rng, bench.ws.rules, bench.ws.counter, e2e_protect, invalid_p=0.0)
-        forged_speed = CODEC.decode(forged).signals["WheelSpeed"]
         if bench.k % 2 == 0:
             bench.deliver(bench.bd.send_raws(_raws(bench.bd.rules, 1000 + bench.k)), t)
-        assert len(bench.deliver(forged, t - 100_000)) == 1  # accepted: a control step
-        assert bench.deliver(bench.ws.send_raws(_raws(bench.ws.rules, 7)), t) == []
-        last = bench.recorder.last
-        assert last is not None and last.wheel_speed_rad_s == forged_speed
+        bench.deliver(forged, t - 100_000)  # accepted: delta 1
+        bench.deliver(bench.ws.send_raws(_raws(bench.ws.rules, 7)), t)  # delta 0, other bytes
+        if faulted_at is None and bench.ecu.state is EcuState.FAULT:
+            faulted_at = i
         bench.k += 1
     counts = bench.ecu.rejected_by_message["WHEEL_SPEED"]
-    assert counts[Reason.REPEATED] == periods  # every genuine frame, dropped as a duplicate
-    assert sum(counts.values()) == periods
-    assert EcuState.FAULT not in bench.states
+    assert counts[Reason.CONFLICT] == periods  # every genuine frame: a second sender's mark
+    assert counts[Reason.REPEATED] == 0 and sum(counts.values()) == periods
+    # The (max_errors + 1)-th conflict in the window fails the message: FAULT, not a takeover.
+    assert faulted_at == max_errors
+    assert bench.ecu.state is EcuState.FAULT
 
 
 def _plant() -> PlantNode:

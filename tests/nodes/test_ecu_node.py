@@ -100,7 +100,9 @@ def bad_frames() -> list[tuple[str, Frame, Reason, str]]:
             Reason.RANGE,
             "FaultRange",
         ),
-        ("repeated", wheel_speed(0, omega=1.0), Reason.REPEATED, "FaultCounter"),
+        ("repeated", wheel_speed(0), Reason.REPEATED, "FaultCounter"),  # the same bytes again
+        # The same counter with other bytes: a second sender (a spoofer ahead of the genuine).
+        ("conflict", wheel_speed(0, omega=1.0), Reason.CONFLICT, "FaultCounter"),
         ("jump", wheel_speed(4, omega=1.0), Reason.COUNTER, "FaultCounter"),
         ("wheel invalid", wheel_speed(1, omega=1.0, wvalid=0), Reason.INVALID, "FaultRange"),
         ("speed invalid", wheel_speed(1, omega=1.0, vvalid=0), Reason.INVALID, "FaultRange"),

@@ -145,14 +145,14 @@ def test_the_window_boundary_exactly() -> None:
     for reason in (Reason.CRC, Reason.CRC):
         sup.reject(reason)
     for k in range(7):  # window: E E + 7 good = 9 frames
-        assert sup.accept(decoded_ws(k), k) is None
+        assert sup.accept(decoded_ws(k), k, wheel_speed(k % 15).data) is None
     sup.reject(Reason.CRC)  # tenth frame: three errors in the window
     assert sup.failed and sup.faults == {Reason.CRC}
     sup = RxSupervisor(SupervisionConfig(P, error_window_frames=10, max_errors_in_window=2))
     sup.reject(Reason.CRC)
     sup.reject(Reason.CRC)
     for k in range(8):  # E E + 8 good: the next frame pushes the first error out
-        sup.accept(decoded_ws(k), k)
+        sup.accept(decoded_ws(k), k, wheel_speed(k % 15).data)
     sup.reject(Reason.CRC)
     assert not sup.failed and sup.window_errors == 2
 
@@ -171,12 +171,12 @@ def test_a_frozen_counter_faults_exactly_at_the_timeout_after_the_last_valid_fra
     node, rec = ready()
     node.on_frame(wheel_speed(1), P)  # the last valid frame
     for k in range(2, 1 + FACTOR):
-        node.on_frame(wheel_speed(1, omega=1.0), k * P)  # the sender's counter froze
+        node.on_frame(wheel_speed(1), k * P)  # the sender froze: its last frame, again
     threshold = P + FACTOR * P
-    node.on_frame(wheel_speed(1, omega=1.0), threshold - 1)
+    node.on_frame(wheel_speed(1), threshold - 1)
     assert node.state is EcuState.STANDBY and node.faults(threshold - 1) == set()
     assert node.next_deadline_ns() == threshold
-    node.on_frame(wheel_speed(1, omega=1.0), threshold)
+    node.on_frame(wheel_speed(1), threshold)
     assert node.state is EcuState.FAULT
     assert node.faults(threshold) == {"FaultRxTimeout", "FaultCounter"}
     assert node.rejected[Reason.REPEATED] == FACTOR + 1 and len(rec.calls) == 2

@@ -223,7 +223,7 @@ def test_ecu_matches_the_reference_frame_by_frame(chunk: int) -> None:
         assert message.deltas == set(range(15)), message.deltas
         reasons = {r for r, n in message.counts.items() if n > 0}
         validity = {"invalid"} if message.rules.validity else set()
-        assert reasons == {"crc", "length", "range", "repeated", "counter"} | validity
+        assert reasons == {"crc", "length", "range", "repeated", "conflict", "counter"} | validity
         assert message.failures_by_window > 0 and message.recoveries > 0
     assert ref.ws.failures_by_timeout + ref.bd.failures_by_timeout > 0
     assert tally.states == {"INIT", "HEALTHY", "FAULT"} and tally.fault_entries > 10
