@@ -104,6 +104,18 @@ _MAX_PERIOD_MS = 1e6
 #: the same measurements and fills the bus with commands that it cannot carry.
 _MIN_PERIOD_MS = 1.0
 _MAX_POLL_WINDOW_US = 1e6
+#: Largest --timeout-factor: a receive timeout of 1 s at the longest WHEEL_SPEED period (20 ms;
+#: 0.5 s at the DBC's 10 ms), and BRAKE_DEMAND's at its 20 ms. A factor of any size would switch
+#: the receive timeouts off, and so the FAULT on a silent input.
+MAX_TIMEOUT_FACTOR = 50
+
+
+def timeout_factor(text: str) -> int:
+    """argparse type of ``--timeout-factor``: an integer in [1, :data:`MAX_TIMEOUT_FACTOR`]."""
+    value = positive_int(text)
+    if value > MAX_TIMEOUT_FACTOR:
+        raise argparse.ArgumentTypeError(f"must be from 1 to {MAX_TIMEOUT_FACTOR}, got {text!r}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -214,9 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     task.add_argument(
         "--timeout-factor",
-        type=positive_int,
+        type=timeout_factor,
         default=4,
-        help="receive timeout in periods of each message (4); raise it on a host that stalls",
+        help=f"receive timeout in periods of each message, 1-{MAX_TIMEOUT_FACTOR} (4); raise it "
+        "on a host that stalls",
     )
     task.add_argument(
         "--recovery-frames",
@@ -459,6 +472,7 @@ def _body(args: argparse.Namespace, stop: StopRequest) -> int:
             prog=PROG,
             max_duration_ns=None if duration is None else round(duration * _S),
             poll_window_ns=None if window is None else round(window * 1_000),
+            on_runner=monitor.read_echoes_of,
         )
     say(monitor.summary())
     failed = failed_run_exit(stats, args, PROG)

@@ -1,11 +1,20 @@
 """The ECU process's watch on its node: state changes and frame counts for the summary.
 
 :class:`EcuMonitor` hosts an :class:`ecu.node.EcuNode` for ``brake-ecu`` (it is a ``vbus``
-Node itself) and reports each state change as it happens. It also counts the frames it
-receives on the ids the ECU itself sends (``BRAKE_PRESSURE_CMD``, ``ECU_STATUS``,
-``ECU_SPEED_ESTIMATE``): the ECU never receives its own (a wall runner drops its echoes), so
-they came from another sender on its ids, a second ECU or a spoofer, whose commands the plant
-saw besides ours (a warning at the first, the count in the summary).
+Node itself) and reports each state change as it happens, at a bounded rate: a token bucket
+of :data:`STATE_LINES_BURST` lines refilled at :data:`STATE_LINES_PER_S` (in the run's time),
+so an input that flaps, or a hostile sender that makes it flap, cannot flood the terminal or
+a log; the changes it leaves unprinted are said once as they start and counted in the
+summary, beside the exact count of every state change.
+
+It also counts the frames it receives on the ids the ECU itself sends
+(``BRAKE_PRESSURE_CMD``, ``ECU_STATUS``, ``ECU_SPEED_ESTIMATE``): a wall runner drops the
+ECU's own echoes, so they came from another sender on its ids, a second ECU or a spoofer,
+whose commands the plant saw besides ours (a warning at the first, the count in the
+summary). Unless the runner's echo filter forgot echoes it awaited (``echoes_forgotten`` of
+``vbus.wall.WallStats``: a flood held them back too long): such an echo that comes back after
+is delivered as a stranger's frame, so the warning and the summary then say that some of the
+frames may be the ECU's own (:meth:`EcuMonitor.read_echoes_of`).
 
 It also warns once each (on stderr, nothing else changes) of what the node's own output
 would leave cryptic when the plant is configured otherwise than the ECU:
@@ -27,6 +36,7 @@ from __future__ import annotations
 
 import statistics
 from collections import Counter, deque
+from collections.abc import Callable
 
 from dbc.codec import Codec
 from dbc.errors import FrameError
@@ -35,7 +45,9 @@ from dbc.schedule import cycle_time_ns
 from ecu.node import EcuNode
 from ecu.status import EcuState
 from ecu.supervision import Reason
+from vbus.busconfig import ECHO_OUTSTANDING_MAX
 from vbus.cli_common import say
+from vbus.wall import WallRunner
 
 PROG = "brake-ecu"
 """The program name of every line the ECU process writes."""
@@ -46,6 +58,12 @@ PERIOD_TOLERANCE = 0.25
 """Relative difference of the measured from the expected ``WHEEL_SPEED`` period warned of."""
 INPUT_WARNING_NS = 1_000_000_000
 """Time in INIT or FAULT, an input never received or never valid, before the warning."""
+
+STATE_LINES_BURST = 20
+"""State-change lines printed back to back at most (the bucket's depth): every change of a
+run of stops and plant restarts, a few each, is printed."""
+STATE_LINES_PER_S = 5
+"""State-change lines a second past the burst (the bucket's refill)."""
 
 _WAITING = (EcuState.INIT, EcuState.FAULT)
 _SECOC_REASONS = frozenset({Reason.AUTH.value, Reason.RESYNC.value})
@@ -72,6 +90,13 @@ class EcuMonitor:
         self._controller_faults = 0  # the node's count at the last state change
         self.transitions: Counter[tuple[str, str]] = Counter()
         self.fault_entries = 0
+        #: State changes not printed, the line rate bound reached (module docstring).
+        self.unprinted_changes = 0
+        self._line_tokens = float(STATE_LINES_BURST)
+        self._line_tokens_ns: int | None = None  # when the bucket was last filled up
+        #: The echoes the runner's echo filter has forgotten so far (0: none, or no runner;
+        #: :meth:`read_echoes_of`).
+        self.echoes_forgotten: Callable[[], int] = lambda: 0
         #: Frames sent, by message: ``BRAKE_PRESSURE_CMD``, ``ECU_STATUS`` and (estimating the
         #: vehicle speed) ``ECU_SPEED_ESTIMATE``.
         self.commands = 0
@@ -111,6 +136,17 @@ class EcuMonitor:
         self._last_rejected: dict[str, Frame] = {}
         self._waiting_since_ns: int | None = None  # when the ECU last entered INIT or FAULT
 
+    def read_echoes_of(self, runner: WallRunner) -> None:
+        """Read the echoes forgotten from ``runner``'s statistics, afresh each time
+        (``run_node``'s ``on_runner``): a few attribute reads, at the first frame on the ECU's
+        ids and at the summary only."""
+
+        def forgotten() -> int:
+            runner.count_echoes()
+            return runner.stats.echoes_forgotten
+
+        self.echoes_forgotten = forgotten
+
     def next_deadline_ns(self) -> int | None:
         """The ECU's next deadline."""
         return self.node.next_deadline_ns()
@@ -139,17 +175,28 @@ class EcuMonitor:
         if not frame.is_extended_id and frame.arbitration_id in self._own_ids:
             name = self._codec.message_name(frame.arbitration_id) or hex(frame.arbitration_id)
             if not self.foreign_on_own_ids and self._echo:
-                say(
-                    f"{PROG}: warning: {now_ns / 1e9:.3f} s: a {name} frame from another sender "
-                    "on the ids the ECU sends (a second ECU or a spoofer: the plant sees its "
-                    "frames besides ours); counted in the summary"
-                )
+                say(f"{PROG}: warning: {now_ns / 1e9:.3f} s: {self._foreign_words(name)}")
             self.foreign_on_own_ids[name] += 1
         frames = self._watch(self.node.on_frame(frame, now_ns), now_ns)
         consumed = self._consumed.get((frame.arbitration_id, frame.is_extended_id))
         if consumed is not None:
             self._pending = (consumed, frame, now_ns)
         return frames
+
+    def _foreign_words(self, name: str) -> str:
+        """The warning of a first frame on the ECU's ids, named ``name`` (module docstring)."""
+        forgotten = self.echoes_forgotten()
+        if not forgotten:
+            return (
+                f"a {name} frame from another sender on the ids the ECU sends (a second ECU or "
+                "a spoofer: the plant sees its frames besides ours); counted in the summary"
+            )
+        return (
+            f"a {name} frame on the ids the ECU sends that is no echo awaited: another "
+            "sender's (a second ECU or a spoofer), or the ECU's own echo come back after the "
+            f"runner forgot it ({forgotten} echoes forgotten so far, at most "
+            f"{ECHO_OUTSTANDING_MAX} awaited: a flood); counted in the summary"
+        )
 
     def _warn(self, key: str, text: str | None) -> None:
         """Say ``text`` as a warning, once per ``key`` in a run (None: nothing to add, and
@@ -302,7 +349,7 @@ class EcuMonitor:
             if state is EcuState.FAULT:
                 self.fault_entries += 1
             controller_faults = self.node.controller_faults
-            if self._echo:
+            if self._echo and self._may_print(now_ns):
                 faults = ",".join(sorted(self.node.faults(now_ns))) or "-"
                 if controller_faults != self._controller_faults:
                     faults += f", controller fault: {self.node.last_controller_error}"
@@ -314,16 +361,54 @@ class EcuMonitor:
             self._last = state
         return frames
 
+    def _may_print(self, now_ns: int) -> bool:
+        """Whether the state change at ``now_ns`` is printed: a token taken from the bucket
+        (module docstring); if none is left, it is counted, and the first one said."""
+        last, self._line_tokens_ns = self._line_tokens_ns, now_ns
+        if last is not None and now_ns > last:
+            refill = (now_ns - last) * STATE_LINES_PER_S / 1e9
+            self._line_tokens = min(float(STATE_LINES_BURST), self._line_tokens + refill)
+        if self._line_tokens >= 1.0:
+            self._line_tokens -= 1.0
+            return True
+        if not self.unprinted_changes:
+            say(
+                f"{PROG}: warning: {now_ns / 1e9:.3f} s: the ECU's state changes faster than "
+                f"{STATE_LINES_PER_S} times a second (a flapping input or a hostile sender): "
+                f"past {STATE_LINES_BURST} in a row, at most {STATE_LINES_PER_S} a second are "
+                "printed, the others not printed (said once) but counted in the summary"
+            )
+        self.unprinted_changes += 1
+        return False
+
+    def _foreign_summary(self) -> str:
+        """The summary's part on frames on our ids (only if any: module docstring)."""
+        foreign = self.foreign_on_own_ids
+        if not foreign:
+            return ""
+        counts = f"{sum(foreign.values())} {dict(foreign)}"
+        forgotten = self.echoes_forgotten()
+        if not forgotten:
+            return f", frames on our ids from another sender {counts}"
+        return (
+            f", frames on our ids {counts} (another sender's, or some of them the ECU's own "
+            f"echoes that came back after {forgotten} were forgotten)"
+        )
+
     def summary(self) -> str:
-        """One line for humans: state, fault entries, controller faults (the last one's
-        error; only if any), frames sent, rejected frames by reason, frames on our ids from
-        another sender (only if any)."""
+        """One line for humans: state, state changes (those not printed, if any), fault
+        entries, controller faults (the last one's error; only if any), frames sent, rejected
+        frames by reason, frames on our ids (only if any: another sender's, or late echoes of
+        our own)."""
         self._account()
         node = self.node
         rejected = {r.value: n for r, n in node.rejected.items() if n}
         controller = node.controller_faults
+        unprinted = self.unprinted_changes
         return (
-            f"{PROG}: state {node.state.name}, fault entries {self.fault_entries}, "
+            f"{PROG}: state {node.state.name}, state changes {self.transitions.total()}"
+            + (f" ({unprinted} not printed)" if unprinted else "")
+            + f", fault entries {self.fault_entries}, "
             + (
                 f"controller faults {controller} (last: {node.last_controller_error}), "
                 if controller
@@ -332,9 +417,5 @@ class EcuMonitor:
             + f"commands {self.commands}, status frames {self.status_frames}, "
             + (f"speed estimates {self.speed_estimates}, " if self.speed_estimates else "")
             + f"rejected {sum(rejected.values())} {rejected or ''}".rstrip()
-            + (
-                f", frames on our ids from another sender {sum(foreign.values())} {dict(foreign)}"
-                if (foreign := self.foreign_on_own_ids)
-                else ""
-            )
+            + self._foreign_summary()
         )
