@@ -11,6 +11,7 @@ import errno
 import fcntl
 import io
 import locale
+import logging
 import os
 import stat
 import struct
@@ -21,7 +22,7 @@ from typing import IO, Any
 
 import can
 from can.io.blf import BLFParseError
-from can.io.generic import BinaryIOMessageReader, MessageWriter
+from can.io.generic import BinaryIOMessageReader, MessageWriter, TextIOMessageWriter
 from can.io.logger import MESSAGE_WRITERS
 from can.io.player import MESSAGE_READERS
 
@@ -46,6 +47,8 @@ __all__ = [
     "read_messages",
     "write_log",
 ]
+
+log = logging.getLogger(__name__)
 
 DEFAULT_CHANNEL = "vcan0"
 """Channel written into logs: what ``canplayer`` replays onto unless told otherwise."""
@@ -610,6 +613,11 @@ def read_messages(path: str | os.PathLike[str]) -> list[can.Message]:
         Another suffix; a file that cannot be read or is not a regular file (a FIFO would
         block, a device never end); or one that is not a log of its format (a line, a record
         or a header that does not parse).
+
+    A text log (``.log``, ``.asc``) whose last line is unterminated after complete ones is read
+    without that line, with a warning: a file read while it is written, or cut off by a
+    SIGKILL or a power loss, ends in part of a record (the writer's buffer reaches the file in
+    pieces that do not end at a line). Any other line that does not parse is an error.
     """
     suffix = Path(path).suffix.lower()
     if suffix not in LOG_SUFFIXES:
@@ -618,12 +626,12 @@ def read_messages(path: str | os.PathLike[str]) -> list[can.Message]:
     reader_class: Any = MESSAGE_READERS[suffix]
     try:
         with open_regular_file(path) as raw:
-            # Text readers in the locale's encoding, as python-can opens a name.
-            file = (
-                raw
-                if issubclass(reader_class, BinaryIOMessageReader)
-                else io.TextIOWrapper(raw, encoding=locale.getpreferredencoding(False))
-            )
+            if issubclass(reader_class, BinaryIOMessageReader):
+                file: IO[Any] = raw
+            else:
+                # Text readers in the locale's encoding, as python-can opens a name.
+                text = _without_torn_line(raw, path)
+                file = io.TextIOWrapper(text, encoding=locale.getpreferredencoding(False))
             with reader_class(file) as reader:
                 return list(reader)
     except OSError as exc:
@@ -631,6 +639,37 @@ def read_messages(path: str | os.PathLike[str]) -> list[can.Message]:
     # ValueError (UnicodeDecodeError too): a bad line; struct.error: a record cut short.
     except (ValueError, struct.error, BLFParseError) as exc:
         raise VbusError(f"{path}: not a {LOG_SUFFIXES[suffix]} log: {one_line(exc)}") from None
+
+
+#: How much of a text log's end :func:`_without_torn_line` reads at a time (bytes).
+_TAIL_CHUNK = 4096
+
+
+def _without_torn_line(raw: IO[bytes], path: str | os.PathLike[str]) -> IO[bytes]:
+    """``raw`` (at its start), or its content up to its last newline if it ends in an
+    unterminated line after one that is complete (warned about: :func:`read_messages`)."""
+    end = raw.seek(0, os.SEEK_END)
+    cut = end
+    while cut > 0:  # back from the end to the last newline (a torn line is short)
+        start = max(0, cut - _TAIL_CHUNK)
+        raw.seek(start)
+        chunk = raw.read(cut - start)
+        if cut == end and chunk.endswith(b"\n"):
+            break  # the usual case: the file ends at a line
+        newline = chunk.rfind(b"\n")
+        if newline >= 0:
+            cut = start + newline + 1
+            break
+        cut = start
+    raw.seek(0)
+    if cut in (0, end):
+        return raw  # ends at a line, or is one line without an end: read as it is
+    log.warning(
+        "%s: its last line is unterminated (cut off mid-write): ignored (%d bytes)",
+        os.fspath(path),
+        end - cut,
+    )
+    return io.BytesIO(raw.read(cut))
 
 
 #: :class:`TimeOrderedLog` writes a frame once one stamped this much later was recorded (s).
@@ -667,6 +706,11 @@ def flush_writer(writer: can.Listener) -> None:
         file.flush()
 
 
+#: What a python-can writer raises when its file fails (a full disk: ``OSError``; a file
+#: closed under it: ``ValueError``; a record a binary writer cannot pack: ``struct.error``).
+_WRITE_FAILURES = (OSError, ValueError, struct.error)
+
+
 class TimeOrderedLog:
     """A python-can writer that is fed in processing order and writes in timestamp order.
 
@@ -683,6 +727,15 @@ class TimeOrderedLog:
     held at once, before its horizon has passed (counted in :attr:`written_early`: written,
     but a record fed later with an earlier stamp then follows it in the file).
 
+    A text log (candump ``.log``, ``.asc``: a python-can text writer on a seekable file) that
+    fails to be written is cut back to where its last successful :meth:`flush` left it
+    (:meth:`stop`, :meth:`abandon`): a full disk takes part of a buffer, which ends in the
+    middle of a line that would make readers refuse the whole file (or, in ASC, read a wrong
+    frame). The file then holds whole lines only, exactly the records fed before that flush
+    but those it held back (:attr:`not_on_disk` counts the others). The records of an ASC
+    file need its header only, not its footer; the header is written at the first flush
+    with the first records (a file cut before it is empty: no records, which reads back).
+
     Parameters
     ----------
     writer
@@ -698,6 +751,9 @@ class TimeOrderedLog:
         self._pending: list[tuple[float, int, can.Message]] = []
         self._fed = 0
         self._on_disk = 0  # records fed that the last flush pushed to the operating system
+        # The text file's length (bytes) after the last successful flush, all of it whole
+        # lines: what a failure cuts it back to. None: not a text log on a seekable file.
+        self._flushed_bytes: int | None = 0 if _cuttable(writer) else None
         self._newest_s = float("-inf")
         #: Records were fed since the last :meth:`flush` that left nothing pending.
         self.dirty = False
@@ -740,23 +796,68 @@ class TimeOrderedLog:
         while pending and pending[0][0] <= limit:
             write(heappop(pending)[2])
         flush_writer(write)
+        if self._flushed_bytes is not None:
+            self._flushed_bytes = write.file.tell()  # type: ignore[attr-defined]
         self._on_disk = self._fed - len(pending)
         self.dirty = bool(pending)
 
     def abandon(self) -> None:
         """:meth:`stop` after the file has failed: what it can still write is written, and
         the file is closed whatever that raises (a writer whose last flush fails, BLF's, would
-        leave its file descriptor open)."""
+        leave its file descriptor open); a text log whose writes fail again is cut back to its
+        last flush (class docstring)."""
         try:
             self.stop()
-        except (OSError, ValueError, struct.error):
+        except _WRITE_FAILURES:
             file = getattr(self._writer, "file", None)
             if file is not None:
                 with contextlib.suppress(OSError, ValueError):
                     file.close()  # (closes the descriptor even when its flush fails)
 
     def stop(self) -> None:
-        """Write what is held back, in order, then stop (flush and close) the writer."""
-        while self._pending:
-            self._writer(heappop(self._pending)[2])
-        self._writer.stop()
+        """Write what is held back, in order, then stop (flush and close) the writer; if that
+        raises, a text log is cut back to its last flush (class docstring) and it is raised."""
+        keep = self._keep_descriptor()
+        try:
+            while self._pending:
+                self._writer(heappop(self._pending)[2])
+            self._writer.stop()
+        except _WRITE_FAILURES:
+            if keep is not None and self._flushed_bytes is not None:
+                _cut_back(keep, self._flushed_bytes)
+            raise
+        finally:
+            if keep is not None:
+                os.close(keep)
+
+    def _keep_descriptor(self) -> int | None:
+        """A descriptor of the text log's file that outlives the writer's closing (to cut it
+        back after a failed one); None for another log, or a file already closed."""
+        if self._flushed_bytes is None:
+            return None
+        try:
+            return os.dup(self._writer.file.fileno())  # type: ignore[attr-defined]
+        except (OSError, ValueError):  # (a file closed by a failed stop: cut back already)
+            return None
+
+
+def _cuttable(writer: can.Listener) -> bool:
+    """Whether ``writer`` writes whole lines to a seekable file, which it began empty (as
+    :func:`open_log_writer` and python-can's writers open one): a :class:`TimeOrderedLog`
+    can cut it back."""
+    file = getattr(writer, "file", None)
+    if not isinstance(writer, TextIOMessageWriter) or file is None:
+        return False
+    try:
+        return bool(file.seekable())
+    except (OSError, ValueError):
+        return False
+
+
+def _cut_back(fd: int, length: int) -> None:
+    """Truncate the file open on ``fd`` to ``length`` bytes if it is longer; a file that
+    cannot be truncated (a device) is left as it is. A truncation frees space: it works on a
+    full disk."""
+    with contextlib.suppress(OSError):
+        if os.fstat(fd).st_size > length:
+            os.ftruncate(fd, length)

@@ -132,20 +132,21 @@ Bounded state
     ``WallStats.echoes_forgotten``). A count past a bound, never a silent loss.
 
 A log that fails
-    A log write or flush that raises (:data:`LOG_ERRORS`: a full disk, ENOSPC; an I/O error)
-    gives up the log, never the node: a brake does not stop braking because its log's disk
-    is full. The log is closed as far as it still can be (what reached the disk before stays
-    readable), the first error is kept in ``WallStats.log_error`` (and warned about once), and
-    the records it lost are counted in ``WallStats.log_unwritten``: those its last successful
-    flush had not pushed to the operating system, and every one after. The command-line tools
-    then end with an ``error:`` line and exit code 1 (:func:`vbus.cli_common.log_failed_exit`):
-    the run went on, its log is incomplete. So does a log file that is no longer linked
-    anywhere (deleted, its directory deleted, or replaced by a file renamed over it), found at
-    the next flush or at the end (:data:`LOG_GONE`): whatever was written to it is in a file
-    nobody can open. The runner decides that from the file it writes (its link count, through
-    a descriptor of its own), not from the path: a log renamed during the run (``mv``,
-    logrotate's rotation that renames and creates a new file) is still a file, and is written
-    to the end, with one warning that the path now names another file or none; a path that
+    A log write or flush that raises (:data:`LOG_ERRORS`: a full disk, ENOSPC; an I/O error) gives
+    up the log, never the node: a brake does not stop braking because its log's disk is full. The
+    log is closed as far as it still can be (what reached the disk before stays readable: a text log
+    is cut back to its last successful flush, whole lines only, exactly the records not counted
+    lost; :class:`vbus.log.TimeOrderedLog`), the first error is kept in ``WallStats.log_error`` (and
+    warned about once), and the records it lost are counted in ``WallStats.log_unwritten``: those
+    its last successful flush had not pushed to the operating system, and every one after. The
+    command-line tools then end with an ``error:`` line and exit code 1
+    (:func:`vbus.cli_common.log_failed_exit`): the run went on, its log is incomplete. So does a log
+    file that is no longer linked anywhere (deleted, its directory deleted, or replaced by a file
+    renamed over it), found at the next flush or at the end (:data:`LOG_GONE`): whatever was written
+    to it is in a file nobody can open. The runner decides that from the file it writes (its link
+    count, through a descriptor of its own), not from the path: a log renamed during the run
+    (``mv``, logrotate's rotation that renames and creates a new file) is still a file, and is
+    written to the end, with one warning that the path now names another file or none; a path that
     cannot be looked up for a while (an I/O error) says nothing about the file.
 
 Frames the kernel dropped
