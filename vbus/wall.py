@@ -81,7 +81,9 @@ Expected-arrival poll window (optional node method)
 
 Garbage collector
     :meth:`WallRunner.run` freezes the start-up heap (``gc.freeze``): a full collection of it
-    would stall the loop for milliseconds at a random frame.
+    would stall the loop for milliseconds at a random frame. A caller that froze the heap
+    itself keeps its frozen set as it was (runs one after the other: each run's start then
+    collects what is new alone, not the whole heap).
 
 Hostile or broken bus
     Nothing a bus delivers ends the run. An exception from ``bus.recv`` of the kinds a backend
@@ -678,9 +680,11 @@ class WallRunner:
         # stalls the loop for milliseconds (docs/BENCHMARKS.md, "Measurements behind the code")
         # at a random frame.
         # The loop itself makes little cyclic garbage, so only young objects are ever scanned.
-        # Undone at the end unless the caller had frozen the heap itself. The log is opened
-        # first: a log refused (another run's, a planted link) raises before the freeze, which
-        # only the try below undoes.
+        # Undone at the end. A caller that had frozen the heap itself manages the permanent
+        # generation (as around vbus.sim's runs): the run freezes nothing more, since what it
+        # froze would stay frozen (its cyclic garbage never collected) until the caller's
+        # unfreeze, a campaign's end. The log is opened first: a log refused (another run's, a
+        # planted link) raises before the freeze, which only the try below undoes.
         if self._log_path is not None:
             file_writer = open_log_writer(self._log_path)  # not through a planted link
             self._writer = self._ordered = TimeOrderedLog(file_writer, horizon_s=LOG_HORIZON_S)
@@ -688,7 +692,8 @@ class WallRunner:
             self._log_fd = _hold_file(file_writer)
         gc.collect()
         freeze = gc.get_freeze_count() == 0
-        gc.freeze()
+        if freeze:
+            gc.freeze()
         if self._poll_window_auto and runs_real_time():
             self._expected = None  # no default window under a real-time policy (docstring)
         self._t0_ns = self._clock.now_ns()

@@ -3,183 +3,43 @@
 that were not whole measurements.
 
 The ECU on the bus runs on from case to case, so each case begins as ``brake-plant``'s stops
-do (:class:`BusCase`): the car stands parked with the pedal released on alive counters that run
-on across the campaign (:class:`tools.common.parked.ParkedCar`) for ``--pause-s``, then until
-the ECU is ready (:mod:`tools.common.ecu_readiness`) or ``--wait-ecu-s`` more have passed, and
-only then the case's stop starts, its plant time 0 there: no case boundary shows the ECU a
-counter jump or a silence, so no case begins in a FAULT the previous one left (the driver
-braking alone at its start).
+do (:class:`BusCase`, :mod:`tools.campaign.bus_case`): the car stands parked with the pedal
+released on alive counters that run on across the campaign
+(:class:`tools.common.parked.ParkedCar`) for ``--pause-s``, then until the ECU is ready
+(:mod:`tools.common.ecu_readiness`) or ``--wait-ecu-s`` more have passed, and only then the
+case's stop starts, its plant time 0 there. Between two cases, while one is recorded and saved
+and the next one set up, the car stands parked on the wire too
+(:mod:`tools.campaign.between_cases`). No case boundary shows the ECU a counter jump or a
+silence, so no case begins in a FAULT the previous one left (the driver braking alone at its
+start), and the campaign stores no receive-timeout fault in the ECU.
 """
 
 from __future__ import annotations
 
+import gc
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, cast
 
-from dbc.frame import Frame
-from plant.node import PlantNode, published_ids
 from tools.campaign import trace
+from tools.campaign.between_cases import HandOverClock, ParkedBetween
+from tools.campaign.bus_case import BuiltCase, BusCase, OnRunningCounters
 from tools.campaign.bus_watch import report_plant_watch, warn_cases
 from tools.campaign.cases import Case
 from tools.campaign.criteria import Criteria, evaluate
-from tools.campaign.inject import FaultInjector
 from tools.campaign.records import JitterRow, WallStats
 from tools.campaign.runner import CampaignError, Progress, Row, log_of
-from tools.common.ecu_readiness import EcuReadiness
-from tools.common.parked import ParkedCar
-from tools.common.plant_watch import LATE_PERCENTILE, ControlTimes, schedule_late
 from tools.common.records import Absent
 from vbus.errors import one_line
-from vbus.wall import BUS_GONE, MAX_DURATION, STOPPED
+from vbus.wall import BUS_GONE, STOPPED
+
+__all__ = ["PAUSE_S", "WAIT_ECU_S", "BusCase", "OnRunningCounters", "report_bus_faults", "run_bus"]
+
 
 #: Defaults of ``--pause-s`` and ``--wait-ecu-s`` (brake-plant's): the standstill before each
 #: case, and how much longer it waits for a ready ECU.
 PAUSE_S = 1.0
 WAIT_ECU_S = 10.0
-
-
-class OnRunningCounters:
-    """A case's plant with its frames on the campaign's running alive counters
-    (:meth:`tools.common.parked.ParkedCar.renumber`), for the fault injector to host: the
-    content fault acts on what a real sender would send, so a frozen counter stays frozen, a
-    replayed frame is an old one and a corrupted CRC stays wrong."""
-
-    def __init__(self, plant: PlantNode, car: ParkedCar) -> None:
-        self._plant = plant
-        self._car = car
-
-    @property
-    def finished(self) -> bool:
-        """The plant's stop is over."""
-        return self._plant.finished
-
-    def next_deadline_ns(self) -> int | None:
-        """The plant's deadline."""
-        return self._plant.next_deadline_ns()
-
-    def on_tick(self, now_ns: int) -> list[Frame]:
-        """The plant's tick, renumbered."""
-        return self._car.renumber(self._plant.on_tick(now_ns))
-
-    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
-        """The plant's answer, renumbered."""
-        return self._car.renumber(self._plant.on_frame(frame, now_ns))
-
-
-class BusCase:
-    """One case on a real bus as one node (module docstring): parked until the ECU is ready,
-    then the case's plant behind its injector.
-
-    Parameters
-    ----------
-    injector
-        The case's plant (:class:`OnRunningCounters` on ``car``'s counters) behind its fault
-        injector; its time starts at 0 with the stop.
-    car
-        The parked car on the campaign's running counters (parked from node time 0).
-    readiness
-        This case's judge of the ECU's readiness, fed every ``ECU_STATUS`` and, while the car
-        stands parked, every ``BRAKE_PRESSURE_CMD`` (verified with SecOC on).
-    pause_ns, wait_ns
-        The stop starts once the ECU is ready from ``pause_ns`` on, at ``pause_ns + wait_ns``
-        at the latest (0 and 0: at once).
-    max_stop_ns
-        The stop ends after this long if the car has not stopped (:attr:`timed_out`), at a tick
-        or a frame: the plant's own limit (:func:`run_bus`: the case's ``--max-s`` too) is
-        never reached first.
-    own_ids
-        The ids the plant sends (:func:`plant.node.published_ids`): a frame on one received
-        while parked is another sender's, counted in :attr:`foreign_on_own_ids_parked` (the
-        plant counts those of the stop).
-    """
-
-    def __init__(
-        self,
-        injector: FaultInjector,
-        car: ParkedCar,
-        readiness: EcuReadiness,
-        pause_ns: int,
-        wait_ns: int,
-        max_stop_ns: int,
-        own_ids: frozenset[int] = frozenset(),
-    ) -> None:
-        self._injector = injector
-        self._own_ids = own_ids
-        #: Frames on the plant's ids received while parked (another sender's).
-        self.foreign_on_own_ids_parked = 0
-        self._car = car
-        self._readiness = readiness
-        self._ready_from_ns = pause_ns
-        self._start_by_ns = pause_ns + wait_ns
-        self._max_stop_ns = max_stop_ns
-        #: Node time at which the stop started (None: still parked).
-        self.start_ns: int | None = None
-        #: Whether the ECU was ready as the stop started (None: not started).
-        self.ecu_ready_at_start: bool | None = None
-        #: True if the stop ran out of ``max_stop_ns``.
-        self.timed_out = False
-        self._pause_over = False  # a tick came at or after the pause's end
-        car.park(0)
-
-    @property
-    def finished(self) -> bool:
-        """The stop is over: the car stopped, or its time is up."""
-        return self.start_ns is not None and (self._injector.finished or self.timed_out)
-
-    def next_deadline_ns(self) -> int | None:
-        """The stop's deadline (shifted) or its end; while parked the next parked frame, the
-        end of the pause and the latest start."""
-        start = self.start_ns
-        if start is not None:
-            if self.finished:
-                return None
-            inner = self._injector.next_deadline_ns()
-            end = start + self._max_stop_ns
-            return end if inner is None else min(inner + start, end)
-        times = [self._car.next_due_ns(), self._start_by_ns]
-        if not self._pause_over and self._ready_from_ns < self._start_by_ns:
-            times.append(self._ready_from_ns)  # the stop may start there; a tick must come
-        return min(t for t in times if t is not None)
-
-    def on_tick(self, now_ns: int) -> list[Frame]:
-        """Run the stop, or stand parked and start it when it is time."""
-        start = self.start_ns
-        if start is not None:
-            if now_ns - start >= self._max_stop_ns:
-                self.timed_out = True
-                return []
-            return self._injector.on_tick(now_ns - start)
-        if now_ns >= self._start_by_ns or self._may_start(now_ns):
-            return self._start(now_ns)
-        self._pause_over = now_ns >= self._ready_from_ns
-        return self._car.frames(now_ns)
-
-    def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
-        """Note the ECU's status (and while parked, with SecOC, its commands); give the stop
-        every frame."""
-        start = self.start_ns
-        self._readiness.on_frame(frame, now_ns, parked=start is None)
-        if start is None:
-            if not frame.is_extended_id and frame.arbitration_id in self._own_ids:
-                self.foreign_on_own_ids_parked += 1
-            return self._start(now_ns) if self._may_start(now_ns) else []
-        if now_ns - start >= self._max_stop_ns:  # the plant's own limit, reached here first
-            self.timed_out = True
-            return []
-        return self._injector.on_frame(frame, now_ns - start)
-
-    def _may_start(self, now_ns: int) -> bool:
-        return now_ns >= self._ready_from_ns and self._readiness.ready(now_ns)
-
-    def _start(self, now_ns: int) -> list[Frame]:
-        self._car.leave()
-        self.start_ns = now_ns
-        self.ecu_ready_at_start = self._readiness.ready(now_ns)
-        # The stop's first status is judged against the counter readiness last saw, so that a
-        # stale or repeated one is refused as it would have been while parked.
-        self._injector.follow_status(self._readiness.status_stream)
-        return self._injector.on_tick(0)
 
 
 def run_bus(
@@ -212,8 +72,6 @@ def run_bus(
         A case raised: the rows of the cases before it (given to ``on_row`` already).
     """
     from dbc.codec import Codec
-    from tools.campaign.cases import INPUTS, make_plant, record
-    from tools.campaign.send_impairment import SendImpairment
     from vbus.cli_common import log_channel_from_args, open_bus_from_args
     from vbus.clock import MonotonicClock
     from vbus.secoc_store import SecOcHost, secoc_from_args, warn_unauthenticated
@@ -228,51 +86,31 @@ def run_bus(
         wait_s = getattr(args, "wait_ecu_s", WAIT_ECU_S)
         counters: dict[str, int] = {}  # the plant's alive counters, running on across the cases
         bus = None
+        between: ParkedBetween | None = None  # the parked car on the wire between two cases
+        # The heap frozen for the campaign, as each runner freezes it for its run: the full
+        # collection a runner makes as it starts then scans only what is new, not the whole
+        # heap (tens of ms during which nothing is sent).
+        freeze = gc.get_freeze_count() == 0
+        if freeze:
+            gc.collect()
+            gc.freeze()
         try:
             bus = open_bus_from_args(args)
             if secoc is None:
                 warn_unauthenticated("brake-jitter")
+            persistence = None if secoc is None else secoc[1]
+            wrap = None if persistence is None else lambda n: SecOcHost(n, persistence)
             for i, case in enumerate(cases):
                 if stop.requested:
                     break
                 try:
-                    codec = Codec()
-                    samples = trace.BoundedTrace(trace.TRACE_SAMPLES_MAX)
-                    times = ControlTimes()
-                    plant = make_plant(case, codec, samples, context, args.max_s, also=times)
-                    times.bind(plant)
-                    profile = case.perturbation.timing_profile(case.seed)
-                    impair = SendImpairment(
-                        {n: profile.message(n) for n in INPUTS}, codec, case.seed
-                    )
-                    car = ParkedCar(plant.config, codec, context, counters)
-                    injector = FaultInjector(
-                        OnRunningCounters(plant, car),
-                        codec,
-                        case.perturbation.content_fault(),
-                        impair,
-                        case.seed,
-                        plant.config.max_delta_counter,
-                    )
-                    cmd_spec = codec.secoc_spec("BRAKE_PRESSURE_CMD")
-                    receiver = (
-                        None if context is None or cmd_spec is None else context.receiver(cmd_spec)
-                    )
-                    readiness = EcuReadiness.of_plant(plant.config, codec, receiver)
-                    node = BusCase(
-                        injector,
-                        car,
-                        readiness,
-                        round(pause_s * 1e9),
-                        round(wait_s * 1e9),
-                        round(args.max_s * 1e9),
-                        published_ids(plant.config, codec),
-                    )
-                    log_path = log_of(args.log, i, case)
-                    hosted: Any = node if secoc is None else SecOcHost(node, secoc[1])
+                    built = BuiltCase(case, counters, context, args.max_s, pause_s, wait_s)
+                    hosted: Any = built.node if wrap is None else wrap(built.node)
+                    # The runner's start ends the parked car's between the cases.
+                    clock, between = HandOverClock(MonotonicClock(), between), None
                     runner = WallRunner(
-                        hosted, bus, MonotonicClock(), log_path,
-                        stop_when=_finished(node),
+                        hosted, bus, clock, log_of(args.log, i, case),
+                        stop_when=_finished(built.node),
                         # A backstop: the case ends itself max_s after its stop started.
                         max_duration_ns=round((pause_s + wait_s + args.max_s + 1.0) * 1e9),
                         log_channel=log_channel_from_args(args),
@@ -282,51 +120,37 @@ def run_bus(
                         stats = runner.run()
                     finally:
                         forget()  # the case's runner, node and trace are not kept after it
+                        clock.hand_over()  # (a runner that never started)
+                    if i + 1 < len(cases) and stats.stop_reason not in (STOPPED, BUS_GONE):
+                        # The next case is set up (and this one recorded) with the car parked
+                        # on the wire: the ECU sees no silence at the boundary.
+                        between = ParkedBetween(built.car, bus, wrap)
+                        between.start()
                     if stats.stop_reason == STOPPED and stop.requested:
                         # Interrupted: not a measurement of the ECU, whatever it would say. The
                         # case was not run, as those after it (the caller says how many).
                         break
-                    rec = record(plant, injector, samples)
-                    rec.dropped_inputs = impair.dropped
-                    rec.lost_fault_times_ns = injector.lost_fault_times_ns(impair.lost)
-                    rec.commands_accepted = plant.commands_accepted
-                    rec.commands_rejected = dict(plant.rejected)
-                    rec.status_refused = injector.recording.status_refused
-                    rec.wall = WallStats(
-                        ticks=stats.ticks,
-                        late_ticks=stats.late_ticks,
-                        lateness_p50_ns=stats.lateness_percentile_ns(50),
-                        lateness_p99_ns=stats.lateness_percentile_ns(99),
-                        stop_reason=MAX_DURATION if node.timed_out else stats.stop_reason,
-                        stop_detail=stats.stop_detail,
-                        log_error=stats.log_error or None,
-                        log_unwritten=stats.log_unwritten,
-                        ecu_ready_at_start=bool(node.ecu_ready_at_start),
-                        stop_started_s=None if node.start_ns is None else node.start_ns / 1e9,
-                        rx_kernel_dropped=stats.rx_kernel_dropped,
-                        rx_drained_at_stop=stats.rx_drained_at_stop,
-                        trace_samples_beyond_limit=samples.beyond_limit,
-                        foreign_on_own_ids=plant.foreign_on_own_ids
-                        + node.foreign_on_own_ids_parked,
-                        schedule_late=schedule_late(
-                            stats.lateness_percentile_ns(LATE_PERCENTILE),
-                            round(case.perturbation.period_ms * 1e6),
-                        ),
-                        lateness_p90_ns=stats.lateness_percentile_ns(LATE_PERCENTILE),
-                        ecu_control_s=times.ecu_control_s,
-                        driver_fallback_s=times.driver_fallback_s,
-                        command_timeouts=plant.command_timeouts,
-                    )
-                    rows.append(evaluate(case, rec, criteria))
+                    rows.append(evaluate(case, built.record(stats), criteria))
                 except Exception as exc:  # the plant, the injector, the runner, the log
                     raise CampaignError(f"case {case.key}: {one_line(exc)}", rows) from exc
+                del built, hosted, runner, forget, clock  # the case's objects, released here
                 if on_row is not None:
                     on_row(rows)
                 if progress is not None:
                     progress(i + 1, len(cases))
                 if stats.stop_reason == BUS_GONE:
                     break  # every later case would wait BUS_GONE_NS on the same dead bus
+                if freeze:
+                    # The finished case's cyclic garbage collected, what lives on (the rows)
+                    # frozen: each stop's full collections scan its own objects alone. The heap
+                    # is mostly frozen, so this collection is short (the parked car waits).
+                    gc.collect()
+                    gc.freeze()
         finally:
+            if between is not None:  # (a stop request, or a case that raised)
+                between.end()
+            if freeze:
+                gc.unfreeze()
             if bus is not None:
                 bus.shutdown()
     return rows
@@ -444,5 +268,5 @@ def _report_unready(rows: Sequence[Row]) -> None:
 
 
 def _finished(node: BusCase) -> Callable[[], bool]:
-    """``node.finished`` as a predicate bound to this node (not the loop variable)."""
-    return lambda: node.finished
+    """``node.parked_again`` as a predicate bound to this node (not the loop variable)."""
+    return lambda: node.parked_again

@@ -69,19 +69,16 @@ def test_every_case_starts_parked_on_running_counters_with_the_ecu_ready(
         assert row["wall"]["rx_drained_at_stop"] >= 0
         assert row["metrics"]["stopped"] and row["metrics"]["commands_accepted"] > 50
     assert rc == (0 if all(row["passed"] for row in rows) else 1)
-    # No counter error at any E2E receiver. (An rx timeout in the few tens of ms between two
-    # cases' runners, on a loaded host, is recovered from in the standstill: the readiness
-    # above is what the stop waits for.)
+    # No counter error at any E2E receiver.
     assert ecu.rejected_total == 0
 
     cases = jitter.build_cases(jitter.build_parser().parse_args(argv))
     logs = [read_log(case_log_path(template, i, case)) for i, case in enumerate(cases)]
     for name, frame_id in (("WHEEL_SPEED", WS_ID), ("BRAKE_DEMAND", DEMAND_ID)):
         first = next(CODEC.decode(f) for _, f in logs[1] if f.arbitration_id == frame_id)
-        last = [CODEC.decode(f) for _, f in logs[0] if f.arbitration_id == frame_id][-1]
-        # The second case's first frame continues the first case's counter (modulus 15).
-        assert first.counter == ((last.counter or 0) + 1) % 15, name
-        # ...and is the parked car's: standing, pedal released.
+        # The second case's first frame is the parked car's: standing, pedal released. (Its
+        # counter runs on from the first case's through the parked frames sent between the
+        # cases, in neither log: tests/tools/campaign/test_case_boundary.py follows the bus.)
         signal, value = ("WheelSpeed", 0.0) if name == "WHEEL_SPEED" else ("DriverPressure", 0.0)
         assert first.signals[signal] == value
     for log in logs:
