@@ -32,9 +32,13 @@ from vbus.wall import WallRunner
 CODEC = Codec()
 WS_ID = CODEC.frame_id("WHEEL_SPEED")
 PERIOD_S = 0.010
-#: What the caller's save of the rows after a case takes here: 4 periods, the ECU's receive
-#: timeout (a results file flushed to a slow disk, a loaded host).
-SAVE_S = 4 * PERIOD_S
+#: What the caller's save of the rows after a case takes here: 6 periods, more than the ECU's
+#: receive timeout (4: a results file flushed to a slow disk, a loaded host).
+SAVE_S = 6 * PERIOD_S
+#: The largest WHEEL_SPEED gap allowed around a boundary: a period late at most, a period short
+#: of the ECU's receive timeout (unloaded here: one period; the campaign silent: the save and
+#: more).
+GAP_MAX_S = 3 * PERIOD_S
 #: How far before a save the previous case's runner ends, and after it the next one starts.
 SWITCH_S = 0.1
 
@@ -88,7 +92,7 @@ def test_the_wheel_speed_stream_keeps_its_period_across_case_boundaries(tmp_path
         around = [t for t in stamps if start - SWITCH_S <= t <= end + SWITCH_S]
         gaps = [b - a for a, b in itertools.pairwise(around)]
         assert len(around) > (SAVE_S + SWITCH_S) / PERIOD_S  # the boundary is in the window
-        assert max(gaps) < 2 * PERIOD_S, f"largest WHEEL_SPEED gap {max(gaps) * 1e3:.1f} ms"
+        assert max(gaps) < GAP_MAX_S, f"largest WHEEL_SPEED gap {max(gaps) * 1e3:.1f} ms"
     # The parked frames between the cases are on the running alive counters too.
     counters = [CODEC.decode(f).counter for _, f in frames]
     assert all(b == ((a or 0) + 1) % 15 for a, b in itertools.pairwise(counters))
