@@ -76,6 +76,8 @@ class ParkedBetween:
     wrap
         Wraps the node before it is hosted (SecOC on: :class:`vbus.secoc_store.SecOcHost`,
         the freshness state persisted as in a case).
+    clock
+        The runner's clock (None: :class:`vbus.clock.MonotonicClock`).
     """
 
     def __init__(

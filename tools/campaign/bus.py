@@ -107,7 +107,7 @@ def run_bus(
                     built = BuiltCase(case, counters, context, args.max_s, pause_s, wait_s)
                     hosted: Any = built.node if wrap is None else wrap(built.node)
                     # The runner's start ends the parked car's between the cases.
-                    clock, between = HandOverClock(MonotonicClock(), between), None
+                    clock = HandOverClock(MonotonicClock(), between)
                     runner = WallRunner(
                         hosted, bus, clock, log_of(args.log, i, case),
                         stop_when=_finished(built.node),
@@ -121,6 +121,7 @@ def run_bus(
                     finally:
                         forget()  # the case's runner, node and trace are not kept after it
                         clock.hand_over()  # (a runner that never started)
+                    between = None
                     if i + 1 < len(cases) and stats.stop_reason not in (STOPPED, BUS_GONE):
                         # The next case is set up (and this one recorded) with the car parked
                         # on the wire: the ECU sees no silence at the boundary.
