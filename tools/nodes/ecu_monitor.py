@@ -129,6 +129,7 @@ class EcuMonitor:
         self._pending: tuple[str, Frame, int] | None = None  # a consumed frame to account
         self._rejected_seen = node.rejected_total
         self._auth_seen = node.auth_failures
+        self._conflicts_seen = 0
         self._first_input_ns: int | None = None  # the first consumed frame of any message
         self._received: set[str] = set()
         #: Per consumed message: the first rejection since its last valid frame, and the last.
@@ -225,6 +226,16 @@ class EcuMonitor:
             self._rejected_seen = total
             self._unusable_since.setdefault(name, now_ns)
             self._last_rejected[name] = frame
+            conflicts = self.node.rejected[Reason.CONFLICT]
+            if conflicts != self._conflicts_seen:
+                self._conflicts_seen = conflicts
+                self._warn(
+                    "conflict",
+                    f"a {name} frame repeated the alive counter of the one before it with other "
+                    "bytes: a second sender on that id (a spoofer sending each counter just "
+                    "before the genuine frame, or two plants); rejected as a conflict, an error "
+                    "(counted in the summary)",
+                )
             auth = self.node.auth_failures
             if auth != self._auth_seen:
                 self._auth_seen = auth

@@ -192,3 +192,30 @@ def test_no_warning_without_echo(capsys: pytest.CaptureFixture[str]) -> None:
     monitor = EcuMonitor(EcuNode(EcuConfig(), codec=CODEC), CODEC, echo=False)
     plant_traffic(monitor, 3000.0, period_ms=5.0, vehicle_speed_valid=0)
     assert not capsys.readouterr().err
+
+
+def test_a_second_sender_racing_wheel_speed_is_warned_of_once(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # A spoofer sends each WHEEL_SPEED counter 0.1 ms before the plant: every genuine frame
+    # comes repeated with other bytes, a conflict; one warning names it, the ECU faults.
+    monitor = monitor_of(EcuConfig())
+    plant_traffic(monitor, 200.0)
+    for k in range(20, 40):
+        now = k * 10 * MS
+        while monitor.next_deadline_ns() <= now:
+            monitor.on_tick(monitor.next_deadline_ns())
+        signals = {"WheelSpeedValid": 1, "VehicleSpeedValid": 1, "VehicleSpeed": 20.0}
+        spoofed = CODEC.encode("WHEEL_SPEED", {**signals, "WheelSpeed": 6.0}, k)
+        genuine = CODEC.encode("WHEEL_SPEED", {**signals, "WheelSpeed": 60.0}, k)
+        demand = CODEC.encode("BRAKE_DEMAND", {"DriverPressure": 100.0, "PedalPressed": 1}, k)
+        long_accel = CODEC.encode("LONG_ACCEL", {"LongAccel": -5.0, "LongAccelValid": 1}, k)
+        for frame in (demand, long_accel):
+            monitor.on_frame(frame, now - 200_000)
+        monitor.on_frame(spoofed, now - 100_000)
+        monitor.on_frame(genuine, now)
+    monitor.on_tick(40 * 10 * MS)
+    (named,) = [w for w in warnings(capsys) if "second sender" in w]
+    assert "a WHEEL_SPEED frame repeated the alive counter" in named and "conflict" in named
+    assert monitor.node.state is EcuState.FAULT
+    assert monitor.node.faults(40 * 10 * MS) == {"FaultCounter"}  # the conflicts', no timeout
