@@ -43,11 +43,19 @@ def schedule_late_detail(lateness_p90_ns: int, wheel_speed_period_ns: int) -> st
     )
 
 
-def foreign_frames_detail(count: int) -> str:
-    """The words of ``count`` frames received on the ids the plant sends."""
+def foreign_frames_detail(count: int, echoes_forgotten: int = 0) -> str:
+    """The words of ``count`` frames received on the ids the plant sends; ``echoes_forgotten``:
+    the echoes the runner's echo filter forgot (``vbus.wall.WallStats.echoes_forgotten``, a
+    flood), after which an own echo that still comes is delivered as a stranger's frame."""
+    if not echoes_forgotten:
+        return (
+            f"{count} frames on the ids the plant sends came from another sender (a bus "
+            "conflict or a spoofer): the ECU did not see the plant's frames alone"
+        )
     return (
-        f"{count} frames on the ids the plant sends came from another sender (a bus conflict "
-        "or a spoofer): the ECU did not see the plant's frames alone"
+        f"{count} frames on the ids the plant sends were no echo awaited: another sender's (a "
+        "bus conflict or a spoofer), or some of them the plant's own echoes that came back "
+        f"after the runner forgot {echoes_forgotten} (a flood)"
     )
 
 

@@ -131,5 +131,5 @@ def run_warnings(series: StopSeries, stats: WallStats, wait_ecu_s: float) -> lis
     if not late and stats.ticks and schedule_late(p90_ns, period_ns):
         warnings.append(schedule_late_detail(p90_ns, period_ns))
     if series.foreign_on_own_ids:
-        warnings.append(foreign_frames_detail(series.foreign_on_own_ids))
+        warnings.append(foreign_frames_detail(series.foreign_on_own_ids, stats.echoes_forgotten))
     return warnings

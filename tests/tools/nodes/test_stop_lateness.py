@@ -6,6 +6,7 @@ from __future__ import annotations
 from plant.actuator import ActuatorParams
 from plant.config import PlantConfig
 from tests.helpers.bus_dut import CODEC
+from tools.common.plant_watch import foreign_frames_detail
 from tools.nodes.stop_series import StopResult, StopSeries
 from tools.nodes.stop_warnings import StopLateness
 from vbus.presets import preset
@@ -79,3 +80,10 @@ def test_the_series_calls_on_start_once_per_stop_before_its_first_frame() -> Non
     sim.add_node("plant", series)
     sim.run(until_ns=10 * 10**9, stop=lambda: series.finished)
     assert events == ["start 1", "end 1", "start 2", "end 2", "start 3", "end 3"]
+
+
+def test_the_foreign_frames_warning_says_own_echoes_may_be_among_them_after_a_flood() -> None:
+    assert "came from another sender" in foreign_frames_detail(5)
+    words = foreign_frames_detail(5, echoes_forgotten=12)
+    assert "came from another sender" not in words
+    assert "the plant's own echoes that came back after the runner forgot 12" in words
