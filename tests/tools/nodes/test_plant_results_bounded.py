@@ -75,17 +75,26 @@ class _Fake:
         monkeypatch.setattr(plant_results, "StopSaves", saves)
 
 
+def _run_saves(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, save_s: float, stops: int
+) -> tuple[list[tuple[int, str | None]], int]:
+    """A series of ``stops`` on the fake clock, each save reporting ``save_s``: the saves
+    (stops, stop_reason) and the stops the file holds."""
+    fake = _Fake(monkeypatch, [save_s] * 10)
+    results = tmp_path / "plant.json"
+    argv = [*SHORT, "-c", f"saves-{stops}", "--stops", str(stops), "--results", str(results)]
+    assert plant_cli.main(argv) == 0
+    held = len(json.loads(results.read_text(encoding="utf-8"))["stops"])
+    return fake.saved, held
+
+
 def test_a_save_waits_for_nineteen_times_the_last_ones_duration(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # Each save reports 10 ms: the next is due 190 ms after it, two stops (100 ms each) later.
-    fake = _Fake(monkeypatch, [0.01] * 10)
-    results = tmp_path / "plant.json"
-    argv = [*SHORT, "-c", "saves-gap", "--stops", "5", "--results", str(results)]
-    assert plant_cli.main(argv) == 0
+    saved, held = _run_saves(tmp_path, monkeypatch, 0.01, 5)
     capsys.readouterr()
-    assert fake.saved == [(1, None), (3, None), (5, "finished")]
-    assert len(json.loads(results.read_text(encoding="utf-8"))["stops"]) == 5
+    assert saved == [(1, None), (3, None), (5, "finished")] and held == 5
 
 
 def test_saves_go_on_however_long_each_takes(
@@ -93,12 +102,9 @@ def test_saves_go_on_however_long_each_takes(
 ) -> None:
     # Every save reports 50 ms (five WHEEL_SPEED periods): written beside the run loop, none
     # stalls it, so none ends the saves (two of them did, in the loop); each waits 19 x 50 ms.
-    fake = _Fake(monkeypatch, [0.05] * 10)
-    results = tmp_path / "plant.json"
-    argv = [*SHORT, "-c", "saves-slow", "--stops", "25", "--results", str(results)]
-    assert plant_cli.main(argv) == 0
+    saved, held = _run_saves(tmp_path, monkeypatch, 0.05, 25)
     err = capsys.readouterr().err
-    assert fake.saved == [(1, None), (11, None), (21, None), (25, "finished")]
+    assert saved == [(1, None), (11, None), (21, None), (25, "finished")] and held == 25
     assert "no more saves" not in err and "not saved" not in err, err
 
 
