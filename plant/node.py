@@ -8,15 +8,19 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
 - ``on_frame(BRAKE_PRESSURE_CMD, now)`` integrates to ``now``, then takes the command, held
   until the next one. The command is supervised: CRC, length and range (the codec), alive
   counter (a repeated counter or a jump above ``max_delta_counter`` is rejected, the reference
-  resynchronised as in AUTOSAR E2E Profile 1); a ``PressureCmd`` in the DBC's range but below
-  0 or not finite (a DBC of the user's own may allow it) is a ``range`` rejection too. With
-  SecOC on (``secoc``, :mod:`dbc.secoc`) the command is authenticated (freshness and MAC)
-  after length and CRC and before its range and counter are looked at, and ``BRAKE_DEMAND``
-  is sent secured. A rejected command changes nothing and is counted (``rejected``: crc,
-  length, range, repeated, counter, auth, resync: refused unsearched while unsynchronised, the
+  resynchronised as in AUTOSAR E2E Profile 1; a repeated counter with other bytes than the
+  command that set it is a ``conflict``, two senders of commands, and ends the held command's
+  control: the hydraulics follow the driver until the next valid command); a ``PressureCmd`` in
+  the DBC's range but below 0 or not finite (a DBC of the user's own may allow it) is a
+  ``range`` rejection too. With SecOC on (``secoc``, :mod:`dbc.secoc`) the command is
+  authenticated (freshness and MAC) after length and CRC and before its range and counter are
+  looked at, and ``BRAKE_DEMAND`` is sent secured. A rejected command changes nothing but a
+  conflict's end of control and is counted (``rejected``: crc, length, range, repeated,
+  conflict, counter, auth, resync: refused unsearched while unsynchronised, the
   resynchronisation budget short). Frames of other ids are ignored before anything else: they
-  neither advance the integration nor drop a prepared tick, and a rejected command does
-  neither either: no junk, forged or stale frame, nor its timing, moves the plant's physics.
+  neither advance the integration nor drop a prepared tick, and a rejected command other than
+  a conflict does neither either: no junk, forged or stale frame, nor its timing, moves the
+  plant's physics.
   A frame on an id the plant itself sends (:func:`published_ids`) is counted
   (``foreign_on_own_ids``): the node never receives its own frames (a wall runner drops its
   echoes, a simulated bus does not deliver them), so it came from another sender on our ids,
@@ -310,10 +314,12 @@ class PlantNode:
         # Conventional hydraulics cut the integration where the driver's ramp crosses the command.
         self._capped_by_driver = cfg.hydraulics_authority == "conventional"
         self._cmd_counter: int | None = None
+        # The bytes of the command that set _cmd_counter (a repeat of other bytes conflicts).
+        self._cmd_data = b""
         # The timeout instant the SecOC receiver was last resynchronised for.
         self._resynced_for: int | None = None
         self.rejected: dict[str, int] = dict.fromkeys(
-            ("crc", "length", "range", "repeated", "counter", "auth", "resync"), 0
+            ("crc", "length", "range", "repeated", "conflict", "counter", "auth", "resync"), 0
         )
         self.secoc = secoc
         self._cmd_rx: FreshnessReceiver | None = None
@@ -571,10 +577,19 @@ class PlantNode:
             return []
         counter = decoded.counter
         last, self._cmd_counter = self._cmd_counter, counter
+        previous, self._cmd_data = self._cmd_data, frame.data
         if counter is not None:
             status = counter_status(last, counter, self._modulus, self._max_delta_counter)
             if status is CounterStatus.REPEATED:
-                self.rejected["repeated"] += 1
+                if frame.data == previous:
+                    self.rejected["repeated"] += 1  # a duplicate
+                    return []
+                # The same counter with other bytes: two senders of commands, one of them a
+                # spoofer that sent the next counter before the ECU. Which one is the ECU's
+                # cannot be told, so neither holds: the hydraulics follow the driver until
+                # the next valid command.
+                self.rejected["conflict"] += 1
+                self._release_control(now_ns)
                 return []
             if status is CounterStatus.WRONG_SEQUENCE:
                 self.rejected["counter"] += 1
@@ -685,6 +700,14 @@ class PlantNode:
         self._t_ns = until_ns
         if limit is not None and until_ns >= limit:
             self._finished = True
+
+    def _release_control(self, now_ns: int) -> None:
+        """From ``now_ns`` the held command no longer controls the hydraulics (they follow
+        the driver, as after ``AbsActive`` 0); it still counts as held for the timeout."""
+        self._prepared = None
+        self._advance(now_ns)
+        if not self._finished:
+            self._control_bar = None
 
     def _integrate(self, end_s: float) -> bool:
         """One piece of :meth:`_advance`: :meth:`_segment`, or :meth:`_valve_segment` with the

@@ -9,8 +9,8 @@ recovery state. The nodes' code is never called.
 The checks, in order, per received frame of a consumed message: length (the DBC length), E2E
 (CRC correct and alive counter 0..14: Profile 1 has no counter 15, the E2E library refuses it
 as it refuses a wrong CRC), range (every signal's decoded value within its DBC min/max), alive
-counter (``delta = (received - reference) mod 15``: 0 repeated, or a conflict at the ECU when
-the bytes differ from those of the frame that set the reference, 1..3 accepted, more a counter
+counter (``delta = (received - reference) mod 15``: 0 repeated, or a conflict when the bytes
+differ from those of the frame that set the reference, 1..3 accepted, more a counter
 error; the reference follows every frame that passed E2E and range, as Profile 1 resyncs),
 validity bits.
 
@@ -438,8 +438,8 @@ class CounterReference:
 
     def judge(self, counter: int, data: bytes | None = None) -> tuple[str | None, int | None]:
         """(REPEATED, CONFLICT, COUNTER or None, the delta or None for the first frame);
-        resyncs. ``data``: the frame's bytes, for the ECU's rule (a repeat of other bytes is
-        a CONFLICT); None: the plant's (every repeat is REPEATED)."""
+        resyncs. ``data``: the frame's bytes (a repeat of other bytes is a CONFLICT); None:
+        every repeat is REPEATED."""
         last, self.reference = self.reference, counter
         previous, self.reference_data = self.reference_data, data or b""
         if last is None:
@@ -655,7 +655,7 @@ class PlantReference:
     counter: CounterReference = field(init=False)
     counts: dict[str, int] = field(
         default_factory=lambda: dict.fromkeys(
-            (CRC, LENGTH, RANGE, REPEATED, COUNTER, AUTH, RESYNC), 0
+            (CRC, LENGTH, RANGE, REPEATED, CONFLICT, COUNTER, AUTH, RESYNC), 0
         )
     )
     values: dict[str, int] | None = None
@@ -685,7 +685,7 @@ class PlantReference:
                 reason = RESYNC if secoc.refused else AUTH
         if reason is None:
             assert counter is not None
-            reason, delta = self.counter.judge(counter)
+            reason, delta = self.counter.judge(counter, data)
             if delta is not None:
                 self.deltas.add(delta)
         if reason is not None:

@@ -19,18 +19,20 @@ again right after it (age 0: a duplicate of the latest). Its delta is ``(-a) mod
   ages 3-11. Two such replays within the ECU's error window (10 frames) are three errors:
   the message fails and the ECU goes to FAULT (a denial of service, not a takeover).
 
-The ECU tells a repeat from a conflict: a frame at delta 0 whose bytes differ from those of the
+Both nodes tell a repeat from a conflict: a frame at delta 0 whose bytes differ from those of the
 frame that set the reference is no duplicate but a second sender (a *conflict*: dropped, and an
-error). So at the ECU the repeated verdicts above are conflicts unless the bytes are the same
+error at the ECU, the end of the held command's control at the plant). So the repeated
+verdicts above are conflicts unless the bytes are the same
 (the duplicate at age 0): a replay at age 15 or 30, and the genuine frame after an accepted
-replay at age 14. The plant drops every delta 0 as repeated.
+replay at age 14. The plant judges alike.
 
 A *race-ahead* frame carries the counter the real sender will use next and arrives just before
-it: delta 1, accepted; the genuine frame is then delta 0. At the plant it is dropped as
-repeated, which is not an error: an attacker who does this every period owns the command and
-nothing is ever faulted. At the ECU each genuine frame is a conflict: the third in its error
-window fails the message and the ECU goes to FAULT, handing the brake back to the driver (a
-denial of service, not a takeover; the attacker's values steered two control steps).
+it: delta 1, accepted; the genuine frame is then delta 0 with other bytes, a conflict. At the
+plant the command then controls nothing: the driver's pressure holds until the next command,
+so the attacker's command acts only from its frame to the genuine one (1 ms of each 10 at the
+attack campaign's lead). At the ECU the third conflict in its error window fails the message
+and the ECU goes to FAULT, handing the brake back to the driver (a denial of service, not a
+takeover; the attacker's values steered two control steps).
 
 No counter rule can do better with 4 bits: only authentication (a MAC over a freshness value
 the attacker cannot predict) tells a genuine frame from a replayed or forged one.
@@ -80,8 +82,8 @@ def replay_verdicts(age: int) -> tuple[str | None, str | None]:
 
 
 def ecu_replay_verdicts(age: int) -> tuple[str | None, str | None]:
-    """:func:`replay_verdicts` at the ECU: a repeat is a conflict unless its bytes are those of
-    the frame that set the reference (only the replay at age 0 is: a duplicate)."""
+    """:func:`replay_verdicts` as the nodes judge: a repeat is a conflict unless its bytes are
+    those of the frame that set the reference (only the replay at age 0 is: a duplicate)."""
     replay, after = replay_verdicts(age)
     return (
         "conflict" if replay == "repeated" and age != 0 else replay,
@@ -241,7 +243,7 @@ def test_plant_replay_at_every_age(age: int) -> None:
     for k in range(WARMUP_FRAMES):
         t = k * 10 * MS
         plant.on_frame(sender.send_raws(_raws(sender.rules, 100 + k)), t)
-    expect_replay, expect_next = replay_verdicts(age)
+    expect_replay, expect_next = ecu_replay_verdicts(age)  # (the plant's rule is the ECU's)
     stale = sender.history[-1 - age]
     before = dict(plant.rejected)
     plant.on_frame(stale, t + 5 * MS)
@@ -261,7 +263,7 @@ def test_plant_replay_at_every_age(age: int) -> None:
         assert plant.commanded_pressure_bar == want["PressureCmd"]
 
 
-def test_plant_race_ahead_owns_the_command() -> None:
+def test_plant_race_ahead_is_a_conflict_that_hands_the_brake_back() -> None:
     plant, sender = _plant(), GenuineSender(pressure_cmd_rules())
     rng = random.Random("race-plant")
     for k in range(100):
@@ -269,9 +271,11 @@ def test_plant_race_ahead_owns_the_command() -> None:
         forged = forged_frame(rng, sender.rules, sender.counter, e2e_protect)
         plant.on_frame(forged, t - 100_000)
         plant.on_frame(sender.send_raws(_raws(sender.rules, 100)), t)
+        # The forged command taken (it came first), then the genuine one on its counter: a
+        # conflict, so neither holds the hydraulics: the driver's pressure until the next.
         assert plant.commanded_pressure_bar == CODEC.decode(forged).signals["PressureCmd"]
-    # Every genuine command dropped as a duplicate, every forged one applied.
-    assert plant.rejected == {**dict.fromkeys(plant.rejected, 0), "repeated": 100}
+        assert not plant.ecu_controls(t + 1)
+    assert plant.rejected == {**dict.fromkeys(plant.rejected, 0), "conflict": 100}
     assert plant.commands_accepted == 100
 
 

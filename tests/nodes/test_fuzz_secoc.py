@@ -121,8 +121,7 @@ def test_ecu_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> None
     # sender's authentic frames only (an attacker's out-of-range frame is unauthentic, and
     # that is checked first); resync: forged frames while unsynchronised, the budget spent.
     reasons = {r for r, n in bd.counts.items() if n > 0}
-    # (resync: the frames while unsynchronised, within the budget's refill after a search)
-    assert reasons - {"repeated", RESYNC} == {"crc", "length", "range", "counter", AUTH}, reasons
+    _assert_secured_reasons(reasons)
     assert ws.counts[AUTH] == 0
     # Garbage never failed BRAKE_DEMAND: its only failures are timeouts (silent sender).
     assert bd.failures_by_window == 0 and bd.failures_by_timeout > 0
@@ -138,14 +137,26 @@ def test_ecu_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> None
     assert ecu.rejected_total == ref.rejected_total()
 
 
+def _assert_secured_reasons(reasons: set[str]) -> None:
+    """The rejections of a secured message under the fuzz: every kind, besides the repeats,
+    conflicts (a genuine frame on a counter already seen) and resyncs (the frames while
+    unsynchronised, within the budget's refill after a search) that a chunk may not meet."""
+    assert reasons - {"repeated", "conflict", RESYNC} == {
+        "crc",
+        "length",
+        "range",
+        "counter",
+        AUTH,
+    }, reasons
+
+
 @pytest.mark.parametrize("chunk", range(PLANT_CHUNKS))
 def test_plant_with_secoc_matches_the_reference_frame_by_frame(chunk: int) -> None:
     plant, ref, tally, traffic = plant_run(4000 + chunk, PLANT_CHUNK_FRAMES, secoc=True)
     assert tally.frames >= PLANT_CHUNK_FRAMES
     _assert_secoc_traffic_covered(traffic)
     reasons = {r for r, n in ref.counts.items() if n > 0}
-    # (resync: the frames while unsynchronised, within the budget's refill after a search)
-    assert reasons - {"repeated", RESYNC} == {"crc", "length", "range", "counter", AUTH}, reasons
+    _assert_secured_reasons(reasons)
     assert plant.rejected == {**dict.fromkeys(plant.rejected, 0), **ref.counts}
     assert tally.attacks_refused > 5000 and tally.genuine_secured > 5000
     assert plant.commands_accepted == ref.accepted > 5000

@@ -195,17 +195,20 @@ def test_plant_command_counter_fast_path_matches_counter_status() -> None:
     accepted = 0
     last: int | None = None
     counter = 0
+    previous = b""
     for k in range(400):
         counter = (counter + rng.choice((0, 1, 1, 1, 2, 3, 4, 7, 14))) % 15
         status = counter_status(last, counter, 15, node.config.max_delta_counter)
         last = counter
+        frame = command(counter, 10.0 + k % 50)
+        previous, data = frame.data, previous
         if status is CounterStatus.REPEATED:
-            expected["repeated"] += 1
+            expected["repeated" if frame.data == data else "conflict"] += 1
         elif status is CounterStatus.WRONG_SEQUENCE:
             expected["counter"] += 1
         else:
             accepted += 1
-        node.on_frame(command(counter, 10.0 + k % 50), k * MS)
+        node.on_frame(frame, k * MS)
         assert node.rejected == expected and node.commands_accepted == accepted
 
 

@@ -75,7 +75,7 @@ def test_bad_crc_or_counter_command_updates_nothing() -> None:
     node = PlantNode()
     node.on_frame(command(3, 50.0), 0)
     node.on_frame(corrupt(command(4, 10.0)), MS)
-    node.on_frame(command(3, 10.0), 2 * MS)  # repeated counter
+    node.on_frame(command(3, 50.0), 2 * MS)  # repeated counter (a duplicate: the same bytes)
     node.on_frame(command(7, 10.0), 3 * MS)  # jump of 4
     assert node.commanded_pressure_bar == 50.0
     assert node.rejected == {
@@ -83,6 +83,7 @@ def test_bad_crc_or_counter_command_updates_nothing() -> None:
         "length": 0,
         "range": 0,
         "repeated": 1,
+        "conflict": 0,
         "counter": 1,
         "auth": 0,
         "resync": 0,
@@ -260,3 +261,20 @@ def test_a_rejected_command_changes_nothing_but_the_rejection_counts() -> None:
     cmd_id = CODEC.frame_id("BRAKE_PRESSURE_CMD")
     busy = _changes_nothing(lambda cmd: [corrupt(cmd), Frame(cmd_id, cmd.data[:5]), cmd])
     assert busy.rejected["crc"] == busy.rejected["length"] == busy.rejected["repeated"] == 99 + 33
+
+
+def test_a_repeated_counter_with_other_bytes_is_a_conflict_that_hands_the_brake_back() -> None:
+    # Another sender's command on the ECU's next counter, then the ECU's own on it: the plant
+    # cannot tell which is the ECU's, so neither controls; the next valid command does again.
+    node = PlantNode(PlantConfig(driver=PanicStop(pressure_bar=100.0, ramp_s=0.0)))
+    node.on_frame(command(3, 50.0), 0)
+    assert node.ecu_controls(MS)
+    node.on_frame(command(4, 0.0), 5 * MS)  # the spoofer's, ahead of the ECU
+    node.on_frame(command(4, 40.0), 6 * MS)  # the ECU's own: the same counter, other bytes
+    assert node.rejected["conflict"] == 1 and node.rejected["repeated"] == 0
+    assert node.commanded_pressure_bar == 0.0  # (the first one taken)
+    assert node.command_active(7 * MS) and not node.ecu_controls(7 * MS)
+    node.on_tick(8 * MS)
+    assert node.applied_pressure_bar == 100.0  # the driver's
+    node.on_frame(command(5, 30.0), 10 * MS)
+    assert node.ecu_controls(11 * MS) and node.commanded_pressure_bar == 30.0
