@@ -10,17 +10,17 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
   counter (a repeated counter or a jump above ``max_delta_counter`` is rejected, the reference
   resynchronised as in AUTOSAR E2E Profile 1; a repeated counter with other bytes than the
   command that set it is a ``conflict``, two senders of commands, and ends the held command's
-  control: the hydraulics follow the driver until the next valid command); a ``PressureCmd`` in
-  the DBC's range but below 0 or not finite (a DBC of the user's own may allow it) is a
-  ``range`` rejection too. With SecOC on (``secoc``, :mod:`dbc.secoc`) the command is
-  authenticated (freshness and MAC) after length and CRC and before its range and counter are
-  looked at, and ``BRAKE_DEMAND`` is sent secured. A rejected command changes nothing but a
-  conflict's end of control and is counted (``rejected``: crc, length, range, repeated,
-  conflict, counter, auth, resync: refused unsearched while unsynchronised, the
-  resynchronisation budget short). Frames of other ids are ignored before anything else: they
-  neither advance the integration nor drop a prepared tick, and a rejected command other than
-  a conflict does neither either: no junk, forged or stale frame, nor its timing, moves the
-  plant's physics.
+  control: the hydraulics follow the driver until :data:`CONFLICT_RECOVERY_COMMANDS` valid
+  commands with no conflict between them have come); a ``PressureCmd`` in the DBC's range but
+  below 0 or not finite (a DBC of the user's own may allow it) is a ``range`` rejection too.
+  With SecOC on (``secoc``, :mod:`dbc.secoc`) the command is authenticated (freshness and MAC)
+  after length and CRC and before its range and counter are looked at, and ``BRAKE_DEMAND`` is
+  sent secured. A rejected command changes nothing but a conflict's end of control and is
+  counted (``rejected``: crc, length, range, repeated, conflict, counter, auth, resync: refused
+  unsearched while unsynchronised, the resynchronisation budget short). Frames of other ids are
+  ignored before anything else: they neither advance the integration nor drop a prepared tick,
+  and a rejected command other than a conflict does neither either: no junk, forged or stale
+  frame, nor its timing, moves the plant's physics.
   A frame on an id the plant itself sends (:func:`published_ids`) is counted
   (``foreign_on_own_ids``): the node never receives its own frames (a wall runner drops its
   echoes, a simulated bus does not deliver them), so it came from another sender on our ids,
@@ -95,6 +95,12 @@ _Ticked = tuple[list[Frame], list[int], list[int], int | None]
 
 # advance() lands v on 4 km/h within 1e-12 m/s: at or below this, the stop speed is reached.
 _STOP_REACHED_M_S = STOP_SPEED_M_S + 1e-9
+
+#: Valid commands after a conflict that are taken (held, timed) without controlling the
+#: hydraulics, the driver's pressure meanwhile: as many as the ECU's receive supervision asks of
+#: a failed message before it trusts it again (``ecu.config.EcuConfig.recovery_frames``). A
+#: spoofer then cannot win the command back with its next frame, on either side of the ECU's.
+CONFLICT_RECOVERY_COMMANDS = 5
 
 
 @dataclass(frozen=True, slots=True)
@@ -316,6 +322,8 @@ class PlantNode:
         self._cmd_counter: int | None = None
         # The bytes of the command that set _cmd_counter (a repeat of other bytes conflicts).
         self._cmd_data = b""
+        # Valid commands still to come before one controls again (after a conflict).
+        self._conflict_holdoff = 0
         # The timeout instant the SecOC receiver was last resynchronised for.
         self._resynced_for: int | None = None
         self.rejected: dict[str, int] = dict.fromkeys(
@@ -589,6 +597,7 @@ class PlantNode:
                 # cannot be told, so neither holds: the hydraulics follow the driver until
                 # the next valid command.
                 self.rejected["conflict"] += 1
+                self._conflict_holdoff = CONFLICT_RECOVERY_COMMANDS
                 self._release_control(now_ns)
                 return []
             if status is CounterStatus.WRONG_SEQUENCE:
@@ -602,6 +611,9 @@ class PlantNode:
             return []
         self._cmd_bar = bar
         controls = signals["AbsActive"] == 1 and signals["PressureCmdInvalid"] == 0
+        if self._conflict_holdoff:
+            self._conflict_holdoff -= 1
+            controls = False  # two senders lately: not yet trusted to set the brake
         self._control_bar = bar if controls else None
         if controls:
             self._control_target_nm = self._target_of(bar)

@@ -7,7 +7,7 @@ from collections.abc import Callable
 from dbc.frame import Frame
 from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import PlantNode, TraceSample
+from plant.node import CONFLICT_RECOVERY_COMMANDS, PlantNode, TraceSample
 from plant.vehicle import STOP_SPEED_M_S
 from tests.nodes.nodekit import CODEC, MS, command, corrupt
 
@@ -276,5 +276,31 @@ def test_a_repeated_counter_with_other_bytes_is_a_conflict_that_hands_the_brake_
     assert node.command_active(7 * MS) and not node.ecu_controls(7 * MS)
     node.on_tick(8 * MS)
     assert node.applied_pressure_bar == 100.0  # the driver's
-    node.on_frame(command(5, 30.0), 10 * MS)
-    assert node.ecu_controls(11 * MS) and node.commanded_pressure_bar == 30.0
+    # Five valid commands are taken without controlling (a spoofer cannot win the brake back
+    # with its next frame); the sixth controls.
+    for k in range(CONFLICT_RECOVERY_COMMANDS):
+        node.on_frame(command(5 + k, 30.0), (10 + 10 * k) * MS)
+        assert node.commanded_pressure_bar == 30.0 and not node.ecu_controls((11 + 10 * k) * MS)
+    node.on_frame(command(10, 30.0), 60 * MS)
+    assert node.ecu_controls(61 * MS)
+
+
+def test_a_spoofer_following_each_command_with_the_next_counter_never_sets_the_brake() -> None:
+    # The forge-after attack: after each ECU command, one of the spoofer's with the counter the
+    # ECU uses next. Each ECU command then conflicts with the spoofer's on its counter, so no
+    # command controls while the attack lasts (after the first spoofed one), and control comes
+    # back only once the ECU's commands have gone unopposed for the recovery count.
+    node = PlantNode(PlantConfig(driver=PanicStop(pressure_bar=100.0, ramp_s=0.0)))
+    node.on_frame(command(0, 50.0), 0)
+    controlled = []
+    for k in range(1, 21):
+        t = 10 * k * MS
+        node.on_frame(command(k % 15, 0.0), t - 9 * MS)  # the spoofer's
+        controlled.append(node.ecu_controls(t - 8 * MS))
+        node.on_frame(command(k % 15, 50.0), t)  # the ECU's, on the same counter
+        controlled.append(node.ecu_controls(t + MS))
+    assert node.rejected["conflict"] == 20
+    assert controlled[0] and not any(controlled[1:])  # the first spoofed one alone, 1 ms
+    for k in range(21, 21 + CONFLICT_RECOVERY_COMMANDS + 1):
+        node.on_frame(command(k % 15, 50.0), 10 * k * MS)
+    assert node.ecu_controls((10 * k + 1) * MS)
