@@ -445,7 +445,10 @@ class EcuNode:
             self._refresh(now_ns)
             return []
         previous_ns = sup.last_valid_ns
-        rejected = sup.accept(decoded, now_ns, frame.data)
+        # A secured frame is compared by its authentic PDU: a repeat with a new freshness value
+        # and MAC but the same values is the sender's (it authenticated), no second sender.
+        data = frame.data if verifier is None else frame.data[: verifier.spec.authentic_length]
+        rejected = sup.accept(decoded, now_ns, data)
         self._refresh(now_ns)
         if rejected is not None:
             return []

@@ -31,19 +31,21 @@ corrupted frame is a bus event a production ECU rides through on its last good d
 on it hands a locked wheel to the driver for ``recovery_frames`` frames (the study measured
 metres of stopping distance at 1 % loss). A message is *failed* when
 
-- (a) it *times out*: ``now - last_valid >= timeout_ns`` (threshold included). A frozen counter
-  or a sensor that stops lands here, since a repeated frame is not valid; the failure also
-  reports the reasons of the frames rejected since the last valid one (a frozen counter shows
-  as timeout + counter). Time comes first: a frame received at or after the timeout instant
-  is judged once the timeout is registered, as an error of the failure if it is one (on a
-  hostile bus, below, a garbage frame then adds nothing), or
+- (a) it *times out*: ``now - last_valid >= timeout_ns`` (threshold included). A sensor that
+  stops lands here, and one that repeats its last frame byte for byte (a repeated frame is not
+  valid); the failure also reports the reasons of the frames rejected since the last valid one
+  (such a frozen sender shows as timeout + counter). A counter that freezes while the values
+  change is a conflict at every frame, and trips the error window (b) first. Time comes first: a
+  frame received at or after the timeout instant is judged once the timeout is registered, as an
+  error of the failure if it is one (on a hostile bus, below, a garbage frame then adds
+  nothing), or
 - (b) the *error window* trips: more than ``max_errors_in_window`` of the last
   ``error_window_frames`` received frames of the message were errors. Errors are CRC, LENGTH,
-  RANGE, INVALID, COUNTER and CONFLICT rejections. A REPEATED frame (delta 0, the same bytes)
-  is a duplicate: counted,
-  dropped, and it takes a window slot, but it is not an error (a bus-level repeat says nothing
-  bad about the sender; a sender that only repeats is caught by the timeout). The failure
-  reports the error reasons in the window.
+  RANGE, INVALID, COUNTER and CONFLICT rejections. A REPEATED frame (delta 0, the same bytes;
+  a secured frame's authentic PDU the same) is a duplicate: counted, dropped, and it takes a
+  window slot, but it is not an error (a bus-level repeat says nothing bad about the sender; a
+  sender that only repeats is caught by the timeout). The failure reports the error reasons in
+  the window.
 
 Hostile bus (``integrity_errors_qualify`` False, what the ECU sets for a SecOC-secured
 message when SecOC is on): CRC, LENGTH and AUTH rejections are counted (and reported as a
@@ -253,7 +255,8 @@ class RxSupervisor:
         now_ns
             Receive time [ns].
         data
-            The frame's bytes (a repeated counter with other bytes is a conflict).
+            The frame's bytes, a secured frame's authentic PDU (a repeated counter with other
+            bytes is a conflict).
 
         Returns
         -------

@@ -585,11 +585,14 @@ class PlantNode:
             return []
         counter = decoded.counter
         last, self._cmd_counter = self._cmd_counter, counter
-        previous, self._cmd_data = self._cmd_data, frame.data
+        # (a secured command by its authentic PDU: the same values with a new freshness value
+        # and MAC authenticated as the ECU's, no second sender)
+        data = frame.data if verifier is None else frame.data[: verifier.spec.authentic_length]
+        previous, self._cmd_data = self._cmd_data, data
         if counter is not None:
             status = counter_status(last, counter, self._modulus, self._max_delta_counter)
             if status is CounterStatus.REPEATED:
-                if frame.data == previous:
+                if data == previous:
                     self.rejected["repeated"] += 1  # a duplicate
                     return []
                 # The same counter with other bytes: two senders of commands, one of them a

@@ -665,7 +665,8 @@ def _without_torn_line(raw: IO[bytes], path: str | os.PathLike[str]) -> IO[bytes
     if cut in (0, end):
         return raw  # ends at a line, or is one line without an end: read as it is
     log.warning(
-        "%s: its last line is unterminated (cut off mid-write): ignored (%d bytes)",
+        "%s: its last line has no line end (cut off mid-write, which may have shortened it "
+        "into another frame, or a writer that ends without one): ignored (%d bytes)",
         os.fspath(path),
         end - cut,
     )

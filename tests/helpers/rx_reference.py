@@ -10,7 +10,8 @@ The checks, in order, per received frame of a consumed message: length (the DBC 
 (CRC correct and alive counter 0..14: Profile 1 has no counter 15, the E2E library refuses it
 as it refuses a wrong CRC), range (every signal's decoded value within its DBC min/max), alive
 counter (``delta = (received - reference) mod 15``: 0 repeated, or a conflict when the bytes
-differ from those of the frame that set the reference, 1..3 accepted, more a counter
+(a secured frame's authentic PDU) differ from those of the frame that set the reference, 1..3
+accepted, more a counter
 error; the reference follows every frame that passed E2E and range, as Profile 1 resyncs),
 validity bits.
 
@@ -510,6 +511,10 @@ class MessageReference:
             self.failure |= {TIMEOUT} | self.since_valid
             self.streak = 0
 
+    def _compared(self, data: bytes) -> bytes:
+        """What a repeat is compared by: the bytes, a secured frame's authentic PDU."""
+        return data if self.secoc is None else data[: self.secoc.rules.authentic_length]
+
     def judge(self, data: bytes, now_ns: int) -> tuple[str | None, dict[str, int]]:
         """Why the frame is rejected (None: valid) and its raw values; moves the counter.
 
@@ -523,7 +528,7 @@ class MessageReference:
         if reason is not None:
             return reason, raws
         assert counter is not None
-        reason, delta = self.counter.judge(counter, data)
+        reason, delta = self.counter.judge(counter, self._compared(data))
         if delta is not None:
             self.deltas.add(delta)
         if reason is not None:
@@ -685,7 +690,8 @@ class PlantReference:
                 reason = RESYNC if secoc.refused else AUTH
         if reason is None:
             assert counter is not None
-            reason, delta = self.counter.judge(counter, data)
+            compared = data if secoc is None else data[: secoc.rules.authentic_length]
+            reason, delta = self.counter.judge(counter, compared)
             if delta is not None:
                 self.deltas.add(delta)
         if reason is not None:

@@ -296,3 +296,26 @@ def test_after_a_command_timeout_the_plant_resynchronises() -> None:
     assert node.rejected["auth"] == 1
     # Counter 3 after 1 (the refused frame did not move the reference): accepted.
     assert node.commands_accepted == 3 and node.commanded_pressure_bar == 80.0
+
+
+def test_a_secured_repeat_of_the_same_values_is_a_duplicate_not_a_conflict() -> None:
+    # A secured frame repeated on its counter with a new freshness value and MAC but the same
+    # values authenticated as the sender's: compared by its authentic PDU, a duplicate (the same
+    # fault without SecOC is one too); other values on the counter are a conflict.
+    node, _ = secured_ecu()
+    tx = sender("BRAKE_DEMAND")
+    node.on_frame(secured(tx, brake_demand(5, 40.0)), 0)
+    again = secured(tx, brake_demand(5, 40.0))  # the same PDU, the next freshness value
+    node.on_frame(again, MS)
+    assert node.auth_failures == 0
+    assert node.rejected[Reason.REPEATED] == 1 and node.rejected[Reason.CONFLICT] == 0
+    node.on_frame(secured(tx, brake_demand(5, 60.0)), 2 * MS)
+    assert node.rejected[Reason.CONFLICT] == 1
+    # The plant alike, for a secured command.
+    plant = PlantNode(PlantConfig(), secoc=SecOcContext(KEY))
+    cmd_tx = sender("BRAKE_PRESSURE_CMD")
+    plant.on_frame(secured(cmd_tx, command(3, 50.0)), 0)
+    plant.on_frame(secured(cmd_tx, command(3, 50.0)), MS)
+    assert plant.rejected["repeated"] == 1 and plant.rejected["conflict"] == 0
+    plant.on_frame(secured(cmd_tx, command(3, 20.0)), 2 * MS)
+    assert plant.rejected["conflict"] == 1

@@ -163,7 +163,8 @@ def test_an_unterminated_last_line_is_read_as_not_there(
     with caplog.at_level(logging.WARNING, logger="vbus.log"):
         assert len(read_messages(path)) == frames
         assert len(read_log(path)) == frames
-    assert f"{path}: its last line is unterminated (cut off mid-write): ignored" in caplog.text
+    assert f"{path}: its last line has no line end (cut off mid-write" in caplog.text
+    assert "or a writer that ends without one): ignored" in caplog.text
 
 
 @pytest.mark.parametrize(

@@ -232,9 +232,9 @@ class EcuMonitor:
                 self._warn(
                     "conflict",
                     f"a {name} frame repeated the alive counter of the one before it with other "
-                    "bytes: a second sender on that id (a spoofer sending each counter just "
-                    "before the genuine frame, or two plants); rejected as a conflict, an error "
-                    "(counted in the summary)",
+                    "values: a second sender on that id (a spoofer sending each counter just "
+                    "before or after the genuine frame, or two plants), or a sender whose "
+                    "counter froze; rejected as a conflict, an error (counted in the summary)",
                 )
             auth = self.node.auth_failures
             if auth != self._auth_seen:

@@ -384,32 +384,24 @@ def _run_series(
             "wall": None if live is None else plant_results.wall_summary(live),
         }
 
-    unsaved: list[str] = []  # why the saves between stops failed (warned about once)
     lateness = StopLateness()
 
     saves: list[plant_results.StopSaves] = []  # the saves between stops (made with the series)
+
+    def say_warning(line: str | None) -> None:
+        if line is not None:
+            say(f"{PROG}: warning: {line}")
 
     def report(result: StopResult) -> None:
         if runner:
             lateness.mark(result, runner[0].stats, series.wheel_speed_period_ns)
         print(result_line(result, limit_m, act_limit_m), flush=True)
         if args.results is not None and not series.finished:
-            between_stops_failed(saves[0])
+            # A full disk must not end the series: the stops run on, the file keeps its last
+            # version, and the save at the end (which raises) is tried as always.
+            say_warning(saves[0].warning(ended=False))
             if saves[0].due():  # every finished stop, as it ends, while a save is due
                 saves[0].save(results(None), result.index)
-
-    def between_stops_failed(saves: plant_results.StopSaves) -> None:
-        # A full disk must not end the series: the stops run on, the file keeps its last
-        # version, and the save at the end (which raises) is tried as always.
-        failed = saves.failure()
-        if failed is not None:
-            if not unsaved:
-                say(
-                    f"{PROG}: warning: --results {args.results} not saved after stop "
-                    f"{failed[0]} ({failed[1].strerror or failed[1]}); the stops go on, the "
-                    "next save is tried after a later stop"
-                )
-            unsaved.append(str(failed[1]))
 
     series = StopSeries(
         config,
@@ -423,13 +415,6 @@ def _run_series(
     )
     if args.results is not None:
         saves.append(plant_results.StopSaves(args.results))
-
-    def saved(*, warn: bool = True) -> list[int]:
-        # The stops at this run's last save that reached the file, once none is in flight.
-        saves[0].finish()
-        if warn:
-            between_stops_failed(saves[0])
-        return [] if saves[0].saved_after is None else [saves[0].saved_after]
 
     try:
         stats = host_node(
@@ -450,7 +435,7 @@ def _run_series(
         elif args.results is not None:
             ended = results(None)
             ended["stop_reason"], ended["stop_detail"] = STOP_REASON_ERROR, one_line(exc)
-            held = saved(warn=False)  # (the final save is the last write)
+            held, _ = saves[0].before_final()  # (the final save is the last write)
             try:
                 plant_results.write_results(args.results, ended)
             except OSError as save_error:  # the error that ended the run is the one to report
@@ -472,11 +457,13 @@ def _run_series(
     for warning in run_warnings(series, stats, args.wait_ecu_s):
         say(f"{PROG}: warning: {warning}")
     if args.results is not None:
-        held = saved()  # (the final save is the last write)
+        held, failed_save = saves[0].before_final()  # (the final save is the last write)
+        say_warning(failed_save)
         try:
             plant_results.write_results(args.results, results(stats))
         except OSError as exc:
             raise VbusError(plant_results.unsaved_line(args.results, exc, held)) from exc
+        saves[0].raise_broken()
     failed = failed_run_exit(stats, args, PROG)
     if failed is not None:
         return failed

@@ -97,6 +97,9 @@ class StopSaves:
         self._writer: threading.Thread | None = None
         self._failed: tuple[int, OSError] | None = None  # not yet reported
         self._broken: Exception | None = None  # a save's error other than OSError: a bug
+        self._lock = threading.Lock()  # the two above, set by the writer, taken by the loop
+        self._warned = False  # a failed save has been warned of (once a run)
+        self._kept: Exception | None = None  # a broken save, raised after the final one
         #: The stops finished at the last save that reached the file (None: none did).
         self.saved_after: int | None = None
 
@@ -125,9 +128,11 @@ class StopSaves:
             write_results(self._path, data, parts=parts)
             self.saved_after = stops
         except OSError as exc:
-            self._failed = (stops, exc)
-        except Exception as exc:  # handed to the run loop, which raises it (finish, failure)
-            self._broken = exc
+            with self._lock:
+                self._failed = (stops, exc)
+        except Exception as exc:  # handed to the run loop, which raises it (failure)
+            with self._lock:
+                self._broken = exc
         finally:
             end_s = self._clock()
             self._due_s = end_s + SAVE_GAP_FACTOR * (end_s - start_s)
@@ -135,11 +140,45 @@ class StopSaves:
     def failure(self) -> tuple[int, OSError] | None:
         """A save that failed since the last call (the stops it held, its error), once; a
         save's error other than an ``OSError`` is raised."""
-        broken, self._broken = self._broken, None
+        with self._lock:
+            broken, self._broken = self._broken, None
+            failed, self._failed = self._failed, None
         if broken is not None:
             raise broken
-        failed, self._failed = self._failed, None
         return failed
+
+    def warning(self, *, ended: bool) -> str | None:
+        """The warning of a save between stops that failed, the first one a run (later ones,
+        or none: None); ``ended``: the run has ended (the final save comes next). A save's
+        error other than an ``OSError`` is raised (:meth:`failure`)."""
+        failed = self.failure()
+        if failed is None or self._warned:
+            return None
+        self._warned = True
+        stops, exc = failed
+        then = (
+            "the final save is tried now"
+            if ended
+            else "the stops go on, the next save is tried after a later stop"
+        )
+        why = exc.strerror or exc
+        return f"--results {self._path} not saved after stop {stops} ({why}); {then}"
+
+    def before_final(self) -> tuple[list[int], str | None]:
+        """Wait for the save in flight: the stops the file then holds (``[N]``, or ``[]`` if
+        no save of this run reached it) and the warning of a failed one (:meth:`warning`); a
+        broken one is kept for :meth:`raise_broken`, so that the final save is made first."""
+        self.finish()
+        try:
+            line = self.warning(ended=True)
+        except Exception as exc:
+            self._kept, line = exc, None
+        return ([] if self.saved_after is None else [self.saved_after]), line
+
+    def raise_broken(self) -> None:
+        """Raise the broken save :meth:`before_final` kept, if any."""
+        if self._kept is not None:
+            raise self._kept
 
     def finish(self) -> None:
         """Wait for the save in flight, if any (its failure stays for :meth:`failure`)."""

@@ -303,9 +303,14 @@ def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
 
         # A stop signal after the runs (results.json whole) skips the figures not yet made, and
         # the report is still written, with those made: the study was interrupted all the same.
-        if not args.no_figures and not stopped():
+        skipped = ""  # the figures a stop signal skipped
+        if not args.no_figures and stopped():
+            skipped = " (no figures made)"
+        elif not args.no_figures:
             figure_files = figures.make_figures(rows, traces, out / "figures")
-            if not stopped():
+            if stopped():
+                skipped = " (the real-car figures not made)"
+            else:
                 car_figures = figures_car.make_figures(real_car, out / "figures")
         text = report.render(doc, figure_files, traces, car_figures)
         write_text_atomic(out / "report.md", text)
@@ -316,7 +321,6 @@ def study(args: argparse.Namespace, stop: StopRequest | None = None) -> int:
         )
         interrupted = None if stop is None else stop.interrupted_exit_code
         if stop is not None and interrupted is not None:
-            skipped = "" if args.no_figures else " (figures not yet made skipped)"
             print(
                 f"brake-study: stopped by {stop.signal_name} after the runs: "
                 f"results.json complete, report.md written{skipped}",

@@ -174,3 +174,38 @@ def test_a_save_that_breaks_otherwise_is_raised_in_the_run_loop(
     saves.finish()
     with pytest.raises(ZeroDivisionError):
         saves.failure()
+
+
+def test_a_broken_save_between_stops_is_raised_after_the_final_save(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The save after the last-but-one stop breaks (not an OSError: a bug): the final save is
+    # still made, whole, and then the error ends the run (exit 1).
+    write = plant_results.write_results
+    calls: list[int] = []
+
+    def breaks_between(path: str, data: dict[str, Any], **kw: Any) -> None:
+        calls.append(len(data["stops"]))
+        if data["stop_reason"] is None and len(data["stops"]) == 1:
+            raise ZeroDivisionError("division by zero")
+        write(path, data, **kw)
+
+    monkeypatch.setattr(plant_results, "write_results", breaks_between)
+    results = tmp_path / "plant.json"
+    argv = [*SHORT, "-c", "saves-broken", "--stops", "2", "--results", str(results)]
+    assert plant_cli.main(argv) == 1
+    err = capsys.readouterr().err
+    assert "error: division by zero" in err
+    saved = json.loads(results.read_text(encoding="utf-8"))
+    assert saved["stop_reason"] == "finished" and len(saved["stops"]) == 2
+
+
+def test_a_failed_save_warned_of_after_the_run_says_the_final_save_comes() -> None:
+    saves = plant_results.StopSaves("plant.json")
+    saves._failed = (3, OSError(28, "No space left on device"))
+    held, line = saves.before_final()
+    assert held == [] and line == (
+        "--results plant.json not saved after stop 3 (No space left on device); the final "
+        "save is tried now"
+    )
+    assert saves.warning(ended=True) is None  # once a run

@@ -173,7 +173,10 @@ def test_a_signal_during_the_figures_is_the_exit_code_and_skips_the_rest(
     err = capsys.readouterr().err
     assert code == 130, err
     assert made == ["matrix"]
-    assert "stopped by SIGINT after the runs: results.json complete, report.md written" in err
+    assert (
+        "stopped by SIGINT after the runs: results.json complete, report.md written (the "
+        "real-car figures not made)" in err
+    )
     doc = json.loads((out / "results.json").read_text())
     assert "stopped_by" not in doc and len(doc["runs"]) == len(_quick_keys())
     assert (out / "report.md").is_file()
