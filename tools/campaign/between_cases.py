@@ -17,11 +17,15 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Callable
 from typing import Any
 
 import can
 
+from dbc.codec import Codec
+from dbc.errors import FrameError, RangeError
 from dbc.frame import Frame
+from dbc.secoc import SecOcContext
 from tools.common.parked import ParkedCar
 from vbus.clock import Clock, MonotonicClock
 from vbus.errors import one_line
@@ -29,17 +33,49 @@ from vbus.wall import WallRunner
 
 log = logging.getLogger(__name__)
 
+#: A frame received between two cases, at its node time.
+Verify = Callable[[Frame, int], None]
+
 START_POLL_S = 0.001
 """How often :meth:`ParkedBetween.start` looks whether its runner ended without a tick."""
 
 
-class ParkedNode:
-    """The parked car as a node: its frames on their schedule from node time 0, every frame
-    received ignored; :attr:`finished` after the first tick once :attr:`last` is set (the
-    runner ends right after it sent frames, not a period after)."""
+def command_verifier(codec: Codec, context: SecOcContext | None) -> Verify | None:
+    """With SecOC on, what keeps the campaign's ``BRAKE_PRESSURE_CMD`` receiver in step while
+    the car stands parked between two cases: each command of the right id and length that
+    passes its CRC is verified (its freshness value taken when authentic), as a case's node
+    does; else None. The ECU commands on between the cases (the parked car's ``WHEEL_SPEED``
+    goes on): a receiver left behind by more than its truncated freshness value bridges would
+    meet the next case's first commands unsynchronised."""
+    spec = None if context is None else codec.secoc_spec("BRAKE_PRESSURE_CMD")
+    if context is None or spec is None:
+        return None
+    receiver = context.receiver(spec)
+    ident = codec.frame_id("BRAKE_PRESSURE_CMD")
 
-    def __init__(self, car: ParkedCar) -> None:
+    def verify(frame: Frame, now_ns: int) -> None:
+        if frame.is_extended_id or frame.arbitration_id != ident:
+            return
+        try:
+            codec.decode(frame)
+        except RangeError:
+            pass  # authenticated first, as the plant does
+        except FrameError:
+            return  # length or CRC: never verified
+        receiver.accept(frame.data, now_ns)
+
+    return verify
+
+
+class ParkedNode:
+    """The parked car as a node: its frames on their schedule from node time 0, frames
+    received ignored but for ``verify`` (:func:`command_verifier`); :attr:`finished` after the
+    first tick once :attr:`last` is set (the runner ends right after it sent frames, not a
+    period after)."""
+
+    def __init__(self, car: ParkedCar, verify: Verify | None = None) -> None:
         self._car = car
+        self._verify = verify
         #: Set (from another thread): the next tick is the last.
         self.last = False
         #: The last tick was made.
@@ -59,7 +95,9 @@ class ParkedNode:
         return self._car.frames(now_ns)
 
     def on_frame(self, frame: Frame, now_ns: int) -> list[Frame]:
-        """Nothing: between two cases no frame is judged."""
+        """Nothing but ``verify``: between two cases no frame is judged."""
+        if self._verify is not None:
+            self._verify(frame, now_ns)
         return []
 
 
@@ -78,12 +116,19 @@ class ParkedBetween:
         the freshness state persisted as in a case).
     clock
         The runner's clock (None: :class:`vbus.clock.MonotonicClock`).
+    verify
+        Given every frame received (:func:`command_verifier`; None: nothing).
     """
 
     def __init__(
-        self, car: ParkedCar, bus: can.BusABC, wrap: Any = None, clock: Any = None
+        self,
+        car: ParkedCar,
+        bus: can.BusABC,
+        wrap: Any = None,
+        clock: Any = None,
+        verify: Verify | None = None,
     ) -> None:
-        self._node = node = ParkedNode(car)
+        self._node = node = ParkedNode(car, verify)
         self._car = car
         self._runner = WallRunner(
             node if wrap is None else wrap(node),

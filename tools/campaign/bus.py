@@ -22,7 +22,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 from tools.campaign import trace
-from tools.campaign.between_cases import HandOverClock, ParkedBetween
+from tools.campaign.between_cases import HandOverClock, ParkedBetween, command_verifier
 from tools.campaign.bus_case import BuiltCase, BusCase, OnRunningCounters
 from tools.campaign.bus_watch import report_plant_watch, warn_cases
 from tools.campaign.cases import Case
@@ -100,6 +100,7 @@ def run_bus(
                 warn_unauthenticated("brake-jitter")
             persistence = None if secoc is None else secoc[1]
             wrap = None if persistence is None else lambda n: SecOcHost(n, persistence)
+            verify = command_verifier(Codec(), context)  # (SecOC on: commands between cases)
             for i, case in enumerate(cases):
                 if stop.requested:
                     break
@@ -125,7 +126,7 @@ def run_bus(
                     if i + 1 < len(cases) and stats.stop_reason not in (STOPPED, BUS_GONE):
                         # The next case is set up (and this one recorded) with the car parked
                         # on the wire: the ECU sees no silence at the boundary.
-                        between = ParkedBetween(built.car, bus, wrap)
+                        between = ParkedBetween(built.car, bus, wrap, verify=verify)
                         between.start()
                     if stats.stop_reason == STOPPED and stop.requested:
                         # Interrupted: not a measurement of the ECU, whatever it would say. The

@@ -20,10 +20,14 @@ import can
 
 from dbc.codec import Codec
 from dbc.frame import Frame
+from dbc.secoc import FreshnessTransmitter, SecOcContext
+from plant.config import PlantConfig
+from tools.campaign.between_cases import ParkedNode, command_verifier
 from tools.campaign.bus import run_bus
 from tools.campaign.cases import case_log_path
 from tools.campaign.criteria import Criteria
 from tools.campaign.runner import Row
+from tools.common.parked import ParkedCar
 from tools.jitter import cli as jitter
 from vbus.cli_common import StopRequest
 from vbus.clock import MonotonicClock
@@ -129,3 +133,27 @@ def test_a_runner_leaves_a_heap_its_caller_froze_as_it_was() -> None:
         assert gc.get_freeze_count() == before
     finally:
         gc.unfreeze()
+
+
+def test_the_commands_between_cases_keep_the_secoc_receiver_in_step() -> None:
+    # With SecOC on, the ECU commands on while the car stands parked between two cases: the
+    # campaign's receiver verifies those commands (not judged, but their freshness taken), so
+    # that the next case does not meet them more than 8 bits of freshness behind.
+    codec = Codec()
+    key = bytes(range(16))
+    context = SecOcContext(key)
+    spec = codec.secoc_spec("BRAKE_PRESSURE_CMD")
+    assert spec is not None
+    ecu = FreshnessTransmitter(spec, key)
+    verify = command_verifier(codec, context)
+    assert verify is not None and command_verifier(codec, None) is None
+    node = ParkedNode(ParkedCar(PlantConfig(), codec, context), verify)
+    signals = {"PressureCmd": 0.0, "AbsActive": 0, "PressureCmdInvalid": 0}
+    for k in range(300):  # past the 256 values the truncated freshness bridges
+        frame = ecu.secure(codec.encode("BRAKE_PRESSURE_CMD", signals, k % 15))
+        assert frame is not None
+        node.on_frame(frame, k * 1_000_000)
+    garbage = Frame(codec.frame_id("BRAKE_PRESSURE_CMD"), bytes(8))
+    node.on_frame(garbage, 301 * 1_000_000)  # a bad CRC: never verified
+    receiver = context.receiver(spec)
+    assert receiver.latest == ecu.latest == 300 and receiver.accepted == 300
