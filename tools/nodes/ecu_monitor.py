@@ -259,6 +259,8 @@ class EcuMonitor:
         expected = self._ws_expected_ns
         if abs(measured - expected) <= PERIOD_TOLERANCE * expected:
             return
+        if self._conflicts_seen:
+            return  # two senders on the id: their mixed intervals say nothing of the period
         override = self.node.config.wheel_speed_period_ns
         source = (
             "the DBC's; --wheel-speed-period-ms"

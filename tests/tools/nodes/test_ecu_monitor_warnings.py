@@ -219,3 +219,18 @@ def test_a_second_sender_racing_wheel_speed_is_warned_of_once(
     assert "a WHEEL_SPEED frame repeated the alive counter" in named and "conflict" in named
     assert monitor.node.state is EcuState.FAULT
     assert monitor.node.faults(40 * 10 * MS) == {"FaultCounter"}  # the conflicts', no timeout
+
+
+def test_no_period_verdict_once_two_senders_share_the_id(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # A plant at 5 ms (a mismatch the period warning names), but a conflict seen first: the
+    # intervals of two senders on one id say nothing of the period, so no period warning.
+    monitor = monitor_of(EcuConfig())
+    signals = {"WheelSpeedValid": 1, "VehicleSpeedValid": 1, "VehicleSpeed": 20.0}
+    monitor.on_frame(CODEC.encode("WHEEL_SPEED", {**signals, "WheelSpeed": 60.0}, 0), 0)
+    monitor.on_frame(CODEC.encode("WHEEL_SPEED", {**signals, "WheelSpeed": 6.0}, 0), 100_000)
+    plant_traffic(monitor, 300.0, period_ms=5.0, start_ms=1.0)
+    found = warnings(capsys)
+    assert [w for w in found if "second sender" in w]
+    assert not [w for w in found if "arrives every" in w]
