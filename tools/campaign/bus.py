@@ -117,11 +117,13 @@ def run_bus(
                         log_channel=log_channel_from_args(args),
                     )  # fmt: skip
                     forget = stop.on_stop(runner.stop)
+                    forgotten = getattr(bus, "echoes_forgotten", 0)  # (the filter's, running on)
                     try:
                         stats = runner.run()
                     finally:
                         forget()  # the case's runner, node and trace are not kept after it
                         clock.hand_over()  # (a runner that never started)
+                    built.echoes_forgotten = getattr(bus, "echoes_forgotten", 0) - forgotten
                     between = None
                     if i + 1 < len(cases) and stats.stop_reason not in (STOPPED, BUS_GONE):
                         # The next case is set up (and this one recorded) with the car parked

@@ -201,6 +201,9 @@ class BuiltCase:
         self.case = case
         codec = Codec()
         self.samples = trace.BoundedTrace(trace.TRACE_SAMPLES_MAX)
+        #: Echoes the campaign's echo filter forgot during the case (its runner's caller sets
+        #: it: the filter is the campaign's, its count runs on across the cases).
+        self.echoes_forgotten = 0
         self.times = ControlTimes()
         self.plant = plant = cases.make_plant(
             case, codec, self.samples, context, max_s, also=self.times
@@ -254,6 +257,7 @@ class BuiltCase:
             rx_drained_at_stop=stats.rx_drained_at_stop,
             trace_samples_beyond_limit=samples.beyond_limit,
             foreign_on_own_ids=plant.foreign_on_own_ids + node.foreign_on_own_ids_parked,
+            echoes_forgotten=self.echoes_forgotten,
             schedule_late=schedule_late(
                 stats.lateness_percentile_ns(LATE_PERCENTILE),
                 round(self.case.perturbation.period_ms * 1e6),

@@ -33,9 +33,12 @@ def report_plant_watch(rows: Sequence[Row]) -> None:
     which the commands it took never set the brake (all of them FAULT or STANDBY ones)."""
 
     def foreign(r: JitterRow) -> str:
-        count = cast(int, cast(WallStats, r.wall).foreign_on_own_ids)
+        wall = cast(WallStats, r.wall)
+        forgotten = wall.echoes_forgotten
         return f"case(s) with frames of another sender on our ids, the first {r.case.key}: " + (
-            foreign_frames_detail(count)
+            foreign_frames_detail(
+                cast(int, wall.foreign_on_own_ids), forgotten if isinstance(forgotten, int) else 0
+            )
         )
 
     warn_cases(rows, lambda r: _wall_count(r, "foreign_on_own_ids") > 0, foreign)

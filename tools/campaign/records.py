@@ -164,6 +164,10 @@ class WallStats(Record):
     #: (plant.node.published_ids): not its own, whose echoes never reach it, so another
     #: sender's, a bus conflict or a spoofer; above 0 the ECU did not see our frames alone
     foreign_on_own_ids: int | Absent = ABSENT
+    #: echoes of the plant's frames its echo filter forgot during the case (vbus.busconfig,
+    #: a flood): an own echo that came back after was delivered as a stranger's frame, so
+    #: some of foreign_on_own_ids may then be the plant's own
+    echoes_forgotten: int | Absent = ABSENT
     #: the plant's p90 tick lateness above a quarter of the case's WHEEL_SPEED period
     #: (tools.common.plant_watch.schedule_late): its frames went out late, so the ECU's inputs
     #: had that jitter besides the case's injected one

@@ -41,16 +41,20 @@ def _row(name: str, secoc: bool) -> AttackRow:
     return run_attack_case(case, Criteria())
 
 
-def test_without_secoc_a_forged_release_takes_the_brake_away() -> None:
+def test_without_secoc_a_forged_release_is_taken_but_its_conflicts_hand_the_brake_back() -> None:
     row = _row("forge-cmd-release", False)
     m = row.metrics
     assert row.verdict == "taken over"
     # Every forged command follows a genuine one with the next counter: all are accepted.
     assert m.forged_accepted == m.attacker_frames_received > 100
-    # The genuine commands after them arrive as repeats.
-    assert m.victim_rejected["repeated"] >= m.forged_accepted - 1
-    limit_factor = Criteria().distance_factor
-    assert not m.stopped or m.distance_ratio > limit_factor
+    # The genuine commands after them arrive on their counters: repeats where the ECU's
+    # command is the forged one's bytes (0 bar, as when it dumps), else conflicts.
+    rejected = m.victim_rejected
+    assert rejected["repeated"] + rejected["conflict"] >= m.forged_accepted - 1
+    assert rejected["conflict"] > 50
+    # A conflict lets no command set the brake for the next five: the driver brakes while the
+    # attack lasts, so the car stops within the limit (without the rule it never stopped).
+    assert m.stopped and m.distance_ratio < Criteria().distance_factor
 
 
 def test_without_secoc_a_forged_driver_demand_is_believed() -> None:
@@ -85,12 +89,15 @@ def test_without_secoc_replays_follow_the_counter_rule(age: int) -> None:
             assert m.genuine_rejected == 0
 
 
-def test_without_secoc_racing_ahead_takes_the_signal_over() -> None:
+def test_without_secoc_racing_ahead_is_taken_and_then_conflicts() -> None:
     row = _row("race-ahead-cmd", False)
     m = row.metrics
     assert m.forged_accepted >= 0.9 * m.attacker_frames_received
-    # The genuine frame arrives with the counter the forged one already used: a repeat.
-    assert m.victim_rejected["repeated"] >= 0.9 * m.forged_accepted
+    # The genuine frame arrives with the counter the forged one already used: a repeat of the
+    # same bytes, or a conflict, which hands the brake to the driver for five commands.
+    rejected = m.victim_rejected
+    assert rejected["repeated"] + rejected["conflict"] >= 0.9 * m.forged_accepted
+    assert rejected["conflict"] > 50 and m.stopped
 
 
 def test_without_secoc_a_crc_flood_switches_abs_off() -> None:
@@ -197,8 +204,10 @@ def test_brake_jitter_attacks_from_the_command_line(
     logs = sorted(tmp_path.glob("att-*.log"))
     assert len(logs) == 4
     attacked = logs[0].read_text()
-    # A forged command after each genuine one (one genuine command per WHEEL_SPEED).
-    assert attacked.count(" 0A0#") >= 1.9 * attacked.count(" 0B0#") > 0
+    # A forged command after each genuine one (one genuine command per WHEEL_SPEED) once the
+    # attack has started.
+    forged = rows["fblpid_dry_80kmh_e2e_forge-cmd-release"]["metrics"]["attacker_frames_received"]
+    assert attacked.count(" 0A0#") - attacked.count(" 0B0#") >= 0.9 * forged > 100
 
 
 def test_a_campaign_that_judged_no_case_is_not_a_pass(capsys: pytest.CaptureFixture[str]) -> None:

@@ -14,6 +14,7 @@ from typing import Any
 
 import pytest
 
+import vbus.cli_common
 import vbus.wall
 from dbc.frame import Frame
 from tests.helpers.bus_dut import CODEC, command, dut_on, spoofed_wheel_speed, warnings_of
@@ -110,3 +111,30 @@ def test_an_ecu_whose_commands_never_set_the_brake_is_named(
     assert _warning(warnings, "never set the brake").startswith(
         f"case(s) in which the ECU's commands never set the brake, the first {row['key']}: "
     )
+
+
+def test_after_a_flood_the_spoofer_warning_says_own_echoes_may_be_among_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The campaign's echo filter forgot 7 echoes during the case (a flood): an own echo that
+    # came back after is delivered as a stranger's, so the warning does not assert a spoofer.
+    opened = vbus.cli_common.open_bus_from_args
+
+    class _Forgetting:
+        def __init__(self, bus: Any) -> None:
+            self._bus, self._reads = bus, 0
+
+        @property
+        def echoes_forgotten(self) -> int:  # before the case's run, then after it
+            self._reads += 1
+            return 3 if self._reads == 1 else 10
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self._bus, name)
+
+    monkeypatch.setattr(vbus.cli_common, "open_bus_from_args", lambda a: _Forgetting(opened(a)))
+    row, warnings = _case(tmp_path / "jwatch-forgot", capsys, spoofed_wheel_speed)
+    assert row["wall"]["echoes_forgotten"] == 7
+    named = _warning(warnings, "another sender on our ids")
+    assert "came from another sender" not in named
+    assert "the plant's own echoes that came back after the runner forgot 7" in named
