@@ -10,17 +10,18 @@ Frames in, frames out, time passed in (``now_ns``); see docs/INTERFACES.md "Node
   counter (a repeated counter or a jump above ``max_delta_counter`` is rejected, the reference
   resynchronised as in AUTOSAR E2E Profile 1; a repeated counter with other bytes than the
   command that set it is a ``conflict``, two senders of commands, and ends the held command's
-  control: the hydraulics follow the driver until :data:`CONFLICT_RECOVERY_COMMANDS` valid
-  commands with no conflict between them have come); a ``PressureCmd`` in the DBC's range but
-  below 0 or not finite (a DBC of the user's own may allow it) is a ``range`` rejection too.
-  With SecOC on (``secoc``, :mod:`dbc.secoc`) the command is authenticated (freshness and MAC)
-  after length and CRC and before its range and counter are looked at, and ``BRAKE_DEMAND`` is
-  sent secured. A rejected command changes nothing but a conflict's end of control and is
-  counted (``rejected``: crc, length, range, repeated, conflict, counter, auth, resync: refused
-  unsearched while unsynchronised, the resynchronisation budget short). Frames of other ids are
-  ignored before anything else: they neither advance the integration nor drop a prepared tick,
-  and a rejected command other than a conflict does neither either: no junk, forged or stale
-  frame, nor its timing, moves the plant's physics.
+  control: the hydraulics follow the driver for :data:`CONFLICT_HOLDOFF_PERIODS` command periods
+  after the last one, as after more than :data:`SEQUENCE_ERRORS_MAX` counter errors and
+  conflicts among the last :data:`SEQUENCE_WINDOW_COMMANDS` commands); a ``PressureCmd`` in the
+  DBC's range but below 0 or not finite (a DBC of the user's own may allow it) is a ``range``
+  rejection too. With SecOC on (``secoc``, :mod:`dbc.secoc`) the command is authenticated
+  (freshness and MAC) after length and CRC and before its range and counter are looked at, and
+  ``BRAKE_DEMAND`` is sent secured. A rejected command changes nothing but a hold-off's end of
+  control and is counted (``rejected``: crc, length, range, repeated, conflict, counter, auth,
+  resync: refused unsearched while unsynchronised, the resynchronisation budget short). Frames
+  of other ids are ignored before anything else: they neither advance the integration nor drop a
+  prepared tick, and a rejected command that holds nothing off does neither either: no junk,
+  forged or stale frame, nor its timing, moves the plant's physics.
   A frame on an id the plant itself sends (:func:`published_ids`) is counted
   (``foreign_on_own_ids``): the node never receives its own frames (a wall runner drops its
   echoes, a simulated bus does not deliver them), so it came from another sender on our ids,
@@ -61,6 +62,7 @@ without its checks and the segment lists, once per frame and tick.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -96,11 +98,20 @@ _Ticked = tuple[list[Frame], list[int], list[int], int | None]
 # advance() lands v on 4 km/h within 1e-12 m/s: at or below this, the stop speed is reached.
 _STOP_REACHED_M_S = STOP_SPEED_M_S + 1e-9
 
-#: Valid commands after a conflict that are taken (held, timed) without controlling the
-#: hydraulics, the driver's pressure meanwhile: as many as the ECU's receive supervision asks of
-#: a failed message before it trusts it again (``ecu.config.EcuConfig.recovery_frames``). A
-#: spoofer then cannot win the command back with its next frame, on either side of the ECU's.
-CONFLICT_RECOVERY_COMMANDS = 5
+#: After a conflict, or a sequence window that trips (below), no command sets the brake for
+#: this many ``BRAKE_PRESSURE_CMD`` periods after the last such frame: valid commands are taken
+#: (held, timed) without controlling, the hydraulics follow the driver. As many periods as the
+#: ECU's receive supervision asks of a failed message (``ecu.config.EcuConfig.recovery_frames``).
+#: Time, not a count of commands: a spoofer cannot burn it with a burst of its own.
+CONFLICT_HOLDOFF_PERIODS = 5
+#: The plant's window over the commands' alive counters, as the ECU's error window
+#: (``ecu.config.EcuConfig``: 10 frames, more than 2 errors): more than
+#: :data:`SEQUENCE_ERRORS_MAX` counter errors and conflicts among the last
+#: :data:`SEQUENCE_WINDOW_COMMANDS` commands judged holds the brake off too. A spoofer that
+#: steps the counter by 2 ahead of the ECU makes every ECU command a counter error, never a
+#: conflict; one burst of lost commands makes one.
+SEQUENCE_WINDOW_COMMANDS = 10
+SEQUENCE_ERRORS_MAX = 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -322,8 +333,13 @@ class PlantNode:
         self._cmd_counter: int | None = None
         # The bytes of the command that set _cmd_counter (a repeat of other bytes conflicts).
         self._cmd_data = b""
-        # Valid commands still to come before one controls again (after a conflict).
-        self._conflict_holdoff = 0
+        # No command controls before this instant (a conflict, or the sequence window tripped).
+        self._holdoff_until_ns = -1
+        self._holdoff_ns = CONFLICT_HOLDOFF_PERIODS * cycle_time_ns(
+            self._codec, "BRAKE_PRESSURE_CMD", None
+        )
+        # The last commands judged by their counter: True a counter error or a conflict.
+        self._sequence: deque[bool] = deque(maxlen=SEQUENCE_WINDOW_COMMANDS)
         # The timeout instant the SecOC receiver was last resynchronised for.
         self._resynced_for: int | None = None
         self.rejected: dict[str, int] = dict.fromkeys(
@@ -600,12 +616,16 @@ class PlantNode:
                 # cannot be told, so neither holds: the hydraulics follow the driver until
                 # the next valid command.
                 self.rejected["conflict"] += 1
-                self._conflict_holdoff = CONFLICT_RECOVERY_COMMANDS
-                self._release_control(now_ns)
+                self._sequence.append(True)
+                self._hold_off(now_ns)
                 return []
             if status is CounterStatus.WRONG_SEQUENCE:
                 self.rejected["counter"] += 1
+                self._sequence.append(True)
+                if sum(self._sequence) > SEQUENCE_ERRORS_MAX:
+                    self._hold_off(now_ns)
                 return []
+            self._sequence.append(False)
         # Valid: the plant integrates up to now, where the command takes over. A rejected frame
         # returned above without touching the integration or the prepared tick.
         self._prepared = None
@@ -613,10 +633,11 @@ class PlantNode:
         if self._finished:
             return []
         self._cmd_bar = bar
-        controls = signals["AbsActive"] == 1 and signals["PressureCmdInvalid"] == 0
-        if self._conflict_holdoff:
-            self._conflict_holdoff -= 1
-            controls = False  # two senders lately: not yet trusted to set the brake
+        controls = (
+            signals["AbsActive"] == 1
+            and signals["PressureCmdInvalid"] == 0
+            and now_ns >= self._holdoff_until_ns  # (two senders lately: not trusted yet)
+        )
         self._control_bar = bar if controls else None
         if controls:
             self._control_target_nm = self._target_of(bar)
@@ -715,6 +736,13 @@ class PlantNode:
         self._t_ns = until_ns
         if limit is not None and until_ns >= limit:
             self._finished = True
+
+    def _hold_off(self, now_ns: int) -> None:
+        """Two senders of commands, or a sequence the ECU alone does not make: from
+        ``now_ns`` the held command no longer controls, nor any for
+        :data:`CONFLICT_HOLDOFF_PERIODS` periods."""
+        self._holdoff_until_ns = now_ns + self._holdoff_ns
+        self._release_control(now_ns)
 
     def _release_control(self, now_ns: int) -> None:
         """From ``now_ns`` the held command no longer controls the hydraulics (they follow

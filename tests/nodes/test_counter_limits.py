@@ -28,11 +28,11 @@ replay at age 14. The plant judges alike.
 
 A *race-ahead* frame carries the counter the real sender will use next and arrives just before
 it: delta 1, accepted; the genuine frame is then delta 0 with other bytes, a conflict. At the
-plant no command controls from then until five have come with no conflict between them (the
-driver's pressure): repeated every period, the attacker's first command alone set the brake, for
-the 0.1 ms to the genuine one. At the ECU the third conflict in its error window fails the
-message and the ECU goes to FAULT, handing the brake back to the driver (a denial of service,
-not a takeover; the attacker's values steered two control steps).
+plant no command controls for five command periods from then (the driver's pressure): repeated
+every period, the attacker's first command alone set the brake, for the 0.1 ms to the genuine
+one. At the ECU the third conflict in its error window fails the message and the ECU goes to
+FAULT, handing the brake back to the driver (a denial of service, not a takeover; the attacker's
+values steered two control steps).
 
 No counter rule can do better with 4 bits: only authentication (a MAC over a freshness value
 the attacker cannot predict) tells a genuine frame from a replayed or forged one.

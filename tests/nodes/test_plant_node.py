@@ -7,7 +7,7 @@ from collections.abc import Callable
 from dbc.frame import Frame
 from plant.config import PlantConfig
 from plant.driver import PanicStop
-from plant.node import CONFLICT_RECOVERY_COMMANDS, PlantNode, TraceSample
+from plant.node import CONFLICT_HOLDOFF_PERIODS, SEQUENCE_ERRORS_MAX, PlantNode, TraceSample
 from plant.vehicle import STOP_SPEED_M_S
 from tests.nodes.nodekit import CODEC, MS, command, corrupt
 
@@ -276,9 +276,9 @@ def test_a_repeated_counter_with_other_bytes_is_a_conflict_that_hands_the_brake_
     assert node.command_active(7 * MS) and not node.ecu_controls(7 * MS)
     node.on_tick(8 * MS)
     assert node.applied_pressure_bar == 100.0  # the driver's
-    # Five valid commands are taken without controlling (a spoofer cannot win the brake back
-    # with its next frame); the sixth controls.
-    for k in range(CONFLICT_RECOVERY_COMMANDS):
+    # For five command periods (10 ms) after the conflict, valid commands are taken without
+    # controlling (a spoofer cannot win the brake back with its next frame); then one controls.
+    for k in range(CONFLICT_HOLDOFF_PERIODS):
         node.on_frame(command(5 + k, 30.0), (10 + 10 * k) * MS)
         assert node.commanded_pressure_bar == 30.0 and not node.ecu_controls((11 + 10 * k) * MS)
     node.on_frame(command(10, 30.0), 60 * MS)
@@ -301,6 +301,38 @@ def test_a_spoofer_following_each_command_with_the_next_counter_never_sets_the_b
         controlled.append(node.ecu_controls(t + MS))
     assert node.rejected["conflict"] == 20
     assert controlled[0] and not any(controlled[1:])  # the first spoofed one alone, 1 ms
-    for k in range(21, 21 + CONFLICT_RECOVERY_COMMANDS + 1):
+    for k in range(21, 21 + CONFLICT_HOLDOFF_PERIODS + 1):
         node.on_frame(command(k % 15, 50.0), 10 * k * MS)
     assert node.ecu_controls((10 * k + 1) * MS)
+
+
+def test_a_spoofer_stepping_the_counter_by_two_ahead_of_the_ecu_is_held_off() -> None:
+    # After each ECU command on counter k the spoofer sends k + 2 (accepted: two lost); the
+    # ECU's k + 1 is then a counter error, never a conflict. Three in the window hold the brake
+    # off, and every later one renews it: the spoofer's 0 bar never sets the brake for long.
+    node = PlantNode(PlantConfig(driver=PanicStop(pressure_bar=100.0, ramp_s=0.0)))
+    counter = 0
+    node.on_frame(command(counter, 50.0), 0)
+    controlled = []
+    for k in range(1, 41):
+        t = 10 * k * MS
+        node.on_frame(command((counter + 2) % 15, 0.0), t - 9 * MS)  # the spoofer's
+        controlled.append(node.ecu_controls(t - 8 * MS))
+        counter = (counter + 1) % 15
+        node.on_frame(command(counter, 50.0), t)  # the ECU's: behind the spoofer's
+    assert node.rejected["counter"] >= 38 and node.rejected["conflict"] == 0
+    assert sum(controlled) <= SEQUENCE_ERRORS_MAX + 1  # the spoofed ones before the window tripped
+
+
+def test_a_burst_of_valid_commands_does_not_end_a_hold_off() -> None:
+    # After a conflict the spoofer sends five valid commands 10 us apart to use the hold-off
+    # up: it is time, five command periods, so its sixth does not set the brake either.
+    node = PlantNode(PlantConfig(driver=PanicStop(pressure_bar=100.0, ramp_s=0.0)))
+    node.on_frame(command(3, 50.0), 0)
+    node.on_frame(command(4, 0.0), 5 * MS)
+    node.on_frame(command(4, 40.0), 6 * MS)  # a conflict: held off to 56 ms
+    for k in range(6):
+        node.on_frame(command(5 + k, 0.0), 6 * MS + (k + 1) * 10_000)
+    assert not node.ecu_controls(7 * MS)
+    node.on_frame(command(11, 30.0), 60 * MS)
+    assert node.ecu_controls(61 * MS)

@@ -71,11 +71,20 @@ def report_plant_watch(rows: Sequence[Row]) -> None:
     )
 
     def never(r: JitterRow) -> str:
+        rejected = r.metrics.commands_rejected
+        conflicts = rejected.get("conflict", 0) if isinstance(rejected, dict) else 0
+        why = (
+            f"held off by {conflicts} conflicts (commands repeating an alive counter with "
+            "other bytes: a second sender of BRAKE_PRESSURE_CMD), or each with AbsActive 0 or "
+            "PressureCmdInvalid 1"
+            if conflicts
+            else "each with AbsActive 0 or PressureCmdInvalid 1 (an ECU in FAULT or STANDBY, or "
+            "one with no ABS)"
+        )
         return (
             f"case(s) in which the ECU's commands never set the brake, the first {r.case.key}: "
-            f"{r.metrics.commands_accepted} commands taken, each with AbsActive 0 or "
-            "PressureCmdInvalid 1 (an ECU in FAULT or STANDBY, or one with no ABS): ECU in "
-            "control 0.000 s, the driver braked alone"
+            f"{r.metrics.commands_accepted} commands taken, {why}: ECU in control 0.000 s, the "
+            "driver braked alone"
         )
 
     warn_cases(

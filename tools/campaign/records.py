@@ -105,8 +105,9 @@ class JitterMetrics(Record):
     #: bus target: the received commands our plant took (absent: simulated target)
     commands_accepted: int | Absent = ABSENT
     #: bus target: the received commands our plant refused, by reason (crc, length, range,
-    #: repeated, counter, auth, resync: unauthentic while unsynchronised, refused after one
-    #: probe): an ECU whose commands were all refused never braked the wheel
+    #: repeated, conflict: the counter repeated with other bytes, a second sender, counter,
+    #: auth, resync: unauthentic while unsynchronised, refused after one probe): an ECU whose
+    #: commands were all refused never braked the wheel
     commands_rejected: dict[str, int] | Absent = ABSENT
     faulted_frames: int  #: input frames the content fault hit
     #: frames our ECU rejected, by its own count (null: an ECU on a bus)

@@ -259,7 +259,7 @@ class EcuMonitor:
         expected = self._ws_expected_ns
         if abs(measured - expected) <= PERIOD_TOLERANCE * expected:
             return
-        if self._conflicts_seen:
+        if self.node.rejected_by_message["WHEEL_SPEED"][Reason.CONFLICT]:
             return  # two senders on the id: their mixed intervals say nothing of the period
         override = self.node.config.wheel_speed_period_ns
         source = (

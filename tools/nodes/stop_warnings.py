@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Sequence
 
+from plant.node import CONFLICT_HOLDOFF_PERIODS
 from tools.common.plant_watch import (
     LATE_PERCENTILE,
     foreign_frames_detail,
@@ -100,13 +101,30 @@ def run_warnings(series: StopSeries, stats: WallStats, wait_ecu_s: float) -> lis
             f"({stops(unauthentic)}; stop {first.index}: {unauthentic_of(first)}): "
             "the two processes' keys differ, the ECU has none, or a forger"
         )
+
+    def held_off_of(r: StopResult) -> int:  # two senders, or a sequence the ECU alone does not make
+        return r.rejected_commands.get("conflict", 0)
+
+    held_off = [r for r in results if held_off_of(r)]
+    if held_off:
+        first = held_off[0]
+        warnings.append(
+            f"commands repeated an alive counter with other bytes in {len(held_off)} stop(s) "
+            f"({stops(held_off)}; stop {first.index}: {held_off_of(first)} conflicts): a second "
+            "sender of BRAKE_PRESSURE_CMD (a spoofer, or two ECUs); after each, no command set "
+            f"the brake for {CONFLICT_HOLDOFF_PERIODS} command periods, the driver braked"
+        )
     never = [r for r in results if r.commands_accepted and r.ecu_control_s == 0.0]
     if never:
+        why = (
+            "each had AbsActive 0 or PressureCmdInvalid 1 (an ECU in FAULT or STANDBY, see its "
+            "stderr, or one with no ABS, --controller none)"
+            if not any(held_off_of(r) for r in never)
+            else "held off by conflicts (above), or each had AbsActive 0 or PressureCmdInvalid 1"
+        )
         warnings.append(
             f"the ECU's commands never set the brake in {len(never)} stop(s) ({stops(never)}): "
-            "each had AbsActive 0 or PressureCmdInvalid 1 (an ECU in FAULT or STANDBY, see its "
-            "stderr, or one with no ABS, --controller none); ECU in control 0.000 s, the driver "
-            "braked alone"
+            f"{why}; ECU in control 0.000 s, the driver braked alone"
         )
     timed_out = [r for r in results if r.command_timeouts and r.commands_accepted]
     if timed_out:

@@ -3,12 +3,14 @@ the wait for the ECU before it (brake-plant's ``lateness_p90_ms`` and ``LATE SCH
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 from plant.actuator import ActuatorParams
 from plant.config import PlantConfig
 from tests.helpers.bus_dut import CODEC
 from tools.common.plant_watch import foreign_frames_detail
 from tools.nodes.stop_series import StopResult, StopSeries
-from tools.nodes.stop_warnings import StopLateness
+from tools.nodes.stop_warnings import StopLateness, run_warnings
 from vbus.presets import preset
 from vbus.sim import Simulation
 from vbus.wall import WallStats
@@ -87,3 +89,17 @@ def test_the_foreign_frames_warning_says_own_echoes_may_be_among_them_after_a_fl
     words = foreign_frames_detail(5, echoes_forgotten=12)
     assert "came from another sender" not in words
     assert "the plant's own echoes that came back after the runner forgot 12" in words
+
+
+def test_conflicting_commands_are_named_and_not_blamed_on_an_ecu_in_fault() -> None:
+    # Two senders of commands: every stop's commands held off by conflicts, none set the
+    # brake. The warnings say so, not "each had AbsActive 0 (an ECU in FAULT or STANDBY)".
+    stop = _result()
+    stop.commands_accepted = 535
+    stop.rejected_commands = {"conflict": 535}
+    series = SimpleNamespace(results=[stop], wheel_speed_period_ns=PERIOD_NS, foreign_on_own_ids=0)
+    found = run_warnings(series, WallStats(late_threshold_ns=MS), 0.0)  # type: ignore[arg-type]
+    (conflicts,) = [w for w in found if "repeated an alive counter" in w]
+    assert "stop 1: 535 conflicts" in conflicts and "a second sender" in conflicts
+    (never,) = [w for w in found if "never set the brake" in w]
+    assert "held off by conflicts" in never and "an ECU in FAULT" not in never
