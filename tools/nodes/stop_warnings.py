@@ -93,27 +93,30 @@ def run_warnings(series: StopSeries, stats: WallStats, wait_ecu_s: float) -> lis
     def unauthentic_of(r: StopResult) -> int:  # refused by the MAC, or unsearched while lost
         return r.rejected_commands.get("auth", 0) + r.rejected_commands.get("resync", 0)
 
-    unauthentic = [r for r in results if unauthentic_of(r)]
-    if unauthentic:
-        first = unauthentic[0]
-        warnings.append(
-            f"commands failed SecOC authentication in {len(unauthentic)} stop(s) "
-            f"({stops(unauthentic)}; stop {first.index}: {unauthentic_of(first)}): "
-            "the two processes' keys differ, the ECU has none, or a forger"
-        )
-
-    def held_off_of(r: StopResult) -> int:  # two senders, or a sequence the ECU alone does not make
+    def held_off_of(r: StopResult) -> int:  # two senders of commands
         return r.rejected_commands.get("conflict", 0)
 
-    held_off = [r for r in results if held_off_of(r)]
-    if held_off:
-        first = held_off[0]
-        warnings.append(
-            f"commands repeated an alive counter with other bytes in {len(held_off)} stop(s) "
-            f"({stops(held_off)}; stop {first.index}: {held_off_of(first)} conflicts): a second "
-            "sender of BRAKE_PRESSURE_CMD (a spoofer, or two ECUs); after each, no command set "
-            f"the brake for {CONFLICT_HOLDOFF_PERIODS} command periods, the driver braked"
-        )
+    holdoff = f"{CONFLICT_HOLDOFF_PERIODS} command periods"
+    for count_of, what, why in (
+        (
+            unauthentic_of,
+            "commands failed SecOC authentication",
+            "the two processes' keys differ, the ECU has none, or a forger",
+        ),
+        (
+            held_off_of,
+            "commands repeated an alive counter with other bytes",
+            "a second sender of BRAKE_PRESSURE_CMD (a spoofer, or two ECUs); after each, no "
+            f"command set the brake for {holdoff}, the driver braked",
+        ),
+    ):
+        picked = [r for r in results if count_of(r)]
+        if picked:
+            first = picked[0]
+            warnings.append(
+                f"{what} in {len(picked)} stop(s) ({stops(picked)}; stop {first.index}: "
+                f"{count_of(first)}): {why}"
+            )
     never = [r for r in results if r.commands_accepted and r.ecu_control_s == 0.0]
     if never:
         why = (

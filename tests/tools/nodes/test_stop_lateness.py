@@ -100,6 +100,6 @@ def test_conflicting_commands_are_named_and_not_blamed_on_an_ecu_in_fault() -> N
     series = SimpleNamespace(results=[stop], wheel_speed_period_ns=PERIOD_NS, foreign_on_own_ids=0)
     found = run_warnings(series, WallStats(late_threshold_ns=MS), 0.0)  # type: ignore[arg-type]
     (conflicts,) = [w for w in found if "repeated an alive counter" in w]
-    assert "stop 1: 535 conflicts" in conflicts and "a second sender" in conflicts
+    assert "stop 1: 535)" in conflicts and "a second sender" in conflicts
     (never,) = [w for w in found if "never set the brake" in w]
     assert "held off by conflicts" in never and "an ECU in FAULT" not in never
