@@ -338,6 +338,9 @@ class PlantNode:
         self._holdoff_ns = CONFLICT_HOLDOFF_PERIODS * cycle_time_ns(
             self._codec, "BRAKE_PRESSURE_CMD", None
         )
+        #: Hold-offs armed (:data:`CONFLICT_HOLDOFF_PERIODS`): a conflict, or the sequence
+        #: window tripped; above 0 the driver braked for a while whatever the ECU commanded.
+        self.holdoffs = 0
         # The last commands judged by their counter: True a counter error or a conflict.
         self._sequence: deque[bool] = deque(maxlen=SEQUENCE_WINDOW_COMMANDS)
         # The timeout instant the SecOC receiver was last resynchronised for.
@@ -742,6 +745,7 @@ class PlantNode:
         ``now_ns`` the held command no longer controls, nor any for
         :data:`CONFLICT_HOLDOFF_PERIODS` periods."""
         self._holdoff_until_ns = now_ns + self._holdoff_ns
+        self.holdoffs += 1
         self._release_control(now_ns)
 
     def _release_control(self, now_ns: int) -> None:

@@ -74,6 +74,7 @@ from tools.campaign.criteria import Criteria, limit_distance_m, lock_of
 from tools.campaign.inject import FaultInjector
 from tools.campaign.records import AttackCaseRecord, AttackMetrics, AttackRow
 from tools.campaign.trace import BoundedTrace
+from tools.common.records import ABSENT
 from tools.common.runs import run_stop, stop_ecu_config, stop_nodes, stop_simulation
 from tools.common.stop import Stop
 from vbus.secoc_store import run_key
@@ -157,6 +158,8 @@ class AttackRun:
     attacker_accepted: int
     attacker_rejected: int
     victim_rejected: dict[str, int]
+    #: The plant's hold-offs (an attack on BRAKE_PRESSURE_CMD; None: another message).
+    plant_holdoffs: int | None = None
 
     @property
     def status_states(self) -> list[tuple[int, str]]:
@@ -228,6 +231,7 @@ def run_attack(case: AttackCase, log_path: str | None = None) -> AttackRun:
         attacker_accepted=watch.attacker_accepted,
         attacker_rejected=watch.attacker_rejected,
         victim_rejected=victim_rejected,
+        plant_holdoffs=plant.holdoffs if target == "BRAKE_PRESSURE_CMD" else None,
     )
 
 
@@ -265,13 +269,17 @@ def judge(case: AttackCase, run: AttackRun, crit: Criteria) -> AttackRow:
         victim_rejected=run.victim_rejected,
         fault_share=fault_share,
         genuine_rejected=genuine_rejected,
+        plant_holdoffs=ABSENT if run.plant_holdoffs is None else run.plant_holdoffs,
     )
     judged = case.stop.secoc and case.attack.target in SECURED
+    held_off = bool(run.plant_holdoffs)
     if run.attacker_accepted:
-        verdict = "ACCEPTED" if judged else "taken over"
+        # (E2E only: the plant took forged commands, but its hold-offs gave the brake to the
+        # driver while they conflicted with the ECU's: not the attacker's brake)
+        verdict = "ACCEPTED" if judged else "held off" if held_off else "taken over"
     elif run.attacker_frames_received == 0:
         verdict = "not delivered"  # nothing was tried: no verdict on the receiver
-    elif fault_share > 0.0 or genuine_rejected > 0:
+    elif fault_share > 0.0 or genuine_rejected > 0 or held_off:
         verdict = "refused, denial of service" if judged else "denial of service"
     else:
         verdict = "refused" if judged else "no effect"

@@ -291,6 +291,10 @@ class AttackMetrics(Record):
     victim_rejected: dict[str, int]
     fault_share: float  #: share of ECU_STATUS frames reporting FAULT after the start
     genuine_rejected: int  #: genuine frames rejected because of the attack
+    #: times the plant held the brake off (plant.node.CONFLICT_HOLDOFF_PERIODS: a conflict, or
+    #: its sequence window tripped), on an attack on BRAKE_PRESSURE_CMD: above 0 the driver
+    #: braked for a while whatever the ECU commanded (absent: another message attacked)
+    plant_holdoffs: int | Absent = ABSENT
 
 
 @dataclass(frozen=True, slots=True)
@@ -302,7 +306,8 @@ class AttackRow(Record):
     #: null: not judged (E2E only, or a message SecOC does not protect)
     passed: bool | None
     #: refused, refused, denial of service, ACCEPTED (judged); no effect, denial of service,
-    #: taken over (E2E only); not delivered; ' (not secured)' appended with SecOC on an
-    #: unprotected message
+    #: held off (forged commands taken, but the plant's hold-offs gave the brake to the
+    #: driver), taken over (E2E only); not delivered; ' (not secured)' appended with SecOC on
+    #: an unprotected message
     verdict: str
     metrics: AttackMetrics  #: the figures behind the verdict

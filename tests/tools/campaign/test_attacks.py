@@ -44,7 +44,7 @@ def _row(name: str, secoc: bool) -> AttackRow:
 def test_without_secoc_a_forged_release_is_taken_but_its_conflicts_hand_the_brake_back() -> None:
     row = _row("forge-cmd-release", False)
     m = row.metrics
-    assert row.verdict == "taken over"
+    assert row.verdict == "held off" and m.plant_holdoffs > 50
     # Every forged command follows a genuine one with the next counter: all are accepted.
     assert m.forged_accepted == m.attacker_frames_received > 100
     # The genuine commands after them arrive on their counters: repeats where the ECU's
@@ -72,20 +72,23 @@ def test_without_secoc_replays_follow_the_counter_rule(age: int) -> None:
     row = _row(f"replay-cmd{age}", False)
     m = row.metrics
     delta = (-age) % MODULUS
+    # A replay every period puts a counter error (or a conflict) in every other command the
+    # plant judges: its sequence window trips and holds the brake off, the driver brakes.
+    assert m.plant_holdoffs > 0
     if 1 <= delta <= MAX_DELTA_COUNTER:
         assert m.forged_accepted >= 0.9 * m.attacker_frames_received
-        assert row.verdict == "taken over"
+        assert row.verdict == "held off"
     else:
         # At most a stray one (a replay landing where the genuine sender paused).
         assert m.forged_accepted <= 2
         assert m.victim_rejected["counter"] >= m.attacker_frames_received - 2
-        # The genuine frame after a replay steps by age + 1 from the replayed counter.
+        # The genuine frame after a replay steps by age + 1 from the replayed counter: a
+        # second counter error, or (ages 1, 2) accepted; either way the window holds off.
         genuine_step = age + 1
+        assert row.verdict == "denial of service"
         if genuine_step > MAX_DELTA_COUNTER:
-            assert row.verdict == "denial of service"
             assert m.genuine_rejected > 100
         else:
-            assert row.verdict == "no effect"
             assert m.genuine_rejected == 0
 
 
@@ -196,7 +199,7 @@ def test_brake_jitter_attacks_from_the_command_line(
     doc = json.loads((out / "results.json").read_text())
     rows = {r["key"]: r for r in doc["cases"]}
     assert doc["cases_run"] == doc["cases_requested"] == 4
-    assert rows["fblpid_dry_80kmh_e2e_forge-cmd-release"]["verdict"] == "taken over"
+    assert rows["fblpid_dry_80kmh_e2e_forge-cmd-release"]["verdict"] == "held off"
     assert rows["fblpid_dry_80kmh_secoc_forge-cmd-release"]["passed"] is True
     assert "2/2 SecOC cases refused every attacker frame" in table
     assert not (out / "passmap.png").exists()
@@ -259,7 +262,7 @@ def test_the_study_report_has_the_security_section(tmp_path: Path) -> None:
     judged = [r for r in rows if r["passed"] is not None]
     refused = sum(bool(r["passed"]) for r in judged)
     assert f"with SecOC {refused}/{len(judged)} attacks" in section
-    assert "| forge-cmd-release | taken over |" in section
+    assert "| forge-cmd-release | held off |" in section
 
 
 def test_a_secured_case_whose_frames_never_reached_the_receiver_is_not_refused() -> None:
