@@ -23,9 +23,10 @@ from typing import Any
 import can
 
 from dbc.codec import Codec
-from dbc.errors import FrameError, RangeError
 from dbc.frame import Frame
 from dbc.secoc import SecOcContext
+from plant.config import PlantConfig
+from tools.common.ecu_readiness import EcuReadiness
 from tools.common.parked import ParkedCar
 from vbus.clock import Clock, MonotonicClock
 from vbus.errors import one_line
@@ -40,29 +41,25 @@ START_POLL_S = 0.001
 """How often :meth:`ParkedBetween.start` looks whether its runner ended without a tick."""
 
 
-def command_verifier(codec: Codec, context: SecOcContext | None) -> Verify | None:
+def command_verifier(
+    codec: Codec, context: SecOcContext | None, config: PlantConfig
+) -> Verify | None:
     """With SecOC on, what keeps the campaign's ``BRAKE_PRESSURE_CMD`` receiver in step while
-    the car stands parked between two cases: each command of the right id and length that
-    passes its CRC is verified (its freshness value taken when authentic), as a case's node
-    does; else None. The ECU commands on between the cases (the parked car's ``WHEEL_SPEED``
-    goes on): a receiver left behind by more than its truncated freshness value bridges would
-    meet the next case's first commands unsynchronised."""
+    the car (of ``config``) stands parked between two cases: each command is verified as a
+    parked plant verifies them (:meth:`tools.common.ecu_readiness.EcuReadiness.on_idle_command`:
+    CRC and length first, its freshness value taken when authentic); else None. The ECU
+    commands on between the cases (the parked car's ``WHEEL_SPEED`` goes on): a receiver left
+    behind by more than its truncated freshness value bridges would meet the next case's
+    first commands unsynchronised. One a parked phase (its node time starts at 0)."""
     spec = None if context is None else codec.secoc_spec("BRAKE_PRESSURE_CMD")
     if context is None or spec is None:
         return None
-    receiver = context.receiver(spec)
+    readiness = EcuReadiness.of_plant(config, codec, context.receiver(spec))
     ident = codec.frame_id("BRAKE_PRESSURE_CMD")
 
     def verify(frame: Frame, now_ns: int) -> None:
-        if frame.is_extended_id or frame.arbitration_id != ident:
-            return
-        try:
-            codec.decode(frame)
-        except RangeError:
-            pass  # authenticated first, as the plant does
-        except FrameError:
-            return  # length or CRC: never verified
-        receiver.accept(frame.data, now_ns)
+        if not frame.is_extended_id and frame.arbitration_id == ident:
+            readiness.on_idle_command(frame, now_ns)
 
     return verify
 

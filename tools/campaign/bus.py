@@ -78,8 +78,9 @@ def run_bus(
     from vbus.wall import WallRunner
 
     rows: list[Row] = []
+    codec = Codec()
     with secoc_from_args(
-        args, Codec(), "brake-jitter", ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"]
+        args, codec, "brake-jitter", ["BRAKE_DEMAND"], ["BRAKE_PRESSURE_CMD"]
     ) as secoc:
         context = None if secoc is None else secoc[0]
         pause_s = getattr(args, "pause_s", PAUSE_S)
@@ -100,7 +101,6 @@ def run_bus(
                 warn_unauthenticated("brake-jitter")
             persistence = None if secoc is None else secoc[1]
             wrap = None if persistence is None else lambda n: SecOcHost(n, persistence)
-            verify = command_verifier(Codec(), context)  # (SecOC on: commands between cases)
             for i, case in enumerate(cases):
                 if stop.requested:
                     break
@@ -128,6 +128,8 @@ def run_bus(
                     if i + 1 < len(cases) and stats.stop_reason not in (STOPPED, BUS_GONE):
                         # The next case is set up (and this one recorded) with the car parked
                         # on the wire: the ECU sees no silence at the boundary.
+                        # (SecOC on: the ECU's commands between the cases verified)
+                        verify = command_verifier(codec, context, built.plant.config)
                         between = ParkedBetween(built.car, bus, wrap, verify=verify)
                         between.start()
                     if stats.stop_reason == STOPPED and stop.requested:

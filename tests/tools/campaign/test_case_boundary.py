@@ -145,8 +145,8 @@ def test_the_commands_between_cases_keep_the_secoc_receiver_in_step() -> None:
     spec = codec.secoc_spec("BRAKE_PRESSURE_CMD")
     assert spec is not None
     ecu = FreshnessTransmitter(spec, key)
-    verify = command_verifier(codec, context)
-    assert verify is not None and command_verifier(codec, None) is None
+    verify = command_verifier(codec, context, PlantConfig())
+    assert verify is not None and command_verifier(codec, None, PlantConfig()) is None
     node = ParkedNode(ParkedCar(PlantConfig(), codec, context), verify)
     signals = {"PressureCmd": 0.0, "AbsActive": 0, "PressureCmdInvalid": 0}
     for k in range(300):  # past the 256 values the truncated freshness bridges
